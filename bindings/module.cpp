@@ -1,0 +1,77 @@
+// softkoop._core: the compiled core. Binding groups register themselves (registry.hpp);
+// this file owns the exception mapping and the module metadata.
+#include <pybind11/gil_safe_call_once.h>
+
+#include <algorithm>
+
+#include "common.hpp"
+#include "registry.hpp"
+
+namespace py = pybind11;
+using namespace softkoop;
+
+namespace {
+
+// Exception types created once per interpreter (pybind11's recommended pattern).
+PYBIND11_CONSTINIT py::gil_safe_call_once_and_store<py::object> diverged_type;
+PYBIND11_CONSTINIT py::gil_safe_call_once_and_store<py::object> solver_error_type;
+PYBIND11_CONSTINIT py::gil_safe_call_once_and_store<py::object> not_pd_type;
+PYBIND11_CONSTINIT py::gil_safe_call_once_and_store<py::object> interrupted_type;
+
+py::object new_exception(py::module_& m, const char* name, PyObject* base, const char* doc) {
+  std::string qual = std::string("softkoop._core.") + name;
+  py::object t = py::reinterpret_steal<py::object>(
+      PyErr_NewExceptionWithDoc(qual.c_str(), doc, base, nullptr));
+  m.attr(name) = t;
+  return t;
+}
+
+void register_exceptions(py::module_& m) {
+  diverged_type.call_once_and_store_result([&] {
+    return new_exception(m, "SimulationDiverged", PyExc_RuntimeError,
+                         "The simulation produced non-finite state. Attributes: step, time, rod.");
+  });
+  solver_error_type.call_once_and_store_result([&] {
+    return new_exception(m, "SolverError", PyExc_RuntimeError,
+                         "A numerical solver failed (factorisation breakdown, no convergence).");
+  });
+  not_pd_type.call_once_and_store_result([&] {
+    return new_exception(m, "NotPositiveDefiniteError", PyExc_ValueError,
+                         "A matrix that must be symmetric positive definite is not.");
+  });
+  interrupted_type.call_once_and_store_result([&] {
+    return new_exception(m, "Interrupted", PyExc_RuntimeError,
+                         "A long computation was stopped by its callback.");
+  });
+  // Translators run most-recently-registered first; project types are matched before the
+  // generic std:: mapping that pybind11 provides (invalid_argument -> ValueError, ...).
+  py::register_exception_translator([](std::exception_ptr p) {
+    try {
+      if (p) std::rethrow_exception(p);
+    } catch (const SimulationDiverged& e) {
+      py::object inst = diverged_type.get_stored()(e.what());
+      inst.attr("step") = e.step();
+      inst.attr("time") = e.time();
+      inst.attr("rod") = e.rod();
+      PyErr_SetObject(diverged_type.get_stored().ptr(), inst.ptr());
+    } catch (const NotPositiveDefinite& e) {
+      PyErr_SetString(not_pd_type.get_stored().ptr(), e.what());
+    } catch (const SolverError& e) {
+      PyErr_SetString(solver_error_type.get_stored().ptr(), e.what());
+    } catch (const Interrupted& e) {
+      PyErr_SetString(interrupted_type.get_stored().ptr(), e.what());
+    }
+  });
+}
+
+}  // namespace
+
+PYBIND11_MODULE(_core, m) {
+  m.doc() = "softkoop compiled core: Cosserat rods, Koopman identification, dense-form MPC.";
+  m.attr("__version__") = SOFTKOOP_VERSION;
+  register_exceptions(m);
+  auto& binders = softkoop::bindings::binder_registry();
+  std::stable_sort(binders.begin(), binders.end(),
+                   [](const auto& a, const auto& b) { return a.first < b.first; });
+  for (const auto& entry : binders) entry.second(m);
+}

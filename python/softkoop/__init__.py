@@ -1,0 +1,66 @@
+"""softkoop: model, identify and control soft robots made of Cosserat rods.
+
+The compiled core lives in :mod:`softkoop._core`; this package adds the Pythonic layer
+(argument normalisation, I/O, plots, the CLI). Heavy submodules are imported lazily so that
+``import softkoop`` stays fast and a partial build still imports.
+"""
+from __future__ import annotations
+
+import importlib
+
+from softkoop._core import (  # noqa: F401  (re-exported exception types)
+    Interrupted,
+    NotPositiveDefiniteError,
+    SimulationDiverged,
+    SolverError,
+)
+from softkoop._core import __version__ as _core_version
+
+__version__ = "0.1.0"
+if _core_version != __version__:  # a stale in-place build would silently mix versions
+    raise ImportError(
+        f"softkoop._core is version {_core_version} but the Python package is {__version__}; "
+        "rebuild with `pip install .` or scripts/dev_build.sh"
+    )
+
+# Public names -> the submodule that defines them (imported on first access).
+_LAZY = {
+    "linalg": "softkoop.linalg",
+    "rod": "softkoop.rod",
+    "elastica": "softkoop.elastica",
+    "data": "softkoop.data",
+    "LinearModel": "softkoop.linear_model",
+    "EDMD": "softkoop.edmd",
+    "OnlineEDMD": "softkoop.edmd",
+    "DeepKoopman": "softkoop.deep",
+    "DenseMPC": "softkoop.control",
+    "SparseMPC": "softkoop.control",
+    "lqr": "softkoop.control",
+    "LQRTracker": "softkoop.control",
+    "shapes": "softkoop.shapes",
+    "plots": "softkoop.plots",
+}
+
+
+def __getattr__(name: str):
+    target = _LAZY.get(name)
+    if target is None:
+        raise AttributeError(f"module 'softkoop' has no attribute {name!r}")
+    module = importlib.import_module(target)
+    value = module if target.rsplit(".", 1)[-1] == name else getattr(module, name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(list(globals()) + list(_LAZY))
+
+
+__all__ = [
+    "__version__",
+    "SimulationDiverged",
+    "SolverError",
+    "NotPositiveDefiniteError",
+    "Interrupted",
+    *_LAZY,
+]
