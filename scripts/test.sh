@@ -5,11 +5,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 
-echo "[test] C++ tests (GoogleTest via ctest)"
-cmake -S . -B build/ctest -G Ninja -DCMAKE_BUILD_TYPE=Release -DSOFTKOOP_BUILD_TESTS=ON \
-  -DSOFTKOOP_BUILD_PYTHON=OFF >/dev/null
-cmake --build build/ctest -j "${JOBS:-2}"
-ctest --test-dir build/ctest --output-on-failure --no-tests=error -j "${JOBS:-2}"
+echo "[test] C++ tests (GoogleTest via ctest, built by setup.sh in build/wheel)"
+ctest --test-dir build/wheel --output-on-failure --no-tests=error -j "${JOBS:-2}"
 
 echo "[test] Python tests (pytest)"
 # Run from the repository root: tests import the *installed* softkoop (import-mode=importlib
