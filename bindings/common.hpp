@@ -48,7 +48,11 @@ inline std::string shape_str(const py::array& a) {
 
 /// Check that `a` is a float64 array of the given ndim; -1 in `shape` means "any size".
 inline void check_array(const py::array& a, const char* name, std::initializer_list<py::ssize_t> shape) {
-  if (!a.dtype().is(py::dtype::of<double>())) {
+  // Compare by kind/size/byte order, not object identity: numpy and numba create distinct but
+  // equal float64 dtype objects.
+  const py::dtype dt = a.dtype();
+  const bool is_f64 = dt.kind() == 'f' && dt.itemsize() == 8 && dt.attr("isnative").cast<bool>();
+  if (!is_f64) {
     std::ostringstream os;
     os << name << ": expected a float64 array, got dtype " << std::string(py::str(a.dtype()))
        << "; convert with np.asarray(" << name << ", dtype=np.float64)";
