@@ -1,0 +1,37 @@
+#pragma once
+// AnalyticalLinearDamper of PyElastica 1.0.0 (§4.3): exact exponential decay of the rates,
+// applied after the kick and the constraints' rates. The factors depend on dt, so the damper
+// is built for one time step and refuses to run at another.
+
+#include <memory>
+
+#include "softkoop/rod/interaction.hpp"
+
+namespace softkoop::rod {
+
+enum class DampingProtocol {
+  DampingConstant,  ///< legacy `damping_constant=γ`: v·e^{−γdt}, ω·[e^{−γ dt m_e J⁻¹_ii}]^{e}
+  Uniform,          ///< `uniform_damping_constant=γ`: v, ω ·e^{−γdt}
+  Physical,         ///< `translational/rotational_damping_constant`: v·e^{−γt dt/m}, ω·[e^{−γr dt J⁻¹_ii}]^{e}
+};
+
+class AnalyticalLinearDamper final : public Damper {
+ public:
+  /// gamma2 is only used by the Physical protocol (rotational constant). dt [s] must be the
+  /// step the system runs with.
+  AnalyticalLinearDamper(const Rod& rod, DampingProtocol protocol, double gamma, double gamma2,
+                         double dt);
+  std::unique_ptr<Damper> clone() const override { return std::make_unique<AnalyticalLinearDamper>(*this); }
+  void dampen_rates(Rod& rod) override;
+  double time_step() const { return dt_; }
+
+ private:
+  DampingProtocol protocol_;
+  double dt_;
+  VecX trans_;   // per node (Physical) or single value (others)
+  Mat3X rot_;      // per element and component (DampingConstant, Physical)
+  Mat3X rot_log_;  // log of rot_ (for the stretch exponent)
+  double uniform_ = 1.0;
+};
+
+}  // namespace softkoop::rod

@@ -1,0 +1,52 @@
+#pragma once
+// Base classes of everything attached to a RodSystem. One virtual call per object per stage
+// (never per element). Objects are cloned when a system is copied (batch simulation gives each
+// trajectory its own system), so any mutable cache lives inside the object.
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "softkoop/rod/rod.hpp"
+
+namespace softkoop::rod {
+
+/// Adds to external forces/torques during `synchronize` (§5 step 5): forcings and joints, run
+/// in registration (FIFO) order as in PyElastica 1.0.0.
+class Interaction {
+ public:
+  virtual ~Interaction() = default;
+  virtual std::unique_ptr<Interaction> clone() const = 0;
+  /// Accumulate into rods[...].external_forces (lab, nodes) / external_torques (local, elements).
+  virtual void apply(std::vector<Rod>& rods, double time) = 0;
+  /// Number of control inputs this object reads (0 for passive forcings and joints).
+  virtual int n_inputs() const { return 0; }
+  /// Set the control inputs (n_inputs() values). Called between steps.
+  virtual void set_inputs(const double* /*u*/) {}
+  /// Reset internal caches to the freshly constructed state (new trajectory).
+  virtual void reset() {}
+  /// Rods touched (for error messages and the stability estimate).
+  virtual std::vector<int> rods() const = 0;
+  /// Squared angular frequency this object adds at the rods it touches (§9, §7.3); 0 if none.
+  virtual double stiffness_omega2(const std::vector<Rod>& /*rods*/) const { return 0.0; }
+  virtual std::string name() const = 0;
+};
+
+/// Boundary condition (§6): values after each half drift, rates after each kick.
+class Constraint {
+ public:
+  virtual ~Constraint() = default;
+  virtual std::unique_ptr<Constraint> clone() const = 0;
+  virtual void constrain_values(Rod& rod, double time) = 0;
+  virtual void constrain_rates(Rod& rod, double time) = 0;
+};
+
+/// Rate filter applied after the constraints' rates (§4.3).
+class Damper {
+ public:
+  virtual ~Damper() = default;
+  virtual std::unique_ptr<Damper> clone() const = 0;
+  virtual void dampen_rates(Rod& rod) = 0;
+};
+
+}  // namespace softkoop::rod

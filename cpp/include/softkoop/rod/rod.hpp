@@ -1,0 +1,96 @@
+#pragma once
+// One discrete Cosserat rod: constant model data, dynamic state and a preallocated workspace
+// (shared/design/cosserat.md §1–§4, PyElastica 1.0.0 `CosseratRod`).
+//
+// Units SI. Layouts: vector fields are 3 x N column-major (numpy (N, 3) C-order); directors
+// are N row-major 3x3 blocks whose rows are d1, d2, d3 in lab components. Positions,
+// velocities, forces: nodes, lab frame. Directors, ω, torques: elements, ω and torques in
+// the *local* frame. Curvature/couples: Voronoi points (interior nodes), local frame.
+//
+// Nothing in the per-step functions allocates: every temporary is a member of Rod.
+
+#include <vector>
+
+#include "softkoop/common/types.hpp"
+#include "softkoop/rod/kernels.hpp"
+
+namespace softkoop::rod {
+
+/// Everything needed to build a rod from explicit arrays (the PyElastica front end compiles a
+/// `CosseratRod` into this). Shapes: positions 3 x n_n, directors n_e blocks, radius/density
+/// n_e, rest_sigma 3 x n_e, rest_kappa 3 x n_v; optional shear (n_e) / bend (n_v) matrices
+/// replace the ones derived from the moduli (§2.2 items 6–7) when non-empty.
+struct RodSpec {
+  Mat3X positions;
+  std::vector<Mat3R> directors;
+  VecX radius;
+  VecX density;
+  double youngs_modulus = 0.0;  ///< E [Pa]
+  double shear_modulus = 0.0;   ///< G [Pa]
+  double alpha_c = 27.0 / 28.0; ///< shear correction factor of S11, S22
+  Mat3X rest_sigma;             ///< empty: zero
+  Mat3X rest_kappa;             ///< empty: zero [1/m]
+  std::vector<Mat3R> shear_matrix;  ///< empty: α_c G A, α_c G A, E A
+  std::vector<Mat3R> bend_matrix;   ///< empty: Voronoi average of E I1, E I2, G I3
+};
+
+/// Build the positions and directors of a straight rod (§2.2 items 1–3) and validate them.
+/// direction must be a unit vector, normal a unit vector ⟂ direction; n_elements >= 2.
+RodSpec straight_rod_spec(int n_elements, const Vec3& start, const Vec3& direction,
+                          const Vec3& normal, double base_length, const VecX& radius,
+                          const VecX& density, double youngs_modulus, double shear_modulus,
+                          double alpha_c);
+
+/// Validate a RodSpec (shapes, positivity, orthonormal right-handed directors with d3 = t).
+/// Throws InvalidArgument naming `rod_name` and the offending field.
+void validate_spec(const RodSpec& spec, const std::string& rod_name);
+
+/// The rod. Members are public so that forcings/joints/BCs can read and accumulate directly.
+struct Rod {
+  explicit Rod(const RodSpec& spec);
+
+  int n_elems = 0;
+  int n_nodes() const { return n_elems + 1; }
+  int n_voronoi() const { return n_elems - 1; }
+
+  // ---- model constants (§2.2) ----
+  VecX rest_lengths, rest_voronoi_lengths, volume, mass, density;  // [m], [m], [m³], [kg]
+  std::vector<Mat3R> mass_moi, inv_mass_moi;  // J = ρ l̂ diag(I1, I2, I3) [kg·m²]
+  std::vector<Mat3R> shear_matrix;            // S [N], elements
+  std::vector<Mat3R> bend_matrix;             // B [N·m²], Voronoi
+  Mat3X rest_sigma, rest_kappa;
+  // Legacy per-length internal damping (§4.1): empty unless enabled. [kg/(m·s)] per element.
+  VecX legacy_nu_force, legacy_nu_torque;
+
+  // ---- state ----
+  Mat3X position, velocity, omega;
+  std::vector<Mat3R> director;
+
+  // ---- workspace (recomputed every force evaluation) ----
+  Mat3X acceleration, alpha;
+  VecX lengths, dilatation, voronoi_dilatation, dilatation_rate, radius;
+  Mat3X tangents, sigma, kappa, internal_stress, internal_couple;
+  Mat3X internal_forces, internal_torques, external_forces, external_torques;
+  Mat3X scratch_e, scratch_v;  // element / Voronoi temporaries
+
+  /// §5 step 1/8: x ← x + prefac·v, Q ← R(prefac·ω)·Q.
+  void update_kinematics(double prefac);
+  /// §4: geometry, strains, stresses, internal forces and torques (uses current v, ω).
+  void compute_internal_forces_and_torques();
+  /// §5 step 6: a = (F_int + F_ext)/m, α = e·J⁻¹(τ_int + C_ext); v += dt a, ω += dt α.
+  void update_dynamics(double dt);
+  /// Zero F_ext and C_ext (end of each step).
+  void zero_external();
+  /// Geometry + strains only (used at construction so σ, κ are valid before the first step).
+  void compute_geometry_and_strains();
+  /// True when every position and velocity entry is finite.
+  bool is_finite() const;
+
+  /// Energies of §4 (for tests): translational, rotational, bending, shear [J].
+  double translational_energy() const;
+  double rotational_energy() const;
+  double bending_energy() const;
+  double shear_energy() const;
+};
+
+}  // namespace softkoop::rod

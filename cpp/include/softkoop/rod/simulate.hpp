@@ -1,0 +1,59 @@
+#pragma once
+// Sampled simulation of a RodSystem under a zero-order-hold input schedule, single and batch.
+//
+// Schedule U: T samples x n_inputs (row-major), held over steps_per_sample steps each. Output
+// has T+1 samples (t = 0 included). Buffers are caller-owned, row-major:
+//   t         (T+1)
+//   tracking  (T+1, n_tracking, 3)           node positions at (rod, node) pairs
+//   positions (T+1, total_nodes, 3)          all rods concatenated in rod order
+//   velocities(T+1, total_nodes, 3)
+//   directors (T+1, total_elems, 3, 3)
+// A null pointer disables that record. Batch buffers stack B of these.
+
+#include <atomic>
+#include <utility>
+#include <vector>
+
+#include "softkoop/common/callback.hpp"
+#include "softkoop/rod/system.hpp"
+
+namespace softkoop::rod {
+
+struct Recording {
+  std::vector<std::pair<int, int>> tracking;  ///< (rod, node) pairs; node −1 = last
+  double* t = nullptr;
+  double* tracking_out = nullptr;
+  double* positions = nullptr;
+  double* velocities = nullptr;
+  double* directors = nullptr;
+};
+
+enum class Stepper { PositionVerlet, PEFRL };
+
+struct SimulationOptions {
+  long steps_per_sample = 1;
+  double dt = 0.0;
+  Stepper stepper = Stepper::PositionVerlet;
+};
+
+/// Validate tracking pairs against the system (throws InvalidArgument).
+void check_tracking(const RodSystem& sys, const std::vector<std::pair<int, int>>& tracking);
+
+/// Run `sys` (finalized) through the schedule, writing the samples. `progress` (optional) is
+/// called every few samples with (samples done, T); returning false throws Interrupted.
+/// `cancel` (optional) is polled every sample. Throws SimulationDiverged on non-finite state.
+void simulate(RodSystem& sys, const double* U, long T, const SimulationOptions& opt,
+              const Recording& rec, const ProgressCallback& progress = nullptr,
+              const std::atomic<bool>* cancel = nullptr);
+
+/// B independent trajectories from copies of `proto`, schedule U (B, T, n_inputs), on
+/// `threads` threads (<= 0: all cores). Output pointers in `rec` address the stacked (B, ...)
+/// buffers. Results do not depend on the thread count. `on_done(done)` is called after each
+/// trajectory (from a worker thread, serialised); returning false cancels the rest
+/// (Interrupted is thrown). The first error (lowest trajectory index) is rethrown.
+void simulate_batch(const RodSystem& proto, const double* U, long B, long T,
+                    const SimulationOptions& opt, const Recording& rec, int threads,
+                    const std::function<bool(long)>& on_done = nullptr,
+                    const std::atomic<bool>* cancel = nullptr);
+
+}  // namespace softkoop::rod

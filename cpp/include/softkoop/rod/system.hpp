@@ -1,0 +1,93 @@
+#pragma once
+// A system of Cosserat rods stepped together: rods, their forcings, constraints and dampers
+// (attached by rod index, run in registration order), and joints between rods. The stepper is
+// PyElastica 1.0.0's PositionVerlet (shared/design/cosserat.md §5), bit-for-bit deterministic.
+//
+// Life cycle: add rods, then interactions/constraints/dampers, then finalize() (applies the
+// constraints once, values then rates, as PyElastica's finalize does); then step(). Copying a
+// system deep-copies everything (used for batch simulation and state snapshots). Nothing in
+// step() allocates.
+
+#include <memory>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "softkoop/rod/damper.hpp"
+#include "softkoop/rod/interaction.hpp"
+#include "softkoop/rod/rod.hpp"
+
+namespace softkoop::rod {
+
+class RodSystem {
+ public:
+  RodSystem() = default;
+  RodSystem(const RodSystem& other);
+  RodSystem& operator=(const RodSystem& other);
+  RodSystem(RodSystem&&) = default;
+  RodSystem& operator=(RodSystem&&) = default;
+
+  /// Add a rod (validated); returns its index.
+  int add_rod(const RodSpec& spec, const std::string& name = "");
+  /// Add a forcing or joint; returns the offset of its inputs in the system's input vector.
+  int add_interaction(std::unique_ptr<Interaction> obj);
+  void add_constraint(int rod, std::unique_ptr<Constraint> bc);
+  void add_damper(int rod, std::unique_ptr<Damper> damper);
+  /// Enable the legacy per-length internal damping of §4.1 on a rod (ν per element [kg/(m·s)]).
+  void set_legacy_damping(int rod, const VecX& nu_force, const VecX& nu_torque);
+
+  /// Apply the constraints once (values, then rates) and freeze the configuration.
+  void finalize();
+  bool finalized() const { return finalized_; }
+
+  /// One PositionVerlet step of size dt [s] (§5). Advances time() by dt.
+  void step(double dt);
+  /// One PEFRL step (§5). Dampers run at every dynamic stage (PyElastica semantics).
+  void step_pefrl(double dt);
+
+  /// Control inputs (size n_inputs()), distributed to the actuated forcings in order.
+  int n_inputs() const { return n_inputs_; }
+  void set_inputs(const double* u);
+  /// Restore caches of actuated forcings (spline state) to their initial state.
+  void reset_actuators();
+
+  /// Throw SimulationDiverged naming the first rod (and its joints) with non-finite state.
+  void check_finite() const;
+  /// Throw InvalidArgument if a damper was built for another time step than dt.
+  void check_time_step(double dt) const;
+  /// §9 estimate of the largest stable dt, including joint stiffness (§7.3).
+  double stable_dt() const;
+
+  double time() const { return time_; }
+  void set_time(double t) { time_ = t; }
+  long step_count() const { return steps_; }
+  void set_step_count(long s) { steps_ = s; }
+
+  std::vector<Rod>& rods() { return rods_; }
+  const std::vector<Rod>& rods() const { return rods_; }
+  int n_rods() const { return static_cast<int>(rods_.size()); }
+  const std::string& rod_name(int i) const { return names_[i]; }
+  int total_nodes() const;
+  int total_elems() const;
+  const std::vector<std::unique_ptr<Interaction>>& interactions() const { return interactions_; }
+
+ private:
+  void require_open(const char* what) const;
+  void constrain_values();
+  void constrain_rates_and_dampen();
+  void kinematic(double prefac);
+  void dynamic(double dt);
+
+  std::vector<Rod> rods_;
+  std::vector<std::string> names_;
+  std::vector<std::unique_ptr<Interaction>> interactions_;
+  std::vector<int> input_offsets_;
+  std::vector<std::pair<int, std::unique_ptr<Constraint>>> constraints_;
+  std::vector<std::pair<int, std::unique_ptr<Damper>>> dampers_;
+  int n_inputs_ = 0;
+  double time_ = 0.0;
+  long steps_ = 0;
+  bool finalized_ = false;
+};
+
+}  // namespace softkoop::rod

@@ -1,0 +1,76 @@
+// AnalyticalLinearDamper (§4.3), coefficients as in elastica/dissipation.py (1.0.0).
+#include "softkoop/rod/damper.hpp"
+
+#include <cmath>
+
+#include "softkoop/common/checks.hpp"
+
+namespace softkoop::rod {
+
+AnalyticalLinearDamper::AnalyticalLinearDamper(const Rod& rod, DampingProtocol protocol,
+                                               double gamma, double gamma2, double dt)
+    : protocol_(protocol), dt_(dt) {
+  require(std::isfinite(dt) && dt > 0, "time_step: must be > 0");
+  require(std::isfinite(gamma) && gamma >= 0, "damping constant: must be finite and >= 0");
+  const int ne = rod.n_elems, nn = rod.n_nodes();
+  switch (protocol) {
+    case DampingProtocol::DampingConstant: {
+      uniform_ = std::exp(-gamma * dt);
+      // element mass m_e = ½(m_k + m_{k+1}), end elements get half their end-node mass extra
+      VecX me(ne);
+      for (int k = 0; k < ne; ++k) me[k] = 0.5 * (rod.mass[k + 1] + rod.mass[k]);
+      me[0] += 0.5 * rod.mass[0];
+      me[ne - 1] += 0.5 * rod.mass[nn - 1];
+      rot_.resize(3, ne);
+      for (int k = 0; k < ne; ++k)
+        for (int c = 0; c < 3; ++c) rot_(c, k) = std::exp(-gamma * dt * me[k] * rod.inv_mass_moi[k](c, c));
+      rot_log_ = rot_.array().log().matrix();
+      break;
+    }
+    case DampingProtocol::Uniform:
+      uniform_ = std::exp(-gamma * dt);
+      break;
+    case DampingProtocol::Physical: {
+      require(std::isfinite(gamma2) && gamma2 >= 0, "rotational_damping_constant: must be finite and >= 0");
+      trans_.resize(nn);
+      for (int i = 0; i < nn; ++i) trans_[i] = std::exp(-gamma / rod.mass[i] * dt);
+      rot_.resize(3, ne);
+      for (int k = 0; k < ne; ++k)
+        for (int c = 0; c < 3; ++c) rot_(c, k) = std::exp(-gamma2 * rod.inv_mass_moi[k](c, c) * dt);
+      rot_log_ = rot_.array().log().matrix();
+      break;
+    }
+  }
+}
+
+namespace {
+// c^e with e ≈ 1 (the dilatation): c·exp((e − 1)·log c). For |y| < 1e-3 a 5-term series of exp
+// is exact to round-off; this replaces std::pow (PyElastica's np.power) at ~1e-16 difference.
+inline double pow_near_one(double c, double log_c, double e) {
+  const double y = (e - 1.0) * log_c;
+  if (std::abs(y) < 1e-3) return c * (1.0 + y * (1.0 + y * (0.5 + y * (1.0 / 6.0 + y * (1.0 / 24.0 + y / 120.0)))));
+  return std::pow(c, e);
+}
+}  // namespace
+
+void AnalyticalLinearDamper::dampen_rates(Rod& rod) {
+  const int ne = rod.n_elems, nn = rod.n_nodes();
+  switch (protocol_) {
+    case DampingProtocol::Uniform:
+      rod.velocity *= uniform_;
+      rod.omega *= uniform_;
+      break;
+    case DampingProtocol::DampingConstant:
+      rod.velocity *= uniform_;
+      for (int k = 0; k < ne; ++k)
+        for (int c = 0; c < 3; ++c) rod.omega(c, k) *= pow_near_one(rot_(c, k), rot_log_(c, k), rod.dilatation[k]);
+      break;
+    case DampingProtocol::Physical:
+      for (int i = 0; i < nn; ++i) rod.velocity.col(i) *= trans_[i];
+      for (int k = 0; k < ne; ++k)
+        for (int c = 0; c < 3; ++c) rod.omega(c, k) *= pow_near_one(rot_(c, k), rot_log_(c, k), rod.dilatation[k]);
+      break;
+  }
+}
+
+}  // namespace softkoop::rod

@@ -1,0 +1,362 @@
+// Discrete Cosserat rod: construction (§2), kinematics/strains (§3), internal forces (§4).
+// Operation order follows PyElastica 1.0.0 (rod/factory_function.py, rod/cosserat_rod.py).
+#include "softkoop/rod/rod.hpp"
+
+#include <Eigen/LU>
+#include <cmath>
+#include <sstream>
+
+#include "softkoop/common/checks.hpp"
+
+namespace softkoop::rod {
+
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+std::string fmt_vec(const Vec3& v) {
+  std::ostringstream os;
+  os << "[" << v[0] << ", " << v[1] << ", " << v[2] << "]";
+  return os.str();
+}
+
+}  // namespace
+
+RodSpec straight_rod_spec(int n_elements, const Vec3& start, const Vec3& direction,
+                          const Vec3& normal, double base_length, const VecX& radius,
+                          const VecX& density, double youngs_modulus, double shear_modulus,
+                          double alpha_c) {
+  require(n_elements >= 2, "n_elements: a rod needs at least 2 elements, got " +
+                               std::to_string(n_elements));
+  require(start.allFinite(), "start: must be finite, got " + fmt_vec(start));
+  require(direction.allFinite() && std::abs(direction.norm() - 1.0) < 1e-8,
+          "direction: must be a unit vector (PyElastica does not normalise it), got " +
+              fmt_vec(direction) + "; pass direction / np.linalg.norm(direction)");
+  require(normal.allFinite() && normal.norm() > 1e-12,
+          "normal: must be a non-zero finite vector, got " + fmt_vec(normal));
+  require(std::isfinite(base_length) && base_length > 0,
+          "base_length: must be finite and > 0, got " + std::to_string(base_length));
+  const Vec3 nrm = normal / normal.norm();
+  require(std::abs(nrm.dot(direction)) < 1e-8,
+          "normal: must be perpendicular to direction (normal·direction = " +
+              std::to_string(nrm.dot(direction)) + "); project it out first");
+  RodSpec s;
+  const int nn = n_elements + 1;
+  s.positions.resize(3, nn);
+  const Vec3 end = start + direction * base_length;
+  for (int c = 0; c < 3; ++c) {  // numpy.linspace: i*step + start, last point exactly `end`
+    const double step = (end[c] - start[c]) / n_elements;
+    for (int i = 0; i < nn; ++i) s.positions(c, i) = i * step + start[c];
+    s.positions(c, nn - 1) = end[c];
+  }
+  s.directors.resize(n_elements);
+  for (int k = 0; k < n_elements; ++k) {
+    Vec3 d = s.positions.col(k + 1) - s.positions.col(k);
+    const double l = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+    const Vec3 t = d / l;
+    const Vec3 d2 = cross(t, nrm);
+    s.directors[k].row(0) = nrm.transpose();
+    s.directors[k].row(1) = d2.transpose();
+    s.directors[k].row(2) = t.transpose();
+  }
+  s.radius = radius.size() == 1 ? VecX::Constant(n_elements, radius[0]) : radius;
+  s.density = density.size() == 1 ? VecX::Constant(n_elements, density[0]) : density;
+  s.youngs_modulus = youngs_modulus;
+  s.shear_modulus = shear_modulus;
+  s.alpha_c = alpha_c;
+  return s;
+}
+
+void validate_spec(const RodSpec& s, const std::string& rod) {
+  const Index ne = static_cast<Index>(s.directors.size());
+  require(ne >= 2, rod + ": a rod needs at least 2 elements (n_elements >= 2), got " +
+                       std::to_string(ne));
+  require_shape(s.positions, 3, ne + 1, rod + ".positions (3 x n_nodes)");
+  require_finite(s.positions, rod + ".positions");
+  require(s.radius.size() == ne, rod + ".radius: expected " + std::to_string(ne) + " values");
+  require(s.density.size() == ne, rod + ".density: expected " + std::to_string(ne) + " values");
+  for (Index k = 0; k < ne; ++k) {
+    require(std::isfinite(s.radius[k]) && s.radius[k] > 0,
+            rod + ".radius: must be > 0 and finite (element " + std::to_string(k) + ")");
+    require(std::isfinite(s.density[k]) && s.density[k] > 0,
+            rod + ".density: must be > 0 and finite (element " + std::to_string(k) + ")");
+  }
+  if (s.shear_matrix.empty() || s.bend_matrix.empty()) {
+    require(std::isfinite(s.youngs_modulus) && s.youngs_modulus > 0,
+            rod + ".youngs_modulus: must be > 0, got " + std::to_string(s.youngs_modulus));
+    require(std::isfinite(s.shear_modulus) && s.shear_modulus > 0,
+            rod + ".shear_modulus: must be > 0, got " + std::to_string(s.shear_modulus));
+    require(std::isfinite(s.alpha_c) && s.alpha_c > 0,
+            rod + ".alpha_c: must be > 0, got " + std::to_string(s.alpha_c));
+  }
+  if (!s.shear_matrix.empty())
+    require(static_cast<Index>(s.shear_matrix.size()) == ne,
+            rod + ".shear_matrix: expected n_elements matrices");
+  if (!s.bend_matrix.empty())
+    require(static_cast<Index>(s.bend_matrix.size()) == ne - 1,
+            rod + ".bend_matrix: expected n_elements - 1 matrices");
+  if (s.rest_sigma.size()) require_shape(s.rest_sigma, 3, ne, rod + ".rest_sigma (3 x n_elements)");
+  if (s.rest_kappa.size()) require_shape(s.rest_kappa, 3, ne - 1, rod + ".rest_kappa (3 x n_voronoi)");
+  for (Index k = 0; k < ne; ++k) {
+    const Mat3R& Q = s.directors[k];
+    require(Q.allFinite(), rod + ".directors: element " + std::to_string(k) + " is not finite");
+    const double orth = (Q * Q.transpose() - Mat3R::Identity()).cwiseAbs().maxCoeff();
+    require(orth < 1e-8 && Q.determinant() > 0,
+            rod + ".directors: element " + std::to_string(k) +
+                " is not a right-handed orthonormal frame (rows d1, d2, d3 with d3 x d1 = d2)");
+    Vec3 d = s.positions.col(k + 1) - s.positions.col(k);
+    const double l = d.norm();
+    require(l > 0, rod + ".positions: nodes " + std::to_string(k) + " and " +
+                       std::to_string(k + 1) + " coincide (zero-length element)");
+    require((Q.row(2).transpose() - d / l).cwiseAbs().maxCoeff() < 1e-6,
+            rod + ".directors: d3 of element " + std::to_string(k) +
+                " must equal the element tangent");
+  }
+}
+
+Rod::Rod(const RodSpec& s) {
+  n_elems = static_cast<int>(s.directors.size());
+  const int ne = n_elems, nn = ne + 1, nv = ne - 1;
+  position = s.positions;
+  director = s.directors;
+  velocity = Mat3X::Zero(3, nn);
+  omega = Mat3X::Zero(3, ne);
+  density = s.density;
+
+  rest_lengths.resize(ne);
+  for (int k = 0; k < ne; ++k) {
+    const Vec3 d = position.col(k + 1) - position.col(k);
+    rest_lengths[k] = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+  }
+  mass_moi.assign(ne, Mat3R::Zero());
+  inv_mass_moi.assign(ne, Mat3R::Zero());
+  std::vector<Mat3R> bend_e(ne, Mat3R::Zero());
+  shear_matrix.assign(ne, Mat3R::Zero());
+  volume.resize(ne);
+  for (int k = 0; k < ne; ++k) {
+    const double r = s.radius[k];
+    const double A0 = kPi * r * r;
+    const double I1 = A0 * A0 / (4.0 * kPi), I3 = 2.0 * I1;
+    const double rl = s.density[k] * rest_lengths[k];
+    mass_moi[k].diagonal() << I1 * rl, I1 * rl, I3 * rl;
+    inv_mass_moi[k].diagonal() << 1.0 / (I1 * rl), 1.0 / (I1 * rl), 1.0 / (I3 * rl);
+    const double aG = s.alpha_c * s.shear_modulus;
+    shear_matrix[k].diagonal() << aG * A0, aG * A0, s.youngs_modulus * A0;
+    bend_e[k].diagonal() << s.youngs_modulus * I1, s.youngs_modulus * I1, s.shear_modulus * I3;
+    volume[k] = kPi * (r * r) * rest_lengths[k];
+  }
+  if (!s.shear_matrix.empty()) shear_matrix = s.shear_matrix;
+  if (!s.bend_matrix.empty()) {
+    bend_matrix = s.bend_matrix;
+  } else {
+    bend_matrix.assign(nv, Mat3R::Zero());
+    for (int j = 0; j < nv; ++j)
+      bend_matrix[j] = (bend_e[j + 1] * rest_lengths[j + 1] + bend_e[j] * rest_lengths[j]) /
+                       (rest_lengths[j + 1] + rest_lengths[j]);
+  }
+  mass = VecX::Zero(nn);
+  for (int k = 0; k < ne; ++k) mass[k] += 0.5 * s.density[k] * volume[k];
+  for (int k = 0; k < ne; ++k) mass[k + 1] += 0.5 * s.density[k] * volume[k];
+  rest_voronoi_lengths.resize(nv);
+  for (int j = 0; j < nv; ++j) rest_voronoi_lengths[j] = 0.5 * (rest_lengths[j + 1] + rest_lengths[j]);
+  rest_sigma = s.rest_sigma.size() ? s.rest_sigma : Mat3X::Zero(3, ne);
+  rest_kappa = s.rest_kappa.size() ? s.rest_kappa : Mat3X::Zero(3, nv);
+
+  acceleration = Mat3X::Zero(3, nn);
+  alpha = Mat3X::Zero(3, ne);
+  lengths = VecX::Zero(ne);
+  dilatation = VecX::Ones(ne);
+  voronoi_dilatation = VecX::Ones(nv);
+  dilatation_rate = VecX::Zero(ne);
+  radius = s.radius;
+  tangents = Mat3X::Zero(3, ne);
+  sigma = Mat3X::Zero(3, ne);
+  kappa = Mat3X::Zero(3, nv);
+  internal_stress = Mat3X::Zero(3, ne);
+  internal_couple = Mat3X::Zero(3, nv);
+  internal_forces = Mat3X::Zero(3, nn);
+  internal_torques = Mat3X::Zero(3, ne);
+  external_forces = Mat3X::Zero(3, nn);
+  external_torques = Mat3X::Zero(3, ne);
+  scratch_e = Mat3X::Zero(3, ne);
+  scratch_v = Mat3X::Zero(3, nv);
+  compute_geometry_and_strains();
+}
+
+void Rod::update_kinematics(double prefac) {
+  const int nn = n_elems + 1;
+  double* x = position.data();
+  const double* v = velocity.data();
+  for (int i = 0; i < 3 * nn; ++i) x[i] += prefac * v[i];
+  for (int k = 0; k < n_elems; ++k) rotate_in_place(director[k], prefac, omega.col(k).data());
+}
+
+void Rod::compute_geometry_and_strains() {
+  const int ne = n_elems, nv = ne - 1;
+  for (int k = 0; k < ne; ++k) {
+    const Vec3 d = position.col(k + 1) - position.col(k);
+    const double l = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) + 1e-14;
+    lengths[k] = l;
+    const double il = 1.0 / l;
+    tangents.col(k) = Vec3(d[0] * il, d[1] * il, d[2] * il);
+    radius[k] = std::sqrt(volume[k] / l / kPi);
+    dilatation[k] = l / rest_lengths[k];
+  }
+  for (int j = 0; j < nv; ++j)
+    voronoi_dilatation[j] = 0.5 * (lengths[j + 1] + lengths[j]) / rest_voronoi_lengths[j];
+  for (int k = 0; k < ne; ++k) {
+    const Vec3 Qt = matvec(director[k], tangents.col(k));
+    sigma.col(k) = dilatation[k] * Qt - Vec3(0, 0, 1);
+  }
+  for (int j = 0; j < nv; ++j) {
+    const Vec3 u = inv_rotate(director[j], director[j + 1]);
+    kappa.col(j) = u * (1.0 / rest_voronoi_lengths[j]);
+  }
+}
+
+void Rod::compute_internal_forces_and_torques() {
+  const int ne = n_elems, nv = ne - 1;
+  compute_geometry_and_strains();
+
+  // n = S(σ − σ⁰); F_int = Δʰ[Qᵀ n / e]  (§4 items 2–3)
+  for (int k = 0; k < ne; ++k) {
+    const Vec3 ds = sigma.col(k) - rest_sigma.col(k);
+    const Vec3 n = matvec(shear_matrix[k], ds);
+    internal_stress.col(k) = n;
+    const Vec3 lab = matTvec(director[k], n);
+    scratch_e.col(k) = lab * (1.0 / dilatation[k]);
+  }
+  internal_forces.col(0) = scratch_e.col(0);
+  for (int i = 1; i < ne; ++i) internal_forces.col(i) = scratch_e.col(i) - scratch_e.col(i - 1);
+  internal_forces.col(ne) = -scratch_e.col(ne - 1);
+
+  if (legacy_nu_force.size()) {  // §4.1: f_d = 𝒜ʰ[ν v̄ l], subtracted
+    for (int k = 0; k < ne; ++k)
+      scratch_e.col(k) = legacy_nu_force[k] * (0.5 * (velocity.col(k) + velocity.col(k + 1))) * lengths[k];
+    internal_forces.col(0) -= 0.5 * scratch_e.col(0);
+    for (int i = 1; i < ne; ++i) internal_forces.col(i) -= 0.5 * (scratch_e.col(i) + scratch_e.col(i - 1));
+    internal_forces.col(ne) -= 0.5 * scratch_e.col(ne - 1);
+  }
+
+  // m_c = B(κ − κ⁰) (§4 item 4)
+  for (int j = 0; j < nv; ++j) internal_couple.col(j) = matvec(bend_matrix[j], kappa.col(j) - rest_kappa.col(j));
+
+  // ė in PyElastica's expanded form (§3.2)
+  for (int k = 0; k < ne; ++k) {
+    const double* x0 = position.col(k).data();
+    const double* x1 = position.col(k + 1).data();
+    const double* v0 = velocity.col(k).data();
+    const double* v1 = velocity.col(k + 1).data();
+    const double rv0 = x0[0] * v0[0] + x0[1] * v0[1] + x0[2] * v0[2];
+    const double rv1 = x1[0] * v1[0] + x1[1] * v1[1] + x1[2] * v1[2];
+    const double r0v1 = x0[0] * v1[0] + x0[1] * v1[1] + x0[2] * v1[2];
+    const double r1v0 = x1[0] * v0[0] + x1[1] * v0[1] + x1[2] * v0[2];
+    dilatation_rate[k] = (rv0 + rv1 - r0v1 - r1v0) / lengths[k] / rest_lengths[k];
+  }
+
+  // Torques (§4 item 6). scratch_v = m/ε³ (2D couple), the 3D couple reuses a local.
+  for (int k = 0; k < ne; ++k) {
+    const Vec3 Qt = matvec(director[k], tangents.col(k));
+    const Vec3 shear_couple = cross(Qt, internal_stress.col(k)) * rest_lengths[k];
+    const double inv_e = 1.0 / dilatation[k];
+    const Vec3 Jw = matvec(mass_moi[k], omega.col(k)) * inv_e;
+    const Vec3 lagrangian = cross(Jw, omega.col(k));
+    const Vec3 unsteady = Jw * (dilatation_rate[k] * inv_e);
+    internal_torques.col(k) = shear_couple + lagrangian + unsteady;
+  }
+  for (int j = 0; j < nv; ++j) {
+    const double e = voronoi_dilatation[j];
+    const double inv_cube = 1.0 / (e * e * e);
+    scratch_v.col(j) = internal_couple.col(j) * inv_cube;
+  }
+  // bend_twist_2D = Δʰ[m/ε³], bend_twist_3D = 𝒜ʰ[(κ×m) D̂/ε³]; summed in PyElastica's order
+  // (2D + 3D + shear + lagrangian + unsteady).
+  for (int k = 0; k < ne; ++k) {
+    Vec3 b2 = (k < nv ? Vec3(scratch_v.col(k)) : Vec3::Zero()) -
+              (k > 0 ? Vec3(scratch_v.col(k - 1)) : Vec3::Zero());
+    auto c3 = [&](int j) {
+      const double e = voronoi_dilatation[j];
+      const double inv_cube = 1.0 / (e * e * e);
+      return Vec3(cross(kappa.col(j), internal_couple.col(j)) * rest_voronoi_lengths[j] * inv_cube);
+    };
+    Vec3 b3;
+    if (k == 0)
+      b3 = 0.5 * c3(0);
+    else if (k == nv)
+      b3 = 0.5 * c3(nv - 1);
+    else
+      b3 = 0.5 * (c3(k) + c3(k - 1));
+    const Vec3 rest = internal_torques.col(k);
+    internal_torques.col(k) = b2 + b3 + rest;
+  }
+
+  if (legacy_nu_torque.size())  // §4.1: τ_d = ν^τ ω l, subtracted
+    for (int k = 0; k < ne; ++k) internal_torques.col(k) -= legacy_nu_torque[k] * omega.col(k) * lengths[k];
+}
+
+void Rod::update_dynamics(double dt) {
+  const int ne = n_elems, nn = ne + 1;
+  for (int i = 0; i < nn; ++i) {
+    const double m = mass[i];
+    for (int c = 0; c < 3; ++c)
+      acceleration(c, i) = (internal_forces(c, i) + external_forces(c, i)) / m;
+  }
+  for (int k = 0; k < ne; ++k) {
+    const Vec3 tq = internal_torques.col(k) + external_torques.col(k);
+    const Mat3R& Ji = inv_mass_moi[k];
+    const double e = dilatation[k];
+    for (int c = 0; c < 3; ++c)
+      alpha(c, k) = ((Ji(c, 0) * tq[0]) * e + (Ji(c, 1) * tq[1]) * e) + (Ji(c, 2) * tq[2]) * e;
+  }
+  double* v = velocity.data();
+  const double* a = acceleration.data();
+  for (int i = 0; i < 3 * nn; ++i) v[i] += dt * a[i];
+  double* w = omega.data();
+  const double* al = alpha.data();
+  for (int i = 0; i < 3 * ne; ++i) w[i] += dt * al[i];
+}
+
+void Rod::zero_external() {
+  external_forces.setZero();
+  external_torques.setZero();
+}
+
+bool Rod::is_finite() const {
+  double s = 0.0;
+  const double* x = position.data();
+  const double* v = velocity.data();
+  for (Index i = 0; i < position.size(); ++i) s += x[i] + v[i];
+  const double* w = omega.data();
+  for (Index i = 0; i < omega.size(); ++i) s += w[i];
+  return std::isfinite(s) || (position.allFinite() && velocity.allFinite() && omega.allFinite());
+}
+
+double Rod::translational_energy() const {
+  double e = 0;
+  for (int i = 0; i < n_nodes(); ++i) e += 0.5 * mass[i] * velocity.col(i).squaredNorm();
+  return e;
+}
+double Rod::rotational_energy() const {
+  double e = 0;
+  for (int k = 0; k < n_elems; ++k)
+    e += 0.5 * omega.col(k).dot(matvec(mass_moi[k], omega.col(k)) / dilatation[k]);
+  return e;
+}
+double Rod::bending_energy() const {
+  double e = 0;
+  for (int j = 0; j < n_voronoi(); ++j) {
+    const Vec3 dk = kappa.col(j) - rest_kappa.col(j);
+    e += 0.5 * dk.dot(matvec(bend_matrix[j], dk)) * rest_voronoi_lengths[j];
+  }
+  return e;
+}
+double Rod::shear_energy() const {
+  double e = 0;
+  for (int k = 0; k < n_elems; ++k) {
+    const Vec3 ds = sigma.col(k) - rest_sigma.col(k);
+    e += 0.5 * ds.dot(matvec(shear_matrix[k], ds)) * rest_lengths[k];
+  }
+  return e;
+}
+
+}  // namespace softkoop::rod

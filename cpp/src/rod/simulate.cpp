@@ -1,0 +1,135 @@
+// Sampled single and batch simulation (see simulate.hpp).
+#include "softkoop/rod/simulate.hpp"
+
+#include <cmath>
+#include <cstring>
+#include <sstream>
+
+#include "softkoop/common/checks.hpp"
+#include "softkoop/common/errors.hpp"
+#include "softkoop/common/parallel.hpp"
+
+namespace softkoop::rod {
+
+void check_tracking(const RodSystem& sys, const std::vector<std::pair<int, int>>& tracking) {
+  for (const auto& [r, n] : tracking) {
+    require(r >= 0 && r < sys.n_rods(), "tracking: rod " + std::to_string(r) + " does not exist");
+    const int nn = sys.rods()[r].n_nodes();
+    require(n >= -nn && n < nn, "tracking: node " + std::to_string(n) + " out of range for rod " +
+                                    std::to_string(r) + " (" + std::to_string(nn) + " nodes)");
+  }
+}
+
+namespace {
+
+void record_sample(const RodSystem& sys, const Recording& rec, long s) {
+  if (rec.t) rec.t[s] = sys.time();
+  if (rec.tracking_out) {
+    double* out = rec.tracking_out + s * static_cast<long>(rec.tracking.size()) * 3;
+    for (const auto& [r, n] : rec.tracking) {
+      const Rod& rod = sys.rods()[r];
+      const int node = n < 0 ? rod.n_nodes() + n : n;
+      for (int c = 0; c < 3; ++c) *out++ = rod.position(c, node);
+    }
+  }
+  const long nn = sys.total_nodes(), ne = sys.total_elems();
+  if (rec.positions) {
+    double* out = rec.positions + s * nn * 3;
+    for (const Rod& rod : sys.rods()) {
+      std::memcpy(out, rod.position.data(), sizeof(double) * 3 * rod.n_nodes());
+      out += 3 * rod.n_nodes();
+    }
+  }
+  if (rec.velocities) {
+    double* out = rec.velocities + s * nn * 3;
+    for (const Rod& rod : sys.rods()) {
+      std::memcpy(out, rod.velocity.data(), sizeof(double) * 3 * rod.n_nodes());
+      out += 3 * rod.n_nodes();
+    }
+  }
+  if (rec.directors) {
+    double* out = rec.directors + s * ne * 9;
+    for (const Rod& rod : sys.rods()) {
+      std::memcpy(out, rod.director.data(), sizeof(double) * 9 * rod.n_elems);
+      out += 9 * rod.n_elems;
+    }
+  }
+}
+
+}  // namespace
+
+void simulate(RodSystem& sys, const double* U, long T, const SimulationOptions& opt,
+              const Recording& rec, const ProgressCallback& progress,
+              const std::atomic<bool>* cancel) {
+  require(sys.finalized(), "simulate: the system must be finalized");
+  require(opt.steps_per_sample >= 1, "steps_per_sample: must be >= 1");
+  require(std::isfinite(opt.dt) && opt.dt > 0, "dt: must be > 0");
+  require(T >= 0, "T: must be >= 0");
+  check_tracking(sys, rec.tracking);
+  sys.check_time_step(opt.dt);
+  const int m = sys.n_inputs();
+  for (long i = 0; i < T * m; ++i)
+    if (!std::isfinite(U[i])) {
+      std::ostringstream os;
+      os << "U: entry (" << i / m << ", " << i % m << ") is not finite; remove NaN/inf inputs";
+      throw InvalidArgument(os.str());
+    }
+  record_sample(sys, rec, 0);
+  const long report_every = std::max(1L, 20000L / opt.steps_per_sample);
+  for (long s = 0; s < T; ++s) {
+    if (m > 0) sys.set_inputs(U + s * m);
+    for (long k = 0; k < opt.steps_per_sample; ++k) {
+      if (opt.stepper == Stepper::PositionVerlet)
+        sys.step(opt.dt);
+      else
+        sys.step_pefrl(opt.dt);
+      sys.check_finite();
+    }
+    record_sample(sys, rec, s + 1);
+    if (cancel && cancel->load()) throw Interrupted("simulation cancelled");
+    if (progress && ((s + 1) % report_every == 0 || s + 1 == T))
+      if (!progress(Progress{s + 1, T})) throw Interrupted("simulation stopped by the progress callback");
+  }
+}
+
+void simulate_batch(const RodSystem& proto, const double* U, long B, long T,
+                    const SimulationOptions& opt, const Recording& rec, int threads,
+                    const std::function<bool(long)>& on_done, const std::atomic<bool>* cancel) {
+  require(proto.finalized(), "simulate_batch: the system must be finalized");
+  require(B >= 0, "B: must be >= 0");
+  check_tracking(proto, rec.tracking);
+  proto.check_time_step(opt.dt);
+  const long m = proto.n_inputs();
+  const long S = T + 1;
+  const long nt = static_cast<long>(rec.tracking.size());
+  const long nn = proto.total_nodes(), ne = proto.total_elems();
+  std::atomic<bool> stopped{false};
+  parallel_for(
+      B, threads,
+      [&](long b, int) {
+        RodSystem sys(proto);
+        Recording r = rec;
+        if (rec.t) r.t = rec.t + b * S;
+        if (rec.tracking_out) r.tracking_out = rec.tracking_out + b * S * nt * 3;
+        if (rec.positions) r.positions = rec.positions + b * S * nn * 3;
+        if (rec.velocities) r.velocities = rec.velocities + b * S * nn * 3;
+        if (rec.directors) r.directors = rec.directors + b * S * ne * 9;
+        try {
+          simulate(sys, U + b * T * m, T, opt, r, nullptr, cancel);
+        } catch (const SimulationDiverged& e) {
+          std::ostringstream os;
+          os << "trajectory " << b << ": " << e.what();
+          throw SimulationDiverged(os.str(), e.step(), e.time(), e.rod());
+        }
+      },
+      [&](long done) {
+        if (on_done && !on_done(done)) {
+          stopped.store(true);
+          return false;
+        }
+        return !(cancel && cancel->load());
+      });
+  if (stopped.load() || (cancel && cancel->load())) throw Interrupted("batch simulation cancelled");
+}
+
+}  // namespace softkoop::rod

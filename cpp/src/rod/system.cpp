@@ -1,0 +1,224 @@
+// RodSystem: registration, PositionVerlet / PEFRL stepping (§5), stability estimate (§9).
+#include "softkoop/rod/system.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+
+#include "softkoop/common/checks.hpp"
+#include "softkoop/common/errors.hpp"
+
+namespace softkoop::rod {
+
+RodSystem::RodSystem(const RodSystem& o)
+    : rods_(o.rods_), names_(o.names_), input_offsets_(o.input_offsets_), n_inputs_(o.n_inputs_),
+      time_(o.time_), steps_(o.steps_), finalized_(o.finalized_) {
+  interactions_.reserve(o.interactions_.size());
+  for (const auto& p : o.interactions_) interactions_.push_back(p->clone());
+  for (const auto& c : o.constraints_) constraints_.emplace_back(c.first, c.second->clone());
+  for (const auto& d : o.dampers_) dampers_.emplace_back(d.first, d.second->clone());
+}
+
+RodSystem& RodSystem::operator=(const RodSystem& o) {
+  if (this != &o) {
+    RodSystem tmp(o);
+    *this = std::move(tmp);
+  }
+  return *this;
+}
+
+void RodSystem::require_open(const char* what) const {
+  require(!finalized_, std::string(what) + ": the system is finalized; add everything before finalize()");
+}
+
+int RodSystem::add_rod(const RodSpec& spec, const std::string& name) {
+  require_open("add_rod");
+  const std::string nm = name.empty() ? "rod " + std::to_string(rods_.size()) : name;
+  validate_spec(spec, nm);
+  rods_.emplace_back(spec);
+  names_.push_back(nm);
+  return static_cast<int>(rods_.size()) - 1;
+}
+
+int RodSystem::add_interaction(std::unique_ptr<Interaction> obj) {
+  require_open("add_interaction");
+  for (int r : obj->rods())
+    require(r >= 0 && r < n_rods(), obj->name() + ": rod index " + std::to_string(r) + " out of range");
+  const int offset = n_inputs_;
+  input_offsets_.push_back(offset);
+  n_inputs_ += obj->n_inputs();
+  interactions_.push_back(std::move(obj));
+  return offset;
+}
+
+void RodSystem::add_constraint(int rod, std::unique_ptr<Constraint> bc) {
+  require_open("add_constraint");
+  require(rod >= 0 && rod < n_rods(), "constraint: rod index " + std::to_string(rod) + " out of range");
+  constraints_.emplace_back(rod, std::move(bc));
+}
+
+void RodSystem::add_damper(int rod, std::unique_ptr<Damper> damper) {
+  require_open("add_damper");
+  require(rod >= 0 && rod < n_rods(), "damper: rod index " + std::to_string(rod) + " out of range");
+  dampers_.emplace_back(rod, std::move(damper));
+}
+
+void RodSystem::set_legacy_damping(int rod, const VecX& nu_force, const VecX& nu_torque) {
+  require_open("set_legacy_damping");
+  require(rod >= 0 && rod < n_rods(), "legacy damping: rod index out of range");
+  Rod& r = rods_[rod];
+  require(nu_force.size() == r.n_elems && nu_torque.size() == r.n_elems,
+          "nu: expected one dissipation constant per element");
+  require(nu_force.allFinite() && nu_torque.allFinite() && nu_force.minCoeff() >= 0 && nu_torque.minCoeff() >= 0,
+          "nu: dissipation constants must be finite and >= 0");
+  r.legacy_nu_force = nu_force;
+  r.legacy_nu_torque = nu_torque;
+}
+
+void RodSystem::finalize() {
+  if (finalized_) return;
+  require(!rods_.empty(), "finalize: the system has no rods");
+  constrain_values();
+  // PyElastica's finalize applies the boundary conditions only (no dampers).
+  for (auto& c : constraints_) c.second->constrain_rates(rods_[c.first], time_);
+  finalized_ = true;
+}
+
+void RodSystem::set_inputs(const double* u) {
+  for (size_t i = 0; i < interactions_.size(); ++i)
+    if (interactions_[i]->n_inputs() > 0) interactions_[i]->set_inputs(u + input_offsets_[i]);
+}
+
+void RodSystem::reset_actuators() {
+  for (auto& p : interactions_) p->reset();
+}
+
+void RodSystem::constrain_values() {
+  for (auto& c : constraints_) c.second->constrain_values(rods_[c.first], time_);
+}
+
+void RodSystem::constrain_rates_and_dampen() {
+  for (auto& c : constraints_) c.second->constrain_rates(rods_[c.first], time_);
+  for (auto& d : dampers_) d.second->dampen_rates(rods_[d.first]);
+}
+
+void RodSystem::kinematic(double prefac) {
+  for (Rod& r : rods_) r.update_kinematics(prefac);
+}
+
+void RodSystem::dynamic(double dt) {
+  constrain_values();
+  for (Rod& r : rods_) r.compute_internal_forces_and_torques();
+  for (auto& p : interactions_) p->apply(rods_, time_);
+  for (Rod& r : rods_) r.update_dynamics(dt);
+  constrain_rates_and_dampen();
+}
+
+void RodSystem::step(double dt) {
+  require(finalized_, "step: call finalize() first");
+  kinematic(0.5 * dt);
+  time_ += 0.5 * dt;
+  dynamic(dt);
+  kinematic(0.5 * dt);
+  time_ += 0.5 * dt;
+  constrain_values();
+  for (Rod& r : rods_) r.zero_external();
+  ++steps_;
+}
+
+void RodSystem::step_pefrl(double dt) {
+  require(finalized_, "step: call finalize() first");
+  constexpr double xi = 0.1786178958448091e0;
+  constexpr double lambda = -0.2123418310626054e0;
+  constexpr double chi = -0.6626458266981849e-1;
+  const double lambda_dash = 0.5 * (1.0 - 2.0 * lambda);
+  const double xi_chi_dash = 1.0 - 2.0 * (xi + chi);
+  const double kin[5] = {xi * dt, chi * dt, xi_chi_dash * dt, chi * dt, xi * dt};
+  const double dyn[4] = {lambda_dash * dt, lambda * dt, lambda * dt, lambda_dash * dt};
+  for (int s = 0; s < 4; ++s) {
+    kinematic(kin[s]);
+    time_ += kin[s];
+    dynamic(dyn[s]);
+  }
+  kinematic(kin[4]);
+  time_ += kin[4];
+  constrain_values();
+  for (Rod& r : rods_) r.zero_external();
+  ++steps_;
+}
+
+void RodSystem::check_finite() const {
+  for (int i = 0; i < n_rods(); ++i) {
+    if (rods_[i].is_finite()) continue;
+    std::ostringstream os;
+    os << "simulation diverged at step " << steps_ << " (t = " << time_ << " s): " << names_[i]
+       << " has non-finite positions/velocities";
+    std::vector<std::string> joints;
+    for (size_t j = 0; j < interactions_.size(); ++j) {
+      const auto rs = interactions_[j]->rods();
+      if (rs.size() == 2 && (rs[0] == i || rs[1] == i))
+        joints.push_back(interactions_[j]->name() + " #" + std::to_string(j) + " (rods " +
+                         std::to_string(rs[0]) + "-" + std::to_string(rs[1]) + ")");
+    }
+    if (!joints.empty()) {
+      os << "; attached joints:";
+      for (auto& s : joints) os << " " << s;
+    }
+    os << ". Reduce dt (stable estimate " << stable_dt() << " s) or check forces/inputs.";
+    throw SimulationDiverged(os.str(), steps_, time_, i);
+  }
+}
+
+void RodSystem::check_time_step(double dt) const {
+  for (const auto& d : dampers_) {
+    const auto* a = dynamic_cast<const AnalyticalLinearDamper*>(d.second.get());
+    if (a && std::abs(a->time_step() - dt) > 1e-12 * dt) {
+      std::ostringstream os;
+      os << "dt: the damper on " << names_[d.first] << " was built for time_step = " << a->time_step()
+         << " s but the system steps with dt = " << dt << " s; rebuild the damper with the actual dt";
+      throw InvalidArgument(os.str());
+    }
+  }
+}
+
+double RodSystem::stable_dt() const {
+  constexpr double kPi = 3.14159265358979323846;
+  // Per rod: ω² = max_k (c/l̂_k)² + (c_s/r_k)², c² = S33/(ρA), c_s² = max(S11, S22)/(ρA) (§9).
+  std::vector<double> w2(rods_.size(), 0.0);
+  for (size_t i = 0; i < rods_.size(); ++i) {
+    const Rod& r = rods_[i];
+    for (int k = 0; k < r.n_elems; ++k) {
+      const double A = r.volume[k] / r.rest_lengths[k];
+      const double rhoA = r.density[k] * A;
+      const double c2 = r.shear_matrix[k](2, 2) / rhoA;
+      const double cs2 = std::max(r.shear_matrix[k](0, 0), r.shear_matrix[k](1, 1)) / rhoA;
+      const double rad2 = A / kPi;
+      const double l = r.rest_lengths[k];
+      w2[i] = std::max(w2[i], c2 / (l * l) + cs2 / rad2);
+    }
+  }
+  double wmax = 0.0;
+  for (double w : w2) wmax = std::max(wmax, w);
+  for (const auto& p : interactions_) {
+    const double jw = p->stiffness_omega2(rods_);
+    if (jw <= 0) continue;
+    double base = 0.0;
+    for (int r : p->rods()) base = std::max(base, w2[r]);
+    wmax = std::max(wmax, base + jw);
+  }
+  return 1.0 / std::sqrt(wmax);
+}
+
+int RodSystem::total_nodes() const {
+  int n = 0;
+  for (const Rod& r : rods_) n += r.n_nodes();
+  return n;
+}
+
+int RodSystem::total_elems() const {
+  int n = 0;
+  for (const Rod& r : rods_) n += r.n_elems;
+  return n;
+}
+
+}  // namespace softkoop::rod
