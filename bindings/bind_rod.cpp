@@ -23,7 +23,20 @@ namespace {
 using rod::Mat3R;
 using rod::RodSystem;
 
-Vec3 vec3(const py::array& a, const char* name) {
+// common.hpp's check_array compares dtype objects by identity; arrays created by numba
+// (e.g. PyElastica's rest_lengths) carry an equal but distinct float64 descriptor. Re-wrap
+// such arrays with the canonical descriptor (a copy) so they pass the checks.
+py::array f64(const py::object& x) {
+  py::array a = py::array::ensure(x);
+  if (!a) throw InvalidArgument("expected an array of numbers");
+  if (a.dtype().is(py::dtype::of<double>()) || !a.dtype().equal(py::dtype::of<double>())) return a;
+  return py::array(py::dtype::of<double>(), std::vector<py::ssize_t>(a.shape(), a.shape() + a.ndim()),
+                   std::vector<py::ssize_t>(a.strides(), a.strides() + a.ndim()), a.data(), a)
+      .attr("copy")();
+}
+
+Vec3 vec3(const py::array& a0, const char* name) {
+  py::array a = f64(a0);
   auto v = as_vector(a, name, 3);
   Vec3 out(v[0], v[1], v[2]);
   if (!out.allFinite()) throw InvalidArgument(std::string(name) + ": must be finite");
@@ -31,14 +44,16 @@ Vec3 vec3(const py::array& a, const char* name) {
 }
 
 // (N, 3) numpy -> 3 x N
-Mat3X field(const py::array& a, const char* name, py::ssize_t n) {
+Mat3X field(const py::array& a0, const char* name, py::ssize_t n) {
+  py::array a = f64(a0);
   auto m = as_matrix(a, name, n, 3);
   Mat3X out = m.transpose();
   if (!out.allFinite()) throw InvalidArgument(std::string(name) + ": contains NaN or inf");
   return out;
 }
 
-std::vector<Mat3R> matrices(const py::array& a, const char* name, py::ssize_t n) {
+std::vector<Mat3R> matrices(const py::array& a0, const char* name, py::ssize_t n) {
+  py::array a = f64(a0);
   check_array(a, name, {n, 3, 3});
   auto arr = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(a);
   std::vector<Mat3R> out(static_cast<size_t>(arr.shape(0)));
@@ -48,8 +63,7 @@ std::vector<Mat3R> matrices(const py::array& a, const char* name, py::ssize_t n)
 }
 
 VecX per_element(const py::object& x, const char* name, int n) {
-  py::array a = py::array::ensure(x);
-  if (!a) throw InvalidArgument(std::string(name) + ": expected a number or an array");
+  py::array a = f64(x);
   if (a.ndim() == 0) {
     double v = a.cast<double>();
     return VecX::Constant(n, v);
@@ -266,7 +280,7 @@ void bind_rod(py::module_& root) {
           [](RodSystem& s, int r, const py::array& beta, const py::array& sarr, double period, double wave_number,
              double phase_shift, const py::array& dir, double ramp) {
             const int ne = rod_at(s, r).n_elems;
-            VecX b(as_vector(beta, "beta", ne)), sv(as_vector(sarr, "s", ne));
+            VecX b(as_vector(f64(beta), "beta", ne)), sv(as_vector(f64(sarr), "s", ne));
             return s.add_interaction(std::make_unique<rod::MuscleTorques>(r, b, sv, period, wave_number, phase_shift,
                                                                           vec3(dir, "direction"), ramp));
           },
@@ -346,7 +360,7 @@ void bind_rod(py::module_& root) {
             auto b = rod::resolve_joint_end(s.rods(), r2, i2, "second_rod");
             Mat3R R = Mat3R::Identity();
             if (!rest.is_none()) {
-              auto m3 = as_matrix(py::array::ensure(rest), "rest_rotation_matrix", 3, 3);
+              auto m3 = as_matrix(f64(rest), "rest_rotation_matrix", 3, 3);
               R = m3;
             }
             return s.add_interaction(std::make_unique<rod::FixedJoint>(a, b, k, nu, kt, nut, R));
@@ -388,7 +402,7 @@ void bind_rod(py::module_& root) {
       .def(
           "set_inputs",
           [](RodSystem& s, const py::array& u) {
-            auto v = as_vector(u, "u", s.n_inputs());
+            auto v = as_vector(f64(u), "u", s.n_inputs());
             VecX c(v);
             if (!c.allFinite()) throw InvalidArgument("u: contains NaN or inf");
             s.set_inputs(c.data());
@@ -467,7 +481,7 @@ void bind_rod(py::module_& root) {
       "simulate",
       [](RodSystem& s, const py::array& U, long steps_per_sample, double dt, const py::array& tracking,
          bool pos, bool vel, bool dirs, const std::string& stepper, py::object progress) {
-        check_array(U, "U", {-1, s.n_inputs()});
+        check_array(f64(U), "U", {-1, s.n_inputs()});
         auto Uc = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(U);
         rod::SimulationOptions opt;
         opt.steps_per_sample = steps_per_sample;
@@ -493,7 +507,7 @@ void bind_rod(py::module_& root) {
       "simulate_batch",
       [](const RodSystem& s, const py::array& U, long steps_per_sample, double dt, const py::array& tracking,
          bool pos, bool vel, bool dirs, const std::string& stepper, int threads, py::object progress) {
-        check_array(U, "U", {-1, -1, s.n_inputs()});
+        check_array(f64(U), "U", {-1, -1, s.n_inputs()});
         auto Uc = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(U);
         rod::SimulationOptions opt;
         opt.steps_per_sample = steps_per_sample;
