@@ -461,7 +461,7 @@ void bind_rod(py::module_& root) {
         d["mass"] = copyv(R.mass);
         d["volume"] = copyv(R.volume);
         d["lengths"] = copyv(R.lengths);
-        d["radius"] = copyv(R.radius);
+        d["radius"] = copyv((R.volume.array() / R.lengths.array() / 3.14159265358979323846).sqrt().matrix());
         d["dilatation"] = copyv(R.dilatation);
         d["mass_second_moment_of_inertia"] = copy_mats(R.mass_moi);
         d["shear_matrix"] = copy_mats(R.shear_matrix);

@@ -162,6 +162,11 @@ Rod::Rod(const RodSpec& s) {
   rest_sigma = s.rest_sigma.size() ? s.rest_sigma : Mat3X::Zero(3, ne);
   rest_kappa = s.rest_kappa.size() ? s.rest_kappa : Mat3X::Zero(3, nv);
 
+  inv_rest_lengths = rest_lengths.cwiseInverse();
+  inv_rest_voronoi_lengths = rest_voronoi_lengths.cwiseInverse();
+  inv_mass = mass.cwiseInverse();
+  Qt = Mat3X::Zero(3, ne);
+  scratch_v3 = Mat3X::Zero(3, nv);
   acceleration = Mat3X::Zero(3, nn);
   alpha = Mat3X::Zero(3, ne);
   lengths = VecX::Zero(ne);
@@ -181,6 +186,7 @@ Rod::Rod(const RodSpec& s) {
   scratch_e = Mat3X::Zero(3, ne);
   scratch_v = Mat3X::Zero(3, nv);
   compute_geometry_and_strains();
+  update_radius();
 }
 
 void Rod::update_kinematics(double prefac) {
@@ -192,26 +198,44 @@ void Rod::update_kinematics(double prefac) {
 }
 
 void Rod::compute_geometry_and_strains() {
+  // §3.1, §3.3, §3.4. Divisions by constant rest quantities use precomputed reciprocals and
+  // the radius (a diagnostic, unused by the dynamics) is computed on demand in update_radius();
+  // both only change round-off (≤ 1 ulp per operation) relative to PyElastica.
   const int ne = n_elems, nv = ne - 1;
   for (int k = 0; k < ne; ++k) {
-    const Vec3 d = position.col(k + 1) - position.col(k);
-    const double l = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) + 1e-14;
+    const double* x0 = position.col(k).data();
+    const double* x1 = position.col(k + 1).data();
+    const double d0 = x1[0] - x0[0], d1 = x1[1] - x0[1], d2 = x1[2] - x0[2];
+    const double l = std::sqrt(d0 * d0 + d1 * d1 + d2 * d2) + 1e-14;
     lengths[k] = l;
     const double il = 1.0 / l;
-    tangents.col(k) = Vec3(d[0] * il, d[1] * il, d[2] * il);
-    radius[k] = std::sqrt(volume[k] / l / kPi);
-    dilatation[k] = l / rest_lengths[k];
-  }
-  for (int j = 0; j < nv; ++j)
-    voronoi_dilatation[j] = 0.5 * (lengths[j + 1] + lengths[j]) / rest_voronoi_lengths[j];
-  for (int k = 0; k < ne; ++k) {
-    const Vec3 Qt = matvec(director[k], tangents.col(k));
-    sigma.col(k) = dilatation[k] * Qt - Vec3(0, 0, 1);
+    const double t0 = d0 * il, t1 = d1 * il, t2 = d2 * il;
+    double* t = tangents.col(k).data();
+    t[0] = t0;
+    t[1] = t1;
+    t[2] = t2;
+    const double e = l * inv_rest_lengths[k];
+    dilatation[k] = e;
+    const double* q = director[k].data();
+    double* qt = Qt.col(k).data();
+    qt[0] = q[0] * t0 + q[1] * t1 + q[2] * t2;
+    qt[1] = q[3] * t0 + q[4] * t1 + q[5] * t2;
+    qt[2] = q[6] * t0 + q[7] * t1 + q[8] * t2;
+    double* sg = sigma.col(k).data();
+    sg[0] = e * qt[0];
+    sg[1] = e * qt[1];
+    sg[2] = e * qt[2] - 1.0;
   }
   for (int j = 0; j < nv; ++j) {
+    voronoi_dilatation[j] = 0.5 * (lengths[j + 1] + lengths[j]) * inv_rest_voronoi_lengths[j];
     const Vec3 u = inv_rotate(director[j], director[j + 1]);
-    kappa.col(j) = u * (1.0 / rest_voronoi_lengths[j]);
+    kappa.col(j) = u * inv_rest_voronoi_lengths[j];
   }
+}
+
+void Rod::update_radius() {
+  constexpr double kPi = 3.14159265358979323846;
+  for (int k = 0; k < n_elems; ++k) radius[k] = std::sqrt(volume[k] / lengths[k] / kPi);
 }
 
 void Rod::compute_internal_forces_and_torques() {
@@ -251,13 +275,12 @@ void Rod::compute_internal_forces_and_torques() {
     const double rv1 = x1[0] * v1[0] + x1[1] * v1[1] + x1[2] * v1[2];
     const double r0v1 = x0[0] * v1[0] + x0[1] * v1[1] + x0[2] * v1[2];
     const double r1v0 = x1[0] * v0[0] + x1[1] * v0[1] + x1[2] * v0[2];
-    dilatation_rate[k] = (rv0 + rv1 - r0v1 - r1v0) / lengths[k] / rest_lengths[k];
+    dilatation_rate[k] = (rv0 + rv1 - r0v1 - r1v0) / lengths[k] * inv_rest_lengths[k];
   }
 
   // Torques (§4 item 6). scratch_v = m/ε³ (2D couple), the 3D couple reuses a local.
   for (int k = 0; k < ne; ++k) {
-    const Vec3 Qt = matvec(director[k], tangents.col(k));
-    const Vec3 shear_couple = cross(Qt, internal_stress.col(k)) * rest_lengths[k];
+    const Vec3 shear_couple = cross(Qt.col(k), internal_stress.col(k)) * rest_lengths[k];
     const double inv_e = 1.0 / dilatation[k];
     const Vec3 Jw = matvec(mass_moi[k], omega.col(k)) * inv_e;
     const Vec3 lagrangian = cross(Jw, omega.col(k));
@@ -268,17 +291,14 @@ void Rod::compute_internal_forces_and_torques() {
     const double e = voronoi_dilatation[j];
     const double inv_cube = 1.0 / (e * e * e);
     scratch_v.col(j) = internal_couple.col(j) * inv_cube;
+    scratch_v3.col(j) = cross(kappa.col(j), internal_couple.col(j)) * rest_voronoi_lengths[j] * inv_cube;
   }
   // bend_twist_2D = Δʰ[m/ε³], bend_twist_3D = 𝒜ʰ[(κ×m) D̂/ε³]; summed in PyElastica's order
   // (2D + 3D + shear + lagrangian + unsteady).
   for (int k = 0; k < ne; ++k) {
     Vec3 b2 = (k < nv ? Vec3(scratch_v.col(k)) : Vec3::Zero()) -
               (k > 0 ? Vec3(scratch_v.col(k - 1)) : Vec3::Zero());
-    auto c3 = [&](int j) {
-      const double e = voronoi_dilatation[j];
-      const double inv_cube = 1.0 / (e * e * e);
-      return Vec3(cross(kappa.col(j), internal_couple.col(j)) * rest_voronoi_lengths[j] * inv_cube);
-    };
+    auto c3 = [&](int j) { return Vec3(scratch_v3.col(j)); };
     Vec3 b3;
     if (k == 0)
       b3 = 0.5 * c3(0);
@@ -297,9 +317,9 @@ void Rod::compute_internal_forces_and_torques() {
 void Rod::update_dynamics(double dt) {
   const int ne = n_elems, nn = ne + 1;
   for (int i = 0; i < nn; ++i) {
-    const double m = mass[i];
+    const double im = inv_mass[i];
     for (int c = 0; c < 3; ++c)
-      acceleration(c, i) = (internal_forces(c, i) + external_forces(c, i)) / m;
+      acceleration(c, i) = (internal_forces(c, i) + external_forces(c, i)) * im;
   }
   for (int k = 0; k < ne; ++k) {
     const Vec3 tq = internal_torques.col(k) + external_torques.col(k);

@@ -15,47 +15,63 @@ namespace softkoop::rod {
 /// Row-major 3x3 matrix: memory of a std::vector<Mat3R> is numpy (N, 3, 3) C-order.
 using Mat3R = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
 
-/// sin θ and 1 − cos θ. For |θ| < 1e-2 (every PositionVerlet half step of a stable run) a
-/// Taylor series exact to round-off (truncation < 1e-22) replaces two libm calls; above it
-/// falls back to std::sin / std::cos like PyElastica. Differences are at the 1e-16 level.
-inline void sin_and_one_minus_cos(double theta, double& s, double& c1) {
-  if (std::abs(theta) < 1e-2) {
-    const double t2 = theta * theta;
-    // Horner form with compile-time reciprocal factorials (no divisions on the hot path).
-    s = theta * (1.0 + t2 * (-1.0 / 6.0 + t2 * (1.0 / 120.0 + t2 * (-1.0 / 5040.0 + t2 * (1.0 / 362880.0)))));
-    c1 = t2 * (0.5 + t2 * (-1.0 / 24.0 + t2 * (1.0 / 720.0 + t2 * (-1.0 / 40320.0 + t2 * (1.0 / 3628800.0)))));
-  } else {
-    s = std::sin(theta);
-    c1 = 1.0 - std::cos(theta);
-  }
-}
-
 /// Q ← R(scale·ω)·Q with R(u) = exp(−[u]×) (Rodrigues, §3.5). `omega` is in the local frame.
 /// The axis is normalised with |ω| + 1e-14 and the angle is |ω|·scale, as PyElastica does.
 inline void rotate_in_place(Mat3R& Q, double scale, const double* omega) {
-  double v0 = omega[0], v1 = omega[1], v2 = omega[2];
-  double theta = std::sqrt(v0 * v0 + v1 * v1 + v2 * v2);
-  const double inv = 1.0 / (theta + 1e-14);  // one division instead of three (≤ 1 ulp apart)
-  v0 *= inv;
-  v1 *= inv;
-  v2 *= inv;
-  theta *= scale;
-  double s, c1;
-  sin_and_one_minus_cos(theta, s, c1);
-  Mat3R R;
-  R(0, 0) = 1.0 - c1 * (v1 * v1 + v2 * v2);
-  R(1, 1) = 1.0 - c1 * (v0 * v0 + v2 * v2);
-  R(2, 2) = 1.0 - c1 * (v0 * v0 + v1 * v1);
-  R(0, 1) = s * v2 + c1 * v0 * v1;
-  R(1, 0) = -s * v2 + c1 * v0 * v1;
-  R(0, 2) = -s * v1 + c1 * v0 * v2;
-  R(2, 0) = s * v1 + c1 * v0 * v2;
-  R(1, 2) = s * v0 + c1 * v1 * v2;
-  R(2, 1) = -s * v0 + c1 * v1 * v2;
-  Mat3R out;
-  for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j) out(i, j) = R(i, 0) * Q(0, j) + R(i, 1) * Q(1, j) + R(i, 2) * Q(2, j);
-  Q = out;
+  const double w0 = omega[0], w1 = omega[1], w2 = omega[2];
+  const double ww = w0 * w0 + w1 * w1 + w2 * w2;
+  const double t = scale * scale * ww;  // θ², θ = scale·|ω|
+  double sv0, sv1, sv2, c00, c11, c22, c01, c02, c12;  // sinθ·v̂ and (1 − cosθ)·v̂v̂ᵀ
+  if (t < 1e-4) {
+    // Small angle (every half step of a stable run): sinθ/|ω| = scale·(sinθ/θ) and
+    // (1 − cosθ)/|ω|² = scale²·(1 − cosθ)/θ² as series in θ² (truncation < 3e-22), so no
+    // sqrt/division is needed. PyElastica normalises by |ω| + 1e-14; the difference is
+    // ~1e-14·scale in the rotation angle (far below round-off of the state).
+    const double sinc = scale * (1.0 + t * (-1.0 / 6.0 + t * (1.0 / 120.0 + t * (-1.0 / 5040.0))));
+    const double cosc = scale * scale * (0.5 + t * (-1.0 / 24.0 + t * (1.0 / 720.0 + t * (-1.0 / 40320.0))));
+    sv0 = sinc * w0;
+    sv1 = sinc * w1;
+    sv2 = sinc * w2;
+    c00 = cosc * w0 * w0;
+    c11 = cosc * w1 * w1;
+    c22 = cosc * w2 * w2;
+    c01 = cosc * w0 * w1;
+    c02 = cosc * w0 * w2;
+    c12 = cosc * w1 * w2;
+  } else {  // PyElastica's form (elastica/_rotations.py::_get_rotation_matrix)
+    double theta = std::sqrt(ww);
+    const double inv = 1.0 / (theta + 1e-14);
+    const double v0 = w0 * inv, v1 = w1 * inv, v2 = w2 * inv;
+    theta *= scale;
+    const double sn = std::sin(theta), c1 = 1.0 - std::cos(theta);
+    sv0 = sn * v0;
+    sv1 = sn * v1;
+    sv2 = sn * v2;
+    c00 = c1 * v0 * v0;
+    c11 = c1 * v1 * v1;
+    c22 = c1 * v2 * v2;
+    c01 = c1 * v0 * v1;
+    c02 = c1 * v0 * v2;
+    c12 = c1 * v1 * v2;
+  }
+  // R = I − sinθ[v̂]× + (1 − cosθ)[v̂]×², written as scalars and applied straight into Q (a
+  // temporary 3x3 copy caused store-forwarding stalls).
+  const double r00 = 1.0 - (c11 + c22);
+  const double r11 = 1.0 - (c00 + c22);
+  const double r22 = 1.0 - (c00 + c11);
+  const double r01 = sv2 + c01;
+  const double r10 = -sv2 + c01;
+  const double r02 = -sv1 + c02;
+  const double r20 = sv1 + c02;
+  const double r12 = sv0 + c12;
+  const double r21 = -sv0 + c12;
+  double* q = Q.data();  // row-major: q[3*i + j] = Q(i, j)
+  for (int j = 0; j < 3; ++j) {
+    const double a = q[j], b = q[3 + j], c = q[6 + j];
+    q[j] = r00 * a + r01 * b + r02 * c;
+    q[3 + j] = r10 * a + r11 * b + r12 * c;
+    q[6 + j] = r20 * a + r21 * b + r22 * c;
+  }
 }
 
 /// Axis-angle vector u with Q1 ≈ exp(−[u]×)·Q0, i.e. vec(log(Q0·Q1ᵀ)) (§3.4, PyElastica
@@ -76,7 +92,9 @@ inline Vec3 inv_rotate(const Mat3R& Q0, const Mat3R& Q1) {
   if (u < 1e-3) {
     const double z = 0.5 * u;
     const double S = 1.0 + z * (1.0 / 6.0 + z * (3.0 / 40.0 + z * (5.0 / 112.0 + z * (35.0 / 1152.0 + z * (63.0 / 2816.0)))));
-    ratio = S / std::sqrt(1.0 - z);
+    // 1/sqrt(1 − z) = Σ binom(2n, n) (z/4)ⁿ, truncation < 1e-18 for z < 5e-4
+    const double P = 1.0 + z * (0.5 + z * (3.0 / 8.0 + z * (5.0 / 16.0 + z * (35.0 / 128.0 + z * (63.0 / 256.0)))));
+    ratio = S * P;
   } else {
     const double theta = std::acos(0.5 * trace - 0.5) + 1e-14;
     ratio = theta / std::sin(theta);

@@ -62,6 +62,8 @@ struct Rod {
   // Legacy per-length internal damping (§4.1): empty unless enabled. [kg/(m·s)] per element.
   VecX legacy_nu_force, legacy_nu_torque;
 
+  VecX inv_rest_lengths, inv_rest_voronoi_lengths, inv_mass;  // reciprocals (hot path)
+
   // ---- state ----
   Mat3X position, velocity, omega;
   std::vector<Mat3R> director;
@@ -71,7 +73,8 @@ struct Rod {
   VecX lengths, dilatation, voronoi_dilatation, dilatation_rate, radius;
   Mat3X tangents, sigma, kappa, internal_stress, internal_couple;
   Mat3X internal_forces, internal_torques, external_forces, external_torques;
-  Mat3X scratch_e, scratch_v;  // element / Voronoi temporaries
+  Mat3X Qt;                                // Q·t (local tangent), elements
+  Mat3X scratch_e, scratch_v, scratch_v3;  // element / Voronoi temporaries
 
   /// §5 step 1/8: x ← x + prefac·v, Q ← R(prefac·ω)·Q.
   void update_kinematics(double prefac);
@@ -83,6 +86,8 @@ struct Rod {
   void zero_external();
   /// Geometry + strains only (used at construction so σ, κ are valid before the first step).
   void compute_geometry_and_strains();
+  /// radius r_k = sqrt(V_k/(π l_k)) from the current lengths (diagnostic only, §2.2 item 10).
+  void update_radius();
   /// True when every position and velocity entry is finite.
   bool is_finite() const;
 

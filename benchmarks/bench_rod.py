@@ -1,0 +1,160 @@
+"""Rod engine benchmark: per-step time of softkoop vs PyElastica 1.0.0, side by side.
+
+Cases (identical configurations in both engines):
+  arm_ne20 / arm_ne50 / arm_ne100 — the thesis arm: clamped, two spline muscle forcings with
+      constant random inputs, damping_constant damper (dt 1e-4; 5e-5 for n_e = 100, where 1e-4
+      exceeds the §9 estimate);
+  cantilever — steel cantilever under gravity, dt 4e-7, undamped;
+  batch_arm — 1000 arm trajectories × 3 s (30 000 steps each) with simulate_batch on all cores
+      (reported against the 60 s target and against PyElastica's per-step time × steps).
+
+Per-step figures are medians of repeated blocks (JIT/warm-up excluded), wall clock and CPU
+time (process_time; the machine is shared, CPU time is less sensitive to load). One JSON line
+per case on stdout. Usage: python benchmarks/bench_rod.py [--quick] [--no-batch]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests", "rod"))
+
+import elastica as ea  # noqa: E402
+from elastica_reference import Sim, SplineMuscleTorquesReference, positions, straight_rod  # noqa: E402
+
+import softkoop.rod as rod  # noqa: E402
+
+MACHINE = {"cores": os.cpu_count(), "processor": platform.processor(), "python": platform.python_version()}
+
+
+def timed_blocks(step_block, n_blocks: int):
+    """Median wall and CPU seconds of n_blocks calls of step_block()."""
+    wall, cpu = [], []
+    for _ in range(n_blocks):
+        w0, c0 = time.perf_counter(), time.process_time()
+        step_block()
+        wall.append(time.perf_counter() - w0)
+        cpu.append(time.process_time() - c0)
+    return statistics.median(wall), statistics.median(cpu)
+
+
+def arm_pair(n_e: int, dt: float, u: np.ndarray):
+    """softkoop system and PyElastica simulator of the arm with constant inputs u (10,)."""
+    model = rod.soft_arm(n_elements=n_e, dt=dt, sample_dt=dt * 100, allow_unstable_dt=False)
+    sk = model.system()
+    sk.set_inputs(u)
+    cfg = model.config
+    sim = Sim()
+    r = straight_rod(n_e, np.zeros(3), np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0]), 1.0, 0.05,
+                     1000.0, 1e7, 1e7 / 3)
+    sim.append(r)
+    sim.constrain(r).using(ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,))
+    sim.add_forcing_to(r).using(SplineMuscleTorquesReference, 1.0, 5, cfg["torque_scale"], 0, u[:5].copy())
+    sim.add_forcing_to(r).using(SplineMuscleTorquesReference, 1.0, 5, cfg["torque_scale"], 1, u[5:].copy())
+    sim.dampen(r).using(ea.AnalyticalLinearDamper, damping_constant=cfg["damping_constant"], time_step=dt)
+    sim.finalize()
+    return sk, sim, r
+
+
+def cantilever_pair(n_e: int = 20, dt: float = 4e-7):
+    model = rod.cantilever(n_elements=n_e, dt=dt, sample_dt=dt * 2500)
+    sk = model.system()
+    sim = Sim()
+    r = straight_rod(n_e, np.zeros(3), np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0]), 0.4, 0.0012,
+                     8000.0, 207e9, 207e9 / 3)
+    sim.append(r)
+    sim.constrain(r).using(ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,))
+    sim.add_forcing_to(r).using(ea.GravityForces, acc_gravity=np.array([0.0, 0.0, -9.81]))
+    sim.finalize()
+    return sk, sim, r
+
+
+def per_step_case(name, sk, sim, ref, dt, steps_ref, steps_sk, repeats):
+    stepper = ea.PositionVerlet()
+    state = {"t": np.float64(0.0)}
+
+    def ref_block():
+        t = state["t"]
+        for _ in range(steps_ref):
+            t = stepper.step(sim, t, dt)
+        state["t"] = t
+
+    def sk_block():
+        sk.step(dt, steps_sk)
+
+    ref_block()  # JIT warm-up
+    sk_block()
+    ref_wall, ref_cpu = timed_blocks(ref_block, repeats)
+    sk_wall, sk_cpu = timed_blocks(sk_block, repeats)
+    # agreement check on the same number of steps from the same state is done in the tests;
+    # here only report that both stayed finite
+    finite = bool(np.all(np.isfinite(positions(ref)))) and bool(np.all(np.isfinite(sk.position(0))))
+    out = {
+        "case": name,
+        "pyelastica_us_per_step": 1e6 * ref_wall / steps_ref,
+        "softkoop_us_per_step": 1e6 * sk_wall / steps_sk,
+        "ratio": (ref_wall / steps_ref) / (sk_wall / steps_sk),
+        "pyelastica_cpu_us_per_step": 1e6 * ref_cpu / steps_ref,
+        "softkoop_cpu_us_per_step": 1e6 * sk_cpu / steps_sk,
+        "ratio_cpu": (ref_cpu / steps_ref) / (sk_cpu / steps_sk),
+        "repeats": repeats,
+        "finite": finite,
+        "machine": MACHINE,
+    }
+    print(json.dumps(out), flush=True)
+    return out
+
+
+def batch_case(n_traj: int, seconds: float, ref_us_per_step: float | None):
+    model = rod.soft_arm()
+    T = int(round(seconds / model.sample_dt))
+    rng = np.random.default_rng(0)
+    U = rng.uniform(-1, 1, (n_traj, T, model.n_inputs))
+    w0 = time.perf_counter()
+    res = rod.simulate_batch(model, U, progress=False)
+    wall = time.perf_counter() - w0
+    steps = n_traj * T * model.steps_per_sample
+    out = {
+        "case": f"batch_arm_{n_traj}x{seconds:g}s",
+        "wall_s": wall,
+        "target_s": 60.0 * n_traj / 1000 * seconds / 3.0,
+        "steps": steps,
+        "softkoop_us_per_step_effective": 1e6 * wall / steps,
+        "threads": os.cpu_count(),
+        "finite": bool(np.all(np.isfinite(res.y))),
+        "machine": MACHINE,
+    }
+    if ref_us_per_step:
+        out["pyelastica_serial_estimate_s"] = ref_us_per_step * 1e-6 * steps
+        out["ratio"] = out["pyelastica_serial_estimate_s"] / wall
+    print(json.dumps(out), flush=True)
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="fewer repeats and a 100-trajectory batch")
+    ap.add_argument("--no-batch", action="store_true")
+    args = ap.parse_args(argv)
+    repeats = 5 if args.quick else 15
+    u = np.random.default_rng(1).uniform(-1, 1, 10)
+    results = {}
+    for n_e, dt in ((20, 1e-4), (50, 1e-4), (100, 5e-5)):
+        sk, sim, r = arm_pair(n_e, dt, u)
+        results[n_e] = per_step_case(f"arm_ne{n_e}", sk, sim, r, dt, 300, 20000, repeats)
+    sk, sim, r = cantilever_pair()
+    per_step_case("cantilever_ne20", sk, sim, r, 4e-7, 300, 20000, repeats)
+    if not args.no_batch:
+        n = 100 if args.quick else 1000
+        batch_case(n, 3.0, results[20]["pyelastica_us_per_step"])
+
+
+if __name__ == "__main__":
+    main()
