@@ -213,6 +213,25 @@ def test_single_rod_cases_match_pyelastica(forcing_case):
     assert_rods_match(sk, refs)
 
 
+def test_pefrl_matches_pyelastica():
+    """PEFRL stage sequence (and the damper at every dynamic stage) on a clamped rod."""
+    sk, sim, ref = _pair(n=10)
+    sk.add_one_end_fixed(0)
+    sim.constrain(ref).using(ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,))
+    sk.add_endpoint_forces(0, np.zeros(3), np.array([10.0, 0.0, 0.0]), 0.01)
+    sim.add_forcing_to(ref).using(ea.EndpointForces, start_force=np.zeros(3), end_force=np.array([10.0, 0.0, 0.0]),
+                                  ramp_up_time=0.01)
+    sk.add_damper(0, "uniform", DT, 1.0)
+    sim.dampen(ref).using(ea.AnalyticalLinearDamper, uniform_damping_constant=1.0, time_step=DT)
+    sim.finalize()
+    sk.finalize()
+    start = positions(ref)
+    run(sim, DT, 1000, stepper=ea.PEFRL())
+    sk.step(DT, 1000, "PEFRL")
+    assert moved(ref, start) > 1e-3
+    assert_rods_match(sk, [ref])
+
+
 # ------------------------------------------------------------------------------- two-rod joints
 def _two_rods(layout):
     """Rod A along +x from the origin; rod B continues straight (+x) or turns up (+z)."""

@@ -259,7 +259,7 @@ def grid(m: int = 2, **overrides) -> RodModel:
     (rods along +x, m per line, left to right), then the (m+1) vertical lines left to right
     (rods along +z, m per line, bottom to top). d1 = e_y (out of plane) for every rod.
 
-    Junctions join the rod ends pairwise in a chain with ``joint`` ("fixed": 1.0.0
+    Junctions join every pair of rod ends meeting there with ``joint`` ("fixed": 1.0.0
     FixedJoint with rest rotation from the initial frames; "hinge" with normal e_y; "free").
     The bottom-edge junctions are clamped (``clamp_bottom``): vertical rods starting there
     get OneEndFixedBC, bottom horizontal rods are fixed at both end nodes/elements.
@@ -346,7 +346,10 @@ def _build_grid(cfg: dict):
         if junction in clamped:
             continue
         members = ends[junction]
-        for (ra, ia), (rb, ib) in zip(members[:-1], members[1:]):
+        # every pair of rod ends (a chain would make the junction topology, and with it the
+        # response, asymmetric under the grid's mirror symmetry)
+        pairs = [(members[a], members[b]) for a in range(len(members)) for b in range(a + 1, len(members))]
+        for (ra, ia), (rb, ib) in pairs:
             if joint == "free":
                 s.add_free_joint(ra, ia, rb, ib, k_joint, nu)
             elif joint == "hinge":
