@@ -147,7 +147,7 @@ def test_grid_uniform_load_is_mirror_symmetric():
     ends = np.zeros(rest.shape[:2], dtype=bool)
     ends[:, [0, -1]] = True
     bottom = (np.abs(rest[..., 2]) < 1e-12) & ends  # clamped bottom junctions do not move
-    assert bottom.sum() == 10
+    assert bottom.sum() == 2 * 2 + 3  # ends of the 2 bottom rods + bases of 3 columns
     np.testing.assert_allclose(disp[bottom], 0.0, atol=1e-14)
 
 
