@@ -13,10 +13,12 @@ namespace softkoop::rod {
 
 void check_tracking(const RodSystem& sys, const std::vector<std::pair<int, int>>& tracking) {
   for (const auto& [r, n] : tracking) {
-    require(r >= 0 && r < sys.n_rods(), "tracking: rod " + std::to_string(r) + " does not exist");
+    // messages are only built on failure (this runs on every closed-loop sample)
+    if (r < 0 || r >= sys.n_rods()) throw InvalidArgument("tracking: rod " + std::to_string(r) + " does not exist");
     const int nn = sys.rods()[r].n_nodes();
-    require(n >= -nn && n < nn, "tracking: node " + std::to_string(n) + " out of range for rod " +
-                                    std::to_string(r) + " (" + std::to_string(nn) + " nodes)");
+    if (n < -nn || n >= nn)
+      throw InvalidArgument("tracking: node " + std::to_string(n) + " out of range for rod " + std::to_string(r) +
+                            " (" + std::to_string(nn) + " nodes)");
   }
 }
 

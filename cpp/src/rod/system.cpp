@@ -115,7 +115,7 @@ void RodSystem::dynamic(double dt) {
 }
 
 void RodSystem::step(double dt) {
-  require(finalized_, "step: call finalize() first");
+  if (!finalized_) throw InvalidArgument("step: call finalize() first");  // no string built per step
   kinematic(0.5 * dt);
   time_ += 0.5 * dt;
   dynamic(dt);
@@ -127,7 +127,7 @@ void RodSystem::step(double dt) {
 }
 
 void RodSystem::step_pefrl(double dt) {
-  require(finalized_, "step: call finalize() first");
+  if (!finalized_) throw InvalidArgument("step: call finalize() first");  // no string built per step
   constexpr double xi = 0.1786178958448091e0;
   constexpr double lambda = -0.2123418310626054e0;
   constexpr double chi = -0.6626458266981849e-1;
