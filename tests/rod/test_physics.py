@@ -155,6 +155,7 @@ def test_stable_dt_includes_joint_stiffness():
     soft = rod.grid(2, joint_k=1.0, joint_kt=1e-3)
     stiff = rod.grid(2, joint_k=1e8)
     assert stiff.stable_dt() < soft.stable_dt()
-    # ω² ≈ 2k/m_node dominates for a very stiff joint
+    # ω² ≈ 2k/m_node per joint dominates for a very stiff joint; at the centre junction of a
+    # 2x2 grid each of the 4 rod ends carries 3 joints (every pair is joined)
     m_node = 1000 * np.pi * 0.05**2 * 0.05 / 2
-    assert stiff.stable_dt() == pytest.approx(1 / np.sqrt(2e8 / m_node), rel=0.15)
+    assert stiff.stable_dt() == pytest.approx(1 / np.sqrt(3 * 2e8 / m_node), rel=0.1)

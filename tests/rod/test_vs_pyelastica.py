@@ -327,7 +327,7 @@ def grid_case():
             sim.constrain(refs[k]).using(ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,))
     A = np.pi * cfg["radius"] ** 2
     lh = edge / n
-    k_j = 0.5 * cfg["youngs_modulus"] * A / lh
+    k_j = 0.25 * cfg["youngs_modulus"] * A / lh
     kt = 0.25 * cfg["youngs_modulus"] * (A * A / (4 * np.pi)) / lh
     for ra, ia, rb, ib in geo["joints"]:
         R = get_relative_rotation_two_systems(refs[ra], ia, refs[rb], ib)

@@ -162,6 +162,24 @@ Rod::Rod(const RodSpec& s) {
   rest_sigma = s.rest_sigma.size() ? s.rest_sigma : Mat3X::Zero(3, ne);
   rest_kappa = s.rest_kappa.size() ? s.rest_kappa : Mat3X::Zero(3, nv);
 
+  // Diagonal S, B, J (always, unless a front end passes full matrices): fast paths that give
+  // bit-identical results to the full 3x3 products (x + 0·y = x).
+  auto is_diag = [](const std::vector<Mat3R>& Ms) {
+    for (const Mat3R& M : Ms)
+      if (M(0, 1) != 0 || M(0, 2) != 0 || M(1, 0) != 0 || M(1, 2) != 0 || M(2, 0) != 0 || M(2, 1) != 0) return false;
+    return true;
+  };
+  diagonal_ = is_diag(shear_matrix) && is_diag(bend_matrix) && is_diag(mass_moi) && is_diag(inv_mass_moi);
+  S_diag.resize(3, ne);
+  J_diag.resize(3, ne);
+  Jinv_diag.resize(3, ne);
+  B_diag.resize(3, nv);
+  for (int k = 0; k < ne; ++k) {
+    S_diag.col(k) = shear_matrix[k].diagonal();
+    J_diag.col(k) = mass_moi[k].diagonal();
+    Jinv_diag.col(k) = inv_mass_moi[k].diagonal();
+  }
+  for (int j = 0; j < nv; ++j) B_diag.col(j) = bend_matrix[j].diagonal();
   inv_rest_lengths = rest_lengths.cwiseInverse();
   inv_rest_voronoi_lengths = rest_voronoi_lengths.cwiseInverse();
   inv_mass = mass.cwiseInverse();
@@ -245,7 +263,8 @@ void Rod::compute_internal_forces_and_torques() {
   // n = S(σ − σ⁰); F_int = Δʰ[Qᵀ n / e]  (§4 items 2–3)
   for (int k = 0; k < ne; ++k) {
     const Vec3 ds = sigma.col(k) - rest_sigma.col(k);
-    const Vec3 n = matvec(shear_matrix[k], ds);
+    const Vec3 n = diagonal_ ? Vec3(S_diag(0, k) * ds[0], S_diag(1, k) * ds[1], S_diag(2, k) * ds[2])
+                             : matvec(shear_matrix[k], ds);
     internal_stress.col(k) = n;
     const Vec3 lab = matTvec(director[k], n);
     scratch_e.col(k) = lab * (1.0 / dilatation[k]);
@@ -263,7 +282,11 @@ void Rod::compute_internal_forces_and_torques() {
   }
 
   // m_c = B(κ − κ⁰) (§4 item 4)
-  for (int j = 0; j < nv; ++j) internal_couple.col(j) = matvec(bend_matrix[j], kappa.col(j) - rest_kappa.col(j));
+  for (int j = 0; j < nv; ++j) {
+    const Vec3 dk = kappa.col(j) - rest_kappa.col(j);
+    internal_couple.col(j) = diagonal_ ? Vec3(B_diag(0, j) * dk[0], B_diag(1, j) * dk[1], B_diag(2, j) * dk[2])
+                                       : matvec(bend_matrix[j], dk);
+  }
 
   // ė in PyElastica's expanded form (§3.2)
   for (int k = 0; k < ne; ++k) {
@@ -282,7 +305,9 @@ void Rod::compute_internal_forces_and_torques() {
   for (int k = 0; k < ne; ++k) {
     const Vec3 shear_couple = cross(Qt.col(k), internal_stress.col(k)) * rest_lengths[k];
     const double inv_e = 1.0 / dilatation[k];
-    const Vec3 Jw = matvec(mass_moi[k], omega.col(k)) * inv_e;
+    const double* w = omega.col(k).data();
+    const Vec3 Jw = (diagonal_ ? Vec3(J_diag(0, k) * w[0], J_diag(1, k) * w[1], J_diag(2, k) * w[2])
+                               : matvec(mass_moi[k], omega.col(k))) * inv_e;
     const Vec3 lagrangian = cross(Jw, omega.col(k));
     const Vec3 unsteady = Jw * (dilatation_rate[k] * inv_e);
     internal_torques.col(k) = shear_couple + lagrangian + unsteady;
@@ -325,6 +350,10 @@ void Rod::update_dynamics(double dt) {
     const Vec3 tq = internal_torques.col(k) + external_torques.col(k);
     const Mat3R& Ji = inv_mass_moi[k];
     const double e = dilatation[k];
+    if (diagonal_) {  // zero off-diagonal terms add exactly nothing: same result
+      for (int c = 0; c < 3; ++c) alpha(c, k) = (Jinv_diag(c, k) * tq[c]) * e;
+      continue;
+    }
     for (int c = 0; c < 3; ++c)
       alpha(c, k) = ((Ji(c, 0) * tq[0]) * e + (Ji(c, 1) * tq[1]) * e) + (Ji(c, 2) * tq[2]) * e;
   }

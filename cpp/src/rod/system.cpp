@@ -7,6 +7,7 @@
 
 #include "softkoop/common/checks.hpp"
 #include "softkoop/common/errors.hpp"
+#include "softkoop/rod/joint.hpp"
 
 namespace softkoop::rod {
 
@@ -199,12 +200,23 @@ double RodSystem::stable_dt() const {
   }
   double wmax = 0.0;
   for (double w : w2) wmax = std::max(wmax, w);
+  // Joints (§7.3): ω² ≈ 2k/m_node per joint; a node shared by several joints (a grid junction)
+  // feels their sum, so each joint's term is scaled by the number of joints at its busiest end.
+  std::vector<std::vector<int>> joints_at(rods_.size());
+  for (size_t i = 0; i < rods_.size(); ++i) joints_at[i].assign(rods_[i].n_nodes(), 0);
+  for (const auto& p : interactions_)
+    if (const auto* j = dynamic_cast<const FreeJoint*>(p.get())) {
+      ++joints_at[j->first().rod][j->first().node];
+      ++joints_at[j->second().rod][j->second().node];
+    }
   for (const auto& p : interactions_) {
     const double jw = p->stiffness_omega2(rods_);
     if (jw <= 0) continue;
-    double base = 0.0;
+    double base = 0.0, shared = 1.0;
     for (int r : p->rods()) base = std::max(base, w2[r]);
-    wmax = std::max(wmax, base + jw);
+    if (const auto* j = dynamic_cast<const FreeJoint*>(p.get()))
+      shared = std::max(joints_at[j->first().rod][j->first().node], joints_at[j->second().rod][j->second().node]);
+    wmax = std::max(wmax, base + shared * jw);
   }
   return 1.0 / std::sqrt(wmax);
 }

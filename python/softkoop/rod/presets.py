@@ -236,7 +236,7 @@ _GRID_DEFAULTS = dict(
     rotational_damping_constant=0.0,
     legacy_nu=10.0,
     joint="fixed",  # "fixed" (rigid corners, R* from the initial frames), "hinge" or "free"
-    joint_k=None,  # None -> 0.5·EA/l̂ (of the order of one element's axial stiffness)
+    joint_k=None,  # None -> 0.25·EA/l̂ (of the order of one element's axial stiffness; keeps dt = 1e-4 within the §9 estimate for 4x4)
     joint_nu=0.0,
     joint_kt=None,  # None -> 0.25·EI/l̂
     joint_nut=0.0,
@@ -333,7 +333,7 @@ def _build_grid(cfg: dict):
     l_hat = edge / n
     A = math.pi * r * r
     k_joint = cfg.get("joint_k")
-    k_joint = 0.5 * E * A / l_hat if k_joint is None else positive_float(k_joint, "joint_k", allow_zero=True)
+    k_joint = 0.25 * E * A / l_hat if k_joint is None else positive_float(k_joint, "joint_k", allow_zero=True)
     kt = cfg.get("joint_kt")
     kt = 0.25 * E * (A * A / (4 * math.pi)) / l_hat if kt is None else positive_float(kt, "joint_kt", allow_zero=True)
     nu = positive_float(cfg["joint_nu"], "joint_nu", allow_zero=True)

@@ -63,6 +63,8 @@ struct Rod {
   VecX legacy_nu_force, legacy_nu_torque;
 
   VecX inv_rest_lengths, inv_rest_voronoi_lengths, inv_mass;  // reciprocals (hot path)
+  Mat3X S_diag, B_diag, J_diag, Jinv_diag;  // diagonals of S, B, J, J⁻¹ (hot path)
+  bool diagonal_ = true;                    // all of S, B, J, J⁻¹ diagonal
 
   // ---- state ----
   Mat3X position, velocity, omega;
