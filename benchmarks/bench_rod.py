@@ -117,9 +117,9 @@ def batch_case(n_traj: int, seconds: float, ref_us_per_step: float | None):
     T = int(round(seconds / model.sample_dt))
     rng = np.random.default_rng(0)
     U = rng.uniform(-1, 1, (n_traj, T, model.n_inputs))
-    w0 = time.perf_counter()
+    w0, c0 = time.perf_counter(), time.process_time()
     res = rod.simulate_batch(model, U, progress=False)
-    wall = time.perf_counter() - w0
+    wall, cpu = time.perf_counter() - w0, time.process_time() - c0
     steps = n_traj * T * model.steps_per_sample
     out = {
         "case": f"batch_arm_{n_traj}x{seconds:g}s",
@@ -127,6 +127,9 @@ def batch_case(n_traj: int, seconds: float, ref_us_per_step: float | None):
         "target_s": 60.0 * n_traj / 1000 * seconds / 3.0,
         "steps": steps,
         "softkoop_us_per_step_effective": 1e6 * wall / steps,
+        "cpu_s_all_threads": cpu,
+        "projected_wall_s_on_idle_cores": cpu / (os.cpu_count() or 1),
+        "load_average_1min": os.getloadavg()[0],
         "threads": os.cpu_count(),
         "finite": bool(np.all(np.isfinite(res.y))),
         "machine": MACHINE,
@@ -138,11 +141,45 @@ def batch_case(n_traj: int, seconds: float, ref_us_per_step: float | None):
     return out
 
 
+def convergence_case(n_elements_list=(10, 20, 40, 80)):
+    """Steel cantilever vs beam theory under mesh refinement (static sag and f1)."""
+    rows = []
+    for n_e in n_elements_list:
+        c = rod.cantilever(n_elements=n_e)
+        dt = min(4e-7, 0.95 * c.stable_dt())
+        damped = c.with_overrides(dt=dt, sample_dt=dt * round(1e-3 / dt), damping="uniform", damping_constant=140.0)
+        sag = -damped.simulate(np.zeros((150, 0))).tracking[-1, -1, 2]
+        free = c.with_overrides(dt=dt, sample_dt=dt * round(1e-4 / dt))
+        res = free.simulate(np.zeros((2000, 0)))
+        z = res.tracking[:, -1, 2]
+        zc = z - 0.5 * (z.max() + z.min())
+        i = np.where((zc[:-1] < 0) & (zc[1:] >= 0))[0]
+        tc = res.t[i] - zc[i] * (res.t[i + 1] - res.t[i]) / (zc[i + 1] - zc[i])
+        f1 = 1.0 / np.mean(np.diff(tc))
+        row = {"case": f"cantilever_convergence_ne{n_e}", "n_elements": n_e, "dt": dt, "sag_mm": 1e3 * sag,
+               "sag_over_beam": sag / 3.370e-3, "f1_hz": f1, "f1_over_beam": f1 / 10.67}
+        if rows:
+            prev = rows[-1]
+            row["richardson_sag_over_beam"] = (2 * row["sag_mm"] - prev["sag_mm"]) / 3.370
+            row["richardson_f1_over_beam"] = (2 * f1 - prev["f1_hz"]) / 10.67
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+    return rows
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="fewer repeats and a 100-trajectory batch")
     ap.add_argument("--no-batch", action="store_true")
+    ap.add_argument("--batch-only", type=int, default=0, help="only the batch case with this many trajectories")
+    ap.add_argument("--convergence", action="store_true", help="only the cantilever mesh-refinement table")
     args = ap.parse_args(argv)
+    if args.convergence:
+        convergence_case()
+        return
+    if args.batch_only:
+        batch_case(args.batch_only, 3.0, None)
+        return
     repeats = 5 if args.quick else 15
     u = np.random.default_rng(1).uniform(-1, 1, 10)
     results = {}

@@ -88,7 +88,7 @@ _ARM_DEFAULTS = dict(
     legacy_nu=10.0,
     muscle_directions=["normal", "binormal"],
     n_control_points=5,
-    torque_scale=30.0,
+    torque_scale=40.0,
     max_rate_of_change=None,  # None: inputs jump (max_rate = inf)
     gravity=False,
     acc_gravity=[0.0, 0.0, -9.81],
@@ -109,9 +109,10 @@ def soft_arm(**overrides) -> RodModel:
 
     Inputs (10): u[0:5] are the control values of the normal (d1) spline muscle, u[5:10]
     those of the binormal (d2) one, each in [−1, 1] and multiplied by ``torque_scale``
-    [N·m per element]. The default torque_scale = 30 lets |u| ≤ 1 curl the arm into C, S and
-    inverted-U shapes and bring the tip from [0, 0, 1] to around [0.1, 0.2, 0.3] (see
-    benchmarks/results/rod.md for the reachability check).
+    [N·m per element]. With the default torque_scale = 40, |u| = 0.5 on one muscle already
+    curls the arm past an inverted U (C, S and U shapes need |u| < 1); the tip target
+    [0.1, 0.2, 0.3] was *not* reached exactly in our search: the closest steady state found is
+    [0.142, 0.142, 0.348] (0.086 m away) at u = (−0.8·1₅, 0.8·1₅); see benchmarks/results/rod.md.
 
     Outputs (18): positions of the 6 tracking nodes round(i·n_e/5), i = 0..5 (base included).
 
