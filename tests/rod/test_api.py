@@ -342,3 +342,25 @@ def test_numba_float64_arrays_accepted():
               r.radius, r.density, youngs_modulus=1e6, shear_modulus=1e6 / 3)
     s.finalize()
     np.testing.assert_allclose(s.position(0), r.position_collection.T)
+
+
+def test_batch_tqdm_progress_bar_runs(arm, capsys):
+    b = rod.simulate_batch(arm, np.zeros((2, 2, 10)), progress=True)
+    assert b.y.shape == (2, 3, 18)
+
+
+def test_batch_ctrl_c_stops_cleanly(arm):
+    """SIGINT during a batch raises KeyboardInterrupt promptly; the interpreter stays usable."""
+    import os
+    import signal
+    import threading
+    import time
+
+    timer = threading.Timer(0.3, lambda: os.kill(os.getpid(), signal.SIGINT))
+    timer.start()
+    t0 = time.perf_counter()
+    with pytest.raises(KeyboardInterrupt):
+        rod.simulate_batch(arm, np.zeros((400, 300, 10)), threads=2, progress=False)
+    timer.join()
+    assert time.perf_counter() - t0 < 30.0  # 400 x 3 s would take minutes
+    assert arm.simulate(np.zeros((1, 10))).y.shape == (2, 18)
