@@ -212,7 +212,10 @@ void Rod::update_kinematics(double prefac) {
   double* x = position.data();
   const double* v = velocity.data();
   for (int i = 0; i < 3 * nn; ++i) x[i] += prefac * v[i];
-  for (int k = 0; k < n_elems; ++k) rotate_in_place(director[k], prefac, omega.col(k).data());
+  int k = 0;
+  for (; k + 1 < n_elems; k += 2)
+    rotate_pair_in_place(director[k], director[k + 1], prefac, omega.col(k).data(), omega.col(k + 1).data());
+  if (k < n_elems) rotate_in_place(director[k], prefac, omega.col(k).data());
 }
 
 void Rod::compute_geometry_and_strains() {
