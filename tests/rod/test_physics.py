@@ -159,3 +159,19 @@ def test_stable_dt_includes_joint_stiffness():
     # 2x2 grid each of the 4 rod ends carries 3 joints (every pair is joined)
     m_node = 1000 * np.pi * 0.05**2 * 0.05 / 2
     assert stiff.stable_dt() == pytest.approx(1 / np.sqrt(3 * 2e8 / m_node), rel=0.1)
+
+
+def test_legacy_per_length_damping_rate_is_nu_over_rho_A():
+    """§4.1: a uniformly translating free rod decays at rate ν/(ρA) under the legacy model."""
+    nu, rho, r = 10.0, 1000.0, 0.05
+    s = core.RodSystem()
+    s.add_straight_rod(10, np.zeros(3), np.array([1.0, 0, 0]), np.array([0, 0, 1.0]), 1.0, r, rho,
+                       youngs_modulus=1e7, shear_modulus=1e7 / 3)
+    s.set_legacy_damping(0, nu)
+    s.finalize()
+    s.velocity(0)[:, 1] = 1.0
+    dt, n = 1e-4, 5000
+    s.step(dt, n)
+    rate = nu / (rho * np.pi * r**2)  # 1.2732 1/s
+    np.testing.assert_allclose(s.velocity(0)[:, 1], np.exp(-rate * n * dt), rtol=1e-3)
+    np.testing.assert_allclose(s.velocity(0)[:, 1], s.velocity(0)[0, 1], rtol=1e-12)  # stays uniform
