@@ -15,8 +15,8 @@
 #include "softkoop/rod/simulate.hpp"
 #include "softkoop/rod/system.hpp"
 
-#ifndef SOFTKOOP_NO_MALLOC_CHECKS
-// Count heap allocations while `g_counting` is set (replaces the global operator new).
+// Count heap allocations while `g_counting` is set (replaces the global operator new; this
+// catches every allocation, not only Eigen's, and works in any build type incl. sanitizers).
 static std::atomic<bool> g_counting{false};
 static std::atomic<long> g_allocations{0};
 void* operator new(std::size_t n) {
@@ -26,7 +26,6 @@ void* operator new(std::size_t n) {
 }
 void operator delete(void* p) noexcept { std::free(p); }
 void operator delete(void* p, std::size_t) noexcept { std::free(p); }
-#endif
 
 using namespace softkoop;
 using namespace softkoop::rod;
@@ -174,7 +173,6 @@ TEST(RodSystem, DivergenceThrowsSimulationDiverged) {
   }
 }
 
-#ifndef SOFTKOOP_NO_MALLOC_CHECKS
 TEST(RodSystem, StepAllocatesNothingAfterSetup) {
   RodSystem s = arm_system();
   // a two-rod system with every joint type, so joints are covered too
@@ -209,4 +207,3 @@ TEST(RodSystem, StepAllocatesNothingAfterSetup) {
   g_counting = false;
   EXPECT_EQ(g_allocations.load(), 0);
 }
-#endif
