@@ -1,0 +1,187 @@
+#pragma once
+// Per-element rotation kernels of the discrete Cosserat rod (shared/design/cosserat.md §3.4–3.5).
+//
+// Directors are stored as row-major 3x3 blocks Q whose *rows* are d1, d2, d3 (lab components),
+// so Q·w_lab gives local components. The float operation order follows PyElastica 1.0.0
+// (elastica/_rotations.py) so that trajectories agree to round-off.
+
+#include <Eigen/Core>
+#include <cmath>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
+#include "softkoop/common/types.hpp"
+
+namespace softkoop::rod {
+
+/// Row-major 3x3 matrix: memory of a std::vector<Mat3R> is numpy (N, 3, 3) C-order.
+using Mat3R = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
+
+/// Q ← R(scale·ω)·Q with R(u) = exp(−[u]×) (Rodrigues, §3.5). `omega` is in the local frame.
+/// The axis is normalised with |ω| + 1e-14 and the angle is |ω|·scale, as PyElastica does.
+inline void rotate_in_place(Mat3R& Q, double scale, const double* omega) {
+  const double w0 = omega[0], w1 = omega[1], w2 = omega[2];
+  const double ww = w0 * w0 + w1 * w1 + w2 * w2;
+  const double t = scale * scale * ww;  // θ², θ = scale·|ω|
+  double sv0, sv1, sv2, c00, c11, c22, c01, c02, c12;  // sinθ·v̂ and (1 − cosθ)·v̂v̂ᵀ
+  if (t < 1e-4) {
+    // Small angle (every half step of a stable run): sinθ/|ω| = scale·(sinθ/θ) and
+    // (1 − cosθ)/|ω|² = scale²·(1 − cosθ)/θ² as series in θ² (truncation < 3e-22), so no
+    // sqrt/division is needed. PyElastica normalises by |ω| + 1e-14; the difference is
+    // ~1e-14·scale in the rotation angle (far below round-off of the state).
+    const double sinc = scale * (1.0 + t * (-1.0 / 6.0 + t * (1.0 / 120.0 + t * (-1.0 / 5040.0))));
+    const double cosc = scale * scale * (0.5 + t * (-1.0 / 24.0 + t * (1.0 / 720.0 + t * (-1.0 / 40320.0))));
+    sv0 = sinc * w0;
+    sv1 = sinc * w1;
+    sv2 = sinc * w2;
+    c00 = cosc * w0 * w0;
+    c11 = cosc * w1 * w1;
+    c22 = cosc * w2 * w2;
+    c01 = cosc * w0 * w1;
+    c02 = cosc * w0 * w2;
+    c12 = cosc * w1 * w2;
+  } else {  // PyElastica's form (elastica/_rotations.py::_get_rotation_matrix)
+    double theta = std::sqrt(ww);
+    const double inv = 1.0 / (theta + 1e-14);
+    const double v0 = w0 * inv, v1 = w1 * inv, v2 = w2 * inv;
+    theta *= scale;
+    const double sn = std::sin(theta), c1 = 1.0 - std::cos(theta);
+    sv0 = sn * v0;
+    sv1 = sn * v1;
+    sv2 = sn * v2;
+    c00 = c1 * v0 * v0;
+    c11 = c1 * v1 * v1;
+    c22 = c1 * v2 * v2;
+    c01 = c1 * v0 * v1;
+    c02 = c1 * v0 * v2;
+    c12 = c1 * v1 * v2;
+  }
+  // R = I − sinθ[v̂]× + (1 − cosθ)[v̂]×², written as scalars and applied straight into Q (a
+  // temporary 3x3 copy caused store-forwarding stalls).
+  const double r00 = 1.0 - (c11 + c22);
+  const double r11 = 1.0 - (c00 + c22);
+  const double r22 = 1.0 - (c00 + c11);
+  const double r01 = sv2 + c01;
+  const double r10 = -sv2 + c01;
+  const double r02 = -sv1 + c02;
+  const double r20 = sv1 + c02;
+  const double r12 = sv0 + c12;
+  const double r21 = -sv0 + c12;
+  double* q = Q.data();  // row-major: q[3*i + j] = Q(i, j)
+  for (int j = 0; j < 3; ++j) {
+    const double a = q[j], b = q[3 + j], c = q[6 + j];
+    q[j] = r00 * a + r01 * b + r02 * c;
+    q[3 + j] = r10 * a + r11 * b + r12 * c;
+    q[6 + j] = r20 * a + r21 * b + r22 * c;
+  }
+}
+
+/// Two elements at once with SSE2 (baseline x86-64): the same operations as the small-angle
+/// path of rotate_in_place in each lane, so results are bit-identical to two scalar calls.
+/// Falls back to the scalar kernel when either angle is not small.
+inline void rotate_pair_in_place(Mat3R& Qa, Mat3R& Qb, double scale, const double* wa, const double* wb) {
+#if defined(__SSE2__)
+  const __m128d w0 = _mm_set_pd(wb[0], wa[0]), w1 = _mm_set_pd(wb[1], wa[1]), w2 = _mm_set_pd(wb[2], wa[2]);
+  const __m128d ww = _mm_add_pd(_mm_add_pd(_mm_mul_pd(w0, w0), _mm_mul_pd(w1, w1)), _mm_mul_pd(w2, w2));
+  const __m128d s2 = _mm_set1_pd(scale * scale);
+  const __m128d t = _mm_mul_pd(s2, ww);
+  alignas(16) double tt[2];
+  _mm_store_pd(tt, t);
+  if (!(tt[0] < 1e-4 && tt[1] < 1e-4)) {
+    rotate_in_place(Qa, scale, wa);
+    rotate_in_place(Qb, scale, wb);
+    return;
+  }
+  auto c = [](double x) { return _mm_set1_pd(x); };
+  // sinc = scale·(1 + t(−1/6 + t(1/120 + t(−1/5040))))
+  __m128d p = _mm_add_pd(c(1.0 / 120.0), _mm_mul_pd(t, c(-1.0 / 5040.0)));
+  p = _mm_add_pd(c(-1.0 / 6.0), _mm_mul_pd(t, p));
+  p = _mm_add_pd(c(1.0), _mm_mul_pd(t, p));
+  const __m128d sinc = _mm_mul_pd(c(scale), p);
+  // cosc = scale²·(1/2 + t(−1/24 + t(1/720 + t(−1/40320))))
+  __m128d q = _mm_add_pd(c(1.0 / 720.0), _mm_mul_pd(t, c(-1.0 / 40320.0)));
+  q = _mm_add_pd(c(-1.0 / 24.0), _mm_mul_pd(t, q));
+  q = _mm_add_pd(c(0.5), _mm_mul_pd(t, q));
+  const __m128d cosc = _mm_mul_pd(s2, q);
+  const __m128d sv0 = _mm_mul_pd(sinc, w0), sv1 = _mm_mul_pd(sinc, w1), sv2 = _mm_mul_pd(sinc, w2);
+  const __m128d cw0 = _mm_mul_pd(cosc, w0), cw1 = _mm_mul_pd(cosc, w1);
+  const __m128d c00 = _mm_mul_pd(cw0, w0), c11 = _mm_mul_pd(cw1, w1), c22 = _mm_mul_pd(_mm_mul_pd(cosc, w2), w2);
+  const __m128d c01 = _mm_mul_pd(cw0, w1), c02 = _mm_mul_pd(cw0, w2), c12 = _mm_mul_pd(cw1, w2);
+  const __m128d one = c(1.0);
+  const __m128d neg = c(-0.0);  // sign flip, exactly like scalar unary minus
+  const __m128d r00 = _mm_sub_pd(one, _mm_add_pd(c11, c22));
+  const __m128d r11 = _mm_sub_pd(one, _mm_add_pd(c00, c22));
+  const __m128d r22 = _mm_sub_pd(one, _mm_add_pd(c00, c11));
+  const __m128d r01 = _mm_add_pd(sv2, c01), r10 = _mm_add_pd(_mm_xor_pd(sv2, neg), c01);
+  const __m128d r02 = _mm_add_pd(_mm_xor_pd(sv1, neg), c02), r20 = _mm_add_pd(sv1, c02);
+  const __m128d r12 = _mm_add_pd(sv0, c12), r21 = _mm_add_pd(_mm_xor_pd(sv0, neg), c12);
+  double* qa = Qa.data();
+  double* qb = Qb.data();
+  for (int j = 0; j < 3; ++j) {
+    const __m128d a = _mm_set_pd(qb[j], qa[j]), b = _mm_set_pd(qb[3 + j], qa[3 + j]),
+                  cc = _mm_set_pd(qb[6 + j], qa[6 + j]);
+    const __m128d n0 = _mm_add_pd(_mm_add_pd(_mm_mul_pd(r00, a), _mm_mul_pd(r01, b)), _mm_mul_pd(r02, cc));
+    const __m128d n1 = _mm_add_pd(_mm_add_pd(_mm_mul_pd(r10, a), _mm_mul_pd(r11, b)), _mm_mul_pd(r12, cc));
+    const __m128d n2 = _mm_add_pd(_mm_add_pd(_mm_mul_pd(r20, a), _mm_mul_pd(r21, b)), _mm_mul_pd(r22, cc));
+    _mm_storel_pd(qa + j, n0);
+    _mm_storeh_pd(qb + j, n0);
+    _mm_storel_pd(qa + 3 + j, n1);
+    _mm_storeh_pd(qb + 3 + j, n1);
+    _mm_storel_pd(qa + 6 + j, n2);
+    _mm_storeh_pd(qb + 6 + j, n2);
+  }
+#else
+  rotate_in_place(Qa, scale, wa);
+  rotate_in_place(Qb, scale, wb);
+#endif
+}
+
+/// Axis-angle vector u with Q1 ≈ exp(−[u]×)·Q0, i.e. vec(log(Q0·Q1ᵀ)) (§3.4, PyElastica
+/// `_inv_rotate` on the pair (Q0, Q1)). The trace is clipped to [−1, 3]; θ gets +1e-14.
+inline Vec3 inv_rotate(const Mat3R& Q0, const Mat3R& Q1) {
+  auto dot = [&](int a, int b) {  // (Q1 Q0ᵀ)_ab = Σ_c Q1[a,c] Q0[b,c]
+    return Q1(a, 0) * Q0(b, 0) + Q1(a, 1) * Q0(b, 1) + Q1(a, 2) * Q0(b, 2);
+  };
+  Vec3 w(dot(2, 1) - dot(1, 2), dot(0, 2) - dot(2, 0), dot(1, 0) - dot(0, 1));
+  double trace = (dot(0, 0) + dot(1, 1)) + dot(2, 2);
+  trace = std::min(trace, 3.0);
+  trace = std::max(trace, -1.0);
+  // θ/sin θ with cos θ = 1 − u. For small u (θ < 0.045) use the series
+  // acos(1−u)/sqrt(1−(1−u)²) = S(u/2)/sqrt(1−u/2), S(z) = Σ c_n z^n, c_n = (2n)!/(4ⁿ(n!)²(2n+1))
+  // (truncation < 1e-19); otherwise PyElastica's acos/sin form. Both agree to ~1e-16.
+  const double u = 1.0 - (0.5 * trace - 0.5);
+  double ratio;
+  if (u < 1e-3) {
+    const double z = 0.5 * u;
+    const double S = 1.0 + z * (1.0 / 6.0 + z * (3.0 / 40.0 + z * (5.0 / 112.0 + z * (35.0 / 1152.0 + z * (63.0 / 2816.0)))));
+    // 1/sqrt(1 − z) = Σ binom(2n, n) (z/4)ⁿ, truncation < 1e-18 for z < 5e-4
+    const double P = 1.0 + z * (0.5 + z * (3.0 / 8.0 + z * (5.0 / 16.0 + z * (35.0 / 128.0 + z * (63.0 / 256.0)))));
+    ratio = S * P;
+  } else {
+    const double theta = std::acos(0.5 * trace - 0.5) + 1e-14;
+    ratio = theta / std::sin(theta);
+  }
+  return w * (-0.5 * ratio);
+}
+
+/// Local-frame matrix-vector product M·v in PyElastica's summation order.
+inline Vec3 matvec(const Mat3R& M, const Vec3& v) {
+  return Vec3(M(0, 0) * v[0] + M(0, 1) * v[1] + M(0, 2) * v[2],
+              M(1, 0) * v[0] + M(1, 1) * v[1] + M(1, 2) * v[2],
+              M(2, 0) * v[0] + M(2, 1) * v[1] + M(2, 2) * v[2]);
+}
+
+/// Mᵀ·v (local → lab for directors).
+inline Vec3 matTvec(const Mat3R& M, const Vec3& v) {
+  return Vec3(M(0, 0) * v[0] + M(1, 0) * v[1] + M(2, 0) * v[2],
+              M(0, 1) * v[0] + M(1, 1) * v[1] + M(2, 1) * v[2],
+              M(0, 2) * v[0] + M(1, 2) * v[1] + M(2, 2) * v[2]);
+}
+
+/// a × b in PyElastica's `_batch_cross` order.
+inline Vec3 cross(const Vec3& a, const Vec3& b) {
+  return Vec3(a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]);
+}
+
+}  // namespace softkoop::rod
