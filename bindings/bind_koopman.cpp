@@ -1,0 +1,270 @@
+// softkoop._core.koopman: EDMD dictionary, batch and online fits, linear rollouts
+// (cpp/include/softkoop/koopman/). Thin layer: arrays are checked here, policy (scalers,
+// warnings, defaults) lives in python/softkoop/edmd.py and linear_model.py.
+#include "softkoop/koopman/dictionary.hpp"
+#include "softkoop/koopman/edmd.hpp"
+#include "softkoop/koopman/linear_model.hpp"
+#include "softkoop/koopman/rls.hpp"
+
+#include "common.hpp"
+#include "registry.hpp"
+
+namespace softkoop::bindings {
+namespace {
+
+using namespace softkoop::koopman;
+
+RbfKind parse_rbf(const std::string& s) {
+  if (s == "none") return RbfKind::None;
+  if (s == "thin_plate") return RbfKind::ThinPlate;
+  if (s == "gaussian") return RbfKind::Gaussian;
+  throw InvalidArgument("rbf: expected 'none', 'thin_plate' or 'gaussian', got '" + s + "'");
+}
+
+std::string rbf_name(RbfKind k) {
+  switch (k) {
+    case RbfKind::ThinPlate: return "thin_plate";
+    case RbfKind::Gaussian: return "gaussian";
+    default: return "none";
+  }
+}
+
+// A C-contiguous float64 2-D array with the given number of columns, as a row-major map.
+TrajectoryMap row_map(const py::array& a, const std::string& name, Index cols) {
+  check_array(a, name.c_str(), {-1, static_cast<py::ssize_t>(cols)});
+  if (!(a.flags() & py::array::c_style))
+    throw InvalidArgument(name + ": expected a C-contiguous array (np.ascontiguousarray)");
+  return TrajectoryMap(static_cast<const double*>(a.data()), a.shape(0), a.shape(1));
+}
+
+std::vector<Trajectory> trajectories(const Dictionary& dict, const py::list& Ys, const py::list& Us) {
+  if (Ys.size() != Us.size())
+    throw InvalidArgument("Y, U: expected the same number of trajectories, got " +
+                          std::to_string(Ys.size()) + " and " + std::to_string(Us.size()));
+  std::vector<Trajectory> out;
+  out.reserve(Ys.size());
+  for (size_t i = 0; i < Ys.size(); ++i) {
+    // Only real arrays: a converted temporary would not outlive this call's maps.
+    if (!py::isinstance<py::array>(Ys[i]) || !py::isinstance<py::array>(Us[i]))
+      throw InvalidArgument("Y[" + std::to_string(i) + "], U[" + std::to_string(i) +
+                            "]: expected numpy arrays");
+    py::array y = Ys[i].cast<py::array>();
+    py::array u = Us[i].cast<py::array>();
+    auto Y = row_map(y, "Y[" + std::to_string(i) + "]", dict.n_outputs());
+    auto U = row_map(u, "U[" + std::to_string(i) + "]", dict.n_inputs());
+    out.push_back(Trajectory{Y, U});
+  }
+  return out;
+}
+
+py::array_t<double> rowmajor_out(Index rows, Index cols) {
+  return py::array_t<double>({static_cast<py::ssize_t>(rows), static_cast<py::ssize_t>(cols)});
+}
+
+void bind_koopman(py::module_& root) {
+  py::module_ m = root.def_submodule("koopman", "EDMD with control and delays, online RLS, rollouts.");
+
+  py::class_<Dictionary>(m, "Dictionary",
+                         "psi(zeta) = [zeta; monomials deg 2..P; RBFs; 1] on the Bruder delay "
+                         "state zeta = [y_k..y_{k-d}, u_{k-1}..u_{k-d}] (scaled coordinates).")
+      .def(py::init([](Index p, Index mm, Index d, Index degree, const std::string& rbf,
+                       py::object centres, double shape) {
+             DictionarySpec s;
+             s.n_outputs = p;
+             s.n_inputs = mm;
+             s.delays = d;
+             s.degree = degree;
+             s.rbf = parse_rbf(rbf);
+             if (!centres.is_none()) {
+               py::array c = centres.cast<py::array>();
+               s.rbf_centres = as_matrix(c, "rbf_centres");
+             }
+             s.rbf_shape = shape;
+             return Dictionary(std::move(s));
+           }),
+           py::arg("n_outputs"), py::arg("n_inputs"), py::arg("delays"), py::arg("degree") = 1,
+           py::arg("rbf") = "none", py::arg("rbf_centres") = py::none(), py::arg("rbf_shape") = 1.0)
+      .def_property_readonly("n_outputs", &Dictionary::n_outputs)
+      .def_property_readonly("n_inputs", &Dictionary::n_inputs)
+      .def_property_readonly("delays", &Dictionary::delays)
+      .def_property_readonly("degree", [](const Dictionary& d) { return d.spec().degree; })
+      .def_property_readonly("rbf", [](const Dictionary& d) { return rbf_name(d.spec().rbf); })
+      .def_property_readonly("rbf_centres", [](const Dictionary& d) { return d.spec().rbf_centres; })
+      .def_property_readonly("rbf_shape", [](const Dictionary& d) { return d.spec().rbf_shape; })
+      .def_property_readonly("n_zeta", &Dictionary::n_zeta)
+      .def_property_readonly("n_monomials", &Dictionary::n_monomials)
+      .def_property_readonly("n_rbf", &Dictionary::n_rbf)
+      .def_property_readonly("n_features", &Dictionary::n_features)
+      .def("monomial_exponents", &Dictionary::monomial_exponents, py::arg("j"))
+      .def(
+          "lift",
+          [](const Dictionary& d, const py::array& Z) {
+            auto Zm = row_map(Z, "zeta", d.n_zeta());  // (K, n_zeta) C-order = n_zeta x K col-major
+            Eigen::Map<const MatX> Zc(Zm.data(), d.n_zeta(), Zm.rows());
+            auto out = rowmajor_out(Zm.rows(), d.n_features());
+            Eigen::Map<MatX> P(out.mutable_data(), d.n_features(), Zm.rows());
+            without_gil([&] { d.lift_columns(Zc, P); });
+            return out;
+          },
+          py::arg("zeta"), "psi of each row of zeta (K, n_zeta) -> (K, N).")
+      .def(
+          "delay_state",
+          [](const Dictionary& d, const py::array& yh, const py::array& uh) {
+            auto Y = row_map(yh, "y_hist", d.n_outputs());
+            auto U = row_map(uh, "u_hist", d.n_inputs());
+            return d.delay_state(Y, U);
+          },
+          py::arg("y_hist"), py::arg("u_hist"),
+          "zeta from y_hist (d+1, p) and u_hist (d, m), both oldest first.")
+      .def(
+          "lift_trajectory",
+          [](const Dictionary& d, const py::array& y, const py::array& u) {
+            auto Y = row_map(y, "Y", d.n_outputs());
+            auto U = row_map(u, "U", d.n_inputs());
+            if (U.rows() != Y.rows())
+              throw InvalidArgument("U: expected as many rows as Y");
+            const Index K = Y.rows() - d.delays();
+            if (K < 1) throw InvalidArgument("Y: needs at least d + 1 samples to form one delay state");
+            auto out = rowmajor_out(K, d.n_features());
+            Eigen::Map<MatX> P(out.mutable_data(), d.n_features(), K);
+            without_gil([&] {
+              MatX Z(d.n_zeta(), K);
+              d.delay_states(Y, U, d.delays(), K, Z);
+              d.lift_columns(Z, P);
+            });
+            return out;
+          },
+          py::arg("Y"), py::arg("U"), "psi(zeta_k) for k = d .. T-1 of one trajectory -> (T-d, N).");
+
+  m.def(
+      "fit_edmd",
+      [](const Dictionary& dict, const py::list& Ys, const py::list& Us, double alpha,
+         bool structured, const std::string& solver, const std::string& output_map,
+         bool fallback_to_qr, double rcond_min) {
+        EdmdOptions opt;
+        opt.alpha = alpha;
+        opt.structured = structured;
+        if (solver == "cholesky") opt.solver = Solver::Cholesky;
+        else if (solver == "qr") opt.solver = Solver::QR;
+        else throw InvalidArgument("solver: expected 'cholesky' or 'qr', got '" + solver + "'");
+        if (output_map == "select") opt.output_map = OutputMap::Select;
+        else if (output_map == "lstsq") opt.output_map = OutputMap::LeastSquares;
+        else throw InvalidArgument("C: expected 'select' or 'lstsq', got '" + output_map + "'");
+        opt.fallback_to_qr = fallback_to_qr;
+        opt.rcond_min = rcond_min;
+        auto trajs = trajectories(dict, Ys, Us);
+        EdmdResult r = without_gil([&] { return fit_edmd(dict, trajs, opt); });
+        py::dict out;
+        out["A"] = r.A;
+        out["B"] = r.B;
+        out["C"] = r.C;
+        out["learned_rows"] = r.learned_rows;
+        out["n_pairs"] = r.n_pairs;
+        out["n_regressors"] = r.n_regressors;
+        out["rank"] = r.rank;
+        out["rcond"] = r.rcond;
+        out["solver_used"] = r.solver_used;
+        out["warnings"] = r.warnings;
+        return out;
+      },
+      py::arg("dictionary"), py::arg("Y"), py::arg("U"), py::arg("alpha") = 0.0,
+      py::arg("structured") = true, py::arg("solver") = "cholesky", py::arg("C") = "select",
+      py::arg("fallback_to_qr") = true, py::arg("rcond_min") = 1e-12,
+      "Batch EDMD fit on lists of C-contiguous (T_i, p) / (T_i, m) float64 trajectories "
+      "(scaled). Returns a dict with A, B, C, learned_rows, n_pairs, rank, rcond, solver_used, "
+      "warnings.");
+
+  m.def(
+      "gram",
+      [](const Dictionary& dict, const py::list& Ys, const py::list& Us, bool structured) {
+        auto trajs = trajectories(dict, Ys, Us);
+        check_trajectories(dict, trajs);
+        auto rows = learned_rows(dict, structured);
+        MatX G, H;
+        without_gil([&] { accumulate_gram(dict, trajs, rows, 2048, G, H); });
+        return py::make_tuple(G, H);
+      },
+      py::arg("dictionary"), py::arg("Y"), py::arg("U"), py::arg("structured") = true,
+      "Gram matrices (G = sum v v^T, H = sum w v^T) of the regression (for tests and tools).");
+
+  py::class_<LinearRollout>(m, "LinearRollout", "z+ = A z + B u, y = C z rollouts.")
+      .def(py::init([](const py::array& A, const py::array& B, const py::array& C) {
+             MatX a = as_matrix(A, "A");
+             MatX b = as_matrix(B, "B", a.rows());
+             MatX c = as_matrix(C, "C", -1, a.rows());
+             return LinearRollout(std::move(a), std::move(b), std::move(c));
+           }),
+           py::arg("A"), py::arg("B"), py::arg("C"))
+      .def_property_readonly("output_is_selection", &LinearRollout::output_is_selection)
+      .def(
+          "simulate",
+          [](const LinearRollout& r, const py::array& z0, const py::array& U) {
+            check_array(z0, "z0", {static_cast<py::ssize_t>(r.n_state())});
+            auto Um = row_map(U, "U", r.n_inputs());
+            if (!(z0.flags() & py::array::c_style)) throw InvalidArgument("z0: must be contiguous");
+            auto out = rowmajor_out(Um.rows() + 1, r.n_outputs());
+            double* y = out.mutable_data();
+            without_gil([&] { r.simulate(static_cast<const double*>(z0.data()), Um.data(), Um.rows(), y); });
+            return out;
+          },
+          py::arg("z0"), py::arg("U"), "z0 (N,), U (T, m) -> Y (T+1, p).")
+      .def(
+          "simulate_batch",
+          [](const LinearRollout& r, const py::array& Z0, const py::array& U, int threads) {
+            check_array(Z0, "Z0", {-1, static_cast<py::ssize_t>(r.n_state())});
+            check_array(U, "U", {Z0.shape(0), -1, static_cast<py::ssize_t>(r.n_inputs())});
+            if (!(Z0.flags() & py::array::c_style) || !(U.flags() & py::array::c_style))
+              throw InvalidArgument("Z0, U: must be C-contiguous");
+            const Index batch = Z0.shape(0), T = U.shape(1);
+            py::array_t<double> out({static_cast<py::ssize_t>(batch), static_cast<py::ssize_t>(T + 1),
+                                     static_cast<py::ssize_t>(r.n_outputs())});
+            double* y = out.mutable_data();
+            without_gil([&] {
+              r.simulate_batch(static_cast<const double*>(Z0.data()),
+                               static_cast<const double*>(U.data()), batch, T, y, threads);
+            });
+            return out;
+          },
+          py::arg("Z0"), py::arg("U"), py::arg("threads") = 1,
+          "Z0 (B, N), U (B, T, m) -> Y (B, T+1, p).")
+      .def(
+          "final_state",
+          [](const LinearRollout& r, const py::array& z0, const py::array& U) {
+            check_array(z0, "z0", {static_cast<py::ssize_t>(r.n_state())});
+            auto Um = row_map(U, "U", r.n_inputs());
+            return r.final_state(static_cast<const double*>(z0.data()), Um.data(), Um.rows());
+          },
+          py::arg("z0"), py::arg("U"));
+
+  py::class_<OnlineEdmd>(m, "OnlineEdmd", "Recursive least squares EDMD (forgetting / window).")
+      .def(py::init<Dictionary, bool, double, double, Index>(), py::arg("dictionary"),
+           py::arg("structured") = true, py::arg("alpha") = 0.0, py::arg("forgetting") = 1.0,
+           py::arg("window") = 0)
+      .def(
+          "fit",
+          [](OnlineEdmd& o, const py::list& Ys, const py::list& Us) {
+            auto trajs = trajectories(o.dictionary(), Ys, Us);
+            without_gil([&] { o.fit(trajs); });
+          },
+          py::arg("Y"), py::arg("U"))
+      .def("reset_prior", &OnlineEdmd::reset_prior)
+      .def(
+          "partial_fit",
+          [](OnlineEdmd& o, const py::list& Ys, const py::list& Us) {
+            auto trajs = trajectories(o.dictionary(), Ys, Us);
+            without_gil([&] { o.partial_fit(trajs); });
+          },
+          py::arg("Y"), py::arg("U"))
+      .def_property_readonly("A", &OnlineEdmd::A)
+      .def_property_readonly("B", &OnlineEdmd::B)
+      .def_property_readonly("learned_rows", &OnlineEdmd::learned_rows)
+      .def_property_readonly("theta", [](const OnlineEdmd& o) { return o.rls().theta(); })
+      .def_property_readonly("inverse_gram", [](const OnlineEdmd& o) { return o.rls().inverse_gram(); })
+      .def_property_readonly("n_updates", [](const OnlineEdmd& o) { return o.rls().n_updates(); });
+}
+
+}  // namespace
+
+SOFTKOOP_BINDINGS(20, bind_koopman);
+
+}  // namespace softkoop::bindings
