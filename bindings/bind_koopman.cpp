@@ -164,6 +164,7 @@ void bind_koopman(py::module_& root) {
         out["rank"] = r.rank;
         out["rcond"] = r.rcond;
         out["solver_used"] = r.solver_used;
+        out["refined"] = r.refined;
         out["warnings"] = r.warnings;
         return out;
       },

@@ -7,16 +7,23 @@ training data (shared/design/koopman_mpc.md §1). Control code (DenseMPC, LQR) c
 LinearModel whatever produced it (EDMD, DeepKoopman, online RLS); it converts references,
 bounds and measurements with the model's scalers and lifts measured histories with
 ``model.lift``.
+
+Rollouts (``simulate``, ``simulate_batch``) run in C++ (softkoop._core.koopman.LinearRollout).
+``save``/``load`` use one ``.npz`` file holding A, B, C, both scalers, ``n_delays``, ``info``
+and, for an EDMD model, the dictionary spec, so a loaded model lifts histories exactly as the
+one that was saved.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+import json
+import os
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from softkoop._validation import as_array
 
-__all__ = ["AffineScaler", "LinearModel"]
+__all__ = ["AffineScaler", "DictionaryLift", "LinearModel"]
 
 
 @dataclass(frozen=True)
@@ -24,11 +31,16 @@ class AffineScaler:
     """x_scaled = (x - centre) / half_range, channel-wise.
 
     ``fit`` maps the data range of each channel to [-1, 1]; a constant channel gets
-    half_range 1 (kept, not dropped) and is listed in ``constant``.
+    half_range 1 (kept, not dropped) and is flagged in ``constant``.
     """
 
     centre: np.ndarray
     half_range: np.ndarray
+    constant: np.ndarray = field(default=None, compare=False)  # bool mask, set by fit
+
+    def __post_init__(self):
+        if self.constant is None:
+            object.__setattr__(self, "constant", np.zeros(np.shape(self.centre), dtype=bool))
 
     @classmethod
     def identity(cls, n: int) -> "AffineScaler":
@@ -41,8 +53,9 @@ class AffineScaler:
             raise ValueError(f"{name}: cannot fit a scaler on zero samples")
         lo, hi = x.min(axis=0), x.max(axis=0)
         half = (hi - lo) / 2.0
-        half = np.where(half > 1e-12 * np.maximum(1.0, np.abs(hi)), half, 1.0)
-        return cls((hi + lo) / 2.0, half)
+        const = ~(half > 1e-12 * np.maximum(1.0, np.abs(hi)))
+        half = np.where(const, 1.0, half)
+        return cls((hi + lo) / 2.0, half, const)
 
     @property
     def size(self) -> int:
@@ -59,6 +72,77 @@ class AffineScaler:
         return np.asarray(dx, dtype=np.float64) / self.half_range
 
 
+class DictionaryLift:
+    """The EDMD lift ``psi(zeta)`` as a serialisable callable (see koopman/dictionary.hpp).
+
+    ``zeta = [y_k, y_{k-1}, ..., y_{k-d}, u_{k-1}, ..., u_{k-d}]`` (Bruder ordering) and
+    ``psi = [zeta; monomials of degree 2..P; RBFs; 1]``, all in scaled coordinates.
+
+    Parameters
+    ----------
+    n_outputs, n_inputs, delays, degree : int
+    rbf : {"none", "thin_plate", "gaussian"}
+    rbf_centres : (n_rbf, n_zeta) array, optional
+    rbf_shape : float
+        Gaussian shape (1 / length scale), unused for thin-plate splines.
+    """
+
+    def __init__(self, n_outputs: int, n_inputs: int, delays: int, degree: int = 1,
+                 rbf: str = "none", rbf_centres=None, rbf_shape: float = 1.0):
+        from softkoop import _core
+
+        centres = None if rbf_centres is None else as_array(rbf_centres, "rbf_centres", ndim=2)
+        self.dictionary = _core.koopman.Dictionary(int(n_outputs), int(n_inputs), int(delays),
+                                                   int(degree), str(rbf), centres, float(rbf_shape))
+
+    @property
+    def n_features(self) -> int:
+        return int(self.dictionary.n_features)
+
+    @property
+    def delays(self) -> int:
+        return int(self.dictionary.delays)
+
+    def spec(self) -> dict:
+        """Everything needed to rebuild this lift (stored by ``LinearModel.save``)."""
+        d = self.dictionary
+        return {"n_outputs": d.n_outputs, "n_inputs": d.n_inputs, "delays": d.delays,
+                "degree": d.degree, "rbf": d.rbf, "rbf_centres": np.asarray(d.rbf_centres),
+                "rbf_shape": d.rbf_shape}
+
+    @classmethod
+    def from_spec(cls, spec: dict) -> "DictionaryLift":
+        centres = spec.get("rbf_centres")
+        if centres is not None and np.size(centres) == 0:
+            centres = None
+        return cls(spec["n_outputs"], spec["n_inputs"], spec["delays"], spec["degree"],
+                   spec["rbf"], centres, spec["rbf_shape"])
+
+    def __call__(self, y_hist, u_hist) -> np.ndarray:
+        """psi from *scaled* histories y_hist (d+1, p), u_hist (d, m), oldest first -> (N,)."""
+        y = np.ascontiguousarray(y_hist, dtype=np.float64)
+        u = np.ascontiguousarray(np.reshape(u_hist, (self.delays, self.dictionary.n_inputs)),
+                                 dtype=np.float64)
+        zeta = self.dictionary.delay_state(y, u)
+        return self.dictionary.lift(np.ascontiguousarray(zeta[None, :]))[0]
+
+    def lift_trajectory(self, Y, U) -> np.ndarray:
+        """psi(zeta_k) for k = d .. T-1 of one scaled trajectory Y (T, p), U (T, m) -> (T-d, N)."""
+        return self.dictionary.lift_trajectory(np.ascontiguousarray(Y, dtype=np.float64),
+                                               np.ascontiguousarray(U, dtype=np.float64))
+
+    def __repr__(self) -> str:
+        d = self.dictionary
+        return (f"DictionaryLift(p={d.n_outputs}, m={d.n_inputs}, delays={d.delays}, "
+                f"degree={d.degree}, rbf={d.rbf!r}, N={d.n_features})")
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=np.float64, copy=True, order="C")
+    a.setflags(write=False)
+    return a
+
+
 class LinearModel:
     """z+ = A z + B u, y = C z (scaled coordinates), with scalers and a lift.
 
@@ -68,24 +152,30 @@ class LinearModel:
     y_scaler, u_scaler : AffineScaler, optional (identity if omitted)
     lift : callable ``lift(y_hist, u_hist) -> z`` on *scaled* histories, optional
         ``y_hist`` is (n_delays + 1, p) oldest first, ``u_hist`` is (n_delays, m) oldest
-        first. The identifier that made the model provides it (EDMD: delay dictionary;
-        deep: encoder). Without one, the model can only be simulated from a given z0.
+        first. The identifier that made the model provides it (EDMD: a
+        :class:`DictionaryLift`; deep: encoder). Without one, the model can only be simulated
+        from a given z0.
     n_delays : int
         Number of past samples the lift needs (0 for a static lift).
+    info : dict, optional
+        Free-form provenance (fit statistics); saved as JSON.
+
+    A, B, C are stored as read-only copies so that the cached C++ rollout cannot go stale.
     """
 
     def __init__(self, A, B, C, *, y_scaler=None, u_scaler=None, lift=None, n_delays: int = 0,
                  info: dict | None = None):
-        self.A = as_array(A, "A", ndim=2)
-        n = self.A.shape[0]
-        if self.A.shape != (n, n):
-            raise ValueError(f"A: expected a square matrix, got shape {self.A.shape}")
-        self.B = as_array(B, "B", ndim=2)
-        if self.B.shape[0] != n:
-            raise ValueError(f"B: expected {n} rows to match A {self.A.shape}, got shape {self.B.shape}")
-        self.C = as_array(C, "C", ndim=2)
-        if self.C.shape[1] != n:
-            raise ValueError(f"C: expected {n} columns to match A {self.A.shape}, got shape {self.C.shape}")
+        A = as_array(A, "A", ndim=2)
+        n = A.shape[0]
+        if A.shape != (n, n):
+            raise ValueError(f"A: expected a square matrix, got shape {A.shape}")
+        B = as_array(B, "B", ndim=2)
+        if B.shape[0] != n:
+            raise ValueError(f"B: expected {n} rows to match A {A.shape}, got shape {B.shape}")
+        C = as_array(C, "C", ndim=2)
+        if C.shape[1] != n:
+            raise ValueError(f"C: expected {n} columns to match A {A.shape}, got shape {C.shape}")
+        self.A, self.B, self.C = _frozen(A), _frozen(B), _frozen(C)
         self.y_scaler = y_scaler or AffineScaler.identity(self.C.shape[0])
         self.u_scaler = u_scaler or AffineScaler.identity(self.B.shape[1])
         if self.y_scaler.size != self.n_outputs:
@@ -94,7 +184,13 @@ class LinearModel:
             raise ValueError(f"u_scaler: size {self.u_scaler.size} != n_inputs {self.n_inputs}")
         self.lift = lift
         self.n_delays = int(n_delays)
+        if self.n_delays < 0:
+            raise ValueError(f"n_delays: must be >= 0, got {n_delays}")
+        if isinstance(lift, DictionaryLift) and lift.delays != self.n_delays:
+            raise ValueError(f"n_delays: {n_delays} does not match the lift's delays {lift.delays}")
         self.info = dict(info or {})
+        self._rollout = None
+        self._rollout_key = None
 
     @property
     def n_state(self) -> int:
@@ -108,27 +204,148 @@ class LinearModel:
     def n_outputs(self) -> int:
         return self.C.shape[0]
 
+    def _core_rollout(self):
+        key = (id(self.A), id(self.B), id(self.C))
+        if self._rollout is None or self._rollout_key != key:
+            from softkoop import _core
+
+            self._rollout = _core.koopman.LinearRollout(
+                np.ascontiguousarray(self.A, dtype=np.float64),
+                np.ascontiguousarray(self.B, dtype=np.float64),
+                np.ascontiguousarray(self.C, dtype=np.float64))
+            self._rollout_key = key
+        return self._rollout
+
+    # -- lifting -------------------------------------------------------------------------
     def lift_history(self, y_hist, u_hist) -> np.ndarray:
-        """Lifted state from *physical* histories (scales them, then calls ``lift``)."""
+        """Lifted state from *physical* histories (scales them, then calls ``lift``).
+
+        Parameters
+        ----------
+        y_hist : (n_delays + 1, p) outputs, oldest first (the last row is the current y_k)
+        u_hist : (n_delays, m) inputs, oldest first (the last row is u_{k-1})
+
+        Returns
+        -------
+        z : (N,) scaled lifted state
+        """
         if self.lift is None:
             raise ValueError("this LinearModel has no lift; pass z0 directly")
         y = as_array(y_hist, "y_hist", shape=(self.n_delays + 1, self.n_outputs))
+        if np.size(u_hist) == 0 and self.n_delays * self.n_inputs == 0:
+            u_hist = np.zeros((self.n_delays, self.n_inputs))  # nothing to pass: any empty form
         u = as_array(u_hist, "u_hist", shape=(self.n_delays, self.n_inputs))
-        return np.asarray(self.lift(self.y_scaler.transform(y), self.u_scaler.transform(u)), dtype=np.float64)
+        return np.asarray(self.lift(self.y_scaler.transform(y), self.u_scaler.transform(u)),
+                          dtype=np.float64)
 
+    def lift_trajectory(self, Y, U) -> np.ndarray:
+        """Lifted states z_k, k = n_delays .. T-1, of a *physical* trajectory -> (T - d, N).
+
+        Y (T, p) and U (T, m) hold y_k and u_k at the same instant. Needs a DictionaryLift.
+        """
+        if not isinstance(self.lift, DictionaryLift):
+            raise ValueError("lift_trajectory needs an EDMD DictionaryLift; use lift_history")
+        y = as_array(Y, "Y", ndim=2, shape=(None, self.n_outputs))
+        u = as_array(U, "U", ndim=2, shape=(y.shape[0], self.n_inputs))
+        return self.lift.lift_trajectory(self.y_scaler.transform(y), self.u_scaler.transform(u))
+
+    # -- rollouts ------------------------------------------------------------------------
     def simulate(self, z0, U) -> np.ndarray:
-        """Roll the model out from z0 under scaled inputs U (T, m); returns scaled Y (T+1, p)."""
-        z = as_array(z0, "z0", shape=(self.n_state,)).copy()
+        """Roll the model out from z0 under scaled inputs U (T, m); returns scaled Y (T+1, p).
+
+        Row 0 is C z0; row k is C z_k after k steps. Runs in C++ with the GIL released.
+        """
+        z = as_array(z0, "z0", shape=(self.n_state,))
         u = as_array(U, "U", ndim=2)
         if u.shape[1] != self.n_inputs:
             raise ValueError(f"U: expected {self.n_inputs} columns, got shape {u.shape}")
-        out = np.empty((u.shape[0] + 1, self.n_outputs))
-        out[0] = self.C @ z
-        for k in range(u.shape[0]):
-            z = self.A @ z + self.B @ u[k]
-            out[k + 1] = self.C @ z
-        return out
+        return self._core_rollout().simulate(z, u)
+
+    def simulate_batch(self, Z0, U, *, threads: int = 1) -> np.ndarray:
+        """Batched rollouts: Z0 (B, N) and scaled U (B, T, m) -> scaled Y (B, T+1, p).
+
+        ``threads`` > 1 splits the batch over threads (identical results for any count).
+        """
+        z = as_array(Z0, "Z0", ndim=2, shape=(None, self.n_state))
+        u = as_array(U, "U", ndim=3)
+        if u.shape[0] != z.shape[0] or u.shape[2] != self.n_inputs:
+            raise ValueError(f"U: expected shape ({z.shape[0]}, T, {self.n_inputs}) to match "
+                             f"Z0 {z.shape}, got {u.shape}")
+        if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)):
+            raise TypeError(f"threads: expected an integer, got {type(threads).__name__}")
+        return self._core_rollout().simulate_batch(z, u, int(threads))
+
+    def predict(self, y_hist, u_hist, U) -> np.ndarray:
+        """Physical rollout from physical histories: outputs (T+1, p) in physical units.
+
+        Parameters
+        ----------
+        y_hist : (n_delays + 1, p), u_hist : (n_delays, m) physical histories, oldest first
+        U : (T, m) physical future inputs u_k, u_{k+1}, ...
+
+        Returns
+        -------
+        Y : (T + 1, p); row 0 reproduces C z_k (= y_k for an EDMD model).
+        """
+        z0 = self.lift_history(y_hist, u_hist)
+        u = as_array(U, "U", ndim=2, shape=(None, self.n_inputs))
+        return self.y_scaler.inverse_transform(self.simulate(z0, self.u_scaler.transform(u)))
+
+    # -- persistence ---------------------------------------------------------------------
+    def save(self, path) -> None:
+        """Write the model to ``path`` (.npz): matrices, scalers, n_delays, info, lift spec.
+
+        Only a :class:`DictionaryLift` (or no lift) can be stored; another callable raises
+        ValueError (save its parameters with the identifier that owns it).
+        """
+        arrays = {
+            "format": np.array("softkoop.LinearModel/1"),
+            "A": self.A, "B": self.B, "C": self.C,
+            "y_centre": self.y_scaler.centre, "y_half_range": self.y_scaler.half_range,
+            "y_constant": self.y_scaler.constant,
+            "u_centre": self.u_scaler.centre, "u_half_range": self.u_scaler.half_range,
+            "u_constant": self.u_scaler.constant,
+            "n_delays": np.array(self.n_delays),
+            "info": np.array(json.dumps(self.info, default=_json_default)),
+        }
+        if self.lift is None:
+            arrays["lift_kind"] = np.array("none")
+        elif isinstance(self.lift, DictionaryLift):
+            spec = self.lift.spec()
+            arrays["lift_kind"] = np.array("dictionary")
+            arrays["lift_spec"] = np.array(json.dumps({k: v for k, v in spec.items()
+                                                       if k != "rbf_centres"}))
+            arrays["lift_rbf_centres"] = np.asarray(spec["rbf_centres"], dtype=np.float64)
+        else:
+            raise ValueError("save: the lift is a plain callable and cannot be stored; only an "
+                             "EDMD DictionaryLift (or lift=None) is serialisable")
+        np.savez(os.fspath(path), **arrays)
+
+    @classmethod
+    def load(cls, path) -> "LinearModel":
+        """Read a model written by :meth:`save`."""
+        with np.load(os.fspath(path), allow_pickle=False) as f:
+            if "format" not in f or not str(f["format"]).startswith("softkoop.LinearModel/"):
+                raise ValueError(f"{path}: not a softkoop LinearModel file")
+            ys = AffineScaler(f["y_centre"], f["y_half_range"], f["y_constant"].astype(bool))
+            us = AffineScaler(f["u_centre"], f["u_half_range"], f["u_constant"].astype(bool))
+            kind = str(f["lift_kind"])
+            lift = None
+            if kind == "dictionary":
+                spec = json.loads(str(f["lift_spec"]))
+                spec["rbf_centres"] = f["lift_rbf_centres"]
+                lift = DictionaryLift.from_spec(spec)
+            return cls(f["A"], f["B"], f["C"], y_scaler=ys, u_scaler=us, lift=lift,
+                       n_delays=int(f["n_delays"]), info=json.loads(str(f["info"])))
 
     def __repr__(self) -> str:
         return (f"LinearModel(n_state={self.n_state}, n_inputs={self.n_inputs}, "
                 f"n_outputs={self.n_outputs}, n_delays={self.n_delays})")
+
+
+def _json_default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.generic):
+        return o.item()
+    raise TypeError(f"info: value of type {type(o).__name__} is not JSON-serialisable")

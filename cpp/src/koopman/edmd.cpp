@@ -83,9 +83,10 @@ void accumulate_gram(const Dictionary& dict, const std::vector<Trajectory>& traj
 namespace {
 
 // Solve X (r x n) = H (G + alpha I)^{-1} by LL^T; returns false if singular/ill-conditioned.
-bool solve_normal(MatX G, const MatX& H, double alpha, double rcond_min, MatX& X, double& rcond) {
+bool solve_normal(MatX G, const MatX& H, double alpha, double rcond_min, Eigen::LLT<MatX>& llt,
+                  MatX& X, double& rcond) {
   G.diagonal().array() += alpha;
-  Eigen::LLT<MatX> llt(G);
+  llt.compute(G);
   if (llt.info() != Eigen::Success) {
     rcond = 0.0;
     return false;
@@ -94,6 +95,27 @@ bool solve_normal(MatX G, const MatX& H, double alpha, double rcond_min, MatX& X
   if (!(rcond >= rcond_min)) return false;
   X = llt.solve(H.transpose()).transpose();
   return true;
+}
+
+// Iterative refinement with the residual recomputed from the data (not from G):
+//   X += [sum (w - X v) v^T - alpha X] (G + alpha I)^{-1}.
+// Forming G loses cond(G) * eps = cond(V)^2 * eps relative accuracy; each step multiplies the
+// error by about that factor, so one or two steps recover least-squares accuracy whenever
+// cond(V)^2 eps << 1 at the price of one extra pass over the data per step.
+void refine_normal(const Dictionary& dict, const std::vector<Trajectory>& trajs,
+                   const std::vector<Index>& rows, const EdmdOptions& opt,
+                   const Eigen::LLT<MatX>& llt, MatX& X) {
+  MatX E(X.rows(), X.cols()), R;
+  for (int it = 0; it < opt.refine_steps; ++it) {
+    E.noalias() = -opt.alpha * X;
+    for (const auto& t : trajs)
+      for_each_pair_chunk(dict, t, rows, opt.chunk, [&](const MatX& V, const MatX& W) {
+        R = W;
+        R.noalias() -= X * V;
+        E.noalias() += R * V.transpose();
+      });
+    X += llt.solve(E.transpose()).transpose();
+  }
 }
 
 // QR path: compress [V^T | W^T] chunk by chunk into R (n x n) and Q^T W^T, then SPQR.
@@ -156,9 +178,14 @@ EdmdResult fit_edmd(const Dictionary& dict, const std::vector<Trajectory>& trajs
   if (!use_qr || opt.output_map == OutputMap::LeastSquares)
     accumulate_gram(dict, trajs, out.learned_rows, opt.chunk, G, H);
   if (!use_qr) {
-    if (solve_normal(G, H, opt.alpha, opt.rcond_min, X, out.rcond)) {
+    Eigen::LLT<MatX> llt;
+    if (solve_normal(G, H, opt.alpha, opt.rcond_min, llt, X, out.rcond)) {
       out.solver_used = "cholesky";
       out.rank = n;
+      if (out.rcond < opt.refine_below) {
+        refine_normal(dict, trajs, out.learned_rows, opt, llt, X);
+        out.refined = true;
+      }
     } else {
       std::ostringstream os;
       os << "the regression is rank deficient or ill-conditioned (Cholesky rcond = " << out.rcond

@@ -8,7 +8,8 @@
 // chunk, so memory is O((N + m)^2) whatever the number of samples:
 //  * Solver::Cholesky: LL^T of G + alpha I (normal equations). If the factorisation fails or its
 //    reciprocal condition estimate is below `rcond_min`, the fit warns and, with
-//    `fallback_to_qr`, redoes the pass with the QR path instead of returning garbage.
+//    `fallback_to_qr`, redoes the pass with the QR path instead of returning garbage. Between
+//    `rcond_min` and `refine_below` the solution is refined with data residuals (see edmd.cpp).
 //  * Solver::QR: the data matrix [V^T | W^T] is compressed chunk by chunk with Householder QR into
 //    an (n x n) triangle R and Q^T W^T (same least-squares problem, O(n^2) memory), and the small
 //    problem min ||R X - Q^T W^T|| is solved by SuiteSparseQR, which reveals the rank (basic
@@ -47,6 +48,8 @@ struct EdmdOptions {
   OutputMap output_map = OutputMap::Select;
   bool fallback_to_qr = true;  ///< Cholesky: redo with QR when G is singular / ill-conditioned
   double rcond_min = 1e-12;    ///< Cholesky: reciprocal condition below this counts as singular
+  double refine_below = 1e-7;  ///< Cholesky: refine from the data when rcond(G) is below this
+  int refine_steps = 2;        ///< refinement passes (each one extra pass over the data)
   Index chunk = 2048;          ///< samples lifted at once (bounds the working memory)
 };
 
@@ -59,6 +62,7 @@ struct EdmdResult {
   Index rank = 0;                   ///< numerical rank of the regressor matrix (QR) or n (Cholesky)
   double rcond = 0.0;               ///< Cholesky reciprocal condition estimate (0 if not computed)
   std::string solver_used;          ///< "cholesky" or "qr"
+  bool refined = false;             ///< Cholesky solution was refined from the data residual
   std::vector<std::string> warnings;
 };
 
