@@ -1,0 +1,165 @@
+"""LinearModel: C++ rollouts against numpy loops, lifting, save/load, scalers, bad input."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from softkoop.edmd import EDMD
+from softkoop.linear_model import AffineScaler, DictionaryLift, LinearModel
+
+
+def numpy_rollout(A, B, C, z0, U):
+    z = z0.copy()
+    out = [C @ z]
+    for u in U:
+        z = A @ z + B @ u
+        out.append(C @ z)
+    return np.array(out)
+
+
+@pytest.fixture
+def random_model():
+    rng = np.random.default_rng(0)
+    N, m, p = 9, 3, 4
+    A = rng.normal(size=(N, N))
+    A *= 0.95 / max(abs(np.linalg.eigvals(A)))
+    return LinearModel(A, rng.normal(size=(N, m)), rng.normal(size=(p, N)))
+
+
+@pytest.mark.parametrize("T", [0, 1, 300, 700])  # crosses the 256-step input block
+def test_simulate_matches_numpy(random_model, T):
+    rng = np.random.default_rng(T)
+    z0 = rng.normal(size=random_model.n_state)
+    U = rng.uniform(-1, 1, (T, random_model.n_inputs))
+    ref = numpy_rollout(random_model.A, random_model.B, random_model.C, z0, U)
+    np.testing.assert_allclose(random_model.simulate(z0, U), ref, rtol=1e-12, atol=1e-12)
+
+
+def test_selection_output_fast_path_matches():
+    rng = np.random.default_rng(1)
+    N, m, p = 7, 2, 3
+    A = 0.3 * rng.normal(size=(N, N))
+    B = rng.normal(size=(N, m))
+    C = np.zeros((p, N))
+    C[[0, 1, 2], [0, 4, 2]] = 1.0
+    model = LinearModel(A, B, C)
+    z0 = rng.normal(size=N)
+    U = rng.normal(size=(50, m))
+    np.testing.assert_allclose(model.simulate(z0, U), numpy_rollout(A, B, C, z0, U), rtol=1e-12)
+    assert model._core_rollout().output_is_selection
+
+
+def test_simulate_batch_matches_and_thread_invariant(random_model):
+    rng = np.random.default_rng(2)
+    Z0 = rng.normal(size=(5, random_model.n_state))
+    U = rng.uniform(-1, 1, (5, 40, random_model.n_inputs))
+    Y1 = random_model.simulate_batch(Z0, U)
+    Y2 = random_model.simulate_batch(Z0, U, threads=2)
+    assert Y1.shape == (5, 41, random_model.n_outputs)
+    assert np.array_equal(Y1, Y2)
+    for b in range(5):
+        np.testing.assert_allclose(Y1[b], numpy_rollout(random_model.A, random_model.B,
+                                                        random_model.C, Z0[b], U[b]), rtol=1e-12)
+
+
+def test_bad_input_messages(random_model):
+    with pytest.raises(ValueError, match="z0"):
+        random_model.simulate(np.zeros(3), np.zeros((4, 3)))
+    with pytest.raises(ValueError, match="U: expected 3 columns"):
+        random_model.simulate(np.zeros(9), np.zeros((4, 2)))
+    with pytest.raises(ValueError, match="NaN"):
+        random_model.simulate(np.zeros(9), np.full((4, 3), np.nan))
+    with pytest.raises(ValueError, match=r"U: expected shape \(2, T, 3\)"):
+        random_model.simulate_batch(np.zeros((2, 9)), np.zeros((3, 4, 3)))
+    with pytest.raises(ValueError, match="A: expected a square"):
+        LinearModel(np.zeros((3, 4)), np.zeros((3, 1)), np.zeros((1, 3)))
+    with pytest.raises(ValueError, match="no lift"):
+        random_model.lift_history(np.zeros((1, 4)), np.zeros((0, 3)))
+
+
+def test_matrices_are_read_only_copies():
+    A = np.eye(2) * 0.5
+    model = LinearModel(A, np.ones((2, 1)), np.eye(2))
+    A[0, 0] = 9.0
+    assert model.A[0, 0] == 0.5
+    with pytest.raises(ValueError):
+        model.A[0, 0] = 1.0
+
+
+def test_scaler_fit_constant_and_roundtrip():
+    x = np.column_stack([np.linspace(-3, 5, 11), np.full(11, 2.0)])
+    s = AffineScaler.fit(x)
+    np.testing.assert_array_equal(s.constant, [False, True])
+    np.testing.assert_allclose(s.transform(x)[:, 0].min(), -1.0)
+    np.testing.assert_allclose(s.transform(x)[:, 0].max(), 1.0)
+    np.testing.assert_allclose(s.transform(x)[:, 1], 0.0)
+    np.testing.assert_allclose(s.inverse_transform(s.transform(x)), x)
+    np.testing.assert_allclose(s.transform_delta([4.0, 1.0]), [1.0, 1.0])
+    assert AffineScaler.identity(3).size == 3
+
+
+def _edmd_data(seed=3):
+    rng = np.random.default_rng(seed)
+    Ys, Us = [], []
+    for _ in range(3):
+        U = rng.uniform(-2, 3, (150, 2))
+        Y = np.zeros((150, 3))
+        x = rng.normal(size=3)
+        for k in range(150):
+            Y[k] = x * 0.1 + 1.0
+            x = 0.8 * x + 0.2 * np.sin(x[::-1]) + np.array([U[k, 0], U[k, 1], U[k].sum()]) * 0.3
+        Ys.append(Y)
+        Us.append(U)
+    return Ys, Us
+
+
+def test_lift_history_matches_dictionary_and_trajectory():
+    Ys, Us = _edmd_data()
+    est = EDMD(delays=2, degree=2).fit(Ys, Us)
+    model = est.model_
+    Y, U = Ys[0], Us[0]
+    k = 10
+    z = model.lift_history(Y[k - 2:k + 1], U[k - 2:k])
+    Z = model.lift_trajectory(Y, U)  # rows are k = d .. T-1
+    np.testing.assert_allclose(z, Z[k - 2], rtol=1e-14)
+    ys = est.y_scaler_.transform(Y)
+    us = est.u_scaler_.transform(U)
+    zeta = np.concatenate([ys[k], ys[k - 1], ys[k - 2], us[k - 1], us[k - 2]])
+    np.testing.assert_allclose(z[:zeta.size], zeta, rtol=1e-14)
+    # C z recovers y_k (scaled) and predict() starts at the physical y_k
+    np.testing.assert_allclose(model.C @ z, ys[k], rtol=1e-14)
+    out = model.predict(Y[k - 2:k + 1], U[k - 2:k], U[k:k + 5])
+    np.testing.assert_allclose(out[0], Y[k], rtol=1e-12)
+
+
+@pytest.mark.parametrize("rbf", [None, "gaussian"])
+def test_save_load_roundtrip(tmp_path, rbf):
+    Ys, Us = _edmd_data(4)
+    est = EDMD(delays=1, degree=2, rbf=rbf, n_rbf=5, alpha=1e-8).fit(Ys, Us)
+    path = tmp_path / "model.npz"
+    est.model_.save(path)
+    loaded = LinearModel.load(path)
+    for name in ("A", "B", "C"):
+        assert np.array_equal(getattr(loaded, name), getattr(est.model_, name))
+    assert loaded.n_delays == 1
+    assert isinstance(loaded.lift, DictionaryLift)
+    assert loaded.lift.spec()["rbf"] == (rbf or "none")
+    np.testing.assert_array_equal(loaded.y_scaler.centre, est.y_scaler_.centre)
+    np.testing.assert_array_equal(loaded.u_scaler.half_range, est.u_scaler_.half_range)
+    Y, U = Ys[1], Us[1]
+    a = est.model_.predict(Y[:2], U[:1], U[1:40])
+    b = loaded.predict(Y[:2], U[:1], U[1:40])
+    assert np.array_equal(a, b)
+    assert loaded.info["identifier"] == "EDMD" and loaded.info["degree"] == 2
+
+
+def test_save_rejects_plain_callable_lift(tmp_path):
+    model = LinearModel(np.eye(2), np.ones((2, 1)), np.eye(2), lift=lambda y, u: y[-1])
+    np.testing.assert_allclose(model.lift_history(np.array([[1.0, 2.0]]), np.zeros((0, 1))), [1, 2])
+    with pytest.raises(ValueError, match="cannot be stored"):
+        model.save(tmp_path / "x.npz")
+    LinearModel(np.eye(2), np.ones((2, 1)), np.eye(2)).save(tmp_path / "y.npz")
+    assert LinearModel.load(tmp_path / "y.npz").lift is None
+    np.savez(tmp_path / "z.npz", A=np.eye(2))
+    with pytest.raises(ValueError, match="not a softkoop LinearModel"):
+        LinearModel.load(tmp_path / "z.npz")
