@@ -353,20 +353,23 @@ def test_mismatched_shapes():
         EDMD().predict(Ys, Us)
 
 
-def test_constant_channel_warned_kept_and_qr_taken():
+def test_constant_channel_warned_kept_and_zero_weighted():
     Ys, Us = random_system(seed=17)
     Ys = [np.column_stack([y, np.full(len(y), 0.25)]) for y in Ys]  # a static tracking point
     with pytest.warns(ConditioningWarning) as rec:
         est = EDMD(delays=1).fit(Ys, Us)
     msgs = " | ".join(str(r.message) for r in rec)
     assert "constant output channel(s) [3]" in msgs
-    assert "QR path" in msgs
-    assert est.fit_info_["solver_used"] == "qr"
-    assert est.fit_info_["rank"] < est.fit_info_["n_regressors"]
+    assert "identically zero" in msgs
+    assert est.fit_info_["solver_used"] == "cholesky"
+    assert est.fit_info_["rank"] == est.fit_info_["n_regressors"] - 2  # y_k and y_{k-1} copies
     pred = est.predict(Ys[0], Us[0])
     np.testing.assert_allclose(pred[:, 3], 0.25, atol=1e-12)
     ref = EDMD(delays=1).fit([y[:, :3] for y in Ys], Us)
     np.testing.assert_allclose(pred[:, :3], ref.predict(Ys[0][:, :3], Us[0]), atol=1e-8)
+    with pytest.warns(ConditioningWarning, match="rank deficient"):
+        qr = EDMD(delays=1, solver="qr").fit(Ys, Us)
+    np.testing.assert_allclose(np.hstack([qr.A_, qr.B_]), np.hstack([est.A_, est.B_]), atol=1e-9)
 
 
 def test_rank_deficiency_warned_on_qr():

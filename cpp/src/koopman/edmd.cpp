@@ -6,6 +6,7 @@
 #include <sstream>
 
 #include "softkoop/common/checks.hpp"
+#include "softkoop/common/parallel.hpp"
 #include "softkoop/linalg/sparse.hpp"
 
 namespace softkoop::koopman {
@@ -67,17 +68,78 @@ Index check_trajectories(const Dictionary& dict, const std::vector<Trajectory>& 
   return total;
 }
 
+Index copy_source(const Dictionary& dict, Index row) {
+  const Index p = dict.n_outputs(), m = dict.n_inputs(), d = dict.delays(), N = dict.n_features();
+  const Index uo = p * (d + 1);
+  if (row == N - 1) return N - 1;                         // constant
+  if (row >= p && row < uo) return row - p;               // y_{k+1-i} = zeta_k block i - 1
+  if (row >= uo && row < uo + m) return N + (row - uo);   // newest delayed input = u_k
+  if (row >= uo + m && row < uo + m * d) return row - m;  // u_{k-i} = zeta_k u-block i - 1
+  return -1;
+}
+
+void pair_chunk(const Dictionary& dict, const Trajectory& traj, const std::vector<Index>& rows,
+                Index start, Index K, MatX& Zeta, MatX& Psi, MatX& V, MatX& W) {
+  const Index d = dict.delays(), N = dict.n_features(), m = dict.n_inputs();
+  const Index k0 = d + start;  // first zeta_k of the chunk
+  Zeta.resize(dict.n_zeta(), K + 1);
+  Psi.resize(N, K + 1);
+  dict.delay_states(traj.Y, traj.U, k0, K + 1, Zeta);
+  dict.lift_columns(Zeta, Psi);
+  V.resize(N + m, K);
+  V.topRows(N) = Psi.leftCols(K);
+  if (m > 0) V.bottomRows(m) = traj.U.middleRows(k0, K).transpose();
+  W.resize(static_cast<Index>(rows.size()), K);
+  for (size_t r = 0; r < rows.size(); ++r) W.row(static_cast<Index>(r)) = Psi.row(rows[r]).tail(K);
+}
+
 void accumulate_gram(const Dictionary& dict, const std::vector<Trajectory>& trajs,
-                     const std::vector<Index>& rows, Index chunk, MatX& G, MatX& H) {
+                     const std::vector<Index>& rows, Index chunk, MatX& G, MatX& H, int threads) {
   const Index n = dict.n_features() + dict.n_inputs();
-  G.setZero(n, n);
-  H.setZero(static_cast<Index>(rows.size()), n);
-  for (const auto& t : trajs)
-    for_each_pair_chunk(dict, t, rows, chunk, [&](const MatX& V, const MatX& W) {
-      G.selfadjointView<Eigen::Lower>().rankUpdate(V);
-      H.noalias() += W * V.transpose();
-    });
+  chunk = std::max<Index>(chunk, 1);
+  std::vector<Index> fresh, fresh_pos;  // rows that must be accumulated, and where they go
+  for (size_t i = 0; i < rows.size(); ++i)
+    if (copy_source(dict, rows[i]) < 0) {
+      fresh.push_back(rows[i]);
+      fresh_pos.push_back(static_cast<Index>(i));
+    }
+  struct Job {
+    size_t traj;
+    Index start, K;
+  };
+  std::vector<Job> jobs;
+  for (size_t t = 0; t < trajs.size(); ++t) {
+    const Index np = pairs_in(trajs[t].Y.rows(), dict.delays());
+    for (Index s = 0; s < np; s += chunk) jobs.push_back(Job{t, s, std::min(chunk, np - s)});
+  }
+  // Fixed partition: job j belongs to group j % groups whatever the thread count.
+  const long groups = std::max<long>(1, std::min<long>(4, static_cast<long>(jobs.size())));
+  std::vector<MatX> Gs(static_cast<size_t>(groups)), Hs(static_cast<size_t>(groups));
+  parallel_for(groups, threads, [&](long g, int) {
+    MatX& Gg = Gs[static_cast<size_t>(g)];
+    MatX& Hg = Hs[static_cast<size_t>(g)];
+    Gg.setZero(n, n);
+    Hg.setZero(static_cast<Index>(fresh.size()), n);
+    MatX Zeta, Psi, V, W;
+    for (size_t j = static_cast<size_t>(g); j < jobs.size(); j += static_cast<size_t>(groups)) {
+      pair_chunk(dict, trajs[jobs[j].traj], fresh, jobs[j].start, jobs[j].K, Zeta, Psi, V, W);
+      Gg.selfadjointView<Eigen::Lower>().rankUpdate(V);
+      if (!fresh.empty()) Hg.noalias() += W * V.transpose();
+    }
+  });
+  G = std::move(Gs[0]);
+  MatX Hf = std::move(Hs[0]);
+  for (size_t g = 1; g < Gs.size(); ++g) {
+    G += Gs[g];
+    Hf += Hs[g];
+  }
   G.triangularView<Eigen::StrictlyUpper>() = G.transpose();
+  H.resize(static_cast<Index>(rows.size()), n);
+  for (size_t i = 0; i < fresh.size(); ++i) H.row(fresh_pos[i]) = Hf.row(static_cast<Index>(i));
+  for (size_t i = 0; i < rows.size(); ++i) {
+    const Index src = copy_source(dict, rows[i]);
+    if (src >= 0) H.row(static_cast<Index>(i)) = G.row(src);
+  }
 }
 
 namespace {
@@ -128,7 +190,7 @@ void solve_qr(const Dictionary& dict, const std::vector<Trajectory>& trajs,
   // Tikhonov as sqrt(alpha) I extra rows with zero targets: same minimiser as G + alpha I.
   R.diagonal().setConstant(std::sqrt(opt.alpha));
   MatX stack, rhs;
-  const Index chunk = std::max(opt.chunk, n);
+  const Index chunk = std::max(opt.chunk, 2 * n);  // amortise re-factorising R over >= 2n rows
   for (const auto& t : trajs)
     for_each_pair_chunk(dict, t, rows, chunk, [&](const MatX& V, const MatX& W) {
       const Index K = V.cols();
@@ -176,12 +238,28 @@ EdmdResult fit_edmd(const Dictionary& dict, const std::vector<Trajectory>& trajs
   bool use_qr = opt.solver == Solver::QR;
   MatX G, H;
   if (!use_qr || opt.output_map == OutputMap::LeastSquares)
-    accumulate_gram(dict, trajs, out.learned_rows, opt.chunk, G, H);
+    accumulate_gram(dict, trajs, out.learned_rows, opt.chunk, G, H, opt.threads);
   if (!use_qr) {
+    // Identically zero regressors (constant channels map to 0 after scaling, e.g. a static
+    // base point) make G singular in a harmless way: their H columns are zero too, so a unit
+    // pivot gives them zero weight -- the basic solution the QR path would return -- and keeps
+    // the fast path. Other dependencies still go to the QR path below.
+    MatX Gs = G;
+    std::vector<Index> zero_cols;
+    for (Index i = 0; i < n; ++i)
+      if (G(i, i) == 0.0) zero_cols.push_back(i);
+    if (opt.alpha == 0.0)
+      for (Index i : zero_cols) Gs(i, i) = 1.0;
     Eigen::LLT<MatX> llt;
-    if (solve_normal(G, H, opt.alpha, opt.rcond_min, llt, X, out.rcond)) {
+    if (solve_normal(Gs, H, opt.alpha, opt.rcond_min, llt, X, out.rcond)) {
       out.solver_used = "cholesky";
-      out.rank = n;
+      out.rank = n - static_cast<Index>(zero_cols.size());
+      if (!zero_cols.empty()) {
+        std::ostringstream os;
+        os << zero_cols.size() << " regressor column(s) are identically zero (constant channels, "
+           << "first at index " << zero_cols.front() << "); their coefficients are set to zero";
+        out.warnings.push_back(os.str());
+      }
       if (out.rcond < opt.refine_below) {
         refine_normal(dict, trajs, out.learned_rows, opt, llt, X);
         out.refined = true;

@@ -51,6 +51,8 @@ struct EdmdOptions {
   double refine_below = 1e-7;  ///< Cholesky: refine from the data when rcond(G) is below this
   int refine_steps = 2;        ///< refinement passes (each one extra pass over the data)
   Index chunk = 2048;          ///< samples lifted at once (bounds the working memory)
+  int threads = 0;             ///< Gram accumulation threads (<= 0: all cores); results do not
+                               ///< depend on it (fixed partition of the chunks, fixed sum order)
 };
 
 /// Result of a fit. A (N, N), B (N, m), C (p, N) in scaled coordinates.
@@ -86,8 +88,20 @@ void for_each_pair_chunk(const Dictionary& dict, const Trajectory& traj,
 Index check_trajectories(const Dictionary& dict, const std::vector<Trajectory>& trajs);
 
 /// Gram matrices of the regression restricted to `rows`: G (n x n, full symmetric), H (r x n).
+/// Target rows that are exact copies of a regressor (delay shifts, u_k, the constant) are
+/// taken from G instead of being accumulated; the rest is accumulated over a fixed partition
+/// of the chunks on `threads` threads and summed in a fixed order (thread-count independent).
 void accumulate_gram(const Dictionary& dict, const std::vector<Trajectory>& trajs,
-                     const std::vector<Index>& rows, Index chunk, MatX& G, MatX& H);
+                     const std::vector<Index>& rows, Index chunk, MatX& G, MatX& H,
+                     int threads = 1);
+
+/// For target row `row` of psi_{k+1}: the index in v_k = [psi_k; u_k] it always equals
+/// (Bruder shift structure), or -1 if it is genuinely new (y_{k+1}, monomials, RBFs).
+Index copy_source(const Dictionary& dict, Index row);
+
+/// Fill V ((N + m) x K) and W (|rows| x K) for pairs start .. start + K - 1 of a trajectory.
+void pair_chunk(const Dictionary& dict, const Trajectory& traj, const std::vector<Index>& rows,
+                Index start, Index K, MatX& Zeta, MatX& Psi, MatX& V, MatX& W);
 
 /// Identify (A, B, C) from trajectories (scaled coordinates).
 EdmdResult fit_edmd(const Dictionary& dict, const std::vector<Trajectory>& trajs,
@@ -98,24 +112,11 @@ EdmdResult fit_edmd(const Dictionary& dict, const std::vector<Trajectory>& trajs
 template <class Fn>
 void for_each_pair_chunk(const Dictionary& dict, const Trajectory& traj,
                          const std::vector<Index>& rows, Index chunk, Fn&& fn) {
-  const Index d = dict.delays(), N = dict.n_features(), m = dict.n_inputs();
-  const Index T = traj.Y.rows();
-  const Index n_pairs = pairs_in(T, d);
-  if (n_pairs == 0) return;
+  const Index n_pairs = pairs_in(traj.Y.rows(), dict.delays());
   chunk = chunk < 1 ? 1 : chunk;
   MatX Zeta, Psi, V, W;
   for (Index start = 0; start < n_pairs; start += chunk) {
-    const Index K = std::min(chunk, n_pairs - start);
-    const Index k0 = d + start;  // first zeta_k of the chunk
-    Zeta.resize(dict.n_zeta(), K + 1);
-    Psi.resize(N, K + 1);
-    dict.delay_states(traj.Y, traj.U, k0, K + 1, Zeta);
-    dict.lift_columns(Zeta, Psi);
-    V.resize(N + m, K);
-    V.topRows(N) = Psi.leftCols(K);
-    if (m > 0) V.bottomRows(m) = traj.U.middleRows(k0, K).transpose();
-    W.resize(static_cast<Index>(rows.size()), K);
-    for (size_t r = 0; r < rows.size(); ++r) W.row(static_cast<Index>(r)) = Psi.row(rows[r]).tail(K);
+    pair_chunk(dict, traj, rows, start, std::min(chunk, n_pairs - start), Zeta, Psi, V, W);
     fn(V, W);
   }
 }
