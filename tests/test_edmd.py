@@ -135,11 +135,16 @@ def test_structured_fit_keeps_shift_rows_exact():
     assert np.array_equal(A[uo:uo + m], np.zeros((m, N)))
     assert np.array_equal(A[uo + m:uo + 2 * m, uo:uo + m], np.eye(m))
     assert np.array_equal(A[-1], np.eye(N)[-1]) and np.array_equal(B[-1], np.zeros(m))
-    # free fit: same learned rows when alpha = 0 (rows are independent least-squares problems)
+    # free fit, alpha = 0: rows are independent least-squares problems, and a shift row's
+    # zero-residual solution is the unit vector, so both fits coincide
     free = EDMD(delays=d, structured=False).fit(Ys, Us)
     np.testing.assert_allclose(free.A_[:p], A[:p], atol=1e-9)
-    assert not np.array_equal(free.A_[p:2 * p], A[p:2 * p])  # free shift rows are only close
-    np.testing.assert_allclose(free.A_[p:2 * p], A[p:2 * p], atol=1e-8)
+    np.testing.assert_array_equal(free.A_[p:], A[p:])
+    # with Tikhonov the free shift rows are shrunk, the structured ones stay exact
+    ridge_s = EDMD(delays=d, alpha=1.0).fit(Ys, Us)
+    ridge_f = EDMD(delays=d, alpha=1.0, structured=False).fit(Ys, Us)
+    np.testing.assert_array_equal(ridge_s.A_[p:2 * p], A[p:2 * p])
+    assert 1e-6 < np.abs(ridge_f.A_[p:2 * p] - A[p:2 * p]).max() < 0.2
 
 
 def test_c_least_squares_is_selection():

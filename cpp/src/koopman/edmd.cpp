@@ -229,6 +229,12 @@ EdmdResult fit_edmd(const Dictionary& dict, const std::vector<Trajectory>& trajs
     throw InvalidArgument(os.str());
   }
   out.learned_rows = learned_rows(dict, opt.structured);
+  // Free fit, alpha = 0: a target row that equals regressor j (delay shift, u_k, constant) has
+  // the zero-residual least-squares solution e_j (unique when V has full rank), so it is set
+  // directly and only the remaining rows are solved -- same coefficients, less work.
+  std::vector<Index> solve_rows, copy_rows;
+  for (Index row : out.learned_rows)
+    (opt.alpha == 0.0 && copy_source(dict, row) >= 0 ? copy_rows : solve_rows).push_back(row);
   structural_rows(dict, out.A, out.B);
   if (!opt.structured) {
     out.A.setZero();
@@ -238,7 +244,7 @@ EdmdResult fit_edmd(const Dictionary& dict, const std::vector<Trajectory>& trajs
   bool use_qr = opt.solver == Solver::QR;
   MatX G, H;
   if (!use_qr || opt.output_map == OutputMap::LeastSquares)
-    accumulate_gram(dict, trajs, out.learned_rows, opt.chunk, G, H, opt.threads);
+    accumulate_gram(dict, trajs, solve_rows, opt.chunk, G, H, opt.threads);
   if (!use_qr) {
     // Identically zero regressors (constant channels map to 0 after scaling, e.g. a static
     // base point) make G singular in a harmless way: their H columns are zero too, so a unit
@@ -261,7 +267,7 @@ EdmdResult fit_edmd(const Dictionary& dict, const std::vector<Trajectory>& trajs
         out.warnings.push_back(os.str());
       }
       if (out.rcond < opt.refine_below) {
-        refine_normal(dict, trajs, out.learned_rows, opt, llt, X);
+        refine_normal(dict, trajs, solve_rows, opt, llt, X);
         out.refined = true;
       }
     } else {
@@ -276,7 +282,7 @@ EdmdResult fit_edmd(const Dictionary& dict, const std::vector<Trajectory>& trajs
     }
   }
   if (use_qr) {
-    solve_qr(dict, trajs, out.learned_rows, opt, X, out.rank);
+    solve_qr(dict, trajs, solve_rows, opt, X, out.rank);
     out.solver_used = "qr";
     if (out.rank < n) {
       std::ostringstream os;
@@ -286,8 +292,15 @@ EdmdResult fit_edmd(const Dictionary& dict, const std::vector<Trajectory>& trajs
     }
   }
   require(X.allFinite(), "fit produced non-finite coefficients; check the data scaling");
-  for (size_t i = 0; i < out.learned_rows.size(); ++i) {
-    const Index row = out.learned_rows[i];
+  for (Index row : copy_rows) {
+    const Index src = copy_source(dict, row);
+    out.A.row(row).setZero();
+    out.B.row(row).setZero();
+    if (src < N) out.A(row, src) = 1.0;
+    else out.B(row, src - N) = 1.0;
+  }
+  for (size_t i = 0; i < solve_rows.size(); ++i) {
+    const Index row = solve_rows[i];
     out.A.row(row) = X.row(static_cast<Index>(i)).head(N);
     out.B.row(row) = X.row(static_cast<Index>(i)).tail(m);
   }

@@ -49,7 +49,7 @@ struct EdmdOptions {
   bool fallback_to_qr = true;  ///< Cholesky: redo with QR when G is singular / ill-conditioned
   double rcond_min = 1e-12;    ///< Cholesky: reciprocal condition below this counts as singular
   double refine_below = 1e-7;  ///< Cholesky: refine from the data when rcond(G) is below this
-  int refine_steps = 2;        ///< refinement passes (each one extra pass over the data)
+  int refine_steps = 1;        ///< refinement passes (each one extra pass over the data)
   Index chunk = 2048;          ///< samples lifted at once (bounds the working memory)
   int threads = 0;             ///< Gram accumulation threads (<= 0: all cores); results do not
                                ///< depend on it (fixed partition of the chunks, fixed sum order)
