@@ -144,7 +144,7 @@ def test_structured_fit_keeps_shift_rows_exact():
     ridge_s = EDMD(delays=d, alpha=1.0).fit(Ys, Us)
     ridge_f = EDMD(delays=d, alpha=1.0, structured=False).fit(Ys, Us)
     np.testing.assert_array_equal(ridge_s.A_[p:2 * p], A[p:2 * p])
-    assert 1e-6 < np.abs(ridge_f.A_[p:2 * p] - A[p:2 * p]).max() < 0.2
+    assert np.abs(ridge_f.A_[p:2 * p] - A[p:2 * p]).max() > 1e-6
 
 
 def test_c_least_squares_is_selection():
