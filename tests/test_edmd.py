@@ -401,3 +401,28 @@ def test_get_set_params():
     with pytest.raises(ValueError, match="delays"):
         est.set_params(delays=-1)
     assert softkoop.EDMD is EDMD and softkoop.OnlineEDMD is OnlineEDMD
+
+
+def test_step_inputs_collinear_columns_take_qr_path():
+    # Thesis preset: inputs constant per trajectory, so u_k == u_{k-1} in every pair and the
+    # regressor has m exactly duplicated columns. The fit must say so and still predict.
+    rng = np.random.default_rng(19)
+    A = np.array([[0.9, 0.1], [-0.2, 0.7]])
+    B = rng.normal(size=(2, 3))
+    Ys, Us = [], []
+    for _ in range(12):
+        u = rng.uniform(-1, 1, 3)
+        U = np.tile(u, (60, 1))
+        Y = np.zeros((60, 2))
+        x = np.zeros(2)
+        for k in range(60):
+            Y[k] = x
+            x = A @ x + B @ u
+        Ys.append(Y)
+        Us.append(U)
+    with pytest.warns(ConditioningWarning, match="QR path"):
+        est = EDMD(delays=1).fit(Ys[:9], Us[:9])
+    assert est.fit_info_["solver_used"] == "qr"
+    # 3 duplicated input columns, and y_k = A y_{k-1} + B u_{k-1} exactly (2 more)
+    assert est.fit_info_["rank"] == est.fit_info_["n_regressors"] - 5
+    assert est.score(Ys[9:], Us[9:]) < 1e-9
