@@ -37,7 +37,8 @@ def simulate(model, U, threads):
 
 
 def evaluate(name, Ytr, Utr, Yva, Uva, thesis, **kw):
-    est = EDMD(delays=1, degree=1, **kw)
+    kw.setdefault("degree", 1)
+    est = EDMD(delays=1, **kw)
     with warnings.catch_warnings(record=True) as w:
         warnings.simplefilter("always")
         t0 = time.perf_counter()
@@ -61,34 +62,58 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--threads", type=int, default=None)
     ap.add_argument("--grid", action="store_true", help="also the 2x2 grid case")
+    ap.add_argument("--only-grid", action="store_true", help="skip the arm cases")
+    ap.add_argument("--torque-scale", type=float, default=None,
+                    help="override soft_arm(torque_scale=...) (preset: 30 N m per element)")
+    ap.add_argument("--degree2", action="store_true", help="also fit degree-2 monomials")
+    ap.add_argument("--no-piecewise", action="store_true")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     rng = np.random.default_rng(args.seed)
-    arm = rod.soft_arm()
+    if args.only_grid:
+        return grid_case(rng, args.threads)
+    arm = rod.soft_arm() if args.torque_scale is None else rod.soft_arm(torque_scale=args.torque_scale)
+    tag = "" if args.torque_scale is None else f"_torque{args.torque_scale:g}"
     m, T = arm.n_inputs, 2000
     t0 = time.perf_counter()
     Ytr, Utr = simulate(arm, schedules(rng, 30, T, m), args.threads)
     Yva, Uva = simulate(arm, schedules(rng, 6, T, m), args.threads)
-    print(json.dumps({"case": "arm_data", "sim_s": time.perf_counter() - t0,
-                      "n_outputs": int(Ytr[0].shape[1])}), flush=True)
+    tips = np.array([y[-1, -3:] for y in Ytr])
+    print(json.dumps({"case": "arm_data" + tag, "sim_s": time.perf_counter() - t0,
+                      "n_outputs": int(Ytr[0].shape[1]), "torque_scale": arm.config["torque_scale"],
+                      "final_tip_range_m": np.ptp(tips, axis=0).tolist()}), flush=True)
     thesis = {"err_max": 3.5e-3, "err_min": 6.78e-4, "target_err_max": 1e-3}
-    evaluate("arm_step_inputs", Ytr, Utr, Yva, Uva, thesis)
-    evaluate("arm_step_inputs_ridge1e-6", Ytr, Utr, Yva, Uva, thesis, alpha=1e-6)
+    evaluate("arm_step_inputs" + tag, Ytr, Utr, Yva, Uva, thesis)
+    evaluate("arm_step_inputs_ridge1e-6" + tag, Ytr, Utr, Yva, Uva, thesis, alpha=1e-6)
+    if args.degree2:
+        evaluate("arm_step_inputs_degree2" + tag, Ytr, Utr, Yva, Uva, thesis, alpha=1e-6, degree=2)
+    if args.no_piecewise:
+        return
     Ptr, PUtr = simulate(arm, schedules(rng, 30, T, m, hold=50), args.threads)
     Pva, PUva = simulate(arm, schedules(rng, 6, T, m, hold=50), args.threads)
-    evaluate("arm_piecewise_inputs", Ptr, PUtr, Pva, PUva, {"note": "not in the thesis"})
+    evaluate("arm_piecewise_inputs" + tag, Ptr, PUtr, Pva, PUva, {"note": "not in the thesis"})
     est = EDMD(delays=1).fit(Ytr, Utr)
     cross = est.score(Pva, PUva, per_trajectory=True)
-    print(json.dumps({"case": "arm_step_model_on_piecewise_validation",
+    print(json.dumps({"case": "arm_step_model_on_piecewise_validation" + tag,
                       "err_mean_per_val_traj": cross.tolist(), "err_max": float(cross.max())}),
           flush=True)
     if args.grid:
-        grid = rod.grid(m=2)
-        mg = grid.n_inputs
-        Gtr, GUtr = simulate(grid, schedules(rng, 30, 300, mg, hold=30), args.threads)
-        Gva, GUva = simulate(grid, schedules(rng, 6, 300, mg, hold=30), args.threads)
-        evaluate("grid2x2_piecewise", Gtr, GUtr, Gva, GUva, {"mean_rmse_m": 1.26},
-                 alpha=1e-8)
+        grid_case(rng, args.threads)
+
+
+def grid_case(rng, threads):
+    """2x2 grid (216 outputs, 12 inputs, N = 445): 30 + 6 trajectories of 3 s, inputs held
+    0.3 s. Thesis: EDMD mean RMSE 1.26 m (failed)."""
+    grid = rod.grid(m=2)
+    mg = grid.n_inputs
+    t0 = time.perf_counter()
+    Gtr, GUtr = simulate(grid, schedules(rng, 30, 300, mg, hold=30), threads)
+    Gva, GUva = simulate(grid, schedules(rng, 6, 300, mg, hold=30), threads)
+    print(json.dumps({"case": "grid_data", "sim_s": time.perf_counter() - t0,
+                      "n_outputs": int(Gtr[0].shape[1])}), flush=True)
+    evaluate("grid2x2_piecewise", Gtr, GUtr, Gva, GUva, {"mean_rmse_m": 1.26})
+    evaluate("grid2x2_piecewise_ridge1e-6", Gtr, GUtr, Gva, GUva, {"mean_rmse_m": 1.26},
+             alpha=1e-6)
 
 
 if __name__ == "__main__":
