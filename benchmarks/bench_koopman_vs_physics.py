@@ -55,13 +55,12 @@ def pyelastica_seconds_per_step(model, u, steps=2000):
     sim.dampen(r).using(ea.AnalyticalLinearDamper, damping_constant=1.2732, time_step=model.dt)
     sim.finalize()
     stepper = ea.PositionVerlet()
-    do_step, stages = ea.extend_stepper_interface(stepper, sim)
     t = 0.0
     for _ in range(200):  # JIT warm-up
-        t = do_step(stepper, stages, sim, t, model.dt)
+        t = stepper.step(sim, t, model.dt)
     t0 = time.perf_counter()
     for _ in range(steps):
-        t = do_step(stepper, stages, sim, t, model.dt)
+        t = stepper.step(sim, t, model.dt)
     return (time.perf_counter() - t0) / steps, None
 
 

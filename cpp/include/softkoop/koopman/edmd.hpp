@@ -61,7 +61,7 @@ struct EdmdResult {
   std::vector<Index> learned_rows;  ///< rows of [A B] that were regressed
   Index n_pairs = 0;                ///< snapshot pairs used
   Index n_regressors = 0;           ///< N + m
-  Index rank = 0;                   ///< numerical rank of the regressor matrix (QR) or n (Cholesky)
+  Index rank = 0;  ///< numerical rank (QR path) or n minus identically zero columns (Cholesky)
   double rcond = 0.0;               ///< Cholesky reciprocal condition estimate (0 if not computed)
   std::string solver_used;          ///< "cholesky" or "qr"
   bool refined = false;             ///< Cholesky solution was refined from the data residual
