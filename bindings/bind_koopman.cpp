@@ -6,6 +6,9 @@
 #include "softkoop/koopman/linear_model.hpp"
 #include "softkoop/koopman/rls.hpp"
 
+#include <cmath>
+#include <sstream>
+
 #include "common.hpp"
 #include "registry.hpp"
 
@@ -55,6 +58,18 @@ std::vector<Trajectory> trajectories(const Dictionary& dict, const py::list& Ys,
     out.push_back(Trajectory{Y, U});
   }
   return out;
+}
+
+// Finiteness of a C-ordered (rows, cols) buffer; the message names the first bad index so the
+// Python fast paths (which skip numpy-side checks) report like softkoop._validation.
+void require_finite_buffer(const double* x, Index rows, Index cols, const char* name) {
+  for (Index i = 0; i < rows * cols; ++i)
+    if (!std::isfinite(x[i])) {
+      std::ostringstream os;
+      os << name << ": contains NaN or inf (first at index (" << i / cols << ", " << i % cols
+         << ")); remove or impute non-finite values";
+      throw InvalidArgument(os.str());
+    }
 }
 
 py::array_t<double> rowmajor_out(Index rows, Index cols) {
@@ -203,6 +218,8 @@ void bind_koopman(py::module_& root) {
             check_array(z0, "z0", {static_cast<py::ssize_t>(r.n_state())});
             auto Um = row_map(U, "U", r.n_inputs());
             if (!(z0.flags() & py::array::c_style)) throw InvalidArgument("z0: must be contiguous");
+            require_finite_buffer(static_cast<const double*>(z0.data()), 1, r.n_state(), "z0");
+            require_finite_buffer(Um.data(), Um.rows(), Um.cols(), "U");
             auto out = rowmajor_out(Um.rows() + 1, r.n_outputs());
             double* y = out.mutable_data();
             without_gil([&] { r.simulate(static_cast<const double*>(z0.data()), Um.data(), Um.rows(), y); });
@@ -217,6 +234,8 @@ void bind_koopman(py::module_& root) {
             if (!(Z0.flags() & py::array::c_style) || !(U.flags() & py::array::c_style))
               throw InvalidArgument("Z0, U: must be C-contiguous");
             const Index batch = Z0.shape(0), T = U.shape(1);
+            require_finite_buffer(static_cast<const double*>(Z0.data()), batch, r.n_state(), "Z0");
+            require_finite_buffer(static_cast<const double*>(U.data()), batch * T, r.n_inputs(), "U");
             py::array_t<double> out({static_cast<py::ssize_t>(batch), static_cast<py::ssize_t>(T + 1),
                                      static_cast<py::ssize_t>(r.n_outputs())});
             double* y = out.mutable_data();

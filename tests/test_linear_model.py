@@ -65,10 +65,16 @@ def test_simulate_batch_matches_and_thread_invariant(random_model):
 def test_bad_input_messages(random_model):
     with pytest.raises(ValueError, match="z0"):
         random_model.simulate(np.zeros(3), np.zeros((4, 3)))
-    with pytest.raises(ValueError, match="U: expected 3 columns"):
+    with pytest.raises(ValueError, match=r"U: expected shape \(T, 3\)"):
         random_model.simulate(np.zeros(9), np.zeros((4, 2)))
-    with pytest.raises(ValueError, match="NaN"):
-        random_model.simulate(np.zeros(9), np.full((4, 3), np.nan))
+    bad = np.zeros((4, 3))
+    bad[2, 1] = np.nan
+    with pytest.raises(ValueError, match=r"U: contains NaN.*\(2, 1\)"):
+        random_model.simulate(np.zeros(9), bad)  # fast path: checked in C++
+    with pytest.raises(ValueError, match=r"U: contains NaN.*\(2, 1\)"):
+        random_model.simulate(np.zeros(9), bad.tolist())  # converted path: checked in Python
+    with pytest.raises(ValueError, match="Z0: contains NaN"):
+        random_model.simulate_batch(np.full((1, 9), np.inf), np.zeros((1, 4, 3)))
     with pytest.raises(ValueError, match=r"U: expected shape \(2, T, 3\)"):
         random_model.simulate_batch(np.zeros((2, 9)), np.zeros((3, 4, 3)))
     with pytest.raises(ValueError, match="A: expected a square"):

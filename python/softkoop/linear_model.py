@@ -137,6 +137,12 @@ class DictionaryLift:
                 f"degree={d.degree}, rbf={d.rbf!r}, N={d.n_features})")
 
 
+def _ready(x, ndim: int) -> bool:
+    """Already a C-contiguous float64 ndarray of this ndim (no conversion needed)."""
+    return (type(x) is np.ndarray and x.dtype == np.float64 and x.ndim == ndim
+            and x.flags.c_contiguous)
+
+
 def _frozen(a: np.ndarray) -> np.ndarray:
     a = np.array(a, dtype=np.float64, copy=True, order="C")
     a.setflags(write=False)
@@ -255,10 +261,15 @@ class LinearModel:
 
         Row 0 is C z0; row k is C z_k after k steps. Runs in C++ with the GIL released.
         """
-        z = as_array(z0, "z0", shape=(self.n_state,))
-        u = as_array(U, "U", ndim=2)
-        if u.shape[1] != self.n_inputs:
-            raise ValueError(f"U: expected {self.n_inputs} columns, got shape {u.shape}")
+        if _ready(z0, 1) and _ready(U, 2):  # fast path: C++ checks shapes and finiteness
+            z, u = z0, U
+        else:
+            z = as_array(z0, "z0")
+            u = as_array(U, "U")
+        if z.shape != (self.n_state,):
+            raise ValueError(f"z0: expected shape ({self.n_state},), got {z.shape}")
+        if u.ndim != 2 or u.shape[1] != self.n_inputs:
+            raise ValueError(f"U: expected shape (T, {self.n_inputs}), got {u.shape}")
         return self._core_rollout().simulate(z, u)
 
     def simulate_batch(self, Z0, U, *, threads: int = 1) -> np.ndarray:
