@@ -16,7 +16,8 @@
 //    solution: coefficients of dependent columns are zero). Conditioning is that of V, not V V^T.
 // Structured fit (Bruder; default): rows of [A B] that produce delayed coordinates are exact
 // shifts and the constant row is exact; only the rows predicting y_{k+1} and the extra
-// (monomial / RBF) terms are learned. Free fit: every row is learned.
+// (monomial / RBF) terms are learned. Free fit: every row is learned; with alpha = 0 a row
+// whose target equals a regressor has the zero-residual solution e_j, set directly.
 // C: selection [I_p 0] (zeta starts with y_k) or least squares on psi (eq. 2.11).
 
 #include <Eigen/Core>
