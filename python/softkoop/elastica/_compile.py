@@ -1,0 +1,276 @@
+"""Compile a `BaseSystemCollection` description into the C++ engine (`softkoop._core.elastica`).
+
+Order of operations follows PyElastica 1.0.0 ``finalize``: forcings and connections keep their
+FIFO registration order (one ``synchronize`` group), constraints and dampers are sorted by rod
+index (stable), constraints get copies of the initial data selected by their indices, then the
+constraints are applied once (values, then rates).
+"""
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from softkoop import _core
+
+from . import _constraints as bc
+from . import _damping as dmp
+from . import _forces as frc
+from . import _joints as jnt
+from ._callbacks import step_skip_of
+from ._forces import SlowPathWarning, overrides_python
+from ._rod import ARRAY_FIELDS, CosseratRod
+
+
+@dataclass
+class CompiledCallback:
+    instance: object
+    system: object
+    step_skip: int  # 1 when unknown (called every step)
+
+
+@dataclass
+class CompiledSimulator:
+    """The engine plus what the Python layer needs between C++ run segments."""
+
+    engine: object
+    rods: list
+    callbacks: list = field(default_factory=list)
+    actuated: list = field(default_factory=list)  # (offset, MuscleTorquesWithVaryingBetaSplines)
+    hooks: list = field(default_factory=list)     # names of Python slow-path operators
+    damper_dts: list = field(default_factory=list)
+
+    def push_inputs(self) -> None:
+        """Re-read in-place-edited activation lists (RL style) and send them to the engine."""
+        if not self.actuated:
+            return
+        u = np.zeros(self.engine.n_inputs)
+        for offset, forcing in self.actuated:
+            u[offset:offset + forcing.number_of_control_points] = forcing.current_targets()
+        self.engine.set_inputs(u)
+
+    def sampling_interval(self) -> int:
+        """Steps until the next step that some callback samples, measured from step 0."""
+        return int(np.gcd.reduce([c.step_skip for c in self.callbacks])) if self.callbacks else 0
+
+    def apply_callbacks(self, time, current_step: int, force: bool = False) -> None:
+        for cb in self.callbacks:
+            if force or current_step % cb.step_skip == 0:
+                cb.instance.make_callback(cb.system, time=time, current_step=current_step)
+
+    def check_dt(self, dt: float) -> None:
+        for name, t in self.damper_dts:
+            if abs(t - dt) > 1e-12 * dt:
+                warnings.warn(
+                    f"{name} was built with time_step={t} but the simulation steps with dt={dt}; "
+                    "its damping factors use time_step (as in PyElastica). Pass the actual dt.",
+                    UserWarning, stacklevel=4)
+
+
+def _unsupported(obj_cls, what: str, supported) -> NotImplementedError:
+    names = ", ".join(c.__name__ for c in supported)
+    return NotImplementedError(
+        f"softkoop.elastica: {what} {obj_cls.__name__} is not supported by the C++ engine "
+        f"(supported: {names}); run this script with pyelastica or use a supported class")
+
+
+def _instantiate(proxy, *args, **kwargs):
+    try:
+        return proxy.cls(*args, *proxy.args, **kwargs, **proxy.kwargs)
+    except TypeError as exc:
+        raise TypeError(f"Unable to construct {proxy.feature} class {proxy.cls.__name__}: {exc}. "
+                        "Did you provide all necessary properties?") from None
+
+
+def _add_rod(engine, rod: CosseratRod, i: int) -> None:
+    E, G, alpha_c = rod._moduli
+    engine.add_rod(
+        np.asarray(rod.position_collection, dtype=np.float64),
+        np.asarray(rod.director_collection, dtype=np.float64),
+        np.asarray(rod.radius, dtype=np.float64), np.asarray(rod.density, dtype=np.float64),
+        E, G, alpha_c, np.asarray(rod.rest_sigma, dtype=np.float64),
+        np.asarray(rod.rest_kappa, dtype=np.float64),
+        np.asarray(rod.shear_matrix, dtype=np.float64),
+        np.asarray(rod.bend_matrix, dtype=np.float64), f"rod {i}")
+
+
+def _python_forcing_hook(forcing, rod):
+    def hook(time):
+        t = np.float64(time)
+        forcing.apply_forces(system=rod, time=t)
+        forcing.apply_torques(system=rod, time=t)
+    return hook
+
+
+def _compile_forcing(c: CompiledSimulator, proxy, rods, sim_name) -> None:
+    engine = c.engine
+    i = proxy.sys_idx
+    proxy.require_using(f"rod {i}")
+    f = _instantiate(proxy)
+    cls = type(f)
+    builtin = next((b for b in frc.BUILTIN_FORCINGS if isinstance(f, b)), None)
+    python_path = builtin is None or overrides_python(f, builtin, ("apply_forces", "apply_torques"))
+    if (builtin is frc.MuscleTorquesWithVaryingBetaSplines and not python_path
+            and callable(f.points_func_array)):
+        python_path = True
+    if python_path:
+        label = f"{cls.__name__} on rod {i}"
+        c.hooks.append(label)
+        warnings.warn(
+            f"softkoop.elastica: {label} is Python code; the C++ time loop calls back into Python "
+            "at every stage for it (slow path, typically 10-50x slower than a built-in forcing)",
+            SlowPathWarning, stacklevel=4)
+        engine.add_hook_forcing(i, _python_forcing_hook(f, rods[i]), cls.__name__)
+        return
+    if builtin is frc.GravityForces:
+        engine.add_gravity(i, f.acc_gravity)
+    elif builtin is frc.UniformForces:
+        engine.add_uniform_forces(i, f.force)
+    elif builtin is frc.UniformTorques:
+        engine.add_uniform_torques(i, f.torque)
+    elif builtin is frc.EndpointForces:
+        engine.add_endpoint_forces(i, f.start_force, f.end_force, f.ramp_up_time)
+    elif builtin is frc.MuscleTorques:
+        n = rods[i].n_elems
+        if f.s.shape != (n,):
+            raise ValueError(f"MuscleTorques on rod {i}: rest_lengths has {f.s.size} entries but "
+                             f"the rod has {n} elements")
+        engine.add_muscle_torques(i, f.my_spline, f.s, 2.0 * np.pi / f.angular_frequency,
+                                  f.wave_number, f.phase_shift, f.direction, f.ramp_up_time)
+    elif builtin is frc.MuscleTorquesWithVaryingBetaSplines:
+        if f.torque_profile_recorder is not None:
+            warnings.warn("MuscleTorquesWithVaryingBetaSplines: torque_profile_recorder is only "
+                          "filled on the Python path; it stays empty here", UserWarning,
+                          stacklevel=4)
+        offset = engine.add_spline_muscle_torques(
+            i, f.number_of_control_points, f.base_length, f.muscle_torque_scale, f.direction,
+            f.max_rate)
+        c.actuated.append((offset, f))
+
+
+def _compile_connection(engine, proxy, rods) -> None:
+    i1, i2 = proxy.sys_idx
+    proxy.require_using(f"rods {i1} and {i2}")
+    j = _instantiate(proxy)
+    builtin = next((b for b in (jnt.FixedJoint, jnt.HingeJoint, jnt.FreeJoint)
+                    if type(j) is b), None)
+    if builtin is None:
+        base = next((b for b in jnt.BUILTIN_JOINTS if isinstance(j, b)), None)
+        if base is not None and not overrides_python(j, base, ("apply_forces", "apply_torques")):
+            builtin = base
+    if builtin is None:
+        raise _unsupported(type(j), "connection", jnt.BUILTIN_JOINTS)
+    for a, b in zip(proxy.first_idx, proxy.second_idx):
+        if builtin is jnt.FreeJoint:
+            engine.add_joint("FreeJoint", i1, a, i2, b, j.k, j.nu, 0.0, 0.0, np.zeros(3))
+        elif builtin is jnt.HingeJoint:
+            engine.add_joint("HingeJoint", i1, a, i2, b, j.k, j.nu, j.kt, 0.0, j.normal_direction)
+        else:
+            engine.add_joint("FixedJoint", i1, a, i2, b, j.k, j.nu, j.kt, j.nut,
+                             j.rest_rotation_matrix)
+
+
+def _compile_constraint(engine, proxy, rods) -> None:
+    i = proxy.sys_idx
+    proxy.require_using(f"rod {i}")
+    rod = rods[i]
+    if proxy.cls not in bc.BUILTIN_CONSTRAINTS:
+        raise _unsupported(proxy.cls, "boundary condition", bc.BUILTIN_CONSTRAINTS)
+    pos_idx, dir_idx = proxy.constrained_position_idx, proxy.constrained_director_idx
+    for idx, n, name in ((pos_idx, rod.n_nodes, "constrained_position_idx"),
+                         (dir_idx, rod.n_elems, "constrained_director_idx")):
+        for k in idx:
+            if not -n <= int(k) < n:
+                raise IndexError(f"{proxy.cls.__name__} on rod {i}: {name} entry {k} is out of "
+                                 f"range for {n} entries")
+    positions = [rod.position_collection[..., k].copy() for k in pos_idx]
+    directors = [rod.director_collection[..., k].copy() for k in dir_idx]
+    inst = _instantiate(proxy, *positions, *directors, _system=rod,
+                        constrained_position_idx=pos_idx, constrained_director_idx=dir_idx)
+    if isinstance(inst, bc.FreeBC) and type(inst) is bc.FreeBC:
+        return
+    if type(inst) is bc.OneEndFixedBC:
+        engine.add_one_end_fixed(i, inst.fixed_position_collection,
+                                 np.ascontiguousarray(inst.fixed_directors_collection))
+    elif type(inst) is bc.FixedConstraint:
+        engine.add_general_constraint(i, list(pos_idx), list(dir_idx), [True] * 3, [True] * 3,
+                                      True)
+    elif type(inst) is bc.GeneralConstraint:
+        engine.add_general_constraint(
+            i, list(pos_idx), list(dir_idx),
+            [bool(x) for x in inst.translational_constraint_selector],
+            [bool(x) for x in inst.rotational_constraint_selector], False)
+
+
+def _compile_damper(c: CompiledSimulator, proxy, rods) -> None:
+    i = proxy.sys_idx
+    proxy.require_using(f"rod {i}")
+    if proxy.cls is dmp.LaplaceDissipationFilter:
+        _instantiate(proxy, _system=rods[i])  # PyElastica's argument errors first
+        raise NotImplementedError(
+            "softkoop.elastica: LaplaceDissipationFilter is not supported by the C++ engine; "
+            "use AnalyticalLinearDamper")
+    if proxy.cls is not dmp.AnalyticalLinearDamper:
+        raise _unsupported(proxy.cls, "damper", (dmp.AnalyticalLinearDamper,))
+    d = _instantiate(proxy, _system=rods[i])
+    k = d.constants
+    if d.protocol == "damping_constant":
+        g1, g2 = k["damping_constant"], 0.0
+    elif d.protocol == "uniform":
+        g1, g2 = k["uniform_damping_constant"], 0.0
+    else:
+        g1, g2 = k["translational_damping_constant"], k["rotational_damping_constant"]
+    c.engine.add_analytical_damper(i, d.protocol, g1, g2, d.time_step)
+    c.damper_dts.append((f"AnalyticalLinearDamper on rod {i}", d.time_step))
+
+
+def compile_simulator(sim) -> CompiledSimulator:
+    """Build the engine for ``sim`` (a finalized-to-be `BaseSystemCollection`)."""
+    rods = list(sim.systems())
+    if not rods:
+        raise ValueError(f"{type(sim).__name__}.finalize: no rods were appended")
+    engine = _core.elastica.Engine()
+    c = CompiledSimulator(engine=engine, rods=rods)
+    for i, rod in enumerate(rods):
+        _add_rod(engine, rod, i)
+    for kind, proxy in sim._synchronize:
+        if kind == "forcing":
+            _compile_forcing(c, proxy, rods, type(sim).__name__)
+        else:
+            _compile_connection(engine, proxy, rods)
+    for proxy in sorted(sim._constraint_list, key=lambda p: p.sys_idx):
+        _compile_constraint(engine, proxy, rods)
+    for proxy in sorted(sim._damper_list, key=lambda p: p.sys_idx):
+        _compile_damper(c, proxy, rods)
+
+    # State set by the user before finalize (initial velocities etc.) goes in with the rod.
+    for i, rod in enumerate(rods):
+        v0, w0 = rod.velocity_collection.copy(), rod.omega_collection.copy()
+        rod._arrays = {name: engine.view(i, name) for name in ARRAY_FIELDS}
+        rod._engine = (engine, i)
+        rod._arrays["velocity_collection"][...] = v0
+        rod._arrays["omega_collection"][...] = w0
+    c.push_inputs()
+    engine.finalize()
+
+    for proxy in sim._callback_list:
+        proxy.require_using(f"system {proxy.sys_idx}")
+        inst = _instantiate(proxy)
+        idx = proxy.sys_idx
+        if isinstance(idx, dict):
+            system = {k: rods[v] for k, v in idx.items()}
+        elif isinstance(idx, (list, tuple)):
+            system = type(idx)(rods[v] for v in idx)
+        else:
+            system = rods[idx]
+        skip = step_skip_of(inst, proxy.kwargs)
+        if skip is None:
+            warnings.warn(
+                f"softkoop.elastica: callback {type(inst).__name__} has no step_skip; it is "
+                "called at every step, which makes the C++ loop return to Python every step. "
+                "Pass step_skip=... to using() or set self.step_skip.", SlowPathWarning,
+                stacklevel=4)
+            skip = 1
+        c.callbacks.append(CompiledCallback(inst, system, skip))
+    return c

@@ -1,0 +1,290 @@
+"""`CosseratRod`: the PyElastica 1.0.0 rod description and its live attribute views.
+
+Before `finalize()` a rod holds plain numpy arrays computed exactly as PyElastica 1.0.0's
+``allocate`` does (shared/design/cosserat.md §2.2), so scripts may read or edit them (e.g. set a
+legacy ``shear_matrix``). `finalize()` copies them into the C++ engine; from then on every
+attribute is a numpy view of the engine's state, in PyElastica's layout: vector fields (3, N),
+director fields (3, 3, N) with rows d1, d2, d3.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from softkoop._validation import as_array, positive_int
+
+# Names of the arrays users read; the layout kind says how the engine buffer maps to them.
+_VECTOR_FIELDS = (
+    "position_collection", "velocity_collection", "acceleration_collection",
+    "omega_collection", "alpha_collection", "tangents", "sigma", "kappa",
+    "rest_sigma", "rest_kappa", "internal_stress", "internal_couple",
+    "internal_forces", "internal_torques", "external_forces", "external_torques",
+)
+_MATRIX_FIELDS = (
+    "director_collection", "mass_second_moment_of_inertia",
+    "inv_mass_second_moment_of_inertia", "shear_matrix", "bend_matrix",
+)
+_SCALAR_FIELDS = (
+    "radius", "density", "volume", "mass", "lengths", "rest_lengths", "dilatation",
+    "dilatation_rate", "voronoi_dilatation", "rest_voronoi_lengths",
+)
+ARRAY_FIELDS = _VECTOR_FIELDS + _MATRIX_FIELDS + _SCALAR_FIELDS
+
+_TOL = 1e-14  # elastica.utils.Tolerance.atol()
+
+
+def _unit(v: np.ndarray, name: str) -> np.ndarray:
+    n = float(np.linalg.norm(v))
+    if n <= _TOL:
+        raise ValueError(f"CosseratRod.straight_rod: {name} must be a non-zero 3-vector, got {v}")
+    return v
+
+
+def _inverse_rotate(Q: np.ndarray) -> np.ndarray:
+    """κ·D̂ between consecutive directors, the §3.4 kernel (PyElastica 1.0.0 clipping)."""
+    # M_ab = Σ_c Q_{j+1}[a,c] Q_j[b,c]
+    M = np.einsum("acj,bcj->abj", Q[:, :, 1:], Q[:, :, :-1])
+    w = np.stack([M[2, 1] - M[1, 2], M[0, 2] - M[2, 0], M[1, 0] - M[0, 1]])
+    tr = np.clip(M[0, 0] + M[1, 1] + M[2, 2], -1.0, 3.0)
+    theta = np.arccos(0.5 * tr - 0.5) + 1e-14
+    return -0.5 * theta / np.sin(theta) * w
+
+
+class CosseratRod:
+    """A discrete Cosserat rod (PyElastica 1.0.0 semantics, see `straight_rod`).
+
+    Attributes are numpy arrays in PyElastica layout: ``position_collection`` (3, n_nodes) [m],
+    ``velocity_collection`` (3, n_nodes) [m/s], ``director_collection`` (3, 3, n_elems) (rows are
+    d1, d2, d3 in lab components), ``omega_collection`` (3, n_elems) [rad/s, local frame],
+    ``lengths``/``rest_lengths``/``radius`` (n_elems,) [m], ``mass`` (n_nodes,) [kg], and the
+    other `ARRAY_FIELDS`. After the owning simulator is finalized they are live views of the C++
+    state (writes go to the engine).
+    """
+
+    ring_rod_flag = False
+    REQUISITE_MODULES: list = []
+
+    def __init__(self, arrays: dict[str, np.ndarray]):
+        self.n_elems = int(arrays["rest_lengths"].shape[0])
+        self._arrays = arrays
+        self._engine = None  # set by the compiler: (compiled system, rod index)
+
+    # attribute access goes through _arrays so the compiler can swap in engine views
+    def __getattr__(self, name):
+        arrays = self.__dict__.get("_arrays")
+        if arrays is not None and name in arrays:
+            return arrays[name]
+        raise AttributeError(f"'CosseratRod' object has no attribute {name!r}")
+
+    def __setattr__(self, name, value):
+        arrays = self.__dict__.get("_arrays")
+        if arrays is not None and name in arrays:
+            target = arrays[name]
+            value = np.asarray(value, dtype=np.float64)
+            if value.shape != target.shape:
+                raise ValueError(
+                    f"CosseratRod.{name}: expected shape {target.shape}, got {value.shape}")
+            target[...] = value
+            return
+        object.__setattr__(self, name, value)
+
+    @property
+    def n_nodes(self) -> int:
+        return self.n_elems + 1
+
+    def __repr__(self) -> str:
+        return f"<softkoop.elastica.CosseratRod n_elems={self.n_elems}>"
+
+    @classmethod
+    def straight_rod(cls, n_elements, start, direction, normal, base_length, base_radius,
+                     density, *, nu=None, youngs_modulus, **kwargs) -> "CosseratRod":
+        """A straight rod, exactly as PyElastica 1.0.0 ``CosseratRod.straight_rod``.
+
+        Parameters
+        ----------
+        n_elements : int
+            Number of elements (≥ 2).
+        start, direction, normal : array_like, shape (3,)
+            First node [m], rod axis (pass a unit vector: like PyElastica it is *not*
+            normalised) and d1 (normalised here, must be ⟂ direction).
+        base_length : float
+            Rod length [m].
+        base_radius, density : float or array_like (n_elements,)
+            Element radius [m] and density [kg/m³].
+        nu : None
+            Removed in PyElastica ≥ 0.3.1; any other value raises ValueError (use the Damping
+            mixin).
+        youngs_modulus : float
+            E [Pa].
+        **kwargs
+            ``shear_modulus`` (default E/3), ``position`` (3, n+1), ``directors`` (3, 3, n),
+            ``rest_sigma`` (3, n), ``rest_kappa`` (3, n-1). ``poisson_ratio`` raises NameError
+            as in PyElastica.
+        """
+        if nu is not None:
+            raise ValueError(
+                "CosseratRod.straight_rod: the option to set damping coefficient (nu) for the rod "
+                "during rod initialisation is deprecated (PyElastica >= 0.3.1); derive the "
+                "simulator from the Damping mixin and use AnalyticalLinearDamper instead")
+        if "poisson_ratio" in kwargs:
+            raise NameError(
+                "CosseratRod.straight_rod: Poisson's ratio is deprecated for Cosserat Rod for "
+                "clarity. Please provide shear_modulus instead.")
+        allowed = {"shear_modulus", "position", "directors", "rest_sigma", "rest_kappa"}
+        unknown = sorted(set(kwargs) - allowed)
+        if unknown:
+            raise TypeError(
+                f"CosseratRod.straight_rod: unexpected keyword argument(s) {unknown}; "
+                f"accepted: {sorted(allowed)}")
+        n = positive_int(n_elements, "CosseratRod.straight_rod: n_elements")
+        if n < 2:
+            raise ValueError(f"CosseratRod.straight_rod: n_elements must be >= 2, got {n}")
+        start = as_array(start, "CosseratRod.straight_rod: start", shape=(3,))
+        direction = _unit(as_array(direction, "CosseratRod.straight_rod: direction", shape=(3,)),
+                          "direction")
+        normal = _unit(as_array(normal, "CosseratRod.straight_rod: normal", shape=(3,)).copy(),
+                       "normal")
+        L = float(base_length)
+        if not np.isfinite(L) or L <= _TOL:
+            raise ValueError(f"CosseratRod.straight_rod: base_length must be > 0, got {base_length}")
+        E = float(youngs_modulus)
+        if not np.isfinite(E) or E <= 0.0:
+            raise ValueError(
+                f"CosseratRod.straight_rod: youngs_modulus must be > 0, got {youngs_modulus}")
+        G = kwargs.get("shear_modulus")
+        if not G:  # PyElastica: `if not shear_modulus` -> E / (2 (1 + 0.5))
+            G = E / (2.0 * (1.0 + 0.5))
+        G = float(G)
+        if not np.isfinite(G) or G <= 0.0:
+            raise ValueError(f"CosseratRod.straight_rod: shear_modulus must be > 0, got {G}")
+
+        n_nodes, n_vor = n + 1, n - 1
+        position = kwargs.get("position")
+        if position is None:
+            end = start + direction * L
+            position = np.zeros((3, n_nodes))
+            for i in range(3):
+                position[i] = np.linspace(start[i], end[i], n + 1)
+        else:
+            position = as_array(position, "CosseratRod.straight_rod: position",
+                                shape=(3, n_nodes)).copy()
+            if not np.allclose(position[:, 0], start, atol=_TOL, rtol=1e-7):
+                raise ValueError(
+                    f"CosseratRod.straight_rod: position[:, 0] = {position[:, 0]} differs from "
+                    f"start = {start}")
+        diff = position[:, 1:] - position[:, :-1]
+        rest_lengths = np.sqrt(np.einsum("ij,ij->j", diff, diff))
+        if np.any(rest_lengths <= _TOL):
+            raise ValueError("CosseratRod.straight_rod: position has coincident consecutive nodes")
+        tangents = diff / rest_lengths
+        normal /= np.linalg.norm(normal)
+
+        directors = kwargs.get("directors")
+        if directors is None:
+            if np.max(np.abs(normal @ tangents)) > _TOL:
+                raise ValueError(
+                    "CosseratRod.straight_rod: normal and direction are not perpendicular "
+                    f"(normal·direction = {float(normal @ tangents[:, 0]):.3g}); pass a normal ⟂ "
+                    "direction")
+            directors = np.zeros((3, 3, n))
+            directors[0] = normal[:, None]
+            directors[1] = np.cross(tangents, normal[:, None], axisa=0, axisb=0, axisc=0)
+            directors[2] = tangents
+        else:
+            directors = as_array(directors, "CosseratRod.straight_rod: directors",
+                                 shape=(3, 3, n)).copy()
+        d1, d2, d3 = directors
+        for name, d in (("d1", d1), ("d2", d2), ("d3", d3)):
+            if not np.allclose(np.linalg.norm(d, axis=0), 1.0, rtol=1e-7, atol=_TOL):
+                raise ValueError(
+                    f"CosseratRod.straight_rod: {name} vector of input director matrix is not a "
+                    "unit vector")
+        if not np.allclose(np.cross(d3, d1, axisa=0, axisb=0, axisc=0), d2, rtol=1e-7, atol=_TOL):
+            raise ValueError(
+                "CosseratRod.straight_rod: d3 x d1 != d2 in the input director matrix")
+
+        def per_element(x, name):
+            a = np.asarray(x, dtype=np.float64)
+            if a.ndim > 1 or (a.ndim == 1 and a.shape[0] != n):
+                raise ValueError(
+                    f"CosseratRod.straight_rod: {name} must be a scalar or have shape ({n},), "
+                    f"got shape {a.shape}")
+            out = np.empty(n)
+            out[:] = a
+            if not np.all(np.isfinite(out)) or np.any(out <= _TOL):
+                raise ValueError(f"CosseratRod.straight_rod: {name} has to be greater than 0")
+            return out
+
+        radius = per_element(base_radius, "base_radius")
+        density_arr = per_element(density, "density")
+
+        A0 = np.pi * radius * radius
+        I1 = A0 * A0 / (4.0 * np.pi)
+        I3 = 2.0 * I1
+        J = np.zeros((3, 3, n))
+        Jdiag = np.stack([I1, I1, I3]) * (density_arr * rest_lengths)
+        J[0, 0], J[1, 1], J[2, 2] = Jdiag
+        J_inv = np.zeros((3, 3, n))
+        J_inv[0, 0], J_inv[1, 1], J_inv[2, 2] = 1.0 / Jdiag
+        alpha_c = 27.0 / 28.0
+        S = np.zeros((3, 3, n))
+        S[0, 0] = S[1, 1] = alpha_c * G * A0
+        S[2, 2] = E * A0
+        Be = np.zeros((3, 3, n))
+        Be[0, 0] = E * I1
+        Be[1, 1] = E * I1
+        Be[2, 2] = G * I3
+        B = (Be[..., 1:] * rest_lengths[1:] + Be[..., :-1] * rest_lengths[:-1]) / (
+            rest_lengths[1:] + rest_lengths[:-1])
+        volume = np.pi * radius ** 2 * rest_lengths
+        mass = np.zeros(n_nodes)
+        mass[:-1] += 0.5 * density_arr * volume
+        mass[1:] += 0.5 * density_arr * volume
+
+        rest_sigma = kwargs.get("rest_sigma")
+        rest_sigma = (np.zeros((3, n)) if rest_sigma is None else
+                      as_array(rest_sigma, "CosseratRod.straight_rod: rest_sigma",
+                               shape=(3, n)).copy())
+        rest_kappa = kwargs.get("rest_kappa")
+        rest_kappa = (np.zeros((3, n_vor)) if rest_kappa is None else
+                      as_array(rest_kappa, "CosseratRod.straight_rod: rest_kappa",
+                               shape=(3, n_vor)).copy())
+        rest_voronoi_lengths = 0.5 * (rest_lengths[1:] + rest_lengths[:-1])
+
+        # geometry and strains of the initial state (the constructor's first evaluation)
+        lengths = rest_lengths + 1e-14
+        tangents_now = diff / lengths
+        dilatation = lengths / rest_lengths
+        voronoi_dilatation = 0.5 * (lengths[1:] + lengths[:-1]) / rest_voronoi_lengths
+        sigma = dilatation * np.einsum("ijk,jk->ik", directors, tangents_now)
+        sigma[2] -= 1.0
+        kappa = _inverse_rotate(directors) / rest_voronoi_lengths
+        z3 = lambda m: np.zeros((3, m))  # noqa: E731
+        arrays = dict(
+            position_collection=position, velocity_collection=z3(n_nodes),
+            acceleration_collection=z3(n_nodes), omega_collection=z3(n),
+            alpha_collection=z3(n), director_collection=directors, radius=radius,
+            mass_second_moment_of_inertia=J, inv_mass_second_moment_of_inertia=J_inv,
+            shear_matrix=S, bend_matrix=B, density=density_arr, volume=volume, mass=mass,
+            internal_forces=z3(n_nodes), internal_torques=z3(n), external_forces=z3(n_nodes),
+            external_torques=z3(n), lengths=lengths, rest_lengths=rest_lengths,
+            tangents=tangents_now, dilatation=dilatation, dilatation_rate=np.zeros(n),
+            voronoi_dilatation=voronoi_dilatation, rest_voronoi_lengths=rest_voronoi_lengths,
+            sigma=sigma, kappa=kappa, rest_sigma=rest_sigma, rest_kappa=rest_kappa,
+            internal_stress=np.einsum("ijk,jk->ik", S, sigma - rest_sigma),
+            internal_couple=np.einsum("ijk,jk->ik", B, kappa - rest_kappa),
+        )
+        rod = cls(arrays)
+        rod._moduli = (E, G, alpha_c)
+        return rod
+
+    @classmethod
+    def ring_rod(cls, *args, **kwargs):
+        """Not supported: periodic (ring) rods are outside the softkoop engine."""
+        raise NotImplementedError(
+            "softkoop.elastica: CosseratRod.ring_rod (periodic ring rods) is not supported by "
+            "the C++ engine; use straight_rod or run this script with pyelastica")
+
+    def compute_internal_forces_and_torques(self, time):
+        raise NotImplementedError(
+            "softkoop.elastica: CosseratRod.compute_internal_forces_and_torques is run inside "
+            "the C++ engine; step the simulator with a stepper instead")

@@ -1,0 +1,287 @@
+"""`BaseSystemCollection` and the feature mixins (PyElastica 1.0.0 ``elastica.modules``).
+
+The description is recorded exactly as PyElastica does (forcings and connections in one FIFO
+``synchronize`` list; constraints and dampers sorted by rod index at finalize). `finalize()`
+hands it to `_compile.compile_simulator`, which builds the C++ engine; from then on rods are
+live views of the engine state and the stepper runs the time loop in C++.
+"""
+from __future__ import annotations
+
+import warnings
+from collections.abc import MutableSequence
+
+import numpy as np
+
+from ._callbacks import CallBackBaseClass, step_skip_of
+from ._constraints import ConstraintBase
+from ._damping import DamperBase
+from ._errors import FinalizeError, UsageTypeError, UsageValueError
+from ._forces import NoForces, SlowPathWarning
+from ._joints import ConnectionBase
+from ._rod import CosseratRod
+
+
+class BaseSystemCollection(MutableSequence):
+    """Container of systems (rods) plus the registered features; derive your simulator from it
+    and the mixins you need, exactly as with PyElastica::
+
+        class Sim(BaseSystemCollection, Constraints, Forcing, Damping, CallBacks):
+            pass
+    """
+
+    def __init__(self):
+        self._systems: list = []
+        self._synchronize: list = []   # (kind, proxy) in registration order
+        self._constraint_list: list = []
+        self._damper_list: list = []
+        self._callback_list: list = []
+        self._finalized = False
+        self._compiled = None
+        self.allowed_sys_types = (CosseratRod,)
+        super().__init__()
+
+    # ---- MutableSequence ----
+    def _check_type(self, system) -> bool:
+        if not isinstance(system, CosseratRod):
+            name = type(system).__name__
+            raise NotImplementedError(
+                f"softkoop.elastica: systems of type {name} are not supported (only "
+                "softkoop.elastica.CosseratRod straight rods; rigid bodies, surfaces and "
+                "pyelastica rods cannot be added)")
+        return True
+
+    def _check_open(self, what: str) -> None:
+        if self._finalized:
+            raise FinalizeError(f"{type(self).__name__}.{what}: the simulator is finalized; "
+                                "add everything before finalize()")
+
+    def __len__(self):
+        return len(self._systems)
+
+    def __getitem__(self, idx):
+        return self._systems[idx]
+
+    def __delitem__(self, idx):
+        self._check_open("__delitem__")
+        del self._systems[idx]
+
+    def __setitem__(self, idx, system):
+        self._check_open("__setitem__")
+        self._check_type(system)
+        self._systems[idx] = system
+
+    def insert(self, idx, system):
+        self._check_open("insert")
+        self._check_type(system)
+        if any(s is system for s in self._systems):
+            raise UsageValueError(f"{type(self).__name__}.append: this rod was already added")
+        self._systems.insert(idx, system)
+
+    def __str__(self):
+        return str(self._systems)
+
+    def systems(self):
+        """Iterate over the systems."""
+        yield from self._systems
+
+    def get_system_index(self, system) -> int:
+        """Index of ``system`` in the collection (ValueError if it was never appended)."""
+        n = len(self._systems)
+        if isinstance(system, (int, np.integer)) and not isinstance(system, bool):
+            if not -n <= system < n:
+                raise UsageValueError(f"system index {system} exceeds number of registered "
+                                      f"systems ({n})")
+            return int(system)
+        self._check_type(system)
+        for i, s in enumerate(self._systems):
+            if s is system:
+                return i
+        raise ValueError(f"System {system} was not found, did you append it to the system?")
+
+    # ---- life cycle ----
+    def finalize(self) -> None:
+        """Compile the description into the C++ engine, apply the constraints once and call
+        every callback at (time 0, step 0)."""
+        if self._finalized:
+            raise FinalizeError("The finalize cannot be called twice.")
+        from ._compile import compile_simulator
+
+        self._compiled = compile_simulator(self)
+        self._finalized = True
+        self._compiled.apply_callbacks(np.float64(0.0), 0, force=True)
+
+    def close(self) -> None:
+        """Call ``on_close()`` of every callback."""
+        if self._compiled is not None:
+            for cb in self._compiled.callbacks:
+                cb.instance.on_close()
+
+    def _require_compiled(self):
+        if self._compiled is None:
+            raise FinalizeError(f"{type(self).__name__}: call finalize() before stepping")
+        return self._compiled
+
+
+class _Proxy:
+    """What ``constrain(rod)``/``add_forcing_to(rod)``/... return; ``using`` records the class."""
+
+    base: type = object
+    feature: str = ""
+
+    def __init__(self, sys_idx):
+        self.sys_idx = sys_idx
+        self.cls = None
+        self.args = ()
+        self.kwargs = {}
+
+    def using(self, cls, *args, **kwargs):
+        if not (isinstance(cls, type) and issubclass(cls, self.base)):
+            raise UsageTypeError(
+                f"{cls} is not a valid {self.feature} class; derive it from "
+                f"softkoop.elastica.{self.base.__name__}")
+        self.cls, self.args, self.kwargs = cls, args, kwargs
+        return self
+
+    def require_using(self, what):
+        if self.cls is None:
+            raise RuntimeError(
+                f"No {self.feature} provided for {what}, but one was registered. Did you forget "
+                "to call the `using` method?")
+
+
+class _ConstraintProxy(_Proxy):
+    base, feature = ConstraintBase, "boundary condition"
+
+    def using(self, cls, *args, constrained_position_idx=(), constrained_director_idx=(),
+              **kwargs):
+        super().using(cls, *args, **kwargs)
+        self.constrained_position_idx = tuple(np.atleast_1d(constrained_position_idx).tolist()) \
+            if np.size(constrained_position_idx) else ()
+        self.constrained_director_idx = tuple(np.atleast_1d(constrained_director_idx).tolist()) \
+            if np.size(constrained_director_idx) else ()
+        return self
+
+
+class _ForcingProxy(_Proxy):
+    base, feature = NoForces, "forcing"
+
+
+class _DamperProxy(_Proxy):
+    base, feature = DamperBase, "damper"
+
+
+class _CallbackProxy(_Proxy):
+    base, feature = CallBackBaseClass, "callback"
+
+
+class _ConnectProxy(_Proxy):
+    base, feature = ConnectionBase, "connection"
+
+    def __init__(self, first, second, first_idx, second_idx):
+        super().__init__((first, second))
+        self.first_idx, self.second_idx = first_idx, second_idx
+
+
+def _check_connect_index(idx, n_elems, which):
+    allowed = (int, np.integer, list, tuple, np.ndarray)
+    if isinstance(idx, bool) or not isinstance(idx, allowed):
+        raise UsageTypeError(f"Connection index type is not supported: {type(idx)}; use an int "
+                             "or a list/tuple/array of ints")
+    items = list(np.atleast_1d(idx)) if not isinstance(idx, (int, np.integer)) else [idx]
+    for i in items:
+        if isinstance(i, bool) or not isinstance(i, (int, np.integer)):
+            raise UsageTypeError(f"Connection index of {which} rod is not integer: {i}")
+        if not -(n_elems + 1) <= i <= n_elems:
+            raise UsageValueError(
+                f"Connection index of {which} rod exceeds its dof: {i} not in "
+                f"[{-(n_elems + 1)}, {n_elems}]")
+    return [int(i) for i in items]
+
+
+class Constraints:
+    """Mixin: ``constrain(rod).using(BC, constrained_position_idx=..., constrained_director_idx=...)``."""
+
+    def constrain(self, system):
+        self._check_open("constrain")
+        proxy = _ConstraintProxy(self.get_system_index(system))
+        self._constraint_list.append(proxy)
+        return proxy
+
+
+class Forcing:
+    """Mixin: ``add_forcing_to(rod).using(ForcingClass, ...)``."""
+
+    def add_forcing_to(self, system):
+        self._check_open("add_forcing_to")
+        proxy = _ForcingProxy(self.get_system_index(system))
+        self._synchronize.append(("forcing", proxy))
+        return proxy
+
+
+class Damping:
+    """Mixin: ``dampen(rod).using(AnalyticalLinearDamper, ...)``."""
+
+    def dampen(self, system):
+        self._check_open("dampen")
+        proxy = _DamperProxy(self.get_system_index(system))
+        self._damper_list.append(proxy)
+        return proxy
+
+
+class Connections:
+    """Mixin: ``connect(rod1, rod2, first_connect_idx, second_connect_idx).using(Joint, ...)``."""
+
+    def connect(self, first_rod, second_rod, first_connect_idx=(), second_connect_idx=()):
+        self._check_open("connect")
+        i1 = self.get_system_index(first_rod)
+        i2 = self.get_system_index(second_rod)
+        if type(first_connect_idx) is not type(second_connect_idx):
+            raise UsageTypeError(
+                f"Type of first_connect_idx: {type(first_connect_idx)} is different than "
+                f"second_connect_idx: {type(second_connect_idx)}")
+        a = _check_connect_index(first_connect_idx, self[i1].n_elems, "first")
+        b = _check_connect_index(second_connect_idx, self[i2].n_elems, "second")
+        if len(a) != len(b):
+            raise UsageValueError("first_connect_idx and second_connect_idx must have the same "
+                                  f"length, got {len(a)} and {len(b)}")
+        if i1 == i2 and any(x % (self[i1].n_elems + 1) == y % (self[i1].n_elems + 1)
+                            for x, y in zip(a, b)):
+            raise UsageValueError("connect: a rod cannot be joined to itself at the same index")
+        proxy = _ConnectProxy(i1, i2, a, b)
+        self._synchronize.append(("connection", proxy))
+        return proxy
+
+
+class CallBacks:
+    """Mixin: ``collect_diagnostics(rod | list | tuple | dict | ...).using(CB, step_skip=..., ...)``."""
+
+    def collect_diagnostics(self, system):
+        self._check_open("collect_diagnostics")
+        if system is Ellipsis:
+            idx = tuple(range(len(self)))
+        elif isinstance(system, (list, tuple)):
+            idx = type(system)(self.get_system_index(s) for s in system)
+        elif isinstance(system, dict):
+            idx = {k: self.get_system_index(s) for k, s in system.items()}
+        else:
+            idx = self.get_system_index(system)
+        proxy = _CallbackProxy(idx)
+        self._callback_list.append(proxy)
+        return proxy
+
+
+class Contact:
+    """Mixin kept for import compatibility; contact is not supported by the C++ engine."""
+
+    def detect_contact_between(self, first_system, second_system):
+        raise NotImplementedError(
+            "softkoop.elastica: contact (detect_contact_between) is not supported by the C++ "
+            "engine; remove the Contact feature or run this script with pyelastica")
+
+
+def warn_slow(message: str) -> None:
+    warnings.warn(message, SlowPathWarning, stacklevel=4)
+
+
+__all__ = ["BaseSystemCollection", "Constraints", "Forcing", "Damping", "Connections",
+           "CallBacks", "Contact", "step_skip_of"]

@@ -1,0 +1,109 @@
+"""Steppers and the integration loop (PyElastica 1.0.0 ``elastica.timestepper``).
+
+`integrate` runs the time loop in C++: it advances the engine straight to the next step some
+callback samples, calls the Python callbacks there, and continues. Python forcings (slow path)
+are called from inside the C++ loop.
+"""
+from __future__ import annotations
+
+import numpy as np
+from tqdm import tqdm
+
+
+class _SymplecticStepper:
+    """Common interface of the symplectic steppers."""
+
+    _pefrl = False
+    n_stages = 1
+
+    def __init__(self):
+        # PyElastica exposes (prefactor, kinematic, dynamic) tuples; here they only exist so
+        # that `extend_stepper_interface` returns something of the same length.
+        self.steps_and_prefactors = tuple(range(self.n_stages + 1))
+
+    def step(self, SystemCollection, time, dt) -> np.float64:
+        """Advance ``SystemCollection`` by one step of size ``dt`` from ``time``; returns the
+        new time. Callbacks sampling the new step are called."""
+        compiled = SystemCollection._require_compiled()
+        dt = np.float64(dt)
+        if not (np.isfinite(dt) and dt > 0.0):
+            raise ValueError(f"{type(self).__name__}.step: dt must be > 0, got {dt}")
+        compiled.engine.time = float(time)
+        compiled.push_inputs()
+        t = np.float64(compiled.engine.advance(1, float(dt), self._pefrl))
+        compiled.apply_callbacks(t, int(round(t / dt)))
+        return t
+
+    @staticmethod
+    def do_step(TimeStepper, steps_and_prefactors, SystemCollection, time, dt) -> np.float64:
+        """Legacy ``do_step(stepper, stages, sim, time, dt)`` (same as ``stepper.step``)."""
+        return TimeStepper.step(SystemCollection, time, dt)
+
+    def step_single_instance(self, System, time, dt):
+        raise NotImplementedError(
+            "softkoop.elastica: stepping a single rod without a simulator is not supported; "
+            "append it to a BaseSystemCollection and finalize()")
+
+
+class PositionVerlet(_SymplecticStepper):
+    """Second-order position Verlet (drift–kick–drift), cosserat.md §5."""
+
+    n_stages = 1
+
+
+class PEFRL(_SymplecticStepper):
+    """Fourth-order position-extended Forest–Ruth-like stepper (4 dynamic stages)."""
+
+    _pefrl = True
+    n_stages = 4
+
+
+def extend_stepper_interface(stepper, system_collection):
+    """Legacy interface: returns ``(do_step, stages_and_prefactors)``; use as
+    ``time = do_step(stepper, stages, simulator, time, dt)``."""
+    if not isinstance(stepper, _SymplecticStepper):
+        raise NotImplementedError(f"{stepper} stepper is not supported.")
+    return stepper.do_step, stepper.steps_and_prefactors
+
+
+def integrate(stepper, systems, final_time: float, n_steps: int = 1000,
+              restart_time: float = 0.0, progress_bar: bool = True) -> float:
+    """Integrate ``systems`` from ``restart_time`` to ``restart_time + final_time`` in
+    ``n_steps`` steps (dt = final_time / n_steps), like PyElastica's ``integrate``.
+
+    The loop runs in C++; the Python callbacks are called on their sampling steps only.
+    Returns the final time.
+    """
+    if not isinstance(stepper, _SymplecticStepper):
+        raise NotImplementedError(f"softkoop.elastica.integrate: stepper {stepper!r} is not "
+                                  "supported (use PositionVerlet or PEFRL)")
+    if not final_time > 0.0:
+        raise ValueError(f"integrate: final_time must be > 0 (Final time is negative!), got "
+                         f"{final_time}")
+    if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps <= 0:
+        raise ValueError(f"integrate: n_steps must be a positive integer, got {n_steps!r}")
+    compiled = systems._require_compiled()
+    dt = np.float64(float(final_time) / n_steps)
+    compiled.check_dt(float(dt))
+    engine = compiled.engine
+    engine.time = float(restart_time)
+    time = np.float64(restart_time)
+    skip = compiled.sampling_interval()
+    step0 = int(round(time / dt))
+    done = 0
+    with tqdm(total=int(n_steps), disable=not progress_bar) as bar:
+        while done < n_steps:
+            current = step0 + done
+            if skip:
+                to_next = skip - (current % skip)
+                chunk = min(to_next, n_steps - done)
+            else:
+                chunk = n_steps - done
+            compiled.push_inputs()
+            time = np.float64(engine.advance(int(chunk), float(dt), stepper._pefrl))
+            done += chunk
+            if skip:
+                compiled.apply_callbacks(time, int(round(time / dt)))
+            bar.update(chunk)
+    print("Final time of simulation is : ", time)
+    return float(time)

@@ -1,0 +1,35 @@
+"""PyElastica names outside the C++ engine's scope. They exist so that a script fails with a
+NotImplementedError naming the feature instead of an AttributeError or, worse, running with
+different physics."""
+from __future__ import annotations
+
+
+def _make(name: str, what: str):
+    def __init__(self, *args, **kwargs):
+        raise NotImplementedError(
+            f"softkoop.elastica: {name} ({what}) is not supported by the C++ engine; run this "
+            "script with pyelastica (`import elastica as ea`) or remove it")
+
+    return type(name, (), {"__init__": __init__, "__doc__": f"Not supported: {what}."})
+
+
+_CLASSES = {
+    "NoContact": "contact", "RodRodContact": "contact", "RodCylinderContact": "contact",
+    "RodSelfContact": "contact", "RodSphereContact": "contact", "RodPlaneContact": "contact",
+    "RodPlaneContactWithAnisotropicFriction": "contact", "CylinderPlaneContact": "contact",
+    "Cylinder": "rigid bodies", "Sphere": "rigid bodies", "Plane": "surfaces",
+    "RigidBodyBase": "rigid bodies",
+}
+
+globals().update({n: _make(n, w) for n, w in _CLASSES.items()})
+
+
+def save_state(*args, **kwargs):
+    """Not supported (restart files)."""
+    raise NotImplementedError("softkoop.elastica: save_state/load_state (restart files) are not "
+                              "supported; copy the rod arrays (position_collection, ...) instead")
+
+
+load_state = save_state
+
+__all__ = [*_CLASSES, "save_state", "load_state"]
