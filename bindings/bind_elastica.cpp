@@ -1,0 +1,273 @@
+// softkoop._core.elastica: the engine behind softkoop.elastica (PyElastica 1.0.0 front end).
+// A thin builder over rod::RodSystem: rods from explicit PyElastica-layout arrays, forcings,
+// constraints, dampers and joints by rod index in the order the Python layer decides, live
+// zero-copy state views, and the C++ time loop (GIL released). No algorithms here.
+#include <array>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "softkoop/rod/constraint.hpp"
+#include "softkoop/rod/damper.hpp"
+#include "softkoop/rod/forcing.hpp"
+#include "softkoop/rod/frontend_hooks.hpp"
+#include "softkoop/rod/joint.hpp"
+#include "softkoop/rod/system.hpp"
+
+#include "common.hpp"
+#include "registry.hpp"
+
+namespace softkoop::bindings {
+namespace {
+
+using rod::Mat3R;
+using rod::RodSystem;
+
+// (3, N) numpy -> Matrix3Xd
+Mat3X to_mat3x(const py::array& a, const char* name, py::ssize_t n) {
+  return Mat3X(as_matrix(a, name, 3, n));
+}
+
+// (3, 3, N) numpy (PyElastica director layout) -> N row-major blocks
+std::vector<Mat3R> to_blocks(const py::array& a, const char* name, py::ssize_t n) {
+  check_array(a, name, {3, 3, n});
+  auto u = a.unchecked<double, 3>();
+  std::vector<Mat3R> out(static_cast<size_t>(n));
+  for (py::ssize_t k = 0; k < n; ++k)
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j < 3; ++j) out[k](i, j) = u(i, j, k);
+  return out;
+}
+
+Vec3 to_vec3(const py::array& a, const char* name) { return Vec3(as_vector(a, name, 3)); }
+
+/// The compiled simulator. Owns the RodSystem; views returned by `view` keep it alive.
+struct Engine {
+  RodSystem sys;
+
+  rod::Rod& rod_at(int i) {
+    if (i < 0 || i >= sys.n_rods())
+      throw InvalidArgument("rod index " + std::to_string(i) + " out of range");
+    return sys.rods()[i];
+  }
+};
+
+py::array view_of(Engine& e, py::handle owner, int rod_idx, const std::string& name) {
+  rod::Rod& r = e.rod_at(rod_idx);
+  const py::ssize_t d = sizeof(double);
+  auto vec = [&](Mat3X& m) {
+    return py::array(py::dtype::of<double>(), {py::ssize_t(3), py::ssize_t(m.cols())},
+                     {d, 3 * d}, m.data(), owner);
+  };
+  auto blocks = [&](std::vector<Mat3R>& b) {
+    return py::array(py::dtype::of<double>(),
+                     {py::ssize_t(3), py::ssize_t(3), py::ssize_t(b.size())},
+                     {3 * d, d, 9 * d}, b.empty() ? nullptr : b[0].data(), owner);
+  };
+  auto scalar = [&](VecX& v) {
+    return py::array(py::dtype::of<double>(), {py::ssize_t(v.size())}, {d}, v.data(), owner);
+  };
+  if (name == "position_collection") return vec(r.position);
+  if (name == "velocity_collection") return vec(r.velocity);
+  if (name == "acceleration_collection") return vec(r.acceleration);
+  if (name == "omega_collection") return vec(r.omega);
+  if (name == "alpha_collection") return vec(r.alpha);
+  if (name == "tangents") return vec(r.tangents);
+  if (name == "sigma") return vec(r.sigma);
+  if (name == "kappa") return vec(r.kappa);
+  if (name == "rest_sigma") return vec(r.rest_sigma);
+  if (name == "rest_kappa") return vec(r.rest_kappa);
+  if (name == "internal_stress") return vec(r.internal_stress);
+  if (name == "internal_couple") return vec(r.internal_couple);
+  if (name == "internal_forces") return vec(r.internal_forces);
+  if (name == "internal_torques") return vec(r.internal_torques);
+  if (name == "external_forces") return vec(r.external_forces);
+  if (name == "external_torques") return vec(r.external_torques);
+  if (name == "director_collection") return blocks(r.director);
+  if (name == "mass_second_moment_of_inertia") return blocks(r.mass_moi);
+  if (name == "inv_mass_second_moment_of_inertia") return blocks(r.inv_mass_moi);
+  if (name == "shear_matrix") return blocks(r.shear_matrix);
+  if (name == "bend_matrix") return blocks(r.bend_matrix);
+  if (name == "radius") return scalar(r.radius);
+  if (name == "density") return scalar(r.density);
+  if (name == "volume") return scalar(r.volume);
+  if (name == "mass") return scalar(r.mass);
+  if (name == "lengths") return scalar(r.lengths);
+  if (name == "rest_lengths") return scalar(r.rest_lengths);
+  if (name == "dilatation") return scalar(r.dilatation);
+  if (name == "dilatation_rate") return scalar(r.dilatation_rate);
+  if (name == "voronoi_dilatation") return scalar(r.voronoi_dilatation);
+  if (name == "rest_voronoi_lengths") return scalar(r.rest_voronoi_lengths);
+  throw InvalidArgument("view: unknown rod attribute '" + name + "'");
+}
+
+void bind_elastica(py::module_& root) {
+  py::module_ m = root.def_submodule(
+      "elastica", "Engine of softkoop.elastica (PyElastica 1.0.0 scripts on the C++ rod system).");
+
+  py::class_<Engine>(m, "Engine",
+                     "A RodSystem assembled from a PyElastica-style description. Use the "
+                     "softkoop.elastica front end rather than this class directly.")
+      .def(py::init<>())
+      .def(
+          "add_rod",
+          [](Engine& e, const py::array& position, const py::array& directors,
+             const py::array& radius, const py::array& density, double E, double G,
+             double alpha_c, const py::array& rest_sigma, const py::array& rest_kappa,
+             const py::array& shear_matrix, const py::array& bend_matrix, const std::string& name) {
+            check_array(position, "position", {3, -1});
+            const py::ssize_t n_nodes = position.shape(1);
+            const py::ssize_t n = n_nodes - 1;
+            if (n < 2) throw InvalidArgument(name + ": a rod needs at least 2 elements");
+            rod::RodSpec s;
+            s.positions = to_mat3x(position, "position", n_nodes);
+            s.directors = to_blocks(directors, "directors", n);
+            s.radius = as_vector(radius, "radius", n);
+            s.density = as_vector(density, "density", n);
+            s.youngs_modulus = E;
+            s.shear_modulus = G;
+            s.alpha_c = alpha_c;
+            s.rest_sigma = to_mat3x(rest_sigma, "rest_sigma", n);
+            s.rest_kappa = to_mat3x(rest_kappa, "rest_kappa", n - 1);
+            s.shear_matrix = to_blocks(shear_matrix, "shear_matrix", n);
+            s.bend_matrix = to_blocks(bend_matrix, "bend_matrix", n - 1);
+            return e.sys.add_rod(s, name);
+          },
+          py::arg("position"), py::arg("directors"), py::arg("radius"), py::arg("density"),
+          py::arg("youngs_modulus"), py::arg("shear_modulus"), py::arg("alpha_c"),
+          py::arg("rest_sigma"), py::arg("rest_kappa"), py::arg("shear_matrix"),
+          py::arg("bend_matrix"), py::arg("name"),
+          "Add a rod from PyElastica-layout arrays ((3, n+1) positions, (3, 3, n) directors, "
+          "...); returns its index.")
+      .def("add_gravity",
+           [](Engine& e, int rod, const py::array& g) {
+             e.sys.add_interaction(std::make_unique<rod::GravityForces>(rod, to_vec3(g, "acc_gravity")));
+           })
+      .def("add_uniform_forces",
+           [](Engine& e, int rod, const py::array& f) {
+             e.sys.add_interaction(std::make_unique<rod::UniformForces>(rod, to_vec3(f, "force")));
+           })
+      .def("add_uniform_torques",
+           [](Engine& e, int rod, const py::array& t) {
+             e.sys.add_interaction(std::make_unique<rod::UniformTorques>(rod, to_vec3(t, "torque")));
+           })
+      .def("add_endpoint_forces",
+           [](Engine& e, int rod, const py::array& fs, const py::array& fe, double ramp) {
+             e.sys.add_interaction(std::make_unique<rod::EndpointForces>(
+                 rod, to_vec3(fs, "start_force"), to_vec3(fe, "end_force"), ramp));
+           })
+      .def("add_muscle_torques",
+           [](Engine& e, int rod, const py::array& beta, const py::array& s, double period,
+              double wave_number, double phase_shift, const py::array& direction, double ramp) {
+             const py::ssize_t n = e.rod_at(rod).n_elems;
+             e.sys.add_interaction(std::make_unique<rod::MuscleTorques>(
+                 rod, VecX(as_vector(beta, "my_spline", n)), VecX(as_vector(s, "s", n)), period,
+                 wave_number, phase_shift, to_vec3(direction, "direction"), ramp));
+           })
+      .def(
+          "add_spline_muscle_torques",
+          [](Engine& e, int rod, int n_points, double base_length, double scale, int component,
+             double max_rate) {
+            const int n = e.rod_at(rod).n_elems;
+            return e.sys.add_interaction(std::make_unique<rod::SplineMuscleTorques>(
+                rod, n_points, base_length, scale, component, max_rate, n));
+          },
+          "Returns the offset of its control points in the system input vector.")
+      .def(
+          "add_hook_forcing",
+          [](Engine& e, int rod, py::object fn, const std::string& name) {
+            e.rod_at(rod);
+            auto holder = std::make_shared<PyCallable>(std::move(fn));
+            rod::HookForcing::Fn call = [holder](double time) {
+              py::gil_scoped_acquire gil;
+              if (PyErr_CheckSignals() != 0) throw py::error_already_set();
+              holder->get()(time);
+            };
+            e.sys.add_interaction(std::make_unique<rod::HookForcing>(rod, std::move(call), name));
+          },
+          "Python forcing `fn(time)` called at every dynamic stage (slow path).")
+      .def("add_one_end_fixed",
+           [](Engine& e, int rod, const py::array& x0, const py::array& Q0) {
+             e.rod_at(rod);
+             check_array(Q0, "fixed_directors", {3, 3});
+             Mat3R Q = Mat3R(as_matrix(Q0, "fixed_directors", 3, 3));
+             e.sys.add_constraint(rod, std::make_unique<rod::OneEndFixedBC>(to_vec3(x0, "fixed_position"), Q));
+           })
+      .def("add_general_constraint",
+           [](Engine& e, int rod, std::vector<int> nodes, std::vector<int> elems,
+              std::array<bool, 3> tsel, std::array<bool, 3> rsel, bool restore_directors) {
+             const rod::Rod& r = e.rod_at(rod);
+             for (int& i : nodes) {
+               if (i < 0) i += r.n_nodes();
+               if (i < 0 || i >= r.n_nodes())
+                 throw InvalidArgument("constrained_position_idx: node index out of range");
+             }
+             for (int& i : elems) {
+               if (i < 0) i += r.n_elems;
+               if (i < 0 || i >= r.n_elems)
+                 throw InvalidArgument("constrained_director_idx: element index out of range");
+             }
+             e.sys.add_constraint(rod, std::make_unique<rod::GeneralConstraint>(
+                                           r, nodes, elems, tsel, rsel, restore_directors));
+           })
+      .def("add_analytical_damper",
+           [](Engine& e, int rod, const std::string& protocol, double g1, double g2, double dt) {
+             rod::DampingProtocol p;
+             if (protocol == "damping_constant") p = rod::DampingProtocol::DampingConstant;
+             else if (protocol == "uniform") p = rod::DampingProtocol::Uniform;
+             else if (protocol == "physical") p = rod::DampingProtocol::Physical;
+             else throw InvalidArgument("protocol: unknown damping protocol '" + protocol + "'");
+             e.sys.add_damper(rod, std::make_unique<rod::AnalyticalLinearDamper>(e.rod_at(rod), p, g1, g2, dt));
+           })
+      .def("add_joint",
+           [](Engine& e, const std::string& kind, int rod1, int idx1, int rod2, int idx2, double k,
+              double nu, double kt, double nut, const py::array& vec_or_matrix) {
+             auto a = rod::resolve_joint_end(e.sys.rods(), rod1, idx1, kind + " first_connect_idx");
+             auto b = rod::resolve_joint_end(e.sys.rods(), rod2, idx2, kind + " second_connect_idx");
+             if (kind == "FreeJoint") {
+               e.sys.add_interaction(std::make_unique<rod::FreeJoint>(a, b, k, nu));
+             } else if (kind == "HingeJoint") {
+               e.sys.add_interaction(std::make_unique<rod::HingeJoint>(
+                   a, b, k, nu, kt, to_vec3(vec_or_matrix, "normal_direction")));
+             } else if (kind == "FixedJoint") {
+               Mat3R R = Mat3R(as_matrix(vec_or_matrix, "rest_rotation_matrix", 3, 3));
+               e.sys.add_interaction(std::make_unique<rod::FixedJoint>(a, b, k, nu, kt, nut, R));
+             } else {
+               throw InvalidArgument("joint kind: unknown joint '" + kind + "'");
+             }
+           })
+      .def("finalize", [](Engine& e) { e.sys.finalize(); },
+           "Apply the constraints once (values, then rates) and freeze the configuration.")
+      .def_property_readonly("n_inputs", [](const Engine& e) { return e.sys.n_inputs(); })
+      .def("set_inputs",
+           [](Engine& e, const py::array& u) {
+             auto v = VecX(as_vector(u, "inputs", e.sys.n_inputs()));
+             e.sys.set_inputs(v.data());
+           })
+      .def_property("time", [](const Engine& e) { return e.sys.time(); },
+                    [](Engine& e, double t) { e.sys.set_time(t); })
+      .def_property("step_count", [](const Engine& e) { return e.sys.step_count(); },
+                    [](Engine& e, long s) { e.sys.set_step_count(s); })
+      .def_property_readonly("n_rods", [](const Engine& e) { return e.sys.n_rods(); })
+      .def("stable_dt", [](const Engine& e) { return e.sys.stable_dt(); })
+      .def("check_time_step", [](const Engine& e, double dt) { e.sys.check_time_step(dt); })
+      .def(
+          "advance",
+          [](Engine& e, long n_steps, double dt, bool pefrl) {
+            const auto st = pefrl ? rod::FrontendStepper::PEFRL : rod::FrontendStepper::PositionVerlet;
+            return without_gil([&] { return rod::advance(e.sys, n_steps, dt, st); });
+          },
+          py::arg("n_steps"), py::arg("dt"), py::arg("pefrl") = false,
+          "Run n_steps steps in C++ with the GIL released; returns the time.")
+      .def(
+          "view",
+          [](py::object self, int rod, const std::string& name) {
+            return view_of(self.cast<Engine&>(), self, rod, name);
+          },
+          "Zero-copy numpy view of a rod attribute in PyElastica layout.");
+}
+
+SOFTKOOP_BINDINGS(15, bind_elastica);
+
+}  // namespace
+}  // namespace softkoop::bindings

@@ -1,0 +1,26 @@
+// Time loop of the PyElastica front end: plain repeated RodSystem steps (PyElastica's
+// `integrate` calls `stepper.step` n times; we do the same without leaving C++).
+#include "softkoop/rod/frontend_hooks.hpp"
+
+#include <algorithm>
+
+#include "softkoop/common/checks.hpp"
+
+namespace softkoop::rod {
+
+double advance(RodSystem& sys, long n_steps, double dt, FrontendStepper stepper, long check_every) {
+  require(n_steps >= 0, "n_steps: must be >= 0");
+  require(dt > 0.0 && std::isfinite(dt), "dt: must be a finite number > 0");
+  require(check_every >= 1, "check_every: must be >= 1");
+  for (long i = 0; i < n_steps; ++i) {
+    if (stepper == FrontendStepper::PEFRL)
+      sys.step_pefrl(dt);
+    else
+      sys.step(dt);
+    if ((i + 1) % check_every == 0) sys.check_finite();
+  }
+  if (n_steps > 0) sys.check_finite();
+  return sys.time();
+}
+
+}  // namespace softkoop::rod

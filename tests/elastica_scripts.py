@@ -1,0 +1,237 @@
+"""PyElastica-style scripts run unchanged under `elastica` (pyelastica 1.0.0) and
+`softkoop.elastica`: each takes the module as `ea` and returns the recorded callback data.
+
+Kept small (n_e 10–20, 1000–2000 steps) so that the reference runs stay within the CI budget.
+"""
+from __future__ import annotations
+
+from collections import defaultdict
+
+import numpy as np
+
+from softkoop.elastica import MuscleTorquesWithVaryingBetaSplines as _SplineMuscles
+
+
+def _spline_muscles(ea):
+    """The RL spline muscle class: softkoop's own (compiled) or, under pyelastica, the same
+    Python implementation registered as an ``elastica.NoForces`` (the reference)."""
+    if hasattr(ea, "MuscleTorquesWithVaryingBetaSplines"):
+        return ea.MuscleTorquesWithVaryingBetaSplines
+    return type("MuscleTorquesWithVaryingBetaSplines", (_SplineMuscles, ea.NoForces), {})
+
+
+def _relative_rotation(ea):
+    if hasattr(ea, "get_relative_rotation_two_systems"):
+        return ea.get_relative_rotation_two_systems
+    from elastica._rotations import get_relative_rotation_two_systems  # pyelastica 1.0.0
+
+    return get_relative_rotation_two_systems
+
+
+def _recorder(ea, every):
+    class Record(ea.CallBackBaseClass):
+        def __init__(self, step_skip, store):
+            super().__init__()
+            self.every = step_skip
+            self.store = store
+
+        def make_callback(self, system, time, current_step):
+            if current_step % self.every == 0:
+                self.store["time"].append(float(time))
+                self.store["step"].append(current_step)
+                self.store["position"].append(system.position_collection.copy())
+                self.store["velocity"].append(system.velocity_collection.copy())
+                self.store["directors"].append(system.director_collection.copy())
+                self.store["omega"].append(system.omega_collection.copy())
+                self.store["lengths"].append(system.lengths.copy())
+
+    return Record
+
+
+def _arm(ea, n_elem=10, **kw):
+    return ea.CosseratRod.straight_rod(
+        n_elem, np.zeros(3), np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0]), 1.0, 0.05,
+        1000.0, youngs_modulus=1e7, **kw)
+
+
+def _finish(store):
+    return {k: np.asarray(v) for k, v in store.items()}
+
+
+def clamped_muscle_arm(ea, final_time=0.2, n_steps=2000):
+    """Clamped arm driven by PyElastica MuscleTorques (with spline), callback every 100 steps."""
+
+    class Sim(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.CallBacks):
+        pass
+
+    sim = Sim()
+    rod = _arm(ea, 10, shear_modulus=1e7 / 3)
+    sim.append(rod)
+    sim.constrain(rod).using(ea.OneEndFixedBC, constrained_position_idx=(0,),
+                             constrained_director_idx=(0,))
+    sim.add_forcing_to(rod).using(
+        ea.MuscleTorques, base_length=1.0, b_coeff=np.array([0.0, 3.0, 5.0, 4.0, 0.0]),
+        period=0.5, wave_number=2.0 * np.pi, phase_shift=0.3,
+        direction=np.array([0.0, 1.0, 0.0]), rest_lengths=rod.rest_lengths, ramp_up_time=0.05,
+        with_spline=True)
+    store = defaultdict(list)
+    sim.collect_diagnostics(rod).using(_recorder(ea, 100), step_skip=100, store=store)
+    sim.finalize()
+    ea.integrate(ea.PositionVerlet(), sim, final_time, n_steps, progress_bar=False)
+    sim.close()
+    return _finish(store)
+
+
+def gravity_damped_arm(ea, protocol="damping_constant", final_time=0.2, n_steps=2000):
+    """Arm under gravity, analytical damper (chosen protocol), spline muscle torques (RL),
+    endpoint and uniform forces."""
+
+    class Sim(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.Damping, ea.CallBacks):
+        pass
+
+    dt = final_time / n_steps
+    sim = Sim()
+    rod = _arm(ea, 12)
+    sim.append(rod)
+    sim.constrain(rod).using(ea.OneEndFixedBC, constrained_position_idx=(0,),
+                             constrained_director_idx=(0,))
+    sim.add_forcing_to(rod).using(ea.GravityForces, acc_gravity=np.array([0.0, -9.81, -9.81]))
+    sim.add_forcing_to(rod).using(
+        _spline_muscles(ea), base_length=1.0, number_of_control_points=4,
+        points_func_array=[0.5, -0.3, 0.8, 0.2], muscle_torque_scale=20.0, direction="normal",
+        step_skip=100, max_rate_of_change_of_activation=np.inf)
+    sim.add_forcing_to(rod).using(
+        _spline_muscles(ea), base_length=1.0, number_of_control_points=3,
+        points_func_array=np.array([-0.4, 0.6, 0.1]), muscle_torque_scale=15.0,
+        direction="binormal", max_rate_of_change_of_activation=0.05)
+    sim.add_forcing_to(rod).using(ea.EndpointForces, start_force=np.zeros(3),
+                                  end_force=np.array([0.0, 2.0, 0.0]), ramp_up_time=0.05)
+    sim.add_forcing_to(rod).using(ea.UniformTorques, torque=0.5,
+                                  direction=np.array([0.0, 0.0, 1.0]))
+    sim.add_forcing_to(rod).using(ea.UniformForces, force=1.0,
+                                  direction=np.array([1.0, 0.0, 0.0]))
+    kw = {"damping_constant": {"damping_constant": 1.2732},
+          "uniform": {"uniform_damping_constant": 2.0},
+          "physical": {"translational_damping_constant": 5.0,
+                       "rotational_damping_constant": 0.01}}[protocol]
+    sim.dampen(rod).using(ea.AnalyticalLinearDamper, time_step=dt, **kw)
+    store = defaultdict(list)
+    sim.collect_diagnostics(rod).using(_recorder(ea, 200), step_skip=200, store=store)
+    sim.finalize()
+    ea.integrate(ea.PositionVerlet(), sim, final_time, n_steps, progress_bar=False)
+    return _finish(store)
+
+
+def joined_rods(ea, joint="FixedJoint", final_time=0.1, n_steps=1000):
+    """Two rods forming an L corner, joined end to start; the first is clamped."""
+
+    class Sim(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.Connections,
+              ea.Damping, ea.CallBacks):
+        pass
+
+    dt = final_time / n_steps
+    sim = Sim()
+    r1 = ea.CosseratRod.straight_rod(10, np.zeros(3), np.array([0.0, 0.0, 1.0]),
+                                     np.array([1.0, 0.0, 0.0]), 0.5, 0.02, 1000.0,
+                                     youngs_modulus=1e6)
+    r2 = ea.CosseratRod.straight_rod(10, np.array([0.0, 0.0, 0.5]), np.array([1.0, 0.0, 0.0]),
+                                     np.array([0.0, 0.0, 1.0]), 0.5, 0.02, 1000.0,
+                                     youngs_modulus=1e6)
+    sim.append(r1)
+    sim.append(r2)
+    sim.constrain(r1).using(ea.OneEndFixedBC, constrained_position_idx=(0,),
+                            constrained_director_idx=(0,))
+    if joint == "FreeJoint":
+        sim.connect(r1, r2, first_connect_idx=-1, second_connect_idx=0).using(
+            ea.FreeJoint, k=1e4, nu=1.0)
+    elif joint == "HingeJoint":
+        sim.connect(r1, r2, first_connect_idx=-1, second_connect_idx=0).using(
+            ea.HingeJoint, k=1e4, nu=1.0, kt=5.0, normal_direction=np.array([0.0, 1.0, 0.0]))
+    else:
+        R = _relative_rotation(ea)(r1, -1, r2, 0)
+        sim.connect(r1, r2, first_connect_idx=-1, second_connect_idx=0).using(
+            ea.FixedJoint, k=1e4, nu=1.0, kt=5.0, nut=0.01, rest_rotation_matrix=R)
+    sim.add_forcing_to(r2).using(ea.GravityForces, acc_gravity=np.array([0.0, -9.81, 0.0]))
+    sim.dampen(r2).using(ea.AnalyticalLinearDamper, uniform_damping_constant=1.0, time_step=dt)
+    s1, s2 = defaultdict(list), defaultdict(list)
+    sim.collect_diagnostics(r1).using(_recorder(ea, 100), step_skip=100, store=s1)
+    sim.collect_diagnostics(r2).using(_recorder(ea, 100), step_skip=100, store=s2)
+    sim.finalize()
+    ea.integrate(ea.PositionVerlet(), sim, final_time, n_steps, progress_bar=False)
+    a, b = _finish(s1), _finish(s2)
+    return {**{f"rod1_{k}": v for k, v in a.items()}, **{f"rod2_{k}": v for k, v in b.items()}}
+
+
+def user_python_forcing(ea, final_time=0.05, n_steps=500):
+    """A user NoForces subclass (time-dependent lateral tip force and a twisting couple),
+    stepped with the explicit `do_step` loop of the RL examples."""
+
+    class TipWiggle(ea.NoForces):
+        def __init__(self, amplitude, frequency):
+            super().__init__()
+            self.amplitude = amplitude
+            self.frequency = frequency
+
+        def apply_forces(self, system, time=0.0):
+            system.external_forces[0, -1] += self.amplitude * np.sin(2 * np.pi * self.frequency
+                                                                     * time)
+
+        def apply_torques(self, system, time=0.0):
+            system.external_torques[2, :] += 0.01 * system.velocity_collection[0, 1:]
+
+    class Sim(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.CallBacks):
+        pass
+
+    sim = Sim()
+    rod = _arm(ea, 10)
+    sim.append(rod)
+    sim.constrain(rod).using(ea.FixedConstraint, constrained_position_idx=(0, 1),
+                             constrained_director_idx=(0,))
+    sim.add_forcing_to(rod).using(TipWiggle, amplitude=50.0, frequency=20.0)
+    store = defaultdict(list)
+    sim.collect_diagnostics(rod).using(_recorder(ea, 50), step_skip=50, store=store)
+    sim.finalize()
+    stepper = ea.PositionVerlet()
+    do_step, stages = ea.extend_stepper_interface(stepper, sim)
+    dt = final_time / n_steps
+    t = np.float64(0.0)
+    for _ in range(n_steps):
+        t = stepper.step(sim, t, dt)
+    return _finish(store)
+
+
+def general_constraint_pefrl(ea, final_time=0.05, n_steps=500):
+    """GeneralConstraint at the base (translations fixed, one rotation free), PEFRL stepper."""
+
+    class Sim(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.CallBacks):
+        pass
+
+    sim = Sim()
+    rod = _arm(ea, 10)
+    sim.append(rod)
+    sim.constrain(rod).using(ea.GeneralConstraint, constrained_position_idx=(0,),
+                             constrained_director_idx=(0,),
+                             translational_constraint_selector=np.array([True, True, True]),
+                             rotational_constraint_selector=np.array([True, True, False]))
+    sim.add_forcing_to(rod).using(ea.EndpointForces, start_force=np.zeros(3),
+                                  end_force=np.array([5.0, 3.0, 0.0]), ramp_up_time=0.01)
+    sim.add_forcing_to(rod).using(ea.UniformTorques, torque=2.0,
+                                  direction=np.array([0.0, 0.0, 1.0]))
+    store = defaultdict(list)
+    sim.collect_diagnostics(rod).using(_recorder(ea, 50), step_skip=50, store=store)
+    sim.finalize()
+    ea.integrate(ea.PEFRL(), sim, final_time, n_steps, progress_bar=False)
+    return _finish(store)
+
+
+SCRIPTS = {
+    "clamped_muscle_arm": clamped_muscle_arm,
+    "gravity_damped_arm": gravity_damped_arm,
+    "gravity_damped_arm_uniform": lambda ea: gravity_damped_arm(ea, "uniform"),
+    "gravity_damped_arm_physical": lambda ea: gravity_damped_arm(ea, "physical"),
+    "joined_free": lambda ea: joined_rods(ea, "FreeJoint"),
+    "joined_hinge": lambda ea: joined_rods(ea, "HingeJoint"),
+    "joined_fixed": lambda ea: joined_rods(ea, "FixedJoint"),
+    "user_python_forcing": user_python_forcing,
+    "general_constraint_pefrl": general_constraint_pefrl,
+}
