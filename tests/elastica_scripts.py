@@ -235,3 +235,37 @@ SCRIPTS = {
     "user_python_forcing": user_python_forcing,
     "general_constraint_pefrl": general_constraint_pefrl,
 }
+
+
+def rl_action_changes(ea, n_steps=300, dt=1e-4):
+    """Elastica-RL usage: `do_step` loop, the activation list edited in place between
+    episodes of steps (the compiled spline forcing must see every change)."""
+
+    class Sim(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.Damping, ea.CallBacks):
+        pass
+
+    sim = Sim()
+    rod = _arm(ea, 10)
+    sim.append(rod)
+    sim.constrain(rod).using(ea.OneEndFixedBC, constrained_position_idx=(0,),
+                             constrained_director_idx=(0,))
+    action = [0.0, 0.0, 0.0, 0.0]
+    sim.add_forcing_to(rod).using(
+        _spline_muscles(ea), base_length=1.0, number_of_control_points=4,
+        points_func_array=action, muscle_torque_scale=30.0, direction="binormal",
+        max_rate_of_change_of_activation=np.inf)
+    sim.dampen(rod).using(ea.AnalyticalLinearDamper, damping_constant=1.2732, time_step=dt)
+    store = defaultdict(list)
+    sim.collect_diagnostics(rod).using(_recorder(ea, 100), step_skip=100, store=store)
+    sim.finalize()
+    stepper = ea.PositionVerlet()
+    do_step, stages = ea.extend_stepper_interface(stepper, sim)
+    t = np.float64(0.0)
+    for new in ([0.5, -0.5, 1.0, 0.2], [-1.0, 0.3, 0.0, 0.7], [0.1, 0.1, -0.2, 0.0]):
+        action[:] = new
+        for _ in range(n_steps):
+            t = stepper.step(sim, t, dt)
+    return _finish(store)
+
+
+SCRIPTS["rl_action_changes"] = rl_action_changes

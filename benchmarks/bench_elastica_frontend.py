@@ -1,0 +1,113 @@
+"""softkoop.elastica vs pyelastica 1.0.0: the same PyElastica script end to end.
+
+Arm n_e = 20 (thesis arm: L = 1, r = 0.05, rho = 1000, E = 1e7), clamped, 1 s at dt = 1e-4
+(10 000 steps), a position/velocity/director callback every 100 steps. Each backend first runs
+the script once (numba JIT, imports), then `--repeats` timed runs; the median is reported.
+One JSON line per case on stdout: case, pyelastica_s, softkoop_s, ratio (= pyelastica/softkoop),
+max position difference at the callback samples, machine.
+
+    PYTHONPATH=python python benchmarks/bench_elastica_frontend.py [--repeats 5]
+"""
+from __future__ import annotations
+
+import argparse
+import contextlib
+import importlib
+import io
+import json
+import platform
+import statistics
+import time
+import warnings
+from collections import defaultdict
+
+import numpy as np
+
+from softkoop.elastica import MuscleTorquesWithVaryingBetaSplines as _SplineMuscles
+
+
+def script(ea, case: str, final_time=1.0, n_steps=10_000, n_elem=20):
+    """The user's script; only `ea` changes between the two runs."""
+
+    class Sim(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.Damping, ea.CallBacks):
+        pass
+
+    class Record(ea.CallBackBaseClass):
+        def __init__(self, step_skip, store):
+            super().__init__()
+            self.every, self.store = step_skip, store
+
+        def make_callback(self, system, time, current_step):
+            if current_step % self.every == 0:
+                self.store["time"].append(time)
+                self.store["position"].append(system.position_collection.copy())
+                self.store["velocity"].append(system.velocity_collection.copy())
+                self.store["directors"].append(system.director_collection.copy())
+
+    dt = final_time / n_steps
+    sim = Sim()
+    rod = ea.CosseratRod.straight_rod(n_elem, np.zeros(3), np.array([0.0, 0.0, 1.0]),
+                                      np.array([1.0, 0.0, 0.0]), 1.0, 0.05, 1000.0,
+                                      youngs_modulus=1e7)
+    sim.append(rod)
+    sim.constrain(rod).using(ea.OneEndFixedBC, constrained_position_idx=(0,),
+                             constrained_director_idx=(0,))
+    sim.add_forcing_to(rod).using(ea.GravityForces, acc_gravity=np.array([0.0, 0.0, -9.81]))
+    if case == "arm_muscle_torques":
+        sim.add_forcing_to(rod).using(
+            ea.MuscleTorques, base_length=1.0, b_coeff=np.array([0.0, 10.0, 20.0, 10.0, 0.0]),
+            period=1.0, wave_number=2 * np.pi, phase_shift=0.0,
+            direction=np.array([0.0, 1.0, 0.0]), rest_lengths=rod.rest_lengths,
+            ramp_up_time=0.2, with_spline=True)
+    else:  # the soft-arm control setup: two RL spline muscle forcings
+        cls = getattr(ea, "MuscleTorquesWithVaryingBetaSplines", None) or type(
+            "MuscleTorquesWithVaryingBetaSplines", (_SplineMuscles, ea.NoForces), {})
+        for direction, pts in (("normal", [0.5, -0.2, 0.3, 0.8, -0.4]),
+                               ("binormal", [-0.3, 0.6, 0.1, -0.5, 0.2])):
+            sim.add_forcing_to(rod).using(
+                cls, base_length=1.0, number_of_control_points=5, points_func_array=pts,
+                muscle_torque_scale=10.0, direction=direction, step_skip=100,
+                max_rate_of_change_of_activation=np.inf)
+    sim.dampen(rod).using(ea.AnalyticalLinearDamper, damping_constant=1.2732, time_step=dt)
+    store = defaultdict(list)
+    sim.collect_diagnostics(rod).using(Record, step_skip=100, store=store)
+    sim.finalize()
+    with contextlib.redirect_stdout(io.StringIO()):  # integrate prints the final time
+        ea.integrate(ea.PositionVerlet(), sim, final_time, n_steps, progress_bar=False)
+    return np.asarray(store["position"])
+
+
+def timed(ea, case, repeats):
+    script(ea, case)  # warm-up: numba JIT / first-call costs excluded
+    times, out = [], None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = script(ea, case)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times), out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=5)
+    args = ap.parse_args()
+    warnings.simplefilter("ignore")
+    ref = importlib.import_module("elastica")
+    ours = importlib.import_module("softkoop.elastica")
+    machine = f"{platform.processor() or platform.machine()}, 2 cores shared"
+    for case in ("arm_muscle_torques", "arm_rl_spline_muscles"):
+        t_ref, x_ref = timed(ref, case, args.repeats)
+        t_ours, x_ours = timed(ours, case, args.repeats)
+        print(json.dumps({
+            "case": case, "n_elem": 20, "n_steps": 10_000, "dt": 1e-4, "callback_every": 100,
+            "pyelastica_s": round(t_ref, 5), "softkoop_s": round(t_ours, 5),
+            "pyelastica_us_per_step": round(t_ref / 1e4 * 1e6, 3),
+            "softkoop_us_per_step": round(t_ours / 1e4 * 1e6, 3),
+            "ratio": round(t_ref / t_ours, 2),
+            "max_position_diff_m": float(np.max(np.abs(x_ref - x_ours))),
+            "repeats": args.repeats, "machine": machine,
+        }), flush=True)
+
+
+if __name__ == "__main__":
+    main()
