@@ -1,0 +1,91 @@
+// Front-end hooks (rod/frontend_hooks.hpp): HookForcing is applied once per dynamic stage in
+// FIFO order with the native forcings, and advance() equals repeated RodSystem steps.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+#include <vector>
+
+#include "softkoop/common/errors.hpp"
+#include "softkoop/rod/constraint.hpp"
+#include "softkoop/rod/forcing.hpp"
+#include "softkoop/rod/frontend_hooks.hpp"
+
+using namespace softkoop;
+using namespace softkoop::rod;
+
+namespace {
+
+RodSpec arm_spec(int n) {
+  VecX r = VecX::Constant(n, 0.05), rho = VecX::Constant(n, 1000.0);
+  return straight_rod_spec(n, Vec3::Zero(), Vec3(0, 0, 1), Vec3(1, 0, 0), 1.0, r, rho, 1e7,
+                           1e7 / 3.0, 27.0 / 28.0);
+}
+
+RodSystem clamped_arm(int n) {
+  RodSystem sys;
+  sys.add_rod(arm_spec(n));
+  sys.add_constraint(0, std::make_unique<OneEndFixedBC>(sys.rods()[0]));
+  return sys;
+}
+
+}  // namespace
+
+TEST(ElasticaFrontend, HookForcingEqualsNativeGravity) {
+  const Vec3 g(0.0, -9.81, -3.0);
+  RodSystem native = clamped_arm(10);
+  native.add_interaction(std::make_unique<GravityForces>(0, g));
+  native.finalize();
+
+  RodSystem hooked = clamped_arm(10);
+  int calls = 0;
+  std::vector<Rod>* rods = &hooked.rods();
+  hooked.add_interaction(std::make_unique<HookForcing>(
+      0,
+      [&](double) {
+        ++calls;
+        Rod& r = (*rods)[0];
+        for (int i = 0; i < r.n_nodes(); ++i) r.external_forces.col(i) += r.mass[i] * g;
+      },
+      "gravity hook"));
+  hooked.finalize();
+
+  advance(native, 200, 1e-4, FrontendStepper::PositionVerlet);
+  advance(hooked, 200, 1e-4, FrontendStepper::PositionVerlet);
+  EXPECT_EQ(calls, 200);  // one dynamic stage per PositionVerlet step
+  const double moved = (native.rods()[0].position - arm_spec(10).positions).cwiseAbs().maxCoeff();
+  EXPECT_GT(moved, 1e-6);
+  EXPECT_EQ((native.rods()[0].position - hooked.rods()[0].position).cwiseAbs().maxCoeff(), 0.0);
+  EXPECT_DOUBLE_EQ(native.time(), hooked.time());
+}
+
+TEST(ElasticaFrontend, PefrlCallsHookFourTimesPerStep) {
+  RodSystem sys = clamped_arm(6);
+  int calls = 0;
+  sys.add_interaction(std::make_unique<HookForcing>(0, [&](double) { ++calls; }, "count"));
+  sys.finalize();
+  advance(sys, 5, 1e-4, FrontendStepper::PEFRL);
+  EXPECT_EQ(calls, 20);
+}
+
+TEST(ElasticaFrontend, AdvanceMatchesRepeatedSteps) {
+  RodSystem a = clamped_arm(8), b = clamped_arm(8);
+  a.add_interaction(std::make_unique<UniformTorques>(0, Vec3(0.0, 1.0, 0.5)));
+  b.add_interaction(std::make_unique<UniformTorques>(0, Vec3(0.0, 1.0, 0.5)));
+  a.finalize();
+  b.finalize();
+  const double t = advance(a, 123, 1e-4, FrontendStepper::PositionVerlet);
+  for (int i = 0; i < 123; ++i) b.step(1e-4);
+  EXPECT_EQ(t, b.time());
+  EXPECT_EQ(a.step_count(), 123);
+  EXPECT_EQ((a.rods()[0].position - b.rods()[0].position).cwiseAbs().maxCoeff(), 0.0);
+}
+
+TEST(ElasticaFrontend, AdvanceRejectsBadArgumentsAndReportsDivergence) {
+  RodSystem sys = clamped_arm(6);
+  sys.add_interaction(std::make_unique<EndpointForces>(0, Vec3::Zero(), Vec3(1e305, 0, 0), 1e-4));
+  sys.finalize();
+  EXPECT_THROW(advance(sys, 10, -1.0, FrontendStepper::PositionVerlet), InvalidArgument);
+  EXPECT_THROW(advance(sys, -1, 1e-4, FrontendStepper::PositionVerlet), InvalidArgument);
+  EXPECT_THROW(advance(sys, 50, 1e-4, FrontendStepper::PositionVerlet), SimulationDiverged);
+}
