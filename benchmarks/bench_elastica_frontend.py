@@ -3,7 +3,8 @@
 Arm n_e = 20 (thesis arm: L = 1, r = 0.05, rho = 1000, E = 1e7), clamped, 1 s at dt = 1e-4
 (10 000 steps), a position/velocity/director callback every 100 steps. Each backend first runs
 the script once (numba JIT, imports), then `--repeats` timed runs; the median is reported.
-One JSON line per case on stdout: case, pyelastica_s, softkoop_s, ratio (= pyelastica/softkoop),
+One JSON line per case on stdout: case, pyelastica_s, softkoop_s, ratio (= pyelastica/softkoop,
+wall time), the same for process CPU time (cpu_ratio),
 max position difference at the callback samples, machine.
 
     PYTHONPATH=python python benchmarks/bench_elastica_frontend.py [--repeats 5]
@@ -26,7 +27,7 @@ import numpy as np
 from softkoop.elastica import MuscleTorquesWithVaryingBetaSplines as _SplineMuscles
 
 
-def script(ea, case: str, final_time=1.0, n_steps=10_000, n_elem=20):
+def script(ea, case: str, final_time=1.0, n_steps=10_000, n_elem=20, engine_only=False):
     """The user's script; only `ea` changes between the two runs."""
 
     class Sim(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.Damping, ea.CallBacks):
@@ -72,19 +73,29 @@ def script(ea, case: str, final_time=1.0, n_steps=10_000, n_elem=20):
     store = defaultdict(list)
     sim.collect_diagnostics(rod).using(Record, step_skip=100, store=store)
     sim.finalize()
+    if engine_only:  # breakdown: the bare C++ loop of the compiled system, no callbacks
+        c0 = time.process_time()
+        sim._compiled.engine.advance(n_steps, dt, False)
+        return time.process_time() - c0
     with contextlib.redirect_stdout(io.StringIO()):  # integrate prints the final time
         ea.integrate(ea.PositionVerlet(), sim, final_time, n_steps, progress_bar=False)
     return np.asarray(store["position"])
 
 
 def timed(ea, case, repeats):
+    """Median wall time and median process CPU time of `repeats` runs after a warm-up.
+
+    The CPU time (time.process_time) excludes the time the process waits for a core, which
+    makes it the more stable figure on a shared, oversubscribed machine; wall time is the
+    headline figure."""
     script(ea, case)  # warm-up: numba JIT / first-call costs excluded
-    times, out = [], None
+    wall, cpu, out = [], [], None
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         out = script(ea, case)
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), out
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return statistics.median(wall), statistics.median(cpu), out
 
 
 def main() -> None:
@@ -96,16 +107,28 @@ def main() -> None:
     ours = importlib.import_module("softkoop.elastica")
     machine = f"{platform.processor() or platform.machine()}, 2 cores shared"
     for case in ("arm_muscle_torques", "arm_rl_spline_muscles"):
-        t_ref, x_ref = timed(ref, case, args.repeats)
-        t_ours, x_ours = timed(ours, case, args.repeats)
+        t_ref, c_ref, x_ref = timed(ref, case, args.repeats)
+        t_ours, c_ours, x_ours = timed(ours, case, args.repeats)
         print(json.dumps({
             "case": case, "n_elem": 20, "n_steps": 10_000, "dt": 1e-4, "callback_every": 100,
             "pyelastica_s": round(t_ref, 5), "softkoop_s": round(t_ours, 5),
             "pyelastica_us_per_step": round(t_ref / 1e4 * 1e6, 3),
             "softkoop_us_per_step": round(t_ours / 1e4 * 1e6, 3),
             "ratio": round(t_ref / t_ours, 2),
+            "pyelastica_cpu_s": round(c_ref, 5), "softkoop_cpu_s": round(c_ours, 5),
+            "cpu_ratio": round(c_ref / c_ours, 2),
             "max_position_diff_m": float(np.max(np.abs(x_ref - x_ours))),
             "repeats": args.repeats, "machine": machine,
+        }), flush=True)
+        engine_cpu = statistics.median(script(ours, case, engine_only=True)
+                                       for _ in range(args.repeats))
+        print(json.dumps({
+            "case": f"{case}_breakdown", "softkoop_cpu_s": round(c_ours, 5),
+            "engine_advance_cpu_s": round(engine_cpu, 5),
+            "engine_us_per_step_cpu": round(engine_cpu / 1e4 * 1e6, 3),
+            "frontend_overhead_cpu_s": round(c_ours - engine_cpu, 5),
+            "ratio": round(c_ref / engine_cpu, 2), "ratio_of": "pyelastica_cpu / engine_advance_cpu",
+            "machine": machine,
         }), flush=True)
 
 

@@ -330,3 +330,15 @@ def test_unsupported_user_operators_raise_at_finalize(register, match):
     register(sim, r1, r2)
     with pytest.raises(NotImplementedError, match=match):
         sim.finalize()
+
+
+def test_sampling_across_long_segments():
+    # step_skip larger than the 5000-step segment the C++ loop runs between Python checks
+    sim = Sim()
+    rod = arm(4)
+    sim.append(rod)
+    log = []
+    sim.collect_diagnostics(rod).using(Counter, step_skip=7000, log=log)
+    sim.finalize()
+    ea.integrate(ea.PositionVerlet(), sim, 1.6, 16000, progress_bar=False)
+    assert log == [0, 7000, 14000]

@@ -41,14 +41,25 @@ class CompiledSimulator:
     hooks: list = field(default_factory=list)     # names of Python slow-path operators
     damper_dts: list = field(default_factory=list)
 
+    _pushed: object = None
+
     def push_inputs(self) -> None:
-        """Re-read in-place-edited activation lists (RL style) and send them to the engine."""
+        """Re-read in-place-edited activation lists (RL style) and send them to the engine
+        when they changed (validated then)."""
         if not self.actuated:
+            return
+        try:
+            raw = [np.asarray(f.points_func_array, dtype=np.float64) for _, f in self.actuated]
+        except (TypeError, ValueError):
+            raw = [f.current_targets() for _, f in self.actuated]  # raises, naming the argument
+        if self._pushed is not None and all(
+                a.shape == b.shape and np.array_equal(a, b) for a, b in zip(raw, self._pushed)):
             return
         u = np.zeros(self.engine.n_inputs)
         for offset, forcing in self.actuated:
             u[offset:offset + forcing.number_of_control_points] = forcing.current_targets()
         self.engine.set_inputs(u)
+        self._pushed = [a.copy() for a in raw]
 
     def sampling_interval(self) -> int:
         """Steps until the next step that some callback samples, measured from step 0."""
@@ -247,10 +258,10 @@ def compile_simulator(sim) -> CompiledSimulator:
     # State set by the user before finalize (initial velocities etc.) goes in with the rod.
     for i, rod in enumerate(rods):
         v0, w0 = rod.velocity_collection.copy(), rod.omega_collection.copy()
-        rod._arrays = {name: engine.view(i, name) for name in ARRAY_FIELDS}
+        rod._bind_arrays({name: engine.view(i, name) for name in ARRAY_FIELDS})
         rod._engine = (engine, i)
-        rod._arrays["velocity_collection"][...] = v0
-        rod._arrays["omega_collection"][...] = w0
+        rod.velocity_collection[...] = v0
+        rod.omega_collection[...] = w0
     c.push_inputs()
     engine.finalize()
 

@@ -28,6 +28,7 @@ _SCALAR_FIELDS = (
     "dilatation_rate", "voronoi_dilatation", "rest_voronoi_lengths",
 )
 ARRAY_FIELDS = _VECTOR_FIELDS + _MATRIX_FIELDS + _SCALAR_FIELDS
+_ARRAY_FIELD_SET = frozenset(ARRAY_FIELDS)
 
 _TOL = 1e-14  # elastica.utils.Tolerance.atol()
 
@@ -64,21 +65,21 @@ class CosseratRod:
     REQUISITE_MODULES: list = []
 
     def __init__(self, arrays: dict[str, np.ndarray]):
-        self.n_elems = int(arrays["rest_lengths"].shape[0])
-        self._arrays = arrays
-        self._engine = None  # set by the compiler: (compiled system, rod index)
+        object.__setattr__(self, "n_elems", int(arrays["rest_lengths"].shape[0]))
+        object.__setattr__(self, "_engine", None)  # (engine, rod index) once compiled
+        self._bind_arrays(arrays)
 
-    # attribute access goes through _arrays so the compiler can swap in engine views
-    def __getattr__(self, name):
-        arrays = self.__dict__.get("_arrays")
-        if arrays is not None and name in arrays:
-            return arrays[name]
-        raise AttributeError(f"'CosseratRod' object has no attribute {name!r}")
+    def _bind_arrays(self, arrays: dict[str, np.ndarray]) -> None:
+        """Attach the arrays as plain attributes (fast reads in callbacks); the compiler calls
+        this again with the engine views."""
+        for name, value in arrays.items():
+            object.__setattr__(self, name, value)
 
     def __setattr__(self, name, value):
-        arrays = self.__dict__.get("_arrays")
-        if arrays is not None and name in arrays:
-            target = arrays[name]
+        # Assigning a whole array writes *into* the existing (possibly engine-backed) buffer,
+        # so `rod.velocity_collection = v` updates the C++ state like an in-place edit.
+        if name in _ARRAY_FIELD_SET and name in self.__dict__:
+            target = self.__dict__[name]
             value = np.asarray(value, dtype=np.float64)
             if value.shape != target.shape:
                 raise ValueError(
@@ -274,7 +275,7 @@ class CosseratRod:
             internal_couple=np.einsum("ijk,jk->ik", B, kappa - rest_kappa),
         )
         rod = cls(arrays)
-        rod._moduli = (E, G, alpha_c)
+        rod._moduli = (E, G, alpha_c)  # the engine derives nothing else from them
         return rod
 
     @classmethod

@@ -10,6 +10,9 @@ import numpy as np
 from tqdm import tqdm
 
 
+_MAX_SEGMENT = 5000
+
+
 class _SymplecticStepper:
     """Common interface of the symplectic steppers."""
 
@@ -94,15 +97,16 @@ def integrate(stepper, systems, final_time: float, n_steps: int = 1000,
     with tqdm(total=int(n_steps), disable=not progress_bar) as bar:
         while done < n_steps:
             current = step0 + done
+            chunk = n_steps - done
             if skip:
-                to_next = skip - (current % skip)
-                chunk = min(to_next, n_steps - done)
-            else:
-                chunk = n_steps - done
+                chunk = min(chunk, skip - (current % skip))
+            # Return to Python at least every _MAX_SEGMENT steps: Ctrl-C and the progress bar
+            # are serviced there (~10 ms of C++ work).
+            chunk = min(chunk, _MAX_SEGMENT)
             compiled.push_inputs()
             time = np.float64(engine.advance(int(chunk), float(dt), stepper._pefrl))
             done += chunk
-            if skip:
+            if skip and (step0 + done) % skip == 0:
                 compiled.apply_callbacks(time, int(round(time / dt)))
             bar.update(chunk)
     print("Final time of simulation is : ", time)
