@@ -3,8 +3,6 @@ from __future__ import annotations
 
 from collections import defaultdict
 
-import numpy as np
-
 
 class CallBackBaseClass:
     """Base class of callbacks.
@@ -60,4 +58,4 @@ def step_skip_of(callback, kwargs) -> int | None:
     return None
 
 
-__all__ = ["CallBackBaseClass", "MyCallBack", "np"]
+__all__ = ["CallBackBaseClass", "MyCallBack", "new_callback_store", "step_skip_of"]

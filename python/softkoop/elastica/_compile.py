@@ -114,7 +114,7 @@ def _python_forcing_hook(forcing, rod):
     return hook
 
 
-def _compile_forcing(c: CompiledSimulator, proxy, rods, sim_name) -> None:
+def _compile_forcing(c: CompiledSimulator, proxy, rods) -> None:
     engine = c.engine
     i = proxy.sys_idx
     proxy.require_using(f"rod {i}")
@@ -199,7 +199,7 @@ def _compile_constraint(engine, proxy, rods) -> None:
     directors = [rod.director_collection[..., k].copy() for k in dir_idx]
     inst = _instantiate(proxy, *positions, *directors, _system=rod,
                         constrained_position_idx=pos_idx, constrained_director_idx=dir_idx)
-    if isinstance(inst, bc.FreeBC) and type(inst) is bc.FreeBC:
+    if type(inst) is bc.FreeBC:
         return
     if type(inst) is bc.OneEndFixedBC:
         engine.add_one_end_fixed(i, inst.fixed_position_collection,
@@ -247,7 +247,7 @@ def compile_simulator(sim) -> CompiledSimulator:
         _add_rod(engine, rod, i)
     for kind, proxy in sim._synchronize:
         if kind == "forcing":
-            _compile_forcing(c, proxy, rods, type(sim).__name__)
+            _compile_forcing(c, proxy, rods)
         else:
             _compile_connection(engine, proxy, rods)
     for proxy in sorted(sim._constraint_list, key=lambda p: p.sys_idx):

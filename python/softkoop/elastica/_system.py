@@ -7,16 +7,15 @@ live views of the engine state and the stepper runs the time loop in C++.
 """
 from __future__ import annotations
 
-import warnings
 from collections.abc import MutableSequence
 
 import numpy as np
 
-from ._callbacks import CallBackBaseClass, step_skip_of
+from ._callbacks import CallBackBaseClass
 from ._constraints import ConstraintBase
 from ._damping import DamperBase
 from ._errors import FinalizeError, UsageTypeError, UsageValueError
-from ._forces import NoForces, SlowPathWarning
+from ._forces import NoForces
 from ._joints import ConnectionBase
 from ._rod import CosseratRod
 
@@ -279,9 +278,5 @@ class Contact:
             "engine; remove the Contact feature or run this script with pyelastica")
 
 
-def warn_slow(message: str) -> None:
-    warnings.warn(message, SlowPathWarning, stacklevel=4)
-
-
 __all__ = ["BaseSystemCollection", "Constraints", "Forcing", "Damping", "Connections",
-           "CallBacks", "Contact", "step_skip_of"]
+           "CallBacks", "Contact"]
