@@ -269,3 +269,74 @@ def rl_action_changes(ea, n_steps=300, dt=1e-4):
 
 
 SCRIPTS["rl_action_changes"] = rl_action_changes
+
+
+def tapered_precurved_beam(ea, final_time=0.05, n_steps=1000):
+    """Tapered rod (per-element radius and density) with rest curvature, pinned at both ends
+    by FixedConstraint (positions only at the far end), PyElastica's MyCallBack."""
+
+    class Sim(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.Damping, ea.CallBacks):
+        pass
+
+    n = 12
+    sim = Sim()
+    rest_kappa = np.zeros((3, n - 1))
+    rest_kappa[0] = 2.0
+    rod = ea.CosseratRod.straight_rod(
+        n, np.zeros(3), np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0]), 0.6,
+        np.linspace(0.02, 0.01, n), np.linspace(1200.0, 800.0, n), youngs_modulus=5e6,
+        shear_modulus=2e6, rest_kappa=rest_kappa)
+    sim.append(rod)
+    sim.constrain(rod).using(ea.FixedConstraint, constrained_position_idx=(0, -1),
+                             constrained_director_idx=(0,))
+    sim.dampen(rod).using(ea.AnalyticalLinearDamper, translational_damping_constant=0.5,
+                          rotational_damping_constant=1e-4, time_step=final_time / n_steps)
+    store = defaultdict(list)
+    sim.collect_diagnostics(rod).using(ea.MyCallBack, step_skip=100, callback_params=store)
+    sim.finalize()
+    ea.integrate(ea.PositionVerlet(), sim, final_time, n_steps, progress_bar=False)
+    return _finish(store)
+
+
+def chain_of_three(ea, final_time=0.05, n_steps=500):
+    """Three collinear rods, FreeJoint with a list of indices and a dict-of-systems callback."""
+
+    class Sim(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.Connections,
+              ea.CallBacks):
+        pass
+
+    sim = Sim()
+    rods = [ea.CosseratRod.straight_rod(8, np.array([0.0, 0.0, 0.4 * i]),
+                                        np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0]),
+                                        0.4, 0.02, 1000.0, youngs_modulus=1e6)
+            for i in range(3)]
+    for r in rods:
+        sim.append(r)
+    sim.constrain(rods[0]).using(ea.OneEndFixedBC, constrained_position_idx=(0,),
+                                 constrained_director_idx=(0,))
+    sim.connect(rods[0], rods[1], first_connect_idx=[-1], second_connect_idx=[0]).using(
+        ea.FreeJoint, k=5e3, nu=0.5)
+    sim.connect(rods[1], rods[2], first_connect_idx=-1, second_connect_idx=0).using(
+        ea.FixedJoint, k=5e3, nu=0.5, kt=2.0)
+    sim.add_forcing_to(rods[2]).using(ea.EndpointForces, start_force=np.zeros(3),
+                                      end_force=np.array([0.5, 0.2, 0.0]), ramp_up_time=0.01)
+
+    class DictRecord(ea.CallBackBaseClass):
+        def __init__(self, step_skip, store):
+            self.step_skip, self.store = step_skip, store
+
+        def make_callback(self, system, time, current_step):
+            if current_step % self.step_skip == 0:
+                for key, r in system.items():
+                    self.store[f"{key}_position"].append(r.position_collection.copy())
+
+    store = defaultdict(list)
+    sim.collect_diagnostics({"a": rods[0], "b": rods[1], "c": rods[2]}).using(
+        DictRecord, step_skip=50, store=store)
+    sim.finalize()
+    ea.integrate(ea.PositionVerlet(), sim, final_time, n_steps, progress_bar=False)
+    return _finish(store)
+
+
+SCRIPTS["tapered_precurved_beam"] = tapered_precurved_beam
+SCRIPTS["chain_of_three"] = chain_of_three
