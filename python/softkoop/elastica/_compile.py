@@ -23,6 +23,17 @@ from ._forces import SlowPathWarning, overrides_python
 from ._rod import ARRAY_FIELDS, CosseratRod
 
 
+def _snapshot(points):
+    """Hashable value snapshot of an activation list/array (exact comparison, like the
+    spline forcing's own change test)."""
+    if isinstance(points, np.ndarray):
+        return (points.dtype.str, points.shape, points.tobytes())
+    try:
+        return tuple(float(p) for p in points)
+    except (TypeError, ValueError):
+        return object()  # never equal: forces validation, which names the argument
+
+
 @dataclass
 class CompiledCallback:
     instance: object
@@ -45,21 +56,18 @@ class CompiledSimulator:
 
     def push_inputs(self) -> None:
         """Re-read in-place-edited activation lists (RL style) and send them to the engine
-        when they changed (validated then)."""
+        when they changed (validated then). Called before every C++ run segment, so the
+        unchanged case is kept cheap: a tuple/bytes snapshot compared by value."""
         if not self.actuated:
             return
-        try:
-            raw = [np.asarray(f.points_func_array, dtype=np.float64) for _, f in self.actuated]
-        except (TypeError, ValueError):
-            raw = [f.current_targets() for _, f in self.actuated]  # raises, naming the argument
-        if self._pushed is not None and all(
-                a.shape == b.shape and np.array_equal(a, b) for a, b in zip(raw, self._pushed)):
+        snapshot = tuple(_snapshot(f.points_func_array) for _, f in self.actuated)
+        if snapshot == self._pushed:
             return
         u = np.zeros(self.engine.n_inputs)
         for offset, forcing in self.actuated:
             u[offset:offset + forcing.number_of_control_points] = forcing.current_targets()
         self.engine.set_inputs(u)
-        self._pushed = [a.copy() for a in raw]
+        self._pushed = snapshot
 
     def sampling_interval(self) -> int:
         """Steps until the next step that some callback samples, measured from step 0."""

@@ -86,28 +86,30 @@ def integrate(stepper, systems, final_time: float, n_steps: int = 1000,
     if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps <= 0:
         raise ValueError(f"integrate: n_steps must be a positive integer, got {n_steps!r}")
     compiled = systems._require_compiled()
-    dt = np.float64(float(final_time) / n_steps)
-    compiled.check_dt(float(dt))
+    dt = float(final_time) / n_steps
+    compiled.check_dt(dt)
     engine = compiled.engine
+    advance = engine.advance
+    pefrl = stepper._pefrl
     engine.time = float(restart_time)
     time = np.float64(restart_time)
     skip = compiled.sampling_interval()
-    step0 = int(round(time / dt))
+    step0 = int(round(float(restart_time) / dt))
     done = 0
     with tqdm(total=int(n_steps), disable=not progress_bar) as bar:
         while done < n_steps:
-            current = step0 + done
             chunk = n_steps - done
             if skip:
-                chunk = min(chunk, skip - (current % skip))
+                chunk = min(chunk, skip - (step0 + done) % skip)
             # Return to Python at least every _MAX_SEGMENT steps: Ctrl-C and the progress bar
             # are serviced there (~10 ms of C++ work).
             chunk = min(chunk, _MAX_SEGMENT)
             compiled.push_inputs()
-            time = np.float64(engine.advance(int(chunk), float(dt), stepper._pefrl))
+            t = advance(chunk, dt, pefrl)
             done += chunk
+            time = np.float64(t)
             if skip and (step0 + done) % skip == 0:
-                compiled.apply_callbacks(time, int(round(time / dt)))
+                compiled.apply_callbacks(time, int(round(t / dt)))
             bar.update(chunk)
     print("Final time of simulation is : ", time)
     return float(time)
