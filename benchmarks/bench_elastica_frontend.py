@@ -53,8 +53,19 @@ def script(ea, case: str, final_time=1.0, n_steps=10_000, n_elem=20, engine_only
     sim.append(rod)
     sim.constrain(rod).using(ea.OneEndFixedBC, constrained_position_idx=(0,),
                              constrained_director_idx=(0,))
-    sim.add_forcing_to(rod).using(ea.GravityForces, acc_gravity=np.array([0.0, 0.0, -9.81]))
-    if case == "arm_muscle_torques":
+    g = np.array([0.0, 0.0, -9.81])
+    if case == "arm_user_python_forcing":
+        class UserGravity(ea.NoForces):  # the slow path: Python code called every stage
+            def apply_forces(self, system, time=0.0):
+                system.external_forces += system.mass * g[:, None]
+
+        sim.add_forcing_to(rod).using(UserGravity)
+    else:
+        sim.add_forcing_to(rod).using(ea.GravityForces, acc_gravity=g)
+    if case == "arm_user_python_forcing":
+        sim.add_forcing_to(rod).using(ea.UniformTorques, torque=1.0,
+                                      direction=np.array([0.0, 1.0, 0.0]))
+    elif case == "arm_muscle_torques":
         sim.add_forcing_to(rod).using(
             ea.MuscleTorques, base_length=1.0, b_coeff=np.array([0.0, 10.0, 20.0, 10.0, 0.0]),
             period=1.0, wave_number=2 * np.pi, phase_shift=0.0,
@@ -106,7 +117,7 @@ def main() -> None:
     ref = importlib.import_module("elastica")
     ours = importlib.import_module("softkoop.elastica")
     machine = f"{platform.processor() or platform.machine()}, 2 cores shared"
-    for case in ("arm_muscle_torques", "arm_rl_spline_muscles"):
+    for case in ("arm_muscle_torques", "arm_rl_spline_muscles", "arm_user_python_forcing"):
         t_ref, c_ref, x_ref = timed(ref, case, args.repeats)
         t_ours, c_ours, x_ours = timed(ours, case, args.repeats)
         print(json.dumps({

@@ -115,10 +115,20 @@ def _add_rod(engine, rod: CosseratRod, i: int) -> None:
 
 
 def _python_forcing_hook(forcing, rod):
+    """fn(time) for the C++ HookForcing: PyElastica calls apply_forces then apply_torques;
+    a method left as NoForces' no-op is skipped (same result, one Python call less)."""
+    cls = type(forcing)
+    forces = cls.apply_forces is not frc.NoForces.apply_forces
+    torques = cls.apply_torques is not frc.NoForces.apply_torques
+    apply_forces, apply_torques = forcing.apply_forces, forcing.apply_torques
+    float64 = np.float64
+
     def hook(time):
-        t = np.float64(time)
-        forcing.apply_forces(system=rod, time=t)
-        forcing.apply_torques(system=rod, time=t)
+        t = float64(time)
+        if forces:
+            apply_forces(system=rod, time=t)
+        if torques:
+            apply_torques(system=rod, time=t)
     return hook
 
 
