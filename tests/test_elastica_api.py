@@ -342,3 +342,66 @@ def test_sampling_across_long_segments():
     sim.finalize()
     ea.integrate(ea.PositionVerlet(), sim, 1.6, 16000, progress_bar=False)
     assert log == [0, 7000, 14000]
+
+
+def test_do_step_interface_matches_integrate():
+    def build():
+        sim = Sim()
+        rod = arm()
+        sim.append(rod)
+        sim.constrain(rod).using(ea.OneEndFixedBC, constrained_position_idx=(0,),
+                                 constrained_director_idx=(0,))
+        sim.add_forcing_to(rod).using(ea.UniformTorques, torque=1.0,
+                                      direction=np.array([0.0, 1.0, 0.0]))
+        sim.finalize()
+        return sim, rod
+
+    a, rod_a = build()
+    stepper = ea.PEFRL()
+    do_step, stages = ea.extend_stepper_interface(stepper, a)
+    assert len(stages) == stepper.n_stages + 1
+    t = np.float64(0.0)
+    for _ in range(200):
+        t = do_step(stepper, stages, a, t, 1e-4)
+    b, rod_b = build()
+    t_b = ea.integrate(ea.PEFRL(), b, 0.02, 200, progress_bar=False)
+    assert abs(t - t_b) < 1e-15
+    np.testing.assert_array_equal(rod_a.position_collection, rod_b.position_collection)
+    assert np.max(np.abs(rod_a.position_collection[0] - arm().position_collection[0])) > 1e-6
+    with pytest.raises(NotImplementedError):
+        ea.extend_stepper_interface(object(), a)
+
+
+def test_cpp_time_loop_releases_the_gil():
+    import threading
+    import time
+
+    sim = Sim()
+    rod = arm(4)
+    sim.append(rod)
+    sim.finalize()
+    engine = sim._compiled.engine
+    started, done = threading.Event(), threading.Event()
+
+    def run():
+        started.set()
+        engine.advance(300_000, 1e-5, False)
+        done.set()
+
+    worker = threading.Thread(target=run)
+    t_start = time.perf_counter()
+    worker.start()
+    started.wait()
+    # This thread keeps running Python while the worker is inside advance() only if the GIL
+    # is free; if advance held it, the loop would stall for the whole call (one big gap).
+    first = last = time.perf_counter()
+    max_gap = 0.0
+    while not done.is_set():
+        now = time.perf_counter()
+        max_gap = max(max_gap, now - last)
+        last = now
+    worker.join()
+    duration = time.perf_counter() - t_start
+    assert duration > 0.05
+    assert last - first > 0.5 * duration, (last - first, duration)  # ran alongside advance
+    assert max_gap < 0.5 * duration, (max_gap, duration)            # and never stalled
