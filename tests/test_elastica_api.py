@@ -405,3 +405,35 @@ def test_cpp_time_loop_releases_the_gil():
     assert duration > 0.05
     assert last - first > 0.5 * duration, (last - first, duration)  # ran alongside advance
     assert max_gap < 0.5 * duration, (max_gap, duration)            # and never stalled
+
+
+def _spline_arm(points, recorder=None):
+    sim = Sim()
+    rod = arm()
+    sim.append(rod)
+    sim.constrain(rod).using(ea.OneEndFixedBC, constrained_position_idx=(0,),
+                             constrained_director_idx=(0,))
+    sim.add_forcing_to(rod).using(
+        ea.MuscleTorquesWithVaryingBetaSplines, base_length=1.0, number_of_control_points=4,
+        points_func_array=points, muscle_torque_scale=20.0, direction="binormal",
+        step_skip=10, max_rate_of_change_of_activation=0.1, torque_profile_recorder=recorder)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        sim.finalize()
+    ea.integrate(ea.PositionVerlet(), sim, 0.03, 300, progress_bar=False)
+    return rod.position_collection.copy(), caught
+
+
+def test_spline_muscles_python_path_equals_compiled_path():
+    target = [0.5, -0.3, 0.8, 0.2]
+    compiled, w1 = _spline_arm(list(target))
+    callable_, w2 = _spline_arm(lambda t: np.array(target))
+    recorder = {"time": [], "torque_mag": [], "element_position": []}
+    recorded, w3 = _spline_arm(list(target), recorder)
+    assert not [w for w in w1 if issubclass(w.category, ea.SlowPathWarning)]
+    assert any(issubclass(w.category, ea.SlowPathWarning) for w in w2)
+    assert any(issubclass(w.category, ea.SlowPathWarning) for w in w3)
+    assert np.max(np.abs(compiled - arm().position_collection)) > 1e-4
+    np.testing.assert_allclose(callable_, compiled, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(recorded, compiled, rtol=0, atol=1e-12)
+    assert len(recorder["time"]) == 30 and recorder["torque_mag"][0].shape == (10,)

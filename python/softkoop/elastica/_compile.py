@@ -141,8 +141,8 @@ def _compile_forcing(c: CompiledSimulator, proxy, rods) -> None:
     builtin = next((b for b in frc.BUILTIN_FORCINGS if isinstance(f, b)), None)
     python_path = builtin is None or overrides_python(f, builtin, ("apply_forces", "apply_torques"))
     if (builtin is frc.MuscleTorquesWithVaryingBetaSplines and not python_path
-            and callable(f.points_func_array)):
-        python_path = True
+            and (callable(f.points_func_array) or f.torque_profile_recorder is not None)):
+        python_path = True  # time-dependent targets / profile recording live in Python
     if python_path:
         label = f"{cls.__name__} on rod {i}"
         c.hooks.append(label)
@@ -168,10 +168,6 @@ def _compile_forcing(c: CompiledSimulator, proxy, rods) -> None:
         engine.add_muscle_torques(i, f.my_spline, f.s, 2.0 * np.pi / f.angular_frequency,
                                   f.wave_number, f.phase_shift, f.direction, f.ramp_up_time)
     elif builtin is frc.MuscleTorquesWithVaryingBetaSplines:
-        if f.torque_profile_recorder is not None:
-            warnings.warn("MuscleTorquesWithVaryingBetaSplines: torque_profile_recorder is only "
-                          "filled on the Python path; it stays empty here", UserWarning,
-                          stacklevel=4)
         offset = engine.add_spline_muscle_torques(
             i, f.number_of_control_points, f.base_length, f.muscle_torque_scale, f.direction,
             f.max_rate)

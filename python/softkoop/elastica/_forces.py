@@ -148,8 +148,8 @@ class MuscleTorquesWithVaryingBetaSplines(NoForces):
     max_rate_of_change_of_activation : float
         Per-update rate limit (np.inf for an immediate jump).
     torque_profile_recorder : dict or None
-        Optional dict with list entries "time", "torque_mag", "torque", "element_position"
-        (recorded on the Python path only).
+        Optional dict with list entries "time", "torque_mag", "element_position", filled
+        every step_skip calls. Giving one selects the Python slow path.
 
     This class also works unchanged under PyElastica (it is a plain ``NoForces`` subclass
     there), which is how the reference tests run it.
