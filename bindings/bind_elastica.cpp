@@ -142,20 +142,25 @@ void bind_elastica(py::module_& root) {
       .def("add_gravity",
            [](Engine& e, int rod, const py::array& g) {
              e.sys.add_interaction(std::make_unique<rod::GravityForces>(rod, to_vec3(g, "acc_gravity")));
-           })
+           },
+           py::arg("rod"), py::arg("acc_gravity"), "GravityForces: F_i += m_i g (lab, [m/s²]).")
       .def("add_uniform_forces",
            [](Engine& e, int rod, const py::array& f) {
              e.sys.add_interaction(std::make_unique<rod::UniformForces>(rod, to_vec3(f, "force")));
-           })
+           },
+           py::arg("rod"), py::arg("total_force"), "UniformForces with total force (lab, [N]).")
       .def("add_uniform_torques",
            [](Engine& e, int rod, const py::array& t) {
              e.sys.add_interaction(std::make_unique<rod::UniformTorques>(rod, to_vec3(t, "torque")));
-           })
+           },
+           py::arg("rod"), py::arg("total_torque"), "UniformTorques with total torque (lab, [N·m]).")
       .def("add_endpoint_forces",
            [](Engine& e, int rod, const py::array& fs, const py::array& fe, double ramp) {
              e.sys.add_interaction(std::make_unique<rod::EndpointForces>(
                  rod, to_vec3(fs, "start_force"), to_vec3(fe, "end_force"), ramp));
-           })
+           },
+           py::arg("rod"), py::arg("start_force"), py::arg("end_force"), py::arg("ramp_up_time"),
+           "EndpointForces (lab, [N]), ramped over ramp_up_time [s].")
       .def("add_muscle_torques",
            [](Engine& e, int rod, const py::array& beta, const py::array& s, double period,
               double wave_number, double phase_shift, const py::array& direction, double ramp) {
@@ -163,7 +168,11 @@ void bind_elastica(py::module_& root) {
              e.sys.add_interaction(std::make_unique<rod::MuscleTorques>(
                  rod, VecX(as_vector(beta, "my_spline", n)), VecX(as_vector(s, "s", n)), period,
                  wave_number, phase_shift, to_vec3(direction, "direction"), ramp));
-           })
+           },
+           py::arg("rod"), py::arg("my_spline"), py::arg("s"), py::arg("period"),
+           py::arg("wave_number"), py::arg("phase_shift"), py::arg("direction"),
+           py::arg("ramp_up_time"),
+           "PyElastica MuscleTorques; my_spline and s (n_elems,) as PyElastica precomputes them.")
       .def(
           "add_spline_muscle_torques",
           [](Engine& e, int rod, int n_points, double base_length, double scale, int component,
@@ -172,7 +181,10 @@ void bind_elastica(py::module_& root) {
             return e.sys.add_interaction(std::make_unique<rod::SplineMuscleTorques>(
                 rod, n_points, base_length, scale, component, max_rate, n));
           },
-          "Returns the offset of its control points in the system input vector.")
+          py::arg("rod"), py::arg("n_control_points"), py::arg("base_length"),
+          py::arg("torque_scale"), py::arg("component"), py::arg("max_rate"),
+          "MuscleTorquesWithVaryingBetaSplines; returns the offset of its control points in the "
+          "system input vector (see set_inputs).")
       .def(
           "add_hook_forcing",
           [](Engine& e, int rod, py::object fn, const std::string& name) {
@@ -185,6 +197,7 @@ void bind_elastica(py::module_& root) {
             };
             e.sys.add_interaction(std::make_unique<rod::HookForcing>(rod, std::move(call), name));
           },
+          py::arg("rod"), py::arg("fn"), py::arg("name"),
           "Python forcing `fn(time)` called at every dynamic stage (slow path).")
       .def("add_one_end_fixed",
            [](Engine& e, int rod, const py::array& x0, const py::array& Q0) {
@@ -192,7 +205,9 @@ void bind_elastica(py::module_& root) {
              check_array(Q0, "fixed_directors", {3, 3});
              Mat3R Q = Mat3R(as_matrix(Q0, "fixed_directors", 3, 3));
              e.sys.add_constraint(rod, std::make_unique<rod::OneEndFixedBC>(to_vec3(x0, "fixed_position"), Q));
-           })
+           },
+           py::arg("rod"), py::arg("fixed_position"), py::arg("fixed_directors"),
+           "OneEndFixedBC: node 0 / element 0 held at the given position (3,) and directors (3, 3).")
       .def("add_general_constraint",
            [](Engine& e, int rod, std::vector<int> nodes, std::vector<int> elems,
               std::array<bool, 3> tsel, std::array<bool, 3> rsel, bool restore_directors) {
@@ -209,7 +224,11 @@ void bind_elastica(py::module_& root) {
              }
              e.sys.add_constraint(rod, std::make_unique<rod::GeneralConstraint>(
                                            r, nodes, elems, tsel, rsel, restore_directors));
-           })
+           },
+           py::arg("rod"), py::arg("nodes"), py::arg("elements"),
+           py::arg("translational_selector"), py::arg("rotational_selector"),
+           py::arg("restore_directors"),
+           "GeneralConstraint (restore_directors=False) or FixedConstraint (all True).")
       .def("add_analytical_damper",
            [](Engine& e, int rod, const std::string& protocol, double g1, double g2, double dt) {
              rod::DampingProtocol p;
@@ -218,7 +237,10 @@ void bind_elastica(py::module_& root) {
              else if (protocol == "physical") p = rod::DampingProtocol::Physical;
              else throw InvalidArgument("protocol: unknown damping protocol '" + protocol + "'");
              e.sys.add_damper(rod, std::make_unique<rod::AnalyticalLinearDamper>(e.rod_at(rod), p, g1, g2, dt));
-           })
+           },
+           py::arg("rod"), py::arg("protocol"), py::arg("constant"), py::arg("rotational_constant"),
+           py::arg("time_step"),
+           "AnalyticalLinearDamper; protocol 'damping_constant' | 'uniform' | 'physical'.")
       .def("add_joint",
            [](Engine& e, const std::string& kind, int rod1, int idx1, int rod2, int idx2, double k,
               double nu, double kt, double nut, const py::array& vec_or_matrix) {
@@ -235,7 +257,10 @@ void bind_elastica(py::module_& root) {
              } else {
                throw InvalidArgument("joint kind: unknown joint '" + kind + "'");
              }
-           })
+           },
+           py::arg("kind"), py::arg("rod1"), py::arg("index1"), py::arg("rod2"), py::arg("index2"),
+           py::arg("k"), py::arg("nu"), py::arg("kt"), py::arg("nut"), py::arg("vector_or_matrix"),
+           "FreeJoint | HingeJoint (normal_direction (3,)) | FixedJoint (rest rotation (3, 3)).")
       .def("finalize", [](Engine& e) { e.sys.finalize(); },
            "Apply the constraints once (values, then rates) and freeze the configuration.")
       .def_property_readonly("n_inputs", [](const Engine& e) { return e.sys.n_inputs(); })
@@ -243,14 +268,17 @@ void bind_elastica(py::module_& root) {
            [](Engine& e, const py::array& u) {
              auto v = VecX(as_vector(u, "inputs", e.sys.n_inputs()));
              e.sys.set_inputs(v.data());
-           })
+           },
+           py::arg("u"), "Control points of all spline muscle forcings (n_inputs,).")
       .def_property("time", [](const Engine& e) { return e.sys.time(); },
                     [](Engine& e, double t) { e.sys.set_time(t); })
       .def_property("step_count", [](const Engine& e) { return e.sys.step_count(); },
                     [](Engine& e, long s) { e.sys.set_step_count(s); })
       .def_property_readonly("n_rods", [](const Engine& e) { return e.sys.n_rods(); })
-      .def("stable_dt", [](const Engine& e) { return e.sys.stable_dt(); })
-      .def("check_time_step", [](const Engine& e, double dt) { e.sys.check_time_step(dt); })
+      .def("stable_dt", [](const Engine& e) { return e.sys.stable_dt(); },
+           "§9 estimate of the largest stable dt [s].")
+      .def("check_time_step", [](const Engine& e, double dt) { e.sys.check_time_step(dt); },
+           py::arg("dt"), "ValueError if a damper was built for another time step.")
       .def(
           "advance",
           [](Engine& e, long n_steps, double dt, bool pefrl) {
@@ -264,6 +292,7 @@ void bind_elastica(py::module_& root) {
           [](py::object self, int rod, const std::string& name) {
             return view_of(self.cast<Engine&>(), self, rod, name);
           },
+          py::arg("rod"), py::arg("name"),
           "Zero-copy numpy view of a rod attribute in PyElastica layout.");
 }
 
