@@ -9,6 +9,8 @@ from __future__ import annotations
 import numpy as np
 from tqdm import tqdm
 
+from ._errors import UsageValueError
+
 
 _MAX_SEGMENT = 5000
 
@@ -81,10 +83,10 @@ def integrate(stepper, systems, final_time: float, n_steps: int = 1000,
         raise NotImplementedError(f"softkoop.elastica.integrate: stepper {stepper!r} is not "
                                   "supported (use PositionVerlet or PEFRL)")
     if not final_time > 0.0:
-        raise ValueError(f"integrate: final_time must be > 0 (Final time is negative!), got "
+        raise UsageValueError(f"integrate: final_time must be > 0 (Final time is negative!), got "
                          f"{final_time}")
     if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps <= 0:
-        raise ValueError(f"integrate: n_steps must be a positive integer, got {n_steps!r}")
+        raise UsageValueError(f"integrate: n_steps must be a positive integer, got {n_steps!r}")
     compiled = systems._require_compiled()
     dt = float(final_time) / n_steps
     compiled.check_dt(dt)
