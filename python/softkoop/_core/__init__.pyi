@@ -3,7 +3,10 @@ softkoop compiled core: Cosserat rods, Koopman identification, dense-form MPC.
 """
 from __future__ import annotations
 from . import linalg
-__all__: list[str] = ['Interrupted', 'NotPositiveDefiniteError', 'SimulationDiverged', 'SolverError', 'linalg']
+from . import rod
+from . import elastica
+from . import koopman
+__all__: list[str] = ['Interrupted', 'NotPositiveDefiniteError', 'SimulationDiverged', 'SolverError', 'elastica', 'koopman', 'linalg', 'rod']
 class SimulationDiverged(RuntimeError):
     """
     The simulation produced non-finite state. Attributes: step, time, rod.

@@ -1,0 +1,104 @@
+"""
+Engine of softkoop.elastica (PyElastica 1.0.0 scripts on the C++ rod system).
+"""
+from __future__ import annotations
+import collections.abc
+import numpy
+import typing
+__all__: list[str] = ['Engine']
+class Engine:
+    """
+    A RodSystem assembled from a PyElastica-style description. Use the softkoop.elastica front end rather than this class directly.
+    """
+    def __init__(self) -> None:
+        ...
+    def add_analytical_damper(self, rod: typing.SupportsInt | typing.SupportsIndex, protocol: str, constant: typing.SupportsFloat | typing.SupportsIndex, rotational_constant: typing.SupportsFloat | typing.SupportsIndex, time_step: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        """
+        AnalyticalLinearDamper; protocol 'damping_constant' | 'uniform' | 'physical'.
+        """
+    def add_endpoint_forces(self, rod: typing.SupportsInt | typing.SupportsIndex, start_force: numpy.ndarray, end_force: numpy.ndarray, ramp_up_time: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        """
+        EndpointForces (lab, [N]), ramped over ramp_up_time [s].
+        """
+    def add_general_constraint(self, rod: typing.SupportsInt | typing.SupportsIndex, nodes: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex], elements: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex], translational_selector: typing.Annotated[collections.abc.Sequence[bool], "FixedSize(3)"], rotational_selector: typing.Annotated[collections.abc.Sequence[bool], "FixedSize(3)"], restore_directors: bool) -> None:
+        """
+        GeneralConstraint (restore_directors=False) or FixedConstraint (all True).
+        """
+    def add_gravity(self, rod: typing.SupportsInt | typing.SupportsIndex, acc_gravity: numpy.ndarray) -> None:
+        """
+        GravityForces: F_i += m_i g (lab, [m/s²]).
+        """
+    def add_hook_forcing(self, rod: typing.SupportsInt | typing.SupportsIndex, fn: typing.Any, name: str) -> None:
+        """
+        Python forcing `fn(time)` called at every dynamic stage (slow path).
+        """
+    def add_joint(self, kind: str, rod1: typing.SupportsInt | typing.SupportsIndex, index1: typing.SupportsInt | typing.SupportsIndex, rod2: typing.SupportsInt | typing.SupportsIndex, index2: typing.SupportsInt | typing.SupportsIndex, k: typing.SupportsFloat | typing.SupportsIndex, nu: typing.SupportsFloat | typing.SupportsIndex, kt: typing.SupportsFloat | typing.SupportsIndex, nut: typing.SupportsFloat | typing.SupportsIndex, vector_or_matrix: numpy.ndarray) -> None:
+        """
+        FreeJoint | HingeJoint (normal_direction (3,)) | FixedJoint (rest rotation (3, 3)).
+        """
+    def add_muscle_torques(self, rod: typing.SupportsInt | typing.SupportsIndex, my_spline: numpy.ndarray, s: numpy.ndarray, period: typing.SupportsFloat | typing.SupportsIndex, wave_number: typing.SupportsFloat | typing.SupportsIndex, phase_shift: typing.SupportsFloat | typing.SupportsIndex, direction: numpy.ndarray, ramp_up_time: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        """
+        PyElastica MuscleTorques; my_spline and s (n_elems,) as PyElastica precomputes them.
+        """
+    def add_one_end_fixed(self, rod: typing.SupportsInt | typing.SupportsIndex, fixed_position: numpy.ndarray, fixed_directors: numpy.ndarray) -> None:
+        """
+        OneEndFixedBC: node 0 / element 0 held at the given position (3,) and directors (3, 3).
+        """
+    def add_rod(self, position: numpy.ndarray, directors: numpy.ndarray, radius: numpy.ndarray, density: numpy.ndarray, youngs_modulus: typing.SupportsFloat | typing.SupportsIndex, shear_modulus: typing.SupportsFloat | typing.SupportsIndex, alpha_c: typing.SupportsFloat | typing.SupportsIndex, rest_sigma: numpy.ndarray, rest_kappa: numpy.ndarray, shear_matrix: numpy.ndarray, bend_matrix: numpy.ndarray, name: str) -> int:
+        """
+        Add a rod from PyElastica-layout arrays ((3, n+1) positions, (3, 3, n) directors, ...); returns its index.
+        """
+    def add_spline_muscle_torques(self, rod: typing.SupportsInt | typing.SupportsIndex, n_control_points: typing.SupportsInt | typing.SupportsIndex, base_length: typing.SupportsFloat | typing.SupportsIndex, torque_scale: typing.SupportsFloat | typing.SupportsIndex, component: typing.SupportsInt | typing.SupportsIndex, max_rate: typing.SupportsFloat | typing.SupportsIndex) -> int:
+        """
+        MuscleTorquesWithVaryingBetaSplines; returns the offset of its control points in the system input vector (see set_inputs).
+        """
+    def add_uniform_forces(self, rod: typing.SupportsInt | typing.SupportsIndex, total_force: numpy.ndarray) -> None:
+        """
+        UniformForces with total force (lab, [N]).
+        """
+    def add_uniform_torques(self, rod: typing.SupportsInt | typing.SupportsIndex, total_torque: numpy.ndarray) -> None:
+        """
+        UniformTorques with total torque (lab, [N·m]).
+        """
+    def advance(self, n_steps: typing.SupportsInt | typing.SupportsIndex, dt: typing.SupportsFloat | typing.SupportsIndex, pefrl: bool = False) -> float:
+        """
+        Run n_steps steps in C++ with the GIL released; returns the time.
+        """
+    def check_time_step(self, dt: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        """
+        ValueError if a damper was built for another time step.
+        """
+    def finalize(self) -> None:
+        """
+        Apply the constraints once (values, then rates) and freeze the configuration.
+        """
+    def set_inputs(self, u: numpy.ndarray) -> None:
+        """
+        Control points of all spline muscle forcings (n_inputs,).
+        """
+    def stable_dt(self) -> float:
+        """
+        §9 estimate of the largest stable dt [s].
+        """
+    def view(self, rod: typing.SupportsInt | typing.SupportsIndex, name: str) -> numpy.ndarray:
+        """
+        Zero-copy numpy view of a rod attribute in PyElastica layout.
+        """
+    @property
+    def n_inputs(self) -> int:
+        ...
+    @property
+    def n_rods(self) -> int:
+        ...
+    @property
+    def step_count(self) -> int:
+        ...
+    @step_count.setter
+    def step_count(self, arg1: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    @property
+    def time(self) -> float:
+        ...
+    @time.setter
+    def time(self, arg1: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        ...

@@ -1,0 +1,118 @@
+"""
+EDMD with control and delays, online RLS, rollouts.
+"""
+from __future__ import annotations
+import numpy
+import numpy.typing
+import typing
+__all__: list[str] = ['Dictionary', 'LinearRollout', 'OnlineEdmd', 'fit_edmd', 'gram']
+class Dictionary:
+    """
+    psi(zeta) = [zeta; monomials deg 2..P; RBFs; 1] on the Bruder delay state zeta = [y_k..y_{k-d}, u_{k-1}..u_{k-d}] (scaled coordinates).
+    """
+    def __init__(self, n_outputs: typing.SupportsInt | typing.SupportsIndex, n_inputs: typing.SupportsInt | typing.SupportsIndex, delays: typing.SupportsInt | typing.SupportsIndex, degree: typing.SupportsInt | typing.SupportsIndex = 1, rbf: str = 'none', rbf_centres: typing.Any = None, rbf_shape: typing.SupportsFloat | typing.SupportsIndex = 1.0) -> None:
+        ...
+    def delay_state(self, y_hist: numpy.ndarray, u_hist: numpy.ndarray) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        """
+        zeta from y_hist (d+1, p) and u_hist (d, m), both oldest first.
+        """
+    def lift(self, zeta: numpy.ndarray) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        psi of each row of zeta (K, n_zeta) -> (K, N).
+        """
+    def lift_trajectory(self, Y: numpy.ndarray, U: numpy.ndarray) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        psi(zeta_k) for k = d .. T-1 of one trajectory -> (T-d, N).
+        """
+    def monomial_exponents(self, j: typing.SupportsInt | typing.SupportsIndex) -> list[int]:
+        ...
+    @property
+    def degree(self) -> int:
+        ...
+    @property
+    def delays(self) -> int:
+        ...
+    @property
+    def n_features(self) -> int:
+        ...
+    @property
+    def n_inputs(self) -> int:
+        ...
+    @property
+    def n_monomials(self) -> int:
+        ...
+    @property
+    def n_outputs(self) -> int:
+        ...
+    @property
+    def n_rbf(self) -> int:
+        ...
+    @property
+    def n_zeta(self) -> int:
+        ...
+    @property
+    def rbf(self) -> str:
+        ...
+    @property
+    def rbf_centres(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+        ...
+    @property
+    def rbf_shape(self) -> float:
+        ...
+class LinearRollout:
+    """
+    z+ = A z + B u, y = C z rollouts.
+    """
+    def __init__(self, A: numpy.ndarray, B: numpy.ndarray, C: numpy.ndarray) -> None:
+        ...
+    def final_state(self, z0: numpy.ndarray, U: numpy.ndarray) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:
+        ...
+    def simulate(self, z0: numpy.ndarray, U: numpy.ndarray) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        z0 (N,), U (T, m) -> Y (T+1, p).
+        """
+    def simulate_batch(self, Z0: numpy.ndarray, U: numpy.ndarray, threads: typing.SupportsInt | typing.SupportsIndex = 1) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        Z0 (B, N), U (B, T, m) -> Y (B, T+1, p).
+        """
+    @property
+    def output_is_selection(self) -> bool:
+        ...
+class OnlineEdmd:
+    """
+    Recursive least squares EDMD (forgetting / window).
+    """
+    def __init__(self, dictionary: Dictionary, structured: bool = True, alpha: typing.SupportsFloat | typing.SupportsIndex = 0.0, forgetting: typing.SupportsFloat | typing.SupportsIndex = 1.0, window: typing.SupportsInt | typing.SupportsIndex = 0) -> None:
+        ...
+    def fit(self, Y: list, U: list) -> None:
+        ...
+    def partial_fit(self, Y: list, U: list) -> None:
+        ...
+    def reset_prior(self) -> None:
+        ...
+    @property
+    def A(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+        ...
+    @property
+    def B(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+        ...
+    @property
+    def inverse_gram(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+        ...
+    @property
+    def learned_rows(self) -> list[int]:
+        ...
+    @property
+    def n_updates(self) -> int:
+        ...
+    @property
+    def theta(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+        ...
+def fit_edmd(dictionary: Dictionary, Y: list, U: list, alpha: typing.SupportsFloat | typing.SupportsIndex = 0.0, structured: bool = True, solver: str = 'cholesky', C: str = 'select', fallback_to_qr: bool = True, rcond_min: typing.SupportsFloat | typing.SupportsIndex = 1e-12) -> dict:
+    """
+    Batch EDMD fit on lists of C-contiguous (T_i, p) / (T_i, m) float64 trajectories (scaled). Returns a dict with A, B, C, learned_rows, n_pairs, rank, rcond, solver_used, warnings.
+    """
+def gram(dictionary: Dictionary, Y: list, U: list, structured: bool = True) -> tuple[typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]]:
+    """
+    Gram matrices (G = sum v v^T, H = sum w v^T) of the regression (for tests and tools).
+    """
