@@ -37,6 +37,7 @@ _LAZY = {
     "SparseMPC": "softkoop.control",
     "lqr": "softkoop.control",
     "LQRTracker": "softkoop.control",
+    "sweep": "softkoop.sweep",
     "shapes": "softkoop.shapes",
     "plots": "softkoop.plots",
 }
