@@ -1,0 +1,271 @@
+"""Read a generated dataset lazily: metadata, train/validation splits as arrays or iterators.
+
+Arrays stay on disk (zarr) until sliced. Only committed chunks (see :mod:`softkoop.data.store`)
+are ever exposed: an interrupted dataset raises :class:`IncompleteDatasetError` on open unless
+``allow_partial=True``, in which case the splits contain only the committed trajectories.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator
+
+import numpy as np
+
+from . import store
+
+__all__ = ["Dataset", "Trajectories", "open_dataset"]
+
+SPLITS = ("train", "validation", "all")
+
+
+@dataclass(frozen=True)
+class Trajectories:
+    """A set of trajectories in memory.
+
+    Attributes
+    ----------
+    index
+        (B,) trajectory indices in the dataset.
+    t
+        (T+1,) sample times, s (t[0] = 0).
+    y
+        (B, T+1, p) outputs (tracking-point coordinates, m, lab frame as the model defines them).
+    u
+        (B, T, m) inputs in [-1, 1]; ``u[:, k]`` is held over [t_k, t_{k+1}).
+    state
+        (B, T+1, ...) full simulator state, or ``None`` if not recorded.
+    """
+
+    index: np.ndarray
+    t: np.ndarray
+    y: np.ndarray
+    u: np.ndarray
+    state: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+
+class Dataset:
+    """A dataset directory written by :func:`softkoop.data.generate` (use :func:`open_dataset`)."""
+
+    def __init__(self, path: str | Path, *, allow_partial: bool = False):
+        import zarr
+
+        self.path = Path(path)
+        mpath = store.manifest_path(self.path)
+        if not mpath.is_file():
+            raise FileNotFoundError(f"path: {str(self.path)!r} is not a softkoop dataset (no manifest.json)")
+        self.manifest: dict = store.read_json(mpath)
+        if self.manifest.get("format") != store.FORMAT:
+            raise ValueError(f"path: {str(mpath)!r} is not a {store.FORMAT} manifest")
+        if self.manifest.get("format_version") != store.FORMAT_VERSION:
+            raise ValueError(
+                f"path: dataset format version {self.manifest.get('format_version')} is not supported "
+                f"(this softkoop reads version {store.FORMAT_VERSION})"
+            )
+        self._group = zarr.open_group(str(store.arrays_path(self.path)), mode="r")
+        chunks = store.committed_chunks(self.path, self.manifest["config_hash"])
+        self.committed_chunks = sorted(c for c in chunks if c < self.n_chunks)
+        self.complete = store.complete_path(self.path).is_file() and len(self.committed_chunks) == self.n_chunks
+        if not self.complete and not allow_partial:
+            raise store.IncompleteDatasetError(
+                f"path: dataset {str(self.path)!r} is incomplete ({len(self.committed_chunks)} of {self.n_chunks} "
+                "chunks committed); re-run the same `softkoop data generate` command to resume, or open it with "
+                "allow_partial=True to read only the committed trajectories"
+            )
+        mask = np.zeros(self.n_trajectories, dtype=bool)
+        cs = self.manifest["chunk_size"]
+        for c in self.committed_chunks:
+            mask[c * cs:(c + 1) * cs] = True
+        self._available = mask
+
+    # --- metadata -------------------------------------------------------------------------
+    @property
+    def config(self) -> dict:
+        """The resolved generation config."""
+        return self.manifest["config"]
+
+    @property
+    def n_trajectories(self) -> int:
+        return int(self.manifest["n_trajectories"])
+
+    @property
+    def n_chunks(self) -> int:
+        return int(self.manifest["n_chunks"])
+
+    @property
+    def n_steps(self) -> int:
+        """Input samples T per trajectory (outputs have T + 1)."""
+        return int(self.manifest["n_steps"])
+
+    @property
+    def sample_dt(self) -> float:
+        """Sample time Ts, s."""
+        return float(self.manifest["sample_dt"])
+
+    @property
+    def n_inputs(self) -> int:
+        return int(self.manifest["n_inputs"])
+
+    @property
+    def n_outputs(self) -> int:
+        return int(self.manifest["n_outputs"])
+
+    @property
+    def has_state(self) -> bool:
+        return "state" in self._group
+
+    @property
+    def t(self) -> np.ndarray:
+        """(T+1,) sample times, s."""
+        return self._group["t"][:]
+
+    # --- lazy arrays ------------------------------------------------------------------------
+    @property
+    def y(self):
+        """Lazy (N, T+1, p) outputs (a zarr array: slicing reads from disk). Uncommitted rows are NaN;
+        prefer :meth:`indices`/:meth:`load`, which only touch committed trajectories."""
+        return self._group["y"]
+
+    @property
+    def u(self):
+        """Lazy (N, T, m) inputs (zarr array)."""
+        return self._group["u"]
+
+    @property
+    def state(self):
+        """Lazy (N, T+1, ...) states (zarr array) or ``None``."""
+        return self._group["state"] if self.has_state else None
+
+    def to_dask(self, name: str = "y"):
+        """The named array as a dask array (chunks = storage chunks), for out-of-core work."""
+        import dask.array as da
+
+        if name not in ("y", "u", "state") or name not in self._group:
+            raise ValueError(f"name: expected 'y', 'u' or 'state' (if recorded), got {name!r}")
+        return da.from_zarr(self._group[name])
+
+    # --- splits -----------------------------------------------------------------------------
+    def indices(self, split: str = "train") -> np.ndarray:
+        """Committed trajectory indices of ``split`` ('train', 'validation' or 'all')."""
+        if split not in SPLITS:
+            raise ValueError(f"split: expected one of {', '.join(map(repr, SPLITS))}, got {split!r}")
+        lo, hi = (0, self.n_trajectories) if split == "all" else self.manifest["split"][split]
+        idx = np.arange(lo, hi)
+        return idx[self._available[lo:hi]]
+
+    def _read(self, idx: np.ndarray) -> Trajectories:
+        idx = np.asarray(idx, dtype=np.int64)
+        if idx.size == 0:
+            T, p, m = self.n_steps, self.n_outputs, self.n_inputs
+            state = None
+            if self.has_state:
+                state = np.empty((0, T + 1, *self._group["state"].shape[2:]))
+            return Trajectories(idx, self.t, np.empty((0, T + 1, p)), np.empty((0, T, m)), state)
+        # Contiguous runs are read as slices (one request per storage chunk, not per row).
+        parts = np.split(idx, np.flatnonzero(np.diff(idx) != 1) + 1)
+
+        def gather(arr):
+            return np.concatenate([arr[int(r[0]):int(r[-1]) + 1] for r in parts], axis=0)
+
+        state = gather(self._group["state"]) if self.has_state else None
+        return Trajectories(idx, self.t, gather(self._group["y"]), gather(self._group["u"]), state)
+
+    def load(self, split: str = "train") -> Trajectories:
+        """Read a whole split into memory."""
+        return self._read(self.indices(split))
+
+    @property
+    def train(self) -> Trajectories:
+        """The training split in memory (shortcut for ``load('train')``)."""
+        return self.load("train")
+
+    @property
+    def validation(self) -> Trajectories:
+        """The validation split in memory."""
+        return self.load("validation")
+
+    def iter_batches(self, split: str = "train", batch_size: int = 32, *, shuffle: bool = False,
+                     seed: int | None = None) -> Iterator[Trajectories]:
+        """Yield the split in batches of ``batch_size`` trajectories, reading each from disk on demand.
+
+        With ``shuffle``, the order is a permutation drawn from ``seed`` (the last batch may be smaller).
+        """
+        from softkoop._validation import positive_int
+
+        batch_size = positive_int(batch_size, "batch_size")
+        idx = self.indices(split)
+        if shuffle:
+            idx = np.random.default_rng(seed).permutation(idx)
+        for s in range(0, len(idx), batch_size):
+            yield self._read(idx[s:s + batch_size])
+
+    # --- integrity --------------------------------------------------------------------------
+    def verify(self) -> list[int]:
+        """Re-read every committed chunk and compare its CRC-32 with the commit record.
+
+        Returns the list of chunks whose data does not match (empty = all good).
+        """
+        bad = []
+        for c in self.committed_chunks:
+            rec = store.read_json(store.commit_path(self.path, c))
+            s, e = rec["start"], rec["stop"]
+            for name, crc in rec["crc32"].items():
+                if store.checksum(self._group[name][s:e]) != crc:
+                    bad.append(c)
+                    break
+        return bad
+
+    def info(self) -> dict:
+        """A JSON-able summary (what ``softkoop data info`` prints)."""
+        m = self.manifest
+        return {
+            "path": str(self.path),
+            "complete": self.complete,
+            "committed_chunks": len(self.committed_chunks),
+            "n_chunks": self.n_chunks,
+            "n_trajectories": self.n_trajectories,
+            "n_train": int(m["n_train"]),
+            "n_validation": int(m["n_validation"]),
+            "available_train": int(len(self.indices("train"))),
+            "available_validation": int(len(self.indices("validation"))),
+            "n_steps": self.n_steps,
+            "sample_dt": self.sample_dt,
+            "duration_s": self.n_steps * self.sample_dt,
+            "n_inputs": self.n_inputs,
+            "n_outputs": self.n_outputs,
+            "state_shape": m.get("state_shape"),
+            "system": m["config"]["system"],
+            "schedule": m["config"]["schedule"],
+            "root_seed": m["seeds"]["root_seed"],
+            "softkoop_version": m["softkoop_version"],
+            "created": m["created"],
+            "config_hash": m["config_hash"],
+        }
+
+    def __repr__(self) -> str:
+        status = "complete" if self.complete else f"partial {len(self.committed_chunks)}/{self.n_chunks} chunks"
+        return (f"Dataset({str(self.path)!r}, {self.n_trajectories} trajectories x {self.n_steps} steps, "
+                f"p={self.n_outputs}, m={self.n_inputs}, {status})")
+
+
+def open_dataset(path: str | Path, *, allow_partial: bool = False) -> Dataset:
+    """Open a dataset directory for lazy reading.
+
+    Parameters
+    ----------
+    path
+        Directory written by :func:`softkoop.data.generate`.
+    allow_partial
+        Open an interrupted dataset and expose only its committed trajectories.
+
+    Raises
+    ------
+    FileNotFoundError
+        ``path`` is not a dataset.
+    IncompleteDatasetError
+        Some chunks are not committed and ``allow_partial`` is false.
+    """
+    return Dataset(path, allow_partial=allow_partial)
