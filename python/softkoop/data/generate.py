@@ -139,8 +139,17 @@ def _flatten(d: Any, prefix: str = "") -> dict:
 
 def _mismatch_message(root: Path, old: dict, new: dict) -> str:
     a, b = _flatten(old), _flatten(new)
-    diffs = [f"{k}: existing {a.get(k, '<absent>')!r}, requested {b.get(k, '<absent>')!r}"
-             for k in sorted(set(a) | set(b)) if a.get(k, "<absent>") != b.get(k, "<absent>")]
+    absent = object()
+
+    def show(d, k):
+        v = d.get(k, absent)
+        return "<absent>" if v is absent else repr(v)
+
+    def name(k):
+        return k[len("config."):] if k.startswith("config.") else k
+
+    diffs = [f"{name(k)}: existing {show(a, k)}, requested {show(b, k)}"
+             for k in sorted(set(a) | set(b)) if a.get(k, absent) != b.get(k, absent)]
     shown = "; ".join(diffs[:6]) + (f"; and {len(diffs) - 6} more" if len(diffs) > 6 else "")
     return (f"out: {str(root)!r} holds a dataset generated from a different configuration ({shown}). "
             "Refusing to mix them: use another --out directory, or delete the old dataset to regenerate.")

@@ -1,0 +1,118 @@
+"""Generation and sweeps as Dask tasks on a 2-worker LocalCluster (loopback)."""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from softkoop_standin import standin_config
+
+from softkoop.config import ConfigError
+from softkoop.data import generate, open_dataset
+from softkoop.sweep import load_sweep_spec, run_sweep
+
+HERE = Path(__file__).resolve().parent
+
+
+def test_generate_on_dask_equals_local(tmp_path, dask_client):
+    cfg = standin_config(n_train=14, n_validation=4, chunk_size=3)
+    local = open_dataset(generate(cfg, tmp_path / "local", progress=False).path)
+    rep = generate(cfg, tmp_path / "dask", client=dask_client, progress=False)
+    assert rep.chunks_generated == 6
+    ds = open_dataset(rep.path)
+    pids = {json.loads(p.read_text())["pid"] for p in (rep.path / "commits").glob("*.json")}
+    assert os.getpid() not in pids  # the chunks really ran on the workers
+    np.testing.assert_array_equal(ds.load("all").y, local.load("all").y)
+    np.testing.assert_array_equal(ds.load("all").u, local.load("all").u)
+    assert generate(cfg, rep.path, client=dask_client, progress=False).chunks_generated == 0
+
+
+def _spec(tmp_path, **sweep):
+    return {
+        "sweep": {"name": "quad", "task": "softkoop_sweep_tasks:quadratic", "metric": "loss", "x": "model.a", **sweep},
+        "base": {"b": 0.0, "log": str(tmp_path / "calls.log"), "model": {"a": 0}},
+        "grid": {"model.a": [0, 1, 2, 3], "b": [0.0, 0.5]},
+    }
+
+
+def _calls(tmp_path):
+    p = tmp_path / "calls.log"
+    return p.read_text().splitlines() if p.exists() else []
+
+
+def test_sweep_table_plot_and_resume(tmp_path, dask_client):
+    out = tmp_path / "sweep"
+    res = run_sweep(_spec(tmp_path), out, client=dask_client, progress=False)
+    assert (res.ran, res.skipped, res.failed) == (8, 0, 0)
+    with open(res.table) as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 8 and set(rows[0]) >= {"run", "model.a", "b", "status", "wall_s", "loss"}
+    for r in rows:
+        a, b = int(r["model.a"]), float(r["b"])
+        assert r["status"] == "done" and float(r["loss"]) == (a - 1) ** 2 + b
+        run_dir = out / "runs" / r["run"]
+        assert json.loads((run_dir / "config.json").read_text())["config"]["model"]["a"] == a
+        assert (run_dir / "DONE").exists() and (run_dir / "artifact.txt").read_text() == "ok"
+    assert {int(r["pid"]) for r in rows}.isdisjoint({os.getpid()})
+    assert res.plot is not None and res.plot.stat().st_size > 1000
+    assert len(_calls(tmp_path)) == 8
+
+    again = run_sweep(_spec(tmp_path), out, client=dask_client, progress=False)
+    assert (again.ran, again.skipped) == (0, 8) and len(_calls(tmp_path)) == 8
+    # An interrupted point (no DONE marker) is the only one re-run.
+    (out / "runs" / rows[3]["run"] / "DONE").unlink()
+    third = run_sweep(_spec(tmp_path), out, client=dask_client, progress=False)
+    assert (third.ran, third.skipped) == (1, 7) and len(_calls(tmp_path)) == 9
+    # Changing the base config changes every run id: nothing stale is reused.
+    spec = _spec(tmp_path)
+    spec["base"]["extra"] = 1
+    assert run_sweep(spec, out, client=dask_client, progress=False).ran == 8
+
+
+def test_sweep_failures_are_recorded_and_retried(tmp_path, dask_client):
+    spec = _spec(tmp_path)
+    spec["base"]["fail_on"] = 2
+    res = run_sweep(spec, tmp_path / "s", client=dask_client, progress=False)
+    failed = [r for r in res.rows if r["status"] == "failed"]
+    assert res.failed == 2 and len(failed) == 2 and all("planned failure at a=2" in r["error"] for r in failed)
+    assert "RuntimeError" in (tmp_path / "s" / "runs" / failed[0]["run"] / "error.txt").read_text()
+    again = run_sweep(spec, tmp_path / "s", client=dask_client, progress=False)
+    assert again.ran == 2 and again.failed == 2
+
+
+@pytest.mark.parametrize("mutate, match", [
+    (lambda s: s["sweep"].pop("task"), "'sweep.task' is required"),
+    (lambda s: s["sweep"].update(tsak="x"), r"'sweep.tsak' is unknown .*did you mean 'task'"),
+    (lambda s: s["grid"].update({"b": []}), r"'grid.b': value \[\] is not allowed; expected a non-empty array"),
+    (lambda s: s["grid"].update({"b": 3}), r"'grid.b': value 3 is not allowed"),
+    (lambda s: s["sweep"].update(x="c"), r"'sweep.x': value 'c' is not allowed; allowed: 'model.a', 'b'"),
+    (lambda s: s["sweep"].update(task="nocolon"), r"expected 'module:callable'"),
+])
+def test_bad_sweep_specs(tmp_path, mutate, match):
+    spec = _spec(tmp_path)
+    mutate(spec)
+    with pytest.raises(ConfigError, match=match):
+        load_sweep_spec(spec)
+
+
+def test_sweep_cli_on_its_own_local_cluster(tmp_path):
+    base = tmp_path / "base.toml"
+    base.write_text(f'b = 0.0\nlog = "{tmp_path / "calls.log"}"\n[model]\na = 0\n')
+    spec = tmp_path / "spec.toml"
+    spec.write_text('[sweep]\nname = "cli"\ntask = "softkoop_sweep_tasks:quadratic"\nout = "result"\n'
+                    'base_config = "base.toml"\n[grid]\n"model.a" = [1, 3]\n')
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(HERE.parents[1] / "python"), str(HERE), env.get("PYTHONPATH", "")])
+    res = subprocess.run([sys.executable, "-m", "softkoop", "sweep", str(spec), "--workers", "2", "--no-progress"],
+                         env=env, capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    summary = json.loads(res.stdout.strip().splitlines()[-1])
+    assert summary["ran"] == 2 and summary["failed"] == 0
+    with open(tmp_path / "result" / "results.csv") as fh:
+        assert sorted(float(r["loss"]) for r in csv.DictReader(fh)) == [0.0, 4.0]
+    assert (tmp_path / "result" / "summary.png").exists()
