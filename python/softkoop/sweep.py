@@ -210,6 +210,7 @@ def run_sweep(spec: Mapping | str | Path | SweepSpec, out: str | Path | None = N
     out = Path(out) if out is not None else spec.out
     if out is None:
         raise ValueError("out: no output directory; pass out= (--out) or set sweep.out in the spec")
+    out = out.expanduser().absolute()  # run directories are written by workers
     store.check_writable(out)
     points = spec.points()
     ids = [spec.run_id(p) for p in points]

@@ -219,3 +219,22 @@ def test_config_errors_name_the_key(tmp_path):
 def test_open_errors(tmp_path):
     with pytest.raises(FileNotFoundError, match="is not a softkoop dataset"):
         open_dataset(tmp_path)
+
+
+def test_killed_right_after_the_manifest_resumes(tmp_path):
+    cfg = standin_config()
+    ref = open_dataset(generate(cfg, tmp_path / "ref", progress=False).path).load("all")
+    root = tmp_path / "ds"
+    generate(cfg, root, progress=False)
+    for name in ("arrays.zarr", "commits"):
+        shutil.rmtree(root / name)
+    (root / "COMPLETE").unlink()
+    with pytest.raises(IncompleteDatasetError, match="has no data yet"):
+        open_dataset(root)
+    assert generate(cfg, root, progress=False).chunks_generated == 4
+    np.testing.assert_array_equal(open_dataset(root).load("all").y, ref.y)
+
+
+def test_bad_threads(tmp_path):
+    with pytest.raises(ValueError, match="threads: must be >= 1"):
+        generate(standin_config(), tmp_path / "ds", threads=0, progress=False)

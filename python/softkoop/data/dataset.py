@@ -65,7 +65,13 @@ class Dataset:
                 f"path: dataset format version {self.manifest.get('format_version')} is not supported "
                 f"(this softkoop reads version {store.FORMAT_VERSION})"
             )
-        self._group = zarr.open_group(str(store.arrays_path(self.path)), mode="r")
+        try:
+            self._group = zarr.open_group(str(store.arrays_path(self.path)), mode="r")
+        except FileNotFoundError:  # killed between writing the manifest and creating the arrays
+            raise store.IncompleteDatasetError(
+                f"path: dataset {str(self.path)!r} has no data yet; re-run the same `softkoop data generate` "
+                "command to resume"
+            ) from None
         chunks = store.committed_chunks(self.path, self.manifest["config_hash"])
         self.committed_chunks = sorted(c for c in chunks if c < self.n_chunks)
         self.complete = store.complete_path(self.path).is_file() and len(self.committed_chunks) == self.n_chunks

@@ -21,6 +21,7 @@ from typing import Any, Mapping
 import numpy as np
 
 import softkoop
+from softkoop._validation import positive_int
 from softkoop.config import ConfigError, config_hash
 
 from . import store
@@ -322,7 +323,10 @@ def generate(
     from tqdm.auto import tqdm
 
     t0 = time.perf_counter()
-    root = Path(out)
+    if threads is not None:
+        threads = positive_int(threads, "threads")
+    # Absolute, so that Dask workers started elsewhere resolve the same directory.
+    root = Path(out).expanduser().absolute()
     plan = plan_dataset(config)
     _prepare(root, plan)
     done = store.committed_chunks(root, plan.config_hash)
