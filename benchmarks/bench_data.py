@@ -87,23 +87,104 @@ def _arm_config(n: int) -> dict:
     return merge(cfg, {"dataset": {"n_train": int(0.8 * n), "n_validation": n - int(0.8 * n)}})
 
 
-def _pyelastica_per_trajectory(cfg: dict, k: int) -> float:
-    """Median PyElastica wall time of one trajectory, over the first ``k`` trajectories' inputs."""
+ARM_DEFAULTS = {
+    # docs/design cosserat.md section 15 (softkoop's arm defaults, PyElastica 1.0.0 semantics)
+    "n_elements": 20, "length": 1.0, "radius": 0.05, "density": 1000.0, "youngs_modulus": 1e7,
+    "shear_modulus": 1e7 / 3.0, "damping_constant": 10.0 / (1000.0 * np.pi * 0.05 ** 2), "dt": 1e-4,
+    "sample_dt": 0.01, "n_control_points": 5, "torque_scale": 75.0, "gravity": None,
+}
+
+
+def _arm_params(model_config: dict) -> dict:
+    """ARM_DEFAULTS updated with the values the softkoop model reports in ``model.config``."""
+    params = dict(ARM_DEFAULTS)
+    for key in params:
+        if key in model_config:
+            params[key] = model_config[key]
+    return params
+
+
+def simulate_arm_pyelastica(model_config: dict, U: np.ndarray) -> np.ndarray:
+    """The soft arm in PyElastica 1.0.0 with spline muscle torques (normal, binormal) held per sample.
+
+    Returns the tracking-node positions (T+1, 18): nodes round(i n_e / 5), i = 0..5.
+    """
+    import elastica as ea
+    from scipy.interpolate import make_interp_spline
+
+    p = _arm_params(model_config)
+    n_e, L, dt = int(p["n_elements"]), float(p["length"]), float(p["dt"])
+    n_cp, alpha = int(p["n_control_points"]), float(p["torque_scale"])
+    substeps = int(round(p["sample_dt"] / dt))
+
+    class Sim(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.Damping):
+        pass
+
+    class SplineMuscleTorques(ea.NoForces):
+        """Per-element local couple alpha * spline(s_k) (Elastica-RL-control semantics, max_rate = inf)."""
+
+        def __init__(self, component, activations):
+            super().__init__()
+            self.c, self.act, self.cached, self.profile = component, activations, None, None
+
+        def apply_torques(self, system, time: float = 0.0):
+            a = self.act[self.c]
+            if self.cached is None or not np.array_equal(a, self.cached):
+                x = np.linspace(0.0, L, n_cp + 2)
+                y = np.concatenate([[0.0], a, [0.0]])
+                s = np.cumsum(system.lengths)
+                self.profile = alpha * make_interp_spline(x, y)(s)
+                self.cached = a.copy()
+            system.external_torques[self.c, :] += self.profile
+
+    sim = Sim()
+    rod = ea.CosseratRod.straight_rod(n_e, np.zeros(3), np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0]),
+                                      L, float(p["radius"]), float(p["density"]),
+                                      youngs_modulus=float(p["youngs_modulus"]),
+                                      shear_modulus=float(p["shear_modulus"]))
+    sim.append(rod)
+    sim.constrain(rod).using(ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,))
+    activations = np.zeros((2, n_cp))
+    sim.add_forcing_to(rod).using(SplineMuscleTorques, component=0, activations=activations)
+    sim.add_forcing_to(rod).using(SplineMuscleTorques, component=1, activations=activations)
+    if p["gravity"] is not None:
+        sim.add_forcing_to(rod).using(ea.GravityForces, acc_gravity=np.asarray(p["gravity"], dtype=float))
+    sim.dampen(rod).using(ea.AnalyticalLinearDamper, damping_constant=float(p["damping_constant"]), time_step=dt)
+    sim.finalize()
+    stepper = ea.PositionVerlet()
+    nodes = [int(round(i * n_e / 5)) for i in range(6)]
+    out = [rod.position_collection[:, nodes].T.ravel().copy()]
+    t = 0.0
+    for k in range(U.shape[0]):
+        activations[0], activations[1] = U[k, :n_cp], U[k, n_cp:2 * n_cp]
+        for _ in range(substeps):
+            t = stepper.step(sim, t, dt)
+        out.append(rod.position_collection[:, nodes].T.ravel().copy())
+    return np.asarray(out)
+
+
+def _pyelastica_reference(cfg: dict, k: int) -> tuple[float, float]:
+    """Median PyElastica wall time per trajectory over the first ``k`` trajectories' inputs, and the
+    largest |y_softkoop - y_pyelastica| over them (the same trajectories, as a sanity check)."""
     from softkoop.data import Schedule, plan_dataset
-    from softkoop.data.pyelastica_reference import simulate_arm_pyelastica
+    from softkoop.data.systems import build_model, simulate_batch
 
     plan = plan_dataset(cfg)
     sched = Schedule.from_config(plan.config["schedule"])
-    times = []
+    model = build_model(plan.config["system"])
+    simulate_arm_pyelastica(plan.model_config, np.zeros((1, plan.n_inputs)))  # numba JIT warm-up
+    times, err = [], 0.0
     for i in range(k):
         U = sched.sample(plan.n_steps, plan.n_inputs, plan.sample_dt, plan.config["dataset"]["seed"], i)
         t0 = time.perf_counter()
-        simulate_arm_pyelastica(plan.model_config, U)
+        y_ref = simulate_arm_pyelastica(plan.model_config, U)
         times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+        y = simulate_batch(model, "arm", U[None], threads=1)["y"][0]
+        err = max(err, float(np.max(np.abs(y - y_ref))))
+    return statistics.median(times), err
 
 
-def case_arm(n: int, ref_sample: int, dask: bool, per_traj_ref: float | None) -> float | None:
+def case_arm(n: int, ref_sample: int, dask: bool, ref: tuple | None) -> tuple | None:
     from softkoop.data import generate
     from softkoop.data.cluster import dask_client
 
@@ -121,22 +202,23 @@ def case_arm(n: int, ref_sample: int, dask: bool, per_traj_ref: float | None) ->
             generate(cfg, out, threads=2, progress=False)
             wall, startup = time.perf_counter() - t0, 0.0
         size = sum(p.stat().st_size for p in out.rglob("*") if p.is_file())
-    if per_traj_ref is None and ref_sample > 0:
-        per_traj_ref = _pyelastica_per_trajectory(cfg, ref_sample)
+    if ref is None and ref_sample > 0:
+        ref = _pyelastica_reference(cfg, ref_sample)
     row = dict(case=f"arm_{n}x3s_{'dask2' if dask else 'local'}", n_trajectories=n, n_steps=300,
                wall_s=round(wall, 2), target_s=60.0 * n / 1000, trajectories_per_s=round(n / wall, 1),
                disk_mb=round(size / 1e6, 1))
     if dask:
         row["cluster_startup_s"] = round(startup, 2)
-    if per_traj_ref is not None:
-        est = per_traj_ref * n / 2
-        row.update(pyelastica_s_per_traj=round(per_traj_ref, 3), pyelastica_sample=ref_sample,
+    if ref is not None:
+        est = ref[0] * n / 2
+        row.update(pyelastica_s_per_traj=round(ref[0], 3), pyelastica_sample=ref_sample,
                    pyelastica_est_wall_s=round(est, 1), ratio=round(est / wall, 1),
+                   max_abs_y_diff_m=float(f"{ref[1]:.3g}"),
                    note="PyElastica measured on a sample, extrapolated to n trajectories on 2 ideal cores")
     else:
         row.update(ratio=None, note="no PyElastica reference measured")
     emit(**row)
-    return per_traj_ref
+    return ref
 
 
 def main(argv=None) -> int:
@@ -146,13 +228,13 @@ def main(argv=None) -> int:
     ap.add_argument("--ref-sample", type=int, default=3, help="PyElastica trajectories to time (0 = skip)")
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args(argv)
-    per_traj = None
+    ref = None
     if "store_overhead" in args.cases:
         case_store_overhead(args.n, args.repeats)
     if "arm_local" in args.cases:
-        per_traj = case_arm(args.n, args.ref_sample, dask=False, per_traj_ref=None)
+        ref = case_arm(args.n, args.ref_sample, dask=False, ref=None)
     if "arm_dask2" in args.cases:
-        case_arm(args.n, args.ref_sample, dask=True, per_traj_ref=per_traj)
+        case_arm(args.n, args.ref_sample, dask=True, ref=ref)
     return 0
 
 

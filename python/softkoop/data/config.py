@@ -88,11 +88,12 @@ PRESETS: dict[str, dict] = {
         "schedule": {"kind": "piecewise", "amplitude": 1.0, "hold": 0.5},
         "dataset": {"n_train": 30, "n_validation": 30, "n_steps": 300, "seed": 0, "chunk_size": 10},
     },
-    # Cantilever sanity set (not in the thesis): smooth random tip loads.
+    # Steel cantilever (thesis ch. 2 validation case: 2 s, sampled every 1e-3 s) with smooth random
+    # inputs. Its internal step is ~3e-7 s (millions of steps per trajectory), hence few trajectories.
     "cantilever": {
         "system": {"kind": "cantilever"},
         "schedule": {"kind": "smooth", "amplitude": 1.0, "hold": 0.5},
-        "dataset": {"n_train": 20, "n_validation": 5, "duration": 5.0, "seed": 0, "chunk_size": 5},
+        "dataset": {"n_train": 8, "n_validation": 2, "duration": 2.0, "seed": 0, "chunk_size": 2},
     },
 }
 
