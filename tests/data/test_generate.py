@@ -39,6 +39,10 @@ def test_contents_equal_direct_simulation(tmp_path):
     np.testing.assert_array_equal(val.index, [10, 11, 12])
     assert train.y.shape == (10, 41, 6) and train.u.shape == (10, 40, 2) and val.y.shape == (3, 41, 6)
     assert ds.verify() == []
+    ua = train.aligned_inputs()
+    assert ua.shape == (10, 41, 2)
+    np.testing.assert_array_equal(ua[:, :40], train.u)
+    np.testing.assert_array_equal(ua[:, 40], train.u[:, 39])
     info = ds.info()
     assert info["complete"] and info["n_train"] == 10 and info["root_seed"] == 7
     meta = json.loads((tmp_path / "ds" / "manifest.json").read_text())

@@ -46,6 +46,15 @@ class Trajectories:
     def __len__(self) -> int:
         return len(self.index)
 
+    def aligned_inputs(self) -> np.ndarray:
+        """Inputs padded to one row per output sample: (B, T+1, m).
+
+        For APIs that take ``U[i][k]`` at the same instants as ``Y[i][k]`` (e.g. ``softkoop.EDMD``).
+        The extra last row repeats ``u[:, T-1]``; it never enters a snapshot pair because there is
+        no output after ``y[:, T]``.
+        """
+        return np.concatenate([self.u, self.u[:, -1:]], axis=1)
+
 
 class Dataset:
     """A dataset directory written by :func:`softkoop.data.generate` (use :func:`open_dataset`)."""
