@@ -40,7 +40,7 @@ from typing import Any, Mapping
 from softkoop.config import REQUIRED, ConfigError, Field, config_hash, load_toml, merge, resolve, set_dotted
 from softkoop.data import store
 
-__all__ = ["SWEEP_SCHEMA", "SweepSpec", "SweepResult", "load_sweep_spec", "run_sweep", "dataset_task"]
+__all__ = ["SWEEP_SCHEMA", "SweepSpec", "SweepResult", "load_sweep_spec", "run_sweep", "dataset_task", "edmd_task"]
 
 SWEEP_SCHEMA: dict = {
     "sweep": {
@@ -344,3 +344,42 @@ def dataset_task(config: dict, run_dir: Path) -> dict:
     return {"n_trajectories": rep.n_trajectories, "gen_wall_s": rep.wall_s,
             "trajectories_per_s": rep.trajectories_per_s,
             "y_rms": float(np.sqrt(np.mean(y ** 2))), "y_absmax": float(np.max(np.abs(y)))}
+
+
+EDMD_TASK_SCHEMA: dict = {
+    "dataset_dir": Field(str, None, doc="an existing, complete dataset directory (shared by all points)"),
+    "data": Field(dict, None, doc="a dataset config, generated into run_dir/data (per point)"),
+    "edmd": Field(dict, {}, doc="keyword arguments of softkoop.EDMD (delays, degree, alpha, ...)"),
+    "length": Field(float, 1.0, minimum=0.0, exclusive_minimum=True, doc="normalising length of eq. 2.14, m"),
+}
+
+
+def edmd_task(config: dict, run_dir: Path) -> dict:
+    """Built-in sweep task: fit ``softkoop.EDMD`` on the training split, score on validation.
+
+    ``config`` keys: ``dataset_dir`` (a complete dataset, shared by every point: use it to sweep
+    delays, degree, ...) or ``data`` (a dataset config generated per point: use it to sweep the
+    system, e.g. ``data.system.overrides.n_elements``); ``edmd`` (EDMD keyword arguments);
+    ``length`` (eq. 2.14 normaliser, m). Metrics: ``val_error`` and ``train_error`` (eq. 2.14
+    averaged over time and trajectories), ``fit_s``, ``n_pairs``, ``n_features``.
+    """
+    from softkoop.data import generate, open_dataset
+    from softkoop.edmd import EDMD
+
+    cfg = resolve(config, EDMD_TASK_SCHEMA)
+    if (cfg["dataset_dir"] is None) == (cfg["data"] is None):
+        raise ConfigError("config keys 'dataset_dir' and 'data': give exactly one "
+                          f"(got dataset_dir={cfg['dataset_dir']!r}, data={'<table>' if cfg['data'] else None})")
+    path = cfg["dataset_dir"] or generate(cfg["data"], Path(run_dir) / "data", threads=1, progress=False).path
+    ds = open_dataset(path)
+    train, val = ds.train, ds.validation
+    if len(val) == 0:
+        raise ValueError(f"dataset {str(path)!r} has no validation trajectories (dataset.n_validation = 0)")
+    t0 = time.perf_counter()
+    est = EDMD(**cfg["edmd"]).fit(list(train.y), list(train.aligned_inputs()))
+    fit_s = time.perf_counter() - t0
+    return {
+        "val_error": est.score(list(val.y), list(val.aligned_inputs()), length=cfg["length"]),
+        "train_error": est.score(list(train.y), list(train.aligned_inputs()), length=cfg["length"]),
+        "fit_s": fit_s, "n_pairs": int(est.fit_info_["n_pairs"]), "n_features": int(est.A_.shape[0]),
+    }

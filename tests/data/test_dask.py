@@ -116,3 +116,18 @@ def test_sweep_cli_on_its_own_local_cluster(tmp_path):
     with open(tmp_path / "result" / "results.csv") as fh:
         assert sorted(float(r["loss"]) for r in csv.DictReader(fh)) == [0.0, 4.0]
     assert (tmp_path / "result" / "summary.png").exists()
+
+
+def test_edmd_sweep_over_delays(tmp_path, dask_client):
+    """The built-in EDMD task on a shared stand-in dataset: the linear stand-in is identified exactly
+    with 0 delays, so every point's validation error is at round-off level."""
+    pytest.importorskip("softkoop.edmd")
+    data = generate(standin_config(n_train=6, n_validation=2, n_steps=60), tmp_path / "data", progress=False)
+    spec = {"sweep": {"name": "edmd", "task": "softkoop.sweep:edmd_task", "metric": "val_error"},
+            "base": {"dataset_dir": str(data.path), "edmd": {"degree": 1}},
+            "grid": {"edmd.delays": [0, 1, 2]}}
+    res = run_sweep(spec, tmp_path / "sweep", client=dask_client, progress=False)
+    assert res.failed == 0, [r.get("error") for r in res.rows]
+    by_d = {r["edmd.delays"]: r for r in res.rows}
+    assert by_d[0]["val_error"] < 1e-8 and by_d[0]["n_pairs"] == 6 * 60
+    assert by_d[2]["n_features"] > by_d[1]["n_features"] > by_d[0]["n_features"]
