@@ -12,7 +12,10 @@ arm_1000x3s_local, arm_1000x3s_dask2
     tasks on a 2-worker LocalCluster. Target: <= 60 s wall on 2 cores. Reference: PyElastica
     1.0.0 running the same arm on the same inputs, *measured on a sample* of trajectories and
     extrapolated linearly to 1000 (serial time / 2 for 2 cores, i.e. an ideal 2-process run).
-    ``ratio`` = extrapolated PyElastica wall / our wall (throughput ratio, > 1 means faster).
+    ``ratio`` = extrapolated PyElastica wall / our wall (throughput ratio, > 1 means faster);
+    ``ratio_cpu`` compares CPU seconds for the same work. The machine is shared, so each line
+    also reports the 1-minute load average and (local case) ``cpu_s`` / ``idle_2core_est_s`` =
+    the run's CPU seconds spread over 2 idle cores, a load-independent wall estimate.
 
 Usage: ``PYTHONPATH=python python benchmarks/bench_data.py [--cases ...] [--n N] [--ref-sample K]``
 """
@@ -20,7 +23,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
+import resource
 import statistics
 import sys
 import tempfile
@@ -87,27 +92,39 @@ def _arm_config(n: int) -> dict:
     return merge(cfg, {"dataset": {"n_train": int(0.8 * n), "n_validation": n - int(0.8 * n)}})
 
 
-ARM_DEFAULTS = {
-    # docs/design cosserat.md section 15 (softkoop's arm defaults, PyElastica 1.0.0 semantics)
-    "n_elements": 20, "length": 1.0, "radius": 0.05, "density": 1000.0, "youngs_modulus": 1e7,
-    "shear_modulus": 1e7 / 3.0, "damping_constant": 10.0 / (1000.0 * np.pi * 0.05 ** 2), "dt": 1e-4,
-    "sample_dt": 0.01, "n_control_points": 5, "torque_scale": 75.0, "gravity": None,
-}
-
-
 def _arm_params(model_config: dict) -> dict:
-    """ARM_DEFAULTS updated with the values the softkoop model reports in ``model.config``."""
-    params = dict(ARM_DEFAULTS)
-    for key in params:
-        if key in model_config:
-            params[key] = model_config[key]
-    return params
+    """The PyElastica parameters of a ``softkoop.rod.soft_arm`` model config.
+
+    Refuses settings this reference does not reproduce (so the comparison is of the same arm).
+    """
+    c = model_config
+    unsupported = {
+        "damping": (c.get("damping"), "damping_constant"),
+        "muscle_directions": (list(c.get("muscle_directions", [])), ["normal", "binormal"]),
+        "max_rate_of_change": (c.get("max_rate_of_change"), None),
+        "alpha_c": (c.get("alpha_c"), 27.0 / 28.0),  # hard-wired in PyElastica 1.0.0
+        "stepper": (c.get("stepper"), "PositionVerlet"),
+    }
+    for key, (got, want) in unsupported.items():
+        if got != want:
+            raise ValueError(f"PyElastica reference: arm config {key} = {got!r} not supported (needs {want!r})")
+    E = float(c["youngs_modulus"])
+    return {
+        "n_elements": int(c["n_elements"]), "length": float(c["length"]), "radius": float(c["radius"]),
+        "density": float(c["density"]), "youngs_modulus": E,
+        "shear_modulus": E / 3.0 if c.get("shear_modulus") is None else float(c["shear_modulus"]),
+        "damping_constant": float(c["damping_constant"]), "dt": float(c["dt"]), "sample_dt": float(c["sample_dt"]),
+        "n_control_points": int(c["n_control_points"]), "torque_scale": float(c["torque_scale"]),
+        "gravity": np.asarray(c["acc_gravity"], dtype=float) if c.get("gravity") else None,
+        "start": np.asarray(c["start"], dtype=float), "direction": np.asarray(c["direction"], dtype=float),
+        "normal": np.asarray(c["normal"], dtype=float), "n_tracking": int(c["n_tracking"]),
+    }
 
 
 def simulate_arm_pyelastica(model_config: dict, U: np.ndarray) -> np.ndarray:
     """The soft arm in PyElastica 1.0.0 with spline muscle torques (normal, binormal) held per sample.
 
-    Returns the tracking-node positions (T+1, 18): nodes round(i n_e / 5), i = 0..5.
+    Returns the tracking-node positions (T+1, 3 n_tracking): nodes round(i n_e / (n_tracking - 1)).
     """
     import elastica as ea
     from scipy.interpolate import make_interp_spline
@@ -138,23 +155,21 @@ def simulate_arm_pyelastica(model_config: dict, U: np.ndarray) -> np.ndarray:
             system.external_torques[self.c, :] += self.profile
 
     sim = Sim()
-    rod = ea.CosseratRod.straight_rod(n_e, np.zeros(3), np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0]),
-                                      L, float(p["radius"]), float(p["density"]),
-                                      youngs_modulus=float(p["youngs_modulus"]),
-                                      shear_modulus=float(p["shear_modulus"]))
+    rod = ea.CosseratRod.straight_rod(n_e, p["start"], p["direction"], p["normal"], L, p["radius"], p["density"],
+                                      youngs_modulus=p["youngs_modulus"], shear_modulus=p["shear_modulus"])
     sim.append(rod)
     sim.constrain(rod).using(ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,))
     activations = np.zeros((2, n_cp))
     sim.add_forcing_to(rod).using(SplineMuscleTorques, component=0, activations=activations)
     sim.add_forcing_to(rod).using(SplineMuscleTorques, component=1, activations=activations)
     if p["gravity"] is not None:
-        sim.add_forcing_to(rod).using(ea.GravityForces, acc_gravity=np.asarray(p["gravity"], dtype=float))
-    sim.dampen(rod).using(ea.AnalyticalLinearDamper, damping_constant=float(p["damping_constant"]), time_step=dt)
+        sim.add_forcing_to(rod).using(ea.GravityForces, acc_gravity=p["gravity"])
+    sim.dampen(rod).using(ea.AnalyticalLinearDamper, damping_constant=p["damping_constant"], time_step=dt)
     sim.finalize()
     stepper = ea.PositionVerlet()
-    nodes = [int(round(i * n_e / 5)) for i in range(6)]
+    nodes = [int(round(i * n_e / (p["n_tracking"] - 1))) for i in range(p["n_tracking"])]
     out = [rod.position_collection[:, nodes].T.ravel().copy()]
-    t = 0.0
+    t = np.float64(0.0)
     for k in range(U.shape[0]):
         activations[0], activations[1] = U[k, :n_cp], U[k, n_cp:2 * n_cp]
         for _ in range(substeps):
@@ -163,9 +178,15 @@ def simulate_arm_pyelastica(model_config: dict, U: np.ndarray) -> np.ndarray:
     return np.asarray(out)
 
 
-def _pyelastica_reference(cfg: dict, k: int) -> tuple[float, float]:
-    """Median PyElastica wall time per trajectory over the first ``k`` trajectories' inputs, and the
-    largest |y_softkoop - y_pyelastica| over them (the same trajectories, as a sanity check)."""
+def _cpu_s() -> float:
+    """CPU seconds of this process, all threads (user + system)."""
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+def _pyelastica_reference(cfg: dict, k: int) -> dict:
+    """PyElastica on the first ``k`` trajectories' inputs: median wall and CPU seconds per
+    trajectory, and the largest |y_softkoop - y_pyelastica| (same trajectories, sanity check)."""
     from softkoop.data import Schedule, plan_dataset
     from softkoop.data.systems import build_model, simulate_batch
 
@@ -173,48 +194,61 @@ def _pyelastica_reference(cfg: dict, k: int) -> tuple[float, float]:
     sched = Schedule.from_config(plan.config["schedule"])
     model = build_model(plan.config["system"])
     simulate_arm_pyelastica(plan.model_config, np.zeros((1, plan.n_inputs)))  # numba JIT warm-up
-    times, err = [], 0.0
+    walls, cpus, err = [], [], 0.0
     for i in range(k):
         U = sched.sample(plan.n_steps, plan.n_inputs, plan.sample_dt, plan.config["dataset"]["seed"], i)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), _cpu_s()
         y_ref = simulate_arm_pyelastica(plan.model_config, U)
-        times.append(time.perf_counter() - t0)
+        walls.append(time.perf_counter() - t0)
+        cpus.append(_cpu_s() - c0)
         y = simulate_batch(model, "arm", U[None], threads=1)["y"][0]
         err = max(err, float(np.max(np.abs(y - y_ref))))
-    return statistics.median(times), err
+    return {"wall": statistics.median(walls), "cpu": statistics.median(cpus), "err": err, "k": k}
 
 
-def case_arm(n: int, ref_sample: int, dask: bool, ref: tuple | None) -> tuple | None:
+def case_arm(n: int, ref_sample: int, dask: bool, ref: dict | None) -> dict | None:
     from softkoop.data import generate
     from softkoop.data.cluster import dask_client
 
     cfg = _arm_config(n)
+    load_before = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "ds"
-        t0 = time.perf_counter()
+        startup = 0.0
+        c0 = _cpu_s()
         if dask:
+            t0 = time.perf_counter()
             with dask_client(n_workers=2) as client:
                 t1 = time.perf_counter()
                 generate(cfg, out, client=client, progress=False)
                 wall = time.perf_counter() - t1
             startup = t1 - t0
         else:
+            t0 = time.perf_counter()
             generate(cfg, out, threads=2, progress=False)
-            wall, startup = time.perf_counter() - t0, 0.0
+            wall = time.perf_counter() - t0
+        cpu = _cpu_s() - c0
         size = sum(p.stat().st_size for p in out.rglob("*") if p.is_file())
+    load_after = os.getloadavg()[0]
     if ref is None and ref_sample > 0:
         ref = _pyelastica_reference(cfg, ref_sample)
     row = dict(case=f"arm_{n}x3s_{'dask2' if dask else 'local'}", n_trajectories=n, n_steps=300,
-               wall_s=round(wall, 2), target_s=60.0 * n / 1000, trajectories_per_s=round(n / wall, 1),
-               disk_mb=round(size / 1e6, 1))
+               wall_s=round(wall, 2), target_s=round(60.0 * n / 1000, 1), trajectories_per_s=round(n / wall, 1),
+               disk_mb=round(size / 1e6, 1), loadavg_1min=[round(load_before, 1), round(load_after, 1)])
     if dask:
         row["cluster_startup_s"] = round(startup, 2)
+    else:
+        # Load-independent figure: the CPU work of the run spread over 2 otherwise idle cores.
+        row.update(cpu_s=round(cpu, 1), idle_2core_est_s=round(cpu / 2, 1))
     if ref is not None:
-        est = ref[0] * n / 2
-        row.update(pyelastica_s_per_traj=round(ref[0], 3), pyelastica_sample=ref_sample,
-                   pyelastica_est_wall_s=round(est, 1), ratio=round(est / wall, 1),
-                   max_abs_y_diff_m=float(f"{ref[1]:.3g}"),
-                   note="PyElastica measured on a sample, extrapolated to n trajectories on 2 ideal cores")
+        est_wall = ref["wall"] * n / 2
+        row.update(pyelastica_wall_s_per_traj=round(ref["wall"], 3), pyelastica_cpu_s_per_traj=round(ref["cpu"], 3),
+                   pyelastica_sample=ref["k"], pyelastica_est_wall_s=round(est_wall, 1),
+                   ratio=round(est_wall / wall, 1), max_abs_y_diff_m=float(f"{ref['err']:.3g}"),
+                   note="PyElastica timed on a sample of trajectories, extrapolated linearly to n on 2 ideal "
+                        "cores (serial wall x n / 2); ratio = that / our wall")
+        if not dask:
+            row["ratio_cpu"] = round(ref["cpu"] * n / cpu, 1)
     else:
         row.update(ratio=None, note="no PyElastica reference measured")
     emit(**row)

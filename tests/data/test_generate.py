@@ -87,8 +87,10 @@ def test_record_state(tmp_path):
     generate(cfg, tmp_path / "s", progress=False)
     ds = open_dataset(tmp_path / "s")
     tr = ds.train
-    assert ds.has_state and tr.state.shape == (3, 41, 4)
-    np.testing.assert_array_equal(tr.state[..., :4], np.concatenate([tr.y, -tr.y], axis=2)[..., :4])
+    assert ds.has_state and ds.state_fields == ["state"] and tr.state["state"].shape == (3, 41, 4)
+    np.testing.assert_array_equal(tr.state["state"], np.concatenate([tr.y, -tr.y], axis=2)[..., :4])
+    np.testing.assert_array_equal(ds.to_dask("state/state")[:3].compute(), tr.state["state"])
+    assert ds.verify() == []
     assert not open_dataset(tmp_path / "x").has_state
 
 

@@ -88,12 +88,12 @@ PRESETS: dict[str, dict] = {
         "schedule": {"kind": "piecewise", "amplitude": 1.0, "hold": 0.5},
         "dataset": {"n_train": 30, "n_validation": 30, "n_steps": 300, "seed": 0, "chunk_size": 10},
     },
-    # Steel cantilever (thesis ch. 2 validation case: 2 s, sampled every 1e-3 s) with smooth random
-    # inputs. Its internal step is ~3e-7 s (millions of steps per trajectory), hence few trajectories.
+    # Steel cantilever (thesis ch. 2 validation case): released from rest under gravity, 2 s sampled
+    # every 1e-3 s. It has no inputs, so a single trajectory (5 M internal steps of 4e-7 s).
     "cantilever": {
         "system": {"kind": "cantilever"},
-        "schedule": {"kind": "smooth", "amplitude": 1.0, "hold": 0.5},
-        "dataset": {"n_train": 8, "n_validation": 2, "duration": 2.0, "seed": 0, "chunk_size": 2},
+        "schedule": {"kind": "step"},
+        "dataset": {"n_train": 1, "n_validation": 0, "duration": 2.0, "seed": 0, "chunk_size": 1},
     },
 }
 

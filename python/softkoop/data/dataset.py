@@ -34,14 +34,16 @@ class Trajectories:
     u
         (B, T, m) inputs in [-1, 1]; ``u[:, k]`` is held over [t_k, t_{k+1}).
     state
-        (B, T+1, ...) full simulator state, or ``None`` if not recorded.
+        Full simulator state when recorded, else ``None``: a dict of (B, T+1, ...) arrays; for
+        rods ``positions`` (nodes, 3) [m], ``velocities`` (nodes, 3) [m/s] and ``directors``
+        (elements, 3, 3) (rows d1, d2, d3), per rod for grids (see softkoop.rod.SimResult).
     """
 
     index: np.ndarray
     t: np.ndarray
     y: np.ndarray
     u: np.ndarray
-    state: np.ndarray | None = None
+    state: dict | None = None
 
     def __len__(self) -> int:
         return len(self.index)
@@ -133,6 +135,11 @@ class Dataset:
         return "state" in self._group
 
     @property
+    def state_fields(self) -> list[str]:
+        """Names of the recorded state arrays (empty if the state was not recorded)."""
+        return sorted(self._group["state"].array_keys()) if self.has_state else []
+
+    @property
     def t(self) -> np.ndarray:
         """(T+1,) sample times, s."""
         return self._group["t"][:]
@@ -150,16 +157,17 @@ class Dataset:
         return self._group["u"]
 
     @property
-    def state(self):
-        """Lazy (N, T+1, ...) states (zarr array) or ``None``."""
-        return self._group["state"] if self.has_state else None
+    def state(self) -> dict | None:
+        """Lazy state arrays {name: zarr array (N, T+1, ...)} or ``None`` if not recorded."""
+        return {k: self._group[f"state/{k}"] for k in self.state_fields} if self.has_state else None
 
     def to_dask(self, name: str = "y"):
-        """The named array as a dask array (chunks = storage chunks), for out-of-core work."""
+        """The named array ('y', 'u' or 'state/<field>') as a dask array (chunks = storage chunks)."""
         import dask.array as da
 
-        if name not in ("y", "u", "state") or name not in self._group:
-            raise ValueError(f"name: expected 'y', 'u' or 'state' (if recorded), got {name!r}")
+        allowed = ["y", "u", *(f"state/{k}" for k in self.state_fields)]
+        if name not in allowed:
+            raise ValueError(f"name: expected one of {', '.join(map(repr, allowed))}, got {name!r}")
         return da.from_zarr(self._group[name])
 
     # --- splits -----------------------------------------------------------------------------
@@ -177,7 +185,7 @@ class Dataset:
             T, p, m = self.n_steps, self.n_outputs, self.n_inputs
             state = None
             if self.has_state:
-                state = np.empty((0, T + 1, *self._group["state"].shape[2:]))
+                state = {k: np.empty((0, *self._group[f"state/{k}"].shape[1:])) for k in self.state_fields}
             return Trajectories(idx, self.t, np.empty((0, T + 1, p)), np.empty((0, T, m)), state)
         # Contiguous runs are read as slices (one request per storage chunk, not per row).
         parts = np.split(idx, np.flatnonzero(np.diff(idx) != 1) + 1)
@@ -185,7 +193,7 @@ class Dataset:
         def gather(arr):
             return np.concatenate([arr[int(r[0]):int(r[-1]) + 1] for r in parts], axis=0)
 
-        state = gather(self._group["state"]) if self.has_state else None
+        state = {k: gather(self._group[f"state/{k}"]) for k in self.state_fields} if self.has_state else None
         return Trajectories(idx, self.t, gather(self._group["y"]), gather(self._group["u"]), state)
 
     def load(self, split: str = "train") -> Trajectories:
@@ -251,7 +259,7 @@ class Dataset:
             "duration_s": self.n_steps * self.sample_dt,
             "n_inputs": self.n_inputs,
             "n_outputs": self.n_outputs,
-            "state_shape": m.get("state_shape"),
+            "state_shapes": m.get("state_shapes"),
             "system": m["config"]["system"],
             "schedule": m["config"]["schedule"],
             "root_seed": m["seeds"]["root_seed"],

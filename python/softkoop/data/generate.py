@@ -46,7 +46,7 @@ class DatasetPlan:
     n_inputs: int
     n_outputs: int
     chunk_size: int
-    state_shape: tuple | None
+    state_shapes: dict | None  # name -> per-sample shape of each recorded state field
 
     @property
     def n_trajectories(self) -> int:
@@ -72,8 +72,8 @@ class DatasetPlan:
 
     def bytes_estimate(self) -> int:
         per_traj = (self.n_steps + 1) * self.n_outputs + self.n_steps * self.n_inputs
-        if self.state_shape:
-            per_traj += (self.n_steps + 1) * int(np.prod(self.state_shape))
+        for shape in (self.state_shapes or {}).values():
+            per_traj += (self.n_steps + 1) * int(np.prod(shape))
         return 8 * per_traj * self.n_trajectories
 
 
@@ -115,16 +115,28 @@ def plan_dataset(config: Mapping[str, Any] | str | Path) -> DatasetPlan:
     dt = float(model.sample_dt)
     ds = cfg["dataset"]
     n_steps = _n_steps(ds, dt)
-    state_shape = None
+    if int(model.n_inputs) == 0 and ds["n_train"] + ds["n_validation"] > 1:
+        raise ConfigError(
+            f"config keys 'dataset.n_train' / 'dataset.n_validation': system {cfg['system']['kind']!r} has no "
+            f"inputs, so all {ds['n_train'] + ds['n_validation']} trajectories would be identical; use n_train = 1 "
+            "and n_validation = 0"
+        )
+    check_dt = getattr(model, "check_dt", None)
+    if check_dt is not None:
+        try:
+            check_dt()
+        except ValueError as exc:
+            raise ConfigError(f"config key 'system.overrides': {exc}") from None
+    state_shapes = None
     if ds["record_state"]:
         probe = simulate_batch(model, cfg["system"]["kind"], np.zeros((1, 1, int(model.n_inputs))),
                                threads=1, record_state=True)
-        state_shape = tuple(int(s) for s in probe["state"].shape[2:])
+        state_shapes = {k: tuple(int(s) for s in v.shape[2:]) for k, v in probe["state"].items()}
     mcfg = model_config(model)
     plan = DatasetPlan(
         config=cfg, model_config=mcfg, config_hash="", n_train=ds["n_train"],
         n_validation=ds["n_validation"], n_steps=n_steps, sample_dt=dt, n_inputs=int(model.n_inputs),
-        n_outputs=int(model.n_outputs), chunk_size=ds["chunk_size"], state_shape=state_shape,
+        n_outputs=int(model.n_outputs), chunk_size=ds["chunk_size"], state_shapes=state_shapes,
     )
     return DatasetPlan(**{**plan.__dict__, "config_hash": config_hash(plan.identity())})
 
@@ -172,7 +184,7 @@ def _manifest(plan: DatasetPlan) -> dict:
         "sample_dt": plan.sample_dt,
         "n_inputs": plan.n_inputs,
         "n_outputs": plan.n_outputs,
-        "state_shape": list(plan.state_shape) if plan.state_shape else None,
+        "state_shapes": {k: list(v) for k, v in plan.state_shapes.items()} if plan.state_shapes else None,
         "chunk_size": plan.chunk_size,
         "n_chunks": plan.n_chunks,
         "seeds": {
@@ -193,8 +205,8 @@ def _ensure_arrays(root: Path, plan: DatasetPlan) -> None:
         "y": ((N, T + 1, plan.n_outputs), (c, T + 1, plan.n_outputs)),
         "u": ((N, T, plan.n_inputs), (c, T, plan.n_inputs)),
     }
-    if plan.state_shape:
-        specs["state"] = ((N, T + 1, *plan.state_shape), (c, T + 1, *plan.state_shape))
+    for name, shape in (plan.state_shapes or {}).items():
+        specs[f"state/{name}"] = ((N, T + 1, *shape), (c, T + 1, *shape))
     for name, (shape, chunks) in specs.items():
         if name not in g:
             g.create_array(name, shape=shape, chunks=chunks, dtype="float64", fill_value=np.nan)
@@ -231,13 +243,13 @@ def _prepare(root: Path, plan: DatasetPlan) -> None:
 
 def _plan_payload(plan: DatasetPlan) -> dict:
     d = dict(plan.__dict__)
-    d["state_shape"] = list(plan.state_shape) if plan.state_shape else None
+    d["state_shapes"] = {k: list(v) for k, v in plan.state_shapes.items()} if plan.state_shapes else None
     return d
 
 
 def _plan_from_payload(d: dict) -> DatasetPlan:
     d = dict(d)
-    d["state_shape"] = tuple(d["state_shape"]) if d["state_shape"] else None
+    d["state_shapes"] = {k: tuple(v) for k, v in d["state_shapes"].items()} if d["state_shapes"] else None
     return DatasetPlan(**d)
 
 
@@ -255,14 +267,14 @@ def run_chunk(root: str | Path, plan: DatasetPlan | dict, chunk: int, *, threads
     model = build_model(cfg["system"])
     U = Schedule.from_config(cfg["schedule"]).sample_batch(
         plan.n_steps, plan.n_inputs, plan.sample_dt, cfg["dataset"]["seed"], range(start, stop))
-    sim = simulate_batch(model, cfg["system"]["kind"], U, threads=threads, record_state=plan.state_shape is not None)
+    sim = simulate_batch(model, cfg["system"]["kind"], U, threads=threads, record_state=plan.state_shapes is not None)
     bad = [start + i for i in range(stop - start) if not np.all(np.isfinite(sim["y"][i]))]
     if bad:
         raise RuntimeError(f"simulation produced non-finite outputs for trajectories {bad[:10]}; chunk {chunk} not committed")
     g = zarr.open_group(str(store.arrays_path(root)), mode="r+")
     arrays = {"u": U, "y": sim["y"]}
-    if plan.state_shape is not None:
-        arrays["state"] = sim["state"]
+    for name in plan.state_shapes or {}:
+        arrays[f"state/{name}"] = sim["state"][name]
     for name, values in arrays.items():
         g[name][start:stop] = values
     # The data must be durable before the record that vouches for it.

@@ -59,7 +59,7 @@ def _amplitude(amplitude) -> float:
 
 def step_input(n_steps: int, n_inputs: int, rng: np.random.Generator, *, amplitude: float = 1.0) -> np.ndarray:
     """Constant input: one vector ~ U[-a, a]^m repeated ``n_steps`` times. Shape (n_steps, n_inputs)."""
-    n_steps, n_inputs, a = positive_int(n_steps, "n_steps"), positive_int(n_inputs, "n_inputs"), _amplitude(amplitude)
+    n_steps, n_inputs, a = positive_int(n_steps, "n_steps"), positive_int(n_inputs, "n_inputs", minimum=0), _amplitude(amplitude)
     level = rng.uniform(-a, a, size=n_inputs)
     return np.tile(level, (n_steps, 1))
 
@@ -68,7 +68,7 @@ def piecewise_constant(
     n_steps: int, n_inputs: int, rng: np.random.Generator, *, hold_steps: int, amplitude: float = 1.0
 ) -> np.ndarray:
     """A new U[-a, a]^m vector every ``hold_steps`` samples. Shape (n_steps, n_inputs)."""
-    n_steps, n_inputs, a = positive_int(n_steps, "n_steps"), positive_int(n_inputs, "n_inputs"), _amplitude(amplitude)
+    n_steps, n_inputs, a = positive_int(n_steps, "n_steps"), positive_int(n_inputs, "n_inputs", minimum=0), _amplitude(amplitude)
     hold_steps = positive_int(hold_steps, "hold_steps")
     n_levels = math.ceil(n_steps / hold_steps)
     levels = rng.uniform(-a, a, size=(n_levels, n_inputs))
@@ -81,10 +81,12 @@ def smoothed_random(
     """Uniform knots every ``hold_steps`` samples joined by PCHIP; stays in [-a, a]. Shape (n_steps, n_inputs)."""
     from scipy.interpolate import PchipInterpolator
 
-    n_steps, n_inputs, a = positive_int(n_steps, "n_steps"), positive_int(n_inputs, "n_inputs"), _amplitude(amplitude)
+    n_steps, n_inputs, a = positive_int(n_steps, "n_steps"), positive_int(n_inputs, "n_inputs", minimum=0), _amplitude(amplitude)
     hold_steps = positive_int(hold_steps, "hold_steps")
     n_knots = math.ceil(n_steps / hold_steps) + 1
     knots = rng.uniform(-a, a, size=(n_knots, n_inputs))
+    if n_inputs == 0:
+        return np.empty((n_steps, 0))
     k = np.arange(n_steps, dtype=float)
     u = PchipInterpolator(np.arange(n_knots) * float(hold_steps), knots, axis=0)(k)
     # PCHIP is bounded by its knots up to rounding; clip the last ulp so [-a, a] holds exactly.
@@ -105,7 +107,7 @@ def chirp(
 
     Sampled at ``t_k = k dt``; ``f0 == f1`` is a sinusoid. Shape (n_steps, n_inputs).
     """
-    n_steps, n_inputs, a = positive_int(n_steps, "n_steps"), positive_int(n_inputs, "n_inputs"), _amplitude(amplitude)
+    n_steps, n_inputs, a = positive_int(n_steps, "n_steps"), positive_int(n_inputs, "n_inputs", minimum=0), _amplitude(amplitude)
     dt = positive_float(dt, "dt")
     f0 = positive_float(f0, "f0", allow_zero=True)
     f1 = positive_float(f1, "f1", allow_zero=True)

@@ -44,7 +44,11 @@ def _build(system: dict):
     kind = system["kind"]
     overrides = dict(system["overrides"])
     if kind == "custom":
-        return import_callable(system["factory"])(**overrides)
+        factory = import_callable(system["factory"])
+        try:
+            return factory(**overrides)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"config key 'system.overrides' ({system['factory']}): {exc}") from None
     import softkoop.rod as rod
 
     try:
@@ -53,8 +57,8 @@ def _build(system: dict):
         if kind == "cantilever":
             return rod.cantilever(**overrides)
         return rod.grid(system["grid_size"], **overrides)
-    except TypeError as exc:  # an unknown override keyword
-        raise ConfigError(f"config key 'system.overrides': {exc}") from None
+    except (TypeError, ValueError) as exc:  # unknown or invalid override: the rod names it
+        raise ConfigError(f"config key 'system.overrides' (system.kind = {kind!r}): {exc}") from None
 
 
 @functools.lru_cache(maxsize=4)
@@ -90,21 +94,33 @@ def _field(result, name: str):
     return result[name] if isinstance(result, dict) else getattr(result, name)
 
 
+# Full-state records of the rod simulator, stored under these names.
+ROD_STATE_FIELDS = ("positions", "velocities", "directors")
+
+
 def simulate_batch(model, kind: str, U: np.ndarray, *, threads: int | None = None,
-                   record_state: bool = False) -> dict[str, np.ndarray]:
-    """Simulate every input sequence of ``U`` (B, T, m); returns ``{"y": (B, T+1, p)[, "state"]}``."""
+                   record_state: bool = False) -> dict:
+    """Simulate every input sequence of ``U`` (B, T, m).
+
+    Returns ``{"y": (B, T+1, p)}`` plus, with ``record_state``, ``"state"``: a dict of named
+    arrays (B, T+1, ...): for rods ``positions`` (nodes, 3), ``velocities`` (nodes, 3) and
+    ``directors`` (elements, 3, 3) in the rod's per-rod layout; for custom systems whatever
+    they return (one array is stored as ``state``).
+    """
     if kind == "custom":
         result = model.simulate_batch(U, threads=threads, record_state=record_state)
+        state = _field(result, "state") if record_state else None
+        if state is not None and not isinstance(state, dict):
+            state = {"state": state}
     else:
         import softkoop.rod as rod
 
-        kwargs: dict = {"threads": threads, "progress": False}
-        if record_state:
-            kwargs["record"] = ("y", "state")
-        result = rod.simulate_batch(model, U, **kwargs)
-    out = {"y": np.ascontiguousarray(_field(result, "y"), dtype=np.float64)}
+        record = ("tracking", *ROD_STATE_FIELDS) if record_state else ("tracking",)
+        result = rod.simulate_batch(model, U, threads=threads, progress=False, record=record)
+        state = {name: _field(result, name) for name in ROD_STATE_FIELDS} if record_state else None
+    out: dict = {"y": np.ascontiguousarray(_field(result, "y"), dtype=np.float64)}
     if record_state:
-        out["state"] = np.ascontiguousarray(_field(result, "state"), dtype=np.float64)
+        out["state"] = {k: np.ascontiguousarray(v, dtype=np.float64) for k, v in state.items()}
     B, T, _ = U.shape
     if out["y"].shape[:2] != (B, T + 1):
         raise RuntimeError(f"simulator returned y of shape {out['y'].shape}, expected ({B}, {T + 1}, p)")
