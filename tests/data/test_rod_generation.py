@@ -63,3 +63,16 @@ def test_cantilever_without_inputs(tmp_path):
     ref = rod.cantilever(n_elements=4).simulate(np.zeros((4, 0)))
     np.testing.assert_array_equal(tr.y[0], ref.y)
     assert tr.y[0, -1, -1] < 0  # the tip sags under gravity (-z)
+
+
+@pytest.mark.parametrize("name, shape", [
+    ("edmd", (36, 2000, 10, 18)), ("deep", (1000, 300, 10, 18)), ("grid", (60, 300, 12, 216)),
+    ("cantilever", (1, 2000, 0, 18)),
+])
+def test_shipped_configs_plan_on_the_rod_models(name, shape):
+    from pathlib import Path
+
+    from softkoop.data import plan_dataset
+
+    p = plan_dataset(Path(__file__).resolve().parents[2] / "configs" / f"data_{name}.toml")
+    assert (p.n_trajectories, p.n_steps, p.n_inputs, p.n_outputs) == shape
