@@ -131,3 +131,33 @@ def test_edmd_sweep_over_delays(tmp_path, dask_client):
     by_d = {r["edmd.delays"]: r for r in res.rows}
     assert by_d[0]["val_error"] < 1e-8 and by_d[0]["n_pairs"] == 6 * 60
     assert by_d[2]["n_features"] > by_d[1]["n_features"] > by_d[0]["n_features"]
+
+
+def test_cli_uses_an_existing_scheduler(tmp_path, dask_client, capsys):
+    from softkoop.cli import main
+
+    address = dask_client.scheduler.address
+    cfg = tmp_path / "d.toml"
+    cfg.write_text('[system]\nkind = "custom"\nfactory = "softkoop_standin:make"\n'
+                   '[dataset]\nn_train = 6\nn_steps = 10\nchunk_size = 2\n')
+    assert main(["data", "generate", str(cfg), "--out", str(tmp_path / "ds"), "--scheduler", address,
+                 "--no-progress"]) == 0
+    assert json.loads(capsys.readouterr().out)["chunks_generated"] == 3
+    pids = {json.loads(p.read_text())["pid"] for p in (tmp_path / "ds" / "commits").glob("*.json")}
+    assert os.getpid() not in pids
+    spec = tmp_path / "s.toml"
+    spec.write_text(f'[sweep]\ntask = "softkoop_sweep_tasks:quadratic"\n[base]\nb = 1.0\nlog = "{tmp_path / "l"}"\n'
+                    '[grid]\n"model.a" = [0, 2]\n')
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "sw"), "--scheduler", address, "--no-progress"]) == 0
+    assert json.loads(capsys.readouterr().out)["ran"] == 2
+
+
+def test_unreachable_scheduler_is_a_clear_error():
+    from softkoop.data.cluster import dask_client
+
+    with pytest.raises(ConnectionError, match="scheduler: cannot connect to 'tcp://127.0.0.1:1'"):
+        with dask_client("tcp://127.0.0.1:1", timeout=1):
+            pass
+    with pytest.raises(ValueError, match="n_workers: expected a positive integer, got 0"):
+        with dask_client(n_workers=0):
+            pass

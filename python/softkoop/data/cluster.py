@@ -9,7 +9,8 @@ __all__ = ["dask_client"]
 
 
 @contextlib.contextmanager
-def dask_client(scheduler: str | None = None, *, n_workers: int | None = None) -> Iterator:
+def dask_client(scheduler: str | None = None, *, n_workers: int | None = None,
+                timeout: float = 20.0) -> Iterator:
     """Yield a ``distributed.Client`` and close what this call opened.
 
     Parameters
@@ -20,6 +21,8 @@ def dask_client(scheduler: str | None = None, *, n_workers: int | None = None) -
         processes on 127.0.0.1 without a dashboard.
     n_workers
         LocalCluster size (default: the number of CPUs).
+    timeout
+        Seconds to wait for ``scheduler`` before raising ``ConnectionError``.
     """
     try:
         from distributed import Client, LocalCluster
@@ -29,7 +32,7 @@ def dask_client(scheduler: str | None = None, *, n_workers: int | None = None) -
         if not isinstance(scheduler, str) or not scheduler.strip():
             raise ValueError(f"scheduler: expected an address such as 'tcp://10.0.0.5:8786', got {scheduler!r}")
         try:
-            client = Client(scheduler, timeout="20s")
+            client = Client(scheduler, timeout=f"{float(timeout)}s")
         except OSError as exc:
             raise ConnectionError(f"scheduler: cannot connect to {scheduler!r} ({exc})") from None
         try:
