@@ -14,8 +14,9 @@ arm_1000x3s_local, arm_1000x3s_dask2
     extrapolated linearly to 1000 (serial time / 2 for 2 cores, i.e. an ideal 2-process run).
     ``ratio`` = extrapolated PyElastica wall / our wall (throughput ratio, > 1 means faster);
     ``ratio_cpu`` compares CPU seconds for the same work. The machine is shared, so each line
-    also reports the 1-minute load average and (local case) ``cpu_s`` / ``idle_2core_est_s`` =
-    the run's CPU seconds spread over 2 idle cores, a load-independent wall estimate.
+    also reports the 1-minute load average, ``cpu_s`` (this process's CPU seconds for the local
+    run; the sum of the chunks' CPU seconds from their commit records for Dask) and
+    ``idle_2core_est_s`` = cpu_s / 2, a load-independent estimate of the wall on 2 idle cores.
 
 Usage: ``PYTHONPATH=python python benchmarks/bench_data.py [--cases ...] [--n N] [--ref-sample K]``
 """
@@ -228,6 +229,8 @@ def case_arm(n: int, ref_sample: int, dask: bool, ref: dict | None) -> dict | No
             generate(cfg, out, threads=2, progress=False)
             wall = time.perf_counter() - t0
         cpu = _cpu_s() - c0
+        # Dask workers are other processes: sum the CPU seconds their commit records report.
+        chunk_cpu = sum(json.loads(p.read_text())["cpu_s"] for p in (out / "commits").glob("*.json"))
         size = sum(p.stat().st_size for p in out.rglob("*") if p.is_file())
     load_after = os.getloadavg()[0]
     if ref is None and ref_sample > 0:
@@ -237,9 +240,9 @@ def case_arm(n: int, ref_sample: int, dask: bool, ref: dict | None) -> dict | No
                disk_mb=round(size / 1e6, 1), loadavg_1min=[round(load_before, 1), round(load_after, 1)])
     if dask:
         row["cluster_startup_s"] = round(startup, 2)
-    else:
-        # Load-independent figure: the CPU work of the run spread over 2 otherwise idle cores.
-        row.update(cpu_s=round(cpu, 1), idle_2core_est_s=round(cpu / 2, 1))
+        cpu = chunk_cpu
+    # Load-independent figure: the CPU work of the run spread over 2 otherwise idle cores.
+    row.update(cpu_s=round(cpu, 1), idle_2core_est_s=round(cpu / 2, 1))
     if ref is not None:
         est_wall = ref["wall"] * n / 2
         row.update(pyelastica_wall_s_per_traj=round(ref["wall"], 3), pyelastica_cpu_s_per_traj=round(ref["cpu"], 3),
@@ -247,8 +250,7 @@ def case_arm(n: int, ref_sample: int, dask: bool, ref: dict | None) -> dict | No
                    ratio=round(est_wall / wall, 1), max_abs_y_diff_m=float(f"{ref['err']:.3g}"),
                    note="PyElastica timed on a sample of trajectories, extrapolated linearly to n on 2 ideal "
                         "cores (serial wall x n / 2); ratio = that / our wall")
-        if not dask:
-            row["ratio_cpu"] = round(ref["cpu"] * n / cpu, 1)
+        row["ratio_cpu"] = round(ref["cpu"] * n / cpu, 1)
     else:
         row.update(ratio=None, note="no PyElastica reference measured")
     emit(**row)

@@ -48,6 +48,8 @@ def test_contents_equal_direct_simulation(tmp_path):
     meta = json.loads((tmp_path / "ds" / "manifest.json").read_text())
     assert meta["config"]["dataset"]["n_train"] == 10 and meta["softkoop_version"]
     assert meta["model_config"]["decay"] == 0.8 and "SeedSequence" in meta["seeds"]["scheme"]
+    rec = json.loads((tmp_path / "ds" / "commits" / "chunk-000003.json").read_text())
+    assert (rec["start"], rec["stop"], rec["chunk"]) == (12, 13, 3) and rec["cpu_s"] >= 0 and rec["wall_s"] > 0
 
 
 def test_chunking_does_not_change_the_data(tmp_path):

@@ -261,7 +261,7 @@ def run_chunk(root: str | Path, plan: DatasetPlan | dict, chunk: int, *, threads
     root = Path(root)
     if isinstance(plan, dict):
         plan = _plan_from_payload(plan)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     cfg = plan.config
     start, stop = plan.chunk_range(chunk)
     model = build_model(cfg["system"])
@@ -285,7 +285,10 @@ def run_chunk(root: str | Path, plan: DatasetPlan | dict, chunk: int, *, threads
     record = {
         "chunk": chunk, "start": start, "stop": stop, "config_hash": plan.config_hash,
         "crc32": {name: store.checksum(values) for name, values in arrays.items()},
-        "wall_s": time.perf_counter() - t0, "host": socket.gethostname(), "pid": os.getpid(),
+        # CPU seconds of this process (all threads) while making the chunk: with one chunk at a
+        # time per process this is the chunk's own work, the load-independent cost figure.
+        "wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0,
+        "host": socket.gethostname(), "pid": os.getpid(),
         "finished": store.utc_now(),
     }
     store.atomic_write_json(store.commit_path(root, chunk), record)
