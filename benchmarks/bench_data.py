@@ -36,7 +36,18 @@ from pathlib import Path
 import numpy as np
 
 REPO = Path(__file__).resolve().parents[1]
-MACHINE = {"cpus": 2, "processor": platform.processor() or platform.machine()}
+def _cpu_model() -> str:
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+MACHINE = {"cpus": os.cpu_count(), "processor": _cpu_model()}
 
 
 def emit(**row):
