@@ -109,3 +109,25 @@ def test_sigkill_mid_run_then_resume(tmp_path):
     np.testing.assert_array_equal(ds.load("all").u, ref.load("all").u)
     info = subprocess.run(_cli("data", "info", str(out), "--verify"), env=_env(), capture_output=True, text=True)
     assert info.returncode == 0 and "complete" in info.stdout
+
+
+def test_ctrl_c_stops_cleanly_and_resumes(tmp_path):
+    cfg_path = tmp_path / "data.toml"
+    cfg_path.write_text(CONFIG)
+    out = tmp_path / "ds"
+    proc = subprocess.Popen(_cli("data", "generate", str(cfg_path), "--out", str(out), "--no-progress"),
+                            env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not (out / "commits").is_dir() or not list((out / "commits").glob("chunk-*.json")):
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130 and "softkoop: interrupted" in err
+    assert not (out / "COMPLETE").exists()
+    n_before = len(list((out / "commits").glob("chunk-*.json")))
+    res = subprocess.run(_cli("data", "generate", str(cfg_path), "--out", str(out), "--no-progress"), env=_env(),
+                         capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert json.loads(res.stdout.strip().splitlines()[-1])["chunks_skipped"] >= n_before
+    assert open_dataset(out).complete

@@ -253,9 +253,11 @@ def _plan_from_payload(d: dict) -> DatasetPlan:
     return DatasetPlan(**d)
 
 
-def run_chunk(root: str | Path, plan: DatasetPlan | dict, chunk: int, *, threads: int | None = None) -> dict:
+def run_chunk(root: str | Path, plan: DatasetPlan | dict, chunk: int, *, threads: int | None = None,
+              on_done=None) -> dict:
     """Simulate and commit one chunk; returns its commit record. Safe to run on any Dask worker
-    that sees ``root`` (a shared filesystem) and can import the system's factory."""
+    that sees ``root`` (a shared filesystem) and can import the system's factory. ``on_done(k)``
+    reports k more simulated trajectories (progress bars)."""
     import zarr
 
     root = Path(root)
@@ -267,7 +269,8 @@ def run_chunk(root: str | Path, plan: DatasetPlan | dict, chunk: int, *, threads
     model = build_model(cfg["system"])
     U = Schedule.from_config(cfg["schedule"]).sample_batch(
         plan.n_steps, plan.n_inputs, plan.sample_dt, cfg["dataset"]["seed"], range(start, stop))
-    sim = simulate_batch(model, cfg["system"]["kind"], U, threads=threads, record_state=plan.state_shapes is not None)
+    sim = simulate_batch(model, cfg["system"]["kind"], U, threads=threads,
+                         record_state=plan.state_shapes is not None, on_done=on_done)
     bad = [start + i for i in range(stop - start) if not np.all(np.isfinite(sim["y"][i]))]
     if bad:
         raise RuntimeError(f"simulation produced non-finite outputs for trajectories {bad[:10]}; chunk {chunk} not committed")
@@ -355,8 +358,7 @@ def generate(
     try:
         if client is None:
             for c in todo:
-                rec = run_chunk(root, plan, c, threads=threads)
-                bar.update(rec["stop"] - rec["start"])
+                run_chunk(root, plan, c, threads=threads, on_done=bar.update)
         else:
             from distributed import as_completed
 

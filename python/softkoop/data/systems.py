@@ -99,16 +99,20 @@ ROD_STATE_FIELDS = ("positions", "velocities", "directors")
 
 
 def simulate_batch(model, kind: str, U: np.ndarray, *, threads: int | None = None,
-                   record_state: bool = False) -> dict:
+                   record_state: bool = False, on_done=None) -> dict:
     """Simulate every input sequence of ``U`` (B, T, m).
 
     Returns ``{"y": (B, T+1, p)}`` plus, with ``record_state``, ``"state"``: a dict of named
     arrays (B, T+1, ...): for rods ``positions`` (nodes, 3), ``velocities`` (nodes, 3) and
     ``directors`` (elements, 3, 3) in the rod's per-rod layout; for custom systems whatever
-    they return (one array is stored as ``state``).
+    they return (one array is stored as ``state``). ``on_done(k)`` is told of every k newly
+    finished trajectories; for rods it runs from the simulator's progress callback, which also
+    lets Ctrl-C interrupt a long batch.
     """
     if kind == "custom":
         result = model.simulate_batch(U, threads=threads, record_state=record_state)
+        if on_done is not None:
+            on_done(U.shape[0])
         state = _field(result, "state") if record_state else None
         if state is not None and not isinstance(state, dict):
             state = {"state": state}
@@ -116,7 +120,16 @@ def simulate_batch(model, kind: str, U: np.ndarray, *, threads: int | None = Non
         import softkoop.rod as rod
 
         record = ("tracking", *ROD_STATE_FIELDS) if record_state else ("tracking",)
-        result = rod.simulate_batch(model, U, threads=threads, progress=False, record=record)
+        progress = False
+        if on_done is not None:
+            seen = [0]
+
+            def progress(done, _total):  # cumulative count -> increments
+                if done > seen[0]:
+                    on_done(done - seen[0])
+                    seen[0] = done
+
+        result = rod.simulate_batch(model, U, threads=threads, progress=progress, record=record)
         state = {name: _field(result, name) for name in ROD_STATE_FIELDS} if record_state else None
     out: dict = {"y": np.ascontiguousarray(_field(result, "y"), dtype=np.float64)}
     if record_state:
