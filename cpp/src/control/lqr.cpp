@@ -1,0 +1,130 @@
+// DARE by structure-preserving doubling (see lqr.hpp).
+#include "softkoop/control/lqr.hpp"
+
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
+#include <Eigen/LU>
+#include <cmath>
+#include <sstream>
+
+#include "softkoop/common/checks.hpp"
+#include "softkoop/common/errors.hpp"
+
+namespace softkoop::control {
+
+namespace {
+
+void check_sym(CRef<MatX> a, const char* name, bool definite) {
+  require_finite(a, name);
+  const double scale = std::max(1.0, a.cwiseAbs().maxCoeff());
+  const double asym = (a - a.transpose()).cwiseAbs().maxCoeff();
+  if (asym > 1e-10 * scale) {
+    std::ostringstream os;
+    os << name << ": matrix is not symmetric (max |X - X^T| = " << asym << ")";
+    throw InvalidArgument(os.str());
+  }
+  if (definite) {
+    Eigen::LLT<MatX> llt(a);
+    if (llt.info() != Eigen::Success)
+      throw InvalidArgument(std::string(name) + ": matrix must be positive definite");
+  } else {
+    // LDLᵀ with pivoting detects negative pivots of an indefinite matrix cheaply.
+    Eigen::LDLT<MatX> ldlt(a);
+    const double dmin = ldlt.vectorD().minCoeff();
+    if (ldlt.info() != Eigen::Success || dmin < -1e-10 * scale) {
+      std::ostringstream os;
+      os << name << ": matrix must be positive semidefinite (negative pivot " << dmin << ")";
+      throw InvalidArgument(os.str());
+    }
+  }
+}
+
+}  // namespace
+
+bool is_stabilizable(CRef<MatX> A, CRef<MatX> B, double tol, double margin) {
+  require_square(A, "A");
+  require(B.rows() == A.rows(), "B: row count must match A");
+  Eigen::EigenSolver<MatX> es(A.transpose(), true);
+  if (es.info() != Eigen::Success) throw SolverError("eigen-decomposition of A failed");
+  const double bnorm = std::max(B.norm(), 1e-300);
+  const Eigen::MatrixXcd Bc = B.cast<std::complex<double>>();
+  for (Index i = 0; i < A.rows(); ++i) {
+    if (std::abs(es.eigenvalues()[i]) < 1.0 - margin) continue;
+    const Eigen::VectorXcd v = es.eigenvectors().col(i);  // Aᵀv = λv ⇔ vᵀA = λvᵀ
+    const double g = (v.transpose() * Bc).norm();
+    if (g <= tol * v.norm() * bnorm) return false;
+  }
+  return true;
+}
+
+DAREResult solve_dare(CRef<MatX> A, CRef<MatX> B, CRef<MatX> Q, CRef<MatX> R,
+                      bool check_stabilizable, bool compute_radius, DARESettings settings) {
+  require_square(A, "A");
+  const Index N = A.rows(), m = B.cols();
+  require(N > 0 && m > 0, "A, B: empty system");
+  require_finite(A, "A");
+  require_shape(B, N, m, "B");
+  require_finite(B, "B");
+  require_shape(Q, N, N, "Q");
+  require_shape(R, m, m, "R");
+  check_sym(Q, "Q", false);
+  check_sym(R, "R", true);
+  if (check_stabilizable && !is_stabilizable(A, B))
+    throw InvalidArgument(
+        "(A, B) is not stabilisable: an eigenvalue of A with |lambda| >= 1 is uncontrollable "
+        "(PBH test); no stabilising LQR gain exists");
+
+  Eigen::LLT<MatX> rllt(R);
+  MatX Ak = A;
+  MatX Gk = B * rllt.solve(B.transpose());
+  MatX Hk = Q;
+  const MatX I = MatX::Identity(N, N);
+  DAREResult out;
+  bool converged = false;
+  MatX W(N, N), X1(N, N), X2(N, N), Anew(N, N), Gnew(N, N), Hnew(N, N);
+  for (int k = 0; k < settings.max_iter; ++k) {
+    W = I;
+    W.noalias() += Gk * Hk;
+    Eigen::PartialPivLU<MatX> lu(W);
+    X1 = lu.solve(Ak);
+    X2 = lu.solve(Gk);
+    Anew.noalias() = Ak * X1;
+    Gnew = Gk;
+    Gnew.noalias() += Ak * (X2 * Ak.transpose());
+    Hnew = Hk;
+    Hnew.noalias() += Ak.transpose() * (Hk * X1);
+    Gnew = 0.5 * (Gnew + Gnew.transpose()).eval();
+    Hnew = 0.5 * (Hnew + Hnew.transpose()).eval();
+    if (!Hnew.allFinite()) break;
+    const double change = (Hnew - Hk).norm();
+    Ak.swap(Anew);
+    Gk.swap(Gnew);
+    Hk.swap(Hnew);
+    out.iterations = k + 1;
+    // Updates scale with ‖A_k‖², and A_k → 0 quadratically: once it is negligible the
+    // remaining corrections are below rounding even if `change` sits on a rounding floor.
+    if (change <= settings.tol * std::max(1.0, Hk.norm()) || Ak.norm() < 1e-12) {
+      converged = true;
+      break;
+    }
+  }
+  if (!converged) {
+    std::ostringstream os;
+    os << "DARE: doubling did not converge in " << out.iterations
+       << " steps; (A, B) may be nearly unstabilisable or (Q, A) undetectable";
+    throw SolverError(os.str());
+  }
+  out.P = std::move(Hk);
+  const MatX BtP = B.transpose() * out.P;
+  const MatX S = R + BtP * B;
+  out.K = S.llt().solve(BtP * A);
+  const MatX res = A.transpose() * out.P * A - out.P - (BtP * A).transpose() * out.K + Q;
+  out.residual = res.norm() / std::max(1.0, out.P.norm());
+  if (compute_radius) {
+    Eigen::EigenSolver<MatX> es(A - B * out.K, false);
+    out.closed_loop_radius = es.eigenvalues().cwiseAbs().maxCoeff();
+  }
+  return out;
+}
+
+}  // namespace softkoop::control
