@@ -31,7 +31,7 @@ void check_sym(CRef<MatX> a, const char* name, bool definite) {
     // LDLᵀ with pivoting detects negative pivots of an indefinite matrix cheaply.
     Eigen::LDLT<MatX> ldlt(a);
     const double dmin = ldlt.vectorD().minCoeff();
-    if (ldlt.info() != Eigen::Success || dmin < -1e-10 * scale) {
+    if (dmin < -1e-8 * scale) {  // info() also flags harmless -eps pivots of a singular PSD matrix
       std::ostringstream os;
       os << name << ": matrix must be positive semidefinite (negative pivot " << dmin << ")";
       throw InvalidArgument(os.str());
@@ -96,14 +96,15 @@ DAREResult solve_dare(CRef<MatX> A, CRef<MatX> B, CRef<MatX> Q, CRef<MatX> R,
     Gnew = 0.5 * (Gnew + Gnew.transpose()).eval();
     Hnew = 0.5 * (Hnew + Hnew.transpose()).eval();
     if (!Hnew.allFinite()) break;
-    const double change = (Hnew - Hk).norm();
+    const double change = (Hnew - Hk).lpNorm<Eigen::Infinity>();  // max-abs: no overflow
     Ak.swap(Anew);
     Gk.swap(Gnew);
     Hk.swap(Hnew);
     out.iterations = k + 1;
     // Updates scale with ‖A_k‖², and A_k → 0 quadratically: once it is negligible the
     // remaining corrections are below rounding even if `change` sits on a rounding floor.
-    if (change <= settings.tol * std::max(1.0, Hk.norm()) || Ak.norm() < 1e-12) {
+    if (change <= settings.tol * std::max(1.0, Hk.lpNorm<Eigen::Infinity>()) ||
+        Ak.lpNorm<Eigen::Infinity>() < 1e-13) {
       converged = true;
       break;
     }
@@ -120,6 +121,12 @@ DAREResult solve_dare(CRef<MatX> A, CRef<MatX> B, CRef<MatX> Q, CRef<MatX> R,
   out.K = S.llt().solve(BtP * A);
   const MatX res = A.transpose() * out.P * A - out.P - (BtP * A).transpose() * out.K + Q;
   out.residual = res.norm() / std::max(1.0, out.P.norm());
+  if (!std::isfinite(out.residual) || out.residual > 1e-6) {
+    std::ostringstream os;
+    os << "DARE: doubling produced an inaccurate solution (relative residual " << out.residual
+       << "); (A, B) may not be stabilisable";
+    throw SolverError(os.str());
+  }
   if (compute_radius) {
     Eigen::EigenSolver<MatX> es(A - B * out.K, false);
     out.closed_loop_radius = es.eigenvalues().cwiseAbs().maxCoeff();

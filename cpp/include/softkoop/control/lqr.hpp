@@ -18,7 +18,7 @@ namespace softkoop::control {
 
 struct DARESettings {
   int max_iter = 100;   ///< doubling steps (2^k horizon); 60+ only for nearly unstabilisable pairs
-  double tol = 1e-13;   ///< stop when ‖H_{k+1} − H_k‖_F ≤ tol ‖H_{k+1}‖_F or ‖A_k‖_F < 1e-12
+  double tol = 1e-13;   ///< stop when ‖H_{k+1} − H_k‖_max ≤ tol ‖H_{k+1}‖_max or ‖A_k‖_max < 1e-13
 };
 
 struct DAREResult {
