@@ -205,8 +205,16 @@ bool SparseMPC::polish(const Sp& G, const VecX& q, const VecX& beq, const VecX& 
   // Accept only a primal and dual feasible point whose KKT residual is small.
   const double ptol = 1e-9 * (1.0 + inf_norm(h));
   if (((G * xp - h).array() > ptol).any()) return false;
-  if ((lam.array() < -1e-9 * (1.0 + inf_norm(lam))).any()) return false;
   if (inf_norm(Aeq_ * xp - beq) > ptol) return false;
+  if ((lam.array() < -1e-9 * (1.0 + inf_norm(lam))).any()) {
+    // Degenerate active sets (e.g. a box row equal to a sum of Δu rows) make the multipliers
+    // non-unique and the regularised solve may return a mixed-sign set although x is the
+    // face minimiser. A feasible face minimiser that is no worse than the interior-point
+    // point is then the optimum (strict convexity); otherwise the face was wrong.
+    const auto obj = [&](const VecX& v) { return 0.5 * v.dot(P_ * v) + q.dot(v); };
+    const double fx = obj(x), fp = obj(xp);
+    if (fp > fx + 1e-12 * (1.0 + std::abs(fx))) return false;
+  }
   x = xp;
   return true;
 }
@@ -257,16 +265,39 @@ SparseMPCResult SparseMPC::solve(CRef<VecX> z0, CRef<VecX> reference, CRef<VecX>
   }
 
   // KKT structure for this row set: P + ρI, Aeq, −δI, and the pattern of Gᵀ W G.
-  const double reg = settings_.reg;
-  base_trip_.clear();
-  for (Index k = 0; k < P_.outerSize(); ++k)
-    for (Sp::InnerIterator it(P_, k); it; ++it)
-      if (it.row() >= it.col()) base_trip_.emplace_back(it.row(), it.col(), it.value());
-  for (Index i = 0; i < nx_; ++i) base_trip_.emplace_back(i, i, reg);
-  for (Index k = 0; k < Aeq_.outerSize(); ++k)
-    for (Sp::InnerIterator it(Aeq_, k); it; ++it)
-      base_trip_.emplace_back(nx_ + it.row(), it.col(), it.value());
-  for (Index i = 0; i < ne_; ++i) base_trip_.emplace_back(nx_ + i, nx_ + i, -reg);
+  double reg = settings_.reg;
+  const auto build_base = [&](double r) {
+    base_trip_.clear();
+    for (Index k = 0; k < P_.outerSize(); ++k)
+      for (Sp::InnerIterator it(P_, k); it; ++it)
+        if (it.row() >= it.col()) base_trip_.emplace_back(it.row(), it.col(), it.value());
+    for (Index i = 0; i < nx_; ++i) base_trip_.emplace_back(i, i, r);
+    for (Index k = 0; k < Aeq_.outerSize(); ++k)
+      for (Sp::InnerIterator it(Aeq_, k); it; ++it)
+        base_trip_.emplace_back(nx_ + it.row(), it.col(), it.value());
+    for (Index i = 0; i < ne_; ++i) base_trip_.emplace_back(nx_ + i, nx_ + i, -r);
+  };
+  build_base(reg);
+  // LDLᵀ without pivoting is stable for quasi-definite matrices only up to the conditioning
+  // that δ, ρ buy; late interior-point iterations (W spanning many decades) can hit a zero
+  // pivot. Then raise the regularisation (the Newton step becomes slightly inexact, which the
+  // interior point tolerates; polishing restores the exact answer).
+  const auto factorize = [&](const VecX& wv, bool fresh) {
+    for (;;) {
+      try {
+        if (fresh || !kkt_)
+          kkt_ = std::make_unique<linalg::CholeskyFactor>(assemble(wv), linalg::CholeskyFactor::Kind::LDLT);
+        else
+          kkt_->refactorize(assemble(wv));
+        return;
+      } catch (const NotPositiveDefinite&) {
+        if (reg >= 1e-4) throw;
+        reg *= 100.0;
+        build_base(reg);
+        fresh = true;
+      }
+    }
+  };
   gwg_.clear();
   {
     Eigen::SparseMatrix<double, Eigen::RowMajor, SpIdx> Gr = G;
@@ -286,8 +317,7 @@ SparseMPCResult SparseMPC::solve(CRef<VecX> z0, CRef<VecX> reference, CRef<VecX>
   };
 
   VecX x = VecX::Zero(nx_), y = VecX::Zero(ne_), s = VecX::Ones(ni), zd = VecX::Ones(ni);
-  kkt_ = std::make_unique<linalg::CholeskyFactor>(assemble(VecX::Ones(ni)),
-                                                  linalg::CholeskyFactor::Kind::LDLT);
+  factorize(VecX::Ones(ni), true);
   {
     VecX rhs(nx_ + ne_);
     rhs << -q, beq;
@@ -332,8 +362,7 @@ SparseMPCResult SparseMPC::solve(CRef<VecX> z0, CRef<VecX> reference, CRef<VecX>
       break;
     }
     w = ni > 0 ? VecX(zd.cwiseQuotient(s)) : VecX();
-    if (iter > 0) kkt_->refactorize(assemble(w));
-    else if (ni > 0) kkt_ = std::make_unique<linalg::CholeskyFactor>(assemble(w), linalg::CholeskyFactor::Kind::LDLT);
+    if (ni > 0) factorize(w, false);
     if (ni == 0) {
       direction(VecX());
       x += dx;
