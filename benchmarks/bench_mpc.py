@@ -260,10 +260,12 @@ def closed_loop_case(name, model, steps, comp_steps, kw, seed, osqp_eps):
             emit(case=f"{name}/{solver}", error=repr(exc), ratio=None)
             continue
         t, X = out[0], out[1]
-        dx = float(np.max(np.abs(X - Xours[:, :cs])))
+        dev = np.max(np.abs(X - Xours[:, :cs]), axis=0)
+        dx = float(np.max(dev))
         results[solver] = med_ms(t)
         emit(case=f"{name}/{solver}", steps=cs, median_ms=med_ms(t), p90_ms=1e3 * float(np.quantile(t, 0.9)),
              setup_ms=1e3 * out[2] if len(out) > 2 else 0.0, max_abs_dx=dx,
+             median_abs_dx=float(np.median(dev)), steps_dx_gt_1em6=int(np.sum(dev > 1e-6)),
              ours_py_qp_ms=ours_ref["ours_py_qp"], ratio=ours_ref["ours_py_qp"] / med_ms(t))
     if results:
         best = min(results, key=results.get)

@@ -18,7 +18,8 @@
 // ray proves primal infeasibility. A warm start is just an initial working set with λ = 0 (always
 // dual feasible), typically the shifted active set of the previous MPC step.
 //
-// Nothing allocates inside solve() once the workspace has grown to the largest working set.
+// The iteration itself works in preallocated workspace (sized in the constructor); solve_into()
+// allocates only for the reported KKT residuals and when `out` has to grow.
 
 #include <Eigen/Cholesky>
 #include <Eigen/Core>
