@@ -46,6 +46,10 @@ def test_not_stabilizable():
     assert not is_stabilizable(A, B)
     with pytest.raises(ValueError, match="stabilis"):
         lqr(A, B, np.eye(3), np.eye(1))
+    # Repeated unit eigenvalue with one uncontrollable direction (an eigenvector test misses it).
+    assert not is_stabilizable(np.eye(2), np.ones((2, 1)))
+    with pytest.raises(ValueError, match="stabilis"):
+        lqr(np.eye(2), np.ones((2, 1)), np.eye(2), 1.0)
     # Uncontrollable but stable modes are fine.
     A2 = np.diag([0.9, 1.2])
     B2 = np.array([[0.0], [1.0]])

@@ -4,6 +4,8 @@
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
+#include <Eigen/SVD>
+#include <vector>
 #include <cmath>
 #include <sstream>
 
@@ -44,15 +46,26 @@ void check_sym(CRef<MatX> a, const char* name, bool definite) {
 bool is_stabilizable(CRef<MatX> A, CRef<MatX> B, double tol, double margin) {
   require_square(A, "A");
   require(B.rows() == A.rows(), "B: row count must match A");
-  Eigen::EigenSolver<MatX> es(A.transpose(), true);
+  const Index N = A.rows(), m = B.cols();
+  Eigen::EigenSolver<MatX> es(A, false);
   if (es.info() != Eigen::Success) throw SolverError("eigen-decomposition of A failed");
-  const double bnorm = std::max(B.norm(), 1e-300);
-  const Eigen::MatrixXcd Bc = B.cast<std::complex<double>>();
-  for (Index i = 0; i < A.rows(); ++i) {
-    if (std::abs(es.eigenvalues()[i]) < 1.0 - margin) continue;
-    const Eigen::VectorXcd v = es.eigenvectors().col(i);  // Aᵀv = λv ⇔ vᵀA = λvᵀ
-    const double g = (v.transpose() * Bc).norm();
-    if (g <= tol * v.norm() * bnorm) return false;
+  const double scale = std::max({1.0, A.norm(), B.norm()});
+  std::vector<std::complex<double>> tested;
+  for (Index i = 0; i < N; ++i) {
+    const std::complex<double> lam = es.eigenvalues()[i];
+    if (std::abs(lam) < 1.0 - margin) continue;
+    bool seen = false;
+    for (const auto& t : tested) seen |= std::abs(t - lam) <= 1e-8 * std::max(1.0, std::abs(lam));
+    if (seen) continue;
+    tested.push_back(lam);
+    // PBH rank test: rank [A − λI, B] = N for every |λ| ≥ 1. The smallest singular value is
+    // robust to repeated eigenvalues (an eigenvector test is not).
+    Eigen::MatrixXcd M(N, N + m);
+    M.leftCols(N) = A.cast<std::complex<double>>();
+    M.leftCols(N).diagonal().array() -= lam;
+    M.rightCols(m) = B.cast<std::complex<double>>();
+    Eigen::BDCSVD<Eigen::MatrixXcd> svd(M);
+    if (svd.singularValues()[N - 1] <= tol * scale) return false;
   }
   return true;
 }

@@ -29,8 +29,9 @@ struct DAREResult {
   double closed_loop_radius = -1;  ///< spectral radius of A − B K (−1 if not computed)
 };
 
-/// PBH test: every eigenvalue λ of A with |λ| ≥ 1 − margin has a left eigenvector v with
-/// ‖vᵀB‖ > tol ‖v‖ ‖B‖. Exact for diagonalisable A.
+/// PBH test: for every distinct eigenvalue λ of A with |λ| ≥ 1 − margin the smallest singular
+/// value of [A − λI, B] exceeds tol · max(1, ‖A‖_F, ‖B‖_F). Costs an eigen-decomposition plus
+/// one SVD per distinct unstable eigenvalue.
 bool is_stabilizable(CRef<MatX> A, CRef<MatX> B, double tol = 1e-9, double margin = 1e-10);
 
 /// Solve the DARE. A: (N, N), B: (N, m), Q: (N, N) symmetric PSD, R: (m, m) symmetric PD.
