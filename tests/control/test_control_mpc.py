@@ -9,6 +9,8 @@ from softkoop.control import DenseMPC, SparseMPC
 from softkoop.linear_model import AffineScaler, LinearModel
 
 osqp = pytest.importorskip("osqp")
+quadprog = pytest.importorskip("quadprog")
+proxsuite = pytest.importorskip("proxsuite")
 sp = pytest.importorskip("scipy.sparse")
 
 
@@ -22,6 +24,21 @@ def make_model(rng, N=10, m=3, p=4, scaled=False, radius=0.95, n_delays=0):
         kw = dict(y_scaler=AffineScaler(rng.normal(size=p), rng.uniform(0.2, 3.0, p)),
                   u_scaler=AffineScaler(rng.normal(size=m), rng.uniform(0.2, 3.0, m)))
     return LinearModel(A, B, C, n_delays=n_delays, **kw)
+
+
+def quadprog_qp(H, f, G, lo, up):
+    fu, fl = np.isfinite(up), np.isfinite(lo)
+    return quadprog.solve_qp(H, -f, np.vstack([-G[fu], G[fl]]).T,
+                             np.concatenate([-up[fu], lo[fl]]))[0]
+
+
+def proxsuite_qp(H, f, G, lo, up):
+    qp = proxsuite.proxqp.dense.QP(H.shape[0], 0, G.shape[0])
+    qp.settings.eps_abs = 1e-11
+    qp.settings.eps_rel = 0.0
+    qp.init(H, f, None, None, G, np.maximum(lo, -1e20), np.minimum(up, 1e20))
+    qp.solve()
+    return qp.results.x
 
 
 def explicit_condensed(model, Nh, Q, QN, R, Rd):
@@ -116,6 +133,8 @@ def test_constrained_step_matches_osqp_and_sparse(scaled):
         G, lo, up = dense.qp_constraints()
         n_active += int(np.sum((G @ sd.U_scaled >= up - 1e-8) | (G @ sd.U_scaled <= lo + 1e-8)))
         np.testing.assert_allclose(sd.U_scaled, osqp_qp(H, f, G, lo, up), atol=1e-7)
+        np.testing.assert_allclose(sd.U_scaled, quadprog_qp(H, f, G, lo, up), atol=1e-7)
+        np.testing.assert_allclose(sd.U_scaled, proxsuite_qp(H, f, G, lo, up), atol=1e-7)
         ss = sparse.solve_full(z0, r, u_prev=u_prev)
         assert ss.status == "solved" and ss.kkt["polished"]
         np.testing.assert_allclose(ss.U, sd.U, atol=1e-7 * max(1, np.abs(sd.U).max()))
