@@ -91,7 +91,8 @@ void bind_control(py::module_& root) {
             auto fv = as_vector(f, "f", qp.n());
             auto lv = as_vector(lower, "lower", qp.n_constraints());
             auto uv = as_vector(upper, "upper", qp.n_constraints());
-            return qp.solve(fv, lv, uv, to_active(warm_start));
+            auto ws = to_active(warm_start);
+            return without_gil([&] { return qp.solve(fv, lv, uv, ws); });
           },
           py::arg("f"), py::arg("lower"), py::arg("upper"),
           py::arg("warm_start") = std::vector<std::pair<int, int>>{})
@@ -161,8 +162,10 @@ void bind_control(py::module_& root) {
           [](MPCController& c, const py::array& z0, const py::array& r, const py::array& u_prev,
              bool has_u_prev, bool warm) {
             const auto& pb = c.problem();
-            return c.solve(as_vector(z0, "z0", pb.N), as_vector(r, "reference", pb.p * pb.horizon),
-                           as_vector(u_prev, "u_prev", pb.m), has_u_prev, warm);
+            auto z = as_vector(z0, "z0", pb.N);
+            auto rr = as_vector(r, "reference", pb.p * pb.horizon);
+            auto up = as_vector(u_prev, "u_prev", pb.m);
+            return without_gil([&]() -> QPResult { return c.solve(z, rr, up, has_u_prev, warm); });
           },
           py::arg("z0"), py::arg("reference"), py::arg("u_prev"), py::arg("has_u_prev"),
           py::arg("warm_start") = true, py::return_value_policy::copy)
