@@ -1,0 +1,117 @@
+#pragma once
+// Deep Koopman autoencoder with control (koopman_mpc.md §3, thesis ch. 3, fig. 3.2):
+//
+//   encoder ψ : y ∈ R^p → z ∈ R^N        dense layers, hidden activation f, linear last layer
+//   Koopman  : z⁺ = K z + B u, u ∈ R^m   one linear layer without bias
+//   decoder ψ⁻¹: z → y                   dense layers, hidden activation f, linear last layer
+//
+// All parameters live in one contiguous vector θ (so Adam and gradient reductions are single
+// vector operations); `layout()` names the blocks. Matrices inside θ are column-major, a dense
+// layer's weight W is (out × in) and computes a = f(W x + b). Batches are matrices with one
+// sample per *column* (features × batch) so that every layer is a single GEMM.
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "softkoop/koopman/deep/activation.hpp"
+
+namespace softkoop::koopman::deep {
+
+using Index = Eigen::Index;
+template <class S> using MatT = Eigen::Matrix<S, Eigen::Dynamic, Eigen::Dynamic>;
+template <class S> using VecT = Eigen::Matrix<S, Eigen::Dynamic, 1>;
+
+/// Network shape. encoder: widths of the encoder layers after the input (last = latent N);
+/// decoder: widths of the decoder layers before the output (first must equal N). The thesis
+/// arm network is p = 18, encoder {72, 72, 72, 48}, decoder {48, 72, 72, 72}: four dense layers
+/// each way (18→72→72→72→48 and 48→72→72→72→18).
+struct Architecture {
+  Index n_outputs = 0;
+  Index n_inputs = 0;
+  std::vector<Index> encoder;
+  std::vector<Index> decoder;
+  Activation activation = Activation::Elu;
+
+  /// Throws InvalidArgument naming the offending field (empty lists, widths < 1,
+  /// encoder output width != decoder input width, n_outputs < 1, n_inputs < 0).
+  void validate() const;
+  Index latent() const { return encoder.back(); }
+};
+
+/// One named block of θ: a (rows × cols) column-major matrix starting at `offset`.
+/// `decayed` blocks (all weight matrices, K and B; not biases) carry the l2 weight decay.
+struct ParameterBlock {
+  std::string name;
+  Index rows = 0, cols = 0, offset = 0;
+  bool decayed = false;
+};
+
+/// A dense layer inside θ: a = f(W x + b), W (out × in) at w_offset, b (out) at b_offset.
+struct DenseLayer {
+  Index in = 0, out = 0, w_offset = 0, b_offset = 0;
+  Activation activation = Activation::Identity;
+};
+
+template <class S>
+class KoopmanAutoencoder {
+ public:
+  using Mat = MatT<S>;
+  using Vec = VecT<S>;
+  using ConstMap = Eigen::Map<const Mat>;
+
+  /// Weights and biases ~ U(-1/√fan_in, 1/√fan_in) (torch.nn.Linear's default), K = I,
+  /// B ~ U(-1/√N, 1/√N), drawn from a 64-bit Mersenne twister seeded with `seed`.
+  KoopmanAutoencoder(Architecture arch, std::uint64_t seed);
+
+  const Architecture& architecture() const { return arch_; }
+  const std::vector<ParameterBlock>& layout() const { return layout_; }
+  const std::vector<DenseLayer>& encoder_layers() const { return encoder_; }
+  const std::vector<DenseLayer>& decoder_layers() const { return decoder_; }
+  Index n_parameters() const { return theta_.size(); }
+
+  const Vec& parameters() const { return theta_; }
+  Vec& parameters() { return theta_; }
+  /// Replace θ; throws InvalidArgument on a size mismatch or non-finite entries.
+  void set_parameters(const Vec& theta);
+
+  ConstMap koopman_matrix() const { return ConstMap(theta_.data() + k_offset_, latent(), latent()); }
+  ConstMap input_matrix() const {
+    return ConstMap(theta_.data() + b_offset_, latent(), arch_.n_inputs);
+  }
+  Index koopman_offset() const { return k_offset_; }
+  Index input_offset() const { return b_offset_; }
+  Index latent() const { return arch_.latent(); }
+
+  /// ψ(Y): Y (p × n) → Z (N × n).
+  Mat encode(const Mat& Y) const;
+  /// ψ⁻¹(Z): Z (N × n) → Y (p × n).
+  Mat decode(const Mat& Z) const;
+  /// Latent rollout z_{t+1} = K z_t + B u_t of n_traj trajectories.
+  /// Z0 (N × n_traj); U (m × n_traj·T), column b·T + t is u_t of trajectory b.
+  /// Returns (N × n_traj·(T+1)), column b·(T+1) + t is z_t of trajectory b.
+  Mat rollout_latent(const Mat& Z0, const Mat& U, Index T) const;
+
+ private:
+  Architecture arch_;
+  std::vector<ParameterBlock> layout_;
+  std::vector<DenseLayer> encoder_, decoder_;
+  Index k_offset_ = 0, b_offset_ = 0;
+  Vec theta_;
+};
+
+/// Forward pass through `layers` (parameters θ): acts[0] = x, acts[l+1] = output of layer l.
+/// `acts` is resized as needed and reused between calls (no reallocation at equal sizes).
+template <class S>
+void mlp_forward(const VecT<S>& theta, const std::vector<DenseLayer>& layers, const MatT<S>& x,
+                 std::vector<MatT<S>>& acts);
+
+/// Backward pass. On entry g = ∂L/∂(output) (out × n); on exit, if need_input_grad,
+/// g = ∂L/∂x (in × n). Weight and bias gradients are *added* into grad (same layout as θ).
+template <class S>
+void mlp_backward(const VecT<S>& theta, const std::vector<DenseLayer>& layers,
+                  const std::vector<MatT<S>>& acts, MatT<S>& g, VecT<S>& grad,
+                  bool need_input_grad);
+
+}  // namespace softkoop::koopman::deep

@@ -1,0 +1,40 @@
+#include "softkoop/koopman/deep/adam.hpp"
+
+#include <cmath>
+
+#include "softkoop/common/checks.hpp"
+
+namespace softkoop::koopman::deep {
+
+void AdamOptions::validate() const {
+  require(std::isfinite(lr) && lr > 0, "lr: learning rate must be finite and > 0");
+  require(beta1 >= 0 && beta1 < 1, "beta1: must be in [0, 1)");
+  require(beta2 >= 0 && beta2 < 1, "beta2: must be in [0, 1)");
+  require(std::isfinite(eps) && eps > 0, "eps: must be finite and > 0");
+}
+
+template <class S>
+void AdamState<S>::reset(Index n) {
+  m = VecT<S>::Zero(n);
+  v = VecT<S>::Zero(n);
+  step = 0;
+}
+
+template <class S>
+void AdamState<S>::update(VecT<S>& theta, const VecT<S>& g, const AdamOptions& opt) {
+  if (m.size() != theta.size()) reset(theta.size());
+  ++step;
+  const S b1 = S(opt.beta1), b2 = S(opt.beta2);
+  // Same operation order as torch's single-tensor Adam: m.lerp_(g, 1-β1), v.mul_(β2).addcmul_.
+  m.array() += (S(1) - b1) * (g.array() - m.array());
+  v.array() = v.array() * b2 + (S(1) - b2) * g.array().square();
+  const S bc1 = S(1) - S(std::pow(opt.beta1, static_cast<double>(step)));
+  const S bc2_sqrt = S(std::sqrt(1.0 - std::pow(opt.beta2, static_cast<double>(step))));
+  const S step_size = S(opt.lr) / bc1;
+  theta.array() -= step_size * m.array() / (v.array().sqrt() / bc2_sqrt + S(opt.eps));
+}
+
+template struct AdamState<float>;
+template struct AdamState<double>;
+
+}  // namespace softkoop::koopman::deep

@@ -1,0 +1,187 @@
+#include "softkoop/koopman/deep/autoencoder.hpp"
+
+#include <cmath>
+#include <random>
+#include <sstream>
+
+#include "softkoop/common/checks.hpp"
+
+namespace softkoop::koopman::deep {
+
+void Architecture::validate() const {
+  require(n_outputs >= 1, "n_outputs: must be >= 1 (number of output channels p)");
+  require(n_inputs >= 0, "n_inputs: must be >= 0");
+  require(!encoder.empty(), "encoder: needs at least one layer width (the last is the latent size)");
+  require(!decoder.empty(),
+          "decoder: needs at least one width (the first is the latent size, as encoder[-1])");
+  for (Index w : encoder) require(w >= 1, "encoder: layer widths must be >= 1");
+  for (Index w : decoder) require(w >= 1, "decoder: layer widths must be >= 1");
+  if (encoder.back() != decoder.front()) {
+    std::ostringstream os;
+    os << "decoder: input width decoder[0] = " << decoder.front()
+       << " must equal the encoder output width encoder[-1] = " << encoder.back();
+    throw InvalidArgument(os.str());
+  }
+}
+
+namespace {
+
+// U(-bound, bound) from a 53-bit (double) or 24-bit (float) mantissa draw; written out so the
+// initial weights are the same with every standard library.
+template <class S>
+S uniform(std::mt19937_64& rng, double bound) {
+  const double u = static_cast<double>(rng() >> 11) * (1.0 / 9007199254740992.0);  // [0, 1)
+  return S((2.0 * u - 1.0) * bound);
+}
+
+}  // namespace
+
+template <class S>
+KoopmanAutoencoder<S>::KoopmanAutoencoder(Architecture arch, std::uint64_t seed)
+    : arch_(std::move(arch)) {
+  arch_.validate();
+  Index offset = 0;
+  auto add_block = [&](const std::string& name, Index rows, Index cols, bool decayed) {
+    layout_.push_back({name, rows, cols, offset, decayed});
+    offset += rows * cols;
+    return layout_.back().offset;
+  };
+  auto add_mlp = [&](const std::string& prefix, const std::vector<Index>& dims,
+                     std::vector<DenseLayer>& layers) {
+    for (std::size_t l = 0; l + 1 < dims.size(); ++l) {
+      DenseLayer L;
+      L.in = dims[l];
+      L.out = dims[l + 1];
+      L.w_offset = add_block(prefix + "." + std::to_string(l) + ".weight", L.out, L.in, true);
+      L.b_offset = add_block(prefix + "." + std::to_string(l) + ".bias", L.out, 1, false);
+      L.activation = (l + 2 == dims.size()) ? Activation::Identity : arch_.activation;
+      layers.push_back(L);
+    }
+  };
+  std::vector<Index> enc_dims{arch_.n_outputs};
+  enc_dims.insert(enc_dims.end(), arch_.encoder.begin(), arch_.encoder.end());
+  std::vector<Index> dec_dims(arch_.decoder.begin(), arch_.decoder.end());
+  dec_dims.push_back(arch_.n_outputs);
+  add_mlp("encoder", enc_dims, encoder_);
+  k_offset_ = add_block("K", latent(), latent(), true);
+  b_offset_ = add_block("B", latent(), arch_.n_inputs, true);
+  add_mlp("decoder", dec_dims, decoder_);
+
+  theta_.resize(offset);
+  std::mt19937_64 rng(seed);
+  auto init_mlp = [&](const std::vector<DenseLayer>& layers) {
+    for (const auto& L : layers) {
+      const double bound = 1.0 / std::sqrt(static_cast<double>(L.in));
+      for (Index i = 0; i < L.out * L.in; ++i) theta_[L.w_offset + i] = uniform<S>(rng, bound);
+      for (Index i = 0; i < L.out; ++i) theta_[L.b_offset + i] = uniform<S>(rng, bound);
+    }
+  };
+  init_mlp(encoder_);
+  Eigen::Map<Mat>(theta_.data() + k_offset_, latent(), latent()).setIdentity();
+  const double bound = 1.0 / std::sqrt(static_cast<double>(latent()));
+  for (Index i = 0; i < latent() * arch_.n_inputs; ++i)
+    theta_[b_offset_ + i] = uniform<S>(rng, bound);
+  init_mlp(decoder_);
+}
+
+template <class S>
+void KoopmanAutoencoder<S>::set_parameters(const Vec& theta) {
+  if (theta.size() != theta_.size()) {
+    std::ostringstream os;
+    os << "parameters: expected " << theta_.size() << " values for this architecture, got "
+       << theta.size();
+    throw InvalidArgument(os.str());
+  }
+  require(theta.allFinite(), "parameters: contain NaN or inf");
+  theta_ = theta;
+}
+
+template <class S>
+MatT<S> KoopmanAutoencoder<S>::encode(const Mat& Y) const {
+  require(Y.rows() == arch_.n_outputs, "Y: number of output channels does not match the network");
+  std::vector<Mat> acts;
+  mlp_forward(theta_, encoder_, Y, acts);
+  return std::move(acts.back());
+}
+
+template <class S>
+MatT<S> KoopmanAutoencoder<S>::decode(const Mat& Z) const {
+  require(Z.rows() == latent(), "Z: latent width does not match the network");
+  std::vector<Mat> acts;
+  mlp_forward(theta_, decoder_, Z, acts);
+  return std::move(acts.back());
+}
+
+template <class S>
+MatT<S> KoopmanAutoencoder<S>::rollout_latent(const Mat& Z0, const Mat& U, Index T) const {
+  const Index nb = Z0.cols();
+  require(Z0.rows() == latent(), "z0: latent width does not match the network");
+  require(T >= 0 && U.rows() == arch_.n_inputs && U.cols() == nb * T,
+          "U: expected n_inputs rows and n_traj * T columns");
+  const auto K = koopman_matrix();
+  const auto B = input_matrix();
+  Mat out(latent(), nb * (T + 1));
+  Mat z = Z0, ut(arch_.n_inputs, nb), next(latent(), nb);
+  for (Index b = 0; b < nb; ++b) out.col(b * (T + 1)) = z.col(b);
+  for (Index t = 0; t < T; ++t) {
+    for (Index b = 0; b < nb; ++b) ut.col(b) = U.col(b * T + t);
+    next.noalias() = K * z;
+    next.noalias() += B * ut;
+    z.swap(next);
+    for (Index b = 0; b < nb; ++b) out.col(b * (T + 1) + t + 1) = z.col(b);
+  }
+  return out;
+}
+
+template <class S>
+void mlp_forward(const VecT<S>& theta, const std::vector<DenseLayer>& layers, const MatT<S>& x,
+                 std::vector<MatT<S>>& acts) {
+  acts.resize(layers.size() + 1);
+  acts[0] = x;
+  for (std::size_t l = 0; l < layers.size(); ++l) {
+    const DenseLayer& L = layers[l];
+    Eigen::Map<const MatT<S>> W(theta.data() + L.w_offset, L.out, L.in);
+    Eigen::Map<const VecT<S>> b(theta.data() + L.b_offset, L.out);
+    MatT<S>& a = acts[l + 1];
+    a.resize(L.out, x.cols());
+    a.noalias() = W * acts[l];
+    a.colwise() += b;
+    apply_activation(L.activation, a);
+  }
+}
+
+template <class S>
+void mlp_backward(const VecT<S>& theta, const std::vector<DenseLayer>& layers,
+                  const std::vector<MatT<S>>& acts, MatT<S>& g, VecT<S>& grad,
+                  bool need_input_grad) {
+  MatT<S> g_in;
+  for (std::size_t l = layers.size(); l-- > 0;) {
+    const DenseLayer& L = layers[l];
+    scale_by_derivative(L.activation, g, acts[l + 1]);  // g is now ∂L/∂(W x + b)
+    Eigen::Map<MatT<S>> gW(grad.data() + L.w_offset, L.out, L.in);
+    Eigen::Map<VecT<S>> gb(grad.data() + L.b_offset, L.out);
+    gW.noalias() += g * acts[l].transpose();
+    gb.noalias() += g.rowwise().sum();
+    if (l > 0 || need_input_grad) {
+      Eigen::Map<const MatT<S>> W(theta.data() + L.w_offset, L.out, L.in);
+      g_in.resize(L.in, g.cols());
+      g_in.noalias() = W.transpose() * g;
+      g.swap(g_in);
+    }
+  }
+}
+
+template class KoopmanAutoencoder<float>;
+template class KoopmanAutoencoder<double>;
+template void mlp_forward<float>(const VecT<float>&, const std::vector<DenseLayer>&,
+                                 const MatT<float>&, std::vector<MatT<float>>&);
+template void mlp_forward<double>(const VecT<double>&, const std::vector<DenseLayer>&,
+                                  const MatT<double>&, std::vector<MatT<double>>&);
+template void mlp_backward<float>(const VecT<float>&, const std::vector<DenseLayer>&,
+                                  const std::vector<MatT<float>>&, MatT<float>&, VecT<float>&,
+                                  bool);
+template void mlp_backward<double>(const VecT<double>&, const std::vector<DenseLayer>&,
+                                   const std::vector<MatT<double>>&, MatT<double>&,
+                                   VecT<double>&, bool);
+
+}  // namespace softkoop::koopman::deep

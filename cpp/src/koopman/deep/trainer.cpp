@@ -1,0 +1,313 @@
+#include "softkoop/koopman/deep/trainer.hpp"
+
+#include <cmath>
+#include <numeric>
+#include <random>
+#include <sstream>
+
+#include "softkoop/common/checks.hpp"
+#include "softkoop/common/parallel.hpp"
+
+namespace softkoop::koopman::deep {
+
+void LossWeights::validate() const {
+  require(std::isfinite(lambda1) && lambda1 >= 0, "lambda1: must be finite and >= 0");
+  require(std::isfinite(lambda2) && lambda2 >= 0, "lambda2: must be finite and >= 0");
+  require(std::isfinite(weight_decay) && weight_decay >= 0,
+          "weight_decay: must be finite and >= 0");
+  require(n_steps >= 1, "n_steps: the rollout length S must be >= 1");
+}
+
+// Per-thread state of one minibatch chunk; kept between the forward and the backward call
+// and reused across minibatches so steady-state training does not reallocate.
+template <class S>
+struct Trainer<S>::Workspace {
+  Index begin = 0, n = 0;
+  std::vector<Mat> X, Us;
+  Mat enc_in, dec_in, g_dec, g_enc, g_z, g_tmp;
+  std::vector<Mat> enc_acts, dec_acts;
+  Vec grad;
+  double rec = 0, pred = 0, dec_diff = 0, data_diff = 0;
+};
+
+// Sums of squares over a batch: reconstruction, prediction (all j), decoded metric pair,
+// data metric pair. The losses are these divided by n·p.
+template <class S>
+struct Trainer<S>::Sums {
+  double rec = 0, pred = 0, dec_diff = 0, data_diff = 0;
+};
+
+template <class S>
+Trainer<S>::Trainer(KoopmanAutoencoder<S>& model, LossWeights weights, int threads)
+    : model_(model), weights_(weights) {
+  weights_.validate();
+  const int t = resolve_threads(threads);
+  pool_ = std::make_unique<WorkerPool>(t);
+  for (int i = 0; i < t; ++i) work_.push_back(std::make_unique<Workspace>());
+}
+
+template <class S>
+Trainer<S>::~Trainer() = default;
+
+template <class S>
+int Trainer<S>::threads() const {
+  return pool_->size();
+}
+
+template <class S>
+typename Trainer<S>::Sums Trainer<S>::forward_all(const TrajectoryWindows<S>& data,
+                                                  const Index* ids, Index n, bool) {
+  require(data.n_outputs() == model_.architecture().n_outputs,
+          "Y: number of output channels does not match the network");
+  require(data.n_inputs() == model_.architecture().n_inputs,
+          "U: number of input channels does not match the network");
+  require(data.n_steps() == weights_.n_steps, "data: windows were built for another n_steps");
+  const int T = pool_->size();
+  const int S_ = weights_.n_steps;
+  const Index N = model_.latent();
+  const Vec& theta = model_.parameters();
+  const auto K = model_.koopman_matrix();
+  const auto B = model_.input_matrix();
+  pool_->run([&](int t) {
+    Workspace& w = *work_[static_cast<std::size_t>(t)];
+    w.begin = n * t / T;
+    w.n = n * (t + 1) / T - w.begin;
+    w.rec = w.pred = w.dec_diff = w.data_diff = 0;
+    if (w.n == 0) return;
+    const Index c = w.n;
+    data.gather(ids + w.begin, c, w.X, w.Us);
+    w.enc_in.resize(data.n_outputs(), 2 * c);
+    w.enc_in.leftCols(c) = w.X[0];
+    w.enc_in.rightCols(c) = w.X[1];
+    mlp_forward(theta, model_.encoder_layers(), w.enc_in, w.enc_acts);
+    // Decoder input blocks: [ψ(X_0) | ψ(X_1) | Z_1 | … | Z_S], c columns each.
+    w.dec_in.resize(N, (S_ + 2) * c);
+    w.dec_in.leftCols(2 * c) = w.enc_acts.back();
+    for (int j = 1; j <= S_; ++j) {
+      const Index prev = (j == 1) ? 0 : (j) * c;
+      auto zj = w.dec_in.middleCols((1 + j) * c, c);
+      zj.noalias() = K * w.dec_in.middleCols(prev, c);
+      zj.noalias() += B * w.Us[j - 1];
+    }
+    mlp_forward(theta, model_.decoder_layers(), w.dec_in, w.dec_acts);
+    const Mat& D = w.dec_acts.back();
+    w.rec = static_cast<double>((D.leftCols(c) - w.X[0]).squaredNorm());
+    w.dec_diff = static_cast<double>((D.middleCols(c, c) - D.leftCols(c)).squaredNorm());
+    w.data_diff = static_cast<double>((w.X[1] - w.X[0]).squaredNorm());
+    for (int j = 1; j <= S_; ++j)
+      w.pred += static_cast<double>((D.middleCols((1 + j) * c, c) - w.X[j]).squaredNorm());
+  });
+  Sums s;
+  for (const auto& w : work_) {
+    s.rec += w->rec;
+    s.pred += w->pred;
+    s.dec_diff += w->dec_diff;
+    s.data_diff += w->data_diff;
+  }
+  return s;
+}
+
+template <class S>
+LossParts Trainer<S>::combine(const Sums& s, Index n) const {
+  const double denom = static_cast<double>(n) * static_cast<double>(model_.architecture().n_outputs);
+  LossParts L;
+  L.reconstruction = s.rec / denom;
+  L.prediction = s.pred / denom;
+  L.metric = std::abs(s.dec_diff / denom - s.data_diff / denom);
+  double sq = 0;
+  const Vec& theta = model_.parameters();
+  for (const auto& blk : model_.layout())
+    if (blk.decayed)
+      sq += static_cast<double>(theta.segment(blk.offset, blk.rows * blk.cols).squaredNorm());
+  L.regularization = 0.5 * weights_.weight_decay * sq;
+  L.total = L.reconstruction + weights_.lambda1 * L.prediction + weights_.lambda2 * L.metric +
+            L.regularization;
+  return L;
+}
+
+template <class S>
+void Trainer<S>::backward_all(const Sums& s, Index n, Vec& grad) {
+  const int S_ = weights_.n_steps;
+  const Index p = model_.architecture().n_outputs;
+  const double denom = static_cast<double>(n) * static_cast<double>(p);
+  const double diff = s.dec_diff / denom - s.data_diff / denom;
+  const double sgn = diff > 0 ? 1.0 : (diff < 0 ? -1.0 : 0.0);  // d|x|/dx, 0 at 0 as torch
+  const S c_rec = S(2.0 / denom);
+  const S c_pred = S(2.0 * weights_.lambda1 / denom);
+  const S c_met = S(2.0 * weights_.lambda2 * sgn / denom);
+  const Vec& theta = model_.parameters();
+  const auto K = model_.koopman_matrix();
+  const Index np = model_.n_parameters();
+  const Index koff = model_.koopman_offset(), boff = model_.input_offset();
+  const Index N = model_.latent(), m = model_.architecture().n_inputs;
+  pool_->run([&](int t) {
+    Workspace& w = *work_[static_cast<std::size_t>(t)];
+    w.grad.setZero(np);
+    if (w.n == 0) return;
+    const Index c = w.n;
+    const Mat& D = w.dec_acts.back();
+    // ∂L/∂(decoder output), block by block (same layout as dec_in).
+    w.g_dec.resize(p, (S_ + 2) * c);
+    w.g_dec.leftCols(c) = c_rec * (D.leftCols(c) - w.X[0]) - c_met * (D.middleCols(c, c) - D.leftCols(c));
+    w.g_dec.middleCols(c, c) = c_met * (D.middleCols(c, c) - D.leftCols(c));
+    for (int j = 1; j <= S_; ++j)
+      w.g_dec.middleCols((1 + j) * c, c) = c_pred * (D.middleCols((1 + j) * c, c) - w.X[j]);
+    mlp_backward(theta, model_.decoder_layers(), w.dec_acts, w.g_dec, w.grad, true);
+    // Reverse recursion through Z_j = K Z_{j-1} + B U_{j-1}; w.g_dec now holds ∂L/∂dec_in.
+    Eigen::Map<Mat> gK(w.grad.data() + koff, N, N);
+    Eigen::Map<Mat> gB(w.grad.data() + boff, N, m);
+    w.g_z = w.g_dec.middleCols((1 + S_) * c, c);
+    for (int j = S_; j >= 1; --j) {
+      const Index prev = (j == 1) ? 0 : j * c;
+      gK.noalias() += w.g_z * w.dec_in.middleCols(prev, c).transpose();
+      if (m > 0) gB.noalias() += w.g_z * w.Us[j - 1].transpose();
+      w.g_tmp.resize(N, c);
+      w.g_tmp.noalias() = K.transpose() * w.g_z;
+      w.g_tmp += w.g_dec.middleCols(prev, c);
+      w.g_z.swap(w.g_tmp);
+    }
+    w.g_enc.resize(N, 2 * c);
+    w.g_enc.leftCols(c) = w.g_z;
+    w.g_enc.rightCols(c) = w.g_dec.middleCols(c, c);
+    mlp_backward(theta, model_.encoder_layers(), w.enc_acts, w.g_enc, w.grad, false);
+  });
+  grad = work_[0]->grad;
+  for (std::size_t t = 1; t < work_.size(); ++t) grad += work_[t]->grad;
+  if (weights_.weight_decay > 0)
+    for (const auto& blk : model_.layout())
+      if (blk.decayed)
+        grad.segment(blk.offset, blk.rows * blk.cols) +=
+            S(weights_.weight_decay) * theta.segment(blk.offset, blk.rows * blk.cols);
+}
+
+template <class S>
+LossParts Trainer<S>::loss_and_grad(const TrajectoryWindows<S>& data, const Index* ids, Index n,
+                                    Vec* grad) {
+  require(n >= 1, "batch: needs at least one window");
+  for (Index i = 0; i < n; ++i)
+    require(ids[i] >= 0 && ids[i] < data.size(), "batch: window index out of range");
+  Sums s = forward_all(data, ids, n, grad != nullptr);
+  LossParts L = combine(s, n);
+  if (grad) backward_all(s, n, *grad);
+  return L;
+}
+
+template <class S>
+LossParts Trainer<S>::evaluate(const TrajectoryWindows<S>& data, Index chunk) {
+  require(chunk >= 1, "chunk: must be >= 1");
+  std::vector<Index> ids(static_cast<std::size_t>(data.size()));
+  std::iota(ids.begin(), ids.end(), Index(0));
+  Sums total;
+  for (Index b = 0; b < data.size(); b += chunk) {
+    const Index n = std::min(chunk, data.size() - b);
+    Sums s = forward_all(data, ids.data() + b, n, false);
+    total.rec += s.rec;
+    total.pred += s.pred;
+    total.dec_diff += s.dec_diff;
+    total.data_diff += s.data_diff;
+  }
+  return combine(total, data.size());
+}
+
+namespace {
+
+std::uint64_t splitmix64(std::uint64_t x) {
+  x += 0x9E3779B97F4A7C15ULL;
+  x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ULL;
+  x = (x ^ (x >> 27)) * 0x94D049BB133111EBULL;
+  return x ^ (x >> 31);
+}
+
+// The permutation of epoch e depends only on (seed, e): resuming from a checkpoint after
+// epoch e − 1 replays exactly the minibatches an uninterrupted run would have seen.
+void epoch_permutation(std::uint64_t seed, int epoch, std::vector<Index>& perm) {
+  std::iota(perm.begin(), perm.end(), Index(0));
+  std::mt19937_64 rng(splitmix64(seed ^ splitmix64(static_cast<std::uint64_t>(epoch))));
+  for (std::size_t i = perm.size(); i > 1; --i) {
+    const std::size_t j = static_cast<std::size_t>(rng() % i);  // bias < i / 2^64
+    std::swap(perm[i - 1], perm[j]);
+  }
+}
+
+void accumulate(LossParts& acc, const LossParts& L, double w) {
+  acc.total += w * L.total;
+  acc.reconstruction += w * L.reconstruction;
+  acc.prediction += w * L.prediction;
+  acc.metric += w * L.metric;
+  acc.regularization += w * L.regularization;
+}
+
+}  // namespace
+
+template <class S>
+std::vector<EpochReport> Trainer<S>::fit(const TrajectoryWindows<S>& data, const FitOptions& opt,
+                                         AdamState<S>& adam, int& epochs_done,
+                                         const EpochCallback& on_epoch,
+                                         const ProgressCallback& on_batch) {
+  opt.adam.validate();
+  require(opt.batch_size >= 1, "batch_size: must be >= 1");
+  require(opt.epochs >= 0, "epochs: must be >= 0");
+  const Index np = model_.n_parameters();
+  if (adam.m.size() != np || adam.v.size() != np) adam.reset(np);
+  const Index total = data.size();
+  const long n_batches = static_cast<long>((total + opt.batch_size - 1) / opt.batch_size);
+  std::vector<Index> perm(static_cast<std::size_t>(total));
+  std::vector<EpochReport> reports;
+  Vec grad(np);
+  for (int e = epochs_done + 1; e <= opt.epochs; ++e) {
+    const auto t0 = std::chrono::steady_clock::now();
+    const Vec theta0 = model_.parameters();
+    const AdamState<S> adam0 = adam;
+    EpochReport rep;
+    rep.epoch = e;
+    bool stop = false;
+    try {
+      epoch_permutation(opt.seed, e, perm);
+      for (long b = 0; b < n_batches; ++b) {
+        const Index start = static_cast<Index>(b) * opt.batch_size;
+        const Index n = std::min(opt.batch_size, total - start);
+        Sums s = forward_all(data, perm.data() + start, n, true);
+        LossParts L = combine(s, n);
+        bool finite = std::isfinite(L.total);
+        if (finite) {
+          backward_all(s, n, grad);
+          finite = grad.allFinite();
+        }
+        if (!finite) {
+          std::ostringstream os;
+          os << "training diverged: non-finite " << (std::isfinite(L.total) ? "gradient" : "loss")
+             << " (loss = " << L.total << ") in epoch " << e << ", batch " << b << " of "
+             << n_batches << "; the model was restored to the end of epoch " << (e - 1)
+             << " (last good state); lower lr or rescale the data";
+          throw TrainingDiverged(os.str(), e, b);
+        }
+        adam.update(model_.parameters(), grad, opt.adam);
+        accumulate(rep.train, L, static_cast<double>(n) / static_cast<double>(total));
+        if (on_batch && !on_batch(Progress{b + 1, n_batches})) {
+          stop = true;
+          break;
+        }
+      }
+    } catch (...) {
+      model_.parameters() = theta0;
+      adam = adam0;
+      throw;
+    }
+    if (stop) {  // asked to stop inside the epoch: keep the last complete epoch
+      model_.parameters() = theta0;
+      adam = adam0;
+      break;
+    }
+    rep.batches = n_batches;
+    rep.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    epochs_done = e;
+    reports.push_back(rep);
+    if (on_epoch && !on_epoch(rep)) break;
+  }
+  return reports;
+}
+
+template class Trainer<float>;
+template class Trainer<double>;
+
+}  // namespace softkoop::koopman::deep
