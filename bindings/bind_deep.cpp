@@ -1,0 +1,278 @@
+// softkoop._core.deep: the deep Koopman autoencoder core (cpp/.../koopman/deep/), bound once
+// per precision as Network64 / Network32 with a matching Windows64 / Windows32 data set.
+// Arrays cross the boundary as float64 numpy arrays with one sample per row, (n, features)
+// C-order, which is exactly the core's (features × n) column-major layout.
+#include "softkoop/koopman/deep/trainer.hpp"
+
+#include <optional>
+
+#include "common.hpp"
+#include "registry.hpp"
+
+namespace softkoop::bindings {
+namespace {
+
+namespace kd = softkoop::koopman::deep;
+
+// Copy a (n, k) float64 array into a (k × n) core matrix of scalar S.
+template <class S>
+kd::MatT<S> samples_to_matrix(const py::array& a, const char* name, py::ssize_t k) {
+  check_array(a, name, {-1, k});
+  auto c = py::array_t<double, py::array::c_style>::ensure(a);
+  Eigen::Map<const MatX> M(c.data(), c.shape(1), c.shape(0));
+  return M.template cast<S>();
+}
+
+// (k × n) core matrix → new (n, k) float64 array.
+template <class S>
+py::array_t<double> matrix_to_samples(const kd::MatT<S>& M) {
+  py::array_t<double> out({static_cast<py::ssize_t>(M.cols()), static_cast<py::ssize_t>(M.rows())});
+  Eigen::Map<MatX>(out.mutable_data(), M.rows(), M.cols()) = M.template cast<double>();
+  return out;
+}
+
+template <class S>
+py::array_t<double> vector_to_array(const kd::VecT<S>& v) {
+  py::array_t<double> out(static_cast<py::ssize_t>(v.size()));
+  Eigen::Map<VecX>(out.mutable_data(), v.size()) = v.template cast<double>();
+  return out;
+}
+
+template <class S>
+kd::VecT<S> array_to_vector(const py::array& a, const char* name, py::ssize_t n) {
+  auto v = as_vector(a, name, n);
+  return v.template cast<S>();
+}
+
+py::dict parts_to_dict(const kd::LossParts& L) {
+  py::dict d;
+  d["loss"] = L.total;
+  d["reconstruction"] = L.reconstruction;
+  d["prediction"] = L.prediction;
+  d["metric"] = L.metric;
+  d["regularization"] = L.regularization;
+  return d;
+}
+
+py::dict report_to_dict(const kd::EpochReport& r) {
+  py::dict d = parts_to_dict(r.train);
+  d["epoch"] = r.epoch;
+  d["batches"] = r.batches;
+  d["seconds"] = r.seconds;
+  return d;
+}
+
+// Model + optimiser state + trainer (the trainer owns the worker threads).
+template <class S>
+struct Network {
+  kd::KoopmanAutoencoder<S> model;
+  kd::AdamState<S> adam;
+  int epochs_done = 0;
+  std::unique_ptr<kd::Trainer<S>> trainer;
+
+  Network(kd::Architecture arch, kd::LossWeights w, std::uint64_t seed, int threads)
+      : model(std::move(arch), seed), trainer(std::make_unique<kd::Trainer<S>>(model, w, threads)) {
+    adam.reset(model.n_parameters());
+  }
+};
+
+template <class S>
+void bind_precision(py::module_& m, const std::string& suffix) {
+  using Net = Network<S>;
+  using Win = kd::TrajectoryWindows<S>;
+
+  py::class_<Win>(m, ("Windows" + suffix).c_str(),
+                  "Training windows (y_k..y_{k+S}, u_k..u_{k+S-1}) inside trajectories.")
+      .def(py::init([](const py::array& Y, const py::array& U, const std::vector<Index>& lengths,
+                       py::ssize_t p, py::ssize_t m_in, int n_steps) {
+             auto y = samples_to_matrix<S>(Y, "Y", p);
+             auto u = samples_to_matrix<S>(U, "U", m_in);
+             return without_gil([&] {
+               return std::make_unique<Win>(std::move(y), std::move(u), lengths, n_steps);
+             });
+           }),
+           py::arg("Y"), py::arg("U"), py::arg("lengths"), py::arg("n_outputs"),
+           py::arg("n_inputs"), py::arg("n_steps"),
+           "Y (sum(T_i+1), p) and U (sum(T_i), m): trajectories stacked along axis 0.")
+      .def("__len__", &Win::size)
+      .def_property_readonly("n_steps", &Win::n_steps);
+
+  py::class_<Net>(m, ("Network" + suffix).c_str(),
+                  "Deep Koopman autoencoder with control; parameters in one flat vector.")
+      .def(py::init([](Index p, Index m_in, std::vector<Index> enc, std::vector<Index> dec,
+                       const std::string& activation, double lambda1, double lambda2,
+                       double weight_decay, int n_steps, std::uint64_t seed, int threads) {
+             kd::Architecture a;
+             a.n_outputs = p;
+             a.n_inputs = m_in;
+             a.encoder = std::move(enc);
+             a.decoder = std::move(dec);
+             a.activation = kd::parse_activation(activation);
+             kd::LossWeights w;
+             w.lambda1 = lambda1;
+             w.lambda2 = lambda2;
+             w.weight_decay = weight_decay;
+             w.n_steps = n_steps;
+             return std::make_unique<Net>(std::move(a), w, seed, threads);
+           }),
+           py::arg("n_outputs"), py::arg("n_inputs"), py::arg("encoder"), py::arg("decoder"),
+           py::arg("activation"), py::arg("lambda1"), py::arg("lambda2"),
+           py::arg("weight_decay"), py::arg("n_steps"), py::arg("seed"), py::arg("threads"))
+      .def_property_readonly("n_parameters", [](const Net& n) { return n.model.n_parameters(); })
+      .def_property_readonly("latent", [](const Net& n) { return n.model.latent(); })
+      .def_property_readonly("threads", [](const Net& n) { return n.trainer->threads(); })
+      .def_property("epochs_done", [](const Net& n) { return n.epochs_done; },
+                    [](Net& n, int e) {
+                      if (e < 0) throw InvalidArgument("epochs_done: must be >= 0");
+                      n.epochs_done = e;
+                    })
+      .def_property_readonly(
+          "layout",
+          [](const Net& n) {
+            py::list out;
+            for (const auto& b : n.model.layout())
+              out.append(py::make_tuple(b.name, b.rows, b.cols, b.offset, b.decayed));
+            return out;
+          },
+          "List of (name, rows, cols, offset, decayed); blocks are column-major in the vector.")
+      .def("get_parameters", [](const Net& n) { return vector_to_array<S>(n.model.parameters()); })
+      .def("set_parameters",
+           [](Net& n, const py::array& theta) {
+             n.model.set_parameters(array_to_vector<S>(theta, "parameters", n.model.n_parameters()));
+           },
+           py::arg("theta"))
+      .def("get_adam",
+           [](const Net& n) {
+             return py::make_tuple(vector_to_array<S>(n.adam.m), vector_to_array<S>(n.adam.v),
+                                   n.adam.step);
+           })
+      .def("set_adam",
+           [](Net& n, const py::array& m1, const py::array& v, long step) {
+             const auto np = static_cast<py::ssize_t>(n.model.n_parameters());
+             auto mm = array_to_vector<S>(m1, "adam_m", np);
+             auto vv = array_to_vector<S>(v, "adam_v", np);
+             if (step < 0 || !mm.allFinite() || !vv.allFinite() || (vv.array() < 0).any())
+               throw InvalidArgument("adam state: step must be >= 0, moments finite, v >= 0");
+             n.adam.m = std::move(mm);
+             n.adam.v = std::move(vv);
+             n.adam.step = step;
+           },
+           py::arg("m"), py::arg("v"), py::arg("step"))
+      .def("loss_and_grad",
+           [](Net& n, const Win& data, std::optional<std::vector<Index>> ids, bool with_grad) {
+             std::vector<Index> all;
+             if (!ids) {
+               all.resize(static_cast<std::size_t>(data.size()));
+               for (Index i = 0; i < data.size(); ++i) all[static_cast<std::size_t>(i)] = i;
+             }
+             const std::vector<Index>& use = ids ? *ids : all;
+             kd::VecT<S> g;
+             kd::LossParts L = without_gil([&] {
+               return n.trainer->loss_and_grad(data, use.data(), static_cast<Index>(use.size()),
+                                               with_grad ? &g : nullptr);
+             });
+             py::object grad = with_grad ? py::object(vector_to_array<S>(g)) : py::none();
+             return py::make_tuple(parts_to_dict(L), grad);
+           },
+           py::arg("data"), py::arg("ids") = py::none(), py::arg("with_grad") = true,
+           "Loss parts of the windows `ids` (default all) as one minibatch and dL/dtheta.")
+      .def("evaluate",
+           [](Net& n, const Win& data, Index chunk) {
+             return parts_to_dict(without_gil([&] { return n.trainer->evaluate(data, chunk); }));
+           },
+           py::arg("data"), py::arg("chunk") = 4096)
+      .def("fit",
+           [](Net& n, const Win& data, int epochs, Index batch_size, std::uint64_t seed, double lr,
+              double beta1, double beta2, double eps, py::object on_epoch, py::object on_batch) {
+             kd::FitOptions opt;
+             opt.epochs = epochs;
+             opt.batch_size = batch_size;
+             opt.seed = seed;
+             opt.adam.lr = lr;
+             opt.adam.beta1 = beta1;
+             opt.adam.beta2 = beta2;
+             opt.adam.eps = eps;
+             // Both callbacks re-take the GIL; the batch one also turns Ctrl-C into
+             // KeyboardInterrupt (progress_adapter calls PyErr_CheckSignals).
+             ProgressCallback batch_cb = progress_adapter(std::move(on_batch));
+             auto holder = std::make_shared<PyCallable>(std::move(on_epoch));
+             kd::EpochCallback epoch_cb = [holder](const kd::EpochReport& r) -> bool {
+               py::gil_scoped_acquire gil;
+               if (PyErr_CheckSignals() != 0) throw py::error_already_set();
+               if (holder->get().is_none()) return true;
+               py::object res = holder->get()(report_to_dict(r));
+               return res.is_none() ? true : res.cast<bool>();
+             };
+             auto reports = without_gil([&] {
+               return n.trainer->fit(data, opt, n.adam, n.epochs_done, epoch_cb, batch_cb);
+             });
+             py::list out;
+             for (const auto& r : reports) out.append(report_to_dict(r));
+             return out;
+           },
+           py::arg("data"), py::arg("epochs"), py::arg("batch_size"), py::arg("seed"),
+           py::arg("lr"), py::arg("beta1"), py::arg("beta2"), py::arg("eps"),
+           py::arg("on_epoch") = py::none(), py::arg("on_batch") = py::none(),
+           "Minibatch Adam until `epochs` epochs are done in total (GIL released).")
+      .def("encode",
+           [](const Net& n, const py::array& Y) {
+             auto y = samples_to_matrix<S>(Y, "Y", n.model.architecture().n_outputs);
+             return matrix_to_samples<S>(without_gil([&] { return n.model.encode(y); }));
+           },
+           py::arg("Y"), "psi(Y): (n, p) -> (n, N).")
+      .def("decode",
+           [](const Net& n, const py::array& Z) {
+             auto z = samples_to_matrix<S>(Z, "Z", n.model.latent());
+             return matrix_to_samples<S>(without_gil([&] { return n.model.decode(z); }));
+           },
+           py::arg("Z"), "psi^-1(Z): (n, N) -> (n, p).")
+      .def("rollout_latent",
+           [](const Net& n, const py::array& Z0, const py::array& U) {
+             const Index N = n.model.latent(), m_in = n.model.architecture().n_inputs;
+             check_array(U, "U", {-1, -1, m_in});
+             auto z0 = samples_to_matrix<S>(Z0, "z0", N);
+             if (U.shape(0) != z0.cols())
+               throw InvalidArgument("U: expected one input sequence per initial state");
+             const Index T = U.shape(1);
+             auto uc = py::array_t<double, py::array::c_style>::ensure(U);
+             kd::MatT<S> u = Eigen::Map<const MatX>(uc.data(), m_in, z0.cols() * T).cast<S>();
+             auto Z = without_gil([&] { return n.model.rollout_latent(z0, u, T); });
+             py::array_t<double> out({static_cast<py::ssize_t>(z0.cols()),
+                                      static_cast<py::ssize_t>(T + 1),
+                                      static_cast<py::ssize_t>(N)});
+             Eigen::Map<MatX>(out.mutable_data(), N, Z.cols()) = Z.template cast<double>();
+             return out;
+           },
+           py::arg("z0"), py::arg("U"),
+           "Latent rollout: z0 (n_traj, N), U (n_traj, T, m) -> (n_traj, T+1, N).");
+}
+
+void bind_deep(py::module_& root) {
+  py::module_ m = root.def_submodule("deep", "Deep Koopman autoencoder core (C++ training loop).");
+  // TrainingDiverged(RuntimeError) with attributes epoch (1-based) and batch (0-based).
+  static PyObject* diverged = nullptr;  // owned by the module for the interpreter's lifetime
+  diverged = PyErr_NewExceptionWithDoc(
+      "softkoop._core.deep.TrainingDiverged",
+      "Training produced a non-finite loss or gradient; attributes epoch and batch. The model "
+      "was restored to the end of the last complete epoch.",
+      PyExc_RuntimeError, nullptr);
+  m.attr("TrainingDiverged") = py::handle(diverged);
+  py::register_exception_translator([](std::exception_ptr p) {
+    try {
+      if (p) std::rethrow_exception(p);
+    } catch (const kd::TrainingDiverged& e) {
+      py::object inst = py::reinterpret_borrow<py::object>(diverged)(e.what());
+      inst.attr("epoch") = e.epoch();
+      inst.attr("batch") = e.batch();
+      PyErr_SetObject(diverged, inst.ptr());
+    }
+  });
+  bind_precision<double>(m, "64");
+  bind_precision<float>(m, "32");
+}
+
+}  // namespace
+
+SOFTKOOP_BINDINGS(30, bind_deep);
+
+}  // namespace softkoop::bindings

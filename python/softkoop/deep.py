@@ -1,0 +1,579 @@
+"""Deep Koopman autoencoder with control (shared/design/koopman_mpc.md §3, thesis ch. 3).
+
+The encoder ψ lifts outputs y to a latent z, a linear Koopman layer advances it,
+``z+ = K z + B u``, and the decoder ψ⁻¹ maps back to y. Training minimises eq. 3.9,
+``L = L1 + λ1 L2 + λ2 L3 + R`` (reconstruction, S-step prediction, metric loss, l2 weight
+decay), with minibatch Adam. The network, the losses, their gradients, the optimiser and the
+loop are C++ (``softkoop._core.deep``); no PyTorch at run time. This module adds argument
+checks, scaling, validation, early stopping, progress bars, checkpoints and the export to a
+:class:`~softkoop.linear_model.LinearModel`.
+
+Coordinates: y and u are scaled channel-wise to [-1, 1] (:class:`AffineScaler` fitted on the
+training data, koopman_mpc.md §1) and the network works in scaled coordinates; every public
+method takes and returns physical units.
+
+Linear output map for control: the latent state does not contain y, so ``to_linear_model``
+uses ``C`` fitted by least squares from encoded training states to scaled outputs,
+``C = argmin Σ_k ‖y_k − C ψ(y_k)‖²`` (computed after training and stored as ``C_``). The
+decoder stays the predictor for accuracy reports; ``simulate(..., output="linear")`` gives the
+rollout through ``C`` so both errors can be reported.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from typing import Callable, Sequence
+
+import numpy as np
+
+from softkoop import _core
+from softkoop._validation import as_array, positive_float, positive_int
+from softkoop.linear_model import AffineScaler, LinearModel
+
+__all__ = ["DeepKoopman", "EncoderLift", "TrainingDiverged"]
+
+TrainingDiverged = _core.deep.TrainingDiverged
+
+_ACTIVATIONS = ("tanh", "elu", "relu", "identity", "linear")
+_DTYPES = {"float64": ("64", np.float64), "float32": ("32", np.float32)}
+_FORMAT = "softkoop.DeepKoopman/1"
+
+
+def _widths(x, name: str) -> list[int]:
+    if isinstance(x, (str, bytes)) or not isinstance(x, Sequence) or len(x) == 0:
+        raise ValueError(f"{name}: expected a non-empty list of layer widths, got {x!r}")
+    return [positive_int(w, f"{name}[{i}]") for i, w in enumerate(x)]
+
+
+def _trajectories(Y, U, name_y: str = "Y", name_u: str = "U"):
+    """Normalise trajectory data to lists of (T_i+1, p) and (T_i, m) float64 arrays.
+
+    Accepts one trajectory as 2-D arrays, a batch as 3-D arrays (n_traj, T+1, p) /
+    (n_traj, T, m), or lists of 2-D arrays of possibly different lengths.
+    """
+    if isinstance(Y, (list, tuple)) and len(Y) and np.ndim(Y[0]) == 2:
+        ys = [as_array(y, f"{name_y}[{i}]", ndim=2) for i, y in enumerate(Y)]
+    else:
+        y = as_array(Y, name_y, ndim=(2, 3))
+        ys = [y] if y.ndim == 2 else list(y)
+    if isinstance(U, (list, tuple)) and len(U) and np.ndim(U[0]) == 2:
+        us = [as_array(u, f"{name_u}[{i}]", ndim=2) for i, u in enumerate(U)]
+    else:
+        u = as_array(U, name_u, ndim=(2, 3))
+        us = [u] if u.ndim == 2 else list(u)
+    if len(ys) == 0:
+        raise ValueError(f"{name_y}: no trajectories given")
+    if len(ys) != len(us):
+        raise ValueError(f"{name_y}/{name_u}: {len(ys)} output trajectories but {len(us)} input trajectories")
+    p, m = ys[0].shape[1], us[0].shape[1]
+    if p == 0:
+        raise ValueError(f"{name_y}: has zero output channels")
+    for i, (y, u) in enumerate(zip(ys, us)):
+        if y.shape[1] != p:
+            raise ValueError(f"{name_y}[{i}]: has {y.shape[1]} channels, trajectory 0 has {p}")
+        if u.shape[1] != m:
+            raise ValueError(f"{name_u}[{i}]: has {u.shape[1]} channels, trajectory 0 has {m}")
+        if y.shape[0] != u.shape[0] + 1:
+            raise ValueError(
+                f"{name_y}[{i}]/{name_u}[{i}]: a trajectory needs T+1 outputs for T inputs, "
+                f"got {y.shape[0]} outputs and {u.shape[0]} inputs"
+            )
+    return ys, us
+
+
+def _atomic_savez(path: str, **arrays) -> None:
+    """Write an npz so that an existing file is replaced only by a complete new one."""
+    directory = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(dir=directory, suffix=".npz.tmp")
+    os.close(fd)
+    try:
+        np.savez(tmp, **arrays)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        raise
+
+
+class EncoderLift:
+    """Picklable ``lift(y_hist, u_hist) -> z`` for :class:`LinearModel` (n_delays = 0).
+
+    Holds the architecture and the parameter vector; the C++ network is rebuilt on first use
+    (and after unpickling). ``y_hist`` is (1, p) scaled, ``u_hist`` is (0, m) and unused.
+    """
+
+    def __init__(self, config: dict, theta: np.ndarray, n_outputs: int, n_inputs: int):
+        self.config = dict(config)
+        self.theta = np.array(theta, dtype=np.float64)
+        self.n_outputs = int(n_outputs)
+        self.n_inputs = int(n_inputs)
+        self._net = None
+
+    def _network(self):
+        if self._net is None:
+            self._net = _make_network(self.config, self.n_outputs, self.n_inputs, threads=1)
+            self._net.set_parameters(self.theta)
+        return self._net
+
+    def __call__(self, y_hist, u_hist=None) -> np.ndarray:
+        y = as_array(y_hist, "y_hist", ndim=2)
+        if y.shape[1] != self.n_outputs:
+            raise ValueError(f"y_hist: expected {self.n_outputs} columns, got shape {y.shape}")
+        return self._network().encode(y[-1:])[0]
+
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state["_net"] = None
+        return state
+
+
+def _make_network(config: dict, p: int, m: int, threads: int):
+    suffix, _ = _DTYPES[config["dtype"]]
+    cls = getattr(_core.deep, "Network" + suffix)
+    return cls(p, m, list(config["encoder"]), list(config["decoder"]), config["activation"],
+               config["lambda1"], config["lambda2"], config["weight_decay"], config["n_steps"],
+               config["seed"], threads)
+
+
+class DeepKoopman:
+    """Deep Koopman autoencoder with control, trained by a C++ loop.
+
+    Parameters
+    ----------
+    encoder : list of int
+        Widths of the encoder layers after the input; the last is the latent size N
+        (thesis arm: [72, 72, 72, 48], i.e. p → 72 → 72 → 72 → 48).
+    decoder : list of int
+        Widths of the decoder layers before the output; the first must equal ``encoder[-1]``
+        (thesis arm: [48, 72, 72, 72], i.e. 48 → 72 → 72 → 72 → p).
+    lambda1, lambda2 : float
+        Weights of the prediction and metric losses in eq. 3.9 (arm 3, 0.4; grid 5, 0.7).
+    weight_decay : float
+        l2 weight decay: adds ``weight_decay / 2 · Σ‖W‖²`` over all weight matrices, K and B.
+    n_steps : int
+        Rollout length S of the multi-step prediction loss L2 (S = 1: the thesis' one-step form).
+    activation : {"elu", "tanh", "relu", "identity"}
+        Hidden-layer activation (the last encoder and decoder layers are linear).
+    lr, betas, eps : Adam hyper-parameters (torch.optim.Adam semantics, bias-corrected).
+    dtype : {"float64", "float32"}
+        Precision of the network and the training loop.
+    threads : int
+        Threads used per minibatch (each takes a contiguous chunk of the batch); <= 0: all cores.
+    seed : int
+        Seeds the initial weights and the minibatch shuffling (epoch e uses (seed, e)).
+    """
+
+    def __init__(self, encoder=(72, 72, 72, 48), decoder=(48, 72, 72, 72), *, lambda1: float = 3.0,
+                 lambda2: float = 0.4, weight_decay: float = 0.0, n_steps: int = 1,
+                 activation: str = "elu", lr: float = 1e-3, betas=(0.9, 0.999), eps: float = 1e-8,
+                 dtype: str = "float64", threads: int = 1, seed: int = 0):
+        enc = _widths(encoder, "encoder")
+        dec = _widths(decoder, "decoder")
+        if enc[-1] != dec[0]:
+            raise ValueError(
+                f"decoder: input width decoder[0] = {dec[0]} must equal the encoder output "
+                f"width encoder[-1] = {enc[-1]}"
+            )
+        if activation not in _ACTIVATIONS:
+            raise ValueError(f"activation: expected one of {_ACTIVATIONS[:4]}, got {activation!r}")
+        if dtype not in _DTYPES:
+            raise ValueError(f"dtype: expected 'float64' or 'float32', got {dtype!r}")
+        if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)):
+            raise TypeError(f"threads: expected an integer, got {type(threads).__name__}")
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ValueError(f"seed: expected a non-negative integer, got {seed!r}")
+        b1, b2 = (float(b) for b in betas)
+        if not (0.0 <= b1 < 1.0 and 0.0 <= b2 < 1.0):
+            raise ValueError(f"betas: both must be in [0, 1), got {betas!r}")
+        self.config = {
+            "encoder": enc, "decoder": dec,
+            "lambda1": positive_float(lambda1, "lambda1", allow_zero=True),
+            "lambda2": positive_float(lambda2, "lambda2", allow_zero=True),
+            "weight_decay": positive_float(weight_decay, "weight_decay", allow_zero=True),
+            "n_steps": positive_int(n_steps, "n_steps"),
+            "activation": activation, "lr": positive_float(lr, "lr"), "betas": [b1, b2],
+            "eps": positive_float(eps, "eps"), "dtype": dtype, "seed": int(seed),
+        }
+        self.threads = int(threads)
+        self._net = None
+        self.y_scaler: AffineScaler | None = None
+        self.u_scaler: AffineScaler | None = None
+        self.C_: np.ndarray | None = None
+        self.history_: list[dict] = []
+
+    # ------------------------------------------------------------------ construction
+    @property
+    def is_built(self) -> bool:
+        return self._net is not None
+
+    def build(self, n_outputs: int, n_inputs: int) -> "DeepKoopman":
+        """Create the network for p = n_outputs, m = n_inputs (``fit`` does this itself)."""
+        p = positive_int(n_outputs, "n_outputs")
+        m = positive_int(n_inputs, "n_inputs", minimum=0)
+        self._net = _make_network(self.config, p, m, self.threads)
+        self.n_outputs, self.n_inputs = p, m
+        if self.y_scaler is None:
+            self.y_scaler = AffineScaler.identity(p)
+        if self.u_scaler is None:
+            self.u_scaler = AffineScaler.identity(m)
+        return self
+
+    def _require_built(self):
+        if self._net is None:
+            raise ValueError("the network is not built yet; call fit(Y, U, ...) or build(p, m) first")
+        return self._net
+
+    @property
+    def n_parameters(self) -> int:
+        return int(self._require_built().n_parameters)
+
+    @property
+    def latent_dim(self) -> int:
+        return int(self.config["encoder"][-1])
+
+    @property
+    def epochs_done(self) -> int:
+        return int(self._net.epochs_done) if self._net is not None else 0
+
+    # ------------------------------------------------------------------ data
+    def _windows(self, Y, U, name: str = "Y"):
+        ys, us = _trajectories(Y, U, name, "U" if name == "Y" else name + "_U")
+        self._require_built()
+        if ys[0].shape[1] != self.n_outputs:
+            raise ValueError(f"{name}: has {ys[0].shape[1]} output channels, the network has {self.n_outputs}")
+        if us[0].shape[1] != self.n_inputs:
+            raise ValueError(f"U: has {us[0].shape[1]} input channels, the network has {self.n_inputs}")
+        y = self.y_scaler.transform(np.concatenate(ys, axis=0))
+        u = self.u_scaler.transform(np.concatenate(us, axis=0)) if self.n_inputs else np.zeros((sum(len(a) for a in us), 0))
+        suffix, _ = _DTYPES[self.config["dtype"]]
+        return getattr(_core.deep, "Windows" + suffix)(
+            np.ascontiguousarray(y), np.ascontiguousarray(u), [len(a) for a in us],
+            self.n_outputs, self.n_inputs, self.config["n_steps"])
+
+    # ------------------------------------------------------------------ training
+    def fit(self, Y, U, epochs: int, batch_size: int = 128, *, validation=None,
+            callback: Callable[[dict], bool | None] | None = None, progress: bool = False,
+            patience: int | None = None, checkpoint: str | os.PathLike | None = None,
+            checkpoint_every: int = 1, resume: str | os.PathLike | bool | None = None) -> "DeepKoopman":
+        """Train with minibatch Adam until ``epochs`` epochs are done in total.
+
+        Parameters
+        ----------
+        Y : (n_traj, T+1, p) array, (T+1, p) array or list of (T_i+1, p) arrays
+            Output trajectories (physical units).
+        U : (n_traj, T, m) array, (T, m) array or list of (T_i, m) arrays
+            Input trajectories; sample k of U acts between Y[k] and Y[k+1].
+        epochs : int
+            Total number of epochs (a resumed run continues from the checkpoint's count).
+        batch_size : int
+            Windows per minibatch (thesis 128); windows are shuffled every epoch.
+        validation : (Y_val, U_val), optional
+            Evaluated after every epoch (``val_loss`` = L1 + λ1 L2 + λ2 L3, no decay term).
+        callback : callable(report) -> bool | None, optional
+            Called after every epoch with the history entry; return False to stop.
+        progress : bool
+            Show a tqdm progress bar over epochs.
+        patience : int, optional
+            Early stopping: stop when ``val_loss`` (or the training loss without validation)
+            did not improve for ``patience`` epochs, and restore the best weights.
+        checkpoint : path, optional
+            Save the full state (weights, Adam moments, epoch, scalers, history) there every
+            ``checkpoint_every`` epochs and at the end; the file is replaced atomically.
+        resume : path or True, optional
+            Load the state from that checkpoint (True: from ``checkpoint``) and continue.
+
+        Raises
+        ------
+        ValueError
+            Bad data (empty, NaN/inf, inconsistent widths or lengths) or arguments.
+        TrainingDiverged
+            A non-finite loss/gradient; names epoch and batch. The model holds the state at the
+            end of the last complete epoch and the checkpoint file is left as it was.
+        KeyboardInterrupt
+            Ctrl-C: training stops within one minibatch, the model keeps the last complete
+            epoch (``history_`` is up to date), then the interrupt propagates.
+        """
+        epochs = positive_int(epochs, "epochs", minimum=0)
+        batch_size = positive_int(batch_size, "batch_size")
+        checkpoint_every = positive_int(checkpoint_every, "checkpoint_every")
+        if patience is not None:
+            patience = positive_int(patience, "patience")
+        ys, us = _trajectories(Y, U)
+        if resume:
+            path = checkpoint if resume is True else resume
+            if path is None:
+                raise ValueError("resume=True needs checkpoint= (the file to resume from)")
+            self._load_state(path)
+        else:
+            self.y_scaler = AffineScaler.fit(np.concatenate(ys, axis=0), "Y")
+            u_all = np.concatenate(us, axis=0)
+            self.u_scaler = AffineScaler.fit(u_all, "U") if u_all.shape[1] else AffineScaler.identity(0)
+            self._net = None
+            self.history_ = []
+            self.C_ = None
+            self.build(ys[0].shape[1], us[0].shape[1])
+        train = self._windows(ys, us)
+        val = None
+        if validation is not None:
+            if not (isinstance(validation, (tuple, list)) and len(validation) == 2):
+                raise ValueError("validation: expected a pair (Y_val, U_val)")
+            val = self._windows(validation[0], validation[1], name="Y_val")
+        net = self._net
+        cfg = self.config
+        monitor = "val_loss" if val is not None else "loss"
+        best = {"value": math.inf, "theta": None, "epoch": 0}
+        for h in self.history_:
+            if h.get(monitor, math.inf) < best["value"]:
+                best.update(value=h[monitor], epoch=h["epoch"])
+        bar = None
+        if progress:
+            from tqdm.auto import tqdm
+
+            bar = tqdm(total=epochs, initial=net.epochs_done, desc="DeepKoopman", unit="epoch")
+
+        def on_epoch(report: dict) -> bool:
+            entry = dict(report)
+            if val is not None:
+                v = net.evaluate(val)
+                entry["val_loss"] = v["loss"] - v["regularization"]
+                entry["val_reconstruction"] = v["reconstruction"]
+                entry["val_prediction"] = v["prediction"]
+                entry["val_metric"] = v["metric"]
+            self.history_.append(entry)
+            keep_going = True
+            if entry[monitor] < best["value"]:
+                best.update(value=entry[monitor], epoch=entry["epoch"])
+                if patience is not None:
+                    best["theta"] = net.get_parameters()
+            elif patience is not None and entry["epoch"] - best["epoch"] >= patience:
+                keep_going = False
+            if checkpoint is not None and entry["epoch"] % checkpoint_every == 0:
+                self.save(checkpoint)
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix({k: f"{entry[k]:.3g}" for k in ("loss", "val_loss") if k in entry})
+            if callback is not None and callback(entry) is False:
+                keep_going = False
+            return keep_going
+
+        try:
+            net.fit(train, epochs, batch_size, cfg["seed"], cfg["lr"], cfg["betas"][0],
+                    cfg["betas"][1], cfg["eps"], on_epoch, None)
+        finally:
+            if bar is not None:
+                bar.close()
+        if patience is not None and best["theta"] is not None and best["epoch"] != net.epochs_done:
+            net.set_parameters(best["theta"])
+        self._fit_output_map(ys)
+        if checkpoint is not None:
+            self.save(checkpoint)
+        return self
+
+    def _fit_output_map(self, ys, max_samples: int = 50000) -> None:
+        """Least-squares C from encoded (scaled) training states to scaled outputs."""
+        y = self.y_scaler.transform(np.concatenate(ys, axis=0))
+        if y.shape[0] > max_samples:  # deterministic, evenly spread subsample
+            y = y[np.linspace(0, y.shape[0] - 1, max_samples).astype(np.int64)]
+        z = self._net.encode(np.ascontiguousarray(y))
+        sol, *_ = np.linalg.lstsq(z, y, rcond=None)
+        self.C_ = np.ascontiguousarray(sol.T)
+
+    # ------------------------------------------------------------------ inference
+    def encode(self, Y) -> np.ndarray:
+        """ψ(y) of physical outputs Y (n, p) or (p,) → latent (n, N) or (N,)."""
+        net = self._require_built()
+        y = as_array(Y, "Y", ndim=(1, 2))
+        one = y.ndim == 1
+        y2 = np.atleast_2d(y)
+        if y2.shape[1] != self.n_outputs:
+            raise ValueError(f"Y: expected {self.n_outputs} columns, got shape {y.shape}")
+        z = net.encode(np.ascontiguousarray(self.y_scaler.transform(y2)))
+        return z[0] if one else z
+
+    def decode(self, Z) -> np.ndarray:
+        """ψ⁻¹(z) → physical outputs; Z (n, N) or (N,)."""
+        net = self._require_built()
+        z = as_array(Z, "Z", ndim=(1, 2))
+        one = z.ndim == 1
+        z2 = np.atleast_2d(z)
+        if z2.shape[1] != self.latent_dim:
+            raise ValueError(f"Z: expected {self.latent_dim} columns, got shape {z.shape}")
+        y = self.y_scaler.inverse_transform(net.decode(np.ascontiguousarray(z2)))
+        return y[0] if one else y
+
+    def predict(self, Y, U) -> np.ndarray:
+        """One-step predictions ψ⁻¹(K ψ(y_k) + B u_k) for Y (n, p), U (n, m) → (n, p)."""
+        y = as_array(Y, "Y", ndim=2)
+        u = as_array(U, "U", ndim=2)
+        if y.shape[0] != u.shape[0]:
+            raise ValueError(f"Y/U: need the same number of rows, got {y.shape[0]} and {u.shape[0]}")
+        return self.simulate(y, u[:, None, :])[:, 1, :]
+
+    def simulate(self, y0, U, output: str = "decoder") -> np.ndarray:
+        """Roll the model out from y0 under inputs U (physical units).
+
+        Parameters
+        ----------
+        y0 : (p,) or (n_traj, p)
+        U : (T, m) or (n_traj, T, m)
+        output : {"decoder", "linear"}
+            Map latents back through the decoder ψ⁻¹ (the predictor) or through the
+            least-squares linear map ``C_`` (what a LinearModel / MPC sees).
+
+        Returns
+        -------
+        (T+1, p) or (n_traj, T+1, p) outputs, row 0 being the reconstruction of y0.
+        """
+        net = self._require_built()
+        if output not in ("decoder", "linear"):
+            raise ValueError(f"output: expected 'decoder' or 'linear', got {output!r}")
+        y = as_array(y0, "y0", ndim=(1, 2))
+        u = as_array(U, "U", ndim=(2, 3))
+        single = y.ndim == 1
+        if single != (u.ndim == 2):
+            raise ValueError(f"y0/U: give y0 (p,) with U (T, m) or y0 (n, p) with U (n, T, m); got {y.shape} and {u.shape}")
+        y2, u3 = np.atleast_2d(y), (u[None] if single else u)
+        if y2.shape[1] != self.n_outputs:
+            raise ValueError(f"y0: expected {self.n_outputs} channels, got shape {y.shape}")
+        if u3.shape[0] != y2.shape[0] or u3.shape[2] != self.n_inputs:
+            raise ValueError(f"U: expected shape ({y2.shape[0]}, T, {self.n_inputs}), got {u.shape}")
+        z0 = net.encode(np.ascontiguousarray(self.y_scaler.transform(y2)))
+        us = np.ascontiguousarray(self.u_scaler.transform(u3)) if self.n_inputs else np.zeros(u3.shape)
+        Z = net.rollout_latent(z0, us)
+        nb, T1, N = Z.shape
+        if output == "decoder":
+            ys = net.decode(Z.reshape(nb * T1, N))
+        else:
+            if self.C_ is None:
+                raise ValueError("output='linear' needs the least-squares map C_; call fit first")
+            ys = Z.reshape(nb * T1, N) @ self.C_.T
+        out = self.y_scaler.inverse_transform(ys).reshape(nb, T1, self.n_outputs)
+        return out[0] if single else out
+
+    def to_linear_model(self) -> LinearModel:
+        """Export ``z+ = K z + B u, y = C z`` (scaled coordinates) with the encoder as lift.
+
+        ``C`` is the least-squares output map ``C_`` (see the module docstring); the lift is a
+        picklable :class:`EncoderLift` that evaluates ψ on a (1, p) scaled history.
+        """
+        net = self._require_built()
+        if self.C_ is None:
+            raise ValueError("to_linear_model needs a trained model with its output map; call fit first")
+        w = self.get_weights()
+        lift = EncoderLift(self.config, net.get_parameters(), self.n_outputs, self.n_inputs)
+        return LinearModel(w["K"], w["B"], self.C_, y_scaler=self.y_scaler, u_scaler=self.u_scaler,
+                           lift=lift, n_delays=0,
+                           info={"source": "DeepKoopman", "output_map": "lstsq",
+                                 "epochs": self.epochs_done, "config": dict(self.config)})
+
+    # ------------------------------------------------------------------ weights & state
+    def get_weights(self) -> dict[str, np.ndarray]:
+        """Named float64 copies: ``encoder.<l>.weight`` (out, in), ``encoder.<l>.bias`` (out,),
+        ``K`` (N, N), ``B`` (N, m), ``decoder.<l>.weight``, ``decoder.<l>.bias`` (torch.nn.Linear
+        conventions: a layer computes f(W x + b))."""
+        net = self._require_built()
+        theta = net.get_parameters()
+        out = {}
+        for name, rows, cols, off, _ in net.layout:
+            block = theta[off:off + rows * cols].reshape(cols, rows).T  # column-major in θ
+            out[name] = np.ascontiguousarray(block[:, 0] if name.endswith(".bias") else block)
+        return out
+
+    def set_weights(self, weights: dict) -> None:
+        """Set all weights from a dict shaped like :meth:`get_weights` (all keys required)."""
+        net = self._require_built()
+        if not isinstance(weights, dict):
+            raise TypeError(f"weights: expected a dict of arrays, got {type(weights).__name__}")
+        theta = np.empty(net.n_parameters)
+        names = set()
+        for name, rows, cols, off, _ in net.layout:
+            names.add(name)
+            if name not in weights:
+                raise ValueError(f"weights: missing {name!r}")
+            shape = (rows,) if name.endswith(".bias") else (rows, cols)
+            a = as_array(weights[name], f"weights[{name!r}]", shape=shape)
+            theta[off:off + rows * cols] = a.reshape(rows, cols).T.reshape(-1)
+        extra = set(weights) - names
+        if extra:
+            raise ValueError(f"weights: unknown keys {sorted(extra)}")
+        net.set_parameters(theta)
+
+    def loss_and_grad(self, Y, U) -> tuple[dict, dict]:
+        """Loss parts and gradients on (Y, U) taken as one minibatch (all windows).
+
+        Data are scaled with the model's scalers (identity before ``fit``). Returns
+        (losses, grads): losses has ``loss`` (eq. 3.9), ``reconstruction`` (L1),
+        ``prediction`` (L2), ``metric`` (L3), ``regularization`` (R); grads is shaped like
+        :meth:`get_weights`. Meant for tests and diagnostics.
+        """
+        net = self._require_built()
+        losses, g = net.loss_and_grad(self._windows(Y, U))
+        grads = {}
+        for name, rows, cols, off, _ in net.layout:
+            block = g[off:off + rows * cols].reshape(cols, rows).T
+            grads[name] = np.ascontiguousarray(block[:, 0] if name.endswith(".bias") else block)
+        return dict(losses), grads
+
+    def _state(self) -> dict:
+        net = self._require_built()
+        m, v, step = net.get_adam()
+        return {
+            "format": np.array(_FORMAT),
+            "config": np.array(json.dumps(self.config)),
+            "history": np.array(json.dumps(self.history_)),
+            "shape": np.array([self.n_outputs, self.n_inputs], dtype=np.int64),
+            "theta": net.get_parameters(), "adam_m": m, "adam_v": v,
+            "adam_step": np.array(step, dtype=np.int64),
+            "epochs_done": np.array(net.epochs_done, dtype=np.int64),
+            "y_centre": self.y_scaler.centre, "y_half_range": self.y_scaler.half_range,
+            "u_centre": self.u_scaler.centre, "u_half_range": self.u_scaler.half_range,
+            "C": self.C_ if self.C_ is not None else np.zeros((0, 0)),
+        }
+
+    def save(self, path) -> None:
+        """Save weights, optimiser state, scalers, C_ and history to an ``.npz`` file."""
+        _atomic_savez(os.fspath(path), **self._state())
+
+    def _load_state(self, path) -> None:
+        with np.load(os.fspath(path), allow_pickle=False) as f:
+            if str(f["format"]) != _FORMAT:
+                raise ValueError(f"{path}: not a DeepKoopman file (format {str(f['format'])!r})")
+            config = json.loads(str(f["config"]))
+            for key in ("encoder", "decoder", "activation", "dtype", "n_steps"):
+                if key in self.config and config[key] != self.config[key]:
+                    raise ValueError(
+                        f"{path}: checkpoint {key} = {config[key]!r} differs from this model's "
+                        f"{self.config[key]!r}")
+            self.config = config
+            p, m = (int(x) for x in f["shape"])
+            self.y_scaler = AffineScaler(np.array(f["y_centre"]), np.array(f["y_half_range"]))
+            self.u_scaler = AffineScaler(np.array(f["u_centre"]), np.array(f["u_half_range"]))
+            self._net = None
+            self.build(p, m)
+            self._net.set_parameters(np.array(f["theta"]))
+            self._net.set_adam(np.array(f["adam_m"]), np.array(f["adam_v"]), int(f["adam_step"]))
+            self._net.epochs_done = int(f["epochs_done"])
+            C = np.array(f["C"])
+            self.C_ = C if C.size else None
+            self.history_ = json.loads(str(f["history"]))
+
+    @classmethod
+    def load(cls, path, threads: int = 1) -> "DeepKoopman":
+        """Rebuild a model saved with :meth:`save` (or a training checkpoint)."""
+        model = cls.__new__(cls)
+        model.config = {}
+        model.threads = int(threads)
+        model._net = None
+        model.y_scaler = model.u_scaler = None
+        model.C_ = None
+        model.history_ = []
+        model._load_state(path)
+        return model
+
+    def __repr__(self) -> str:
+        c = self.config
+        return (f"DeepKoopman(encoder={c['encoder']}, decoder={c['decoder']}, lambda1={c['lambda1']}, "
+                f"lambda2={c['lambda2']}, n_steps={c['n_steps']}, activation={c['activation']!r}, "
+                f"dtype={c['dtype']!r}, epochs_done={self.epochs_done})")
