@@ -1,5 +1,7 @@
 #include "softkoop/koopman/deep/activation.hpp"
 
+#include "softkoop/common/errors.hpp"
+
 namespace softkoop::koopman::deep {
 
 Activation parse_activation(const std::string& name) {

@@ -5,6 +5,7 @@
 #include <sstream>
 
 #include "softkoop/common/checks.hpp"
+#include "softkoop/koopman/deep/kernels.hpp"
 
 namespace softkoop::koopman::deep {
 
@@ -136,17 +137,16 @@ MatT<S> KoopmanAutoencoder<S>::rollout_latent(const Mat& Z0, const Mat& U, Index
 template <class S>
 void mlp_forward(const VecT<S>& theta, const std::vector<DenseLayer>& layers, const MatT<S>& x,
                  std::vector<MatT<S>>& acts) {
+  const auto& k = kernels::table<S>();
   acts.resize(layers.size() + 1);
   acts[0] = x;
   for (std::size_t l = 0; l < layers.size(); ++l) {
     const DenseLayer& L = layers[l];
-    Eigen::Map<const MatT<S>> W(theta.data() + L.w_offset, L.out, L.in);
-    Eigen::Map<const VecT<S>> b(theta.data() + L.b_offset, L.out);
     MatT<S>& a = acts[l + 1];
     a.resize(L.out, x.cols());
-    a.noalias() = W * acts[l];
-    a.colwise() += b;
-    apply_activation(L.activation, a);
+    k.gemm(false, false, L.out, x.cols(), L.in, theta.data() + L.w_offset, L.out, acts[l].data(),
+           L.in, a.data(), L.out, false);
+    k.bias_activate(L.activation, a.data(), L.out, x.cols(), theta.data() + L.b_offset);
   }
 }
 
@@ -154,18 +154,19 @@ template <class S>
 void mlp_backward(const VecT<S>& theta, const std::vector<DenseLayer>& layers,
                   const std::vector<MatT<S>>& acts, MatT<S>& g, VecT<S>& grad,
                   bool need_input_grad) {
+  const auto& k = kernels::table<S>();
+  const Index n = g.cols();
   MatT<S> g_in;
   for (std::size_t l = layers.size(); l-- > 0;) {
     const DenseLayer& L = layers[l];
-    scale_by_derivative(L.activation, g, acts[l + 1]);  // g is now ∂L/∂(W x + b)
-    Eigen::Map<MatT<S>> gW(grad.data() + L.w_offset, L.out, L.in);
-    Eigen::Map<VecT<S>> gb(grad.data() + L.b_offset, L.out);
-    gW.noalias() += g * acts[l].transpose();
-    gb.noalias() += g.rowwise().sum();
+    k.activation_backward(L.activation, g.data(), acts[l + 1].data(), g.size());  // ∂L/∂(Wx+b)
+    k.gemm(false, true, L.out, L.in, n, g.data(), L.out, acts[l].data(), L.in,
+           grad.data() + L.w_offset, L.out, true);  // ∂W += g xᵀ
+    Eigen::Map<VecT<S>>(grad.data() + L.b_offset, L.out).noalias() += g.rowwise().sum();
     if (l > 0 || need_input_grad) {
-      Eigen::Map<const MatT<S>> W(theta.data() + L.w_offset, L.out, L.in);
-      g_in.resize(L.in, g.cols());
-      g_in.noalias() = W.transpose() * g;
+      g_in.resize(L.in, n);
+      k.gemm(true, false, L.in, n, L.out, theta.data() + L.w_offset, L.out, g.data(), L.out,
+             g_in.data(), L.in, false);  // ∂x = Wᵀ g
       g.swap(g_in);
     }
   }

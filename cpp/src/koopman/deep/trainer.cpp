@@ -68,6 +68,8 @@ typename Trainer<S>::Sums Trainer<S>::forward_all(const TrajectoryWindows<S>& da
   const Vec& theta = model_.parameters();
   const auto K = model_.koopman_matrix();
   const auto B = model_.input_matrix();
+  const Index m = model_.architecture().n_inputs;
+  const auto& k = kernels::table<S>();
   pool_->run([&](int t) {
     Workspace& w = *work_[static_cast<std::size_t>(t)];
     w.begin = n * t / T;
@@ -84,10 +86,10 @@ typename Trainer<S>::Sums Trainer<S>::forward_all(const TrajectoryWindows<S>& da
     w.dec_in.resize(N, (S_ + 2) * c);
     w.dec_in.leftCols(2 * c) = w.enc_acts.back();
     for (int j = 1; j <= S_; ++j) {
-      const Index prev = (j == 1) ? 0 : (j) * c;
-      auto zj = w.dec_in.middleCols((1 + j) * c, c);
-      zj.noalias() = K * w.dec_in.middleCols(prev, c);
-      zj.noalias() += B * w.Us[j - 1];
+      const Index prev = (j == 1) ? 0 : j * c;
+      S* zj = w.dec_in.data() + (1 + j) * c * N;
+      k.gemm(false, false, N, c, N, K.data(), N, w.dec_in.data() + prev * N, N, zj, N, false);
+      k.gemm(false, false, N, c, m, B.data(), N, w.Us[j - 1].data(), m, zj, N, true);
     }
     mlp_forward(theta, model_.decoder_layers(), w.dec_in, w.dec_acts);
     const Mat& D = w.dec_acts.back();
@@ -140,6 +142,7 @@ void Trainer<S>::backward_all(const Sums& s, Index n, Vec& grad) {
   const Index np = model_.n_parameters();
   const Index koff = model_.koopman_offset(), boff = model_.input_offset();
   const Index N = model_.latent(), m = model_.architecture().n_inputs;
+  const auto& k = kernels::table<S>();
   pool_->run([&](int t) {
     Workspace& w = *work_[static_cast<std::size_t>(t)];
     w.grad.setZero(np);
@@ -159,11 +162,13 @@ void Trainer<S>::backward_all(const Sums& s, Index n, Vec& grad) {
     w.g_z = w.g_dec.middleCols((1 + S_) * c, c);
     for (int j = S_; j >= 1; --j) {
       const Index prev = (j == 1) ? 0 : j * c;
-      gK.noalias() += w.g_z * w.dec_in.middleCols(prev, c).transpose();
-      if (m > 0) gB.noalias() += w.g_z * w.Us[j - 1].transpose();
-      w.g_tmp.resize(N, c);
-      w.g_tmp.noalias() = K.transpose() * w.g_z;
-      w.g_tmp += w.g_dec.middleCols(prev, c);
+      k.gemm(false, true, N, N, c, w.g_z.data(), N, w.dec_in.data() + prev * N, N, gK.data(), N,
+             true);  // ∂K += g Z_{j-1}ᵀ
+      k.gemm(false, true, N, m, c, w.g_z.data(), N, w.Us[j - 1].data(), m, gB.data(), N,
+             true);  // ∂B += g U_{j-1}ᵀ
+      w.g_tmp = w.g_dec.middleCols(prev, c);
+      k.gemm(true, false, N, c, N, K.data(), N, w.g_z.data(), N, w.g_tmp.data(), N,
+             true);  // ∂Z_{j-1} = direct + Kᵀ g
       w.g_z.swap(w.g_tmp);
     }
     w.g_enc.resize(N, 2 * c);

@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "softkoop/koopman/deep/activation.hpp"
+#include "softkoop/koopman/deep/kernels.hpp"
 
 namespace softkoop::koopman::deep {
 
