@@ -267,6 +267,15 @@ void bind_deep(py::module_& root) {
       PyErr_SetObject(diverged, inst.ptr());
     }
   });
+  m.def(
+      "kernel_isa",
+      [](const std::string& dtype) -> std::string {
+        if (dtype == "float64") return kd::kernels::table<double>().isa;
+        if (dtype == "float32") return kd::kernels::table<float>().isa;
+        throw InvalidArgument("dtype: expected 'float64' or 'float32', got '" + dtype + "'");
+      },
+      py::arg("dtype") = "float64",
+      "Instruction set of the dense kernels in use ('avx2+fma' or 'generic').");
   bind_precision<double>(m, "64");
   bind_precision<float>(m, "32");
 }

@@ -8,31 +8,7 @@
 // with the portable instantiations used elsewhere in the library by the linker; the kernel
 // templates themselves have internal linkage (kernels_impl.hpp). Nothing from this unit runs
 // unless cpu_has_avx2_fma() said so.
-// Standard headers first, with the baseline ISA: their inline functions may be merged with
-// other units' copies, so they must not be compiled for AVX2 (include guards keep Eigen from
-// re-including them below the pragma).
-#include <algorithm>
-#include <array>
-#include <cassert>
-#include <cerrno>
-#include <climits>
-#include <cmath>
-#include <complex>
-#include <cstddef>
-#include <cstdlib>
-#include <cstring>
-#include <functional>
-#include <iosfwd>
-#include <iostream>
-#include <limits>
-#include <map>
-#include <memory>
-#include <new>
-#include <sstream>
-#include <string>
-#include <thread>
-#include <type_traits>
-#include <utility>
+#include "kernels_baseline_std.hpp"
 
 #if defined(__GNUC__) && !defined(__clang__) && (defined(__x86_64__) || defined(__i386__)) && \
     !defined(__AVX2__)

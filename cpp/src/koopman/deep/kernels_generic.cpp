@@ -1,6 +1,6 @@
 // Portable build of the dense kernels, plus the run-time selection of the best build.
 #include <cstdlib>
-#include <cstring>
+#include <string>
 
 #include "kernels_impl.hpp"
 
@@ -30,7 +30,7 @@ namespace {
 bool use_avx2() {
   static const bool use = [] {
     const char* env = std::getenv("SOFTKOOP_DEEP_ISA");
-    if (env && std::strcmp(env, "generic") == 0) return false;
+    if (env && std::string(env) == "generic") return false;
     return cpu_has_avx2_fma();
   }();
   return use;

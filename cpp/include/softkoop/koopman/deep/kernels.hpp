@@ -4,7 +4,8 @@
 // default flags) and one compiled for AVX2 + FMA; `table<S>()` picks the AVX2 build when the
 // CPU supports it (checked once at run time), so the library stays portable while training
 // gets the vector width of the machine. SOFTKOOP_DEEP_ISA=generic in the environment forces
-// the portable build (used to compare both).
+// the portable build (used to compare both). An AVX-512 build of Eigen 3.4 was measured no
+// faster for these layer sizes (2.83 vs 2.81 ms per arm minibatch, float64) and is not kept.
 
 #include <cstddef>
 
