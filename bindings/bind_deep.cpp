@@ -14,11 +14,39 @@ namespace {
 
 namespace kd = softkoop::koopman::deep;
 
+// A C-contiguous float64 view/copy of `a` after checking dtype and shape. The dtype test is
+// by equivalence, not identity: float64 arrays that went through pickle carry a distinct
+// (equal) dtype object, which common.hpp's check_array (identity test) rejects.
+py::array_t<double, py::array::c_style> checked_f64(const py::array& a, const char* name,
+                                                    std::initializer_list<py::ssize_t> shape) {
+  if (!a.dtype().equal(py::dtype::of<double>())) {
+    std::ostringstream os;
+    os << name << ": expected a float64 array, got dtype " << std::string(py::str(a.dtype()))
+       << "; convert with np.asarray(" << name << ", dtype=np.float64)";
+    throw InvalidArgument(os.str());
+  }
+  if (a.ndim() != static_cast<py::ssize_t>(shape.size())) {
+    std::ostringstream os;
+    os << name << ": expected a " << shape.size() << "-D array, got shape " << shape_str(a);
+    throw InvalidArgument(os.str());
+  }
+  py::ssize_t i = 0;
+  for (py::ssize_t want : shape) {
+    if (want >= 0 && a.shape(i) != want) {
+      std::ostringstream os;
+      os << name << ": expected size " << want << " along axis " << i << ", got shape "
+         << shape_str(a);
+      throw InvalidArgument(os.str());
+    }
+    ++i;
+  }
+  return py::array_t<double, py::array::c_style>::ensure(a);
+}
+
 // Copy a (n, k) float64 array into a (k × n) core matrix of scalar S.
 template <class S>
 kd::MatT<S> samples_to_matrix(const py::array& a, const char* name, py::ssize_t k) {
-  check_array(a, name, {-1, k});
-  auto c = py::array_t<double, py::array::c_style>::ensure(a);
+  auto c = checked_f64(a, name, {-1, k});
   Eigen::Map<const MatX> M(c.data(), c.shape(1), c.shape(0));
   return M.template cast<S>();
 }
@@ -40,8 +68,8 @@ py::array_t<double> vector_to_array(const kd::VecT<S>& v) {
 
 template <class S>
 kd::VecT<S> array_to_vector(const py::array& a, const char* name, py::ssize_t n) {
-  auto v = as_vector(a, name, n);
-  return v.template cast<S>();
+  auto c = checked_f64(a, name, {n});
+  return Eigen::Map<const VecX>(c.data(), n).template cast<S>();
 }
 
 py::dict parts_to_dict(const kd::LossParts& L) {
@@ -229,12 +257,11 @@ void bind_precision(py::module_& m, const std::string& suffix) {
       .def("rollout_latent",
            [](const Net& n, const py::array& Z0, const py::array& U) {
              const Index N = n.model.latent(), m_in = n.model.architecture().n_inputs;
-             check_array(U, "U", {-1, -1, m_in});
+             auto uc = checked_f64(U, "U", {-1, -1, m_in});
              auto z0 = samples_to_matrix<S>(Z0, "z0", N);
-             if (U.shape(0) != z0.cols())
+             if (uc.shape(0) != z0.cols())
                throw InvalidArgument("U: expected one input sequence per initial state");
-             const Index T = U.shape(1);
-             auto uc = py::array_t<double, py::array::c_style>::ensure(U);
+             const Index T = uc.shape(1);
              kd::MatT<S> u = Eigen::Map<const MatX>(uc.data(), m_in, z0.cols() * T).cast<S>();
              auto Z = without_gil([&] { return n.model.rollout_latent(z0, u, T); });
              py::array_t<double> out({static_cast<py::ssize_t>(z0.cols()),

@@ -86,10 +86,10 @@ def _trajectories(Y, U, name_y: str = "Y", name_u: str = "U"):
 def _atomic_savez(path: str, **arrays) -> None:
     """Write an npz so that an existing file is replaced only by a complete new one."""
     directory = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(dir=directory, suffix=".npz.tmp")
-    os.close(fd)
+    fd, tmp = tempfile.mkstemp(dir=directory, suffix=".tmp")
     try:
-        np.savez(tmp, **arrays)
+        with os.fdopen(fd, "wb") as f:  # a file object: np.savez would append ".npz" to a name
+            np.savez(f, **arrays)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -546,6 +546,8 @@ class DeepKoopman:
                     raise ValueError(
                         f"{path}: checkpoint {key} = {config[key]!r} differs from this model's "
                         f"{self.config[key]!r}")
+            if self.config:  # resuming: the optimisation settings of this object win
+                config.update({k: v for k, v in self.config.items() if k not in ("seed",)})
             self.config = config
             p, m = (int(x) for x in f["shape"])
             self.y_scaler = AffineScaler(np.array(f["y_centre"]), np.array(f["y_half_range"]))

@@ -44,26 +44,37 @@ template <class S>
 void bias_activate_impl(Activation act, S* a, Index rows, Index cols, const S* bias) {
   Eigen::Map<MatS<S>> x(a, rows, cols);
   x.colwise() += Eigen::Map<const Eigen::Matrix<S, Eigen::Dynamic, 1>>(bias, rows);
-  auto v = x.array();
-  // Formulas are written with min/max/exp only: Eigen 3.4 does not vectorise select() nor
-  // double tanh/expm1, and these are the element-wise hot spots of training.
-  switch (act) {
-    case Activation::Identity: return;
-    case Activation::Tanh:
-      if constexpr (std::is_same_v<S, float>) {
-        v = v.tanh();
-      } else {
-        // tanh x = 1 − 2 / (e^{2x} + 1): absolute error ~1 ulp of 1; ±1 exactly at overflow.
-        v = S(1) - S(2) / ((S(2) * v).exp() + S(1));
-      }
-      return;
-    case Activation::Elu:
-      // ELU(x) = max(x, 0) + (e^{min(x, 0)} − 1): x for x > 0 (exactly), eˣ − 1 otherwise;
-      // its absolute error near 0 (half an ulp of 1) is that of expm1.
-      v = v.max(S(0)) + (v.min(S(0)).exp() - S(1));
-      return;
-    case Activation::Relu: v = v.max(S(0)); return;
+  if (act == Activation::Identity) return;
+  if (act == Activation::Relu) {
+    x = x.cwiseMax(S(0));
+    return;
   }
+  // tanh and ELU run on a buffer allocated by this unit (aligned to its packet size): Eigen
+  // splits a loop into a scalar head up to the first aligned address and packets after it, and
+  // scalar and packet exp round differently, so working in place would make results depend on
+  // where the caller's buffer happens to be allocated. With the buffer they depend on the data
+  // only (bitwise reproducible training and resume).
+  using Arr = Eigen::Array<S, Eigen::Dynamic, 1>;
+  static thread_local Arr buf;
+  const Index size = rows * cols;
+  if (buf.size() < size) buf.resize(size);
+  auto v = buf.head(size);
+  v = Eigen::Map<const Arr>(a, size);
+  // Formulas use min/max/exp only: Eigen 3.4 vectorises neither select() nor double tanh and
+  // expm1, and these are the element-wise hot spots of training.
+  if (act == Activation::Tanh) {
+    if constexpr (std::is_same_v<S, float>) {
+      v = v.tanh();
+    } else {
+      // tanh x = 1 − 2 / (e^{2x} + 1): absolute error ~1 ulp of 1; ±1 exactly at overflow.
+      v = S(1) - S(2) / ((S(2) * v).exp() + S(1));
+    }
+  } else {
+    // ELU(x) = max(x, 0) + (e^{min(x, 0)} − 1): x for x > 0 (exactly), eˣ − 1 otherwise;
+    // its absolute error near 0 (half an ulp of 1) is that of expm1.
+    v = v.max(S(0)) + (v.min(S(0)).exp() - S(1));
+  }
+  Eigen::Map<Arr>(a, size) = v;
 }
 
 template <class S>
