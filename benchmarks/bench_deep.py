@@ -7,6 +7,9 @@ case, dtype, threads, ms_per_epoch for softkoop and torch, samples_per_s, ratio
 with process CPU time, less sensitive to other load on a shared machine). Median of repeats.
 
     PYTHONPATH=python python benchmarks/bench_deep.py [--quick]
+
+With ``--accuracy DATA.npz`` it instead trains the thesis arm network on a data set made by the
+rod engine and reports 300-step rollout errors against linear EDMD on the same split.
 """
 from __future__ import annotations
 
@@ -133,11 +136,110 @@ def bench_case(name, dtype, threads, S, repeats, epochs_per_repeat=1):
             "machine": f"{platform.processor() or platform.machine()}, 2 cores shared"}
 
 
+# ---------------------------------------------------------------------------------- accuracy
+def edmd_delay_rollout(Ytr, Utr, Yte, Ute, ridge=1e-8):
+    """Linear EDMD with one delay (thesis arm: ζ = [y_k, y_{k-1}, u_{k-1}], ψ = [ζ; 1], C = [I 0]),
+    least squares on scaled data, rolled out from the two first test samples (physical units)."""
+    lo, hi = Ytr.min(axis=(0, 1)), Ytr.max(axis=(0, 1))
+    c, h = (hi + lo) / 2, np.where(hi - lo > 1e-12, (hi - lo) / 2, 1.0)
+    ys, yt = (Ytr - c) / h, (Yte - c) / h
+
+    def lift(y_k, y_km1, u_km1):
+        return np.concatenate([y_k, y_km1, u_km1, np.ones(y_k.shape[:-1] + (1,))], axis=-1)
+
+    Z = lift(ys[:, 1:-1], ys[:, :-2], Utr[:, :-1])            # ζ_k for k = 1..T-1
+    V = np.concatenate([Z, Utr[:, 1:]], axis=-1).reshape(-1, Z.shape[-1] + Utr.shape[-1])
+    target = ys[:, 2:].reshape(-1, ys.shape[-1])                # y_{k+1}
+    G = np.linalg.solve(V.T @ V + ridge * np.eye(V.shape[1]), V.T @ target)
+    y_prev, y_cur = yt[:, 0], yt[:, 1]
+    out = [yt[:, 0], yt[:, 1]]
+    for k in range(1, Ute.shape[1]):
+        y_next = np.concatenate([lift(y_cur, y_prev, Ute[:, k - 1]), Ute[:, k]], axis=-1) @ G
+        y_prev, y_cur = y_cur, y_next
+        out.append(y_next)
+    return np.stack(out, axis=1) * h + c
+
+
+def accuracy(args):
+    d = np.load(args.data)
+    Y, U = d["Y"], d["U"]
+    n = Y.shape[0]
+    rng = np.random.default_rng(0)
+    perm = rng.permutation(n)
+    n_tr = int(round(0.8 * n))
+    tr, te = np.sort(perm[:n_tr]), np.sort(perm[n_tr:])
+    Ytr, Utr, Yte, Ute = Y[tr], U[tr], Y[te], U[te]
+    if args.max_train:
+        Ytr, Utr = Ytr[: args.max_train], Utr[: args.max_train]
+    model = DeepKoopman([72, 72, 72, 48], [48, 72, 72, 72], lambda1=3.0, lambda2=0.4,
+                        n_steps=args.n_steps, n_delays=args.n_delays, activation=args.activation, lr=args.lr,
+                        dtype=args.dtype, threads=args.threads, seed=0)
+    d = args.n_delays
+    h0 = Yte[:, :d + 1] if d else Yte[:, 0]  # initial history; the rollout covers samples d..T
+    Yref = Yte[:, d:]
+    t0 = time.perf_counter()
+    curve = []
+
+    def cb(e):
+        if e["epoch"] % args.eval_every == 0 or e["epoch"] == args.epochs:
+            pred = model.simulate(h0, Ute[:, d:])
+            rm = float(np.sqrt(np.mean((pred - Yref) ** 2)))
+            curve.append({"epoch": e["epoch"], "train_loss": e["loss"], "val_loss": e.get("val_loss"),
+                          "test_rmse_300": rm, "elapsed_s": round(time.perf_counter() - t0, 1)})
+            print(json.dumps({"case": "arm_learning_curve", **curve[-1]}), flush=True)
+        return time.perf_counter() - t0 < args.budget_s
+
+    model.fit(Ytr, Utr, epochs=args.epochs, batch_size=128, validation=(Yte[:, :51], Ute[:, :50]),
+              callback=cb, checkpoint=args.checkpoint, checkpoint_every=5,
+              resume=args.checkpoint if args.resume else None)
+    train_s = time.perf_counter() - t0
+    pred = model.simulate(h0, Ute[:, d:])
+    lin = model.simulate(h0, Ute[:, d:], output="linear")
+    edmd = edmd_delay_rollout(Ytr, Utr, Yte, Ute)[:, d:]
+    Yte = Yref
+    err = pred - Yte
+    res = {"case": "arm_accuracy", "n_train": int(Ytr.shape[0]), "n_test": int(Yte.shape[0]),
+           "T": int(Ute.shape[1]) - d, "epochs": model.epochs_done, "n_steps": args.n_steps,
+           "n_delays": d,
+           "dtype": args.dtype, "activation": args.activation, "train_seconds": round(train_s, 1),
+           "rmse_decoder": float(np.sqrt(np.mean(err ** 2))), "max_abs_decoder": float(np.abs(err).max()),
+           "rmse_linear_C": float(np.sqrt(np.mean((lin - Yte) ** 2))),
+           "max_abs_linear_C": float(np.abs(lin - Yte).max()),
+           "rmse_edmd_delay1": float(np.sqrt(np.mean((edmd - Yte) ** 2))),
+           "max_abs_edmd_delay1": float(np.abs(edmd - Yte).max()),
+           "rmse_per_tracking_point": np.sqrt(np.mean(err.reshape(*err.shape[:2], -1, 3) ** 2, axis=(0, 1, 3))).round(5).tolist()}
+    res["ratio"] = res["rmse_edmd_delay1"] / res["rmse_decoder"]
+    print(json.dumps(res), flush=True)
+    if args.save:
+        model.save(args.save)
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="arm only, fewer repeats")
     ap.add_argument("--cases", default="arm,grid")
+    ap.add_argument("--accuracy", metavar="DATA.npz",
+                    help="instead of timing: train the thesis arm network on Y (n, T+1, 18), "
+                         "U (n, T, 10) with an 80/20 split by trajectory and report 300-step "
+                         "rollout errors vs linear EDMD (long: minutes to hours)")
+    ap.add_argument("--epochs", type=int, default=200)
+    ap.add_argument("--n-steps", type=int, default=1)
+    ap.add_argument("--n-delays", type=int, default=0)
+    ap.add_argument("--activation", default="elu")
+    ap.add_argument("--lr", type=float, default=1e-3)
+    ap.add_argument("--dtype", default="float32")
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--eval-every", type=int, default=5)
+    ap.add_argument("--budget-s", type=float, default=1e9, help="stop after this training time")
+    ap.add_argument("--max-train", type=int, default=0, help="use only this many training trajectories")
+    ap.add_argument("--checkpoint", default=None)
+    ap.add_argument("--resume", action="store_true")
+    ap.add_argument("--save", default=None)
     args = ap.parse_args()
+    if args.accuracy:
+        args.data = args.accuracy
+        accuracy(args)
+        return
     repeats = 3 if args.quick else 5
     for name in args.cases.split(","):
         for dtype in ("float32", "float64"):

@@ -268,3 +268,26 @@ def test_progress_bar_and_predict():
     one = m.predict(Y[0, :-1], U[0])
     roll = m.simulate(Y[0, :-1], U[0][:, None, :])[:, 1]
     np.testing.assert_allclose(one, roll, rtol=1e-14)
+
+
+def test_delays_recover_velocity_from_positions_and_export_a_delay_lift():
+    # Output x only: x_k alone does not determine x_{k+1}; [x_k, x_{k-1}] does (nearly).
+    Y, U = duffing(40, 60, seed=14)
+    Yv, Uv = duffing(10, 60, seed=15)
+    Y, Yv = Y[:, :, :1], Yv[:, :, :1]
+    errs = {}
+    for d in (0, 1):
+        m = DeepKoopman([24, 24, 8], [8, 24, 24], n_steps=5, n_delays=d, lr=3e-3, seed=0)
+        m.fit(Y, U, epochs=30, batch_size=64)
+        h0 = Yv[:, :d + 1] if d else Yv[:, 0]
+        pred = m.simulate(h0, Uv[:, d:d + 10])
+        errs[d] = np.sqrt(np.mean((pred - Yv[:, d:d + 11]) ** 2))
+    assert errs[1] < 0.5 * errs[0], errs
+    lm = m.to_linear_model()
+    assert lm.n_delays == 1
+    z0 = lm.lift_history(Yv[0, :2], Uv[0, :1])
+    np.testing.assert_allclose(z0, m.encode(np.concatenate([Yv[0, 1], Yv[0, 0]])), rtol=1e-14)
+    ys = lm.y_scaler.inverse_transform(lm.simulate(z0, lm.u_scaler.transform(Uv[0, 1:11])))
+    np.testing.assert_allclose(ys, m.simulate(Yv[0, :2], Uv[0, 1:11], output="linear"), rtol=1e-10, atol=1e-12)
+    with pytest.raises(ValueError, match="history rows"):
+        m.simulate(Yv[0, :3], Uv[0, :5])

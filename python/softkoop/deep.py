@@ -12,6 +12,12 @@ Coordinates: y and u are scaled channel-wise to [-1, 1] (:class:`AffineScaler` f
 training data, koopman_mpc.md §1) and the network works in scaled coordinates; every public
 method takes and returns physical units.
 
+Delays: with ``n_delays = d > 0`` the encoder input is the stacked history
+``x_k = [y_k, y_{k-1}, …, y_{k-d}]`` (p(d+1) values; the decoder reconstructs all of it and
+y_k is its first block). Outputs that are positions only (the arm's tracking points) do not
+determine the velocity, so a static ψ(y_k) cannot predict y_{k+1}; one delay supplies it, as
+the delay state of EDMD does (koopman_mpc.md §2). ``d = 0`` is the thesis network.
+
 Linear output map for control: the latent state does not contain y, so ``to_linear_model``
 uses ``C`` fitted by least squares from encoded training states to scaled outputs,
 ``C = argmin Σ_k ‖y_k − C ψ(y_k)‖²`` (computed after training and stored as ``C_``). The
@@ -98,10 +104,11 @@ def _atomic_savez(path: str, **arrays) -> None:
 
 
 class EncoderLift:
-    """Picklable ``lift(y_hist, u_hist) -> z`` for :class:`LinearModel` (n_delays = 0).
+    """Picklable ``lift(y_hist, u_hist) -> z`` for :class:`LinearModel`.
 
     Holds the architecture and the parameter vector; the C++ network is rebuilt on first use
-    (and after unpickling). ``y_hist`` is (1, p) scaled, ``u_hist`` is (0, m) and unused.
+    (and after unpickling). ``y_hist`` is (n_delays + 1, p) scaled, oldest first; ``u_hist``
+    (n_delays, m) is not used by the encoder.
     """
 
     def __init__(self, config: dict, theta: np.ndarray, n_outputs: int, n_inputs: int):
@@ -113,7 +120,8 @@ class EncoderLift:
 
     def _network(self):
         if self._net is None:
-            self._net = _make_network(self.config, self.n_outputs, self.n_inputs, threads=1)
+            p_net = self.n_outputs * (int(self.config.get("n_delays", 0)) + 1)
+            self._net = _make_network(self.config, p_net, self.n_inputs, threads=1)
             self._net.set_parameters(self.theta)
         return self._net
 
@@ -121,7 +129,10 @@ class EncoderLift:
         y = as_array(y_hist, "y_hist", ndim=2)
         if y.shape[1] != self.n_outputs:
             raise ValueError(f"y_hist: expected {self.n_outputs} columns, got shape {y.shape}")
-        return self._network().encode(y[-1:])[0]
+        d = int(self.config.get("n_delays", 0))
+        if y.shape[0] != d + 1:
+            raise ValueError(f"y_hist: expected {d + 1} rows (n_delays + 1), got shape {y.shape}")
+        return self._network().encode(np.ascontiguousarray(y[::-1].reshape(1, -1)))[0]
 
     def __getstate__(self):
         state = dict(self.__dict__)
@@ -154,6 +165,8 @@ class DeepKoopman:
         l2 weight decay: adds ``weight_decay / 2 · Σ‖W‖²`` over all weight matrices, K and B.
     n_steps : int
         Rollout length S of the multi-step prediction loss L2 (S = 1: the thesis' one-step form).
+    n_delays : int
+        Past outputs stacked into the encoder input (module docstring); 0 = thesis network.
     activation : {"elu", "tanh", "relu", "identity"}
         Hidden-layer activation (the last encoder and decoder layers are linear).
     lr, betas, eps : Adam hyper-parameters (torch.optim.Adam semantics, bias-corrected).
@@ -167,7 +180,7 @@ class DeepKoopman:
 
     def __init__(self, encoder=(72, 72, 72, 48), decoder=(48, 72, 72, 72), *, lambda1: float = 3.0,
                  lambda2: float = 0.4, weight_decay: float = 0.0, n_steps: int = 1,
-                 activation: str = "elu", lr: float = 1e-3, betas=(0.9, 0.999), eps: float = 1e-8,
+                 n_delays: int = 0, activation: str = "elu", lr: float = 1e-3, betas=(0.9, 0.999), eps: float = 1e-8,
                  dtype: str = "float64", threads: int = 1, seed: int = 0):
         enc = _widths(encoder, "encoder")
         dec = _widths(decoder, "decoder")
@@ -193,6 +206,7 @@ class DeepKoopman:
             "lambda2": positive_float(lambda2, "lambda2", allow_zero=True),
             "weight_decay": positive_float(weight_decay, "weight_decay", allow_zero=True),
             "n_steps": positive_int(n_steps, "n_steps"),
+            "n_delays": positive_int(n_delays, "n_delays", minimum=0),
             "activation": activation, "lr": positive_float(lr, "lr"), "betas": [b1, b2],
             "eps": positive_float(eps, "eps"), "dtype": dtype, "seed": int(seed),
         }
@@ -212,7 +226,7 @@ class DeepKoopman:
         """Create the network for p = n_outputs, m = n_inputs (``fit`` does this itself)."""
         p = positive_int(n_outputs, "n_outputs")
         m = positive_int(n_inputs, "n_inputs", minimum=0)
-        self._net = _make_network(self.config, p, m, self.threads)
+        self._net = _make_network(self.config, p * (self.n_delays + 1), m, self.threads)
         self.n_outputs, self.n_inputs = p, m
         if self.y_scaler is None:
             self.y_scaler = AffineScaler.identity(p)
@@ -230,6 +244,30 @@ class DeepKoopman:
         return int(self._require_built().n_parameters)
 
     @property
+    def n_delays(self) -> int:
+        return int(self.config.get("n_delays", 0))
+
+    def _stack(self, ys_scaled, us_scaled):
+        """Delay-stack scaled trajectories: x_k = [y_k, …, y_{k-d}] for k = d..T, inputs u_d.."""
+        d = self.n_delays
+        if d == 0:
+            return ys_scaled, us_scaled
+        xs, vs = [], []
+        for i, (y, u) in enumerate(zip(ys_scaled, us_scaled)):
+            if y.shape[0] <= d:
+                raise ValueError(f"Y[{i}]: {y.shape[0]} samples, n_delays = {d} needs more than {d}")
+            T1 = y.shape[0] - d
+            xs.append(np.concatenate([y[d - j:d - j + T1] for j in range(d + 1)], axis=1))
+            vs.append(u[d:])
+        return xs, vs
+
+    def _scale_stacked(self, x):
+        """Scale rows of stacked physical histories (n, p(d+1)) block by block."""
+        p = self.n_outputs
+        return np.concatenate([self.y_scaler.transform(x[:, j * p:(j + 1) * p])
+                               for j in range(self.n_delays + 1)], axis=1)
+
+    @property
     def latent_dim(self) -> int:
         return int(self.config["encoder"][-1])
 
@@ -245,12 +283,13 @@ class DeepKoopman:
             raise ValueError(f"{name}: has {ys[0].shape[1]} output channels, the network has {self.n_outputs}")
         if us[0].shape[1] != self.n_inputs:
             raise ValueError(f"U: has {us[0].shape[1]} input channels, the network has {self.n_inputs}")
-        y = self.y_scaler.transform(np.concatenate(ys, axis=0))
-        u = self.u_scaler.transform(np.concatenate(us, axis=0)) if self.n_inputs else np.zeros((sum(len(a) for a in us), 0))
+        xs, vs = self._stack([self.y_scaler.transform(y) for y in ys],
+                             [self.u_scaler.transform(u) if self.n_inputs else u for u in us])
         suffix, _ = _DTYPES[self.config["dtype"]]
         return getattr(_core.deep, "Windows" + suffix)(
-            np.ascontiguousarray(y), np.ascontiguousarray(u), [len(a) for a in us],
-            self.n_outputs, self.n_inputs, self.config["n_steps"])
+            np.ascontiguousarray(np.concatenate(xs, axis=0)),
+            np.ascontiguousarray(np.concatenate(vs, axis=0)), [len(a) for a in vs],
+            self.n_outputs * (self.n_delays + 1), self.n_inputs, self.config["n_steps"])
 
     # ------------------------------------------------------------------ training
     def fit(self, Y, U, epochs: int, batch_size: int = 128, *, validation=None,
@@ -373,42 +412,59 @@ class DeepKoopman:
 
     def _fit_output_map(self, ys, max_samples: int = 50000) -> None:
         """Least-squares C from encoded (scaled) training states to scaled outputs."""
-        y = self.y_scaler.transform(np.concatenate(ys, axis=0))
-        if y.shape[0] > max_samples:  # deterministic, evenly spread subsample
-            y = y[np.linspace(0, y.shape[0] - 1, max_samples).astype(np.int64)]
-        z = self._net.encode(np.ascontiguousarray(y))
-        sol, *_ = np.linalg.lstsq(z, y, rcond=None)
+        xs, _ = self._stack([self.y_scaler.transform(y) for y in ys], [y[1:] for y in ys])
+        x = np.concatenate(xs, axis=0)
+        if x.shape[0] > max_samples:  # deterministic, evenly spread subsample
+            x = x[np.linspace(0, x.shape[0] - 1, max_samples).astype(np.int64)]
+        z = self._net.encode(np.ascontiguousarray(x))
+        sol, *_ = np.linalg.lstsq(z, x[:, :self.n_outputs], rcond=None)
         self.C_ = np.ascontiguousarray(sol.T)
 
     # ------------------------------------------------------------------ inference
     def encode(self, Y) -> np.ndarray:
-        """ψ(y) of physical outputs Y (n, p) or (p,) → latent (n, N) or (N,)."""
+        """ψ(x) of physical encoder inputs → latent (n, N) or (N,).
+
+        x is y (n, p) or (p,) without delays, else the stacked history
+        [y_k, y_{k-1}, …, y_{k-d}] (n, p(d+1)), newest first.
+        """
         net = self._require_built()
         y = as_array(Y, "Y", ndim=(1, 2))
         one = y.ndim == 1
         y2 = np.atleast_2d(y)
-        if y2.shape[1] != self.n_outputs:
-            raise ValueError(f"Y: expected {self.n_outputs} columns, got shape {y.shape}")
-        z = net.encode(np.ascontiguousarray(self.y_scaler.transform(y2)))
+        width = self.n_outputs * (self.n_delays + 1)
+        if y2.shape[1] != width:
+            raise ValueError(f"Y: expected {width} columns (p·(n_delays+1)), got shape {y.shape}")
+        z = net.encode(np.ascontiguousarray(self._scale_stacked(y2)))
         return z[0] if one else z
 
     def decode(self, Z) -> np.ndarray:
-        """ψ⁻¹(z) → physical outputs; Z (n, N) or (N,)."""
+        """ψ⁻¹(z) → physical encoder-input space (y, or the stacked history); Z (n, N) or (N,)."""
         net = self._require_built()
         z = as_array(Z, "Z", ndim=(1, 2))
         one = z.ndim == 1
         z2 = np.atleast_2d(z)
         if z2.shape[1] != self.latent_dim:
             raise ValueError(f"Z: expected {self.latent_dim} columns, got shape {z.shape}")
-        y = self.y_scaler.inverse_transform(net.decode(np.ascontiguousarray(z2)))
+        x = net.decode(np.ascontiguousarray(z2))
+        p = self.n_outputs
+        y = np.concatenate([self.y_scaler.inverse_transform(x[:, j * p:(j + 1) * p])
+                            for j in range(self.n_delays + 1)], axis=1)
         return y[0] if one else y
 
     def predict(self, Y, U) -> np.ndarray:
-        """One-step predictions ψ⁻¹(K ψ(y_k) + B u_k) for Y (n, p), U (n, m) → (n, p)."""
+        """One-step predictions of y_{k+1} for rows Y (n, p) and U (n, m) → (n, p).
+
+        With delays, Y rows are stacked histories (n, p(d+1)) as in :meth:`encode`.
+        """
         y = as_array(Y, "Y", ndim=2)
         u = as_array(U, "U", ndim=2)
         if y.shape[0] != u.shape[0]:
             raise ValueError(f"Y/U: need the same number of rows, got {y.shape[0]} and {u.shape[0]}")
+        d, p = self.n_delays, self.n_outputs
+        if d:
+            if y.shape[1] != p * (d + 1):
+                raise ValueError(f"Y: expected {p * (d + 1)} columns (p·(n_delays+1)), got shape {y.shape}")
+            y = y.reshape(-1, d + 1, p)[:, ::-1]  # oldest first, as simulate takes it
         return self.simulate(y, u[:, None, :])[:, 1, :]
 
     def simulate(self, y0, U, output: str = "decoder") -> np.ndarray:
@@ -416,8 +472,9 @@ class DeepKoopman:
 
         Parameters
         ----------
-        y0 : (p,) or (n_traj, p)
-        U : (T, m) or (n_traj, T, m)
+        y0 : (p,) or (n_traj, p); with delays the history (d+1, p) or (n_traj, d+1, p),
+            oldest first (the last row is the current output)
+        U : (T, m) or (n_traj, T, m), starting at the current sample
         output : {"decoder", "linear"}
             Map latents back through the decoder ψ⁻¹ (the predictor) or through the
             least-squares linear map ``C_`` (what a LinearModel / MPC sees).
@@ -429,22 +486,27 @@ class DeepKoopman:
         net = self._require_built()
         if output not in ("decoder", "linear"):
             raise ValueError(f"output: expected 'decoder' or 'linear', got {output!r}")
-        y = as_array(y0, "y0", ndim=(1, 2))
+        d, p = self.n_delays, self.n_outputs
+        y = as_array(y0, "y0", ndim=(1, 2) if d == 0 else (2, 3))
         u = as_array(U, "U", ndim=(2, 3))
-        single = y.ndim == 1
+        single = y.ndim == (1 if d == 0 else 2)
         if single != (u.ndim == 2):
-            raise ValueError(f"y0/U: give y0 (p,) with U (T, m) or y0 (n, p) with U (n, T, m); got {y.shape} and {u.shape}")
-        y2, u3 = np.atleast_2d(y), (u[None] if single else u)
-        if y2.shape[1] != self.n_outputs:
-            raise ValueError(f"y0: expected {self.n_outputs} channels, got shape {y.shape}")
-        if u3.shape[0] != y2.shape[0] or u3.shape[2] != self.n_inputs:
-            raise ValueError(f"U: expected shape ({y2.shape[0]}, T, {self.n_inputs}), got {u.shape}")
-        z0 = net.encode(np.ascontiguousarray(self.y_scaler.transform(y2)))
+            want = "(p,)" if d == 0 else "(n_delays+1, p)"
+            raise ValueError(f"y0/U: give y0 {want} with U (T, m), or a leading batch axis on both; "
+                             f"got {y.shape} and {u.shape}")
+        if y.shape[-1] != p or (d and y.shape[-2] != d + 1):
+            raise ValueError(f"y0: expected {p} channels and {d + 1} history rows, got shape {y.shape}")
+        y3 = (y[None] if single else y).reshape(-1, d + 1, p)
+        u3 = u[None] if single else u
+        if u3.shape[0] != y3.shape[0] or u3.shape[2] != self.n_inputs:
+            raise ValueError(f"U: expected shape ({y3.shape[0]}, T, {self.n_inputs}), got {u.shape}")
+        x0 = self.y_scaler.transform(y3[:, ::-1]).reshape(y3.shape[0], -1)  # newest first
+        z0 = net.encode(np.ascontiguousarray(x0))
         us = np.ascontiguousarray(self.u_scaler.transform(u3)) if self.n_inputs else np.zeros(u3.shape)
         Z = net.rollout_latent(z0, us)
         nb, T1, N = Z.shape
         if output == "decoder":
-            ys = net.decode(Z.reshape(nb * T1, N))
+            ys = net.decode(Z.reshape(nb * T1, N))[:, :p]
         else:
             if self.C_ is None:
                 raise ValueError("output='linear' needs the least-squares map C_; call fit first")
@@ -456,7 +518,7 @@ class DeepKoopman:
         """Export ``z+ = K z + B u, y = C z`` (scaled coordinates) with the encoder as lift.
 
         ``C`` is the least-squares output map ``C_`` (see the module docstring); the lift is a
-        picklable :class:`EncoderLift` that evaluates ψ on a (1, p) scaled history.
+        picklable :class:`EncoderLift` that evaluates ψ on a (n_delays + 1, p) scaled history.
         """
         net = self._require_built()
         if self.C_ is None:
@@ -464,7 +526,7 @@ class DeepKoopman:
         w = self.get_weights()
         lift = EncoderLift(self.config, net.get_parameters(), self.n_outputs, self.n_inputs)
         return LinearModel(w["K"], w["B"], self.C_, y_scaler=self.y_scaler, u_scaler=self.u_scaler,
-                           lift=lift, n_delays=0,
+                           lift=lift, n_delays=self.n_delays,
                            info={"source": "DeepKoopman", "output_map": "lstsq",
                                  "epochs": self.epochs_done, "config": dict(self.config)})
 
@@ -541,7 +603,7 @@ class DeepKoopman:
             if str(f["format"]) != _FORMAT:
                 raise ValueError(f"{path}: not a DeepKoopman file (format {str(f['format'])!r})")
             config = json.loads(str(f["config"]))
-            for key in ("encoder", "decoder", "activation", "dtype", "n_steps"):
+            for key in ("encoder", "decoder", "activation", "dtype", "n_steps", "n_delays"):
                 if key in self.config and config[key] != self.config[key]:
                     raise ValueError(
                         f"{path}: checkpoint {key} = {config[key]!r} differs from this model's "
