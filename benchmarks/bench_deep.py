@@ -218,6 +218,8 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="arm only, fewer repeats")
     ap.add_argument("--cases", default="arm,grid")
+    ap.add_argument("--thread-counts", default="1,2")
+    ap.add_argument("--dtypes", default="float32,float64")
     ap.add_argument("--accuracy", metavar="DATA.npz",
                     help="instead of timing: train the thesis arm network on Y (n, T+1, 18), "
                          "U (n, T, 10) with an 80/20 split by trajectory and report 300-step "
@@ -242,8 +244,8 @@ def main():
         return
     repeats = 3 if args.quick else 5
     for name in args.cases.split(","):
-        for dtype in ("float32", "float64"):
-            for threads in (1, 2):
+        for dtype in args.dtypes.split(","):
+            for threads in (int(t) for t in args.thread_counts.split(",")):
                 for S in ((1,) if name == "grid" else (1, 5)):
                     r = bench_case(name, dtype, threads, S, repeats if name == "arm" else 2)
                     print(json.dumps(r), flush=True)

@@ -101,8 +101,13 @@ TEST(DeepAdam, MatchesTheBiasCorrectedFormula) {
   EXPECT_NEAR(theta[1], -2.0 - 0.3, 1e-6);
 }
 
-TEST(DeepKernels, Avx2AndGenericBuildsAgree) {
-  if (!kernels::cpu_has_avx2_fma()) GTEST_SKIP() << "no AVX2/FMA on this CPU";
+class DeepKernels : public ::testing::TestWithParam<int> {};
+
+TEST_P(DeepKernels, VectorBuildsAgreeWithGeneric) {
+  const bool avx512 = GetParam() == 512;
+  if (avx512 ? !kernels::cpu_has_avx512() : !kernels::cpu_has_avx2_fma())
+    GTEST_SKIP() << "this CPU lacks the instruction set";
+  const auto& fast = avx512 ? kernels::avx512_table<double>() : kernels::avx2_table<double>();
   std::mt19937_64 rng(1);
   std::normal_distribution<double> n01;
   const Index m = 37, k = 29, n = 53;
@@ -110,14 +115,14 @@ TEST(DeepKernels, Avx2AndGenericBuildsAgree) {
   for (Index i = 0; i < A.size(); ++i) A.data()[i] = n01(rng);
   for (Index i = 0; i < B.size(); ++i) B.data()[i] = n01(rng);
   kernels::generic_table<double>().gemm(false, false, m, n, k, A.data(), m, B.data(), k, C1.data(), m, false);
-  kernels::avx2_table<double>().gemm(false, false, m, n, k, A.data(), m, B.data(), k, C2.data(), m, false);
+  fast.gemm(false, false, m, n, k, A.data(), m, B.data(), k, C2.data(), m, false);
   EXPECT_LE((C1 - C2).cwiseAbs().maxCoeff(), 1e-12);
   EXPECT_LE((C1 - A * B).cwiseAbs().maxCoeff(), 1e-12);
   for (Activation act : {Activation::Tanh, Activation::Elu, Activation::Relu}) {
     MatT<double> X = C1, Y = C1;
     VecT<double> b = VecT<double>::Constant(m, 0.25);
     kernels::generic_table<double>().bias_activate(act, X.data(), m, n, b.data());
-    kernels::avx2_table<double>().bias_activate(act, Y.data(), m, n, b.data());
+    fast.bias_activate(act, Y.data(), m, n, b.data());
     EXPECT_LE((X - Y).cwiseAbs().maxCoeff(), 1e-14) << activation_name(act);
     const double x0 = C1(0, 0) + 0.25;
     const double want = act == Activation::Tanh ? std::tanh(x0)
@@ -126,6 +131,8 @@ TEST(DeepKernels, Avx2AndGenericBuildsAgree) {
     EXPECT_NEAR(Y(0, 0), want, 1e-15);
   }
 }
+
+INSTANTIATE_TEST_SUITE_P(Isa, DeepKernels, ::testing::Values(2, 512));
 
 TEST(DeepWorkerPool, RunsEveryThreadAndRethrows) {
   WorkerPool pool(3);

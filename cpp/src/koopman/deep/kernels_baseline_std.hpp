@@ -1,5 +1,5 @@
 #pragma once
-// Included first by the ISA-specific kernel units (kernels_avx2.cpp):
+// Included first by the ISA-specific kernel units (kernels_avx2.cpp, kernels_avx512.cpp):
 // the standard headers Eigen/Core uses, compiled with the baseline ISA. Their inline functions
 // may be merged with other units' copies by the linker, so they must not be compiled for a
 // wider ISA; include guards keep Eigen from re-including them below the unit's target pragma.

@@ -26,20 +26,39 @@ bool cpu_has_avx2_fma() {
 #endif
 }
 
+bool cpu_has_avx512() {
+#if defined(__GNUC__) && (defined(__x86_64__) || defined(__i386__))
+  __builtin_cpu_init();
+  return cpu_has_avx2_fma() && __builtin_cpu_supports("avx512f") &&
+         __builtin_cpu_supports("avx512dq") && __builtin_cpu_supports("avx512vl") &&
+         __builtin_cpu_supports("avx512bw");
+#else
+  return false;
+#endif
+}
+
 namespace {
-bool use_avx2() {
-  static const bool use = [] {
+enum class Isa { Generic, Avx2, Avx512 };
+Isa selected_isa() {
+  static const Isa isa = [] {
     const char* env = std::getenv("SOFTKOOP_DEEP_ISA");
-    if (env && std::string(env) == "generic") return false;
-    return cpu_has_avx2_fma();
+    const std::string cap = env ? env : "";
+    if (cap == "generic") return Isa::Generic;
+    if (cap != "avx2" && cpu_has_avx512()) return Isa::Avx512;
+    return cpu_has_avx2_fma() ? Isa::Avx2 : Isa::Generic;
   }();
-  return use;
+  return isa;
 }
 }  // namespace
 
 template <class S>
 const Table<S>& table() {
-  return use_avx2() ? avx2_table<S>() : generic_table<S>();
+  switch (selected_isa()) {
+    case Isa::Avx512: return avx512_table<S>();
+    case Isa::Avx2: return avx2_table<S>();
+    case Isa::Generic: break;
+  }
+  return generic_table<S>();
 }
 
 template const Table<float>& table<float>();

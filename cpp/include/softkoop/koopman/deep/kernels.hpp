@@ -1,11 +1,10 @@
 #pragma once
 // Dense kernels of the autoencoder on raw column-major buffers: GEMM, bias + activation,
-// activation backward. Two builds of the same Eigen code exist: a portable one (the project's
-// default flags) and one compiled for AVX2 + FMA; `table<S>()` picks the AVX2 build when the
-// CPU supports it (checked once at run time), so the library stays portable while training
-// gets the vector width of the machine. SOFTKOOP_DEEP_ISA=generic in the environment forces
-// the portable build (used to compare both). An AVX-512 build of Eigen 3.4 was measured no
-// faster for these layer sizes (2.83 vs 2.81 ms per arm minibatch, float64) and is not kept.
+// activation backward. Three builds of the same Eigen code exist: a portable one (the
+// project's default flags), one for AVX2 + FMA and one for AVX-512; `table<S>()` picks the
+// widest one the CPU supports (checked once at run time), so the library stays portable while
+// training gets the vector width of the machine. SOFTKOOP_DEEP_ISA=generic | avx2 in the
+// environment caps the choice (used to compare the builds).
 
 #include <cstddef>
 
@@ -31,7 +30,10 @@ struct Table {
 template <class S> const Table<S>& generic_table();
 /// The AVX2/FMA build; only call when cpu_has_avx2_fma() is true.
 template <class S> const Table<S>& avx2_table();
+/// The AVX-512 F/DQ/VL/BW build; only call when cpu_has_avx512() is true.
+template <class S> const Table<S>& avx512_table();
 bool cpu_has_avx2_fma();
+bool cpu_has_avx512();
 /// The table used by the autoencoder (selected once per process).
 template <class S> const Table<S>& table();
 

@@ -1,0 +1,50 @@
+// AVX-512 (F, DQ, VL, BW) build of the dense kernels, selected at run time (kernels.hpp).
+//
+// Same construction as kernels_avx2.cpp (see the reasons there) with Eigen's AVX-512 packets:
+// for the grid network's 1616-wide layers Eigen's GEMM runs ~1.7x (float32) / ~1.4x (float64)
+// faster than with AVX2 on this machine (122 vs 72 and 49 vs 34 GFLOP/s, CPU time).
+// Nothing from this unit runs unless cpu_has_avx512() said so.
+#include "kernels_baseline_std.hpp"
+
+#if defined(__GNUC__) && !defined(__clang__) && (defined(__x86_64__) || defined(__i386__)) && \
+    !defined(__AVX512F__)
+#pragma GCC target("avx,avx2,fma,sse3,ssse3,sse4.1,sse4.2,popcnt,avx512f,avx512dq,avx512vl,avx512bw")
+// GCC 12 reports a false positive inside its own avx512fintrin.h (_mm512_extractf64x4_pd).
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#define __AVX__ 1
+#define __AVX2__ 1
+#define __FMA__ 1
+#define __SSE3__ 1
+#define __SSSE3__ 1
+#define __SSE4_1__ 1
+#define __SSE4_2__ 1
+#define __AVX512F__ 1
+#define __AVX512DQ__ 1
+#define __AVX512VL__ 1
+#define __AVX512BW__ 1
+#define SOFTKOOP_DEEP_AVX512_UNIT 1
+#endif
+#define Eigen softkoop_deep_avx512_eigen
+
+#include "kernels_impl.hpp"
+
+namespace softkoop::koopman::deep::kernels {
+
+#if defined(SOFTKOOP_DEEP_AVX512_UNIT) || defined(__AVX512F__)
+#define SOFTKOOP_DEEP_ISA_NAME "avx512"
+#else
+#define SOFTKOOP_DEEP_ISA_NAME "generic"
+#endif
+
+template <>
+const Table<float>& avx512_table<float>() {
+  static const Table<float> t = make_table<float>(SOFTKOOP_DEEP_ISA_NAME);
+  return t;
+}
+template <>
+const Table<double>& avx512_table<double>() {
+  static const Table<double> t = make_table<double>(SOFTKOOP_DEEP_ISA_NAME);
+  return t;
+}
+
+}  // namespace softkoop::koopman::deep::kernels
