@@ -169,3 +169,22 @@ def test_save_rejects_plain_callable_lift(tmp_path):
     np.savez(tmp_path / "z.npz", A=np.eye(2))
     with pytest.raises(ValueError, match="not a softkoop LinearModel"):
         LinearModel.load(tmp_path / "z.npz")
+
+
+def test_linear_model_with_dictionary_lift_pickles_and_predicts_the_same():
+    """Models go to Dask workers and user pickles; the C++ members must not block that."""
+    import pickle
+
+    from softkoop.linear_model import DictionaryLift, LinearModel
+
+    rng = np.random.default_rng(3)
+    lift = DictionaryLift(2, 1, delays=1, degree=2)
+    N = lift.n_features
+    model = LinearModel(0.5 * np.eye(N), rng.standard_normal((N, 1)), np.eye(2, N), lift=lift, n_delays=1)
+    y_hist, u_hist = rng.standard_normal((2, 2)), rng.standard_normal((1, 1))
+    U = rng.standard_normal((5, 1))
+    z0 = model.lift_history(y_hist, u_hist)
+    before = model.simulate(z0, U)
+    clone = pickle.loads(pickle.dumps(model))
+    np.testing.assert_array_equal(clone.lift_history(y_hist, u_hist), z0)
+    np.testing.assert_array_equal(clone.simulate(z0, U), before)

@@ -118,6 +118,14 @@ class DictionaryLift:
         return cls(spec["n_outputs"], spec["n_inputs"], spec["delays"], spec["degree"],
                    spec["rbf"], centres, spec["rbf_shape"])
 
+    # Pickle through the spec: the compiled Dictionary is not picklable, and models are
+    # shipped to Dask workers and saved by users with pickle/joblib.
+    def __getstate__(self) -> dict:
+        return self.spec()
+
+    def __setstate__(self, spec: dict) -> None:
+        self.dictionary = DictionaryLift.from_spec(spec).dictionary
+
     def __call__(self, y_hist, u_hist) -> np.ndarray:
         """psi from *scaled* histories y_hist (d+1, p), u_hist (d, m), oldest first -> (N,)."""
         y = np.ascontiguousarray(y_hist, dtype=np.float64)
@@ -209,6 +217,16 @@ class LinearModel:
     @property
     def n_outputs(self) -> int:
         return self.C.shape[0]
+
+    def __getstate__(self) -> dict:
+        # The cached C++ rollout is rebuilt on demand after unpickling.
+        state = dict(self.__dict__)
+        state["_rollout"] = None
+        state["_rollout_key"] = None
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
 
     def _core_rollout(self):
         key = (id(self.A), id(self.B), id(self.C))

@@ -6,7 +6,9 @@ from . import linalg
 from . import rod
 from . import elastica
 from . import koopman
-__all__: list[str] = ['Interrupted', 'NotPositiveDefiniteError', 'SimulationDiverged', 'SolverError', 'elastica', 'koopman', 'linalg', 'rod']
+from . import deep
+from . import control
+__all__: list[str] = ['Interrupted', 'NotPositiveDefiniteError', 'SimulationDiverged', 'SolverError', 'control', 'deep', 'elastica', 'koopman', 'linalg', 'rod']
 class SimulationDiverged(RuntimeError):
     """
     The simulation produced non-finite state. Attributes: step, time, rod.
