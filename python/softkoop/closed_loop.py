@@ -1,0 +1,217 @@
+"""Closed loop on the physics plant, and the shape-control metrics (koopman_mpc.md §6).
+
+A *plant* is anything with ``reset()``, ``step_sample(u) -> y`` (apply the physical inputs
+``u`` (m,) for one sample period with a zero-order hold, return the measured outputs (p,)) and
+``y`` (the current outputs): ``softkoop.rod`` simulators are plants. A *controller* is anything
+with ``control(y_history, u_history, reference) -> u`` on physical histories, oldest first:
+``y_history`` (n_delays + 1, p), ``u_history`` (n_delays, m); ``DenseMPC`` and the LQR tracker
+are controllers. Nothing here knows the model that produced the controller.
+
+Outputs are tracking-point positions, point-major: y = [x_0, y_0, z_0, x_1, ...] [m], so
+``y.reshape(n_points, 3)`` are the points.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from softkoop._validation import as_array, positive_float, positive_int
+
+__all__ = [
+    "ClosedLoopResult",
+    "run_closed_loop",
+    "tracking_rmse",
+    "worst_rmse",
+    "point_distance",
+    "time_to_within",
+    "grid_rmse_percent",
+]
+
+
+@dataclass
+class ClosedLoopResult:
+    """Everything recorded in a closed-loop run.
+
+    Attributes
+    ----------
+    t : (T+1,) ndarray [s]
+    y : (T+1, p) ndarray [m] measured outputs, y[0] before the first input.
+    u : (T, m) ndarray, inputs applied over [t_k, t_{k+1}).
+    reference : (p,) ndarray [m]
+    solve_s : (T,) ndarray [s] wall time of each controller call.
+    plant_s : (T,) ndarray [s] wall time of each plant sample.
+    """
+
+    t: np.ndarray
+    y: np.ndarray
+    u: np.ndarray
+    reference: np.ndarray
+    solve_s: np.ndarray
+    plant_s: np.ndarray
+    info: dict = field(default_factory=dict)
+
+    def points(self) -> np.ndarray:
+        """Tracking points over time, (T+1, n_points, 3) [m]."""
+        return self.y.reshape(self.y.shape[0], -1, 3)
+
+
+def run_closed_loop(plant, controller, reference, *, n_steps: int, n_delays: int = 0,
+                    u_init=None, reset: bool = True,
+                    progress: Callable[[int, int], None] | None = None) -> ClosedLoopResult:
+    """Run ``controller`` against ``plant`` for ``n_steps`` samples, recording everything.
+
+    At every sample the controller sees the last ``n_delays + 1`` measured outputs and the
+    last ``n_delays`` applied inputs (before the run, the plant's initial output repeated and
+    ``u_init``, default zeros: the arm at rest), returns u_k, and the plant holds it for one
+    sample period.
+
+    Parameters
+    ----------
+    plant, controller : see the module docstring.
+    reference : (p,) array_like [m]
+    n_steps : int
+    n_delays : int
+        Past samples the controller's lift needs (``LinearModel.n_delays``).
+    u_init : (m,) array_like, optional
+        Input assumed applied before the run.
+    reset : bool
+        Call ``plant.reset()`` first.
+    progress : callable, optional
+        ``progress(k, n_steps)`` after each sample.
+    """
+    n_steps = positive_int(n_steps, "n_steps")
+    n_delays = positive_int(n_delays, "n_delays", minimum=0)
+    if reset:
+        plant.reset()
+    y0 = np.array(plant.y, dtype=np.float64, copy=True)
+    p = y0.shape[0]
+    ref = as_array(reference, "reference", shape=(p,))
+    m = _n_inputs(plant, controller, u_init)
+    u_prev = np.zeros(m) if u_init is None else as_array(u_init, "u_init", shape=(m,))
+    y_hist = [y0.copy() for _ in range(n_delays + 1)]
+    u_hist = [u_prev.copy() for _ in range(n_delays)]
+    Y = np.empty((n_steps + 1, p))
+    U = np.empty((n_steps, m))
+    solve_s = np.empty(n_steps)
+    plant_s = np.empty(n_steps)
+    Y[0] = y0
+    t0 = float(getattr(plant, "t", 0.0))
+    dt = float(getattr(plant, "sample_dt", getattr(plant, "dt_sample", 0.01)))
+    for k in range(n_steps):
+        tic = time.perf_counter()
+        u = np.asarray(controller.control(np.array(y_hist), np.array(u_hist).reshape(n_delays, m), ref),
+                       dtype=np.float64).reshape(m)
+        solve_s[k] = time.perf_counter() - tic
+        if not np.all(np.isfinite(u)):
+            raise RuntimeError(f"controller returned non-finite inputs at step {k} (t = {t0 + k * dt:.3f} s)")
+        tic = time.perf_counter()
+        y = np.array(plant.step_sample(u), dtype=np.float64, copy=True).reshape(p)
+        plant_s[k] = time.perf_counter() - tic
+        U[k] = u
+        Y[k + 1] = y
+        y_hist = y_hist[1:] + [y]
+        if n_delays:
+            u_hist = u_hist[1:] + [u.copy()]
+        if progress is not None:
+            progress(k + 1, n_steps)
+    t = t0 + dt * np.arange(n_steps + 1)
+    return ClosedLoopResult(t=t, y=Y, u=U, reference=ref.copy(), solve_s=solve_s, plant_s=plant_s)
+
+
+def _n_inputs(plant, controller, u_init) -> int:
+    for obj, attr in ((plant, "n_inputs"), (controller, "n_inputs")):
+        n = getattr(obj, attr, None)
+        if n is not None:
+            return int(n)
+    model = getattr(controller, "model", None)
+    if model is not None and getattr(model, "n_inputs", None) is not None:
+        return int(model.n_inputs)
+    if u_init is not None:
+        return int(np.asarray(u_init).size)
+    raise ValueError("cannot tell the number of inputs: give the plant an n_inputs attribute or pass u_init")
+
+
+# --------------------------------------------------------------------------------------------
+# Metrics
+# --------------------------------------------------------------------------------------------
+
+def _points(y, name: str) -> np.ndarray:
+    a = as_array(y, name, ndim=(2, 3))
+    if a.ndim == 2:
+        if a.shape[1] % 3:
+            raise ValueError(f"{name}: expected (T, 3·n_points) or (T, n_points, 3), got {a.shape}")
+        a = a.reshape(a.shape[0], -1, 3)
+    elif a.shape[2] != 3:
+        raise ValueError(f"{name}: expected (T, n_points, 3), got {a.shape}")
+    return a
+
+
+def tracking_rmse(y, reference, *, window: int = 1) -> np.ndarray:
+    """Per-tracking-point, per-axis RMSE [m] over the final ``window`` samples (tables 4.1/4.2).
+
+    Parameters
+    ----------
+    y : (T, p) or (T, n_points, 3) array_like [m]
+    reference : (p,) or (n_points, 3) array_like [m]
+    window : int
+        Number of final samples averaged; 1 = the final position only.
+
+    Returns
+    -------
+    (n_points, 3) ndarray: RMSE in x, y, z for each tracking point.
+    """
+    P = _points(y, "y")
+    R = as_array(reference, "reference").reshape(-1, 3)
+    if R.shape[0] != P.shape[1]:
+        raise ValueError(f"reference: {R.shape[0]} points but y has {P.shape[1]}")
+    window = positive_int(window, "window")
+    if window > P.shape[0]:
+        raise ValueError(f"window: {window} samples requested but y has only {P.shape[0]}")
+    err = P[-window:] - R[None]
+    return np.sqrt(np.mean(err**2, axis=0))
+
+
+def worst_rmse(rmse) -> float:
+    """Largest per-axis RMSE over all tracking points [m] (thesis worst: 8.4 mm, C, TP6 y)."""
+    return float(np.max(as_array(rmse, "rmse")))
+
+
+def point_distance(y, target, *, index: int = -1) -> np.ndarray:
+    """Euclidean distance [m] of tracking point ``index`` (default the tip) from ``target`` (3,)."""
+    P = _points(y, "y")
+    tgt = as_array(target, "target", shape=(3,))
+    return np.linalg.norm(P[:, index] - tgt, axis=1)
+
+
+def time_to_within(t, distance, tol: float = 0.01) -> float | None:
+    """First time [s] after which ``distance`` stays ≤ ``tol`` until the end; None if never.
+
+    Measured from t[0]. "Stays" is stricter than a first crossing: an overshoot that leaves
+    the band again does not count.
+    """
+    t = as_array(t, "t", ndim=1)
+    d = as_array(distance, "distance", shape=(t.shape[0],))
+    tol = positive_float(tol, "tol")
+    outside = np.nonzero(d > tol)[0]
+    if outside.size == 0:
+        return 0.0
+    k = int(outside[-1]) + 1
+    if k >= t.shape[0]:
+        return None
+    return float(t[k] - t[0])
+
+
+def grid_rmse_percent(y, reference, edge_length: float, *, window: int = 1) -> float:
+    """Grid steady-state RMSE over all tracking points as a percentage of the edge length.
+
+    RMSE = sqrt(mean over final samples and points of |p − p_ref|²) (Euclidean per point).
+    """
+    P = _points(y, "y")
+    R = as_array(reference, "reference").reshape(-1, 3)
+    window = positive_int(window, "window")
+    edge_length = positive_float(edge_length, "edge_length")
+    err = P[-window:] - R[None]
+    return float(100.0 * np.sqrt(np.mean(np.sum(err**2, axis=2))) / edge_length)

@@ -1,0 +1,128 @@
+"""References by shooting (softkoop.shapes), checked against a stand-in plant whose steady
+states are known exactly (tests/_standins.py)."""
+import pathlib
+import importlib.util
+
+import numpy as np
+import pytest
+
+from softkoop import shapes
+
+_spec = importlib.util.spec_from_file_location("_standins", pathlib.Path(__file__).with_name("_standins.py"))
+standins = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(standins)
+
+
+@pytest.mark.parametrize("letter", shapes.LETTERS)
+def test_letter_curve_is_arclength_parametrised_with_vertical_base(letter):
+    s = np.linspace(0.0, 1.0, 4001)
+    pts = shapes.letter_curve(letter, s, base_fraction=0.2)
+    assert np.allclose(pts[0], 0.0)
+    assert np.allclose(pts[:, 1], 0.0)  # drawn in the x–z plane
+    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    assert np.allclose(seg, s[1] - s[0], rtol=1e-3)  # unit speed: inextensible
+    base = s <= 0.2
+    assert np.allclose(pts[base, 0], 0.0) and np.allclose(pts[base, 2], s[base])
+
+
+def test_letter_shapes_have_their_features():
+    s = np.linspace(0.0, 1.0, 2001)
+    u = shapes.letter_curve("U", s)
+    th = shapes.letter_tangent_angle("U", s)
+    assert th[-1] == pytest.approx(np.pi)  # the arch ends pointing down
+    r = 0.8 / np.pi  # semicircle of length 0.8 on a 0.2 m base
+    assert u[-1, 0] == pytest.approx(2 * r, rel=1e-4) and u[-1, 2] == pytest.approx(0.2, rel=1e-3)
+    c = shapes.letter_curve("C", s)
+    assert c[:, 0].min() < -0.05 and c[-1, 0] > c[:, 0].min() + 0.1  # bulges left, opens right
+    sx = shapes.letter_curve("S", s)[:, 0]
+    assert sx.max() > 0.05 and sx.min() < -0.05  # bulges to both sides
+    assert np.argmax(sx) < np.argmin(sx)
+
+
+def test_letter_rejects_bad_input():
+    with pytest.raises(ValueError, match="letter"):
+        shapes.letter_curve("Q")
+    with pytest.raises(ValueError, match="s: arclengths"):
+        shapes.letter_curve("C", [0.0, 2.0])
+    with pytest.raises(ValueError, match="base_fraction"):
+        shapes.letter_tangent_angle("C", [0.1], base_fraction=1.5)
+
+
+def test_shoot_recovers_a_reachable_reference(rng):
+    arm = standins.ToyArm()
+    u_true = rng.uniform(-0.6, 0.6, 10)
+    target = arm.steady(u_true)[0]
+    res = shapes.shoot(arm.steady, target, n_inputs=10, tolerance_m=1e-4, max_iterations=60)
+    assert res.reachable
+    assert res.residual_rmse_m < 1e-6
+    # the reference is the plant's steady state under the returned inputs, exactly
+    np.testing.assert_allclose(res.reference, arm.steady(res.u)[0], atol=0, rtol=0)
+    assert np.all(np.abs(res.u) <= 1.0)
+
+
+def test_shoot_reports_unreachable_target_with_its_residual():
+    arm = standins.ToyArm()
+    far = np.zeros((6, 3))
+    far[-1] = [0.0, 0.0, 3.0]  # 2 m beyond the tip of a 1 m inextensible arm
+    w = np.zeros(6)
+    w[-1] = 1.0
+    res = shapes.shoot(arm.steady, far, n_inputs=10, weights=w, tolerance_m=0.01)
+    assert not res.reachable
+    # the best achievable is the straight arm: tip at z = 1, 2 m away
+    assert res.residual_rmse_m == pytest.approx(2.0, abs=1e-6)
+    with pytest.raises(shapes.UnreachableReferenceError, match="not reachable") as info:
+        shapes.shoot(arm.steady, far, n_inputs=10, weights=w, strict=True)
+    assert info.value.result.max_residual_m == pytest.approx(2.0, abs=1e-6)
+
+
+@pytest.mark.parametrize("letter", shapes.LETTERS)
+def test_shoot_letter_beats_the_straight_arm(letter):
+    arm = standins.ToyArm(curvature_scale=15.0)  # S needs ~12 1/m of curvature
+    res = shapes.shoot_letter(arm.steady, letter, arm.arclengths, n_inputs=10, tolerance_m=0.05)
+    target = shapes.letter_curve(letter, arm.arclengths)
+    straight = np.sqrt(np.mean(np.sum((arm.steady(np.zeros(10))[0] - target)[1:] ** 2, axis=1)))
+    assert res.residual_rmse_m < 0.25 * straight
+    assert res.info["letter"] == letter
+    assert res.weights[0] == 0.0  # the clamped base is not fitted
+
+
+def test_shoot_point_tip_target():
+    arm = standins.ToyArm()
+    res = shapes.shoot_point(arm.steady, [0.3, 0.2, 0.7], n_points=6, n_inputs=10, tolerance_m=1e-3)
+    assert res.reachable
+    assert np.linalg.norm(res.reference[-1] - [0.3, 0.2, 0.7]) < 1e-3
+
+
+def test_shoot_validates_arguments():
+    arm = standins.ToyArm()
+    with pytest.raises(ValueError, match="target"):
+        shapes.shoot(arm.steady, np.zeros((6, 2)), n_inputs=10)
+    with pytest.raises(ValueError, match="weights"):
+        shapes.shoot(arm.steady, np.zeros((6, 3)), n_inputs=10, weights=np.zeros(6))
+    with pytest.raises(ValueError, match="steady: expected output shape"):
+        shapes.shoot(lambda U: np.zeros((len(U), 5, 3)), np.zeros((6, 3)), n_inputs=10)
+    with pytest.raises(ValueError, match="non-finite"):
+        shapes.shoot(lambda U: np.full((len(U), 6, 3), np.nan), np.zeros((6, 3)), n_inputs=10)
+
+
+def test_franke_known_values():
+    # Franke (1979): F(0,0) and the global maximum ≈ 1.2216 near (0.2, 0.2)
+    f00 = 0.75 * np.exp(-2.0) + 0.75 * np.exp(-1 / 49 - 0.1) + 0.5 * np.exp(-(49 + 9) / 4) - 0.2 * np.exp(-16 - 49)
+    assert shapes.franke(0.0, 0.0) == pytest.approx(f00, rel=1e-14)
+    x, y = np.meshgrid(np.linspace(0, 1, 401), np.linspace(0, 1, 401))
+    f = shapes.franke(x, y)
+    assert f.max() == pytest.approx(1.2216, abs=2e-3)
+    i = np.unravel_index(np.argmax(f), f.shape)
+    assert abs(x[i] - 0.21) < 0.03 and abs(y[i] - 0.21) < 0.03
+
+
+@pytest.mark.parametrize("shape", shapes.GRID_SHAPES)
+def test_grid_targets_vanish_on_the_clamped_edge(shape):
+    x, z = np.meshgrid(np.linspace(0, 1, 9), np.linspace(0, 1, 9))
+    pts = np.stack([x.ravel(), np.zeros(x.size), z.ravel()], axis=1)
+    tgt = shapes.grid_target(shape, pts, amplitude=0.1)
+    np.testing.assert_allclose(tgt[:, [0, 2]], pts[:, [0, 2]])
+    assert np.allclose(tgt[pts[:, 2] == 0, 1], 0.0)
+    assert np.abs(tgt[:, 1]).max() == pytest.approx(0.1)
+    with pytest.raises(ValueError, match="shape"):
+        shapes.grid_target("saddle", pts)
