@@ -1,0 +1,203 @@
+"""Run directories, metrics.json and the Markdown report of a shape-control run.
+
+A run directory holds ``config.json`` (the resolved config), ``metrics.json``, ``report.md``,
+``figures/`` (PNG + PDF) and ``arrays.npz``; a marker file ``.softkoop-run`` identifies it, so
+``--force`` can only ever replace a directory that softkoop itself wrote.
+
+Metrics are nested dicts in metres and seconds; dotted names in the docs, e.g.
+``edmd.shape_control.C.worst_rmse_m`` is ``metrics["edmd"]["shape_control"]["C"]["worst_rmse_m"]``.
+A figure that could not be computed is ``null`` (never a made-up number).
+"""
+from __future__ import annotations
+
+import json
+import math
+import shutil
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+__all__ = [
+    "RUN_MARKER",
+    "RunDirectoryExists",
+    "prepare_run_dir",
+    "to_jsonable",
+    "write_metrics",
+    "render_report",
+    "TARGETS",
+    "THESIS",
+]
+
+RUN_MARKER = ".softkoop-run"
+
+# Issue 10 targets (on the physics plant) and the thesis figures they are read against.
+TARGETS = {"worst_rmse_m": 0.005, "tip_time_to_1cm_s": 0.5, "grid_rmse_percent": 1.0}
+THESIS = {
+    "worst_rmse_m": {"C": 0.0084, "U": 0.0011},  # tables 4.1 / 4.2, worst axis of TP6
+    "tip_time_to_1cm_s": 0.5,                    # fig. 4.3 ("within 0.5 s")
+    "grid_rmse_percent": 3.0,                    # fig. 4.6 ("less than 3%")
+    "edmd_validation_mean_error": {"max": 3.5e-3, "min": 6.78e-4},  # eq. 2.14, fig. 2.7
+    "table_2_3": {  # mean time per loop [s]; PyElastica physics vs Koopman (16 GB, 2.6 GHz)
+        "steps": [1, 10, 100, 1000, 10000, 100000],
+        "physics_s": [1.7e-3, 2.21e-3, 9.14e-3, 60.8e-3, 0.568, 5.6],
+        "koopman_s": [188e-6, 159e-6, 696e-6, 4.75e-3, 44.6e-3, 0.435],
+    },
+}
+
+
+class RunDirectoryExists(FileExistsError):
+    """The run directory exists and is not empty; pass ``force=True`` (``--force``)."""
+
+
+def prepare_run_dir(path, *, force: bool = False) -> Path:
+    """Create an empty run directory at ``path``.
+
+    An existing non-empty directory is refused unless ``force``; with ``force`` it is replaced
+    only if it carries :data:`RUN_MARKER` (it was written by a previous run), so a mistyped
+    ``--out`` can never wipe an unrelated directory.
+    """
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise RunDirectoryExists(f"--out {str(p)!r} exists and is not a directory")
+    if p.is_dir() and any(p.iterdir()):
+        if not force:
+            raise RunDirectoryExists(
+                f"run directory {str(p)!r} already exists and is not empty; pass --force to replace it "
+                "or choose another --out")
+        if not (p / RUN_MARKER).is_file():
+            raise RunDirectoryExists(
+                f"run directory {str(p)!r} is not empty and was not written by `softkoop run` (no "
+                f"{RUN_MARKER} marker); refusing to delete it even with --force")
+        shutil.rmtree(p)
+    p.mkdir(parents=True, exist_ok=True)
+    (p / RUN_MARKER).write_text("written by softkoop run\n")
+    return p
+
+
+def to_jsonable(obj: Any) -> Any:
+    """Nested dicts/lists/arrays -> plain JSON values; NaN/inf become None (JSON null)."""
+    if isinstance(obj, Mapping):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [to_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return to_jsonable(obj.tolist())
+    if isinstance(obj, (np.bool_, bool)):
+        return bool(obj)
+    if isinstance(obj, (np.integer, int)):
+        return int(obj)
+    if isinstance(obj, (np.floating, float)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if obj is None or isinstance(obj, str):
+        return obj
+    return str(obj)
+
+
+def write_metrics(path, metrics: Mapping) -> Path:
+    """Write ``metrics`` as indented, key-sorted JSON (strict: no NaN tokens)."""
+    p = Path(path)
+    p.write_text(json.dumps(to_jsonable(metrics), indent=2, sort_keys=True, allow_nan=False) + "\n")
+    return p
+
+
+# ------------------------------------------------------------------------------------------
+# Markdown
+# ------------------------------------------------------------------------------------------
+
+def _mm(v) -> str:
+    return "n/a" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{1e3 * float(v):.2f} mm"
+
+
+def _s(v) -> str:
+    return "never" if v is None else f"{float(v):.2f} s"
+
+
+def _verdict(ok: bool | None) -> str:
+    return "n/a" if ok is None else ("met" if ok else "**missed**")
+
+
+def _model_section(name: str, m: Mapping) -> list[str]:
+    out = [f"## Model: {name}", ""]
+    info = m.get("identification", {})
+    if info:
+        out += ["| identification | value |", "|---|---|"]
+        for k, v in info.items():
+            out.append(f"| {k} | {v if not isinstance(v, float) else f'{v:.4g}'} |")
+        out.append("")
+    tip = m.get("tip")
+    if tip:
+        ok = tip.get("time_to_1cm_s") is not None and tip["time_to_1cm_s"] <= TARGETS["tip_time_to_1cm_s"]
+        tgt = tip.get("target_m", [0.1, 0.2, 0.3])
+        out += [f"**Tip** to {[round(float(v), 4) for v in tgt]} m from rest: final error {_mm(tip.get('final_error_m'))}, "
+                f"time to stay within 1 cm {_s(tip.get('time_to_1cm_s'))} (target ≤ 0.5 s: "
+                f"{_verdict(ok)}; thesis ≈ 0.5 s).", ""]
+    for letter, sc in m.get("shape_control", {}).items():
+        w = sc.get("worst_rmse_m")
+        ok = None if w is None else w <= TARGETS["worst_rmse_m"]
+        thesis = THESIS["worst_rmse_m"].get(letter)
+        th = f"thesis {_mm(thesis)}" if thesis else "thesis: no table"
+        out += [f"**'{letter}'**: worst tracking-point RMSE {_mm(w)} (target ≤ 5 mm: {_verdict(ok)}; {th}).",
+                "", "| TP | x RMSE [m] | y RMSE [m] | z RMSE [m] |", "|---|---|---|---|"]
+        for j, row in enumerate(sc.get("rmse_m", [])):
+            if j == 0:
+                continue  # static base point, as in the thesis tables
+            out.append(f"| {j + 1} | " + " | ".join(f"{v:.4g}" for v in row) + " |")
+        out.append("")
+    return out
+
+
+def render_report(metrics: Mapping, *, figures: Mapping[str, str] | None = None, title: str = "softkoop run") -> str:
+    """The run's Markdown report: targets vs measured vs thesis, per model, then figures."""
+    lines = [f"# {title}", ""]
+    models = [k for k in ("edmd", "deep") if k in metrics]
+    lines += ["Measured on the physics plant (the C++ rod simulator), not on the model.", ""]
+    head = "| figure | target | thesis | " + " | ".join(models) + " |"
+    lines += [head, "|" + "---|" * (3 + len(models))]
+    for letter in ("C", "S", "U"):
+        vals = [_mm(metrics[m].get("shape_control", {}).get(letter, {}).get("worst_rmse_m")) for m in models]
+        if all(v == "n/a" for v in vals):
+            continue
+        th = THESIS["worst_rmse_m"].get(letter)
+        lines.append(f"| '{letter}' worst TP RMSE | ≤ 5 mm | {_mm(th) if th else '—'} | " + " | ".join(vals) + " |")
+    tip_vals = [_s(metrics[m].get("tip", {}).get("time_to_1cm_s")) for m in models if "tip" in metrics[m]]
+    if tip_vals:
+        lines.append("| tip time to 1 cm | ≤ 0.5 s | ≈ 0.5 s | " + " | ".join(tip_vals) + " |")
+        lines.append("| tip final error | — | — | " + " | ".join(
+            _mm(metrics[m].get("tip", {}).get("final_error_m")) for m in models) + " |")
+    grid = metrics.get("grid")
+    if grid:
+        for shape, g in grid.get("shapes", {}).items():
+            lines.append(f"| grid {shape} steady RMSE | ≤ 1 % edge | < 3 % | {g.get('rmse_percent', float('nan')):.3g} % |")
+    lines += ["", f"Wall time: {metrics.get('wall_s', float('nan')):.1f} s "
+              f"(stages: {', '.join(f'{k} {v:.1f} s' for k, v in metrics.get('stage_s', {}).items())}).", ""]
+    refs = metrics.get("references", {})
+    if refs:
+        lines += ["## References by shooting", "",
+                  "| reference | residual RMS to target | max residual | reachable (tolerance) | evaluations |",
+                  "|---|---|---|---|---|"]
+        for name, r in refs.items():
+            lines.append(f"| {name} | {_mm(r.get('residual_rmse_m'))} | {_mm(r.get('max_residual_m'))} | "
+                         f"{'yes' if r.get('reachable') else '**no**'} ({_mm(r.get('tolerance_m'))}) | "
+                         f"{r.get('n_evaluations')} |")
+        lines += ["", "A letter's reference is the steady state under the best inputs found, so the "
+                  "controller tracks a reachable shape; the residual says how far that shape is from "
+                  "the drawn letter. The tip target is tracked as given; its residual is the closest "
+                  "any constant input gets.", ""]
+    for m in models:
+        lines += _model_section(m, metrics[m])
+    timing = metrics.get("timing")
+    if timing:
+        lines += ["## Timing (thesis Table 2.3)", "",
+                  "| samples (0.01 s) | physics [s] | Koopman [s] | speed-up |", "|---|---|---|---|"]
+        for n, ph, ko in zip(timing["steps"], timing["physics_s"], timing["koopman_s"]):
+            lines.append(f"| {n} | {ph:.3g} | {ko:.3g} | {ph / ko:.1f}× |")
+        lines += ["", "One step here is one sample period (0.01 s, i.e. 100 internal rod steps of 1e-4 s) "
+                  "for both models; medians of repeats in this process.", ""]
+    if figures:
+        lines += ["## Figures", ""]
+        for name, path in figures.items():
+            lines.append(f"- {name}: ![{name}]({path})")
+        lines.append("")
+    return "\n".join(lines)

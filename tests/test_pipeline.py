@@ -1,0 +1,258 @@
+"""The main job (softkoop.pipeline), its config, run directory, report and figures."""
+import importlib
+import importlib.util
+import json
+import pathlib
+import sys
+
+import numpy as np
+import pytest
+
+from softkoop import pipeline, plots, report
+from softkoop.config import ConfigError
+from softkoop.linear_model import AffineScaler, LinearModel
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+TESTS = pathlib.Path(__file__).resolve().parent
+
+
+def _have(module, name):
+    try:
+        return hasattr(importlib.import_module(module), name)
+    except ImportError:
+        return False
+
+
+HAVE_EDMD = _have("softkoop.edmd", "EDMD")
+HAVE_MPC = _have("softkoop.control", "DenseMPC")
+HAVE_DEEP = _have("softkoop.deep", "DeepKoopman")
+
+
+def toy_config(**over):
+    """A pipeline config on the analytic stand-in arm (tests/_standins.py), tiny sizes."""
+    models = over.pop("models", [m for m, ok in (("edmd", HAVE_EDMD), ("deep", HAVE_DEEP)) if ok] or ["deep"])
+    cfg = {
+        "run": {"name": "toy", "threads": 1, "models": models, "tasks": ["tip", "C"]},
+        "data": {"system": {"kind": "custom", "factory": "_standins:make_toy_arm"},
+                 "schedule": {"kind": "piecewise", "hold": 0.1},
+                 "dataset": {"n_train": 12, "n_validation": 2, "n_steps": 80, "chunk_size": 7}},
+        "deep": {"encoder": [16, 12], "decoder": [12, 16], "epochs": 3},
+        "references": {"max_iterations": 8, "settle_s": 0.3, "tip_target": [0.3, 0.2, 0.8]},
+        "closed_loop": {"tip_duration_s": 0.3, "shape_duration_s": 0.3},
+        "timing": {"steps": [1, 10], "repeats": 1},
+        "figures": {"formats": ["png"]},
+    }
+    for k, v in over.items():
+        cfg[k] = {**cfg.get(k, {}), **v}
+    return cfg
+
+
+def test_embedded_default_config_is_the_repository_one():
+    embedded = pipeline.default_config_path()
+    assert embedded.is_file()
+    assert embedded.read_text() == (ROOT / "configs" / "arm_csu.toml").read_text()
+
+
+@pytest.mark.skipif(not (HAVE_EDMD and HAVE_DEEP), reason="needs softkoop.EDMD and DeepKoopman")
+def test_default_config_resolves():
+    cfg = pipeline.load_config()
+    assert cfg["run"]["models"] == ["edmd", "deep"]
+    assert cfg["mpc"]["horizon"] == 25
+    assert cfg["data"]["system"]["kind"] == "arm"
+
+
+@pytest.mark.parametrize("section,key,fragment", [
+    ("mpc", "horizn", "did you mean 'horizon'"),
+    ("closed_loop", "duration", "closed_loop.duration"),
+    ("run", "modles", "run.modles"),
+])
+def test_unknown_config_keys_fail_naming_them(section, key, fragment):
+    cfg = toy_config(models=["deep"])
+    cfg[section] = {**cfg.get(section, {}), key: 1}
+    with pytest.raises(ConfigError, match=fragment.replace(".", r"\.")):
+        pipeline.resolve_config(cfg)
+
+
+def test_unknown_keys_in_nested_tables_fail():
+    cfg = toy_config(models=["deep"])
+    cfg["data"]["dataset"]["n_trian"] = 3
+    with pytest.raises(ConfigError, match="n_trian"):
+        pipeline.resolve_config(cfg)
+    cfg = toy_config(models=["deep"])
+    cfg["bogus"] = {}
+    with pytest.raises(ConfigError, match="'bogus' is unknown"):
+        pipeline.resolve_config(cfg)
+
+
+@pytest.mark.skipif(not HAVE_DEEP, reason="needs DeepKoopman")
+def test_constructor_options_are_checked_before_running():
+    cfg = toy_config(models=["deep"], deep={"options": {"lambda_one": 3.0}})
+    with pytest.raises(ConfigError, match=r"deep\.options\.lambda_one.*not a parameter of DeepKoopman"):
+        pipeline.resolve_config(cfg)
+    cfg = toy_config(models=["deep"], deep={"options": {"seed": 3}})
+    with pytest.raises(ConfigError, match="set by the pipeline"):
+        pipeline.resolve_config(cfg)
+    with pytest.raises(ConfigError, match="run.models"):
+        pipeline.resolve_config(toy_config(models=["ridge"]))
+
+
+def test_run_directory_is_never_overwritten_without_force(tmp_path):
+    d = tmp_path / "run"
+    report.prepare_run_dir(d)
+    (d / "metrics.json").write_text("{}")
+    with pytest.raises(report.RunDirectoryExists, match="--force"):
+        report.prepare_run_dir(d)
+    assert (d / "metrics.json").exists()
+    report.prepare_run_dir(d, force=True)
+    assert not (d / "metrics.json").exists() and (d / report.RUN_MARKER).exists()
+    other = tmp_path / "precious"
+    other.mkdir()
+    (other / "thesis.tex").write_text("x")
+    with pytest.raises(report.RunDirectoryExists, match="not written by `softkoop run`"):
+        report.prepare_run_dir(other, force=True)
+    assert (other / "thesis.tex").read_text() == "x"
+
+
+def test_cli_refuses_existing_run_dir(tmp_path, capsys):
+    from softkoop.cli import main
+
+    d = tmp_path / "out"
+    d.mkdir()
+    (d / "keep.txt").write_text("x")
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[run]\nmodels = ["deep"]\n[data.dataset]\nn_train = 2\nn_steps = 5\n')
+    if not HAVE_DEEP:
+        pytest.skip("needs DeepKoopman for config resolution")
+    assert main(["run", str(cfg), "--out", str(d), "--quiet"]) == 2
+    assert "--force" in capsys.readouterr().err
+    assert (d / "keep.txt").exists()
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[run]\nmodels = ["deep"]\nnmae = "x"\n[data.dataset]\nn_train = 2\nn_steps = 5\n')
+    assert main(["run", str(bad), "--out", str(tmp_path / "new"), "--quiet"]) == 2
+    assert "run.nmae" in capsys.readouterr().err
+    assert not (tmp_path / "new").exists()
+
+
+def test_metrics_json_is_strict_and_nulls_missing_figures(tmp_path):
+    m = {"tip": {"time_to_1cm_s": None, "final_error_m": np.float64(0.02)}, "x": np.array([1.0, np.nan])}
+    p = report.write_metrics(tmp_path / "metrics.json", m)
+    back = json.loads(p.read_text())
+    assert back == {"tip": {"time_to_1cm_s": None, "final_error_m": 0.02}, "x": [1.0, None]}
+
+
+def test_report_states_misses_with_measured_numbers():
+    rmse = np.zeros((6, 3))
+    rmse[5, 1] = 0.0071
+    metrics = {
+        "models": ["edmd", "deep"],
+        "edmd": {"shape_control": {"C": {"worst_rmse_m": 0.0071, "rmse_m": rmse.tolist()}},
+                 "tip": {"final_error_m": 0.004, "time_to_1cm_s": 0.42}},
+        "deep": {"shape_control": {"C": {"worst_rmse_m": 0.0031, "rmse_m": (rmse / 2).tolist()}},
+                 "tip": {"final_error_m": 0.02, "time_to_1cm_s": None}},
+        "references": {"C": {"residual_rmse_m": 0.03, "max_residual_m": 0.05, "reachable": False,
+                             "tolerance_m": 0.02, "n_evaluations": 40}},
+        "wall_s": 12.0, "stage_s": {"dataset": 3.0},
+    }
+    text = report.render_report(metrics)
+    assert "| 'C' worst TP RMSE | ≤ 5 mm | 8.40 mm | 7.10 mm | 3.10 mm |" in text
+    assert "**missed**" in text and "met" in text
+    assert "time to stay within 1 cm never" in text
+    assert "| C | 30.00 mm | 50.00 mm | **no** (20.00 mm) | 40 |" in text
+    assert "| 6 | 0 | 0.0071 | 0 |" in text  # table 4.1 layout, base point left out
+    assert "| 1 |" not in text
+
+
+def test_figures_from_synthetic_arrays(tmp_path, rng):
+    t = np.arange(51) * 0.01
+    ref = np.stack([np.zeros(6), np.zeros(6), np.linspace(0, 1, 6)], axis=1)
+    y = np.repeat(ref.ravel()[None], 51, axis=0) + 1e-3 * rng.standard_normal((51, 18))
+    figs = {
+        "shapes": plots.plot_shapes({"C": {"reference": ref, "models": {"edmd": y[-1], "deep": y[-2]}},
+                                     "U": {"reference": ref, "final": y[-1], "target": ref}}),
+        "tip": plots.plot_tip_distance(t, {"edmd": np.linspace(0.5, 0.001, 51)}),
+        "err": plots.plot_tracking_errors(t, y, ref),
+        "bars": plots.plot_rmse_bars({"C": np.abs(rng.standard_normal((6, 3))) * 1e-3}, target_m=0.005),
+        "pred": plots.plot_prediction_error(t, {"max": np.linspace(1e-3, 3e-3, 51)}),
+        "traces": plots.plot_prediction_traces(t, y, {"edmd": y + 1e-3}),
+        "grid": plots.plot_grid_shapes({"fold": {"reference": ref, "final": y[-1], "t": t, "rmse": np.full(51, 1e-3),
+                                                 "rmse_percent": 0.4}}),
+        "timing": plots.plot_timing([1, 10, 100], [1e-3, 1e-2, 1e-1], [1e-5, 1e-4, 1e-3],
+                                    thesis=report.THESIS["table_2_3"]),
+    }
+    for name, fig in figs.items():
+        paths = plots.save_figure(fig, tmp_path, name)
+        assert [p.suffix for p in paths] == [".png", ".pdf"]
+        assert all(p.stat().st_size > 1000 for p in paths)
+    with pytest.raises(ValueError, match="shapes"):
+        plots.plot_shapes({})
+
+
+def test_validation_errors_zero_for_the_exact_model(rng):
+    # a linear system that is exactly a LinearModel with a delay-free identity lift
+    A = np.diag(rng.uniform(0.5, 0.9, 6))
+    B = rng.standard_normal((6, 2)) * 0.1
+    lm = LinearModel(A, B, np.eye(6), y_scaler=AffineScaler(np.zeros(6), np.full(6, 2.0)),
+                     u_scaler=AffineScaler.identity(2), lift=lambda y, u: y[-1], n_delays=0)
+    U = rng.uniform(-1, 1, (3, 20, 2))
+    Y = np.zeros((3, 21, 6))
+    for b in range(3):
+        z = rng.standard_normal(6) * 0.5
+        Y[b, 0] = 2.0 * z
+        for k in range(20):
+            z = A @ z + B @ U[b, k]
+            Y[b, k + 1] = 2.0 * z
+    v = pipeline.validation_errors(lm, Y, U)
+    assert v["error_mean_t"].shape == (3, 21)
+    assert v["mean_error"].max() < 1e-13
+    Y[1, 10:] += 0.01  # a 1 cm offset on all 6 channels of one trajectory from sample 10 on
+    v = pipeline.validation_errors(lm, Y, U)
+    assert v["error_mean_t"][1, -1] == pytest.approx(0.01, rel=1e-9)  # eq. 2.14 with L = 1
+
+
+@pytest.mark.skipif(not (HAVE_MPC and (HAVE_EDMD or HAVE_DEEP)), reason="needs DenseMPC and an identifier")
+def test_pipeline_end_to_end_on_the_stand_in_arm(tmp_path, monkeypatch):
+    monkeypatch.syspath_prepend(str(TESTS))
+    out = tmp_path / "run"
+    res = pipeline.run(toy_config(), out, progress=False)
+    m = json.loads((out / "metrics.json").read_text())
+    assert m == res.metrics
+    for name in m["models"]:
+        assert m[name]["shape_control"]["C"]["worst_rmse_m"] >= 0
+        assert m[name]["tip"]["final_error_m"] >= 0
+    assert m["shape_control"] == m[m["models"][0]]["shape_control"]
+    assert m["wall_s"] > 0
+    assert (out / "report.md").read_text().startswith("# softkoop run: toy")
+    assert (out / "figures" / "shapes_csu.png").is_file()
+    with pytest.raises(report.RunDirectoryExists):
+        pipeline.run(toy_config(), out, progress=False)
+
+
+@pytest.mark.skipif(not HAVE_DEEP, reason="needs DeepKoopman")
+def test_pipeline_wiring_with_stand_in_controller(tmp_path, monkeypatch):
+    """The whole job on the stand-in arm with the deep model and a least-squares MPC stand-in,
+    so the wiring (stages, metrics keys, figures, report) is tested whatever is built."""
+    monkeypatch.syspath_prepend(str(TESTS))
+    standins = importlib.import_module("_standins")
+    monkeypatch.setattr(pipeline, "_make_mpc", lambda lm, cfg, w: standins.CondensedLstsqMPC(
+        lm, horizon=cfg["mpc"]["horizon"], Q=np.diag(w), R=cfg["mpc"]["r"] * np.eye(lm.n_inputs),
+        u_min=np.full(lm.n_inputs, -1.0), u_max=np.full(lm.n_inputs, 1.0)))
+    out = tmp_path / "run"
+    res = pipeline.run(toy_config(models=["deep"], run={"tasks": ["tip", "C", "S", "U"]}), out, progress=False)
+    m = json.loads((out / "metrics.json").read_text())
+    assert m == res.metrics
+    for letter in "CSU":
+        assert m["deep"]["shape_control"][letter]["worst_rmse_m"] == m["shape_control"][letter]["worst_rmse_m"]
+        assert len(m["deep"]["shape_control"][letter]["rmse_m"]) == 6
+    assert set(m["tip"]) >= {"final_error_m", "time_to_1cm_s"}
+    assert set(m["references"]) == {"tip", "C", "S", "U"}
+    assert m["deep"]["identification"]["validation_mean_error_max"] > 0
+    assert set(m["stage_s"]) >= {"dataset", "deep", "references", "closed_loop", "figures"}
+    arrays = np.load(out / "arrays.npz")
+    ref_c = arrays["reference_C"]
+    # the letter reference is the plant's steady state under the shot inputs
+    toy = standins.ToyArm()
+    np.testing.assert_allclose(ref_c, toy.steady(arrays["u_star_C"])[0], atol=1e-6)
+    for f in ("shapes_csu", "tip_distance", "timing", "rmse_bars_deep", "prediction_error_deep"):
+        assert (out / "figures" / f"{f}.png").is_file()
+    text = (out / "report.md").read_text()
+    assert "'S' worst TP RMSE" in text and "References by shooting" in text
