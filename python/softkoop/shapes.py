@@ -401,11 +401,16 @@ def rod_steady_state(model, *, damping_constant: float | None = 15.0, settle_s: 
     callable raises ``RuntimeError`` if the tracking points still move by more than
     ``settle_tol_m`` over the last 0.1 s (not settled: lengthen ``settle_s``).
     """
-    import softkoop.rod as rod
-
     settle_s = positive_float(settle_s, "settle_s")
     fast = model if damping_constant is None else model.with_overrides(
         damping_constant=positive_float(damping_constant, "damping_constant"))
+    if hasattr(fast, "simulate_batch"):  # a custom model (softkoop.data "custom" protocol)
+        batch = fast.simulate_batch
+    else:
+        import softkoop.rod as rod
+
+        def batch(U, **kw):
+            return rod.simulate_batch(fast, U, progress=False, **kw)
     sample_dt = float(getattr(fast, "sample_dt", 0.01))
     n = max(int(round(settle_s / sample_dt)), 11)
     n_track = int(fast.n_tracking)
@@ -417,8 +422,8 @@ def rod_steady_state(model, *, damping_constant: float | None = 15.0, settle_s: 
             raise ValueError(f"U: expected {m} columns, got shape {U.shape}")
         sched = np.repeat(U[:, None, :], n, axis=1)
         kwargs = {} if threads is None else {"threads": threads}
-        res = rod.simulate_batch(fast, sched, **kwargs)
-        y = np.asarray(res.y)
+        res = batch(sched, **kwargs)
+        y = np.asarray(res["y"] if isinstance(res, dict) else res.y)
         P = y[:, -1].reshape(U.shape[0], n_track, 3)
         drift = np.abs(y[:, -1] - y[:, -11]).max()
         if drift > settle_tol_m:
