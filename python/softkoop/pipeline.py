@@ -45,6 +45,7 @@ _MODELS = ("edmd", "deep")
 
 PIPELINE_SCHEMA: dict = {
     "run": {
+        "job": Field(str, "arm", choices=("arm",), doc="which job: arm (this schema) or grid (GRID_SCHEMA)"),
         "name": Field(str, "run", doc="title of the report"),
         "seed": Field(int, 0, minimum=0, doc="root seed (dataset, deep initialisation)"),
         "threads": Field(int, 2, minimum=1, doc="threads for batch simulation and training"),
@@ -63,10 +64,14 @@ PIPELINE_SCHEMA: dict = {
     "references": {
         "letters_base_fraction": Field(float, 0.2, minimum=0.0, maximum=0.9, doc="vertical base segment of the letters"),
         "tip_target": Field(list, [0.1, 0.2, 0.3], item_type=float, doc="tip set point [m]"),
-        "damping_constant": Field(float, 15.0, minimum=0.0, exclusive_minimum=True,
-                                  doc="damping [1/s] of the copy used for steady states"),
-        "settle_s": Field(float, 2.0, minimum=0.0, exclusive_minimum=True, doc="hold time per steady state [s]"),
-        "max_iterations": Field(int, 20, minimum=1, doc="Gauss-Newton iterations (Jacobian evaluations)"),
+        "damping_constant": Field(float, 2.5, minimum=0.0, exclusive_minimum=True,
+                                  doc="damping [1/s] of the copy used for steady states (fastest settling ~2-3)"),
+        "settle_s": Field(float, 2.5, minimum=0.0, exclusive_minimum=True, doc="hold time per steady state in the search [s]"),
+        "final_settle_s": Field(float, 6.0, minimum=0.0, exclusive_minimum=True,
+                                doc="hold time of the final steady state that becomes the reference [s]"),
+        "warm_start": Field(bool, True, doc="start the physics search from a search on the identified model"),
+        "model_iterations": Field(int, 40, minimum=1, doc="iterations of the search on the identified model"),
+        "max_iterations": Field(int, 6, minimum=1, doc="Gauss-Newton iterations on the physics model"),
         "tolerance_m": Field(float, 0.02, minimum=0.0, exclusive_minimum=True,
                              doc="RMS residual to the drawn target below which it counts as reachable [m]"),
     },
@@ -96,6 +101,41 @@ PIPELINE_SCHEMA: dict = {
 }
 
 
+GRID_SCHEMA: dict = {
+    "run": {
+        "job": Field(str, "grid", choices=("grid",), doc="the grid shape-control job"),
+        "name": Field(str, "grid", doc="title of the report"),
+        "seed": Field(int, 0, minimum=0, doc="root seed"),
+        "threads": Field(int, 2, minimum=1, doc="threads for batch simulation and training"),
+        "models": Field(list, ["edmd"], item_type=str, doc="identifiers to run: edmd, deep"),
+        "shapes": Field(list, ["fold", "bowl", "franke"], item_type=str, doc="grid target shapes"),
+    },
+    "data": Field(dict, REQUIRED, doc="a softkoop.data dataset config with system.kind = 'grid'"),
+    "edmd": Field(dict, {"delays": 0, "degree": 1}, doc="keyword arguments of softkoop.EDMD"),
+    "deep": PIPELINE_SCHEMA["deep"],
+    "references": {
+        "amplitude": Field(float, 0.1, minimum=0.0, exclusive_minimum=True, doc="peak out-of-plane deflection [m]"),
+        **{k: v for k, v in PIPELINE_SCHEMA["references"].items() if k not in ("letters_base_fraction", "tip_target")},
+        "max_iterations": Field(int, 3, minimum=1, doc="Gauss-Newton iterations on the physics (each 1 + n_inputs holds)"),
+        "tolerance_m": Field(float, 0.01, minimum=0.0, exclusive_minimum=True,
+                             doc="RMS residual to the drawn surface below which it counts as reachable [m]"),
+    },
+    "lqr": {
+        "q": Field(float, 1.0, minimum=0.0, exclusive_minimum=True, doc="output weight (scaled outputs)"),
+        "r": Field(float, 1e-2, minimum=0.0, exclusive_minimum=True, doc="input weight (scaled inputs)"),
+        "q_state": Field(float, 1e-6, minimum=0.0, doc="extra state weight (times I)"),
+        "u_min": Field(float, -1.0, doc="input lower bound (saturation)"),
+        "u_max": Field(float, 1.0, doc="input upper bound (saturation)"),
+    },
+    "closed_loop": {
+        "duration_s": Field(float, 2.0, minimum=0.0, exclusive_minimum=True, doc="run length per shape [s]"),
+        "final_window_s": Field(float, 0.1, minimum=0.0, exclusive_minimum=True,
+                                doc="final window of the steady-state RMSE [s]"),
+    },
+    "figures": PIPELINE_SCHEMA["figures"],
+}
+
+
 def default_config_path() -> Path:
     """The embedded default config (the package copy of configs/arm_csu.toml)."""
     return Path(__file__).with_name("configs") / "arm_csu.toml"
@@ -115,6 +155,9 @@ def resolve_config(raw: Mapping[str, Any]) -> dict:
     """
     from softkoop.data import resolve_dataset_config
 
+    job = (raw.get("run") or {}).get("job", "arm") if isinstance(raw, Mapping) else "arm"
+    if job == "grid":
+        return _resolve_grid(raw)
     cfg = resolve(raw, PIPELINE_SCHEMA)
     cfg["data"] = resolve_dataset_config(cfg["data"])
     for m in cfg["run"]["models"]:
@@ -137,6 +180,28 @@ def resolve_config(raw: Mapping[str, Any]) -> dict:
                   reserved=("encoder", "decoder", "threads", "seed"), required="deep" in cfg["run"]["models"])
     _check_kwargs("mpc.options", cfg["mpc"]["options"], "softkoop.control", "DenseMPC",
                   reserved=("horizon", "Q", "R", "Q_terminal", "u_min", "u_max", "du_max"), required=False)
+    return cfg
+
+
+def _resolve_grid(raw: Mapping[str, Any]) -> dict:
+    from softkoop.data import resolve_dataset_config
+    from softkoop.shapes import GRID_SHAPES
+
+    cfg = resolve(raw, GRID_SCHEMA)
+    cfg["data"] = resolve_dataset_config(cfg["data"])
+    if cfg["data"]["system"]["kind"] not in ("grid", "custom"):
+        raise ConfigError(f"config key 'data.system.kind': the grid job needs 'grid', got {cfg['data']['system']['kind']!r}")
+    for m in cfg["run"]["models"]:
+        if m not in _MODELS:
+            raise ConfigError(f"config key 'run.models': item {m!r} is not allowed; allowed: {', '.join(_MODELS)}")
+    if not cfg["run"]["models"]:
+        raise ConfigError("config key 'run.models': give at least one model (edmd, deep)")
+    for s in cfg["run"]["shapes"]:
+        if s not in GRID_SHAPES:
+            raise ConfigError(f"config key 'run.shapes': item {s!r} is not allowed; allowed: {', '.join(GRID_SHAPES)}")
+    _check_kwargs("edmd", cfg["edmd"], "softkoop.edmd", "EDMD", required="edmd" in cfg["run"]["models"])
+    _check_kwargs("deep.options", cfg["deep"]["options"], "softkoop.deep", "DeepKoopman",
+                  reserved=("encoder", "decoder", "threads", "seed"), required="deep" in cfg["run"]["models"])
     return cfg
 
 
@@ -225,19 +290,36 @@ def time_models(model, lm, steps, repeats: int = 5) -> dict:
             "speedup": [p / k for p, k in zip(ph, ko)]}
 
 
+class _CountingController:
+    """Wraps a DenseMPC: on an unsolved QP apply the clipped unconstrained optimum and count it,
+    so a run finishes and the report states how often that happened."""
+
+    def __init__(self, mpc):
+        self.mpc = mpc
+        self.model = mpc.model
+        self.n_inputs = mpc.model.n_inputs
+        self.unsolved = 0
+        self.iterations: list[int] = []
+
+    def control(self, y_history, u_history, reference):
+        u = self.mpc.control(y_history, u_history, reference, fallback="clip")
+        sol = self.mpc.last_solution
+        if sol is not None:
+            self.unsolved += int(not sol.solved)
+            self.iterations.append(int(sol.iterations))
+        return u
+
+
 def _make_mpc(lm, cfg: dict, weights: np.ndarray):
-    """DenseMPC on ``lm`` with diagonal output weights ``weights`` (p,) (scaled outputs)."""
+    """DenseMPC on ``lm`` with diagonal output weights ``q·weights`` (p,) on scaled outputs."""
     from softkoop.control import DenseMPC
 
     c = cfg["mpc"]
-    m = lm.n_inputs
-    q = c["q"] * weights
-    kw = dict(horizon=c["horizon"], Q=np.diag(q), R=c["r"] * np.eye(m), Q_terminal=np.diag(c["q_terminal"] * q),
-              u_min=np.full(m, c["u_min"]), u_max=np.full(m, c["u_max"]))
-    if c["du_max"] is not None:
-        kw["du_max"] = np.full(m, c["du_max"])
+    q = c["q"] * np.asarray(weights, dtype=np.float64)
+    kw = dict(horizon=c["horizon"], Q=q, R=c["r"], Q_terminal=c["q_terminal"] * q,
+              u_min=c["u_min"], u_max=c["u_max"], du_max=c["du_max"])
     kw.update(c["options"])
-    return DenseMPC(lm, **kw)
+    return _CountingController(DenseMPC(lm, **kw))
 
 
 @dataclass
@@ -275,6 +357,58 @@ class _Stages:
         return _T()
 
 
+def _model_steady(lm, rest_y: np.ndarray, n_samples: int):
+    """``steady(U)`` on a LinearModel: hold each constant input for ``n_samples`` from the lift
+    of the rest outputs; returns (B, n_points, 3) physical outputs (cheap: no physics)."""
+    d = int(lm.n_delays)
+    z0 = lm.lift_history(np.repeat(rest_y.reshape(1, -1), d + 1, axis=0), np.zeros((d, lm.n_inputs)))
+
+    def steady(U):
+        Us = lm.u_scaler.transform(np.atleast_2d(U))
+        Z = np.repeat(z0[None], Us.shape[0], axis=0)
+        for _ in range(n_samples):
+            Z = Z @ lm.A.T + Us @ lm.B.T
+        Y = lm.y_scaler.inverse_transform(Z @ lm.C.T)
+        return Y.reshape(Us.shape[0], -1, 3)
+
+    return steady
+
+
+def _shoot_reference(ctx, steady, target, weights, lm, rest, name: str):
+    """Warm start on the model, refine on the physics, then settle the reference for long."""
+    from softkoop import shapes
+
+    rc = ctx.cfg["references"]
+    n_in = steady.n_inputs
+    u0 = None
+    info = {}
+    if rc["warm_start"] and lm is not None:
+        warm = shapes.shoot(_model_steady(lm, rest, steady.n_samples), target, n_inputs=n_in, weights=weights,
+                            tolerance_m=rc["tolerance_m"], max_iterations=rc["model_iterations"])
+        u0 = warm.u
+        info["model_residual_rmse_m"] = warm.residual_rmse_m
+    bar, tick = _shoot_bar(ctx.st, rc["max_iterations"] * (n_in + 1) + 1, f"shooting {name}")
+    res = shapes.shoot(steady, target, n_inputs=n_in, weights=weights, u0=u0, tolerance_m=rc["tolerance_m"],
+                       max_iterations=rc["max_iterations"], progress=tick)
+    bar.close()
+    if u0 is not None:
+        start = steady(u0[None])[0]
+        dist = np.linalg.norm(start - target, axis=1)
+        info["warm_start_physics_residual_rmse_m"] = float(np.sqrt(np.sum(weights * dist**2) / np.sum(weights)))
+    final = shapes.RodSteadyState(steady.model, damping_constant=None, settle_s=rc["final_settle_s"],
+                                  threads=ctx.threads)
+    ref = final(res.u[None])[0]
+    info.update(search_drift_m=steady.drift_m, reference_drift_m=final.drift_m,
+                search_vs_final_m=float(np.abs(ref - res.reference).max()))
+    res.reference = ref
+    dist = np.linalg.norm(ref - target, axis=1)
+    res.residual_rmse_m = float(np.sqrt(np.sum(weights * dist**2) / np.sum(weights)))
+    res.max_residual_m = float(dist[weights > 0].max())
+    res.reachable = res.residual_rmse_m <= res.tolerance_m
+    res.info.update(info)
+    return res
+
+
 def _tracking_geometry(steady, n_inputs: int, n_points: int):
     """Rest positions of the tracking points and their arclengths along the straight rod."""
     rest = steady(np.zeros((1, n_inputs)))[0]
@@ -283,8 +417,124 @@ def _tracking_geometry(steady, n_inputs: int, n_points: int):
     return rest, s
 
 
+class _Run:
+    """State shared by the stages of one run: config, directory, figures, arrays, metrics."""
+
+    def __init__(self, cfg: dict, out, force: bool, progress: bool):
+        from softkoop import report
+
+        self.t_start = time.perf_counter()
+        self.cfg = cfg
+        self.dir = report.prepare_run_dir(out, force=force)
+        (self.dir / "config.json").write_text(json.dumps(cfg, indent=2, sort_keys=True) + "\n")
+        self.fig_dir = self.dir / "figures"
+        self.formats = tuple(cfg["figures"]["formats"])
+        self.st = _Stages(progress)
+        self.progress = progress
+        self.threads = cfg["run"]["threads"]
+        self.metrics: dict = {"config_name": cfg["run"]["name"], "job": cfg["run"]["job"],
+                              "models": list(cfg["run"]["models"])}
+        self.arrays: dict[str, np.ndarray] = {}
+        self.figures: dict[str, str] = {}
+
+    def save(self, fig, name: str) -> None:
+        from softkoop import plots
+
+        paths = plots.save_figure(fig, self.fig_dir, name, self.formats)
+        self.figures[name] = str(paths[0].relative_to(self.dir))
+
+    def dataset(self):
+        """Generate the dataset into the run directory; returns (model, train, validation)."""
+        from softkoop import data as skdata
+        from softkoop.data.systems import build_model
+
+        cfg = self.cfg
+        with self.st.timed("dataset"):
+            gen = skdata.generate(cfg["data"], self.dir / "dataset", threads=self.threads, progress=self.progress)
+            ds = skdata.open_dataset(gen.path)
+            train, val = ds.train, ds.validation
+            model = build_model(cfg["data"]["system"])
+        self.metrics["dataset"] = {"n_train": len(train), "n_validation": len(val), "n_steps": int(ds.n_steps),
+                                   "sample_dt_s": float(ds.sample_dt), "wall_s": gen.wall_s}
+        return model, train, (val if len(val) else train)
+
+    def identify(self, train, val, length: float) -> dict:
+        """Fit every configured model; validate each by open-loop rollouts; returns LinearModels."""
+        from softkoop import plots
+
+        cfg = self.cfg
+        lms: dict[str, Any] = {}
+        if "edmd" in cfg["run"]["models"]:
+            with self.st.timed("edmd"):
+                from softkoop.edmd import EDMD
+
+                # EDMD pairs Y[k] with the input applied at the same instant, so U gets as many
+                # rows as Y; the padded last row (a repeat, inside the data range) is never used.
+                U_pad = [np.vstack([u, u[-1:]]) for u in train.u]
+                est = EDMD(**cfg["edmd"]).fit(list(train.y), U_pad)
+                lms["edmd"] = est.model_
+        if "deep" in cfg["run"]["models"]:
+            with self.st.timed("deep"):
+                from softkoop.deep import DeepKoopman
+
+                d = cfg["deep"]
+                net = DeepKoopman(d["encoder"], d["decoder"], threads=self.threads, seed=cfg["run"]["seed"],
+                                  **d["options"])
+                net.fit(train.y, train.u, d["epochs"], d["batch_size"], validation=(val.y, val.u),
+                        progress=self.progress)
+                lms["deep"] = net.to_linear_model()
+                last = net.history_[-1] if net.history_ else {}
+                self.metrics.setdefault("deep", {})["training"] = {
+                    "epochs": net.epochs_done, "final_loss": last.get("loss"), "final_val_loss": last.get("val_loss")}
+        with self.st.timed("validation"):
+            val_err = {}
+            for name, lm in lms.items():
+                v = validation_errors(lm, val.y, val.u, length=length)
+                val_err[name] = v
+                self.metrics.setdefault(name, {})["identification"] = {
+                    "n_state": lm.n_state, "n_delays": lm.n_delays,
+                    "validation_mean_error_max": float(v["mean_error"].max()),
+                    "validation_mean_error_min": float(v["mean_error"].min()),
+                    "validation_worst_rmse_m": float(v["rmse_m"].max()),
+                    "validation_max_abs_error_m": v["max_abs_error_m"]}
+            t_val = np.asarray(val.t)
+            for name, v in val_err.items():
+                i_max, i_min = int(np.argmax(v["mean_error"])), int(np.argmin(v["mean_error"]))
+                tt = t_val[lms[name].n_delays:]
+                self.save(plots.plot_prediction_error(tt, {"max mean error": v["error_mean_t"][i_max],
+                                                           "min mean error": v["error_mean_t"][i_min]},
+                                                      title=f"{name}: validation prediction error (eq. 2.14)"),
+                          f"prediction_error_{name}")
+            d0 = max(lm.n_delays for lm in lms.values())
+            preds = {n: v["prediction"][0][d0 - lms[n].n_delays:] for n, v in val_err.items()}
+            self.save(plots.plot_prediction_traces(t_val[d0:], val.y[0][d0:], preds), "prediction_traces")
+        return lms
+
+    def finish(self, title: str) -> RunResult:
+        from softkoop import report
+
+        self.metrics["stage_s"] = dict(self.st.times)
+        self.metrics["wall_s"] = time.perf_counter() - self.t_start
+        np.savez_compressed(self.dir / "arrays.npz", **self.arrays)
+        report.write_metrics(self.dir / "metrics.json", self.metrics)
+        clean = report.to_jsonable(self.metrics)
+        (self.dir / "report.md").write_text(report.render_report(clean, figures=self.figures, title=title))
+        return RunResult(path=self.dir, metrics=clean)
+
+
+def _shoot_bar(st: _Stages, total: int, desc: str):
+    bar = st.bar(total, desc, "sim")
+
+    def tick(n, r):
+        bar.n = min(n, bar.total)
+        bar.set_postfix(residual=f"{r:.3g}")
+        bar.refresh()
+
+    return bar, tick
+
+
 def run(config, out, *, force: bool = False, progress: bool = True) -> RunResult:
-    """Run the main job and write the run directory ``out``.
+    """Run the job a config describes (``run.job``: the arm main job, or the grid job) into ``out``.
 
     Parameters
     ----------
@@ -303,121 +553,56 @@ def run(config, out, *, force: bool = False, progress: bool = True) -> RunResult
     import matplotlib
 
     matplotlib.use("Agg")
-    from softkoop import closed_loop as cl
-    from softkoop import data as skdata
-    from softkoop import plots, report, shapes
-    from softkoop.data.systems import build_model
-
-    t_start = time.perf_counter()
     if config is None or isinstance(config, (str, Path)):
         cfg = load_config(config)
     else:
         cfg = resolve_config(config)
-    run_dir = report.prepare_run_dir(out, force=force)
-    (run_dir / "config.json").write_text(json.dumps(cfg, indent=2, sort_keys=True) + "\n")
-    fig_dir = run_dir / "figures"
-    fmts = tuple(cfg["figures"]["formats"])
-    st = _Stages(progress)
-    threads = cfg["run"]["threads"]
-    metrics: dict = {"config_name": cfg["run"]["name"], "models": list(cfg["run"]["models"])}
-    arrays: dict[str, np.ndarray] = {}
-    figures: dict[str, str] = {}
+    ctx = _Run(cfg, out, force, progress)
+    if cfg["run"]["job"] == "grid":
+        return _run_grid(ctx)
+    return _run_arm(ctx)
 
-    def save(fig, name):
-        paths = plots.save_figure(fig, fig_dir, name, fmts)
-        figures[name] = str(paths[0].relative_to(run_dir))
 
-    # 1. dataset ---------------------------------------------------------------------------
-    with st.timed("dataset"):
-        gen = skdata.generate(cfg["data"], run_dir / "dataset", threads=threads, progress=progress)
-        ds = skdata.open_dataset(gen.path)
-        train, val = ds.train, ds.validation
-        model = build_model(cfg["data"]["system"])
+def _run_arm(ctx: _Run) -> RunResult:
+    from softkoop import closed_loop as cl
+    from softkoop import plots, report, shapes
+
+    cfg, st, metrics, arrays = ctx.cfg, ctx.st, ctx.metrics, ctx.arrays
+    model, train, val = ctx.dataset()
     n_in, n_out = int(model.n_inputs), int(model.n_outputs)
     n_pts = n_out // 3
-    metrics["dataset"] = {"n_train": len(train), "n_validation": len(val), "n_steps": int(ds.n_steps),
-                          "sample_dt_s": float(ds.sample_dt), "wall_s": gen.wall_s}
-    if len(val) == 0:
-        val = train
-
-    # 2. identification -------------------------------------------------------------------
-    lms: dict[str, Any] = {}
-    steady = shapes.rod_steady_state(model, damping_constant=cfg["references"]["damping_constant"],
-                                     settle_s=cfg["references"]["settle_s"], threads=threads)
+    rc = cfg["references"]
+    steady = shapes.rod_steady_state(model, damping_constant=rc["damping_constant"], settle_s=rc["settle_s"],
+                                     threads=ctx.threads)
     rest, arclen = _tracking_geometry(steady, n_in, n_pts)
     rod_length = float(arclen[-1])
-    if "edmd" in cfg["run"]["models"]:
-        with st.timed("edmd"):
-            from softkoop.edmd import EDMD
+    lms = ctx.identify(train, val, rod_length)
 
-            est = EDMD(**cfg["edmd"]).fit(list(train.y), list(train.u))
-            lms["edmd"] = est.model_
-    if "deep" in cfg["run"]["models"]:
-        with st.timed("deep"):
-            from softkoop.deep import DeepKoopman
-
-            d = cfg["deep"]
-            net = DeepKoopman(d["encoder"], d["decoder"], threads=threads, seed=cfg["run"]["seed"], **d["options"])
-            net.fit(train.y, train.u, d["epochs"], d["batch_size"], validation=(val.y, val.u), progress=progress)
-            lms["deep"] = net.to_linear_model()
-            metrics.setdefault("deep", {})["training"] = {
-                "epochs": net.epochs_done, "final_loss": net.history_[-1].get("loss") if net.history_ else None,
-                "final_val_loss": net.history_[-1].get("val_loss") if net.history_ else None}
-    with st.timed("validation"):
-        val_err = {}
-        for name, lm in lms.items():
-            v = validation_errors(lm, val.y, val.u, length=rod_length)
-            val_err[name] = v
-            metrics.setdefault(name, {})["identification"] = {
-                "n_state": lm.n_state, "n_delays": lm.n_delays,
-                "validation_mean_error_max": float(v["mean_error"].max()),
-                "validation_mean_error_min": float(v["mean_error"].min()),
-                "validation_worst_rmse_m": float(v["rmse_m"].max()),
-                "validation_max_abs_error_m": v["max_abs_error_m"]}
-        t_val = np.asarray(val.t)
-        for name, v in val_err.items():
-            i_max, i_min = int(np.argmax(v["mean_error"])), int(np.argmin(v["mean_error"]))
-            tt = t_val[lms[name].n_delays:]
-            save(plots.plot_prediction_error(tt, {"max mean error": v["error_mean_t"][i_max],
-                                                  "min mean error": v["error_mean_t"][i_min]},
-                                             title=f"{name}: validation prediction error (eq. 2.14)"),
-                 f"prediction_error_{name}")
-        d0 = max(lm.n_delays for lm in lms.values())
-        preds = {n: v["prediction"][0][d0 - lms[n].n_delays:] for n, v in val_err.items()}
-        save(plots.plot_prediction_traces(t_val[d0:], val.y[0][d0:], preds), "prediction_traces")
-
-    # 3. references by shooting ------------------------------------------------------------
+    # references by shooting
     refs: dict[str, dict] = {}
     tasks = cfg["run"]["tasks"]
+    warm_lm = lms.get("edmd", next(iter(lms.values())))
     with st.timed("references"):
-        rc = cfg["references"]
         for task in tasks:
-            bar = st.bar(rc["max_iterations"] * (n_in + 1) + 1, f"shooting {task}", "sim")
-
-            def tick(n, r, bar=bar):
-                bar.n = min(n, bar.total)
-                bar.set_postfix(residual=f"{r:.3g}")
-                bar.refresh()
-
             if task == "tip":
-                res = shapes.shoot_point(steady, rc["tip_target"], n_points=n_pts, n_inputs=n_in,
-                                         tolerance_m=rc["tolerance_m"], max_iterations=rc["max_iterations"],
-                                         progress=tick)
-                ref = res.reference.copy()
-                ref[-1] = rc["tip_target"]  # the set point is tracked as given (reported if unreachable)
+                w = np.zeros(n_pts)
+                w[-1] = 1.0
+                target = np.zeros((n_pts, 3))
+                target[-1] = rc["tip_target"]
             else:
-                res = shapes.shoot_letter(steady, task, arclen, n_inputs=n_in, length=rod_length,
-                                          base_fraction=rc["letters_base_fraction"],
-                                          tolerance_m=rc["tolerance_m"], max_iterations=rc["max_iterations"],
-                                          progress=tick)
-                ref = res.reference
-            bar.close()
+                target = shapes.letter_curve(task, arclen, length=rod_length, base_fraction=rc["letters_base_fraction"])
+                w = np.where(arclen > 1e-12, 1.0, 0.0)  # the clamped base is not fitted
+            res = _shoot_reference(ctx, steady, target, w, warm_lm, rest, task)
+            ref = res.reference.copy()
+            if task == "tip":
+                ref[-1] = rc["tip_target"]  # the set point is tracked as given (reported if unreachable)
             refs[task] = {"result": res, "reference": ref}
             arrays[f"reference_{task}"] = ref
             arrays[f"u_star_{task}"] = res.u
-    metrics["references"] = {k: v["result"].summary() for k, v in refs.items()}
+    metrics["references"] = {k: {**v["result"].summary(), **{i: v["result"].info[i] for i in v["result"].info
+                                                              if i.endswith("_m")}} for k, v in refs.items()}
 
-    # 4. closed loop on the physics plant --------------------------------------------------
+    # closed loop on the physics plant
     dt = float(model.sample_dt)
     cl_res: dict[str, dict[str, Any]] = {name: {} for name in lms}
     window = max(1, int(round(cfg["closed_loop"]["final_window_s"] / dt)))
@@ -442,7 +627,8 @@ def run(config, out, *, force: bool = False, progress: bool = True) -> RunResult
                 arrays[f"{name}_{task}_y"] = res.y
                 arrays[f"{name}_{task}_u"] = res.u
                 mm = metrics.setdefault(name, {})
-                solve = {"solve_median_s": float(np.median(res.solve_s)), "solve_max_s": float(res.solve_s.max())}
+                solve = {"solve_median_s": float(np.median(res.solve_s)), "solve_max_s": float(res.solve_s.max()),
+                         "qp_unsolved_steps": int(getattr(ctrl, "unsolved", 0))}
                 if task == "tip":
                     dist = cl.point_distance(res.y, rc["tip_target"])
                     mm["tip"] = {"target_m": list(rc["tip_target"]), "final_error_m": float(dist[-1]),
@@ -461,38 +647,97 @@ def run(config, out, *, force: bool = False, progress: bool = True) -> RunResult
         if key in metrics.get(primary, {}):
             metrics[key] = metrics[primary][key]
 
-    # 5. timing, figures, report -----------------------------------------------------------
     with st.timed("timing"):
-        first = next(iter(lms.values()))
-        metrics["timing"] = time_models(model, first, cfg["timing"]["steps"], cfg["timing"]["repeats"])
-        metrics["timing"]["model"] = next(iter(lms))
+        first = next(iter(lms))
+        metrics["timing"] = time_models(model, lms[first], cfg["timing"]["steps"], cfg["timing"]["repeats"])
+        metrics["timing"]["model"] = first
     with st.timed("figures"):
         letters = [t for t in tasks if t != "tip"]
         if letters:
             shp = {}
             for task in letters:
                 shp[task] = {"reference": refs[task]["reference"], "target": shapes.letter_curve(
-                    task, np.linspace(0, rod_length, 101), length=rod_length,
-                    base_fraction=cfg["references"]["letters_base_fraction"]),
+                    task, np.linspace(0, rod_length, 101), length=rod_length, base_fraction=rc["letters_base_fraction"]),
                     "models": {n: cl_res[n][task].points()[-1] for n in lms}}
-            save(plots.plot_shapes(shp, title="final shapes vs reference"), "shapes_csu")
+            ctx.save(plots.plot_shapes(shp, title="final shapes vs reference"), "shapes_csu")
             for n in lms:
-                save(plots.plot_rmse_bars({t: metrics[n]["shape_control"][t]["rmse_m"] for t in letters},
-                                          title=f"{n}: per-tracking-point RMSE", target_m=report.TARGETS["worst_rmse_m"]),
-                     f"rmse_bars_{n}")
+                ctx.save(plots.plot_rmse_bars({t: metrics[n]["shape_control"][t]["rmse_m"] for t in letters},
+                                              title=f"{n}: per-tracking-point RMSE",
+                                              target_m=report.TARGETS["worst_rmse_m"]), f"rmse_bars_{n}")
                 for t in letters:
                     r = cl_res[n][t]
-                    save(plots.plot_tracking_errors(r.t, r.y, r.reference, title=f"{n}: '{t}' tracking error"),
-                         f"tracking_error_{n}_{t}")
+                    ctx.save(plots.plot_tracking_errors(r.t, r.y, r.reference, title=f"{n}: '{t}' tracking error"),
+                             f"tracking_error_{n}_{t}")
         if "tip" in tasks:
             r0 = next(iter(cl_res.values()))["tip"]
-            save(plots.plot_tip_distance(r0.t, {n: arrays[f"{n}_tip_distance"] for n in lms}), "tip_distance")
+            ctx.save(plots.plot_tip_distance(r0.t, {n: arrays[f"{n}_tip_distance"] for n in lms}), "tip_distance")
         tm = metrics["timing"]
-        save(plots.plot_timing(tm["steps"], tm["physics_s"], tm["koopman_s"]), "timing")
-    metrics["stage_s"] = dict(st.times)
-    metrics["wall_s"] = time.perf_counter() - t_start
-    np.savez_compressed(run_dir / "arrays.npz", **arrays)
-    report.write_metrics(run_dir / "metrics.json", metrics)
-    (run_dir / "report.md").write_text(report.render_report(
-        report.to_jsonable(metrics), figures=figures, title=f"softkoop run: {cfg['run']['name']}"))
-    return RunResult(path=run_dir, metrics=report.to_jsonable(metrics))
+        ctx.save(plots.plot_timing(tm["steps"], tm["physics_s"], tm["koopman_s"], thesis=report.THESIS["table_2_3"]),
+                 "timing")
+    return ctx.finish(f"softkoop run: {cfg['run']['name']}")
+
+
+def _run_grid(ctx: _Run) -> RunResult:
+    """Grid shape control (thesis 4.4.3): fold / bowl / Franke references from per-rod forces
+    fitted by least squares, LQR tracking on the physics plant, steady RMSE as % of edge."""
+    from softkoop import closed_loop as cl
+    from softkoop import plots, shapes
+    from softkoop.control import LQRTracker
+
+    cfg, st, metrics, arrays = ctx.cfg, ctx.st, ctx.metrics, ctx.arrays
+    model, train, val = ctx.dataset()
+    n_in, n_out = int(model.n_inputs), int(model.n_outputs)
+    n_pts = n_out // 3
+    rc = cfg["references"]
+    steady = shapes.rod_steady_state(model, damping_constant=rc["damping_constant"], settle_s=rc["settle_s"],
+                                     threads=ctx.threads)
+    rest = steady(np.zeros((1, n_in)))[0]
+    side = float(max(np.ptp(rest[:, 0]), np.ptp(rest[:, 2])))
+    m_cells = int(cfg["data"]["system"].get("grid_size", 1)) if cfg["data"]["system"]["kind"] == "grid" else 1
+    edge = side / m_cells
+    lms = ctx.identify(train, val, side)
+    warm_lm = lms.get("edmd", next(iter(lms.values())))
+
+    refs = {}
+    with st.timed("references"):
+        for shape in cfg["run"]["shapes"]:
+            target = shapes.grid_target(shape, rest, amplitude=rc["amplitude"])
+            refs[shape] = res = _shoot_reference(ctx, steady, target, np.ones(n_pts), warm_lm, rest, shape)
+            arrays[f"reference_{shape}"] = res.reference
+            arrays[f"u_star_{shape}"] = res.u
+    metrics["references"] = {k: {**v.summary(), **{i: v.info[i] for i in v.info if i.endswith("_m")}}
+                             for k, v in refs.items()}
+
+    dt = float(model.sample_dt)
+    n_steps = int(round(cfg["closed_loop"]["duration_s"] / dt))
+    window = max(1, int(round(cfg["closed_loop"]["final_window_s"] / dt)))
+    lc = cfg["lqr"]
+    grid_fig = {}
+    with st.timed("closed_loop"):
+        for name, lm in lms.items():
+            ctrl = LQRTracker(lm, Q=lc["q"], R=lc["r"], Q_state=lc["q_state"] or None,
+                              u_min=lc["u_min"], u_max=lc["u_max"])
+            for shape, res_ref in refs.items():
+                ref = res_ref.reference.ravel()
+                bar = st.bar(n_steps, f"{name} {shape}", "step")
+                res = cl.run_closed_loop(model.simulator(), ctrl, ref, n_steps=n_steps, n_delays=lm.n_delays,
+                                         u_init=np.zeros(n_in), progress=lambda k, n, bar=bar: bar.update(1))
+                bar.close()
+                err_t = np.sqrt(np.mean(np.sum((res.points() - res_ref.reference[None]) ** 2, axis=2), axis=1))
+                pct = cl.grid_rmse_percent(res.y, ref, edge, window=window)
+                metrics.setdefault(name, {}).setdefault("grid", {})[shape] = {
+                    "rmse_percent_of_edge": pct, "edge_length_m": edge,
+                    "rmse_percent_of_side": cl.grid_rmse_percent(res.y, ref, side, window=window),
+                    "rmse_m": float(err_t[-window:].mean()), "initial_rmse_m": float(err_t[0]),
+                    "worst_point_error_m": float(np.linalg.norm(res.points()[-1] - res_ref.reference, axis=1).max())}
+                arrays[f"{name}_{shape}_y"] = res.y
+                arrays[f"{name}_{shape}_u"] = res.u
+                if name == cfg["run"]["models"][0]:
+                    grid_fig[shape] = {"reference": res_ref.reference, "final": res.points()[-1], "t": res.t,
+                                       "rmse": err_t, "rmse_percent": pct}
+    primary = cfg["run"]["models"][0]
+    metrics["grid"] = {"shapes": {s: {"rmse_percent": v["rmse_percent_of_edge"], **v}
+                                  for s, v in metrics[primary]["grid"].items()}, "model": primary}
+    with st.timed("figures"):
+        ctx.save(plots.plot_grid_shapes(grid_fig), "grid_shapes")
+    return ctx.finish(f"softkoop run: {cfg['run']['name']}")

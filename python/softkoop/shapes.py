@@ -36,6 +36,7 @@ __all__ = [
     "grid_target",
     "GRID_SHAPES",
     "rod_steady_state",
+    "RodSteadyState",
 ]
 
 LETTERS = ("C", "S", "U")
@@ -391,45 +392,57 @@ def grid_target(shape: str, points, *, amplitude: float = 0.1) -> np.ndarray:
 # Steady states of a softkoop.rod model
 # --------------------------------------------------------------------------------------------
 
-def rod_steady_state(model, *, damping_constant: float | None = 15.0, settle_s: float = 2.0,
-                     threads: int | None = None, settle_tol_m: float = 1e-5) -> SteadyFn:
-    """A ``steady(U)`` callable for :func:`shoot` built on ``softkoop.rod``.
+class RodSteadyState:
+    """``steady(U)`` for :func:`shoot` on a ``softkoop.rod`` model (or a custom model with
+    ``simulate_batch``): hold each constant input of ``U`` (B, m) for ``settle_s`` seconds from
+    rest and return the final tracking points (B, n_tracking, 3) [m].
 
-    Damping does not move steady states, so the search runs on a copy of ``model`` with the
-    (near-critical) ``damping_constant`` [1/s] (via ``model.with_overrides``), held for
-    ``settle_s`` seconds of constant input; ``None`` keeps the model's damping. The returned
-    callable raises ``RuntimeError`` if the tracking points still move by more than
-    ``settle_tol_m`` over the last 0.1 s (not settled: lengthen ``settle_s``).
+    Damping does not move equilibria, so the holds run on a copy of ``model`` with
+    ``damping_constant`` [1/s] (via ``model.with_overrides``; ``None`` keeps the model's own),
+    chosen to settle fast. ``drift_m`` records the largest movement of any tracking point over
+    the last 0.1 s of any hold so far: how far from settled the returned states can be. With
+    ``settle_tol_m`` set, a hold that moved more raises ``RuntimeError``.
     """
-    settle_s = positive_float(settle_s, "settle_s")
-    fast = model if damping_constant is None else model.with_overrides(
-        damping_constant=positive_float(damping_constant, "damping_constant"))
-    if hasattr(fast, "simulate_batch"):  # a custom model (softkoop.data "custom" protocol)
-        batch = fast.simulate_batch
-    else:
-        import softkoop.rod as rod
 
-        def batch(U, **kw):
-            return rod.simulate_batch(fast, U, progress=False, **kw)
-    sample_dt = float(getattr(fast, "sample_dt", 0.01))
-    n = max(int(round(settle_s / sample_dt)), 11)
-    n_track = int(fast.n_tracking)
-    m = int(fast.n_inputs)
+    def __init__(self, model, *, damping_constant: float | None = 2.5, settle_s: float = 2.5,
+                 threads: int | None = None, settle_tol_m: float | None = None):
+        self.settle_s = positive_float(settle_s, "settle_s")
+        self.model = model if damping_constant is None else model.with_overrides(
+            damping_constant=positive_float(damping_constant, "damping_constant"))
+        self.sample_dt = float(getattr(self.model, "sample_dt", 0.01))
+        self.n_samples = max(int(round(self.settle_s / self.sample_dt)), 11)
+        self.n_tracking = int(self.model.n_tracking)
+        self.n_inputs = int(self.model.n_inputs)
+        self.threads = threads
+        self.settle_tol_m = None if settle_tol_m is None else positive_float(settle_tol_m, "settle_tol_m")
+        self.drift_m = 0.0
+        self.n_simulations = 0
 
-    def steady(U):
+    def _batch(self, sched):
+        kwargs = {} if self.threads is None else {"threads": self.threads}
+        if hasattr(self.model, "simulate_batch"):  # a custom model (softkoop.data "custom" protocol)
+            res = self.model.simulate_batch(sched, **kwargs)
+        else:
+            import softkoop.rod as rod
+
+            res = rod.simulate_batch(self.model, sched, progress=False, **kwargs)
+        return np.asarray(res["y"] if isinstance(res, dict) else res.y)
+
+    def __call__(self, U) -> np.ndarray:
         U = as_array(U, "U", ndim=2)
-        if U.shape[1] != m:
-            raise ValueError(f"U: expected {m} columns, got shape {U.shape}")
-        sched = np.repeat(U[:, None, :], n, axis=1)
-        kwargs = {} if threads is None else {"threads": threads}
-        res = batch(sched, **kwargs)
-        y = np.asarray(res["y"] if isinstance(res, dict) else res.y)
-        P = y[:, -1].reshape(U.shape[0], n_track, 3)
-        drift = np.abs(y[:, -1] - y[:, -11]).max()
-        if drift > settle_tol_m:
+        if U.shape[1] != self.n_inputs:
+            raise ValueError(f"U: expected {self.n_inputs} columns, got shape {U.shape}")
+        y = self._batch(np.repeat(U[:, None, :], self.n_samples, axis=1))
+        self.n_simulations += U.shape[0]
+        drift = float(np.abs(y[:, -1] - y[:, -11]).max())
+        self.drift_m = max(self.drift_m, drift)
+        if self.settle_tol_m is not None and drift > self.settle_tol_m:
             raise RuntimeError(
-                f"steady state not reached after {settle_s} s (tracking points still moved "
-                f"{drift:.3g} m over the last 0.1 s); increase settle_s or damping_constant")
-        return P
+                f"steady state not reached after {self.settle_s} s (tracking points still moved "
+                f"{drift:.3g} m over the last 0.1 s); increase settle_s or adjust damping_constant")
+        return y[:, -1].reshape(U.shape[0], self.n_tracking, 3)
 
-    return steady
+
+def rod_steady_state(model, **kwargs) -> RodSteadyState:
+    """Shorthand for :class:`RodSteadyState` (same keyword arguments)."""
+    return RodSteadyState(model, **kwargs)
