@@ -137,6 +137,7 @@ class CondensedLstsqMPC:
         self.wq = wq
         self.Gw = np.vstack([wq[:, None] * Gam, np.kron(np.eye(N), np.sqrt(np.maximum(R, 0)))])
         self.N, self.p, self.m = N, p, m
+        self.Gpinv = np.linalg.pinv(self.Gw)  # the unconstrained solution is linear in the data
         self.lo = -np.inf if u_min is None else model.u_scaler.transform(u_min)
         self.hi = np.inf if u_max is None else model.u_scaler.transform(u_max)
 
@@ -145,5 +146,5 @@ class CondensedLstsqMPC:
         z0 = lm.lift_history(y_history, u_history)
         r = np.tile(lm.y_scaler.transform(reference), self.N)
         rhs = np.concatenate([self.wq * (r - self.Phi @ z0), np.zeros(self.N * self.m)])
-        U = np.linalg.lstsq(self.Gw, rhs, rcond=None)[0]
+        U = self.Gpinv @ rhs
         return lm.u_scaler.inverse_transform(np.clip(U[:self.m], self.lo, self.hi))

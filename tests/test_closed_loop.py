@@ -92,3 +92,36 @@ def test_point_distance_and_grid_percent():
     ref[-1] = [0.1, 0.2, 0.3]
     # one of two points 0.03 m off: RMSE = 0.03/sqrt(2); edge 0.25 m
     assert cl.grid_rmse_percent(y, ref, 0.25) == pytest.approx(100 * 0.03 / np.sqrt(2) / 0.25)
+
+
+class BiasedController:
+    """Knows the plant's steady map only up to a gain error: applies 0.8·u*(r) (a stand-in for a
+    Koopman model's steady-state gain error), so it settles off the reference."""
+
+    def __init__(self, arm, u_of_ref):
+        self.arm, self.u_of_ref, self.n_inputs = arm, u_of_ref, 10
+
+    def control(self, y_history, u_history, reference):
+        return 0.8 * self.u_of_ref(reference)
+
+
+def test_integral_action_removes_a_steady_offset(rng):
+    arm = standins.ToyArm()
+    u_star = rng.uniform(-0.4, 0.4, 10)
+    ref = arm.steady(u_star)[0].ravel()
+    # the inner controller inverts the plant's steady map locally (linearised at u*)
+    from softkoop import shapes
+
+    def u_of_ref(r):
+        res = shapes.shoot(arm.steady, r.reshape(6, 3), n_inputs=10, u0=u_star, max_iterations=3)
+        return res.u
+
+    plain = cl.run_closed_loop(arm, BiasedController(arm, u_of_ref), ref, n_steps=40)
+    offset = cl.worst_rmse(cl.tracking_rmse(plain.y, ref))
+    assert offset > 1e-3
+    w = np.r_[np.zeros(3), np.ones(15)]
+    ia = cl.IntegralAction(BiasedController(arm, u_of_ref), gain=0.3, weights=w)
+    fixed = cl.run_closed_loop(arm, ia, ref, n_steps=40)
+    assert cl.worst_rmse(cl.tracking_rmse(fixed.y, ref)) < 0.1 * offset
+    with pytest.raises(ValueError, match="gain"):
+        cl.IntegralAction(ia, gain=1.5)

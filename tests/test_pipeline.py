@@ -256,3 +256,31 @@ def test_pipeline_wiring_with_stand_in_controller(tmp_path, monkeypatch):
         assert (out / "figures" / f"{f}.png").is_file()
     text = (out / "report.md").read_text()
     assert "'S' worst TP RMSE" in text and "References by shooting" in text
+
+
+@pytest.mark.skipif(not (HAVE_MPC and HAVE_EDMD), reason="needs DenseMPC and EDMD")
+def test_grid_job_on_the_stand_in(tmp_path, monkeypatch):
+    """The grid job's wiring: surface targets, force fit, MPC + integral action, % of edge."""
+    monkeypatch.syspath_prepend(str(TESTS))
+    cfg = {
+        "run": {"job": "grid", "name": "toygrid", "threads": 1, "models": ["edmd"], "shapes": ["fold", "bowl"]},
+        "data": {"system": {"kind": "custom", "factory": "_standins:make_toy_arm"},
+                 "schedule": {"kind": "piecewise", "hold": 0.1, "amplitude": 0.3},
+                 "dataset": {"n_train": 10, "n_validation": 2, "n_steps": 60, "chunk_size": 6}},
+        "edmd": {"delays": 1, "degree": 1},  # the stand-in's lag needs one delay
+        "references": {"amplitude": 0.05, "settle_s": 0.3, "final_settle_s": 0.5, "max_iterations": 3},
+        "control": {"integral_gain": 0.2},
+        "closed_loop": {"duration_s": 0.4},
+        "figures": {"formats": ["png"]},
+    }
+    with pytest.raises(ConfigError, match="control.horizn"):
+        pipeline.resolve_config({**cfg, "control": {"horizn": 3}})
+    res = pipeline.run(cfg, tmp_path / "grid", progress=False)
+    m = res.metrics
+    for shape in ("fold", "bowl"):
+        g = m["grid"]["shapes"][shape]
+        assert g["rmse_percent"] == g["rmse_percent_of_edge"] >= 0
+        assert g["rmse_m"] <= g["initial_rmse_m"] + 1e-12  # the loop moved towards the reference
+    assert m["references"]["fold"]["n_evaluations"] > 0
+    assert (tmp_path / "grid" / "figures" / "grid_shapes.png").is_file()
+    assert "grid fold steady RMSE" in (tmp_path / "grid" / "report.md").read_text()

@@ -22,6 +22,7 @@ from softkoop._validation import as_array, positive_float, positive_int
 
 __all__ = [
     "ClosedLoopResult",
+    "IntegralAction",
     "run_closed_loop",
     "tracking_rmse",
     "worst_rmse",
@@ -56,6 +57,52 @@ class ClosedLoopResult:
     def points(self) -> np.ndarray:
         """Tracking points over time, (T+1, n_points, 3) [m]."""
         return self.y.reshape(self.y.shape[0], -1, 3)
+
+
+class IntegralAction:
+    """Offset-free tracking around any controller: integrate the measured tracking error into a
+    reference correction, ``c_{k+1} = c_k + gain·w·(r − y_k)``, and ask the inner controller
+    for ``r + c``.
+
+    A Koopman model of a nonlinear rod has a steady-state gain error, so a pure model-based
+    controller settles off the reference; the integrator removes that offset on the physics
+    plant (the outer loop of offset-free MPC). ``max_correction`` [m] bounds |c| per channel
+    (anti-windup).
+
+    Parameters
+    ----------
+    controller : object with ``control(y_history, u_history, reference)``
+    gain : float
+        Integrator gain per sample (0 < gain ≤ 1; 0.1 closes ~10 % of the error per sample).
+    weights : (p,) array_like, optional
+        Channels to integrate (non-zero) — e.g. 0 on the clamped base point; default all.
+    max_correction : float
+        Bound on each channel's correction [m].
+    """
+
+    def __init__(self, controller, gain: float, weights=None, max_correction: float = 0.1):
+        self.controller = controller
+        self.gain = positive_float(gain, "gain")
+        if self.gain > 1.0:
+            raise ValueError(f"gain: must be in (0, 1], got {gain}")
+        self.weights = None if weights is None else (as_array(weights, "weights", ndim=1) != 0).astype(float)
+        self.max_correction = positive_float(max_correction, "max_correction")
+        self.correction = None
+        for attr in ("model", "n_inputs"):
+            if hasattr(controller, attr):
+                setattr(self, attr, getattr(controller, attr))
+
+    def reset(self) -> None:
+        self.correction = None
+
+    def control(self, y_history, u_history, reference):
+        r = np.asarray(reference, dtype=np.float64)
+        y = np.asarray(y_history, dtype=np.float64).reshape(-1, r.shape[0])[-1]
+        if self.correction is None:
+            self.correction = np.zeros_like(r)
+        w = np.ones_like(r) if self.weights is None else self.weights
+        self.correction = np.clip(self.correction + self.gain * w * (r - y), -self.max_correction, self.max_correction)
+        return self.controller.control(y_history, u_history, r + self.correction)
 
 
 def run_closed_loop(plant, controller, reference, *, n_steps: int, n_delays: int = 0,

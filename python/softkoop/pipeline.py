@@ -69,6 +69,8 @@ PIPELINE_SCHEMA: dict = {
         "settle_s": Field(float, 2.5, minimum=0.0, exclusive_minimum=True, doc="hold time per steady state in the search [s]"),
         "final_settle_s": Field(float, 6.0, minimum=0.0, exclusive_minimum=True,
                                 doc="hold time of the final steady state that becomes the reference [s]"),
+        "input_bound": Field(float, None, minimum=0.0, exclusive_minimum=True,
+                             doc="search inputs in [-b, b] (default: the dataset amplitude, where the model is valid)"),
         "warm_start": Field(bool, True, doc="start the physics search from a search on the identified model"),
         "model_iterations": Field(int, 40, minimum=1, doc="iterations of the search on the identified model"),
         "max_iterations": Field(int, 6, minimum=1, doc="Gauss-Newton iterations on the physics model"),
@@ -83,6 +85,7 @@ PIPELINE_SCHEMA: dict = {
         "u_min": Field(float, -1.0, doc="input lower bound"),
         "u_max": Field(float, 1.0, doc="input upper bound"),
         "du_max": Field(float, None, minimum=0.0, exclusive_minimum=True, doc="bound on |u_k - u_{k-1}| (none by default)"),
+        "r_delta": Field(float, 0.0, minimum=0.0, doc="weight on input changes (scaled inputs)"),
         "options": Field(dict, {}, doc="other keyword arguments of softkoop.DenseMPC"),
     },
     "closed_loop": {
@@ -90,6 +93,8 @@ PIPELINE_SCHEMA: dict = {
         "shape_duration_s": Field(float, 2.0, minimum=0.0, exclusive_minimum=True, doc="C/S/U run length [s]"),
         "final_window_s": Field(float, 0.1, minimum=0.0, exclusive_minimum=True,
                                 doc="final window over which the tracking RMSE is taken [s]"),
+        "integral_gain": Field(float, 0.0, minimum=0.0, maximum=1.0,
+                               doc="offset-free integral action around the MPC (0 = pure MPC)"),
     },
     "timing": {
         "steps": Field(list, [1, 10, 100, 1000], item_type=int, minimum=1, doc="samples simulated per timing case"),
@@ -120,12 +125,15 @@ GRID_SCHEMA: dict = {
         "tolerance_m": Field(float, 0.01, minimum=0.0, exclusive_minimum=True,
                              doc="RMS residual to the drawn surface below which it counts as reachable [m]"),
     },
-    "lqr": {
+    "control": {
+        "kind": Field(str, "mpc", choices=("mpc", "lqr"), doc="DenseMPC or LQRTracker (needs a stabilisable model)"),
+        "horizon": Field(int, 10, minimum=1, doc="MPC horizon (samples)"),
         "q": Field(float, 1.0, minimum=0.0, exclusive_minimum=True, doc="output weight (scaled outputs)"),
         "r": Field(float, 1e-2, minimum=0.0, exclusive_minimum=True, doc="input weight (scaled inputs)"),
-        "q_state": Field(float, 1e-6, minimum=0.0, doc="extra state weight (times I)"),
-        "u_min": Field(float, -1.0, doc="input lower bound (saturation)"),
-        "u_max": Field(float, 1.0, doc="input upper bound (saturation)"),
+        "q_state": Field(float, 0.0, minimum=0.0, doc="LQR: extra state weight (times I)"),
+        "u_min": Field(float, -1.0, doc="input lower bound"),
+        "u_max": Field(float, 1.0, doc="input upper bound"),
+        "integral_gain": Field(float, 0.0, minimum=0.0, maximum=1.0, doc="offset-free integral action (0 = off)"),
     },
     "closed_loop": {
         "duration_s": Field(float, 2.0, minimum=0.0, exclusive_minimum=True, doc="run length per shape [s]"),
@@ -317,7 +325,7 @@ def _make_mpc(lm, cfg: dict, weights: np.ndarray):
     c = cfg["mpc"]
     q = c["q"] * np.asarray(weights, dtype=np.float64)
     kw = dict(horizon=c["horizon"], Q=q, R=c["r"], Q_terminal=c["q_terminal"] * q,
-              u_min=c["u_min"], u_max=c["u_max"], du_max=c["du_max"])
+              u_min=c["u_min"], u_max=c["u_max"], du_max=c["du_max"], R_delta=c["r_delta"] or None)
     kw.update(c["options"])
     return _CountingController(DenseMPC(lm, **kw))
 
@@ -383,13 +391,16 @@ def _shoot_reference(ctx, steady, target, weights, lm, rest, name: str):
     u0 = None
     info = {}
     if rc["warm_start"] and lm is not None:
+        b0 = rc["input_bound"] if rc["input_bound"] is not None else ctx.cfg["data"]["schedule"]["amplitude"]
         warm = shapes.shoot(_model_steady(lm, rest, steady.n_samples), target, n_inputs=n_in, weights=weights,
-                            tolerance_m=rc["tolerance_m"], max_iterations=rc["model_iterations"])
+                            tolerance_m=rc["tolerance_m"], max_iterations=rc["model_iterations"], bounds=(-b0, b0))
         u0 = warm.u
         info["model_residual_rmse_m"] = warm.residual_rmse_m
     bar, tick = _shoot_bar(ctx.st, rc["max_iterations"] * (n_in + 1) + 1, f"shooting {name}")
+    b = rc["input_bound"] if rc["input_bound"] is not None else ctx.cfg["data"]["schedule"]["amplitude"]
     res = shapes.shoot(steady, target, n_inputs=n_in, weights=weights, u0=u0, tolerance_m=rc["tolerance_m"],
-                       max_iterations=rc["max_iterations"], progress=tick)
+                       max_iterations=rc["max_iterations"], bounds=(-b, b), progress=tick)
+    info["input_bound"] = b
     bar.close()
     if u0 is not None:
         start = steady(u0[None])[0]
@@ -594,8 +605,9 @@ def _run_arm(ctx: _Run) -> RunResult:
                 w = np.where(arclen > 1e-12, 1.0, 0.0)  # the clamped base is not fitted
             res = _shoot_reference(ctx, steady, target, w, warm_lm, rest, task)
             ref = res.reference.copy()
-            if task == "tip":
-                ref[-1] = rc["tip_target"]  # the set point is tracked as given (reported if unreachable)
+            if task == "tip" and res.reachable:
+                ref[-1] = rc["tip_target"]  # reachable: the set point is tracked as given
+            # unreachable: track the closest steady state found; metrics report both distances
             refs[task] = {"result": res, "reference": ref}
             arrays[f"reference_{task}"] = ref
             arrays[f"u_star_{task}"] = res.u
@@ -618,9 +630,11 @@ def _run_arm(ctx: _Run) -> RunResult:
                 dur = cfg["closed_loop"]["tip_duration_s" if task == "tip" else "shape_duration_s"]
                 n_steps = int(round(dur / dt))
                 ctrl = _make_mpc(lm, cfg, w)
+                gain = cfg["closed_loop"]["integral_gain"]
+                outer = cl.IntegralAction(ctrl, gain, weights=w) if gain > 0 else ctrl
                 plant = model.simulator()
                 bar = st.bar(n_steps, f"{name} {task}", "step")
-                res = cl.run_closed_loop(plant, ctrl, ref, n_steps=n_steps, n_delays=lm.n_delays,
+                res = cl.run_closed_loop(plant, outer, ref, n_steps=n_steps, n_delays=lm.n_delays,
                                          u_init=np.zeros(n_in), progress=lambda k, n, bar=bar: bar.update(1))
                 bar.close()
                 cl_res[name][task] = res
@@ -631,10 +645,16 @@ def _run_arm(ctx: _Run) -> RunResult:
                          "qp_unsolved_steps": int(getattr(ctrl, "unsolved", 0))}
                 if task == "tip":
                     dist = cl.point_distance(res.y, rc["tip_target"])
+                    tracked = ref.reshape(-1, 3)[-1]
+                    dist_tr = cl.point_distance(res.y, tracked)
                     mm["tip"] = {"target_m": list(rc["tip_target"]), "final_error_m": float(dist[-1]),
                                  "time_to_1cm_s": cl.time_to_within(res.t, dist, 0.01),
                                  "min_error_m": float(dist.min()),
-                                 "best_achievable_m": refs["tip"]["result"].residual_rmse_m, **solve}
+                                 "target_reachable": bool(refs["tip"]["result"].reachable),
+                                 "best_achievable_m": refs["tip"]["result"].residual_rmse_m,
+                                 "tracked_reference_m": tracked.tolist(),
+                                 "final_error_to_tracked_m": float(dist_tr[-1]),
+                                 "time_to_1cm_of_tracked_s": cl.time_to_within(res.t, dist_tr, 0.01), **solve}
                     arrays[f"{name}_tip_distance"] = dist
                 else:
                     rmse = cl.tracking_rmse(res.y, ref, window=min(window, res.y.shape[0]))
@@ -711,15 +731,24 @@ def _run_grid(ctx: _Run) -> RunResult:
     dt = float(model.sample_dt)
     n_steps = int(round(cfg["closed_loop"]["duration_s"] / dt))
     window = max(1, int(round(cfg["closed_loop"]["final_window_s"] / dt)))
-    lc = cfg["lqr"]
+    lc = cfg["control"]
+    moving = (np.ptp(train.y.reshape(-1, n_out), axis=0) > 1e-9).astype(float)  # clamped points: 0
     grid_fig = {}
     with st.timed("closed_loop"):
         for name, lm in lms.items():
-            ctrl = LQRTracker(lm, Q=lc["q"], R=lc["r"], Q_state=lc["q_state"] or None,
-                              u_min=lc["u_min"], u_max=lc["u_max"])
+            if lc["kind"] == "lqr":
+                inner = LQRTracker(lm, Q=lc["q"] * moving, R=lc["r"], Q_state=lc["q_state"] or None,
+                                   u_min=lc["u_min"], u_max=lc["u_max"])
+            else:
+                from softkoop.control import DenseMPC
+
+                inner = _CountingController(DenseMPC(lm, horizon=lc["horizon"], Q=lc["q"] * moving, R=lc["r"],
+                                                     u_min=lc["u_min"], u_max=lc["u_max"]))
             for shape, res_ref in refs.items():
                 ref = res_ref.reference.ravel()
                 bar = st.bar(n_steps, f"{name} {shape}", "step")
+                ctrl = (cl.IntegralAction(inner, lc["integral_gain"], weights=moving)
+                        if lc["integral_gain"] > 0 else inner)
                 res = cl.run_closed_loop(model.simulator(), ctrl, ref, n_steps=n_steps, n_delays=lm.n_delays,
                                          u_init=np.zeros(n_in), progress=lambda k, n, bar=bar: bar.update(1))
                 bar.close()

@@ -133,6 +133,12 @@ def _model_section(name: str, m: Mapping) -> list[str]:
         out += [f"**Tip** to {[round(float(v), 4) for v in tgt]} m from rest: final error {_mm(tip.get('final_error_m'))}, "
                 f"time to stay within 1 cm {_s(tip.get('time_to_1cm_s'))} (target ≤ 0.5 s: "
                 f"{_verdict(ok)}; thesis ≈ 0.5 s).", ""]
+        if tip.get("target_reachable") is False:
+            out += [f"The target is **not reachable** with inputs in the search box: the closest steady state "
+                    f"found puts the tip {_mm(tip.get('best_achievable_m'))} from it, so the controller tracked "
+                    f"that steady state {[round(float(v), 4) for v in tip.get('tracked_reference_m', [])]} instead: "
+                    f"final error to it {_mm(tip.get('final_error_to_tracked_m'))}, within 1 cm of it after "
+                    f"{_s(tip.get('time_to_1cm_of_tracked_s'))}.", ""]
     for letter, sc in m.get("shape_control", {}).items():
         w = sc.get("worst_rmse_m")
         ok = None if w is None else w <= TARGETS["worst_rmse_m"]
@@ -162,6 +168,9 @@ def render_report(metrics: Mapping, *, figures: Mapping[str, str] | None = None,
         th = THESIS["worst_rmse_m"].get(letter)
         lines.append(f"| '{letter}' worst TP RMSE | ≤ 5 mm | {_mm(th) if th else '—'} | " + " | ".join(vals) + " |")
     tip_vals = [_s(metrics[m].get("tip", {}).get("time_to_1cm_s")) for m in models if "tip" in metrics[m]]
+    if tip_vals and any(metrics[m].get("tip", {}).get("target_reachable") is False for m in models):
+        lines.append("| tip time to 1 cm of the reachable reference | — | — | " + " | ".join(
+            _s(metrics[m].get("tip", {}).get("time_to_1cm_of_tracked_s")) for m in models) + " |")
     if tip_vals:
         lines.append("| tip time to 1 cm | ≤ 0.5 s | ≈ 0.5 s | " + " | ".join(tip_vals) + " |")
         lines.append("| tip final error | — | — | " + " | ".join(
