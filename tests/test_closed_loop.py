@@ -125,3 +125,19 @@ def test_integral_action_removes_a_steady_offset(rng):
     assert cl.worst_rmse(cl.tracking_rmse(fixed.y, ref)) < 0.1 * offset
     with pytest.raises(ValueError, match="gain"):
         cl.IntegralAction(ia, gain=1.5)
+
+
+def test_ramp_reference_and_per_sample_references():
+    R = cl.ramp_reference(np.zeros(3), np.array([1.0, 2.0, 3.0]), n_steps=6, n_ramp=4)
+    np.testing.assert_allclose(R[:, 0], [0.25, 0.5, 0.75, 1.0, 1.0, 1.0])
+    np.testing.assert_allclose(R[-1], [1.0, 2.0, 3.0])
+    np.testing.assert_allclose(cl.ramp_reference(np.zeros(2), np.ones(2), 3, 0), np.ones((3, 2)))
+    arm = standins.ToyArm()
+    ctrl = ConstantController(np.zeros(10))
+    refs = np.arange(5 * 18, dtype=float).reshape(5, 18)
+    res = cl.run_closed_loop(arm, ctrl, refs, n_steps=5)
+    for k in range(5):
+        np.testing.assert_array_equal(ctrl.seen[k][2], refs[k])  # the controller saw sample k's reference
+    np.testing.assert_array_equal(res.reference, refs[-1])
+    with pytest.raises(ValueError, match=r"reference: expected shape \(18,\) or \(5, 18\)"):
+        cl.run_closed_loop(arm, ctrl, refs[:4], n_steps=5)

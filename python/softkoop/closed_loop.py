@@ -23,6 +23,7 @@ from softkoop._validation import as_array, positive_float, positive_int
 __all__ = [
     "ClosedLoopResult",
     "IntegralAction",
+    "ramp_reference",
     "run_closed_loop",
     "tracking_rmse",
     "worst_rmse",
@@ -118,7 +119,9 @@ def run_closed_loop(plant, controller, reference, *, n_steps: int, n_delays: int
     Parameters
     ----------
     plant, controller : see the module docstring.
-    reference : (p,) array_like [m]
+    reference : (p,) or (n_steps, p) array_like [m]
+        A fixed reference, or one per sample (e.g. a ramp from the rest shape, see
+        :func:`ramp_reference`); ``result.reference`` is the last one.
     n_steps : int
     n_delays : int
         Past samples the controller's lift needs (``LinearModel.n_delays``).
@@ -135,7 +138,11 @@ def run_closed_loop(plant, controller, reference, *, n_steps: int, n_delays: int
         plant.reset()
     y0 = np.array(plant.y, dtype=np.float64, copy=True)
     p = y0.shape[0]
-    ref = as_array(reference, "reference", shape=(p,))
+    ref_in = as_array(reference, "reference", ndim=(1, 2))
+    if ref_in.shape not in ((p,), (n_steps, p)):
+        raise ValueError(f"reference: expected shape ({p},) or ({n_steps}, {p}), got {ref_in.shape}")
+    refs = np.broadcast_to(ref_in, (n_steps, p))
+    ref = refs[-1]
     m = _n_inputs(plant, controller, u_init)
     u_prev = np.zeros(m) if u_init is None else as_array(u_init, "u_init", shape=(m,))
     y_hist = [y0.copy() for _ in range(n_delays + 1)]
@@ -149,7 +156,7 @@ def run_closed_loop(plant, controller, reference, *, n_steps: int, n_delays: int
     dt = float(getattr(plant, "sample_dt", getattr(plant, "dt_sample", 0.01)))
     for k in range(n_steps):
         tic = time.perf_counter()
-        u = np.asarray(controller.control(np.array(y_hist), np.array(u_hist).reshape(n_delays, m), ref),
+        u = np.asarray(controller.control(np.array(y_hist), np.array(u_hist).reshape(n_delays, m), refs[k].copy()),
                        dtype=np.float64).reshape(m)
         solve_s[k] = time.perf_counter() - tic
         if not np.all(np.isfinite(u)):
@@ -166,6 +173,21 @@ def run_closed_loop(plant, controller, reference, *, n_steps: int, n_delays: int
             progress(k + 1, n_steps)
     t = t0 + dt * np.arange(n_steps + 1)
     return ClosedLoopResult(t=t, y=Y, u=U, reference=ref.copy(), solve_s=solve_s, plant_s=plant_s)
+
+
+def ramp_reference(start, reference, n_steps: int, n_ramp: int) -> np.ndarray:
+    """Per-sample references moving linearly from ``start`` to ``reference`` over ``n_ramp``
+    samples, then holding it: (n_steps, p).
+
+    Asking a Koopman-model controller for a far shape at once drives the plant through states
+    where the model is poor; a ramp keeps it near the trajectory of steady states.
+    """
+    a = as_array(start, "start", ndim=1)
+    b = as_array(reference, "reference", shape=a.shape)
+    n_steps = positive_int(n_steps, "n_steps")
+    n_ramp = positive_int(n_ramp, "n_ramp", minimum=0)
+    s = np.minimum(1.0, np.arange(1, n_steps + 1) / max(n_ramp, 1)) if n_ramp else np.ones(n_steps)
+    return a[None] + s[:, None] * (b - a)[None]
 
 
 def _n_inputs(plant, controller, u_init) -> int:

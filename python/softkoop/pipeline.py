@@ -95,6 +95,10 @@ PIPELINE_SCHEMA: dict = {
                                 doc="final window over which the tracking RMSE is taken [s]"),
         "integral_gain": Field(float, 0.0, minimum=0.0, maximum=1.0,
                                doc="offset-free integral action around the MPC (0 = pure MPC)"),
+        "integral_max_correction_m": Field(float, 0.5, minimum=0.0, exclusive_minimum=True,
+                                           doc="anti-windup bound of the integral correction per channel [m]"),
+        "reference_ramp_s": Field(float, 0.0, minimum=0.0,
+                                  doc="move the reference linearly from the rest shape over this time (0 = step)"),
     },
     "timing": {
         "steps": Field(list, [1, 10, 100, 1000], item_type=int, minimum=1, doc="samples simulated per timing case"),
@@ -631,10 +635,14 @@ def _run_arm(ctx: _Run) -> RunResult:
                 n_steps = int(round(dur / dt))
                 ctrl = _make_mpc(lm, cfg, w)
                 gain = cfg["closed_loop"]["integral_gain"]
-                outer = cl.IntegralAction(ctrl, gain, weights=w) if gain > 0 else ctrl
+                outer = (cl.IntegralAction(ctrl, gain, weights=w,
+                                           max_correction=cfg["closed_loop"]["integral_max_correction_m"])
+                         if gain > 0 else ctrl)
                 plant = model.simulator()
                 bar = st.bar(n_steps, f"{name} {task}", "step")
-                res = cl.run_closed_loop(plant, outer, ref, n_steps=n_steps, n_delays=lm.n_delays,
+                n_ramp = int(round(cfg["closed_loop"]["reference_ramp_s"] / dt))
+                schedule = cl.ramp_reference(rest.ravel(), ref, n_steps, n_ramp) if n_ramp else ref
+                res = cl.run_closed_loop(plant, outer, schedule, n_steps=n_steps, n_delays=lm.n_delays,
                                          u_init=np.zeros(n_in), progress=lambda k, n, bar=bar: bar.update(1))
                 bar.close()
                 cl_res[name][task] = res
