@@ -284,3 +284,10 @@ def test_grid_job_on_the_stand_in(tmp_path, monkeypatch):
     assert m["references"]["fold"]["n_evaluations"] > 0
     assert (tmp_path / "grid" / "figures" / "grid_shapes.png").is_file()
     assert "grid fold steady RMSE" in (tmp_path / "grid" / "report.md").read_text()
+
+
+@pytest.mark.skipif(not (HAVE_EDMD and HAVE_DEEP and HAVE_MPC), reason="needs EDMD, DeepKoopman, DenseMPC")
+@pytest.mark.parametrize("name", ["arm_csu", "grid4", "thesis_edmd_arm", "thesis_deep_arm", "thesis_grid4"])
+def test_shipped_configs_resolve(name):
+    cfg = pipeline.load_config(ROOT / "configs" / f"{name}.toml")
+    assert cfg["run"]["job"] == ("grid" if "grid" in name else "arm")
