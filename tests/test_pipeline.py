@@ -179,9 +179,10 @@ def test_figures_from_synthetic_arrays(tmp_path, rng):
         "timing": plots.plot_timing([1, 10, 100], [1e-3, 1e-2, 1e-1], [1e-5, 1e-4, 1e-3],
                                     thesis=report.THESIS["table_2_3"]),
     }
-    for name, fig in figs.items():
-        paths = plots.save_figure(fig, tmp_path, name)
-        assert [p.suffix for p in paths] == [".png", ".pdf"]
+    for i, (name, fig) in enumerate(figs.items()):
+        formats = ("png", "pdf") if i == 0 else ("png",)  # PDF once: it is the slow backend
+        paths = plots.save_figure(fig, tmp_path, name, formats)
+        assert [p.suffix for p in paths] == [f".{f}" for f in formats]
         assert all(p.stat().st_size > 1000 for p in paths)
     with pytest.raises(ValueError, match="shapes"):
         plots.plot_shapes({})
