@@ -99,6 +99,10 @@ PIPELINE_SCHEMA: dict = {
                                            doc="anti-windup bound of the integral correction per channel [m]"),
         "reference_ramp_s": Field(float, 0.0, minimum=0.0,
                                   doc="move the reference linearly from the rest shape over this time (0 = step)"),
+        "tip_ramp_s": Field(float, 0.0, minimum=0.0, doc="the same for the tip task"),
+        "tip_weighting": Field(str, "tip", choices=("tip", "shape"),
+                               doc="tip task: weight the tip only (thesis), or the whole shot steady shape "
+                                   "whose tip is the (reachable) set point"),
     },
     "timing": {
         "steps": Field(list, [1, 10, 100, 1000], item_type=int, minimum=1, doc="samples simulated per timing case"),
@@ -628,7 +632,7 @@ def _run_arm(ctx: _Run) -> RunResult:
                 ref = refs[task]["reference"].ravel()
                 w = np.ones(n_out)
                 w[:3] = 0.0  # the clamped base point cannot move
-                if task == "tip":
+                if task == "tip" and cfg["closed_loop"]["tip_weighting"] == "tip":
                     w = np.zeros(n_out)
                     w[-3:] = 1.0
                 dur = cfg["closed_loop"]["tip_duration_s" if task == "tip" else "shape_duration_s"]
@@ -640,7 +644,7 @@ def _run_arm(ctx: _Run) -> RunResult:
                          if gain > 0 else ctrl)
                 plant = model.simulator()
                 bar = st.bar(n_steps, f"{name} {task}", "step")
-                n_ramp = int(round(cfg["closed_loop"]["reference_ramp_s"] / dt))
+                n_ramp = int(round(cfg["closed_loop"]["tip_ramp_s" if task == "tip" else "reference_ramp_s"] / dt))
                 schedule = cl.ramp_reference(rest.ravel(), ref, n_steps, n_ramp) if n_ramp else ref
                 res = cl.run_closed_loop(plant, outer, schedule, n_steps=n_steps, n_delays=lm.n_delays,
                                          u_init=np.zeros(n_in), progress=lambda k, n, bar=bar: bar.update(1))
