@@ -292,3 +292,14 @@ def test_grid_job_on_the_stand_in(tmp_path, monkeypatch):
 def test_shipped_configs_resolve(name):
     cfg = pipeline.load_config(ROOT / "configs" / f"{name}.toml")
     assert cfg["run"]["job"] == ("grid" if "grid" in name else "arm")
+
+
+def test_report_says_when_the_tip_target_is_unreachable():
+    metrics = {"models": ["edmd"], "edmd": {"tip": {
+        "target_m": [0.1, 0.2, 0.3], "final_error_m": 0.5, "time_to_1cm_s": None, "target_reachable": False,
+        "best_achievable_m": 0.27, "tracked_reference_m": [0.25, 0.42, 0.35], "final_error_to_tracked_m": 0.002,
+        "time_to_1cm_of_tracked_s": 1.5}}}
+    text = report.render_report(metrics)
+    assert "**not reachable**" in text and "270.00 mm from it" in text
+    assert "within 1 cm of it after 1.50 s" in text
+    assert "| tip time to 1 cm of the reachable reference | — | — | 1.50 s |" in text
