@@ -303,3 +303,17 @@ def test_report_says_when_the_tip_target_is_unreachable():
     assert "**not reachable**" in text and "270.00 mm from it" in text
     assert "within 1 cm of it after 1.50 s" in text
     assert "| tip time to 1 cm of the reachable reference | — | — | 1.50 s |" in text
+
+
+def test_model_steady_state_matches_a_rollout(rng):
+    A = np.diag(rng.uniform(0.3, 0.9, 6))
+    B = rng.standard_normal((6, 3))
+    lm = LinearModel(A, B, np.eye(6), y_scaler=AffineScaler(np.zeros(6), np.full(6, 0.5)),
+                     u_scaler=AffineScaler(np.zeros(3), np.full(3, 2.0)), lift=lambda y, u: y[-1], n_delays=0)
+    rest = rng.standard_normal(6)
+    U = rng.uniform(-1, 1, (4, 3))
+    got = pipeline._model_steady(lm, rest, 30)(U)
+    for i, u in enumerate(U):
+        z = lm.lift_history(rest[None], np.zeros((0, 3)))
+        ys = lm.simulate(z, np.repeat(lm.u_scaler.transform(u)[None], 30, axis=0))
+        np.testing.assert_allclose(got[i].ravel(), lm.y_scaler.inverse_transform(ys[-1]), rtol=1e-12, atol=1e-12)

@@ -126,3 +126,15 @@ def test_grid_targets_vanish_on_the_clamped_edge(shape):
     assert np.abs(tgt[:, 1]).max() == pytest.approx(0.1)
     with pytest.raises(ValueError, match="shape"):
         shapes.grid_target("saddle", pts)
+
+
+def test_shoot_skips_the_search_when_the_start_is_good_enough(rng):
+    arm = standins.ToyArm()
+    u_true = rng.uniform(-0.5, 0.5, 10)
+    target = arm.steady(u_true)[0]
+    u0 = u_true + 1e-4
+    res = shapes.shoot(arm.steady, target, n_inputs=10, u0=u0, good_enough_m=1e-3)
+    assert res.n_evaluations == 1 and res.info["message"] == "good enough at u0"
+    np.testing.assert_array_equal(res.u, u0)
+    res = shapes.shoot(arm.steady, target, n_inputs=10, u0=u0, good_enough_m=1e-9, max_iterations=20)
+    assert res.n_evaluations > 1 and res.residual_rmse_m < 1e-6

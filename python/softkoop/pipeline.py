@@ -71,6 +71,8 @@ PIPELINE_SCHEMA: dict = {
                                 doc="hold time of the final steady state that becomes the reference [s]"),
         "input_bound": Field(float, None, minimum=0.0, exclusive_minimum=True,
                              doc="search inputs in [-b, b] (default: the dataset amplitude, where the model is valid)"),
+        "good_enough_m": Field(float, None, minimum=0.0, exclusive_minimum=True,
+                               doc="skip the physics search when the warm start is already this close [m]"),
         "warm_start": Field(bool, True, doc="start the physics search from a search on the identified model"),
         "model_iterations": Field(int, 40, minimum=1, doc="iterations of the search on the identified model"),
         "max_iterations": Field(int, 6, minimum=1, doc="Gauss-Newton iterations on the physics model"),
@@ -377,14 +379,20 @@ def _model_steady(lm, rest_y: np.ndarray, n_samples: int):
     """``steady(U)`` on a LinearModel: hold each constant input for ``n_samples`` from the lift
     of the rest outputs; returns (B, n_points, 3) physical outputs (cheap: no physics)."""
     d = int(lm.n_delays)
-    z0 = lm.lift_history(np.repeat(rest_y.reshape(1, -1), d + 1, axis=0), np.zeros((d, lm.n_inputs)))
+    z = lm.lift_history(np.repeat(rest_y.reshape(1, -1), d + 1, axis=0), np.zeros((d, lm.n_inputs)))
+    # z_n = A^n z0 + (sum_{k<n} A^k) B u for a held u: precompute both once, then each
+    # evaluation is one small product.
+    S = np.zeros_like(lm.B)
+    M = lm.B.copy()
+    for _ in range(n_samples):
+        S += M
+        M = lm.A @ M
+        z = lm.A @ z
+    CS, Cz = lm.C @ S, lm.C @ z
 
     def steady(U):
         Us = lm.u_scaler.transform(np.atleast_2d(U))
-        Z = np.repeat(z0[None], Us.shape[0], axis=0)
-        for _ in range(n_samples):
-            Z = Z @ lm.A.T + Us @ lm.B.T
-        Y = lm.y_scaler.inverse_transform(Z @ lm.C.T)
+        Y = lm.y_scaler.inverse_transform(Cz[None] + Us @ CS.T)
         return Y.reshape(Us.shape[0], -1, 3)
 
     return steady
@@ -407,7 +415,8 @@ def _shoot_reference(ctx, steady, target, weights, lm, rest, name: str):
     bar, tick = _shoot_bar(ctx.st, rc["max_iterations"] * (n_in + 1) + 1, f"shooting {name}")
     b = rc["input_bound"] if rc["input_bound"] is not None else ctx.cfg["data"]["schedule"]["amplitude"]
     res = shapes.shoot(steady, target, n_inputs=n_in, weights=weights, u0=u0, tolerance_m=rc["tolerance_m"],
-                       max_iterations=rc["max_iterations"], bounds=(-b, b), progress=tick)
+                       max_iterations=rc["max_iterations"], bounds=(-b, b), good_enough_m=rc["good_enough_m"],
+                       progress=tick)
     info["input_bound"] = b
     bar.close()
     if u0 is not None:

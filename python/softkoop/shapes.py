@@ -194,6 +194,7 @@ SteadyFn = Callable[[np.ndarray], np.ndarray]
 def shoot(steady: SteadyFn, target, *, n_inputs: int, weights=None, u0=None,
           bounds: tuple[float, float] = (-1.0, 1.0), tolerance_m: float = 0.01,
           max_iterations: int = 30, fd_step: float = 1e-2, strict: bool = False,
+          good_enough_m: float | None = None,
           progress: Callable[[int, float], None] | None = None) -> ShootingResult:
     """Constant inputs whose steady state best matches ``target`` (bounded Gauss–Newton).
 
@@ -224,6 +225,9 @@ def shoot(steady: SteadyFn, target, *, n_inputs: int, weights=None, u0=None,
     strict : bool
         Raise :class:`UnreachableReferenceError` (carrying the result) when unreachable,
         instead of returning it with ``reachable=False``.
+    good_enough_m : float, optional
+        Skip the search when the weighted RMS residual at ``u0`` is already at most this [m]
+        (a warm start from a model search often is; each Jacobian costs m + 1 simulations).
     progress : callable, optional
         ``progress(n_evaluations, residual_rmse_m)`` after every residual evaluation.
     """
@@ -278,9 +282,14 @@ def shoot(steady: SteadyFn, target, *, n_inputs: int, weights=None, u0=None,
         base = (sw * P[0]).ravel()
         return np.stack([((sw * P[j + 1]).ravel() - base) / steps[j] for j in range(m)], axis=1)
 
-    sol = least_squares(residual, x0, jac=jacobian, bounds=(np.full(m, lo), np.full(m, hi)),
-                        method="trf", max_nfev=max_iterations, x_scale=1.0, xtol=1e-6, ftol=1e-8)
-    u = np.clip(sol.x, lo, hi)
+    r0 = residual(x0)
+    if good_enough_m is not None and float(np.sqrt(r0 @ r0)) <= positive_float(good_enough_m, "good_enough_m"):
+        u, status, message, active = x0, 0, "good enough at u0", int(np.sum((x0 <= lo) | (x0 >= hi)))
+    else:
+        sol = least_squares(residual, x0, jac=jacobian, bounds=(np.full(m, lo), np.full(m, hi)),
+                            method="trf", max_nfev=max_iterations, x_scale=1.0, xtol=1e-6, ftol=1e-8)
+        u = np.clip(sol.x, lo, hi)
+        status, message, active = int(sol.status), str(sol.message), int(np.sum(sol.active_mask != 0))
     ref = evaluate(u[None])[0]
     dist = np.linalg.norm(ref - target, axis=1)
     rmse = float(np.sqrt(np.sum(w * dist**2) / w.sum()))
@@ -288,7 +297,7 @@ def shoot(steady: SteadyFn, target, *, n_inputs: int, weights=None, u0=None,
         u=u, reference=ref, target=target, weights=w, residual_rmse_m=rmse,
         max_residual_m=float(dist[w > 0].max()), reachable=rmse <= tolerance_m,
         tolerance_m=tolerance_m, n_evaluations=count[0],
-        info={"status": int(sol.status), "message": str(sol.message), "active_bounds": int(np.sum(sol.active_mask != 0))},
+        info={"status": status, "message": message, "active_bounds": active},
     )
     if strict and not result.reachable:
         raise UnreachableReferenceError(
