@@ -677,6 +677,7 @@ def _run_arm(ctx: _Run) -> RunResult:
                                  "final_error_to_tracked_m": float(dist_tr[-1]),
                                  "time_to_1cm_of_tracked_s": cl.time_to_within(res.t, dist_tr, 0.01), **solve}
                     arrays[f"{name}_tip_distance"] = dist
+                    arrays[f"{name}_tip_distance_tracked"] = dist_tr
                 else:
                     rmse = cl.tracking_rmse(res.y, ref, window=min(window, res.y.shape[0]))
                     mm.setdefault("shape_control", {})[task] = {
@@ -711,7 +712,10 @@ def _run_arm(ctx: _Run) -> RunResult:
                              f"tracking_error_{n}_{t}")
         if "tip" in tasks:
             r0 = next(iter(cl_res.values()))["tip"]
-            ctx.save(plots.plot_tip_distance(r0.t, {n: arrays[f"{n}_tip_distance"] for n in lms}), "tip_distance")
+            dists = {f"{n} to target": arrays[f"{n}_tip_distance"] for n in lms}
+            if not refs["tip"]["result"].reachable:
+                dists.update({f"{n} to reachable projection": arrays[f"{n}_tip_distance_tracked"] for n in lms})
+            ctx.save(plots.plot_tip_distance(r0.t, dists), "tip_distance")
         tm = metrics["timing"]
         ctx.save(plots.plot_timing(tm["steps"], tm["physics_s"], tm["koopman_s"], thesis=report.THESIS["table_2_3"]),
                  "timing")

@@ -108,13 +108,18 @@ def plot_shapes(shapes: Mapping[str, Mapping[str, np.ndarray]], *, title: str | 
 
 
 def plot_tip_distance(t, distances: Mapping[str, np.ndarray], *, tol: float = 0.01, title: str | None = None):
-    """Euclidean tip–target distance over time, one line per model (thesis fig. 4.3)."""
+    """Euclidean tip–target distance over time, one line per model (thesis fig. 4.3).
+
+    Labels are ``"<model> ..."``; a label containing "reachable" is drawn dashed (distance to
+    the reachable projection of an unreachable target).
+    """
     plt = _plt()
     t = as_array(t, "t", ndim=1)
     fig, ax = plt.subplots(figsize=(6, 3.5))
     for label, d in distances.items():
         d = as_array(d, f"distances[{label!r}]", shape=(t.shape[0],))
-        ax.plot(t, d, lw=2, color=_MODEL_COLOURS.get(label), label=label)
+        model = label.split()[0]
+        ax.plot(t, d, "--" if "reachable" in label else "-", lw=2, color=_MODEL_COLOURS.get(model), label=label)
     ax.axhline(tol, color="k", ls=":", lw=1, label=f"{tol * 100:g} cm")
     ax.axvline(0.5, color="0.5", ls="--", lw=1, label="0.5 s")
     ax.set_xlabel("t [s]")
