@@ -162,6 +162,29 @@ Rod::Rod(const RodSpec& s) {
   rest_sigma = s.rest_sigma.size() ? s.rest_sigma : Mat3X::Zero(3, ne);
   rest_kappa = s.rest_kappa.size() ? s.rest_kappa : Mat3X::Zero(3, nv);
 
+  // Diagonal S, B, J (always, unless a front end passes full matrices): fast paths that give
+  // bit-identical results to the full 3x3 products (x + 0·y = x).
+  auto is_diag = [](const std::vector<Mat3R>& Ms) {
+    for (const Mat3R& M : Ms)
+      if (M(0, 1) != 0 || M(0, 2) != 0 || M(1, 0) != 0 || M(1, 2) != 0 || M(2, 0) != 0 || M(2, 1) != 0) return false;
+    return true;
+  };
+  diagonal_ = is_diag(shear_matrix) && is_diag(bend_matrix) && is_diag(mass_moi) && is_diag(inv_mass_moi);
+  S_diag.resize(3, ne);
+  J_diag.resize(3, ne);
+  Jinv_diag.resize(3, ne);
+  B_diag.resize(3, nv);
+  for (int k = 0; k < ne; ++k) {
+    S_diag.col(k) = shear_matrix[k].diagonal();
+    J_diag.col(k) = mass_moi[k].diagonal();
+    Jinv_diag.col(k) = inv_mass_moi[k].diagonal();
+  }
+  for (int j = 0; j < nv; ++j) B_diag.col(j) = bend_matrix[j].diagonal();
+  inv_rest_lengths = rest_lengths.cwiseInverse();
+  inv_rest_voronoi_lengths = rest_voronoi_lengths.cwiseInverse();
+  inv_mass = mass.cwiseInverse();
+  Qt = Mat3X::Zero(3, ne);
+  scratch_v3 = Mat3X::Zero(3, nv);
   acceleration = Mat3X::Zero(3, nn);
   alpha = Mat3X::Zero(3, ne);
   lengths = VecX::Zero(ne);
@@ -181,6 +204,7 @@ Rod::Rod(const RodSpec& s) {
   scratch_e = Mat3X::Zero(3, ne);
   scratch_v = Mat3X::Zero(3, nv);
   compute_geometry_and_strains();
+  update_radius();
 }
 
 void Rod::update_kinematics(double prefac) {
@@ -192,26 +216,44 @@ void Rod::update_kinematics(double prefac) {
 }
 
 void Rod::compute_geometry_and_strains() {
+  // §3.1, §3.3, §3.4. Divisions by constant rest quantities use precomputed reciprocals and
+  // the radius (a diagnostic, unused by the dynamics) is computed on demand in update_radius();
+  // both only change round-off (≤ 1 ulp per operation) relative to PyElastica.
   const int ne = n_elems, nv = ne - 1;
   for (int k = 0; k < ne; ++k) {
-    const Vec3 d = position.col(k + 1) - position.col(k);
-    const double l = std::sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]) + 1e-14;
+    const double* x0 = position.col(k).data();
+    const double* x1 = position.col(k + 1).data();
+    const double d0 = x1[0] - x0[0], d1 = x1[1] - x0[1], d2 = x1[2] - x0[2];
+    const double l = std::sqrt(d0 * d0 + d1 * d1 + d2 * d2) + 1e-14;
     lengths[k] = l;
     const double il = 1.0 / l;
-    tangents.col(k) = Vec3(d[0] * il, d[1] * il, d[2] * il);
-    radius[k] = std::sqrt(volume[k] / l / kPi);
-    dilatation[k] = l / rest_lengths[k];
-  }
-  for (int j = 0; j < nv; ++j)
-    voronoi_dilatation[j] = 0.5 * (lengths[j + 1] + lengths[j]) / rest_voronoi_lengths[j];
-  for (int k = 0; k < ne; ++k) {
-    const Vec3 Qt = matvec(director[k], tangents.col(k));
-    sigma.col(k) = dilatation[k] * Qt - Vec3(0, 0, 1);
+    const double t0 = d0 * il, t1 = d1 * il, t2 = d2 * il;
+    double* t = tangents.col(k).data();
+    t[0] = t0;
+    t[1] = t1;
+    t[2] = t2;
+    const double e = l * inv_rest_lengths[k];
+    dilatation[k] = e;
+    const double* q = director[k].data();
+    double* qt = Qt.col(k).data();
+    qt[0] = q[0] * t0 + q[1] * t1 + q[2] * t2;
+    qt[1] = q[3] * t0 + q[4] * t1 + q[5] * t2;
+    qt[2] = q[6] * t0 + q[7] * t1 + q[8] * t2;
+    double* sg = sigma.col(k).data();
+    sg[0] = e * qt[0];
+    sg[1] = e * qt[1];
+    sg[2] = e * qt[2] - 1.0;
   }
   for (int j = 0; j < nv; ++j) {
+    voronoi_dilatation[j] = 0.5 * (lengths[j + 1] + lengths[j]) * inv_rest_voronoi_lengths[j];
     const Vec3 u = inv_rotate(director[j], director[j + 1]);
-    kappa.col(j) = u * (1.0 / rest_voronoi_lengths[j]);
+    kappa.col(j) = u * inv_rest_voronoi_lengths[j];
   }
+}
+
+void Rod::update_radius() {
+  constexpr double kPi = 3.14159265358979323846;
+  for (int k = 0; k < n_elems; ++k) radius[k] = std::sqrt(volume[k] / lengths[k] / kPi);
 }
 
 void Rod::compute_internal_forces_and_torques() {
@@ -221,7 +263,8 @@ void Rod::compute_internal_forces_and_torques() {
   // n = S(σ − σ⁰); F_int = Δʰ[Qᵀ n / e]  (§4 items 2–3)
   for (int k = 0; k < ne; ++k) {
     const Vec3 ds = sigma.col(k) - rest_sigma.col(k);
-    const Vec3 n = matvec(shear_matrix[k], ds);
+    const Vec3 n = diagonal_ ? Vec3(S_diag(0, k) * ds[0], S_diag(1, k) * ds[1], S_diag(2, k) * ds[2])
+                             : matvec(shear_matrix[k], ds);
     internal_stress.col(k) = n;
     const Vec3 lab = matTvec(director[k], n);
     scratch_e.col(k) = lab * (1.0 / dilatation[k]);
@@ -239,7 +282,11 @@ void Rod::compute_internal_forces_and_torques() {
   }
 
   // m_c = B(κ − κ⁰) (§4 item 4)
-  for (int j = 0; j < nv; ++j) internal_couple.col(j) = matvec(bend_matrix[j], kappa.col(j) - rest_kappa.col(j));
+  for (int j = 0; j < nv; ++j) {
+    const Vec3 dk = kappa.col(j) - rest_kappa.col(j);
+    internal_couple.col(j) = diagonal_ ? Vec3(B_diag(0, j) * dk[0], B_diag(1, j) * dk[1], B_diag(2, j) * dk[2])
+                                       : matvec(bend_matrix[j], dk);
+  }
 
   // ė in PyElastica's expanded form (§3.2)
   for (int k = 0; k < ne; ++k) {
@@ -251,15 +298,16 @@ void Rod::compute_internal_forces_and_torques() {
     const double rv1 = x1[0] * v1[0] + x1[1] * v1[1] + x1[2] * v1[2];
     const double r0v1 = x0[0] * v1[0] + x0[1] * v1[1] + x0[2] * v1[2];
     const double r1v0 = x1[0] * v0[0] + x1[1] * v0[1] + x1[2] * v0[2];
-    dilatation_rate[k] = (rv0 + rv1 - r0v1 - r1v0) / lengths[k] / rest_lengths[k];
+    dilatation_rate[k] = (rv0 + rv1 - r0v1 - r1v0) / lengths[k] * inv_rest_lengths[k];
   }
 
   // Torques (§4 item 6). scratch_v = m/ε³ (2D couple), the 3D couple reuses a local.
   for (int k = 0; k < ne; ++k) {
-    const Vec3 Qt = matvec(director[k], tangents.col(k));
-    const Vec3 shear_couple = cross(Qt, internal_stress.col(k)) * rest_lengths[k];
+    const Vec3 shear_couple = cross(Qt.col(k), internal_stress.col(k)) * rest_lengths[k];
     const double inv_e = 1.0 / dilatation[k];
-    const Vec3 Jw = matvec(mass_moi[k], omega.col(k)) * inv_e;
+    const double* w = omega.col(k).data();
+    const Vec3 Jw = (diagonal_ ? Vec3(J_diag(0, k) * w[0], J_diag(1, k) * w[1], J_diag(2, k) * w[2])
+                               : matvec(mass_moi[k], omega.col(k))) * inv_e;
     const Vec3 lagrangian = cross(Jw, omega.col(k));
     const Vec3 unsteady = Jw * (dilatation_rate[k] * inv_e);
     internal_torques.col(k) = shear_couple + lagrangian + unsteady;
@@ -268,17 +316,14 @@ void Rod::compute_internal_forces_and_torques() {
     const double e = voronoi_dilatation[j];
     const double inv_cube = 1.0 / (e * e * e);
     scratch_v.col(j) = internal_couple.col(j) * inv_cube;
+    scratch_v3.col(j) = cross(kappa.col(j), internal_couple.col(j)) * rest_voronoi_lengths[j] * inv_cube;
   }
   // bend_twist_2D = Δʰ[m/ε³], bend_twist_3D = 𝒜ʰ[(κ×m) D̂/ε³]; summed in PyElastica's order
   // (2D + 3D + shear + lagrangian + unsteady).
   for (int k = 0; k < ne; ++k) {
     Vec3 b2 = (k < nv ? Vec3(scratch_v.col(k)) : Vec3::Zero()) -
               (k > 0 ? Vec3(scratch_v.col(k - 1)) : Vec3::Zero());
-    auto c3 = [&](int j) {
-      const double e = voronoi_dilatation[j];
-      const double inv_cube = 1.0 / (e * e * e);
-      return Vec3(cross(kappa.col(j), internal_couple.col(j)) * rest_voronoi_lengths[j] * inv_cube);
-    };
+    auto c3 = [&](int j) { return Vec3(scratch_v3.col(j)); };
     Vec3 b3;
     if (k == 0)
       b3 = 0.5 * c3(0);
@@ -297,14 +342,18 @@ void Rod::compute_internal_forces_and_torques() {
 void Rod::update_dynamics(double dt) {
   const int ne = n_elems, nn = ne + 1;
   for (int i = 0; i < nn; ++i) {
-    const double m = mass[i];
+    const double im = inv_mass[i];
     for (int c = 0; c < 3; ++c)
-      acceleration(c, i) = (internal_forces(c, i) + external_forces(c, i)) / m;
+      acceleration(c, i) = (internal_forces(c, i) + external_forces(c, i)) * im;
   }
   for (int k = 0; k < ne; ++k) {
     const Vec3 tq = internal_torques.col(k) + external_torques.col(k);
     const Mat3R& Ji = inv_mass_moi[k];
     const double e = dilatation[k];
+    if (diagonal_) {  // zero off-diagonal terms add exactly nothing: same result
+      for (int c = 0; c < 3; ++c) alpha(c, k) = (Jinv_diag(c, k) * tq[c]) * e;
+      continue;
+    }
     for (int c = 0; c < 3; ++c)
       alpha(c, k) = ((Ji(c, 0) * tq[0]) * e + (Ji(c, 1) * tq[1]) * e) + (Ji(c, 2) * tq[2]) * e;
   }
