@@ -88,11 +88,12 @@ PRESETS: dict[str, dict] = {
         "schedule": {"kind": "piecewise", "amplitude": 1.0, "hold": 0.5},
         "dataset": {"n_train": 30, "n_validation": 30, "n_steps": 300, "seed": 0, "chunk_size": 10},
     },
-    # Cantilever sanity set (not in the thesis): smooth random tip loads.
+    # Steel cantilever (thesis ch. 2 validation case): released from rest under gravity, 2 s sampled
+    # every 1e-3 s. It has no inputs, so a single trajectory (5 M internal steps of 4e-7 s).
     "cantilever": {
         "system": {"kind": "cantilever"},
-        "schedule": {"kind": "smooth", "amplitude": 1.0, "hold": 0.5},
-        "dataset": {"n_train": 20, "n_validation": 5, "duration": 5.0, "seed": 0, "chunk_size": 5},
+        "schedule": {"kind": "step"},
+        "dataset": {"n_train": 1, "n_validation": 0, "duration": 2.0, "seed": 0, "chunk_size": 1},
     },
 }
 
