@@ -135,11 +135,16 @@ def test_structured_fit_keeps_shift_rows_exact():
     assert np.array_equal(A[uo:uo + m], np.zeros((m, N)))
     assert np.array_equal(A[uo + m:uo + 2 * m, uo:uo + m], np.eye(m))
     assert np.array_equal(A[-1], np.eye(N)[-1]) and np.array_equal(B[-1], np.zeros(m))
-    # free fit: same learned rows when alpha = 0 (rows are independent least-squares problems)
+    # free fit, alpha = 0: rows are independent least-squares problems, and a shift row's
+    # zero-residual solution is the unit vector, so both fits coincide
     free = EDMD(delays=d, structured=False).fit(Ys, Us)
     np.testing.assert_allclose(free.A_[:p], A[:p], atol=1e-9)
-    assert not np.array_equal(free.A_[p:2 * p], A[p:2 * p])  # free shift rows are only close
-    np.testing.assert_allclose(free.A_[p:2 * p], A[p:2 * p], atol=1e-8)
+    np.testing.assert_array_equal(free.A_[p:], A[p:])
+    # with Tikhonov the free shift rows are shrunk, the structured ones stay exact
+    ridge_s = EDMD(delays=d, alpha=1.0).fit(Ys, Us)
+    ridge_f = EDMD(delays=d, alpha=1.0, structured=False).fit(Ys, Us)
+    np.testing.assert_array_equal(ridge_s.A_[p:2 * p], A[p:2 * p])
+    assert np.abs(ridge_f.A_[p:2 * p] - A[p:2 * p]).max() > 1e-6
 
 
 def test_c_least_squares_is_selection():
@@ -353,20 +358,23 @@ def test_mismatched_shapes():
         EDMD().predict(Ys, Us)
 
 
-def test_constant_channel_warned_kept_and_qr_taken():
+def test_constant_channel_warned_kept_and_zero_weighted():
     Ys, Us = random_system(seed=17)
     Ys = [np.column_stack([y, np.full(len(y), 0.25)]) for y in Ys]  # a static tracking point
     with pytest.warns(ConditioningWarning) as rec:
         est = EDMD(delays=1).fit(Ys, Us)
     msgs = " | ".join(str(r.message) for r in rec)
     assert "constant output channel(s) [3]" in msgs
-    assert "QR path" in msgs
-    assert est.fit_info_["solver_used"] == "qr"
-    assert est.fit_info_["rank"] < est.fit_info_["n_regressors"]
+    assert "identically zero" in msgs
+    assert est.fit_info_["solver_used"] == "cholesky"
+    assert est.fit_info_["rank"] == est.fit_info_["n_regressors"] - 2  # y_k and y_{k-1} copies
     pred = est.predict(Ys[0], Us[0])
     np.testing.assert_allclose(pred[:, 3], 0.25, atol=1e-12)
     ref = EDMD(delays=1).fit([y[:, :3] for y in Ys], Us)
     np.testing.assert_allclose(pred[:, :3], ref.predict(Ys[0][:, :3], Us[0]), atol=1e-8)
+    with pytest.warns(ConditioningWarning, match="rank deficient"):
+        qr = EDMD(delays=1, solver="qr").fit(Ys, Us)
+    np.testing.assert_allclose(np.hstack([qr.A_, qr.B_]), np.hstack([est.A_, est.B_]), atol=1e-9)
 
 
 def test_rank_deficiency_warned_on_qr():
@@ -393,3 +401,28 @@ def test_get_set_params():
     with pytest.raises(ValueError, match="delays"):
         est.set_params(delays=-1)
     assert softkoop.EDMD is EDMD and softkoop.OnlineEDMD is OnlineEDMD
+
+
+def test_step_inputs_collinear_columns_take_qr_path():
+    # Thesis preset: inputs constant per trajectory, so u_k == u_{k-1} in every pair and the
+    # regressor has m exactly duplicated columns. The fit must say so and still predict.
+    rng = np.random.default_rng(19)
+    A = np.array([[0.9, 0.1], [-0.2, 0.7]])
+    B = rng.normal(size=(2, 3))
+    Ys, Us = [], []
+    for _ in range(12):
+        u = rng.uniform(-1, 1, 3)
+        U = np.tile(u, (60, 1))
+        Y = np.zeros((60, 2))
+        x = np.zeros(2)
+        for k in range(60):
+            Y[k] = x
+            x = A @ x + B @ u
+        Ys.append(Y)
+        Us.append(U)
+    with pytest.warns(ConditioningWarning, match="QR path"):
+        est = EDMD(delays=1).fit(Ys[:9], Us[:9])
+    assert est.fit_info_["solver_used"] == "qr"
+    # 3 duplicated input columns, and y_k = A y_{k-1} + B u_{k-1} exactly (2 more)
+    assert est.fit_info_["rank"] == est.fit_info_["n_regressors"] - 5
+    assert est.score(Ys[9:], Us[9:]) < 1e-9
