@@ -190,10 +190,11 @@ def render_report(metrics: Mapping, *, figures: Mapping[str, str] | None = None,
             lines.append(f"| {name} | {_mm(r.get('residual_rmse_m'))} | {_mm(r.get('max_residual_m'))} | "
                          f"{'yes' if r.get('reachable') else '**no**'} ({_mm(r.get('tolerance_m'))}) | "
                          f"{r.get('n_evaluations')} |")
-        lines += ["", "A letter's reference is the steady state under the best inputs found, so the "
-                  "controller tracks a reachable shape; the residual says how far that shape is from "
-                  "the drawn letter. The tip target is tracked as given; its residual is the closest "
-                  "any constant input gets.", ""]
+        lines += ["", "A reference is the steady state under the best inputs found, so the controller "
+                  "tracks a reachable shape; the residual says how far that shape is from the drawn "
+                  "letter or surface. A reachable tip target is tracked as given; an unreachable one is "
+                  "reported with the closest distance any constant input in the box gets, and the "
+                  "closest steady state is tracked instead.", ""]
     for m in models:
         lines += _model_section(m, metrics[m])
     timing = metrics.get("timing")
