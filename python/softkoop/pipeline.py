@@ -140,6 +140,7 @@ GRID_SCHEMA: dict = {
         "horizon": Field(int, 10, minimum=1, doc="MPC horizon (samples)"),
         "q": Field(float, 1.0, minimum=0.0, exclusive_minimum=True, doc="output weight (scaled outputs)"),
         "r": Field(float, 1e-2, minimum=0.0, exclusive_minimum=True, doc="input weight (scaled inputs)"),
+        "r_delta": Field(float, 0.0, minimum=0.0, doc="MPC: weight on input changes (scaled inputs)"),
         "q_state": Field(float, 0.0, minimum=0.0, doc="LQR: extra state weight (times I)"),
         "u_min": Field(float, -1.0, doc="input lower bound"),
         "u_max": Field(float, 1.0, doc="input upper bound"),
@@ -768,6 +769,7 @@ def _run_grid(ctx: _Run) -> RunResult:
                 from softkoop.control import DenseMPC
 
                 inner = _CountingController(DenseMPC(lm, horizon=lc["horizon"], Q=lc["q"] * moving, R=lc["r"],
+                                                     R_delta=lc["r_delta"] or None,
                                                      u_min=lc["u_min"], u_max=lc["u_max"]))
             for shape, res_ref in refs.items():
                 ref = res_ref.reference.ravel()
