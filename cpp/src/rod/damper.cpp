@@ -44,11 +44,26 @@ AnalyticalLinearDamper::AnalyticalLinearDamper(const Rod& rod, DampingProtocol p
 }
 
 namespace {
-// c^e with e ≈ 1 (the dilatation): c·exp((e − 1)·log c). For |y| < 1e-3 a 5-term series of exp
-// is exact to round-off; this replaces std::pow (PyElastica's np.power) at ~1e-16 difference.
+// c^e with e ≈ 1 (the dilatation): c·exp(y), y = (e − 1)·log c. For |y| < 0.1 the Taylor
+// series of exp to degree 10 (truncation < 3e-19 relative; ≤ 1.2e-16 against 40-digit
+// arithmetic) replaces std::pow (PyElastica's np.power), ~1e-16 relative difference. The
+// bound used to be 1e-3, which the arm's stiff rotational factors (|log c| ≈ 10–100) exceeded
+// at dilatations of 1e-4, so most calls went to pow.
 inline double pow_near_one(double c, double log_c, double e) {
   const double y = (e - 1.0) * log_c;
-  if (std::abs(y) < 1e-3) return c * (1.0 + y * (1.0 + y * (0.5 + y * (1.0 / 6.0 + y * (1.0 / 24.0 + y / 120.0)))));
+  if (std::abs(y) < 0.1) {
+    double s = 1.0 / 3628800.0;
+    s = 1.0 / 362880.0 + y * s;
+    s = 1.0 / 40320.0 + y * s;
+    s = 1.0 / 5040.0 + y * s;
+    s = 1.0 / 720.0 + y * s;
+    s = 1.0 / 120.0 + y * s;
+    s = 1.0 / 24.0 + y * s;
+    s = 1.0 / 6.0 + y * s;
+    s = 0.5 + y * s;
+    s = 1.0 + y * s;
+    return c * (1.0 + y * s);
+  }
   return std::pow(c, e);
 }
 }  // namespace

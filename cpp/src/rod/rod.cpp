@@ -259,7 +259,156 @@ void Rod::update_radius() {
   for (int k = 0; k < n_elems; ++k) radius[k] = std::sqrt(volume[k] / lengths[k] / kPi);
 }
 
+namespace {
+
+void internal_forces_and_torques_diagonal(Rod& r) {
+  // §3.1–§4 for diagonal S, B, J in three contiguous sweeps: elements (geometry, σ, n,
+  // Qᵀn/e, ė and the shear/lagrangian/unsteady torques, all from one load of Q_k), Voronoi
+  // points (ε, κ, m_c, m/ε³, (κ×m) D̂/ε³), then the flat difference/average stencils for F and
+  // τ. Each value is computed with exactly the float operations of the general multi-pass
+  // path below (same order), so results are bit-identical. (Fusing the Voronoi sweep into the
+  // element sweep was measured slower: register pressure from the inlined log map.)
+  const int ne = r.n_elems;
+  const double* __restrict x = r.position.data();
+  const double* __restrict v = r.velocity.data();
+  const double* __restrict w = r.omega.data();
+  const double* __restrict irl = r.inv_rest_lengths.data();
+  const double* __restrict rl = r.rest_lengths.data();
+  const double* __restrict irv = r.inv_rest_voronoi_lengths.data();
+  const double* __restrict rv = r.rest_voronoi_lengths.data();
+  const double* __restrict S = r.S_diag.data();
+  const double* __restrict B = r.B_diag.data();
+  const double* __restrict J = r.J_diag.data();
+  const double* __restrict s0 = r.rest_sigma.data();
+  const double* __restrict k0 = r.rest_kappa.data();
+  double* __restrict len = r.lengths.data();
+  double* __restrict dil = r.dilatation.data();
+  double* __restrict vdil = r.voronoi_dilatation.data();
+  double* __restrict drate = r.dilatation_rate.data();
+  double* __restrict tan = r.tangents.data();
+  double* __restrict qtv = r.Qt.data();
+  double* __restrict sig = r.sigma.data();
+  double* __restrict kap = r.kappa.data();
+  double* __restrict nst = r.internal_stress.data();
+  double* __restrict mc = r.internal_couple.data();
+  double* __restrict se = r.scratch_e.data();   // Qᵀn/e, elements
+  double* __restrict sv = r.scratch_v.data();   // m/ε³, Voronoi
+  double* __restrict sv3 = r.scratch_v3.data(); // (κ×m) D̂/ε³, Voronoi
+  double* __restrict F = r.internal_forces.data();
+  double* __restrict T = r.internal_torques.data();
+
+  for (int k = 0; k < ne; ++k) {
+    // ---- element k: geometry and strains (§3.1, §3.3) ----
+    const double* x0 = x + 3 * k;
+    const double* x1 = x0 + 3;
+    const double d0 = x1[0] - x0[0], d1 = x1[1] - x0[1], d2 = x1[2] - x0[2];
+    const double l = std::sqrt(d0 * d0 + d1 * d1 + d2 * d2) + 1e-14;
+    len[k] = l;
+    const double il = 1.0 / l;
+    const double t0 = d0 * il, t1 = d1 * il, t2 = d2 * il;
+    tan[3 * k] = t0;
+    tan[3 * k + 1] = t1;
+    tan[3 * k + 2] = t2;
+    const double e = l * irl[k];
+    dil[k] = e;
+    const double* q = r.director[k].data();
+    const double qt0 = q[0] * t0 + q[1] * t1 + q[2] * t2;
+    const double qt1 = q[3] * t0 + q[4] * t1 + q[5] * t2;
+    const double qt2 = q[6] * t0 + q[7] * t1 + q[8] * t2;
+    qtv[3 * k] = qt0;
+    qtv[3 * k + 1] = qt1;
+    qtv[3 * k + 2] = qt2;
+    const double sg0 = e * qt0, sg1 = e * qt1, sg2 = e * qt2 - 1.0;
+    sig[3 * k] = sg0;
+    sig[3 * k + 1] = sg1;
+    sig[3 * k + 2] = sg2;
+    // ---- n = S(σ − σ⁰), Qᵀn/e (§4 items 2–3) ----
+    const double n0 = S[3 * k] * (sg0 - s0[3 * k]);
+    const double n1 = S[3 * k + 1] * (sg1 - s0[3 * k + 1]);
+    const double n2 = S[3 * k + 2] * (sg2 - s0[3 * k + 2]);
+    nst[3 * k] = n0;
+    nst[3 * k + 1] = n1;
+    nst[3 * k + 2] = n2;
+    const double inv_e = 1.0 / e;
+    se[3 * k] = (q[0] * n0 + q[3] * n1 + q[6] * n2) * inv_e;
+    se[3 * k + 1] = (q[1] * n0 + q[4] * n1 + q[7] * n2) * inv_e;
+    se[3 * k + 2] = (q[2] * n0 + q[5] * n1 + q[8] * n2) * inv_e;
+    // ---- ė in PyElastica's expanded form (§3.2) ----
+    const double* v0 = v + 3 * k;
+    const double* v1 = v0 + 3;
+    const double rv0 = x0[0] * v0[0] + x0[1] * v0[1] + x0[2] * v0[2];
+    const double rv1 = x1[0] * v1[0] + x1[1] * v1[1] + x1[2] * v1[2];
+    const double r0v1 = x0[0] * v1[0] + x0[1] * v1[1] + x0[2] * v1[2];
+    const double r1v0 = x1[0] * v0[0] + x1[1] * v0[1] + x1[2] * v0[2];
+    const double edot = (rv0 + rv1 - r0v1 - r1v0) / l * irl[k];
+    drate[k] = edot;
+    // ---- shear couple (Qt × n) l̂, lagrangian (Jω/e) × ω, unsteady (Jω/e) ė/e (§4 item 6) ----
+    const double* wk = w + 3 * k;
+    const double jw0 = (J[3 * k] * wk[0]) * inv_e;
+    const double jw1 = (J[3 * k + 1] * wk[1]) * inv_e;
+    const double jw2 = (J[3 * k + 2] * wk[2]) * inv_e;
+    const double us = edot * inv_e;
+    T[3 * k] = ((qt1 * n2 - qt2 * n1) * rl[k] + (jw1 * wk[2] - jw2 * wk[1])) + jw0 * us;
+    T[3 * k + 1] = ((qt2 * n0 - qt0 * n2) * rl[k] + (jw2 * wk[0] - jw0 * wk[2])) + jw1 * us;
+    T[3 * k + 2] = ((qt0 * n1 - qt1 * n0) * rl[k] + (jw0 * wk[1] - jw1 * wk[0])) + jw2 * us;
+  }
+  for (int j = 0; j + 1 < ne; ++j) {
+    // ---- Voronoi point j: ε, κ, m_c = B(κ − κ⁰), m/ε³, (κ×m) D̂/ε³ (§3.4, §4) ----
+    vdil[j] = 0.5 * (len[j + 1] + len[j]) * irv[j];
+    const Vec3 u = inv_rotate(r.director[j], r.director[j + 1]);
+    const double kp0 = u[0] * irv[j], kp1 = u[1] * irv[j], kp2 = u[2] * irv[j];
+    kap[3 * j] = kp0;
+    kap[3 * j + 1] = kp1;
+    kap[3 * j + 2] = kp2;
+    const double m0 = B[3 * j] * (kp0 - k0[3 * j]);
+    const double m1 = B[3 * j + 1] * (kp1 - k0[3 * j + 1]);
+    const double m2 = B[3 * j + 2] * (kp2 - k0[3 * j + 2]);
+    mc[3 * j] = m0;
+    mc[3 * j + 1] = m1;
+    mc[3 * j + 2] = m2;
+    const double ev = vdil[j];
+    const double inv_cube = 1.0 / (ev * ev * ev);
+    sv[3 * j] = m0 * inv_cube;
+    sv[3 * j + 1] = m1 * inv_cube;
+    sv[3 * j + 2] = m2 * inv_cube;
+    sv3[3 * j] = ((kp1 * m2 - kp2 * m1) * rv[j]) * inv_cube;
+    sv3[3 * j + 1] = ((kp2 * m0 - kp0 * m2) * rv[j]) * inv_cube;
+    sv3[3 * j + 2] = ((kp0 * m1 - kp1 * m0) * rv[j]) * inv_cube;
+  }
+  // ---- node forces F = Δʰ[Qᵀn/e] and the total torques, end nodes/elements peeled ----
+  for (int c = 0; c < 3; ++c) F[c] = se[c];
+  for (int i = 3; i < 3 * ne; ++i) F[i] = se[i] - se[i - 3];
+  for (int c = 0; c < 3; ++c) F[3 * ne + c] = -se[3 * (ne - 1) + c];
+  // Total torque = bend_twist_2D + bend_twist_3D + (shear + lagrangian + unsteady), PyElastica's
+  // summation order; the end elements see one Voronoi neighbour only.
+  for (int c = 0; c < 3; ++c) T[c] = ((sv[c] - 0.0) + 0.5 * sv3[c]) + T[c];
+  for (int i = 3; i < 3 * (ne - 1); ++i) T[i] = ((sv[i] - sv[i - 3]) + 0.5 * (sv3[i] + sv3[i - 3])) + T[i];
+  const int last = 3 * (ne - 1);
+  for (int c = 0; c < 3; ++c) T[last + c] = ((0.0 - sv[last - 3 + c]) + 0.5 * sv3[last - 3 + c]) + T[last + c];
+}
+
+void apply_legacy_damping(Rod& r) {
+  const int ne = r.n_elems;
+  if (r.legacy_nu_force.size()) {  // §4.1: f_d = 𝒜ʰ[ν v̄ l], subtracted
+    for (int k = 0; k < ne; ++k)
+      r.scratch_e.col(k) = r.legacy_nu_force[k] * (0.5 * (r.velocity.col(k) + r.velocity.col(k + 1))) * r.lengths[k];
+    r.internal_forces.col(0) -= 0.5 * r.scratch_e.col(0);
+    for (int i = 1; i < ne; ++i) r.internal_forces.col(i) -= 0.5 * (r.scratch_e.col(i) + r.scratch_e.col(i - 1));
+    r.internal_forces.col(ne) -= 0.5 * r.scratch_e.col(ne - 1);
+  }
+
+  if (r.legacy_nu_torque.size())  // §4.1: τ_d = ν^τ ω l, subtracted
+    for (int k = 0; k < ne; ++k) r.internal_torques.col(k) -= r.legacy_nu_torque[k] * r.omega.col(k) * r.lengths[k];
+}
+
+}  // namespace
+
 void Rod::compute_internal_forces_and_torques() {
+  if (diagonal_) {
+    internal_forces_and_torques_diagonal(*this);
+    apply_legacy_damping(*this);
+    return;
+  }
   const int ne = n_elems, nv = ne - 1;
   compute_geometry_and_strains();
 
@@ -275,14 +424,6 @@ void Rod::compute_internal_forces_and_torques() {
   internal_forces.col(0) = scratch_e.col(0);
   for (int i = 1; i < ne; ++i) internal_forces.col(i) = scratch_e.col(i) - scratch_e.col(i - 1);
   internal_forces.col(ne) = -scratch_e.col(ne - 1);
-
-  if (legacy_nu_force.size()) {  // §4.1: f_d = 𝒜ʰ[ν v̄ l], subtracted
-    for (int k = 0; k < ne; ++k)
-      scratch_e.col(k) = legacy_nu_force[k] * (0.5 * (velocity.col(k) + velocity.col(k + 1))) * lengths[k];
-    internal_forces.col(0) -= 0.5 * scratch_e.col(0);
-    for (int i = 1; i < ne; ++i) internal_forces.col(i) -= 0.5 * (scratch_e.col(i) + scratch_e.col(i - 1));
-    internal_forces.col(ne) -= 0.5 * scratch_e.col(ne - 1);
-  }
 
   // m_c = B(κ − κ⁰) (§4 item 4)
   for (int j = 0; j < nv; ++j) {
@@ -337,35 +478,52 @@ void Rod::compute_internal_forces_and_torques() {
     const Vec3 rest = internal_torques.col(k);
     internal_torques.col(k) = b2 + b3 + rest;
   }
-
-  if (legacy_nu_torque.size())  // §4.1: τ_d = ν^τ ω l, subtracted
-    for (int k = 0; k < ne; ++k) internal_torques.col(k) -= legacy_nu_torque[k] * omega.col(k) * lengths[k];
+  apply_legacy_damping(*this);
 }
 
 void Rod::update_dynamics(double dt) {
+  // a = (F_int + F_ext)/m and α = e·J⁻¹(τ_int + C_ext), stored (front ends read them) and
+  // integrated in the same sweep: the operations of the former three passes, fused.
   const int ne = n_elems, nn = ne + 1;
+  const double* __restrict fi = internal_forces.data();
+  const double* __restrict fe = external_forces.data();
+  const double* __restrict im = inv_mass.data();
+  double* __restrict acc = acceleration.data();
+  double* __restrict v = velocity.data();
   for (int i = 0; i < nn; ++i) {
-    const double im = inv_mass[i];
-    for (int c = 0; c < 3; ++c)
-      acceleration(c, i) = (internal_forces(c, i) + external_forces(c, i)) * im;
+    for (int c = 0; c < 3; ++c) {
+      const double a = (fi[3 * i + c] + fe[3 * i + c]) * im[i];
+      acc[3 * i + c] = a;
+      v[3 * i + c] += dt * a;
+    }
+  }
+  const double* __restrict ti = internal_torques.data();
+  const double* __restrict te = external_torques.data();
+  const double* __restrict dil = dilatation.data();
+  double* __restrict al = alpha.data();
+  double* __restrict w = omega.data();
+  if (diagonal_) {  // zero off-diagonal terms add exactly nothing: same result
+    const double* __restrict ji = Jinv_diag.data();
+    for (int k = 0; k < ne; ++k) {
+      const double e = dil[k];
+      for (int c = 0; c < 3; ++c) {
+        const double a = (ji[3 * k + c] * (ti[3 * k + c] + te[3 * k + c])) * e;
+        al[3 * k + c] = a;
+        w[3 * k + c] += dt * a;
+      }
+    }
+    return;
   }
   for (int k = 0; k < ne; ++k) {
     const Vec3 tq = internal_torques.col(k) + external_torques.col(k);
     const Mat3R& Ji = inv_mass_moi[k];
-    const double e = dilatation[k];
-    if (diagonal_) {  // zero off-diagonal terms add exactly nothing: same result
-      for (int c = 0; c < 3; ++c) alpha(c, k) = (Jinv_diag(c, k) * tq[c]) * e;
-      continue;
+    const double e = dil[k];
+    for (int c = 0; c < 3; ++c) {
+      const double a = ((Ji(c, 0) * tq[0]) * e + (Ji(c, 1) * tq[1]) * e) + (Ji(c, 2) * tq[2]) * e;
+      al[3 * k + c] = a;
+      w[3 * k + c] += dt * a;
     }
-    for (int c = 0; c < 3; ++c)
-      alpha(c, k) = ((Ji(c, 0) * tq[0]) * e + (Ji(c, 1) * tq[1]) * e) + (Ji(c, 2) * tq[2]) * e;
   }
-  double* v = velocity.data();
-  const double* a = acceleration.data();
-  for (int i = 0; i < 3 * nn; ++i) v[i] += dt * a[i];
-  double* w = omega.data();
-  const double* al = alpha.data();
-  for (int i = 0; i < 3 * ne; ++i) w[i] += dt * al[i];
 }
 
 void Rod::zero_external() {
