@@ -47,8 +47,9 @@ namespace {
 // c^e with e ≈ 1 (the dilatation): c·exp(y), y = (e − 1)·log c. For |y| < 0.1 the Taylor
 // series of exp to degree 10 (truncation < 3e-19 relative; ≤ 1.2e-16 against 40-digit
 // arithmetic) replaces std::pow (PyElastica's np.power), ~1e-16 relative difference. The
-// bound used to be 1e-3, which the arm's stiff rotational factors (|log c| ≈ 10–100) exceeded
-// at dilatations of 1e-4, so most calls went to pow.
+// bound used to be 1e-3; with the arm's log c ≈ −0.2 (γ dt m_e/J = 1.27·1e-4·4/r²) that failed
+// for |e − 1| > 5e-3, which the actuated arm exceeds, so many calls went to pow (9 % of the
+// profile at n_e = 100).
 inline double pow_near_one(double c, double log_c, double e) {
   const double y = (e - 1.0) * log_c;
   if (std::abs(y) < 0.1) {
