@@ -19,8 +19,8 @@ def test_all_five_notebooks_are_present():
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
 def test_notebook_executes(path, tmp_path, monkeypatch):
     nb = nbformat.read(path, as_version=4)
-    env_path = os.pathsep.join([str(ROOT / "python"), os.environ.get("PYTHONPATH", "")])
-    monkeypatch.setenv("PYTHONPATH", env_path)
+    # The kernel imports softkoop the same way the tests do (installed package, or the
+    # caller's PYTHONPATH for in-tree development builds).
     monkeypatch.setenv("MPLBACKEND", "Agg")
     client = nbclient.NotebookClient(nb, timeout=240, kernel_name="python3",
                                      resources={"metadata": {"path": str(tmp_path)}})
