@@ -6,7 +6,7 @@ store_overhead
     Schedules + zarr writes + commit records for 1000 x 300-step trajectories with a zero-cost
     simulator (outputs precomputed), against ``numpy.save`` of the same arrays: the price of
     chunked, crash-safe storage. ``ratio`` = our wall / numpy.save wall.
-arm_1000x3s_local, arm_1000x3s_dask2
+arm_local, arm_dask2 (JSON cases arm_1000x3s_local, arm_1000x3s_dask2)
     The thesis deep set (configs/data_deep.toml: 1000 arm trajectories x 300 steps = 3 s) generated
     and written by ``softkoop.data.generate`` on the batch C++ simulator (2 threads), and as Dask
     tasks on a 2-worker LocalCluster. Target: <= 60 s wall on 2 cores. Reference: PyElastica
@@ -270,7 +270,8 @@ def case_arm(n: int, ref_sample: int, dask: bool, ref: dict | None) -> dict | No
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--cases", nargs="*", default=["store_overhead", "arm_local", "arm_dask2"])
+    ap.add_argument("--cases", nargs="*", default=["store_overhead", "arm_local", "arm_dask2"],
+                    choices=["store_overhead", "arm_local", "arm_dask2"])
     ap.add_argument("--n", type=int, default=1000, help="trajectories (default 1000)")
     ap.add_argument("--ref-sample", type=int, default=3, help="PyElastica trajectories to time (0 = skip)")
     ap.add_argument("--repeats", type=int, default=3)

@@ -342,7 +342,7 @@ def test_too_few_samples_says_how_many():
 def test_mismatched_shapes():
     Ys, Us = random_system(seed=16)
     with pytest.raises(ValueError, match=r"U\[0\].*rows"):
-        EDMD().fit(Ys, [Us[0][:-1]] + Us[1:])
+        EDMD().fit(Ys, [Us[0][:-2]] + Us[1:])
     with pytest.raises(ValueError, match=r"Y\[1\].*columns"):
         EDMD().fit([Ys[0], Ys[1][:, :2]] + Ys[2:], Us)
     with pytest.raises(ValueError, match="same number of trajectories"):
@@ -426,3 +426,24 @@ def test_step_inputs_collinear_columns_take_qr_path():
     # 3 duplicated input columns, and y_k = A y_{k-1} + B u_{k-1} exactly (2 more)
     assert est.fit_info_["rank"] == est.fit_info_["n_regressors"] - 5
     assert est.score(Ys[9:], Us[9:]) < 1e-9
+
+
+def test_simulation_layout_inputs_one_shorter_give_the_same_fit():
+    """(T+1) outputs from T inputs, as a simulation returns them, fit like aligned inputs."""
+    rng = np.random.default_rng(7)
+    A = np.array([[0.9, 0.1], [0.0, 0.8]])
+    Bm = np.array([[0.0], [0.5]])
+    Ys, Us = [], []
+    for _ in range(3):
+        U = rng.uniform(-1, 1, (40, 1))
+        y = np.zeros((41, 2))
+        for k in range(40):
+            y[k + 1] = A @ y[k] + Bm @ U[k]
+        Ys.append(y)
+        Us.append(U)
+    short = EDMD(delays=0, structured=False).fit(Ys, Us)
+    padded = EDMD(delays=0, structured=False).fit(Ys, [np.vstack([u, u[-1:]]) for u in Us])
+    np.testing.assert_array_equal(short.A_, padded.A_)
+    np.testing.assert_array_equal(short.B_, padded.B_)
+    with pytest.raises(ValueError, match="expected 41 rows \\(or 40\\)"):
+        EDMD(delays=0).fit(Ys, [u[:-5] for u in Us])

@@ -81,16 +81,29 @@ def _trajectory_list(X, name: str, width: int | None = None) -> list[np.ndarray]
     return out
 
 
-def _check_pairs(Ys, Us, delays: int) -> None:
+def _check_pairs(Ys, Us, delays: int) -> list:
+    """Validate trajectory pairs; returns the input list aligned with the outputs.
+
+    U[i] may have T_i rows (U[i][k] applied at the instant of Y[i][k]; the last one is unused)
+    or T_i - 1 rows, the layout a simulation returns (T inputs -> T + 1 outputs). The latter
+    is padded by repeating its last row, which no snapshot pair uses and which leaves the
+    input scaling unchanged.
+    """
     if len(Ys) != len(Us):
         raise ValueError(f"Y, U: expected the same number of trajectories, got {len(Ys)} and {len(Us)}")
+    aligned = []
     for i, (y, u) in enumerate(zip(Ys, Us)):
+        if u.shape[0] == y.shape[0] - 1 and u.shape[0] > 0:
+            u = np.concatenate([u, u[-1:]])
         if y.shape[0] != u.shape[0]:
-            raise ValueError(f"U[{i}]: expected {y.shape[0]} rows to match Y[{i}] {y.shape} "
-                             f"(Y[i][k] and U[i][k] at the same instant), got {u.shape}")
+            raise ValueError(f"U[{i}]: expected {y.shape[0]} rows (or {y.shape[0] - 1}) to match "
+                             f"Y[{i}] {y.shape} (U[i][k] is applied at the instant of Y[i][k]), "
+                             f"got {u.shape}")
+        aligned.append(u)
         if y.shape[0] < delays + 2:
             raise ValueError(f"Y[{i}]: has {y.shape[0]} samples; with delays={delays} at least "
                              f"{delays + 2} are needed to form one snapshot pair")
+    return aligned
 
 
 class _EDMDBase:
@@ -136,7 +149,7 @@ class _EDMDBase:
         self._validate_params()
         Ys = _trajectory_list(Y, "Y")
         Us = _trajectory_list(U, "U")
-        _check_pairs(Ys, Us, self.delays)
+        Us = _check_pairs(Ys, Us, self.delays)
         p, m = Ys[0].shape[1], Us[0].shape[1]
         for i, u in enumerate(Us):
             if u.shape[1] != m:
@@ -178,7 +191,7 @@ class _EDMDBase:
         self._check_fitted()
         Ys = _trajectory_list(Y, "Y", self.n_outputs_)
         Us = _trajectory_list(U, "U", self.n_inputs_)
-        _check_pairs(Ys, Us, self.delays)
+        Us = _check_pairs(Ys, Us, self.delays)
         return Ys, Us
 
     def _check_fitted(self):
