@@ -19,27 +19,7 @@ namespace kd = softkoop::koopman::deep;
 // (equal) dtype object, which common.hpp's check_array (identity test) rejects.
 py::array_t<double, py::array::c_style> checked_f64(const py::array& a, const char* name,
                                                     std::initializer_list<py::ssize_t> shape) {
-  if (!a.dtype().equal(py::dtype::of<double>())) {
-    std::ostringstream os;
-    os << name << ": expected a float64 array, got dtype " << std::string(py::str(a.dtype()))
-       << "; convert with np.asarray(" << name << ", dtype=np.float64)";
-    throw InvalidArgument(os.str());
-  }
-  if (a.ndim() != static_cast<py::ssize_t>(shape.size())) {
-    std::ostringstream os;
-    os << name << ": expected a " << shape.size() << "-D array, got shape " << shape_str(a);
-    throw InvalidArgument(os.str());
-  }
-  py::ssize_t i = 0;
-  for (py::ssize_t want : shape) {
-    if (want >= 0 && a.shape(i) != want) {
-      std::ostringstream os;
-      os << name << ": expected size " << want << " along axis " << i << ", got shape "
-         << shape_str(a);
-      throw InvalidArgument(os.str());
-    }
-    ++i;
-  }
+  check_array(a, name, shape);
   return py::array_t<double, py::array::c_style>::ensure(a);
 }
 

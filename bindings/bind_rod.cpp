@@ -23,16 +23,12 @@ namespace {
 using rod::Mat3R;
 using rod::RodSystem;
 
-// common.hpp's check_array compares dtype objects by identity; arrays created by numba
-// (e.g. PyElastica's rest_lengths) carry an equal but distinct float64 descriptor. Re-wrap
-// such arrays with the canonical descriptor (a copy) so they pass the checks.
+// Accept any array-like (lists from the Python layer, numba-created arrays); dtype and shape
+// are checked by common.hpp's as_vector/as_matrix afterwards.
 py::array f64(const py::object& x) {
   py::array a = py::array::ensure(x);
   if (!a) throw InvalidArgument("expected an array of numbers");
-  if (a.dtype().is(py::dtype::of<double>()) || !a.dtype().equal(py::dtype::of<double>())) return a;
-  return py::array(py::dtype::of<double>(), std::vector<py::ssize_t>(a.shape(), a.shape() + a.ndim()),
-                   std::vector<py::ssize_t>(a.strides(), a.strides() + a.ndim()), a.data(), a)
-      .attr("copy")();
+  return a;
 }
 
 Vec3 vec3(const py::array& a0, const char* name) {
