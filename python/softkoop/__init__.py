@@ -8,13 +8,20 @@ from __future__ import annotations
 
 import importlib
 
-from softkoop._core import (  # noqa: F401  (re-exported exception types)
-    Interrupted,
-    NotPositiveDefiniteError,
-    SimulationDiverged,
-    SolverError,
-)
-from softkoop._core import __version__ as _core_version
+try:
+    from softkoop._core import (  # noqa: F401  (re-exported exception types)
+        Interrupted,
+        NotPositiveDefiniteError,
+        SimulationDiverged,
+        SolverError,
+    )
+    from softkoop._core import __version__ as _core_version
+except ImportError as exc:  # e.g. PYTHONPATH=python without an in-tree build: only the stubs exist
+    raise ImportError(
+        f"softkoop's compiled core (softkoop._core) could not be imported from {__path__[0]}: {exc}. "
+        "Install the package (`bash scripts/setup.sh` or `pip install .`) or build it in place "
+        "(`scripts/dev_build.sh`)."
+    ) from exc
 
 __version__ = "0.1.0"
 if _core_version != __version__:  # a stale in-place build would silently mix versions

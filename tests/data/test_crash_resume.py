@@ -15,7 +15,6 @@ from softkoop_standin import standin_config
 from softkoop.data import IncompleteDatasetError, generate, open_dataset
 
 HERE = Path(__file__).resolve().parent
-PYTHON_DIR = HERE.parents[1] / "python"
 
 CONFIG = """
 [system]
@@ -39,7 +38,9 @@ seed = 7
 
 def _env():
     env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(PYTHON_DIR), str(HERE), env.get("PYTHONPATH", "")])
+    # softkoop comes from the installed package (or the caller's PYTHONPATH); HERE holds
+    # the test stand-in simulator module.
+    env["PYTHONPATH"] = os.pathsep.join([str(HERE), env.get("PYTHONPATH", "")])
     return env
 
 

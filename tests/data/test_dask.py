@@ -107,7 +107,9 @@ def test_sweep_cli_on_its_own_local_cluster(tmp_path):
     spec.write_text('[sweep]\nname = "cli"\ntask = "softkoop_sweep_tasks:quadratic"\nout = "result"\n'
                     'base_config = "base.toml"\n[grid]\n"model.a" = [1, 3]\n')
     env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(HERE.parents[1] / "python"), str(HERE), env.get("PYTHONPATH", "")])
+    # softkoop comes from the installed package (or the caller's PYTHONPATH); HERE holds
+    # the test stand-in simulator module.
+    env["PYTHONPATH"] = os.pathsep.join([str(HERE), env.get("PYTHONPATH", "")])
     res = subprocess.run([sys.executable, "-m", "softkoop", "sweep", str(spec), "--workers", "2", "--no-progress"],
                          env=env, capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
