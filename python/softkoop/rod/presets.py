@@ -99,6 +99,30 @@ _ARM_DEFAULTS = dict(
 )
 
 
+def _with_overrides(defaults: dict, overrides: dict, preset: str) -> dict:
+    """Defaults updated with overrides; an unknown key fails naming it and the known ones."""
+    unknown = sorted(set(overrides) - set(defaults))
+    if unknown:
+        raise ValueError(f"{preset}: unknown parameter(s) {unknown}; known: {sorted(defaults)}")
+    cfg = dict(defaults)
+    cfg.update(overrides)
+    return cfg
+
+
+def _clamped_straight_rod(cfg: dict, name: str):
+    """A one-rod system from cfg, clamped at its base (OneEndFixedBC); returns (system, n_e, L)."""
+    n = positive_int(cfg["n_elements"], "n_elements", minimum=2)
+    L = positive_float(cfg["length"], "length")
+    E, G, alpha_c = _moduli(cfg)
+    s = _core.RodSystem()
+    s.add_straight_rod(
+        n, _vec(cfg["start"], "start"), _vec(cfg["direction"], "direction"), _vec(cfg["normal"], "normal"),
+        L, cfg["radius"], cfg["density"], youngs_modulus=E, shear_modulus=G, alpha_c=alpha_c, name=name,
+    )
+    s.add_one_end_fixed(0)
+    return s, n, L
+
+
 def soft_arm(**overrides) -> RodModel:
     """The thesis soft arm (§12.1/§15): a clamped rod actuated by spline muscle torques.
 
@@ -119,25 +143,13 @@ def soft_arm(**overrides) -> RodModel:
     Any entry of ``model.config`` can be overridden, e.g. ``soft_arm(n_elements=40)``,
     ``soft_arm(gravity=True)``, ``soft_arm(damping="legacy", legacy_nu=10)``.
     """
-    cfg = dict(_ARM_DEFAULTS)
-    unknown = sorted(set(overrides) - set(cfg))
-    if unknown:
-        raise ValueError(f"soft_arm: unknown parameter(s) {unknown}; known: {sorted(cfg)}")
-    cfg.update(overrides)
+    cfg = _with_overrides(_ARM_DEFAULTS, overrides, "soft_arm")
     return RodModel("arm", cfg)
 
 
 @register_builder("arm")
 def _build_arm(cfg: dict):
-    n = positive_int(cfg["n_elements"], "n_elements", minimum=2)
-    L = positive_float(cfg["length"], "length")
-    E, G, alpha_c = _moduli(cfg)
-    s = _core.RodSystem()
-    s.add_straight_rod(
-        n, _vec(cfg["start"], "start"), _vec(cfg["direction"], "direction"), _vec(cfg["normal"], "normal"),
-        L, cfg["radius"], cfg["density"], youngs_modulus=E, shear_modulus=G, alpha_c=alpha_c, name="arm",
-    )
-    s.add_one_end_fixed(0)
+    s, n, L = _clamped_straight_rod(cfg, "arm")
     if cfg["gravity"]:
         s.add_gravity(0, _vec(cfg["acc_gravity"], "acc_gravity"))
     rate = cfg.get("max_rate_of_change")
@@ -192,25 +204,13 @@ def cantilever(**overrides) -> RodModel:
     10.67 Hz, static tip sag qL⁴/(8EI) = 3.370 mm. No control inputs (n_inputs = 0: pass
     U of shape (T, 0)). Outputs: 6 tracking nodes as for the arm.
     """
-    cfg = dict(_CANTILEVER_DEFAULTS)
-    unknown = sorted(set(overrides) - set(cfg))
-    if unknown:
-        raise ValueError(f"cantilever: unknown parameter(s) {unknown}; known: {sorted(cfg)}")
-    cfg.update(overrides)
+    cfg = _with_overrides(_CANTILEVER_DEFAULTS, overrides, "cantilever")
     return RodModel("cantilever", cfg)
 
 
 @register_builder("cantilever")
 def _build_cantilever(cfg: dict):
-    n = positive_int(cfg["n_elements"], "n_elements", minimum=2)
-    L = positive_float(cfg["length"], "length")
-    E, G, alpha_c = _moduli(cfg)
-    s = _core.RodSystem()
-    s.add_straight_rod(
-        n, _vec(cfg["start"], "start"), _vec(cfg["direction"], "direction"), _vec(cfg["normal"], "normal"),
-        L, cfg["radius"], cfg["density"], youngs_modulus=E, shear_modulus=G, alpha_c=alpha_c, name="cantilever",
-    )
-    s.add_one_end_fixed(0)
+    s, n, L = _clamped_straight_rod(cfg, "cantilever")
     s.add_gravity(0, _vec(cfg["acc_gravity"], "acc_gravity"))
     _add_damping(s, 0, cfg)
     s.finalize()
@@ -270,13 +270,7 @@ def grid(m: int = 2, **overrides) -> RodModel:
     720 for 4×4). ``model.geometry`` has the junction coordinates and the rod list for
     plotting; ``model.plot_segments()`` returns one polyline per rod.
     """
-    cfg = dict(_GRID_DEFAULTS)
-    overrides = dict(overrides)
-    overrides["m"] = m
-    unknown = sorted(set(overrides) - set(cfg))
-    if unknown:
-        raise ValueError(f"grid: unknown parameter(s) {unknown}; known: {sorted(cfg)}")
-    cfg.update(overrides)
+    cfg = _with_overrides(_GRID_DEFAULTS, {**overrides, "m": m}, "grid")
     return RodModel("grid", cfg)
 
 
