@@ -487,6 +487,16 @@ class _Run:
                                    "sample_dt_s": float(ds.sample_dt), "wall_s": gen.wall_s}
         return model, train, (val if len(val) else train)
 
+    def dataset_and_steady_state(self):
+        """The dataset plus a steady-state solver on its physics model (for shooting)."""
+        from softkoop import shapes
+
+        model, train, val = self.dataset()
+        rc = self.cfg["references"]
+        steady = shapes.rod_steady_state(model, damping_constant=rc["damping_constant"],
+                                         settle_s=rc["settle_s"], threads=self.threads)
+        return model, train, val, steady
+
     def identify(self, train, val, length: float) -> dict:
         """Fit every configured model; validate each by open-loop rollouts; returns LinearModels."""
         from softkoop import plots
@@ -597,12 +607,10 @@ def _run_arm(ctx: _Run) -> RunResult:
     from softkoop import plots, report, shapes
 
     cfg, st, metrics, arrays = ctx.cfg, ctx.st, ctx.metrics, ctx.arrays
-    model, train, val = ctx.dataset()
+    model, train, val, steady = ctx.dataset_and_steady_state()
     n_in, n_out = int(model.n_inputs), int(model.n_outputs)
     n_pts = n_out // 3
     rc = cfg["references"]
-    steady = shapes.rod_steady_state(model, damping_constant=rc["damping_constant"], settle_s=rc["settle_s"],
-                                     threads=ctx.threads)
     rest, arclen = _tracking_geometry(steady, n_in, n_pts)
     rod_length = float(arclen[-1])
     lms = ctx.identify(train, val, rod_length)
@@ -731,12 +739,10 @@ def _run_grid(ctx: _Run) -> RunResult:
     from softkoop.control import LQRTracker
 
     cfg, st, metrics, arrays = ctx.cfg, ctx.st, ctx.metrics, ctx.arrays
-    model, train, val = ctx.dataset()
+    model, train, val, steady = ctx.dataset_and_steady_state()
     n_in, n_out = int(model.n_inputs), int(model.n_outputs)
     n_pts = n_out // 3
     rc = cfg["references"]
-    steady = shapes.rod_steady_state(model, damping_constant=rc["damping_constant"], settle_s=rc["settle_s"],
-                                     threads=ctx.threads)
     rest = steady(np.zeros((1, n_in)))[0]
     side = float(max(np.ptp(rest[:, 0]), np.ptp(rest[:, 2])))
     m_cells = int(cfg["data"]["system"].get("grid_size", 1)) if cfg["data"]["system"]["kind"] == "grid" else 1
