@@ -13,16 +13,6 @@ namespace softkoop::control {
 
 namespace {
 
-void require_symmetric(const MatX& a, const char* name) {
-  const double scale = std::max(1.0, a.cwiseAbs().maxCoeff());
-  const double asym = (a - a.transpose()).cwiseAbs().maxCoeff();
-  if (asym > 1e-10 * scale) {
-    std::ostringstream os;
-    os << name << ": matrix is not symmetric (max |X - X^T| = " << asym << ")";
-    throw InvalidArgument(os.str());
-  }
-}
-
 void check_weight(const MatX& W, Index n, const char* name, bool definite) {
   require_shape(W, n, n, name);
   require_finite(W, name);

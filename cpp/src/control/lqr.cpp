@@ -18,13 +18,8 @@ namespace {
 
 void check_sym(CRef<MatX> a, const char* name, bool definite) {
   require_finite(a, name);
+  require_symmetric(a, name);
   const double scale = std::max(1.0, a.cwiseAbs().maxCoeff());
-  const double asym = (a - a.transpose()).cwiseAbs().maxCoeff();
-  if (asym > 1e-10 * scale) {
-    std::ostringstream os;
-    os << name << ": matrix is not symmetric (max |X - X^T| = " << asym << ")";
-    throw InvalidArgument(os.str());
-  }
   if (definite) {
     Eigen::LLT<MatX> llt(a);
     if (llt.info() != Eigen::Success)

@@ -4,6 +4,7 @@
 // with a message that says what was expected and what was received.
 
 #include <Eigen/Core>
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 #include <string>
@@ -48,6 +49,20 @@ void require_square(const Eigen::DenseBase<Derived>& a, const std::string& name)
   if (a.rows() != a.cols()) {
     std::ostringstream os;
     os << name << ": expected a square matrix, got (" << a.rows() << ", " << a.cols() << ")";
+    throw InvalidArgument(os.str());
+  }
+}
+
+/// Require a symmetric matrix: max |A - Aᵀ| ≤ 1e-10 · max(1, max |A|). Weights and covariances
+/// given by users are often symmetric only to print precision, hence the relative tolerance.
+template <class Derived>
+void require_symmetric(const Eigen::MatrixBase<Derived>& a, const std::string& name) {
+  const double scale = std::max(1.0, a.cwiseAbs().maxCoeff());
+  const double asym = (a - a.transpose()).cwiseAbs().maxCoeff();
+  if (asym > 1e-10 * scale) {
+    std::ostringstream os;
+    os << name << ": matrix is not symmetric (max |X - X^T| = " << asym
+       << "); pass (X + X.T) / 2";
     throw InvalidArgument(os.str());
   }
 }
