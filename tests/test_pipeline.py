@@ -264,7 +264,7 @@ def test_grid_job_on_the_stand_in(tmp_path, monkeypatch):
     """The grid job's wiring: surface targets, force fit, MPC + integral action, % of edge."""
     monkeypatch.syspath_prepend(str(TESTS))
     cfg = {
-        "run": {"job": "grid", "name": "toygrid", "threads": 1, "models": ["edmd"], "shapes": ["fold", "bowl"]},
+        "run": {"job": "grid", "name": "toygrid", "threads": 1, "models": ["edmd"], "shapes": ["fold", "franke"]},
         "data": {"system": {"kind": "custom", "factory": "_standins:make_toy_arm"},
                  "schedule": {"kind": "piecewise", "hold": 0.1, "amplitude": 0.3},
                  "dataset": {"n_train": 10, "n_validation": 2, "n_steps": 60, "chunk_size": 6}},
@@ -278,7 +278,7 @@ def test_grid_job_on_the_stand_in(tmp_path, monkeypatch):
         pipeline.resolve_config({**cfg, "control": {"horizn": 3}})
     res = pipeline.run(cfg, tmp_path / "grid", progress=False)
     m = res.metrics
-    for shape in ("fold", "bowl"):
+    for shape in ("fold", "franke"):  # (the bowl is flat on the stand-in's single rod: nothing to track)
         g = m["grid"]["shapes"][shape]
         assert g["rmse_percent"] == g["rmse_percent_of_edge"] >= 0
         assert g["rmse_m"] <= g["initial_rmse_m"] + 1e-12  # the loop moved towards the reference

@@ -203,25 +203,10 @@ def resolve_config(raw: Mapping[str, Any]) -> dict:
 
 
 def _resolve_grid(raw: Mapping[str, Any]) -> dict:
-    from softkoop.data import resolve_dataset_config
-    from softkoop.shapes import GRID_SHAPES
+    """The grid job's config (schema and checks: :func:`softkoop.grid_control.resolve_grid_config`)."""
+    from softkoop.grid_control import resolve_grid_config
 
-    cfg = resolve(raw, GRID_SCHEMA)
-    cfg["data"] = resolve_dataset_config(cfg["data"])
-    if cfg["data"]["system"]["kind"] not in ("grid", "custom"):
-        raise ConfigError(f"config key 'data.system.kind': the grid job needs 'grid', got {cfg['data']['system']['kind']!r}")
-    for m in cfg["run"]["models"]:
-        if m not in _MODELS:
-            raise ConfigError(f"config key 'run.models': item {m!r} is not allowed; allowed: {', '.join(_MODELS)}")
-    if not cfg["run"]["models"]:
-        raise ConfigError("config key 'run.models': give at least one model (edmd, deep)")
-    for s in cfg["run"]["shapes"]:
-        if s not in GRID_SHAPES:
-            raise ConfigError(f"config key 'run.shapes': item {s!r} is not allowed; allowed: {', '.join(GRID_SHAPES)}")
-    _check_kwargs("edmd", cfg["edmd"], "softkoop.edmd", "EDMD", required="edmd" in cfg["run"]["models"])
-    _check_kwargs("deep.options", cfg["deep"]["options"], "softkoop.deep", "DeepKoopman",
-                  reserved=("encoder", "decoder", "threads", "seed"), required="deep" in cfg["run"]["models"])
-    return cfg
+    return resolve_grid_config(raw)
 
 
 def _check_kwargs(key: str, kwargs: Mapping, module: str, cls: str, *, reserved=(), required: bool) -> None:
@@ -733,73 +718,8 @@ def _run_arm(ctx: _Run) -> RunResult:
 
 def _run_grid(ctx: _Run) -> RunResult:
     """Grid shape control (thesis 4.4.3): fold / bowl / Franke references from per-rod forces
-    fitted by least squares, LQR tracking on the physics plant, steady RMSE as % of edge."""
-    from softkoop import closed_loop as cl
-    from softkoop import plots, shapes
-    from softkoop.control import LQRTracker
+    fitted by least squares on the physics, MPC tracking on the physics plant, steady RMSE as %
+    of the edge (:func:`softkoop.grid_control.run_grid_job`)."""
+    from softkoop.grid_control import run_grid_job
 
-    cfg, st, metrics, arrays = ctx.cfg, ctx.st, ctx.metrics, ctx.arrays
-    model, train, val, steady = ctx.dataset_and_steady_state()
-    n_in, n_out = int(model.n_inputs), int(model.n_outputs)
-    n_pts = n_out // 3
-    rc = cfg["references"]
-    rest = steady(np.zeros((1, n_in)))[0]
-    side = float(max(np.ptp(rest[:, 0]), np.ptp(rest[:, 2])))
-    m_cells = int(cfg["data"]["system"].get("grid_size", 1)) if cfg["data"]["system"]["kind"] == "grid" else 1
-    edge = side / m_cells
-    lms = ctx.identify(train, val, side)
-    warm_lm = lms.get("edmd", next(iter(lms.values())))
-
-    refs = {}
-    with st.timed("references"):
-        for shape in cfg["run"]["shapes"]:
-            target = shapes.grid_target(shape, rest, amplitude=rc["amplitude"])
-            refs[shape] = res = _shoot_reference(ctx, steady, target, np.ones(n_pts), warm_lm, rest, shape)
-            arrays[f"reference_{shape}"] = res.reference
-            arrays[f"u_star_{shape}"] = res.u
-    metrics["references"] = {k: {**v.summary(), **{i: v.info[i] for i in v.info if i.endswith("_m")}}
-                             for k, v in refs.items()}
-
-    dt = float(model.sample_dt)
-    n_steps = int(round(cfg["closed_loop"]["duration_s"] / dt))
-    window = max(1, int(round(cfg["closed_loop"]["final_window_s"] / dt)))
-    lc = cfg["control"]
-    moving = (np.ptp(train.y.reshape(-1, n_out), axis=0) > 1e-9).astype(float)  # clamped points: 0
-    grid_fig = {}
-    with st.timed("closed_loop"):
-        for name, lm in lms.items():
-            if lc["kind"] == "lqr":
-                inner = LQRTracker(lm, Q=lc["q"] * moving, R=lc["r"], Q_state=lc["q_state"] or None,
-                                   u_min=lc["u_min"], u_max=lc["u_max"])
-            else:
-                from softkoop.control import DenseMPC
-
-                inner = _CountingController(DenseMPC(lm, horizon=lc["horizon"], Q=lc["q"] * moving, R=lc["r"],
-                                                     R_delta=lc["r_delta"] or None,
-                                                     u_min=lc["u_min"], u_max=lc["u_max"]))
-            for shape, res_ref in refs.items():
-                ref = res_ref.reference.ravel()
-                bar = st.bar(n_steps, f"{name} {shape}", "step")
-                ctrl = (cl.IntegralAction(inner, lc["integral_gain"], weights=moving)
-                        if lc["integral_gain"] > 0 else inner)
-                res = cl.run_closed_loop(model.simulator(), ctrl, ref, n_steps=n_steps, n_delays=lm.n_delays,
-                                         u_init=np.zeros(n_in), progress=lambda k, n, bar=bar: bar.update(1))
-                bar.close()
-                err_t = np.sqrt(np.mean(np.sum((res.points() - res_ref.reference[None]) ** 2, axis=2), axis=1))
-                pct = cl.grid_rmse_percent(res.y, ref, edge, window=window)
-                metrics.setdefault(name, {}).setdefault("grid", {})[shape] = {
-                    "rmse_percent_of_edge": pct, "edge_length_m": edge,
-                    "rmse_percent_of_side": cl.grid_rmse_percent(res.y, ref, side, window=window),
-                    "rmse_m": float(err_t[-window:].mean()), "initial_rmse_m": float(err_t[0]),
-                    "worst_point_error_m": float(np.linalg.norm(res.points()[-1] - res_ref.reference, axis=1).max())}
-                arrays[f"{name}_{shape}_y"] = res.y
-                arrays[f"{name}_{shape}_u"] = res.u
-                if name == cfg["run"]["models"][0]:
-                    grid_fig[shape] = {"reference": res_ref.reference, "final": res.points()[-1], "t": res.t,
-                                       "rmse": err_t, "rmse_percent": pct}
-    primary = cfg["run"]["models"][0]
-    metrics["grid"] = {"shapes": {s: {"rmse_percent": v["rmse_percent_of_edge"], **v}
-                                  for s, v in metrics[primary]["grid"].items()}, "model": primary}
-    with st.timed("figures"):
-        ctx.save(plots.plot_grid_shapes(grid_fig), "grid_shapes")
-    return ctx.finish(f"softkoop run: {cfg['run']['name']}")
+    return run_grid_job(ctx)
