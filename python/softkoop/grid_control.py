@@ -1,4 +1,4 @@
-"""Grid shape control (thesis 4.4.3): reachable references from per-rod forces, offset-free MPC.
+"""Grid shape control (thesis 4.4.3): reachable references from per-rod forces, MPC weighted in metres.
 
 Two pieces the grid job (``softkoop run configs/grid4.toml``) is built from:
 
@@ -17,13 +17,15 @@ Two pieces the grid job (``softkoop run configs/grid4.toml``) is built from:
 
 * **Control.** DenseMPC (or LQR) on the identified model with output weights that measure the
   error *in metres* (:func:`metric_output_weights`). A LinearModel works in per-channel scaled
-  outputs, each coordinate's data range mapped to [-1, 1]; a uniform weight on those scaled
-  outputs weighs an in-plane coordinate that moved 1 mm in the data ~50× more per metre than an
-  out-of-plane one that moved 50 mm, so the controller chases in-plane errors of a few tenths of
-  a millimetre (which uniform out-of-plane forces barely move, and which the model predicts
-  worst) at the cost of the deflection. Weighting by the squared half-ranges makes the MPC cost
-  the Euclidean RMSE the job reports. A small input weight (1e-4) leaves no offset of note, and
-  the integral action of :class:`softkoop.closed_loop.IntegralAction` stays available.
+  outputs, each coordinate's data range mapped to [-1, 1]. On the 4×4 grid the out-of-plane
+  coordinates move ±21 mm (median) in the data, the in-plane ones ±0.1–0.4 mm and points next
+  to the clamped edge ±1 µm, so a uniform weight on scaled outputs counts a millimetre in-plane
+  50–200× (and next to the clamp 10⁴×) more than one out of plane: the MPC chases in-plane
+  errors that uniform out-of-plane forces barely move and the model predicts worst, and the
+  deflection drifts off (measured: 1–3 % of the edge). Weighting each channel by its squared
+  half-range makes the MPC cost the Euclidean error in metres, the RMSE the job reports. A small
+  input weight (1e-4) then leaves no offset of note (1e-2 leaves ~0.5 mm); the integral action of
+  :class:`softkoop.closed_loop.IntegralAction` stays available.
 """
 from __future__ import annotations
 
@@ -209,7 +211,8 @@ def shoot_grid(steady, gain: SteadyStateGain, targets: Mapping[str, np.ndarray],
             u=uk, reference=pk, target=tg[k], weights=np.ones(len(dist)), residual_rmse_m=rmse,
             max_residual_m=float(dist.max()), reachable=rmse <= tolerance_m, tolerance_m=tolerance_m,
             n_evaluations=n_eval + gain.n_evaluations,
-            info={"best_iteration": it, "active_bounds": int(np.sum(np.isclose(np.abs(uk), max(abs(bounds[0]), abs(bounds[1]))))),
+            info={"best_iteration": it,
+                  "active_bounds": int(np.sum(np.isclose(uk, bounds[0]) | np.isclose(uk, bounds[1]))),
                   "max_abs_input": float(np.abs(uk).max()),
                   "linearisation_error_rmse_m": float(np.sqrt(np.mean(lin**2)))})
     return out
