@@ -47,6 +47,7 @@ _LAZY = {
     "sweep": "softkoop.sweep",
     "shapes": "softkoop.shapes",
     "plots": "softkoop.plots",
+    "grid_control": "softkoop.grid_control",
 }
 
 

@@ -45,7 +45,7 @@ _MODELS = ("edmd", "deep")
 
 PIPELINE_SCHEMA: dict = {
     "run": {
-        "job": Field(str, "arm", choices=("arm",), doc="which job: arm (this schema) or grid (GRID_SCHEMA)"),
+        "job": Field(str, "arm", choices=("arm",), doc="which job: arm (this schema) or grid (softkoop.grid_control.GRID_SCHEMA)"),
         "name": Field(str, "run", doc="title of the report"),
         "seed": Field(int, 0, minimum=0, doc="root seed (dataset, deep initialisation)"),
         "threads": Field(int, 2, minimum=1, doc="threads for batch simulation and training"),
@@ -113,45 +113,6 @@ PIPELINE_SCHEMA: dict = {
     "figures": {
         "formats": Field(list, ["png", "pdf"], item_type=str, doc="file formats of every figure"),
     },
-}
-
-
-GRID_SCHEMA: dict = {
-    "run": {
-        "job": Field(str, "grid", choices=("grid",), doc="the grid shape-control job"),
-        "name": Field(str, "grid", doc="title of the report"),
-        "seed": Field(int, 0, minimum=0, doc="root seed"),
-        "threads": Field(int, 2, minimum=1, doc="threads for batch simulation and training"),
-        "models": Field(list, ["edmd"], item_type=str, doc="identifiers to run: edmd, deep"),
-        "shapes": Field(list, ["fold", "bowl", "franke"], item_type=str, doc="grid target shapes"),
-    },
-    "data": Field(dict, REQUIRED, doc="a softkoop.data dataset config with system.kind = 'grid'"),
-    "edmd": Field(dict, {"delays": 0, "degree": 1}, doc="keyword arguments of softkoop.EDMD"),
-    "deep": PIPELINE_SCHEMA["deep"],
-    "references": {
-        "amplitude": Field(float, 0.1, minimum=0.0, exclusive_minimum=True, doc="peak out-of-plane deflection [m]"),
-        **{k: v for k, v in PIPELINE_SCHEMA["references"].items() if k not in ("letters_base_fraction", "tip_target")},
-        "max_iterations": Field(int, 3, minimum=1, doc="Gauss-Newton iterations on the physics (each 1 + n_inputs holds)"),
-        "tolerance_m": Field(float, 0.01, minimum=0.0, exclusive_minimum=True,
-                             doc="RMS residual to the drawn surface below which it counts as reachable [m]"),
-    },
-    "control": {
-        "kind": Field(str, "mpc", choices=("mpc", "lqr"), doc="DenseMPC or LQRTracker (needs a stabilisable model)"),
-        "horizon": Field(int, 10, minimum=1, doc="MPC horizon (samples)"),
-        "q": Field(float, 1.0, minimum=0.0, exclusive_minimum=True, doc="output weight (scaled outputs)"),
-        "r": Field(float, 1e-2, minimum=0.0, exclusive_minimum=True, doc="input weight (scaled inputs)"),
-        "r_delta": Field(float, 0.0, minimum=0.0, doc="MPC: weight on input changes (scaled inputs)"),
-        "q_state": Field(float, 0.0, minimum=0.0, doc="LQR: extra state weight (times I)"),
-        "u_min": Field(float, -1.0, doc="input lower bound"),
-        "u_max": Field(float, 1.0, doc="input upper bound"),
-        "integral_gain": Field(float, 0.0, minimum=0.0, maximum=1.0, doc="offset-free integral action (0 = off)"),
-    },
-    "closed_loop": {
-        "duration_s": Field(float, 2.0, minimum=0.0, exclusive_minimum=True, doc="run length per shape [s]"),
-        "final_window_s": Field(float, 0.1, minimum=0.0, exclusive_minimum=True,
-                                doc="final window of the steady-state RMSE [s]"),
-    },
-    "figures": PIPELINE_SCHEMA["figures"],
 }
 
 
