@@ -16,6 +16,7 @@ import contextlib
 import importlib
 import io
 import json
+import os
 import platform
 import statistics
 import time
@@ -117,6 +118,7 @@ def main() -> None:
     ref = importlib.import_module("elastica")
     ours = importlib.import_module("softkoop.elastica")
     machine = f"{platform.processor() or platform.machine()}, 2 cores shared"
+    rod_isa = os.environ.get("SOFTKOOP_ROD_ISA", "default")  # read by the engine once
     for case in ("arm_muscle_torques", "arm_rl_spline_muscles", "arm_user_python_forcing"):
         t_ref, c_ref, x_ref = timed(ref, case, args.repeats)
         t_ours, c_ours, x_ours = timed(ours, case, args.repeats)
@@ -129,7 +131,8 @@ def main() -> None:
             "pyelastica_cpu_s": round(c_ref, 5), "softkoop_cpu_s": round(c_ours, 5),
             "cpu_ratio": round(c_ref / c_ours, 2),
             "max_position_diff_m": float(np.max(np.abs(x_ref - x_ours))),
-            "repeats": args.repeats, "machine": machine,
+            "repeats": args.repeats, "machine": machine, "rod_isa": rod_isa,
+            "load_average_1min": os.getloadavg()[0],
         }), flush=True)
         engine_cpu = statistics.median(script(ours, case, engine_only=True)
                                        for _ in range(args.repeats))

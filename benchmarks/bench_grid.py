@@ -26,7 +26,9 @@ from elastica_reference import Sim, positions, straight_rod  # noqa: E402
 import softkoop.rod as rod  # noqa: E402
 from softkoop.rod.presets import grid_layout  # noqa: E402
 
-MACHINE = {"cores": os.cpu_count(), "processor": platform.processor(), "python": platform.python_version()}
+# rod kernel ISA: the engine reads SOFTKOOP_ROD_ISA (scalar / avx2 / avx512) once; unset = default
+MACHINE = {"cores": os.cpu_count(), "processor": platform.processor(), "python": platform.python_version(),
+           "rod_isa": os.environ.get("SOFTKOOP_ROD_ISA", "default")}
 
 
 def pyelastica_grid(model, u):
@@ -114,6 +116,7 @@ def case(m, repeats, steps_ref, steps_sk):
         "ratio_cpu": (rc / steps_ref) / (sc / steps_sk),
         "max_node_diff_500_steps_m": maxdiff,
         "repeats": repeats,
+        "load_average_1min": os.getloadavg()[0],
         "machine": MACHINE,
     }
     print(json.dumps(out), flush=True)

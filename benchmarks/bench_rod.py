@@ -31,7 +31,9 @@ from elastica_reference import Sim, SplineMuscleTorquesReference, positions, str
 
 import softkoop.rod as rod  # noqa: E402
 
-MACHINE = {"cores": os.cpu_count(), "processor": platform.processor(), "python": platform.python_version()}
+# rod kernel ISA: the engine reads SOFTKOOP_ROD_ISA (scalar / avx2 / avx512) once; unset = default
+MACHINE = {"cores": os.cpu_count(), "processor": platform.processor(), "python": platform.python_version(),
+           "rod_isa": os.environ.get("SOFTKOOP_ROD_ISA", "default")}
 
 
 def timed_blocks(step_block, n_blocks: int):
@@ -106,6 +108,7 @@ def per_step_case(name, sk, sim, ref, dt, steps_ref, steps_sk, repeats):
         "ratio_cpu": (ref_cpu / steps_ref) / (sk_cpu / steps_sk),
         "repeats": repeats,
         "finite": finite,
+        "load_average_1min": os.getloadavg()[0],
         "machine": MACHINE,
     }
     print(json.dumps(out), flush=True)
@@ -132,6 +135,7 @@ def batch_case(n_traj: int, seconds: float, ref_us_per_step: float | None):
         "load_average_1min": os.getloadavg()[0],
         "threads": os.cpu_count(),
         "finite": bool(np.all(np.isfinite(res.y))),
+        "load_average_1min": os.getloadavg()[0],
         "machine": MACHINE,
     }
     if ref_us_per_step:

@@ -3,6 +3,7 @@
 
 #include <cmath>
 
+#include "rod_kernel_view.hpp"
 #include "softkoop/common/checks.hpp"
 
 namespace softkoop::rod {
@@ -80,11 +81,19 @@ void AnalyticalLinearDamper::dampen_rates(Rod& rod) {
       break;
     case DampingProtocol::DampingConstant:
       rod.velocity *= uniform_;
+      if (const kernels::KernelTable* t = kernels::active_table()) {
+        t->dampen_omega(rod.omega.data(), rot_.data(), rot_log_.data(), rod.dilatation.data(), ne);
+        break;
+      }
       for (int k = 0; k < ne; ++k)
         for (int c = 0; c < 3; ++c) rod.omega(c, k) *= pow_near_one(rot_(c, k), rot_log_(c, k), rod.dilatation[k]);
       break;
     case DampingProtocol::Physical:
       for (int i = 0; i < nn; ++i) rod.velocity.col(i) *= trans_[i];
+      if (const kernels::KernelTable* t = kernels::active_table()) {
+        t->dampen_omega(rod.omega.data(), rot_.data(), rot_log_.data(), rod.dilatation.data(), ne);
+        break;
+      }
       for (int k = 0; k < ne; ++k)
         for (int c = 0; c < 3; ++c) rod.omega(c, k) *= pow_near_one(rot_(c, k), rot_log_(c, k), rod.dilatation[k]);
       break;

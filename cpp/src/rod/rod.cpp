@@ -3,9 +3,11 @@
 #include "softkoop/rod/rod.hpp"
 
 #include <Eigen/LU>
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 
+#include "rod_kernel_view.hpp"
 #include "softkoop/common/checks.hpp"
 
 namespace softkoop::rod {
@@ -13,6 +15,52 @@ namespace softkoop::rod {
 namespace {
 
 constexpr double kPi = 3.14159265358979323846;
+
+static_assert(sizeof(Mat3R) == 9 * sizeof(double), "director blocks must be 9 contiguous doubles");
+
+void rotate_block_scalar(double* q, double scale, const double* w) { rotate_in_place(q, scale, w); }
+
+// Raw-pointer view of a rod for the ISA kernels (rod_kernel_view.hpp); built per call (a few
+// pointer loads) so that copies of a Rod never see stale pointers.
+kernels::RodKernelView kernel_view(Rod& r) {
+  kernels::RodKernelView v;
+  v.ne = r.n_elems;
+  v.x = r.position.data();
+  v.v = r.velocity.data();
+  v.w = r.omega.data();
+  v.Q = r.director[0].data();
+  v.irl = r.inv_rest_lengths.data();
+  v.rl = r.rest_lengths.data();
+  v.irv = r.inv_rest_voronoi_lengths.data();
+  v.rv = r.rest_voronoi_lengths.data();
+  v.S = r.S_diag.data();
+  v.B = r.B_diag.data();
+  v.J = r.J_diag.data();
+  v.Jinv = r.Jinv_diag.data();
+  v.s0 = r.rest_sigma.data();
+  v.k0 = r.rest_kappa.data();
+  v.inv_mass = r.inv_mass.data();
+  v.len = r.lengths.data();
+  v.dil = r.dilatation.data();
+  v.vdil = r.voronoi_dilatation.data();
+  v.drate = r.dilatation_rate.data();
+  v.tan = r.tangents.data();
+  v.qt = r.Qt.data();
+  v.sig = r.sigma.data();
+  v.kap = r.kappa.data();
+  v.nst = r.internal_stress.data();
+  v.mc = r.internal_couple.data();
+  v.F = r.internal_forces.data();
+  v.T = r.internal_torques.data();
+  v.Fext = r.external_forces.data();
+  v.Text = r.external_torques.data();
+  v.acc = r.acceleration.data();
+  v.alpha = r.alpha.data();
+  v.soa = r.soa_scratch.data();
+  v.soa_stride = r.soa_stride;
+  v.rotate_scalar = &rotate_block_scalar;
+  return v;
+}
 
 std::string fmt_vec(const Vec3& v) {
   std::ostringstream os;
@@ -203,11 +251,20 @@ Rod::Rod(const RodSpec& s) {
   external_torques = Mat3X::Zero(3, ne);
   scratch_e = Mat3X::Zero(3, ne);
   scratch_v = Mat3X::Zero(3, nv);
+  // SoA scratch with finite padding: identity directors and unit lengths (rod_kernel_view.hpp).
+  soa_stride = (ne + kernels::kSoaPad + 7) / 8 * 8;
+  soa_scratch.assign(static_cast<size_t>(kernels::kSoaArrays) * soa_stride, 0.0);
+  for (int a : {kernels::kQ + 0, kernels::kQ + 4, kernels::kQ + 8, static_cast<int>(kernels::kLen)})
+    std::fill_n(soa_scratch.begin() + static_cast<std::ptrdiff_t>(a) * soa_stride, soa_stride, 1.0);
   compute_geometry_and_strains();
   update_radius();
 }
 
 void Rod::update_kinematics(double prefac) {
+  if (const kernels::KernelTable* t = kernels::active_table()) {
+    t->kinematics(kernel_view(*this), prefac);
+    return;
+  }
   const int nn = n_elems + 1;
   double* x = position.data();
   const double* v = velocity.data();
@@ -405,7 +462,10 @@ void apply_legacy_damping(Rod& r) {
 
 void Rod::compute_internal_forces_and_torques() {
   if (diagonal_) {
-    internal_forces_and_torques_diagonal(*this);
+    if (const kernels::KernelTable* t = kernels::active_table())
+      t->internal_forces(kernel_view(*this));
+    else
+      internal_forces_and_torques_diagonal(*this);
     apply_legacy_damping(*this);
     return;
   }
@@ -484,6 +544,12 @@ void Rod::compute_internal_forces_and_torques() {
 void Rod::update_dynamics(double dt) {
   // a = (F_int + F_ext)/m and α = e·J⁻¹(τ_int + C_ext), stored (front ends read them) and
   // integrated in the same sweep: the operations of the former three passes, fused.
+  if (diagonal_) {
+    if (const kernels::KernelTable* t = kernels::active_table()) {
+      t->dynamics(kernel_view(*this), dt);
+      return;
+    }
+  }
   const int ne = n_elems, nn = ne + 1;
   const double* __restrict fi = internal_forces.data();
   const double* __restrict fe = external_forces.data();
@@ -532,13 +598,25 @@ void Rod::zero_external() {
 }
 
 bool Rod::is_finite() const {
-  double s = 0.0;
-  const double* x = position.data();
-  const double* v = velocity.data();
-  for (Index i = 0; i < position.size(); ++i) s += x[i] + v[i];
-  const double* w = omega.data();
-  for (Index i = 0; i < omega.size(); ++i) s += w[i];
-  return std::isfinite(s) || (position.allFinite() && velocity.allFinite() && omega.allFinite());
+  // A NaN/inf entry makes the sum non-finite (an overflowing sum of finite entries falls back
+  // to the exact test). Four independent partial sums: the order does not matter here, and
+  // they let the compiler use both SSE2 lanes and overlap the additions (was 3 % of a step).
+  double s[4] = {0.0, 0.0, 0.0, 0.0};
+  auto add = [&s](const double* p, Index n) {
+    Index i = 0;
+    for (; i + 4 <= n; i += 4) {
+      s[0] += p[i];
+      s[1] += p[i + 1];
+      s[2] += p[i + 2];
+      s[3] += p[i + 3];
+    }
+    for (; i < n; ++i) s[0] += p[i];
+  };
+  add(position.data(), position.size());
+  add(velocity.data(), velocity.size());
+  add(omega.data(), omega.size());
+  return std::isfinite((s[0] + s[1]) + (s[2] + s[3])) ||
+         (position.allFinite() && velocity.allFinite() && omega.allFinite());
 }
 
 double Rod::translational_energy() const {

@@ -20,7 +20,8 @@ using Mat3R = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
 
 /// Q ← R(scale·ω)·Q with R(u) = exp(−[u]×) (Rodrigues, §3.5). `omega` is in the local frame.
 /// The axis is normalised with |ω| + 1e-14 and the angle is |ω|·scale, as PyElastica does.
-inline void rotate_in_place(Mat3R& Q, double scale, const double* omega) {
+/// `q` is one row-major 3x3 director block (9 doubles).
+inline void rotate_in_place(double* q, double scale, const double* omega) {
   const double w0 = omega[0], w1 = omega[1], w2 = omega[2];
   const double ww = w0 * w0 + w1 * w1 + w2 * w2;
   const double t = scale * scale * ww;  // θ², θ = scale·|ω|
@@ -68,14 +69,15 @@ inline void rotate_in_place(Mat3R& Q, double scale, const double* omega) {
   const double r20 = sv1 + c02;
   const double r12 = sv0 + c12;
   const double r21 = -sv0 + c12;
-  double* q = Q.data();  // row-major: q[3*i + j] = Q(i, j)
-  for (int j = 0; j < 3; ++j) {
+  for (int j = 0; j < 3; ++j) {  // row-major: q[3*i + j] = Q(i, j)
     const double a = q[j], b = q[3 + j], c = q[6 + j];
     q[j] = r00 * a + r01 * b + r02 * c;
     q[3 + j] = r10 * a + r11 * b + r12 * c;
     q[6 + j] = r20 * a + r21 * b + r22 * c;
   }
 }
+
+inline void rotate_in_place(Mat3R& Q, double scale, const double* omega) { rotate_in_place(Q.data(), scale, omega); }
 
 /// Two elements at once with SSE2 (baseline x86-64): the same operations as the small-angle
 /// path of rotate_in_place in each lane, so results are bit-identical to two scalar calls.

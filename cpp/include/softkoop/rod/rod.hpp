@@ -77,6 +77,10 @@ struct Rod {
   Mat3X internal_forces, internal_torques, external_forces, external_torques;
   Mat3X Qt;                                // Q·t (local tangent), elements
   Mat3X scratch_e, scratch_v, scratch_v3;  // element / Voronoi temporaries
+  // Structure-of-arrays scratch of the vectorised kernels (cpp/src/rod/rod_kernel_view.hpp):
+  // kSoaArrays arrays of soa_stride doubles, stride = n_elems + padding.
+  std::vector<double> soa_scratch;
+  int soa_stride = 0;
 
   /// §5 step 1/8: x ← x + prefac·v, Q ← R(prefac·ω)·Q.
   void update_kinematics(double prefac);

@@ -1,0 +1,32 @@
+#pragma once
+// Run-time choice of the instruction set used by the rod engine's hot kernels.
+//
+// The library is built portable (no -march), so the element loops of the rod (Rodrigues
+// update, strains/stresses/torques, curvature log map, damper, kick) are compiled a second and
+// third time with AVX2 and AVX-512 code generation (cpp/src/rod/rod_kernels_avx2.cpp,
+// rod_kernels_avx512.cpp) and vectorised *across elements* (4 / 8 elements per instruction).
+// The scalar path (rod.cpp, damper.cpp) is the reference. The vector kernels perform the same
+// IEEE operations in the same order per element, without FMA contraction, so every ISA gives
+// bit-identical trajectories (checked by cpp/tests/test_rod_isa.cpp).
+//
+// Selection: the best ISA the CPU supports, unless the environment variable SOFTKOOP_ROD_ISA
+// (read once, at first use) is "scalar", "avx2" or "avx512" (an ISA the CPU lacks falls back
+// to the best one below it).
+
+#include <string>
+
+namespace softkoop::rod {
+
+enum class RodIsa { Scalar = 0, Avx2 = 1, Avx512 = 2 };
+
+/// The ISA the rod kernels currently use.
+RodIsa rod_isa();
+/// Switch ISA for the whole process (for tests and benchmarks). Throws InvalidArgument if the
+/// CPU does not support it. Not meant to be called while other threads step rods.
+void set_rod_isa(RodIsa isa);
+/// True if this CPU (and this build) can run `isa`.
+bool rod_isa_supported(RodIsa isa);
+/// "scalar", "avx2" or "avx512".
+std::string rod_isa_name(RodIsa isa);
+
+}  // namespace softkoop::rod

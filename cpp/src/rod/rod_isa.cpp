@@ -1,0 +1,84 @@
+// Run-time selection of the rod kernels' ISA (isa.hpp): CPU detection, SOFTKOOP_ROD_ISA.
+#include "softkoop/rod/isa.hpp"
+
+#include <atomic>
+#include <cstdlib>
+
+#include "rod_kernel_view.hpp"
+#include "softkoop/common/errors.hpp"
+
+namespace softkoop::rod {
+
+namespace {
+
+bool cpu_has(RodIsa isa) {
+#if defined(__GNUC__) && defined(__x86_64__)
+  __builtin_cpu_init();
+  switch (isa) {
+    case RodIsa::Scalar: return true;
+    case RodIsa::Avx2: return __builtin_cpu_supports("avx2");
+    case RodIsa::Avx512: return __builtin_cpu_supports("avx512f");
+  }
+  return false;
+#else
+  return isa == RodIsa::Scalar;
+#endif
+}
+
+const kernels::KernelTable* table_of(RodIsa isa) {
+  switch (isa) {
+    case RodIsa::Avx2: return kernels::avx2_table();
+    case RodIsa::Avx512: return kernels::avx512_table();
+    case RodIsa::Scalar: break;
+  }
+  return nullptr;
+}
+
+RodIsa best_up_to(RodIsa cap) {
+  for (int i = static_cast<int>(cap); i > 0; --i)
+    if (rod_isa_supported(static_cast<RodIsa>(i))) return static_cast<RodIsa>(i);
+  return RodIsa::Scalar;
+}
+
+// Default: AVX2. The AVX-512 build is selectable but was not faster on the benchmark machine
+// (benchmarks/results/rod.md): the rods are short (10–20 elements, so 8-wide blocks are often
+// partial) and the lane gathers of the interleaved layout cost more at 8 lanes.
+RodIsa initial_isa() {
+  const char* env = std::getenv("SOFTKOOP_ROD_ISA");
+  const std::string want = env ? env : "";
+  if (want == "scalar") return RodIsa::Scalar;
+  if (want == "avx512") return best_up_to(RodIsa::Avx512);
+  return best_up_to(RodIsa::Avx2);
+}
+
+std::atomic<int>& current() {
+  static std::atomic<int> isa{static_cast<int>(initial_isa())};
+  return isa;
+}
+
+}  // namespace
+
+bool rod_isa_supported(RodIsa isa) { return cpu_has(isa) && (isa == RodIsa::Scalar || table_of(isa) != nullptr); }
+
+RodIsa rod_isa() { return static_cast<RodIsa>(current().load(std::memory_order_relaxed)); }
+
+void set_rod_isa(RodIsa isa) {
+  if (!rod_isa_supported(isa))
+    throw InvalidArgument("rod ISA " + rod_isa_name(isa) + " is not supported by this CPU/build");
+  current().store(static_cast<int>(isa), std::memory_order_relaxed);
+}
+
+std::string rod_isa_name(RodIsa isa) {
+  switch (isa) {
+    case RodIsa::Scalar: return "scalar";
+    case RodIsa::Avx2: return "avx2";
+    case RodIsa::Avx512: return "avx512";
+  }
+  return "unknown";
+}
+
+namespace kernels {
+const KernelTable* active_table() { return table_of(rod_isa()); }
+}  // namespace kernels
+
+}  // namespace softkoop::rod

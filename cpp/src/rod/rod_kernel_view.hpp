@@ -1,0 +1,71 @@
+#pragma once
+// Plain-pointer view of one Rod for the ISA-specific kernel units (rod_kernels_*.cpp).
+//
+// Why a view: those units are compiled with `#pragma GCC target("avx2")` etc. and must not
+// instantiate any inline/template code (Eigen, the standard library) that the linker could
+// merge with the portable instantiations used elsewhere; so they see raw arrays only, laid
+// out as in rod.hpp (vector fields 3 x N interleaved, directors N row-major 3x3 blocks).
+//
+// `soa` is the rod's structure-of-arrays scratch (Rod::soa_scratch): kSoaArrays arrays of
+// `soa_stride` doubles each, stride >= n_elems + 8, padded so that 8-wide loads at any element
+// index < n_elems stay inside the buffer. Its padding is finite (identity directors, unit
+// lengths) so that padding lanes never produce NaN or take a slow path.
+
+namespace softkoop::rod::kernels {
+
+/// SoA scratch arrays: directors Q00..Q22 (9), lengths (1), Qᵀn/e (3), m/ε³ (3),
+/// (κ×m)D̂/ε³ (3), shear+lagrangian+unsteady torque (3).
+enum SoaArray { kQ = 0, kLen = 9, kSe = 10, kSv = 13, kSv3 = 16, kTp = 19, kSoaArrays = 22 };
+/// Extra elements of padding after n_elems in every SoA array.
+constexpr int kSoaPad = 16;
+
+struct RodKernelView {
+  int ne = 0;
+  // state
+  double* x = nullptr;  ///< positions 3 x (ne+1)
+  double* v = nullptr;  ///< velocities 3 x (ne+1)
+  double* w = nullptr;  ///< ω (local) 3 x ne
+  double* Q = nullptr;  ///< directors, 9 per element
+  // constants
+  const double* irl = nullptr;  ///< 1/l̂, ne
+  const double* rl = nullptr;   ///< l̂, ne
+  const double* irv = nullptr;  ///< 1/D̂, ne-1
+  const double* rv = nullptr;   ///< D̂, ne-1
+  const double* S = nullptr;    ///< diag S, 3 x ne
+  const double* B = nullptr;    ///< diag B, 3 x (ne-1)
+  const double* J = nullptr;    ///< diag J, 3 x ne
+  const double* Jinv = nullptr; ///< diag J⁻¹, 3 x ne
+  const double* s0 = nullptr;   ///< σ⁰, 3 x ne
+  const double* k0 = nullptr;   ///< κ⁰, 3 x (ne-1)
+  const double* inv_mass = nullptr;  ///< 1/m, ne+1
+  // outputs / workspace
+  double *len = nullptr, *dil = nullptr, *vdil = nullptr, *drate = nullptr;
+  double *tan = nullptr, *qt = nullptr, *sig = nullptr, *kap = nullptr, *nst = nullptr, *mc = nullptr;
+  double *F = nullptr, *T = nullptr;  ///< internal forces 3 x (ne+1), torques 3 x ne
+  double *Fext = nullptr, *Text = nullptr, *acc = nullptr, *alpha = nullptr;
+  double* soa = nullptr;
+  int soa_stride = 0;
+  /// Scalar reference Rodrigues update of one director block (rod.cpp), used for elements whose
+  /// rotation angle is not small.
+  void (*rotate_scalar)(double* Q, double scale, const double* w) = nullptr;
+};
+
+/// One ISA's kernels (all null for the scalar reference path).
+struct KernelTable {
+  const char* name;
+  /// §3–§4 for diagonal S, B, J: geometry, strains, stresses, internal forces and torques.
+  void (*internal_forces)(const RodKernelView& r);
+  /// §5: x ← x + prefac·v, Q ← R(prefac·ω)·Q.
+  void (*kinematics)(const RodKernelView& r, double prefac);
+  /// §5 step 6 for diagonal J: a, α stored; v += dt·a, ω += dt·α.
+  void (*dynamics)(const RodKernelView& r, double dt);
+  /// Damper (§4.3): ω_ck ← ω_ck·c_ck^{e_k}, c given with log c; 3 x ne arrays.
+  void (*dampen_omega)(double* w, const double* c, const double* log_c, const double* e, int ne);
+};
+
+const KernelTable* avx2_table();
+const KernelTable* avx512_table();
+/// Table of the ISA currently selected (nullptr: scalar path).
+const KernelTable* active_table();
+
+}  // namespace softkoop::rod::kernels

@@ -1,0 +1,64 @@
+// AVX2 build of the rod kernels (rod_kernels_impl.hpp), 4 elements per instruction. Selected at
+// run time by rod_isa.cpp only when the CPU supports AVX2. `#pragma GCC target` enables the
+// instructions for the kernel templates of this unit only; they have internal linkage and the
+// unit instantiates no Eigen or standard-library templates, so nothing compiled for AVX2 can be
+// merged by the linker into the portable code. No FMA: results stay bit-identical to the
+// scalar reference path.
+#include <cmath>
+#include <immintrin.h>
+
+#include "rod_kernel_view.hpp"
+
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
+#pragma GCC push_options
+#pragma GCC target("avx2")
+// No FP contraction: GCC contracts a*b + c into FMA by default whenever the target has FMA
+// (AVX-512F implies it), which would break bit-identity with the scalar reference path.
+#pragma GCC optimize("fp-contract=off")
+
+namespace softkoop::rod::kernels {
+namespace {
+
+struct Avx2 {
+  typedef double T __attribute__((vector_size(32)));
+  typedef __m256d M;
+  static constexpr int W = 4;
+  static T set1(double s) { return (T)_mm256_set1_pd(s); }
+  static T load(const double* p) { return (T)_mm256_loadu_pd(p); }
+  static void store(double* p, T a) { _mm256_storeu_pd(p, (__m256d)a); }
+  static T sqrt(T a) { return (T)_mm256_sqrt_pd((__m256d)a); }
+  static M lt(T a, T b) { return _mm256_cmp_pd((__m256d)a, (__m256d)b, _CMP_LT_OQ); }
+  static M mand(M a, M b) { return _mm256_and_pd(a, b); }
+  static T blend(M m, T if_true, T if_false) { return (T)_mm256_blendv_pd((__m256d)if_false, (__m256d)if_true, m); }
+  static unsigned bits(M m) { return static_cast<unsigned>(_mm256_movemask_pd(m)); }
+  /// p[0], p[s], p[2s], p[3s]; lanes >= n (partial block) repeat lane 0.
+  template <bool Full>
+  static T gather(const double* p, int s, int n) {
+    if (Full && s == 1) return load(p);
+    auto at = [&](int i) { return p[(Full || i < n ? i : 0) * s]; };
+    return (T)_mm256_set_pd(at(3), at(2), at(1), at(0));
+  }
+};
+
+}  // namespace
+}  // namespace softkoop::rod::kernels
+
+#include "rod_kernels_impl.hpp"
+
+namespace softkoop::rod::kernels {
+namespace {
+constexpr KernelTable kAvx2Table = RodKernels<Avx2>::table("avx2");
+}  // namespace
+}  // namespace softkoop::rod::kernels
+
+#pragma GCC pop_options
+
+namespace softkoop::rod::kernels {
+const KernelTable* avx2_table() { return &kAvx2Table; }
+}  // namespace softkoop::rod::kernels
+
+#else
+namespace softkoop::rod::kernels {
+const KernelTable* avx2_table() { return nullptr; }
+}  // namespace softkoop::rod::kernels
+#endif

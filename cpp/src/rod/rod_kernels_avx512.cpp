@@ -1,0 +1,64 @@
+// AVX-512F build of the rod kernels (rod_kernels_impl.hpp), 8 elements per instruction. Selected at
+// run time by rod_isa.cpp only when the CPU supports AVX-512F. `#pragma GCC target` enables the
+// instructions for the kernel templates of this unit only; they have internal linkage and the
+// unit instantiates no Eigen or standard-library templates, so nothing compiled for AVX-512 can be
+// merged by the linker into the portable code. No FMA: results stay bit-identical to the
+// scalar reference path.
+#include <cmath>
+#include <immintrin.h>
+
+#include "rod_kernel_view.hpp"
+
+#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
+#pragma GCC push_options
+#pragma GCC target("avx512f")
+// No FP contraction: GCC contracts a*b + c into FMA by default whenever the target has FMA
+// (AVX-512F implies it), which would break bit-identity with the scalar reference path.
+#pragma GCC optimize("fp-contract=off")
+
+namespace softkoop::rod::kernels {
+namespace {
+
+struct Avx512 {
+  typedef double T __attribute__((vector_size(64)));
+  typedef __mmask8 M;
+  static constexpr int W = 8;
+  static T set1(double s) { return (T)_mm512_set1_pd(s); }
+  static T load(const double* p) { return (T)_mm512_loadu_pd(p); }
+  static void store(double* p, T a) { _mm512_storeu_pd(p, (__m512d)a); }
+  static T sqrt(T a) { return (T)_mm512_maskz_sqrt_pd(0xFF, (__m512d)a); }  // maskz: avoids a GCC 12 -Wuninitialized false positive in _mm512_sqrt_pd
+  static M lt(T a, T b) { return _mm512_cmp_pd_mask((__m512d)a, (__m512d)b, _CMP_LT_OQ); }
+  static M mand(M a, M b) { return static_cast<M>(a & b); }
+  static T blend(M m, T if_true, T if_false) { return (T)_mm512_mask_blend_pd(m, (__m512d)if_false, (__m512d)if_true); }
+  static unsigned bits(M m) { return static_cast<unsigned>(m); }
+  /// p[0], p[s], ..., p[7s]; lanes >= n (partial block) repeat lane 0.
+  template <bool Full>
+  static T gather(const double* p, int s, int n) {
+    if (Full && s == 1) return load(p);
+    auto at = [&](int i) { return p[(Full || i < n ? i : 0) * s]; };
+    return (T)_mm512_set_pd(at(7), at(6), at(5), at(4), at(3), at(2), at(1), at(0));
+  }
+};
+
+}  // namespace
+}  // namespace softkoop::rod::kernels
+
+#include "rod_kernels_impl.hpp"
+
+namespace softkoop::rod::kernels {
+namespace {
+constexpr KernelTable kAvx512Table = RodKernels<Avx512>::table("avx512");
+}  // namespace
+}  // namespace softkoop::rod::kernels
+
+#pragma GCC pop_options
+
+namespace softkoop::rod::kernels {
+const KernelTable* avx512_table() { return &kAvx512Table; }
+}  // namespace softkoop::rod::kernels
+
+#else
+namespace softkoop::rod::kernels {
+const KernelTable* avx512_table() { return nullptr; }
+}  // namespace softkoop::rod::kernels
+#endif

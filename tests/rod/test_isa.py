@@ -1,0 +1,58 @@
+"""Every kernel ISA of the rod engine (SOFTKOOP_ROD_ISA = scalar / avx2 / avx512) gives the same
+trajectories. The vector kernels repeat the scalar IEEE operations lane by lane (no FMA), so
+the results are compared exactly. Each ISA runs in its own interpreter because the choice is
+read once per process; an ISA the CPU lacks falls back to the best one below it."""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import softkoop
+
+SCRIPT = r"""
+import sys
+import numpy as np
+import softkoop.rod as rod
+
+out = {}
+for n_e in (13, 20):  # 13: partial 4- and 8-wide blocks
+    arm = rod.soft_arm(n_elements=n_e, gravity=True)
+    U = np.random.default_rng(n_e).uniform(-1, 1, (12, arm.n_inputs))
+    res = arm.simulate(U, record=("positions", "velocities", "directors"))
+    out[f"arm{n_e}_x"], out[f"arm{n_e}_v"], out[f"arm{n_e}_Q"] = res.positions, res.velocities, res.directors
+g = rod.grid(2, dt=1e-5, sample_dt=1e-3)
+U = np.random.default_rng(7).uniform(-1, 1, (8, g.n_inputs))
+out["grid_x"] = g.simulate(U, record=("positions",)).positions
+np.savez(sys.argv[1], **out)
+"""
+
+
+def run_with_isa(isa: str, path) -> dict:
+    env = dict(os.environ)
+    env["SOFTKOOP_ROD_ISA"] = isa
+    # the child imports the very package under test
+    env["PYTHONPATH"] = os.path.dirname(os.path.dirname(softkoop.__file__)) + os.pathsep + env.get("PYTHONPATH", "")
+    subprocess.run([sys.executable, "-c", SCRIPT, str(path)], env=env, check=True, timeout=300)
+    with np.load(path) as f:
+        return {k: f[k] for k in f.files}
+
+
+@pytest.fixture(scope="module")
+def scalar_run(tmp_path_factory):
+    return run_with_isa("scalar", tmp_path_factory.mktemp("isa") / "scalar.npz")
+
+
+@pytest.mark.parametrize("isa", ["avx2", "avx512"])
+def test_isa_trajectories_identical_to_scalar(isa, scalar_run, tmp_path):
+    got = run_with_isa(isa, tmp_path / f"{isa}.npz")
+    assert got.keys() == scalar_run.keys()
+    for key, ref in scalar_run.items():
+        assert np.all(np.isfinite(ref)), key
+        np.testing.assert_array_equal(got[key], ref, err_msg=f"{isa}: {key}")
+    # the runs moved (a trivially static state would make the comparison vacuous)
+    assert np.abs(scalar_run["arm20_x"][-1] - scalar_run["arm20_x"][0]).max() > 0.05
+    assert np.abs(scalar_run["grid_x"][-1] - scalar_run["grid_x"][0]).max() > 1e-6
