@@ -35,6 +35,16 @@ struct RodKernels {
     for (int i = 0; i < W; ++i)
       if (Full || i < n) p[i * stride] = a[i];
   }
+  // Three interleaved components (x, y, z of W consecutive nodes/elements starting at p).
+  template <bool Full>
+  static void ld3(const double* p, int n, T* out) {
+    I::template load3<Full>(p, n, out);
+  }
+  template <bool Full>
+  static void st3(double* p, int n, T a, T b, T c) {
+    const T v[3] = {a, b, c};
+    I::template store3<Full>(p, n, v);
+  }
   static unsigned valid_bits(bool full, int n) { return full ? kAll : (1u << n) - 1u; }
 
   // ---------------------------------------------------------------- internal forces
@@ -44,64 +54,57 @@ struct RodKernels {
   static void element_block(const RodKernelView& r, int k, int n) {
     const int P = r.soa_stride;
     double* soa = r.soa;
-    const double* xp = r.x + 3 * k;
-    const T x00 = gat<Full>(xp, 3, n), x01 = gat<Full>(xp + 1, 3, n), x02 = gat<Full>(xp + 2, 3, n);
-    const T x10 = gat<Full>(xp + 3, 3, n), x11 = gat<Full>(xp + 4, 3, n), x12 = gat<Full>(xp + 5, 3, n);
+    T X0[3], X1[3];
+    ld3<Full>(r.x + 3 * k, n, X0);
+    ld3<Full>(r.x + 3 * k + 3, n, X1);
+    const T x00 = X0[0], x01 = X0[1], x02 = X0[2], x10 = X1[0], x11 = X1[1], x12 = X1[2];
     const T d0 = x10 - x00, d1 = x11 - x01, d2 = x12 - x02;
     const T l = I::sqrt(d0 * d0 + d1 * d1 + d2 * d2) + 1e-14;
     sca<Full>(r.len + k, 1, n, l);
     I::store(soa + kLen * P + k, l);
     const T il = 1.0 / l;
     const T t0 = d0 * il, t1 = d1 * il, t2 = d2 * il;
-    sca<Full>(r.tan + 3 * k, 3, n, t0);
-    sca<Full>(r.tan + 3 * k + 1, 3, n, t1);
-    sca<Full>(r.tan + 3 * k + 2, 3, n, t2);
+    st3<Full>(r.tan + 3 * k, n, t0, t1, t2);
     const T irl = gat<Full>(r.irl + k, 1, n);
     const T e = l * irl;
     sca<Full>(r.dil + k, 1, n, e);
-    const double* qp = r.Q + 9 * k;
     T q[9];
-    for (int j = 0; j < 9; ++j) {
-      q[j] = gat<Full>(qp + j, 9, n);
-      I::store(soa + (kQ + j) * P + k, q[j]);
-    }
+    I::template load9<Full>(r.Q + 9 * k, n, q);
+    for (int j = 0; j < 9; ++j) I::store(soa + (kQ + j) * P + k, q[j]);
     const T qt0 = q[0] * t0 + q[1] * t1 + q[2] * t2;
     const T qt1 = q[3] * t0 + q[4] * t1 + q[5] * t2;
     const T qt2 = q[6] * t0 + q[7] * t1 + q[8] * t2;
-    sca<Full>(r.qt + 3 * k, 3, n, qt0);
-    sca<Full>(r.qt + 3 * k + 1, 3, n, qt1);
-    sca<Full>(r.qt + 3 * k + 2, 3, n, qt2);
+    st3<Full>(r.qt + 3 * k, n, qt0, qt1, qt2);
     const T sg0 = e * qt0, sg1 = e * qt1, sg2 = e * qt2 - 1.0;
-    sca<Full>(r.sig + 3 * k, 3, n, sg0);
-    sca<Full>(r.sig + 3 * k + 1, 3, n, sg1);
-    sca<Full>(r.sig + 3 * k + 2, 3, n, sg2);
-    const double* Sk = r.S + 3 * k;
-    const double* s0k = r.s0 + 3 * k;
-    const T n0 = gat<Full>(Sk, 3, n) * (sg0 - gat<Full>(s0k, 3, n));
-    const T n1 = gat<Full>(Sk + 1, 3, n) * (sg1 - gat<Full>(s0k + 1, 3, n));
-    const T n2 = gat<Full>(Sk + 2, 3, n) * (sg2 - gat<Full>(s0k + 2, 3, n));
-    sca<Full>(r.nst + 3 * k, 3, n, n0);
-    sca<Full>(r.nst + 3 * k + 1, 3, n, n1);
-    sca<Full>(r.nst + 3 * k + 2, 3, n, n2);
+    st3<Full>(r.sig + 3 * k, n, sg0, sg1, sg2);
+    T Sk[3], s0k[3];
+    ld3<Full>(r.S + 3 * k, n, Sk);
+    ld3<Full>(r.s0 + 3 * k, n, s0k);
+    const T n0 = Sk[0] * (sg0 - s0k[0]);
+    const T n1 = Sk[1] * (sg1 - s0k[1]);
+    const T n2 = Sk[2] * (sg2 - s0k[2]);
+    st3<Full>(r.nst + 3 * k, n, n0, n1, n2);
     const T inv_e = 1.0 / e;
     I::store(soa + kSe * P + k, (q[0] * n0 + q[3] * n1 + q[6] * n2) * inv_e);
     I::store(soa + (kSe + 1) * P + k, (q[1] * n0 + q[4] * n1 + q[7] * n2) * inv_e);
     I::store(soa + (kSe + 2) * P + k, (q[2] * n0 + q[5] * n1 + q[8] * n2) * inv_e);
-    const double* vp = r.v + 3 * k;
-    const T v00 = gat<Full>(vp, 3, n), v01 = gat<Full>(vp + 1, 3, n), v02 = gat<Full>(vp + 2, 3, n);
-    const T v10 = gat<Full>(vp + 3, 3, n), v11 = gat<Full>(vp + 4, 3, n), v12 = gat<Full>(vp + 5, 3, n);
+    T V0[3], V1[3];
+    ld3<Full>(r.v + 3 * k, n, V0);
+    ld3<Full>(r.v + 3 * k + 3, n, V1);
+    const T v00 = V0[0], v01 = V0[1], v02 = V0[2], v10 = V1[0], v11 = V1[1], v12 = V1[2];
     const T rv0 = x00 * v00 + x01 * v01 + x02 * v02;
     const T rv1 = x10 * v10 + x11 * v11 + x12 * v12;
     const T r0v1 = x00 * v10 + x01 * v11 + x02 * v12;
     const T r1v0 = x10 * v00 + x11 * v01 + x12 * v02;
     const T edot = (rv0 + rv1 - r0v1 - r1v0) / l * irl;
     sca<Full>(r.drate + k, 1, n, edot);
-    const double* wp = r.w + 3 * k;
-    const double* Jk = r.J + 3 * k;
-    const T w0 = gat<Full>(wp, 3, n), w1 = gat<Full>(wp + 1, 3, n), w2 = gat<Full>(wp + 2, 3, n);
-    const T jw0 = (gat<Full>(Jk, 3, n) * w0) * inv_e;
-    const T jw1 = (gat<Full>(Jk + 1, 3, n) * w1) * inv_e;
-    const T jw2 = (gat<Full>(Jk + 2, 3, n) * w2) * inv_e;
+    T Wk[3], Jk[3];
+    ld3<Full>(r.w + 3 * k, n, Wk);
+    ld3<Full>(r.J + 3 * k, n, Jk);
+    const T w0 = Wk[0], w1 = Wk[1], w2 = Wk[2];
+    const T jw0 = (Jk[0] * w0) * inv_e;
+    const T jw1 = (Jk[1] * w1) * inv_e;
+    const T jw2 = (Jk[2] * w2) * inv_e;
     const T us = edot * inv_e;
     const T rl = gat<Full>(r.rl + k, 1, n);
     I::store(soa + kTp * P + k, ((qt1 * n2 - qt2 * n1) * rl + (jw1 * w2 - jw2 * w1)) + jw0 * us);
@@ -159,17 +162,14 @@ struct RodKernels {
     }
     const T h = -0.5 * ratio;
     const T kp0 = (wv0 * h) * irv, kp1 = (wv1 * h) * irv, kp2 = (wv2 * h) * irv;
-    sca<Full>(r.kap + 3 * j, 3, n, kp0);
-    sca<Full>(r.kap + 3 * j + 1, 3, n, kp1);
-    sca<Full>(r.kap + 3 * j + 2, 3, n, kp2);
-    const double* Bj = r.B + 3 * j;
-    const double* k0j = r.k0 + 3 * j;
-    const T m0 = gat<Full>(Bj, 3, n) * (kp0 - gat<Full>(k0j, 3, n));
-    const T m1 = gat<Full>(Bj + 1, 3, n) * (kp1 - gat<Full>(k0j + 1, 3, n));
-    const T m2 = gat<Full>(Bj + 2, 3, n) * (kp2 - gat<Full>(k0j + 2, 3, n));
-    sca<Full>(r.mc + 3 * j, 3, n, m0);
-    sca<Full>(r.mc + 3 * j + 1, 3, n, m1);
-    sca<Full>(r.mc + 3 * j + 2, 3, n, m2);
+    st3<Full>(r.kap + 3 * j, n, kp0, kp1, kp2);
+    T Bj[3], k0j[3];
+    ld3<Full>(r.B + 3 * j, n, Bj);
+    ld3<Full>(r.k0 + 3 * j, n, k0j);
+    const T m0 = Bj[0] * (kp0 - k0j[0]);
+    const T m1 = Bj[1] * (kp1 - k0j[1]);
+    const T m2 = Bj[2] * (kp2 - k0j[2]);
+    st3<Full>(r.mc + 3 * j, n, m0, m1, m2);
     const T inv_cube = 1.0 / (ev * ev * ev);
     double* so = r.soa;
     I::store(so + kSv * P + j, m0 * inv_cube);
@@ -187,30 +187,40 @@ struct RodKernels {
   static void node_block(const RodKernelView& r, int i, int n) {
     const int P = r.soa_stride;
     const double* soa = r.soa;
+    T f[3];
     for (int c = 0; c < 3; ++c) {
       const double* se = soa + (kSe + c) * P;
-      sca<Full>(r.F + 3 * i + c, 3, n, I::load(se + i) - I::load(se + i - 1));
+      f[c] = I::load(se + i) - I::load(se + i - 1);
     }
+    st3<Full>(r.F + 3 * i, n, f[0], f[1], f[2]);
   }
   template <bool Full>
   static void torque_block(const RodKernelView& r, int k, int n) {
     const int P = r.soa_stride;
     const double* soa = r.soa;
+    T t[3];
     for (int c = 0; c < 3; ++c) {
       const double* sv = soa + (kSv + c) * P;
       const double* sv3 = soa + (kSv3 + c) * P;
       const double* tp = soa + (kTp + c) * P;
-      const T t = ((I::load(sv + k) - I::load(sv + k - 1)) + 0.5 * (I::load(sv3 + k) + I::load(sv3 + k - 1))) +
-                  I::load(tp + k);
-      sca<Full>(r.T + 3 * k + c, 3, n, t);
+      t[c] = ((I::load(sv + k) - I::load(sv + k - 1)) + 0.5 * (I::load(sv3 + k) + I::load(sv3 + k - 1))) +
+             I::load(tp + k);
     }
+    st3<Full>(r.T + 3 * k, n, t[0], t[1], t[2]);
   }
 
+  // Blocks of W over [begin, end) for the *pure* sweeps (outputs are a function of inputs the
+  // sweep does not write): a remainder is covered by one more full block ending at `end`, which
+  // recomputes a few items with identical results and avoids the slow lane-by-lane partial path.
   template <void (*Full)(const RodKernelView&, int, int), void (*Part)(const RodKernelView&, int, int)>
   static void sweep(const RodKernelView& r, int begin, int end) {
+    if (end - begin < W) {
+      if (end > begin) Part(r, begin, end - begin);
+      return;
+    }
     int i = begin;
     for (; i + W <= end; i += W) Full(r, i, W);
-    if (i < end) Part(r, i, end - i);
+    if (i < end) Full(r, end - W, W);
   }
 
   static void internal_forces(const RodKernelView& r) {
@@ -232,20 +242,19 @@ struct RodKernels {
   }
 
   // ---------------------------------------------------------------- kinematics
-  // Small-angle Rodrigues update of kernels.hpp rotate_in_place, W elements at a time; a
-  // block with any large angle goes to the scalar reference element by element.
+  // Small-angle Rodrigues update of kernels.hpp rotate_in_place, W elements at a time, computed
+  // into `o` from the current directors. Returns false (and computes nothing) if any valid lane
+  // has a large angle; such elements go to the scalar reference.
   template <bool Full>
-  static void rotate_block(const RodKernelView& r, int k, int n, double scale) {
-    const double* wp = r.w + 3 * k;
-    const T w0 = gat<Full>(wp, 3, n), w1 = gat<Full>(wp + 1, 3, n), w2 = gat<Full>(wp + 2, 3, n);
+  static bool rotate_compute(const RodKernelView& r, int k, int n, double scale, T* o) {
+    T Wk[3];
+    ld3<Full>(r.w + 3 * k, n, Wk);
+    const T w0 = Wk[0], w1 = Wk[1], w2 = Wk[2];
     const T ww = w0 * w0 + w1 * w1 + w2 * w2;
     const double s2 = scale * scale;
     const T t = s2 * ww;
     const unsigned valid = valid_bits(Full, n);
-    if ((I::bits(I::lt(t, I::set1(1e-4))) & valid) != valid) {
-      for (int i = 0; i < n; ++i) r.rotate_scalar(r.Q + 9 * (k + i), scale, wp + 3 * i);
-      return;
-    }
+    if ((I::bits(I::lt(t, I::set1(1e-4))) & valid) != valid) return false;
     const T sinc = scale * (1.0 + t * (-1.0 / 6.0 + t * (1.0 / 120.0 + t * (-1.0 / 5040.0))));
     const T cosc = s2 * (0.5 + t * (-1.0 / 24.0 + t * (1.0 / 720.0 + t * (-1.0 / 40320.0))));
     const T sv0 = sinc * w0, sv1 = sinc * w1, sv2 = sinc * w2;
@@ -255,54 +264,91 @@ struct RodKernels {
     const T r01 = sv2 + c01, r10 = -sv2 + c01;
     const T r02 = -sv1 + c02, r20 = sv1 + c02;
     const T r12 = sv0 + c12, r21 = -sv0 + c12;
-    double* qp = r.Q + 9 * k;
+    T q[9];
+    I::template load9<Full>(r.Q + 9 * k, n, q);
     for (int j = 0; j < 3; ++j) {
-      const T a = gat<Full>(qp + j, 9, n), b = gat<Full>(qp + 3 + j, 9, n), c = gat<Full>(qp + 6 + j, 9, n);
-      sca<Full>(qp + j, 9, n, r00 * a + r01 * b + r02 * c);
-      sca<Full>(qp + 3 + j, 9, n, r10 * a + r11 * b + r12 * c);
-      sca<Full>(qp + 6 + j, 9, n, r20 * a + r21 * b + r22 * c);
+      const T a = q[j], b = q[3 + j], c = q[6 + j];
+      o[j] = r00 * a + r01 * b + r02 * c;
+      o[3 + j] = r10 * a + r11 * b + r12 * c;
+      o[6 + j] = r20 * a + r21 * b + r22 * c;
     }
+    return true;
+  }
+
+  static void rotate_scalar_range(const RodKernelView& r, int begin, int end, double scale) {
+    for (int k = begin; k < end; ++k) r.rotate_scalar(r.Q + 9 * k, scale, r.w + 3 * k);
   }
 
   static void kinematics(const RodKernelView& r, double prefac) {
-    const int n3 = 3 * (r.ne + 1);
+    const int n3 = 3 * (r.ne + 1), ne = r.ne;
     int i = 0;
     for (; i + W <= n3; i += W) I::store(r.x + i, I::load(r.x + i) + prefac * I::load(r.v + i));
     for (; i < n3; ++i) r.x[i] += prefac * r.v[i];
+    T o[9];
+    if (ne < W) {
+      if (rotate_compute<false>(r, 0, ne, prefac, o))
+        I::template store9<false>(r.Q, ne, o);
+      else
+        rotate_scalar_range(r, 0, ne, prefac);
+      return;
+    }
+    // The update is in place, so a remainder cannot simply be recomputed by an overlapping
+    // block afterwards. Instead the last full block [ne − W, ne) is computed first, from the
+    // unrotated directors, and stored at the end: the lanes it shares with the previous block
+    // get the very same values again (each lane is a pure function of its own inputs).
+    T last[9];
+    const int kl = ne - W;
+    const bool tail = ne % W != 0;
+    const bool tail_small = tail && rotate_compute<true>(r, kl, W, prefac, last);
     int k = 0;
-    for (; k + W <= r.ne; k += W) rotate_block<true>(r, k, W, prefac);
-    if (k < r.ne) rotate_block<false>(r, k, r.ne - k, prefac);
+    for (; k + W <= ne; k += W) {
+      if (rotate_compute<true>(r, k, W, prefac, o))
+        I::template store9<true>(r.Q + 9 * k, W, o);
+      else
+        rotate_scalar_range(r, k, k + W, prefac);
+    }
+    if (tail) {
+      if (tail_small)
+        I::template store9<true>(r.Q + 9 * kl, W, last);
+      else
+        rotate_scalar_range(r, k, ne, prefac);
+    }
   }
 
   // ---------------------------------------------------------------- dynamics and damper
-  // Per-lane value a[(i0 + lane)/3] for the flat 3 x N component loops (one factor per
-  // node/element shared by its three components).
-  static T per_triplet(const double* a, int i0) {
-    T r;
-    for (int l = 0; l < W; ++l) r[l] = a[(i0 + l) / 3];
-    return r;
-  }
-
   static void dynamics(const RodKernelView& r, double dt) {
-    const int n3 = 3 * (r.ne + 1), e3 = 3 * r.ne;
-    int i = 0;
-    for (; i + W <= n3; i += W) {
-      const T a = (I::load(r.F + i) + I::load(r.Fext + i)) * per_triplet(r.inv_mass, i);
-      I::store(r.acc + i, a);
-      I::store(r.v + i, I::load(r.v + i) + dt * a);
+    // Flat 3·N loops in chunks of 3W values (W nodes/elements): the per-node factor is one
+    // contiguous W-load expanded to the three chunks (I::expand3), lane l of chunk m holding
+    // a[(W·m + l)/3].
+    const int nn = r.ne + 1, ne = r.ne;
+    int k = 0;
+    for (; k + W <= nn; k += W) {
+      T f[3];
+      I::expand3(r.inv_mass + k, f);
+      for (int m = 0; m < 3; ++m) {
+        const int i = 3 * k + W * m;
+        const T a = (I::load(r.F + i) + I::load(r.Fext + i)) * f[m];
+        I::store(r.acc + i, a);
+        I::store(r.v + i, I::load(r.v + i) + dt * a);
+      }
     }
-    for (; i < n3; ++i) {
+    for (int i = 3 * k; i < 3 * nn; ++i) {
       const double a = (r.F[i] + r.Fext[i]) * r.inv_mass[i / 3];
       r.acc[i] = a;
       r.v[i] += dt * a;
     }
-    i = 0;
-    for (; i + W <= e3; i += W) {
-      const T a = (I::load(r.Jinv + i) * (I::load(r.T + i) + I::load(r.Text + i))) * per_triplet(r.dil, i);
-      I::store(r.alpha + i, a);
-      I::store(r.w + i, I::load(r.w + i) + dt * a);
+    k = 0;
+    for (; k + W <= ne; k += W) {
+      T f[3];
+      I::expand3(r.dil + k, f);
+      for (int m = 0; m < 3; ++m) {
+        const int i = 3 * k + W * m;
+        const T a = (I::load(r.Jinv + i) * (I::load(r.T + i) + I::load(r.Text + i))) * f[m];
+        I::store(r.alpha + i, a);
+        I::store(r.w + i, I::load(r.w + i) + dt * a);
+      }
     }
-    for (; i < e3; ++i) {
+    for (int i = 3 * k; i < 3 * ne; ++i) {
       const double a = (r.Jinv[i] * (r.T[i] + r.Text[i])) * r.dil[i / 3];
       r.alpha[i] = a;
       r.w[i] += dt * a;
@@ -336,9 +382,21 @@ struct RodKernels {
 
   static void dampen_omega(double* w, const double* c, const double* log_c, const double* e, int ne) {
     const int e3 = 3 * ne;
-    int i = 0;
-    for (; i + W <= e3; i += W)
-      I::store(w + i, I::load(w + i) * pow_near_one(I::load(c + i), I::load(log_c + i), per_triplet(e, i), kAll));
+    int k = 0;
+    for (; k + W <= ne; k += W) {
+      T f[3];
+      I::expand3(e + k, f);
+      for (int m = 0; m < 3; ++m) {
+        const int i = 3 * k + W * m;
+        I::store(w + i, I::load(w + i) * pow_near_one(I::load(c + i), I::load(log_c + i), f[m], kAll));
+      }
+    }
+    int i = 3 * k;
+    for (; i + W <= e3; i += W) {
+      T ev;
+      for (int l = 0; l < W; ++l) ev[l] = e[(i + l) / 3];
+      I::store(w + i, I::load(w + i) * pow_near_one(I::load(c + i), I::load(log_c + i), ev, kAll));
+    }
     if (i < e3) {  // tail: pad the lanes with the last valid entry
       T cv, lv, ev;
       for (int l = 0; l < W; ++l) {
