@@ -138,27 +138,34 @@ struct RodKernels {
     const T z = 0.5 * u;
     const T Ss = 1.0 + z * (1.0 / 6.0 + z * (3.0 / 40.0 + z * (5.0 / 112.0 + z * (35.0 / 1152.0 + z * (63.0 / 2816.0)))));
     const T Ps = 1.0 + z * (0.5 + z * (3.0 / 8.0 + z * (5.0 / 16.0 + z * (35.0 / 128.0 + z * (63.0 / 256.0)))));
-    T s = I::set1(8388608.0 / 35102025.0);
-    s = 4194304.0 / 16900975.0 + z * s;
-    s = 524288.0 / 2028117.0 + z * s;
-    s = 262144.0 / 969969.0 + z * s;
-    s = 65536.0 / 230945.0 + z * s;
-    s = 32768.0 / 109395.0 + z * s;
-    s = 2048.0 / 6435.0 + z * s;
-    s = 1024.0 / 3003.0 + z * s;
-    s = 256.0 / 693.0 + z * s;
-    s = 128.0 / 315.0 + z * s;
-    s = 16.0 / 35.0 + z * s;
-    s = 8.0 / 15.0 + z * s;
-    s = 2.0 / 3.0 + z * s;
-    T ratio = I::blend(I::lt(u, I::set1(1e-3)), Ss * Ps, 1.0 + z * s);
-    const unsigned bad = valid_bits(Full, n) & ~I::bits(I::lt(u, I::set1(0.1)));
-    if (bad) {
-      for (int i = 0; i < W; ++i)
-        if (bad & (1u << i)) {
-          const double theta = __builtin_acos(0.5 * trace[i] - 0.5) + 1e-14;
-          ratio[i] = theta / __builtin_sin(theta);
-        }
+    const unsigned valid = valid_bits(Full, n);
+    const unsigned short_lanes = I::bits(I::lt(u, I::set1(1e-3)));
+    T ratio;
+    if ((short_lanes & valid) == valid) {  // nearly straight everywhere (e.g. the grids)
+      ratio = Ss * Ps;
+    } else {
+      T s = I::set1(8388608.0 / 35102025.0);
+      s = 4194304.0 / 16900975.0 + z * s;
+      s = 524288.0 / 2028117.0 + z * s;
+      s = 262144.0 / 969969.0 + z * s;
+      s = 65536.0 / 230945.0 + z * s;
+      s = 32768.0 / 109395.0 + z * s;
+      s = 2048.0 / 6435.0 + z * s;
+      s = 1024.0 / 3003.0 + z * s;
+      s = 256.0 / 693.0 + z * s;
+      s = 128.0 / 315.0 + z * s;
+      s = 16.0 / 35.0 + z * s;
+      s = 8.0 / 15.0 + z * s;
+      s = 2.0 / 3.0 + z * s;
+      ratio = I::blend(I::lt(u, I::set1(1e-3)), Ss * Ps, 1.0 + z * s);
+      const unsigned bad = valid & ~I::bits(I::lt(u, I::set1(0.1)));
+      if (bad) {
+        for (int i = 0; i < W; ++i)
+          if (bad & (1u << i)) {
+            const double theta = __builtin_acos(0.5 * trace[i] - 0.5) + 1e-14;
+            ratio[i] = theta / __builtin_sin(theta);
+          }
+      }
     }
     const T h = -0.5 * ratio;
     const T kp0 = (wv0 * h) * irv, kp1 = (wv1 * h) * irv, kp2 = (wv2 * h) * irv;
@@ -315,7 +322,6 @@ struct RodKernels {
     }
   }
 
-  // ---------------------------------------------------------------- dynamics and damper
   static void dynamics(const RodKernelView& r, double dt) {
     // Flat 3·N loops in chunks of 3W values (W nodes/elements): the per-node factor is one
     // contiguous W-load expanded to the three chunks (I::expand3), lane l of chunk m holding
@@ -360,8 +366,9 @@ struct RodKernels {
   static T pow_near_one(T c, T log_c, T e, unsigned valid) {
     const T y = (e - 1.0) * log_c;
     const M small = I::mand(I::lt(y, I::set1(1e-3)), I::lt(I::set1(-1e-3), y));
-    const M mid = I::mand(I::lt(y, I::set1(0.1)), I::lt(I::set1(-0.1), y));
     const T p5 = c * (1.0 + y * (1.0 + y * (0.5 + y * (1.0 / 6.0 + y * (1.0 / 24.0 + y / 120.0)))));
+    if ((I::bits(small) & valid) == valid) return p5;  // the usual case: small strains
+    const M mid = I::mand(I::lt(y, I::set1(0.1)), I::lt(I::set1(-0.1), y));
     T s = I::set1(1.0 / 3628800.0);
     s = 1.0 / 362880.0 + y * s;
     s = 1.0 / 40320.0 + y * s;
