@@ -25,7 +25,7 @@ namespace {
 
 std::vector<RodIsa> vector_isas() {
   std::vector<RodIsa> out;
-  for (RodIsa isa : {RodIsa::Avx2, RodIsa::Avx512})
+  for (RodIsa isa : {RodIsa::Avx2, RodIsa::Avx512, RodIsa::Auto})
     if (rod_isa_supported(isa)) out.push_back(isa);
   return out;
 }
@@ -122,7 +122,7 @@ TEST(RodIsa, InternalForcesMatchScalarOnRandomStates) {
   IsaGuard guard;
   int checked = 0;
   for (RodIsa isa : vector_isas())
-    for (int n : {2, 3, 4, 5, 7, 8, 9, 10, 13, 16, 17, 20, 31})
+    for (int n : {2, 3, 4, 5, 7, 8, 9, 10, 13, 16, 17, 20, 31, 32, 45})
       for (double max_angle : {1e-3, 0.05, 0.3, 1.5}) {
         Rod ref = random_rod(n, 17u + n, max_angle);
         Rod got = ref;
@@ -143,7 +143,7 @@ TEST(RodIsa, KinematicsMatchScalarForSmallAndLargeAngles) {
   IsaGuard guard;
   int checked = 0;
   for (RodIsa isa : vector_isas())
-    for (int n : {2, 5, 8, 11, 20})
+    for (int n : {2, 5, 8, 11, 20, 37})
       for (double prefac : {5e-5, 1e-3, 0.05}) {  // θ² = (prefac·|ω|)² from ~1e-5 (series) to > 1e-4
         Rod ref = random_rod(n, 99u + n, 0.3);
         Rod got = ref;
@@ -162,7 +162,7 @@ TEST(RodIsa, DamperMatchesScalarInAllExponentRanges) {
   IsaGuard guard;
   int checked = 0;
   for (RodIsa isa : vector_isas())
-    for (int n : {2, 3, 7, 10, 20})
+    for (int n : {2, 3, 7, 10, 20, 33})
       for (auto protocol : {DampingProtocol::DampingConstant, DampingProtocol::Physical}) {
         Rod ref(rod_spec(n));
         std::mt19937_64 gen(5u + n);
@@ -259,7 +259,7 @@ void expect_same_trajectory(const std::function<RodSystem()>& make, double dt, i
 
 TEST(RodIsa, ArmTrajectoriesAreBitIdentical) {
   if (vector_isas().empty()) GTEST_SKIP() << "no vector ISA on this CPU/build";
-  for (int n : {20, 7, 13})  // 7 and 13 elements leave partial 4- and 8-wide blocks
+  for (int n : {20, 7, 13, 40})  // 7 and 13 elements leave partial 4- and 8-wide blocks; 40 ≥ kAutoAvx512MinElements
     expect_same_trajectory([n] { return arm(n, n == 20 ? 40.0 : 15.0); }, 1e-4, 1500, "arm n_e=" + std::to_string(n));
 }
 

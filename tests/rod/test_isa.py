@@ -1,4 +1,4 @@
-"""Every kernel ISA of the rod engine (SOFTKOOP_ROD_ISA = scalar / avx2 / avx512) gives the same
+"""Every kernel ISA of the rod engine (SOFTKOOP_ROD_ISA = scalar / avx2 / avx512 / auto) gives the same
 trajectories. The vector kernels repeat the scalar IEEE operations lane by lane (no FMA), so
 the results are compared exactly. Each ISA runs in its own interpreter because the choice is
 read once per process; an ISA the CPU lacks falls back to the best one below it."""
@@ -19,7 +19,7 @@ import numpy as np
 import softkoop.rod as rod
 
 out = {}
-for n_e in (13, 20):  # 13: partial 4- and 8-wide blocks
+for n_e in (13, 20, 40):  # 13: partial 4- and 8-wide blocks; 40: AVX-512 under "auto"
     arm = rod.soft_arm(n_elements=n_e, gravity=True)
     U = np.random.default_rng(n_e).uniform(-1, 1, (12, arm.n_inputs))
     res = arm.simulate(U, record=("positions", "velocities", "directors"))
@@ -46,7 +46,7 @@ def scalar_run(tmp_path_factory):
     return run_with_isa("scalar", tmp_path_factory.mktemp("isa") / "scalar.npz")
 
 
-@pytest.mark.parametrize("isa", ["avx2", "avx512"])
+@pytest.mark.parametrize("isa", ["avx2", "avx512", "auto"])
 def test_isa_trajectories_identical_to_scalar(isa, scalar_run, tmp_path):
     got = run_with_isa(isa, tmp_path / f"{isa}.npz")
     assert got.keys() == scalar_run.keys()

@@ -81,7 +81,7 @@ void AnalyticalLinearDamper::dampen_rates(Rod& rod) {
       break;
     case DampingProtocol::DampingConstant:
       rod.velocity *= uniform_;
-      if (const kernels::KernelTable* t = kernels::active_table()) {
+      if (const kernels::KernelTable* t = kernels::active_table(ne)) {
         t->dampen_omega(rod.omega.data(), rot_.data(), rot_log_.data(), rod.dilatation.data(), ne);
         break;
       }
@@ -90,7 +90,7 @@ void AnalyticalLinearDamper::dampen_rates(Rod& rod) {
       break;
     case DampingProtocol::Physical:
       for (int i = 0; i < nn; ++i) rod.velocity.col(i) *= trans_[i];
-      if (const kernels::KernelTable* t = kernels::active_table()) {
+      if (const kernels::KernelTable* t = kernels::active_table(ne)) {
         t->dampen_omega(rod.omega.data(), rot_.data(), rot_log_.data(), rod.dilatation.data(), ne);
         break;
       }

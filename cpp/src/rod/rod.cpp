@@ -261,7 +261,7 @@ Rod::Rod(const RodSpec& s) {
 }
 
 void Rod::update_kinematics(double prefac) {
-  if (const kernels::KernelTable* t = kernels::active_table()) {
+  if (const kernels::KernelTable* t = kernels::active_table(n_elems)) {
     t->kinematics(kernel_view(*this), prefac);
     return;
   }
@@ -460,11 +460,13 @@ void apply_legacy_damping(Rod& r) {
 
 }  // namespace
 
-void Rod::compute_internal_forces_and_torques() {
+void Rod::compute_internal_forces_and_torques(double* shared_soa) {
   if (diagonal_) {
-    if (const kernels::KernelTable* t = kernels::active_table())
-      t->internal_forces(kernel_view(*this));
-    else
+    if (const kernels::KernelTable* t = kernels::active_table(n_elems)) {
+      kernels::RodKernelView v = kernel_view(*this);
+      if (shared_soa) v.soa = shared_soa;
+      t->internal_forces(v);
+    } else
       internal_forces_and_torques_diagonal(*this);
     apply_legacy_damping(*this);
     return;
@@ -545,7 +547,7 @@ void Rod::update_dynamics(double dt) {
   // a = (F_int + F_ext)/m and α = e·J⁻¹(τ_int + C_ext), stored (front ends read them) and
   // integrated in the same sweep: the operations of the former three passes, fused.
   if (diagonal_) {
-    if (const kernels::KernelTable* t = kernels::active_table()) {
+    if (const kernels::KernelTable* t = kernels::active_table(n_elems)) {
       t->dynamics(kernel_view(*this), dt);
       return;
     }

@@ -18,6 +18,7 @@ bool cpu_has(RodIsa isa) {
     case RodIsa::Scalar: return true;
     case RodIsa::Avx2: return __builtin_cpu_supports("avx2");
     case RodIsa::Avx512: return __builtin_cpu_supports("avx512f");
+    case RodIsa::Auto: return __builtin_cpu_supports("avx2");
   }
   return false;
 #else
@@ -29,26 +30,25 @@ const kernels::KernelTable* table_of(RodIsa isa) {
   switch (isa) {
     case RodIsa::Avx2: return kernels::avx2_table();
     case RodIsa::Avx512: return kernels::avx512_table();
+    case RodIsa::Auto: return kernels::avx2_table();
     case RodIsa::Scalar: break;
   }
   return nullptr;
 }
 
-RodIsa best_up_to(RodIsa cap) {
+RodIsa best_up_to(RodIsa cap) {  // Scalar < Avx2 < Avx512
   for (int i = static_cast<int>(cap); i > 0; --i)
     if (rod_isa_supported(static_cast<RodIsa>(i))) return static_cast<RodIsa>(i);
   return RodIsa::Scalar;
 }
 
-// Default: AVX2. The AVX-512 build is selectable but was not faster on the benchmark machine
-// (benchmarks/results/rod.md): the rods are short (10–20 elements, so 8-wide blocks are often
-// partial) and the lane gathers of the interleaved layout cost more at 8 lanes.
 RodIsa initial_isa() {
   const char* env = std::getenv("SOFTKOOP_ROD_ISA");
-  const std::string want = env ? env : "";
+  const std::string want = env ? env : "auto";
   if (want == "scalar") return RodIsa::Scalar;
+  if (want == "avx2") return best_up_to(RodIsa::Avx2);
   if (want == "avx512") return best_up_to(RodIsa::Avx512);
-  return best_up_to(RodIsa::Avx2);
+  return rod_isa_supported(RodIsa::Auto) ? RodIsa::Auto : RodIsa::Scalar;
 }
 
 std::atomic<int>& current() {
@@ -73,12 +73,18 @@ std::string rod_isa_name(RodIsa isa) {
     case RodIsa::Scalar: return "scalar";
     case RodIsa::Avx2: return "avx2";
     case RodIsa::Avx512: return "avx512";
+    case RodIsa::Auto: return "auto";
   }
   return "unknown";
 }
 
 namespace kernels {
-const KernelTable* active_table() { return table_of(rod_isa()); }
+const KernelTable* active_table(int n_elems) {
+  const RodIsa isa = rod_isa();
+  if (isa == RodIsa::Auto && n_elems >= kAutoAvx512MinElements && rod_isa_supported(RodIsa::Avx512))
+    return avx512_table();
+  return table_of(isa);
+}
 }  // namespace kernels
 
 }  // namespace softkoop::rod

@@ -6,10 +6,10 @@
 // merge with the portable instantiations used elsewhere; so they see raw arrays only, laid
 // out as in rod.hpp (vector fields 3 x N interleaved, directors N row-major 3x3 blocks).
 //
-// `soa` is the rod's structure-of-arrays scratch (Rod::soa_scratch): kSoaArrays arrays of
-// `soa_stride` doubles each, stride >= n_elems + 8, padded so that 8-wide loads at any element
-// index < n_elems stay inside the buffer. Its padding is finite (identity directors, unit
-// lengths) so that padding lanes never produce NaN or take a slow path.
+// `soa` is a structure-of-arrays scratch (Rod::soa_scratch, or one buffer a RodSystem shares
+// among its rods): kSoaArrays arrays of `soa_stride` doubles each, stride >= n_elems + 8, so that
+// 8-wide loads at any element index < n_elems stay inside the buffer. Entries past n_elems are
+// only ever read into lanes that are discarded (and masked out of every branch decision).
 
 namespace softkoop::rod::kernels {
 
@@ -65,7 +65,7 @@ struct KernelTable {
 
 const KernelTable* avx2_table();
 const KernelTable* avx512_table();
-/// Table of the ISA currently selected (nullptr: scalar path).
-const KernelTable* active_table();
+/// Table of the ISA currently selected for a rod of n_elems elements (nullptr: scalar path).
+const KernelTable* active_table(int n_elems);
 
 }  // namespace softkoop::rod::kernels

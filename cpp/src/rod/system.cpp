@@ -12,7 +12,7 @@
 namespace softkoop::rod {
 
 RodSystem::RodSystem(const RodSystem& o)
-    : rods_(o.rods_), names_(o.names_), input_offsets_(o.input_offsets_), n_inputs_(o.n_inputs_),
+    : rods_(o.rods_), names_(o.names_), input_offsets_(o.input_offsets_), soa_shared_(o.soa_shared_), n_inputs_(o.n_inputs_),
       time_(o.time_), steps_(o.steps_), finalized_(o.finalized_) {
   interactions_.reserve(o.interactions_.size());
   for (const auto& p : o.interactions_) interactions_.push_back(p->clone());
@@ -79,6 +79,9 @@ void RodSystem::set_legacy_damping(int rod, const VecX& nu_force, const VecX& nu
 void RodSystem::finalize() {
   if (finalized_) return;
   require(!rods_.empty(), "finalize: the system has no rods");
+  size_t soa = 0;
+  for (const Rod& r : rods_) soa = std::max(soa, r.soa_scratch.size());
+  soa_shared_.assign(soa, 1.0);
   constrain_values();
   // PyElastica's finalize applies the boundary conditions only (no dampers).
   for (auto& c : constraints_) c.second->constrain_rates(rods_[c.first], time_);
@@ -109,7 +112,8 @@ void RodSystem::kinematic(double prefac) {
 
 void RodSystem::dynamic(double dt) {
   constrain_values();
-  for (Rod& r : rods_) r.compute_internal_forces_and_torques();
+  double* soa = soa_shared_.empty() ? nullptr : soa_shared_.data();
+  for (Rod& r : rods_) r.compute_internal_forces_and_torques(soa);
   for (auto& p : interactions_) p->apply(rods_, time_);
   for (Rod& r : rods_) r.update_dynamics(dt);
   constrain_rates_and_dampen();

@@ -9,15 +9,21 @@
 // IEEE operations in the same order per element, without FMA contraction, so every ISA gives
 // bit-identical trajectories (checked by cpp/tests/test_rod_isa.cpp).
 //
-// Selection: the best ISA the CPU supports, unless the environment variable SOFTKOOP_ROD_ISA
-// (read once, at first use) is "scalar", "avx2" or "avx512" (an ISA the CPU lacks falls back
-// to the best one below it).
+// Selection: "auto" (default) runs the AVX-512 kernels on rods of at least
+// kAutoAvx512MinElements elements and the AVX2 kernels on shorter ones (measured fastest on the
+// benchmark machine: 8-wide blocks only pay off on long rods; benchmarks/results/rod.md), falling
+// back to what the CPU supports. The environment variable SOFTKOOP_ROD_ISA (read once, at first
+// use) = "scalar", "avx2", "avx512" or "auto" forces a choice (an ISA the CPU lacks falls back to
+// the best one below it).
 
 #include <string>
 
 namespace softkoop::rod {
 
-enum class RodIsa { Scalar = 0, Avx2 = 1, Avx512 = 2 };
+enum class RodIsa { Scalar = 0, Avx2 = 1, Avx512 = 2, Auto = 3 };
+
+/// Rods with at least this many elements use the AVX-512 kernels under RodIsa::Auto.
+constexpr int kAutoAvx512MinElements = 32;
 
 /// The ISA the rod kernels currently use.
 RodIsa rod_isa();
@@ -26,7 +32,7 @@ RodIsa rod_isa();
 void set_rod_isa(RodIsa isa);
 /// True if this CPU (and this build) can run `isa`.
 bool rod_isa_supported(RodIsa isa);
-/// "scalar", "avx2" or "avx512".
+/// "scalar", "avx2", "avx512" or "auto".
 std::string rod_isa_name(RodIsa isa);
 
 }  // namespace softkoop::rod

@@ -85,7 +85,10 @@ struct Rod {
   /// §5 step 1/8: x ← x + prefac·v, Q ← R(prefac·ω)·Q.
   void update_kinematics(double prefac);
   /// §4: geometry, strains, stresses, internal forces and torques (uses current v, ω).
-  void compute_internal_forces_and_torques();
+  /// `shared_soa`: optional scratch used instead of soa_scratch by the vector kernels, at least
+  /// soa_scratch.size() doubles (RodSystem passes one buffer for all its rods, so that the
+  /// scratch of many small rods does not crowd the cache; its contents do not matter).
+  void compute_internal_forces_and_torques(double* shared_soa = nullptr);
   /// §5 step 6: a = (F_int + F_ext)/m, α = e·J⁻¹(τ_int + C_ext); v += dt a, ω += dt α.
   void update_dynamics(double dt);
   /// Zero F_ext and C_ext (end of each step).

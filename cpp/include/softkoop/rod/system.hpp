@@ -84,6 +84,7 @@ class RodSystem {
   std::vector<int> input_offsets_;
   std::vector<std::pair<int, std::unique_ptr<Constraint>>> constraints_;
   std::vector<std::pair<int, std::unique_ptr<Damper>>> dampers_;
+  std::vector<double> soa_shared_;  // SoA scratch shared by all rods (Rod::compute_internal_forces_and_torques)
   int n_inputs_ = 0;
   double time_ = 0.0;
   long steps_ = 0;
