@@ -51,13 +51,24 @@ MuscleTorques::MuscleTorques(int rod, const VecX& beta, const VecX& s, double pe
   require(period > 0, "period: must be > 0");
   require(beta.size() == s.size(), "beta: must have one value per element");
   omega_ = 2.0 * 3.14159265358979323846 / period;
+  cos_ks_.resize(s.size());
+  sin_ks_.resize(s.size());
+  for (Index k = 0; k < s.size(); ++k) {
+    cos_ks_[k] = std::cos(k_ * s[k]);
+    sin_ks_[k] = std::sin(k_ * s[k]);
+  }
 }
 
 void MuscleTorques::apply(std::vector<Rod>& rods, double time) {
   Rod& r = rods[rod_];
   const int ne = r.n_elems;
   const double factor = std::min(1.0, time / ramp_);
-  for (int k = 0; k < ne; ++k) mag_[k] = factor * beta_[k] * std::sin(omega_ * time - k_ * s_[k] + phi_);
+  // sin(ωt − k s + φ) = sin(ωt + φ) cos(k s) − cos(ωt + φ) sin(k s): two libm calls per step
+  // instead of one per element (they were ~20 % of an n_e = 20 step). The identity changes the
+  // result by ~1e-16 (the same order as rounding the argument), far below the parity bound.
+  const double a = omega_ * time + phi_;
+  const double sa = std::sin(a), ca = std::cos(a);
+  for (int k = 0; k < ne; ++k) mag_[k] = factor * beta_[k] * (sa * cos_ks_[k] - ca * sin_ks_[k]);
   // torque_k = direction·mag reversed; C_k += Q_k τ_k (k >= 1), C_k −= Q_k τ_{k+1} (k <= n_e − 2)
   for (int k = 1; k < ne; ++k) r.external_torques.col(k) += matvec(r.director[k], dir_ * mag_[ne - 1 - k]);
   for (int k = 0; k < ne - 1; ++k) r.external_torques.col(k) -= matvec(r.director[k], dir_ * mag_[ne - 2 - k]);

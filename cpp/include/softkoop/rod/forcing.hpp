@@ -82,6 +82,7 @@ class MuscleTorques final : public Interaction {
  private:
   int rod_;
   VecX beta_, s_, mag_;
+  VecX cos_ks_, sin_ks_;  // cos(k s), sin(k s) per element (constant)
   double omega_, k_, phi_, ramp_;
   Vec3 dir_;
 };
