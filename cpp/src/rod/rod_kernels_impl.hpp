@@ -3,15 +3,16 @@
 //
 // Exactness: every lane performs the scalar reference's IEEE operations (rod.cpp
 // internal_forces_and_torques_diagonal, kernels.hpp rotate_in_place / inv_rotate, damper.cpp
-// pow_near_one, Rod::update_dynamics) in the same order; the units are compiled with
-// -std=c++17 (no FP contraction) and use no FMA, so results are bit-identical to the scalar
-// path. Branches of the scalar code become both-sides-and-blend (series selection) or a
-// per-lane scalar fallback (large rotation angles, acos/pow ranges), again bit-identical.
+// pow_near_one, Rod::update_dynamics) in the same order; the units disable FP contraction
+// (`#pragma GCC optimize("fp-contract=off")`) and use no FMA, so results are bit-identical to
+// the scalar path. Branches of the scalar code become both-sides-and-blend (series selection,
+// with a fast path when every lane takes the short series) or a per-lane scalar fallback
+// (large rotation angles, acos/pow ranges), again bit-identical.
 //
 // Layout: the director blocks and 3-vectors stay interleaved in the Rod (the public layout);
-// a block of W elements is gathered into registers, and results needed by a later sweep
-// (directors, lengths, Qᵀn/e, couples, partial torques) go to the rod's SoA scratch so that
-// the Voronoi and stencil sweeps use contiguous loads.
+// a block of W elements is transposed into registers (I::load3/load9, store3/store9), and
+// results needed by a later sweep (directors, lengths, Qᵀn/e, couples, partial torques) go to
+// a structure-of-arrays scratch so that the Voronoi and stencil sweeps use contiguous loads.
 //
 // Included only by the ISA units, after <immintrin.h> and <cmath>, inside their target pragma;
 // everything here has internal linkage.
