@@ -65,7 +65,7 @@ struct Avx512 {
     (take<S, J, M>(b, L), ...);
     const __m512i idx = _mm512_set_epi64((7 * S + J) % 8, (6 * S + J) % 8, (5 * S + J) % 8, (4 * S + J) % 8,
                                          (3 * S + J) % 8, (2 * S + J) % 8, (S + J) % 8, J % 8);
-    return (T)_mm512_permutexvar_pd(idx, b);
+    return (T)_mm512_maskz_permutexvar_pd(0xFF, idx, b);
   }
   template <int S, int... J>
   static void tr_load_full(const double* p, T* out, Ints<J...>) {
@@ -81,7 +81,7 @@ struct Avx512 {
   static __m512d tr_out_perm(T v) {
     const __m512i idx = _mm512_set_epi64(inv_lane(S, J, 7), inv_lane(S, J, 6), inv_lane(S, J, 5), inv_lane(S, J, 4),
                                          inv_lane(S, J, 3), inv_lane(S, J, 2), inv_lane(S, J, 1), inv_lane(S, J, 0));
-    return _mm512_permutexvar_pd(idx, (__m512d)v);
+    return _mm512_maskz_permutexvar_pd(0xFF, idx, (__m512d)v);
   }
   template <int S, int M, int J>
   static void put(__m512d& o, const __m512d* B) {
@@ -122,12 +122,14 @@ struct Avx512 {
         for (int i = 0; i < n; ++i) p[i * S + j] = in[j][i];
     }
   }
+  // (maskz_ forms with a full mask throughout: the plain intrinsics trip a GCC 12
+  // -Wuninitialized false positive on their _mm512_undefined_pd() pass-through operand.)
   /// out[m] lane l = a[(8m + l)/3], m = 0..2 (a per-item factor for 24 interleaved values).
   static void expand3(const double* a, T* out) {
     const __m512d v = _mm512_loadu_pd(a);
-    out[0] = (T)_mm512_permutexvar_pd(_mm512_set_epi64(2, 2, 1, 1, 1, 0, 0, 0), v);
-    out[1] = (T)_mm512_permutexvar_pd(_mm512_set_epi64(5, 4, 4, 4, 3, 3, 3, 2), v);
-    out[2] = (T)_mm512_permutexvar_pd(_mm512_set_epi64(7, 7, 7, 6, 6, 6, 5, 5), v);
+    out[0] = (T)_mm512_maskz_permutexvar_pd(0xFF, _mm512_set_epi64(2, 2, 1, 1, 1, 0, 0, 0), v);
+    out[1] = (T)_mm512_maskz_permutexvar_pd(0xFF, _mm512_set_epi64(5, 4, 4, 4, 3, 3, 3, 2), v);
+    out[2] = (T)_mm512_maskz_permutexvar_pd(0xFF, _mm512_set_epi64(7, 7, 7, 6, 6, 6, 5, 5), v);
   }
   template <bool Full> static void load3(const double* p, int n, T* out) { load_tr<3, Full>(p, n, out); }
   template <bool Full> static void load9(const double* p, int n, T* out) { load_tr<9, Full>(p, n, out); }
