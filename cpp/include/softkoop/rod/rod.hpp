@@ -77,11 +77,18 @@ struct Rod {
   Mat3X internal_forces, internal_torques, external_forces, external_torques;
   Mat3X Qt;                                // Q·t (local tangent), elements
   Mat3X scratch_e, scratch_v, scratch_v3;  // element / Voronoi temporaries
+  // Structure-of-arrays scratch of the vectorised kernels (cpp/src/rod/rod_kernel_view.hpp):
+  // kSoaArrays arrays of soa_stride doubles, stride = n_elems + padding.
+  std::vector<double> soa_scratch;
+  int soa_stride = 0;
 
   /// §5 step 1/8: x ← x + prefac·v, Q ← R(prefac·ω)·Q.
   void update_kinematics(double prefac);
   /// §4: geometry, strains, stresses, internal forces and torques (uses current v, ω).
-  void compute_internal_forces_and_torques();
+  /// `shared_soa`: optional scratch used instead of soa_scratch by the vector kernels, at least
+  /// soa_scratch.size() doubles (RodSystem passes one buffer for all its rods, so that the
+  /// scratch of many small rods does not crowd the cache; its contents do not matter).
+  void compute_internal_forces_and_torques(double* shared_soa = nullptr);
   /// §5 step 6: a = (F_int + F_ext)/m, α = e·J⁻¹(τ_int + C_ext); v += dt a, ω += dt α.
   void update_dynamics(double dt);
   /// Zero F_ext and C_ext (end of each step).
