@@ -74,6 +74,10 @@ PIPELINE_SCHEMA: dict = {
         "good_enough_m": Field(float, None, minimum=0.0, exclusive_minimum=True,
                                doc="skip the physics search when the warm start is already this close [m]"),
         "warm_start": Field(bool, True, doc="start the physics search from a search on the identified model"),
+        "planar": Field(bool, False, doc="arm: shoot letters and the tip as planar bends, warm-started from the "
+                                         "closed-form statics (softkoop.shapes.ArmPlanarStatics), letters fitted "
+                                         "at every node; the tip's plane is the target's azimuth"),
+        "planar_starts": Field(int, 60, minimum=1, doc="multi-starts of the closed-form planar fit"),
         "model_iterations": Field(int, 40, minimum=1, doc="iterations of the search on the identified model"),
         "max_iterations": Field(int, 6, minimum=1, doc="Gauss-Newton iterations on the physics model"),
         "tolerance_m": Field(float, 0.02, minimum=0.0, exclusive_minimum=True,
@@ -105,6 +109,21 @@ PIPELINE_SCHEMA: dict = {
         "tip_weighting": Field(str, "tip", choices=("tip", "shape"),
                                doc="tip task: weight the tip only (thesis), or the whole shot steady shape "
                                    "whose tip is the (reachable) set point"),
+    },
+    "local": {
+        "enabled": Field(bool, False, doc="task-local identification: one EDMD per task from data around its "
+                                          "reference inputs (a model bank); the deep model stays global"),
+        "n_trajectories": Field(int, 32, minimum=1, doc="local trajectories per task"),
+        "duration_s": Field(float, 2.0, minimum=0.0, exclusive_minimum=True, doc="length of each [s]"),
+        "amplitude": Field(float, 0.1, minimum=0.0, exclusive_minimum=True,
+                           doc="piecewise perturbations in [-a, a] on every input, around the ramp to u*"),
+        "hold_s": Field(float, 0.2, minimum=0.0, exclusive_minimum=True, doc="hold of each perturbation level [s]"),
+        "end_scale": Field(list, [0.8, 1.1], item_type=float, doc="the ramp ends at c·u*, c uniform in this range"),
+        "include_global": Field(bool, False, doc="add the global dataset to every local fit"),
+        "iterations": Field(int, 3, minimum=0, doc="closed-loop re-identification rounds: run the task with the "
+                                                    "current model plus exploration noise, add the runs, refit"),
+        "runs_per_iteration": Field(int, 6, minimum=1, doc="closed-loop runs added per round"),
+        "noise": Field(float, 0.05, minimum=0.0, doc="exploration noise amplitude (held hold_s/2) in those runs"),
     },
     "timing": {
         "steps": Field(list, [1, 10, 100, 1000], item_type=int, minimum=1, doc="samples simulated per timing case"),
@@ -438,6 +457,176 @@ def _shoot_reference(ctx, steady, target, weights, lm, rest, name: str):
     return res
 
 
+def _shoot_planar_reference(ctx, steady, task: str, target, weights):
+    """Arm references as planar bends: the closed-form statics finds the muscle values, the
+    physics plant gives the reference (a hold of those inputs), the residual is the plant's.
+
+    Letters are fitted at *every* node to the drawn curve (so the shape looks like the letter
+    between the tracking points too), with the binormal muscle only (bends in the x–z plane).
+    The tip set point is reached by a bend in the vertical plane through it: the binormal
+    values Y bend towards +x, and (−sin φ·Y, cos φ·Y) on (normal, binormal) bend towards the
+    azimuth φ. That 3-D equilibrium is unstable on the plant (an out-of-plane perturbation
+    whirls it away within ~2 s: the muscle couples are follower loads), so holding it does not
+    settle; the reference is the held planar equilibrium rotated by φ about z, which is exact
+    by the arm's round cross-section (B11 = B22).
+    """
+    from softkoop import shapes
+
+    model = steady.model
+    cfg = model.config
+    if cfg.get("muscle_directions") != ["normal", "binormal"] or model.kind != "arm":
+        raise ValueError("references.planar: needs the soft arm with muscle_directions = ['normal', 'binormal']")
+    rc = ctx.cfg["references"]
+    b = rc["input_bound"] if rc["input_bound"] is not None else 1.0
+    ncp = int(cfg["n_control_points"])
+    statics = shapes.ArmPlanarStatics(cfg)
+    n_el = statics.n
+    L = statics.length
+    s_nodes = np.linspace(0.0, L, n_el + 1)
+    if task == "tip":
+        tip = np.asarray(target[-1], dtype=np.float64)
+        phi = float(np.arctan2(tip[1], tip[0]))
+        cs, sn = np.cos(phi), np.sin(phi)
+        dense = np.zeros((n_el + 1, 2))
+        dense[-1] = [np.hypot(tip[0], tip[1]), tip[2]]
+        w_dense = np.zeros(n_el + 1)
+        w_dense[-1] = 1.0
+        fit = statics.fit(dense, weights=w_dense, bound=b / max(abs(cs), abs(sn)), n_starts=rc["planar_starts"],
+                          seed=ctx.cfg["run"]["seed"], prefer_small=True)
+        u = np.concatenate([-sn * fit.values, cs * fit.values])
+    else:
+        phi, cs, sn = 0.0, 1.0, 0.0
+        dense = shapes.letter_curve(task, s_nodes, length=L, base_fraction=rc["letters_base_fraction"])[:, [0, 2]]
+        fit = statics.fit(dense, bound=b, n_starts=rc["planar_starts"], seed=ctx.cfg["run"]["seed"])
+        u = np.concatenate([np.zeros(ncp), fit.values])
+    u_planar = np.concatenate([np.zeros(ncp), fit.values])
+    rot = np.array([[cs, -sn, 0.0], [sn, cs, 0.0], [0.0, 0.0, 1.0]])
+    final = shapes.RodSteadyState(model, damping_constant=None, settle_s=rc["final_settle_s"], threads=ctx.threads)
+    dense_model = shapes.RodSteadyState(model.with_overrides(n_tracking=n_el + 1), damping_constant=rc["damping_constant"],
+                                        settle_s=rc["settle_s"], threads=ctx.threads)
+    ref = final(u_planar[None])[0] @ rot.T
+    nodes = dense_model(u_planar[None])[0]
+    planar_err = float(np.abs(nodes[:, [0, 2]] - fit.nodes).max())
+    w = np.asarray(weights, dtype=np.float64)
+    dist = np.linalg.norm(ref - target, axis=1)
+    rmse = float(np.sqrt(np.sum(w * dist**2) / np.sum(w)))
+    info = {"method": "planar", "azimuth_rad": phi, "planar_statics_vs_physics_m": planar_err,
+            "planar_residual_rmse_m": fit.residual_rmse_m, "reference_drift_m": final.drift_m,
+            "input_bound": b, "max_abs_u": float(np.abs(u).max())}
+    if task != "tip":
+        d_nodes = np.linalg.norm(nodes[1:, [0, 2]] - dense[1:], axis=1)
+        info["letter_rmse_nodes_m"] = float(np.sqrt(np.mean(d_nodes**2)))
+        info["letter_max_nodes_m"] = float(d_nodes.max())
+    return shapes.ShootingResult(
+        u=u, reference=ref, target=np.asarray(target, dtype=np.float64), weights=w, residual_rmse_m=rmse,
+        max_residual_m=float(dist[w > 0].max()), reachable=rmse <= rc["tolerance_m"], tolerance_m=rc["tolerance_m"],
+        n_evaluations=3, info=info)
+
+
+def _task_weights(cfg: dict, task: str, n_out: int) -> np.ndarray:
+    """Output weights of a task: every point but the clamped base; the tip only if so configured."""
+    w = np.ones(n_out)
+    w[:3] = 0.0  # the clamped base point cannot move
+    if task == "tip" and cfg["closed_loop"]["tip_weighting"] == "tip":
+        w = np.zeros(n_out)
+        w[-3:] = 1.0
+    return w
+
+
+def _closed_loop_task(cfg: dict, model, lm, task: str, ref: np.ndarray, rest: np.ndarray, *,
+                      noise: np.ndarray | None = None, progress=None):
+    """One closed-loop run of ``task`` on a fresh physics plant: DenseMPC on ``lm`` (+ integral
+    action), the reference ramped from rest. ``noise`` (n_steps, m), if given, is added to the
+    controller's inputs (clipped to the input bounds): exploration for re-identification."""
+    from softkoop import closed_loop as cl
+
+    dt = float(model.sample_dt)
+    n_in, n_out = int(model.n_inputs), int(model.n_outputs)
+    w = _task_weights(cfg, task, n_out)
+    n_steps = int(round(cfg["closed_loop"]["tip_duration_s" if task == "tip" else "shape_duration_s"] / dt))
+    ctrl = _make_mpc(lm, cfg, w)
+    gain = cfg["closed_loop"]["integral_gain"]
+    outer = (cl.IntegralAction(ctrl, gain, weights=w, max_correction=cfg["closed_loop"]["integral_max_correction_m"])
+             if gain > 0 else ctrl)
+    if noise is not None:
+        outer = _Exploring(outer, noise, cfg["mpc"]["u_min"], cfg["mpc"]["u_max"])
+    n_ramp = int(round(cfg["closed_loop"]["tip_ramp_s" if task == "tip" else "reference_ramp_s"] / dt))
+    schedule = cl.ramp_reference(rest.ravel(), ref, n_steps, n_ramp) if n_ramp else ref
+    res = cl.run_closed_loop(model.simulator(), outer, schedule, n_steps=n_steps, n_delays=lm.n_delays,
+                             u_init=np.zeros(n_in), progress=progress)
+    return res, ctrl
+
+
+class _Exploring:
+    """A controller plus a fixed exploration-noise sequence (inputs clipped to the bounds)."""
+
+    def __init__(self, controller, noise: np.ndarray, u_min: float, u_max: float):
+        self.controller, self.noise, self.lo, self.hi, self.k = controller, noise, u_min, u_max, 0
+        self.n_inputs = noise.shape[1]
+
+    def control(self, y_history, u_history, reference):
+        u = np.asarray(self.controller.control(y_history, u_history, reference), dtype=np.float64)
+        u = np.clip(u + self.noise[min(self.k, len(self.noise) - 1)], self.lo, self.hi)
+        self.k += 1
+        return u
+
+
+def _piecewise_noise(rng, n: int, n_steps: int, m: int, amplitude: float, hold: int) -> np.ndarray:
+    """(n, n_steps, m) random levels in [-amplitude, amplitude] held ``hold`` samples."""
+    levels = rng.uniform(-amplitude, amplitude, (n, n_steps // hold + 1, m))
+    return np.repeat(levels, hold, axis=1)[:, :n_steps]
+
+
+def _identify_task_local(ctx, model, train, task: str, ref: dict, rest: np.ndarray):
+    """EDMD identified on data around one task (koopman_mpc.md: a linear model is only good near
+    where it was identified): open-loop ramps from rest to c·u* (c in ``end_scale``, the ramp of
+    the task's reference) plus piecewise perturbations on every input, then ``iterations`` rounds
+    of closed-loop runs of the task with exploration noise, refitting after each round.
+    Returns (LinearModel, info)."""
+    import softkoop.rod as rod
+    from softkoop.edmd import EDMD
+
+    cfg = ctx.cfg
+    lc = cfg["local"]
+    dt = float(model.sample_dt)
+    m = int(model.n_inputs)
+    seed = cfg["run"]["seed"] * 1000 + ("tip", "C", "S", "U").index(task) + 1
+    rng = np.random.default_rng(seed)
+    n_steps = max(2, int(round(lc["duration_s"] / dt)))
+    hold = max(1, int(round(lc["hold_s"] / dt)))
+    n_ramp = max(1, int(round(cfg["closed_loop"]["tip_ramp_s" if task == "tip" else "reference_ramp_s"] / dt)))
+    lo, hi = float(lc["end_scale"][0]), float(lc["end_scale"][-1])
+    u_star = np.asarray(ref["result"].u, dtype=np.float64)
+    ramp = np.minimum(1.0, np.arange(1, n_steps + 1) / n_ramp)[:, None] * u_star[None]
+    n = lc["n_trajectories"]
+    U = ramp[None] * rng.uniform(lo, hi, (n, 1, 1)) + _piecewise_noise(rng, n, n_steps, m, lc["amplitude"], hold)
+    U = np.clip(U, cfg["mpc"]["u_min"], cfg["mpc"]["u_max"])
+    Y = np.asarray(rod.simulate_batch(model, U, threads=ctx.threads, progress=False).y)
+    Ys, Us = list(Y), list(U)
+    if lc["include_global"]:
+        Ys += list(train.y)
+        Us += list(train.u)
+
+    def fit():
+        # EDMD pairs Y[k] with the input at the same instant: pad U with its last row (unused)
+        return EDMD(**cfg["edmd"]).fit(Ys, [np.vstack([u, u[-1:]]) for u in Us]).model_
+
+    lm = fit()
+    ref_y = ref["reference"].ravel()
+    n_cl = int(round(cfg["closed_loop"]["tip_duration_s" if task == "tip" else "shape_duration_s"] / dt))
+    bar = ctx.st.bar(lc["iterations"] * lc["runs_per_iteration"], f"local id {task}", "run")
+    for _ in range(lc["iterations"]):
+        noise = _piecewise_noise(rng, lc["runs_per_iteration"], n_cl, m, lc["noise"], max(1, hold // 2))
+        for k in range(lc["runs_per_iteration"]):
+            res, _ = _closed_loop_task(cfg, model, lm, task, ref_y, rest, noise=noise[k])
+            Ys.append(res.y)
+            Us.append(res.u)
+            bar.update(1)
+        lm = fit()
+    bar.close()
+    return lm, {"n_trajectories": len(Ys), "n_samples": int(sum(len(u) for u in Us))}
+
+
 def _tracking_geometry(steady, n_inputs: int, n_points: int):
     """Rest positions of the tracking points and their arclengths along the straight rod."""
     rest = steady(np.zeros((1, n_inputs)))[0]
@@ -629,7 +818,10 @@ def _run_arm(ctx: _Run) -> RunResult:
             else:
                 target = shapes.letter_curve(task, arclen, length=rod_length, base_fraction=rc["letters_base_fraction"])
                 w = np.where(arclen > 1e-12, 1.0, 0.0)  # the clamped base is not fitted
-            res = _shoot_reference(ctx, steady, target, w, warm_lm, rest, task)
+            if rc["planar"]:
+                res = _shoot_planar_reference(ctx, steady, task, target, w)
+            else:
+                res = _shoot_reference(ctx, steady, target, w, warm_lm, rest, task)
             ref = res.reference.copy()
             if task == "tip" and res.reachable:
                 ref[-1] = rc["tip_target"]  # reachable: the set point is tracked as given
@@ -640,32 +832,27 @@ def _run_arm(ctx: _Run) -> RunResult:
     metrics["references"] = {k: {**v["result"].summary(), **{i: v["result"].info[i] for i in v["result"].info
                                                               if i.endswith("_m")}} for k, v in refs.items()}
 
-    # closed loop on the physics plant
+    # task-local identification (a model bank), then the closed loop on the physics plant
     dt = float(model.sample_dt)
+    bank: dict[str, dict[str, Any]] = {}
+    if cfg["local"]["enabled"] and "edmd" in lms:
+        with st.timed("local_identification"):
+            bank["edmd"] = {task: _identify_task_local(ctx, model, train, task, refs[task], rest)
+                            for task in tasks}
+        metrics.setdefault("edmd", {})["local_identification"] = {
+            t: {"n_trajectories": info["n_trajectories"], "n_samples": info["n_samples"]}
+            for t, (_, info) in bank["edmd"].items()}
     cl_res: dict[str, dict[str, Any]] = {name: {} for name in lms}
     window = max(1, int(round(cfg["closed_loop"]["final_window_s"] / dt)))
     with st.timed("closed_loop"):
-        for name, lm in lms.items():
+        for name, lm_global in lms.items():
             for task in tasks:
+                lm = bank[name][task][0] if name in bank else lm_global
                 ref = refs[task]["reference"].ravel()
-                w = np.ones(n_out)
-                w[:3] = 0.0  # the clamped base point cannot move
-                if task == "tip" and cfg["closed_loop"]["tip_weighting"] == "tip":
-                    w = np.zeros(n_out)
-                    w[-3:] = 1.0
-                dur = cfg["closed_loop"]["tip_duration_s" if task == "tip" else "shape_duration_s"]
-                n_steps = int(round(dur / dt))
-                ctrl = _make_mpc(lm, cfg, w)
-                gain = cfg["closed_loop"]["integral_gain"]
-                outer = (cl.IntegralAction(ctrl, gain, weights=w,
-                                           max_correction=cfg["closed_loop"]["integral_max_correction_m"])
-                         if gain > 0 else ctrl)
-                plant = model.simulator()
+                n_steps = int(round(cfg["closed_loop"]["tip_duration_s" if task == "tip" else "shape_duration_s"] / dt))
                 bar = st.bar(n_steps, f"{name} {task}", "step")
-                n_ramp = int(round(cfg["closed_loop"]["tip_ramp_s" if task == "tip" else "reference_ramp_s"] / dt))
-                schedule = cl.ramp_reference(rest.ravel(), ref, n_steps, n_ramp) if n_ramp else ref
-                res = cl.run_closed_loop(plant, outer, schedule, n_steps=n_steps, n_delays=lm.n_delays,
-                                         u_init=np.zeros(n_in), progress=lambda k, n, bar=bar: bar.update(1))
+                res, ctrl = _closed_loop_task(cfg, model, lm, task, ref, rest,
+                                              progress=lambda k, n, bar=bar: bar.update(1))
                 bar.close()
                 cl_res[name][task] = res
                 arrays[f"{name}_{task}_y"] = res.y

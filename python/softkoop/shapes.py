@@ -37,6 +37,8 @@ __all__ = [
     "GRID_SHAPES",
     "rod_steady_state",
     "RodSteadyState",
+    "ArmPlanarStatics",
+    "PlanarFit",
 ]
 
 LETTERS = ("C", "S", "U")
@@ -455,3 +457,109 @@ class RodSteadyState:
 def rod_steady_state(model, **kwargs) -> RodSteadyState:
     """Shorthand for :class:`RodSteadyState` (same keyword arguments)."""
     return RodSteadyState(model, **kwargs)
+
+
+# --------------------------------------------------------------------------------------------
+# Closed-form planar statics of the spline-muscle arm (warm start for shooting)
+# --------------------------------------------------------------------------------------------
+
+@dataclass
+class PlanarFit:
+    """Control values of one spline muscle whose planar equilibrium best matches a target.
+
+    Attributes
+    ----------
+    values : (n_control_points,) ndarray
+        Muscle control values (inputs before ``torque_scale``), in the bound.
+    nodes : (n_elements + 1, 2) ndarray
+        Equilibrium node positions (lateral, axial) [m] under ``values``.
+    residual_rmse_m : float
+        RMS over the fitted nodes of |node − target| [m].
+    n_starts : int
+        Multi-start local searches run.
+    """
+
+    values: np.ndarray
+    nodes: np.ndarray
+    residual_rmse_m: float
+    n_starts: int
+
+
+class ArmPlanarStatics:
+    """Exact static equilibrium of the soft arm bent by one spline muscle in one plane.
+
+    At rest with no external force the internal force vanishes everywhere (free tip, force
+    balance), so the rod is unstretched and unsheared (σ = 0) and the moment balance of element
+    k (PyElastica's ``Δ^h(Bκ) + C^ext = 0``, the κ×Bκ term vanishing for a planar bend) makes
+    the bending couple at Voronoi node i the sum of the distal element couples:
+    ``B κ_i = Σ_{k>i} τ_k``. With κ_i = Δθ_i / l̂ this integrates in closed form. The couples
+    are the RL-style spline muscle's (cosserat.md §8): ``τ_k = α·spline(s_k)``, a not-a-knot
+    cubic through (0, 0), (j L/(N+1), Y_j), (L, 0), evaluated at the distal element ends
+    ``s_k = (k+1) L/n``. A positive binormal (d2) value bends the +z arm towards +x; by the
+    round cross-section (B11 = B22) a bend in any vertical plane is this one rotated about z.
+
+    This is a warm start for :func:`shoot` (it agrees with the C++ physics to ~1e-10 m on
+    single-muscle inputs), not a replacement: references are still steady states of the plant.
+
+    Parameters
+    ----------
+    config : dict
+        A ``soft_arm`` model's ``config`` (n_elements, length, radius, youngs_modulus,
+        n_control_points, torque_scale).
+    """
+
+    def __init__(self, config: dict):
+        from scipy.interpolate import make_interp_spline
+
+        self._spline = make_interp_spline
+        self.n = positive_int(config["n_elements"], "n_elements", minimum=2)
+        self.length = positive_float(config["length"], "length")
+        r = positive_float(config["radius"], "radius")
+        E = positive_float(config["youngs_modulus"], "youngs_modulus")
+        self.bend_stiffness = E * np.pi * r**4 / 4.0  # B = E·I, I = A²/(4π) [N·m²]
+        self.n_control_points = positive_int(config["n_control_points"], "n_control_points", minimum=2)
+        self.torque_scale = float(config["torque_scale"])
+        self.abscissae = np.linspace(0.0, self.length, self.n_control_points + 2)
+        self.s_eval = (np.arange(self.n) + 1) * self.length / self.n
+
+    def nodes(self, values) -> np.ndarray:
+        """Equilibrium node positions (n + 1, 2) [m]: (lateral, axial) under control ``values``."""
+        y = as_array(values, "values", shape=(self.n_control_points,))
+        sp = self._spline(self.abscissae, np.r_[0.0, y, 0.0], k=3)
+        tau = self.torque_scale * sp(self.s_eval)
+        couple = np.cumsum(tau[::-1])[::-1][1:]  # Σ_{k>i} τ_k at Voronoi i = 0..n-2
+        l_hat = self.length / self.n
+        theta = np.concatenate([[0.0], np.cumsum(couple * l_hat / self.bend_stiffness)])
+        seg = np.stack([np.sin(theta), np.cos(theta)], axis=1) * l_hat
+        return np.vstack([[0.0, 0.0], np.cumsum(seg, axis=0)])
+
+    def fit(self, target, *, weights=None, bound: float = 1.0, n_starts: int = 60, seed: int = 0,
+            prefer_small: bool = False, exact_m: float = 1e-6) -> PlanarFit:
+        """Multi-start bounded least squares of the nodes onto ``target`` (n + 1, 2) [m].
+
+        ``weights`` (n + 1,) weight the nodes (default: every node but the clamped base). With
+        ``prefer_small``, among the starts that match to ``exact_m`` the one with the smallest
+        max |value| wins (the tip set point has many exact solutions: keep input headroom).
+        """
+        from scipy.optimize import least_squares
+
+        tgt = as_array(target, "target", shape=(self.n + 1, 2))
+        w = np.r_[0.0, np.ones(self.n)] if weights is None else as_array(weights, "weights", shape=(self.n + 1,))
+        if np.any(w < 0) or not np.any(w > 0):
+            raise ValueError("weights: must be non-negative with at least one positive entry")
+        bound = positive_float(bound, "bound")
+        n_starts = positive_int(n_starts, "n_starts")
+        sw = np.sqrt(w / w.sum())[:, None]
+        rng = np.random.default_rng(seed)
+        best, best_key = None, None
+        for i in range(n_starts):
+            y0 = np.zeros(self.n_control_points) if i == 0 else (
+                rng.uniform(-1.0, 1.0, self.n_control_points) * bound * rng.choice([0.1, 0.3, 1.0]))
+            sol = least_squares(lambda y: (sw * (self.nodes(y) - tgt)).ravel(), y0, bounds=(-bound, bound))
+            rms = float(np.sqrt(2.0 * sol.cost))
+            key = (rms > exact_m, float(np.abs(sol.x).max()) if rms <= exact_m else rms) if prefer_small else (rms,)
+            if best_key is None or key < best_key:
+                best, best_key = sol, key
+        y = np.clip(best.x, -bound, bound)
+        return PlanarFit(values=y, nodes=self.nodes(y), residual_rmse_m=float(np.sqrt(2.0 * best.cost)),
+                         n_starts=n_starts)
