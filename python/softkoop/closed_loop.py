@@ -23,6 +23,7 @@ from softkoop._validation import as_array, positive_float, positive_int
 __all__ = [
     "ClosedLoopResult",
     "IntegralAction",
+    "steady_gain_projection",
     "ramp_reference",
     "run_closed_loop",
     "tracking_rmse",
@@ -70,6 +71,11 @@ class IntegralAction:
     plant (the outer loop of offset-free MPC). ``max_correction`` [m] bounds |c| per channel
     (anti-windup).
 
+    With more tracked channels than inputs, an error component the inputs cannot remove at
+    steady state would wind the integrator up to ``max_correction`` and bias the inner
+    controller; ``projection`` (p, p), e.g. :func:`steady_gain_projection`, keeps only the
+    error component in the range of the plant's steady-state gain.
+
     Parameters
     ----------
     controller : object with ``control(y_history, u_history, reference)``
@@ -79,15 +85,20 @@ class IntegralAction:
         Channels to integrate (non-zero) — e.g. 0 on the clamped base point; default all.
     max_correction : float
         Bound on each channel's correction [m].
+    projection : (p, p) array_like, optional
+        Applied to the weighted error before integrating (default: none).
     """
 
-    def __init__(self, controller, gain: float, weights=None, max_correction: float = 0.1):
+    def __init__(self, controller, gain: float, weights=None, max_correction: float = 0.1, projection=None):
         self.controller = controller
         self.gain = positive_float(gain, "gain")
         if self.gain > 1.0:
             raise ValueError(f"gain: must be in (0, 1], got {gain}")
         self.weights = None if weights is None else (as_array(weights, "weights", ndim=1) != 0).astype(float)
         self.max_correction = positive_float(max_correction, "max_correction")
+        self.projection = None if projection is None else as_array(projection, "projection", ndim=2)
+        if self.projection is not None and self.projection.shape[0] != self.projection.shape[1]:
+            raise ValueError(f"projection: expected a square (p, p) matrix, got {self.projection.shape}")
         self.correction = None
         for attr in ("model", "n_inputs"):
             if hasattr(controller, attr):
@@ -102,8 +113,38 @@ class IntegralAction:
         if self.correction is None:
             self.correction = np.zeros_like(r)
         w = np.ones_like(r) if self.weights is None else self.weights
-        self.correction = np.clip(self.correction + self.gain * w * (r - y), -self.max_correction, self.max_correction)
+        e = w * (r - y)
+        if self.projection is not None:
+            if self.projection.shape[0] != r.shape[0]:
+                raise ValueError(f"projection: shape {self.projection.shape} does not match {r.shape[0]} outputs")
+            e = self.projection @ e
+        self.correction = np.clip(self.correction + self.gain * e, -self.max_correction, self.max_correction)
         return self.controller.control(y_history, u_history, r + self.correction)
+
+
+def steady_gain_projection(lm, weights=None, *, n_samples: int = 300, rtol: float = 1e-3) -> np.ndarray:
+    """Orthogonal projector (p, p) onto the range of a LinearModel's steady-state input gain.
+
+    The gain ``G = ∂y/∂u`` (physical units) of holding an input for ``n_samples`` samples,
+    ``G = D_y C Σ_{k<n} A^k B D_u⁻¹`` (D: the scalers' half ranges), restricted to the
+    channels with non-zero ``weights``; singular values below ``rtol·σ_max`` are dropped.
+    Used with :class:`IntegralAction` when there are more tracked outputs than inputs.
+    """
+    n_samples = positive_int(n_samples, "n_samples")
+    A, B, C = np.asarray(lm.A), np.asarray(lm.B), np.asarray(lm.C)
+    S = np.zeros_like(B)
+    M = B.copy()
+    for _ in range(n_samples):
+        S += M
+        M = A @ M
+    G = lm.y_scaler.half_range[:, None] * (C @ S) / lm.u_scaler.half_range[None, :]
+    p = G.shape[0]
+    w = np.ones(p) if weights is None else (as_array(weights, "weights", shape=(p,)) != 0).astype(float)
+    G = w[:, None] * G
+    U, sv, _ = np.linalg.svd(G, full_matrices=False)
+    keep = sv > rtol * (sv.max() if sv.size and sv.max() > 0 else 1.0)
+    Uk = U[:, keep]
+    return Uk @ Uk.T
 
 
 def run_closed_loop(plant, controller, reference, *, n_steps: int, n_delays: int = 0,

@@ -106,6 +106,9 @@ PIPELINE_SCHEMA: dict = {
         "reference_ramp_s": Field(float, 0.0, minimum=0.0,
                                   doc="move the reference linearly from the rest shape over this time (0 = step)"),
         "tip_ramp_s": Field(float, 0.0, minimum=0.0, doc="the same for the tip task"),
+        "integral_projection": Field(bool, False, doc="integrate only the error the inputs can remove at steady "
+                                                      "state (the model's steady-gain range): no wind-up in the "
+                                                      "directions 15 tracked outputs have and 10 inputs lack"),
         "tip_weighting": Field(str, "tip", choices=("tip", "shape"),
                                doc="tip task: weight the tip only (thesis), or the whole shot steady shape "
                                    "whose tip is the (reachable) set point"),
@@ -122,6 +125,9 @@ PIPELINE_SCHEMA: dict = {
         "include_global": Field(bool, False, doc="add the global dataset to every local fit"),
         "iterations": Field(int, 3, minimum=0, doc="closed-loop re-identification rounds: run the task with the "
                                                     "current model plus exploration noise, add the runs, refit"),
+        "iterate_tasks": Field(list, ["tip", "C", "S", "U"], item_type=str,
+                               doc="tasks that get the closed-loop rounds (e.g. only those whose reference is "
+                                   "open-loop unstable, where open-loop data cannot stay near it)"),
         "runs_per_iteration": Field(int, 6, minimum=1, doc="closed-loop runs added per round"),
         "noise": Field(float, 0.05, minimum=0.0, doc="exploration noise amplitude (held hold_s/2) in those runs"),
     },
@@ -203,9 +209,13 @@ def resolve_config(raw: Mapping[str, Any]) -> dict:
             raise ConfigError(f"config key 'run.models': item {m!r} is not allowed; allowed: {', '.join(_MODELS)}")
     if not cfg["run"]["models"]:
         raise ConfigError("config key 'run.models': give at least one model (edmd, deep)")
-    for t in cfg["run"]["tasks"]:
-        if t not in ("tip", "C", "S", "U"):
-            raise ConfigError(f"config key 'run.tasks': item {t!r} is not allowed; allowed: 'tip', 'C', 'S', 'U'")
+    for key, items in (("run.tasks", cfg["run"]["tasks"]), ("local.iterate_tasks", cfg["local"]["iterate_tasks"])):
+        for t in items:
+            if t not in ("tip", "C", "S", "U"):
+                raise ConfigError(f"config key '{key}': item {t!r} is not allowed; allowed: 'tip', 'C', 'S', 'U'")
+    if len(cfg["local"]["end_scale"]) != 2 or not 0 < cfg["local"]["end_scale"][0] <= cfg["local"]["end_scale"][1]:
+        raise ConfigError(f"config key 'local.end_scale': expected [low, high] with 0 < low <= high, "
+                          f"got {cfg['local']['end_scale']!r}")
     if len(cfg["references"]["tip_target"]) != 3:
         raise ConfigError(f"config key 'references.tip_target': expected 3 coordinates, got {cfg['references']['tip_target']!r}")
     if not cfg["mpc"]["u_min"] < cfg["mpc"]["u_max"]:
@@ -546,7 +556,9 @@ def _closed_loop_task(cfg: dict, model, lm, task: str, ref: np.ndarray, rest: np
     n_steps = int(round(cfg["closed_loop"]["tip_duration_s" if task == "tip" else "shape_duration_s"] / dt))
     ctrl = _make_mpc(lm, cfg, w)
     gain = cfg["closed_loop"]["integral_gain"]
-    outer = (cl.IntegralAction(ctrl, gain, weights=w, max_correction=cfg["closed_loop"]["integral_max_correction_m"])
+    proj = cl.steady_gain_projection(lm, w) if cfg["closed_loop"]["integral_projection"] else None
+    outer = (cl.IntegralAction(ctrl, gain, weights=w, max_correction=cfg["closed_loop"]["integral_max_correction_m"],
+                               projection=proj)
              if gain > 0 else ctrl)
     if noise is not None:
         outer = _Exploring(outer, noise, cfg["mpc"]["u_min"], cfg["mpc"]["u_max"])
@@ -614,8 +626,9 @@ def _identify_task_local(ctx, model, train, task: str, ref: dict, rest: np.ndarr
     lm = fit()
     ref_y = ref["reference"].ravel()
     n_cl = int(round(cfg["closed_loop"]["tip_duration_s" if task == "tip" else "shape_duration_s"] / dt))
-    bar = ctx.st.bar(lc["iterations"] * lc["runs_per_iteration"], f"local id {task}", "run")
-    for _ in range(lc["iterations"]):
+    rounds = lc["iterations"] if task in lc["iterate_tasks"] else 0
+    bar = ctx.st.bar(rounds * lc["runs_per_iteration"], f"local id {task}", "run")
+    for _ in range(rounds):
         noise = _piecewise_noise(rng, lc["runs_per_iteration"], n_cl, m, lc["noise"], max(1, hold // 2))
         for k in range(lc["runs_per_iteration"]):
             res, _ = _closed_loop_task(cfg, model, lm, task, ref_y, rest, noise=noise[k])
@@ -624,7 +637,7 @@ def _identify_task_local(ctx, model, train, task: str, ref: dict, rest: np.ndarr
             bar.update(1)
         lm = fit()
     bar.close()
-    return lm, {"n_trajectories": len(Ys), "n_samples": int(sum(len(u) for u in Us))}
+    return lm, {"n_trajectories": len(Ys), "n_samples": int(sum(len(u) for u in Us)), "closed_loop_rounds": rounds}
 
 
 def _tracking_geometry(steady, n_inputs: int, n_points: int):
@@ -840,7 +853,7 @@ def _run_arm(ctx: _Run) -> RunResult:
             bank["edmd"] = {task: _identify_task_local(ctx, model, train, task, refs[task], rest)
                             for task in tasks}
         metrics.setdefault("edmd", {})["local_identification"] = {
-            t: {"n_trajectories": info["n_trajectories"], "n_samples": info["n_samples"]}
+            t: {k: info[k] for k in ("n_trajectories", "n_samples", "closed_loop_rounds")}
             for t, (_, info) in bank["edmd"].items()}
     cl_res: dict[str, dict[str, Any]] = {name: {} for name in lms}
     window = max(1, int(round(cfg["closed_loop"]["final_window_s"] / dt)))

@@ -108,7 +108,7 @@ def test_final_state_continues_run(arm, schedule):
 
 
 def test_steady_state_is_at_rest_and_reproducible(arm):
-    u = np.r_[0.5 * np.ones(5), np.zeros(5)]
+    u = np.r_[0.5 * 40.0 / arm.config["torque_scale"] * np.ones(5), np.zeros(5)]  # 20 N·m per element
     tr, info = rod.steady_state(arm, u, t_max=8.0, tol=1e-4, return_result=True)
     assert info["converged"] and info["max_speed"] < 1e-4
     assert tr.shape == (6, 3)

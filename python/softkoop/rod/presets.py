@@ -88,7 +88,7 @@ _ARM_DEFAULTS = dict(
     legacy_nu=10.0,
     muscle_directions=["normal", "binormal"],
     n_control_points=5,
-    torque_scale=40.0,
+    torque_scale=80.0,  # calibrated by shooting (benchmarks/results/e2e.md, 'Actuation calibration')
     max_rate_of_change=None,  # None: inputs jump (max_rate = inf)
     gravity=False,
     acc_gravity=[0.0, 0.0, -9.81],
@@ -133,10 +133,13 @@ def soft_arm(**overrides) -> RodModel:
 
     Inputs (10): u[0:5] are the control values of the normal (d1) spline muscle, u[5:10]
     those of the binormal (d2) one, each in [−1, 1] and multiplied by ``torque_scale``
-    [N·m per element]. With the default torque_scale = 40, |u| = 0.5 on one muscle already
-    curls the arm past an inverted U (C, S and U shapes need |u| < 1); the tip target
-    [0.1, 0.2, 0.3] was *not* reached exactly in our search: the closest steady state found is
-    [0.142, 0.142, 0.348] (0.086 m away) at u = (−0.8·1₅, 0.8·1₅); see benchmarks/results/rod.md.
+    [N·m per element]. The default torque_scale = 80 is calibrated so that |u| ≤ 1 reaches
+    the tasks (cosserat.md §15; benchmarks/results/e2e.md): the tip set point [0.1, 0.2, 0.3]
+    exactly (a bend in the vertical plane through it, max |u| ≈ 0.6–0.75), and C, S and inverted-U
+    letter shapes 10, 35 and 3.5 mm RMS (over the 20 free nodes) from the drawn curves of
+    :mod:`softkoop.shapes` (U needs |u| ≤ 0.72; C and S use the full range). At this scale
+    |u| = 1 on one muscle curls the arm by more than a full turn. The tip and U equilibria are
+    open-loop unstable (out-of-plane whirling within ~2 s): they need feedback.
 
     Outputs (18): positions of the 6 tracking nodes round(i·n_e/5), i = 0..5 (base included).
 
