@@ -141,3 +141,47 @@ def test_ramp_reference_and_per_sample_references():
     np.testing.assert_array_equal(res.reference, refs[-1])
     with pytest.raises(ValueError, match=r"reference: expected shape \(18,\) or \(5, 18\)"):
         cl.run_closed_loop(arm, ctrl, refs[:4], n_steps=5)
+
+
+def _static_model(G, rng):
+    """A LinearModel whose steady-state gain is G (p, m): z+ = 0.5 z + B u, y = C z."""
+    from softkoop.linear_model import AffineScaler, LinearModel
+
+    p, m = G.shape
+    A = 0.5 * np.eye(p)
+    B = 0.5 * G  # steady gain C (I - A)^{-1} B = G
+    return LinearModel(A, B, np.eye(p), y_scaler=AffineScaler(np.zeros(p), np.full(p, 2.0)),
+                       u_scaler=AffineScaler(np.zeros(m), np.full(m, 0.5)))
+
+
+def test_steady_gain_projection_is_the_projector_onto_the_gain_range(rng):
+    G = rng.normal(size=(6, 2))
+    P = cl.steady_gain_projection(_static_model(G, rng), n_samples=200)
+    np.testing.assert_allclose(P, P.T, atol=1e-12)
+    np.testing.assert_allclose(P @ P, P, atol=1e-12)
+    assert np.trace(P) == pytest.approx(2.0)
+    # the range of the physical gain (scalers undone: dy/du = D_y C S B D_u^-1 = 4 G here)
+    Q, _ = np.linalg.qr(G)
+    np.testing.assert_allclose(P, Q @ Q.T, atol=1e-9)
+    # zero-weight channels are left out of the range
+    w = np.r_[0.0, np.ones(5)]
+    Pw = cl.steady_gain_projection(_static_model(G, rng), w, n_samples=200)
+    np.testing.assert_allclose(Pw[0], 0.0, atol=1e-12)
+
+
+def test_projected_integral_action_does_not_wind_up_unreachable_errors(rng):
+    G = rng.normal(size=(4, 1))
+    P = cl.steady_gain_projection(_static_model(G, rng), n_samples=200)
+    inner = ConstantController([0.0])
+    ia = cl.IntegralAction(inner, 0.5, max_correction=10.0, projection=P)
+    e = rng.normal(size=4)
+    e_unreachable = e - P @ e  # no input can remove this part at steady state
+    for _ in range(50):
+        ia.control(np.zeros((1, 4)), np.zeros((0, 1)), e_unreachable)
+    np.testing.assert_allclose(ia.correction, 0.0, atol=1e-12)
+    plain = cl.IntegralAction(ConstantController([0.0]), 0.5, max_correction=10.0)
+    for _ in range(50):
+        plain.control(np.zeros((1, 4)), np.zeros((0, 1)), e_unreachable)
+    assert np.abs(plain.correction).max() > 1.0  # the unprojected integrator winds up
+    with pytest.raises(ValueError, match="projection"):
+        cl.IntegralAction(inner, 0.5, projection=np.eye(3)[:2])

@@ -317,3 +317,82 @@ def test_model_steady_state_matches_a_rollout(rng):
         z = lm.lift_history(rest[None], np.zeros((0, 3)))
         ys = lm.simulate(z, np.repeat(lm.u_scaler.transform(u)[None], 30, axis=0))
         np.testing.assert_allclose(got[i].ravel(), lm.y_scaler.inverse_transform(ys[-1]), rtol=1e-12, atol=1e-12)
+
+
+def test_default_config_uses_the_calibrated_arm_and_task_local_models():
+    cfg = pipeline.load_config()
+    assert cfg["data"]["system"]["overrides"]["torque_scale"] == 80.0
+    assert cfg["references"]["planar"] and cfg["references"]["input_bound"] == 1.0
+    assert cfg["local"]["enabled"] and set(cfg["local"]["iterate_tasks"]) == {"tip", "U"}
+
+
+def test_local_identification_config_is_checked():
+    with pytest.raises(ConfigError, match="local.iterate_tasks"):
+        pipeline.resolve_config(toy_config(models=["deep"], local={"iterate_tasks": ["Q"]}))
+    with pytest.raises(ConfigError, match="local.end_scale"):
+        pipeline.resolve_config(toy_config(models=["deep"], local={"end_scale": [1.2, 0.9]}))
+    with pytest.raises(ConfigError, match="local.n_trajectoris"):
+        pipeline.resolve_config(toy_config(models=["deep"], local={"n_trajectoris": 3}))
+
+
+@pytest.mark.skipif(not (HAVE_MPC and HAVE_EDMD), reason="needs DenseMPC and EDMD")
+def test_task_local_models_drive_the_closed_loop(tmp_path, monkeypatch):
+    """With [local] on, each task's closed loop runs on its own EDMD fitted on data around its
+    reference inputs (plus closed-loop rounds where configured), and the metrics say so."""
+    monkeypatch.syspath_prepend(str(TESTS))
+    cfg = toy_config(models=["edmd"], run={"tasks": ["C", "S"]},
+                     local={"enabled": True, "n_trajectories": 4, "duration_s": 0.4, "iterations": 1,
+                            "iterate_tasks": ["S"], "runs_per_iteration": 2},
+                     closed_loop={"integral_gain": 0.05, "integral_projection": True,
+                                  "reference_ramp_s": 0.1, "shape_duration_s": 0.3})
+    seen = []
+    real = pipeline._closed_loop_task
+
+    def spy(cfg_, model, lm, task, ref, rest, **kw):
+        seen.append((task, id(lm), kw.get("noise") is not None))
+        return real(cfg_, model, lm, task, ref, rest, **kw)
+
+    monkeypatch.setattr(pipeline, "_closed_loop_task", spy)
+    res = pipeline.run(cfg, tmp_path / "run", progress=False)
+    loc = res.metrics["edmd"]["local_identification"]
+    assert loc["C"] == {"n_trajectories": 4, "n_samples": 4 * 40, "closed_loop_rounds": 0}
+    assert loc["S"]["closed_loop_rounds"] == 1 and loc["S"]["n_trajectories"] == 4 + 2
+    # exploration runs only for S; the final runs of C and S use two different (local) models
+    assert [t for t, _, noisy in seen if noisy] == ["S", "S"]
+    final = {t: lm for t, lm, noisy in seen[-2:]}
+    assert set(final) == {"C", "S"} and final["C"] != final["S"]
+    for t in ("C", "S"):
+        assert res.metrics["shape_control"][t]["worst_rmse_m"] >= 0
+
+
+def test_planar_references_on_the_physics_arm():
+    """The tip set point is reached exactly (rotated planar equilibrium held on the plant) and a
+    letter's residual is the plant's, over the tracking points and over every node."""
+    from types import SimpleNamespace
+
+    rod = pytest.importorskip("softkoop.rod")
+    from softkoop import shapes
+
+    arm = rod.soft_arm(torque_scale=80.0)
+    cfg = pipeline.resolve_config(toy_config(models=["deep"], references={"planar": True, "planar_starts": 8,
+                                                                          "final_settle_s": 3.0}))
+    ctx = SimpleNamespace(cfg=cfg, threads=2)
+    steady = shapes.rod_steady_state(arm, damping_constant=2.5, settle_s=2.5, threads=2)
+    target = np.zeros((6, 3))
+    target[-1] = [0.1, 0.2, 0.3]
+    w = np.r_[np.zeros(5), 1.0]
+    tip = pipeline._shoot_planar_reference(ctx, steady, "tip", target, w)
+    assert tip.reachable and tip.residual_rmse_m < 1e-6
+    np.testing.assert_allclose(tip.reference[-1], [0.1, 0.2, 0.3], atol=1e-6)
+    assert np.abs(tip.u).max() <= 1.0
+    # (normal, binormal) = (-sin φ, cos φ)·Y: one bending plane through the target's azimuth
+    Y = tip.u[5:] / np.cos(tip.info["azimuth_rad"])
+    np.testing.assert_allclose(tip.u[:5], -np.sin(tip.info["azimuth_rad"]) * Y, atol=1e-12)
+    s = np.linspace(0.0, 1.0, 6)
+    tgt_u = shapes.letter_curve("U", s)
+    u_ref = pipeline._shoot_planar_reference(ctx, steady, "U", tgt_u, np.r_[0.0, np.ones(5)])
+    assert np.abs(u_ref.u[:5]).max() == 0.0 and np.abs(u_ref.reference[:, 1]).max() < 1e-12
+    d = np.linalg.norm(u_ref.reference - tgt_u, axis=1)
+    assert u_ref.residual_rmse_m == pytest.approx(np.sqrt(np.mean(d[1:] ** 2)))
+    assert u_ref.info["planar_statics_vs_physics_m"] < 1e-5
+    assert u_ref.info["letter_rmse_nodes_m"] < 0.01  # an inverted U within 1 cm RMS at every node

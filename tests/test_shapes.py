@@ -138,3 +138,61 @@ def test_shoot_skips_the_search_when_the_start_is_good_enough(rng):
     np.testing.assert_array_equal(res.u, u0)
     res = shapes.shoot(arm.steady, target, n_inputs=10, u0=u0, good_enough_m=1e-9, max_iterations=20)
     assert res.n_evaluations > 1 and res.residual_rmse_m < 1e-6
+
+
+# --------------------------------------------------------------------------------------------
+# Closed-form planar statics of the arm, against the C++ physics plant
+# --------------------------------------------------------------------------------------------
+
+def _arm(**over):
+    rod = pytest.importorskip("softkoop.rod")
+    return rod.soft_arm(n_tracking=21, **over)
+
+
+@pytest.mark.parametrize("muscle", ["binormal", "normal"])
+def test_planar_statics_matches_the_physics_steady_state(muscle):
+    arm = _arm(torque_scale=80.0)
+    statics = shapes.ArmPlanarStatics(arm.config)
+    values = np.array([0.3, -0.5, 0.2, 0.6, -0.4])
+    u = np.r_[np.zeros(5), values] if muscle == "binormal" else np.r_[values, np.zeros(5)]
+    held = shapes.rod_steady_state(arm, damping_constant=2.5, settle_s=3.0, threads=2)(u[None])[0]
+    nodes = statics.nodes(values)
+    assert held.shape == (21, 3)
+    if muscle == "binormal":  # bends in the x–z plane, positive towards +x
+        lateral, off_plane = held[:, 0], held[:, 1]
+    else:  # the normal (d1 = e_x) muscle bends in the y–z plane, positive towards −y
+        lateral, off_plane = -held[:, 1], held[:, 0]
+    assert np.abs(off_plane).max() < 1e-12
+    assert np.abs(nodes[:, 1] - held[:, 2]).max() < 1e-7
+    assert np.abs(nodes[:, 0] - lateral).max() < 1e-7
+    assert np.abs(nodes[:, 0]).max() > 0.1  # a real bend, not the straight rod
+
+
+def test_planar_fit_recovers_known_values_and_prefers_small_inputs():
+    arm = _arm()
+    statics = shapes.ArmPlanarStatics(arm.config)
+    truth = np.array([0.2, -0.4, 0.5, 0.1, -0.3])
+    fit = statics.fit(statics.nodes(truth), n_starts=5)
+    assert fit.residual_rmse_m < 1e-9
+    np.testing.assert_allclose(fit.values, truth, atol=1e-6)
+    # one point has many exact solutions: prefer_small keeps the one with the least max |value|
+    w = np.zeros(21)
+    w[-1] = 1.0
+    target = np.zeros((21, 2))
+    target[-1] = statics.nodes(truth)[-1]
+    small = statics.fit(target, weights=w, n_starts=20, prefer_small=True)
+    assert small.residual_rmse_m < 1e-6
+    assert np.abs(small.values).max() <= np.abs(truth).max() + 1e-9
+    # bounded: a target needing more than the bound is reported with its residual
+    far = statics.fit(statics.nodes(truth), bound=0.05, n_starts=3)
+    assert np.abs(far.values).max() <= 0.05 and far.residual_rmse_m > 1e-3
+
+
+def test_planar_statics_rejects_bad_input():
+    statics = shapes.ArmPlanarStatics(_arm().config)
+    with pytest.raises(ValueError, match="values"):
+        statics.nodes(np.zeros(4))
+    with pytest.raises(ValueError, match="target"):
+        statics.fit(np.zeros((5, 2)))
+    with pytest.raises(ValueError, match="weights"):
+        statics.fit(np.zeros((21, 2)), weights=np.zeros(21))

@@ -513,7 +513,7 @@ def _shoot_planar_reference(ctx, steady, task: str, target, weights):
     rot = np.array([[cs, -sn, 0.0], [sn, cs, 0.0], [0.0, 0.0, 1.0]])
     final = shapes.RodSteadyState(model, damping_constant=None, settle_s=rc["final_settle_s"], threads=ctx.threads)
     dense_model = shapes.RodSteadyState(model.with_overrides(n_tracking=n_el + 1), damping_constant=rc["damping_constant"],
-                                        settle_s=rc["settle_s"], threads=ctx.threads)
+                                        settle_s=rc["final_settle_s"], threads=ctx.threads)
     ref = final(u_planar[None])[0] @ rot.T
     nodes = dense_model(u_planar[None])[0]
     planar_err = float(np.abs(nodes[:, [0, 2]] - fit.nodes).max())
@@ -613,7 +613,11 @@ def _identify_task_local(ctx, model, train, task: str, ref: dict, rest: np.ndarr
     n = lc["n_trajectories"]
     U = ramp[None] * rng.uniform(lo, hi, (n, 1, 1)) + _piecewise_noise(rng, n, n_steps, m, lc["amplitude"], hold)
     U = np.clip(U, cfg["mpc"]["u_min"], cfg["mpc"]["u_max"])
-    Y = np.asarray(rod.simulate_batch(model, U, threads=ctx.threads, progress=False).y)
+    if hasattr(model, "simulate_batch"):  # a custom model (softkoop.data "custom" protocol)
+        out = model.simulate_batch(U, threads=ctx.threads)
+        Y = np.asarray(out["y"] if isinstance(out, dict) else out.y)
+    else:
+        Y = np.asarray(rod.simulate_batch(model, U, threads=ctx.threads, progress=False).y)
     Ys, Us = list(Y), list(U)
     if lc["include_global"]:
         Ys += list(train.y)

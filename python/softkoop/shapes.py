@@ -555,7 +555,8 @@ class ArmPlanarStatics:
         for i in range(n_starts):
             y0 = np.zeros(self.n_control_points) if i == 0 else (
                 rng.uniform(-1.0, 1.0, self.n_control_points) * bound * rng.choice([0.1, 0.3, 1.0]))
-            sol = least_squares(lambda y: (sw * (self.nodes(y) - tgt)).ravel(), y0, bounds=(-bound, bound))
+            sol = least_squares(lambda y: (sw * (self.nodes(y) - tgt)).ravel(), y0, bounds=(-bound, bound),
+                                ftol=1e-12, xtol=1e-10, gtol=1e-12)
             rms = float(np.sqrt(2.0 * sol.cost))
             key = (rms > exact_m, float(np.abs(sol.x).max()) if rms <= exact_m else rms) if prefer_small else (rms,)
             if best_key is None or key < best_key:
