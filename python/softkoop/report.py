@@ -184,12 +184,16 @@ def render_report(metrics: Mapping, *, figures: Mapping[str, str] | None = None,
     refs = metrics.get("references", {})
     if refs:
         lines += ["## References by shooting", "",
-                  "| reference | residual RMS to target | max residual | reachable (tolerance) | evaluations |",
-                  "|---|---|---|---|---|"]
+                  "| reference | residual RMS to target | max residual | reachable (tolerance) | "
+                  "RMS to the drawn curve, every node | largest input | evaluations |",
+                  "|---|---|---|---|---|---|---|"]
         for name, r in refs.items():
+            u = r.get("u")
+            umax = f"{max(abs(v) for v in u):.2f}" if u else "—"
+            nodes = _mm(r["letter_rmse_nodes_m"]) if r.get("letter_rmse_nodes_m") is not None else "—"
             lines.append(f"| {name} | {_mm(r.get('residual_rmse_m'))} | {_mm(r.get('max_residual_m'))} | "
                          f"{'yes' if r.get('reachable') else '**no**'} ({_mm(r.get('tolerance_m'))}) | "
-                         f"{r.get('n_evaluations')} |")
+                         f"{nodes} | {umax} | {r.get('n_evaluations')} |")
         lines += ["", "A reference is the steady state under the best inputs found, so the controller "
                   "tracks a reachable shape; the residual says how far that shape is from the drawn "
                   "letter or surface. A reachable tip target is tracked as given; an unreachable one is "
