@@ -323,6 +323,7 @@ def test_default_config_uses_the_calibrated_arm_and_task_local_models():
     cfg = pipeline.load_config()
     assert cfg["data"]["system"]["overrides"]["torque_scale"] == 80.0
     assert cfg["references"]["planar"] and cfg["references"]["input_bound"] == 1.0
+    assert cfg["references"]["tip_selection"] == "fastest"
     assert cfg["local"]["enabled"] and set(cfg["local"]["iterate_tasks"]) == {"tip", "U"}
 
 
@@ -388,6 +389,17 @@ def test_planar_references_on_the_physics_arm():
     # (normal, binormal) = (-sin φ, cos φ)·Y: one bending plane through the target's azimuth
     Y = tip.u[5:] / np.cos(tip.info["azimuth_rad"])
     np.testing.assert_allclose(tip.u[:5], -np.sin(tip.info["azimuth_rad"]) * Y, atol=1e-12)
+    # 'fastest': of the exact solutions, the one whose constant hold gets within 1 cm soonest
+    cfg_f = pipeline.resolve_config(toy_config(models=["deep"], references={
+        "planar": True, "planar_starts": 12, "final_settle_s": 3.0, "tip_selection": "fastest", "tip_candidates": 4},
+        closed_loop={"tip_duration_s": 1.5}))
+    fast = pipeline._shoot_planar_reference(SimpleNamespace(cfg=cfg_f, threads=2), steady, "tip", target, w)
+    assert fast.reachable
+    np.testing.assert_allclose(fast.reference[-1], [0.1, 0.2, 0.3], atol=1e-6)
+    t_ol = fast.info["open_loop_time_to_1cm_s"]
+    if t_ol is not None:  # held open loop, the chosen inputs do bring the tip within 1 cm then
+        held = arm.simulate(np.repeat(fast.u[None], int(round(t_ol / 0.01)), axis=0))
+        assert np.linalg.norm(held.tracking[-1, -1] - [0.1, 0.2, 0.3]) <= 0.01 + 1e-9
     s = np.linspace(0.0, 1.0, 6)
     tgt_u = shapes.letter_curve("U", s)
     u_ref = pipeline._shoot_planar_reference(ctx, steady, "U", tgt_u, np.r_[0.0, np.ones(5)])

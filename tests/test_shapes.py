@@ -188,6 +188,23 @@ def test_planar_fit_recovers_known_values_and_prefers_small_inputs():
     assert np.abs(far.values).max() <= 0.05 and far.residual_rmse_m > 1e-3
 
 
+def test_exact_solutions_are_distinct_exact_and_sorted():
+    statics = shapes.ArmPlanarStatics(_arm().config)
+    w = np.zeros(21)
+    w[-1] = 1.0
+    target = np.zeros((21, 2))
+    target[-1] = [0.2236, 0.3]
+    sols = statics.exact_solutions(target, weights=w, n_starts=40, exact_m=1e-7)
+    assert len(sols) >= 2
+    for y in sols:
+        np.testing.assert_allclose(statics.nodes(y)[-1], target[-1], atol=2e-7)
+        assert np.abs(y).max() <= 1.0
+    mx = np.abs(sols).max(axis=1)
+    assert np.all(np.diff(mx) >= 0)
+    assert min(np.abs(a - b).max() for i, a in enumerate(sols) for b in sols[i + 1:]) >= 1e-3
+    assert statics.exact_solutions(target * 10, weights=w, n_starts=3).shape == (0, 5)  # out of reach
+
+
 def test_planar_statics_rejects_bad_input():
     statics = shapes.ArmPlanarStatics(_arm().config)
     with pytest.raises(ValueError, match="values"):

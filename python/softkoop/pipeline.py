@@ -78,6 +78,10 @@ PIPELINE_SCHEMA: dict = {
                                          "closed-form statics (softkoop.shapes.ArmPlanarStatics), letters fitted "
                                          "at every node; the tip's plane is the target's azimuth"),
         "planar_starts": Field(int, 60, minimum=1, doc="multi-starts of the closed-form planar fit"),
+        "tip_selection": Field(str, "small", choices=("small", "fastest"),
+                               doc="planar tip: of the exact solutions keep the smallest max |u|, or the one "
+                                   "whose constant hold brings the tip within 1 cm soonest on the plant"),
+        "tip_candidates": Field(int, 24, minimum=1, doc="exact tip solutions held on the plant for 'fastest'"),
         "model_iterations": Field(int, 40, minimum=1, doc="iterations of the search on the identified model"),
         "max_iterations": Field(int, 6, minimum=1, doc="Gauss-Newton iterations on the physics model"),
         "tolerance_m": Field(float, 0.02, minimum=0.0, exclusive_minimum=True,
@@ -501,8 +505,11 @@ def _shoot_planar_reference(ctx, steady, task: str, target, weights):
         dense[-1] = [np.hypot(tip[0], tip[1]), tip[2]]
         w_dense = np.zeros(n_el + 1)
         w_dense[-1] = 1.0
-        fit = statics.fit(dense, weights=w_dense, bound=b / max(abs(cs), abs(sn)), n_starts=rc["planar_starts"],
+        bound_y = b / max(abs(cs), abs(sn))
+        fit = statics.fit(dense, weights=w_dense, bound=bound_y, n_starts=rc["planar_starts"],
                           seed=ctx.cfg["run"]["seed"], prefer_small=True)
+        if rc["tip_selection"] == "fastest":
+            fit, t_ol = _fastest_tip_solution(ctx, model, statics, dense, w_dense, bound_y, phi, tip, fit)
         u = np.concatenate([-sn * fit.values, cs * fit.values])
     else:
         phi, cs, sn = 0.0, 1.0, 0.0
@@ -520,7 +527,8 @@ def _shoot_planar_reference(ctx, steady, task: str, target, weights):
     w = np.asarray(weights, dtype=np.float64)
     dist = np.linalg.norm(ref - target, axis=1)
     rmse = float(np.sqrt(np.sum(w * dist**2) / np.sum(w)))
-    info = {"method": "planar", "azimuth_rad": phi, "planar_statics_vs_physics_m": planar_err,
+    info = {"method": "planar", "azimuth_rad": phi,
+            **({"open_loop_time_to_1cm_s": t_ol} if task == "tip" and rc["tip_selection"] == "fastest" else {}), "planar_statics_vs_physics_m": planar_err,
             "planar_residual_rmse_m": fit.residual_rmse_m, "reference_drift_m": final.drift_m,
             "input_bound": b, "max_abs_u": float(np.abs(u).max())}
     if task != "tip":
@@ -642,6 +650,38 @@ def _identify_task_local(ctx, model, train, task: str, ref: dict, rest: np.ndarr
         lm = fit()
     bar.close()
     return lm, {"n_trajectories": len(Ys), "n_samples": int(sum(len(u) for u in Us)), "closed_loop_rounds": rounds}
+
+
+def _fastest_tip_solution(ctx, model, statics, dense, w_dense, bound_y, phi, tip, fallback):
+    """Of the exact planar tip solutions (smallest max |u| first, ``tip_candidates`` of them),
+    the one whose constant 3-D hold from rest on the plant first brings the tip within 1 cm
+    (the open-loop feedforward that gets there soonest). Returns (PlanarFit, time or None)."""
+    import softkoop.rod as rod
+    from softkoop import closed_loop as cl
+    from softkoop import shapes
+
+    rc = ctx.cfg["references"]
+    sols = statics.exact_solutions(dense, weights=w_dense, bound=bound_y, n_starts=rc["planar_starts"],
+                                   seed=ctx.cfg["run"]["seed"])[: rc["tip_candidates"]]
+    if len(sols) == 0:
+        return fallback, None
+    cs, sn = np.cos(phi), np.sin(phi)
+    U = np.concatenate([-sn * sols, cs * sols], axis=1)
+    n = int(round(ctx.cfg["closed_loop"]["tip_duration_s"] / float(model.sample_dt)))
+    Y = np.asarray(rod.simulate_batch(model, np.repeat(U[:, None], n, axis=1), threads=ctx.threads,
+                                      progress=False).y)
+    t = np.arange(n + 1) * float(model.sample_dt)
+    first = []
+    for y in Y:
+        inside = np.nonzero(cl.point_distance(y, tip) <= 0.01)[0]
+        first.append(t[inside[0]] if inside.size else np.inf)
+    k = int(np.argmin(first))  # ties: the smaller max |u| (sorted)
+    if not np.isfinite(first[k]):
+        return fallback, None
+    y = sols[k]
+    return shapes.PlanarFit(values=y, nodes=statics.nodes(y), residual_rmse_m=float(
+        np.sqrt(np.sum(w_dense[:, None] * (statics.nodes(y) - dense) ** 2) / w_dense.sum())),
+        n_starts=rc["planar_starts"]), float(first[k])
 
 
 def _tracking_geometry(steady, n_inputs: int, n_points: int):
@@ -847,7 +887,7 @@ def _run_arm(ctx: _Run) -> RunResult:
             arrays[f"reference_{task}"] = ref
             arrays[f"u_star_{task}"] = res.u
     metrics["references"] = {k: {**v["result"].summary(), **{i: v["result"].info[i] for i in v["result"].info
-                                                              if i.endswith("_m")}} for k, v in refs.items()}
+                                                              if i.endswith(("_m", "_s"))}} for k, v in refs.items()}
 
     # task-local identification (a model bank), then the closed loop on the physics plant
     dt = float(model.sample_dt)

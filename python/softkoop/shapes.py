@@ -533,14 +533,19 @@ class ArmPlanarStatics:
         seg = np.stack([np.sin(theta), np.cos(theta)], axis=1) * l_hat
         return np.vstack([[0.0, 0.0], np.cumsum(seg, axis=0)])
 
-    def fit(self, target, *, weights=None, bound: float = 1.0, n_starts: int = 60, seed: int = 0,
-            prefer_small: bool = False, exact_m: float = 1e-6) -> PlanarFit:
-        """Multi-start bounded least squares of the nodes onto ``target`` (n + 1, 2) [m].
+    def exact_solutions(self, target, *, weights=None, bound: float = 1.0, n_starts: int = 60, seed: int = 0,
+                        exact_m: float = 1e-6, distinct: float = 1e-3) -> np.ndarray:
+        """Distinct control values (k, N) that match ``target`` to ``exact_m`` RMS, sorted by
+        max |value| (a set point of one node has a family of exact solutions); (0, N) if none."""
+        fits = self._starts(target, weights, bound, n_starts, seed)
+        sols: list[np.ndarray] = []
+        for y, rms in fits:
+            if rms <= exact_m and not any(np.abs(y - z).max() < distinct for z in sols):
+                sols.append(y)
+        sols.sort(key=lambda y: float(np.abs(y).max()))
+        return np.array(sols).reshape(len(sols), self.n_control_points)
 
-        ``weights`` (n + 1,) weight the nodes (default: every node but the clamped base). With
-        ``prefer_small``, among the starts that match to ``exact_m`` the one with the smallest
-        max |value| wins (the tip set point has many exact solutions: keep input headroom).
-        """
+    def _starts(self, target, weights, bound, n_starts, seed):
         from scipy.optimize import least_squares
 
         tgt = as_array(target, "target", shape=(self.n + 1, 2))
@@ -551,16 +556,27 @@ class ArmPlanarStatics:
         n_starts = positive_int(n_starts, "n_starts")
         sw = np.sqrt(w / w.sum())[:, None]
         rng = np.random.default_rng(seed)
-        best, best_key = None, None
+        out = []
         for i in range(n_starts):
             y0 = np.zeros(self.n_control_points) if i == 0 else (
                 rng.uniform(-1.0, 1.0, self.n_control_points) * bound * rng.choice([0.1, 0.3, 1.0]))
             sol = least_squares(lambda y: (sw * (self.nodes(y) - tgt)).ravel(), y0, bounds=(-bound, bound),
                                 ftol=1e-12, xtol=1e-10, gtol=1e-12)
-            rms = float(np.sqrt(2.0 * sol.cost))
-            key = (rms > exact_m, float(np.abs(sol.x).max()) if rms <= exact_m else rms) if prefer_small else (rms,)
+            out.append((np.clip(sol.x, -bound, bound), float(np.sqrt(2.0 * sol.cost))))
+        return out
+
+    def fit(self, target, *, weights=None, bound: float = 1.0, n_starts: int = 60, seed: int = 0,
+            prefer_small: bool = False, exact_m: float = 1e-6) -> PlanarFit:
+        """Multi-start bounded least squares of the nodes onto ``target`` (n + 1, 2) [m].
+
+        ``weights`` (n + 1,) weight the nodes (default: every node but the clamped base). With
+        ``prefer_small``, among the starts that match to ``exact_m`` the one with the smallest
+        max |value| wins (the tip set point has many exact solutions: keep input headroom).
+        """
+        best, best_key = None, None
+        for y, rms in self._starts(target, weights, bound, n_starts, seed):
+            key = (rms > exact_m, float(np.abs(y).max()) if rms <= exact_m else rms) if prefer_small else (rms,)
             if best_key is None or key < best_key:
-                best, best_key = sol, key
-        y = np.clip(best.x, -bound, bound)
-        return PlanarFit(values=y, nodes=self.nodes(y), residual_rmse_m=float(np.sqrt(2.0 * best.cost)),
-                         n_starts=n_starts)
+                best, best_key = (y, rms), key
+        y, rms = best
+        return PlanarFit(values=y, nodes=self.nodes(y), residual_rmse_m=rms, n_starts=int(n_starts))
