@@ -506,10 +506,12 @@ def _shoot_planar_reference(ctx, steady, task: str, target, weights):
         w_dense = np.zeros(n_el + 1)
         w_dense[-1] = 1.0
         bound_y = b / max(abs(cs), abs(sn))
-        fit = statics.fit(dense, weights=w_dense, bound=bound_y, n_starts=rc["planar_starts"],
-                          seed=ctx.cfg["run"]["seed"], prefer_small=True)
+        fit, t_ol = None, None
         if rc["tip_selection"] == "fastest":
-            fit, t_ol = _fastest_tip_solution(ctx, model, statics, dense, w_dense, bound_y, phi, tip, fit)
+            fit, t_ol = _fastest_tip_solution(ctx, model, statics, dense, w_dense, bound_y, phi, tip)
+        if fit is None:
+            fit = statics.fit(dense, weights=w_dense, bound=bound_y, n_starts=rc["planar_starts"],
+                              seed=ctx.cfg["run"]["seed"], prefer_small=True)
         u = np.concatenate([-sn * fit.values, cs * fit.values])
     else:
         phi, cs, sn = 0.0, 1.0, 0.0
@@ -528,7 +530,7 @@ def _shoot_planar_reference(ctx, steady, task: str, target, weights):
     dist = np.linalg.norm(ref - target, axis=1)
     rmse = float(np.sqrt(np.sum(w * dist**2) / np.sum(w)))
     info = {"method": "planar", "azimuth_rad": phi,
-            **({"open_loop_time_to_1cm_s": t_ol} if task == "tip" and rc["tip_selection"] == "fastest" else {}), "planar_statics_vs_physics_m": planar_err,
+            **(t_ol if task == "tip" and t_ol else {}), "planar_statics_vs_physics_m": planar_err,
             "planar_residual_rmse_m": fit.residual_rmse_m, "reference_drift_m": final.drift_m,
             "input_bound": b, "max_abs_u": float(np.abs(u).max())}
     if task != "tip":
@@ -652,10 +654,12 @@ def _identify_task_local(ctx, model, train, task: str, ref: dict, rest: np.ndarr
     return lm, {"n_trajectories": len(Ys), "n_samples": int(sum(len(u) for u in Us)), "closed_loop_rounds": rounds}
 
 
-def _fastest_tip_solution(ctx, model, statics, dense, w_dense, bound_y, phi, tip, fallback):
+def _fastest_tip_solution(ctx, model, statics, dense, w_dense, bound_y, phi, tip):
     """Of the exact planar tip solutions (smallest max |u| first, ``tip_candidates`` of them),
-    the one whose constant 3-D hold from rest on the plant first brings the tip within 1 cm
-    (the open-loop feedforward that gets there soonest). Returns (PlanarFit, time or None)."""
+    the one whose constant 3-D hold from rest on the plant brings the tip within 1 cm soonest,
+    or, if none does within the tip run (the equilibrium is unstable, a hold passes by it), the
+    one that passes closest: the open-loop feedforward the controller has to correct least.
+    Returns (PlanarFit or None if there is no exact solution, dict of what the holds did)."""
     import softkoop.rod as rod
     from softkoop import closed_loop as cl
     from softkoop import shapes
@@ -664,24 +668,24 @@ def _fastest_tip_solution(ctx, model, statics, dense, w_dense, bound_y, phi, tip
     sols = statics.exact_solutions(dense, weights=w_dense, bound=bound_y, n_starts=rc["planar_starts"],
                                    seed=ctx.cfg["run"]["seed"])[: rc["tip_candidates"]]
     if len(sols) == 0:
-        return fallback, None
+        return None, None
     cs, sn = np.cos(phi), np.sin(phi)
     U = np.concatenate([-sn * sols, cs * sols], axis=1)
     n = int(round(ctx.cfg["closed_loop"]["tip_duration_s"] / float(model.sample_dt)))
     Y = np.asarray(rod.simulate_batch(model, np.repeat(U[:, None], n, axis=1), threads=ctx.threads,
                                       progress=False).y)
     t = np.arange(n + 1) * float(model.sample_dt)
-    first = []
+    keys = []
     for y in Y:
-        inside = np.nonzero(cl.point_distance(y, tip) <= 0.01)[0]
-        first.append(t[inside[0]] if inside.size else np.inf)
-    k = int(np.argmin(first))  # ties: the smaller max |u| (sorted)
-    if not np.isfinite(first[k]):
-        return fallback, None
+        d = cl.point_distance(y, tip)
+        inside = np.nonzero(d <= 0.01)[0]
+        keys.append((float(t[inside[0]]) if inside.size else np.inf, float(d.min())))
+    k = min(range(len(keys)), key=lambda i: keys[i])  # ties: the smaller max |u| (sorted)
     y = sols[k]
-    return shapes.PlanarFit(values=y, nodes=statics.nodes(y), residual_rmse_m=float(
-        np.sqrt(np.sum(w_dense[:, None] * (statics.nodes(y) - dense) ** 2) / w_dense.sum())),
-        n_starts=rc["planar_starts"]), float(first[k])
+    fit = shapes.PlanarFit(values=y, nodes=statics.nodes(y), residual_rmse_m=float(np.sqrt(
+        np.sum(w_dense[:, None] * (statics.nodes(y) - dense) ** 2) / w_dense.sum())), n_starts=rc["planar_starts"])
+    return fit, {"open_loop_time_to_1cm_s": keys[k][0] if np.isfinite(keys[k][0]) else None,
+                 "open_loop_closest_m": keys[k][1], "n_exact_solutions_held": len(sols)}
 
 
 def _tracking_geometry(steady, n_inputs: int, n_points: int):
