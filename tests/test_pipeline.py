@@ -150,14 +150,18 @@ def test_report_states_misses_with_measured_numbers():
         "deep": {"shape_control": {"C": {"worst_rmse_m": 0.0031, "rmse_m": (rmse / 2).tolist()}},
                  "tip": {"final_error_m": 0.02, "time_to_1cm_s": None}},
         "references": {"C": {"residual_rmse_m": 0.03, "max_residual_m": 0.05, "reachable": False,
-                             "tolerance_m": 0.02, "n_evaluations": 40}},
+                             "tolerance_m": 0.02, "n_evaluations": 40},
+                       "U": {"residual_rmse_m": 0.004, "max_residual_m": 0.009, "reachable": True,
+                             "tolerance_m": 0.02, "n_evaluations": 3, "letter_rmse_nodes_m": 0.0035,
+                             "u": [0.0, -0.72, 0.5]}},
         "wall_s": 12.0, "stage_s": {"dataset": 3.0},
     }
     text = report.render_report(metrics)
     assert "| 'C' worst TP RMSE | ≤ 5 mm | 8.40 mm | 7.10 mm | 3.10 mm |" in text
     assert "**missed**" in text and "met" in text
     assert "time to stay within 1 cm never" in text
-    assert "| C | 30.00 mm | 50.00 mm | **no** (20.00 mm) | 40 |" in text
+    assert "| C | 30.00 mm | 50.00 mm | **no** (20.00 mm) | — | — | 40 |" in text
+    assert "| U | 4.00 mm | 9.00 mm | yes (20.00 mm) | 3.50 mm | 0.72 | 3 |" in text
     assert "| 6 | 0 | 0.0071 | 0 |" in text  # table 4.1 layout, base point left out
     assert "| 1 |" not in text
 
