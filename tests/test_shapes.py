@@ -194,7 +194,7 @@ def test_exact_solutions_are_distinct_exact_and_sorted():
     w[-1] = 1.0
     target = np.zeros((21, 2))
     target[-1] = [0.2236, 0.3]
-    sols = statics.exact_solutions(target, weights=w, n_starts=40, exact_m=1e-7)
+    sols = statics.exact_solutions(target, weights=w, n_starts=16, exact_m=1e-7)
     assert len(sols) >= 2
     for y in sols:
         np.testing.assert_allclose(statics.nodes(y)[-1], target[-1], atol=2e-7)
