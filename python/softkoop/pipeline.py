@@ -8,11 +8,15 @@ another module, are
 2. identification: :class:`softkoop.EDMD` (``[edmd]``) and :class:`softkoop.DeepKoopman`
    (``[deep]``), each exported as a :class:`~softkoop.linear_model.LinearModel`, validated by
    open-loop rollouts (eq. 2.14);
-3. references by shooting (:mod:`softkoop.shapes`) on a strongly damped copy of the physics
-   model: C, S, inverted U and the tip set point;
-4. closed loop (:mod:`softkoop.closed_loop`): every model drives the physics plant through
+3. references by shooting (:mod:`softkoop.shapes`) on the physics model: C, S, inverted U and
+   the tip set point (``references.planar``: muscle inputs from the arm's closed-form planar
+   statics, the reference a hold of them on the plant; otherwise a model warm start refined by
+   Gauss–Newton on a strongly damped copy);
+4. optionally (``[local]``) a task-local EDMD per task, identified on data around its reference
+   inputs, with closed-loop re-identification rounds for the tasks listed (a model bank);
+5. closed loop (:mod:`softkoop.closed_loop`): every model drives the physics plant through
    :class:`softkoop.DenseMPC` (inputs held one sample, 0.01 s);
-5. metrics.json, figures (PNG + PDF) and report.md in the run directory (:mod:`softkoop.report`).
+6. metrics.json, figures (PNG + PDF) and report.md in the run directory (:mod:`softkoop.report`).
 
 The config is strict: an unknown key anywhere fails before any simulation, naming it.
 """
