@@ -163,6 +163,8 @@ def test_report_states_misses_with_measured_numbers():
     assert "| C | 30.00 mm | 50.00 mm | **no** (20.00 mm) | — | — | 40 |" in text
     assert "| U | 4.00 mm | 9.00 mm | yes (20.00 mm) | 3.50 mm | 0.72 | 3 |" in text
     assert "| 6 | 0 | 0.0071 | 0 |" in text  # table 4.1 layout, base point left out
+    assert ("**Missed targets:** edmd 'C' worst TP RMSE 7.10 mm (target ≤ 5 mm); deep tip never within 1 cm "
+            "(target ≤ 0.5 s; final error 20.00 mm).") in text
     assert "| 1 |" not in text
 
 

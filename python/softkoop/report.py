@@ -154,6 +154,26 @@ def _model_section(name: str, m: Mapping) -> list[str]:
     return out
 
 
+def _missed_targets(metrics: Mapping, models) -> list[str]:
+    """One phrase per missed arm target, with the measured figure (the report never hides one)."""
+    out = []
+    for m in models:
+        for letter, sc in metrics[m].get("shape_control", {}).items():
+            w = sc.get("worst_rmse_m")
+            if w is None or w > TARGETS["worst_rmse_m"]:
+                out.append(f"{m} '{letter}' worst TP RMSE {_mm(w)} (target ≤ 5 mm)")
+        tip = metrics[m].get("tip")
+        if tip:
+            t1 = tip.get("time_to_1cm_s")
+            if t1 is None or t1 > TARGETS["tip_time_to_1cm_s"]:
+                when = "never within 1 cm" if t1 is None else f"within 1 cm after {_s(t1)}"
+                out.append(f"{m} tip {when} (target ≤ 0.5 s; final error {_mm(tip.get('final_error_m'))})")
+    wall = metrics.get("wall_s")
+    if metrics.get("job", "arm") == "arm" and wall is not None and wall > 300.0:
+        out.append(f"wall time {wall:.0f} s (target ≤ 5 min)")
+    return out
+
+
 def render_report(metrics: Mapping, *, figures: Mapping[str, str] | None = None, title: str = "softkoop run") -> str:
     """The run's Markdown report: targets vs measured vs thesis, per model, then figures."""
     lines = [f"# {title}", ""]
@@ -179,6 +199,9 @@ def render_report(metrics: Mapping, *, figures: Mapping[str, str] | None = None,
     if grid:
         for shape, g in grid.get("shapes", {}).items():
             lines.append(f"| grid {shape} steady RMSE | ≤ 1 % edge | < 3 % | {g.get('rmse_percent', float('nan')):.3g} % |")
+    if metrics.get("job", "arm") == "arm":
+        missed = _missed_targets(metrics, models)
+        lines += ["", "**Missed targets:** " + ("; ".join(missed) if missed else "none") + "."]
     lines += ["", f"Wall time: {metrics.get('wall_s', float('nan')):.1f} s "
               f"(stages: {', '.join(f'{k} {v:.1f} s' for k, v in metrics.get('stage_s', {}).items())}).", ""]
     refs = metrics.get("references", {})
