@@ -2,7 +2,8 @@
 
 For T = 1, 10, ..., 100 000 sample intervals (Ts = 0.01 s; one physics sample = 100 steps of
 dt = 1e-4 s on the 20-element thesis arm): wall time of
-  * koopman  : LinearModel.simulate (C++ rollout, N = 47) of T steps, median of repeats;
+  * koopman  : LinearModel.simulate (C++ rollout, N = 47) of T steps, median of repeats
+               (for T = 1 also LinearModel.step, the one-step call, as ``t_koopman_step_s``);
   * physics  : softkoop.rod RodModel.simulate of T sample intervals (measured up to
                --max-physics, beyond that per-sample time x T, flagged "extrapolated");
   * pyelastica: PyElastica 1.0.0 on the same arm (the rod team's reference builder), per-step
@@ -28,12 +29,15 @@ from softkoop.edmd import EDMD
 MACHINE = f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores (shared)"
 
 
-def median_time(fn, repeats):
+def median_time(fn, repeats, number=1):
+    """Median over `repeats` of the mean time of `number` back-to-back calls (timeit style:
+    microsecond calls are timed in loops so the clock reads do not dominate)."""
     ts = []
     for _ in range(repeats):
         t = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t)
+        for _ in range(number):
+            fn()
+        ts.append((time.perf_counter() - t) / number)
     return statistics.median(ts)
 
 
@@ -84,7 +88,8 @@ def main():
     for T in [1, 10, 100, 1000, 10000, 100000]:
         Uk = np.repeat(u_scaled[None], T, axis=0)
         rep = 200 if T <= 100 else (20 if T <= 10000 else 5)
-        t_k = median_time(lambda: model.simulate(z0, Uk), rep)
+        inner = 100 if T <= 10 else 1
+        t_k = median_time(lambda: model.simulate(z0, Uk), rep, inner)
         Up = np.repeat(Us[0][:1], T, axis=0)
         if T <= args.max_physics:
             t_p = median_time(lambda: arm.simulate(Up), 5 if T <= 10 else (3 if T <= 100 else 1))
@@ -96,7 +101,11 @@ def main():
         line = {"case": f"T={T}", "steps": T, "t_koopman_s": t_k, "t_physics_s": t_p,
                 "physics_extrapolated": extrap, "ratio": t_p / t_k,
                 "koopman_us_per_step": 1e6 * t_k / T, "machine": MACHINE,
-                "thesis_ratio": 12}
+                "loadavg_1min": os.getloadavg()[0], "thesis_ratio": 12}
+        if T == 1:
+            t_s = median_time(lambda: model.step(z0, u_scaled), rep, inner)
+            line["t_koopman_step_s"] = t_s
+            line["ratio_step"] = t_p / t_s
         if pe_step is not None:
             line["t_pyelastica_s"] = pe_step * 100 * T
             line["pyelastica_extrapolated"] = True

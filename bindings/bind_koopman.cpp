@@ -76,6 +76,45 @@ py::array_t<double> rowmajor_out(Index rows, Index cols) {
   return py::array_t<double>({static_cast<py::ssize_t>(rows), static_cast<py::ssize_t>(cols)});
 }
 
+// A C-contiguous native float64 ndarray, tested at C level (PyArray_Check, EquivTypes, flags)
+// without the Python attribute look-ups of check_array: a single-step rollout costs ~1 us, so
+// per-call argument handling dominates it.
+bool is_f64_c(const py::handle& h) {
+  return py::isinstance<py::array_t<double, py::array::c_style>>(h);
+}
+
+// Shape check for an array known to be float64: 1-D of `rows` (cols < 0) or 2-D with `cols`
+// columns; the message matches the Python layer's ("U: expected shape (T, 3), got (4, 2)").
+void check_shape_fast(const py::array& a, const char* name, Index rows, Index cols) {
+  const bool ok = cols < 0 ? (a.ndim() == 1 && a.shape(0) == rows)
+                           : (a.ndim() == 2 && a.shape(1) == cols);
+  if (ok) return;
+  std::ostringstream os;
+  os << name << ": expected shape ";
+  if (cols < 0) os << "(" << rows << ",)";
+  else os << "(T, " << cols << ")";
+  os << ", got " << shape_str(a);
+  throw InvalidArgument(os.str());
+}
+
+// Below this many multiply-adds a rollout finishes in microseconds: releasing and re-taking
+// the GIL would cost more than it frees.
+constexpr Index kGilFreeWork = 1 << 16;
+
+// Checked, contiguous float64 z0 (N,), U (T, m) -> Y (T+1, p).
+py::array_t<double> rollout(const LinearRollout& r, const py::array& z0, const py::array& U) {
+  const Index T = U.shape(0), N = r.n_state();
+  const auto* z = static_cast<const double*>(z0.data());
+  const auto* u = static_cast<const double*>(U.data());
+  require_finite_buffer(z, 1, N, "z0");
+  require_finite_buffer(u, T, r.n_inputs(), "U");
+  auto out = rowmajor_out(T + 1, r.n_outputs());
+  double* y = out.mutable_data();
+  if (T * N * (N + r.n_inputs()) < kGilFreeWork) r.simulate(z, u, T, y);
+  else without_gil([&] { r.simulate(z, u, T, y); });
+  return out;
+}
+
 void bind_koopman(py::module_& root) {
   py::module_ m = root.def_submodule("koopman", "EDMD with control and delays, online RLS, rollouts.");
 
@@ -212,20 +251,49 @@ void bind_koopman(py::module_& root) {
            }),
            py::arg("A"), py::arg("B"), py::arg("C"))
       .def_property_readonly("output_is_selection", &LinearRollout::output_is_selection)
+      .def_property_readonly("n_copy_rows", &LinearRollout::n_copy_rows)
       .def(
           "simulate",
           [](const LinearRollout& r, const py::array& z0, const py::array& U) {
             check_array(z0, "z0", {static_cast<py::ssize_t>(r.n_state())});
-            auto Um = row_map(U, "U", r.n_inputs());
+            row_map(U, "U", r.n_inputs());
             if (!(z0.flags() & py::array::c_style)) throw InvalidArgument("z0: must be contiguous");
-            require_finite_buffer(static_cast<const double*>(z0.data()), 1, r.n_state(), "z0");
-            require_finite_buffer(Um.data(), Um.rows(), Um.cols(), "U");
-            auto out = rowmajor_out(Um.rows() + 1, r.n_outputs());
-            double* y = out.mutable_data();
-            without_gil([&] { r.simulate(static_cast<const double*>(z0.data()), Um.data(), Um.rows(), y); });
-            return out;
+            return rollout(r, z0, U);
           },
           py::arg("z0"), py::arg("U"), "z0 (N,), U (T, m) -> Y (T+1, p).")
+      .def(
+          "simulate_ready",
+          [](const LinearRollout& r, const py::handle& z0, const py::handle& U) -> py::object {
+            // The lean path of LinearModel.simulate: None unless both arguments are already
+            // C-contiguous float64 ndarrays (the caller then converts and calls simulate);
+            // shapes and finiteness are still checked and raise ValueError.
+            if (!is_f64_c(z0) || !is_f64_c(U)) return py::none();
+            auto z = py::reinterpret_borrow<py::array>(z0);
+            auto u = py::reinterpret_borrow<py::array>(U);
+            check_shape_fast(z, "z0", r.n_state(), -1);
+            check_shape_fast(u, "U", -1, r.n_inputs());
+            return rollout(r, z, u);
+          },
+          py::arg("z0"), py::arg("U"),
+          "simulate(z0, U) if both are C-contiguous float64 arrays, else None (no conversion).")
+      .def(
+          "step_ready",
+          [](const LinearRollout& r, const py::handle& z0, const py::handle& u0) -> py::object {
+            if (!is_f64_c(z0) || !is_f64_c(u0)) return py::none();
+            auto z = py::reinterpret_borrow<py::array>(z0);
+            auto u = py::reinterpret_borrow<py::array>(u0);
+            check_shape_fast(z, "z", r.n_state(), -1);
+            check_shape_fast(u, "u", r.n_inputs(), -1);
+            const auto* zp = static_cast<const double*>(z.data());
+            const auto* up = static_cast<const double*>(u.data());
+            require_finite_buffer(zp, 1, r.n_state(), "z");
+            require_finite_buffer(up, 1, r.n_inputs(), "u");
+            py::array_t<double> out(static_cast<py::ssize_t>(r.n_state()));
+            r.step(zp, up, out.mutable_data());
+            return std::move(out);
+          },
+          py::arg("z"), py::arg("u"),
+          "A z + B u for C-contiguous float64 z (N,), u (m,); None for other argument types.")
       .def(
           "simulate_batch",
           [](const LinearRollout& r, const py::array& Z0, const py::array& U, int threads) {

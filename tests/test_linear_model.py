@@ -26,7 +26,7 @@ def random_model():
     return LinearModel(A, rng.normal(size=(N, m)), rng.normal(size=(p, N)))
 
 
-@pytest.mark.parametrize("T", [0, 1, 300, 700])  # crosses the 256-step input block
+@pytest.mark.parametrize("T", [0, 1, 8, 9, 300, 700])  # short path (<= 8), 256-step blocks
 def test_simulate_matches_numpy(random_model, T):
     rng = np.random.default_rng(T)
     z0 = rng.normal(size=random_model.n_state)
@@ -81,6 +81,55 @@ def test_bad_input_messages(random_model):
         LinearModel(np.zeros((3, 4)), np.zeros((3, 1)), np.zeros((1, 3)))
     with pytest.raises(ValueError, match="no lift"):
         random_model.lift_history(np.zeros((1, 4)), np.zeros((0, 3)))
+
+
+def test_step_is_one_rollout_step_and_checks_input(random_model):
+    rng = np.random.default_rng(5)
+    z = rng.normal(size=random_model.n_state)
+    u = rng.uniform(-1, 1, random_model.n_inputs)
+    zn = random_model.step(z, u)
+    np.testing.assert_allclose(zn, random_model.A @ z + random_model.B @ u, rtol=1e-13, atol=1e-14)
+    np.testing.assert_allclose(random_model.C @ zn, random_model.simulate(z, u[None])[1], rtol=1e-13)
+    np.testing.assert_array_equal(random_model.step(z.tolist(), u.tolist()), zn)  # converted path
+    with pytest.raises(ValueError, match=r"z: expected shape \(9,\)"):
+        random_model.step(np.zeros(8), u)
+    with pytest.raises(ValueError, match=r"u: expected shape \(3,\)"):
+        random_model.step(z, np.zeros((1, 3)))
+    with pytest.raises(ValueError, match=r"u: expected shape \(3"):
+        random_model.step(z, [0.0, 1.0])
+    with pytest.raises(ValueError, match="z: contains NaN"):
+        random_model.step(np.full(9, np.nan), u)
+    with pytest.raises(ValueError, match="u: contains NaN"):
+        random_model.step(z, [0.0, np.inf, 1.0])
+
+
+def test_simulate_converts_other_dtypes_and_layouts(random_model):
+    """Only C-contiguous float64 arrays take the lean path; the rest is converted, same result."""
+    rng = np.random.default_rng(6)
+    z0 = rng.normal(size=random_model.n_state)
+    U = rng.uniform(-1, 1, (12, random_model.n_inputs))
+    ref = random_model.simulate(z0, U)
+    Uf = np.asfortranarray(U)
+    assert not Uf.flags.c_contiguous
+    np.testing.assert_array_equal(random_model.simulate(z0, Uf), ref)
+    np.testing.assert_array_equal(random_model.simulate(z0, U.astype(np.float32).astype(np.float64)),
+                                  random_model.simulate(z0, U.astype(np.float32)))
+    np.testing.assert_array_equal(random_model.simulate(list(z0), U.tolist()), ref)
+    with pytest.raises(ValueError, match=r"z0: expected shape \(9,\)"):
+        random_model.simulate(np.zeros((9, 1)), U)  # lean path, wrong ndim
+    with pytest.raises(ValueError, match=r"U: expected shape \(T, 3\)"):
+        random_model.simulate(z0, np.zeros(3))
+
+
+def test_rollout_cache_follows_reassigned_matrices(random_model):
+    z0 = np.ones(random_model.n_state)
+    U = np.zeros((3, random_model.n_inputs))
+    before = random_model.simulate(z0, U)
+    random_model.A = random_model.A * 0.5
+    after = random_model.simulate(z0, U)
+    np.testing.assert_allclose(after, numpy_rollout(random_model.A, random_model.B, random_model.C, z0, U),
+                               rtol=1e-12)
+    assert not np.allclose(before, after)
 
 
 def test_matrices_are_read_only_copies():

@@ -198,3 +198,52 @@ TEST(KoopmanRollout, MatchesNaiveRecursion) {
   EXPECT_LT((r.final_state(z0.data(), U.data(), T) - z).norm(), 1e-10 * (1.0 + z.norm()));
   EXPECT_THROW(LinearRollout(MatX::Zero(3, 4), MatX::Zero(3, 1), MatX::Zero(1, 3)), InvalidArgument);
 }
+
+// Unit-vector rows of [A B] (structured EDMD shift/constant rows) are applied as copies; the
+// rollout must equal the plain recursion whether the learned rows are a prefix of the state
+// (degree 1) or scattered (monomial rows after the shift rows), for short and blocked T.
+TEST(KoopmanRollout, CopyRowsMatchNaiveRecursion) {
+  std::mt19937 gen(7);
+  std::normal_distribution<double> nd;
+  const Index N = 7, m = 2, p = 2;
+  for (bool prefix : {true, false}) {
+    MatX A = MatX::Zero(N, N), B = MatX::Zero(N, m), C = MatX::Zero(p, N);
+    // prefix: learned rows {0, 1, 2}, copies 3 <- z0, 4 <- u1, 5 <- z1, 6 <- z6;
+    // scattered: learned {0, 3, 5}, copies 1 <- z0, 2 <- z1, 4 <- u1, 6 <- z6
+    std::vector<Index> learned = prefix ? std::vector<Index>{0, 1, 2} : std::vector<Index>{0, 3, 5};
+    for (Index i : learned) {
+      for (Index j = 0; j < N; ++j) A(i, j) = 0.25 * nd(gen);
+      for (Index j = 0; j < m; ++j) B(i, j) = nd(gen);
+    }
+    if (prefix) {
+      A(3, 0) = 1.0; B(4, 1) = 1.0; A(5, 1) = 1.0; A(6, 6) = 1.0;
+    } else {
+      A(1, 0) = 1.0; A(2, 1) = 1.0; B(4, 1) = 1.0; A(6, 6) = 1.0;
+    }
+    C(0, 0) = 1.0;
+    C(1, 3) = 1.0;
+    LinearRollout r(A, B, C);
+    EXPECT_EQ(r.n_copy_rows(), 4);
+    EXPECT_TRUE(r.output_is_selection());
+    for (Index T : {1, 5, 9, 300}) {
+      RowMatX U(T, m);
+      for (Index i = 0; i < T * m; ++i) U.data()[i] = nd(gen);
+      VecX z0(N);
+      for (Index i = 0; i < N; ++i) z0[i] = nd(gen);
+      RowMatX Y(T + 1, p);
+      r.simulate(z0.data(), U.data(), T, Y.data());
+      VecX z = z0;
+      double err = (Y.row(0).transpose() - C * z).norm();
+      for (Index k = 0; k < T; ++k) {
+        VecX zn(N);
+        r.step(z.data(), U.data() + k * m, zn.data());
+        VecX ref = A * z + B * U.row(k).transpose();
+        err = std::max(err, (zn - ref).norm() / (1.0 + ref.norm()));
+        z = ref;
+        err = std::max(err, (Y.row(k + 1).transpose() - C * z).norm() / (1.0 + z.norm()));
+      }
+      EXPECT_LT(err, 1e-12) << "prefix " << prefix << " T " << T;
+      EXPECT_LT((r.final_state(z0.data(), U.data(), T) - z).norm(), 1e-10 * (1.0 + z.norm()));
+    }
+  }
+}

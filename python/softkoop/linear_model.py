@@ -145,12 +145,6 @@ class DictionaryLift:
                 f"degree={d.degree}, rbf={d.rbf!r}, N={d.n_features})")
 
 
-def _ready(x, ndim: int) -> bool:
-    """Already a C-contiguous float64 ndarray of this ndim (no conversion needed)."""
-    return (type(x) is np.ndarray and x.dtype == np.float64 and x.ndim == ndim
-            and x.flags.c_contiguous)
-
-
 def _frozen(a: np.ndarray) -> np.ndarray:
     a = np.array(a, dtype=np.float64, copy=True, order="C")
     a.setflags(write=False)
@@ -203,8 +197,7 @@ class LinearModel:
         if isinstance(lift, DictionaryLift) and lift.delays != self.n_delays:
             raise ValueError(f"n_delays: {n_delays} does not match the lift's delays {lift.delays}")
         self.info = dict(info or {})
-        self._rollout = None
-        self._rollout_key = None
+        self._rollout = None  # (A, B, C, LinearRollout) cache
 
     @property
     def n_state(self) -> int:
@@ -222,23 +215,25 @@ class LinearModel:
         # The cached C++ rollout is rebuilt on demand after unpickling.
         state = dict(self.__dict__)
         state["_rollout"] = None
-        state["_rollout_key"] = None
         return state
 
     def __setstate__(self, state: dict) -> None:
         self.__dict__.update(state)
 
     def _core_rollout(self):
-        key = (id(self.A), id(self.B), id(self.C))
-        if self._rollout is None or self._rollout_key != key:
-            from softkoop import _core
+        # Keyed on the array objects themselves (they are read-only, so only a reassignment of
+        # A, B or C can make the cached rollout stale); `is` keeps the per-call cost tiny.
+        c = self._rollout
+        if c is not None and c[0] is self.A and c[1] is self.B and c[2] is self.C:
+            return c[3]
+        from softkoop import _core
 
-            self._rollout = _core.koopman.LinearRollout(
-                np.ascontiguousarray(self.A, dtype=np.float64),
-                np.ascontiguousarray(self.B, dtype=np.float64),
-                np.ascontiguousarray(self.C, dtype=np.float64))
-            self._rollout_key = key
-        return self._rollout
+        r = _core.koopman.LinearRollout(
+            np.ascontiguousarray(self.A, dtype=np.float64),
+            np.ascontiguousarray(self.B, dtype=np.float64),
+            np.ascontiguousarray(self.C, dtype=np.float64))
+        self._rollout = (self.A, self.B, self.C, r)
+        return r
 
     # -- lifting -------------------------------------------------------------------------
     def lift_history(self, y_hist, u_hist) -> np.ndarray:
@@ -277,18 +272,35 @@ class LinearModel:
     def simulate(self, z0, U) -> np.ndarray:
         """Roll the model out from z0 under scaled inputs U (T, m); returns scaled Y (T+1, p).
 
-        Row 0 is C z0; row k is C z_k after k steps. Runs in C++ with the GIL released.
+        Row 0 is C z0; row k is C z_k after k steps. Runs in C++ (the GIL is released for
+        long rollouts). C-contiguous float64 arrays go straight to C++, which checks their
+        shapes and finiteness (ValueError); anything else is converted first.
         """
-        if _ready(z0, 1) and _ready(U, 2):  # fast path: C++ checks shapes and finiteness
-            z, u = z0, U
-        else:
-            z = as_array(z0, "z0")
-            u = as_array(U, "U")
+        rollout = self._core_rollout()
+        y = rollout.simulate_ready(z0, U)
+        if y is not None:
+            return y
+        z = np.ascontiguousarray(as_array(z0, "z0"))
+        u = np.ascontiguousarray(as_array(U, "U"))
         if z.shape != (self.n_state,):
             raise ValueError(f"z0: expected shape ({self.n_state},), got {z.shape}")
         if u.ndim != 2 or u.shape[1] != self.n_inputs:
             raise ValueError(f"U: expected shape (T, {self.n_inputs}), got {u.shape}")
-        return self._core_rollout().simulate(z, u)
+        return rollout.simulate(z, u)
+
+    def step(self, z, u) -> np.ndarray:
+        """One step of the lifted model: ``A z + B u`` (scaled coordinates) -> (N,).
+
+        The lean call for step-by-step use; ``C @ z`` (or ``z[:p]`` for an EDMD model) is the
+        output. Checks as in :meth:`simulate`.
+        """
+        rollout = self._core_rollout()
+        zn = rollout.step_ready(z, u)
+        if zn is not None:
+            return zn
+        zz = np.ascontiguousarray(as_array(z, "z", shape=(self.n_state,)))
+        uu = np.ascontiguousarray(as_array(u, "u", shape=(self.n_inputs,)))
+        return rollout.step_ready(zz, uu)
 
     def simulate_batch(self, Z0, U, *, threads: int = 1) -> np.ndarray:
         """Batched rollouts: Z0 (B, N) and scaled U (B, T, m) -> scaled Y (B, T+1, p).

@@ -9,6 +9,15 @@ namespace softkoop::koopman {
 
 namespace {
 constexpr Index kBlock = 256;  // steps whose B u_k are formed by one GEMM
+constexpr Index kShort = 8;    // up to this many steps: plain per-step recursion
+}  // namespace
+
+void LinearRollout::write_output(const double* z, double* y) const {
+  const Index p = n_outputs();
+  if (!select_.empty())
+    for (Index i = 0; i < p; ++i) y[i] = z[select_[static_cast<size_t>(i)]];
+  else
+    Eigen::Map<VecX>(y, p).noalias() = C_ * Eigen::Map<const VecX>(z, n_state());
 }
 
 LinearRollout::LinearRollout(MatX A, MatX B, MatX C)
@@ -36,50 +45,119 @@ LinearRollout::LinearRollout(MatX A, MatX B, MatX C)
     sel.push_back(one);
   }
   if (static_cast<Index>(sel.size()) == C_.rows()) select_ = std::move(sel);
+
+  // Unit-vector rows of [A B]: exactly one entry 1.0 and all others 0.0 (copying is exact).
+  const Index N = A_.rows(), m = B_.cols();
+  for (Index i = 0; i < N; ++i) {
+    Index one = -1;
+    bool unit = true;
+    for (Index j = 0; j < N + m && unit; ++j) {
+      const double c = j < N ? A_(i, j) : B_(i, j - N);
+      if (c == 1.0 && one < 0) one = j;
+      else if (c != 0.0) unit = false;
+    }
+    if (unit && one >= 0) {
+      copy_dst_.push_back(i);
+      copy_src_.push_back(one);
+    } else {
+      if (dense_.size() != static_cast<size_t>(i) && dense_prefix_) dense_prefix_ = false;
+      dense_.push_back(i);
+    }
+  }
+  const Index nd = static_cast<Index>(dense_.size());
+  Ad_.resize(nd, N);
+  Bd_.resize(nd, m);
+  for (Index r = 0; r < nd; ++r) {
+    Ad_.row(r) = A_.row(dense_[static_cast<size_t>(r)]);
+    Bd_.row(r) = B_.row(dense_[static_cast<size_t>(r)]);
+  }
 }
 
 namespace {
 using RowMap = Eigen::Map<const RowMatX>;
-using RowMapMut = Eigen::Map<RowMatX>;
 }  // namespace
 
+void LinearRollout::finish_step(const double* z, const double* u, const double* dense,
+                                double* z_next) const {
+  const Index N = n_state();
+  if (!dense_prefix_)
+    for (size_t r = 0; r < dense_.size(); ++r) z_next[dense_[r]] = dense[r];
+  for (size_t c = 0; c < copy_dst_.size(); ++c) {
+    const Index j = copy_src_[c];
+    z_next[copy_dst_[c]] = j < N ? z[j] : u[j - N];
+  }
+}
+
+void LinearRollout::advance(const double* z, const double* u, double* z_next, double* work) const {
+  const Index N = n_state(), m = n_inputs(), nd = Ad_.rows();
+  double* dense = dense_prefix_ ? z_next : work;
+  if (nd > 0) {
+    Eigen::Map<VecX> d(dense, nd);
+    d.noalias() = Ad_ * Eigen::Map<const VecX>(z, N);
+    if (m > 0) d.noalias() += Bd_ * Eigen::Map<const VecX>(u, m);
+  }
+  finish_step(z, u, dense, z_next);
+}
+
+void LinearRollout::step(const double* z, const double* u, double* z_next) const {
+  if (dense_prefix_) {
+    advance(z, u, z_next, nullptr);
+  } else {
+    VecX work(Ad_.rows());
+    advance(z, u, z_next, work.data());
+  }
+}
+
 void LinearRollout::simulate(const double* z0, const double* U, Index T, double* Y) const {
-  const Index N = n_state(), m = n_inputs(), p = n_outputs();
-  VecX z = Eigen::Map<const VecX>(z0, N);
-  VecX zn(N);
-  MatX BU(N, std::min<Index>(kBlock, std::max<Index>(T, 1)));
-  auto output = [&](const VecX& s, Index k) {
-    double* y = Y + k * p;
-    if (!select_.empty())
-      for (Index i = 0; i < p; ++i) y[i] = s[select_[static_cast<size_t>(i)]];
-    else
-      Eigen::Map<VecX>(y, p).noalias() = C_ * s;
-  };
-  output(z, 0);
+  const Index N = n_state(), m = n_inputs(), p = n_outputs(), nd = Ad_.rows();
+  // Two state buffers swapped by pointer, plus scratch for the dense rows.
+  VecX buf(2 * N + nd);
+  double* cur = buf.data();
+  double* nxt = buf.data() + N;
+  double* work = buf.data() + 2 * N;
+  std::copy(z0, z0 + N, cur);
+  write_output(cur, Y);
+  if (T <= kShort) {
+    // Short rollouts (single MPC / Table 2.3 steps): per-step GEMV; the block GEMM below
+    // only pays off over many steps.
+    for (Index k = 0; k < T; ++k) {
+      advance(cur, U + k * m, nxt, work);
+      std::swap(cur, nxt);
+      write_output(cur, Y + (k + 1) * p);
+    }
+    return;
+  }
+  MatX BU(nd, std::min<Index>(kBlock, T));
   for (Index k0 = 0; k0 < T; k0 += kBlock) {
     const Index K = std::min(kBlock, T - k0);
-    if (m > 0)
-      BU.leftCols(K).noalias() = B_ * RowMap(U + k0 * m, K, m).transpose();
+    if (m > 0 && nd > 0)
+      BU.leftCols(K).noalias() = Bd_ * RowMap(U + k0 * m, K, m).transpose();
     else
       BU.leftCols(K).setZero();
     for (Index k = 0; k < K; ++k) {
-      zn = BU.col(k);
-      zn.noalias() += A_ * z;
-      z.swap(zn);
-      output(z, k0 + k + 1);
+      double* dense = dense_prefix_ ? nxt : work;
+      if (nd > 0) {
+        Eigen::Map<VecX> d(dense, nd);
+        d = BU.col(k);
+        d.noalias() += Ad_ * Eigen::Map<const VecX>(cur, N);
+      }
+      finish_step(cur, U + (k0 + k) * m, dense, nxt);
+      std::swap(cur, nxt);
+      write_output(cur, Y + (k0 + k + 1) * p);
     }
   }
 }
 
 VecX LinearRollout::final_state(const double* z0, const double* U, Index T) const {
   const Index N = n_state(), m = n_inputs();
-  VecX z = Eigen::Map<const VecX>(z0, N), zn(N);
+  VecX a = Eigen::Map<const VecX>(z0, N), b(N);
+  double* cur = a.data();
+  double* nxt = b.data();
   for (Index k = 0; k < T; ++k) {
-    zn.noalias() = A_ * z;
-    if (m > 0) zn.noalias() += B_ * Eigen::Map<const VecX>(U + k * m, m);
-    z.swap(zn);
+    step(cur, U + k * m, nxt);
+    std::swap(cur, nxt);
   }
-  return z;
+  return Eigen::Map<const VecX>(cur, N);
 }
 
 void LinearRollout::simulate_batch(const double* Z0, const double* U, Index batch, Index T,
