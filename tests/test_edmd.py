@@ -447,3 +447,33 @@ def test_simulation_layout_inputs_one_shorter_give_the_same_fit():
     np.testing.assert_array_equal(short.B_, padded.B_)
     with pytest.raises(ValueError, match="expected 41 rows \\(or 40\\)"):
         EDMD(delays=0).fit(Ys, [u[:-5] for u in Us])
+
+
+def _arm_set(scale, U, threads=2):
+    import softkoop.rod as rod
+
+    res = rod.simulate_batch(rod.soft_arm(torque_scale=scale), U, threads=threads, progress=False)
+    Y = np.asarray(res.y)
+    return [y for y in Y], [np.concatenate([u, u[-1:]]) for u in U]
+
+
+def test_arm_error_is_the_quadratic_axial_foreshortening():
+    """The diagnosis behind benchmarks/results/edmd.md §3 on a small arm data set: with d = 1,
+    degree 1 the bending-plane (x, y) prediction is near exact and the error sits in the axial
+    (z) coordinates, growing like amplitude^2 (a linear-dynamics / model-order limit would grow
+    like amplitude). Same inputs at both torque scales."""
+    rng = np.random.default_rng(11)
+    blocks = rng.uniform(-1, 1, (10, 7, 10))
+    U = np.repeat(blocks, 50, axis=1)[:, :300]  # piecewise, held 0.5 s, 3 s
+    errs, z_share = [], []
+    for scale in (0.5, 1.0):
+        Ys, Us = _arm_set(scale, U)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConditioningWarning)  # the clamped base is constant
+            est = EDMD(delays=1).fit(Ys[:8], Us[:8])
+        preds = est.predict(Ys[8:], Us[8:])
+        E = np.concatenate([(p - y)[2:] for p, y in zip(preds, Ys[8:])]).reshape(-1, 6, 3)
+        z_share.append(np.sum(E[..., 2] ** 2) / np.sum(E ** 2))
+        errs.append(est.score(Ys[8:], Us[8:]))
+    assert min(z_share) > 0.95, z_share
+    assert 3.3 < errs[1] / errs[0] < 4.7, errs  # quadratic: 4; linear: 2
