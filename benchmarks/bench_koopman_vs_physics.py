@@ -106,6 +106,16 @@ def main():
             t_s = median_time(lambda: model.step(z0, u_scaled), rep, inner)
             line["t_koopman_step_s"] = t_s
             line["ratio_step"] = t_p / t_s
+            # Closed-loop usage: each model call follows a physics sample (cold caches), one
+            # call per clock read, as the pipeline's timing table measures it.
+            cold = []
+            for _ in range(rep):
+                arm.simulate(Up)
+                t = time.perf_counter()
+                model.simulate(z0, Uk)
+                cold.append(time.perf_counter() - t)
+            line["t_koopman_cold_single_call_s"] = statistics.median(cold)
+            line["ratio_cold_single_call"] = t_p / statistics.median(cold)
         if pe_step is not None:
             line["t_pyelastica_s"] = pe_step * 100 * T
             line["pyelastica_extrapolated"] = True

@@ -183,7 +183,8 @@ class LinearModel:
         C = as_array(C, "C", ndim=2)
         if C.shape[1] != n:
             raise ValueError(f"C: expected {n} columns to match A {A.shape}, got shape {C.shape}")
-        self.A, self.B, self.C = _frozen(A), _frozen(B), _frozen(C)
+        self._rollout = None  # C++ LinearRollout, built on first use
+        self._A, self._B, self._C = _frozen(A), _frozen(B), _frozen(C)
         self.y_scaler = y_scaler or AffineScaler.identity(self.C.shape[0])
         self.u_scaler = u_scaler or AffineScaler.identity(self.B.shape[1])
         if self.y_scaler.size != self.n_outputs:
@@ -197,7 +198,6 @@ class LinearModel:
         if isinstance(lift, DictionaryLift) and lift.delays != self.n_delays:
             raise ValueError(f"n_delays: {n_delays} does not match the lift's delays {lift.delays}")
         self.info = dict(info or {})
-        self._rollout = None  # (A, B, C, LinearRollout) cache
 
     @property
     def n_state(self) -> int:
@@ -218,21 +218,48 @@ class LinearModel:
         return state
 
     def __setstate__(self, state: dict) -> None:
+        state = dict(state)
+        for k in ("A", "B", "C"):  # pickles written before A, B, C became properties
+            if k in state:
+                state["_" + k] = state.pop(k)
+        state.pop("_rollout_key", None)
+        state["_rollout"] = None
         self.__dict__.update(state)
 
-    def _core_rollout(self):
-        # Keyed on the array objects themselves (they are read-only, so only a reassignment of
-        # A, B or C can make the cached rollout stale); `is` keeps the per-call cost tiny.
-        c = self._rollout
-        if c is not None and c[0] is self.A and c[1] is self.B and c[2] is self.C:
-            return c[3]
-        from softkoop import _core
+    # A, B, C are read-only arrays; assigning a new one drops the cached C++ rollout.
+    @property
+    def A(self) -> np.ndarray:
+        return self._A
 
-        r = _core.koopman.LinearRollout(
-            np.ascontiguousarray(self.A, dtype=np.float64),
-            np.ascontiguousarray(self.B, dtype=np.float64),
-            np.ascontiguousarray(self.C, dtype=np.float64))
-        self._rollout = (self.A, self.B, self.C, r)
+    @A.setter
+    def A(self, value) -> None:
+        self._A = _frozen(as_array(value, "A", ndim=2))
+        self._rollout = None
+
+    @property
+    def B(self) -> np.ndarray:
+        return self._B
+
+    @B.setter
+    def B(self, value) -> None:
+        self._B = _frozen(as_array(value, "B", ndim=2))
+        self._rollout = None
+
+    @property
+    def C(self) -> np.ndarray:
+        return self._C
+
+    @C.setter
+    def C(self, value) -> None:
+        self._C = _frozen(as_array(value, "C", ndim=2))
+        self._rollout = None
+
+    def _core_rollout(self):
+        r = self._rollout
+        if r is None:
+            from softkoop import _core
+
+            r = self._rollout = _core.koopman.LinearRollout(self._A, self._B, self._C)
         return r
 
     # -- lifting -------------------------------------------------------------------------
@@ -276,7 +303,9 @@ class LinearModel:
         long rollouts). C-contiguous float64 arrays go straight to C++, which checks their
         shapes and finiteness (ValueError); anything else is converted first.
         """
-        rollout = self._core_rollout()
+        rollout = self._rollout
+        if rollout is None:
+            rollout = self._core_rollout()
         y = rollout.simulate_ready(z0, U)
         if y is not None:
             return y
@@ -294,7 +323,9 @@ class LinearModel:
         The lean call for step-by-step use; ``C @ z`` (or ``z[:p]`` for an EDMD model) is the
         output. Checks as in :meth:`simulate`.
         """
-        rollout = self._core_rollout()
+        rollout = self._rollout
+        if rollout is None:
+            rollout = self._core_rollout()
         zn = rollout.step_ready(z, u)
         if zn is not None:
             return zn
