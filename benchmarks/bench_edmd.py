@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import time
 
@@ -77,7 +78,8 @@ def run_case(name, Ys, Us, repeats, ref_repeats):
     V, W, _, _ = regression(free, Ys, Us)
     base = {"case": name, "n_pairs": int(V.shape[0]), "N": int(free.n_features_),
             "n_regressors": int(V.shape[1]), "solver_used": free.fit_info_["solver_used"],
-            "machine": f"{platform.processor() or platform.machine()}, 2 cores shared"}
+            "machine": f"{platform.processor() or platform.machine()}, 2 cores shared",
+            "loadavg_1min": os.getloadavg()[0]}
     t_np, X = median_time(lambda: np.linalg.lstsq(V, W, rcond=None)[0], ref_repeats)
     rel = float(np.linalg.norm(K_ours - X.T) / np.linalg.norm(X))
     print(json.dumps({**base, "method": "numpy.linalg.lstsq (free fit)", "t_ours_s": t_ours,
