@@ -187,9 +187,9 @@ VARIANTS = [  # (name, training set, EDMD keyword arguments, inside the issue's 
 ]
 
 
-def variant_cases(scale, D, more, skip):
+def variant_cases(scale, D, more, skip, only=()):
     for name, tr, kw, in_class in VARIANTS:
-        if any(s in name for s in skip):
+        if any(s in name for s in skip) or (only and name not in only):
             continue
         Ytr, Utr = (D["str"][0] + more[0], D["str"][1] + more[1]) if tr == "more" else D[tr]
         est, info = fit(Ytr, Utr, **kw)
@@ -233,6 +233,8 @@ def main():
     ap.add_argument("--variants-at", type=float, nargs="*", default=[3, 40, 80])
     ap.add_argument("--skip-variants", nargs="*", default=[],
                     help="skip variants whose name contains one of these strings")
+    ap.add_argument("--only-variants", nargs="*", default=[],
+                    help="run only the variants with exactly these names")
     ap.add_argument("--grid-forces", type=float, nargs="*", default=[10, 100],
                     help="2x2 grid force scales [N] (preset 10)")
     ap.add_argument("--cache", default=os.path.join("runs", "edmd_accuracy"))
@@ -242,7 +244,7 @@ def main():
         scale_case(s, arm_data(s, args.cache, args.threads))
     for s in args.variants_at:
         variant_cases(s, arm_data(s, args.cache, args.threads), arm_more(s, args.cache, args.threads),
-                      args.skip_variants)
+                      args.skip_variants, args.only_variants)
     for f in args.grid_forces:
         grid_case(f, args.cache, args.threads)
 
