@@ -21,7 +21,9 @@ so the scales differ only in amplitude):
 * ``grid`` (``--grid-forces``): the 2x2 grid, 30 + 6 trajectories of 3 s, inputs held 0.3 s.
 
 Simulated data are cached as .npz under ``--cache`` (default runs/edmd_accuracy). One JSON line
-per case; thesis figures are quoted. Long: run under ``nice`` on a shared machine.
+per case; thesis figures are quoted. The full default run (all scales, variants incl. degree 2,
+grid forces) took ~40 min on the shared 2 cores, mostly simulation and the degree-2 fits; a
+quick look: ``--scales 1 3 --variants-at --grid-forces`` (~3 min). Run under ``nice``.
 Run: PYTHONPATH=python python benchmarks/edmd_arm_accuracy.py [--scales 1 3 40] [--grid-forces 10 100]
 """
 from __future__ import annotations
