@@ -269,7 +269,9 @@ def time_models(model, lm, steps, repeats: int = 5) -> dict:
     """Wall time of ``steps`` samples on the physics model vs the LinearModel (Table 2.3).
 
     Both advance the same number of 0.01 s samples from rest under random inputs; medians of
-    ``repeats``.
+    ``repeats``. A Koopman rollout of a few samples takes microseconds, below what one clock
+    read resolves reliably, so each of its repeats times a loop of calls lasting >= 2 ms and
+    reports the time per call (as benchmarks/bench_koopman_vs_physics.py does).
     """
     rng = np.random.default_rng(0)
     ph, ko = [], []
@@ -278,14 +280,18 @@ def time_models(model, lm, steps, repeats: int = 5) -> dict:
         U = rng.uniform(-1, 1, (int(n), m))
         Us = lm.u_scaler.transform(U)
         z0 = np.zeros(lm.n_state)
+        tic = time.perf_counter()
+        lm.simulate(z0, Us)
+        loops = int(min(10_000, max(1, 2e-3 // max(time.perf_counter() - tic, 1e-9))))
         tp, tk = [], []
         for _ in range(repeats):
             tic = time.perf_counter()
             model.simulate(U)
             tp.append(time.perf_counter() - tic)
             tic = time.perf_counter()
-            lm.simulate(z0, Us)
-            tk.append(time.perf_counter() - tic)
+            for _ in range(loops):
+                lm.simulate(z0, Us)
+            tk.append((time.perf_counter() - tic) / loops)
         ph.append(float(np.median(tp)))
         ko.append(float(np.median(tk)))
     return {"steps": [int(s) for s in steps], "physics_s": ph, "koopman_s": ko,
