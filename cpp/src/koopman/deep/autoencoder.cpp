@@ -1,5 +1,6 @@
 #include "softkoop/koopman/deep/autoencoder.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 #include <sstream>
@@ -144,9 +145,8 @@ void mlp_forward(const VecT<S>& theta, const std::vector<DenseLayer>& layers, co
     const DenseLayer& L = layers[l];
     MatT<S>& a = acts[l + 1];
     a.resize(L.out, x.cols());
-    k.gemm(false, false, L.out, x.cols(), L.in, theta.data() + L.w_offset, L.out, acts[l].data(),
-           L.in, a.data(), L.out, false);
-    k.bias_activate(L.activation, a.data(), L.out, x.cols(), theta.data() + L.b_offset);
+    k.dense_forward(L.activation, L.out, x.cols(), L.in, theta.data() + L.w_offset, L.out,
+                    acts[l].data(), L.in, theta.data() + L.b_offset, a.data(), L.out);
   }
 }
 
@@ -156,20 +156,37 @@ void mlp_backward(const VecT<S>& theta, const std::vector<DenseLayer>& layers,
                   bool need_input_grad) {
   const auto& k = kernels::table<S>();
   const Index n = g.cols();
-  MatT<S> g_in;
+  if (layers.empty()) return;
+  // Input gradients of the hidden layers ping-pong between two per-thread buffers sized for
+  // the widest layer, so steady-state training does not allocate; only the last one is copied
+  // back into g.
+  static thread_local VecT<S> buffers[2];
+  Index widest = 0;
+  for (const auto& L : layers) widest = std::max(widest, L.in);
+  for (auto& b : buffers)
+    if (b.size() < widest * n) b.resize(widest * n);
+  // ∂L/∂(W x + b) of the top layer; the lower layers get theirs from the fused input-gradient
+  // pass of the layer above.
+  k.activation_backward(layers.back().activation, g.data(), acts.back().data(), g.size());
+  const S* gl = g.data();  // ∂L/∂(W x + b) of layer l
+  int next = 0;
   for (std::size_t l = layers.size(); l-- > 0;) {
     const DenseLayer& L = layers[l];
-    k.activation_backward(L.activation, g.data(), acts[l + 1].data(), g.size());  // ∂L/∂(Wx+b)
-    k.gemm(false, true, L.out, L.in, n, g.data(), L.out, acts[l].data(), L.in,
+    k.gemm(false, true, L.out, L.in, n, gl, L.out, acts[l].data(), L.in,
            grad.data() + L.w_offset, L.out, true);  // ∂W += g xᵀ
-    Eigen::Map<VecT<S>>(grad.data() + L.b_offset, L.out).noalias() += g.rowwise().sum();
+    Eigen::Map<VecT<S>>(grad.data() + L.b_offset, L.out).noalias() +=
+        Eigen::Map<const MatT<S>>(gl, L.out, n).rowwise().sum();
     if (l > 0 || need_input_grad) {
-      g_in.resize(L.in, n);
-      k.gemm(true, false, L.in, n, L.out, theta.data() + L.w_offset, L.out, g.data(), L.out,
-             g_in.data(), L.in, false);  // ∂x = Wᵀ g
-      g.swap(g_in);
+      // ∂x = Wᵀ g, times f' of the layer below (whose output x is): its pre-activation grad.
+      const Activation below = l > 0 ? layers[l - 1].activation : Activation::Identity;
+      S* dst = buffers[next].data();
+      k.dense_input_grad(below, L.in, n, L.out, theta.data() + L.w_offset, L.out, gl, L.out,
+                         acts[l].data(), L.in, dst, L.in);
+      gl = dst;
+      next ^= 1;
     }
   }
+  if (need_input_grad) g = Eigen::Map<const MatT<S>>(gl, layers.front().in, n);
 }
 
 template class KoopmanAutoencoder<float>;

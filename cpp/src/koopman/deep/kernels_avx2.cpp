@@ -13,6 +13,9 @@
 #if defined(__GNUC__) && !defined(__clang__) && (defined(__x86_64__) || defined(__i386__)) && \
     !defined(__AVX2__)
 #pragma GCC target("avx,avx2,fma,sse3,ssse3,sse4.1,sse4.2,popcnt")
+// Packets returned by value between functions of this unit only (never across its interface,
+// which takes and returns scalars and pointers): the ABI note does not apply.
+#pragma GCC diagnostic ignored "-Wpsabi"
 #define __AVX__ 1
 #define __AVX2__ 1
 #define __FMA__ 1

@@ -9,8 +9,13 @@
 #if defined(__GNUC__) && !defined(__clang__) && (defined(__x86_64__) || defined(__i386__)) && \
     !defined(__AVX512F__)
 #pragma GCC target("avx,avx2,fma,sse3,ssse3,sse4.1,sse4.2,popcnt,avx512f,avx512dq,avx512vl,avx512bw")
-// GCC 12 reports a false positive inside its own avx512fintrin.h (_mm512_extractf64x4_pd).
+// GCC 12 reports false positives inside its own avx512fintrin.h (_mm512_extractf64x4_pd, and
+// the _mm512_undefined_pd() pass-through operand of min/max/roundscale).
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#pragma GCC diagnostic ignored "-Wuninitialized"
+// Packets returned by value between functions of this unit only (never across its interface,
+// which takes and returns scalars and pointers): the ABI note does not apply.
+#pragma GCC diagnostic ignored "-Wpsabi"
 #define __AVX__ 1
 #define __AVX2__ 1
 #define __FMA__ 1

@@ -1,6 +1,8 @@
 #pragma once
 // Dense kernels of the autoencoder on raw column-major buffers: GEMM, bias + activation,
-// activation backward. Three builds of the same Eigen code exist: a portable one (the
+// activation backward, and the fused forward / input-gradient passes of a dense layer
+// (register-blocked GEMM with the element-wise work in its epilogue, kernels_gemm.hpp).
+// Three builds of the same Eigen code exist: a portable one (the
 // project's default flags), one for AVX2 + FMA and one for AVX-512; `table<S>()` picks the
 // widest one the CPU supports (checked once at run time), so the library stays portable while
 // training gets the vector width of the machine. SOFTKOOP_DEEP_ISA=generic | avx2 in the
@@ -24,6 +26,15 @@ struct Table {
   void (*bias_activate)(Activation act, S* a, Index rows, Index cols, const S* bias);
   /// g ⊙= f'(x), given the outputs a = f(x) (both `size` contiguous entries).
   void (*activation_backward)(Activation act, S* g, const S* a, Index size);
+  /// Forward pass of a dense layer, fused: out (m × n) = f(W X + b 1ᵀ) with W (m × k), X
+  /// (k × n), b (m); equal to gemm followed by bias_activate.
+  void (*dense_forward)(Activation act, Index m, Index n, Index k, const S* W, Index ldw,
+                        const S* X, Index ldx, const S* bias, S* out, Index ldo);
+  /// Input gradient of a dense layer, fused with the activation derivative of the layer
+  /// below: out (m × n) = (Wᵀ G) ⊙ f'(x) given a = f(x) (m × n, lda), W (k × m), G (k × n);
+  /// equal to gemm(ta) followed by activation_backward. act = Identity: out = Wᵀ G.
+  void (*dense_input_grad)(Activation act, Index m, Index n, Index k, const S* W, Index ldw,
+                           const S* G, Index ldg, const S* a, Index lda, S* out, Index ldo);
   const char* isa;
 };
 
