@@ -4,6 +4,8 @@
 // multiple of the register block, k and m spanning several cache blocks).
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <random>
 #include <string>
 #include <vector>
@@ -170,3 +172,33 @@ void check_fused(double tol) {
 TEST(DeepKernelsFused, EqualTheUnfusedSequenceDouble) { check_fused<double>(1e-14); }
 
 TEST(DeepKernelsFused, EqualTheUnfusedSequenceFloat) { check_fused<float>(1e-6); }
+
+TEST(DeepKernelsActivation, AccurateOverTheWholeRangeInEveryBuild) {
+  // ELU and tanh against the C library over [−800, 800] (including the saturated ends and a
+  // dense sampling around 0), in every ISA build: absolute error within a few ulps of 1.
+  std::vector<double> x;
+  for (double v = -800; v <= 800; v += 0.37) x.push_back(v);
+  for (double v = -3; v <= 3; v += 1.0 / 1024) x.push_back(v);
+  for (double v : {0.0, -0.0, 1e-300, -1e-300, 1e-9, -1e-9, 708.5, -708.5, 709.5, -745.5})
+    x.push_back(v);
+  const Index n = static_cast<Index>(x.size());
+  const double zero_bias = 0;
+  for (const auto* t : available_tables<double>()) {
+    for (Activation act : {Activation::Elu, Activation::Tanh}) {
+      std::vector<double> y = x;
+      // One row per value (bias broadcast along columns) exercises the tail packets too.
+      t->bias_activate(act, y.data(), 1, n, &zero_bias);
+      double worst = 0;
+      for (Index i = 0; i < n; ++i) {
+        const double v = x[static_cast<std::size_t>(i)];
+        const double want = act == Activation::Elu ? (v > 0 ? v : std::expm1(v)) : std::tanh(v);
+        const double err = std::abs(y[static_cast<std::size_t>(i)] - want) / std::max(1.0, std::abs(want));
+        worst = std::max(worst, err);
+        if (act == Activation::Elu && v > 0) {
+          EXPECT_EQ(y[static_cast<std::size_t>(i)], v);
+        }
+      }
+      EXPECT_LE(worst, 4.5e-16) << t->isa << " " << activation_name(act);
+    }
+  }
+}

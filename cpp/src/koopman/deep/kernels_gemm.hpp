@@ -55,55 +55,86 @@ struct BView {
   const S* at(Index p, Index j) const { return Trans ? b + p * ld + j : b + p + j * ld; }
 };
 
+// The first `count` (0 < count < P) entries of a packet, for the rows of C past its last whole
+// packet: masked loads / stores where the ISA has them, a bounce buffer otherwise. Loaded
+// lanes past `count` are zero.
+template <class S>
+inline Packet<S> load_partial(const S* src, Index count) {
+#if defined(EIGEN_VECTORIZE_AVX512)
+  if constexpr (sizeof(S) == 8) {
+    return _mm512_maskz_loadu_pd(static_cast<__mmask8>((1u << count) - 1), src);
+  } else {
+    return _mm512_maskz_loadu_ps(static_cast<__mmask16>((1u << count) - 1), src);
+  }
+#else
+  alignas(64) S tmp[kPacket<S>] = {};
+  for (Index r = 0; r < count; ++r) tmp[r] = src[r];
+  return Eigen::internal::pload<Packet<S>>(tmp);
+#endif
+}
+
+template <class S>
+inline void store_partial(S* dst, const Packet<S>& v, Index count) {
+#if defined(EIGEN_VECTORIZE_AVX512)
+  if constexpr (sizeof(S) == 8) {
+    _mm512_mask_storeu_pd(dst, static_cast<__mmask8>((1u << count) - 1), v);
+  } else {
+    _mm512_mask_storeu_ps(dst, static_cast<__mmask16>((1u << count) - 1), v);
+  }
+#else
+  alignas(64) S tmp[kPacket<S>];
+  Eigen::internal::pstore(tmp, v);
+  for (Index r = 0; r < count; ++r) dst[r] = tmp[r];
+#endif
+}
+
 // One MR × NR block: acc = Σ_p Ã(:, p) B(p, j); then C = acc (first slice without
-// accumulate) or C += acc. `rows` ≤ MR and NRv ≤ NR valid rows / columns of C.
+// accumulate) or C += acc. `rows` ≤ MR and NRv ≤ NR valid rows / columns of C. The loops over
+// MP and NRv are unrolled so that the accumulators live in registers.
 template <class S, int MP, int NRv, bool TransB>
 inline void micro_kernel(Index kc, const S* __restrict a, Index a_step, const BView<S, TransB>& bv,
                          Index p0, Index j0, S* __restrict c, Index ldc, Index rows,
                          bool add_to_c) {
+  namespace ei = Eigen::internal;
   using Pk = Packet<S>;
   constexpr int P = kPacket<S>;
   Pk acc[MP][NRv];
+#pragma GCC unroll 8
   for (int i = 0; i < MP; ++i)
-    for (int j = 0; j < NRv; ++j) acc[i][j] = Eigen::internal::pset1<Pk>(S(0));
-  if (TransB) {
-    // op(B)(p, j0 + j) = b[(p0 + p) ld + j0 + j]: NR consecutive values per p.
-    const S* bp = bv.at(p0, j0);
-    const Index ld = bv.ld;
-    for (Index p = 0; p < kc; ++p, a += a_step, bp += ld) {
-      Pk av[MP];
-      for (int i = 0; i < MP; ++i) av[i] = Eigen::internal::ploadu<Pk>(a + i * P);
-      for (int j = 0; j < NRv; ++j) {
-        const Pk bj = Eigen::internal::pset1<Pk>(bp[j]);
-        for (int i = 0; i < MP; ++i) acc[i][j] = Eigen::internal::pmadd(av[i], bj, acc[i][j]);
-      }
-    }
-  } else {
-    // op(B)(p, j0 + j) = b[p0 + p + (j0 + j) ld]: NR columns walked in step.
-    const S* bp = bv.at(p0, j0);
-    const Index ld = bv.ld;
-    for (Index p = 0; p < kc; ++p, a += a_step, ++bp) {
-      Pk av[MP];
-      for (int i = 0; i < MP; ++i) av[i] = Eigen::internal::ploadu<Pk>(a + i * P);
-      for (int j = 0; j < NRv; ++j) {
-        const Pk bj = Eigen::internal::pset1<Pk>(bp[j * ld]);
-        for (int i = 0; i < MP; ++i) acc[i][j] = Eigen::internal::pmadd(av[i], bj, acc[i][j]);
-      }
+#pragma GCC unroll 8
+    for (int j = 0; j < NRv; ++j) acc[i][j] = ei::pset1<Pk>(S(0));
+  const S* bp = bv.at(p0, j0);
+  const Index ld = bv.ld;
+  // TransB: op(B)(p, j0 + j) = b[(p0 + p) ld + j0 + j], NR consecutive values per p;
+  // otherwise b[p0 + p + (j0 + j) ld], NR columns walked in step.
+  const Index b_step = TransB ? ld : 1;
+  const Index b_col = TransB ? 1 : ld;
+  for (Index p = 0; p < kc; ++p, a += a_step, bp += b_step) {
+    Pk av[MP];
+#pragma GCC unroll 8
+    for (int i = 0; i < MP; ++i) av[i] = ei::ploadu<Pk>(a + i * P);
+#pragma GCC unroll 8
+    for (int j = 0; j < NRv; ++j) {
+      const Pk bj = ei::pset1<Pk>(TransB ? bp[j] : bp[j * b_col]);
+#pragma GCC unroll 8
+      for (int i = 0; i < MP; ++i) acc[i][j] = ei::pmadd(av[i], bj, acc[i][j]);
     }
   }
-  const Index full = rows / P;  // complete packets of valid rows
+  const Index full = rows / P;  // complete packets of valid rows (MP, or MP − 1 and a tail)
   const Index tail = rows - full * P;
+#pragma GCC unroll 8
   for (int j = 0; j < NRv; ++j) {
     S* cj = c + j * ldc;
+#pragma GCC unroll 8
     for (int i = 0; i < MP; ++i) {
       if (i < full) {
         Pk v = acc[i][j];
-        if (add_to_c) v = Eigen::internal::padd(Eigen::internal::ploadu<Pk>(cj + i * P), v);
-        Eigen::internal::pstoreu(cj + i * P, v);
-      } else if (i == full && tail > 0) {
-        alignas(64) S tmp[P];
-        Eigen::internal::pstore(tmp, acc[i][j]);
-        for (Index r = 0; r < tail; ++r) cj[i * P + r] = add_to_c ? cj[i * P + r] + tmp[r] : tmp[r];
+        if (add_to_c) v = ei::padd(ei::ploadu<Pk>(cj + i * P), v);
+        ei::pstoreu(cj + i * P, v);
+      } else if (tail > 0) {  // i == full: the last, partial packet
+        Pk v = acc[i][j];
+        if (add_to_c) v = ei::padd(load_partial(cj + i * P, tail), v);
+        store_partial(cj + i * P, v, tail);
       }
     }
   }
@@ -251,16 +282,8 @@ inline void apply_block(S* c, Index ldc, Index rows, Index cols, const Op& op, c
     S* cj = c + j * ldc;
     for (Index i = 0; i < full; ++i)
       Eigen::internal::pstoreu(cj + i * P, op(Eigen::internal::ploadu<Pk>(cj + i * P), x.packet(i * P, j)));
-    if (tail) {
-      alignas(64) S tc[P] = {};
-      alignas(64) S tx[P] = {};
-      for (Index r = 0; r < tail; ++r) {
-        tc[r] = cj[full * P + r];
-        tx[r] = x.scalar(full * P + r, j);
-      }
-      Eigen::internal::pstore(tc, op(Eigen::internal::pload<Pk>(tc), Eigen::internal::pload<Pk>(tx)));
-      for (Index r = 0; r < tail; ++r) cj[full * P + r] = tc[r];
-    }
+    if (tail)
+      store_partial(cj + full * P, op(load_partial(cj + full * P, tail), x.partial(full * P, j, tail)), tail);
   }
 }
 

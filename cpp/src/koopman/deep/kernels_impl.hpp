@@ -45,63 +45,77 @@ void gemm_impl(bool ta, bool tb, Index m, Index n, Index k, const S* A, Index ld
   else c.noalias() = a.transpose() * b.transpose();
 }
 
-template <class S>
-void bias_activate_impl(Activation act, S* a, Index rows, Index cols, const S* bias) {
-  Eigen::Map<MatS<S>> x(a, rows, cols);
-  x.colwise() += Eigen::Map<const Eigen::Matrix<S, Eigen::Dynamic, 1>>(bias, rows);
-  if (act == Activation::Identity) return;
-  if (act == Activation::Relu) {
-    x = x.cwiseMax(S(0));
-    return;
-  }
-  // tanh and ELU run on a buffer allocated by this unit (aligned to its packet size): Eigen
-  // splits a loop into a scalar head up to the first aligned address and packets after it, and
-  // scalar and packet exp round differently, so working in place would make results depend on
-  // where the caller's buffer happens to be allocated. With the buffer they depend on the data
-  // only (bitwise reproducible training and resume).
-  using Arr = Eigen::Array<S, Eigen::Dynamic, 1>;
-  static thread_local Arr buf;
-  const Index size = rows * cols;
-  if (buf.size() < size) buf.resize(size);
-  auto v = buf.head(size);
-  v = Eigen::Map<const Arr>(a, size);
-  // Formulas use min/max/exp only: Eigen 3.4 vectorises neither select() nor double tanh and
-  // expm1, and these are the element-wise hot spots of training.
-  if (act == Activation::Tanh) {
-    if constexpr (std::is_same_v<S, float>) {
-      v = v.tanh();
-    } else {
-      // tanh x = 1 − 2 / (e^{2x} + 1): absolute error ~1 ulp of 1; ±1 exactly at overflow.
-      v = S(1) - S(2) / ((S(2) * v).exp() + S(1));
-    }
-  } else {
-    // ELU(x) = max(x, 0) + (e^{min(x, 0)} − 1): x for x > 0 (exactly), eˣ − 1 otherwise;
-    // its absolute error near 0 (half an ulp of 1) is that of expm1.
-    v = v.max(S(0)) + (v.min(S(0)).exp() - S(1));
-  }
-  Eigen::Map<Arr>(a, size) = v;
-}
-
-template <class S>
-void activation_backward_impl(Activation act, S* g, const S* a, Index size) {
-  Eigen::Map<Eigen::Array<S, Eigen::Dynamic, 1>> gv(g, size);
-  Eigen::Map<const Eigen::Array<S, Eigen::Dynamic, 1>> av(a, size);
-  switch (act) {
-    case Activation::Identity: return;
-    case Activation::Tanh: gv *= S(1) - av.square(); return;
-    case Activation::Elu: gv *= av.min(S(0)) + S(1); return;  // 1 for a > 0, eˣ = a + 1 else
-    case Activation::Relu: gv = (av > S(0)).select(gv, S(0)); return;
-  }
-}
-
 // ---- fused layer kernels: the element-wise work runs in the GEMM's epilogue, on each
 // register block of the output while it is in L1, instead of in separate passes over memory.
 
 template <class S>
 using Pk = gemm_detail::Packet<S>;
 
-// f(v) on a packet: the formulas of bias_activate_impl, written with the packet primitives
-// (the same operations in the same order).
+// e^x for a packet of doubles, |relative error| ≲ 1 ulp, for x in [−708, 709]; arguments
+// outside are clamped to it (so e^x saturates at ~2.2e−308 and ~8.2e307 instead of reaching 0
+// and inf — where it is used, ELU's e^x − 1 and tanh's 1 − 2 / (e^{2x} + 1), both round to
+// the same results either way). Why not Eigen's pexp: for double it spends ~28 cycles per
+// AVX-512 packet (its ldexp handles the full range in two steps), which made the ELU of the
+// hidden layers cost as much as their GEMM. Here: x = n ln2 + r with |r| ≤ ln2 / 2 (Cody–Waite
+// split of ln2), e^r by its Taylor polynomial of degree 13 (truncation < 5e−18), and 2^n put
+// into the exponent field directly (AVX-512: vscalefpd; AVX2 / SSE2: 64-bit integer add).
+template <class Pd>
+inline Pd exp_double(const Pd& x_in) {
+  namespace ei = Eigen::internal;
+#if defined(EIGEN_VECTORIZE_SSE2) || defined(EIGEN_VECTORIZE_AVX512)
+  const Pd x = ei::pmin(ei::pmax(x_in, ei::pset1<Pd>(-708.0)), ei::pset1<Pd>(709.0));
+  // kd = x log2(e) + 1.5·2^52 rounds x log2(e) to the nearest integer n, held in the low
+  // mantissa bits of kd; n = kd − 1.5·2^52 exactly.
+  const Pd shift = ei::pset1<Pd>(6755399441055744.0);
+  const Pd kd = ei::padd(ei::pmul(x, ei::pset1<Pd>(1.4426950408889634074)), shift);
+  const Pd n = ei::psub(kd, shift);
+  Pd r = ei::pmadd(n, ei::pset1<Pd>(-6.93147180369123816490e-01), x);  // ln2 high part
+  r = ei::pmadd(n, ei::pset1<Pd>(-1.90821492927058770002e-10), r);      // ln2 low part
+  // Horner: Σ_{k=0..13} r^k / k!
+  Pd p = ei::pset1<Pd>(1.0 / 6227020800.0);
+  p = ei::pmadd(p, r, ei::pset1<Pd>(1.0 / 479001600.0));
+  p = ei::pmadd(p, r, ei::pset1<Pd>(1.0 / 39916800.0));
+  p = ei::pmadd(p, r, ei::pset1<Pd>(1.0 / 3628800.0));
+  p = ei::pmadd(p, r, ei::pset1<Pd>(1.0 / 362880.0));
+  p = ei::pmadd(p, r, ei::pset1<Pd>(1.0 / 40320.0));
+  p = ei::pmadd(p, r, ei::pset1<Pd>(1.0 / 5040.0));
+  p = ei::pmadd(p, r, ei::pset1<Pd>(1.0 / 720.0));
+  p = ei::pmadd(p, r, ei::pset1<Pd>(1.0 / 120.0));
+  p = ei::pmadd(p, r, ei::pset1<Pd>(1.0 / 24.0));
+  p = ei::pmadd(p, r, ei::pset1<Pd>(1.0 / 6.0));
+  p = ei::pmadd(p, r, ei::pset1<Pd>(0.5));
+  p = ei::pmadd(p, r, ei::pset1<Pd>(1.0));
+  p = ei::pmadd(p, r, ei::pset1<Pd>(1.0));
+#if defined(EIGEN_VECTORIZE_AVX512)
+  return _mm512_scalef_pd(p, n);
+#elif defined(EIGEN_VECTORIZE_AVX2)
+  const __m256i e = _mm256_slli_epi64(
+      _mm256_sub_epi64(_mm256_castpd_si256(kd), _mm256_castpd_si256(shift)), 52);
+  return _mm256_castsi256_pd(_mm256_add_epi64(_mm256_castpd_si256(p), e));
+#elif defined(EIGEN_VECTORIZE_AVX)
+  return ei::pexp(x_in);  // AVX without AVX2 has no 256-bit integer add
+#else
+  const __m128i e = _mm_slli_epi64(_mm_sub_epi64(_mm_castpd_si128(kd), _mm_castpd_si128(shift)), 52);
+  return _mm_castsi128_pd(_mm_add_epi64(_mm_castpd_si128(p), e));
+#endif
+#else
+  return ei::pexp(x_in);
+#endif
+}
+
+template <class S, class Pk>
+inline Pk exp_packet(const Pk& x) {
+  if constexpr (std::is_same_v<S, double>) {
+    return exp_double(x);
+  } else {
+    return Eigen::internal::pexp(x);  // Eigen's float exp is fast already (~0.3 ns per value)
+  }
+}
+
+// f(v) on a packet. Formulas use min/max/exp only (Eigen 3.4 vectorises neither select() nor
+// double tanh and expm1): ELU(x) = max(x, 0) + (e^{min(x, 0)} − 1), x exactly for x > 0, its
+// absolute error near 0 (half an ulp of 1) that of expm1; double tanh x = 1 − 2 / (e^{2x} + 1),
+// absolute error ~1 ulp of 1, ±1 exactly at saturation; float tanh is Eigen's ptanh.
 template <class S, Activation A>
 inline Pk<S> activate(const Pk<S>& v) {
   namespace ei = Eigen::internal;
@@ -111,16 +125,17 @@ inline Pk<S> activate(const Pk<S>& v) {
   } else if constexpr (A == Activation::Relu) {
     return ei::pmax(v, zero);
   } else if constexpr (A == Activation::Elu) {
-    return ei::padd(ei::pmax(v, zero), ei::psub(ei::pexp(ei::pmin(v, zero)), one));
+    return ei::padd(ei::pmax(v, zero), ei::psub(exp_packet<S>(ei::pmin(v, zero)), one));
   } else if constexpr (std::is_same_v<S, float>) {
     return ei::ptanh(v);
   } else {
     const Pk<S> two = ei::pset1<Pk<S>>(S(2));
-    return ei::psub(one, ei::pdiv(two, ei::padd(ei::pexp(ei::pmul(two, v)), one)));
+    return ei::psub(one, ei::pdiv(two, ei::padd(exp_packet<S>(ei::pmul(two, v)), one)));
   }
 }
 
-// g ⊙ f'(x) on a packet given a = f(x): the formulas of activation_backward_impl.
+// g ⊙ f'(x) on a packet given a = f(x): tanh' = 1 − a², ELU' = 1 for a > 0 and eˣ = a + 1
+// otherwise (= min(a, 0) + 1), ReLU' = [a > 0].
 template <class S, Activation A>
 inline Pk<S> times_derivative(const Pk<S>& g, const Pk<S>& a) {
   namespace ei = Eigen::internal;
@@ -141,14 +156,16 @@ template <class S>
 struct BiasColumn {  // b broadcast along the columns, rows from row0
   const S* b;
   Pk<S> packet(Index r, Index) const { return Eigen::internal::ploadu<Pk<S>>(b + r); }
-  S scalar(Index r, Index) const { return b[r]; }
+  Pk<S> partial(Index r, Index, Index count) const { return gemm_detail::load_partial(b + r, count); }
 };
 template <class S>
 struct MatrixBlock {  // the block of a column-major matrix at the same position as C's
   const S* a;
   Index ld;
   Pk<S> packet(Index r, Index j) const { return Eigen::internal::ploadu<Pk<S>>(a + r + j * ld); }
-  S scalar(Index r, Index j) const { return a[r + j * ld]; }
+  Pk<S> partial(Index r, Index j, Index count) const {
+    return gemm_detail::load_partial(a + r + j * ld, count);
+  }
 };
 
 template <class S, Activation A>
@@ -173,6 +190,31 @@ struct TimesDerivative {
         MatrixBlock<S>{a + row0 + col0 * lda, lda});
   }
 };
+
+// The element-wise kernels run the same packet code as the fused epilogues (on the whole
+// matrix as one block), so fused and unfused passes give bitwise equal results and neither
+// depends on where a buffer happens to be aligned.
+template <class S>
+void bias_activate_impl(Activation act, S* a, Index rows, Index cols, const S* bias) {
+  auto run = [&](auto epi) { epi(a, rows, 0, rows, 0, cols); };
+  switch (act) {
+    case Activation::Identity: return run(BiasActivate<S, Activation::Identity>{bias});
+    case Activation::Tanh: return run(BiasActivate<S, Activation::Tanh>{bias});
+    case Activation::Elu: return run(BiasActivate<S, Activation::Elu>{bias});
+    case Activation::Relu: return run(BiasActivate<S, Activation::Relu>{bias});
+  }
+}
+
+template <class S>
+void activation_backward_impl(Activation act, S* g, const S* a, Index size) {
+  auto run = [&](auto epi) { epi(g, size, 0, size, 0, 1); };
+  switch (act) {
+    case Activation::Identity: return;
+    case Activation::Tanh: return run(TimesDerivative<S, Activation::Tanh>{a, size});
+    case Activation::Elu: return run(TimesDerivative<S, Activation::Elu>{a, size});
+    case Activation::Relu: return run(TimesDerivative<S, Activation::Relu>{a, size});
+  }
+}
 
 template <class S>
 void dense_forward_impl(Activation act, Index m, Index n, Index k, const S* W, Index ldw,
