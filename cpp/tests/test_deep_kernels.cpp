@@ -202,3 +202,31 @@ TEST(DeepKernelsActivation, AccurateOverTheWholeRangeInEveryBuild) {
     }
   }
 }
+
+TEST(DeepKernelsAdam, EveryBuildMatchesTheUpdateFormula) {
+  // n = 37: whole packets and a scalar tail in every build.
+  std::mt19937_64 rng(5);
+  std::normal_distribution<double> n01;
+  const Index n = 37;
+  std::vector<double> theta0(n), g(n), m0(n), v0(n);
+  for (Index i = 0; i < n; ++i) {
+    theta0[static_cast<std::size_t>(i)] = n01(rng);
+    g[static_cast<std::size_t>(i)] = n01(rng);
+    m0[static_cast<std::size_t>(i)] = 0.1 * n01(rng);
+    v0[static_cast<std::size_t>(i)] = std::abs(0.01 * n01(rng));
+  }
+  const double b1 = 0.9, b2 = 0.999, step = 1e-3 / (1 - 0.9 * 0.9), bc2 = std::sqrt(1 - 0.999 * 0.999), eps = 1e-8;
+  for (const auto* t : available_tables<double>()) {
+    auto theta = theta0, m = m0, v = v0;
+    t->adam_update(theta.data(), g.data(), m.data(), v.data(), n, b1, b2, step, bc2, eps);
+    for (std::size_t i = 0; i < static_cast<std::size_t>(n); ++i) {
+      const double mi = m0[i] + (1 - b1) * (g[i] - m0[i]);
+      const double vi = v0[i] * b2 + (1 - b2) * (g[i] * g[i]);
+      const double ti = theta0[i] - step * mi / (std::sqrt(vi) / bc2 + eps);
+      // Equal up to FMA contraction: a few ulps of the terms summed.
+      EXPECT_NEAR(m[i], mi, 4e-16 * (std::abs(m0[i]) + std::abs(g[i]))) << t->isa;
+      EXPECT_NEAR(v[i], vi, 4e-16 * (v0[i] + g[i] * g[i])) << t->isa;
+      EXPECT_NEAR(theta[i], ti, 4e-16 * (std::abs(theta0[i]) + 1e-2)) << t->isa;
+    }
+  }
+}

@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "softkoop/common/checks.hpp"
+#include "softkoop/koopman/deep/kernels.hpp"
 
 namespace softkoop::koopman::deep {
 
@@ -22,16 +23,17 @@ void AdamState<S>::reset(Index n) {
 
 template <class S>
 void AdamState<S>::update(VecT<S>& theta, const VecT<S>& g, const AdamOptions& opt) {
+  require(g.size() == theta.size(), "gradient: must have one entry per parameter");
   if (m.size() != theta.size()) reset(theta.size());
   ++step;
   const S b1 = S(opt.beta1), b2 = S(opt.beta2);
-  // Same operation order as torch's single-tensor Adam: m.lerp_(g, 1-β1), v.mul_(β2).addcmul_.
-  m.array() += (S(1) - b1) * (g.array() - m.array());
-  v.array() = v.array() * b2 + (S(1) - b2) * g.array().square();
+  // Same operation order as torch's single-tensor Adam: m.lerp_(g, 1-β1), v.mul_(β2).addcmul_,
+  // then θ −= step_size m / (√v / bc2 + ε); one fused pass in the ISA-dispatched kernel.
   const S bc1 = S(1) - S(std::pow(opt.beta1, static_cast<double>(step)));
   const S bc2_sqrt = S(std::sqrt(1.0 - std::pow(opt.beta2, static_cast<double>(step))));
   const S step_size = S(opt.lr) / bc1;
-  theta.array() -= step_size * m.array() / (v.array().sqrt() / bc2_sqrt + S(opt.eps));
+  kernels::table<S>().adam_update(theta.data(), g.data(), m.data(), v.data(), theta.size(), b1,
+                                  b2, step_size, bc2_sqrt, S(opt.eps));
 }
 
 template struct AdamState<float>;

@@ -5,6 +5,7 @@
 // Eigen's namespace, see kernels_avx2.cpp).
 
 #include <Eigen/Core>
+#include <cmath>
 #include <type_traits>
 
 #include "kernels_gemm.hpp"
@@ -244,10 +245,43 @@ void dense_input_grad_impl(Activation act, Index m, Index n, Index k, const S* W
   }
 }
 
+// One fused pass of the Adam update (adam.hpp) over θ, g, m, v: for the grid network's ~16M
+// parameters the three separate vector passes cost ~40% more memory traffic, and the portable
+// build divides and takes square roots two doubles at a time. Same operations in the same
+// order as the Eigen expressions of AdamState::update (so the same results to round-off):
+//   m += (1−β1)(g − m);  v = v β2 + (1−β2) g²;  θ −= (step m) / (√v / bc2 + ε).
+template <class S>
+void adam_update_impl(S* theta, const S* g, S* m, S* v, Index n, S beta1, S beta2, S step_size,
+                      S bc2_sqrt, S eps) {
+  namespace ei = Eigen::internal;
+  constexpr Index P = gemm_detail::kPacket<S>;
+  const S c1 = S(1) - beta1, c2 = S(1) - beta2;
+  const Pk<S> pc1 = ei::pset1<Pk<S>>(c1), pc2 = ei::pset1<Pk<S>>(c2);
+  const Pk<S> pb2 = ei::pset1<Pk<S>>(beta2), pstep = ei::pset1<Pk<S>>(step_size);
+  const Pk<S> pbc2 = ei::pset1<Pk<S>>(bc2_sqrt), peps = ei::pset1<Pk<S>>(eps);
+  Index i = 0;
+  for (; i + P <= n; i += P) {
+    const Pk<S> gi = ei::ploadu<Pk<S>>(g + i);
+    Pk<S> mi = ei::ploadu<Pk<S>>(m + i), vi = ei::ploadu<Pk<S>>(v + i);
+    mi = ei::padd(mi, ei::pmul(pc1, ei::psub(gi, mi)));
+    vi = ei::padd(ei::pmul(vi, pb2), ei::pmul(pc2, ei::pmul(gi, gi)));
+    const Pk<S> denom = ei::padd(ei::pdiv(ei::psqrt(vi), pbc2), peps);
+    ei::pstoreu(theta + i, ei::psub(ei::ploadu<Pk<S>>(theta + i), ei::pdiv(ei::pmul(pstep, mi), denom)));
+    ei::pstoreu(m + i, mi);
+    ei::pstoreu(v + i, vi);
+  }
+  for (; i < n; ++i) {
+    m[i] = m[i] + c1 * (g[i] - m[i]);
+    v[i] = v[i] * beta2 + c2 * (g[i] * g[i]);
+    theta[i] = theta[i] - (step_size * m[i]) / (std::sqrt(v[i]) / bc2_sqrt + eps);
+  }
+}
+
 template <class S>
 Table<S> make_table(const char* isa) {
-  return Table<S>{&gemm_impl<S>,          &bias_activate_impl<S>, &activation_backward_impl<S>,
-                  &dense_forward_impl<S>, &dense_input_grad_impl<S>, isa};
+  return Table<S>{&gemm_impl<S>,          &bias_activate_impl<S>,    &activation_backward_impl<S>,
+                  &dense_forward_impl<S>, &dense_input_grad_impl<S>, &adam_update_impl<S>,
+                  isa};
 }
 
 }  // namespace

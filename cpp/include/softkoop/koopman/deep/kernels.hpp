@@ -35,6 +35,10 @@ struct Table {
   /// equal to gemm(ta) followed by activation_backward. act = Identity: out = Wᵀ G.
   void (*dense_input_grad)(Activation act, Index m, Index n, Index k, const S* W, Index ldw,
                            const S* G, Index ldg, const S* a, Index lda, S* out, Index ldo);
+  /// One Adam update of n parameters in a single pass (adam.hpp):
+  /// m += (1−β1)(g − m), v = β2 v + (1−β2) g², θ −= step_size · m / (√v / bc2_sqrt + ε).
+  void (*adam_update)(S* theta, const S* g, S* m, S* v, Index n, S beta1, S beta2, S step_size,
+                      S bc2_sqrt, S eps);
   const char* isa;
 };
 
