@@ -181,8 +181,26 @@ void pack_a(bool ta, const S* A, Index lda, Index i0, Index mc, Index p0, Index 
         for (Index r = full * P; r < width; ++r) dst[r] = r < rows ? src[r] : S(0);
       }
     } else {
-      // op(A)(i, p) = A[p + i lda]: row r of the strip is a contiguous run over p.
-      for (Index r = 0; r < width; ++r) {
+      // op(A)(i, p) = A[p + i lda]: row r of the strip is a contiguous run over p. P × P tiles
+      // are transposed in registers (P rows loaded as packets over p, stored as packets over
+      // r); the weight matrices of the grid network are read from memory here, so this pass
+      // must run at memory speed.
+      const Index p_full = kc / P * P;
+      for (Index r0 = 0; r0 < full * P; r0 += P) {
+        const S* src = A + p0 + (i0 + s + r0) * lda;
+        for (Index p = 0; p < p_full; p += P) {
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wignored-attributes"  // alignment attributes of Pk (Eigen's own use)
+          Eigen::internal::PacketBlock<Pk, P> tile;
+#pragma GCC diagnostic pop
+          for (Index q = 0; q < P; ++q) tile.packet[q] = Eigen::internal::ploadu<Pk>(src + p + q * lda);
+          Eigen::internal::ptranspose(tile);
+          for (Index q = 0; q < P; ++q) Eigen::internal::pstore(dst + (p + q) * width + r0, tile.packet[q]);
+        }
+        for (Index r = r0; r < r0 + P; ++r)
+          for (Index p = p_full; p < kc; ++p) dst[p * width + r] = src[p + (r - r0) * lda];
+      }
+      for (Index r = full * P; r < width; ++r) {
         if (r < rows) {
           const S* src = A + p0 + (i0 + s + r) * lda;
           for (Index p = 0; p < kc; ++p) dst[p * width + r] = src[p];

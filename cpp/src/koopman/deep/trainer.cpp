@@ -118,9 +118,10 @@ LossParts Trainer<S>::combine(const Sums& s, Index n) const {
   L.metric = std::abs(s.dec_diff / denom - s.data_diff / denom);
   double sq = 0;
   const Vec& theta = model_.parameters();
-  for (const auto& blk : model_.layout())
-    if (blk.decayed)
-      sq += static_cast<double>(theta.segment(blk.offset, blk.rows * blk.cols).squaredNorm());
+  if (weights_.weight_decay > 0)  // skip a pass over all weights (16M in the grid network)
+    for (const auto& blk : model_.layout())
+      if (blk.decayed)
+        sq += static_cast<double>(theta.segment(blk.offset, blk.rows * blk.cols).squaredNorm());
   L.regularization = 0.5 * weights_.weight_decay * sq;
   L.total = L.reconstruction + weights_.lambda1 * L.prediction + weights_.lambda2 * L.metric +
             L.regularization;
@@ -176,8 +177,12 @@ void Trainer<S>::backward_all(const Sums& s, Index n, Vec& grad) {
     w.g_enc.rightCols(c) = w.g_dec.middleCols(c, c);
     mlp_backward(theta, model_.encoder_layers(), w.enc_acts, w.g_enc, w.grad, false);
   });
-  grad = work_[0]->grad;
-  for (std::size_t t = 1; t < work_.size(); ++t) grad += work_[t]->grad;
+  if (work_.size() == 1) {
+    grad.swap(work_[0]->grad);  // no copy (the workspace buffer is zeroed before its next use)
+  } else {
+    grad = work_[0]->grad;
+    for (std::size_t t = 1; t < work_.size(); ++t) grad += work_[t]->grad;
+  }
   if (weights_.weight_decay > 0)
     for (const auto& blk : model_.layout())
       if (blk.decayed)
