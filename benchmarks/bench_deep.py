@@ -4,7 +4,8 @@ Same architecture, losses (eq. 3.9 with S-step prediction), batch size, dtype, t
 and number of windows per epoch, measured in the same process. Prints one JSON line per case:
 case, dtype, threads, ms_per_epoch for softkoop and torch, samples_per_s, ratio
 (torch wall time / softkoop wall time, > 1 means softkoop is faster) and cpu_ratio (the same
-with process CPU time, less sensitive to other load on a shared machine). Median of repeats.
+with process CPU time, less sensitive to other load on a shared machine), and the 1-minute load
+average at the end of the case (the machine is shared). Median of repeats.
 
     PYTHONPATH=python python benchmarks/bench_deep.py [--quick]
 
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import statistics
 import time
@@ -133,6 +135,7 @@ def bench_case(name, dtype, threads, S, repeats, epochs_per_repeat=1):
             "ratio": round(b / a, 3), "softkoop_cpu_ms": round(ac * 1e3, 2),
             "torch_cpu_ms": round(bc * 1e3, 2), "cpu_ratio": round(bc / ac, 3), "repeats": repeats,
             "isa": _core.deep.kernel_isa(dtype),
+            "load_avg_1min": round(os.getloadavg()[0], 2),
             "machine": f"{platform.processor() or platform.machine()}, 2 cores shared"}
 
 
