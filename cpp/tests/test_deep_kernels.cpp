@@ -230,3 +230,25 @@ TEST(DeepKernelsAdam, EveryBuildMatchesTheUpdateFormula) {
     }
   }
 }
+
+TEST(DeepKernelsRowSums, EveryBuildAddsTheRowSums) {
+  // rows 72 (whole blocks), 37 (blocks, packets and a partial packet), 3; ld > rows.
+  std::mt19937_64 rng(8);
+  std::normal_distribution<double> n01;
+  for (const auto* t : available_tables<double>()) {
+    for (Index rows : {72, 37, 3}) {
+      const Index cols = 29, ld = rows + 5;
+      std::vector<double> G(static_cast<std::size_t>(ld * cols)), out(static_cast<std::size_t>(rows) + 1);
+      for (auto& x : G) x = n01(rng);
+      for (auto& x : out) x = n01(rng);
+      const auto out0 = out;
+      t->add_row_sums(G.data(), rows, cols, ld, out.data());
+      for (Index i = 0; i < rows; ++i) {
+        long double want = out0[static_cast<std::size_t>(i)];
+        for (Index j = 0; j < cols; ++j) want += G[static_cast<std::size_t>(i + j * ld)];
+        EXPECT_NEAR(out[static_cast<std::size_t>(i)], static_cast<double>(want), 1e-14) << t->isa << " rows " << rows;
+      }
+      EXPECT_EQ(out.back(), out0.back());  // nothing written past `rows`
+    }
+  }
+}

@@ -174,8 +174,7 @@ void mlp_backward(const VecT<S>& theta, const std::vector<DenseLayer>& layers,
     const DenseLayer& L = layers[l];
     k.gemm(false, true, L.out, L.in, n, gl, L.out, acts[l].data(), L.in,
            grad.data() + L.w_offset, L.out, true);  // ∂W += g xᵀ
-    Eigen::Map<VecT<S>>(grad.data() + L.b_offset, L.out).noalias() +=
-        Eigen::Map<const MatT<S>>(gl, L.out, n).rowwise().sum();
+    k.add_row_sums(gl, L.out, n, L.out, grad.data() + L.b_offset);  // ∂b += g 1
     if (l > 0 || need_input_grad) {
       // ∂x = Wᵀ g, times f' of the layer below (whose output x is): its pre-activation grad.
       const Activation below = l > 0 ? layers[l - 1].activation : Activation::Identity;

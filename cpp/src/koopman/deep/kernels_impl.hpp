@@ -5,6 +5,7 @@
 // Eigen's namespace, see kernels_avx2.cpp).
 
 #include <Eigen/Core>
+#include <algorithm>
 #include <cmath>
 #include <type_traits>
 
@@ -304,11 +305,41 @@ void adam_update_impl(S* theta, const S* g, S* m, S* v, Index n, S beta1, S beta
   }
 }
 
+// out += Σ_j G(:, j) (the bias gradient of a dense layer): blocks of four packets of rows
+// accumulate down the columns in registers, so G is read once, contiguously within a column.
+template <class S>
+void add_row_sums_impl(const S* G, Index rows, Index cols, Index ldg, S* out) {
+  namespace ei = Eigen::internal;
+  constexpr Index P = gemm_detail::kPacket<S>;
+  constexpr Index kBlock = 4;
+  Index i = 0;
+  for (; i + kBlock * P <= rows; i += kBlock * P) {
+    Pk<S> acc[kBlock];
+    for (Index b = 0; b < kBlock; ++b) acc[b] = ei::pset1<Pk<S>>(S(0));
+    for (Index j = 0; j < cols; ++j)
+      for (Index b = 0; b < kBlock; ++b)
+        acc[b] = ei::padd(acc[b], ei::ploadu<Pk<S>>(G + i + b * P + j * ldg));
+    for (Index b = 0; b < kBlock; ++b)
+      ei::pstoreu(out + i + b * P, ei::padd(ei::ploadu<Pk<S>>(out + i + b * P), acc[b]));
+  }
+  for (; i < rows; i += P) {
+    const Index count = std::min(P, rows - i);
+    Pk<S> acc = ei::pset1<Pk<S>>(S(0));
+    if (count == P) {
+      for (Index j = 0; j < cols; ++j) acc = ei::padd(acc, ei::ploadu<Pk<S>>(G + i + j * ldg));
+      ei::pstoreu(out + i, ei::padd(ei::ploadu<Pk<S>>(out + i), acc));
+    } else {
+      for (Index j = 0; j < cols; ++j) acc = ei::padd(acc, gemm_detail::load_partial(G + i + j * ldg, count));
+      gemm_detail::store_partial(out + i, ei::padd(gemm_detail::load_partial(out + i, count), acc), count);
+    }
+  }
+}
+
 template <class S>
 Table<S> make_table(const char* isa) {
   return Table<S>{&gemm_impl<S>,          &bias_activate_impl<S>,    &activation_backward_impl<S>,
                   &dense_forward_impl<S>, &dense_input_grad_impl<S>, &adam_update_impl<S>,
-                  isa};
+                  &add_row_sums_impl<S>,  isa};
 }
 
 }  // namespace

@@ -39,6 +39,8 @@ struct Table {
   /// m += (1−β1)(g − m), v = β2 v + (1−β2) g², θ −= step_size · m / (√v / bc2_sqrt + ε).
   void (*adam_update)(S* theta, const S* g, S* m, S* v, Index n, S beta1, S beta2, S step_size,
                       S bc2_sqrt, S eps);
+  /// out (rows) += G 1 (row sums of G, rows × cols, column-major with ldg): the bias gradient.
+  void (*add_row_sums)(const S* G, Index rows, Index cols, Index ldg, S* out);
   const char* isa;
 };
 
