@@ -21,7 +21,7 @@ CONFIG = """
 kind = "custom"
 factory = "softkoop_standin:make"
 [system.overrides]
-delay = 0.04           # s per trajectory, so the run lasts ~2 s and can be killed mid-way
+delay = 0.08           # s per trajectory: the run lasts ~4 s, long enough to be killed mid-way on a loaded machine
 
 [schedule]
 kind = "piecewise"
