@@ -191,8 +191,10 @@ void bind_precision(py::module_& m, const std::string& suffix) {
            py::arg("data"), py::arg("chunk") = 4096)
       .def("fit",
            [](Net& n, const Win& data, int epochs, Index batch_size, std::uint64_t seed, double lr,
-              double beta1, double beta2, double eps, py::object on_epoch, py::object on_batch) {
+              double beta1, double beta2, double eps, py::object on_epoch, py::object on_batch,
+              double koopman_max_norm) {
              kd::FitOptions opt;
+             opt.koopman_max_norm = koopman_max_norm;
              opt.epochs = epochs;
              opt.batch_size = batch_size;
              opt.seed = seed;
@@ -221,6 +223,7 @@ void bind_precision(py::module_& m, const std::string& suffix) {
            py::arg("data"), py::arg("epochs"), py::arg("batch_size"), py::arg("seed"),
            py::arg("lr"), py::arg("beta1"), py::arg("beta2"), py::arg("eps"),
            py::arg("on_epoch") = py::none(), py::arg("on_batch") = py::none(),
+           py::arg("koopman_max_norm") = 0.0,
            "Minibatch Adam until `epochs` epochs are done in total (GIL released).")
       .def("encode",
            [](const Net& n, const py::array& Y) {

@@ -18,11 +18,26 @@ y_k is its first block). Outputs that are positions only (the arm's tracking poi
 determine the velocity, so a static ψ(y_k) cannot predict y_{k+1}; one delay supplies it, as
 the delay state of EDMD does (koopman_mpc.md §2). ``d = 0`` is the thesis network.
 
-Linear output map for control: the latent state does not contain y, so ``to_linear_model``
-uses ``C`` fitted by least squares from encoded training states to scaled outputs,
-``C = argmin Σ_k ‖y_k − C ψ(y_k)‖²`` (computed after training and stored as ``C_``). The
-decoder stays the predictor for accuracy reports; ``simulate(..., output="linear")`` gives the
-rollout through ``C`` so both errors can be reported.
+Linear output maps for control (``to_linear_model(output_map=...)``), both fitted on the
+training data at the end of ``fit``:
+
+* ``"lstsq"``: the latent state does not contain y, so ``C`` is fitted by least squares from
+  encoded training states to scaled outputs, ``C = argmin Σ_k ‖y_k − C ψ(x_k)‖²`` (``C_``);
+  K and B are the trained ones. ``simulate(..., output="linear")`` is this model's rollout.
+* ``"state"``: a state-inclusive lift ``z = [x_k; u_{k-1}, …, u_{k-d}; 1; ψ(x_k)]`` (the
+  delay-d EDMD dictionary of degree 1, koopman_mpc.md §2, augmented with the learned features),
+  so ``C = [I_p 0]`` is an exact selection, with ``A, B`` refitted by ridge least squares on the
+  training snapshot pairs (EDMD with the encoder as dictionary). ``simulate(..., output="state")``
+  is its rollout.
+
+The decoder rollout (``output="decoder"``) stays the predictor for accuracy reports; the
+report gives all three so the cost of going linear in y is visible.
+
+Stability: the thesis trains K unconstrained. With ``koopman_max_norm = r > 0`` every Adam step
+is followed by the projection of K onto ``{‖K‖₂ <= r}`` (singular values clipped, done in C++,
+trainer.hpp), so ρ(K) <= ‖K‖₂ <= r and long latent rollouts stay bounded; the losses are the
+thesis ones. ``lr_schedule="cosine"`` anneals the Adam step size from ``lr`` to ``lr_min`` over
+the epochs of a ``fit`` call.
 """
 from __future__ import annotations
 
@@ -108,14 +123,18 @@ class EncoderLift:
 
     Holds the architecture and the parameter vector; the C++ network is rebuilt on first use
     (and after unpickling). ``y_hist`` is (n_delays + 1, p) scaled, oldest first; ``u_hist``
-    (n_delays, m) is not used by the encoder.
+    (n_delays, m) scaled, oldest first. ``state_inclusive=False``: z = ψ(x) (u_hist unused);
+    True: z = [x; u_{k-1}, …, u_{k-d}; 1; ψ(x)] with x = [y_k, …, y_{k-d}] (newest first), so
+    the outputs are the first p entries of z.
     """
 
-    def __init__(self, config: dict, theta: np.ndarray, n_outputs: int, n_inputs: int):
+    def __init__(self, config: dict, theta: np.ndarray, n_outputs: int, n_inputs: int,
+                 state_inclusive: bool = False):
         self.config = dict(config)
         self.theta = np.array(theta, dtype=np.float64)
         self.n_outputs = int(n_outputs)
         self.n_inputs = int(n_inputs)
+        self.state_inclusive = bool(state_inclusive)
         self._net = None
 
     def _network(self):
@@ -132,12 +151,25 @@ class EncoderLift:
         d = int(self.config.get("n_delays", 0))
         if y.shape[0] != d + 1:
             raise ValueError(f"y_hist: expected {d + 1} rows (n_delays + 1), got shape {y.shape}")
-        return self._network().encode(np.ascontiguousarray(y[::-1].reshape(1, -1)))[0]
+        x = np.ascontiguousarray(y[::-1].reshape(1, -1))
+        psi = self._network().encode(x)[0]
+        if not self.state_inclusive:
+            return psi
+        if d and self.n_inputs:
+            u = as_array(u_hist, "u_hist", shape=(d, self.n_inputs))
+            uh = u[::-1].reshape(-1)
+        else:
+            uh = np.zeros(0)
+        return np.concatenate([x[0], uh, [1.0], psi])
 
     def __getstate__(self):
         state = dict(self.__dict__)
         state["_net"] = None
         return state
+
+    def __setstate__(self, state):
+        state.setdefault("state_inclusive", False)
+        self.__dict__.update(state)
 
 
 def _make_network(config: dict, p: int, m: int, threads: int):
@@ -176,12 +208,25 @@ class DeepKoopman:
         Threads used per minibatch (each takes a contiguous chunk of the batch); <= 0: all cores.
     seed : int
         Seeds the initial weights and the minibatch shuffling (epoch e uses (seed, e)).
+    koopman_max_norm : float, optional
+        Stability constraint: project K onto ``‖K‖₂ <= koopman_max_norm`` after every Adam step
+        (module docstring). None (default, the thesis): unconstrained.
+    lr_schedule : {"constant", "cosine"}
+        "cosine": epoch e of a fit to ``epochs`` uses
+        ``lr_min + (lr − lr_min)(1 + cos(π (e − 1) / epochs)) / 2`` (resume-consistent).
+    lr_min : float
+        Final step size of the cosine schedule.
+    output_map : {"lstsq", "state"}
+        Default output map of :meth:`to_linear_model` (module docstring; "lstsq" as before,
+        "state" the state-inclusive lift with an exact selection C).
     """
 
     def __init__(self, encoder=(72, 72, 72, 48), decoder=(48, 72, 72, 72), *, lambda1: float = 3.0,
                  lambda2: float = 0.4, weight_decay: float = 0.0, n_steps: int = 1,
                  n_delays: int = 0, activation: str = "elu", lr: float = 1e-3, betas=(0.9, 0.999), eps: float = 1e-8,
-                 dtype: str = "float64", threads: int = 1, seed: int = 0):
+                 dtype: str = "float64", threads: int = 1, seed: int = 0,
+                 koopman_max_norm: float | None = None, lr_schedule: str = "constant",
+                 lr_min: float = 0.0, output_map: str = "lstsq"):
         enc = _widths(encoder, "encoder")
         dec = _widths(decoder, "decoder")
         if enc[-1] != dec[0]:
@@ -197,6 +242,11 @@ class DeepKoopman:
             raise TypeError(f"threads: expected an integer, got {type(threads).__name__}")
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
             raise ValueError(f"seed: expected a non-negative integer, got {seed!r}")
+        if lr_schedule not in ("constant", "cosine"):
+            raise ValueError(f"lr_schedule: expected 'constant' or 'cosine', got {lr_schedule!r}")
+        if output_map not in ("lstsq", "state"):
+            raise ValueError(f"output_map: expected 'lstsq' or 'state', got {output_map!r}")
+        max_norm = 0.0 if koopman_max_norm is None else positive_float(koopman_max_norm, "koopman_max_norm")
         b1, b2 = (float(b) for b in betas)
         if not (0.0 <= b1 < 1.0 and 0.0 <= b2 < 1.0):
             raise ValueError(f"betas: both must be in [0, 1), got {betas!r}")
@@ -209,12 +259,17 @@ class DeepKoopman:
             "n_delays": positive_int(n_delays, "n_delays", minimum=0),
             "activation": activation, "lr": positive_float(lr, "lr"), "betas": [b1, b2],
             "eps": positive_float(eps, "eps"), "dtype": dtype, "seed": int(seed),
+            "koopman_max_norm": max_norm, "lr_schedule": lr_schedule,
+            "lr_min": positive_float(lr_min, "lr_min", allow_zero=True), "output_map": output_map,
         }
+        if self.config["lr_min"] > self.config["lr"]:
+            raise ValueError(f"lr_min: must be <= lr = {lr}, got {lr_min}")
         self.threads = int(threads)
         self._net = None
         self.y_scaler: AffineScaler | None = None
         self.u_scaler: AffineScaler | None = None
         self.C_: np.ndarray | None = None
+        self.state_map_: tuple[np.ndarray, np.ndarray] | None = None
         self.history_: list[dict] = []
 
     # ------------------------------------------------------------------ construction
@@ -352,6 +407,7 @@ class DeepKoopman:
             self._net = None
             self.history_ = []
             self.C_ = None
+            self.state_map_ = None
             self.build(ys[0].shape[1], us[0].shape[1])
         train = self._windows(ys, us)
         val = None
@@ -397,18 +453,45 @@ class DeepKoopman:
                 keep_going = False
             return keep_going
 
+        max_norm = float(cfg.get("koopman_max_norm", 0.0))
+        constraint = {"koopman_max_norm": max_norm} if max_norm > 0 else {}
         try:
-            net.fit(train, epochs, batch_size, cfg["seed"], cfg["lr"], cfg["betas"][0],
-                    cfg["betas"][1], cfg["eps"], on_epoch, None)
+            if cfg.get("lr_schedule", "constant") == "constant":
+                net.fit(train, epochs, batch_size, cfg["seed"], cfg["lr"], cfg["betas"][0],
+                        cfg["betas"][1], cfg["eps"], on_epoch, None, **constraint)
+            else:  # one C++ fit call per epoch, each with its own step size
+                stopped = []
+
+                def on_epoch_scheduled(report: dict) -> bool:
+                    keep_going = on_epoch(report)
+                    if not keep_going:
+                        stopped.append(report["epoch"])
+                    return keep_going
+
+                for e in range(net.epochs_done + 1, epochs + 1):
+                    net.fit(train, e, batch_size, cfg["seed"], self._epoch_lr(e, epochs),
+                            cfg["betas"][0], cfg["betas"][1], cfg["eps"], on_epoch_scheduled,
+                            None, **constraint)
+                    if stopped:
+                        break
         finally:
             if bar is not None:
                 bar.close()
         if patience is not None and best["theta"] is not None and best["epoch"] != net.epochs_done:
             net.set_parameters(best["theta"])
         self._fit_output_map(ys)
+        self._fit_state_map(ys, us)
         if checkpoint is not None:
             self.save(checkpoint)
         return self
+
+    def _epoch_lr(self, epoch: int, epochs: int) -> float:
+        """Step size of epoch ``epoch`` (1-based) of a fit to ``epochs`` epochs."""
+        cfg = self.config
+        if cfg.get("lr_schedule", "constant") == "constant" or epochs <= 1:
+            return float(cfg["lr"])
+        lo, hi = float(cfg.get("lr_min", 0.0)), float(cfg["lr"])
+        return lo + (hi - lo) * 0.5 * (1.0 + math.cos(math.pi * (epoch - 1) / epochs))
 
     def _fit_output_map(self, ys, max_samples: int = 50000) -> None:
         """Least-squares C from encoded (scaled) training states to scaled outputs."""
@@ -419,6 +502,41 @@ class DeepKoopman:
         z = self._net.encode(np.ascontiguousarray(x))
         sol, *_ = np.linalg.lstsq(z, x[:, :self.n_outputs], rcond=None)
         self.C_ = np.ascontiguousarray(sol.T)
+
+    def _state_features(self, y_scaled, u_scaled):
+        """State-inclusive lift of one scaled trajectory: rows k = d..T of
+        [x_k; u_{k-1}, …, u_{k-d}; 1; ψ(x_k)] (module docstring)."""
+        d = self.n_delays
+        (x,), _ = self._stack([y_scaled], [u_scaled])
+        T = u_scaled.shape[0]
+        uh = [u_scaled[d - 1 - j:T - j] for j in range(d)] if self.n_inputs else []
+        psi = self._net.encode(np.ascontiguousarray(x))
+        return np.concatenate([x, *uh, np.ones((x.shape[0], 1)), psi], axis=1)
+
+    def _fit_state_map(self, ys, us, ridge: float = 1e-8) -> None:
+        """Ridge least squares ``[A B] = argmin Σ ‖z_{k+1} − A z_k − B u_k‖²`` over the
+        snapshot pairs of the training trajectories in the state-inclusive lift."""
+        gram = rhs = None
+        for y, u in zip(ys, us):
+            ysc = self.y_scaler.transform(y)
+            usc = self.u_scaler.transform(u) if self.n_inputs else u
+            F = self._state_features(ysc, usc)
+            V = np.concatenate([F[:-1], usc[self.n_delays:]], axis=1)
+            g, r = V.T @ V, V.T @ F[1:]
+            gram, rhs = (g, r) if gram is None else (gram + g, rhs + r)
+        n_z = rhs.shape[1]
+        lam = ridge * max(np.trace(gram) / gram.shape[0], 1e-300)
+        W = np.linalg.solve(gram + lam * np.eye(gram.shape[0]), rhs)
+        self.state_map_ = (np.ascontiguousarray(W[:n_z].T), np.ascontiguousarray(W[n_z:].T))
+
+    def koopman_norm(self) -> dict:
+        """Spectral norm ‖K‖₂ and spectral radius ρ(K) of the trained Koopman matrix (and ρ of
+        the state-inclusive A if fitted): stability diagnostics for long rollouts."""
+        K = self.get_weights()["K"]
+        out = {"norm": float(np.linalg.norm(K, 2)), "radius": float(np.abs(np.linalg.eigvals(K)).max())}
+        if self.state_map_ is not None:
+            out["state_radius"] = float(np.abs(np.linalg.eigvals(self.state_map_[0])).max())
+        return out
 
     # ------------------------------------------------------------------ inference
     def encode(self, Y) -> np.ndarray:
@@ -467,7 +585,7 @@ class DeepKoopman:
             y = y.reshape(-1, d + 1, p)[:, ::-1]  # oldest first, as simulate takes it
         return self.simulate(y, u[:, None, :])[:, 1, :]
 
-    def simulate(self, y0, U, output: str = "decoder") -> np.ndarray:
+    def simulate(self, y0, U, output: str = "decoder", u_past=None) -> np.ndarray:
         """Roll the model out from y0 under inputs U (physical units).
 
         Parameters
@@ -475,17 +593,24 @@ class DeepKoopman:
         y0 : (p,) or (n_traj, p); with delays the history (d+1, p) or (n_traj, d+1, p),
             oldest first (the last row is the current output)
         U : (T, m) or (n_traj, T, m), starting at the current sample
-        output : {"decoder", "linear"}
-            Map latents back through the decoder ψ⁻¹ (the predictor) or through the
-            least-squares linear map ``C_`` (what a LinearModel / MPC sees).
+        output : {"decoder", "linear", "state"}
+            Map latents back through the decoder ψ⁻¹ (the predictor), through the
+            least-squares linear map ``C_`` (``to_linear_model("lstsq")``), or roll out the
+            state-inclusive refitted model (``to_linear_model("state")``, y = first p of z).
+
+        u_past : (n_delays, m) or (n_traj, n_delays, m), optional
+            Physical inputs before the current sample, oldest first; only ``output="state"``
+            with delays uses them (its lift contains u_{k-1}, …, u_{k-d}).
 
         Returns
         -------
         (T+1, p) or (n_traj, T+1, p) outputs, row 0 being the reconstruction of y0.
         """
         net = self._require_built()
-        if output not in ("decoder", "linear"):
-            raise ValueError(f"output: expected 'decoder' or 'linear', got {output!r}")
+        if output not in ("decoder", "linear", "state"):
+            raise ValueError(f"output: expected 'decoder', 'linear' or 'state', got {output!r}")
+        if output == "state" and self.state_map_ is None:
+            raise ValueError("output='state' needs the state-inclusive map; call fit first")
         d, p = self.n_delays, self.n_outputs
         y = as_array(y0, "y0", ndim=(1, 2) if d == 0 else (2, 3))
         u = as_array(U, "U", ndim=(2, 3))
@@ -500,35 +625,82 @@ class DeepKoopman:
         u3 = u[None] if single else u
         if u3.shape[0] != y3.shape[0] or u3.shape[2] != self.n_inputs:
             raise ValueError(f"U: expected shape ({y3.shape[0]}, T, {self.n_inputs}), got {u.shape}")
-        x0 = self.y_scaler.transform(y3[:, ::-1]).reshape(y3.shape[0], -1)  # newest first
-        z0 = net.encode(np.ascontiguousarray(x0))
         us = np.ascontiguousarray(self.u_scaler.transform(u3)) if self.n_inputs else np.zeros(u3.shape)
-        Z = net.rollout_latent(z0, us)
-        nb, T1, N = Z.shape
-        if output == "decoder":
-            ys = net.decode(Z.reshape(nb * T1, N))[:, :p]
+        if output == "state":
+            ys = self._simulate_state(self.y_scaler.transform(y3), us, u_past)
         else:
-            if self.C_ is None:
-                raise ValueError("output='linear' needs the least-squares map C_; call fit first")
-            ys = Z.reshape(nb * T1, N) @ self.C_.T
-        out = self.y_scaler.inverse_transform(ys).reshape(nb, T1, self.n_outputs)
+            x0 = self.y_scaler.transform(y3[:, ::-1]).reshape(y3.shape[0], -1)  # newest first
+            z0 = net.encode(np.ascontiguousarray(x0))
+            Z = net.rollout_latent(z0, us)
+            nb, T1, N = Z.shape
+            if output == "decoder":
+                ys = net.decode(Z.reshape(nb * T1, N))[:, :p]
+            else:
+                if self.C_ is None:
+                    raise ValueError("output='linear' needs the least-squares map C_; call fit first")
+                ys = Z.reshape(nb * T1, N) @ self.C_.T
+        out = self.y_scaler.inverse_transform(ys).reshape(u3.shape[0], u3.shape[1] + 1, self.n_outputs)
         return out[0] if single else out
 
-    def to_linear_model(self) -> LinearModel:
-        """Export ``z+ = K z + B u, y = C z`` (scaled coordinates) with the encoder as lift.
+    def _simulate_state(self, y3s, us, u_past):
+        """Rollout of the state-inclusive model from scaled histories y3s (nb, d+1, p, oldest
+        first) and scaled inputs us (nb, T, m) → scaled outputs (nb·(T+1), p)."""
+        A, B = self.state_map_
+        d, p, m = self.n_delays, self.n_outputs, self.n_inputs
+        nb, T = us.shape[0], us.shape[1]
+        x0 = np.ascontiguousarray(y3s[:, ::-1].reshape(nb, -1))
+        parts = [x0]
+        if d and m:
+            if u_past is None:
+                raise ValueError("output='state' with n_delays > 0 needs u_past, the d inputs "
+                                 "before the current sample (oldest first)")
+            up = as_array(u_past, "u_past", ndim=(2, 3))
+            up3 = up[None] if up.ndim == 2 else up
+            if up3.shape != (nb, d, m):
+                raise ValueError(f"u_past: expected shape ({nb}, {d}, {m}) (or ({d}, {m})), got {up.shape}")
+            parts.append(self.u_scaler.transform(up3)[:, ::-1].reshape(nb, -1))
+        parts += [np.ones((nb, 1)), self._net.encode(x0)]
+        z = np.concatenate(parts, axis=1)
+        out = np.empty((nb, T + 1, p))
+        out[:, 0] = z[:, :p]
+        for t in range(T):
+            z = z @ A.T + us[:, t] @ B.T
+            out[:, t + 1] = z[:, :p]
+        return out.reshape(nb * (T + 1), p)
 
-        ``C`` is the least-squares output map ``C_`` (see the module docstring); the lift is a
-        picklable :class:`EncoderLift` that evaluates ψ on a (n_delays + 1, p) scaled history.
+    def to_linear_model(self, output_map: str | None = None) -> LinearModel:
+        """Export a :class:`LinearModel` (scaled coordinates) for control.
+
+        Parameters
+        ----------
+        output_map : {"lstsq", "state"}, optional
+            Default: the constructor's ``output_map``. "lstsq": ``z+ = K z + B u, y = C_ z`` with the trained K, B, the encoder as lift and
+            the least-squares output map. "state": the state-inclusive lift
+            ``z = [x; u_{k-1..k-d}; 1; ψ(x)]``, A and B refitted by least squares, and
+            ``C = [I_p 0]`` an exact selection (module docstring). Both lifts are picklable
+            :class:`EncoderLift` objects evaluating on a (n_delays + 1, p) scaled history.
         """
         net = self._require_built()
-        if self.C_ is None:
+        if output_map is None:
+            output_map = self.config.get("output_map", "lstsq")
+        if output_map not in ("lstsq", "state"):
+            raise ValueError(f"output_map: expected 'lstsq' or 'state', got {output_map!r}")
+        if self.C_ is None or (output_map == "state" and self.state_map_ is None):
             raise ValueError("to_linear_model needs a trained model with its output map; call fit first")
-        w = self.get_weights()
-        lift = EncoderLift(self.config, net.get_parameters(), self.n_outputs, self.n_inputs)
-        return LinearModel(w["K"], w["B"], self.C_, y_scaler=self.y_scaler, u_scaler=self.u_scaler,
-                           lift=lift, n_delays=self.n_delays,
-                           info={"source": "DeepKoopman", "output_map": "lstsq",
-                                 "epochs": self.epochs_done, "config": dict(self.config)})
+        info = {"source": "DeepKoopman", "output_map": output_map, "epochs": self.epochs_done,
+                "config": dict(self.config)}
+        if output_map == "lstsq":
+            w = self.get_weights()
+            lift = EncoderLift(self.config, net.get_parameters(), self.n_outputs, self.n_inputs)
+            return LinearModel(w["K"], w["B"], self.C_, y_scaler=self.y_scaler, u_scaler=self.u_scaler,
+                               lift=lift, n_delays=self.n_delays, info=info)
+        A, B = self.state_map_
+        C = np.zeros((self.n_outputs, A.shape[0]))
+        C[:, :self.n_outputs] = np.eye(self.n_outputs)
+        lift = EncoderLift(self.config, net.get_parameters(), self.n_outputs, self.n_inputs,
+                           state_inclusive=True)
+        return LinearModel(A, B, C, y_scaler=self.y_scaler, u_scaler=self.u_scaler, lift=lift,
+                           n_delays=self.n_delays, info=info)
 
     # ------------------------------------------------------------------ weights & state
     def get_weights(self) -> dict[str, np.ndarray]:
@@ -592,10 +764,12 @@ class DeepKoopman:
             "y_centre": self.y_scaler.centre, "y_half_range": self.y_scaler.half_range,
             "u_centre": self.u_scaler.centre, "u_half_range": self.u_scaler.half_range,
             "C": self.C_ if self.C_ is not None else np.zeros((0, 0)),
+            "state_A": self.state_map_[0] if self.state_map_ is not None else np.zeros((0, 0)),
+            "state_B": self.state_map_[1] if self.state_map_ is not None else np.zeros((0, 0)),
         }
 
     def save(self, path) -> None:
-        """Save weights, optimiser state, scalers, C_ and history to an ``.npz`` file."""
+        """Save weights, optimiser state, scalers, output maps and history to an ``.npz`` file."""
         _atomic_savez(os.fspath(path), **self._state())
 
     def _load_state(self, path) -> None:
@@ -621,6 +795,9 @@ class DeepKoopman:
             self._net.epochs_done = int(f["epochs_done"])
             C = np.array(f["C"])
             self.C_ = C if C.size else None
+            self.state_map_ = None
+            if "state_A" in f.files and f["state_A"].size:
+                self.state_map_ = (np.array(f["state_A"]), np.array(f["state_B"]))
             self.history_ = json.loads(str(f["history"]))
 
     @classmethod
@@ -632,6 +809,7 @@ class DeepKoopman:
         model._net = None
         model.y_scaler = model.u_scaler = None
         model.C_ = None
+        model.state_map_ = None
         model.history_ = []
         model._load_state(path)
         return model

@@ -1,8 +1,11 @@
 #include "softkoop/koopman/deep/trainer.hpp"
 
+#include <Eigen/SVD>
 #include <cmath>
+#include <limits>
 #include <numeric>
 #include <random>
+#include <type_traits>
 #include <sstream>
 
 #include "softkoop/common/checks.hpp"
@@ -245,6 +248,29 @@ void accumulate(LossParts& acc, const LossParts& L, double w) {
 }  // namespace
 
 template <class S>
+double project_spectral_norm(S* K, Index N, double bound) {
+  require(bound > 0 && std::isfinite(bound), "koopman_max_norm: must be finite and > 0");
+  Eigen::Map<MatT<S>> k(K, N, N);
+  // In double even for float networks: N is the latent size (tens), the SVD is cheap next to
+  // one minibatch, and clipping must not push σ_max above the bound by rounding.
+  const Eigen::MatrixXd kd = k.template cast<double>();
+  Eigen::JacobiSVD<Eigen::MatrixXd> svd(kd, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  const Eigen::VectorXd& sv = svd.singularValues();
+  const double norm = sv.size() ? sv[0] : 0.0;
+  if (norm <= bound) return norm;
+  const Eigen::VectorXd clipped = sv.cwiseMin(bound);
+  k = (svd.matrixU() * clipped.asDiagonal() * svd.matrixV().transpose()).template cast<S>();
+  // float rounding can leave σ_max a few ulps above the bound; scale it back under with a
+  // margin of a few float epsilons (the scaling itself rounds too).
+  if constexpr (!std::is_same_v<S, double>) {
+    const double after = Eigen::JacobiSVD<Eigen::MatrixXd>(k.template cast<double>()).singularValues()[0];
+    if (after > bound)
+      k *= S(bound / after * (1.0 - 8.0 * static_cast<double>(std::numeric_limits<S>::epsilon())));
+  }
+  return norm;
+}
+
+template <class S>
 std::vector<EpochReport> Trainer<S>::fit(const TrajectoryWindows<S>& data, const FitOptions& opt,
                                          AdamState<S>& adam, int& epochs_done,
                                          const EpochCallback& on_epoch,
@@ -252,6 +278,8 @@ std::vector<EpochReport> Trainer<S>::fit(const TrajectoryWindows<S>& data, const
   opt.adam.validate();
   require(opt.batch_size >= 1, "batch_size: must be >= 1");
   require(opt.epochs >= 0, "epochs: must be >= 0");
+  require(std::isfinite(opt.koopman_max_norm) && opt.koopman_max_norm >= 0,
+          "koopman_max_norm: must be finite and >= 0 (0 = no constraint)");
   const Index np = model_.n_parameters();
   if (adam.m.size() != np || adam.v.size() != np) adam.reset(np);
   const Index total = data.size();
@@ -287,6 +315,9 @@ std::vector<EpochReport> Trainer<S>::fit(const TrajectoryWindows<S>& data, const
           throw TrainingDiverged(os.str(), e, b);
         }
         adam.update(model_.parameters(), grad, opt.adam);
+        if (opt.koopman_max_norm > 0)
+          project_spectral_norm(model_.parameters().data() + model_.koopman_offset(),
+                                model_.latent(), opt.koopman_max_norm);
         accumulate(rep.train, L, static_cast<double>(n) / static_cast<double>(total));
         if (on_batch && !on_batch(Progress{b + 1, n_batches})) {
           stop = true;
@@ -314,5 +345,7 @@ std::vector<EpochReport> Trainer<S>::fit(const TrajectoryWindows<S>& data, const
 
 template class Trainer<float>;
 template class Trainer<double>;
+template double project_spectral_norm<float>(float*, Index, double);
+template double project_spectral_norm<double>(double*, Index, double);
 
 }  // namespace softkoop::koopman::deep

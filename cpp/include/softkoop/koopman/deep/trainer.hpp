@@ -51,7 +51,18 @@ struct FitOptions {
   Index batch_size = 128;  // the last minibatch of an epoch may be smaller
   std::uint64_t seed = 0;  // epoch e shuffles with a generator seeded from (seed, e)
   AdamOptions adam;
+  /// Stability constraint on the Koopman matrix: if > 0, after every Adam step K is projected
+  /// onto the spectral-norm ball {‖K‖₂ <= koopman_max_norm} (its singular values are clipped,
+  /// the Frobenius-nearest such matrix). ‖K‖₂ < 1 bounds the spectral radius, so the latent
+  /// rollout z⁺ = K z + B u stays bounded for bounded u at any horizon. 0 = unconstrained
+  /// (the thesis). Projected Adam: the moments are not altered.
+  double koopman_max_norm = 0.0;
 };
+
+/// Project the (N × N) column-major matrix at K onto {‖K‖₂ <= bound} in place by clipping its
+/// singular values at `bound` (> 0). Returns ‖K‖₂ before the projection.
+template <class S>
+double project_spectral_norm(S* K, Index N, double bound);
 
 /// Mean of the minibatch losses of one epoch (weighted by minibatch size).
 struct EpochReport {
