@@ -8,8 +8,9 @@ with process CPU time, less sensitive to other load on a shared machine). Median
 
     PYTHONPATH=python python benchmarks/bench_deep.py [--quick]
 
-With ``--accuracy DATA.npz`` it instead trains the thesis arm network on a data set made by the
-rod engine and reports 300-step rollout errors against linear EDMD on the same split.
+With ``--accuracy DATA`` it instead trains the thesis arm network on a data set made by the
+rod engine and reports rollout errors (horizons 1..300) of the decoder, the two linear output
+maps and EDMD on the same split, plus a learning curve.
 """
 from __future__ import annotations
 
@@ -137,98 +138,131 @@ def bench_case(name, dtype, threads, S, repeats, epochs_per_repeat=1):
 
 
 # ---------------------------------------------------------------------------------- accuracy
-def edmd_delay_rollout(Ytr, Utr, Yte, Ute, ridge=1e-8):
-    """Linear EDMD with one delay (thesis arm: ζ = [y_k, y_{k-1}, u_{k-1}], ψ = [ζ; 1], C = [I 0]),
-    least squares on scaled data, rolled out from the two first test samples (physical units)."""
-    lo, hi = Ytr.min(axis=(0, 1)), Ytr.max(axis=(0, 1))
-    c, h = (hi + lo) / 2, np.where(hi - lo > 1e-12, (hi - lo) / 2, 1.0)
-    ys, yt = (Ytr - c) / h, (Yte - c) / h
+HORIZONS = (1, 5, 10, 25, 50, 300)
 
-    def lift(y_k, y_km1, u_km1):
-        return np.concatenate([y_k, y_km1, u_km1, np.ones(y_k.shape[:-1] + (1,))], axis=-1)
 
-    Z = lift(ys[:, 1:-1], ys[:, :-2], Utr[:, :-1])            # ζ_k for k = 1..T-1
-    V = np.concatenate([Z, Utr[:, 1:]], axis=-1).reshape(-1, Z.shape[-1] + Utr.shape[-1])
-    target = ys[:, 2:].reshape(-1, ys.shape[-1])                # y_{k+1}
-    G = np.linalg.solve(V.T @ V + ridge * np.eye(V.shape[1]), V.T @ target)
-    y_prev, y_cur = yt[:, 0], yt[:, 1]
-    out = [yt[:, 0], yt[:, 1]]
-    for k in range(1, Ute.shape[1]):
-        y_next = np.concatenate([lift(y_cur, y_prev, Ute[:, k - 1]), Ute[:, k]], axis=-1) @ G
-        y_prev, y_cur = y_cur, y_next
-        out.append(y_next)
-    return np.stack(out, axis=1) * h + c
+def load_accuracy_data(path, split_seed=0):
+    """(Ytr, Utr, Yte, Ute) physical arrays. A ``softkoop.data`` directory keeps its own
+    train/validation split; an ``.npz`` with Y (n, T+1, p), U (n, T, m) is split 80/20 by
+    trajectory with a seeded permutation."""
+    import os
+
+    if os.path.isdir(path):
+        from softkoop import data
+
+        ds = data.open_dataset(path)
+        tr, va = ds.train, ds.validation
+        return np.asarray(tr.y), np.asarray(tr.u), np.asarray(va.y), np.asarray(va.u)
+    d = np.load(path)
+    Y, U = d["Y"], d["U"]
+    perm = np.random.default_rng(split_seed).permutation(Y.shape[0])
+    n_tr = int(round(0.8 * Y.shape[0]))
+    tr, te = np.sort(perm[:n_tr]), np.sort(perm[n_tr:])
+    return Y[tr], U[tr], Y[te], U[te]
+
+
+def horizon_errors(pred, ref, horizons=HORIZONS):
+    """RMSE and max abs error over rollout steps 1..h (all trajectories and coordinates; step 0
+    is the initial condition), for each horizon h (capped at the rollout length)."""
+    err = pred - ref
+    T = err.shape[1] - 1
+    out = {}
+    for h in horizons:
+        e = err[:, 1:min(h, T) + 1]
+        out[str(h)] = {"rmse": float(np.sqrt(np.mean(e ** 2))), "max_abs": float(np.abs(e).max())}
+    return out
+
+
+def linear_model_rollouts(lm, Y, U):
+    """Open-loop rollouts of a LinearModel from the lift of each trajectory's first
+    n_delays + 1 samples (physical units, aligned with Y[:, n_delays:])."""
+    d = lm.n_delays
+    out = []
+    for y, u in zip(Y, U):
+        z0 = lm.lift_history(y[:d + 1], u[:d])
+        out.append(lm.y_scaler.inverse_transform(lm.simulate(z0, lm.u_scaler.transform(u[d:]))))
+    return np.stack(out)
+
+
+def edmd_baseline(Ytr, Utr, delays=1):
+    """softkoop.EDMD with the thesis arm dictionary (delays 1, degree 1), as in the main job."""
+    from softkoop.edmd import EDMD
+
+    U_pad = [np.vstack([u, u[-1:]]) for u in Utr]  # EDMD pairs Y[k] with U[k]: pad the last row
+    return EDMD(delays=delays, degree=1).fit(list(Ytr), U_pad).model_
 
 
 def accuracy(args):
-    d = np.load(args.data)
-    Y, U = d["Y"], d["U"]
-    n = Y.shape[0]
-    rng = np.random.default_rng(0)
-    perm = rng.permutation(n)
-    n_tr = int(round(0.8 * n))
-    tr, te = np.sort(perm[:n_tr]), np.sort(perm[n_tr:])
-    Ytr, Utr, Yte, Ute = Y[tr], U[tr], Y[te], U[te]
+    Ytr, Utr, Yte, Ute = load_accuracy_data(args.data)
     if args.max_train:
         Ytr, Utr = Ytr[: args.max_train], Utr[: args.max_train]
-    model = DeepKoopman([72, 72, 72, 48], [48, 72, 72, 72], lambda1=3.0, lambda2=0.4,
-                        n_steps=args.n_steps, n_delays=args.n_delays, activation=args.activation, lr=args.lr,
+    enc = [int(w) for w in args.encoder.split(",")]
+    dec = [int(w) for w in args.decoder.split(",")]
+    model = DeepKoopman(enc, dec, lambda1=args.lambda1, lambda2=args.lambda2,
+                        n_steps=args.n_steps, n_delays=args.n_delays, activation=args.activation,
+                        lr=args.lr, lr_schedule=args.lr_schedule, lr_min=args.lr_min,
+                        koopman_max_norm=args.koopman_max_norm or None,
                         dtype=args.dtype, threads=args.threads, seed=0)
     d = args.n_delays
     h0 = Yte[:, :d + 1] if d else Yte[:, 0]  # initial history; the rollout covers samples d..T
     Yref = Yte[:, d:]
-    t0 = time.perf_counter()
-    curve = []
+    n_mon = min(len(Yte), 50)
+    t0, c0 = time.perf_counter(), time.process_time()
 
     def cb(e):
         if e["epoch"] % args.eval_every == 0 or e["epoch"] == args.epochs:
-            pred = model.simulate(h0, Ute[:, d:])
-            rm = float(np.sqrt(np.mean((pred - Yref) ** 2)))
-            curve.append({"epoch": e["epoch"], "train_loss": e["loss"], "val_loss": e.get("val_loss"),
-                          "test_rmse_300": rm, "elapsed_s": round(time.perf_counter() - t0, 1)})
-            print(json.dumps({"case": "arm_learning_curve", **curve[-1]}), flush=True)
+            pred = model.simulate(h0[:n_mon], Ute[:n_mon, d:])
+            rm = float(np.sqrt(np.mean((pred - Yref[:n_mon]) ** 2)))
+            kn = model.koopman_norm()
+            print(json.dumps({"case": "arm_learning_curve", "epoch": e["epoch"], "train_loss": e["loss"],
+                              "monitor_loss": e.get("val_loss"), "rollout_rmse_300_first50": rm,
+                              "k_norm": kn["norm"], "k_radius": kn["radius"],
+                              "elapsed_s": round(time.perf_counter() - t0, 1),
+                              "cpu_s": round(time.process_time() - c0, 1)}), flush=True)
         return time.perf_counter() - t0 < args.budget_s
 
-    model.fit(Ytr, Utr, epochs=args.epochs, batch_size=128, validation=(Yte[:, :51], Ute[:, :50]),
-              callback=cb, checkpoint=args.checkpoint, checkpoint_every=5,
-              resume=args.checkpoint if args.resume else None)
-    train_s = time.perf_counter() - t0
-    pred = model.simulate(h0, Ute[:, d:])
-    lin = model.simulate(h0, Ute[:, d:], output="linear")
-    edmd = edmd_delay_rollout(Ytr, Utr, Yte, Ute)[:, d:]
-    Yte = Yref
-    err = pred - Yte
-    res = {"case": "arm_accuracy", "n_train": int(Ytr.shape[0]), "n_test": int(Yte.shape[0]),
-           "T": int(Ute.shape[1]) - d, "epochs": model.epochs_done, "n_steps": args.n_steps,
-           "n_delays": d,
+    model.fit(Ytr, Utr, epochs=args.epochs, batch_size=args.batch_size,
+              validation=(Yte[:, :51], Ute[:, :50]), callback=cb, checkpoint=args.checkpoint,
+              checkpoint_every=5, resume=args.checkpoint if args.resume else None)
+    train_s, train_cpu = time.perf_counter() - t0, time.process_time() - c0
+    edmd = edmd_baseline(Ytr, Utr)
+    tables = {
+        "decoder": horizon_errors(model.simulate(h0, Ute[:, d:]), Yref),
+        "linear_lstsq": horizon_errors(linear_model_rollouts(model.to_linear_model("lstsq"), Yte, Ute), Yref),
+        "linear_state": horizon_errors(linear_model_rollouts(model.to_linear_model("state"), Yte, Ute), Yref),
+        "edmd_delay1": horizon_errors(linear_model_rollouts(edmd, Yte, Ute), Yte[:, edmd.n_delays:]),
+    }
+    res = {"case": "arm_accuracy", "data": args.data, "n_train": int(Ytr.shape[0]), "n_test": int(Yte.shape[0]),
+           "T": int(Ute.shape[1]) - d, "epochs": model.epochs_done, "n_steps": args.n_steps, "n_delays": d,
+           "koopman_max_norm": args.koopman_max_norm, "lr": args.lr, "lr_schedule": args.lr_schedule,
            "dtype": args.dtype, "activation": args.activation, "train_seconds": round(train_s, 1),
-           "rmse_decoder": float(np.sqrt(np.mean(err ** 2))), "max_abs_decoder": float(np.abs(err).max()),
-           "rmse_linear_C": float(np.sqrt(np.mean((lin - Yte) ** 2))),
-           "max_abs_linear_C": float(np.abs(lin - Yte).max()),
-           "rmse_edmd_delay1": float(np.sqrt(np.mean((edmd - Yte) ** 2))),
-           "max_abs_edmd_delay1": float(np.abs(edmd - Yte).max()),
-           "rmse_per_tracking_point": np.sqrt(np.mean(err.reshape(*err.shape[:2], -1, 3) ** 2, axis=(0, 1, 3))).round(5).tolist()}
-    res["ratio"] = res["rmse_edmd_delay1"] / res["rmse_decoder"]
+           "train_cpu_seconds": round(train_cpu, 1), "koopman": model.koopman_norm(), "errors": tables,
+           "machine": platform.processor() or platform.machine()}
+    res["ratio"] = tables["edmd_delay1"]["300"]["rmse"] / tables["decoder"]["300"]["rmse"]
     print(json.dumps(res), flush=True)
     if args.save:
         model.save(args.save)
 
 
-def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--quick", action="store_true", help="arm only, fewer repeats")
-    ap.add_argument("--cases", default="arm,grid")
-    ap.add_argument("--thread-counts", default="1,2")
-    ap.add_argument("--dtypes", default="float32,float64")
-    ap.add_argument("--accuracy", metavar="DATA.npz",
-                    help="instead of timing: train the thesis arm network on Y (n, T+1, 18), "
-                         "U (n, T, 10) with an 80/20 split by trajectory and report 300-step "
-                         "rollout errors vs linear EDMD (long: minutes to hours)")
+def add_accuracy_args(ap):
+    ap.add_argument("--accuracy", metavar="DATA",
+                    help="instead of timing: train on a softkoop.data directory (its train/validation "
+                         "split) or an .npz with Y (n, T+1, p), U (n, T, m) (80/20 split by trajectory) "
+                         "and report rollout errors at horizons 1..300 for the decoder, both linear "
+                         "maps and EDMD (long: minutes to hours)")
     ap.add_argument("--epochs", type=int, default=200)
+    ap.add_argument("--batch-size", type=int, default=128)
+    ap.add_argument("--encoder", default="72,72,72,48")
+    ap.add_argument("--decoder", default="48,72,72,72")
+    ap.add_argument("--lambda1", type=float, default=3.0)
+    ap.add_argument("--lambda2", type=float, default=0.4)
     ap.add_argument("--n-steps", type=int, default=1)
     ap.add_argument("--n-delays", type=int, default=0)
+    ap.add_argument("--koopman-max-norm", type=float, default=0.0, help="0: unconstrained K (thesis)")
     ap.add_argument("--activation", default="elu")
     ap.add_argument("--lr", type=float, default=1e-3)
+    ap.add_argument("--lr-schedule", default="constant")
+    ap.add_argument("--lr-min", type=float, default=0.0)
     ap.add_argument("--dtype", default="float32")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--eval-every", type=int, default=5)
@@ -237,6 +271,15 @@ def main():
     ap.add_argument("--checkpoint", default=None)
     ap.add_argument("--resume", action="store_true")
     ap.add_argument("--save", default=None)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true", help="arm only, fewer repeats")
+    ap.add_argument("--cases", default="arm,grid")
+    ap.add_argument("--thread-counts", default="1,2")
+    ap.add_argument("--dtypes", default="float32,float64")
+    add_accuracy_args(ap)
     args = ap.parse_args()
     if args.accuracy:
         args.data = args.accuracy
