@@ -454,11 +454,10 @@ class DeepKoopman:
             return keep_going
 
         max_norm = float(cfg.get("koopman_max_norm", 0.0))
-        constraint = {"koopman_max_norm": max_norm} if max_norm > 0 else {}
         try:
             if cfg.get("lr_schedule", "constant") == "constant":
                 net.fit(train, epochs, batch_size, cfg["seed"], cfg["lr"], cfg["betas"][0],
-                        cfg["betas"][1], cfg["eps"], on_epoch, None, **constraint)
+                        cfg["betas"][1], cfg["eps"], on_epoch, None, max_norm)
             else:  # one C++ fit call per epoch, each with its own step size
                 stopped = []
 
@@ -471,7 +470,7 @@ class DeepKoopman:
                 for e in range(net.epochs_done + 1, epochs + 1):
                     net.fit(train, e, batch_size, cfg["seed"], self._epoch_lr(e, epochs),
                             cfg["betas"][0], cfg["betas"][1], cfg["eps"], on_epoch_scheduled,
-                            None, **constraint)
+                            None, max_norm)
                     if stopped:
                         break
         finally:
