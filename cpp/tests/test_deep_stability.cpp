@@ -52,6 +52,17 @@ TEST(DeepStability, ProjectionLeavesAFeasibleMatrixAlone) {
   EXPECT_THROW(project_spectral_norm<double>(P.data(), 8, 0.0), softkoop::InvalidArgument);
 }
 
+TEST(DeepStability, LargeMatricesUseTheSameProjection) {
+  // N > 64 takes the divide-and-conquer SVD: same clipped spectrum.
+  Eigen::MatrixXd A = random_matrix(80, 0.2, 6);
+  const Eigen::VectorXd before = singular_values(A);
+  ASSERT_GT(before[0], 1.0);
+  project_spectral_norm<double>(A.data(), 80, 1.0);
+  const Eigen::VectorXd after = singular_values(A);
+  for (Index i = 0; i < after.size(); ++i)
+    EXPECT_NEAR(after[i], std::min(before[i], 1.0), 1e-10) << i;
+}
+
 TEST(DeepStability, FloatProjectionStaysUnderTheBound) {
   Eigen::MatrixXf A = random_matrix(20, 1.0, 5).cast<float>();
   project_spectral_norm<float>(A.data(), 20, 0.99);
