@@ -1,4 +1,6 @@
 """DeepKoopman: stability constraint on K, learning-rate schedule, state-inclusive export."""
+import importlib.util
+import pathlib
 import pickle
 
 import numpy as np
@@ -6,7 +8,13 @@ import pytest
 
 from softkoop.deep import DeepKoopman
 from softkoop.linear_model import LinearModel
-from test_deep import duffing, small
+
+# Shared builders, loaded by path: the suite runs with --import-mode=importlib, so tests/ is
+# not on sys.path.
+_spec = importlib.util.spec_from_file_location("_deep_helpers", pathlib.Path(__file__).with_name("_deep_helpers.py"))
+_helpers = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(_helpers)
+duffing, small = _helpers.duffing, _helpers.small
 
 
 def lti(n_traj, T, seed):

@@ -40,7 +40,7 @@ class Network64:
         """
     def evaluate(self, data: Windows64, chunk: typing.SupportsInt | typing.SupportsIndex = 4096) -> dict:
         ...
-    def fit(self, data: Windows64, epochs: typing.SupportsInt | typing.SupportsIndex, batch_size: typing.SupportsInt | typing.SupportsIndex, seed: typing.SupportsInt | typing.SupportsIndex, lr: typing.SupportsFloat | typing.SupportsIndex, beta1: typing.SupportsFloat | typing.SupportsIndex, beta2: typing.SupportsFloat | typing.SupportsIndex, eps: typing.SupportsFloat | typing.SupportsIndex, on_epoch: typing.Any = None, on_batch: typing.Any = None) -> list:
+    def fit(self, data: Windows64, epochs: typing.SupportsInt | typing.SupportsIndex, batch_size: typing.SupportsInt | typing.SupportsIndex, seed: typing.SupportsInt | typing.SupportsIndex, lr: typing.SupportsFloat | typing.SupportsIndex, beta1: typing.SupportsFloat | typing.SupportsIndex, beta2: typing.SupportsFloat | typing.SupportsIndex, eps: typing.SupportsFloat | typing.SupportsIndex, on_epoch: typing.Any = None, on_batch: typing.Any = None, koopman_max_norm: typing.SupportsFloat | typing.SupportsIndex = 0.0) -> list:
         """
         Minibatch Adam until `epochs` epochs are done in total (GIL released).
         """
@@ -109,7 +109,7 @@ class Network32:
         """
     def evaluate(self, data: Windows32, chunk: typing.SupportsInt | typing.SupportsIndex = 4096) -> dict:
         ...
-    def fit(self, data: Windows32, epochs: typing.SupportsInt | typing.SupportsIndex, batch_size: typing.SupportsInt | typing.SupportsIndex, seed: typing.SupportsInt | typing.SupportsIndex, lr: typing.SupportsFloat | typing.SupportsIndex, beta1: typing.SupportsFloat | typing.SupportsIndex, beta2: typing.SupportsFloat | typing.SupportsIndex, eps: typing.SupportsFloat | typing.SupportsIndex, on_epoch: typing.Any = None, on_batch: typing.Any = None) -> list:
+    def fit(self, data: Windows32, epochs: typing.SupportsInt | typing.SupportsIndex, batch_size: typing.SupportsInt | typing.SupportsIndex, seed: typing.SupportsInt | typing.SupportsIndex, lr: typing.SupportsFloat | typing.SupportsIndex, beta1: typing.SupportsFloat | typing.SupportsIndex, beta2: typing.SupportsFloat | typing.SupportsIndex, eps: typing.SupportsFloat | typing.SupportsIndex, on_epoch: typing.Any = None, on_batch: typing.Any = None, koopman_max_norm: typing.SupportsFloat | typing.SupportsIndex = 0.0) -> list:
         """
         Minibatch Adam until `epochs` epochs are done in total (GIL released).
         """

@@ -75,6 +75,17 @@ class LinearRollout:
         """
         Z0 (B, N), U (B, T, m) -> Y (B, T+1, p).
         """
+    def simulate_ready(self, z0: typing.Any, U: typing.Any) -> typing.Any:
+        """
+        simulate(z0, U) if both are C-contiguous float64 arrays, else None (no conversion).
+        """
+    def step_ready(self, z: typing.Any, u: typing.Any) -> typing.Any:
+        """
+        A z + B u for C-contiguous float64 z (N,), u (m,); None for other argument types.
+        """
+    @property
+    def n_copy_rows(self) -> int:
+        ...
     @property
     def output_is_selection(self) -> bool:
         ...

@@ -1,0 +1,26 @@
+"""Data and model builders shared by the deep Koopman tests (test_deep, test_deep_stability)."""
+import numpy as np
+
+from softkoop.deep import DeepKoopman
+
+
+def duffing(n_traj, T, seed, dt=0.05):
+    """Forced Duffing oscillator x'' + 0.3 x' - x + x³ = u (RK4), outputs (x, x'), one input."""
+    rng = np.random.default_rng(seed)
+    Y = np.empty((n_traj, T + 1, 2))
+    U = np.repeat(rng.uniform(-1, 1, (n_traj, T // 10 + 1, 1)), 10, axis=1)[:, :T]
+    f = lambda s, u: np.stack([s[:, 1], -0.3 * s[:, 1] + s[:, 0] - s[:, 0] ** 3 + u], axis=1)
+    s = rng.uniform(-1.5, 1.5, (n_traj, 2))
+    Y[:, 0] = s
+    for k in range(T):
+        u = U[:, k, 0]
+        k1 = f(s, u); k2 = f(s + dt / 2 * k1, u); k3 = f(s + dt / 2 * k2, u); k4 = f(s + dt * k3, u)
+        s = s + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        Y[:, k + 1] = s
+    return Y, U
+
+
+def small(**kw):
+    args = dict(encoder=[8, 6], decoder=[6, 8], n_steps=2, activation="tanh", seed=1)
+    args.update(kw)
+    return DeepKoopman(args.pop("encoder"), args.pop("decoder"), **args)
