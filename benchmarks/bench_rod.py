@@ -47,9 +47,16 @@ def timed_blocks(step_block, n_blocks: int):
     return statistics.median(wall), statistics.median(cpu)
 
 
+# The per-step cost does not depend on the torque magnitude; the benchmark keeps the scale its
+# earlier figures were measured at (40 N·m). At the calibrated preset (80) the constant |u| <= 1
+# inputs curl the 100-element arm past a full turn and it diverges at dt = 5e-5 s after ~1.1 s.
+BENCH_TORQUE_SCALE = 40.0
+
+
 def arm_pair(n_e: int, dt: float, u: np.ndarray):
     """softkoop system and PyElastica simulator of the arm with constant inputs u (10,)."""
-    model = rod.soft_arm(n_elements=n_e, dt=dt, sample_dt=dt * 100, allow_unstable_dt=False)
+    model = rod.soft_arm(n_elements=n_e, dt=dt, sample_dt=dt * 100, allow_unstable_dt=False,
+                         torque_scale=BENCH_TORQUE_SCALE)
     sk = model.system()
     sk.set_inputs(u)
     cfg = model.config
@@ -116,7 +123,7 @@ def per_step_case(name, sk, sim, ref, dt, steps_ref, steps_sk, repeats):
 
 
 def batch_case(n_traj: int, seconds: float, ref_us_per_step: float | None):
-    model = rod.soft_arm()
+    model = rod.soft_arm(torque_scale=BENCH_TORQUE_SCALE)
     T = int(round(seconds / model.sample_dt))
     rng = np.random.default_rng(0)
     U = rng.uniform(-1, 1, (n_traj, T, model.n_inputs))
