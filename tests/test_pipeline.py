@@ -414,3 +414,41 @@ def test_planar_references_on_the_physics_arm():
     assert u_ref.residual_rmse_m == pytest.approx(np.sqrt(np.mean(d[1:] ** 2)))
     assert u_ref.info["planar_statics_vs_physics_m"] < 1e-5
     assert u_ref.info["letter_rmse_nodes_m"] < 0.01  # an inverted U within 1 cm RMS at every node
+
+
+@pytest.mark.skipif(not (HAVE_MPC and HAVE_EDMD and HAVE_DEEP), reason="needs DenseMPC, EDMD and DeepKoopman")
+def test_task_local_deep_bank_is_trained_on_the_edmd_bank_data(tmp_path, monkeypatch):
+    """With [local] deep = true every task also gets a DeepKoopman trained on the same local data
+    set as its EDMD (closed-loop rounds included), exported state-inclusive, and the deep closed
+    loop of that task runs on it rather than on the global deep model."""
+    monkeypatch.syspath_prepend(str(TESTS))
+    cfg = toy_config(models=["edmd", "deep"], run={"tasks": ["C", "S"]},
+                     local={"enabled": True, "deep": True, "deep_epochs": 2, "n_trajectories": 4,
+                            "duration_s": 0.4, "iterations": 1, "iterate_tasks": ["S"], "runs_per_iteration": 2},
+                     closed_loop={"reference_ramp_s": 0.1, "shape_duration_s": 0.3})
+    seen = []
+    real = pipeline._closed_loop_task
+
+    def spy(cfg_, model, lm, task, ref, rest, **kw):
+        if kw.get("noise") is None:
+            seen.append((task, lm))
+        return real(cfg_, model, lm, task, ref, rest, **kw)
+
+    monkeypatch.setattr(pipeline, "_closed_loop_task", spy)
+    res = pipeline.run(cfg, tmp_path / "run", progress=False)
+    edmd_loc = res.metrics["edmd"]["local_identification"]
+    deep_loc = res.metrics["deep"]["local_identification"]
+    for t in ("C", "S"):
+        assert deep_loc[t]["n_trajectories"] == edmd_loc[t]["n_trajectories"]
+        assert deep_loc[t]["n_samples"] == edmd_loc[t]["n_samples"]
+        assert deep_loc[t]["epochs"] == 2 and deep_loc[t]["koopman"]["norm"] > 0
+        assert np.isfinite(res.metrics["deep"]["shape_control"][t]["worst_rmse_m"])
+    # closed loops: edmd C, edmd S, deep C, deep S; the deep ones use state-inclusive models whose
+    # C is an exact selection of the outputs, one model per task
+    deep_models = [lm for _, lm in seen[2:]]
+    assert len(deep_models) == 2 and deep_models[0] is not deep_models[1]
+    for lm in deep_models:
+        C = np.asarray(lm.C)
+        p = C.shape[0]
+        np.testing.assert_array_equal(C[:, :p], np.eye(p))
+        assert not np.any(C[:, p:])

@@ -123,7 +123,11 @@ PIPELINE_SCHEMA: dict = {
     },
     "local": {
         "enabled": Field(bool, False, doc="task-local identification: one EDMD per task from data around its "
-                                          "reference inputs (a model bank); the deep model stays global"),
+                                          "reference inputs (a model bank)"),
+        "deep": Field(bool, False, doc="also a task-local deep bank: per task a DeepKoopman ([deep] widths and "
+                                       "options, n_delays = [edmd] delays) trained on the same local data set "
+                                       "the EDMD bank collected (its closed-loop rounds included)"),
+        "deep_epochs": Field(int, 100, minimum=1, doc="epochs of each task-local deep model"),
         "n_trajectories": Field(int, 32, minimum=1, doc="local trajectories per task"),
         "duration_s": Field(float, 2.0, minimum=0.0, exclusive_minimum=True, doc="length of each [s]"),
         "amplitude": Field(float, 0.1, minimum=0.0, exclusive_minimum=True,
@@ -607,7 +611,29 @@ def _identify_task_local(ctx, model, train, task: str, ref: dict, rest: np.ndarr
             bar.update(1)
         lm = fit()
     bar.close()
-    return lm, {"n_trajectories": len(Ys), "n_samples": int(sum(len(u) for u in Us)), "closed_loop_rounds": rounds}
+    return lm, {"n_trajectories": len(Ys), "n_samples": int(sum(len(u) for u in Us)), "closed_loop_rounds": rounds,
+                "data": (Ys, Us)}
+
+
+def _identify_task_local_deep(ctx, task: str, data) -> tuple:
+    """A deep Koopman model of one task, trained on the task-local data set of the EDMD bank
+    (``data`` = its (Ys, Us), closed-loop rounds included: re-training a network per round would
+    cost several times the job's budget). The encoder sees as many delays as the EDMD lift, and
+    the state-inclusive export (``output_map = "state"``) puts that lift inside the deep one, so
+    the MPC gets an exact output selection C. Returns (LinearModel, info)."""
+    from softkoop.deep import DeepKoopman
+
+    cfg = ctx.cfg
+    d = cfg["deep"]
+    options = {**d["options"], "n_delays": int(cfg["edmd"].get("delays", 1)), "output_map": "state"}
+    seed = cfg["run"]["seed"] * 1000 + ("tip", "C", "S", "U").index(task) + 101
+    Ys, Us = data
+    net = DeepKoopman(d["encoder"], d["decoder"], threads=ctx.threads, seed=seed, **options)
+    net.fit(Ys, Us, cfg["local"]["deep_epochs"], d["batch_size"], progress=False)
+    last = net.history_[-1] if net.history_ else {}
+    return net.to_linear_model(), {"n_trajectories": len(Ys), "n_samples": int(sum(len(u) for u in Us)),
+                                   "epochs": net.epochs_done, "final_loss": last.get("loss"),
+                                   "koopman": net.koopman_norm()}
 
 
 def _fastest_tip_solution(ctx, model, statics, dense, w_dense, bound_y, phi, tip):
@@ -859,6 +885,15 @@ def _run_arm(ctx: _Run) -> RunResult:
         metrics.setdefault("edmd", {})["local_identification"] = {
             t: {k: info[k] for k in ("n_trajectories", "n_samples", "closed_loop_rounds")}
             for t, (_, info) in bank["edmd"].items()}
+        if cfg["local"]["deep"] and "deep" in lms:
+            with st.timed("local_identification_deep"):
+                bar = st.bar(len(tasks), "local deep", "model")
+                bank["deep"] = {}
+                for task in tasks:
+                    bank["deep"][task] = _identify_task_local_deep(ctx, task, bank["edmd"][task][1]["data"])
+                    bar.update(1)
+                bar.close()
+            metrics.setdefault("deep", {})["local_identification"] = {t: info for t, (_, info) in bank["deep"].items()}
     cl_res: dict[str, dict[str, Any]] = {name: {} for name in lms}
     window = max(1, int(round(cfg["closed_loop"]["final_window_s"] / dt)))
     with st.timed("closed_loop"):
