@@ -323,7 +323,7 @@ def resolve_grid_config(raw: Mapping[str, Any]) -> dict:
     ConfigError
     """
     from softkoop.data import resolve_dataset_config
-    from softkoop.pipeline import _MODELS, _check_kwargs
+    from softkoop.pipeline import _MODELS, check_models_and_figures
     from softkoop.shapes import GRID_SHAPES
 
     cfg = resolve(raw, GRID_SCHEMA)
@@ -347,12 +347,7 @@ def resolve_grid_config(raw: Mapping[str, Any]) -> dict:
     if not (c["u_min"] <= -b and b <= c["u_max"]):
         raise ConfigError(f"config key 'references.input_bound': the references must be fitted inside the "
                           f"controller's box [{c['u_min']}, {c['u_max']}], got ±{b}")
-    for fmt in cfg["figures"]["formats"]:
-        if fmt not in ("png", "pdf", "svg"):
-            raise ConfigError(f"config key 'figures.formats': item {fmt!r} is not allowed; allowed: 'png', 'pdf', 'svg'")
-    _check_kwargs("edmd", cfg["edmd"], "softkoop.edmd", "EDMD", required="edmd" in cfg["run"]["models"])
-    _check_kwargs("deep.options", cfg["deep"]["options"], "softkoop.deep", "DeepKoopman",
-                  reserved=("encoder", "decoder", "threads", "seed"), required="deep" in cfg["run"]["models"])
+    check_models_and_figures(cfg)
     return cfg
 
 

@@ -193,12 +193,7 @@ def resolve_config(raw: Mapping[str, Any]) -> dict:
         raise ConfigError(f"config key 'references.tip_target': expected 3 coordinates, got {cfg['references']['tip_target']!r}")
     if not cfg["mpc"]["u_min"] < cfg["mpc"]["u_max"]:
         raise ConfigError("config keys 'mpc.u_min' / 'mpc.u_max': need u_min < u_max")
-    for fmt in cfg["figures"]["formats"]:
-        if fmt not in ("png", "pdf", "svg"):
-            raise ConfigError(f"config key 'figures.formats': item {fmt!r} is not allowed; allowed: 'png', 'pdf', 'svg'")
-    _check_kwargs("edmd", cfg["edmd"], "softkoop.edmd", "EDMD", required="edmd" in cfg["run"]["models"])
-    _check_kwargs("deep.options", cfg["deep"]["options"], "softkoop.deep", "DeepKoopman",
-                  reserved=("encoder", "decoder", "threads", "seed"), required="deep" in cfg["run"]["models"])
+    check_models_and_figures(cfg)
     _check_kwargs("mpc.options", cfg["mpc"]["options"], "softkoop.control", "DenseMPC",
                   reserved=("horizon", "Q", "R", "Q_terminal", "u_min", "u_max", "du_max"), required=False)
     return cfg
@@ -209,6 +204,17 @@ def _resolve_grid(raw: Mapping[str, Any]) -> dict:
     from softkoop.grid_control import resolve_grid_config
 
     return resolve_grid_config(raw)
+
+
+def check_models_and_figures(cfg: dict) -> None:
+    """Checks every job config shares: figure formats, and the [edmd] / [deep.options] keyword
+    arguments against the constructors they feed (so a typo fails before any simulation)."""
+    for fmt in cfg["figures"]["formats"]:
+        if fmt not in ("png", "pdf", "svg"):
+            raise ConfigError(f"config key 'figures.formats': item {fmt!r} is not allowed; allowed: 'png', 'pdf', 'svg'")
+    _check_kwargs("edmd", cfg["edmd"], "softkoop.edmd", "EDMD", required="edmd" in cfg["run"]["models"])
+    _check_kwargs("deep.options", cfg["deep"]["options"], "softkoop.deep", "DeepKoopman",
+                  reserved=("encoder", "decoder", "threads", "seed"), required="deep" in cfg["run"]["models"])
 
 
 def _check_kwargs(key: str, kwargs: Mapping, module: str, cls: str, *, reserved=(), required: bool) -> None:
