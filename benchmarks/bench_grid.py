@@ -11,10 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
-import statistics
 import sys
-import time
 
 import numpy as np
 
@@ -25,10 +22,8 @@ from elastica_reference import Sim, positions, straight_rod  # noqa: E402
 
 import softkoop.rod as rod  # noqa: E402
 from softkoop.rod.presets import grid_layout  # noqa: E402
+from _side_by_side import MACHINE, per_step_figures, timed_blocks  # noqa: E402
 
-# rod kernel ISA: the engine reads SOFTKOOP_ROD_ISA (scalar / avx2 / avx512) once; unset = default
-MACHINE = {"cores": os.cpu_count(), "processor": platform.processor(), "python": platform.python_version(),
-           "rod_isa": os.environ.get("SOFTKOOP_ROD_ISA", "default")}
 
 
 def pyelastica_grid(model, u):
@@ -60,16 +55,6 @@ def pyelastica_grid(model, u):
         sim.dampen(r).using(ea.AnalyticalLinearDamper, damping_constant=cfg["damping_constant"], time_step=cfg["dt"])
     sim.finalize()
     return sim, refs
-
-
-def timed_blocks(fn, n):
-    wall, cpu = [], []
-    for _ in range(n):
-        w0, c0 = time.perf_counter(), time.process_time()
-        fn()
-        wall.append(time.perf_counter() - w0)
-        cpu.append(time.process_time() - c0)
-    return statistics.median(wall), statistics.median(cpu)
 
 
 def case(m, repeats, steps_ref, steps_sk):
@@ -108,12 +93,7 @@ def case(m, repeats, steps_ref, steps_sk):
         "case": f"grid_{m}x{m}",
         "n_rods": model.n_rods,
         "n_joints": len(model.geometry["joints"]),
-        "pyelastica_ms_per_step": 1e3 * rw / steps_ref,
-        "softkoop_ms_per_step": 1e3 * sw / steps_sk,
-        "ratio": (rw / steps_ref) / (sw / steps_sk),
-        "pyelastica_cpu_ms_per_step": 1e3 * rc / steps_ref,
-        "softkoop_cpu_ms_per_step": 1e3 * sc / steps_sk,
-        "ratio_cpu": (rc / steps_ref) / (sc / steps_sk),
+        **per_step_figures((rw, rc), (sw, sc), steps_ref, steps_sk, "ms"),
         "max_node_diff_500_steps_m": maxdiff,
         "repeats": repeats,
         "load_average_1min": os.getloadavg()[0],

@@ -17,8 +17,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
-import statistics
 import sys
 import time
 
@@ -30,21 +28,8 @@ import elastica as ea  # noqa: E402
 from elastica_reference import Sim, SplineMuscleTorquesReference, positions, straight_rod  # noqa: E402
 
 import softkoop.rod as rod  # noqa: E402
+from _side_by_side import MACHINE, per_step_figures, timed_blocks  # noqa: E402
 
-# rod kernel ISA: the engine reads SOFTKOOP_ROD_ISA (scalar / avx2 / avx512) once; unset = default
-MACHINE = {"cores": os.cpu_count(), "processor": platform.processor(), "python": platform.python_version(),
-           "rod_isa": os.environ.get("SOFTKOOP_ROD_ISA", "default")}
-
-
-def timed_blocks(step_block, n_blocks: int):
-    """Median wall and CPU seconds of n_blocks calls of step_block()."""
-    wall, cpu = [], []
-    for _ in range(n_blocks):
-        w0, c0 = time.perf_counter(), time.process_time()
-        step_block()
-        wall.append(time.perf_counter() - w0)
-        cpu.append(time.process_time() - c0)
-    return statistics.median(wall), statistics.median(cpu)
 
 
 # The per-step cost does not depend on the torque magnitude; the benchmark keeps the scale its
@@ -107,12 +92,7 @@ def per_step_case(name, sk, sim, ref, dt, steps_ref, steps_sk, repeats):
     finite = bool(np.all(np.isfinite(positions(ref)))) and bool(np.all(np.isfinite(sk.position(0))))
     out = {
         "case": name,
-        "pyelastica_us_per_step": 1e6 * ref_wall / steps_ref,
-        "softkoop_us_per_step": 1e6 * sk_wall / steps_sk,
-        "ratio": (ref_wall / steps_ref) / (sk_wall / steps_sk),
-        "pyelastica_cpu_us_per_step": 1e6 * ref_cpu / steps_ref,
-        "softkoop_cpu_us_per_step": 1e6 * sk_cpu / steps_sk,
-        "ratio_cpu": (ref_cpu / steps_ref) / (sk_cpu / steps_sk),
+        **per_step_figures((ref_wall, ref_cpu), (sk_wall, sk_cpu), steps_ref, steps_sk, "us"),
         "repeats": repeats,
         "finite": finite,
         "load_average_1min": os.getloadavg()[0],

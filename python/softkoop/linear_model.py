@@ -151,6 +151,21 @@ def _frozen(a: np.ndarray) -> np.ndarray:
     return a
 
 
+class _ModelMatrix:
+    """A, B or C of a LinearModel: stored frozen (read-only) as ``_<name>``; assigning a new
+    matrix validates it and drops the cached C++ rollout built from the old one."""
+
+    def __set_name__(self, owner, name):
+        self.name, self.attr = name, "_" + name
+
+    def __get__(self, obj, owner=None):
+        return self if obj is None else getattr(obj, self.attr)
+
+    def __set__(self, obj, value):
+        setattr(obj, self.attr, _frozen(as_array(value, self.name, ndim=2)))
+        obj._rollout = None
+
+
 class LinearModel:
     """z+ = A z + B u, y = C z (scaled coordinates), with scalers and a lift.
 
@@ -227,32 +242,9 @@ class LinearModel:
         self.__dict__.update(state)
 
     # A, B, C are read-only arrays; assigning a new one drops the cached C++ rollout.
-    @property
-    def A(self) -> np.ndarray:
-        return self._A
-
-    @A.setter
-    def A(self, value) -> None:
-        self._A = _frozen(as_array(value, "A", ndim=2))
-        self._rollout = None
-
-    @property
-    def B(self) -> np.ndarray:
-        return self._B
-
-    @B.setter
-    def B(self, value) -> None:
-        self._B = _frozen(as_array(value, "B", ndim=2))
-        self._rollout = None
-
-    @property
-    def C(self) -> np.ndarray:
-        return self._C
-
-    @C.setter
-    def C(self, value) -> None:
-        self._C = _frozen(as_array(value, "C", ndim=2))
-        self._rollout = None
+    A = _ModelMatrix()
+    B = _ModelMatrix()
+    C = _ModelMatrix()
 
     def _core_rollout(self):
         r = self._rollout

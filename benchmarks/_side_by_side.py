@@ -1,0 +1,38 @@
+"""Timing helpers shared by the side-by-side engine benchmarks (bench_rod.py, bench_grid.py):
+median wall/CPU time of repeated blocks and the per-step figures + ratios of one case."""
+from __future__ import annotations
+
+import os
+import platform
+import statistics
+import time
+
+# rod kernel ISA: the engine reads SOFTKOOP_ROD_ISA (scalar / avx2 / avx512) once; unset = default
+MACHINE = {"cores": os.cpu_count(), "processor": platform.processor(), "python": platform.python_version(),
+           "rod_isa": os.environ.get("SOFTKOOP_ROD_ISA", "default")}
+
+
+def timed_blocks(step_block, n_blocks: int):
+    """Median wall and CPU seconds of n_blocks calls of step_block()."""
+    wall, cpu = [], []
+    for _ in range(n_blocks):
+        w0, c0 = time.perf_counter(), time.process_time()
+        step_block()
+        wall.append(time.perf_counter() - w0)
+        cpu.append(time.process_time() - c0)
+    return statistics.median(wall), statistics.median(cpu)
+
+
+def per_step_figures(ref, sk, steps_ref: int, steps_sk: int, unit: str = "us") -> dict:
+    """Per-step times of PyElastica (ref) and softkoop (sk), each a (wall_s, cpu_s) block median,
+    in `unit` ("us" or "ms"), with the wall and CPU ratios (> 1: softkoop faster)."""
+    scale = {"us": 1e6, "ms": 1e3}[unit]
+    (rw, rc), (sw, sc) = ref, sk
+    return {
+        f"pyelastica_{unit}_per_step": scale * rw / steps_ref,
+        f"softkoop_{unit}_per_step": scale * sw / steps_sk,
+        "ratio": (rw / steps_ref) / (sw / steps_sk),
+        f"pyelastica_cpu_{unit}_per_step": scale * rc / steps_ref,
+        f"softkoop_cpu_{unit}_per_step": scale * sc / steps_sk,
+        "ratio_cpu": (rc / steps_ref) / (sc / steps_sk),
+    }
