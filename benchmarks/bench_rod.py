@@ -164,9 +164,11 @@ def main(argv=None):
     ap.add_argument("--no-batch", action="store_true")
     ap.add_argument("--batch-only", type=int, default=0, help="only the batch case with this many trajectories")
     ap.add_argument("--convergence", action="store_true", help="only the cantilever mesh-refinement table")
+    ap.add_argument("--n-elements", type=int, nargs="+", default=[10, 20, 40, 80, 160, 320],
+                    help="meshes of the refinement table (--convergence); each doubles the previous for Richardson")
     args = ap.parse_args(argv)
     if args.convergence:
-        convergence_case()
+        convergence_case(args.n_elements)
         return
     if args.batch_only:
         batch_case(args.batch_only, 3.0, None)
