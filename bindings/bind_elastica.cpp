@@ -55,9 +55,14 @@ struct Engine {
 py::array view_of(Engine& e, py::handle owner, int rod_idx, const std::string& name) {
   rod::Rod& r = e.rod_at(rod_idx);
   const py::ssize_t d = sizeof(double);
-  auto vec = [&](Mat3X& m) {
+  auto vec = [&](rod::Field3& m) {  // structure of arrays: plain C-ordered (3, N) view
     return py::array(py::dtype::of<double>(), {py::ssize_t(3), py::ssize_t(m.cols())},
-                     {d, 3 * d}, m.data(), owner);
+                     {py::ssize_t(m.cols()) * d, d}, m.data(), owner);
+  };
+  auto dirs = [&](rod::Field9& m) {  // (9, N) field = C-ordered (3, 3, N)
+    const py::ssize_t n = m.cols();
+    return py::array(py::dtype::of<double>(), {py::ssize_t(3), py::ssize_t(3), n}, {3 * n * d, n * d, d},
+                     m.data(), owner);
   };
   auto blocks = [&](std::vector<Mat3R>& b) {
     return py::array(py::dtype::of<double>(),
@@ -83,7 +88,7 @@ py::array view_of(Engine& e, py::handle owner, int rod_idx, const std::string& n
   if (name == "internal_torques") return vec(r.internal_torques);
   if (name == "external_forces") return vec(r.external_forces);
   if (name == "external_torques") return vec(r.external_torques);
-  if (name == "director_collection") return blocks(r.director);
+  if (name == "director_collection") return dirs(r.director);
   if (name == "mass_second_moment_of_inertia") return blocks(r.mass_moi);
   if (name == "inv_mass_second_moment_of_inertia") return blocks(r.inv_mass_moi);
   if (name == "shear_matrix") return blocks(r.shear_matrix);

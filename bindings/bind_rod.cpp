@@ -75,17 +75,19 @@ const rod::Rod& rod_at(const RodSystem& s, int i) {
   return s.rods()[i];
 }
 
-// Zero-copy writable view of a 3 x N field as (N, 3), tied to the owning system.
-py::array view3(py::object owner, Mat3X& m) {
-  return py::array_t<double>({m.cols(), Index(3)}, {Index(3 * sizeof(double)), Index(sizeof(double))},
+// Zero-copy writable view of a 3 x N structure-of-arrays field as (N, 3) (strides (8, 8N)),
+// tied to the owning system.
+py::array view3(py::object owner, rod::Field3& m) {
+  return py::array_t<double>({m.cols(), Index(3)}, {Index(sizeof(double)), Index(m.cols() * sizeof(double))},
                              m.data(), owner);
 }
 
-py::array view_dirs(py::object owner, std::vector<Mat3R>& d) {
-  const Index n = static_cast<Index>(d.size());
+// Zero-copy writable (n_elems, 3, 3) view of the (9, n_elems) director field.
+py::array view_dirs(py::object owner, rod::Field9& d) {
+  const Index n = d.cols();
   return py::array_t<double>({n, Index(3), Index(3)},
-                             {Index(9 * sizeof(double)), Index(3 * sizeof(double)), Index(sizeof(double))},
-                             d.data()->data(), owner);
+                             {Index(sizeof(double)), Index(3 * n * sizeof(double)), Index(n * sizeof(double))},
+                             d.data(), owner);
 }
 
 py::array copy_mats(const std::vector<Mat3R>& d) {
@@ -95,7 +97,7 @@ py::array copy_mats(const std::vector<Mat3R>& d) {
   return out;
 }
 
-py::array copy3(const Mat3X& m) {
+py::array copy3(const rod::Field3& m) {
   py::array_t<double> out({m.cols(), Index(3)});
   Eigen::Map<Mat3X>(out.mutable_data(), 3, m.cols()) = m;
   return out;
@@ -422,7 +424,7 @@ void bind_rod(py::module_& root) {
           "Overwrite this system with a copy of `other` (views taken before become invalid).");
 
   // Zero-copy live state views (valid while the system lives and no rod is added).
-  auto live = [&cls](const char* name, Mat3X rod::Rod::*member, const char* doc) {
+  auto live = [&cls](const char* name, rod::Field3 rod::Rod::*member, const char* doc) {
     cls.def(
         name,
         [member](py::object self, int r) {

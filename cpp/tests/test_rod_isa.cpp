@@ -48,7 +48,7 @@ std::vector<std::pair<std::string, std::vector<double>>> snapshot(const Rod& r) 
   add("position", r.position.data(), r.position.size());
   add("velocity", r.velocity.data(), r.velocity.size());
   add("omega", r.omega.data(), r.omega.size());
-  add("director", r.director[0].data(), 9 * r.n_elems);
+  add("director", r.director.data(), r.director.size());
   add("lengths", r.lengths.data(), r.lengths.size());
   add("tangents", r.tangents.data(), r.tangents.size());
   add("dilatation", r.dilatation.data(), r.dilatation.size());
@@ -93,7 +93,9 @@ Rod random_rod(int n, unsigned seed, double max_angle) {
   for (int k = 0; k < n; ++k) {
     const double w[3] = {U(gen), U(gen), U(gen)};
     const double s = max_angle * std::abs(U(gen)) / std::sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
-    rotate_in_place(r.director[k], s, w);
+    Mat3R Q = r.director_at(k);
+    rotate_in_place(Q, s, w);
+    r.director_at(k) = Q;
   }
   for (Index i = 0; i < r.position.size(); ++i) r.position.data()[i] += 0.01 * U(gen);
   for (Index i = 0; i < r.velocity.size(); ++i) r.velocity.data()[i] = U(gen);

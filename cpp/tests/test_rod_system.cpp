@@ -104,7 +104,7 @@ TEST(RodModel, StraightRodInitialisation) {
   EXPECT_NEAR(r.bend_matrix[3](2, 2), 1e7 / 3 * A * A / (2 * M_PI), 1e-9);
   EXPECT_LT(r.sigma.cwiseAbs().maxCoeff(), 1e-12);
   EXPECT_LT(r.kappa.cwiseAbs().maxCoeff(), 1e-12);
-  EXPECT_NEAR(r.director[0].row(1).dot(Vec3(0, 1, 0).transpose()), 1.0, 1e-15);  // d2 = t × d1 = e_y
+  EXPECT_NEAR(r.director_at(0).row(1).dot(Vec3(0, 1, 0).transpose()), 1.0, 1e-15);  // d2 = t × d1 = e_y
 }
 
 TEST(RodModel, BadInputThrowsInvalidArgument) {

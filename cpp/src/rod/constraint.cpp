@@ -19,7 +19,7 @@ GeneralConstraint::GeneralConstraint(const Rod& rod, std::vector<int> nodes, std
     if (k < 0) k += rod.n_elems;
     require(k >= 0 && k < rod.n_elems, "constrained_director_idx: element index out of range [0, " +
                                            std::to_string(rod.n_elems) + ")");
-    Q0_.push_back(rod.director[k]);
+    Q0_.push_back(rod.director_at(k));
   }
   for (int c = 0; c < 3; ++c) {
     tsel_[c] = tsel[c] ? 1.0 : 0.0;
@@ -39,7 +39,7 @@ void GeneralConstraint::constrain_values(Rod& rod, double) {
     }
   }
   if (restore_directors_)
-    for (size_t i = 0; i < elems_.size(); ++i) rod.director[elems_[i]] = Q0_[i];
+    for (size_t i = 0; i < elems_.size(); ++i) rod.director_at(elems_[i]) = Q0_[i];
 }
 
 void GeneralConstraint::constrain_rates(Rod& rod, double) {
@@ -56,7 +56,7 @@ void GeneralConstraint::constrain_rates(Rod& rod, double) {
       rod.omega.col(k).setZero();
       continue;
     }
-    const Mat3R& Q = rod.director[k];
+    const Mat3R Q = rod.director_at(k);
     Vec3 lab = matTvec(Q, rod.omega.col(k));
     for (int c = 0; c < 3; ++c) lab[c] = (1.0 - rsel_[c]) * lab[c];
     rod.omega.col(k) = matvec(Q, lab);

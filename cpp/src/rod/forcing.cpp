@@ -27,7 +27,7 @@ void UniformForces::apply(std::vector<Rod>& rods, double) {
 void UniformTorques::apply(std::vector<Rod>& rods, double) {
   Rod& r = rods[rod_];
   const Vec3 t = T_ / static_cast<double>(r.n_elems);
-  for (int k = 0; k < r.n_elems; ++k) r.external_torques.col(k) += matvec(r.director[k], t);
+  for (int k = 0; k < r.n_elems; ++k) r.external_torques.col(k) += matvec(r.director_at(k), t);
 }
 
 EndpointForces::EndpointForces(int rod, const Vec3& fs, const Vec3& fe, double ramp)
@@ -70,8 +70,8 @@ void MuscleTorques::apply(std::vector<Rod>& rods, double time) {
   const double sa = std::sin(a), ca = std::cos(a);
   for (int k = 0; k < ne; ++k) mag_[k] = factor * beta_[k] * (sa * cos_ks_[k] - ca * sin_ks_[k]);
   // torque_k = direction·mag reversed; C_k += Q_k τ_k (k >= 1), C_k −= Q_k τ_{k+1} (k <= n_e − 2)
-  for (int k = 1; k < ne; ++k) r.external_torques.col(k) += matvec(r.director[k], dir_ * mag_[ne - 1 - k]);
-  for (int k = 0; k < ne - 1; ++k) r.external_torques.col(k) -= matvec(r.director[k], dir_ * mag_[ne - 2 - k]);
+  for (int k = 1; k < ne; ++k) r.external_torques.col(k) += matvec(r.director_at(k), dir_ * mag_[ne - 1 - k]);
+  for (int k = 0; k < ne - 1; ++k) r.external_torques.col(k) -= matvec(r.director_at(k), dir_ * mag_[ne - 2 - k]);
 }
 
 void NotAKnotSpline::fit(const VecX& X, const VecX& Y) {

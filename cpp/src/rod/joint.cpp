@@ -61,12 +61,12 @@ void HingeJoint::apply(std::vector<Rod>& rods, double) {
   apply_force(rods);
   Rod& r1 = rods[a_.rod];
   Rod& r2 = rods[b_.rod];
-  const Vec3 t2 = r2.director[b_.elem].row(2).transpose();
+  const Vec3 t2 = r2.director_at(b_.elem).row(2).transpose();
   const double proj = t2[0] * normal_[0] + t2[1] * normal_[1] + t2[2] * normal_[2];
   const Vec3 fdir = -proj * normal_;
   const Vec3 T = kt_ * cross(t2, fdir);
-  r1.external_torques.col(a_.elem) -= matvec(r1.director[a_.elem], T);
-  r2.external_torques.col(b_.elem) += matvec(r2.director[b_.elem], T);
+  r1.external_torques.col(a_.elem) -= matvec(r1.director_at(a_.elem), T);
+  r2.external_torques.col(b_.elem) += matvec(r2.director_at(b_.elem), T);
 }
 
 namespace {
@@ -95,8 +95,8 @@ void FixedJoint::apply(std::vector<Rod>& rods, double) {
   apply_force(rods);
   Rod& r1 = rods[a_.rod];
   Rod& r2 = rods[b_.rod];
-  const Mat3R& C1 = r1.director[a_.elem];
-  const Mat3R& C2 = r2.director[b_.elem];
+  const Mat3R C1 = r1.director_at(a_.elem);
+  const Mat3R C2 = r2.director_at(b_.elem);
   const Mat3R rel = C1 * C2.transpose();
   const Mat3R dev = rel.transpose() * rest_;
   // _inv_rotate(dstack([I, devᵀ])): the pair (Q0 = I, Q1 = devᵀ)
@@ -113,7 +113,7 @@ double FixedJoint::stiffness_omega2(const std::vector<Rod>& rods) const {
 }
 
 Mat3R relative_rotation(const std::vector<Rod>& rods, const JointEnd& a, const JointEnd& b) {
-  return rods[a.rod].director[a.elem] * rods[b.rod].director[b.elem].transpose();
+  return Mat3R(rods[a.rod].director_at(a.elem)) * Mat3R(rods[b.rod].director_at(b.elem)).transpose();
 }
 
 }  // namespace softkoop::rod

@@ -18,7 +18,16 @@ constexpr double kPi = 3.14159265358979323846;
 
 static_assert(sizeof(Mat3R) == 9 * sizeof(double), "director blocks must be 9 contiguous doubles");
 
-void rotate_block_scalar(double* q, double scale, const double* w) { rotate_in_place(q, scale, w); }
+// Scalar Rodrigues update of element k in the structure-of-arrays layout: q = &Q(0,0) of the
+// element, entries `stride` apart (rod_kernel_view.hpp); the same operations as the
+// contiguous rotate_in_place.
+void rotate_block_scalar(double* q, int stride, double scale, const double* w) {
+  double b[9];
+  for (int j = 0; j < 9; ++j) b[j] = q[j * stride];
+  const double wk[3] = {w[0], w[stride], w[2 * stride]};
+  rotate_in_place(b, scale, wk);
+  for (int j = 0; j < 9; ++j) q[j * stride] = b[j];
+}
 
 // Raw-pointer view of a rod for the ISA kernels (rod_kernel_view.hpp); built per call (a few
 // pointer loads) so that copies of a Rod never see stale pointers.
@@ -28,7 +37,7 @@ kernels::RodKernelView kernel_view(Rod& r) {
   v.x = r.position.data();
   v.v = r.velocity.data();
   v.w = r.omega.data();
-  v.Q = r.director[0].data();
+  v.Q = r.director.data();
   v.irl = r.inv_rest_lengths.data();
   v.rl = r.rest_lengths.data();
   v.irv = r.inv_rest_voronoi_lengths.data();
@@ -166,9 +175,10 @@ Rod::Rod(const RodSpec& s) {
   n_elems = static_cast<int>(s.directors.size());
   const int ne = n_elems, nn = ne + 1, nv = ne - 1;
   position = s.positions;
-  director = s.directors;
-  velocity = Mat3X::Zero(3, nn);
-  omega = Mat3X::Zero(3, ne);
+  director.resize(9, ne);
+  for (int k = 0; k < ne; ++k) director_at(k) = s.directors[k];
+  velocity = Field3::Zero(3, nn);
+  omega = Field3::Zero(3, ne);
   density = s.density;
 
   rest_lengths.resize(ne);
@@ -207,8 +217,14 @@ Rod::Rod(const RodSpec& s) {
   for (int k = 0; k < ne; ++k) mass[k + 1] += 0.5 * s.density[k] * volume[k];
   rest_voronoi_lengths.resize(nv);
   for (int j = 0; j < nv; ++j) rest_voronoi_lengths[j] = 0.5 * (rest_lengths[j + 1] + rest_lengths[j]);
-  rest_sigma = s.rest_sigma.size() ? s.rest_sigma : Mat3X::Zero(3, ne);
-  rest_kappa = s.rest_kappa.size() ? s.rest_kappa : Mat3X::Zero(3, nv);
+  if (s.rest_sigma.size())
+    rest_sigma = s.rest_sigma;
+  else
+    rest_sigma = Field3::Zero(3, ne);
+  if (s.rest_kappa.size())
+    rest_kappa = s.rest_kappa;
+  else
+    rest_kappa = Field3::Zero(3, nv);
 
   // Diagonal S, B, J (always, unless a front end passes full matrices): fast paths that give
   // bit-identical results to the full 3x3 products (x + 0·y = x).
@@ -231,31 +247,29 @@ Rod::Rod(const RodSpec& s) {
   inv_rest_lengths = rest_lengths.cwiseInverse();
   inv_rest_voronoi_lengths = rest_voronoi_lengths.cwiseInverse();
   inv_mass = mass.cwiseInverse();
-  Qt = Mat3X::Zero(3, ne);
-  scratch_v3 = Mat3X::Zero(3, nv);
-  acceleration = Mat3X::Zero(3, nn);
-  alpha = Mat3X::Zero(3, ne);
+  Qt = Field3::Zero(3, ne);
+  scratch_v3 = Field3::Zero(3, nv);
+  acceleration = Field3::Zero(3, nn);
+  alpha = Field3::Zero(3, ne);
   lengths = VecX::Zero(ne);
   dilatation = VecX::Ones(ne);
   voronoi_dilatation = VecX::Ones(nv);
   dilatation_rate = VecX::Zero(ne);
   radius = s.radius;
-  tangents = Mat3X::Zero(3, ne);
-  sigma = Mat3X::Zero(3, ne);
-  kappa = Mat3X::Zero(3, nv);
-  internal_stress = Mat3X::Zero(3, ne);
-  internal_couple = Mat3X::Zero(3, nv);
-  internal_forces = Mat3X::Zero(3, nn);
-  internal_torques = Mat3X::Zero(3, ne);
-  external_forces = Mat3X::Zero(3, nn);
-  external_torques = Mat3X::Zero(3, ne);
-  scratch_e = Mat3X::Zero(3, ne);
-  scratch_v = Mat3X::Zero(3, nv);
-  // SoA scratch with finite padding: identity directors and unit lengths (rod_kernel_view.hpp).
+  tangents = Field3::Zero(3, ne);
+  sigma = Field3::Zero(3, ne);
+  kappa = Field3::Zero(3, nv);
+  internal_stress = Field3::Zero(3, ne);
+  internal_couple = Field3::Zero(3, nv);
+  internal_forces = Field3::Zero(3, nn);
+  internal_torques = Field3::Zero(3, ne);
+  external_forces = Field3::Zero(3, nn);
+  external_torques = Field3::Zero(3, ne);
+  scratch_e = Field3::Zero(3, ne);
+  scratch_v = Field3::Zero(3, nv);
+  // Kernel scratch, finite padding (rod_kernel_view.hpp).
   soa_stride = (ne + kernels::kSoaPad + 7) / 8 * 8;
   soa_scratch.assign(static_cast<size_t>(kernels::kSoaArrays) * soa_stride, 0.0);
-  for (int a : {kernels::kQ + 0, kernels::kQ + 4, kernels::kQ + 8, static_cast<int>(kernels::kLen)})
-    std::fill_n(soa_scratch.begin() + static_cast<std::ptrdiff_t>(a) * soa_stride, soa_stride, 1.0);
   compute_geometry_and_strains();
   update_radius();
 }
@@ -269,10 +283,7 @@ void Rod::update_kinematics(double prefac) {
   double* x = position.data();
   const double* v = velocity.data();
   for (int i = 0; i < 3 * nn; ++i) x[i] += prefac * v[i];
-  int k = 0;
-  for (; k + 1 < n_elems; k += 2)
-    rotate_pair_in_place(director[k], director[k + 1], prefac, omega.col(k).data(), omega.col(k + 1).data());
-  if (k < n_elems) rotate_in_place(director[k], prefac, omega.col(k).data());
+  for (int k = 0; k < n_elems; ++k) rotate_block_scalar(director.data() + k, n_elems, prefac, omega.data() + k);
 }
 
 void Rod::compute_geometry_and_strains() {
@@ -281,32 +292,26 @@ void Rod::compute_geometry_and_strains() {
   // both only change round-off (≤ 1 ulp per operation) relative to PyElastica.
   const int ne = n_elems, nv = ne - 1;
   for (int k = 0; k < ne; ++k) {
-    const double* x0 = position.col(k).data();
-    const double* x1 = position.col(k + 1).data();
-    const double d0 = x1[0] - x0[0], d1 = x1[1] - x0[1], d2 = x1[2] - x0[2];
+    const double d0 = position(0, k + 1) - position(0, k), d1 = position(1, k + 1) - position(1, k),
+                 d2 = position(2, k + 1) - position(2, k);
     const double l = std::sqrt(d0 * d0 + d1 * d1 + d2 * d2) + 1e-14;
     lengths[k] = l;
     const double il = 1.0 / l;
     const double t0 = d0 * il, t1 = d1 * il, t2 = d2 * il;
-    double* t = tangents.col(k).data();
-    t[0] = t0;
-    t[1] = t1;
-    t[2] = t2;
+    tangents(0, k) = t0;
+    tangents(1, k) = t1;
+    tangents(2, k) = t2;
     const double e = l * inv_rest_lengths[k];
     dilatation[k] = e;
-    const double* q = director[k].data();
-    double* qt = Qt.col(k).data();
-    qt[0] = q[0] * t0 + q[1] * t1 + q[2] * t2;
-    qt[1] = q[3] * t0 + q[4] * t1 + q[5] * t2;
-    qt[2] = q[6] * t0 + q[7] * t1 + q[8] * t2;
-    double* sg = sigma.col(k).data();
-    sg[0] = e * qt[0];
-    sg[1] = e * qt[1];
-    sg[2] = e * qt[2] - 1.0;
+    const Mat3R q = director_at(k);
+    for (int i = 0; i < 3; ++i) Qt(i, k) = q(i, 0) * t0 + q(i, 1) * t1 + q(i, 2) * t2;
+    sigma(0, k) = e * Qt(0, k);
+    sigma(1, k) = e * Qt(1, k);
+    sigma(2, k) = e * Qt(2, k) - 1.0;
   }
   for (int j = 0; j < nv; ++j) {
     voronoi_dilatation[j] = 0.5 * (lengths[j + 1] + lengths[j]) * inv_rest_voronoi_lengths[j];
-    const Vec3 u = inv_rotate(director[j], director[j + 1]);
+    const Vec3 u = inv_rotate(director_at(j), director_at(j + 1));
     kappa.col(j) = u * inv_rest_voronoi_lengths[j];
   }
 }
@@ -325,10 +330,13 @@ void internal_forces_and_torques_diagonal(Rod& r) {
   // τ. Each value is computed with exactly the float operations of the general multi-pass
   // path below (same order), so results are bit-identical. (Fusing the Voronoi sweep into the
   // element sweep was measured slower: register pressure from the inlined log map.)
-  const int ne = r.n_elems;
+  // Structure-of-arrays indexing: component c of node i at [c·nn + i], of element k at
+  // [c·ne + k], of Voronoi point j at [c·nv + j]; Q_k(a, b) at [(3a + b)·ne + k].
+  const int ne = r.n_elems, nn = ne + 1, nv = ne - 1;
   const double* __restrict x = r.position.data();
   const double* __restrict v = r.velocity.data();
   const double* __restrict w = r.omega.data();
+  const double* __restrict Q = r.director.data();
   const double* __restrict irl = r.inv_rest_lengths.data();
   const double* __restrict rl = r.rest_lengths.data();
   const double* __restrict irv = r.inv_rest_voronoi_lengths.data();
@@ -356,92 +364,101 @@ void internal_forces_and_torques_diagonal(Rod& r) {
 
   for (int k = 0; k < ne; ++k) {
     // ---- element k: geometry and strains (§3.1, §3.3) ----
-    const double* x0 = x + 3 * k;
-    const double* x1 = x0 + 3;
-    const double d0 = x1[0] - x0[0], d1 = x1[1] - x0[1], d2 = x1[2] - x0[2];
+    const double x00 = x[k], x01 = x[nn + k], x02 = x[2 * nn + k];
+    const double x10 = x[k + 1], x11 = x[nn + k + 1], x12 = x[2 * nn + k + 1];
+    const double d0 = x10 - x00, d1 = x11 - x01, d2 = x12 - x02;
     const double l = std::sqrt(d0 * d0 + d1 * d1 + d2 * d2) + 1e-14;
     len[k] = l;
     const double il = 1.0 / l;
     const double t0 = d0 * il, t1 = d1 * il, t2 = d2 * il;
-    tan[3 * k] = t0;
-    tan[3 * k + 1] = t1;
-    tan[3 * k + 2] = t2;
+    tan[k] = t0;
+    tan[ne + k] = t1;
+    tan[2 * ne + k] = t2;
     const double e = l * irl[k];
     dil[k] = e;
-    const double* q = r.director[k].data();
+    double q[9];
+    for (int j = 0; j < 9; ++j) q[j] = Q[j * ne + k];
     const double qt0 = q[0] * t0 + q[1] * t1 + q[2] * t2;
     const double qt1 = q[3] * t0 + q[4] * t1 + q[5] * t2;
     const double qt2 = q[6] * t0 + q[7] * t1 + q[8] * t2;
-    qtv[3 * k] = qt0;
-    qtv[3 * k + 1] = qt1;
-    qtv[3 * k + 2] = qt2;
+    qtv[k] = qt0;
+    qtv[ne + k] = qt1;
+    qtv[2 * ne + k] = qt2;
     const double sg0 = e * qt0, sg1 = e * qt1, sg2 = e * qt2 - 1.0;
-    sig[3 * k] = sg0;
-    sig[3 * k + 1] = sg1;
-    sig[3 * k + 2] = sg2;
+    sig[k] = sg0;
+    sig[ne + k] = sg1;
+    sig[2 * ne + k] = sg2;
     // ---- n = S(σ − σ⁰), Qᵀn/e (§4 items 2–3) ----
-    const double n0 = S[3 * k] * (sg0 - s0[3 * k]);
-    const double n1 = S[3 * k + 1] * (sg1 - s0[3 * k + 1]);
-    const double n2 = S[3 * k + 2] * (sg2 - s0[3 * k + 2]);
-    nst[3 * k] = n0;
-    nst[3 * k + 1] = n1;
-    nst[3 * k + 2] = n2;
+    const double n0 = S[k] * (sg0 - s0[k]);
+    const double n1 = S[ne + k] * (sg1 - s0[ne + k]);
+    const double n2 = S[2 * ne + k] * (sg2 - s0[2 * ne + k]);
+    nst[k] = n0;
+    nst[ne + k] = n1;
+    nst[2 * ne + k] = n2;
     const double inv_e = 1.0 / e;
-    se[3 * k] = (q[0] * n0 + q[3] * n1 + q[6] * n2) * inv_e;
-    se[3 * k + 1] = (q[1] * n0 + q[4] * n1 + q[7] * n2) * inv_e;
-    se[3 * k + 2] = (q[2] * n0 + q[5] * n1 + q[8] * n2) * inv_e;
+    se[k] = (q[0] * n0 + q[3] * n1 + q[6] * n2) * inv_e;
+    se[ne + k] = (q[1] * n0 + q[4] * n1 + q[7] * n2) * inv_e;
+    se[2 * ne + k] = (q[2] * n0 + q[5] * n1 + q[8] * n2) * inv_e;
     // ---- ė in PyElastica's expanded form (§3.2) ----
-    const double* v0 = v + 3 * k;
-    const double* v1 = v0 + 3;
-    const double rv0 = x0[0] * v0[0] + x0[1] * v0[1] + x0[2] * v0[2];
-    const double rv1 = x1[0] * v1[0] + x1[1] * v1[1] + x1[2] * v1[2];
-    const double r0v1 = x0[0] * v1[0] + x0[1] * v1[1] + x0[2] * v1[2];
-    const double r1v0 = x1[0] * v0[0] + x1[1] * v0[1] + x1[2] * v0[2];
+    const double v00 = v[k], v01 = v[nn + k], v02 = v[2 * nn + k];
+    const double v10 = v[k + 1], v11 = v[nn + k + 1], v12 = v[2 * nn + k + 1];
+    const double rv0 = x00 * v00 + x01 * v01 + x02 * v02;
+    const double rv1 = x10 * v10 + x11 * v11 + x12 * v12;
+    const double r0v1 = x00 * v10 + x01 * v11 + x02 * v12;
+    const double r1v0 = x10 * v00 + x11 * v01 + x12 * v02;
     const double edot = (rv0 + rv1 - r0v1 - r1v0) / l * irl[k];
     drate[k] = edot;
     // ---- shear couple (Qt × n) l̂, lagrangian (Jω/e) × ω, unsteady (Jω/e) ė/e (§4 item 6) ----
-    const double* wk = w + 3 * k;
-    const double jw0 = (J[3 * k] * wk[0]) * inv_e;
-    const double jw1 = (J[3 * k + 1] * wk[1]) * inv_e;
-    const double jw2 = (J[3 * k + 2] * wk[2]) * inv_e;
+    const double w0 = w[k], w1 = w[ne + k], w2 = w[2 * ne + k];
+    const double jw0 = (J[k] * w0) * inv_e;
+    const double jw1 = (J[ne + k] * w1) * inv_e;
+    const double jw2 = (J[2 * ne + k] * w2) * inv_e;
     const double us = edot * inv_e;
-    T[3 * k] = ((qt1 * n2 - qt2 * n1) * rl[k] + (jw1 * wk[2] - jw2 * wk[1])) + jw0 * us;
-    T[3 * k + 1] = ((qt2 * n0 - qt0 * n2) * rl[k] + (jw2 * wk[0] - jw0 * wk[2])) + jw1 * us;
-    T[3 * k + 2] = ((qt0 * n1 - qt1 * n0) * rl[k] + (jw0 * wk[1] - jw1 * wk[0])) + jw2 * us;
+    T[k] = ((qt1 * n2 - qt2 * n1) * rl[k] + (jw1 * w2 - jw2 * w1)) + jw0 * us;
+    T[ne + k] = ((qt2 * n0 - qt0 * n2) * rl[k] + (jw2 * w0 - jw0 * w2)) + jw1 * us;
+    T[2 * ne + k] = ((qt0 * n1 - qt1 * n0) * rl[k] + (jw0 * w1 - jw1 * w0)) + jw2 * us;
   }
-  for (int j = 0; j + 1 < ne; ++j) {
+  for (int j = 0; j < nv; ++j) {
     // ---- Voronoi point j: ε, κ, m_c = B(κ − κ⁰), m/ε³, (κ×m) D̂/ε³ (§3.4, §4) ----
     vdil[j] = 0.5 * (len[j + 1] + len[j]) * irv[j];
-    const Vec3 u = inv_rotate(r.director[j], r.director[j + 1]);
+    const Vec3 u = inv_rotate(r.director_at(j), r.director_at(j + 1));
     const double kp0 = u[0] * irv[j], kp1 = u[1] * irv[j], kp2 = u[2] * irv[j];
-    kap[3 * j] = kp0;
-    kap[3 * j + 1] = kp1;
-    kap[3 * j + 2] = kp2;
-    const double m0 = B[3 * j] * (kp0 - k0[3 * j]);
-    const double m1 = B[3 * j + 1] * (kp1 - k0[3 * j + 1]);
-    const double m2 = B[3 * j + 2] * (kp2 - k0[3 * j + 2]);
-    mc[3 * j] = m0;
-    mc[3 * j + 1] = m1;
-    mc[3 * j + 2] = m2;
+    kap[j] = kp0;
+    kap[nv + j] = kp1;
+    kap[2 * nv + j] = kp2;
+    const double m0 = B[j] * (kp0 - k0[j]);
+    const double m1 = B[nv + j] * (kp1 - k0[nv + j]);
+    const double m2 = B[2 * nv + j] * (kp2 - k0[2 * nv + j]);
+    mc[j] = m0;
+    mc[nv + j] = m1;
+    mc[2 * nv + j] = m2;
     const double ev = vdil[j];
     const double inv_cube = 1.0 / (ev * ev * ev);
-    sv[3 * j] = m0 * inv_cube;
-    sv[3 * j + 1] = m1 * inv_cube;
-    sv[3 * j + 2] = m2 * inv_cube;
-    sv3[3 * j] = ((kp1 * m2 - kp2 * m1) * rv[j]) * inv_cube;
-    sv3[3 * j + 1] = ((kp2 * m0 - kp0 * m2) * rv[j]) * inv_cube;
-    sv3[3 * j + 2] = ((kp0 * m1 - kp1 * m0) * rv[j]) * inv_cube;
+    sv[j] = m0 * inv_cube;
+    sv[nv + j] = m1 * inv_cube;
+    sv[2 * nv + j] = m2 * inv_cube;
+    sv3[j] = ((kp1 * m2 - kp2 * m1) * rv[j]) * inv_cube;
+    sv3[nv + j] = ((kp2 * m0 - kp0 * m2) * rv[j]) * inv_cube;
+    sv3[2 * nv + j] = ((kp0 * m1 - kp1 * m0) * rv[j]) * inv_cube;
   }
   // ---- node forces F = Δʰ[Qᵀn/e] and the total torques, end nodes/elements peeled ----
-  for (int c = 0; c < 3; ++c) F[c] = se[c];
-  for (int i = 3; i < 3 * ne; ++i) F[i] = se[i] - se[i - 3];
-  for (int c = 0; c < 3; ++c) F[3 * ne + c] = -se[3 * (ne - 1) + c];
+  for (int c = 0; c < 3; ++c) {
+    const double* sec = se + c * ne;
+    double* Fc = F + c * nn;
+    Fc[0] = sec[0];
+    for (int i = 1; i < ne; ++i) Fc[i] = sec[i] - sec[i - 1];
+    Fc[ne] = -sec[ne - 1];
+  }
   // Total torque = bend_twist_2D + bend_twist_3D + (shear + lagrangian + unsteady), PyElastica's
   // summation order; the end elements see one Voronoi neighbour only.
-  for (int c = 0; c < 3; ++c) T[c] = ((sv[c] - 0.0) + 0.5 * sv3[c]) + T[c];
-  for (int i = 3; i < 3 * (ne - 1); ++i) T[i] = ((sv[i] - sv[i - 3]) + 0.5 * (sv3[i] + sv3[i - 3])) + T[i];
-  const int last = 3 * (ne - 1);
-  for (int c = 0; c < 3; ++c) T[last + c] = ((0.0 - sv[last - 3 + c]) + 0.5 * sv3[last - 3 + c]) + T[last + c];
+  for (int c = 0; c < 3; ++c) {
+    const double* a = sv + c * nv;
+    const double* b = sv3 + c * nv;
+    double* Tc = T + c * ne;
+    Tc[0] = ((a[0] - 0.0) + 0.5 * b[0]) + Tc[0];
+    for (int k = 1; k < ne - 1; ++k) Tc[k] = ((a[k] - a[k - 1]) + 0.5 * (b[k] + b[k - 1])) + Tc[k];
+    Tc[ne - 1] = ((0.0 - a[nv - 1]) + 0.5 * b[nv - 1]) + Tc[ne - 1];
+  }
 }
 
 void apply_legacy_damping(Rod& r) {
@@ -480,7 +497,7 @@ void Rod::compute_internal_forces_and_torques(double* shared_soa) {
     const Vec3 n = diagonal_ ? Vec3(S_diag(0, k) * ds[0], S_diag(1, k) * ds[1], S_diag(2, k) * ds[2])
                              : matvec(shear_matrix[k], ds);
     internal_stress.col(k) = n;
-    const Vec3 lab = matTvec(director[k], n);
+    const Vec3 lab = matTvec(director_at(k), n);
     scratch_e.col(k) = lab * (1.0 / dilatation[k]);
   }
   internal_forces.col(0) = scratch_e.col(0);
@@ -496,10 +513,8 @@ void Rod::compute_internal_forces_and_torques(double* shared_soa) {
 
   // ė in PyElastica's expanded form (§3.2)
   for (int k = 0; k < ne; ++k) {
-    const double* x0 = position.col(k).data();
-    const double* x1 = position.col(k + 1).data();
-    const double* v0 = velocity.col(k).data();
-    const double* v1 = velocity.col(k + 1).data();
+    const Vec3 x0 = position.col(k), x1 = position.col(k + 1);
+    const Vec3 v0 = velocity.col(k), v1 = velocity.col(k + 1);
     const double rv0 = x0[0] * v0[0] + x0[1] * v0[1] + x0[2] * v0[2];
     const double rv1 = x1[0] * v1[0] + x1[1] * v1[1] + x1[2] * v1[2];
     const double r0v1 = x0[0] * v1[0] + x0[1] * v1[1] + x0[2] * v1[2];
@@ -511,7 +526,7 @@ void Rod::compute_internal_forces_and_torques(double* shared_soa) {
   for (int k = 0; k < ne; ++k) {
     const Vec3 shear_couple = cross(Qt.col(k), internal_stress.col(k)) * rest_lengths[k];
     const double inv_e = 1.0 / dilatation[k];
-    const double* w = omega.col(k).data();
+    const Vec3 w = omega.col(k);
     const Vec3 Jw = (diagonal_ ? Vec3(J_diag(0, k) * w[0], J_diag(1, k) * w[1], J_diag(2, k) * w[2])
                                : matvec(mass_moi[k], omega.col(k))) * inv_e;
     const Vec3 lagrangian = cross(Jw, omega.col(k));
@@ -558,11 +573,12 @@ void Rod::update_dynamics(double dt) {
   const double* __restrict im = inv_mass.data();
   double* __restrict acc = acceleration.data();
   double* __restrict v = velocity.data();
-  for (int i = 0; i < nn; ++i) {
-    for (int c = 0; c < 3; ++c) {
-      const double a = (fi[3 * i + c] + fe[3 * i + c]) * im[i];
-      acc[3 * i + c] = a;
-      v[3 * i + c] += dt * a;
+  for (int c = 0; c < 3; ++c) {
+    for (int i = 0; i < nn; ++i) {
+      const int idx = c * nn + i;
+      const double a = (fi[idx] + fe[idx]) * im[i];
+      acc[idx] = a;
+      v[idx] += dt * a;
     }
   }
   const double* __restrict ti = internal_torques.data();
@@ -572,12 +588,12 @@ void Rod::update_dynamics(double dt) {
   double* __restrict w = omega.data();
   if (diagonal_) {  // zero off-diagonal terms add exactly nothing: same result
     const double* __restrict ji = Jinv_diag.data();
-    for (int k = 0; k < ne; ++k) {
-      const double e = dil[k];
-      for (int c = 0; c < 3; ++c) {
-        const double a = (ji[3 * k + c] * (ti[3 * k + c] + te[3 * k + c])) * e;
-        al[3 * k + c] = a;
-        w[3 * k + c] += dt * a;
+    for (int c = 0; c < 3; ++c) {
+      for (int k = 0; k < ne; ++k) {
+        const int idx = c * ne + k;
+        const double a = (ji[idx] * (ti[idx] + te[idx])) * dil[k];
+        al[idx] = a;
+        w[idx] += dt * a;
       }
     }
     return;
@@ -588,8 +604,8 @@ void Rod::update_dynamics(double dt) {
     const double e = dil[k];
     for (int c = 0; c < 3; ++c) {
       const double a = ((Ji(c, 0) * tq[0]) * e + (Ji(c, 1) * tq[1]) * e) + (Ji(c, 2) * tq[2]) * e;
-      al[3 * k + c] = a;
-      w[3 * k + c] += dt * a;
+      alpha(c, k) = a;
+      omega(c, k) += dt * a;
     }
   }
 }

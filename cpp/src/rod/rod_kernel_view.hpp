@@ -4,19 +4,20 @@
 // Why a view: those units are compiled with `#pragma GCC target("avx2")` etc. and must not
 // instantiate any inline/template code (Eigen, the standard library) that the linker could
 // merge with the portable instantiations used elsewhere; so they see raw arrays only, laid
-// out as in rod.hpp (vector fields 3 x N interleaved, directors N row-major 3x3 blocks).
+// out as in rod.hpp: structure of arrays, component c of node i at p[c·(ne+1) + i], of element
+// k at p[c·ne + k], of Voronoi point j at p[c·(ne−1) + j]; director entry Q_k(a, b) at
+// Q[(3a + b)·ne + k]. So W consecutive items of one component are one contiguous load.
 //
-// `soa` is a structure-of-arrays scratch (Rod::soa_scratch, or one buffer a RodSystem shares
-// among its rods): kSoaArrays arrays of `soa_stride` doubles each, stride >= n_elems + 8, so that
-// 8-wide loads at any element index < n_elems stay inside the buffer. Entries past n_elems are
-// only ever read into lanes that are discarded (and masked out of every branch decision).
+// `soa` is a scratch (Rod::soa_scratch, or one buffer a RodSystem shares among its rods):
+// kSoaArrays arrays of `soa_stride` doubles each, stride >= n_elems + 8, so that 8-wide loads and
+// stores at any element index < n_elems stay inside the buffer. Entries past n_elems are only
+// ever read into lanes that are discarded (and masked out of every branch decision).
 
 namespace softkoop::rod::kernels {
 
-/// SoA scratch arrays: directors Q00..Q22 (9), lengths (1), Qᵀn/e (3), m/ε³ (3),
-/// (κ×m)D̂/ε³ (3), shear+lagrangian+unsteady torque (3).
-enum SoaArray { kQ = 0, kLen = 9, kSe = 10, kSv = 13, kSv3 = 16, kTp = 19, kSoaArrays = 22 };
-/// Extra elements of padding after n_elems in every SoA array.
+/// Scratch arrays: Qᵀn/e (3), m/ε³ (3), (κ×m)D̂/ε³ (3), shear+lagrangian+unsteady torque (3).
+enum SoaArray { kSe = 0, kSv = 3, kSv3 = 6, kTp = 9, kSoaArrays = 12 };
+/// Extra elements of padding after n_elems in every scratch array.
 constexpr int kSoaPad = 16;
 
 struct RodKernelView {
@@ -25,7 +26,7 @@ struct RodKernelView {
   double* x = nullptr;  ///< positions 3 x (ne+1)
   double* v = nullptr;  ///< velocities 3 x (ne+1)
   double* w = nullptr;  ///< ω (local) 3 x ne
-  double* Q = nullptr;  ///< directors, 9 per element
+  double* Q = nullptr;  ///< directors 9 x ne
   // constants
   const double* irl = nullptr;  ///< 1/l̂, ne
   const double* rl = nullptr;   ///< l̂, ne
@@ -45,9 +46,9 @@ struct RodKernelView {
   double *Fext = nullptr, *Text = nullptr, *acc = nullptr, *alpha = nullptr;
   double* soa = nullptr;
   int soa_stride = 0;
-  /// Scalar reference Rodrigues update of one director block (rod.cpp), used for elements whose
-  /// rotation angle is not small.
-  void (*rotate_scalar)(double* Q, double scale, const double* w) = nullptr;
+  /// Scalar reference Rodrigues update of one element (rod.cpp): Q(a, b) at q[(3a + b)·stride],
+  /// ω component c at w[c·stride]; used for elements whose rotation angle is not small.
+  void (*rotate_scalar)(double* q, int stride, double scale, const double* w) = nullptr;
 };
 
 /// One ISA's kernels (all null for the scalar reference path).
@@ -59,7 +60,7 @@ struct KernelTable {
   void (*kinematics)(const RodKernelView& r, double prefac);
   /// §5 step 6 for diagonal J: a, α stored; v += dt·a, ω += dt·α.
   void (*dynamics)(const RodKernelView& r, double dt);
-  /// Damper (§4.3): ω_ck ← ω_ck·c_ck^{e_k}, c given with log c; 3 x ne arrays.
+  /// Damper (§4.3): ω_ck ← ω_ck·c_ck^{e_k}, c given with log c; 3 x ne arrays (rows of ne).
   void (*dampen_omega)(double* w, const double* c, const double* log_c, const double* e, int ne);
 };
 

@@ -9,10 +9,11 @@
 // with a fast path when every lane takes the short series) or a per-lane scalar fallback
 // (large rotation angles, acos/pow ranges), again bit-identical.
 //
-// Layout: the director blocks and 3-vectors stay interleaved in the Rod (the public layout);
-// a block of W elements is transposed into registers (I::load3/load9, store3/store9), and
-// results needed by a later sweep (directors, lengths, Qᵀn/e, couples, partial torques) go to
-// a structure-of-arrays scratch so that the Voronoi and stencil sweeps use contiguous loads.
+// Layout: the rod stores every field structure-of-arrays (rod.hpp, rod_kernel_view.hpp), so a
+// block of W consecutive elements of one component is a single unaligned load or store; there
+// are no transposes. A remainder block is handled without lane-by-lane code: pure sweeps
+// recompute an overlapping full block ending at n, in-place updates compute that last block
+// first (from the old values) and store it last.
 //
 // Included only by the ISA units, after <immintrin.h> and <cmath>, inside their target pragma;
 // everything here has internal linkage.
@@ -27,24 +28,19 @@ struct RodKernels {
   static constexpr int W = I::W;
   static constexpr unsigned kAll = (1u << W) - 1u;
 
+  /// W consecutive values p[0..W) (partial block: the first n, the other lanes repeat p[0]).
   template <bool Full>
-  static T gat(const double* p, int stride, int n) {
-    return I::template gather<Full>(p, stride, n);
+  static T ld(const double* p, int n) {
+    return I::template gather<Full>(p, 1, n);
   }
+  /// Store W consecutive values (partial block: the first n only).
   template <bool Full>
-  static void sca(double* p, int stride, int n, T a) {
-    for (int i = 0; i < W; ++i)
-      if (Full || i < n) p[i * stride] = a[i];
-  }
-  // Three interleaved components (x, y, z of W consecutive nodes/elements starting at p).
-  template <bool Full>
-  static void ld3(const double* p, int n, T* out) {
-    I::template load3<Full>(p, n, out);
-  }
-  template <bool Full>
-  static void st3(double* p, int n, T a, T b, T c) {
-    const T v[3] = {a, b, c};
-    I::template store3<Full>(p, n, v);
+  static void st(double* p, int n, T a) {
+    if constexpr (Full) {
+      I::store(p, a);
+    } else {
+      for (int i = 0; i < n; ++i) p[i] = a[i];
+    }
   }
   static unsigned valid_bits(bool full, int n) { return full ? kAll : (1u << n) - 1u; }
 
@@ -53,61 +49,57 @@ struct RodKernels {
   // unsteady torque terms.
   template <bool Full>
   static void element_block(const RodKernelView& r, int k, int n) {
-    const int P = r.soa_stride;
+    const int ne = r.ne, nn = ne + 1, P = r.soa_stride;
     double* soa = r.soa;
-    T X0[3], X1[3];
-    ld3<Full>(r.x + 3 * k, n, X0);
-    ld3<Full>(r.x + 3 * k + 3, n, X1);
-    const T x00 = X0[0], x01 = X0[1], x02 = X0[2], x10 = X1[0], x11 = X1[1], x12 = X1[2];
+    const T x00 = ld<Full>(r.x + k, n), x01 = ld<Full>(r.x + nn + k, n), x02 = ld<Full>(r.x + 2 * nn + k, n);
+    const T x10 = ld<Full>(r.x + k + 1, n), x11 = ld<Full>(r.x + nn + k + 1, n), x12 = ld<Full>(r.x + 2 * nn + k + 1, n);
     const T d0 = x10 - x00, d1 = x11 - x01, d2 = x12 - x02;
     const T l = I::sqrt(d0 * d0 + d1 * d1 + d2 * d2) + 1e-14;
-    sca<Full>(r.len + k, 1, n, l);
-    I::store(soa + kLen * P + k, l);
+    st<Full>(r.len + k, n, l);
     const T il = 1.0 / l;
     const T t0 = d0 * il, t1 = d1 * il, t2 = d2 * il;
-    st3<Full>(r.tan + 3 * k, n, t0, t1, t2);
-    const T irl = gat<Full>(r.irl + k, 1, n);
+    st<Full>(r.tan + k, n, t0);
+    st<Full>(r.tan + ne + k, n, t1);
+    st<Full>(r.tan + 2 * ne + k, n, t2);
+    const T irl = ld<Full>(r.irl + k, n);
     const T e = l * irl;
-    sca<Full>(r.dil + k, 1, n, e);
+    st<Full>(r.dil + k, n, e);
     T q[9];
-    I::template load9<Full>(r.Q + 9 * k, n, q);
-    for (int j = 0; j < 9; ++j) I::store(soa + (kQ + j) * P + k, q[j]);
+    for (int j = 0; j < 9; ++j) q[j] = ld<Full>(r.Q + j * ne + k, n);
     const T qt0 = q[0] * t0 + q[1] * t1 + q[2] * t2;
     const T qt1 = q[3] * t0 + q[4] * t1 + q[5] * t2;
     const T qt2 = q[6] * t0 + q[7] * t1 + q[8] * t2;
-    st3<Full>(r.qt + 3 * k, n, qt0, qt1, qt2);
+    st<Full>(r.qt + k, n, qt0);
+    st<Full>(r.qt + ne + k, n, qt1);
+    st<Full>(r.qt + 2 * ne + k, n, qt2);
     const T sg0 = e * qt0, sg1 = e * qt1, sg2 = e * qt2 - 1.0;
-    st3<Full>(r.sig + 3 * k, n, sg0, sg1, sg2);
-    T Sk[3], s0k[3];
-    ld3<Full>(r.S + 3 * k, n, Sk);
-    ld3<Full>(r.s0 + 3 * k, n, s0k);
-    const T n0 = Sk[0] * (sg0 - s0k[0]);
-    const T n1 = Sk[1] * (sg1 - s0k[1]);
-    const T n2 = Sk[2] * (sg2 - s0k[2]);
-    st3<Full>(r.nst + 3 * k, n, n0, n1, n2);
+    st<Full>(r.sig + k, n, sg0);
+    st<Full>(r.sig + ne + k, n, sg1);
+    st<Full>(r.sig + 2 * ne + k, n, sg2);
+    const T n0 = ld<Full>(r.S + k, n) * (sg0 - ld<Full>(r.s0 + k, n));
+    const T n1 = ld<Full>(r.S + ne + k, n) * (sg1 - ld<Full>(r.s0 + ne + k, n));
+    const T n2 = ld<Full>(r.S + 2 * ne + k, n) * (sg2 - ld<Full>(r.s0 + 2 * ne + k, n));
+    st<Full>(r.nst + k, n, n0);
+    st<Full>(r.nst + ne + k, n, n1);
+    st<Full>(r.nst + 2 * ne + k, n, n2);
     const T inv_e = 1.0 / e;
     I::store(soa + kSe * P + k, (q[0] * n0 + q[3] * n1 + q[6] * n2) * inv_e);
     I::store(soa + (kSe + 1) * P + k, (q[1] * n0 + q[4] * n1 + q[7] * n2) * inv_e);
     I::store(soa + (kSe + 2) * P + k, (q[2] * n0 + q[5] * n1 + q[8] * n2) * inv_e);
-    T V0[3], V1[3];
-    ld3<Full>(r.v + 3 * k, n, V0);
-    ld3<Full>(r.v + 3 * k + 3, n, V1);
-    const T v00 = V0[0], v01 = V0[1], v02 = V0[2], v10 = V1[0], v11 = V1[1], v12 = V1[2];
+    const T v00 = ld<Full>(r.v + k, n), v01 = ld<Full>(r.v + nn + k, n), v02 = ld<Full>(r.v + 2 * nn + k, n);
+    const T v10 = ld<Full>(r.v + k + 1, n), v11 = ld<Full>(r.v + nn + k + 1, n), v12 = ld<Full>(r.v + 2 * nn + k + 1, n);
     const T rv0 = x00 * v00 + x01 * v01 + x02 * v02;
     const T rv1 = x10 * v10 + x11 * v11 + x12 * v12;
     const T r0v1 = x00 * v10 + x01 * v11 + x02 * v12;
     const T r1v0 = x10 * v00 + x11 * v01 + x12 * v02;
     const T edot = (rv0 + rv1 - r0v1 - r1v0) / l * irl;
-    sca<Full>(r.drate + k, 1, n, edot);
-    T Wk[3], Jk[3];
-    ld3<Full>(r.w + 3 * k, n, Wk);
-    ld3<Full>(r.J + 3 * k, n, Jk);
-    const T w0 = Wk[0], w1 = Wk[1], w2 = Wk[2];
-    const T jw0 = (Jk[0] * w0) * inv_e;
-    const T jw1 = (Jk[1] * w1) * inv_e;
-    const T jw2 = (Jk[2] * w2) * inv_e;
+    st<Full>(r.drate + k, n, edot);
+    const T w0 = ld<Full>(r.w + k, n), w1 = ld<Full>(r.w + ne + k, n), w2 = ld<Full>(r.w + 2 * ne + k, n);
+    const T jw0 = (ld<Full>(r.J + k, n) * w0) * inv_e;
+    const T jw1 = (ld<Full>(r.J + ne + k, n) * w1) * inv_e;
+    const T jw2 = (ld<Full>(r.J + 2 * ne + k, n) * w2) * inv_e;
     const T us = edot * inv_e;
-    const T rl = gat<Full>(r.rl + k, 1, n);
+    const T rl = ld<Full>(r.rl + k, n);
     I::store(soa + kTp * P + k, ((qt1 * n2 - qt2 * n1) * rl + (jw1 * w2 - jw2 * w1)) + jw0 * us);
     I::store(soa + (kTp + 1) * P + k, ((qt2 * n0 - qt0 * n2) * rl + (jw2 * w0 - jw0 * w2)) + jw1 * us);
     I::store(soa + (kTp + 2) * P + k, ((qt0 * n1 - qt1 * n0) * rl + (jw0 * w1 - jw1 * w0)) + jw2 * us);
@@ -118,16 +110,15 @@ struct RodKernels {
   // for the lanes outside their range.
   template <bool Full>
   static void voronoi_block(const RodKernelView& r, int j, int n) {
-    const int P = r.soa_stride;
-    const double* soa = r.soa;
+    const int ne = r.ne, nv = ne - 1, P = r.soa_stride;
     T a[9], b[9];
     for (int c = 0; c < 9; ++c) {
-      a[c] = I::load(soa + (kQ + c) * P + j);
-      b[c] = I::load(soa + (kQ + c) * P + j + 1);
+      a[c] = ld<Full>(r.Q + c * ne + j, n);
+      b[c] = ld<Full>(r.Q + c * ne + j + 1, n);
     }
-    const T irv = gat<Full>(r.irv + j, 1, n);
-    const T ev = 0.5 * (I::load(soa + kLen * P + j + 1) + I::load(soa + kLen * P + j)) * irv;
-    sca<Full>(r.vdil + j, 1, n, ev);
+    const T irv = ld<Full>(r.irv + j, n);
+    const T ev = 0.5 * (ld<Full>(r.len + j + 1, n) + ld<Full>(r.len + j, n)) * irv;
+    st<Full>(r.vdil + j, n, ev);
     auto dot = [&](int p, int s) { return b[3 * p] * a[3 * s] + b[3 * p + 1] * a[3 * s + 1] + b[3 * p + 2] * a[3 * s + 2]; };
     const T wv0 = dot(2, 1) - dot(1, 2);
     const T wv1 = dot(0, 2) - dot(2, 0);
@@ -170,20 +161,21 @@ struct RodKernels {
     }
     const T h = -0.5 * ratio;
     const T kp0 = (wv0 * h) * irv, kp1 = (wv1 * h) * irv, kp2 = (wv2 * h) * irv;
-    st3<Full>(r.kap + 3 * j, n, kp0, kp1, kp2);
-    T Bj[3], k0j[3];
-    ld3<Full>(r.B + 3 * j, n, Bj);
-    ld3<Full>(r.k0 + 3 * j, n, k0j);
-    const T m0 = Bj[0] * (kp0 - k0j[0]);
-    const T m1 = Bj[1] * (kp1 - k0j[1]);
-    const T m2 = Bj[2] * (kp2 - k0j[2]);
-    st3<Full>(r.mc + 3 * j, n, m0, m1, m2);
+    st<Full>(r.kap + j, n, kp0);
+    st<Full>(r.kap + nv + j, n, kp1);
+    st<Full>(r.kap + 2 * nv + j, n, kp2);
+    const T m0 = ld<Full>(r.B + j, n) * (kp0 - ld<Full>(r.k0 + j, n));
+    const T m1 = ld<Full>(r.B + nv + j, n) * (kp1 - ld<Full>(r.k0 + nv + j, n));
+    const T m2 = ld<Full>(r.B + 2 * nv + j, n) * (kp2 - ld<Full>(r.k0 + 2 * nv + j, n));
+    st<Full>(r.mc + j, n, m0);
+    st<Full>(r.mc + nv + j, n, m1);
+    st<Full>(r.mc + 2 * nv + j, n, m2);
     const T inv_cube = 1.0 / (ev * ev * ev);
     double* so = r.soa;
     I::store(so + kSv * P + j, m0 * inv_cube);
     I::store(so + (kSv + 1) * P + j, m1 * inv_cube);
     I::store(so + (kSv + 2) * P + j, m2 * inv_cube);
-    const T rv = gat<Full>(r.rv + j, 1, n);
+    const T rv = ld<Full>(r.rv + j, n);
     I::store(so + kSv3 * P + j, ((kp1 * m2 - kp2 * m1) * rv) * inv_cube);
     I::store(so + (kSv3 + 1) * P + j, ((kp2 * m0 - kp0 * m2) * rv) * inv_cube);
     I::store(so + (kSv3 + 2) * P + j, ((kp0 * m1 - kp1 * m0) * rv) * inv_cube);
@@ -193,28 +185,23 @@ struct RodKernels {
   // bend_twist_3D + (shear + lagrangian + unsteady) on the interior elements.
   template <bool Full>
   static void node_block(const RodKernelView& r, int i, int n) {
-    const int P = r.soa_stride;
-    const double* soa = r.soa;
-    T f[3];
+    const int nn = r.ne + 1, P = r.soa_stride;
     for (int c = 0; c < 3; ++c) {
-      const double* se = soa + (kSe + c) * P;
-      f[c] = I::load(se + i) - I::load(se + i - 1);
+      const double* se = r.soa + (kSe + c) * P;
+      st<Full>(r.F + c * nn + i, n, I::load(se + i) - I::load(se + i - 1));
     }
-    st3<Full>(r.F + 3 * i, n, f[0], f[1], f[2]);
   }
   template <bool Full>
   static void torque_block(const RodKernelView& r, int k, int n) {
-    const int P = r.soa_stride;
-    const double* soa = r.soa;
-    T t[3];
+    const int ne = r.ne, P = r.soa_stride;
     for (int c = 0; c < 3; ++c) {
-      const double* sv = soa + (kSv + c) * P;
-      const double* sv3 = soa + (kSv3 + c) * P;
-      const double* tp = soa + (kTp + c) * P;
-      t[c] = ((I::load(sv + k) - I::load(sv + k - 1)) + 0.5 * (I::load(sv3 + k) + I::load(sv3 + k - 1))) +
-             I::load(tp + k);
+      const double* sv = r.soa + (kSv + c) * P;
+      const double* sv3 = r.soa + (kSv3 + c) * P;
+      const double* tp = r.soa + (kTp + c) * P;
+      st<Full>(r.T + c * ne + k, n,
+               ((I::load(sv + k) - I::load(sv + k - 1)) + 0.5 * (I::load(sv3 + k) + I::load(sv3 + k - 1))) +
+                   I::load(tp + k));
     }
-    st3<Full>(r.T + 3 * k, n, t[0], t[1], t[2]);
   }
 
   // Blocks of W over [begin, end) for the *pure* sweeps (outputs are a function of inputs the
@@ -232,19 +219,19 @@ struct RodKernels {
   }
 
   static void internal_forces(const RodKernelView& r) {
-    const int ne = r.ne, nv = ne - 1, P = r.soa_stride;
+    const int ne = r.ne, nn = ne + 1, nv = ne - 1, P = r.soa_stride;
     sweep<element_block<true>, element_block<false>>(r, 0, ne);
     sweep<voronoi_block<true>, voronoi_block<false>>(r, 0, nv);
     const double* soa = r.soa;
-    for (int c = 0; c < 3; ++c) r.F[c] = soa[(kSe + c) * P];
+    for (int c = 0; c < 3; ++c) r.F[c * nn] = soa[(kSe + c) * P];
     sweep<node_block<true>, node_block<false>>(r, 1, ne);
-    for (int c = 0; c < 3; ++c) r.F[3 * ne + c] = -soa[(kSe + c) * P + ne - 1];
+    for (int c = 0; c < 3; ++c) r.F[c * nn + ne] = -soa[(kSe + c) * P + ne - 1];
     for (int c = 0; c < 3; ++c) {
       const double* sv = soa + (kSv + c) * P;
       const double* sv3 = soa + (kSv3 + c) * P;
       const double* tp = soa + (kTp + c) * P;
-      r.T[c] = ((sv[0] - 0.0) + 0.5 * sv3[0]) + tp[0];
-      r.T[3 * (ne - 1) + c] = ((0.0 - sv[ne - 2]) + 0.5 * sv3[ne - 2]) + tp[ne - 1];
+      r.T[c * ne] = ((sv[0] - 0.0) + 0.5 * sv3[0]) + tp[0];
+      r.T[c * ne + ne - 1] = ((0.0 - sv[ne - 2]) + 0.5 * sv3[ne - 2]) + tp[ne - 1];
     }
     sweep<torque_block<true>, torque_block<false>>(r, 1, ne - 1);
   }
@@ -255,9 +242,8 @@ struct RodKernels {
   // has a large angle; such elements go to the scalar reference.
   template <bool Full>
   static bool rotate_compute(const RodKernelView& r, int k, int n, double scale, T* o) {
-    T Wk[3];
-    ld3<Full>(r.w + 3 * k, n, Wk);
-    const T w0 = Wk[0], w1 = Wk[1], w2 = Wk[2];
+    const int ne = r.ne;
+    const T w0 = ld<Full>(r.w + k, n), w1 = ld<Full>(r.w + ne + k, n), w2 = ld<Full>(r.w + 2 * ne + k, n);
     const T ww = w0 * w0 + w1 * w1 + w2 * w2;
     const double s2 = scale * scale;
     const T t = s2 * ww;
@@ -272,19 +258,22 @@ struct RodKernels {
     const T r01 = sv2 + c01, r10 = -sv2 + c01;
     const T r02 = -sv1 + c02, r20 = sv1 + c02;
     const T r12 = sv0 + c12, r21 = -sv0 + c12;
-    T q[9];
-    I::template load9<Full>(r.Q + 9 * k, n, q);
     for (int j = 0; j < 3; ++j) {
-      const T a = q[j], b = q[3 + j], c = q[6 + j];
+      const T a = ld<Full>(r.Q + j * ne + k, n), b = ld<Full>(r.Q + (3 + j) * ne + k, n),
+              c = ld<Full>(r.Q + (6 + j) * ne + k, n);
       o[j] = r00 * a + r01 * b + r02 * c;
       o[3 + j] = r10 * a + r11 * b + r12 * c;
       o[6 + j] = r20 * a + r21 * b + r22 * c;
     }
     return true;
   }
+  template <bool Full>
+  static void rotate_store(const RodKernelView& r, int k, int n, const T* o) {
+    for (int j = 0; j < 9; ++j) st<Full>(r.Q + j * r.ne + k, n, o[j]);
+  }
 
   static void rotate_scalar_range(const RodKernelView& r, int begin, int end, double scale) {
-    for (int k = begin; k < end; ++k) r.rotate_scalar(r.Q + 9 * k, scale, r.w + 3 * k);
+    for (int k = begin; k < end; ++k) r.rotate_scalar(r.Q + k, r.ne, scale, r.w + k);
   }
 
   static void kinematics(const RodKernelView& r, double prefac) {
@@ -295,7 +284,7 @@ struct RodKernels {
     T o[9];
     if (ne < W) {
       if (rotate_compute<false>(r, 0, ne, prefac, o))
-        I::template store9<false>(r.Q, ne, o);
+        rotate_store<false>(r, 0, ne, o);
       else
         rotate_scalar_range(r, 0, ne, prefac);
       return;
@@ -311,55 +300,58 @@ struct RodKernels {
     int k = 0;
     for (; k + W <= ne; k += W) {
       if (rotate_compute<true>(r, k, W, prefac, o))
-        I::template store9<true>(r.Q + 9 * k, W, o);
+        rotate_store<true>(r, k, W, o);
       else
         rotate_scalar_range(r, k, k + W, prefac);
     }
     if (tail) {
       if (tail_small)
-        I::template store9<true>(r.Q + 9 * kl, W, last);
+        rotate_store<true>(r, kl, W, last);
       else
         rotate_scalar_range(r, k, ne, prefac);
     }
   }
 
+  // In-place a = (f + g)·h (· s), out = a, y += dt·a over n items, as the scalar loops of
+  // Rod::update_dynamics; a remainder as in kinematics (last block computed first).
+  template <bool Scaled>
+  static void kick_row(const double* f, const double* g, const double* h, const double* s, double* out, double* y,
+                       int n, double dt) {
+    auto acc = [&](int i) {
+      if constexpr (Scaled)
+        return (I::load(h + i) * (I::load(f + i) + I::load(g + i))) * I::load(s + i);
+      else
+        return (I::load(f + i) + I::load(g + i)) * I::load(h + i);
+    };
+    if (n < W) {
+      for (int i = 0; i < n; ++i) {
+        const double a = Scaled ? (h[i] * (f[i] + g[i])) * s[i] : (f[i] + g[i]) * h[i];
+        out[i] = a;
+        y[i] += dt * a;
+      }
+      return;
+    }
+    const int kl = n - W;
+    const T al = acc(kl);
+    const T yl = I::load(y + kl) + dt * al;
+    int i = 0;
+    for (; i + W <= n; i += W) {
+      const T a = acc(i);
+      I::store(out + i, a);
+      I::store(y + i, I::load(y + i) + dt * a);
+    }
+    if (i < n) {
+      I::store(out + kl, al);
+      I::store(y + kl, yl);
+    }
+  }
+
   static void dynamics(const RodKernelView& r, double dt) {
-    // Flat 3·N loops in chunks of 3W values (W nodes/elements): the per-node factor is one
-    // contiguous W-load expanded to the three chunks (I::expand3), lane l of chunk m holding
-    // a[(W·m + l)/3].
     const int nn = r.ne + 1, ne = r.ne;
-    int k = 0;
-    for (; k + W <= nn; k += W) {
-      T f[3];
-      I::expand3(r.inv_mass + k, f);
-      for (int m = 0; m < 3; ++m) {
-        const int i = 3 * k + W * m;
-        const T a = (I::load(r.F + i) + I::load(r.Fext + i)) * f[m];
-        I::store(r.acc + i, a);
-        I::store(r.v + i, I::load(r.v + i) + dt * a);
-      }
-    }
-    for (int i = 3 * k; i < 3 * nn; ++i) {
-      const double a = (r.F[i] + r.Fext[i]) * r.inv_mass[i / 3];
-      r.acc[i] = a;
-      r.v[i] += dt * a;
-    }
-    k = 0;
-    for (; k + W <= ne; k += W) {
-      T f[3];
-      I::expand3(r.dil + k, f);
-      for (int m = 0; m < 3; ++m) {
-        const int i = 3 * k + W * m;
-        const T a = (I::load(r.Jinv + i) * (I::load(r.T + i) + I::load(r.Text + i))) * f[m];
-        I::store(r.alpha + i, a);
-        I::store(r.w + i, I::load(r.w + i) + dt * a);
-      }
-    }
-    for (int i = 3 * k; i < 3 * ne; ++i) {
-      const double a = (r.Jinv[i] * (r.T[i] + r.Text[i])) * r.dil[i / 3];
-      r.alpha[i] = a;
-      r.w[i] += dt * a;
-    }
+    for (int c = 0; c < 3; ++c)
+      kick_row<false>(r.F + c * nn, r.Fext + c * nn, r.inv_mass, nullptr, r.acc + c * nn, r.v + c * nn, nn, dt);
+    for (int c = 0; c < 3; ++c)
+      kick_row<true>(r.T + c * ne, r.Text + c * ne, r.Jinv + c * ne, r.dil, r.alpha + c * ne, r.w + c * ne, ne, dt);
   }
 
   // c^e = c·exp((e − 1) log c) by the two series of damper.cpp pow_near_one, blended; pow for
@@ -389,32 +381,21 @@ struct RodKernels {
   }
 
   static void dampen_omega(double* w, const double* c, const double* log_c, const double* e, int ne) {
-    const int e3 = 3 * ne;
-    int k = 0;
-    for (; k + W <= ne; k += W) {
-      T f[3];
-      I::expand3(e + k, f);
-      for (int m = 0; m < 3; ++m) {
-        const int i = 3 * k + W * m;
-        I::store(w + i, I::load(w + i) * pow_near_one(I::load(c + i), I::load(log_c + i), f[m], kAll));
+    for (int row = 0; row < 3; ++row) {
+      double* wr = w + row * ne;
+      const double* cr = c + row * ne;
+      const double* lr = log_c + row * ne;
+      if (ne < W) {
+        const T f = pow_near_one(ld<false>(cr, ne), ld<false>(lr, ne), ld<false>(e, ne), (1u << ne) - 1u);
+        for (int l = 0; l < ne; ++l) wr[l] *= f[l];
+        continue;
       }
-    }
-    int i = 3 * k;
-    for (; i + W <= e3; i += W) {
-      T ev;
-      for (int l = 0; l < W; ++l) ev[l] = e[(i + l) / 3];
-      I::store(w + i, I::load(w + i) * pow_near_one(I::load(c + i), I::load(log_c + i), ev, kAll));
-    }
-    if (i < e3) {  // tail: pad the lanes with the last valid entry
-      T cv, lv, ev;
-      for (int l = 0; l < W; ++l) {
-        const int idx = i + l < e3 ? i + l : e3 - 1;
-        cv[l] = c[idx];
-        lv[l] = log_c[idx];
-        ev[l] = e[idx / 3];
-      }
-      const T f = pow_near_one(cv, lv, ev, (1u << (e3 - i)) - 1u);
-      for (int l = 0; i + l < e3; ++l) w[i + l] *= f[l];
+      const int kl = ne - W;  // last block first (in place, see kinematics)
+      const T last = I::load(wr + kl) * pow_near_one(I::load(cr + kl), I::load(lr + kl), I::load(e + kl), kAll);
+      int k = 0;
+      for (; k + W <= ne; k += W)
+        I::store(wr + k, I::load(wr + k) * pow_near_one(I::load(cr + k), I::load(lr + k), I::load(e + k), kAll));
+      if (k < ne) I::store(wr + kl, last);
     }
   }
 

@@ -2,7 +2,6 @@
 #include "softkoop/rod/simulate.hpp"
 
 #include <cmath>
-#include <cstring>
 #include <sstream>
 
 #include "softkoop/common/checks.hpp"
@@ -38,22 +37,22 @@ void record_sample(const RodSystem& sys, const Recording& rec, long s) {
   if (rec.positions) {
     double* out = rec.positions + s * nn * 3;
     for (const Rod& rod : sys.rods()) {
-      std::memcpy(out, rod.position.data(), sizeof(double) * 3 * rod.n_nodes());
-      out += 3 * rod.n_nodes();
+      for (int i = 0; i < rod.n_nodes(); ++i)
+        for (int c = 0; c < 3; ++c) *out++ = rod.position(c, i);
     }
   }
   if (rec.velocities) {
     double* out = rec.velocities + s * nn * 3;
     for (const Rod& rod : sys.rods()) {
-      std::memcpy(out, rod.velocity.data(), sizeof(double) * 3 * rod.n_nodes());
-      out += 3 * rod.n_nodes();
+      for (int i = 0; i < rod.n_nodes(); ++i)
+        for (int c = 0; c < 3; ++c) *out++ = rod.velocity(c, i);
     }
   }
   if (rec.directors) {
     double* out = rec.directors + s * ne * 9;
     for (const Rod& rod : sys.rods()) {
-      std::memcpy(out, rod.director.data(), sizeof(double) * 9 * rod.n_elems);
-      out += 9 * rod.n_elems;
+      for (int k = 0; k < rod.n_elems; ++k)  // (n_elems, 3, 3) blocks from the (9, n_elems) field
+        for (int j = 0; j < 9; ++j) *out++ = rod.director(j, k);
     }
   }
 }

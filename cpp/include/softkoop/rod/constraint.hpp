@@ -14,12 +14,12 @@ namespace softkoop::rod {
 /// OneEndFixedBC: x_0, Q_0 restored; v_0, ω_0 zeroed. Always node 0 / element 0 (1.0.0 gotcha).
 class OneEndFixedBC final : public Constraint {
  public:
-  explicit OneEndFixedBC(const Rod& rod) : x0_(rod.position.col(0)), Q0_(rod.director[0]) {}
+  explicit OneEndFixedBC(const Rod& rod) : x0_(rod.position.col(0)), Q0_(rod.director_at(0)) {}
   OneEndFixedBC(const Vec3& x0, const Mat3R& Q0) : x0_(x0), Q0_(Q0) {}
   std::unique_ptr<Constraint> clone() const override { return std::make_unique<OneEndFixedBC>(*this); }
   void constrain_values(Rod& rod, double) override {
     rod.position.col(0) = x0_;
-    rod.director[0] = Q0_;
+    rod.director_at(0) = Q0_;
   }
   void constrain_rates(Rod& rod, double) override {
     rod.velocity.col(0).setZero();

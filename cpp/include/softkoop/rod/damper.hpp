@@ -29,8 +29,8 @@ class AnalyticalLinearDamper final : public Damper {
   DampingProtocol protocol_;
   double dt_;
   VecX trans_;   // per node (Physical) or single value (others)
-  Mat3X rot_;      // per element and component (DampingConstant, Physical)
-  Mat3X rot_log_;  // log of rot_ (for the stretch exponent)
+  Field3 rot_;      // per element and component (DampingConstant, Physical), rod layout
+  Field3 rot_log_;  // log of rot_ (for the stretch exponent)
   double uniform_ = 1.0;
 };
 

@@ -2,8 +2,11 @@
 // One discrete Cosserat rod: constant model data, dynamic state and a preallocated workspace
 // (shared/design/cosserat.md §1–§4, PyElastica 1.0.0 `CosseratRod`).
 //
-// Units SI. Layouts: vector fields are 3 x N column-major (numpy (N, 3) C-order); directors
-// are N row-major 3x3 blocks whose rows are d1, d2, d3 in lab components. Positions,
+// Units SI. Layouts (structure of arrays, PyElastica's own): vector fields are `Field3`, 3 x N
+// row-major, i.e. component c of item k at data()[c·N + k] (numpy (3, N) C-order); directors are
+// a `Field9`, row 3i + j holding Q_ij of every element (numpy (3, 3, N) C-order), where the rows
+// d1, d2, d3 of Q_k are in lab components. The hot kernels then load W consecutive elements of a
+// component with one instruction (no transposes). Positions,
 // velocities, forces: nodes, lab frame. Directors, ω, torques: elements, ω and torques in
 // the *local* frame. Curvature/couples: Voronoi points (interior nodes), local frame.
 //
@@ -15,6 +18,14 @@
 #include "softkoop/rod/kernels.hpp"
 
 namespace softkoop::rod {
+
+/// 3 x N vector field, structure of arrays: data()[c·N + k] = component c of node/element k.
+using Field3 = Eigen::Matrix<double, 3, Eigen::Dynamic, Eigen::RowMajor>;
+/// 9 x N director field: data()[(3i + j)·N + k] = Q_k(i, j) (PyElastica's (3, 3, N) layout).
+using Field9 = Eigen::Matrix<double, 9, Eigen::Dynamic, Eigen::RowMajor>;
+/// One director block Q_k seen in place inside a Field9 (row stride 3N, column stride N).
+using DirectorRef = Eigen::Map<Mat3R, 0, Eigen::Stride<Eigen::Dynamic, Eigen::Dynamic>>;
+using DirectorCRef = Eigen::Map<const Mat3R, 0, Eigen::Stride<Eigen::Dynamic, Eigen::Dynamic>>;
 
 /// Everything needed to build a rod from explicit arrays (the PyElastica front end compiles a
 /// `CosseratRod` into this). Shapes: positions 3 x n_n, directors n_e blocks, radius/density
@@ -58,27 +69,34 @@ struct Rod {
   std::vector<Mat3R> mass_moi, inv_mass_moi;  // J = ρ l̂ diag(I1, I2, I3) [kg·m²]
   std::vector<Mat3R> shear_matrix;            // S [N], elements
   std::vector<Mat3R> bend_matrix;             // B [N·m²], Voronoi
-  Mat3X rest_sigma, rest_kappa;
+  Field3 rest_sigma, rest_kappa;
   // Legacy per-length internal damping (§4.1): empty unless enabled. [kg/(m·s)] per element.
   VecX legacy_nu_force, legacy_nu_torque;
 
   VecX inv_rest_lengths, inv_rest_voronoi_lengths, inv_mass;  // reciprocals (hot path)
-  Mat3X S_diag, B_diag, J_diag, Jinv_diag;  // diagonals of S, B, J, J⁻¹ (hot path)
+  Field3 S_diag, B_diag, J_diag, Jinv_diag;  // diagonals of S, B, J, J⁻¹ (hot path)
   bool diagonal_ = true;                    // all of S, B, J, J⁻¹ diagonal
 
   // ---- state ----
-  Mat3X position, velocity, omega;
-  std::vector<Mat3R> director;
+  Field3 position, velocity, omega;
+  Field9 director;
+  /// Q_k in place (assignable: `rod.director_at(k) = Q`).
+  DirectorRef director_at(int k) {
+    return DirectorRef(director.data() + k, 3, 3, Eigen::Stride<Eigen::Dynamic, Eigen::Dynamic>(3 * n_elems, n_elems));
+  }
+  DirectorCRef director_at(int k) const {
+    return DirectorCRef(director.data() + k, 3, 3, Eigen::Stride<Eigen::Dynamic, Eigen::Dynamic>(3 * n_elems, n_elems));
+  }
 
   // ---- workspace (recomputed every force evaluation) ----
-  Mat3X acceleration, alpha;
+  Field3 acceleration, alpha;
   VecX lengths, dilatation, voronoi_dilatation, dilatation_rate, radius;
-  Mat3X tangents, sigma, kappa, internal_stress, internal_couple;
-  Mat3X internal_forces, internal_torques, external_forces, external_torques;
-  Mat3X Qt;                                // Q·t (local tangent), elements
-  Mat3X scratch_e, scratch_v, scratch_v3;  // element / Voronoi temporaries
-  // Structure-of-arrays scratch of the vectorised kernels (cpp/src/rod/rod_kernel_view.hpp):
-  // kSoaArrays arrays of soa_stride doubles, stride = n_elems + padding.
+  Field3 tangents, sigma, kappa, internal_stress, internal_couple;
+  Field3 internal_forces, internal_torques, external_forces, external_torques;
+  Field3 Qt;                                // Q·t (local tangent), elements
+  Field3 scratch_e, scratch_v, scratch_v3;  // element / Voronoi temporaries
+  // Scratch of the vectorised kernels (cpp/src/rod/rod_kernel_view.hpp): kSoaArrays arrays of
+  // soa_stride doubles, stride = n_elems + padding.
   std::vector<double> soa_scratch;
   int soa_stride = 0;
 
