@@ -29,47 +29,6 @@ void rotate_block_scalar(double* q, int stride, double scale, const double* w) {
   for (int j = 0; j < 9; ++j) q[j * stride] = b[j];
 }
 
-// Raw-pointer view of a rod for the ISA kernels (rod_kernel_view.hpp); built per call (a few
-// pointer loads) so that copies of a Rod never see stale pointers.
-kernels::RodKernelView kernel_view(Rod& r) {
-  kernels::RodKernelView v;
-  v.ne = r.n_elems;
-  v.x = r.position.data();
-  v.v = r.velocity.data();
-  v.w = r.omega.data();
-  v.Q = r.director.data();
-  v.irl = r.inv_rest_lengths.data();
-  v.rl = r.rest_lengths.data();
-  v.irv = r.inv_rest_voronoi_lengths.data();
-  v.rv = r.rest_voronoi_lengths.data();
-  v.S = r.S_diag.data();
-  v.B = r.B_diag.data();
-  v.J = r.J_diag.data();
-  v.Jinv = r.Jinv_diag.data();
-  v.s0 = r.rest_sigma.data();
-  v.k0 = r.rest_kappa.data();
-  v.inv_mass = r.inv_mass.data();
-  v.len = r.lengths.data();
-  v.dil = r.dilatation.data();
-  v.vdil = r.voronoi_dilatation.data();
-  v.drate = r.dilatation_rate.data();
-  v.tan = r.tangents.data();
-  v.qt = r.Qt.data();
-  v.sig = r.sigma.data();
-  v.kap = r.kappa.data();
-  v.nst = r.internal_stress.data();
-  v.mc = r.internal_couple.data();
-  v.F = r.internal_forces.data();
-  v.T = r.internal_torques.data();
-  v.Fext = r.external_forces.data();
-  v.Text = r.external_torques.data();
-  v.acc = r.acceleration.data();
-  v.alpha = r.alpha.data();
-  v.soa = r.soa_scratch.data();
-  v.soa_stride = r.soa_stride;
-  v.rotate_scalar = &rotate_block_scalar;
-  return v;
-}
 
 std::string fmt_vec(const Vec3& v) {
   std::ostringstream os;
@@ -274,9 +233,49 @@ Rod::Rod(const RodSpec& s) {
   update_radius();
 }
 
+void Rod::rebuild_kernel_view() {
+  Rod& r = *this;
+  kernels::RodKernelView& v = view_cache_.v;
+  v.ne = r.n_elems;
+  v.x = r.position.data();
+  v.v = r.velocity.data();
+  v.w = r.omega.data();
+  v.Q = r.director.data();
+  v.irl = r.inv_rest_lengths.data();
+  v.rl = r.rest_lengths.data();
+  v.irv = r.inv_rest_voronoi_lengths.data();
+  v.rv = r.rest_voronoi_lengths.data();
+  v.S = r.S_diag.data();
+  v.B = r.B_diag.data();
+  v.J = r.J_diag.data();
+  v.Jinv = r.Jinv_diag.data();
+  v.s0 = r.rest_sigma.data();
+  v.k0 = r.rest_kappa.data();
+  v.inv_mass = r.inv_mass.data();
+  v.len = r.lengths.data();
+  v.dil = r.dilatation.data();
+  v.vdil = r.voronoi_dilatation.data();
+  v.drate = r.dilatation_rate.data();
+  v.tan = r.tangents.data();
+  v.qt = r.Qt.data();
+  v.sig = r.sigma.data();
+  v.kap = r.kappa.data();
+  v.nst = r.internal_stress.data();
+  v.mc = r.internal_couple.data();
+  v.F = r.internal_forces.data();
+  v.T = r.internal_torques.data();
+  v.Fext = r.external_forces.data();
+  v.Text = r.external_torques.data();
+  v.acc = r.acceleration.data();
+  v.alpha = r.alpha.data();
+  v.soa = r.soa_scratch.data();
+  v.soa_stride = r.soa_stride;
+  v.rotate_scalar = &rotate_block_scalar;
+}
+
 void Rod::update_kinematics(double prefac) {
   if (const kernels::KernelTable* t = kernels::active_table(n_elems)) {
-    t->kinematics(kernel_view(*this), prefac);
+    t->kinematics(kernel_view(), prefac);
     return;
   }
   const int nn = n_elems + 1;
@@ -480,8 +479,8 @@ void apply_legacy_damping(Rod& r) {
 void Rod::compute_internal_forces_and_torques(double* shared_soa) {
   if (diagonal_) {
     if (const kernels::KernelTable* t = kernels::active_table(n_elems)) {
-      kernels::RodKernelView v = kernel_view(*this);
-      if (shared_soa) v.soa = shared_soa;
+      kernels::RodKernelView& v = kernel_view();
+      v.soa = shared_soa ? shared_soa : soa_scratch.data();
       t->internal_forces(v);
     } else
       internal_forces_and_torques_diagonal(*this);
@@ -558,12 +557,12 @@ void Rod::compute_internal_forces_and_torques(double* shared_soa) {
   apply_legacy_damping(*this);
 }
 
-void Rod::update_dynamics(double dt) {
+void Rod::update_dynamics(double dt, bool consume_external) {
   // a = (F_int + F_ext)/m and α = e·J⁻¹(τ_int + C_ext), stored (front ends read them) and
   // integrated in the same sweep: the operations of the former three passes, fused.
   if (diagonal_) {
     if (const kernels::KernelTable* t = kernels::active_table(n_elems)) {
-      t->dynamics(kernel_view(*this), dt);
+      t->dynamics(kernel_view(), dt, consume_external);
       return;
     }
   }
@@ -596,6 +595,7 @@ void Rod::update_dynamics(double dt) {
         w[idx] += dt * a;
       }
     }
+    if (consume_external) zero_external();
     return;
   }
   for (int k = 0; k < ne; ++k) {
@@ -608,6 +608,7 @@ void Rod::update_dynamics(double dt) {
       omega(c, k) += dt * a;
     }
   }
+  if (consume_external) zero_external();
 }
 
 void Rod::zero_external() {
@@ -617,8 +618,12 @@ void Rod::zero_external() {
 
 bool Rod::is_finite() const {
   // A NaN/inf entry makes the sum non-finite (an overflowing sum of finite entries falls back
-  // to the exact test). Four independent partial sums: the order does not matter here, and
-  // they let the compiler use both SSE2 lanes and overlap the additions (was 3 % of a step).
+  // to the exact test). The summation order does not matter here, so the vector kernels sum in
+  // W-wide partial sums; the portable path uses four partial sums (both SSE2 lanes).
+  if (const kernels::KernelTable* t = kernels::active_table(n_elems)) {
+    if (t->state_sum_finite(const_cast<Rod*>(this)->kernel_view())) return true;
+    return position.allFinite() && velocity.allFinite() && omega.allFinite();
+  }
   double s[4] = {0.0, 0.0, 0.0, 0.0};
   auto add = [&s](const double* p, Index n) {
     Index i = 0;

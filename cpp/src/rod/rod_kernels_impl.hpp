@@ -313,10 +313,11 @@ struct RodKernels {
   }
 
   // In-place a = (f + g)·h (· s), out = a, y += dt·a over n items, as the scalar loops of
-  // Rod::update_dynamics; a remainder as in kinematics (last block computed first).
-  template <bool Scaled>
-  static void kick_row(const double* f, const double* g, const double* h, const double* s, double* out, double* y,
-                       int n, double dt) {
+  // Rod::update_dynamics; with Consume g is zeroed once read. A remainder as in kinematics: the
+  // last block is computed first (from the old values) and stored last.
+  template <bool Scaled, bool Consume>
+  static void kick_row(const double* f, double* g, const double* h, const double* s, double* out, double* y, int n,
+                       double dt) {
     auto acc = [&](int i) {
       if constexpr (Scaled)
         return (I::load(h + i) * (I::load(f + i) + I::load(g + i))) * I::load(s + i);
@@ -328,30 +329,60 @@ struct RodKernels {
         const double a = Scaled ? (h[i] * (f[i] + g[i])) * s[i] : (f[i] + g[i]) * h[i];
         out[i] = a;
         y[i] += dt * a;
+        if (Consume) g[i] = 0.0;
       }
       return;
     }
     const int kl = n - W;
     const T al = acc(kl);
     const T yl = I::load(y + kl) + dt * al;
+    const T zero = I::set1(0.0);
     int i = 0;
     for (; i + W <= n; i += W) {
       const T a = acc(i);
       I::store(out + i, a);
       I::store(y + i, I::load(y + i) + dt * a);
+      if (Consume) I::store(g + i, zero);
     }
     if (i < n) {
       I::store(out + kl, al);
       I::store(y + kl, yl);
+      if (Consume) I::store(g + kl, zero);
     }
   }
 
-  static void dynamics(const RodKernelView& r, double dt) {
+  template <bool Consume>
+  static void dynamics_impl(const RodKernelView& r, double dt) {
     const int nn = r.ne + 1, ne = r.ne;
     for (int c = 0; c < 3; ++c)
-      kick_row<false>(r.F + c * nn, r.Fext + c * nn, r.inv_mass, nullptr, r.acc + c * nn, r.v + c * nn, nn, dt);
+      kick_row<false, Consume>(r.F + c * nn, r.Fext + c * nn, r.inv_mass, nullptr, r.acc + c * nn, r.v + c * nn, nn,
+                               dt);
     for (int c = 0; c < 3; ++c)
-      kick_row<true>(r.T + c * ne, r.Text + c * ne, r.Jinv + c * ne, r.dil, r.alpha + c * ne, r.w + c * ne, ne, dt);
+      kick_row<true, Consume>(r.T + c * ne, r.Text + c * ne, r.Jinv + c * ne, r.dil, r.alpha + c * ne, r.w + c * ne,
+                              ne, dt);
+  }
+  static void dynamics(const RodKernelView& r, double dt, bool consume_external) {
+    if (consume_external)
+      dynamics_impl<true>(r, dt);
+    else
+      dynamics_impl<false>(r, dt);
+  }
+
+  // Sum of n values in W-wide partial sums (order irrelevant: only finiteness is used).
+  static T partial_sum(const double* p, int n, T acc) {
+    int i = 0;
+    for (; i + W <= n; i += W) acc = acc + I::load(p + i);
+    for (; i < n; ++i) acc[0] += p[i];
+    return acc;
+  }
+  static bool state_sum_finite(const RodKernelView& r) {
+    T acc = I::set1(0.0);
+    acc = partial_sum(r.x, 3 * (r.ne + 1), acc);
+    acc = partial_sum(r.v, 3 * (r.ne + 1), acc);
+    acc = partial_sum(r.w, 3 * r.ne, acc);
+    double s = 0.0;
+    for (int l = 0; l < W; ++l) s += acc[l];
+    return __builtin_isfinite(s);
   }
 
   // c^e = c·exp((e − 1) log c) by the two series of damper.cpp pow_near_one, blended; pow for
@@ -400,7 +431,7 @@ struct RodKernels {
   }
 
   static constexpr KernelTable table(const char* name) {
-    return KernelTable{name, &internal_forces, &kinematics, &dynamics, &dampen_omega};
+    return KernelTable{name, &internal_forces, &kinematics, &dynamics, &dampen_omega, &state_sum_finite};
   }
 };
 

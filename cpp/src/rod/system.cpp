@@ -110,12 +110,12 @@ void RodSystem::kinematic(double prefac) {
   for (Rod& r : rods_) r.update_kinematics(prefac);
 }
 
-void RodSystem::dynamic(double dt) {
+void RodSystem::dynamic(double dt, bool consume_external) {
   constrain_values();
   double* soa = soa_shared_.empty() ? nullptr : soa_shared_.data();
   for (Rod& r : rods_) r.compute_internal_forces_and_torques(soa);
   for (auto& p : interactions_) p->apply(rods_, time_);
-  for (Rod& r : rods_) r.update_dynamics(dt);
+  for (Rod& r : rods_) r.update_dynamics(dt, consume_external);
   constrain_rates_and_dampen();
 }
 
@@ -123,11 +123,12 @@ void RodSystem::step(double dt) {
   if (!finalized_) throw InvalidArgument("step: call finalize() first");  // no string built per step
   kinematic(0.5 * dt);
   time_ += 0.5 * dt;
-  dynamic(dt);
+  // The one dynamic stage zeroes F_ext, C_ext once the kick has read them: nothing after it
+  // adds to them, so this is the end-of-step zeroing without a separate pass over every rod.
+  dynamic(dt, true);
   kinematic(0.5 * dt);
   time_ += 0.5 * dt;
   constrain_values();
-  for (Rod& r : rods_) r.zero_external();
   ++steps_;
 }
 
@@ -143,7 +144,7 @@ void RodSystem::step_pefrl(double dt) {
   for (int s = 0; s < 4; ++s) {
     kinematic(kin[s]);
     time_ += kin[s];
-    dynamic(dyn[s]);
+    dynamic(dyn[s], false);  // PyElastica zeroes the external loads once per step, not per stage
   }
   kinematic(kin[4]);
   time_ += kin[4];

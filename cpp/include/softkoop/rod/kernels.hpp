@@ -7,9 +7,6 @@
 
 #include <Eigen/Core>
 #include <cmath>
-#if defined(__SSE2__)
-#include <emmintrin.h>
-#endif
 
 #include "softkoop/common/types.hpp"
 
@@ -78,66 +75,6 @@ inline void rotate_in_place(double* q, double scale, const double* omega) {
 }
 
 inline void rotate_in_place(Mat3R& Q, double scale, const double* omega) { rotate_in_place(Q.data(), scale, omega); }
-
-/// Two elements at once with SSE2 (baseline x86-64): the same operations as the small-angle
-/// path of rotate_in_place in each lane, so results are bit-identical to two scalar calls.
-/// Falls back to the scalar kernel when either angle is not small.
-inline void rotate_pair_in_place(Mat3R& Qa, Mat3R& Qb, double scale, const double* wa, const double* wb) {
-#if defined(__SSE2__)
-  const __m128d w0 = _mm_set_pd(wb[0], wa[0]), w1 = _mm_set_pd(wb[1], wa[1]), w2 = _mm_set_pd(wb[2], wa[2]);
-  const __m128d ww = _mm_add_pd(_mm_add_pd(_mm_mul_pd(w0, w0), _mm_mul_pd(w1, w1)), _mm_mul_pd(w2, w2));
-  const __m128d s2 = _mm_set1_pd(scale * scale);
-  const __m128d t = _mm_mul_pd(s2, ww);
-  alignas(16) double tt[2];
-  _mm_store_pd(tt, t);
-  if (!(tt[0] < 1e-4 && tt[1] < 1e-4)) {
-    rotate_in_place(Qa, scale, wa);
-    rotate_in_place(Qb, scale, wb);
-    return;
-  }
-  auto c = [](double x) { return _mm_set1_pd(x); };
-  // sinc = scale·(1 + t(−1/6 + t(1/120 + t(−1/5040))))
-  __m128d p = _mm_add_pd(c(1.0 / 120.0), _mm_mul_pd(t, c(-1.0 / 5040.0)));
-  p = _mm_add_pd(c(-1.0 / 6.0), _mm_mul_pd(t, p));
-  p = _mm_add_pd(c(1.0), _mm_mul_pd(t, p));
-  const __m128d sinc = _mm_mul_pd(c(scale), p);
-  // cosc = scale²·(1/2 + t(−1/24 + t(1/720 + t(−1/40320))))
-  __m128d q = _mm_add_pd(c(1.0 / 720.0), _mm_mul_pd(t, c(-1.0 / 40320.0)));
-  q = _mm_add_pd(c(-1.0 / 24.0), _mm_mul_pd(t, q));
-  q = _mm_add_pd(c(0.5), _mm_mul_pd(t, q));
-  const __m128d cosc = _mm_mul_pd(s2, q);
-  const __m128d sv0 = _mm_mul_pd(sinc, w0), sv1 = _mm_mul_pd(sinc, w1), sv2 = _mm_mul_pd(sinc, w2);
-  const __m128d cw0 = _mm_mul_pd(cosc, w0), cw1 = _mm_mul_pd(cosc, w1);
-  const __m128d c00 = _mm_mul_pd(cw0, w0), c11 = _mm_mul_pd(cw1, w1), c22 = _mm_mul_pd(_mm_mul_pd(cosc, w2), w2);
-  const __m128d c01 = _mm_mul_pd(cw0, w1), c02 = _mm_mul_pd(cw0, w2), c12 = _mm_mul_pd(cw1, w2);
-  const __m128d one = c(1.0);
-  const __m128d neg = c(-0.0);  // sign flip, exactly like scalar unary minus
-  const __m128d r00 = _mm_sub_pd(one, _mm_add_pd(c11, c22));
-  const __m128d r11 = _mm_sub_pd(one, _mm_add_pd(c00, c22));
-  const __m128d r22 = _mm_sub_pd(one, _mm_add_pd(c00, c11));
-  const __m128d r01 = _mm_add_pd(sv2, c01), r10 = _mm_add_pd(_mm_xor_pd(sv2, neg), c01);
-  const __m128d r02 = _mm_add_pd(_mm_xor_pd(sv1, neg), c02), r20 = _mm_add_pd(sv1, c02);
-  const __m128d r12 = _mm_add_pd(sv0, c12), r21 = _mm_add_pd(_mm_xor_pd(sv0, neg), c12);
-  double* qa = Qa.data();
-  double* qb = Qb.data();
-  for (int j = 0; j < 3; ++j) {
-    const __m128d a = _mm_set_pd(qb[j], qa[j]), b = _mm_set_pd(qb[3 + j], qa[3 + j]),
-                  cc = _mm_set_pd(qb[6 + j], qa[6 + j]);
-    const __m128d n0 = _mm_add_pd(_mm_add_pd(_mm_mul_pd(r00, a), _mm_mul_pd(r01, b)), _mm_mul_pd(r02, cc));
-    const __m128d n1 = _mm_add_pd(_mm_add_pd(_mm_mul_pd(r10, a), _mm_mul_pd(r11, b)), _mm_mul_pd(r12, cc));
-    const __m128d n2 = _mm_add_pd(_mm_add_pd(_mm_mul_pd(r20, a), _mm_mul_pd(r21, b)), _mm_mul_pd(r22, cc));
-    _mm_storel_pd(qa + j, n0);
-    _mm_storeh_pd(qb + j, n0);
-    _mm_storel_pd(qa + 3 + j, n1);
-    _mm_storeh_pd(qb + 3 + j, n1);
-    _mm_storel_pd(qa + 6 + j, n2);
-    _mm_storeh_pd(qb + 6 + j, n2);
-  }
-#else
-  rotate_in_place(Qa, scale, wa);
-  rotate_in_place(Qb, scale, wb);
-#endif
-}
 
 /// Axis-angle vector u with Q1 ≈ exp(−[u]×)·Q0, i.e. vec(log(Q0·Q1ᵀ)) (§3.4, PyElastica
 /// `_inv_rotate` on the pair (Q0, Q1)). The trace is clipped to [−1, 3]; θ gets +1e-14.

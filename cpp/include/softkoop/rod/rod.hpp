@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "softkoop/common/types.hpp"
+#include "softkoop/rod/kernel_view.hpp"
 #include "softkoop/rod/kernels.hpp"
 
 namespace softkoop::rod {
@@ -108,7 +109,9 @@ struct Rod {
   /// scratch of many small rods does not crowd the cache; its contents do not matter).
   void compute_internal_forces_and_torques(double* shared_soa = nullptr);
   /// §5 step 6: a = (F_int + F_ext)/m, α = e·J⁻¹(τ_int + C_ext); v += dt a, ω += dt α.
-  void update_dynamics(double dt);
+  /// `consume_external`: zero F_ext and C_ext once read (what zero_external() would do at the
+  /// end of a PositionVerlet step, fused into this sweep).
+  void update_dynamics(double dt, bool consume_external = false);
   /// Zero F_ext and C_ext (end of each step).
   void zero_external();
   /// Geometry + strains only (used at construction so σ, κ are valid before the first step).
@@ -123,6 +126,27 @@ struct Rod {
   double rotational_energy() const;
   double bending_energy() const;
   double shear_energy() const;
+
+  /// Raw-pointer view of this rod for the vector kernels (softkoop/rod/kernel_view.hpp), built on
+  /// first use and cached; a copied or moved rod starts without one. (No array of a Rod is
+  /// reallocated after construction, so the cached pointers stay valid.)
+  kernels::RodKernelView& kernel_view() {
+    if (view_cache_.v.x != position.data()) rebuild_kernel_view();
+    return view_cache_.v;
+  }
+
+ private:
+  void rebuild_kernel_view();
+  struct ViewCache {  // not carried over by copies/moves: the copy's arrays live elsewhere
+    kernels::RodKernelView v;
+    ViewCache() = default;
+    ViewCache(const ViewCache&) {}
+    ViewCache& operator=(const ViewCache&) {
+      v = kernels::RodKernelView{};
+      return *this;
+    }
+  };
+  ViewCache view_cache_;
 };
 
 }  // namespace softkoop::rod

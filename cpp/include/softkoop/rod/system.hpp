@@ -76,7 +76,8 @@ class RodSystem {
   void constrain_values();
   void constrain_rates_and_dampen();
   void kinematic(double prefac);
-  void dynamic(double dt);
+  /// consume_external: zero each rod's F_ext, C_ext after its kick (PositionVerlet).
+  void dynamic(double dt, bool consume_external);
 
   std::vector<Rod> rods_;
   std::vector<std::string> names_;

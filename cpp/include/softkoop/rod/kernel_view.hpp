@@ -1,0 +1,55 @@
+#pragma once
+// Plain-pointer view of one Rod for the vectorised kernels (cpp/src/rod/rod_kernels_*.cpp), cached
+// in the Rod (Rod::kernel_view) so that a step does not rebuild it for every kernel call.
+//
+// Layout as in rod.hpp: structure of arrays, component c of node i at p[c·(ne+1) + i], of element
+// k at p[c·ne + k], of Voronoi point j at p[c·(ne−1) + j]; director entry Q_k(a, b) at
+// Q[(3a + b)·ne + k]. So W consecutive items of one component are one contiguous load.
+//
+// `soa` is a scratch (Rod::soa_scratch, or one buffer a RodSystem shares among its rods):
+// kSoaArrays arrays of `soa_stride` doubles each, stride >= n_elems + 8, so that 8-wide loads and
+// stores at any element index < n_elems stay inside the buffer. Entries past n_elems are only
+// ever read into lanes that are discarded (and masked out of every branch decision).
+//
+// Pure pointers and ints: the ISA units include this header and must not instantiate any
+// Eigen/standard-library code (see rod_kernels_avx2.cpp).
+
+namespace softkoop::rod::kernels {
+
+/// Scratch arrays: Qᵀn/e (3), m/ε³ (3), (κ×m)D̂/ε³ (3), shear+lagrangian+unsteady torque (3).
+enum SoaArray { kSe = 0, kSv = 3, kSv3 = 6, kTp = 9, kSoaArrays = 12 };
+/// Extra elements of padding after n_elems in every scratch array.
+constexpr int kSoaPad = 16;
+
+struct RodKernelView {
+  int ne = 0;
+  // state
+  double* x = nullptr;  ///< positions 3 x (ne+1)
+  double* v = nullptr;  ///< velocities 3 x (ne+1)
+  double* w = nullptr;  ///< ω (local) 3 x ne
+  double* Q = nullptr;  ///< directors 9 x ne
+  // constants
+  const double* irl = nullptr;  ///< 1/l̂, ne
+  const double* rl = nullptr;   ///< l̂, ne
+  const double* irv = nullptr;  ///< 1/D̂, ne-1
+  const double* rv = nullptr;   ///< D̂, ne-1
+  const double* S = nullptr;    ///< diag S, 3 x ne
+  const double* B = nullptr;    ///< diag B, 3 x (ne-1)
+  const double* J = nullptr;    ///< diag J, 3 x ne
+  const double* Jinv = nullptr; ///< diag J⁻¹, 3 x ne
+  const double* s0 = nullptr;   ///< σ⁰, 3 x ne
+  const double* k0 = nullptr;   ///< κ⁰, 3 x (ne-1)
+  const double* inv_mass = nullptr;  ///< 1/m, ne+1
+  // outputs / workspace
+  double *len = nullptr, *dil = nullptr, *vdil = nullptr, *drate = nullptr;
+  double *tan = nullptr, *qt = nullptr, *sig = nullptr, *kap = nullptr, *nst = nullptr, *mc = nullptr;
+  double *F = nullptr, *T = nullptr;  ///< internal forces 3 x (ne+1), torques 3 x ne
+  double *Fext = nullptr, *Text = nullptr, *acc = nullptr, *alpha = nullptr;
+  double* soa = nullptr;
+  int soa_stride = 0;
+  /// Scalar reference Rodrigues update of one element (rod.cpp): Q(a, b) at q[(3a + b)·stride],
+  /// ω component c at w[c·stride]; used for elements whose rotation angle is not small.
+  void (*rotate_scalar)(double* q, int stride, double scale, const double* w) = nullptr;
+};
+
+}  // namespace softkoop::rod::kernels
