@@ -187,9 +187,13 @@ void ActuatedUniformForce::apply(std::vector<Rod>& rods, double) {
   if (u_ == 0.0) return;
   Rod& r = rods[rod_];
   const Vec3 f = (scale_ * u_) * dir_ / static_cast<double>(r.n_elems);
-  for (int i = 0; i < r.n_nodes(); ++i) r.external_forces.col(i) += f;
-  r.external_forces.col(0) -= 0.5 * f;
-  r.external_forces.col(r.n_elems) -= 0.5 * f;
+  const int nn = r.n_nodes();
+  for (int c = 0; c < 3; ++c) {  // one contiguous row per component (rod.hpp layout)
+    double* row = r.external_forces.data() + c * nn;
+    for (int i = 0; i < nn; ++i) row[i] += f[c];
+    row[0] -= 0.5 * f[c];
+    row[nn - 1] -= 0.5 * f[c];
+  }
 }
 
 }  // namespace softkoop::rod

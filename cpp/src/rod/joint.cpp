@@ -36,13 +36,19 @@ FreeJoint::FreeJoint(JointEnd a, JointEnd b, double k, double nu) : a_(a), b_(b)
 void FreeJoint::apply_force(std::vector<Rod>& rods) const {
   Rod& r1 = rods[a_.rod];
   Rod& r2 = rods[b_.rod];
-  const Vec3 d = r2.position.col(b_.node) - r1.position.col(a_.node);
-  const Vec3 elastic = k_ * d;
-  const Vec3 dv = r2.velocity.col(b_.node) - r1.velocity.col(a_.node);
-  const Vec3 damping = nu_ * dv;
-  const Vec3 f = elastic + damping;
-  r1.external_forces.col(a_.node) += f;
-  r2.external_forces.col(b_.node) -= f;
+  // f = k (x2 − x1) + ν (v2 − v1), component by component on the rods' rows (rod.hpp layout)
+  const int n1 = r1.n_nodes(), n2 = r2.n_nodes();
+  const double* x1 = r1.position.data() + a_.node;
+  const double* x2 = r2.position.data() + b_.node;
+  const double* v1 = r1.velocity.data() + a_.node;
+  const double* v2 = r2.velocity.data() + b_.node;
+  double* f1 = r1.external_forces.data() + a_.node;
+  double* f2 = r2.external_forces.data() + b_.node;
+  for (int c = 0; c < 3; ++c) {
+    const double f = k_ * (x2[c * n2] - x1[c * n1]) + nu_ * (v2[c * n2] - v1[c * n1]);
+    f1[c * n1] += f;
+    f2[c * n2] -= f;
+  }
 }
 
 double FreeJoint::stiffness_omega2(const std::vector<Rod>& rods) const {

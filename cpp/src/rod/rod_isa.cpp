@@ -51,21 +51,37 @@ RodIsa initial_isa() {
   return rod_isa_supported(RodIsa::Auto) ? RodIsa::Auto : RodIsa::Scalar;
 }
 
-std::atomic<int>& current() {
-  static std::atomic<int> isa{static_cast<int>(initial_isa())};
-  return isa;
+// The selected ISA and the kernel tables it implies, so that active_table() (called several
+// times per rod and step) is two relaxed loads instead of a CPU-feature query.
+struct Selection {
+  std::atomic<int> isa{0};
+  std::atomic<const kernels::KernelTable*> small{nullptr}, large{nullptr};  // below / from the Auto bound
+  explicit Selection(RodIsa i) { set(i); }
+  void set(RodIsa i) {
+    const kernels::KernelTable* t = table_of(i);
+    const kernels::KernelTable* big =
+        i == RodIsa::Auto && rod_isa_supported(RodIsa::Avx512) ? kernels::avx512_table() : t;
+    small.store(t, std::memory_order_relaxed);
+    large.store(big, std::memory_order_relaxed);
+    isa.store(static_cast<int>(i), std::memory_order_relaxed);
+  }
+};
+
+Selection& selection() {
+  static Selection s(initial_isa());
+  return s;
 }
 
 }  // namespace
 
 bool rod_isa_supported(RodIsa isa) { return cpu_has(isa) && (isa == RodIsa::Scalar || table_of(isa) != nullptr); }
 
-RodIsa rod_isa() { return static_cast<RodIsa>(current().load(std::memory_order_relaxed)); }
+RodIsa rod_isa() { return static_cast<RodIsa>(selection().isa.load(std::memory_order_relaxed)); }
 
 void set_rod_isa(RodIsa isa) {
   if (!rod_isa_supported(isa))
     throw InvalidArgument("rod ISA " + rod_isa_name(isa) + " is not supported by this CPU/build");
-  current().store(static_cast<int>(isa), std::memory_order_relaxed);
+  selection().set(isa);
 }
 
 std::string rod_isa_name(RodIsa isa) {
@@ -80,10 +96,8 @@ std::string rod_isa_name(RodIsa isa) {
 
 namespace kernels {
 const KernelTable* active_table(int n_elems) {
-  const RodIsa isa = rod_isa();
-  if (isa == RodIsa::Auto && n_elems >= kAutoAvx512MinElements && rod_isa_supported(RodIsa::Avx512))
-    return avx512_table();
-  return table_of(isa);
+  const Selection& s = selection();
+  return (n_elems >= kAutoAvx512MinElements ? s.large : s.small).load(std::memory_order_relaxed);
 }
 }  // namespace kernels
 

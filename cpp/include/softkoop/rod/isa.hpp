@@ -10,9 +10,10 @@
 // bit-identical trajectories (checked by cpp/tests/test_rod_isa.cpp).
 //
 // Selection: "auto" (default) runs the AVX-512 kernels on rods of at least
-// kAutoAvx512MinElements elements and the AVX2 kernels on shorter ones (measured fastest on the
-// benchmark machine: 8-wide blocks only pay off on long rods; benchmarks/results/rod.md), falling
-// back to what the CPU supports. The environment variable SOFTKOOP_ROD_ISA (read once, at first
+// kAutoAvx512MinElements elements and the AVX2 kernels on shorter ones, falling back to what the
+// CPU supports. With the structure-of-arrays layout AVX-512 measured fastest from 10 elements up
+// (grids, arm, cantilever; benchmarks/results/rod.md); below 8 elements every 8-wide block would
+// be a partial (lane-by-lane) one, so those rods keep the 4-wide kernels. The environment variable SOFTKOOP_ROD_ISA (read once, at first
 // use) = "scalar", "avx2", "avx512" or "auto" forces a choice (an ISA the CPU lacks falls back to
 // the best one below it).
 
@@ -23,7 +24,7 @@ namespace softkoop::rod {
 enum class RodIsa { Scalar = 0, Avx2 = 1, Avx512 = 2, Auto = 3 };
 
 /// Rods with at least this many elements use the AVX-512 kernels under RodIsa::Auto.
-constexpr int kAutoAvx512MinElements = 32;
+constexpr int kAutoAvx512MinElements = 8;
 
 /// The ISA the rod kernels currently use.
 RodIsa rod_isa();
