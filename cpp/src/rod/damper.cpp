@@ -80,20 +80,22 @@ void AnalyticalLinearDamper::dampen_rates(Rod& rod) {
       rod.omega *= uniform_;
       break;
     case DampingProtocol::DampingConstant:
-      rod.velocity *= uniform_;
       if (const kernels::KernelTable* t = kernels::active_table(ne)) {
+        t->scale_velocity(rod.kernel_view(), nullptr, uniform_);
         t->dampen_omega(rod.omega.data(), rot_.data(), rot_log_.data(), rod.dilatation.data(), ne);
         break;
       }
+      rod.velocity *= uniform_;
       for (int k = 0; k < ne; ++k)
         for (int c = 0; c < 3; ++c) rod.omega(c, k) *= pow_near_one(rot_(c, k), rot_log_(c, k), rod.dilatation[k]);
       break;
     case DampingProtocol::Physical:
-      for (int i = 0; i < nn; ++i) rod.velocity.col(i) *= trans_[i];
       if (const kernels::KernelTable* t = kernels::active_table(ne)) {
+        t->scale_velocity(rod.kernel_view(), trans_.data(), 1.0);
         t->dampen_omega(rod.omega.data(), rot_.data(), rot_log_.data(), rod.dilatation.data(), ne);
         break;
       }
+      for (int i = 0; i < nn; ++i) rod.velocity.col(i) *= trans_[i];
       for (int k = 0; k < ne; ++k)
         for (int c = 0; c < 3; ++c) rod.omega(c, k) *= pow_near_one(rot_(c, k), rot_log_(c, k), rod.dilatation[k]);
       break;

@@ -24,6 +24,8 @@ struct KernelTable {
   void (*dampen_omega)(double* w, const double* c, const double* log_c, const double* e, int ne);
   /// True if the sum of all positions, velocities and ω is finite (Rod::is_finite's fast test).
   bool (*state_sum_finite)(const RodKernelView& r);
+  /// Damper (§4.3): v ← v·f per node (f: n_nodes factors) or v ← v·uniform (f = nullptr).
+  void (*scale_velocity)(const RodKernelView& r, const double* f, double uniform);
 };
 
 const KernelTable* avx2_table();

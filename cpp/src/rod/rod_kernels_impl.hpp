@@ -368,21 +368,43 @@ struct RodKernels {
       dynamics_impl<false>(r, dt);
   }
 
-  // Sum of n values in W-wide partial sums (order irrelevant: only finiteness is used).
-  static T partial_sum(const double* p, int n, T acc) {
+  // Sum of n values in four W-wide partial sums (order irrelevant: only finiteness is used;
+  // independent accumulators so that the adds are not one latency-bound chain).
+  static void partial_sum(const double* p, int n, T* acc) {
     int i = 0;
-    for (; i + W <= n; i += W) acc = acc + I::load(p + i);
-    for (; i < n; ++i) acc[0] += p[i];
-    return acc;
+    for (; i + 4 * W <= n; i += 4 * W)
+      for (int a = 0; a < 4; ++a) acc[a] = acc[a] + I::load(p + i + a * W);
+    for (; i + W <= n; i += W) acc[0] = acc[0] + I::load(p + i);
+    for (; i < n; ++i) acc[1][0] += p[i];
   }
   static bool state_sum_finite(const RodKernelView& r) {
-    T acc = I::set1(0.0);
-    acc = partial_sum(r.x, 3 * (r.ne + 1), acc);
-    acc = partial_sum(r.v, 3 * (r.ne + 1), acc);
-    acc = partial_sum(r.w, 3 * r.ne, acc);
+    T acc[4] = {I::set1(0.0), I::set1(0.0), I::set1(0.0), I::set1(0.0)};
+    partial_sum(r.x, 3 * (r.ne + 1), acc);
+    partial_sum(r.v, 3 * (r.ne + 1), acc);
+    partial_sum(r.w, 3 * r.ne, acc);
+    const T t = (acc[0] + acc[1]) + (acc[2] + acc[3]);
     double s = 0.0;
-    for (int l = 0; l < W; ++l) s += acc[l];
+    for (int l = 0; l < W; ++l) s += t[l];
     return __builtin_isfinite(s);
+  }
+
+  // v ← v·f: one factor for all nodes (f = nullptr) or per node (f has nn entries, applied to each
+  // of the three component rows); the damper's translational part.
+  static void scale_velocity(const RodKernelView& r, const double* f, double uniform) {
+    const int nn = r.ne + 1;
+    if (!f) {
+      const int n3 = 3 * nn;
+      int i = 0;
+      for (; i + W <= n3; i += W) I::store(r.v + i, I::load(r.v + i) * uniform);
+      for (; i < n3; ++i) r.v[i] *= uniform;
+      return;
+    }
+    for (int c = 0; c < 3; ++c) {
+      double* vr = r.v + c * nn;
+      int i = 0;
+      for (; i + W <= nn; i += W) I::store(vr + i, I::load(vr + i) * I::load(f + i));
+      for (; i < nn; ++i) vr[i] *= f[i];
+    }
   }
 
   // c^e = c·exp((e − 1) log c) by the two series of damper.cpp pow_near_one, blended; pow for
@@ -431,7 +453,7 @@ struct RodKernels {
   }
 
   static constexpr KernelTable table(const char* name) {
-    return KernelTable{name, &internal_forces, &kinematics, &dynamics, &dampen_omega, &state_sum_finite};
+    return KernelTable{name, &internal_forces, &kinematics, &dynamics, &dampen_omega, &state_sum_finite, &scale_velocity};
   }
 };
 
