@@ -170,6 +170,7 @@ TEST(RodIsa, DamperMatchesScalarInAllExponentRanges) {
         std::mt19937_64 gen(5u + n);
         std::uniform_real_distribution<double> U(-1.0, 1.0);
         for (Index i = 0; i < ref.omega.size(); ++i) ref.omega.data()[i] = U(gen);
+        for (Index i = 0; i < ref.velocity.size(); ++i) ref.velocity.data()[i] = U(gen);
         // dilatations from 1 ± 1e-4 (short series) to 1 ± 0.6 (pow): y = (e − 1) log c
         for (int k = 0; k < n; ++k) ref.dilatation[k] = 1.0 + U(gen) * std::pow(10.0, -4.0 + 4.0 * std::abs(U(gen)));
         Rod got = ref;
@@ -182,6 +183,53 @@ TEST(RodIsa, DamperMatchesScalarInAllExponentRanges) {
         ++checked;
       }
   if (!checked) GTEST_SKIP() << "no vector ISA on this CPU/build";
+}
+
+TEST(RodIsa, KickConsumingExternalLoadsEqualsKickThenZeroing) {
+  // PositionVerlet's step zeroes F_ext, C_ext inside the kick (update_dynamics(dt, true)); it
+  // must equal the separate kick + zero_external() on every path, scalar included.
+  IsaGuard guard;
+  std::vector<RodIsa> isas = vector_isas();
+  isas.push_back(RodIsa::Scalar);
+  for (RodIsa isa : isas)
+    for (int n : {2, 3, 5, 8, 10, 13, 33}) {
+      set_rod_isa(isa);
+      Rod ref = random_rod(n, 7u + n, 0.3);
+      ref.compute_internal_forces_and_torques();
+      Rod got = ref;
+      ref.update_dynamics(1e-4);
+      ref.zero_external();
+      got.update_dynamics(1e-4, true);
+      const std::string what = rod_isa_name(isa) + " consume n_e=" + std::to_string(n);
+      expect_identical(ref, got, what);
+      for (Index i = 0; i < got.external_forces.size(); ++i) ASSERT_EQ(got.external_forces.data()[i], 0.0) << what;
+      for (Index i = 0; i < got.external_torques.size(); ++i) ASSERT_EQ(got.external_torques.data()[i], 0.0) << what;
+    }
+}
+
+TEST(RodIsa, FinitenessTestFindsEveryNonFiniteEntry) {
+  IsaGuard guard;
+  std::vector<RodIsa> isas = vector_isas();
+  isas.push_back(RodIsa::Scalar);
+  const double bad[2] = {std::numeric_limits<double>::quiet_NaN(), -std::numeric_limits<double>::infinity()};
+  for (RodIsa isa : isas)
+    for (int n : {2, 5, 10, 33}) {
+      set_rod_isa(isa);
+      Rod r = random_rod(n, 3u + n, 0.3);
+      EXPECT_TRUE(r.is_finite());
+      Field3* fields[3] = {&r.position, &r.velocity, &r.omega};
+      for (Field3* f : fields)
+        for (Index i = 0; i < f->size(); i += 3)
+          for (double b : bad) {
+            const double keep = f->data()[i];
+            f->data()[i] = b;
+            EXPECT_FALSE(r.is_finite()) << rod_isa_name(isa) << " n_e=" << n << " entry " << i;
+            f->data()[i] = keep;
+          }
+      // finite entries whose sum overflows: the exact fallback still says finite
+      r.velocity.setConstant(std::numeric_limits<double>::max());
+      EXPECT_TRUE(r.is_finite()) << rod_isa_name(isa);
+    }
 }
 
 namespace {
