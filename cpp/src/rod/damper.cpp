@@ -72,6 +72,15 @@ inline double pow_near_one(double c, double log_c, double e) {
 }
 }  // namespace
 
+bool AnalyticalLinearDamper::kick_damping(kernels::KickDamping& out) const {
+  if (protocol_ == DampingProtocol::Uniform) return false;
+  out.v_node = protocol_ == DampingProtocol::Physical ? trans_.data() : nullptr;
+  out.v_uniform = uniform_;
+  out.c = rot_.data();
+  out.log_c = rot_log_.data();
+  return true;
+}
+
 void AnalyticalLinearDamper::dampen_rates(Rod& rod) {
   const int ne = rod.n_elems, nn = rod.n_nodes();
   switch (protocol_) {

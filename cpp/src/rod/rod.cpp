@@ -557,13 +557,13 @@ void Rod::compute_internal_forces_and_torques(double* shared_soa) {
   apply_legacy_damping(*this);
 }
 
-void Rod::update_dynamics(double dt, bool consume_external) {
+bool Rod::update_dynamics(double dt, bool consume_external, const kernels::KickDamping* damp) {
   // a = (F_int + F_ext)/m and α = e·J⁻¹(τ_int + C_ext), stored (front ends read them) and
   // integrated in the same sweep: the operations of the former three passes, fused.
   if (diagonal_) {
     if (const kernels::KernelTable* t = kernels::active_table(n_elems)) {
-      t->dynamics(kernel_view(), dt, consume_external);
-      return;
+      t->dynamics(kernel_view(), dt, consume_external, damp);
+      return damp != nullptr;
     }
   }
   const int ne = n_elems, nn = ne + 1;
@@ -596,7 +596,7 @@ void Rod::update_dynamics(double dt, bool consume_external) {
       }
     }
     if (consume_external) zero_external();
-    return;
+    return false;
   }
   for (int k = 0; k < ne; ++k) {
     const Vec3 tq = internal_torques.col(k) + external_torques.col(k);
@@ -609,6 +609,7 @@ void Rod::update_dynamics(double dt, bool consume_external) {
     }
   }
   if (consume_external) zero_external();
+  return false;
 }
 
 void Rod::zero_external() {

@@ -21,6 +21,11 @@
 namespace softkoop::rod::kernels {
 namespace {
 
+template <bool B>
+struct Tag {  // compile-time full/partial block flag for generic lambdas
+  static constexpr bool value = B;
+};
+
 template <class I>
 struct RodKernels {
   using T = typename I::T;
@@ -313,35 +318,49 @@ struct RodKernels {
   }
 
   // In-place a = (f + g)·h (· s), out = a, y += dt·a over n items, as the scalar loops of
-  // Rod::update_dynamics; with Consume g is zeroed once read. A remainder as in kinematics: the
-  // last block is computed first (from the old values) and stored last.
-  template <bool Scaled, bool Consume>
+  // Rod::update_dynamics; with Consume g is zeroed once read. Optional damping (Damp): y is
+  // then multiplied by a factor before it is stored: m[i] (m_uniform if m is null) for
+  // Damp == 1, c_i^{s_i} (pow_near_one with c, log c) for Damp == 2 — the same product the
+  // separate damper pass would form. A remainder as in kinematics: the last block is computed
+  // first (from the old values) and stored last.
+  template <bool Scaled, bool Consume, int Damp>
   static void kick_row(const double* f, double* g, const double* h, const double* s, double* out, double* y, int n,
-                       double dt) {
-    auto acc = [&](int i) {
+                       double dt, const double* m, double m_uniform, const double* lc) {
+    auto acc = [&](int i, int cnt, auto full) {
+      constexpr bool F = decltype(full)::value;
       if constexpr (Scaled)
-        return (I::load(h + i) * (I::load(f + i) + I::load(g + i))) * I::load(s + i);
+        return (ld<F>(h + i, cnt) * (ld<F>(f + i, cnt) + ld<F>(g + i, cnt))) * ld<F>(s + i, cnt);
       else
-        return (I::load(f + i) + I::load(g + i)) * I::load(h + i);
+        return (ld<F>(f + i, cnt) + ld<F>(g + i, cnt)) * ld<F>(h + i, cnt);
     };
+    auto damped = [&](int i, int cnt, T yv, auto full) {
+      constexpr bool F = decltype(full)::value;
+      if constexpr (Damp == 1)
+        return m ? yv * ld<F>(m + i, cnt) : yv * m_uniform;
+      else if constexpr (Damp == 2)
+        return yv * pow_near_one(ld<F>(m + i, cnt), ld<F>(lc + i, cnt), ld<F>(s + i, cnt), valid_bits(F, cnt));
+      else
+        return yv;
+    };
+    using Yes = Tag<true>;
+    using No = Tag<false>;
     if (n < W) {
-      for (int i = 0; i < n; ++i) {
-        const double a = Scaled ? (h[i] * (f[i] + g[i])) * s[i] : (f[i] + g[i]) * h[i];
-        out[i] = a;
-        y[i] += dt * a;
-        if (Consume) g[i] = 0.0;
-      }
+      const T a = acc(0, n, No{});
+      st<false>(out, n, a);
+      st<false>(y, n, damped(0, n, ld<false>(y, n) + dt * a, No{}));
+      if (Consume)
+        for (int i = 0; i < n; ++i) g[i] = 0.0;
       return;
     }
     const int kl = n - W;
-    const T al = acc(kl);
-    const T yl = I::load(y + kl) + dt * al;
+    const T al = acc(kl, W, Yes{});
+    const T yl = damped(kl, W, I::load(y + kl) + dt * al, Yes{});
     const T zero = I::set1(0.0);
     int i = 0;
     for (; i + W <= n; i += W) {
-      const T a = acc(i);
+      const T a = acc(i, W, Yes{});
       I::store(out + i, a);
-      I::store(y + i, I::load(y + i) + dt * a);
+      I::store(y + i, damped(i, W, I::load(y + i) + dt * a, Yes{}));
       if (Consume) I::store(g + i, zero);
     }
     if (i < n) {
@@ -351,21 +370,30 @@ struct RodKernels {
     }
   }
 
-  template <bool Consume>
-  static void dynamics_impl(const RodKernelView& r, double dt) {
+  template <bool Consume, bool Damped>
+  static void dynamics_impl(const RodKernelView& r, double dt, const KickDamping* d) {
     const int nn = r.ne + 1, ne = r.ne;
+    constexpr int DV = Damped ? 1 : 0, DW = Damped ? 2 : 0;
     for (int c = 0; c < 3; ++c)
-      kick_row<false, Consume>(r.F + c * nn, r.Fext + c * nn, r.inv_mass, nullptr, r.acc + c * nn, r.v + c * nn, nn,
-                               dt);
+      kick_row<false, Consume, DV>(r.F + c * nn, r.Fext + c * nn, r.inv_mass, nullptr, r.acc + c * nn, r.v + c * nn,
+                                   nn, dt, Damped ? d->v_node : nullptr, Damped ? d->v_uniform : 1.0, nullptr);
     for (int c = 0; c < 3; ++c)
-      kick_row<true, Consume>(r.T + c * ne, r.Text + c * ne, r.Jinv + c * ne, r.dil, r.alpha + c * ne, r.w + c * ne,
-                              ne, dt);
+      kick_row<true, Consume, DW>(r.T + c * ne, r.Text + c * ne, r.Jinv + c * ne, r.dil, r.alpha + c * ne,
+                                  r.w + c * ne, ne, dt, Damped ? d->c + c * ne : nullptr, 1.0,
+                                  Damped ? d->log_c + c * ne : nullptr);
   }
-  static void dynamics(const RodKernelView& r, double dt, bool consume_external) {
-    if (consume_external)
-      dynamics_impl<true>(r, dt);
-    else
-      dynamics_impl<false>(r, dt);
+  static void dynamics(const RodKernelView& r, double dt, bool consume_external, const KickDamping* d) {
+    if (d) {
+      if (consume_external)
+        dynamics_impl<true, true>(r, dt, d);
+      else
+        dynamics_impl<false, true>(r, dt, d);
+    } else {
+      if (consume_external)
+        dynamics_impl<true, false>(r, dt, d);
+      else
+        dynamics_impl<false, false>(r, dt, d);
+    }
   }
 
   // Sum of n values in four W-wide partial sums (order irrelevant: only finiteness is used;

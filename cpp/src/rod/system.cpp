@@ -12,7 +12,8 @@
 namespace softkoop::rod {
 
 RodSystem::RodSystem(const RodSystem& o)
-    : rods_(o.rods_), names_(o.names_), input_offsets_(o.input_offsets_), soa_shared_(o.soa_shared_), n_inputs_(o.n_inputs_),
+    : rods_(o.rods_), names_(o.names_), input_offsets_(o.input_offsets_), soa_shared_(o.soa_shared_),
+      kick_damper_(o.kick_damper_), kick_damped_(o.kick_damped_), n_inputs_(o.n_inputs_),
       time_(o.time_), steps_(o.steps_), finalized_(o.finalized_) {
   interactions_.reserve(o.interactions_.size());
   for (const auto& p : o.interactions_) interactions_.push_back(p->clone());
@@ -82,6 +83,22 @@ void RodSystem::finalize() {
   size_t soa = 0;
   for (const Rod& r : rods_) soa = std::max(soa, r.soa_scratch.size());
   soa_shared_.assign(soa, 1.0);
+  // Fold a rod's damper into its kick where that is bit-identical to running it after the
+  // rate constraints: the rod's only damper, a protocol with per-entry factors, and
+  // constraints that commute with the scaling (Constraint::rates_commute_with_scaling).
+  kick_damper_.assign(rods_.size(), -1);
+  kick_damped_.assign(rods_.size(), 0);
+  std::vector<int> n_dampers(rods_.size(), 0);
+  std::vector<char> commuting(rods_.size(), 1);
+  for (const auto& d : dampers_) ++n_dampers[d.first];
+  for (const auto& c : constraints_)
+    if (!c.second->rates_commute_with_scaling()) commuting[c.first] = 0;
+  for (size_t i = 0; i < dampers_.size(); ++i) {
+    const int r = dampers_[i].first;
+    const auto* a = dynamic_cast<const AnalyticalLinearDamper*>(dampers_[i].second.get());
+    kernels::KickDamping probe;
+    if (a && n_dampers[r] == 1 && commuting[r] && a->kick_damping(probe)) kick_damper_[r] = static_cast<int>(i);
+  }
   constrain_values();
   // PyElastica's finalize applies the boundary conditions only (no dampers).
   for (auto& c : constraints_) c.second->constrain_rates(rods_[c.first], time_);
@@ -103,7 +120,11 @@ void RodSystem::constrain_values() {
 
 void RodSystem::constrain_rates_and_dampen() {
   for (auto& c : constraints_) c.second->constrain_rates(rods_[c.first], time_);
-  for (auto& d : dampers_) d.second->dampen_rates(rods_[d.first]);
+  for (size_t i = 0; i < dampers_.size(); ++i) {
+    const int r = dampers_[i].first;
+    if (kick_damped_[r] && kick_damper_[r] == static_cast<int>(i)) continue;  // done in the kick
+    dampers_[i].second->dampen_rates(rods_[r]);
+  }
 }
 
 void RodSystem::kinematic(double prefac) {
@@ -115,7 +136,13 @@ void RodSystem::dynamic(double dt, bool consume_external) {
   double* soa = soa_shared_.empty() ? nullptr : soa_shared_.data();
   for (Rod& r : rods_) r.compute_internal_forces_and_torques(soa);
   for (auto& p : interactions_) p->apply(rods_, time_);
-  for (Rod& r : rods_) r.update_dynamics(dt, consume_external);
+  for (size_t i = 0; i < rods_.size(); ++i) {
+    kernels::KickDamping kd;
+    const int d = kick_damper_[i];
+    const bool fold =
+        d >= 0 && static_cast<const AnalyticalLinearDamper*>(dampers_[d].second.get())->kick_damping(kd);
+    kick_damped_[i] = rods_[i].update_dynamics(dt, consume_external, fold ? &kd : nullptr);
+  }
   constrain_rates_and_dampen();
 }
 

@@ -25,6 +25,7 @@ class OneEndFixedBC final : public Constraint {
     rod.velocity.col(0).setZero();
     rod.omega.col(0).setZero();
   }
+  bool rates_commute_with_scaling() const override { return true; }
 
  private:
   Vec3 x0_;
@@ -42,6 +43,10 @@ class GeneralConstraint final : public Constraint {
   std::unique_ptr<Constraint> clone() const override { return std::make_unique<GeneralConstraint>(*this); }
   void constrain_values(Rod& rod, double) override;
   void constrain_rates(Rod& rod, double) override;
+  /// Translational masks act per lab component; ω is only left alone or zeroed (FixedConstraint).
+  bool rates_commute_with_scaling() const override {
+    return elems_.empty() || (all_rotational_ && restore_directors_);
+  }
 
  private:
   std::vector<int> nodes_, elems_;

@@ -24,6 +24,9 @@ class AnalyticalLinearDamper final : public Damper {
   std::unique_ptr<Damper> clone() const override { return std::make_unique<AnalyticalLinearDamper>(*this); }
   void dampen_rates(Rod& rod) override;
   double time_step() const { return dt_; }
+  /// The factors as a KickDamping (DampingConstant and Physical protocols; false otherwise),
+  /// so that RodSystem can fold this damper into the kick of its rod.
+  bool kick_damping(kernels::KickDamping& out) const;
 
  private:
   DampingProtocol protocol_;

@@ -39,6 +39,10 @@ class Constraint {
   virtual std::unique_ptr<Constraint> clone() const = 0;
   virtual void constrain_values(Rod& rod, double time) = 0;
   virtual void constrain_rates(Rod& rod, double time) = 0;
+  /// True if constrain_rates only keeps, or zeroes, whole lab components of v and whole ω
+  /// vectors: then it gives bit-identical results before or after a positive per-entry scaling
+  /// of v and ω (0·s = 0, 1·x = x), and a damper may be folded into the kick.
+  virtual bool rates_commute_with_scaling() const { return false; }
 };
 
 /// Rate filter applied after the constraints' rates (§4.3).

@@ -111,7 +111,9 @@ struct Rod {
   /// §5 step 6: a = (F_int + F_ext)/m, α = e·J⁻¹(τ_int + C_ext); v += dt a, ω += dt α.
   /// `consume_external`: zero F_ext and C_ext once read (what zero_external() would do at the
   /// end of a PositionVerlet step, fused into this sweep).
-  void update_dynamics(double dt, bool consume_external = false);
+  /// `damp`: a damper folded into the kick (kernel_view.hpp KickDamping); only the vector
+  /// kernels apply it. Returns true if it was applied (else the caller must run the damper).
+  bool update_dynamics(double dt, bool consume_external = false, const kernels::KickDamping* damp = nullptr);
   /// Zero F_ext and C_ext (end of each step).
   void zero_external();
   /// Geometry + strains only (used at construction so σ, κ are valid before the first step).

@@ -86,6 +86,11 @@ class RodSystem {
   std::vector<std::pair<int, std::unique_ptr<Constraint>>> constraints_;
   std::vector<std::pair<int, std::unique_ptr<Damper>>> dampers_;
   std::vector<double> soa_shared_;  // SoA scratch shared by all rods (Rod::compute_internal_forces_and_torques)
+  // Per rod: index in dampers_ of the damper folded into the kick (-1: none; set by finalize()
+  // when it is the rod's only damper and all its constraints commute with the scaling), and
+  // whether the last kick applied it (the scalar path does not; the damper then runs as usual).
+  std::vector<int> kick_damper_;
+  std::vector<char> kick_damped_;
   int n_inputs_ = 0;
   double time_ = 0.0;
   long steps_ = 0;
