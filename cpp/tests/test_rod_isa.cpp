@@ -5,6 +5,7 @@
 // ranges, partial blocks) and on whole trajectories (arm, odd element counts, a joined grid).
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cmath>
 #include <functional>
 #include <limits>
@@ -311,6 +312,35 @@ TEST(RodIsa, ArmTrajectoriesAreBitIdentical) {
   if (vector_isas().empty()) GTEST_SKIP() << "no vector ISA on this CPU/build";
   for (int n : {20, 7, 13, 40})  // 7 and 13 elements leave partial 4- and 8-wide blocks; 40 ≥ kAutoAvx512MinElements
     expect_same_trajectory([n] { return arm(n, n == 20 ? 40.0 : 15.0); }, 1e-4, 1500, "arm n_e=" + std::to_string(n));
+}
+
+TEST(RodIsa, DamperFoldedIntoTheKickIsBitIdentical) {
+  // RodSystem folds a rod's only damper into the vector kick when its rate constraints commute
+  // with the scaling; the scalar path runs it after the constraints. Physical protocol (per-node
+  // factors) with a masked GeneralConstraint (folded), and with a rotational mask (not folded).
+  if (vector_isas().empty()) GTEST_SKIP() << "no vector ISA on this CPU/build";
+  for (bool rotational : {false, true})
+    for (int n : {6, 11, 24}) {
+      auto make = [n, rotational] {
+        RodSystem s;
+        s.add_rod(rod_spec(n));
+        s.add_constraint(0, std::make_unique<GeneralConstraint>(s.rods()[0], std::vector<int>{0},
+                                                                rotational ? std::vector<int>{0} : std::vector<int>{},
+                                                                std::array<bool, 3>{true, false, true},
+                                                                std::array<bool, 3>{false, true, false}, false));
+        const double inf = std::numeric_limits<double>::infinity();
+        s.add_interaction(std::make_unique<SplineMuscleTorques>(0, 5, 1.0, 10.0, 0, inf, n));
+        s.add_interaction(std::make_unique<GravityForces>(0, Vec3(0.3, 0, -9.81)));
+        s.add_damper(0, std::make_unique<AnalyticalLinearDamper>(s.rods()[0], DampingProtocol::Physical, 0.05, 1e-4,
+                                                                 1e-4));
+        s.finalize();
+        const double u[5] = {0.6, -0.4, 0.8, 0.2, -0.7};
+        s.set_inputs(u);
+        return s;
+      };
+      expect_same_trajectory(make, 1e-4, 800, std::string(rotational ? "rotational mask" : "translational mask") +
+                                                   " n_e=" + std::to_string(n));
+    }
 }
 
 TEST(RodIsa, GridTrajectoryIsBitIdentical) {
