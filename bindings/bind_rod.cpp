@@ -1,6 +1,7 @@
 // softkoop._core.rod: thin bindings over the Cosserat rod engine (cpp/include/softkoop/rod/).
 // Layout at the boundary: node fields (n_nodes, 3), element fields (n_elems, 3), directors
-// (n_elems, 3, 3) with rows d1, d2, d3 — the transposes of PyElastica's (3, N) arrays.
+// (n_elems, 3, 3) with rows d1, d2, d3 — the transposes of PyElastica's (3, N) arrays. Live
+// views are strided views of the engine's structure-of-arrays storage (rod.hpp).
 #include <atomic>
 #include <chrono>
 #include <cmath>

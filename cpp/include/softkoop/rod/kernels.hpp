@@ -1,8 +1,9 @@
 #pragma once
 // Per-element rotation kernels of the discrete Cosserat rod (shared/design/cosserat.md §3.4–3.5).
 //
-// Directors are stored as row-major 3x3 blocks Q whose *rows* are d1, d2, d3 (lab components),
-// so Q·w_lab gives local components. The float operation order follows PyElastica 1.0.0
+// A director Q is a 3x3 matrix whose *rows* are d1, d2, d3 (lab components), so Q·w_lab gives
+// local components. (In a Rod they are stored structure-of-arrays, rod.hpp; these kernels work
+// on one gathered row-major block.) The float operation order follows PyElastica 1.0.0
 // (elastica/_rotations.py) so that trajectories agree to round-off.
 
 #include <Eigen/Core>
@@ -12,7 +13,7 @@
 
 namespace softkoop::rod {
 
-/// Row-major 3x3 matrix: memory of a std::vector<Mat3R> is numpy (N, 3, 3) C-order.
+/// Row-major 3x3 matrix (one director block; a std::vector<Mat3R> is numpy (N, 3, 3) C-order).
 using Mat3R = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
 
 /// Q ← R(scale·ω)·Q with R(u) = exp(−[u]×) (Rodrigues, §3.5). `omega` is in the local frame.

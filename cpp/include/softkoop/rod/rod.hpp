@@ -6,8 +6,8 @@
 // row-major, i.e. component c of item k at data()[c·N + k] (numpy (3, N) C-order); directors are
 // a `Field9`, row 3i + j holding Q_ij of every element (numpy (3, 3, N) C-order), where the rows
 // d1, d2, d3 of Q_k are in lab components. The hot kernels then load W consecutive elements of a
-// component with one instruction (no transposes). Positions,
-// velocities, forces: nodes, lab frame. Directors, ω, torques: elements, ω and torques in
+// component with one instruction (no transposes). Positions, velocities, forces: nodes, lab
+// frame. Directors, ω, torques: elements, ω and torques in
 // the *local* frame. Curvature/couples: Voronoi points (interior nodes), local frame.
 //
 // Nothing in the per-step functions allocates: every temporary is a member of Rod.
