@@ -5,6 +5,7 @@
 // ranges, partial blocks) and on whole trajectories (arm, odd element counts, a joined grid).
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cmath>
 #include <functional>
 #include <limits>
@@ -48,7 +49,7 @@ std::vector<std::pair<std::string, std::vector<double>>> snapshot(const Rod& r) 
   add("position", r.position.data(), r.position.size());
   add("velocity", r.velocity.data(), r.velocity.size());
   add("omega", r.omega.data(), r.omega.size());
-  add("director", r.director[0].data(), 9 * r.n_elems);
+  add("director", r.director.data(), r.director.size());
   add("lengths", r.lengths.data(), r.lengths.size());
   add("tangents", r.tangents.data(), r.tangents.size());
   add("dilatation", r.dilatation.data(), r.dilatation.size());
@@ -93,7 +94,9 @@ Rod random_rod(int n, unsigned seed, double max_angle) {
   for (int k = 0; k < n; ++k) {
     const double w[3] = {U(gen), U(gen), U(gen)};
     const double s = max_angle * std::abs(U(gen)) / std::sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
-    rotate_in_place(r.director[k], s, w);
+    Mat3R Q = r.director_at(k);
+    rotate_in_place(Q, s, w);
+    r.director_at(k) = Q;
   }
   for (Index i = 0; i < r.position.size(); ++i) r.position.data()[i] += 0.01 * U(gen);
   for (Index i = 0; i < r.velocity.size(); ++i) r.velocity.data()[i] = U(gen);
@@ -168,6 +171,7 @@ TEST(RodIsa, DamperMatchesScalarInAllExponentRanges) {
         std::mt19937_64 gen(5u + n);
         std::uniform_real_distribution<double> U(-1.0, 1.0);
         for (Index i = 0; i < ref.omega.size(); ++i) ref.omega.data()[i] = U(gen);
+        for (Index i = 0; i < ref.velocity.size(); ++i) ref.velocity.data()[i] = U(gen);
         // dilatations from 1 ± 1e-4 (short series) to 1 ± 0.6 (pow): y = (e − 1) log c
         for (int k = 0; k < n; ++k) ref.dilatation[k] = 1.0 + U(gen) * std::pow(10.0, -4.0 + 4.0 * std::abs(U(gen)));
         Rod got = ref;
@@ -180,6 +184,53 @@ TEST(RodIsa, DamperMatchesScalarInAllExponentRanges) {
         ++checked;
       }
   if (!checked) GTEST_SKIP() << "no vector ISA on this CPU/build";
+}
+
+TEST(RodIsa, KickConsumingExternalLoadsEqualsKickThenZeroing) {
+  // PositionVerlet's step zeroes F_ext, C_ext inside the kick (update_dynamics(dt, true)); it
+  // must equal the separate kick + zero_external() on every path, scalar included.
+  IsaGuard guard;
+  std::vector<RodIsa> isas = vector_isas();
+  isas.push_back(RodIsa::Scalar);
+  for (RodIsa isa : isas)
+    for (int n : {2, 3, 5, 8, 10, 13, 33}) {
+      set_rod_isa(isa);
+      Rod ref = random_rod(n, 7u + n, 0.3);
+      ref.compute_internal_forces_and_torques();
+      Rod got = ref;
+      ref.update_dynamics(1e-4);
+      ref.zero_external();
+      got.update_dynamics(1e-4, true);
+      const std::string what = rod_isa_name(isa) + " consume n_e=" + std::to_string(n);
+      expect_identical(ref, got, what);
+      for (Index i = 0; i < got.external_forces.size(); ++i) ASSERT_EQ(got.external_forces.data()[i], 0.0) << what;
+      for (Index i = 0; i < got.external_torques.size(); ++i) ASSERT_EQ(got.external_torques.data()[i], 0.0) << what;
+    }
+}
+
+TEST(RodIsa, FinitenessTestFindsEveryNonFiniteEntry) {
+  IsaGuard guard;
+  std::vector<RodIsa> isas = vector_isas();
+  isas.push_back(RodIsa::Scalar);
+  const double bad[2] = {std::numeric_limits<double>::quiet_NaN(), -std::numeric_limits<double>::infinity()};
+  for (RodIsa isa : isas)
+    for (int n : {2, 5, 10, 33}) {
+      set_rod_isa(isa);
+      Rod r = random_rod(n, 3u + n, 0.3);
+      EXPECT_TRUE(r.is_finite());
+      Field3* fields[3] = {&r.position, &r.velocity, &r.omega};
+      for (Field3* f : fields)
+        for (Index i = 0; i < f->size(); i += 3)
+          for (double b : bad) {
+            const double keep = f->data()[i];
+            f->data()[i] = b;
+            EXPECT_FALSE(r.is_finite()) << rod_isa_name(isa) << " n_e=" << n << " entry " << i;
+            f->data()[i] = keep;
+          }
+      // finite entries whose sum overflows: the exact fallback still says finite
+      r.velocity.setConstant(std::numeric_limits<double>::max());
+      EXPECT_TRUE(r.is_finite()) << rod_isa_name(isa);
+    }
 }
 
 namespace {
@@ -261,6 +312,35 @@ TEST(RodIsa, ArmTrajectoriesAreBitIdentical) {
   if (vector_isas().empty()) GTEST_SKIP() << "no vector ISA on this CPU/build";
   for (int n : {20, 7, 13, 40})  // 7 and 13 elements leave partial 4- and 8-wide blocks; 40 ≥ kAutoAvx512MinElements
     expect_same_trajectory([n] { return arm(n, n == 20 ? 40.0 : 15.0); }, 1e-4, 1500, "arm n_e=" + std::to_string(n));
+}
+
+TEST(RodIsa, DamperFoldedIntoTheKickIsBitIdentical) {
+  // RodSystem folds a rod's only damper into the vector kick when its rate constraints commute
+  // with the scaling; the scalar path runs it after the constraints. Physical protocol (per-node
+  // factors) with a masked GeneralConstraint (folded), and with a rotational mask (not folded).
+  if (vector_isas().empty()) GTEST_SKIP() << "no vector ISA on this CPU/build";
+  for (bool rotational : {false, true})
+    for (int n : {6, 11, 24}) {
+      auto make = [n, rotational] {
+        RodSystem s;
+        s.add_rod(rod_spec(n));
+        s.add_constraint(0, std::make_unique<GeneralConstraint>(s.rods()[0], std::vector<int>{0},
+                                                                rotational ? std::vector<int>{0} : std::vector<int>{},
+                                                                std::array<bool, 3>{true, false, true},
+                                                                std::array<bool, 3>{false, true, false}, false));
+        const double inf = std::numeric_limits<double>::infinity();
+        s.add_interaction(std::make_unique<SplineMuscleTorques>(0, 5, 1.0, 10.0, 0, inf, n));
+        s.add_interaction(std::make_unique<GravityForces>(0, Vec3(0.3, 0, -9.81)));
+        s.add_damper(0, std::make_unique<AnalyticalLinearDamper>(s.rods()[0], DampingProtocol::Physical, 0.05, 1e-4,
+                                                                 1e-4));
+        s.finalize();
+        const double u[5] = {0.6, -0.4, 0.8, 0.2, -0.7};
+        s.set_inputs(u);
+        return s;
+      };
+      expect_same_trajectory(make, 1e-4, 800, std::string(rotational ? "rotational mask" : "translational mask") +
+                                                   " n_e=" + std::to_string(n));
+    }
 }
 
 TEST(RodIsa, GridTrajectoryIsBitIdentical) {

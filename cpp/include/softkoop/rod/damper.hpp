@@ -24,13 +24,16 @@ class AnalyticalLinearDamper final : public Damper {
   std::unique_ptr<Damper> clone() const override { return std::make_unique<AnalyticalLinearDamper>(*this); }
   void dampen_rates(Rod& rod) override;
   double time_step() const { return dt_; }
+  /// The factors as a KickDamping (DampingConstant and Physical protocols; false otherwise),
+  /// so that RodSystem can fold this damper into the kick of its rod.
+  bool kick_damping(kernels::KickDamping& out) const;
 
  private:
   DampingProtocol protocol_;
   double dt_;
   VecX trans_;   // per node (Physical) or single value (others)
-  Mat3X rot_;      // per element and component (DampingConstant, Physical)
-  Mat3X rot_log_;  // log of rot_ (for the stretch exponent)
+  Field3 rot_;      // per element and component (DampingConstant, Physical), rod layout
+  Field3 rot_log_;  // log of rot_ (for the stretch exponent)
   double uniform_ = 1.0;
 };
 
