@@ -1,12 +1,11 @@
 #pragma once
 // Array layouts shared by the whole core.
 //
-// Everything is float64 unless a type says otherwise. Vector fields along a rod are stored
-// "component-major" as in PyElastica: a 3 x N column-major Eigen matrix (Matrix3Xd), column k
-// is the vector of node/element k. The same memory seen from numpy is a C-ordered (N, 3)
-// array, so node data crosses the Python boundary as (N, 3) arrays without copies.
-// Matrix fields (directors) are stored as N consecutive row-major 3x3 blocks, i.e. numpy
-// (N, 3, 3) C-ordered, where Q[k] has the directors d1, d2, d3 as its rows.
+// Everything is float64 unless a type says otherwise. These are the aliases; each subsystem
+// documents its own storage. The rod engine (softkoop/rod/rod.hpp) keeps its fields
+// structure-of-arrays as PyElastica does: a vector field is 3 x N row-major (component c of item
+// k at c*N + k, numpy (3, N)), the directors 9 x N (row 3i + j holds Q_ij of every element,
+// numpy (3, 3, N)), so the SIMD kernels load consecutive elements of one component directly.
 
 #include <Eigen/Core>
 #include <cstddef>
