@@ -185,3 +185,124 @@ def test_projected_integral_action_does_not_wind_up_unreachable_errors(rng):
     assert np.abs(plain.correction).max() > 1.0  # the unprojected integrator winds up
     with pytest.raises(ValueError, match="projection"):
         cl.IntegralAction(inner, 0.5, projection=np.eye(3)[:2])
+
+
+class RecordingController:
+    """Returns fixed inputs and records the references it was asked for."""
+
+    def __init__(self, u):
+        self.u = np.asarray(u, dtype=float)
+        self.refs = []
+
+    def control(self, y_history, u_history, reference):
+        self.refs.append(np.array(reference, copy=True))
+        return self.u.copy()
+
+
+def test_feedforward_tracker_open_loop_then_previewed_corrected_reference(rng):
+    T, m, p, nh = 10, 2, 6, 3
+    u_ff = rng.uniform(-1, 1, (T, m))
+    y_ff = rng.standard_normal((T + 1, p))
+    final = rng.standard_normal(p)
+    bias = rng.standard_normal((T, nh, p))
+    inner = RecordingController(np.full(m, 0.5))
+    tr = cl.FeedforwardTracker(inner, u_ff, y_ff, final, horizon=nh, bias=bias, open_loop_steps=2,
+                               integral_gain=0.2, weights=np.r_[0.0, np.ones(p - 1)])
+    # the open-loop phase applies the feedforward itself and never asks the controller
+    for k in range(2):
+        np.testing.assert_array_equal(tr.control(y_ff[k:k + 1], None), u_ff[k])
+    assert inner.refs == []
+    # then: reference rows y_ff[k+1 : k+1+nh] minus bias[k], plus the integral of the deviation
+    y_meas = y_ff[2] + 0.1
+    np.testing.assert_array_equal(tr.control(y_meas[None], None), 0.5)
+    corr = 0.2 * np.r_[0.0, np.full(p - 1, -0.1)]
+    np.testing.assert_allclose(inner.refs[-1], y_ff[3:6] - bias[2] + corr[None], atol=1e-15)
+    # on the recorded trajectory the integrator stays put; beyond its end the final reference
+    for k in range(3, T):
+        tr.control(y_ff[k][None], None)
+    np.testing.assert_allclose(tr.correction, corr, atol=1e-15)
+    np.testing.assert_allclose(inner.refs[-1], np.vstack([y_ff[10], final, final]) - bias[9] + corr[None],
+                               atol=1e-15)
+    tr.reset()
+    assert tr.k == 0 and not tr.correction.any()
+    with pytest.raises(ValueError, match="y_ff"):
+        cl.FeedforwardTracker(inner, u_ff, y_ff[:-1], final, horizon=nh)
+    with pytest.raises(ValueError, match="bias"):
+        cl.FeedforwardTracker(inner, u_ff, y_ff, final, horizon=nh, bias=bias[:, :2])
+    with pytest.raises(ValueError, match="integral_gain"):
+        cl.FeedforwardTracker(inner, u_ff, y_ff, final, horizon=nh, integral_gain=2.0)
+
+
+def _exact_linear_model(rng, n=6, m=2):
+    from softkoop.linear_model import AffineScaler, LinearModel
+
+    A = np.diag(rng.uniform(0.5, 0.9, n))
+    B = rng.standard_normal((n, m)) * 0.1
+    lm = LinearModel(A, B, np.eye(n), y_scaler=AffineScaler(np.zeros(n), np.full(n, 2.0)),
+                     u_scaler=AffineScaler.identity(m), lift=lambda y, u: y[-1], n_delays=0)
+    return lm, A, B
+
+
+def test_model_prediction_bias_vanishes_for_the_exact_model_and_measures_a_mismatch(rng):
+    lm, A, B = _exact_linear_model(rng)
+    T, nh = 15, 4
+    u_ff = rng.uniform(-1, 1, (T, 2))
+    z = np.zeros(6)
+    Y = [2.0 * z]
+    for k in range(T):
+        z = A @ z + B @ u_ff[k]
+        Y.append(2.0 * z)
+    Y = np.array(Y)
+    bias = cl.model_prediction_bias(lm, Y, u_ff, nh)
+    assert bias.shape == (T, nh, 6)
+    inside = (np.arange(T)[:, None] + 1 + np.arange(nh)[None]) <= T  # beyond the record the last
+    assert np.abs(bias[inside]).max() < 1e-13                          # output is held, not simulated
+    # a plant whose response is the model's plus 1 cm from sample 5 on: the bias is that offset
+    # on every predicted sample from 5 on, as long as the prediction starts before it
+    Y2 = Y.copy()
+    Y2[5:] += 0.01
+    b2 = cl.model_prediction_bias(lm, Y2, u_ff, nh)
+    np.testing.assert_allclose(b2[1, 3], 0.01, atol=1e-12)  # y[5] predicted from sample 1
+    np.testing.assert_allclose(b2[0, :], 0.0, atol=1e-12)   # y[1..4] predicted from sample 0
+    with pytest.raises(ValueError, match="y_ff"):
+        cl.model_prediction_bias(lm, Y[:-1], u_ff, nh)
+
+
+def test_feedforward_tracked_by_mpc_keeps_an_exact_feedforward_on_a_mismatched_model(rng):
+    """A DenseMPC on a model with a wrong steady gain drifts off a reference it is simply given,
+    but along the recorded response of a feedforward, with the model's prediction error removed,
+    its optimum is the feedforward itself and the plant follows the recorded trajectory."""
+    control = pytest.importorskip("softkoop.control")
+    from softkoop.linear_model import LinearModel
+
+    lm, A, B = _exact_linear_model(rng)
+    wrong = LinearModel(A, 1.3 * B, np.eye(6), y_scaler=lm.y_scaler, u_scaler=lm.u_scaler,
+                        lift=lambda y, u: y[-1], n_delays=0)
+
+    class Plant:
+        n_inputs, sample_dt = 2, 0.01
+
+        def reset(self):
+            self.z = np.zeros(6)
+            self.y = np.zeros(6)
+
+        def step_sample(self, u):
+            self.z = A @ self.z + B @ u
+            self.y = 2.0 * self.z
+            return self.y
+
+    T, nh = 60, 10
+    u_star = np.array([0.6, -0.4])
+    u_ff = np.repeat(u_star[None], T, axis=0)
+    plant = Plant()
+    plant.reset()
+    y_ff = np.vstack([plant.y] + [plant.step_sample(u).copy() for u in u_ff])
+    ref = y_ff[-1]
+    mpc = control.DenseMPC(wrong, horizon=nh, Q=1.0, R=1e-8, u_min=-1, u_max=1)
+    plain = cl.run_closed_loop(Plant(), mpc, ref, n_steps=T)
+    assert np.abs(plain.y[-1] - ref).max() > 1e-3  # the mismatch shows without the feedforward
+    mpc.reset()
+    tr = cl.FeedforwardTracker(mpc, u_ff, y_ff, ref, horizon=nh, bias=cl.model_prediction_bias(wrong, y_ff, u_ff, nh))
+    res = cl.run_closed_loop(Plant(), tr, ref, n_steps=T)
+    np.testing.assert_allclose(res.u, u_ff, atol=1e-5)
+    np.testing.assert_allclose(res.y, y_ff, atol=1e-6)

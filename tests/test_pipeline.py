@@ -240,8 +240,8 @@ def test_pipeline_wiring_with_stand_in_controller(tmp_path, monkeypatch):
     so the wiring (stages, metrics keys, figures, report) is tested whatever is built."""
     monkeypatch.syspath_prepend(str(TESTS))
     standins = importlib.import_module("_standins")
-    monkeypatch.setattr(pipeline, "_make_mpc", lambda lm, cfg, w: standins.CondensedLstsqMPC(
-        lm, horizon=cfg["mpc"]["horizon"], Q=np.diag(w), R=cfg["mpc"]["r"] * np.eye(lm.n_inputs),
+    monkeypatch.setattr(pipeline, "_make_mpc", lambda lm, cfg, w, r=None: standins.CondensedLstsqMPC(
+        lm, horizon=cfg["mpc"]["horizon"], Q=np.diag(w), R=(cfg["mpc"]["r"] if r is None else r) * np.eye(lm.n_inputs),
         u_min=np.full(lm.n_inputs, -1.0), u_max=np.full(lm.n_inputs, 1.0)))
     out = tmp_path / "run"
     res = pipeline.run(toy_config(models=["deep"], run={"tasks": ["tip", "C", "S", "U"]}), out, progress=False)
@@ -399,13 +399,17 @@ def test_planar_references_on_the_physics_arm():
     cfg_f = pipeline.resolve_config(toy_config(models=["deep"], references={
         "planar": True, "planar_starts": 12, "final_settle_s": 3.0, "tip_selection": "fastest", "tip_candidates": 4},
         closed_loop={"tip_duration_s": 1.5}))
-    fast = pipeline._shoot_planar_reference(SimpleNamespace(cfg=cfg_f, threads=2), steady, "tip", target, w)
+    # the candidates are held on the plant (its own damping), not on the damped copy `steady` uses
+    fast = pipeline._shoot_planar_reference(SimpleNamespace(cfg=cfg_f, threads=2), steady, "tip", target, w,
+                                            plant=arm)
     assert fast.reachable
     np.testing.assert_allclose(fast.reference[-1], [0.1, 0.2, 0.3], atol=1e-6)
     t_ol = fast.info["open_loop_time_to_1cm_s"]
-    if t_ol is not None:  # held open loop, the chosen inputs do bring the tip within 1 cm then
-        held = arm.simulate(np.repeat(fast.u[None], int(round(t_ol / 0.01)), axis=0))
-        assert np.linalg.norm(held.tracking[-1, -1] - [0.1, 0.2, 0.3]) <= 0.01 + 1e-9
+    if t_ol is not None:  # held open loop on the plant, the tip is within 1 cm from then to the end
+        held = arm.simulate(np.repeat(fast.u[None], 150, axis=0))
+        d = np.linalg.norm(held.tracking[:, -1] - [0.1, 0.2, 0.3], axis=1)
+        k = int(round(t_ol / 0.01))
+        assert d.shape == (151,) and d[k:].max() <= 0.01 + 1e-9 and d[k - 1] > 0.01  # d[0]: rest
     s = np.linspace(0.0, 1.0, 6)
     tgt_u = shapes.letter_curve("U", s)
     u_ref = pipeline._shoot_planar_reference(ctx, steady, "U", tgt_u, np.r_[0.0, np.ones(5)])
@@ -452,3 +456,70 @@ def test_task_local_deep_bank_is_trained_on_the_edmd_bank_data(tmp_path, monkeyp
         p = C.shape[0]
         np.testing.assert_array_equal(C[:, :p], np.eye(p))
         assert not np.any(C[:, p:])
+
+
+def test_feedforward_and_deep_round_config_is_checked():
+    with pytest.raises(ConfigError, match="closed_loop.feedforward_tasks"):
+        pipeline.resolve_config(toy_config(models=["deep"], closed_loop={"feedforward_tasks": ["tip", "W"]}))
+    with pytest.raises(ConfigError, match="local.deep_iterate_tasks"):
+        pipeline.resolve_config(toy_config(models=["deep"], local={"deep_iterate_tasks": ["V"]}))
+    with pytest.raises(ConfigError, match="mpc.feedforward_r"):
+        pipeline.resolve_config(toy_config(models=["deep"], mpc={"feedforward_r": 0.0}))
+    cfg = pipeline.load_config(None)
+    assert cfg["closed_loop"]["feedforward_tasks"] == ["tip", "C", "S", "U"]
+    assert cfg["closed_loop"]["compare_without_feedforward"] is True
+
+
+@pytest.mark.skipif(not (HAVE_MPC and HAVE_EDMD), reason="needs DenseMPC and EDMD")
+def test_feedforward_tasks_apply_the_shot_inputs_and_report_plain_mpc_beside(tmp_path, monkeypatch):
+    """A feedforward task starts with its shot inputs open loop (the tip: held from the first
+    sample), the MPC then runs along the recorded response; the plain-MPC run on the same model
+    is reported as <model>.without_feedforward, and the report says which tasks used which."""
+    monkeypatch.syspath_prepend(str(TESTS))
+    cfg = toy_config(models=["edmd"], closed_loop={"feedforward_tasks": ["tip", "C"], "feedforward_open_loop_s": 0.05,
+                                                   "reference_ramp_s": 0.1}, mpc={"feedforward_r": 1e-4})
+    res = pipeline.run(cfg, tmp_path / "run", progress=False)
+    m = res.metrics
+    assert m["closed_loop"]["feedforward_tasks"] == ["tip", "C"]
+    arrays = np.load(tmp_path / "run" / "arrays.npz")
+    np.testing.assert_array_equal(arrays["edmd_tip_u"][:5], np.repeat(arrays["u_star_tip"][None], 5, axis=0))
+    # the letter's feedforward is a ramp to u* over reference_ramp_s (10 samples here)
+    np.testing.assert_allclose(arrays["edmd_C_u"][:5], np.arange(1, 6)[:, None] * arrays["u_star_C"][None] / 10,
+                               atol=1e-12)
+    wf = m["edmd"]["without_feedforward"]
+    assert wf["shape_control"]["C"]["worst_rmse_m"] >= 0 and "time_to_1cm_s" in wf["tip"]
+    assert "feedforward_time_to_1cm_s" in m["references"]["tip"]
+    text = (tmp_path / "run" / "report.md").read_text()
+    assert "plain MPC (no feedforward)" in text and "Tasks tip, C track a feedforward" in text
+
+
+@pytest.mark.skipif(not (HAVE_MPC and HAVE_EDMD and HAVE_DEEP), reason="needs DenseMPC, EDMD and DeepKoopman")
+def test_deep_driven_rounds_add_runs_of_the_deep_controller(tmp_path, monkeypatch):
+    """local.deep_iterations: the deep model of a listed task drives that task on the plant (with
+    exploration noise), the runs join its data set and training continues from the weights."""
+    monkeypatch.syspath_prepend(str(TESTS))
+    cfg = toy_config(models=["edmd", "deep"], run={"tasks": ["C"]},
+                     local={"enabled": True, "deep": True, "deep_epochs": 2, "n_trajectories": 4, "duration_s": 0.4,
+                            "iterations": 0, "deep_iterations": 1, "deep_iterate_tasks": ["C"],
+                            "deep_runs_per_iteration": 2, "deep_round_epochs": 1},
+                     closed_loop={"reference_ramp_s": 0.1, "shape_duration_s": 0.3})
+    noisy = []
+    real = pipeline._closed_loop_task
+
+    def spy(cfg_, model, lm, task, ref, rest, **kw):
+        if kw.get("noise") is not None:
+            noisy.append((task, lm))
+        return real(cfg_, model, lm, task, ref, rest, **kw)
+
+    monkeypatch.setattr(pipeline, "_closed_loop_task", spy)
+    res = pipeline.run(cfg, tmp_path / "run", progress=False)
+    deep_loc = res.metrics["deep"]["local_identification"]["C"]
+    edmd_loc = res.metrics["edmd"]["local_identification"]["C"]
+    assert edmd_loc["n_trajectories"] == 4 and edmd_loc["closed_loop_rounds"] == 0
+    assert deep_loc["closed_loop_rounds"] == 1 and deep_loc["n_trajectories"] == 4 + 2
+    assert deep_loc["epochs"] == 2 + 1
+    # the exploring runs were driven by a state-inclusive (deep) model, not by the EDMD one
+    assert [t for t, _ in noisy] == ["C", "C"]
+    p = np.asarray(noisy[0][1].C).shape[0]
+    np.testing.assert_array_equal(np.asarray(noisy[0][1].C)[:, :p], np.eye(p))
+    assert np.isfinite(res.metrics["deep"]["shape_control"]["C"]["worst_rmse_m"])

@@ -23,6 +23,8 @@ from softkoop._validation import as_array, positive_float, positive_int
 __all__ = [
     "ClosedLoopResult",
     "IntegralAction",
+    "FeedforwardTracker",
+    "model_prediction_bias",
     "steady_gain_projection",
     "ramp_reference",
     "run_closed_loop",
@@ -120,6 +122,122 @@ class IntegralAction:
             e = self.projection @ e
         self.correction = np.clip(self.correction + self.gain * e, -self.max_correction, self.max_correction)
         return self.controller.control(y_history, u_history, r + self.correction)
+
+
+class FeedforwardTracker:
+    """Track a known feedforward: its inputs open loop first, then a controller along its
+    recorded plant response, corrected for the model's own prediction error along it.
+
+    ``u_ff`` (T, m) is an input sequence whose response on the plant, ``y_ff`` (T+1, p), was
+    recorded from the same initial state (e.g. the shot tip inputs held from rest: that hold
+    already reaches the set point, faster than an MPC on an approximate model that is asked
+    for a ramp or a step). For the first ``open_loop_steps`` samples the tracker applies
+    ``u_ff`` as is; afterwards it asks the inner controller (a DenseMPC) for the previewed
+    reference ``y_ff[k+1 : k+1+horizon]`` (the final ``reference`` beyond the end) minus
+    ``bias[k]`` (:func:`model_prediction_bias`): the plant's response minus what the model
+    predicts along the same trajectory, so that on the feedforward trajectory the inner
+    controller's optimum is the feedforward itself (up to its input weights) and it only
+    corrects deviations from it. An integrator (as in :class:`IntegralAction`) of the measured
+    deviation from the recorded trajectory, ``y_ff[k] − y_k`` (the final reference beyond its
+    end), removes what remains, from the switch on; integrating the distance to the final set
+    point instead would wind up during the approach.
+
+    Parameters
+    ----------
+    controller : object with ``control(y_history, u_history, reference)`` taking a
+        (horizon, p) reference.
+    u_ff : (T, m) array_like
+        Feedforward inputs, applied over [t_k, t_{k+1}).
+    y_ff : (T+1, p) array_like [m]
+        The plant's outputs under ``u_ff`` from the run's initial state, y_ff[0] the initial.
+    reference : (p,) array_like [m]
+        The final set point (previewed beyond the end of ``y_ff``; the integrator's target).
+    horizon : int
+        Rows of the previewed reference the controller takes.
+    bias : (T, horizon, p) array_like, optional
+        Subtracted from the previewed reference at each sample (default: none).
+    open_loop_steps : int
+        Samples during which ``u_ff`` is applied without feedback.
+    integral_gain : float
+        Integrator gain per sample after the switch (0 = none).
+    weights : (p,) array_like, optional
+        Channels the integrator acts on (non-zero), default all.
+    max_correction : float
+        Anti-windup bound of the integral correction per channel [m].
+    """
+
+    def __init__(self, controller, u_ff, y_ff, reference, *, horizon: int, bias=None, open_loop_steps: int = 0,
+                 integral_gain: float = 0.0, weights=None, max_correction: float = 0.3):
+        self.controller = controller
+        self.u_ff = as_array(u_ff, "u_ff", ndim=2)
+        T, m = self.u_ff.shape
+        self.y_ff = as_array(y_ff, "y_ff", ndim=2)
+        if self.y_ff.shape[0] != T + 1:
+            raise ValueError(f"y_ff: expected {T + 1} rows (one more than u_ff), got {self.y_ff.shape[0]}")
+        p = self.y_ff.shape[1]
+        self.reference = as_array(reference, "reference", shape=(p,))
+        self.horizon = positive_int(horizon, "horizon")
+        self.bias = None if bias is None else as_array(bias, "bias", shape=(T, self.horizon, p))
+        self.open_loop_steps = positive_int(open_loop_steps, "open_loop_steps", minimum=0)
+        self.integral_gain = float(integral_gain)
+        if not 0.0 <= self.integral_gain <= 1.0:
+            raise ValueError(f"integral_gain: must be in [0, 1], got {integral_gain}")
+        self.weights = np.ones(p) if weights is None else (as_array(weights, "weights", shape=(p,)) != 0).astype(float)
+        self.max_correction = positive_float(max_correction, "max_correction")
+        self.n_inputs = m
+        for attr in ("model",):
+            if hasattr(controller, attr):
+                setattr(self, attr, getattr(controller, attr))
+        self.reset()
+
+    def reset(self) -> None:
+        self.k = 0
+        self.correction = np.zeros_like(self.reference)
+
+    def previewed_reference(self, k: int) -> np.ndarray:
+        """The (horizon, p) reference handed to the controller at sample ``k`` (before the
+        integral correction)."""
+        T = self.u_ff.shape[0]
+        rows = np.arange(k + 1, k + 1 + self.horizon)
+        R = np.where((rows <= T)[:, None], self.y_ff[np.minimum(rows, T)], self.reference[None])
+        if self.bias is not None:
+            R = R - self.bias[min(k, T - 1)]
+        return R
+
+    def control(self, y_history, u_history, reference=None):
+        k = self.k
+        self.k += 1
+        if k < self.open_loop_steps:
+            return self.u_ff[min(k, self.u_ff.shape[0] - 1)].copy()
+        y = np.asarray(y_history, dtype=np.float64).reshape(-1, self.reference.shape[0])[-1]
+        if self.integral_gain > 0:
+            here = self.y_ff[k] if k <= self.u_ff.shape[0] else self.reference
+            self.correction = np.clip(self.correction + self.integral_gain * self.weights * (here - y),
+                                      -self.max_correction, self.max_correction)
+        return self.controller.control(y_history, u_history, self.previewed_reference(k) + self.correction[None])
+
+
+def model_prediction_bias(lm, y_ff, u_ff, horizon: int) -> np.ndarray:
+    """How far a LinearModel's predictions along a recorded trajectory miss it: (T, horizon, p).
+
+    ``bias[k, j] = y_ff[k+1+j] − ŷ_{k+1+j|k}``, where ŷ is ``lm`` lifted from the recorded
+    history at sample k (before the run: y_ff[0] repeated and zero inputs, as
+    :func:`run_closed_loop` starts) and rolled out under ``u_ff[k:]``; beyond the end the last
+    input and output are held. See :class:`FeedforwardTracker`.
+    """
+    u_ff = as_array(u_ff, "u_ff", ndim=2)
+    T, m = u_ff.shape
+    y_ff = as_array(y_ff, "y_ff", shape=(T + 1, None))
+    horizon = positive_int(horizon, "horizon")
+    d = int(lm.n_delays)
+    u_pad = np.vstack([np.zeros((d, m)), u_ff, np.repeat(u_ff[-1:], horizon, axis=0)])
+    y_pad = np.vstack([np.repeat(y_ff[:1], d, axis=0), y_ff, np.repeat(y_ff[-1:], horizon, axis=0)])
+    out = np.empty((T, horizon, y_ff.shape[1]))
+    for k in range(T):
+        z = lm.lift_history(y_pad[k:k + d + 1], u_pad[k:k + d])
+        pred = lm.y_scaler.inverse_transform(lm.simulate(z, lm.u_scaler.transform(u_pad[k + d:k + d + horizon])))
+        out[k] = y_pad[k + d + 1:k + d + 1 + horizon] - pred[1:]
+    return out
 
 
 def steady_gain_projection(lm, weights=None, *, n_samples: int = 300, rtol: float = 1e-3) -> np.ndarray:

@@ -96,6 +96,10 @@ PIPELINE_SCHEMA: dict = {
         "q": Field(float, 1.0, minimum=0.0, exclusive_minimum=True, doc="weight of tracking errors (scaled outputs)"),
         "q_terminal": Field(float, 1.0, minimum=0.0, doc="terminal weight as a multiple of q"),
         "r": Field(float, 1e-3, minimum=0.0, doc="input weight (scaled inputs)"),
+        "feedforward_r": Field(float, None, minimum=0.0, exclusive_minimum=True,
+                               doc="input weight of the tasks in closed_loop.feedforward_tasks (default r): a "
+                                   "small one lets the MPC keep the feedforward, which r pulls towards the "
+                                   "input scaler's centre"),
         "u_min": Field(float, -1.0, doc="input lower bound"),
         "u_max": Field(float, 1.0, doc="input upper bound"),
         "du_max": Field(float, None, minimum=0.0, exclusive_minimum=True, doc="bound on |u_k - u_{k-1}| (none by default)"),
@@ -120,6 +124,18 @@ PIPELINE_SCHEMA: dict = {
         "tip_weighting": Field(str, "tip", choices=("tip", "shape"),
                                doc="tip task: weight the tip only (thesis), or the whole shot steady shape "
                                    "whose tip is the (reachable) set point"),
+        "feedforward_tasks": Field(list, [], item_type=str,
+                                   doc="tasks that track a feedforward instead of a reference ramp: the shot inputs "
+                                       "applied from rest (the tip: held, a step; letters: ramped over "
+                                       "reference_ramp_s), their plant response recorded, and the MPC run along it "
+                                       "with the model's prediction error along it removed "
+                                       "(softkoop.closed_loop.FeedforwardTracker)"),
+        "feedforward_open_loop_s": Field(float, 0.0, minimum=0.0,
+                                         doc="feedforward tasks: apply the feedforward without feedback for this "
+                                             "long before the MPC takes over [s]"),
+        "compare_without_feedforward": Field(bool, True,
+                                             doc="also run the feedforward tasks as plain MPC on a reference ramp "
+                                                 "(same model bank) and report them as <model>.without_feedforward"),
     },
     "local": {
         "enabled": Field(bool, False, doc="task-local identification: one EDMD per task from data around its "
@@ -128,6 +144,13 @@ PIPELINE_SCHEMA: dict = {
                                        "options, n_delays = [edmd] delays) trained on the same local data set "
                                        "the EDMD bank collected (its closed-loop rounds included)"),
         "deep_epochs": Field(int, 100, minimum=1, doc="epochs of each task-local deep model"),
+        "deep_iterations": Field(int, 0, minimum=0, doc="closed-loop rounds driven by the deep model itself for the "
+                                                        "tasks in deep_iterate_tasks: run the task with the current "
+                                                        "deep model plus exploration noise, add the runs, continue "
+                                                        "training for deep_round_epochs"),
+        "deep_iterate_tasks": Field(list, ["U"], item_type=str, doc="tasks that get the deep-driven rounds"),
+        "deep_runs_per_iteration": Field(int, 8, minimum=1, doc="closed-loop runs added per deep round"),
+        "deep_round_epochs": Field(int, 30, minimum=1, doc="further training epochs after each deep round"),
         "n_trajectories": Field(int, 32, minimum=1, doc="local trajectories per task"),
         "duration_s": Field(float, 2.0, minimum=0.0, exclusive_minimum=True, doc="length of each [s]"),
         "amplitude": Field(float, 0.1, minimum=0.0, exclusive_minimum=True,
@@ -182,7 +205,9 @@ def resolve_config(raw: Mapping[str, Any]) -> dict:
             raise ConfigError(f"config key 'run.models': item {m!r} is not allowed; allowed: {', '.join(_MODELS)}")
     if not cfg["run"]["models"]:
         raise ConfigError("config key 'run.models': give at least one model (edmd, deep)")
-    for key, items in (("run.tasks", cfg["run"]["tasks"]), ("local.iterate_tasks", cfg["local"]["iterate_tasks"])):
+    for key, items in (("run.tasks", cfg["run"]["tasks"]), ("local.iterate_tasks", cfg["local"]["iterate_tasks"]),
+                       ("local.deep_iterate_tasks", cfg["local"]["deep_iterate_tasks"]),
+                       ("closed_loop.feedforward_tasks", cfg["closed_loop"]["feedforward_tasks"])):
         for t in items:
             if t not in ("tip", "C", "S", "U"):
                 raise ConfigError(f"config key '{key}': item {t!r} is not allowed; allowed: 'tip', 'C', 'S', 'U'")
@@ -328,13 +353,14 @@ class _CountingController:
         return u
 
 
-def _make_mpc(lm, cfg: dict, weights: np.ndarray):
-    """DenseMPC on ``lm`` with diagonal output weights ``q·weights`` (p,) on scaled outputs."""
+def _make_mpc(lm, cfg: dict, weights: np.ndarray, *, r: float | None = None):
+    """DenseMPC on ``lm`` with diagonal output weights ``q·weights`` (p,) on scaled outputs
+    and input weight ``r`` (default ``mpc.r``)."""
     from softkoop.control import DenseMPC
 
     c = cfg["mpc"]
     q = c["q"] * np.asarray(weights, dtype=np.float64)
-    kw = dict(horizon=c["horizon"], Q=q, R=c["r"], Q_terminal=c["q_terminal"] * q,
+    kw = dict(horizon=c["horizon"], Q=q, R=c["r"] if r is None else r, Q_terminal=c["q_terminal"] * q,
               u_min=c["u_min"], u_max=c["u_max"], du_max=c["du_max"], R_delta=c["r_delta"] or None)
     kw.update(c["options"])
     return _CountingController(DenseMPC(lm, **kw))
@@ -437,7 +463,7 @@ def _shoot_reference(ctx, steady, target, weights, lm, rest, name: str):
     return res
 
 
-def _shoot_planar_reference(ctx, steady, task: str, target, weights):
+def _shoot_planar_reference(ctx, steady, task: str, target, weights, *, plant=None):
     """Arm references as planar bends: the closed-form statics finds the muscle values, the
     physics plant gives the reference (a hold of those inputs), the residual is the plant's.
 
@@ -449,6 +475,10 @@ def _shoot_planar_reference(ctx, steady, task: str, target, weights):
     whirls it away within ~2 s: the muscle couples are follower loads), so holding it does not
     settle; the reference is the held planar equilibrium rotated by φ about z, which is exact
     by the arm's round cross-section (B11 = B22).
+
+    ``plant`` is the model the closed loop runs on (default ``steady.model``, which may be a
+    copy with another damping): the 'fastest' tip selection holds its candidates on it, since
+    how fast a hold arrives depends on the damping while the equilibria do not.
     """
     from softkoop import shapes
 
@@ -474,7 +504,8 @@ def _shoot_planar_reference(ctx, steady, task: str, target, weights):
         bound_y = b / max(abs(cs), abs(sn))
         fit, t_ol = None, None
         if rc["tip_selection"] == "fastest":
-            fit, t_ol = _fastest_tip_solution(ctx, model, statics, dense, w_dense, bound_y, phi, tip)
+            fit, t_ol = _fastest_tip_solution(ctx, model if plant is None else plant, statics, dense, w_dense,
+                                              bound_y, phi, tip)
         if fit is None:
             fit = statics.fit(dense, weights=w_dense, bound=bound_y, n_starts=rc["planar_starts"],
                               seed=ctx.cfg["run"]["seed"], prefer_small=True)
@@ -509,6 +540,34 @@ def _shoot_planar_reference(ctx, steady, task: str, target, weights):
         n_evaluations=3, info=info)
 
 
+def _task_feedforward(cfg: dict, model, task: str, u_star) -> tuple[np.ndarray, np.ndarray]:
+    """A task's feedforward over its run and the plant's recorded response to it from rest,
+    (U_ff (T, m), Y_ff (T+1, p)): the tip holds the shot inputs ``u_star`` from the first
+    sample (the hold the 'fastest' tip selection timed), a letter ramps to them over
+    ``closed_loop.reference_ramp_s`` (the reference ramp of the other tasks)."""
+    import softkoop.rod as rod
+
+    clc = cfg["closed_loop"]
+    dt = float(model.sample_dt)
+    n = int(round(clc["tip_duration_s" if task == "tip" else "shape_duration_s"] / dt))
+    n_ramp = 0 if task == "tip" else int(round(clc["reference_ramp_s"] / dt))
+    s = np.minimum(1.0, np.arange(1, n + 1) / n_ramp) if n_ramp else np.ones(n)
+    U = s[:, None] * np.asarray(u_star, dtype=np.float64)[None]
+    if hasattr(model, "simulate_batch"):  # a custom model (softkoop.data "custom" protocol)
+        out = model.simulate_batch(U[None], threads=1)
+        Y = np.asarray(out["y"] if isinstance(out, dict) else out.y)[0]
+    else:
+        Y = np.asarray(rod.simulate_batch(model, U[None], threads=1, progress=False).y)[0]
+    return U, Y
+
+
+def _time_to_1cm(y: np.ndarray, target, dt: float):
+    """Time [s] after which the tip of ``y`` (T+1, p) stays within 1 cm of ``target``, or None."""
+    from softkoop import closed_loop as cl
+
+    return cl.time_to_within(dt * np.arange(y.shape[0]), cl.point_distance(y, target), 0.01)
+
+
 def _task_weights(cfg: dict, task: str, n_out: int) -> np.ndarray:
     """Output weights of a task: every point but the clamped base; the tip only if so configured."""
     w = np.ones(n_out)
@@ -520,25 +579,45 @@ def _task_weights(cfg: dict, task: str, n_out: int) -> np.ndarray:
 
 
 def _closed_loop_task(cfg: dict, model, lm, task: str, ref: np.ndarray, rest: np.ndarray, *,
-                      noise: np.ndarray | None = None, progress=None):
+                      noise: np.ndarray | None = None, feedforward=None, progress=None):
     """One closed-loop run of ``task`` on a fresh physics plant: DenseMPC on ``lm`` (+ integral
     action), the reference ramped from rest. ``noise`` (n_steps, m), if given, is added to the
-    controller's inputs (clipped to the input bounds): exploration for re-identification."""
+    controller's inputs (clipped to the input bounds): exploration for re-identification.
+
+    A task in ``closed_loop.feedforward_tasks`` instead tracks ``feedforward`` = (U_ff, Y_ff)
+    (:func:`_task_feedforward`) through :class:`softkoop.closed_loop.FeedforwardTracker`."""
     from softkoop import closed_loop as cl
 
     dt = float(model.sample_dt)
     n_in, n_out = int(model.n_inputs), int(model.n_outputs)
     w = _task_weights(cfg, task, n_out)
     n_steps = int(round(cfg["closed_loop"]["tip_duration_s" if task == "tip" else "shape_duration_s"] / dt))
-    ctrl = _make_mpc(lm, cfg, w)
-    gain = cfg["closed_loop"]["integral_gain"]
-    proj = cl.steady_gain_projection(lm, w) if cfg["closed_loop"]["integral_projection"] else None
-    outer = (cl.IntegralAction(ctrl, gain, weights=w, max_correction=cfg["closed_loop"]["integral_max_correction_m"],
-                               projection=proj)
-             if gain > 0 else ctrl)
+    clc = cfg["closed_loop"]
+    tracks_ff = task in clc["feedforward_tasks"]
+    ctrl = _make_mpc(lm, cfg, w, r=cfg["mpc"]["feedforward_r"] if tracks_ff else None)
+    gain = clc["integral_gain"]
+    if tracks_ff:
+        if feedforward is None:
+            raise ValueError(f"closed_loop.feedforward_tasks: task {task!r} needs its feedforward (U_ff, Y_ff)")
+        U_ff, Y_ff = feedforward
+        if U_ff.shape[0] < n_steps:
+            raise ValueError(f"feedforward: {U_ff.shape[0]} samples, the tip run needs {n_steps}")
+        U_ff, Y_ff = U_ff[:n_steps], Y_ff[:n_steps + 1]
+        nh = int(cfg["mpc"]["horizon"])
+        outer = cl.FeedforwardTracker(ctrl, U_ff, Y_ff, ref, horizon=nh,
+                                      bias=cl.model_prediction_bias(lm, Y_ff, U_ff, nh),
+                                      open_loop_steps=int(round(clc["feedforward_open_loop_s"] / dt)),
+                                      integral_gain=gain,
+                                      weights=w, max_correction=clc["integral_max_correction_m"])
+        n_ramp = 0
+    else:
+        proj = cl.steady_gain_projection(lm, w) if clc["integral_projection"] else None
+        outer = (cl.IntegralAction(ctrl, gain, weights=w, max_correction=clc["integral_max_correction_m"],
+                                   projection=proj)
+                 if gain > 0 else ctrl)
+        n_ramp = int(round(clc["tip_ramp_s" if task == "tip" else "reference_ramp_s"] / dt))
     if noise is not None:
         outer = _Exploring(outer, noise, cfg["mpc"]["u_min"], cfg["mpc"]["u_max"])
-    n_ramp = int(round(cfg["closed_loop"]["tip_ramp_s" if task == "tip" else "reference_ramp_s"] / dt))
     schedule = cl.ramp_reference(rest.ravel(), ref, n_steps, n_ramp) if n_ramp else ref
     res = cl.run_closed_loop(model.simulator(), outer, schedule, n_steps=n_steps, n_delays=lm.n_delays,
                              u_init=np.zeros(n_in), progress=progress)
@@ -611,7 +690,8 @@ def _identify_task_local(ctx, model, train, task: str, ref: dict, rest: np.ndarr
     for _ in range(rounds):
         noise = _piecewise_noise(rng, lc["runs_per_iteration"], n_cl, m, lc["noise"], max(1, hold // 2))
         for k in range(lc["runs_per_iteration"]):
-            res, _ = _closed_loop_task(cfg, model, lm, task, ref_y, rest, noise=noise[k])
+            res, _ = _closed_loop_task(cfg, model, lm, task, ref_y, rest, noise=noise[k],
+                                       feedforward=ref.get("feedforward"))
             Ys.append(res.y)
             Us.append(res.u)
             bar.update(1)
@@ -621,10 +701,16 @@ def _identify_task_local(ctx, model, train, task: str, ref: dict, rest: np.ndarr
                 "data": (Ys, Us)}
 
 
-def _identify_task_local_deep(ctx, task: str, data) -> tuple:
+def _identify_task_local_deep(ctx, task: str, data, *, model=None, ref: dict | None = None,
+                              rest: np.ndarray | None = None) -> tuple:
     """A deep Koopman model of one task, trained on the task-local data set of the EDMD bank
-    (``data`` = its (Ys, Us), closed-loop rounds included: re-training a network per round would
-    cost several times the job's budget). The encoder sees as many delays as the EDMD lift, and
+    (``data`` = its (Ys, Us), closed-loop rounds included). For the tasks in
+    ``local.deep_iterate_tasks`` (given the plant ``model``, the task's ``ref`` and the ``rest``
+    outputs) ``local.deep_iterations`` further rounds follow in which the deep model itself
+    drives the task on the plant with exploration noise; the runs join the data and training
+    continues from the current weights for ``deep_round_epochs`` (a checkpoint resumed, so the
+    scalers stay those of the first fit): the EDMD-driven rounds sample the states the EDMD
+    controller visits, which are not the ones the deep controller visits. The encoder sees as many delays as the EDMD lift, and
     the state-inclusive export (``output_map = "state"``) puts that lift inside the deep one, so
     the MPC gets an exact output selection C. Returns (LinearModel, info)."""
     from softkoop.deep import DeepKoopman
@@ -633,20 +719,47 @@ def _identify_task_local_deep(ctx, task: str, data) -> tuple:
     d = cfg["deep"]
     options = {**d["options"], "n_delays": int(cfg["edmd"].get("delays", 1)), "output_map": "state"}
     seed = cfg["run"]["seed"] * 1000 + ("tip", "C", "S", "U").index(task) + 101
-    Ys, Us = data
+    Ys, Us = list(data[0]), list(data[1])
+    lc = cfg["local"]
+    rounds = lc["deep_iterations"] if task in lc["deep_iterate_tasks"] and model is not None else 0
     net = DeepKoopman(d["encoder"], d["decoder"], threads=ctx.threads, seed=seed, **options)
-    net.fit(Ys, Us, cfg["local"]["deep_epochs"], d["batch_size"], progress=False)
+    if not rounds:
+        net.fit(Ys, Us, lc["deep_epochs"], d["batch_size"], progress=False)
+        lm = net.to_linear_model()
+    else:
+        import tempfile
+
+        dt = float(model.sample_dt)
+        m = int(model.n_inputs)
+        rng = np.random.default_rng(seed + 100)
+        n_cl = int(round(cfg["closed_loop"]["tip_duration_s" if task == "tip" else "shape_duration_s"] / dt))
+        hold = max(1, int(round(lc["hold_s"] / dt)) // 2)
+        ref_y = ref["reference"].ravel()
+        with tempfile.TemporaryDirectory() as tmp:
+            ckpt = Path(tmp) / "deep.npz"
+            net.fit(Ys, Us, lc["deep_epochs"], d["batch_size"], progress=False, checkpoint=ckpt, checkpoint_every=10**6)
+            lm = net.to_linear_model()
+            for _ in range(rounds):
+                noise = _piecewise_noise(rng, lc["deep_runs_per_iteration"], n_cl, m, lc["noise"], hold)
+                for k in range(lc["deep_runs_per_iteration"]):
+                    res, _ = _closed_loop_task(cfg, model, lm, task, ref_y, rest, noise=noise[k],
+                                               feedforward=ref.get("feedforward"))
+                    Ys.append(res.y)
+                    Us.append(res.u)
+                net.fit(Ys, Us, net.epochs_done + lc["deep_round_epochs"], d["batch_size"], progress=False,
+                        checkpoint=ckpt, checkpoint_every=10**6, resume=True)
+                lm = net.to_linear_model()
     last = net.history_[-1] if net.history_ else {}
-    return net.to_linear_model(), {"n_trajectories": len(Ys), "n_samples": int(sum(len(u) for u in Us)),
-                                   "epochs": net.epochs_done, "final_loss": last.get("loss"),
-                                   "koopman": net.koopman_norm()}
+    return lm, {"n_trajectories": len(Ys), "n_samples": int(sum(len(u) for u in Us)),
+                "epochs": net.epochs_done, "final_loss": last.get("loss"), "closed_loop_rounds": rounds,
+                "koopman": net.koopman_norm()}
 
 
 def _fastest_tip_solution(ctx, model, statics, dense, w_dense, bound_y, phi, tip):
     """Of the exact planar tip solutions (smallest max |u| first, ``tip_candidates`` of them),
-    the one whose constant 3-D hold from rest on the plant brings the tip within 1 cm soonest,
-    or, if none does within the tip run (the equilibrium is unstable, a hold passes by it), the
-    one that passes closest: the open-loop feedforward the controller has to correct least.
+    the one whose constant 3-D hold from rest on the plant brings the tip within 1 cm soonest
+    and keeps it there to the end of the tip run, or, if none does (the equilibrium is unstable,
+    a hold can pass by it), the one that enters soonest, then the one that passes closest: the open-loop feedforward the controller has to correct least.
     Returns (PlanarFit or None if there is no exact solution, dict of what the holds did)."""
     import softkoop.rod as rod
     from softkoop import closed_loop as cl
@@ -666,14 +779,18 @@ def _fastest_tip_solution(ctx, model, statics, dense, w_dense, bound_y, phi, tip
     keys = []
     for y in Y:
         d = cl.point_distance(y, tip)
+        stay = cl.time_to_within(t, d, 0.01)
         inside = np.nonzero(d <= 0.01)[0]
-        keys.append((float(t[inside[0]]) if inside.size else np.inf, float(d.min())))
-    k = min(range(len(keys)), key=lambda i: keys[i])  # ties: the smaller max |u| (sorted)
+        keys.append((np.inf if stay is None else stay, float(t[inside[0]]) if inside.size else np.inf,
+                     float(d.min())))
+    # ties (times are whole samples): the smaller max |u| (sorted), i.e. the most headroom
+    k = min(range(len(keys)), key=lambda i: (keys[i][0], keys[i][1], i if np.isfinite(keys[i][1]) else keys[i][2]))
     y = sols[k]
     fit = shapes.PlanarFit(values=y, nodes=statics.nodes(y), residual_rmse_m=float(np.sqrt(
         np.sum(w_dense[:, None] * (statics.nodes(y) - dense) ** 2) / w_dense.sum())), n_starts=rc["planar_starts"])
     return fit, {"open_loop_time_to_1cm_s": keys[k][0] if np.isfinite(keys[k][0]) else None,
-                 "open_loop_closest_m": keys[k][1], "n_exact_solutions_held": len(sols)}
+                 "open_loop_first_within_1cm_s": keys[k][1] if np.isfinite(keys[k][1]) else None,
+                 "open_loop_closest_m": keys[k][2], "n_exact_solutions_held": len(sols)}
 
 
 def _tracking_geometry(steady, n_inputs: int, n_points: int):
@@ -868,7 +985,7 @@ def _run_arm(ctx: _Run) -> RunResult:
                 target = shapes.letter_curve(task, arclen, length=rod_length, base_fraction=rc["letters_base_fraction"])
                 w = np.where(arclen > 1e-12, 1.0, 0.0)  # the clamped base is not fitted
             if rc["planar"]:
-                res = _shoot_planar_reference(ctx, steady, task, target, w)
+                res = _shoot_planar_reference(ctx, steady, task, target, w, plant=model)
             else:
                 res = _shoot_reference(ctx, steady, target, w, warm_lm, rest, task)
             ref = res.reference.copy()
@@ -878,6 +995,11 @@ def _run_arm(ctx: _Run) -> RunResult:
             refs[task] = {"result": res, "reference": ref}
             arrays[f"reference_{task}"] = ref
             arrays[f"u_star_{task}"] = res.u
+            if task in cfg["closed_loop"]["feedforward_tasks"]:
+                refs[task]["feedforward"] = _task_feedforward(cfg, model, task, res.u)
+                if task == "tip":
+                    res.info["feedforward_time_to_1cm_s"] = _time_to_1cm(refs[task]["feedforward"][1],
+                                                                         rc["tip_target"], float(model.sample_dt))
     metrics["references"] = {k: {**v["result"].summary(), **{i: v["result"].info[i] for i in v["result"].info
                                                               if i.endswith(("_m", "_s"))}} for k, v in refs.items()}
 
@@ -896,7 +1018,8 @@ def _run_arm(ctx: _Run) -> RunResult:
                 bar = st.bar(len(tasks), "local deep", "model")
                 bank["deep"] = {}
                 for task in tasks:
-                    bank["deep"][task] = _identify_task_local_deep(ctx, task, bank["edmd"][task][1]["data"])
+                    bank["deep"][task] = _identify_task_local_deep(ctx, task, bank["edmd"][task][1]["data"], model=model,
+                                                                   ref=refs[task], rest=rest)
                     bar.update(1)
                 bar.close()
             metrics.setdefault("deep", {})["local_identification"] = {t: info for t, (_, info) in bank["deep"].items()}
@@ -909,7 +1032,7 @@ def _run_arm(ctx: _Run) -> RunResult:
                 ref = refs[task]["reference"].ravel()
                 n_steps = int(round(cfg["closed_loop"]["tip_duration_s" if task == "tip" else "shape_duration_s"] / dt))
                 bar = st.bar(n_steps, f"{name} {task}", "step")
-                res, ctrl = _closed_loop_task(cfg, model, lm, task, ref, rest,
+                res, ctrl = _closed_loop_task(cfg, model, lm, task, ref, rest, feedforward=refs[task].get("feedforward"),
                                               progress=lambda k, n, bar=bar: bar.update(1))
                 bar.close()
                 cl_res[name][task] = res
@@ -938,6 +1061,25 @@ def _run_arm(ctx: _Run) -> RunResult:
                         "worst_rmse_m": cl.worst_rmse(rmse), "rmse_m": rmse,
                         "final_max_distance_m": float(np.linalg.norm(res.points()[-1] - ref.reshape(-1, 3), axis=1).max()),
                         **solve}
+    ff_tasks = [t for t in tasks if t in cfg["closed_loop"]["feedforward_tasks"]]
+    metrics["closed_loop"] = {"feedforward_tasks": ff_tasks,
+                              "feedforward_open_loop_s": cfg["closed_loop"]["feedforward_open_loop_s"]}
+    if ff_tasks and cfg["closed_loop"]["compare_without_feedforward"]:
+        plain = {**cfg, "closed_loop": {**cfg["closed_loop"], "feedforward_tasks": []}}
+        with st.timed("closed_loop_without_feedforward"):
+            for name, lm_global in lms.items():
+                out = metrics.setdefault(name, {}).setdefault("without_feedforward", {})
+                for task in ff_tasks:
+                    lm = bank[name][task][0] if name in bank else lm_global
+                    ref = refs[task]["reference"].ravel()
+                    res, _ = _closed_loop_task(plain, model, lm, task, ref, rest)
+                    if task == "tip":
+                        dist = cl.point_distance(res.y, rc["tip_target"])
+                        out["tip"] = {"final_error_m": float(dist[-1]),
+                                      "time_to_1cm_s": cl.time_to_within(res.t, dist, 0.01)}
+                    else:
+                        rmse = cl.tracking_rmse(res.y, ref, window=min(window, res.y.shape[0]))
+                        out.setdefault("shape_control", {})[task] = {"worst_rmse_m": cl.worst_rmse(rmse)}
     primary = cfg["run"]["models"][0]
     for key in ("tip", "shape_control"):
         if key in metrics.get(primary, {}):

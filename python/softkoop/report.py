@@ -195,6 +195,16 @@ def render_report(metrics: Mapping, *, figures: Mapping[str, str] | None = None,
         lines.append("| tip time to 1 cm | ≤ 0.5 s | ≈ 0.5 s | " + " | ".join(tip_vals) + " |")
         lines.append("| tip final error | — | — | " + " | ".join(
             _mm(metrics[m].get("tip", {}).get("final_error_m")) for m in models) + " |")
+    wf = [metrics[m].get("without_feedforward", {}) for m in models]
+    if any(wf):
+        for letter in ("C", "S", "U"):
+            vals = [_mm(w.get("shape_control", {}).get(letter, {}).get("worst_rmse_m")) for w in wf]
+            if not all(v == "n/a" for v in vals):
+                lines.append(f"| '{letter}' worst TP RMSE, plain MPC (no feedforward) | ≤ 5 mm | — | "
+                             + " | ".join(vals) + " |")
+        if any("tip" in w for w in wf):
+            lines.append("| tip time to 1 cm, plain MPC (no feedforward) | ≤ 0.5 s | — | "
+                         + " | ".join(_s(w.get("tip", {}).get("time_to_1cm_s")) for w in wf) + " |")
     grid = metrics.get("grid")
     if grid:
         for shape, g in grid.get("shapes", {}).items():
@@ -202,6 +212,15 @@ def render_report(metrics: Mapping, *, figures: Mapping[str, str] | None = None,
     if metrics.get("job", "arm") == "arm":
         missed = _missed_targets(metrics, models)
         lines += ["", "**Missed targets:** " + ("; ".join(missed) if missed else "none") + "."]
+        ff = metrics.get("closed_loop", {}).get("feedforward_tasks")
+        if ff:
+            lines += ["", f"Tasks {', '.join(ff)} track a feedforward (two-degree-of-freedom control): the shot "
+                      "inputs applied from rest (the tip: held; letters: ramped), their plant response recorded "
+                      "as the reference trajectory, the model's prediction error along it removed, the MPC "
+                      "correcting deviations from it. The feedforward alone already reaches a reachable "
+                      "reference on an undisturbed plant (the reference is its steady state), so these figures "
+                      "measure how well the loop keeps it there; the rows 'plain MPC (no feedforward)' are the "
+                      "same models on a reference ramp, where the model alone has to get there."]
     lines += ["", f"Wall time: {metrics.get('wall_s', float('nan')):.1f} s "
               f"(stages: {', '.join(f'{k} {v:.1f} s' for k, v in metrics.get('stage_s', {}).items())}).", ""]
     refs = metrics.get("references", {})
