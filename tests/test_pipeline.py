@@ -240,7 +240,7 @@ def test_pipeline_wiring_with_stand_in_controller(tmp_path, monkeypatch):
     so the wiring (stages, metrics keys, figures, report) is tested whatever is built."""
     monkeypatch.syspath_prepend(str(TESTS))
     standins = importlib.import_module("_standins")
-    monkeypatch.setattr(pipeline, "_make_mpc", lambda lm, cfg, w, r=None: standins.CondensedLstsqMPC(
+    monkeypatch.setattr(pipeline, "_make_mpc", lambda lm, cfg, w, r=None, bounds=None: standins.CondensedLstsqMPC(
         lm, horizon=cfg["mpc"]["horizon"], Q=np.diag(w), R=(cfg["mpc"]["r"] if r is None else r) * np.eye(lm.n_inputs),
         u_min=np.full(lm.n_inputs, -1.0), u_max=np.full(lm.n_inputs, 1.0)))
     out = tmp_path / "run"
@@ -477,7 +477,8 @@ def test_feedforward_tasks_apply_the_shot_inputs_and_report_plain_mpc_beside(tmp
     is reported as <model>.without_feedforward, and the report says which tasks used which."""
     monkeypatch.syspath_prepend(str(TESTS))
     cfg = toy_config(models=["edmd"], closed_loop={"feedforward_tasks": ["tip", "C"], "feedforward_open_loop_s": 0.05,
-                                                   "reference_ramp_s": 0.1}, mpc={"feedforward_r": 1e-4})
+                                                   "reference_ramp_s": 0.1, "feedforward_authority": 0.05},
+                     mpc={"feedforward_r": 1e-4})
     res = pipeline.run(cfg, tmp_path / "run", progress=False)
     m = res.metrics
     assert m["closed_loop"]["feedforward_tasks"] == ["tip", "C"]
@@ -486,6 +487,10 @@ def test_feedforward_tasks_apply_the_shot_inputs_and_report_plain_mpc_beside(tmp
     # the letter's feedforward is a ramp to u* over reference_ramp_s (10 samples here)
     np.testing.assert_allclose(arrays["edmd_C_u"][:5], np.arange(1, 6)[:, None] * arrays["u_star_C"][None] / 10,
                                atol=1e-12)
+    # feedforward_authority: the MPC stays within the range the feedforward spans ± 0.05
+    u_star = arrays["u_star_tip"]
+    u_tip = arrays["edmd_tip_u"]
+    assert np.all(u_tip >= np.minimum(u_star, 0) - 0.05 - 1e-9) and np.all(u_tip <= np.maximum(u_star, 0) + 0.05 + 1e-9)
     wf = m["edmd"]["without_feedforward"]
     assert wf["shape_control"]["C"]["worst_rmse_m"] >= 0 and "time_to_1cm_s" in wf["tip"]
     assert "feedforward_time_to_1cm_s" in m["references"]["tip"]

@@ -133,6 +133,10 @@ PIPELINE_SCHEMA: dict = {
         "feedforward_open_loop_s": Field(float, 0.0, minimum=0.0,
                                          doc="feedforward tasks: apply the feedforward without feedback for this "
                                              "long before the MPC takes over [s]"),
+        "feedforward_authority": Field(float, None, minimum=0.0, exclusive_minimum=True,
+                                       doc="feedforward tasks: bound the MPC's inputs to the range the feedforward "
+                                           "spans ± this (within the input box), so a poor model can move the arm "
+                                           "only so far from the feedforward (default: the whole input box)"),
         "compare_without_feedforward": Field(bool, True,
                                              doc="also run the feedforward tasks as plain MPC on a reference ramp "
                                                  "(same model bank) and report them as <model>.without_feedforward"),
@@ -353,15 +357,17 @@ class _CountingController:
         return u
 
 
-def _make_mpc(lm, cfg: dict, weights: np.ndarray, *, r: float | None = None):
-    """DenseMPC on ``lm`` with diagonal output weights ``q·weights`` (p,) on scaled outputs
-    and input weight ``r`` (default ``mpc.r``)."""
+def _make_mpc(lm, cfg: dict, weights: np.ndarray, *, r: float | None = None, bounds=None):
+    """DenseMPC on ``lm`` with diagonal output weights ``q·weights`` (p,) on scaled outputs,
+    input weight ``r`` (default ``mpc.r``) and input bounds ``bounds`` = (u_min, u_max)
+    (default ``mpc.u_min`` / ``mpc.u_max``)."""
     from softkoop.control import DenseMPC
 
     c = cfg["mpc"]
     q = c["q"] * np.asarray(weights, dtype=np.float64)
+    lo, hi = (c["u_min"], c["u_max"]) if bounds is None else bounds
     kw = dict(horizon=c["horizon"], Q=q, R=c["r"] if r is None else r, Q_terminal=c["q_terminal"] * q,
-              u_min=c["u_min"], u_max=c["u_max"], du_max=c["du_max"], R_delta=c["r_delta"] or None)
+              u_min=lo, u_max=hi, du_max=c["du_max"], R_delta=c["r_delta"] or None)
     kw.update(c["options"])
     return _CountingController(DenseMPC(lm, **kw))
 
@@ -594,7 +600,12 @@ def _closed_loop_task(cfg: dict, model, lm, task: str, ref: np.ndarray, rest: np
     n_steps = int(round(cfg["closed_loop"]["tip_duration_s" if task == "tip" else "shape_duration_s"] / dt))
     clc = cfg["closed_loop"]
     tracks_ff = task in clc["feedforward_tasks"]
-    ctrl = _make_mpc(lm, cfg, w, r=cfg["mpc"]["feedforward_r"] if tracks_ff else None)
+    bounds = None
+    if tracks_ff and clc["feedforward_authority"] is not None and feedforward is not None:
+        a, U_ff = clc["feedforward_authority"], np.asarray(feedforward[0])
+        bounds = (np.clip(np.minimum(U_ff.min(axis=0), 0.0) - a, cfg["mpc"]["u_min"], cfg["mpc"]["u_max"]),
+                  np.clip(np.maximum(U_ff.max(axis=0), 0.0) + a, cfg["mpc"]["u_min"], cfg["mpc"]["u_max"]))
+    ctrl = _make_mpc(lm, cfg, w, r=cfg["mpc"]["feedforward_r"] if tracks_ff else None, bounds=bounds)
     gain = clc["integral_gain"]
     if tracks_ff:
         if feedforward is None:
