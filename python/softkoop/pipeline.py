@@ -15,7 +15,9 @@ another module, are
 4. optionally (``[local]``) a task-local EDMD per task, identified on data around its reference
    inputs, with closed-loop re-identification rounds for the tasks listed (a model bank);
 5. closed loop (:mod:`softkoop.closed_loop`): every model drives the physics plant through
-   :class:`softkoop.DenseMPC` (inputs held one sample, 0.01 s);
+   :class:`softkoop.DenseMPC` (inputs held one sample, 0.01 s), on a reference ramp or, for the
+   tasks in ``closed_loop.feedforward_tasks``, along the recorded response of the shot inputs
+   (:class:`softkoop.closed_loop.FeedforwardTracker`, plain-MPC figures reported beside);
 6. metrics.json, figures (PNG + PDF) and report.md in the run directory (:mod:`softkoop.report`).
 
 The config is strict: an unknown key anywhere fails before any simulation, naming it.
