@@ -614,7 +614,7 @@ def _closed_loop_task(cfg: dict, model, lm, task: str, ref: np.ndarray, rest: np
             raise ValueError(f"closed_loop.feedforward_tasks: task {task!r} needs its feedforward (U_ff, Y_ff)")
         U_ff, Y_ff = feedforward
         if U_ff.shape[0] < n_steps:
-            raise ValueError(f"feedforward: {U_ff.shape[0]} samples, the tip run needs {n_steps}")
+            raise ValueError(f"feedforward: {U_ff.shape[0]} samples, the {task!r} run needs {n_steps}")
         U_ff, Y_ff = U_ff[:n_steps], Y_ff[:n_steps + 1]
         nh = int(cfg["mpc"]["horizon"])
         outer = cl.FeedforwardTracker(ctrl, U_ff, Y_ff, ref, horizon=nh,
@@ -723,7 +723,8 @@ def _identify_task_local_deep(ctx, task: str, data, *, model=None, ref: dict | N
     drives the task on the plant with exploration noise; the runs join the data and training
     continues from the current weights for ``deep_round_epochs`` (a checkpoint resumed, so the
     scalers stay those of the first fit): the EDMD-driven rounds sample the states the EDMD
-    controller visits, which are not the ones the deep controller visits. The encoder sees as many delays as the EDMD lift, and
+    controller visits, which are not the ones the deep controller visits. The encoder sees as
+    many delays as the EDMD lift, and
     the state-inclusive export (``output_map = "state"``) puts that lift inside the deep one, so
     the MPC gets an exact output selection C. Returns (LinearModel, info)."""
     from softkoop.deep import DeepKoopman
