@@ -168,6 +168,19 @@ def test_report_states_misses_with_measured_numbers():
     assert "| 1 |" not in text
 
 
+def test_report_lists_the_plain_mpc_misses_beside_the_feedforward_figures():
+    metrics = {
+        "models": ["edmd"], "closed_loop": {"feedforward_tasks": ["tip", "U"]},
+        "edmd": {"shape_control": {"U": {"worst_rmse_m": 0.0001}}, "tip": {"final_error_m": 1e-4, "time_to_1cm_s": 0.41},
+                 "without_feedforward": {"shape_control": {"U": {"worst_rmse_m": 0.0134}},
+                                         "tip": {"final_error_m": 0.003, "time_to_1cm_s": 0.68}}},
+    }
+    text = report.render_report(metrics)
+    assert "**Missed targets:** none." in text
+    assert ("**Missed by the plain-MPC comparison (no feedforward):** edmd plain MPC 'U' worst TP RMSE 13.40 mm "
+            "(target ≤ 5 mm); edmd plain MPC tip within 1 cm after 0.68 s (target ≤ 0.5 s; final error 3.00 mm).") in text
+
+
 def test_figures_from_synthetic_arrays(tmp_path, rng):
     t = np.arange(51) * 0.01
     ref = np.stack([np.zeros(6), np.zeros(6), np.linspace(0, 1, 6)], axis=1)

@@ -154,23 +154,40 @@ def _model_section(name: str, m: Mapping) -> list[str]:
     return out
 
 
+def _missed_model_targets(per_model: Mapping, label: str) -> list[str]:
+    """Missed C/S/U and tip targets of one model's metrics, each phrase prefixed by ``label``."""
+    out = []
+    for letter, sc in per_model.get("shape_control", {}).items():
+        w = sc.get("worst_rmse_m")
+        if w is None or w > TARGETS["worst_rmse_m"]:
+            out.append(f"{label} '{letter}' worst TP RMSE {_mm(w)} (target ≤ 5 mm)")
+    tip = per_model.get("tip")
+    if tip:
+        t1 = tip.get("time_to_1cm_s")
+        if t1 is None or t1 > TARGETS["tip_time_to_1cm_s"]:
+            when = "never within 1 cm" if t1 is None else f"within 1 cm after {_s(t1)}"
+            out.append(f"{label} tip {when} (target ≤ 0.5 s; final error {_mm(tip.get('final_error_m'))})")
+    return out
+
+
 def _missed_targets(metrics: Mapping, models) -> list[str]:
     """One phrase per missed arm target, with the measured figure (the report never hides one)."""
     out = []
     for m in models:
-        for letter, sc in metrics[m].get("shape_control", {}).items():
-            w = sc.get("worst_rmse_m")
-            if w is None or w > TARGETS["worst_rmse_m"]:
-                out.append(f"{m} '{letter}' worst TP RMSE {_mm(w)} (target ≤ 5 mm)")
-        tip = metrics[m].get("tip")
-        if tip:
-            t1 = tip.get("time_to_1cm_s")
-            if t1 is None or t1 > TARGETS["tip_time_to_1cm_s"]:
-                when = "never within 1 cm" if t1 is None else f"within 1 cm after {_s(t1)}"
-                out.append(f"{m} tip {when} (target ≤ 0.5 s; final error {_mm(tip.get('final_error_m'))})")
+        out += _missed_model_targets(metrics[m], m)
     wall = metrics.get("wall_s")
     if metrics.get("job", "arm") == "arm" and wall is not None and wall > 300.0:
         out.append(f"wall time {wall:.0f} s (target ≤ 5 min)")
+    return out
+
+
+def _missed_plain_mpc_targets(metrics: Mapping, models) -> list[str]:
+    """The same targets for the comparison run without feedforward (plain MPC on a ramp)."""
+    out = []
+    for m in models:
+        wf = metrics[m].get("without_feedforward")
+        if wf:
+            out += _missed_model_targets(wf, f"{m} plain MPC")
     return out
 
 
@@ -212,6 +229,10 @@ def render_report(metrics: Mapping, *, figures: Mapping[str, str] | None = None,
     if metrics.get("job", "arm") == "arm":
         missed = _missed_targets(metrics, models)
         lines += ["", "**Missed targets:** " + ("; ".join(missed) if missed else "none") + "."]
+        if any(metrics[m].get("without_feedforward") for m in models):
+            plain = _missed_plain_mpc_targets(metrics, models)
+            lines += ["", "**Missed by the plain-MPC comparison (no feedforward):** "
+                      + ("; ".join(plain) if plain else "none") + "."]
         ff = metrics.get("closed_loop", {}).get("feedforward_tasks")
         if ff:
             lines += ["", f"Tasks {', '.join(ff)} track a feedforward (two-degree-of-freedom control): the shot "
