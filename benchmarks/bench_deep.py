@@ -10,8 +10,15 @@ average at the end of the case (the machine is shared). Median of repeats.
     PYTHONPATH=python python benchmarks/bench_deep.py [--quick]
 
 With ``--accuracy DATA`` it instead trains the thesis arm network on a data set made by the
-rod engine and reports rollout errors (horizons 1..300) of the decoder, the two linear output
-maps and EDMD on the same split, plus a learning curve.
+rod engine and reports rollout errors (horizons 1..300) of the decoder, the linear output
+maps and EDMD on the same split, plus a learning curve. ``--state-inclusive --warm-start
+--monitor rollout`` trains the state-inclusive network warm-started from EDMD and keeps the
+epoch with the best rollout RMSE on held-out training trajectories; ``--case grid`` with the
+grid widths runs the 4×4 grid:
+
+    PYTHONPATH=python python benchmarks/bench_deep.py --accuracy DATA --case grid \
+        --encoder 1616,1616,1616,816 --decoder 816,1616,1616,1616 --lambda1 5 --lambda2 0.7 \
+        --state-inclusive --warm-start --monitor rollout --holdout 4 --lr 1e-4
 """
 from __future__ import annotations
 
@@ -166,13 +173,15 @@ def load_accuracy_data(path, split_seed=0):
 
 def horizon_errors(pred, ref, horizons=HORIZONS):
     """RMSE and max abs error over rollout steps 1..h (all trajectories and coordinates; step 0
-    is the initial condition), for each horizon h (capped at the rollout length)."""
+    is the initial condition), for each horizon h (capped at the rollout length), and the
+    largest per-trajectory RMSE ("max_traj_rmse", the grid target's figure)."""
     err = pred - ref
     T = err.shape[1] - 1
     out = {}
     for h in horizons:
         e = err[:, 1:min(h, T) + 1]
-        out[str(h)] = {"rmse": float(np.sqrt(np.mean(e ** 2))), "max_abs": float(np.abs(e).max())}
+        out[str(h)] = {"rmse": float(np.sqrt(np.mean(e ** 2))), "max_abs": float(np.abs(e).max()),
+                       "max_traj_rmse": float(np.sqrt(np.mean(e ** 2, axis=(1, 2))).max())}
     return out
 
 
@@ -199,49 +208,81 @@ def accuracy(args):
     Ytr, Utr, Yte, Ute = load_accuracy_data(args.data)
     if args.max_train:
         Ytr, Utr = Ytr[: args.max_train], Utr[: args.max_train]
+    # Model selection (monitor = rollout) uses trajectories held out of the training set, never
+    # the test set the tables report.
+    n_hold = args.holdout if args.monitor != "loss" else 0
+    Yfit, Ufit = Ytr[:len(Ytr) - n_hold], Utr[:len(Utr) - n_hold]
+    Yval, Uval = Ytr[len(Ytr) - n_hold:], Utr[len(Utr) - n_hold:]
     enc = [int(w) for w in args.encoder.split(",")]
-    dec = [int(w) for w in args.decoder.split(",")]
+    dec = None if args.decoder in ("", "none") else [int(w) for w in args.decoder.split(",")]
+    si = args.state_inclusive
     model = DeepKoopman(enc, dec, lambda1=args.lambda1, lambda2=args.lambda2,
                         n_steps=args.n_steps, n_delays=args.n_delays, activation=args.activation,
                         lr=args.lr, lr_schedule=args.lr_schedule, lr_min=args.lr_min,
-                        koopman_max_norm=args.koopman_max_norm or None,
-                        dtype=args.dtype, threads=args.threads, seed=0)
+                        koopman_max_norm=args.koopman_max_norm or None, dtype=args.dtype,
+                        threads=args.threads, seed=0, state_inclusive=si,
+                        warm_start="edmd" if args.warm_start else None)
     d = args.n_delays
     h0 = Yte[:, :d + 1] if d else Yte[:, 0]  # initial history; the rollout covers samples d..T
+    u_past = Ute[:, :d] if d else None
     Yref = Yte[:, d:]
     n_mon = min(len(Yte), 50)
     t0, c0 = time.perf_counter(), time.process_time()
 
+    def test_rmse(output, n=None):
+        n = len(Yte) if n is None else n
+        pred = model.simulate(h0[:n], Ute[:n, d:], output=output,
+                              u_past=None if u_past is None else u_past[:n])
+        return float(np.sqrt(np.mean((pred[:, 1:] - Yref[:n, 1:]) ** 2)))
+
+    def curve_line(epoch, entry):
+        line = {"case": f"{args.case}_learning_curve", "epoch": epoch, "train_loss": entry.get("loss"),
+                "monitor_loss": entry.get("val_loss"),
+                "val_rollout_rmse": entry.get("val_rollout_rmse"),
+                "val_rollout_rmse_linear": entry.get("val_rollout_rmse_linear"),
+                f"test_decoder_rmse_first{n_mon}": test_rmse("decoder", n_mon),
+                "elapsed_s": round(time.perf_counter() - t0, 1),
+                "cpu_s": round(time.process_time() - c0, 1)}
+        if si:
+            line[f"test_linear_rmse_first{n_mon}"] = test_rmse("linear", n_mon)
+        kn = model.koopman_norm()
+        line.update(k_norm=kn["norm"], k_radius=kn["radius"])
+        print(json.dumps(line), flush=True)
+
     def cb(e):
         if e["epoch"] % args.eval_every == 0 or e["epoch"] == args.epochs:
-            pred = model.simulate(h0[:n_mon], Ute[:n_mon, d:])
-            rm = float(np.sqrt(np.mean((pred - Yref[:n_mon]) ** 2)))
-            kn = model.koopman_norm()
-            print(json.dumps({"case": "arm_learning_curve", "epoch": e["epoch"], "train_loss": e["loss"],
-                              "monitor_loss": e.get("val_loss"), "rollout_rmse_300_first50": rm,
-                              "k_norm": kn["norm"], "k_radius": kn["radius"],
-                              "elapsed_s": round(time.perf_counter() - t0, 1),
-                              "cpu_s": round(time.process_time() - c0, 1)}), flush=True)
+            curve_line(e["epoch"], e)
         return time.perf_counter() - t0 < args.budget_s
 
-    model.fit(Ytr, Utr, epochs=args.epochs, batch_size=args.batch_size,
-              validation=(Yte[:, :51], Ute[:, :50]), callback=cb, checkpoint=args.checkpoint,
-              checkpoint_every=5, resume=args.checkpoint if args.resume else None)
+    if args.monitor != "loss":
+        validation = (Yval, Uval)
+    else:  # as in session 2: the loss on the first 50 samples of the test set, monitoring only
+        validation = (Yte[:, :51], Ute[:, :50])
+    model.fit(Yfit, Ufit, epochs=args.epochs, batch_size=args.batch_size, validation=validation,
+              callback=cb, checkpoint=args.checkpoint, checkpoint_every=5,
+              resume=args.checkpoint if args.resume else None, monitor=args.monitor,
+              patience=args.patience)
     train_s, train_cpu = time.perf_counter() - t0, time.process_time() - c0
-    edmd = edmd_baseline(Ytr, Utr)
-    tables = {
-        "decoder": horizon_errors(model.simulate(h0, Ute[:, d:]), Yref),
-        "linear_lstsq": horizon_errors(linear_model_rollouts(model.to_linear_model("lstsq"), Yte, Ute), Yref),
-        "linear_state": horizon_errors(linear_model_rollouts(model.to_linear_model("state"), Yte, Ute), Yref),
-        "edmd_delay1": horizon_errors(linear_model_rollouts(edmd, Yte, Ute), Yte[:, edmd.n_delays:]),
-    }
-    res = {"case": "arm_accuracy", "data": args.data, "n_train": int(Ytr.shape[0]), "n_test": int(Yte.shape[0]),
+    edmd_d = d if args.edmd_delays < 0 else args.edmd_delays
+    edmd = edmd_baseline(Ytr, Utr, delays=edmd_d)
+    tables = {"decoder": horizon_errors(model.simulate(h0, Ute[:, d:], u_past=u_past), Yref)}
+    if si:
+        tables["linear_exact"] = horizon_errors(linear_model_rollouts(model.to_linear_model(), Yte, Ute), Yref)
+    else:
+        tables["linear_lstsq"] = horizon_errors(linear_model_rollouts(model.to_linear_model("lstsq"), Yte, Ute), Yref)
+        tables["linear_state"] = horizon_errors(linear_model_rollouts(model.to_linear_model("state"), Yte, Ute), Yref)
+    tables[f"edmd_delay{edmd_d}"] = horizon_errors(linear_model_rollouts(edmd, Yte, Ute), Yte[:, edmd.n_delays:])
+    res = {"case": f"{args.case}_accuracy", "data": args.data, "n_train": int(Yfit.shape[0]),
+           "n_holdout": int(n_hold), "n_test": int(Yte.shape[0]),
            "T": int(Ute.shape[1]) - d, "epochs": model.epochs_done, "n_steps": args.n_steps, "n_delays": d,
+           "encoder": enc, "decoder": dec, "state_inclusive": si, "warm_start": bool(args.warm_start),
+           "monitor": args.monitor, "best": model.best_, "initial_validation": model.initial_validation_,
            "koopman_max_norm": args.koopman_max_norm, "lr": args.lr, "lr_schedule": args.lr_schedule,
            "dtype": args.dtype, "activation": args.activation, "train_seconds": round(train_s, 1),
            "train_cpu_seconds": round(train_cpu, 1), "koopman": model.koopman_norm(), "errors": tables,
+           "edmd_train_trajectories": int(Ytr.shape[0]),
            "machine": platform.processor() or platform.machine()}
-    res["ratio"] = tables["edmd_delay1"]["300"]["rmse"] / tables["decoder"]["300"]["rmse"]
+    res["ratio"] = tables[f"edmd_delay{edmd_d}"]["300"]["rmse"] / tables["decoder"]["300"]["rmse"]
     print(json.dumps(res), flush=True)
     if args.save:
         model.save(args.save)
@@ -251,12 +292,13 @@ def add_accuracy_args(ap):
     ap.add_argument("--accuracy", metavar="DATA",
                     help="instead of timing: train on a softkoop.data directory (its train/validation "
                          "split) or an .npz with Y (n, T+1, p), U (n, T, m) (80/20 split by trajectory) "
-                         "and report rollout errors at horizons 1..300 for the decoder, both linear "
+                         "and report rollout errors at horizons 1..300 for the decoder, the linear "
                          "maps and EDMD (long: minutes to hours)")
+    ap.add_argument("--case", default="arm", help="label of the JSON lines (arm, grid)")
     ap.add_argument("--epochs", type=int, default=200)
     ap.add_argument("--batch-size", type=int, default=128)
     ap.add_argument("--encoder", default="72,72,72,48")
-    ap.add_argument("--decoder", default="48,72,72,72")
+    ap.add_argument("--decoder", default="48,72,72,72", help="'none': no residual (state-inclusive)")
     ap.add_argument("--lambda1", type=float, default=3.0)
     ap.add_argument("--lambda2", type=float, default=0.4)
     ap.add_argument("--n-steps", type=int, default=1)
@@ -268,6 +310,16 @@ def add_accuracy_args(ap):
     ap.add_argument("--lr-min", type=float, default=0.0)
     ap.add_argument("--dtype", default="float32")
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--state-inclusive", action="store_true",
+                    help="z = [zeta; phi(zeta)], decoder = selection + residual (deep.py)")
+    ap.add_argument("--warm-start", action="store_true", help="initialise K, B, c from EDMD (needs "
+                    "--state-inclusive)")
+    ap.add_argument("--monitor", default="loss", choices=("loss", "rollout", "rollout_linear"),
+                    help="best-epoch selection; rollout monitors use --holdout training trajectories")
+    ap.add_argument("--holdout", type=int, default=40,
+                    help="training trajectories held out for the rollout monitor")
+    ap.add_argument("--patience", type=int, default=None)
+    ap.add_argument("--edmd-delays", type=int, default=-1, help="EDMD baseline delays (-1: --n-delays)")
     ap.add_argument("--eval-every", type=int, default=5)
     ap.add_argument("--budget-s", type=float, default=1e9, help="stop after this training time")
     ap.add_argument("--max-train", type=int, default=0, help="use only this many training trajectories")

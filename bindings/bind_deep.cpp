@@ -109,8 +109,11 @@ void bind_precision(py::module_& m, const std::string& suffix) {
                   "Deep Koopman autoencoder with control; parameters in one flat vector.")
       .def(py::init([](Index p, Index m_in, std::vector<Index> enc, std::vector<Index> dec,
                        const std::string& activation, double lambda1, double lambda2,
-                       double weight_decay, int n_steps, std::uint64_t seed, int threads) {
+                       double weight_decay, int n_steps, std::uint64_t seed, int threads,
+                       bool state_inclusive, Index n_decoded) {
              kd::Architecture a;
+             a.state_inclusive = state_inclusive;
+             a.n_decoded = n_decoded;
              a.n_outputs = p;
              a.n_inputs = m_in;
              a.encoder = std::move(enc);
@@ -125,9 +128,16 @@ void bind_precision(py::module_& m, const std::string& suffix) {
            }),
            py::arg("n_outputs"), py::arg("n_inputs"), py::arg("encoder"), py::arg("decoder"),
            py::arg("activation"), py::arg("lambda1"), py::arg("lambda2"),
-           py::arg("weight_decay"), py::arg("n_steps"), py::arg("seed"), py::arg("threads"))
+           py::arg("weight_decay"), py::arg("n_steps"), py::arg("seed"), py::arg("threads"),
+           py::arg("state_inclusive") = false, py::arg("n_decoded") = 0,
+           "state_inclusive: z = [x; phi(x)], Koopman bias, decoder = first n_decoded rows of x "
+           "plus the decoder MLP of phi (autoencoder.hpp).")
       .def_property_readonly("n_parameters", [](const Net& n) { return n.model.n_parameters(); })
       .def_property_readonly("latent", [](const Net& n) { return n.model.latent(); })
+      .def_property_readonly("n_decoded",
+                             [](const Net& n) { return n.model.architecture().decoded(); })
+      .def_property_readonly("state_inclusive",
+                             [](const Net& n) { return n.model.architecture().state_inclusive; })
       .def_property_readonly("threads", [](const Net& n) { return n.trainer->threads(); })
       .def_property("epochs_done", [](const Net& n) { return n.epochs_done; },
                     [](Net& n, int e) {
@@ -192,9 +202,10 @@ void bind_precision(py::module_& m, const std::string& suffix) {
       .def("fit",
            [](Net& n, const Win& data, int epochs, Index batch_size, std::uint64_t seed, double lr,
               double beta1, double beta2, double eps, py::object on_epoch, py::object on_batch,
-              double koopman_max_norm) {
+              double koopman_max_norm, std::optional<std::vector<double>> gradient_mask) {
              kd::FitOptions opt;
              opt.koopman_max_norm = koopman_max_norm;
+             if (gradient_mask) opt.gradient_mask = std::move(*gradient_mask);
              opt.epochs = epochs;
              opt.batch_size = batch_size;
              opt.seed = seed;
@@ -223,7 +234,7 @@ void bind_precision(py::module_& m, const std::string& suffix) {
            py::arg("data"), py::arg("epochs"), py::arg("batch_size"), py::arg("seed"),
            py::arg("lr"), py::arg("beta1"), py::arg("beta2"), py::arg("eps"),
            py::arg("on_epoch") = py::none(), py::arg("on_batch") = py::none(),
-           py::arg("koopman_max_norm") = 0.0,
+           py::arg("koopman_max_norm") = 0.0, py::arg("gradient_mask") = py::none(),
            "Minibatch Adam until `epochs` epochs are done in total (GIL released).")
       .def("encode",
            [](const Net& n, const py::array& Y) {

@@ -33,6 +33,26 @@ training data at the end of ``fit``:
 The decoder rollout (``output="decoder"``) stays the predictor for accuracy reports; the
 report gives all three so the cost of going linear in y is visible.
 
+State-inclusive network (``state_inclusive=True``, issue 8 accuracy): the network input is
+EDMD's delay state ``ζ_k = [y_k, …, y_{k-d}, u_{k-1}, …, u_{k-d}]`` (scaled; koopman_mpc.md §2,
+Bruder ordering) and the lifted state carries it exactly, ``z = [ζ; φ(ζ)]`` with φ the encoder
+MLP (the thesis encoder, its full width: z has p(d+1) + m d + N entries, e.g. 36 + 10 + 48 for
+the arm with one delay; keeping φ at the thesis' 48 / 816 rather than shrinking it to fit the
+thesis' total width keeps the thesis encoder unchanged, and with delays ζ alone would nearly
+fill 48). The Koopman layer gets a bias, ``z+ = K z + B u + c`` (the constant of EDMD's degree-1
+dictionary), and the decoder is the selection of y_k from z plus the decoder MLP r applied to
+the φ block, ``ŷ = z[:p] + r(φ)``, r's last layer zero at initialisation (``decoder=None``: no
+r). L1, L2, L3 and the weight decay are the thesis losses applied to this network, on the p
+outputs. ``to_linear_model()`` is then exact: ``z = [ζ; 1; φ(ζ)]``, A = [K c] (+ the constant's
+row), the trained B and ``C = [I_p 0]``; it equals the network's rollout without r.
+
+Warm start (``warm_start="edmd"``, state-inclusive only): before training, the ζ block of
+K, c and B is set to the least-squares fit ``ζ_{k+1} ≈ A ζ_k + c + B u_k`` over the training
+pairs — the model of ``softkoop.EDMD(delays=d, degree=1)`` on the same data and scaling — and
+the φ block is decoupled (K's φ rows and columns, c_φ and B_φ zero). The untrained network
+then reproduces EDMD's rollouts exactly, and ``fit(..., monitor="rollout")`` keeps the epoch
+(0 = the warm start) with the smallest validation rollout RMSE.
+
 Stability: the thesis trains K unconstrained. With ``koopman_max_norm = r > 0`` every Adam step
 is followed by the projection of K onto ``{‖K‖₂ <= r}`` (singular values clipped, done in C++,
 trainer.hpp), so ρ(K) <= ‖K‖₂ <= r and long latent rollouts stay bounded; the losses are the
@@ -130,6 +150,8 @@ class EncoderLift:
 
     def __init__(self, config: dict, theta: np.ndarray, n_outputs: int, n_inputs: int,
                  state_inclusive: bool = False):
+        # A network built with config["state_inclusive"] always gives z = [ζ; 1; φ(ζ)], with
+        # ζ = [y_k, …, y_{k-d}, u_{k-1}, …, u_{k-d}] its input (module docstring).
         self.config = dict(config)
         self.theta = np.array(theta, dtype=np.float64)
         self.n_outputs = int(n_outputs)
@@ -139,8 +161,11 @@ class EncoderLift:
 
     def _network(self):
         if self._net is None:
-            p_net = self.n_outputs * (int(self.config.get("n_delays", 0)) + 1)
-            self._net = _make_network(self.config, p_net, self.n_inputs, threads=1)
+            d = int(self.config.get("n_delays", 0))
+            si = bool(self.config.get("state_inclusive", False))
+            p_net = self.n_outputs * (d + 1) + (self.n_inputs * d if si else 0)
+            self._net = _make_network(self.config, p_net, self.n_inputs, threads=1,
+                                      n_decoded=self.n_outputs if si else 0)
             self._net.set_parameters(self.theta)
         return self._net
 
@@ -152,14 +177,18 @@ class EncoderLift:
         if y.shape[0] != d + 1:
             raise ValueError(f"y_hist: expected {d + 1} rows (n_delays + 1), got shape {y.shape}")
         x = np.ascontiguousarray(y[::-1].reshape(1, -1))
-        psi = self._network().encode(x)[0]
-        if not self.state_inclusive:
-            return psi
-        if d and self.n_inputs:
+        if d and self.n_inputs and (self.state_inclusive or self.config.get("state_inclusive")):
             u = as_array(u_hist, "u_hist", shape=(d, self.n_inputs))
             uh = u[::-1].reshape(-1)
         else:
             uh = np.zeros(0)
+        if self.config.get("state_inclusive"):
+            zeta = np.concatenate([x[0], uh])
+            z = self._network().encode(np.ascontiguousarray(zeta[None]))[0]
+            return np.concatenate([z[:zeta.size], [1.0], z[zeta.size:]])
+        psi = self._network().encode(x)[0]
+        if not self.state_inclusive:
+            return psi
         return np.concatenate([x[0], uh, [1.0], psi])
 
     def __getstate__(self):
@@ -172,9 +201,13 @@ class EncoderLift:
         self.__dict__.update(state)
 
 
-def _make_network(config: dict, p: int, m: int, threads: int):
+def _make_network(config: dict, p: int, m: int, threads: int, n_decoded: int = 0):
     suffix, _ = _DTYPES[config["dtype"]]
     cls = getattr(_core.deep, "Network" + suffix)
+    if config.get("state_inclusive", False):
+        return cls(p, m, list(config["encoder"]), list(config["decoder"]), config["activation"],
+                   config["lambda1"], config["lambda2"], config["weight_decay"],
+                   config["n_steps"], config["seed"], threads, True, int(n_decoded))
     return cls(p, m, list(config["encoder"]), list(config["decoder"]), config["activation"],
                config["lambda1"], config["lambda2"], config["weight_decay"], config["n_steps"],
                config["seed"], threads)
@@ -218,7 +251,28 @@ class DeepKoopman:
         Final step size of the cosine schedule.
     output_map : {"lstsq", "state"}
         Default output map of :meth:`to_linear_model` (module docstring; "lstsq" as before,
-        "state" the state-inclusive lift with an exact selection C).
+        "state" the state-inclusive lift with an exact selection C). Ignored by a
+        state-inclusive network, whose export is exact.
+    state_inclusive : bool
+        Network with ``z = [ζ; φ(ζ)]``, a Koopman bias and the decoder ``ŷ = z[:p] + r(φ)``
+        (module docstring); ``decoder`` may then be None (no residual MLP r). False (default):
+        the thesis network.
+    warm_start : {None, "edmd"}
+        State-inclusive only: initialise K, B, c from the least-squares EDMD fit of ζ on the
+        training data at the start of :meth:`fit` (module docstring).
+    fixed_delay_rows : bool
+        State-inclusive with delays: the rows of K, B and c that produce the delayed blocks of
+        ζ⁺ (y_k, …, y_{k-d+1} and u_k, …, u_{k-d+1}) are the exact shift and are not trained
+        (their gradient is masked), as structured EDMD fixes them. Without it Adam moves them
+        by ~lr per step, and a shift error is amplified by the finite-difference velocity
+        coefficients of the y rows (~1/Ts in scaled units), which wrecks long rollouts.
+    train_linear_block : bool
+        State-inclusive: also train the ζ → ζ⁺ block of K and the ζ rows of c and B (the EDMD
+        part after a warm start). False (default): they stay as initialised and training
+        learns φ, its couplings K_ζφ, K_φζ, K_φφ, c_φ, B_φ and the residual r — EDMD plus a
+        learned correction. Adam's per-parameter steps (~lr each, whatever the gradient's
+        scale) break the cancelling ±1/Ts velocity coefficients of the EDMD rows within one
+        epoch (measured: Duffing, lr 1e-4, loss 1e-4 → 0.8), hence the default.
     """
 
     def __init__(self, encoder=(72, 72, 72, 48), decoder=(48, 72, 72, 72), *, lambda1: float = 3.0,
@@ -226,10 +280,21 @@ class DeepKoopman:
                  n_delays: int = 0, activation: str = "elu", lr: float = 1e-3, betas=(0.9, 0.999), eps: float = 1e-8,
                  dtype: str = "float64", threads: int = 1, seed: int = 0,
                  koopman_max_norm: float | None = None, lr_schedule: str = "constant",
-                 lr_min: float = 0.0, output_map: str = "lstsq"):
+                 lr_min: float = 0.0, output_map: str = "lstsq", state_inclusive: bool = False,
+                 warm_start: str | None = None, fixed_delay_rows: bool = True,
+                 train_linear_block: bool = False):
+        if not isinstance(state_inclusive, (bool, np.bool_)):
+            raise TypeError(f"state_inclusive: expected a bool, got {type(state_inclusive).__name__}")
+        if warm_start not in (None, "edmd"):
+            raise ValueError(f"warm_start: expected None or 'edmd', got {warm_start!r}")
+        if warm_start is not None and not state_inclusive:
+            raise ValueError("warm_start='edmd' needs state_inclusive=True (the EDMD state must be "
+                             "part of the lifted state)")
         enc = _widths(encoder, "encoder")
-        dec = _widths(decoder, "decoder")
-        if enc[-1] != dec[0]:
+        no_residual = state_inclusive and (decoder is None or (
+            isinstance(decoder, Sequence) and not isinstance(decoder, (str, bytes)) and len(decoder) == 0))
+        dec = [] if no_residual else _widths(decoder, "decoder")
+        if dec and enc[-1] != dec[0]:
             raise ValueError(
                 f"decoder: input width decoder[0] = {dec[0]} must equal the encoder output "
                 f"width encoder[-1] = {enc[-1]}"
@@ -262,6 +327,11 @@ class DeepKoopman:
             "koopman_max_norm": max_norm, "lr_schedule": lr_schedule,
             "lr_min": positive_float(lr_min, "lr_min", allow_zero=True), "output_map": output_map,
         }
+        if state_inclusive:  # only then, so files and configs of thesis networks are unchanged
+            self.config["state_inclusive"] = True
+            self.config["warm_start"] = warm_start
+            self.config["fixed_delay_rows"] = bool(fixed_delay_rows)
+            self.config["train_linear_block"] = bool(train_linear_block)
         if self.config["lr_min"] > self.config["lr"]:
             raise ValueError(f"lr_min: must be <= lr = {lr}, got {lr_min}")
         self.threads = int(threads)
@@ -271,6 +341,9 @@ class DeepKoopman:
         self.C_: np.ndarray | None = None
         self.state_map_: tuple[np.ndarray, np.ndarray] | None = None
         self.history_: list[dict] = []
+        self.best_: dict | None = None
+        self.initial_validation_: dict | None = None
+        self.warm_start_info_: dict | None = None
 
     # ------------------------------------------------------------------ construction
     @property
@@ -281,8 +354,11 @@ class DeepKoopman:
         """Create the network for p = n_outputs, m = n_inputs (``fit`` does this itself)."""
         p = positive_int(n_outputs, "n_outputs")
         m = positive_int(n_inputs, "n_inputs", minimum=0)
-        self._net = _make_network(self.config, p * (self.n_delays + 1), m, self.threads)
         self.n_outputs, self.n_inputs = p, m
+        self._net = _make_network(self.config, self._input_width(), m, self.threads,
+                                  n_decoded=p if self.state_inclusive else 0)
+        if self._fixed_rows():
+            self._set_delay_shift()
         if self.y_scaler is None:
             self.y_scaler = AffineScaler.identity(p)
         if self.u_scaler is None:
@@ -302,9 +378,60 @@ class DeepKoopman:
     def n_delays(self) -> int:
         return int(self.config.get("n_delays", 0))
 
-    def _stack(self, ys_scaled, us_scaled):
-        """Delay-stack scaled trajectories: x_k = [y_k, …, y_{k-d}] for k = d..T, inputs u_d.."""
+    @property
+    def state_inclusive(self) -> bool:
+        return bool(self.config.get("state_inclusive", False))
+
+    def _fixed_rows(self) -> bool:
+        return (self.state_inclusive and self.n_delays > 0
+                and bool(self.config.get("fixed_delay_rows", True)))
+
+    def _set_delay_shift(self) -> None:
+        """Rows p..P of K, B, c = the exact shift ζ⁺[p:] = [y_k, …, y_{k-d+1}, u_k, …, u_{k-d+1}]
+        (zero in the φ columns)."""
+        p, m, d, P = self.n_outputs, self.n_inputs, self.n_delays, self._input_width()
+        w = self.get_weights()
+        K, B, c = w["K"], w["B"], w["koopman.bias"]
+        K[p:P], B[p:P], c[p:P] = 0.0, 0.0, 0.0
+        for j in range(d):  # y block j+1 of ζ⁺ = y block j of ζ
+            K[p * (j + 1):p * (j + 2), p * j:p * (j + 1)] = np.eye(p)
+        off = p * (d + 1)
+        if m:
+            B[off:off + m] = np.eye(m)  # u block 0 of ζ⁺ = u_k
+            for j in range(d - 1):
+                K[off + m * (j + 1):off + m * (j + 2), off + m * j:off + m * (j + 1)] = np.eye(m)
+        self.set_weights(w)
+
+    def _gradient_mask(self):
+        """0 at the fixed parameters (column-major blocks of θ), else 1: the delay-shift rows
+        of K, B, c (``fixed_delay_rows``) and the linear ζ block (``train_linear_block``)."""
+        if not self.state_inclusive:
+            return None
+        freeze_linear = not self.config.get("train_linear_block", False)
+        if not (self._fixed_rows() or freeze_linear):
+            return None
+        p, P = self.n_outputs, self._input_width()
+        mask = np.ones(self._net.n_parameters)
+        for name, rows, cols, off, _ in self._net.layout:
+            if name in ("K", "B", "koopman.bias"):
+                block = mask[off:off + rows * cols].reshape(cols, rows)  # (column, row) view
+                if self._fixed_rows():
+                    block[:, p:P] = 0.0
+                if freeze_linear:
+                    block[:P if name == "K" else cols, :P] = 0.0
+        return mask
+
+    def _input_width(self) -> int:
+        """Width of the network input: p(d+1), plus the m·d past inputs of ζ if state-inclusive."""
         d = self.n_delays
+        return self.n_outputs * (d + 1) + (self.n_inputs * d if self.state_inclusive else 0)
+
+    def _stack(self, ys_scaled, us_scaled, inputs: bool | None = None):
+        """Delay-stack scaled trajectories: x_k = [y_k, …, y_{k-d}] for k = d..T, inputs u_d..;
+        with ``inputs`` (default: state-inclusive) x_k = ζ_k also holds u_{k-1}, …, u_{k-d}."""
+        d = self.n_delays
+        if inputs is None:
+            inputs = self.state_inclusive
         if d == 0:
             return ys_scaled, us_scaled
         xs, vs = [], []
@@ -312,18 +439,28 @@ class DeepKoopman:
             if y.shape[0] <= d:
                 raise ValueError(f"Y[{i}]: {y.shape[0]} samples, n_delays = {d} needs more than {d}")
             T1 = y.shape[0] - d
-            xs.append(np.concatenate([y[d - j:d - j + T1] for j in range(d + 1)], axis=1))
+            blocks = [y[d - j:d - j + T1] for j in range(d + 1)]
+            if inputs and u.shape[1]:
+                T = u.shape[0]
+                blocks += [u[d - 1 - j:T - j] for j in range(d)]
+            xs.append(np.concatenate(blocks, axis=1))
             vs.append(u[d:])
         return xs, vs
 
     def _scale_stacked(self, x):
-        """Scale rows of stacked physical histories (n, p(d+1)) block by block."""
-        p = self.n_outputs
-        return np.concatenate([self.y_scaler.transform(x[:, j * p:(j + 1) * p])
-                               for j in range(self.n_delays + 1)], axis=1)
+        """Scale rows of stacked physical network inputs (n, width) block by block: d+1 output
+        blocks, then (state-inclusive) d input blocks."""
+        p, m, d = self.n_outputs, self.n_inputs, self.n_delays
+        parts = [self.y_scaler.transform(x[:, j * p:(j + 1) * p]) for j in range(d + 1)]
+        if self.state_inclusive and m:
+            off = p * (d + 1)
+            parts += [self.u_scaler.transform(x[:, off + j * m:off + (j + 1) * m]) for j in range(d)]
+        return np.concatenate(parts, axis=1)
 
     @property
     def latent_dim(self) -> int:
+        if self.state_inclusive and self._net is not None:
+            return int(self._net.latent)
         return int(self.config["encoder"][-1])
 
     @property
@@ -344,13 +481,14 @@ class DeepKoopman:
         return getattr(_core.deep, "Windows" + suffix)(
             np.ascontiguousarray(np.concatenate(xs, axis=0)),
             np.ascontiguousarray(np.concatenate(vs, axis=0)), [len(a) for a in vs],
-            self.n_outputs * (self.n_delays + 1), self.n_inputs, self.config["n_steps"])
+            self._input_width(), self.n_inputs, self.config["n_steps"])
 
     # ------------------------------------------------------------------ training
     def fit(self, Y, U, epochs: int, batch_size: int = 128, *, validation=None,
             callback: Callable[[dict], bool | None] | None = None, progress: bool = False,
             patience: int | None = None, checkpoint: str | os.PathLike | None = None,
-            checkpoint_every: int = 1, resume: str | os.PathLike | bool | None = None) -> "DeepKoopman":
+            checkpoint_every: int = 1, resume: str | os.PathLike | bool | None = None,
+            monitor: str = "loss") -> "DeepKoopman":
         """Train with minibatch Adam until ``epochs`` epochs are done in total.
 
         Parameters
@@ -377,6 +515,16 @@ class DeepKoopman:
             ``checkpoint_every`` epochs and at the end; the file is replaced atomically.
         resume : path or True, optional
             Load the state from that checkpoint (True: from ``checkpoint``) and continue.
+        monitor : {"loss", "rollout", "rollout_linear"}
+            What early stopping and the best-epoch choice look at. "loss" (default): ``val_loss``
+            (or the training loss), best weights restored only with ``patience``. "rollout":
+            the RMSE of open-loop decoder rollouts over the whole validation trajectories
+            (physical units, steps 1..T from the first n_delays + 1 samples; history key
+            ``val_rollout_rmse``); "rollout_linear": the same for the linear export
+            (state-inclusive networks; ``val_rollout_rmse_linear``). With a rollout monitor
+            the weights of the best epoch — the initial (e.g. warm-started) weights count as
+            epoch 0 — are always restored at the end (``best_`` says which); ``patience``
+            stops after that many epochs without improvement. Needs ``validation``.
 
         Raises
         ------
@@ -394,6 +542,13 @@ class DeepKoopman:
         checkpoint_every = positive_int(checkpoint_every, "checkpoint_every")
         if patience is not None:
             patience = positive_int(patience, "patience")
+        if monitor not in ("loss", "rollout", "rollout_linear"):
+            raise ValueError(f"monitor: expected 'loss', 'rollout' or 'rollout_linear', got {monitor!r}")
+        if monitor != "loss" and validation is None:
+            raise ValueError(f"monitor={monitor!r} needs validation=(Y_val, U_val) trajectories")
+        if monitor == "rollout_linear" and not self.state_inclusive:
+            raise ValueError("monitor='rollout_linear' needs state_inclusive=True (the exact "
+                             "linear export)")
         ys, us = _trajectories(Y, U)
         if resume:
             path = checkpoint if resume is True else resume
@@ -409,19 +564,28 @@ class DeepKoopman:
             self.C_ = None
             self.state_map_ = None
             self.build(ys[0].shape[1], us[0].shape[1])
+            if self.config.get("warm_start") == "edmd":
+                self._warm_start_edmd(ys, us)
         train = self._windows(ys, us)
         val = None
         if validation is not None:
             if not (isinstance(validation, (tuple, list)) and len(validation) == 2):
                 raise ValueError("validation: expected a pair (Y_val, U_val)")
             val = self._windows(validation[0], validation[1], name="Y_val")
+            val_traj = _trajectories(validation[0], validation[1], "Y_val", "Y_val_U")
         net = self._net
         cfg = self.config
-        monitor = "val_loss" if val is not None else "loss"
+        rollout_key = {"rollout": "val_rollout_rmse", "rollout_linear": "val_rollout_rmse_linear"}
+        key = rollout_key.get(monitor, "val_loss" if val is not None else "loss")
+        restore_best = patience is not None or monitor != "loss"
         best = {"value": math.inf, "theta": None, "epoch": 0}
         for h in self.history_:
-            if h.get(monitor, math.inf) < best["value"]:
-                best.update(value=h[monitor], epoch=h["epoch"])
+            if h.get(key, math.inf) < best["value"]:
+                best.update(value=h[key], epoch=h["epoch"])
+        if monitor != "loss" and not self.history_:  # the initial weights are epoch 0
+            r0 = self._validation_rollouts(*val_traj)
+            best.update(value=r0[key], epoch=net.epochs_done, theta=net.get_parameters())
+            self.initial_validation_ = r0
         bar = None
         if progress:
             from tqdm.auto import tqdm
@@ -436,11 +600,13 @@ class DeepKoopman:
                 entry["val_reconstruction"] = v["reconstruction"]
                 entry["val_prediction"] = v["prediction"]
                 entry["val_metric"] = v["metric"]
+                if monitor != "loss":
+                    entry.update(self._validation_rollouts(*val_traj))
             self.history_.append(entry)
             keep_going = True
-            if entry[monitor] < best["value"]:
-                best.update(value=entry[monitor], epoch=entry["epoch"])
-                if patience is not None:
+            if entry[key] < best["value"]:
+                best.update(value=entry[key], epoch=entry["epoch"])
+                if restore_best:
                     best["theta"] = net.get_parameters()
             elif patience is not None and entry["epoch"] - best["epoch"] >= patience:
                 keep_going = False
@@ -454,10 +620,11 @@ class DeepKoopman:
             return keep_going
 
         max_norm = float(cfg.get("koopman_max_norm", 0.0))
+        mask = self._gradient_mask()
         try:
             if cfg.get("lr_schedule", "constant") == "constant":
                 net.fit(train, epochs, batch_size, cfg["seed"], cfg["lr"], cfg["betas"][0],
-                        cfg["betas"][1], cfg["eps"], on_epoch, None, max_norm)
+                        cfg["betas"][1], cfg["eps"], on_epoch, None, max_norm, mask)
             else:  # one C++ fit call per epoch, each with its own step size
                 stopped = []
 
@@ -470,19 +637,92 @@ class DeepKoopman:
                 for e in range(net.epochs_done + 1, epochs + 1):
                     net.fit(train, e, batch_size, cfg["seed"], self._epoch_lr(e, epochs),
                             cfg["betas"][0], cfg["betas"][1], cfg["eps"], on_epoch_scheduled,
-                            None, max_norm)
+                            None, max_norm, mask)
                     if stopped:
                         break
         finally:
             if bar is not None:
                 bar.close()
-        if patience is not None and best["theta"] is not None and best["epoch"] != net.epochs_done:
+        if restore_best and best["theta"] is not None and best["epoch"] != net.epochs_done:
             net.set_parameters(best["theta"])
-        self._fit_output_map(ys)
-        self._fit_state_map(ys, us)
+        if monitor != "loss":
+            self.best_ = {"epoch": int(best["epoch"]), key: float(best["value"])}
+        if not self.state_inclusive:  # a state-inclusive network's export needs no refit
+            self._fit_output_map(ys)
+            self._fit_state_map(ys, us)
         if checkpoint is not None:
             self.save(checkpoint)
         return self
+
+    def _validation_rollouts(self, ys, us) -> dict:
+        """RMSE (physical units) of open-loop rollouts over whole trajectories: steps 1..T from
+        the first n_delays + 1 samples; decoder, and the linear export if state-inclusive."""
+        d = self.n_delays
+        outputs = ["decoder", "linear"] if self.state_inclusive else ["decoder"]
+        sq = dict.fromkeys(outputs, 0.0)
+        count = 0
+        for y, u in zip(ys, us):
+            if y.shape[0] <= d + 1:
+                continue
+            h0 = y[:d + 1] if d else y[0]
+            ref = y[d + 1:]
+            for out in outputs:
+                pred = self.simulate(h0, u[d:], output=out, u_past=u[:d] if d else None)
+                sq[out] += float(np.sum((pred[1:] - ref) ** 2))
+            count += ref.size
+        if count == 0:
+            raise ValueError(f"Y_val: trajectories need more than n_delays + 1 = {d + 1} samples")
+        res = {"val_rollout_rmse": math.sqrt(sq["decoder"] / count)}
+        if "linear" in sq:
+            res["val_rollout_rmse_linear"] = math.sqrt(sq["linear"] / count)
+        return res
+
+    def _warm_start_edmd(self, ys, us) -> None:
+        """Set the ζ block of K, c, B to ``softkoop.EDMD(delays=d, degree=1)`` fitted on the
+        training trajectories (dictionary [ζ; 1], the same scalers: both are fitted on the same
+        data), the φ block decoupled (zero rows and columns of K, zero c_φ and B_φ) and the
+        residual's last layer zero, so the network's rollouts are EDMD's."""
+        import warnings
+
+        from softkoop.edmd import EDMD
+
+        d, P = self.n_delays, self._input_width()
+        U_pad = [np.vstack([u, u[-1:]]) for u in us]  # EDMD pairs y_k with u_k: one row more
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # conditioning notes of EDMD are not ours to raise
+            edmd = EDMD(delays=d, degree=1).fit(list(ys), U_pad)
+        lm = edmd.model_
+        same = (np.array_equal(edmd.y_scaler_.centre, self.y_scaler.centre)
+                and np.array_equal(edmd.y_scaler_.half_range, self.y_scaler.half_range)
+                and np.array_equal(edmd.u_scaler_.centre, self.u_scaler.centre)
+                and np.array_equal(edmd.u_scaler_.half_range, self.u_scaler.half_range))
+        if not same or lm.A.shape != (P + 1, P + 1):
+            raise RuntimeError("warm_start='edmd': EDMD's scaling or dictionary [ζ; 1] does not "
+                               "match the network input (internal error)")
+        w = self.get_weights()
+        K = np.zeros_like(w["K"])
+        K[:P, :P] = lm.A[:P, :P]
+        c = np.zeros_like(w["koopman.bias"])
+        c[:P] = lm.A[:P, P]
+        B = np.zeros_like(w["B"])
+        B[:P] = lm.B[:P]
+        w["K"], w["koopman.bias"], w["B"] = K, c, B
+        shift_exact = True
+        if self._fixed_rows():  # EDMD's structured fit has the exact shift there too: check
+            p = self.n_outputs
+            fixed = self.get_weights()
+            shift_exact = bool(np.array_equal(K[p:P], fixed["K"][p:P])
+                               and np.array_equal(B[p:P], fixed["B"][p:P]) and not c[p:P].any())
+            K[p:P], B[p:P], c[p:P] = fixed["K"][p:P], fixed["B"][p:P], 0.0
+        last = [k for k in w if k.startswith("decoder.") and k.endswith(".weight")]
+        if last:
+            name = max(last, key=lambda k: int(k.split(".")[1]))
+            w[name] = np.zeros_like(w[name])
+            w[name[:-len("weight")] + "bias"] = np.zeros_like(w[name[:-len("weight")] + "bias"])
+        self.set_weights(w)
+        self.warm_start_info_ = {"edmd_fit": dict(edmd.fit_info_), "shift_rows_exact": shift_exact,
+                                 "constant_row_exact": bool(np.array_equal(lm.A[P], np.eye(P + 1)[P])
+                                                            and not lm.B[P].any())}
 
     def _epoch_lr(self, epoch: int, epochs: int) -> float:
         """Step size of epoch ``epoch`` (1-based) of a fit to ``epochs`` epochs."""
@@ -542,20 +782,23 @@ class DeepKoopman:
         """ψ(x) of physical encoder inputs → latent (n, N) or (N,).
 
         x is y (n, p) or (p,) without delays, else the stacked history
-        [y_k, y_{k-1}, …, y_{k-d}] (n, p(d+1)), newest first.
+        [y_k, y_{k-1}, …, y_{k-d}] (n, p(d+1)), newest first; for a state-inclusive network
+        ζ = [y_k, …, y_{k-d}, u_{k-1}, …, u_{k-d}] (n, p(d+1) + m d), and z = [ζ scaled; φ].
         """
         net = self._require_built()
         y = as_array(Y, "Y", ndim=(1, 2))
         one = y.ndim == 1
         y2 = np.atleast_2d(y)
-        width = self.n_outputs * (self.n_delays + 1)
+        width = self._input_width()
         if y2.shape[1] != width:
-            raise ValueError(f"Y: expected {width} columns (p·(n_delays+1)), got shape {y.shape}")
+            what = "p·(n_delays+1) + m·n_delays" if self.state_inclusive else "p·(n_delays+1)"
+            raise ValueError(f"Y: expected {width} columns ({what}), got shape {y.shape}")
         z = net.encode(np.ascontiguousarray(self._scale_stacked(y2)))
         return z[0] if one else z
 
     def decode(self, Z) -> np.ndarray:
-        """ψ⁻¹(z) → physical encoder-input space (y, or the stacked history); Z (n, N) or (N,)."""
+        """ψ⁻¹(z) → physical encoder-input space (y, or the stacked history; y only for a
+        state-inclusive network); Z (n, N) or (N,)."""
         net = self._require_built()
         z = as_array(Z, "Z", ndim=(1, 2))
         one = z.ndim == 1
@@ -565,19 +808,26 @@ class DeepKoopman:
         x = net.decode(np.ascontiguousarray(z2))
         p = self.n_outputs
         y = np.concatenate([self.y_scaler.inverse_transform(x[:, j * p:(j + 1) * p])
-                            for j in range(self.n_delays + 1)], axis=1)
+                            for j in range(x.shape[1] // p)], axis=1)
         return y[0] if one else y
 
     def predict(self, Y, U) -> np.ndarray:
         """One-step predictions of y_{k+1} for rows Y (n, p) and U (n, m) → (n, p).
 
-        With delays, Y rows are stacked histories (n, p(d+1)) as in :meth:`encode`.
+        With delays, Y rows are stacked histories (n, p(d+1)) as in :meth:`encode`
+        (state-inclusive: the rows of ζ, (n, p(d+1) + m d)).
         """
         y = as_array(Y, "Y", ndim=2)
         u = as_array(U, "U", ndim=2)
         if y.shape[0] != u.shape[0]:
             raise ValueError(f"Y/U: need the same number of rows, got {y.shape[0]} and {u.shape[0]}")
         d, p = self.n_delays, self.n_outputs
+        if self.state_inclusive:
+            net = self._require_built()
+            z0 = self.encode(y)  # validates the width
+            us = self.u_scaler.transform(u) if self.n_inputs else u
+            Z = net.rollout_latent(np.atleast_2d(z0), np.ascontiguousarray(us[:, None, :]))
+            return self.y_scaler.inverse_transform(net.decode(np.ascontiguousarray(Z[:, 1])))
         if d:
             if y.shape[1] != p * (d + 1):
                 raise ValueError(f"Y: expected {p * (d + 1)} columns (p·(n_delays+1)), got shape {y.shape}")
@@ -596,10 +846,12 @@ class DeepKoopman:
             Map latents back through the decoder ψ⁻¹ (the predictor), through the
             least-squares linear map ``C_`` (``to_linear_model("lstsq")``), or roll out the
             state-inclusive refitted model (``to_linear_model("state")``, y = first p of z).
+            A state-inclusive network: "decoder" is ŷ = z[:p] + r(φ), "linear" the exact
+            linear export ŷ = z[:p] (``to_linear_model()``); "state" does not apply.
 
         u_past : (n_delays, m) or (n_traj, n_delays, m), optional
-            Physical inputs before the current sample, oldest first; only ``output="state"``
-            with delays uses them (its lift contains u_{k-1}, …, u_{k-d}).
+            Physical inputs before the current sample, oldest first; ``output="state"`` and
+            state-inclusive networks with delays use them (ζ contains u_{k-1}, …, u_{k-d}).
 
         Returns
         -------
@@ -608,6 +860,9 @@ class DeepKoopman:
         net = self._require_built()
         if output not in ("decoder", "linear", "state"):
             raise ValueError(f"output: expected 'decoder', 'linear' or 'state', got {output!r}")
+        if output == "state" and self.state_inclusive:
+            raise ValueError("output='state' is the refitted map of a thesis network; a "
+                             "state-inclusive network's linear rollout is output='linear'")
         if output == "state" and self.state_map_ is None:
             raise ValueError("output='state' needs the state-inclusive map; call fit first")
         d, p = self.n_delays, self.n_outputs
@@ -627,6 +882,12 @@ class DeepKoopman:
         us = np.ascontiguousarray(self.u_scaler.transform(u3)) if self.n_inputs else np.zeros(u3.shape)
         if output == "state":
             ys = self._simulate_state(self.y_scaler.transform(y3), us, u_past)
+        elif self.state_inclusive:
+            x0 = self._zeta0(self.y_scaler.transform(y3), u_past)
+            Z = net.rollout_latent(net.encode(x0), us)
+            nb, T1, N = Z.shape
+            Z2 = Z.reshape(nb * T1, N)
+            ys = net.decode(Z2) if output == "decoder" else Z2[:, :p]
         else:
             x0 = self.y_scaler.transform(y3[:, ::-1]).reshape(y3.shape[0], -1)  # newest first
             z0 = net.encode(np.ascontiguousarray(x0))
@@ -641,6 +902,27 @@ class DeepKoopman:
         out = self.y_scaler.inverse_transform(ys).reshape(u3.shape[0], u3.shape[1] + 1, self.n_outputs)
         return out[0] if single else out
 
+    def _past_inputs(self, u_past, nb):
+        """Scaled past inputs (nb, d·m) newest first, from physical (d, m) / (nb, d, m)."""
+        d, m = self.n_delays, self.n_inputs
+        if u_past is None:
+            raise ValueError("u_past: needed with n_delays > 0, the d inputs before the current "
+                             "sample (oldest first)")
+        up = as_array(u_past, "u_past", ndim=(2, 3))
+        up3 = up[None] if up.ndim == 2 else up
+        if up3.shape != (nb, d, m):
+            raise ValueError(f"u_past: expected shape ({nb}, {d}, {m}) (or ({d}, {m})), got {up.shape}")
+        return self.u_scaler.transform(up3)[:, ::-1].reshape(nb, -1)
+
+    def _zeta0(self, y3s, u_past):
+        """Scaled network input ζ_0 (nb, width) of a state-inclusive network from scaled
+        histories y3s (nb, d+1, p, oldest first) and physical past inputs."""
+        nb = y3s.shape[0]
+        parts = [y3s[:, ::-1].reshape(nb, -1)]
+        if self.n_delays and self.n_inputs:
+            parts.append(self._past_inputs(u_past, nb))
+        return np.ascontiguousarray(np.concatenate(parts, axis=1))
+
     def _simulate_state(self, y3s, us, u_past):
         """Rollout of the state-inclusive model from scaled histories y3s (nb, d+1, p, oldest
         first) and scaled inputs us (nb, T, m) → scaled outputs (nb·(T+1), p)."""
@@ -650,14 +932,7 @@ class DeepKoopman:
         x0 = np.ascontiguousarray(y3s[:, ::-1].reshape(nb, -1))
         parts = [x0]
         if d and m:
-            if u_past is None:
-                raise ValueError("output='state' with n_delays > 0 needs u_past, the d inputs "
-                                 "before the current sample (oldest first)")
-            up = as_array(u_past, "u_past", ndim=(2, 3))
-            up3 = up[None] if up.ndim == 2 else up
-            if up3.shape != (nb, d, m):
-                raise ValueError(f"u_past: expected shape ({nb}, {d}, {m}) (or ({d}, {m})), got {up.shape}")
-            parts.append(self.u_scaler.transform(up3)[:, ::-1].reshape(nb, -1))
+            parts.append(self._past_inputs(u_past, nb))
         parts += [np.ones((nb, 1)), self._net.encode(x0)]
         z = np.concatenate(parts, axis=1)
         out = np.empty((nb, T + 1, p))
@@ -678,8 +953,13 @@ class DeepKoopman:
             ``z = [x; u_{k-1..k-d}; 1; ψ(x)]``, A and B refitted by least squares, and
             ``C = [I_p 0]`` an exact selection (module docstring). Both lifts are picklable
             :class:`EncoderLift` objects evaluating on a (n_delays + 1, p) scaled history.
+            A state-inclusive network ignores it: its export is exact, ``z = [ζ; 1; φ(ζ)]``,
+            ``A = [[K_ζζ, c_ζ, K_ζφ], [0, 1, 0], [K_φζ, c_φ, K_φφ]]``, ``B = [B_ζ; 0; B_φ]``,
+            ``C = [I_p 0]`` (its rollout is ``simulate(output="linear")``).
         """
         net = self._require_built()
+        if self.state_inclusive:
+            return self._exact_linear_model()
         if output_map is None:
             output_map = self.config.get("output_map", "lstsq")
         if output_map not in ("lstsq", "state"):
@@ -699,6 +979,24 @@ class DeepKoopman:
         lift = EncoderLift(self.config, net.get_parameters(), self.n_outputs, self.n_inputs,
                            state_inclusive=True)
         return LinearModel(A, B, C, y_scaler=self.y_scaler, u_scaler=self.u_scaler, lift=lift,
+                           n_delays=self.n_delays, info=info)
+
+    def _exact_linear_model(self) -> LinearModel:
+        w = self.get_weights()
+        K, B, c = w["K"], w["B"], w["koopman.bias"]
+        P, N = self._input_width(), K.shape[0]
+        order = np.r_[0:P, N, P:N]  # z_lm = [ζ; 1; φ] from [ζ; φ; 1]
+        A_ext = np.zeros((N + 1, N + 1))
+        A_ext[:N, :N], A_ext[:N, N], A_ext[N, N] = K, c, 1.0
+        A = A_ext[np.ix_(order, order)]
+        B_lm = np.vstack([B, np.zeros((1, B.shape[1]))])[order]
+        C = np.zeros((self.n_outputs, N + 1))
+        C[:, :self.n_outputs] = np.eye(self.n_outputs)
+        lift = EncoderLift(self.config, self._net.get_parameters(), self.n_outputs, self.n_inputs)
+        info = {"source": "DeepKoopman", "output_map": "exact", "epochs": self.epochs_done,
+                "config": dict(self.config)}
+        return LinearModel(np.ascontiguousarray(A), np.ascontiguousarray(B_lm), C,
+                           y_scaler=self.y_scaler, u_scaler=self.u_scaler, lift=lift,
                            n_delays=self.n_delays, info=info)
 
     # ------------------------------------------------------------------ weights & state
@@ -776,8 +1074,9 @@ class DeepKoopman:
             if str(f["format"]) != _FORMAT:
                 raise ValueError(f"{path}: not a DeepKoopman file (format {str(f['format'])!r})")
             config = json.loads(str(f["config"]))
-            for key in ("encoder", "decoder", "activation", "dtype", "n_steps", "n_delays"):
-                if key in self.config and config[key] != self.config[key]:
+            for key in ("encoder", "decoder", "activation", "dtype", "n_steps", "n_delays",
+                         "state_inclusive"):
+                if key in self.config and config.get(key) != self.config[key]:
                     raise ValueError(
                         f"{path}: checkpoint {key} = {config[key]!r} differs from this model's "
                         f"{self.config[key]!r}")
@@ -810,6 +1109,7 @@ class DeepKoopman:
         model.C_ = None
         model.state_map_ = None
         model.history_ = []
+        model.best_ = model.initial_validation_ = model.warm_start_info_ = None
         model._load_state(path)
         return model
 

@@ -14,16 +14,20 @@ void Architecture::validate() const {
   require(n_outputs >= 1, "n_outputs: must be >= 1 (number of output channels p)");
   require(n_inputs >= 0, "n_inputs: must be >= 0");
   require(!encoder.empty(), "encoder: needs at least one layer width (the last is the latent size)");
-  require(!decoder.empty(),
+  require(!decoder.empty() || state_inclusive,
           "decoder: needs at least one width (the first is the latent size, as encoder[-1])");
   for (Index w : encoder) require(w >= 1, "encoder: layer widths must be >= 1");
   for (Index w : decoder) require(w >= 1, "decoder: layer widths must be >= 1");
-  if (encoder.back() != decoder.front()) {
+  if (!decoder.empty() && encoder.back() != decoder.front()) {
     std::ostringstream os;
     os << "decoder: input width decoder[0] = " << decoder.front()
        << " must equal the encoder output width encoder[-1] = " << encoder.back();
     throw InvalidArgument(os.str());
   }
+  require(n_decoded >= 0 && n_decoded <= n_outputs,
+          "n_decoded: must be in [0, n_outputs] (0 = decode all network inputs)");
+  require(n_decoded == 0 || state_inclusive,
+          "n_decoded: only a state-inclusive network decodes a leading part of its input");
 }
 
 namespace {
@@ -62,12 +66,15 @@ KoopmanAutoencoder<S>::KoopmanAutoencoder(Architecture arch, std::uint64_t seed)
   };
   std::vector<Index> enc_dims{arch_.n_outputs};
   enc_dims.insert(enc_dims.end(), arch_.encoder.begin(), arch_.encoder.end());
-  std::vector<Index> dec_dims(arch_.decoder.begin(), arch_.decoder.end());
-  dec_dims.push_back(arch_.n_outputs);
   add_mlp("encoder", enc_dims, encoder_);
   k_offset_ = add_block("K", latent(), latent(), true);
   b_offset_ = add_block("B", latent(), arch_.n_inputs, true);
-  add_mlp("decoder", dec_dims, decoder_);
+  if (arch_.state_inclusive) c_offset_ = add_block("koopman.bias", latent(), 1, false);
+  if (arch_.has_decoder_mlp()) {
+    std::vector<Index> dec_dims(arch_.decoder.begin(), arch_.decoder.end());
+    dec_dims.push_back(arch_.decoded());
+    add_mlp("decoder", dec_dims, decoder_);
+  }
 
   theta_.resize(offset);
   std::mt19937_64 rng(seed);
@@ -84,6 +91,16 @@ KoopmanAutoencoder<S>::KoopmanAutoencoder(Architecture arch, std::uint64_t seed)
   for (Index i = 0; i < latent() * arch_.n_inputs; ++i)
     theta_[b_offset_ + i] = uniform<S>(rng, bound);
   init_mlp(decoder_);
+  if (arch_.state_inclusive) {
+    // c = 0 and a zero last decoder layer: ŷ = x̂[0:p] exactly until training moves them
+    // (the residual's hidden layers keep their random draws, so its gradient is not zero).
+    theta_.segment(c_offset_, latent()).setZero();
+    if (!decoder_.empty()) {
+      const DenseLayer& L = decoder_.back();
+      theta_.segment(L.w_offset, L.out * L.in).setZero();
+      theta_.segment(L.b_offset, L.out).setZero();
+    }
+  }
 }
 
 template <class S>
@@ -103,15 +120,27 @@ MatT<S> KoopmanAutoencoder<S>::encode(const Mat& Y) const {
   require(Y.rows() == arch_.n_outputs, "Y: number of output channels does not match the network");
   std::vector<Mat> acts;
   mlp_forward(theta_, encoder_, Y, acts);
-  return std::move(acts.back());
+  if (!arch_.state_inclusive) return std::move(acts.back());
+  Mat Z(latent(), Y.cols());
+  Z.topRows(arch_.n_outputs) = Y;
+  Z.bottomRows(arch_.features()) = acts.back();
+  return Z;
 }
 
 template <class S>
 MatT<S> KoopmanAutoencoder<S>::decode(const Mat& Z) const {
   require(Z.rows() == latent(), "Z: latent width does not match the network");
   std::vector<Mat> acts;
-  mlp_forward(theta_, decoder_, Z, acts);
-  return std::move(acts.back());
+  if (!arch_.state_inclusive) {
+    mlp_forward(theta_, decoder_, Z, acts);
+    return std::move(acts.back());
+  }
+  Mat Y = Z.topRows(arch_.decoded());
+  if (!decoder_.empty()) {
+    mlp_forward(theta_, decoder_, Mat(Z.bottomRows(arch_.features())), acts);
+    Y += acts.back();
+  }
+  return Y;
 }
 
 template <class S>
@@ -129,6 +158,8 @@ MatT<S> KoopmanAutoencoder<S>::rollout_latent(const Mat& Z0, const Mat& U, Index
     for (Index b = 0; b < nb; ++b) ut.col(b) = U.col(b * T + t);
     next.noalias() = K * z;
     next.noalias() += B * ut;
+    if (c_offset_ >= 0)
+      next.colwise() += Eigen::Map<const Vec>(theta_.data() + c_offset_, latent());
     z.swap(next);
     for (Index b = 0; b < nb; ++b) out.col(b * (T + 1) + t + 1) = z.col(b);
   }

@@ -28,6 +28,8 @@ struct Trainer<S>::Workspace {
   Index begin = 0, n = 0;
   std::vector<Mat> X, Us;
   Mat enc_in, dec_in, g_dec, g_enc, g_z, g_tmp;
+  // State-inclusive only: φ rows of dec_in (the residual's input), ŷ, ∂L/∂z, ∂L/∂φ.
+  Mat res_in, D, g_lat, g_phi;
   std::vector<Mat> enc_acts, dec_acts;
   Vec grad;
   double rec = 0, pred = 0, dec_diff = 0, data_diff = 0;
@@ -72,6 +74,11 @@ typename Trainer<S>::Sums Trainer<S>::forward_all(const TrajectoryWindows<S>& da
   const auto K = model_.koopman_matrix();
   const auto B = model_.input_matrix();
   const Index m = model_.architecture().n_inputs;
+  const bool si = model_.architecture().state_inclusive;
+  const bool has_res = model_.architecture().has_decoder_mlp();
+  const Index P = model_.architecture().n_outputs, F = model_.architecture().features();
+  const Index p = model_.architecture().decoded();
+  const Index coff = model_.koopman_bias_offset();
   const auto& k = kernels::table<S>();
   pool_->run([&](int t) {
     Workspace& w = *work_[static_cast<std::size_t>(t)];
@@ -87,20 +94,36 @@ typename Trainer<S>::Sums Trainer<S>::forward_all(const TrajectoryWindows<S>& da
     mlp_forward(theta, model_.encoder_layers(), w.enc_in, w.enc_acts);
     // Decoder input blocks: [ψ(X_0) | ψ(X_1) | Z_1 | … | Z_S], c columns each.
     w.dec_in.resize(N, (S_ + 2) * c);
-    w.dec_in.leftCols(2 * c) = w.enc_acts.back();
+    if (si) {  // z = [x̂; φ(x̂)]
+      w.dec_in.topLeftCorner(P, 2 * c) = w.enc_in;
+      w.dec_in.bottomLeftCorner(F, 2 * c) = w.enc_acts.back();
+    } else {
+      w.dec_in.leftCols(2 * c) = w.enc_acts.back();
+    }
     for (int j = 1; j <= S_; ++j) {
       const Index prev = (j == 1) ? 0 : j * c;
       S* zj = w.dec_in.data() + (1 + j) * c * N;
       k.gemm(false, false, N, c, N, K.data(), N, w.dec_in.data() + prev * N, N, zj, N, false);
       k.gemm(false, false, N, c, m, B.data(), N, w.Us[j - 1].data(), m, zj, N, true);
+      if (si) Eigen::Map<Mat>(zj, N, c).colwise() += Eigen::Map<const Vec>(theta.data() + coff, N);
     }
-    mlp_forward(theta, model_.decoder_layers(), w.dec_in, w.dec_acts);
-    const Mat& D = w.dec_acts.back();
-    w.rec = static_cast<double>((D.leftCols(c) - w.X[0]).squaredNorm());
+    if (si) {  // ŷ = z[0:p] + r(φ rows)
+      w.D = w.dec_in.topRows(p);
+      if (has_res) {
+        w.res_in = w.dec_in.bottomRows(F);
+        mlp_forward(theta, model_.decoder_layers(), w.res_in, w.dec_acts);
+        w.D += w.dec_acts.back();
+      }
+    } else {
+      mlp_forward(theta, model_.decoder_layers(), w.dec_in, w.dec_acts);
+    }
+    const Mat& D = si ? w.D : w.dec_acts.back();
+    w.rec = static_cast<double>((D.leftCols(c) - w.X[0].topRows(p)).squaredNorm());
     w.dec_diff = static_cast<double>((D.middleCols(c, c) - D.leftCols(c)).squaredNorm());
-    w.data_diff = static_cast<double>((w.X[1] - w.X[0]).squaredNorm());
+    w.data_diff = static_cast<double>((w.X[1].topRows(p) - w.X[0].topRows(p)).squaredNorm());
     for (int j = 1; j <= S_; ++j)
-      w.pred += static_cast<double>((D.middleCols((1 + j) * c, c) - w.X[j]).squaredNorm());
+      w.pred += static_cast<double>(
+          (D.middleCols((1 + j) * c, c) - w.X[j].topRows(p)).squaredNorm());
   });
   Sums s;
   for (const auto& w : work_) {
@@ -114,7 +137,7 @@ typename Trainer<S>::Sums Trainer<S>::forward_all(const TrajectoryWindows<S>& da
 
 template <class S>
 LossParts Trainer<S>::combine(const Sums& s, Index n) const {
-  const double denom = static_cast<double>(n) * static_cast<double>(model_.architecture().n_outputs);
+  const double denom = static_cast<double>(n) * static_cast<double>(model_.architecture().decoded());
   LossParts L;
   L.reconstruction = s.rec / denom;
   L.prediction = s.pred / denom;
@@ -134,7 +157,7 @@ LossParts Trainer<S>::combine(const Sums& s, Index n) const {
 template <class S>
 void Trainer<S>::backward_all(const Sums& s, Index n, Vec& grad) {
   const int S_ = weights_.n_steps;
-  const Index p = model_.architecture().n_outputs;
+  const Index p = model_.architecture().decoded();
   const double denom = static_cast<double>(n) * static_cast<double>(p);
   const double diff = s.dec_diff / denom - s.data_diff / denom;
   const double sgn = diff > 0 ? 1.0 : (diff < 0 ? -1.0 : 0.0);  // d|x|/dx, 0 at 0 as torch
@@ -145,35 +168,59 @@ void Trainer<S>::backward_all(const Sums& s, Index n, Vec& grad) {
   const auto K = model_.koopman_matrix();
   const Index np = model_.n_parameters();
   const Index koff = model_.koopman_offset(), boff = model_.input_offset();
+  const Index coff = model_.koopman_bias_offset();
   const Index N = model_.latent(), m = model_.architecture().n_inputs;
+  const bool si = model_.architecture().state_inclusive;
+  const bool has_res = model_.architecture().has_decoder_mlp();
+  const Index P = model_.architecture().n_outputs, F = model_.architecture().features();
   const auto& k = kernels::table<S>();
   pool_->run([&](int t) {
     Workspace& w = *work_[static_cast<std::size_t>(t)];
     w.grad.setZero(np);
     if (w.n == 0) return;
     const Index c = w.n;
-    const Mat& D = w.dec_acts.back();
+    const Mat& D = si ? w.D : w.dec_acts.back();
     // ∂L/∂(decoder output), block by block (same layout as dec_in).
     w.g_dec.resize(p, (S_ + 2) * c);
-    w.g_dec.leftCols(c) = c_rec * (D.leftCols(c) - w.X[0]) - c_met * (D.middleCols(c, c) - D.leftCols(c));
+    w.g_dec.leftCols(c) = c_rec * (D.leftCols(c) - w.X[0].topRows(p)) -
+                          c_met * (D.middleCols(c, c) - D.leftCols(c));
     w.g_dec.middleCols(c, c) = c_met * (D.middleCols(c, c) - D.leftCols(c));
     for (int j = 1; j <= S_; ++j)
-      w.g_dec.middleCols((1 + j) * c, c) = c_pred * (D.middleCols((1 + j) * c, c) - w.X[j]);
-    mlp_backward(theta, model_.decoder_layers(), w.dec_acts, w.g_dec, w.grad, true);
-    // Reverse recursion through Z_j = K Z_{j-1} + B U_{j-1}; w.g_dec now holds ∂L/∂dec_in.
+      w.g_dec.middleCols((1 + j) * c, c) =
+          c_pred * (D.middleCols((1 + j) * c, c) - w.X[j].topRows(p));
+    if (si) {  // ∂L/∂z: the selection passes g to the first p rows, the residual to the φ rows
+      w.g_lat.setZero(N, (S_ + 2) * c);
+      w.g_lat.topRows(p) = w.g_dec;
+      if (has_res) {
+        mlp_backward(theta, model_.decoder_layers(), w.dec_acts, w.g_dec, w.grad, true);
+        w.g_lat.bottomRows(F) = w.g_dec;
+      }
+    } else {
+      mlp_backward(theta, model_.decoder_layers(), w.dec_acts, w.g_dec, w.grad, true);
+    }
+    const Mat& G = si ? w.g_lat : w.g_dec;  // ∂L/∂dec_in
+    // Reverse recursion through Z_j = K Z_{j-1} + B U_{j-1} (+ c).
     Eigen::Map<Mat> gK(w.grad.data() + koff, N, N);
     Eigen::Map<Mat> gB(w.grad.data() + boff, N, m);
-    w.g_z = w.g_dec.middleCols((1 + S_) * c, c);
+    w.g_z = G.middleCols((1 + S_) * c, c);
     for (int j = S_; j >= 1; --j) {
       const Index prev = (j == 1) ? 0 : j * c;
       k.gemm(false, true, N, N, c, w.g_z.data(), N, w.dec_in.data() + prev * N, N, gK.data(), N,
              true);  // ∂K += g Z_{j-1}ᵀ
       k.gemm(false, true, N, m, c, w.g_z.data(), N, w.Us[j - 1].data(), m, gB.data(), N,
              true);  // ∂B += g U_{j-1}ᵀ
-      w.g_tmp = w.g_dec.middleCols(prev, c);
+      if (si) k.add_row_sums(w.g_z.data(), N, c, N, w.grad.data() + coff);  // ∂c += g 1
+      w.g_tmp = G.middleCols(prev, c);
       k.gemm(true, false, N, c, N, K.data(), N, w.g_z.data(), N, w.g_tmp.data(), N,
              true);  // ∂Z_{j-1} = direct + Kᵀ g
       w.g_z.swap(w.g_tmp);
+    }
+    if (si) {  // only the φ rows of z depend on parameters (the x̂ rows are data)
+      w.g_phi.resize(F, 2 * c);
+      w.g_phi.leftCols(c) = w.g_z.bottomRows(F);
+      w.g_phi.rightCols(c) = G.block(P, c, F, c);
+      mlp_backward(theta, model_.encoder_layers(), w.enc_acts, w.g_phi, w.grad, false);
+      return;
     }
     w.g_enc.resize(N, 2 * c);
     w.g_enc.leftCols(c) = w.g_z;
@@ -311,6 +358,11 @@ std::vector<EpochReport> Trainer<S>::fit(const TrajectoryWindows<S>& data, const
   require(std::isfinite(opt.koopman_max_norm) && opt.koopman_max_norm >= 0,
           "koopman_max_norm: must be finite and >= 0 (0 = no constraint)");
   const Index np = model_.n_parameters();
+  require(opt.gradient_mask.empty() || static_cast<Index>(opt.gradient_mask.size()) == np,
+          "gradient_mask: needs one entry per parameter (or none)");
+  Vec mask;
+  if (!opt.gradient_mask.empty())
+    mask = Eigen::Map<const Eigen::VectorXd>(opt.gradient_mask.data(), np).template cast<S>();
   if (adam.m.size() != np || adam.v.size() != np) adam.reset(np);
   const Index total = data.size();
   const long n_batches = static_cast<long>((total + opt.batch_size - 1) / opt.batch_size);
@@ -344,6 +396,7 @@ std::vector<EpochReport> Trainer<S>::fit(const TrajectoryWindows<S>& data, const
              << " (last good state); lower lr or rescale the data";
           throw TrainingDiverged(os.str(), e, b);
         }
+        if (mask.size()) grad.array() *= mask.array();
         adam.update(model_.parameters(), grad, opt.adam);
         if (opt.koopman_max_norm > 0)
           project_spectral_norm(model_.parameters().data() + model_.koopman_offset(),

@@ -5,6 +5,18 @@
 //   Koopman  : z⁺ = K z + B u, u ∈ R^m   one linear layer without bias
 //   decoder ψ⁻¹: z → y                   dense layers, hidden activation f, linear last layer
 //
+// State-inclusive variant (Architecture::state_inclusive, issue 8 "accuracy"): the lifted state
+// carries the network input x̂ itself,
+//
+//   z = [x̂; φ(x̂)] ∈ R^{n_outputs + N}      φ = the encoder MLP (N = encoder.back())
+//   z⁺ = K z + B u + c                      c: a Koopman bias (the "1" of an EDMD dictionary)
+//   ŷ = z[0:p] + r(z[n_outputs:])           p = n_decoded leading rows of x̂ (the outputs y);
+//                                          r = the decoder MLP (optional, last layer zero-
+//                                          initialised) acting on the φ block only
+//
+// so the physical outputs are an exact linear selection of z, reconstruction is exact while
+// r = 0, and K, B, c can be initialised from an EDMD fit of x̂ (the Python layer does).
+//
 // All parameters live in one contiguous vector θ (so Adam and gradient reductions are single
 // vector operations); `layout()` names the blocks. Matrices inside θ are column-major, a dense
 // layer's weight W is (out × in) and computes a = f(W x + b). Batches are matrices with one
@@ -28,17 +40,31 @@ template <class S> using VecT = Eigen::Matrix<S, Eigen::Dynamic, 1>;
 /// decoder: widths of the decoder layers before the output (first must equal N). The thesis
 /// arm network is p = 18, encoder {72, 72, 72, 48}, decoder {48, 72, 72, 72}: four dense layers
 /// each way (18→72→72→72→48 and 48→72→72→72→18).
+/// n_outputs is the width of the network input x̂ (the encoder's input).
+/// state_inclusive (see the file comment): z = [x̂; φ(x̂)], a Koopman bias c, and the decoder
+/// outputs the first n_decoded rows of x̂ (0 = all n_outputs); `decoder` may then be empty
+/// (ŷ is the pure selection, no residual MLP).
 struct Architecture {
   Index n_outputs = 0;
   Index n_inputs = 0;
   std::vector<Index> encoder;
   std::vector<Index> decoder;
   Activation activation = Activation::Elu;
+  bool state_inclusive = false;
+  Index n_decoded = 0;
 
   /// Throws InvalidArgument naming the offending field (empty lists, widths < 1,
-  /// encoder output width != decoder input width, n_outputs < 1, n_inputs < 0).
+  /// encoder output width != decoder input width, n_outputs < 1, n_inputs < 0,
+  /// n_decoded outside [0, n_outputs] or set without state_inclusive).
   void validate() const;
-  Index latent() const { return encoder.back(); }
+  /// Width N_z of the lifted state z (encoder.back(), plus n_outputs if state-inclusive).
+  Index latent() const { return state_inclusive ? n_outputs + encoder.back() : encoder.back(); }
+  /// Width of the encoder MLP's output φ (= latent() unless state-inclusive).
+  Index features() const { return encoder.back(); }
+  /// Rows of the decoder output ŷ (the loss targets are the first decoded() rows of x̂).
+  Index decoded() const { return state_inclusive && n_decoded > 0 ? n_decoded : n_outputs; }
+  /// Whether the decoder has an MLP (always, except a state-inclusive network without residual).
+  bool has_decoder_mlp() const { return !decoder.empty(); }
 };
 
 /// One named block of θ: a (rows × cols) column-major matrix starting at `offset`.
@@ -64,6 +90,8 @@ class KoopmanAutoencoder {
 
   /// Weights and biases ~ U(-1/√fan_in, 1/√fan_in) (torch.nn.Linear's default), K = I,
   /// B ~ U(-1/√N, 1/√N), drawn from a 64-bit Mersenne twister seeded with `seed`.
+  /// State-inclusive: additionally the Koopman bias c = 0 and the decoder MLP's last layer
+  /// (weight and bias) = 0, so ŷ starts as the exact selection of x̂'s first rows.
   KoopmanAutoencoder(Architecture arch, std::uint64_t seed);
 
   const Architecture& architecture() const { return arch_; }
@@ -83,13 +111,15 @@ class KoopmanAutoencoder {
   }
   Index koopman_offset() const { return k_offset_; }
   Index input_offset() const { return b_offset_; }
+  /// Offset of the Koopman bias c (latent entries) in θ; -1 unless state-inclusive.
+  Index koopman_bias_offset() const { return c_offset_; }
   Index latent() const { return arch_.latent(); }
 
-  /// ψ(Y): Y (p × n) → Z (N × n).
+  /// ψ(Y): Y (n_outputs × n) → Z (N_z × n); state-inclusive: Z = [Y; φ(Y)].
   Mat encode(const Mat& Y) const;
-  /// ψ⁻¹(Z): Z (N × n) → Y (p × n).
+  /// ψ⁻¹(Z): Z (N_z × n) → Ŷ (decoded() × n).
   Mat decode(const Mat& Z) const;
-  /// Latent rollout z_{t+1} = K z_t + B u_t of n_traj trajectories.
+  /// Latent rollout z_{t+1} = K z_t + B u_t (+ c if state-inclusive) of n_traj trajectories.
   /// Z0 (N × n_traj); U (m × n_traj·T), column b·T + t is u_t of trajectory b.
   /// Returns (N × n_traj·(T+1)), column b·(T+1) + t is z_t of trajectory b.
   Mat rollout_latent(const Mat& Z0, const Mat& U, Index T) const;
@@ -98,7 +128,7 @@ class KoopmanAutoencoder {
   Architecture arch_;
   std::vector<ParameterBlock> layout_;
   std::vector<DenseLayer> encoder_, decoder_;
-  Index k_offset_ = 0, b_offset_ = 0;
+  Index k_offset_ = 0, b_offset_ = 0, c_offset_ = -1;
   Vec theta_;
 };
 

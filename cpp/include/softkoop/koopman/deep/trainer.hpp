@@ -57,6 +57,12 @@ struct FitOptions {
   /// rollout z⁺ = K z + B u stays bounded for bounded u at any horizon. 0 = unconstrained
   /// (the thesis). Projected Adam: the moments are not altered.
   double koopman_max_norm = 0.0;
+  /// Optional per-parameter mask (empty, or one entry per element of θ, 1 = trained, 0 =
+  /// fixed): the gradient is multiplied by it before the Adam step, so fixed parameters keep
+  /// their values exactly (zero moments give a zero step). Used to keep the exact delay-shift
+  /// rows of a state-inclusive network's K, B, c (as structured EDMD does). loss_and_grad
+  /// still returns the full gradient.
+  std::vector<double> gradient_mask;
 };
 
 /// Project the (N × N) column-major matrix at K onto {‖K‖₂ <= bound} in place by clipping its
