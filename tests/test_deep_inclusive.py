@@ -242,3 +242,26 @@ def test_bad_input():
         _core.deep.Network64(3, 1, [4], [4], "elu", 3.0, 0.4, 0.0, 1, 0, 1, True, 5)
     with pytest.raises(ValueError, match="n_decoded"):
         _core.deep.Network64(3, 1, [4], [4], "elu", 3.0, 0.4, 0.0, 1, 0, 1, False, 2)
+
+
+@pytest.mark.parametrize("train_linear", [False, True])
+def test_fixed_rows_stay_exact_during_training(train_linear):
+    Y, U = duffing(6, 40, 6)
+    model = DeepKoopman([8, 6], [6, 8], n_steps=3, n_delays=2, seed=0, lr=1e-3, weight_decay=1e-3,
+                        state_inclusive=True, warm_start="edmd", train_linear_block=train_linear)
+    model.fit(Y, U, epochs=0)
+    w0 = model.get_weights()
+    net = model._net
+    net.fit(model._windows(Y, U), 2, 32, 0, 1e-3, 0.9, 0.999, 1e-8, None, None, 0.0, model._gradient_mask())
+    w1 = model.get_weights()
+    # ζ = [y_k (0:2), y_{k-1} (2:4), y_{k-2} (4:6), u_{k-1} (6), u_{k-2} (7)]; rows 2..7 of ζ⁺:
+    p, P = 2, 8
+    shift = np.zeros((P - p, w0["K"].shape[1]))
+    shift[0:2, 0:2] = shift[2:4, 2:4] = np.eye(2)  # y_k, y_{k-1} move one block down
+    shift[5, 6] = 1.0  # u_{k-1} moves to the u_{k-2} slot; the u_{k-1} slot of ζ⁺ is u_k (B)
+    assert np.array_equal(w1["K"][p:P], shift)
+    assert np.array_equal(w1["B"][p:P], np.array([[0.0], [0.0], [0.0], [0.0], [1.0], [0.0]]))
+    assert not w1["koopman.bias"][p:P].any()
+    frozen = np.array_equal(w1["K"][:P, :P], w0["K"][:P, :P]) and np.array_equal(w1["B"][:P], w0["B"][:P])
+    assert frozen != train_linear
+    assert not np.array_equal(w1["K"][:p, P:], w0["K"][:p, P:])  # the couplings K_yφ are trained
