@@ -251,8 +251,7 @@ def test_fixed_rows_stay_exact_during_training(train_linear):
                         state_inclusive=True, warm_start="edmd", train_linear_block=train_linear)
     model.fit(Y, U, epochs=0)
     w0 = model.get_weights()
-    net = model._net
-    net.fit(model._windows(Y, U), 2, 32, 0, 1e-3, 0.9, 0.999, 1e-8, None, None, 0.0, model._gradient_mask())
+    model.fit(Y, U, epochs=2, batch_size=32)  # a fresh fit: the same warm start, then Adam
     w1 = model.get_weights()
     # ζ = [y_k (0:2), y_{k-1} (2:4), y_{k-2} (4:6), u_{k-1} (6), u_{k-2} (7)]; rows 2..7 of ζ⁺:
     p, P = 2, 8
