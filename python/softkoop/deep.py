@@ -256,7 +256,8 @@ class DeepKoopman:
     state_inclusive : bool
         Network with ``z = [ζ; φ(ζ)]``, a Koopman bias and the decoder ``ŷ = z[:p] + r(φ)``
         (module docstring); ``decoder`` may then be None (no residual MLP r). False (default):
-        the thesis network.
+        the thesis network. ``koopman_max_norm`` would project the whole K, the EDMD block
+        included (whose norm is usually > 1), so it is not meant to be combined with it.
     warm_start : {None, "edmd"}
         State-inclusive only: initialise K, B, c from the least-squares EDMD fit of ζ on the
         training data at the start of :meth:`fit` (module docstring).
