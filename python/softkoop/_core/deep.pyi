@@ -28,8 +28,10 @@ class Network64:
     """
     Deep Koopman autoencoder with control; parameters in one flat vector.
     """
-    def __init__(self, n_outputs: typing.SupportsInt | typing.SupportsIndex, n_inputs: typing.SupportsInt | typing.SupportsIndex, encoder: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex], decoder: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex], activation: str, lambda1: typing.SupportsFloat | typing.SupportsIndex, lambda2: typing.SupportsFloat | typing.SupportsIndex, weight_decay: typing.SupportsFloat | typing.SupportsIndex, n_steps: typing.SupportsInt | typing.SupportsIndex, seed: typing.SupportsInt | typing.SupportsIndex, threads: typing.SupportsInt | typing.SupportsIndex) -> None:
-        ...
+    def __init__(self, n_outputs: typing.SupportsInt | typing.SupportsIndex, n_inputs: typing.SupportsInt | typing.SupportsIndex, encoder: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex], decoder: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex], activation: str, lambda1: typing.SupportsFloat | typing.SupportsIndex, lambda2: typing.SupportsFloat | typing.SupportsIndex, weight_decay: typing.SupportsFloat | typing.SupportsIndex, n_steps: typing.SupportsInt | typing.SupportsIndex, seed: typing.SupportsInt | typing.SupportsIndex, threads: typing.SupportsInt | typing.SupportsIndex, state_inclusive: bool = False, n_decoded: typing.SupportsInt | typing.SupportsIndex = 0) -> None:
+        """
+        state_inclusive: z = [x; phi(x)], Koopman bias, decoder = first n_decoded rows of x plus the decoder MLP of phi (autoencoder.hpp).
+        """
     def decode(self, Z: numpy.ndarray) -> numpy.typing.NDArray[numpy.float64]:
         """
         psi^-1(Z): (n, N) -> (n, p).
@@ -40,7 +42,7 @@ class Network64:
         """
     def evaluate(self, data: Windows64, chunk: typing.SupportsInt | typing.SupportsIndex = 4096) -> dict:
         ...
-    def fit(self, data: Windows64, epochs: typing.SupportsInt | typing.SupportsIndex, batch_size: typing.SupportsInt | typing.SupportsIndex, seed: typing.SupportsInt | typing.SupportsIndex, lr: typing.SupportsFloat | typing.SupportsIndex, beta1: typing.SupportsFloat | typing.SupportsIndex, beta2: typing.SupportsFloat | typing.SupportsIndex, eps: typing.SupportsFloat | typing.SupportsIndex, on_epoch: typing.Any = None, on_batch: typing.Any = None, koopman_max_norm: typing.SupportsFloat | typing.SupportsIndex = 0.0) -> list:
+    def fit(self, data: Windows64, epochs: typing.SupportsInt | typing.SupportsIndex, batch_size: typing.SupportsInt | typing.SupportsIndex, seed: typing.SupportsInt | typing.SupportsIndex, lr: typing.SupportsFloat | typing.SupportsIndex, beta1: typing.SupportsFloat | typing.SupportsIndex, beta2: typing.SupportsFloat | typing.SupportsIndex, eps: typing.SupportsFloat | typing.SupportsIndex, on_epoch: typing.Any = None, on_batch: typing.Any = None, koopman_max_norm: typing.SupportsFloat | typing.SupportsIndex = 0.0, gradient_mask: collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex] | None = None) -> list:
         """
         Minibatch Adam until `epochs` epochs are done in total (GIL released).
         """
@@ -75,7 +77,13 @@ class Network64:
         List of (name, rows, cols, offset, decayed); blocks are column-major in the vector.
         """
     @property
+    def n_decoded(self) -> int:
+        ...
+    @property
     def n_parameters(self) -> int:
+        ...
+    @property
+    def state_inclusive(self) -> bool:
         ...
     @property
     def threads(self) -> int:
@@ -97,8 +105,10 @@ class Network32:
     """
     Deep Koopman autoencoder with control; parameters in one flat vector.
     """
-    def __init__(self, n_outputs: typing.SupportsInt | typing.SupportsIndex, n_inputs: typing.SupportsInt | typing.SupportsIndex, encoder: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex], decoder: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex], activation: str, lambda1: typing.SupportsFloat | typing.SupportsIndex, lambda2: typing.SupportsFloat | typing.SupportsIndex, weight_decay: typing.SupportsFloat | typing.SupportsIndex, n_steps: typing.SupportsInt | typing.SupportsIndex, seed: typing.SupportsInt | typing.SupportsIndex, threads: typing.SupportsInt | typing.SupportsIndex) -> None:
-        ...
+    def __init__(self, n_outputs: typing.SupportsInt | typing.SupportsIndex, n_inputs: typing.SupportsInt | typing.SupportsIndex, encoder: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex], decoder: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex], activation: str, lambda1: typing.SupportsFloat | typing.SupportsIndex, lambda2: typing.SupportsFloat | typing.SupportsIndex, weight_decay: typing.SupportsFloat | typing.SupportsIndex, n_steps: typing.SupportsInt | typing.SupportsIndex, seed: typing.SupportsInt | typing.SupportsIndex, threads: typing.SupportsInt | typing.SupportsIndex, state_inclusive: bool = False, n_decoded: typing.SupportsInt | typing.SupportsIndex = 0) -> None:
+        """
+        state_inclusive: z = [x; phi(x)], Koopman bias, decoder = first n_decoded rows of x plus the decoder MLP of phi (autoencoder.hpp).
+        """
     def decode(self, Z: numpy.ndarray) -> numpy.typing.NDArray[numpy.float64]:
         """
         psi^-1(Z): (n, N) -> (n, p).
@@ -109,7 +119,7 @@ class Network32:
         """
     def evaluate(self, data: Windows32, chunk: typing.SupportsInt | typing.SupportsIndex = 4096) -> dict:
         ...
-    def fit(self, data: Windows32, epochs: typing.SupportsInt | typing.SupportsIndex, batch_size: typing.SupportsInt | typing.SupportsIndex, seed: typing.SupportsInt | typing.SupportsIndex, lr: typing.SupportsFloat | typing.SupportsIndex, beta1: typing.SupportsFloat | typing.SupportsIndex, beta2: typing.SupportsFloat | typing.SupportsIndex, eps: typing.SupportsFloat | typing.SupportsIndex, on_epoch: typing.Any = None, on_batch: typing.Any = None, koopman_max_norm: typing.SupportsFloat | typing.SupportsIndex = 0.0) -> list:
+    def fit(self, data: Windows32, epochs: typing.SupportsInt | typing.SupportsIndex, batch_size: typing.SupportsInt | typing.SupportsIndex, seed: typing.SupportsInt | typing.SupportsIndex, lr: typing.SupportsFloat | typing.SupportsIndex, beta1: typing.SupportsFloat | typing.SupportsIndex, beta2: typing.SupportsFloat | typing.SupportsIndex, eps: typing.SupportsFloat | typing.SupportsIndex, on_epoch: typing.Any = None, on_batch: typing.Any = None, koopman_max_norm: typing.SupportsFloat | typing.SupportsIndex = 0.0, gradient_mask: collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex] | None = None) -> list:
         """
         Minibatch Adam until `epochs` epochs are done in total (GIL released).
         """
@@ -144,7 +154,13 @@ class Network32:
         List of (name, rows, cols, offset, decayed); blocks are column-major in the vector.
         """
     @property
+    def n_decoded(self) -> int:
+        ...
+    @property
     def n_parameters(self) -> int:
+        ...
+    @property
+    def state_inclusive(self) -> bool:
         ...
     @property
     def threads(self) -> int:
