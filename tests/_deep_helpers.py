@@ -1,4 +1,4 @@
-"""Data and model builders shared by the deep Koopman tests (test_deep, test_deep_stability)."""
+"""Data, model builders and the PyTorch reference MLP shared by the deep Koopman tests."""
 import numpy as np
 
 from softkoop.deep import DeepKoopman
@@ -24,3 +24,25 @@ def small(**kw):
     args = dict(encoder=[8, 6], decoder=[6, 8], n_steps=2, activation="tanh", seed=1)
     args.update(kw)
     return DeepKoopman(args.pop("encoder"), args.pop("decoder"), **args)
+
+
+def torch_mlps(torch, weights, activation):
+    """The encoder/decoder MLPs of a weight dict (softkoop's "encoder.i.weight" names) as torch
+    autograd functions: returns (P, mlp) with P the float64 leaf tensors (tensors already in
+    ``weights`` are kept as they are) and ``mlp(prefix, x)`` applying every layer of that prefix,
+    ``activation`` between layers, none after the last; ``counts`` has the number of layers per
+    prefix (0: no such MLP)."""
+    P = {k: v if isinstance(v, torch.Tensor) else torch.tensor(v, dtype=torch.float64, requires_grad=True)
+         for k, v in weights.items()}
+    counts = {pre: sum(1 for k in P if k.startswith(pre + ".") and k.endswith(".weight"))
+              for pre in ("encoder", "decoder")}
+
+    def mlp(prefix, x):
+        n = counts[prefix]
+        for i in range(n):
+            x = x @ P[f"{prefix}.{i}.weight"].T + P[f"{prefix}.{i}.bias"]
+            if i < n - 1:
+                x = activation(x)
+        return x
+
+    return P, mlp, counts

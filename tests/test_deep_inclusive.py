@@ -38,23 +38,15 @@ def zeta_windows(Y, U, d, S):
 def torch_loss(torch, w, Y, U, cfg, p, d, activation):
     S = cfg["n_steps"]
     f = {"tanh": torch.tanh, "elu": torch.nn.functional.elu, "relu": torch.relu}[activation]
-    P = {k: torch.tensor(v, dtype=torch.float64, requires_grad=True) for k, v in w.items()}
-    n_enc = sum(1 for k in P if k.startswith("encoder.") and k.endswith(".weight"))
-    n_dec = sum(1 for k in P if k.startswith("decoder.") and k.endswith(".weight"))
-
-    def mlp(prefix, n, x):
-        for i in range(n):
-            x = x @ P[f"{prefix}.{i}.weight"].T + P[f"{prefix}.{i}.bias"]
-            if i < n - 1:
-                x = f(x)
-        return x
+    P, mlp, counts = _helpers.torch_mlps(torch, w, f)
+    n_dec = counts["decoder"]
 
     Xn, Un = zeta_windows(Y, U, d, S)
     X = [torch.tensor(x) for x in Xn]
     Uu = [torch.tensor(u) for u in Un]
     width = X[0].shape[1]
-    lift = lambda x: torch.cat([x, mlp("encoder", n_enc, x)], dim=1)
-    dec = lambda z: z[:, :p] + (mlp("decoder", n_dec, z[:, width:]) if n_dec else 0)
+    lift = lambda x: torch.cat([x, mlp("encoder", x)], dim=1)
+    dec = lambda z: z[:, :p] + (mlp("decoder", z[:, width:]) if n_dec else 0)
     mse = torch.nn.functional.mse_loss
     z = lift(X[0])
     D0, D1 = dec(z), dec(lift(X[1]))

@@ -4,12 +4,20 @@ Torch is a test extra: the module is skipped without it. The reference below is 
 independent autograd implementation of eq. 3.6–3.9 (koopman_mpc.md §3) with nn.MSELoss
 semantics; it shares only the weights with the C++ core.
 """
+import importlib.util
+import pathlib
+
 import numpy as np
 import pytest
 
 torch = pytest.importorskip("torch")
 
 from softkoop.deep import DeepKoopman  # noqa: E402
+
+_spec = importlib.util.spec_from_file_location("_deep_helpers", pathlib.Path(__file__).with_name("_deep_helpers.py"))
+_helpers = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(_helpers)
+torch_mlps = _helpers.torch_mlps
 
 ACT = {"tanh": torch.tanh, "elu": torch.nn.functional.elu, "relu": torch.relu, "identity": lambda x: x}
 
@@ -30,30 +38,20 @@ def torch_loss(w, Y, U, cfg):
     """Returns (loss, parts, params dict of leaf tensors)."""
     S = cfg["n_steps"]
     f = ACT[cfg["activation"]]
-    P = {k: v if isinstance(v, torch.Tensor) else torch.tensor(v, dtype=torch.float64, requires_grad=True)
-         for k, v in w.items()}
-    n_enc = sum(1 for k in P if k.startswith("encoder.") and k.endswith(".weight"))
-    n_dec = sum(1 for k in P if k.startswith("decoder.") and k.endswith(".weight"))
-
-    def mlp(prefix, n, x):
-        for i in range(n):
-            x = x @ P[f"{prefix}.{i}.weight"].T + P[f"{prefix}.{i}.bias"]
-            if i < n - 1:
-                x = f(x)
-        return x
+    P, mlp, _ = torch_mlps(torch, w, f)
 
     Xn, Un = windows(Y, U, S)
     X = [torch.tensor(x) for x in Xn]
     Uu = [torch.tensor(u) for u in Un]
     mse = torch.nn.functional.mse_loss
-    z = mlp("encoder", n_enc, X[0])
-    D0 = mlp("decoder", n_dec, z)
-    D1 = mlp("decoder", n_dec, mlp("encoder", n_enc, X[1]))
+    z = mlp("encoder", X[0])
+    D0 = mlp("decoder", z)
+    D1 = mlp("decoder", mlp("encoder", X[1]))
     L1 = mse(D0, X[0])
     L2 = 0
     for j in range(1, S + 1):
         z = z @ P["K"].T + Uu[j - 1] @ P["B"].T
-        L2 = L2 + mse(mlp("decoder", n_dec, z), X[j])
+        L2 = L2 + mse(mlp("decoder", z), X[j])
     L3 = torch.abs(mse(D1, D0) - mse(X[1], X[0]))
     R = 0.5 * cfg["weight_decay"] * sum((v ** 2).sum() for k, v in P.items() if not k.endswith(".bias"))
     L = L1 + cfg["lambda1"] * L2 + cfg["lambda2"] * L3 + R

@@ -8,6 +8,7 @@
 #include <stdexcept>
 
 #include "softkoop/common/errors.hpp"
+#include "deep_test_support.hpp"
 #include "softkoop/koopman/deep/trainer.hpp"
 
 using namespace softkoop::koopman::deep;
@@ -37,12 +38,6 @@ TrajectoryWindows<double> data(int n_traj, Index T, int S, unsigned seed) {
   return TrajectoryWindows<double>(Y, U, std::vector<Index>(n_traj, T), S);
 }
 
-std::vector<Index> all_ids(const TrajectoryWindows<double>& d) {
-  std::vector<Index> ids(static_cast<std::size_t>(d.size()));
-  for (Index i = 0; i < d.size(); ++i) ids[static_cast<std::size_t>(i)] = i;
-  return ids;
-}
-
 }  // namespace
 
 class GradientCheck : public ::testing::TestWithParam<std::tuple<Activation, int>> {};
@@ -56,22 +51,7 @@ TEST_P(GradientCheck, MatchesCentralDifferences) {
   w.weight_decay = 1e-2;
   w.n_steps = S;
   Trainer<double> trainer(model, w, 2);
-  auto d = data(2, 9, S, 3);
-  auto ids = all_ids(d);
-  VecT<double> g;
-  trainer.loss_and_grad(d, ids.data(), d.size(), &g);
-  ASSERT_EQ(g.size(), model.n_parameters());
-  const double h = 1e-5;
-  for (Index i = 0; i < model.n_parameters(); ++i) {
-    const double p0 = model.parameters()[i];
-    model.parameters()[i] = p0 + h;
-    const double lp = trainer.loss_and_grad(d, ids.data(), d.size(), nullptr).total;
-    model.parameters()[i] = p0 - h;
-    const double lm = trainer.loss_and_grad(d, ids.data(), d.size(), nullptr).total;
-    model.parameters()[i] = p0;
-    const double fd = (lp - lm) / (2 * h);
-    EXPECT_NEAR(g[i], fd, 1e-6 * std::max(std::abs(fd), 1e-3)) << "parameter " << i;
-  }
+  test::expect_gradient_matches_central_differences(model, trainer, data(2, 9, S, 3));
 }
 
 INSTANTIATE_TEST_SUITE_P(Activations, GradientCheck,
