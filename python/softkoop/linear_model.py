@@ -295,9 +295,7 @@ class LinearModel:
         long rollouts). C-contiguous float64 arrays go straight to C++, which checks their
         shapes and finiteness (ValueError); anything else is converted first.
         """
-        rollout = self._rollout
-        if rollout is None:
-            rollout = self._core_rollout()
+        rollout = self._rollout or self._core_rollout()
         y = rollout.simulate_ready(z0, U)
         if y is not None:
             return y
@@ -315,9 +313,7 @@ class LinearModel:
         The lean call for step-by-step use; ``C @ z`` (or ``z[:p]`` for an EDMD model) is the
         output. Checks as in :meth:`simulate`.
         """
-        rollout = self._rollout
-        if rollout is None:
-            rollout = self._core_rollout()
+        rollout = self._rollout or self._core_rollout()
         zn = rollout.step_ready(z, u)
         if zn is not None:
             return zn

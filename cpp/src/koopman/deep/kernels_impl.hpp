@@ -223,15 +223,20 @@ struct TimesDerivative {
 // The element-wise kernels run the same packet code as the fused epilogues (on the whole
 // matrix as one block), so fused and unfused passes give bitwise equal results and neither
 // depends on where a buffer happens to be aligned.
-template <class S>
-void bias_activate_impl(Activation act, S* a, Index rows, Index cols, const S* bias) {
-  auto run = [&](auto epi) { epi(a, rows, 0, rows, 0, cols); };
+// Calls run(epilogue) with the bias + activation epilogue of `act` (one instantiation each).
+template <class S, class Run>
+void with_bias_activate(Activation act, const S* bias, Run&& run) {
   switch (act) {
     case Activation::Identity: return run(BiasActivate<S, Activation::Identity>{bias});
     case Activation::Tanh: return run(BiasActivate<S, Activation::Tanh>{bias});
     case Activation::Elu: return run(BiasActivate<S, Activation::Elu>{bias});
     case Activation::Relu: return run(BiasActivate<S, Activation::Relu>{bias});
   }
+}
+
+template <class S>
+void bias_activate_impl(Activation act, S* a, Index rows, Index cols, const S* bias) {
+  with_bias_activate(act, bias, [&](auto epi) { epi(a, rows, 0, rows, 0, cols); });
 }
 
 template <class S>
@@ -248,15 +253,9 @@ void activation_backward_impl(Activation act, S* g, const S* a, Index size) {
 template <class S>
 void dense_forward_impl(Activation act, Index m, Index n, Index k, const S* W, Index ldw,
                         const S* X, Index ldx, const S* bias, S* out, Index ldo) {
-  auto run = [&](auto epi) {
+  with_bias_activate(act, bias, [&](auto epi) {
     gemm_detail::gemm_blocked<S, false>(false, m, n, k, W, ldw, X, ldx, out, ldo, false, epi);
-  };
-  switch (act) {
-    case Activation::Identity: return run(BiasActivate<S, Activation::Identity>{bias});
-    case Activation::Tanh: return run(BiasActivate<S, Activation::Tanh>{bias});
-    case Activation::Elu: return run(BiasActivate<S, Activation::Elu>{bias});
-    case Activation::Relu: return run(BiasActivate<S, Activation::Relu>{bias});
-  }
+  });
 }
 
 template <class S>
