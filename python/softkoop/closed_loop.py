@@ -185,9 +185,8 @@ class FeedforwardTracker:
         self.weights = np.ones(p) if weights is None else (as_array(weights, "weights", shape=(p,)) != 0).astype(float)
         self.max_correction = positive_float(max_correction, "max_correction")
         self.n_inputs = m
-        for attr in ("model",):
-            if hasattr(controller, attr):
-                setattr(self, attr, getattr(controller, attr))
+        if hasattr(controller, "model"):
+            self.model = controller.model
         self.reset()
 
     def reset(self) -> None:
