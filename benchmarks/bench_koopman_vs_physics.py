@@ -24,6 +24,7 @@ import time
 import numpy as np
 
 import softkoop.rod as rod
+from softkoop import _core
 from softkoop.edmd import EDMD
 
 MACHINE = f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores (shared)"
@@ -101,7 +102,8 @@ def main():
         line = {"case": f"T={T}", "steps": T, "t_koopman_s": t_k, "t_physics_s": t_p,
                 "physics_extrapolated": extrap, "ratio": t_p / t_k,
                 "koopman_us_per_step": 1e6 * t_k / T, "machine": MACHINE,
-                "loadavg_1min": os.getloadavg()[0], "thesis_ratio": 12}
+                "loadavg_1min": os.getloadavg()[0], "thesis_ratio": 12,
+                "koopman_kernel": _core.koopman.LinearRollout.kernel_isa()}
         if T == 1:
             t_s = median_time(lambda: model.step(z0, u_scaled), rep, inner)
             line["t_koopman_step_s"] = t_s

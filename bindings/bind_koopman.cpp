@@ -72,8 +72,24 @@ void require_finite_buffer(const double* x, Index rows, Index cols, const char* 
     }
 }
 
+// A new C-ordered float64 array straight from numpy's C API: py::array_t's shape constructor
+// builds its shape and stride vectors on the heap, a visible share of a one-step rollout.
+py::array_t<double> new_f64_array(int ndim, const Index* shape) {
+  const auto& api = py::detail::npy_api::get();
+  Py_intptr_t dims[2] = {0, 0};
+  for (int k = 0; k < ndim; ++k) dims[k] = static_cast<Py_intptr_t>(shape[k]);
+  PyObject* descr = api.PyArray_DescrFromType_(py::detail::npy_api::NPY_DOUBLE_);
+  if (descr == nullptr) throw py::error_already_set();
+  // Steals the reference to descr.
+  PyObject* a = api.PyArray_NewFromDescr_(api.PyArray_Type_, descr, ndim, dims, nullptr, nullptr, 0,
+                                          nullptr);
+  if (a == nullptr) throw py::error_already_set();
+  return py::reinterpret_steal<py::array_t<double>>(a);
+}
+
 py::array_t<double> rowmajor_out(Index rows, Index cols) {
-  return py::array_t<double>({static_cast<py::ssize_t>(rows), static_cast<py::ssize_t>(cols)});
+  const Index shape[2] = {rows, cols};
+  return new_f64_array(2, shape);
 }
 
 // A C-contiguous native float64 ndarray, tested at C level (PyArray_Check, EquivTypes, flags)
@@ -109,7 +125,7 @@ py::array_t<double> rollout(const LinearRollout& r, const py::array& z0, const p
   require_finite_buffer(z, 1, N, "z0");
   require_finite_buffer(u, T, r.n_inputs(), "U");
   auto out = rowmajor_out(T + 1, r.n_outputs());
-  double* y = out.mutable_data();
+  auto* y = reinterpret_cast<double*>(py::detail::array_proxy(out.ptr())->data);
   if (T * N * (N + r.n_inputs()) < kGilFreeWork) r.simulate(z, u, T, y);
   else without_gil([&] { r.simulate(z, u, T, y); });
   return out;
@@ -251,6 +267,9 @@ void bind_koopman(py::module_& root) {
            }),
            py::arg("A"), py::arg("B"), py::arg("C"))
       .def_property_readonly("output_is_selection", &LinearRollout::output_is_selection)
+      .def_static(
+          "kernel_isa", [] { return std::string(dense_rows_isa()); },
+          "Kernel of the learned rows' product on this CPU: 'avx512', 'avx2' or 'baseline'.")
       .def_property_readonly("n_copy_rows", &LinearRollout::n_copy_rows)
       .def(
           "simulate",
@@ -288,8 +307,9 @@ void bind_koopman(py::module_& root) {
             const auto* up = static_cast<const double*>(u.data());
             require_finite_buffer(zp, 1, r.n_state(), "z");
             require_finite_buffer(up, 1, r.n_inputs(), "u");
-            py::array_t<double> out(static_cast<py::ssize_t>(r.n_state()));
-            r.step(zp, up, out.mutable_data());
+            const Index n = r.n_state();
+            auto out = new_f64_array(1, &n);
+            r.step(zp, up, reinterpret_cast<double*>(py::detail::array_proxy(out.ptr())->data));
             return std::move(out);
           },
           py::arg("z"), py::arg("u"),

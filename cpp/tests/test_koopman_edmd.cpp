@@ -247,3 +247,59 @@ TEST(KoopmanRollout, CopyRowsMatchNaiveRecursion) {
     }
   }
 }
+
+// The learned rows' product runs in the per-ISA DenseRows kernel (row blocks of 16 and 8,
+// column segments of z and u, four partial sums): every remainder of rows and columns must give
+// the plain product to round-off, including no u columns and a model too big for the rollout's
+// stack buffers (2 N + n_dense > 512).
+TEST(KoopmanRollout, DenseRowsKernelEqualsProductForEveryBlockRemainder) {
+  std::mt19937 gen(11);
+  std::normal_distribution<double> nd;
+  for (Index rows : {1, 7, 8, 9, 16, 17, 18, 24, 33}) {
+    for (Index N : {1, 3, 4, 5, 47}) {
+      for (Index m : {0, 1, 10}) {
+        MatX Ad(rows, N), Bd(rows, m);
+        for (Index i = 0; i < rows * N; ++i) Ad.data()[i] = nd(gen);
+        for (Index i = 0; i < rows * m; ++i) Bd.data()[i] = nd(gen);
+        VecX z(N), u(std::max<Index>(m, 1));
+        for (Index i = 0; i < N; ++i) z[i] = nd(gen);
+        for (Index i = 0; i < m; ++i) u[i] = nd(gen);
+        const DenseRows d = pack_dense_rows(Ad, Bd);
+        EXPECT_EQ(d.ld % 8, 0);
+        VecX out = VecX::Constant(rows + 1, 7.0);  // the entry past `rows` must stay untouched
+        d.apply(z.data(), u.data(), out.data());
+        VecX ref = Ad * z;
+        if (m > 0) ref += Bd * u.head(m);
+        const double scale = Ad.cwiseAbs().sum() + Bd.cwiseAbs().sum();
+        EXPECT_LT((out.head(rows) - ref).cwiseAbs().maxCoeff(), 1e-14 * scale)
+            << "rows " << rows << " N " << N << " m " << m << " isa " << dense_rows_isa();
+        EXPECT_EQ(out[rows], 7.0);
+        // Every kernel this CPU runs gives the product; the FMA kernels give the same bits.
+        VecX o512 = out, o2 = out, o0 = out;
+        const bool has512 = apply_dense_rows_on("avx512", d, z.data(), u.data(), o512.data());
+        const bool has2 = apply_dense_rows_on("avx2", d, z.data(), u.data(), o2.data());
+        ASSERT_TRUE(apply_dense_rows_on("baseline", d, z.data(), u.data(), o0.data()));
+        EXPECT_LT((o0.head(rows) - ref).cwiseAbs().maxCoeff(), 1e-14 * scale);
+        if (has512 && has2) {
+          EXPECT_EQ((o512 - o2).cwiseAbs().maxCoeff(), 0.0);
+        }
+        if (has2) {
+          EXPECT_LT((o2.head(rows) - ref).cwiseAbs().maxCoeff(), 1e-14 * scale);
+        }
+      }
+    }
+  }
+  // A rollout whose buffers do not fit on the stack: N = 300 (2 N + 300 > 512).
+  const Index N = 300, m = 3, T = 4;
+  MatX A(N, N), B(N, m), C = MatX::Identity(2, N);
+  for (Index i = 0; i < N * N; ++i) A.data()[i] = 0.05 * nd(gen);
+  for (Index i = 0; i < N * m; ++i) B.data()[i] = nd(gen);
+  RowMatX U(T, m);
+  for (Index i = 0; i < T * m; ++i) U.data()[i] = nd(gen);
+  VecX z0 = VecX::Random(N), z = z0;
+  LinearRollout r(A, B, C);
+  RowMatX Y(T + 1, 2);
+  r.simulate(z0.data(), U.data(), T, Y.data());
+  for (Index k = 0; k < T; ++k) z = (A * z + B * U.row(k).transpose()).eval();
+  EXPECT_LT((Y.row(T).transpose() - z.head(2)).norm(), 1e-12 * (1.0 + z.norm()));
+}

@@ -1,6 +1,7 @@
 #include "softkoop/koopman/linear_model.hpp"
 
 #include <algorithm>
+#include <array>
 
 #include "softkoop/common/checks.hpp"
 #include "softkoop/common/parallel.hpp"
@@ -8,8 +9,7 @@
 namespace softkoop::koopman {
 
 namespace {
-constexpr Index kBlock = 256;  // steps whose B u_k are formed by one GEMM
-constexpr Index kShort = 8;    // up to this many steps: plain per-step recursion
+constexpr Index kStackDoubles = 512;  // rollout buffers (2 N + n_dense) kept on the stack
 }  // namespace
 
 void LinearRollout::write_output(const double* z, double* y) const {
@@ -65,17 +65,13 @@ LinearRollout::LinearRollout(MatX A, MatX B, MatX C)
     }
   }
   const Index nd = static_cast<Index>(dense_.size());
-  Ad_.resize(nd, N);
-  Bd_.resize(nd, m);
+  MatX Ad(nd, N), Bd(nd, m);
   for (Index r = 0; r < nd; ++r) {
-    Ad_.row(r) = A_.row(dense_[static_cast<size_t>(r)]);
-    Bd_.row(r) = B_.row(dense_[static_cast<size_t>(r)]);
+    Ad.row(r) = A_.row(dense_[static_cast<size_t>(r)]);
+    Bd.row(r) = B_.row(dense_[static_cast<size_t>(r)]);
   }
+  dense_rows_ = pack_dense_rows(Ad, Bd);
 }
-
-namespace {
-using RowMap = Eigen::Map<const RowMatX>;
-}  // namespace
 
 void LinearRollout::finish_step(const double* z, const double* u, const double* dense,
                                 double* z_next) const {
@@ -89,13 +85,8 @@ void LinearRollout::finish_step(const double* z, const double* u, const double* 
 }
 
 void LinearRollout::advance(const double* z, const double* u, double* z_next, double* work) const {
-  const Index N = n_state(), m = n_inputs(), nd = Ad_.rows();
   double* dense = dense_prefix_ ? z_next : work;
-  if (nd > 0) {
-    Eigen::Map<VecX> d(dense, nd);
-    d.noalias() = Ad_ * Eigen::Map<const VecX>(z, N);
-    if (m > 0) d.noalias() += Bd_ * Eigen::Map<const VecX>(u, m);
-  }
+  dense_rows_.apply(z, u, dense);
   finish_step(z, u, dense, z_next);
 }
 
@@ -103,48 +94,32 @@ void LinearRollout::step(const double* z, const double* u, double* z_next) const
   if (dense_prefix_) {
     advance(z, u, z_next, nullptr);
   } else {
-    VecX work(Ad_.rows());
+    VecX work(dense_rows_.rows);
     advance(z, u, z_next, work.data());
   }
 }
 
 void LinearRollout::simulate(const double* z0, const double* U, Index T, double* Y) const {
-  const Index N = n_state(), m = n_inputs(), p = n_outputs(), nd = Ad_.rows();
-  // Two state buffers swapped by pointer, plus scratch for the dense rows.
-  VecX buf(2 * N + nd);
-  double* cur = buf.data();
-  double* nxt = buf.data() + N;
-  double* work = buf.data() + 2 * N;
+  const Index N = n_state(), m = n_inputs(), p = n_outputs(), nd = dense_rows_.rows;
+  // Two state buffers swapped by pointer, plus scratch for the dense rows; on the stack for
+  // models up to kStackDoubles (the one-step calls of MPC and Table 2.3 are dominated by fixed
+  // costs, a heap allocation among them).
+  std::array<double, kStackDoubles> stack;
+  VecX heap;
+  double* buf = stack.data();
+  if (2 * N + nd > kStackDoubles) {
+    heap.resize(2 * N + nd);
+    buf = heap.data();
+  }
+  double* cur = buf;
+  double* nxt = buf + N;
+  double* work = buf + 2 * N;
   std::copy(z0, z0 + N, cur);
   write_output(cur, Y);
-  if (T <= kShort) {
-    // Short rollouts (single MPC / Table 2.3 steps): per-step GEMV; the block GEMM below
-    // only pays off over many steps.
-    for (Index k = 0; k < T; ++k) {
-      advance(cur, U + k * m, nxt, work);
-      std::swap(cur, nxt);
-      write_output(cur, Y + (k + 1) * p);
-    }
-    return;
-  }
-  MatX BU(nd, std::min<Index>(kBlock, T));
-  for (Index k0 = 0; k0 < T; k0 += kBlock) {
-    const Index K = std::min(kBlock, T - k0);
-    if (m > 0 && nd > 0)
-      BU.leftCols(K).noalias() = Bd_ * RowMap(U + k0 * m, K, m).transpose();
-    else
-      BU.leftCols(K).setZero();
-    for (Index k = 0; k < K; ++k) {
-      double* dense = dense_prefix_ ? nxt : work;
-      if (nd > 0) {
-        Eigen::Map<VecX> d(dense, nd);
-        d = BU.col(k);
-        d.noalias() += Ad_ * Eigen::Map<const VecX>(cur, N);
-      }
-      finish_step(cur, U + (k0 + k) * m, dense, nxt);
-      std::swap(cur, nxt);
-      write_output(cur, Y + (k0 + k + 1) * p);
-    }
+  for (Index k = 0; k < T; ++k) {
+    advance(cur, U + k * m, nxt, work);
+    std::swap(cur, nxt);
+    write_output(cur, Y + (k + 1) * p);
   }
 }
 

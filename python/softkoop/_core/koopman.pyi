@@ -63,6 +63,11 @@ class LinearRollout:
     """
     z+ = A z + B u, y = C z rollouts.
     """
+    @staticmethod
+    def kernel_isa() -> str:
+        """
+        Kernel of the learned rows' product on this CPU: 'avx512', 'avx2' or 'baseline'.
+        """
     def __init__(self, A: numpy.ndarray, B: numpy.ndarray, C: numpy.ndarray) -> None:
         ...
     def final_state(self, z0: numpy.ndarray, U: numpy.ndarray) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]:

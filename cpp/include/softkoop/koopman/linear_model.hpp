@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "softkoop/common/types.hpp"
+#include "softkoop/koopman/dense_rows.hpp"
 
 namespace softkoop::koopman {
 
@@ -54,7 +55,7 @@ class LinearRollout {
   std::vector<Index> dense_;               // rows of [A B] formed by products
   std::vector<Index> copy_dst_, copy_src_;  // row copy_dst_[c] = [z; u][copy_src_[c]]
   bool dense_prefix_ = true;               // dense_ == 0, 1, ..., n_dense - 1
-  MatX Ad_, Bd_;                           // the dense rows of A and B
+  DenseRows dense_rows_;                   // the dense rows of [A B], packed per ISA
 };
 
 }  // namespace softkoop::koopman
