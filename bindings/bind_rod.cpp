@@ -387,10 +387,12 @@ void bind_rod(py::module_& root) {
             const auto st = stepper_from(stepper);
             without_gil([&] {
               for (long i = 0; i < n; ++i) {
+                // Only the last step's diagnostic workspace can be seen from Python.
+                const bool last = i + 1 == n;
                 if (st == rod::Stepper::PositionVerlet)
-                  s.step(dt);
+                  s.step(dt, last);
                 else
-                  s.step_pefrl(dt);
+                  s.step_pefrl(dt, last);
                 s.check_finite();
               }
             });

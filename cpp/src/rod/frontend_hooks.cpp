@@ -13,10 +13,13 @@ double advance(RodSystem& sys, long n_steps, double dt, FrontendStepper stepper,
   require(dt > 0.0 && std::isfinite(dt), "dt: must be a finite number > 0");
   require(check_every >= 1, "check_every: must be >= 1");
   for (long i = 0; i < n_steps; ++i) {
+    // Diagnostic workspace on the last step only (a Python forcing makes every step write it,
+    // Interaction::reads_workspace).
+    const bool last = i + 1 == n_steps;
     if (stepper == FrontendStepper::PEFRL)
-      sys.step_pefrl(dt);
+      sys.step_pefrl(dt, last);
     else
-      sys.step(dt);
+      sys.step(dt, last);
     if ((i + 1) % check_every == 0) sys.check_finite();
   }
   if (n_steps > 0) sys.check_finite();

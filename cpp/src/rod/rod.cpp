@@ -476,11 +476,12 @@ void apply_legacy_damping(Rod& r) {
 
 }  // namespace
 
-void Rod::compute_internal_forces_and_torques(double* shared_soa) {
+void Rod::compute_internal_forces_and_torques(double* shared_soa, bool workspace) {
   if (diagonal_) {
     if (const kernels::KernelTable* t = kernels::active_table(n_elems)) {
       kernels::RodKernelView& v = kernel_view();
       v.soa = shared_soa ? shared_soa : soa_scratch.data();
+      v.workspace = workspace;
       t->internal_forces(v);
     } else
       internal_forces_and_torques_diagonal(*this);
@@ -557,12 +558,14 @@ void Rod::compute_internal_forces_and_torques(double* shared_soa) {
   apply_legacy_damping(*this);
 }
 
-bool Rod::update_dynamics(double dt, bool consume_external, const kernels::KickDamping* damp) {
+bool Rod::update_dynamics(double dt, bool consume_external, const kernels::KickDamping* damp, bool workspace) {
   // a = (F_int + F_ext)/m and α = e·J⁻¹(τ_int + C_ext), stored (front ends read them) and
   // integrated in the same sweep: the operations of the former three passes, fused.
   if (diagonal_) {
     if (const kernels::KernelTable* t = kernels::active_table(n_elems)) {
-      t->dynamics(kernel_view(), dt, consume_external, damp);
+      kernels::RodKernelView& v = kernel_view();
+      v.workspace = workspace;
+      t->dynamics(v, dt, consume_external, damp);
       return damp != nullptr;
     }
   }

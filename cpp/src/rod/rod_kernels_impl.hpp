@@ -63,9 +63,11 @@ struct RodKernels {
     st<Full>(r.len + k, n, l);
     const T il = 1.0 / l;
     const T t0 = d0 * il, t1 = d1 * il, t2 = d2 * il;
-    st<Full>(r.tan + k, n, t0);
-    st<Full>(r.tan + ne + k, n, t1);
-    st<Full>(r.tan + 2 * ne + k, n, t2);
+    if (r.workspace) {
+      st<Full>(r.tan + k, n, t0);
+      st<Full>(r.tan + ne + k, n, t1);
+      st<Full>(r.tan + 2 * ne + k, n, t2);
+    }
     const T irl = ld<Full>(r.irl + k, n);
     const T e = l * irl;
     st<Full>(r.dil + k, n, e);
@@ -74,19 +76,25 @@ struct RodKernels {
     const T qt0 = q[0] * t0 + q[1] * t1 + q[2] * t2;
     const T qt1 = q[3] * t0 + q[4] * t1 + q[5] * t2;
     const T qt2 = q[6] * t0 + q[7] * t1 + q[8] * t2;
-    st<Full>(r.qt + k, n, qt0);
-    st<Full>(r.qt + ne + k, n, qt1);
-    st<Full>(r.qt + 2 * ne + k, n, qt2);
+    if (r.workspace) {
+      st<Full>(r.qt + k, n, qt0);
+      st<Full>(r.qt + ne + k, n, qt1);
+      st<Full>(r.qt + 2 * ne + k, n, qt2);
+    }
     const T sg0 = e * qt0, sg1 = e * qt1, sg2 = e * qt2 - 1.0;
-    st<Full>(r.sig + k, n, sg0);
-    st<Full>(r.sig + ne + k, n, sg1);
-    st<Full>(r.sig + 2 * ne + k, n, sg2);
+    if (r.workspace) {
+      st<Full>(r.sig + k, n, sg0);
+      st<Full>(r.sig + ne + k, n, sg1);
+      st<Full>(r.sig + 2 * ne + k, n, sg2);
+    }
     const T n0 = ld<Full>(r.S + k, n) * (sg0 - ld<Full>(r.s0 + k, n));
     const T n1 = ld<Full>(r.S + ne + k, n) * (sg1 - ld<Full>(r.s0 + ne + k, n));
     const T n2 = ld<Full>(r.S + 2 * ne + k, n) * (sg2 - ld<Full>(r.s0 + 2 * ne + k, n));
-    st<Full>(r.nst + k, n, n0);
-    st<Full>(r.nst + ne + k, n, n1);
-    st<Full>(r.nst + 2 * ne + k, n, n2);
+    if (r.workspace) {
+      st<Full>(r.nst + k, n, n0);
+      st<Full>(r.nst + ne + k, n, n1);
+      st<Full>(r.nst + 2 * ne + k, n, n2);
+    }
     const T inv_e = 1.0 / e;
     I::store(soa + kSe * P + k, (q[0] * n0 + q[3] * n1 + q[6] * n2) * inv_e);
     I::store(soa + (kSe + 1) * P + k, (q[1] * n0 + q[4] * n1 + q[7] * n2) * inv_e);
@@ -98,7 +106,9 @@ struct RodKernels {
     const T r0v1 = x00 * v10 + x01 * v11 + x02 * v12;
     const T r1v0 = x10 * v00 + x11 * v01 + x12 * v02;
     const T edot = (rv0 + rv1 - r0v1 - r1v0) / l * irl;
-    st<Full>(r.drate + k, n, edot);
+    if (r.workspace) {
+      st<Full>(r.drate + k, n, edot);
+    }
     const T w0 = ld<Full>(r.w + k, n), w1 = ld<Full>(r.w + ne + k, n), w2 = ld<Full>(r.w + 2 * ne + k, n);
     const T jw0 = (ld<Full>(r.J + k, n) * w0) * inv_e;
     const T jw1 = (ld<Full>(r.J + ne + k, n) * w1) * inv_e;
@@ -123,7 +133,9 @@ struct RodKernels {
     }
     const T irv = ld<Full>(r.irv + j, n);
     const T ev = 0.5 * (ld<Full>(r.len + j + 1, n) + ld<Full>(r.len + j, n)) * irv;
-    st<Full>(r.vdil + j, n, ev);
+    if (r.workspace) {
+      st<Full>(r.vdil + j, n, ev);
+    }
     auto dot = [&](int p, int s) { return b[3 * p] * a[3 * s] + b[3 * p + 1] * a[3 * s + 1] + b[3 * p + 2] * a[3 * s + 2]; };
     const T wv0 = dot(2, 1) - dot(1, 2);
     const T wv1 = dot(0, 2) - dot(2, 0);
@@ -166,15 +178,19 @@ struct RodKernels {
     }
     const T h = -0.5 * ratio;
     const T kp0 = (wv0 * h) * irv, kp1 = (wv1 * h) * irv, kp2 = (wv2 * h) * irv;
-    st<Full>(r.kap + j, n, kp0);
-    st<Full>(r.kap + nv + j, n, kp1);
-    st<Full>(r.kap + 2 * nv + j, n, kp2);
+    if (r.workspace) {
+      st<Full>(r.kap + j, n, kp0);
+      st<Full>(r.kap + nv + j, n, kp1);
+      st<Full>(r.kap + 2 * nv + j, n, kp2);
+    }
     const T m0 = ld<Full>(r.B + j, n) * (kp0 - ld<Full>(r.k0 + j, n));
     const T m1 = ld<Full>(r.B + nv + j, n) * (kp1 - ld<Full>(r.k0 + nv + j, n));
     const T m2 = ld<Full>(r.B + 2 * nv + j, n) * (kp2 - ld<Full>(r.k0 + 2 * nv + j, n));
-    st<Full>(r.mc + j, n, m0);
-    st<Full>(r.mc + nv + j, n, m1);
-    st<Full>(r.mc + 2 * nv + j, n, m2);
+    if (r.workspace) {
+      st<Full>(r.mc + j, n, m0);
+      st<Full>(r.mc + nv + j, n, m1);
+      st<Full>(r.mc + 2 * nv + j, n, m2);
+    }
     const T inv_cube = 1.0 / (ev * ev * ev);
     double* so = r.soa;
     I::store(so + kSv * P + j, m0 * inv_cube);
@@ -317,8 +333,9 @@ struct RodKernels {
     }
   }
 
-  // In-place a = (f + g)·h (· s), out = a, y += dt·a over n items, as the scalar loops of
-  // Rod::update_dynamics; with Consume g is zeroed once read. Optional damping (Damp): y is
+  // In-place a = (f + g)·h (· s), out = a (unless out is null: RodKernelView::workspace),
+  // y += dt·a over n items, as the scalar loops of Rod::update_dynamics; with Consume g is
+  // zeroed once read. Optional damping (Damp): y is
   // then multiplied by a factor before it is stored: m[i] (m_uniform if m is null) for
   // Damp == 1, c_i^{s_i} (pow_near_one with c, log c) for Damp == 2 — the same product the
   // separate damper pass would form. A remainder as in kinematics: the last block is computed
@@ -346,7 +363,7 @@ struct RodKernels {
     using No = Tag<false>;
     if (n < W) {
       const T a = acc(0, n, No{});
-      st<false>(out, n, a);
+      if (out) st<false>(out, n, a);
       st<false>(y, n, damped(0, n, ld<false>(y, n) + dt * a, No{}));
       if (Consume)
         for (int i = 0; i < n; ++i) g[i] = 0.0;
@@ -359,12 +376,12 @@ struct RodKernels {
     int i = 0;
     for (; i + W <= n; i += W) {
       const T a = acc(i, W, Yes{});
-      I::store(out + i, a);
+      if (out) I::store(out + i, a);
       I::store(y + i, damped(i, W, I::load(y + i) + dt * a, Yes{}));
       if (Consume) I::store(g + i, zero);
     }
     if (i < n) {
-      I::store(out + kl, al);
+      if (out) I::store(out + kl, al);
       I::store(y + kl, yl);
       if (Consume) I::store(g + kl, zero);
     }
@@ -375,10 +392,12 @@ struct RodKernels {
     const int nn = r.ne + 1, ne = r.ne;
     constexpr int DV = Damped ? 1 : 0, DW = Damped ? 2 : 0;
     for (int c = 0; c < 3; ++c)
-      kick_row<false, Consume, DV>(r.F + c * nn, r.Fext + c * nn, r.inv_mass, nullptr, r.acc + c * nn, r.v + c * nn,
+      kick_row<false, Consume, DV>(r.F + c * nn, r.Fext + c * nn, r.inv_mass, nullptr,
+                                   r.workspace ? r.acc + c * nn : nullptr, r.v + c * nn,
                                    nn, dt, Damped ? d->v_node : nullptr, Damped ? d->v_uniform : 1.0, nullptr);
     for (int c = 0; c < 3; ++c)
-      kick_row<true, Consume, DW>(r.T + c * ne, r.Text + c * ne, r.Jinv + c * ne, r.dil, r.alpha + c * ne,
+      kick_row<true, Consume, DW>(r.T + c * ne, r.Text + c * ne, r.Jinv + c * ne, r.dil,
+                                  r.workspace ? r.alpha + c * ne : nullptr,
                                   r.w + c * ne, ne, dt, Damped ? d->c + c * ne : nullptr, 1.0,
                                   Damped ? d->log_c + c * ne : nullptr);
   }

@@ -80,10 +80,13 @@ void simulate(RodSystem& sys, const double* U, long T, const SimulationOptions& 
   for (long s = 0; s < T; ++s) {
     if (m > 0) sys.set_inputs(U + s * m);
     for (long k = 0; k < opt.steps_per_sample; ++k) {
+      // The diagnostic workspace is written on each sample's last step only: earlier ones are
+      // overwritten before control leaves this loop (recording, progress callback, return).
+      const bool last = k + 1 == opt.steps_per_sample;
       if (opt.stepper == Stepper::PositionVerlet)
-        sys.step(opt.dt);
+        sys.step(opt.dt, last);
       else
-        sys.step_pefrl(opt.dt);
+        sys.step_pefrl(opt.dt, last);
       sys.check_finite();
     }
     record_sample(sys, rec, s + 1);

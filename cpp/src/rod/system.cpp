@@ -14,7 +14,7 @@ namespace softkoop::rod {
 RodSystem::RodSystem(const RodSystem& o)
     : rods_(o.rods_), names_(o.names_), input_offsets_(o.input_offsets_), soa_shared_(o.soa_shared_),
       kick_damper_(o.kick_damper_), kick_damped_(o.kick_damped_), n_inputs_(o.n_inputs_),
-      time_(o.time_), steps_(o.steps_), finalized_(o.finalized_) {
+      time_(o.time_), steps_(o.steps_), finalized_(o.finalized_), workspace_always_(o.workspace_always_) {
   interactions_.reserve(o.interactions_.size());
   for (const auto& p : o.interactions_) interactions_.push_back(p->clone());
   for (const auto& c : o.constraints_) constraints_.emplace_back(c.first, c.second->clone());
@@ -99,6 +99,8 @@ void RodSystem::finalize() {
     kernels::KickDamping probe;
     if (a && n_dampers[r] == 1 && commuting[r] && a->kick_damping(probe)) kick_damper_[r] = static_cast<int>(i);
   }
+  workspace_always_ = false;
+  for (const auto& p : interactions_) workspace_always_ = workspace_always_ || p->reads_workspace();
   constrain_values();
   // PyElastica's finalize applies the boundary conditions only (no dampers).
   for (auto& c : constraints_) c.second->constrain_rates(rods_[c.first], time_);
@@ -131,35 +133,36 @@ void RodSystem::kinematic(double prefac) {
   for (Rod& r : rods_) r.update_kinematics(prefac);
 }
 
-void RodSystem::dynamic(double dt, bool consume_external) {
+void RodSystem::dynamic(double dt, bool consume_external, bool workspace) {
   constrain_values();
+  workspace = workspace || workspace_always_;
   double* soa = soa_shared_.empty() ? nullptr : soa_shared_.data();
-  for (Rod& r : rods_) r.compute_internal_forces_and_torques(soa);
+  for (Rod& r : rods_) r.compute_internal_forces_and_torques(soa, workspace);
   for (auto& p : interactions_) p->apply(rods_, time_);
   for (size_t i = 0; i < rods_.size(); ++i) {
     kernels::KickDamping kd;
     const int d = kick_damper_[i];
     const bool fold =
         d >= 0 && static_cast<const AnalyticalLinearDamper*>(dampers_[d].second.get())->kick_damping(kd);
-    kick_damped_[i] = rods_[i].update_dynamics(dt, consume_external, fold ? &kd : nullptr);
+    kick_damped_[i] = rods_[i].update_dynamics(dt, consume_external, fold ? &kd : nullptr, workspace);
   }
   constrain_rates_and_dampen();
 }
 
-void RodSystem::step(double dt) {
+void RodSystem::step(double dt, bool workspace) {
   if (!finalized_) throw InvalidArgument("step: call finalize() first");  // no string built per step
   kinematic(0.5 * dt);
   time_ += 0.5 * dt;
   // The one dynamic stage zeroes F_ext, C_ext once the kick has read them: nothing after it
   // adds to them, so this is the end-of-step zeroing without a separate pass over every rod.
-  dynamic(dt, true);
+  dynamic(dt, true, workspace);
   kinematic(0.5 * dt);
   time_ += 0.5 * dt;
   constrain_values();
   ++steps_;
 }
 
-void RodSystem::step_pefrl(double dt) {
+void RodSystem::step_pefrl(double dt, bool workspace) {
   if (!finalized_) throw InvalidArgument("step: call finalize() first");  // no string built per step
   constexpr double xi = 0.1786178958448091e0;
   constexpr double lambda = -0.2123418310626054e0;
@@ -171,7 +174,7 @@ void RodSystem::step_pefrl(double dt) {
   for (int s = 0; s < 4; ++s) {
     kinematic(kin[s]);
     time_ += kin[s];
-    dynamic(dyn[s], false);  // PyElastica zeroes the external loads once per step, not per stage
+    dynamic(dyn[s], false, workspace);  // PyElastica zeroes the external loads once per step, not per stage
   }
   kinematic(kin[4]);
   time_ += kin[4];

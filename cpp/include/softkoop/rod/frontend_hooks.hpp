@@ -27,6 +27,7 @@ class HookForcing final : public Interaction {
   void apply(std::vector<Rod>&, double time) override { fn_(time); }
   std::vector<int> rods() const override { return {rod_}; }
   std::string name() const override { return name_; }
+  bool reads_workspace() const override { return true; }  // Python code sees the whole rod
 
  private:
   int rod_;

@@ -30,6 +30,10 @@ class Interaction {
   /// Squared angular frequency this object adds at the rods it touches (§9, §7.3); 0 if none.
   virtual double stiffness_omega2(const std::vector<Rod>& /*rods*/) const { return 0.0; }
   virtual std::string name() const = 0;
+  /// True if apply() may read a rod's diagnostic workspace (tangents, σ, κ, n, m_c, ė, a, α...;
+  /// RodKernelView::workspace): then every step writes it. The core's forcings and joints read
+  /// only the state, lengths, dilatation and internal forces; a front-end hook may read anything.
+  virtual bool reads_workspace() const { return false; }
 };
 
 /// Boundary condition (§6): values after each half drift, rates after each kick.

@@ -57,6 +57,11 @@ struct RodKernelView {
   double *Fext = nullptr, *Text = nullptr, *acc = nullptr, *alpha = nullptr;
   double* soa = nullptr;
   int soa_stride = 0;
+  /// false: the vector kernels skip the stores of the workspace arrays that nothing inside a
+  /// step reads (tangents, Qt, σ, n, κ, m_c, ė, Voronoi dilatation, a, α) because a later force
+  /// evaluation overwrites them before anyone can look (RodSystem::step's `workspace`). Lengths,
+  /// dilatation, F_int and τ_int are always stored (the kick, the damper and joints read them).
+  bool workspace = true;
   /// Scalar reference Rodrigues update of one element (rod.cpp): Q(a, b) at q[(3a + b)·stride],
   /// ω component c at w[c·stride]; used for elements whose rotation angle is not small.
   void (*rotate_scalar)(double* q, int stride, double scale, const double* w) = nullptr;

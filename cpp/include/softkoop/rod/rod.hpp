@@ -107,13 +107,17 @@ struct Rod {
   /// `shared_soa`: optional scratch used instead of soa_scratch by the vector kernels, at least
   /// soa_scratch.size() doubles (RodSystem passes one buffer for all its rods, so that the
   /// scratch of many small rods does not crowd the cache; its contents do not matter).
-  void compute_internal_forces_and_torques(double* shared_soa = nullptr);
+  /// `workspace` = false lets the vector kernels skip the diagnostic workspace arrays
+  /// (RodKernelView::workspace); the scalar path always writes them.
+  void compute_internal_forces_and_torques(double* shared_soa = nullptr, bool workspace = true);
   /// §5 step 6: a = (F_int + F_ext)/m, α = e·J⁻¹(τ_int + C_ext); v += dt a, ω += dt α.
   /// `consume_external`: zero F_ext and C_ext once read (what zero_external() would do at the
   /// end of a PositionVerlet step, fused into this sweep).
   /// `damp`: a damper folded into the kick (kernel_view.hpp KickDamping); only the vector
   /// kernels apply it. Returns true if it was applied (else the caller must run the damper).
-  bool update_dynamics(double dt, bool consume_external = false, const kernels::KickDamping* damp = nullptr);
+  /// `workspace` = false: the vector kick does not store a and α (RodKernelView::workspace).
+  bool update_dynamics(double dt, bool consume_external = false, const kernels::KickDamping* damp = nullptr,
+                       bool workspace = true);
   /// Zero F_ext and C_ext (end of each step).
   void zero_external();
   /// Geometry + strains only (used at construction so σ, κ are valid before the first step).

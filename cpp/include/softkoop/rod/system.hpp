@@ -41,9 +41,14 @@ class RodSystem {
   bool finalized() const { return finalized_; }
 
   /// One PositionVerlet step of size dt [s] (§5). Advances time() by dt.
-  void step(double dt);
+  /// `workspace` = false: the step may leave the rods' diagnostic workspace arrays (tangents,
+  /// σ, κ, n, m_c, ė, Voronoi dilatation, a, α; RodKernelView::workspace) unwritten, for a loop
+  /// whose next step overwrites them before anyone can read them. The state and every other
+  /// array are bit-identical either way. Ignored (always written) when an interaction reads the
+  /// workspace (Interaction::reads_workspace, e.g. a front-end Python forcing).
+  void step(double dt, bool workspace = true);
   /// One PEFRL step (§5). Dampers run at every dynamic stage (PyElastica semantics).
-  void step_pefrl(double dt);
+  void step_pefrl(double dt, bool workspace = true);
 
   /// Control inputs (size n_inputs()), distributed to the actuated forcings in order.
   int n_inputs() const { return n_inputs_; }
@@ -77,7 +82,8 @@ class RodSystem {
   void constrain_rates_and_dampen();
   void kinematic(double prefac);
   /// consume_external: zero each rod's F_ext, C_ext after its kick (PositionVerlet).
-  void dynamic(double dt, bool consume_external);
+  /// workspace: see step().
+  void dynamic(double dt, bool consume_external, bool workspace);
 
   std::vector<Rod> rods_;
   std::vector<std::string> names_;
@@ -95,6 +101,7 @@ class RodSystem {
   double time_ = 0.0;
   long steps_ = 0;
   bool finalized_ = false;
+  bool workspace_always_ = false;  // an interaction reads the workspace (set by finalize())
 };
 
 }  // namespace softkoop::rod
