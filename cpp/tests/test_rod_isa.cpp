@@ -347,3 +347,41 @@ TEST(RodIsa, GridTrajectoryIsBitIdentical) {
   if (vector_isas().empty()) GTEST_SKIP() << "no vector ISA on this CPU/build";
   expect_same_trajectory(two_by_two_grid, 1e-5, 800, "2x2 grid");
 }
+
+TEST(RodIsa, KickDampingWithSharedAndDistinctFactorsIsBitIdentical) {
+  // The folded kick evaluates c^e once for ω_1 and ω_2 when the damper's d1 and d2 factors are
+  // the same numbers (I1 = I2, every preset rod), per row otherwise. The distinct case is made
+  // by changing the damper's view of J⁻¹_22 before building it (the dynamics keep their own copy).
+  {
+    Rod r(rod_spec(10));
+    kernels::KickDamping kd;
+    ASSERT_TRUE(AnalyticalLinearDamper(r, DampingProtocol::DampingConstant, 1.0, 0.0, 1e-4).kick_damping(kd));
+    EXPECT_TRUE(kd.shared01);
+    for (auto& Ji : r.inv_mass_moi) Ji(1, 1) *= 1.3;
+    ASSERT_TRUE(AnalyticalLinearDamper(r, DampingProtocol::DampingConstant, 1.0, 0.0, 1e-4).kick_damping(kd));
+    EXPECT_FALSE(kd.shared01);
+  }
+  if (vector_isas().empty()) GTEST_SKIP() << "no vector ISA on this CPU/build";
+  for (bool distinct : {false, true})
+    for (int n : {6, 11, 24, 53}) {
+      auto make = [n, distinct] {
+        RodSystem s;
+        s.add_rod(rod_spec(n));
+        s.add_constraint(0, std::make_unique<OneEndFixedBC>(s.rods()[0]));
+        const double inf = std::numeric_limits<double>::infinity();
+        s.add_interaction(std::make_unique<SplineMuscleTorques>(0, 5, 1.0, 30.0, 0, inf, n));
+        s.add_interaction(std::make_unique<SplineMuscleTorques>(0, 5, 1.0, 30.0, 1, inf, n));
+        Rod damper_view = s.rods()[0];
+        if (distinct)
+          for (auto& Ji : damper_view.inv_mass_moi) Ji(1, 1) *= 1.3;
+        s.add_damper(0, std::make_unique<AnalyticalLinearDamper>(damper_view, DampingProtocol::DampingConstant,
+                                                                 1.2732, 0.0, 1e-4));
+        s.finalize();
+        const double u[10] = {0.9, -0.4, 0.8, 0.2, -0.7, -0.5, 0.3, 0.9, -0.8, 0.1};
+        s.set_inputs(u);
+        return s;
+      };
+      expect_same_trajectory(make, 1e-4, 800, std::string(distinct ? "distinct" : "shared") +
+                                                   " d1/d2 damping n_e=" + std::to_string(n));
+    }
+}

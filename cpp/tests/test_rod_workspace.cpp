@@ -183,7 +183,8 @@ TEST(RodWorkspace, VectorKernelsSkipTheDiagnosticsOnLeanSteps) {
     s.step(1e-4, false);
     EXPECT_GT((s.rods()[0].position - x_before).cwiseAbs().maxCoeff(), 0.0);
     const Arrays after = diagnostic_arrays(s.rods()[0]);
-    const bool vector_path = isa != RodIsa::Scalar;
+    const bool any_vector = rod_isa_supported(RodIsa::Avx2) || rod_isa_supported(RodIsa::Avx512);
+    const bool vector_path = isa == RodIsa::Auto ? any_vector : isa != RodIsa::Scalar;
     for (size_t i = 0; i < before.size(); ++i)
       EXPECT_EQ(before[i].second == after[i].second, vector_path) << rod_isa_name(isa) << ": " << before[i].first;
   }

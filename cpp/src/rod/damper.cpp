@@ -2,6 +2,7 @@
 #include "softkoop/rod/damper.hpp"
 
 #include <cmath>
+#include <cstring>
 
 #include "rod_kernel_view.hpp"
 #include "softkoop/common/checks.hpp"
@@ -42,6 +43,11 @@ AnalyticalLinearDamper::AnalyticalLinearDamper(const Rod& rod, DampingProtocol p
       break;
     }
   }
+  // A circular cross-section has I1 = I2, so the d1 and d2 factors are the same numbers; the
+  // kick then evaluates c^e once for both (KickDamping::shared01). Compared bit for bit.
+  if (rot_.cols() == ne && ne > 0)
+    rot_rows01_equal_ = std::memcmp(rot_.data(), rot_.data() + ne, sizeof(double) * ne) == 0 &&
+                        std::memcmp(rot_log_.data(), rot_log_.data() + ne, sizeof(double) * ne) == 0;
 }
 
 namespace {
@@ -78,6 +84,7 @@ bool AnalyticalLinearDamper::kick_damping(kernels::KickDamping& out) const {
   out.v_uniform = uniform_;
   out.c = rot_.data();
   out.log_c = rot_log_.data();
+  out.shared01 = rot_rows01_equal_;
   return true;
 }
 

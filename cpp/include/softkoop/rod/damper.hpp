@@ -35,6 +35,7 @@ class AnalyticalLinearDamper final : public Damper {
   Field3 rot_;      // per element and component (DampingConstant, Physical), rod layout
   Field3 rot_log_;  // log of rot_ (for the stretch exponent)
   double uniform_ = 1.0;
+  bool rot_rows01_equal_ = false;  // rows 0 and 1 of rot_ and rot_log_ bit-identical (I1 = I2)
 };
 
 }  // namespace softkoop::rod

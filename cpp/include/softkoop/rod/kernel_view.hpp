@@ -29,6 +29,9 @@ struct KickDamping {
   double v_uniform = 1.0;
   const double* c = nullptr;
   const double* log_c = nullptr;
+  /// Rows 0 and 1 of c and log c are bit-identical (a rod with I1 = I2): c^e is evaluated once
+  /// for ω_1 and ω_2 (the same factor either way).
+  bool shared01 = false;
 };
 
 struct RodKernelView {
