@@ -393,7 +393,7 @@ void bind_rod(py::module_& root) {
                   s.step(dt, last);
                 else
                   s.step_pefrl(dt, last);
-                s.check_finite();
+                s.check_finite_after_step();
               }
             });
             return s.time();

@@ -11,6 +11,7 @@
 #include "softkoop/rod/constraint.hpp"
 #include "softkoop/rod/damper.hpp"
 #include "softkoop/rod/forcing.hpp"
+#include "softkoop/rod/isa.hpp"
 #include "softkoop/rod/joint.hpp"
 #include "softkoop/rod/simulate.hpp"
 #include "softkoop/rod/system.hpp"
@@ -171,6 +172,52 @@ TEST(RodSystem, DivergenceThrowsSimulationDiverged) {
     EXPECT_EQ(e.rod(), 0);
     EXPECT_EQ(e.step(), 1);
   }
+}
+
+TEST(RodSystem, CheckAfterStepAgreesWithTheExactCheck) {
+  // check_finite_after_step() trusts the last drift's running sum of x, v, ω; it must report
+  // the same step and rod as check_finite(), also when a constraint masks the bad value (a NaN
+  // written into the clamped node is overwritten and never diverges). Every ISA, both steppers.
+  struct Poke {
+    const char* what;
+    int field;  // 0 position, 1 velocity, 2 omega
+    int c, i;
+  };
+  const Poke pokes[] = {{"velocity of a free node", 1, 1, 7},  {"omega", 2, 2, 13},
+                        {"position of a free node", 0, 0, 20}, {"position of the clamped node", 0, 2, 0},
+                        {"velocity of the clamped node", 1, 0, 0}};
+  const RodIsa saved = rod_isa();
+  for (RodIsa isa : {RodIsa::Scalar, RodIsa::Avx2, RodIsa::Avx512, RodIsa::Auto}) {
+    if (!rod_isa_supported(isa)) continue;
+    set_rod_isa(isa);
+    for (const Poke& p : pokes)
+      for (bool pefrl : {false, true}) {
+        long at[2] = {-1, -1};
+        int rod_at[2] = {-1, -1};
+        for (int variant = 0; variant < 2; ++variant) {
+          RodSystem s = arm_system();
+          for (int k = 0; k < 200 && at[variant] < 0; ++k) {
+            if (k == 60) {
+              Field3& f = p.field == 0 ? s.rods()[0].position : p.field == 1 ? s.rods()[0].velocity : s.rods()[0].omega;
+              f(p.c, p.i) = std::numeric_limits<double>::quiet_NaN();
+            }
+            pefrl ? s.step_pefrl(1e-4) : s.step(1e-4);
+            try {
+              variant == 0 ? s.check_finite() : s.check_finite_after_step();
+            } catch (const SimulationDiverged& e) {
+              at[variant] = e.step();
+              rod_at[variant] = e.rod();
+            }
+          }
+        }
+        const std::string what = std::string(p.what) + (pefrl ? " PEFRL " : " PositionVerlet ") + rod_isa_name(isa);
+        EXPECT_EQ(at[0], at[1]) << what;
+        EXPECT_EQ(rod_at[0], rod_at[1]) << what;
+        const bool masked = p.i == 0 && p.field != 2;
+        EXPECT_EQ(at[0] < 0, masked) << what << " (diverged at " << at[0] << ")";
+      }
+  }
+  set_rod_isa(saved);
 }
 
 TEST(RodSystem, StepAllocatesNothingAfterSetup) {

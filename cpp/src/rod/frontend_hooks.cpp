@@ -20,9 +20,9 @@ double advance(RodSystem& sys, long n_steps, double dt, FrontendStepper stepper,
       sys.step_pefrl(dt, last);
     else
       sys.step(dt, last);
-    if ((i + 1) % check_every == 0) sys.check_finite();
+    if ((i + 1) % check_every == 0) sys.check_finite_after_step();
   }
-  if (n_steps > 0) sys.check_finite();
+  if (n_steps > 0) sys.check_finite_after_step();
   return sys.time();
 }
 

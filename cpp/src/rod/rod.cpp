@@ -285,6 +285,12 @@ void Rod::update_kinematics(double prefac) {
   for (int k = 0; k < n_elems; ++k) rotate_block_scalar(director.data() + k, n_elems, prefac, omega.data() + k);
 }
 
+bool Rod::update_kinematics_checked(double prefac) {
+  if (const kernels::KernelTable* t = kernels::active_table(n_elems)) return t->kinematics_checked(kernel_view(), prefac);
+  update_kinematics(prefac);
+  return false;
+}
+
 void Rod::compute_geometry_and_strains() {
   // §3.1, §3.3, §3.4. Divisions by constant rest quantities use precomputed reciprocals and
   // the radius (a diagnostic, unused by the dynamics) is computed on demand in update_radius();

@@ -17,6 +17,9 @@ struct KernelTable {
   void (*internal_forces)(const RodKernelView& r);
   /// §5: x ← x + prefac·v, Q ← R(prefac·ω)·Q.
   void (*kinematics)(const RodKernelView& r, double prefac);
+  /// kinematics, returning whether the sum of the new x, of v and of ω is finite (no NaN/inf;
+  /// false may also mean an overflowing sum: then the exact test decides).
+  bool (*kinematics_checked)(const RodKernelView& r, double prefac);
   /// §5 step 6 for diagonal J: a, α stored; v += dt·a, ω += dt·α. With `consume_external`
   /// the external forces/torques are zeroed once read (PositionVerlet's end-of-step zeroing).
   /// `damp` (may be null): a damper folded into the kick (KickDamping).

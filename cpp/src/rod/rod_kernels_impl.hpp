@@ -261,10 +261,12 @@ struct RodKernels {
   // Small-angle Rodrigues update of kernels.hpp rotate_in_place, W elements at a time, computed
   // into `o` from the current directors. Returns false (and computes nothing) if any valid lane
   // has a large angle; such elements go to the scalar reference.
+  // With `wsum` the block's ω is added to it first (the finiteness sum of kinematics_checked).
   template <bool Full>
-  static bool rotate_compute(const RodKernelView& r, int k, int n, double scale, T* o) {
+  static bool rotate_compute(const RodKernelView& r, int k, int n, double scale, T* o, T* wsum = nullptr) {
     const int ne = r.ne;
     const T w0 = ld<Full>(r.w + k, n), w1 = ld<Full>(r.w + ne + k, n), w2 = ld<Full>(r.w + 2 * ne + k, n);
+    if (wsum) *wsum = *wsum + ((w0 + w1) + w2);
     const T ww = w0 * w0 + w1 * w1 + w2 * w2;
     const double s2 = scale * scale;
     const T t = s2 * ww;
@@ -297,18 +299,44 @@ struct RodKernels {
     for (int k = begin; k < end; ++k) r.rotate_scalar(r.Q + k, r.ne, scale, r.w + k);
   }
 
-  static void kinematics(const RodKernelView& r, double prefac) {
+  // The drift. With Sum it also returns whether the sum of the new x, of v and of ω is finite
+  // (a NaN/inf anywhere makes it non-finite; an overflowing sum of finite values only sends the
+  // caller to the exact test), which is Rod::is_finite's fast test on the state as this drift
+  // leaves it, without another pass over x, v, ω (RodSystem::check_finite_after_step).
+  template <bool Sum>
+  static bool kinematics_impl(const RodKernelView& r, double prefac) {
     const int n3 = 3 * (r.ne + 1), ne = r.ne;
+    T sx = I::set1(0.0), sv = I::set1(0.0), sw = I::set1(0.0);
+    double ss = 0.0;
     int i = 0;
-    for (; i + W <= n3; i += W) I::store(r.x + i, I::load(r.x + i) + prefac * I::load(r.v + i));
-    for (; i < n3; ++i) r.x[i] += prefac * r.v[i];
+    for (; i + W <= n3; i += W) {
+      const T v = I::load(r.v + i);
+      const T x = I::load(r.x + i) + prefac * v;
+      I::store(r.x + i, x);
+      if (Sum) {
+        sx = sx + x;
+        sv = sv + v;
+      }
+    }
+    for (; i < n3; ++i) {
+      r.x[i] += prefac * r.v[i];
+      if (Sum) ss += r.x[i] + r.v[i];
+    }
+    T* ws = Sum ? &sw : nullptr;
+    auto finite = [&] {
+      if (!Sum) return true;
+      const T t = (sx + sv) + sw;
+      double s = ss;
+      for (int l = 0; l < W; ++l) s += t[l];
+      return static_cast<bool>(__builtin_isfinite(s));
+    };
     T o[9];
     if (ne < W) {
-      if (rotate_compute<false>(r, 0, ne, prefac, o))
+      if (rotate_compute<false>(r, 0, ne, prefac, o, ws))
         rotate_store<false>(r, 0, ne, o);
       else
         rotate_scalar_range(r, 0, ne, prefac);
-      return;
+      return finite();
     }
     // The update is in place, so a remainder cannot simply be recomputed by an overlapping
     // block afterwards. Instead the last full block [ne − W, ne) is computed first, from the
@@ -317,10 +345,10 @@ struct RodKernels {
     T last[9];
     const int kl = ne - W;
     const bool tail = ne % W != 0;
-    const bool tail_small = tail && rotate_compute<true>(r, kl, W, prefac, last);
+    const bool tail_small = tail && rotate_compute<true>(r, kl, W, prefac, last, ws);
     int k = 0;
     for (; k + W <= ne; k += W) {
-      if (rotate_compute<true>(r, k, W, prefac, o))
+      if (rotate_compute<true>(r, k, W, prefac, o, ws))
         rotate_store<true>(r, k, W, o);
       else
         rotate_scalar_range(r, k, k + W, prefac);
@@ -331,7 +359,10 @@ struct RodKernels {
       else
         rotate_scalar_range(r, k, ne, prefac);
     }
+    return finite();
   }
+  static void kinematics(const RodKernelView& r, double prefac) { kinematics_impl<false>(r, prefac); }
+  static bool kinematics_checked(const RodKernelView& r, double prefac) { return kinematics_impl<true>(r, prefac); }
 
   // In-place a = (f + g)·h (· s), out = a (unless out is null: RodKernelView::workspace),
   // y += dt·a over n items, as the scalar loops of Rod::update_dynamics; with Consume g is
@@ -560,7 +591,8 @@ struct RodKernels {
   }
 
   static constexpr KernelTable table(const char* name) {
-    return KernelTable{name, &internal_forces, &kinematics, &dynamics, &dampen_omega, &state_sum_finite, &scale_velocity};
+    return KernelTable{name,          &internal_forces, &kinematics,     &kinematics_checked,
+                       &dynamics,     &dampen_omega,    &state_sum_finite, &scale_velocity};
   }
 };
 

@@ -87,7 +87,7 @@ void simulate(RodSystem& sys, const double* U, long T, const SimulationOptions& 
         sys.step(opt.dt, last);
       else
         sys.step_pefrl(opt.dt, last);
-      sys.check_finite();
+      sys.check_finite_after_step();
     }
     record_sample(sys, rec, s + 1);
     if (cancel && cancel->load()) throw Interrupted("simulation cancelled");

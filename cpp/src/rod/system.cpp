@@ -14,7 +14,8 @@ namespace softkoop::rod {
 RodSystem::RodSystem(const RodSystem& o)
     : rods_(o.rods_), names_(o.names_), input_offsets_(o.input_offsets_), soa_shared_(o.soa_shared_),
       kick_damper_(o.kick_damper_), kick_damped_(o.kick_damped_), n_inputs_(o.n_inputs_),
-      time_(o.time_), steps_(o.steps_), finalized_(o.finalized_), workspace_always_(o.workspace_always_) {
+      time_(o.time_), steps_(o.steps_), finalized_(o.finalized_), workspace_always_(o.workspace_always_),
+      drift_finite_(o.drift_finite_) {
   interactions_.reserve(o.interactions_.size());
   for (const auto& p : o.interactions_) interactions_.push_back(p->clone());
   for (const auto& c : o.constraints_) constraints_.emplace_back(c.first, c.second->clone());
@@ -99,6 +100,7 @@ void RodSystem::finalize() {
     kernels::KickDamping probe;
     if (a && n_dampers[r] == 1 && commuting[r] && a->kick_damping(probe)) kick_damper_[r] = static_cast<int>(i);
   }
+  drift_finite_.assign(rods_.size(), 0);
   workspace_always_ = false;
   for (const auto& p : interactions_) workspace_always_ = workspace_always_ || p->reads_workspace();
   constrain_values();
@@ -133,6 +135,10 @@ void RodSystem::kinematic(double prefac) {
   for (Rod& r : rods_) r.update_kinematics(prefac);
 }
 
+void RodSystem::last_kinematic(double prefac) {
+  for (size_t i = 0; i < rods_.size(); ++i) drift_finite_[i] = rods_[i].update_kinematics_checked(prefac);
+}
+
 void RodSystem::dynamic(double dt, bool consume_external, bool workspace) {
   constrain_values();
   workspace = workspace || workspace_always_;
@@ -156,10 +162,11 @@ void RodSystem::step(double dt, bool workspace) {
   // The one dynamic stage zeroes F_ext, C_ext once the kick has read them: nothing after it
   // adds to them, so this is the end-of-step zeroing without a separate pass over every rod.
   dynamic(dt, true, workspace);
-  kinematic(0.5 * dt);
+  last_kinematic(0.5 * dt);
   time_ += 0.5 * dt;
   constrain_values();
   ++steps_;
+  drift_step_ = steps_;
 }
 
 void RodSystem::step_pefrl(double dt, bool workspace) {
@@ -176,33 +183,42 @@ void RodSystem::step_pefrl(double dt, bool workspace) {
     time_ += kin[s];
     dynamic(dyn[s], false, workspace);  // PyElastica zeroes the external loads once per step, not per stage
   }
-  kinematic(kin[4]);
+  last_kinematic(kin[4]);
   time_ += kin[4];
   constrain_values();
   for (Rod& r : rods_) r.zero_external();
   ++steps_;
+  drift_step_ = steps_;
 }
 
 void RodSystem::check_finite() const {
-  for (int i = 0; i < n_rods(); ++i) {
-    if (rods_[i].is_finite()) continue;
-    std::ostringstream os;
-    os << "simulation diverged at step " << steps_ << " (t = " << time_ << " s): " << names_[i]
-       << " has non-finite positions/velocities";
-    std::vector<std::string> joints;
-    for (size_t j = 0; j < interactions_.size(); ++j) {
-      const auto rs = interactions_[j]->rods();
-      if (rs.size() == 2 && (rs[0] == i || rs[1] == i))
-        joints.push_back(interactions_[j]->name() + " #" + std::to_string(j) + " (rods " +
-                         std::to_string(rs[0]) + "-" + std::to_string(rs[1]) + ")");
-    }
-    if (!joints.empty()) {
-      os << "; attached joints:";
-      for (auto& s : joints) os << " " << s;
-    }
-    os << ". Reduce dt (stable estimate " << stable_dt() << " s) or check forces/inputs.";
-    throw SimulationDiverged(os.str(), steps_, time_, i);
+  for (int i = 0; i < n_rods(); ++i)
+    if (!rods_[i].is_finite()) throw_diverged(i);
+}
+
+void RodSystem::check_finite_after_step() const {
+  const bool fresh = drift_step_ == steps_;
+  for (int i = 0; i < n_rods(); ++i)
+    if (!(fresh && drift_finite_[i]) && !rods_[i].is_finite()) throw_diverged(i);
+}
+
+void RodSystem::throw_diverged(int i) const {
+  std::ostringstream os;
+  os << "simulation diverged at step " << steps_ << " (t = " << time_ << " s): " << names_[i]
+     << " has non-finite positions/velocities";
+  std::vector<std::string> joints;
+  for (size_t j = 0; j < interactions_.size(); ++j) {
+    const auto rs = interactions_[j]->rods();
+    if (rs.size() == 2 && (rs[0] == i || rs[1] == i))
+      joints.push_back(interactions_[j]->name() + " #" + std::to_string(j) + " (rods " +
+                       std::to_string(rs[0]) + "-" + std::to_string(rs[1]) + ")");
   }
+  if (!joints.empty()) {
+    os << "; attached joints:";
+    for (auto& s : joints) os << " " << s;
+  }
+  os << ". Reduce dt (stable estimate " << stable_dt() << " s) or check forces/inputs.";
+  throw SimulationDiverged(os.str(), steps_, time_, i);
 }
 
 void RodSystem::check_time_step(double dt) const {

@@ -103,6 +103,10 @@ struct Rod {
 
   /// §5 step 1/8: x ← x + prefac·v, Q ← R(prefac·ω)·Q.
   void update_kinematics(double prefac);
+  /// update_kinematics that also tells whether the state it leaves (new x, v, ω) is certainly
+  /// finite: true only if the vector drift's running sum is finite; false means "unknown, run
+  /// is_finite()" (scalar path, or a non-finite/overflowing sum).
+  bool update_kinematics_checked(double prefac);
   /// §4: geometry, strains, stresses, internal forces and torques (uses current v, ω).
   /// `shared_soa`: optional scratch used instead of soa_scratch by the vector kernels, at least
   /// soa_scratch.size() doubles (RodSystem passes one buffer for all its rods, so that the

@@ -58,6 +58,11 @@ class RodSystem {
 
   /// Throw SimulationDiverged naming the first rod (and its joints) with non-finite state.
   void check_finite() const;
+  /// check_finite() for the state step()/step_pefrl() just left, with nothing changed since:
+  /// a rod whose last drift's running sum of x, v, ω was finite is finite (its constraints
+  /// only write their stored finite values afterwards), so only the others are tested, exactly
+  /// as check_finite() does. Same outcome, without another pass over the state.
+  void check_finite_after_step() const;
   /// Throw InvalidArgument if a damper was built for another time step than dt.
   void check_time_step(double dt) const;
   /// §9 estimate of the largest stable dt, including joint stiffness (§7.3).
@@ -81,6 +86,9 @@ class RodSystem {
   void constrain_values();
   void constrain_rates_and_dampen();
   void kinematic(double prefac);
+  /// The step's last drift: kinematic() that records which rods are certainly finite.
+  void last_kinematic(double prefac);
+  [[noreturn]] void throw_diverged(int rod) const;
   /// consume_external: zero each rod's F_ext, C_ext after its kick (PositionVerlet).
   /// workspace: see step().
   void dynamic(double dt, bool consume_external, bool workspace);
@@ -102,6 +110,8 @@ class RodSystem {
   long steps_ = 0;
   bool finalized_ = false;
   bool workspace_always_ = false;  // an interaction reads the workspace (set by finalize())
+  std::vector<char> drift_finite_;  // per rod, from last_kinematic(); valid right after a step
+  long drift_step_ = -1;            // steps_ after the step that set drift_finite_
 };
 
 }  // namespace softkoop::rod
