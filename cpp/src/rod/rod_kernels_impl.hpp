@@ -145,13 +145,17 @@ struct RodKernels {
     trace = I::blend(I::lt(trace, I::set1(-1.0)), I::set1(-1.0), trace);  // std::max(trace, -1.0)
     const T u = 1.0 - (0.5 * trace - 0.5);
     const T z = 0.5 * u;
-    const T Ss = 1.0 + z * (1.0 / 6.0 + z * (3.0 / 40.0 + z * (5.0 / 112.0 + z * (35.0 / 1152.0 + z * (63.0 / 2816.0)))));
-    const T Ps = 1.0 + z * (0.5 + z * (3.0 / 8.0 + z * (5.0 / 16.0 + z * (35.0 / 128.0 + z * (63.0 / 256.0)))));
+    // The short form, evaluated only for blocks with a lane that uses it.
+    auto short_form = [&] {
+      const T Ss = 1.0 + z * (1.0 / 6.0 + z * (3.0 / 40.0 + z * (5.0 / 112.0 + z * (35.0 / 1152.0 + z * (63.0 / 2816.0)))));
+      const T Ps = 1.0 + z * (0.5 + z * (3.0 / 8.0 + z * (5.0 / 16.0 + z * (35.0 / 128.0 + z * (63.0 / 256.0)))));
+      return Ss * Ps;
+    };
     const unsigned valid = valid_bits(Full, n);
-    const unsigned short_lanes = I::bits(I::lt(u, I::set1(1e-3)));
+    const unsigned short_lanes = I::bits(I::lt(u, I::set1(1e-3))) & valid;
     T ratio;
-    if ((short_lanes & valid) == valid) {  // nearly straight everywhere (e.g. the grids)
-      ratio = Ss * Ps;
+    if (short_lanes == valid) {  // nearly straight everywhere (e.g. the grids)
+      ratio = short_form();
     } else {
       T s = I::set1(8388608.0 / 35102025.0);
       s = 4194304.0 / 16900975.0 + z * s;
@@ -166,7 +170,8 @@ struct RodKernels {
       s = 16.0 / 35.0 + z * s;
       s = 8.0 / 15.0 + z * s;
       s = 2.0 / 3.0 + z * s;
-      ratio = I::blend(I::lt(u, I::set1(1e-3)), Ss * Ps, 1.0 + z * s);
+      ratio = 1.0 + z * s;
+      if (short_lanes) ratio = I::blend(I::lt(u, I::set1(1e-3)), short_form(), ratio);
       const unsigned bad = valid & ~I::bits(I::lt(u, I::set1(0.1)));
       if (bad) {
         for (int i = 0; i < W; ++i)
