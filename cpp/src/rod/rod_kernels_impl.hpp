@@ -555,8 +555,10 @@ struct RodKernels {
   static T pow_near_one(T c, T log_c, T e, unsigned valid) {
     const T y = (e - 1.0) * log_c;
     const M small = I::mand(I::lt(y, I::set1(1e-3)), I::lt(I::set1(-1e-3), y));
-    const T p5 = c * (1.0 + y * (1.0 + y * (0.5 + y * (1.0 / 6.0 + y * (1.0 / 24.0 + y / 120.0)))));
-    if ((I::bits(small) & valid) == valid) return p5;  // the usual case: small strains
+    const unsigned small_lanes = I::bits(small) & valid;
+    // the degree-5 form, evaluated only for blocks with a lane that uses it
+    auto p5 = [&] { return c * (1.0 + y * (1.0 + y * (0.5 + y * (1.0 / 6.0 + y * (1.0 / 24.0 + y / 120.0))))); };
+    if (small_lanes == valid) return p5();  // the usual case: small strains
     const M mid = I::mand(I::lt(y, I::set1(0.1)), I::lt(I::set1(-0.1), y));
     T s = I::set1(1.0 / 3628800.0);
     s = 1.0 / 362880.0 + y * s;
@@ -568,7 +570,8 @@ struct RodKernels {
     s = 1.0 / 6.0 + y * s;
     s = 0.5 + y * s;
     s = 1.0 + y * s;
-    T f = I::blend(small, p5, c * (1.0 + y * s));
+    T f = c * (1.0 + y * s);
+    if (small_lanes) f = I::blend(small, p5(), f);
     const unsigned bad = valid & ~I::bits(mid);
     if (bad)
       for (int l = 0; l < W; ++l)
