@@ -63,9 +63,11 @@ struct RodKernels {
     st<Full>(r.len + k, n, l);
     const T il = 1.0 / l;
     const T t0 = d0 * il, t1 = d1 * il, t2 = d2 * il;
-    st<Full>(r.tan + k, n, t0);
-    st<Full>(r.tan + ne + k, n, t1);
-    st<Full>(r.tan + 2 * ne + k, n, t2);
+    if (r.workspace) {
+      st<Full>(r.tan + k, n, t0);
+      st<Full>(r.tan + ne + k, n, t1);
+      st<Full>(r.tan + 2 * ne + k, n, t2);
+    }
     const T irl = ld<Full>(r.irl + k, n);
     const T e = l * irl;
     st<Full>(r.dil + k, n, e);
@@ -74,19 +76,25 @@ struct RodKernels {
     const T qt0 = q[0] * t0 + q[1] * t1 + q[2] * t2;
     const T qt1 = q[3] * t0 + q[4] * t1 + q[5] * t2;
     const T qt2 = q[6] * t0 + q[7] * t1 + q[8] * t2;
-    st<Full>(r.qt + k, n, qt0);
-    st<Full>(r.qt + ne + k, n, qt1);
-    st<Full>(r.qt + 2 * ne + k, n, qt2);
+    if (r.workspace) {
+      st<Full>(r.qt + k, n, qt0);
+      st<Full>(r.qt + ne + k, n, qt1);
+      st<Full>(r.qt + 2 * ne + k, n, qt2);
+    }
     const T sg0 = e * qt0, sg1 = e * qt1, sg2 = e * qt2 - 1.0;
-    st<Full>(r.sig + k, n, sg0);
-    st<Full>(r.sig + ne + k, n, sg1);
-    st<Full>(r.sig + 2 * ne + k, n, sg2);
+    if (r.workspace) {
+      st<Full>(r.sig + k, n, sg0);
+      st<Full>(r.sig + ne + k, n, sg1);
+      st<Full>(r.sig + 2 * ne + k, n, sg2);
+    }
     const T n0 = ld<Full>(r.S + k, n) * (sg0 - ld<Full>(r.s0 + k, n));
     const T n1 = ld<Full>(r.S + ne + k, n) * (sg1 - ld<Full>(r.s0 + ne + k, n));
     const T n2 = ld<Full>(r.S + 2 * ne + k, n) * (sg2 - ld<Full>(r.s0 + 2 * ne + k, n));
-    st<Full>(r.nst + k, n, n0);
-    st<Full>(r.nst + ne + k, n, n1);
-    st<Full>(r.nst + 2 * ne + k, n, n2);
+    if (r.workspace) {
+      st<Full>(r.nst + k, n, n0);
+      st<Full>(r.nst + ne + k, n, n1);
+      st<Full>(r.nst + 2 * ne + k, n, n2);
+    }
     const T inv_e = 1.0 / e;
     I::store(soa + kSe * P + k, (q[0] * n0 + q[3] * n1 + q[6] * n2) * inv_e);
     I::store(soa + (kSe + 1) * P + k, (q[1] * n0 + q[4] * n1 + q[7] * n2) * inv_e);
@@ -98,7 +106,9 @@ struct RodKernels {
     const T r0v1 = x00 * v10 + x01 * v11 + x02 * v12;
     const T r1v0 = x10 * v00 + x11 * v01 + x12 * v02;
     const T edot = (rv0 + rv1 - r0v1 - r1v0) / l * irl;
-    st<Full>(r.drate + k, n, edot);
+    if (r.workspace) {
+      st<Full>(r.drate + k, n, edot);
+    }
     const T w0 = ld<Full>(r.w + k, n), w1 = ld<Full>(r.w + ne + k, n), w2 = ld<Full>(r.w + 2 * ne + k, n);
     const T jw0 = (ld<Full>(r.J + k, n) * w0) * inv_e;
     const T jw1 = (ld<Full>(r.J + ne + k, n) * w1) * inv_e;
@@ -123,7 +133,9 @@ struct RodKernels {
     }
     const T irv = ld<Full>(r.irv + j, n);
     const T ev = 0.5 * (ld<Full>(r.len + j + 1, n) + ld<Full>(r.len + j, n)) * irv;
-    st<Full>(r.vdil + j, n, ev);
+    if (r.workspace) {
+      st<Full>(r.vdil + j, n, ev);
+    }
     auto dot = [&](int p, int s) { return b[3 * p] * a[3 * s] + b[3 * p + 1] * a[3 * s + 1] + b[3 * p + 2] * a[3 * s + 2]; };
     const T wv0 = dot(2, 1) - dot(1, 2);
     const T wv1 = dot(0, 2) - dot(2, 0);
@@ -133,13 +145,17 @@ struct RodKernels {
     trace = I::blend(I::lt(trace, I::set1(-1.0)), I::set1(-1.0), trace);  // std::max(trace, -1.0)
     const T u = 1.0 - (0.5 * trace - 0.5);
     const T z = 0.5 * u;
-    const T Ss = 1.0 + z * (1.0 / 6.0 + z * (3.0 / 40.0 + z * (5.0 / 112.0 + z * (35.0 / 1152.0 + z * (63.0 / 2816.0)))));
-    const T Ps = 1.0 + z * (0.5 + z * (3.0 / 8.0 + z * (5.0 / 16.0 + z * (35.0 / 128.0 + z * (63.0 / 256.0)))));
+    // The short form, evaluated only for blocks with a lane that uses it.
+    auto short_form = [&] {
+      const T Ss = 1.0 + z * (1.0 / 6.0 + z * (3.0 / 40.0 + z * (5.0 / 112.0 + z * (35.0 / 1152.0 + z * (63.0 / 2816.0)))));
+      const T Ps = 1.0 + z * (0.5 + z * (3.0 / 8.0 + z * (5.0 / 16.0 + z * (35.0 / 128.0 + z * (63.0 / 256.0)))));
+      return Ss * Ps;
+    };
     const unsigned valid = valid_bits(Full, n);
-    const unsigned short_lanes = I::bits(I::lt(u, I::set1(1e-3)));
+    const unsigned short_lanes = I::bits(I::lt(u, I::set1(1e-3))) & valid;
     T ratio;
-    if ((short_lanes & valid) == valid) {  // nearly straight everywhere (e.g. the grids)
-      ratio = Ss * Ps;
+    if (short_lanes == valid) {  // nearly straight everywhere (e.g. the grids)
+      ratio = short_form();
     } else {
       T s = I::set1(8388608.0 / 35102025.0);
       s = 4194304.0 / 16900975.0 + z * s;
@@ -154,7 +170,8 @@ struct RodKernels {
       s = 16.0 / 35.0 + z * s;
       s = 8.0 / 15.0 + z * s;
       s = 2.0 / 3.0 + z * s;
-      ratio = I::blend(I::lt(u, I::set1(1e-3)), Ss * Ps, 1.0 + z * s);
+      ratio = 1.0 + z * s;
+      if (short_lanes) ratio = I::blend(I::lt(u, I::set1(1e-3)), short_form(), ratio);
       const unsigned bad = valid & ~I::bits(I::lt(u, I::set1(0.1)));
       if (bad) {
         for (int i = 0; i < W; ++i)
@@ -166,15 +183,19 @@ struct RodKernels {
     }
     const T h = -0.5 * ratio;
     const T kp0 = (wv0 * h) * irv, kp1 = (wv1 * h) * irv, kp2 = (wv2 * h) * irv;
-    st<Full>(r.kap + j, n, kp0);
-    st<Full>(r.kap + nv + j, n, kp1);
-    st<Full>(r.kap + 2 * nv + j, n, kp2);
+    if (r.workspace) {
+      st<Full>(r.kap + j, n, kp0);
+      st<Full>(r.kap + nv + j, n, kp1);
+      st<Full>(r.kap + 2 * nv + j, n, kp2);
+    }
     const T m0 = ld<Full>(r.B + j, n) * (kp0 - ld<Full>(r.k0 + j, n));
     const T m1 = ld<Full>(r.B + nv + j, n) * (kp1 - ld<Full>(r.k0 + nv + j, n));
     const T m2 = ld<Full>(r.B + 2 * nv + j, n) * (kp2 - ld<Full>(r.k0 + 2 * nv + j, n));
-    st<Full>(r.mc + j, n, m0);
-    st<Full>(r.mc + nv + j, n, m1);
-    st<Full>(r.mc + 2 * nv + j, n, m2);
+    if (r.workspace) {
+      st<Full>(r.mc + j, n, m0);
+      st<Full>(r.mc + nv + j, n, m1);
+      st<Full>(r.mc + 2 * nv + j, n, m2);
+    }
     const T inv_cube = 1.0 / (ev * ev * ev);
     double* so = r.soa;
     I::store(so + kSv * P + j, m0 * inv_cube);
@@ -245,10 +266,12 @@ struct RodKernels {
   // Small-angle Rodrigues update of kernels.hpp rotate_in_place, W elements at a time, computed
   // into `o` from the current directors. Returns false (and computes nothing) if any valid lane
   // has a large angle; such elements go to the scalar reference.
+  // With `wsum` the block's ω is added to it first (the finiteness sum of kinematics_checked).
   template <bool Full>
-  static bool rotate_compute(const RodKernelView& r, int k, int n, double scale, T* o) {
+  static bool rotate_compute(const RodKernelView& r, int k, int n, double scale, T* o, T* wsum = nullptr) {
     const int ne = r.ne;
     const T w0 = ld<Full>(r.w + k, n), w1 = ld<Full>(r.w + ne + k, n), w2 = ld<Full>(r.w + 2 * ne + k, n);
+    if (wsum) *wsum = *wsum + ((w0 + w1) + w2);
     const T ww = w0 * w0 + w1 * w1 + w2 * w2;
     const double s2 = scale * scale;
     const T t = s2 * ww;
@@ -281,18 +304,44 @@ struct RodKernels {
     for (int k = begin; k < end; ++k) r.rotate_scalar(r.Q + k, r.ne, scale, r.w + k);
   }
 
-  static void kinematics(const RodKernelView& r, double prefac) {
+  // The drift. With Sum it also returns whether the sum of the new x, of v and of ω is finite
+  // (a NaN/inf anywhere makes it non-finite; an overflowing sum of finite values only sends the
+  // caller to the exact test), which is Rod::is_finite's fast test on the state as this drift
+  // leaves it, without another pass over x, v, ω (RodSystem::check_finite_after_step).
+  template <bool Sum>
+  static bool kinematics_impl(const RodKernelView& r, double prefac) {
     const int n3 = 3 * (r.ne + 1), ne = r.ne;
+    T sx = I::set1(0.0), sv = I::set1(0.0), sw = I::set1(0.0);
+    double ss = 0.0;
     int i = 0;
-    for (; i + W <= n3; i += W) I::store(r.x + i, I::load(r.x + i) + prefac * I::load(r.v + i));
-    for (; i < n3; ++i) r.x[i] += prefac * r.v[i];
+    for (; i + W <= n3; i += W) {
+      const T v = I::load(r.v + i);
+      const T x = I::load(r.x + i) + prefac * v;
+      I::store(r.x + i, x);
+      if (Sum) {
+        sx = sx + x;
+        sv = sv + v;
+      }
+    }
+    for (; i < n3; ++i) {
+      r.x[i] += prefac * r.v[i];
+      if (Sum) ss += r.x[i] + r.v[i];
+    }
+    T* ws = Sum ? &sw : nullptr;
+    auto finite = [&] {
+      if (!Sum) return true;
+      const T t = (sx + sv) + sw;
+      double s = ss;
+      for (int l = 0; l < W; ++l) s += t[l];
+      return static_cast<bool>(__builtin_isfinite(s));
+    };
     T o[9];
     if (ne < W) {
-      if (rotate_compute<false>(r, 0, ne, prefac, o))
+      if (rotate_compute<false>(r, 0, ne, prefac, o, ws))
         rotate_store<false>(r, 0, ne, o);
       else
         rotate_scalar_range(r, 0, ne, prefac);
-      return;
+      return finite();
     }
     // The update is in place, so a remainder cannot simply be recomputed by an overlapping
     // block afterwards. Instead the last full block [ne − W, ne) is computed first, from the
@@ -301,10 +350,10 @@ struct RodKernels {
     T last[9];
     const int kl = ne - W;
     const bool tail = ne % W != 0;
-    const bool tail_small = tail && rotate_compute<true>(r, kl, W, prefac, last);
+    const bool tail_small = tail && rotate_compute<true>(r, kl, W, prefac, last, ws);
     int k = 0;
     for (; k + W <= ne; k += W) {
-      if (rotate_compute<true>(r, k, W, prefac, o))
+      if (rotate_compute<true>(r, k, W, prefac, o, ws))
         rotate_store<true>(r, k, W, o);
       else
         rotate_scalar_range(r, k, k + W, prefac);
@@ -315,10 +364,14 @@ struct RodKernels {
       else
         rotate_scalar_range(r, k, ne, prefac);
     }
+    return finite();
   }
+  static void kinematics(const RodKernelView& r, double prefac) { kinematics_impl<false>(r, prefac); }
+  static bool kinematics_checked(const RodKernelView& r, double prefac) { return kinematics_impl<true>(r, prefac); }
 
-  // In-place a = (f + g)·h (· s), out = a, y += dt·a over n items, as the scalar loops of
-  // Rod::update_dynamics; with Consume g is zeroed once read. Optional damping (Damp): y is
+  // In-place a = (f + g)·h (· s), out = a (unless out is null: RodKernelView::workspace),
+  // y += dt·a over n items, as the scalar loops of Rod::update_dynamics; with Consume g is
+  // zeroed once read. Optional damping (Damp): y is
   // then multiplied by a factor before it is stored: m[i] (m_uniform if m is null) for
   // Damp == 1, c_i^{s_i} (pow_near_one with c, log c) for Damp == 2 — the same product the
   // separate damper pass would form. A remainder as in kinematics: the last block is computed
@@ -346,7 +399,7 @@ struct RodKernels {
     using No = Tag<false>;
     if (n < W) {
       const T a = acc(0, n, No{});
-      st<false>(out, n, a);
+      if (out) st<false>(out, n, a);
       st<false>(y, n, damped(0, n, ld<false>(y, n) + dt * a, No{}));
       if (Consume)
         for (int i = 0; i < n; ++i) g[i] = 0.0;
@@ -359,15 +412,70 @@ struct RodKernels {
     int i = 0;
     for (; i + W <= n; i += W) {
       const T a = acc(i, W, Yes{});
-      I::store(out + i, a);
+      if (out) I::store(out + i, a);
       I::store(y + i, damped(i, W, I::load(y + i) + dt * a, Yes{}));
       if (Consume) I::store(g + i, zero);
     }
     if (i < n) {
-      I::store(out + kl, al);
+      if (out) I::store(out + kl, al);
       I::store(y + kl, yl);
       if (Consume) I::store(g + kl, zero);
     }
+  }
+
+  // ω rows 0 and 1 of the damped kick when their damping factors are the same numbers
+  // (KickDamping::shared01): exactly what kick_row<true, Consume, 2> gives for each row, with
+  // c^e (pow_near_one, the bulk of the kick's arithmetic) evaluated once per block for both.
+  // The rows are independent arrays, so interleaving them changes no value; the remainder is
+  // handled as in kick_row (last block computed first, stored last).
+  template <bool Consume>
+  static void kick_omega01(const RodKernelView& r, double dt, const double* c, const double* lc) {
+    const int ne = r.ne;
+    const double* f[2] = {r.T, r.T + ne};
+    double* g[2] = {r.Text, r.Text + ne};
+    const double* h[2] = {r.Jinv, r.Jinv + ne};
+    double* out[2] = {r.workspace ? r.alpha : nullptr, r.workspace ? r.alpha + ne : nullptr};
+    double* y[2] = {r.w, r.w + ne};
+    const double* s = r.dil;
+    auto block = [&](int i, int cnt, auto full, T* a, T* ny) {
+      constexpr bool F = decltype(full)::value;
+      const T sv = ld<F>(s + i, cnt);
+      const T fac = pow_near_one(ld<F>(c + i, cnt), ld<F>(lc + i, cnt), sv, valid_bits(F, cnt));
+      for (int q = 0; q < 2; ++q) {
+        a[q] = (ld<F>(h[q] + i, cnt) * (ld<F>(f[q] + i, cnt) + ld<F>(g[q] + i, cnt))) * sv;
+        ny[q] = (ld<F>(y[q] + i, cnt) + dt * a[q]) * fac;
+      }
+    };
+    T a[2], ny[2];
+    if (ne < W) {
+      block(0, ne, Tag<false>{}, a, ny);
+      for (int q = 0; q < 2; ++q) {
+        if (out[q]) st<false>(out[q], ne, a[q]);
+        st<false>(y[q], ne, ny[q]);
+        if (Consume)
+          for (int i = 0; i < ne; ++i) g[q][i] = 0.0;
+      }
+      return;
+    }
+    const int kl = ne - W;
+    T al[2], yl[2];
+    block(kl, W, Tag<true>{}, al, yl);
+    const T zero = I::set1(0.0);
+    int i = 0;
+    for (; i + W <= ne; i += W) {
+      block(i, W, Tag<true>{}, a, ny);
+      for (int q = 0; q < 2; ++q) {
+        if (out[q]) I::store(out[q] + i, a[q]);
+        I::store(y[q] + i, ny[q]);
+        if (Consume) I::store(g[q] + i, zero);
+      }
+    }
+    if (i < ne)
+      for (int q = 0; q < 2; ++q) {
+        if (out[q]) I::store(out[q] + kl, al[q]);
+        I::store(y[q] + kl, yl[q]);
+        if (Consume) I::store(g[q] + kl, zero);
+      }
   }
 
   template <bool Consume, bool Damped>
@@ -375,10 +483,17 @@ struct RodKernels {
     const int nn = r.ne + 1, ne = r.ne;
     constexpr int DV = Damped ? 1 : 0, DW = Damped ? 2 : 0;
     for (int c = 0; c < 3; ++c)
-      kick_row<false, Consume, DV>(r.F + c * nn, r.Fext + c * nn, r.inv_mass, nullptr, r.acc + c * nn, r.v + c * nn,
+      kick_row<false, Consume, DV>(r.F + c * nn, r.Fext + c * nn, r.inv_mass, nullptr,
+                                   r.workspace ? r.acc + c * nn : nullptr, r.v + c * nn,
                                    nn, dt, Damped ? d->v_node : nullptr, Damped ? d->v_uniform : 1.0, nullptr);
-    for (int c = 0; c < 3; ++c)
-      kick_row<true, Consume, DW>(r.T + c * ne, r.Text + c * ne, r.Jinv + c * ne, r.dil, r.alpha + c * ne,
+    int first = 0;
+    if (Damped && d->shared01) {
+      kick_omega01<Consume>(r, dt, d->c, d->log_c);
+      first = 2;
+    }
+    for (int c = first; c < 3; ++c)
+      kick_row<true, Consume, DW>(r.T + c * ne, r.Text + c * ne, r.Jinv + c * ne, r.dil,
+                                  r.workspace ? r.alpha + c * ne : nullptr,
                                   r.w + c * ne, ne, dt, Damped ? d->c + c * ne : nullptr, 1.0,
                                   Damped ? d->log_c + c * ne : nullptr);
   }
@@ -440,8 +555,10 @@ struct RodKernels {
   static T pow_near_one(T c, T log_c, T e, unsigned valid) {
     const T y = (e - 1.0) * log_c;
     const M small = I::mand(I::lt(y, I::set1(1e-3)), I::lt(I::set1(-1e-3), y));
-    const T p5 = c * (1.0 + y * (1.0 + y * (0.5 + y * (1.0 / 6.0 + y * (1.0 / 24.0 + y / 120.0)))));
-    if ((I::bits(small) & valid) == valid) return p5;  // the usual case: small strains
+    const unsigned small_lanes = I::bits(small) & valid;
+    // the degree-5 form, evaluated only for blocks with a lane that uses it
+    auto p5 = [&] { return c * (1.0 + y * (1.0 + y * (0.5 + y * (1.0 / 6.0 + y * (1.0 / 24.0 + y / 120.0))))); };
+    if (small_lanes == valid) return p5();  // the usual case: small strains
     const M mid = I::mand(I::lt(y, I::set1(0.1)), I::lt(I::set1(-0.1), y));
     T s = I::set1(1.0 / 3628800.0);
     s = 1.0 / 362880.0 + y * s;
@@ -453,7 +570,8 @@ struct RodKernels {
     s = 1.0 / 6.0 + y * s;
     s = 0.5 + y * s;
     s = 1.0 + y * s;
-    T f = I::blend(small, p5, c * (1.0 + y * s));
+    T f = c * (1.0 + y * s);
+    if (small_lanes) f = I::blend(small, p5(), f);
     const unsigned bad = valid & ~I::bits(mid);
     if (bad)
       for (int l = 0; l < W; ++l)
@@ -481,7 +599,8 @@ struct RodKernels {
   }
 
   static constexpr KernelTable table(const char* name) {
-    return KernelTable{name, &internal_forces, &kinematics, &dynamics, &dampen_omega, &state_sum_finite, &scale_velocity};
+    return KernelTable{name,          &internal_forces, &kinematics,     &kinematics_checked,
+                       &dynamics,     &dampen_omega,    &state_sum_finite, &scale_velocity};
   }
 };
 

@@ -103,17 +103,25 @@ struct Rod {
 
   /// §5 step 1/8: x ← x + prefac·v, Q ← R(prefac·ω)·Q.
   void update_kinematics(double prefac);
+  /// update_kinematics that also tells whether the state it leaves (new x, v, ω) is certainly
+  /// finite: true only if the vector drift's running sum is finite; false means "unknown, run
+  /// is_finite()" (scalar path, or a non-finite/overflowing sum).
+  bool update_kinematics_checked(double prefac);
   /// §4: geometry, strains, stresses, internal forces and torques (uses current v, ω).
   /// `shared_soa`: optional scratch used instead of soa_scratch by the vector kernels, at least
   /// soa_scratch.size() doubles (RodSystem passes one buffer for all its rods, so that the
   /// scratch of many small rods does not crowd the cache; its contents do not matter).
-  void compute_internal_forces_and_torques(double* shared_soa = nullptr);
+  /// `workspace` = false lets the vector kernels skip the diagnostic workspace arrays
+  /// (RodKernelView::workspace); the scalar path always writes them.
+  void compute_internal_forces_and_torques(double* shared_soa = nullptr, bool workspace = true);
   /// §5 step 6: a = (F_int + F_ext)/m, α = e·J⁻¹(τ_int + C_ext); v += dt a, ω += dt α.
   /// `consume_external`: zero F_ext and C_ext once read (what zero_external() would do at the
   /// end of a PositionVerlet step, fused into this sweep).
   /// `damp`: a damper folded into the kick (kernel_view.hpp KickDamping); only the vector
   /// kernels apply it. Returns true if it was applied (else the caller must run the damper).
-  bool update_dynamics(double dt, bool consume_external = false, const kernels::KickDamping* damp = nullptr);
+  /// `workspace` = false: the vector kick does not store a and α (RodKernelView::workspace).
+  bool update_dynamics(double dt, bool consume_external = false, const kernels::KickDamping* damp = nullptr,
+                       bool workspace = true);
   /// Zero F_ext and C_ext (end of each step).
   void zero_external();
   /// Geometry + strains only (used at construction so σ, κ are valid before the first step).

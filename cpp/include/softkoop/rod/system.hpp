@@ -41,9 +41,14 @@ class RodSystem {
   bool finalized() const { return finalized_; }
 
   /// One PositionVerlet step of size dt [s] (§5). Advances time() by dt.
-  void step(double dt);
+  /// `workspace` = false: the step may leave the rods' diagnostic workspace arrays (tangents,
+  /// σ, κ, n, m_c, ė, Voronoi dilatation, a, α; RodKernelView::workspace) unwritten, for a loop
+  /// whose next step overwrites them before anyone can read them. The state and every other
+  /// array are bit-identical either way. Ignored (always written) when an interaction reads the
+  /// workspace (Interaction::reads_workspace, e.g. a front-end Python forcing).
+  void step(double dt, bool workspace = true);
   /// One PEFRL step (§5). Dampers run at every dynamic stage (PyElastica semantics).
-  void step_pefrl(double dt);
+  void step_pefrl(double dt, bool workspace = true);
 
   /// Control inputs (size n_inputs()), distributed to the actuated forcings in order.
   int n_inputs() const { return n_inputs_; }
@@ -53,6 +58,11 @@ class RodSystem {
 
   /// Throw SimulationDiverged naming the first rod (and its joints) with non-finite state.
   void check_finite() const;
+  /// check_finite() for the state step()/step_pefrl() just left, with nothing changed since:
+  /// a rod whose last drift's running sum of x, v, ω was finite is finite (its constraints
+  /// only write their stored finite values afterwards), so only the others are tested, exactly
+  /// as check_finite() does. Same outcome, without another pass over the state.
+  void check_finite_after_step() const;
   /// Throw InvalidArgument if a damper was built for another time step than dt.
   void check_time_step(double dt) const;
   /// §9 estimate of the largest stable dt, including joint stiffness (§7.3).
@@ -76,8 +86,12 @@ class RodSystem {
   void constrain_values();
   void constrain_rates_and_dampen();
   void kinematic(double prefac);
+  /// The step's last drift: kinematic() that records which rods are certainly finite.
+  void last_kinematic(double prefac);
+  [[noreturn]] void throw_diverged(int rod) const;
   /// consume_external: zero each rod's F_ext, C_ext after its kick (PositionVerlet).
-  void dynamic(double dt, bool consume_external);
+  /// workspace: see step().
+  void dynamic(double dt, bool consume_external, bool workspace);
 
   std::vector<Rod> rods_;
   std::vector<std::string> names_;
@@ -95,6 +109,9 @@ class RodSystem {
   double time_ = 0.0;
   long steps_ = 0;
   bool finalized_ = false;
+  bool workspace_always_ = false;  // an interaction reads the workspace (set by finalize())
+  std::vector<char> drift_finite_;  // per rod, from last_kinematic(); valid right after a step
+  long drift_step_ = -1;            // steps_ after the step that set drift_finite_
 };
 
 }  // namespace softkoop::rod
