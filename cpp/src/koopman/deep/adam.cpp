@@ -22,18 +22,29 @@ void AdamState<S>::reset(Index n) {
 }
 
 template <class S>
-void AdamState<S>::update(VecT<S>& theta, const VecT<S>& g, const AdamOptions& opt) {
-  require(g.size() == theta.size(), "gradient: must have one entry per parameter");
-  if (m.size() != theta.size()) reset(theta.size());
+AdamCoefficients<S> AdamState<S>::begin_update(Index n, const AdamOptions& opt) {
+  if (m.size() != n || v.size() != n) reset(n);
   ++step;
-  const S b1 = S(opt.beta1), b2 = S(opt.beta2);
   // Same operation order as torch's single-tensor Adam: m.lerp_(g, 1-β1), v.mul_(β2).addcmul_,
   // then θ −= step_size m / (√v / bc2 + ε); one fused pass in the ISA-dispatched kernel.
   const S bc1 = S(1) - S(std::pow(opt.beta1, static_cast<double>(step)));
   const S bc2_sqrt = S(std::sqrt(1.0 - std::pow(opt.beta2, static_cast<double>(step))));
-  const S step_size = S(opt.lr) / bc1;
-  kernels::table<S>().adam_update(theta.data(), g.data(), m.data(), v.data(), theta.size(), b1,
-                                  b2, step_size, bc2_sqrt, S(opt.eps));
+  return {S(opt.beta1), S(opt.beta2), S(opt.lr) / bc1, bc2_sqrt, S(opt.eps)};
+}
+
+template <class S>
+void AdamState<S>::apply(VecT<S>& theta, const VecT<S>& g, const AdamCoefficients<S>& c,
+                         Index begin, Index end) {
+  kernels::table<S>().adam_update(theta.data() + begin, g.data() + begin, m.data() + begin,
+                                  v.data() + begin, end - begin, c.beta1, c.beta2, c.step_size,
+                                  c.bc2_sqrt, c.eps);
+}
+
+template <class S>
+void AdamState<S>::update(VecT<S>& theta, const VecT<S>& g, const AdamOptions& opt) {
+  require(g.size() == theta.size(), "gradient: must have one entry per parameter");
+  const AdamCoefficients<S> c = begin_update(theta.size(), opt);
+  apply(theta, g, c, 0, theta.size());
 }
 
 template struct AdamState<float>;

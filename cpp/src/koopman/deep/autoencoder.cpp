@@ -169,7 +169,13 @@ MatT<S> KoopmanAutoencoder<S>::rollout_latent(const Mat& Z0, const Mat& U, Index
 template <class S>
 void mlp_forward(const VecT<S>& theta, const std::vector<DenseLayer>& layers, const MatT<S>& x,
                  std::vector<MatT<S>>& acts) {
-  const auto& k = kernels::table<S>();
+  mlp_forward(LayerKernels<S>(kernels::table<S>(), nullptr), theta, layers, x, acts);
+}
+
+template <class S>
+void mlp_forward(const LayerKernels<S>& k, const VecT<S>& theta,
+                 const std::vector<DenseLayer>& layers, const MatT<S>& x,
+                 std::vector<MatT<S>>& acts) {
   acts.resize(layers.size() + 1);
   acts[0] = x;
   for (std::size_t l = 0; l < layers.size(); ++l) {
@@ -185,7 +191,14 @@ template <class S>
 void mlp_backward(const VecT<S>& theta, const std::vector<DenseLayer>& layers,
                   const std::vector<MatT<S>>& acts, MatT<S>& g, VecT<S>& grad,
                   bool need_input_grad) {
-  const auto& k = kernels::table<S>();
+  mlp_backward(LayerKernels<S>(kernels::table<S>(), nullptr), theta, layers, acts, g, grad,
+               need_input_grad);
+}
+
+template <class S>
+void mlp_backward(const LayerKernels<S>& k, const VecT<S>& theta,
+                  const std::vector<DenseLayer>& layers, const std::vector<MatT<S>>& acts,
+                  MatT<S>& g, VecT<S>& grad, bool need_input_grad) {
   const Index n = g.cols();
   if (layers.empty()) return;
   // Input gradients of the hidden layers ping-pong between two per-thread buffers sized for
@@ -229,6 +242,19 @@ template void mlp_backward<float>(const VecT<float>&, const std::vector<DenseLay
                                   const std::vector<MatT<float>>&, MatT<float>&, VecT<float>&,
                                   bool);
 template void mlp_backward<double>(const VecT<double>&, const std::vector<DenseLayer>&,
+                                   const std::vector<MatT<double>>&, MatT<double>&,
+                                   VecT<double>&, bool);
+template void mlp_forward<float>(const LayerKernels<float>&, const VecT<float>&,
+                                 const std::vector<DenseLayer>&, const MatT<float>&,
+                                 std::vector<MatT<float>>&);
+template void mlp_forward<double>(const LayerKernels<double>&, const VecT<double>&,
+                                  const std::vector<DenseLayer>&, const MatT<double>&,
+                                  std::vector<MatT<double>>&);
+template void mlp_backward<float>(const LayerKernels<float>&, const VecT<float>&,
+                                  const std::vector<DenseLayer>&, const std::vector<MatT<float>>&,
+                                  MatT<float>&, VecT<float>&, bool);
+template void mlp_backward<double>(const LayerKernels<double>&, const VecT<double>&,
+                                   const std::vector<DenseLayer>&,
                                    const std::vector<MatT<double>>&, MatT<double>&,
                                    VecT<double>&, bool);
 

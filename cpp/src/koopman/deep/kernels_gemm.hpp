@@ -21,6 +21,8 @@
 #include <algorithm>
 #include <cstring>
 
+#include "softkoop/koopman/deep/kernels.hpp"
+
 // Internal linkage (anonymous namespace): every ISA unit gets its own copy, which the linker
 // must never merge with another unit's (they are compiled for different instruction sets).
 namespace softkoop::koopman::deep::kernels {
@@ -229,10 +231,6 @@ struct NoEpilogue {
   void operator()(S*, Index, Index, Index, Index, Index) const {}
 };
 
-// Above this size op(A) is packed (and k blocked) even when it could be read in place: the
-// in-place path suits operands that stay in L2 across the column blocks.
-constexpr std::size_t kInPlaceBytes = 512 * 1024;
-
 /// C (m × n) = op(A) op(B) (+ C if accumulate); column-major, op(B) = Bᵀ if TransB. After the
 /// last k slice of each MR × NR block of C is stored, epi(c, ldc, row0, rows, col0, cols) runs
 /// on it while it is in L1 (bias + activation of a layer, or the activation derivative).
@@ -252,8 +250,9 @@ void gemm_blocked(bool ta, Index m, Index n, Index k, const S* A, Index lda, con
   }
   // Strips of whole packets can be read straight from a column-major A (the weights in the
   // forward pass, the gradient in ∂W = g xᵀ): no packing at all.
-  const bool in_place =
-      !ta && m % P == 0 && static_cast<std::size_t>(m * k) * sizeof(S) <= kInPlaceBytes;
+  // Above kGemmInPlaceBytes op(A) is packed (and k blocked) even when it could be read in
+  // place: the in-place path suits operands that stay in L2 across the column blocks.
+  const bool in_place = gemm_reads_a_in_place(ta, m, k, P, sizeof(S));
   const Index kc_block = in_place ? k : kKc;
   const Index mc_block = in_place ? m : kMc<S>;
   S* pa = in_place ? nullptr

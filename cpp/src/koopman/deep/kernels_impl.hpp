@@ -338,7 +338,8 @@ template <class S>
 Table<S> make_table(const char* isa) {
   return Table<S>{&gemm_impl<S>,          &bias_activate_impl<S>,    &activation_backward_impl<S>,
                   &dense_forward_impl<S>, &dense_input_grad_impl<S>, &adam_update_impl<S>,
-                  &add_row_sums_impl<S>,  isa};
+                  &add_row_sums_impl<S>,  isa,
+                  gemm_detail::kPacket<S>};
 }
 
 }  // namespace

@@ -1,6 +1,7 @@
 #include "softkoop/koopman/deep/trainer.hpp"
 
 #include <Eigen/SVD>
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <numeric>
@@ -42,13 +43,36 @@ struct Trainer<S>::Sums {
   double rec = 0, pred = 0, dec_diff = 0, data_diff = 0;
 };
 
+namespace {
+
+// Element-wise passes over θ shorter than this run on one thread (a fork-join costs more).
+constexpr Index kMinSplitParameters = 1 << 15;
+
+Index widest_layer(const Architecture& a) {
+  Index w = std::max(a.n_outputs, a.latent());
+  for (Index x : a.encoder) w = std::max(w, x);
+  for (Index x : a.decoder) w = std::max(w, x);
+  return w;
+}
+
+}  // namespace
+
 template <class S>
-Trainer<S>::Trainer(KoopmanAutoencoder<S>& model, LossWeights weights, int threads)
+Trainer<S>::Trainer(KoopmanAutoencoder<S>& model, LossWeights weights, int threads,
+                    ThreadSplit split)
     : model_(model), weights_(weights) {
   weights_.validate();
   const int t = resolve_threads(threads);
   pool_ = std::make_unique<WorkerPool>(t);
+  layers_ = t > 1 && (split == ThreadSplit::Layers ||
+                      (split == ThreadSplit::Automatic &&
+                       widest_layer(model_.architecture()) >= kLayerSplitWidth));
   for (int i = 0; i < t; ++i) work_.push_back(std::make_unique<Workspace>());
+}
+
+template <class S>
+LayerKernels<S> Trainer<S>::chunk_kernels() const {
+  return LayerKernels<S>(kernels::table<S>(), layers_ ? pool_.get() : nullptr);
 }
 
 template <class S>
@@ -67,7 +91,7 @@ typename Trainer<S>::Sums Trainer<S>::forward_all(const TrajectoryWindows<S>& da
   require(data.n_inputs() == model_.architecture().n_inputs,
           "U: number of input channels does not match the network");
   require(data.n_steps() == weights_.n_steps, "data: windows were built for another n_steps");
-  const int T = pool_->size();
+  const int T = chunks();
   const int S_ = weights_.n_steps;
   const Index N = model_.latent();
   const Vec& theta = model_.parameters();
@@ -79,8 +103,13 @@ typename Trainer<S>::Sums Trainer<S>::forward_all(const TrajectoryWindows<S>& da
   const Index P = model_.architecture().n_outputs, F = model_.architecture().features();
   const Index p = model_.architecture().decoded();
   const Index coff = model_.koopman_bias_offset();
-  const auto& k = kernels::table<S>();
-  pool_->run([&](int t) {
+  const LayerKernels<S> k = chunk_kernels();
+  for (int t = T; t < pool_->size(); ++t) {  // unused with the layer split
+    Workspace& w = *work_[static_cast<std::size_t>(t)];
+    w.n = 0;
+    w.rec = w.pred = w.dec_diff = w.data_diff = 0;
+  }
+  auto body = [&](int t) {
     Workspace& w = *work_[static_cast<std::size_t>(t)];
     w.begin = n * t / T;
     w.n = n * (t + 1) / T - w.begin;
@@ -91,7 +120,7 @@ typename Trainer<S>::Sums Trainer<S>::forward_all(const TrajectoryWindows<S>& da
     w.enc_in.resize(data.n_outputs(), 2 * c);
     w.enc_in.leftCols(c) = w.X[0];
     w.enc_in.rightCols(c) = w.X[1];
-    mlp_forward(theta, model_.encoder_layers(), w.enc_in, w.enc_acts);
+    mlp_forward(k, theta, model_.encoder_layers(), w.enc_in, w.enc_acts);
     // Decoder input blocks: [ψ(X_0) | ψ(X_1) | Z_1 | … | Z_S], c columns each.
     w.dec_in.resize(N, (S_ + 2) * c);
     if (si) {  // z = [x̂; φ(x̂)]
@@ -111,11 +140,11 @@ typename Trainer<S>::Sums Trainer<S>::forward_all(const TrajectoryWindows<S>& da
       w.D = w.dec_in.topRows(p);
       if (has_res) {
         w.res_in = w.dec_in.bottomRows(F);
-        mlp_forward(theta, model_.decoder_layers(), w.res_in, w.dec_acts);
+        mlp_forward(k, theta, model_.decoder_layers(), w.res_in, w.dec_acts);
         w.D += w.dec_acts.back();
       }
     } else {
-      mlp_forward(theta, model_.decoder_layers(), w.dec_in, w.dec_acts);
+      mlp_forward(k, theta, model_.decoder_layers(), w.dec_in, w.dec_acts);
     }
     const Mat& D = si ? w.D : w.dec_acts.back();
     w.rec = static_cast<double>((D.leftCols(c) - w.X[0].topRows(p)).squaredNorm());
@@ -124,7 +153,11 @@ typename Trainer<S>::Sums Trainer<S>::forward_all(const TrajectoryWindows<S>& da
     for (int j = 1; j <= S_; ++j)
       w.pred += static_cast<double>(
           (D.middleCols((1 + j) * c, c) - w.X[j].topRows(p)).squaredNorm());
-  });
+  };
+  if (layers_)
+    body(0);  // the kernels inside split across the pool
+  else
+    pool_->run(body);
   Sums s;
   for (const auto& w : work_) {
     s.rec += w->rec;
@@ -173,10 +206,13 @@ void Trainer<S>::backward_all(const Sums& s, Index n, Vec& grad) {
   const bool si = model_.architecture().state_inclusive;
   const bool has_res = model_.architecture().has_decoder_mlp();
   const Index P = model_.architecture().n_outputs, F = model_.architecture().features();
-  const auto& k = kernels::table<S>();
-  pool_->run([&](int t) {
+  const LayerKernels<S> k = chunk_kernels();
+  auto body = [&](int t) {
     Workspace& w = *work_[static_cast<std::size_t>(t)];
-    w.grad.setZero(np);
+    if (w.grad.size() != np) w.grad.resize(np);
+    S* wg = w.grad.data();
+    k.for_ranges(np, kMinSplitParameters,
+                 [&](int, Index i0, Index i1) { std::fill(wg + i0, wg + i1, S(0)); });
     if (w.n == 0) return;
     const Index c = w.n;
     const Mat& D = si ? w.D : w.dec_acts.back();
@@ -192,11 +228,11 @@ void Trainer<S>::backward_all(const Sums& s, Index n, Vec& grad) {
       w.g_lat.setZero(N, (S_ + 2) * c);
       w.g_lat.topRows(p) = w.g_dec;
       if (has_res) {
-        mlp_backward(theta, model_.decoder_layers(), w.dec_acts, w.g_dec, w.grad, true);
+        mlp_backward(k, theta, model_.decoder_layers(), w.dec_acts, w.g_dec, w.grad, true);
         w.g_lat.bottomRows(F) = w.g_dec;
       }
     } else {
-      mlp_backward(theta, model_.decoder_layers(), w.dec_acts, w.g_dec, w.grad, true);
+      mlp_backward(k, theta, model_.decoder_layers(), w.dec_acts, w.g_dec, w.grad, true);
     }
     const Mat& G = si ? w.g_lat : w.g_dec;  // ∂L/∂dec_in
     // Reverse recursion through Z_j = K Z_{j-1} + B U_{j-1} (+ c).
@@ -219,15 +255,19 @@ void Trainer<S>::backward_all(const Sums& s, Index n, Vec& grad) {
       w.g_phi.resize(F, 2 * c);
       w.g_phi.leftCols(c) = w.g_z.bottomRows(F);
       w.g_phi.rightCols(c) = G.block(P, c, F, c);
-      mlp_backward(theta, model_.encoder_layers(), w.enc_acts, w.g_phi, w.grad, false);
+      mlp_backward(k, theta, model_.encoder_layers(), w.enc_acts, w.g_phi, w.grad, false);
       return;
     }
     w.g_enc.resize(N, 2 * c);
     w.g_enc.leftCols(c) = w.g_z;
     w.g_enc.rightCols(c) = w.g_dec.middleCols(c, c);
-    mlp_backward(theta, model_.encoder_layers(), w.enc_acts, w.g_enc, w.grad, false);
-  });
-  if (work_.size() == 1) {
+    mlp_backward(k, theta, model_.encoder_layers(), w.enc_acts, w.g_enc, w.grad, false);
+  };
+  if (layers_)
+    body(0);
+  else
+    pool_->run(body);
+  if (chunks() == 1) {
     grad.swap(work_[0]->grad);  // no copy (the workspace buffer is zeroed before its next use)
   } else {
     grad = work_[0]->grad;
@@ -368,11 +408,35 @@ std::vector<EpochReport> Trainer<S>::fit(const TrajectoryWindows<S>& data, const
   const long n_batches = static_cast<long>((total + opt.batch_size - 1) / opt.batch_size);
   std::vector<Index> perm(static_cast<std::size_t>(total));
   std::vector<EpochReport> reports;
-  Vec grad(np);
+  Vec& grad = grad_;
+  // θ, m, v at the start of the epoch (restored on an error or a stop inside it). Kept by the
+  // trainer and copied in parallel ranges: three parameter-sized vectors (3 × 64 MB for the
+  // grid network in float32) would otherwise be allocated and copied serially every epoch.
+  const LayerKernels<S> lk = chunk_kernels();
+  Vec& theta0 = backup_theta_;
+  Vec& m0 = backup_m_;
+  Vec& v0 = backup_v_;
+  for (Vec* b : {&grad, &theta0, &m0, &v0})
+    if (b->size() != np) b->resize(np);
+  long step0 = 0;
+  auto copy_ranges = [&](Vec& dst, const Vec& src) {
+    lk.for_ranges(np, kMinSplitParameters, [&](int, Index i0, Index i1) {
+      std::copy(src.data() + i0, src.data() + i1, dst.data() + i0);
+    });
+  };
+  auto restore = [&] {
+    model_.parameters() = theta0;
+    adam.m = m0;
+    adam.v = v0;
+    adam.step = step0;
+  };
+  std::vector<char> bad(static_cast<std::size_t>(pool_->size()));
   for (int e = epochs_done + 1; e <= opt.epochs; ++e) {
     const auto t0 = std::chrono::steady_clock::now();
-    const Vec theta0 = model_.parameters();
-    const AdamState<S> adam0 = adam;
+    copy_ranges(theta0, model_.parameters());
+    copy_ranges(m0, adam.m);
+    copy_ranges(v0, adam.v);
+    step0 = adam.step;
     EpochReport rep;
     rep.epoch = e;
     bool stop = false;
@@ -386,7 +450,17 @@ std::vector<EpochReport> Trainer<S>::fit(const TrajectoryWindows<S>& data, const
         bool finite = std::isfinite(L.total);
         if (finite) {
           backward_all(s, n, grad);
-          finite = grad.allFinite();
+          // One pass over θ in parallel ranges: finiteness check, mask, Adam. A non-finite
+          // gradient has then already stepped θ, but the throw below restores the epoch start.
+          const AdamCoefficients<S> c = adam.begin_update(np, opt.adam);
+          std::fill(bad.begin(), bad.end(), char(0));
+          lk.for_ranges(np, kMinSplitParameters, [&](int t, Index i0, Index i1) {
+            auto g = grad.segment(i0, i1 - i0);
+            if (!g.allFinite()) bad[static_cast<std::size_t>(t)] = 1;
+            if (mask.size()) g.array() *= mask.segment(i0, i1 - i0).array();
+            adam.apply(model_.parameters(), grad, c, i0, i1);
+          });
+          finite = std::find(bad.begin(), bad.end(), char(1)) == bad.end();
         }
         if (!finite) {
           std::ostringstream os;
@@ -396,8 +470,6 @@ std::vector<EpochReport> Trainer<S>::fit(const TrajectoryWindows<S>& data, const
              << " (last good state); lower lr or rescale the data";
           throw TrainingDiverged(os.str(), e, b);
         }
-        if (mask.size()) grad.array() *= mask.array();
-        adam.update(model_.parameters(), grad, opt.adam);
         if (opt.koopman_max_norm > 0)
           project_spectral_norm(model_.parameters().data() + model_.koopman_offset(),
                                 model_.latent(), opt.koopman_max_norm);
@@ -408,13 +480,11 @@ std::vector<EpochReport> Trainer<S>::fit(const TrajectoryWindows<S>& data, const
         }
       }
     } catch (...) {
-      model_.parameters() = theta0;
-      adam = adam0;
+      restore();
       throw;
     }
     if (stop) {  // asked to stop inside the epoch: keep the last complete epoch
-      model_.parameters() = theta0;
-      adam = adam0;
+      restore();
       break;
     }
     rep.batches = n_batches;

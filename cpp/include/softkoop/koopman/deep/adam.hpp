@@ -13,6 +13,13 @@ struct AdamOptions {
   void validate() const;  // lr > 0, 0 <= β < 1, ε > 0; throws InvalidArgument
 };
 
+/// The scalars of one Adam update (step t already counted): step_size = lr / (1 − β1ᵗ),
+/// bc2_sqrt = √(1 − β2ᵗ).
+template <class S>
+struct AdamCoefficients {
+  S beta1, beta2, step_size, bc2_sqrt, eps;
+};
+
 template <class S>
 struct AdamState {
   VecT<S> m, v;   // first/second moment estimates, same layout as θ
@@ -21,6 +28,13 @@ struct AdamState {
   void reset(Index n);
   /// One update of θ with gradient g.
   void update(VecT<S>& theta, const VecT<S>& g, const AdamOptions& opt);
+  /// The same update in two parts, so that it can be split over ranges of θ (threads):
+  /// begin_update counts the step (resizing the moments if needed) and returns its scalars;
+  /// apply updates entries [begin, end) of θ, m, v. Applying [0, n) in ranges whose inner
+  /// boundaries are multiples of 16 gives bitwise the result of update().
+  AdamCoefficients<S> begin_update(Index n, const AdamOptions& opt);
+  void apply(VecT<S>& theta, const VecT<S>& g, const AdamCoefficients<S>& c, Index begin,
+             Index end);
 };
 
 }  // namespace softkoop::koopman::deep

@@ -29,6 +29,7 @@
 
 #include "softkoop/koopman/deep/activation.hpp"
 #include "softkoop/koopman/deep/kernels.hpp"
+#include "softkoop/koopman/deep/layer_kernels.hpp"
 
 namespace softkoop::koopman::deep {
 
@@ -144,5 +145,16 @@ template <class S>
 void mlp_backward(const VecT<S>& theta, const std::vector<DenseLayer>& layers,
                   const std::vector<MatT<S>>& acts, MatT<S>& g, VecT<S>& grad,
                   bool need_input_grad);
+
+/// The same passes with every kernel call split across the threads of `lk` (layer_kernels.hpp;
+/// equal results for any thread count). The two above run on the calling thread.
+template <class S>
+void mlp_forward(const LayerKernels<S>& lk, const VecT<S>& theta,
+                 const std::vector<DenseLayer>& layers, const MatT<S>& x,
+                 std::vector<MatT<S>>& acts);
+template <class S>
+void mlp_backward(const LayerKernels<S>& lk, const VecT<S>& theta,
+                  const std::vector<DenseLayer>& layers, const std::vector<MatT<S>>& acts,
+                  MatT<S>& g, VecT<S>& grad, bool need_input_grad);
 
 }  // namespace softkoop::koopman::deep

@@ -42,7 +42,21 @@ struct Table {
   /// out (rows) += G 1 (row sums of G, rows × cols, column-major with ldg): the bias gradient.
   void (*add_row_sums)(const S* G, Index rows, Index cols, Index ldg, S* out);
   const char* isa;
+  /// Entries of S per vector packet of this build (the unit of the row tails above).
+  Index packet;
 };
+
+/// Above this size of op(A) (m × k entries of `bytes` each) gemm packs op(A) and blocks k in
+/// slices; at or below it, and when op(A) is an untransposed matrix of whole packets
+/// (m % packet == 0), op(A) is read in place and the whole k sum of a block stays in registers.
+/// The two paths round differently (C += each slice's sum versus one sum), so code that splits
+/// a product into row blocks (layer_kernels.hpp) keeps this decision unchanged for every block.
+inline constexpr std::size_t kGemmInPlaceBytes = 512 * 1024;
+constexpr bool gemm_reads_a_in_place(bool ta, Index m, Index k, Index packet,
+                                     std::size_t bytes) {
+  return !ta && m % packet == 0 &&
+         static_cast<std::size_t>(m * k) * bytes <= kGemmInPlaceBytes;
+}
 
 template <class S> const Table<S>& generic_table();
 /// The AVX2/FMA build; only call when cpu_has_avx2_fma() is true.

@@ -14,9 +14,16 @@
 // decoder pass over all (S + 2) latent blocks, the reverse recursion through the Koopman
 // layer, one encoder pass over [X_0, X_1].
 //
-// Threads: each minibatch is split into contiguous column chunks, one per thread; every thread
-// runs forward and backward on its chunk with its own workspace and gradient buffer, and the
-// buffers are summed in thread order (deterministic for a given thread count).
+// Threads, two ways (ThreadSplit):
+// - batch split (small networks, e.g. the thesis arm's 72-wide layers): each minibatch is split
+//   into contiguous column chunks, one per thread; every thread runs forward and backward on
+//   its chunk with its own workspace and gradient buffer, and the buffers are summed in thread
+//   order (deterministic for a given thread count). One fork-join per pass.
+// - layer split (wide networks, e.g. the grid's 1616-wide layers): one workspace for the whole
+//   minibatch, and every kernel call (each layer's product, its gradients, Adam over θ) is
+//   split across the threads by output blocks (layer_kernels.hpp). No per-thread gradient
+//   copies or serial reduction, the full batch in every product, and results bitwise equal to
+//   one thread's. One fork-join per kernel call (~30 per minibatch).
 
 #include <chrono>
 #include <cstdint>
@@ -29,6 +36,7 @@
 #include "softkoop/common/callback.hpp"
 #include "softkoop/koopman/deep/adam.hpp"
 #include "softkoop/koopman/deep/autoencoder.hpp"
+#include "softkoop/koopman/deep/layer_kernels.hpp"
 #include "softkoop/koopman/deep/windows.hpp"
 #include "softkoop/koopman/deep/worker_pool.hpp"
 
@@ -95,6 +103,12 @@ class TrainingDiverged : public std::runtime_error {
   long batch_;
 };
 
+/// How a trainer with several threads divides a minibatch (see the file comment). Automatic:
+/// layer split when the widest layer (or the latent state) has at least kLayerSplitWidth
+/// units, batch split otherwise.
+enum class ThreadSplit { Automatic, Batch, Layers };
+inline constexpr Index kLayerSplitWidth = 512;
+
 template <class S>
 class Trainer {
  public:
@@ -102,11 +116,14 @@ class Trainer {
   using Vec = VecT<S>;
 
   /// threads >= 1 (<= 0: all cores). The trainer keeps a reference to `model`.
-  Trainer(KoopmanAutoencoder<S>& model, LossWeights weights, int threads);
+  Trainer(KoopmanAutoencoder<S>& model, LossWeights weights, int threads,
+          ThreadSplit split = ThreadSplit::Automatic);
   ~Trainer();
 
   const LossWeights& loss_weights() const { return weights_; }
   int threads() const;
+  /// The split in use: Batch or Layers (Automatic resolved; one thread reports Batch).
+  ThreadSplit thread_split() const { return layers_ ? ThreadSplit::Layers : ThreadSplit::Batch; }
 
   /// Loss of windows ids[0..n) taken as one minibatch; if grad != nullptr also ∂L/∂θ.
   LossParts loss_and_grad(const TrajectoryWindows<S>& data, const Index* ids, Index n,
@@ -133,10 +150,18 @@ class Trainer {
   LossParts combine(const Sums& s, Index n) const;
   void backward_all(const Sums& s, Index n, Vec& grad);
 
+  /// Column chunks a minibatch is split into (threads with the batch split, else 1).
+  int chunks() const { return layers_ ? 1 : pool_->size(); }
+  /// The kernels a chunk's passes use: split across the pool (layer split) or on the caller.
+  LayerKernels<S> chunk_kernels() const;
+
   KoopmanAutoencoder<S>& model_;
   LossWeights weights_;
   std::unique_ptr<WorkerPool> pool_;
+  bool layers_ = false;
   std::vector<std::unique_ptr<Workspace>> work_;
+  // fit's gradient and its copy of θ, m, v at the start of an epoch (reused across calls).
+  Vec grad_, backup_theta_, backup_m_, backup_v_;
 };
 
 }  // namespace softkoop::koopman::deep
