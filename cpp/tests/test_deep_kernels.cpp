@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <random>
 #include <string>
 #include <vector>
@@ -218,7 +219,17 @@ TEST(DeepKernelsAdam, EveryBuildMatchesTheUpdateFormula) {
   const double b1 = 0.9, b2 = 0.999, step = 1e-3 / (1 - 0.9 * 0.9), bc2 = std::sqrt(1 - 0.999 * 0.999), eps = 1e-8;
   for (const auto* t : available_tables<double>()) {
     auto theta = theta0, m = m0, v = v0;
-    t->adam_update(theta.data(), g.data(), m.data(), v.data(), n, b1, b2, step, bc2, eps);
+    EXPECT_TRUE(t->adam_update(theta.data(), g.data(), m.data(), v.data(), n, b1, b2, step, bc2, eps))
+        << t->isa;
+    // The finiteness flag: one inf or NaN in a whole packet (entry 3) or in the tail (36).
+    for (std::size_t bad : {std::size_t(3), std::size_t(36)}) {
+      for (double x : {std::numeric_limits<double>::infinity(), std::nan("")}) {
+        auto gb = g, tb = theta0, mb = m0, vb = v0;
+        gb[bad] = x;
+        EXPECT_FALSE(t->adam_update(tb.data(), gb.data(), mb.data(), vb.data(), n, b1, b2, step, bc2, eps))
+            << t->isa << " entry " << bad << " = " << x;
+      }
+    }
     for (std::size_t i = 0; i < static_cast<std::size_t>(n); ++i) {
       const double mi = m0[i] + (1 - b1) * (g[i] - m0[i]);
       const double vi = v0[i] * b2 + (1 - b2) * (g[i] * g[i]);

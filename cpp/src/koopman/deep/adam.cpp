@@ -33,9 +33,9 @@ AdamCoefficients<S> AdamState<S>::begin_update(Index n, const AdamOptions& opt) 
 }
 
 template <class S>
-void AdamState<S>::apply(VecT<S>& theta, const VecT<S>& g, const AdamCoefficients<S>& c,
+bool AdamState<S>::apply(VecT<S>& theta, const VecT<S>& g, const AdamCoefficients<S>& c,
                          Index begin, Index end) {
-  kernels::table<S>().adam_update(theta.data() + begin, g.data() + begin, m.data() + begin,
+  return kernels::table<S>().adam_update(theta.data() + begin, g.data() + begin, m.data() + begin,
                                   v.data() + begin, end - begin, c.beta1, c.beta2, c.step_size,
                                   c.bc2_sqrt, c.eps);
 }

@@ -198,7 +198,7 @@ void mlp_backward(const VecT<S>& theta, const std::vector<DenseLayer>& layers,
 template <class S>
 void mlp_backward(const LayerKernels<S>& k, const VecT<S>& theta,
                   const std::vector<DenseLayer>& layers, const std::vector<MatT<S>>& acts,
-                  MatT<S>& g, VecT<S>& grad, bool need_input_grad) {
+                  MatT<S>& g, VecT<S>& grad, bool need_input_grad, bool overwrite) {
   const Index n = g.cols();
   if (layers.empty()) return;
   // Input gradients of the hidden layers ping-pong between two per-thread buffers sized for
@@ -217,7 +217,8 @@ void mlp_backward(const LayerKernels<S>& k, const VecT<S>& theta,
   for (std::size_t l = layers.size(); l-- > 0;) {
     const DenseLayer& L = layers[l];
     k.gemm(false, true, L.out, L.in, n, gl, L.out, acts[l].data(), L.in,
-           grad.data() + L.w_offset, L.out, true);  // ∂W += g xᵀ
+           grad.data() + L.w_offset, L.out, !overwrite);  // ∂W (+)= g xᵀ
+    if (overwrite) std::fill(grad.data() + L.b_offset, grad.data() + L.b_offset + L.out, S(0));
     k.add_row_sums(gl, L.out, n, L.out, grad.data() + L.b_offset);  // ∂b += g 1
     if (l > 0 || need_input_grad) {
       // ∂x = Wᵀ g, times f' of the layer below (whose output x is): its pre-activation grad.
@@ -252,10 +253,10 @@ template void mlp_forward<double>(const LayerKernels<double>&, const VecT<double
                                   std::vector<MatT<double>>&);
 template void mlp_backward<float>(const LayerKernels<float>&, const VecT<float>&,
                                   const std::vector<DenseLayer>&, const std::vector<MatT<float>>&,
-                                  MatT<float>&, VecT<float>&, bool);
+                                  MatT<float>&, VecT<float>&, bool, bool);
 template void mlp_backward<double>(const LayerKernels<double>&, const VecT<double>&,
                                    const std::vector<DenseLayer>&,
                                    const std::vector<MatT<double>>&, MatT<double>&,
-                                   VecT<double>&, bool);
+                                   VecT<double>&, bool, bool);
 
 }  // namespace softkoop::koopman::deep

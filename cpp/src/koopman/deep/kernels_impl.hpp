@@ -278,7 +278,7 @@ void dense_input_grad_impl(Activation act, Index m, Index n, Index k, const S* W
 // order as the Eigen expressions of AdamState::update (so the same results to round-off):
 //   m += (1−β1)(g − m);  v = v β2 + (1−β2) g²;  θ −= (step m) / (√v / bc2 + ε).
 template <class S>
-void adam_update_impl(S* theta, const S* g, S* m, S* v, Index n, S beta1, S beta2, S step_size,
+bool adam_update_impl(S* theta, const S* g, S* m, S* v, Index n, S beta1, S beta2, S step_size,
                       S bc2_sqrt, S eps) {
   namespace ei = Eigen::internal;
   constexpr Index P = gemm_detail::kPacket<S>;
@@ -286,9 +286,14 @@ void adam_update_impl(S* theta, const S* g, S* m, S* v, Index n, S beta1, S beta
   const Pk<S> pc1 = ei::pset1<Pk<S>>(c1), pc2 = ei::pset1<Pk<S>>(c2);
   const Pk<S> pb2 = ei::pset1<Pk<S>>(beta2), pstep = ei::pset1<Pk<S>>(step_size);
   const Pk<S> pbc2 = ei::pset1<Pk<S>>(bc2_sqrt), peps = ei::pset1<Pk<S>>(eps);
+  // Finiteness: Σ 0·g stays 0 unless some g is ±inf or NaN (0·inf = NaN), one FMA per packet.
+  const Pk<S> pzero = ei::pset1<Pk<S>>(S(0));
+  Pk<S> nonfinite = pzero;
+  S nonfinite_tail = S(0);
   Index i = 0;
   for (; i + P <= n; i += P) {
     const Pk<S> gi = ei::ploadu<Pk<S>>(g + i);
+    nonfinite = ei::pmadd(gi, pzero, nonfinite);
     Pk<S> mi = ei::ploadu<Pk<S>>(m + i), vi = ei::ploadu<Pk<S>>(v + i);
     mi = ei::padd(mi, ei::pmul(pc1, ei::psub(gi, mi)));
     vi = ei::padd(ei::pmul(vi, pb2), ei::pmul(pc2, ei::pmul(gi, gi)));
@@ -298,10 +303,12 @@ void adam_update_impl(S* theta, const S* g, S* m, S* v, Index n, S beta1, S beta
     ei::pstoreu(v + i, vi);
   }
   for (; i < n; ++i) {
+    nonfinite_tail += S(0) * g[i];
     m[i] = m[i] + c1 * (g[i] - m[i]);
     v[i] = v[i] * beta2 + c2 * (g[i] * g[i]);
     theta[i] = theta[i] - (step_size * m[i]) / (std::sqrt(v[i]) / bc2_sqrt + eps);
   }
+  return ei::predux(nonfinite) + nonfinite_tail == S(0);
 }
 
 // out += Σ_j G(:, j) (the bias gradient of a dense layer): blocks of four packets of rows

@@ -210,10 +210,12 @@ void Trainer<S>::backward_all(const Sums& s, Index n, Vec& grad) {
   auto body = [&](int t) {
     Workspace& w = *work_[static_cast<std::size_t>(t)];
     if (w.grad.size() != np) w.grad.resize(np);
-    S* wg = w.grad.data();
-    k.for_ranges(np, kMinSplitParameters,
-                 [&](int, Index i0, Index i1) { std::fill(wg + i0, wg + i1, S(0)); });
-    if (w.n == 0) return;
+    if (w.n == 0) {  // a thread without windows (batch split, tiny batch) adds nothing
+      w.grad.setZero();
+      return;
+    }
+    // Every block of θ gets its gradient written (not added) by its first contribution below
+    // (MLP layers with overwrite, ∂K and ∂B by j = S, ∂c zeroed), so w.grad is not zeroed.
     const Index c = w.n;
     const Mat& D = si ? w.D : w.dec_acts.back();
     // ∂L/∂(decoder output), block by block (same layout as dec_in).
@@ -228,23 +230,24 @@ void Trainer<S>::backward_all(const Sums& s, Index n, Vec& grad) {
       w.g_lat.setZero(N, (S_ + 2) * c);
       w.g_lat.topRows(p) = w.g_dec;
       if (has_res) {
-        mlp_backward(k, theta, model_.decoder_layers(), w.dec_acts, w.g_dec, w.grad, true);
+        mlp_backward(k, theta, model_.decoder_layers(), w.dec_acts, w.g_dec, w.grad, true, true);
         w.g_lat.bottomRows(F) = w.g_dec;
       }
     } else {
-      mlp_backward(k, theta, model_.decoder_layers(), w.dec_acts, w.g_dec, w.grad, true);
+      mlp_backward(k, theta, model_.decoder_layers(), w.dec_acts, w.g_dec, w.grad, true, true);
     }
     const Mat& G = si ? w.g_lat : w.g_dec;  // ∂L/∂dec_in
     // Reverse recursion through Z_j = K Z_{j-1} + B U_{j-1} (+ c).
     Eigen::Map<Mat> gK(w.grad.data() + koff, N, N);
     Eigen::Map<Mat> gB(w.grad.data() + boff, N, m);
     w.g_z = G.middleCols((1 + S_) * c, c);
+    if (si) std::fill(w.grad.data() + coff, w.grad.data() + coff + N, S(0));
     for (int j = S_; j >= 1; --j) {
       const Index prev = (j == 1) ? 0 : j * c;
       k.gemm(false, true, N, N, c, w.g_z.data(), N, w.dec_in.data() + prev * N, N, gK.data(), N,
-             true);  // ∂K += g Z_{j-1}ᵀ
+             j < S_);  // ∂K += g Z_{j-1}ᵀ (written by j = S)
       k.gemm(false, true, N, m, c, w.g_z.data(), N, w.Us[j - 1].data(), m, gB.data(), N,
-             true);  // ∂B += g U_{j-1}ᵀ
+             j < S_);  // ∂B += g U_{j-1}ᵀ
       if (si) k.add_row_sums(w.g_z.data(), N, c, N, w.grad.data() + coff);  // ∂c += g 1
       w.g_tmp = G.middleCols(prev, c);
       k.gemm(true, false, N, c, N, K.data(), N, w.g_z.data(), N, w.g_tmp.data(), N,
@@ -255,13 +258,13 @@ void Trainer<S>::backward_all(const Sums& s, Index n, Vec& grad) {
       w.g_phi.resize(F, 2 * c);
       w.g_phi.leftCols(c) = w.g_z.bottomRows(F);
       w.g_phi.rightCols(c) = G.block(P, c, F, c);
-      mlp_backward(k, theta, model_.encoder_layers(), w.enc_acts, w.g_phi, w.grad, false);
+      mlp_backward(k, theta, model_.encoder_layers(), w.enc_acts, w.g_phi, w.grad, false, true);
       return;
     }
     w.g_enc.resize(N, 2 * c);
     w.g_enc.leftCols(c) = w.g_z;
     w.g_enc.rightCols(c) = w.g_dec.middleCols(c, c);
-    mlp_backward(k, theta, model_.encoder_layers(), w.enc_acts, w.g_enc, w.grad, false);
+    mlp_backward(k, theta, model_.encoder_layers(), w.enc_acts, w.g_enc, w.grad, false, true);
   };
   if (layers_)
     body(0);
@@ -450,15 +453,16 @@ std::vector<EpochReport> Trainer<S>::fit(const TrajectoryWindows<S>& data, const
         bool finite = std::isfinite(L.total);
         if (finite) {
           backward_all(s, n, grad);
-          // One pass over θ in parallel ranges: finiteness check, mask, Adam. A non-finite
-          // gradient has then already stepped θ, but the throw below restores the epoch start.
+          // One pass over θ in parallel ranges: mask, Adam with its finiteness check (a masked
+          // non-finite entry stays non-finite: 0·inf = NaN). A non-finite gradient has then
+          // already stepped θ, but the throw below restores the epoch start.
           const AdamCoefficients<S> c = adam.begin_update(np, opt.adam);
           std::fill(bad.begin(), bad.end(), char(0));
           lk.for_ranges(np, kMinSplitParameters, [&](int t, Index i0, Index i1) {
-            auto g = grad.segment(i0, i1 - i0);
-            if (!g.allFinite()) bad[static_cast<std::size_t>(t)] = 1;
-            if (mask.size()) g.array() *= mask.segment(i0, i1 - i0).array();
-            adam.apply(model_.parameters(), grad, c, i0, i1);
+            if (mask.size())
+              grad.segment(i0, i1 - i0).array() *= mask.segment(i0, i1 - i0).array();
+            if (!adam.apply(model_.parameters(), grad, c, i0, i1))
+              bad[static_cast<std::size_t>(t)] = 1;
           });
           finite = std::find(bad.begin(), bad.end(), char(1)) == bad.end();
         }

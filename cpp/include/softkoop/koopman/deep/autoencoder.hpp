@@ -148,6 +148,9 @@ void mlp_backward(const VecT<S>& theta, const std::vector<DenseLayer>& layers,
 
 /// The same passes with every kernel call split across the threads of `lk` (layer_kernels.hpp;
 /// equal results for any thread count). The two above run on the calling thread.
+/// overwrite: the layers' weight and bias gradients are written into grad instead of added
+/// (the caller need not zero them first: for the grid network that saves a pass over 16 M
+/// entries and the read of each ∂W by its GEMM).
 template <class S>
 void mlp_forward(const LayerKernels<S>& lk, const VecT<S>& theta,
                  const std::vector<DenseLayer>& layers, const MatT<S>& x,
@@ -155,6 +158,6 @@ void mlp_forward(const LayerKernels<S>& lk, const VecT<S>& theta,
 template <class S>
 void mlp_backward(const LayerKernels<S>& lk, const VecT<S>& theta,
                   const std::vector<DenseLayer>& layers, const std::vector<MatT<S>>& acts,
-                  MatT<S>& g, VecT<S>& grad, bool need_input_grad);
+                  MatT<S>& g, VecT<S>& grad, bool need_input_grad, bool overwrite = false);
 
 }  // namespace softkoop::koopman::deep

@@ -37,7 +37,9 @@ struct Table {
                            const S* G, Index ldg, const S* a, Index lda, S* out, Index ldo);
   /// One Adam update of n parameters in a single pass (adam.hpp):
   /// m += (1−β1)(g − m), v = β2 v + (1−β2) g², θ −= step_size · m / (√v / bc2_sqrt + ε).
-  void (*adam_update)(S* theta, const S* g, S* m, S* v, Index n, S beta1, S beta2, S step_size,
+  /// Returns whether every g was finite (checked in the same pass: the training loop's
+  /// divergence test, which would otherwise read the whole gradient once more).
+  bool (*adam_update)(S* theta, const S* g, S* m, S* v, Index n, S beta1, S beta2, S step_size,
                       S bc2_sqrt, S eps);
   /// out (rows) += G 1 (row sums of G, rows × cols, column-major with ldg): the bias gradient.
   void (*add_row_sums)(const S* G, Index rows, Index cols, Index ldg, S* out);
