@@ -96,7 +96,7 @@ TEST(DeepLayerKernels, RangesCoverEveryEntryOnce) {
     split.for_ranges(n, 0, [&](int part, Index i0, Index i1) {
       EXPECT_TRUE(part == 0 || part == 1);
       if (i0 > 0) {
-        EXPECT_EQ(i0 % LayerKernels<double>::kAlign, 0);
+        EXPECT_EQ(i0 % split.align(), 0);
       }
       for (Index i = i0; i < i1; ++i) ++hits[static_cast<std::size_t>(i)];
     });

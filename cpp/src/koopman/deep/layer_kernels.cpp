@@ -30,12 +30,12 @@ template <class S>
 void LayerKernels<S>::for_ranges(Index n, Index min_split,
                                  const std::function<void(int, Index, Index)>& body) const {
   const int T = threads();
-  if (T == 1 || n < min_split || n < 2 * kAlign) {
+  if (T == 1 || n < min_split || n < 2 * align()) {
     if (n > 0) body(0, 0, n);
     return;
   }
   pool_->run([&](int t) {
-    const auto [i0, i1] = part(n, kAlign, T, t);
+    const auto [i0, i1] = part(n, align(), T, t);
     if (i1 > i0) body(t, i0, i1);
   });
 }
@@ -54,7 +54,7 @@ void LayerKernels<S>::gemm(bool ta, bool tb, Index m, Index n, Index k, const S*
   const bool whole = kernels::gemm_reads_a_in_place(ta, m, k, k_.packet, sizeof(S));
   bool rows = m >= n;
   for (int t = 0; rows && t < threads(); ++t) {
-    const auto [i0, i1] = part(m, kAlign, threads(), t);
+    const auto [i0, i1] = part(m, align(), threads(), t);
     rows = i1 == i0 || kernels::gemm_reads_a_in_place(ta, i1 - i0, k, k_.packet, sizeof(S)) == whole;
   }
   if (rows) {
@@ -79,7 +79,7 @@ void LayerKernels<S>::dense_forward(Activation act, Index m, Index n, Index k, c
   const bool whole = kernels::gemm_reads_a_in_place(false, m, k, k_.packet, sizeof(S));
   bool rows = threads() > 1 && double(m) * double(n) * double(k) >= kMinSplitFlops;
   for (int t = 0; rows && t < threads(); ++t) {
-    const auto [i0, i1] = part(m, kAlign, threads(), t);
+    const auto [i0, i1] = part(m, align(), threads(), t);
     rows = i1 == i0 || kernels::gemm_reads_a_in_place(false, i1 - i0, k, k_.packet, sizeof(S)) == whole;
   }
   if (rows) {

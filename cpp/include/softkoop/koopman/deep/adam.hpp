@@ -31,8 +31,8 @@ struct AdamState {
   /// The same update in two parts, so that it can be split over ranges of θ (threads):
   /// begin_update counts the step (resizing the moments if needed) and returns its scalars;
   /// apply updates entries [begin, end) of θ, m, v and returns whether g was finite there.
-  /// Applying [0, n) in ranges whose inner boundaries are multiples of 16 gives bitwise the
-  /// result of update().
+  /// Applying [0, n) in ranges whose inner boundaries are multiples of the kernels' packet size
+  /// (kernels::table<S>().packet) gives bitwise the result of update().
   AdamCoefficients<S> begin_update(Index n, const AdamOptions& opt);
   bool apply(VecT<S>& theta, const VecT<S>& g, const AdamCoefficients<S>& c, Index begin,
              Index end);

@@ -13,10 +13,10 @@
 //
 // Results do not depend on the thread count (bitwise): every entry of an output is computed by
 // the same code as in the unsplit call. Products are split into row blocks of op(A) (or column
-// blocks of C) whose boundaries are multiples of kAlign, which is a multiple of every build's
-// packet, so packet and tail positions stay those of the unsplit call; row blocks are used only
+// blocks of C) whose boundaries are multiples of the build's packet (align()), so packet and
+// tail positions stay those of the unsplit call; row blocks are used only
 // when every block keeps gemm's in-place/packed decision (kernels.hpp), which fixes how the k
-// sum is sliced. Element-wise passes are split at multiples of kAlign likewise. Calls below a
+// sum is sliced. Element-wise passes are split at multiples of align() likewise. Calls below a
 // size threshold, and the Aᵀ Bᵀ product (Eigen's GEMM, unused in training), are not split.
 
 #include <functional>
@@ -30,14 +30,16 @@ template <class S>
 class LayerKernels {
  public:
   using Index = kernels::Index;
-  /// Split boundaries are multiples of this many entries (64 bytes of float: one cache line, so
-  /// threads writing neighbouring ranges of a vector share no line except at unaligned bases).
-  static constexpr Index kAlign = 16;
 
   /// pool == nullptr or a pool of one thread: every call runs on the caller, unsplit.
   LayerKernels(const kernels::Table<S>& table, WorkerPool* pool);
 
   int threads() const { return pool_ ? pool_->size() : 1; }
+  /// Split boundaries are multiples of this many entries: one vector packet of the kernels'
+  /// build (64 bytes with AVX-512, a cache line: neighbouring parts of a vector share at most
+  /// one line). Finer than a fixed 16 for double: the grid's 816- and 720-row layers split
+  /// into equal halves.
+  Index align() const { return k_.packet; }
   const kernels::Table<S>& table() const { return k_; }
 
   /// As kernels::Table (same arguments and results).
@@ -51,7 +53,7 @@ class LayerKernels {
   void activation_backward(Activation act, S* g, const S* a, Index size) const;
 
   /// body(part, begin, end) for the parts of [0, n) (one per thread, contiguous, inner
-  /// boundaries multiples of kAlign; empty parts are skipped), run concurrently; `part` is in
+  /// boundaries multiples of align(); empty parts are skipped), run concurrently; `part` is in
   /// [0, threads()). Runs on the caller alone when n is below `min_split`.
   void for_ranges(Index n, Index min_split,
                   const std::function<void(int, Index, Index)>& body) const;
