@@ -238,7 +238,11 @@ class DeepKoopman:
     dtype : {"float64", "float32"}
         Precision of the network and the training loop.
     threads : int
-        Threads used per minibatch (each takes a contiguous chunk of the batch); <= 0: all cores.
+        Threads used per minibatch; <= 0: all cores. Networks whose widest layer has fewer than
+        512 units split each minibatch into contiguous chunks, one per thread (results equal to
+        one thread's up to round-off); wider ones (the thesis grid network) split every layer's
+        products and the Adam step across the threads instead, with results bitwise equal to
+        one thread's.
     seed : int
         Seeds the initial weights and the minibatch shuffling (epoch e uses (seed, e)).
     koopman_max_norm : float, optional
