@@ -2,7 +2,7 @@
 // The dense kernels of kernels.hpp with every call split across the threads of a WorkerPool
 // ("layer split": all threads work on the same layer, each on a block of its output), for
 // networks whose layers are wide enough that one call costs far more than a fork-join of the
-// pool (the thesis grid network: 1616-wide layers, ~1 GFLOP per call at batch 128).
+// pool (the thesis grid network: 1616-wide layers, 1–2 GFLOP per call at batch 128).
 //
 // Why not only split the minibatch (trainer.hpp's batch split): with two threads each thread
 // then computes every weight gradient ∂W = g xᵀ over half the batch into its own buffer, so the
