@@ -7,6 +7,8 @@
 #include "softkoop/koopman/rls.hpp"
 
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 #include <sstream>
 
 #include "common.hpp"
@@ -63,6 +65,16 @@ std::vector<Trajectory> trajectories(const Dictionary& dict, const py::list& Ys,
 // Finiteness of a C-ordered (rows, cols) buffer; the message names the first bad index so the
 // Python fast paths (which skip numpy-side checks) report like softkoop._validation.
 void require_finite_buffer(const double* x, Index rows, Index cols, const char* name) {
+  // First a branch-free scan (an OR over "exponent bits all ones", which the compiler
+  // vectorises), then the exact search only if something is NaN or inf.
+  constexpr std::uint64_t kExp = 0x7ff0000000000000ULL;
+  std::uint64_t bad = 0;
+  for (Index i = 0; i < rows * cols; ++i) {
+    std::uint64_t b;
+    std::memcpy(&b, x + i, sizeof b);
+    bad |= static_cast<std::uint64_t>((b & kExp) == kExp);
+  }
+  if (bad == 0) return;
   for (Index i = 0; i < rows * cols; ++i)
     if (!std::isfinite(x[i])) {
       std::ostringstream os;
@@ -95,8 +107,16 @@ py::array_t<double> rowmajor_out(Index rows, Index cols) {
 // A C-contiguous native float64 ndarray, tested at C level (PyArray_Check, EquivTypes, flags)
 // without the Python attribute look-ups of check_array: a single-step rollout costs ~1 us, so
 // per-call argument handling dominates it.
+// Read straight from the array and descriptor structs (py::isinstance<array_t<double>> builds
+// and compares a dtype object on every call). Non-native byte order and unaligned buffers are
+// left to the converting path.
 bool is_f64_c(const py::handle& h) {
-  return py::isinstance<py::array_t<double, py::array::c_style>>(h);
+  using api_t = py::detail::npy_api;
+  if (!api_t::get().PyArray_Check_(h.ptr())) return false;
+  const auto* a = py::detail::array_proxy(h.ptr());
+  const auto* d = py::detail::array_descriptor_proxy(a->descr);
+  constexpr int need = api_t::NPY_ARRAY_C_CONTIGUOUS_ | api_t::NPY_ARRAY_ALIGNED_;
+  return d->type_num == api_t::NPY_DOUBLE_ && d->byteorder == '=' && (a->flags & need) == need;
 }
 
 // Shape check for an array known to be float64: 1-D of `rows` (cols < 0) or 2-D with `cols`

@@ -29,7 +29,11 @@ template <int V>
   Index j = 0;
   for (; j + 4 <= n; j += 4)
     for (int q = 0; q < 4; ++q) add_column<V>(s[q], W + (j + q) * ld, x[j + q]);
-  for (int q = 0; j + q < n; ++q) add_column<V>(s[q], W + (j + q) * ld, x[j + q]);
+  // The tail with constant indices only: a run-time index into s would force the partial sums
+  // out of registers onto the stack.
+  if (j < n) add_column<V>(s[0], W + j * ld, x[j]);
+  if (j + 1 < n) add_column<V>(s[1], W + (j + 1) * ld, x[j + 1]);
+  if (j + 2 < n) add_column<V>(s[2], W + (j + 2) * ld, x[j + 2]);
 }
 
 // One block of V * 8 rows: W[:, :N] z (the z columns) plus W[:, N:] u, then the partial sums
