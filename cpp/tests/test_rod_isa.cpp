@@ -18,29 +18,13 @@
 #include "softkoop/rod/isa.hpp"
 #include "softkoop/rod/joint.hpp"
 #include "softkoop/rod/system.hpp"
+#include "rod_test_support.hpp"
 
 using namespace softkoop;
 using namespace softkoop::rod;
+using namespace softkoop::rod::testing;
 
 namespace {
-
-std::vector<RodIsa> vector_isas() {
-  std::vector<RodIsa> out;
-  for (RodIsa isa : {RodIsa::Avx2, RodIsa::Avx512, RodIsa::Auto})
-    if (rod_isa_supported(isa)) out.push_back(isa);
-  return out;
-}
-
-// Restores the process-wide ISA when a test ends.
-struct IsaGuard {
-  RodIsa saved = rod_isa();
-  ~IsaGuard() { set_rod_isa(saved); }
-};
-
-RodSpec rod_spec(int n, double length = 1.0) {
-  return straight_rod_spec(n, Vec3::Zero(), Vec3(0, 0, 1), Vec3(1, 0, 0), length, VecX::Constant(1, 0.05),
-                           VecX::Constant(1, 1000.0), 1e7, 1e7 / 3, 27.0 / 28.0);
-}
 
 // Every array a kernel writes, flattened, with a name for the failure message.
 std::vector<std::pair<std::string, std::vector<double>>> snapshot(const Rod& r) {
@@ -88,7 +72,7 @@ void expect_identical(const Rod& ref, const Rod& got, const std::string& what) {
 // A bent, stretched, rotating rod: random rotations of the directors (angles up to max_angle,
 // so the Voronoi log map sees all three θ/sin θ ranges), stretched/compressed nodes, random v, ω.
 Rod random_rod(int n, unsigned seed, double max_angle) {
-  Rod r(rod_spec(n));
+  Rod r(arm_rod_spec(n));
   std::mt19937_64 gen(seed);
   std::uniform_real_distribution<double> U(-1.0, 1.0);
   for (int k = 0; k < n; ++k) {
@@ -167,7 +151,7 @@ TEST(RodIsa, DamperMatchesScalarInAllExponentRanges) {
   for (RodIsa isa : vector_isas())
     for (int n : {2, 3, 7, 10, 20, 33})
       for (auto protocol : {DampingProtocol::DampingConstant, DampingProtocol::Physical}) {
-        Rod ref(rod_spec(n));
+        Rod ref(arm_rod_spec(n));
         std::mt19937_64 gen(5u + n);
         std::uniform_real_distribution<double> U(-1.0, 1.0);
         for (Index i = 0; i < ref.omega.size(); ++i) ref.omega.data()[i] = U(gen);
@@ -236,19 +220,8 @@ TEST(RodIsa, FinitenessTestFindsEveryNonFiniteEntry) {
 namespace {
 
 RodSystem arm(int n, double torque) {
-  RodSystem s;
-  s.add_rod(rod_spec(n));
-  s.add_constraint(0, std::make_unique<OneEndFixedBC>(s.rods()[0]));
-  const double inf = std::numeric_limits<double>::infinity();
-  s.add_interaction(std::make_unique<SplineMuscleTorques>(0, 5, 1.0, torque, 0, inf, n));
-  s.add_interaction(std::make_unique<SplineMuscleTorques>(0, 5, 1.0, torque, 1, inf, n));
-  s.add_interaction(std::make_unique<GravityForces>(0, Vec3(0, 0, -9.81)));
-  s.add_damper(0, std::make_unique<AnalyticalLinearDamper>(s.rods()[0], DampingProtocol::DampingConstant, 1.2732,
-                                                           0.0, 1e-4));
-  s.finalize();
   const double u[10] = {0.6, -0.4, 0.8, 0.2, -0.7, 0.3, 0.5, -0.6, 0.9, -0.2};
-  s.set_inputs(u);
-  return s;
+  return clamped_muscle_arm(n, torque, 1e-4, u);
 }
 
 RodSystem two_by_two_grid() {
@@ -323,7 +296,7 @@ TEST(RodIsa, DamperFoldedIntoTheKickIsBitIdentical) {
     for (int n : {6, 11, 24}) {
       auto make = [n, rotational] {
         RodSystem s;
-        s.add_rod(rod_spec(n));
+        s.add_rod(arm_rod_spec(n));
         s.add_constraint(0, std::make_unique<GeneralConstraint>(s.rods()[0], std::vector<int>{0},
                                                                 rotational ? std::vector<int>{0} : std::vector<int>{},
                                                                 std::array<bool, 3>{true, false, true},
@@ -353,7 +326,7 @@ TEST(RodIsa, KickDampingWithSharedAndDistinctFactorsIsBitIdentical) {
   // the same numbers (I1 = I2, every preset rod), per row otherwise. The distinct case is made
   // by changing the damper's view of J⁻¹_22 before building it (the dynamics keep their own copy).
   {
-    Rod r(rod_spec(10));
+    Rod r(arm_rod_spec(10));
     kernels::KickDamping kd;
     ASSERT_TRUE(AnalyticalLinearDamper(r, DampingProtocol::DampingConstant, 1.0, 0.0, 1e-4).kick_damping(kd));
     EXPECT_TRUE(kd.shared01);
@@ -366,7 +339,7 @@ TEST(RodIsa, KickDampingWithSharedAndDistinctFactorsIsBitIdentical) {
     for (int n : {6, 11, 24, 53}) {
       auto make = [n, distinct] {
         RodSystem s;
-        s.add_rod(rod_spec(n));
+        s.add_rod(arm_rod_spec(n));
         s.add_constraint(0, std::make_unique<OneEndFixedBC>(s.rods()[0]));
         const double inf = std::numeric_limits<double>::infinity();
         s.add_interaction(std::make_unique<SplineMuscleTorques>(0, 5, 1.0, 30.0, 0, inf, n));

@@ -15,6 +15,7 @@
 #include "softkoop/rod/joint.hpp"
 #include "softkoop/rod/simulate.hpp"
 #include "softkoop/rod/system.hpp"
+#include "rod_test_support.hpp"
 
 // Count heap allocations while `g_counting` is set (replaces the global operator new; this
 // catches every allocation, not only Eigen's, and works in any build type incl. sanitizers).
@@ -30,28 +31,11 @@ void operator delete(void* p, std::size_t) noexcept { std::free(p); }
 
 using namespace softkoop;
 using namespace softkoop::rod;
+using namespace softkoop::rod::testing;
 
 namespace {
 
-RodSpec arm_spec(int n = 20) {
-  return straight_rod_spec(n, Vec3::Zero(), Vec3(0, 0, 1), Vec3(1, 0, 0), 1.0, VecX::Constant(1, 0.05),
-                           VecX::Constant(1, 1000.0), 1e7, 1e7 / 3, 27.0 / 28.0);
-}
-
-RodSystem arm_system() {
-  RodSystem s;
-  s.add_rod(arm_spec());
-  s.add_constraint(0, std::make_unique<OneEndFixedBC>(s.rods()[0]));
-  s.add_interaction(std::make_unique<SplineMuscleTorques>(0, 5, 1.0, 20.0, 0,
-                                                          std::numeric_limits<double>::infinity(), 20));
-  s.add_interaction(std::make_unique<SplineMuscleTorques>(0, 5, 1.0, 20.0, 1,
-                                                          std::numeric_limits<double>::infinity(), 20));
-  s.add_interaction(std::make_unique<GravityForces>(0, Vec3(0, 0, -9.81)));
-  s.add_damper(0, std::make_unique<AnalyticalLinearDamper>(s.rods()[0], DampingProtocol::DampingConstant,
-                                                           1.2732, 0.0, 1e-4));
-  s.finalize();
-  return s;
-}
+RodSystem arm_system() { return clamped_muscle_arm(20, 20.0, 1e-4); }
 
 }  // namespace
 
@@ -97,7 +81,7 @@ TEST(RodKernels, NotAKnotSplineReproducesCubics) {
 }
 
 TEST(RodModel, StraightRodInitialisation) {
-  Rod r(arm_spec(10));
+  Rod r(arm_rod_spec(10));
   const double A = M_PI * 0.05 * 0.05, l = 0.1;
   EXPECT_NEAR(r.mass[0], 1000 * A * l / 2, 1e-15);
   EXPECT_NEAR(r.mass[5], 1000 * A * l, 1e-14);
@@ -119,11 +103,11 @@ TEST(RodModel, BadInputThrowsInvalidArgument) {
                                  VecX::Constant(1, 1.0), 1, 1, 1),
                InvalidArgument);
   RodSystem s;
-  RodSpec bad = arm_spec(5);
+  RodSpec bad = arm_rod_spec(5);
   bad.radius[2] = -1;
   EXPECT_THROW(s.add_rod(bad), InvalidArgument);
-  s.add_rod(arm_spec(5));
-  s.add_rod(arm_spec(5));
+  s.add_rod(arm_rod_spec(5));
+  s.add_rod(arm_rod_spec(5));
   EXPECT_THROW(resolve_joint_end(s.rods(), 0, 7, "first_rod"), InvalidArgument);
   auto e = resolve_joint_end(s.rods(), 0, -1, "first_rod");
   EXPECT_EQ(e.node, 5);
@@ -224,7 +208,7 @@ TEST(RodSystem, StepAllocatesNothingAfterSetup) {
   RodSystem s = arm_system();
   // a two-rod system with every joint type, so joints are covered too
   RodSystem j;
-  j.add_rod(arm_spec(8));
+  j.add_rod(arm_rod_spec(8));
   j.add_rod(straight_rod_spec(8, Vec3(0, 0, 1), Vec3(1, 0, 0), Vec3(0, 1, 0), 0.5, VecX::Constant(1, 0.02),
                               VecX::Constant(1, 1000.0), 1e7, 1e7 / 3, 27.0 / 28.0));
   auto a = resolve_joint_end(j.rods(), 0, -1, "a"), b = resolve_joint_end(j.rods(), 1, 0, "b");

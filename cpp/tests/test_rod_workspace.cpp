@@ -18,50 +18,30 @@
 #include "softkoop/rod/joint.hpp"
 #include "softkoop/rod/simulate.hpp"
 #include "softkoop/rod/system.hpp"
+#include "rod_test_support.hpp"
 
 using namespace softkoop;
 using namespace softkoop::rod;
+using namespace softkoop::rod::testing;
 
 namespace {
 
-struct IsaGuard {
-  RodIsa saved = rod_isa();
-  ~IsaGuard() { set_rod_isa(saved); }
-};
-
 std::vector<RodIsa> supported_isas() {
-  std::vector<RodIsa> out;
-  for (RodIsa isa : {RodIsa::Scalar, RodIsa::Avx2, RodIsa::Avx512, RodIsa::Auto})
-    if (rod_isa_supported(isa)) out.push_back(isa);
+  std::vector<RodIsa> out{RodIsa::Scalar};
+  for (RodIsa isa : vector_isas()) out.push_back(isa);
   return out;
-}
-
-RodSpec arm_spec(int n) {
-  return straight_rod_spec(n, Vec3::Zero(), Vec3(0, 0, 1), Vec3(1, 0, 0), 1.0, VecX::Constant(1, 0.05),
-                           VecX::Constant(1, 1000.0), 1e7, 1e7 / 3, 27.0 / 28.0);
 }
 
 // The benchmark arm: clamped, two spline muscles, gravity, the damper folded into the kick.
 RodSystem arm_system(int n, double dt) {
-  RodSystem s;
-  s.add_rod(arm_spec(n));
-  s.add_constraint(0, std::make_unique<OneEndFixedBC>(s.rods()[0]));
-  for (int dir = 0; dir < 2; ++dir)
-    s.add_interaction(std::make_unique<SplineMuscleTorques>(0, 5, 1.0, 40.0, dir,
-                                                            std::numeric_limits<double>::infinity(), n));
-  s.add_interaction(std::make_unique<GravityForces>(0, Vec3(0, 0, -9.81)));
-  s.add_damper(0, std::make_unique<AnalyticalLinearDamper>(s.rods()[0], DampingProtocol::DampingConstant,
-                                                           1.2732, 0.0, dt));
-  s.finalize();
   const double u[10] = {0.6, -0.4, 0.9, 0.1, -0.5, 0.4, 0.8, -0.8, 0.2, -0.3};
-  s.set_inputs(u);
-  return s;
+  return clamped_muscle_arm(n, 40.0, dt, u);
 }
 
 // Two rods joined end to start by a FreeJoint, the second with the physical damper protocol.
 RodSystem joined_system() {
   RodSystem j;
-  j.add_rod(arm_spec(12));
+  j.add_rod(arm_rod_spec(12));
   j.add_rod(straight_rod_spec(9, Vec3(0, 0, 1), Vec3(1, 0, 0), Vec3(0, 1, 0), 0.5, VecX::Constant(1, 0.02),
                               VecX::Constant(1, 1000.0), 1e7, 1e7 / 3, 27.0 / 28.0));
   auto a = resolve_joint_end(j.rods(), 0, -1, "a"), b = resolve_joint_end(j.rods(), 1, 0, "b");
@@ -200,7 +180,7 @@ TEST(RodWorkspace, HookForcingSeesTheWorkspaceOfEveryStep) {
     RodSystem hooked[2];
     for (int k = 0; k < 2; ++k) {
       RodSystem& h = hooked[k];
-      h.add_rod(arm_spec(24));
+      h.add_rod(arm_rod_spec(24));
       h.add_constraint(0, std::make_unique<OneEndFixedBC>(h.rods()[0]));
       h.add_interaction(std::make_unique<GravityForces>(0, Vec3(0.3, 0, -9.81)));
       std::vector<double>* out = &seen[k];

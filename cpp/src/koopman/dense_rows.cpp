@@ -76,21 +76,28 @@ void apply_baseline(const DenseRows& d, const double* z, const double* u, double
 
 using ApplyFn = void (*)(const DenseRows&, const double*, const double*, double*);
 
-struct Choice {
-  ApplyFn fn;
+struct Kernel {
   const char* name;
+  ApplyFn fn;
+  bool (*runs_here)();
 };
 
-Choice choose() {
-  __builtin_cpu_init();
-  if (__builtin_cpu_supports("avx512f")) return {apply_avx512, "avx512"};
-  if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma")) return {apply_avx2, "avx2"};
-  return {apply_baseline, "baseline"};
-}
+// Best first; the first one this CPU runs is the one DenseRows::apply uses.
+constexpr Kernel kKernels[] = {
+    {"avx512", apply_avx512, [] { return bool(__builtin_cpu_supports("avx512f")); }},
+    {"avx2", apply_avx2,
+     [] { return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma"); }},
+    {"baseline", apply_baseline, [] { return true; }},
+};
 
-const Choice& chosen() {
-  static const Choice c = choose();
-  return c;
+const Kernel& chosen() {
+  static const Kernel& k = [] () -> const Kernel& {
+    __builtin_cpu_init();
+    for (const Kernel& c : kKernels)
+      if (c.runs_here()) return c;
+    return kKernels[2];
+  }();
+  return k;
 }
 
 }  // namespace
@@ -117,15 +124,13 @@ const char* dense_rows_isa() { return chosen().name; }
 bool apply_dense_rows_on(const char* isa, const DenseRows& d, const double* z, const double* u,
                          double* out) {
   __builtin_cpu_init();
-  const std::string name(isa);
-  ApplyFn fn = nullptr;
-  if (name == "avx512" && __builtin_cpu_supports("avx512f")) fn = apply_avx512;
-  else if (name == "avx2" && __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma"))
-    fn = apply_avx2;
-  else if (name == "baseline") fn = apply_baseline;
-  if (fn == nullptr) return false;
-  if (d.rows > 0) fn(d, z, u, out);
-  return true;
+  for (const Kernel& c : kKernels)
+    if (std::string(isa) == c.name) {
+      if (!c.runs_here()) return false;
+      if (d.rows > 0) c.fn(d, z, u, out);
+      return true;
+    }
+  return false;
 }
 
 }  // namespace softkoop::koopman

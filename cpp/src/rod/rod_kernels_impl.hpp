@@ -49,6 +49,21 @@ struct RodKernels {
   }
   static unsigned valid_bits(bool full, int n) { return full ? kAll : (1u << n) - 1u; }
 
+  // Diagnostic arrays (tangents, σ, n, κ, …): nothing in the step reads them, so they are stored
+  // only on steps that publish the workspace (RodKernelView::workspace).
+  template <bool Full>
+  static void keep(const RodKernelView& r, double* p, int n, T a) {
+    if (r.workspace) st<Full>(p, n, a);
+  }
+  /// The three rows of a (3, stride) diagnostic field at column block p.
+  template <bool Full>
+  static void keep3(const RodKernelView& r, double* p, int stride, int n, T a, T b, T c) {
+    if (!r.workspace) return;
+    st<Full>(p, n, a);
+    st<Full>(p + stride, n, b);
+    st<Full>(p + 2 * stride, n, c);
+  }
+
   // ---------------------------------------------------------------- internal forces
   // Element sweep: §3.1 geometry, §3.3 σ, §4 n, Qᵀn/e, ė (§3.2) and the shear, lagrangian and
   // unsteady torque terms.
@@ -63,11 +78,7 @@ struct RodKernels {
     st<Full>(r.len + k, n, l);
     const T il = 1.0 / l;
     const T t0 = d0 * il, t1 = d1 * il, t2 = d2 * il;
-    if (r.workspace) {
-      st<Full>(r.tan + k, n, t0);
-      st<Full>(r.tan + ne + k, n, t1);
-      st<Full>(r.tan + 2 * ne + k, n, t2);
-    }
+    keep3<Full>(r, r.tan + k, ne, n, t0, t1, t2);
     const T irl = ld<Full>(r.irl + k, n);
     const T e = l * irl;
     st<Full>(r.dil + k, n, e);
@@ -76,25 +87,13 @@ struct RodKernels {
     const T qt0 = q[0] * t0 + q[1] * t1 + q[2] * t2;
     const T qt1 = q[3] * t0 + q[4] * t1 + q[5] * t2;
     const T qt2 = q[6] * t0 + q[7] * t1 + q[8] * t2;
-    if (r.workspace) {
-      st<Full>(r.qt + k, n, qt0);
-      st<Full>(r.qt + ne + k, n, qt1);
-      st<Full>(r.qt + 2 * ne + k, n, qt2);
-    }
+    keep3<Full>(r, r.qt + k, ne, n, qt0, qt1, qt2);
     const T sg0 = e * qt0, sg1 = e * qt1, sg2 = e * qt2 - 1.0;
-    if (r.workspace) {
-      st<Full>(r.sig + k, n, sg0);
-      st<Full>(r.sig + ne + k, n, sg1);
-      st<Full>(r.sig + 2 * ne + k, n, sg2);
-    }
+    keep3<Full>(r, r.sig + k, ne, n, sg0, sg1, sg2);
     const T n0 = ld<Full>(r.S + k, n) * (sg0 - ld<Full>(r.s0 + k, n));
     const T n1 = ld<Full>(r.S + ne + k, n) * (sg1 - ld<Full>(r.s0 + ne + k, n));
     const T n2 = ld<Full>(r.S + 2 * ne + k, n) * (sg2 - ld<Full>(r.s0 + 2 * ne + k, n));
-    if (r.workspace) {
-      st<Full>(r.nst + k, n, n0);
-      st<Full>(r.nst + ne + k, n, n1);
-      st<Full>(r.nst + 2 * ne + k, n, n2);
-    }
+    keep3<Full>(r, r.nst + k, ne, n, n0, n1, n2);
     const T inv_e = 1.0 / e;
     I::store(soa + kSe * P + k, (q[0] * n0 + q[3] * n1 + q[6] * n2) * inv_e);
     I::store(soa + (kSe + 1) * P + k, (q[1] * n0 + q[4] * n1 + q[7] * n2) * inv_e);
@@ -106,9 +105,7 @@ struct RodKernels {
     const T r0v1 = x00 * v10 + x01 * v11 + x02 * v12;
     const T r1v0 = x10 * v00 + x11 * v01 + x12 * v02;
     const T edot = (rv0 + rv1 - r0v1 - r1v0) / l * irl;
-    if (r.workspace) {
-      st<Full>(r.drate + k, n, edot);
-    }
+    keep<Full>(r, r.drate + k, n, edot);
     const T w0 = ld<Full>(r.w + k, n), w1 = ld<Full>(r.w + ne + k, n), w2 = ld<Full>(r.w + 2 * ne + k, n);
     const T jw0 = (ld<Full>(r.J + k, n) * w0) * inv_e;
     const T jw1 = (ld<Full>(r.J + ne + k, n) * w1) * inv_e;
@@ -133,9 +130,7 @@ struct RodKernels {
     }
     const T irv = ld<Full>(r.irv + j, n);
     const T ev = 0.5 * (ld<Full>(r.len + j + 1, n) + ld<Full>(r.len + j, n)) * irv;
-    if (r.workspace) {
-      st<Full>(r.vdil + j, n, ev);
-    }
+    keep<Full>(r, r.vdil + j, n, ev);
     auto dot = [&](int p, int s) { return b[3 * p] * a[3 * s] + b[3 * p + 1] * a[3 * s + 1] + b[3 * p + 2] * a[3 * s + 2]; };
     const T wv0 = dot(2, 1) - dot(1, 2);
     const T wv1 = dot(0, 2) - dot(2, 0);
@@ -183,19 +178,11 @@ struct RodKernels {
     }
     const T h = -0.5 * ratio;
     const T kp0 = (wv0 * h) * irv, kp1 = (wv1 * h) * irv, kp2 = (wv2 * h) * irv;
-    if (r.workspace) {
-      st<Full>(r.kap + j, n, kp0);
-      st<Full>(r.kap + nv + j, n, kp1);
-      st<Full>(r.kap + 2 * nv + j, n, kp2);
-    }
+    keep3<Full>(r, r.kap + j, nv, n, kp0, kp1, kp2);
     const T m0 = ld<Full>(r.B + j, n) * (kp0 - ld<Full>(r.k0 + j, n));
     const T m1 = ld<Full>(r.B + nv + j, n) * (kp1 - ld<Full>(r.k0 + nv + j, n));
     const T m2 = ld<Full>(r.B + 2 * nv + j, n) * (kp2 - ld<Full>(r.k0 + 2 * nv + j, n));
-    if (r.workspace) {
-      st<Full>(r.mc + j, n, m0);
-      st<Full>(r.mc + nv + j, n, m1);
-      st<Full>(r.mc + 2 * nv + j, n, m2);
-    }
+    keep3<Full>(r, r.mc + j, nv, n, m0, m1, m2);
     const T inv_cube = 1.0 / (ev * ev * ev);
     double* so = r.soa;
     I::store(so + kSv * P + j, m0 * inv_cube);
