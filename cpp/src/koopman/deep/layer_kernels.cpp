@@ -20,6 +20,21 @@ std::pair<kernels::Index, kernels::Index> part(kernels::Index n, kernels::Index 
   return {std::min(n, b0 * align), std::min(n, b1 * align)};
 }
 
+// True if splitting op(A)'s m rows into the T threads' blocks keeps every block's decision to
+// read A in place (unpacked) equal to the whole call's: then the blocks compute exactly what the
+// unsplit call does.
+template <class S>
+bool row_split_is_exact(const kernels::Table<S>& tab, kernels::Index align, int T, bool ta,
+                        kernels::Index m, kernels::Index k) {
+  const bool whole = kernels::gemm_reads_a_in_place(ta, m, k, tab.packet, sizeof(S));
+  for (int t = 0; t < T; ++t) {
+    const auto [i0, i1] = part(m, align, T, t);
+    if (i1 > i0 && kernels::gemm_reads_a_in_place(ta, i1 - i0, k, tab.packet, sizeof(S)) != whole)
+      return false;
+  }
+  return true;
+}
+
 }  // namespace
 
 template <class S>
@@ -51,13 +66,7 @@ void LayerKernels<S>::gemm(bool ta, bool tb, Index m, Index n, Index k, const S*
   }
   // Row blocks of op(A) (each thread packs only its rows) when every block keeps the unsplit
   // call's in-place decision; otherwise column blocks of C (m and k unchanged).
-  const bool whole = kernels::gemm_reads_a_in_place(ta, m, k, k_.packet, sizeof(S));
-  bool rows = m >= n;
-  for (int t = 0; rows && t < threads(); ++t) {
-    const auto [i0, i1] = part(m, align(), threads(), t);
-    rows = i1 == i0 || kernels::gemm_reads_a_in_place(ta, i1 - i0, k, k_.packet, sizeof(S)) == whole;
-  }
-  if (rows) {
+  if (m >= n && row_split_is_exact(k_, align(), threads(), ta, m, k)) {
     for_ranges(m, 0, [&](int, Index i0, Index i1) {
       k_.gemm(ta, tb, i1 - i0, n, k, ta ? A + i0 * lda : A + i0, lda, B, ldb, C + i0, ldc,
               accumulate);
@@ -76,22 +85,16 @@ void LayerKernels<S>::dense_forward(Activation act, Index m, Index n, Index k, c
                                     Index ldo) const {
   // A = W untransposed: row blocks when they keep the in-place decision (the gemm rule above),
   // else column blocks; the bias + activation epilogue is element-wise.
-  const bool whole = kernels::gemm_reads_a_in_place(false, m, k, k_.packet, sizeof(S));
-  bool rows = threads() > 1 && double(m) * double(n) * double(k) >= kMinSplitFlops;
-  for (int t = 0; rows && t < threads(); ++t) {
-    const auto [i0, i1] = part(m, align(), threads(), t);
-    rows = i1 == i0 || kernels::gemm_reads_a_in_place(false, i1 - i0, k, k_.packet, sizeof(S)) == whole;
-  }
-  if (rows) {
+  if (threads() == 1 || double(m) * double(n) * double(k) < kMinSplitFlops) {
+    k_.dense_forward(act, m, n, k, W, ldw, X, ldx, bias, out, ldo);
+  } else if (row_split_is_exact(k_, align(), threads(), false, m, k)) {
     for_ranges(m, 0, [&](int, Index i0, Index i1) {
       k_.dense_forward(act, i1 - i0, n, k, W + i0, ldw, X, ldx, bias + i0, out + i0, ldo);
     });
-  } else if (threads() > 1 && double(m) * double(n) * double(k) >= kMinSplitFlops) {
+  } else {
     for_ranges(n, 0, [&](int, Index j0, Index j1) {
       k_.dense_forward(act, m, j1 - j0, k, W, ldw, X + j0 * ldx, ldx, bias, out + j0 * ldo, ldo);
     });
-  } else {
-    k_.dense_forward(act, m, n, k, W, ldw, X, ldx, bias, out, ldo);
   }
 }
 
