@@ -540,26 +540,30 @@ void bind_rod(py::module_& root) {
           });
           long reported = -1;
           bool interrupted = false;
+          // The first poll is immediate (progress(0, B): a callback that stops at once stops the
+          // batch however short it is); then every 50 ms, woken early when the workers finish.
           while (!finished.load()) {
-            std::this_thread::sleep_for(std::chrono::milliseconds(50));
-            py::gil_scoped_acquire gil;
-            if (PyErr_CheckSignals() != 0) {
-              cancel.store(true);
-              interrupted = true;
-              break;
-            }
-            const long d = done.load();
-            if (!progress.is_none() && d != reported) {
-              reported = d;
-              try {
-                py::object r = progress(d, B);
-                if (!r.is_none() && !r.cast<bool>()) cancel.store(true);
-              } catch (py::error_already_set&) {
+            {
+              py::gil_scoped_acquire gil;
+              if (PyErr_CheckSignals() != 0) {
                 cancel.store(true);
                 interrupted = true;
                 break;
               }
+              const long d = done.load();
+              if (!progress.is_none() && d != reported) {
+                reported = d;
+                try {
+                  py::object r = progress(d, B);
+                  if (!r.is_none() && !r.cast<bool>()) cancel.store(true);
+                } catch (py::error_already_set&) {
+                  cancel.store(true);
+                  interrupted = true;
+                  break;
+                }
+              }
             }
+            for (int i = 0; i < 10 && !finished.load(); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(5));
           }
           worker.join();
           if (interrupted) {

@@ -400,7 +400,7 @@ void internal_forces_and_torques_diagonal(Rod& r) {
     nst[k] = n0;
     nst[ne + k] = n1;
     nst[2 * ne + k] = n2;
-    const double inv_e = 1.0 / e;
+    const double inv_e = il * rl[k];  // 1/e = l̂/l: no second division (the divider bounds this sweep)
     se[k] = (q[0] * n0 + q[3] * n1 + q[6] * n2) * inv_e;
     se[ne + k] = (q[1] * n0 + q[4] * n1 + q[7] * n2) * inv_e;
     se[2 * ne + k] = (q[2] * n0 + q[5] * n1 + q[8] * n2) * inv_e;
@@ -411,7 +411,7 @@ void internal_forces_and_torques_diagonal(Rod& r) {
     const double rv1 = x10 * v10 + x11 * v11 + x12 * v12;
     const double r0v1 = x00 * v10 + x01 * v11 + x02 * v12;
     const double r1v0 = x10 * v00 + x11 * v01 + x12 * v02;
-    const double edot = (rv0 + rv1 - r0v1 - r1v0) / l * irl[k];
+    const double edot = (rv0 + rv1 - r0v1 - r1v0) * il * irl[k];
     drate[k] = edot;
     // ---- shear couple (Qt × n) l̂, lagrangian (Jω/e) × ω, unsteady (Jω/e) ė/e (§4 item 6) ----
     const double w0 = w[k], w1 = w[ne + k], w2 = w[2 * ne + k];
@@ -504,7 +504,7 @@ void Rod::compute_internal_forces_and_torques(double* shared_soa, bool workspace
                              : matvec(shear_matrix[k], ds);
     internal_stress.col(k) = n;
     const Vec3 lab = matTvec(director_at(k), n);
-    scratch_e.col(k) = lab * (1.0 / dilatation[k]);
+    scratch_e.col(k) = lab * ((1.0 / lengths[k]) * rest_lengths[k]);  // 1/e as the diagonal sweep forms it
   }
   internal_forces.col(0) = scratch_e.col(0);
   for (int i = 1; i < ne; ++i) internal_forces.col(i) = scratch_e.col(i) - scratch_e.col(i - 1);
@@ -525,13 +525,13 @@ void Rod::compute_internal_forces_and_torques(double* shared_soa, bool workspace
     const double rv1 = x1[0] * v1[0] + x1[1] * v1[1] + x1[2] * v1[2];
     const double r0v1 = x0[0] * v1[0] + x0[1] * v1[1] + x0[2] * v1[2];
     const double r1v0 = x1[0] * v0[0] + x1[1] * v0[1] + x1[2] * v0[2];
-    dilatation_rate[k] = (rv0 + rv1 - r0v1 - r1v0) / lengths[k] * inv_rest_lengths[k];
+    dilatation_rate[k] = (rv0 + rv1 - r0v1 - r1v0) * (1.0 / lengths[k]) * inv_rest_lengths[k];
   }
 
   // Torques (§4 item 6). scratch_v = m/ε³ (2D couple), the 3D couple reuses a local.
   for (int k = 0; k < ne; ++k) {
     const Vec3 shear_couple = cross(Qt.col(k), internal_stress.col(k)) * rest_lengths[k];
-    const double inv_e = 1.0 / dilatation[k];
+    const double inv_e = (1.0 / lengths[k]) * rest_lengths[k];
     const Vec3 w = omega.col(k);
     const Vec3 Jw = (diagonal_ ? Vec3(J_diag(0, k) * w[0], J_diag(1, k) * w[1], J_diag(2, k) * w[2])
                                : matvec(mass_moi[k], omega.col(k))) * inv_e;

@@ -18,6 +18,8 @@
 // Included only by the ISA units, after <immintrin.h> and <cmath>, inside their target pragma;
 // everything here has internal linkage.
 
+#include "softkoop/rod/series.hpp"  // inside the target pragma: its templates are instantiated for T here
+
 namespace softkoop::rod::kernels {
 namespace {
 
@@ -52,13 +54,13 @@ struct RodKernels {
   // Diagnostic arrays (tangents, σ, n, κ, …): nothing in the step reads them, so they are stored
   // only on steps that publish the workspace (RodKernelView::workspace).
   template <bool Full>
-  static void keep(const RodKernelView& r, double* p, int n, T a) {
-    if (r.workspace) st<Full>(p, n, a);
+  static void keep(bool ws, double* p, int n, T a) {
+    if (ws) st<Full>(p, n, a);
   }
   /// The three rows of a (3, stride) diagnostic field at column block p.
   template <bool Full>
-  static void keep3(const RodKernelView& r, double* p, int stride, int n, T a, T b, T c) {
-    if (!r.workspace) return;
+  static void keep3(bool ws, double* p, int stride, int n, T a, T b, T c) {
+    if (!ws) return;
     st<Full>(p, n, a);
     st<Full>(p + stride, n, b);
     st<Full>(p + 2 * stride, n, c);
@@ -69,49 +71,67 @@ struct RodKernels {
   // unsteady torque terms.
   template <bool Full>
   static void element_block(const RodKernelView& r, int k, int n) {
+    const bool ws = r.workspace;
+    const double* __restrict x_ = r.x;
+    const double* __restrict v_ = r.v;
+    const double* __restrict w_ = r.w;
+    const double* __restrict Q_ = r.Q;
+    const double* __restrict irl_ = r.irl;
+    const double* __restrict rl_ = r.rl;
+    const double* __restrict S_ = r.S;
+    const double* __restrict J_ = r.J;
+    const double* __restrict s0_ = r.s0;
+    double* __restrict len_ = r.len;
+    double* __restrict dil_ = r.dil;
+    double* __restrict drate_ = r.drate;
+    double* __restrict tan_ = r.tan;
+    double* __restrict qt_ = r.qt;
+    double* __restrict sig_ = r.sig;
+    double* __restrict nst_ = r.nst;
+    double* __restrict soa_ = r.soa;
     const int ne = r.ne, nn = ne + 1, P = r.soa_stride;
-    double* soa = r.soa;
-    const T x00 = ld<Full>(r.x + k, n), x01 = ld<Full>(r.x + nn + k, n), x02 = ld<Full>(r.x + 2 * nn + k, n);
-    const T x10 = ld<Full>(r.x + k + 1, n), x11 = ld<Full>(r.x + nn + k + 1, n), x12 = ld<Full>(r.x + 2 * nn + k + 1, n);
+    double* soa = soa_;
+    const T x00 = ld<Full>(x_ + k, n), x01 = ld<Full>(x_ + nn + k, n), x02 = ld<Full>(x_ + 2 * nn + k, n);
+    const T x10 = ld<Full>(x_ + k + 1, n), x11 = ld<Full>(x_ + nn + k + 1, n), x12 = ld<Full>(x_ + 2 * nn + k + 1, n);
     const T d0 = x10 - x00, d1 = x11 - x01, d2 = x12 - x02;
     const T l = I::sqrt(d0 * d0 + d1 * d1 + d2 * d2) + 1e-14;
-    st<Full>(r.len + k, n, l);
+    st<Full>(len_ + k, n, l);
     const T il = 1.0 / l;
     const T t0 = d0 * il, t1 = d1 * il, t2 = d2 * il;
-    keep3<Full>(r, r.tan + k, ne, n, t0, t1, t2);
-    const T irl = ld<Full>(r.irl + k, n);
+    keep3<Full>(ws, tan_ + k, ne, n, t0, t1, t2);
+    const T irl = ld<Full>(irl_ + k, n);
     const T e = l * irl;
-    st<Full>(r.dil + k, n, e);
+    st<Full>(dil_ + k, n, e);
     T q[9];
-    for (int j = 0; j < 9; ++j) q[j] = ld<Full>(r.Q + j * ne + k, n);
+    for (int j = 0; j < 9; ++j) q[j] = ld<Full>(Q_ + j * ne + k, n);
     const T qt0 = q[0] * t0 + q[1] * t1 + q[2] * t2;
     const T qt1 = q[3] * t0 + q[4] * t1 + q[5] * t2;
     const T qt2 = q[6] * t0 + q[7] * t1 + q[8] * t2;
-    keep3<Full>(r, r.qt + k, ne, n, qt0, qt1, qt2);
+    keep3<Full>(ws, qt_ + k, ne, n, qt0, qt1, qt2);
     const T sg0 = e * qt0, sg1 = e * qt1, sg2 = e * qt2 - 1.0;
-    keep3<Full>(r, r.sig + k, ne, n, sg0, sg1, sg2);
-    const T n0 = ld<Full>(r.S + k, n) * (sg0 - ld<Full>(r.s0 + k, n));
-    const T n1 = ld<Full>(r.S + ne + k, n) * (sg1 - ld<Full>(r.s0 + ne + k, n));
-    const T n2 = ld<Full>(r.S + 2 * ne + k, n) * (sg2 - ld<Full>(r.s0 + 2 * ne + k, n));
-    keep3<Full>(r, r.nst + k, ne, n, n0, n1, n2);
-    const T inv_e = 1.0 / e;
+    keep3<Full>(ws, sig_ + k, ne, n, sg0, sg1, sg2);
+    const T n0 = ld<Full>(S_ + k, n) * (sg0 - ld<Full>(s0_ + k, n));
+    const T n1 = ld<Full>(S_ + ne + k, n) * (sg1 - ld<Full>(s0_ + ne + k, n));
+    const T n2 = ld<Full>(S_ + 2 * ne + k, n) * (sg2 - ld<Full>(s0_ + 2 * ne + k, n));
+    keep3<Full>(ws, nst_ + k, ne, n, n0, n1, n2);
+    const T rl = ld<Full>(rl_ + k, n);
+    const T inv_e = il * rl;
     I::store(soa + kSe * P + k, (q[0] * n0 + q[3] * n1 + q[6] * n2) * inv_e);
     I::store(soa + (kSe + 1) * P + k, (q[1] * n0 + q[4] * n1 + q[7] * n2) * inv_e);
     I::store(soa + (kSe + 2) * P + k, (q[2] * n0 + q[5] * n1 + q[8] * n2) * inv_e);
-    const T v00 = ld<Full>(r.v + k, n), v01 = ld<Full>(r.v + nn + k, n), v02 = ld<Full>(r.v + 2 * nn + k, n);
-    const T v10 = ld<Full>(r.v + k + 1, n), v11 = ld<Full>(r.v + nn + k + 1, n), v12 = ld<Full>(r.v + 2 * nn + k + 1, n);
+    const T v00 = ld<Full>(v_ + k, n), v01 = ld<Full>(v_ + nn + k, n), v02 = ld<Full>(v_ + 2 * nn + k, n);
+    const T v10 = ld<Full>(v_ + k + 1, n), v11 = ld<Full>(v_ + nn + k + 1, n), v12 = ld<Full>(v_ + 2 * nn + k + 1, n);
     const T rv0 = x00 * v00 + x01 * v01 + x02 * v02;
     const T rv1 = x10 * v10 + x11 * v11 + x12 * v12;
     const T r0v1 = x00 * v10 + x01 * v11 + x02 * v12;
     const T r1v0 = x10 * v00 + x11 * v01 + x12 * v02;
-    const T edot = (rv0 + rv1 - r0v1 - r1v0) / l * irl;
-    keep<Full>(r, r.drate + k, n, edot);
-    const T w0 = ld<Full>(r.w + k, n), w1 = ld<Full>(r.w + ne + k, n), w2 = ld<Full>(r.w + 2 * ne + k, n);
-    const T jw0 = (ld<Full>(r.J + k, n) * w0) * inv_e;
-    const T jw1 = (ld<Full>(r.J + ne + k, n) * w1) * inv_e;
-    const T jw2 = (ld<Full>(r.J + 2 * ne + k, n) * w2) * inv_e;
+    const T edot = (rv0 + rv1 - r0v1 - r1v0) * il * irl;
+    keep<Full>(ws, drate_ + k, n, edot);
+    const T w0 = ld<Full>(w_ + k, n), w1 = ld<Full>(w_ + ne + k, n), w2 = ld<Full>(w_ + 2 * ne + k, n);
+    const T jw0 = (ld<Full>(J_ + k, n) * w0) * inv_e;
+    const T jw1 = (ld<Full>(J_ + ne + k, n) * w1) * inv_e;
+    const T jw2 = (ld<Full>(J_ + 2 * ne + k, n) * w2) * inv_e;
     const T us = edot * inv_e;
-    const T rl = ld<Full>(r.rl + k, n);
     I::store(soa + kTp * P + k, ((qt1 * n2 - qt2 * n1) * rl + (jw1 * w2 - jw2 * w1)) + jw0 * us);
     I::store(soa + (kTp + 1) * P + k, ((qt2 * n0 - qt0 * n2) * rl + (jw2 * w0 - jw0 * w2)) + jw1 * us);
     I::store(soa + (kTp + 2) * P + k, ((qt0 * n1 - qt1 * n0) * rl + (jw0 * w1 - jw1 * w0)) + jw2 * us);
@@ -122,15 +142,26 @@ struct RodKernels {
   // for the lanes outside their range.
   template <bool Full>
   static void voronoi_block(const RodKernelView& r, int j, int n) {
+    const bool ws = r.workspace;
+    const double* __restrict Q_ = r.Q;
+    const double* __restrict irv_ = r.irv;
+    const double* __restrict rv_ = r.rv;
+    const double* __restrict B_ = r.B;
+    const double* __restrict k0_ = r.k0;
+    const double* __restrict len_ = r.len;
+    double* __restrict vdil_ = r.vdil;
+    double* __restrict kap_ = r.kap;
+    double* __restrict mc_ = r.mc;
+    double* __restrict soa_ = r.soa;
     const int ne = r.ne, nv = ne - 1, P = r.soa_stride;
     T a[9], b[9];
     for (int c = 0; c < 9; ++c) {
-      a[c] = ld<Full>(r.Q + c * ne + j, n);
-      b[c] = ld<Full>(r.Q + c * ne + j + 1, n);
+      a[c] = ld<Full>(Q_ + c * ne + j, n);
+      b[c] = ld<Full>(Q_ + c * ne + j + 1, n);
     }
-    const T irv = ld<Full>(r.irv + j, n);
-    const T ev = 0.5 * (ld<Full>(r.len + j + 1, n) + ld<Full>(r.len + j, n)) * irv;
-    keep<Full>(r, r.vdil + j, n, ev);
+    const T irv = ld<Full>(irv_ + j, n);
+    const T ev = 0.5 * (ld<Full>(len_ + j + 1, n) + ld<Full>(len_ + j, n)) * irv;
+    keep<Full>(ws, vdil_ + j, n, ev);
     auto dot = [&](int p, int s) { return b[3 * p] * a[3 * s] + b[3 * p + 1] * a[3 * s + 1] + b[3 * p + 2] * a[3 * s + 2]; };
     const T wv0 = dot(2, 1) - dot(1, 2);
     const T wv1 = dot(0, 2) - dot(2, 0);
@@ -152,20 +183,7 @@ struct RodKernels {
     if (short_lanes == valid) {  // nearly straight everywhere (e.g. the grids)
       ratio = short_form();
     } else {
-      T s = I::set1(8388608.0 / 35102025.0);
-      s = 4194304.0 / 16900975.0 + z * s;
-      s = 524288.0 / 2028117.0 + z * s;
-      s = 262144.0 / 969969.0 + z * s;
-      s = 65536.0 / 230945.0 + z * s;
-      s = 32768.0 / 109395.0 + z * s;
-      s = 2048.0 / 6435.0 + z * s;
-      s = 1024.0 / 3003.0 + z * s;
-      s = 256.0 / 693.0 + z * s;
-      s = 128.0 / 315.0 + z * s;
-      s = 16.0 / 35.0 + z * s;
-      s = 8.0 / 15.0 + z * s;
-      s = 2.0 / 3.0 + z * s;
-      ratio = 1.0 + z * s;
+      ratio = series::theta_over_sin_mid(z);
       if (short_lanes) ratio = I::blend(I::lt(u, I::set1(1e-3)), short_form(), ratio);
       const unsigned bad = valid & ~I::bits(I::lt(u, I::set1(0.1)));
       if (bad) {
@@ -178,17 +196,17 @@ struct RodKernels {
     }
     const T h = -0.5 * ratio;
     const T kp0 = (wv0 * h) * irv, kp1 = (wv1 * h) * irv, kp2 = (wv2 * h) * irv;
-    keep3<Full>(r, r.kap + j, nv, n, kp0, kp1, kp2);
-    const T m0 = ld<Full>(r.B + j, n) * (kp0 - ld<Full>(r.k0 + j, n));
-    const T m1 = ld<Full>(r.B + nv + j, n) * (kp1 - ld<Full>(r.k0 + nv + j, n));
-    const T m2 = ld<Full>(r.B + 2 * nv + j, n) * (kp2 - ld<Full>(r.k0 + 2 * nv + j, n));
-    keep3<Full>(r, r.mc + j, nv, n, m0, m1, m2);
+    keep3<Full>(ws, kap_ + j, nv, n, kp0, kp1, kp2);
+    const T m0 = ld<Full>(B_ + j, n) * (kp0 - ld<Full>(k0_ + j, n));
+    const T m1 = ld<Full>(B_ + nv + j, n) * (kp1 - ld<Full>(k0_ + nv + j, n));
+    const T m2 = ld<Full>(B_ + 2 * nv + j, n) * (kp2 - ld<Full>(k0_ + 2 * nv + j, n));
+    keep3<Full>(ws, mc_ + j, nv, n, m0, m1, m2);
     const T inv_cube = 1.0 / (ev * ev * ev);
-    double* so = r.soa;
+    double* so = soa_;
     I::store(so + kSv * P + j, m0 * inv_cube);
     I::store(so + (kSv + 1) * P + j, m1 * inv_cube);
     I::store(so + (kSv + 2) * P + j, m2 * inv_cube);
-    const T rv = ld<Full>(r.rv + j, n);
+    const T rv = ld<Full>(rv_ + j, n);
     I::store(so + kSv3 * P + j, ((kp1 * m2 - kp2 * m1) * rv) * inv_cube);
     I::store(so + (kSv3 + 1) * P + j, ((kp2 * m0 - kp0 * m2) * rv) * inv_cube);
     I::store(so + (kSv3 + 2) * P + j, ((kp0 * m1 - kp1 * m0) * rv) * inv_cube);
@@ -198,20 +216,24 @@ struct RodKernels {
   // bend_twist_3D + (shear + lagrangian + unsteady) on the interior elements.
   template <bool Full>
   static void node_block(const RodKernelView& r, int i, int n) {
+    double* __restrict F_ = r.F;
+    const double* __restrict soa_ = r.soa;
     const int nn = r.ne + 1, P = r.soa_stride;
     for (int c = 0; c < 3; ++c) {
-      const double* se = r.soa + (kSe + c) * P;
-      st<Full>(r.F + c * nn + i, n, I::load(se + i) - I::load(se + i - 1));
+      const double* se = soa_ + (kSe + c) * P;
+      st<Full>(F_ + c * nn + i, n, I::load(se + i) - I::load(se + i - 1));
     }
   }
   template <bool Full>
   static void torque_block(const RodKernelView& r, int k, int n) {
+    double* __restrict T_ = r.T;
+    const double* __restrict soa_ = r.soa;
     const int ne = r.ne, P = r.soa_stride;
     for (int c = 0; c < 3; ++c) {
-      const double* sv = r.soa + (kSv + c) * P;
-      const double* sv3 = r.soa + (kSv3 + c) * P;
-      const double* tp = r.soa + (kTp + c) * P;
-      st<Full>(r.T + c * ne + k, n,
+      const double* sv = soa_ + (kSv + c) * P;
+      const double* sv3 = soa_ + (kSv3 + c) * P;
+      const double* tp = soa_ + (kTp + c) * P;
+      st<Full>(T_ + c * ne + k, n,
                ((I::load(sv + k) - I::load(sv + k - 1)) + 0.5 * (I::load(sv3 + k) + I::load(sv3 + k - 1))) +
                    I::load(tp + k));
     }
@@ -250,14 +272,15 @@ struct RodKernels {
   }
 
   // ---------------------------------------------------------------- kinematics
-  // Small-angle Rodrigues update of kernels.hpp rotate_in_place, W elements at a time, computed
-  // into `o` from the current directors. Returns false (and computes nothing) if any valid lane
-  // has a large angle; such elements go to the scalar reference.
-  // With `wsum` the block's ω is added to it first (the finiteness sum of kinematics_checked).
+  // Small-angle Rodrigues update of kernels.hpp rotate_in_place, W elements at a time.
+  // rotation() forms R(scale·ω) for the block (entries r[0..8], row-major) and returns false
+  // (having formed nothing) if any valid lane has a large angle; such elements go to the scalar
+  // reference. With `wsum` the block's ω is added to it first (the finiteness sum of
+  // kinematics_checked). The kernels take the arrays as local restrict pointers: through the
+  // view, every store would force the compiler to reload the view's fields.
   template <bool Full>
-  static bool rotate_compute(const RodKernelView& r, int k, int n, double scale, T* o, T* wsum = nullptr) {
-    const int ne = r.ne;
-    const T w0 = ld<Full>(r.w + k, n), w1 = ld<Full>(r.w + ne + k, n), w2 = ld<Full>(r.w + 2 * ne + k, n);
+  static bool rotation(const double* __restrict w, int ne, int k, int n, double scale, T* R, T* wsum) {
+    const T w0 = ld<Full>(w + k, n), w1 = ld<Full>(w + ne + k, n), w2 = ld<Full>(w + 2 * ne + k, n);
     if (wsum) *wsum = *wsum + ((w0 + w1) + w2);
     const T ww = w0 * w0 + w1 * w1 + w2 * w2;
     const double s2 = scale * scale;
@@ -269,66 +292,75 @@ struct RodKernels {
     const T sv0 = sinc * w0, sv1 = sinc * w1, sv2 = sinc * w2;
     const T c00 = cosc * w0 * w0, c11 = cosc * w1 * w1, c22 = cosc * w2 * w2;
     const T c01 = cosc * w0 * w1, c02 = cosc * w0 * w2, c12 = cosc * w1 * w2;
-    const T r00 = 1.0 - (c11 + c22), r11 = 1.0 - (c00 + c22), r22 = 1.0 - (c00 + c11);
-    const T r01 = sv2 + c01, r10 = -sv2 + c01;
-    const T r02 = -sv1 + c02, r20 = sv1 + c02;
-    const T r12 = sv0 + c12, r21 = -sv0 + c12;
-    for (int j = 0; j < 3; ++j) {
-      const T a = ld<Full>(r.Q + j * ne + k, n), b = ld<Full>(r.Q + (3 + j) * ne + k, n),
-              c = ld<Full>(r.Q + (6 + j) * ne + k, n);
-      o[j] = r00 * a + r01 * b + r02 * c;
-      o[3 + j] = r10 * a + r11 * b + r12 * c;
-      o[6 + j] = r20 * a + r21 * b + r22 * c;
-    }
+    R[0] = 1.0 - (c11 + c22);
+    R[1] = sv2 + c01;
+    R[2] = -sv1 + c02;
+    R[3] = -sv2 + c01;
+    R[4] = 1.0 - (c00 + c22);
+    R[5] = sv0 + c12;
+    R[6] = sv1 + c02;
+    R[7] = -sv0 + c12;
+    R[8] = 1.0 - (c00 + c11);
     return true;
   }
+  /// Column j of the block, (a, b, c) = (Q0j, Q1j, Q2j), replaced by R·(a, b, c) Times times.
+  template <int Times>
+  static void rotate_column(const T* R, T& a, T& b, T& c) {
+    for (int s = 0; s < Times; ++s) {
+      const T na = R[0] * a + R[1] * b + R[2] * c;
+      const T nb = R[3] * a + R[4] * b + R[5] * c;
+      const T nc = R[6] * a + R[7] * b + R[8] * c;
+      a = na;
+      b = nb;
+      c = nc;
+    }
+  }
+  /// Q ← R^Times·Q for the block, read and written column by column (no buffered copy).
+  template <bool Full, int Times>
+  static void rotate_block_inplace(double* __restrict Q, int ne, int k, int n, const T* R) {
+    for (int j = 0; j < 3; ++j) {
+      T a = ld<Full>(Q + j * ne + k, n), b = ld<Full>(Q + (3 + j) * ne + k, n), c = ld<Full>(Q + (6 + j) * ne + k, n);
+      rotate_column<Times>(R, a, b, c);
+      st<Full>(Q + j * ne + k, n, a);
+      st<Full>(Q + (3 + j) * ne + k, n, b);
+      st<Full>(Q + (6 + j) * ne + k, n, c);
+    }
+  }
+  /// R^Times·Q of the block into o (the directors are left as they are).
+  template <bool Full, int Times>
+  static void rotate_block_into(const double* __restrict Q, int ne, int k, int n, const T* R, T* o) {
+    for (int j = 0; j < 3; ++j) {
+      T a = ld<Full>(Q + j * ne + k, n), b = ld<Full>(Q + (3 + j) * ne + k, n), c = ld<Full>(Q + (6 + j) * ne + k, n);
+      rotate_column<Times>(R, a, b, c);
+      o[j] = a;
+      o[3 + j] = b;
+      o[6 + j] = c;
+    }
+  }
   template <bool Full>
-  static void rotate_store(const RodKernelView& r, int k, int n, const T* o) {
-    for (int j = 0; j < 9; ++j) st<Full>(r.Q + j * r.ne + k, n, o[j]);
+  static void store_block(double* __restrict Q, int ne, int k, int n, const T* o) {
+    for (int j = 0; j < 9; ++j) st<Full>(Q + j * ne + k, n, o[j]);
   }
 
+  template <int Times>
   static void rotate_scalar_range(const RodKernelView& r, int begin, int end, double scale) {
-    for (int k = begin; k < end; ++k) r.rotate_scalar(r.Q + k, r.ne, scale, r.w + k);
+    for (int k = begin; k < end; ++k)
+      for (int s = 0; s < Times; ++s) r.rotate_scalar(r.Q + k, r.ne, scale, r.w + k);
   }
 
-  // The drift. With Sum it also returns whether the sum of the new x, of v and of ω is finite
-  // (a NaN/inf anywhere makes it non-finite; an overflowing sum of finite values only sends the
-  // caller to the exact test), which is Rod::is_finite's fast test on the state as this drift
-  // leaves it, without another pass over x, v, ω (RodSystem::check_finite_after_step).
-  template <bool Sum>
-  static bool kinematics_impl(const RodKernelView& r, double prefac) {
-    const int n3 = 3 * (r.ne + 1), ne = r.ne;
-    T sx = I::set1(0.0), sv = I::set1(0.0), sw = I::set1(0.0);
-    double ss = 0.0;
-    int i = 0;
-    for (; i + W <= n3; i += W) {
-      const T v = I::load(r.v + i);
-      const T x = I::load(r.x + i) + prefac * v;
-      I::store(r.x + i, x);
-      if (Sum) {
-        sx = sx + x;
-        sv = sv + v;
-      }
-    }
-    for (; i < n3; ++i) {
-      r.x[i] += prefac * r.v[i];
-      if (Sum) ss += r.x[i] + r.v[i];
-    }
-    T* ws = Sum ? &sw : nullptr;
-    auto finite = [&] {
-      if (!Sum) return true;
-      const T t = (sx + sv) + sw;
-      double s = ss;
-      for (int l = 0; l < W; ++l) s += t[l];
-      return static_cast<bool>(__builtin_isfinite(s));
-    };
-    T o[9];
+  /// Q ← R(scale·ω)^Times·Q over all elements; with `wsum` the sum of ω is accumulated into it.
+  template <int Times>
+  static void rotate_all(const RodKernelView& r, double scale, T* wsum) {
+    const int ne = r.ne;
+    double* __restrict Q = r.Q;
+    const double* __restrict w = r.w;
+    T R[9];
     if (ne < W) {
-      if (rotate_compute<false>(r, 0, ne, prefac, o, ws))
-        rotate_store<false>(r, 0, ne, o);
+      if (rotation<false>(w, ne, 0, ne, scale, R, wsum))
+        rotate_block_inplace<false, Times>(Q, ne, 0, ne, R);
       else
-        rotate_scalar_range(r, 0, ne, prefac);
-      return finite();
+        rotate_scalar_range<Times>(r, 0, ne, scale);
+      return;
     }
     // The update is in place, so a remainder cannot simply be recomputed by an overlapping
     // block afterwards. Instead the last full block [ne − W, ne) is computed first, from the
@@ -337,21 +369,57 @@ struct RodKernels {
     T last[9];
     const int kl = ne - W;
     const bool tail = ne % W != 0;
-    const bool tail_small = tail && rotate_compute<true>(r, kl, W, prefac, last, ws);
+    bool tail_small = false;
+    if (tail && rotation<true>(w, ne, kl, W, scale, R, wsum)) {
+      tail_small = true;
+      rotate_block_into<true, Times>(Q, ne, kl, W, R, last);
+    }
     int k = 0;
     for (; k + W <= ne; k += W) {
-      if (rotate_compute<true>(r, k, W, prefac, o, ws))
-        rotate_store<true>(r, k, W, o);
+      if (rotation<true>(w, ne, k, W, scale, R, wsum))
+        rotate_block_inplace<true, Times>(Q, ne, k, W, R);
       else
-        rotate_scalar_range(r, k, k + W, prefac);
+        rotate_scalar_range<Times>(r, k, k + W, scale);
     }
     if (tail) {
       if (tail_small)
-        rotate_store<true>(r, kl, W, last);
+        store_block<true>(Q, ne, kl, W, last);
       else
-        rotate_scalar_range(r, k, ne, prefac);
+        rotate_scalar_range<Times>(r, k, ne, scale);
     }
-    return finite();
+  }
+
+  // The drift. With Sum it also returns whether the sum of the new x, of v and of ω is finite
+  // (a NaN/inf anywhere makes it non-finite; an overflowing sum of finite values only sends the
+  // caller to the exact test), which is Rod::is_finite's fast test on the state as this drift
+  // leaves it, without another pass over x, v, ω (RodSystem::check_finite_after_step).
+  template <bool Sum>
+  static bool kinematics_impl(const RodKernelView& r, double prefac) {
+    const int n3 = 3 * (r.ne + 1);
+    double* __restrict x = r.x;
+    const double* __restrict vel = r.v;
+    T sx = I::set1(0.0), sv = I::set1(0.0), sw = I::set1(0.0);
+    double ss = 0.0;
+    int i = 0;
+    for (; i + W <= n3; i += W) {
+      const T v = I::load(vel + i);
+      const T xn = I::load(x + i) + prefac * v;
+      I::store(x + i, xn);
+      if (Sum) {
+        sx = sx + xn;
+        sv = sv + v;
+      }
+    }
+    for (; i < n3; ++i) {
+      x[i] += prefac * vel[i];
+      if (Sum) ss += x[i] + vel[i];
+    }
+    rotate_all<1>(r, prefac, Sum ? &sw : nullptr);
+    if (!Sum) return true;
+    const T t = (sx + sv) + sw;
+    double s = ss;
+    for (int l = 0; l < W; ++l) s += t[l];
+    return static_cast<bool>(__builtin_isfinite(s));
   }
   static void kinematics(const RodKernelView& r, double prefac) { kinematics_impl<false>(r, prefac); }
   static bool kinematics_checked(const RodKernelView& r, double prefac) { return kinematics_impl<true>(r, prefac); }

@@ -10,6 +10,7 @@
 #include <cmath>
 
 #include "softkoop/common/types.hpp"
+#include "softkoop/rod/series.hpp"
 
 namespace softkoop::rod {
 
@@ -88,7 +89,7 @@ inline Vec3 inv_rotate(const Mat3R& Q0, const Mat3R& Q1) {
   trace = std::min(trace, 3.0);
   trace = std::max(trace, -1.0);
   // θ/sin θ with cos θ = 1 − u. With z = u/2 = sin²(θ/2) it is asin(√z)/(√z·√(1 − z)) =
-  // Σ a_n zⁿ, a_n = 4ⁿ(n!)²/(2n+1)!, evaluated (14 terms, truncation < 3e-19 relative) for
+  // Σ a_n zⁿ (series.hpp, 14 terms, truncation < 3e-19 relative) for
   // 1e-3 ≤ u < 0.1 (θ < 0.45 rad, every Voronoi point of a smoothly bent rod; at n_e = 20 the arm's
   // curled states have θ ≈ 0.3, which used to fall through to acos and sin). Checked against
   // 40-digit arithmetic: ≤ 1.2e-16 relative. Otherwise PyElastica's acos/sin form; both agree
@@ -99,28 +100,14 @@ inline Vec3 inv_rotate(const Mat3R& Q0, const Mat3R& Q1) {
     // θ < 0.045 (nearly straight rods, e.g. the grids): the shorter form S(z)·P(z) with
     // S(z) = acos(1−u)/sqrt(u(2−u))·sqrt(1−z) = Σ c_n zⁿ, c_n = (2n)!/(4ⁿ(n!)²(2n+1)) and
     // P(z) = 1/sqrt(1 − z) = Σ binom(2n, n)(z/4)ⁿ, two short independent chains (truncation
-    // < 1e-18), bit-identical to the earlier engine; the 14-term chain below made the 4×4 grid
+    // < 1e-18), bit-identical to the earlier engine; the 14-term series made the 4×4 grid
     // 12 % slower when used for all u.
     const double z = 0.5 * u;
     const double S = 1.0 + z * (1.0 / 6.0 + z * (3.0 / 40.0 + z * (5.0 / 112.0 + z * (35.0 / 1152.0 + z * (63.0 / 2816.0)))));
     const double P = 1.0 + z * (0.5 + z * (3.0 / 8.0 + z * (5.0 / 16.0 + z * (35.0 / 128.0 + z * (63.0 / 256.0)))));
     ratio = S * P;
   } else if (u < 0.1) {
-    const double z = 0.5 * u;
-    double s = 8388608.0 / 35102025.0;  // a_13
-    s = 4194304.0 / 16900975.0 + z * s;
-    s = 524288.0 / 2028117.0 + z * s;
-    s = 262144.0 / 969969.0 + z * s;
-    s = 65536.0 / 230945.0 + z * s;
-    s = 32768.0 / 109395.0 + z * s;
-    s = 2048.0 / 6435.0 + z * s;
-    s = 1024.0 / 3003.0 + z * s;
-    s = 256.0 / 693.0 + z * s;
-    s = 128.0 / 315.0 + z * s;
-    s = 16.0 / 35.0 + z * s;
-    s = 8.0 / 15.0 + z * s;
-    s = 2.0 / 3.0 + z * s;
-    ratio = 1.0 + z * s;
+    ratio = series::theta_over_sin_mid(0.5 * u);
   } else {
     const double theta = std::acos(0.5 * trace - 0.5) + 1e-14;
     ratio = theta / std::sin(theta);

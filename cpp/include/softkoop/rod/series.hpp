@@ -1,0 +1,33 @@
+#pragma once
+// Power series shared by the scalar reference path (kernels.hpp) and the vector kernels
+// (cpp/src/rod/rod_kernels_impl.hpp). One definition, so both paths perform the same IEEE
+// operations in the same order and stay bit-identical. Plain arithmetic on T (double, or a GCC
+// vector of doubles): no library calls and nothing from Eigen or the standard library, so the
+// per-ISA units may include it (see rod_kernels_avx2.cpp).
+
+namespace softkoop::rod::series {
+namespace {
+
+/// θ/sin θ for 1e-3 <= u < 0.1, where u = 1 − cos θ and z = u/2 = sin²(θ/2):
+/// asin(√z)/(√z·√(1 − z)) = Σ_{n=0}^{13} a_n zⁿ, a_n = 4ⁿ(n!)²/(2n+1)! (truncation < 3e-19
+/// relative). The low orders are a Horner chain (they carry the accuracy) and the high orders,
+/// damped by z⁴ < 7e-6, Estrin's scheme: the latency is ~a third of the 14-step Horner chain,
+/// which bounded the Voronoi sweep of bent rods. ≤ 2.2e-16 relative (1 ulp) against 40-digit
+/// arithmetic over the whole range (tests/rod/test_series.py).
+template <class T>
+inline T theta_over_sin_mid(T z) {
+  const T z2 = z * z;
+  const T z4 = z2 * z2;
+  const T z8 = z4 * z4;
+  const T low = 1.0 + z * (2.0 / 3.0 + z * (8.0 / 15.0 + z * (16.0 / 35.0)));
+  const T p0 = 128.0 / 315.0 + z * (256.0 / 693.0);
+  const T p1 = 1024.0 / 3003.0 + z * (2048.0 / 6435.0);
+  const T p2 = 32768.0 / 109395.0 + z * (65536.0 / 230945.0);
+  const T p3 = 262144.0 / 969969.0 + z * (524288.0 / 2028117.0);
+  const T p4 = 4194304.0 / 16900975.0 + z * (8388608.0 / 35102025.0);
+  const T high = (p0 + z2 * p1) + z4 * (p2 + z2 * p3) + z8 * p4;
+  return low + z4 * high;
+}
+
+}  // namespace
+}  // namespace softkoop::rod::series
