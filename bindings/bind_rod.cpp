@@ -386,13 +386,13 @@ void bind_rod(py::module_& root) {
             s.check_time_step(dt);
             const auto st = stepper_from(stepper);
             without_gil([&] {
+              if (st == rod::Stepper::PositionVerlet) {
+                s.steps(dt, n);
+                return;
+              }
               for (long i = 0; i < n; ++i) {
                 // Only the last step's diagnostic workspace can be seen from Python.
-                const bool last = i + 1 == n;
-                if (st == rod::Stepper::PositionVerlet)
-                  s.step(dt, last);
-                else
-                  s.step_pefrl(dt, last);
+                s.step_pefrl(dt, i + 1 == n);
                 s.check_finite_after_step();
               }
             });

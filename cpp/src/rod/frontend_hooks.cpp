@@ -1,5 +1,5 @@
-// Time loop of the PyElastica front end: plain repeated RodSystem steps (PyElastica's
-// `integrate` calls `stepper.step` n times; we do the same without leaving C++).
+// Time loop of the PyElastica front end: repeated RodSystem steps (PyElastica's `integrate`
+// calls `stepper.step` n times; we do the same without leaving C++, RodSystem::steps).
 #include "softkoop/rod/frontend_hooks.hpp"
 
 #include <algorithm>
@@ -12,14 +12,14 @@ double advance(RodSystem& sys, long n_steps, double dt, FrontendStepper stepper,
   require(n_steps >= 0, "n_steps: must be >= 0");
   require(dt > 0.0 && std::isfinite(dt), "dt: must be a finite number > 0");
   require(check_every >= 1, "check_every: must be >= 1");
+  // Diagnostic workspace on the last step only (a Python forcing makes every step write it,
+  // Interaction::reads_workspace).
+  if (stepper != FrontendStepper::PEFRL) {
+    sys.steps(dt, n_steps, check_every);
+    return sys.time();
+  }
   for (long i = 0; i < n_steps; ++i) {
-    // Diagnostic workspace on the last step only (a Python forcing makes every step write it,
-    // Interaction::reads_workspace).
-    const bool last = i + 1 == n_steps;
-    if (stepper == FrontendStepper::PEFRL)
-      sys.step_pefrl(dt, last);
-    else
-      sys.step(dt, last);
+    sys.step_pefrl(dt, i + 1 == n_steps);
     if ((i + 1) % check_every == 0) sys.check_finite_after_step();
   }
   if (n_steps > 0) sys.check_finite_after_step();

@@ -291,6 +291,21 @@ bool Rod::update_kinematics_checked(double prefac) {
   return false;
 }
 
+bool Rod::begin_drift_pair(double prefac) {
+  const kernels::KernelTable* t = kernels::active_table(n_elems);
+  if (t == nullptr) return update_kinematics_checked(prefac);
+  return t->drift_pair_begin(kernel_view(), prefac);
+}
+
+void Rod::finish_drift_pair(double prefac) {
+  const kernels::KernelTable* t = kernels::active_table(n_elems);
+  if (t == nullptr) {
+    update_kinematics(prefac);
+    return;
+  }
+  t->drift_positions(kernel_view(), prefac);
+}
+
 void Rod::compute_geometry_and_strains() {
   // §3.1, §3.3, §3.4. Divisions by constant rest quantities use precomputed reciprocals and
   // the radius (a diagnostic, unused by the dynamics) is computed on demand in update_radius();

@@ -20,6 +20,11 @@ struct KernelTable {
   /// kinematics, returning whether the sum of the new x, of v and of ω is finite (no NaN/inf;
   /// false may also mean an overflowing sum: then the exact test decides).
   bool (*kinematics_checked)(const RodKernelView& r, double prefac);
+  /// kinematics_checked for x, and Q ← R(prefac·ω)²·Q: the directors get this drift and the
+  /// next one (same ω, same R) in one pass, bit-identical to two (Rod::begin_drift_pair).
+  bool (*drift_pair_begin)(const RodKernelView& r, double prefac);
+  /// x ← x + prefac·v only (Rod::finish_drift_pair).
+  void (*drift_positions)(const RodKernelView& r, double prefac);
   /// §5 step 6 for diagonal J: a, α stored; v += dt·a, ω += dt·α. With `consume_external`
   /// the external forces/torques are zeroed once read (PositionVerlet's end-of-step zeroing).
   /// `damp` (may be null): a damper folded into the kick (KickDamping).

@@ -393,7 +393,8 @@ struct RodKernels {
   // (a NaN/inf anywhere makes it non-finite; an overflowing sum of finite values only sends the
   // caller to the exact test), which is Rod::is_finite's fast test on the state as this drift
   // leaves it, without another pass over x, v, ω (RodSystem::check_finite_after_step).
-  template <bool Sum>
+  // Times = 2: the directors also get the next drift (drift_pair_begin).
+  template <bool Sum, int Times>
   static bool kinematics_impl(const RodKernelView& r, double prefac) {
     const int n3 = 3 * (r.ne + 1);
     double* __restrict x = r.x;
@@ -414,15 +415,17 @@ struct RodKernels {
       x[i] += prefac * vel[i];
       if (Sum) ss += x[i] + vel[i];
     }
-    rotate_all<1>(r, prefac, Sum ? &sw : nullptr);
+    if constexpr (Times > 0) rotate_all<Times>(r, prefac, Sum ? &sw : nullptr);
     if (!Sum) return true;
     const T t = (sx + sv) + sw;
     double s = ss;
     for (int l = 0; l < W; ++l) s += t[l];
     return static_cast<bool>(__builtin_isfinite(s));
   }
-  static void kinematics(const RodKernelView& r, double prefac) { kinematics_impl<false>(r, prefac); }
-  static bool kinematics_checked(const RodKernelView& r, double prefac) { return kinematics_impl<true>(r, prefac); }
+  static void kinematics(const RodKernelView& r, double prefac) { kinematics_impl<false, 1>(r, prefac); }
+  static bool kinematics_checked(const RodKernelView& r, double prefac) { return kinematics_impl<true, 1>(r, prefac); }
+  static bool drift_pair_begin(const RodKernelView& r, double prefac) { return kinematics_impl<true, 2>(r, prefac); }
+  static void drift_positions(const RodKernelView& r, double prefac) { kinematics_impl<false, 0>(r, prefac); }
 
   // In-place a = (f + g)·h (· s), out = a (unless out is null: RodKernelView::workspace),
   // y += dt·a over n items, as the scalar loops of Rod::update_dynamics; with Consume g is
@@ -654,8 +657,9 @@ struct RodKernels {
   }
 
   static constexpr KernelTable table(const char* name) {
-    return KernelTable{name,          &internal_forces, &kinematics,     &kinematics_checked,
-                       &dynamics,     &dampen_omega,    &state_sum_finite, &scale_velocity};
+    return KernelTable{name,          &internal_forces,  &kinematics,       &kinematics_checked,
+                       &drift_pair_begin, &drift_positions, &dynamics,     &dampen_omega,
+                       &state_sum_finite, &scale_velocity};
   }
 };
 

@@ -79,15 +79,15 @@ void simulate(RodSystem& sys, const double* U, long T, const SimulationOptions& 
   const long report_every = std::max(1L, 20000L / opt.steps_per_sample);
   for (long s = 0; s < T; ++s) {
     if (m > 0) sys.set_inputs(U + s * m);
-    for (long k = 0; k < opt.steps_per_sample; ++k) {
-      // The diagnostic workspace is written on each sample's last step only: earlier ones are
-      // overwritten before control leaves this loop (recording, progress callback, return).
-      const bool last = k + 1 == opt.steps_per_sample;
-      if (opt.stepper == Stepper::PositionVerlet)
-        sys.step(opt.dt, last);
-      else
-        sys.step_pefrl(opt.dt, last);
-      sys.check_finite_after_step();
+    // The diagnostic workspace is written on each sample's last step only: earlier ones are
+    // overwritten before control leaves this loop (recording, progress callback, return).
+    if (opt.stepper == Stepper::PositionVerlet) {
+      sys.steps(opt.dt, opt.steps_per_sample);
+    } else {
+      for (long k = 0; k < opt.steps_per_sample; ++k) {
+        sys.step_pefrl(opt.dt, k + 1 == opt.steps_per_sample);
+        sys.check_finite_after_step();
+      }
     }
     record_sample(sys, rec, s + 1);
     if (cancel && cancel->load()) throw Interrupted("simulation cancelled");

@@ -15,7 +15,7 @@ RodSystem::RodSystem(const RodSystem& o)
     : rods_(o.rods_), names_(o.names_), input_offsets_(o.input_offsets_), soa_shared_(o.soa_shared_),
       kick_damper_(o.kick_damper_), kick_damped_(o.kick_damped_), n_inputs_(o.n_inputs_),
       time_(o.time_), steps_(o.steps_), finalized_(o.finalized_), workspace_always_(o.workspace_always_),
-      drift_finite_(o.drift_finite_) {
+      drift_finite_(o.drift_finite_), drift_step_(o.drift_step_), drift_pairs_(o.drift_pairs_) {
   interactions_.reserve(o.interactions_.size());
   for (const auto& p : o.interactions_) interactions_.push_back(p->clone());
   for (const auto& c : o.constraints_) constraints_.emplace_back(c.first, c.second->clone());
@@ -101,6 +101,8 @@ void RodSystem::finalize() {
     if (a && n_dampers[r] == 1 && commuting[r] && a->kick_damping(probe)) kick_damper_[r] = static_cast<int>(i);
   }
   drift_finite_.assign(rods_.size(), 0);
+  drift_pairs_ = true;
+  for (const auto& c : constraints_) drift_pairs_ = drift_pairs_ && c.second->overwrites_directors_only();
   workspace_always_ = false;
   for (const auto& p : interactions_) workspace_always_ = workspace_always_ || p->reads_workspace();
   constrain_values();
@@ -167,6 +169,46 @@ void RodSystem::step(double dt, bool workspace) {
   constrain_values();
   ++steps_;
   drift_step_ = steps_;
+}
+
+void RodSystem::steps(double dt, long n, long check_every) {
+  if (!finalized_) throw InvalidArgument("steps: call finalize() first");
+  require(check_every >= 1, "check_every: must be >= 1");
+  if (!drift_pairs_ || n < 2) {
+    for (long i = 0; i < n; ++i) {
+      step(dt, i + 1 == n);
+      if ((i + 1) % check_every == 0 || i + 1 == n) check_finite_after_step();
+    }
+    return;
+  }
+  const double half = 0.5 * dt;
+  kinematic(half);
+  time_ += half;
+  for (long i = 0;; ++i) {
+    const bool last = i + 1 == n;
+    dynamic(dt, true, last);
+    if (last) {
+      last_kinematic(half);
+      time_ += half;
+      constrain_values();
+      ++steps_;
+      drift_step_ = steps_;
+      check_finite_after_step();
+      return;
+    }
+    // Step i's last drift, with the directors' part of step i + 1's first drift: the state
+    // after step i is complete except for the directors, which nothing reads before the next
+    // force evaluation. A constrained director gets its stored value from constrain_values
+    // here and again at the start of dynamic(), as with separate drifts.
+    for (size_t r = 0; r < rods_.size(); ++r) drift_finite_[r] = rods_[r].begin_drift_pair(half);
+    time_ += half;
+    constrain_values();
+    ++steps_;
+    drift_step_ = steps_;
+    if ((i + 1) % check_every == 0) check_finite_after_step();
+    for (size_t r = 0; r < rods_.size(); ++r) rods_[r].finish_drift_pair(half);
+    time_ += half;
+  }
 }
 
 void RodSystem::step_pefrl(double dt, bool workspace) {

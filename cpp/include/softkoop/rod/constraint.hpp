@@ -26,6 +26,7 @@ class OneEndFixedBC final : public Constraint {
     rod.omega.col(0).setZero();
   }
   bool rates_commute_with_scaling() const override { return true; }
+  bool overwrites_directors_only() const override { return true; }
 
  private:
   Vec3 x0_;
@@ -47,6 +48,7 @@ class GeneralConstraint final : public Constraint {
   bool rates_commute_with_scaling() const override {
     return elems_.empty() || (all_rotational_ && restore_directors_);
   }
+  bool overwrites_directors_only() const override { return true; }
 
  private:
   std::vector<int> nodes_, elems_;

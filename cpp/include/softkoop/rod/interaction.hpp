@@ -47,6 +47,12 @@ class Constraint {
   /// vectors: then it gives bit-identical results before or after a positive per-entry scaling
   /// of v and ω (0·s = 0, 1·x = x), and a damper may be folded into the kick.
   virtual bool rates_commute_with_scaling() const { return false; }
+  /// True if constrain_values reads no directors and writes directors only by overwriting them
+  /// with stored values (positions may be read and written). Then RodSystem::steps may rotate
+  /// every director by the drift that ends a step and the one that starts the next in one pass:
+  /// a constrained director's intermediate value is overwritten before anything reads it (the
+  /// constraints also run at the start of each force evaluation), as with separate drifts.
+  virtual bool overwrites_directors_only() const { return false; }
 };
 
 /// Rate filter applied after the constraints' rates (§4.3).

@@ -107,6 +107,13 @@ struct Rod {
   /// finite: true only if the vector drift's running sum is finite; false means "unknown, run
   /// is_finite()" (scalar path, or a non-finite/overflowing sum).
   bool update_kinematics_checked(double prefac);
+  /// The drift that ends a PositionVerlet step and the one that starts the next (same prefac,
+  /// same ω), for RodSystem::steps: begin_drift_pair is update_kinematics_checked, except that
+  /// the directors also get the second drift in the same pass (bit-identical to two passes:
+  /// same rotation, same operations); finish_drift_pair, after the constraints' values, gives
+  /// x its second drift. The scalar path runs the two drifts unfused.
+  bool begin_drift_pair(double prefac);
+  void finish_drift_pair(double prefac);
   /// §4: geometry, strains, stresses, internal forces and torques (uses current v, ω).
   /// `shared_soa`: optional scratch used instead of soa_scratch by the vector kernels, at least
   /// soa_scratch.size() doubles (RodSystem passes one buffer for all its rods, so that the

@@ -13,7 +13,7 @@ namespace {
 /// relative). The low orders are a Horner chain (they carry the accuracy) and the high orders,
 /// damped by z⁴ < 7e-6, Estrin's scheme: the latency is ~a third of the 14-step Horner chain,
 /// which bounded the Voronoi sweep of bent rods. ≤ 2.2e-16 relative (1 ulp) against 40-digit
-/// arithmetic over the whole range (tests/rod/test_series.py).
+/// arithmetic over the whole range (cpp/tests/test_rod_series.cpp).
 template <class T>
 inline T theta_over_sin_mid(T z) {
   const T z2 = z * z;

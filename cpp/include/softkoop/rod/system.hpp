@@ -49,6 +49,13 @@ class RodSystem {
   void step(double dt, bool workspace = true);
   /// One PEFRL step (§5). Dampers run at every dynamic stage (PyElastica semantics).
   void step_pefrl(double dt, bool workspace = true);
+  /// n PositionVerlet steps, bit-identical to n calls of step(dt, i == n − 1) each followed by
+  /// check_finite_after_step() every `check_every` steps and after the last. Between steps the
+  /// drift that ends one and the drift that starts the next rotate the directors in one pass
+  /// (Rod::begin_drift_pair), when every constraint only overwrites directors
+  /// (Constraint::overwrites_directors_only). After a SimulationDiverged the directors may hold
+  /// the next step's first drift (the positions and rates are those of the failing step).
+  void steps(double dt, long n, long check_every = 1);
 
   /// Control inputs (size n_inputs()), distributed to the actuated forcings in order.
   int n_inputs() const { return n_inputs_; }
@@ -112,6 +119,8 @@ class RodSystem {
   bool workspace_always_ = false;  // an interaction reads the workspace (set by finalize())
   std::vector<char> drift_finite_;  // per rod, from last_kinematic(); valid right after a step
   long drift_step_ = -1;            // steps_ after the step that set drift_finite_
+  // steps(): whether the drift pair can be fused (Constraint::overwrites_directors_only).
+  bool drift_pairs_ = false;
 };
 
 }  // namespace softkoop::rod
