@@ -94,9 +94,8 @@ struct RodKernels {
     const T x00 = ld<Full>(x_ + k, n), x01 = ld<Full>(x_ + nn + k, n), x02 = ld<Full>(x_ + 2 * nn + k, n);
     const T x10 = ld<Full>(x_ + k + 1, n), x11 = ld<Full>(x_ + nn + k + 1, n), x12 = ld<Full>(x_ + 2 * nn + k + 1, n);
     const T d0 = x10 - x00, d1 = x11 - x01, d2 = x12 - x02;
-    const T l = I::sqrt(d0 * d0 + d1 * d1 + d2 * d2) + 1e-14;
-    st<Full>(len_ + k, n, l);
-    const T il = 1.0 / l;
+    const T l = ld<Full>(len_ + k, n);              // length_block
+    const T il = ld<Full>(soa + kSv * P + k, n);   // its 1/l
     const T t0 = d0 * il, t1 = d1 * il, t2 = d2 * il;
     keep3<Full>(ws, tan_ + k, ne, n, t0, t1, t2);
     const T irl = ld<Full>(irl_ + k, n);
@@ -135,6 +134,26 @@ struct RodKernels {
     I::store(soa + kTp * P + k, ((qt1 * n2 - qt2 * n1) * rl + (jw1 * w2 - jw2 * w1)) + jw0 * us);
     I::store(soa + (kTp + 1) * P + k, ((qt2 * n0 - qt0 * n2) * rl + (jw2 * w0 - jw0 * w2)) + jw1 * us);
     I::store(soa + (kTp + 2) * P + k, ((qt0 * n1 - qt1 * n0) * rl + (jw0 * w1 - jw1 * w0)) + jw2 * us);
+  }
+
+  // Length sweep, ahead of the element sweep: l = |x_{k+1} − x_k| + 1e-14 into len and 1/l
+  // into the kSv scratch row (the Voronoi sweep overwrites it later). Its own short loop, so
+  // that the out-of-order core overlaps the sqrt → division chains of many blocks; inside the
+  // long element block that chain began each block and was exposed (2–3 % of the step at
+  // n_e = 20–100 on a Zen 1 AVX2 machine). Forming x·v per node here as well, instead of twice
+  // per node in the element block, measured no faster and is not done.
+  template <bool Full>
+  static void length_block(const RodKernelView& r, int k, int n) {
+    const double* __restrict x_ = r.x;
+    double* __restrict len_ = r.len;
+    double* __restrict soa_ = r.soa;
+    const int nn = r.ne + 1, P = r.soa_stride;
+    const T d0 = ld<Full>(x_ + k + 1, n) - ld<Full>(x_ + k, n);
+    const T d1 = ld<Full>(x_ + nn + k + 1, n) - ld<Full>(x_ + nn + k, n);
+    const T d2 = ld<Full>(x_ + 2 * nn + k + 1, n) - ld<Full>(x_ + 2 * nn + k, n);
+    const T l = I::sqrt(d0 * d0 + d1 * d1 + d2 * d2) + 1e-14;
+    st<Full>(len_ + k, n, l);
+    I::store(soa_ + kSv * P + k, 1.0 / l);
   }
 
   // Voronoi sweep: ε, κ = log map of (Q_j, Q_{j+1}) / D̂ (§3.4), m_c = B(κ − κ⁰), m/ε³ and
@@ -255,6 +274,7 @@ struct RodKernels {
 
   static void internal_forces(const RodKernelView& r) {
     const int ne = r.ne, nn = ne + 1, nv = ne - 1, P = r.soa_stride;
+    sweep<length_block<true>, length_block<false>>(r, 0, ne);
     sweep<element_block<true>, element_block<false>>(r, 0, ne);
     sweep<voronoi_block<true>, voronoi_block<false>>(r, 0, nv);
     const double* soa = r.soa;
