@@ -248,7 +248,7 @@ TEST(KoopmanRollout, CopyRowsMatchNaiveRecursion) {
   }
 }
 
-// The learned rows' product runs in the per-ISA DenseRows kernel (row blocks of 16 and 8,
+// The learned rows' product runs in the per-ISA DenseRows kernel (row blocks of two vectors,
 // column segments of z and u, four partial sums): every remainder of rows and columns must give
 // the plain product to round-off, including no u columns and a model too big for the rollout's
 // stack buffers (2 N + n_dense > 512).

@@ -7,71 +7,103 @@ namespace softkoop::koopman {
 
 namespace {
 
-constexpr Index kLanes = 8;  // doubles per vector; rows are padded to a multiple of it
+// Vectors of doubles: 8 lanes (AVX-512), 4 (AVX2), 2 (baseline SSE2). Each kernel uses its
+// ISA's native width. Generic vectors wider than the ISA's registers are lowered by GCC
+// lane-group by lane-group, and their scalar broadcasts (x · w) go through the stack: on a Zen 1
+// core the AVX2 kernel built on 8-lane vectors ran at 3 ns per multiply-add (store-forwarding
+// stalls), 20× slower than this layout.
 using v8d = double __attribute__((vector_size(64)));
+using v4d = double __attribute__((vector_size(32)));
+using v2d = double __attribute__((vector_size(16)));
+constexpr Index kLanes = 8;  // rows are padded to a multiple of the widest vector
+
+template <class Vec>
+constexpr int lanes_of = static_cast<int>(sizeof(Vec) / sizeof(double));
 
 // always_inline throughout: these helpers are compiled inside each ISA wrapper below, with that
 // wrapper's target, instead of once for the baseline ISA.
-template <int V>
-[[gnu::always_inline]] inline void add_column(v8d (&s)[V], const double* col, double x) {
+template <class Vec>
+[[gnu::always_inline]] inline void splat(Vec& v, double x) {  // out-parameter: no vector return ABI
+  for (int i = 0; i < lanes_of<Vec>; ++i) v[i] = x;
+}
+
+template <class Vec, int V>
+[[gnu::always_inline]] inline void add_column(Vec (&s)[V], const double* col, double x) {
+  Vec xv;
+  splat(xv, x);
   for (int v = 0; v < V; ++v) {
-    v8d w;
-    __builtin_memcpy(&w, col + kLanes * v, sizeof(v8d));
-    s[v] += w * x;
+    Vec w;
+    __builtin_memcpy(&w, col + lanes_of<Vec> * v, sizeof(Vec));
+    s[v] += w * xv;
   }
 }
 
 // s_q += sum over columns j = q (mod 4) of W[:, j] x_j, for the n columns of one segment.
 // Four partial sums give four independent add chains, so the adds overlap.
-template <int V>
-[[gnu::always_inline]] inline void add_segment(v8d (&s)[4][V], const double* W, Index ld,
+template <class Vec, int V>
+[[gnu::always_inline]] inline void add_segment(Vec (&s)[4][V], const double* W, Index ld,
                                                const double* x, Index n) {
   Index j = 0;
   for (; j + 4 <= n; j += 4)
-    for (int q = 0; q < 4; ++q) add_column<V>(s[q], W + (j + q) * ld, x[j + q]);
+    for (int q = 0; q < 4; ++q) add_column<Vec, V>(s[q], W + (j + q) * ld, x[j + q]);
   // The tail with constant indices only: a run-time index into s would force the partial sums
   // out of registers onto the stack.
-  if (j < n) add_column<V>(s[0], W + j * ld, x[j]);
-  if (j + 1 < n) add_column<V>(s[1], W + (j + 1) * ld, x[j + 1]);
-  if (j + 2 < n) add_column<V>(s[2], W + (j + 2) * ld, x[j + 2]);
+  if (j < n) add_column<Vec, V>(s[0], W + j * ld, x[j]);
+  if (j + 1 < n) add_column<Vec, V>(s[1], W + (j + 1) * ld, x[j + 1]);
+  if (j + 2 < n) add_column<Vec, V>(s[2], W + (j + 2) * ld, x[j + 2]);
 }
 
-// One block of V * 8 rows: W[:, :N] z (the z columns) plus W[:, N:] u, then the partial sums
-// combined as (s0 + s1) + (s2 + s3).
-template <int V>
+// One block of V vectors of rows: W[:, :N] z (the z columns) plus W[:, N:] u, then the partial
+// sums combined as (s0 + s1) + (s2 + s3). Every row's arithmetic is the same whatever the
+// vector width and block size, so kernels with the same FMA use give the same bits.
+template <class Vec, int V>
 [[gnu::always_inline]] inline void row_block(const DenseRows& d, Index r0, const double* z,
                                               const double* u, double* out) {
-  v8d s[4][V] = {};
+  constexpr int L = lanes_of<Vec>;
+  Vec s[4][V] = {};
   const double* W = d.W.data() + r0;
-  add_segment<V>(s, W, d.ld, z, d.N);
-  add_segment<V>(s, W + d.N * d.ld, d.ld, u, d.m);
-  double tmp[V * kLanes];
+  add_segment<Vec, V>(s, W, d.ld, z, d.N);
+  add_segment<Vec, V>(s, W + d.N * d.ld, d.ld, u, d.m);
+  double tmp[V * L];
   for (int v = 0; v < V; ++v) {
-    const v8d t = (s[0][v] + s[1][v]) + (s[2][v] + s[3][v]);
-    __builtin_memcpy(tmp + kLanes * v, &t, sizeof(v8d));
+    const Vec t = (s[0][v] + s[1][v]) + (s[2][v] + s[3][v]);
+    __builtin_memcpy(tmp + L * v, &t, sizeof(Vec));
   }
-  std::copy(tmp, tmp + std::min<Index>(d.rows - r0, V * kLanes), out + r0);
+  std::copy(tmp, tmp + std::min<Index>(d.rows - r0, V * L), out + r0);
 }
 
+// Blocks of 2 vectors, then one: four partial sums of two vectors are 8 registers, which leaves
+// room for the loaded columns in AVX2's and SSE2's 16 (AVX-512 has 32).
+template <class Vec>
 [[gnu::always_inline]] inline void apply_all(const DenseRows& d, const double* z, const double* u,
                                              double* out) {
+  constexpr Index L = lanes_of<Vec>;
+  // Blocks stop at the last real row; a block may read the zero padding up to ld, never past it
+  // (ld is a multiple of 8, so of L and 2L's remainder L).
   Index r0 = 0;
-  for (; r0 + 2 * kLanes <= d.ld; r0 += 2 * kLanes) row_block<2>(d, r0, z, u, out);
-  if (r0 < d.ld) row_block<1>(d, r0, z, u, out);
+  while (r0 < d.rows) {
+    if (r0 + 2 * L <= d.ld) {
+      row_block<Vec, 2>(d, r0, z, u, out);
+      r0 += 2 * L;
+    } else {
+      row_block<Vec, 1>(d, r0, z, u, out);
+      r0 += L;
+    }
+  }
 }
 
 __attribute__((target("avx512f"))) void apply_avx512(const DenseRows& d, const double* z,
                                                       const double* u, double* out) {
-  apply_all(d, z, u, out);
+  apply_all<v8d>(d, z, u, out);
 }
 
 __attribute__((target("avx2,fma"))) void apply_avx2(const DenseRows& d, const double* z,
                                                  const double* u, double* out) {
-  apply_all(d, z, u, out);
+  apply_all<v4d>(d, z, u, out);
 }
 
 void apply_baseline(const DenseRows& d, const double* z, const double* u, double* out) {
-  apply_all(d, z, u, out);
+  apply_all<v2d>(d, z, u, out);
 }
 
 using ApplyFn = void (*)(const DenseRows&, const double*, const double*, double*);
