@@ -22,13 +22,16 @@ constexpr int lanes_of = static_cast<int>(sizeof(Vec) / sizeof(double));
 
 // always_inline throughout: these helpers are compiled inside each ISA wrapper below, with that
 // wrapper's target, instead of once for the baseline ISA.
+// *x in every lane. Read through the pointer and written as *x − 0 (exact for every x, −0 and NaN
+// included) so that GCC emits one vbroadcastsd from memory; a lane-by-lane fill of a register
+// became two shuffles per broadcast.
 template <class Vec>
-[[gnu::always_inline]] inline void splat(Vec& v, double x) {  // out-parameter: no vector return ABI
-  for (int i = 0; i < lanes_of<Vec>; ++i) v[i] = x;
+[[gnu::always_inline]] inline void splat(Vec& v, const double* x) {  // out-parameter: no vector return ABI
+  v = *x - Vec{};
 }
 
 template <class Vec, int V>
-[[gnu::always_inline]] inline void add_column(Vec (&s)[V], const double* col, double x) {
+[[gnu::always_inline]] inline void add_column(Vec (&s)[V], const double* col, const double* x) {
   Vec xv;
   splat(xv, x);
   for (int v = 0; v < V; ++v) {
@@ -45,12 +48,12 @@ template <class Vec, int V>
                                                const double* x, Index n) {
   Index j = 0;
   for (; j + 4 <= n; j += 4)
-    for (int q = 0; q < 4; ++q) add_column<Vec, V>(s[q], W + (j + q) * ld, x[j + q]);
+    for (int q = 0; q < 4; ++q) add_column<Vec, V>(s[q], W + (j + q) * ld, x + j + q);
   // The tail with constant indices only: a run-time index into s would force the partial sums
   // out of registers onto the stack.
-  if (j < n) add_column<Vec, V>(s[0], W + j * ld, x[j]);
-  if (j + 1 < n) add_column<Vec, V>(s[1], W + (j + 1) * ld, x[j + 1]);
-  if (j + 2 < n) add_column<Vec, V>(s[2], W + (j + 2) * ld, x[j + 2]);
+  if (j < n) add_column<Vec, V>(s[0], W + j * ld, x + j);
+  if (j + 1 < n) add_column<Vec, V>(s[1], W + (j + 1) * ld, x + j + 1);
+  if (j + 2 < n) add_column<Vec, V>(s[2], W + (j + 2) * ld, x + j + 2);
 }
 
 // One block of V vectors of rows: W[:, :N] z (the z columns) plus W[:, N:] u, then the partial
