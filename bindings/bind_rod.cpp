@@ -385,17 +385,8 @@ void bind_rod(py::module_& root) {
             if (!s.finalized()) throw InvalidArgument("step: call finalize() first");
             s.check_time_step(dt);
             const auto st = stepper_from(stepper);
-            without_gil([&] {
-              if (st == rod::Stepper::PositionVerlet) {
-                s.steps(dt, n);
-                return;
-              }
-              for (long i = 0; i < n; ++i) {
-                // Only the last step's diagnostic workspace can be seen from Python.
-                s.step_pefrl(dt, i + 1 == n);
-                s.check_finite_after_step();
-              }
-            });
+            // Only the last step's diagnostic workspace can be seen from Python (steps()).
+            without_gil([&] { st == rod::Stepper::PositionVerlet ? s.steps(dt, n) : s.steps_pefrl(dt, n); });
             return s.time();
           },
           py::arg("dt"), py::arg("n") = 1, py::arg("stepper") = "PositionVerlet",

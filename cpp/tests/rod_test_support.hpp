@@ -21,6 +21,13 @@ inline std::vector<RodIsa> vector_isas() {
   return out;
 }
 
+/// Scalar first, then vector_isas(): every path this CPU and build can run.
+inline std::vector<RodIsa> all_isas() {
+  std::vector<RodIsa> out{RodIsa::Scalar};
+  for (RodIsa isa : vector_isas()) out.push_back(isa);
+  return out;
+}
+
 /// Restores the process-wide ISA when a test ends.
 struct IsaGuard {
   RodIsa saved = rod_isa();

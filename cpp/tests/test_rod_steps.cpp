@@ -26,12 +26,6 @@ using namespace softkoop::rod::testing;
 
 namespace {
 
-std::vector<RodIsa> all_isas() {
-  std::vector<RodIsa> out{RodIsa::Scalar};
-  for (RodIsa isa : vector_isas()) out.push_back(isa);
-  return out;
-}
-
 void expect_same_state(const RodSystem& a, const RodSystem& b, const std::string& what) {
   ASSERT_EQ(a.n_rods(), b.n_rods());
   EXPECT_EQ(a.time(), b.time()) << what;

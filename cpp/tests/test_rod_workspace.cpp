@@ -26,12 +26,6 @@ using namespace softkoop::rod::testing;
 
 namespace {
 
-std::vector<RodIsa> supported_isas() {
-  std::vector<RodIsa> out{RodIsa::Scalar};
-  for (RodIsa isa : vector_isas()) out.push_back(isa);
-  return out;
-}
-
 // The benchmark arm: clamped, two spline muscles, gravity, the damper folded into the kick.
 RodSystem arm_system(int n, double dt) {
   const double u[10] = {0.6, -0.4, 0.9, 0.1, -0.5, 0.4, 0.8, -0.8, 0.2, -0.3};
@@ -126,7 +120,7 @@ TEST(RodWorkspace, LeanStepsThenOneFullStepEqualFullSteps) {
       {"arm 100", [] { return arm_system(100, 5e-5); }, 5e-5},
       {"joined rods", [] { return joined_system(); }, 1e-4},
   };
-  for (RodIsa isa : supported_isas()) {
+  for (RodIsa isa : all_isas()) {
     set_rod_isa(isa);
     for (const Case& c : cases)
       for (bool pefrl : {false, true}) {
@@ -154,7 +148,7 @@ TEST(RodWorkspace, VectorKernelsSkipTheDiagnosticsOnLeanSteps) {
   // The skip is real where it is implemented (the vector kernels): a lean step leaves σ, κ, a
   // stale while the state moves on; the scalar reference path always writes them.
   IsaGuard guard;
-  for (RodIsa isa : supported_isas()) {
+  for (RodIsa isa : all_isas()) {
     set_rod_isa(isa);
     RodSystem s = arm_system(40, 1e-4);
     for (int i = 0; i < 50; ++i) s.step(1e-4);
@@ -174,7 +168,7 @@ TEST(RodWorkspace, HookForcingSeesTheWorkspaceOfEveryStep) {
   // A front-end hook may read any array, so a system with one writes the workspace on every
   // step even when asked not to: the hook sees the same σ, κ with and without the request.
   IsaGuard guard;
-  for (RodIsa isa : supported_isas()) {
+  for (RodIsa isa : all_isas()) {
     set_rod_isa(isa);
     std::vector<double> seen[2];
     RodSystem hooked[2];
@@ -208,7 +202,7 @@ TEST(RodWorkspace, SimulateLeavesTheFullWorkspace) {
   // simulate() writes the workspace on each sample's last step only; the recorded trajectory
   // and the final arrays equal those of plain full steps.
   IsaGuard guard;
-  for (RodIsa isa : supported_isas()) {
+  for (RodIsa isa : all_isas()) {
     set_rod_isa(isa);
     RodSystem sim = arm_system(30, 1e-4), ref = arm_system(30, 1e-4);
     SimulationOptions opt;

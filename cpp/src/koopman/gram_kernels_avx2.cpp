@@ -10,13 +10,7 @@
 #if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__) && !defined(__AVX2__)
 #pragma GCC target("avx,avx2,fma,sse3,ssse3,sse4.1,sse4.2,popcnt")
 #pragma GCC diagnostic ignored "-Wpsabi"  // packets stay inside this unit
-#define __AVX__ 1
-#define __AVX2__ 1
-#define __FMA__ 1
-#define __SSE3__ 1
-#define __SSSE3__ 1
-#define __SSE4_1__ 1
-#define __SSE4_2__ 1
+#include "eigen_avx2_macros.hpp"  // the ISA macros Eigen keys its packets on
 #define SOFTKOOP_GRAM_AVX2_UNIT 1
 #endif
 #define Eigen softkoop_gram_avx2_eigen

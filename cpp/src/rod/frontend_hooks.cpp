@@ -14,15 +14,10 @@ double advance(RodSystem& sys, long n_steps, double dt, FrontendStepper stepper,
   require(check_every >= 1, "check_every: must be >= 1");
   // Diagnostic workspace on the last step only (a Python forcing makes every step write it,
   // Interaction::reads_workspace).
-  if (stepper != FrontendStepper::PEFRL) {
+  if (stepper == FrontendStepper::PEFRL)
+    sys.steps_pefrl(dt, n_steps, check_every);
+  else
     sys.steps(dt, n_steps, check_every);
-    return sys.time();
-  }
-  for (long i = 0; i < n_steps; ++i) {
-    sys.step_pefrl(dt, i + 1 == n_steps);
-    if ((i + 1) % check_every == 0) sys.check_finite_after_step();
-  }
-  if (n_steps > 0) sys.check_finite_after_step();
   return sys.time();
 }
 

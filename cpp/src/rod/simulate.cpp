@@ -81,14 +81,10 @@ void simulate(RodSystem& sys, const double* U, long T, const SimulationOptions& 
     if (m > 0) sys.set_inputs(U + s * m);
     // The diagnostic workspace is written on each sample's last step only: earlier ones are
     // overwritten before control leaves this loop (recording, progress callback, return).
-    if (opt.stepper == Stepper::PositionVerlet) {
+    if (opt.stepper == Stepper::PositionVerlet)
       sys.steps(opt.dt, opt.steps_per_sample);
-    } else {
-      for (long k = 0; k < opt.steps_per_sample; ++k) {
-        sys.step_pefrl(opt.dt, k + 1 == opt.steps_per_sample);
-        sys.check_finite_after_step();
-      }
-    }
+    else
+      sys.steps_pefrl(opt.dt, opt.steps_per_sample);
     record_sample(sys, rec, s + 1);
     if (cancel && cancel->load()) throw Interrupted("simulation cancelled");
     if (progress && ((s + 1) % report_every == 0 || s + 1 == T))

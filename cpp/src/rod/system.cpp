@@ -171,16 +171,27 @@ void RodSystem::step(double dt, bool workspace) {
   drift_step_ = steps_;
 }
 
-void RodSystem::steps(double dt, long n, long check_every) {
+void RodSystem::plain_steps(double dt, long n, long check_every, bool pefrl) {
   if (!finalized_) throw InvalidArgument("steps: call finalize() first");
   require(check_every >= 1, "check_every: must be >= 1");
+  for (long i = 0; i < n; ++i) {
+    const bool last = i + 1 == n;
+    if (pefrl)
+      step_pefrl(dt, last);
+    else
+      step(dt, last);
+    if ((i + 1) % check_every == 0 || last) check_finite_after_step();
+  }
+}
+
+void RodSystem::steps_pefrl(double dt, long n, long check_every) { plain_steps(dt, n, check_every, true); }
+
+void RodSystem::steps(double dt, long n, long check_every) {
   if (!drift_pairs_ || n < 2) {
-    for (long i = 0; i < n; ++i) {
-      step(dt, i + 1 == n);
-      if ((i + 1) % check_every == 0 || i + 1 == n) check_finite_after_step();
-    }
+    plain_steps(dt, n, check_every, false);
     return;
   }
+  require(check_every >= 1, "check_every: must be >= 1");  // drift_pairs_ implies finalized
   const double half = 0.5 * dt;
   kinematic(half);
   time_ += half;

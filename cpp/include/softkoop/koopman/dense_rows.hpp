@@ -8,9 +8,10 @@
 //
 // Determinism: the summation order is fixed by the algorithm, not the CPU (rows in blocks of two
 // vectors of the ISA's width, then one; the columns of z, then those of u, each added to partial
-// sum j mod 4; the four combined as (s0 + s1) + (s2 + s3)). The AVX-512 and AVX2 kernels use FMA and give the same bits as each
-// other; the baseline kernel rounds each product separately, so it differs from them by ordinary
-// round-off (relative 1e-16 per term), as it does from a plain left-to-right dot product.
+// sum j mod 4; the four combined as (s0 + s1) + (s2 + s3)). The AVX-512 and AVX2 kernels use
+// FMA and give the same bits as each other; the baseline kernel rounds each product separately,
+// so it differs from them by ordinary round-off (relative 1e-16 per term), as it does from a
+// plain left-to-right dot product.
 
 #include <vector>
 

@@ -56,6 +56,9 @@ class RodSystem {
   /// (Constraint::overwrites_directors_only). After a SimulationDiverged the directors may hold
   /// the next step's first drift (the positions and rates are those of the failing step).
   void steps(double dt, long n, long check_every = 1);
+  /// n PEFRL steps with the same contract: the diagnostic workspace written on the last step
+  /// only, check_finite_after_step() every `check_every` steps and after the last.
+  void steps_pefrl(double dt, long n, long check_every = 1);
 
   /// Control inputs (size n_inputs()), distributed to the actuated forcings in order.
   int n_inputs() const { return n_inputs_; }
@@ -89,6 +92,8 @@ class RodSystem {
   const std::vector<std::unique_ptr<Interaction>>& interactions() const { return interactions_; }
 
  private:
+  // steps() / steps_pefrl() without the fused drifts: n single steps and their checks.
+  void plain_steps(double dt, long n, long check_every, bool pefrl);
   void require_open(const char* what) const;
   void constrain_values();
   void constrain_rates_and_dampen();

@@ -16,13 +16,7 @@
 // Packets returned by value between functions of this unit only (never across its interface,
 // which takes and returns scalars and pointers): the ABI note does not apply.
 #pragma GCC diagnostic ignored "-Wpsabi"
-#define __AVX__ 1
-#define __AVX2__ 1
-#define __FMA__ 1
-#define __SSE3__ 1
-#define __SSSE3__ 1
-#define __SSE4_1__ 1
-#define __SSE4_2__ 1
+#include "../eigen_avx2_macros.hpp"  // the ISA macros Eigen keys its packets on
 #define SOFTKOOP_DEEP_AVX2_UNIT 1
 #endif
 #define Eigen softkoop_deep_avx2_eigen
