@@ -1,7 +1,7 @@
-// The mid-range θ/sin θ series of series.hpp (used by the scalar inverse rotation and the
-// vector Voronoi kernels for 1e-3 <= 1 − cos θ < 0.1) against 80-bit long double arithmetic.
-// Its header promises 1 ulp; a wrong coefficient, a dropped order or a misordered Estrin tail
-// shows here as an error far above that.
+// The series of series.hpp against 80-bit long double arithmetic: the mid-range θ/sin θ (used by
+// the scalar inverse rotation and the vector Voronoi kernels for 1e-3 <= 1 − cos θ < 0.1) and
+// the two exp(y) polynomials of the damper's c^e. Their headers promise 1 ulp; a wrong
+// coefficient, a dropped order or a misordered Estrin tail shows here as an error far above that.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -40,6 +40,48 @@ TEST(RodSeries, VectorTypeGivesTheScalarResultPerLane) {
   const v2 z = {5e-4, 0.0499};
   const v2 r = softkoop::rod::series::theta_over_sin_mid(z);
   for (int k = 0; k < 2; ++k) EXPECT_EQ(r[k], softkoop::rod::series::theta_over_sin_mid(z[k])) << k;
+}
+
+// Worst error of f against expl over [-ymax, ymax], in ulps of the result.
+template <class F>
+double worst_exp_ulps(F f, double ymax, double* at) {
+  const int n = 200000;
+  double worst = 0.0;
+  for (int i = 0; i <= n; ++i) {
+    const double y = -ymax + 2.0 * ymax * (static_cast<double>(i) / n);
+    const double got = f(y);
+    const long double ref = std::exp(static_cast<long double>(y));
+    const double ulp = std::nextafter(got, 2.0) - got;
+    const double err = static_cast<double>(std::fabs(static_cast<long double>(got) - ref)) / ulp;
+    if (err > worst) {
+      worst = err;
+      *at = y;
+    }
+  }
+  return worst;
+}
+
+TEST(RodSeries, ExpSmallIsWithinOneUlpOverItsRange) {
+  double at = 0.0;
+  // |y| < 0.02, endpoints included; the reference's own rounding (~1e-19) is far below an ulp.
+  const double worst = worst_exp_ulps([](double y) { return softkoop::rod::series::exp_small(y); }, 0.02, &at);
+  EXPECT_LE(worst, 1.0) << "at y = " << at;
+}
+
+TEST(RodSeries, ExpMidIsWithinOneUlpOverItsRange) {
+  double at = 0.0;
+  const double worst = worst_exp_ulps([](double y) { return softkoop::rod::series::exp_mid(y); }, 0.1, &at);
+  EXPECT_LE(worst, 1.0) << "at y = " << at;
+}
+
+TEST(RodSeries, ExpVectorTypeGivesTheScalarResultPerLane) {
+  typedef double v2 __attribute__((vector_size(16)));
+  const v2 y = {-0.0199, 0.0731};
+  const v2 a = softkoop::rod::series::exp_small(y), b = softkoop::rod::series::exp_mid(y);
+  for (int k = 0; k < 2; ++k) {
+    EXPECT_EQ(a[k], softkoop::rod::series::exp_small(y[k])) << k;
+    EXPECT_EQ(b[k], softkoop::rod::series::exp_mid(y[k])) << k;
+  }
 }
 
 }  // namespace

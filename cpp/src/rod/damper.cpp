@@ -1,5 +1,6 @@
 // AnalyticalLinearDamper (§4.3), coefficients as in elastica/dissipation.py (1.0.0).
 #include "softkoop/rod/damper.hpp"
+#include "softkoop/rod/series.hpp"
 
 #include <cmath>
 #include <cstring>
@@ -51,29 +52,17 @@ AnalyticalLinearDamper::AnalyticalLinearDamper(const Rod& rod, DampingProtocol p
 }
 
 namespace {
-// c^e with e ≈ 1 (the dilatation): c·exp(y), y = (e − 1)·log c. For |y| < 1e-3 a degree-5
-// Taylor series (exact to round-off), for |y| < 0.1 one of degree 10 (truncation < 3e-19 relative; ≤ 1.2e-16 against 40-digit
-// arithmetic) replaces std::pow (PyElastica's np.power), ~1e-16 relative difference. The
-// bound used to be 1e-3; with the arm's log c ≈ −0.2 (γ dt m_e/J = 1.27·1e-4·4/r²) that failed
-// for |e − 1| > 5e-3, which the actuated arm exceeds, so many calls went to pow (9 % of the
-// profile at n_e = 100).
+// c^e with e ≈ 1 (the dilatation): c·exp(y), y = (e − 1)·log c, by the series of series.hpp
+// (degree 7 for |y| < 0.02, 10 for |y| < 0.1; ≤ 1 ulp, cpp/tests/test_rod_series.cpp) instead of
+// std::pow (PyElastica's np.power), ~1e-16 relative difference; pow beyond. The vector kick
+// (rod_kernels_impl.hpp pow_near_one) takes the same branches per lane. The mid range matters:
+// with the arm's log c ≈ −0.2 (γ dt m_e/J = 1.27·1e-4·4/r²) strains |e − 1| > 0.1 occur and
+// used to go to pow (9 % of the profile at n_e = 100).
 inline double pow_near_one(double c, double log_c, double e) {
   const double y = (e - 1.0) * log_c;
   const double ay = std::abs(y);
-  if (ay < 1e-3) return c * (1.0 + y * (1.0 + y * (0.5 + y * (1.0 / 6.0 + y * (1.0 / 24.0 + y / 120.0)))));
-  if (ay < 0.1) {
-    double s = 1.0 / 3628800.0;
-    s = 1.0 / 362880.0 + y * s;
-    s = 1.0 / 40320.0 + y * s;
-    s = 1.0 / 5040.0 + y * s;
-    s = 1.0 / 720.0 + y * s;
-    s = 1.0 / 120.0 + y * s;
-    s = 1.0 / 24.0 + y * s;
-    s = 1.0 / 6.0 + y * s;
-    s = 0.5 + y * s;
-    s = 1.0 + y * s;
-    return c * (1.0 + y * s);
-  }
+  if (ay < 0.02) return c * series::exp_small(y);
+  if (ay < 0.1) return c * series::exp_mid(y);
   return std::pow(c, e);
 }
 }  // namespace

@@ -419,14 +419,10 @@ void internal_forces_and_torques_diagonal(Rod& r) {
     se[k] = (q[0] * n0 + q[3] * n1 + q[6] * n2) * inv_e;
     se[ne + k] = (q[1] * n0 + q[4] * n1 + q[7] * n2) * inv_e;
     se[2 * ne + k] = (q[2] * n0 + q[5] * n1 + q[8] * n2) * inv_e;
-    // ---- ė in PyElastica's expanded form (§3.2) ----
+    // ---- ė = (x_{k+1} − x_k)·(v_{k+1} − v_k)/(l l̂) (§3.2) ----
     const double v00 = v[k], v01 = v[nn + k], v02 = v[2 * nn + k];
     const double v10 = v[k + 1], v11 = v[nn + k + 1], v12 = v[2 * nn + k + 1];
-    const double rv0 = x00 * v00 + x01 * v01 + x02 * v02;
-    const double rv1 = x10 * v10 + x11 * v11 + x12 * v12;
-    const double r0v1 = x00 * v10 + x01 * v11 + x02 * v12;
-    const double r1v0 = x10 * v00 + x11 * v01 + x12 * v02;
-    const double edot = (rv0 + rv1 - r0v1 - r1v0) * il * irl[k];
+    const double edot = (d0 * (v10 - v00) + d1 * (v11 - v01) + d2 * (v12 - v02)) * il * irl[k];
     drate[k] = edot;
     // ---- shear couple (Qt × n) l̂, lagrangian (Jω/e) × ω, unsteady (Jω/e) ė/e (§4 item 6) ----
     const double w0 = w[k], w1 = w[ne + k], w2 = w[2 * ne + k];
@@ -532,15 +528,15 @@ void Rod::compute_internal_forces_and_torques(double* shared_soa, bool workspace
                                        : matvec(bend_matrix[j], dk);
   }
 
-  // ė in PyElastica's expanded form (§3.2)
+  // ė = (x_{k+1} − x_k)·(v_{k+1} − v_k)/(l l̂) (§3.2). PyElastica expands the product into four
+  // node dot products (x_k·v_k + …); the factored form is the same quantity with 3 instead of 12
+  // products and no cancellation between O(1) terms (x is O(1 m), the difference O(l)).
   for (int k = 0; k < ne; ++k) {
-    const Vec3 x0 = position.col(k), x1 = position.col(k + 1);
-    const Vec3 v0 = velocity.col(k), v1 = velocity.col(k + 1);
-    const double rv0 = x0[0] * v0[0] + x0[1] * v0[1] + x0[2] * v0[2];
-    const double rv1 = x1[0] * v1[0] + x1[1] * v1[1] + x1[2] * v1[2];
-    const double r0v1 = x0[0] * v1[0] + x0[1] * v1[1] + x0[2] * v1[2];
-    const double r1v0 = x1[0] * v0[0] + x1[1] * v0[1] + x1[2] * v0[2];
-    dilatation_rate[k] = (rv0 + rv1 - r0v1 - r1v0) * (1.0 / lengths[k]) * inv_rest_lengths[k];
+    const double d0 = position(0, k + 1) - position(0, k), d1 = position(1, k + 1) - position(1, k),
+                 d2 = position(2, k + 1) - position(2, k);
+    const double w0 = velocity(0, k + 1) - velocity(0, k), w1 = velocity(1, k + 1) - velocity(1, k),
+                 w2 = velocity(2, k + 1) - velocity(2, k);
+    dilatation_rate[k] = (d0 * w0 + d1 * w1 + d2 * w2) * (1.0 / lengths[k]) * inv_rest_lengths[k];
   }
 
   // Torques (§4 item 6). scratch_v = m/ε³ (2D couple), the 3D couple reuses a local.

@@ -70,7 +70,7 @@ struct RodKernels {
   // Element sweep: §3.1 geometry, §3.3 σ, §4 n, Qᵀn/e, ė (§3.2) and the shear, lagrangian and
   // unsteady torque terms.
   template <bool Full>
-  static void element_block(const RodKernelView& r, int k, int n) {
+  __attribute__((always_inline)) static void element_block(const RodKernelView& r, int k, int n) {
     const bool ws = r.workspace;
     const double* __restrict x_ = r.x;
     const double* __restrict v_ = r.v;
@@ -120,11 +120,7 @@ struct RodKernels {
     I::store(soa + (kSe + 2) * P + k, (q[2] * n0 + q[5] * n1 + q[8] * n2) * inv_e);
     const T v00 = ld<Full>(v_ + k, n), v01 = ld<Full>(v_ + nn + k, n), v02 = ld<Full>(v_ + 2 * nn + k, n);
     const T v10 = ld<Full>(v_ + k + 1, n), v11 = ld<Full>(v_ + nn + k + 1, n), v12 = ld<Full>(v_ + 2 * nn + k + 1, n);
-    const T rv0 = x00 * v00 + x01 * v01 + x02 * v02;
-    const T rv1 = x10 * v10 + x11 * v11 + x12 * v12;
-    const T r0v1 = x00 * v10 + x01 * v11 + x02 * v12;
-    const T r1v0 = x10 * v00 + x11 * v01 + x12 * v02;
-    const T edot = (rv0 + rv1 - r0v1 - r1v0) * il * irl;
+    const T edot = (d0 * (v10 - v00) + d1 * (v11 - v01) + d2 * (v12 - v02)) * il * irl;
     keep<Full>(ws, drate_ + k, n, edot);
     const T w0 = ld<Full>(w_ + k, n), w1 = ld<Full>(w_ + ne + k, n), w2 = ld<Full>(w_ + 2 * ne + k, n);
     const T jw0 = (ld<Full>(J_ + k, n) * w0) * inv_e;
@@ -143,7 +139,7 @@ struct RodKernels {
   // n_e = 20–100 on a Zen 1 AVX2 machine). Forming x·v per node here as well, instead of twice
   // per node in the element block, measured no faster and is not done.
   template <bool Full>
-  static void length_block(const RodKernelView& r, int k, int n) {
+  __attribute__((always_inline)) static void length_block(const RodKernelView& r, int k, int n) {
     const double* __restrict x_ = r.x;
     double* __restrict len_ = r.len;
     double* __restrict soa_ = r.soa;
@@ -157,8 +153,8 @@ struct RodKernels {
   }
 
   // Voronoi sweep: ε, κ = log map of (Q_j, Q_{j+1}) / D̂ (§3.4), m_c = B(κ − κ⁰), m/ε³ and
-  // (κ×m)D̂/ε³. θ/sin θ as in kernels.hpp inv_rotate: both series evaluated and blended, acos/sin
-  // for the lanes outside their range.
+  // (κ×m)D̂/ε³. The log map as kernels.hpp inv_rotate; its θ/sin θ series are evaluated only for
+  // blocks with a lane that uses them and blended, acos/sin for the lanes outside their range.
   template <bool Full>
   static void voronoi_block(const RodKernelView& r, int j, int n) {
     const bool ws = r.workspace;
@@ -173,19 +169,23 @@ struct RodKernels {
     double* __restrict mc_ = r.mc;
     double* __restrict soa_ = r.soa;
     const int ne = r.ne, nv = ne - 1, P = r.soa_stride;
-    T a[9], b[9];
-    for (int c = 0; c < 9; ++c) {
-      a[c] = ld<Full>(Q_ + c * ne + j, n);
-      b[c] = ld<Full>(Q_ + c * ne + j + 1, n);
+    // Trace and axial vector of M = Q_{j+1} Q_jᵀ, summed over the director components c last,
+    // one column of both blocks at a time: 6 live inputs instead of the 18 that GCC spilled when
+    // the nine dot products were formed first (a quarter of this sweep's time on Zen 1).
+    T trace, wv0, wv1, wv2;
+    for (int c = 0; c < 3; ++c) {
+      const T a0 = ld<Full>(Q_ + c * ne + j, n), a1 = ld<Full>(Q_ + (3 + c) * ne + j, n);
+      const T a2 = ld<Full>(Q_ + (6 + c) * ne + j, n);
+      const T b0 = ld<Full>(Q_ + c * ne + j + 1, n), b1 = ld<Full>(Q_ + (3 + c) * ne + j + 1, n);
+      const T b2 = ld<Full>(Q_ + (6 + c) * ne + j + 1, n);
+      const T t = (b0 * a0 + b1 * a1) + b2 * a2;
+      const T x0 = b2 * a1 - b1 * a2, x1 = b0 * a2 - b2 * a0, x2 = b1 * a0 - b0 * a1;
+      if (c == 0) {
+        trace = t, wv0 = x0, wv1 = x1, wv2 = x2;
+      } else {
+        trace = trace + t, wv0 = wv0 + x0, wv1 = wv1 + x1, wv2 = wv2 + x2;
+      }
     }
-    const T irv = ld<Full>(irv_ + j, n);
-    const T ev = 0.5 * (ld<Full>(len_ + j + 1, n) + ld<Full>(len_ + j, n)) * irv;
-    keep<Full>(ws, vdil_ + j, n, ev);
-    auto dot = [&](int p, int s) { return b[3 * p] * a[3 * s] + b[3 * p + 1] * a[3 * s + 1] + b[3 * p + 2] * a[3 * s + 2]; };
-    const T wv0 = dot(2, 1) - dot(1, 2);
-    const T wv1 = dot(0, 2) - dot(2, 0);
-    const T wv2 = dot(1, 0) - dot(0, 1);
-    T trace = (dot(0, 0) + dot(1, 1)) + dot(2, 2);
     trace = I::blend(I::lt(I::set1(3.0), trace), I::set1(3.0), trace);    // std::min(trace, 3.0)
     trace = I::blend(I::lt(trace, I::set1(-1.0)), I::set1(-1.0), trace);  // std::max(trace, -1.0)
     const T u = 1.0 - (0.5 * trace - 0.5);
@@ -213,6 +213,9 @@ struct RodKernels {
           }
       }
     }
+    const T irv = ld<Full>(irv_ + j, n);
+    const T ev = 0.5 * (ld<Full>(len_ + j + 1, n) + ld<Full>(len_ + j, n)) * irv;
+    keep<Full>(ws, vdil_ + j, n, ev);
     const T h = -0.5 * ratio;
     const T kp0 = (wv0 * h) * irv, kp1 = (wv1 * h) * irv, kp2 = (wv2 * h) * irv;
     keep3<Full>(ws, kap_ + j, nv, n, kp0, kp1, kp2);
@@ -628,28 +631,16 @@ struct RodKernels {
     }
   }
 
-  // c^e = c·exp((e − 1) log c) by the two series of damper.cpp pow_near_one, blended; pow for
-  // lanes outside |y| < 0.1.
+  // c^e = c·exp((e − 1) log c) as damper.cpp pow_near_one per lane: series.hpp exp_small where
+  // |y| < 0.02 (the usual case, the whole block), exp_mid blended in where |y| < 0.1, pow beyond.
   static T pow_near_one(T c, T log_c, T e, unsigned valid) {
     const T y = (e - 1.0) * log_c;
-    const M small = I::mand(I::lt(y, I::set1(1e-3)), I::lt(I::set1(-1e-3), y));
+    const M small = I::mand(I::lt(y, I::set1(0.02)), I::lt(I::set1(-0.02), y));
     const unsigned small_lanes = I::bits(small) & valid;
-    // the degree-5 form, evaluated only for blocks with a lane that uses it
-    auto p5 = [&] { return c * (1.0 + y * (1.0 + y * (0.5 + y * (1.0 / 6.0 + y * (1.0 / 24.0 + y / 120.0))))); };
-    if (small_lanes == valid) return p5();  // the usual case: small strains
+    if (small_lanes == valid) return c * series::exp_small(y);
     const M mid = I::mand(I::lt(y, I::set1(0.1)), I::lt(I::set1(-0.1), y));
-    T s = I::set1(1.0 / 3628800.0);
-    s = 1.0 / 362880.0 + y * s;
-    s = 1.0 / 40320.0 + y * s;
-    s = 1.0 / 5040.0 + y * s;
-    s = 1.0 / 720.0 + y * s;
-    s = 1.0 / 120.0 + y * s;
-    s = 1.0 / 24.0 + y * s;
-    s = 1.0 / 6.0 + y * s;
-    s = 0.5 + y * s;
-    s = 1.0 + y * s;
-    T f = c * (1.0 + y * s);
-    if (small_lanes) f = I::blend(small, p5(), f);
+    T f = c * series::exp_mid(y);
+    if (small_lanes) f = I::blend(small, c * series::exp_small(y), f);
     const unsigned bad = valid & ~I::bits(mid);
     if (bad)
       for (int l = 0; l < W; ++l)

@@ -81,11 +81,23 @@ inline void rotate_in_place(Mat3R& Q, double scale, const double* omega) { rotat
 /// Axis-angle vector u with Q1 ≈ exp(−[u]×)·Q0, i.e. vec(log(Q0·Q1ᵀ)) (§3.4, PyElastica
 /// `_inv_rotate` on the pair (Q0, Q1)). The trace is clipped to [−1, 3]; θ gets +1e-14.
 inline Vec3 inv_rotate(const Mat3R& Q0, const Mat3R& Q1) {
-  auto dot = [&](int a, int b) {  // (Q1 Q0ᵀ)_ab = Σ_c Q1[a,c] Q0[b,c]
-    return Q1(a, 0) * Q0(b, 0) + Q1(a, 1) * Q0(b, 1) + Q1(a, 2) * Q0(b, 2);
-  };
-  Vec3 w(dot(2, 1) - dot(1, 2), dot(0, 2) - dot(2, 0), dot(1, 0) - dot(0, 1));
-  double trace = (dot(0, 0) + dot(1, 1)) + dot(2, 2);
+  // The trace and the antisymmetric part of M = Q1 Q0ᵀ, M_ab = Σ_c Q1[a,c] Q0[b,c], summed over
+  // c last: one column of both matrices at a time. PyElastica forms the nine dot products first;
+  // this is the same sum in another order (round-off only), chosen because the vector kernels
+  // (rod_kernels_impl.hpp voronoi_block) then hold 6 inputs instead of 18 in registers.
+  double trace = 0.0, w0 = 0.0, w1 = 0.0, w2 = 0.0;
+  for (int c = 0; c < 3; ++c) {
+    const double a0 = Q0(0, c), a1 = Q0(1, c), a2 = Q0(2, c);
+    const double b0 = Q1(0, c), b1 = Q1(1, c), b2 = Q1(2, c);
+    const double t = (b0 * a0 + b1 * a1) + b2 * a2;
+    const double x0 = b2 * a1 - b1 * a2, x1 = b0 * a2 - b2 * a0, x2 = b1 * a0 - b0 * a1;
+    if (c == 0) {
+      trace = t, w0 = x0, w1 = x1, w2 = x2;
+    } else {
+      trace += t, w0 += x0, w1 += x1, w2 += x2;
+    }
+  }
+  Vec3 w(w0, w1, w2);
   trace = std::min(trace, 3.0);
   trace = std::max(trace, -1.0);
   // θ/sin θ with cos θ = 1 − u. With z = u/2 = sin²(θ/2) it is asin(√z)/(√z·√(1 − z)) =

@@ -29,5 +29,20 @@ inline T theta_over_sin_mid(T z) {
   return low + z4 * high;
 }
 
+/// exp(y) for |y| < 0.02: Taylor polynomial of degree 7 (truncation y⁸/8! < 6.4e-19 relative),
+/// Horner. The damper's c^e = c·exp((e − 1) log c) (damper.cpp pow_near_one): strains
+/// |e − 1| < 0.2 at |log c| ≤ 0.1 fall here.
+template <class T>
+inline T exp_small(T y) {
+  return 1.0 + y * (1.0 + y * (0.5 + y * (1.0 / 6.0 + y * (1.0 / 24.0 + y * (1.0 / 120.0 + y * (1.0 / 720.0 + y * (1.0 / 5040.0)))))));
+}
+
+/// exp(y) for |y| < 0.1: degree 10 (truncation < 3e-19 relative), Horner.
+template <class T>
+inline T exp_mid(T y) {
+  return 1.0 + y * (1.0 + y * (0.5 + y * (1.0 / 6.0 + y * (1.0 / 24.0 + y * (1.0 / 120.0 + y * (1.0 / 720.0 +
+         y * (1.0 / 5040.0 + y * (1.0 / 40320.0 + y * (1.0 / 362880.0 + y * (1.0 / 3628800.0))))))))));
+}
+
 }  // namespace
 }  // namespace softkoop::rod::series
