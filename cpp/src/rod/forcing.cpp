@@ -180,7 +180,11 @@ void SplineMuscleTorques::apply(std::vector<Rod>& rods, double) {
       torque_[k] = scale_ * spline_(s);
     }
   }
-  for (int k = 0; k < r.n_elems; ++k) r.external_torques(component_, k) += torque_[k];
+  // One contiguous row of the (3, n_e) row-major field: a plain loop the compiler vectorises
+  // (element access through the Eigen matrix was not, 2 % of the arm's step at n_e = 100).
+  double* __restrict row = r.external_torques.data() + static_cast<Eigen::Index>(component_) * r.n_elems;
+  const double* __restrict add = torque_.data();
+  for (int k = 0; k < r.n_elems; ++k) row[k] += add[k];
 }
 
 void ActuatedUniformForce::apply(std::vector<Rod>& rods, double) {

@@ -156,7 +156,7 @@ struct RodKernels {
   // (κ×m)D̂/ε³. The log map as kernels.hpp inv_rotate; its θ/sin θ series are evaluated only for
   // blocks with a lane that uses them and blended, acos/sin for the lanes outside their range.
   template <bool Full>
-  static void voronoi_block(const RodKernelView& r, int j, int n) {
+  __attribute__((always_inline)) static void voronoi_block(const RodKernelView& r, int j, int n) {
     const bool ws = r.workspace;
     const double* __restrict Q_ = r.Q;
     const double* __restrict irv_ = r.irv;

@@ -29,12 +29,18 @@ inline T theta_over_sin_mid(T z) {
   return low + z4 * high;
 }
 
-/// exp(y) for |y| < 0.02: Taylor polynomial of degree 7 (truncation y⁸/8! < 6.4e-19 relative),
-/// Horner. The damper's c^e = c·exp((e − 1) log c) (damper.cpp pow_near_one): strains
-/// |e − 1| < 0.2 at |log c| ≤ 0.1 fall here.
+/// exp(y) for |y| < 0.02: Taylor polynomial of degree 7 (truncation y⁸/8! < 6.4e-19 relative).
+/// The damper's c^e = c·exp((e − 1) log c) (damper.cpp pow_near_one): strains |e − 1| < 0.2 at
+/// |log c| ≤ 0.1 fall here. 1 + r with r = y + … < 0.021 by Estrin's scheme: the error of r
+/// is far below an ulp of the result, the final add rounds once (≤ 1 ulp, test_rod_series.cpp),
+/// and the dependency chain is about a third of Horner's, which bounded the damped ω kick.
 template <class T>
 inline T exp_small(T y) {
-  return 1.0 + y * (1.0 + y * (0.5 + y * (1.0 / 6.0 + y * (1.0 / 24.0 + y * (1.0 / 120.0 + y * (1.0 / 720.0 + y * (1.0 / 5040.0)))))));
+  const T y2 = y * y;
+  const T y4 = y2 * y2;
+  const T lo = y + y2 * (0.5 + y * (1.0 / 6.0));
+  const T hi = (1.0 / 24.0 + y * (1.0 / 120.0)) + y2 * (1.0 / 720.0 + y * (1.0 / 5040.0));
+  return 1.0 + (lo + y4 * hi);
 }
 
 /// exp(y) for |y| < 0.1: degree 10 (truncation < 3e-19 relative), Horner.
