@@ -1,5 +1,5 @@
 """Timing helpers shared by the side-by-side engine benchmarks (bench_rod.py, bench_grid.py):
-median wall/CPU time of repeated blocks and the per-step figures + ratios of one case."""
+median wall/CPU time of alternated repeated blocks and the per-step figures + ratios of one case."""
 from __future__ import annotations
 
 import os
@@ -12,15 +12,22 @@ MACHINE = {"cores": os.cpu_count(), "processor": platform.processor(), "python":
            "rod_isa": os.environ.get("SOFTKOOP_ROD_ISA", "default")}
 
 
-def timed_blocks(step_block, n_blocks: int):
-    """Median wall and CPU seconds of n_blocks calls of step_block()."""
-    wall, cpu = [], []
+def timed_pairs(ref_block, sk_block, n_blocks: int):
+    """Median wall and CPU seconds of n_blocks calls of each engine's block, the blocks alternated
+    (ref, sk, ref, sk, ...) so that slow phases of a shared VM (either engine's per-step time
+    drifts by up to ~10 % over seconds) fall on both alike. Returns ((ref_wall, ref_cpu),
+    (sk_wall, sk_cpu), pair_ratios): the block medians and each adjacent pair's wall-time ratio
+    ref/sk."""
+    rw, rc, sw, sc = [], [], [], []
     for _ in range(n_blocks):
-        w0, c0 = time.perf_counter(), time.process_time()
-        step_block()
-        wall.append(time.perf_counter() - w0)
-        cpu.append(time.process_time() - c0)
-    return statistics.median(wall), statistics.median(cpu)
+        for block, wall, cpu in ((ref_block, rw, rc), (sk_block, sw, sc)):
+            w0, c0 = time.perf_counter(), time.process_time()
+            block()
+            wall.append(time.perf_counter() - w0)
+            cpu.append(time.process_time() - c0)
+    pairs = [r / s for r, s in zip(rw, sw)]
+    med = statistics.median
+    return (med(rw), med(rc)), (med(sw), med(sc)), pairs
 
 
 def per_step_figures(ref, sk, steps_ref: int, steps_sk: int, unit: str = "us") -> dict:

@@ -22,7 +22,7 @@ from elastica_reference import Sim, positions, straight_rod  # noqa: E402
 
 import softkoop.rod as rod  # noqa: E402
 from softkoop.rod.presets import grid_layout  # noqa: E402
-from _side_by_side import MACHINE, per_step_figures, timed_blocks  # noqa: E402
+from _side_by_side import MACHINE, per_step_figures, timed_pairs  # noqa: E402
 
 
 
@@ -78,8 +78,7 @@ def case(m, repeats, steps_ref, steps_sk):
 
     ref_block()
     sk_block()
-    rw, rc = timed_blocks(ref_block, repeats)
-    sw, sc = timed_blocks(sk_block, repeats)
+    (rw, rc), (sw, sc), _ = timed_pairs(ref_block, sk_block, repeats)
     # equal step counts from t = 0 give equal states (checked here on a fresh pair)
     sim2, refs2 = pyelastica_grid(model, u)
     sk2 = model.system()

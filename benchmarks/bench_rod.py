@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import sys
 import time
 
@@ -28,7 +29,7 @@ import elastica as ea  # noqa: E402
 from elastica_reference import Sim, SplineMuscleTorquesReference, positions, straight_rod  # noqa: E402
 
 import softkoop.rod as rod  # noqa: E402
-from _side_by_side import MACHINE, per_step_figures, timed_blocks  # noqa: E402
+from _side_by_side import MACHINE, per_step_figures, timed_pairs  # noqa: E402
 
 
 
@@ -85,14 +86,17 @@ def per_step_case(name, sk, sim, ref, dt, steps_ref, steps_sk, repeats):
 
     ref_block()  # JIT warm-up
     sk_block()
-    ref_wall, ref_cpu = timed_blocks(ref_block, repeats)
-    sk_wall, sk_cpu = timed_blocks(sk_block, repeats)
+    (ref_wall, ref_cpu), (sk_wall, sk_cpu), pairs = timed_pairs(ref_block, sk_block, repeats)
     # agreement check on the same number of steps from the same state is done in the tests;
     # here only report that both stayed finite
     finite = bool(np.all(np.isfinite(positions(ref)))) and bool(np.all(np.isfinite(sk.position(0))))
     out = {
         "case": name,
         **per_step_figures((ref_wall, ref_cpu), (sk_wall, sk_cpu), steps_ref, steps_sk, "us"),
+        # each adjacent (PyElastica block, softkoop block) pair's per-step ratio: min, median, max
+        "pair_ratio_min_median_max": [min(pairs) * steps_sk / steps_ref,
+                                      statistics.median(pairs) * steps_sk / steps_ref,
+                                      max(pairs) * steps_sk / steps_ref],
         "repeats": repeats,
         "finite": finite,
         "load_average_1min": os.getloadavg()[0],

@@ -374,6 +374,14 @@ struct RodKernels {
   /// Q ← R(scale·ω)^Times·Q over all elements; with `wsum` the sum of ω is accumulated into it.
   template <int Times>
   static void rotate_all(const RodKernelView& r, double scale, T* wsum) {
+    // The sum runs in a local: through `wsum` (a T*, which may alias the directors) every block
+    // stored and reloaded it.
+    T acc = I::set1(0.0);
+    rotate_all_impl<Times>(r, scale, wsum ? &acc : nullptr);
+    if (wsum) *wsum = *wsum + acc;
+  }
+  template <int Times>
+  __attribute__((always_inline)) static void rotate_all_impl(const RodKernelView& r, double scale, T* wsum) {
     const int ne = r.ne;
     double* __restrict Q = r.Q;
     const double* __restrict w = r.w;
