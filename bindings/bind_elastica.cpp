@@ -86,7 +86,10 @@ py::array view_of(Engine& e, py::handle owner, int rod_idx, const std::string& n
   if (name == "internal_couple") return vec(r.internal_couple);
   if (name == "internal_forces") return vec(r.internal_forces);
   if (name == "internal_torques") return vec(r.internal_torques);
-  if (name == "external_forces") return vec(r.external_forces);
+  if (name == "external_forces") {
+    r.expose_external_forces();  // Python may write it from now on (Rod::external_forces_idle)
+    return vec(r.external_forces);
+  }
   if (name == "external_torques") return vec(r.external_torques);
   if (name == "director_collection") return dirs(r.director);
   if (name == "mass_second_moment_of_inertia") return blocks(r.mass_moi);

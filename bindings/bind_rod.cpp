@@ -425,6 +425,8 @@ void bind_rod(py::module_& root) {
           RodSystem& s = self.cast<RodSystem&>();
           rod_at(s, r);
           if (!s.finalized()) throw InvalidArgument("state views need a finalized system");
+          // Python may write it from now on (Rod::external_forces_idle)
+          if (member == &rod::Rod::external_forces) s.rods()[r].expose_external_forces();
           return view3(self, s.rods()[r].*member);
         },
         py::arg("rod") = 0, doc);

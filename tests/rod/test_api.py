@@ -196,6 +196,31 @@ def test_live_views_are_zero_copy():
     assert s.director(0).shape == (10, 3, 3)
 
 
+def test_external_forces_written_through_a_view_act_on_a_torque_only_rod():
+    # The arm has only torque forcings, so its kick leaves F_ext out (Rod::external_forces_idle)
+    # -- until Python holds a view of it: then a force written there must act, once (the step
+    # consumes it), exactly as on a rod whose F_ext is in use.
+    m = rod.soft_arm(n_elements=10)
+    u = np.full(m.n_inputs, 0.3)
+    a, b = m.system(), m.system()
+    for s in (a, b):
+        s.set_inputs(u)
+    f = b.external_forces(0)
+    f[-1, 0] = 0.5  # N on the tip, lab x
+    a.step(m.dt, 1)
+    b.step(m.dt, 1)
+    m_tip = b.rod_data(0)["mass"][-1]
+    dv = b.velocity(0)[-1, 0] - a.velocity(0)[-1, 0]
+    assert dv == pytest.approx(m.dt * 0.5 / m_tip, rel=1e-3)  # the damper's factor is ~1 - 1e-4
+    assert np.all(b.external_forces(0) == 0.0)  # consumed by the step
+    # a third copy that never exposed F_ext follows `a` bit for bit over many steps
+    c = m.system()
+    c.set_inputs(u)
+    a.step(m.dt, 200)
+    c.step(m.dt, 201)
+    assert np.array_equal(a.position(0), c.position(0))
+
+
 def test_step_allocation_free_is_checked_in_cpp():
     """The allocation test lives in cpp/tests/test_rod_system.cpp (needs a debug build)."""
     assert hasattr(core.RodSystem, "step")

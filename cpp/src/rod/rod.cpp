@@ -582,6 +582,7 @@ bool Rod::update_dynamics(double dt, bool consume_external, const kernels::KickD
     if (const kernels::KernelTable* t = kernels::active_table(n_elems)) {
       kernels::RodKernelView& v = kernel_view();
       v.workspace = workspace;
+      v.fext_idle = external_forces_idle;
       t->dynamics(v, dt, consume_external, damp);
       return damp != nullptr;
     }
@@ -595,7 +596,7 @@ bool Rod::update_dynamics(double dt, bool consume_external, const kernels::KickD
   for (int c = 0; c < 3; ++c) {
     for (int i = 0; i < nn; ++i) {
       const int idx = c * nn + i;
-      const double a = (fi[idx] + fe[idx]) * im[i];
+      const double a = (external_forces_idle ? fi[idx] : fi[idx] + fe[idx]) * im[i];
       acc[idx] = a;
       v[idx] += dt * a;
     }

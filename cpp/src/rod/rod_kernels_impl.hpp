@@ -465,6 +465,7 @@ struct RodKernels {
   // Damp == 1, c_i^{s_i} (pow_near_one with c, log c) for Damp == 2 — the same product the
   // separate damper pass would form. A remainder as in kinematics: the last block is computed
   // first (from the old values) and stored last.
+  // g == nullptr (with Consume false): no external term, a = f·h (Rod::external_forces_idle).
   template <bool Scaled, bool Consume, int Damp>
   static void kick_row(const double* f, double* g, const double* h, const double* s, double* out, double* y, int n,
                        double dt, const double* m, double m_uniform, const double* lc) {
@@ -472,6 +473,8 @@ struct RodKernels {
       constexpr bool F = decltype(full)::value;
       if constexpr (Scaled)
         return (ld<F>(h + i, cnt) * (ld<F>(f + i, cnt) + ld<F>(g + i, cnt))) * ld<F>(s + i, cnt);
+      else if (!g)
+        return ld<F>(f + i, cnt) * ld<F>(h + i, cnt);
       else
         return (ld<F>(f + i, cnt) + ld<F>(g + i, cnt)) * ld<F>(h + i, cnt);
     };
@@ -572,9 +575,14 @@ struct RodKernels {
     const int nn = r.ne + 1, ne = r.ne;
     constexpr int DV = Damped ? 1 : 0, DW = Damped ? 2 : 0;
     for (int c = 0; c < 3; ++c)
-      kick_row<false, Consume, DV>(r.F + c * nn, r.Fext + c * nn, r.inv_mass, nullptr,
+      if (r.fext_idle)  // F_ext ≡ 0: nothing to add, nothing to re-zero
+        kick_row<false, false, DV>(r.F + c * nn, nullptr, r.inv_mass, nullptr,
                                    r.workspace ? r.acc + c * nn : nullptr, r.v + c * nn,
                                    nn, dt, Damped ? d->v_node : nullptr, Damped ? d->v_uniform : 1.0, nullptr);
+      else
+        kick_row<false, Consume, DV>(r.F + c * nn, r.Fext + c * nn, r.inv_mass, nullptr,
+                                     r.workspace ? r.acc + c * nn : nullptr, r.v + c * nn,
+                                     nn, dt, Damped ? d->v_node : nullptr, Damped ? d->v_uniform : 1.0, nullptr);
     int first = 0;
     if (Damped && d->shared01) {
       kick_omega01<Consume>(r, dt, d->c, d->log_c);

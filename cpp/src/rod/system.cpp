@@ -105,6 +105,11 @@ void RodSystem::finalize() {
   for (const auto& c : constraints_) drift_pairs_ = drift_pairs_ && c.second->overwrites_directors_only();
   workspace_always_ = false;
   for (const auto& p : interactions_) workspace_always_ = workspace_always_ || p->reads_workspace();
+  // Rod::external_forces_idle: F_ext is zero now and nothing will add to it.
+  for (Rod& r : rods_) r.external_forces_idle = !r.external_forces_exposed() && r.external_forces.isZero(0.0);
+  for (const auto& p : interactions_)
+    if (p->writes_forces())
+      for (int i : p->rods()) rods_[i].external_forces_idle = false;
   constrain_values();
   // PyElastica's finalize applies the boundary conditions only (no dampers).
   for (auto& c : constraints_) c.second->constrain_rates(rods_[c.first], time_);

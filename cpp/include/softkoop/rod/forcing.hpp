@@ -46,6 +46,7 @@ class UniformTorques final : public Interaction {
   void apply(std::vector<Rod>& rods, double time) override;
   std::vector<int> rods() const override { return {rod_}; }
   std::string name() const override { return "UniformTorques"; }
+  bool writes_forces() const override { return false; }
 
  private:
   int rod_;
@@ -78,6 +79,7 @@ class MuscleTorques final : public Interaction {
   void apply(std::vector<Rod>& rods, double time) override;
   std::vector<int> rods() const override { return {rod_}; }
   std::string name() const override { return "MuscleTorques"; }
+  bool writes_forces() const override { return false; }
 
  private:
   int rod_;
@@ -119,6 +121,7 @@ class SplineMuscleTorques final : public Interaction {
   void reset() override;
   std::vector<int> rods() const override { return {rod_}; }
   std::string name() const override { return "SplineMuscleTorques"; }
+  bool writes_forces() const override { return false; }
   const VecX& torque_profile() const { return torque_; }
 
  private:

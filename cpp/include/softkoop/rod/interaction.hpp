@@ -34,6 +34,10 @@ class Interaction {
   /// RodKernelView::workspace): then every step writes it. The core's forcings and joints read
   /// only the state, lengths, dilatation and internal forces; a front-end hook may read anything.
   virtual bool reads_workspace() const { return false; }
+  /// False if apply() never adds to external_forces (a torque-only forcing). A rod that no
+  /// interaction adds forces to, and whose external forces were never handed out to Python,
+  /// has F_ext ≡ 0: its kick then skips adding and re-zeroing it (Rod::external_forces_idle).
+  virtual bool writes_forces() const { return true; }
 };
 
 /// Boundary condition (§6): values after each half drift, rates after each kick.

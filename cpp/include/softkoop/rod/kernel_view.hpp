@@ -65,6 +65,9 @@ struct RodKernelView {
   /// evaluation overwrites them before anyone can look (RodSystem::step's `workspace`). Lengths,
   /// dilatation, F_int and τ_int are always stored (the kick, the damper and joints read them).
   bool workspace = true;
+  /// true: F_ext is all zero and stays so (Rod::external_forces_idle); the kick neither reads
+  /// nor re-zeroes it.
+  bool fext_idle = false;
   /// Scalar reference Rodrigues update of one element (rod.cpp): Q(a, b) at q[(3a + b)·stride],
   /// ω component c at w[c·stride]; used for elements whose rotation angle is not small.
   void (*rotate_scalar)(double* q, int stride, double scale, const double* w) = nullptr;

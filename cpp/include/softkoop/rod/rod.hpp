@@ -94,6 +94,16 @@ struct Rod {
   VecX lengths, dilatation, voronoi_dilatation, dilatation_rate, radius;
   Field3 tangents, sigma, kappa, internal_stress, internal_couple;
   Field3 internal_forces, internal_torques, external_forces, external_torques;
+  /// F_ext ≡ 0 for good: set by RodSystem::finalize when no interaction adds forces to this rod
+  /// (Interaction::writes_forces) and external_forces was never handed out to Python; then the
+  /// kick leaves F_ext out (F + 0 and the re-zeroing store add nothing but work). Cleared for
+  /// good by expose_external_forces(), which every binding that returns a view of it calls.
+  bool external_forces_idle = false;
+  void expose_external_forces() {
+    external_forces_exposed_ = true;
+    external_forces_idle = false;
+  }
+  bool external_forces_exposed() const { return external_forces_exposed_; }
   Field3 Qt;                                // Q·t (local tangent), elements
   Field3 scratch_e, scratch_v, scratch_v3;  // element / Voronoi temporaries
   // Scratch of the vectorised kernels (cpp/src/rod/rod_kernel_view.hpp): kSoaArrays arrays of
@@ -164,6 +174,7 @@ struct Rod {
     }
   };
   ViewCache view_cache_;
+  bool external_forces_exposed_ = false;
 };
 
 }  // namespace softkoop::rod
