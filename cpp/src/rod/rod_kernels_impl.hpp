@@ -515,33 +515,37 @@ struct RodKernels {
     }
   }
 
-  // ω rows 0 and 1 of the damped kick when their damping factors are the same numbers
-  // (KickDamping::shared01): exactly what kick_row<true, Consume, 2> gives for each row, with
-  // c^e (pow_near_one, the bulk of the kick's arithmetic) evaluated once per block for both.
+  // The three ω rows of the damped kick in one pass when rows 0 and 1 have the same damping
+  // factors (KickDamping::shared01): exactly what kick_row<true, Consume, 2> gives for each row,
+  // with c^e (pow_near_one, the bulk of the kick's arithmetic) evaluated once per block for rows
+  // 0 and 1 and once for row 2; the two evaluations are independent chains the core overlaps.
   // The rows are independent arrays, so interleaving them changes no value; the remainder is
   // handled as in kick_row (last block computed first, stored last).
   template <bool Consume>
-  static void kick_omega01(const RodKernelView& r, double dt, const double* c, const double* lc) {
+  static void kick_omega(const RodKernelView& r, double dt, const double* c, const double* lc) {
     const int ne = r.ne;
-    const double* f[2] = {r.T, r.T + ne};
-    double* g[2] = {r.Text, r.Text + ne};
-    const double* h[2] = {r.Jinv, r.Jinv + ne};
-    double* out[2] = {r.workspace ? r.alpha : nullptr, r.workspace ? r.alpha + ne : nullptr};
-    double* y[2] = {r.w, r.w + ne};
+    const double* f[3] = {r.T, r.T + ne, r.T + 2 * ne};
+    double* g[3] = {r.Text, r.Text + ne, r.Text + 2 * ne};
+    const double* h[3] = {r.Jinv, r.Jinv + ne, r.Jinv + 2 * ne};
+    double* out[3] = {r.workspace ? r.alpha : nullptr, r.workspace ? r.alpha + ne : nullptr,
+                      r.workspace ? r.alpha + 2 * ne : nullptr};
+    double* y[3] = {r.w, r.w + ne, r.w + 2 * ne};
     const double* s = r.dil;
     auto block = [&](int i, int cnt, auto full, T* a, T* ny) {
       constexpr bool F = decltype(full)::value;
       const T sv = ld<F>(s + i, cnt);
-      const T fac = pow_near_one(ld<F>(c + i, cnt), ld<F>(lc + i, cnt), sv, valid_bits(F, cnt));
-      for (int q = 0; q < 2; ++q) {
+      const unsigned valid = valid_bits(F, cnt);
+      const T fac01 = pow_near_one(ld<F>(c + i, cnt), ld<F>(lc + i, cnt), sv, valid);
+      const T fac2 = pow_near_one(ld<F>(c + 2 * ne + i, cnt), ld<F>(lc + 2 * ne + i, cnt), sv, valid);
+      for (int q = 0; q < 3; ++q) {
         a[q] = (ld<F>(h[q] + i, cnt) * (ld<F>(f[q] + i, cnt) + ld<F>(g[q] + i, cnt))) * sv;
-        ny[q] = (ld<F>(y[q] + i, cnt) + dt * a[q]) * fac;
+        ny[q] = (ld<F>(y[q] + i, cnt) + dt * a[q]) * (q < 2 ? fac01 : fac2);
       }
     };
-    T a[2], ny[2];
+    T a[3], ny[3];
     if (ne < W) {
       block(0, ne, Tag<false>{}, a, ny);
-      for (int q = 0; q < 2; ++q) {
+      for (int q = 0; q < 3; ++q) {
         if (out[q]) st<false>(out[q], ne, a[q]);
         st<false>(y[q], ne, ny[q]);
         if (Consume)
@@ -550,20 +554,20 @@ struct RodKernels {
       return;
     }
     const int kl = ne - W;
-    T al[2], yl[2];
+    T al[3], yl[3];
     block(kl, W, Tag<true>{}, al, yl);
     const T zero = I::set1(0.0);
     int i = 0;
     for (; i + W <= ne; i += W) {
       block(i, W, Tag<true>{}, a, ny);
-      for (int q = 0; q < 2; ++q) {
+      for (int q = 0; q < 3; ++q) {
         if (out[q]) I::store(out[q] + i, a[q]);
         I::store(y[q] + i, ny[q]);
         if (Consume) I::store(g[q] + i, zero);
       }
     }
     if (i < ne)
-      for (int q = 0; q < 2; ++q) {
+      for (int q = 0; q < 3; ++q) {
         if (out[q]) I::store(out[q] + kl, al[q]);
         I::store(y[q] + kl, yl[q]);
         if (Consume) I::store(g[q] + kl, zero);
@@ -583,12 +587,11 @@ struct RodKernels {
         kick_row<false, Consume, DV>(r.F + c * nn, r.Fext + c * nn, r.inv_mass, nullptr,
                                      r.workspace ? r.acc + c * nn : nullptr, r.v + c * nn,
                                      nn, dt, Damped ? d->v_node : nullptr, Damped ? d->v_uniform : 1.0, nullptr);
-    int first = 0;
     if (Damped && d->shared01) {
-      kick_omega01<Consume>(r, dt, d->c, d->log_c);
-      first = 2;
+      kick_omega<Consume>(r, dt, d->c, d->log_c);
+      return;
     }
-    for (int c = first; c < 3; ++c)
+    for (int c = 0; c < 3; ++c)
       kick_row<true, Consume, DW>(r.T + c * ne, r.Text + c * ne, r.Jinv + c * ne, r.dil,
                                   r.workspace ? r.alpha + c * ne : nullptr,
                                   r.w + c * ne, ne, dt, Damped ? d->c + c * ne : nullptr, 1.0,
