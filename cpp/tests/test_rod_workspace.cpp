@@ -59,8 +59,6 @@ Arrays state_arrays(const Rod& r) {  // everything the dynamics reads across ste
   add("director", r.director.data(), r.director.size());
   add("lengths", r.lengths.data(), r.lengths.size());
   add("dilatation", r.dilatation.data(), r.dilatation.size());
-  add("internal_forces", r.internal_forces.data(), r.internal_forces.size());
-  add("internal_torques", r.internal_torques.data(), r.internal_torques.size());
   add("external_forces", r.external_forces.data(), r.external_forces.size());
   add("external_torques", r.external_torques.data(), r.external_torques.size());
   return out;
@@ -79,6 +77,10 @@ Arrays diagnostic_arrays(const Rod& r) {  // what a lean step may leave unwritte
   add("voronoi_dilatation", r.voronoi_dilatation.data(), r.voronoi_dilatation.size());
   add("acceleration", r.acceleration.data(), r.acceleration.size());
   add("alpha", r.alpha.data(), r.alpha.size());
+  // A lone rod whose kick folds its damper forms F_int and τ_int inside the kick on lean steps
+  // (RodKernelView::stencils_deferred); a workspace step writes them.
+  add("internal_forces", r.internal_forces.data(), r.internal_forces.size());
+  add("internal_torques", r.internal_torques.data(), r.internal_torques.size());
   return out;
 }
 
@@ -115,6 +117,8 @@ TEST(RodWorkspace, LeanStepsThenOneFullStepEqualFullSteps) {
     double dt;
   };
   const std::vector<Case> cases = {
+      {"arm 2", [] { return arm_system(2, 1e-4); }, 1e-4},  // no interior element: only boundary blocks
+      {"arm 3", [] { return arm_system(3, 1e-4); }, 1e-4},  // one interior element, a partial block
       {"arm 20", [] { return arm_system(20, 1e-4); }, 1e-4},
       {"arm 53", [] { return arm_system(53, 1e-4); }, 1e-4},
       {"arm 100", [] { return arm_system(100, 5e-5); }, 5e-5},

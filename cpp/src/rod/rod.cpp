@@ -493,12 +493,13 @@ void apply_legacy_damping(Rod& r) {
 
 }  // namespace
 
-void Rod::compute_internal_forces_and_torques(double* shared_soa, bool workspace) {
+void Rod::compute_internal_forces_and_torques(double* shared_soa, bool workspace, bool defer_stencils) {
   if (diagonal_) {
     if (const kernels::KernelTable* t = kernels::active_table(n_elems)) {
       kernels::RodKernelView& v = kernel_view();
       v.soa = shared_soa ? shared_soa : soa_scratch.data();
       v.workspace = workspace;
+      v.stencils_deferred = defer_stencils && !workspace && !legacy_nu_force.size() && !legacy_nu_torque.size();
       t->internal_forces(v);
     } else
       internal_forces_and_torques_diagonal(*this);
@@ -584,6 +585,7 @@ bool Rod::update_dynamics(double dt, bool consume_external, const kernels::KickD
       v.workspace = workspace;
       v.fext_idle = external_forces_idle;
       t->dynamics(v, dt, consume_external, damp);
+      v.stencils_deferred = false;
       return damp != nullptr;
     }
   }

@@ -276,10 +276,16 @@ struct RodKernels {
   }
 
   static void internal_forces(const RodKernelView& r) {
-    const int ne = r.ne, nn = ne + 1, nv = ne - 1, P = r.soa_stride;
+    const int ne = r.ne, nv = ne - 1;
     sweep<length_block<true>, length_block<false>>(r, 0, ne);
     sweep<element_block<true>, element_block<false>>(r, 0, ne);
     sweep<voronoi_block<true>, voronoi_block<false>>(r, 0, nv);
+    if (!r.stencils_deferred) stencils(r);
+  }
+  /// F_int = Δʰ[Qᵀn/e] and τ_int = Δʰ[m/ε³] + 𝒜ʰ[(κ×m)D̂/ε³] + (shear + lagrangian + unsteady)
+  /// from the scratch rows into F and T.
+  static void stencils(const RodKernelView& r) {
+    const int ne = r.ne, nn = ne + 1, P = r.soa_stride;
     const double* soa = r.soa;
     for (int c = 0; c < 3; ++c) r.F[c * nn] = soa[(kSe + c) * P];
     sweep<node_block<true>, node_block<false>>(r, 1, ne);
@@ -466,17 +472,26 @@ struct RodKernels {
   // separate damper pass would form. A remainder as in kinematics: the last block is computed
   // first (from the old values) and stored last.
   // g == nullptr (with Consume false): no external term, a = f·h (Rod::external_forces_idle).
+  // kick_row_f reads f through fv(i, cnt, Tag<Full>) (kick_row: the array; the deferred
+  // stencils: Δʰ of the element sweep's scratch, RodKernelView::stencils_deferred).
   template <bool Scaled, bool Consume, int Damp>
   static void kick_row(const double* f, double* g, const double* h, const double* s, double* out, double* y, int n,
                        double dt, const double* m, double m_uniform, const double* lc) {
+    kick_row_f<Scaled, Consume, Damp>([f](int i, int cnt, auto full) { return ld<decltype(full)::value>(f + i, cnt); },
+                                      g, h, s, out, y, n, dt, m, m_uniform, lc);
+  }
+  template <bool Scaled, bool Consume, int Damp, class FV>
+  __attribute__((always_inline)) static void kick_row_f(FV fv, double* g, const double* h, const double* s,
+                                                        double* out, double* y, int n, double dt, const double* m,
+                                                        double m_uniform, const double* lc) {
     auto acc = [&](int i, int cnt, auto full) {
       constexpr bool F = decltype(full)::value;
       if constexpr (Scaled)
-        return (ld<F>(h + i, cnt) * (ld<F>(f + i, cnt) + ld<F>(g + i, cnt))) * ld<F>(s + i, cnt);
+        return (ld<F>(h + i, cnt) * (fv(i, cnt, full) + ld<F>(g + i, cnt))) * ld<F>(s + i, cnt);
       else if (!g)
-        return ld<F>(f + i, cnt) * ld<F>(h + i, cnt);
+        return fv(i, cnt, full) * ld<F>(h + i, cnt);
       else
-        return (ld<F>(f + i, cnt) + ld<F>(g + i, cnt)) * ld<F>(h + i, cnt);
+        return (fv(i, cnt, full) + ld<F>(g + i, cnt)) * ld<F>(h + i, cnt);
     };
     auto damped = [&](int i, int cnt, T yv, auto full) {
       constexpr bool F = decltype(full)::value;
@@ -523,14 +538,25 @@ struct RodKernels {
   // handled as in kick_row (last block computed first, stored last).
   template <bool Consume>
   static void kick_omega(const RodKernelView& r, double dt, const double* c, const double* lc) {
+    const double* T_ = r.T;
     const int ne = r.ne;
-    const double* f[3] = {r.T, r.T + ne, r.T + 2 * ne};
-    double* g[3] = {r.Text, r.Text + ne, r.Text + 2 * ne};
-    const double* h[3] = {r.Jinv, r.Jinv + ne, r.Jinv + 2 * ne};
-    double* out[3] = {r.workspace ? r.alpha : nullptr, r.workspace ? r.alpha + ne : nullptr,
-                      r.workspace ? r.alpha + 2 * ne : nullptr};
-    double* y[3] = {r.w, r.w + ne, r.w + 2 * ne};
-    const double* s = r.dil;
+    kick_omega_f<Consume>(r, dt, c, lc, 0, ne, [T_, ne](int q, int i, int cnt, auto full) {
+      return ld<decltype(full)::value>(T_ + q * ne + i, cnt);
+    });
+  }
+  /// kick_omega over the elements [b, b + n), τ_int of row q at element i read as fv(q, i, cnt, Tag).
+  template <bool Consume, class FV>
+  __attribute__((always_inline)) static void kick_omega_f(const RodKernelView& r, double dt, const double* c,
+                                                          const double* lc, int b, int n, FV fv) {
+    const int ne = r.ne;
+    double* g[3] = {r.Text + b, r.Text + ne + b, r.Text + 2 * ne + b};
+    const double* h[3] = {r.Jinv + b, r.Jinv + ne + b, r.Jinv + 2 * ne + b};
+    double* out[3] = {r.workspace ? r.alpha + b : nullptr, r.workspace ? r.alpha + ne + b : nullptr,
+                      r.workspace ? r.alpha + 2 * ne + b : nullptr};
+    double* y[3] = {r.w + b, r.w + ne + b, r.w + 2 * ne + b};
+    const double* s = r.dil + b;
+    c += b;
+    lc += b;
     auto block = [&](int i, int cnt, auto full, T* a, T* ny) {
       constexpr bool F = decltype(full)::value;
       const T sv = ld<F>(s + i, cnt);
@@ -538,27 +564,27 @@ struct RodKernels {
       const T fac01 = pow_near_one(ld<F>(c + i, cnt), ld<F>(lc + i, cnt), sv, valid);
       const T fac2 = pow_near_one(ld<F>(c + 2 * ne + i, cnt), ld<F>(lc + 2 * ne + i, cnt), sv, valid);
       for (int q = 0; q < 3; ++q) {
-        a[q] = (ld<F>(h[q] + i, cnt) * (ld<F>(f[q] + i, cnt) + ld<F>(g[q] + i, cnt))) * sv;
+        a[q] = (ld<F>(h[q] + i, cnt) * (fv(q, b + i, cnt, full) + ld<F>(g[q] + i, cnt))) * sv;
         ny[q] = (ld<F>(y[q] + i, cnt) + dt * a[q]) * (q < 2 ? fac01 : fac2);
       }
     };
     T a[3], ny[3];
-    if (ne < W) {
-      block(0, ne, Tag<false>{}, a, ny);
+    if (n < W) {
+      block(0, n, Tag<false>{}, a, ny);
       for (int q = 0; q < 3; ++q) {
-        if (out[q]) st<false>(out[q], ne, a[q]);
-        st<false>(y[q], ne, ny[q]);
+        if (out[q]) st<false>(out[q], n, a[q]);
+        st<false>(y[q], n, ny[q]);
         if (Consume)
-          for (int i = 0; i < ne; ++i) g[q][i] = 0.0;
+          for (int i = 0; i < n; ++i) g[q][i] = 0.0;
       }
       return;
     }
-    const int kl = ne - W;
+    const int kl = n - W;
     T al[3], yl[3];
     block(kl, W, Tag<true>{}, al, yl);
     const T zero = I::set1(0.0);
     int i = 0;
-    for (; i + W <= ne; i += W) {
+    for (; i + W <= n; i += W) {
       block(i, W, Tag<true>{}, a, ny);
       for (int q = 0; q < 3; ++q) {
         if (out[q]) I::store(out[q] + i, a[q]);
@@ -566,7 +592,7 @@ struct RodKernels {
         if (Consume) I::store(g[q] + i, zero);
       }
     }
-    if (i < ne)
+    if (i < n)
       for (int q = 0; q < 3; ++q) {
         if (out[q]) I::store(out[q] + kl, al[q]);
         I::store(y[q] + kl, yl[q]);
@@ -574,10 +600,67 @@ struct RodKernels {
       }
   }
 
+  // The kick with the stencils internal_forces deferred (RodKernelView::stencils_deferred),
+  // for the damped kick with shared ω factors (kick_omega): F_int and τ_int formed per block from
+  // the scratch rows with the operations of stencils(): interior nodes / elements as full
+  // blocks, the two boundary nodes and elements as one-lane blocks with their own formulas.
+  template <bool Consume>
+  static void dynamics_deferred(const RodKernelView& r, double dt, const KickDamping* d) {
+    const int ne = r.ne, nn = ne + 1, P = r.soa_stride;
+    const double* soa = r.soa;
+    for (int c = 0; c < 3; ++c) {
+      const double* se = soa + (kSe + c) * P;
+      double* g = r.fext_idle ? nullptr : r.Fext + c * nn;
+      const double* m = d->v_node;
+      double* out = r.workspace ? r.acc + c * nn : nullptr;  // never: deferred steps publish nothing
+      double* y = r.v + c * nn;
+      auto row = [&](int b, int n, auto fv) {
+        if (g)
+          kick_row_f<false, Consume, 1>(fv, g + b, r.inv_mass + b, nullptr, out ? out + b : nullptr, y + b, n, dt,
+                                         m ? m + b : nullptr, d->v_uniform, nullptr);
+        else
+          kick_row_f<false, false, 1>(fv, nullptr, r.inv_mass + b, nullptr, out ? out + b : nullptr, y + b, n, dt,
+                                       m ? m + b : nullptr, d->v_uniform, nullptr);
+      };
+      row(0, 1, [se](int, int, auto) { return ld<false>(se, 1); });  // F_0 = (Qᵀn/e)_0
+      row(1, ne - 1, [se](int i, int cnt, auto full) {
+        constexpr bool F = decltype(full)::value;
+        return ld<F>(se + 1 + i, cnt) - ld<F>(se + i, cnt);
+      });
+      row(ne, 1, [se, ne](int, int, auto) { return -ld<false>(se + ne - 1, 1); });  // F_ne = −(Qᵀn/e)_{ne−1}
+    }
+    const double* sv = soa + kSv * P;
+    const double* sv3 = soa + kSv3 * P;
+    const double* tp = soa + kTp * P;
+    kick_omega_f<Consume>(r, dt, d->c, d->log_c, 0, 1, [=](int q, int, int, auto) {
+      return ((ld<false>(sv + q * P, 1) - 0.0) + 0.5 * ld<false>(sv3 + q * P, 1)) + ld<false>(tp + q * P, 1);
+    });
+    if (ne > 2)
+      kick_omega_f<Consume>(r, dt, d->c, d->log_c, 1, ne - 2, [=](int q, int k, int cnt, auto full) {
+        constexpr bool F = decltype(full)::value;
+        const double *a = sv + q * P, *b = sv3 + q * P;
+        return ((ld<F>(a + k, cnt) - ld<F>(a + k - 1, cnt)) + 0.5 * (ld<F>(b + k, cnt) + ld<F>(b + k - 1, cnt))) +
+               ld<F>(tp + q * P + k, cnt);
+      });
+    kick_omega_f<Consume>(r, dt, d->c, d->log_c, ne - 1, 1, [=](int q, int, int, auto) {
+      return ((0.0 - ld<false>(sv + q * P + ne - 2, 1)) + 0.5 * ld<false>(sv3 + q * P + ne - 2, 1)) +
+             ld<false>(tp + q * P + ne - 1, 1);
+    });
+  }
+
   template <bool Consume, bool Damped>
   static void dynamics_impl(const RodKernelView& r, double dt, const KickDamping* d) {
     const int nn = r.ne + 1, ne = r.ne;
     constexpr int DV = Damped ? 1 : 0, DW = Damped ? 2 : 0;
+    if (r.stencils_deferred) {
+      if constexpr (Damped) {
+        if (d->shared01) {
+          dynamics_deferred<Consume>(r, dt, d);
+          return;
+        }
+      }
+      stencils(r);  // a kick without its deferred form: form F and T first
+    }
     for (int c = 0; c < 3; ++c)
       if (r.fext_idle)  // F_ext ≡ 0: nothing to add, nothing to re-zero
         kick_row<false, false, DV>(r.F + c * nn, nullptr, r.inv_mass, nullptr,

@@ -150,13 +150,22 @@ void RodSystem::dynamic(double dt, bool consume_external, bool workspace) {
   constrain_values();
   workspace = workspace || workspace_always_;
   double* soa = soa_shared_.empty() ? nullptr : soa_shared_.data();
-  for (Rod& r : rods_) r.compute_internal_forces_and_torques(soa, workspace);
+  auto folded = [&](size_t i, kernels::KickDamping& kd) {
+    const int d = kick_damper_[i];
+    return d >= 0 && static_cast<const AnalyticalLinearDamper*>(dampers_[d].second.get())->kick_damping(kd);
+  };
+  // A lone rod whose kick folds a damper with shared ω factors leaves its F_int/τ_int stencils to
+  // the kick (RodKernelView::stencils_deferred): with several rods the next rod's force sweep
+  // overwrites the shared scratch before this rod's kick reads it.
+  for (size_t i = 0; i < rods_.size(); ++i) {
+    kernels::KickDamping kd;
+    const bool defer = rods_.size() == 1 && folded(i, kd) && kd.shared01;
+    rods_[i].compute_internal_forces_and_torques(soa, workspace, defer);
+  }
   for (auto& p : interactions_) p->apply(rods_, time_);
   for (size_t i = 0; i < rods_.size(); ++i) {
     kernels::KickDamping kd;
-    const int d = kick_damper_[i];
-    const bool fold =
-        d >= 0 && static_cast<const AnalyticalLinearDamper*>(dampers_[d].second.get())->kick_damping(kd);
+    const bool fold = folded(i, kd);
     kick_damped_[i] = rods_[i].update_dynamics(dt, consume_external, fold ? &kd : nullptr, workspace);
   }
   constrain_rates_and_dampen();

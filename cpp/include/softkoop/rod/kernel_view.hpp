@@ -62,12 +62,19 @@ struct RodKernelView {
   int soa_stride = 0;
   /// false: the vector kernels skip the stores of the workspace arrays that nothing inside a
   /// step reads (tangents, Qt, σ, n, κ, m_c, ė, Voronoi dilatation, a, α) because a later force
-  /// evaluation overwrites them before anyone can look (RodSystem::step's `workspace`). Lengths,
-  /// dilatation, F_int and τ_int are always stored (the kick, the damper and joints read them).
+  /// evaluation overwrites them before anyone can look (RodSystem::step's `workspace`). Lengths and
+  /// dilatation are always stored (the kick, the damper and joints read them), F_int and τ_int
+  /// unless stencils_deferred.
   bool workspace = true;
   /// true: F_ext is all zero and stays so (Rod::external_forces_idle); the kick neither reads
   /// nor re-zeroes it.
   bool fext_idle = false;
+  /// true (Rod::compute_internal_forces_and_torques with defer_stencils): internal_forces left
+  /// F_int = Δʰ[Qᵀn/e] and τ_int's Δʰ/𝒜ʰ stencils to the kick, which forms them from the
+  /// scratch rows as it reads them (F and T are not written). Saves two sweeps and six stores
+  /// per block; needs the scratch untouched between the two (one rod per scratch) and nothing
+  /// reading F_int/τ_int in between (no workspace step, no legacy damping).
+  bool stencils_deferred = false;
   /// Scalar reference Rodrigues update of one element (rod.cpp): Q(a, b) at q[(3a + b)·stride],
   /// ω component c at w[c·stride]; used for elements whose rotation angle is not small.
   void (*rotate_scalar)(double* q, int stride, double scale, const double* w) = nullptr;

@@ -130,7 +130,11 @@ struct Rod {
   /// scratch of many small rods does not crowd the cache; its contents do not matter).
   /// `workspace` = false lets the vector kernels skip the diagnostic workspace arrays
   /// (RodKernelView::workspace); the scalar path always writes them.
-  void compute_internal_forces_and_torques(double* shared_soa = nullptr, bool workspace = true);
+  /// `defer_stencils`: the vector path may leave F_int and τ_int's stencils to the next
+  /// update_dynamics (RodKernelView::stencils_deferred), which must then follow with the same
+  /// scratch untouched; ignored by the scalar path and under legacy damping.
+  void compute_internal_forces_and_torques(double* shared_soa = nullptr, bool workspace = true,
+                                           bool defer_stencils = false);
   /// §5 step 6: a = (F_int + F_ext)/m, α = e·J⁻¹(τ_int + C_ext); v += dt a, ω += dt α.
   /// `consume_external`: zero F_ext and C_ext once read (what zero_external() would do at the
   /// end of a PositionVerlet step, fused into this sweep).

@@ -42,8 +42,9 @@ class RodSystem {
 
   /// One PositionVerlet step of size dt [s] (§5). Advances time() by dt.
   /// `workspace` = false: the step may leave the rods' diagnostic workspace arrays (tangents,
-  /// σ, κ, n, m_c, ė, Voronoi dilatation, a, α; RodKernelView::workspace) unwritten, for a loop
-  /// whose next step overwrites them before anyone can read them. The state and every other
+  /// σ, κ, n, m_c, ė, Voronoi dilatation, a, α; RodKernelView::workspace; and F_int, τ_int for a
+  /// lone rod whose kick folds its damper, RodKernelView::stencils_deferred) unwritten, for a
+  /// loop whose next step overwrites them before anyone can read them. The state and every other
   /// array are bit-identical either way. Ignored (always written) when an interaction reads the
   /// workspace (Interaction::reads_workspace, e.g. a front-end Python forcing).
   void step(double dt, bool workspace = true);
