@@ -471,7 +471,7 @@ struct RodKernels {
   // Damp == 1, c_i^{s_i} (pow_near_one with c, log c) for Damp == 2 — the same product the
   // separate damper pass would form. A remainder as in kinematics: the last block is computed
   // first (from the old values) and stored last.
-  // g == nullptr (with Consume false): no external term, a = f·h (Rod::external_forces_idle).
+  // g == nullptr: no external term, a = f·h, and nothing to re-zero (Rod::external_forces_idle).
   // kick_row_f reads f through fv(i, cnt, Tag<Full>) (kick_row: the array; the deferred
   // stencils: Δʰ of the element sweep's scratch, RodKernelView::stencils_deferred).
   template <bool Scaled, bool Consume, int Damp>
@@ -508,7 +508,7 @@ struct RodKernels {
       const T a = acc(0, n, No{});
       if (out) st<false>(out, n, a);
       st<false>(y, n, damped(0, n, ld<false>(y, n) + dt * a, No{}));
-      if (Consume)
+      if (Consume && g)
         for (int i = 0; i < n; ++i) g[i] = 0.0;
       return;
     }
@@ -521,12 +521,12 @@ struct RodKernels {
       const T a = acc(i, W, Yes{});
       if (out) I::store(out + i, a);
       I::store(y + i, damped(i, W, I::load(y + i) + dt * a, Yes{}));
-      if (Consume) I::store(g + i, zero);
+      if (Consume && g) I::store(g + i, zero);
     }
     if (i < n) {
       if (out) I::store(out + kl, al);
       I::store(y + kl, yl);
-      if (Consume) I::store(g + kl, zero);
+      if (Consume && g) I::store(g + kl, zero);
     }
   }
 
@@ -612,14 +612,10 @@ struct RodKernels {
       const double* se = soa + (kSe + c) * P;
       double* g = r.fext_idle ? nullptr : r.Fext + c * nn;
       const double* m = d->v_node;
-      double* out = r.workspace ? r.acc + c * nn : nullptr;  // never: deferred steps publish nothing
       double* y = r.v + c * nn;
+      // a is not stored: deferred steps are lean ones (RodKernelView::workspace false)
       auto row = [&](int b, int n, auto fv) {
-        if (g)
-          kick_row_f<false, Consume, 1>(fv, g + b, r.inv_mass + b, nullptr, out ? out + b : nullptr, y + b, n, dt,
-                                         m ? m + b : nullptr, d->v_uniform, nullptr);
-        else
-          kick_row_f<false, false, 1>(fv, nullptr, r.inv_mass + b, nullptr, out ? out + b : nullptr, y + b, n, dt,
+        kick_row_f<false, Consume, 1>(fv, g ? g + b : nullptr, r.inv_mass + b, nullptr, nullptr, y + b, n, dt,
                                        m ? m + b : nullptr, d->v_uniform, nullptr);
       };
       row(0, 1, [se](int, int, auto) { return ld<false>(se, 1); });  // F_0 = (Qᵀn/e)_0
@@ -661,15 +657,10 @@ struct RodKernels {
       }
       stencils(r);  // a kick without its deferred form: form F and T first
     }
-    for (int c = 0; c < 3; ++c)
-      if (r.fext_idle)  // F_ext ≡ 0: nothing to add, nothing to re-zero
-        kick_row<false, false, DV>(r.F + c * nn, nullptr, r.inv_mass, nullptr,
+    for (int c = 0; c < 3; ++c)  // F_ext ≡ 0 (fext_idle): nothing to add, nothing to re-zero
+      kick_row<false, Consume, DV>(r.F + c * nn, r.fext_idle ? nullptr : r.Fext + c * nn, r.inv_mass, nullptr,
                                    r.workspace ? r.acc + c * nn : nullptr, r.v + c * nn,
                                    nn, dt, Damped ? d->v_node : nullptr, Damped ? d->v_uniform : 1.0, nullptr);
-      else
-        kick_row<false, Consume, DV>(r.F + c * nn, r.Fext + c * nn, r.inv_mass, nullptr,
-                                     r.workspace ? r.acc + c * nn : nullptr, r.v + c * nn,
-                                     nn, dt, Damped ? d->v_node : nullptr, Damped ? d->v_uniform : 1.0, nullptr);
     if (Damped && d->shared01) {
       kick_omega<Consume>(r, dt, d->c, d->log_c);
       return;
