@@ -6,10 +6,11 @@
 // Why not Eigen's GEMM: at the arm network's shapes (72 × 72 weights, 128–384 samples) Eigen
 // re-packs *both* operands on every call and runs its generic blocking logic, which costs about
 // as much as the arithmetic; here only op(A) (a weight matrix or a gradient block, m × k) is
-// packed, B is read in place, and the whole k loop of one MR × NR block of C stays in
-// registers. For the grid network's 1616-wide layers the same kernel runs inside a Goto-style
-// blocking (k in slices of KC, m in blocks of MC so the packed slice of A stays in L2 while a
-// KC × NR slice of B is reused from L1 by every strip of the block).
+// packed, B is read in place, and the k loop of one MR × NR block of C (all of k for the
+// forward pass, 64-deep slices for the long-k weight gradient) stays in registers. For the
+// grid network's 1616-wide layers the same kernel runs inside a Goto-style blocking (k in
+// slices of KC, m in blocks of MC so the packed slice of A stays in L2 while a KC × NR slice
+// of B is reused from L1 by every strip of the block).
 //
 // Micro-kernel: C[MR × NR] += Ã[MR × k] B[k × NR] with MR = 3 packets (24 doubles / 48 floats
 // with AVX-512) and NR = 8 columns when the ISA has 32 vector registers (4 otherwise): per k
@@ -48,6 +49,13 @@ constexpr Index kMr = kMrPackets * kPacket<S>;
 constexpr Index kKc = 256;
 template <class S>
 constexpr Index kMc = 20 * kMr<S>;
+// k slice of the in-place path (op(A) read from its column-major storage). Its long-k use is
+// the weight gradient g xᵀ (k = the batch's samples, 256–1152 for the arm network): whole-k
+// strips stream op(A) and op(B) through L2 once per column block, while 64-deep slices keep the
+// op(B) slice in L1 across the strips and both slices in L2 (1.3–1.6× at 72 × 72 × 896 on Zen 3,
+// measured side by side against 24…256 and whole k). Only k > 1.5 slices is split, so short
+// products (the forward pass, k = a layer width ≤ 72) keep one slice and their rounding.
+constexpr Index kKcInPlace = 64;
 
 /// B operand read in place: element (p, j) of op(B) is b[p * sk + j * sj].
 template <class S, bool Trans>
@@ -253,7 +261,7 @@ void gemm_blocked(bool ta, Index m, Index n, Index k, const S* A, Index lda, con
   // Above kGemmInPlaceBytes op(A) is packed (and k blocked) even when it could be read in
   // place: the in-place path suits operands that stay in L2 across the column blocks.
   const bool in_place = gemm_reads_a_in_place(ta, m, k, P, sizeof(S));
-  const Index kc_block = in_place ? k : kKc;
+  const Index kc_block = in_place ? (k > kKcInPlace + kKcInPlace / 2 ? kKcInPlace : k) : kKc;
   const Index mc_block = in_place ? m : kMc<S>;
   S* pa = in_place ? nullptr
                    : scratch<S, 0>(std::min(mc_block, (m + MR - 1) / MR * MR) *

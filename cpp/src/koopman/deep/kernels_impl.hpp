@@ -61,9 +61,16 @@ using Pk = gemm_detail::Packet<S>;
 // hidden layers cost as much as their GEMM. Here: x = n ln2 + r with |r| ≤ ln2 / 2 (Cody–Waite
 // split of ln2), e^r by its Taylor polynomial of degree 13 (truncation < 5e−18), and 2^n put
 // into the exponent field directly by a 64-bit integer add (AVX2 / SSE2); AVX-512 below.
-template <class Pd>
+//
+// MinusOne = true returns e^x − 1 instead (ELU): on the SSE2 / AVX2 paths as p·2^n − 1 in one
+// FMA, 2^n built from n's bits off the critical path, instead of an exponent add then a
+// subtraction (one rounding and one dependent step fewer: 1.41 → 1.31 ns per double).
+template <class Pd, bool MinusOne = false>
 inline Pd exp_double(const Pd& x_in) {
   namespace ei = Eigen::internal;
+  [[maybe_unused]] const auto minus_one = [](const Pd& e) {
+    return MinusOne ? ei::psub(e, ei::pset1<Pd>(1.0)) : e;
+  };
 #if defined(EIGEN_VECTORIZE_AVX512)
   // AVX-512: a finer reduction, x = (N / 16) ln2 + r with |r| ≤ ln2 / 32, e^x = 2^⌊N/16⌋ ·
   // 2^{(N mod 16)/16} · e^r, the 16 powers 2^{j/16} (correctly rounded) picked by one vpermi2pd
@@ -92,43 +99,56 @@ inline Pd exp_double(const Pd& x_in) {
   p = ei::pmadd(p, r, ei::pset1<Pd>(1.0));
   p = ei::pmadd(p, r, ei::pset1<Pd>(1.0));
   // vscalefpd multiplies by 2^⌊b⌋: b = N / 16 (exact).
-  return _mm512_scalef_pd(ei::pmul(t, p), ei::pmul(n, ei::pset1<Pd>(1.0 / 16)));
+  return minus_one(_mm512_scalef_pd(ei::pmul(t, p), ei::pmul(n, ei::pset1<Pd>(1.0 / 16))));
 #elif defined(EIGEN_VECTORIZE_SSE2)
   const Pd x = ei::pmin(ei::pmax(x_in, ei::pset1<Pd>(-708.0)), ei::pset1<Pd>(709.0));
   // kd = x log2(e) + 1.5·2^52 rounds x log2(e) to the nearest integer n, held in the low
   // mantissa bits of kd; n = kd − 1.5·2^52 exactly.
   const Pd shift = ei::pset1<Pd>(6755399441055744.0);
-  const Pd kd = ei::padd(ei::pmul(x, ei::pset1<Pd>(1.4426950408889634074)), shift);
+  const Pd kd = ei::pmadd(x, ei::pset1<Pd>(1.4426950408889634074), shift);
   const Pd n = ei::psub(kd, shift);
   Pd r = ei::pmadd(n, ei::pset1<Pd>(-6.93147180369123816490e-01), x);  // ln2 high part
   r = ei::pmadd(n, ei::pset1<Pd>(-1.90821492927058770002e-10), r);      // ln2 low part
-  // Horner: Σ_{k=0..13} r^k / k!
-  Pd p = ei::pset1<Pd>(1.0 / 6227020800.0);
-  p = ei::pmadd(p, r, ei::pset1<Pd>(1.0 / 479001600.0));
-  p = ei::pmadd(p, r, ei::pset1<Pd>(1.0 / 39916800.0));
-  p = ei::pmadd(p, r, ei::pset1<Pd>(1.0 / 3628800.0));
-  p = ei::pmadd(p, r, ei::pset1<Pd>(1.0 / 362880.0));
-  p = ei::pmadd(p, r, ei::pset1<Pd>(1.0 / 40320.0));
-  p = ei::pmadd(p, r, ei::pset1<Pd>(1.0 / 5040.0));
-  p = ei::pmadd(p, r, ei::pset1<Pd>(1.0 / 720.0));
-  p = ei::pmadd(p, r, ei::pset1<Pd>(1.0 / 120.0));
-  p = ei::pmadd(p, r, ei::pset1<Pd>(1.0 / 24.0));
-  p = ei::pmadd(p, r, ei::pset1<Pd>(1.0 / 6.0));
-  p = ei::pmadd(p, r, ei::pset1<Pd>(0.5));
-  p = ei::pmadd(p, r, ei::pset1<Pd>(1.0));
-  p = ei::pmadd(p, r, ei::pset1<Pd>(1.0));
+  // Σ_{k=0..13} r^k / k! by Estrin's scheme: pairs c_k + c_{k+1} r, combined with r², r⁴, r⁸.
+  // Four dependent FMA levels instead of Horner's thirteen, for three more multiplies and the
+  // same accuracy class: the ELU pass is bound by how many of these long chains the FP
+  // scheduler holds at once, and Estrin took it from 1.94 to 1.41 ns per double (AVX2, Zen 3).
+  auto pair = [&](double a, double b) { return ei::pmadd(r, ei::pset1<Pd>(b), ei::pset1<Pd>(a)); };
+  const Pd r2 = ei::pmul(r, r);
+  const Pd r4 = ei::pmul(r2, r2);
+  const Pd r8 = ei::pmul(r4, r4);
+  const Pd p01 = pair(1.0, 1.0), p23 = pair(1.0 / 2.0, 1.0 / 6.0);
+  const Pd p45 = pair(1.0 / 24.0, 1.0 / 120.0), p67 = pair(1.0 / 720.0, 1.0 / 5040.0);
+  const Pd p89 = pair(1.0 / 40320.0, 1.0 / 362880.0);
+  const Pd p1011 = pair(1.0 / 3628800.0, 1.0 / 39916800.0);
+  const Pd p1213 = pair(1.0 / 479001600.0, 1.0 / 6227020800.0);
+  const Pd q0 = ei::pmadd(p23, r2, p01), q1 = ei::pmadd(p67, r2, p45);
+  const Pd q2 = ei::pmadd(p1011, r2, p89);
+  const Pd w0 = ei::pmadd(q1, r4, q0), w1 = ei::pmadd(p1213, r4, q2);
+  const Pd p = ei::pmadd(w1, r8, w0);
+  // n = kd's bits − 1.5·2^52's bits (exact integer); 2^n has the biased exponent n + 1023 and
+  // is normal, as n ≥ −1021 after the clamp.
 #if defined(EIGEN_VECTORIZE_AVX2)
-  const __m256i e = _mm256_slli_epi64(
-      _mm256_sub_epi64(_mm256_castpd_si256(kd), _mm256_castpd_si256(shift)), 52);
-  return _mm256_castsi256_pd(_mm256_add_epi64(_mm256_castpd_si256(p), e));
+  const __m256i n_bits = _mm256_sub_epi64(_mm256_castpd_si256(kd), _mm256_castpd_si256(shift));
+  if constexpr (MinusOne) {
+    const __m256i biased = _mm256_add_epi64(n_bits, _mm256_set1_epi64x(1023));
+    return ei::pmadd(p, _mm256_castsi256_pd(_mm256_slli_epi64(biased, 52)), ei::pset1<Pd>(-1.0));
+  } else {
+    return _mm256_castsi256_pd(_mm256_add_epi64(_mm256_castpd_si256(p), _mm256_slli_epi64(n_bits, 52)));
+  }
 #elif defined(EIGEN_VECTORIZE_AVX)
-  return ei::pexp(x_in);  // AVX without AVX2 has no 256-bit integer add
+  return minus_one(ei::pexp(x_in));  // AVX without AVX2 has no 256-bit integer add
 #else
-  const __m128i e = _mm_slli_epi64(_mm_sub_epi64(_mm_castpd_si128(kd), _mm_castpd_si128(shift)), 52);
-  return _mm_castsi128_pd(_mm_add_epi64(_mm_castpd_si128(p), e));
+  const __m128i n_bits = _mm_sub_epi64(_mm_castpd_si128(kd), _mm_castpd_si128(shift));
+  if constexpr (MinusOne) {
+    const __m128i biased = _mm_add_epi64(n_bits, _mm_set1_epi64x(1023));
+    return ei::pmadd(p, _mm_castsi128_pd(_mm_slli_epi64(biased, 52)), ei::pset1<Pd>(-1.0));
+  } else {
+    return _mm_castsi128_pd(_mm_add_epi64(_mm_castpd_si128(p), _mm_slli_epi64(n_bits, 52)));
+  }
 #endif
 #else
-  return ei::pexp(x_in);
+  return minus_one(ei::pexp(x_in));
 #endif
 }
 
@@ -154,7 +174,11 @@ inline Pk<S> activate(const Pk<S>& v) {
   } else if constexpr (A == Activation::Relu) {
     return ei::pmax(v, zero);
   } else if constexpr (A == Activation::Elu) {
-    return ei::padd(ei::pmax(v, zero), ei::psub(exp_packet<S>(ei::pmin(v, zero)), one));
+    if constexpr (std::is_same_v<S, double>) {
+      return ei::padd(ei::pmax(v, zero), exp_double<Pk<S>, true>(ei::pmin(v, zero)));
+    } else {
+      return ei::padd(ei::pmax(v, zero), ei::psub(exp_packet<S>(ei::pmin(v, zero)), one));
+    }
   } else if constexpr (std::is_same_v<S, float>) {
     return ei::ptanh(v);
   } else {

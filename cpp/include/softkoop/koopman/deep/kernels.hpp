@@ -50,8 +50,9 @@ struct Table {
 
 /// Above this size of op(A) (m × k entries of `bytes` each) gemm packs op(A) and blocks k in
 /// slices; at or below it, and when op(A) is an untransposed matrix of whole packets
-/// (m % packet == 0), op(A) is read in place and the whole k sum of a block stays in registers.
-/// The two paths round differently (C += each slice's sum versus one sum), so code that splits
+/// (m % packet == 0), op(A) is read in place and k is sliced only when long (64-deep slices
+/// for k > 96, kernels_gemm.hpp). The slicing depends on k alone, but the two paths slice
+/// differently (256 when packed) and so round differently, so code that splits
 /// a product into row blocks (layer_kernels.hpp) keeps this decision unchanged for every block.
 inline constexpr std::size_t kGemmInPlaceBytes = 512 * 1024;
 constexpr bool gemm_reads_a_in_place(bool ta, Index m, Index k, Index packet,
