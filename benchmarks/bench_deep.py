@@ -5,7 +5,8 @@ and number of windows per epoch, measured in the same process. Prints one JSON l
 case, dtype, threads, ms_per_epoch for softkoop and torch, samples_per_s, ratio
 (torch wall time / softkoop wall time, > 1 means softkoop is faster) and cpu_ratio (the same
 with process CPU time, less sensitive to other load on a shared machine), and the 1-minute load
-average at the end of the case (the machine is shared). Median of repeats.
+average at the end of the case (the machine is shared). Median of repeats, the two engines'
+epochs alternated (_side_by_side.timed_pairs), with the min/median/max of the per-pair ratios.
 
     PYTHONPATH=python python benchmarks/bench_deep.py [--quick]
 
@@ -34,6 +35,8 @@ import torch
 
 from softkoop import _core
 from softkoop.deep import DeepKoopman
+
+from _side_by_side import timed_pairs  # noqa: E402
 
 CASES = {
     # name: (p, m, encoder, decoder, lambda1, lambda2, windows per epoch)
@@ -92,12 +95,9 @@ def bench_case(name, dtype, threads, S, repeats, epochs_per_repeat=1):
     weights = model.get_weights()
     # softkoop: each repeat trains one more epoch (fit is resume-aware: `epochs` is the total).
     net.fit(win, 1, 128, 0, 1e-4, 0.9, 0.999, 1e-8)  # warm-up (allocations)
-    sk, sk_cpu = [], []
-    for r in range(repeats):
-        t0, c0 = time.perf_counter(), time.process_time()
+
+    def softkoop_block():
         net.fit(win, net.epochs_done + epochs_per_repeat, 128, 0, 1e-4, 0.9, 0.999, 1e-8)
-        sk.append((time.perf_counter() - t0) / epochs_per_repeat)
-        sk_cpu.append((time.process_time() - c0) / epochs_per_repeat)
     # torch: the same windows, batch, dtype and thread count.
     torch.set_num_threads(threads)
     tdt = torch.float64 if dtype == "float64" else torch.float32
@@ -126,21 +126,22 @@ def bench_case(name, dtype, threads, S, repeats, epochs_per_repeat=1):
             loss.backward()
             opt.step()
 
-    torch_epoch()  # warm-up
-    tt, tt_cpu = [], []
-    for r in range(repeats):
-        t0, c0 = time.perf_counter(), time.process_time()
+    def torch_block():
         for _ in range(epochs_per_repeat):
             torch_epoch()
-        tt.append((time.perf_counter() - t0) / epochs_per_repeat)
-        tt_cpu.append((time.process_time() - c0) / epochs_per_repeat)
-    a, b = statistics.median(sk), statistics.median(tt)
-    ac, bc = statistics.median(sk_cpu), statistics.median(tt_cpu)
+
+    torch_epoch()  # warm-up
+    # Alternated blocks (torch, softkoop, torch, ...): this VM has slow phases of seconds that
+    # moved either engine's epoch by 20-50 % when all of one engine's repeats ran first.
+    (b, bc), (a, ac), pairs = timed_pairs(torch_block, softkoop_block, repeats)
+    a, ac, b, bc = (x / epochs_per_repeat for x in (a, ac, b, bc))
     return {"case": f"{name}_epoch", "dtype": dtype, "threads": threads, "n_steps": S,
             "windows_per_epoch": n, "batch_size": 128,
             "softkoop_ms": round(a * 1e3, 2), "torch_ms": round(b * 1e3, 2),
             "softkoop_samples_per_s": round(n / a), "torch_samples_per_s": round(n / b),
-            "ratio": round(b / a, 3), "softkoop_cpu_ms": round(ac * 1e3, 2),
+            "ratio": round(b / a, 3),
+            "pair_ratio_min_median_max": [round(x, 3) for x in (min(pairs), statistics.median(pairs), max(pairs))],
+            "softkoop_cpu_ms": round(ac * 1e3, 2),
             "torch_cpu_ms": round(bc * 1e3, 2), "cpu_ratio": round(bc / ac, 3), "repeats": repeats,
             "isa": _core.deep.kernel_isa(dtype),
             "load_avg_1min": round(os.getloadavg()[0], 2),
