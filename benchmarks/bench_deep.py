@@ -36,7 +36,7 @@ import torch
 from softkoop import _core
 from softkoop.deep import DeepKoopman
 
-from _side_by_side import timed_pairs  # noqa: E402
+from _side_by_side import timed_pairs
 
 CASES = {
     # name: (p, m, encoder, decoder, lambda1, lambda2, windows per epoch)

@@ -59,12 +59,12 @@ using Pk = gemm_detail::Packet<S>;
 // the same results either way). Why not Eigen's pexp: for double it spends ~28 cycles per
 // AVX-512 packet (its ldexp handles the full range in two steps), which made the ELU of the
 // hidden layers cost as much as their GEMM. Here: x = n ln2 + r with |r| ≤ ln2 / 2 (Cody–Waite
-// split of ln2), e^r by its Taylor polynomial of degree 13 (truncation < 5e−18), and 2^n put
-// into the exponent field directly by a 64-bit integer add (AVX2 / SSE2); AVX-512 below.
+// split of ln2), e^r by its Taylor polynomial of degree 13 (truncation < 5e−18), and 2^n
+// built from n's bits by 64-bit integer ops (AVX2 / SSE2); AVX-512 below.
 //
 // MinusOne = true returns e^x − 1 instead (ELU): on the SSE2 / AVX2 paths as p·2^n − 1 in one
-// FMA, 2^n built from n's bits off the critical path, instead of an exponent add then a
-// subtraction (one rounding and one dependent step fewer: 1.41 → 1.31 ns per double).
+// FMA, instead of e^x then a subtraction (one rounding and one dependent step fewer:
+// 1.41 → 1.31 ns per double).
 template <class Pd, bool MinusOne = false>
 inline Pd exp_double(const Pd& x_in) {
   namespace ei = Eigen::internal;
@@ -100,6 +100,8 @@ inline Pd exp_double(const Pd& x_in) {
   p = ei::pmadd(p, r, ei::pset1<Pd>(1.0));
   // vscalefpd multiplies by 2^⌊b⌋: b = N / 16 (exact).
   return minus_one(_mm512_scalef_pd(ei::pmul(t, p), ei::pmul(n, ei::pset1<Pd>(1.0 / 16))));
+#elif defined(EIGEN_VECTORIZE_AVX) && !defined(EIGEN_VECTORIZE_AVX2)
+  return minus_one(ei::pexp(x_in));  // AVX without AVX2 has no 256-bit integer ops
 #elif defined(EIGEN_VECTORIZE_SSE2)
   const Pd x = ei::pmin(ei::pmax(x_in, ei::pset1<Pd>(-708.0)), ei::pset1<Pd>(709.0));
   // kd = x log2(e) + 1.5·2^52 rounds x log2(e) to the nearest integer n, held in the low
@@ -126,38 +128,33 @@ inline Pd exp_double(const Pd& x_in) {
   const Pd q2 = ei::pmadd(p1011, r2, p89);
   const Pd w0 = ei::pmadd(q1, r4, q0), w1 = ei::pmadd(p1213, r4, q2);
   const Pd p = ei::pmadd(w1, r8, w0);
-  // n = kd's bits − 1.5·2^52's bits (exact integer); 2^n has the biased exponent n + 1023 and
-  // is normal, as n ≥ −1021 after the clamp.
+  // 2^n from n = kd's bits − 1.5·2^52's bits (an exact integer): biased exponent n + 1023,
+  // normal as −1021 ≤ n ≤ 1023 after the clamp, so p·2^n is exact (p ∈ [0.7, 1.42]) and equals
+  // the old exponent-field add bit for bit.
 #if defined(EIGEN_VECTORIZE_AVX2)
-  const __m256i n_bits = _mm256_sub_epi64(_mm256_castpd_si256(kd), _mm256_castpd_si256(shift));
-  if constexpr (MinusOne) {
-    const __m256i biased = _mm256_add_epi64(n_bits, _mm256_set1_epi64x(1023));
-    return ei::pmadd(p, _mm256_castsi256_pd(_mm256_slli_epi64(biased, 52)), ei::pset1<Pd>(-1.0));
-  } else {
-    return _mm256_castsi256_pd(_mm256_add_epi64(_mm256_castpd_si256(p), _mm256_slli_epi64(n_bits, 52)));
-  }
-#elif defined(EIGEN_VECTORIZE_AVX)
-  return minus_one(ei::pexp(x_in));  // AVX without AVX2 has no 256-bit integer add
+  const Pd pow2n = _mm256_castsi256_pd(_mm256_slli_epi64(
+      _mm256_add_epi64(_mm256_sub_epi64(_mm256_castpd_si256(kd), _mm256_castpd_si256(shift)),
+                       _mm256_set1_epi64x(1023)),
+      52));
 #else
-  const __m128i n_bits = _mm_sub_epi64(_mm_castpd_si128(kd), _mm_castpd_si128(shift));
-  if constexpr (MinusOne) {
-    const __m128i biased = _mm_add_epi64(n_bits, _mm_set1_epi64x(1023));
-    return ei::pmadd(p, _mm_castsi128_pd(_mm_slli_epi64(biased, 52)), ei::pset1<Pd>(-1.0));
-  } else {
-    return _mm_castsi128_pd(_mm_add_epi64(_mm_castpd_si128(p), _mm_slli_epi64(n_bits, 52)));
-  }
+  const Pd pow2n = _mm_castsi128_pd(_mm_slli_epi64(
+      _mm_add_epi64(_mm_sub_epi64(_mm_castpd_si128(kd), _mm_castpd_si128(shift)),
+                    _mm_set1_epi64x(1023)),
+      52));
 #endif
+  return MinusOne ? ei::pmadd(p, pow2n, ei::pset1<Pd>(-1.0)) : ei::pmul(p, pow2n);
 #else
   return minus_one(ei::pexp(x_in));
 #endif
 }
 
-template <class S, class Pk>
+template <class S, class Pk, bool MinusOne = false>
 inline Pk exp_packet(const Pk& x) {
   if constexpr (std::is_same_v<S, double>) {
-    return exp_double(x);
+    return exp_double<Pk, MinusOne>(x);
   } else {
-    return Eigen::internal::pexp(x);  // Eigen's float exp is fast already (~0.3 ns per value)
+    const Pk e = Eigen::internal::pexp(x);  // Eigen's float exp is fast already (~0.3 ns per value)
+    return MinusOne ? Eigen::internal::psub(e, Eigen::internal::pset1<Pk>(1.0f)) : e;
   }
 }
 
@@ -174,11 +171,7 @@ inline Pk<S> activate(const Pk<S>& v) {
   } else if constexpr (A == Activation::Relu) {
     return ei::pmax(v, zero);
   } else if constexpr (A == Activation::Elu) {
-    if constexpr (std::is_same_v<S, double>) {
-      return ei::padd(ei::pmax(v, zero), exp_double<Pk<S>, true>(ei::pmin(v, zero)));
-    } else {
-      return ei::padd(ei::pmax(v, zero), ei::psub(exp_packet<S>(ei::pmin(v, zero)), one));
-    }
+    return ei::padd(ei::pmax(v, zero), exp_packet<S, Pk<S>, true>(ei::pmin(v, zero)));
   } else if constexpr (std::is_same_v<S, float>) {
     return ei::ptanh(v);
   } else {
