@@ -259,10 +259,25 @@ def accuracy(args):
         validation = (Yval, Uval)
     else:  # as in session 2: the loss on the first 50 samples of the test set, monitoring only
         validation = (Yte[:, :51], Ute[:, :50])
-    model.fit(Yfit, Ufit, epochs=args.epochs, batch_size=args.batch_size, validation=validation,
-              callback=cb, checkpoint=args.checkpoint, checkpoint_every=5,
-              resume=args.checkpoint if args.resume else None, monitor=args.monitor,
-              patience=args.patience)
+    if args.init:  # stage 1 done before (a saved model or checkpoint of this data and split)
+        model = DeepKoopman.load(args.init, threads=args.threads)
+        if model.n_delays != d or model.config["encoder"] != enc:
+            raise SystemExit(f"--init {args.init}: n_delays/encoder differ from the arguments")
+    else:
+        model.fit(Yfit, Ufit, epochs=args.epochs, batch_size=args.batch_size, validation=validation,
+                  callback=cb, checkpoint=args.checkpoint, checkpoint_every=5,
+                  resume=args.checkpoint if args.resume else None, monitor=args.monitor,
+                  patience=args.patience)
+    stage1 = {"epochs": model.epochs_done, "best": model.best_}
+    if args.stage2_epochs:  # horizon curriculum: refine on whole trajectories (deep.py)
+        s2 = args.stage2_steps or (Ufit.shape[1] - d)
+        model.set_training_options(n_steps=s2, lr=args.stage2_lr, lr_schedule="constant")
+        e1 = model.epochs_done
+        args.eval_every, args.epochs = args.stage2_eval_every, e1 + args.stage2_epochs
+        model.fit(Yfit, Ufit, epochs=e1 + args.stage2_epochs, batch_size=args.batch_size,
+                  validation=validation, callback=cb, monitor=args.monitor, keep_weights=True)
+        stage1["stage2"] = {"n_steps": s2, "lr": args.stage2_lr, "epochs": args.stage2_epochs,
+                            "best": model.best_}
     train_s, train_cpu = time.perf_counter() - t0, time.process_time() - c0
     edmd_d = d if args.edmd_delays < 0 else args.edmd_delays
     edmd = edmd_baseline(Ytr, Utr, delays=edmd_d)
@@ -278,6 +293,7 @@ def accuracy(args):
            "T": int(Ute.shape[1]) - d, "epochs": model.epochs_done, "n_steps": args.n_steps, "n_delays": d,
            "encoder": enc, "decoder": dec, "state_inclusive": si, "warm_start": bool(args.warm_start),
            "monitor": args.monitor, "best": model.best_, "initial_validation": model.initial_validation_,
+           "stages": stage1, "init": args.init,
            "koopman_max_norm": args.koopman_max_norm, "lr": args.lr, "lr_schedule": args.lr_schedule,
            "dtype": args.dtype, "activation": args.activation, "train_seconds": round(train_s, 1),
            "train_cpu_seconds": round(train_cpu, 1), "koopman": model.koopman_norm(), "errors": tables,
@@ -327,6 +343,12 @@ def add_accuracy_args(ap):
     ap.add_argument("--checkpoint", default=None)
     ap.add_argument("--resume", action="store_true")
     ap.add_argument("--save", default=None)
+    ap.add_argument("--init", default=None, help="skip stage 1: load this saved model/checkpoint")
+    ap.add_argument("--stage2-epochs", type=int, default=0,
+                    help="then train this many epochs on whole trajectories (keep_weights)")
+    ap.add_argument("--stage2-steps", type=int, default=0, help="stage-2 n_steps (0: T - n_delays)")
+    ap.add_argument("--stage2-lr", type=float, default=1e-5)
+    ap.add_argument("--stage2-eval-every", type=int, default=25)
 
 
 def main():

@@ -58,6 +58,12 @@ is followed by the projection of K onto ``{‖K‖₂ <= r}`` (singular values c
 trainer.hpp), so ρ(K) <= ‖K‖₂ <= r and long latent rollouts stay bounded; the losses are the
 thesis ones. ``lr_schedule="cosine"`` anneals the Adam step size from ``lr`` to ``lr_min`` over
 the epochs of a ``fit`` call.
+
+Staged training: :meth:`DeepKoopman.set_training_options` changes the loss and optimiser
+settings (``n_steps``, λs, step size, …) of a trained or loaded model and keeps its weights and
+Adam state; ``fit(..., keep_weights=True)`` continues from it. A second stage with ``n_steps``
+covering whole trajectories makes the loss the long-horizon rollout error itself, at one window
+per trajectory (benchmarks/results/deep.md, "Session 9": arm 0.0051 → 0.0042 m over 300 steps).
 """
 from __future__ import annotations
 
@@ -488,12 +494,73 @@ class DeepKoopman:
             np.ascontiguousarray(np.concatenate(vs, axis=0)), [len(a) for a in vs],
             self._input_width(), self.n_inputs, self.config["n_steps"])
 
+    # Optimisation settings a built model can change between fit calls without touching its
+    # architecture or weights (set_training_options).
+    _TRAINING_OPTIONS = ("n_steps", "lambda1", "lambda2", "weight_decay", "lr", "lr_schedule",
+                         "lr_min", "koopman_max_norm", "train_linear_block")
+
+    def set_training_options(self, **options) -> "DeepKoopman":
+        """Change optimisation settings and keep everything learned, for staged training.
+
+        Accepts ``n_steps``, ``lambda1``, ``lambda2``, ``weight_decay``, ``lr``,
+        ``lr_schedule``, ``lr_min``, ``koopman_max_norm`` and (state-inclusive networks)
+        ``train_linear_block``, with the meanings of the constructor. A built network is rebuilt
+        with the same parameters, Adam moments and epoch count. The usual use is a horizon
+        curriculum: train with a short prediction loss, then refine on whole trajectories::
+
+            model.fit(Y, U, epochs=150)                    # e.g. n_steps = 50
+            model.set_training_options(n_steps=U.shape[1] - model.n_delays, lr=1e-5,
+                                       lr_schedule="constant")
+            model.fit(Y, U, epochs=model.epochs_done + 300, keep_weights=True)
+
+        Why: windows of the whole trajectory are few (one per trajectory), so such an epoch
+        is cheap, and the loss is then the long-horizon rollout error itself.
+        """
+        unknown = sorted(set(options) - set(self._TRAINING_OPTIONS))
+        if unknown:
+            raise ValueError(f"set_training_options: unknown option(s) {unknown}; expected some of "
+                             f"{list(self._TRAINING_OPTIONS)} (the architecture cannot change)")
+        cfg = dict(self.config)
+        for key, value in options.items():
+            if key == "n_steps":
+                cfg[key] = positive_int(value, key)
+            elif key in ("lambda1", "lambda2", "weight_decay", "lr_min"):
+                cfg[key] = positive_float(value, key, allow_zero=True)
+            elif key == "lr":
+                cfg[key] = positive_float(value, key)
+            elif key == "koopman_max_norm":
+                cfg[key] = 0.0 if value is None else positive_float(value, key)
+            elif key == "lr_schedule":
+                if value not in ("constant", "cosine"):
+                    raise ValueError(f"lr_schedule: expected 'constant' or 'cosine', got {value!r}")
+                cfg[key] = value
+            else:  # train_linear_block
+                if not self.state_inclusive:
+                    raise ValueError("train_linear_block: only for state_inclusive=True networks")
+                if not isinstance(value, (bool, np.bool_)):
+                    raise TypeError(f"train_linear_block: expected a bool, got {type(value).__name__}")
+                cfg[key] = bool(value)
+        if cfg["lr_min"] > cfg["lr"]:
+            raise ValueError(f"lr_min: must be <= lr = {cfg['lr']}, got {cfg['lr_min']}")
+        rebuild = self._net is not None and any(
+            cfg[k] != self.config.get(k) for k in ("n_steps", "lambda1", "lambda2", "weight_decay"))
+        self.config = cfg
+        if rebuild:  # the C++ network holds the loss settings: a new one with the same state
+            old = self._net
+            theta, (m, v, step), done = old.get_parameters(), old.get_adam(), old.epochs_done
+            self._net = _make_network(cfg, self._input_width(), self.n_inputs, self.threads,
+                                      n_decoded=self.n_outputs if self.state_inclusive else 0)
+            self._net.set_parameters(theta)
+            self._net.set_adam(m, v, step)
+            self._net.epochs_done = done
+        return self
+
     # ------------------------------------------------------------------ training
     def fit(self, Y, U, epochs: int, batch_size: int = 128, *, validation=None,
             callback: Callable[[dict], bool | None] | None = None, progress: bool = False,
             patience: int | None = None, checkpoint: str | os.PathLike | None = None,
             checkpoint_every: int = 1, resume: str | os.PathLike | bool | None = None,
-            monitor: str = "loss") -> "DeepKoopman":
+            monitor: str = "loss", keep_weights: bool = False) -> "DeepKoopman":
         """Train with minibatch Adam until ``epochs`` epochs are done in total.
 
         Parameters
@@ -520,6 +587,13 @@ class DeepKoopman:
             ``checkpoint_every`` epochs and at the end; the file is replaced atomically.
         resume : path or True, optional
             Load the state from that checkpoint (True: from ``checkpoint``) and continue.
+        keep_weights : bool
+            Continue from this model's current state (weights, scalers, Adam moments, epoch
+            count, history: after ``fit``, :meth:`load` or a checkpoint) instead of
+            re-initialising it, e.g. a second training stage after
+            :meth:`set_training_options`. ``epochs`` is still the total count. The data must
+            have the model's widths; the scalers are not refitted (they define the weights'
+            coordinates). A cosine ``lr_schedule`` anneals over this call's epochs.
         monitor : {"loss", "rollout", "rollout_linear"}
             What early stopping and the best-epoch choice look at. "loss" (default): ``val_loss``
             (or the training loss), best weights restored only with ``patience``. "rollout":
@@ -555,7 +629,16 @@ class DeepKoopman:
             raise ValueError("monitor='rollout_linear' needs state_inclusive=True (the exact "
                              "linear export)")
         ys, us = _trajectories(Y, U)
-        if resume:
+        if not isinstance(keep_weights, (bool, np.bool_)):
+            raise TypeError(f"keep_weights: expected a bool, got {type(keep_weights).__name__}")
+        if keep_weights and resume:
+            raise ValueError("keep_weights=True continues from the model in memory, resume= from "
+                             "a file: give one of them")
+        if keep_weights:
+            if self._net is None or self.y_scaler is None:
+                raise ValueError("keep_weights=True needs a trained or loaded model (call fit or "
+                                 "DeepKoopman.load first)")
+        elif resume:
             path = checkpoint if resume is True else resume
             if path is None:
                 raise ValueError("resume=True needs checkpoint= (the file to resume from)")
@@ -587,7 +670,9 @@ class DeepKoopman:
         for h in self.history_:
             if h.get(key, math.inf) < best["value"]:
                 best.update(value=h[key], epoch=h["epoch"])
-        if monitor != "loss" and not self.history_:  # the initial weights are epoch 0
+        # The initial weights are epoch 0; a continued model's current weights are the
+        # baseline the new stage has to beat (they may be an earlier stage's restored best).
+        if monitor != "loss" and (keep_weights or not self.history_):
             r0 = self._validation_rollouts(*val_traj)
             best.update(value=r0[key], epoch=net.epochs_done, theta=net.get_parameters())
             self.initial_validation_ = r0
@@ -639,8 +724,11 @@ class DeepKoopman:
                         stopped.append(report["epoch"])
                     return keep_going
 
+                # A continued stage (keep_weights) anneals over its own epochs.
+                stage0 = net.epochs_done if keep_weights else 0
                 for e in range(net.epochs_done + 1, epochs + 1):
-                    net.fit(train, e, batch_size, cfg["seed"], self._epoch_lr(e, epochs),
+                    net.fit(train, e, batch_size, cfg["seed"],
+                            self._epoch_lr(e - stage0, epochs - stage0),
                             cfg["betas"][0], cfg["betas"][1], cfg["eps"], on_epoch_scheduled,
                             None, max_norm, mask)
                     if stopped:
