@@ -222,7 +222,8 @@ def accuracy(args):
                         lr=args.lr, lr_schedule=args.lr_schedule, lr_min=args.lr_min,
                         koopman_max_norm=args.koopman_max_norm or None, dtype=args.dtype,
                         threads=args.threads, seed=0, state_inclusive=si,
-                        warm_start="edmd" if args.warm_start else None)
+                        warm_start="edmd" if args.warm_start else None,
+                        output_scaling=args.output_scaling)
     d = args.n_delays
     h0 = Yte[:, :d + 1] if d else Yte[:, 0]  # initial history; the rollout covers samples d..T
     u_past = Ute[:, :d] if d else None
@@ -274,6 +275,7 @@ def accuracy(args):
         model.set_training_options(n_steps=s2, lr=args.stage2_lr, lr_schedule="constant")
         e1 = model.epochs_done
         args.eval_every, args.epochs = args.stage2_eval_every, e1 + args.stage2_epochs
+        args.budget_s = time.perf_counter() - t0 + args.stage2_budget_s  # its own budget
         model.fit(Yfit, Ufit, epochs=e1 + args.stage2_epochs, batch_size=args.batch_size,
                   validation=validation, callback=cb, monitor=args.monitor, keep_weights=True)
         stage1["stage2"] = {"n_steps": s2, "lr": args.stage2_lr, "epochs": args.stage2_epochs,
@@ -294,6 +296,7 @@ def accuracy(args):
            "encoder": enc, "decoder": dec, "state_inclusive": si, "warm_start": bool(args.warm_start),
            "monitor": args.monitor, "best": model.best_, "initial_validation": model.initial_validation_,
            "stages": stage1, "init": args.init,
+           "output_scaling": model.config.get("output_scaling", "channel"),
            "koopman_max_norm": args.koopman_max_norm, "lr": args.lr, "lr_schedule": args.lr_schedule,
            "dtype": args.dtype, "activation": args.activation, "train_seconds": round(train_s, 1),
            "train_cpu_seconds": round(train_cpu, 1), "koopman": model.koopman_norm(), "errors": tables,
@@ -343,12 +346,14 @@ def add_accuracy_args(ap):
     ap.add_argument("--checkpoint", default=None)
     ap.add_argument("--resume", action="store_true")
     ap.add_argument("--save", default=None)
+    ap.add_argument("--output-scaling", default="channel", choices=("channel", "shared"))
     ap.add_argument("--init", default=None, help="skip stage 1: load this saved model/checkpoint")
     ap.add_argument("--stage2-epochs", type=int, default=0,
                     help="then train this many epochs on whole trajectories (keep_weights)")
     ap.add_argument("--stage2-steps", type=int, default=0, help="stage-2 n_steps (0: T - n_delays)")
     ap.add_argument("--stage2-lr", type=float, default=1e-5)
     ap.add_argument("--stage2-eval-every", type=int, default=25)
+    ap.add_argument("--stage2-budget-s", type=float, default=1e9)
 
 
 def main():

@@ -207,6 +207,15 @@ class EncoderLift:
         self.__dict__.update(state)
 
 
+def _shared_half_range(scaler: AffineScaler) -> AffineScaler:
+    """The same centres, one half-range (the largest) for every non-constant channel."""
+    const = np.asarray(scaler.constant, dtype=bool)
+    if const.all():
+        return scaler
+    half = np.where(const, scaler.half_range, scaler.half_range[~const].max())
+    return AffineScaler(scaler.centre.copy(), half, const.copy())
+
+
 def _make_network(config: dict, p: int, m: int, threads: int, n_decoded: int = 0):
     suffix, _ = _DTYPES[config["dtype"]]
     cls = getattr(_core.deep, "Network" + suffix)
@@ -263,6 +272,13 @@ class DeepKoopman:
         Default output map of :meth:`to_linear_model` (module docstring; "lstsq" as before,
         "state" the state-inclusive lift with an exact selection C). Ignored by a
         state-inclusive network, whose export is exact.
+    output_scaling : {"channel", "shared"}
+        How outputs are scaled for the network. "channel" (default): each channel's data range
+        to [-1, 1]. "shared": per-channel centres and one half-range (the largest) for all
+        non-constant channels, so the losses weight every channel's error in physical units
+        alike — what a rollout RMSE in metres measures. Per-channel scaling weights a channel by
+        1/half-range²: on the arm the tracking point next to the base (half-range 0.012 m)
+        counts ~4600× the tip (0.82 m).
     state_inclusive : bool
         Network with ``z = [ζ; φ(ζ)]``, a Koopman bias and the decoder ``ŷ = z[:p] + r(φ)``
         (module docstring); ``decoder`` may then be None (no residual MLP r). False (default):
@@ -293,7 +309,7 @@ class DeepKoopman:
                  koopman_max_norm: float | None = None, lr_schedule: str = "constant",
                  lr_min: float = 0.0, output_map: str = "lstsq", state_inclusive: bool = False,
                  warm_start: str | None = None, fixed_delay_rows: bool = True,
-                 train_linear_block: bool = False):
+                 train_linear_block: bool = False, output_scaling: str = "channel"):
         if not isinstance(state_inclusive, (bool, np.bool_)):
             raise TypeError(f"state_inclusive: expected a bool, got {type(state_inclusive).__name__}")
         if warm_start not in (None, "edmd"):
@@ -322,6 +338,8 @@ class DeepKoopman:
             raise ValueError(f"lr_schedule: expected 'constant' or 'cosine', got {lr_schedule!r}")
         if output_map not in ("lstsq", "state"):
             raise ValueError(f"output_map: expected 'lstsq' or 'state', got {output_map!r}")
+        if output_scaling not in ("channel", "shared"):
+            raise ValueError(f"output_scaling: expected 'channel' or 'shared', got {output_scaling!r}")
         max_norm = 0.0 if koopman_max_norm is None else positive_float(koopman_max_norm, "koopman_max_norm")
         b1, b2 = (float(b) for b in betas)
         if not (0.0 <= b1 < 1.0 and 0.0 <= b2 < 1.0):
@@ -343,6 +361,8 @@ class DeepKoopman:
             self.config["warm_start"] = warm_start
             self.config["fixed_delay_rows"] = bool(fixed_delay_rows)
             self.config["train_linear_block"] = bool(train_linear_block)
+        if output_scaling != "channel":  # only then, so files of earlier models are unchanged
+            self.config["output_scaling"] = output_scaling
         if self.config["lr_min"] > self.config["lr"]:
             raise ValueError(f"lr_min: must be <= lr = {lr}, got {lr_min}")
         self.threads = int(threads)
@@ -645,6 +665,8 @@ class DeepKoopman:
             self._load_state(path)
         else:
             self.y_scaler = AffineScaler.fit(np.concatenate(ys, axis=0), "Y")
+            if self.config.get("output_scaling", "channel") == "shared":
+                self.y_scaler = _shared_half_range(self.y_scaler)
             u_all = np.concatenate(us, axis=0)
             self.u_scaler = AffineScaler.fit(u_all, "U") if u_all.shape[1] else AffineScaler.identity(0)
             self._net = None
@@ -785,20 +807,28 @@ class DeepKoopman:
             warnings.simplefilter("ignore")  # conditioning notes of EDMD are not ours to raise
             edmd = EDMD(delays=d, degree=1).fit(list(ys), U_pad)
         lm = edmd.model_
+        # EDMD scales each channel on its own; with output_scaling="shared" the network's
+        # half-ranges differ, and ζ_net = R ζ_edmd channel-wise (same centres), so EDMD's model
+        # in the network's coordinates is R A R⁻¹, R c, R B: the same rollouts.
+        expect = edmd.y_scaler_
+        if self.config.get("output_scaling", "channel") == "shared":
+            expect = _shared_half_range(expect)
         same = (np.array_equal(edmd.y_scaler_.centre, self.y_scaler.centre)
-                and np.array_equal(edmd.y_scaler_.half_range, self.y_scaler.half_range)
+                and np.array_equal(expect.half_range, self.y_scaler.half_range)
                 and np.array_equal(edmd.u_scaler_.centre, self.u_scaler.centre)
                 and np.array_equal(edmd.u_scaler_.half_range, self.u_scaler.half_range))
         if not same or lm.A.shape != (P + 1, P + 1):
             raise RuntimeError("warm_start='edmd': EDMD's scaling or dictionary [ζ; 1] does not "
                                "match the network input (internal error)")
+        R = np.concatenate([np.tile(edmd.y_scaler_.half_range / self.y_scaler.half_range, d + 1),
+                            np.ones(self.n_inputs * d)])
         w = self.get_weights()
         K = np.zeros_like(w["K"])
-        K[:P, :P] = lm.A[:P, :P]
+        K[:P, :P] = R[:, None] * lm.A[:P, :P] / R[None, :]
         c = np.zeros_like(w["koopman.bias"])
-        c[:P] = lm.A[:P, P]
+        c[:P] = R * lm.A[:P, P]
         B = np.zeros_like(w["B"])
-        B[:P] = lm.B[:P]
+        B[:P] = R[:, None] * lm.B[:P]
         w["K"], w["koopman.bias"], w["B"] = K, c, B
         shift_exact = True
         if self._fixed_rows():  # EDMD's structured fit has the exact shift there too: check
