@@ -207,6 +207,17 @@ class EncoderLift:
         self.__dict__.update(state)
 
 
+def _check_lr_schedule(schedule):
+    if schedule not in ("constant", "cosine"):
+        raise ValueError(f"lr_schedule: expected 'constant' or 'cosine', got {schedule!r}")
+    return schedule
+
+
+def _check_lr_range(config: dict) -> None:
+    if config["lr_min"] > config["lr"]:
+        raise ValueError(f"lr_min: must be <= lr = {config['lr']}, got {config['lr_min']}")
+
+
 def _shared_half_range(scaler: AffineScaler) -> AffineScaler:
     """The same centres, one half-range (the largest) for every non-constant channel."""
     const = np.asarray(scaler.constant, dtype=bool)
@@ -334,8 +345,7 @@ class DeepKoopman:
             raise TypeError(f"threads: expected an integer, got {type(threads).__name__}")
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
             raise ValueError(f"seed: expected a non-negative integer, got {seed!r}")
-        if lr_schedule not in ("constant", "cosine"):
-            raise ValueError(f"lr_schedule: expected 'constant' or 'cosine', got {lr_schedule!r}")
+        _check_lr_schedule(lr_schedule)
         if output_map not in ("lstsq", "state"):
             raise ValueError(f"output_map: expected 'lstsq' or 'state', got {output_map!r}")
         if output_scaling not in ("channel", "shared"):
@@ -363,8 +373,7 @@ class DeepKoopman:
             self.config["train_linear_block"] = bool(train_linear_block)
         if output_scaling != "channel":  # only then, so files of earlier models are unchanged
             self.config["output_scaling"] = output_scaling
-        if self.config["lr_min"] > self.config["lr"]:
-            raise ValueError(f"lr_min: must be <= lr = {lr}, got {lr_min}")
+        _check_lr_range(self.config)
         self.threads = int(threads)
         self._net = None
         self.y_scaler: AffineScaler | None = None
@@ -386,8 +395,7 @@ class DeepKoopman:
         p = positive_int(n_outputs, "n_outputs")
         m = positive_int(n_inputs, "n_inputs", minimum=0)
         self.n_outputs, self.n_inputs = p, m
-        self._net = _make_network(self.config, self._input_width(), m, self.threads,
-                                  n_decoded=p if self.state_inclusive else 0)
+        self._net = self._new_network()
         if self._fixed_rows():
             self._set_delay_shift()
         if self.y_scaler is None:
@@ -395,6 +403,11 @@ class DeepKoopman:
         if self.u_scaler is None:
             self.u_scaler = AffineScaler.identity(m)
         return self
+
+    def _new_network(self):
+        """A C++ network for this model's config and widths (fresh parameters)."""
+        return _make_network(self.config, self._input_width(), self.n_inputs, self.threads,
+                             n_decoded=self.n_outputs if self.state_inclusive else 0)
 
     def _require_built(self):
         if self._net is None:
@@ -408,6 +421,10 @@ class DeepKoopman:
     @property
     def n_delays(self) -> int:
         return int(self.config.get("n_delays", 0))
+
+    @property
+    def shared_output_scale(self) -> bool:
+        return self.config.get("output_scaling", "channel") == "shared"
 
     @property
     def state_inclusive(self) -> bool:
@@ -551,25 +568,21 @@ class DeepKoopman:
             elif key == "koopman_max_norm":
                 cfg[key] = 0.0 if value is None else positive_float(value, key)
             elif key == "lr_schedule":
-                if value not in ("constant", "cosine"):
-                    raise ValueError(f"lr_schedule: expected 'constant' or 'cosine', got {value!r}")
-                cfg[key] = value
+                cfg[key] = _check_lr_schedule(value)
             else:  # train_linear_block
                 if not self.state_inclusive:
                     raise ValueError("train_linear_block: only for state_inclusive=True networks")
                 if not isinstance(value, (bool, np.bool_)):
                     raise TypeError(f"train_linear_block: expected a bool, got {type(value).__name__}")
                 cfg[key] = bool(value)
-        if cfg["lr_min"] > cfg["lr"]:
-            raise ValueError(f"lr_min: must be <= lr = {cfg['lr']}, got {cfg['lr_min']}")
+        _check_lr_range(cfg)
         rebuild = self._net is not None and any(
             cfg[k] != self.config.get(k) for k in ("n_steps", "lambda1", "lambda2", "weight_decay"))
         self.config = cfg
         if rebuild:  # the C++ network holds the loss settings: a new one with the same state
             old = self._net
             theta, (m, v, step), done = old.get_parameters(), old.get_adam(), old.epochs_done
-            self._net = _make_network(cfg, self._input_width(), self.n_inputs, self.threads,
-                                      n_decoded=self.n_outputs if self.state_inclusive else 0)
+            self._net = self._new_network()
             self._net.set_parameters(theta)
             self._net.set_adam(m, v, step)
             self._net.epochs_done = done
@@ -665,7 +678,7 @@ class DeepKoopman:
             self._load_state(path)
         else:
             self.y_scaler = AffineScaler.fit(np.concatenate(ys, axis=0), "Y")
-            if self.config.get("output_scaling", "channel") == "shared":
+            if self.shared_output_scale:
                 self.y_scaler = _shared_half_range(self.y_scaler)
             u_all = np.concatenate(us, axis=0)
             self.u_scaler = AffineScaler.fit(u_all, "U") if u_all.shape[1] else AffineScaler.identity(0)
@@ -810,9 +823,7 @@ class DeepKoopman:
         # EDMD scales each channel on its own; with output_scaling="shared" the network's
         # half-ranges differ, and ζ_net = R ζ_edmd channel-wise (same centres), so EDMD's model
         # in the network's coordinates is R A R⁻¹, R c, R B: the same rollouts.
-        expect = edmd.y_scaler_
-        if self.config.get("output_scaling", "channel") == "shared":
-            expect = _shared_half_range(expect)
+        expect = _shared_half_range(edmd.y_scaler_) if self.shared_output_scale else edmd.y_scaler_
         same = (np.array_equal(edmd.y_scaler_.centre, self.y_scaler.centre)
                 and np.array_equal(expect.half_range, self.y_scaler.half_range)
                 and np.array_equal(edmd.u_scaler_.centre, self.u_scaler.centre)
