@@ -272,14 +272,17 @@ def accuracy(args):
     stage1 = {"epochs": model.epochs_done, "best": model.best_}
     if args.stage2_epochs:  # horizon curriculum: refine on whole trajectories (deep.py)
         s2 = args.stage2_steps or (Ufit.shape[1] - d)
-        model.set_training_options(n_steps=s2, lr=args.stage2_lr, lr_schedule="constant")
+        model.set_training_options(n_steps=s2, lr=args.stage2_lr, lr_schedule=args.stage2_lr_schedule,
+                                   lr_min=args.stage2_lr_min)
         e1 = model.epochs_done
         args.eval_every, args.epochs = args.stage2_eval_every, e1 + args.stage2_epochs
         args.budget_s = time.perf_counter() - t0 + args.stage2_budget_s  # its own budget
-        model.fit(Yfit, Ufit, epochs=e1 + args.stage2_epochs, batch_size=args.batch_size,
+        b2 = args.stage2_batch_size or args.batch_size
+        model.fit(Yfit, Ufit, epochs=e1 + args.stage2_epochs, batch_size=b2,
                   validation=validation, callback=cb, monitor=args.monitor, keep_weights=True)
-        stage1["stage2"] = {"n_steps": s2, "lr": args.stage2_lr, "epochs": args.stage2_epochs,
-                            "best": model.best_}
+        stage1["stage2"] = {"n_steps": s2, "lr": args.stage2_lr, "lr_schedule": args.stage2_lr_schedule,
+                            "lr_min": args.stage2_lr_min, "batch_size": b2, "epochs": args.stage2_epochs,
+                            "epochs_done": model.epochs_done - e1, "best": model.best_}
     train_s, train_cpu = time.perf_counter() - t0, time.process_time() - c0
     edmd_d = d if args.edmd_delays < 0 else args.edmd_delays
     edmd = edmd_baseline(Ytr, Utr, delays=edmd_d)
@@ -354,6 +357,9 @@ def add_accuracy_args(ap):
     ap.add_argument("--stage2-lr", type=float, default=1e-5)
     ap.add_argument("--stage2-eval-every", type=int, default=25)
     ap.add_argument("--stage2-budget-s", type=float, default=1e9)
+    ap.add_argument("--stage2-batch-size", type=int, default=0, help="stage-2 batch (0: --batch-size)")
+    ap.add_argument("--stage2-lr-schedule", default="constant", help="stage-2 step-size schedule")
+    ap.add_argument("--stage2-lr-min", type=float, default=0.0)
 
 
 def main():

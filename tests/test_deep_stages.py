@@ -121,3 +121,30 @@ def test_bad_options_and_calls():
     with pytest.raises(ValueError, match="train_linear_block"):
         DeepKoopman([6, 4], [4, 6]).set_training_options(train_linear_block=True)
     assert model.config["n_steps"] == 3 and model.epochs_done == 1  # failed calls change nothing
+
+
+def test_best_epoch_restore_brings_back_that_epochs_adam_state():
+    # At this step size the held-out rollout RMSE is best at epoch 5 of 8 (measured), so the
+    # restore happens and the state after fit must be epoch 5's, moments included.
+    Y, U = duffing(8, 40, 2)
+    model = DeepKoopman([8, 6], [6, 8], **dict(KW, n_steps=3, lr=3e-5))
+    snaps = {}
+
+    def cb(entry):
+        m, v, step = model._net.get_adam()
+        snaps[entry["epoch"]] = (np.array(model._net.get_parameters()), np.array(m), np.array(v), int(step))
+
+    model.fit(Y[:6], U[:6], epochs=8, validation=(Y[6:], U[6:]), monitor="rollout", callback=cb)
+    best = model.best_["epoch"]
+    assert 0 < best < 8, "the case no longer restores an earlier epoch: choose another step size"
+    theta, m, v, step = snaps[best]
+    m_now, v_now, step_now = model._net.get_adam()
+    assert np.array_equal(model._net.get_parameters(), theta)
+    assert np.array_equal(m_now, m) and np.array_equal(v_now, v) and step_now == step
+    assert step_now < snaps[8][3] and model.epochs_done == 8
+    # A continued stage starts from that state: it equals a run stopped at the best epoch.
+    ref = DeepKoopman([8, 6], [6, 8], **dict(KW, n_steps=3, lr=3e-5))
+    ref.fit(Y[:6], U[:6], epochs=best, validation=(Y[6:], U[6:]), monitor="rollout")
+    assert ref.best_["epoch"] == best
+    for a, b in zip(ref._net.get_adam(), model._net.get_adam()):
+        assert np.array_equal(np.asarray(a), np.asarray(b))

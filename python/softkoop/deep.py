@@ -636,7 +636,9 @@ class DeepKoopman:
             (state-inclusive networks; ``val_rollout_rmse_linear``). With a rollout monitor
             the weights of the best epoch — the initial (e.g. warm-started) weights count as
             epoch 0 — are always restored at the end (``best_`` says which); ``patience``
-            stops after that many epochs without improvement. Needs ``validation``.
+            stops after that many epochs without improvement. Needs ``validation``. A
+            restore brings back that epoch's Adam moments and step count with its weights;
+            ``epochs_done`` and ``history_`` still count every epoch trained.
 
         Raises
         ------
@@ -701,7 +703,10 @@ class DeepKoopman:
         rollout_key = {"rollout": "val_rollout_rmse", "rollout_linear": "val_rollout_rmse_linear"}
         key = rollout_key.get(monitor, "val_loss" if val is not None else "loss")
         restore_best = patience is not None or monitor != "loss"
-        best = {"value": math.inf, "theta": None, "epoch": 0}
+        # The best epoch's optimiser state is kept with its weights: a restored model is then
+        # that epoch's whole state, and a later stage (keep_weights) continues from its Adam
+        # moments, not from those of the discarded epochs after it.
+        best = {"value": math.inf, "theta": None, "adam": None, "epoch": 0}
         for h in self.history_:
             if h.get(key, math.inf) < best["value"]:
                 best.update(value=h[key], epoch=h["epoch"])
@@ -709,7 +714,7 @@ class DeepKoopman:
         # baseline the new stage has to beat (they may be an earlier stage's restored best).
         if monitor != "loss" and (keep_weights or not self.history_):
             r0 = self._validation_rollouts(*val_traj)
-            best.update(value=r0[key], epoch=net.epochs_done, theta=net.get_parameters())
+            best.update(value=r0[key], epoch=net.epochs_done, theta=net.get_parameters(), adam=net.get_adam())
             self.initial_validation_ = r0
         bar = None
         if progress:
@@ -732,7 +737,7 @@ class DeepKoopman:
             if entry[key] < best["value"]:
                 best.update(value=entry[key], epoch=entry["epoch"])
                 if restore_best:
-                    best["theta"] = net.get_parameters()
+                    best["theta"], best["adam"] = net.get_parameters(), net.get_adam()
             elif patience is not None and entry["epoch"] - best["epoch"] >= patience:
                 keep_going = False
             if checkpoint is not None and entry["epoch"] % checkpoint_every == 0:
@@ -773,6 +778,7 @@ class DeepKoopman:
                 bar.close()
         if restore_best and best["theta"] is not None and best["epoch"] != net.epochs_done:
             net.set_parameters(best["theta"])
+            net.set_adam(*best["adam"])
         if monitor != "loss":
             self.best_ = {"epoch": int(best["epoch"]), key: float(best["value"])}
         if not self.state_inclusive:  # a state-inclusive network's export needs no refit
