@@ -541,3 +541,27 @@ def test_deep_driven_rounds_add_runs_of_the_deep_controller(tmp_path, monkeypatc
     p = np.asarray(noisy[0][1].C).shape[0]
     np.testing.assert_array_equal(np.asarray(noisy[0][1].C)[:, :p], np.eye(p))
     assert np.isfinite(res.metrics["deep"]["shape_control"]["C"]["worst_rmse_m"])
+
+
+@pytest.mark.skipif(not HAVE_DEEP, reason="needs DeepKoopman")
+def test_deep_stage2_config_is_checked_before_running():
+    for stage2, fragment in (({"lr": 1e-4}, r"deep\.stage2\.epochs.*positive integer"),
+                             ({"epochs": 0}, r"deep\.stage2\.epochs"),
+                             ({"epochs": 2, "n_steps": 2.5}, r"deep\.stage2\.n_steps"),
+                             ({"epochs": 2, "lr_shedule": "cosine"}, r"deep\.stage2\.lr_shedule.*allowed:.*lr_schedule")):
+        with pytest.raises(ConfigError, match=fragment):
+            pipeline.resolve_config(toy_config(models=["deep"], deep={"stage2": stage2}))
+
+
+@pytest.mark.skipif(not HAVE_DEEP, reason="needs DeepKoopman")
+def test_deep_stage2_continues_training_on_whole_trajectories(tmp_path, monkeypatch):
+    monkeypatch.syspath_prepend(str(TESTS))
+    standins = importlib.import_module("_standins")
+    monkeypatch.setattr(pipeline, "_make_mpc", lambda lm, cfg, w, r=None, bounds=None: standins.CondensedLstsqMPC(
+        lm, horizon=cfg["mpc"]["horizon"], Q=np.diag(w), R=(cfg["mpc"]["r"] if r is None else r) * np.eye(lm.n_inputs),
+        u_min=np.full(lm.n_inputs, -1.0), u_max=np.full(lm.n_inputs, 1.0)))
+    cfg = toy_config(models=["deep"], run={"tasks": ["tip"]},
+                     deep={"options": {"n_delays": 1, "n_steps": 4}, "stage2": {"epochs": 2, "lr": 1e-4}})
+    m = pipeline.run(cfg, tmp_path / "run", progress=False).metrics
+    assert m["deep"]["training"]["epochs"] == 3 + 2
+    assert m["deep"]["training"]["stage2_n_steps"] == 80 - 1  # n_steps inputs, one delay

@@ -66,6 +66,9 @@ PIPELINE_SCHEMA: dict = {
         "epochs": Field(int, 20, minimum=1, doc="training epochs"),
         "batch_size": Field(int, 128, minimum=1, doc="windows per minibatch"),
         "options": Field(dict, {}, doc="other keyword arguments of softkoop.DeepKoopman (lambda1, lr, ...)"),
+        "stage2": Field(dict, {}, doc="a second training stage from the first one's weights and Adam state: "
+                                      "epochs (required), n_steps (default: whole trajectories), batch_size, "
+                                      "and DeepKoopman.set_training_options keys (lr, lr_schedule, lambda1, ...)"),
     },
     "references": {
         "letters_base_fraction": Field(float, 0.2, minimum=0.0, maximum=0.9, doc="vertical base segment of the letters"),
@@ -246,6 +249,27 @@ def check_models_and_figures(cfg: dict) -> None:
     _check_kwargs("edmd", cfg["edmd"], "softkoop.edmd", "EDMD", required="edmd" in cfg["run"]["models"])
     _check_kwargs("deep.options", cfg["deep"]["options"], "softkoop.deep", "DeepKoopman",
                   reserved=("encoder", "decoder", "threads", "seed"), required="deep" in cfg["run"]["models"])
+    _check_stage2(cfg["deep"]["stage2"])
+
+
+def _check_stage2(stage2: Mapping) -> None:
+    """[deep.stage2]: epochs > 0, n_steps a positive int, batch_size a positive int, the rest
+    keys that DeepKoopman.set_training_options takes (its own checks run on the values)."""
+    if not stage2:
+        return
+    for key in ("epochs", "n_steps", "batch_size"):
+        v = stage2.get(key)
+        if (v is None and key == "epochs") or (v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < 1)):
+            raise ConfigError(f"config key 'deep.stage2.{key}': expected a positive integer, got {v!r}")
+    try:
+        from softkoop.deep import DeepKoopman
+    except ImportError:
+        return
+    allowed = set(DeepKoopman._TRAINING_OPTIONS) - {"n_steps"}
+    for k in stage2:
+        if k not in allowed | {"epochs", "n_steps", "batch_size"}:
+            raise ConfigError(f"config key 'deep.stage2.{k}' is unknown; allowed: epochs, n_steps, batch_size, "
+                              + ", ".join(sorted(allowed)))
 
 
 def _check_kwargs(key: str, kwargs: Mapping, module: str, cls: str, *, reserved=(), required: bool) -> None:
@@ -890,10 +914,19 @@ class _Run:
                                   **d["options"])
                 net.fit(train.y, train.u, d["epochs"], d["batch_size"], validation=(val.y, val.u),
                         progress=self.progress)
+                stage2 = dict(d["stage2"])
+                if stage2:  # a horizon curriculum: then whole trajectories (deep.py "Staged training")
+                    epochs2, batch2 = stage2.pop("epochs"), stage2.pop("batch_size", d["batch_size"])
+                    n_min = min(len(u) for u in train.u)
+                    stage2["n_steps"] = stage2.get("n_steps", n_min - net.n_delays)
+                    net.set_training_options(**stage2)
+                    net.fit(train.y, train.u, net.epochs_done + epochs2, batch2, validation=(val.y, val.u),
+                            progress=self.progress, keep_weights=True)
                 lms["deep"] = net.to_linear_model()
                 last = net.history_[-1] if net.history_ else {}
                 self.metrics.setdefault("deep", {})["training"] = {
-                    "epochs": net.epochs_done, "final_loss": last.get("loss"), "final_val_loss": last.get("val_loss")}
+                    "epochs": net.epochs_done, "final_loss": last.get("loss"), "final_val_loss": last.get("val_loss"),
+                    "stage2_n_steps": stage2.get("n_steps")}
         with self.st.timed("validation"):
             val_err = {}
             for name, lm in lms.items():
