@@ -47,6 +47,17 @@ def toy_config(**over):
     return cfg
 
 
+def use_stand_in_mpc(monkeypatch):
+    """Replace the pipeline's MPC by the least-squares stand-in (tests/_standins.py), so the
+    job runs whatever controller is built; returns the stand-ins module."""
+    monkeypatch.syspath_prepend(str(TESTS))
+    standins = importlib.import_module("_standins")
+    monkeypatch.setattr(pipeline, "_make_mpc", lambda lm, cfg, w, r=None, bounds=None: standins.CondensedLstsqMPC(
+        lm, horizon=cfg["mpc"]["horizon"], Q=np.diag(w), R=(cfg["mpc"]["r"] if r is None else r) * np.eye(lm.n_inputs),
+        u_min=np.full(lm.n_inputs, -1.0), u_max=np.full(lm.n_inputs, 1.0)))
+    return standins
+
+
 def test_embedded_default_config_is_the_repository_one():
     embedded = pipeline.default_config_path()
     assert embedded.is_file()
@@ -251,11 +262,7 @@ def test_pipeline_end_to_end_on_the_stand_in_arm(tmp_path, monkeypatch):
 def test_pipeline_wiring_with_stand_in_controller(tmp_path, monkeypatch):
     """The whole job on the stand-in arm with the deep model and a least-squares MPC stand-in,
     so the wiring (stages, metrics keys, figures, report) is tested whatever is built."""
-    monkeypatch.syspath_prepend(str(TESTS))
-    standins = importlib.import_module("_standins")
-    monkeypatch.setattr(pipeline, "_make_mpc", lambda lm, cfg, w, r=None, bounds=None: standins.CondensedLstsqMPC(
-        lm, horizon=cfg["mpc"]["horizon"], Q=np.diag(w), R=(cfg["mpc"]["r"] if r is None else r) * np.eye(lm.n_inputs),
-        u_min=np.full(lm.n_inputs, -1.0), u_max=np.full(lm.n_inputs, 1.0)))
+    standins = use_stand_in_mpc(monkeypatch)
     out = tmp_path / "run"
     res = pipeline.run(toy_config(models=["deep"], run={"tasks": ["tip", "C", "S", "U"]}), out, progress=False)
     m = json.loads((out / "metrics.json").read_text())
@@ -555,11 +562,7 @@ def test_deep_stage2_config_is_checked_before_running():
 
 @pytest.mark.skipif(not HAVE_DEEP, reason="needs DeepKoopman")
 def test_deep_stage2_continues_training_on_whole_trajectories(tmp_path, monkeypatch):
-    monkeypatch.syspath_prepend(str(TESTS))
-    standins = importlib.import_module("_standins")
-    monkeypatch.setattr(pipeline, "_make_mpc", lambda lm, cfg, w, r=None, bounds=None: standins.CondensedLstsqMPC(
-        lm, horizon=cfg["mpc"]["horizon"], Q=np.diag(w), R=(cfg["mpc"]["r"] if r is None else r) * np.eye(lm.n_inputs),
-        u_min=np.full(lm.n_inputs, -1.0), u_max=np.full(lm.n_inputs, 1.0)))
+    standins = use_stand_in_mpc(monkeypatch)
     cfg = toy_config(models=["deep"], run={"tasks": ["tip"]},
                      deep={"options": {"n_delays": 1, "n_steps": 4}, "stage2": {"epochs": 2, "lr": 1e-4}})
     m = pipeline.run(cfg, tmp_path / "run", progress=False).metrics

@@ -34,6 +34,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from softkoop._validation import positive_int
 from softkoop.config import REQUIRED, ConfigError, Field, load_toml, merge, resolve
 
 __all__ = [
@@ -253,23 +254,26 @@ def check_models_and_figures(cfg: dict) -> None:
 
 
 def _check_stage2(stage2: Mapping) -> None:
-    """[deep.stage2]: epochs > 0, n_steps a positive int, batch_size a positive int, the rest
-    keys that DeepKoopman.set_training_options takes (its own checks run on the values)."""
+    """[deep.stage2]: epochs (required), n_steps and batch_size positive integers, the rest keys
+    that DeepKoopman.set_training_options takes (its own checks run on the values)."""
     if not stage2:
         return
-    for key in ("epochs", "n_steps", "batch_size"):
-        v = stage2.get(key)
-        if (v is None and key == "epochs") or (v is not None and (isinstance(v, bool) or not isinstance(v, int) or v < 1)):
-            raise ConfigError(f"config key 'deep.stage2.{key}': expected a positive integer, got {v!r}")
+    counts = ("epochs", "n_steps", "batch_size")
+    for key in counts:
+        if key in stage2 or key == "epochs":
+            try:
+                positive_int(stage2.get(key), key)
+            except (TypeError, ValueError):
+                raise ConfigError(f"config key 'deep.stage2.{key}': expected a positive integer, "
+                                  f"got {stage2.get(key)!r}") from None
     try:
         from softkoop.deep import DeepKoopman
     except ImportError:
         return
-    allowed = set(DeepKoopman._TRAINING_OPTIONS) - {"n_steps"}
+    allowed = sorted(set(DeepKoopman._TRAINING_OPTIONS) - set(counts))
     for k in stage2:
-        if k not in allowed | {"epochs", "n_steps", "batch_size"}:
-            raise ConfigError(f"config key 'deep.stage2.{k}' is unknown; allowed: epochs, n_steps, batch_size, "
-                              + ", ".join(sorted(allowed)))
+        if k not in counts and k not in allowed:
+            raise ConfigError(f"config key 'deep.stage2.{k}' is unknown; allowed: {', '.join(counts + tuple(allowed))}")
 
 
 def _check_kwargs(key: str, kwargs: Mapping, module: str, cls: str, *, reserved=(), required: bool) -> None:
