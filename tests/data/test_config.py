@@ -106,5 +106,20 @@ def test_shipped_configs_spell_out_their_preset(name, preset):
     assert cfg == resolve_dataset_config(PRESETS[preset])
 
 
+# Configs that are a preset with documented changes: name -> (preset, the changes).
+VARIANTS = {"data_deep_accuracy.toml": ("thesis-deep", {"system": {"overrides": {"torque_scale": 40.0}},
+                                                        "schedule": {"amplitude": 0.3}})}
+
+
+@pytest.mark.parametrize("name", sorted(VARIANTS))
+def test_shipped_variant_configs_are_their_preset_with_only_the_documented_changes(name):
+    preset, changes = VARIANTS[name]
+    expected = {section: dict(values) for section, values in PRESETS[preset].items()}
+    for section, values in changes.items():
+        expected[section].update(values)
+    assert resolve_dataset_config(REPO / "configs" / name) == resolve_dataset_config(expected)
+    assert resolve_dataset_config(REPO / "configs" / name) != resolve_dataset_config(PRESETS[preset])
+
+
 def test_every_shipped_data_config_is_checked():
-    assert sorted(p.name for p in (REPO / "configs").glob("data_*.toml")) == sorted(SHIPPED)
+    assert sorted(p.name for p in (REPO / "configs").glob("data_*.toml")) == sorted({**SHIPPED, **VARIANTS})
