@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from softkoop.config import ConfigError, Field, config_hash, load_toml, resolve
+from softkoop.config import ConfigError, Field, config_hash, load_toml, merge, resolve
 from softkoop.data import PRESETS, resolve_dataset_config
 
 REPO = Path(__file__).resolve().parents[2]
@@ -114,11 +114,9 @@ VARIANTS = {"data_deep_accuracy.toml": ("thesis-deep", {"system": {"overrides": 
 @pytest.mark.parametrize("name", sorted(VARIANTS))
 def test_shipped_variant_configs_are_their_preset_with_only_the_documented_changes(name):
     preset, changes = VARIANTS[name]
-    expected = {section: dict(values) for section, values in PRESETS[preset].items()}
-    for section, values in changes.items():
-        expected[section].update(values)
-    assert resolve_dataset_config(REPO / "configs" / name) == resolve_dataset_config(expected)
-    assert resolve_dataset_config(REPO / "configs" / name) != resolve_dataset_config(PRESETS[preset])
+    cfg = resolve_dataset_config(REPO / "configs" / name)
+    assert cfg == resolve_dataset_config(merge(PRESETS[preset], changes))
+    assert cfg != resolve_dataset_config(PRESETS[preset])
 
 
 def test_every_shipped_data_config_is_checked():
