@@ -33,15 +33,6 @@ import numpy as np
 from softkoop.deep import DeepKoopman
 
 
-def stacked_states(Y, U, d):
-    """ζ_k = [y_k, …, y_{k-d}, u_{k-1}, …, u_{k-d}] for k = d..T of one physical trajectory
-    (the state-inclusive network's input), and the inputs u_k aligned with it."""
-    T1 = Y.shape[0] - d
-    blocks = [Y[d - j:d - j + T1] for j in range(d + 1)]
-    blocks += [U[d - 1 - j:U.shape[0] - j] for j in range(d)]
-    return np.concatenate(blocks, axis=1), U[d:]
-
-
 def widen(old: DeepKoopman, Yfit, Ufit, n_new: int, scale: float, seed: int = 12) -> DeepKoopman:
     """The widened copy of ``old`` (module docstring), its new rows of K, B, c fitted on the
     physical trajectories (Yfit, Ufit); ``widen_info_`` holds the fit's figures."""
@@ -81,10 +72,9 @@ def widen(old: DeepKoopman, Yfit, Ufit, n_new: int, scale: float, seed: int = 12
     c[:N0] = wo["koopman.bias"]
     w["K"], w["B"], w["koopman.bias"] = K, B, c
     new.set_weights(w)  # new rows of K, B, c still zero: fit them on the new features
-    d = new.n_delays
     Z, Znext, Us = [], [], []
-    for y, u in zip(Yfit, Ufit):
-        x, v = stacked_states(y, u, d)
+    # ζ_k stacked as the network's own input (physical units; encode scales them), u_k aligned.
+    for x, v in zip(*new._stack(list(Yfit), list(Ufit))):
         z = new.encode(x)
         Z.append(z[:-1])
         Znext.append(z[1:, N0:])

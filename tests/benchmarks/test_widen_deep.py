@@ -1,6 +1,5 @@
 """benchmarks/widen_deep.py: widening the latent features of a trained state-inclusive model keeps
-its function (rollouts and losses) and leaves the new features
-trainable."""
+its function (rollouts and losses) and leaves the new features trainable."""
 import importlib.util
 import pathlib
 
