@@ -34,6 +34,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import _record
 
 REPO = Path(__file__).resolve().parents[1]
 def _cpu_model() -> str:
@@ -275,7 +276,10 @@ def main(argv=None) -> int:
     ap.add_argument("--n", type=int, default=1000, help="trajectories (default 1000)")
     ap.add_argument("--ref-sample", type=int, default=3, help="PyElastica trajectories to time (0 = skip)")
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--record", action="store_true", help=_record.HELP)
     args = ap.parse_args(argv)
+    if args.record:
+        _record.tee_json_lines(__file__)
     ref = None
     if "store_overhead" in args.cases:
         case_store_overhead(args.n, args.repeats)

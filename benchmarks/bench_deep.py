@@ -37,6 +37,7 @@ from softkoop import _core
 from softkoop.deep import DeepKoopman
 
 from _side_by_side import timed_pairs
+import _record
 
 CASES = {
     # name: (p, m, encoder, decoder, lambda1, lambda2, windows per epoch)
@@ -369,7 +370,10 @@ def main():
     ap.add_argument("--thread-counts", default="1,2")
     ap.add_argument("--dtypes", default="float32,float64")
     add_accuracy_args(ap)
+    ap.add_argument("--record", action="store_true", help=_record.HELP)
     args = ap.parse_args()
+    if args.record:
+        _record.tee_json_lines(__file__)
     if args.accuracy:
         args.data = args.accuracy
         accuracy(args)

@@ -22,6 +22,7 @@ import time
 import numpy as np
 
 from softkoop.edmd import EDMD
+import _record
 
 
 def synthetic(n_traj, T, p, m, seed, hold=20, n_state=None):
@@ -114,7 +115,10 @@ def run_case(name, Ys, Us, repeats, ref_repeats):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="fewer repeats")
+    ap.add_argument("--record", action="store_true", help=_record.HELP)
     args = ap.parse_args()
+    if args.record:
+        _record.tee_json_lines(__file__)
     r, rr = (3, 1) if args.quick else (5, 3)
     Ys, Us = synthetic(30, 2000, 18, 10, seed=0, n_state=30)
     run_case("thesis_size", Ys, Us, r, rr)

@@ -26,6 +26,7 @@ from collections import defaultdict
 import numpy as np
 
 from softkoop.elastica import MuscleTorquesWithVaryingBetaSplines as _SplineMuscles
+import _record
 
 
 def script(ea, case: str, final_time=1.0, n_steps=10_000, n_elem=20, engine_only=False):
@@ -113,7 +114,10 @@ def timed(ea, case, repeats):
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--record", action="store_true", help=_record.HELP)
     args = ap.parse_args()
+    if args.record:
+        _record.tee_json_lines(__file__)
     warnings.simplefilter("ignore")
     ref = importlib.import_module("elastica")
     ours = importlib.import_module("softkoop.elastica")

@@ -23,6 +23,7 @@ from elastica_reference import Sim, positions, straight_rod  # noqa: E402
 import softkoop.rod as rod  # noqa: E402
 from softkoop.rod.presets import grid_layout  # noqa: E402
 from _side_by_side import MACHINE, per_step_figures, timed_pairs  # noqa: E402
+import _record  # noqa: E402
 
 
 
@@ -105,7 +106,10 @@ def case(m, repeats, steps_ref, steps_sk):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--record", action="store_true", help=_record.HELP)
     args = ap.parse_args(argv)
+    if args.record:
+        _record.tee_json_lines(__file__)
     repeats = 5 if args.quick else 11
     case(2, repeats, 100, 2000)
     case(4, repeats, 40, 1000)

@@ -26,6 +26,7 @@ import numpy as np
 import softkoop.rod as rod
 from softkoop import _core
 from softkoop.edmd import EDMD
+import _record
 
 MACHINE = f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores (shared)"
 
@@ -72,7 +73,10 @@ def pyelastica_seconds_per_step(model, u, steps=2000):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--max-physics", type=int, default=1000, help="largest T run on the physics")
+    ap.add_argument("--record", action="store_true", help=_record.HELP)
     args = ap.parse_args()
+    if args.record:
+        _record.tee_json_lines(__file__)
     arm = rod.soft_arm()
     rng = np.random.default_rng(0)
     m = arm.n_inputs

@@ -25,6 +25,7 @@ import scipy.sparse as sp
 
 from softkoop.control import DenseMPC, DenseQP, SparseMPC, lqr
 from softkoop.linear_model import LinearModel
+import _record
 
 BIG = 1e20  # finite stand-in for ±inf where a solver does not take inf
 
@@ -346,7 +347,10 @@ def main():
     ap.add_argument("--grid-competitor-steps", type=int, default=30)
     ap.add_argument("--lqr-n", type=int, default=300,
                     help="LQR size (816 = grid, scipy needs ~5 min there on 2 shared cores)")
+    ap.add_argument("--record", action="store_true", help=_record.HELP)
     args = ap.parse_args()
+    if args.record:
+        _record.tee_json_lines(__file__)
     emit(case="machine", machine=machine(), numpy=np.__version__, ratio=None)
 
     arm = edmd_like_model(18, 10, seed=1)

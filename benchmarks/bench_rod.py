@@ -30,6 +30,7 @@ from elastica_reference import Sim, SplineMuscleTorquesReference, positions, str
 
 import softkoop.rod as rod  # noqa: E402
 from _side_by_side import MACHINE, per_step_figures, timed_pairs  # noqa: E402
+import _record  # noqa: E402
 
 
 
@@ -170,7 +171,10 @@ def main(argv=None):
     ap.add_argument("--convergence", action="store_true", help="only the cantilever mesh-refinement table")
     ap.add_argument("--n-elements", type=int, nargs="+", default=[10, 20, 40, 80, 160, 320],
                     help="meshes of the refinement table (--convergence); each doubles the previous for Richardson")
+    ap.add_argument("--record", action="store_true", help=_record.HELP)
     args = ap.parse_args(argv)
+    if args.record:
+        _record.tee_json_lines(__file__)
     if args.convergence:
         convergence_case(args.n_elements)
         return

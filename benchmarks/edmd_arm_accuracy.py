@@ -39,6 +39,7 @@ import numpy as np
 
 import softkoop.rod as rod
 from softkoop.edmd import EDMD
+import _record
 
 THESIS_ARM = {"err_max": 3.5e-3, "err_min": 6.78e-4, "target_err_max": 1e-3}
 THESIS_GRID = {"mean_rmse_m": 1.26}
@@ -241,7 +242,10 @@ def main():
                     help="2x2 grid force scales [N] (preset 10)")
     ap.add_argument("--cache", default=os.path.join("runs", "edmd_accuracy"))
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--record", action="store_true", help=_record.HELP)
     args = ap.parse_args()
+    if args.record:
+        _record.tee_json_lines(__file__)
     for s in args.scales:
         scale_case(s, arm_data(s, args.cache, args.threads))
     for s in args.variants_at:
