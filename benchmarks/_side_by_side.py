@@ -15,7 +15,7 @@ MACHINE = {"cores": os.cpu_count(), "processor": platform.processor(), "python":
 def timed_pairs(ref_block, sk_block, n_blocks: int):
     """Median wall and CPU seconds of n_blocks calls of each engine's block, the blocks alternated
     (ref, sk, ref, sk, ...) so that slow phases of a shared VM (either engine's per-step time
-    drifts by up to ~10 % over seconds) fall on both alike. Returns ((ref_wall, ref_cpu),
+    drifts over seconds) fall on both alike. Returns ((ref_wall, ref_cpu),
     (sk_wall, sk_cpu), pair_ratios): the block medians and each adjacent pair's wall-time ratio
     ref/sk."""
     rw, rc, sw, sc = [], [], [], []

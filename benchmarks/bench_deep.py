@@ -132,8 +132,8 @@ def bench_case(name, dtype, threads, S, repeats, epochs_per_repeat=1):
             torch_epoch()
 
     torch_epoch()  # warm-up
-    # Alternated blocks (torch, softkoop, torch, ...): this VM has slow phases of seconds that
-    # moved either engine's epoch by 20-50 % when all of one engine's repeats ran first.
+    # Alternated blocks (torch, softkoop, torch, ...): a shared VM has slow phases of seconds that
+    # would bias whichever engine ran its repeats during one.
     (b, bc), (a, ac), pairs = timed_pairs(torch_block, softkoop_block, repeats)
     a, ac, b, bc = (x / epochs_per_repeat for x in (a, ac, b, bc))
     return {"case": f"{name}_epoch", "dtype": dtype, "threads": threads, "n_steps": S,
@@ -259,7 +259,7 @@ def accuracy(args):
 
     if args.monitor != "loss":
         validation = (Yval, Uval)
-    else:  # as in session 2: the loss on the first 50 samples of the test set, monitoring only
+    else:  # the loss on the first 50 samples of the test set, monitoring only
         validation = (Yte[:, :51], Ute[:, :50])
     if args.init:  # stage 1 done before (a saved model or checkpoint of this data and split)
         model = DeepKoopman.load(args.init, threads=args.threads)

@@ -3,7 +3,7 @@
 Cases (identical configurations in both engines):
   arm_ne20 / arm_ne50 / arm_ne100 — the thesis arm: clamped, two spline muscle forcings with
       constant random inputs, damping_constant damper (dt 1e-4; 5e-5 for n_e = 100, where 1e-4
-      exceeds the §9 estimate);
+      exceeds the docs/theory/rod.md §9 estimate);
   cantilever — steel cantilever under gravity, dt 4e-7, undamped;
   batch_arm — 1000 arm trajectories × 3 s (30 000 steps each) with simulate_batch on all cores
       (reported against the 60 s target and against PyElastica's per-step time × steps).

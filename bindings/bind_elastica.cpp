@@ -284,7 +284,7 @@ void bind_elastica(py::module_& root) {
                     [](Engine& e, long s) { e.sys.set_step_count(s); })
       .def_property_readonly("n_rods", [](const Engine& e) { return e.sys.n_rods(); })
       .def("stable_dt", [](const Engine& e) { return e.sys.stable_dt(); },
-           "§9 estimate of the largest stable dt [s].")
+           "Estimate of the largest stable dt [s] (docs/theory/rod.md §9).")
       .def("check_time_step", [](const Engine& e, double dt) { e.sys.check_time_step(dt); },
            py::arg("dt"), "ValueError if a damper was built for another time step.")
       .def(

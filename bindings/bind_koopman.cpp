@@ -105,8 +105,8 @@ py::array_t<double> rowmajor_out(Index rows, Index cols) {
 }
 
 // A C-contiguous native float64 ndarray, tested at C level (PyArray_Check, EquivTypes, flags)
-// without the Python attribute look-ups of check_array: a single-step rollout costs ~1 us, so
-// per-call argument handling dominates it.
+// without the Python attribute look-ups of check_array: a single-step rollout is so short that
+// per-call argument handling would dominate it.
 // Read straight from the array and descriptor structs (py::isinstance<array_t<double>> builds
 // and compares a dtype object on every call). Non-native byte order and unaligned buffers are
 // left to the converting path.

@@ -248,7 +248,7 @@ void bind_rod(py::module_& root) {
             s.set_legacy_damping(r, a, b);
           },
           py::arg("rod"), py::arg("nu"), py::arg("nu_for_torques") = py::none(),
-          "Legacy (PyElastica <= 0.2.4) per-length internal damping nu [kg/(m s)] (§4.1).")
+          "Legacy (PyElastica <= 0.2.4) per-length internal damping nu [kg/(m s)] (theory/rod.md §4.2).")
       .def(
           "add_gravity",
           [](RodSystem& s, int r, const py::array& g) {
@@ -295,7 +295,7 @@ void bind_rod(py::module_& root) {
           },
           py::arg("rod"), py::arg("n_control_points"), py::arg("base_length"), py::arg("torque_scale"),
           py::arg("component"), py::arg("max_rate") = std::numeric_limits<double>::infinity(),
-          "Spline muscle torques (§8); returns the offset of its n_control_points inputs.")
+          "Spline muscle torques (theory/rod.md §8); returns the offset of its n_control_points inputs.")
       .def(
           "add_actuated_uniform_force",
           [](RodSystem& s, int r, const py::array& dir, double scale) {
@@ -407,7 +407,8 @@ void bind_rod(py::module_& root) {
       .def_property_readonly("total_elems", &RodSystem::total_elems)
       .def_property("time", &RodSystem::time, &RodSystem::set_time)
       .def_property("step_count", &RodSystem::step_count, &RodSystem::set_step_count)
-      .def("stable_dt", &RodSystem::stable_dt, "§9 stability estimate [s] including joint stiffness.")
+      .def("stable_dt", &RodSystem::stable_dt,
+           "Stability estimate [s] including joint stiffness (docs/theory/rod.md §9).")
       .def("n_elems", [](const RodSystem& s, int r) { return rod_at(s, r).n_elems; }, py::arg("rod"))
       .def("copy", [](const RodSystem& s) { return RodSystem(s); }, "Deep copy (state, caches, everything).")
       .def("__copy__", [](const RodSystem& s) { return RodSystem(s); })

@@ -1,7 +1,7 @@
 """DeepKoopman against the same network and losses written in PyTorch (float64).
 
 Torch is a test extra: the module is skipped without it. The reference below is an
-independent autograd implementation of eq. 3.6–3.9 (koopman_mpc.md §3) with nn.MSELoss
+independent autograd implementation of eq. 3.6–3.9 (docs/theory/koopman.md §5.1) with nn.MSELoss
 semantics; it shares only the weights with the C++ core.
 """
 import importlib.util

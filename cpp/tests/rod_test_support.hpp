@@ -1,6 +1,6 @@
 #pragma once
 // Shared fixtures of the rod GoogleTests: the ISA list and guard, and the clamped spline-muscle
-// arm (the thesis arm of cosserat.md §15 with the benchmark's forcings).
+// arm (the thesis arm of docs/theory/rod.md §10 with the benchmark's forcings).
 #include <limits>
 #include <memory>
 #include <vector>

@@ -1,4 +1,4 @@
-"""Closed loop on the physics plant, and the shape-control metrics (koopman_mpc.md §6).
+"""Closed loop on the physics plant, and the shape-control metrics (docs/theory/control.md §4).
 
 A *plant* is anything with ``reset()``, ``step_sample(u) -> y`` (apply the physical inputs
 ``u`` (m,) for one sample period with a zero-order hold, return the measured outputs (p,)) and

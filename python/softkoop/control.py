@@ -1,6 +1,6 @@
 """Model predictive control and LQR on a :class:`~softkoop.linear_model.LinearModel`.
 
-Formulation: shared/design/koopman_mpc.md §4–§5 (thesis §4.3.1, §4.4.3). The C++ core
+Formulation: docs/theory/control.md §1–§3 (thesis §4.3.1, §4.4.3). The C++ core
 (``softkoop._core.control``) does the numerical work:
 
 * :class:`DenseMPC` — condensed (dense-form) MPC. ``H = 2(ΓᵀQ̄Γ + R̄ + DᵀR̄_ΔD)`` and its

@@ -1,6 +1,6 @@
 """EDMD with control and delays, batch (:class:`EDMD`) and online (:class:`OnlineEDMD`).
 
-Formulation: shared/design/koopman_mpc.md §1-§2, thesis ch. 2 (eq. 2.11-2.14). Outputs and
+Formulation: docs/theory/koopman.md §1–§4, thesis ch. 2 (eq. 2.11-2.14). Outputs and
 inputs are scaled to [-1, 1]; the delay state is ``zeta_k = [y_k..y_{k-d}, u_{k-1}..u_{k-d}]``
 (Bruder ordering) and the dictionary ``psi = [zeta; monomials of degree 2..P; RBFs; 1]``. The
 regression ``min ||psi_{k+1} - A psi_k - B u_k||^2 + alpha ||[A B]||^2`` is accumulated in C++

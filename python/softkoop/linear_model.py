@@ -3,7 +3,7 @@
     z[k+1] = A z[k] + B u[k],    y[k] = C z[k]
 
 in *scaled* coordinates: outputs and inputs are mapped to [-1, 1] by affine scalers fitted on
-training data (shared/design/koopman_mpc.md §1). Control code (DenseMPC, LQR) consumes a
+training data (docs/theory/koopman.md §1). Control code (DenseMPC, LQR) consumes a
 LinearModel whatever produced it (EDMD, DeepKoopman, online RLS); it converts references,
 bounds and measurements with the model's scalers and lifts measured histories with
 ``model.lift``.

@@ -1,4 +1,4 @@
-"""Reference shapes made reachable by shooting on the physics model (koopman_mpc.md §6).
+"""Reference shapes made reachable by shooting on the physics model (docs/theory/control.md §4).
 
 A target drawn by hand (a letter, a surface) is generally not an equilibrium of the rod. The
 controller needs a *reachable* reference, so we search the constant inputs ``u*`` whose steady
@@ -493,7 +493,7 @@ class ArmPlanarStatics:
     k (PyElastica's ``Δ^h(Bκ) + C^ext = 0``, the κ×Bκ term vanishing for a planar bend) makes
     the bending couple at Voronoi node i the sum of the distal element couples:
     ``B κ_i = Σ_{k>i} τ_k``. With κ_i = Δθ_i / l̂ this integrates in closed form. The couples
-    are the RL-style spline muscle's (cosserat.md §8): ``τ_k = α·spline(s_k)``, a not-a-knot
+    are the RL-style spline muscle's (docs/theory/rod.md §8): ``τ_k = α·spline(s_k)``, a not-a-knot
     cubic through (0, 0), (j L/(N+1), Y_j), (L, 0), evaluated at the distal element ends
     ``s_k = (k+1) L/n``. A positive binormal (d2) value bends the +z arm towards +x; by the
     round cross-section (B11 = B22) a bend in any vertical plane is this one rotated about z.

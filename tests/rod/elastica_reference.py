@@ -14,7 +14,7 @@ from scipy.interpolate import make_interp_spline  # noqa: E402
 
 
 class SplineMuscleTorquesReference(ea.NoForces):
-    """Spline muscle torques of the soft-arm control environment (cosserat.md §8).
+    """Spline muscle torques of the soft-arm control environment (docs/theory/rod.md §8).
 
     Control values at X_j = j·L/(N+1) with zero end values; when the controls change, fit
     scipy's not-a-knot cubic spline and evaluate it at the cumulative current lengths; add

@@ -30,7 +30,7 @@ def test_arm_contract(arm):
     cfg = json.loads(json.dumps(arm.config))
     assert cfg["damping_constant"] == pytest.approx(1.2732, abs=1e-4)
     assert cfg["gravity"] is False
-    assert arm.stable_dt() == pytest.approx(4.35e-4, rel=0.01)  # §9 table: 4.3e-4 at n_e = 20
+    assert arm.stable_dt() == pytest.approx(4.35e-4, rel=0.01)  # theory/rod.md §9: 4.3e-4 at n_e = 20
 
 
 def test_simulate_shapes_and_outputs(arm, schedule):

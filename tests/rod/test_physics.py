@@ -8,7 +8,7 @@ import pytest
 import softkoop.rod as rod
 from softkoop._core import rod as core
 
-SAG_BEAM = 3.370e-3  # qL⁴/(8EI), §9 [m]
+SAG_BEAM = 3.370e-3  # qL⁴/(8EI), docs/theory/rod.md §10 [m]
 F1_BEAM = 10.67  # 1.8751² sqrt(EI/(ρA L⁴))/(2π) [Hz]
 
 
@@ -32,7 +32,7 @@ def sag_table():
 
 def test_cantilever_static_sag_converges_to_beam_theory(sag_table):
     s10, s20 = sag_table[10], sag_table[20]
-    # n_e = 20: PyElastica 1.0.0 settles at ≈ 3.04 mm (0.90 of beam theory, cosserat.md §15)
+    # n_e = 20: PyElastica 1.0.0 settles at ≈ 3.04 mm (0.90 of beam theory, docs/theory/rod.md §10)
     assert s20 == pytest.approx(3.04e-3, rel=0.01)
     assert s10 < s20 < SAG_BEAM  # monotone from below
     # first-order convergence: Richardson extrapolation lands within 1% of beam theory
@@ -162,7 +162,7 @@ def test_stable_dt_includes_joint_stiffness():
 
 
 def test_legacy_per_length_damping_rate_is_nu_over_rho_A():
-    """§4.1: a uniformly translating free rod decays at rate ν/(ρA) under the legacy model."""
+    """theory/rod.md §4.2: a uniformly translating free rod decays at rate ν/(ρA) under the legacy model."""
     nu, rho, r = 10.0, 1000.0, 0.05
     s = core.RodSystem()
     s.add_straight_rod(10, np.zeros(3), np.array([1.0, 0, 0]), np.array([0, 0, 1.0]), 1.0, r, rho,

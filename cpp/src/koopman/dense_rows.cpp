@@ -9,9 +9,8 @@ namespace {
 
 // Vectors of doubles: 8 lanes (AVX-512), 4 (AVX2), 2 (baseline SSE2). Each kernel uses its
 // ISA's native width. Generic vectors wider than the ISA's registers are lowered by GCC
-// lane-group by lane-group, and their scalar broadcasts (x · w) go through the stack: on a Zen 1
-// core the AVX2 kernel built on 8-lane vectors ran at 3 ns per multiply-add (store-forwarding
-// stalls), 20× slower than this layout.
+// lane-group by lane-group, and their scalar broadcasts (x · w) go through the stack, which
+// stalls on store forwarding (AMD Zen 1 in particular).
 using v8d = double __attribute__((vector_size(64)));
 using v4d = double __attribute__((vector_size(32)));
 using v2d = double __attribute__((vector_size(16)));

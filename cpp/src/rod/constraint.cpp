@@ -1,4 +1,4 @@
-// Boundary conditions (§6), PyElastica 1.0.0 float order.
+// Boundary conditions (docs/theory/rod.md §6), PyElastica 1.0.0 float order.
 #include "softkoop/rod/constraint.hpp"
 
 #include "softkoop/common/checks.hpp"

@@ -1,4 +1,4 @@
-// AnalyticalLinearDamper (§4.3), coefficients as in elastica/dissipation.py (1.0.0).
+// AnalyticalLinearDamper (docs/theory/rod.md §4.2), coefficients as in elastica/dissipation.py (1.0.0).
 #include "softkoop/rod/damper.hpp"
 #include "softkoop/rod/series.hpp"
 
@@ -56,8 +56,8 @@ namespace {
 // (degree 7 for |y| < 0.02, 10 for |y| < 0.1; ≤ 1 ulp, cpp/tests/test_rod_series.cpp) instead of
 // std::pow (PyElastica's np.power), ~1e-16 relative difference; pow beyond. The vector kick
 // (rod_kernels_impl.hpp pow_near_one) takes the same branches per lane. The mid range matters:
-// with the arm's log c ≈ −0.2 (γ dt m_e/J = 1.27·1e-4·4/r²) strains |e − 1| > 0.1 occur and
-// used to go to pow (9 % of the profile at n_e = 100).
+// with the arm's log c ≈ −0.2 (γ dt m_e/J = 1.27·1e-4·4/r²) strains |e − 1| > 0.1 occur, and
+// pow is costly there.
 inline double pow_near_one(double c, double log_c, double e) {
   const double y = (e - 1.0) * log_c;
   const double ay = std::abs(y);

@@ -1,4 +1,4 @@
-// External forcings (§7.4) and spline muscle torques (§8). Float order follows
+// External forcings (docs/theory/rod.md §7.3) and spline muscle torques (§8). Float order follows
 // elastica/external_forces.py (1.0.0) where bit-level parity is cheap.
 #include "softkoop/rod/forcing.hpp"
 
@@ -64,7 +64,7 @@ void MuscleTorques::apply(std::vector<Rod>& rods, double time) {
   const int ne = r.n_elems;
   const double factor = std::min(1.0, time / ramp_);
   // sin(ωt − k s + φ) = sin(ωt + φ) cos(k s) − cos(ωt + φ) sin(k s): two libm calls per step
-  // instead of one per element (they were ~20 % of an n_e = 20 step). The identity changes the
+  // instead of one per element (libm calls are a large part of a short rod's step). The identity changes the
   // result by ~1e-16 (the same order as rounding the argument), far below the parity bound.
   const double a = omega_ * time + phi_;
   const double sa = std::sin(a), ca = std::cos(a);
@@ -181,7 +181,7 @@ void SplineMuscleTorques::apply(std::vector<Rod>& rods, double) {
     }
   }
   // One contiguous row of the (3, n_e) row-major field: a plain loop the compiler vectorises
-  // (element access through the Eigen matrix was not, 2 % of the arm's step at n_e = 100).
+  // (element access through the Eigen matrix is not).
   double* __restrict row = r.external_torques.data() + static_cast<Eigen::Index>(component_) * r.n_elems;
   const double* __restrict add = torque_.data();
   for (int k = 0; k < r.n_elems; ++k) row[k] += add[k];

@@ -1,4 +1,4 @@
-// Joints (§7.1), PyElastica 1.0.0 float order (elastica/joint.py).
+// Joints (docs/theory/rod.md §7.1), PyElastica 1.0.0 float order (elastica/joint.py).
 #include "softkoop/rod/joint.hpp"
 
 #include <algorithm>
@@ -53,7 +53,7 @@ void FreeJoint::apply_force(std::vector<Rod>& rods) const {
 
 double FreeJoint::stiffness_omega2(const std::vector<Rod>& rods) const {
   const double m = std::min(rods[a_.rod].mass[a_.node], rods[b_.rod].mass[b_.node]);
-  return 2.0 * k_ / m;  // §7.3: ω² ≈ 2k/m_node
+  return 2.0 * k_ / m;  // ω² ≈ 2k/m_node (rod.md §7.1)
 }
 
 HingeJoint::HingeJoint(JointEnd a, JointEnd b, double k, double nu, double kt, const Vec3& normal)

@@ -1,4 +1,5 @@
-// Discrete Cosserat rod: construction (§2), kinematics/strains (§3), internal forces (§4).
+// Discrete Cosserat rod (docs/theory/rod.md): construction (§2), kinematics/strains (§3),
+// internal forces (§4).
 // Operation order follows PyElastica 1.0.0 (rod/factory_function.py, rod/cosserat_rod.py).
 #include "softkoop/rod/rod.hpp"
 
@@ -307,7 +308,7 @@ void Rod::finish_drift_pair(double prefac) {
 }
 
 void Rod::compute_geometry_and_strains() {
-  // §3.1, §3.3, §3.4. Divisions by constant rest quantities use precomputed reciprocals and
+  // §3. Divisions by constant rest quantities use precomputed reciprocals and
   // the radius (a diagnostic, unused by the dynamics) is computed on demand in update_radius();
   // both only change round-off (≤ 1 ulp per operation) relative to PyElastica.
   const int ne = n_elems, nv = ne - 1;
@@ -344,12 +345,12 @@ void Rod::update_radius() {
 namespace {
 
 void internal_forces_and_torques_diagonal(Rod& r) {
-  // §3.1–§4 for diagonal S, B, J in three contiguous sweeps: elements (geometry, σ, n,
+  // §3–§4.1 for diagonal S, B, J in three contiguous sweeps: elements (geometry, σ, n,
   // Qᵀn/e, ė and the shear/lagrangian/unsteady torques, all from one load of Q_k), Voronoi
   // points (ε, κ, m_c, m/ε³, (κ×m) D̂/ε³), then the flat difference/average stencils for F and
   // τ. Each value is computed with exactly the float operations of the general multi-pass
   // path below (same order), so results are bit-identical. (Fusing the Voronoi sweep into the
-  // element sweep was measured slower: register pressure from the inlined log map.)
+  // element sweep is slower: register pressure from the inlined log map.)
   // Structure-of-arrays indexing: component c of node i at [c·nn + i], of element k at
   // [c·ne + k], of Voronoi point j at [c·nv + j]; Q_k(a, b) at [(3a + b)·ne + k].
   const int ne = r.n_elems, nn = ne + 1, nv = ne - 1;
@@ -383,7 +384,7 @@ void internal_forces_and_torques_diagonal(Rod& r) {
   double* __restrict T = r.internal_torques.data();
 
   for (int k = 0; k < ne; ++k) {
-    // ---- element k: geometry and strains (§3.1, §3.3) ----
+    // ---- element k: geometry and strains (§3) ----
     const double x00 = x[k], x01 = x[nn + k], x02 = x[2 * nn + k];
     const double x10 = x[k + 1], x11 = x[nn + k + 1], x12 = x[2 * nn + k + 1];
     const double d0 = x10 - x00, d1 = x11 - x01, d2 = x12 - x02;
@@ -408,7 +409,7 @@ void internal_forces_and_torques_diagonal(Rod& r) {
     sig[k] = sg0;
     sig[ne + k] = sg1;
     sig[2 * ne + k] = sg2;
-    // ---- n = S(σ − σ⁰), Qᵀn/e (§4 items 2–3) ----
+    // ---- n = S(σ − σ⁰), Qᵀn/e (§4.1) ----
     const double n0 = S[k] * (sg0 - s0[k]);
     const double n1 = S[ne + k] * (sg1 - s0[ne + k]);
     const double n2 = S[2 * ne + k] * (sg2 - s0[2 * ne + k]);
@@ -419,12 +420,12 @@ void internal_forces_and_torques_diagonal(Rod& r) {
     se[k] = (q[0] * n0 + q[3] * n1 + q[6] * n2) * inv_e;
     se[ne + k] = (q[1] * n0 + q[4] * n1 + q[7] * n2) * inv_e;
     se[2 * ne + k] = (q[2] * n0 + q[5] * n1 + q[8] * n2) * inv_e;
-    // ---- ė = (x_{k+1} − x_k)·(v_{k+1} − v_k)/(l l̂) (§3.2) ----
+    // ---- ė = (x_{k+1} − x_k)·(v_{k+1} − v_k)/(l l̂) (§3) ----
     const double v00 = v[k], v01 = v[nn + k], v02 = v[2 * nn + k];
     const double v10 = v[k + 1], v11 = v[nn + k + 1], v12 = v[2 * nn + k + 1];
     const double edot = (d0 * (v10 - v00) + d1 * (v11 - v01) + d2 * (v12 - v02)) * il * irl[k];
     drate[k] = edot;
-    // ---- shear couple (Qt × n) l̂, lagrangian (Jω/e) × ω, unsteady (Jω/e) ė/e (§4 item 6) ----
+    // ---- shear couple (Qt × n) l̂, lagrangian (Jω/e) × ω, unsteady (Jω/e) ė/e (§4.1) ----
     const double w0 = w[k], w1 = w[ne + k], w2 = w[2 * ne + k];
     const double jw0 = (J[k] * w0) * inv_e;
     const double jw1 = (J[ne + k] * w1) * inv_e;
@@ -435,7 +436,7 @@ void internal_forces_and_torques_diagonal(Rod& r) {
     T[2 * ne + k] = ((qt0 * n1 - qt1 * n0) * rl[k] + (jw0 * w1 - jw1 * w0)) + jw2 * us;
   }
   for (int j = 0; j < nv; ++j) {
-    // ---- Voronoi point j: ε, κ, m_c = B(κ − κ⁰), m/ε³, (κ×m) D̂/ε³ (§3.4, §4) ----
+    // ---- Voronoi point j: ε, κ, m_c = B(κ − κ⁰), m/ε³, (κ×m) D̂/ε³ (§3, §4.1) ----
     vdil[j] = 0.5 * (len[j + 1] + len[j]) * irv[j];
     const Vec3 u = inv_rotate(r.director_at(j), r.director_at(j + 1));
     const double kp0 = u[0] * irv[j], kp1 = u[1] * irv[j], kp2 = u[2] * irv[j];
@@ -479,7 +480,7 @@ void internal_forces_and_torques_diagonal(Rod& r) {
 
 void apply_legacy_damping(Rod& r) {
   const int ne = r.n_elems;
-  if (r.legacy_nu_force.size()) {  // §4.1: f_d = 𝒜ʰ[ν v̄ l], subtracted
+  if (r.legacy_nu_force.size()) {  // legacy damping, §4.2: f_d = 𝒜ʰ[ν v̄ l], subtracted
     for (int k = 0; k < ne; ++k)
       r.scratch_e.col(k) = r.legacy_nu_force[k] * (0.5 * (r.velocity.col(k) + r.velocity.col(k + 1))) * r.lengths[k];
     r.internal_forces.col(0) -= 0.5 * r.scratch_e.col(0);
@@ -487,7 +488,7 @@ void apply_legacy_damping(Rod& r) {
     r.internal_forces.col(ne) -= 0.5 * r.scratch_e.col(ne - 1);
   }
 
-  if (r.legacy_nu_torque.size())  // §4.1: τ_d = ν^τ ω l, subtracted
+  if (r.legacy_nu_torque.size())  // legacy damping, §4.2: τ_d = ν^τ ω l, subtracted
     for (int k = 0; k < ne; ++k) r.internal_torques.col(k) -= r.legacy_nu_torque[k] * r.omega.col(k) * r.lengths[k];
 }
 
@@ -509,7 +510,7 @@ void Rod::compute_internal_forces_and_torques(double* shared_soa, bool workspace
   const int ne = n_elems, nv = ne - 1;
   compute_geometry_and_strains();
 
-  // n = S(σ − σ⁰); F_int = Δʰ[Qᵀ n / e]  (§4 items 2–3)
+  // n = S(σ − σ⁰); F_int = Δʰ[Qᵀ n / e]  (§4.1)
   for (int k = 0; k < ne; ++k) {
     const Vec3 ds = sigma.col(k) - rest_sigma.col(k);
     const Vec3 n = diagonal_ ? Vec3(S_diag(0, k) * ds[0], S_diag(1, k) * ds[1], S_diag(2, k) * ds[2])
@@ -522,14 +523,14 @@ void Rod::compute_internal_forces_and_torques(double* shared_soa, bool workspace
   for (int i = 1; i < ne; ++i) internal_forces.col(i) = scratch_e.col(i) - scratch_e.col(i - 1);
   internal_forces.col(ne) = -scratch_e.col(ne - 1);
 
-  // m_c = B(κ − κ⁰) (§4 item 4)
+  // m_c = B(κ − κ⁰) (§4.1)
   for (int j = 0; j < nv; ++j) {
     const Vec3 dk = kappa.col(j) - rest_kappa.col(j);
     internal_couple.col(j) = diagonal_ ? Vec3(B_diag(0, j) * dk[0], B_diag(1, j) * dk[1], B_diag(2, j) * dk[2])
                                        : matvec(bend_matrix[j], dk);
   }
 
-  // ė = (x_{k+1} − x_k)·(v_{k+1} − v_k)/(l l̂) (§3.2). PyElastica expands the product into four
+  // ė = (x_{k+1} − x_k)·(v_{k+1} − v_k)/(l l̂) (§3). PyElastica expands the product into four
   // node dot products (x_k·v_k + …); the factored form is the same quantity with 3 instead of 12
   // products and no cancellation between O(1) terms (x is O(1 m), the difference O(l)).
   for (int k = 0; k < ne; ++k) {
@@ -540,7 +541,7 @@ void Rod::compute_internal_forces_and_torques(double* shared_soa, bool workspace
     dilatation_rate[k] = (d0 * w0 + d1 * w1 + d2 * w2) * (1.0 / lengths[k]) * inv_rest_lengths[k];
   }
 
-  // Torques (§4 item 6). scratch_v = m/ε³ (2D couple), the 3D couple reuses a local.
+  // Torques (§4.1). scratch_v = m/ε³ (2D couple), the 3D couple reuses a local.
   for (int k = 0; k < ne; ++k) {
     const Vec3 shear_couple = cross(Qt.col(k), internal_stress.col(k)) * rest_lengths[k];
     const double inv_e = (1.0 / lengths[k]) * rest_lengths[k];

@@ -13,7 +13,7 @@ namespace softkoop::rod::kernels {
 /// One ISA's kernels (all null for the scalar reference path).
 struct KernelTable {
   const char* name;
-  /// §3–§4 for diagonal S, B, J: geometry, strains, stresses, internal forces and torques.
+  /// theory/rod.md §3–§4.1 for diagonal S, B, J: geometry, strains, stresses, internal forces and torques.
   void (*internal_forces)(const RodKernelView& r);
   /// §5: x ← x + prefac·v, Q ← R(prefac·ω)·Q.
   void (*kinematics)(const RodKernelView& r, double prefac);
@@ -25,15 +25,15 @@ struct KernelTable {
   bool (*drift_pair_begin)(const RodKernelView& r, double prefac);
   /// x ← x + prefac·v only (Rod::finish_drift_pair).
   void (*drift_positions)(const RodKernelView& r, double prefac);
-  /// §5 step 6 for diagonal J: a, α stored; v += dt·a, ω += dt·α. With `consume_external`
+  /// §5 step 5 for diagonal J: a, α stored; v += dt·a, ω += dt·α. With `consume_external`
   /// the external forces/torques are zeroed once read (PositionVerlet's end-of-step zeroing).
   /// `damp` (may be null): a damper folded into the kick (KickDamping).
   void (*dynamics)(const RodKernelView& r, double dt, bool consume_external, const KickDamping* damp);
-  /// Damper (§4.3): ω_ck ← ω_ck·c_ck^{e_k}, c given with log c; 3 x ne arrays (rows of ne).
+  /// Damper (§4.2): ω_ck ← ω_ck·c_ck^{e_k}, c given with log c; 3 x ne arrays (rows of ne).
   void (*dampen_omega)(double* w, const double* c, const double* log_c, const double* e, int ne);
   /// True if the sum of all positions, velocities and ω is finite (Rod::is_finite's fast test).
   bool (*state_sum_finite)(const RodKernelView& r);
-  /// Damper (§4.3): v ← v·f per node (f: n_nodes factors) or v ← v·uniform (f = nullptr).
+  /// Damper (§4.2): v ← v·f per node (f: n_nodes factors) or v ← v·uniform (f = nullptr).
   void (*scale_velocity)(const RodKernelView& r, const double* f, double uniform);
 };
 

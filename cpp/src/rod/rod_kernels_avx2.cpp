@@ -16,8 +16,8 @@
 // (AVX-512F implies it), which would break bit-identity with the scalar reference path.
 #pragma GCC optimize("fp-contract=off")
 // Register-pressure-aware scheduling before register allocation: fewer spills in the long
-// element and Voronoi blocks (16 ymm registers; a spilled 256-bit store costs Zen 1 two cycles of
-// its single store port). Scheduling changes no arithmetic. ~1 % of the step at n_e = 100.
+// element and Voronoi blocks (16 ymm registers; a spilled 256-bit store costs AMD Zen 1 two
+// cycles of its single store port). Scheduling changes no arithmetic.
 #pragma GCC optimize("schedule-insns", "sched-pressure")
 
 namespace softkoop::rod::kernels {

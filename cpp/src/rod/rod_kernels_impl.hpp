@@ -67,7 +67,7 @@ struct RodKernels {
   }
 
   // ---------------------------------------------------------------- internal forces
-  // Element sweep: §3.1 geometry, §3.3 σ, §4 n, Qᵀn/e, ė (§3.2) and the shear, lagrangian and
+  // Element sweep (docs/theory/rod.md §3–§4.1): geometry, σ, n, Qᵀn/e, ė and the shear, lagrangian and
   // unsteady torque terms.
   template <bool Full>
   __attribute__((always_inline)) static void element_block(const RodKernelView& r, int k, int n) {
@@ -135,9 +135,8 @@ struct RodKernels {
   // Length sweep, ahead of the element sweep: l = |x_{k+1} − x_k| + 1e-14 into len and 1/l
   // into the kSv scratch row (the Voronoi sweep overwrites it later). Its own short loop, so
   // that the out-of-order core overlaps the sqrt → division chains of many blocks; inside the
-  // long element block that chain began each block and was exposed (2–3 % of the step at
-  // n_e = 20–100 on a Zen 1 AVX2 machine). Forming x·v per node here as well, instead of twice
-  // per node in the element block, measured no faster and is not done.
+  // long element block that chain begins each block and is exposed. Forming x·v per node here
+  // as well, instead of twice per node in the element block, is no faster and is not done.
   template <bool Full>
   __attribute__((always_inline)) static void length_block(const RodKernelView& r, int k, int n) {
     const double* __restrict x_ = r.x;
@@ -152,7 +151,7 @@ struct RodKernels {
     I::store(soa_ + kSv * P + k, 1.0 / l);
   }
 
-  // Voronoi sweep: ε, κ = log map of (Q_j, Q_{j+1}) / D̂ (§3.4), m_c = B(κ − κ⁰), m/ε³ and
+  // Voronoi sweep: ε, κ = log map of (Q_j, Q_{j+1}) / D̂ (§3), m_c = B(κ − κ⁰), m/ε³ and
   // (κ×m)D̂/ε³. The log map as kernels.hpp inv_rotate; its θ/sin θ series are evaluated only for
   // blocks with a lane that uses them and blended, acos/sin for the lanes outside their range.
   template <bool Full>
@@ -170,8 +169,8 @@ struct RodKernels {
     double* __restrict soa_ = r.soa;
     const int ne = r.ne, nv = ne - 1, P = r.soa_stride;
     // Trace and axial vector of M = Q_{j+1} Q_jᵀ, summed over the director components c last,
-    // one column of both blocks at a time: 6 live inputs instead of the 18 that GCC spilled when
-    // the nine dot products were formed first (a quarter of this sweep's time on Zen 1).
+    // one column of both blocks at a time: 6 live inputs instead of the 18 that GCC spills when
+    // the nine dot products are formed first.
     T trace, wv0, wv1, wv2;
     for (int c = 0; c < 3; ++c) {
       const T a0 = ld<Full>(Q_ + c * ne + j, n), a1 = ld<Full>(Q_ + (3 + c) * ne + j, n);

@@ -1,4 +1,5 @@
-// RodSystem: registration, PositionVerlet / PEFRL stepping (§5), stability estimate (§9).
+// RodSystem: registration, PositionVerlet / PEFRL stepping (docs/theory/rod.md §5), stability
+// estimate (§9).
 #include "softkoop/rod/system.hpp"
 
 #include <algorithm>
@@ -302,7 +303,7 @@ void RodSystem::check_time_step(double dt) const {
 
 double RodSystem::stable_dt() const {
   constexpr double kPi = 3.14159265358979323846;
-  // Per rod: ω² = max_k (c/l̂_k)² + (c_s/r_k)², c² = S33/(ρA), c_s² = max(S11, S22)/(ρA) (§9).
+  // Per rod: ω² = max_k (c/l̂_k)² + (c_s/r_k)², c² = S33/(ρA), c_s² = max(S11, S22)/(ρA) (rod.md §9).
   std::vector<double> w2(rods_.size(), 0.0);
   for (size_t i = 0; i < rods_.size(); ++i) {
     const Rod& r = rods_[i];
@@ -318,7 +319,7 @@ double RodSystem::stable_dt() const {
   }
   double wmax = 0.0;
   for (double w : w2) wmax = std::max(wmax, w);
-  // Joints (§7.3): ω² ≈ 2k/m_node per joint; a node shared by several joints (a grid junction)
+  // Joints (rod.md §7.1): ω² ≈ 2k/m_node per joint; a node shared by several joints (a grid junction)
   // feels their sum, so each joint's term is scaled by the number of joints at its busiest end.
   std::vector<std::vector<int>> joints_at(rods_.size());
   for (size_t i = 0; i < rods_.size(); ++i) joints_at[i].assign(rods_[i].n_nodes(), 0);

@@ -1,4 +1,4 @@
-"""Boundary-condition descriptors of the Constraints mixin (cosserat.md §6).
+"""Boundary-condition descriptors of the Constraints mixin (docs/theory/rod.md §6).
 
 As in PyElastica, `finalize()` passes copies of the initial positions/directors selected by
 ``constrained_position_idx``/``constrained_director_idx`` positionally to the constructor;

@@ -1,4 +1,4 @@
-"""Damper descriptors of the Damping mixin (cosserat.md §4.3)."""
+"""Damper descriptors of the Damping mixin (docs/theory/rod.md §4.2)."""
 from __future__ import annotations
 
 import numpy as np
@@ -23,7 +23,7 @@ class DamperBase:
 
 
 class AnalyticalLinearDamper(DamperBase):
-    """Exponential rate damper with three protocols (PyElastica 1.0.0, cosserat.md §4.3).
+    """Exponential rate damper with three protocols (PyElastica 1.0.0, docs/theory/rod.md §4.2).
 
     Exactly one of: ``damping_constant`` [1/s] (deprecated), ``uniform_damping_constant``
     [1/s], or both ``translational_damping_constant`` [kg/s] and
@@ -61,7 +61,7 @@ class AnalyticalLinearDamper(DamperBase):
 
 
 class LaplaceDissipationFilter(DamperBase):
-    """Laplace filter of order ``filter_order`` on v and ω (cosserat.md §4.3)."""
+    """Laplace filter of order ``filter_order`` on v and ω (docs/theory/rod.md §4.2)."""
 
     def __init__(self, filter_order, **kwargs):
         super().__init__(**kwargs)

@@ -1,4 +1,4 @@
-"""Forcing descriptors of the Forcing mixin (cosserat.md §7.4, §8).
+"""Forcing descriptors of the Forcing mixin (docs/theory/rod.md §7.3, §8).
 
 The built-in classes only *describe* a forcing; `finalize()` compiles them into native C++
 forcings. A user subclass of `NoForces` that overrides `apply_forces`/`apply_torques` runs
@@ -77,7 +77,7 @@ class UniformForces(NoForces):
 
 
 class MuscleTorques(NoForces):
-    """PyElastica's travelling-wave muscle torques (cosserat.md §7.4), same signature."""
+    """PyElastica's travelling-wave muscle torques (docs/theory/rod.md §7.3), same signature."""
 
     def __init__(self, base_length, b_coeff, period, wave_number, phase_shift, direction,
                  rest_lengths, ramp_up_time, with_spline=False):
@@ -124,7 +124,7 @@ _DIRECTION_INDEX = {"normal": 0, "binormal": 1, "tangent": 2}
 
 
 class MuscleTorquesWithVaryingBetaSplines(NoForces):
-    """Spline muscle torques of the soft-arm control environment (cosserat.md §8).
+    """Spline muscle torques of the soft-arm control environment (docs/theory/rod.md §8).
 
     Signature of Elastica-RL-control (Naughton et al.). A per-element couple in the local
     frame, component ``direction`` (``"normal"`` d1, ``"binormal"`` d2, ``"tangent"`` d3),

@@ -1,4 +1,4 @@
-"""Joint descriptors of the Connections mixin (cosserat.md §7.1, PyElastica 1.0.0)."""
+"""Joint descriptors of the Connections mixin (docs/theory/rod.md §7.1, PyElastica 1.0.0)."""
 from __future__ import annotations
 
 import numpy as np

@@ -1,7 +1,7 @@
 """`CosseratRod`: the PyElastica 1.0.0 rod description and its live attribute views.
 
 Before `finalize()` a rod holds plain numpy arrays computed exactly as PyElastica 1.0.0's
-``allocate`` does (shared/design/cosserat.md §2.2), so scripts may read or edit them (e.g. set a
+``allocate`` does (docs/theory/rod.md §2), so scripts may read or edit them (e.g. set a
 legacy ``shear_matrix``). `finalize()` copies them into the C++ engine; from then on every
 attribute is a numpy view of the engine's state, in PyElastica's layout: vector fields (3, N),
 director fields (3, 3, N) with rows d1, d2, d3.
@@ -41,7 +41,7 @@ def _unit(v: np.ndarray, name: str) -> np.ndarray:
 
 
 def _inverse_rotate(Q: np.ndarray) -> np.ndarray:
-    """κ·D̂ between consecutive directors, the §3.4 kernel (PyElastica 1.0.0 clipping)."""
+    """κ·D̂ between consecutive directors, the log map of theory/rod.md §3 (PyElastica 1.0.0 clipping)."""
     # M_ab = Σ_c Q_{j+1}[a,c] Q_j[b,c]
     M = np.einsum("acj,bcj->abj", Q[:, :, 1:], Q[:, :, :-1])
     w = np.stack([M[2, 1] - M[1, 2], M[0, 2] - M[2, 0], M[1, 0] - M[0, 1]])

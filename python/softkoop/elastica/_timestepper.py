@@ -51,7 +51,7 @@ class _SymplecticStepper:
 
 
 class PositionVerlet(_SymplecticStepper):
-    """Second-order position Verlet (drift–kick–drift), cosserat.md §5."""
+    """Second-order position Verlet (drift–kick–drift), docs/theory/rod.md §5."""
 
     n_stages = 1
 

@@ -121,7 +121,7 @@ class RodModel:
         return RodState(self._template)
 
     def stable_dt(self) -> float:
-        """The §9 stability estimate [s] (includes joint stiffness for grids)."""
+        """Stability estimate [s], joint stiffness included (docs/theory/rod.md §9)."""
         return float(self._template.stable_dt())
 
     def check_dt(self, allow_unstable_dt: bool | None = None) -> None:

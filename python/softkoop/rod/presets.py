@@ -1,4 +1,4 @@
-"""The rod robots of the thesis (shared/design/cosserat.md §12, §15).
+"""The rod robots of the thesis (docs/theory/rod.md §10).
 
 * :func:`soft_arm` — the clamped soft arm with two spline muscle-torque forcings.
 * :func:`cantilever` — the steel cantilever under gravity (beam-theory validation case).
@@ -23,7 +23,7 @@ _DIRECTIONS = {"normal": 0, "binormal": 1, "tangent": 2}
 
 
 def arm_tracking_nodes(n_elements: int, n_tracking: int = 6) -> list[int]:
-    """Nodes round(i·n_e/(n_tracking−1)), i = 0..n_tracking−1 (base included, §15)."""
+    """Nodes round(i·n_e/(n_tracking−1)), i = 0..n_tracking−1 (base included, docs/theory/rod.md §10)."""
     n_tracking = positive_int(n_tracking, "n_tracking", minimum=2)
     return [int(round(i * n_elements / (n_tracking - 1))) for i in range(n_tracking)]
 
@@ -37,7 +37,7 @@ def _moduli(cfg: dict) -> tuple[float, float, float]:
 
 
 def _add_damping(system, rod: int, cfg: dict) -> None:
-    """Attach the configured damping: an AnalyticalLinearDamper protocol or legacy ν (§4)."""
+    """Attach the configured damping: an AnalyticalLinearDamper protocol or legacy ν (rod.md §4.2)."""
     kind = cfg.get("damping", "damping_constant")
     dt = cfg["dt"]
     if kind in (None, "none"):
@@ -82,7 +82,7 @@ _ARM_DEFAULTS = dict(
     dt=1e-4,
     sample_dt=0.01,
     damping="damping_constant",
-    damping_constant=10.0 / (1000.0 * math.pi * 0.05**2),  # ν/(ρA) with the thesis ν = 10 (§4.4)
+    damping_constant=10.0 / (1000.0 * math.pi * 0.05**2),  # ν/(ρA), thesis ν = 10 (rod.md §4.2)
     translational_damping_constant=0.0,
     rotational_damping_constant=0.0,
     legacy_nu=10.0,
@@ -124,7 +124,7 @@ def _clamped_straight_rod(cfg: dict, name: str):
 
 
 def soft_arm(**overrides) -> RodModel:
-    """The thesis soft arm (§12.1/§15): a clamped rod actuated by spline muscle torques.
+    """The thesis soft arm (docs/theory/rod.md §10): a clamped rod actuated by spline muscle torques.
 
     Defaults: n_e = 20, L = 1 m, r = 0.05 m, ρ = 1000 kg/m³, E = 1e7 Pa, G = E/3,
     α_c = 27/28, along +z from the origin (d1 = e_x), clamped at the base (OneEndFixedBC),
@@ -133,13 +133,12 @@ def soft_arm(**overrides) -> RodModel:
 
     Inputs (10): u[0:5] are the control values of the normal (d1) spline muscle, u[5:10]
     those of the binormal (d2) one, each in [−1, 1] and multiplied by ``torque_scale``
-    [N·m per element]. The default torque_scale = 80 is calibrated so that |u| ≤ 1 reaches
-    the tasks (cosserat.md §15; benchmarks/results/e2e.md): the tip set point [0.1, 0.2, 0.3]
-    exactly (a bend in the vertical plane through it, max |u| ≈ 0.6–0.75), and C, S and inverted-U
-    letter shapes 10, 35 and 3.5 mm RMS (over the 20 free nodes) from the drawn curves of
-    :mod:`softkoop.shapes` (U needs |u| ≤ 0.72; C and S use the full range). At this scale
-    |u| = 1 on one muscle curls the arm by more than a full turn. The tip and U equilibria are
-    open-loop unstable (out-of-plane whirling within ~2 s): they need feedback.
+    [N·m per element]. The default torque_scale = 80 is chosen so that |u| ≤ 1 reaches the
+    tasks of docs/theory/control.md §4: the tip set point [0.1, 0.2, 0.3] (by a bend in the
+    vertical plane through it) and the C, S and inverted-U letter shapes of
+    :mod:`softkoop.shapes` (how close: benchmarks/RESULTS.md). At this scale |u| = 1 on one
+    muscle curls the arm by more than a full turn. The tip and U equilibria are open-loop
+    unstable (the arm whirls out of plane): they need feedback.
 
     Outputs (18): positions of the 6 tracking nodes round(i·n_e/5), i = 0..5 (base included).
 
@@ -199,10 +198,10 @@ _CANTILEVER_DEFAULTS = dict(
 
 
 def cantilever(**overrides) -> RodModel:
-    """The steel cantilever of §12.3/§15 (validation against beam theory).
+    """The steel cantilever of docs/theory/rod.md §10 (validation against beam theory).
 
     L = 0.4 m, r = 1.2 mm, E = 207 GPa, ρ = 8000 kg/m³, clamped at x = 0, gravity 9.81 m/s²
-    along −z (across the beam, planar motion), undamped by default, dt = 4e-7 s (the §9
+    along −z (across the beam, planar motion), undamped by default, dt = 4e-7 s (the rod.md §9
     estimate is 4.1e-7 s at n_e = 20), sampled every 1 ms. Beam theory: first frequency
     10.67 Hz, static tip sag qL⁴/(8EI) = 3.370 mm. No control inputs (n_inputs = 0: pass
     U of shape (T, 0)). Outputs: 6 tracking nodes as for the arm.
@@ -240,7 +239,7 @@ _GRID_DEFAULTS = dict(
     rotational_damping_constant=0.0,
     legacy_nu=10.0,
     joint="fixed",  # "fixed" (rigid corners, R* from the initial frames), "hinge" or "free"
-    joint_k=None,  # None -> 0.25·EA/l̂ (of the order of one element's axial stiffness; keeps dt = 1e-4 within the §9 estimate for 4x4)
+    joint_k=None,  # None -> 0.25·EA/l̂ (of the order of one element's axial stiffness; keeps dt = 1e-4 within the rod.md §9 estimate for 4x4)
     joint_nu=0.0,
     joint_kt=None,  # None -> 0.25·EI/l̂
     joint_nut=0.0,
@@ -256,7 +255,7 @@ _GRID_DEFAULTS = dict(
 
 
 def grid(m: int = 2, **overrides) -> RodModel:
-    """An m×m grid of rods in the x–z plane (§7.3, §12.2, §15).
+    """An m×m grid of rods in the x–z plane (docs/theory/rod.md §7.2, §10).
 
     2m(m+1) rods (12 for m = 2, 40 for m = 4), each one cell edge (1/m m long by default,
     10 elements, arm material). Rod order: first the (m+1) horizontal lines bottom to top

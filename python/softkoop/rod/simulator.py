@@ -72,7 +72,7 @@ class Simulator:
 
 
 def stable_dt(model: RodModel) -> float:
-    """The §9 stability estimate of ``model`` [s] (includes joint stiffness for grids)."""
+    """Stability estimate of ``model`` [s], joint stiffness included (docs/theory/rod.md §9)."""
     return model.stable_dt()
 
 

@@ -1,5 +1,5 @@
 #pragma once
-// Dense-form (condensed) MPC problem data, shared/design/koopman_mpc.md §4, thesis §4.3.1.
+// Dense-form (condensed) MPC problem data, docs/theory/control.md §1, thesis §4.3.1.
 //
 // Model (scaled coordinates): z_{i+1} = A z_i + B u_i, y_i = C z_i; z ∈ R^N, u ∈ R^m, y ∈ R^p.
 // Decision variable U = [u_0; …; u_{Nh−1}] ∈ R^{m·Nh} (stage-major). Cost

@@ -1,5 +1,5 @@
 #pragma once
-// Discrete-time LQR (shared/design/koopman_mpc.md §5, thesis §4.4.3).
+// Discrete-time LQR (docs/theory/control.md §3, thesis §4.4.3).
 //
 // DARE:  P = Aᵀ P A − Aᵀ P B (R + Bᵀ P B)⁻¹ Bᵀ P A + Q,   K = (R + Bᵀ P B)⁻¹ Bᵀ P A,
 // so that u = −K z minimises Σ zᵀQz + uᵀRu for z⁺ = A z + B u.

@@ -1,5 +1,5 @@
 #pragma once
-// Dense strictly convex QP solver for condensed MPC (shared/design/koopman_mpc.md §4):
+// Dense strictly convex QP solver for condensed MPC (docs/theory/control.md §2):
 //
 //     minimise   ½ xᵀ H x + fᵀ x      subject to   lower ≤ G x ≤ upper   (row-wise, ±inf allowed)
 //

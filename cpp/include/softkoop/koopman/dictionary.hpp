@@ -1,5 +1,5 @@
 #pragma once
-// EDMD dictionary with delays (shared/design/koopman_mpc.md §2; Bruder et al. 2020).
+// EDMD dictionary with delays (docs/theory/koopman.md §2; Bruder et al. 2020).
 //
 // Delay state (Bruder ordering), dimension n_zeta = p (d + 1) + m d:
 //     zeta_k = [y_k, y_{k-1}, ..., y_{k-d}, u_{k-1}, ..., u_{k-d}]

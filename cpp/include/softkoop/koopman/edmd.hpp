@@ -1,5 +1,5 @@
 #pragma once
-// EDMD with control and delays (shared/design/koopman_mpc.md §2, thesis eq. 2.11-2.13).
+// EDMD with control and delays (docs/theory/koopman.md §3, thesis eq. 2.11-2.13).
 //
 // Snapshot pairs (psi(zeta_k), u_k) -> psi(zeta_{k+1}) are formed inside each trajectory only,
 // for k = d .. T_i - 2, and the regression (eq. 2.13 with Tikhonov alpha)

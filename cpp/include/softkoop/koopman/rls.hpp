@@ -1,5 +1,5 @@
 #pragma once
-// Online EDMD by recursive least squares (koopman_mpc.md §2 "Online identification"; the
+// Online EDMD by recursive least squares (docs/theory/koopman.md §3 "Online EDMD"; the
 // thesis' future work). Only the learned rows of [A B] are estimated (the structured shift and
 // constant rows stay exact), all sharing one inverse Gram P = (sum rho^(t-k) v_k v_k^T + ...)^-1.
 //

@@ -1,5 +1,5 @@
 #pragma once
-// Boundary conditions of §6 (PyElastica 1.0.0 boundary_conditions.py). The fixed values are
+// Boundary conditions (theory/rod.md §6; PyElastica 1.0.0 boundary_conditions.py). The fixed values are
 // copies of the state when the constraint is attached (PyElastica copies at finalize; our
 // systems attach constraints to the initial state, which is the same thing).
 

@@ -1,5 +1,5 @@
 #pragma once
-// AnalyticalLinearDamper of PyElastica 1.0.0 (§4.3): exact exponential decay of the rates,
+// AnalyticalLinearDamper of PyElastica 1.0.0 (theory/rod.md §4.2): exact exponential decay of the rates,
 // applied after the kick and the constraints' rates. The factors depend on dt, so the damper
 // is built for one time step and refuses to run at another.
 

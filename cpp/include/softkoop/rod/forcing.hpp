@@ -1,5 +1,5 @@
 #pragma once
-// External forcings (shared/design/cosserat.md §7.4) and the spline muscle torques of the
+// External forcings (docs/theory/rod.md §7.3) and the spline muscle torques of the
 // soft-arm control (§8). Forces are lab-frame nodal; torques local-frame per element.
 
 #include <memory>
@@ -133,7 +133,7 @@ class SplineMuscleTorques final : public Interaction {
 };
 
 /// Actuated uniform force: UniformForces with total force = scale·u·direction (one input).
-/// Used for the per-rod out-of-plane inputs of the grids (§15).
+/// Used for the per-rod out-of-plane inputs of the grids (docs/theory/rod.md §7.2).
 class ActuatedUniformForce final : public Interaction {
  public:
   ActuatedUniformForce(int rod, const Vec3& direction, double scale)

@@ -11,7 +11,7 @@
 
 namespace softkoop::rod {
 
-/// Adds to external forces/torques during `synchronize` (§5 step 5): forcings and joints, run
+/// Adds to external forces/torques during `synchronize` (theory/rod.md §5 step 4): forcings and joints, run
 /// in registration (FIFO) order as in PyElastica 1.0.0.
 class Interaction {
  public:
@@ -27,7 +27,7 @@ class Interaction {
   virtual void reset() {}
   /// Rods touched (for error messages and the stability estimate).
   virtual std::vector<int> rods() const = 0;
-  /// Squared angular frequency this object adds at the rods it touches (§9, §7.3); 0 if none.
+  /// Squared angular frequency this object adds at the rods it touches (theory/rod.md §9, §7.1); 0 if none.
   virtual double stiffness_omega2(const std::vector<Rod>& /*rods*/) const { return 0.0; }
   virtual std::string name() const = 0;
   /// True if apply() may read a rod's diagnostic workspace (tangents, σ, κ, n, m_c, ė, a, α...;
@@ -40,7 +40,7 @@ class Interaction {
   virtual bool writes_forces() const { return true; }
 };
 
-/// Boundary condition (§6): values after each half drift, rates after each kick.
+/// Boundary condition (docs/theory/rod.md §6): values after each half drift, rates after each kick.
 class Constraint {
  public:
   virtual ~Constraint() = default;
@@ -59,7 +59,7 @@ class Constraint {
   virtual bool overwrites_directors_only() const { return false; }
 };
 
-/// Rate filter applied after the constraints' rates (§4.3).
+/// Rate filter applied after the constraints' rates (docs/theory/rod.md §4.2).
 class Damper {
  public:
   virtual ~Damper() = default;

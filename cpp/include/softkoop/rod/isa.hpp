@@ -11,10 +11,10 @@
 //
 // Selection: "auto" (default) runs the AVX-512 kernels on rods of at least
 // kAutoAvx512MinElements elements and the AVX2 kernels on shorter ones, falling back to what the
-// CPU supports. With the structure-of-arrays layout AVX-512 measured fastest from 10 elements up
-// (grids, arm, cantilever; benchmarks/results/rod.md); below 8 elements every 8-wide block would
-// be a partial (lane-by-lane) one, so those rods keep the 4-wide kernels. The environment variable SOFTKOOP_ROD_ISA (read once, at first
-// use) = "scalar", "avx2", "avx512" or "auto" forces a choice (an ISA the CPU lacks falls back to
+// CPU supports. With the structure-of-arrays layout AVX-512 is the faster build for rods of 10
+// elements and more (grids, arm, cantilever; benchmarks/results/rod.md); below 8 elements every
+// 8-wide block would be a partial (lane-by-lane) one, so those rods keep the 4-wide kernels.
+// The environment variable SOFTKOOP_ROD_ISA (read once, at first use) = "scalar", "avx2", "avx512" or "auto" forces a choice (an ISA the CPU lacks falls back to
 // the best one below it).
 
 #include <string>

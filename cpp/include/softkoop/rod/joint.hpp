@@ -1,5 +1,5 @@
 #pragma once
-// Joints between two rods (shared/design/cosserat.md §7.1, PyElastica 1.0.0 joint.py).
+// Joints between two rods (docs/theory/rod.md §7.1, PyElastica 1.0.0 joint.py).
 // A connection index selects node `i` (force) and element `i` (torque); −1 is the rod's end
 // (last node / last element), 0 its start. Indices are resolved at construction.
 

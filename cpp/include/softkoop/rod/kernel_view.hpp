@@ -21,7 +21,7 @@ enum SoaArray { kSe = 0, kSv = 3, kSv3 = 6, kTp = 9, kSoaArrays = 12 };
 /// Extra elements of padding after n_elems in every scratch array.
 constexpr int kSoaPad = 16;
 
-/// An AnalyticalLinearDamper (§4.3) folded into the kick: v ← v·f_i (f = v_node, or v_uniform
+/// An AnalyticalLinearDamper (theory/rod.md §4.2) folded into the kick: v ← v·f_i (f = v_node, or v_uniform
 /// when v_node is null) and ω_ck ← ω_ck·c_ck^{e_k} (c, log c: 3 x ne rows), applied as the kick
 /// stores v and ω. Valid only where the rod's rate constraints commute with this scaling.
 struct KickDamping {

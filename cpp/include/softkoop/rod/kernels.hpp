@@ -1,5 +1,5 @@
 #pragma once
-// Per-element rotation kernels of the discrete Cosserat rod (shared/design/cosserat.md §3.4–3.5).
+// Per-element rotation kernels of the discrete Cosserat rod (docs/theory/rod.md §3).
 //
 // A director Q is a 3x3 matrix whose *rows* are d1, d2, d3 (lab components), so Q·w_lab gives
 // local components. (In a Rod they are stored structure-of-arrays, rod.hpp; these kernels work
@@ -17,7 +17,7 @@ namespace softkoop::rod {
 /// Row-major 3x3 matrix (one director block; a std::vector<Mat3R> is numpy (N, 3, 3) C-order).
 using Mat3R = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
 
-/// Q ← R(scale·ω)·Q with R(u) = exp(−[u]×) (Rodrigues, §3.5). `omega` is in the local frame.
+/// Q ← R(scale·ω)·Q with R(u) = exp(−[u]×) (Rodrigues). `omega` is in the local frame.
 /// The axis is normalised with |ω| + 1e-14 and the angle is |ω|·scale, as PyElastica does.
 /// `q` is one row-major 3x3 director block (9 doubles).
 inline void rotate_in_place(double* q, double scale, const double* omega) {
@@ -78,7 +78,7 @@ inline void rotate_in_place(double* q, double scale, const double* omega) {
 
 inline void rotate_in_place(Mat3R& Q, double scale, const double* omega) { rotate_in_place(Q.data(), scale, omega); }
 
-/// Axis-angle vector u with Q1 ≈ exp(−[u]×)·Q0, i.e. vec(log(Q0·Q1ᵀ)) (§3.4, PyElastica
+/// Axis-angle vector u with Q1 ≈ exp(−[u]×)·Q0, i.e. vec(log(Q0·Q1ᵀ)) (the log map, PyElastica
 /// `_inv_rotate` on the pair (Q0, Q1)). The trace is clipped to [−1, 3]; θ gets +1e-14.
 inline Vec3 inv_rotate(const Mat3R& Q0, const Mat3R& Q1) {
   // The trace and the antisymmetric part of M = Q1 Q0ᵀ, M_ab = Σ_c Q1[a,c] Q0[b,c], summed over
@@ -102,8 +102,8 @@ inline Vec3 inv_rotate(const Mat3R& Q0, const Mat3R& Q1) {
   trace = std::max(trace, -1.0);
   // θ/sin θ with cos θ = 1 − u. With z = u/2 = sin²(θ/2) it is asin(√z)/(√z·√(1 − z)) =
   // Σ a_n zⁿ (series.hpp, 14 terms, truncation < 3e-19 relative) for
-  // 1e-3 ≤ u < 0.1 (θ < 0.45 rad, every Voronoi point of a smoothly bent rod; at n_e = 20 the arm's
-  // curled states have θ ≈ 0.3, which used to fall through to acos and sin). Checked against
+  // 1e-3 ≤ u < 0.1 (θ < 0.45 rad, every Voronoi point of a smoothly bent rod, including the
+  // arm's curled states at n_e = 20, stays off acos and sin). Checked against
   // 40-digit arithmetic: ≤ 1.2e-16 relative. Otherwise PyElastica's acos/sin form; both agree
   // to round-off (PyElastica's acos near 1 is itself only accurate to ~1e-16/sin θ).
   const double u = 1.0 - (0.5 * trace - 0.5);
@@ -112,8 +112,8 @@ inline Vec3 inv_rotate(const Mat3R& Q0, const Mat3R& Q1) {
     // θ < 0.045 (nearly straight rods, e.g. the grids): the shorter form S(z)·P(z) with
     // S(z) = acos(1−u)/sqrt(u(2−u))·sqrt(1−z) = Σ c_n zⁿ, c_n = (2n)!/(4ⁿ(n!)²(2n+1)) and
     // P(z) = 1/sqrt(1 − z) = Σ binom(2n, n)(z/4)ⁿ, two short independent chains (truncation
-    // < 1e-18), bit-identical to the earlier engine; the 14-term series made the 4×4 grid
-    // 12 % slower when used for all u.
+    // < 1e-18); the 14-term series is kept for the mid range only because it is slower on the
+    // nearly straight rods that dominate the grids.
     const double z = 0.5 * u;
     const double S = 1.0 + z * (1.0 / 6.0 + z * (3.0 / 40.0 + z * (5.0 / 112.0 + z * (35.0 / 1152.0 + z * (63.0 / 2816.0)))));
     const double P = 1.0 + z * (0.5 + z * (3.0 / 8.0 + z * (5.0 / 16.0 + z * (35.0 / 128.0 + z * (63.0 / 256.0)))));

@@ -1,6 +1,6 @@
 #pragma once
 // One discrete Cosserat rod: constant model data, dynamic state and a preallocated workspace
-// (shared/design/cosserat.md §1–§4, PyElastica 1.0.0 `CosseratRod`).
+// (docs/theory/rod.md §1–§4, PyElastica 1.0.0 `CosseratRod`).
 //
 // Units SI. Layouts (structure of arrays, PyElastica's own): vector fields are `Field3`, 3 x N
 // row-major, i.e. component c of item k at data()[c·N + k] (numpy (3, N) C-order); directors are
@@ -31,7 +31,7 @@ using DirectorCRef = Eigen::Map<const Mat3R, 0, Eigen::Stride<Eigen::Dynamic, Ei
 /// Everything needed to build a rod from explicit arrays (the PyElastica front end compiles a
 /// `CosseratRod` into this). Shapes: positions 3 x n_n, directors n_e blocks, radius/density
 /// n_e, rest_sigma 3 x n_e, rest_kappa 3 x n_v; optional shear (n_e) / bend (n_v) matrices
-/// replace the ones derived from the moduli (§2.2 items 6–7) when non-empty.
+/// replace the ones derived from the moduli (S and B, §2) when non-empty.
 struct RodSpec {
   Mat3X positions;
   std::vector<Mat3R> directors;
@@ -46,7 +46,7 @@ struct RodSpec {
   std::vector<Mat3R> bend_matrix;   ///< empty: Voronoi average of E I1, E I2, G I3
 };
 
-/// Build the positions and directors of a straight rod (§2.2 items 1–3) and validate them.
+/// Build the positions and directors of a straight rod (§2) and validate them.
 /// direction must be a unit vector, normal a unit vector ⟂ direction; n_elements >= 2.
 RodSpec straight_rod_spec(int n_elements, const Vec3& start, const Vec3& direction,
                           const Vec3& normal, double base_length, const VecX& radius,
@@ -65,13 +65,13 @@ struct Rod {
   int n_nodes() const { return n_elems + 1; }
   int n_voronoi() const { return n_elems - 1; }
 
-  // ---- model constants (§2.2) ----
+  // ---- model constants (§2) ----
   VecX rest_lengths, rest_voronoi_lengths, volume, mass, density;  // [m], [m], [m³], [kg]
   std::vector<Mat3R> mass_moi, inv_mass_moi;  // J = ρ l̂ diag(I1, I2, I3) [kg·m²]
   std::vector<Mat3R> shear_matrix;            // S [N], elements
   std::vector<Mat3R> bend_matrix;             // B [N·m²], Voronoi
   Field3 rest_sigma, rest_kappa;
-  // Legacy per-length internal damping (§4.1): empty unless enabled. [kg/(m·s)] per element.
+  // Legacy per-length internal damping (§4.2): empty unless enabled. [kg/(m·s)] per element.
   VecX legacy_nu_force, legacy_nu_torque;
 
   VecX inv_rest_lengths, inv_rest_voronoi_lengths, inv_mass;  // reciprocals (hot path)
@@ -111,7 +111,7 @@ struct Rod {
   std::vector<double> soa_scratch;
   int soa_stride = 0;
 
-  /// §5 step 1/8: x ← x + prefac·v, Q ← R(prefac·ω)·Q.
+  /// §5 steps 1 and 7: x ← x + prefac·v, Q ← R(prefac·ω)·Q.
   void update_kinematics(double prefac);
   /// update_kinematics that also tells whether the state it leaves (new x, v, ω) is certainly
   /// finite: true only if the vector drift's running sum is finite; false means "unknown, run
@@ -124,7 +124,7 @@ struct Rod {
   /// x its second drift. The scalar path runs the two drifts unfused.
   bool begin_drift_pair(double prefac);
   void finish_drift_pair(double prefac);
-  /// §4: geometry, strains, stresses, internal forces and torques (uses current v, ω).
+  /// §3–§4.1: geometry, strains, stresses, internal forces and torques (uses current v, ω).
   /// `shared_soa`: optional scratch used instead of soa_scratch by the vector kernels, at least
   /// soa_scratch.size() doubles (RodSystem passes one buffer for all its rods, so that the
   /// scratch of many small rods does not crowd the cache; its contents do not matter).
@@ -135,7 +135,7 @@ struct Rod {
   /// scratch untouched; ignored by the scalar path and under legacy damping.
   void compute_internal_forces_and_torques(double* shared_soa = nullptr, bool workspace = true,
                                            bool defer_stencils = false);
-  /// §5 step 6: a = (F_int + F_ext)/m, α = e·J⁻¹(τ_int + C_ext); v += dt a, ω += dt α.
+  /// §5 step 5: a = (F_int + F_ext)/m, α = e·J⁻¹(τ_int + C_ext); v += dt a, ω += dt α.
   /// `consume_external`: zero F_ext and C_ext once read (what zero_external() would do at the
   /// end of a PositionVerlet step, fused into this sweep).
   /// `damp`: a damper folded into the kick (kernel_view.hpp KickDamping); only the vector
@@ -147,12 +147,12 @@ struct Rod {
   void zero_external();
   /// Geometry + strains only (used at construction so σ, κ are valid before the first step).
   void compute_geometry_and_strains();
-  /// radius r_k = sqrt(V_k/(π l_k)) from the current lengths (diagnostic only, §2.2 item 10).
+  /// radius r_k = sqrt(V_k/(π l_k)) from the current lengths (diagnostic only, §2).
   void update_radius();
   /// True when every position and velocity entry is finite.
   bool is_finite() const;
 
-  /// Energies of §4 (for tests): translational, rotational, bending, shear [J].
+  /// Energies (for tests): translational, rotational, bending, shear [J].
   double translational_energy() const;
   double rotational_energy() const;
   double bending_energy() const;

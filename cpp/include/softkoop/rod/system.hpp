@@ -1,7 +1,7 @@
 #pragma once
 // A system of Cosserat rods stepped together: rods, their forcings, constraints and dampers
 // (attached by rod index, run in registration order), and joints between rods. The stepper is
-// PyElastica 1.0.0's PositionVerlet (shared/design/cosserat.md §5), bit-for-bit deterministic.
+// PyElastica 1.0.0's PositionVerlet (docs/theory/rod.md §5), bit-for-bit deterministic.
 //
 // Life cycle: add rods, then interactions/constraints/dampers, then finalize() (applies the
 // constraints once, values then rates, as PyElastica's finalize does); then step(). Copying a
@@ -33,7 +33,7 @@ class RodSystem {
   int add_interaction(std::unique_ptr<Interaction> obj);
   void add_constraint(int rod, std::unique_ptr<Constraint> bc);
   void add_damper(int rod, std::unique_ptr<Damper> damper);
-  /// Enable the legacy per-length internal damping of §4.1 on a rod (ν per element [kg/(m·s)]).
+  /// Enable the legacy per-length internal damping (§4.2) on a rod (ν per element [kg/(m·s)]).
   void set_legacy_damping(int rod, const VecX& nu_force, const VecX& nu_torque);
 
   /// Apply the constraints once (values, then rates) and freeze the configuration.
@@ -76,7 +76,7 @@ class RodSystem {
   void check_finite_after_step() const;
   /// Throw InvalidArgument if a damper was built for another time step than dt.
   void check_time_step(double dt) const;
-  /// §9 estimate of the largest stable dt, including joint stiffness (§7.3).
+  /// §9 estimate of the largest stable dt, including joint stiffness (§7.1).
   double stable_dt() const;
 
   double time() const { return time_; }

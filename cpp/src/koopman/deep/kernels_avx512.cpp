@@ -1,8 +1,8 @@
 // AVX-512 (F, DQ, VL, BW) build of the dense kernels, selected at run time (kernels.hpp).
 //
 // Same construction as kernels_avx2.cpp (see the reasons there) with Eigen's AVX-512 packets:
-// for the grid network's 1616-wide layers Eigen's GEMM runs ~1.7x (float32) / ~1.4x (float64)
-// faster than with AVX2 on this machine (122 vs 72 and 49 vs 34 GFLOP/s, CPU time).
+// for the grid network's 1616-wide layers Eigen's GEMM is faster with them than with AVX2's
+// (twice the width per FMA; figures in benchmarks/results/deep.md).
 // Nothing from this unit runs unless cpu_has_avx512() said so.
 #include "kernels_baseline_std.hpp"
 

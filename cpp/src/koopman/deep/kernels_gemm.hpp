@@ -52,8 +52,8 @@ constexpr Index kMc = 20 * kMr<S>;
 // k slice of the in-place path (op(A) read from its column-major storage). Its long-k use is
 // the weight gradient g xᵀ (k = the batch's samples, 256–1152 for the arm network): whole-k
 // strips stream op(A) and op(B) through L2 once per column block, while 64-deep slices keep the
-// op(B) slice in L1 across the strips and both slices in L2 (1.3–1.6× at 72 × 72 × 896 on Zen 3,
-// measured side by side against 24…256 and whole k). Only k > 1.5 slices is split, so short
+// op(B) slice in L1 across the strips and both slices in L2 (64 was the fastest of the depths
+// 24…256 and whole k tried on that product). Only k > 1.5 slices is split, so short
 // products (the forward pass, k = a layer width ≤ 72) keep one slice and their rounding.
 constexpr Index kKcInPlace = 64;
 

@@ -63,8 +63,7 @@ using Pk = gemm_detail::Packet<S>;
 // built from n's bits by 64-bit integer ops (AVX2 / SSE2); AVX-512 below.
 //
 // MinusOne = true returns e^x − 1 instead (ELU): on the SSE2 / AVX2 paths as p·2^n − 1 in one
-// FMA, instead of e^x then a subtraction (one rounding and one dependent step fewer:
-// 1.41 → 1.31 ns per double).
+// FMA, instead of e^x then a subtraction (one rounding and one dependent step fewer).
 template <class Pd, bool MinusOne = false>
 inline Pd exp_double(const Pd& x_in) {
   namespace ei = Eigen::internal;
@@ -75,7 +74,7 @@ inline Pd exp_double(const Pd& x_in) {
   // AVX-512: a finer reduction, x = (N / 16) ln2 + r with |r| ≤ ln2 / 32, e^x = 2^⌊N/16⌋ ·
   // 2^{(N mod 16)/16} · e^r, the 16 powers 2^{j/16} (correctly rounded) picked by one vpermi2pd
   // from two registers, e^r by its degree-7 Taylor polynomial (truncation < 2e−18): half the
-  // polynomial of the generic path, the ELU of the hidden layers is ~30% of their GEMM time.
+  // polynomial of the generic path.
   const Pd x = ei::pmin(ei::pmax(x_in, ei::pset1<Pd>(-708.0)), ei::pset1<Pd>(709.0));
   const Pd shift = ei::pset1<Pd>(6755399441055744.0);  // 1.5·2^52: kd's low bits hold N
   const Pd kd = ei::pmadd(x, ei::pset1<Pd>(23.083120654223414), shift);  // 16 / ln2
@@ -114,7 +113,7 @@ inline Pd exp_double(const Pd& x_in) {
   // Σ_{k=0..13} r^k / k! by Estrin's scheme: pairs c_k + c_{k+1} r, combined with r², r⁴, r⁸.
   // Four dependent FMA levels instead of Horner's thirteen, for three more multiplies and the
   // same accuracy class: the ELU pass is bound by how many of these long chains the FP
-  // scheduler holds at once, and Estrin took it from 1.94 to 1.41 ns per double (AVX2, Zen 3).
+  // scheduler holds at once, so the shorter chains make it faster.
   auto pair = [&](double a, double b) { return ei::pmadd(r, ei::pset1<Pd>(b), ei::pset1<Pd>(a)); };
   const Pd r2 = ei::pmul(r, r);
   const Pd r4 = ei::pmul(r2, r2);
@@ -153,7 +152,7 @@ inline Pk exp_packet(const Pk& x) {
   if constexpr (std::is_same_v<S, double>) {
     return exp_double<Pk, MinusOne>(x);
   } else {
-    const Pk e = Eigen::internal::pexp(x);  // Eigen's float exp is fast already (~0.3 ns per value)
+    const Pk e = Eigen::internal::pexp(x);  // Eigen's float exp is already short
     return MinusOne ? Eigen::internal::psub(e, Eigen::internal::pset1<Pk>(1.0f)) : e;
   }
 }
@@ -290,7 +289,7 @@ void dense_input_grad_impl(Activation act, Index m, Index n, Index k, const S* W
 }
 
 // One fused pass of the Adam update (adam.hpp) over θ, g, m, v: for the grid network's ~16M
-// parameters the three separate vector passes cost ~40% more memory traffic, and the portable
+// parameters three separate vector passes would read and write the arrays more often, and the portable
 // build divides and takes square roots two doubles at a time. Same operations in the same
 // order as the Eigen expressions of AdamState::update (so the same results to round-off):
 //   m += (1−β1)(g − m);  v = v β2 + (1−β2) g²;  θ −= (step m) / (√v / bc2 + ε).

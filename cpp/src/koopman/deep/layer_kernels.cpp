@@ -7,8 +7,8 @@ namespace softkoop::koopman::deep {
 
 namespace {
 
-// Below these sizes a call is not split: a fork-join of the pool costs some 10–50 µs, which a
-// ~2 MFLOP product or a 32 K-entry element-wise pass does not recover.
+// Below these sizes a call is not split: a fork-join of the pool costs more than splitting a
+// product under ~2 MFLOP or an element-wise pass under 32 K entries saves.
 constexpr double kMinSplitFlops = 2e6;
 constexpr kernels::Index kMinSplitEntries = 1 << 15;
 

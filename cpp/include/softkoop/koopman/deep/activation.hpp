@@ -1,5 +1,5 @@
 #pragma once
-// Activations of the deep Koopman autoencoder (koopman_mpc.md §3). The element-wise math lives
+// Activations of the deep Koopman autoencoder (docs/theory/koopman.md §5). The element-wise math lives
 // in the dense kernels (kernels.hpp); this header is deliberately free of Eigen so that the
 // ISA-specific kernel translation units can include it.
 //

@@ -1,5 +1,5 @@
 #pragma once
-// Deep Koopman autoencoder with control (koopman_mpc.md §3, thesis ch. 3, fig. 3.2):
+// Deep Koopman autoencoder with control (docs/theory/koopman.md §5, thesis ch. 3, fig. 3.2):
 //
 //   encoder ψ : y ∈ R^p → z ∈ R^N        dense layers, hidden activation f, linear last layer
 //   Koopman  : z⁺ = K z + B u, u ∈ R^m   one linear layer without bias

@@ -1,6 +1,6 @@
 #pragma once
 // Losses, gradients and the training loop of the deep Koopman autoencoder
-// (koopman_mpc.md §3, thesis eq. 3.6–3.9). With ‖·‖ the mean squared error over the batch
+// (docs/theory/koopman.md §5.1, thesis eq. 3.6–3.9). With ‖·‖ the mean squared error over the batch
 // and the p outputs, for windows (X_0..X_S, U_0..U_{S−1}) of a minibatch:
 //
 //   L1 = ‖X_0 − ψ⁻¹(ψ(X_0))‖                                   reconstruction (3.6)

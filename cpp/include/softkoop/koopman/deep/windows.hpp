@@ -1,7 +1,7 @@
 #pragma once
 // Training samples for the multi-step losses: windows (y_k, …, y_{k+S}; u_k, …, u_{k+S−1}) taken
 // inside trajectories only (a window never straddles two trajectories, as for EDMD snapshot
-// pairs, koopman_mpc.md §2).
+// pairs, docs/theory/koopman.md §3).
 
 #include <Eigen/Core>
 #include <vector>
