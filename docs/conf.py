@@ -1,0 +1,96 @@
+"""Sphinx configuration of the softkoop documentation site.
+
+Build it with ``bash scripts/docs.sh`` (output: build/docs/html). That script stages this folder,
+the results pages, the changelog and the executed notebooks into build/docs/src and runs Sphinx
+there with warnings as errors; the API pages are generated below from the installed (or
+PYTHONPATH) softkoop package, so a module that is added, moved or removed needs no edit here.
+"""
+from __future__ import annotations
+
+import importlib
+import pkgutil
+from pathlib import Path
+
+project = "softkoop"
+author = "softkoop contributors"
+
+extensions = [
+    "myst_nb",                 # Markdown pages (MyST) and the executed notebooks
+    "sphinx.ext.autodoc",
+    "sphinx.ext.napoleon",     # numpy-style docstrings
+    "sphinx.ext.mathjax",
+    "sphinx.ext.viewcode",
+]
+
+source_suffix = {".md": "myst-nb", ".ipynb": "myst-nb"}
+exclude_patterns = ["_build", "**.ipynb_checkpoints"]
+root_doc = "index"
+
+# Notebooks are executed once by scripts/docs.sh (or taken from the test run) before Sphinx runs.
+nb_execution_mode = "off"
+nb_merge_streams = True
+myst_enable_extensions = ["dollarmath", "colon_fence"]
+myst_heading_anchors = 3
+
+autodoc_default_options = {"members": True, "show-inheritance": True}
+autodoc_member_order = "bysource"
+autodoc_typehints = "description"
+autodoc_preserve_defaults = True
+napoleon_numpy_docstring = True
+napoleon_google_docstring = False
+napoleon_use_rtype = False
+
+html_theme = "furo"
+html_title = "softkoop"
+
+# Application layer: what `softkoop run` and the CLI are made of, listed apart from the library.
+_APPLICATION = ("softkoop.cli", "softkoop.commands", "softkoop.pipeline", "softkoop.grid_control",
+                "softkoop.report", "softkoop.plots", "softkoop.tasks")
+
+
+def _public_modules() -> list[str]:
+    """Every importable public module of softkoop (no component starting with '_')."""
+    pkg = importlib.import_module("softkoop")
+    names = ["softkoop"]
+    for info in pkgutil.walk_packages(pkg.__path__, prefix="softkoop."):
+        if any(part.startswith("_") for part in info.name.split(".")):
+            continue
+        names.append(info.name)
+    return sorted(names)
+
+
+def _is_application(name: str) -> bool:
+    return any(name == a or name.startswith(a + ".") for a in _APPLICATION)
+
+
+def _module_page(name: str) -> str:
+    title = f"`{name}`"
+    options = "" if name == "softkoop" else "   :members:\n"
+    return (f"# {title}\n\n```{{eval-rst}}\n.. automodule:: {name}\n{options}```\n")
+
+
+def _write_api_pages(app) -> None:
+    """api/<module>.md for every public module and api/index.md listing them by layer."""
+    api = Path(app.srcdir) / "api"
+    api.mkdir(exist_ok=True)
+    modules = _public_modules()
+    library = [m for m in modules if not _is_application(m)]
+    application = [m for m in modules if _is_application(m)]
+    for name in modules:
+        page = api / f"{name}.md"
+        text = _module_page(name)
+        if not page.exists() or page.read_text() != text:   # unchanged pages keep their mtime
+            page.write_text(text)
+    index = ["# API reference", "",
+             "Generated from the docstrings. Shapes are NumPy shapes; units are SI unless a "
+             "parameter says otherwise.", ""]
+    for caption, names in (("Library", library), ("Application", application)):
+        if names:
+            index += ["```{toctree}", f":caption: {caption}", ":maxdepth: 1", "", *names, "```", ""]
+    text = "\n".join(index)
+    if not (api / "index.md").exists() or (api / "index.md").read_text() != text:
+        (api / "index.md").write_text(text)
+
+
+def setup(app):
+    app.connect("builder-inited", _write_api_pages)

@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# Build the documentation site into build/docs/html (guides, theory, API reference, results,
+# changelog and the five notebooks with their outputs). Warnings are errors.
+#
+# The docs extra of pyproject.toml is installed into build/docs-venv, a virtual environment that
+# sees the system site-packages (so softkoop and the test extras are importable there) but keeps
+# Sphinx's pins out of them. softkoop must be importable: installed (scripts/setup.sh) or an
+# in-place build on PYTHONPATH (scripts/dev_build.sh; PYTHONPATH=$PWD/python bash scripts/docs.sh).
+# SOFTKOOP_EXECUTED_NOTEBOOKS=DIR reuses notebooks the test suite executed into DIR.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PY=${PYTHON:-python3}
+VENV=build/docs-venv
+start=$(date +%s)
+
+if [ ! -x "$VENV/bin/python" ]; then
+  "$PY" -m venv --system-site-packages "$VENV"
+fi
+mapfile -t reqs < <("$VENV/bin/python" -c 'import tomllib
+print("\n".join(tomllib.load(open("pyproject.toml", "rb"))["project"]["optional-dependencies"]["docs"]))')
+echo "[docs] pip install ${reqs[*]} (into $VENV)"
+"$VENV/bin/python" -m pip install -q --disable-pip-version-check "${reqs[@]}"
+"$VENV/bin/python" -c 'import softkoop' || {
+  echo "[docs] softkoop is not importable: run scripts/setup.sh, or scripts/dev_build.sh with PYTHONPATH=\$PWD/python" >&2
+  exit 1
+}
+
+echo "[docs] staging build/docs/src"
+"$VENV/bin/python" scripts/docs_stage.py --out build/docs/src
+echo "[docs] sphinx-build -W"
+"$VENV/bin/python" -m sphinx -W --keep-going -q -b html -d build/docs/doctrees build/docs/src build/docs/html
+echo "[docs] build/docs/html/index.html ($(( $(date +%s) - start )) s)"
