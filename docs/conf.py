@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import importlib
 import pkgutil
+import re
 from pathlib import Path
 
 project = "softkoop"
@@ -32,7 +33,7 @@ nb_merge_streams = True
 myst_enable_extensions = ["dollarmath", "colon_fence"]
 myst_heading_anchors = 3
 
-autodoc_default_options = {"members": True, "show-inheritance": True}
+autodoc_default_options = {"show-inheritance": True}
 autodoc_member_order = "bysource"
 autodoc_typehints = "description"
 autodoc_preserve_defaults = True
@@ -49,11 +50,16 @@ _APPLICATION = ("softkoop.cli", "softkoop.commands", "softkoop.pipeline", "softk
 
 
 def _public_modules() -> list[str]:
-    """Every importable public module of softkoop (no component starting with '_')."""
+    """Every importable public module of softkoop (no component starting with '_'), except a
+    module whose package exports something else under the module's name (softkoop.data's
+    ``generate`` function): that package's page documents the module's public names."""
     pkg = importlib.import_module("softkoop")
     names = ["softkoop"]
     for info in pkgutil.walk_packages(pkg.__path__, prefix="softkoop."):
         if any(part.startswith("_") for part in info.name.split(".")):
+            continue
+        parent, _, leaf = info.name.rpartition(".")
+        if getattr(importlib.import_module(parent), leaf, None) is not importlib.import_module(info.name):
             continue
         names.append(info.name)
     return sorted(names)
@@ -64,9 +70,21 @@ def _is_application(name: str) -> bool:
 
 
 def _module_page(name: str) -> str:
-    title = f"`{name}`"
-    options = "" if name == "softkoop" else "   :members:\n"
-    return (f"# {title}\n\n```{{eval-rst}}\n.. automodule:: {name}\n{options}```\n")
+    """The page of one module. The top-level package shows its docstring only (its names are
+    documented in their modules); a subpackage documents its public names (``__all__``), and
+    its submodules leave those out, so every object has one page and cross-references are
+    unambiguous."""
+    lines = [f"# `{name}`", "", "```{eval-rst}", f".. automodule:: {name}"]
+    if name != "softkoop":
+        lines.append("   :members:")
+        parent_name, _, leaf = name.rpartition(".")
+        if parent_name != "softkoop":
+            parent = importlib.import_module(parent_name)
+            shared = sorted(set(getattr(parent, "__all__", ())) & set(dir(importlib.import_module(name))))
+            if shared:
+                lines.append(f"   :exclude-members: {', '.join(shared)}")
+    lines += ["```", ""]
+    return "\n".join(lines)
 
 
 def _write_api_pages(app) -> None:
@@ -92,5 +110,19 @@ def _write_api_pages(app) -> None:
         (api / "index.md").write_text(text)
 
 
+_LITERAL = re.compile(r"(``.+?``|`[^`]+`)")
+
+
+def _escape_bars(app, what, name, obj, options, lines) -> None:
+    """The docstrings are written as plain text with |x| for absolute values and norms; in
+    reStructuredText |x| would be a substitution reference, so bars outside literals are
+    escaped."""
+    for i, line in enumerate(lines):
+        if "|" in line:
+            parts = _LITERAL.split(line)
+            lines[i] = "".join(p if k % 2 else p.replace("|", "\\|") for k, p in enumerate(parts))
+
+
 def setup(app):
     app.connect("builder-inited", _write_api_pages)
+    app.connect("autodoc-process-docstring", _escape_bars)

@@ -28,5 +28,8 @@ echo "[docs] pip install ${reqs[*]} (into $VENV)"
 echo "[docs] staging build/docs/src"
 "$VENV/bin/python" scripts/docs_stage.py --out build/docs/src
 echo "[docs] sphinx-build -W"
-"$VENV/bin/python" -m sphinx -W --keep-going -q -b html -d build/docs/doctrees build/docs/src build/docs/html
+# A fresh environment every time (-E, html cleared): an incremental build would not repeat the
+# warnings of pages it does not re-read.
+rm -rf build/docs/html
+"$VENV/bin/python" -m sphinx -W --keep-going -E -q -b html -d build/docs/doctrees build/docs/src build/docs/html
 echo "[docs] build/docs/html/index.html ($(( $(date +%s) - start )) s)"

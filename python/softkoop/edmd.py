@@ -359,7 +359,7 @@ class OnlineEDMD(_EDMDBase):
 
     Attributes
     ----------
-    A_, B_, C_, model_ : current estimate (model_ is rebuilt on access)
+    A_, B_, C_, model_ : current estimate (``model_`` is rebuilt on access)
     n_updates_ : samples streamed since the (re)initialisation
     """
 

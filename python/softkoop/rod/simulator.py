@@ -168,8 +168,8 @@ def steady_state(
 
     Returns
     -------
-    (n_tracking, 3) array, or ``(tracking, info)`` with ``info = {"time", "max_speed",
-    "converged", "state"}`` when ``return_result`` is True. Raises RuntimeError if the run
+    (n_tracking, 3) array, or ``(tracking, info)`` when ``return_result`` is True, with
+    ``info`` a dict of "time", "max_speed", "converged" and "state". Raises RuntimeError if the run
     has not settled by ``t_max`` and ``return_result`` is False.
     """
     uu = as_array(u, "u", shape=(model.n_inputs,))
