@@ -248,7 +248,8 @@ void bind_rod(py::module_& root) {
             s.set_legacy_damping(r, a, b);
           },
           py::arg("rod"), py::arg("nu"), py::arg("nu_for_torques") = py::none(),
-          "Legacy (PyElastica <= 0.2.4) per-length internal damping nu [kg/(m s)] (theory/rod.md §4.2).")
+          "Legacy (PyElastica <= 0.2.4) per-length internal damping nu [kg/(m s)] "
+          "(docs/theory/rod.md §4.2).")
       .def(
           "add_gravity",
           [](RodSystem& s, int r, const py::array& g) {
@@ -295,7 +296,8 @@ void bind_rod(py::module_& root) {
           },
           py::arg("rod"), py::arg("n_control_points"), py::arg("base_length"), py::arg("torque_scale"),
           py::arg("component"), py::arg("max_rate") = std::numeric_limits<double>::infinity(),
-          "Spline muscle torques (theory/rod.md §8); returns the offset of its n_control_points inputs.")
+          "Spline muscle torques (docs/theory/rod.md §8); returns the offset of its "
+          "n_control_points inputs.")
       .def(
           "add_actuated_uniform_force",
           [](RodSystem& s, int r, const py::array& dir, double scale) {

@@ -78,7 +78,7 @@ class Engine:
         """
     def stable_dt(self) -> float:
         """
-        §9 estimate of the largest stable dt [s].
+        Estimate of the largest stable dt [s] (docs/theory/rod.md §9).
         """
     def view(self, rod: typing.SupportsInt | typing.SupportsIndex, name: str) -> numpy.ndarray:
         """
