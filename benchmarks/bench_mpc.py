@@ -1,6 +1,6 @@
 """Receding-horizon MPC benchmark: our dense active-set QP vs quadprog, DAQP, proxsuite, OSQP.
 
-Cases (issue 9):
+Cases:
   arm   m = 10, N_h = 25, N = 47, p = 18, box + Δu, 300 warm-started steps
   grid  m = 40, N_h = 25, N = 816, p = 48, box + Δu, 200 steps (competitors on the first
         --grid-competitor-steps steps of the identical sequence; they are much slower there)

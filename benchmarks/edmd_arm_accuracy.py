@@ -1,4 +1,4 @@
-"""EDMD accuracy on the thesis soft arm and the 2x2 grid (thesis §2.2; issue 7 "Accuracy").
+"""EDMD accuracy on the thesis soft arm and the 2x2 grid (thesis §2.2).
 
 Thesis protocol: 30 training + 6 validation trajectories of 20 s (Ts = 0.01 s, 2000 samples),
 inputs constant per trajectory ("step"), uniform in [-1, 1]^10; EDMD with d = 1, degree 1 ->
@@ -16,7 +16,7 @@ so the scales differ only in amplitude):
   u, so the RMS over those 36 trajectories of its final-time eq.-2.14 error cannot be below
   this floor (``model_final_rms_36`` is that figure for the fitted model).
 * ``arm_variant`` (``--variants-at``): structured/free, alpha, C, solver, fitting data
-  (piecewise, step + piecewise, 4x more step trajectories), and extra rows outside the issue's
+  (piecewise, step + piecewise, 4x more step trajectories), and extra rows outside the target's
   model class (d = 2, 5; degree 2; RBFs).
 * ``grid`` (``--grid-forces``): the 2x2 grid, 30 + 6 trajectories of 3 s, inputs held 0.3 s.
 
@@ -168,7 +168,7 @@ def scale_case(scale, D):
     print(json.dumps(line), flush=True)
 
 
-VARIANTS = [  # (name, training set, EDMD keyword arguments, inside the issue's model class)
+VARIANTS = [  # (name, training set, EDMD keyword arguments, inside the target's model class (d = 1, degree 1))
     ("default: structured, alpha 0, C select, cholesky (-> qr)", "str", {}, True),
     ("free fit", "str", {"structured": False}, True),
     ("solver qr", "str", {"solver": "qr"}, True),

@@ -5,7 +5,7 @@
 //   Koopman  : z⁺ = K z + B u, u ∈ R^m   one linear layer without bias
 //   decoder ψ⁻¹: z → y                   dense layers, hidden activation f, linear last layer
 //
-// State-inclusive variant (Architecture::state_inclusive, issue 8 "accuracy"): the lifted state
+// State-inclusive variant (Architecture::state_inclusive): the lifted state
 // carries the network input x̂ itself,
 //
 //   z = [x̂; φ(x̂)] ∈ R^{n_outputs + N}      φ = the encoder MLP (N = encoder.back())
