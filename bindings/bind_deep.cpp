@@ -4,6 +4,7 @@
 // C-order, which is exactly the core's (features × n) column-major layout.
 #include "softkoop/koopman/deep/trainer.hpp"
 
+#include <limits>
 #include <optional>
 
 #include "common.hpp"
@@ -202,9 +203,12 @@ void bind_precision(py::module_& m, const std::string& suffix) {
       .def("fit",
            [](Net& n, const Win& data, int epochs, Index batch_size, std::uint64_t seed, double lr,
               double beta1, double beta2, double eps, py::object on_epoch, py::object on_batch,
-              double koopman_max_norm, std::optional<std::vector<double>> gradient_mask) {
+              double koopman_max_norm, std::optional<std::vector<double>> gradient_mask,
+              double divergence_factor, double divergence_reference) {
              kd::FitOptions opt;
              opt.koopman_max_norm = koopman_max_norm;
+             opt.divergence_factor = divergence_factor;
+             opt.divergence_reference = divergence_reference;
              if (gradient_mask) opt.gradient_mask = std::move(*gradient_mask);
              opt.epochs = epochs;
              opt.batch_size = batch_size;
@@ -235,7 +239,11 @@ void bind_precision(py::module_& m, const std::string& suffix) {
            py::arg("lr"), py::arg("beta1"), py::arg("beta2"), py::arg("eps"),
            py::arg("on_epoch") = py::none(), py::arg("on_batch") = py::none(),
            py::arg("koopman_max_norm") = 0.0, py::arg("gradient_mask") = py::none(),
-           "Minibatch Adam until `epochs` epochs are done in total (GIL released).")
+           py::arg("divergence_factor") = 0.0,
+           py::arg("divergence_reference") = std::numeric_limits<double>::infinity(),
+           "Minibatch Adam until `epochs` epochs are done in total (GIL released). "
+           "divergence_factor > 0: raise TrainingDiverged when a minibatch loss exceeds it times "
+           "max(lowest loss of this call or divergence_reference, 1).")
       .def("encode",
            [](const Net& n, const py::array& Y) {
              auto y = samples_to_matrix<S>(Y, "Y", n.model.architecture().n_outputs);

@@ -445,7 +445,7 @@ def test_simulation_layout_inputs_one_shorter_give_the_same_fit():
     padded = EDMD(delays=0, structured=False).fit(Ys, [np.vstack([u, u[-1:]]) for u in Us])
     np.testing.assert_array_equal(short.A_, padded.A_)
     np.testing.assert_array_equal(short.B_, padded.B_)
-    with pytest.raises(ValueError, match="expected 41 rows \\(or 40\\)"):
+    with pytest.raises(ValueError, match=r"U\[0\]: expected 40 rows .* or 41 .* got 35"):
         EDMD(delays=0).fit(Ys, [u[:-5] for u in Us])
 
 
@@ -477,3 +477,24 @@ def test_arm_error_is_the_quadratic_axial_foreshortening():
         errs.append(est.score(Ys[8:], Us[8:]))
     assert min(z_share) > 0.95, z_share
     assert 3.3 < errs[1] / errs[0] < 4.7, errs  # quadratic: 4; linear: 2
+
+
+def test_inputs_at_the_output_instants_ignore_their_unused_last_row():
+    """T+1 inputs for T+1 outputs: the last row acts after the last output, so no pair uses it,
+    and the input scaling must not see it either: the fit equals the T-input layout's."""
+    rng = np.random.default_rng(8)
+    Ys, Us = [], []
+    for _ in range(3):
+        U = rng.uniform(-1, 1, (40, 1))
+        y = np.zeros((41, 2))
+        y[0] = rng.uniform(-1, 1, 2)
+        for k in range(40):
+            y[k + 1] = np.array([[0.9, 0.1], [0.0, 0.8]]) @ y[k] + np.array([0.0, 0.5]) * U[k]
+        Ys.append(y)
+        Us.append(U)
+    short = EDMD(delays=0).fit(Ys, Us)
+    far = EDMD(delays=0).fit(Ys, [np.vstack([u, [[7.0]]]) for u in Us])  # outside the range
+    np.testing.assert_array_equal(far.u_scaler_.half_range, short.u_scaler_.half_range)
+    np.testing.assert_array_equal(far.A_, short.A_)
+    np.testing.assert_array_equal(far.B_, short.B_)
+    np.testing.assert_array_equal(far.predict(Ys, Us)[0], short.predict(Ys, Us)[0])

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <random>
 #include <stdexcept>
+#include <string>
 
 #include "softkoop/common/errors.hpp"
 #include "deep_test_support.hpp"
@@ -167,6 +168,44 @@ TEST(DeepTrainer, DivergenceRestoresTheLastGoodEpoch) {
   }
   EXPECT_EQ(done, 1);
   EXPECT_EQ(model.parameters(), good);
+}
+
+// Adam at lr 1e6 on a linear network grows the loss by many orders of magnitude and can stay
+// finite; the growth check must catch it where the finiteness check does not.
+TEST(DeepTrainer, LossGrowthBeyondTheFactorRaisesAndRestores) {
+  auto d = data(3, 20, 1, 5);
+  FitOptions opt;
+  opt.epochs = 4;
+  opt.batch_size = 8;
+  opt.adam.lr = 1e6;
+  {
+    KoopmanAutoencoder<double> model(tiny(Activation::Identity), 1);
+    Trainer<double> trainer(model, LossWeights{}, 1);
+    AdamState<double> adam;
+    int done = 0;
+    const auto reports = trainer.fit(d, opt, adam, done, nullptr, nullptr);
+    ASSERT_EQ(done, 4);  // no growth check: a "successful" run
+    EXPECT_TRUE(std::isfinite(reports.back().train.total));
+    EXPECT_GT(reports.back().train.total, 1e8);
+  }
+  KoopmanAutoencoder<double> model(tiny(Activation::Identity), 1);
+  const VecT<double> initial = model.parameters();
+  Trainer<double> trainer(model, LossWeights{}, 1);
+  AdamState<double> adam;
+  int done = 0;
+  opt.divergence_factor = 1e4;
+  try {
+    trainer.fit(d, opt, adam, done, nullptr, nullptr);
+    FAIL() << "expected TrainingDiverged";
+  } catch (const TrainingDiverged& e) {
+    EXPECT_EQ(e.epoch(), 1);
+    EXPECT_GE(e.batch(), 1);
+    EXPECT_NE(std::string(e.what()).find("exceeds divergence_factor"), std::string::npos) << e.what();
+  }
+  EXPECT_EQ(done, 0);
+  EXPECT_EQ(model.parameters(), initial);
+  opt.divergence_factor = 0.5;  // below 1 the first minibatch would count as divergence
+  EXPECT_THROW(trainer.fit(d, opt, adam, done, nullptr, nullptr), InvalidArgument);
 }
 
 TEST(DeepTrainer, TrainingReducesTheLoss) {

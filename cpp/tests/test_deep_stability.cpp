@@ -1,5 +1,5 @@
 // Stability constraint of the deep Koopman trainer: projection of K onto the spectral-norm
-// ball (trainer.hpp, FitOptions::koopman_max_norm).
+// ball (spectral_projection.hpp, FitOptions::koopman_max_norm).
 
 #include <gtest/gtest.h>
 
@@ -7,6 +7,7 @@
 #include <random>
 
 #include "softkoop/common/errors.hpp"
+#include "softkoop/koopman/deep/spectral_projection.hpp"
 #include "softkoop/koopman/deep/trainer.hpp"
 
 using namespace softkoop::koopman::deep;

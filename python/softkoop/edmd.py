@@ -26,6 +26,7 @@ import numpy as np
 
 from softkoop._validation import as_array, positive_float
 from softkoop.linear_model import AffineScaler, DictionaryLift, LinearModel
+from softkoop.trajectory_layout import simulation_inputs
 
 __all__ = ["EDMD", "OnlineEDMD", "prediction_error", "ConditioningWarning"]
 
@@ -84,25 +85,20 @@ def _trajectory_list(X, name: str, width: int | None = None) -> list[np.ndarray]
 def _check_pairs(Ys, Us, delays: int) -> list:
     """Validate trajectory pairs; returns the input list aligned with the outputs.
 
-    U[i] may have T_i rows (U[i][k] applied at the instant of Y[i][k]; the last one is unused)
-    or T_i - 1 rows, the layout a simulation returns (T inputs -> T + 1 outputs). The latter
-    is padded by repeating its last row, which no snapshot pair uses and which leaves the
-    input scaling unchanged.
+    U[i] may have T_i - 1 rows or T_i rows (the rule of :mod:`softkoop.trajectory_layout`,
+    docs/trajectory_data.md). Internally U[i][k] sits at the instant of Y[i][k]: the inputs in
+    the simulation layout get a last row that repeats the one before, which no snapshot pair
+    uses and which leaves the input scaling unchanged.
     """
     if len(Ys) != len(Us):
         raise ValueError(f"Y, U: expected the same number of trajectories, got {len(Ys)} and {len(Us)}")
     aligned = []
     for i, (y, u) in enumerate(zip(Ys, Us)):
-        if u.shape[0] == y.shape[0] - 1 and u.shape[0] > 0:
-            u = np.concatenate([u, u[-1:]])
-        if y.shape[0] != u.shape[0]:
-            raise ValueError(f"U[{i}]: expected {y.shape[0]} rows (or {y.shape[0] - 1}) to match "
-                             f"Y[{i}] {y.shape} (U[i][k] is applied at the instant of Y[i][k]), "
-                             f"got {u.shape}")
-        aligned.append(u)
+        u = simulation_inputs(y, u, f"Y[{i}]", f"U[{i}]")
         if y.shape[0] < delays + 2:
             raise ValueError(f"Y[{i}]: has {y.shape[0]} samples; with delays={delays} at least "
                              f"{delays + 2} are needed to form one snapshot pair")
+        aligned.append(np.ascontiguousarray(np.concatenate([u, u[-1:]])))
     return aligned
 
 
@@ -209,7 +205,8 @@ class _EDMDBase:
         Parameters
         ----------
         Y : list of (T_i, p) physical outputs (only rows 0..d are used, as the history)
-        U : list of (T_i, m) physical inputs (U[i][k] applied at sample k)
+        U : list of (T_i - 1, m) or (T_i, m) physical inputs, U[i][k] applied at sample k
+            (either layout, docs/trajectory_data.md)
 
         Returns
         -------
@@ -318,10 +315,11 @@ class EDMD(_EDMDBase):
 
         Parameters
         ----------
-        Y : list of (T_i, p) arrays (or one (T, p) array) of physical outputs
-        U : list of (T_i, m) arrays of physical inputs; U[i][k] is applied at the instant of
-            Y[i][k] (the last input of each trajectory is unused). Pairs never straddle two
-            trajectories.
+        Y : list of (T_i + 1, p) arrays (or one 2-D / a 3-D array) of physical outputs
+        U : list of physical input arrays, each (T_i, m) (u_k acts between y_k and y_(k+1), the
+            layout of a simulation) or (T_i + 1, m) (u_k at the instant of y_k, the last row
+            unused and ignored); the lengths decide (docs/trajectory_data.md). Pairs never
+            straddle two trajectories.
         """
         from softkoop import _core
 

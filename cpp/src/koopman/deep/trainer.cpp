@@ -1,16 +1,15 @@
 #include "softkoop/koopman/deep/trainer.hpp"
 
-#include <Eigen/SVD>
 #include <algorithm>
 #include <cmath>
-#include <limits>
 #include <numeric>
-#include <random>
-#include <type_traits>
 #include <sstream>
 
 #include "softkoop/common/checks.hpp"
 #include "softkoop/common/parallel.hpp"
+#include "softkoop/koopman/deep/spectral_projection.hpp"
+
+#include "epoch_permutation.hpp"
 
 namespace softkoop::koopman::deep {
 
@@ -314,24 +313,6 @@ LossParts Trainer<S>::evaluate(const TrajectoryWindows<S>& data, Index chunk) {
 
 namespace {
 
-std::uint64_t splitmix64(std::uint64_t x) {
-  x += 0x9E3779B97F4A7C15ULL;
-  x = (x ^ (x >> 30)) * 0xBF58476D1CE4E5B9ULL;
-  x = (x ^ (x >> 27)) * 0x94D049BB133111EBULL;
-  return x ^ (x >> 31);
-}
-
-// The permutation of epoch e depends only on (seed, e): resuming from a checkpoint after
-// epoch e − 1 replays exactly the minibatches an uninterrupted run would have seen.
-void epoch_permutation(std::uint64_t seed, int epoch, std::vector<Index>& perm) {
-  std::iota(perm.begin(), perm.end(), Index(0));
-  std::mt19937_64 rng(splitmix64(seed ^ splitmix64(static_cast<std::uint64_t>(epoch))));
-  for (std::size_t i = perm.size(); i > 1; --i) {
-    const std::size_t j = static_cast<std::size_t>(rng() % i);  // bias < i / 2^64
-    std::swap(perm[i - 1], perm[j]);
-  }
-}
-
 void accumulate(LossParts& acc, const LossParts& L, double w) {
   acc.total += w * L.total;
   acc.reconstruction += w * L.reconstruction;
@@ -341,54 +322,6 @@ void accumulate(LossParts& acc, const LossParts& L, double w) {
 }
 
 }  // namespace
-
-namespace {
-
-// Singular values (descending) and vectors of a square matrix: one-sided Jacobi for small N
-// (most accurate), divide and conquer above that — the projection runs after every Adam step
-// and costs O(N³): ~1 ms at the arm's N = 48, but Jacobi at the grid's N = 816 would take
-// longer than the minibatch itself.
-struct Svd {
-  Eigen::MatrixXd U, V;
-  Eigen::VectorXd s;
-};
-
-Svd svd_of(const Eigen::MatrixXd& A, bool vectors) {
-  const unsigned opts = vectors ? (Eigen::ComputeFullU | Eigen::ComputeFullV) : 0u;
-  Svd out;
-  if (A.rows() <= 64) {
-    Eigen::JacobiSVD<Eigen::MatrixXd> svd(A, opts);
-    out.s = svd.singularValues();
-    if (vectors) out.U = svd.matrixU(), out.V = svd.matrixV();
-  } else {
-    Eigen::BDCSVD<Eigen::MatrixXd> svd(A, opts);
-    out.s = svd.singularValues();
-    if (vectors) out.U = svd.matrixU(), out.V = svd.matrixV();
-  }
-  return out;
-}
-
-}  // namespace
-
-template <class S>
-double project_spectral_norm(S* K, Index N, double bound) {
-  require(bound > 0 && std::isfinite(bound), "koopman_max_norm: must be finite and > 0");
-  Eigen::Map<MatT<S>> k(K, N, N);
-  // In double even for float networks: clipping must not push σ_max above the bound by rounding.
-  const Svd svd = svd_of(k.template cast<double>(), true);
-  const double norm = svd.s.size() ? svd.s[0] : 0.0;
-  if (norm <= bound) return norm;
-  const Eigen::VectorXd clipped = svd.s.cwiseMin(bound);
-  k = (svd.U * clipped.asDiagonal() * svd.V.transpose()).template cast<S>();
-  // float rounding can leave σ_max a few ulps above the bound; scale it back under with a
-  // margin of a few float epsilons (the scaling itself rounds too).
-  if constexpr (!std::is_same_v<S, double>) {
-    const double after = svd_of(k.template cast<double>(), false).s[0];
-    if (after > bound)
-      k *= S(bound / after * (1.0 - 8.0 * static_cast<double>(std::numeric_limits<S>::epsilon())));
-  }
-  return norm;
-}
 
 template <class S>
 std::vector<EpochReport> Trainer<S>::fit(const TrajectoryWindows<S>& data, const FitOptions& opt,
@@ -400,6 +333,11 @@ std::vector<EpochReport> Trainer<S>::fit(const TrajectoryWindows<S>& data, const
   require(opt.epochs >= 0, "epochs: must be >= 0");
   require(std::isfinite(opt.koopman_max_norm) && opt.koopman_max_norm >= 0,
           "koopman_max_norm: must be finite and >= 0 (0 = no constraint)");
+  require(std::isfinite(opt.divergence_factor) &&
+              (opt.divergence_factor == 0 || opt.divergence_factor >= 1),
+          "divergence_factor: must be finite and >= 1 (0 = no growth check)");
+  require(!(opt.divergence_reference < 0), "divergence_reference: must be >= 0");
+  double reference = opt.divergence_reference;  // lowest loss of this call (FitOptions)
   const Index np = model_.n_parameters();
   require(opt.gradient_mask.empty() || static_cast<Index>(opt.gradient_mask.size()) == np,
           "gradient_mask: needs one entry per parameter (or none)");
@@ -434,6 +372,7 @@ std::vector<EpochReport> Trainer<S>::fit(const TrajectoryWindows<S>& data, const
     adam.step = step0;
   };
   std::vector<char> bad(static_cast<std::size_t>(pool_->size()));
+  const int first_epoch = epochs_done + 1;
   for (int e = epochs_done + 1; e <= opt.epochs; ++e) {
     const auto t0 = std::chrono::steady_clock::now();
     copy_ranges(theta0, model_.parameters());
@@ -450,6 +389,21 @@ std::vector<EpochReport> Trainer<S>::fit(const TrajectoryWindows<S>& data, const
         const Index n = std::min(opt.batch_size, total - start);
         Sums s = forward_all(data, perm.data() + start, n, true);
         LossParts L = combine(s, n);
+        if (std::isfinite(L.total) && opt.divergence_factor > 0) {
+          if (b == 0 && e == first_epoch) reference = std::min(reference, L.total);
+          const double bound =
+              opt.divergence_factor * std::max(reference, kDivergenceLossFloor);
+          if (L.total > bound) {
+            std::ostringstream os;
+            os << "training diverged: loss " << L.total << " in epoch " << e << ", batch " << b
+               << " of " << n_batches << " exceeds divergence_factor " << opt.divergence_factor
+               << " x max(lowest loss of this fit " << reference << ", " << kDivergenceLossFloor
+               << ") = " << bound << "; the model was restored to the end of epoch " << (e - 1)
+               << " (last good state); lower lr, or raise divergence_factor if the growth is "
+                  "expected";
+            throw TrainingDiverged(os.str(), e, b);
+          }
+        }
         bool finite = std::isfinite(L.total);
         if (finite) {
           backward_all(s, n, grad);
@@ -494,6 +448,7 @@ std::vector<EpochReport> Trainer<S>::fit(const TrajectoryWindows<S>& data, const
     rep.batches = n_batches;
     rep.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     epochs_done = e;
+    reference = std::min(reference, rep.train.total);
     reports.push_back(rep);
     if (on_epoch && !on_epoch(rep)) break;
   }
@@ -502,7 +457,5 @@ std::vector<EpochReport> Trainer<S>::fit(const TrajectoryWindows<S>& data, const
 
 template class Trainer<float>;
 template class Trainer<double>;
-template double project_spectral_norm<float>(float*, Index, double);
-template double project_spectral_norm<double>(double*, Index, double);
 
 }  // namespace softkoop::koopman::deep

@@ -1,6 +1,6 @@
 #pragma once
 // Losses, gradients and the training loop of the deep Koopman autoencoder
-// (koopman_mpc.md §3, thesis eq. 3.6–3.9). With ‖·‖ the mean squared error over the batch
+// (thesis eqs. 3.6–3.9; docs/deep_koopman.md). With ‖·‖ the mean squared error over the batch
 // and the p outputs, for windows (X_0..X_S, U_0..U_{S−1}) of a minibatch:
 //
 //   L1 = ‖X_0 − ψ⁻¹(ψ(X_0))‖                                   reconstruction (3.6)
@@ -28,6 +28,7 @@
 #include <chrono>
 #include <cstdint>
 #include <functional>
+#include <limits>
 #include <memory>
 #include <stdexcept>
 #include <string>
@@ -71,12 +72,22 @@ struct FitOptions {
   /// rows of a state-inclusive network's K, B, c (as structured EDMD does). loss_and_grad
   /// still returns the full gradient.
   std::vector<double> gradient_mask;
+  /// Divergence by growth (0 = off: only non-finite losses and gradients are detected). A
+  /// minibatch loss above divergence_factor · max(reference, kDivergenceLossFloor) throws
+  /// TrainingDiverged. The reference is the smallest of divergence_reference, the loss of this
+  /// call's first minibatch (before its step) and the mean loss of every epoch completed in
+  /// this call; a caller that trains one epoch per call (a step-size schedule) passes the
+  /// lowest epoch loss so far as divergence_reference. Adam with a too-large step can grow
+  /// the loss by hundreds of orders of magnitude and stay finite, so non-finiteness alone
+  /// misses it.
+  double divergence_factor = 0.0;
+  double divergence_reference = std::numeric_limits<double>::infinity();
 };
 
-/// Project the (N × N) column-major matrix at K onto {‖K‖₂ <= bound} in place by clipping its
-/// singular values at `bound` (> 0). Returns ‖K‖₂ before the projection.
-template <class S>
-double project_spectral_norm(S* K, Index N, double bound);
+/// Floor of the divergence reference: with data scaled to [-1, 1] the loss of an untrained
+/// network is of order one, and the floor keeps a near-zero reference (an exact warm start)
+/// from flagging the first steps away from it.
+inline constexpr double kDivergenceLossFloor = 1.0;
 
 /// Mean of the minibatch losses of one epoch (weighted by minibatch size).
 struct EpochReport {
@@ -89,8 +100,9 @@ struct EpochReport {
 /// Return false to stop training after this epoch (early stopping).
 using EpochCallback = std::function<bool(const EpochReport&)>;
 
-/// A non-finite loss or gradient in minibatch `batch` (0-based) of epoch `epoch` (1-based).
-/// The model and optimiser were restored to their state at the start of that epoch.
+/// A non-finite loss or gradient, or a loss grown beyond FitOptions::divergence_factor, in
+/// minibatch `batch` (0-based) of epoch `epoch` (1-based). The model and optimiser were
+/// restored to their state at the start of that epoch.
 class TrainingDiverged : public std::runtime_error {
  public:
   TrainingDiverged(const std::string& what, int epoch, long batch)

@@ -11,7 +11,7 @@ from softkoop.linear_model import LinearModel
 
 # Shared builders, loaded by path: the suite runs with --import-mode=importlib, so tests/ is
 # not on sys.path.
-_spec = importlib.util.spec_from_file_location("_deep_helpers", pathlib.Path(__file__).with_name("_deep_helpers.py"))
+_spec = importlib.util.spec_from_file_location("_deep_helpers", pathlib.Path(__file__).parents[1] / "_deep_helpers.py")
 _helpers = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(_helpers)
 duffing, small = _helpers.duffing, _helpers.small

@@ -14,7 +14,7 @@ from softkoop.linear_model import LinearModel
 
 # Shared builders, loaded by path: the suite runs with --import-mode=importlib, so tests/ is
 # not on sys.path.
-_spec = importlib.util.spec_from_file_location("_deep_helpers", pathlib.Path(__file__).with_name("_deep_helpers.py"))
+_spec = importlib.util.spec_from_file_location("_deep_helpers", pathlib.Path(__file__).parents[1] / "_deep_helpers.py")
 _helpers = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(_helpers)
 duffing, small = _helpers.duffing, _helpers.small
@@ -191,7 +191,7 @@ def test_bad_input_raises_value_error():
         m.fit(Yn, U, epochs=1)
     with pytest.raises(ValueError, match="channels"):
         m.fit([Y[0], Y[1][:, :1]], [U[0], U[1]], epochs=1)
-    with pytest.raises(ValueError, match="T\\+1"):
+    with pytest.raises(ValueError, match=r"U\[0\]: expected 10 rows .* or 11 .* got 5"):
         m.fit(Y, U[:, :5], epochs=1)
     with pytest.raises(ValueError, match="steps"):
         small(n_steps=20).fit(Y, U, epochs=1)

@@ -10,7 +10,7 @@ import pytest
 from softkoop.deep import DeepKoopman
 from softkoop.edmd import EDMD
 
-_spec = importlib.util.spec_from_file_location("_deep_helpers", pathlib.Path(__file__).with_name("_deep_helpers.py"))
+_spec = importlib.util.spec_from_file_location("_deep_helpers", pathlib.Path(__file__).parents[1] / "_deep_helpers.py")
 _helpers = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(_helpers)
 
@@ -46,7 +46,7 @@ def test_warm_start_in_shared_coordinates_reproduces_edmd(d):
     assert model.warm_start_info_["shift_rows_exact"]
     U_pad = [np.vstack([u, u[-1:]]) for u in U]
     edmd = EDMD(delays=d, degree=1).fit(list(Y), U_pad).model_
-    tol = {1: 1e-9, 2: 1e-7}[d]  # as the per-channel warm-start test (test_deep_inclusive.py)
+    tol = {1: 1e-9, 2: 1e-7}[d]  # as the per-channel warm-start test (test_inclusive.py)
     for y, u in zip(Yte, Ute):
         ref = edmd.y_scaler.inverse_transform(
             edmd.simulate(edmd.lift_history(y[:d + 1], u[:d]), edmd.u_scaler.transform(u[d:])))

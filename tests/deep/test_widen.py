@@ -1,23 +1,14 @@
-"""benchmarks/widen_deep.py: widening the latent features of a trained state-inclusive model keeps
-its function (rollouts and losses) and leaves the new features trainable."""
+"""DeepKoopman.widen: widening the latent features of a trained state-inclusive model keeps its
+function (rollouts and losses) and leaves the new features trainable."""
 import importlib.util
 import pathlib
 
 import numpy as np
 import pytest
 
-_root = pathlib.Path(__file__).resolve().parents[2]
-
-
-def _load(name, path):
-    spec = importlib.util.spec_from_file_location(name, path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-H = _load("_deep_helpers", _root / "tests" / "_deep_helpers.py")
-W = _load("widen_deep", _root / "benchmarks" / "widen_deep.py")
+_spec = importlib.util.spec_from_file_location("_deep_helpers", pathlib.Path(__file__).parents[1] / "_deep_helpers.py")
+H = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(H)
 
 
 @pytest.fixture(scope="module")
@@ -31,7 +22,7 @@ def trained():
 
 def test_widened_model_has_the_same_rollouts_and_losses(trained):
     old, Y, U = trained
-    new = W.widen(old, Y, U, n_new=3, scale=0.3)
+    new = old.widen(3, Y, U, scale=0.3)
     assert new.config["encoder"] == [8, 7] and new.config["decoder"] == [7, 8]
     assert new.latent_dim == old.latent_dim + 3
     y0, u_past = Y[:, :2], U[:, :1]
@@ -58,5 +49,5 @@ def test_widen_refuses_a_model_without_a_state_inclusive_residual():
     Y, U = H.duffing(4, 20, seed=4)
     thesis = H.small()
     thesis.fit(Y, U, epochs=1)
-    with pytest.raises(SystemExit, match="state-inclusive"):
-        W.widen(thesis, Y, U, n_new=2, scale=0.3)
+    with pytest.raises(ValueError, match="state-inclusive"):
+        thesis.widen(2, Y, U, scale=0.3)
