@@ -41,7 +41,7 @@ def test_without_the_growth_check_the_same_run_ends_finite_and_huge(data):
     m = small(lr=1e6, dtype="float64", divergence_factor=None).fit(Y, U, epochs=5, batch_size=16)
     losses = [h["loss"] for h in m.history_]
     assert np.isfinite(losses).all()
-    assert max(losses) > 1e10 * m.history_[0]["loss"] or max(losses) > 1e10
+    assert min(losses) > 1e10  # against O(1) for data scaled to [-1, 1]: a silent failure
 
 
 def test_growth_after_good_epochs_restores_the_last_good_epoch(data, tmp_path):
@@ -64,10 +64,14 @@ def test_a_warm_start_drifting_away_from_edmd_is_not_flagged():
     of magnitude (the reason train_linear_block defaults to False); the floor of the reference
     keeps that from counting as divergence."""
     Y, U = duffing(8, 40, seed=3)
-    m = small(encoder=[8, 4], decoder=[4, 8], n_steps=5, n_delays=1, state_inclusive=True,
-              warm_start="edmd", train_linear_block=True, activation="elu", lr=1e-2)
-    m.fit(Y, U, epochs=3, batch_size=32)
+    kw = dict(encoder=[8, 4], decoder=[4, 8], n_steps=5, n_delays=1, state_inclusive=True,
+              warm_start="edmd", train_linear_block=True, activation="elu", lr=1e-4)
+    start = small(**kw).fit(Y, U, epochs=0)
+    initial = start.loss_and_grad(Y, U)[0]["loss"]
+    m = small(**kw).fit(Y, U, epochs=3, batch_size=32)
     assert m.epochs_done == 3
+    worst = max(h["loss"] for h in m.history_)
+    assert worst > 1e4 * initial, (worst, initial)  # grown more than the factor, not flagged
 
 
 def test_divergence_factor_is_checked_and_can_change_between_stages(data):

@@ -175,9 +175,10 @@ def test_rollout_monitor_keeps_the_best_epoch():
     Y, U = duffing(16, 60, 3)
     Yv, Uv = duffing(4, 60, 4)
     kw = dict(n_steps=5, n_delays=1, seed=0, state_inclusive=True, warm_start="edmd")
-    # A step size far too large: every epoch is worse than the warm start, which is kept.
-    bad = DeepKoopman([16, 8], [8, 16], lr=0.3, **kw).fit(Y, U, epochs=3, validation=(Yv, Uv),
-                                                           monitor="rollout")
+    # A step size far too large: every epoch is worse than the warm start, which is kept. The
+    # loss grows ~10⁶-fold, which the growth check would stop; here it is the point, so it is off.
+    bad = DeepKoopman([16, 8], [8, 16], lr=0.3, divergence_factor=None, **kw).fit(
+        Y, U, epochs=3, validation=(Yv, Uv), monitor="rollout")
     r0 = bad.initial_validation_["val_rollout_rmse"]
     assert bad.best_ == {"epoch": 0, "val_rollout_rmse": r0}
     assert all(h["val_rollout_rmse"] > r0 for h in bad.history_)

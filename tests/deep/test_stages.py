@@ -74,9 +74,10 @@ def test_whole_trajectory_stage_keeps_the_better_of_start_and_stage(tmp_path):
     first.save(tmp_path / "stage1.npz")
     start = first._validation_rollouts(list(Yv), list(Uv))["val_rollout_rmse"]
     T = U.shape[1]
-    # A step size far too large: no epoch of the stage beats its start, which is kept.
+    # A step size far too large: no epoch of the stage beats its start, which is kept. The loss
+    # grows by ~50 orders of magnitude, which the growth check would stop; here it is the point.
     bad = DeepKoopman.load(tmp_path / "stage1.npz")
-    bad.set_training_options(n_steps=T - 2, lr=0.3, lr_schedule="constant")
+    bad.set_training_options(n_steps=T - 2, lr=0.3, lr_schedule="constant", divergence_factor=None)
     bad.fit(Y, U, epochs=8, validation=(Yv, Uv), monitor="rollout", keep_weights=True)
     assert bad.best_ == {"epoch": 6, "val_rollout_rmse": start}
     assert all(h["val_rollout_rmse"] > start for h in bad.history_[6:])

@@ -42,9 +42,9 @@ class Network64:
         """
     def evaluate(self, data: Windows64, chunk: typing.SupportsInt | typing.SupportsIndex = 4096) -> dict:
         ...
-    def fit(self, data: Windows64, epochs: typing.SupportsInt | typing.SupportsIndex, batch_size: typing.SupportsInt | typing.SupportsIndex, seed: typing.SupportsInt | typing.SupportsIndex, lr: typing.SupportsFloat | typing.SupportsIndex, beta1: typing.SupportsFloat | typing.SupportsIndex, beta2: typing.SupportsFloat | typing.SupportsIndex, eps: typing.SupportsFloat | typing.SupportsIndex, on_epoch: typing.Any = None, on_batch: typing.Any = None, koopman_max_norm: typing.SupportsFloat | typing.SupportsIndex = 0.0, gradient_mask: collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex] | None = None) -> list:
+    def fit(self, data: Windows64, epochs: typing.SupportsInt | typing.SupportsIndex, batch_size: typing.SupportsInt | typing.SupportsIndex, seed: typing.SupportsInt | typing.SupportsIndex, lr: typing.SupportsFloat | typing.SupportsIndex, beta1: typing.SupportsFloat | typing.SupportsIndex, beta2: typing.SupportsFloat | typing.SupportsIndex, eps: typing.SupportsFloat | typing.SupportsIndex, on_epoch: typing.Any = None, on_batch: typing.Any = None, koopman_max_norm: typing.SupportsFloat | typing.SupportsIndex = 0.0, gradient_mask: collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex] | None = None, divergence_factor: typing.SupportsFloat | typing.SupportsIndex = 0.0, divergence_reference: typing.SupportsFloat | typing.SupportsIndex = ...) -> list:
         """
-        Minibatch Adam until `epochs` epochs are done in total (GIL released).
+        Minibatch Adam until `epochs` epochs are done in total (GIL released). divergence_factor > 0: raise TrainingDiverged when a minibatch loss exceeds it times max(lowest loss of this call or divergence_reference, 1).
         """
     def get_adam(self) -> tuple[numpy.typing.NDArray[numpy.float64], numpy.typing.NDArray[numpy.float64], int]:
         ...
@@ -119,9 +119,9 @@ class Network32:
         """
     def evaluate(self, data: Windows32, chunk: typing.SupportsInt | typing.SupportsIndex = 4096) -> dict:
         ...
-    def fit(self, data: Windows32, epochs: typing.SupportsInt | typing.SupportsIndex, batch_size: typing.SupportsInt | typing.SupportsIndex, seed: typing.SupportsInt | typing.SupportsIndex, lr: typing.SupportsFloat | typing.SupportsIndex, beta1: typing.SupportsFloat | typing.SupportsIndex, beta2: typing.SupportsFloat | typing.SupportsIndex, eps: typing.SupportsFloat | typing.SupportsIndex, on_epoch: typing.Any = None, on_batch: typing.Any = None, koopman_max_norm: typing.SupportsFloat | typing.SupportsIndex = 0.0, gradient_mask: collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex] | None = None) -> list:
+    def fit(self, data: Windows32, epochs: typing.SupportsInt | typing.SupportsIndex, batch_size: typing.SupportsInt | typing.SupportsIndex, seed: typing.SupportsInt | typing.SupportsIndex, lr: typing.SupportsFloat | typing.SupportsIndex, beta1: typing.SupportsFloat | typing.SupportsIndex, beta2: typing.SupportsFloat | typing.SupportsIndex, eps: typing.SupportsFloat | typing.SupportsIndex, on_epoch: typing.Any = None, on_batch: typing.Any = None, koopman_max_norm: typing.SupportsFloat | typing.SupportsIndex = 0.0, gradient_mask: collections.abc.Sequence[typing.SupportsFloat | typing.SupportsIndex] | None = None, divergence_factor: typing.SupportsFloat | typing.SupportsIndex = 0.0, divergence_reference: typing.SupportsFloat | typing.SupportsIndex = ...) -> list:
         """
-        Minibatch Adam until `epochs` epochs are done in total (GIL released).
+        Minibatch Adam until `epochs` epochs are done in total (GIL released). divergence_factor > 0: raise TrainingDiverged when a minibatch loss exceeds it times max(lowest loss of this call or divergence_reference, 1).
         """
     def get_adam(self) -> tuple[numpy.typing.NDArray[numpy.float64], numpy.typing.NDArray[numpy.float64], int]:
         ...
