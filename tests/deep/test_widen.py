@@ -51,3 +51,18 @@ def test_widen_refuses_a_model_without_a_state_inclusive_residual():
     thesis.fit(Y, U, epochs=1)
     with pytest.raises(ValueError, match="state-inclusive"):
         thesis.widen(2, Y, U, scale=0.3)
+
+
+def test_widened_model_keeps_the_options_and_checks_its_arguments(trained):
+    old, Y, U = trained
+    new = old.widen(2, list(Y), [np.vstack([u, u[-1:]]) for u in U], scale=0.3)  # either layout
+    same = {k: v for k, v in old.config.items() if k not in ("encoder", "decoder", "warm_start")}
+    assert {k: new.config[k] for k in same} == same
+    assert new.config["warm_start"] is None and new.epochs_done == 0 and new.history_ == []
+    np.testing.assert_array_equal(new.y_scaler.half_range, old.y_scaler.half_range)
+    with pytest.raises(ValueError, match="n_new"):
+        old.widen(0, Y, U)
+    with pytest.raises(ValueError, match="scale"):
+        old.widen(2, Y, U, scale=-1.0)
+    with pytest.raises(ValueError, match=r"U\[0\]: expected 40 rows"):
+        old.widen(2, Y, U[:, :-3])
