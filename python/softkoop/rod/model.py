@@ -9,17 +9,15 @@ from __future__ import annotations
 
 import copy
 import json
-from typing import Callable, Iterable
+from typing import Callable
 
 import numpy as np
 
 from softkoop._core import rod as _core
 from softkoop._validation import as_array
-from softkoop.rod.results import RodState, SimResult
+from softkoop.rod.results import RodState, SimResult, _check_record
 
-__all__ = ["RodModel", "register_builder", "RECORDABLE"]
-
-RECORDABLE = ("tracking", "positions", "velocities", "directors")
+__all__ = ["RodModel", "register_builder"]
 
 # kind -> builder(config) -> (finalized RodSystem, tracking pairs (k, 2) int array, geometry dict)
 _BUILDERS: dict[str, Callable[[dict], tuple]] = {}
@@ -33,16 +31,6 @@ def register_builder(kind: str):
         return fn
 
     return deco
-
-
-def _check_record(record: Iterable[str]) -> tuple[bool, bool, bool]:
-    if isinstance(record, str):
-        record = (record,)
-    rec = tuple(record)
-    bad = [r for r in rec if r not in RECORDABLE]
-    if bad:
-        raise ValueError(f"record: unknown entries {bad}; choose from {list(RECORDABLE)}")
-    return "positions" in rec, "velocities" in rec, "directors" in rec
 
 
 class RodModel:

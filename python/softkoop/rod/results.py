@@ -2,12 +2,27 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Iterable
 
 import numpy as np
 
 from softkoop._core import rod as _core
 
-__all__ = ["RodState", "SimResult", "BatchResult"]
+__all__ = ["RECORDABLE", "RodState", "SimResult", "BatchResult"]
+
+# What simulate / simulate_batch can record besides the tracking points (always recorded).
+RECORDABLE = ("tracking", "positions", "velocities", "directors")
+
+
+def _check_record(record: Iterable[str]) -> tuple[bool, bool, bool]:
+    """(positions, velocities, directors) flags of a ``record`` argument; unknown entries raise."""
+    if isinstance(record, str):
+        record = (record,)
+    rec = tuple(record)
+    bad = [r for r in rec if r not in RECORDABLE]
+    if bad:
+        raise ValueError(f"record: unknown entries {bad}; choose from {list(RECORDABLE)}")
+    return "positions" in rec, "velocities" in rec, "directors" in rec
 
 
 class RodState:

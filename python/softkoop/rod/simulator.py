@@ -1,14 +1,16 @@
 """Closed-loop plant, batch simulation and steady states on top of :class:`RodModel`."""
 from __future__ import annotations
 
-from typing import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from softkoop._core import rod as _core
 from softkoop._validation import as_array, positive_float
-from softkoop.rod.model import RodModel, _check_record
-from softkoop.rod.results import BatchResult, RodState
+from softkoop.rod.results import BatchResult, RodState, _check_record
+
+if TYPE_CHECKING:  # annotations only: RodModel.simulator() imports this module
+    from softkoop.rod.model import RodModel
 
 __all__ = ["Simulator", "simulate_batch", "steady_state", "stable_dt"]
 
