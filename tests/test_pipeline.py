@@ -1,4 +1,4 @@
-"""The main job (softkoop.pipeline), its config, run directory, report and figures."""
+"""The main job (softkoop.tasks), its config, run directory, report and figures."""
 import importlib
 import importlib.util
 import json
@@ -8,7 +8,9 @@ import sys
 import numpy as np
 import pytest
 
-from softkoop import pipeline, plots, report
+from softkoop import references, tasks
+from softkoop.tasks import arm as arm_task
+from softkoop.tasks import common, plots, report
 from softkoop.config import ConfigError
 from softkoop.linear_model import AffineScaler, LinearModel
 
@@ -52,21 +54,21 @@ def use_stand_in_mpc(monkeypatch):
     job runs whatever controller is built; returns the stand-ins module."""
     monkeypatch.syspath_prepend(str(TESTS))
     standins = importlib.import_module("_standins")
-    monkeypatch.setattr(pipeline, "_make_mpc", lambda lm, cfg, w, r=None, bounds=None: standins.CondensedLstsqMPC(
+    monkeypatch.setattr(arm_task, "_make_mpc", lambda lm, cfg, w, r=None, bounds=None: standins.CondensedLstsqMPC(
         lm, horizon=cfg["mpc"]["horizon"], Q=np.diag(w), R=(cfg["mpc"]["r"] if r is None else r) * np.eye(lm.n_inputs),
         u_min=np.full(lm.n_inputs, -1.0), u_max=np.full(lm.n_inputs, 1.0)))
     return standins
 
 
 def test_embedded_default_config_is_the_repository_one():
-    embedded = pipeline.default_config_path()
+    embedded = tasks.default_config_path()
     assert embedded.is_file()
     assert embedded.read_text() == (ROOT / "configs" / "arm_csu.toml").read_text()
 
 
 @pytest.mark.skipif(not (HAVE_EDMD and HAVE_DEEP), reason="needs softkoop.EDMD and DeepKoopman")
 def test_default_config_resolves():
-    cfg = pipeline.load_config()
+    cfg = tasks.load_config()
     assert cfg["run"]["models"] == ["edmd", "deep"]
     assert cfg["mpc"]["horizon"] == 25
     assert cfg["data"]["system"]["kind"] == "arm"
@@ -81,30 +83,30 @@ def test_unknown_config_keys_fail_naming_them(section, key, fragment):
     cfg = toy_config(models=["deep"])
     cfg[section] = {**cfg.get(section, {}), key: 1}
     with pytest.raises(ConfigError, match=fragment.replace(".", r"\.")):
-        pipeline.resolve_config(cfg)
+        tasks.resolve_config(cfg)
 
 
 def test_unknown_keys_in_nested_tables_fail():
     cfg = toy_config(models=["deep"])
     cfg["data"]["dataset"]["n_trian"] = 3
     with pytest.raises(ConfigError, match="n_trian"):
-        pipeline.resolve_config(cfg)
+        tasks.resolve_config(cfg)
     cfg = toy_config(models=["deep"])
     cfg["bogus"] = {}
     with pytest.raises(ConfigError, match="'bogus' is unknown"):
-        pipeline.resolve_config(cfg)
+        tasks.resolve_config(cfg)
 
 
 @pytest.mark.skipif(not HAVE_DEEP, reason="needs DeepKoopman")
 def test_constructor_options_are_checked_before_running():
     cfg = toy_config(models=["deep"], deep={"options": {"lambda_one": 3.0}})
     with pytest.raises(ConfigError, match=r"deep\.options\.lambda_one.*not a parameter of DeepKoopman"):
-        pipeline.resolve_config(cfg)
+        tasks.resolve_config(cfg)
     cfg = toy_config(models=["deep"], deep={"options": {"seed": 3}})
     with pytest.raises(ConfigError, match="set by the pipeline"):
-        pipeline.resolve_config(cfg)
+        tasks.resolve_config(cfg)
     with pytest.raises(ConfigError, match="run.models"):
-        pipeline.resolve_config(toy_config(models=["ridge"]))
+        tasks.resolve_config(toy_config(models=["ridge"]))
 
 
 def test_run_directory_is_never_overwritten_without_force(tmp_path):
@@ -232,11 +234,11 @@ def test_validation_errors_zero_for_the_exact_model(rng):
         for k in range(20):
             z = A @ z + B @ U[b, k]
             Y[b, k + 1] = 2.0 * z
-    v = pipeline.validation_errors(lm, Y, U)
+    v = common.validation_errors(lm, Y, U)
     assert v["error_mean_t"].shape == (3, 21)
     assert v["mean_error"].max() < 1e-13
     Y[1, 10:] += 0.01  # a 1 cm offset on all 6 channels of one trajectory from sample 10 on
-    v = pipeline.validation_errors(lm, Y, U)
+    v = common.validation_errors(lm, Y, U)
     assert v["error_mean_t"][1, -1] == pytest.approx(0.01, rel=1e-9)  # eq. 2.14 with L = 1
 
 
@@ -244,7 +246,7 @@ def test_validation_errors_zero_for_the_exact_model(rng):
 def test_pipeline_end_to_end_on_the_stand_in_arm(tmp_path, monkeypatch):
     monkeypatch.syspath_prepend(str(TESTS))
     out = tmp_path / "run"
-    res = pipeline.run(toy_config(), out, progress=False)
+    res = tasks.run(toy_config(), out, progress=False)
     m = json.loads((out / "metrics.json").read_text())
     assert m == res.metrics
     for name in m["models"]:
@@ -255,7 +257,7 @@ def test_pipeline_end_to_end_on_the_stand_in_arm(tmp_path, monkeypatch):
     assert (out / "report.md").read_text().startswith("# softkoop run: toy")
     assert (out / "figures" / "shapes_csu.png").is_file()
     with pytest.raises(report.RunDirectoryExists):
-        pipeline.run(toy_config(), out, progress=False)
+        tasks.run(toy_config(), out, progress=False)
 
 
 @pytest.mark.skipif(not HAVE_DEEP, reason="needs DeepKoopman")
@@ -264,7 +266,7 @@ def test_pipeline_wiring_with_stand_in_controller(tmp_path, monkeypatch):
     so the wiring (stages, metrics keys, figures, report) is tested whatever is built."""
     standins = use_stand_in_mpc(monkeypatch)
     out = tmp_path / "run"
-    res = pipeline.run(toy_config(models=["deep"], run={"tasks": ["tip", "C", "S", "U"]}), out, progress=False)
+    res = tasks.run(toy_config(models=["deep"], run={"tasks": ["tip", "C", "S", "U"]}), out, progress=False)
     m = json.loads((out / "metrics.json").read_text())
     assert m == res.metrics
     for letter in "CSU":
@@ -301,8 +303,8 @@ def test_grid_job_on_the_stand_in(tmp_path, monkeypatch):
         "figures": {"formats": ["png"]},
     }
     with pytest.raises(ConfigError, match="control.horizn"):
-        pipeline.resolve_config({**cfg, "control": {"horizn": 3}})
-    res = pipeline.run(cfg, tmp_path / "grid", progress=False)
+        tasks.resolve_config({**cfg, "control": {"horizn": 3}})
+    res = tasks.run(cfg, tmp_path / "grid", progress=False)
     m = res.metrics
     for shape in ("fold", "franke"):  # (the bowl is flat on the stand-in's single rod: nothing to track)
         g = m["grid"]["shapes"][shape]
@@ -316,7 +318,7 @@ def test_grid_job_on_the_stand_in(tmp_path, monkeypatch):
 @pytest.mark.skipif(not (HAVE_EDMD and HAVE_DEEP and HAVE_MPC), reason="needs EDMD, DeepKoopman, DenseMPC")
 @pytest.mark.parametrize("name", ["arm_csu", "grid4", "thesis_edmd_arm", "thesis_deep_arm", "thesis_grid4"])
 def test_shipped_configs_resolve(name):
-    cfg = pipeline.load_config(ROOT / "configs" / f"{name}.toml")
+    cfg = tasks.load_config(ROOT / "configs" / f"{name}.toml")
     assert cfg["run"]["job"] == ("grid" if "grid" in name else "arm")
 
 
@@ -338,7 +340,7 @@ def test_model_steady_state_matches_a_rollout(rng):
                      u_scaler=AffineScaler(np.zeros(3), np.full(3, 2.0)), lift=lambda y, u: y[-1], n_delays=0)
     rest = rng.standard_normal(6)
     U = rng.uniform(-1, 1, (4, 3))
-    got = pipeline._model_steady(lm, rest, 30)(U)
+    got = references.model_steady(lm, rest, 30)(U)
     for i, u in enumerate(U):
         z = lm.lift_history(rest[None], np.zeros((0, 3)))
         ys = lm.simulate(z, np.repeat(lm.u_scaler.transform(u)[None], 30, axis=0))
@@ -346,7 +348,7 @@ def test_model_steady_state_matches_a_rollout(rng):
 
 
 def test_default_config_uses_the_calibrated_arm_and_task_local_models():
-    cfg = pipeline.load_config()
+    cfg = tasks.load_config()
     assert cfg["data"]["system"]["overrides"]["torque_scale"] == 80.0
     assert cfg["references"]["planar"] and cfg["references"]["input_bound"] == 1.0
     assert cfg["references"]["tip_selection"] == "fastest"
@@ -355,11 +357,11 @@ def test_default_config_uses_the_calibrated_arm_and_task_local_models():
 
 def test_local_identification_config_is_checked():
     with pytest.raises(ConfigError, match="local.iterate_tasks"):
-        pipeline.resolve_config(toy_config(models=["deep"], local={"iterate_tasks": ["Q"]}))
+        tasks.resolve_config(toy_config(models=["deep"], local={"iterate_tasks": ["Q"]}))
     with pytest.raises(ConfigError, match="local.end_scale"):
-        pipeline.resolve_config(toy_config(models=["deep"], local={"end_scale": [1.2, 0.9]}))
+        tasks.resolve_config(toy_config(models=["deep"], local={"end_scale": [1.2, 0.9]}))
     with pytest.raises(ConfigError, match="local.n_trajectoris"):
-        pipeline.resolve_config(toy_config(models=["deep"], local={"n_trajectoris": 3}))
+        tasks.resolve_config(toy_config(models=["deep"], local={"n_trajectoris": 3}))
 
 
 @pytest.mark.skipif(not (HAVE_MPC and HAVE_EDMD), reason="needs DenseMPC and EDMD")
@@ -373,14 +375,14 @@ def test_task_local_models_drive_the_closed_loop(tmp_path, monkeypatch):
                      closed_loop={"integral_gain": 0.05, "integral_projection": True,
                                   "reference_ramp_s": 0.1, "shape_duration_s": 0.3})
     seen = []
-    real = pipeline._closed_loop_task
+    real = arm_task._closed_loop_task
 
     def spy(cfg_, model, lm, task, ref, rest, **kw):
         seen.append((task, id(lm), kw.get("noise") is not None))
         return real(cfg_, model, lm, task, ref, rest, **kw)
 
-    monkeypatch.setattr(pipeline, "_closed_loop_task", spy)
-    res = pipeline.run(cfg, tmp_path / "run", progress=False)
+    monkeypatch.setattr(arm_task, "_closed_loop_task", spy)
+    res = tasks.run(cfg, tmp_path / "run", progress=False)
     loc = res.metrics["edmd"]["local_identification"]
     assert loc["C"] == {"n_trajectories": 4, "n_samples": 4 * 40, "closed_loop_rounds": 0}
     assert loc["S"]["closed_loop_rounds"] == 1 and loc["S"]["n_trajectories"] == 4 + 2
@@ -401,14 +403,14 @@ def test_planar_references_on_the_physics_arm():
     from softkoop import shapes
 
     arm = rod.soft_arm(torque_scale=80.0)
-    cfg = pipeline.resolve_config(toy_config(models=["deep"], references={"planar": True, "planar_starts": 8,
+    cfg = tasks.resolve_config(toy_config(models=["deep"], references={"planar": True, "planar_starts": 8,
                                                                           "final_settle_s": 3.0}))
     ctx = SimpleNamespace(cfg=cfg, threads=2)
     steady = shapes.rod_steady_state(arm, damping_constant=2.5, settle_s=2.5, threads=2)
     target = np.zeros((6, 3))
     target[-1] = [0.1, 0.2, 0.3]
     w = np.r_[np.zeros(5), 1.0]
-    tip = pipeline._shoot_planar_reference(ctx, steady, "tip", target, w)
+    tip = arm_task._shoot_planar_reference(ctx, steady, "tip", target, w)
     assert tip.reachable and tip.residual_rmse_m < 1e-6
     np.testing.assert_allclose(tip.reference[-1], [0.1, 0.2, 0.3], atol=1e-6)
     assert np.abs(tip.u).max() <= 1.0
@@ -416,11 +418,11 @@ def test_planar_references_on_the_physics_arm():
     Y = tip.u[5:] / np.cos(tip.info["azimuth_rad"])
     np.testing.assert_allclose(tip.u[:5], -np.sin(tip.info["azimuth_rad"]) * Y, atol=1e-12)
     # 'fastest': of the exact solutions, the one whose constant hold gets within 1 cm soonest
-    cfg_f = pipeline.resolve_config(toy_config(models=["deep"], references={
+    cfg_f = tasks.resolve_config(toy_config(models=["deep"], references={
         "planar": True, "planar_starts": 12, "final_settle_s": 3.0, "tip_selection": "fastest", "tip_candidates": 4},
         closed_loop={"tip_duration_s": 1.5}))
     # the candidates are held on the plant (its own damping), not on the damped copy `steady` uses
-    fast = pipeline._shoot_planar_reference(SimpleNamespace(cfg=cfg_f, threads=2), steady, "tip", target, w,
+    fast = arm_task._shoot_planar_reference(SimpleNamespace(cfg=cfg_f, threads=2), steady, "tip", target, w,
                                             plant=arm)
     assert fast.reachable
     np.testing.assert_allclose(fast.reference[-1], [0.1, 0.2, 0.3], atol=1e-6)
@@ -432,7 +434,7 @@ def test_planar_references_on_the_physics_arm():
         assert d.shape == (151,) and d[k:].max() <= 0.01 + 1e-9 and d[k - 1] > 0.01  # d[0]: rest
     s = np.linspace(0.0, 1.0, 6)
     tgt_u = shapes.letter_curve("U", s)
-    u_ref = pipeline._shoot_planar_reference(ctx, steady, "U", tgt_u, np.r_[0.0, np.ones(5)])
+    u_ref = arm_task._shoot_planar_reference(ctx, steady, "U", tgt_u, np.r_[0.0, np.ones(5)])
     assert np.abs(u_ref.u[:5]).max() == 0.0 and np.abs(u_ref.reference[:, 1]).max() < 1e-12
     d = np.linalg.norm(u_ref.reference - tgt_u, axis=1)
     assert u_ref.residual_rmse_m == pytest.approx(np.sqrt(np.mean(d[1:] ** 2)))
@@ -451,15 +453,15 @@ def test_task_local_deep_bank_is_trained_on_the_edmd_bank_data(tmp_path, monkeyp
                             "duration_s": 0.4, "iterations": 1, "iterate_tasks": ["S"], "runs_per_iteration": 2},
                      closed_loop={"reference_ramp_s": 0.1, "shape_duration_s": 0.3})
     seen = []
-    real = pipeline._closed_loop_task
+    real = arm_task._closed_loop_task
 
     def spy(cfg_, model, lm, task, ref, rest, **kw):
         if kw.get("noise") is None:
             seen.append((task, lm))
         return real(cfg_, model, lm, task, ref, rest, **kw)
 
-    monkeypatch.setattr(pipeline, "_closed_loop_task", spy)
-    res = pipeline.run(cfg, tmp_path / "run", progress=False)
+    monkeypatch.setattr(arm_task, "_closed_loop_task", spy)
+    res = tasks.run(cfg, tmp_path / "run", progress=False)
     edmd_loc = res.metrics["edmd"]["local_identification"]
     deep_loc = res.metrics["deep"]["local_identification"]
     for t in ("C", "S"):
@@ -480,12 +482,12 @@ def test_task_local_deep_bank_is_trained_on_the_edmd_bank_data(tmp_path, monkeyp
 
 def test_feedforward_and_deep_round_config_is_checked():
     with pytest.raises(ConfigError, match="closed_loop.feedforward_tasks"):
-        pipeline.resolve_config(toy_config(models=["deep"], closed_loop={"feedforward_tasks": ["tip", "W"]}))
+        tasks.resolve_config(toy_config(models=["deep"], closed_loop={"feedforward_tasks": ["tip", "W"]}))
     with pytest.raises(ConfigError, match="local.deep_iterate_tasks"):
-        pipeline.resolve_config(toy_config(models=["deep"], local={"deep_iterate_tasks": ["V"]}))
+        tasks.resolve_config(toy_config(models=["deep"], local={"deep_iterate_tasks": ["V"]}))
     with pytest.raises(ConfigError, match="mpc.feedforward_r"):
-        pipeline.resolve_config(toy_config(models=["deep"], mpc={"feedforward_r": 0.0}))
-    cfg = pipeline.load_config(None)
+        tasks.resolve_config(toy_config(models=["deep"], mpc={"feedforward_r": 0.0}))
+    cfg = tasks.load_config(None)
     assert cfg["closed_loop"]["feedforward_tasks"] == ["tip", "C", "S", "U"]
     assert cfg["closed_loop"]["compare_without_feedforward"] is True
 
@@ -499,7 +501,7 @@ def test_feedforward_tasks_apply_the_shot_inputs_and_report_plain_mpc_beside(tmp
     cfg = toy_config(models=["edmd"], closed_loop={"feedforward_tasks": ["tip", "C"], "feedforward_open_loop_s": 0.05,
                                                    "reference_ramp_s": 0.1, "feedforward_authority": 0.05},
                      mpc={"feedforward_r": 1e-4})
-    res = pipeline.run(cfg, tmp_path / "run", progress=False)
+    res = tasks.run(cfg, tmp_path / "run", progress=False)
     m = res.metrics
     assert m["closed_loop"]["feedforward_tasks"] == ["tip", "C"]
     arrays = np.load(tmp_path / "run" / "arrays.npz")
@@ -529,15 +531,15 @@ def test_deep_driven_rounds_add_runs_of_the_deep_controller(tmp_path, monkeypatc
                             "deep_runs_per_iteration": 2, "deep_round_epochs": 1},
                      closed_loop={"reference_ramp_s": 0.1, "shape_duration_s": 0.3})
     noisy = []
-    real = pipeline._closed_loop_task
+    real = arm_task._closed_loop_task
 
     def spy(cfg_, model, lm, task, ref, rest, **kw):
         if kw.get("noise") is not None:
             noisy.append((task, lm))
         return real(cfg_, model, lm, task, ref, rest, **kw)
 
-    monkeypatch.setattr(pipeline, "_closed_loop_task", spy)
-    res = pipeline.run(cfg, tmp_path / "run", progress=False)
+    monkeypatch.setattr(arm_task, "_closed_loop_task", spy)
+    res = tasks.run(cfg, tmp_path / "run", progress=False)
     deep_loc = res.metrics["deep"]["local_identification"]["C"]
     edmd_loc = res.metrics["edmd"]["local_identification"]["C"]
     assert edmd_loc["n_trajectories"] == 4 and edmd_loc["closed_loop_rounds"] == 0
@@ -557,7 +559,7 @@ def test_deep_stage2_config_is_checked_before_running():
                              ({"epochs": 2, "n_steps": 2.5}, r"deep\.stage2\.n_steps"),
                              ({"epochs": 2, "lr_shedule": "cosine"}, r"deep\.stage2\.lr_shedule.*allowed:.*lr_schedule")):
         with pytest.raises(ConfigError, match=fragment):
-            pipeline.resolve_config(toy_config(models=["deep"], deep={"stage2": stage2}))
+            tasks.resolve_config(toy_config(models=["deep"], deep={"stage2": stage2}))
 
 
 @pytest.mark.skipif(not HAVE_DEEP, reason="needs DeepKoopman")
@@ -565,6 +567,6 @@ def test_deep_stage2_continues_training_on_whole_trajectories(tmp_path, monkeypa
     standins = use_stand_in_mpc(monkeypatch)
     cfg = toy_config(models=["deep"], run={"tasks": ["tip"]},
                      deep={"options": {"n_delays": 1, "n_steps": 4}, "stage2": {"epochs": 2, "lr": 1e-4}})
-    m = pipeline.run(cfg, tmp_path / "run", progress=False).metrics
+    m = tasks.run(cfg, tmp_path / "run", progress=False).metrics
     assert m["deep"]["training"]["epochs"] == 3 + 2
     assert m["deep"]["training"]["stage2_n_steps"] == 80 - 1  # n_steps inputs, one delay

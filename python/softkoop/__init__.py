@@ -46,8 +46,7 @@ _LAZY = {
     "LQRTracker": "softkoop.control",
     "sweep": "softkoop.sweep",
     "shapes": "softkoop.shapes",
-    "plots": "softkoop.plots",
-    "grid_control": "softkoop.grid_control",
+    "references": "softkoop.references",
 }
 
 

@@ -1,4 +1,4 @@
-"""``softkoop run [CONFIG]``: the main job (see :mod:`softkoop.pipeline`)."""
+"""``softkoop run [CONFIG]``: the main job (see :mod:`softkoop.tasks`)."""
 from __future__ import annotations
 
 import sys
@@ -14,7 +14,7 @@ def register(subparsers) -> None:
                     "write report.md, metrics.json and figures into the run directory. Without CONFIG "
                     "the embedded default (configs/arm_csu.toml) is used.",
     )
-    p.add_argument("config", nargs="?", default=None, help="pipeline TOML (default: embedded arm_csu.toml)")
+    p.add_argument("config", nargs="?", default=None, help="job TOML (default: embedded arm_csu.toml)")
     p.add_argument("--out", default=None, help="run directory (default: runs/<config name>)")
     p.add_argument("--force", action="store_true", help="replace an existing run directory written by softkoop run")
     p.add_argument("--seed", type=int, default=None, help="override run.seed and the dataset seed")
@@ -23,18 +23,18 @@ def register(subparsers) -> None:
 
 
 def _main(args) -> int:
-    from softkoop import pipeline
+    from softkoop import tasks
     from softkoop.config import ConfigError
-    from softkoop.report import RunDirectoryExists
+    from softkoop.tasks.report import RunDirectoryExists
 
     try:
-        cfg = pipeline.load_config(args.config, seed=args.seed)
+        cfg = tasks.load_config(args.config, seed=args.seed)
     except (ConfigError, FileNotFoundError) as exc:
         print(f"softkoop run: {exc}", file=sys.stderr)
         return 2
     out = args.out or str(Path("runs") / cfg["run"]["name"])
     try:
-        result = pipeline.run(cfg, out, force=args.force, progress=not args.quiet)
+        result = tasks.run(cfg, out, force=args.force, progress=not args.quiet)
     except RunDirectoryExists as exc:
         print(f"softkoop run: {exc}", file=sys.stderr)
         return 2

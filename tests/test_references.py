@@ -1,10 +1,10 @@
-"""softkoop.grid_control: force fits against numpy/scipy references, weights, config checks,
-and one small closed loop on the physics plant (a 1×1 grid)."""
+"""softkoop.references (grid force fits) against numpy/scipy references, and one small closed loop
+on the physics plant (a 1×1 grid)."""
 import numpy as np
 import pytest
 
-from softkoop import grid_control as gc
-from softkoop.config import ConfigError
+from softkoop import references
+from softkoop.output_weights import metric_output_weights
 
 try:
     from softkoop import rod
@@ -41,7 +41,7 @@ def toy():
 
 def test_central_difference_gain_cancels_the_even_part(toy):
     rest, G = toy
-    gain = gc.steady_state_gain(_toy_steady(G, rest, quad=0.05), G.shape[1], step=0.5)
+    gain = references.steady_state_gain(_toy_steady(G, rest, quad=0.05), G.shape[1], step=0.5)
     np.testing.assert_allclose(gain.G, G, atol=1e-12)
     np.testing.assert_allclose(gain.rest, rest, atol=1e-15)
     assert gain.n_evaluations == 2 * G.shape[1] + 1
@@ -52,19 +52,19 @@ def test_central_difference_gain_cancels_the_even_part(toy):
 def test_gain_rejects_a_wrong_steady_shape(toy):
     rest, G = toy
     with pytest.raises(ValueError, match="steady"):
-        gc.steady_state_gain(lambda U: np.zeros((3, 4)), G.shape[1])
+        references.steady_state_gain(lambda U: np.zeros((3, 4)), G.shape[1])
 
 
 def test_unbounded_fits_match_numpy(toy):
     rest, G = toy
-    gain = gc.SteadyStateGain(rest, G, 0.5, 0)
+    gain = references.SteadyStateGain(rest, G, 0.5, 0)
     u_true = np.array([0.4, -0.2, 0.1, 0.3, -0.5])
     target = gain.predict(u_true) + 1e-4 * np.random.default_rng(2).normal(size=rest.shape)
     r = (target - rest).ravel()
-    u_ls = gc.fit_forces(gain, target, bounds=(-10, 10), ridge=0.0)
+    u_ls = references.fit_forces(gain, target, bounds=(-10, 10), ridge=0.0)
     np.testing.assert_allclose(u_ls, np.linalg.lstsq(G, r, rcond=None)[0], atol=1e-9)
     lam = 1e-2 * np.mean(np.sum(G * G, axis=0))
-    u_ridge = gc.fit_forces(gain, target, bounds=(-10, 10), ridge=1e-2)
+    u_ridge = references.fit_forces(gain, target, bounds=(-10, 10), ridge=1e-2)
     np.testing.assert_allclose(u_ridge, np.linalg.solve(G.T @ G + lam * np.eye(5), G.T @ r), atol=1e-9)
     assert np.linalg.norm(u_ridge) < np.linalg.norm(u_ls)
 
@@ -73,9 +73,9 @@ def test_bounded_fit_matches_scipy_minimize(toy):
     from scipy.optimize import minimize
 
     rest, G = toy
-    gain = gc.SteadyStateGain(rest, G, 0.5, 0)
+    gain = references.SteadyStateGain(rest, G, 0.5, 0)
     target = gain.predict(np.array([1.5, -0.2, 0.9, 0.3, -1.4]))  # outside the box
-    u = gc.fit_forces(gain, target, bounds=(-0.8, 0.8), ridge=1e-3)
+    u = references.fit_forces(gain, target, bounds=(-0.8, 0.8), ridge=1e-3)
     assert np.all(np.abs(u) <= 0.8 + 1e-12) and np.isclose(np.abs(u).max(), 0.8)
     r = (target - rest).ravel()
     lam = 1e-3 * np.mean(np.sum(G * G, axis=0))
@@ -91,76 +91,29 @@ def test_bounded_fit_matches_scipy_minimize(toy):
 
 def test_fit_rejects_bad_arguments(toy):
     rest, G = toy
-    gain = gc.SteadyStateGain(rest, G, 0.5, 0)
+    gain = references.SteadyStateGain(rest, G, 0.5, 0)
     with pytest.raises(ValueError, match="bounds"):
-        gc.fit_forces(gain, rest, bounds=(1, -1))
+        references.fit_forces(gain, rest, bounds=(1, -1))
     with pytest.raises(ValueError, match="ridge"):
-        gc.fit_forces(gain, rest, ridge=-1.0)
+        references.fit_forces(gain, rest, ridge=-1.0)
     with pytest.raises(ValueError, match="target"):
-        gc.fit_forces(gain, rest[:3])
+        references.fit_forces(gain, rest[:3])
 
 
 def test_shoot_grid_corrects_the_linearisation_on_the_true_map(toy):
     rest, G = toy
     steady = _toy_steady(G, rest, quad=0.01)  # the linear model misses the even part
-    gain = gc.steady_state_gain(steady, G.shape[1])
+    gain = references.steady_state_gain(steady, G.shape[1])
     u_true = np.array([0.5, -0.4, 0.3, 0.2, -0.5])
     target = steady(u_true[None])[0]
-    res0 = gc.shoot_grid(steady, gain, {"t": target}, bounds=(-0.8, 0.8), ridge=0.0, iterations=0)["t"]
-    res = gc.shoot_grid(steady, gain, {"t": target}, bounds=(-0.8, 0.8), ridge=0.0, iterations=4)["t"]
+    res0 = references.shoot_grid(steady, gain, {"t": target}, bounds=(-0.8, 0.8), ridge=0.0, iterations=0)["t"]
+    res = references.shoot_grid(steady, gain, {"t": target}, bounds=(-0.8, 0.8), ridge=0.0, iterations=4)["t"]
     # the reference is the measured steady state under the returned inputs, never the prediction
     np.testing.assert_allclose(res.reference, steady(res.u[None])[0], atol=1e-15)
     assert res.residual_rmse_m < 0.2 * res0.residual_rmse_m
     assert res.reachable and res.n_evaluations == 5 + gain.n_evaluations
-    far = gc.shoot_grid(steady, gain, {"t": target + [0.0, 1.0, 0.0]}, tolerance_m=0.01)["t"]
+    far = references.shoot_grid(steady, gain, {"t": target + [0.0, 1.0, 0.0]}, tolerance_m=0.01)["t"]
     assert not far.reachable and far.residual_rmse_m > 0.5  # reported with its residual
-
-
-@needs_core
-def test_metric_weights_give_the_error_in_metres():
-    rng = np.random.default_rng(0)
-    scale = np.array([0.001, 0.05, 0.0, 0.02])  # one channel never moves (a clamped point)
-    Y = [rng.uniform(-1, 1, (50, 4)) * scale + [0.1, 0.0, 0.3, 0.0] for _ in range(3)]
-    U = [rng.uniform(-1, 1, (50, 1)) for _ in range(3)]
-    import warnings
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        lm = EDMD(delays=0).fit(Y, U).model_
-    w = gc.metric_output_weights(lm)
-    assert w[2] == 0.0 and w.max() == 1.0
-    y, r = Y[0][5], Y[1][7]
-    ys, rs = lm.y_scaler.transform(y), lm.y_scaler.transform(r)
-    hmax = lm.y_scaler.half_range[~lm.y_scaler.constant].max()
-    assert np.isclose(np.sum(w * (ys - rs) ** 2) * hmax**2, np.sum((y - r)[[0, 1, 3]] ** 2))
-    assert gc.metric_output_weights(lm, moving=[1, 0, 1, 1])[1] == 0.0
-    with pytest.raises(ValueError, match="moving"):
-        gc.metric_output_weights(lm, moving=[0, 0, 0, 0])
-
-
-def _raw(**over):
-    raw = {"run": {"job": "grid"}, "data": {"system": {"kind": "grid", "grid_size": 2},
-                                            "dataset": {"n_train": 2, "n_steps": 10}}}
-    for k, v in over.items():
-        raw[k] = {**raw.get(k, {}), **v}
-    return raw
-
-
-def test_grid_config_is_strict():
-    from softkoop import pipeline
-
-    cfg = pipeline.resolve_config(_raw())
-    assert cfg["control"]["weighting"] == "metric" and cfg["references"]["input_bound"] == 0.8
-    with pytest.raises(ConfigError, match="references.good_enough"):
-        pipeline.resolve_config(_raw(references={"good_enough": 0.1}))
-    with pytest.raises(ConfigError, match="input_bound"):
-        pipeline.resolve_config(_raw(references={"input_bound": 1.5}))
-    with pytest.raises(ConfigError, match="run.shapes"):
-        pipeline.resolve_config(_raw(run={"shapes": ["saddle"]}))
-    with pytest.raises(ConfigError, match="weighting"):
-        pipeline.resolve_config(_raw(control={"weighting": "uniform"}))
-    with pytest.raises(ConfigError, match="data.system.kind"):
-        pipeline.resolve_config(_raw(data={"system": {"kind": "arm"}, "dataset": {"n_train": 2, "n_steps": 10}}))
 
 
 @needs_core
@@ -180,12 +133,12 @@ def test_fold_on_a_one_cell_grid_plant_within_one_percent():
         warnings.simplefilter("ignore")  # the clamped points are constant channels
         lm = EDMD(delays=0, degree=1).fit(list(Y), [np.vstack([u, u[-1:]]) for u in U]).model_
     steady = shapes.RodSteadyState(g, damping_constant=2.5, settle_s=1.5, threads=2)
-    gain = gc.steady_state_gain(steady, g.n_inputs)
+    gain = references.steady_state_gain(steady, g.n_inputs)
     target = shapes.grid_target("fold", gain.rest, amplitude=0.02)
-    ref = gc.shoot_grid(steady, gain, {"fold": target}, bounds=(-0.8, 0.8), iterations=1)["fold"]
+    ref = references.shoot_grid(steady, gain, {"fold": target}, bounds=(-0.8, 0.8), iterations=1)["fold"]
     assert np.abs(ref.u).max() <= 0.8 + 1e-12
     moving = (np.ptp(Y.reshape(-1, g.n_outputs), axis=0) > 1e-9).astype(float)
-    mpc = DenseMPC(lm, horizon=10, Q=gc.metric_output_weights(lm, moving), R=1e-4, u_min=-1, u_max=1)
+    mpc = DenseMPC(lm, horizon=10, Q=metric_output_weights(lm, moving), R=1e-4, u_min=-1, u_max=1)
     run = cl.run_closed_loop(g.simulator(), mpc, ref.reference.ravel(), n_steps=100, n_delays=0,
                              u_init=np.zeros(g.n_inputs))
     edge = 1.0
