@@ -15,10 +15,10 @@ import sys
 
 import numpy as np
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests", "rod"))
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))  # the tests' helpers package
 
 import elastica as ea  # noqa: E402
-from elastica_reference import Sim, positions, straight_rod  # noqa: E402
+from helpers.elastica_reference import Sim, positions, straight_rod  # noqa: E402
 
 import softkoop.rod as rod  # noqa: E402
 from softkoop.rod.presets import grid_layout  # noqa: E402

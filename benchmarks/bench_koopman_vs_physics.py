@@ -43,10 +43,10 @@ def median_time(fn, repeats, number=1):
 
 
 def pyelastica_seconds_per_step(model, u, steps=2000):
-    sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests", "rod"))
+    sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))  # the tests' helpers package
     try:
         import elastica as ea
-        from elastica_reference import Sim, SplineMuscleTorquesReference, straight_rod
+        from helpers.elastica_reference import Sim, SplineMuscleTorquesReference, straight_rod
     except ImportError as exc:
         return None, f"PyElastica reference unavailable: {exc}"
     cfg = model.config

@@ -23,10 +23,10 @@ import time
 
 import numpy as np
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests", "rod"))
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))  # the tests' helpers package
 
 import elastica as ea  # noqa: E402
-from elastica_reference import Sim, SplineMuscleTorquesReference, positions, straight_rod  # noqa: E402
+from helpers.elastica_reference import Sim, SplineMuscleTorquesReference, positions, straight_rod  # noqa: E402
 
 import softkoop.rod as rod  # noqa: E402
 from _side_by_side import MACHINE, per_step_figures, timed_pairs  # noqa: E402

@@ -1,15 +1,11 @@
 """Closed-loop recorder and shape-control metrics (softkoop.closed_loop)."""
-import importlib.util
-import pathlib
 
 import numpy as np
 import pytest
 
 from softkoop import closed_loop as cl
 
-_spec = importlib.util.spec_from_file_location("_standins", pathlib.Path(__file__).with_name("_standins.py"))
-standins = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(standins)
+from helpers import standins
 
 
 class ConstantController:

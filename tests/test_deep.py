@@ -1,7 +1,5 @@
 """DeepKoopman: gradients, training loop, checkpoints, export and bad input (C++ core)."""
 import _thread
-import importlib.util
-import pathlib
 import pickle
 import threading
 
@@ -12,11 +10,7 @@ from softkoop.deep import DeepKoopman, TrainingDiverged
 from softkoop.linear_model import LinearModel
 
 
-# Shared builders, loaded by path: the suite runs with --import-mode=importlib, so tests/ is
-# not on sys.path.
-_spec = importlib.util.spec_from_file_location("_deep_helpers", pathlib.Path(__file__).with_name("_deep_helpers.py"))
-_helpers = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(_helpers)
+from helpers import deep as _helpers  # noqa: E402  (shared builders)
 duffing, small = _helpers.duffing, _helpers.small
 
 

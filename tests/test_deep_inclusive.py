@@ -2,8 +2,6 @@
 warm start: losses and gradients against an independent PyTorch implementation and central
 differences, the warm start against softkoop.EDMD, the exact linear export, best-epoch
 selection by validation rollout RMSE, persistence and bad input."""
-import importlib.util
-import pathlib
 import pickle
 
 import numpy as np
@@ -12,9 +10,7 @@ import pytest
 from softkoop.deep import DeepKoopman
 from softkoop.edmd import EDMD
 
-_spec = importlib.util.spec_from_file_location("_deep_helpers", pathlib.Path(__file__).with_name("_deep_helpers.py"))
-_helpers = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(_helpers)
+from helpers import deep as _helpers  # noqa: E402  (shared builders)
 duffing = _helpers.duffing
 
 

@@ -1,8 +1,6 @@
 """output_scaling="shared": one half-range for all non-constant output channels (the losses then
 weight every channel's error in physical units alike), and the EDMD warm start carried into
 those coordinates exactly."""
-import importlib.util
-import pathlib
 
 import numpy as np
 import pytest
@@ -10,9 +8,7 @@ import pytest
 from softkoop.deep import DeepKoopman
 from softkoop.edmd import EDMD
 
-_spec = importlib.util.spec_from_file_location("_deep_helpers", pathlib.Path(__file__).with_name("_deep_helpers.py"))
-_helpers = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(_helpers)
+from helpers import deep as _helpers  # noqa: E402  (shared builders)
 
 
 def data(n, T, seed):

@@ -1,17 +1,13 @@
 """Staged training: set_training_options changes the loss/optimiser settings of a trained model
 without touching what it learned, and fit(keep_weights=True) continues from it (a horizon
 curriculum: a short prediction loss first, then whole trajectories)."""
-import importlib.util
-import pathlib
 
 import numpy as np
 import pytest
 
 from softkoop.deep import DeepKoopman
 
-_spec = importlib.util.spec_from_file_location("_deep_helpers", pathlib.Path(__file__).with_name("_deep_helpers.py"))
-_helpers = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(_helpers)
+from helpers import deep as _helpers  # noqa: E402  (shared builders)
 duffing = _helpers.duffing
 
 KW = dict(n_delays=1, seed=0, state_inclusive=True, warm_start="edmd", dtype="float64")

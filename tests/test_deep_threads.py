@@ -1,15 +1,11 @@
 """Two threads on a wide network (the layer split of the C++ trainer, used when a layer has at
 least 512 units, as in the thesis grid network): losses, gradients and trained weights equal
 one thread's bitwise, float64 and float32, plain and state-inclusive networks."""
-import importlib.util
-import pathlib
 
 import numpy as np
 import pytest
 
-_spec = importlib.util.spec_from_file_location("_deep_helpers", pathlib.Path(__file__).with_name("_deep_helpers.py"))
-_helpers = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(_helpers)
+from helpers import deep as _helpers  # noqa: E402  (shared builders)
 small = _helpers.small
 
 

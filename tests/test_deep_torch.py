@@ -4,8 +4,6 @@ Torch is a test extra: the module is skipped without it. The reference below is 
 independent autograd implementation of eq. 3.6–3.9 (koopman_mpc.md §3) with nn.MSELoss
 semantics; it shares only the weights with the C++ core.
 """
-import importlib.util
-import pathlib
 
 import numpy as np
 import pytest
@@ -14,9 +12,7 @@ torch = pytest.importorskip("torch")
 
 from softkoop.deep import DeepKoopman  # noqa: E402
 
-_spec = importlib.util.spec_from_file_location("_deep_helpers", pathlib.Path(__file__).with_name("_deep_helpers.py"))
-_helpers = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(_helpers)
+from helpers import deep as _helpers  # noqa: E402  (shared builders)
 torch_mlps = _helpers.torch_mlps
 
 ACT = {"tanh": torch.tanh, "elu": torch.nn.functional.elu, "relu": torch.relu, "identity": lambda x: x}

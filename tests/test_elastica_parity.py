@@ -7,21 +7,7 @@ import numpy as np
 import pytest
 
 
-def _load_scripts():
-    # --import-mode=importlib puts nothing on sys.path: load the sibling helper by path.
-    import importlib.util
-    import pathlib
-    import sys
-
-    path = pathlib.Path(__file__).with_name("elastica_scripts.py")
-    spec = importlib.util.spec_from_file_location("elastica_scripts", path)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules.setdefault("elastica_scripts", module)
-    spec.loader.exec_module(module)
-    return module
-
-
-scripts = _load_scripts()
+from helpers import elastica_scripts as scripts
 
 elastica = pytest.importorskip("elastica")
 

@@ -10,12 +10,11 @@ import pytest
 
 from softkoop import references, tasks
 from softkoop.tasks import arm as arm_task
-from softkoop.tasks import common, plots, report
+from softkoop.tasks import common, plots, report, run_dir
 from softkoop.config import ConfigError
 from softkoop.linear_model import AffineScaler, LinearModel
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-TESTS = pathlib.Path(__file__).resolve().parent
 
 
 def _have(module, name):
@@ -31,11 +30,11 @@ HAVE_DEEP = _have("softkoop.deep", "DeepKoopman")
 
 
 def toy_config(**over):
-    """A pipeline config on the analytic stand-in arm (tests/_standins.py), tiny sizes."""
+    """A pipeline config on the analytic stand-in arm (tests/helpers/standins.py), tiny sizes."""
     models = over.pop("models", [m for m, ok in (("edmd", HAVE_EDMD), ("deep", HAVE_DEEP)) if ok] or ["deep"])
     cfg = {
         "run": {"name": "toy", "threads": 1, "models": models, "tasks": ["tip", "C"]},
-        "data": {"system": {"kind": "custom", "factory": "_standins:make_toy_arm"},
+        "data": {"system": {"kind": "custom", "factory": "helpers.standins:make_toy_arm"},
                  "schedule": {"kind": "piecewise", "hold": 0.1},
                  "dataset": {"n_train": 12, "n_validation": 2, "n_steps": 80, "chunk_size": 7}},
         "deep": {"encoder": [16, 12], "decoder": [12, 16], "epochs": 3},
@@ -50,10 +49,9 @@ def toy_config(**over):
 
 
 def use_stand_in_mpc(monkeypatch):
-    """Replace the pipeline's MPC by the least-squares stand-in (tests/_standins.py), so the
+    """Replace the pipeline's MPC by the least-squares stand-in (tests/helpers/standins.py), so the
     job runs whatever controller is built; returns the stand-ins module."""
-    monkeypatch.syspath_prepend(str(TESTS))
-    standins = importlib.import_module("_standins")
+    from helpers import standins
     monkeypatch.setattr(arm_task, "_make_mpc", lambda lm, cfg, w, r=None, bounds=None: standins.CondensedLstsqMPC(
         lm, horizon=cfg["mpc"]["horizon"], Q=np.diag(w), R=(cfg["mpc"]["r"] if r is None else r) * np.eye(lm.n_inputs),
         u_min=np.full(lm.n_inputs, -1.0), u_max=np.full(lm.n_inputs, 1.0)))
@@ -111,18 +109,22 @@ def test_constructor_options_are_checked_before_running():
 
 def test_run_directory_is_never_overwritten_without_force(tmp_path):
     d = tmp_path / "run"
-    report.prepare_run_dir(d)
+    run_dir.publish_run_dir(run_dir.new_partial_run_dir(d), d)
     (d / "metrics.json").write_text("{}")
-    with pytest.raises(report.RunDirectoryExists, match="--force"):
-        report.prepare_run_dir(d)
+    with pytest.raises(run_dir.RunDirectoryExists, match="--force"):
+        run_dir.check_run_dir(d)
     assert (d / "metrics.json").exists()
-    report.prepare_run_dir(d, force=True)
-    assert not (d / "metrics.json").exists() and (d / report.RUN_MARKER).exists()
+    new = run_dir.new_partial_run_dir(d)
+    run_dir.publish_run_dir(new, d, force=True)
+    assert not (d / "metrics.json").exists() and (d / run_dir.RUN_MARKER).exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]  # nothing left beside it
     other = tmp_path / "precious"
     other.mkdir()
     (other / "thesis.tex").write_text("x")
-    with pytest.raises(report.RunDirectoryExists, match="not written by `softkoop run`"):
-        report.prepare_run_dir(other, force=True)
+    with pytest.raises(run_dir.RunDirectoryExists, match="not written by `softkoop run`"):
+        run_dir.check_run_dir(other, force=True)
+    with pytest.raises(run_dir.RunDirectoryExists, match="not written by `softkoop run`"):
+        run_dir.publish_run_dir(run_dir.new_partial_run_dir(other), other, force=True)
     assert (other / "thesis.tex").read_text() == "x"
 
 
@@ -244,7 +246,6 @@ def test_validation_errors_zero_for_the_exact_model(rng):
 
 @pytest.mark.skipif(not (HAVE_MPC and (HAVE_EDMD or HAVE_DEEP)), reason="needs DenseMPC and an identifier")
 def test_pipeline_end_to_end_on_the_stand_in_arm(tmp_path, monkeypatch):
-    monkeypatch.syspath_prepend(str(TESTS))
     out = tmp_path / "run"
     res = tasks.run(toy_config(), out, progress=False)
     m = json.loads((out / "metrics.json").read_text())
@@ -256,7 +257,7 @@ def test_pipeline_end_to_end_on_the_stand_in_arm(tmp_path, monkeypatch):
     assert m["wall_s"] > 0
     assert (out / "report.md").read_text().startswith("# softkoop run: toy")
     assert (out / "figures" / "shapes_csu.png").is_file()
-    with pytest.raises(report.RunDirectoryExists):
+    with pytest.raises(run_dir.RunDirectoryExists):
         tasks.run(toy_config(), out, progress=False)
 
 
@@ -290,10 +291,9 @@ def test_pipeline_wiring_with_stand_in_controller(tmp_path, monkeypatch):
 @pytest.mark.skipif(not (HAVE_MPC and HAVE_EDMD), reason="needs DenseMPC and EDMD")
 def test_grid_job_on_the_stand_in(tmp_path, monkeypatch):
     """The grid job's wiring: surface targets, force fit, MPC + integral action, % of edge."""
-    monkeypatch.syspath_prepend(str(TESTS))
     cfg = {
         "run": {"job": "grid", "name": "toygrid", "threads": 1, "models": ["edmd"], "shapes": ["fold", "franke"]},
-        "data": {"system": {"kind": "custom", "factory": "_standins:make_toy_arm"},
+        "data": {"system": {"kind": "custom", "factory": "helpers.standins:make_toy_arm"},
                  "schedule": {"kind": "piecewise", "hold": 0.1, "amplitude": 0.3},
                  "dataset": {"n_train": 10, "n_validation": 2, "n_steps": 60, "chunk_size": 6}},
         "edmd": {"delays": 1, "degree": 1},  # the stand-in's lag needs one delay
@@ -368,7 +368,6 @@ def test_local_identification_config_is_checked():
 def test_task_local_models_drive_the_closed_loop(tmp_path, monkeypatch):
     """With [local] on, each task's closed loop runs on its own EDMD fitted on data around its
     reference inputs (plus closed-loop rounds where configured), and the metrics say so."""
-    monkeypatch.syspath_prepend(str(TESTS))
     cfg = toy_config(models=["edmd"], run={"tasks": ["C", "S"]},
                      local={"enabled": True, "n_trajectories": 4, "duration_s": 0.4, "iterations": 1,
                             "iterate_tasks": ["S"], "runs_per_iteration": 2},
@@ -447,7 +446,6 @@ def test_task_local_deep_bank_is_trained_on_the_edmd_bank_data(tmp_path, monkeyp
     """With [local] deep = true every task also gets a DeepKoopman trained on the same local data
     set as its EDMD (closed-loop rounds included), exported state-inclusive, and the deep closed
     loop of that task runs on it rather than on the global deep model."""
-    monkeypatch.syspath_prepend(str(TESTS))
     cfg = toy_config(models=["edmd", "deep"], run={"tasks": ["C", "S"]},
                      local={"enabled": True, "deep": True, "deep_epochs": 2, "n_trajectories": 4,
                             "duration_s": 0.4, "iterations": 1, "iterate_tasks": ["S"], "runs_per_iteration": 2},
@@ -497,7 +495,6 @@ def test_feedforward_tasks_apply_the_shot_inputs_and_report_plain_mpc_beside(tmp
     """A feedforward task starts with its shot inputs open loop (the tip: held from the first
     sample), the MPC then runs along the recorded response; the plain-MPC run on the same model
     is reported as <model>.without_feedforward, and the report says which tasks used which."""
-    monkeypatch.syspath_prepend(str(TESTS))
     cfg = toy_config(models=["edmd"], closed_loop={"feedforward_tasks": ["tip", "C"], "feedforward_open_loop_s": 0.05,
                                                    "reference_ramp_s": 0.1, "feedforward_authority": 0.05},
                      mpc={"feedforward_r": 1e-4})
@@ -524,7 +521,6 @@ def test_feedforward_tasks_apply_the_shot_inputs_and_report_plain_mpc_beside(tmp
 def test_deep_driven_rounds_add_runs_of_the_deep_controller(tmp_path, monkeypatch):
     """local.deep_iterations: the deep model of a listed task drives that task on the plant (with
     exploration noise), the runs join its data set and training continues from the weights."""
-    monkeypatch.syspath_prepend(str(TESTS))
     cfg = toy_config(models=["edmd", "deep"], run={"tasks": ["C"]},
                      local={"enabled": True, "deep": True, "deep_epochs": 2, "n_trajectories": 4, "duration_s": 0.4,
                             "iterations": 0, "deep_iterations": 1, "deep_iterate_tasks": ["C"],

@@ -1,16 +1,12 @@
 """References by shooting (softkoop.shapes), checked against a stand-in plant whose steady
-states are known exactly (tests/_standins.py)."""
-import pathlib
-import importlib.util
+states are known exactly (tests/helpers/standins.py)."""
 
 import numpy as np
 import pytest
 
 from softkoop import shapes
 
-_spec = importlib.util.spec_from_file_location("_standins", pathlib.Path(__file__).with_name("_standins.py"))
-standins = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(standins)
+from helpers import standins
 
 
 @pytest.mark.parametrize("letter", shapes.LETTERS)

@@ -16,7 +16,7 @@ def _load(name, path):
     return mod
 
 
-H = _load("_deep_helpers", _root / "tests" / "_deep_helpers.py")
+from helpers import deep as H  # noqa: E402
 W = _load("widen_deep", _root / "benchmarks" / "widen_deep.py")
 
 

@@ -1,16 +1,12 @@
-"""Fixtures for the dataset tests: the stand-in simulator module and a 2-worker LocalCluster."""
+"""Fixtures for the dataset tests: a 2-worker LocalCluster.
+
+The stand-in simulator and sweep tasks (tests/helpers) are imported by name
+('helpers.data_standin:make'): pytest's ``pythonpath`` puts tests/ on sys.path in this process,
+Dask's spawned workers inherit sys.path, and CLI subprocesses get it through PYTHONPATH.
+"""
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import pytest
-
-HERE = Path(__file__).resolve().parent
-# The stand-in simulator and sweep tasks are imported by name ('softkoop_standin:make'), in this
-# process, in CLI subprocesses and on Dask workers (spawned workers inherit sys.path).
-if str(HERE) not in sys.path:
-    sys.path.insert(0, str(HERE))
 
 
 @pytest.fixture(scope="session")

@@ -11,7 +11,7 @@ from softkoop.sweep import dataset_task
 CONFIG = """
 [system]
 kind = "custom"
-factory = "softkoop_standin:make"
+factory = "helpers.data_standin:make"
 [schedule]
 kind = "chirp"
 f0 = 1.0

@@ -10,16 +10,16 @@ import time
 from pathlib import Path
 
 import numpy as np
-from softkoop_standin import standin_config
+from helpers.data_standin import standin_config
 
 from softkoop.data import IncompleteDatasetError, generate, open_dataset
 
-HERE = Path(__file__).resolve().parent
+TESTS = Path(__file__).resolve().parents[1]
 
 CONFIG = """
 [system]
 kind = "custom"
-factory = "softkoop_standin:make"
+factory = "helpers.data_standin:make"
 [system.overrides]
 delay = 0.08           # s per trajectory: the run lasts ~4 s, long enough to be killed mid-way on a loaded machine
 
@@ -38,9 +38,9 @@ seed = 7
 
 def _env():
     env = dict(os.environ)
-    # softkoop comes from the installed package (or the caller's PYTHONPATH); HERE holds
-    # the test stand-in simulator module.
-    env["PYTHONPATH"] = os.pathsep.join([str(HERE), env.get("PYTHONPATH", "")])
+    # softkoop comes from the installed package (or the caller's PYTHONPATH); tests/ holds the
+    # helpers package with the stand-in simulator module
+    env["PYTHONPATH"] = os.pathsep.join([str(TESTS), env.get("PYTHONPATH", "")])
     return env
 
 

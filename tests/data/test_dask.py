@@ -10,13 +10,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from softkoop_standin import standin_config
+from helpers.data_standin import standin_config
 
 from softkoop.config import ConfigError
 from softkoop.data import generate, open_dataset
 from softkoop.sweep import load_sweep_spec, run_sweep
 
-HERE = Path(__file__).resolve().parent
+TESTS = Path(__file__).resolve().parents[1]
 
 
 def test_generate_on_dask_equals_local(tmp_path, dask_client):
@@ -34,7 +34,7 @@ def test_generate_on_dask_equals_local(tmp_path, dask_client):
 
 def _spec(tmp_path, **sweep):
     return {
-        "sweep": {"name": "quad", "task": "softkoop_sweep_tasks:quadratic", "metric": "loss", "x": "model.a", **sweep},
+        "sweep": {"name": "quad", "task": "helpers.sweep_tasks:quadratic", "metric": "loss", "x": "model.a", **sweep},
         "base": {"b": 0.0, "log": str(tmp_path / "calls.log"), "model": {"a": 0}},
         "grid": {"model.a": [0, 1, 2, 3], "b": [0.0, 0.5]},
     }
@@ -104,12 +104,12 @@ def test_sweep_cli_on_its_own_local_cluster(tmp_path):
     base = tmp_path / "base.toml"
     base.write_text(f'b = 0.0\nlog = "{tmp_path / "calls.log"}"\n[model]\na = 0\n')
     spec = tmp_path / "spec.toml"
-    spec.write_text('[sweep]\nname = "cli"\ntask = "softkoop_sweep_tasks:quadratic"\nout = "result"\n'
+    spec.write_text('[sweep]\nname = "cli"\ntask = "helpers.sweep_tasks:quadratic"\nout = "result"\n'
                     'base_config = "base.toml"\n[grid]\n"model.a" = [1, 3]\n')
     env = dict(os.environ)
-    # softkoop comes from the installed package (or the caller's PYTHONPATH); HERE holds
-    # the test stand-in simulator module.
-    env["PYTHONPATH"] = os.pathsep.join([str(HERE), env.get("PYTHONPATH", "")])
+    # softkoop comes from the installed package (or the caller's PYTHONPATH); tests/ holds the
+    # helpers package with the stand-in simulator module
+    env["PYTHONPATH"] = os.pathsep.join([str(TESTS), env.get("PYTHONPATH", "")])
     res = subprocess.run([sys.executable, "-m", "softkoop", "sweep", str(spec), "--workers", "2", "--no-progress"],
                          env=env, capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
@@ -140,7 +140,7 @@ def test_cli_uses_an_existing_scheduler(tmp_path, dask_client, capsys):
 
     address = dask_client.scheduler.address
     cfg = tmp_path / "d.toml"
-    cfg.write_text('[system]\nkind = "custom"\nfactory = "softkoop_standin:make"\n'
+    cfg.write_text('[system]\nkind = "custom"\nfactory = "helpers.data_standin:make"\n'
                    '[dataset]\nn_train = 6\nn_steps = 10\nchunk_size = 2\n')
     assert main(["data", "generate", str(cfg), "--out", str(tmp_path / "ds"), "--scheduler", address,
                  "--no-progress"]) == 0
@@ -148,7 +148,7 @@ def test_cli_uses_an_existing_scheduler(tmp_path, dask_client, capsys):
     pids = {json.loads(p.read_text())["pid"] for p in (tmp_path / "ds" / "commits").glob("*.json")}
     assert os.getpid() not in pids
     spec = tmp_path / "s.toml"
-    spec.write_text(f'[sweep]\ntask = "softkoop_sweep_tasks:quadratic"\n[base]\nb = 1.0\nlog = "{tmp_path / "l"}"\n'
+    spec.write_text(f'[sweep]\ntask = "helpers.sweep_tasks:quadratic"\n[base]\nb = 1.0\nlog = "{tmp_path / "l"}"\n'
                     '[grid]\n"model.a" = [0, 2]\n')
     assert main(["sweep", str(spec), "--out", str(tmp_path / "sw"), "--scheduler", address, "--no-progress"]) == 0
     assert json.loads(capsys.readouterr().out)["ran"] == 2

@@ -8,7 +8,7 @@ import shutil
 
 import numpy as np
 import pytest
-from softkoop_standin import StandIn, standin_config
+from helpers.data_standin import StandIn, standin_config
 
 from softkoop.config import ConfigError
 from softkoop.data import (

@@ -14,7 +14,7 @@ from elastica._rotations import get_relative_rotation_two_systems  # noqa: E402
 
 import softkoop.rod as rod  # noqa: E402
 from softkoop._core import rod as core  # noqa: E402
-from elastica_reference import (  # noqa: E402
+from helpers.elastica_reference import (  # noqa: E402
     Sim,
     SplineMuscleTorquesReference,
     directors,

@@ -16,7 +16,7 @@ def register(subparsers) -> None:
     )
     p.add_argument("config", nargs="?", default=None, help="job TOML (default: embedded arm_csu.toml)")
     p.add_argument("--out", default=None, help="run directory (default: runs/<config name>)")
-    p.add_argument("--force", action="store_true", help="replace an existing run directory written by softkoop run")
+    p.add_argument("--force", action="store_true", help="replace an existing run directory written by softkoop run (once the new run has finished)")
     p.add_argument("--seed", type=int, default=None, help="override run.seed and the dataset seed")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=_main)
@@ -25,7 +25,7 @@ def register(subparsers) -> None:
 def _main(args) -> int:
     from softkoop import tasks
     from softkoop.config import ConfigError
-    from softkoop.tasks.report import RunDirectoryExists
+    from softkoop.tasks.run_dir import RunDirectoryExists
 
     try:
         cfg = tasks.load_config(args.config, seed=args.seed)
@@ -35,7 +35,7 @@ def _main(args) -> int:
     out = args.out or str(Path("runs") / cfg["run"]["name"])
     try:
         result = tasks.run(cfg, out, force=args.force, progress=not args.quiet)
-    except RunDirectoryExists as exc:
+    except (ConfigError, RunDirectoryExists) as exc:
         print(f"softkoop run: {exc}", file=sys.stderr)
         return 2
     m = result.metrics

@@ -6,7 +6,8 @@ library's public pieces into jobs and writes run directories. Nothing in the lib
 * :mod:`softkoop.tasks.config`: schemas and checks of job configs, the embedded default;
 * :mod:`softkoop.tasks.common`: the run context and the stages every job shares;
 * :mod:`softkoop.tasks.arm`, :mod:`softkoop.tasks.grid`: the jobs;
-* :mod:`softkoop.tasks.report`, :mod:`softkoop.tasks.plots`: run directory, metrics, report, figures.
+* :mod:`softkoop.tasks.run_dir`: run directories (replaced only by a finished run);
+* :mod:`softkoop.tasks.report`, :mod:`softkoop.tasks.plots`: metrics, report, figures.
 """
 from __future__ import annotations
 
@@ -14,9 +15,10 @@ from pathlib import Path
 from typing import Any, Mapping
 
 from softkoop.config import load_toml, merge
+from softkoop.tasks import run_dir
 from softkoop.tasks.arm import run_arm_job
 from softkoop.tasks.common import RunContext, RunResult
-from softkoop.tasks.config import default_config_path, resolve_arm_config, resolve_grid_config
+from softkoop.tasks.config import check_values, default_config_path, resolve_arm_config, resolve_grid_config
 from softkoop.tasks.grid import run_grid_job
 
 __all__ = ["RunResult", "default_config_path", "load_config", "resolve_config", "run"]
@@ -53,13 +55,25 @@ def run(config, out, *, force: bool = False, progress: bool = True) -> RunResult
         A raw or resolved job config, a TOML path, or None for the embedded default.
     out : path
         Run directory; refused if it exists and is not empty, unless ``force`` (and it was
-        written by a previous run).
+        written by a previous run). The run is written next to it and moved into place when it
+        has finished (:mod:`softkoop.tasks.run_dir`): a failed or interrupted run leaves a
+        previous run at ``out`` untouched.
+    force : bool
+        Replace a previous run at ``out``.
     progress : bool
         Progress bars and stage messages on stderr.
 
     Returns
     -------
     RunResult
+
+    Raises
+    ------
+    ConfigError
+        A bad key or value anywhere in the config (checked before anything is written or
+        simulated, :func:`softkoop.tasks.config.check_values`).
+    softkoop.tasks.run_dir.RunDirectoryExists
+        ``out`` holds something that may not be replaced (checked before anything is simulated).
     """
     import matplotlib
 
@@ -68,7 +82,13 @@ def run(config, out, *, force: bool = False, progress: bool = True) -> RunResult
         cfg = load_config(config)
     else:
         cfg = resolve_config(config)
-    ctx = RunContext(cfg, out, force, progress)
-    if cfg["run"]["job"] == "grid":
-        return run_grid_job(ctx)
-    return run_arm_job(ctx)
+    check_values(cfg)
+    out = run_dir.check_run_dir(out, force=force)
+    partial = run_dir.new_partial_run_dir(out)
+    try:
+        job = run_grid_job if cfg["run"]["job"] == "grid" else run_arm_job
+        result = job(RunContext(cfg, partial, progress))
+    except BaseException:  # failed or interrupted: the previous run at ``out`` stays as it was
+        run_dir.discard_partial_run_dir(partial)
+        raise
+    return RunResult(path=run_dir.publish_run_dir(partial, out, force=force), metrics=result.metrics)

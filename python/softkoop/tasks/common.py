@@ -153,14 +153,22 @@ class Stages:
 
 class RunContext:
     """State shared by the stages of one run: config, directory, figures, arrays, metrics,
-    and the stages every job starts with (dataset, steady states, identification)."""
+    and the stages every job starts with (dataset, steady states, identification).
 
-    def __init__(self, cfg: dict, out, force: bool, progress: bool):
-        from softkoop.tasks import report
+    Parameters
+    ----------
+    cfg : dict
+        The resolved job config.
+    directory : path
+        An existing directory the run writes into.
+    progress : bool
+        Progress bars and stage messages on stderr.
+    """
 
+    def __init__(self, cfg: dict, directory, progress: bool):
         self.t_start = time.perf_counter()
         self.cfg = cfg
-        self.dir = report.prepare_run_dir(out, force=force)
+        self.dir = Path(directory)  # where this run writes (softkoop.tasks.run publishes it when done)
         (self.dir / "config.json").write_text(json.dumps(cfg, indent=2, sort_keys=True) + "\n")
         self.fig_dir = self.dir / "figures"
         self.formats = tuple(cfg["figures"]["formats"])

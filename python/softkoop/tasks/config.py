@@ -23,6 +23,7 @@ __all__ = [
     "resolve_arm_config",
     "resolve_grid_config",
     "check_models_and_figures",
+    "check_values",
 ]
 
 # Identifiers of the identified models a job can run.
@@ -363,3 +364,81 @@ def _check_kwargs(key: str, kwargs: Mapping, module: str, cls: str, *, reserved=
     for k in kwargs:
         if k not in params:
             raise ConfigError(f"config key '{key}.{k}' is unknown (not a parameter of {cls}); allowed: {', '.join(allowed)}")
+
+
+def check_values(cfg: dict) -> None:
+    """Check the values of a resolved job config by building what each table feeds, without
+    simulating: the dataset plan (its physics model, whose ``dt`` must be stable), the EDMD and
+    DeepKoopman estimators (``[deep.stage2]`` applied to the latter), the task-local deep model,
+    and the MPC on a stand-in model of the plant's sizes. :func:`softkoop.tasks.run` calls it
+    before it touches the run directory, so a bad value costs no previous run and no simulation.
+
+    Raises
+    ------
+    ConfigError
+        Naming the table and what its constructor refused.
+    """
+    import numpy as np
+
+    from softkoop.data import plan_dataset
+
+    plan = plan_dataset(cfg["data"])  # raises ConfigError itself, naming the [data] key
+    models = cfg["run"]["models"]
+    _construct("edmd", "softkoop.edmd", "EDMD", required="edmd" in models, **cfg["edmd"])
+    d = cfg["deep"]
+    deep_kw = dict(threads=1, seed=cfg["run"]["seed"], **d["options"])
+    net = _construct("deep.options", "softkoop.deep", "DeepKoopman", d["encoder"], d["decoder"],
+                     required="deep" in models, **deep_kw)
+    stage2 = {k: v for k, v in d["stage2"].items() if k not in ("epochs", "n_steps", "batch_size")}
+    if net is not None and stage2:
+        try:
+            net.set_training_options(**stage2)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"config table 'deep.stage2': {exc}") from None
+    local = cfg.get("local", {})
+    if local.get("enabled") and local.get("deep") and "deep" in models:
+        # the task-local deep models see the EDMD's delays and export their state (tasks.arm)
+        _construct("local.deep", "softkoop.deep", "DeepKoopman", d["encoder"], d["decoder"], required=True,
+                   **{**deep_kw, "n_delays": int(cfg["edmd"].get("delays", 1)), "output_map": "state"})
+    p, m = int(plan.n_outputs), int(plan.n_inputs)
+    if "mpc" in cfg:  # the arm job
+        c = cfg["mpc"]
+        mpc_kw = {"horizon": c["horizon"], "Q": c["q"] * np.ones(p), "R": c["r"],
+                  "Q_terminal": c["q_terminal"] * c["q"] * np.ones(p), "u_min": c["u_min"], "u_max": c["u_max"],
+                  "du_max": c["du_max"], "R_delta": c["r_delta"] or None, **c["options"]}  # as tasks.arm builds it
+        table = "mpc"
+    elif cfg["control"]["kind"] == "mpc":  # the grid job
+        c = cfg["control"]
+        mpc_kw = dict(horizon=c["horizon"], Q=c["q"] * np.ones(p), R=c["r"], R_delta=c["r_delta"] or None,
+                      u_min=c["u_min"], u_max=c["u_max"])
+        table = "control"
+    else:
+        return
+    _construct(table, "softkoop.control", "DenseMPC", _stand_in_model(p, m), required=True, **mpc_kw)
+
+
+def _stand_in_model(n_outputs: int, n_inputs: int):
+    """A stable LinearModel with the plant's numbers of outputs and inputs (identity scalers):
+    enough for a controller's constructor to check its arguments' values and shapes."""
+    import numpy as np
+
+    from softkoop.linear_model import LinearModel
+
+    return LinearModel(0.5 * np.eye(n_outputs), np.full((n_outputs, n_inputs), 0.1), np.eye(n_outputs))
+
+
+def _construct(table: str, module: str, cls: str, *args, required: bool, **kwargs):
+    """``module.cls(*args, **kwargs)``, its refusal (TypeError/ValueError) as a ConfigError naming
+    ``table``; None if the class is not in this build and the job does not need it."""
+    import importlib
+
+    try:
+        target = getattr(importlib.import_module(module), cls)
+    except (ImportError, AttributeError):
+        if required:
+            raise ConfigError(f"config table '{table}': {module}.{cls} is not available in this build") from None
+        return None
+    try:
+        return target(*args, **kwargs)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"config table '{table}': {exc}") from None

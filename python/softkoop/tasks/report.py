@@ -1,8 +1,4 @@
-"""Run directories, metrics.json and the Markdown report of a shape-control run.
-
-A run directory holds ``config.json`` (the resolved config), ``metrics.json``, ``report.md``,
-``figures/`` (PNG + PDF) and ``arrays.npz``; a marker file ``.softkoop-run`` identifies it, so
-``--force`` can only ever replace a directory that softkoop itself wrote.
+"""metrics.json and the Markdown report of a shape-control run (the directory: :mod:`softkoop.tasks.run_dir`).
 
 Metrics are nested dicts in metres and seconds; dotted names in the docs, e.g.
 ``edmd.shape_control.C.worst_rmse_m`` is ``metrics["edmd"]["shape_control"]["C"]["worst_rmse_m"]``.
@@ -12,16 +8,12 @@ from __future__ import annotations
 
 import json
 import math
-import shutil
 from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
 
 __all__ = [
-    "RUN_MARKER",
-    "RunDirectoryExists",
-    "prepare_run_dir",
     "to_jsonable",
     "write_metrics",
     "render_report",
@@ -29,9 +21,8 @@ __all__ = [
     "THESIS",
 ]
 
-RUN_MARKER = ".softkoop-run"
-
-# Issue 10 targets (on the physics plant) and the thesis figures they are read against.
+# The project's targets (on the physics plant, docs/shape_control.md "Metrics") and the thesis
+# figures they are read against.
 TARGETS = {"worst_rmse_m": 0.005, "tip_time_to_1cm_s": 0.5, "grid_rmse_percent": 1.0}
 THESIS = {
     "worst_rmse_m": {"C": 0.0084, "U": 0.0011},  # tables 4.1 / 4.2, worst axis of TP6
@@ -44,35 +35,6 @@ THESIS = {
         "koopman_s": [188e-6, 159e-6, 696e-6, 4.75e-3, 44.6e-3, 0.435],
     },
 }
-
-
-class RunDirectoryExists(FileExistsError):
-    """The run directory exists and is not empty; pass ``force=True`` (``--force``)."""
-
-
-def prepare_run_dir(path, *, force: bool = False) -> Path:
-    """Create an empty run directory at ``path``.
-
-    An existing non-empty directory is refused unless ``force``; with ``force`` it is replaced
-    only if it carries :data:`RUN_MARKER` (it was written by a previous run), so a mistyped
-    ``--out`` can never wipe an unrelated directory.
-    """
-    p = Path(path)
-    if p.exists() and not p.is_dir():
-        raise RunDirectoryExists(f"--out {str(p)!r} exists and is not a directory")
-    if p.is_dir() and any(p.iterdir()):
-        if not force:
-            raise RunDirectoryExists(
-                f"run directory {str(p)!r} already exists and is not empty; pass --force to replace it "
-                "or choose another --out")
-        if not (p / RUN_MARKER).is_file():
-            raise RunDirectoryExists(
-                f"run directory {str(p)!r} is not empty and was not written by `softkoop run` (no "
-                f"{RUN_MARKER} marker); refusing to delete it even with --force")
-        shutil.rmtree(p)
-    p.mkdir(parents=True, exist_ok=True)
-    (p / RUN_MARKER).write_text("written by softkoop run\n")
-    return p
 
 
 def to_jsonable(obj: Any) -> Any:

@@ -6,19 +6,7 @@ arm's two spline muscles), behind a first-order lag per input. Its steady state 
 u is known in closed form (the lag settles to u), so shooting and closed-loop code can be tested
 against exact answers without a rod simulator.
 """
-import importlib.util
-import pathlib
-
 import numpy as np
-
-
-def load(name):
-    """Import tests/<name>.py by path (pytest runs with --import-mode=importlib)."""
-    path = pathlib.Path(__file__).with_name(f"{name}.py")
-    spec = importlib.util.spec_from_file_location(name, path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
 
 
 class ToyArm:

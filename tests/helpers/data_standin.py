@@ -49,7 +49,7 @@ def make(**overrides):
 
 def standin_config(n_train=10, n_validation=3, n_steps=40, chunk_size=4, kind="piecewise", seed=7, **overrides):
     return {
-        "system": {"kind": "custom", "factory": "softkoop_standin:make", "overrides": overrides},
+        "system": {"kind": "custom", "factory": "helpers.data_standin:make", "overrides": overrides},
         "schedule": {"kind": kind, "hold": 0.1},
         "dataset": {"n_train": n_train, "n_validation": n_validation, "n_steps": n_steps,
                     "chunk_size": chunk_size, "seed": seed},
