@@ -1,12 +1,10 @@
 """The main job (softkoop.tasks), its config, run directory, report and figures."""
-import importlib
-import importlib.util
 import json
 import pathlib
-import sys
 
 import numpy as np
 import pytest
+from helpers.toy_jobs import HAVE_DEEP, HAVE_EDMD, HAVE_MPC, toy_config, use_stand_in_mpc
 
 from softkoop import references, tasks
 from softkoop.tasks import arm as arm_task
@@ -14,48 +12,7 @@ from softkoop.tasks import common, plots, report, run_dir
 from softkoop.config import ConfigError
 from softkoop.linear_model import AffineScaler, LinearModel
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
-
-
-def _have(module, name):
-    try:
-        return hasattr(importlib.import_module(module), name)
-    except ImportError:
-        return False
-
-
-HAVE_EDMD = _have("softkoop.edmd", "EDMD")
-HAVE_MPC = _have("softkoop.control", "DenseMPC")
-HAVE_DEEP = _have("softkoop.deep", "DeepKoopman")
-
-
-def toy_config(**over):
-    """A pipeline config on the analytic stand-in arm (tests/helpers/standins.py), tiny sizes."""
-    models = over.pop("models", [m for m, ok in (("edmd", HAVE_EDMD), ("deep", HAVE_DEEP)) if ok] or ["deep"])
-    cfg = {
-        "run": {"name": "toy", "threads": 1, "models": models, "tasks": ["tip", "C"]},
-        "data": {"system": {"kind": "custom", "factory": "helpers.standins:make_toy_arm"},
-                 "schedule": {"kind": "piecewise", "hold": 0.1},
-                 "dataset": {"n_train": 12, "n_validation": 2, "n_steps": 80, "chunk_size": 7}},
-        "deep": {"encoder": [16, 12], "decoder": [12, 16], "epochs": 3},
-        "references": {"max_iterations": 8, "settle_s": 0.3, "tip_target": [0.3, 0.2, 0.8]},
-        "closed_loop": {"tip_duration_s": 0.3, "shape_duration_s": 0.3},
-        "timing": {"steps": [1, 10], "repeats": 1},
-        "figures": {"formats": ["png"]},
-    }
-    for k, v in over.items():
-        cfg[k] = {**cfg.get(k, {}), **v}
-    return cfg
-
-
-def use_stand_in_mpc(monkeypatch):
-    """Replace the pipeline's MPC by the least-squares stand-in (tests/helpers/standins.py), so the
-    job runs whatever controller is built; returns the stand-ins module."""
-    from helpers import standins
-    monkeypatch.setattr(arm_task, "_make_mpc", lambda lm, cfg, w, r=None, bounds=None: standins.CondensedLstsqMPC(
-        lm, horizon=cfg["mpc"]["horizon"], Q=np.diag(w), R=(cfg["mpc"]["r"] if r is None else r) * np.eye(lm.n_inputs),
-        u_min=np.full(lm.n_inputs, -1.0), u_max=np.full(lm.n_inputs, 1.0)))
-    return standins
+ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 
 def test_embedded_default_config_is_the_repository_one():
@@ -105,47 +62,6 @@ def test_constructor_options_are_checked_before_running():
         tasks.resolve_config(cfg)
     with pytest.raises(ConfigError, match="run.models"):
         tasks.resolve_config(toy_config(models=["ridge"]))
-
-
-def test_run_directory_is_never_overwritten_without_force(tmp_path):
-    d = tmp_path / "run"
-    run_dir.publish_run_dir(run_dir.new_partial_run_dir(d), d)
-    (d / "metrics.json").write_text("{}")
-    with pytest.raises(run_dir.RunDirectoryExists, match="--force"):
-        run_dir.check_run_dir(d)
-    assert (d / "metrics.json").exists()
-    new = run_dir.new_partial_run_dir(d)
-    run_dir.publish_run_dir(new, d, force=True)
-    assert not (d / "metrics.json").exists() and (d / run_dir.RUN_MARKER).exists()
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]  # nothing left beside it
-    other = tmp_path / "precious"
-    other.mkdir()
-    (other / "thesis.tex").write_text("x")
-    with pytest.raises(run_dir.RunDirectoryExists, match="not written by `softkoop run`"):
-        run_dir.check_run_dir(other, force=True)
-    with pytest.raises(run_dir.RunDirectoryExists, match="not written by `softkoop run`"):
-        run_dir.publish_run_dir(run_dir.new_partial_run_dir(other), other, force=True)
-    assert (other / "thesis.tex").read_text() == "x"
-
-
-def test_cli_refuses_existing_run_dir(tmp_path, capsys):
-    from softkoop.cli import main
-
-    d = tmp_path / "out"
-    d.mkdir()
-    (d / "keep.txt").write_text("x")
-    cfg = tmp_path / "c.toml"
-    cfg.write_text('[run]\nmodels = ["deep"]\n[data.dataset]\nn_train = 2\nn_steps = 5\n')
-    if not HAVE_DEEP:
-        pytest.skip("needs DeepKoopman for config resolution")
-    assert main(["run", str(cfg), "--out", str(d), "--quiet"]) == 2
-    assert "--force" in capsys.readouterr().err
-    assert (d / "keep.txt").exists()
-    bad = tmp_path / "bad.toml"
-    bad.write_text('[run]\nmodels = ["deep"]\nnmae = "x"\n[data.dataset]\nn_train = 2\nn_steps = 5\n')
-    assert main(["run", str(bad), "--out", str(tmp_path / "new"), "--quiet"]) == 2
-    assert "run.nmae" in capsys.readouterr().err
-    assert not (tmp_path / "new").exists()
 
 
 def test_metrics_json_is_strict_and_nulls_missing_figures(tmp_path):
