@@ -431,55 +431,78 @@ def run_arm_job(ctx: RunContext) -> RunResult:
 
     dataset → identification → references by shooting (tip, C, S, U) → optionally task-local
     models → closed loop per model and task on the physics plant → timing → figures, report.
+    Each stage after identification is one function below, reading the run context and what
+    the stages before it returned.
     """
-    from softkoop import closed_loop as cl
-    from softkoop import shapes
-    from softkoop.tasks import plots, report
-
-    cfg, st, metrics, arrays = ctx.cfg, ctx.st, ctx.metrics, ctx.arrays
+    cfg, st, metrics = ctx.cfg, ctx.st, ctx.metrics
     model, train, val, steady = ctx.dataset_and_steady_state()
-    n_in, n_out = int(model.n_inputs), int(model.n_outputs)
-    n_pts = n_out // 3
-    rc = cfg["references"]
-    rest, arclen = _tracking_geometry(steady, n_in, n_pts)
-    rod_length = float(arclen[-1])
-    lms = ctx.identify(train, val, rod_length)
-
-    # references by shooting
-    refs: dict[str, dict] = {}
-    tasks = cfg["run"]["tasks"]
-    warm_lm = lms.get("edmd", next(iter(lms.values())))
+    rest, arclen = _tracking_geometry(steady, int(model.n_inputs), int(model.n_outputs) // 3)
+    lms = ctx.identify(train, val, float(arclen[-1]))
     with st.timed("references"):
-        for task in tasks:
-            if task == "tip":
-                w = np.zeros(n_pts)
-                w[-1] = 1.0
-                target = np.zeros((n_pts, 3))
-                target[-1] = rc["tip_target"]
-            else:
-                target = shapes.letter_curve(task, arclen, length=rod_length, base_fraction=rc["letters_base_fraction"])
-                w = np.where(arclen > 1e-12, 1.0, 0.0)  # the clamped base is not fitted
-            if rc["planar"]:
-                res = _shoot_planar_reference(ctx, steady, task, target, w, plant=model)
-            else:
-                res = _shoot_reference(ctx, steady, target, w, warm_lm, rest, task)
-            ref = res.reference.copy()
-            if task == "tip" and res.reachable:
-                ref[-1] = rc["tip_target"]  # reachable: the set point is tracked as given
-            # unreachable: track the closest steady state found; metrics report both distances
-            refs[task] = {"result": res, "reference": ref}
-            arrays[f"reference_{task}"] = ref
-            arrays[f"u_star_{task}"] = res.u
-            if task in cfg["closed_loop"]["feedforward_tasks"]:
-                refs[task]["feedforward"] = _task_feedforward(cfg, model, task, res.u)
-                if task == "tip":
-                    res.info["feedforward_time_to_1cm_s"] = _time_to_1cm(refs[task]["feedforward"][1],
-                                                                         rc["tip_target"], float(model.sample_dt))
-    metrics["references"] = {k: {**v["result"].summary(), **{i: v["result"].info[i] for i in v["result"].info
-                                                              if i.endswith(("_m", "_s"))}} for k, v in refs.items()}
+        refs = _shoot_task_references(ctx, model, steady, lms, rest, arclen)
+    bank = _identify_task_banks(ctx, model, train, lms, refs, rest)
+    with st.timed("closed_loop"):
+        cl_res = _closed_loop_stage(ctx, model, lms, bank, refs, rest)
+    _closed_loop_without_feedforward(ctx, model, lms, bank, refs, rest)
+    primary = cfg["run"]["models"][0]
+    for key in ("tip", "shape_control"):
+        if key in metrics.get(primary, {}):
+            metrics[key] = metrics[primary][key]
+    with st.timed("timing"):
+        first = next(iter(lms))
+        metrics["timing"] = time_models(model, lms[first], cfg["timing"]["steps"], cfg["timing"]["repeats"])
+        metrics["timing"]["model"] = first
+    with st.timed("figures"):
+        _arm_figures(ctx, lms, refs, cl_res, float(arclen[-1]))
+    return ctx.finish(f"softkoop run: {cfg['run']['name']}")
 
-    # task-local identification (a model bank), then the closed loop on the physics plant
-    dt = float(model.sample_dt)
+
+def _shoot_task_references(ctx: RunContext, model, steady, lms: dict, rest: np.ndarray, arclen: np.ndarray) -> dict:
+    """References by shooting for every task: ``{task: {"result": ShootingResult, "reference":
+    (n_points, 3) tracked reference [, "feedforward": (U_ff, Y_ff)]}}``; fills arrays and metrics."""
+    from softkoop import shapes
+
+    cfg, arrays = ctx.cfg, ctx.arrays
+    rc = cfg["references"]
+    n_pts = int(model.n_outputs) // 3
+    rod_length = float(arclen[-1])
+    refs: dict[str, dict] = {}
+    warm_lm = lms.get("edmd", next(iter(lms.values())))
+    for task in cfg["run"]["tasks"]:
+        if task == "tip":
+            w = np.zeros(n_pts)
+            w[-1] = 1.0
+            target = np.zeros((n_pts, 3))
+            target[-1] = rc["tip_target"]
+        else:
+            target = shapes.letter_curve(task, arclen, length=rod_length, base_fraction=rc["letters_base_fraction"])
+            w = np.where(arclen > 1e-12, 1.0, 0.0)  # the clamped base is not fitted
+        if rc["planar"]:
+            res = _shoot_planar_reference(ctx, steady, task, target, w, plant=model)
+        else:
+            res = _shoot_reference(ctx, steady, target, w, warm_lm, rest, task)
+        ref = res.reference.copy()
+        if task == "tip" and res.reachable:
+            ref[-1] = rc["tip_target"]  # reachable: the set point is tracked as given
+        # unreachable: track the closest steady state found; metrics report both distances
+        refs[task] = {"result": res, "reference": ref}
+        arrays[f"reference_{task}"] = ref
+        arrays[f"u_star_{task}"] = res.u
+        if task in cfg["closed_loop"]["feedforward_tasks"]:
+            refs[task]["feedforward"] = _task_feedforward(cfg, model, task, res.u)
+            if task == "tip":
+                res.info["feedforward_time_to_1cm_s"] = _time_to_1cm(refs[task]["feedforward"][1],
+                                                                     rc["tip_target"], float(model.sample_dt))
+    ctx.metrics["references"] = {k: {**v["result"].summary(), **{i: v["result"].info[i] for i in v["result"].info
+                                                                  if i.endswith(("_m", "_s"))}} for k, v in refs.items()}
+    return refs
+
+
+def _identify_task_banks(ctx: RunContext, model, train, lms: dict, refs: dict, rest: np.ndarray) -> dict:
+    """``[local]``: per model a bank ``{task: (LinearModel, info)}`` identified around each task's
+    reference (EDMD, and deep on the EDMD bank's data if ``local.deep``); empty if disabled."""
+    cfg, st, metrics = ctx.cfg, ctx.st, ctx.metrics
+    tasks = cfg["run"]["tasks"]
     bank: dict[str, dict[str, Any]] = {}
     if cfg["local"]["enabled"] and "edmd" in lms:
         with st.timed("local_identification"):
@@ -498,44 +521,68 @@ def run_arm_job(ctx: RunContext) -> RunResult:
                     bar.update(1)
                 bar.close()
             metrics.setdefault("deep", {})["local_identification"] = {t: info for t, (_, info) in bank["deep"].items()}
+    return bank
+
+
+def _closed_loop_stage(ctx: RunContext, model, lms: dict, bank: dict, refs: dict, rest: np.ndarray) -> dict:
+    """Every model (its task bank if any) drives the physics plant through every task:
+    ``{model: {task: ClosedLoopResult}}``; fills arrays and the per-model metrics."""
+    from softkoop import closed_loop as cl
+
+    cfg, st, metrics, arrays = ctx.cfg, ctx.st, ctx.metrics, ctx.arrays
+    rc = cfg["references"]
+    tasks = cfg["run"]["tasks"]
+    dt = float(model.sample_dt)
     cl_res: dict[str, dict[str, Any]] = {name: {} for name in lms}
     window = max(1, int(round(cfg["closed_loop"]["final_window_s"] / dt)))
-    with st.timed("closed_loop"):
-        for name, lm_global in lms.items():
-            for task in tasks:
-                lm = bank[name][task][0] if name in bank else lm_global
-                ref = refs[task]["reference"].ravel()
-                n_steps = int(round(cfg["closed_loop"]["tip_duration_s" if task == "tip" else "shape_duration_s"] / dt))
-                bar = st.bar(n_steps, f"{name} {task}", "step")
-                res, ctrl = _closed_loop_task(cfg, model, lm, task, ref, rest, feedforward=refs[task].get("feedforward"),
-                                              progress=lambda k, n, bar=bar: bar.update(1))
-                bar.close()
-                cl_res[name][task] = res
-                arrays[f"{name}_{task}_y"] = res.y
-                arrays[f"{name}_{task}_u"] = res.u
-                mm = metrics.setdefault(name, {})
-                solve = {"solve_median_s": float(np.median(res.solve_s)), "solve_max_s": float(res.solve_s.max()),
-                         "qp_unsolved_steps": int(getattr(ctrl, "unsolved", 0))}
-                if task == "tip":
-                    dist = cl.point_distance(res.y, rc["tip_target"])
-                    tracked = ref.reshape(-1, 3)[-1]
-                    dist_tr = cl.point_distance(res.y, tracked)
-                    mm["tip"] = {"target_m": list(rc["tip_target"]), "final_error_m": float(dist[-1]),
-                                 "time_to_1cm_s": cl.time_to_within(res.t, dist, 0.01),
-                                 "min_error_m": float(dist.min()),
-                                 "target_reachable": bool(refs["tip"]["result"].reachable),
-                                 "best_achievable_m": refs["tip"]["result"].residual_rmse_m,
-                                 "tracked_reference_m": tracked.tolist(),
-                                 "final_error_to_tracked_m": float(dist_tr[-1]),
-                                 "time_to_1cm_of_tracked_s": cl.time_to_within(res.t, dist_tr, 0.01), **solve}
-                    arrays[f"{name}_tip_distance"] = dist
-                    arrays[f"{name}_tip_distance_tracked"] = dist_tr
-                else:
-                    rmse = cl.tracking_rmse(res.y, ref, window=min(window, res.y.shape[0]))
-                    mm.setdefault("shape_control", {})[task] = {
-                        "worst_rmse_m": cl.worst_rmse(rmse), "rmse_m": rmse,
-                        "final_max_distance_m": float(np.linalg.norm(res.points()[-1] - ref.reshape(-1, 3), axis=1).max()),
-                        **solve}
+    for name, lm_global in lms.items():
+        for task in tasks:
+            lm = bank[name][task][0] if name in bank else lm_global
+            ref = refs[task]["reference"].ravel()
+            n_steps = int(round(cfg["closed_loop"]["tip_duration_s" if task == "tip" else "shape_duration_s"] / dt))
+            bar = st.bar(n_steps, f"{name} {task}", "step")
+            res, ctrl = _closed_loop_task(cfg, model, lm, task, ref, rest, feedforward=refs[task].get("feedforward"),
+                                          progress=lambda k, n, bar=bar: bar.update(1))
+            bar.close()
+            cl_res[name][task] = res
+            arrays[f"{name}_{task}_y"] = res.y
+            arrays[f"{name}_{task}_u"] = res.u
+            mm = metrics.setdefault(name, {})
+            solve = {"solve_median_s": float(np.median(res.solve_s)), "solve_max_s": float(res.solve_s.max()),
+                     "qp_unsolved_steps": int(getattr(ctrl, "unsolved", 0))}
+            if task == "tip":
+                dist = cl.point_distance(res.y, rc["tip_target"])
+                tracked = ref.reshape(-1, 3)[-1]
+                dist_tr = cl.point_distance(res.y, tracked)
+                mm["tip"] = {"target_m": list(rc["tip_target"]), "final_error_m": float(dist[-1]),
+                             "time_to_1cm_s": cl.time_to_within(res.t, dist, 0.01),
+                             "min_error_m": float(dist.min()),
+                             "target_reachable": bool(refs["tip"]["result"].reachable),
+                             "best_achievable_m": refs["tip"]["result"].residual_rmse_m,
+                             "tracked_reference_m": tracked.tolist(),
+                             "final_error_to_tracked_m": float(dist_tr[-1]),
+                             "time_to_1cm_of_tracked_s": cl.time_to_within(res.t, dist_tr, 0.01), **solve}
+                arrays[f"{name}_tip_distance"] = dist
+                arrays[f"{name}_tip_distance_tracked"] = dist_tr
+            else:
+                rmse = cl.tracking_rmse(res.y, ref, window=min(window, res.y.shape[0]))
+                mm.setdefault("shape_control", {})[task] = {
+                    "worst_rmse_m": cl.worst_rmse(rmse), "rmse_m": rmse,
+                    "final_max_distance_m": float(np.linalg.norm(res.points()[-1] - ref.reshape(-1, 3), axis=1).max()),
+                    **solve}
+    return cl_res
+
+
+def _closed_loop_without_feedforward(ctx: RunContext, model, lms: dict, bank: dict, refs: dict,
+                                     rest: np.ndarray) -> None:
+    """The feedforward tasks once more as plain MPC on a reference ramp (same model bank), as
+    ``<model>.without_feedforward`` in the metrics (``closed_loop.compare_without_feedforward``)."""
+    from softkoop import closed_loop as cl
+
+    cfg, st, metrics = ctx.cfg, ctx.st, ctx.metrics
+    rc = cfg["references"]
+    tasks = cfg["run"]["tasks"]
+    window = max(1, int(round(cfg["closed_loop"]["final_window_s"] / float(model.sample_dt))))
     ff_tasks = [t for t in tasks if t in cfg["closed_loop"]["feedforward_tasks"]]
     metrics["closed_loop"] = {"feedforward_tasks": ff_tasks,
                               "feedforward_open_loop_s": cfg["closed_loop"]["feedforward_open_loop_s"]}
@@ -555,39 +602,38 @@ def run_arm_job(ctx: RunContext) -> RunResult:
                     else:
                         rmse = cl.tracking_rmse(res.y, ref, window=min(window, res.y.shape[0]))
                         out.setdefault("shape_control", {})[task] = {"worst_rmse_m": cl.worst_rmse(rmse)}
-    primary = cfg["run"]["models"][0]
-    for key in ("tip", "shape_control"):
-        if key in metrics.get(primary, {}):
-            metrics[key] = metrics[primary][key]
 
-    with st.timed("timing"):
-        first = next(iter(lms))
-        metrics["timing"] = time_models(model, lms[first], cfg["timing"]["steps"], cfg["timing"]["repeats"])
-        metrics["timing"]["model"] = first
-    with st.timed("figures"):
-        letters = [t for t in tasks if t != "tip"]
-        if letters:
-            shp = {}
-            for task in letters:
-                shp[task] = {"reference": refs[task]["reference"], "target": shapes.letter_curve(
-                    task, np.linspace(0, rod_length, 101), length=rod_length, base_fraction=rc["letters_base_fraction"]),
-                    "models": {n: cl_res[n][task].points()[-1] for n in lms}}
-            ctx.save(plots.plot_shapes(shp, title="final shapes vs reference"), "shapes_csu")
-            for n in lms:
-                ctx.save(plots.plot_rmse_bars({t: metrics[n]["shape_control"][t]["rmse_m"] for t in letters},
-                                              title=f"{n}: per-tracking-point RMSE",
-                                              target_m=report.TARGETS["worst_rmse_m"]), f"rmse_bars_{n}")
-                for t in letters:
-                    r = cl_res[n][t]
-                    ctx.save(plots.plot_tracking_errors(r.t, r.y, r.reference, title=f"{n}: '{t}' tracking error"),
-                             f"tracking_error_{n}_{t}")
-        if "tip" in tasks:
-            r0 = next(iter(cl_res.values()))["tip"]
-            dists = {f"{n} to target": arrays[f"{n}_tip_distance"] for n in lms}
-            if not refs["tip"]["result"].reachable:
-                dists.update({f"{n} to reachable projection": arrays[f"{n}_tip_distance_tracked"] for n in lms})
-            ctx.save(plots.plot_tip_distance(r0.t, dists), "tip_distance")
-        tm = metrics["timing"]
-        ctx.save(plots.plot_timing(tm["steps"], tm["physics_s"], tm["koopman_s"], thesis=report.THESIS["table_2_3"]),
-                 "timing")
-    return ctx.finish(f"softkoop run: {cfg['run']['name']}")
+
+def _arm_figures(ctx: RunContext, lms: dict, refs: dict, cl_res: dict, rod_length: float) -> None:
+    """Final shapes, per-point RMSE bars, tracking errors, tip distance and the timing figure."""
+    from softkoop import shapes
+    from softkoop.tasks import plots, report
+
+    cfg, metrics, arrays = ctx.cfg, ctx.metrics, ctx.arrays
+    rc = cfg["references"]
+    tasks = cfg["run"]["tasks"]
+    letters = [t for t in tasks if t != "tip"]
+    if letters:
+        shp = {}
+        for task in letters:
+            shp[task] = {"reference": refs[task]["reference"], "target": shapes.letter_curve(
+                task, np.linspace(0, rod_length, 101), length=rod_length, base_fraction=rc["letters_base_fraction"]),
+                "models": {n: cl_res[n][task].points()[-1] for n in lms}}
+        ctx.save(plots.plot_shapes(shp, title="final shapes vs reference"), "shapes_csu")
+        for n in lms:
+            ctx.save(plots.plot_rmse_bars({t: metrics[n]["shape_control"][t]["rmse_m"] for t in letters},
+                                          title=f"{n}: per-tracking-point RMSE",
+                                          target_m=report.TARGETS["worst_rmse_m"]), f"rmse_bars_{n}")
+            for t in letters:
+                r = cl_res[n][t]
+                ctx.save(plots.plot_tracking_errors(r.t, r.y, r.reference, title=f"{n}: '{t}' tracking error"),
+                         f"tracking_error_{n}_{t}")
+    if "tip" in tasks:
+        r0 = next(iter(cl_res.values()))["tip"]
+        dists = {f"{n} to target": arrays[f"{n}_tip_distance"] for n in lms}
+        if not refs["tip"]["result"].reachable:
+            dists.update({f"{n} to reachable projection": arrays[f"{n}_tip_distance_tracked"] for n in lms})
+        ctx.save(plots.plot_tip_distance(r0.t, dists), "tip_distance")
+    tm = metrics["timing"]
+    ctx.save(plots.plot_timing(tm["steps"], tm["physics_s"], tm["koopman_s"], thesis=report.THESIS["table_2_3"]),
+             "timing")

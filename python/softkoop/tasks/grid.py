@@ -31,6 +31,8 @@ def _time_below(t: np.ndarray, err: np.ndarray, tol: float):
 
 
 def _controller(lm, cfg: dict, moving: np.ndarray):
+    """The ``[control]`` controller on ``lm``: a DenseMPC (counting unsolved QPs) or an
+    LQRTracker, tracking the channels where ``moving`` (p,) is non-zero."""
     from softkoop.control import DenseMPC, LQRTracker
 
     lc = cfg["control"]
