@@ -368,7 +368,8 @@ def _check_kwargs(key: str, kwargs: Mapping, module: str, cls: str, *, reserved=
 
 def check_values(cfg: dict) -> None:
     """Check the values of a resolved job config by building what each table feeds, without
-    simulating: the dataset plan (its physics model, whose ``dt`` must be stable), the EDMD and
+    simulating (beyond the one-step probe of :func:`softkoop.data.plan_dataset` when the dataset
+    records states): the dataset plan (its physics model, whose ``dt`` must be stable), the EDMD and
     DeepKoopman estimators (``[deep.stage2]`` applied to the latter), the task-local deep model,
     and the MPC on a stand-in model of the plant's sizes. :func:`softkoop.tasks.run` calls it
     before it touches the run directory, so a bad value costs no previous run and no simulation.
