@@ -35,30 +35,32 @@ def test_cli_refuses_existing_run_dir(tmp_path, capsys):
     assert not (tmp_path / "new").exists()
 
 
-def test_a_bad_value_over_an_existing_run_is_rc_2_and_keeps_it(tmp_path, capsys):
+def _run_force_over_a_previous_run(tmp_path, capsys, toml: str) -> str:
+    """``softkoop run CONFIG --out RUN --force`` over a previous run: exit code 2, the previous
+    run untouched and nothing written beside it; returns stderr."""
     out = _previous_run(tmp_path / "run")
-    cfg = tmp_path / "bad.toml"
-    cfg.write_text('[run]\nmodels = ["edmd"]\ntasks = ["tip"]\n[edmd]\ndelays = -2\n'
-                   '[data.dataset]\nn_train = 2\nn_steps = 5\n')
+    cfg = tmp_path / "config.toml"
+    cfg.write_text(toml)
+    before = sorted(p.name for p in tmp_path.iterdir())
     assert main(["run", str(cfg), "--out", str(out), "--force", "--quiet"]) == 2
-    err = capsys.readouterr().err
-    assert "edmd" in err and "delays" in err
     assert json.loads((out / "metrics.json").read_text()) == {"old": True}
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.toml", "run"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+    return capsys.readouterr().err
+
+
+def test_a_bad_value_over_an_existing_run_is_rc_2_and_keeps_it(tmp_path, capsys):
+    err = _run_force_over_a_previous_run(tmp_path, capsys, '[run]\nmodels = ["edmd"]\ntasks = ["tip"]\n[edmd]\n'
+                                         'delays = -2\n[data.dataset]\nn_train = 2\nn_steps = 5\n')
+    assert "edmd" in err and "delays" in err
 
 
 def test_a_dt_above_the_stability_limit_is_rc_2_as_in_data_generate(tmp_path, capsys):
     pytest.importorskip("softkoop.rod")
-    out = _previous_run(tmp_path / "run")
     data = tmp_path / "data.toml"
     data.write_text('[system]\nkind = "arm"\n[system.overrides]\ndt = 1e-3\n[dataset]\nn_train = 2\nn_steps = 5\n')
     assert main(["data", "generate", str(data), "--out", str(tmp_path / "ds"), "--no-progress"]) == 2
-    generate_err = capsys.readouterr().err
-    assert "stability" in generate_err
-    cfg = tmp_path / "run.toml"
-    cfg.write_text('[run]\nmodels = ["edmd"]\ntasks = ["tip"]\n[data.system]\nkind = "arm"\n'
-                   '[data.system.overrides]\ndt = 1e-3\n[data.dataset]\nn_train = 2\nn_steps = 5\n')
-    assert main(["run", str(cfg), "--out", str(out), "--force", "--quiet"]) == 2
-    err = capsys.readouterr().err
+    assert "stability" in capsys.readouterr().err
+    err = _run_force_over_a_previous_run(tmp_path, capsys, '[run]\nmodels = ["edmd"]\ntasks = ["tip"]\n[data.system]\n'
+                                         'kind = "arm"\n[data.system.overrides]\ndt = 1e-3\n'
+                                         '[data.dataset]\nn_train = 2\nn_steps = 5\n')
     assert "stability" in err and "dt" in err
-    assert json.loads((out / "metrics.json").read_text()) == {"old": True}
