@@ -6,9 +6,7 @@ import pathlib
 import numpy as np
 import pytest
 
-_spec = importlib.util.spec_from_file_location("_deep_helpers", pathlib.Path(__file__).parents[1] / "_deep_helpers.py")
-H = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(H)
+from helpers import deep as H  # shared builders
 
 
 @pytest.fixture(scope="module")
