@@ -151,7 +151,7 @@ def test_to_linear_model_is_consistent_and_picklable():
     np.testing.assert_allclose(lm.y_scaler.inverse_transform(ys), model.simulate(Y[0, 0], U[0], output="linear"),
                                rtol=1e-10, atol=1e-12)
     lm2 = pickle.loads(pickle.dumps(lm))
-    np.testing.assert_array_equal(lm2.lift.theta, lm.lift.theta)
+    np.testing.assert_array_equal(lm2.lifter.theta, lm.lifter.theta)
     # Same weights; a one-column product takes Eigen's matrix-vector path, whose vector/scalar
     # split depends on buffer alignment, hence rounding-level (not bitwise) agreement.
     np.testing.assert_allclose(lm2.lift_history(Y[0, :1], np.zeros((0, 1))), z0, rtol=1e-14, atol=1e-16)

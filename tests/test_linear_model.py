@@ -197,8 +197,8 @@ def test_save_load_roundtrip(tmp_path, rbf):
     for name in ("A", "B", "C"):
         assert np.array_equal(getattr(loaded, name), getattr(est.model_, name))
     assert loaded.n_delays == 1
-    assert isinstance(loaded.lift, DictionaryLift)
-    assert loaded.lift.spec()["rbf"] == (rbf or "none")
+    assert isinstance(loaded.lifter, DictionaryLift)
+    assert loaded.lifter.spec()["rbf"] == (rbf or "none")
     np.testing.assert_array_equal(loaded.y_scaler.centre, est.y_scaler_.centre)
     np.testing.assert_array_equal(loaded.u_scaler.half_range, est.u_scaler_.half_range)
     Y, U = Ys[1], Us[1]
@@ -214,7 +214,7 @@ def test_save_rejects_plain_callable_lift(tmp_path):
     with pytest.raises(ValueError, match="cannot be stored"):
         model.save(tmp_path / "x.npz")
     LinearModel(np.eye(2), np.ones((2, 1)), np.eye(2)).save(tmp_path / "y.npz")
-    assert LinearModel.load(tmp_path / "y.npz").lift is None
+    assert LinearModel.load(tmp_path / "y.npz").lifter is None
     np.savez(tmp_path / "z.npz", A=np.eye(2))
     with pytest.raises(ValueError, match="not a softkoop LinearModel"):
         LinearModel.load(tmp_path / "z.npz")

@@ -6,7 +6,9 @@ in *scaled* coordinates: outputs and inputs are mapped to [-1, 1] by affine scal
 training data (shared/design/koopman_mpc.md §1). Control code (DenseMPC, LQR) consumes a
 LinearModel whatever produced it (EDMD, DeepKoopman, online RLS); it converts references,
 bounds and measurements with the model's scalers and lifts measured histories with
-``model.lift``.
+``model.lift``. LinearModel implements the model protocol
+(:mod:`softkoop.model_protocol`): ``lift``, ``step``, ``output``, ``output_jacobian``,
+``simulate``, ``simulate_batch`` and ``linearize``.
 
 Rollouts (``simulate``, ``simulate_batch``) run in C++ (softkoop._core.koopman.LinearRollout).
 ``save``/``load`` use one ``.npz`` file holding A, B, C, both scalers, ``n_delays``, ``info``
@@ -166,6 +168,18 @@ class _ModelMatrix:
         obj._rollout = None
 
 
+class _LiftSlot:
+    """``model.lift``: reading gives the protocol method (physical histories, see
+    :meth:`LinearModel.lift_history`); assigning a callable sets the scaled-history lifter
+    (``model.lifter``), as the ``lift=`` constructor argument does."""
+
+    def __get__(self, obj, owner=None):
+        return self if obj is None else obj.lift_history
+
+    def __set__(self, obj, value):
+        obj.lifter = value
+
+
 class LinearModel:
     """z+ = A z + B u, y = C z (scaled coordinates), with scalers and a lift.
 
@@ -184,6 +198,8 @@ class LinearModel:
         Free-form provenance (fit statistics); saved as JSON.
 
     A, B, C are stored as read-only copies so that the cached C++ rollout cannot go stale.
+    The ``lift=`` callable is kept as ``lifter``; ``model.lift(y_hist, u_hist)`` is the
+    protocol's lift on *physical* histories (the same as :meth:`lift_history`).
     """
 
     def __init__(self, A, B, C, *, y_scaler=None, u_scaler=None, lift=None, n_delays: int = 0,
@@ -206,7 +222,7 @@ class LinearModel:
             raise ValueError(f"y_scaler: size {self.y_scaler.size} != n_outputs {self.n_outputs}")
         if self.u_scaler.size != self.n_inputs:
             raise ValueError(f"u_scaler: size {self.u_scaler.size} != n_inputs {self.n_inputs}")
-        self.lift = lift
+        self.lifter = lift
         self.n_delays = int(n_delays)
         if self.n_delays < 0:
             raise ValueError(f"n_delays: must be >= 0, got {n_delays}")
@@ -238,6 +254,8 @@ class LinearModel:
             if k in state:
                 state["_" + k] = state.pop(k)
         state.pop("_rollout_key", None)
+        if "lift" in state:  # pickles written before the lifter was renamed
+            state["lifter"] = state.pop("lift")
         state["_rollout"] = None
         self.__dict__.update(state)
 
@@ -245,6 +263,7 @@ class LinearModel:
     A = _ModelMatrix()
     B = _ModelMatrix()
     C = _ModelMatrix()
+    lift = _LiftSlot()
 
     def _core_rollout(self):
         r = self._rollout
@@ -267,13 +286,13 @@ class LinearModel:
         -------
         z : (N,) scaled lifted state
         """
-        if self.lift is None:
+        if self.lifter is None:
             raise ValueError("this LinearModel has no lift; pass z0 directly")
         y = as_array(y_hist, "y_hist", shape=(self.n_delays + 1, self.n_outputs))
         if np.size(u_hist) == 0 and self.n_delays * self.n_inputs == 0:
             u_hist = np.zeros((self.n_delays, self.n_inputs))  # nothing to pass: any empty form
         u = as_array(u_hist, "u_hist", shape=(self.n_delays, self.n_inputs))
-        return np.asarray(self.lift(self.y_scaler.transform(y), self.u_scaler.transform(u)),
+        return np.asarray(self.lifter(self.y_scaler.transform(y), self.u_scaler.transform(u)),
                           dtype=np.float64)
 
     def lift_trajectory(self, Y, U) -> np.ndarray:
@@ -281,11 +300,11 @@ class LinearModel:
 
         Y (T, p) and U (T, m) hold y_k and u_k at the same instant. Needs a DictionaryLift.
         """
-        if not isinstance(self.lift, DictionaryLift):
+        if not isinstance(self.lifter, DictionaryLift):
             raise ValueError("lift_trajectory needs an EDMD DictionaryLift; use lift_history")
         y = as_array(Y, "Y", ndim=2, shape=(None, self.n_outputs))
         u = as_array(U, "U", ndim=2, shape=(y.shape[0], self.n_inputs))
-        return self.lift.lift_trajectory(self.y_scaler.transform(y), self.u_scaler.transform(u))
+        return self.lifter.lift_trajectory(self.y_scaler.transform(y), self.u_scaler.transform(u))
 
     # -- rollouts ------------------------------------------------------------------------
     def simulate(self, z0, U) -> np.ndarray:
@@ -320,6 +339,32 @@ class LinearModel:
         zz = np.ascontiguousarray(as_array(z, "z", shape=(self.n_state,)))
         uu = np.ascontiguousarray(as_array(u, "u", shape=(self.n_inputs,)))
         return rollout.step_ready(zz, uu)
+
+    def output(self, z) -> np.ndarray:
+        """Scaled output ``C z`` (p,) of a lifted state z (N,)."""
+        return self._C @ as_array(z, "z", shape=(self.n_state,))
+
+    def output_jacobian(self, z=None) -> np.ndarray:
+        """d output / d z = C (p, N); ``z`` (N,) is accepted for the protocol and checked."""
+        if z is not None:
+            as_array(z, "z", shape=(self.n_state,))
+        return self._C.copy()
+
+    def linearize(self, z_traj, u_traj):
+        """The protocol's affine model along (z_traj (T+1, N), u_traj (T, m)).
+
+        Exact for a linear model: A_k = A, B_k = B, c_k = 0, C_k = C, y0_k = 0.
+        Returns a :class:`softkoop.model_protocol.Linearization`.
+        """
+        from softkoop.model_protocol import Linearization, check_linearize_args
+
+        z, u = check_linearize_args(self, z_traj, u_traj)
+        T = u.shape[0]
+        N, m, p = self.n_state, self.n_inputs, self.n_outputs
+        return Linearization(np.broadcast_to(self._A, (T, N, N)).copy(),
+                             np.broadcast_to(self._B, (T, N, m)).copy(), np.zeros((T, N)),
+                             np.broadcast_to(self._C, (T + 1, p, N)).copy(),
+                             np.zeros((T + 1, p)))
 
     def simulate_batch(self, Z0, U, *, threads: int = 1) -> np.ndarray:
         """Batched rollouts: Z0 (B, N) and scaled U (B, T, m) -> scaled Y (B, T+1, p).
@@ -368,10 +413,10 @@ class LinearModel:
             "n_delays": np.array(self.n_delays),
             "info": np.array(json.dumps(self.info, default=_json_default)),
         }
-        if self.lift is None:
+        if self.lifter is None:
             arrays["lift_kind"] = np.array("none")
-        elif isinstance(self.lift, DictionaryLift):
-            spec = self.lift.spec()
+        elif isinstance(self.lifter, DictionaryLift):
+            spec = self.lifter.spec()
             arrays["lift_kind"] = np.array("dictionary")
             arrays["lift_spec"] = np.array(json.dumps({k: v for k, v in spec.items()
                                                        if k != "rbf_centres"}))
