@@ -1,0 +1,186 @@
+"""Kalman filter with disturbance states: gain vs scipy's DARE, bias convergence, bad input."""
+import warnings
+
+import numpy as np
+import pytest
+import scipy.linalg as sla
+
+from softkoop.estimation import (
+    EstimatorDiverged,
+    KalmanFilter,
+    OffsetFreeWarning,
+    augmented_detectable,
+    noise_from_residuals,
+)
+from softkoop.linear_model import AffineScaler, LinearModel
+
+
+def _plant(N=6, m=2, p=3, seed=0, radius=0.95):
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(N, N))
+    A *= radius / np.max(np.abs(np.linalg.eigvals(A)))
+    return A, rng.normal(size=(N, m)), rng.normal(size=(p, N))
+
+
+def _model(A, B, C, **kw):
+    return LinearModel(A, B, C, **kw)
+
+
+def test_steady_gain_matches_scipy_dare():
+    A, B, C = _plant()
+    rng = np.random.default_rng(3)
+    M = rng.normal(size=(6, 6))
+    W = M @ M.T / 6 + 0.01 * np.eye(6)
+    V = np.diag([0.1, 0.2, 0.3])
+    with pytest.warns(OffsetFreeWarning):  # n_d = m = 2 < p = 3
+        kf = KalmanFilter(_model(A, B, C), disturbance="input", W=W, V=V, W_d=1e-3)
+    Aa, Ca, Wa = kf.A_a, kf.C_a, kf.W_a
+    P_ref = sla.solve_discrete_are(Aa.T, Ca.T, Wa, V)
+    L_ref = P_ref @ Ca.T @ np.linalg.inv(Ca @ P_ref @ Ca.T + V)
+    assert np.linalg.norm(kf.P - P_ref) <= 1e-8 * np.linalg.norm(P_ref)
+    assert np.linalg.norm(kf.gain - L_ref) <= 1e-8 * np.linalg.norm(L_ref)
+    # The filter's error dynamics (I − L C) A are stable.
+    assert np.max(np.abs(np.linalg.eigvals((np.eye(8) - kf.gain @ Ca) @ Aa))) < 1.0
+
+
+@pytest.mark.parametrize("kind", ["input", "output"])
+def test_constant_bias_is_estimated(kind):
+    A, B, C = _plant(N=5, m=3, p=3, seed=1)
+    rng = np.random.default_rng(7)
+    bias = np.array([0.3, -0.2, 0.1])
+    model = _model(A, B, C)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # n_d = p = 3: no offset warning
+        kf = KalmanFilter(model, disturbance=kind, W=1e-6, V=1e-4, W_d=1e-3)
+    z = np.zeros(5)
+    kf.reset(np.zeros(5))
+    u = np.zeros(3)
+    for k in range(600):
+        u_new = rng.uniform(-1, 1, 3)
+        if kind == "input":
+            z = A @ z + B @ (u + bias)
+            y = C @ z
+        else:
+            z = A @ z + B @ u
+            y = C @ z + bias
+        y = y + 1e-2 * rng.normal(size=3)
+        z_hat, d_hat = kf.update(y, u)
+        u = u_new
+    np.testing.assert_allclose(d_hat, bias, atol=0.03)
+    assert np.linalg.norm(z_hat - z) < 0.1 * max(1.0, np.linalg.norm(z))
+
+
+def test_time_varying_converges_to_steady_gain():
+    A, B, C = _plant(N=4, m=1, p=2, seed=2)
+    kf = KalmanFilter(_model(A, B, C), disturbance="output", W=1e-3, V=1e-2, W_d=1e-4,
+                      time_varying=True, P0=10.0)
+    kf.reset(np.zeros(4))
+    L_ss = KalmanFilter(_model(A, B, C), disturbance="output", W=1e-3, V=1e-2, W_d=1e-4).gain
+    for _ in range(2000):
+        kf.update(np.zeros(2), np.zeros(1))
+    np.testing.assert_allclose(kf.gain, L_ss, rtol=1e-6, atol=1e-9)
+    # Per-step matrices are accepted (a linearised model) and change the gain.
+    kf.update(np.zeros(2), np.zeros(1), A=0.5 * A)
+    assert not np.allclose(kf.gain, L_ss)
+
+
+def test_scaling_round_trip():
+    """Measurements and inputs are physical; the estimate is in scaled coordinates."""
+    A, B, C = _plant(N=3, m=3, p=3, seed=4)
+    ys = AffineScaler(np.array([1.0, -2.0, 0.5]), np.array([2.0, 0.5, 4.0]))
+    us = AffineScaler(np.array([0.1, 0.0, -0.3]), np.array([1.5, 2.0, 0.7]))
+    model = _model(A, B, C, y_scaler=ys, u_scaler=us)
+    kf = KalmanFilter(model, disturbance="output", W=1e-8, V=1e-2, W_d=1e-2)
+    kf.reset(np.zeros(3))
+    offset = np.array([0.2, -0.1, 0.05])  # physical output bias
+    u_phys = us.inverse_transform(np.zeros(3))
+    for _ in range(800):
+        _, d = kf.update(ys.inverse_transform(np.zeros(3)) + offset, u_phys)
+    np.testing.assert_allclose(d, offset / ys.half_range, atol=1e-6)
+
+
+def test_noise_from_residuals_recovers_covariances():
+    rng = np.random.default_rng(5)
+    A, B, C = _plant(N=3, m=1, p=3, seed=5)
+    C = np.eye(3)
+    sw, sv = 0.05, 0.02
+    Ys, Us = [], []
+    for _ in range(20):
+        z, Y, U = np.zeros(3), [], []
+        for _ in range(300):
+            u = rng.uniform(-1, 1, 1)
+            Y.append(C @ z + sv * rng.normal(size=3))
+            U.append(u)
+            z = A @ z + B @ u + sw * rng.normal(size=3)
+        Ys.append(np.array(Y))
+        Us.append(np.array(U))
+
+    class _Lifted(LinearModel):  # the identity lift: z = y (scaled = physical here)
+        def lift_trajectory(self, Y, U):
+            return self.y_scaler.transform(Y)
+
+    # Noise-free lift: residuals of z = y mix process and measurement noise; just check the
+    # estimate is the covariance of the residuals and V ~ floor (y − C z = 0 exactly).
+    model = _Lifted(A, B, C)
+    W, V = noise_from_residuals(model, Ys, Us)
+    E = np.concatenate([y[1:] - y[:-1] @ A.T - u[:-1] @ B.T for y, u in zip(Ys, Us)])
+    np.testing.assert_allclose(W, np.cov(E, rowvar=False) + 1e-9 * np.eye(3), rtol=1e-10)
+    assert np.all(np.diag(W) > sw**2) and np.all(np.diag(W) < 4 * (sw**2 + sv**2))
+    np.testing.assert_allclose(V, 1e-9 * np.eye(3), atol=1e-15)
+
+
+def test_detectability_and_offset_warnings():
+    A, B, C = _plant(N=4, m=1, p=2, seed=6)
+    model = _model(A, B, C)
+    with pytest.warns(OffsetFreeWarning, match="n_d = 1 < p = 2"):
+        KalmanFilter(model, disturbance="input")
+    # Input and output bias together: n_d = 3 > p = 2 is never detectable.
+    Bd = np.hstack([B, np.zeros((4, 2))])
+    Cd = np.hstack([np.zeros((2, 1)), np.eye(2)])
+    ok, why = augmented_detectable(A, C, Bd, Cd)
+    assert not ok and "n_d" in why
+    with pytest.raises(ValueError, match="not detectable"):
+        KalmanFilter(model, disturbance=(Bd, Cd))
+    # A disturbance that looks like a steady state: B_d in the range of (I − A) with C_d = −C B_d'.
+    v = np.linalg.solve(np.eye(4) - A, np.ones(4))
+    ok, why = augmented_detectable(A, C, np.ones((4, 1)), -(C @ v)[:, None])
+    assert not ok and "rank" in why
+    # An unobservable unstable mode.
+    A2 = np.diag([1.1, 0.5])
+    ok, why = augmented_detectable(A2, np.array([[0.0, 1.0]]), np.zeros((2, 0)), np.zeros((1, 0)))
+    assert not ok and "detectable" in why
+
+
+def test_bad_input():
+    A, B, C = _plant(N=4, m=2, p=2, seed=8)
+    model = _model(A, B, C)
+    with pytest.raises(ValueError, match="V: matrix must be positive definite"):
+        KalmanFilter(model, disturbance="output", V=np.diag([1.0, 0.0]))
+    with pytest.raises(ValueError, match="W: matrix must be positive semidefinite"):
+        KalmanFilter(model, disturbance="output", W=-np.eye(4))
+    with pytest.raises(ValueError, match="W_d"):
+        KalmanFilter(model, disturbance="output", W_d=np.array([[1.0, 2.0], [2.0, 1.0]]))
+    with pytest.raises(ValueError, match="disturbance: expected"):
+        KalmanFilter(model, disturbance="both")
+    with pytest.raises(TypeError, match="missing .A"):
+        KalmanFilter(object())
+    kf = KalmanFilter(model, disturbance="output")
+    with pytest.raises(RuntimeError, match="reset"):
+        kf.update(np.zeros(2), np.zeros(2))
+    kf.reset(np.zeros(4))
+    with pytest.raises(ValueError, match="y: expected shape"):
+        kf.update(np.zeros(3), np.zeros(2))
+    with pytest.raises(ValueError, match="u: contains NaN"):
+        kf.update(np.zeros(2), np.array([np.nan, 0.0]))
+    with pytest.raises(ValueError, match="time_varying=True"):
+        kf.update(np.zeros(2), np.zeros(2), A=A)
+
+
+def test_divergence_names_the_step():
+    A, B, C = _plant(N=3, m=1, p=1, seed=9)
+    kf = KalmanFilter(_model(A, B, C), disturbance="output")
+    kf.reset(np.zeros(3))
+    kf.update(np.zeros(1), np.zeros(1))
+    kf.x[0] = np.inf  # corrupted state (e.g. an overflowing linearisation)
+    with pytest.raises(EstimatorDiverged, match="at step 1"):
+        kf.update(np.zeros(1), np.zeros(1))
