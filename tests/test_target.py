@@ -29,8 +29,8 @@ def _osqp_target(A, B, C, Bd, Cd, d, r, u_prev, eps, lo, hi, Q=None, pinned=None
         u.append(val)
     prob = osqp.OSQP()
     prob.setup(sp.csc_matrix(P), q, sp.csc_matrix(np.vstack(rows)), np.concatenate(l), np.concatenate(u),
-               eps_abs=1e-11, eps_rel=1e-11, max_iter=200000, polish=True, verbose=False)
-    res = prob.solve()
+               eps_abs=1e-11, eps_rel=1e-11, max_iter=200000, polishing=True, verbose=False)
+    res = prob.solve(raise_error=True)
     return res.x[:N], res.x[N:]
 
 
@@ -67,7 +67,7 @@ def test_reachable_reference_is_met_exactly():
     us = AffineScaler(np.array([0.0, 0.3]), np.array([1.5, 0.5]))
     model = LinearModel(A, B, C, y_scaler=ys, u_scaler=us)
     Cd = np.eye(p)
-    tc = TargetCalculator(model, np.zeros((N, p)), Cd, u_min=-10, u_max=10)
+    tc = TargetCalculator(model, np.zeros((N, p)), Cd, epsilon=1e-12, u_min=-10, u_max=10)
     u_true = np.array([0.4, 0.1])  # physical
     zs = np.linalg.solve(np.eye(N) - A, B @ us.transform(u_true))
     d = np.array([0.05, -0.02])
