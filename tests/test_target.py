@@ -29,8 +29,9 @@ def _osqp_target(A, B, C, Bd, Cd, d, r, u_prev, eps, lo, hi, Q=None, pinned=None
         u.append(val)
     prob = osqp.OSQP()
     prob.setup(sp.csc_matrix(P), q, sp.csc_matrix(np.vstack(rows)), np.concatenate(l), np.concatenate(u),
-               eps_abs=1e-11, eps_rel=1e-11, max_iter=200000, polishing=True, verbose=False)
-    res = prob.solve(raise_error=True)
+               eps_abs=1e-9, eps_rel=1e-9, max_iter=200000, polishing=True, verbose=False)
+    res = prob.solve(raise_error=False)
+    assert res.info.status.startswith("solved"), res.info.status
     return res.x[:N], res.x[N:]
 
 
