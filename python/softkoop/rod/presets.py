@@ -165,6 +165,9 @@ def _build_arm(cfg: dict):
         if d not in _DIRECTIONS:
             raise ValueError(f"muscle_directions: {d!r} is not one of {list(_DIRECTIONS)}")
         s.add_spline_muscle_torques(0, ncp, L, scale, _DIRECTIONS[d], rate)
+    tip_force = cfg.get("tip_force")  # optional lab-frame point force at the tip [N], constant
+    if tip_force is not None:  # (a disturbance for robustness tests; not a default config key)
+        s.add_endpoint_forces(0, np.zeros(3), np.asarray(_vec(tip_force, "tip_force"), dtype=float), 1e-12)
     _add_damping(s, 0, cfg)
     s.finalize()
     nodes = arm_tracking_nodes(n, cfg["n_tracking"])
