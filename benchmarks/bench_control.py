@@ -300,6 +300,8 @@ def main(argv=None) -> int:
                     tot = np.asarray(ctrl.timings["total"]) * 1e3
                     rec.update({"ctrl_ms_median": float(np.median(tot)) if tot.size else None,
                                 "ctrl_ms_max": float(tot.max()) if tot.size else None,
+                                "ctrl_ms_p99": float(np.percentile(tot, 99)) if tot.size else None,
+                                "ctrl_ms_first": float(tot[0]) if tot.size else None,
                                 "estimator_ms_median": float(np.median(ctrl.timings["estimator"]) * 1e3),
                                 "target_ms_median": float(np.median(ctrl.timings["target"]) * 1e3),
                                 "qp_ms_median": float(np.median(ctrl.timings["qp"]) * 1e3),

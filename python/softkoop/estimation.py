@@ -185,15 +185,10 @@ class KalmanFilter:
 
     def __init__(self, model, *, disturbance="input", W=None, V=None, W_d=1e-4, residuals=None,
                  time_varying: bool = False, P0=None):
-        for attr in ("A", "B", "C", "y_scaler", "u_scaler"):
-            if not hasattr(model, attr):
-                raise TypeError(f"model: expected a softkoop LinearModel, got {type(model).__name__} "
-                                f"(missing .{attr})")
+        from softkoop.target import invariant_coordinates, model_matrices
+
+        A, B, C, N, m, p = model_matrices(model)
         self.model = model
-        A = as_array(model.A, "model.A", ndim=2)
-        B = as_array(model.B, "model.B", ndim=2)
-        C = as_array(model.C, "model.C", ndim=2)
-        N, m, p = A.shape[0], B.shape[1], C.shape[0]
         self.n_state, self.n_inputs, self.n_outputs = N, m, p
         Bd, Cd = disturbance_model(model, disturbance)
         self.B_d, self.C_d = Bd, Cd
@@ -201,8 +196,6 @@ class KalmanFilter:
         # Invariant coordinates (an EDMD lift's constant feature) are known from the lift and
         # never change: they are not estimated (as states they would be indistinguishable from
         # an output bias) and enter the filter as known affine terms.
-        from softkoop.target import invariant_coordinates
-
         self.fixed = invariant_coordinates(A, B, Bd)
         self.free = np.setdiff1d(np.arange(N), self.fixed)
         f, c = self.free, self.fixed

@@ -29,6 +29,17 @@ from softkoop._validation import as_array, positive_float
 __all__ = ["SteadyTarget", "TargetCalculator", "invariant_coordinates"]
 
 
+def model_matrices(model):
+    """``(A, B, C, N, m, p)`` of a LinearModel-like object, checked and as float64 arrays."""
+    from softkoop.control import _check_model
+
+    _check_model(model)
+    A = as_array(model.A, "model.A", ndim=2)
+    B = as_array(model.B, "model.B", ndim=2)
+    C = as_array(model.C, "model.C", ndim=2)
+    return A, B, C, A.shape[0], B.shape[1], C.shape[0]
+
+
 @dataclass
 class SteadyTarget:
     """A steady-state target.
@@ -94,13 +105,10 @@ class TargetCalculator:
 
     def __init__(self, model, B_d=None, C_d=None, *, Q=1.0, epsilon: float = 1e-6, u_min=None,
                  u_max=None, tol: float = 1e-4):
-        from softkoop.control import DenseQP, _check_model, _weight
+        from softkoop.control import DenseQP, _weight
 
-        self.model = _check_model(model)
-        A = as_array(model.A, "model.A", ndim=2)
-        B = as_array(model.B, "model.B", ndim=2)
-        C = as_array(model.C, "model.C", ndim=2)
-        N, m, p = A.shape[0], B.shape[1], C.shape[0]
+        A, B, C, N, m, p = model_matrices(model)
+        self.model = model
         self.n_state, self.n_inputs, self.n_outputs = N, m, p
         self.B_d = np.zeros((N, 0)) if B_d is None else as_array(B_d, "B_d", ndim=2, shape=(N, None))
         n_d = self.B_d.shape[1]
