@@ -1,6 +1,7 @@
 // softkoop._core.control: dense QP, condensed/sparse MPC and DARE (cpp/.../control/*.hpp).
 // Thin layer: shape checks, GIL release for long calls; policy lives in softkoop/control.py.
 #include "softkoop/control/condensed.hpp"
+#include "softkoop/control/condensed_ltv.hpp"
 #include "softkoop/control/lqr.hpp"
 #include "softkoop/control/mpc.hpp"
 #include "softkoop/control/qp.hpp"
@@ -246,6 +247,19 @@ void bind_control(py::module_& root) {
           py::arg("z0"), py::arg("reference"), py::arg("u_prev"), py::arg("has_u_prev"))
       .def_property_readonly("kkt_size", &SparseMPC::kkt_size);
 
+  m.def(
+      "condense_ltv",
+      [](const py::array& A, const py::array& B, const py::array& c, const py::array& C,
+         const py::array& y0, const py::array& z0) {
+        MatX a = as_matrix(A, "A"), b = as_matrix(B, "B"), cc = as_matrix(c, "c"),
+             C_ = as_matrix(C, "C"), y = as_matrix(y0, "y0");
+        VecX z = as_vector(z0, "z0", a.cols());
+        LTVPrediction pr = without_gil([&] { return condense_ltv(a, b, cc, C_, y, z); });
+        return py::make_tuple(pr.Gamma, pr.free);
+      },
+      py::arg("A"), py::arg("B"), py::arg("c"), py::arg("C"), py::arg("y0"), py::arg("z0"),
+      "LTV condensing: A (T N, N), B (T N, m), c (N, T), C ((T+1) p, N), y0 (p, T+1), z0 (N,) "
+      "-> (Gamma (p T, m T), free (p T,)); see condensed_ltv.hpp.");
   m.def(
       "solve_dare",
       [](const py::array& A, const py::array& B, const py::array& Q, const py::array& R,

@@ -6,7 +6,7 @@ One dense QP per sample on the model linearised along the shifted previous predi
    ``z̄_0 = z_0`` and ``z̄_{k+1} = f(z̄_k, ū_k)`` (``model.step``);
 2. ``model.linearize(z̄, ū)`` gives ``z_{k+1} ≈ A_k z_k + B_k u_k + c_k``,
    ``y_k ≈ C_k z_k + y0_k`` (exact on the trajectory, :mod:`softkoop.model_protocol`);
-3. LTV condensing (Markov blocks per stage): with ``S_{k+1} = A_k S_k + [0 … B_k … 0]``,
+3. LTV condensing in C++ (``softkoop._core.control.condense_ltv``, Markov blocks per stage): with ``S_{k+1} = A_k S_k + [0 … B_k … 0]``,
    ``S_0 = 0`` and the free response ``s_{k+1} = A_k s_k + c_k``, ``s_0 = z_0``, the outputs are
    ``y_k = C_k S_k U + C_k s_k + y0_k``; the cost of :class:`softkoop.DenseMPC`
    (``Σ (y_i − r_i)ᵀ Q_i (y_i − r_i) + Σ u_iᵀ R u_i + Σ Δu_iᵀ R_Δ Δu_i``) then condenses to
@@ -35,7 +35,7 @@ __all__ = ["RTIMPC", "condense_ltv"]
 
 
 def condense_ltv(A, B, c, C, y0, z0):
-    """Stacked output prediction of an affine time-varying model over T stages.
+    """Stacked output prediction of an affine time-varying model over T stages (C++).
 
     Parameters
     ----------
@@ -50,21 +50,19 @@ def condense_ltv(A, B, c, C, y0, z0):
     free : (p·T,)
         ``[y_1; …; y_T]`` for U = 0.
     """
-    T, N, m = B.shape
-    p = C.shape[1]
-    Gamma = np.zeros((p * T, m * T))
-    free = np.empty(p * T)
-    S = np.zeros((N, m * T))
-    s = np.array(z0, dtype=np.float64)
-    for k in range(T):
-        cols = k * m  # only the first k stages' inputs have reached z_k
-        if cols:
-            S[:, :cols] = A[k] @ S[:, :cols]
-        S[:, cols:cols + m] = B[k]
-        s = A[k] @ s + c[k]
-        Gamma[k * p:(k + 1) * p, :cols + m] = C[k + 1] @ S[:, :cols + m]
-        free[k * p:(k + 1) * p] = C[k + 1] @ s + y0[k + 1]
-    return Gamma, free
+    from softkoop import _core
+
+    A = as_array(A, "A", ndim=3)
+    T, N = A.shape[0], A.shape[1]
+    B = as_array(B, "B", ndim=3, shape=(T, N, None))
+    c = as_array(c, "c", shape=(T, N))
+    C = as_array(C, "C", ndim=3, shape=(T + 1, None, N))
+    y0 = as_array(y0, "y0", shape=(T + 1, C.shape[1]))
+    z = as_array(z0, "z0", shape=(N,))
+    Gamma, free = _core.control.condense_ltv(A.reshape(T * N, N), B.reshape(T * N, -1),
+                                             np.ascontiguousarray(c.T), C.reshape(-1, N),
+                                             np.ascontiguousarray(y0.T), z)
+    return np.asarray(Gamma), np.asarray(free)
 
 
 class RTIMPC:

@@ -6,7 +6,7 @@ import collections.abc
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['CondensedMPC', 'DenseQP', 'MPCController', 'QPResult', 'QPStatus', 'SparseMPC', 'condense', 'is_stabilizable', 'solve_dare']
+__all__: list[str] = ['CondensedMPC', 'DenseQP', 'MPCController', 'QPResult', 'QPStatus', 'SparseMPC', 'condense', 'condense_ltv', 'is_stabilizable', 'solve_dare']
 class QPStatus:
     """
     Members:
@@ -168,6 +168,10 @@ class SparseMPC:
 def condense(A: numpy.ndarray, B: numpy.ndarray, C: numpy.ndarray, Q: numpy.ndarray, Q_terminal: numpy.ndarray, R: numpy.ndarray, R_delta: typing.Any = None, u_min: typing.Any = None, u_max: typing.Any = None, du_max: typing.Any = None, E: typing.Any = None, F: typing.Any = None, b: typing.Any = None, horizon: typing.SupportsInt | typing.SupportsIndex = 25) -> CondensedMPC:
     """
     Build the condensed MPC problem (scaled coordinates); see condensed.hpp.
+    """
+def condense_ltv(A: numpy.ndarray, B: numpy.ndarray, c: numpy.ndarray, C: numpy.ndarray, y0: numpy.ndarray, z0: numpy.ndarray) -> tuple[typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"], typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, 1]"]]:
+    """
+    LTV condensing: A (T N, N), B (T N, m), c (N, T), C ((T+1) p, N), y0 (p, T+1), z0 (N,) -> (Gamma (p T, m T), free (p T,)); see condensed_ltv.hpp.
     """
 def is_stabilizable(A: numpy.ndarray, B: numpy.ndarray, tol: typing.SupportsFloat | typing.SupportsIndex = 1e-09) -> bool:
     ...
