@@ -95,8 +95,8 @@ class RTIMPC:
         Qt = Qy if Q_terminal is None else _weight(Q_terminal, p, "Q_terminal", definite=False)
         Rm = _weight(R, m, "R", definite=True)
         Rd = None if R_delta is None else _weight(R_delta, m, "R_delta", definite=False)
-        self._Qbar = np.kron(np.eye(Nh), Qy)
-        self._Qbar[-p:, -p:] = Qt
+        self._Qk = np.repeat(Qy[None], Nh, axis=0)  # Q̄ is block diagonal: keep its blocks
+        self._Qk[-1] = Qt
         D = np.eye(m * Nh) - np.eye(m * Nh, k=-m)  # ΔU = D U − E₀ u_prev
         self._H_input = np.kron(np.eye(Nh), Rm)
         self._D, self._Rd = D, Rd
@@ -184,9 +184,10 @@ class RTIMPC:
         lin = self.model.linearize(Z, Ubar)
         t1 = time.perf_counter()
         Gam, free = condense_ltv(lin.A, lin.B, lin.c, lin.C, lin.y0, z0)
-        GQ = Gam.T @ self._Qbar
-        H = 2.0 * (GQ @ Gam + self._H_input)
-        f = 2.0 * GQ @ (free - r)
+        p = self.n_outputs
+        QG = np.einsum("kij,kjl->kil", self._Qk, Gam.reshape(Nh, p, -1)).reshape(Nh * p, -1)
+        H = 2.0 * (Gam.T @ QG + self._H_input)
+        f = 2.0 * QG.T @ (free - r)
         if self._M3 is not None and known:
             f = f + self._M3 @ ups
         t2 = time.perf_counter()
