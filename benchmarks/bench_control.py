@@ -217,7 +217,7 @@ def write_page(lines: list[dict], path: Path) -> None:
         return "—" if v is None else f"{v * scale:.3g}{unit}"
 
     rows = ["| controller | task | scenario | seeds | worst RMSE median / worst [mm] | tip to 1 cm median / worst [s] "
-            "| recovery median / worst [s] | ctrl median / max [ms] | QP failures |",
+            "| recovery median / worst [s] | ctrl median / p99 / max [ms] | QP failures |",
             "|---|---|---|---|---|---|---|---|---|"]
     for (ctrl, task, scen), rs in sorted(groups.items()):
         w = [r["worst_rmse_m"] for r in rs if r["worst_rmse_m"] is not None]
@@ -226,15 +226,17 @@ def write_page(lines: list[dict], path: Path) -> None:
 
         def med_worst(vals, scale, unit):
             if all(v is None for v in vals):
-                return "—"
+                return "never"
             if any(v is None for v in vals):
                 return f"{fmt(np.median([v for v in vals if v is not None]), scale)} / never{unit}"
             return f"{fmt(float(np.median(vals)), scale)} / {fmt(max(vals), scale)}{unit}"
 
-        wr = med_worst(w, 1e3, "") if w else "diverged"
+        wr = med_worst(w, 1e3, "") if w else "failed (see error)"
         tr = med_worst(tt, 1.0, "") if task == "tip" else "—"
         rr = med_worst(rec, 1.0, "") if scen in ("input_bias", "tip_load") else "—"
-        cm = f"{np.median([r['ctrl_ms_median'] for r in rs]):.3g} / {max(r['ctrl_ms_max'] for r in rs):.3g}"
+        p99 = [r["ctrl_ms_p99"] for r in rs if r.get("ctrl_ms_p99") is not None]
+        cm = (f"{np.median([r['ctrl_ms_median'] for r in rs]):.3g} / "
+              f"{(f'{max(p99):.3g}' if p99 else '—')} / {max(r['ctrl_ms_max'] for r in rs):.3g}")
         qf = sum(r["qp_failures"] for r in rs)
         rows.append(f"| {ctrl} | {task} | {scen} | {len(rs)} | {wr} | {tr} | {rr} | {cm} | {qf} |")
     head = path.read_text().split("<!-- table -->")[0] if path.exists() else "# Control robustness suite\n\n"
