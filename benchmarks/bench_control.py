@@ -77,6 +77,7 @@ def references(model, tasks, seed: int, threads: int) -> dict:
     s_nodes = np.linspace(0.0, L, n_el + 1)
     final = shapes.RodSteadyState(model, damping_constant=2.5, settle_s=4.0, threads=threads)
     out = {}
+    shot_inputs.clear()
     for task in tasks:
         if task == "tip":
             phi = float(np.arctan2(TIP_TARGET[1], TIP_TARGET[0]))
@@ -97,7 +98,33 @@ def references(model, tasks, seed: int, threads: int) -> dict:
         if task == "tip":
             ref[-1] = TIP_TARGET  # reachable by construction: the set point is tracked as given
         out[task] = ref.reshape(-1)
+        shot_inputs[task] = np.concatenate([-sn * fit.values, cs * fit.values])
     return out
+
+
+# The shot inputs u* of each task (reference generation's by-product). Only the
+# "local_data" option uses them, to build plant-knowledge data; the model-only controllers never do.
+shot_inputs: dict = {}
+
+
+def local_data(model, u_star, seed: int, threads: int, *, n_traj: int = 32, duration_s: float = 2.0,
+               amplitude: float = 0.05, hold_s: float = 0.2, end_scale=(0.8, 1.1)):
+    """Plant-knowledge data around a task (as the main job's task-local banks): ramps from rest
+    to c·u* (c uniform in ``end_scale``) with ±``amplitude`` input steps held ``hold_s``."""
+    import softkoop.rod as rod
+
+    rng = np.random.default_rng(9000 + seed)
+    dt = float(model.sample_dt)
+    n = int(round(duration_s / dt))
+    hold = max(1, int(round(hold_s / dt)))
+    U = np.empty((n_traj, n, model.n_inputs))
+    for i in range(n_traj):
+        ramp = np.minimum(1.0, np.arange(1, n + 1) / max(1, int(rng.uniform(0.3, 1.5) / dt)))
+        levels = rng.uniform(-amplitude, amplitude, (int(np.ceil(n / hold)), model.n_inputs))
+        U[i] = np.clip(rng.uniform(*end_scale) * ramp[:, None] * u_star[None] + np.repeat(levels, hold, axis=0)[:n],
+                       -1.0, 1.0)
+    Y = np.asarray(rod.simulate_batch(model, U, threads=threads, progress=False).y)
+    return list(Y), [np.vstack([u, u[-1:]]) for u in U]
 
 
 # ---------------------------------------------------------------------------------- loop
@@ -159,10 +186,11 @@ def metrics(task, Y, reference, dt, step_k, final_window, scenario):
     return out
 
 
-def make_controller(fit, data, *, option: str):
+def make_controller(fit, data, *, option: str, w_d: float = 1e-4):
     """The controller of ``option``: "model_only" (OffsetFreeMPC, output disturbance),
     "input_bias_model" (input disturbance), "online_rls" (model_only with the model adapted
-    online by RLS every 25 samples)."""
+    online by RLS every 25 samples), "local_data" (the model_only controller on an EDMD model
+    of plant-knowledge data around the task's shot inputs: not model-only, for comparison)."""
     import warnings
 
     from softkoop.adaptation import OnlineAdaptation
@@ -176,7 +204,7 @@ def make_controller(fit, data, *, option: str):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # input bias: n_d = m < p, reported by the filter
         ctrl = OffsetFreeMPC(lm, horizon=25, Q=q, R=1e-2, R_delta=0.3, u_min=-1.0, u_max=1.0,
-                             disturbance=disturbance, estimator=dict(residuals=data, W_d=1e-4))
+                             disturbance=disturbance, estimator=dict(residuals=data, W_d=w_d))
     if option == "online_rls":
         return OnlineAdaptation(ctrl, fit, every=25)
     return ctrl
@@ -251,10 +279,11 @@ def main(argv=None) -> int:
     ap.add_argument("--tasks", nargs="+", default=list(TASKS), choices=TASKS)
     ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=SCENARIOS)
     ap.add_argument("--controllers", nargs="+", default=["model_only"],
-                    choices=["model_only", "input_bias_model", "online_rls"])
+                    choices=["model_only", "input_bias_model", "online_rls", "local_data", "local_data_input"])
     ap.add_argument("--duration", type=float, default=4.0, help="run length [s] (>= 4 s)")
     ap.add_argument("--step-s", type=float, default=2.0, help="time of the scenario's step [s]")
     ap.add_argument("--n-train", type=int, default=48)
+    ap.add_argument("--w-d", type=float, default=1e-4, help="disturbance random-walk variance (scaled²)")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--out", type=Path, default=HERE / "results" / "control.jsonl")
     ap.add_argument("--page", type=Path, default=HERE / "results" / "control.md")
@@ -283,14 +312,21 @@ def main(argv=None) -> int:
             for task in args.tasks:
                 for scen in args.scenarios:
                     plant = plant_model(mismatch=(scen == "mismatch"))
+                    data = (Ys, Us)
                     if ctrl_name == "online_rls":  # a fresh RLS state per run
                         fit = fits["online"].fit(Ys, Us)
+                    elif ctrl_name.startswith("local_data"):  # NOT model-only: data made with the task's u*
+                        if task not in fits:
+                            local = local_data(model, shot_inputs[task], seed, args.threads)
+                            fits[task] = (EDMD(delays=2, degree=1).fit(*local), local)
+                        fit, data = fits[task]
                     else:
                         fit = fits["batch"]
-                    ctrl = make_controller(fit, (Ys, Us), option=ctrl_name)
+                    ctrl = make_controller(fit, data, option=ctrl_name.replace("local_data_input", "input_bias_model"),
+                                           w_d=args.w_d)
                     rng = np.random.default_rng(seed * 7919 + 17)
                     ramp = int(round((0.3 if task == "tip" else 1.5) / dt))
-                    rec = {"task": task, "scenario": scen, "seed": seed, "controller": ctrl_name}
+                    rec = {"task": task, "scenario": scen, "seed": seed, "controller": ctrl_name, "w_d": args.w_d}
                     tic = time.perf_counter()
                     try:
                         Y = run_loop(plant, ctrl, refs[task], rest, n_steps=n_steps, ramp_steps=ramp,
