@@ -53,5 +53,5 @@ def test_rls_in_the_loop_moves_the_model_to_the_plant(enabled):
 
 
 def test_bad_input():
-    with pytest.raises(TypeError, match="no control\(\) method"):
+    with pytest.raises(TypeError, match=r"no control\(\) method"):
         OnlineAdaptation(object(), None)
