@@ -133,16 +133,10 @@ class RTIMPC:
         self.reset()
 
     def _bound(self, v, name, default):
-        m = self.n_inputs
-        if v is None:
-            return np.full(m, default)
-        a = as_array(np.atleast_1d(v), name, ndim=1, finite=False)
-        if np.isnan(a).any():
-            raise ValueError(f"{name}: contains NaN; use ±inf for a missing bound")
-        a = np.broadcast_to(a, (m,)) if a.shape == (1,) else a
-        if a.shape != (m,):
-            raise ValueError(f"{name}: expected a scalar or shape ({m},), got {a.shape}")
-        return np.array(a, dtype=np.float64)
+        """A physical bound: scalar or (m,), NaN rejected (the dense form's own rule)."""
+        from softkoop.control import _MPCBase
+
+        return _MPCBase._phys_bound(self, v, name, default)
 
     def reset(self) -> None:
         """Forget the plan, the histories, the warm start and the counters."""
