@@ -1,17 +1,13 @@
 """DeepKoopman training detects divergence by growth, not only by non-finite values: a loss grown
 beyond divergence_factor times the fit's lowest raises TrainingDiverged naming epoch, batch and
 loss, with the model restored to the last complete epoch."""
-import importlib.util
-import pathlib
 
 import numpy as np
 import pytest
 
 from softkoop.deep import DeepKoopman, TrainingDiverged
 
-_spec = importlib.util.spec_from_file_location("_deep_helpers", pathlib.Path(__file__).parents[1] / "_deep_helpers.py")
-_helpers = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(_helpers)
+from helpers import deep as _helpers  # shared builders
 duffing, small = _helpers.duffing, _helpers.small
 
 

@@ -1,14 +1,10 @@
 """The trajectory layouts of DeepKoopman (docs/trajectory_data.md): T inputs for T+1 outputs, or
 T+1 inputs with the last one unused; the lengths decide and both give the same fit."""
-import importlib.util
-import pathlib
 
 import numpy as np
 import pytest
 
-_spec = importlib.util.spec_from_file_location("_deep_helpers", pathlib.Path(__file__).parents[1] / "_deep_helpers.py")
-_helpers = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(_helpers)
+from helpers import deep as _helpers  # shared builders
 duffing, small = _helpers.duffing, _helpers.small
 
 

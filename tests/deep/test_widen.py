@@ -1,7 +1,5 @@
 """DeepKoopman.widen: widening the latent features of a trained state-inclusive model keeps its
 function (rollouts and losses) and leaves the new features trainable."""
-import importlib.util
-import pathlib
 
 import numpy as np
 import pytest
