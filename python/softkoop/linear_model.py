@@ -398,54 +398,72 @@ class LinearModel:
 
     # -- persistence ---------------------------------------------------------------------
     def save(self, path) -> None:
-        """Write the model to ``path`` (.npz): matrices, scalers, n_delays, info, lift spec.
+        """Write the model to ``path`` (.npz path or binary file object): matrices, scalers,
+        n_delays, info, lift spec.
 
         Only a :class:`DictionaryLift` (or no lift) can be stored; another callable raises
         ValueError (save its parameters with the identifier that owns it).
         """
-        arrays = {
-            "format": np.array("softkoop.LinearModel/1"),
-            "A": self.A, "B": self.B, "C": self.C,
-            "y_centre": self.y_scaler.centre, "y_half_range": self.y_scaler.half_range,
-            "y_constant": self.y_scaler.constant,
-            "u_centre": self.u_scaler.centre, "u_half_range": self.u_scaler.half_range,
-            "u_constant": self.u_scaler.constant,
-            "n_delays": np.array(self.n_delays),
-            "info": np.array(json.dumps(self.info, default=_json_default)),
-        }
-        if self.lifter is None:
-            arrays["lift_kind"] = np.array("none")
-        elif isinstance(self.lifter, DictionaryLift):
-            spec = self.lifter.spec()
-            arrays["lift_kind"] = np.array("dictionary")
-            arrays["lift_spec"] = np.array(json.dumps({k: v for k, v in spec.items()
-                                                       if k != "rbf_centres"}))
-            arrays["lift_rbf_centres"] = np.asarray(spec["rbf_centres"], dtype=np.float64)
-        else:
-            raise ValueError("save: the lift is a plain callable and cannot be stored; only an "
-                             "EDMD DictionaryLift (or lift=None) is serialisable")
-        np.savez(os.fspath(path), **arrays)
+        np.savez(_npz_target(path), **model_arrays(self, "softkoop.LinearModel/1"))
 
     @classmethod
     def load(cls, path) -> "LinearModel":
-        """Read a model written by :meth:`save`."""
-        with np.load(os.fspath(path), allow_pickle=False) as f:
-            if "format" not in f or not str(f["format"]).startswith("softkoop.LinearModel/"):
-                raise ValueError(f"{path}: not a softkoop LinearModel file")
-            ys = AffineScaler(f["y_centre"], f["y_half_range"], f["y_constant"].astype(bool))
-            us = AffineScaler(f["u_centre"], f["u_half_range"], f["u_constant"].astype(bool))
-            kind = str(f["lift_kind"])
-            lift = None
-            if kind == "dictionary":
-                spec = json.loads(str(f["lift_spec"]))
-                spec["rbf_centres"] = f["lift_rbf_centres"]
-                lift = DictionaryLift.from_spec(spec)
-            return cls(f["A"], f["B"], f["C"], y_scaler=ys, u_scaler=us, lift=lift,
-                       n_delays=int(f["n_delays"]), info=json.loads(str(f["info"])))
+        """Read a model written by :meth:`save` (a path or a binary file object)."""
+        with np.load(_npz_target(path), allow_pickle=False) as f:
+            kw = read_model_arrays(f, "softkoop.LinearModel/", path)
+            return cls(kw.pop("A"), kw.pop("B"), kw.pop("C"), **kw)
 
     def __repr__(self) -> str:
         return (f"LinearModel(n_state={self.n_state}, n_inputs={self.n_inputs}, "
                 f"n_outputs={self.n_outputs}, n_delays={self.n_delays})")
+
+
+def _npz_target(path):
+    """A path for np.savez/np.load, or a file object passed through."""
+    return path if hasattr(path, "read") or hasattr(path, "write") else os.fspath(path)
+
+
+def model_arrays(model: "LinearModel", fmt: str) -> dict:
+    """The .npz arrays of a LinearModel (or of the linear part of another form): A, B, C,
+    scalers, n_delays, info and the lift spec, tagged with the format string ``fmt``."""
+    arrays = {
+        "format": np.array(fmt),
+        "A": model.A, "B": model.B, "C": model.C,
+        "y_centre": model.y_scaler.centre, "y_half_range": model.y_scaler.half_range,
+        "y_constant": model.y_scaler.constant,
+        "u_centre": model.u_scaler.centre, "u_half_range": model.u_scaler.half_range,
+        "u_constant": model.u_scaler.constant,
+        "n_delays": np.array(model.n_delays),
+        "info": np.array(json.dumps(model.info, default=_json_default)),
+    }
+    if model.lifter is None:
+        arrays["lift_kind"] = np.array("none")
+    elif isinstance(model.lifter, DictionaryLift):
+        spec = model.lifter.spec()
+        arrays["lift_kind"] = np.array("dictionary")
+        arrays["lift_spec"] = np.array(json.dumps({k: v for k, v in spec.items()
+                                                   if k != "rbf_centres"}))
+        arrays["lift_rbf_centres"] = np.asarray(spec["rbf_centres"], dtype=np.float64)
+    else:
+        raise ValueError("save: the lift is a plain callable and cannot be stored; only an "
+                         "EDMD DictionaryLift (or lift=None) is serialisable")
+    return arrays
+
+
+def read_model_arrays(f, fmt_prefix: str, path) -> dict:
+    """Inverse of :func:`model_arrays`: keyword arguments A, B, C, y_scaler, u_scaler, lift,
+    n_delays, info from an open .npz whose format starts with ``fmt_prefix``."""
+    if "format" not in f or not str(f["format"]).startswith(fmt_prefix):
+        raise ValueError(f"{path}: not a {fmt_prefix.rstrip('/').replace('.', ' ')} file")
+    ys = AffineScaler(f["y_centre"], f["y_half_range"], f["y_constant"].astype(bool))
+    us = AffineScaler(f["u_centre"], f["u_half_range"], f["u_constant"].astype(bool))
+    lift = None
+    if str(f["lift_kind"]) == "dictionary":
+        spec = json.loads(str(f["lift_spec"]))
+        spec["rbf_centres"] = f["lift_rbf_centres"]
+        lift = DictionaryLift.from_spec(spec)
+    return {"A": f["A"], "B": f["B"], "C": f["C"], "y_scaler": ys, "u_scaler": us, "lift": lift,
+            "n_delays": int(f["n_delays"]), "info": json.loads(str(f["info"]))}
 
 
 def _json_default(o):
