@@ -101,7 +101,9 @@ def _arm_config(n: int) -> dict:
     from softkoop.config import load_toml, merge
 
     cfg = load_toml(REPO / "configs" / "data_deep.toml")
-    return merge(cfg, {"dataset": {"n_train": int(0.8 * n), "n_validation": n - int(0.8 * n)}})
+    # The PyElastica reference re-evaluates the spline on the current arclength ("current").
+    return merge(cfg, {"dataset": {"n_train": int(0.8 * n), "n_validation": n - int(0.8 * n)},
+                       "system": {"overrides": {"muscle_profile": "current"}}})
 
 
 def _arm_params(model_config: dict) -> dict:
@@ -116,6 +118,7 @@ def _arm_params(model_config: dict) -> dict:
         "max_rate_of_change": (c.get("max_rate_of_change"), None),
         "alpha_c": (c.get("alpha_c"), 27.0 / 28.0),  # hard-wired in PyElastica 1.0.0
         "stepper": (c.get("stepper"), "PositionVerlet"),
+        "muscle_profile": (c.get("muscle_profile", "current"), "current"),
     }
     for key, (got, want) in unsupported.items():
         if got != want:

@@ -42,7 +42,7 @@ BENCH_TORQUE_SCALE = 40.0
 def arm_pair(n_e: int, dt: float, u: np.ndarray):
     """softkoop system and PyElastica simulator of the arm with constant inputs u (10,)."""
     model = rod.soft_arm(n_elements=n_e, dt=dt, sample_dt=dt * 100, allow_unstable_dt=False,
-                         torque_scale=BENCH_TORQUE_SCALE)
+                         torque_scale=BENCH_TORQUE_SCALE, muscle_profile="current")
     sk = model.system()
     sk.set_inputs(u)
     cfg = model.config

@@ -1,6 +1,7 @@
 // softkoop._core.koopman: EDMD dictionary, batch and online fits, linear rollouts
 // (cpp/include/softkoop/koopman/). Thin layer: arrays are checked here, policy (scalers,
 // warnings, defaults) lives in python/softkoop/edmd.py and linear_model.py.
+#include "softkoop/koopman/bilinear_model.hpp"
 #include "softkoop/koopman/dictionary.hpp"
 #include "softkoop/koopman/edmd.hpp"
 #include "softkoop/koopman/linear_model.hpp"
@@ -363,6 +364,57 @@ void bind_koopman(py::module_& root) {
             return r.final_state(static_cast<const double*>(z0.data()), Um.data(), Um.rows());
           },
           py::arg("z0"), py::arg("U"));
+
+  py::class_<BilinearRollout>(m, "BilinearRollout",
+                              "z+ = A z + B u + sum_j u_j H_j z, y = C z rollouts (bilinear Koopman).")
+      .def(py::init([](const py::array& A, const py::array& B, const py::array& H, const py::array& C) {
+             MatX a = as_matrix(A, "A");
+             MatX b = as_matrix(B, "B", a.rows());
+             MatX h = as_matrix(H, "H", -1, a.rows());
+             MatX c = as_matrix(C, "C", -1, a.rows());
+             return BilinearRollout(a, std::move(b), h, std::move(c));
+           }),
+           py::arg("A"), py::arg("B"), py::arg("H"), py::arg("C"),
+           "A (N, N), B (N, m), H (m N, N) = [H_1; ...; H_m] stacked by rows, C (p, N).")
+      .def(
+          "step",
+          [](const BilinearRollout& r, const py::array& z, const py::array& u) {
+            check_array(z, "z", {static_cast<py::ssize_t>(r.n_state())});
+            check_array(u, "u", {static_cast<py::ssize_t>(r.n_inputs())});
+            if (!(z.flags() & py::array::c_style) || !(u.flags() & py::array::c_style))
+              throw InvalidArgument("z, u: must be C-contiguous");
+            const auto* zp = static_cast<const double*>(z.data());
+            const auto* up = static_cast<const double*>(u.data());
+            require_finite_buffer(zp, 1, r.n_state(), "z");
+            require_finite_buffer(up, 1, r.n_inputs(), "u");
+            py::array_t<double> out(static_cast<py::ssize_t>(r.n_state()));
+            r.step(zp, up, out.mutable_data());
+            return out;
+          },
+          py::arg("z"), py::arg("u"), "z (N,), u (m,) -> z_next (N,).")
+      .def(
+          "simulate_batch",
+          [](const BilinearRollout& r, const py::array& Z0, const py::array& U, int threads) {
+            check_array(Z0, "Z0", {-1, static_cast<py::ssize_t>(r.n_state())});
+            check_array(U, "U", {Z0.shape(0), -1, static_cast<py::ssize_t>(r.n_inputs())});
+            if (!(Z0.flags() & py::array::c_style) || !(U.flags() & py::array::c_style))
+              throw InvalidArgument("Z0, U: must be C-contiguous");
+            const Index batch = Z0.shape(0), T = U.shape(1);
+            require_finite_buffer(static_cast<const double*>(Z0.data()), batch, r.n_state(), "Z0");
+            require_finite_buffer(static_cast<const double*>(U.data()), batch * T, r.n_inputs(), "U");
+            py::array_t<double> out({static_cast<py::ssize_t>(batch), static_cast<py::ssize_t>(T + 1),
+                                     static_cast<py::ssize_t>(r.n_outputs())});
+            double* y = out.mutable_data();
+            const double* z0 = static_cast<const double*>(Z0.data());
+            const double* u = static_cast<const double*>(U.data());
+            if (batch * T * r.n_state() * r.n_state() * (r.n_inputs() + 1) < kGilFreeWork)
+              r.simulate_batch(z0, u, batch, T, y, threads);
+            else
+              without_gil([&] { r.simulate_batch(z0, u, batch, T, y, threads); });
+            return out;
+          },
+          py::arg("Z0"), py::arg("U"), py::arg("threads") = 1,
+          "Z0 (B, N), U (B, T, m) -> Y (B, T+1, p); SimulationDiverged on a non-finite state.");
 
   py::class_<OnlineEdmd>(m, "OnlineEdmd", "Recursive least squares EDMD (forgetting / window).")
       .def(py::init<Dictionary, bool, double, double, Index>(), py::arg("dictionary"),

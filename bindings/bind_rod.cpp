@@ -288,14 +288,26 @@ void bind_rod(py::module_& root) {
           "PyElastica MuscleTorques with the envelope beta(s_k) pre-evaluated at s = cumsum(rest_lengths)/L.")
       .def(
           "add_spline_muscle_torques",
-          [](RodSystem& s, int r, int n_cp, double base_length, double scale, int component, double max_rate) {
+          [](RodSystem& s, int r, int n_cp, double base_length, double scale, int component, double max_rate,
+             const std::string& profile) {
             const int ne = rod_at(s, r).n_elems;
+            rod::MuscleProfile p;
+            if (profile == "current")
+              p = rod::MuscleProfile::Current;
+            else if (profile == "material")
+              p = rod::MuscleProfile::Material;
+            else
+              throw py::value_error("profile: expected 'material' (rest arclength) or 'current' (current "
+                                    "arclength), got '" + profile + "'");
             return s.add_interaction(
-                std::make_unique<rod::SplineMuscleTorques>(r, n_cp, base_length, scale, component, max_rate, ne));
+                std::make_unique<rod::SplineMuscleTorques>(r, n_cp, base_length, scale, component, max_rate, ne, p));
           },
           py::arg("rod"), py::arg("n_control_points"), py::arg("base_length"), py::arg("torque_scale"),
           py::arg("component"), py::arg("max_rate") = std::numeric_limits<double>::infinity(),
-          "Spline muscle torques (§8); returns the offset of its n_control_points inputs.")
+          py::arg("profile") = "current",
+          "Spline muscle torques (§8); returns the offset of its n_control_points inputs. profile: 'current' "
+          "evaluates the spline at the current arclength whenever an input changes, 'material' at the rest "
+          "arclength (a fixed linear map of the inputs).")
       .def(
           "add_actuated_uniform_force",
           [](RodSystem& s, int r, const py::array& dir, double scale) {

@@ -146,3 +146,25 @@ def test_tikhonov_shrinks_the_coefficients():
         a = BilinearEDMD(delays=0).fit(Ys, Us).model_
         b = BilinearEDMD(delays=0, alpha=10.0).fit(Ys, Us).model_
     assert np.linalg.norm(b.H) < np.linalg.norm(a.H)
+
+
+def test_cpp_rollout_matches_numpy_and_detects_divergence():
+    import softkoop
+
+    rng = np.random.default_rng(7)
+    N, m, p = 9, 3, 4
+    A = 0.5 * rng.normal(size=(N, N)) / np.sqrt(N)
+    B, H, C = rng.normal(size=(N, m)), 0.1 * rng.normal(size=(m, N, N)), rng.normal(size=(p, N))
+    mdl = BilinearModel(A, B, H, C)
+    z0, U = rng.normal(size=N), rng.uniform(-1, 1, (50, m))
+    z, ref = z0.copy(), [C @ z0]
+    for u in U:
+        z = A @ z + B @ u + sum(u[j] * H[j] @ z for j in range(m))
+        ref.append(C @ z)
+    np.testing.assert_allclose(mdl.simulate(z0, U), np.array(ref), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(mdl.simulate_states(z0[None], U[None])[0, -1], z, rtol=1e-12)
+    Yb = mdl.simulate_batch(np.stack([z0, -z0]), np.stack([U, U]), threads=2)
+    np.testing.assert_array_equal(Yb[0], mdl.simulate(z0, U))
+    big = BilinearModel(3.0 * np.eye(N), B, H, C)
+    with pytest.raises(softkoop.SimulationDiverged, match="bilinear rollout diverged"):
+        big.simulate(z0, np.zeros((1000, m)))

@@ -60,8 +60,26 @@ class BilinearModel:
                              f"got {H.shape}")
         self.H = H
         self.H.setflags(write=False)
-        # [H_1 … H_m] as one (N, m N) matrix acting on u ⊗ z.
-        self._Hcat = np.ascontiguousarray(H.transpose(1, 0, 2).reshape(N, m * N))
+        self._rollout = None  # C++ BilinearRollout, built on first use
+
+    def __getstate__(self) -> dict:
+        state = dict(self.__dict__)
+        state["_rollout"] = None  # rebuilt on demand after unpickling
+        return state
+
+    def _core_rollout(self, states: bool = False):
+        """The C++ rollout (outputs C z, or the states with ``states=True``), built once."""
+        if self._rollout is None:
+            from softkoop import _core
+
+            N, m = self.n_state, self.n_inputs
+            H = np.ascontiguousarray(self.H.reshape(m * N, N))
+            self._rollout = {
+                False: _core.koopman.BilinearRollout(self._linear._A, self._linear._B, H,
+                                                     self._linear._C),
+                True: _core.koopman.BilinearRollout(self._linear._A, self._linear._B, H,
+                                                    np.eye(N))}
+        return self._rollout[states]
 
     # -- attributes of the protocol ------------------------------------------------------
     A = property(lambda self: self._linear.A)
@@ -87,16 +105,11 @@ class BilinearModel:
         return self._linear.lift_trajectory(Y, U)
 
     # -- dynamics ------------------------------------------------------------------------
-    def _advance(self, Z, U):
-        """One step for a batch: Z (S, N), U (S, m) -> (S, N)."""
-        uz = (U[:, :, None] * Z[:, None, :]).reshape(Z.shape[0], -1)
-        return Z @ self._linear._A.T + U @ self._linear._B.T + uz @ self._Hcat.T
-
     def step(self, z, u) -> np.ndarray:
-        """z_next (N,) = A z + B u + Σ_j u_j H_j z for z (N,), scaled u (m,)."""
+        """z_next (N,) = A z + B u + Σ_j u_j H_j z for z (N,), scaled u (m,) (C++)."""
         zz = as_array(z, "z", shape=(self.n_state,))
         uu = as_array(u, "u", shape=(self.n_inputs,))
-        return self._linear._A @ zz + self._linear._B @ uu + self._Hcat @ np.outer(uu, zz).ravel()
+        return self._core_rollout().step(zz, uu)
 
     def output(self, z) -> np.ndarray:
         """Scaled output C z (p,)."""
@@ -110,30 +123,25 @@ class BilinearModel:
         """Lifted states of batched rollouts: Z0 (S, N), scaled U (S, T, m) -> (S, T+1, N)."""
         z = as_array(Z0, "Z0", ndim=2, shape=(None, self.n_state))
         u = as_array(U, "U", ndim=3, shape=(z.shape[0], None, self.n_inputs))
-        out = np.empty((z.shape[0], u.shape[1] + 1, self.n_state))
-        out[:, 0] = z
-        for k in range(u.shape[1]):
-            z = self._advance(z, u[:, k])
-            if not np.all(np.isfinite(z)):
-                raise FloatingPointError(f"rollout diverged (non-finite lifted state at step "
-                                         f"{k + 1}); the inputs leave the model's stable range")
-            out[:, k + 1] = z
-        return out
+        return self._core_rollout(states=True).simulate_batch(z, u, 1)
 
     def simulate(self, z0, U) -> np.ndarray:
-        """Scaled outputs (T+1, p) of a rollout from z0 (N,) under scaled inputs U (T, m)."""
+        """Scaled outputs (T+1, p) of a rollout from z0 (N,) under scaled inputs U (T, m).
+
+        Runs in C++; a non-finite state raises softkoop.SimulationDiverged.
+        """
         z = as_array(z0, "z0", shape=(self.n_state,))
         u = as_array(U, "U", ndim=2, shape=(None, self.n_inputs))
-        return self.simulate_states(z[None], u[None])[0] @ self._linear._C.T
+        return self._core_rollout().simulate_batch(z[None], u[None], 1)[0]
 
     def simulate_batch(self, Z0, U, *, threads: int = 1) -> np.ndarray:
-        """Scaled outputs (S, T+1, p) of rollouts from Z0 (S, N) under U (S, T, m).
-
-        ``threads`` is accepted for the protocol; the batch is advanced together.
-        """
+        """Scaled outputs (S, T+1, p) of rollouts from Z0 (S, N) under U (S, T, m) (C++;
+        ``threads`` > 1 splits the batch, identical results for any count)."""
         if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)):
             raise TypeError(f"threads: expected an integer, got {type(threads).__name__}")
-        return self.simulate_states(Z0, U) @ self._linear._C.T
+        z = as_array(Z0, "Z0", ndim=2, shape=(None, self.n_state))
+        u = as_array(U, "U", ndim=3, shape=(z.shape[0], None, self.n_inputs))
+        return self._core_rollout().simulate_batch(z, u, int(threads))
 
     def predict(self, y_hist, u_hist, U) -> np.ndarray:
         """Physical rollout (T+1, p) from physical histories and physical inputs U (T, m)."""

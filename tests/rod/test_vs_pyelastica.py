@@ -54,7 +54,7 @@ def arm_case(request):
     """Thesis arm (n_e = 20) with spline muscles in both directions and the damping_constant
     damper; random inputs changing every 100 steps; optionally gravity."""
     gravity = request.param == "gravity"
-    model = rod.soft_arm(gravity=gravity, torque_scale=20.0)
+    model = rod.soft_arm(gravity=gravity, torque_scale=20.0, muscle_profile="current")
     U = np.random.default_rng(3).uniform(-1, 1, (ARM_SAMPLES, model.n_inputs))
     res = model.simulate(U, record=("positions", "directors"))
 

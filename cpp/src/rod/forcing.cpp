@@ -134,9 +134,9 @@ double NotAKnotSpline::operator()(double s) const {
 
 SplineMuscleTorques::SplineMuscleTorques(int rod, int n_control_points, double base_length,
                                          double torque_scale, int component, double max_rate,
-                                         int n_elems)
+                                         int n_elems, MuscleProfile profile)
     : rod_(rod), n_(n_control_points), component_(component), scale_(torque_scale),
-      max_rate_(max_rate) {
+      max_rate_(max_rate), profile_(profile) {
   require(n_control_points >= 2, "n_control_points: the not-a-knot spline needs >= 2 control points");
   require(component >= 0 && component <= 2, "component: must be 0 (normal), 1 (binormal) or 2 (tangent)");
   require(std::isfinite(torque_scale), "torque_scale: must be finite");
@@ -174,9 +174,10 @@ void SplineMuscleTorques::apply(std::vector<Rod>& rods, double) {
       Y_[j + 1] += (d > 0 ? 1.0 : (d < 0 ? -1.0 : 0.0)) * step;
     }
     spline_.fit(X_, Y_);
+    const VecX& along = profile_ == MuscleProfile::Material ? r.rest_lengths : r.lengths;
     double s = 0.0;
     for (int k = 0; k < r.n_elems; ++k) {
-      s += r.lengths[k];
+      s += along[k];
       torque_[k] = scale_ * spline_(s);
     }
   }

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['Dictionary', 'LinearRollout', 'OnlineEdmd', 'fit_edmd', 'gram']
+__all__: list[str] = ['BilinearRollout', 'Dictionary', 'LinearRollout', 'OnlineEdmd', 'fit_edmd', 'gram']
 class Dictionary:
     """
     psi(zeta) = [zeta; monomials deg 2..P; RBFs; 1] on the Bruder delay state zeta = [y_k..y_{k-d}, u_{k-1}..u_{k-d}] (scaled coordinates).
@@ -94,6 +94,22 @@ class LinearRollout:
     @property
     def output_is_selection(self) -> bool:
         ...
+class BilinearRollout:
+    """
+    z+ = A z + B u + sum_j u_j H_j z, y = C z rollouts (bilinear Koopman).
+    """
+    def __init__(self, A: numpy.ndarray, B: numpy.ndarray, H: numpy.ndarray, C: numpy.ndarray) -> None:
+        """
+        A (N, N), B (N, m), H (m N, N) = [H_1; ...; H_m] stacked by rows, C (p, N).
+        """
+    def simulate_batch(self, Z0: numpy.ndarray, U: numpy.ndarray, threads: typing.SupportsInt | typing.SupportsIndex = 1) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        Z0 (B, N), U (B, T, m) -> Y (B, T+1, p); SimulationDiverged on a non-finite state.
+        """
+    def step(self, z: numpy.ndarray, u: numpy.ndarray) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        z (N,), u (m,) -> z_next (N,).
+        """
 class OnlineEdmd:
     """
     Recursive least squares EDMD (forgetting / window).

@@ -55,9 +55,9 @@ class RodSystem:
         radius/density scalar or (n_elems,), rest_sigma (n_elems, 3), rest_kappa (n_elems-1, 3),
         shear_matrix (n_elems, 3, 3), bend_matrix (n_elems-1, 3, 3) override the moduli.
         """
-    def add_spline_muscle_torques(self, rod: typing.SupportsInt | typing.SupportsIndex, n_control_points: typing.SupportsInt | typing.SupportsIndex, base_length: typing.SupportsFloat | typing.SupportsIndex, torque_scale: typing.SupportsFloat | typing.SupportsIndex, component: typing.SupportsInt | typing.SupportsIndex, max_rate: typing.SupportsFloat | typing.SupportsIndex = ...) -> int:
+    def add_spline_muscle_torques(self, rod: typing.SupportsInt | typing.SupportsIndex, n_control_points: typing.SupportsInt | typing.SupportsIndex, base_length: typing.SupportsFloat | typing.SupportsIndex, torque_scale: typing.SupportsFloat | typing.SupportsIndex, component: typing.SupportsInt | typing.SupportsIndex, max_rate: typing.SupportsFloat | typing.SupportsIndex = ..., profile: str = 'current') -> int:
         """
-        Spline muscle torques (§8); returns the offset of its n_control_points inputs.
+        Spline muscle torques (§8); returns the offset of its n_control_points inputs. profile: 'current' evaluates the spline at the current arclength whenever an input changes, 'material' at the rest arclength (a fixed linear map of the inputs).
         """
     def add_straight_rod(self, n_elements: typing.SupportsInt | typing.SupportsIndex, start: numpy.ndarray, direction: numpy.ndarray, normal: numpy.ndarray, base_length: typing.SupportsFloat | typing.SupportsIndex, base_radius: typing.Any, density: typing.Any, *, youngs_modulus: typing.SupportsFloat | typing.SupportsIndex, shear_modulus: typing.SupportsFloat | typing.SupportsIndex, alpha_c: typing.SupportsFloat | typing.SupportsIndex = 0.9642857142857143, rest_sigma: typing.Any = None, rest_kappa: typing.Any = None, name: str = '') -> int:
         """

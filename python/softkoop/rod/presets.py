@@ -90,6 +90,10 @@ _ARM_DEFAULTS = dict(
     n_control_points=5,
     torque_scale=80.0,  # calibrated by shooting (benchmarks/results/e2e.md, 'Actuation calibration')
     max_rate_of_change=None,  # None: inputs jump (max_rate = inf)
+    # "material": the spline profile on the rest arclength, a fixed linear map of u (smooth
+    # plant, docs/identification.md "Actuation profile"); "current": Elastica-RL's re-evaluation
+    # at the current arclength whenever an input changes (the PyElastica parity tests use it).
+    muscle_profile="material",
     gravity=False,
     acc_gravity=[0.0, 0.0, -9.81],
     n_tracking=6,
@@ -145,6 +149,11 @@ def soft_arm(**overrides) -> RodModel:
 
     Any entry of ``model.config`` can be overridden, e.g. ``soft_arm(n_elements=40)``,
     ``soft_arm(gravity=True)``, ``soft_arm(damping="legacy", legacy_nu=10)``.
+
+    ``muscle_profile`` says where the spline torque profile is evaluated: "material" (default)
+    on the rest arclength, so the torque is a fixed linear map of u as in PyElastica's core
+    MuscleTorques; "current" on the current arclength whenever an input changes, as
+    Elastica-RL does (the torque then depends on the stretch at that instant).
     """
     cfg = _with_overrides(_ARM_DEFAULTS, overrides, "soft_arm")
     return RodModel("arm", cfg)
@@ -161,10 +170,14 @@ def _build_arm(cfg: dict):
     scale = float(cfg["torque_scale"])
     if not math.isfinite(scale):
         raise ValueError("torque_scale: must be finite")
+    profile = cfg.get("muscle_profile", "current")
+    if profile not in ("material", "current"):
+        raise ValueError(f"muscle_profile: expected 'material' (rest arclength) or 'current' "
+                         f"(current arclength), got {profile!r}")
     for d in cfg["muscle_directions"]:
         if d not in _DIRECTIONS:
             raise ValueError(f"muscle_directions: {d!r} is not one of {list(_DIRECTIONS)}")
-        s.add_spline_muscle_torques(0, ncp, L, scale, _DIRECTIONS[d], rate)
+        s.add_spline_muscle_torques(0, ncp, L, scale, _DIRECTIONS[d], rate, profile)
     _add_damping(s, 0, cfg)
     s.finalize()
     nodes = arm_tracking_nodes(n, cfg["n_tracking"])

@@ -107,13 +107,23 @@ class NotAKnotSpline {
 };
 
 /// Spline muscle torques of Elastica-RL-control (`MuscleTorquesWithVaryingBetaSplines`, §8):
+/// Where the spline muscle profile is evaluated along the rod.
+///  * Current: at the cumulative *current* element lengths, re-evaluated whenever an input
+///    changes (Elastica-RL's semantics). The torque then depends on the stretch at the instant
+///    of the change, so the plant is not a smooth function of the inputs.
+///  * Material: at the cumulative *rest* lengths (material coordinate), as PyElastica's core
+///    MuscleTorques does: the torque is a fixed linear map of the spline values, memoryless.
+enum class MuscleProfile { Current, Material };
+
 /// N control values (the inputs, usually in [−1, 1]) at X_j = j·L/(N+1), zero at both ends,
-/// rate-limited by max_rate per call (∞ = jump), not-a-knot cubic spline evaluated at the
-/// cumulative *current* lengths when the inputs change; C_ext[component, k] += scale·spline(s_k).
+/// rate-limited by max_rate per call (∞ = jump), not-a-knot cubic spline evaluated, when the
+/// inputs change, at the arclength s_k of element k's end chosen by ``profile``;
+/// C_ext[component, k] += scale·spline(s_k).
 class SplineMuscleTorques final : public Interaction {
  public:
   SplineMuscleTorques(int rod, int n_control_points, double base_length, double torque_scale,
-                      int component, double max_rate, int n_elems);
+                      int component, double max_rate, int n_elems,
+                      MuscleProfile profile = MuscleProfile::Current);
   std::unique_ptr<Interaction> clone() const override { return std::make_unique<SplineMuscleTorques>(*this); }
   void apply(std::vector<Rod>& rods, double time) override;
   int n_inputs() const override { return n_; }
@@ -123,10 +133,12 @@ class SplineMuscleTorques final : public Interaction {
   std::string name() const override { return "SplineMuscleTorques"; }
   bool writes_forces() const override { return false; }
   const VecX& torque_profile() const { return torque_; }
+  MuscleProfile profile() const { return profile_; }
 
  private:
   int rod_, n_, component_;
   double scale_, max_rate_;
+  MuscleProfile profile_;
   VecX X_, Y_, target_, torque_;
   NotAKnotSpline spline_;
   bool first_ = true;
