@@ -1,10 +1,13 @@
 #pragma once
 // Rollouts of a lifted bilinear model (Bruder, Fu & Vasudevan, RA-L 2021, eq. 5)
 //   z+ = A z + B u + sum_j u_j H_j z,   y = C z   (scaled coordinates).
-// [A; H_1; ...; H_m] is stored as one ((m + 1) N, N) matrix so that a step is one GEMV,
-// w = [A; H] z, followed by z+ = w_0 + B u + sum_j u_j w_j: (m + 1) N^2 + N m multiply-adds
-// and no allocation. A non-finite state stops the rollout with SimulationDiverged (the
+// Only the rows R that are non-zero in some H_j take part in the bilinear term (a structured
+// fit learns few rows: the delay shifts and the constant have none), so [A; H_1[R]; ...;
+// H_m[R]] is stored as one ((N + m |R|), N) matrix and a step is one GEMV, w = [A; H[R]] z,
+// followed by z+ = w_A + B u and z+[R] += sum_j u_j w_j: (N + m |R|) N + N m multiply-adds. A non-finite state stops the rollout with SimulationDiverged (the
 // bilinear term can grow without bound outside the training range).
+
+#include <vector>
 
 #include "softkoop/common/types.hpp"
 
@@ -15,7 +18,7 @@ class BilinearRollout {
   /// A (N, N), B (N, m), H ((m N), N) = [H_1; ...; H_m] stacked by rows, C (p, N); validated.
   BilinearRollout(const MatX& A, MatX B, const MatX& H, MatX C);
 
-  Index n_state() const { return B_.rows(); }
+  Index n_state() const { return n_; }
   Index n_inputs() const { return B_.cols(); }
   Index n_outputs() const { return C_.rows(); }
 
@@ -31,7 +34,11 @@ class BilinearRollout {
                       int threads = 1) const;
 
  private:
-  MatX AH_;  // ((m + 1) N, N): [A; H_1; ...; H_m]
+  void advance(const VecX& z, const double* u, VecX& w, VecX& z_next) const;
+
+  Index n_ = 0;
+  std::vector<Index> rows_;  // R: rows with a non-zero bilinear coefficient
+  MatX AH_;                  // (N + m |R|, N): [A; H_1[R]; ...; H_m[R]]
   MatX B_, C_;
 };
 
