@@ -119,3 +119,22 @@ def test_chains_of_the_soft_arm_model():
     np.testing.assert_allclose(q.reshape(5, 3), np.tile([0, 0, 0.2], (5, 1)), atol=1e-15)
     spec_kc = KinematicChains.from_spec(kc.spec())
     np.testing.assert_array_equal(spec_kc.decode(q), kc.decode(q))
+
+
+def test_grid_chains_start_at_each_rods_clamped_or_joined_end():
+    import softkoop.rod as rod
+
+    g = rod.grid(2)
+    y = g.simulate(np.random.default_rng(0).uniform(-1, 1, (20, g.n_inputs))).y
+    kc = KinematicChains.from_rod_model(g, [y])
+    assert len(kc.chains) == 12
+    # clamped at the bottom edge: 2 horizontal rods and 3 vertical ones; the rest are joined
+    assert sum(b is not None for b in kc.fixed_bases) == 5
+    assert kc.n_coordinates == 12 * 5 * 3 + 7 * 3
+    q = kc.encode(y)
+    assert np.abs(kc.decode(q) - y).max() < 1e-15
+    _, J = kc.decode(q[7], jacobian=True)
+    h = 1e-6
+    fd = np.column_stack([(kc.decode(q[7] + h * e) - kc.decode(q[7] - h * e)) / (2 * h)
+                          for e in np.eye(kc.n_coordinates)])
+    np.testing.assert_allclose(J, fd, atol=1e-8)
