@@ -152,6 +152,27 @@ py::array_t<double> rollout(const LinearRollout& r, const py::array& z0, const p
   return out;
 }
 
+// Checked, C-contiguous float64 Z0 (B, N), U (B, T, m) -> Y (B, T+1, p) for any rollout class
+// with n_state/n_inputs/n_outputs and simulate_batch (LinearRollout, BilinearRollout).
+template <class Rollout>
+py::array_t<double> batch_rollout(const Rollout& r, const py::array& Z0, const py::array& U, int threads) {
+  check_array(Z0, "Z0", {-1, static_cast<py::ssize_t>(r.n_state())});
+  check_array(U, "U", {Z0.shape(0), -1, static_cast<py::ssize_t>(r.n_inputs())});
+  if (!(Z0.flags() & py::array::c_style) || !(U.flags() & py::array::c_style))
+    throw InvalidArgument("Z0, U: must be C-contiguous");
+  const Index batch = Z0.shape(0), T = U.shape(1);
+  require_finite_buffer(static_cast<const double*>(Z0.data()), batch, r.n_state(), "Z0");
+  require_finite_buffer(static_cast<const double*>(U.data()), batch * T, r.n_inputs(), "U");
+  py::array_t<double> out({static_cast<py::ssize_t>(batch), static_cast<py::ssize_t>(T + 1),
+                           static_cast<py::ssize_t>(r.n_outputs())});
+  double* y = out.mutable_data();
+  without_gil([&] {
+    r.simulate_batch(static_cast<const double*>(Z0.data()), static_cast<const double*>(U.data()), batch, T, y,
+                     threads);
+  });
+  return out;
+}
+
 void bind_koopman(py::module_& root) {
   py::module_ m = root.def_submodule("koopman", "EDMD with control and delays, online RLS, rollouts.");
 
@@ -338,21 +359,7 @@ void bind_koopman(py::module_& root) {
       .def(
           "simulate_batch",
           [](const LinearRollout& r, const py::array& Z0, const py::array& U, int threads) {
-            check_array(Z0, "Z0", {-1, static_cast<py::ssize_t>(r.n_state())});
-            check_array(U, "U", {Z0.shape(0), -1, static_cast<py::ssize_t>(r.n_inputs())});
-            if (!(Z0.flags() & py::array::c_style) || !(U.flags() & py::array::c_style))
-              throw InvalidArgument("Z0, U: must be C-contiguous");
-            const Index batch = Z0.shape(0), T = U.shape(1);
-            require_finite_buffer(static_cast<const double*>(Z0.data()), batch, r.n_state(), "Z0");
-            require_finite_buffer(static_cast<const double*>(U.data()), batch * T, r.n_inputs(), "U");
-            py::array_t<double> out({static_cast<py::ssize_t>(batch), static_cast<py::ssize_t>(T + 1),
-                                     static_cast<py::ssize_t>(r.n_outputs())});
-            double* y = out.mutable_data();
-            without_gil([&] {
-              r.simulate_batch(static_cast<const double*>(Z0.data()),
-                               static_cast<const double*>(U.data()), batch, T, y, threads);
-            });
-            return out;
+            return batch_rollout(r, Z0, U, threads);
           },
           py::arg("Z0"), py::arg("U"), py::arg("threads") = 1,
           "Z0 (B, N), U (B, T, m) -> Y (B, T+1, p).")
@@ -395,23 +402,7 @@ void bind_koopman(py::module_& root) {
       .def(
           "simulate_batch",
           [](const BilinearRollout& r, const py::array& Z0, const py::array& U, int threads) {
-            check_array(Z0, "Z0", {-1, static_cast<py::ssize_t>(r.n_state())});
-            check_array(U, "U", {Z0.shape(0), -1, static_cast<py::ssize_t>(r.n_inputs())});
-            if (!(Z0.flags() & py::array::c_style) || !(U.flags() & py::array::c_style))
-              throw InvalidArgument("Z0, U: must be C-contiguous");
-            const Index batch = Z0.shape(0), T = U.shape(1);
-            require_finite_buffer(static_cast<const double*>(Z0.data()), batch, r.n_state(), "Z0");
-            require_finite_buffer(static_cast<const double*>(U.data()), batch * T, r.n_inputs(), "U");
-            py::array_t<double> out({static_cast<py::ssize_t>(batch), static_cast<py::ssize_t>(T + 1),
-                                     static_cast<py::ssize_t>(r.n_outputs())});
-            double* y = out.mutable_data();
-            const double* z0 = static_cast<const double*>(Z0.data());
-            const double* u = static_cast<const double*>(U.data());
-            if (batch * T * r.n_state() * r.n_state() * (r.n_inputs() + 1) < kGilFreeWork)
-              r.simulate_batch(z0, u, batch, T, y, threads);
-            else
-              without_gil([&] { r.simulate_batch(z0, u, batch, T, y, threads); });
-            return out;
+            return batch_rollout(r, Z0, U, threads);
           },
           py::arg("Z0"), py::arg("U"), py::arg("threads") = 1,
           "Z0 (B, N), U (B, T, m) -> Y (B, T+1, p); SimulationDiverged on a non-finite state.");

@@ -26,7 +26,7 @@ import warnings
 import numpy as np
 
 from softkoop._validation import as_array
-from softkoop.edmd import ConditioningWarning, _EDMDBase
+from softkoop.edmd import EDMD, ConditioningWarning
 from softkoop.linear_model import LinearModel, _npz_target, model_arrays, read_model_arrays
 from softkoop.model_protocol import Linearization, check_linearize_args
 
@@ -199,7 +199,7 @@ def _structural(p: int, m: int, d: int, N: int, n_zeta: int):
     return A, B, learned
 
 
-class BilinearEDMD(_EDMDBase):
+class BilinearEDMD(EDMD):
     """Bilinear EDMD (module docstring), scikit-learn style.
 
     Parameters
@@ -215,6 +215,9 @@ class BilinearEDMD(_EDMDBase):
         Fewer snapshot pairs than regressors always take the QR path (with a warning).
     C : {"select", "lstsq"}
         Output map by selection [I 0] or by least squares of y_k on ψ_k.
+    rcond_min : float
+        Smallest reciprocal condition number of the (regularised) Gram matrix accepted on the
+        Cholesky path.
 
     Attributes
     ----------
@@ -225,25 +228,9 @@ class BilinearEDMD(_EDMDBase):
                  alpha: float = 0.0, structured: bool = True, solver: str = "cholesky", *,
                  C: str = "select", n_rbf: int = 20, rbf_shape: float = 1.0, seed: int = 0,
                  rcond_min: float = 1e-13):
-        self.delays = delays
-        self.degree = degree
-        self.rbf = rbf
-        self.alpha = alpha
-        self.structured = structured
-        self.solver = solver
-        self.C = C
-        self.n_rbf = n_rbf
-        self.rbf_shape = rbf_shape
-        self.seed = seed
         self.rcond_min = rcond_min
-        self._validate_params()
-
-    def _validate_params(self) -> None:
-        super()._validate_params()
-        if self.solver not in ("cholesky", "qr"):
-            raise ValueError(f"solver: expected 'cholesky' or 'qr', got {self.solver!r}")
-        if self.C not in ("select", "lstsq"):
-            raise ValueError(f"C: expected 'select' or 'lstsq', got {self.C!r}")
+        super().__init__(delays, degree, rbf, alpha, structured, solver, C=C, n_rbf=n_rbf,
+                         rbf_shape=rbf_shape, seed=seed)
 
     def _pairs(self, Ysc, Usc):
         """Per trajectory: regressors V = [ψ_k; u_k; u_k ⊗ ψ_k] and targets ψ_{k+1}."""
