@@ -57,7 +57,7 @@ class RodSystem:
         """
     def add_spline_muscle_torques(self, rod: typing.SupportsInt | typing.SupportsIndex, n_control_points: typing.SupportsInt | typing.SupportsIndex, base_length: typing.SupportsFloat | typing.SupportsIndex, torque_scale: typing.SupportsFloat | typing.SupportsIndex, component: typing.SupportsInt | typing.SupportsIndex, max_rate: typing.SupportsFloat | typing.SupportsIndex = ..., profile: str = 'current') -> int:
         """
-        Spline muscle torques (§8); returns the offset of its n_control_points inputs. profile: 'current' evaluates the spline at the current arclength whenever an input changes, 'material' at the rest arclength (a fixed linear map of the inputs).
+        Spline muscle torques (docs/theory/rod.md §8); returns the offset of its n_control_points inputs. profile: 'current' evaluates the spline at the current arclength whenever an input changes, 'material' at the rest arclength (a fixed linear map of the inputs).
         """
     def add_straight_rod(self, n_elements: typing.SupportsInt | typing.SupportsIndex, start: numpy.ndarray, direction: numpy.ndarray, normal: numpy.ndarray, base_length: typing.SupportsFloat | typing.SupportsIndex, base_radius: typing.Any, density: typing.Any, *, youngs_modulus: typing.SupportsFloat | typing.SupportsIndex, shear_modulus: typing.SupportsFloat | typing.SupportsIndex, alpha_c: typing.SupportsFloat | typing.SupportsIndex = 0.9642857142857143, rest_sigma: typing.Any = None, rest_kappa: typing.Any = None, name: str = '') -> int:
         """
@@ -117,11 +117,11 @@ class RodSystem:
         ...
     def set_legacy_damping(self, rod: typing.SupportsInt | typing.SupportsIndex, nu: typing.Any, nu_for_torques: typing.Any = None) -> None:
         """
-        Legacy (PyElastica <= 0.2.4) per-length internal damping nu [kg/(m s)] (§4.1).
+        Legacy (PyElastica <= 0.2.4) per-length internal damping nu [kg/(m s)] (docs/theory/rod.md §4.2).
         """
     def stable_dt(self) -> float:
         """
-        §9 stability estimate [s] including joint stiffness.
+        Stability estimate [s] including joint stiffness (docs/theory/rod.md §9).
         """
     def step(self, dt: typing.SupportsFloat | typing.SupportsIndex, n: typing.SupportsInt | typing.SupportsIndex = 1, stepper: str = 'PositionVerlet') -> float:
         """
