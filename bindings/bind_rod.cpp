@@ -120,7 +120,19 @@ rod::DampingProtocol protocol_from(const std::string& s) {
 rod::Stepper stepper_from(const std::string& s) {
   if (s == "PositionVerlet") return rod::Stepper::PositionVerlet;
   if (s == "PEFRL") return rod::Stepper::PEFRL;
-  throw InvalidArgument("stepper: expected 'PositionVerlet' or 'PEFRL', got '" + s + "'");
+  if (s == "implicit") return rod::Stepper::Implicit;
+  throw InvalidArgument("stepper: expected 'PositionVerlet', 'PEFRL' or 'implicit', got '" + s + "'");
+}
+
+py::dict implicit_stats_dict(const rod::ImplicitStats& st) {
+  py::dict d;
+  d["steps"] = st.steps;
+  d["rejected"] = st.rejected;
+  d["newton_iterations"] = st.newton;
+  d["jacobians"] = st.jacobians;
+  d["residuals"] = st.residuals;
+  d["min_dt"] = st.min_dt;
+  return d;
 }
 
 std::vector<std::pair<int, int>> tracking_pairs(const py::array& a) {
@@ -385,12 +397,21 @@ void bind_rod(py::module_& root) {
             if (!s.finalized()) throw InvalidArgument("step: call finalize() first");
             s.check_time_step(dt);
             const auto st = stepper_from(stepper);
+            if (st == rod::Stepper::Implicit) {  // n steps of at most dt, adaptive below it
+              rod::ImplicitMidpoint implicit(s);
+              without_gil([&] {
+                implicit.advance(dt * static_cast<double>(n), dt);
+                implicit.refresh_workspace();
+              });
+              return s.time();
+            }
             // Only the last step's diagnostic workspace can be seen from Python (steps()).
             without_gil([&] { st == rod::Stepper::PositionVerlet ? s.steps(dt, n) : s.steps_pefrl(dt, n); });
             return s.time();
           },
           py::arg("dt"), py::arg("n") = 1, py::arg("stepper") = "PositionVerlet",
-          "Advance n steps of size dt; returns the new time. Raises SimulationDiverged on NaN.")
+          "Advance n steps of size dt; returns the new time. Raises SimulationDiverged on NaN. With\n"
+          "stepper='implicit', advance n·dt by implicit midpoint steps of at most dt.")
       .def(
           "set_inputs",
           [](RodSystem& s, const py::array& u) {
@@ -481,6 +502,8 @@ void bind_rod(py::module_& root) {
         opt.steps_per_sample = steps_per_sample;
         opt.dt = dt;
         opt.stepper = stepper_from(stepper);
+        rod::ImplicitStats stats;
+        opt.implicit_stats = &stats;
         rod::Recording rec;
         rec.tracking = tracking_pairs(tracking);
         rod::check_tracking(s, rec.tracking);
@@ -489,13 +512,17 @@ void bind_rod(py::module_& root) {
         ProgressCallback cb = progress.is_none() ? ProgressCallback() : progress_adapter(progress);
         const double* u = Uc.data();
         without_gil([&] { rod::simulate(s, u, T, opt, rec, cb); });
-        return to_dict(b, pos, vel, dirs);
+        py::dict d = to_dict(b, pos, vel, dirs);
+        if (opt.stepper == rod::Stepper::Implicit) d["implicit_stats"] = implicit_stats_dict(stats);
+        return d;
       },
       py::arg("system"), py::arg("U"), py::arg("steps_per_sample"), py::arg("dt"), py::arg("tracking"),
       py::arg("record_positions") = false, py::arg("record_velocities") = false,
       py::arg("record_directors") = false, py::arg("stepper") = "PositionVerlet", py::arg("progress") = py::none(),
       "Advance `system` in place through schedule U (T, n_inputs) (zero-order hold); returns a dict of\n"
-      "arrays with T+1 samples: t, tracking (T+1, n_tracking, 3) and the requested records.");
+      "arrays with T+1 samples: t, tracking (T+1, n_tracking, 3) and the requested records (with\n"
+      "stepper='implicit' also implicit_stats: steps, rejected, newton_iterations, jacobians, residuals,\n"
+      "min_dt).");
 
   m.def(
       "simulate_batch",

@@ -60,6 +60,8 @@ void register_exceptions(py::module_& m) {
       PyErr_SetString(solver_error_type.get_stored().ptr(), e.what());
     } catch (const Interrupted& e) {
       PyErr_SetString(interrupted_type.get_stored().ptr(), e.what());
+    } catch (const NotImplemented& e) {
+      PyErr_SetString(PyExc_NotImplementedError, e.what());
     }
   });
 }

@@ -77,6 +77,27 @@ bool AnalyticalLinearDamper::kick_damping(kernels::KickDamping& out) const {
   return true;
 }
 
+void AnalyticalLinearDamper::add_decay_rates(const Rod& rod, VecX& cv, Field3& cw, Field3& cw_e) const {
+  const int ne = rod.n_elems, nn = rod.n_nodes();
+  const double inv_dt = 1.0 / dt_;
+  switch (protocol_) {
+    case DampingProtocol::Uniform:  // v, ω · e^{−γ dt}
+      cv.array() += -std::log(uniform_) * inv_dt;
+      cw.array() += -std::log(uniform_) * inv_dt;
+      break;
+    case DampingProtocol::DampingConstant:  // v · e^{−γ dt}, ω · (e^{−γ dt m_e J⁻¹})^e
+      cv.array() += -std::log(uniform_) * inv_dt;
+      for (int k = 0; k < ne; ++k)
+        for (int c = 0; c < 3; ++c) cw_e(c, k) += -rot_log_(c, k) * inv_dt;
+      break;
+    case DampingProtocol::Physical:  // v · e^{−γt dt/m}, ω · (e^{−γr dt J⁻¹})^e
+      for (int i = 0; i < nn; ++i) cv[i] += -std::log(trans_[i]) * inv_dt;
+      for (int k = 0; k < ne; ++k)
+        for (int c = 0; c < 3; ++c) cw_e(c, k) += -rot_log_(c, k) * inv_dt;
+      break;
+  }
+}
+
 void AnalyticalLinearDamper::dampen_rates(Rod& rod) {
   const int ne = rod.n_elems, nn = rod.n_nodes();
   switch (protocol_) {

@@ -2,6 +2,7 @@
 #include "softkoop/rod/simulate.hpp"
 
 #include <cmath>
+#include <memory>
 #include <sstream>
 
 #include "softkoop/common/checks.hpp"
@@ -75,6 +76,8 @@ void simulate(RodSystem& sys, const double* U, long T, const SimulationOptions& 
       os << "U: entry (" << i / m << ", " << i % m << ") is not finite; remove NaN/inf inputs";
       throw InvalidArgument(os.str());
     }
+  std::unique_ptr<ImplicitMidpoint> implicit;
+  if (opt.stepper == Stepper::Implicit) implicit = std::make_unique<ImplicitMidpoint>(sys, opt.implicit);
   record_sample(sys, rec, 0);
   const long report_every = std::max(1L, 20000L / opt.steps_per_sample);
   for (long s = 0; s < T; ++s) {
@@ -83,13 +86,17 @@ void simulate(RodSystem& sys, const double* U, long T, const SimulationOptions& 
     // overwritten before control leaves this loop (recording, progress callback, return).
     if (opt.stepper == Stepper::PositionVerlet)
       sys.steps(opt.dt, opt.steps_per_sample);
-    else
+    else if (opt.stepper == Stepper::PEFRL)
       sys.steps_pefrl(opt.dt, opt.steps_per_sample);
+    else
+      implicit->advance(opt.dt * static_cast<double>(opt.steps_per_sample), opt.dt);
+    if (implicit && opt.implicit_stats) *opt.implicit_stats = implicit->stats();
     record_sample(sys, rec, s + 1);
     if (cancel && cancel->load()) throw Interrupted("simulation cancelled");
     if (progress && ((s + 1) % report_every == 0 || s + 1 == T))
       if (!progress(Progress{s + 1, T})) throw Interrupted("simulation stopped by the progress callback");
   }
+  if (implicit) implicit->refresh_workspace();
 }
 
 void simulate_batch(const RodSystem& proto, const double* U, long B, long T,
@@ -99,6 +106,7 @@ void simulate_batch(const RodSystem& proto, const double* U, long B, long T,
   require(B >= 0, "B: must be >= 0");
   check_tracking(proto, rec.tracking);
   proto.check_time_step(opt.dt);
+  if (opt.stepper == Stepper::Implicit) check_implicit_support(proto);
   const long m = proto.n_inputs();
   const long S = T + 1;
   const long nt = static_cast<long>(rec.tracking.size());
@@ -115,7 +123,9 @@ void simulate_batch(const RodSystem& proto, const double* U, long B, long T,
         if (rec.velocities) r.velocities = rec.velocities + b * S * nn * 3;
         if (rec.directors) r.directors = rec.directors + b * S * ne * 9;
         try {
-          simulate(sys, U + b * T * m, T, opt, r, nullptr, cancel);
+          SimulationOptions o = opt;
+          o.implicit_stats = nullptr;  // one counter set per trajectory would race: not reported
+          simulate(sys, U + b * T * m, T, o, r, nullptr, cancel);
         } catch (const SimulationDiverged& e) {
           std::ostringstream os;
           os << "trajectory " << b << ": " << e.what();

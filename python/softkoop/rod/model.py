@@ -125,7 +125,13 @@ class RodModel:
         return float(self._template.stable_dt())
 
     def check_dt(self, allow_unstable_dt: bool | None = None) -> None:
-        """Raise ValueError if dt exceeds the stability estimate (unless allowed)."""
+        """Raise ValueError if dt exceeds the stability estimate (unless allowed).
+
+        The estimate bounds the explicit steppers only: with ``stepper="implicit"`` (A-stable)
+        dt is the largest step and limited by accuracy alone, so nothing is checked.
+        """
+        if self.config.get("stepper") == "implicit":
+            return
         allow = self.config.get("allow_unstable_dt", False) if allow_unstable_dt is None else allow_unstable_dt
         est = self.stable_dt()
         if self.dt > est and not allow:
@@ -201,6 +207,7 @@ class RodModel:
             positions=self._shape_nodes(out.get("positions"), 1, "nodes"),
             velocities=self._shape_nodes(out.get("velocities"), 1, "nodes"),
             directors=self._shape_nodes(out.get("directors"), 1, "elems"),
+            implicit_stats=out.get("implicit_stats"),
         )
 
     def simulator(self, *, allow_unstable_dt: bool | None = None):

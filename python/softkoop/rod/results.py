@@ -69,6 +69,9 @@ class SimResult:
         (T+1, total_nodes, 3) with rods concatenated.
     directors : (T+1, n_elems, 3, 3) (rows d1, d2, d3), same rod convention, when recorded.
     final_state : :class:`RodState` after the last sample.
+    implicit_stats : dict, only with ``stepper="implicit"``: accepted ``steps``, ``rejected``
+        attempts, ``newton_iterations``, ``jacobians``, ``residuals`` and the smallest accepted
+        step ``min_dt`` [s] (the stepper halves dt when Newton fails and grows it back).
     """
 
     t: np.ndarray
@@ -78,6 +81,7 @@ class SimResult:
     positions: np.ndarray | None = None
     velocities: np.ndarray | None = None
     directors: np.ndarray | None = None
+    implicit_stats: dict | None = None
 
 
 @dataclass

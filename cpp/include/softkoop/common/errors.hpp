@@ -43,6 +43,13 @@ class SolverError : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
+/// A valid request the core does not implement (an option combination not supported yet).
+/// Maps to NotImplementedError.
+class NotImplemented : public std::logic_error {
+ public:
+  using std::logic_error::logic_error;
+};
+
 /// Raised from inside a long computation when a user callback asked to stop (or Ctrl-C).
 class Interrupted : public std::runtime_error {
  public:

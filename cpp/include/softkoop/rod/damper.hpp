@@ -27,6 +27,10 @@ class AnalyticalLinearDamper final : public Damper {
   /// The factors as a KickDamping (DampingConstant and Physical protocols; false otherwise),
   /// so that RodSystem can fold this damper into the kick of its rod.
   bool kick_damping(kernels::KickDamping& out) const;
+  /// Add the continuous decay rates [1/s] whose exact solution over time_step() these factors
+  /// are: dv/dt = −c_v v per node (cv, n_nodes), dω/dt = −(c_ω + e·c_ωe) ω per element and
+  /// local component (cw, cw_e, 3 x n_elems; e the dilatation). For the implicit stepper.
+  void add_decay_rates(const Rod& rod, VecX& cv, Field3& cw, Field3& cw_e) const;
 
  private:
   DampingProtocol protocol_;

@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "softkoop/common/callback.hpp"
+#include "softkoop/rod/implicit.hpp"
 #include "softkoop/rod/system.hpp"
 
 namespace softkoop::rod {
@@ -28,12 +29,15 @@ struct Recording {
   double* directors = nullptr;
 };
 
-enum class Stepper { PositionVerlet, PEFRL };
+/// Implicit: the implicit midpoint rule of implicit.hpp (single rods), dt its largest step.
+enum class Stepper { PositionVerlet, PEFRL, Implicit };
 
 struct SimulationOptions {
   long steps_per_sample = 1;
   double dt = 0.0;
   Stepper stepper = Stepper::PositionVerlet;
+  ImplicitOptions implicit;                ///< used by Stepper::Implicit
+  ImplicitStats* implicit_stats = nullptr;  ///< if set, receives the implicit stepper's counters
 };
 
 /// Validate tracking pairs against the system (throws InvalidArgument).

@@ -91,6 +91,10 @@ class RodSystem {
   int total_nodes() const;
   int total_elems() const;
   const std::vector<std::unique_ptr<Interaction>>& interactions() const { return interactions_; }
+  /// (rod, constraint) and (rod, damper) pairs in registration order (the implicit stepper
+  /// applies them itself).
+  const std::vector<std::pair<int, std::unique_ptr<Constraint>>>& constraints() const { return constraints_; }
+  const std::vector<std::pair<int, std::unique_ptr<Damper>>>& dampers() const { return dampers_; }
 
  private:
   // steps() / steps_pefrl() without the fused drifts: n single steps and their checks.

@@ -1,0 +1,213 @@
+"""Convergence study of the implicit midpoint stepper against the explicit PositionVerlet engine.
+
+Cases (docs/implicit.md):
+  cantilever  the steel cantilever preset (L = 0.4 m, r = 1.2 mm, E = 207 GPa), n_e = 20 and 80.
+              Static sag: released from straight with a critical uniform damper (140 1/s) and
+              settled for 0.15 s; sag_rel_err against the explicit engine at its largest stable
+              dt (the converged explicit value, same n_e). First frequency: undamped, from the
+              tip's zero crossings over the horizon (2 s, --quick 0.2 s); f1_rel_err against the
+              explicit engine's. wall_s is the time of the undamped run.
+  arm         the soft-arm preset with every input held at u = 0.3 (its default damper), 0.2 s;
+              tip_err_m = largest tracking-point distance over all samples to the explicit
+              engine at dt = 1e-6 s (the converged reference, run in the same process).
+  helix       a stress-free steel helix (r = 0.5 mm, 50 elements, 5 turns of radius 1 cm, pitch
+              5 mm) clamped at its top and hanging under gravity, with a uniform damper (20 1/s);
+              0.05 s; tip_err_m against the explicit engine at 0.9x its stability estimate.
+
+One JSON line per (case, integrator, dt) on stdout, with keys case, integrator, n_elements, dt,
+sag_rel_err / f1_rel_err (cantilever), tip_err_m (arm, helix), wall_s, wall_ratio = the explicit
+engine's wall time at its largest stable dt divided by this row's (same run, same horizon),
+the implicit stepper's counters, commit and machine. Run:
+    PYTHONPATH=python python benchmarks/bench_implicit.py [--quick] [--out FILE]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import time
+
+import numpy as np
+
+import softkoop.rod as rod
+from softkoop._core import rod as core
+
+
+def machine() -> str:
+    model = ""
+    try:
+        with open("/proc/cpuinfo") as fh:
+            model = next((l.split(":", 1)[1].strip() for l in fh if l.startswith("model name")), "")
+    except OSError:
+        pass
+    return f"{platform.machine()} {model} ({os.cpu_count()} cores visible, shared)"
+
+
+def commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                              check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+META = {"commit": commit(), "machine": machine()}
+
+
+def emit(rows: list, out, **kw):
+    row = {**kw, **META}
+    rows.append(row)
+    line = json.dumps(row)
+    print(line, flush=True)
+    if out is not None:
+        out.write(line + "\n")
+        out.flush()
+
+
+def timed(model, U):
+    t0 = time.perf_counter()
+    res = model.simulate(U)
+    return res, time.perf_counter() - t0
+
+
+def explicit_dt(model, sample_dt):
+    """The largest stable explicit dt that divides the sample interval (0.95 of the estimate)."""
+    dt = 0.95 * model.stable_dt()
+    n = int(np.ceil(sample_dt / dt))
+    return sample_dt / n
+
+
+def first_frequency(res):
+    z = res.tracking[:, -1, 2]
+    zc = z - 0.5 * (z.max() + z.min())
+    i = np.where((zc[:-1] < 0) & (zc[1:] >= 0))[0]
+    tc = res.t[i] - zc[i] * (res.t[i + 1] - res.t[i]) / (zc[i + 1] - zc[i])
+    return 1.0 / np.mean(np.diff(tc))
+
+
+def cantilever_case(n_e, horizon, implicit_dts, rows, out):
+    sample = 1e-3
+    base = rod.cantilever(n_elements=n_e, sample_dt=sample)
+    dt_x = explicit_dt(base, sample)
+    U_f, U_s = np.zeros((int(round(horizon / sample)), 0)), np.zeros((150, 0))
+
+    def run(integrator, dt):
+        m = base.with_overrides(dt=dt, stepper=integrator)
+        res_f, wall = timed(m, U_f)
+        res_s, _ = timed(m.with_overrides(damping="uniform", damping_constant=140.0), U_s)
+        return first_frequency(res_f), -res_s.tracking[-1, -1, 2], wall, res_f.implicit_stats
+
+    f_ref, sag_ref, wall_ref, _ = run("PositionVerlet", dt_x)
+    emit(rows, out, case="cantilever", integrator="explicit", n_elements=n_e, dt=dt_x, horizon_s=horizon,
+         sag_m=sag_ref, f1_hz=f_ref, sag_rel_err=0.0, f1_rel_err=0.0, wall_s=wall_ref, wall_ratio=1.0)
+    for dt in implicit_dts:
+        f1, sag, wall, stats = run("implicit", dt)
+        emit(rows, out, case="cantilever", integrator="implicit", n_elements=n_e, dt=dt, horizon_s=horizon,
+             sag_m=sag, f1_hz=f1, sag_rel_err=abs(sag - sag_ref) / sag_ref, f1_rel_err=abs(f1 - f_ref) / f_ref,
+             wall_s=wall, wall_ratio=wall_ref / wall, implicit_stats=stats)
+
+
+def arm_case(horizon, explicit_dts, implicit_dts, rows, out, ref_dt=1e-6):
+    sample = 0.01
+    base = rod.soft_arm(sample_dt=sample)
+    U = np.full((int(round(horizon / sample)), base.n_inputs), 0.3)
+    ref, wall_conv = timed(base.with_overrides(dt=ref_dt), U)
+
+    def err(res):
+        return float(np.linalg.norm(res.tracking - ref.tracking, axis=-1).max())
+
+    results = []
+    for dt in explicit_dts:
+        res, wall = timed(base.with_overrides(dt=dt), U)
+        results.append(("explicit", dt, err(res), wall, None))
+    for dt in implicit_dts:
+        res, wall = timed(base.with_overrides(dt=dt, stepper="implicit"), U)
+        results.append(("implicit", dt, err(res), wall, res.implicit_stats))
+    wall_ref = next(w for (i, dt, _, w, _) in results if i == "explicit" and dt == max(explicit_dts))
+    for integrator, dt, e, wall, stats in results:
+        emit(rows, out, case="arm", integrator=integrator, n_elements=base.n_elements, dt=dt, horizon_s=horizon,
+             reference=f"explicit dt={ref_dt:g} (wall {wall_conv:.3g} s)", tip_err_m=e, wall_s=wall,
+             wall_ratio=wall_ref / wall, **({"implicit_stats": stats} if stats else {}))
+
+
+def helix_system(n_e=50, turns=5, R=0.01, pitch=0.005, r=0.5e-3, gamma=20.0, dt=1e-4):
+    """A stress-free helix of steel wire hanging from its clamped top end."""
+    s = np.linspace(0.0, 1.0, n_e + 1)
+    phi = 2 * np.pi * turns * s
+    pos = np.stack([R * np.cos(phi), R * np.sin(phi), -pitch * turns * s], axis=1)
+    t = np.diff(pos, axis=0)
+    t /= np.linalg.norm(t, axis=1, keepdims=True)
+    mid = 0.5 * (phi[1:] + phi[:-1])
+    d1 = np.stack([np.cos(mid), np.sin(mid), np.zeros(n_e)], axis=1)  # radial, ⟂ tangent
+    d1 -= (d1 * t).sum(1, keepdims=True) * t
+    d1 /= np.linalg.norm(d1, axis=1, keepdims=True)
+    d2 = np.cross(t, d1)
+    Q = np.stack([d1, d2, t], axis=1)
+
+    def build(rest_kappa=None):
+        sys = core.RodSystem()
+        sys.add_rod(pos, Q, r, 8000.0, youngs_modulus=207e9, shear_modulus=207e9 / 3, rest_kappa=rest_kappa,
+                    name="helix")
+        return sys
+
+    kappa = build().rod_info(0)["kappa"]  # the initial curvature becomes the rest curvature
+    sys = build(kappa)
+    sys.add_one_end_fixed(0)
+    sys.add_gravity(0, np.array([0.0, 0.0, -9.81]))
+    sys.add_damper(0, "uniform", dt, gamma)
+    sys.finalize()
+    return sys
+
+
+def helix_case(horizon, implicit_dts, rows, out, sample=1e-3):
+    T = int(round(horizon / sample))
+    tracking = np.array([[0, -1]])
+
+    def run(stepper, dt):
+        sys = helix_system(dt=dt)
+        t0 = time.perf_counter()
+        res = core.simulate(sys, np.zeros((T, 0)), int(round(sample / dt)), dt, tracking, stepper=stepper)
+        return res, time.perf_counter() - t0
+
+    est = helix_system().stable_dt()
+    n = int(np.ceil(sample / (0.9 * est)))
+    dt_x = sample / n
+    ref, wall_ref = run("PositionVerlet", dt_x)
+    emit(rows, out, case="helix", integrator="explicit", n_elements=50, dt=dt_x, horizon_s=horizon,
+         tip_err_m=0.0, tip_drop_m=float(-ref["tracking"][-1, 0, 2] + ref["tracking"][0, 0, 2]),
+         wall_s=wall_ref, wall_ratio=1.0)
+    for dt in implicit_dts:
+        res, wall = run("implicit", dt)
+        e = float(np.linalg.norm(res["tracking"] - ref["tracking"], axis=-1).max())
+        emit(rows, out, case="helix", integrator="implicit", n_elements=50, dt=dt, horizon_s=horizon,
+             tip_err_m=e, tip_drop_m=float(-res["tracking"][-1, 0, 2] + res["tracking"][0, 0, 2]),
+             wall_s=wall, wall_ratio=wall_ref / wall, implicit_stats=res["implicit_stats"])
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="short horizons, n_e = 20 only (≤ 10 min)")
+    ap.add_argument("--out", default=None, help="also append the JSON lines to this file")
+    ap.add_argument("--cases", default="cantilever,arm,helix")
+    args = ap.parse_args(argv)
+    cases = set(args.cases.split(","))
+    rows = []
+    out = open(args.out, "a") if args.out else None
+    try:
+        if "cantilever" in cases:
+            for n_e in (20,) if args.quick else (20, 80):
+                cantilever_case(n_e, 0.2 if args.quick else 2.0, [4e-5, 1e-4, 2.5e-4, 1e-3], rows, out)
+        if "arm" in cases:
+            arm_case(0.2, [1e-4, 5e-5, 2.5e-5], [1e-3, 5e-4, 2.5e-4, 1e-4], rows, out)
+        if "helix" in cases:
+            helix_case(0.05, [1e-4, 2.5e-5], rows, out)
+    finally:
+        if out is not None:
+            out.close()
+    return rows
+
+
+if __name__ == "__main__":
+    main()

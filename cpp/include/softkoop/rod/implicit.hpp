@@ -1,0 +1,112 @@
+#pragma once
+// Implicit midpoint integrator of a single Cosserat rod (docs/implicit.md), on the same
+// discrete model as the explicit steppers: the residual is built from Rod's internal forces
+// and couples, the system's forcings, constraints and dampers (a damper's per-step decay
+// factors enter as the continuous decay rates they are the exact solution of).
+//
+// One step of size h from (x₀, v₀, Q₀, ω₀), unknowns z = (Δv per node, Δω per element):
+//   v_m = v₀ + Δv/2,  ω_m = ω₀ + Δω/2,  x_m = x₀ + (h/2) v_m,  Q_m = R((h/2) ω_m) Q₀
+//   Δv = h [a(m) − c_v ⊙ v_m],   Δω = h [α(m) − c_ω ⊙ ω_m]
+//   x₁ = x₀ + h v_m,  Q₁ = R(h ω_m) Q₀,  v₁ = v₀ + Δv,  ω₁ = ω₀ + Δω
+// with a = (F_int + F_ext)/m and α = e J⁻¹(τ_int + C_ext) evaluated at the midpoint state and
+// R the Rodrigues rotation of the explicit engine (kernels.hpp rotate_in_place). The scheme is
+// second order, A-stable and symmetric. The nonlinear equations are solved by Newton's method
+// with a coloured central finite-difference Jacobian (the residual of a node or element depends
+// on its neighbours only, so the Jacobian is banded and kl + ku + 1 colours suffice), factored
+// by a banded LU and reused across iterations and steps while it keeps converging.
+//
+// Unknowns are interleaved per node/element, [Δv_0, Δω_0, Δv_1, Δω_1, …, Δv_ne], 6 n_e + 3 of
+// them, which keeps the half bandwidth at 11.
+
+#include <string>
+#include <vector>
+
+#include "softkoop/linalg/banded_lu.hpp"
+#include "softkoop/rod/system.hpp"
+
+namespace softkoop::rod {
+
+/// Tuning of the implicit stepper. Tolerances are on the Newton update of Δv [m/s] and Δω
+/// [rad/s]: an entry is converged when |δ| <= atol + rtol·|rate at the end of the step|.
+struct ImplicitOptions {
+  double rtol = 1e-9;
+  double atol = 1e-10;
+  int max_newton = 8;           ///< iterations per attempt before the Jacobian is refreshed
+  double min_dt_fraction = 1.0 / 4096.0;  ///< smallest step, as a fraction of the nominal dt
+  int grow_after = 4;           ///< accepted steps at a reduced step before it is doubled
+};
+
+/// Counters of one stepper's life (reported by simulate).
+struct ImplicitStats {
+  long steps = 0;          ///< accepted steps
+  long rejected = 0;       ///< attempts that failed (the step was then halved)
+  long newton = 0;         ///< Newton iterations, accepted and rejected attempts
+  long jacobians = 0;      ///< Jacobian evaluations (each 2·colours residuals)
+  long residuals = 0;      ///< residual evaluations, Jacobians included
+  double min_dt = 0.0;     ///< smallest accepted step [s] (0 before the first)
+};
+
+/// Throws NotImplemented naming the first part of `sys` the implicit stepper does not support
+/// (several rods, joints, forcings other than the core's, dampers other than
+/// AnalyticalLinearDamper, front-end hooks).
+void check_implicit_support(const RodSystem& sys);
+
+class ImplicitMidpoint {
+ public:
+  static constexpr int kHalfBand = 11;
+
+  /// `sys` must be finalized and pass check_implicit_support. The stepper keeps a reference.
+  ImplicitMidpoint(RodSystem& sys, const ImplicitOptions& opt = {});
+
+  /// Advance the system by `span` seconds with steps of at most `dt` (adaptive below it: a
+  /// step whose Newton iteration fails is halved, down to dt·min_dt_fraction, and grown back
+  /// after grow_after accepted steps). Throws SimulationDiverged naming the time, rod and
+  /// residual when even the smallest step fails.
+  void advance(double span, double dt);
+  /// Recompute the rod's internal forces and workspace at its current state (after advance the
+  /// workspace is that of the last midpoint evaluation).
+  void refresh_workspace();
+
+  const ImplicitStats& stats() const { return stats_; }
+  int n_unknowns() const { return n_; }
+
+  // ---- exposed for tests ----
+  /// Store the current state as the step's start state (x₀, v₀, Q₀, ω₀).
+  void set_base();
+  /// Residual G(z) = z − h·[accelerations − damping] at the midpoint built from z (size n).
+  /// Leaves the rod at the midpoint state.
+  void residual(const double* z, double h, double* r);
+  /// The coloured central-difference Jacobian ∂G/∂z at z, into `jac` (resized to the band).
+  void jacobian(const double* z, double h, linalg::BandedLU& jac);
+  /// Write the end state of the step with unknowns z (constraints applied at time + h).
+  void write_end_state(const double* z, double h);
+
+ private:
+  bool attempt(double h);
+  bool newton(double h);
+  void predict(double h);
+  void midpoint_state(const double* z, double h);
+  double update_norm(const double* dz, const double* z) const;
+
+  RodSystem& sys_;
+  ImplicitOptions opt_;
+  ImplicitStats stats_;
+  int ne_ = 0, nn_ = 0, n_ = 0;
+  // start state of the step
+  Field3 x0_, v0_, w0_;
+  std::vector<double> q0_;  // directors, one contiguous row-major block per element
+  // continuous decay rates of the dampers [1/s]: per node for v; per element and local
+  // component for ω, cw_ plus e·cw_e_ (the DampingConstant/Physical factors carry e)
+  VecX cv_;
+  Field3 cw_, cw_e_;
+  std::vector<double> z_, z_prev_, r_, dz_, zp_, rp_, rm_;
+  linalg::BandedLU jac_;
+  bool jac_valid_ = false;
+  double jac_h_ = 0.0;
+  double h_prev_ = 0.0;
+  double h_ = 0.0;  // current step size of the adaptive controller
+  int since_shrink_ = 0;
+  double last_residual_ = 0.0;
+};
+
+}  // namespace softkoop::rod

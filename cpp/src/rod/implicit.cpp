@@ -1,0 +1,298 @@
+// Implicit midpoint stepper of a single rod (see implicit.hpp, docs/implicit.md).
+#include "softkoop/rod/implicit.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+
+#include "softkoop/common/checks.hpp"
+#include "softkoop/common/errors.hpp"
+#include "softkoop/rod/damper.hpp"
+#include "softkoop/rod/forcing.hpp"
+#include "softkoop/rod/kernels.hpp"
+
+namespace softkoop::rod {
+
+namespace {
+
+constexpr int kColours = 2 * ImplicitMidpoint::kHalfBand + 1;
+
+// The core forcings read at most the state of the node/element they act on (and time and
+// inputs), so they keep the Jacobian banded and evaluate correctly at the midpoint state.
+bool is_local_forcing(const Interaction& obj) {
+  return dynamic_cast<const GravityForces*>(&obj) || dynamic_cast<const UniformForces*>(&obj) ||
+         dynamic_cast<const UniformTorques*>(&obj) || dynamic_cast<const EndpointForces*>(&obj) ||
+         dynamic_cast<const MuscleTorques*>(&obj) || dynamic_cast<const SplineMuscleTorques*>(&obj) ||
+         dynamic_cast<const ActuatedUniformForce*>(&obj);
+}
+
+}  // namespace
+
+void check_implicit_support(const RodSystem& sys) {
+  require(sys.finalized(), "implicit stepper: the system must be finalized");
+  if (sys.n_rods() != 1)
+    throw NotImplemented("stepper='implicit': systems of " + std::to_string(sys.n_rods()) +
+                         " rods are not supported yet (single rods only); use stepper='PositionVerlet'");
+  for (const auto& obj : sys.interactions())
+    if (!is_local_forcing(*obj))
+      throw NotImplemented("stepper='implicit': " + obj->name() +
+                           " is not supported (core forcings on a single rod only: gravity, uniform and "
+                           "endpoint forces, uniform and muscle torques); use stepper='PositionVerlet'");
+  for (const auto& [r, d] : sys.dampers())
+    if (!dynamic_cast<const AnalyticalLinearDamper*>(d.get()))
+      throw NotImplemented("stepper='implicit': the damper on rod " + std::to_string(r) +
+                           " is not an AnalyticalLinearDamper; use stepper='PositionVerlet'");
+}
+
+ImplicitMidpoint::ImplicitMidpoint(RodSystem& sys, const ImplicitOptions& opt) : sys_(sys), opt_(opt) {
+  check_implicit_support(sys);
+  require(opt.rtol >= 0 && opt.atol > 0, "implicit stepper: tolerances must be rtol >= 0, atol > 0");
+  require(opt.max_newton >= 1, "implicit stepper: max_newton must be >= 1");
+  require(opt.min_dt_fraction > 0 && opt.min_dt_fraction <= 1, "implicit stepper: min_dt_fraction must be in (0, 1]");
+  const Rod& rod = sys.rods()[0];
+  ne_ = rod.n_elems;
+  nn_ = ne_ + 1;
+  n_ = 6 * ne_ + 3;
+  cv_ = VecX::Zero(nn_);
+  cw_ = Field3::Zero(3, ne_);
+  cw_e_ = Field3::Zero(3, ne_);
+  for (const auto& [r, d] : sys.dampers())
+    static_cast<const AnalyticalLinearDamper&>(*d).add_decay_rates(rod, cv_, cw_, cw_e_);
+  for (auto* v : {&z_, &z_prev_, &r_, &dz_, &zp_, &rp_, &rm_}) v->assign(n_, 0.0);
+  q0_.assign(9 * static_cast<std::size_t>(ne_), 0.0);
+}
+
+void ImplicitMidpoint::set_base() {
+  const Rod& rod = sys_.rods()[0];
+  x0_ = rod.position;
+  v0_ = rod.velocity;
+  w0_ = rod.omega;
+  for (int k = 0; k < ne_; ++k)
+    for (int j = 0; j < 9; ++j) q0_[9 * k + j] = rod.director(j, k);
+}
+
+void ImplicitMidpoint::midpoint_state(const double* z, double h) {
+  Rod& rod = sys_.rods()[0];
+  for (int i = 0; i < nn_; ++i)
+    for (int c = 0; c < 3; ++c) {
+      const double vm = v0_(c, i) + 0.5 * z[6 * i + c];
+      rod.velocity(c, i) = vm;
+      rod.position(c, i) = x0_(c, i) + (0.5 * h) * vm;
+    }
+  for (int k = 0; k < ne_; ++k) {
+    double wm[3], q[9];
+    for (int c = 0; c < 3; ++c) {
+      wm[c] = w0_(c, k) + 0.5 * z[6 * k + 3 + c];
+      rod.omega(c, k) = wm[c];
+    }
+    std::copy(q0_.begin() + 9 * k, q0_.begin() + 9 * k + 9, q);
+    rotate_in_place(q, 0.5 * h, wm);
+    for (int j = 0; j < 9; ++j) rod.director(j, k) = q[j];
+  }
+  const double tm = sys_.time() + 0.5 * h;
+  for (const auto& [r, bc] : sys_.constraints()) {
+    bc->constrain_values(rod, tm);
+    bc->constrain_rates(rod, tm);
+  }
+}
+
+void ImplicitMidpoint::residual(const double* z, double h, double* r) {
+  ++stats_.residuals;
+  midpoint_state(z, h);
+  Rod& rod = sys_.rods()[0];
+  rod.zero_external();
+  rod.compute_internal_forces_and_torques(nullptr, true, false);
+  const double tm = sys_.time() + 0.5 * h;
+  for (const auto& obj : sys_.interactions()) obj->apply(sys_.rods(), tm);
+  for (int i = 0; i < nn_; ++i)
+    for (int c = 0; c < 3; ++c) {
+      const double a = (rod.internal_forces(c, i) + rod.external_forces(c, i)) * rod.inv_mass[i] -
+                       cv_[i] * rod.velocity(c, i);
+      r[6 * i + c] = z[6 * i + c] - h * a;
+    }
+  for (int k = 0; k < ne_; ++k) {
+    const Vec3 tq = rod.internal_torques.col(k) + rod.external_torques.col(k);
+    const double e = rod.dilatation[k];
+    const Vec3 jt = rod.diagonal_ ? Vec3(rod.Jinv_diag.col(k).cwiseProduct(tq)) : Vec3(matvec(rod.inv_mass_moi[k], tq));
+    for (int c = 0; c < 3; ++c) {
+      const double alpha = jt[c] * e - (cw_(c, k) + e * cw_e_(c, k)) * rod.omega(c, k);
+      r[6 * k + 3 + c] = z[6 * k + 3 + c] - h * alpha;
+    }
+  }
+}
+
+void ImplicitMidpoint::jacobian(const double* z, double h, linalg::BandedLU& jac) {
+  if (jac.size() != n_ || jac.lower() != kHalfBand || jac.upper() != kHalfBand)
+    jac.resize(n_, kHalfBand, kHalfBand);
+  else
+    jac.set_zero();
+  ++stats_.jacobians;
+  // Colour c perturbs every unknown j ≡ c (mod kColours): two of them are further apart than
+  // the band is wide, so each residual row sees at most one perturbed unknown.
+  std::vector<double>& step = dz_;
+  for (int colour = 0; colour < std::min(kColours, n_); ++colour) {
+    std::copy(z, z + n_, zp_.begin());
+    for (int j = colour; j < n_; j += kColours) {
+      step[j] = 1e-6 * (1.0 + std::abs(z[j]));
+      zp_[j] = z[j] + step[j];
+    }
+    residual(zp_.data(), h, rp_.data());
+    for (int j = colour; j < n_; j += kColours) zp_[j] = z[j] - step[j];
+    residual(zp_.data(), h, rm_.data());
+    for (int j = colour; j < n_; j += kColours) {
+      const int lo = std::max(0, j - kHalfBand), hi = std::min(n_ - 1, j + kHalfBand);
+      const double inv = 1.0 / (2.0 * step[j]);
+      for (int i = lo; i <= hi; ++i) jac.at(i, j) = (rp_[i] - rm_[i]) * inv;
+    }
+  }
+}
+
+void ImplicitMidpoint::write_end_state(const double* z, double h) {
+  Rod& rod = sys_.rods()[0];
+  for (int i = 0; i < nn_; ++i)
+    for (int c = 0; c < 3; ++c) {
+      const double vm = v0_(c, i) + 0.5 * z[6 * i + c];
+      rod.position(c, i) = x0_(c, i) + h * vm;
+      rod.velocity(c, i) = v0_(c, i) + z[6 * i + c];
+    }
+  for (int k = 0; k < ne_; ++k) {
+    double wm[3], q[9];
+    for (int c = 0; c < 3; ++c) {
+      wm[c] = w0_(c, k) + 0.5 * z[6 * k + 3 + c];
+      rod.omega(c, k) = w0_(c, k) + z[6 * k + 3 + c];
+    }
+    std::copy(q0_.begin() + 9 * k, q0_.begin() + 9 * k + 9, q);
+    rotate_in_place(q, h, wm);
+    for (int j = 0; j < 9; ++j) rod.director(j, k) = q[j];
+  }
+  const double t1 = sys_.time() + h;
+  for (const auto& [r, bc] : sys_.constraints()) {
+    bc->constrain_values(rod, t1);
+    bc->constrain_rates(rod, t1);
+  }
+}
+
+double ImplicitMidpoint::update_norm(const double* dz, const double* z) const {
+  double worst = 0.0;
+  for (int i = 0; i < nn_; ++i)
+    for (int c = 0; c < 3; ++c) {
+      const int j = 6 * i + c;
+      worst = std::max(worst, std::abs(dz[j]) / (opt_.atol + opt_.rtol * std::abs(v0_(c, i) + z[j])));
+    }
+  for (int k = 0; k < ne_; ++k)
+    for (int c = 0; c < 3; ++c) {
+      const int j = 6 * k + 3 + c;
+      worst = std::max(worst, std::abs(dz[j]) / (opt_.atol + opt_.rtol * std::abs(w0_(c, k) + z[j])));
+    }
+  return std::isfinite(worst) ? worst : std::numeric_limits<double>::infinity();
+}
+
+bool ImplicitMidpoint::newton(double h) {
+  double prev = 0.0;
+  for (int it = 0; it < opt_.max_newton; ++it) {
+    ++stats_.newton;
+    residual(z_.data(), h, r_.data());
+    double rmax = 0.0;
+    for (double v : r_) rmax = std::max(rmax, std::abs(v));
+    last_residual_ = rmax;
+    if (!std::isfinite(rmax)) return false;
+    for (int j = 0; j < n_; ++j) dz_[j] = -r_[j];
+    jac_.solve(dz_.data());
+    for (int j = 0; j < n_; ++j) z_[j] += dz_[j];
+    const double nrm = update_norm(dz_.data(), z_.data());
+    if (!std::isfinite(nrm)) return false;
+    // Modified Newton converges linearly at rate ρ: the error left is about ρ/(1 − ρ)·|δ|.
+    const double rho = it > 0 ? nrm / prev : 0.0;
+    if (it > 0 && rho >= 1.0) return false;
+    if (nrm * std::max(1.0, rho / (1.0 - rho)) <= 1.0) {
+      if (it >= 3) jac_valid_ = false;  // slow: refresh the Jacobian at the next step
+      return true;
+    }
+    prev = nrm;
+  }
+  return false;
+}
+
+void ImplicitMidpoint::predict(double h) {
+  const double s = h_prev_ > 0 ? h / h_prev_ : 0.0;
+  for (int j = 0; j < n_; ++j) z_[j] = s * z_prev_[j];
+}
+
+bool ImplicitMidpoint::attempt(double h) {
+  predict(h);
+  for (int pass = 0; pass < 2; ++pass) {
+    bool fresh = false;
+    if (!jac_valid_ || jac_h_ != h) {
+      jacobian(z_.data(), h, jac_);
+      jac_valid_ = jac_.factor();
+      jac_h_ = h;
+      fresh = true;
+      if (!jac_valid_) return false;
+    }
+    if (newton(h)) {
+      write_end_state(z_.data(), h);
+      z_prev_ = z_;
+      h_prev_ = h;
+      return true;
+    }
+    if (fresh) return false;
+    jac_valid_ = false;  // a stale Jacobian failed: retry once with a fresh one
+    predict(h);
+  }
+  return false;
+}
+
+void ImplicitMidpoint::advance(double span, double dt) {
+  require(std::isfinite(span) && span >= 0, "span: must be finite and >= 0");
+  require(std::isfinite(dt) && dt > 0, "dt: must be finite and > 0");
+  if (!(h_ > 0) || h_ > dt) h_ = dt;
+  const double t_start = sys_.time(), t_end = t_start + span;
+  const double h_min = dt * opt_.min_dt_fraction;
+  double remaining = span;
+  while (remaining > 1e-9 * dt) {
+    double h = std::min(h_, remaining);
+    if (remaining - h < 1e-9 * dt) h = remaining;  // no sliver step at the end
+    set_base();
+    if (attempt(h)) {
+      ++stats_.steps;
+      stats_.min_dt = stats_.min_dt > 0 ? std::min(stats_.min_dt, h) : h;
+      remaining -= h;
+      sys_.set_time(t_end - remaining);
+      sys_.set_step_count(sys_.step_count() + 1);
+      if (h_ < dt && ++since_shrink_ >= opt_.grow_after) {
+        h_ = std::min(dt, 2.0 * h_);
+        since_shrink_ = 0;
+      }
+      continue;
+    }
+    ++stats_.rejected;
+    // restore the start state (an attempt leaves the rod at its last midpoint evaluation)
+    Rod& rod = sys_.rods()[0];
+    rod.position = x0_;
+    rod.velocity = v0_;
+    rod.omega = w0_;
+    for (int k = 0; k < ne_; ++k)
+      for (int j = 0; j < 9; ++j) rod.director(j, k) = q0_[9 * k + j];
+    h_ = 0.5 * h;
+    since_shrink_ = 0;
+    jac_valid_ = false;
+    if (h_ < h_min) {
+      std::ostringstream os;
+      os << "implicit stepper: Newton iteration did not converge on rod " << 0;
+      if (!sys_.rod_name(0).empty()) os << " ('" << sys_.rod_name(0) << "')";
+      os << " at t = " << sys_.time() << " s even with the minimum step " << h_min
+         << " s (max |residual| = " << last_residual_
+         << "); the state may have diverged: check the forcing magnitudes, or lower dt";
+      throw SimulationDiverged(os.str(), sys_.step_count(), sys_.time(), 0);
+    }
+  }
+  sys_.set_time(t_end);
+}
+
+void ImplicitMidpoint::refresh_workspace() {
+  Rod& rod = sys_.rods()[0];
+  rod.zero_external();
+  rod.compute_internal_forces_and_torques(nullptr, true, false);
+}
+
+}  // namespace softkoop::rod

@@ -1,0 +1,227 @@
+// The implicit midpoint stepper (softkoop/rod/implicit.hpp): the banded LU against a dense LU,
+// the coloured Jacobian against an uncoloured central-difference one, second-order
+// convergence in dt, bounded energy error of the undamped rule at a step far beyond the
+// explicit limit, an analytic static equilibrium, and its error cases.
+#include <gtest/gtest.h>
+
+#include <Eigen/LU>
+#include <cmath>
+#include <memory>
+#include <random>
+#include <vector>
+
+#include "softkoop/common/errors.hpp"
+#include "softkoop/linalg/banded_lu.hpp"
+#include "softkoop/rod/constraint.hpp"
+#include "softkoop/rod/damper.hpp"
+#include "softkoop/rod/forcing.hpp"
+#include "softkoop/rod/implicit.hpp"
+#include "softkoop/rod/joint.hpp"
+#include "softkoop/rod/system.hpp"
+#include "rod_test_support.hpp"
+
+using namespace softkoop;
+using namespace softkoop::rod;
+using namespace softkoop::rod::testing;
+
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+/// The steel cantilever of the presets: L = 0.4 m, r = 1.2 mm, E = 207 GPa, ρ = 8000 kg/m³,
+/// G = E/3, clamped at x = 0, gravity along −z; optionally a uniform damper (rate gamma).
+RodSystem steel_cantilever(int n, double gamma = 0.0, double dt = 1e-4) {
+  RodSystem s;
+  s.add_rod(straight_rod_spec(n, Vec3::Zero(), Vec3(1, 0, 0), Vec3(0, 0, 1), 0.4, VecX::Constant(1, 1.2e-3),
+                              VecX::Constant(1, 8000.0), 207e9, 207e9 / 3, 27.0 / 28.0));
+  s.add_constraint(0, std::make_unique<OneEndFixedBC>(s.rods()[0]));
+  s.add_interaction(std::make_unique<GravityForces>(0, Vec3(0, 0, -9.81)));
+  if (gamma > 0)
+    s.add_damper(0, std::make_unique<AnalyticalLinearDamper>(s.rods()[0], DampingProtocol::Uniform, gamma, 0.0, dt));
+  s.finalize();
+  return s;
+}
+
+double total_energy(const RodSystem& s, const Vec3& g) {
+  const Rod& r = s.rods()[0];
+  double pot = 0.0;
+  for (int i = 0; i < r.n_nodes(); ++i) pot -= r.mass[i] * g.dot(Vec3(r.position.col(i)));
+  return r.translational_energy() + r.rotational_energy() + r.bending_energy() + r.shear_energy() + pot;
+}
+
+}  // namespace
+
+TEST(BandedLU, SolvesLikeADenseLU) {
+  std::mt19937 gen(3);
+  std::normal_distribution<double> nd;
+  const int n = 40, kl = 5, ku = 7;
+  linalg::BandedLU band(n, kl, ku);
+  MatX dense = MatX::Zero(n, n);
+  for (int i = 0; i < n; ++i)
+    for (int j = std::max(0, i - kl); j <= std::min(n - 1, i + ku); ++j) {
+      // weak diagonal: pivoting is needed
+      const double v = nd(gen) + (i == j ? 0.1 : 0.0);
+      dense(i, j) = v;
+      band.at(i, j) = v;
+    }
+  VecX b = VecX::NullaryExpr(n, [&](Index) { return nd(gen); });
+  ASSERT_TRUE(band.factor());
+  VecX x = b;
+  band.solve(x.data());
+  const VecX ref = dense.partialPivLu().solve(b);
+  EXPECT_LT((x - ref).norm(), 1e-10 * ref.norm());
+  EXPECT_LT((dense * x - b).norm(), 1e-10 * b.norm());
+}
+
+TEST(BandedLU, ReportsASingularMatrix) {
+  linalg::BandedLU band(4, 1, 1);
+  for (int i = 0; i < 4; ++i) band.at(i, i) = 1.0;
+  band.at(2, 2) = 0.0;
+  EXPECT_FALSE(band.factor());
+  EXPECT_FALSE(band.factored());
+}
+
+TEST(ImplicitMidpoint, ColouredJacobianMatchesDenseCentralDifferences) {
+  // The damped muscle arm with a bent state, so that every coupling term is exercised.
+  const int n = 12;
+  double u[10] = {0.3, -0.2, 0.5, 0.1, -0.4, 0.2, 0.1, -0.3, 0.4, 0.0};
+  RodSystem s = clamped_muscle_arm(n, 10.0, 1e-3, u);
+  s.steps(1e-4, 300);  // bend it
+  ImplicitMidpoint im(s);
+  const int N = im.n_unknowns();
+  ASSERT_EQ(N, 6 * n + 3);
+  im.set_base();
+  std::mt19937 gen(5);
+  std::normal_distribution<double> nd;
+  std::vector<double> z(N);
+  for (double& v : z) v = 0.05 * nd(gen);
+  const double h = 1e-3;
+  linalg::BandedLU jac;
+  im.jacobian(z.data(), h, jac);
+  std::vector<double> zp = z, rp(N), rm(N);
+  double worst = 0.0, scale = 0.0, outside = 0.0;
+  for (int j = 0; j < N; ++j) {
+    const double eps = 1e-6 * (1.0 + std::abs(z[j]));
+    zp[j] = z[j] + eps;
+    im.residual(zp.data(), h, rp.data());
+    zp[j] = z[j] - eps;
+    im.residual(zp.data(), h, rm.data());
+    zp[j] = z[j];
+    for (int i = 0; i < N; ++i) {
+      const double d = (rp[i] - rm[i]) / (2 * eps);
+      scale = std::max(scale, std::abs(d));
+      if (jac.in_band(i, j))
+        worst = std::max(worst, std::abs(d - jac.at(i, j)));
+      else
+        outside = std::max(outside, std::abs(d));
+    }
+  }
+  EXPECT_GT(scale, 1.0);
+  EXPECT_LT(worst, 1e-6 * scale) << "coloured Jacobian differs from the dense one";
+  EXPECT_EQ(outside, 0.0) << "the residual couples unknowns beyond the half bandwidth";
+}
+
+TEST(ImplicitMidpoint, SecondOrderInDt) {
+  // Undamped cantilever released from straight: tip position at t = 0.02 s for dt, dt/2, dt/4
+  // against a dt/32 reference. A second-order scheme divides the error by ≈ 4 per halving.
+  auto tip_at = [](double dt) {
+    RodSystem s = steel_cantilever(10);
+    ImplicitMidpoint im(s);
+    im.advance(0.02, dt);
+    EXPECT_EQ(im.stats().rejected, 0);
+    return Vec3(s.rods()[0].position.col(10));
+  };
+  const double dt = 1e-3;
+  const Vec3 ref = tip_at(dt / 32);
+  const double e1 = (tip_at(dt) - ref).norm(), e2 = (tip_at(dt / 2) - ref).norm(), e4 = (tip_at(dt / 4) - ref).norm();
+  EXPECT_GT(e1, 0.0);
+  EXPECT_NEAR(e1 / e2, 4.0, 0.6);
+  EXPECT_NEAR(e2 / e4, 4.0, 0.6);
+}
+
+TEST(ImplicitMidpoint, UndampedEnergyStaysBoundedFarBeyondTheExplicitLimit) {
+  // dt = 1e-4 s is ~250x the explicit limit of this rod; the midpoint rule is symmetric, so the
+  // energy error oscillates without drift over 10 periods of the first mode (~0.94 s).
+  RodSystem s = steel_cantilever(20);
+  const Vec3 g(0, 0, -9.81);
+  ASSERT_LT(s.stable_dt(), 1e-6);
+  ImplicitMidpoint im(s);
+  im.refresh_workspace();
+  const double e0 = total_energy(s, g);
+  // energy scale: the gravitational work of the static sag, |E_pot| at the lowest point
+  im.advance(0.047, 1e-4);  // half a period: near the lowest point
+  im.refresh_workspace();
+  const double swing = std::abs(s.rods()[0].translational_energy()) + std::abs(s.rods()[0].bending_energy());
+  ASSERT_GT(swing, 0.0);
+  double worst_early = 0.0, worst_late = 0.0;
+  for (int i = 0; i < 200; ++i) {
+    im.advance(0.005, 1e-4);
+    im.refresh_workspace();
+    const double err = std::abs(total_energy(s, g) - e0) / swing;
+    (i < 100 ? worst_early : worst_late) = std::max(i < 100 ? worst_early : worst_late, err);
+  }
+  EXPECT_LT(worst_early, 1e-2);
+  EXPECT_LT(worst_late, 1e-2);
+  EXPECT_LT(worst_late, 2.0 * worst_early + 1e-6) << "energy error drifts";
+  EXPECT_EQ(im.stats().rejected, 0);
+}
+
+TEST(ImplicitMidpoint, AxialStretchMatchesTheDiscreteEquilibrium) {
+  // A soft rod pulled by an end force and damped to rest: EA(e − 1)/e = F (test_physics.py).
+  const double E = 1e7, r = 0.05, L = 1.0, F = 50.0;
+  RodSystem s;
+  s.add_rod(straight_rod_spec(10, Vec3::Zero(), Vec3(1, 0, 0), Vec3(0, 0, 1), L, VecX::Constant(1, r),
+                              VecX::Constant(1, 1000.0), E, E / 3, 27.0 / 28.0));
+  s.add_constraint(0, std::make_unique<OneEndFixedBC>(s.rods()[0]));
+  s.add_interaction(std::make_unique<EndpointForces>(0, Vec3::Zero(), Vec3(F, 0, 0), 0.02));
+  s.add_damper(0, std::make_unique<AnalyticalLinearDamper>(s.rods()[0], DampingProtocol::Uniform, 300.0, 0.0, 1e-4));
+  s.finalize();
+  ImplicitMidpoint im(s);
+  im.advance(0.4, 1e-3);
+  const double EA = E * kPi * r * r;
+  const double delta = s.rods()[0].position(0, 10) - L;
+  EXPECT_NEAR(delta, L * (F / EA) / (1 - F / EA), 1e-6 * delta);
+  EXPECT_LT(s.rods()[0].velocity.cwiseAbs().maxCoeff(), 1e-7);
+  EXPECT_DOUBLE_EQ(s.time(), 0.4);
+}
+
+TEST(ImplicitMidpoint, RefusesSeveralRodsJointsAndHooks) {
+  RodSystem two;
+  for (int i = 0; i < 2; ++i) two.add_rod(arm_rod_spec(4));
+  two.finalize();
+  EXPECT_THROW(ImplicitMidpoint{two}, NotImplemented);
+
+  // a joint, here tying the two ends of one rod together
+  RodSystem one;
+  one.add_rod(arm_rod_spec(4));
+  one.add_interaction(std::make_unique<FreeJoint>(JointEnd{0, 0, 0}, JointEnd{0, 4, 3}, 1e3, 1.0));
+  one.finalize();
+  try {
+    check_implicit_support(one);
+    FAIL() << "expected NotImplemented";
+  } catch (const NotImplemented& e) {
+    EXPECT_NE(std::string(e.what()).find("FreeJoint"), std::string::npos) << e.what();
+  }
+}
+
+TEST(ImplicitMidpoint, NewtonFailureAtTheMinimumStepRaisesSimulationDiverged) {
+  // A huge end force tears the soft rod apart within one step at every step size allowed.
+  RodSystem s;
+  s.add_rod(arm_rod_spec(6), "arm");
+  s.add_constraint(0, std::make_unique<OneEndFixedBC>(s.rods()[0]));
+  s.add_interaction(std::make_unique<EndpointForces>(0, Vec3::Zero(), Vec3(0, 0, 1e300), 1e-6));
+  s.finalize();
+  ImplicitOptions opt;
+  opt.min_dt_fraction = 1.0 / 8;
+  ImplicitMidpoint im(s, opt);
+  try {
+    im.advance(0.01, 1e-3);
+    FAIL() << "expected SimulationDiverged";
+  } catch (const SimulationDiverged& e) {
+    const std::string msg = e.what();
+    EXPECT_NE(msg.find("'arm'"), std::string::npos) << msg;
+    EXPECT_NE(msg.find("residual"), std::string::npos) << msg;
+    EXPECT_EQ(e.rod(), 0);
+    EXPECT_GE(im.stats().rejected, 4);
+  }
+}
