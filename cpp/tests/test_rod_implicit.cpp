@@ -122,21 +122,37 @@ TEST(ImplicitMidpoint, ColouredJacobianMatchesDenseCentralDifferences) {
 }
 
 TEST(ImplicitMidpoint, SecondOrderInDt) {
-  // Undamped cantilever released from straight: tip position at t = 0.02 s for dt, dt/2, dt/4
-  // against a dt/32 reference. A second-order scheme divides the error by ≈ 4 per halving.
-  auto tip_at = [](double dt) {
-    RodSystem s = steel_cantilever(10);
+  // The damped muscle arm (u = 0.3 on every spline point) over 0.2 s: the largest tip error
+  // over 20 samples for dt, dt/2, dt/4 against a dt/32 reference. A second-order scheme divides
+  // the error by ≈ 4 per halving.
+  const int n = 10;
+  double u[10];
+  for (double& v : u) v = 0.3;
+  auto tip_path = [&](double dt) {
+    RodSystem s = clamped_muscle_arm(n, 80.0, dt, u);
     ImplicitMidpoint im(s);
-    im.advance(0.02, dt);
-    EXPECT_EQ(im.stats().rejected, 0);
-    return Vec3(s.rods()[0].position.col(10));
+    std::vector<Vec3> path;
+    for (int i = 0; i < 20; ++i) {
+      im.advance(0.01, dt);
+      path.push_back(s.rods()[0].position.col(n));
+    }
+    EXPECT_EQ(im.stats().rejected, 0) << "dt = " << dt;
+    return path;
   };
-  const double dt = 1e-3;
-  const Vec3 ref = tip_at(dt / 32);
-  const double e1 = (tip_at(dt) - ref).norm(), e2 = (tip_at(dt / 2) - ref).norm(), e4 = (tip_at(dt / 4) - ref).norm();
-  EXPECT_GT(e1, 0.0);
-  EXPECT_NEAR(e1 / e2, 4.0, 0.6);
-  EXPECT_NEAR(e2 / e4, 4.0, 0.6);
+  // (at dt = 2e-3 s the ratio is still ≈ 3.2: the arm's stiff shear modes, ω ≈ 2e3 rad/s, are
+  // resolved from dt ≈ 5e-4 s on)
+  const double dt = 5e-4;
+  const std::vector<Vec3> ref = tip_path(dt / 32);
+  auto err = [&](double h) {
+    const std::vector<Vec3> p = tip_path(h);
+    double e = 0.0;
+    for (std::size_t i = 0; i < p.size(); ++i) e = std::max(e, (p[i] - ref[i]).norm());
+    return e;
+  };
+  const double e1 = err(dt), e2 = err(dt / 2), e4 = err(dt / 4);
+  EXPECT_GT(e4, 0.0);
+  EXPECT_NEAR(e1 / e2, 4.0, 0.6) << e1 << " " << e2;
+  EXPECT_NEAR(e2 / e4, 4.0, 0.6) << e2 << " " << e4;
 }
 
 TEST(ImplicitMidpoint, UndampedEnergyStaysBoundedFarBeyondTheExplicitLimit) {

@@ -188,7 +188,7 @@ double ImplicitMidpoint::update_norm(const double* dz, const double* z) const {
 }
 
 bool ImplicitMidpoint::newton(double h) {
-  double prev = 0.0;
+  double prev = 0.0, rho_max = 0.0;
   for (int it = 0; it < opt_.max_newton; ++it) {
     ++stats_.newton;
     residual(z_.data(), h, r_.data());
@@ -204,8 +204,11 @@ bool ImplicitMidpoint::newton(double h) {
     // Modified Newton converges linearly at rate ρ: the error left is about ρ/(1 − ρ)·|δ|.
     const double rho = it > 0 ? nrm / prev : 0.0;
     if (it > 0 && rho >= 1.0) return false;
+    rho_max = std::max(rho_max, rho);
     if (nrm * std::max(1.0, rho / (1.0 - rho)) <= 1.0) {
-      if (it >= 3) jac_valid_ = false;  // slow: refresh the Jacobian at the next step
+      // A fresh Jacobian costs 2·23 residuals, an iteration one: keep the factor until the
+      // contraction degrades.
+      if (rho_max > 0.5 || it >= 5) jac_valid_ = false;
       return true;
     }
     prev = nrm;
