@@ -60,6 +60,21 @@ ImplicitMidpoint::ImplicitMidpoint(RodSystem& sys, const ImplicitOptions& opt) :
     static_cast<const AnalyticalLinearDamper&>(*d).add_decay_rates(rod, cv_, cw_, cw_e_);
   for (auto* v : {&z_, &z_prev_, &r_, &dz_, &zp_, &rp_, &rm_}) v->assign(n_, 0.0);
   q0_.assign(9 * static_cast<std::size_t>(ne_), 0.0);
+  // Rates a constraint zeroes: their unknowns are pinned to 0 (G_j = z_j), since the midpoint
+  // state ignores them; left free they would solve to h·a of a clamped node, a large number
+  // whose round-off would set the Newton floor. Found by constraining rates of all ones.
+  fixed_.assign(n_, 0);
+  Rod& r = sys.rods()[0];
+  const Field3 v_keep = r.velocity, w_keep = r.omega;
+  r.velocity.setOnes();
+  r.omega.setOnes();
+  for (const auto& [ri, bc] : sys.constraints()) bc->constrain_rates(r, sys.time());
+  for (int i = 0; i < nn_; ++i)
+    for (int c = 0; c < 3; ++c) fixed_[6 * i + c] = r.velocity(c, i) != 1.0;
+  for (int k = 0; k < ne_; ++k)
+    for (int c = 0; c < 3; ++c) fixed_[6 * k + 3 + c] = r.omega(c, k) != 1.0;
+  r.velocity = v_keep;
+  r.omega = w_keep;
 }
 
 void ImplicitMidpoint::set_base() {
@@ -119,6 +134,8 @@ void ImplicitMidpoint::residual(const double* z, double h, double* r) {
       r[6 * k + 3 + c] = z[6 * k + 3 + c] - h * alpha;
     }
   }
+  for (int j = 0; j < n_; ++j)
+    if (fixed_[j]) r[j] = z[j];
 }
 
 void ImplicitMidpoint::jacobian(const double* z, double h, linalg::BandedLU& jac) {
@@ -188,7 +205,7 @@ double ImplicitMidpoint::update_norm(const double* dz, const double* z) const {
 }
 
 bool ImplicitMidpoint::newton(double h) {
-  double prev = 0.0, rho_max = 0.0;
+  double prev = 0.0;
   for (int it = 0; it < opt_.max_newton; ++it) {
     ++stats_.newton;
     residual(z_.data(), h, r_.data());
@@ -202,13 +219,14 @@ bool ImplicitMidpoint::newton(double h) {
     const double nrm = update_norm(dz_.data(), z_.data());
     if (!std::isfinite(nrm)) return false;
     // Modified Newton converges linearly at rate ρ: the error left is about ρ/(1 − ρ)·|δ|.
+    // An update within tolerance that no longer contracts has reached the round-off floor.
     const double rho = it > 0 ? nrm / prev : 0.0;
-    if (it > 0 && rho >= 1.0) return false;
-    rho_max = std::max(rho_max, rho);
-    if (nrm * std::max(1.0, rho / (1.0 - rho)) <= 1.0) {
+    if (rho >= 1.0 && nrm > 1.0) return false;
+    if (rho >= 1.0 || nrm * std::max(1.0, rho / (1.0 - rho)) <= 1.0) {
       // A fresh Jacobian costs 2·23 residuals, an iteration one: keep the factor until the
-      // contraction degrades.
-      if (rho_max > 0.5 || it >= 5) jac_valid_ = false;
+      // iteration gets slow (a failed attempt also refreshes it). The contraction rate of the
+      // last updates is no guide: they sit near the round-off floor of the residual.
+      if (it >= 5) jac_valid_ = false;
       return true;
     }
     prev = nrm;

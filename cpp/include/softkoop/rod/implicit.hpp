@@ -30,7 +30,7 @@ namespace softkoop::rod {
 /// [rad/s]: an entry is converged when |δ| <= atol + rtol·|rate at the end of the step|.
 struct ImplicitOptions {
   double rtol = 1e-9;
-  double atol = 1e-10;
+  double atol = 1e-7;
   int max_newton = 8;           ///< iterations per attempt before the Jacobian is refreshed
   double min_dt_fraction = 1.0 / 4096.0;  ///< smallest step, as a fraction of the nominal dt
   int grow_after = 4;           ///< accepted steps at a reduced step before it is doubled
@@ -99,6 +99,7 @@ class ImplicitMidpoint {
   // component for ω, cw_ plus e·cw_e_ (the DampingConstant/Physical factors carry e)
   VecX cv_;
   Field3 cw_, cw_e_;
+  std::vector<char> fixed_;  // unknowns whose rate a constraint zeroes
   std::vector<double> z_, z_prev_, r_, dz_, zp_, rp_, rm_;
   linalg::BandedLU jac_;
   bool jac_valid_ = false;
