@@ -8,8 +8,9 @@ Cases (docs/implicit.md):
               tip's zero crossings over the horizon (2 s, --quick 0.2 s); f1_rel_err against the
               explicit engine's. wall_s is the time of the undamped run.
   arm         the soft-arm preset with every input held at u = 0.3 (its default damper), 0.2 s;
-              tip_err_m = largest tracking-point distance over all samples to the explicit
-              engine at dt = 1e-6 s (the converged reference, run in the same process).
+              tip_err_m = largest tracking-point distance over all samples to the reference:
+              Richardson's extrapolation of the explicit engine at dt = 1e-6 s and 2e-6 s (it is
+              first order in dt; reference_dt_err_m is the dt = 1e-6 run's distance to it).
   helix       a stress-free steel helix (r = 0.5 mm, 50 elements, 5 turns of radius 1 cm, pitch
               5 mm) clamped at its top and hanging under gravity, with a uniform damper (20 1/s);
               0.05 s; tip_err_m against the explicit engine at 0.9x its stability estimate.
@@ -113,7 +114,15 @@ def arm_case(horizon, explicit_dts, implicit_dts, rows, out, ref_dt=1e-6):
     sample = 0.01
     base = rod.soft_arm(sample_dt=sample)
     U = np.full((int(round(horizon / sample)), base.n_inputs), 0.3)
-    ref, wall_conv = timed(base.with_overrides(dt=ref_dt), U)
+    # The explicit engine with its damper is first order in dt: Richardson's extrapolation of
+    # the runs at ref_dt and 2·ref_dt removes the leading error term.
+    fine, wall_conv = timed(base.with_overrides(dt=ref_dt), U)
+    coarse, _ = timed(base.with_overrides(dt=2 * ref_dt), U)
+
+    class ref:  # noqa: N801 - a namespace standing in for a SimResult
+        tracking = 2 * fine.tracking - coarse.tracking
+
+    richardson_gap = float(np.linalg.norm(fine.tracking - ref.tracking, axis=-1).max())
 
     def err(res):
         return float(np.linalg.norm(res.tracking - ref.tracking, axis=-1).max())
@@ -128,7 +137,8 @@ def arm_case(horizon, explicit_dts, implicit_dts, rows, out, ref_dt=1e-6):
     wall_ref = next(w for (i, dt, _, w, _) in results if i == "explicit" and dt == max(explicit_dts))
     for integrator, dt, e, wall, stats in results:
         emit(rows, out, case="arm", integrator=integrator, n_elements=base.n_elements, dt=dt, horizon_s=horizon,
-             reference=f"explicit dt={ref_dt:g} (wall {wall_conv:.3g} s)", tip_err_m=e, wall_s=wall,
+             reference=f"Richardson of explicit dt={ref_dt:g}, {2 * ref_dt:g} (wall {wall_conv:.3g} s)",
+             reference_dt_err_m=richardson_gap, tip_err_m=e, wall_s=wall,
              wall_ratio=wall_ref / wall, **({"implicit_stats": stats} if stats else {}))
 
 
@@ -152,7 +162,7 @@ def helix_system(n_e=50, turns=5, R=0.01, pitch=0.005, r=0.5e-3, gamma=20.0, dt=
                     name="helix")
         return sys
 
-    kappa = build().rod_info(0)["kappa"]  # the initial curvature becomes the rest curvature
+    kappa = build().rod_data(0)["kappa"]  # the initial curvature becomes the rest curvature
     sys = build(kappa)
     sys.add_one_end_fixed(0)
     sys.add_gravity(0, np.array([0.0, 0.0, -9.81]))
