@@ -125,7 +125,8 @@ class RodSystem:
         """
     def step(self, dt: typing.SupportsFloat | typing.SupportsIndex, n: typing.SupportsInt | typing.SupportsIndex = 1, stepper: str = 'PositionVerlet') -> float:
         """
-        Advance n steps of size dt; returns the new time. Raises SimulationDiverged on NaN.
+        Advance n steps of size dt; returns the new time. Raises SimulationDiverged on NaN. With
+        stepper='implicit', advance n·dt by implicit midpoint steps of at most dt.
         """
     def velocity(self, rod: typing.SupportsInt | typing.SupportsIndex = 0) -> numpy.ndarray:
         """
@@ -161,7 +162,9 @@ class RodSystem:
 def simulate(system: RodSystem, U: numpy.ndarray, steps_per_sample: typing.SupportsInt | typing.SupportsIndex, dt: typing.SupportsFloat | typing.SupportsIndex, tracking: numpy.ndarray, record_positions: bool = False, record_velocities: bool = False, record_directors: bool = False, stepper: str = 'PositionVerlet', progress: typing.Any = None) -> dict:
     """
     Advance `system` in place through schedule U (T, n_inputs) (zero-order hold); returns a dict of
-    arrays with T+1 samples: t, tracking (T+1, n_tracking, 3) and the requested records.
+    arrays with T+1 samples: t, tracking (T+1, n_tracking, 3) and the requested records (with
+    stepper='implicit' also implicit_stats: steps, rejected, newton_iterations, jacobians, residuals,
+    min_dt).
     """
 def simulate_batch(system: RodSystem, U: numpy.ndarray, steps_per_sample: typing.SupportsInt | typing.SupportsIndex, dt: typing.SupportsFloat | typing.SupportsIndex, tracking: numpy.ndarray, record_positions: bool = False, record_velocities: bool = False, record_directors: bool = False, stepper: str = 'PositionVerlet', threads: typing.SupportsInt | typing.SupportsIndex = 0, progress: typing.Any = None) -> dict:
     """
