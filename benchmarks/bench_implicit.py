@@ -25,25 +25,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import subprocess
 import time
 
 import numpy as np
 
 import softkoop.rod as rod
+from bench_mpc import machine  # the benchmarks' common machine description
 from softkoop._core import rod as core
-
-
-def machine() -> str:
-    model = ""
-    try:
-        with open("/proc/cpuinfo") as fh:
-            model = next((l.split(":", 1)[1].strip() for l in fh if l.startswith("model name")), "")
-    except OSError:
-        pass
-    return f"{platform.machine()} {model} ({os.cpu_count()} cores visible, shared)"
 
 
 def commit() -> str:

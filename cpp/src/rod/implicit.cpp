@@ -86,34 +86,37 @@ void ImplicitMidpoint::set_base() {
     for (int j = 0; j < 9; ++j) q0_[9 * k + j] = rod.director(j, k);
 }
 
-void ImplicitMidpoint::midpoint_state(const double* z, double h) {
+void ImplicitMidpoint::place_state(const double* z, double h, double s) {
+  // x = x₀ + (s·h)·v_m, Q = R(s·h·ω_m)·Q₀ and rates v₀ + s·Δv, ω₀ + s·Δω: s = 1/2 is the
+  // midpoint, s = 1 the end of the step (v_m = v₀ + Δv/2, ω_m = ω₀ + Δω/2 in both).
   Rod& rod = sys_.rods()[0];
   for (int i = 0; i < nn_; ++i)
     for (int c = 0; c < 3; ++c) {
-      const double vm = v0_(c, i) + 0.5 * z[6 * i + c];
-      rod.velocity(c, i) = vm;
-      rod.position(c, i) = x0_(c, i) + (0.5 * h) * vm;
+      const double dv = z[6 * i + c];
+      rod.position(c, i) = x0_(c, i) + (s * h) * (v0_(c, i) + 0.5 * dv);
+      rod.velocity(c, i) = v0_(c, i) + s * dv;
     }
   for (int k = 0; k < ne_; ++k) {
     double wm[3], q[9];
     for (int c = 0; c < 3; ++c) {
-      wm[c] = w0_(c, k) + 0.5 * z[6 * k + 3 + c];
-      rod.omega(c, k) = wm[c];
+      const double dw = z[6 * k + 3 + c];
+      wm[c] = w0_(c, k) + 0.5 * dw;
+      rod.omega(c, k) = w0_(c, k) + s * dw;
     }
     std::copy(q0_.begin() + 9 * k, q0_.begin() + 9 * k + 9, q);
-    rotate_in_place(q, 0.5 * h, wm);
+    rotate_in_place(q, s * h, wm);
     for (int j = 0; j < 9; ++j) rod.director(j, k) = q[j];
   }
-  const double tm = sys_.time() + 0.5 * h;
+  const double t = sys_.time() + s * h;
   for (const auto& [r, bc] : sys_.constraints()) {
-    bc->constrain_values(rod, tm);
-    bc->constrain_rates(rod, tm);
+    bc->constrain_values(rod, t);
+    bc->constrain_rates(rod, t);
   }
 }
 
 void ImplicitMidpoint::residual(const double* z, double h, double* r) {
   ++stats_.residuals;
-  midpoint_state(z, h);
+  place_state(z, h, 0.5);
   Rod& rod = sys_.rods()[0];
   rod.zero_external();
   rod.compute_internal_forces_and_torques(nullptr, true, false);
@@ -164,30 +167,7 @@ void ImplicitMidpoint::jacobian(const double* z, double h, linalg::BandedLU& jac
   }
 }
 
-void ImplicitMidpoint::write_end_state(const double* z, double h) {
-  Rod& rod = sys_.rods()[0];
-  for (int i = 0; i < nn_; ++i)
-    for (int c = 0; c < 3; ++c) {
-      const double vm = v0_(c, i) + 0.5 * z[6 * i + c];
-      rod.position(c, i) = x0_(c, i) + h * vm;
-      rod.velocity(c, i) = v0_(c, i) + z[6 * i + c];
-    }
-  for (int k = 0; k < ne_; ++k) {
-    double wm[3], q[9];
-    for (int c = 0; c < 3; ++c) {
-      wm[c] = w0_(c, k) + 0.5 * z[6 * k + 3 + c];
-      rod.omega(c, k) = w0_(c, k) + z[6 * k + 3 + c];
-    }
-    std::copy(q0_.begin() + 9 * k, q0_.begin() + 9 * k + 9, q);
-    rotate_in_place(q, h, wm);
-    for (int j = 0; j < 9; ++j) rod.director(j, k) = q[j];
-  }
-  const double t1 = sys_.time() + h;
-  for (const auto& [r, bc] : sys_.constraints()) {
-    bc->constrain_values(rod, t1);
-    bc->constrain_rates(rod, t1);
-  }
-}
+void ImplicitMidpoint::write_end_state(const double* z, double h) { place_state(z, h, 1.0); }
 
 double ImplicitMidpoint::update_norm(const double* dz, const double* z) const {
   double worst = 0.0;

@@ -85,7 +85,7 @@ class ImplicitMidpoint {
   bool attempt(double h);
   bool newton(double h);
   void predict(double h);
-  void midpoint_state(const double* z, double h);
+  void place_state(const double* z, double h, double s);
   double update_norm(const double* dz, const double* z) const;
 
   RodSystem& sys_;
