@@ -41,9 +41,44 @@ std::vector<Mat3R> to_blocks(const py::array& a, const char* name, py::ssize_t n
 
 Vec3 to_vec3(const py::array& a, const char* name) { return Vec3(as_vector(a, name, 3)); }
 
+/// Re-derive a rod's hot-path caches (diagonals of S, B, J, J⁻¹, reciprocals of the rest
+/// lengths and masses, the diagonal-path flag) from its constant arrays. PyElastica reads
+/// mass, inertia, shear/bend matrices and rest lengths at every step, so a script may edit
+/// them through the views at any time; the engine's caches must follow. Same-size
+/// assignments: no buffer moves, so the kernel view's cached pointers stay valid.
+void refresh_constants(rod::Rod& r) {
+  auto is_diag = [](const std::vector<Mat3R>& Ms) {
+    for (const Mat3R& M : Ms)
+      if (M(0, 1) != 0 || M(0, 2) != 0 || M(1, 0) != 0 || M(1, 2) != 0 || M(2, 0) != 0 || M(2, 1) != 0)
+        return false;
+    return true;
+  };
+  r.diagonal_ = is_diag(r.shear_matrix) && is_diag(r.bend_matrix) && is_diag(r.mass_moi) &&
+                is_diag(r.inv_mass_moi);
+  for (int k = 0; k < r.n_elems; ++k) {
+    r.S_diag.col(k) = r.shear_matrix[k].diagonal();
+    r.J_diag.col(k) = r.mass_moi[k].diagonal();
+    r.Jinv_diag.col(k) = r.inv_mass_moi[k].diagonal();
+  }
+  for (int j = 0; j < r.n_voronoi(); ++j) r.B_diag.col(j) = r.bend_matrix[j].diagonal();
+  r.inv_rest_lengths = r.rest_lengths.cwiseInverse();
+  r.inv_rest_voronoi_lengths = r.rest_voronoi_lengths.cwiseInverse();
+  r.inv_mass = r.mass.cwiseInverse();
+}
+
 /// The compiled simulator. Owns the RodSystem; views returned by `view` keep it alive.
 struct Engine {
   RodSystem sys;
+
+  /// Before a run: caches follow the (possibly edited) constant arrays of every rod.
+  void refresh_all() {
+    for (rod::Rod& r : sys.rods()) refresh_constants(r);
+  }
+  /// After a run (and before a Python forcing): radius = sqrt(V / (π l)) from the current
+  /// lengths, as PyElastica recomputes it in every internal-force evaluation.
+  void update_radii() {
+    for (rod::Rod& r : sys.rods()) r.update_radius();
+  }
 
   rod::Rod& rod_at(int i) {
     if (i < 0 || i >= sys.n_rods())
@@ -198,7 +233,9 @@ void bind_elastica(py::module_& root) {
           [](Engine& e, int rod, py::object fn, const std::string& name) {
             e.rod_at(rod);
             auto holder = std::make_shared<PyCallable>(std::move(fn));
-            rod::HookForcing::Fn call = [holder](double time) {
+            Engine* engine = &e;  // owned by its Python object, which outlives the run
+            rod::HookForcing::Fn call = [holder, engine, rod](double time) {
+              engine->sys.rods()[rod].update_radius();  // the forcing may read rod.radius
               py::gil_scoped_acquire gil;
               if (PyErr_CheckSignals() != 0) throw py::error_already_set();
               holder->get()(time);
@@ -291,10 +328,27 @@ void bind_elastica(py::module_& root) {
           "advance",
           [](Engine& e, long n_steps, double dt, bool pefrl) {
             const auto st = pefrl ? rod::FrontendStepper::PEFRL : rod::FrontendStepper::PositionVerlet;
-            return without_gil([&] { return rod::advance(e.sys, n_steps, dt, st); });
+            return without_gil([&] {
+              e.refresh_all();
+              const double t = rod::advance(e.sys, n_steps, dt, st);
+              e.update_radii();
+              return t;
+            });
           },
           py::arg("n_steps"), py::arg("dt"), py::arg("pefrl") = false,
-          "Run n_steps steps in C++ with the GIL released; returns the time.")
+          "Run n_steps steps in C++ with the GIL released; returns the time. The rods' "
+          "constant arrays (mass, inertia, shear/bend matrices, rest lengths) are read as they "
+          "are now, and the radius is recomputed from volume and current lengths at the end.")
+      .def("refresh_constants", [](Engine& e) { e.refresh_all(); },
+           "Re-derive the engine's caches from the rods' constant arrays (advance does this).")
+      .def("recompute_geometry",
+           [](Engine& e) {
+             e.refresh_all();
+             for (rod::Rod& r : e.sys.rods()) r.compute_geometry_and_strains();
+             e.update_radii();
+           },
+           "Lengths, tangents, dilatations, strains and radius from the current positions and "
+           "directors (PyElastica evaluates them when finalize builds its memory block).")
       .def(
           "view",
           [](py::object self, int rod, const std::string& name) {

@@ -62,7 +62,7 @@ class Engine:
         """
     def advance(self, n_steps: typing.SupportsInt | typing.SupportsIndex, dt: typing.SupportsFloat | typing.SupportsIndex, pefrl: bool = False) -> float:
         """
-        Run n_steps steps in C++ with the GIL released; returns the time.
+        Run n_steps steps in C++ with the GIL released; returns the time. The rods' constant arrays (mass, inertia, shear/bend matrices, rest lengths) are read as they are now, and the radius is recomputed from volume and current lengths at the end.
         """
     def check_time_step(self, dt: typing.SupportsFloat | typing.SupportsIndex) -> None:
         """
@@ -71,6 +71,14 @@ class Engine:
     def finalize(self) -> None:
         """
         Apply the constraints once (values, then rates) and freeze the configuration.
+        """
+    def recompute_geometry(self) -> None:
+        """
+        Lengths, tangents, dilatations, strains and radius from the current positions and directors (PyElastica evaluates them when finalize builds its memory block).
+        """
+    def refresh_constants(self) -> None:
+        """
+        Re-derive the engine's caches from the rods' constant arrays (advance does this).
         """
     def set_inputs(self, u: numpy.ndarray) -> None:
         """

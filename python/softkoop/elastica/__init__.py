@@ -5,12 +5,16 @@ Forcing, Damping, Connections and CallBacks mixins; `CosseratRod.straight_rod`; 
 FixedConstraint, GeneralConstraint, FreeBC; GravityForces, UniformForces, UniformTorques,
 EndpointForces, MuscleTorques, MuscleTorquesWithVaryingBetaSplines; AnalyticalLinearDamper;
 FreeJoint, HingeJoint, FixedJoint, get_relative_rotation_two_systems; CallBackBaseClass;
-PositionVerlet, PEFRL; integrate, extend_stepper_interface.
+PositionVerlet, PEFRL; integrate, extend_stepper_interface; the rod methods callbacks use
+(centre of mass, energies); PyElastica's submodule layout (``softkoop.elastica.external_forces``,
+``.boundary_conditions``, ``.joint``, ``.dissipation``, ``.callback_functions``, ``.modules``,
+``.timestepper``, ``.utils``, ``.typing``).
 
 `finalize()` compiles the description into the engine and the time loop runs in C++;
 callbacks are called on their sampling steps only. User `NoForces` subclasses work through a
-warned slow path (`SlowPathWarning`). Anything else (contact, ring rods, rigid bodies, custom
-boundary conditions/dampers/joints, ...) raises NotImplementedError naming it.
+warned slow path (`SlowPathWarning`). Every other PyElastica name (contact, ring rods, rigid
+bodies, custom boundary conditions/dampers/joints, ...), also when reached through a rod or
+the simulator, raises NotImplementedError naming it and pointing at docs/elastica.md.
 """
 from ._callbacks import CallBackBaseClass, MyCallBack
 from ._constraints import (ConstraintBase, FixedConstraint, FreeBC, GeneralConstraint,
@@ -28,9 +32,35 @@ from ._system import (BaseSystemCollection, CallBacks, Connections, Constraints,
 from ._timestepper import PEFRL, PositionVerlet, extend_stepper_interface, integrate
 from ._unsupported import *  # noqa: F401,F403
 from ._unsupported import __all__ as _unsupported_names
+from .utils import isqrt
+# PyElastica's submodules, so that `ea.typing`, `ea.utils`, ... exist as in PyElastica.
+from . import (boundary_conditions, callback_functions, dissipation,  # noqa: F401
+               external_forces, joint, modules, timestepper, typing, utils)
+
+from ._unsupported import missing_names as _missing_names
 
 RodBase = CosseratRod
 BallJoint = SphericalJoint = FreeJoint  # PyElastica aliases
+
+# PyElastica 1.0.0 top-level names not implemented here (name -> what it is).
+__getattr__ = _missing_names("softkoop.elastica", {
+    "ExportCallBack": "the file-writing callback",
+    "MemoryBlockCosseratRod": "PyElastica's memory block (the C++ engine holds the state)",
+    "MemoryBlockRigidBody": "rigid bodies",
+    "SystemProtocol": "PyElastica's system protocol class",
+    "StaticSystemProtocol": "PyElastica's system protocol class",
+    "compute_link": "knot theory", "compute_twist": "knot theory",
+    "compute_writhe": "knot theory",
+    "difference_kernel": "PyElastica's numba calculus kernel",
+    "difference_kernel_for_block_structure": "PyElastica's numba calculus kernel",
+    "position_difference_kernel": "PyElastica's numba calculus kernel",
+    "position_average": "PyElastica's numba calculus kernel",
+    "quadrature_kernel": "PyElastica's numba calculus kernel",
+    "quadrature_kernel_for_block_structure": "PyElastica's numba calculus kernel",
+    "inv_skew_symmetrize": "PyElastica's transformation kernel",
+    "rotate": "PyElastica's transformation kernel",
+    "levi_civita_tensor": "PyElastica's linear-algebra kernel",
+})
 
 __all__ = [
     "BaseSystemCollection", "Constraints", "Forcing", "Damping", "Connections", "CallBacks",
@@ -41,5 +71,6 @@ __all__ = [
     "AnalyticalLinearDamper", "LaplaceDissipationFilter", "RayleighDissipation",
     "ConnectionBase", "FreeJoint", "HingeJoint", "FixedJoint", "BallJoint", "SphericalJoint",
     "get_relative_rotation_two_systems", "CallBackBaseClass", "MyCallBack", "PositionVerlet",
-    "PEFRL", "integrate", "extend_stepper_interface", "SlowPathWarning", *_unsupported_names,
+    "PEFRL", "integrate", "extend_stepper_interface", "SlowPathWarning", "isqrt",
+    *_unsupported_names,
 ]

@@ -21,6 +21,7 @@ from . import _joints as jnt
 from ._callbacks import step_skip_of
 from ._forces import SlowPathWarning, overrides_python
 from ._rod import ARRAY_FIELDS, CosseratRod
+from ._errors import unsupported
 
 
 def _snapshot(points):
@@ -51,6 +52,7 @@ class CompiledSimulator:
     actuated: list = field(default_factory=list)  # (offset, MuscleTorquesWithVaryingBetaSplines)
     hooks: list = field(default_factory=list)     # names of Python slow-path operators
     damper_dts: list = field(default_factory=list)
+    dampers: list = field(default_factory=list)   # (rod index, AnalyticalLinearDamper)
 
     _pushed: object = None
 
@@ -89,7 +91,7 @@ class CompiledSimulator:
 
 def _unsupported(obj_cls, what: str, supported) -> NotImplementedError:
     names = ", ".join(c.__name__ for c in supported)
-    return NotImplementedError(
+    return unsupported(
         f"softkoop.elastica: {what} {obj_cls.__name__} is not supported by the C++ engine "
         f"(supported: {names}); run this script with pyelastica or use a supported class")
 
@@ -103,15 +105,31 @@ def _instantiate(proxy, *args, **kwargs):
 
 
 def _add_rod(engine, rod: CosseratRod, i: int) -> None:
+    """Add ``rod`` to the engine with exactly the arrays the script holds.
+
+    The engine builds the rod from its construction-time geometry (which it validates), then
+    every array of the Python description (mass, inertia, shear/bend matrices, rest lengths,
+    volume, state, ...) is copied over the engine's own, so edits made before finalize act as in
+    PyElastica (which copies the rod's arrays into its memory block and derives nothing).
+    """
     E, G, alpha_c = rod._moduli
-    engine.add_rod(
-        np.asarray(rod.position_collection, dtype=np.float64),
-        np.asarray(rod.director_collection, dtype=np.float64),
-        np.asarray(rod.radius, dtype=np.float64), np.asarray(rod.density, dtype=np.float64),
-        E, G, alpha_c, np.asarray(rod.rest_sigma, dtype=np.float64),
-        np.asarray(rod.rest_kappa, dtype=np.float64),
-        np.asarray(rod.shear_matrix, dtype=np.float64),
-        np.asarray(rod.bend_matrix, dtype=np.float64), f"rod {i}")
+    position0, directors0 = rod._construction
+    radius0 = np.sqrt(np.asarray(rod.volume) / np.pi / np.asarray(rod.rest_lengths))
+    for name in ("volume", "rest_lengths", "density"):
+        a = np.asarray(getattr(rod, name))
+        if not (np.all(np.isfinite(a)) and np.all(a > 0.0)):
+            raise ValueError(f"rod {i}: {name} must be finite and > 0 in every element; "
+                             "restore the values set by CosseratRod.straight_rod")
+    engine.add_rod(position0, directors0, radius0, np.asarray(rod.density, dtype=np.float64),
+                   E, G, alpha_c, np.asarray(rod.rest_sigma, dtype=np.float64),
+                   np.asarray(rod.rest_kappa, dtype=np.float64),
+                   np.asarray(rod.shear_matrix, dtype=np.float64),
+                   np.asarray(rod.bend_matrix, dtype=np.float64), f"rod {i}")
+    for name in ARRAY_FIELDS:
+        engine.view(i, name)[...] = getattr(rod, name)
+    # Caches follow the copied constants (before dampers/joints read mass and inertia); the
+    # geometry is re-evaluated from the copied state, as PyElastica's memory block does.
+    engine.recompute_geometry()
 
 
 def _python_forcing_hook(forcing, rod):
@@ -165,8 +183,10 @@ def _compile_forcing(c: CompiledSimulator, proxy, rods) -> None:
         if f.s.shape != (n,):
             raise ValueError(f"MuscleTorques on rod {i}: rest_lengths has {f.s.size} entries but "
                              f"the rod has {n} elements")
-        engine.add_muscle_torques(i, f.my_spline, f.s, 2.0 * np.pi / f.angular_frequency,
-                                  f.wave_number, f.phase_shift, f.direction, f.ramp_up_time)
+        # The period as given: the engine's 2π/period is then PyElastica's angular frequency
+        # bit for bit (0 for period = inf, a static profile).
+        engine.add_muscle_torques(i, f.my_spline, f.s, f.period, f.wave_number,
+                                  f.phase_shift, f.direction, f.ramp_up_time)
     elif builtin is frc.MuscleTorquesWithVaryingBetaSplines:
         offset = engine.add_spline_muscle_torques(
             i, f.number_of_control_points, f.base_length, f.muscle_torque_scale, f.direction,
@@ -233,7 +253,7 @@ def _compile_damper(c: CompiledSimulator, proxy, rods) -> None:
     proxy.require_using(f"rod {i}")
     if proxy.cls is dmp.LaplaceDissipationFilter:
         _instantiate(proxy, _system=rods[i])  # PyElastica's argument errors first
-        raise NotImplementedError(
+        raise unsupported(
             "softkoop.elastica: LaplaceDissipationFilter is not supported by the C++ engine; "
             "use AnalyticalLinearDamper")
     if proxy.cls is not dmp.AnalyticalLinearDamper:
@@ -247,7 +267,23 @@ def _compile_damper(c: CompiledSimulator, proxy, rods) -> None:
     else:
         g1, g2 = k["translational_damping_constant"], k["rotational_damping_constant"]
     c.engine.add_analytical_damper(i, d.protocol, g1, g2, d.time_step)
+    c.dampers.append((i, d))
     c.damper_dts.append((f"AnalyticalLinearDamper on rod {i}", d.time_step))
+
+
+def _dampers_run_at_finalize(sim_cls) -> bool:
+    """Whether PyElastica 1.0.0's finalize damps the rates once.
+
+    Its Constraints finalisation applies ``constrain_rates`` at t = 0, which runs the dampers
+    registered by then. Each mixin registers its finalisation after ``super().__init__()``, so
+    they run in reverse MRO order: the dampers exist when Constraints finalizes iff Constraints
+    comes before Damping in the MRO (``class Sim(BaseSystemCollection, Constraints, ...,
+    Damping)``, the usual order).
+    """
+    from ._system import Constraints, Damping
+
+    mro = sim_cls.__mro__
+    return Constraints in mro and Damping in mro and mro.index(Constraints) < mro.index(Damping)
 
 
 def compile_simulator(sim) -> CompiledSimulator:
@@ -269,15 +305,16 @@ def compile_simulator(sim) -> CompiledSimulator:
     for proxy in sorted(sim._damper_list, key=lambda p: p.sys_idx):
         _compile_damper(c, proxy, rods)
 
-    # State set by the user before finalize (initial velocities etc.) goes in with the rod.
+    # Every array went into the engine with its rod (_add_rod); from now on the rod shows the
+    # engine's views.
     for i, rod in enumerate(rods):
-        v0, w0 = rod.velocity_collection.copy(), rod.omega_collection.copy()
         rod._bind_arrays({name: engine.view(i, name) for name in ARRAY_FIELDS})
         rod._engine = (engine, i)
-        rod.velocity_collection[...] = v0
-        rod.omega_collection[...] = w0
     c.push_inputs()
     engine.finalize()
+    if _dampers_run_at_finalize(type(sim)):
+        for i, d in c.dampers:
+            d.dampen_rates(rods[i])
 
     for proxy in sim._callback_list:
         proxy.require_using(f"system {proxy.sys_idx}")

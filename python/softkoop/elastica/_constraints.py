@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._errors import unsupported
+
 
 class ConstraintBase:
     """Base class of boundary conditions (PyElastica ``ConstraintBase``)."""
@@ -91,7 +93,7 @@ class HelicalBucklingBC(ConstraintBase):
     """Not supported by the C++ engine."""
 
     def __init__(self, *args, **kwargs):
-        raise NotImplementedError(
+        raise unsupported(
             "softkoop.elastica: HelicalBucklingBC is not supported by the C++ engine")
 
 

@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._errors import unsupported
+
 
 class DamperBase:
     """Base class of dampers (PyElastica ``DamperBase``); receives ``_system``."""
@@ -59,6 +61,31 @@ class AnalyticalLinearDamper(DamperBase):
         self.time_step = dt
         self.constants = {k: float(v) for k, v in given.items()}
 
+    def dampen_rates(self, system, time=np.float64(0.0)) -> None:
+        """Damp ``system``'s velocities and angular velocities once, in place (PyElastica's
+        ``dampen_rates``; the engine applies the same factors inside its time loop).
+
+        Used once at finalize, where PyElastica's constraint finalisation runs the dampers."""
+        k, dt = self.constants, self.time_step
+        mass = system.mass
+        inv_moi = np.diagonal(system.inv_mass_second_moment_of_inertia).T
+        if self.protocol == "damping_constant":
+            system.velocity_collection *= np.exp(-k["damping_constant"] * dt)
+            element_mass = 0.5 * (mass[1:] + mass[:-1])
+            element_mass[0] += 0.5 * mass[0]
+            element_mass[-1] += 0.5 * mass[-1]
+            rot = np.exp(-k["damping_constant"] * dt * element_mass * inv_moi)
+            system.omega_collection *= np.power(rot, system.dilatation)
+        elif self.protocol == "uniform":
+            c = np.exp(-k["uniform_damping_constant"] * dt)
+            system.velocity_collection *= c
+            system.omega_collection *= c
+        else:
+            system.velocity_collection *= np.exp(
+                -k["translational_damping_constant"] / mass * dt)
+            rot = np.exp(-k["rotational_damping_constant"] * inv_moi * dt)
+            system.omega_collection *= np.power(rot, system.dilatation)
+
 
 class LaplaceDissipationFilter(DamperBase):
     """Laplace filter of order ``filter_order`` on v and ω (cosserat.md §4.3)."""
@@ -77,7 +104,7 @@ class RayleighDissipation(DamperBase):
     """Not supported by the C++ engine."""
 
     def __init__(self, *args, **kwargs):
-        raise NotImplementedError(
+        raise unsupported(
             "softkoop.elastica: RayleighDissipation is not supported; use AnalyticalLinearDamper")
 
 

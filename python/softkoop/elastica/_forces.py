@@ -12,6 +12,8 @@ import numpy as np
 
 from softkoop._validation import as_array
 
+from ._errors import unsupported
+
 
 class SlowPathWarning(UserWarning):
     """A Python-level operator forces the C++ time loop to call back into Python every stage."""
@@ -87,7 +89,8 @@ class MuscleTorques(NoForces):
         if not float(period) > 0.0:
             raise ValueError(f"{owner}: period must be > 0, got {period}")
         self.direction = _vec3(direction, owner, "direction")
-        self.angular_frequency = 2.0 * np.pi / float(period)
+        self.period = float(period)
+        self.angular_frequency = np.float64(2.0 * np.pi / self.period)
         self.wave_number = float(wave_number)
         self.phase_shift = float(phase_shift)
         self.ramp_up_time = float(ramp_up_time)
@@ -103,21 +106,21 @@ class MuscleTorques(NoForces):
             self.my_spline = np.ones_like(self.s)
 
 
-def _clamped_bspline(coeffs: np.ndarray):
-    """Cubic B-spline with the given coefficients, first/last forced to 0, on [0, 1].
+def _clamped_bspline(coeffs: np.ndarray, l_centerline: float = 1.0):
+    """Cubic B-spline with the given coefficients, used exactly as given, on [0, l_centerline].
 
     PyElastica's ``_bspline``: control points on linspace(0, 1, n-2), knots clamped with
-    multiplicity 4 at both ends.
+    multiplicity 4 at both ends. (Its docstring says the end coefficients are zeroed; its code
+    does not, and scripts rely on the code, so neither do we: zero them yourself if you want
+    a profile that vanishes at the ends.)
     """
     from scipy.interpolate import BSpline
 
     c = np.array(coeffs, dtype=np.float64)
-    c[0] = 0.0
-    c[-1] = 0.0
     degree = 3
-    inner = np.linspace(0.0, 1.0, c.size - degree + 1)
-    knots = np.concatenate([[0.0] * degree, inner, [1.0] * degree])
-    return BSpline(knots, c, degree)
+    inner = l_centerline * np.linspace(0.0, 1.0, c.size - degree + 1)
+    knots = np.concatenate([[inner[0]] * degree, inner, [inner[-1]] * degree])
+    return BSpline(knots, c, degree, extrapolate=False)
 
 
 _DIRECTION_INDEX = {"normal": 0, "binormal": 1, "tangent": 2}
@@ -228,7 +231,7 @@ class EndpointForcesSinusoidal(NoForces):
     """Not supported by the C++ engine (PyElastica's sinusoidal endpoint force)."""
 
     def __init__(self, *args, **kwargs):
-        raise NotImplementedError(
+        raise unsupported(
             "softkoop.elastica: EndpointForcesSinusoidal is not supported; write a NoForces "
             "subclass (Python slow path) or use EndpointForces")
 
@@ -237,7 +240,7 @@ class SlenderBodyTheory(NoForces):
     """Not supported (fluid forcing)."""
 
     def __init__(self, *args, **kwargs):
-        raise NotImplementedError(
+        raise unsupported(
             "softkoop.elastica: SlenderBodyTheory is not supported by the C++ engine")
 
 

@@ -1,16 +1,21 @@
 """`CosseratRod`: the PyElastica 1.0.0 rod description and its live attribute views.
 
 Before `finalize()` a rod holds plain numpy arrays computed exactly as PyElastica 1.0.0's
-``allocate`` does (shared/design/cosserat.md §2.2), so scripts may read or edit them (e.g. set a
-legacy ``shear_matrix``). `finalize()` copies them into the C++ engine; from then on every
-attribute is a numpy view of the engine's state, in PyElastica's layout: vector fields (3, N),
-director fields (3, 3, N) with rows d1, d2, d3.
+``allocate`` does, so scripts may read or edit them (e.g. a square cross-section's inertia and
+stiffness) exactly as under PyElastica. `finalize()` copies every one of them into the C++
+engine; from then on every attribute is a numpy view of the engine's state, in PyElastica's
+layout: vector fields (3, N), director fields (3, 3, N) with rows d1, d2, d3. Writes to the
+constant arrays (mass, inertia, shear/bend matrices, rest lengths, volume) act from the next
+step, as PyElastica reads them at every step; ``radius`` is recomputed from volume and current
+length as PyElastica does.
 """
 from __future__ import annotations
 
 import numpy as np
 
 from softkoop._validation import as_array, positive_int
+
+from ._errors import DOCS_PAGE, unsupported
 
 # Names of the arrays users read; the layout kind says how the engine buffer maps to them.
 _VECTOR_FIELDS = (
@@ -31,6 +36,19 @@ ARRAY_FIELDS = _VECTOR_FIELDS + _MATRIX_FIELDS + _SCALAR_FIELDS
 _ARRAY_FIELD_SET = frozenset(ARRAY_FIELDS)
 
 _TOL = 1e-14  # elastica.utils.Tolerance.atol()
+
+# PyElastica 1.0.0 CosseratRod members outside the engine's scope -> what they are.
+_UNSUPPORTED_MEMBERS = {
+    "compute_twist": "knot theory", "compute_writhe": "knot theory",
+    "compute_link": "knot theory",
+    "update_accelerations": "a stage of PyElastica's Python stepper; the C++ engine runs it",
+    "zeroed_out_external_forces_and_torques":
+        "a stage of PyElastica's Python stepper; the C++ engine runs it",
+    "ghost_elems_idx": "memory-block ghost elements", "ghost_voronoi_idx":
+        "memory-block ghost Voronoi regions",
+    "periodic_boundary_nodes_idx": "ring rods", "periodic_boundary_elems_idx": "ring rods",
+    "periodic_boundary_voronoi_idx": "ring rods",
+}
 
 
 def _unit(v: np.ndarray, name: str) -> np.ndarray:
@@ -274,18 +292,68 @@ class CosseratRod:
             internal_stress=np.einsum("ijk,jk->ik", S, sigma - rest_sigma),
             internal_couple=np.einsum("ijk,jk->ik", B, kappa - rest_kappa),
         )
+        # PyElastica's constructor evaluates the geometry once, which sets r = sqrt(V/(π l)).
+        arrays["radius"] = np.sqrt(volume / lengths / np.pi)
         rod = cls(arrays)
-        rod._moduli = (E, G, alpha_c)  # the engine derives nothing else from them
+        rod._moduli = (E, G, alpha_c)
+        # The engine validates its rod against the construction-time geometry; edits the script
+        # makes to positions/directors afterwards are copied in with every other array.
+        rod._construction = (position.copy(), directors.copy())
         return rod
+
+    # ---- diagnostics callbacks use (PyElastica ``RodEnergy``; same formulas, same order) ----
+    def compute_translational_energy(self) -> np.float64:
+        """Σ_i ½ m_i |v_i|² [J]."""
+        v = self.velocity_collection
+        return 0.5 * (self.mass * np.einsum("ij, ij-> j", v, v)).sum()
+
+    def compute_rotational_energy(self) -> np.float64:
+        """Σ_k ½ ω_k·(J_k ω_k)/e_k [J] (ω in the local frame, e the dilatation)."""
+        w = self.omega_collection
+        J_omega_upon_e = np.einsum("ijk,jk->ik", self.mass_second_moment_of_inertia, w) \
+            / self.dilatation
+        return 0.5 * np.einsum("ik,ik->k", w, J_omega_upon_e).sum()
+
+    def compute_velocity_center_of_mass(self) -> np.ndarray:
+        """Mass-weighted mean node velocity, shape (3,) [m/s]."""
+        mv = np.einsum("j,ij->ij", self.mass, self.velocity_collection)
+        return np.einsum("ij->i", mv) / self.mass.sum()
+
+    def compute_position_center_of_mass(self) -> np.ndarray:
+        """Mass-weighted mean node position, shape (3,) [m]."""
+        mx = np.einsum("j,ij->ij", self.mass, self.position_collection)
+        return np.einsum("ij->i", mx) / self.mass.sum()
+
+    def compute_bending_energy(self) -> np.float64:
+        """Σ_j ½ (κ−κ⁰)·B(κ−κ⁰) D̂_j [J] over the Voronoi regions."""
+        dk = self.kappa - self.rest_kappa
+        couple = np.einsum("ijk,jk->ik", self.bend_matrix, dk)
+        return 0.5 * (np.einsum("ik,ik->k", dk, couple) * self.rest_voronoi_lengths).sum()
+
+    def compute_shear_energy(self) -> np.float64:
+        """Σ_k ½ (σ−σ⁰)·S(σ−σ⁰) l̂_k [J] over the elements."""
+        ds = self.sigma - self.rest_sigma
+        stress = np.einsum("ijk,jk->ik", self.shear_matrix, ds)
+        return 0.5 * (np.einsum("ik,ik->k", ds, stress) * self.rest_lengths).sum()
+
+    def __getattr__(self, name):
+        # Only reached when normal lookup fails: PyElastica rod members we do not implement
+        # get a NotImplementedError naming them; anything else stays an AttributeError.
+        if name in _UNSUPPORTED_MEMBERS:
+            raise unsupported(
+                f"softkoop.elastica: CosseratRod.{name} ({_UNSUPPORTED_MEMBERS[name]}) is not "
+                f"supported; see the supported list in {DOCS_PAGE}")
+        raise AttributeError(f"'CosseratRod' object has no attribute '{name}'")
 
     @classmethod
     def ring_rod(cls, *args, **kwargs):
         """Not supported: periodic (ring) rods are outside the softkoop engine."""
-        raise NotImplementedError(
+        raise unsupported(
             "softkoop.elastica: CosseratRod.ring_rod (periodic ring rods) is not supported by "
-            "the C++ engine; use straight_rod or run this script with pyelastica")
+            f"the C++ engine; use straight_rod or run this script with pyelastica (supported "
+            f"list: {DOCS_PAGE})")
 
     def compute_internal_forces_and_torques(self, time):
-        raise NotImplementedError(
+        raise unsupported(
             "softkoop.elastica: CosseratRod.compute_internal_forces_and_torques is run inside "
             "the C++ engine; step the simulator with a stepper instead")

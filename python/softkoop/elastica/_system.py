@@ -14,7 +14,7 @@ import numpy as np
 from ._callbacks import CallBackBaseClass
 from ._constraints import ConstraintBase
 from ._damping import DamperBase
-from ._errors import FinalizeError, UsageTypeError, UsageValueError
+from ._errors import DOCS_PAGE, FinalizeError, UsageTypeError, UsageValueError, unsupported
 from ._forces import NoForces
 from ._joints import ConnectionBase
 from ._rod import CosseratRod
@@ -43,7 +43,7 @@ class BaseSystemCollection(MutableSequence):
     def _check_type(self, system) -> bool:
         if not isinstance(system, CosseratRod):
             name = type(system).__name__
-            raise NotImplementedError(
+            raise unsupported(
                 f"softkoop.elastica: systems of type {name} are not supported (only "
                 "softkoop.elastica.CosseratRod straight rods; rigid bodies, surfaces and "
                 "pyelastica rods cannot be added)")
@@ -115,10 +115,63 @@ class BaseSystemCollection(MutableSequence):
             for cb in self._compiled.callbacks:
                 cb.instance.on_close()
 
+    # ---- PyElastica's stepper protocol: a pyelastica stepper driving this simulator ----
+    def _foreign_stepper(self, what: str):
+        raise ForeignStepperError(
+            f"{type(self).__name__}.{what}: a PyElastica stepper (elastica.PositionVerlet/PEFRL "
+            "or elastica.integrate with one) cannot step a softkoop.elastica simulator, whose "
+            "time loop runs in C++; take the stepper from softkoop.elastica "
+            "(ea.PositionVerlet(), ea.PEFRL(), ea.integrate)")
+
+    def final_systems(self):
+        """Not available: PyElastica's Python stepper protocol (see `_foreign_stepper`)."""
+        self._foreign_stepper("final_systems")
+
+    def constrain_values(self, time):
+        """Not available: PyElastica's Python stepper protocol."""
+        self._foreign_stepper("constrain_values")
+
+    def constrain_rates(self, time):
+        """Not available: PyElastica's Python stepper protocol."""
+        self._foreign_stepper("constrain_rates")
+
+    def synchronize(self, time):
+        """Not available: PyElastica's Python stepper protocol."""
+        self._foreign_stepper("synchronize")
+
+    def apply_callbacks(self, time, current_step):
+        """Not available: PyElastica's Python stepper protocol."""
+        self._foreign_stepper("apply_callbacks")
+
+    def _unsupported_method(self, name: str, what: str):
+        raise unsupported(
+            f"softkoop.elastica: {type(self).__name__}.{name} ({what}) is not supported; see "
+            f"the supported list in {DOCS_PAGE}")
+
+    def extend_allowed_types(self, additional_types):
+        """Not supported: only softkoop CosseratRod straight rods can be appended."""
+        self._unsupported_method("extend_allowed_types", "systems other than CosseratRod")
+
+    def append_allowed_types(self, additional_types):
+        """Not supported: only softkoop CosseratRod straight rods can be appended."""
+        self._unsupported_method("append_allowed_types", "systems other than CosseratRod")
+
+    def override_allowed_types(self, allowed_types):
+        """Not supported: only softkoop CosseratRod straight rods can be appended."""
+        self._unsupported_method("override_allowed_types", "systems other than CosseratRod")
+
+    def enable_block_supports(self, *args, **kwargs):
+        """Not supported: memory blocks of other system types."""
+        self._unsupported_method("enable_block_supports", "memory-block systems")
+
     def _require_compiled(self):
         if self._compiled is None:
             raise FinalizeError(f"{type(self).__name__}: call finalize() before stepping")
         return self._compiled
+
+
+class ForeignStepperError(TypeError):
+    """A PyElastica stepper was handed a softkoop.elastica simulator (or the reverse)."""
 
 
 class _Proxy:
@@ -273,7 +326,7 @@ class Contact:
     """Mixin kept for import compatibility; contact is not supported by the C++ engine."""
 
     def detect_contact_between(self, first_system, second_system):
-        raise NotImplementedError(
+        raise unsupported(
             "softkoop.elastica: contact (detect_contact_between) is not supported by the C++ "
             "engine; remove the Contact feature or run this script with pyelastica")
 

@@ -9,10 +9,23 @@ from __future__ import annotations
 import numpy as np
 from tqdm import tqdm
 
-from ._errors import UsageValueError
+from ._errors import DOCS_PAGE, UsageValueError, unsupported
+from ._system import BaseSystemCollection, ForeignStepperError
 
 
 _MAX_SEGMENT = 5000
+
+
+def _compiled(systems, owner: str):
+    """The compiled engine of a softkoop simulator; a clear error for anything else (e.g. a
+    pyelastica simulator handed to a softkoop stepper)."""
+    if not isinstance(systems, BaseSystemCollection):
+        raise ForeignStepperError(
+            f"softkoop.elastica.{owner}: expected a softkoop.elastica simulator "
+            f"(BaseSystemCollection), got {type(systems).__module__}.{type(systems).__name__}; "
+            "build the simulator from softkoop.elastica classes, or use pyelastica's stepper "
+            "with a pyelastica simulator")
+    return systems._require_compiled()
 
 
 class _SymplecticStepper:
@@ -29,7 +42,7 @@ class _SymplecticStepper:
     def step(self, SystemCollection, time, dt) -> np.float64:
         """Advance ``SystemCollection`` by one step of size ``dt`` from ``time``; returns the
         new time. Callbacks sampling the new step are called."""
-        compiled = SystemCollection._require_compiled()
+        compiled = _compiled(SystemCollection, f"{type(self).__name__}.step")
         dt = np.float64(dt)
         if not (np.isfinite(dt) and dt > 0.0):
             raise ValueError(f"{type(self).__name__}.step: dt must be > 0, got {dt}")
@@ -44,8 +57,25 @@ class _SymplecticStepper:
         """Legacy ``do_step(stepper, stages, sim, time, dt)`` (same as ``stepper.step``)."""
         return TimeStepper.step(SystemCollection, time, dt)
 
+    def _unsupported(self, name):
+        raise unsupported(
+            f"softkoop.elastica: {type(self).__name__}.{name} (PyElastica's Python stage "
+            f"operators) is not supported: the stages run in C++; see {DOCS_PAGE}")
+
+    def step_methods(self):
+        """Not supported (PyElastica's stage operators)."""
+        self._unsupported("step_methods")
+
+    def get_steps(self):
+        """Not supported (PyElastica's stage operators)."""
+        self._unsupported("get_steps")
+
+    def get_prefactors(self):
+        """Not supported (PyElastica's stage operators)."""
+        self._unsupported("get_prefactors")
+
     def step_single_instance(self, System, time, dt):
-        raise NotImplementedError(
+        raise unsupported(
             "softkoop.elastica: stepping a single rod without a simulator is not supported; "
             "append it to a BaseSystemCollection and finalize()")
 
@@ -67,7 +97,7 @@ def extend_stepper_interface(stepper, system_collection):
     """Legacy interface: returns ``(do_step, stages_and_prefactors)``; use as
     ``time = do_step(stepper, stages, simulator, time, dt)``."""
     if not isinstance(stepper, _SymplecticStepper):
-        raise NotImplementedError(f"{stepper} stepper is not supported.")
+        raise unsupported(f"{stepper} stepper is not supported.")
     return stepper.do_step, stepper.steps_and_prefactors
 
 
@@ -80,14 +110,14 @@ def integrate(stepper, systems, final_time: float, n_steps: int = 1000,
     Returns the final time.
     """
     if not isinstance(stepper, _SymplecticStepper):
-        raise NotImplementedError(f"softkoop.elastica.integrate: stepper {stepper!r} is not "
+        raise unsupported(f"softkoop.elastica.integrate: stepper {stepper!r} is not "
                                   "supported (use PositionVerlet or PEFRL)")
     if not final_time > 0.0:
         raise UsageValueError(f"integrate: final_time must be > 0 (Final time is negative!), got "
                          f"{final_time}")
     if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps <= 0:
         raise UsageValueError(f"integrate: n_steps must be a positive integer, got {n_steps!r}")
-    compiled = systems._require_compiled()
+    compiled = _compiled(systems, "integrate")
     dt = float(final_time) / n_steps
     compiled.check_dt(dt)
     engine = compiled.engine
