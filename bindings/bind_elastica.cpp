@@ -3,6 +3,7 @@
 // constraints, dampers and joints by rod index in the order the Python layer decides, live
 // zero-copy state views, and the C++ time loop (GIL released). No algorithms here.
 #include <array>
+#include <cstring>
 #include <memory>
 #include <string>
 #include <vector>
@@ -66,13 +67,49 @@ void refresh_constants(rod::Rod& r) {
   r.inv_mass = r.mass.cwiseInverse();
 }
 
+/// Calls f(pointer, count) for each constant array refresh_constants derives caches from.
+/// (std::vector<Mat3R> is contiguous 9-double blocks, as the views assume.)
+template <class F>
+void for_each_constant(rod::Rod& r, F&& f) {
+  for (std::vector<Mat3R>* m : {&r.mass_moi, &r.inv_mass_moi, &r.shear_matrix, &r.bend_matrix})
+    f(m->empty() ? nullptr : (*m)[0].data(), 9 * m->size());
+  for (VecX* v : {&r.mass, &r.rest_lengths, &r.rest_voronoi_lengths}) f(v->data(), size_t(v->size()));
+}
+
+/// True if a constant array of `r` differs from `snapshot` (byte-wise), which then takes the
+/// current values. A memcmp sweep is several times cheaper than re-deriving the caches, so a
+/// run that starts with nothing edited (the usual step loop) pays little for the check.
+bool constants_changed(rod::Rod& r, std::vector<double>& snapshot) {
+  size_t total = 0;
+  for_each_constant(r, [&](const double*, size_t n) { total += n; });
+  bool changed = snapshot.size() != total;
+  size_t off = 0;
+  if (!changed)
+    for_each_constant(r, [&](const double* p, size_t n) {
+      if (!changed && n && std::memcmp(p, snapshot.data() + off, n * sizeof(double)) != 0) changed = true;
+      off += n;
+    });
+  if (changed) {
+    snapshot.resize(total);
+    off = 0;
+    for_each_constant(r, [&](const double* p, size_t n) {
+      if (n) std::memcpy(snapshot.data() + off, p, n * sizeof(double));
+      off += n;
+    });
+  }
+  return changed;
+}
+
 /// The compiled simulator. Owns the RodSystem; views returned by `view` keep it alive.
 struct Engine {
   RodSystem sys;
+  std::vector<std::vector<double>> snapshots;  // per rod, see constants_changed
 
   /// Before a run: caches follow the (possibly edited) constant arrays of every rod.
   void refresh_all() {
-    for (rod::Rod& r : sys.rods()) refresh_constants(r);
+    snapshots.resize(sys.rods().size());
+    for (size_t i = 0; i < snapshots.size(); ++i)
+      if (constants_changed(sys.rods()[i], snapshots[i])) refresh_constants(sys.rods()[i]);
   }
   /// After a run (and before a Python forcing): radius = sqrt(V / (π l)) from the current
   /// lengths, as PyElastica recomputes it in every internal-force evaluation.
