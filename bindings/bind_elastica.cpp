@@ -365,19 +365,19 @@ void bind_elastica(py::module_& root) {
           "advance",
           [](Engine& e, long n_steps, double dt, bool pefrl) {
             const auto st = pefrl ? rod::FrontendStepper::PEFRL : rod::FrontendStepper::PositionVerlet;
-            return without_gil([&] {
-              e.refresh_all();
-              const double t = rod::advance(e.sys, n_steps, dt, st);
-              e.update_radii();
-              return t;
-            });
+            return without_gil([&] { return rod::advance(e.sys, n_steps, dt, st); });
           },
           py::arg("n_steps"), py::arg("dt"), py::arg("pefrl") = false,
-          "Run n_steps steps in C++ with the GIL released; returns the time. The rods' "
-          "constant arrays (mass, inertia, shear/bend matrices, rest lengths) are read as they "
-          "are now, and the radius is recomputed from volume and current lengths at the end.")
-      .def("refresh_constants", [](Engine& e) { e.refresh_all(); },
-           "Re-derive the engine's caches from the rods' constant arrays (advance does this).")
+          "Run n_steps steps in C++ with the GIL released; returns the time. Call "
+          "refresh_constants first if the rods' constant arrays may have been written, and "
+          "update_radius after it if the radius is read.")
+      .def("update_radius", [](Engine& e) { e.update_radii(); },
+           "radius = sqrt(volume / lengths / π) of every rod, from the current lengths (what "
+           "PyElastica recomputes in every internal-force evaluation).")
+      .def("refresh_constants",
+           [](Engine& e) { without_gil([&] { e.refresh_all(); }); },
+           "Re-derive the engine's caches from the rods' constant arrays (mass, inertia, "
+           "shear/bend matrices, rest lengths) where they changed since the last call.")
       .def("recompute_geometry",
            [](Engine& e) {
              e.refresh_all();

@@ -16,9 +16,10 @@ RECORDED = ("position_collection", "director_collection", "radius", "lengths", "
             "dilatation")
 
 
-def _cantilever(ea, before=None, after=None, n_steps=600, forcing=None):
+def _cantilever(ea, before=None, after=None, n_steps=600, forcing=None, at_finalize=None):
     """Clamped rod under gravity and an end pull; ``before(rod)`` edits it before finalize,
-    ``after(rod)`` after a third of the steps. Returns the callback data as arrays."""
+    ``at_finalize(rod)`` runs right after finalize, ``after(rod)`` after a third of the steps.
+    Returns what a callback sampling every 50 steps would record, as arrays."""
 
     class Sim(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.Damping):
         pass
@@ -39,6 +40,8 @@ def _cantilever(ea, before=None, after=None, n_steps=600, forcing=None):
         sim.add_forcing_to(rod).using(forcing(ea))
     sim.dampen(rod).using(ea.AnalyticalLinearDamper, damping_constant=0.5, time_step=DT)
     sim.finalize()
+    if at_finalize is not None:
+        at_finalize(rod)
     store: dict = {}
 
     def record():  # what a callback sampling every 50 steps reads
@@ -182,3 +185,32 @@ def _radius_reader(ea):
 def test_python_forcing_reads_the_current_radius():
     ref, got = _both(forcing=_radius_reader, n_steps=300)
     _assert_agree(ref, got)
+
+
+def test_write_through_a_reference_taken_at_finalize_acts():
+    held = {}
+
+    def take(rod):
+        held["B"] = rod.bend_matrix  # the live array, written much later
+
+    def edit(rod):
+        held["B"][...] *= 1.5
+
+    ref, got = _both(at_finalize=take, after=edit)
+    _assert_agree(ref, got)
+    assert np.max(np.abs(_plain()["position_collection"] - got["position_collection"])) > 1e-6
+
+
+def test_write_through_a_reference_taken_before_finalize_has_no_effect():
+    held = {}
+
+    def take(rod):
+        held["B"] = rod.bend_matrix  # PyElastica's finalize moves the rod into a memory block
+
+    def edit(rod):
+        held["B"][...] *= 1.5
+
+    ref, got = _both(before=take, after=edit)
+    _assert_agree(ref, got)
+    np.testing.assert_allclose(got["position_collection"], _plain()["position_collection"],
+                               rtol=0, atol=1e-12)

@@ -62,7 +62,7 @@ class Engine:
         """
     def advance(self, n_steps: typing.SupportsInt | typing.SupportsIndex, dt: typing.SupportsFloat | typing.SupportsIndex, pefrl: bool = False) -> float:
         """
-        Run n_steps steps in C++ with the GIL released; returns the time. The rods' constant arrays (mass, inertia, shear/bend matrices, rest lengths) are read as they are now, and the radius is recomputed from volume and current lengths at the end.
+        Run n_steps steps in C++ with the GIL released; returns the time. Call refresh_constants first if the rods' constant arrays may have been written, and update_radius after it if the radius is read.
         """
     def check_time_step(self, dt: typing.SupportsFloat | typing.SupportsIndex) -> None:
         """
@@ -78,7 +78,7 @@ class Engine:
         """
     def refresh_constants(self) -> None:
         """
-        Re-derive the engine's caches from the rods' constant arrays (advance does this).
+        Re-derive the engine's caches from the rods' constant arrays (mass, inertia, shear/bend matrices, rest lengths) where they changed since the last call.
         """
     def set_inputs(self, u: numpy.ndarray) -> None:
         """
@@ -87,6 +87,10 @@ class Engine:
     def stable_dt(self) -> float:
         """
         §9 estimate of the largest stable dt [s].
+        """
+    def update_radius(self) -> None:
+        """
+        radius = sqrt(volume / lengths / π) of every rod, from the current lengths (what PyElastica recomputes in every internal-force evaluation).
         """
     def view(self, rod: typing.SupportsInt | typing.SupportsIndex, name: str) -> numpy.ndarray:
         """

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -54,7 +55,23 @@ class CompiledSimulator:
     damper_dts: list = field(default_factory=list)
     dampers: list = field(default_factory=list)   # (rod index, AnalyticalLinearDamper)
 
+    # Set once a constant rod array was handed out after finalize (CosseratRod.__getattr__):
+    # from then on the engine checks them for writes before every run.
+    watch_constants: bool = False
+    # Set once rod.radius was handed out after finalize: recomputed after every run then.
+    watch_radius: bool = False
     _pushed: object = None
+
+    def before_run(self) -> None:
+        """What every C++ run segment needs first: edited activations, edited constants."""
+        self.push_inputs()
+        if self.watch_constants:
+            self.engine.refresh_constants()
+
+    def after_run(self) -> None:
+        """What Python may read after a C++ run segment: the current radius."""
+        if self.watch_radius:
+            self.engine.update_radius()
 
     def push_inputs(self) -> None:
         """Re-read in-place-edited activation lists (RL style) and send them to the engine
@@ -308,13 +325,17 @@ def compile_simulator(sim) -> CompiledSimulator:
     # Every array went into the engine with its rod (_add_rod); from now on the rod shows the
     # engine's views.
     for i, rod in enumerate(rods):
-        rod._bind_arrays({name: engine.view(i, name) for name in ARRAY_FIELDS})
+        rod._bind_engine({name: engine.view(i, name) for name in ARRAY_FIELDS}, c)
         rod._engine = (engine, i)
     c.push_inputs()
     engine.finalize()
     if _dampers_run_at_finalize(type(sim)):
         for i, d in c.dampers:
-            d.dampen_rates(rods[i])
+            r = rods[i]
+            d.dampen_rates(SimpleNamespace(
+                mass=r._array("mass"), dilatation=r.dilatation,
+                inv_mass_second_moment_of_inertia=r._array("inv_mass_second_moment_of_inertia"),
+                velocity_collection=r.velocity_collection, omega_collection=r.omega_collection))
 
     for proxy in sim._callback_list:
         proxy.require_using(f"system {proxy.sys_idx}")

@@ -34,6 +34,14 @@ _SCALAR_FIELDS = (
 )
 ARRAY_FIELDS = _VECTOR_FIELDS + _MATRIX_FIELDS + _SCALAR_FIELDS
 _ARRAY_FIELD_SET = frozenset(ARRAY_FIELDS)
+# Arrays the engine derives caches from (Engine.refresh_constants). After finalize their views
+# are handed out on first access only, which tells the simulator to check them before every
+# run; a script that never touches them pays nothing for the check.
+CONSTANT_FIELDS = ("mass", "mass_second_moment_of_inertia", "inv_mass_second_moment_of_inertia",
+                   "shear_matrix", "bend_matrix", "rest_lengths", "rest_voronoi_lengths")
+# Handed out on first access the same way: once it was, the simulator recomputes the radius
+# from volume and current lengths after every run (PyElastica does so at every stage).
+_LAZY_FIELDS = CONSTANT_FIELDS + ("radius",)
 
 _TOL = 1e-14  # elastica.utils.Tolerance.atol()
 
@@ -88,16 +96,30 @@ class CosseratRod:
         self._bind_arrays(arrays)
 
     def _bind_arrays(self, arrays: dict[str, np.ndarray]) -> None:
-        """Attach the arrays as plain attributes (fast reads in callbacks); the compiler calls
-        this again with the engine views."""
+        """Attach the arrays as plain attributes (fast reads in callbacks)."""
         for name, value in arrays.items():
             object.__setattr__(self, name, value)
+
+    def _bind_engine(self, views: dict[str, np.ndarray], compiled) -> None:
+        """After finalize: the engine's views replace the arrays. The constant arrays are kept
+        aside until first accessed (see CONSTANT_FIELDS), the radius too; then
+        ``compiled.watch_constants`` / ``watch_radius`` is set."""
+        for name in _LAZY_FIELDS:
+            self.__dict__.pop(name, None)
+        object.__setattr__(self, "_constant_views", {n: views[n] for n in _LAZY_FIELDS})
+        object.__setattr__(self, "_compiled", compiled)
+        self._bind_arrays({n: v for n, v in views.items() if n not in _LAZY_FIELDS})
+
+    def _array(self, name: str) -> np.ndarray:
+        """An array by name without handing it out (no watch): for read-only internal use."""
+        d = self.__dict__
+        return d[name] if name in d else d["_constant_views"][name]
 
     def __setattr__(self, name, value):
         # Assigning a whole array writes *into* the existing (possibly engine-backed) buffer,
         # so `rod.velocity_collection = v` updates the C++ state like an in-place edit.
-        if name in _ARRAY_FIELD_SET and name in self.__dict__:
-            target = self.__dict__[name]
+        if name in _ARRAY_FIELD_SET and (name in self.__dict__ or name in _LAZY_FIELDS):
+            target = getattr(self, name)
             value = np.asarray(value, dtype=np.float64)
             if value.shape != target.shape:
                 raise ValueError(
@@ -305,40 +327,55 @@ class CosseratRod:
     def compute_translational_energy(self) -> np.float64:
         """Σ_i ½ m_i |v_i|² [J]."""
         v = self.velocity_collection
-        return 0.5 * (self.mass * np.einsum("ij, ij-> j", v, v)).sum()
+        return 0.5 * (self._array("mass") * np.einsum("ij, ij-> j", v, v)).sum()
 
     def compute_rotational_energy(self) -> np.float64:
         """Σ_k ½ ω_k·(J_k ω_k)/e_k [J] (ω in the local frame, e the dilatation)."""
         w = self.omega_collection
-        J_omega_upon_e = np.einsum("ijk,jk->ik", self.mass_second_moment_of_inertia, w) \
+        J = self._array("mass_second_moment_of_inertia")
+        J_omega_upon_e = np.einsum("ijk,jk->ik", J, w) \
             / self.dilatation
         return 0.5 * np.einsum("ik,ik->k", w, J_omega_upon_e).sum()
 
     def compute_velocity_center_of_mass(self) -> np.ndarray:
         """Mass-weighted mean node velocity, shape (3,) [m/s]."""
-        mv = np.einsum("j,ij->ij", self.mass, self.velocity_collection)
-        return np.einsum("ij->i", mv) / self.mass.sum()
+        m = self._array("mass")
+        mv = np.einsum("j,ij->ij", m, self.velocity_collection)
+        return np.einsum("ij->i", mv) / m.sum()
 
     def compute_position_center_of_mass(self) -> np.ndarray:
         """Mass-weighted mean node position, shape (3,) [m]."""
-        mx = np.einsum("j,ij->ij", self.mass, self.position_collection)
-        return np.einsum("ij->i", mx) / self.mass.sum()
+        m = self._array("mass")
+        mx = np.einsum("j,ij->ij", m, self.position_collection)
+        return np.einsum("ij->i", mx) / m.sum()
 
     def compute_bending_energy(self) -> np.float64:
         """Σ_j ½ (κ−κ⁰)·B(κ−κ⁰) D̂_j [J] over the Voronoi regions."""
         dk = self.kappa - self.rest_kappa
-        couple = np.einsum("ijk,jk->ik", self.bend_matrix, dk)
-        return 0.5 * (np.einsum("ik,ik->k", dk, couple) * self.rest_voronoi_lengths).sum()
+        couple = np.einsum("ijk,jk->ik", self._array("bend_matrix"), dk)
+        return 0.5 * (np.einsum("ik,ik->k", dk, couple)
+                      * self._array("rest_voronoi_lengths")).sum()
 
     def compute_shear_energy(self) -> np.float64:
         """Σ_k ½ (σ−σ⁰)·S(σ−σ⁰) l̂_k [J] over the elements."""
         ds = self.sigma - self.rest_sigma
-        stress = np.einsum("ijk,jk->ik", self.shear_matrix, ds)
-        return 0.5 * (np.einsum("ik,ik->k", ds, stress) * self.rest_lengths).sum()
+        stress = np.einsum("ijk,jk->ik", self._array("shear_matrix"), ds)
+        return 0.5 * (np.einsum("ik,ik->k", ds, stress) * self._array("rest_lengths")).sum()
 
     def __getattr__(self, name):
-        # Only reached when normal lookup fails: PyElastica rod members we do not implement
-        # get a NotImplementedError naming them; anything else stays an AttributeError.
+        # Only reached when normal lookup fails: a constant array's engine view on its first
+        # access after finalize; PyElastica rod members we do not implement get a
+        # NotImplementedError naming them; anything else stays an AttributeError.
+        views = self.__dict__.get("_constant_views")
+        if views is not None and name in views:
+            compiled = self.__dict__["_compiled"]
+            if name == "radius":
+                compiled.watch_radius = True
+                compiled.engine.update_radius()
+            else:
+                compiled.watch_constants = True
+            object.__setattr__(self, name, views[name])
+            return views[name]
         if name in _UNSUPPORTED_MEMBERS:
             raise unsupported(
                 f"softkoop.elastica: CosseratRod.{name} ({_UNSUPPORTED_MEMBERS[name]}) is not "

@@ -16,10 +16,12 @@ from ._system import BaseSystemCollection, ForeignStepperError
 _MAX_SEGMENT = 5000
 
 
-def _compiled(systems, owner: str):
+def _compiled(systems, stepper):
     """The compiled engine of a softkoop simulator; a clear error for anything else (e.g. a
-    pyelastica simulator handed to a softkoop stepper)."""
+    pyelastica simulator handed to a softkoop stepper). ``stepper``: the stepper whose
+    ``step`` was called, None for `integrate`."""
     if not isinstance(systems, BaseSystemCollection):
+        owner = "integrate" if stepper is None else f"{type(stepper).__name__}.step"
         raise ForeignStepperError(
             f"softkoop.elastica.{owner}: expected a softkoop.elastica simulator "
             f"(BaseSystemCollection), got {type(systems).__module__}.{type(systems).__name__}; "
@@ -42,13 +44,14 @@ class _SymplecticStepper:
     def step(self, SystemCollection, time, dt) -> np.float64:
         """Advance ``SystemCollection`` by one step of size ``dt`` from ``time``; returns the
         new time. Callbacks sampling the new step are called."""
-        compiled = _compiled(SystemCollection, f"{type(self).__name__}.step")
+        compiled = _compiled(SystemCollection, self)
         dt = np.float64(dt)
         if not (np.isfinite(dt) and dt > 0.0):
             raise ValueError(f"{type(self).__name__}.step: dt must be > 0, got {dt}")
         compiled.engine.time = float(time)
-        compiled.push_inputs()
+        compiled.before_run()
         t = np.float64(compiled.engine.advance(1, float(dt), self._pefrl))
+        compiled.after_run()
         compiled.apply_callbacks(t, int(round(t / dt)))
         return t
 
@@ -117,7 +120,7 @@ def integrate(stepper, systems, final_time: float, n_steps: int = 1000,
                          f"{final_time}")
     if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps <= 0:
         raise UsageValueError(f"integrate: n_steps must be a positive integer, got {n_steps!r}")
-    compiled = _compiled(systems, "integrate")
+    compiled = _compiled(systems, None)
     dt = float(final_time) / n_steps
     compiled.check_dt(dt)
     engine = compiled.engine
@@ -136,8 +139,9 @@ def integrate(stepper, systems, final_time: float, n_steps: int = 1000,
             # Return to Python at least every _MAX_SEGMENT steps: Ctrl-C and the progress bar
             # are serviced there (~10 ms of C++ work).
             chunk = min(chunk, _MAX_SEGMENT)
-            compiled.push_inputs()
+            compiled.before_run()
             t = advance(chunk, dt, pefrl)
+            compiled.after_run()
             done += chunk
             time = np.float64(t)
             if skip and (step0 + done) % skip == 0:
