@@ -1,16 +1,21 @@
 """`CosseratRod`: the PyElastica 1.0.0 rod description and its live attribute views.
 
 Before `finalize()` a rod holds plain numpy arrays computed exactly as PyElastica 1.0.0's
-``allocate`` does (docs/theory/rod.md §2), so scripts may read or edit them (e.g. set a
-legacy ``shear_matrix``). `finalize()` copies them into the C++ engine; from then on every
-attribute is a numpy view of the engine's state, in PyElastica's layout: vector fields (3, N),
-director fields (3, 3, N) with rows d1, d2, d3.
+``allocate`` does (docs/theory/rod.md §2), so scripts may read or edit them (e.g. a square cross-section's inertia and
+stiffness) exactly as under PyElastica. `finalize()` copies every one of them into the C++
+engine; from then on every attribute is a numpy view of the engine's state, in PyElastica's
+layout: vector fields (3, N), director fields (3, 3, N) with rows d1, d2, d3. Writes to the
+constant arrays (mass, inertia, shear/bend matrices, rest lengths, volume) act from the next
+step, as PyElastica reads them at every step; ``radius`` is recomputed from volume and current
+length as PyElastica does.
 """
 from __future__ import annotations
 
 import numpy as np
 
 from softkoop._validation import as_array, positive_int
+
+from ._errors import DOCS_PAGE, unsupported
 
 # Names of the arrays users read; the layout kind says how the engine buffer maps to them.
 _VECTOR_FIELDS = (
@@ -29,8 +34,29 @@ _SCALAR_FIELDS = (
 )
 ARRAY_FIELDS = _VECTOR_FIELDS + _MATRIX_FIELDS + _SCALAR_FIELDS
 _ARRAY_FIELD_SET = frozenset(ARRAY_FIELDS)
+# Arrays the engine derives caches from (Engine.refresh_constants). After finalize their views
+# are handed out on first access only, which tells the simulator to check them before every
+# run; a script that never touches them pays nothing for the check.
+CONSTANT_FIELDS = ("mass", "mass_second_moment_of_inertia", "inv_mass_second_moment_of_inertia",
+                   "shear_matrix", "bend_matrix", "rest_lengths", "rest_voronoi_lengths")
+# Handed out on first access the same way: once it was, the simulator recomputes the radius
+# from volume and current lengths after every run (PyElastica does so at every stage).
+_LAZY_FIELDS = CONSTANT_FIELDS + ("radius",)
 
 _TOL = 1e-14  # elastica.utils.Tolerance.atol()
+
+# PyElastica 1.0.0 CosseratRod members outside the engine's scope -> what they are.
+_UNSUPPORTED_MEMBERS = {
+    "compute_twist": "knot theory", "compute_writhe": "knot theory",
+    "compute_link": "knot theory",
+    "update_accelerations": "a stage of PyElastica's Python stepper; the C++ engine runs it",
+    "zeroed_out_external_forces_and_torques":
+        "a stage of PyElastica's Python stepper; the C++ engine runs it",
+    "ghost_elems_idx": "memory-block ghost elements", "ghost_voronoi_idx":
+        "memory-block ghost Voronoi regions",
+    "periodic_boundary_nodes_idx": "ring rods", "periodic_boundary_elems_idx": "ring rods",
+    "periodic_boundary_voronoi_idx": "ring rods",
+}
 
 
 def _unit(v: np.ndarray, name: str) -> np.ndarray:
@@ -70,16 +96,30 @@ class CosseratRod:
         self._bind_arrays(arrays)
 
     def _bind_arrays(self, arrays: dict[str, np.ndarray]) -> None:
-        """Attach the arrays as plain attributes (fast reads in callbacks); the compiler calls
-        this again with the engine views."""
+        """Attach the arrays as plain attributes (fast reads in callbacks)."""
         for name, value in arrays.items():
             object.__setattr__(self, name, value)
+
+    def _bind_engine(self, views: dict[str, np.ndarray], compiled) -> None:
+        """After finalize: the engine's views replace the arrays. The constant arrays are kept
+        aside until first accessed (see CONSTANT_FIELDS), the radius too; then
+        ``compiled.watch_constants`` / ``watch_radius`` is set."""
+        for name in _LAZY_FIELDS:
+            self.__dict__.pop(name, None)
+        object.__setattr__(self, "_constant_views", {n: views[n] for n in _LAZY_FIELDS})
+        object.__setattr__(self, "_compiled", compiled)
+        self._bind_arrays({n: v for n, v in views.items() if n not in _LAZY_FIELDS})
+
+    def _array(self, name: str) -> np.ndarray:
+        """An array by name without handing it out (no watch): for read-only internal use."""
+        d = self.__dict__
+        return d[name] if name in d else d["_constant_views"][name]
 
     def __setattr__(self, name, value):
         # Assigning a whole array writes *into* the existing (possibly engine-backed) buffer,
         # so `rod.velocity_collection = v` updates the C++ state like an in-place edit.
-        if name in _ARRAY_FIELD_SET and name in self.__dict__:
-            target = self.__dict__[name]
+        if name in _ARRAY_FIELD_SET and (name in self.__dict__ or name in _LAZY_FIELDS):
+            target = getattr(self, name)
             value = np.asarray(value, dtype=np.float64)
             if value.shape != target.shape:
                 raise ValueError(
@@ -274,18 +314,83 @@ class CosseratRod:
             internal_stress=np.einsum("ijk,jk->ik", S, sigma - rest_sigma),
             internal_couple=np.einsum("ijk,jk->ik", B, kappa - rest_kappa),
         )
+        # PyElastica's constructor evaluates the geometry once, which sets r = sqrt(V/(π l)).
+        arrays["radius"] = np.sqrt(volume / lengths / np.pi)
         rod = cls(arrays)
-        rod._moduli = (E, G, alpha_c)  # the engine derives nothing else from them
+        rod._moduli = (E, G, alpha_c)
+        # The engine validates its rod against the construction-time geometry; edits the script
+        # makes to positions/directors afterwards are copied in with every other array.
+        rod._construction = (position.copy(), directors.copy())
         return rod
+
+    # ---- diagnostics callbacks use (PyElastica ``RodEnergy``; same formulas, same order) ----
+    def compute_translational_energy(self) -> np.float64:
+        """Σ_i ½ m_i |v_i|² [J]."""
+        v = self.velocity_collection
+        return 0.5 * (self._array("mass") * np.einsum("ij, ij-> j", v, v)).sum()
+
+    def compute_rotational_energy(self) -> np.float64:
+        """Σ_k ½ ω_k·(J_k ω_k)/e_k [J] (ω in the local frame, e the dilatation)."""
+        w = self.omega_collection
+        J = self._array("mass_second_moment_of_inertia")
+        J_omega_upon_e = np.einsum("ijk,jk->ik", J, w) \
+            / self.dilatation
+        return 0.5 * np.einsum("ik,ik->k", w, J_omega_upon_e).sum()
+
+    def compute_velocity_center_of_mass(self) -> np.ndarray:
+        """Mass-weighted mean node velocity, shape (3,) [m/s]."""
+        m = self._array("mass")
+        mv = np.einsum("j,ij->ij", m, self.velocity_collection)
+        return np.einsum("ij->i", mv) / m.sum()
+
+    def compute_position_center_of_mass(self) -> np.ndarray:
+        """Mass-weighted mean node position, shape (3,) [m]."""
+        m = self._array("mass")
+        mx = np.einsum("j,ij->ij", m, self.position_collection)
+        return np.einsum("ij->i", mx) / m.sum()
+
+    def compute_bending_energy(self) -> np.float64:
+        """Σ_j ½ (κ−κ⁰)·B(κ−κ⁰) D̂_j [J] over the Voronoi regions."""
+        dk = self.kappa - self.rest_kappa
+        couple = np.einsum("ijk,jk->ik", self._array("bend_matrix"), dk)
+        return 0.5 * (np.einsum("ik,ik->k", dk, couple)
+                      * self._array("rest_voronoi_lengths")).sum()
+
+    def compute_shear_energy(self) -> np.float64:
+        """Σ_k ½ (σ−σ⁰)·S(σ−σ⁰) l̂_k [J] over the elements."""
+        ds = self.sigma - self.rest_sigma
+        stress = np.einsum("ijk,jk->ik", self._array("shear_matrix"), ds)
+        return 0.5 * (np.einsum("ik,ik->k", ds, stress) * self._array("rest_lengths")).sum()
+
+    def __getattr__(self, name):
+        # Only reached when normal lookup fails: a constant array's engine view on its first
+        # access after finalize; PyElastica rod members we do not implement get a
+        # NotImplementedError naming them; anything else stays an AttributeError.
+        views = self.__dict__.get("_constant_views")
+        if views is not None and name in views:
+            compiled = self.__dict__["_compiled"]
+            if name == "radius":
+                compiled.watch_radius = True
+                compiled.engine.update_radius()
+            else:
+                compiled.watch_constants = True
+            object.__setattr__(self, name, views[name])
+            return views[name]
+        if name in _UNSUPPORTED_MEMBERS:
+            raise unsupported(
+                f"softkoop.elastica: CosseratRod.{name} ({_UNSUPPORTED_MEMBERS[name]}) is not "
+                f"supported; see the supported list in {DOCS_PAGE}")
+        raise AttributeError(f"'CosseratRod' object has no attribute '{name}'")
 
     @classmethod
     def ring_rod(cls, *args, **kwargs):
         """Not supported: periodic (ring) rods are outside the softkoop engine."""
-        raise NotImplementedError(
+        raise unsupported(
             "softkoop.elastica: CosseratRod.ring_rod (periodic ring rods) is not supported by "
-            "the C++ engine; use straight_rod or run this script with pyelastica")
+            f"the C++ engine; use straight_rod or run this script with pyelastica (supported "
+            f"list: {DOCS_PAGE})")
 
     def compute_internal_forces_and_torques(self, time):
-        raise NotImplementedError(
+        raise unsupported(
             "softkoop.elastica: CosseratRod.compute_internal_forces_and_torques is run inside "
             "the C++ engine; step the simulator with a stepper instead")
