@@ -288,23 +288,12 @@ def _compile_damper(c: CompiledSimulator, proxy, rods) -> None:
     c.damper_dts.append((f"AnalyticalLinearDamper on rod {i}", d.time_step))
 
 
-def _dampers_run_at_finalize(sim_cls) -> bool:
-    """Whether PyElastica 1.0.0's finalize damps the rates once.
+def compile_simulator(sim, *, damp_at_finalize: bool = False) -> CompiledSimulator:
+    """Build the engine for ``sim`` (a finalized-to-be `BaseSystemCollection`).
 
-    Its Constraints finalisation applies ``constrain_rates`` at t = 0, which runs the dampers
-    registered by then. Each mixin registers its finalisation after ``super().__init__()``, so
-    they run in reverse MRO order: the dampers exist when Constraints finalizes iff Constraints
-    comes before Damping in the MRO (``class Sim(BaseSystemCollection, Constraints, ...,
-    Damping)``, the usual order).
+    ``damp_at_finalize``: run the dampers once after the constraints, as PyElastica 1.0.0's
+    finalize does when Constraints precedes Damping in the class bases (the collection decides).
     """
-    from ._system import Constraints, Damping
-
-    mro = sim_cls.__mro__
-    return Constraints in mro and Damping in mro and mro.index(Constraints) < mro.index(Damping)
-
-
-def compile_simulator(sim) -> CompiledSimulator:
-    """Build the engine for ``sim`` (a finalized-to-be `BaseSystemCollection`)."""
     rods = list(sim.systems())
     if not rods:
         raise ValueError(f"{type(sim).__name__}.finalize: no rods were appended")
@@ -329,7 +318,7 @@ def compile_simulator(sim) -> CompiledSimulator:
         rod._engine = (engine, i)
     c.push_inputs()
     engine.finalize()
-    if _dampers_run_at_finalize(type(sim)):
+    if damp_at_finalize:
         for i, d in c.dampers:
             r = rods[i]
             d.dampen_rates(SimpleNamespace(

@@ -105,7 +105,7 @@ class BaseSystemCollection(MutableSequence):
             raise FinalizeError("The finalize cannot be called twice.")
         from ._compile import compile_simulator
 
-        self._compiled = compile_simulator(self)
+        self._compiled = compile_simulator(self, damp_at_finalize=_dampers_run_at_finalize(type(self)))
         self._finalized = True
         self._compiled.apply_callbacks(np.float64(0.0), 0, force=True)
 
@@ -333,3 +333,16 @@ class Contact:
 
 __all__ = ["BaseSystemCollection", "Constraints", "Forcing", "Damping", "Connections",
            "CallBacks", "Contact"]
+
+
+def _dampers_run_at_finalize(sim_cls) -> bool:
+    """Whether PyElastica 1.0.0's finalize damps the rates once.
+
+    Its Constraints finalisation applies ``constrain_rates`` at t = 0, which runs the dampers
+    registered by then. Each mixin registers its finalisation after ``super().__init__()``, so
+    they run in reverse MRO order: the dampers exist when Constraints finalizes iff Constraints
+    comes before Damping in the MRO (``class Sim(BaseSystemCollection, Constraints, ...,
+    Damping)``, the usual order).
+    """
+    mro = sim_cls.__mro__
+    return Constraints in mro and Damping in mro and mro.index(Constraints) < mro.index(Damping)
