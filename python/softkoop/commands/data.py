@@ -57,10 +57,13 @@ def _generate(args) -> int:
 
 
 def _info(args) -> int:
-    from softkoop.data import open_dataset
+    from softkoop.data import IncompleteDatasetError, open_dataset
 
     try:
         ds = open_dataset(args.dir, allow_partial=True)
+    except IncompleteDatasetError as exc:  # killed before its arrays existed: partial, resumable
+        print(f"softkoop data info: {exc}", file=sys.stderr)
+        return 3
     except (FileNotFoundError, ValueError) as exc:
         print(f"softkoop data info: error: {exc}", file=sys.stderr)
         return 2

@@ -22,7 +22,7 @@ from .schedules import (
     step_input,
     trajectory_rng,
 )
-from .store import DatasetMismatchError, IncompleteDatasetError
+from .store import CorruptChunkError, DatasetMismatchError, IncompleteDatasetError
 
 __all__ = [
     "DATASET_SCHEMA", "PRESETS", "SYSTEM_KINDS", "load_dataset_config", "resolve_dataset_config",
@@ -30,5 +30,5 @@ __all__ = [
     "DatasetPlan", "GenerationReport", "generate", "plan_dataset",
     "SCHEDULE_KINDS", "Schedule", "chirp", "piecewise_constant", "smoothed_random", "step_input",
     "trajectory_rng",
-    "DatasetMismatchError", "IncompleteDatasetError",
+    "CorruptChunkError", "DatasetMismatchError", "IncompleteDatasetError",
 ]

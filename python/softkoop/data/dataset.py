@@ -3,6 +3,15 @@
 Arrays stay on disk (zarr) until sliced. Only committed chunks (see :mod:`softkoop.data.store`)
 are ever exposed: an interrupted dataset raises :class:`IncompleteDatasetError` on open unless
 ``allow_partial=True``, in which case the splits contain only the committed trajectories.
+
+Every read through :meth:`Dataset.load` / :meth:`Dataset.iter_batches` decodes whole storage
+chunks and compares each with the CRC-32 its commit record stores (one ``zlib.crc32`` pass over
+the decoded bytes, cheap next to the zstd decompression), so a flipped, truncated, deleted or
+foreign chunk raises :class:`~softkoop.data.store.CorruptChunkError` naming the chunk and its
+trajectories instead of returning wrong numbers or NaN. Datasets written by this version also
+carry zarr's ``crc32c`` codec in their arrays' codec pipeline, which guards the lazy arrays
+(:attr:`Dataset.y`, :meth:`Dataset.to_dask`) as well; datasets written before without it still
+load, checked by their commit records as above.
 """
 from __future__ import annotations
 
@@ -68,8 +77,14 @@ class Dataset:
         mpath = store.manifest_path(self.path)
         if not mpath.is_file():
             raise FileNotFoundError(f"path: {str(self.path)!r} is not a softkoop dataset (no manifest.json)")
-        self.manifest: dict = store.read_json(mpath)
-        if self.manifest.get("format") != store.FORMAT:
+        try:
+            self.manifest: dict = store.read_json(mpath)
+        except (OSError, ValueError) as exc:  # ValueError covers JSONDecodeError and UnicodeDecodeError
+            raise ValueError(
+                f"path: {str(mpath)!r} is unreadable or not valid JSON ({type(exc).__name__}: {exc}); the dataset's "
+                "manifest is corrupt: restore it from a copy, or regenerate the dataset into a new directory"
+            ) from None
+        if not isinstance(self.manifest, dict) or self.manifest.get("format") != store.FORMAT:
             raise ValueError(f"path: {str(mpath)!r} is not a {store.FORMAT} manifest")
         if self.manifest.get("format_version") != store.FORMAT_VERSION:
             raise ValueError(
@@ -83,8 +98,9 @@ class Dataset:
                 f"path: dataset {str(self.path)!r} has no data yet; re-run the same `softkoop data generate` "
                 "command to resume"
             ) from None
-        chunks = store.committed_chunks(self.path, self.manifest["config_hash"])
-        self.committed_chunks = sorted(c for c in chunks if c < self.n_chunks)
+        records = store.commit_records(self.path, self.manifest["config_hash"])
+        self._records = {c: rec for c, rec in records.items() if c < self.n_chunks}
+        self.committed_chunks = sorted(self._records)
         self.complete = store.complete_path(self.path).is_file() and len(self.committed_chunks) == self.n_chunks
         if not self.complete and not allow_partial:
             raise store.IncompleteDatasetError(
@@ -179,6 +195,40 @@ class Dataset:
         idx = np.arange(lo, hi)
         return idx[self._available[lo:hi]]
 
+    def _array_names(self) -> list[str]:
+        return ["y", "u", *(f"state/{k}" for k in self.state_fields)]
+
+    def _chunk(self, name: str, chunk: int) -> np.ndarray:
+        """The whole committed storage chunk ``chunk`` of array ``name``, checked against its record.
+
+        Raises CorruptChunkError if the chunk file is missing, cannot be decoded (zstd or zarr's
+        crc32c codec refuse it) or its CRC-32 differs from the commit record's.
+        """
+        rec = self._records[chunk]
+        start, stop = int(rec["start"]), int(rec["stop"])
+        arr = self._group[name]
+
+        def corrupt(what: str) -> store.CorruptChunkError:
+            return store.CorruptChunkError(
+                f"path: dataset {str(self.path)!r}, array {name!r}, chunk {chunk} (trajectories {start}..{stop - 1}) "
+                f"{what}; the stored data is damaged: regenerate the dataset into a new directory (or delete "
+                f"commits/chunk-{chunk:06d}.json and re-run the same `softkoop data generate` command to recompute "
+                "that chunk)",
+                array=name, chunk=chunk, trajectories=(start, stop))
+
+        key = arr.metadata.encode_chunk_key((chunk,) + (0,) * (arr.ndim - 1))
+        # zarr writes no file for a chunk without elements (e.g. u of a system without inputs).
+        if np.prod(arr.shape[1:]) > 0 and not (store.arrays_path(self.path) / name / key).is_file():
+            raise corrupt(f"is missing on disk ({name}/{key})")
+        try:
+            block = arr[start:stop]
+        except Exception as exc:  # zstd / crc32c codec errors have no common type
+            raise corrupt(f"cannot be decoded ({type(exc).__name__}: {exc})") from None
+        crc = rec.get("crc32", {}).get(name)
+        if crc is not None and store.checksum(block) != crc:
+            raise corrupt("does not match the CRC-32 of its commit record")
+        return block
+
     def _read(self, idx: np.ndarray) -> Trajectories:
         idx = np.asarray(idx, dtype=np.int64)
         if idx.size == 0:
@@ -187,14 +237,24 @@ class Dataset:
             if self.has_state:
                 state = {k: np.empty((0, *self._group[f"state/{k}"].shape[1:])) for k in self.state_fields}
             return Trajectories(idx, self.t, np.empty((0, T + 1, p)), np.empty((0, T, m)), state)
-        # Contiguous runs are read as slices (one request per storage chunk, not per row).
-        parts = np.split(idx, np.flatnonzero(np.diff(idx) != 1) + 1)
+        # Whole storage chunks are decoded anyway; each is checked once, then its rows are picked
+        # (idx may be in any order, e.g. shuffled batches).
+        cs = int(self.manifest["chunk_size"])
+        owner = idx // cs
+        chunks = np.unique(owner)
 
-        def gather(arr):
-            return np.concatenate([arr[int(r[0]):int(r[-1]) + 1] for r in parts], axis=0)
+        def gather(name: str) -> np.ndarray:
+            out = None
+            for c in chunks:
+                block = self._chunk(name, int(c))
+                if out is None:
+                    out = np.empty((idx.size, *block.shape[1:]), dtype=block.dtype)
+                sel = owner == c
+                out[sel] = block[idx[sel] - int(c) * cs]
+            return out
 
-        state = {k: gather(self._group[f"state/{k}"]) for k in self.state_fields} if self.has_state else None
-        return Trajectories(idx, self.t, gather(self._group["y"]), gather(self._group["u"]), state)
+        state = {k: gather(f"state/{k}") for k in self.state_fields} if self.has_state else None
+        return Trajectories(idx, self.t, gather("y"), gather("u"), state)
 
     def load(self, split: str = "train") -> Trajectories:
         """Read a whole split into memory."""
@@ -227,16 +287,17 @@ class Dataset:
 
     # --- integrity --------------------------------------------------------------------------
     def verify(self) -> list[int]:
-        """Re-read every committed chunk and compare its CRC-32 with the commit record.
+        """Re-read every committed chunk of every array and check it (see :meth:`_chunk`).
 
-        Returns the list of chunks whose data does not match (empty = all good).
+        Returns the sorted list of chunks that are missing, undecodable or whose CRC-32 differs
+        from the commit record (empty = all good); it never raises for a damaged chunk.
         """
         bad = []
         for c in self.committed_chunks:
-            rec = store.read_json(store.commit_path(self.path, c))
-            s, e = rec["start"], rec["stop"]
-            for name, crc in rec["crc32"].items():
-                if store.checksum(self._group[name][s:e]) != crc:
+            for name in self._array_names():
+                try:
+                    self._chunk(name, c)
+                except store.CorruptChunkError:
                     bad.append(c)
                     break
         return bad

@@ -198,7 +198,10 @@ def _manifest(plan: DatasetPlan) -> dict:
 def _ensure_arrays(root: Path, plan: DatasetPlan) -> None:
     """Create the zarr group and arrays if absent (idempotent, so a crash here is resumable)."""
     import zarr
+    from zarr.codecs import Crc32cCodec, ZstdCodec
 
+    # zstd, then a CRC-32C of the compressed bytes: zarr verifies it on every chunk it decodes.
+    compressors = [ZstdCodec(), Crc32cCodec()]
     g = zarr.open_group(str(store.arrays_path(root)), mode="a")
     N, T, c = plan.n_trajectories, plan.n_steps, plan.chunk_size
     specs = {
@@ -209,9 +212,11 @@ def _ensure_arrays(root: Path, plan: DatasetPlan) -> None:
         specs[f"state/{name}"] = ((N, T + 1, *shape), (c, T + 1, *shape))
     for name, (shape, chunks) in specs.items():
         if name not in g:
-            g.create_array(name, shape=shape, chunks=chunks, dtype="float64", fill_value=np.nan)
+            g.create_array(name, shape=shape, chunks=chunks, dtype="float64", fill_value=np.nan,
+                           compressors=compressors)
     if "t" not in g:
-        t = g.create_array("t", shape=(T + 1,), chunks=(T + 1,), dtype="float64", fill_value=np.nan)
+        t = g.create_array("t", shape=(T + 1,), chunks=(T + 1,), dtype="float64", fill_value=np.nan,
+                           compressors=compressors)
         t[:] = np.arange(T + 1, dtype=np.float64) * plan.sample_dt
 
 

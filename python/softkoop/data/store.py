@@ -6,7 +6,9 @@
       manifest.json         written once, atomically, before any data: resolved config, its hash,
                             softkoop version, shapes, sample time, seeds, chunk layout
       arrays.zarr/          zarr v3 group: t (T+1,), y (N, T+1, p), u (N, T, m)[, state (N, T+1, ...)]
-                            chunked along trajectories with ``chunk_size`` trajectories per chunk
+                            chunked along trajectories with ``chunk_size`` trajectories per chunk;
+                            each chunk is zstd-compressed then sealed by zarr's ``crc32c`` codec,
+                            so zarr itself refuses a chunk whose bytes changed
       commits/chunk-000042.json
                             the commit record of chunk 42, written last (CRC-32 of its data)
       COMPLETE              written when every chunk is committed
@@ -36,6 +38,7 @@ __all__ = [
     "FORMAT_VERSION",
     "DatasetMismatchError",
     "IncompleteDatasetError",
+    "CorruptChunkError",
     "atomic_write_json",
     "read_json",
     "manifest_path",
@@ -43,6 +46,7 @@ __all__ = [
     "complete_path",
     "arrays_path",
     "committed_chunks",
+    "commit_records",
     "checksum",
     "check_writable",
     "check_free_space",
@@ -58,6 +62,20 @@ class DatasetMismatchError(ValueError):
 
 class IncompleteDatasetError(RuntimeError):
     """The dataset has uncommitted chunks (generation was interrupted); resume it or pass allow_partial."""
+
+
+class CorruptChunkError(ValueError):
+    """A committed chunk is missing, unreadable or fails its checksum; the data is not returned.
+
+    Attributes ``array`` (e.g. ``'y'``), ``chunk`` (index) and ``trajectories`` (``(start, stop)``)
+    name the damaged piece.
+    """
+
+    def __init__(self, message: str, *, array: str, chunk: int, trajectories: tuple[int, int]):
+        super().__init__(message)
+        self.array = array
+        self.chunk = chunk
+        self.trajectories = trajectories
 
 
 def manifest_path(root: Path) -> Path:
@@ -123,7 +141,7 @@ def atomic_write_json(path: Path, payload: Any) -> None:
 
 
 def read_json(path: Path) -> Any:
-    with open(path) as fh:
+    with open(path, encoding="utf-8") as fh:
         return json.load(fh)
 
 
@@ -135,9 +153,9 @@ def checksum(*arrays: np.ndarray) -> int:
     return crc
 
 
-def committed_chunks(root: Path, config_hash: str) -> set[int]:
-    """Indices of chunks whose commit record exists and belongs to ``config_hash``."""
-    out: set[int] = set()
+def commit_records(root: Path, config_hash: str) -> dict[int, dict]:
+    """The commit records that exist and belong to ``config_hash``, by chunk index."""
+    out: dict[int, dict] = {}
     cdir = Path(root) / "commits"
     if not cdir.is_dir():
         return out
@@ -146,9 +164,14 @@ def committed_chunks(root: Path, config_hash: str) -> set[int]:
             rec = read_json(p)
         except (OSError, ValueError):  # unreadable record: treat the chunk as not committed
             continue
-        if rec.get("config_hash") == config_hash:
-            out.add(int(rec["chunk"]))
+        if isinstance(rec, dict) and rec.get("config_hash") == config_hash:
+            out[int(rec["chunk"])] = rec
     return out
+
+
+def committed_chunks(root: Path, config_hash: str) -> set[int]:
+    """Indices of chunks whose commit record exists and belongs to ``config_hash``."""
+    return set(commit_records(root, config_hash))
 
 
 def utc_now() -> str:
