@@ -412,9 +412,21 @@ class DenseMPC(_MPCBase):
         self._problem = _c.condense(A, B, C, self.Q, self.Q_terminal, self.R, self.R_delta,
                                     self._u_min_s, self._u_max_s, self._du_max_s,
                                     self._E, self._F, self._b, self.horizon)
-        self._mpc = _c.MPCController(self._problem, positive_int(max_iter, "max_iter"))
+        try:
+            self._mpc = _c.MPCController(self._problem, positive_int(max_iter, "max_iter"))
+        except _core.NotPositiveDefiniteError:
+            raise _core.NotPositiveDefiniteError(self._blow_up_message(A)) from None
         self._qp_view = None
         self.last_solution: MPCSolution | None = None
+
+    def _blow_up_message(self, A: np.ndarray) -> str:
+        """Why the condensed Hessian lost definiteness: the prediction A^k over the horizon."""
+        rho = float(np.max(np.abs(np.linalg.eigvals(A)))) if A.size else 0.0
+        growth = f"grows like {rho:.4g}^k, about {rho ** self.horizon:.3g} at k = {self.horizon}" if rho > 1 else \
+            f"has spectral radius {rho:.4g}"
+        return (f"horizon: the condensed QP Hessian is not positive definite (Cholesky failed) because the prediction "
+                f"over horizon {self.horizon} blows up: model.A {growth}, so the cost terms swamp R in floating point. "
+                "Use a shorter horizon or a stable model (spectral radius of A below 1), or increase R")
 
     def solve_full(self, z0, reference, u_prev=None, warm_start: bool = True) -> MPCSolution:
         """Like :meth:`solve` but returns an :class:`MPCSolution` and never raises on status."""

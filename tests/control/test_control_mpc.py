@@ -274,3 +274,11 @@ def test_bad_input_messages():
 def test_top_level_names():
     assert softkoop.DenseMPC is DenseMPC and softkoop.SparseMPC is SparseMPC
     assert callable(softkoop.lqr) and softkoop.LQRTracker.__name__ == "LQRTracker"
+
+
+def test_unstable_model_long_horizon_says_the_prediction_blows_up():
+    model = LinearModel(np.array([[1.5, 0.1], [0.0, 0.5]]), np.array([[1.0], [1.0]]), np.eye(2))
+    with pytest.raises(softkoop.NotPositiveDefiniteError,
+                       match=r"prediction over horizon 60 blows up: model.A grows like 1.5\^k.*shorter horizon or a stable model"):
+        DenseMPC(model, horizon=60, Q=1.0, R=1e-3)
+    DenseMPC(model, horizon=10, Q=1.0, R=1e-3)  # a short horizon of the same model is fine

@@ -99,6 +99,7 @@ class RodModel:
         self.n_nodes = sizes.pop() if len(sizes) == 1 else None
         self.n_elements = None if self.n_nodes is None else self.n_nodes - 1
         self.input_range = tuple(self.config.get("input_range", (-1.0, 1.0)))
+        self._key = json.dumps(self.config, sort_keys=True)
 
     # ------------------------------------------------------------------ construction
     def with_overrides(self, **overrides) -> "RodModel":
@@ -118,7 +119,46 @@ class RodModel:
 
     def initial_state(self) -> RodState:
         """The state at t = 0."""
-        return RodState(self._template)
+        return RodState(self._template, self._key)
+
+    def _start_system(self, state, name: str = "initial_state") -> "_core.RodSystem":
+        """A fresh system at ``state`` (None: t = 0), refusing snapshots of other models."""
+        if state is None:
+            return self._template.copy()
+        if not isinstance(state, RodState):
+            raise TypeError(
+                f"{name}: expected a RodState (model.initial_state(), SimResult.final_state or Simulator.state), "
+                f"got {type(state).__name__}"
+            )
+        if state._model_key is not None and state._model_key != self._key:
+            theirs = json.loads(state._model_key)
+            diff = sorted(k for k in set(theirs) | set(self.config) if theirs.get(k) != self.config.get(k))
+            raise ValueError(
+                f"{name}: the snapshot was taken from a different model (config differs in {diff[:8]}); its "
+                "material, actuation and damping would silently replace this model's. Start from a state of this "
+                "model, or simulate with the model the state came from"
+            )
+        return state._fresh_system()
+
+    def _check_input_range(self, U: np.ndarray, on_input_range: str, name: str = "U") -> None:
+        """Warn about (or refuse) inputs outside ``input_range``, for which the model is not calibrated."""
+        if on_input_range not in ("warn", "raise", "ignore"):
+            raise ValueError(f"on_input_range: expected 'warn', 'raise' or 'ignore', got {on_input_range!r}")
+        if on_input_range == "ignore" or U.size == 0:
+            return
+        lo, hi = (float(v) for v in self.input_range)
+        umin, umax = float(U.min()), float(U.max())
+        slack = 1e-9 * max(1.0, hi - lo)
+        if umin >= lo - slack and umax <= hi + slack:
+            return
+        msg = (f"{name}: inputs span [{umin:.4g}, {umax:.4g}], outside the model's input_range [{lo:g}, {hi:g}] for "
+               "which its torque/force scales are calibrated; the rod may be driven far outside its physical range. "
+               "Scale the inputs into input_range (or pass on_input_range='ignore' to run anyway)")
+        if on_input_range == "raise":
+            raise ValueError(msg)
+        import warnings
+
+        warnings.warn(msg, RuntimeWarning, stacklevel=3)
 
     def stable_dt(self) -> float:
         """The §9 stability estimate [s] (includes joint stiffness for grids)."""
@@ -144,6 +184,8 @@ class RodModel:
             raise ValueError(
                 f"{name}: expected shape {want} with n_inputs = {self.n_inputs}, got {arr.shape}"
             )
+        if batch and arr.shape[0] == 0:
+            raise ValueError(f"{name}: the batch is empty (shape {arr.shape}); pass at least one schedule (B >= 1)")
         return arr
 
     def _shape_nodes(self, a: np.ndarray | None, lead: int, per: str) -> np.ndarray | None:
@@ -163,6 +205,7 @@ class RodModel:
         initial_state: RodState | None = None,
         allow_unstable_dt: bool | None = None,
         progress: Callable | None = None,
+        on_input_range: str = "warn",
     ) -> SimResult:
         """Simulate under a zero-order-hold input schedule.
 
@@ -178,16 +221,32 @@ class RodModel:
             Run even if dt exceeds the stability estimate.
         progress : callable(done, total) -> bool | None, optional
             Called every few samples; return False to stop (raises softkoop.Interrupted).
+            Ctrl-C stops the run (KeyboardInterrupt) with or without it.
+        on_input_range : {"warn", "raise", "ignore"}
+            What to do when U leaves :attr:`input_range`: a RuntimeWarning, a ValueError, or
+            nothing.
 
         Returns
         -------
         SimResult
             T+1 samples (t = 0 included).
+
+        Raises
+        ------
+        TypeError
+            ``initial_state`` is not a RodState.
+        ValueError
+            Bad shapes, ``initial_state`` from a different model, dt above the stability
+            estimate, or inputs outside ``input_range`` with ``on_input_range="raise"``.
+        softkoop.SimulationDiverged
+            Non-finite state or non-physical growth (element stretch, node speed; see
+            ``softkoop/rod/simulate.hpp``), naming the step, time and rod.
         """
         Uc = self._schedule(U)
         pos, vel, dirs = _check_record(record)
+        self._check_input_range(Uc, on_input_range)
         self.check_dt(allow_unstable_dt)
-        sys = self._template.copy() if initial_state is None else initial_state._fresh_system()
+        sys = self._start_system(initial_state)
         out = _core.simulate(
             sys, Uc, self.steps_per_sample, self.dt, self.tracking_indices, pos, vel, dirs,
             self.config.get("stepper", "PositionVerlet"), progress,
@@ -197,7 +256,7 @@ class RodModel:
             t=out["t"],
             tracking=tracking,
             y=tracking.reshape(tracking.shape[0], -1),
-            final_state=RodState(sys),
+            final_state=RodState(sys, self._key),
             positions=self._shape_nodes(out.get("positions"), 1, "nodes"),
             velocities=self._shape_nodes(out.get("velocities"), 1, "nodes"),
             directors=self._shape_nodes(out.get("directors"), 1, "elems"),

@@ -18,10 +18,13 @@ class RodState:
     copies: stepping a simulator never changes a snapshot taken earlier.
     """
 
-    __slots__ = ("_system",)
+    __slots__ = ("_system", "_model_key")
 
-    def __init__(self, system: "_core.RodSystem"):
+    def __init__(self, system: "_core.RodSystem", model_key: str | None = None):
         self._system = system.copy()
+        # The canonical config of the RodModel that made the snapshot (None: unknown), so a model
+        # can refuse a state whose material, actuation and damping are another model's.
+        self._model_key = model_key
 
     @property
     def time(self) -> float:
@@ -41,12 +44,12 @@ class RodState:
         return np.array(self._system.director(rod))
 
     def copy(self) -> "RodState":
-        return RodState(self._system)
+        return RodState(self._system, self._model_key)
 
     __copy__ = copy
 
     def __deepcopy__(self, memo) -> "RodState":
-        return RodState(self._system)
+        return RodState(self._system, self._model_key)
 
     def _fresh_system(self) -> "_core.RodSystem":
         return self._system.copy()

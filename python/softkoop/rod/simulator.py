@@ -34,9 +34,7 @@ class Simulator:
 
     def reset(self, state: RodState | None = None) -> np.ndarray:
         """Return to the initial state (or to ``state``); returns the outputs there."""
-        if state is not None and not isinstance(state, RodState):
-            raise TypeError(f"state: expected a RodState, got {type(state).__name__}")
-        self._system = self.model.system() if state is None else state._fresh_system()
+        self._system = self.model._start_system(state, "state")
         return self.y
 
     def step_sample(self, u) -> np.ndarray:
@@ -64,7 +62,7 @@ class Simulator:
 
     @property
     def state(self) -> RodState:
-        return RodState(self._system)
+        return RodState(self._system, self.model._key)
 
     def max_speed(self) -> float:
         """Largest node speed over all rods [m/s]."""
@@ -101,6 +99,7 @@ def simulate_batch(
     record=("tracking",),
     initial_state: RodState | None = None,
     allow_unstable_dt: bool | None = None,
+    on_input_range: str = "warn",
 ) -> BatchResult:
     """Simulate B independent trajectories in parallel C++ threads (GIL released).
 
@@ -117,6 +116,8 @@ def simulate_batch(
         As in :meth:`RodModel.simulate`.
     initial_state : RodState, optional
         Common initial state (default: the model's t = 0 state).
+    on_input_range : {"warn", "raise", "ignore"}
+        As in :meth:`RodModel.simulate`.
 
     Returns
     -------
@@ -126,12 +127,13 @@ def simulate_batch(
     """
     Uc = model._schedule(U, batch=True)
     pos, vel, dirs = _check_record(record)
+    model._check_input_range(Uc, on_input_range)
     model.check_dt(allow_unstable_dt)
     if threads is None:
         threads = 0
     elif isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
         raise ValueError(f"threads: expected a positive integer or None, got {threads!r}")
-    proto = model.system() if initial_state is None else initial_state._fresh_system()
+    proto = model._start_system(initial_state)
     cb, bar = _progress_callback(progress, Uc.shape[0])
     try:
         out = _core.simulate_batch(
