@@ -2,6 +2,7 @@
 // A thin builder over rod::RodSystem: rods from explicit PyElastica-layout arrays, forcings,
 // constraints, dampers and joints by rod index in the order the Python layer decides, live
 // zero-copy state views, and the C++ time loop (GIL released). No algorithms here.
+#include <algorithm>
 #include <array>
 #include <memory>
 #include <string>
@@ -291,7 +292,19 @@ void bind_elastica(py::module_& root) {
           "advance",
           [](Engine& e, long n_steps, double dt, bool pefrl) {
             const auto st = pefrl ? rod::FrontendStepper::PEFRL : rod::FrontendStepper::PositionVerlet;
-            return without_gil([&] { return rod::advance(e.sys, n_steps, dt, st); });
+            // Runs of kSignalEvery steps with a Ctrl-C check between them (signals reach only
+            // the main thread, under the GIL). The state after the runs is bit-identical to one
+            // long run: n steps equal n single steps (RodSystem::steps), and kSignalEvery is a
+            // multiple of advance's finiteness check interval, so the checks fall on the same steps.
+            constexpr long kSignalEvery = 20000;
+            if (n_steps <= kSignalEvery) return without_gil([&] { return rod::advance(e.sys, n_steps, dt, st); });
+            double t = e.sys.time();
+            for (long left = n_steps; left > 0; left -= kSignalEvery) {
+              const long n = std::min(left, kSignalEvery);
+              t = without_gil([&] { return rod::advance(e.sys, n, dt, st); });
+              if (PyErr_CheckSignals() != 0) throw py::error_already_set();
+            }
+            return t;
           },
           py::arg("n_steps"), py::arg("dt"), py::arg("pefrl") = false,
           "Run n_steps steps in C++ with the GIL released; returns the time.")

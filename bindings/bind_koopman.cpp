@@ -137,6 +137,26 @@ void check_shape_fast(const py::array& a, const char* name, Index rows, Index co
 // the GIL would cost more than it frees.
 constexpr Index kGilFreeWork = 1 << 16;
 
+// RuntimeWarning if a rollout overflowed (an unstable model, or inputs far too large). Once a
+// state entry is inf or NaN, the learned rows (dense in the whole state) carry NaN to every
+// later sample, so the last sample of each rollout tells (O(p) per rollout, under the GIL).
+void warn_if_overflowed(const double* y, Index rollouts, Index samples, Index p) {
+  for (Index b = 0; b < rollouts; ++b) {
+    const double* last = y + ((b + 1) * samples - 1) * p;
+    for (Index i = 0; i < p; ++i)
+      if (!std::isfinite(last[i])) {
+        std::ostringstream os;
+        os << "LinearModel.simulate: the rollout";
+        if (rollouts > 1) os << " of batch entry " << b;
+        os << " overflowed to inf/NaN within " << samples - 1
+           << " steps (an unstable model, spectral radius of A > 1, or inputs far outside the training range); "
+              "shorten the horizon, stabilise the model or check the inputs";
+        if (PyErr_WarnEx(PyExc_RuntimeWarning, os.str().c_str(), 1) != 0) throw py::error_already_set();
+        return;
+      }
+  }
+}
+
 // Checked, contiguous float64 z0 (N,), U (T, m) -> Y (T+1, p).
 py::array_t<double> rollout(const LinearRollout& r, const py::array& z0, const py::array& U) {
   const Index T = U.shape(0), N = r.n_state();
@@ -148,6 +168,7 @@ py::array_t<double> rollout(const LinearRollout& r, const py::array& z0, const p
   auto* y = reinterpret_cast<double*>(py::detail::array_proxy(out.ptr())->data);
   if (T * N * (N + r.n_inputs()) < kGilFreeWork) r.simulate(z, u, T, y);
   else without_gil([&] { r.simulate(z, u, T, y); });
+  warn_if_overflowed(y, 1, T + 1, r.n_outputs());
   return out;
 }
 
@@ -351,6 +372,7 @@ void bind_koopman(py::module_& root) {
               r.simulate_batch(static_cast<const double*>(Z0.data()),
                                static_cast<const double*>(U.data()), batch, T, y, threads);
             });
+            warn_if_overflowed(y, batch, T + 1, r.n_outputs());
             return out;
           },
           py::arg("Z0"), py::arg("U"), py::arg("threads") = 1,

@@ -486,7 +486,9 @@ void bind_rod(py::module_& root) {
         rod::check_tracking(s, rec.tracking);
         const long T = static_cast<long>(Uc.shape(0));
         Buffers b = allocate(s, -1, T, rec, pos, vel, dirs);
-        ProgressCallback cb = progress.is_none() ? ProgressCallback() : progress_adapter(progress);
+        // Always a callback, even without `progress`: it is what checks for Ctrl-C (every few
+        // samples, see rod::simulate), so a long callback-free simulate stays interruptible.
+        ProgressCallback cb = progress_adapter(progress);
         const double* u = Uc.data();
         without_gil([&] { rod::simulate(s, u, T, opt, rec, cb); });
         return to_dict(b, pos, vel, dirs);
@@ -518,6 +520,10 @@ void bind_rod(py::module_& root) {
         std::atomic<long> done{0};
         std::atomic<bool> cancel{false}, finished{false};
         std::exception_ptr err;
+        // The Python exception that stopped the batch (KeyboardInterrupt from a signal, or what
+        // the callback raised), held as the error_already_set that fetched it and rethrown after
+        // the worker joined with the GIL held, so Python sees the original exception.
+        std::exception_ptr py_err;
         {
           py::gil_scoped_release nogil;
           std::thread worker([&] {
@@ -538,32 +544,26 @@ void bind_rod(py::module_& root) {
           while (!finished.load()) {
             {
               py::gil_scoped_acquire gil;
-              if (PyErr_CheckSignals() != 0) {
-                cancel.store(true);
-                interrupted = true;
-                break;
-              }
-              const long d = done.load();
-              if (!progress.is_none() && d != reported) {
-                reported = d;
-                try {
+              try {
+                if (PyErr_CheckSignals() != 0) throw py::error_already_set();
+                const long d = done.load();
+                if (!progress.is_none() && d != reported) {
+                  reported = d;
                   py::object r = progress(d, B);
                   if (!r.is_none() && !r.cast<bool>()) cancel.store(true);
-                } catch (py::error_already_set&) {
-                  cancel.store(true);
-                  interrupted = true;
-                  break;
                 }
+              } catch (...) {  // error_already_set, or a cast error of the callback's result
+                py_err = std::current_exception();
+                cancel.store(true);
+                interrupted = true;
               }
+              if (interrupted) break;
             }
             for (int i = 0; i < 10 && !finished.load(); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(5));
           }
           worker.join();
-          if (interrupted) {
-            py::gil_scoped_acquire gil;
-            throw py::error_already_set();
-          }
         }
+        if (py_err) std::rethrow_exception(py_err);
         if (!progress.is_none()) progress(done.load(), B);
         if (err) std::rethrow_exception(err);
         return to_dict(b, pos, vel, dirs);

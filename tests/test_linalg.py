@@ -168,3 +168,45 @@ def test_long_calls_release_the_gil(rng):
         done.set()
         t.join()
     assert during > 0
+
+
+# ---- no silent inf/NaN ----
+
+@pytest.mark.parametrize("sparse_input", [False, True])
+def test_lstsq_of_a_zero_matrix_matches_numpy(sparse_input):
+    A, b = np.zeros((5, 3)), np.arange(5.0)
+    res = sl.lstsq(sp.csc_matrix(A) if sparse_input else A, b)
+    x_ref, _, rank_ref, _ = np.linalg.lstsq(A, b, rcond=None)
+    np.testing.assert_array_equal(res.x, x_ref)
+    assert res.rank == rank_ref == 0
+
+
+def test_failed_refactorize_leaves_no_broken_factor(rng):
+    A = spd(rng, 6)
+    b = rng.standard_normal(6)
+    f = sl.CholeskyFactor(A)
+    with pytest.raises(softkoop.NotPositiveDefiniteError):
+        f.refactorize(-A)
+    with pytest.raises(ValueError, match="last refactorize failed .*call refactorize with a matrix that factors"):
+        f.solve(b)
+    with pytest.raises(ValueError, match="last refactorize failed"):
+        f.logdet()
+    f.refactorize(2.0 * A)  # a good matrix makes it usable again
+    np.testing.assert_allclose(f.solve(b), np.linalg.solve(2.0 * A, b), rtol=1e-9)
+    np.testing.assert_allclose(f.logdet(), np.linalg.slogdet(2.0 * A)[1], rtol=1e-12)
+
+
+def test_ldlt_logdet_of_indefinite_matrices(rng):
+    H = spd(rng, 6)
+    E = rng.standard_normal((1, 6))
+    K = np.block([[H, E.T], [E, -np.eye(1)]])  # one negative eigenvalue: det < 0
+    sign, logabs = np.linalg.slogdet(K)
+    assert sign < 0
+    f = sl.CholeskyFactor(K, kind="ldlt")
+    with pytest.raises(ValueError, match=r"log det is undefined, the matrix is indefinite with det < 0 \(1 negative"):
+        f.logdet()
+    E2 = rng.standard_normal((2, 6))
+    K2 = np.block([[H, E2.T], [E2, -np.eye(2)]])  # two negative eigenvalues: det > 0
+    sign2, logabs2 = np.linalg.slogdet(K2)
+    assert sign2 > 0
+    np.testing.assert_allclose(sl.CholeskyFactor(K2, kind="ldlt").logdet(), logabs2, rtol=1e-10)

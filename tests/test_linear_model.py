@@ -237,3 +237,18 @@ def test_linear_model_with_dictionary_lift_pickles_and_predicts_the_same():
     clone = pickle.loads(pickle.dumps(model))
     np.testing.assert_array_equal(clone.lift_history(y_hist, u_hist), z0)
     np.testing.assert_array_equal(clone.simulate(z0, U), before)
+
+
+def test_unstable_rollout_overflow_warns():
+    model = LinearModel(np.diag([1e3, 0.5]), np.ones((2, 1)), np.eye(2))
+    with pytest.warns(RuntimeWarning, match="overflowed to inf/NaN within 400 steps .*unstable model"):
+        with np.errstate(all="ignore"):
+            Y = model.simulate(np.ones(2), np.zeros((400, 1)))
+    assert not np.isfinite(Y[-1]).all()
+    with pytest.warns(RuntimeWarning, match="batch entry 1 overflowed"):
+        model.simulate_batch(np.array([[0.0, 1.0], [1.0, 1.0]]), np.zeros((2, 400, 1)))
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a finite rollout of the same model stays silent
+        assert np.isfinite(model.simulate(np.ones(2), np.zeros((50, 1)))).all()

@@ -102,3 +102,45 @@ def test_tracker_reaches_reachable_reference(scaled):
         u = tracker.feedback(z, r)
         z = A @ z + B @ model.u_scaler.transform(u)
     np.testing.assert_allclose(model.y_scaler.inverse_transform(C @ z), r, atol=1e-8)
+
+
+def test_unweighted_unstable_mode_gets_the_stabilising_gain():
+    """Q gives the unstable mode no weight: (A, Q^1/2) is not detectable, yet (A, B) is
+    stabilisable, so the stabilising DARE solution exists (scipy finds it)."""
+    A, B, Q, R = np.diag([2.0, 0.5]), np.eye(2), np.diag([0.0, 1.0]), np.eye(2)
+    K, P, info = lqr(A, B, Q, R, return_info=True)
+    P_ref = sla.solve_discrete_are(A, B, Q, R)
+    K_ref = np.linalg.solve(R + B.T @ P_ref @ B, B.T @ P_ref @ A)
+    np.testing.assert_allclose(P, P_ref, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(K, K_ref, rtol=1e-10, atol=1e-12)
+    assert abs(K[0, 0] - 1.5) < 1e-10
+    rho = np.max(np.abs(np.linalg.eigvals(A - B @ K)))
+    assert abs(rho - 0.5) < 1e-9 and abs(info["closed_loop_radius"] - rho) < 1e-12
+
+
+def test_undetectable_mixed_system_matches_scipy():
+    rng = np.random.default_rng(5)
+    T = np.linalg.qr(rng.normal(size=(4, 4)))[0]
+    A = T @ np.diag([1.7, -1.3, 0.4, 0.2]) @ T.T
+    B = rng.normal(size=(4, 2))
+    C = np.array([[0, 0, 1.0, 0]]) @ T.T  # sees only a stable mode
+    Q, R = C.T @ C, np.eye(2)
+    K, P = lqr(A, B, Q, R)
+    P_ref = sla.solve_discrete_are(A, B, Q, R)
+    assert np.linalg.norm(P - P_ref) <= 1e-8 * np.linalg.norm(P_ref)
+    assert np.max(np.abs(np.linalg.eigvals(A - B @ K))) < 1.0
+
+
+def test_unweighted_mode_on_the_unit_circle_has_no_stabilising_solution():
+    A, B, Q = np.diag([1.0, 0.5]), np.eye(2), np.diag([0.0, 1.0])
+    with pytest.raises(ValueError, match="unit circle.*no stabilising LQR gain"):
+        lqr(A, B, Q, np.eye(2))
+
+
+def test_stabilisability_is_scale_aware():
+    assert is_stabilizable(1e10 * np.eye(3), np.eye(3))
+    assert is_stabilizable(2.0 * np.eye(3), 1e-8 * np.eye(3))
+    assert not is_stabilizable(1e10 * np.diag([1.0, 1.0, 2.0]), np.array([[1.0], [0.0], [0.0]]))
+    K, P = lqr(1e3 * np.eye(2), np.eye(2), np.eye(2), np.eye(2))
+    P_ref = sla.solve_discrete_are(1e3 * np.eye(2), np.eye(2), np.eye(2), np.eye(2))
+    np.testing.assert_allclose(P, P_ref, rtol=1e-9)

@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <sstream>
+#include <string>
 
 #include "softkoop/common/checks.hpp"
 #include "softkoop/common/errors.hpp"
@@ -81,6 +82,13 @@ LstsqResult sparse_qr_lstsq(const SparseMatrix& A_in, CRef<MatX> B_in, double to
   require_finite(B_in, "B");
   SparseMatrix A = A_in;
   A.makeCompressed();
+  if (A.nonZeros() == 0) {
+    // SPQR rejects a matrix without entries; A = 0 has rank 0 and x = 0 attains the
+    // residual ||B|| (numpy's minimum-norm answer too).
+    LstsqResult out;
+    out.x = MatX::Zero(A.cols(), B_in.cols());
+    return out;
+  }
   MatX B = B_in;  // SPQR wants a plain column-major block it can read
   Common common;
   cholmod_sparse As = view(A, 0);
@@ -109,6 +117,10 @@ LstsqResult sparse_qr_lstsq(CRef<MatX> A, CRef<MatX> B, double tol) {
 struct CholeskyFactor::Impl {
   Common common;
   cholmod_factor* L = nullptr;
+  // False after a refactorize that failed: CHOLMOD has then overwritten L with a partial
+  // factor, so solve and log_determinant refuse until a refactorize succeeds.
+  bool valid = true;
+  std::string failure;
   ~Impl() {
     if (L) cholmod_l_free_factor(&L, &common.cc);
   }
@@ -180,7 +192,21 @@ void CholeskyFactor::refactorize(const SparseMatrix& A_in) {
   }
   SparseMatrix A = A_in;
   A.makeCompressed();
-  factorize_into(impl_->L, A, impl_->common.cc, kind_);
+  impl_->valid = false;
+  try {
+    factorize_into(impl_->L, A, impl_->common.cc, kind_);
+  } catch (const std::exception& e) {
+    impl_->failure = e.what();
+    throw;
+  }
+  impl_->valid = true;
+}
+
+void CholeskyFactor::require_valid() const {
+  if (!impl_->valid)
+    throw InvalidArgument("CholeskyFactor: the last refactorize failed (" + impl_->failure +
+                          "), so the factor is unusable; call refactorize with a matrix that factors "
+                          "before solve or logdet");
 }
 
 MatX CholeskyFactor::solve(CRef<MatX> B_in) const {
@@ -190,6 +216,7 @@ MatX CholeskyFactor::solve(CRef<MatX> B_in) const {
     throw InvalidArgument(os.str());
   }
   require_finite(B_in, "b");
+  require_valid();
   MatX B = B_in;
   cholmod_common& cc = impl_->common.cc;
   cholmod_dense Bs = view(B);
@@ -202,6 +229,7 @@ MatX CholeskyFactor::solve(CRef<MatX> B_in) const {
 
 double CholeskyFactor::log_determinant() const {
   // Extract the diagonal of the factor: for LLᵀ det = prod(L_ii)^2, for LDLᵀ det = prod(D_ii).
+  require_valid();
   cholmod_common& cc = impl_->common.cc;
   cholmod_factor* F = cholmod_l_copy_factor(impl_->L, &cc);
   // Convert to a simplicial, packed representation so the diagonal is easy to read.
@@ -209,11 +237,24 @@ double CholeskyFactor::log_determinant() const {
   const auto* p = static_cast<const SparseIndex*>(F->p);
   const auto* x = static_cast<const double*>(F->x);
   double logdet = 0.0;
+  Index negative = 0, first_negative = -1;
   for (Index j = 0; j < n_; ++j) {
     double d = x[p[j]];  // first entry of each column is the diagonal
+    if (!F->is_ll && d < 0) {
+      if (negative++ == 0) first_negative = j;
+      d = -d;
+    }
     logdet += F->is_ll ? 2.0 * std::log(d) : std::log(d);
   }
   cholmod_l_free_factor(&F, &cc);
+  if (negative % 2 == 1) {
+    // det < 0: its logarithm is not real. (An even count gives det > 0 and a valid log.)
+    std::ostringstream os;
+    os << "A: log det is undefined, the matrix is indefinite with det < 0 (" << negative
+       << " negative pivot(s) of D, the first at column " << first_negative
+       << "); use it only with a positive definite matrix, or take log|det| = " << logdet;
+    throw InvalidArgument(os.str());
+  }
   return logdet;
 }
 

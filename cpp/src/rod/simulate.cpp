@@ -1,6 +1,7 @@
 // Sampled single and batch simulation (see simulate.hpp).
 #include "softkoop/rod/simulate.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 
@@ -22,6 +23,60 @@ void check_tracking(const RodSystem& sys, const std::vector<std::pair<int, int>>
 }
 
 namespace {
+
+// Non-physical growth (see simulate.hpp): an element longer than kMaxStretch times its rest
+// length, or a node faster than kMaxSpeedRatio times the rod's fastest elastic wave speed.
+constexpr double kMaxStretch = 3.0;
+constexpr double kMaxSpeedRatio = 10.0;
+
+// Per rod, the squared speed bound (kMaxSpeedRatio c)², c² = max_k max(S_k) l̂_k / m_k: the
+// stiffest of the axial (E A) and shear (α_c G A) waves over the mass per length m_k / l̂_k.
+std::vector<double> speed_bounds_sq(const RodSystem& sys) {
+  std::vector<double> out;
+  for (const Rod& rod : sys.rods()) {
+    double c2 = 0.0;
+    for (int k = 0; k < rod.n_elems; ++k) {
+      const double m = rod.density[k] * rod.volume[k];
+      const double s = std::max({rod.S_diag(0, k), rod.S_diag(1, k), rod.S_diag(2, k)});
+      if (m > 0) c2 = std::max(c2, s * rod.rest_lengths[k] / m);
+    }
+    out.push_back(kMaxSpeedRatio * kMaxSpeedRatio * c2);
+  }
+  return out;
+}
+
+void check_physical(const RodSystem& sys, const std::vector<double>& speed2_max) {
+  for (int i = 0; i < sys.n_rods(); ++i) {
+    const Rod& rod = sys.rods()[i];
+    for (int k = 0; k < rod.n_elems; ++k) {
+      const double dx = rod.position(0, k + 1) - rod.position(0, k);
+      const double dy = rod.position(1, k + 1) - rod.position(1, k);
+      const double dz = rod.position(2, k + 1) - rod.position(2, k);
+      const double stretch = std::sqrt(dx * dx + dy * dy + dz * dz) * rod.inv_rest_lengths[k];
+      if (!(stretch <= kMaxStretch)) {
+        std::ostringstream os;
+        os << "simulation diverged at step " << sys.step_count() << " (t = " << sys.time() << " s): "
+           << sys.rod_name(i) << " element " << k << " is stretched to " << stretch
+           << " times its rest length (bound " << kMaxStretch << "). Reduce dt (stable estimate "
+           << sys.stable_dt() << " s) or keep the inputs within the model's input_range.";
+        throw SimulationDiverged(os.str(), sys.step_count(), sys.time(), i);
+      }
+    }
+    for (int n = 0; n < rod.n_nodes(); ++n) {
+      const double v2 = rod.velocity(0, n) * rod.velocity(0, n) + rod.velocity(1, n) * rod.velocity(1, n) +
+                        rod.velocity(2, n) * rod.velocity(2, n);
+      if (!(v2 <= speed2_max[i])) {
+        std::ostringstream os;
+        os << "simulation diverged at step " << sys.step_count() << " (t = " << sys.time() << " s): "
+           << sys.rod_name(i) << " node " << n << " moves at " << std::sqrt(v2) << " m/s, above "
+           << kMaxSpeedRatio << " times the rod's elastic wave speed (" << std::sqrt(speed2_max[i]) / kMaxSpeedRatio
+           << " m/s): its kinetic energy grew without a physical source. Reduce dt (stable estimate "
+           << sys.stable_dt() << " s) or keep the inputs within the model's input_range.";
+        throw SimulationDiverged(os.str(), sys.step_count(), sys.time(), i);
+      }
+    }
+  }
+}
 
 void record_sample(const RodSystem& sys, const Recording& rec, long s) {
   if (rec.t) rec.t[s] = sys.time();
@@ -76,6 +131,7 @@ void simulate(RodSystem& sys, const double* U, long T, const SimulationOptions& 
       throw InvalidArgument(os.str());
     }
   record_sample(sys, rec, 0);
+  const std::vector<double> speed2_max = speed_bounds_sq(sys);
   const long report_every = std::max(1L, 20000L / opt.steps_per_sample);
   for (long s = 0; s < T; ++s) {
     if (m > 0) sys.set_inputs(U + s * m);
@@ -85,6 +141,7 @@ void simulate(RodSystem& sys, const double* U, long T, const SimulationOptions& 
       sys.steps(opt.dt, opt.steps_per_sample);
     else
       sys.steps_pefrl(opt.dt, opt.steps_per_sample);
+    check_physical(sys, speed2_max);
     record_sample(sys, rec, s + 1);
     if (cancel && cancel->load()) throw Interrupted("simulation cancelled");
     if (progress && ((s + 1) % report_every == 0 || s + 1 == T))

@@ -52,16 +52,20 @@ class CholeskyFactor {
   CholeskyFactor(CholeskyFactor&&) noexcept;
   CholeskyFactor& operator=(CholeskyFactor&&) noexcept;
 
-  /// Re-factorise a matrix with the same sparsity pattern (reuses the analysis).
+  /// Re-factorise a matrix with the same sparsity pattern (reuses the analysis). If it throws,
+  /// the object keeps no usable factor: solve and log_determinant throw InvalidArgument until
+  /// a later refactorize succeeds.
   void refactorize(const SparseMatrix& A);
   /// Solve A X = B for X (B is (n, k)).
   MatX solve(CRef<MatX> B) const;
-  /// log(det(A)) (LLT and LDLT with positive pivots).
+  /// log(det(A)) (LLT, and LDLT with det > 0). Throws InvalidArgument when det(A) < 0 (an odd
+  /// number of negative LDLᵀ pivots), naming log|det| in the message.
   double log_determinant() const;
   Index rows() const { return n_; }
   Kind kind() const { return kind_; }
 
  private:
+  void require_valid() const;
   struct Impl;
   std::unique_ptr<Impl> impl_;
   Index n_ = 0;

@@ -41,7 +41,12 @@ void check_tracking(const RodSystem& sys, const std::vector<std::pair<int, int>>
 
 /// Run `sys` (finalized) through the schedule, writing the samples. `progress` (optional) is
 /// called every few samples with (samples done, T); returning false throws Interrupted.
-/// `cancel` (optional) is polled every sample. Throws SimulationDiverged on non-finite state.
+/// `cancel` (optional) is polled every sample. Throws SimulationDiverged on non-finite state
+/// and, checked after every sample (O(nodes), next to steps_per_sample steps), on non-physical
+/// growth that stays finite: an element stretched beyond 3 times its rest length, or a node
+/// faster than 10 times its rod's fastest elastic wave speed c = max_k sqrt(max(S_k) l̂_k / m_k)
+/// (a kinetic-energy bound: an explicit step above its stability limit pumps energy in with no
+/// input power, and such a rod races past any speed its elastic dynamics can produce).
 void simulate(RodSystem& sys, const double* U, long T, const SimulationOptions& opt,
               const Recording& rec, const ProgressCallback& progress = nullptr,
               const std::atomic<bool>* cancel = nullptr);
