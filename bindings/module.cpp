@@ -64,6 +64,43 @@ void register_exceptions(py::module_& m) {
   });
 }
 
+// pybind11 marks a method's `self` "not None" only when the method also names its arguments
+// (py::arg, detail::append_self_arg_if_needed); for the others None converts to a null `self`,
+// so `RodSystem.n_rods(None)` or `SomeClass.prop.fget(None)` dereferenced null. Give every
+// method, property accessor and overload of the module's classes that record, as pybind11 does
+// itself when py::arg is present (the positional-only calling convention stays as it was).
+void refuse_none_self(py::handle fn) {
+  py::handle f = py::detail::get_function(fn);
+  if (!f || !PyCFunction_Check(f.ptr())) return;
+  PyObject* self = PyCFunction_GET_SELF(f.ptr());
+  if (!self || Py_TYPE(self) != py::detail::get_function_record_PyTypeObject()) return;
+  for (auto* rec = py::detail::function_record_ptr_from_PyObject(self); rec; rec = rec->next)
+    py::detail::append_self_arg_if_needed(rec);
+}
+
+void refuse_none_self_in(py::handle scope, int depth) {
+  py::dict d = py::reinterpret_borrow<py::dict>(PyObject_GenericGetDict(scope.ptr(), nullptr));
+  for (auto item : d) {
+    py::handle v = item.second;
+    if (PyModule_Check(v.ptr()) && depth < 2) {
+      refuse_none_self_in(v, depth + 1);
+    } else if (PyType_Check(v.ptr())) {
+      py::dict members = py::reinterpret_borrow<py::dict>(reinterpret_cast<PyTypeObject*>(v.ptr())->tp_dict);
+      for (auto member : members) {
+        py::handle x = member.second;
+        if (PyObject_TypeCheck(x.ptr(), &PyProperty_Type)) {
+          for (const char* acc : {"fget", "fset"}) {
+            py::object a = py::reinterpret_borrow<py::object>(x).attr(acc);
+            if (!a.is_none()) refuse_none_self(a);
+          }
+        } else {
+          refuse_none_self(x);
+        }
+      }
+    }
+  }
+}
+
 }  // namespace
 
 PYBIND11_MODULE(_core, m) {
@@ -74,4 +111,5 @@ PYBIND11_MODULE(_core, m) {
   std::stable_sort(binders.begin(), binders.end(),
                    [](const auto& a, const auto& b) { return a.first < b.first; });
   for (const auto& entry : binders) entry.second(m);
+  refuse_none_self_in(m, 0);
 }
