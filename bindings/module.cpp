@@ -79,7 +79,7 @@ void refuse_none_self(py::handle fn) {
 }
 
 void refuse_none_self_in(py::handle scope, int depth) {
-  py::dict d = py::reinterpret_borrow<py::dict>(PyObject_GenericGetDict(scope.ptr(), nullptr));
+  py::dict d = scope.attr("__dict__");
   for (auto item : d) {
     py::handle v = item.second;
     if (PyModule_Check(v.ptr()) && depth < 2) {

@@ -135,6 +135,64 @@ void newton_refine(CRef<MatX> A, CRef<MatX> B, CRef<MatX> Q, CRef<MatX> R, MatX&
 bool doubling(CRef<MatX> A, CRef<MatX> B, CRef<MatX> Q, CRef<MatX> R, const DARESettings& settings,
               MatX& P, int& iters) {
   const Index N = A.rows();
+  Eigen::LLT<MatX> rllt(R);
+  MatX Ak = A;
+  MatX Gk = B * rllt.solve(B.transpose());
+  MatX Hk = Q;
+  const MatX I = MatX::Identity(N, N);
+  bool converged = false;
+  iters = 0;
+  MatX W(N, N), X1(N, N), X2(N, N), Anew(N, N), Gnew(N, N), Hnew(N, N);
+  for (int k = 0; k < settings.max_iter; ++k) {
+    W = I;
+    W.noalias() += Gk * Hk;
+    Eigen::PartialPivLU<MatX> lu(W);
+    X1 = lu.solve(Ak);
+    X2 = lu.solve(Gk);
+    Anew.noalias() = Ak * X1;
+    Gnew = Gk;
+    Gnew.noalias() += Ak * (X2 * Ak.transpose());
+    Hnew = Hk;
+    Hnew.noalias() += Ak.transpose() * (Hk * X1);
+    Gnew = 0.5 * (Gnew + Gnew.transpose()).eval();
+    Hnew = 0.5 * (Hnew + Hnew.transpose()).eval();
+    if (!Hnew.allFinite()) break;
+    const double change = (Hnew - Hk).lpNorm<Eigen::Infinity>();  // max-abs: no overflow
+    Ak.swap(Anew);
+    Gk.swap(Gnew);
+    Hk.swap(Hnew);
+    iters = k + 1;
+    // Updates scale with ‖A_k‖², and A_k → 0 quadratically: once it is negligible the
+    // remaining corrections are below rounding even if `change` sits on a rounding floor.
+    if (change <= settings.tol * std::max(1.0, Hk.lpNorm<Eigen::Infinity>()) ||
+        Ak.lpNorm<Eigen::Infinity>() < 1e-13) {
+      converged = true;
+      break;
+    }
+  }
+  P = std::move(Hk);
+  return converged;
+}
+
+}  // namespace
+
+DAREResult solve_dare(CRef<MatX> A, CRef<MatX> B, CRef<MatX> Q, CRef<MatX> R,
+                      bool check_stabilizable, bool compute_radius, DARESettings settings) {
+  require_square(A, "A");
+  const Index N = A.rows(), m = B.cols();
+  require(N > 0 && m > 0, "A, B: empty system");
+  require_finite(A, "A");
+  require_shape(B, N, m, "B");
+  require_finite(B, "B");
+  require_shape(Q, N, N, "Q");
+  require_shape(R, m, m, "R");
+  check_sym(Q, "Q", false);
+  check_sym(R, "R", true);
+  if (check_stabilizable && !is_stabilizable(A, B))
+    throw InvalidArgument(
+        "(A, B) is not stabilisable: an eigenvalue of A with |lambda| >= 1 is uncontrollable "
+        "(PBH test); no stabilising LQR gain exists");
+
   DAREResult out;
   MatX P;
   const bool converged = doubling(A, B, Q, R, settings, P, out.iterations);
@@ -194,7 +252,7 @@ bool doubling(CRef<MatX> A, CRef<MatX> B, CRef<MatX> Q, CRef<MatX> R, const DARE
     throw SolverError(os.str());
   }
   // Checked always (not only when asked for): a gain that does not stabilise is never returned.
-  radius = spectral_radius(A - B * out.K);
+  // `radius` belongs to this K: both paths computed it from the final P as above.
   if (!(radius < 1.0)) {
     std::ostringstream os;
     os << "DARE: the computed gain does not stabilise the closed loop (spectral radius of A - B K = " << radius
