@@ -577,12 +577,18 @@ def lqr(A, B, Q, R, *, check_stabilizable: bool = True, return_info: bool = Fals
         Also return a dict with ``iterations``, ``residual`` (relative DARE residual) and
         ``closed_loop_radius`` (spectral radius of A − BK).
 
+    The returned gain always stabilises the closed loop (its spectral radius is checked). When
+    an unstable mode of A carries no weight in Q ((A, Q^{1/2}) not detectable), the doubling
+    result is refined by Hewer's Newton iteration from a stabilising gain, which converges to the
+    stabilising solution (the one ``scipy.linalg.solve_discrete_are`` returns).
+
     Raises
     ------
     ValueError
-        Bad shapes, non-symmetric or indefinite Q/R, or (A, B) not stabilisable.
+        Bad shapes, non-symmetric or indefinite Q/R, (A, B) not stabilisable, or an eigenvalue
+        of A on the unit circle without weight in Q (then no stabilising solution exists).
     SolverError
-        The doubling iteration did not converge.
+        The iteration did not converge, or the result does not stabilise the closed loop.
     """
     a, b, q, r = _lqr_args(A, B, Q, R)
     P, K, it, res, rad = _c.solve_dare(a, b, q, r, bool(check_stabilizable), bool(return_info))
@@ -593,7 +599,11 @@ def lqr(A, B, Q, R, *, check_stabilizable: bool = True, return_info: bool = Fals
 
 
 def is_stabilizable(A, B, tol: float = 1e-9) -> bool:
-    """PBH test: every eigenvalue of A with |λ| ≥ 1 is controllable through B."""
+    """PBH test: every eigenvalue of A with |λ| ≥ 1 is controllable through B.
+
+    Tests σ_min([(A − λI)/‖A‖, B/‖B‖]) > tol, each block scaled by its own Frobenius norm,
+    so the answer does not depend on the scale of A or B.
+    """
     a = as_square(A, "A")
     b = as_array(B, "B", shape=(a.shape[0], None))
     return bool(_c.is_stabilizable(a, b, positive_float(tol, "tol")))

@@ -73,7 +73,8 @@ def lstsq(A, b, tol: float | None = None) -> LstsqResult:
         Default: SPQR's ``20 (m + n) eps max_j ||A[:, j]||``.
 
     The rank is reported; for rank-deficient A the solution is a basic solution (minimal
-    support), not numpy's minimum-norm one, but it attains the same residual.
+    support), not numpy's minimum-norm one, but it attains the same residual. A matrix without
+    non-zero entries has rank 0 and the solution x = 0.
     """
     t = -2.0 if tol is None else float(tol)
     if tol is not None and not (np.isfinite(t) and t >= 0):
@@ -137,7 +138,11 @@ class CholeskyFactor:
         return _csc_parts(sp.csc_matrix(np.tril(a)), "A")
 
     def refactorize(self, A) -> "CholeskyFactor":
-        """Factorise a new matrix with the same sparsity pattern, reusing the analysis."""
+        """Factorise a new matrix with the same sparsity pattern, reusing the analysis.
+
+        If it raises (e.g. NotPositiveDefiniteError), the object holds no usable factor:
+        :meth:`solve` and :meth:`logdet` raise ValueError until a later refactorize succeeds.
+        """
         shape, indptr, indices, data = self._parts(A, True)
         if shape[0] != self.n:
             raise ValueError(f"A: expected shape ({self.n}, {self.n}), got {shape}")
@@ -151,7 +156,11 @@ class CholeskyFactor:
         return x[:, 0] if vector else x
 
     def logdet(self) -> float:
-        """log det(A)."""
+        """log det(A).
+
+        Raises ValueError for an ``"ldlt"`` factor of a matrix with det(A) < 0 (an odd number of
+        negative pivots), whose logarithm is not real; the message gives log|det(A)|.
+        """
         return float(self._factor.log_determinant())
 
     def __repr__(self) -> str:

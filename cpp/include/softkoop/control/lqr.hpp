@@ -30,14 +30,19 @@ struct DAREResult {
 };
 
 /// PBH test: for every distinct eigenvalue λ of A with |λ| ≥ 1 − margin the smallest singular
-/// value of [A − λI, B] exceeds tol · max(1, ‖A‖_F, ‖B‖_F). Costs an eigen-decomposition plus
-/// one SVD per distinct unstable eigenvalue.
+/// value of [(A − λI)/max(‖A‖_F, |λ|), B/‖B‖_F] exceeds tol (each block scaled by its own norm:
+/// the answer does not change when A or B is scaled). Costs an eigen-decomposition plus one SVD
+/// per distinct unstable eigenvalue.
 bool is_stabilizable(CRef<MatX> A, CRef<MatX> B, double tol = 1e-9, double margin = 1e-10);
 
 /// Solve the DARE. A: (N, N), B: (N, m), Q: (N, N) symmetric PSD, R: (m, m) symmetric PD.
 /// check_stabilizable runs the PBH test first (O(N³), an eigen-decomposition) and raises
-/// InvalidArgument("(A, B) is not stabilisable ...") on failure; compute_radius also reports the
-/// closed-loop spectral radius. Throws SolverError if the doubling does not converge.
+/// InvalidArgument("(A, B) is not stabilisable ...") on failure. The closed-loop spectral radius
+/// is always checked (reported when compute_radius). If the doubling misses the stabilising
+/// solution (an unstable mode of A unobservable through Q^{1/2}), a stabilising gain from the
+/// doubling on Q + δI starts Hewer's Newton iteration (Stein equations by Smith doubling), which
+/// converges to it; an unobservable eigenvalue on the unit circle has no stabilising solution and
+/// raises InvalidArgument. Throws SolverError if nothing converges or the gain does not stabilise.
 DAREResult solve_dare(CRef<MatX> A, CRef<MatX> B, CRef<MatX> Q, CRef<MatX> R,
                       bool check_stabilizable = true, bool compute_radius = false,
                       DARESettings settings = {});
