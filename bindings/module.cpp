@@ -3,6 +3,7 @@
 #include <pybind11/gil_safe_call_once.h>
 
 #include <algorithm>
+#include <cstring>
 
 #include "common.hpp"
 #include "registry.hpp"
@@ -75,7 +76,9 @@ void refuse_none_self(py::handle fn) {
   PyObject* self = PyCFunction_GET_SELF(f.ptr());
   if (!self || Py_TYPE(self) != py::detail::get_function_record_PyTypeObject()) return;
   for (auto* rec = py::detail::function_record_ptr_from_PyObject(self); rec; rec = rec->next)
-    py::detail::append_self_arg_if_needed(rec);
+    if (rec->is_method && rec->args.empty())
+      // The name is heap-allocated: pybind11 frees every argument name with the record.
+      rec->args.emplace_back(strdup("self"), nullptr, py::handle(), /*convert=*/true, /*none=*/false);
 }
 
 void refuse_none_self_in(py::handle scope, int depth) {

@@ -194,20 +194,23 @@ DAREResult solve_dare(CRef<MatX> A, CRef<MatX> B, CRef<MatX> Q, CRef<MatX> R,
         "(PBH test); no stabilising LQR gain exists");
 
   DAREResult out;
-  MatX P;
-  const bool converged = doubling(A, B, Q, R, settings, P, out.iterations);
-  MatX K;
+  MatX P, K;
   double radius = -1;
-  if (converged) {
-    const MatX BtP = B.transpose() * P;
+  // K, the relative DARE residual and the closed-loop radius of a candidate P.
+  auto assess = [&](const MatX& Pc) {
+    const MatX BtP = B.transpose() * Pc;
     K = (R + BtP * B).llt().solve(BtP * A);
-    radius = spectral_radius(A - B * K);
-  }
-  if (!converged || !(radius < 1.0)) {
+    const MatX res = A.transpose() * Pc * A - Pc - (BtP * A).transpose() * K + Q;
+    out.residual = res.norm() / std::max(1.0, Pc.norm());
+    radius = std::isfinite(out.residual) ? spectral_radius(A - B * K) : -1.0;
+  };
+  const bool converged = doubling(A, B, Q, R, settings, P, out.iterations);
+  if (converged) assess(P);
+  if (!converged || !(out.residual <= 1e-6) || !(radius < 1.0)) {
     // The doubling converges to the stabilising solution when (A, Q^{1/2}) is detectable. If an
     // eigenvalue of A with |λ| ≥ 1 is unobservable through Q, it may instead settle on a
-    // non-stabilising solution (e.g. Q = 0 on an unstable mode: P = 0 there, the mode kept).
-    // The stabilising solution still exists unless such an eigenvalue lies on the unit circle.
+    // non-stabilising solution (e.g. Q = 0 on an unstable mode: P = 0 there, the mode kept) or
+    // stall. The stabilising solution still exists unless such an eigenvalue is on the unit circle.
     const MatX Qh = sqrt_psd(Q);
     for (const auto& lam : eigenvalues_outside(A, 1e-8)) {
       if (std::abs(std::abs(lam) - 1.0) > 1e-8) continue;
@@ -222,43 +225,37 @@ DAREResult solve_dare(CRef<MatX> A, CRef<MatX> B, CRef<MatX> Q, CRef<MatX> R,
     // Any stabilising gain starts Hewer's Newton iteration: the doubling with a positive
     // definite Q + δI (then (A, (Q + δI)^{1/2}) is observable) provides one.
     const double delta = 1e-6 * std::max(1.0, Q.lpNorm<Eigen::Infinity>());
-    MatX P0;
     int it0 = 0;
-    if (!doubling(A, B, Q + delta * MatX::Identity(N, N), R, settings, P0, it0)) {
+    if (!doubling(A, B, Q + delta * MatX::Identity(N, N), R, settings, P, it0)) {
       std::ostringstream os;
-      os << "DARE: doubling did not converge in " << out.iterations
+      os << "DARE: doubling did not converge in " << out.iterations + it0
          << " steps; (A, B) may be nearly unstabilisable or (Q, A) undetectable";
       throw SolverError(os.str());
     }
-    const MatX BtP0 = B.transpose() * P0;
+    out.iterations += it0;
+    const MatX BtP0 = B.transpose() * P;
     K = (R + BtP0 * B).llt().solve(BtP0 * A);
     if (!(spectral_radius(A - B * K) < 1.0))
       throw SolverError("DARE: found no stabilising gain to start the Newton refinement; (A, B) may be nearly "
                         "unstabilisable");
-    P = P0;
-    out.iterations += it0;
     newton_refine(A, B, Q, R, K, P, out.iterations);
-    radius = spectral_radius(A - B * K);
+    assess(P);
   }
-  out.P = std::move(P);
-  const MatX BtP = B.transpose() * out.P;
-  out.K = (R + BtP * B).llt().solve(BtP * A);
-  const MatX res = A.transpose() * out.P * A - out.P - (BtP * A).transpose() * out.K + Q;
-  out.residual = res.norm() / std::max(1.0, out.P.norm());
   if (!std::isfinite(out.residual) || out.residual > 1e-6) {
     std::ostringstream os;
-    os << "DARE: doubling produced an inaccurate solution (relative residual " << out.residual
+    os << "DARE: the solution is inaccurate (relative residual " << out.residual
        << "); (A, B) may not be stabilisable";
     throw SolverError(os.str());
   }
   // Checked always (not only when asked for): a gain that does not stabilise is never returned.
-  // `radius` belongs to this K: both paths computed it from the final P as above.
   if (!(radius < 1.0)) {
     std::ostringstream os;
     os << "DARE: the computed gain does not stabilise the closed loop (spectral radius of A - B K = " << radius
        << "); (A, B) may be nearly unstabilisable";
     throw SolverError(os.str());
   }
+  out.P = std::move(P);
+  out.K = std::move(K);
   out.closed_loop_radius = compute_radius ? radius : -1.0;
   return out;
 }
