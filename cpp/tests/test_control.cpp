@@ -228,3 +228,21 @@ TEST(DARE, ResidualAndStabilizability) {
   EXPECT_FALSE(is_stabilizable(Au, Bu));
   EXPECT_THROW(solve_dare(Au, Bu, MatX::Identity(2, 2), MatX::Identity(1, 1)), InvalidArgument);
 }
+
+// Q without weight on the unstable mode 2 of A = diag(2, 0.5), B = I: the stabilising solution
+// has P11 = 3 (p = 4p − 4p²/(1 + p)), K11 = 2p/(1 + p) = 1.5, closed-loop eigenvalue 0.5.
+TEST(DARE, UnweightedUnstableModeGetsTheStabilisingSolution) {
+  MatX A = MatX::Zero(2, 2), Q = MatX::Zero(2, 2);
+  A(0, 0) = 2.0;
+  A(1, 1) = 0.5;
+  Q(1, 1) = 1.0;
+  const MatX I = MatX::Identity(2, 2);
+  DAREResult r = solve_dare(A, I, Q, I, true, true);
+  EXPECT_NEAR(r.P(0, 0), 3.0, 1e-10);
+  EXPECT_NEAR(r.K(0, 0), 1.5, 1e-10);
+  EXPECT_NEAR(r.closed_loop_radius, 0.5, 1e-10);
+  EXPECT_LT(r.residual, 1e-12);
+  A(0, 0) = 1.0;  // on the unit circle: no stabilising solution exists
+  EXPECT_THROW(solve_dare(A, I, Q, I), InvalidArgument);
+  EXPECT_TRUE(is_stabilizable(1e10 * I, I));
+}
