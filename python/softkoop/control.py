@@ -412,9 +412,21 @@ class DenseMPC(_MPCBase):
         self._problem = _c.condense(A, B, C, self.Q, self.Q_terminal, self.R, self.R_delta,
                                     self._u_min_s, self._u_max_s, self._du_max_s,
                                     self._E, self._F, self._b, self.horizon)
-        self._mpc = _c.MPCController(self._problem, positive_int(max_iter, "max_iter"))
+        try:
+            self._mpc = _c.MPCController(self._problem, positive_int(max_iter, "max_iter"))
+        except _core.NotPositiveDefiniteError:
+            raise _core.NotPositiveDefiniteError(self._blow_up_message(A)) from None
         self._qp_view = None
         self.last_solution: MPCSolution | None = None
+
+    def _blow_up_message(self, A: np.ndarray) -> str:
+        """Why the condensed Hessian lost definiteness: the prediction A^k over the horizon."""
+        rho = float(np.max(np.abs(np.linalg.eigvals(A)))) if A.size else 0.0
+        growth = f"grows like {rho:.4g}^k, about {rho ** self.horizon:.3g} at k = {self.horizon}" if rho > 1 else \
+            f"has spectral radius {rho:.4g}"
+        return (f"horizon: the condensed QP Hessian is not positive definite (Cholesky failed) because the prediction "
+                f"over horizon {self.horizon} blows up: model.A {growth}, so the cost terms swamp R in floating point. "
+                "Use a shorter horizon or a stable model (spectral radius of A below 1), or increase R")
 
     def solve_full(self, z0, reference, u_prev=None, warm_start: bool = True) -> MPCSolution:
         """Like :meth:`solve` but returns an :class:`MPCSolution` and never raises on status."""
@@ -565,12 +577,18 @@ def lqr(A, B, Q, R, *, check_stabilizable: bool = True, return_info: bool = Fals
         Also return a dict with ``iterations``, ``residual`` (relative DARE residual) and
         ``closed_loop_radius`` (spectral radius of A − BK).
 
+    The returned gain always stabilises the closed loop (its spectral radius is checked). When
+    an unstable mode of A carries no weight in Q ((A, Q^{1/2}) not detectable), the doubling
+    result is refined by Hewer's Newton iteration from a stabilising gain, which converges to the
+    stabilising solution (the one ``scipy.linalg.solve_discrete_are`` returns).
+
     Raises
     ------
     ValueError
-        Bad shapes, non-symmetric or indefinite Q/R, or (A, B) not stabilisable.
+        Bad shapes, non-symmetric or indefinite Q/R, (A, B) not stabilisable, or an eigenvalue
+        of A on the unit circle without weight in Q (then no stabilising solution exists).
     SolverError
-        The doubling iteration did not converge.
+        The iteration did not converge, or the result does not stabilise the closed loop.
     """
     a, b, q, r = _lqr_args(A, B, Q, R)
     P, K, it, res, rad = _c.solve_dare(a, b, q, r, bool(check_stabilizable), bool(return_info))
@@ -581,7 +599,11 @@ def lqr(A, B, Q, R, *, check_stabilizable: bool = True, return_info: bool = Fals
 
 
 def is_stabilizable(A, B, tol: float = 1e-9) -> bool:
-    """PBH test: every eigenvalue of A with |λ| ≥ 1 is controllable through B."""
+    """PBH test: every eigenvalue of A with |λ| ≥ 1 is controllable through B.
+
+    Tests σ_min([(A − λI)/‖A‖, B/‖B‖]) > tol, each block scaled by its own Frobenius norm,
+    so the answer does not depend on the scale of A or B.
+    """
     a = as_square(A, "A")
     b = as_array(B, "B", shape=(a.shape[0], None))
     return bool(_c.is_stabilizable(a, b, positive_float(tol, "tol")))
