@@ -6,7 +6,7 @@ import shutil
 
 import numpy as np
 import pytest
-from softkoop_standin import standin_config
+from helpers.data_standin import standin_config
 
 from softkoop.cli import main
 from softkoop.data import CorruptChunkError, generate, open_dataset
