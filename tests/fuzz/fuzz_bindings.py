@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import inspect
 import re
+import resource
 import sys
 import time
 import types
@@ -261,5 +262,12 @@ def main(seed: int, seconds: float) -> int:
     return 0
 
 
+# A fuzzed size can ask for tens of GiB (e.g. a dictionary of a million features): under Linux
+# overcommit that ends in the OOM killer, not in an exception. Capping the address space turns
+# such a request into std::bad_alloc -> MemoryError, the exception a user gets on a machine with
+# strict accounting (the same idea as libFuzzer's -rss_limit_mb).
+ADDRESS_SPACE_LIMIT = 6 << 30
+
 if __name__ == "__main__":
+    resource.setrlimit(resource.RLIMIT_AS, (ADDRESS_SPACE_LIMIT, resource.RLIM_INFINITY))
     sys.exit(main(int(sys.argv[1]), float(sys.argv[2])))
