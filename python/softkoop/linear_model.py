@@ -183,6 +183,11 @@ class _LiftSlot:
 class LinearModel:
     """z+ = A z + B u, y = C z (scaled coordinates), with scalers and a lift.
 
+    A, B, C are stored as read-only copies so that the cached C++ rollout cannot go stale.
+    The callable passed as ``lift`` is kept as ``lifter``; the method ``model.lift(y_hist,
+    u_hist)`` is the model protocol's lift on *physical* histories (the same as
+    :meth:`lift_history`).
+
     Parameters
     ----------
     A : (N, N), B : (N, m), C : (p, N)
@@ -196,10 +201,6 @@ class LinearModel:
         Number of past samples the lift needs (0 for a static lift).
     info : dict, optional
         Free-form provenance (fit statistics); saved as JSON.
-
-    A, B, C are stored as read-only copies so that the cached C++ rollout cannot go stale.
-    The ``lift=`` callable is kept as ``lifter``; ``model.lift(y_hist, u_hist)`` is the
-    protocol's lift on *physical* histories (the same as :meth:`lift_history`).
     """
 
     def __init__(self, A, B, C, *, y_scaler=None, u_scaler=None, lift=None, n_delays: int = 0,

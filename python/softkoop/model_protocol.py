@@ -30,13 +30,13 @@ __all__ = ["Linearization", "KoopmanModel", "PROTOCOL_METHODS", "PROTOCOL_ATTRIB
 class Linearization(NamedTuple):
     """An affine model along a trajectory of T steps (state size N, m inputs, p outputs).
 
-    Attributes
-    ----------
-    A : (T, N, N)   d f / d z at (z̄_k, ū_k)
-    B : (T, N, m)   d f / d u at (z̄_k, ū_k)
-    c : (T, N)      f(z̄_k, ū_k) - A_k z̄_k - B_k ū_k
-    C : (T+1, p, N) d g / d z at z̄_k
-    y0 : (T+1, p)   g(z̄_k) - C_k z̄_k
+    The fields, so that z_{k+1} ≈ A_k z_k + B_k u_k + c_k and y_k ≈ C_k z_k + y0_k:
+
+    * ``A`` (T, N, N): d f / d z at (z̄_k, ū_k);
+    * ``B`` (T, N, m): d f / d u at (z̄_k, ū_k);
+    * ``c`` (T, N): f(z̄_k, ū_k) − A_k z̄_k − B_k ū_k;
+    * ``C`` (T+1, p, N): d g / d z at z̄_k;
+    * ``y0`` (T+1, p): g(z̄_k) − C_k z̄_k.
     """
 
     A: np.ndarray
