@@ -1,6 +1,25 @@
 # softkoop: C++ core (static library, no Python), pybind11 extension, GoogleTest suite.
 cmake_minimum_required(VERSION 3.18)
-project(softkoop VERSION 0.1.0 LANGUAGES CXX)
+
+# One version for the whole project: pyproject.toml's [project] version. scikit-build-core
+# passes it as SKBUILD_PROJECT_VERSION; plain CMake builds (scripts/dev_build.sh,
+# scripts/sanitize.sh) read it from pyproject.toml and re-configure when that file changes.
+if(DEFINED SKBUILD_PROJECT_VERSION)
+  set(SOFTKOOP_VERSION_STRING "${SKBUILD_PROJECT_VERSION}")
+else()
+  file(STRINGS "${CMAKE_CURRENT_SOURCE_DIR}/pyproject.toml" _softkoop_version_line
+       REGEX "^version[ \t]*=[ \t]*\"[^\"]+\"" LIMIT_COUNT 1)
+  string(REGEX REPLACE "^version[ \t]*=[ \t]*\"([^\"]+)\".*" "\\1" SOFTKOOP_VERSION_STRING
+         "${_softkoop_version_line}")
+  if(NOT SOFTKOOP_VERSION_STRING)
+    message(FATAL_ERROR "no `version = \"...\"` line found in pyproject.toml")
+  endif()
+  set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS
+               "${CMAKE_CURRENT_SOURCE_DIR}/pyproject.toml")
+endif()
+# project() takes numbers only: the leading X.Y.Z of e.g. 0.2.0.dev1 or 0.2.0rc1.
+string(REGEX MATCH "^[0-9]+(\\.[0-9]+)*" _softkoop_numeric_version "${SOFTKOOP_VERSION_STRING}")
+project(softkoop VERSION ${_softkoop_numeric_version} LANGUAGES CXX)
 
 option(SOFTKOOP_BUILD_PYTHON "Build the softkoop._core extension module" ON)
 option(SOFTKOOP_BUILD_TESTS "Build the GoogleTest suite (ctest)" OFF)

@@ -296,7 +296,7 @@ void bind_deep(py::module_& root) {
         throw InvalidArgument("dtype: expected 'float64' or 'float32', got '" + dtype + "'");
       },
       py::arg("dtype") = "float64",
-      "Instruction set of the dense kernels in use ('avx2+fma' or 'generic').");
+      "Instruction set of the dense kernels in use ('baseline', 'avx2' or 'avx512').");
   bind_precision<double>(m, "64");
   bind_precision<float>(m, "32");
 }

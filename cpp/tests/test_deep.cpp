@@ -8,6 +8,7 @@
 #include <stdexcept>
 
 #include "softkoop/common/errors.hpp"
+#include "softkoop/common/isa.hpp"
 #include "deep_test_support.hpp"
 #include "softkoop/koopman/deep/trainer.hpp"
 
@@ -85,7 +86,7 @@ class DeepKernels : public ::testing::TestWithParam<int> {};
 
 TEST_P(DeepKernels, VectorBuildsAgreeWithGeneric) {
   const bool avx512 = GetParam() == 512;
-  if (avx512 ? !kernels::cpu_has_avx512() : !kernels::cpu_has_avx2_fma())
+  if (!softkoop::common::cpu_runs(avx512 ? softkoop::common::Isa::Avx512 : softkoop::common::Isa::Avx2))
     GTEST_SKIP() << "this CPU lacks the instruction set";
   const auto& fast = avx512 ? kernels::avx512_table<double>() : kernels::avx2_table<double>();
   std::mt19937_64 rng(1);
@@ -94,14 +95,14 @@ TEST_P(DeepKernels, VectorBuildsAgreeWithGeneric) {
   MatT<double> A(m, k), B(k, n), C1(m, n), C2(m, n);
   for (Index i = 0; i < A.size(); ++i) A.data()[i] = n01(rng);
   for (Index i = 0; i < B.size(); ++i) B.data()[i] = n01(rng);
-  kernels::generic_table<double>().gemm(false, false, m, n, k, A.data(), m, B.data(), k, C1.data(), m, false);
+  kernels::baseline_table<double>().gemm(false, false, m, n, k, A.data(), m, B.data(), k, C1.data(), m, false);
   fast.gemm(false, false, m, n, k, A.data(), m, B.data(), k, C2.data(), m, false);
   EXPECT_LE((C1 - C2).cwiseAbs().maxCoeff(), 1e-12);
   EXPECT_LE((C1 - A * B).cwiseAbs().maxCoeff(), 1e-12);
   for (Activation act : {Activation::Tanh, Activation::Elu, Activation::Relu}) {
     MatT<double> X = C1, Y = C1;
     VecT<double> b = VecT<double>::Constant(m, 0.25);
-    kernels::generic_table<double>().bias_activate(act, X.data(), m, n, b.data());
+    kernels::baseline_table<double>().bias_activate(act, X.data(), m, n, b.data());
     fast.bias_activate(act, Y.data(), m, n, b.data());
     EXPECT_LE((X - Y).cwiseAbs().maxCoeff(), 1e-14) << activation_name(act);
     const double x0 = C1(0, 0) + 0.25;

@@ -1,4 +1,4 @@
-// Dense kernels of the deep Koopman autoencoder (kernels.hpp): the register-blocked GEMM of
+// Dense kernels of the deep Koopman autoencoder (detail/deep_kernels.hpp): the register-blocked GEMM of
 // every ISA build against a plain triple loop, for all transposition cases, accumulate, strides
 // and the edge shapes of the blocking (rows not a multiple of the strip height, columns not a
 // multiple of the register block, k and m spanning several cache blocks).
@@ -11,7 +11,8 @@
 #include <string>
 #include <vector>
 
-#include "softkoop/koopman/deep/kernels.hpp"
+#include "softkoop/common/isa.hpp"
+#include "softkoop/detail/deep_kernels.hpp"
 
 using namespace softkoop::koopman::deep;
 using kernels::Index;
@@ -20,9 +21,9 @@ namespace {
 
 template <class S>
 std::vector<const kernels::Table<S>*> available_tables() {
-  std::vector<const kernels::Table<S>*> t{&kernels::generic_table<S>()};
-  if (kernels::cpu_has_avx2_fma()) t.push_back(&kernels::avx2_table<S>());
-  if (kernels::cpu_has_avx512()) t.push_back(&kernels::avx512_table<S>());
+  std::vector<const kernels::Table<S>*> t{&kernels::baseline_table<S>()};
+  if (softkoop::common::cpu_runs(softkoop::common::Isa::Avx2)) t.push_back(&kernels::avx2_table<S>());
+  if (softkoop::common::cpu_runs(softkoop::common::Isa::Avx512)) t.push_back(&kernels::avx512_table<S>());
   return t;
 }
 

@@ -1,4 +1,4 @@
-// The series of series.hpp against 80-bit long double arithmetic: the mid-range θ/sin θ (used by
+// The series of detail/rod_series.hpp against 80-bit long double arithmetic: the mid-range θ/sin θ (used by
 // the scalar inverse rotation and the vector Voronoi kernels for 1e-3 <= 1 − cos θ < 0.1) and
 // the two exp(y) polynomials of the damper's c^e. Their headers promise 1 ulp; a wrong
 // coefficient, a dropped order or a misordered Estrin tail shows here as an error far above that.
@@ -6,7 +6,7 @@
 
 #include <cmath>
 
-#include "softkoop/rod/series.hpp"
+#include "softkoop/detail/rod_series.hpp"
 
 namespace {
 

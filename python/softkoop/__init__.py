@@ -7,6 +7,9 @@ The compiled core lives in :mod:`softkoop._core`; this package adds the Pythonic
 from __future__ import annotations
 
 import importlib
+import importlib.metadata
+import tomllib
+from pathlib import Path
 
 try:
     from softkoop._core import (  # noqa: F401  (re-exported exception types)
@@ -16,6 +19,7 @@ try:
         SolverError,
     )
     from softkoop._core import __version__ as _core_version
+    from softkoop._core import isa as _core_isa
 except ImportError as exc:  # e.g. PYTHONPATH=python without an in-tree build: only the stubs exist
     raise ImportError(
         f"softkoop's compiled core (softkoop._core) could not be imported from {__path__[0]}: {exc}. "
@@ -23,12 +27,37 @@ except ImportError as exc:  # e.g. PYTHONPATH=python without an in-tree build: o
         "(`scripts/dev_build.sh`)."
     ) from exc
 
-__version__ = "0.1.0"
+
+def _package_version() -> str:
+    """The version of this copy of the package: its installed distribution's metadata, or, for
+    an in-tree checkout that is not the installed copy (``PYTHONPATH=python``), the version in
+    the checkout's pyproject.toml; the compiled core's as a last resort."""
+    here = Path(__file__).resolve().parent
+    try:
+        dist = importlib.metadata.distribution("softkoop")
+        if Path(str(dist.locate_file("softkoop"))).resolve() == here:
+            return dist.version
+    except importlib.metadata.PackageNotFoundError:
+        pass
+    pyproject = here.parent.parent / "pyproject.toml"
+    if pyproject.is_file():
+        with pyproject.open("rb") as f:
+            return tomllib.load(f)["project"]["version"]
+    return _core_version
+
+
+__version__ = _package_version()
 if _core_version != __version__:  # a stale in-place build would silently mix versions
     raise ImportError(
         f"softkoop._core is version {_core_version} but the Python package is {__version__}; "
         "rebuild with `pip install .` or scripts/dev_build.sh"
     )
+
+# The kernels' ISA caps are read once, here: a bad SOFTKOOP_ISA, SOFTKOOP_ROD_ISA or
+# SOFTKOOP_DEEP_ISA value raises ValueError (naming the variable) at import, not mid-run.
+for _family in ("rod", "deep", "gram"):
+    _core_isa(_family)
+del _family
 
 # Public names -> the submodule that defines them (imported on first access).
 _LAZY = {

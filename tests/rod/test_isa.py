@@ -1,5 +1,5 @@
-"""Every kernel ISA of the rod engine (SOFTKOOP_ROD_ISA = scalar / avx2 / avx512 / auto) gives the same
-trajectories. The vector kernels repeat the scalar IEEE operations lane by lane (no FMA), so
+"""Every kernel ISA of the rod engine (SOFTKOOP_ROD_ISA = scalar / avx2 / avx512 / auto, or the
+common cap SOFTKOOP_ISA) gives the same trajectories. The vector kernels repeat the scalar IEEE operations lane by lane (no FMA), so
 the results are compared exactly. Each ISA runs in its own interpreter because the choice is
 read once per process; an ISA the CPU lacks falls back to the best one below it."""
 from __future__ import annotations
@@ -31,9 +31,9 @@ np.savez(sys.argv[1], **out)
 """
 
 
-def run_with_isa(isa: str, path) -> dict:
-    env = dict(os.environ)
-    env["SOFTKOOP_ROD_ISA"] = isa
+def run_with_isa(isa: str, path, variable: str = "SOFTKOOP_ROD_ISA") -> dict:
+    env = {k: v for k, v in os.environ.items() if k not in ("SOFTKOOP_ISA", "SOFTKOOP_ROD_ISA")}
+    env[variable] = isa
     # the child imports the very package under test
     env["PYTHONPATH"] = os.path.dirname(os.path.dirname(softkoop.__file__)) + os.pathsep + env.get("PYTHONPATH", "")
     subprocess.run([sys.executable, "-c", SCRIPT, str(path)], env=env, check=True, timeout=300)
@@ -56,3 +56,11 @@ def test_isa_trajectories_identical_to_scalar(isa, scalar_run, tmp_path):
     # the runs moved (a trivially static state would make the comparison vacuous)
     assert np.abs(scalar_run["arm20_x"][-1] - scalar_run["arm20_x"][0]).max() > 0.05
     assert np.abs(scalar_run["grid_x"][-1] - scalar_run["grid_x"][0]).max() > 1e-6
+
+
+@pytest.mark.parametrize("cap", ["baseline", "avx2"])
+def test_common_isa_cap_gives_the_same_trajectories(cap, scalar_run, tmp_path):
+    got = run_with_isa(cap, tmp_path / f"common_{cap}.npz", variable="SOFTKOOP_ISA")
+    assert got.keys() == scalar_run.keys()
+    for key, ref in scalar_run.items():
+        np.testing.assert_array_equal(got[key], ref, err_msg=f"SOFTKOOP_ISA={cap}: {key}")

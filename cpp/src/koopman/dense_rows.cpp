@@ -1,7 +1,8 @@
-#include "softkoop/koopman/dense_rows.hpp"
+#include "softkoop/detail/koopman_dense_rows.hpp"
 
 #include <algorithm>
-#include <string>
+
+#include "softkoop/common/isa.hpp"
 
 namespace softkoop::koopman {
 
@@ -114,24 +115,26 @@ using ApplyFn = void (*)(const DenseRows&, const double*, const double*, double*
 struct Kernel {
   const char* name;
   ApplyFn fn;
-  bool (*runs_here)();
 };
 
-// Best first; the first one this CPU runs is the one DenseRows::apply uses.
-constexpr Kernel kKernels[] = {
-    {"avx512", apply_avx512, [] { return bool(__builtin_cpu_supports("avx512f")); }},
-    {"avx2", apply_avx2,
-     [] { return __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma"); }},
-    {"baseline", apply_baseline, [] { return true; }},
-};
+// One kernel per common::Isa. The vector ones are single functions with a target attribute
+// rather than ISA units (common/isa_begin.hpp): they use no Eigen, the always_inline helpers
+// above are compiled into each of them, and the standard-library templates they call keep the
+// baseline target of their own definitions.
+const Kernel& table_for(common::Isa isa) {
+  static constexpr Kernel kBaseline{"baseline", apply_baseline};
+  static constexpr Kernel kAvx2{"avx2", apply_avx2};
+  static constexpr Kernel kAvx512{"avx512", apply_avx512};
+  switch (isa) {
+    case common::Isa::Avx512: return kAvx512;
+    case common::Isa::Avx2: return kAvx2;
+    case common::Isa::Baseline: break;
+  }
+  return kBaseline;
+}
 
 const Kernel& chosen() {
-  static const Kernel& k = [] () -> const Kernel& {
-    __builtin_cpu_init();
-    for (const Kernel& c : kKernels)
-      if (c.runs_here()) return c;
-    return kKernels[2];
-  }();
+  static const Kernel& k = table_for(common::active_isa(common::KernelFamily::Rollout));
   return k;
 }
 
@@ -158,14 +161,10 @@ const char* dense_rows_isa() { return chosen().name; }
 
 bool apply_dense_rows_on(const char* isa, const DenseRows& d, const double* z, const double* u,
                          double* out) {
-  __builtin_cpu_init();
-  for (const Kernel& c : kKernels)
-    if (std::string(isa) == c.name) {
-      if (!c.runs_here()) return false;
-      if (d.rows > 0) c.fn(d, z, u, out);
-      return true;
-    }
-  return false;
+  const common::Isa want = common::parse_isa(isa, "kernel name");
+  if (!common::cpu_runs(want)) return false;
+  if (d.rows > 0) table_for(want).fn(d, z, u, out);
+  return true;
 }
 
 }  // namespace softkoop::koopman

@@ -9,6 +9,7 @@
 #include "softkoop/common/parallel.hpp"
 #include "softkoop/linalg/sparse.hpp"
 #include "gram_kernels.hpp"
+#include "softkoop/common/isa.hpp"
 
 namespace softkoop::koopman {
 
@@ -116,7 +117,8 @@ void accumulate_gram(const Dictionary& dict, const std::vector<Trajectory>& traj
   // Fixed partition: job j belongs to group j % groups whatever the thread count.
   const long groups = std::max<long>(1, std::min<long>(4, static_cast<long>(jobs.size())));
   std::vector<MatX> Gs(static_cast<size_t>(groups)), Hs(static_cast<size_t>(groups));
-  const bool avx2 = gram::avx2_available();
+  const gram::GramKernels& gram_kernels =
+      gram::table_for(common::active_isa(common::KernelFamily::Gram));
   parallel_for(groups, threads, [&](long g, int) {
     MatX& Gg = Gs[static_cast<size_t>(g)];
     MatX& Hg = Hs[static_cast<size_t>(g)];
@@ -125,12 +127,7 @@ void accumulate_gram(const Dictionary& dict, const std::vector<Trajectory>& traj
     MatX Zeta, Psi, V, W;
     for (size_t j = static_cast<size_t>(g); j < jobs.size(); j += static_cast<size_t>(groups)) {
       pair_chunk(dict, trajs[jobs[j].traj], fresh, jobs[j].start, jobs[j].K, Zeta, Psi, V, W);
-      if (avx2) {
-        gram::accumulate_avx2(V.data(), n, V.cols(), Gg.data(), W.data(), W.rows(), Hg.data());
-      } else {
-        Gg.selfadjointView<Eigen::Lower>().rankUpdate(V);
-        if (!fresh.empty()) Hg.noalias() += W * V.transpose();
-      }
+      gram_kernels.accumulate(V.data(), n, V.cols(), Gg.data(), W.data(), W.rows(), Hg.data());
     }
   });
   G = std::move(Gs[0]);

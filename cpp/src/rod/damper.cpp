@@ -1,11 +1,11 @@
 // AnalyticalLinearDamper (§4.3), coefficients as in elastica/dissipation.py (1.0.0).
 #include "softkoop/rod/damper.hpp"
-#include "softkoop/rod/series.hpp"
+#include "softkoop/detail/rod_series.hpp"
 
 #include <cmath>
 #include <cstring>
 
-#include "rod_kernel_view.hpp"
+#include "rod_kernel_table.hpp"
 #include "softkoop/common/checks.hpp"
 
 namespace softkoop::rod {
@@ -52,7 +52,7 @@ AnalyticalLinearDamper::AnalyticalLinearDamper(const Rod& rod, DampingProtocol p
 }
 
 namespace {
-// c^e with e ≈ 1 (the dilatation): c·exp(y), y = (e − 1)·log c, by the series of series.hpp
+// c^e with e ≈ 1 (the dilatation): c·exp(y), y = (e − 1)·log c, by the series of detail/rod_series.hpp
 // (degree 7 for |y| < 0.02, 10 for |y| < 0.1; ≤ 1 ulp, cpp/tests/test_rod_series.cpp) instead of
 // std::pow (PyElastica's np.power), ~1e-16 relative difference; pow beyond. The vector kick
 // (rod_kernels_impl.hpp pow_near_one) takes the same branches per lane. The mid range matters:

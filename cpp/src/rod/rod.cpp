@@ -7,7 +7,7 @@
 #include <cmath>
 #include <sstream>
 
-#include "rod_kernel_view.hpp"
+#include "rod_kernel_table.hpp"
 #include "softkoop/common/checks.hpp"
 
 namespace softkoop::rod {
@@ -19,7 +19,7 @@ constexpr double kPi = 3.14159265358979323846;
 static_assert(sizeof(Mat3R) == 9 * sizeof(double), "director blocks must be 9 contiguous doubles");
 
 // Scalar Rodrigues update of element k in the structure-of-arrays layout: q = &Q(0,0) of the
-// element, entries `stride` apart (rod_kernel_view.hpp); the same operations as the
+// element, entries `stride` apart (detail/rod_kernel_view.hpp); the same operations as the
 // contiguous rotate_in_place.
 void rotate_block_scalar(double* q, int stride, double scale, const double* w) {
   double b[9];
@@ -226,7 +226,7 @@ Rod::Rod(const RodSpec& s) {
   external_torques = Field3::Zero(3, ne);
   scratch_e = Field3::Zero(3, ne);
   scratch_v = Field3::Zero(3, nv);
-  // Kernel scratch, finite padding (rod_kernel_view.hpp).
+  // Kernel scratch, finite padding (detail/rod_kernel_view.hpp).
   soa_stride = (ne + kernels::kSoaPad + 7) / 8 * 8;
   soa_scratch.assign(static_cast<size_t>(kernels::kSoaArrays) * soa_stride, 0.0);
   compute_geometry_and_strains();

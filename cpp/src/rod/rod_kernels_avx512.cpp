@@ -1,17 +1,16 @@
 // AVX-512F build of the rod kernels (rod_kernels_impl.hpp), 8 elements per instruction. Selected at
-// run time by rod_isa.cpp only when the CPU supports AVX-512F. `#pragma GCC target` enables the
-// instructions for the kernel templates of this unit only; they have internal linkage and the
-// unit instantiates no Eigen or standard-library templates, so nothing compiled for AVX-512 can be
-// merged by the linker into the portable code. No FMA: results stay bit-identical to the
-// scalar reference path.
+// run time (rod_isa.cpp, table_for) only when the active ISA is AVX-512. The ISA region
+// (common/isa_begin.hpp) enables the instructions for the kernel templates of this unit only;
+// they have internal linkage and the unit instantiates no Eigen or standard-library templates.
+// No FMA: results stay bit-identical to the scalar reference path.
 #include <cmath>
 #include <immintrin.h>
 
-#include "rod_kernel_view.hpp"
+#include "rod_kernel_table.hpp"
 
-#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
-#pragma GCC push_options
-#pragma GCC target("avx512f")
+#define SOFTKOOP_ISA_UNIT 2
+#include "common/isa_begin.hpp"
+#if SOFTKOOP_ISA_COMPILED
 // No FP contraction: GCC contracts a*b + c into FMA by default whenever the target has FMA
 // (AVX-512F implies it), which would break bit-identity with the scalar reference path.
 #pragma GCC optimize("fp-contract=off")
@@ -51,14 +50,13 @@ constexpr KernelTable kAvx512Table = RodKernels<Avx512>::table("avx512");
 }  // namespace
 }  // namespace softkoop::rod::kernels
 
-#pragma GCC pop_options
+#endif  // SOFTKOOP_ISA_COMPILED
+#include "common/isa_end.hpp"
 
 namespace softkoop::rod::kernels {
+#if SOFTKOOP_ISA_COMPILED
 const KernelTable* avx512_table() { return &kAvx512Table; }
-}  // namespace softkoop::rod::kernels
-
 #else
-namespace softkoop::rod::kernels {
 const KernelTable* avx512_table() { return nullptr; }
-}  // namespace softkoop::rod::kernels
 #endif
+}  // namespace softkoop::rod::kernels

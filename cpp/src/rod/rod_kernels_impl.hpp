@@ -2,14 +2,14 @@
 // `I` (W lanes of double) and compiled per ISA by rod_kernels_avx2.cpp / rod_kernels_avx512.cpp.
 //
 // Exactness: every lane performs the scalar reference's IEEE operations (rod.cpp
-// internal_forces_and_torques_diagonal, kernels.hpp rotate_in_place / inv_rotate, damper.cpp
+// internal_forces_and_torques_diagonal, detail/rod_rotation_kernels.hpp rotate_in_place / inv_rotate, damper.cpp
 // pow_near_one, Rod::update_dynamics) in the same order; the units disable FP contraction
 // (`#pragma GCC optimize("fp-contract=off")`) and use no FMA, so results are bit-identical to
 // the scalar path. Branches of the scalar code become both-sides-and-blend (series selection,
 // with a fast path when every lane takes the short series) or a per-lane scalar fallback
 // (large rotation angles, acos/pow ranges), again bit-identical.
 //
-// Layout: the rod stores every field structure-of-arrays (rod.hpp, rod_kernel_view.hpp), so a
+// Layout: the rod stores every field structure-of-arrays (rod.hpp, detail/rod_kernel_view.hpp), so a
 // block of W consecutive elements of one component is a single unaligned load or store; there
 // are no transposes. A remainder block is handled without lane-by-lane code: pure sweeps
 // recompute an overlapping full block ending at n, in-place updates compute that last block
@@ -18,7 +18,7 @@
 // Included only by the ISA units, after <immintrin.h> and <cmath>, inside their target pragma;
 // everything here has internal linkage.
 
-#include "softkoop/rod/series.hpp"  // inside the target pragma: its templates are instantiated for T here
+#include "softkoop/detail/rod_series.hpp"  // inside the target pragma: its templates are instantiated for T here
 
 namespace softkoop::rod::kernels {
 namespace {
@@ -153,7 +153,7 @@ struct RodKernels {
   }
 
   // Voronoi sweep: ε, κ = log map of (Q_j, Q_{j+1}) / D̂ (§3.4), m_c = B(κ − κ⁰), m/ε³ and
-  // (κ×m)D̂/ε³. The log map as kernels.hpp inv_rotate; its θ/sin θ series are evaluated only for
+  // (κ×m)D̂/ε³. The log map as detail/rod_rotation_kernels.hpp inv_rotate; its θ/sin θ series are evaluated only for
   // blocks with a lane that uses them and blended, acos/sin for the lanes outside their range.
   template <bool Full>
   __attribute__((always_inline)) static void voronoi_block(const RodKernelView& r, int j, int n) {
@@ -301,7 +301,7 @@ struct RodKernels {
   }
 
   // ---------------------------------------------------------------- kinematics
-  // Small-angle Rodrigues update of kernels.hpp rotate_in_place, W elements at a time.
+  // Small-angle Rodrigues update of detail/rod_rotation_kernels.hpp rotate_in_place, W elements at a time.
   // rotation() forms R(scale·ω) for the block (entries r[0..8], row-major) and returns false
   // (having formed nothing) if any valid lane has a large angle; such elements go to the scalar
   // reference. With `wsum` the block's ω is added to it first (the finiteness sum of
@@ -724,7 +724,7 @@ struct RodKernels {
     }
   }
 
-  // c^e = c·exp((e − 1) log c) as damper.cpp pow_near_one per lane: series.hpp exp_small where
+  // c^e = c·exp((e − 1) log c) as damper.cpp pow_near_one per lane: detail/rod_series.hpp exp_small where
   // |y| < 0.02 (the usual case, the whole block), exp_mid blended in where |y| < 0.1, pow beyond.
   static T pow_near_one(T c, T log_c, T e, unsigned valid) {
     const T y = (e - 1.0) * log_c;

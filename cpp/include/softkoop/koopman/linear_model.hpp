@@ -10,7 +10,7 @@
 #include <vector>
 
 #include "softkoop/common/types.hpp"
-#include "softkoop/koopman/dense_rows.hpp"
+#include "softkoop/detail/koopman_dense_rows.hpp"
 
 namespace softkoop::koopman {
 

@@ -15,8 +15,8 @@
 #include <vector>
 
 #include "softkoop/common/types.hpp"
-#include "softkoop/rod/kernel_view.hpp"
-#include "softkoop/rod/kernels.hpp"
+#include "softkoop/detail/rod_kernel_view.hpp"
+#include "softkoop/detail/rod_rotation_kernels.hpp"
 
 namespace softkoop::rod {
 
@@ -106,7 +106,7 @@ struct Rod {
   bool external_forces_exposed() const { return external_forces_exposed_; }
   Field3 Qt;                                // Q·t (local tangent), elements
   Field3 scratch_e, scratch_v, scratch_v3;  // element / Voronoi temporaries
-  // Scratch of the vectorised kernels (cpp/src/rod/rod_kernel_view.hpp): kSoaArrays arrays of
+  // Scratch of the vectorised kernels (softkoop/detail/rod_kernel_view.hpp): kSoaArrays arrays of
   // soa_stride doubles, stride = n_elems + padding.
   std::vector<double> soa_scratch;
   int soa_stride = 0;
@@ -138,7 +138,7 @@ struct Rod {
   /// §5 step 6: a = (F_int + F_ext)/m, α = e·J⁻¹(τ_int + C_ext); v += dt a, ω += dt α.
   /// `consume_external`: zero F_ext and C_ext once read (what zero_external() would do at the
   /// end of a PositionVerlet step, fused into this sweep).
-  /// `damp`: a damper folded into the kick (kernel_view.hpp KickDamping); only the vector
+  /// `damp`: a damper folded into the kick (detail/rod_kernel_view.hpp KickDamping); only the vector
   /// kernels apply it. Returns true if it was applied (else the caller must run the damper).
   /// `workspace` = false: the vector kick does not store a and α (RodKernelView::workspace).
   bool update_dynamics(double dt, bool consume_external = false, const kernels::KickDamping* damp = nullptr,
@@ -158,7 +158,7 @@ struct Rod {
   double bending_energy() const;
   double shear_energy() const;
 
-  /// Raw-pointer view of this rod for the vector kernels (softkoop/rod/kernel_view.hpp), built on
+  /// Raw-pointer view of this rod for the vector kernels (detail/rod_kernel_view.hpp), built on
   /// first use and cached; a copied or moved rod starts without one. (No array of a Rod is
   /// reallocated after construction, so the cached pointers stay valid.)
   kernels::RodKernelView& kernel_view() {

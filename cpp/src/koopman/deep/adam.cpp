@@ -3,7 +3,7 @@
 #include <cmath>
 
 #include "softkoop/common/checks.hpp"
-#include "softkoop/koopman/deep/kernels.hpp"
+#include "softkoop/detail/deep_kernels.hpp"
 
 namespace softkoop::koopman::deep {
 

@@ -6,7 +6,7 @@
 #include <sstream>
 
 #include "softkoop/common/checks.hpp"
-#include "softkoop/koopman/deep/kernels.hpp"
+#include "softkoop/detail/deep_kernels.hpp"
 
 namespace softkoop::koopman::deep {
 

@@ -1,5 +1,5 @@
 #pragma once
-// Register-blocked GEMM for the autoencoder's dense layers (kernels.hpp), included by
+// Register-blocked GEMM for the autoencoder's dense layers (detail/deep_kernels.hpp), included by
 // kernels_impl.hpp inside each ISA unit's anonymous namespace, so it is compiled once per ISA
 // with that unit's Eigen packets (SSE2, AVX2 + FMA or AVX-512).
 //
@@ -22,7 +22,7 @@
 #include <algorithm>
 #include <cstring>
 
-#include "softkoop/koopman/deep/kernels.hpp"
+#include "softkoop/detail/deep_kernels.hpp"
 
 // Internal linkage (anonymous namespace): every ISA unit gets its own copy, which the linker
 // must never merge with another unit's (they are compiled for different instruction sets).

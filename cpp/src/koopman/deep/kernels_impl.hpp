@@ -1,8 +1,8 @@
 #pragma once
-// Implementation of the dense kernels (kernels.hpp), included by exactly three translation
-// units: kernels_generic.cpp, kernels_avx2.cpp and kernels_avx512.cpp. Everything is in an
-// anonymous namespace so the builds never share a symbol (the vector units also rename
-// Eigen's namespace, see kernels_avx2.cpp).
+// Implementation of the dense kernels (detail/deep_kernels.hpp), included by exactly three
+// translation units: kernels_baseline.cpp, kernels_avx2.cpp and kernels_avx512.cpp. Everything
+// is in an anonymous namespace so the builds never share a symbol (the vector units also rename
+// Eigen's namespace, common/isa_begin.hpp).
 
 #include <Eigen/Core>
 #include <algorithm>
@@ -10,7 +10,7 @@
 #include <type_traits>
 
 #include "kernels_gemm.hpp"
-#include "softkoop/koopman/deep/kernels.hpp"
+#include "softkoop/detail/deep_kernels.hpp"
 
 namespace softkoop::koopman::deep::kernels {
 namespace {

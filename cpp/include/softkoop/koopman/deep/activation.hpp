@@ -1,6 +1,6 @@
 #pragma once
 // Activations of the deep Koopman autoencoder (koopman_mpc.md §3). The element-wise math lives
-// in the dense kernels (kernels.hpp); this header is deliberately free of Eigen so that the
+// in the dense kernels (detail/deep_kernels.hpp); this header is deliberately free of Eigen so that the
 // ISA-specific kernel translation units can include it.
 //
 // Backward passes use the layer *output* a = f(x): tanh' = 1 − a², ELU' (α = 1) = 1 for

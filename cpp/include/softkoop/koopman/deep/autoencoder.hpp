@@ -28,7 +28,7 @@
 #include <vector>
 
 #include "softkoop/koopman/deep/activation.hpp"
-#include "softkoop/koopman/deep/kernels.hpp"
+#include "softkoop/detail/deep_kernels.hpp"
 #include "softkoop/koopman/deep/layer_kernels.hpp"
 
 namespace softkoop::koopman::deep {

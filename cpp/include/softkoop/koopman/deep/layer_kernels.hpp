@@ -1,5 +1,5 @@
 #pragma once
-// The dense kernels of kernels.hpp with every call split across the threads of a WorkerPool
+// The dense kernels of detail/deep_kernels.hpp with every call split across the threads of a WorkerPool
 // ("layer split": all threads work on the same layer, each on a block of its output), for
 // networks whose layers are wide enough that one call costs far more than a fork-join of the
 // pool (the thesis grid network: 1616-wide layers, 1–2 GFLOP per call at batch 128).
@@ -15,13 +15,13 @@
 // the same code as in the unsplit call. Products are split into row blocks of op(A) (or column
 // blocks of C) whose boundaries are multiples of the build's packet (align()), so packet and
 // tail positions stay those of the unsplit call; row blocks are used only
-// when every block keeps gemm's in-place/packed decision (kernels.hpp), which fixes how the k
+// when every block keeps gemm's in-place/packed decision (detail/deep_kernels.hpp), which fixes how the k
 // sum is sliced. Element-wise passes are split at multiples of align() likewise. Calls below a
 // size threshold, and the Aᵀ Bᵀ product (Eigen's GEMM, unused in training), are not split.
 
 #include <functional>
 
-#include "softkoop/koopman/deep/kernels.hpp"
+#include "softkoop/detail/deep_kernels.hpp"
 #include "softkoop/koopman/deep/worker_pool.hpp"
 
 namespace softkoop::koopman::deep {

@@ -10,7 +10,7 @@
 #include <cmath>
 
 #include "softkoop/common/types.hpp"
-#include "softkoop/rod/series.hpp"
+#include "softkoop/detail/rod_series.hpp"
 
 namespace softkoop::rod {
 
@@ -101,7 +101,7 @@ inline Vec3 inv_rotate(const Mat3R& Q0, const Mat3R& Q1) {
   trace = std::min(trace, 3.0);
   trace = std::max(trace, -1.0);
   // θ/sin θ with cos θ = 1 − u. With z = u/2 = sin²(θ/2) it is asin(√z)/(√z·√(1 − z)) =
-  // Σ a_n zⁿ (series.hpp, 14 terms, truncation < 3e-19 relative) for
+  // Σ a_n zⁿ (rod_series.hpp, 14 terms, truncation < 3e-19 relative) for
   // 1e-3 ≤ u < 0.1 (θ < 0.45 rad, every Voronoi point of a smoothly bent rod; at n_e = 20 the arm's
   // curled states have θ ≈ 0.3, which used to fall through to acos and sin). Checked against
   // 40-digit arithmetic: ≤ 1.2e-16 relative. Otherwise PyElastica's acos/sin form; both agree

@@ -3,14 +3,18 @@
 // activation backward, and the fused forward / input-gradient passes of a dense layer
 // (register-blocked GEMM with the element-wise work in its epilogue, kernels_gemm.hpp).
 // Three builds of the same Eigen code exist: a portable one (the
-// project's default flags), one for AVX2 + FMA and one for AVX-512; `table<S>()` picks the
-// widest one the CPU supports (checked once at run time), so the library stays portable while
-// training gets the vector width of the machine. SOFTKOOP_DEEP_ISA=generic | avx2 in the
-// environment caps the choice (used to compare the builds).
+// project's default flags), one for AVX2 + FMA and one for AVX-512; `table<S>()` is the build of
+// the active ISA (softkoop/common/isa.hpp, family Deep: capped by SOFTKOOP_ISA or its alias
+// SOFTKOOP_DEEP_ISA), so the library stays portable while training gets the vector width of
+// the machine. Internal to the core (detail/): the autoencoder's headers need the table type.
 
 #include <cstddef>
 
 #include "softkoop/koopman/deep/activation.hpp"
+
+namespace softkoop::common {
+enum class Isa;  // softkoop/common/isa.hpp (not included: the ISA units include this header)
+}  // namespace softkoop::common
 
 namespace softkoop::koopman::deep::kernels {
 
@@ -61,14 +65,16 @@ constexpr bool gemm_reads_a_in_place(bool ta, Index m, Index k, Index packet,
          static_cast<std::size_t>(m * k) * bytes <= kGemmInPlaceBytes;
 }
 
-template <class S> const Table<S>& generic_table();
-/// The AVX2/FMA build; only call when cpu_has_avx2_fma() is true.
+/// The portable build.
+template <class S> const Table<S>& baseline_table();
+/// The AVX2 + FMA build; only run it when common::cpu_runs(Isa::Avx2).
 template <class S> const Table<S>& avx2_table();
-/// The AVX-512 F/DQ/VL/BW build; only call when cpu_has_avx512() is true.
+/// The AVX-512 F/DQ/VL/BW build; only run it when common::cpu_runs(Isa::Avx512).
 template <class S> const Table<S>& avx512_table();
-bool cpu_has_avx2_fma();
-bool cpu_has_avx512();
-/// The table used by the autoencoder (selected once per process).
+/// The build for `isa` (the caller checks that the CPU runs it).
+template <class S> const Table<S>& table_for(common::Isa isa);
+/// The table used by the autoencoder: table_for(active ISA of the deep family), selected once
+/// per process.
 template <class S> const Table<S>& table();
 
 }  // namespace softkoop::koopman::deep::kernels

@@ -1,5 +1,5 @@
 #pragma once
-// Power series shared by the scalar reference path (kernels.hpp) and the vector kernels
+// Power series shared by the scalar reference path (rod_rotation_kernels.hpp) and the vector kernels
 // (cpp/src/rod/rod_kernels_impl.hpp). One definition, so both paths perform the same IEEE
 // operations in the same order and stay bit-identical. Plain arithmetic on T (double, or a GCC
 // vector of doubles): no library calls and nothing from Eigen or the standard library, so the

@@ -1,12 +1,16 @@
 #pragma once
 // Kernel table of the ISA-specific units (rod_kernels_*.cpp), which see a rod only through the
-// plain-pointer RodKernelView (softkoop/rod/kernel_view.hpp).
+// plain-pointer RodKernelView (softkoop/detail/rod_kernel_view.hpp).
 //
-// Why a view: those units are compiled with `#pragma GCC target("avx2")` etc. and must not
+// Why a view: those units are compiled in an ISA region (common/isa_begin.hpp) and must not
 // instantiate any inline/template code (Eigen, the standard library) that the linker could
 // merge with the portable instantiations used elsewhere; so they see raw arrays only.
 
-#include "softkoop/rod/kernel_view.hpp"
+#include "softkoop/detail/rod_kernel_view.hpp"
+
+namespace softkoop::common {
+enum class Isa;  // softkoop/common/isa.hpp (not included: ISA units include this header)
+}  // namespace softkoop::common
 
 namespace softkoop::rod::kernels {
 
@@ -37,9 +41,12 @@ struct KernelTable {
   void (*scale_velocity)(const RodKernelView& r, const double* f, double uniform);
 };
 
+/// The builds of the ISA units (nullptr if this compiler did not produce one).
 const KernelTable* avx2_table();
 const KernelTable* avx512_table();
-/// Table of the ISA currently selected for a rod of n_elems elements (nullptr: scalar path).
+/// The widest build at or below `isa` (nullptr: the scalar reference path).
+const KernelTable* table_for(common::Isa isa);
+/// Table of the policy currently selected for a rod of n_elems elements (nullptr: scalar path).
 const KernelTable* active_table(int n_elems);
 
 }  // namespace softkoop::rod::kernels

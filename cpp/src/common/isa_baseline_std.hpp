@@ -1,8 +1,8 @@
 #pragma once
-// Included first by the ISA-specific kernel units (kernels_avx2.cpp, kernels_avx512.cpp):
-// the standard headers Eigen/Core uses, compiled with the baseline ISA. Their inline functions
-// may be merged with other units' copies by the linker, so they must not be compiled for a
-// wider ISA; include guards keep Eigen from re-including them below the unit's target pragma.
+// Included by isa_begin.hpp, before its target pragma, in the ISA units that use Eigen: the
+// standard headers Eigen/Core uses, compiled for the baseline ISA. Their inline functions may be
+// merged with other units' copies by the linker, so they must not be compiled for a wider ISA;
+// include guards keep Eigen from re-including them below the unit's target pragma.
 #include <algorithm>
 #include <array>
 #include <cassert>
@@ -25,4 +25,3 @@
 #include <thread>
 #include <type_traits>
 #include <utility>
-
