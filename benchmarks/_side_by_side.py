@@ -7,9 +7,11 @@ import platform
 import statistics
 import time
 
-# rod kernel ISA: the engine reads SOFTKOOP_ROD_ISA (scalar / avx2 / avx512) once; unset = default
+from softkoop import _core
+
+# rod kernel ISA: capped by SOFTKOOP_ISA (or its alias SOFTKOOP_ROD_ISA), read once
 MACHINE = {"cores": os.cpu_count(), "processor": platform.processor(), "python": platform.python_version(),
-           "rod_isa": os.environ.get("SOFTKOOP_ROD_ISA", "default")}
+           "rod_isa": _core.isa("rod")}
 
 
 def timed_pairs(ref_block, sk_block, n_blocks: int):

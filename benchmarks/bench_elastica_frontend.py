@@ -118,7 +118,7 @@ def main() -> None:
     ref = importlib.import_module("elastica")
     ours = importlib.import_module("softkoop.elastica")
     machine = f"{platform.processor() or platform.machine()}, 2 cores shared"
-    rod_isa = os.environ.get("SOFTKOOP_ROD_ISA", "default")  # read by the engine once
+    rod_isa = importlib.import_module("softkoop._core").isa("rod")  # the cap is read once
     for case in ("arm_muscle_torques", "arm_rl_spline_muscles", "arm_user_python_forcing"):
         t_ref, c_ref, x_ref = timed(ref, case, args.repeats)
         t_ours, c_ours, x_ours = timed(ours, case, args.repeats)

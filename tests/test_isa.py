@@ -31,16 +31,28 @@ print(json.dumps({
 
 
 def _env(**caps: str) -> dict:
-    env = {k: v for k, v in os.environ.items() if not k.startswith("SOFTKOOP_") or not k.endswith("ISA")}
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if not k.startswith("SOFTKOOP_") or not k.endswith("ISA")
+    }
     env.update(caps)
     # the child imports the very package under test
-    env["PYTHONPATH"] = os.path.dirname(os.path.dirname(softkoop.__file__)) + os.pathsep + env.get("PYTHONPATH", "")
+    env["PYTHONPATH"] = (
+        os.path.dirname(os.path.dirname(softkoop.__file__)) + os.pathsep + env.get("PYTHONPATH", "")
+    )
     return env
 
 
 def report(**caps: str) -> dict:
-    out = subprocess.run([sys.executable, "-c", REPORT], env=_env(**caps), check=True, timeout=120,
-                         capture_output=True, text=True)
+    out = subprocess.run(
+        [sys.executable, "-c", REPORT],
+        env=_env(**caps),
+        check=True,
+        timeout=120,
+        capture_output=True,
+        text=True,
+    )
     return json.loads(out.stdout)
 
 
@@ -91,8 +103,13 @@ def test_the_lower_of_two_caps_wins():
 
 @pytest.mark.parametrize("var", ["SOFTKOOP_ISA", "SOFTKOOP_ROD_ISA", "SOFTKOOP_DEEP_ISA"])
 def test_an_unknown_value_fails_the_import_with_its_name(var):
-    out = subprocess.run([sys.executable, "-c", "import softkoop"], env=_env(**{var: "avx3"}),
-                         timeout=120, capture_output=True, text=True)
+    out = subprocess.run(
+        [sys.executable, "-c", "import softkoop"],
+        env=_env(**{var: "avx3"}),
+        timeout=120,
+        capture_output=True,
+        text=True,
+    )
     assert out.returncode != 0
     assert var in out.stderr and "avx3" in out.stderr
     assert "baseline, avx2, avx512 or auto" in out.stderr

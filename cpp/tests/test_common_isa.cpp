@@ -54,6 +54,7 @@ TEST(CommonIsa, ActiveIsTheCpuCappedByTheEnvironment) {
 TEST(CommonIsa, DeepTableForNamesItsBuild) {
   EXPECT_STREQ(koopman::deep::kernels::table_for<double>(Isa::Baseline).isa, "baseline");
   for (Isa isa : {Isa::Avx2, Isa::Avx512}) {
+    if (!common::cpu_runs(isa)) continue;  // the vector builds' accessors are vector code
     const std::string name = koopman::deep::kernels::table_for<float>(isa).isa;
     EXPECT_TRUE(name == common::isa_name(isa) || name == "baseline") << name;
   }

@@ -1,7 +1,8 @@
 """Every kernel ISA of the rod engine (SOFTKOOP_ROD_ISA = scalar / avx2 / avx512 / auto, or the
-common cap SOFTKOOP_ISA) gives the same trajectories. The vector kernels repeat the scalar IEEE operations lane by lane (no FMA), so
-the results are compared exactly. Each ISA runs in its own interpreter because the choice is
-read once per process; an ISA the CPU lacks falls back to the best one below it."""
+common cap SOFTKOOP_ISA) gives the same trajectories. The vector kernels repeat the scalar IEEE
+operations lane by lane (no FMA), so the results are compared exactly. Each ISA runs in its own
+interpreter because the choice is read once per process; an ISA the CPU lacks falls back to the
+best one below it."""
 from __future__ import annotations
 
 import os

@@ -8,7 +8,7 @@ from . import elastica
 from . import koopman
 from . import deep
 from . import control
-__all__: list[str] = ['Interrupted', 'NotPositiveDefiniteError', 'SimulationDiverged', 'SolverError', 'control', 'deep', 'elastica', 'koopman', 'linalg', 'rod']
+__all__: list[str] = ['Interrupted', 'NotPositiveDefiniteError', 'SimulationDiverged', 'SolverError', 'control', 'cpu_isa', 'deep', 'elastica', 'isa', 'koopman', 'linalg', 'rod']
 class SimulationDiverged(RuntimeError):
     """
     The simulation produced non-finite state. Attributes: step, time, rod.
@@ -24,5 +24,13 @@ class NotPositiveDefiniteError(ValueError):
 class Interrupted(RuntimeError):
     """
     A long computation was stopped by its callback.
+    """
+def cpu_isa() -> str:
+    """
+    Widest instruction set of this CPU the kernels are built for: 'baseline', 'avx2' (AVX2 + FMA) or 'avx512' (AVX-512 F/DQ/VL/BW).
+    """
+def isa(family: str = 'rollout') -> str:
+    """
+    Instruction set a kernel family ('rod', 'deep', 'gram' or 'rollout') runs on: the CPU's, capped by the environment variable SOFTKOOP_ISA (baseline | avx2 | avx512 | auto) and, for 'rod' and 'deep', by their aliases SOFTKOOP_ROD_ISA / SOFTKOOP_DEEP_ISA. The rod engine may use a narrower build on short rods (softkoop/rod/isa.hpp).
     """
 __version__: str = '0.1.0'

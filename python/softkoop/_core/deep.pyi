@@ -167,5 +167,5 @@ class Network32:
         ...
 def kernel_isa(dtype: str = 'float64') -> str:
     """
-    Instruction set of the dense kernels in use ('avx2+fma' or 'generic').
+    Instruction set of the dense kernels in use ('baseline', 'avx2' or 'avx512').
     """
