@@ -10,12 +10,10 @@
 #include <cmath>
 
 #include "softkoop/common/types.hpp"
+#include "softkoop/rod/director.hpp"
 #include "softkoop/detail/rod_series.hpp"
 
 namespace softkoop::rod {
-
-/// Row-major 3x3 matrix (one director block; a std::vector<Mat3R> is numpy (N, 3, 3) C-order).
-using Mat3R = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
 
 /// Q ← R(scale·ω)·Q with R(u) = exp(−[u]×) (Rodrigues, §3.5). `omega` is in the local frame.
 /// The axis is normalised with |ω| + 1e-14 and the angle is |ω|·scale, as PyElastica does.

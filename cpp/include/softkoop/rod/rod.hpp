@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "softkoop/common/types.hpp"
+#include "softkoop/rod/director.hpp"
 #include "softkoop/detail/rod_kernel_view.hpp"
 #include "softkoop/detail/rod_rotation_kernels.hpp"
 
