@@ -9,7 +9,7 @@
 #include "softkoop/common/errors.hpp"
 #include "softkoop/rod/damper.hpp"
 #include "softkoop/rod/forcing.hpp"
-#include "softkoop/rod/kernels.hpp"
+#include "softkoop/detail/rod_rotation_kernels.hpp"
 
 namespace softkoop::rod {
 

@@ -10,12 +10,10 @@
 #include <cmath>
 
 #include "softkoop/common/types.hpp"
-#include "softkoop/rod/series.hpp"
+#include "softkoop/rod/director.hpp"
+#include "softkoop/detail/rod_series.hpp"
 
 namespace softkoop::rod {
-
-/// Row-major 3x3 matrix (one director block; a std::vector<Mat3R> is numpy (N, 3, 3) C-order).
-using Mat3R = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;
 
 /// Q ← R(scale·ω)·Q with R(u) = exp(−[u]×) (Rodrigues). `omega` is in the local frame.
 /// The axis is normalised with |ω| + 1e-14 and the angle is |ω|·scale, as PyElastica does.
@@ -101,9 +99,9 @@ inline Vec3 inv_rotate(const Mat3R& Q0, const Mat3R& Q1) {
   trace = std::min(trace, 3.0);
   trace = std::max(trace, -1.0);
   // θ/sin θ with cos θ = 1 − u. With z = u/2 = sin²(θ/2) it is asin(√z)/(√z·√(1 − z)) =
-  // Σ a_n zⁿ (series.hpp, 14 terms, truncation < 3e-19 relative) for
-  // 1e-3 ≤ u < 0.1 (θ < 0.45 rad, every Voronoi point of a smoothly bent rod, including the
-  // arm's curled states at n_e = 20, stays off acos and sin). Checked against
+  // Σ a_n zⁿ (rod_series.hpp, 14 terms, truncation < 3e-19 relative) for
+  // 1e-3 ≤ u < 0.1 (θ < 0.45 rad, every Voronoi point of a smoothly bent rod; at n_e = 20 the arm's
+  // curled states have θ ≈ 0.3, and stay off acos and sin). Checked against
   // 40-digit arithmetic: ≤ 1.2e-16 relative. Otherwise PyElastica's acos/sin form; both agree
   // to round-off (PyElastica's acos near 1 is itself only accurate to ~1e-16/sin θ).
   const double u = 1.0 - (0.5 * trace - 0.5);
