@@ -17,6 +17,7 @@ Usage in a script::
     if args.record:
         _record.tee_json_lines(__file__)
 """
+
 from __future__ import annotations
 
 import datetime
@@ -43,12 +44,16 @@ def cpu_model() -> str:
             if key in ("model name", "cpu family", "model") and key not in fields:
                 fields[key] = value.strip()
             if not line.strip() and fields:
-                break                      # the first processor's block is enough
+                break  # the first processor's block is enough
     except OSError:
         pass
     if "model name" not in fields:
         return platform.processor() or platform.machine()
-    family = f" (family {fields['cpu family']} model {fields['model']})" if "cpu family" in fields else ""
+    family = (
+        f" (family {fields['cpu family']} model {fields['model']})"
+        if "cpu family" in fields
+        else ""
+    )
     return fields["model name"] + family
 
 
@@ -57,10 +62,18 @@ def commit() -> str:
     outside a git checkout."""
     repo = Path(__file__).resolve().parent.parent
     try:
-        head = subprocess.run(["git", "-C", str(repo), "rev-parse", "--short=12", "HEAD"],
-                              capture_output=True, text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "-C", str(repo), "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, check=True).stdout.strip()
+        head = subprocess.run(
+            ["git", "-C", str(repo), "rev-parse", "--short=12", "HEAD"],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "-C", str(repo), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
     return head + ("+dirty" if dirty else "")
@@ -96,7 +109,10 @@ def tee_json_lines(script_file: str) -> Path:
     """From now on, append each JSON line printed to stdout to results/<script>.jsonl (the
     script's file name without .py). Returns that path."""
     path = RESULTS_DIR / (Path(script_file).stem + ".jsonl")
-    prefix = {"machine_id": f"{cpu_model()}, {os.cpu_count()} cores", "commit": commit(),
-              "source_note": " ".join([Path(script_file).name, *sys.argv[1:]])}
+    prefix = {
+        "machine_id": f"{cpu_model()}, {os.cpu_count()} cores",
+        "commit": commit(),
+        "source_note": " ".join([Path(script_file).name, *sys.argv[1:]]),
+    }
     sys.stdout = _JsonLineTee(sys.stdout, path, prefix)
     return path

@@ -1,5 +1,6 @@
 """Timing helpers shared by the side-by-side engine benchmarks (bench_rod.py, bench_grid.py):
 median wall/CPU time of alternated repeated blocks and the per-step figures + ratios of one case."""
+
 from __future__ import annotations
 
 import os
@@ -10,8 +11,12 @@ import time
 from softkoop import _core
 
 # rod kernel ISA: capped by SOFTKOOP_ISA (or its alias SOFTKOOP_ROD_ISA), read once
-MACHINE = {"cores": os.cpu_count(), "processor": platform.processor(), "python": platform.python_version(),
-           "rod_isa": _core.isa("rod")}
+MACHINE = {
+    "cores": os.cpu_count(),
+    "processor": platform.processor(),
+    "python": platform.python_version(),
+    "rod_isa": _core.isa("rod"),
+}
 
 
 def timed_pairs(ref_block, sk_block, n_blocks: int):

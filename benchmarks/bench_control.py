@@ -23,6 +23,7 @@ ctrl_ms_median, ctrl_ms_max, qp_failures, controller, commit, machine) is append
 
     PYTHONPATH=python python3 benchmarks/bench_control.py --quick
 """
+
 from __future__ import annotations
 
 import argparse
@@ -50,20 +51,27 @@ def plant_model(mismatch: bool = False):
     if not mismatch:
         return base
     cfg = base.config
-    return base.with_overrides(youngs_modulus=1.2 * float(cfg["youngs_modulus"]),
-                               damping_constant=1.5 * float(cfg["damping_constant"]))
+    return base.with_overrides(
+        youngs_modulus=1.2 * float(cfg["youngs_modulus"]),
+        damping_constant=1.5 * float(cfg["damping_constant"]),
+    )
 
 
-def identification_data(model, seed: int, n_traj: int, n_steps: int, amplitude: float, hold_s: float,
-                        threads: int):
+def identification_data(
+    model, seed: int, n_traj: int, n_steps: int, amplitude: float, hold_s: float, threads: int
+):
     """Task-agnostic open-loop data: random piecewise-constant inputs from rest."""
     import softkoop.rod as rod
     from softkoop.data.schedules import piecewise_constant
 
     rng = np.random.default_rng(1000 + seed)
     hold = max(1, int(round(hold_s / model.sample_dt)))
-    U = np.stack([piecewise_constant(n_steps, model.n_inputs, rng, hold_steps=hold, amplitude=amplitude)
-                  for _ in range(n_traj)])
+    U = np.stack(
+        [
+            piecewise_constant(n_steps, model.n_inputs, rng, hold_steps=hold, amplitude=amplitude)
+            for _ in range(n_traj)
+        ]
+    )
     Y = np.asarray(rod.simulate_batch(model, U, threads=threads, progress=False).y)
     return list(Y), [np.vstack([u, u[-1:]]) for u in U]
 
@@ -86,8 +94,14 @@ def references(model, tasks, seed: int, threads: int) -> dict:
             dense[-1] = [np.hypot(TIP_TARGET[0], TIP_TARGET[1]), TIP_TARGET[2]]
             w = np.zeros(n_el + 1)
             w[-1] = 1.0
-            fit = statics.fit(dense, weights=w, bound=1.0 / max(abs(cs), abs(sn)), n_starts=60, seed=seed,
-                              prefer_small=True)
+            fit = statics.fit(
+                dense,
+                weights=w,
+                bound=1.0 / max(abs(cs), abs(sn)),
+                n_starts=60,
+                seed=seed,
+                prefer_small=True,
+            )
         else:
             phi, cs, sn = 0.0, 1.0, 0.0
             dense = shapes.letter_curve(task, s_nodes, length=L, base_fraction=0.2)[:, [0, 2]]
@@ -107,8 +121,18 @@ def references(model, tasks, seed: int, threads: int) -> dict:
 shot_inputs: dict = {}
 
 
-def local_data(model, u_star, seed: int, threads: int, *, n_traj: int = 32, duration_s: float = 2.0,
-               amplitude: float = 0.05, hold_s: float = 0.2, end_scale=(0.8, 1.1)):
+def local_data(
+    model,
+    u_star,
+    seed: int,
+    threads: int,
+    *,
+    n_traj: int = 32,
+    duration_s: float = 2.0,
+    amplitude: float = 0.05,
+    hold_s: float = 0.2,
+    end_scale=(0.8, 1.1),
+):
     """Plant-knowledge data around a task (as the main job's task-local banks): ramps from rest
     to c·u* (c uniform in ``end_scale``) with ±``amplitude`` input steps held ``hold_s``."""
     import softkoop.rod as rod
@@ -121,8 +145,12 @@ def local_data(model, u_star, seed: int, threads: int, *, n_traj: int = 32, dura
     for i in range(n_traj):
         ramp = np.minimum(1.0, np.arange(1, n + 1) / max(1, int(rng.uniform(0.3, 1.5) / dt)))
         levels = rng.uniform(-amplitude, amplitude, (int(np.ceil(n / hold)), model.n_inputs))
-        U[i] = np.clip(rng.uniform(*end_scale) * ramp[:, None] * u_star[None] + np.repeat(levels, hold, axis=0)[:n],
-                       -1.0, 1.0)
+        U[i] = np.clip(
+            rng.uniform(*end_scale) * ramp[:, None] * u_star[None]
+            + np.repeat(levels, hold, axis=0)[:n],
+            -1.0,
+            1.0,
+        )
     Y = np.asarray(rod.simulate_batch(model, U, threads=threads, progress=False).y)
     return list(Y), [np.vstack([u, u[-1:]]) for u in U]
 
@@ -141,8 +169,21 @@ def switch_to_loaded(sim, plant, force) -> None:
     sim._system = loaded
 
 
-def run_loop(plant, controller, reference, rest, *, n_steps: int, ramp_steps: int, step_k: int,
-             scenario: str, rng, noise_sigma: float = 1e-3, bias: float = 0.05, tip_force: float = 2.0):
+def run_loop(
+    plant,
+    controller,
+    reference,
+    rest,
+    *,
+    n_steps: int,
+    ramp_steps: int,
+    step_k: int,
+    scenario: str,
+    rng,
+    noise_sigma: float = 1e-3,
+    bias: float = 0.05,
+    tip_force: float = 2.0,
+):
     """Closed loop: the controller gets (noisy) outputs and a reference ramped from rest."""
     sim = plant.simulator()
     sim.reset()
@@ -203,8 +244,17 @@ def make_controller(fit, data, *, option: str, w_d: float = 1e-4):
     disturbance = "input" if option == "input_bias_model" else "output"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # input bias: n_d = m < p, reported by the filter
-        ctrl = OffsetFreeMPC(lm, horizon=25, Q=q, R=1e-2, R_delta=0.3, u_min=-1.0, u_max=1.0,
-                             disturbance=disturbance, estimator=dict(residuals=data, W_d=w_d))
+        ctrl = OffsetFreeMPC(
+            lm,
+            horizon=25,
+            Q=q,
+            R=1e-2,
+            R_delta=0.3,
+            u_min=-1.0,
+            u_max=1.0,
+            disturbance=disturbance,
+            estimator=dict(residuals=data, W_d=w_d),
+        )
     if option == "online_rls":
         return OnlineAdaptation(ctrl, fit, every=25)
     return ctrl
@@ -215,14 +265,22 @@ def adapt_figures(ctrl) -> dict:
     t = getattr(ctrl, "adapt_timings", None)
     if not t or not t["rls"]:
         return {}
-    return {"adapt_updates": len(t["rls"]), "rls_ms_median": float(np.median(t["rls"]) * 1e3),
-            "rebuild_ms_median": float(np.median(t["rebuild"]) * 1e3)}
+    return {
+        "adapt_updates": len(t["rls"]),
+        "rls_ms_median": float(np.median(t["rls"]) * 1e3),
+        "rebuild_ms_median": float(np.median(t["rebuild"]) * 1e3),
+    }
 
 
 def git_commit() -> str:
     try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=HERE, capture_output=True,
-                              text=True, check=True).stdout.strip()
+        return subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            cwd=HERE,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
 
@@ -244,9 +302,11 @@ def write_page(lines: list[dict], path: Path) -> None:
     def fmt(v, scale=1.0, unit=""):
         return "—" if v is None else f"{v * scale:.3g}{unit}"
 
-    rows = ["| controller | task | scenario | seeds | worst RMSE median / worst [mm] | tip to 1 cm median / worst [s] "
-            "| recovery median / worst [s] | ctrl median / p99 / max [ms] | QP failures |",
-            "|---|---|---|---|---|---|---|---|---|"]
+    rows = [
+        "| controller | task | scenario | seeds | worst RMSE median / worst [mm] | tip to 1 cm median / worst [s] "
+        "| recovery median / worst [s] | ctrl median / p99 / max [ms] | QP failures |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
     for (ctrl, task, scen), rs in sorted(groups.items()):
         w = [r["worst_rmse_m"] for r in rs if r["worst_rmse_m"] is not None]
         tt = [r["time_to_1cm_s"] for r in rs]
@@ -263,11 +323,17 @@ def write_page(lines: list[dict], path: Path) -> None:
         tr = med_worst(tt, 1.0, "") if task == "tip" else "—"
         rr = med_worst(rec, 1.0, "") if scen in ("input_bias", "tip_load") else "—"
         p99 = [r["ctrl_ms_p99"] for r in rs if r.get("ctrl_ms_p99") is not None]
-        cm = (f"{np.median([r['ctrl_ms_median'] for r in rs]):.3g} / "
-              f"{(f'{max(p99):.3g}' if p99 else '—')} / {max(r['ctrl_ms_max'] for r in rs):.3g}")
+        cm = (
+            f"{np.median([r['ctrl_ms_median'] for r in rs]):.3g} / "
+            f"{(f'{max(p99):.3g}' if p99 else '—')} / {max(r['ctrl_ms_max'] for r in rs):.3g}"
+        )
         qf = sum(r["qp_failures"] for r in rs)
         rows.append(f"| {ctrl} | {task} | {scen} | {len(rs)} | {wr} | {tr} | {rr} | {cm} | {qf} |")
-    head = path.read_text().split("<!-- table -->")[0] if path.exists() else "# Control robustness suite\n\n"
+    head = (
+        path.read_text().split("<!-- table -->")[0]
+        if path.exists()
+        else "# Control robustness suite\n\n"
+    )
     path.write_text(head + "<!-- table -->\n" + "\n".join(rows) + "\n")
 
 
@@ -278,12 +344,18 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     ap.add_argument("--tasks", nargs="+", default=list(TASKS), choices=TASKS)
     ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=SCENARIOS)
-    ap.add_argument("--controllers", nargs="+", default=["model_only"],
-                    choices=["model_only", "input_bias_model", "online_rls", "local_data", "local_data_input"])
+    ap.add_argument(
+        "--controllers",
+        nargs="+",
+        default=["model_only"],
+        choices=["model_only", "input_bias_model", "online_rls", "local_data", "local_data_input"],
+    )
     ap.add_argument("--duration", type=float, default=4.0, help="run length [s] (>= 4 s)")
     ap.add_argument("--step-s", type=float, default=2.0, help="time of the scenario's step [s]")
     ap.add_argument("--n-train", type=int, default=48)
-    ap.add_argument("--w-d", type=float, default=1e-4, help="disturbance random-walk variance (scaled²)")
+    ap.add_argument(
+        "--w-d", type=float, default=1e-4, help="disturbance random-walk variance (scaled²)"
+    )
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--out", type=Path, default=HERE / "results" / "control.jsonl")
     ap.add_argument("--page", type=Path, default=HERE / "results" / "control.md")
@@ -302,7 +374,10 @@ def main(argv=None) -> int:
         if "online_rls" in args.controllers:
             fits["online"] = OnlineEDMD(delays=2, degree=1, forgetting=0.995, alpha=1e-6)
         refs = references(model, args.tasks, seed, args.threads)
-        print(f"seed {seed}: data + EDMD + references {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+        print(
+            f"seed {seed}: data + EDMD + references {time.perf_counter() - t0:.1f} s",
+            file=sys.stderr,
+        )
         dt = float(model.sample_dt)
         n_steps = int(round(args.duration / dt))
         step_k = int(round(args.step_s / dt))
@@ -315,37 +390,74 @@ def main(argv=None) -> int:
                     data = (Ys, Us)
                     if ctrl_name == "online_rls":  # a fresh RLS state per run
                         fit = fits["online"].fit(Ys, Us)
-                    elif ctrl_name.startswith("local_data"):  # NOT model-only: data made with the task's u*
+                    elif ctrl_name.startswith(
+                        "local_data"
+                    ):  # NOT model-only: data made with the task's u*
                         if task not in fits:
                             local = local_data(model, shot_inputs[task], seed, args.threads)
                             fits[task] = (EDMD(delays=2, degree=1).fit(*local), local)
                         fit, data = fits[task]
                     else:
                         fit = fits["batch"]
-                    ctrl = make_controller(fit, data, option=ctrl_name.replace("local_data_input", "input_bias_model"),
-                                           w_d=args.w_d)
+                    ctrl = make_controller(
+                        fit,
+                        data,
+                        option=ctrl_name.replace("local_data_input", "input_bias_model"),
+                        w_d=args.w_d,
+                    )
                     rng = np.random.default_rng(seed * 7919 + 17)
                     ramp = int(round((0.3 if task == "tip" else 1.5) / dt))
-                    rec = {"task": task, "scenario": scen, "seed": seed, "controller": ctrl_name, "w_d": args.w_d}
+                    rec = {
+                        "task": task,
+                        "scenario": scen,
+                        "seed": seed,
+                        "controller": ctrl_name,
+                        "w_d": args.w_d,
+                    }
                     tic = time.perf_counter()
                     try:
-                        Y = run_loop(plant, ctrl, refs[task], rest, n_steps=n_steps, ramp_steps=ramp,
-                                     step_k=step_k, scenario=scen, rng=rng)
+                        Y = run_loop(
+                            plant,
+                            ctrl,
+                            refs[task],
+                            rest,
+                            n_steps=n_steps,
+                            ramp_steps=ramp,
+                            step_k=step_k,
+                            scenario=scen,
+                            rng=rng,
+                        )
                         rec.update(metrics(task, Y, refs[task], dt, step_k, window, scen))
-                    except Exception as exc:  # divergence of plant or estimator: recorded, not hidden
-                        rec.update({"worst_rmse_m": None, "time_to_1cm_s": None, "recovery_s": None,
-                                    "error": f"{type(exc).__name__}: {exc}"[:300]})
+                    except (
+                        Exception
+                    ) as exc:  # divergence of plant or estimator: recorded, not hidden
+                        rec.update(
+                            {
+                                "worst_rmse_m": None,
+                                "time_to_1cm_s": None,
+                                "recovery_s": None,
+                                "error": f"{type(exc).__name__}: {exc}"[:300],
+                            }
+                        )
                     tot = np.asarray(ctrl.timings["total"]) * 1e3
-                    rec.update({"ctrl_ms_median": float(np.median(tot)) if tot.size else None,
-                                "ctrl_ms_max": float(tot.max()) if tot.size else None,
-                                "ctrl_ms_p99": float(np.percentile(tot, 99)) if tot.size else None,
-                                "ctrl_ms_first": float(tot[0]) if tot.size else None,
-                                "estimator_ms_median": float(np.median(ctrl.timings["estimator"]) * 1e3),
-                                "target_ms_median": float(np.median(ctrl.timings["target"]) * 1e3),
-                                "qp_ms_median": float(np.median(ctrl.timings["qp"]) * 1e3),
-                                "qp_failures": int(ctrl.qp_failures), "wall_s": time.perf_counter() - tic,
-                                **adapt_figures(ctrl),
-                                "commit": commit, "machine": mach})
+                    rec.update(
+                        {
+                            "ctrl_ms_median": float(np.median(tot)) if tot.size else None,
+                            "ctrl_ms_max": float(tot.max()) if tot.size else None,
+                            "ctrl_ms_p99": float(np.percentile(tot, 99)) if tot.size else None,
+                            "ctrl_ms_first": float(tot[0]) if tot.size else None,
+                            "estimator_ms_median": float(
+                                np.median(ctrl.timings["estimator"]) * 1e3
+                            ),
+                            "target_ms_median": float(np.median(ctrl.timings["target"]) * 1e3),
+                            "qp_ms_median": float(np.median(ctrl.timings["qp"]) * 1e3),
+                            "qp_failures": int(ctrl.qp_failures),
+                            "wall_s": time.perf_counter() - tic,
+                            **adapt_figures(ctrl),
+                            "commit": commit,
+                            "machine": mach,
+                        }
+                    )
                     print(json.dumps(rec), flush=True)
                     new_lines.append(rec)
     args.out.parent.mkdir(parents=True, exist_ok=True)

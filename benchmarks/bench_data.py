@@ -20,6 +20,7 @@ arm_local, arm_dask2 (JSON cases arm_1000x3s_local, arm_1000x3s_dask2)
 
 Usage: ``PYTHONPATH=python python benchmarks/bench_data.py [--cases ...] [--n N] [--ref-sample K]``
 """
+
 from __future__ import annotations
 
 import argparse
@@ -37,6 +38,8 @@ import numpy as np
 import _record
 
 REPO = Path(__file__).resolve().parents[1]
+
+
 def _cpu_model() -> str:
     try:
         with open("/proc/cpuinfo") as fh:
@@ -78,9 +81,16 @@ def case_store_overhead(n: int, repeats: int) -> None:
     from softkoop.data import generate, open_dataset
 
     sys.modules.setdefault("bench_data", sys.modules[__name__])
-    cfg = {"system": {"kind": "custom", "factory": "bench_data:make_zero_cost"},
-           "schedule": {"kind": "piecewise", "hold": 0.5},
-           "dataset": {"n_train": int(0.8 * n), "n_validation": n - int(0.8 * n), "n_steps": 300, "chunk_size": 50}}
+    cfg = {
+        "system": {"kind": "custom", "factory": "bench_data:make_zero_cost"},
+        "schedule": {"kind": "piecewise", "hold": 0.5},
+        "dataset": {
+            "n_train": int(0.8 * n),
+            "n_validation": n - int(0.8 * n),
+            "n_steps": 300,
+            "chunk_size": 50,
+        },
+    }
     ours, ref = [], []
     for _ in range(repeats):
         with tempfile.TemporaryDirectory() as tmp:
@@ -94,8 +104,16 @@ def case_store_overhead(n: int, repeats: int) -> None:
             np.save(Path(tmp) / "u.npy", u)
             ref.append(time.perf_counter() - t0)
     w, r = statistics.median(ours), statistics.median(ref)
-    emit(case="store_overhead", n_trajectories=n, n_steps=300, wall_s=round(w, 3), numpy_save_s=round(r, 3),
-         ratio=round(w / r, 2), repeats=repeats, note="zero-cost simulator; ratio = ours / numpy.save")
+    emit(
+        case="store_overhead",
+        n_trajectories=n,
+        n_steps=300,
+        wall_s=round(w, 3),
+        numpy_save_s=round(r, 3),
+        ratio=round(w / r, 2),
+        repeats=repeats,
+        note="zero-cost simulator; ratio = ours / numpy.save",
+    )
 
 
 def _arm_config(n: int) -> dict:
@@ -103,8 +121,13 @@ def _arm_config(n: int) -> dict:
 
     cfg = load_toml(REPO / "configs" / "data_deep.toml")
     # The PyElastica reference re-evaluates the spline on the current arclength ("current").
-    return merge(cfg, {"dataset": {"n_train": int(0.8 * n), "n_validation": n - int(0.8 * n)},
-                       "system": {"overrides": {"muscle_profile": "current"}}})
+    return merge(
+        cfg,
+        {
+            "dataset": {"n_train": int(0.8 * n), "n_validation": n - int(0.8 * n)},
+            "system": {"overrides": {"muscle_profile": "current"}},
+        },
+    )
 
 
 def _arm_params(model_config: dict) -> dict:
@@ -123,17 +146,27 @@ def _arm_params(model_config: dict) -> dict:
     }
     for key, (got, want) in unsupported.items():
         if got != want:
-            raise ValueError(f"PyElastica reference: arm config {key} = {got!r} not supported (needs {want!r})")
+            raise ValueError(
+                f"PyElastica reference: arm config {key} = {got!r} not supported (needs {want!r})"
+            )
     E = float(c["youngs_modulus"])
     return {
-        "n_elements": int(c["n_elements"]), "length": float(c["length"]), "radius": float(c["radius"]),
-        "density": float(c["density"]), "youngs_modulus": E,
+        "n_elements": int(c["n_elements"]),
+        "length": float(c["length"]),
+        "radius": float(c["radius"]),
+        "density": float(c["density"]),
+        "youngs_modulus": E,
         "shear_modulus": E / 3.0 if c.get("shear_modulus") is None else float(c["shear_modulus"]),
-        "damping_constant": float(c["damping_constant"]), "dt": float(c["dt"]), "sample_dt": float(c["sample_dt"]),
-        "n_control_points": int(c["n_control_points"]), "torque_scale": float(c["torque_scale"]),
+        "damping_constant": float(c["damping_constant"]),
+        "dt": float(c["dt"]),
+        "sample_dt": float(c["sample_dt"]),
+        "n_control_points": int(c["n_control_points"]),
+        "torque_scale": float(c["torque_scale"]),
         "gravity": np.asarray(c["acc_gravity"], dtype=float) if c.get("gravity") else None,
-        "start": np.asarray(c["start"], dtype=float), "direction": np.asarray(c["direction"], dtype=float),
-        "normal": np.asarray(c["normal"], dtype=float), "n_tracking": int(c["n_tracking"]),
+        "start": np.asarray(c["start"], dtype=float),
+        "direction": np.asarray(c["direction"], dtype=float),
+        "normal": np.asarray(c["normal"], dtype=float),
+        "n_tracking": int(c["n_tracking"]),
     }
 
 
@@ -171,23 +204,36 @@ def simulate_arm_pyelastica(model_config: dict, U: np.ndarray) -> np.ndarray:
             system.external_torques[self.c, :] += self.profile
 
     sim = Sim()
-    rod = ea.CosseratRod.straight_rod(n_e, p["start"], p["direction"], p["normal"], L, p["radius"], p["density"],
-                                      youngs_modulus=p["youngs_modulus"], shear_modulus=p["shear_modulus"])
+    rod = ea.CosseratRod.straight_rod(
+        n_e,
+        p["start"],
+        p["direction"],
+        p["normal"],
+        L,
+        p["radius"],
+        p["density"],
+        youngs_modulus=p["youngs_modulus"],
+        shear_modulus=p["shear_modulus"],
+    )
     sim.append(rod)
-    sim.constrain(rod).using(ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,))
+    sim.constrain(rod).using(
+        ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,)
+    )
     activations = np.zeros((2, n_cp))
     sim.add_forcing_to(rod).using(SplineMuscleTorques, component=0, activations=activations)
     sim.add_forcing_to(rod).using(SplineMuscleTorques, component=1, activations=activations)
     if p["gravity"] is not None:
         sim.add_forcing_to(rod).using(ea.GravityForces, acc_gravity=p["gravity"])
-    sim.dampen(rod).using(ea.AnalyticalLinearDamper, damping_constant=p["damping_constant"], time_step=dt)
+    sim.dampen(rod).using(
+        ea.AnalyticalLinearDamper, damping_constant=p["damping_constant"], time_step=dt
+    )
     sim.finalize()
     stepper = ea.PositionVerlet()
     nodes = [int(round(i * n_e / (p["n_tracking"] - 1))) for i in range(p["n_tracking"])]
     out = [rod.position_collection[:, nodes].T.ravel().copy()]
     t = np.float64(0.0)
     for k in range(U.shape[0]):
-        activations[0], activations[1] = U[k, :n_cp], U[k, n_cp:2 * n_cp]
+        activations[0], activations[1] = U[k, :n_cp], U[k, n_cp : 2 * n_cp]
         for _ in range(substeps):
             t = stepper.step(sim, t, dt)
         out.append(rod.position_collection[:, nodes].T.ravel().copy())
@@ -212,7 +258,9 @@ def _pyelastica_reference(cfg: dict, k: int) -> dict:
     simulate_arm_pyelastica(plan.model_config, np.zeros((1, plan.n_inputs)))  # numba JIT warm-up
     walls, cpus, err = [], [], 0.0
     for i in range(k):
-        U = sched.sample(plan.n_steps, plan.n_inputs, plan.sample_dt, plan.config["dataset"]["seed"], i)
+        U = sched.sample(
+            plan.n_steps, plan.n_inputs, plan.sample_dt, plan.config["dataset"]["seed"], i
+        )
         t0, c0 = time.perf_counter(), _cpu_s()
         y_ref = simulate_arm_pyelastica(plan.model_config, U)
         walls.append(time.perf_counter() - t0)
@@ -245,14 +293,23 @@ def case_arm(n: int, ref_sample: int, dask: bool, ref: dict | None) -> dict | No
             wall = time.perf_counter() - t0
         cpu = _cpu_s() - c0
         # Dask workers are other processes: sum the CPU seconds their commit records report.
-        chunk_cpu = sum(json.loads(p.read_text())["cpu_s"] for p in (out / "commits").glob("*.json"))
+        chunk_cpu = sum(
+            json.loads(p.read_text())["cpu_s"] for p in (out / "commits").glob("*.json")
+        )
         size = sum(p.stat().st_size for p in out.rglob("*") if p.is_file())
     load_after = os.getloadavg()[0]
     if ref is None and ref_sample > 0:
         ref = _pyelastica_reference(cfg, ref_sample)
-    row = dict(case=f"arm_{n}x3s_{'dask2' if dask else 'local'}", n_trajectories=n, n_steps=300,
-               wall_s=round(wall, 2), target_s=round(60.0 * n / 1000, 1), trajectories_per_s=round(n / wall, 1),
-               disk_mb=round(size / 1e6, 1), loadavg_1min=[round(load_before, 1), round(load_after, 1)])
+    row = dict(
+        case=f"arm_{n}x3s_{'dask2' if dask else 'local'}",
+        n_trajectories=n,
+        n_steps=300,
+        wall_s=round(wall, 2),
+        target_s=round(60.0 * n / 1000, 1),
+        trajectories_per_s=round(n / wall, 1),
+        disk_mb=round(size / 1e6, 1),
+        loadavg_1min=[round(load_before, 1), round(load_after, 1)],
+    )
     if dask:
         row["cluster_startup_s"] = round(startup, 2)
         cpu = chunk_cpu
@@ -260,11 +317,16 @@ def case_arm(n: int, ref_sample: int, dask: bool, ref: dict | None) -> dict | No
     row.update(cpu_s=round(cpu, 1), idle_2core_est_s=round(cpu / 2, 1))
     if ref is not None:
         est_wall = ref["wall"] * n / 2
-        row.update(pyelastica_wall_s_per_traj=round(ref["wall"], 3), pyelastica_cpu_s_per_traj=round(ref["cpu"], 3),
-                   pyelastica_sample=ref["k"], pyelastica_est_wall_s=round(est_wall, 1),
-                   ratio=round(est_wall / wall, 1), max_abs_y_diff_m=float(f"{ref['err']:.3g}"),
-                   note="PyElastica timed on a sample of trajectories, extrapolated linearly to n on 2 ideal "
-                        "cores (serial wall x n / 2); ratio = that / our wall")
+        row.update(
+            pyelastica_wall_s_per_traj=round(ref["wall"], 3),
+            pyelastica_cpu_s_per_traj=round(ref["cpu"], 3),
+            pyelastica_sample=ref["k"],
+            pyelastica_est_wall_s=round(est_wall, 1),
+            ratio=round(est_wall / wall, 1),
+            max_abs_y_diff_m=float(f"{ref['err']:.3g}"),
+            note="PyElastica timed on a sample of trajectories, extrapolated linearly to n on 2 ideal "
+            "cores (serial wall x n / 2); ratio = that / our wall",
+        )
         row["ratio_cpu"] = round(ref["cpu"] * n / cpu, 1)
     else:
         row.update(ratio=None, note="no PyElastica reference measured")
@@ -273,11 +335,19 @@ def case_arm(n: int, ref_sample: int, dask: bool, ref: dict | None) -> dict | No
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--cases", nargs="*", default=["store_overhead", "arm_local", "arm_dask2"],
-                    choices=["store_overhead", "arm_local", "arm_dask2"])
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument(
+        "--cases",
+        nargs="*",
+        default=["store_overhead", "arm_local", "arm_dask2"],
+        choices=["store_overhead", "arm_local", "arm_dask2"],
+    )
     ap.add_argument("--n", type=int, default=1000, help="trajectories (default 1000)")
-    ap.add_argument("--ref-sample", type=int, default=3, help="PyElastica trajectories to time (0 = skip)")
+    ap.add_argument(
+        "--ref-sample", type=int, default=3, help="PyElastica trajectories to time (0 = skip)"
+    )
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--record", action="store_true", help=_record.HELP)
     args = ap.parse_args(argv)

@@ -21,6 +21,7 @@ grid widths runs the 4×4 grid:
         --encoder 1616,1616,1616,816 --decoder 816,1616,1616,1616 --lambda1 5 --lambda2 0.7 \
         --state-inclusive --warm-start --monitor rollout --holdout 4 --lr 1e-4
 """
+
 from __future__ import annotations
 
 import argparse
@@ -49,13 +50,19 @@ CASES = {
 class TorchKoopman(torch.nn.Module):
     def __init__(self, weights: dict, n_enc: int, n_dec: int, dtype):
         super().__init__()
-        self.P = torch.nn.ParameterDict({k.replace(".", "_"): torch.nn.Parameter(torch.tensor(v, dtype=dtype))
-                                         for k, v in weights.items()})
+        self.P = torch.nn.ParameterDict(
+            {
+                k.replace(".", "_"): torch.nn.Parameter(torch.tensor(v, dtype=dtype))
+                for k, v in weights.items()
+            }
+        )
         self.n_enc, self.n_dec = n_enc, n_dec
 
     def mlp(self, prefix, n, x):
         for i in range(n):
-            x = torch.nn.functional.linear(x, self.P[f"{prefix}_{i}_weight"], self.P[f"{prefix}_{i}_bias"])
+            x = torch.nn.functional.linear(
+                x, self.P[f"{prefix}_{i}_weight"], self.P[f"{prefix}_{i}_bias"]
+            )
             if i < n - 1:
                 x = torch.nn.functional.elu(x)
         return x
@@ -78,8 +85,14 @@ def make_data(p, m, n_windows, S, seed=0):
     T = 100
     n_traj = max(1, int(np.ceil(n_windows / (T - S + 1))))
     t = np.linspace(0, 1, T + 1)
-    Y = np.sin(2 * np.pi * (t[None, :, None] * rng.uniform(0.5, 2, (n_traj, 1, p))
-                            + rng.uniform(0, 1, (n_traj, 1, p))))
+    Y = np.sin(
+        2
+        * np.pi
+        * (
+            t[None, :, None] * rng.uniform(0.5, 2, (n_traj, 1, p))
+            + rng.uniform(0, 1, (n_traj, 1, p))
+        )
+    )
     U = rng.uniform(-1, 1, (n_traj, T, m))
     return Y, U
 
@@ -87,8 +100,17 @@ def make_data(p, m, n_windows, S, seed=0):
 def bench_case(name, dtype, threads, S, repeats, epochs_per_repeat=1):
     p, m, enc, dec, l1, l2, n_win = CASES[name]
     Y, U = make_data(p, m, n_win, S)
-    model = DeepKoopman(enc, dec, lambda1=l1, lambda2=l2, n_steps=S, activation="elu", dtype=dtype,
-                        threads=threads, seed=0)
+    model = DeepKoopman(
+        enc,
+        dec,
+        lambda1=l1,
+        lambda2=l2,
+        n_steps=S,
+        activation="elu",
+        dtype=dtype,
+        threads=threads,
+        seed=0,
+    )
     model.build(p, m)
     win = model._windows(Y, U)
     n = len(win)
@@ -99,6 +121,7 @@ def bench_case(name, dtype, threads, S, repeats, epochs_per_repeat=1):
 
     def softkoop_block():
         net.fit(win, net.epochs_done + epochs_per_repeat, 128, 0, 1e-4, 0.9, 0.999, 1e-8)
+
     # torch: the same windows, batch, dtype and thread count.
     torch.set_num_threads(threads)
     tdt = torch.float64 if dtype == "float64" else torch.float32
@@ -121,7 +144,7 @@ def bench_case(name, dtype, threads, S, repeats, epochs_per_repeat=1):
     def torch_epoch():
         perm = torch.randperm(n, generator=gen)
         for s in range(0, n, 128):
-            idx = perm[s:s + 128]
+            idx = perm[s : s + 128]
             opt.zero_grad(set_to_none=True)
             loss = tm.loss([x[idx] for x in X], [u[idx] for u in Ut], l1, l2)
             loss.backward()
@@ -136,17 +159,29 @@ def bench_case(name, dtype, threads, S, repeats, epochs_per_repeat=1):
     # would bias whichever engine ran its repeats during one.
     (b, bc), (a, ac), pairs = timed_pairs(torch_block, softkoop_block, repeats)
     a, ac, b, bc = (x / epochs_per_repeat for x in (a, ac, b, bc))
-    return {"case": f"{name}_epoch", "dtype": dtype, "threads": threads, "n_steps": S,
-            "windows_per_epoch": n, "batch_size": 128,
-            "softkoop_ms": round(a * 1e3, 2), "torch_ms": round(b * 1e3, 2),
-            "softkoop_samples_per_s": round(n / a), "torch_samples_per_s": round(n / b),
-            "ratio": round(b / a, 3),
-            "pair_ratio_min_median_max": [round(x, 3) for x in (min(pairs), statistics.median(pairs), max(pairs))],
-            "softkoop_cpu_ms": round(ac * 1e3, 2),
-            "torch_cpu_ms": round(bc * 1e3, 2), "cpu_ratio": round(bc / ac, 3), "repeats": repeats,
-            "isa": _core.deep.kernel_isa(dtype),
-            "load_avg_1min": round(os.getloadavg()[0], 2),
-            "machine": f"{platform.processor() or platform.machine()}, 2 cores shared"}
+    return {
+        "case": f"{name}_epoch",
+        "dtype": dtype,
+        "threads": threads,
+        "n_steps": S,
+        "windows_per_epoch": n,
+        "batch_size": 128,
+        "softkoop_ms": round(a * 1e3, 2),
+        "torch_ms": round(b * 1e3, 2),
+        "softkoop_samples_per_s": round(n / a),
+        "torch_samples_per_s": round(n / b),
+        "ratio": round(b / a, 3),
+        "pair_ratio_min_median_max": [
+            round(x, 3) for x in (min(pairs), statistics.median(pairs), max(pairs))
+        ],
+        "softkoop_cpu_ms": round(ac * 1e3, 2),
+        "torch_cpu_ms": round(bc * 1e3, 2),
+        "cpu_ratio": round(bc / ac, 3),
+        "repeats": repeats,
+        "isa": _core.deep.kernel_isa(dtype),
+        "load_avg_1min": round(os.getloadavg()[0], 2),
+        "machine": f"{platform.processor() or platform.machine()}, 2 cores shared",
+    }
 
 
 # ---------------------------------------------------------------------------------- accuracy
@@ -181,9 +216,12 @@ def horizon_errors(pred, ref, horizons=HORIZONS):
     T = err.shape[1] - 1
     out = {}
     for h in horizons:
-        e = err[:, 1:min(h, T) + 1]
-        out[str(h)] = {"rmse": float(np.sqrt(np.mean(e ** 2))), "max_abs": float(np.abs(e).max()),
-                       "max_traj_rmse": float(np.sqrt(np.mean(e ** 2, axis=(1, 2))).max())}
+        e = err[:, 1 : min(h, T) + 1]
+        out[str(h)] = {
+            "rmse": float(np.sqrt(np.mean(e**2))),
+            "max_abs": float(np.abs(e).max()),
+            "max_traj_rmse": float(np.sqrt(np.mean(e**2, axis=(1, 2))).max()),
+        }
     return out
 
 
@@ -193,7 +231,7 @@ def linear_model_rollouts(lm, Y, U):
     d = lm.n_delays
     out = []
     for y, u in zip(Y, U):
-        z0 = lm.lift_history(y[:d + 1], u[:d])
+        z0 = lm.lift_history(y[: d + 1], u[:d])
         out.append(lm.y_scaler.inverse_transform(lm.simulate(z0, lm.u_scaler.transform(u[d:]))))
     return np.stack(out)
 
@@ -213,20 +251,32 @@ def accuracy(args):
     # Model selection (monitor = rollout) uses trajectories held out of the training set, never
     # the test set the tables report.
     n_hold = args.holdout if args.monitor != "loss" else 0
-    Yfit, Ufit = Ytr[:len(Ytr) - n_hold], Utr[:len(Utr) - n_hold]
-    Yval, Uval = Ytr[len(Ytr) - n_hold:], Utr[len(Utr) - n_hold:]
+    Yfit, Ufit = Ytr[: len(Ytr) - n_hold], Utr[: len(Utr) - n_hold]
+    Yval, Uval = Ytr[len(Ytr) - n_hold :], Utr[len(Utr) - n_hold :]
     enc = [int(w) for w in args.encoder.split(",")]
     dec = None if args.decoder in ("", "none") else [int(w) for w in args.decoder.split(",")]
     si = args.state_inclusive
-    model = DeepKoopman(enc, dec, lambda1=args.lambda1, lambda2=args.lambda2,
-                        n_steps=args.n_steps, n_delays=args.n_delays, activation=args.activation,
-                        lr=args.lr, lr_schedule=args.lr_schedule, lr_min=args.lr_min,
-                        koopman_max_norm=args.koopman_max_norm or None, dtype=args.dtype,
-                        threads=args.threads, seed=0, state_inclusive=si,
-                        warm_start="edmd" if args.warm_start else None,
-                        output_scaling=args.output_scaling)
+    model = DeepKoopman(
+        enc,
+        dec,
+        lambda1=args.lambda1,
+        lambda2=args.lambda2,
+        n_steps=args.n_steps,
+        n_delays=args.n_delays,
+        activation=args.activation,
+        lr=args.lr,
+        lr_schedule=args.lr_schedule,
+        lr_min=args.lr_min,
+        koopman_max_norm=args.koopman_max_norm or None,
+        dtype=args.dtype,
+        threads=args.threads,
+        seed=0,
+        state_inclusive=si,
+        warm_start="edmd" if args.warm_start else None,
+        output_scaling=args.output_scaling,
+    )
     d = args.n_delays
-    h0 = Yte[:, :d + 1] if d else Yte[:, 0]  # initial history; the rollout covers samples d..T
+    h0 = Yte[:, : d + 1] if d else Yte[:, 0]  # initial history; the rollout covers samples d..T
     u_past = Ute[:, :d] if d else None
     Yref = Yte[:, d:]
     n_mon = min(len(Yte), 50)
@@ -234,18 +284,23 @@ def accuracy(args):
 
     def test_rmse(output, n=None):
         n = len(Yte) if n is None else n
-        pred = model.simulate(h0[:n], Ute[:n, d:], output=output,
-                              u_past=None if u_past is None else u_past[:n])
+        pred = model.simulate(
+            h0[:n], Ute[:n, d:], output=output, u_past=None if u_past is None else u_past[:n]
+        )
         return float(np.sqrt(np.mean((pred[:, 1:] - Yref[:n, 1:]) ** 2)))
 
     def curve_line(epoch, entry):
-        line = {"case": f"{args.case}_learning_curve", "epoch": epoch, "train_loss": entry.get("loss"),
-                "monitor_loss": entry.get("val_loss"),
-                "val_rollout_rmse": entry.get("val_rollout_rmse"),
-                "val_rollout_rmse_linear": entry.get("val_rollout_rmse_linear"),
-                f"test_decoder_rmse_first{n_mon}": test_rmse("decoder", n_mon),
-                "elapsed_s": round(time.perf_counter() - t0, 1),
-                "cpu_s": round(time.process_time() - c0, 1)}
+        line = {
+            "case": f"{args.case}_learning_curve",
+            "epoch": epoch,
+            "train_loss": entry.get("loss"),
+            "monitor_loss": entry.get("val_loss"),
+            "val_rollout_rmse": entry.get("val_rollout_rmse"),
+            "val_rollout_rmse_linear": entry.get("val_rollout_rmse_linear"),
+            f"test_decoder_rmse_first{n_mon}": test_rmse("decoder", n_mon),
+            "elapsed_s": round(time.perf_counter() - t0, 1),
+            "cpu_s": round(time.process_time() - c0, 1),
+        }
         if si:
             line[f"test_linear_rmse_first{n_mon}"] = test_rmse("linear", n_mon)
         kn = model.koopman_norm()
@@ -266,46 +321,102 @@ def accuracy(args):
         if model.n_delays != d or model.config["encoder"] != enc:
             raise SystemExit(f"--init {args.init}: n_delays/encoder differ from the arguments")
     else:
-        model.fit(Yfit, Ufit, epochs=args.epochs, batch_size=args.batch_size, validation=validation,
-                  callback=cb, checkpoint=args.checkpoint, checkpoint_every=5,
-                  resume=args.checkpoint if args.resume else None, monitor=args.monitor,
-                  patience=args.patience)
+        model.fit(
+            Yfit,
+            Ufit,
+            epochs=args.epochs,
+            batch_size=args.batch_size,
+            validation=validation,
+            callback=cb,
+            checkpoint=args.checkpoint,
+            checkpoint_every=5,
+            resume=args.checkpoint if args.resume else None,
+            monitor=args.monitor,
+            patience=args.patience,
+        )
     stage1 = {"epochs": model.epochs_done, "best": model.best_}
     if args.stage2_epochs:  # horizon curriculum: refine on whole trajectories (deep.py)
         s2 = args.stage2_steps or (Ufit.shape[1] - d)
-        model.set_training_options(n_steps=s2, lr=args.stage2_lr, lr_schedule=args.stage2_lr_schedule,
-                                   lr_min=args.stage2_lr_min)
+        model.set_training_options(
+            n_steps=s2,
+            lr=args.stage2_lr,
+            lr_schedule=args.stage2_lr_schedule,
+            lr_min=args.stage2_lr_min,
+        )
         e1 = model.epochs_done
         args.eval_every, args.epochs = args.stage2_eval_every, e1 + args.stage2_epochs
         args.budget_s = time.perf_counter() - t0 + args.stage2_budget_s  # its own budget
         b2 = args.stage2_batch_size or args.batch_size
-        model.fit(Yfit, Ufit, epochs=e1 + args.stage2_epochs, batch_size=b2,
-                  validation=validation, callback=cb, monitor=args.monitor, keep_weights=True)
-        stage1["stage2"] = {"n_steps": s2, "lr": args.stage2_lr, "lr_schedule": args.stage2_lr_schedule,
-                            "lr_min": args.stage2_lr_min, "batch_size": b2, "epochs": args.stage2_epochs,
-                            "epochs_done": model.epochs_done - e1, "best": model.best_}
+        model.fit(
+            Yfit,
+            Ufit,
+            epochs=e1 + args.stage2_epochs,
+            batch_size=b2,
+            validation=validation,
+            callback=cb,
+            monitor=args.monitor,
+            keep_weights=True,
+        )
+        stage1["stage2"] = {
+            "n_steps": s2,
+            "lr": args.stage2_lr,
+            "lr_schedule": args.stage2_lr_schedule,
+            "lr_min": args.stage2_lr_min,
+            "batch_size": b2,
+            "epochs": args.stage2_epochs,
+            "epochs_done": model.epochs_done - e1,
+            "best": model.best_,
+        }
     train_s, train_cpu = time.perf_counter() - t0, time.process_time() - c0
     edmd_d = d if args.edmd_delays < 0 else args.edmd_delays
     edmd = edmd_baseline(Ytr, Utr, delays=edmd_d)
     tables = {"decoder": horizon_errors(model.simulate(h0, Ute[:, d:], u_past=u_past), Yref)}
     if si:
-        tables["linear_exact"] = horizon_errors(linear_model_rollouts(model.to_linear_model(), Yte, Ute), Yref)
+        tables["linear_exact"] = horizon_errors(
+            linear_model_rollouts(model.to_linear_model(), Yte, Ute), Yref
+        )
     else:
-        tables["linear_lstsq"] = horizon_errors(linear_model_rollouts(model.to_linear_model("lstsq"), Yte, Ute), Yref)
-        tables["linear_state"] = horizon_errors(linear_model_rollouts(model.to_linear_model("state"), Yte, Ute), Yref)
-    tables[f"edmd_delay{edmd_d}"] = horizon_errors(linear_model_rollouts(edmd, Yte, Ute), Yte[:, edmd.n_delays:])
-    res = {"case": f"{args.case}_accuracy", "data": args.data, "n_train": int(Yfit.shape[0]),
-           "n_holdout": int(n_hold), "n_test": int(Yte.shape[0]),
-           "T": int(Ute.shape[1]) - d, "epochs": model.epochs_done, "n_steps": args.n_steps, "n_delays": d,
-           "encoder": enc, "decoder": dec, "state_inclusive": si, "warm_start": bool(args.warm_start),
-           "monitor": args.monitor, "best": model.best_, "initial_validation": model.initial_validation_,
-           "stages": stage1, "init": args.init,
-           "output_scaling": model.config.get("output_scaling", "channel"),
-           "koopman_max_norm": args.koopman_max_norm, "lr": args.lr, "lr_schedule": args.lr_schedule,
-           "dtype": args.dtype, "activation": args.activation, "train_seconds": round(train_s, 1),
-           "train_cpu_seconds": round(train_cpu, 1), "koopman": model.koopman_norm(), "errors": tables,
-           "edmd_train_trajectories": int(Ytr.shape[0]),
-           "machine": platform.processor() or platform.machine()}
+        tables["linear_lstsq"] = horizon_errors(
+            linear_model_rollouts(model.to_linear_model("lstsq"), Yte, Ute), Yref
+        )
+        tables["linear_state"] = horizon_errors(
+            linear_model_rollouts(model.to_linear_model("state"), Yte, Ute), Yref
+        )
+    tables[f"edmd_delay{edmd_d}"] = horizon_errors(
+        linear_model_rollouts(edmd, Yte, Ute), Yte[:, edmd.n_delays :]
+    )
+    res = {
+        "case": f"{args.case}_accuracy",
+        "data": args.data,
+        "n_train": int(Yfit.shape[0]),
+        "n_holdout": int(n_hold),
+        "n_test": int(Yte.shape[0]),
+        "T": int(Ute.shape[1]) - d,
+        "epochs": model.epochs_done,
+        "n_steps": args.n_steps,
+        "n_delays": d,
+        "encoder": enc,
+        "decoder": dec,
+        "state_inclusive": si,
+        "warm_start": bool(args.warm_start),
+        "monitor": args.monitor,
+        "best": model.best_,
+        "initial_validation": model.initial_validation_,
+        "stages": stage1,
+        "init": args.init,
+        "output_scaling": model.config.get("output_scaling", "channel"),
+        "koopman_max_norm": args.koopman_max_norm,
+        "lr": args.lr,
+        "lr_schedule": args.lr_schedule,
+        "dtype": args.dtype,
+        "activation": args.activation,
+        "train_seconds": round(train_s, 1),
+        "train_cpu_seconds": round(train_cpu, 1),
+        "koopman": model.koopman_norm(),
+        "errors": tables,
+        "edmd_train_trajectories": int(Ytr.shape[0]),
+        "machine": platform.processor() or platform.machine(),
+    }
     res["ratio"] = tables[f"edmd_delay{edmd_d}"]["300"]["rmse"] / tables["decoder"]["300"]["rmse"]
     print(json.dumps(res), flush=True)
     if args.save:
@@ -313,52 +424,83 @@ def accuracy(args):
 
 
 def add_accuracy_args(ap):
-    ap.add_argument("--accuracy", metavar="DATA",
-                    help="instead of timing: train on a softkoop.data directory (its train/validation "
-                         "split) or an .npz with Y (n, T+1, p), U (n, T, m) (80/20 split by trajectory) "
-                         "and report rollout errors at horizons 1..300 for the decoder, the linear "
-                         "maps and EDMD (long: minutes to hours)")
+    ap.add_argument(
+        "--accuracy",
+        metavar="DATA",
+        help="instead of timing: train on a softkoop.data directory (its train/validation "
+        "split) or an .npz with Y (n, T+1, p), U (n, T, m) (80/20 split by trajectory) "
+        "and report rollout errors at horizons 1..300 for the decoder, the linear "
+        "maps and EDMD (long: minutes to hours)",
+    )
     ap.add_argument("--case", default="arm", help="label of the JSON lines (arm, grid)")
     ap.add_argument("--epochs", type=int, default=200)
     ap.add_argument("--batch-size", type=int, default=128)
     ap.add_argument("--encoder", default="72,72,72,48")
-    ap.add_argument("--decoder", default="48,72,72,72", help="'none': no residual (state-inclusive)")
+    ap.add_argument(
+        "--decoder", default="48,72,72,72", help="'none': no residual (state-inclusive)"
+    )
     ap.add_argument("--lambda1", type=float, default=3.0)
     ap.add_argument("--lambda2", type=float, default=0.4)
     ap.add_argument("--n-steps", type=int, default=1)
     ap.add_argument("--n-delays", type=int, default=0)
-    ap.add_argument("--koopman-max-norm", type=float, default=0.0, help="0: unconstrained K (thesis)")
+    ap.add_argument(
+        "--koopman-max-norm", type=float, default=0.0, help="0: unconstrained K (thesis)"
+    )
     ap.add_argument("--activation", default="elu")
     ap.add_argument("--lr", type=float, default=1e-3)
     ap.add_argument("--lr-schedule", default="constant")
     ap.add_argument("--lr-min", type=float, default=0.0)
     ap.add_argument("--dtype", default="float32")
     ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--state-inclusive", action="store_true",
-                    help="z = [zeta; phi(zeta)], decoder = selection + residual (deep.py)")
-    ap.add_argument("--warm-start", action="store_true", help="initialise K, B, c from EDMD (needs "
-                    "--state-inclusive)")
-    ap.add_argument("--monitor", default="loss", choices=("loss", "rollout", "rollout_linear"),
-                    help="best-epoch selection; rollout monitors use --holdout training trajectories")
-    ap.add_argument("--holdout", type=int, default=40,
-                    help="training trajectories held out for the rollout monitor")
+    ap.add_argument(
+        "--state-inclusive",
+        action="store_true",
+        help="z = [zeta; phi(zeta)], decoder = selection + residual (deep.py)",
+    )
+    ap.add_argument(
+        "--warm-start",
+        action="store_true",
+        help="initialise K, B, c from EDMD (needs --state-inclusive)",
+    )
+    ap.add_argument(
+        "--monitor",
+        default="loss",
+        choices=("loss", "rollout", "rollout_linear"),
+        help="best-epoch selection; rollout monitors use --holdout training trajectories",
+    )
+    ap.add_argument(
+        "--holdout",
+        type=int,
+        default=40,
+        help="training trajectories held out for the rollout monitor",
+    )
     ap.add_argument("--patience", type=int, default=None)
-    ap.add_argument("--edmd-delays", type=int, default=-1, help="EDMD baseline delays (-1: --n-delays)")
+    ap.add_argument(
+        "--edmd-delays", type=int, default=-1, help="EDMD baseline delays (-1: --n-delays)"
+    )
     ap.add_argument("--eval-every", type=int, default=5)
     ap.add_argument("--budget-s", type=float, default=1e9, help="stop after this training time")
-    ap.add_argument("--max-train", type=int, default=0, help="use only this many training trajectories")
+    ap.add_argument(
+        "--max-train", type=int, default=0, help="use only this many training trajectories"
+    )
     ap.add_argument("--checkpoint", default=None)
     ap.add_argument("--resume", action="store_true")
     ap.add_argument("--save", default=None)
     ap.add_argument("--output-scaling", default="channel", choices=("channel", "shared"))
     ap.add_argument("--init", default=None, help="skip stage 1: load this saved model/checkpoint")
-    ap.add_argument("--stage2-epochs", type=int, default=0,
-                    help="then train this many epochs on whole trajectories (keep_weights)")
+    ap.add_argument(
+        "--stage2-epochs",
+        type=int,
+        default=0,
+        help="then train this many epochs on whole trajectories (keep_weights)",
+    )
     ap.add_argument("--stage2-steps", type=int, default=0, help="stage-2 n_steps (0: T - n_delays)")
     ap.add_argument("--stage2-lr", type=float, default=1e-5)
     ap.add_argument("--stage2-eval-every", type=int, default=25)
     ap.add_argument("--stage2-budget-s", type=float, default=1e9)
-    ap.add_argument("--stage2-batch-size", type=int, default=0, help="stage-2 batch (0: --batch-size)")
+    ap.add_argument(
+        "--stage2-batch-size", type=int, default=0, help="stage-2 batch (0: --batch-size)"
+    )
     ap.add_argument("--stage2-lr-schedule", default="constant", help="stage-2 step-size schedule")
     ap.add_argument("--stage2-lr-min", type=float, default=0.0)
 
@@ -382,7 +524,7 @@ def main():
     for name in args.cases.split(","):
         for dtype in args.dtypes.split(","):
             for threads in (int(t) for t in args.thread_counts.split(",")):
-                for S in ((1,) if name == "grid" else (1, 5)):
+                for S in (1,) if name == "grid" else (1, 5):
                     r = bench_case(name, dtype, threads, S, repeats if name == "arm" else 2)
                     print(json.dumps(r), flush=True)
                 if args.quick:

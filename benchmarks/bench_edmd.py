@@ -11,6 +11,7 @@ fit (our default, fewer rows learned) is reported as an extra line. One JSON lin
   {"case", "method", "t_ours_s", "t_ref_s", "ratio" (= t_ref / t_ours), "rel_diff", ...}
 Median of repeats. Run: PYTHONPATH=python python benchmarks/bench_edmd.py [--quick]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -77,14 +78,30 @@ def run_case(name, Ys, Us, repeats, ref_repeats):
     struct = EDMD(delays=1, degree=1)
     t_struct, _ = median_time(lambda: struct.fit(Ys, Us), repeats)
     V, W, _, _ = regression(free, Ys, Us)
-    base = {"case": name, "n_pairs": int(V.shape[0]), "N": int(free.n_features_),
-            "n_regressors": int(V.shape[1]), "solver_used": free.fit_info_["solver_used"],
-            "machine": f"{platform.processor() or platform.machine()}, 2 cores shared",
-            "loadavg_1min": os.getloadavg()[0]}
+    base = {
+        "case": name,
+        "n_pairs": int(V.shape[0]),
+        "N": int(free.n_features_),
+        "n_regressors": int(V.shape[1]),
+        "solver_used": free.fit_info_["solver_used"],
+        "machine": f"{platform.processor() or platform.machine()}, 2 cores shared",
+        "loadavg_1min": os.getloadavg()[0],
+    }
     t_np, X = median_time(lambda: np.linalg.lstsq(V, W, rcond=None)[0], ref_repeats)
     rel = float(np.linalg.norm(K_ours - X.T) / np.linalg.norm(X))
-    print(json.dumps({**base, "method": "numpy.linalg.lstsq (free fit)", "t_ours_s": t_ours,
-                      "t_ref_s": t_np, "ratio": t_np / t_ours, "rel_diff": rel}), flush=True)
+    print(
+        json.dumps(
+            {
+                **base,
+                "method": "numpy.linalg.lstsq (free fit)",
+                "t_ours_s": t_ours,
+                "t_ref_s": t_np,
+                "ratio": t_np / t_ours,
+                "rel_diff": rel,
+            }
+        ),
+        flush=True,
+    )
     try:
         import pykoop
     except ImportError:
@@ -99,17 +116,38 @@ def run_case(name, Ys, Us, repeats, ref_repeats):
             rows.append(np.hstack([np.full((Psi.shape[0], 1), i), Psi, us[1:]]))
         Xp = np.vstack(rows)
         m = Us[0].shape[1]
-        t_pk, reg = median_time(lambda: pykoop.Edmd().fit(Xp, n_inputs=m, episode_feature=True),
-                                ref_repeats)
+        t_pk, reg = median_time(
+            lambda: pykoop.Edmd().fit(Xp, n_inputs=m, episode_feature=True), ref_repeats
+        )
         relp = float(np.linalg.norm(K_ours - reg.coef_.T) / np.linalg.norm(reg.coef_))
-        print(json.dumps({**base, "method": "pykoop.Edmd (free fit, regression only)",
-                          "t_ours_s": t_ours, "t_ref_s": t_pk, "ratio": t_pk / t_ours,
-                          "rel_diff": relp}), flush=True)
-    print(json.dumps({**base, "method": "ours structured (default) vs numpy free",
-                      "t_ours_s": t_struct, "t_ref_s": t_np, "ratio": t_np / t_struct,
-                      "rel_diff_learned_rows": float(
-                          np.linalg.norm(struct.A_[:18] - free.A_[:18]) / np.linalg.norm(free.A_[:18]))}),
-          flush=True)
+        print(
+            json.dumps(
+                {
+                    **base,
+                    "method": "pykoop.Edmd (free fit, regression only)",
+                    "t_ours_s": t_ours,
+                    "t_ref_s": t_pk,
+                    "ratio": t_pk / t_ours,
+                    "rel_diff": relp,
+                }
+            ),
+            flush=True,
+        )
+    print(
+        json.dumps(
+            {
+                **base,
+                "method": "ours structured (default) vs numpy free",
+                "t_ours_s": t_struct,
+                "t_ref_s": t_np,
+                "ratio": t_np / t_struct,
+                "rel_diff_learned_rows": float(
+                    np.linalg.norm(struct.A_[:18] - free.A_[:18]) / np.linalg.norm(free.A_[:18])
+                ),
+            }
+        ),
+        flush=True,
+    )
 
 
 def main():

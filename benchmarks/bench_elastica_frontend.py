@@ -9,6 +9,7 @@ max position difference at the callback samples, machine.
 
     PYTHONPATH=python python benchmarks/bench_elastica_frontend.py [--repeats 5]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -49,14 +50,23 @@ def script(ea, case: str, final_time=1.0, n_steps=10_000, n_elem=20, engine_only
 
     dt = final_time / n_steps
     sim = Sim()
-    rod = ea.CosseratRod.straight_rod(n_elem, np.zeros(3), np.array([0.0, 0.0, 1.0]),
-                                      np.array([1.0, 0.0, 0.0]), 1.0, 0.05, 1000.0,
-                                      youngs_modulus=1e7)
+    rod = ea.CosseratRod.straight_rod(
+        n_elem,
+        np.zeros(3),
+        np.array([0.0, 0.0, 1.0]),
+        np.array([1.0, 0.0, 0.0]),
+        1.0,
+        0.05,
+        1000.0,
+        youngs_modulus=1e7,
+    )
     sim.append(rod)
-    sim.constrain(rod).using(ea.OneEndFixedBC, constrained_position_idx=(0,),
-                             constrained_director_idx=(0,))
+    sim.constrain(rod).using(
+        ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,)
+    )
     g = np.array([0.0, 0.0, -9.81])
     if case == "arm_user_python_forcing":
+
         class UserGravity(ea.NoForces):  # the slow path: Python code called every stage
             def apply_forces(self, system, time=0.0):
                 system.external_forces += system.mass * g[:, None]
@@ -65,23 +75,40 @@ def script(ea, case: str, final_time=1.0, n_steps=10_000, n_elem=20, engine_only
     else:
         sim.add_forcing_to(rod).using(ea.GravityForces, acc_gravity=g)
     if case == "arm_user_python_forcing":
-        sim.add_forcing_to(rod).using(ea.UniformTorques, torque=1.0,
-                                      direction=np.array([0.0, 1.0, 0.0]))
+        sim.add_forcing_to(rod).using(
+            ea.UniformTorques, torque=1.0, direction=np.array([0.0, 1.0, 0.0])
+        )
     elif case == "arm_muscle_torques":
         sim.add_forcing_to(rod).using(
-            ea.MuscleTorques, base_length=1.0, b_coeff=np.array([0.0, 10.0, 20.0, 10.0, 0.0]),
-            period=1.0, wave_number=2 * np.pi, phase_shift=0.0,
-            direction=np.array([0.0, 1.0, 0.0]), rest_lengths=rod.rest_lengths,
-            ramp_up_time=0.2, with_spline=True)
+            ea.MuscleTorques,
+            base_length=1.0,
+            b_coeff=np.array([0.0, 10.0, 20.0, 10.0, 0.0]),
+            period=1.0,
+            wave_number=2 * np.pi,
+            phase_shift=0.0,
+            direction=np.array([0.0, 1.0, 0.0]),
+            rest_lengths=rod.rest_lengths,
+            ramp_up_time=0.2,
+            with_spline=True,
+        )
     else:  # the soft-arm control setup: two RL spline muscle forcings
         cls = getattr(ea, "MuscleTorquesWithVaryingBetaSplines", None) or type(
-            "MuscleTorquesWithVaryingBetaSplines", (_SplineMuscles, ea.NoForces), {})
-        for direction, pts in (("normal", [0.5, -0.2, 0.3, 0.8, -0.4]),
-                               ("binormal", [-0.3, 0.6, 0.1, -0.5, 0.2])):
+            "MuscleTorquesWithVaryingBetaSplines", (_SplineMuscles, ea.NoForces), {}
+        )
+        for direction, pts in (
+            ("normal", [0.5, -0.2, 0.3, 0.8, -0.4]),
+            ("binormal", [-0.3, 0.6, 0.1, -0.5, 0.2]),
+        ):
             sim.add_forcing_to(rod).using(
-                cls, base_length=1.0, number_of_control_points=5, points_func_array=pts,
-                muscle_torque_scale=10.0, direction=direction, step_skip=100,
-                max_rate_of_change_of_activation=np.inf)
+                cls,
+                base_length=1.0,
+                number_of_control_points=5,
+                points_func_array=pts,
+                muscle_torque_scale=10.0,
+                direction=direction,
+                step_skip=100,
+                max_rate_of_change_of_activation=np.inf,
+            )
     sim.dampen(rod).using(ea.AnalyticalLinearDamper, damping_constant=1.2732, time_step=dt)
     store = defaultdict(list)
     sim.collect_diagnostics(rod).using(Record, step_skip=100, store=store)
@@ -126,28 +153,49 @@ def main() -> None:
     for case in ("arm_muscle_torques", "arm_rl_spline_muscles", "arm_user_python_forcing"):
         t_ref, c_ref, x_ref = timed(ref, case, args.repeats)
         t_ours, c_ours, x_ours = timed(ours, case, args.repeats)
-        print(json.dumps({
-            "case": case, "n_elem": 20, "n_steps": 10_000, "dt": 1e-4, "callback_every": 100,
-            "pyelastica_s": round(t_ref, 5), "softkoop_s": round(t_ours, 5),
-            "pyelastica_us_per_step": round(t_ref / 1e4 * 1e6, 3),
-            "softkoop_us_per_step": round(t_ours / 1e4 * 1e6, 3),
-            "ratio": round(t_ref / t_ours, 2),
-            "pyelastica_cpu_s": round(c_ref, 5), "softkoop_cpu_s": round(c_ours, 5),
-            "cpu_ratio": round(c_ref / c_ours, 2),
-            "max_position_diff_m": float(np.max(np.abs(x_ref - x_ours))),
-            "repeats": args.repeats, "machine": machine, "rod_isa": rod_isa,
-            "load_average_1min": os.getloadavg()[0],
-        }), flush=True)
-        engine_cpu = statistics.median(script(ours, case, engine_only=True)
-                                       for _ in range(args.repeats))
-        print(json.dumps({
-            "case": f"{case}_breakdown", "softkoop_cpu_s": round(c_ours, 5),
-            "engine_advance_cpu_s": round(engine_cpu, 5),
-            "engine_us_per_step_cpu": round(engine_cpu / 1e4 * 1e6, 3),
-            "frontend_overhead_cpu_s": round(c_ours - engine_cpu, 5),
-            "ratio": round(c_ref / engine_cpu, 2), "ratio_of": "pyelastica_cpu / engine_advance_cpu",
-            "machine": machine,
-        }), flush=True)
+        print(
+            json.dumps(
+                {
+                    "case": case,
+                    "n_elem": 20,
+                    "n_steps": 10_000,
+                    "dt": 1e-4,
+                    "callback_every": 100,
+                    "pyelastica_s": round(t_ref, 5),
+                    "softkoop_s": round(t_ours, 5),
+                    "pyelastica_us_per_step": round(t_ref / 1e4 * 1e6, 3),
+                    "softkoop_us_per_step": round(t_ours / 1e4 * 1e6, 3),
+                    "ratio": round(t_ref / t_ours, 2),
+                    "pyelastica_cpu_s": round(c_ref, 5),
+                    "softkoop_cpu_s": round(c_ours, 5),
+                    "cpu_ratio": round(c_ref / c_ours, 2),
+                    "max_position_diff_m": float(np.max(np.abs(x_ref - x_ours))),
+                    "repeats": args.repeats,
+                    "machine": machine,
+                    "rod_isa": rod_isa,
+                    "load_average_1min": os.getloadavg()[0],
+                }
+            ),
+            flush=True,
+        )
+        engine_cpu = statistics.median(
+            script(ours, case, engine_only=True) for _ in range(args.repeats)
+        )
+        print(
+            json.dumps(
+                {
+                    "case": f"{case}_breakdown",
+                    "softkoop_cpu_s": round(c_ours, 5),
+                    "engine_advance_cpu_s": round(engine_cpu, 5),
+                    "engine_us_per_step_cpu": round(engine_cpu / 1e4 * 1e6, 3),
+                    "frontend_overhead_cpu_s": round(c_ours - engine_cpu, 5),
+                    "ratio": round(c_ref / engine_cpu, 2),
+                    "ratio_of": "pyelastica_cpu / engine_advance_cpu",
+                    "machine": machine,
+                }
+            ),
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

@@ -6,6 +6,7 @@ rod (constant random inputs), the damping_constant damper on every rod, dt = 1e-
 Medians of repeated blocks after warm-up (numba JIT excluded); wall and CPU time. One JSON
 line per case. Usage: python benchmarks/bench_grid.py [--quick]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -15,7 +16,9 @@ import sys
 
 import numpy as np
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))  # the tests' helpers package
+sys.path.insert(
+    0, os.path.join(os.path.dirname(__file__), "..", "tests")
+)  # the tests' helpers package
 
 import elastica as ea  # noqa: E402
 from helpers.elastica_reference import Sim, positions, straight_rod  # noqa: E402
@@ -26,7 +29,6 @@ from _side_by_side import MACHINE, per_step_figures, timed_pairs  # noqa: E402
 import _record  # noqa: E402
 
 
-
 def pyelastica_grid(model, u):
     """The same grid as `model` (joint="free") built in PyElastica, constant inputs u."""
     cfg, geo = model.config, model.geometry
@@ -35,25 +37,38 @@ def pyelastica_grid(model, u):
     sim = Sim()
     refs = []
     for start, d, _ in grid_layout(geo["m"], edge, np.zeros(3)):
-        r = straight_rod(n, start, d, np.array([0.0, 1.0, 0.0]), edge, cfg["radius"], cfg["density"], E, E / 3)
+        r = straight_rod(
+            n, start, d, np.array([0.0, 1.0, 0.0]), edge, cfg["radius"], cfg["density"], E, E / 3
+        )
         sim.append(r)
         refs.append(r)
     clamped = {tuple(c) for c in geo["clamped_junctions"]}
     for k, rd in enumerate(geo["rods"]):
         ja, jb = map(tuple, rd["junctions"])
         if ja in clamped and jb in clamped:
-            sim.constrain(refs[k]).using(ea.FixedConstraint, constrained_position_idx=(0, -1),
-                                         constrained_director_idx=(0, -1))
+            sim.constrain(refs[k]).using(
+                ea.FixedConstraint,
+                constrained_position_idx=(0, -1),
+                constrained_director_idx=(0, -1),
+            )
         elif ja in clamped:
-            sim.constrain(refs[k]).using(ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,))
+            sim.constrain(refs[k]).using(
+                ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,)
+            )
     A = np.pi * cfg["radius"] ** 2
     k_j = 0.25 * E * A / (edge / n)
     for ra, ia, rb, ib in geo["joints"]:
-        sim.connect(refs[ra], refs[rb], first_connect_idx=ia, second_connect_idx=ib).using(ea.FreeJoint, k=k_j, nu=0.0)
+        sim.connect(refs[ra], refs[rb], first_connect_idx=ia, second_connect_idx=ib).using(
+            ea.FreeJoint, k=k_j, nu=0.0
+        )
     for k, r in enumerate(refs):
-        sim.add_forcing_to(r).using(ea.UniformForces, force=cfg["force_scale"] * u[k], direction=np.array([0.0, 1.0, 0.0]))
+        sim.add_forcing_to(r).using(
+            ea.UniformForces, force=cfg["force_scale"] * u[k], direction=np.array([0.0, 1.0, 0.0])
+        )
     for r in refs:
-        sim.dampen(r).using(ea.AnalyticalLinearDamper, damping_constant=cfg["damping_constant"], time_step=cfg["dt"])
+        sim.dampen(r).using(
+            ea.AnalyticalLinearDamper, damping_constant=cfg["damping_constant"], time_step=cfg["dt"]
+        )
     sim.finalize()
     return sim, refs
 

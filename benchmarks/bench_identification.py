@@ -25,6 +25,7 @@ One JSON line per (dataset, model) on stdout and appended to --out (default
 benchmarks/results/identification.jsonl) with the commit and the machine.
 Run: PYTHONPATH=python python benchmarks/bench_identification.py [--quick] [--datasets ...]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -41,13 +42,21 @@ ROOT = Path(__file__).resolve().parents[1]
 HORIZONS = (10, 25, 100, 300)
 WINDOW_STRIDE = 25
 FLOOR_NOISE = 1e-9
-QUICK_SKIP = ("edmd_d1_deg2", "kinematic_linear_d1_deg2")  # N = 1128: minutes per fit on the larger sets
+QUICK_SKIP = (
+    "edmd_d1_deg2",
+    "kinematic_linear_d1_deg2",
+)  # N = 1128: minutes per fit on the larger sets
 
 
 def commit() -> str:
     try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
-                              text=True, check=True).stdout.strip()
+        return subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
 
@@ -77,7 +86,8 @@ def simulate(cfg: dict, indices, threads: int, noise: float = 0.0):
     model = build_model(cfg["system"])
     n_steps = _n_steps(cfg["dataset"], model.sample_dt)
     U = Schedule.from_config(cfg["schedule"]).sample_batch(
-        n_steps, model.n_inputs, model.sample_dt, cfg["dataset"]["seed"], indices)
+        n_steps, model.n_inputs, model.sample_dt, cfg["dataset"]["seed"], indices
+    )
     if noise:
         U = U + noise * np.random.default_rng(12345).standard_normal(U.shape)
     Y = simulate_batch(model, cfg["system"]["kind"], U, threads=threads)["y"]
@@ -108,8 +118,14 @@ def load_dataset(name: str, args):
         t0 = time.perf_counter()
         model, Y, U = simulate(cfg, list(train) + list(test), args.threads)
         _, Yn, _ = simulate(cfg, list(test), args.threads, noise=FLOOR_NOISE)
-        data = {"Ytr": Y[:len(train)], "Utr": U[:len(train)], "Yte": Y[len(train):],
-                "Ute": U[len(train):], "Yfloor": Yn, "sim_s": np.array(time.perf_counter() - t0)}
+        data = {
+            "Ytr": Y[: len(train)],
+            "Utr": U[: len(train)],
+            "Yte": Y[len(train) :],
+            "Ute": U[len(train) :],
+            "Yfloor": Yn,
+            "sim_s": np.array(time.perf_counter() - t0),
+        }
         cache.parent.mkdir(parents=True, exist_ok=True)
         np.savez(cache, **data)
     data["model"] = rod_model
@@ -121,7 +137,7 @@ def load_dataset(name: str, args):
 def _window_rmse(pred, true, n_points):
     """Worst tracking point's RMSE over one window: pred/true (H, 3 n_points)."""
     err = (pred - true).reshape(pred.shape[0], n_points, 3)
-    return float(np.sqrt((err ** 2).sum(axis=2).mean(axis=0)).max())
+    return float(np.sqrt((err**2).sum(axis=2).mean(axis=0)).max())
 
 
 def metrics_of_rollouts(full_pred, Yte, windows, d):
@@ -130,10 +146,13 @@ def metrics_of_rollouts(full_pred, Yte, windows, d):
     from softkoop.edmd import prediction_error
 
     n_points = Yte[0].shape[1] // 3
-    eq = [prediction_error(p[1:], y[d + 1:]).mean() for p, y in zip(full_pred, Yte)]
-    sq = np.concatenate([((p[1:] - y[d + 1:]) ** 2).ravel() for p, y in zip(full_pred, Yte)])
-    out = {"eq214_mean_max": float(np.max(eq)), "eq214_mean_min": float(np.min(eq)),
-           "rmse_overall": float(np.sqrt(sq.mean()))}
+    eq = [prediction_error(p[1:], y[d + 1 :]).mean() for p, y in zip(full_pred, Yte)]
+    sq = np.concatenate([((p[1:] - y[d + 1 :]) ** 2).ravel() for p, y in zip(full_pred, Yte)])
+    out = {
+        "eq214_mean_max": float(np.max(eq)),
+        "eq214_mean_min": float(np.min(eq)),
+        "rmse_overall": float(np.sqrt(sq.mean())),
+    }
     for H in HORIZONS:
         per_traj = [np.mean([_window_rmse(p, t, n_points) for p, t in w]) for w in windows[H] if w]
         out[f"rmse_{H}"] = float(np.max(per_traj)) if per_traj else None
@@ -146,12 +165,16 @@ def evaluate(model, Yte, Ute):
     full, windows = [], {H: [] for H in HORIZONS}
     step_us = None
     for y, u in zip(Yte, Ute):
-        z0 = model.lift(y[:d + 1], u[:d])
+        z0 = model.lift(y[: d + 1], u[:d])
         us = model.u_scaler.transform(u)
         t0 = time.perf_counter()
         ys = model.simulate(z0, us[d:])
         dt = time.perf_counter() - t0
-        step_us = dt / us[d:].shape[0] * 1e6 if step_us is None else min(step_us, dt / us[d:].shape[0] * 1e6)
+        step_us = (
+            dt / us[d:].shape[0] * 1e6
+            if step_us is None
+            else min(step_us, dt / us[d:].shape[0] * 1e6)
+        )
         full.append(model.y_scaler.inverse_transform(ys))
         T = u.shape[0]
         for H in HORIZONS:
@@ -159,10 +182,10 @@ def evaluate(model, Yte, Ute):
             if not starts:
                 windows[H].append([])
                 continue
-            Z0 = np.array([model.lift(y[s - d:s + 1], u[s - d:s]) for s in starts])
-            Ub = np.array([us[s:s + H] for s in starts])
+            Z0 = np.array([model.lift(y[s - d : s + 1], u[s - d : s]) for s in starts])
+            Ub = np.array([us[s : s + H] for s in starts])
             Yb = model.y_scaler.inverse_transform(model.simulate_batch(Z0, Ub))
-            windows[H].append([(Yb[i, 1:], y[s + 1:s + H + 1]) for i, s in enumerate(starts)])
+            windows[H].append([(Yb[i, 1:], y[s + 1 : s + H + 1]) for i, s in enumerate(starts)])
     out = metrics_of_rollouts(full, Yte, windows, d)
     out["step_us"] = step_us
     return out
@@ -174,8 +197,12 @@ def physics_floor(Yte, Yfloor):
         windows[H] = []
         for yn, y in zip(Yfloor, Yte):
             T = y.shape[0] - 1
-            windows[H].append([(yn[s + 1:s + H + 1], y[s + 1:s + H + 1])
-                               for s in range(0, T - H + 1, WINDOW_STRIDE)])
+            windows[H].append(
+                [
+                    (yn[s + 1 : s + H + 1], y[s + 1 : s + H + 1])
+                    for s in range(0, T - H + 1, WINDOW_STRIDE)
+                ]
+            )
     return metrics_of_rollouts(list(Yfloor), list(Yte), windows, 0)
 
 
@@ -193,24 +220,34 @@ def estimators(rod_model):
         "edmd_bilinear_d1": lambda: BilinearEDMD(delays=1, alpha=1e-6),
         "kinematic_linear_d1": lambda: KinematicEDMD(rod_model, "linear", delays=1),
         "kinematic_linear_d2": lambda: KinematicEDMD(rod_model, "linear", delays=2),
-        "kinematic_linear_d1_rbf": lambda: KinematicEDMD(rod_model, "linear", delays=1, rbf="thin_plate",
-                                                         n_rbf=40),
-        "kinematic_linear_d1_deg2": lambda: KinematicEDMD(rod_model, "linear", delays=1, degree=2,
-                                                          alpha=1e-6),  # not in --quick
+        "kinematic_linear_d1_rbf": lambda: KinematicEDMD(
+            rod_model, "linear", delays=1, rbf="thin_plate", n_rbf=40
+        ),
+        "kinematic_linear_d1_deg2": lambda: KinematicEDMD(
+            rod_model, "linear", delays=1, degree=2, alpha=1e-6
+        ),  # not in --quick
         "kinematic_bilinear_d1": lambda: KinematicEDMD(rod_model, "bilinear", delays=1, alpha=1e-6),
     }
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--quick", action="store_true", help="thesis_deep subsampled (--deep-train/--deep-test)")
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument(
+        "--quick", action="store_true", help="thesis_deep subsampled (--deep-train/--deep-test)"
+    )
     ap.add_argument("--datasets", nargs="+", default=["thesis_edmd", "thesis_deep", "job"])
     ap.add_argument("--models", nargs="+", default=None, help="subset of the model names")
     ap.add_argument("--deep-train", type=int, default=200)
     ap.add_argument("--deep-test", type=int, default=50)
     ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--muscle-profile", choices=["material", "current"], default=None,
-                    help="override the arm's muscle_profile (default: the preset's)")
+    ap.add_argument(
+        "--muscle-profile",
+        choices=["material", "current"],
+        default=None,
+        help="override the arm's muscle_profile (default: the preset's)",
+    )
     ap.add_argument("--floor-only", action="store_true", help="only the physics_floor lines")
     ap.add_argument("--cache", default=str(ROOT / "runs/bench_identification"))
     ap.add_argument("--out", default=str(ROOT / "benchmarks/results/identification.jsonl"))
@@ -227,11 +264,23 @@ def main(argv=None):
 
     for name in args.datasets:
         data = load_dataset(name, args)
-        sizes = {"n_train": int(len(data["Ytr"])), "n_test": int(len(data["Yte"])),
-                 "n_samples": int(data["Yte"].shape[1]),
-                 "muscle_profile": data["model"].config.get("muscle_profile", "current")}
-        emit({"dataset": name, "model": "physics_floor", **physics_floor(data["Yte"], data["Yfloor"]),
-              "fit_s": None, "step_us": None, "input_noise": FLOOR_NOISE, **sizes})
+        sizes = {
+            "n_train": int(len(data["Ytr"])),
+            "n_test": int(len(data["Yte"])),
+            "n_samples": int(data["Yte"].shape[1]),
+            "muscle_profile": data["model"].config.get("muscle_profile", "current"),
+        }
+        emit(
+            {
+                "dataset": name,
+                "model": "physics_floor",
+                **physics_floor(data["Yte"], data["Yfloor"]),
+                "fit_s": None,
+                "step_us": None,
+                "input_noise": FLOOR_NOISE,
+                **sizes,
+            }
+        )
         for mname, make in estimators(data["model"]).items():
             if args.floor_only or (args.models and mname not in args.models):
                 continue
@@ -243,17 +292,34 @@ def main(argv=None):
                 t0 = time.perf_counter()
                 try:
                     est.fit(list(data["Ytr"]), list(data["Utr"]))
-                except Exception as exc:  # a form that cannot be fitted here is reported, not hidden
-                    emit({"dataset": name, "model": mname, "error": f"{type(exc).__name__}: {exc}", **sizes})
+                except (
+                    Exception
+                ) as exc:  # a form that cannot be fitted here is reported, not hidden
+                    emit(
+                        {
+                            "dataset": name,
+                            "model": mname,
+                            "error": f"{type(exc).__name__}: {exc}",
+                            **sizes,
+                        }
+                    )
                     continue
                 fit_s = time.perf_counter() - t0
             try:
                 rec = evaluate(est.model_, list(data["Yte"]), list(data["Ute"]))
             except Exception as exc:
                 rec = {"error": f"{type(exc).__name__}: {exc}"}
-            emit({"dataset": name, "model": mname, **rec, "fit_s": fit_s,
-                  "n_state": int(est.model_.n_state),
-                  "warnings": sorted({str(w.message)[:120] for w in caught}), **sizes})
+            emit(
+                {
+                    "dataset": name,
+                    "model": mname,
+                    **rec,
+                    "fit_s": fit_s,
+                    "n_state": int(est.model_.n_state),
+                    "warnings": sorted({str(w.message)[:120] for w in caught}),
+                    **sizes,
+                }
+            )
     if out:
         out.close()
 

@@ -21,6 +21,7 @@ engine's wall time at its largest stable dt divided by this row's (same run, sam
 the implicit stepper's counters, commit and machine. Run:
     PYTHONPATH=python python benchmarks/bench_implicit.py [--quick] [--out FILE]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -37,8 +38,9 @@ from softkoop._core import rod as core
 
 def commit() -> str:
     try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                              check=True).stdout.strip()
+        return subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True
+        ).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
 
@@ -90,13 +92,39 @@ def cantilever_case(n_e, horizon, implicit_dts, rows, out):
         return first_frequency(res_f), -res_s.tracking[-1, -1, 2], wall, res_f.implicit_stats
 
     f_ref, sag_ref, wall_ref, _ = run("PositionVerlet", dt_x)
-    emit(rows, out, case="cantilever", integrator="explicit", n_elements=n_e, dt=dt_x, horizon_s=horizon,
-         sag_m=sag_ref, f1_hz=f_ref, sag_rel_err=0.0, f1_rel_err=0.0, wall_s=wall_ref, wall_ratio=1.0)
+    emit(
+        rows,
+        out,
+        case="cantilever",
+        integrator="explicit",
+        n_elements=n_e,
+        dt=dt_x,
+        horizon_s=horizon,
+        sag_m=sag_ref,
+        f1_hz=f_ref,
+        sag_rel_err=0.0,
+        f1_rel_err=0.0,
+        wall_s=wall_ref,
+        wall_ratio=1.0,
+    )
     for dt in implicit_dts:
         f1, sag, wall, stats = run("implicit", dt)
-        emit(rows, out, case="cantilever", integrator="implicit", n_elements=n_e, dt=dt, horizon_s=horizon,
-             sag_m=sag, f1_hz=f1, sag_rel_err=abs(sag - sag_ref) / sag_ref, f1_rel_err=abs(f1 - f_ref) / f_ref,
-             wall_s=wall, wall_ratio=wall_ref / wall, implicit_stats=stats)
+        emit(
+            rows,
+            out,
+            case="cantilever",
+            integrator="implicit",
+            n_elements=n_e,
+            dt=dt,
+            horizon_s=horizon,
+            sag_m=sag,
+            f1_hz=f1,
+            sag_rel_err=abs(sag - sag_ref) / sag_ref,
+            f1_rel_err=abs(f1 - f_ref) / f_ref,
+            wall_s=wall,
+            wall_ratio=wall_ref / wall,
+            implicit_stats=stats,
+        )
 
 
 def arm_case(horizon, explicit_dts, implicit_dts, rows, out, ref_dt=1e-6):
@@ -123,12 +151,25 @@ def arm_case(horizon, explicit_dts, implicit_dts, rows, out, ref_dt=1e-6):
     for dt in implicit_dts:
         res, wall = timed(base.with_overrides(dt=dt, stepper="implicit"), U)
         results.append(("implicit", dt, err(res), wall, res.implicit_stats))
-    wall_ref = next(w for (i, dt, _, w, _) in results if i == "explicit" and dt == max(explicit_dts))
+    wall_ref = next(
+        w for (i, dt, _, w, _) in results if i == "explicit" and dt == max(explicit_dts)
+    )
     for integrator, dt, e, wall, stats in results:
-        emit(rows, out, case="arm", integrator=integrator, n_elements=base.n_elements, dt=dt, horizon_s=horizon,
-             reference=f"Richardson of explicit dt={ref_dt:g}, {2 * ref_dt:g} (wall {wall_conv:.3g} s)",
-             reference_dt_err_m=richardson_gap, tip_err_m=e, wall_s=wall,
-             wall_ratio=wall_ref / wall, **({"implicit_stats": stats} if stats else {}))
+        emit(
+            rows,
+            out,
+            case="arm",
+            integrator=integrator,
+            n_elements=base.n_elements,
+            dt=dt,
+            horizon_s=horizon,
+            reference=f"Richardson of explicit dt={ref_dt:g}, {2 * ref_dt:g} (wall {wall_conv:.3g} s)",
+            reference_dt_err_m=richardson_gap,
+            tip_err_m=e,
+            wall_s=wall,
+            wall_ratio=wall_ref / wall,
+            **({"implicit_stats": stats} if stats else {}),
+        )
 
 
 def helix_system(n_e=50, turns=5, R=0.01, pitch=0.005, r=0.5e-3, gamma=20.0, dt=1e-4):
@@ -147,8 +188,16 @@ def helix_system(n_e=50, turns=5, R=0.01, pitch=0.005, r=0.5e-3, gamma=20.0, dt=
 
     def build(rest_kappa=None):
         sys = core.RodSystem()
-        sys.add_rod(pos, Q, r, 8000.0, youngs_modulus=207e9, shear_modulus=207e9 / 3, rest_kappa=rest_kappa,
-                    name="helix")
+        sys.add_rod(
+            pos,
+            Q,
+            r,
+            8000.0,
+            youngs_modulus=207e9,
+            shear_modulus=207e9 / 3,
+            rest_kappa=rest_kappa,
+            name="helix",
+        )
         return sys
 
     kappa = build().rod_data(0)["kappa"]  # the initial curvature becomes the rest curvature
@@ -167,22 +216,45 @@ def helix_case(horizon, implicit_dts, rows, out, sample=1e-3):
     def run(stepper, dt):
         sys = helix_system(dt=dt)
         t0 = time.perf_counter()
-        res = core.simulate(sys, np.zeros((T, 0)), int(round(sample / dt)), dt, tracking, stepper=stepper)
+        res = core.simulate(
+            sys, np.zeros((T, 0)), int(round(sample / dt)), dt, tracking, stepper=stepper
+        )
         return res, time.perf_counter() - t0
 
     est = helix_system().stable_dt()
     n = int(np.ceil(sample / (0.9 * est)))
     dt_x = sample / n
     ref, wall_ref = run("PositionVerlet", dt_x)
-    emit(rows, out, case="helix", integrator="explicit", n_elements=50, dt=dt_x, horizon_s=horizon,
-         tip_err_m=0.0, tip_drop_m=float(-ref["tracking"][-1, 0, 2] + ref["tracking"][0, 0, 2]),
-         wall_s=wall_ref, wall_ratio=1.0)
+    emit(
+        rows,
+        out,
+        case="helix",
+        integrator="explicit",
+        n_elements=50,
+        dt=dt_x,
+        horizon_s=horizon,
+        tip_err_m=0.0,
+        tip_drop_m=float(-ref["tracking"][-1, 0, 2] + ref["tracking"][0, 0, 2]),
+        wall_s=wall_ref,
+        wall_ratio=1.0,
+    )
     for dt in implicit_dts:
         res, wall = run("implicit", dt)
         e = float(np.linalg.norm(res["tracking"] - ref["tracking"], axis=-1).max())
-        emit(rows, out, case="helix", integrator="implicit", n_elements=50, dt=dt, horizon_s=horizon,
-             tip_err_m=e, tip_drop_m=float(-res["tracking"][-1, 0, 2] + res["tracking"][0, 0, 2]),
-             wall_s=wall, wall_ratio=wall_ref / wall, implicit_stats=res["implicit_stats"])
+        emit(
+            rows,
+            out,
+            case="helix",
+            integrator="implicit",
+            n_elements=50,
+            dt=dt,
+            horizon_s=horizon,
+            tip_err_m=e,
+            tip_drop_m=float(-res["tracking"][-1, 0, 2] + res["tracking"][0, 0, 2]),
+            wall_s=wall,
+            wall_ratio=wall_ref / wall,
+            implicit_stats=res["implicit_stats"],
+        )
 
 
 def main(argv=None):
@@ -197,7 +269,9 @@ def main(argv=None):
     try:
         if "cantilever" in cases:
             for n_e in (20,) if args.quick else (20, 80):
-                cantilever_case(n_e, 0.2 if args.quick else 2.0, [4e-5, 1e-4, 2.5e-4, 1e-3], rows, out)
+                cantilever_case(
+                    n_e, 0.2 if args.quick else 2.0, [4e-5, 1e-4, 2.5e-4, 1e-3], rows, out
+                )
         if "arm" in cases:
             arm_case(0.2, [1e-4, 5e-5, 2.5e-5], [1e-3, 5e-4, 2.5e-4, 1e-4], rows, out)
         if "helix" in cases:

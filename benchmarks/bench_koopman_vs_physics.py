@@ -11,6 +11,7 @@ dt = 1e-4 s on the 20-element thesis arm): wall time of
 ratio = physics / koopman (target >= 200x per sample interval; thesis: ~12x).
 One JSON line per T. Run: PYTHONPATH=python python benchmarks/bench_koopman_vs_physics.py
 """
+
 from __future__ import annotations
 
 import argparse
@@ -44,7 +45,9 @@ def median_time(fn, repeats, number=1):
 
 
 def pyelastica_seconds_per_step(model, u, steps=2000):
-    sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))  # the tests' helpers package
+    sys.path.insert(
+        0, os.path.join(os.path.dirname(__file__), "..", "tests")
+    )  # the tests' helpers package
     try:
         import elastica as ea
         from helpers.elastica_reference import Sim, SplineMuscleTorquesReference, straight_rod
@@ -52,12 +55,27 @@ def pyelastica_seconds_per_step(model, u, steps=2000):
         return None, f"PyElastica reference unavailable: {exc}"
     cfg = model.config
     sim = Sim()
-    r = straight_rod(cfg["n_elements"], np.zeros(3), np.array([0.0, 0.0, 1.0]),
-                     np.array([1.0, 0.0, 0.0]), 1.0, 0.05, 1000.0, 1e7, 1e7 / 3)
+    r = straight_rod(
+        cfg["n_elements"],
+        np.zeros(3),
+        np.array([0.0, 0.0, 1.0]),
+        np.array([1.0, 0.0, 0.0]),
+        1.0,
+        0.05,
+        1000.0,
+        1e7,
+        1e7 / 3,
+    )
     sim.append(r)
-    sim.constrain(r).using(ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,))
-    sim.add_forcing_to(r).using(SplineMuscleTorquesReference, 1.0, 5, cfg["torque_scale"], 0, u[:5].copy())
-    sim.add_forcing_to(r).using(SplineMuscleTorquesReference, 1.0, 5, cfg["torque_scale"], 1, u[5:].copy())
+    sim.constrain(r).using(
+        ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,)
+    )
+    sim.add_forcing_to(r).using(
+        SplineMuscleTorquesReference, 1.0, 5, cfg["torque_scale"], 0, u[:5].copy()
+    )
+    sim.add_forcing_to(r).using(
+        SplineMuscleTorquesReference, 1.0, 5, cfg["torque_scale"], 1, u[5:].copy()
+    )
     sim.dampen(r).using(ea.AnalyticalLinearDamper, damping_constant=1.2732, time_step=model.dt)
     sim.finalize()
     stepper = ea.PositionVerlet()
@@ -103,11 +121,19 @@ def main():
         else:
             t_p = phys_per_sample * T
             extrap = True
-        line = {"case": f"T={T}", "steps": T, "t_koopman_s": t_k, "t_physics_s": t_p,
-                "physics_extrapolated": extrap, "ratio": t_p / t_k,
-                "koopman_us_per_step": 1e6 * t_k / T, "machine": MACHINE,
-                "loadavg_1min": os.getloadavg()[0], "thesis_ratio": 12,
-                "koopman_kernel": _core.koopman.LinearRollout.kernel_isa()}
+        line = {
+            "case": f"T={T}",
+            "steps": T,
+            "t_koopman_s": t_k,
+            "t_physics_s": t_p,
+            "physics_extrapolated": extrap,
+            "ratio": t_p / t_k,
+            "koopman_us_per_step": 1e6 * t_k / T,
+            "machine": MACHINE,
+            "loadavg_1min": os.getloadavg()[0],
+            "thesis_ratio": 12,
+            "koopman_kernel": _core.koopman.LinearRollout.kernel_isa(),
+        }
         if T == 1:
             t_s = median_time(lambda: model.step(z0, u_scaled), rep, inner)
             line["t_koopman_step_s"] = t_s

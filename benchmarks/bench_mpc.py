@@ -11,6 +11,7 @@ our closed loop on a synthetic stable model. Times are medians over the steps of
 measured in this process; "ratio" = ours / reference (< 1: ours faster). One JSON line per
 case on stdout. Run:  PYTHONPATH=python python benchmarks/bench_mpc.py [--quick]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -65,13 +66,13 @@ def edmd_like_model(p, m, seed):
     B = np.zeros((N, m))
     Qo, _ = np.linalg.qr(rng.normal(size=(p, p)))
     A[:p, :p] = 0.85 * Qo
-    A[:p, p:2 * p] = 0.1 * rng.normal(size=(p, p)) / np.sqrt(p)
-    A[:p, 2 * p:2 * p + m] = 0.1 * rng.normal(size=(p, m)) / np.sqrt(m)
+    A[:p, p : 2 * p] = 0.1 * rng.normal(size=(p, p)) / np.sqrt(p)
+    A[:p, 2 * p : 2 * p + m] = 0.1 * rng.normal(size=(p, m)) / np.sqrt(m)
     A[:p, -1] = 0.01 * rng.normal(size=p)
-    A[p:2 * p, :p] = np.eye(p)
+    A[p : 2 * p, :p] = np.eye(p)
     A[-1, -1] = 1.0
     B[:p] = rng.normal(size=(p, m)) / np.sqrt(m)
-    B[2 * p:2 * p + m] = np.eye(m)
+    B[2 * p : 2 * p + m] = np.eye(m)
     C = np.hstack([np.eye(p), np.zeros((p, N - p))])
     return LinearModel(A, B, C)
 
@@ -92,7 +93,7 @@ def references(model, steps, seed, every=60, amplitude=1.3):
         else:
             z = np.linalg.lstsq(M[:-1, :-1], model.B[:-1] @ u + model.A[:-1, -1], rcond=None)[0]
             z = np.append(z, 1.0)
-        out[k0:k0 + every] = model.C @ z
+        out[k0 : k0 + every] = model.C @ z
     return out
 
 
@@ -176,9 +177,19 @@ def run_osqp(H, G, F, L, U, steps, eps=1e-9):
     prob = osqp.OSQP()
     lo_all, up_all = np.maximum(L, -BIG), np.minimum(U, BIG)
     t0 = time.perf_counter()
-    prob.setup(sp.csc_matrix(np.triu(H)), F[:, 0], sp.csc_matrix(G), lo_all[:, 0], up_all[:, 0],
-               eps_abs=eps, eps_rel=eps, max_iter=200000, polishing=True, verbose=False,
-               warm_starting=True)
+    prob.setup(
+        sp.csc_matrix(np.triu(H)),
+        F[:, 0],
+        sp.csc_matrix(G),
+        lo_all[:, 0],
+        up_all[:, 0],
+        eps_abs=eps,
+        eps_rel=eps,
+        max_iter=200000,
+        polishing=True,
+        verbose=False,
+        warm_starting=True,
+    )
     setup = time.perf_counter() - t0
     times, X = [], []
     for k in range(steps):
@@ -205,11 +216,22 @@ def closed_loop_case(name, model, steps, comp_steps, kw, seed, osqp_eps):
     Xours = np.asarray(log["solutions"])
     H, _ = mpc.qp_matrices()
     G, _, _ = mpc.qp_constraints()
-    n_act = [int(np.sum((G @ Xours[:, k] >= U[:, k] - 1e-9) | (G @ Xours[:, k] <= L[:, k] + 1e-9)))
-             for k in range(steps)]
-    emit(case=f"{name}/build", n_vars=H.shape[0], n_constraints=G.shape[0], N=N, m=m,
-         horizon=kw["horizon"], build_ms=1e3 * build, ratio=None,
-         median_active=float(np.median(n_act)), max_active=int(np.max(n_act)))
+    n_act = [
+        int(np.sum((G @ Xours[:, k] >= U[:, k] - 1e-9) | (G @ Xours[:, k] <= L[:, k] + 1e-9)))
+        for k in range(steps)
+    ]
+    emit(
+        case=f"{name}/build",
+        n_vars=H.shape[0],
+        n_constraints=G.shape[0],
+        N=N,
+        m=m,
+        horizon=kw["horizon"],
+        build_ms=1e3 * build,
+        ratio=None,
+        median_active=float(np.median(n_act)),
+        max_active=int(np.max(n_act)),
+    )
 
     # Python API: DenseMPC.solve_full per step (f/bounds build + QP + unit conversion).
     mpc_py = DenseMPC(model, **kw)
@@ -239,9 +261,16 @@ def closed_loop_case(name, model, steps, comp_steps, kw, seed, osqp_eps):
         "ours_py_mpc": np.array(t_py),
     }
     for key, t in ours.items():
-        emit(case=f"{name}/{key}", steps=steps, median_ms=med_ms(t), p90_ms=1e3 * float(np.quantile(t, 0.9)),
-             max_ms=1e3 * float(np.max(t)), max_abs_dx=dev_py if key == "ours_py_mpc" else 0.0,
-             median_iterations=float(np.median(log["iterations"])), ratio=1.0)
+        emit(
+            case=f"{name}/{key}",
+            steps=steps,
+            median_ms=med_ms(t),
+            p90_ms=1e3 * float(np.quantile(t, 0.9)),
+            max_ms=1e3 * float(np.max(t)),
+            max_abs_dx=dev_py if key == "ours_py_mpc" else 0.0,
+            median_iterations=float(np.median(log["iterations"])),
+            ratio=1.0,
+        )
     ours_ref = {k: med_ms(v[:comp_steps]) for k, v in ours.items()}
 
     results = {}
@@ -264,26 +293,46 @@ def closed_loop_case(name, model, steps, comp_steps, kw, seed, osqp_eps):
         dev = np.max(np.abs(X - Xours[:, :cs]), axis=0)
         dx = float(np.max(dev))
         results[solver] = med_ms(t)
-        emit(case=f"{name}/{solver}", steps=cs, median_ms=med_ms(t), p90_ms=1e3 * float(np.quantile(t, 0.9)),
-             setup_ms=1e3 * out[2] if len(out) > 2 else 0.0, max_abs_dx=dx,
-             median_abs_dx=float(np.median(dev)), steps_dx_gt_1em6=int(np.sum(dev > 1e-6)),
-             ours_py_qp_ms=ours_ref["ours_py_qp"], ratio=ours_ref["ours_py_qp"] / med_ms(t))
+        emit(
+            case=f"{name}/{solver}",
+            steps=cs,
+            median_ms=med_ms(t),
+            p90_ms=1e3 * float(np.quantile(t, 0.9)),
+            setup_ms=1e3 * out[2] if len(out) > 2 else 0.0,
+            max_abs_dx=dx,
+            median_abs_dx=float(np.median(dev)),
+            steps_dx_gt_1em6=int(np.sum(dev > 1e-6)),
+            ours_py_qp_ms=ours_ref["ours_py_qp"],
+            ratio=ours_ref["ours_py_qp"] / med_ms(t),
+        )
     if results:
         best = min(results, key=results.get)
-        emit(case=f"{name}/summary", fastest_competitor=best, fastest_ms=results[best],
-             ours_cpp_qp_ms=ours_ref["ours_cpp_qp"], ours_py_qp_ms=ours_ref["ours_py_qp"],
-             ours_py_mpc_ms=ours_ref["ours_py_mpc"], comparison_steps=cs,
-             ratio=ours_ref["ours_py_qp"] / results[best],
-             ratio_cpp=ours_ref["ours_cpp_qp"] / results[best],
-             ratio_py_mpc=ours_ref["ours_py_mpc"] / results[best])
+        emit(
+            case=f"{name}/summary",
+            fastest_competitor=best,
+            fastest_ms=results[best],
+            ours_cpp_qp_ms=ours_ref["ours_cpp_qp"],
+            ours_py_qp_ms=ours_ref["ours_py_qp"],
+            ours_py_mpc_ms=ours_ref["ours_py_mpc"],
+            comparison_steps=cs,
+            ratio=ours_ref["ours_py_qp"] / results[best],
+            ratio_cpp=ours_ref["ours_cpp_qp"] / results[best],
+            ratio_py_mpc=ours_ref["ours_py_mpc"] / results[best],
+        )
     return mpc
 
 
 def dense_vs_sparse(quick):
     """Build + one solve of the two forms over the horizon, on the sparse EDMD arm layout
     (N = 47, m = 10) and on a dense random model (N = 100, m = 5)."""
-    cases = [("arm47", edmd_like_model(18, 10, seed=3), [10, 25, 50] if quick else [10, 25, 50, 100, 150]),
-             ("dense100", synthetic_model(100, 5, 10, seed=3), [10, 25] if quick else [10, 25, 50])]
+    cases = [
+        (
+            "arm47",
+            edmd_like_model(18, 10, seed=3),
+            [10, 25, 50] if quick else [10, 25, 50, 100, 150],
+        ),
+        ("dense100", synthetic_model(100, 5, 10, seed=3), [10, 25] if quick else [10, 25, 50]),
+    ]
     for tag, model, horizons in cases:
         dense_vs_sparse_model(tag, model, horizons)
 
@@ -310,10 +359,19 @@ def dense_vs_sparse_model(tag, model, horizons):
             t0 = time.perf_counter()
             Us = s.solve(z0, r, u_prev=np.zeros(m))
             ts.append(time.perf_counter() - t0)
-        emit(case=f"forms/{tag}_h{Nh}", sparse_kkt_size=s.kkt_size, horizon=Nh, dense_build_ms=1e3 * tb_d, sparse_build_ms=1e3 * tb_s,
-             dense_solve_ms=med_ms(td), sparse_solve_ms=med_ms(ts), max_abs_dU=float(np.max(np.abs(Ud - Us))),
-             dense_total_one_solve_ms=1e3 * tb_d + med_ms(td), sparse_total_one_solve_ms=1e3 * tb_s + med_ms(ts),
-             ratio=(1e3 * tb_d + med_ms(td)) / (1e3 * tb_s + med_ms(ts)))
+        emit(
+            case=f"forms/{tag}_h{Nh}",
+            sparse_kkt_size=s.kkt_size,
+            horizon=Nh,
+            dense_build_ms=1e3 * tb_d,
+            sparse_build_ms=1e3 * tb_s,
+            dense_solve_ms=med_ms(td),
+            sparse_solve_ms=med_ms(ts),
+            max_abs_dU=float(np.max(np.abs(Ud - Us))),
+            dense_total_one_solve_ms=1e3 * tb_d + med_ms(td),
+            sparse_total_one_solve_ms=1e3 * tb_s + med_ms(ts),
+            ratio=(1e3 * tb_d + med_ms(td)) / (1e3 * tb_s + med_ms(ts)),
+        )
 
 
 def lqr_case(N, m, reps):
@@ -334,19 +392,32 @@ def lqr_case(N, m, reps):
         P_ref = sla.solve_discrete_are(A, B, Q, R)
         t_sc.append(time.perf_counter() - t0)
     rel = float(np.linalg.norm(P - P_ref) / np.linalg.norm(P_ref))
-    emit(case=f"lqr/N{N}_m{m}", ours_s=float(np.median(t_ours)), ours_no_pbh_check_s=float(np.median(t_nock)),
-         scipy_s=float(np.median(t_sc)), rel_diff_P=rel, doubling_steps=info["iterations"],
-         dare_residual=info["residual"], ratio=float(np.median(t_ours)) / float(np.median(t_sc)))
+    emit(
+        case=f"lqr/N{N}_m{m}",
+        ours_s=float(np.median(t_ours)),
+        ours_no_pbh_check_s=float(np.median(t_nock)),
+        scipy_s=float(np.median(t_sc)),
+        rel_diff_P=rel,
+        doubling_steps=info["iterations"],
+        dare_residual=info["residual"],
+        ratio=float(np.median(t_ours)) / float(np.median(t_sc)),
+    )
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--quick", action="store_true", help="fewer steps (smoke run)")
     ap.add_argument("--skip-grid", action="store_true")
     ap.add_argument("--skip-lqr", action="store_true")
     ap.add_argument("--grid-competitor-steps", type=int, default=30)
-    ap.add_argument("--lqr-n", type=int, default=300,
-                    help="LQR size (816 = grid, scipy needs ~5 min there on 2 shared cores)")
+    ap.add_argument(
+        "--lqr-n",
+        type=int,
+        default=300,
+        help="LQR size (816 = grid, scipy needs ~5 min there on 2 shared cores)",
+    )
     ap.add_argument("--record", action="store_true", help=_record.HELP)
     args = ap.parse_args()
     if args.record:

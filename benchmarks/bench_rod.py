@@ -12,6 +12,7 @@ Per-step figures are medians of repeated blocks (JIT/warm-up excluded), wall clo
 time (process_time; the machine is shared, CPU time is less sensitive to load). One JSON line
 per case on stdout. Usage: python benchmarks/bench_rod.py [--quick] [--no-batch]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -23,7 +24,9 @@ import time
 
 import numpy as np
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))  # the tests' helpers package
+sys.path.insert(
+    0, os.path.join(os.path.dirname(__file__), "..", "tests")
+)  # the tests' helpers package
 
 import elastica as ea  # noqa: E402
 from helpers.elastica_reference import Sim, SplineMuscleTorquesReference, positions, straight_rod  # noqa: E402
@@ -31,7 +34,6 @@ from helpers.elastica_reference import Sim, SplineMuscleTorquesReference, positi
 import softkoop.rod as rod  # noqa: E402
 from _side_by_side import MACHINE, per_step_figures, timed_pairs  # noqa: E402
 import _record  # noqa: E402
-
 
 
 # The per-step cost does not depend on the torque magnitude; the benchmark keeps the scale its
@@ -42,19 +44,42 @@ BENCH_TORQUE_SCALE = 40.0
 
 def arm_pair(n_e: int, dt: float, u: np.ndarray):
     """softkoop system and PyElastica simulator of the arm with constant inputs u (10,)."""
-    model = rod.soft_arm(n_elements=n_e, dt=dt, sample_dt=dt * 100, allow_unstable_dt=False,
-                         torque_scale=BENCH_TORQUE_SCALE, muscle_profile="current")
+    model = rod.soft_arm(
+        n_elements=n_e,
+        dt=dt,
+        sample_dt=dt * 100,
+        allow_unstable_dt=False,
+        torque_scale=BENCH_TORQUE_SCALE,
+        muscle_profile="current",
+    )
     sk = model.system()
     sk.set_inputs(u)
     cfg = model.config
     sim = Sim()
-    r = straight_rod(n_e, np.zeros(3), np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0]), 1.0, 0.05,
-                     1000.0, 1e7, 1e7 / 3)
+    r = straight_rod(
+        n_e,
+        np.zeros(3),
+        np.array([0.0, 0.0, 1.0]),
+        np.array([1.0, 0.0, 0.0]),
+        1.0,
+        0.05,
+        1000.0,
+        1e7,
+        1e7 / 3,
+    )
     sim.append(r)
-    sim.constrain(r).using(ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,))
-    sim.add_forcing_to(r).using(SplineMuscleTorquesReference, 1.0, 5, cfg["torque_scale"], 0, u[:5].copy())
-    sim.add_forcing_to(r).using(SplineMuscleTorquesReference, 1.0, 5, cfg["torque_scale"], 1, u[5:].copy())
-    sim.dampen(r).using(ea.AnalyticalLinearDamper, damping_constant=cfg["damping_constant"], time_step=dt)
+    sim.constrain(r).using(
+        ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,)
+    )
+    sim.add_forcing_to(r).using(
+        SplineMuscleTorquesReference, 1.0, 5, cfg["torque_scale"], 0, u[:5].copy()
+    )
+    sim.add_forcing_to(r).using(
+        SplineMuscleTorquesReference, 1.0, 5, cfg["torque_scale"], 1, u[5:].copy()
+    )
+    sim.dampen(r).using(
+        ea.AnalyticalLinearDamper, damping_constant=cfg["damping_constant"], time_step=dt
+    )
     sim.finalize()
     return sk, sim, r
 
@@ -63,10 +88,21 @@ def cantilever_pair(n_e: int = 20, dt: float = 4e-7):
     model = rod.cantilever(n_elements=n_e, dt=dt, sample_dt=dt * 2500)
     sk = model.system()
     sim = Sim()
-    r = straight_rod(n_e, np.zeros(3), np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0]), 0.4, 0.0012,
-                     8000.0, 207e9, 207e9 / 3)
+    r = straight_rod(
+        n_e,
+        np.zeros(3),
+        np.array([1.0, 0.0, 0.0]),
+        np.array([0.0, 0.0, 1.0]),
+        0.4,
+        0.0012,
+        8000.0,
+        207e9,
+        207e9 / 3,
+    )
     sim.append(r)
-    sim.constrain(r).using(ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,))
+    sim.constrain(r).using(
+        ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,)
+    )
     sim.add_forcing_to(r).using(ea.GravityForces, acc_gravity=np.array([0.0, 0.0, -9.81]))
     sim.finalize()
     return sk, sim, r
@@ -95,9 +131,11 @@ def per_step_case(name, sk, sim, ref, dt, steps_ref, steps_sk, repeats):
         "case": name,
         **per_step_figures((ref_wall, ref_cpu), (sk_wall, sk_cpu), steps_ref, steps_sk, "us"),
         # each adjacent (PyElastica block, softkoop block) pair's per-step ratio: min, median, max
-        "pair_ratio_min_median_max": [min(pairs) * steps_sk / steps_ref,
-                                      statistics.median(pairs) * steps_sk / steps_ref,
-                                      max(pairs) * steps_sk / steps_ref],
+        "pair_ratio_min_median_max": [
+            min(pairs) * steps_sk / steps_ref,
+            statistics.median(pairs) * steps_sk / steps_ref,
+            max(pairs) * steps_sk / steps_ref,
+        ],
         "repeats": repeats,
         "finite": finite,
         "load_average_1min": os.getloadavg()[0],
@@ -143,7 +181,9 @@ def convergence_case(n_elements_list=(10, 20, 40, 80)):
     for n_e in n_elements_list:
         c = rod.cantilever(n_elements=n_e)
         dt = min(4e-7, 0.95 * c.stable_dt())
-        damped = c.with_overrides(dt=dt, sample_dt=dt * round(1e-3 / dt), damping="uniform", damping_constant=140.0)
+        damped = c.with_overrides(
+            dt=dt, sample_dt=dt * round(1e-3 / dt), damping="uniform", damping_constant=140.0
+        )
         sag = -damped.simulate(np.zeros((150, 0))).tracking[-1, -1, 2]
         free = c.with_overrides(dt=dt, sample_dt=dt * round(1e-4 / dt))
         res = free.simulate(np.zeros((2000, 0)))
@@ -152,8 +192,15 @@ def convergence_case(n_elements_list=(10, 20, 40, 80)):
         i = np.where((zc[:-1] < 0) & (zc[1:] >= 0))[0]
         tc = res.t[i] - zc[i] * (res.t[i + 1] - res.t[i]) / (zc[i + 1] - zc[i])
         f1 = 1.0 / np.mean(np.diff(tc))
-        row = {"case": f"cantilever_convergence_ne{n_e}", "n_elements": n_e, "dt": dt, "sag_mm": 1e3 * sag,
-               "sag_over_beam": sag / 3.370e-3, "f1_hz": f1, "f1_over_beam": f1 / 10.67}
+        row = {
+            "case": f"cantilever_convergence_ne{n_e}",
+            "n_elements": n_e,
+            "dt": dt,
+            "sag_mm": 1e3 * sag,
+            "sag_over_beam": sag / 3.370e-3,
+            "f1_hz": f1,
+            "f1_over_beam": f1 / 10.67,
+        }
         if rows:
             prev = rows[-1]
             row["richardson_sag_over_beam"] = (2 * row["sag_mm"] - prev["sag_mm"]) / 3.370
@@ -167,10 +214,19 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="fewer repeats and a 100-trajectory batch")
     ap.add_argument("--no-batch", action="store_true")
-    ap.add_argument("--batch-only", type=int, default=0, help="only the batch case with this many trajectories")
-    ap.add_argument("--convergence", action="store_true", help="only the cantilever mesh-refinement table")
-    ap.add_argument("--n-elements", type=int, nargs="+", default=[10, 20, 40, 80, 160, 320],
-                    help="meshes of the refinement table (--convergence); each doubles the previous for Richardson")
+    ap.add_argument(
+        "--batch-only", type=int, default=0, help="only the batch case with this many trajectories"
+    )
+    ap.add_argument(
+        "--convergence", action="store_true", help="only the cantilever mesh-refinement table"
+    )
+    ap.add_argument(
+        "--n-elements",
+        type=int,
+        nargs="+",
+        default=[10, 20, 40, 80, 160, 320],
+        help="meshes of the refinement table (--convergence); each doubles the previous for Richardson",
+    )
     ap.add_argument("--record", action="store_true", help=_record.HELP)
     args = ap.parse_args(argv)
     if args.record:

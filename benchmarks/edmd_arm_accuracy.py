@@ -26,6 +26,7 @@ grid forces) took ~40 min on the shared 2 cores, mostly simulation and the degre
 quick look: ``--scales 1 3 --variants-at --grid-forces`` (~3 min). Run under ``nice``.
 Run: PYTHONPATH=python python benchmarks/edmd_arm_accuracy.py [--scales 1 3 40] [--grid-forces 10 100]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -73,17 +74,25 @@ def cached(path, make):
 
 def arm_data(scale, cache, threads):
     """Step and piecewise training/validation sets at one torque scale (same inputs at every scale)."""
+
     def make():
         rng = np.random.default_rng(0)
         T, m = 2000, 10
-        U = {"str": schedules(rng, 30, T, m), "sva": schedules(rng, 6, T, m),
-             "ptr": schedules(rng, 30, T, m, 50), "pva": schedules(rng, 6, T, m, 50)}
+        U = {
+            "str": schedules(rng, 30, T, m),
+            "sva": schedules(rng, 6, T, m),
+            "ptr": schedules(rng, 30, T, m, 50),
+            "pva": schedules(rng, 6, T, m, 50),
+        }
         arm = rod.soft_arm(torque_scale=scale)
         out = {}
         for k, u in U.items():
-            out["Y_" + k] = np.asarray(rod.simulate_batch(arm, u, threads=threads, progress=False).y)
+            out["Y_" + k] = np.asarray(
+                rod.simulate_batch(arm, u, threads=threads, progress=False).y
+            )
             out["U_" + k] = u
         return out
+
     f = cached(os.path.join(cache, f"arm_ts{scale:g}.npz"), make)
     D = {k: as_pairs(f["Y_" + k], f["U_" + k]) for k in ("str", "sva", "ptr", "pva")}
     D["mix"] = (D["str"][0] + D["ptr"][0], D["str"][1] + D["ptr"][1])
@@ -94,10 +103,15 @@ def arm_data(scale, cache, threads):
 
 def arm_more(scale, cache, threads):
     """60 further step trajectories (seed 1) for the "more data" variant (90 in all)."""
+
     def make():
         U = np.repeat(np.random.default_rng(1).uniform(-1, 1, (60, 1, 10)), 2000, axis=1)
         arm = rod.soft_arm(torque_scale=scale)
-        return {"Y": np.asarray(rod.simulate_batch(arm, U, threads=threads, progress=False).y), "U": U}
+        return {
+            "Y": np.asarray(rod.simulate_batch(arm, U, threads=threads, progress=False).y),
+            "U": U,
+        }
+
     f = cached(os.path.join(cache, f"arm_more_ts{scale:g}.npz"), make)
     return as_pairs(f["Y"], f["U"])
 
@@ -109,27 +123,38 @@ def fit(Ytr, Utr, **kw):
         t0 = time.perf_counter()
         est.fit(Ytr, Utr)
         t_fit = time.perf_counter() - t0
-    info = {"N": est.n_features_, "rank": est.fit_info_["rank"],
-            "n_regressors": est.fit_info_["n_regressors"], "solver_used": est.fit_info_["solver_used"],
-            "fit_s": round(t_fit, 3), "n_warnings": len(w)}
+    info = {
+        "N": est.n_features_,
+        "rank": est.fit_info_["rank"],
+        "n_regressors": est.fit_info_["n_regressors"],
+        "solver_used": est.fit_info_["solver_used"],
+        "fit_s": round(t_fit, 3),
+        "n_warnings": len(w),
+    }
     return est, info
 
 
 def errors(est, Y, U):
     e = est.score(Y, U, per_trajectory=True)
-    return {"per_traj": [float(f"{x:.3g}") for x in e], "max": float(f"{e.max():.3g}"),
-            "min": float(f"{e.min():.3g}"), "mean": float(f"{e.mean():.3g}")}
+    return {
+        "per_traj": [float(f"{x:.3g}") for x in e],
+        "max": float(f"{e.max():.3g}"),
+        "min": float(f"{e.min():.3g}"),
+        "mean": float(f"{e.mean():.3g}"),
+    }
 
 
 def split_xyz(est, Y, U):
     """RMS error over the prediction of the bending-plane (x, y) and axial (z) coordinates."""
     d = est.delays
-    E = np.concatenate([(p - y)[d + 1:] for p, y in zip(est.predict(Y, U), Y)])  # (K, 18)
-    mse = np.mean(E ** 2, axis=0).reshape(-1, 3)
+    E = np.concatenate([(p - y)[d + 1 :] for p, y in zip(est.predict(Y, U), Y)])  # (K, 18)
+    mse = np.mean(E**2, axis=0).reshape(-1, 3)
     tot = mse.sum()
-    return {"rms_xy_m": float(np.sqrt(mse[:, :2].sum() / E.shape[1])),
-            "rms_z_m": float(np.sqrt(mse[:, 2].sum() / E.shape[1])),
-            "z_share_of_mse": float(mse[:, 2].sum() / tot) if tot > 0 else 0.0}
+    return {
+        "rms_xy_m": float(np.sqrt(mse[:, :2].sum() / E.shape[1])),
+        "rms_z_m": float(np.sqrt(mse[:, 2].sum() / E.shape[1])),
+        "z_share_of_mse": float(mse[:, 2].sum() / tot) if tot > 0 else 0.0,
+    }
 
 
 def steady_state_floor(D):
@@ -139,7 +164,7 @@ def steady_state_floor(D):
     V = np.hstack([np.array([u[0] for u in Us]), np.ones((len(Us), 1))])
     coef, *_ = np.linalg.lstsq(V, Yf, rcond=None)
     per = np.sqrt(np.mean((Yf - V @ coef) ** 2, axis=1))
-    return float(np.sqrt(np.mean(per ** 2)))
+    return float(np.sqrt(np.mean(per**2)))
 
 
 def final_rms_36(est, D):
@@ -154,15 +179,21 @@ def scale_case(scale, D):
     est, info = fit(*D["str"])
     pest, pinfo = fit(*D["ptr"])
     tips = np.array([y[-1, -3:] for y in D["str"][0]])
-    line = {"case": "arm_scale", "torque_scale": scale, **info,
-            "final_tip_range_m": np.ptp(tips, axis=0).round(4).tolist(),
-            "step_val": errors(est, *D["sva"]), "step_val_split": split_xyz(est, *D["sva"]),
-            "affine_steady_state_floor_rms_36": steady_state_floor(D),
-            "model_final_rms_36": final_rms_36(est, D),
-            "piecewise_trained_on_piecewise_val": errors(pest, *D["pva"]),
-            "piecewise_val_split": split_xyz(pest, *D["pva"]),
-            "step_trained_on_piecewise_val": errors(est, *D["pva"]),
-            "thesis": THESIS_ARM, "machine": MACHINE}
+    line = {
+        "case": "arm_scale",
+        "torque_scale": scale,
+        **info,
+        "final_tip_range_m": np.ptp(tips, axis=0).round(4).tolist(),
+        "step_val": errors(est, *D["sva"]),
+        "step_val_split": split_xyz(est, *D["sva"]),
+        "affine_steady_state_floor_rms_36": steady_state_floor(D),
+        "model_final_rms_36": final_rms_36(est, D),
+        "piecewise_trained_on_piecewise_val": errors(pest, *D["pva"]),
+        "piecewise_val_split": split_xyz(pest, *D["pva"]),
+        "step_trained_on_piecewise_val": errors(est, *D["pva"]),
+        "thesis": THESIS_ARM,
+        "machine": MACHINE,
+    }
     if "sim_s" in D:
         line["sim_s"] = D["sim_s"]
     print(json.dumps(line), flush=True)
@@ -185,8 +216,18 @@ VARIANTS = [  # (name, training set, EDMD keyword arguments, inside the target's
     ("piecewise-trained d 5", "ptr", {"delays": 5}, False),
     ("degree 2, alpha 1e-6", "str", {"degree": 2, "alpha": 1e-6}, False),
     ("piecewise-trained degree 2, alpha 1e-6", "ptr", {"degree": 2, "alpha": 1e-6}, False),
-    ("thin-plate RBF x100, alpha 1e-6", "str", {"rbf": "thin_plate", "n_rbf": 100, "alpha": 1e-6}, False),
-    ("gaussian RBF x100, alpha 1e-6", "str", {"rbf": "gaussian", "n_rbf": 100, "alpha": 1e-6}, False),
+    (
+        "thin-plate RBF x100, alpha 1e-6",
+        "str",
+        {"rbf": "thin_plate", "n_rbf": 100, "alpha": 1e-6},
+        False,
+    ),
+    (
+        "gaussian RBF x100, alpha 1e-6",
+        "str",
+        {"rbf": "gaussian", "n_rbf": 100, "alpha": 1e-6},
+        False,
+    ),
 ]
 
 
@@ -196,15 +237,27 @@ def variant_cases(scale, D, more, skip, only=()):
             continue
         Ytr, Utr = (D["str"][0] + more[0], D["str"][1] + more[1]) if tr == "more" else D[tr]
         est, info = fit(Ytr, Utr, **kw)
-        print(json.dumps({"case": "arm_variant", "torque_scale": scale, "variant": name,
-                          "issue_model_class": in_class, **info,
-                          "step_val": errors(est, *D["sva"]), "piecewise_val": errors(est, *D["pva"]),
-                          "model_final_rms_36": final_rms_36(est, D),
-                          "affine_steady_state_floor_rms_36": steady_state_floor(D)}), flush=True)
+        print(
+            json.dumps(
+                {
+                    "case": "arm_variant",
+                    "torque_scale": scale,
+                    "variant": name,
+                    "issue_model_class": in_class,
+                    **info,
+                    "step_val": errors(est, *D["sva"]),
+                    "piecewise_val": errors(est, *D["pva"]),
+                    "model_final_rms_36": final_rms_36(est, D),
+                    "affine_steady_state_floor_rms_36": steady_state_floor(D),
+                }
+            ),
+            flush=True,
+        )
 
 
 def grid_case(force, cache, threads):
     """2x2 grid (12 rods, 216 outputs, 12 inputs, d = 1 -> N = 445). Thesis: EDMD mean RMSE 1.26 m."""
+
     def make():
         rng = np.random.default_rng(0)
         g = rod.grid(m=2, force_scale=force)
@@ -214,6 +267,7 @@ def grid_case(force, cache, threads):
             out["Y_" + k] = np.asarray(rod.simulate_batch(g, U, threads=threads, progress=False).y)
             out["U_" + k] = U
         return out
+
     f = cached(os.path.join(cache, f"grid2_f{force:g}.npz"), make)
     tr, va = as_pairs(f["Y_tr"], f["U_tr"]), as_pairs(f["Y_va"], f["U_va"])
     disp = np.concatenate([y - y[0] for y in tr[0]])
@@ -221,25 +275,56 @@ def grid_case(force, cache, threads):
         est, info = fit(*tr, **kw)
         preds = est.predict(*va)
         rmse_pts = np.sqrt(np.mean([(p - y) ** 2 for p, y in zip(preds, va[0])], axis=(0, 1)))
-        print(json.dumps({"case": "grid2x2", "force_scale_N": force, "alpha": kw.get("alpha", 0.0), **info,
-                          "max_displacement_m": float(np.abs(disp).max()),
-                          "rms_displacement_m": float(np.sqrt(np.mean(disp ** 2))),
-                          "val": errors(est, *va), "mean_rmse_m": float(np.sqrt(np.mean(rmse_pts ** 2))),
-                          "max_point_rmse_m": float(rmse_pts.max()),
-                          "sim_s": f.get("sim_s"), "thesis": THESIS_GRID, "machine": MACHINE}), flush=True)
+        print(
+            json.dumps(
+                {
+                    "case": "grid2x2",
+                    "force_scale_N": force,
+                    "alpha": kw.get("alpha", 0.0),
+                    **info,
+                    "max_displacement_m": float(np.abs(disp).max()),
+                    "rms_displacement_m": float(np.sqrt(np.mean(disp**2))),
+                    "val": errors(est, *va),
+                    "mean_rmse_m": float(np.sqrt(np.mean(rmse_pts**2))),
+                    "max_point_rmse_m": float(rmse_pts.max()),
+                    "sim_s": f.get("sim_s"),
+                    "thesis": THESIS_GRID,
+                    "machine": MACHINE,
+                }
+            ),
+            flush=True,
+        )
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--scales", type=float, nargs="*", default=[0.3, 1, 3, 10, 30, 40, 80],
-                    help="arm torque scales [N m per element] (preset 40; calibrated 80)")
+    ap.add_argument(
+        "--scales",
+        type=float,
+        nargs="*",
+        default=[0.3, 1, 3, 10, 30, 40, 80],
+        help="arm torque scales [N m per element] (preset 40; calibrated 80)",
+    )
     ap.add_argument("--variants-at", type=float, nargs="*", default=[3, 40, 80])
-    ap.add_argument("--skip-variants", nargs="*", default=[],
-                    help="skip variants whose name contains one of these strings")
-    ap.add_argument("--only-variants", nargs="*", default=[],
-                    help="run only the variants with exactly these names")
-    ap.add_argument("--grid-forces", type=float, nargs="*", default=[10, 100],
-                    help="2x2 grid force scales [N] (preset 10)")
+    ap.add_argument(
+        "--skip-variants",
+        nargs="*",
+        default=[],
+        help="skip variants whose name contains one of these strings",
+    )
+    ap.add_argument(
+        "--only-variants",
+        nargs="*",
+        default=[],
+        help="run only the variants with exactly these names",
+    )
+    ap.add_argument(
+        "--grid-forces",
+        type=float,
+        nargs="*",
+        default=[10, 100],
+        help="2x2 grid force scales [N] (preset 10)",
+    )
     ap.add_argument("--cache", default=os.path.join("runs", "edmd_accuracy"))
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--record", action="store_true", help=_record.HELP)
@@ -249,8 +334,13 @@ def main():
     for s in args.scales:
         scale_case(s, arm_data(s, args.cache, args.threads))
     for s in args.variants_at:
-        variant_cases(s, arm_data(s, args.cache, args.threads), arm_more(s, args.cache, args.threads),
-                      args.skip_variants, args.only_variants)
+        variant_cases(
+            s,
+            arm_data(s, args.cache, args.threads),
+            arm_more(s, args.cache, args.threads),
+            args.skip_variants,
+            args.only_variants,
+        )
     for f in args.grid_forces:
         grid_case(f, args.cache, args.threads)
 

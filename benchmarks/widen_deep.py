@@ -25,11 +25,17 @@ def main():
     ap.add_argument("data", help="the accuracy data set (softkoop.data directory or .npz)")
     ap.add_argument("out", help="where to save the widened model")
     ap.add_argument("--n-new", type=int, default=48)
-    ap.add_argument("--scale", type=float, default=0.3, help="new encoder rows: scale / sqrt(fan-in)")
+    ap.add_argument(
+        "--scale", type=float, default=0.3, help="new encoder rows: scale / sqrt(fan-in)"
+    )
     ap.add_argument("--holdout", type=int, default=40, help="held-out trajectories (not fitted on)")
     ap.add_argument("--seed", type=int, default=12)
-    ap.add_argument("--max-fit", type=int, default=0,
-                    help="fit the new rows on only the first N training trajectories (0: all)")
+    ap.add_argument(
+        "--max-fit",
+        type=int,
+        default=0,
+        help="fit the new rows on only the first N training trajectories (0: all)",
+    )
     args = ap.parse_args()
     from bench_deep import load_accuracy_data  # imports torch: only the command line needs it
 
@@ -42,14 +48,22 @@ def main():
     new.config["seed"] = _RESULTS_SEED
     d = new.n_delays
     n = min(50, len(Yte))
-    po = old.simulate(Yte[:n, :d + 1], Ute[:n, d:], u_past=Ute[:n, :d] if d else None)
-    pn = new.simulate(Yte[:n, :d + 1], Ute[:n, d:], u_past=Ute[:n, :d] if d else None)
+    po = old.simulate(Yte[:n, : d + 1], Ute[:n, d:], u_past=Ute[:n, :d] if d else None)
+    pn = new.simulate(Yte[:n, : d + 1], Ute[:n, d:], u_past=Ute[:n, :d] if d else None)
     ref = Yte[:n, d:]
     rmse = lambda p: float(np.sqrt(np.mean((p[:, 1:] - ref[:, 1:]) ** 2)))  # noqa: E731
-    info = dict(new.widen_info_, case="widen", model=args.model, n_new=args.n_new, scale=args.scale,
-                encoder=new.config["encoder"], decoder=new.config["decoder"],
-                rmse_first50_before=rmse(po), rmse_first50_after=rmse(pn),
-                max_abs_rollout_change=float(np.abs(po - pn).max()))
+    info = dict(
+        new.widen_info_,
+        case="widen",
+        model=args.model,
+        n_new=args.n_new,
+        scale=args.scale,
+        encoder=new.config["encoder"],
+        decoder=new.config["decoder"],
+        rmse_first50_before=rmse(po),
+        rmse_first50_after=rmse(pn),
+        max_abs_rollout_change=float(np.abs(po - pn).max()),
+    )
     print(json.dumps(info), flush=True)
     if info["max_abs_rollout_change"] > 1e-3:
         raise SystemExit("widen_deep: the widened model's rollouts differ from the original's")

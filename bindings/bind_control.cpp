@@ -99,7 +99,9 @@ void bind_control(py::module_& root) {
           py::arg("warm_start") = std::vector<std::pair<int, int>>{})
       .def(
           "unconstrained",
-          [](const DenseQP& qp, const py::array& f) { return qp.unconstrained(as_vector(f, "f", qp.n())); },
+          [](const DenseQP& qp, const py::array& f) {
+            return qp.unconstrained(as_vector(f, "f", qp.n()));
+          },
           py::arg("f"))
       .def_property_readonly("n", &DenseQP::n)
       .def_property_readonly("n_constraints", &DenseQP::n_constraints);
@@ -116,7 +118,8 @@ void bind_control(py::module_& root) {
       .def_readonly("horizon", &CondensedMPC::horizon)
       .def(
           "linear_term",
-          [](const CondensedMPC& c, const py::array& z0, const py::array& r, const py::array& u_prev) {
+          [](const CondensedMPC& c, const py::array& z0, const py::array& r,
+             const py::array& u_prev) {
             VecX f(c.n_variables());
             c.linear_term(as_vector(z0, "z0", c.N), as_vector(r, "reference", c.p * c.horizon),
                           as_vector(u_prev, "u_prev", c.m), f);
@@ -127,7 +130,8 @@ void bind_control(py::module_& root) {
           "bounds",
           [](const CondensedMPC& c, const py::array& z0, const py::array& u_prev, bool has_u_prev) {
             VecX lo(c.n_constraints()), up(c.n_constraints());
-            c.bounds(as_vector(z0, "z0", c.N), as_vector(u_prev, "u_prev", c.m), has_u_prev, lo, up);
+            c.bounds(as_vector(z0, "z0", c.N), as_vector(u_prev, "u_prev", c.m), has_u_prev, lo,
+                     up);
             return py::make_tuple(lo, up);
           },
           py::arg("z0"), py::arg("u_prev"), py::arg("has_u_prev"));
@@ -141,9 +145,9 @@ void bind_control(py::module_& root) {
         MatX a = as_matrix(A, "A"), bb = as_matrix(B, "B"), c = as_matrix(C, "C");
         MPCWeights w{as_matrix(Q, "Q"), as_matrix(Q_terminal, "Q_terminal"), as_matrix(R, "R"),
                      opt_matrix(R_delta, "R_delta", -1)};
-        MPCConstraints k{opt_vector(u_min, "u_min", -1), opt_vector(u_max, "u_max", -1),
+        MPCConstraints k{opt_vector(u_min, "u_min", -1),   opt_vector(u_max, "u_max", -1),
                          opt_vector(du_max, "du_max", -1), opt_matrix(E, "E", -1),
-                         opt_matrix(F, "F", -1), opt_vector(b, "b", -1)};
+                         opt_matrix(F, "F", -1),           opt_vector(b, "b", -1)};
         return without_gil([&] { return condense(a, bb, c, w, k, horizon); });
       },
       py::arg("A"), py::arg("B"), py::arg("C"), py::arg("Q"), py::arg("Q_terminal"), py::arg("R"),
@@ -211,21 +215,22 @@ void bind_control(py::module_& root) {
                        const py::object& du_max, const py::object& E, const py::object& F,
                        const py::object& b, Index horizon, double tol, int max_iter) {
              MatX a = as_matrix(A, "A"), bb = as_matrix(B, "B"), c = as_matrix(C, "C");
-             MPCWeights w{as_matrix(Q, "Q"), as_matrix(Q_terminal, "Q_terminal"),
-                          as_matrix(R, "R"), opt_matrix(R_delta, "R_delta", -1)};
-             MPCConstraints k{opt_vector(u_min, "u_min", -1), opt_vector(u_max, "u_max", -1),
+             MPCWeights w{as_matrix(Q, "Q"), as_matrix(Q_terminal, "Q_terminal"), as_matrix(R, "R"),
+                          opt_matrix(R_delta, "R_delta", -1)};
+             MPCConstraints k{opt_vector(u_min, "u_min", -1),   opt_vector(u_max, "u_max", -1),
                               opt_vector(du_max, "du_max", -1), opt_matrix(E, "E", -1),
-                              opt_matrix(F, "F", -1), opt_vector(b, "b", -1)};
+                              opt_matrix(F, "F", -1),           opt_vector(b, "b", -1)};
              SparseMPCSettings s;
              s.tol = tol;
              s.max_iter = max_iter;
-             return without_gil([&] { return std::make_unique<SparseMPC>(a, bb, c, w, k, horizon, s); });
+             return without_gil(
+                 [&] { return std::make_unique<SparseMPC>(a, bb, c, w, k, horizon, s); });
            }),
            py::arg("A"), py::arg("B"), py::arg("C"), py::arg("Q"), py::arg("Q_terminal"),
            py::arg("R"), py::arg("R_delta") = py::none(), py::arg("u_min") = py::none(),
-           py::arg("u_max") = py::none(), py::arg("du_max") = py::none(),
-           py::arg("E") = py::none(), py::arg("F") = py::none(), py::arg("b") = py::none(),
-           py::arg("horizon") = 25, py::arg("tol") = 1e-10, py::arg("max_iter") = 100)
+           py::arg("u_max") = py::none(), py::arg("du_max") = py::none(), py::arg("E") = py::none(),
+           py::arg("F") = py::none(), py::arg("b") = py::none(), py::arg("horizon") = 25,
+           py::arg("tol") = 1e-10, py::arg("max_iter") = 100)
       .def(
           "solve",
           [](SparseMPC& s, const py::array& z0, const py::array& r, const py::array& u_prev,
@@ -262,8 +267,8 @@ void bind_control(py::module_& root) {
       "-> (Gamma (p T, m T), free (p T,)); see condensed_ltv.hpp.");
   m.def(
       "solve_dare",
-      [](const py::array& A, const py::array& B, const py::array& Q, const py::array& R,
-         bool check, bool radius, int max_iter, double tol) {
+      [](const py::array& A, const py::array& B, const py::array& Q, const py::array& R, bool check,
+         bool radius, int max_iter, double tol) {
         MatX a = as_matrix(A, "A"), b = as_matrix(B, "B"), q = as_matrix(Q, "Q"),
              r = as_matrix(R, "R");
         DARESettings s;

@@ -128,8 +128,8 @@ void bind_precision(py::module_& m, const std::string& suffix) {
              return std::make_unique<Net>(std::move(a), w, seed, threads);
            }),
            py::arg("n_outputs"), py::arg("n_inputs"), py::arg("encoder"), py::arg("decoder"),
-           py::arg("activation"), py::arg("lambda1"), py::arg("lambda2"),
-           py::arg("weight_decay"), py::arg("n_steps"), py::arg("seed"), py::arg("threads"),
+           py::arg("activation"), py::arg("lambda1"), py::arg("lambda2"), py::arg("weight_decay"),
+           py::arg("n_steps"), py::arg("seed"), py::arg("threads"),
            py::arg("state_inclusive") = false, py::arg("n_decoded") = 0,
            "state_inclusive: z = [x; phi(x)], Koopman bias, decoder = first n_decoded rows of x "
            "plus the decoder MLP of phi (autoencoder.hpp).")
@@ -140,11 +140,12 @@ void bind_precision(py::module_& m, const std::string& suffix) {
       .def_property_readonly("state_inclusive",
                              [](const Net& n) { return n.model.architecture().state_inclusive; })
       .def_property_readonly("threads", [](const Net& n) { return n.trainer->threads(); })
-      .def_property("epochs_done", [](const Net& n) { return n.epochs_done; },
-                    [](Net& n, int e) {
-                      if (e < 0) throw InvalidArgument("epochs_done: must be >= 0");
-                      n.epochs_done = e;
-                    })
+      .def_property(
+          "epochs_done", [](const Net& n) { return n.epochs_done; },
+          [](Net& n, int e) {
+            if (e < 0) throw InvalidArgument("epochs_done: must be >= 0");
+            n.epochs_done = e;
+          })
       .def_property_readonly(
           "layout",
           [](const Net& n) {
@@ -155,125 +156,131 @@ void bind_precision(py::module_& m, const std::string& suffix) {
           },
           "List of (name, rows, cols, offset, decayed); blocks are column-major in the vector.")
       .def("get_parameters", [](const Net& n) { return vector_to_array<S>(n.model.parameters()); })
-      .def("set_parameters",
-           [](Net& n, const py::array& theta) {
-             n.model.set_parameters(array_to_vector<S>(theta, "parameters", n.model.n_parameters()));
-           },
-           py::arg("theta"))
+      .def(
+          "set_parameters",
+          [](Net& n, const py::array& theta) {
+            n.model.set_parameters(array_to_vector<S>(theta, "parameters", n.model.n_parameters()));
+          },
+          py::arg("theta"))
       .def("get_adam",
            [](const Net& n) {
              return py::make_tuple(vector_to_array<S>(n.adam.m), vector_to_array<S>(n.adam.v),
                                    n.adam.step);
            })
-      .def("set_adam",
-           [](Net& n, const py::array& m1, const py::array& v, long step) {
-             const auto np = static_cast<py::ssize_t>(n.model.n_parameters());
-             auto mm = array_to_vector<S>(m1, "adam_m", np);
-             auto vv = array_to_vector<S>(v, "adam_v", np);
-             if (step < 0 || !mm.allFinite() || !vv.allFinite() || (vv.array() < 0).any())
-               throw InvalidArgument("adam state: step must be >= 0, moments finite, v >= 0");
-             n.adam.m = std::move(mm);
-             n.adam.v = std::move(vv);
-             n.adam.step = step;
-           },
-           py::arg("m"), py::arg("v"), py::arg("step"))
-      .def("loss_and_grad",
-           [](Net& n, const Win& data, std::optional<std::vector<Index>> ids, bool with_grad) {
-             std::vector<Index> all;
-             if (!ids) {
-               all.resize(static_cast<std::size_t>(data.size()));
-               for (Index i = 0; i < data.size(); ++i) all[static_cast<std::size_t>(i)] = i;
-             }
-             const std::vector<Index>& use = ids ? *ids : all;
-             kd::VecT<S> g;
-             kd::LossParts L = without_gil([&] {
-               return n.trainer->loss_and_grad(data, use.data(), static_cast<Index>(use.size()),
-                                               with_grad ? &g : nullptr);
-             });
-             py::object grad = with_grad ? py::object(vector_to_array<S>(g)) : py::none();
-             return py::make_tuple(parts_to_dict(L), grad);
-           },
-           py::arg("data"), py::arg("ids") = py::none(), py::arg("with_grad") = true,
-           "Loss parts of the windows `ids` (default all) as one minibatch and dL/dtheta.")
-      .def("evaluate",
-           [](Net& n, const Win& data, Index chunk) {
-             return parts_to_dict(without_gil([&] { return n.trainer->evaluate(data, chunk); }));
-           },
-           py::arg("data"), py::arg("chunk") = 4096)
-      .def("fit",
-           [](Net& n, const Win& data, int epochs, Index batch_size, std::uint64_t seed, double lr,
-              double beta1, double beta2, double eps, py::object on_epoch, py::object on_batch,
-              double koopman_max_norm, std::optional<std::vector<double>> gradient_mask,
-              double divergence_factor, double divergence_reference) {
-             kd::FitOptions opt;
-             opt.koopman_max_norm = koopman_max_norm;
-             opt.divergence_factor = divergence_factor;
-             opt.divergence_reference = divergence_reference;
-             if (gradient_mask) opt.gradient_mask = std::move(*gradient_mask);
-             opt.epochs = epochs;
-             opt.batch_size = batch_size;
-             opt.seed = seed;
-             opt.adam.lr = lr;
-             opt.adam.beta1 = beta1;
-             opt.adam.beta2 = beta2;
-             opt.adam.eps = eps;
-             // Both callbacks re-take the GIL; the batch one also turns Ctrl-C into
-             // KeyboardInterrupt (progress_adapter calls PyErr_CheckSignals).
-             ProgressCallback batch_cb = progress_adapter(std::move(on_batch));
-             auto holder = std::make_shared<PyCallable>(std::move(on_epoch));
-             kd::EpochCallback epoch_cb = [holder](const kd::EpochReport& r) -> bool {
-               py::gil_scoped_acquire gil;
-               if (PyErr_CheckSignals() != 0) throw py::error_already_set();
-               if (holder->get().is_none()) return true;
-               py::object res = holder->get()(report_to_dict(r));
-               return res.is_none() ? true : res.cast<bool>();
-             };
-             auto reports = without_gil([&] {
-               return n.trainer->fit(data, opt, n.adam, n.epochs_done, epoch_cb, batch_cb);
-             });
-             py::list out;
-             for (const auto& r : reports) out.append(report_to_dict(r));
-             return out;
-           },
-           py::arg("data"), py::arg("epochs"), py::arg("batch_size"), py::arg("seed"),
-           py::arg("lr"), py::arg("beta1"), py::arg("beta2"), py::arg("eps"),
-           py::arg("on_epoch") = py::none(), py::arg("on_batch") = py::none(),
-           py::arg("koopman_max_norm") = 0.0, py::arg("gradient_mask") = py::none(),
-           py::arg("divergence_factor") = 0.0,
-           py::arg("divergence_reference") = std::numeric_limits<double>::infinity(),
-           "Minibatch Adam until `epochs` epochs are done in total (GIL released). "
-           "divergence_factor > 0: raise TrainingDiverged when a minibatch loss exceeds it times "
-           "max(lowest loss of this call or divergence_reference, 1).")
-      .def("encode",
-           [](const Net& n, const py::array& Y) {
-             auto y = samples_to_matrix<S>(Y, "Y", n.model.architecture().n_outputs);
-             return matrix_to_samples<S>(without_gil([&] { return n.model.encode(y); }));
-           },
-           py::arg("Y"), "psi(Y): (n, p) -> (n, N).")
-      .def("decode",
-           [](const Net& n, const py::array& Z) {
-             auto z = samples_to_matrix<S>(Z, "Z", n.model.latent());
-             return matrix_to_samples<S>(without_gil([&] { return n.model.decode(z); }));
-           },
-           py::arg("Z"), "psi^-1(Z): (n, N) -> (n, p).")
-      .def("rollout_latent",
-           [](const Net& n, const py::array& Z0, const py::array& U) {
-             const Index N = n.model.latent(), m_in = n.model.architecture().n_inputs;
-             auto uc = checked_f64(U, "U", {-1, -1, m_in});
-             auto z0 = samples_to_matrix<S>(Z0, "z0", N);
-             if (uc.shape(0) != z0.cols())
-               throw InvalidArgument("U: expected one input sequence per initial state");
-             const Index T = uc.shape(1);
-             kd::MatT<S> u = Eigen::Map<const MatX>(uc.data(), m_in, z0.cols() * T).cast<S>();
-             auto Z = without_gil([&] { return n.model.rollout_latent(z0, u, T); });
-             py::array_t<double> out({static_cast<py::ssize_t>(z0.cols()),
-                                      static_cast<py::ssize_t>(T + 1),
-                                      static_cast<py::ssize_t>(N)});
-             Eigen::Map<MatX>(out.mutable_data(), N, Z.cols()) = Z.template cast<double>();
-             return out;
-           },
-           py::arg("z0"), py::arg("U"),
-           "Latent rollout: z0 (n_traj, N), U (n_traj, T, m) -> (n_traj, T+1, N).");
+      .def(
+          "set_adam",
+          [](Net& n, const py::array& m1, const py::array& v, long step) {
+            const auto np = static_cast<py::ssize_t>(n.model.n_parameters());
+            auto mm = array_to_vector<S>(m1, "adam_m", np);
+            auto vv = array_to_vector<S>(v, "adam_v", np);
+            if (step < 0 || !mm.allFinite() || !vv.allFinite() || (vv.array() < 0).any())
+              throw InvalidArgument("adam state: step must be >= 0, moments finite, v >= 0");
+            n.adam.m = std::move(mm);
+            n.adam.v = std::move(vv);
+            n.adam.step = step;
+          },
+          py::arg("m"), py::arg("v"), py::arg("step"))
+      .def(
+          "loss_and_grad",
+          [](Net& n, const Win& data, std::optional<std::vector<Index>> ids, bool with_grad) {
+            std::vector<Index> all;
+            if (!ids) {
+              all.resize(static_cast<std::size_t>(data.size()));
+              for (Index i = 0; i < data.size(); ++i) all[static_cast<std::size_t>(i)] = i;
+            }
+            const std::vector<Index>& use = ids ? *ids : all;
+            kd::VecT<S> g;
+            kd::LossParts L = without_gil([&] {
+              return n.trainer->loss_and_grad(data, use.data(), static_cast<Index>(use.size()),
+                                              with_grad ? &g : nullptr);
+            });
+            py::object grad = with_grad ? py::object(vector_to_array<S>(g)) : py::none();
+            return py::make_tuple(parts_to_dict(L), grad);
+          },
+          py::arg("data"), py::arg("ids") = py::none(), py::arg("with_grad") = true,
+          "Loss parts of the windows `ids` (default all) as one minibatch and dL/dtheta.")
+      .def(
+          "evaluate",
+          [](Net& n, const Win& data, Index chunk) {
+            return parts_to_dict(without_gil([&] { return n.trainer->evaluate(data, chunk); }));
+          },
+          py::arg("data"), py::arg("chunk") = 4096)
+      .def(
+          "fit",
+          [](Net& n, const Win& data, int epochs, Index batch_size, std::uint64_t seed, double lr,
+             double beta1, double beta2, double eps, py::object on_epoch, py::object on_batch,
+             double koopman_max_norm, std::optional<std::vector<double>> gradient_mask,
+             double divergence_factor, double divergence_reference) {
+            kd::FitOptions opt;
+            opt.koopman_max_norm = koopman_max_norm;
+            opt.divergence_factor = divergence_factor;
+            opt.divergence_reference = divergence_reference;
+            if (gradient_mask) opt.gradient_mask = std::move(*gradient_mask);
+            opt.epochs = epochs;
+            opt.batch_size = batch_size;
+            opt.seed = seed;
+            opt.adam.lr = lr;
+            opt.adam.beta1 = beta1;
+            opt.adam.beta2 = beta2;
+            opt.adam.eps = eps;
+            // Both callbacks re-take the GIL; the batch one also turns Ctrl-C into
+            // KeyboardInterrupt (progress_adapter calls PyErr_CheckSignals).
+            ProgressCallback batch_cb = progress_adapter(std::move(on_batch));
+            auto holder = std::make_shared<PyCallable>(std::move(on_epoch));
+            kd::EpochCallback epoch_cb = [holder](const kd::EpochReport& r) -> bool {
+              py::gil_scoped_acquire gil;
+              if (PyErr_CheckSignals() != 0) throw py::error_already_set();
+              if (holder->get().is_none()) return true;
+              py::object res = holder->get()(report_to_dict(r));
+              return res.is_none() ? true : res.cast<bool>();
+            };
+            auto reports = without_gil([&] {
+              return n.trainer->fit(data, opt, n.adam, n.epochs_done, epoch_cb, batch_cb);
+            });
+            py::list out;
+            for (const auto& r : reports) out.append(report_to_dict(r));
+            return out;
+          },
+          py::arg("data"), py::arg("epochs"), py::arg("batch_size"), py::arg("seed"), py::arg("lr"),
+          py::arg("beta1"), py::arg("beta2"), py::arg("eps"), py::arg("on_epoch") = py::none(),
+          py::arg("on_batch") = py::none(), py::arg("koopman_max_norm") = 0.0,
+          py::arg("gradient_mask") = py::none(), py::arg("divergence_factor") = 0.0,
+          py::arg("divergence_reference") = std::numeric_limits<double>::infinity(),
+          "Minibatch Adam until `epochs` epochs are done in total (GIL released). "
+          "divergence_factor > 0: raise TrainingDiverged when a minibatch loss exceeds it times "
+          "max(lowest loss of this call or divergence_reference, 1).")
+      .def(
+          "encode",
+          [](const Net& n, const py::array& Y) {
+            auto y = samples_to_matrix<S>(Y, "Y", n.model.architecture().n_outputs);
+            return matrix_to_samples<S>(without_gil([&] { return n.model.encode(y); }));
+          },
+          py::arg("Y"), "psi(Y): (n, p) -> (n, N).")
+      .def(
+          "decode",
+          [](const Net& n, const py::array& Z) {
+            auto z = samples_to_matrix<S>(Z, "Z", n.model.latent());
+            return matrix_to_samples<S>(without_gil([&] { return n.model.decode(z); }));
+          },
+          py::arg("Z"), "psi^-1(Z): (n, N) -> (n, p).")
+      .def(
+          "rollout_latent",
+          [](const Net& n, const py::array& Z0, const py::array& U) {
+            const Index N = n.model.latent(), m_in = n.model.architecture().n_inputs;
+            auto uc = checked_f64(U, "U", {-1, -1, m_in});
+            auto z0 = samples_to_matrix<S>(Z0, "z0", N);
+            if (uc.shape(0) != z0.cols())
+              throw InvalidArgument("U: expected one input sequence per initial state");
+            const Index T = uc.shape(1);
+            kd::MatT<S> u = Eigen::Map<const MatX>(uc.data(), m_in, z0.cols() * T).cast<S>();
+            auto Z = without_gil([&] { return n.model.rollout_latent(z0, u, T); });
+            py::array_t<double> out({static_cast<py::ssize_t>(z0.cols()),
+                                     static_cast<py::ssize_t>(T + 1), static_cast<py::ssize_t>(N)});
+            Eigen::Map<MatX>(out.mutable_data(), N, Z.cols()) = Z.template cast<double>();
+            return out;
+          },
+          py::arg("z0"), py::arg("U"),
+          "Latent rollout: z0 (n_traj, N), U (n_traj, T, m) -> (n_traj, T+1, N).");
 }
 
 void bind_deep(py::module_& root) {

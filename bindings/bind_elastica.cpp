@@ -51,7 +51,8 @@ Vec3 to_vec3(const py::array& a, const char* name) { return Vec3(as_vector(a, na
 void refresh_constants(rod::Rod& r) {
   auto is_diag = [](const std::vector<Mat3R>& Ms) {
     for (const Mat3R& M : Ms)
-      if (M(0, 1) != 0 || M(0, 2) != 0 || M(1, 0) != 0 || M(1, 2) != 0 || M(2, 0) != 0 || M(2, 1) != 0)
+      if (M(0, 1) != 0 || M(0, 2) != 0 || M(1, 0) != 0 || M(1, 2) != 0 || M(2, 0) != 0 ||
+          M(2, 1) != 0)
         return false;
     return true;
   };
@@ -74,7 +75,8 @@ template <class F>
 void for_each_constant(rod::Rod& r, F&& f) {
   for (std::vector<Mat3R>* m : {&r.mass_moi, &r.inv_mass_moi, &r.shear_matrix, &r.bend_matrix})
     f(m->empty() ? nullptr : (*m)[0].data(), 9 * m->size());
-  for (VecX* v : {&r.mass, &r.rest_lengths, &r.rest_voronoi_lengths}) f(v->data(), size_t(v->size()));
+  for (VecX* v : {&r.mass, &r.rest_lengths, &r.rest_voronoi_lengths})
+    f(v->data(), size_t(v->size()));
 }
 
 /// True if a constant array of `r` differs from `snapshot` (byte-wise), which then takes the
@@ -87,7 +89,8 @@ bool constants_changed(rod::Rod& r, std::vector<double>& snapshot) {
   size_t off = 0;
   if (!changed)
     for_each_constant(r, [&](const double* p, size_t n) {
-      if (!changed && n && std::memcmp(p, snapshot.data() + off, n * sizeof(double)) != 0) changed = true;
+      if (!changed && n && std::memcmp(p, snapshot.data() + off, n * sizeof(double)) != 0)
+        changed = true;
       off += n;
     });
   if (changed) {
@@ -134,13 +137,13 @@ py::array view_of(Engine& e, py::handle owner, int rod_idx, const std::string& n
   };
   auto dirs = [&](rod::Field9& m) {  // (9, N) field = C-ordered (3, 3, N)
     const py::ssize_t n = m.cols();
-    return py::array(py::dtype::of<double>(), {py::ssize_t(3), py::ssize_t(3), n}, {3 * n * d, n * d, d},
-                     m.data(), owner);
+    return py::array(py::dtype::of<double>(), {py::ssize_t(3), py::ssize_t(3), n},
+                     {3 * n * d, n * d, d}, m.data(), owner);
   };
   auto blocks = [&](std::vector<Mat3R>& b) {
     return py::array(py::dtype::of<double>(),
-                     {py::ssize_t(3), py::ssize_t(3), py::ssize_t(b.size())},
-                     {3 * d, d, 9 * d}, b.empty() ? nullptr : b[0].data(), owner);
+                     {py::ssize_t(3), py::ssize_t(3), py::ssize_t(b.size())}, {3 * d, d, 9 * d},
+                     b.empty() ? nullptr : b[0].data(), owner);
   };
   auto scalar = [&](VecX& v) {
     return py::array(py::dtype::of<double>(), {py::ssize_t(v.size())}, {d}, v.data(), owner);
@@ -193,8 +196,8 @@ void bind_elastica(py::module_& root) {
       .def(
           "add_rod",
           [](Engine& e, const py::array& position, const py::array& directors,
-             const py::array& radius, const py::array& density, double E, double G,
-             double alpha_c, const py::array& rest_sigma, const py::array& rest_kappa,
+             const py::array& radius, const py::array& density, double E, double G, double alpha_c,
+             const py::array& rest_sigma, const py::array& rest_kappa,
              const py::array& shear_matrix, const py::array& bend_matrix, const std::string& name) {
             check_array(position, "position", {3, -1});
             const py::ssize_t n_nodes = position.shape(1);
@@ -220,40 +223,46 @@ void bind_elastica(py::module_& root) {
           py::arg("bend_matrix"), py::arg("name"),
           "Add a rod from PyElastica-layout arrays ((3, n+1) positions, (3, 3, n) directors, "
           "...); returns its index.")
-      .def("add_gravity",
-           [](Engine& e, int rod, const py::array& g) {
-             e.sys.add_interaction(std::make_unique<rod::GravityForces>(rod, to_vec3(g, "acc_gravity")));
-           },
-           py::arg("rod"), py::arg("acc_gravity"), "GravityForces: F_i += m_i g (lab, [m/s²]).")
-      .def("add_uniform_forces",
-           [](Engine& e, int rod, const py::array& f) {
-             e.sys.add_interaction(std::make_unique<rod::UniformForces>(rod, to_vec3(f, "force")));
-           },
-           py::arg("rod"), py::arg("total_force"), "UniformForces with total force (lab, [N]).")
-      .def("add_uniform_torques",
-           [](Engine& e, int rod, const py::array& t) {
-             e.sys.add_interaction(std::make_unique<rod::UniformTorques>(rod, to_vec3(t, "torque")));
-           },
-           py::arg("rod"), py::arg("total_torque"), "UniformTorques with total torque (lab, [N·m]).")
-      .def("add_endpoint_forces",
-           [](Engine& e, int rod, const py::array& fs, const py::array& fe, double ramp) {
-             e.sys.add_interaction(std::make_unique<rod::EndpointForces>(
-                 rod, to_vec3(fs, "start_force"), to_vec3(fe, "end_force"), ramp));
-           },
-           py::arg("rod"), py::arg("start_force"), py::arg("end_force"), py::arg("ramp_up_time"),
-           "EndpointForces (lab, [N]), ramped over ramp_up_time [s].")
-      .def("add_muscle_torques",
-           [](Engine& e, int rod, const py::array& beta, const py::array& s, double period,
-              double wave_number, double phase_shift, const py::array& direction, double ramp) {
-             const py::ssize_t n = e.rod_at(rod).n_elems;
-             e.sys.add_interaction(std::make_unique<rod::MuscleTorques>(
-                 rod, VecX(as_vector(beta, "my_spline", n)), VecX(as_vector(s, "s", n)), period,
-                 wave_number, phase_shift, to_vec3(direction, "direction"), ramp));
-           },
-           py::arg("rod"), py::arg("my_spline"), py::arg("s"), py::arg("period"),
-           py::arg("wave_number"), py::arg("phase_shift"), py::arg("direction"),
-           py::arg("ramp_up_time"),
-           "PyElastica MuscleTorques; my_spline and s (n_elems,) as PyElastica precomputes them.")
+      .def(
+          "add_gravity",
+          [](Engine& e, int rod, const py::array& g) {
+            e.sys.add_interaction(
+                std::make_unique<rod::GravityForces>(rod, to_vec3(g, "acc_gravity")));
+          },
+          py::arg("rod"), py::arg("acc_gravity"), "GravityForces: F_i += m_i g (lab, [m/s²]).")
+      .def(
+          "add_uniform_forces",
+          [](Engine& e, int rod, const py::array& f) {
+            e.sys.add_interaction(std::make_unique<rod::UniformForces>(rod, to_vec3(f, "force")));
+          },
+          py::arg("rod"), py::arg("total_force"), "UniformForces with total force (lab, [N]).")
+      .def(
+          "add_uniform_torques",
+          [](Engine& e, int rod, const py::array& t) {
+            e.sys.add_interaction(std::make_unique<rod::UniformTorques>(rod, to_vec3(t, "torque")));
+          },
+          py::arg("rod"), py::arg("total_torque"), "UniformTorques with total torque (lab, [N·m]).")
+      .def(
+          "add_endpoint_forces",
+          [](Engine& e, int rod, const py::array& fs, const py::array& fe, double ramp) {
+            e.sys.add_interaction(std::make_unique<rod::EndpointForces>(
+                rod, to_vec3(fs, "start_force"), to_vec3(fe, "end_force"), ramp));
+          },
+          py::arg("rod"), py::arg("start_force"), py::arg("end_force"), py::arg("ramp_up_time"),
+          "EndpointForces (lab, [N]), ramped over ramp_up_time [s].")
+      .def(
+          "add_muscle_torques",
+          [](Engine& e, int rod, const py::array& beta, const py::array& s, double period,
+             double wave_number, double phase_shift, const py::array& direction, double ramp) {
+            const py::ssize_t n = e.rod_at(rod).n_elems;
+            e.sys.add_interaction(std::make_unique<rod::MuscleTorques>(
+                rod, VecX(as_vector(beta, "my_spline", n)), VecX(as_vector(s, "s", n)), period,
+                wave_number, phase_shift, to_vec3(direction, "direction"), ramp));
+          },
+          py::arg("rod"), py::arg("my_spline"), py::arg("s"), py::arg("period"),
+          py::arg("wave_number"), py::arg("phase_shift"), py::arg("direction"),
+          py::arg("ramp_up_time"),
+          "PyElastica MuscleTorques; my_spline and s (n_elems,) as PyElastica precomputes them.")
       .def(
           "add_spline_muscle_torques",
           [](Engine& e, int rod, int n_points, double base_length, double scale, int component,
@@ -282,96 +291,113 @@ void bind_elastica(py::module_& root) {
           },
           py::arg("rod"), py::arg("fn"), py::arg("name"),
           "Python forcing `fn(time)` called at every dynamic stage (slow path).")
-      .def("add_one_end_fixed",
-           [](Engine& e, int rod, const py::array& x0, const py::array& Q0) {
-             e.rod_at(rod);
-             check_array(Q0, "fixed_directors", {3, 3});
-             Mat3R Q = Mat3R(as_matrix(Q0, "fixed_directors", 3, 3));
-             e.sys.add_constraint(rod, std::make_unique<rod::OneEndFixedBC>(to_vec3(x0, "fixed_position"), Q));
-           },
-           py::arg("rod"), py::arg("fixed_position"), py::arg("fixed_directors"),
-           "OneEndFixedBC: node 0 / element 0 held at the given position (3,) and directors (3, 3).")
-      .def("add_general_constraint",
-           [](Engine& e, int rod, std::vector<int> nodes, std::vector<int> elems,
-              std::array<bool, 3> tsel, std::array<bool, 3> rsel, bool restore_directors) {
-             const rod::Rod& r = e.rod_at(rod);
-             for (int& i : nodes) {
-               if (i < 0) i += r.n_nodes();
-               if (i < 0 || i >= r.n_nodes())
-                 throw InvalidArgument("constrained_position_idx: node index out of range");
-             }
-             for (int& i : elems) {
-               if (i < 0) i += r.n_elems;
-               if (i < 0 || i >= r.n_elems)
-                 throw InvalidArgument("constrained_director_idx: element index out of range");
-             }
-             e.sys.add_constraint(rod, std::make_unique<rod::GeneralConstraint>(
-                                           r, nodes, elems, tsel, rsel, restore_directors));
-           },
-           py::arg("rod"), py::arg("nodes"), py::arg("elements"),
-           py::arg("translational_selector"), py::arg("rotational_selector"),
-           py::arg("restore_directors"),
-           "GeneralConstraint (restore_directors=False) or FixedConstraint (all True).")
-      .def("add_analytical_damper",
-           [](Engine& e, int rod, const std::string& protocol, double g1, double g2, double dt) {
-             rod::DampingProtocol p;
-             if (protocol == "damping_constant") p = rod::DampingProtocol::DampingConstant;
-             else if (protocol == "uniform") p = rod::DampingProtocol::Uniform;
-             else if (protocol == "physical") p = rod::DampingProtocol::Physical;
-             else throw InvalidArgument("protocol: unknown damping protocol '" + protocol + "'");
-             e.sys.add_damper(rod, std::make_unique<rod::AnalyticalLinearDamper>(e.rod_at(rod), p, g1, g2, dt));
-           },
-           py::arg("rod"), py::arg("protocol"), py::arg("constant"), py::arg("rotational_constant"),
-           py::arg("time_step"),
-           "AnalyticalLinearDamper; protocol 'damping_constant' | 'uniform' | 'physical'.")
-      .def("add_joint",
-           [](Engine& e, const std::string& kind, int rod1, int idx1, int rod2, int idx2, double k,
-              double nu, double kt, double nut, const py::array& vec_or_matrix) {
-             auto a = rod::resolve_joint_end(e.sys.rods(), rod1, idx1, kind + " first_connect_idx");
-             auto b = rod::resolve_joint_end(e.sys.rods(), rod2, idx2, kind + " second_connect_idx");
-             if (kind == "FreeJoint") {
-               e.sys.add_interaction(std::make_unique<rod::FreeJoint>(a, b, k, nu));
-             } else if (kind == "HingeJoint") {
-               e.sys.add_interaction(std::make_unique<rod::HingeJoint>(
-                   a, b, k, nu, kt, to_vec3(vec_or_matrix, "normal_direction")));
-             } else if (kind == "FixedJoint") {
-               Mat3R R = Mat3R(as_matrix(vec_or_matrix, "rest_rotation_matrix", 3, 3));
-               e.sys.add_interaction(std::make_unique<rod::FixedJoint>(a, b, k, nu, kt, nut, R));
-             } else {
-               throw InvalidArgument("joint kind: unknown joint '" + kind + "'");
-             }
-           },
-           py::arg("kind"), py::arg("rod1"), py::arg("index1"), py::arg("rod2"), py::arg("index2"),
-           py::arg("k"), py::arg("nu"), py::arg("kt"), py::arg("nut"), py::arg("vector_or_matrix"),
-           "FreeJoint | HingeJoint (normal_direction (3,)) | FixedJoint (rest rotation (3, 3)).")
-      .def("finalize", [](Engine& e) { e.sys.finalize(); },
-           "Apply the constraints once (values, then rates) and freeze the configuration.")
+      .def(
+          "add_one_end_fixed",
+          [](Engine& e, int rod, const py::array& x0, const py::array& Q0) {
+            e.rod_at(rod);
+            check_array(Q0, "fixed_directors", {3, 3});
+            Mat3R Q = Mat3R(as_matrix(Q0, "fixed_directors", 3, 3));
+            e.sys.add_constraint(
+                rod, std::make_unique<rod::OneEndFixedBC>(to_vec3(x0, "fixed_position"), Q));
+          },
+          py::arg("rod"), py::arg("fixed_position"), py::arg("fixed_directors"),
+          "OneEndFixedBC: node 0 / element 0 held at the given position (3,) and directors (3, 3).")
+      .def(
+          "add_general_constraint",
+          [](Engine& e, int rod, std::vector<int> nodes, std::vector<int> elems,
+             std::array<bool, 3> tsel, std::array<bool, 3> rsel, bool restore_directors) {
+            const rod::Rod& r = e.rod_at(rod);
+            for (int& i : nodes) {
+              if (i < 0) i += r.n_nodes();
+              if (i < 0 || i >= r.n_nodes())
+                throw InvalidArgument("constrained_position_idx: node index out of range");
+            }
+            for (int& i : elems) {
+              if (i < 0) i += r.n_elems;
+              if (i < 0 || i >= r.n_elems)
+                throw InvalidArgument("constrained_director_idx: element index out of range");
+            }
+            e.sys.add_constraint(rod, std::make_unique<rod::GeneralConstraint>(
+                                          r, nodes, elems, tsel, rsel, restore_directors));
+          },
+          py::arg("rod"), py::arg("nodes"), py::arg("elements"), py::arg("translational_selector"),
+          py::arg("rotational_selector"), py::arg("restore_directors"),
+          "GeneralConstraint (restore_directors=False) or FixedConstraint (all True).")
+      .def(
+          "add_analytical_damper",
+          [](Engine& e, int rod, const std::string& protocol, double g1, double g2, double dt) {
+            rod::DampingProtocol p;
+            if (protocol == "damping_constant")
+              p = rod::DampingProtocol::DampingConstant;
+            else if (protocol == "uniform")
+              p = rod::DampingProtocol::Uniform;
+            else if (protocol == "physical")
+              p = rod::DampingProtocol::Physical;
+            else
+              throw InvalidArgument("protocol: unknown damping protocol '" + protocol + "'");
+            e.sys.add_damper(
+                rod, std::make_unique<rod::AnalyticalLinearDamper>(e.rod_at(rod), p, g1, g2, dt));
+          },
+          py::arg("rod"), py::arg("protocol"), py::arg("constant"), py::arg("rotational_constant"),
+          py::arg("time_step"),
+          "AnalyticalLinearDamper; protocol 'damping_constant' | 'uniform' | 'physical'.")
+      .def(
+          "add_joint",
+          [](Engine& e, const std::string& kind, int rod1, int idx1, int rod2, int idx2, double k,
+             double nu, double kt, double nut, const py::array& vec_or_matrix) {
+            auto a = rod::resolve_joint_end(e.sys.rods(), rod1, idx1, kind + " first_connect_idx");
+            auto b = rod::resolve_joint_end(e.sys.rods(), rod2, idx2, kind + " second_connect_idx");
+            if (kind == "FreeJoint") {
+              e.sys.add_interaction(std::make_unique<rod::FreeJoint>(a, b, k, nu));
+            } else if (kind == "HingeJoint") {
+              e.sys.add_interaction(std::make_unique<rod::HingeJoint>(
+                  a, b, k, nu, kt, to_vec3(vec_or_matrix, "normal_direction")));
+            } else if (kind == "FixedJoint") {
+              Mat3R R = Mat3R(as_matrix(vec_or_matrix, "rest_rotation_matrix", 3, 3));
+              e.sys.add_interaction(std::make_unique<rod::FixedJoint>(a, b, k, nu, kt, nut, R));
+            } else {
+              throw InvalidArgument("joint kind: unknown joint '" + kind + "'");
+            }
+          },
+          py::arg("kind"), py::arg("rod1"), py::arg("index1"), py::arg("rod2"), py::arg("index2"),
+          py::arg("k"), py::arg("nu"), py::arg("kt"), py::arg("nut"), py::arg("vector_or_matrix"),
+          "FreeJoint | HingeJoint (normal_direction (3,)) | FixedJoint (rest rotation (3, 3)).")
+      .def(
+          "finalize", [](Engine& e) { e.sys.finalize(); },
+          "Apply the constraints once (values, then rates) and freeze the configuration.")
       .def_property_readonly("n_inputs", [](const Engine& e) { return e.sys.n_inputs(); })
-      .def("set_inputs",
-           [](Engine& e, const py::array& u) {
-             auto v = VecX(as_vector(u, "inputs", e.sys.n_inputs()));
-             e.sys.set_inputs(v.data());
-           },
-           py::arg("u"), "Control points of all spline muscle forcings (n_inputs,).")
-      .def_property("time", [](const Engine& e) { return e.sys.time(); },
-                    [](Engine& e, double t) { e.sys.set_time(t); })
-      .def_property("step_count", [](const Engine& e) { return e.sys.step_count(); },
-                    [](Engine& e, long s) { e.sys.set_step_count(s); })
+      .def(
+          "set_inputs",
+          [](Engine& e, const py::array& u) {
+            auto v = VecX(as_vector(u, "inputs", e.sys.n_inputs()));
+            e.sys.set_inputs(v.data());
+          },
+          py::arg("u"), "Control points of all spline muscle forcings (n_inputs,).")
+      .def_property(
+          "time", [](const Engine& e) { return e.sys.time(); },
+          [](Engine& e, double t) { e.sys.set_time(t); })
+      .def_property(
+          "step_count", [](const Engine& e) { return e.sys.step_count(); },
+          [](Engine& e, long s) { e.sys.set_step_count(s); })
       .def_property_readonly("n_rods", [](const Engine& e) { return e.sys.n_rods(); })
-      .def("stable_dt", [](const Engine& e) { return e.sys.stable_dt(); },
-           "Estimate of the largest stable dt [s] (docs/theory/rod.md §9).")
-      .def("check_time_step", [](const Engine& e, double dt) { e.sys.check_time_step(dt); },
-           py::arg("dt"), "ValueError if a damper was built for another time step.")
+      .def(
+          "stable_dt", [](const Engine& e) { return e.sys.stable_dt(); },
+          "Estimate of the largest stable dt [s] (docs/theory/rod.md §9).")
+      .def(
+          "check_time_step", [](const Engine& e, double dt) { e.sys.check_time_step(dt); },
+          py::arg("dt"), "ValueError if a damper was built for another time step.")
       .def(
           "advance",
           [](Engine& e, long n_steps, double dt, bool pefrl) {
-            const auto st = pefrl ? rod::FrontendStepper::PEFRL : rod::FrontendStepper::PositionVerlet;
+            const auto st =
+                pefrl ? rod::FrontendStepper::PEFRL : rod::FrontendStepper::PositionVerlet;
             // Runs of kSignalEvery steps with a Ctrl-C check between them (signals reach only
             // the main thread, under the GIL). The state after the runs is bit-identical to one
             // long run: n steps equal n single steps (RodSystem::steps), and kSignalEvery is a
             // multiple of advance's finiteness check interval, so the checks fall on the same steps.
             constexpr long kSignalEvery = 20000;
-            if (n_steps <= kSignalEvery) return without_gil([&] { return rod::advance(e.sys, n_steps, dt, st); });
+            if (n_steps <= kSignalEvery)
+              return without_gil([&] { return rod::advance(e.sys, n_steps, dt, st); });
             double t = e.sys.time();
             for (long left = n_steps; left > 0; left -= kSignalEvery) {
               const long n = std::min(left, kSignalEvery);
@@ -384,21 +410,23 @@ void bind_elastica(py::module_& root) {
           "Run n_steps steps in C++ with the GIL released; returns the time. Call "
           "refresh_constants first if the rods' constant arrays may have been written, and "
           "update_radius after it if the radius is read.")
-      .def("update_radius", [](Engine& e) { e.update_radii(); },
-           "radius = sqrt(volume / lengths / π) of every rod, from the current lengths (what "
-           "PyElastica recomputes in every internal-force evaluation).")
-      .def("refresh_constants",
-           [](Engine& e) { without_gil([&] { e.refresh_all(); }); },
-           "Re-derive the engine's caches from the rods' constant arrays (mass, inertia, "
-           "shear/bend matrices, rest lengths) where they changed since the last call.")
-      .def("recompute_geometry",
-           [](Engine& e) {
-             e.refresh_all();
-             for (rod::Rod& r : e.sys.rods()) r.compute_geometry_and_strains();
-             e.update_radii();
-           },
-           "Lengths, tangents, dilatations, strains and radius from the current positions and "
-           "directors (PyElastica evaluates them when finalize builds its memory block).")
+      .def(
+          "update_radius", [](Engine& e) { e.update_radii(); },
+          "radius = sqrt(volume / lengths / π) of every rod, from the current lengths (what "
+          "PyElastica recomputes in every internal-force evaluation).")
+      .def(
+          "refresh_constants", [](Engine& e) { without_gil([&] { e.refresh_all(); }); },
+          "Re-derive the engine's caches from the rods' constant arrays (mass, inertia, "
+          "shear/bend matrices, rest lengths) where they changed since the last call.")
+      .def(
+          "recompute_geometry",
+          [](Engine& e) {
+            e.refresh_all();
+            for (rod::Rod& r : e.sys.rods()) r.compute_geometry_and_strains();
+            e.update_radii();
+          },
+          "Lengths, tangents, dilatations, strains and radius from the current positions and "
+          "directors (PyElastica evaluates them when finalize builds its memory block).")
       .def(
           "view",
           [](py::object self, int rod, const std::string& name) {

@@ -43,7 +43,8 @@ TrajectoryMap row_map(const py::array& a, const std::string& name, Index cols) {
   return TrajectoryMap(static_cast<const double*>(a.data()), a.shape(0), a.shape(1));
 }
 
-std::vector<Trajectory> trajectories(const Dictionary& dict, const py::list& Ys, const py::list& Us) {
+std::vector<Trajectory> trajectories(const Dictionary& dict, const py::list& Ys,
+                                     const py::list& Us) {
   if (Ys.size() != Us.size())
     throw InvalidArgument("Y, U: expected the same number of trajectories, got " +
                           std::to_string(Ys.size()) + " and " + std::to_string(Us.size()));
@@ -94,8 +95,8 @@ py::array_t<double> new_f64_array(int ndim, const Index* shape) {
   PyObject* descr = api.PyArray_DescrFromType_(py::detail::npy_api::NPY_DOUBLE_);
   if (descr == nullptr) throw py::error_already_set();
   // Steals the reference to descr.
-  PyObject* a = api.PyArray_NewFromDescr_(api.PyArray_Type_, descr, ndim, dims, nullptr, nullptr, 0,
-                                          nullptr);
+  PyObject* a =
+      api.PyArray_NewFromDescr_(api.PyArray_Type_, descr, ndim, dims, nullptr, nullptr, 0, nullptr);
   if (a == nullptr) throw py::error_already_set();
   return py::reinterpret_steal<py::array_t<double>>(a);
 }
@@ -123,13 +124,15 @@ bool is_f64_c(const py::handle& h) {
 // Shape check for an array known to be float64: 1-D of `rows` (cols < 0) or 2-D with `cols`
 // columns; the message matches the Python layer's ("U: expected shape (T, 3), got (4, 2)").
 void check_shape_fast(const py::array& a, const char* name, Index rows, Index cols) {
-  const bool ok = cols < 0 ? (a.ndim() == 1 && a.shape(0) == rows)
-                           : (a.ndim() == 2 && a.shape(1) == cols);
+  const bool ok =
+      cols < 0 ? (a.ndim() == 1 && a.shape(0) == rows) : (a.ndim() == 2 && a.shape(1) == cols);
   if (ok) return;
   std::ostringstream os;
   os << name << ": expected shape ";
-  if (cols < 0) os << "(" << rows << ",)";
-  else os << "(T, " << cols << ")";
+  if (cols < 0)
+    os << "(" << rows << ",)";
+  else
+    os << "(T, " << cols << ")";
   os << ", got " << shape_str(a);
   throw InvalidArgument(os.str());
 }
@@ -150,9 +153,11 @@ void warn_if_overflowed(const double* y, Index rollouts, Index samples, Index p)
         os << "LinearModel.simulate: the rollout";
         if (rollouts > 1) os << " of batch entry " << b;
         os << " overflowed to inf/NaN within " << samples - 1
-           << " steps (an unstable model, spectral radius of A > 1, or inputs far outside the training range); "
+           << " steps (an unstable model, spectral radius of A > 1, or inputs far outside the "
+              "training range); "
               "shorten the horizon, stabilise the model or check the inputs";
-        if (PyErr_WarnEx(PyExc_RuntimeWarning, os.str().c_str(), 1) != 0) throw py::error_already_set();
+        if (PyErr_WarnEx(PyExc_RuntimeWarning, os.str().c_str(), 1) != 0)
+          throw py::error_already_set();
         return;
       }
   }
@@ -167,8 +172,10 @@ py::array_t<double> rollout(const LinearRollout& r, const py::array& z0, const p
   require_finite_buffer(u, T, r.n_inputs(), "U");
   auto out = rowmajor_out(T + 1, r.n_outputs());
   auto* y = reinterpret_cast<double*>(py::detail::array_proxy(out.ptr())->data);
-  if (T * N * (N + r.n_inputs()) < kGilFreeWork) r.simulate(z, u, T, y);
-  else without_gil([&] { r.simulate(z, u, T, y); });
+  if (T * N * (N + r.n_inputs()) < kGilFreeWork)
+    r.simulate(z, u, T, y);
+  else
+    without_gil([&] { r.simulate(z, u, T, y); });
   warn_if_overflowed(y, 1, T + 1, r.n_outputs());
   return out;
 }
@@ -176,7 +183,8 @@ py::array_t<double> rollout(const LinearRollout& r, const py::array& z0, const p
 // Checked, C-contiguous float64 Z0 (B, N), U (B, T, m) -> Y (B, T+1, p) for any rollout class
 // with n_state/n_inputs/n_outputs and simulate_batch (LinearRollout, BilinearRollout).
 template <class Rollout>
-py::array_t<double> batch_rollout(const Rollout& r, const py::array& Z0, const py::array& U, int threads) {
+py::array_t<double> batch_rollout(const Rollout& r, const py::array& Z0, const py::array& U,
+                                  int threads) {
   check_array(Z0, "Z0", {-1, static_cast<py::ssize_t>(r.n_state())});
   check_array(U, "U", {Z0.shape(0), -1, static_cast<py::ssize_t>(r.n_inputs())});
   if (!(Z0.flags() & py::array::c_style) || !(U.flags() & py::array::c_style))
@@ -188,15 +196,16 @@ py::array_t<double> batch_rollout(const Rollout& r, const py::array& Z0, const p
                            static_cast<py::ssize_t>(r.n_outputs())});
   double* y = out.mutable_data();
   without_gil([&] {
-    r.simulate_batch(static_cast<const double*>(Z0.data()), static_cast<const double*>(U.data()), batch, T, y,
-                     threads);
+    r.simulate_batch(static_cast<const double*>(Z0.data()), static_cast<const double*>(U.data()),
+                     batch, T, y, threads);
   });
   warn_if_overflowed(y, batch, T + 1, r.n_outputs());
   return out;
 }
 
 void bind_koopman(py::module_& root) {
-  py::module_ m = root.def_submodule("koopman", "EDMD with control and delays, online RLS, rollouts.");
+  py::module_ m =
+      root.def_submodule("koopman", "EDMD with control and delays, online RLS, rollouts.");
 
   py::class_<Dictionary>(m, "Dictionary",
                          "psi(zeta) = [zeta; monomials deg 2..P; RBFs; 1] on the Bruder delay "
@@ -223,7 +232,8 @@ void bind_koopman(py::module_& root) {
       .def_property_readonly("delays", &Dictionary::delays)
       .def_property_readonly("degree", [](const Dictionary& d) { return d.spec().degree; })
       .def_property_readonly("rbf", [](const Dictionary& d) { return rbf_name(d.spec().rbf); })
-      .def_property_readonly("rbf_centres", [](const Dictionary& d) { return d.spec().rbf_centres; })
+      .def_property_readonly("rbf_centres",
+                             [](const Dictionary& d) { return d.spec().rbf_centres; })
       .def_property_readonly("rbf_shape", [](const Dictionary& d) { return d.spec().rbf_shape; })
       .def_property_readonly("n_zeta", &Dictionary::n_zeta)
       .def_property_readonly("n_monomials", &Dictionary::n_monomials)
@@ -255,10 +265,10 @@ void bind_koopman(py::module_& root) {
           [](const Dictionary& d, const py::array& y, const py::array& u) {
             auto Y = row_map(y, "Y", d.n_outputs());
             auto U = row_map(u, "U", d.n_inputs());
-            if (U.rows() != Y.rows())
-              throw InvalidArgument("U: expected as many rows as Y");
+            if (U.rows() != Y.rows()) throw InvalidArgument("U: expected as many rows as Y");
             const Index K = Y.rows() - d.delays();
-            if (K < 1) throw InvalidArgument("Y: needs at least d + 1 samples to form one delay state");
+            if (K < 1)
+              throw InvalidArgument("Y: needs at least d + 1 samples to form one delay state");
             auto out = rowmajor_out(K, d.n_features());
             Eigen::Map<MatX> P(out.mutable_data(), d.n_features(), K);
             without_gil([&] {
@@ -268,7 +278,8 @@ void bind_koopman(py::module_& root) {
             });
             return out;
           },
-          py::arg("Y"), py::arg("U"), "psi(zeta_k) for k = d .. T-1 of one trajectory -> (T-d, N).");
+          py::arg("Y"), py::arg("U"),
+          "psi(zeta_k) for k = d .. T-1 of one trajectory -> (T-d, N).");
 
   m.def(
       "fit_edmd",
@@ -278,12 +289,18 @@ void bind_koopman(py::module_& root) {
         EdmdOptions opt;
         opt.alpha = alpha;
         opt.structured = structured;
-        if (solver == "cholesky") opt.solver = Solver::Cholesky;
-        else if (solver == "qr") opt.solver = Solver::QR;
-        else throw InvalidArgument("solver: expected 'cholesky' or 'qr', got '" + solver + "'");
-        if (output_map == "select") opt.output_map = OutputMap::Select;
-        else if (output_map == "lstsq") opt.output_map = OutputMap::LeastSquares;
-        else throw InvalidArgument("C: expected 'select' or 'lstsq', got '" + output_map + "'");
+        if (solver == "cholesky")
+          opt.solver = Solver::Cholesky;
+        else if (solver == "qr")
+          opt.solver = Solver::QR;
+        else
+          throw InvalidArgument("solver: expected 'cholesky' or 'qr', got '" + solver + "'");
+        if (output_map == "select")
+          opt.output_map = OutputMap::Select;
+        else if (output_map == "lstsq")
+          opt.output_map = OutputMap::LeastSquares;
+        else
+          throw InvalidArgument("C: expected 'select' or 'lstsq', got '" + output_map + "'");
         opt.fallback_to_qr = fallback_to_qr;
         opt.rcond_min = rcond_min;
         auto trajs = trajectories(dict, Ys, Us);
@@ -394,15 +411,17 @@ void bind_koopman(py::module_& root) {
           },
           py::arg("z0"), py::arg("U"));
 
-  py::class_<BilinearRollout>(m, "BilinearRollout",
-                              "z+ = A z + B u + sum_j u_j H_j z, y = C z rollouts (bilinear Koopman).")
-      .def(py::init([](const py::array& A, const py::array& B, const py::array& H, const py::array& C) {
-             MatX a = as_matrix(A, "A");
-             MatX b = as_matrix(B, "B", a.rows());
-             MatX h = as_matrix(H, "H", -1, a.rows());
-             MatX c = as_matrix(C, "C", -1, a.rows());
-             return BilinearRollout(a, std::move(b), h, std::move(c));
-           }),
+  py::class_<BilinearRollout>(
+      m, "BilinearRollout",
+      "z+ = A z + B u + sum_j u_j H_j z, y = C z rollouts (bilinear Koopman).")
+      .def(py::init(
+               [](const py::array& A, const py::array& B, const py::array& H, const py::array& C) {
+                 MatX a = as_matrix(A, "A");
+                 MatX b = as_matrix(B, "B", a.rows());
+                 MatX h = as_matrix(H, "H", -1, a.rows());
+                 MatX c = as_matrix(C, "C", -1, a.rows());
+                 return BilinearRollout(a, std::move(b), h, std::move(c));
+               }),
            py::arg("A"), py::arg("B"), py::arg("H"), py::arg("C"),
            "A (N, N), B (N, m), H (m N, N) = [H_1; ...; H_m] stacked by rows, C (p, N).")
       .def(
@@ -452,7 +471,8 @@ void bind_koopman(py::module_& root) {
       .def_property_readonly("B", &OnlineEdmd::B)
       .def_property_readonly("learned_rows", &OnlineEdmd::learned_rows)
       .def_property_readonly("theta", [](const OnlineEdmd& o) { return o.rls().theta(); })
-      .def_property_readonly("inverse_gram", [](const OnlineEdmd& o) { return o.rls().inverse_gram(); })
+      .def_property_readonly("inverse_gram",
+                             [](const OnlineEdmd& o) { return o.rls().inverse_gram(); })
       .def_property_readonly("n_updates", [](const OnlineEdmd& o) { return o.rls().n_updates(); });
 }
 

@@ -67,7 +67,8 @@ void bind_linalg(py::module_& root) {
 
   m.def(
       "sparse_qr_lstsq_csc",
-      [](py::ssize_t rows, py::ssize_t cols, const py::array_t<SparseIndex, py::array::c_style>& indptr,
+      [](py::ssize_t rows, py::ssize_t cols,
+         const py::array_t<SparseIndex, py::array::c_style>& indptr,
          const py::array_t<SparseIndex, py::array::c_style>& indices, const py::array& data,
          const py::array& B, double tol) {
         SparseMatrix A = csc_from_arrays(rows, cols, indptr, indices, data, "A");
@@ -87,8 +88,8 @@ void bind_linalg(py::module_& root) {
       .value("LLT", linalg::CholeskyFactor::Kind::LLT)
       .value("LDLT", linalg::CholeskyFactor::Kind::LDLT);
   chol.def(py::init([](py::ssize_t n, const py::array_t<SparseIndex, py::array::c_style>& indptr,
-                        const py::array_t<SparseIndex, py::array::c_style>& indices,
-                        const py::array& data, linalg::CholeskyFactor::Kind kind) {
+                       const py::array_t<SparseIndex, py::array::c_style>& indices,
+                       const py::array& data, linalg::CholeskyFactor::Kind kind) {
              SparseMatrix A = csc_from_arrays(n, n, indptr, indices, data, "A");
              return without_gil([&] { return std::make_unique<linalg::CholeskyFactor>(A, kind); });
            }),

@@ -79,16 +79,18 @@ const rod::Rod& rod_at(const RodSystem& s, int i) {
 // Zero-copy writable view of a 3 x N structure-of-arrays field as (N, 3) (strides (8, 8N)),
 // tied to the owning system.
 py::array view3(py::object owner, rod::Field3& m) {
-  return py::array_t<double>({m.cols(), Index(3)}, {Index(sizeof(double)), Index(m.cols() * sizeof(double))},
-                             m.data(), owner);
+  return py::array_t<double>({m.cols(), Index(3)},
+                             {Index(sizeof(double)), Index(m.cols() * sizeof(double))}, m.data(),
+                             owner);
 }
 
 // Zero-copy writable (n_elems, 3, 3) view of the (9, n_elems) director field.
 py::array view_dirs(py::object owner, rod::Field9& d) {
   const Index n = d.cols();
-  return py::array_t<double>({n, Index(3), Index(3)},
-                             {Index(sizeof(double)), Index(3 * n * sizeof(double)), Index(n * sizeof(double))},
-                             d.data(), owner);
+  return py::array_t<double>(
+      {n, Index(3), Index(3)},
+      {Index(sizeof(double)), Index(3 * n * sizeof(double)), Index(n * sizeof(double))}, d.data(),
+      owner);
 }
 
 py::array copy_mats(const std::vector<Mat3R>& d) {
@@ -114,14 +116,16 @@ rod::DampingProtocol protocol_from(const std::string& s) {
   if (s == "damping_constant") return rod::DampingProtocol::DampingConstant;
   if (s == "uniform") return rod::DampingProtocol::Uniform;
   if (s == "physical") return rod::DampingProtocol::Physical;
-  throw InvalidArgument("protocol: expected 'damping_constant', 'uniform' or 'physical', got '" + s + "'");
+  throw InvalidArgument("protocol: expected 'damping_constant', 'uniform' or 'physical', got '" +
+                        s + "'");
 }
 
 rod::Stepper stepper_from(const std::string& s) {
   if (s == "PositionVerlet") return rod::Stepper::PositionVerlet;
   if (s == "PEFRL") return rod::Stepper::PEFRL;
   if (s == "implicit") return rod::Stepper::Implicit;
-  throw InvalidArgument("stepper: expected 'PositionVerlet', 'PEFRL' or 'implicit', got '" + s + "'");
+  throw InvalidArgument("stepper: expected 'PositionVerlet', 'PEFRL' or 'implicit', got '" + s +
+                        "'");
 }
 
 py::dict implicit_stats_dict(const rod::ImplicitStats& st) {
@@ -138,7 +142,8 @@ py::dict implicit_stats_dict(const rod::ImplicitStats& st) {
 std::vector<std::pair<int, int>> tracking_pairs(const py::array& a) {
   auto arr = py::array_t<long long, py::array::c_style | py::array::forcecast>::ensure(a);
   if (!arr || arr.ndim() != 2 || arr.shape(1) != 2)
-    throw InvalidArgument("tracking: expected an integer array of shape (n_tracking, 2) of (rod, node)");
+    throw InvalidArgument(
+        "tracking: expected an integer array of shape (n_tracking, 2) of (rod, node)");
   std::vector<std::pair<int, int>> out;
   for (py::ssize_t i = 0; i < arr.shape(0); ++i)
     out.emplace_back(static_cast<int>(arr.at(i, 0)), static_cast<int>(arr.at(i, 1)));
@@ -150,7 +155,8 @@ struct Buffers {
 };
 
 // Allocate outputs with a leading batch dimension when B >= 0, and point `rec` into them.
-Buffers allocate(const RodSystem& s, long B, long T, rod::Recording& rec, bool pos, bool vel, bool dirs) {
+Buffers allocate(const RodSystem& s, long B, long T, rod::Recording& rec, bool pos, bool vel,
+                 bool dirs) {
   Buffers b;
   const py::ssize_t S = T + 1, nt = static_cast<py::ssize_t>(rec.tracking.size());
   auto shape = [&](std::vector<py::ssize_t> tail) {
@@ -191,8 +197,9 @@ py::dict to_dict(const Buffers& b, bool pos, bool vel, bool dirs) {
 
 void bind_rod(py::module_& root) {
   py::module_ m = root.def_submodule(
-      "rod", "Cosserat rod engine (PyElastica 1.0.0 semantics): systems of rods, forcings, "
-             "boundary conditions, dampers, joints, sampled and batch simulation.");
+      "rod",
+      "Cosserat rod engine (PyElastica 1.0.0 semantics): systems of rods, forcings, "
+      "boundary conditions, dampers, joints, sampled and batch simulation.");
 
   py::class_<RodSystem> cls(m, "RodSystem",
                             "A system of Cosserat rods stepped together with PositionVerlet.\n"
@@ -206,26 +213,31 @@ void bind_rod(py::module_& root) {
              const py::object& density, double youngs_modulus, double shear_modulus, double alpha_c,
              const py::object& rest_sigma, const py::object& rest_kappa, const std::string& name) {
             if (n_elements < 2)
-              throw InvalidArgument("n_elements: a rod needs at least 2 elements, got " + std::to_string(n_elements));
-            auto spec = rod::straight_rod_spec(n_elements, vec3(start, "start"), vec3(direction, "direction"),
-                                               vec3(normal, "normal"), base_length,
-                                               per_element(radius, "base_radius", n_elements),
-                                               per_element(density, "density", n_elements), youngs_modulus,
-                                               shear_modulus, alpha_c);
-            if (!rest_sigma.is_none()) spec.rest_sigma = field(py::array::ensure(rest_sigma), "rest_sigma", n_elements);
-            if (!rest_kappa.is_none()) spec.rest_kappa = field(py::array::ensure(rest_kappa), "rest_kappa", n_elements - 1);
+              throw InvalidArgument("n_elements: a rod needs at least 2 elements, got " +
+                                    std::to_string(n_elements));
+            auto spec = rod::straight_rod_spec(
+                n_elements, vec3(start, "start"), vec3(direction, "direction"),
+                vec3(normal, "normal"), base_length, per_element(radius, "base_radius", n_elements),
+                per_element(density, "density", n_elements), youngs_modulus, shear_modulus,
+                alpha_c);
+            if (!rest_sigma.is_none())
+              spec.rest_sigma = field(py::array::ensure(rest_sigma), "rest_sigma", n_elements);
+            if (!rest_kappa.is_none())
+              spec.rest_kappa = field(py::array::ensure(rest_kappa), "rest_kappa", n_elements - 1);
             return s.add_rod(spec, name);
           },
           py::arg("n_elements"), py::arg("start"), py::arg("direction"), py::arg("normal"),
           py::arg("base_length"), py::arg("base_radius"), py::arg("density"), py::kw_only(),
           py::arg("youngs_modulus"), py::arg("shear_modulus"), py::arg("alpha_c") = 27.0 / 28.0,
-          py::arg("rest_sigma") = py::none(), py::arg("rest_kappa") = py::none(), py::arg("name") = "",
+          py::arg("rest_sigma") = py::none(), py::arg("rest_kappa") = py::none(),
+          py::arg("name") = "",
           "Add a straight rod (PyElastica straight_rod geometry). Returns the rod index.")
       .def(
           "add_rod",
-          [](RodSystem& s, const py::array& positions, const py::array& directors, const py::object& radius,
-             const py::object& density, double E, double G, double alpha_c, const py::object& rest_sigma,
-             const py::object& rest_kappa, const py::object& shear_matrix, const py::object& bend_matrix,
+          [](RodSystem& s, const py::array& positions, const py::array& directors,
+             const py::object& radius, const py::object& density, double E, double G,
+             double alpha_c, const py::object& rest_sigma, const py::object& rest_kappa,
+             const py::object& shear_matrix, const py::object& bend_matrix,
              const std::string& name) {
             check_array(directors, "directors", {-1, 3, 3});
             const int ne = static_cast<int>(directors.shape(0));
@@ -238,18 +250,25 @@ void bind_rod(py::module_& root) {
             spec.youngs_modulus = E;
             spec.shear_modulus = G;
             spec.alpha_c = alpha_c;
-            if (!rest_sigma.is_none()) spec.rest_sigma = field(py::array::ensure(rest_sigma), "rest_sigma", ne);
-            if (!rest_kappa.is_none()) spec.rest_kappa = field(py::array::ensure(rest_kappa), "rest_kappa", ne - 1);
-            if (!shear_matrix.is_none()) spec.shear_matrix = matrices(py::array::ensure(shear_matrix), "shear_matrix", ne);
-            if (!bend_matrix.is_none()) spec.bend_matrix = matrices(py::array::ensure(bend_matrix), "bend_matrix", ne - 1);
+            if (!rest_sigma.is_none())
+              spec.rest_sigma = field(py::array::ensure(rest_sigma), "rest_sigma", ne);
+            if (!rest_kappa.is_none())
+              spec.rest_kappa = field(py::array::ensure(rest_kappa), "rest_kappa", ne - 1);
+            if (!shear_matrix.is_none())
+              spec.shear_matrix = matrices(py::array::ensure(shear_matrix), "shear_matrix", ne);
+            if (!bend_matrix.is_none())
+              spec.bend_matrix = matrices(py::array::ensure(bend_matrix), "bend_matrix", ne - 1);
             return s.add_rod(spec, name);
           },
-          py::arg("positions"), py::arg("directors"), py::arg("radius"), py::arg("density"), py::kw_only(),
-          py::arg("youngs_modulus"), py::arg("shear_modulus"), py::arg("alpha_c") = 27.0 / 28.0,
-          py::arg("rest_sigma") = py::none(), py::arg("rest_kappa") = py::none(),
-          py::arg("shear_matrix") = py::none(), py::arg("bend_matrix") = py::none(), py::arg("name") = "",
-          "Add a rod from explicit arrays: positions (n_nodes, 3), directors (n_elems, 3, 3) rows d1,d2,d3,\n"
-          "radius/density scalar or (n_elems,), rest_sigma (n_elems, 3), rest_kappa (n_elems-1, 3),\n"
+          py::arg("positions"), py::arg("directors"), py::arg("radius"), py::arg("density"),
+          py::kw_only(), py::arg("youngs_modulus"), py::arg("shear_modulus"),
+          py::arg("alpha_c") = 27.0 / 28.0, py::arg("rest_sigma") = py::none(),
+          py::arg("rest_kappa") = py::none(), py::arg("shear_matrix") = py::none(),
+          py::arg("bend_matrix") = py::none(), py::arg("name") = "",
+          "Add a rod from explicit arrays: positions (n_nodes, 3), directors (n_elems, 3, 3) rows "
+          "d1,d2,d3,\n"
+          "radius/density scalar or (n_elems,), rest_sigma (n_elems, 3), rest_kappa (n_elems-1, "
+          "3),\n"
           "shear_matrix (n_elems, 3, 3), bend_matrix (n_elems-1, 3, 3) override the moduli.")
       .def(
           "set_legacy_damping",
@@ -265,44 +284,50 @@ void bind_rod(py::module_& root) {
       .def(
           "add_gravity",
           [](RodSystem& s, int r, const py::array& g) {
-            return s.add_interaction(std::make_unique<rod::GravityForces>(r, vec3(g, "acc_gravity")));
+            return s.add_interaction(
+                std::make_unique<rod::GravityForces>(r, vec3(g, "acc_gravity")));
           },
           py::arg("rod"), py::arg("acc_gravity"))
       .def(
           "add_uniform_forces",
           [](RodSystem& s, int r, double force, const py::array& dir) {
-            return s.add_interaction(std::make_unique<rod::UniformForces>(r, force * vec3(dir, "direction")));
+            return s.add_interaction(
+                std::make_unique<rod::UniformForces>(r, force * vec3(dir, "direction")));
           },
-          py::arg("rod"), py::arg("force"), py::arg("direction"), "PyElastica UniformForces (total force).")
+          py::arg("rod"), py::arg("force"), py::arg("direction"),
+          "PyElastica UniformForces (total force).")
       .def(
           "add_uniform_torques",
           [](RodSystem& s, int r, double torque, const py::array& dir) {
-            return s.add_interaction(std::make_unique<rod::UniformTorques>(r, torque * vec3(dir, "direction")));
+            return s.add_interaction(
+                std::make_unique<rod::UniformTorques>(r, torque * vec3(dir, "direction")));
           },
-          py::arg("rod"), py::arg("torque"), py::arg("direction"), "PyElastica UniformTorques (lab-frame total).")
+          py::arg("rod"), py::arg("torque"), py::arg("direction"),
+          "PyElastica UniformTorques (lab-frame total).")
       .def(
           "add_endpoint_forces",
           [](RodSystem& s, int r, const py::array& fs, const py::array& fe, double ramp) {
-            return s.add_interaction(std::make_unique<rod::EndpointForces>(r, vec3(fs, "start_force"),
-                                                                           vec3(fe, "end_force"), ramp));
+            return s.add_interaction(std::make_unique<rod::EndpointForces>(
+                r, vec3(fs, "start_force"), vec3(fe, "end_force"), ramp));
           },
           py::arg("rod"), py::arg("start_force"), py::arg("end_force"), py::arg("ramp_up_time"))
       .def(
           "add_muscle_torques",
-          [](RodSystem& s, int r, const py::array& beta, const py::array& sarr, double period, double wave_number,
-             double phase_shift, const py::array& dir, double ramp) {
+          [](RodSystem& s, int r, const py::array& beta, const py::array& sarr, double period,
+             double wave_number, double phase_shift, const py::array& dir, double ramp) {
             const int ne = rod_at(s, r).n_elems;
             VecX b(as_vector(f64(beta), "beta", ne)), sv(as_vector(f64(sarr), "s", ne));
-            return s.add_interaction(std::make_unique<rod::MuscleTorques>(r, b, sv, period, wave_number, phase_shift,
-                                                                          vec3(dir, "direction"), ramp));
+            return s.add_interaction(std::make_unique<rod::MuscleTorques>(
+                r, b, sv, period, wave_number, phase_shift, vec3(dir, "direction"), ramp));
           },
           py::arg("rod"), py::arg("beta"), py::arg("s"), py::arg("period"), py::arg("wave_number"),
           py::arg("phase_shift"), py::arg("direction"), py::arg("ramp_up_time"),
-          "PyElastica MuscleTorques with the envelope beta(s_k) pre-evaluated at s = cumsum(rest_lengths)/L.")
+          "PyElastica MuscleTorques with the envelope beta(s_k) pre-evaluated at s = "
+          "cumsum(rest_lengths)/L.")
       .def(
           "add_spline_muscle_torques",
-          [](RodSystem& s, int r, int n_cp, double base_length, double scale, int component, double max_rate,
-             const std::string& profile) {
+          [](RodSystem& s, int r, int n_cp, double base_length, double scale, int component,
+             double max_rate, const std::string& profile) {
             const int ne = rod_at(s, r).n_elems;
             rod::MuscleProfile p;
             if (profile == "current")
@@ -310,53 +335,67 @@ void bind_rod(py::module_& root) {
             else if (profile == "material")
               p = rod::MuscleProfile::Material;
             else
-              throw py::value_error("profile: expected 'material' (rest arclength) or 'current' (current "
-                                    "arclength), got '" + profile + "'");
-            return s.add_interaction(
-                std::make_unique<rod::SplineMuscleTorques>(r, n_cp, base_length, scale, component, max_rate, ne, p));
+              throw py::value_error(
+                  "profile: expected 'material' (rest arclength) or 'current' (current "
+                  "arclength), got '" +
+                  profile + "'");
+            return s.add_interaction(std::make_unique<rod::SplineMuscleTorques>(
+                r, n_cp, base_length, scale, component, max_rate, ne, p));
           },
-          py::arg("rod"), py::arg("n_control_points"), py::arg("base_length"), py::arg("torque_scale"),
-          py::arg("component"), py::arg("max_rate") = std::numeric_limits<double>::infinity(),
+          py::arg("rod"), py::arg("n_control_points"), py::arg("base_length"),
+          py::arg("torque_scale"), py::arg("component"),
+          py::arg("max_rate") = std::numeric_limits<double>::infinity(),
           py::arg("profile") = "current",
-          "Spline muscle torques (docs/theory/rod.md §8); returns the offset of its n_control_points inputs. profile: 'current' "
-          "evaluates the spline at the current arclength whenever an input changes, 'material' at the rest "
+          "Spline muscle torques (docs/theory/rod.md §8); returns the offset of its "
+          "n_control_points inputs. profile: 'current' "
+          "evaluates the spline at the current arclength whenever an input changes, 'material' at "
+          "the rest "
           "arclength (a fixed linear map of the inputs).")
       .def(
           "add_actuated_uniform_force",
           [](RodSystem& s, int r, const py::array& dir, double scale) {
             rod_at(s, r);
-            return s.add_interaction(std::make_unique<rod::ActuatedUniformForce>(r, vec3(dir, "direction"), scale));
+            return s.add_interaction(
+                std::make_unique<rod::ActuatedUniformForce>(r, vec3(dir, "direction"), scale));
           },
           py::arg("rod"), py::arg("direction"), py::arg("scale"),
-          "UniformForces with total force scale*u*direction, u the next input; returns its input offset.")
+          "UniformForces with total force scale*u*direction, u the next input; returns its input "
+          "offset.")
       .def(
           "add_one_end_fixed",
-          [](RodSystem& s, int r) { s.add_constraint(r, std::make_unique<rod::OneEndFixedBC>(rod_at(s, r))); },
+          [](RodSystem& s, int r) {
+            s.add_constraint(r, std::make_unique<rod::OneEndFixedBC>(rod_at(s, r)));
+          },
           py::arg("rod"), "OneEndFixedBC: node 0 and element 0 clamped at their current values.")
       .def(
           "add_fixed_constraint",
           [](RodSystem& s, int r, std::vector<int> nodes, std::vector<int> elems) {
-            s.add_constraint(r, std::make_unique<rod::GeneralConstraint>(rod_at(s, r), nodes, elems,
-                                                                         std::array<bool, 3>{true, true, true},
-                                                                         std::array<bool, 3>{true, true, true}, true));
+            s.add_constraint(r,
+                             std::make_unique<rod::GeneralConstraint>(
+                                 rod_at(s, r), nodes, elems, std::array<bool, 3>{true, true, true},
+                                 std::array<bool, 3>{true, true, true}, true));
           },
           py::arg("rod"), py::arg("node_indices"), py::arg("element_indices"))
       .def(
           "add_general_constraint",
-          [](RodSystem& s, int r, std::vector<int> nodes, std::vector<int> elems, std::array<bool, 3> tsel,
-             std::array<bool, 3> rsel) {
-            s.add_constraint(r, std::make_unique<rod::GeneralConstraint>(rod_at(s, r), nodes, elems, tsel, rsel, false));
+          [](RodSystem& s, int r, std::vector<int> nodes, std::vector<int> elems,
+             std::array<bool, 3> tsel, std::array<bool, 3> rsel) {
+            s.add_constraint(r, std::make_unique<rod::GeneralConstraint>(rod_at(s, r), nodes, elems,
+                                                                         tsel, rsel, false));
           },
           py::arg("rod"), py::arg("node_indices"), py::arg("element_indices"),
           py::arg("translational_constraint_selector"), py::arg("rotational_constraint_selector"))
       .def(
           "add_damper",
-          [](RodSystem& s, int r, const std::string& protocol, double dt, double gamma, double gamma2) {
-            s.add_damper(r, std::make_unique<rod::AnalyticalLinearDamper>(rod_at(s, r), protocol_from(protocol),
-                                                                          gamma, gamma2, dt));
+          [](RodSystem& s, int r, const std::string& protocol, double dt, double gamma,
+             double gamma2) {
+            s.add_damper(r, std::make_unique<rod::AnalyticalLinearDamper>(
+                                rod_at(s, r), protocol_from(protocol), gamma, gamma2, dt));
           },
-          py::arg("rod"), py::arg("protocol"), py::arg("time_step"), py::arg("gamma"), py::arg("gamma2") = 0.0,
-          "AnalyticalLinearDamper: protocol 'damping_constant' (gamma), 'uniform' (gamma) or 'physical'\n"
+          py::arg("rod"), py::arg("protocol"), py::arg("time_step"), py::arg("gamma"),
+          py::arg("gamma2") = 0.0,
+          "AnalyticalLinearDamper: protocol 'damping_constant' (gamma), 'uniform' (gamma) or "
+          "'physical'\n"
           "(gamma = translational, gamma2 = rotational).")
       .def(
           "add_free_joint",
@@ -365,21 +404,24 @@ void bind_rod(py::module_& root) {
             auto b = rod::resolve_joint_end(s.rods(), r2, i2, "second_rod");
             return s.add_interaction(std::make_unique<rod::FreeJoint>(a, b, k, nu));
           },
-          py::arg("first_rod"), py::arg("first_connect_idx"), py::arg("second_rod"), py::arg("second_connect_idx"),
-          py::arg("k"), py::arg("nu"))
+          py::arg("first_rod"), py::arg("first_connect_idx"), py::arg("second_rod"),
+          py::arg("second_connect_idx"), py::arg("k"), py::arg("nu"))
       .def(
           "add_hinge_joint",
-          [](RodSystem& s, int r1, int i1, int r2, int i2, double k, double nu, double kt, const py::array& n) {
+          [](RodSystem& s, int r1, int i1, int r2, int i2, double k, double nu, double kt,
+             const py::array& n) {
             auto a = rod::resolve_joint_end(s.rods(), r1, i1, "first_rod");
             auto b = rod::resolve_joint_end(s.rods(), r2, i2, "second_rod");
-            return s.add_interaction(std::make_unique<rod::HingeJoint>(a, b, k, nu, kt, vec3(n, "normal_direction")));
+            return s.add_interaction(
+                std::make_unique<rod::HingeJoint>(a, b, k, nu, kt, vec3(n, "normal_direction")));
           },
-          py::arg("first_rod"), py::arg("first_connect_idx"), py::arg("second_rod"), py::arg("second_connect_idx"),
-          py::arg("k"), py::arg("nu"), py::arg("kt"), py::arg("normal_direction"))
+          py::arg("first_rod"), py::arg("first_connect_idx"), py::arg("second_rod"),
+          py::arg("second_connect_idx"), py::arg("k"), py::arg("nu"), py::arg("kt"),
+          py::arg("normal_direction"))
       .def(
           "add_fixed_joint",
-          [](RodSystem& s, int r1, int i1, int r2, int i2, double k, double nu, double kt, double nut,
-             const py::object& rest) {
+          [](RodSystem& s, int r1, int i1, int r2, int i2, double k, double nu, double kt,
+             double nut, const py::object& rest) {
             auto a = rod::resolve_joint_end(s.rods(), r1, i1, "first_rod");
             auto b = rod::resolve_joint_end(s.rods(), r2, i2, "second_rod");
             Mat3R R = Mat3R::Identity();
@@ -389,8 +431,9 @@ void bind_rod(py::module_& root) {
             }
             return s.add_interaction(std::make_unique<rod::FixedJoint>(a, b, k, nu, kt, nut, R));
           },
-          py::arg("first_rod"), py::arg("first_connect_idx"), py::arg("second_rod"), py::arg("second_connect_idx"),
-          py::arg("k"), py::arg("nu"), py::arg("kt"), py::arg("nut") = 0.0, py::arg("rest_rotation_matrix") = py::none())
+          py::arg("first_rod"), py::arg("first_connect_idx"), py::arg("second_rod"),
+          py::arg("second_connect_idx"), py::arg("k"), py::arg("nu"), py::arg("kt"),
+          py::arg("nut") = 0.0, py::arg("rest_rotation_matrix") = py::none())
       .def(
           "relative_rotation",
           [](const RodSystem& s, int r1, int i1, int r2, int i2) {
@@ -405,7 +448,8 @@ void bind_rod(py::module_& root) {
       .def(
           "step",
           [](RodSystem& s, double dt, long n, const std::string& stepper) {
-            if (!(dt > 0) || !std::isfinite(dt)) throw InvalidArgument("dt: must be finite and > 0");
+            if (!(dt > 0) || !std::isfinite(dt))
+              throw InvalidArgument("dt: must be finite and > 0");
             if (n < 1) throw InvalidArgument("n: must be >= 1");
             if (!s.finalized()) throw InvalidArgument("step: call finalize() first");
             s.check_time_step(dt);
@@ -419,11 +463,14 @@ void bind_rod(py::module_& root) {
               return s.time();
             }
             // Only the last step's diagnostic workspace can be seen from Python (steps()).
-            without_gil([&] { st == rod::Stepper::PositionVerlet ? s.steps(dt, n) : s.steps_pefrl(dt, n); });
+            without_gil([&] {
+              st == rod::Stepper::PositionVerlet ? s.steps(dt, n) : s.steps_pefrl(dt, n);
+            });
             return s.time();
           },
           py::arg("dt"), py::arg("n") = 1, py::arg("stepper") = "PositionVerlet",
-          "Advance n steps of size dt; returns the new time. Raises SimulationDiverged on NaN. With\n"
+          "Advance n steps of size dt; returns the new time. Raises SimulationDiverged on NaN. "
+          "With\n"
           "stepper='implicit', advance n·dt by implicit midpoint steps of at most dt.")
       .def(
           "set_inputs",
@@ -443,13 +490,17 @@ void bind_rod(py::module_& root) {
       .def_property("step_count", &RodSystem::step_count, &RodSystem::set_step_count)
       .def("stable_dt", &RodSystem::stable_dt,
            "Stability estimate [s] including joint stiffness (docs/theory/rod.md §9).")
-      .def("n_elems", [](const RodSystem& s, int r) { return rod_at(s, r).n_elems; }, py::arg("rod"))
-      .def("copy", [](const RodSystem& s) { return RodSystem(s); }, "Deep copy (state, caches, everything).")
-      .def("__copy__", [](const RodSystem& s) { return RodSystem(s); })
-      .def("__deepcopy__", [](const RodSystem& s, py::object) { return RodSystem(s); }, py::arg("memo"))
       .def(
-          "assign",
-          [](RodSystem& s, const RodSystem& other) { s = other; }, py::arg("other"),
+          "n_elems", [](const RodSystem& s, int r) { return rod_at(s, r).n_elems; }, py::arg("rod"))
+      .def(
+          "copy", [](const RodSystem& s) { return RodSystem(s); },
+          "Deep copy (state, caches, everything).")
+      .def("__copy__", [](const RodSystem& s) { return RodSystem(s); })
+      .def(
+          "__deepcopy__", [](const RodSystem& s, py::object) { return RodSystem(s); },
+          py::arg("memo"))
+      .def(
+          "assign", [](RodSystem& s, const RodSystem& other) { s = other; }, py::arg("other"),
           "Overwrite this system with a copy of `other` (views taken before become invalid).");
 
   // Zero-copy live state views (valid while the system lives and no rod is added).
@@ -469,8 +520,10 @@ void bind_rod(py::module_& root) {
   live("position", &rod::Rod::position, "Live (n_nodes, 3) view of node positions [m] (lab).");
   live("velocity", &rod::Rod::velocity, "Live (n_nodes, 3) view of node velocities [m/s] (lab).");
   live("omega", &rod::Rod::omega, "Live (n_elems, 3) view of angular velocities [rad/s] (local).");
-  live("external_forces", &rod::Rod::external_forces, "Live (n_nodes, 3) external forces [N] (lab).");
-  live("external_torques", &rod::Rod::external_torques, "Live (n_elems, 3) external torques [N m] (local).");
+  live("external_forces", &rod::Rod::external_forces,
+       "Live (n_nodes, 3) external forces [N] (lab).");
+  live("external_torques", &rod::Rod::external_torques,
+       "Live (n_elems, 3) external torques [N m] (local).");
   cls.def(
       "director",
       [](py::object self, int r) {
@@ -490,7 +543,8 @@ void bind_rod(py::module_& root) {
         d["mass"] = copyv(R.mass);
         d["volume"] = copyv(R.volume);
         d["lengths"] = copyv(R.lengths);
-        d["radius"] = copyv((R.volume.array() / R.lengths.array() / 3.14159265358979323846).sqrt().matrix());
+        d["radius"] =
+            copyv((R.volume.array() / R.lengths.array() / 3.14159265358979323846).sqrt().matrix());
         d["dilatation"] = copyv(R.dilatation);
         d["mass_second_moment_of_inertia"] = copy_mats(R.mass_moi);
         d["shear_matrix"] = copy_mats(R.shear_matrix);
@@ -499,17 +553,19 @@ void bind_rod(py::module_& root) {
         d["kappa"] = copy3(R.kappa);
         d["internal_forces"] = copy3(R.internal_forces);
         d["internal_torques"] = copy3(R.internal_torques);
-        d["energy"] = py::dict(py::arg("translational") = R.translational_energy(),
-                               py::arg("rotational") = R.rotational_energy(),
-                               py::arg("bending") = R.bending_energy(), py::arg("shear") = R.shear_energy());
+        d["energy"] =
+            py::dict(py::arg("translational") = R.translational_energy(),
+                     py::arg("rotational") = R.rotational_energy(),
+                     py::arg("bending") = R.bending_energy(), py::arg("shear") = R.shear_energy());
         return d;
       },
       py::arg("rod") = 0, "Copies of a rod's model constants, strains and energies (diagnostics).");
 
   m.def(
       "simulate",
-      [](RodSystem& s, const py::array& U, long steps_per_sample, double dt, const py::array& tracking,
-         bool pos, bool vel, bool dirs, const std::string& stepper, py::object progress) {
+      [](RodSystem& s, const py::array& U, long steps_per_sample, double dt,
+         const py::array& tracking, bool pos, bool vel, bool dirs, const std::string& stepper,
+         py::object progress) {
         check_array(f64(U), "U", {-1, s.n_inputs()});
         auto Uc = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(U);
         rod::SimulationOptions opt;
@@ -532,18 +588,22 @@ void bind_rod(py::module_& root) {
         if (opt.stepper == rod::Stepper::Implicit) d["implicit_stats"] = implicit_stats_dict(stats);
         return d;
       },
-      py::arg("system"), py::arg("U"), py::arg("steps_per_sample"), py::arg("dt"), py::arg("tracking"),
-      py::arg("record_positions") = false, py::arg("record_velocities") = false,
-      py::arg("record_directors") = false, py::arg("stepper") = "PositionVerlet", py::arg("progress") = py::none(),
-      "Advance `system` in place through schedule U (T, n_inputs) (zero-order hold); returns a dict of\n"
+      py::arg("system"), py::arg("U"), py::arg("steps_per_sample"), py::arg("dt"),
+      py::arg("tracking"), py::arg("record_positions") = false,
+      py::arg("record_velocities") = false, py::arg("record_directors") = false,
+      py::arg("stepper") = "PositionVerlet", py::arg("progress") = py::none(),
+      "Advance `system` in place through schedule U (T, n_inputs) (zero-order hold); returns a "
+      "dict of\n"
       "arrays with T+1 samples: t, tracking (T+1, n_tracking, 3) and the requested records (with\n"
-      "stepper='implicit' also implicit_stats: steps, rejected, newton_iterations, jacobians, residuals,\n"
+      "stepper='implicit' also implicit_stats: steps, rejected, newton_iterations, jacobians, "
+      "residuals,\n"
       "min_dt).");
 
   m.def(
       "simulate_batch",
-      [](const RodSystem& s, const py::array& U, long steps_per_sample, double dt, const py::array& tracking,
-         bool pos, bool vel, bool dirs, const std::string& stepper, int threads, py::object progress) {
+      [](const RodSystem& s, const py::array& U, long steps_per_sample, double dt,
+         const py::array& tracking, bool pos, bool vel, bool dirs, const std::string& stepper,
+         int threads, py::object progress) {
         check_array(f64(U), "U", {-1, -1, s.n_inputs()});
         auto Uc = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(U);
         rod::SimulationOptions opt;
@@ -569,10 +629,13 @@ void bind_rod(py::module_& root) {
           py::gil_scoped_release nogil;
           std::thread worker([&] {
             try {
-              rod::simulate_batch(s, u, B, T, opt, rec, threads, [&](long d) {
-                done.store(d);
-                return true;
-              }, &cancel);
+              rod::simulate_batch(
+                  s, u, B, T, opt, rec, threads,
+                  [&](long d) {
+                    done.store(d);
+                    return true;
+                  },
+                  &cancel);
             } catch (...) {
               err = std::current_exception();
             }
@@ -600,7 +663,8 @@ void bind_rod(py::module_& root) {
               }
               if (interrupted) break;
             }
-            for (int i = 0; i < 10 && !finished.load(); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(5));
+            for (int i = 0; i < 10 && !finished.load(); ++i)
+              std::this_thread::sleep_for(std::chrono::milliseconds(5));
           }
           worker.join();
         }
@@ -609,11 +673,13 @@ void bind_rod(py::module_& root) {
         if (err) std::rethrow_exception(err);
         return to_dict(b, pos, vel, dirs);
       },
-      py::arg("system"), py::arg("U"), py::arg("steps_per_sample"), py::arg("dt"), py::arg("tracking"),
-      py::arg("record_positions") = false, py::arg("record_velocities") = false,
-      py::arg("record_directors") = false, py::arg("stepper") = "PositionVerlet", py::arg("threads") = 0,
+      py::arg("system"), py::arg("U"), py::arg("steps_per_sample"), py::arg("dt"),
+      py::arg("tracking"), py::arg("record_positions") = false,
+      py::arg("record_velocities") = false, py::arg("record_directors") = false,
+      py::arg("stepper") = "PositionVerlet", py::arg("threads") = 0,
       py::arg("progress") = py::none(),
-      "Simulate B independent copies of `system` (unchanged) under U (B, T, n_inputs) on C++ threads with\n"
+      "Simulate B independent copies of `system` (unchanged) under U (B, T, n_inputs) on C++ "
+      "threads with\n"
       "the GIL released; progress(done, B) is called from the main thread; Ctrl-C cancels.");
 }
 

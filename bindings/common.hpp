@@ -47,7 +47,8 @@ inline std::string shape_str(const py::array& a) {
 }
 
 /// Check that `a` is a float64 array of the given ndim; -1 in `shape` means "any size".
-inline void check_array(const py::array& a, const char* name, std::initializer_list<py::ssize_t> shape) {
+inline void check_array(const py::array& a, const char* name,
+                        std::initializer_list<py::ssize_t> shape) {
   // Compare by kind/size/byte order, not object identity: numpy and numba create distinct but
   // equal float64 dtype objects.
   const py::dtype dt = a.dtype();
@@ -85,9 +86,9 @@ inline StridedMap as_matrix(const py::array& a, const char* name, py::ssize_t ro
   const auto item = static_cast<py::ssize_t>(sizeof(double));
   if (a.strides(0) % item || a.strides(1) % item)
     throw InvalidArgument(std::string(name) + ": array strides are not multiples of 8 bytes");
-  return StridedMap(static_cast<const double*>(a.data()), a.shape(0), a.shape(1),
-                    Eigen::Stride<Eigen::Dynamic, Eigen::Dynamic>(a.strides(1) / item,
-                                                                  a.strides(0) / item));
+  return StridedMap(
+      static_cast<const double*>(a.data()), a.shape(0), a.shape(1),
+      Eigen::Stride<Eigen::Dynamic, Eigen::Dynamic>(a.strides(1) / item, a.strides(0) / item));
 }
 
 /// Zero-copy view of a 1-D float64 numpy array as an Eigen column vector.

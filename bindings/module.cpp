@@ -80,7 +80,8 @@ void refuse_none_self(py::handle fn) {
   for (auto* rec = py::detail::function_record_ptr_from_PyObject(self); rec; rec = rec->next)
     if (rec->is_method && rec->args.empty())
       // The name is heap-allocated: pybind11 frees every argument name with the record.
-      rec->args.emplace_back(strdup("self"), nullptr, py::handle(), /*convert=*/true, /*none=*/false);
+      rec->args.emplace_back(strdup("self"), nullptr, py::handle(), /*convert=*/true,
+                             /*none=*/false);
 }
 
 void refuse_none_self_in(py::handle scope, int depth) {
@@ -90,7 +91,8 @@ void refuse_none_self_in(py::handle scope, int depth) {
     if (PyModule_Check(v.ptr()) && depth < 2) {
       refuse_none_self_in(v, depth + 1);
     } else if (PyType_Check(v.ptr())) {
-      py::dict members = py::reinterpret_borrow<py::dict>(reinterpret_cast<PyTypeObject*>(v.ptr())->tp_dict);
+      py::dict members =
+          py::reinterpret_borrow<py::dict>(reinterpret_cast<PyTypeObject*>(v.ptr())->tp_dict);
       for (auto member : members) {
         py::handle x = member.second;
         if (PyObject_TypeCheck(x.ptr(), &PyProperty_Type)) {

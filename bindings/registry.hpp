@@ -28,6 +28,6 @@ struct BinderRegistration {
 #define SOFTKOOP_BINDINGS_CAT2(a, b) a##b
 #define SOFTKOOP_BINDINGS_CAT(a, b) SOFTKOOP_BINDINGS_CAT2(a, b)
 /// Register `fn(py::module_&)` to run at import time, ordered by `order`.
-#define SOFTKOOP_BINDINGS(order, fn)                                                        \
-  static const ::softkoop::bindings::BinderRegistration SOFTKOOP_BINDINGS_CAT(            \
-      softkoop_binder_, __LINE__)(order, fn)
+#define SOFTKOOP_BINDINGS(order, fn)                                                            \
+  static const ::softkoop::bindings::BinderRegistration SOFTKOOP_BINDINGS_CAT(softkoop_binder_, \
+                                                                              __LINE__)(order, fn)

@@ -7,6 +7,7 @@ source is found in --executed (the test suite writes those when SOFTKOOP_EXECUTE
 set: tests/test_notebooks.py), so CI runs each notebook once. Copies are matched to their source
 by the SHA-256 of the source notebook, stored in the copy's metadata under "softkoop".
 """
+
 from __future__ import annotations
 
 import argparse
@@ -19,7 +20,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-DIGEST_KEY = "softkoop"     # metadata[DIGEST_KEY]["source_sha256"] of an executed copy
+DIGEST_KEY = "softkoop"  # metadata[DIGEST_KEY]["source_sha256"] of an executed copy
 
 
 def source_digest(path: Path) -> str:
@@ -35,10 +36,20 @@ def _stage_pages(src: Path) -> None:
     areas = sorted((ROOT / "benchmarks" / "results").glob("*.md"))
     for page in areas:
         shutil.copy2(page, results / page.name)
-    toc = ["# Measured results", "",
-           "The summary page, then one page per area (setup, command, tables, caveats). The raw "
-           "JSON lines behind them are in `benchmarks/results/*.jsonl`.", "",
-           "```{toctree}", ":maxdepth: 1", "", "RESULTS", *[p.stem for p in areas], "```", ""]
+    toc = [
+        "# Measured results",
+        "",
+        "The summary page, then one page per area (setup, command, tables, caveats). The raw "
+        "JSON lines behind them are in `benchmarks/results/*.jsonl`.",
+        "",
+        "```{toctree}",
+        ":maxdepth: 1",
+        "",
+        "RESULTS",
+        *[p.stem for p in areas],
+        "```",
+        "",
+    ]
     (results / "index.md").write_text("\n".join(toc))
     shutil.copy2(ROOT / "CHANGELOG.md", src / "changelog.md")
 
@@ -49,8 +60,9 @@ def _execute(path: Path, timeout: int):
 
     nb = nbformat.read(path, as_version=4)
     with tempfile.TemporaryDirectory() as work:
-        client = nbclient.NotebookClient(nb, timeout=timeout, kernel_name="python3",
-                                         resources={"metadata": {"path": work}})
+        client = nbclient.NotebookClient(
+            nb, timeout=timeout, kernel_name="python3", resources={"metadata": {"path": work}}
+        )
         client.execute()
     return nb
 
@@ -79,15 +91,26 @@ def _stage_notebooks(out: Path, executed: Path | None, timeout: int) -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--out", type=Path, default=ROOT / "build" / "docs" / "src",
-                    help="staging folder (replaced)")
-    ap.add_argument("--executed", type=Path, default=None,
-                    help="folder of executed notebook copies to reuse (default: "
-                         "$SOFTKOOP_EXECUTED_NOTEBOOKS if set)")
+    ap.add_argument(
+        "--out",
+        type=Path,
+        default=ROOT / "build" / "docs" / "src",
+        help="staging folder (replaced)",
+    )
+    ap.add_argument(
+        "--executed",
+        type=Path,
+        default=None,
+        help="folder of executed notebook copies to reuse (default: "
+        "$SOFTKOOP_EXECUTED_NOTEBOOKS if set)",
+    )
     ap.add_argument("--timeout", type=int, default=600, help="seconds per notebook cell")
     args = ap.parse_args(argv)
-    executed = args.executed or (Path(os.environ["SOFTKOOP_EXECUTED_NOTEBOOKS"])
-                                 if os.environ.get("SOFTKOOP_EXECUTED_NOTEBOOKS") else None)
+    executed = args.executed or (
+        Path(os.environ["SOFTKOOP_EXECUTED_NOTEBOOKS"])
+        if os.environ.get("SOFTKOOP_EXECUTED_NOTEBOOKS")
+        else None
+    )
     if args.out.exists():
         shutil.rmtree(args.out)
     _stage_pages(args.out)

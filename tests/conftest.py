@@ -1,5 +1,6 @@
 """Shared pytest fixtures. Every test gets a seeded numpy Generator (`rng`) so failures are
 reproducible; tests that need another seed make their own."""
+
 import os
 import signal
 

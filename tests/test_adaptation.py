@@ -1,4 +1,5 @@
 """Online adaptation: RLS updates from the loop's own data move the model to the plant."""
+
 import numpy as np
 import pytest
 
@@ -28,8 +29,9 @@ def test_rls_in_the_loop_moves_the_model_to_the_plant(enabled):
     B_data, B_plant = np.array([[1.0, 0.0], [0.0, 1.0]]), np.array([[0.6, 0.2], [-0.1, 0.7]])
     Ys, Us = _data(A, B_data, rng)
     oe = OnlineEDMD(delays=0, degree=1, forgetting=0.98).fit(Ys, Us)
-    mpc = OffsetFreeMPC(oe.model_, horizon=8, R=1e-3, disturbance="output",
-                        estimator=dict(W=1e-6, V=1e-6, W_d=1e-3))
+    mpc = OffsetFreeMPC(
+        oe.model_, horizon=8, R=1e-3, disturbance="output", estimator=dict(W=1e-6, V=1e-6, W_d=1e-3)
+    )
     ctrl = OnlineAdaptation(mpc, oe, every=20, enabled=enabled)
     B0 = np.array(oe.model_.B)
     y = np.zeros(2)

@@ -1,4 +1,5 @@
 """Bilinear EDMD and BilinearModel: exact recovery, linearisation, solvers, bad input, persistence."""
+
 from __future__ import annotations
 
 import io
@@ -60,9 +61,9 @@ def test_structured_rows_are_exact_with_delays():
     mdl = est.model_
     p, m, N = 3, 2, mdl.n_state
     # delay shifts, u_k, the constant: exact rows, no bilinear terms
-    np.testing.assert_array_equal(mdl.A[p:2 * p, :p], np.eye(p))
-    np.testing.assert_array_equal(mdl.B[3 * p:3 * p + m], np.eye(m))
-    assert mdl.A[N - 1, N - 1] == 1.0 and not mdl.A[N - 1, :N - 1].any()
+    np.testing.assert_array_equal(mdl.A[p : 2 * p, :p], np.eye(p))
+    np.testing.assert_array_equal(mdl.B[3 * p : 3 * p + m], np.eye(m))
+    assert mdl.A[N - 1, N - 1] == 1.0 and not mdl.A[N - 1, : N - 1].any()
     assert not mdl.H[:, p:].any()
     assert not mdl.H[:, :, N - 1].any()  # u ⊗ 1 duplicates B: excluded
     Yt, Ut = _bilinear_data(n_traj=2, seed=1)
@@ -84,12 +85,21 @@ def test_linearize_is_the_jacobian_and_exact_on_the_trajectory():
     lin = mdl.linearize(Z, U)
     h = 1e-6
     for k in range(T):
-        np.testing.assert_allclose(lin.A[k] @ Z[k] + lin.B[k] @ U[k] + lin.c[k], Z[k + 1],
-                                   rtol=1e-12, atol=1e-12)
-        fdA = np.column_stack([(mdl.step(Z[k] + h * e, U[k]) - mdl.step(Z[k] - h * e, U[k]))
-                               / (2 * h) for e in np.eye(mdl.n_state)])
-        fdB = np.column_stack([(mdl.step(Z[k], U[k] + h * e) - mdl.step(Z[k], U[k] - h * e))
-                               / (2 * h) for e in np.eye(mdl.n_inputs)])
+        np.testing.assert_allclose(
+            lin.A[k] @ Z[k] + lin.B[k] @ U[k] + lin.c[k], Z[k + 1], rtol=1e-12, atol=1e-12
+        )
+        fdA = np.column_stack(
+            [
+                (mdl.step(Z[k] + h * e, U[k]) - mdl.step(Z[k] - h * e, U[k])) / (2 * h)
+                for e in np.eye(mdl.n_state)
+            ]
+        )
+        fdB = np.column_stack(
+            [
+                (mdl.step(Z[k], U[k] + h * e) - mdl.step(Z[k], U[k] - h * e)) / (2 * h)
+                for e in np.eye(mdl.n_inputs)
+            ]
+        )
         np.testing.assert_allclose(lin.A[k], fdA, atol=1e-7)
         np.testing.assert_allclose(lin.B[k], fdB, atol=1e-7)
     Y = mdl.simulate(Z[0], U)
@@ -129,8 +139,11 @@ def test_save_load_and_pickle_round_trip(tmp_path):
     Yt, Ut = _bilinear_data(n_traj=1, seed=2)
     ref = mdl.predict(Yt[0][:2], Ut[0][:1], Ut[0][1:40])
     mdl.save(tmp_path / "b.npz")
-    for other in (BilinearModel.load(tmp_path / "b.npz"), pickle.loads(pickle.dumps(mdl)),
-                  BilinearModel.load(io.BytesIO(mdl.to_bytes()))):
+    for other in (
+        BilinearModel.load(tmp_path / "b.npz"),
+        pickle.loads(pickle.dumps(mdl)),
+        BilinearModel.load(io.BytesIO(mdl.to_bytes())),
+    ):
         np.testing.assert_array_equal(other.predict(Yt[0][:2], Ut[0][:1], Ut[0][1:40]), ref)
     with pytest.raises(ValueError, match="not a softkoop BilinearModel"):
         from softkoop.linear_model import LinearModel

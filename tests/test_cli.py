@@ -1,4 +1,5 @@
 """The command line: version, help, discovery of subcommands."""
+
 import subprocess
 import sys
 
@@ -15,7 +16,9 @@ def test_version_flag(capsys):
 
 
 def test_python_dash_m_help():
-    out = subprocess.run([sys.executable, "-m", "softkoop", "--help"], capture_output=True, text=True, check=True)
+    out = subprocess.run(
+        [sys.executable, "-m", "softkoop", "--help"], capture_output=True, text=True, check=True
+    )
     assert "usage: softkoop" in out.stdout
 
 

@@ -133,7 +133,9 @@ def test_ramp_reference_and_per_sample_references():
     refs = np.arange(5 * 18, dtype=float).reshape(5, 18)
     res = cl.run_closed_loop(arm, ctrl, refs, n_steps=5)
     for k in range(5):
-        np.testing.assert_array_equal(ctrl.seen[k][2], refs[k])  # the controller saw sample k's reference
+        np.testing.assert_array_equal(
+            ctrl.seen[k][2], refs[k]
+        )  # the controller saw sample k's reference
     np.testing.assert_array_equal(res.reference, refs[-1])
     with pytest.raises(ValueError, match=r"reference: expected shape \(18,\) or \(5, 18\)"):
         cl.run_closed_loop(arm, ctrl, refs[:4], n_steps=5)
@@ -146,8 +148,13 @@ def _static_model(G, rng):
     p, m = G.shape
     A = 0.5 * np.eye(p)
     B = 0.5 * G  # steady gain C (I - A)^{-1} B = G
-    return LinearModel(A, B, np.eye(p), y_scaler=AffineScaler(np.zeros(p), np.full(p, 2.0)),
-                       u_scaler=AffineScaler(np.zeros(m), np.full(m, 0.5)))
+    return LinearModel(
+        A,
+        B,
+        np.eye(p),
+        y_scaler=AffineScaler(np.zeros(p), np.full(p, 2.0)),
+        u_scaler=AffineScaler(np.zeros(m), np.full(m, 0.5)),
+    )
 
 
 def test_steady_gain_projection_is_the_projector_onto_the_gain_range(rng):
@@ -202,11 +209,20 @@ def test_feedforward_tracker_open_loop_then_previewed_corrected_reference(rng):
     final = rng.standard_normal(p)
     bias = rng.standard_normal((T, nh, p))
     inner = RecordingController(np.full(m, 0.5))
-    tr = cl.FeedforwardTracker(inner, u_ff, y_ff, final, horizon=nh, bias=bias, open_loop_steps=2,
-                               integral_gain=0.2, weights=np.r_[0.0, np.ones(p - 1)])
+    tr = cl.FeedforwardTracker(
+        inner,
+        u_ff,
+        y_ff,
+        final,
+        horizon=nh,
+        bias=bias,
+        open_loop_steps=2,
+        integral_gain=0.2,
+        weights=np.r_[0.0, np.ones(p - 1)],
+    )
     # the open-loop phase applies the feedforward itself and never asks the controller
     for k in range(2):
-        np.testing.assert_array_equal(tr.control(y_ff[k:k + 1], None), u_ff[k])
+        np.testing.assert_array_equal(tr.control(y_ff[k : k + 1], None), u_ff[k])
     assert inner.refs == []
     # then: reference rows y_ff[k+1 : k+1+nh] minus bias[k], plus the integral of the deviation
     y_meas = y_ff[2] + 0.1
@@ -217,8 +233,9 @@ def test_feedforward_tracker_open_loop_then_previewed_corrected_reference(rng):
     for k in range(3, T):
         tr.control(y_ff[k][None], None)
     np.testing.assert_allclose(tr.correction, corr, atol=1e-15)
-    np.testing.assert_allclose(inner.refs[-1], np.vstack([y_ff[10], final, final]) - bias[9] + corr[None],
-                               atol=1e-15)
+    np.testing.assert_allclose(
+        inner.refs[-1], np.vstack([y_ff[10], final, final]) - bias[9] + corr[None], atol=1e-15
+    )
     tr.reset()
     assert tr.k == 0 and not tr.correction.any()
     with pytest.raises(ValueError, match="y_ff"):
@@ -234,8 +251,15 @@ def _exact_linear_model(rng, n=6, m=2):
 
     A = np.diag(rng.uniform(0.5, 0.9, n))
     B = rng.standard_normal((n, m)) * 0.1
-    lm = LinearModel(A, B, np.eye(n), y_scaler=AffineScaler(np.zeros(n), np.full(n, 2.0)),
-                     u_scaler=AffineScaler.identity(m), lift=lambda y, u: y[-1], n_delays=0)
+    lm = LinearModel(
+        A,
+        B,
+        np.eye(n),
+        y_scaler=AffineScaler(np.zeros(n), np.full(n, 2.0)),
+        u_scaler=AffineScaler.identity(m),
+        lift=lambda y, u: y[-1],
+        n_delays=0,
+    )
     return lm, A, B
 
 
@@ -252,14 +276,14 @@ def test_model_prediction_bias_vanishes_for_the_exact_model_and_measures_a_misma
     bias = cl.model_prediction_bias(lm, Y, u_ff, nh)
     assert bias.shape == (T, nh, 6)
     inside = (np.arange(T)[:, None] + 1 + np.arange(nh)[None]) <= T  # beyond the record the last
-    assert np.abs(bias[inside]).max() < 1e-13                          # output is held, not simulated
+    assert np.abs(bias[inside]).max() < 1e-13  # output is held, not simulated
     # a plant whose response is the model's plus 1 cm from sample 5 on: the bias is that offset
     # on every predicted sample from 5 on, as long as the prediction starts before it
     Y2 = Y.copy()
     Y2[5:] += 0.01
     b2 = cl.model_prediction_bias(lm, Y2, u_ff, nh)
     np.testing.assert_allclose(b2[1, 3], 0.01, atol=1e-12)  # y[5] predicted from sample 1
-    np.testing.assert_allclose(b2[0, :], 0.0, atol=1e-12)   # y[1..4] predicted from sample 0
+    np.testing.assert_allclose(b2[0, :], 0.0, atol=1e-12)  # y[1..4] predicted from sample 0
     with pytest.raises(ValueError, match="y_ff"):
         cl.model_prediction_bias(lm, Y[:-1], u_ff, nh)
 
@@ -272,8 +296,15 @@ def test_feedforward_tracked_by_mpc_keeps_an_exact_feedforward_on_a_mismatched_m
     from softkoop.linear_model import LinearModel
 
     lm, A, B = _exact_linear_model(rng)
-    wrong = LinearModel(A, 1.3 * B, np.eye(6), y_scaler=lm.y_scaler, u_scaler=lm.u_scaler,
-                        lift=lambda y, u: y[-1], n_delays=0)
+    wrong = LinearModel(
+        A,
+        1.3 * B,
+        np.eye(6),
+        y_scaler=lm.y_scaler,
+        u_scaler=lm.u_scaler,
+        lift=lambda y, u: y[-1],
+        n_delays=0,
+    )
 
     class Plant:
         n_inputs, sample_dt = 2, 0.01
@@ -298,7 +329,9 @@ def test_feedforward_tracked_by_mpc_keeps_an_exact_feedforward_on_a_mismatched_m
     plain = cl.run_closed_loop(Plant(), mpc, ref, n_steps=T)
     assert np.abs(plain.y[-1] - ref).max() > 1e-3  # the mismatch shows without the feedforward
     mpc.reset()
-    tr = cl.FeedforwardTracker(mpc, u_ff, y_ff, ref, horizon=nh, bias=cl.model_prediction_bias(wrong, y_ff, u_ff, nh))
+    tr = cl.FeedforwardTracker(
+        mpc, u_ff, y_ff, ref, horizon=nh, bias=cl.model_prediction_bias(wrong, y_ff, u_ff, nh)
+    )
     res = cl.run_closed_loop(Plant(), tr, ref, n_steps=T)
     np.testing.assert_allclose(res.u, u_ff, atol=1e-5)
     np.testing.assert_allclose(res.y, y_ff, atol=1e-6)

@@ -1,4 +1,5 @@
 """EDMD / OnlineEDMD against independent references (numpy lstsq, pykoop, closed forms)."""
+
 from __future__ import annotations
 
 import math
@@ -74,8 +75,10 @@ def test_tikhonov_matches_pykoop_edmd():
     # pykoop regresses [x_k, u_k] -> x_{k+1} within episodes; feed it the lifted states.
     rows = []
     for i, (y, u) in enumerate(zip(Ys, Us)):
-        Psi = dic.lift_trajectory(np.ascontiguousarray(est.y_scaler_.transform(y)),
-                                  np.ascontiguousarray(est.u_scaler_.transform(u)))
+        Psi = dic.lift_trajectory(
+            np.ascontiguousarray(est.y_scaler_.transform(y)),
+            np.ascontiguousarray(est.u_scaler_.transform(u)),
+        )
         uu = est.u_scaler_.transform(u)[1:]
         rows.append(np.hstack([np.full((Psi.shape[0], 1), i), Psi, uu]))
     X = np.vstack(rows)
@@ -125,15 +128,15 @@ def test_structured_fit_keeps_shift_rows_exact():
     assert N == p * (d + 1) + m * d + 1
     A, B = est.A_, est.B_
     for i in range(1, d + 1):  # y_{k+1-i} rows are exact copies of zeta_k block i-1
-        blk = A[i * p:(i + 1) * p]
+        blk = A[i * p : (i + 1) * p]
         expect = np.zeros((p, N))
-        expect[:, (i - 1) * p:i * p] = np.eye(p)
+        expect[:, (i - 1) * p : i * p] = np.eye(p)
         assert np.array_equal(blk, expect)
-        assert np.array_equal(B[i * p:(i + 1) * p], np.zeros((p, m)))
+        assert np.array_equal(B[i * p : (i + 1) * p], np.zeros((p, m)))
     uo = p * (d + 1)
-    assert np.array_equal(B[uo:uo + m], np.eye(m))
-    assert np.array_equal(A[uo:uo + m], np.zeros((m, N)))
-    assert np.array_equal(A[uo + m:uo + 2 * m, uo:uo + m], np.eye(m))
+    assert np.array_equal(B[uo : uo + m], np.eye(m))
+    assert np.array_equal(A[uo : uo + m], np.zeros((m, N)))
+    assert np.array_equal(A[uo + m : uo + 2 * m, uo : uo + m], np.eye(m))
     assert np.array_equal(A[-1], np.eye(N)[-1]) and np.array_equal(B[-1], np.zeros(m))
     # free fit, alpha = 0: rows are independent least-squares problems, and a shift row's
     # zero-residual solution is the unit vector, so both fits coincide
@@ -143,8 +146,8 @@ def test_structured_fit_keeps_shift_rows_exact():
     # with Tikhonov the free shift rows are shrunk, the structured ones stay exact
     ridge_s = EDMD(delays=d, alpha=1.0).fit(Ys, Us)
     ridge_f = EDMD(delays=d, alpha=1.0, structured=False).fit(Ys, Us)
-    np.testing.assert_array_equal(ridge_s.A_[p:2 * p], A[p:2 * p])
-    assert np.abs(ridge_f.A_[p:2 * p] - A[p:2 * p]).max() > 1e-6
+    np.testing.assert_array_equal(ridge_s.A_[p : 2 * p], A[p : 2 * p])
+    assert np.abs(ridge_f.A_[p : 2 * p] - A[p : 2 * p]).max() > 1e-6
 
 
 def test_c_least_squares_is_selection():
@@ -231,7 +234,7 @@ def test_monomials_unique_and_complete():
     np.testing.assert_array_equal(Psi[:, :n], Z)
     for j in range(dic.n_monomials):
         e = np.array(dic.monomial_exponents(j))
-        np.testing.assert_allclose(Psi[:, n + j], np.prod(Z ** e, axis=1), rtol=1e-14)
+        np.testing.assert_allclose(Psi[:, n + j], np.prod(Z**e, axis=1), rtol=1e-14)
     np.testing.assert_array_equal(Psi[:, -1], 1.0)
 
 
@@ -246,14 +249,14 @@ def test_rbf_values_and_seeded_centres(kind):
     Z = np.random.default_rng(9).uniform(-1, 1, (5, c.shape[1]))
     Psi = e1.dictionary_.lift(Z)
     r2 = ((Z[:, None, :] - c[None]) ** 2).sum(-1)
-    ref = np.exp(-1.7 ** 2 * r2) if kind == "gaussian" else r2 * np.log(np.sqrt(r2))
-    np.testing.assert_allclose(Psi[:, c.shape[1]:-1], ref, rtol=1e-12)
+    ref = np.exp(-(1.7**2) * r2) if kind == "gaussian" else r2 * np.log(np.sqrt(r2))
+    np.testing.assert_allclose(Psi[:, c.shape[1] : -1], ref, rtol=1e-12)
 
 
 def test_lift_history_bruder_ordering():
     dic = K.Dictionary(2, 1, 2, 1)
     yh = np.array([[1.0, 2], [3, 4], [5, 6]])  # oldest first: y_{k-2}, y_{k-1}, y_k
-    uh = np.array([[7.0], [8]])                 # u_{k-2}, u_{k-1}
+    uh = np.array([[7.0], [8]])  # u_{k-2}, u_{k-1}
     np.testing.assert_array_equal(dic.delay_state(yh, uh), [5, 6, 3, 4, 1, 2, 8, 7])
 
 
@@ -287,7 +290,7 @@ def test_rls_forgetting_equals_weighted_least_squares():
     V0, W0 = regression_matrices(dic, Ys[:1], Us[:1])
     V1, W1 = regression_matrices(dic, Ys[1:], Us[1:])
     n1 = V1.shape[0]
-    wts = np.concatenate([np.full(V0.shape[0], rho ** n1), rho ** np.arange(n1 - 1, -1, -1)])
+    wts = np.concatenate([np.full(V0.shape[0], rho**n1), rho ** np.arange(n1 - 1, -1, -1)])
     V, W = np.vstack([V0, V1]), np.vstack([W0, W1])[:, on.learned_rows]
     s = np.sqrt(wts)[:, None]
     theta = np.linalg.lstsq(V * s, W * s, rcond=None)[0].T
@@ -301,9 +304,18 @@ def test_sliding_window_equals_batch_on_window():
     est.partial_fit(Y[200:], U[200:])
     ysc, usc = est.y_scaler_.transform(Y[200:]), est.u_scaler_.transform(U[200:])
     # the last 150 pairs all come from the second segment (198 pairs long)
-    tail_y, tail_u = ysc[-(150 + 2):], usc[-(150 + 2):]
-    ref = K.fit_edmd(est.dictionary_, [np.ascontiguousarray(tail_y)], [np.ascontiguousarray(tail_u)],
-                     1e-3, True, "cholesky", "select", False, 1e-14)
+    tail_y, tail_u = ysc[-(150 + 2) :], usc[-(150 + 2) :]
+    ref = K.fit_edmd(
+        est.dictionary_,
+        [np.ascontiguousarray(tail_y)],
+        [np.ascontiguousarray(tail_u)],
+        1e-3,
+        True,
+        "cholesky",
+        "select",
+        False,
+        1e-14,
+    )
     assert np.linalg.norm(est.A_ - ref["A"]) / np.linalg.norm(ref["A"]) < 1e-8
     assert isinstance(est.model_, softkoop.LinearModel)
 
@@ -473,7 +485,7 @@ def test_arm_error_is_the_quadratic_axial_foreshortening():
             est = EDMD(delays=1).fit(Ys[:8], Us[:8])
         preds = est.predict(Ys[8:], Us[8:])
         E = np.concatenate([(p - y)[2:] for p, y in zip(preds, Ys[8:])]).reshape(-1, 6, 3)
-        z_share.append(np.sum(E[..., 2] ** 2) / np.sum(E ** 2))
+        z_share.append(np.sum(E[..., 2] ** 2) / np.sum(E**2))
         errs.append(est.score(Ys[8:], Us[8:]))
     assert min(z_share) > 0.95, z_share
     assert 3.3 < errs[1] / errs[0] < 4.7, errs  # quadratic: 4; linear: 2

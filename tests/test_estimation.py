@@ -1,4 +1,5 @@
 """Kalman filter with disturbance states: gain vs scipy's DARE, bias convergence, bad input."""
+
 import warnings
 
 import numpy as np
@@ -72,8 +73,9 @@ def test_constant_bias_is_estimated(kind):
 
 def test_time_varying_converges_to_steady_gain():
     A, B, C = _plant(N=4, m=1, p=2, seed=2)
-    kf = KalmanFilter(_model(A, B, C), disturbance="output", W=1e-3, V=1e-2, W_d=1e-4,
-                      time_varying=True, P0=10.0)
+    kf = KalmanFilter(
+        _model(A, B, C), disturbance="output", W=1e-3, V=1e-2, W_d=1e-4, time_varying=True, P0=10.0
+    )
     kf.reset(np.zeros(4))
     L_ss = KalmanFilter(_model(A, B, C), disturbance="output", W=1e-3, V=1e-2, W_d=1e-4).gain
     for _ in range(2000):

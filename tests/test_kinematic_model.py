@@ -1,5 +1,6 @@
 """KinematicModel / KinematicEDMD: exact recovery of kinematically linear data, read-outs,
 jacobian, linearisation, protocol, persistence."""
+
 from __future__ import annotations
 
 import pickle
@@ -43,7 +44,7 @@ def _worst(model, Ys, Us):
     out = 0.0
     for y, u in zip(Ys, Us):
         d = model.n_delays
-        pred = model.predict(y[:d + 1], u[:d], u[d:-1])
+        pred = model.predict(y[: d + 1], u[:d], u[d:-1])
         out = max(out, float(np.abs(pred - y[d:]).max()))
     return out
 
@@ -74,8 +75,9 @@ def test_output_jacobian_and_linearize(readout):
     z = mdl.lift(Ys[0][10:12], Us[0][10:11])
     J = mdl.output_jacobian(z)
     h = 1e-6
-    fd = np.column_stack([(mdl.output(z + h * e) - mdl.output(z - h * e)) / (2 * h)
-                          for e in np.eye(mdl.n_state)])
+    fd = np.column_stack(
+        [(mdl.output(z + h * e) - mdl.output(z - h * e)) / (2 * h) for e in np.eye(mdl.n_state)]
+    )
     np.testing.assert_allclose(J, fd, atol=1e-7)
     U = mdl.u_scaler.transform(Us[0][11:19])
     Z = [z]
@@ -89,8 +91,9 @@ def test_output_jacobian_and_linearize(readout):
         np.testing.assert_allclose(lin.C[k] @ Z[k] + lin.y0[k], Y[k], atol=1e-12)
         np.testing.assert_allclose(lin.C[k], mdl.output_jacobian(Z[k]), atol=1e-13)
     for k in range(8):
-        np.testing.assert_allclose(lin.A[k] @ Z[k] + lin.B[k] @ U[k] + lin.c[k], Z[k + 1],
-                                   atol=1e-12)
+        np.testing.assert_allclose(
+            lin.A[k] @ Z[k] + lin.B[k] @ U[k] + lin.c[k], Z[k + 1], atol=1e-12
+        )
     Yb = mdl.simulate_batch(np.stack([z, z]), np.stack([U, U]))
     np.testing.assert_allclose(Yb[1], Y, atol=1e-13)
 

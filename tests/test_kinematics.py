@@ -1,4 +1,5 @@
 """KinematicChains: encode/decode round trip, analytic jacobian vs finite differences, bad input."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -8,23 +9,26 @@ from softkoop.kinematics import KinematicChains, _base_frame
 
 
 def _arm_chains():
-    return KinematicChains(6, [[0, 1, 2, 3, 4, 5]], [_base_frame([0, 0, 1], [1, 0, 0])],
-                           [np.zeros(3)])
+    return KinematicChains(
+        6, [[0, 1, 2, 3, 4, 5]], [_base_frame([0, 0, 1], [1, 0, 0])], [np.zeros(3)]
+    )
 
 
 def _random_q(chains, S, rng, scale=0.8):
     q = np.zeros((S, chains.n_coordinates))
     for base_at, off in chains._layout:
         if base_at is not None:
-            q[:, base_at:base_at + 3] = rng.normal(size=(S, 3))
-    for (c, (base_at, off)) in zip(chains.chains, chains._layout):
+            q[:, base_at : base_at + 3] = rng.normal(size=(S, 3))
+    for c, (base_at, off) in zip(chains.chains, chains._layout):
         for i in range(len(c) - 1):
             w = rng.normal(scale=scale, size=(S, 2))
             norm = np.linalg.norm(w, axis=1, keepdims=True)
             # the encoding returns rotation angles in [0, pi): keep the drawn ones there
-            q[:, off + 3 * i: off + 3 * i + 2] = w * np.minimum(1.0, 2.5 / np.maximum(norm, 1e-300))
+            q[:, off + 3 * i : off + 3 * i + 2] = w * np.minimum(
+                1.0, 2.5 / np.maximum(norm, 1e-300)
+            )
             q[:, off + 3 * i + 2] = rng.uniform(0.1, 0.3, S)
-    q[:, chains._loose_at:] = rng.normal(size=(S, chains.n_coordinates - chains._loose_at))
+    q[:, chains._loose_at :] = rng.normal(size=(S, chains.n_coordinates - chains._loose_at))
     return q
 
 
@@ -37,8 +41,9 @@ def test_round_trip_is_exact_for_the_arm():
     q[1, :2] = 1e-9  # tiny rotations use the series branch
     Y = kc.decode(q)
     assert Y.shape == (200, 18)
-    np.testing.assert_allclose(Y[0].reshape(6, 3), np.outer(np.arange(6) * 0.2, [0, 0, 1]),
-                               atol=1e-15)
+    np.testing.assert_allclose(
+        Y[0].reshape(6, 3), np.outer(np.arange(6) * 0.2, [0, 0, 1]), atol=1e-15
+    )
     q2 = kc.encode(Y)
     assert np.abs(q2 - q).max() < 1e-13
     assert np.abs(kc.decode(q2) - Y).max() < 2e-15
@@ -61,8 +66,12 @@ def test_encoding_matches_the_definition():
 
 
 def test_free_bases_and_loose_points_round_trip():
-    kc = KinematicChains(7, [[1, 2, 3], [4, 6]], [_base_frame([1, 0, 0]), _base_frame([0, 0, 1])],
-                         [None, np.array([0.5, 0.0, 0.0])])
+    kc = KinematicChains(
+        7,
+        [[1, 2, 3], [4, 6]],
+        [_base_frame([1, 0, 0]), _base_frame([0, 0, 1])],
+        [None, np.array([0.5, 0.0, 0.0])],
+    )
     assert kc.loose == [0, 5]
     rng = np.random.default_rng(1)
     q = _random_q(kc, 30, rng)
@@ -70,9 +79,18 @@ def test_free_bases_and_loose_points_round_trip():
     assert np.abs(kc.encode(Y) - q).max() < 1e-13
 
 
-@pytest.mark.parametrize("make", [_arm_chains, lambda: KinematicChains(
-    7, [[1, 2, 3], [4, 6]], [_base_frame([1, 0, 0]), _base_frame([0, 0, 1])],
-    [None, np.array([0.5, 0.0, 0.0])])])
+@pytest.mark.parametrize(
+    "make",
+    [
+        _arm_chains,
+        lambda: KinematicChains(
+            7,
+            [[1, 2, 3], [4, 6]],
+            [_base_frame([1, 0, 0]), _base_frame([0, 0, 1])],
+            [None, np.array([0.5, 0.0, 0.0])],
+        ),
+    ],
+)
 def test_jacobian_matches_finite_differences(make):
     kc = make()
     rng = np.random.default_rng(2)
@@ -80,8 +98,10 @@ def test_jacobian_matches_finite_differences(make):
     q[0, :2] = 0.0  # straight first segment: the series branch of J_l
     _, J = kc.decode(q, jacobian=True)
     h = 1e-6
-    fd = np.stack([(kc.decode(q + h * e) - kc.decode(q - h * e)) / (2 * h)
-                   for e in np.eye(kc.n_coordinates)], axis=-1)
+    fd = np.stack(
+        [(kc.decode(q + h * e) - kc.decode(q - h * e)) / (2 * h) for e in np.eye(kc.n_coordinates)],
+        axis=-1,
+    )
     np.testing.assert_allclose(J, fd, atol=1e-8)
 
 
@@ -113,8 +133,13 @@ def test_chains_of_the_soft_arm_model():
     assert kc.chains == [[0, 1, 2, 3, 4, 5]]
     np.testing.assert_allclose(kc.fixed_bases[0], [0, 0, 0])
     np.testing.assert_allclose(kc.base_frames[0][:, 2], [0, 0, 1])
-    rest = np.concatenate([p[:, n] if p.shape[0] == 3 else p[n]
-                           for p in arm.rest_positions() for n in arm.tracking_indices[:, 1]])
+    rest = np.concatenate(
+        [
+            p[:, n] if p.shape[0] == 3 else p[n]
+            for p in arm.rest_positions()
+            for n in arm.tracking_indices[:, 1]
+        ]
+    )
     q = kc.encode(rest)
     np.testing.assert_allclose(q.reshape(5, 3), np.tile([0, 0, 0.2], (5, 1)), atol=1e-15)
     spec_kc = KinematicChains.from_spec(kc.spec())
@@ -135,6 +160,10 @@ def test_grid_chains_start_at_each_rods_clamped_or_joined_end():
     assert np.abs(kc.decode(q) - y).max() < 1e-15
     _, J = kc.decode(q[7], jacobian=True)
     h = 1e-6
-    fd = np.column_stack([(kc.decode(q[7] + h * e) - kc.decode(q[7] - h * e)) / (2 * h)
-                          for e in np.eye(kc.n_coordinates)])
+    fd = np.column_stack(
+        [
+            (kc.decode(q[7] + h * e) - kc.decode(q[7] - h * e)) / (2 * h)
+            for e in np.eye(kc.n_coordinates)
+        ]
+    )
     np.testing.assert_allclose(J, fd, atol=1e-8)

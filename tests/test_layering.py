@@ -7,6 +7,7 @@ runs when ``a`` is imported: not inside a function, nor under ``if TYPE_CHECKING
 one (function-local imports too: a deferred import is still a dependency, and a cycle through it
 means two modules that cannot be understood, or moved, one without the other).
 """
+
 import ast
 import json
 import os
@@ -41,7 +42,8 @@ MODULES = {_module_name(p): p for p in sorted(PKG.rglob("*.py"))}
 
 def _is_type_checking(test: ast.expr) -> bool:
     return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or (
-        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING")
+        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING"
+    )
 
 
 def _module_level_imports(tree: ast.Module):
@@ -117,7 +119,7 @@ def _find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
         path.append(n)
         for m in sorted(graph.get(n, ())):
             if state.get(m) == 1:
-                return path[path.index(m):] + [m]
+                return path[path.index(m) :] + [m]
             if m not in state:
                 found = visit(m)
                 if found:
@@ -147,7 +149,9 @@ def test_the_graph_sees_the_imports_it_should():
     assert _find_cycle({"a": {"b"}, "b": set()}) is None
 
 
-@pytest.mark.parametrize("function_local", [False, True], ids=["module-level", "with-function-local"])
+@pytest.mark.parametrize(
+    "function_local", [False, True], ids=["module-level", "with-function-local"]
+)
 def test_no_import_cycle_among_softkoop_modules(function_local):
     cycle = _find_cycle(import_graph(function_local=function_local))
     assert cycle is None, "import cycle: " + " -> ".join(cycle)
@@ -156,7 +160,11 @@ def test_no_import_cycle_among_softkoop_modules(function_local):
 def test_the_library_never_imports_the_application():
     """Not even from inside a function: only the application and the CLI import softkoop.tasks."""
     g = import_graph(function_local=True)
-    bad = {a: sorted(b for b in bs if _within(b, APP)) for a, bs in g.items() if not _within(a, APP, *FRONT_ENDS)}
+    bad = {
+        a: sorted(b for b in bs if _within(b, APP))
+        for a, bs in g.items()
+        if not _within(a, APP, *FRONT_ENDS)
+    }
     assert not {a: b for a, b in bad.items() if b}
     assert any(_within(b, APP) for b in g["softkoop.commands.run"])  # the check sees such imports
 
@@ -187,8 +195,12 @@ def test_importing_any_library_module_leaves_softkoop_tasks_unimported():
         "                  'n': sum(1 for k in sys.modules if k.startswith('softkoop'))}))\n"
     )
     env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(PKG.parent)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
+    env["PYTHONPATH"] = os.pathsep.join(
+        [str(PKG.parent)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300
+    )
     assert out.returncode == 0, out.stderr
     res = json.loads(out.stdout.strip().splitlines()[-1])
     assert not res["pulled"] and not res["final"], res

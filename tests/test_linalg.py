@@ -1,4 +1,5 @@
 """softkoop.linalg against numpy/scipy on dense, sparse and rank-deficient problems."""
+
 import numpy as np
 import pytest
 import scipy.linalg
@@ -10,8 +11,14 @@ import softkoop.linalg as sl
 
 
 def random_sparse(rng, m, n, density):
-    return sp.random(m, n, density=density, random_state=np.random.RandomState(rng.integers(1 << 31)),
-                     data_rvs=rng.standard_normal, format="csc")
+    return sp.random(
+        m,
+        n,
+        density=density,
+        random_state=np.random.RandomState(rng.integers(1 << 31)),
+        data_rvs=rng.standard_normal,
+        format="csc",
+    )
 
 
 @pytest.mark.parametrize("shape", [(40, 7), (200, 30), (7, 7)])
@@ -39,7 +46,9 @@ def test_lstsq_sparse_matches_scipy(rng):
     ref = scipy.sparse.linalg.lsqr(A, b, atol=1e-14, btol=1e-14, iter_lim=10000)[0]
     assert res.rank == 60
     np.testing.assert_allclose(res.x, ref, rtol=1e-7, atol=1e-9)
-    np.testing.assert_allclose(res.x, np.linalg.lstsq(A.toarray(), b, rcond=None)[0], rtol=1e-9, atol=1e-11)
+    np.testing.assert_allclose(
+        res.x, np.linalg.lstsq(A.toarray(), b, rcond=None)[0], rtol=1e-9, atol=1e-11
+    )
 
 
 @pytest.mark.parametrize("rank", [3, 6])
@@ -51,7 +60,9 @@ def test_lstsq_rank_deficient_reports_rank_and_optimal_residual(rng, rank):
     assert res.rank == np.linalg.matrix_rank(A) == rank
     x_np = np.linalg.lstsq(A, b, rcond=None)[0]
     # Basic (not minimum-norm) solution, but the same optimal residual.
-    np.testing.assert_allclose(np.linalg.norm(A @ res.x - b), np.linalg.norm(A @ x_np - b), rtol=1e-9)
+    np.testing.assert_allclose(
+        np.linalg.norm(A @ res.x - b), np.linalg.norm(A @ x_np - b), rtol=1e-9
+    )
     # Normal equations hold.
     np.testing.assert_allclose(A.T @ (A @ res.x - b), 0.0, atol=1e-9)
 
@@ -73,13 +84,17 @@ def test_cholesky_solve_matches_scipy(rng, sparse_input):
     A = spd(rng, 25)
     b = rng.standard_normal((25, 2))
     f = sl.CholeskyFactor(sp.csc_matrix(A) if sparse_input else A)
-    np.testing.assert_allclose(f.solve(b), scipy.linalg.cho_solve(scipy.linalg.cho_factor(A), b), rtol=1e-10)
+    np.testing.assert_allclose(
+        f.solve(b), scipy.linalg.cho_solve(scipy.linalg.cho_factor(A), b), rtol=1e-10
+    )
     np.testing.assert_allclose(f.logdet(), np.linalg.slogdet(A)[1], rtol=1e-12)
 
 
 def test_cholesky_sparse_laplacian_and_refactorize(rng):
     n = 400
-    L = sp.diags([-np.ones(n - 1), 2.0 * np.ones(n) + 0.01, -np.ones(n - 1)], [-1, 0, 1], format="csc")
+    L = sp.diags(
+        [-np.ones(n - 1), 2.0 * np.ones(n) + 0.01, -np.ones(n - 1)], [-1, 0, 1], format="csc"
+    )
     b = rng.standard_normal(n)
     f = sl.CholeskyFactor(L)
     np.testing.assert_allclose(L @ f.solve(b), b, rtol=1e-9, atol=1e-9)
@@ -99,6 +114,7 @@ def test_ldlt_factors_quasidefinite_kkt(rng):
 
 # ---- bad input: ValueError naming the argument, never a crash ----
 
+
 def test_not_positive_definite_raises_value_error(rng):
     A = -spd(rng, 5)
     with pytest.raises(ValueError, match="not positive definite"):
@@ -117,10 +133,16 @@ def test_not_positive_definite_raises_value_error(rng):
         (lambda: sl.lstsq(np.zeros((0, 3)), np.zeros(0)), "A: must have at least one row"),
         (lambda: sl.lstsq(np.eye(3), np.ones(3), tol=-1.0), "tol"),
         (lambda: sl.CholeskyFactor(np.ones((3, 4))), "A: expected a non-empty square"),
-        (lambda: sl.CholeskyFactor(np.array([[2.0, 1.0], [0.0, 2.0]])), "A: matrix is not symmetric"),
+        (
+            lambda: sl.CholeskyFactor(np.array([[2.0, 1.0], [0.0, 2.0]])),
+            "A: matrix is not symmetric",
+        ),
         (lambda: sl.CholeskyFactor(np.eye(3), kind="lu"), "kind"),
         (lambda: sl.CholeskyFactor(np.eye(3)).solve(np.ones(4)), "b: expected 3 rows"),
-        (lambda: sl.CholeskyFactor(sp.csc_matrix(np.eye(3))).refactorize(np.eye(4)), "A: expected shape"),
+        (
+            lambda: sl.CholeskyFactor(sp.csc_matrix(np.eye(3))).refactorize(np.eye(4)),
+            "A: expected shape",
+        ),
     ],
 )
 def test_bad_input_raises_value_error(call, match):
@@ -140,7 +162,9 @@ def test_bindings_reject_wrong_dtype_and_malformed_csc():
     with pytest.raises(ValueError, match="float64"):
         core.sparse_qr_lstsq_dense(np.ones((3, 2), dtype=np.float32), np.ones((3, 1)))
     with pytest.raises(ValueError, match="row index out of range"):
-        core.sparse_qr_lstsq_csc(2, 2, np.array([0, 1, 2]), np.array([0, 5]), np.ones(2), np.ones((2, 1)))
+        core.sparse_qr_lstsq_csc(
+            2, 2, np.array([0, 1, 2]), np.array([0, 5]), np.ones(2), np.ones((2, 1))
+        )
     with pytest.raises(ValueError, match="indptr"):
         core.CholeskyFactor(2, np.array([0, 1]), np.array([0]), np.ones(1))
 
@@ -172,6 +196,7 @@ def test_long_calls_release_the_gil(rng):
 
 # ---- no silent inf/NaN ----
 
+
 @pytest.mark.parametrize("sparse_input", [False, True])
 def test_lstsq_of_a_zero_matrix_matches_numpy(sparse_input):
     A, b = np.zeros((5, 3)), np.arange(5.0)
@@ -187,7 +212,9 @@ def test_failed_refactorize_leaves_no_broken_factor(rng):
     f = sl.CholeskyFactor(A)
     with pytest.raises(softkoop.NotPositiveDefiniteError):
         f.refactorize(-A)
-    with pytest.raises(ValueError, match="last refactorize failed .*call refactorize with a matrix that factors"):
+    with pytest.raises(
+        ValueError, match="last refactorize failed .*call refactorize with a matrix that factors"
+    ):
         f.solve(b)
     with pytest.raises(ValueError, match="last refactorize failed"):
         f.logdet()
@@ -203,7 +230,10 @@ def test_ldlt_logdet_of_indefinite_matrices(rng):
     sign, logabs = np.linalg.slogdet(K)
     assert sign < 0
     f = sl.CholeskyFactor(K, kind="ldlt")
-    with pytest.raises(ValueError, match=r"log det is undefined, the matrix is indefinite with det < 0 \(1 negative"):
+    with pytest.raises(
+        ValueError,
+        match=r"log det is undefined, the matrix is indefinite with det < 0 \(1 negative",
+    ):
         f.logdet()
     E2 = rng.standard_normal((2, 6))
     K2 = np.block([[H, E2.T], [E2, -np.eye(2)]])  # two negative eigenvalues: det > 0

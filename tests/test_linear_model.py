@@ -1,4 +1,5 @@
 """LinearModel: C++ rollouts against numpy loops, lifting, save/load, scalers, bad input."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -58,8 +59,11 @@ def test_simulate_batch_matches_and_thread_invariant(random_model):
     assert Y1.shape == (5, 41, random_model.n_outputs)
     assert np.array_equal(Y1, Y2)
     for b in range(5):
-        np.testing.assert_allclose(Y1[b], numpy_rollout(random_model.A, random_model.B,
-                                                        random_model.C, Z0[b], U[b]), rtol=1e-12)
+        np.testing.assert_allclose(
+            Y1[b],
+            numpy_rollout(random_model.A, random_model.B, random_model.C, Z0[b], U[b]),
+            rtol=1e-12,
+        )
 
 
 def test_bad_input_messages(random_model):
@@ -89,7 +93,9 @@ def test_step_is_one_rollout_step_and_checks_input(random_model):
     u = rng.uniform(-1, 1, random_model.n_inputs)
     zn = random_model.step(z, u)
     np.testing.assert_allclose(zn, random_model.A @ z + random_model.B @ u, rtol=1e-13, atol=1e-14)
-    np.testing.assert_allclose(random_model.C @ zn, random_model.simulate(z, u[None])[1], rtol=1e-13)
+    np.testing.assert_allclose(
+        random_model.C @ zn, random_model.simulate(z, u[None])[1], rtol=1e-13
+    )
     np.testing.assert_array_equal(random_model.step(z.tolist(), u.tolist()), zn)  # converted path
     with pytest.raises(ValueError, match=r"z: expected shape \(9,\)"):
         random_model.step(np.zeros(8), u)
@@ -112,8 +118,10 @@ def test_simulate_converts_other_dtypes_and_layouts(random_model):
     Uf = np.asfortranarray(U)
     assert not Uf.flags.c_contiguous
     np.testing.assert_array_equal(random_model.simulate(z0, Uf), ref)
-    np.testing.assert_array_equal(random_model.simulate(z0, U.astype(np.float32).astype(np.float64)),
-                                  random_model.simulate(z0, U.astype(np.float32)))
+    np.testing.assert_array_equal(
+        random_model.simulate(z0, U.astype(np.float32).astype(np.float64)),
+        random_model.simulate(z0, U.astype(np.float32)),
+    )
     np.testing.assert_array_equal(random_model.simulate(list(z0), U.tolist()), ref)
     with pytest.raises(ValueError, match=r"z0: expected shape \(9,\)"):
         random_model.simulate(np.zeros((9, 1)), U)  # lean path, wrong ndim
@@ -127,8 +135,9 @@ def test_rollout_cache_follows_reassigned_matrices(random_model):
     before = random_model.simulate(z0, U)
     random_model.A = random_model.A * 0.5
     after = random_model.simulate(z0, U)
-    np.testing.assert_allclose(after, numpy_rollout(random_model.A, random_model.B, random_model.C, z0, U),
-                               rtol=1e-12)
+    np.testing.assert_allclose(
+        after, numpy_rollout(random_model.A, random_model.B, random_model.C, z0, U), rtol=1e-12
+    )
     assert not np.allclose(before, after)
 
 
@@ -174,16 +183,16 @@ def test_lift_history_matches_dictionary_and_trajectory():
     model = est.model_
     Y, U = Ys[0], Us[0]
     k = 10
-    z = model.lift_history(Y[k - 2:k + 1], U[k - 2:k])
+    z = model.lift_history(Y[k - 2 : k + 1], U[k - 2 : k])
     Z = model.lift_trajectory(Y, U)  # rows are k = d .. T-1
     np.testing.assert_allclose(z, Z[k - 2], rtol=1e-14)
     ys = est.y_scaler_.transform(Y)
     us = est.u_scaler_.transform(U)
     zeta = np.concatenate([ys[k], ys[k - 1], ys[k - 2], us[k - 1], us[k - 2]])
-    np.testing.assert_allclose(z[:zeta.size], zeta, rtol=1e-14)
+    np.testing.assert_allclose(z[: zeta.size], zeta, rtol=1e-14)
     # C z recovers y_k (scaled) and predict() starts at the physical y_k
     np.testing.assert_allclose(model.C @ z, ys[k], rtol=1e-14)
-    out = model.predict(Y[k - 2:k + 1], U[k - 2:k], U[k:k + 5])
+    out = model.predict(Y[k - 2 : k + 1], U[k - 2 : k], U[k : k + 5])
     np.testing.assert_allclose(out[0], Y[k], rtol=1e-12)
 
 
@@ -229,7 +238,9 @@ def test_linear_model_with_dictionary_lift_pickles_and_predicts_the_same():
     rng = np.random.default_rng(3)
     lift = DictionaryLift(2, 1, delays=1, degree=2)
     N = lift.n_features
-    model = LinearModel(0.5 * np.eye(N), rng.standard_normal((N, 1)), np.eye(2, N), lift=lift, n_delays=1)
+    model = LinearModel(
+        0.5 * np.eye(N), rng.standard_normal((N, 1)), np.eye(2, N), lift=lift, n_delays=1
+    )
     y_hist, u_hist = rng.standard_normal((2, 2)), rng.standard_normal((1, 1))
     U = rng.standard_normal((5, 1))
     z0 = model.lift_history(y_hist, u_hist)
@@ -241,7 +252,9 @@ def test_linear_model_with_dictionary_lift_pickles_and_predicts_the_same():
 
 def test_unstable_rollout_overflow_warns():
     model = LinearModel(np.diag([1e3, 0.5]), np.ones((2, 1)), np.eye(2))
-    with pytest.warns(RuntimeWarning, match="overflowed to inf/NaN within 400 steps .*unstable model"):
+    with pytest.warns(
+        RuntimeWarning, match="overflowed to inf/NaN within 400 steps .*unstable model"
+    ):
         with np.errstate(all="ignore"):
             Y = model.simulate(np.ones(2), np.zeros((400, 1)))
     assert not np.isfinite(Y[-1]).all()

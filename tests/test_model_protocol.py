@@ -1,4 +1,5 @@
 """The model protocol: check_model's errors, LinearModel's exact linearisation and jacobian."""
+
 from __future__ import annotations
 
 import pickle
@@ -19,8 +20,15 @@ def model():
     ys = AffineScaler(rng.normal(size=p), rng.uniform(0.5, 2.0, p))
     us = AffineScaler(rng.normal(size=m), rng.uniform(0.5, 2.0, m))
     lift = _PadLift(N)
-    return LinearModel(A, rng.normal(size=(N, m)), rng.normal(size=(p, N)), y_scaler=ys,
-                       u_scaler=us, lift=lift, n_delays=1)
+    return LinearModel(
+        A,
+        rng.normal(size=(N, m)),
+        rng.normal(size=(p, N)),
+        y_scaler=ys,
+        u_scaler=us,
+        lift=lift,
+        n_delays=1,
+    )
 
 
 class _PadLift:
@@ -49,6 +57,7 @@ def test_check_model_names_the_missing_method(model):
         def lift(self, y, u): ...
         def step(self, z, u): ...
         def simulate(self, z0, U): ...
+
         output = 3  # present but not callable
 
     with pytest.raises(TypeError, match=r"'output_jacobian'.*'simulate_batch'.*'linearize'"):
@@ -89,8 +98,9 @@ def test_linearize_is_exact_for_a_linear_model(model):
     for k in range(T):
         np.testing.assert_array_equal(lin.A[k], model.A)
         np.testing.assert_array_equal(lin.B[k], model.B)
-        np.testing.assert_allclose(lin.A[k] @ Z[k] + lin.B[k] @ U[k] + lin.c[k], Z[k + 1],
-                                   rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(
+            lin.A[k] @ Z[k] + lin.B[k] @ U[k] + lin.c[k], Z[k + 1], rtol=1e-13, atol=1e-13
+        )
     assert not lin.c.any() and not lin.y0.any()
     Y = model.simulate(Z[0], U)
     for k in range(T + 1):
@@ -102,8 +112,12 @@ def test_output_jacobian_matches_finite_differences(model):
     z = np.random.default_rng(6).normal(size=model.n_state)
     J = model.output_jacobian(z)
     h = 1e-6
-    fd = np.column_stack([(model.output(z + h * e) - model.output(z - h * e)) / (2 * h)
-                          for e in np.eye(model.n_state)])
+    fd = np.column_stack(
+        [
+            (model.output(z + h * e) - model.output(z - h * e)) / (2 * h)
+            for e in np.eye(model.n_state)
+        ]
+    )
     np.testing.assert_allclose(J, fd, rtol=1e-8, atol=1e-9)
 
 

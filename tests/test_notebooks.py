@@ -1,4 +1,5 @@
 """The narrative notebooks run end to end without errors (small sizes, public API)."""
+
 import hashlib
 import os
 import pathlib
@@ -14,7 +15,13 @@ NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
 
 def test_all_five_notebooks_are_present():
     names = [p.stem for p in NOTEBOOKS]
-    assert names == ["01_cantilever_edmd", "02_arm_edmd", "03_deep_koopman", "04_shape_control", "05_grid"]
+    assert names == [
+        "01_cantilever_edmd",
+        "02_arm_edmd",
+        "03_deep_koopman",
+        "04_shape_control",
+        "05_grid",
+    ]
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
@@ -24,11 +31,17 @@ def test_notebook_executes(path, tmp_path, monkeypatch):
     # caller's PYTHONPATH for in-tree development builds).
     # Figures go inline (PNG outputs, no display needed), as the documentation site shows them.
     monkeypatch.setenv("MPLBACKEND", "module://matplotlib_inline.backend_inline")
-    client = nbclient.NotebookClient(nb, timeout=240, kernel_name="python3",
-                                     resources={"metadata": {"path": str(tmp_path)}})
+    client = nbclient.NotebookClient(
+        nb, timeout=240, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
+    )
     client.execute()
-    errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])
-              if o.get("output_type") == "error"]
+    errors = [
+        o
+        for c in nb.cells
+        if c.cell_type == "code"
+        for o in c.get("outputs", [])
+        if o.get("output_type") == "error"
+    ]
     assert not errors
     # every code cell ran
     assert all(c.get("execution_count") for c in nb.cells if c.cell_type == "code")

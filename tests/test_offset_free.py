@@ -1,4 +1,5 @@
 """Offset-free MPC on linear plants: bias rejection, model mismatch, constraints, QP failures."""
+
 import numpy as np
 import pytest
 
@@ -16,8 +17,10 @@ def _model(seed=0, N=5, m=2, p=2, scaled=False):
     Cp = np.linalg.pinv(C)
     kw = {}
     if scaled:
-        kw = dict(y_scaler=AffineScaler(rng.normal(size=p), rng.uniform(0.5, 2, p)),
-                  u_scaler=AffineScaler(rng.normal(scale=0.1, size=m), rng.uniform(0.5, 2, m)))
+        kw = dict(
+            y_scaler=AffineScaler(rng.normal(size=p), rng.uniform(0.5, 2, p)),
+            u_scaler=AffineScaler(rng.normal(scale=0.1, size=m), rng.uniform(0.5, 2, m)),
+        )
     return LinearModel(A, B, C, lift=lambda yh, uh: Cp @ yh[-1], **kw)
 
 
@@ -43,10 +46,21 @@ def _run(ctrl, A, B, C, ys, us, r, steps, bias_u=None, bias_y=None, t_bias=0):
 def test_constant_input_bias_is_rejected(disturbance):
     model = _model(1, scaled=True)
     A, B, C = np.asarray(model.A), np.asarray(model.B), np.asarray(model.C)
-    r = model.y_scaler.inverse_transform(C @ np.linalg.solve(np.eye(5) - A, B @ np.array([0.3, -0.2])))
+    r = model.y_scaler.inverse_transform(
+        C @ np.linalg.solve(np.eye(5) - A, B @ np.array([0.3, -0.2]))
+    )
     bias = np.array([0.1, 0.05])  # scaled input bias from sample 50 on
-    ctrl = OffsetFreeMPC(model, horizon=15, Q=1.0, R=0.1, R_delta=0.1, u_min=-5, u_max=5,
-                         disturbance=disturbance, estimator=dict(W=1e-6, V=1e-6, W_d=1e-3))
+    ctrl = OffsetFreeMPC(
+        model,
+        horizon=15,
+        Q=1.0,
+        R=0.1,
+        R_delta=0.1,
+        u_min=-5,
+        u_max=5,
+        disturbance=disturbance,
+        estimator=dict(W=1e-6, V=1e-6, W_d=1e-3),
+    )
     Y, U = _run(ctrl, A, B, C, model.y_scaler, model.u_scaler, r, 400, bias_u=bias, t_bias=50)
     np.testing.assert_allclose(Y[-1], r, atol=1e-6)
     assert ctrl.qp_failures == 0
@@ -66,8 +80,9 @@ def test_model_mismatch_output_disturbance():
     A, B, C = np.asarray(model.A), np.asarray(model.B), np.asarray(model.C)
     A_plant, B_plant = 0.95 * A, 1.2 * B  # different steady-state gain
     r = np.array([0.4, -0.3])
-    ctrl = OffsetFreeMPC(model, horizon=20, R=1e-2, disturbance="output",
-                         estimator=dict(W=1e-4, V=1e-4, W_d=1e-3))
+    ctrl = OffsetFreeMPC(
+        model, horizon=20, R=1e-2, disturbance="output", estimator=dict(W=1e-4, V=1e-4, W_d=1e-3)
+    )
     Y, _ = _run(ctrl, A_plant, B_plant, C, model.y_scaler, model.u_scaler, r, 600)
     np.testing.assert_allclose(Y[-1], r, atol=1e-6)
 

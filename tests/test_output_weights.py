@@ -1,4 +1,5 @@
 """softkoop.output_weights: scaled-output weights whose cost is the error in metres."""
+
 import numpy as np
 import pytest
 

@@ -1,5 +1,6 @@
 """softkoop.references (grid force fits) against numpy/scipy references, and one small closed loop
 on the physics plant (a 1×1 grid)."""
+
 import numpy as np
 import pytest
 
@@ -65,7 +66,9 @@ def test_unbounded_fits_match_numpy(toy):
     np.testing.assert_allclose(u_ls, np.linalg.lstsq(G, r, rcond=None)[0], atol=1e-9)
     lam = 1e-2 * np.mean(np.sum(G * G, axis=0))
     u_ridge = references.fit_forces(gain, target, bounds=(-10, 10), ridge=1e-2)
-    np.testing.assert_allclose(u_ridge, np.linalg.solve(G.T @ G + lam * np.eye(5), G.T @ r), atol=1e-9)
+    np.testing.assert_allclose(
+        u_ridge, np.linalg.solve(G.T @ G + lam * np.eye(5), G.T @ r), atol=1e-9
+    )
     assert np.linalg.norm(u_ridge) < np.linalg.norm(u_ls)
 
 
@@ -84,8 +87,14 @@ def test_bounded_fit_matches_scipy_minimize(toy):
         e = G @ x - r
         return e @ e + lam * x @ x, 2 * G.T @ e + 2 * lam * x
 
-    ref = minimize(cost, np.zeros(5), jac=True, bounds=[(-0.8, 0.8)] * 5, method="L-BFGS-B",
-                   options={"ftol": 1e-15, "gtol": 1e-12})
+    ref = minimize(
+        cost,
+        np.zeros(5),
+        jac=True,
+        bounds=[(-0.8, 0.8)] * 5,
+        method="L-BFGS-B",
+        options={"ftol": 1e-15, "gtol": 1e-12},
+    )
     np.testing.assert_allclose(u, ref.x, atol=1e-6)
 
 
@@ -106,13 +115,19 @@ def test_shoot_grid_corrects_the_linearisation_on_the_true_map(toy):
     gain = references.steady_state_gain(steady, G.shape[1])
     u_true = np.array([0.5, -0.4, 0.3, 0.2, -0.5])
     target = steady(u_true[None])[0]
-    res0 = references.shoot_grid(steady, gain, {"t": target}, bounds=(-0.8, 0.8), ridge=0.0, iterations=0)["t"]
-    res = references.shoot_grid(steady, gain, {"t": target}, bounds=(-0.8, 0.8), ridge=0.0, iterations=4)["t"]
+    res0 = references.shoot_grid(
+        steady, gain, {"t": target}, bounds=(-0.8, 0.8), ridge=0.0, iterations=0
+    )["t"]
+    res = references.shoot_grid(
+        steady, gain, {"t": target}, bounds=(-0.8, 0.8), ridge=0.0, iterations=4
+    )["t"]
     # the reference is the measured steady state under the returned inputs, never the prediction
     np.testing.assert_allclose(res.reference, steady(res.u[None])[0], atol=1e-15)
     assert res.residual_rmse_m < 0.2 * res0.residual_rmse_m
     assert res.reachable and res.n_evaluations == 5 + gain.n_evaluations
-    far = references.shoot_grid(steady, gain, {"t": target + [0.0, 1.0, 0.0]}, tolerance_m=0.01)["t"]
+    far = references.shoot_grid(steady, gain, {"t": target + [0.0, 1.0, 0.0]}, tolerance_m=0.01)[
+        "t"
+    ]
     assert not far.reachable and far.residual_rmse_m > 0.5  # reported with its residual
 
 
@@ -125,7 +140,9 @@ def test_fold_on_a_one_cell_grid_plant_within_one_percent():
     from softkoop.data import piecewise_constant, trajectory_rng
 
     g = rod.grid(1)
-    U = np.stack([piecewise_constant(120, g.n_inputs, trajectory_rng(5, i), hold_steps=30) for i in range(8)])
+    U = np.stack(
+        [piecewise_constant(120, g.n_inputs, trajectory_rng(5, i), hold_steps=30) for i in range(8)]
+    )
     Y = rod.simulate_batch(g, U, threads=2, progress=False).y
     import warnings
 
@@ -135,12 +152,20 @@ def test_fold_on_a_one_cell_grid_plant_within_one_percent():
     steady = shapes.RodSteadyState(g, damping_constant=2.5, settle_s=1.5, threads=2)
     gain = references.steady_state_gain(steady, g.n_inputs)
     target = shapes.grid_target("fold", gain.rest, amplitude=0.02)
-    ref = references.shoot_grid(steady, gain, {"fold": target}, bounds=(-0.8, 0.8), iterations=1)["fold"]
+    ref = references.shoot_grid(steady, gain, {"fold": target}, bounds=(-0.8, 0.8), iterations=1)[
+        "fold"
+    ]
     assert np.abs(ref.u).max() <= 0.8 + 1e-12
     moving = (np.ptp(Y.reshape(-1, g.n_outputs), axis=0) > 1e-9).astype(float)
     mpc = DenseMPC(lm, horizon=10, Q=metric_output_weights(lm, moving), R=1e-4, u_min=-1, u_max=1)
-    run = cl.run_closed_loop(g.simulator(), mpc, ref.reference.ravel(), n_steps=100, n_delays=0,
-                             u_init=np.zeros(g.n_inputs))
+    run = cl.run_closed_loop(
+        g.simulator(),
+        mpc,
+        ref.reference.ravel(),
+        n_steps=100,
+        n_delays=0,
+        u_init=np.zeros(g.n_inputs),
+    )
     edge = 1.0
     start = cl.grid_rmse_percent(run.y[:1], ref.reference, edge)
     pct = cl.grid_rmse_percent(run.y, ref.reference, edge, window=10)

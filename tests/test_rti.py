@@ -1,5 +1,6 @@
 """Real-time iteration MPC: LTV condensing vs rollouts, equality with DenseMPC on a linear model,
 a nonlinear protocol model, bad input."""
+
 import numpy as np
 import pytest
 
@@ -18,8 +19,9 @@ def _linear(seed=0, N=6, m=2, p=3):
     Cp = None
     C = rng.normal(size=(p, N))
     Cp = np.linalg.pinv(C)
-    return LinearModel(A, rng.normal(size=(N, m)), C, y_scaler=ys, u_scaler=us,
-                       lift=lambda yh, uh: Cp @ yh[-1]), rng
+    return LinearModel(
+        A, rng.normal(size=(N, m)), C, y_scaler=ys, u_scaler=us, lift=lambda yh, uh: Cp @ yh[-1]
+    ), rng
 
 
 def test_condense_ltv_matches_rollout():
@@ -67,7 +69,12 @@ class _Pendulumish:
 
     def __init__(self, A, B, C):
         self.A, self.B, self.C = A, B, C
-        self.n_state, self.n_inputs, self.n_outputs, self.n_delays = A.shape[0], B.shape[1], C.shape[0], 0
+        self.n_state, self.n_inputs, self.n_outputs, self.n_delays = (
+            A.shape[0],
+            B.shape[1],
+            C.shape[0],
+            0,
+        )
         self.y_scaler = AffineScaler.identity(C.shape[0])
         self.u_scaler = AffineScaler.identity(B.shape[1])
 
@@ -97,7 +104,9 @@ class _Pendulumish:
         T = u_traj.shape[0]
         A = np.array([self.A + 0.2 * np.diag(np.cos(z)) for z in z_traj[:-1]])
         B = np.repeat(self.B[None], T, axis=0)
-        c = np.array([self.step(z, u) - Ak @ z - self.B @ u for z, u, Ak in zip(z_traj[:-1], u_traj, A)])
+        c = np.array(
+            [self.step(z, u) - Ak @ z - self.B @ u for z, u, Ak in zip(z_traj[:-1], u_traj, A)]
+        )
         C = np.repeat(self.C[None], T + 1, axis=0)
         return Linearization(A, B, c, C, np.zeros((T + 1, self.C.shape[0])))
 
@@ -124,7 +133,12 @@ def test_bad_input():
     class _NoLinearize:
         n_state, n_inputs, n_outputs, n_delays = 6, 2, 3, 0
         y_scaler, u_scaler = model.y_scaler, model.u_scaler
-        lift, step, output, output_jacobian = model.lift, model.step, model.output, model.output_jacobian
+        lift, step, output, output_jacobian = (
+            model.lift,
+            model.step,
+            model.output,
+            model.output_jacobian,
+        )
         simulate, simulate_batch = model.simulate, model.simulate_batch
 
     with pytest.raises(TypeError, match="'linearize'"):

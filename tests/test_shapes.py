@@ -103,7 +103,12 @@ def test_shoot_validates_arguments():
 
 def test_franke_known_values():
     # Franke (1979): F(0,0) and the global maximum ≈ 1.2216 near (0.2, 0.2)
-    f00 = 0.75 * np.exp(-2.0) + 0.75 * np.exp(-1 / 49 - 0.1) + 0.5 * np.exp(-(49 + 9) / 4) - 0.2 * np.exp(-16 - 49)
+    f00 = (
+        0.75 * np.exp(-2.0)
+        + 0.75 * np.exp(-1 / 49 - 0.1)
+        + 0.5 * np.exp(-(49 + 9) / 4)
+        - 0.2 * np.exp(-16 - 49)
+    )
     assert shapes.franke(0.0, 0.0) == pytest.approx(f00, rel=1e-14)
     x, y = np.meshgrid(np.linspace(0, 1, 401), np.linspace(0, 1, 401))
     f = shapes.franke(x, y)
@@ -132,13 +137,16 @@ def test_shoot_skips_the_search_when_the_start_is_good_enough(rng):
     res = shapes.shoot(arm.steady, target, n_inputs=10, u0=u0, good_enough_m=1e-3)
     assert res.n_evaluations == 1 and res.info["message"] == "good enough at u0"
     np.testing.assert_array_equal(res.u, u0)
-    res = shapes.shoot(arm.steady, target, n_inputs=10, u0=u0, good_enough_m=1e-9, max_iterations=20)
+    res = shapes.shoot(
+        arm.steady, target, n_inputs=10, u0=u0, good_enough_m=1e-9, max_iterations=20
+    )
     assert res.n_evaluations > 1 and res.residual_rmse_m < 1e-6
 
 
 # --------------------------------------------------------------------------------------------
 # Closed-form planar statics of the arm, against the C++ physics plant
 # --------------------------------------------------------------------------------------------
+
 
 def _arm(**over):
     rod = pytest.importorskip("softkoop.rod")
@@ -197,8 +205,11 @@ def test_exact_solutions_are_distinct_exact_and_sorted():
         assert np.abs(y).max() <= 1.0
     mx = np.abs(sols).max(axis=1)
     assert np.all(np.diff(mx) >= 0)
-    assert min(np.abs(a - b).max() for i, a in enumerate(sols) for b in sols[i + 1:]) >= 1e-3
-    assert statics.exact_solutions(target * 10, weights=w, n_starts=3).shape == (0, 5)  # out of reach
+    assert min(np.abs(a - b).max() for i, a in enumerate(sols) for b in sols[i + 1 :]) >= 1e-3
+    assert statics.exact_solutions(target * 10, weights=w, n_starts=3).shape == (
+        0,
+        5,
+    )  # out of reach
 
 
 def test_planar_statics_rejects_bad_input():

@@ -1,4 +1,5 @@
 """Steady-state target calculator against osqp (equality-constrained QP in (z_s, u_s))."""
+
 import numpy as np
 import osqp
 import pytest
@@ -28,8 +29,18 @@ def _osqp_target(A, B, C, Bd, Cd, d, r, u_prev, eps, lo, hi, Q=None, pinned=None
         l.append(val)
         u.append(val)
     prob = osqp.OSQP()
-    prob.setup(sp.csc_matrix(P), q, sp.csc_matrix(np.vstack(rows)), np.concatenate(l), np.concatenate(u),
-               eps_abs=1e-9, eps_rel=1e-9, max_iter=200000, polishing=True, verbose=False)
+    prob.setup(
+        sp.csc_matrix(P),
+        q,
+        sp.csc_matrix(np.vstack(rows)),
+        np.concatenate(l),
+        np.concatenate(u),
+        eps_abs=1e-9,
+        eps_rel=1e-9,
+        max_iter=200000,
+        polishing=True,
+        verbose=False,
+    )
     res = prob.solve(raise_error=False)
     assert res.info.status.startswith("solved"), res.info.status
     return res.x[:N], res.x[N:]
@@ -53,7 +64,9 @@ def test_matches_osqp_with_active_bounds(seed):
     r = rng.normal(scale=2.0, size=p)  # p > m: generally not reachable
     u_prev = rng.uniform(-0.5, 0.5, m)
     tgt = tc(r, d, u_prev)
-    z_ref, u_ref = _osqp_target(A, B, C, Bd, Cd, d, r, u_prev, 1e-3, -0.5 * np.ones(m), 0.5 * np.ones(m))
+    z_ref, u_ref = _osqp_target(
+        A, B, C, Bd, Cd, d, r, u_prev, 1e-3, -0.5 * np.ones(m), 0.5 * np.ones(m)
+    )
     np.testing.assert_allclose(tgt.u, u_ref, atol=1e-6)
     np.testing.assert_allclose(tgt.z, z_ref, atol=1e-6)
     np.testing.assert_allclose(tgt.z, A @ tgt.z + B @ tgt.u + Bd @ d, atol=1e-10)
@@ -96,8 +109,20 @@ def test_invariant_coordinate_is_pinned():
     r = rng.normal(size=p)
     tgt = tc(r, None, None, z_hat)
     assert tgt.z[-1] == pytest.approx(1.0, abs=1e-12)
-    z_ref, u_ref = _osqp_target(A, B, C, np.zeros((N, 0)), np.zeros((p, 0)), np.zeros(0), r, np.zeros(m), 1e-4,
-                                -np.ones(m), np.ones(m), pinned=(np.array([N - 1]), np.array([1.0])))
+    z_ref, u_ref = _osqp_target(
+        A,
+        B,
+        C,
+        np.zeros((N, 0)),
+        np.zeros((p, 0)),
+        np.zeros(0),
+        r,
+        np.zeros(m),
+        1e-4,
+        -np.ones(m),
+        np.ones(m),
+        pinned=(np.array([N - 1]), np.array([1.0])),
+    )
     np.testing.assert_allclose(tgt.u, u_ref, atol=1e-6)
     with pytest.raises(ValueError, match="z_hat: the model has invariant coordinates"):
         tc(r)

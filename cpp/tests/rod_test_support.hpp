@@ -36,8 +36,9 @@ struct IsaGuard {
 
 /// The soft arm's rod: vertical from the origin, radius 0.05 m, 1000 kg/m³, E = 1e7 Pa, G = E/3.
 inline RodSpec arm_rod_spec(int n, double length = 1.0) {
-  return straight_rod_spec(n, Vec3::Zero(), Vec3(0, 0, 1), Vec3(1, 0, 0), length, VecX::Constant(1, 0.05),
-                           VecX::Constant(1, 1000.0), 1e7, 1e7 / 3, 27.0 / 28.0);
+  return straight_rod_spec(n, Vec3::Zero(), Vec3(0, 0, 1), Vec3(1, 0, 0), length,
+                           VecX::Constant(1, 0.05), VecX::Constant(1, 1000.0), 1e7, 1e7 / 3,
+                           27.0 / 28.0);
 }
 
 /// The arm clamped at its base, with spline muscles (5 control points, scale `torque`) in the
@@ -51,8 +52,8 @@ inline RodSystem clamped_muscle_arm(int n, double torque, double dt, const doubl
   for (int dir = 0; dir < 2; ++dir)
     s.add_interaction(std::make_unique<SplineMuscleTorques>(0, 5, 1.0, torque, dir, inf, n));
   s.add_interaction(std::make_unique<GravityForces>(0, Vec3(0, 0, -9.81)));
-  s.add_damper(0, std::make_unique<AnalyticalLinearDamper>(s.rods()[0], DampingProtocol::DampingConstant,
-                                                           1.2732, 0.0, dt));
+  s.add_damper(0, std::make_unique<AnalyticalLinearDamper>(
+                      s.rods()[0], DampingProtocol::DampingConstant, 1.2732, 0.0, dt));
   s.finalize();
   if (u != nullptr) s.set_inputs(u);
   return s;

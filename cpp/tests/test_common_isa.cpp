@@ -58,13 +58,14 @@ TEST(CommonIsa, DeepTableForNamesItsBuild) {
     const std::string name = koopman::deep::kernels::table_for<float>(isa).isa;
     EXPECT_TRUE(name == common::isa_name(isa) || name == "baseline") << name;
   }
-  EXPECT_STREQ(koopman::deep::kernels::table<double>().isa,
-               koopman::deep::kernels::table_for<double>(
-                   common::active_isa(KernelFamily::Deep)).isa);
+  EXPECT_STREQ(
+      koopman::deep::kernels::table<double>().isa,
+      koopman::deep::kernels::table_for<double>(common::active_isa(KernelFamily::Deep)).isa);
 }
 
 TEST(CommonIsa, RolloutAndRodFollowTheActiveIsa) {
-  EXPECT_STREQ(koopman::dense_rows_isa(), common::isa_name(common::active_isa(KernelFamily::Rollout)));
+  EXPECT_STREQ(koopman::dense_rows_isa(),
+               common::isa_name(common::active_isa(KernelFamily::Rollout)));
   // The rod's default policy never exceeds the cap; a long rod under Auto uses the active ISA.
   if (rod::rod_isa() == rod::RodIsa::Auto) {
     EXPECT_EQ(rod::rod_kernel_isa(100), common::active_isa(KernelFamily::Rod));

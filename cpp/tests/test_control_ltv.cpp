@@ -45,7 +45,8 @@ TEST(CondenseLTV, LTIMarkovBlocks) {
   const Index T = 4, N = 3, m = 1, p = 2;
   MatX A1 = randn(N, N, g, 0.5), B1 = randn(N, m, g), C1 = randn(p, N, g);
   MatX A = A1.replicate(T, 1), B = B1.replicate(T, 1), C = C1.replicate(T + 1, 1);
-  const LTVPrediction pr = condense_ltv(A, B, MatX::Zero(N, T), C, MatX::Zero(p, T + 1), VecX::Zero(N));
+  const LTVPrediction pr =
+      condense_ltv(A, B, MatX::Zero(N, T), C, MatX::Zero(p, T + 1), VecX::Zero(N));
   MatX Ak = MatX::Identity(N, N);
   for (Index i = 0; i < T; ++i) {  // block (i, 0) = C A^i B
     EXPECT_LT((pr.Gamma.block(i * p, 0, p, m) - C1 * Ak * B1).cwiseAbs().maxCoeff(), 1e-13);

@@ -87,7 +87,8 @@ class DeepKernels : public ::testing::TestWithParam<int> {};
 
 TEST_P(DeepKernels, VectorBuildsAgreeWithGeneric) {
   const bool avx512 = GetParam() == 512;
-  if (!softkoop::common::cpu_runs(avx512 ? softkoop::common::Isa::Avx512 : softkoop::common::Isa::Avx2))
+  if (!softkoop::common::cpu_runs(avx512 ? softkoop::common::Isa::Avx512
+                                         : softkoop::common::Isa::Avx2))
     GTEST_SKIP() << "this CPU lacks the instruction set";
   const auto& fast = avx512 ? kernels::avx512_table<double>() : kernels::avx2_table<double>();
   std::mt19937_64 rng(1);
@@ -96,7 +97,8 @@ TEST_P(DeepKernels, VectorBuildsAgreeWithGeneric) {
   MatT<double> A(m, k), B(k, n), C1(m, n), C2(m, n);
   for (Index i = 0; i < A.size(); ++i) A.data()[i] = n01(rng);
   for (Index i = 0; i < B.size(); ++i) B.data()[i] = n01(rng);
-  kernels::baseline_table<double>().gemm(false, false, m, n, k, A.data(), m, B.data(), k, C1.data(), m, false);
+  kernels::baseline_table<double>().gemm(false, false, m, n, k, A.data(), m, B.data(), k, C1.data(),
+                                         m, false);
   fast.gemm(false, false, m, n, k, A.data(), m, B.data(), k, C2.data(), m, false);
   EXPECT_LE((C1 - C2).cwiseAbs().maxCoeff(), 1e-12);
   EXPECT_LE((C1 - A * B).cwiseAbs().maxCoeff(), 1e-12);
@@ -107,7 +109,7 @@ TEST_P(DeepKernels, VectorBuildsAgreeWithGeneric) {
     fast.bias_activate(act, Y.data(), m, n, b.data());
     EXPECT_LE((X - Y).cwiseAbs().maxCoeff(), 1e-14) << activation_name(act);
     const double x0 = C1(0, 0) + 0.25;
-    const double want = act == Activation::Tanh ? std::tanh(x0)
+    const double want = act == Activation::Tanh  ? std::tanh(x0)
                         : act == Activation::Elu ? (x0 > 0 ? x0 : std::expm1(x0))
                                                  : std::max(x0, 0.0);
     EXPECT_NEAR(Y(0, 0), want, 1e-15);
@@ -125,8 +127,8 @@ TEST(DeepWorkerPool, RunsEveryThreadAndRethrows) {
     EXPECT_EQ(mask.load(), 7);
   }
   EXPECT_THROW(pool.run([](int t) {
-                 if (t == 2) throw std::runtime_error("boom");
-               }),
+    if (t == 2) throw std::runtime_error("boom");
+  }),
                std::runtime_error);
   pool.run([&](int t) { mask |= 1 << t; });  // still usable after an exception
 }
@@ -138,7 +140,7 @@ TEST(DeepArguments, RejectBadShapesAndData) {
   a.decoder = {};
   EXPECT_THROW(KoopmanAutoencoder<double>(a, 0), InvalidArgument);
   MatT<double> Y = MatT<double>::Zero(3, 11), U = MatT<double>::Zero(2, 10);
-  EXPECT_THROW(TrajectoryWindows<double>(Y, U, {9}, 1), InvalidArgument);  // sizes
+  EXPECT_THROW(TrajectoryWindows<double>(Y, U, {9}, 1), InvalidArgument);    // sizes
   EXPECT_THROW(TrajectoryWindows<double>(Y, U, {10}, 11), InvalidArgument);  // too short
   Y(1, 4) = std::nan("");
   EXPECT_THROW(TrajectoryWindows<double>(Y, U, {10}, 1), InvalidArgument);  // NaN
@@ -201,7 +203,8 @@ TEST(DeepTrainer, LossGrowthBeyondTheFactorRaisesAndRestores) {
   } catch (const TrainingDiverged& e) {
     EXPECT_EQ(e.epoch(), 1);
     EXPECT_GE(e.batch(), 1);
-    EXPECT_NE(std::string(e.what()).find("exceeds divergence_factor"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("exceeds divergence_factor"), std::string::npos)
+        << e.what();
   }
   EXPECT_EQ(done, 0);
   EXPECT_EQ(model.parameters(), initial);

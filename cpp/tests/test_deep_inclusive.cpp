@@ -77,8 +77,10 @@ TEST(DeepInclusive, StartsAsTheExactSelectionAndRollsOutWithTheBias) {
   const MatT<double> Z0 = model.encode(X.leftCols(1));
   MatT<double> U = MatT<double>::Random(2, 1);
   const MatT<double> out = model.rollout_latent(Z0, U, 1);
-  const Eigen::Map<const VecT<double>> c(model.parameters().data() + model.koopman_bias_offset(), 9);
-  const VecT<double> want = model.koopman_matrix() * Z0.col(0) + model.input_matrix() * U.col(0) + c;
+  const Eigen::Map<const VecT<double>> c(model.parameters().data() + model.koopman_bias_offset(),
+                                         9);
+  const VecT<double> want =
+      model.koopman_matrix() * Z0.col(0) + model.input_matrix() * U.col(0) + c;
   EXPECT_LE((out.col(1) - want).cwiseAbs().maxCoeff(), 1e-14);
 }
 

@@ -22,8 +22,10 @@ namespace {
 template <class S>
 std::vector<const kernels::Table<S>*> available_tables() {
   std::vector<const kernels::Table<S>*> t{&kernels::baseline_table<S>()};
-  if (softkoop::common::cpu_runs(softkoop::common::Isa::Avx2)) t.push_back(&kernels::avx2_table<S>());
-  if (softkoop::common::cpu_runs(softkoop::common::Isa::Avx512)) t.push_back(&kernels::avx512_table<S>());
+  if (softkoop::common::cpu_runs(softkoop::common::Isa::Avx2))
+    t.push_back(&kernels::avx2_table<S>());
+  if (softkoop::common::cpu_runs(softkoop::common::Isa::Avx512))
+    t.push_back(&kernels::avx512_table<S>());
   return t;
 }
 
@@ -41,8 +43,10 @@ std::vector<long double> reference(bool ta, bool tb, const Shape& s, const std::
     for (Index i = 0; i < s.m; ++i) {
       long double acc = accumulate ? C0[static_cast<std::size_t>(i + j * ldc)] : 0.0L;
       for (Index p = 0; p < s.k; ++p) {
-        const S a = ta ? A[static_cast<std::size_t>(p + i * lda)] : A[static_cast<std::size_t>(i + p * lda)];
-        const S b = tb ? B[static_cast<std::size_t>(j + p * ldb)] : B[static_cast<std::size_t>(p + j * ldb)];
+        const S a = ta ? A[static_cast<std::size_t>(p + i * lda)]
+                       : A[static_cast<std::size_t>(i + p * lda)];
+        const S b = tb ? B[static_cast<std::size_t>(j + p * ldb)]
+                       : B[static_cast<std::size_t>(p + j * ldb)];
         acc += static_cast<long double>(a) * static_cast<long double>(b);
       }
       C[static_cast<std::size_t>(i + j * s.m)] = acc;
@@ -56,9 +60,9 @@ void check_all_cases(double tol) {
   std::uniform_real_distribution<double> u(-1, 1);
   // Arm-network shapes, remainders in every dimension, one k > the k block (256) and one m
   // spanning several m blocks, and degenerate sizes.
-  const std::vector<Shape> shapes{{72, 384, 72}, {18, 128, 72}, {72, 18, 256}, {37, 53, 29},
-                                  {1, 1, 1},     {5, 3, 700},   {530, 21, 300}, {48, 10, 128},
-                                  {7, 9, 0}};
+  const std::vector<Shape> shapes{{72, 384, 72},  {18, 128, 72}, {72, 18, 256},
+                                  {37, 53, 29},   {1, 1, 1},     {5, 3, 700},
+                                  {530, 21, 300}, {48, 10, 128}, {7, 9, 0}};
   for (const auto* table : available_tables<S>()) {
     for (const Shape& s : shapes) {
       for (int c = 0; c < 4; ++c) {
@@ -79,8 +83,9 @@ void check_all_cases(double tol) {
           double worst = 0;
           for (Index j = 0; j < s.n; ++j)
             for (Index i = 0; i < s.m; ++i) {
-              const long double d = static_cast<long double>(C[static_cast<std::size_t>(i + j * ldc)]) -
-                                    want[static_cast<std::size_t>(i + j * s.m)];
+              const long double d =
+                  static_cast<long double>(C[static_cast<std::size_t>(i + j * ldc)]) -
+                  want[static_cast<std::size_t>(i + j * s.m)];
               worst = std::max(worst, static_cast<double>(d < 0 ? -d : d));
             }
           // Relative to the size of the sum: |error| ≤ tol · (k + 1) per entry.
@@ -89,7 +94,8 @@ void check_all_cases(double tol) {
               << " tb=" << tb << " accumulate=" << accumulate;
           // Padding between columns (ldc > m) and past the end is never written.
           for (Index j = 0; j < s.n; ++j)
-            EXPECT_EQ(C[static_cast<std::size_t>(s.m + j * ldc)], C0[static_cast<std::size_t>(s.m + j * ldc)]);
+            EXPECT_EQ(C[static_cast<std::size_t>(s.m + j * ldc)],
+                      C0[static_cast<std::size_t>(s.m + j * ldc)]);
           EXPECT_EQ(C.back(), C0.back());
         }
       }
@@ -110,7 +116,8 @@ TEST(DeepKernelsGemm, IsaBuildsAgreeOnTrainingShapes) {
   std::normal_distribution<double> n01;
   const auto tables = available_tables<double>();
   for (const Shape s : {Shape{72, 384, 72}, Shape{72, 72, 384}, Shape{18, 384, 72}}) {
-    std::vector<double> A(static_cast<std::size_t>(s.m * s.k)), B(static_cast<std::size_t>(s.k * s.n));
+    std::vector<double> A(static_cast<std::size_t>(s.m * s.k)),
+        B(static_cast<std::size_t>(s.k * s.n));
     for (auto& x : A) x = n01(rng);
     for (auto& x : B) x = n01(rng);
     std::vector<double> first;
@@ -137,8 +144,8 @@ void check_fused(double tol) {
     for (const Shape s : {Shape{72, 384, 72}, Shape{18, 130, 72}, Shape{37, 21, 600}}) {
       for (Activation act :
            {Activation::Identity, Activation::Tanh, Activation::Elu, Activation::Relu}) {
-        std::vector<S> W(static_cast<std::size_t>(s.m * s.k)), X(static_cast<std::size_t>(s.k * s.n)),
-            b(static_cast<std::size_t>(s.m));
+        std::vector<S> W(static_cast<std::size_t>(s.m * s.k)),
+            X(static_cast<std::size_t>(s.k * s.n)), b(static_cast<std::size_t>(s.m));
         for (auto& x : W) x = S(0.3 * n01(rng));
         for (auto& x : X) x = S(n01(rng));
         for (auto& x : b) x = S(n01(rng));
@@ -146,7 +153,8 @@ void check_fused(double tol) {
         std::vector<S> want(static_cast<std::size_t>(s.m * s.n)), got(want.size());
         t->gemm(false, false, s.m, s.n, s.k, W.data(), s.m, X.data(), s.k, want.data(), s.m, false);
         t->bias_activate(act, want.data(), s.m, s.n, b.data());
-        t->dense_forward(act, s.m, s.n, s.k, W.data(), s.m, X.data(), s.k, b.data(), got.data(), s.m);
+        t->dense_forward(act, s.m, s.n, s.k, W.data(), s.m, X.data(), s.k, b.data(), got.data(),
+                         s.m);
         for (std::size_t i = 0; i < got.size(); ++i)
           ASSERT_NEAR(got[i], want[i], tol * (1 + std::abs(want[i])))
               << t->isa << " forward " << activation_name(act) << " entry " << i;
@@ -194,7 +202,8 @@ TEST(DeepKernelsActivation, AccurateOverTheWholeRangeInEveryBuild) {
       for (Index i = 0; i < n; ++i) {
         const double v = x[static_cast<std::size_t>(i)];
         const double want = act == Activation::Elu ? (v > 0 ? v : std::expm1(v)) : std::tanh(v);
-        const double err = std::abs(y[static_cast<std::size_t>(i)] - want) / std::max(1.0, std::abs(want));
+        const double err =
+            std::abs(y[static_cast<std::size_t>(i)] - want) / std::max(1.0, std::abs(want));
         worst = std::max(worst, err);
         if (act == Activation::Elu && v > 0) {
           EXPECT_EQ(y[static_cast<std::size_t>(i)], v);
@@ -217,17 +226,20 @@ TEST(DeepKernelsAdam, EveryBuildMatchesTheUpdateFormula) {
     m0[static_cast<std::size_t>(i)] = 0.1 * n01(rng);
     v0[static_cast<std::size_t>(i)] = std::abs(0.01 * n01(rng));
   }
-  const double b1 = 0.9, b2 = 0.999, step = 1e-3 / (1 - 0.9 * 0.9), bc2 = std::sqrt(1 - 0.999 * 0.999), eps = 1e-8;
+  const double b1 = 0.9, b2 = 0.999, step = 1e-3 / (1 - 0.9 * 0.9),
+               bc2 = std::sqrt(1 - 0.999 * 0.999), eps = 1e-8;
   for (const auto* t : available_tables<double>()) {
     auto theta = theta0, m = m0, v = v0;
-    EXPECT_TRUE(t->adam_update(theta.data(), g.data(), m.data(), v.data(), n, b1, b2, step, bc2, eps))
+    EXPECT_TRUE(
+        t->adam_update(theta.data(), g.data(), m.data(), v.data(), n, b1, b2, step, bc2, eps))
         << t->isa;
     // The finiteness flag: one inf or NaN in a whole packet (entry 3) or in the tail (36).
     for (std::size_t bad : {std::size_t(3), std::size_t(36)}) {
       for (double x : {std::numeric_limits<double>::infinity(), std::nan("")}) {
         auto gb = g, tb = theta0, mb = m0, vb = v0;
         gb[bad] = x;
-        EXPECT_FALSE(t->adam_update(tb.data(), gb.data(), mb.data(), vb.data(), n, b1, b2, step, bc2, eps))
+        EXPECT_FALSE(
+            t->adam_update(tb.data(), gb.data(), mb.data(), vb.data(), n, b1, b2, step, bc2, eps))
             << t->isa << " entry " << bad << " = " << x;
       }
     }
@@ -250,7 +262,8 @@ TEST(DeepKernelsRowSums, EveryBuildAddsTheRowSums) {
   for (const auto* t : available_tables<double>()) {
     for (Index rows : {72, 37, 3}) {
       const Index cols = 29, ld = rows + 5;
-      std::vector<double> G(static_cast<std::size_t>(ld * cols)), out(static_cast<std::size_t>(rows) + 1);
+      std::vector<double> G(static_cast<std::size_t>(ld * cols)),
+          out(static_cast<std::size_t>(rows) + 1);
       for (auto& x : G) x = n01(rng);
       for (auto& x : out) x = n01(rng);
       const auto out0 = out;
@@ -258,7 +271,8 @@ TEST(DeepKernelsRowSums, EveryBuildAddsTheRowSums) {
       for (Index i = 0; i < rows; ++i) {
         long double want = out0[static_cast<std::size_t>(i)];
         for (Index j = 0; j < cols; ++j) want += G[static_cast<std::size_t>(i + j * ld)];
-        EXPECT_NEAR(out[static_cast<std::size_t>(i)], static_cast<double>(want), 1e-14) << t->isa << " rows " << rows;
+        EXPECT_NEAR(out[static_cast<std::size_t>(i)], static_cast<double>(want), 1e-14)
+            << t->isa << " rows " << rows;
       }
       EXPECT_EQ(out.back(), out0.back());  // nothing written past `rows`
     }

@@ -69,10 +69,10 @@ void check_split_kernels() {
       // Input gradient of a layer with k outputs and m inputs: W (k × m), G (k × n), a (m × n).
       const auto G = random_vector<S>(sh.k * sh.n, 7), a = random_vector<S>(sh.m * sh.n, 8);
       std::vector<S> g1(static_cast<std::size_t>(sh.m * sh.n)), g2 = g1;
-      table.dense_input_grad(act, sh.m, sh.n, sh.k, W.data(), sh.k, G.data(), sh.k, a.data(),
-                             sh.m, g1.data(), sh.m);
-      split.dense_input_grad(act, sh.m, sh.n, sh.k, W.data(), sh.k, G.data(), sh.k, a.data(),
-                             sh.m, g2.data(), sh.m);
+      table.dense_input_grad(act, sh.m, sh.n, sh.k, W.data(), sh.k, G.data(), sh.k, a.data(), sh.m,
+                             g1.data(), sh.m);
+      split.dense_input_grad(act, sh.m, sh.n, sh.k, W.data(), sh.k, G.data(), sh.k, a.data(), sh.m,
+                             g2.data(), sh.m);
       EXPECT_TRUE(bitwise_equal(g1, g2)) << "dense_input_grad " << sh.m << "x" << sh.n;
       auto d1 = random_vector<S>(sh.m * sh.n, 9), d2 = d1;
       table.activation_backward(act, d1.data(), a.data(), sh.m * sh.n);
@@ -168,14 +168,20 @@ void check_trainer_matches_one_thread(bool inclusive) {
   const auto& p1 = m1.parameters();
   const auto& p2 = m2.parameters();
   EXPECT_EQ(std::memcmp(p1.data(), p2.data(), sizeof(S) * static_cast<std::size_t>(p1.size())), 0);
-  EXPECT_EQ(std::memcmp(a2.v.data(), a1.v.data(), sizeof(S) * static_cast<std::size_t>(p1.size())), 0);
-  EXPECT_NE((p1 - KoopmanAutoencoder<S>(wide(inclusive), 3).parameters()).cwiseAbs().maxCoeff(), S(0));
+  EXPECT_EQ(std::memcmp(a2.v.data(), a1.v.data(), sizeof(S) * static_cast<std::size_t>(p1.size())),
+            0);
+  EXPECT_NE((p1 - KoopmanAutoencoder<S>(wide(inclusive), 3).parameters()).cwiseAbs().maxCoeff(),
+            S(0));
 }
 
 }  // namespace
 
-TEST(DeepLayerSplit, TrainerEqualsOneThreadDouble) { check_trainer_matches_one_thread<double>(false); }
-TEST(DeepLayerSplit, TrainerEqualsOneThreadFloat) { check_trainer_matches_one_thread<float>(false); }
+TEST(DeepLayerSplit, TrainerEqualsOneThreadDouble) {
+  check_trainer_matches_one_thread<double>(false);
+}
+TEST(DeepLayerSplit, TrainerEqualsOneThreadFloat) {
+  check_trainer_matches_one_thread<float>(false);
+}
 TEST(DeepLayerSplit, StateInclusiveTrainerEqualsOneThread) {
   check_trainer_matches_one_thread<double>(true);
 }

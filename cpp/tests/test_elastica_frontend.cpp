@@ -62,7 +62,8 @@ TEST(ElasticaFrontend, HookForcingEqualsNativeGravity) {
 TEST(ElasticaFrontend, PefrlCallsHookFourTimesPerStep) {
   RodSystem sys = clamped_arm(6);
   int calls = 0;
-  sys.add_interaction(std::make_unique<HookForcing>(0, [&](double) { ++calls; }, "count"));
+  sys.add_interaction(std::make_unique<HookForcing>(
+      0, [&](double) { ++calls; }, "count"));
   sys.finalize();
   advance(sys, 5, 1e-4, FrontendStepper::PEFRL);
   EXPECT_EQ(calls, 20);

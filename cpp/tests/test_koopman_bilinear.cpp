@@ -65,7 +65,8 @@ TEST(KoopmanBilinear, MatchesNaiveRecursionSparseRows) { check_against_naive(tru
 
 TEST(KoopmanBilinear, BadInputAndDivergence) {
   const Index N = 3, m = 2;
-  EXPECT_THROW(BilinearRollout(MatX::Identity(N, N), MatX::Zero(N, m), MatX::Zero(N, N), MatX::Identity(1, N)),
+  EXPECT_THROW(BilinearRollout(MatX::Identity(N, N), MatX::Zero(N, m), MatX::Zero(N, N),
+                               MatX::Identity(1, N)),
                InvalidArgument);  // H needs m N rows
   MatX A = 3.0 * MatX::Identity(N, N);
   BilinearRollout big(A, MatX::Zero(N, m), MatX::Zero(m * N, N), MatX::Identity(1, N));

@@ -62,7 +62,7 @@ std::vector<Trajectory> views(const std::vector<RowMatX>& Ys, const std::vector<
 TEST(KoopmanDictionary, SizesAndUniqueMonomials) {
   Dictionary d(spec(18, 10, 1, 1));
   EXPECT_EQ(d.n_zeta(), 46);
-  EXPECT_EQ(d.n_features(), 47);  // thesis arm: N = 47
+  EXPECT_EQ(d.n_features(), 47);   // thesis arm: N = 47
   Dictionary q(spec(2, 1, 1, 3));  // n_zeta = 5: C(8,3) - 1 - 5 = 50 monomials
   EXPECT_EQ(q.n_monomials(), 50);
   std::set<std::vector<int>> seen;
@@ -164,9 +164,8 @@ TEST(KoopmanRls, EqualsBatchAndWindow) {
   win.reset_prior();
   win.partial_fit(all);
   const Index T = Ys[2].rows(), keep = 60 + 2;  // d = 1: keep samples give 60 pairs
-  std::vector<Trajectory> tail{Trajectory{
-      TrajectoryMap(Ys[2].data() + (T - keep) * 3, keep, 3),
-      TrajectoryMap(Us[2].data() + (T - keep) * 2, keep, 2)}};
+  std::vector<Trajectory> tail{Trajectory{TrajectoryMap(Ys[2].data() + (T - keep) * 3, keep, 3),
+                                          TrajectoryMap(Us[2].data() + (T - keep) * 2, keep, 2)}};
   EdmdOptions ridge;
   ridge.alpha = 1e-3;
   auto wref = fit_edmd(dict, tail, ridge);
@@ -196,7 +195,8 @@ TEST(KoopmanRollout, MatchesNaiveRecursion) {
   }
   EXPECT_LT(err, 1e-12);
   EXPECT_LT((r.final_state(z0.data(), U.data(), T) - z).norm(), 1e-10 * (1.0 + z.norm()));
-  EXPECT_THROW(LinearRollout(MatX::Zero(3, 4), MatX::Zero(3, 1), MatX::Zero(1, 3)), InvalidArgument);
+  EXPECT_THROW(LinearRollout(MatX::Zero(3, 4), MatX::Zero(3, 1), MatX::Zero(1, 3)),
+               InvalidArgument);
 }
 
 // Unit-vector rows of [A B] (structured EDMD shift/constant rows) are applied as copies; the
@@ -216,9 +216,15 @@ TEST(KoopmanRollout, CopyRowsMatchNaiveRecursion) {
       for (Index j = 0; j < m; ++j) B(i, j) = nd(gen);
     }
     if (prefix) {
-      A(3, 0) = 1.0; B(4, 1) = 1.0; A(5, 1) = 1.0; A(6, 6) = 1.0;
+      A(3, 0) = 1.0;
+      B(4, 1) = 1.0;
+      A(5, 1) = 1.0;
+      A(6, 6) = 1.0;
     } else {
-      A(1, 0) = 1.0; A(2, 1) = 1.0; B(4, 1) = 1.0; A(6, 6) = 1.0;
+      A(1, 0) = 1.0;
+      A(2, 1) = 1.0;
+      B(4, 1) = 1.0;
+      A(6, 6) = 1.0;
     }
     C(0, 0) = 1.0;
     C(1, 3) = 1.0;

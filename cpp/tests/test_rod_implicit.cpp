@@ -32,12 +32,14 @@ constexpr double kPi = 3.14159265358979323846;
 /// G = E/3, clamped at x = 0, gravity along −z; optionally a uniform damper (rate gamma).
 RodSystem steel_cantilever(int n, double gamma = 0.0, double dt = 1e-4) {
   RodSystem s;
-  s.add_rod(straight_rod_spec(n, Vec3::Zero(), Vec3(1, 0, 0), Vec3(0, 0, 1), 0.4, VecX::Constant(1, 1.2e-3),
-                              VecX::Constant(1, 8000.0), 207e9, 207e9 / 3, 27.0 / 28.0));
+  s.add_rod(straight_rod_spec(n, Vec3::Zero(), Vec3(1, 0, 0), Vec3(0, 0, 1), 0.4,
+                              VecX::Constant(1, 1.2e-3), VecX::Constant(1, 8000.0), 207e9,
+                              207e9 / 3, 27.0 / 28.0));
   s.add_constraint(0, std::make_unique<OneEndFixedBC>(s.rods()[0]));
   s.add_interaction(std::make_unique<GravityForces>(0, Vec3(0, 0, -9.81)));
   if (gamma > 0)
-    s.add_damper(0, std::make_unique<AnalyticalLinearDamper>(s.rods()[0], DampingProtocol::Uniform, gamma, 0.0, dt));
+    s.add_damper(0, std::make_unique<AnalyticalLinearDamper>(s.rods()[0], DampingProtocol::Uniform,
+                                                             gamma, 0.0, dt));
   s.finalize();
   return s;
 }
@@ -46,7 +48,8 @@ double total_energy(const RodSystem& s, const Vec3& g) {
   const Rod& r = s.rods()[0];
   double pot = 0.0;
   for (int i = 0; i < r.n_nodes(); ++i) pot -= r.mass[i] * g.dot(Vec3(r.position.col(i)));
-  return r.translational_energy() + r.rotational_energy() + r.bending_energy() + r.shear_energy() + pot;
+  return r.translational_energy() + r.rotational_energy() + r.bending_energy() + r.shear_energy() +
+         pot;
 }
 
 }  // namespace
@@ -167,7 +170,8 @@ TEST(ImplicitMidpoint, UndampedEnergyStaysBoundedFarBeyondTheExplicitLimit) {
   // energy scale: the gravitational work of the static sag, |E_pot| at the lowest point
   im.advance(0.047, 1e-4);  // half a period: near the lowest point
   im.refresh_workspace();
-  const double swing = std::abs(s.rods()[0].translational_energy()) + std::abs(s.rods()[0].bending_energy());
+  const double swing =
+      std::abs(s.rods()[0].translational_energy()) + std::abs(s.rods()[0].bending_energy());
   ASSERT_GT(swing, 0.0);
   double worst_early = 0.0, worst_late = 0.0;
   for (int i = 0; i < 200; ++i) {
@@ -186,11 +190,13 @@ TEST(ImplicitMidpoint, AxialStretchMatchesTheDiscreteEquilibrium) {
   // A soft rod pulled by an end force and damped to rest: EA(e − 1)/e = F (test_physics.py).
   const double E = 1e7, r = 0.05, L = 1.0, F = 50.0;
   RodSystem s;
-  s.add_rod(straight_rod_spec(10, Vec3::Zero(), Vec3(1, 0, 0), Vec3(0, 0, 1), L, VecX::Constant(1, r),
-                              VecX::Constant(1, 1000.0), E, E / 3, 27.0 / 28.0));
+  s.add_rod(straight_rod_spec(10, Vec3::Zero(), Vec3(1, 0, 0), Vec3(0, 0, 1), L,
+                              VecX::Constant(1, r), VecX::Constant(1, 1000.0), E, E / 3,
+                              27.0 / 28.0));
   s.add_constraint(0, std::make_unique<OneEndFixedBC>(s.rods()[0]));
   s.add_interaction(std::make_unique<EndpointForces>(0, Vec3::Zero(), Vec3(F, 0, 0), 0.02));
-  s.add_damper(0, std::make_unique<AnalyticalLinearDamper>(s.rods()[0], DampingProtocol::Uniform, 300.0, 0.0, 1e-4));
+  s.add_damper(0, std::make_unique<AnalyticalLinearDamper>(s.rods()[0], DampingProtocol::Uniform,
+                                                           300.0, 0.0, 1e-4));
   s.finalize();
   ImplicitMidpoint im(s);
   im.advance(0.4, 1e-3);

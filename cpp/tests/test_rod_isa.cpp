@@ -29,7 +29,9 @@ namespace {
 // Every array a kernel writes, flattened, with a name for the failure message.
 std::vector<std::pair<std::string, std::vector<double>>> snapshot(const Rod& r) {
   std::vector<std::pair<std::string, std::vector<double>>> out;
-  auto add = [&](const std::string& name, const double* p, Index n) { out.emplace_back(name, std::vector<double>(p, p + n)); };
+  auto add = [&](const std::string& name, const double* p, Index n) {
+    out.emplace_back(name, std::vector<double>(p, p + n));
+  };
   add("position", r.position.data(), r.position.size());
   add("velocity", r.velocity.data(), r.velocity.size());
   add("omega", r.omega.data(), r.omega.size());
@@ -64,8 +66,8 @@ void expect_identical(const Rod& ref, const Rod& got, const std::string& what) {
         worst = std::max(worst, std::abs(x - y));
       }
     }
-    EXPECT_EQ(mismatches, 0u) << what << ": " << a[i].first << " differs from the scalar path (max |diff| "
-                              << worst << ")";
+    EXPECT_EQ(mismatches, 0u) << what << ": " << a[i].first
+                              << " differs from the scalar path (max |diff| " << worst << ")";
   }
 }
 
@@ -77,7 +79,8 @@ Rod random_rod(int n, unsigned seed, double max_angle) {
   std::uniform_real_distribution<double> U(-1.0, 1.0);
   for (int k = 0; k < n; ++k) {
     const double w[3] = {U(gen), U(gen), U(gen)};
-    const double s = max_angle * std::abs(U(gen)) / std::sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
+    const double s =
+        max_angle * std::abs(U(gen)) / std::sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
     Mat3R Q = r.director_at(k);
     rotate_in_place(Q, s, w);
     r.director_at(k) = Q;
@@ -119,8 +122,9 @@ TEST(RodIsa, InternalForcesMatchScalarOnRandomStates) {
         set_rod_isa(isa);
         got.compute_internal_forces_and_torques();
         got.update_dynamics(1e-4);
-        expect_identical(ref, got, rod_isa_name(isa) + " forces n_e=" + std::to_string(n) +
-                                       " angle=" + std::to_string(max_angle));
+        expect_identical(ref, got,
+                         rod_isa_name(isa) + " forces n_e=" + std::to_string(n) +
+                             " angle=" + std::to_string(max_angle));
         ++checked;
       }
   if (!checked) GTEST_SKIP() << "no vector ISA on this CPU/build";
@@ -131,15 +135,17 @@ TEST(RodIsa, KinematicsMatchScalarForSmallAndLargeAngles) {
   int checked = 0;
   for (RodIsa isa : vector_isas())
     for (int n : {2, 5, 8, 11, 20, 37})
-      for (double prefac : {5e-5, 1e-3, 0.05}) {  // θ² = (prefac·|ω|)² from ~1e-5 (series) to > 1e-4
+      for (double prefac :
+           {5e-5, 1e-3, 0.05}) {  // θ² = (prefac·|ω|)² from ~1e-5 (series) to > 1e-4
         Rod ref = random_rod(n, 99u + n, 0.3);
         Rod got = ref;
         set_rod_isa(RodIsa::Scalar);
         ref.update_kinematics(prefac);
         set_rod_isa(isa);
         got.update_kinematics(prefac);
-        expect_identical(ref, got, rod_isa_name(isa) + " kinematics n_e=" + std::to_string(n) +
-                                       " prefac=" + std::to_string(prefac));
+        expect_identical(ref, got,
+                         rod_isa_name(isa) + " kinematics n_e=" + std::to_string(n) +
+                             " prefac=" + std::to_string(prefac));
         ++checked;
       }
   if (!checked) GTEST_SKIP() << "no vector ISA on this CPU/build";
@@ -157,7 +163,8 @@ TEST(RodIsa, DamperMatchesScalarInAllExponentRanges) {
         for (Index i = 0; i < ref.omega.size(); ++i) ref.omega.data()[i] = U(gen);
         for (Index i = 0; i < ref.velocity.size(); ++i) ref.velocity.data()[i] = U(gen);
         // dilatations from 1 ± 1e-4 (short series) to 1 ± 0.6 (pow): y = (e − 1) log c
-        for (int k = 0; k < n; ++k) ref.dilatation[k] = 1.0 + U(gen) * std::pow(10.0, -4.0 + 4.0 * std::abs(U(gen)));
+        for (int k = 0; k < n; ++k)
+          ref.dilatation[k] = 1.0 + U(gen) * std::pow(10.0, -4.0 + 4.0 * std::abs(U(gen)));
         Rod got = ref;
         AnalyticalLinearDamper d1(ref, protocol, 1.27, 0.3, 1e-4), d2 = d1;
         set_rod_isa(RodIsa::Scalar);
@@ -187,8 +194,10 @@ TEST(RodIsa, KickConsumingExternalLoadsEqualsKickThenZeroing) {
       got.update_dynamics(1e-4, true);
       const std::string what = rod_isa_name(isa) + " consume n_e=" + std::to_string(n);
       expect_identical(ref, got, what);
-      for (Index i = 0; i < got.external_forces.size(); ++i) ASSERT_EQ(got.external_forces.data()[i], 0.0) << what;
-      for (Index i = 0; i < got.external_torques.size(); ++i) ASSERT_EQ(got.external_torques.data()[i], 0.0) << what;
+      for (Index i = 0; i < got.external_forces.size(); ++i)
+        ASSERT_EQ(got.external_forces.data()[i], 0.0) << what;
+      for (Index i = 0; i < got.external_torques.size(); ++i)
+        ASSERT_EQ(got.external_torques.data()[i], 0.0) << what;
     }
 }
 
@@ -196,7 +205,8 @@ TEST(RodIsa, FinitenessTestFindsEveryNonFiniteEntry) {
   IsaGuard guard;
   std::vector<RodIsa> isas = vector_isas();
   isas.push_back(RodIsa::Scalar);
-  const double bad[2] = {std::numeric_limits<double>::quiet_NaN(), -std::numeric_limits<double>::infinity()};
+  const double bad[2] = {std::numeric_limits<double>::quiet_NaN(),
+                         -std::numeric_limits<double>::infinity()};
   for (RodIsa isa : isas)
     for (int n : {2, 5, 10, 33}) {
       set_rod_isa(isa);
@@ -229,19 +239,22 @@ RodSystem two_by_two_grid() {
   // shared ends, bottom row clamped, a uniform out-of-plane force on every rod.
   RodSystem s;
   const double L = 0.1;
-  std::vector<std::pair<int, int>> ends;  // rod index → (start node id, end node id) on the 3x3 lattice
+  std::vector<std::pair<int, int>>
+      ends;  // rod index → (start node id, end node id) on the 3x3 lattice
   auto id = [](int i, int j) { return 3 * j + i; };
   for (int i = 0; i < 3; ++i)
     for (int j = 0; j < 2; ++j) {  // vertical
       RodSpec sp = straight_rod_spec(10, Vec3(i * L, 0, j * L), Vec3(0, 0, 1), Vec3(1, 0, 0), L,
-                                     VecX::Constant(1, 0.005), VecX::Constant(1, 1000.0), 1e6, 1e6 / 3, 27.0 / 28.0);
+                                     VecX::Constant(1, 0.005), VecX::Constant(1, 1000.0), 1e6,
+                                     1e6 / 3, 27.0 / 28.0);
       s.add_rod(sp);
       ends.emplace_back(id(i, j), id(i, j + 1));
     }
   for (int j = 0; j < 3; ++j)
     for (int i = 0; i < 2; ++i) {  // horizontal
       RodSpec sp = straight_rod_spec(10, Vec3(i * L, 0, j * L), Vec3(1, 0, 0), Vec3(0, 0, 1), L,
-                                     VecX::Constant(1, 0.005), VecX::Constant(1, 1000.0), 1e6, 1e6 / 3, 27.0 / 28.0);
+                                     VecX::Constant(1, 0.005), VecX::Constant(1, 1000.0), 1e6,
+                                     1e6 / 3, 27.0 / 28.0);
       s.add_rod(sp);
       ends.emplace_back(id(i, j), id(i + 1, j));
     }
@@ -249,22 +262,26 @@ RodSystem two_by_two_grid() {
     for (int b = a + 1; b < s.n_rods(); ++b)
       for (int ea = 0; ea < 2; ++ea)
         for (int eb = 0; eb < 2; ++eb) {
-          const int na = ea ? ends[a].second : ends[a].first, nb = eb ? ends[b].second : ends[b].first;
+          const int na = ea ? ends[a].second : ends[a].first,
+                    nb = eb ? ends[b].second : ends[b].first;
           if (na != nb) continue;
           const JointEnd ja = resolve_joint_end(s.rods(), a, ea ? -1 : 0, "joint");
           const JointEnd jb = resolve_joint_end(s.rods(), b, eb ? -1 : 0, "joint");
           s.add_interaction(std::make_unique<FreeJoint>(ja, jb, 1e4, 0.01));
         }
   for (int r = 0; r < s.n_rods(); ++r) {
-    if (ends[r].first < 3 && ends[r].second < 3) s.add_constraint(r, std::make_unique<OneEndFixedBC>(s.rods()[r]));
+    if (ends[r].first < 3 && ends[r].second < 3)
+      s.add_constraint(r, std::make_unique<OneEndFixedBC>(s.rods()[r]));
     s.add_interaction(std::make_unique<UniformForces>(r, Vec3(0, 0.05 * (r + 1), 0)));
-    s.add_damper(r, std::make_unique<AnalyticalLinearDamper>(s.rods()[r], DampingProtocol::Uniform, 2.0, 0.0, 1e-5));
+    s.add_damper(r, std::make_unique<AnalyticalLinearDamper>(s.rods()[r], DampingProtocol::Uniform,
+                                                             2.0, 0.0, 1e-5));
   }
   s.finalize();
   return s;
 }
 
-void expect_same_trajectory(const std::function<RodSystem()>& make, double dt, int steps, const std::string& what) {
+void expect_same_trajectory(const std::function<RodSystem()>& make, double dt, int steps,
+                            const std::string& what) {
   IsaGuard guard;
   set_rod_isa(RodIsa::Scalar);
   RodSystem ref = make();
@@ -275,7 +292,8 @@ void expect_same_trajectory(const std::function<RodSystem()>& make, double dt, i
     RodSystem got = make();
     for (int i = 0; i < steps; ++i) got.step(dt);
     for (int r = 0; r < ref.n_rods(); ++r)
-      expect_identical(ref.rods()[r], got.rods()[r], rod_isa_name(isa) + " " + what + " rod " + std::to_string(r));
+      expect_identical(ref.rods()[r], got.rods()[r],
+                       rod_isa_name(isa) + " " + what + " rod " + std::to_string(r));
   }
 }
 
@@ -283,8 +301,11 @@ void expect_same_trajectory(const std::function<RodSystem()>& make, double dt, i
 
 TEST(RodIsa, ArmTrajectoriesAreBitIdentical) {
   if (vector_isas().empty()) GTEST_SKIP() << "no vector ISA on this CPU/build";
-  for (int n : {20, 7, 13, 40})  // 7 and 13 elements leave partial 4- and 8-wide blocks; 40 ≥ kAutoAvx512MinElements
-    expect_same_trajectory([n] { return arm(n, n == 20 ? 40.0 : 15.0); }, 1e-4, 1500, "arm n_e=" + std::to_string(n));
+  for (int n :
+       {20, 7, 13,
+        40})  // 7 and 13 elements leave partial 4- and 8-wide blocks; 40 ≥ kAutoAvx512MinElements
+    expect_same_trajectory([n] { return arm(n, n == 20 ? 40.0 : 15.0); }, 1e-4, 1500,
+                           "arm n_e=" + std::to_string(n));
 }
 
 TEST(RodIsa, DamperFoldedIntoTheKickIsBitIdentical) {
@@ -297,22 +318,24 @@ TEST(RodIsa, DamperFoldedIntoTheKickIsBitIdentical) {
       auto make = [n, rotational] {
         RodSystem s;
         s.add_rod(arm_rod_spec(n));
-        s.add_constraint(0, std::make_unique<GeneralConstraint>(s.rods()[0], std::vector<int>{0},
-                                                                rotational ? std::vector<int>{0} : std::vector<int>{},
-                                                                std::array<bool, 3>{true, false, true},
-                                                                std::array<bool, 3>{false, true, false}, false));
+        s.add_constraint(0, std::make_unique<GeneralConstraint>(
+                                s.rods()[0], std::vector<int>{0},
+                                rotational ? std::vector<int>{0} : std::vector<int>{},
+                                std::array<bool, 3>{true, false, true},
+                                std::array<bool, 3>{false, true, false}, false));
         const double inf = std::numeric_limits<double>::infinity();
         s.add_interaction(std::make_unique<SplineMuscleTorques>(0, 5, 1.0, 10.0, 0, inf, n));
         s.add_interaction(std::make_unique<GravityForces>(0, Vec3(0.3, 0, -9.81)));
-        s.add_damper(0, std::make_unique<AnalyticalLinearDamper>(s.rods()[0], DampingProtocol::Physical, 0.05, 1e-4,
-                                                                 1e-4));
+        s.add_damper(0, std::make_unique<AnalyticalLinearDamper>(
+                            s.rods()[0], DampingProtocol::Physical, 0.05, 1e-4, 1e-4));
         s.finalize();
         const double u[5] = {0.6, -0.4, 0.8, 0.2, -0.7};
         s.set_inputs(u);
         return s;
       };
-      expect_same_trajectory(make, 1e-4, 800, std::string(rotational ? "rotational mask" : "translational mask") +
-                                                   " n_e=" + std::to_string(n));
+      expect_same_trajectory(make, 1e-4, 800,
+                             std::string(rotational ? "rotational mask" : "translational mask") +
+                                 " n_e=" + std::to_string(n));
     }
 }
 
@@ -328,10 +351,12 @@ TEST(RodIsa, KickDampingWithSharedAndDistinctFactorsIsBitIdentical) {
   {
     Rod r(arm_rod_spec(10));
     kernels::KickDamping kd;
-    ASSERT_TRUE(AnalyticalLinearDamper(r, DampingProtocol::DampingConstant, 1.0, 0.0, 1e-4).kick_damping(kd));
+    ASSERT_TRUE(AnalyticalLinearDamper(r, DampingProtocol::DampingConstant, 1.0, 0.0, 1e-4)
+                    .kick_damping(kd));
     EXPECT_TRUE(kd.shared01);
     for (auto& Ji : r.inv_mass_moi) Ji(1, 1) *= 1.3;
-    ASSERT_TRUE(AnalyticalLinearDamper(r, DampingProtocol::DampingConstant, 1.0, 0.0, 1e-4).kick_damping(kd));
+    ASSERT_TRUE(AnalyticalLinearDamper(r, DampingProtocol::DampingConstant, 1.0, 0.0, 1e-4)
+                    .kick_damping(kd));
     EXPECT_FALSE(kd.shared01);
   }
   if (vector_isas().empty()) GTEST_SKIP() << "no vector ISA on this CPU/build";
@@ -347,14 +372,15 @@ TEST(RodIsa, KickDampingWithSharedAndDistinctFactorsIsBitIdentical) {
         Rod damper_view = s.rods()[0];
         if (distinct)
           for (auto& Ji : damper_view.inv_mass_moi) Ji(1, 1) *= 1.3;
-        s.add_damper(0, std::make_unique<AnalyticalLinearDamper>(damper_view, DampingProtocol::DampingConstant,
-                                                                 1.2732, 0.0, 1e-4));
+        s.add_damper(0, std::make_unique<AnalyticalLinearDamper>(
+                            damper_view, DampingProtocol::DampingConstant, 1.2732, 0.0, 1e-4));
         s.finalize();
         const double u[10] = {0.9, -0.4, 0.8, 0.2, -0.7, -0.5, 0.3, 0.9, -0.8, 0.1};
         s.set_inputs(u);
         return s;
       };
-      expect_same_trajectory(make, 1e-4, 800, std::string(distinct ? "distinct" : "shared") +
-                                                   " d1/d2 damping n_e=" + std::to_string(n));
+      expect_same_trajectory(make, 1e-4, 800,
+                             std::string(distinct ? "distinct" : "shared") +
+                                 " d1/d2 damping n_e=" + std::to_string(n));
     }
 }

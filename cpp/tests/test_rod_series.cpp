@@ -64,13 +64,15 @@ double worst_exp_ulps(F f, double ymax, double* at) {
 TEST(RodSeries, ExpSmallIsWithinOneUlpOverItsRange) {
   double at = 0.0;
   // |y| < 0.02, endpoints included; the reference's own rounding (~1e-19) is far below an ulp.
-  const double worst = worst_exp_ulps([](double y) { return softkoop::rod::series::exp_small(y); }, 0.02, &at);
+  const double worst =
+      worst_exp_ulps([](double y) { return softkoop::rod::series::exp_small(y); }, 0.02, &at);
   EXPECT_LE(worst, 1.0) << "at y = " << at;
 }
 
 TEST(RodSeries, ExpMidIsWithinOneUlpOverItsRange) {
   double at = 0.0;
-  const double worst = worst_exp_ulps([](double y) { return softkoop::rod::series::exp_mid(y); }, 0.1, &at);
+  const double worst =
+      worst_exp_ulps([](double y) { return softkoop::rod::series::exp_mid(y); }, 0.1, &at);
   EXPECT_LE(worst, 1.0) << "at y = " << at;
 }
 

@@ -32,11 +32,15 @@ void expect_same_state(const RodSystem& a, const RodSystem& b, const std::string
   EXPECT_EQ(a.step_count(), b.step_count()) << what;
   for (int i = 0; i < a.n_rods(); ++i) {
     const Rod &ra = a.rods()[i], &rb = b.rods()[i];
-    EXPECT_TRUE((ra.position.array() == rb.position.array()).all()) << what << ": positions of rod " << i;
-    EXPECT_TRUE((ra.velocity.array() == rb.velocity.array()).all()) << what << ": velocities of rod " << i;
+    EXPECT_TRUE((ra.position.array() == rb.position.array()).all())
+        << what << ": positions of rod " << i;
+    EXPECT_TRUE((ra.velocity.array() == rb.velocity.array()).all())
+        << what << ": velocities of rod " << i;
     EXPECT_TRUE((ra.omega.array() == rb.omega.array()).all()) << what << ": omega of rod " << i;
-    EXPECT_TRUE((ra.director.array() == rb.director.array()).all()) << what << ": directors of rod " << i;
-    EXPECT_TRUE((ra.internal_forces.array() == rb.internal_forces.array()).all()) << what << ": forces of rod " << i;
+    EXPECT_TRUE((ra.director.array() == rb.director.array()).all())
+        << what << ": directors of rod " << i;
+    EXPECT_TRUE((ra.internal_forces.array() == rb.internal_forces.array()).all())
+        << what << ": forces of rod " << i;
   }
 }
 
@@ -60,8 +64,9 @@ void check_equivalent(const RodSystem& proto, double dt, long n, const std::stri
 }
 
 RodSpec bent_rod(int n) {  // off-axis start so that every lane of the rotation is non-trivial
-  return straight_rod_spec(n, Vec3(0.1, -0.2, 0.0), Vec3(0, 0.6, 0.8), Vec3(1, 0, 0), 1.0, VecX::Constant(1, 0.03),
-                           VecX::Constant(1, 1200.0), 2e6, 2e6 / 3, 27.0 / 28.0);
+  return straight_rod_spec(n, Vec3(0.1, -0.2, 0.0), Vec3(0, 0.6, 0.8), Vec3(1, 0, 0), 1.0,
+                           VecX::Constant(1, 0.03), VecX::Constant(1, 1200.0), 2e6, 2e6 / 3,
+                           27.0 / 28.0);
 }
 
 /// A constraint whose new directors depend on their current value (element 5's are scaled),
@@ -69,7 +74,9 @@ RodSpec bent_rod(int n) {  // off-axis start so that every lane of the rotation 
 /// default answer, false, which must keep steps() from fusing the drifts.
 class ScaleDirectors final : public Constraint {
  public:
-  std::unique_ptr<Constraint> clone() const override { return std::make_unique<ScaleDirectors>(*this); }
+  std::unique_ptr<Constraint> clone() const override {
+    return std::make_unique<ScaleDirectors>(*this);
+  }
   void constrain_values(Rod& r, double) override { r.director_at(5) *= 0.999; }
   void constrain_rates(Rod&, double) override {}
 };
@@ -89,22 +96,26 @@ TEST(RodSteps, GeneralAndFixedConstraintsAreBitIdentical) {
   s.add_rod(bent_rod(41));
   s.add_rod(bent_rod(37));
   // rod 0: FixedConstraint-like at node 0 / element 0 and element 17 (directors restored)
-  s.add_constraint(0, std::make_unique<GeneralConstraint>(s.rods()[0], std::vector<int>{0, 18},
-                                                          std::vector<int>{0, 17}, std::array<bool, 3>{true, true, true},
-                                                          std::array<bool, 3>{true, true, true}, true));
+  s.add_constraint(
+      0, std::make_unique<GeneralConstraint>(
+             s.rods()[0], std::vector<int>{0, 18}, std::vector<int>{0, 17},
+             std::array<bool, 3>{true, true, true}, std::array<bool, 3>{true, true, true}, true));
   // rod 1: partial masks, directors not restored; plus a clamp of its last element
-  s.add_constraint(1, std::make_unique<GeneralConstraint>(s.rods()[1], std::vector<int>{3}, std::vector<int>{8},
-                                                          std::array<bool, 3>{true, false, true},
-                                                          std::array<bool, 3>{false, true, false}, false));
+  s.add_constraint(
+      1, std::make_unique<GeneralConstraint>(s.rods()[1], std::vector<int>{3}, std::vector<int>{8},
+                                             std::array<bool, 3>{true, false, true},
+                                             std::array<bool, 3>{false, true, false}, false));
   // directors restored while ω keeps two components: the element's fused double rotation is
   // overwritten by the constraint, as its single rotations are
-  s.add_constraint(1, std::make_unique<GeneralConstraint>(s.rods()[1], std::vector<int>{}, std::vector<int>{20},
-                                                          std::array<bool, 3>{false, false, false},
-                                                          std::array<bool, 3>{true, false, false}, true));
+  s.add_constraint(
+      1, std::make_unique<GeneralConstraint>(s.rods()[1], std::vector<int>{}, std::vector<int>{20},
+                                             std::array<bool, 3>{false, false, false},
+                                             std::array<bool, 3>{true, false, false}, true));
   s.add_interaction(std::make_unique<UniformTorques>(0, Vec3(0.02, -0.01, 0.005)));
   s.add_interaction(std::make_unique<UniformTorques>(1, Vec3(-0.01, 0.02, 0.0)));
   s.add_interaction(std::make_unique<GravityForces>(1, Vec3(0, 0, -9.81)));
-  s.add_damper(0, std::make_unique<AnalyticalLinearDamper>(s.rods()[0], DampingProtocol::DampingConstant, 2.0, 0.0, 5e-5));
+  s.add_damper(0, std::make_unique<AnalyticalLinearDamper>(
+                      s.rods()[0], DampingProtocol::DampingConstant, 2.0, 0.0, 5e-5));
   s.finalize();
   check_equivalent(s, 5e-5, 250, "general constraints");
 }
@@ -118,8 +129,9 @@ TEST(RodSteps, FreeAndJoinedRodsAreBitIdentical) {
 
   RodSystem j;
   j.add_rod(arm_rod_spec(40));
-  j.add_rod(straight_rod_spec(36, Vec3(0, 0, 1), Vec3(1, 0, 0), Vec3(0, 1, 0), 0.5, VecX::Constant(1, 0.02),
-                              VecX::Constant(1, 1000.0), 1e7, 1e7 / 3, 27.0 / 28.0));
+  j.add_rod(straight_rod_spec(36, Vec3(0, 0, 1), Vec3(1, 0, 0), Vec3(0, 1, 0), 0.5,
+                              VecX::Constant(1, 0.02), VecX::Constant(1, 1000.0), 1e7, 1e7 / 3,
+                              27.0 / 28.0));
   auto a = resolve_joint_end(j.rods(), 0, -1, "a"), b = resolve_joint_end(j.rods(), 1, 0, "b");
   j.add_interaction(std::make_unique<FreeJoint>(a, b, 1e3, 0.1));
   j.add_interaction(std::make_unique<UniformForces>(1, Vec3(0, 3, 1)));
@@ -172,7 +184,9 @@ TEST(RodSteps, DivergenceIsReportedAtTheSameStep) {
     EXPECT_EQ(rod_b, rod_a);
     EXPECT_EQ(t_b, t_a);
     // the positions and rates at the report are the failing step's (NaN where it is NaN)
-    auto same = [](const auto& x, const auto& y) { return ((x.array() == y.array()) || (x.array() != x.array() && y.array() != y.array())).all(); };
+    auto same = [](const auto& x, const auto& y) {
+      return ((x.array() == y.array()) || (x.array() != x.array() && y.array() != y.array())).all();
+    };
     EXPECT_TRUE(same(a.rods()[0].position, b.rods()[0].position)) << rod_isa_name(isa);
     EXPECT_TRUE(same(a.rods()[0].velocity, b.rods()[0].velocity)) << rod_isa_name(isa);
     EXPECT_TRUE(same(a.rods()[0].omega, b.rods()[0].omega)) << rod_isa_name(isa);

@@ -51,7 +51,8 @@ TEST(RodKernels, RotationIsExpOfMinusSkew) {
     Mat3R K;
     K << 0, -k[2], k[1], k[2], 0, -k[0], -k[1], k[0], 0;
     Mat3R R = Mat3R::Identity() - std::sin(th) * K + (1 - std::cos(th)) * K * K;
-    EXPECT_LT((Q - R).cwiseAbs().maxCoeff(), 1e-14) << "scale " << scale;  // round-off of two formulas
+    EXPECT_LT((Q - R).cwiseAbs().maxCoeff(), 1e-14)
+        << "scale " << scale;  // round-off of two formulas
   }
 }
 
@@ -62,7 +63,8 @@ TEST(RodKernels, InverseRotateInvertsRotate) {
     Mat3R Q1 = Q0;
     rotate_in_place(Q1, scale, w);
     const Vec3 u = inv_rotate(Q0, Q1);
-    EXPECT_LT((u - scale * Vec3(w[0], w[1], w[2])).cwiseAbs().maxCoeff(), 1e-12) << "scale " << scale;
+    EXPECT_LT((u - scale * Vec3(w[0], w[1], w[2])).cwiseAbs().maxCoeff(), 1e-12)
+        << "scale " << scale;
   }
 }
 
@@ -89,18 +91,19 @@ TEST(RodModel, StraightRodInitialisation) {
   EXPECT_NEAR(r.bend_matrix[3](2, 2), 1e7 / 3 * A * A / (2 * M_PI), 1e-9);
   EXPECT_LT(r.sigma.cwiseAbs().maxCoeff(), 1e-12);
   EXPECT_LT(r.kappa.cwiseAbs().maxCoeff(), 1e-12);
-  EXPECT_NEAR(r.director_at(0).row(1).dot(Vec3(0, 1, 0).transpose()), 1.0, 1e-15);  // d2 = t × d1 = e_y
+  EXPECT_NEAR(r.director_at(0).row(1).dot(Vec3(0, 1, 0).transpose()), 1.0,
+              1e-15);  // d2 = t × d1 = e_y
 }
 
 TEST(RodModel, BadInputThrowsInvalidArgument) {
-  EXPECT_THROW(straight_rod_spec(1, Vec3::Zero(), Vec3(0, 0, 1), Vec3(1, 0, 0), 1.0, VecX::Constant(1, 0.1),
-                                 VecX::Constant(1, 1.0), 1, 1, 1),
+  EXPECT_THROW(straight_rod_spec(1, Vec3::Zero(), Vec3(0, 0, 1), Vec3(1, 0, 0), 1.0,
+                                 VecX::Constant(1, 0.1), VecX::Constant(1, 1.0), 1, 1, 1),
                InvalidArgument);
-  EXPECT_THROW(straight_rod_spec(5, Vec3::Zero(), Vec3(0, 0, 2), Vec3(1, 0, 0), 1.0, VecX::Constant(1, 0.1),
-                                 VecX::Constant(1, 1.0), 1, 1, 1),
+  EXPECT_THROW(straight_rod_spec(5, Vec3::Zero(), Vec3(0, 0, 2), Vec3(1, 0, 0), 1.0,
+                                 VecX::Constant(1, 0.1), VecX::Constant(1, 1.0), 1, 1, 1),
                InvalidArgument);
-  EXPECT_THROW(straight_rod_spec(5, Vec3::Zero(), Vec3(0, 0, 1), Vec3(0, 0, 1), 1.0, VecX::Constant(1, 0.1),
-                                 VecX::Constant(1, 1.0), 1, 1, 1),
+  EXPECT_THROW(straight_rod_spec(5, Vec3::Zero(), Vec3(0, 0, 1), Vec3(0, 0, 1), 1.0,
+                                 VecX::Constant(1, 0.1), VecX::Constant(1, 1.0), 1, 1, 1),
                InvalidArgument);
   RodSystem s;
   RodSpec bad = arm_rod_spec(5);
@@ -167,8 +170,10 @@ TEST(RodSystem, CheckAfterStepAgreesWithTheExactCheck) {
     int field;  // 0 position, 1 velocity, 2 omega
     int c, i;
   };
-  const Poke pokes[] = {{"velocity of a free node", 1, 1, 7},  {"omega", 2, 2, 13},
-                        {"position of a free node", 0, 0, 20}, {"position of the clamped node", 0, 2, 0},
+  const Poke pokes[] = {{"velocity of a free node", 1, 1, 7},
+                        {"omega", 2, 2, 13},
+                        {"position of a free node", 0, 0, 20},
+                        {"position of the clamped node", 0, 2, 0},
                         {"velocity of the clamped node", 1, 0, 0}};
   const RodIsa saved = rod_isa();
   for (RodIsa isa : {RodIsa::Scalar, RodIsa::Avx2, RodIsa::Avx512, RodIsa::Auto}) {
@@ -182,7 +187,9 @@ TEST(RodSystem, CheckAfterStepAgreesWithTheExactCheck) {
           RodSystem s = arm_system();
           for (int k = 0; k < 200 && at[variant] < 0; ++k) {
             if (k == 60) {
-              Field3& f = p.field == 0 ? s.rods()[0].position : p.field == 1 ? s.rods()[0].velocity : s.rods()[0].omega;
+              Field3& f = p.field == 0   ? s.rods()[0].position
+                          : p.field == 1 ? s.rods()[0].velocity
+                                         : s.rods()[0].omega;
               f(p.c, p.i) = std::numeric_limits<double>::quiet_NaN();
             }
             pefrl ? s.step_pefrl(1e-4) : s.step(1e-4);
@@ -194,7 +201,8 @@ TEST(RodSystem, CheckAfterStepAgreesWithTheExactCheck) {
             }
           }
         }
-        const std::string what = std::string(p.what) + (pefrl ? " PEFRL " : " PositionVerlet ") + rod_isa_name(isa);
+        const std::string what =
+            std::string(p.what) + (pefrl ? " PEFRL " : " PositionVerlet ") + rod_isa_name(isa);
         EXPECT_EQ(at[0], at[1]) << what;
         EXPECT_EQ(rod_at[0], rod_at[1]) << what;
         const bool masked = p.i == 0 && p.field != 2;
@@ -209,15 +217,18 @@ TEST(RodSystem, StepAllocatesNothingAfterSetup) {
   // a two-rod system with every joint type, so joints are covered too
   RodSystem j;
   j.add_rod(arm_rod_spec(8));
-  j.add_rod(straight_rod_spec(8, Vec3(0, 0, 1), Vec3(1, 0, 0), Vec3(0, 1, 0), 0.5, VecX::Constant(1, 0.02),
-                              VecX::Constant(1, 1000.0), 1e7, 1e7 / 3, 27.0 / 28.0));
+  j.add_rod(straight_rod_spec(8, Vec3(0, 0, 1), Vec3(1, 0, 0), Vec3(0, 1, 0), 0.5,
+                              VecX::Constant(1, 0.02), VecX::Constant(1, 1000.0), 1e7, 1e7 / 3,
+                              27.0 / 28.0));
   auto a = resolve_joint_end(j.rods(), 0, -1, "a"), b = resolve_joint_end(j.rods(), 1, 0, "b");
   j.add_interaction(std::make_unique<FreeJoint>(a, b, 1e3, 0.1));
   j.add_interaction(std::make_unique<HingeJoint>(a, b, 1e3, 0.1, 1.0, Vec3(0, 1, 0)));
-  j.add_interaction(std::make_unique<FixedJoint>(a, b, 1e3, 0.1, 1.0, 0.01, relative_rotation(j.rods(), a, b)));
+  j.add_interaction(
+      std::make_unique<FixedJoint>(a, b, 1e3, 0.1, 1.0, 0.01, relative_rotation(j.rods(), a, b)));
   j.add_interaction(std::make_unique<UniformForces>(1, Vec3(0, 1, 0)));
   j.add_constraint(0, std::make_unique<OneEndFixedBC>(j.rods()[0]));
-  j.add_damper(1, std::make_unique<AnalyticalLinearDamper>(j.rods()[1], DampingProtocol::Physical, 0.1, 0.01, 1e-4));
+  j.add_damper(1, std::make_unique<AnalyticalLinearDamper>(j.rods()[1], DampingProtocol::Physical,
+                                                           0.1, 0.01, 1e-4));
   j.finalize();
   double u[10] = {0.3, -0.2, 0.9, 0.1, -0.5, 0.4, 0.4, -0.8, 0.2, 0.0};
   s.set_inputs(u);

@@ -36,14 +36,16 @@ RodSystem arm_system(int n, double dt) {
 RodSystem joined_system() {
   RodSystem j;
   j.add_rod(arm_rod_spec(12));
-  j.add_rod(straight_rod_spec(9, Vec3(0, 0, 1), Vec3(1, 0, 0), Vec3(0, 1, 0), 0.5, VecX::Constant(1, 0.02),
-                              VecX::Constant(1, 1000.0), 1e7, 1e7 / 3, 27.0 / 28.0));
+  j.add_rod(straight_rod_spec(9, Vec3(0, 0, 1), Vec3(1, 0, 0), Vec3(0, 1, 0), 0.5,
+                              VecX::Constant(1, 0.02), VecX::Constant(1, 1000.0), 1e7, 1e7 / 3,
+                              27.0 / 28.0));
   auto a = resolve_joint_end(j.rods(), 0, -1, "a"), b = resolve_joint_end(j.rods(), 1, 0, "b");
   j.add_interaction(std::make_unique<FreeJoint>(a, b, 1e3, 0.1));
   j.add_interaction(std::make_unique<UniformForces>(1, Vec3(0, 3, 1)));
   j.add_interaction(std::make_unique<UniformTorques>(0, Vec3(0.5, 0, 0.2)));
   j.add_constraint(0, std::make_unique<OneEndFixedBC>(j.rods()[0]));
-  j.add_damper(1, std::make_unique<AnalyticalLinearDamper>(j.rods()[1], DampingProtocol::Physical, 0.1, 0.01, 1e-4));
+  j.add_damper(1, std::make_unique<AnalyticalLinearDamper>(j.rods()[1], DampingProtocol::Physical,
+                                                           0.1, 0.01, 1e-4));
   j.finalize();
   return j;
 }
@@ -52,7 +54,9 @@ using Arrays = std::vector<std::pair<std::string, std::vector<double>>>;
 
 Arrays state_arrays(const Rod& r) {  // everything the dynamics reads across steps
   Arrays out;
-  auto add = [&](const char* name, const double* p, Index n) { out.emplace_back(name, std::vector<double>(p, p + n)); };
+  auto add = [&](const char* name, const double* p, Index n) {
+    out.emplace_back(name, std::vector<double>(p, p + n));
+  };
   add("position", r.position.data(), r.position.size());
   add("velocity", r.velocity.data(), r.velocity.size());
   add("omega", r.omega.data(), r.omega.size());
@@ -66,7 +70,9 @@ Arrays state_arrays(const Rod& r) {  // everything the dynamics reads across ste
 
 Arrays diagnostic_arrays(const Rod& r) {  // what a lean step may leave unwritten
   Arrays out;
-  auto add = [&](const char* name, const double* p, Index n) { out.emplace_back(name, std::vector<double>(p, p + n)); };
+  auto add = [&](const char* name, const double* p, Index n) {
+    out.emplace_back(name, std::vector<double>(p, p + n));
+  };
   add("tangents", r.tangents.data(), r.tangents.size());
   add("Qt", r.Qt.data(), r.Qt.size());
   add("sigma", r.sigma.data(), r.sigma.size());
@@ -97,10 +103,12 @@ void expect_same(const Arrays& a, const Arrays& b, const std::string& what) {
   }
 }
 
-void expect_systems_equal(const RodSystem& a, const RodSystem& b, bool diagnostics, const std::string& what) {
+void expect_systems_equal(const RodSystem& a, const RodSystem& b, bool diagnostics,
+                          const std::string& what) {
   ASSERT_EQ(a.n_rods(), b.n_rods());
   for (int i = 0; i < a.n_rods(); ++i) {
-    expect_same(state_arrays(a.rods()[i]), state_arrays(b.rods()[i]), what + " rod " + std::to_string(i));
+    expect_same(state_arrays(a.rods()[i]), state_arrays(b.rods()[i]),
+                what + " rod " + std::to_string(i));
     if (diagnostics)
       expect_same(diagnostic_arrays(a.rods()[i]), diagnostic_arrays(b.rods()[i]),
                   what + " rod " + std::to_string(i) + " (workspace)");
@@ -117,7 +125,8 @@ TEST(RodWorkspace, LeanStepsThenOneFullStepEqualFullSteps) {
     double dt;
   };
   const std::vector<Case> cases = {
-      {"arm 2", [] { return arm_system(2, 1e-4); }, 1e-4},  // no interior element: only boundary blocks
+      {"arm 2", [] { return arm_system(2, 1e-4); },
+       1e-4},  // no interior element: only boundary blocks
       {"arm 3", [] { return arm_system(3, 1e-4); }, 1e-4},  // one interior element, a partial block
       {"arm 20", [] { return arm_system(20, 1e-4); }, 1e-4},
       {"arm 53", [] { return arm_system(53, 1e-4); }, 1e-4},
@@ -128,7 +137,8 @@ TEST(RodWorkspace, LeanStepsThenOneFullStepEqualFullSteps) {
     set_rod_isa(isa);
     for (const Case& c : cases)
       for (bool pefrl : {false, true}) {
-        const std::string what = c.name + (pefrl ? " PEFRL " : " PositionVerlet ") + rod_isa_name(isa);
+        const std::string what =
+            c.name + (pefrl ? " PEFRL " : " PositionVerlet ") + rod_isa_name(isa);
         RodSystem full = c.make(), lean = c.make();
         const int steps = 300;
         for (int i = 0; i < steps; ++i) {
@@ -164,7 +174,8 @@ TEST(RodWorkspace, VectorKernelsSkipTheDiagnosticsOnLeanSteps) {
     const bool any_vector = rod_isa_supported(RodIsa::Avx2) || rod_isa_supported(RodIsa::Avx512);
     const bool vector_path = isa == RodIsa::Auto ? any_vector : isa != RodIsa::Scalar;
     for (size_t i = 0; i < before.size(); ++i)
-      EXPECT_EQ(before[i].second == after[i].second, vector_path) << rod_isa_name(isa) << ": " << before[i].first;
+      EXPECT_EQ(before[i].second == after[i].second, vector_path)
+          << rod_isa_name(isa) << ": " << before[i].first;
   }
 }
 
@@ -187,7 +198,8 @@ TEST(RodWorkspace, HookForcingSeesTheWorkspaceOfEveryStep) {
           0,
           [out, self](double) {
             const Rod& r = self->rods()[0];
-            out->push_back(r.sigma.sum() + r.kappa.sum() + r.tangents.sum() + r.dilatation_rate.sum());
+            out->push_back(r.sigma.sum() + r.kappa.sum() + r.tangents.sum() +
+                           r.dilatation_rate.sum());
           },
           "probe"));
       h.finalize();
@@ -224,7 +236,8 @@ TEST(RodWorkspace, SimulateLeavesTheFullWorkspace) {
     for (long t = 0; t < T; ++t) {
       ref.set_inputs(u);
       for (long k = 0; k < opt.steps_per_sample; ++k) ref.step(opt.dt);
-      for (int c = 0; c < 3; ++c) EXPECT_EQ(y[(t + 1) * 3 + c], ref.rods()[0].position(c, 30)) << rod_isa_name(isa);
+      for (int c = 0; c < 3; ++c)
+        EXPECT_EQ(y[(t + 1) * 3 + c], ref.rods()[0].position(c, 30)) << rod_isa_name(isa);
     }
     expect_systems_equal(ref, sim, true, "simulate " + rod_isa_name(isa));
   }

@@ -4,6 +4,7 @@ The compiled core lives in :mod:`softkoop._core`; this package adds the Pythonic
 (argument normalisation, I/O, plots, the CLI). Heavy submodules are imported lazily so that
 ``import softkoop`` stays fast and a partial build still imports.
 """
+
 from __future__ import annotations
 
 import importlib

@@ -4,6 +4,7 @@ Policy lives here, not in C++: arrays are converted to C-contiguous float64, che
 shape and finiteness, and every error is a ValueError (or TypeError) naming the argument and
 saying what to change. The bindings check again, so nothing unchecked reaches C++.
 """
+
 from __future__ import annotations
 
 from typing import Sequence
@@ -30,7 +31,9 @@ def as_array(
     except Exception as exc:  # ragged lists and the like
         raise ValueError(f"{name}: could not be converted to an array ({exc})") from None
     if arr.dtype == object:
-        raise TypeError(f"{name}: expected a numeric array, got dtype=object (ragged or mixed input?)")
+        raise TypeError(
+            f"{name}: expected a numeric array, got dtype=object (ragged or mixed input?)"
+        )
     if np.iscomplexobj(arr):
         raise TypeError(f"{name}: complex values are not supported")
     if not (np.issubdtype(arr.dtype, np.number) or arr.dtype == np.bool_):
@@ -42,7 +45,9 @@ def as_array(
             want = " or ".join(f"{d}-D" for d in allowed)
             raise ValueError(f"{name}: expected a {want} array, got shape {arr.shape}")
     if shape is not None:
-        if arr.ndim != len(shape) or any(s is not None and s != a for s, a in zip(shape, arr.shape)):
+        if arr.ndim != len(shape) or any(
+            s is not None and s != a for s, a in zip(shape, arr.shape)
+        ):
             want = "(" + ", ".join("any" if s is None else str(s) for s in shape) + ")"
             raise ValueError(f"{name}: expected shape {want}, got {arr.shape}")
     if finite and arr.size and not np.all(np.isfinite(arr)):

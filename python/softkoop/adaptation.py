@@ -10,6 +10,7 @@ calculator between two samples. Consecutive segments overlap by ``n_delays + 1``
 that every snapshot pair enters the RLS exactly once. ``enabled = False`` switches adaptation
 off (the wrapper then only forwards calls).
 """
+
 from __future__ import annotations
 
 import time
@@ -46,7 +47,9 @@ class OnlineAdaptation:
             if not callable(getattr(controller, attr, None)):
                 raise TypeError(f"controller: a {type(controller).__name__} has no {attr}() method")
         if not hasattr(online, "partial_fit") or not hasattr(online, "model_"):
-            raise TypeError(f"online: expected a fitted softkoop.OnlineEDMD, got {type(online).__name__}")
+            raise TypeError(
+                f"online: expected a fitted softkoop.OnlineEDMD, got {type(online).__name__}"
+            )
         self.controller = controller
         self.online = online
         self.every = positive_int(every, "every")

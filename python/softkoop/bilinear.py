@@ -18,6 +18,7 @@ terms are learned, as in :class:`~softkoop.edmd.EDMD`.
 The linearisation along (ψ̄_k, ū_k) (:meth:`BilinearModel.linearize`) is
 A_k = A + Σ_j ū_{k,j} H_j, B_k = B + [H_1 ψ̄_k … H_m ψ̄_k], c_k = -Σ_j ū_{k,j} H_j ψ̄_k.
 """
+
 from __future__ import annotations
 
 import io
@@ -48,16 +49,29 @@ class BilinearModel:
     Implements the model protocol (:mod:`softkoop.model_protocol`).
     """
 
-    def __init__(self, A, B, H, C, *, y_scaler=None, u_scaler=None, lift=None,
-                 n_delays: int = 0, info: dict | None = None):
+    def __init__(
+        self,
+        A,
+        B,
+        H,
+        C,
+        *,
+        y_scaler=None,
+        u_scaler=None,
+        lift=None,
+        n_delays: int = 0,
+        info: dict | None = None,
+    ):
         # The linear part is a LinearModel: its validation, scalers, lift and persistence.
-        self._linear = LinearModel(A, B, C, y_scaler=y_scaler, u_scaler=u_scaler, lift=lift,
-                                   n_delays=n_delays, info=info)
+        self._linear = LinearModel(
+            A, B, C, y_scaler=y_scaler, u_scaler=u_scaler, lift=lift, n_delays=n_delays, info=info
+        )
         N, m = self.n_state, self.n_inputs
         H = as_array(H, "H", ndim=3)
         if H.shape != (m, N, N):
-            raise ValueError(f"H: expected shape ({m}, {N}, {N}) (one N x N matrix per input), "
-                             f"got {H.shape}")
+            raise ValueError(
+                f"H: expected shape ({m}, {N}, {N}) (one N x N matrix per input), got {H.shape}"
+            )
         self.H = H
         self.H.setflags(write=False)
         self._rollout = None  # C++ BilinearRollout, built on first use
@@ -75,10 +89,11 @@ class BilinearModel:
             N, m = self.n_state, self.n_inputs
             H = np.ascontiguousarray(self.H.reshape(m * N, N))
             self._rollout = {
-                False: _core.koopman.BilinearRollout(self._linear._A, self._linear._B, H,
-                                                     self._linear._C),
-                True: _core.koopman.BilinearRollout(self._linear._A, self._linear._B, H,
-                                                    np.eye(N))}
+                False: _core.koopman.BilinearRollout(
+                    self._linear._A, self._linear._B, H, self._linear._C
+                ),
+                True: _core.koopman.BilinearRollout(self._linear._A, self._linear._B, H, np.eye(N)),
+            }
         return self._rollout[states]
 
     # -- attributes of the protocol ------------------------------------------------------
@@ -180,20 +195,22 @@ class BilinearModel:
         return buf.getvalue()
 
     def __repr__(self) -> str:
-        return (f"BilinearModel(n_state={self.n_state}, n_inputs={self.n_inputs}, "
-                f"n_outputs={self.n_outputs}, n_delays={self.n_delays})")
+        return (
+            f"BilinearModel(n_state={self.n_state}, n_inputs={self.n_inputs}, "
+            f"n_outputs={self.n_outputs}, n_delays={self.n_delays})"
+        )
 
 
 def _structural(p: int, m: int, d: int, N: int, n_zeta: int):
     """The exact rows of [A B] for the EDMD layout: delay shifts, u_k, the constant."""
     A, B = np.zeros((N, N)), np.zeros((N, m))
     for i in range(1, d + 1):
-        A[i * p:(i + 1) * p, (i - 1) * p:i * p] = np.eye(p)
+        A[i * p : (i + 1) * p, (i - 1) * p : i * p] = np.eye(p)
     uo = p * (d + 1)
     if d >= 1:
-        B[uo:uo + m] = np.eye(m)
+        B[uo : uo + m] = np.eye(m)
         for i in range(1, d):
-            A[uo + i * m:uo + (i + 1) * m, uo + (i - 1) * m:uo + i * m] = np.eye(m)
+            A[uo + i * m : uo + (i + 1) * m, uo + (i - 1) * m : uo + i * m] = np.eye(m)
     A[N - 1, N - 1] = 1.0
     learned = list(range(p)) + list(range(n_zeta, N - 1))
     return A, B, learned
@@ -224,24 +241,45 @@ class BilinearEDMD(EDMD):
     A_, B_, H_, C_ : identified matrices; model_ : :class:`BilinearModel`; fit_info_ : dict
     """
 
-    def __init__(self, delays: int = 1, degree: int = 1, rbf: str | None = None,
-                 alpha: float = 0.0, structured: bool = True, solver: str = "cholesky", *,
-                 C: str = "select", n_rbf: int = 20, rbf_shape: float = 1.0, seed: int = 0,
-                 rcond_min: float = 1e-13):
+    def __init__(
+        self,
+        delays: int = 1,
+        degree: int = 1,
+        rbf: str | None = None,
+        alpha: float = 0.0,
+        structured: bool = True,
+        solver: str = "cholesky",
+        *,
+        C: str = "select",
+        n_rbf: int = 20,
+        rbf_shape: float = 1.0,
+        seed: int = 0,
+        rcond_min: float = 1e-13,
+    ):
         self.rcond_min = rcond_min
-        super().__init__(delays, degree, rbf, alpha, structured, solver, C=C, n_rbf=n_rbf,
-                         rbf_shape=rbf_shape, seed=seed)
+        super().__init__(
+            delays,
+            degree,
+            rbf,
+            alpha,
+            structured,
+            solver,
+            C=C,
+            n_rbf=n_rbf,
+            rbf_shape=rbf_shape,
+            seed=seed,
+        )
 
     def _pairs(self, Ysc, Usc):
         """Per trajectory: regressors V = [ψ_k; u_k; u_k ⊗ ψ_k] and targets ψ_{k+1}."""
         for y, u in zip(Ysc, Usc):
             Psi = self.lift_.lift_trajectory(y, u)  # rows k = d .. T-1
             P0, P1 = Psi[:-1], Psi[1:]
-            uk = u[self.delays:self.delays + P0.shape[0]]
+            uk = u[self.delays : self.delays + P0.shape[0]]
             # u ⊗ (ψ without the constant): u ⊗ 1 would repeat the u columns (H_j's last
             # column is B's j-th column in disguise), so H_j ψ excludes the constant term.
             uz = (uk[:, :, None] * P0[:, None, :-1]).reshape(P0.shape[0], -1)
-            yield np.hstack([P0, uk, uz]), P1, P0, y[self.delays:self.delays + P0.shape[0]]
+            yield np.hstack([P0, uk, uz]), P1, P0, y[self.delays : self.delays + P0.shape[0]]
 
     def fit(self, Y, U) -> "BilinearEDMD":
         """Identify the model from trajectories (layout as :meth:`softkoop.edmd.EDMD.fit`)."""
@@ -268,10 +306,12 @@ class BilinearEDMD(EDMD):
         alpha = float(self.alpha)
         use_qr = self.solver == "qr"
         if n_pairs < n_reg:
-            warn.append(f"Y: {n_pairs} snapshot pairs for {n_reg} regressors per row (N = {N} "
-                        f"terms, m = {m} inputs, m (N - 1) = {m * (N - 1)} bilinear terms): under-determined, "
-                        "took the rank-revealing QR path (add data, lower degree/delays or set "
-                        "alpha > 0)")
+            warn.append(
+                f"Y: {n_pairs} snapshot pairs for {n_reg} regressors per row (N = {N} "
+                f"terms, m = {m} inputs, m (N - 1) = {m * (N - 1)} bilinear terms): under-determined, "
+                "took the rank-revealing QR path (add data, lower degree/delays or set "
+                "alpha > 0)"
+            )
             use_qr = True
         rcond = float("nan")
         X = None
@@ -289,11 +329,15 @@ class BilinearEDMD(EDMD):
             if rcond >= self.rcond_min:
                 X = sla.cho_solve(cf, R, check_finite=False)
                 if zero.size:
-                    warn.append(f"{zero.size} regressor column(s) are identically zero (constant "
-                                f"channels, first at index {zero[0]}); their coefficients are 0")
+                    warn.append(
+                        f"{zero.size} regressor column(s) are identically zero (constant "
+                        f"channels, first at index {zero[0]}); their coefficients are 0"
+                    )
             else:
-                warn.append(f"the regression is ill-conditioned (Cholesky rcond = {rcond:.3g} < "
-                            f"{self.rcond_min:g}); took the rank-revealing QR path")
+                warn.append(
+                    f"the regression is ill-conditioned (Cholesky rcond = {rcond:.3g} < "
+                    f"{self.rcond_min:g}); took the rank-revealing QR path"
+                )
                 use_qr = True
         rank = n_reg
         if use_qr:
@@ -306,16 +350,18 @@ class BilinearEDMD(EDMD):
             res = lstsq(Vs, T)
             X, rank = res.x, res.rank
             if rank < n_reg:
-                warn.append(f"rank deficient regression: numerical rank {rank} of {n_reg} "
-                            "regressors; dependent columns get zero weight")
+                warn.append(
+                    f"rank deficient regression: numerical rank {rank} of {n_reg} "
+                    "regressors; dependent columns get zero weight"
+                )
         if not np.all(np.isfinite(X)):
             raise FloatingPointError("fit produced non-finite coefficients; check the data")
         W = X.T  # (len(learned), n_reg)
         A, B = A0.copy(), B0.copy()
         H = np.zeros((m, N, N))
         A[learned] = W[:, :N]
-        B[learned] = W[:, N:N + m]
-        H[:, learned, :-1] = W[:, N + m:].reshape(len(learned), m, N - 1).transpose(1, 0, 2)
+        B[learned] = W[:, N : N + m]
+        H[:, learned, :-1] = W[:, N + m :].reshape(len(learned), m, N - 1).transpose(1, 0, 2)
         if self.C == "select":
             C = np.zeros((p, N))
             C[:, :p] = np.eye(p)
@@ -328,12 +374,30 @@ class BilinearEDMD(EDMD):
             C = np.linalg.lstsq(Gy + 1e-12 * np.trace(Gy) / N * np.eye(N), Ry, rcond=None)[0].T
         for w in warn:
             warnings.warn(w, ConditioningWarning, stacklevel=2)
-        self.fit_info_ = {"n_pairs": n_pairs, "n_regressors": n_reg, "rank": int(rank),
-                          "rcond": rcond, "solver_used": "qr" if use_qr else "cholesky",
-                          "learned_rows": learned, "warnings": warn}
+        self.fit_info_ = {
+            "n_pairs": n_pairs,
+            "n_regressors": n_reg,
+            "rank": int(rank),
+            "rcond": rcond,
+            "solver_used": "qr" if use_qr else "cholesky",
+            "learned_rows": learned,
+            "warnings": warn,
+        }
         self.A_, self.B_, self.H_ = A, B, H
-        info = {"identifier": "BilinearEDMD", **self.get_params(),
-                **{k: v for k, v in self.fit_info_.items() if k != "learned_rows"}}
-        self.model_ = BilinearModel(A, B, H, C, y_scaler=self.y_scaler_, u_scaler=self.u_scaler_,
-                                    lift=self.lift_, n_delays=d, info=info)
+        info = {
+            "identifier": "BilinearEDMD",
+            **self.get_params(),
+            **{k: v for k, v in self.fit_info_.items() if k != "learned_rows"},
+        }
+        self.model_ = BilinearModel(
+            A,
+            B,
+            H,
+            C,
+            y_scaler=self.y_scaler_,
+            u_scaler=self.u_scaler_,
+            lift=self.lift_,
+            n_delays=d,
+            info=info,
+        )
         return self

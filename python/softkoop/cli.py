@@ -4,6 +4,7 @@ Subcommands live in :mod:`softkoop.commands`, one module per command, each defin
 ``register(subparsers)`` that adds its parser and sets ``func``. They are discovered
 automatically, so a new command is a new file there and nothing else.
 """
+
 from __future__ import annotations
 
 import argparse

@@ -10,6 +10,7 @@ are controllers. Nothing here knows the model that produced the controller.
 Outputs are tracking-point positions, point-major: y = [x_0, y_0, z_0, x_1, ...] [m], so
 ``y.reshape(n_points, 3)`` are the points.
 """
+
 from __future__ import annotations
 
 import time
@@ -91,16 +92,22 @@ class IntegralAction:
         Applied to the weighted error before integrating (default: none).
     """
 
-    def __init__(self, controller, gain: float, weights=None, max_correction: float = 0.1, projection=None):
+    def __init__(
+        self, controller, gain: float, weights=None, max_correction: float = 0.1, projection=None
+    ):
         self.controller = controller
         self.gain = positive_float(gain, "gain")
         if self.gain > 1.0:
             raise ValueError(f"gain: must be in (0, 1], got {gain}")
-        self.weights = None if weights is None else (as_array(weights, "weights", ndim=1) != 0).astype(float)
+        self.weights = (
+            None if weights is None else (as_array(weights, "weights", ndim=1) != 0).astype(float)
+        )
         self.max_correction = positive_float(max_correction, "max_correction")
         self.projection = None if projection is None else as_array(projection, "projection", ndim=2)
         if self.projection is not None and self.projection.shape[0] != self.projection.shape[1]:
-            raise ValueError(f"projection: expected a square (p, p) matrix, got {self.projection.shape}")
+            raise ValueError(
+                f"projection: expected a square (p, p) matrix, got {self.projection.shape}"
+            )
         self.correction = None
         for attr in ("model", "n_inputs"):
             if hasattr(controller, attr):
@@ -118,9 +125,13 @@ class IntegralAction:
         e = w * (r - y)
         if self.projection is not None:
             if self.projection.shape[0] != r.shape[0]:
-                raise ValueError(f"projection: shape {self.projection.shape} does not match {r.shape[0]} outputs")
+                raise ValueError(
+                    f"projection: shape {self.projection.shape} does not match {r.shape[0]} outputs"
+                )
             e = self.projection @ e
-        self.correction = np.clip(self.correction + self.gain * e, -self.max_correction, self.max_correction)
+        self.correction = np.clip(
+            self.correction + self.gain * e, -self.max_correction, self.max_correction
+        )
         return self.controller.control(y_history, u_history, r + self.correction)
 
 
@@ -166,14 +177,28 @@ class FeedforwardTracker:
         Anti-windup bound of the integral correction per channel [m].
     """
 
-    def __init__(self, controller, u_ff, y_ff, reference, *, horizon: int, bias=None, open_loop_steps: int = 0,
-                 integral_gain: float = 0.0, weights=None, max_correction: float = 0.3):
+    def __init__(
+        self,
+        controller,
+        u_ff,
+        y_ff,
+        reference,
+        *,
+        horizon: int,
+        bias=None,
+        open_loop_steps: int = 0,
+        integral_gain: float = 0.0,
+        weights=None,
+        max_correction: float = 0.3,
+    ):
         self.controller = controller
         self.u_ff = as_array(u_ff, "u_ff", ndim=2)
         T, m = self.u_ff.shape
         self.y_ff = as_array(y_ff, "y_ff", ndim=2)
         if self.y_ff.shape[0] != T + 1:
-            raise ValueError(f"y_ff: expected {T + 1} rows (one more than u_ff), got {self.y_ff.shape[0]}")
+            raise ValueError(
+                f"y_ff: expected {T + 1} rows (one more than u_ff), got {self.y_ff.shape[0]}"
+            )
         p = self.y_ff.shape[1]
         self.reference = as_array(reference, "reference", shape=(p,))
         self.horizon = positive_int(horizon, "horizon")
@@ -182,7 +207,11 @@ class FeedforwardTracker:
         self.integral_gain = float(integral_gain)
         if not 0.0 <= self.integral_gain <= 1.0:
             raise ValueError(f"integral_gain: must be in [0, 1], got {integral_gain}")
-        self.weights = np.ones(p) if weights is None else (as_array(weights, "weights", shape=(p,)) != 0).astype(float)
+        self.weights = (
+            np.ones(p)
+            if weights is None
+            else (as_array(weights, "weights", shape=(p,)) != 0).astype(float)
+        )
         self.max_correction = positive_float(max_correction, "max_correction")
         self.n_inputs = m
         if hasattr(controller, "model"):
@@ -211,9 +240,14 @@ class FeedforwardTracker:
         y = np.asarray(y_history, dtype=np.float64).reshape(-1, self.reference.shape[0])[-1]
         if self.integral_gain > 0:
             here = self.y_ff[k] if k <= self.u_ff.shape[0] else self.reference
-            self.correction = np.clip(self.correction + self.integral_gain * self.weights * (here - y),
-                                      -self.max_correction, self.max_correction)
-        return self.controller.control(y_history, u_history, self.previewed_reference(k) + self.correction[None])
+            self.correction = np.clip(
+                self.correction + self.integral_gain * self.weights * (here - y),
+                -self.max_correction,
+                self.max_correction,
+            )
+        return self.controller.control(
+            y_history, u_history, self.previewed_reference(k) + self.correction[None]
+        )
 
 
 def model_prediction_bias(lm, y_ff, u_ff, horizon: int) -> np.ndarray:
@@ -233,13 +267,17 @@ def model_prediction_bias(lm, y_ff, u_ff, horizon: int) -> np.ndarray:
     y_pad = np.vstack([np.repeat(y_ff[:1], d, axis=0), y_ff, np.repeat(y_ff[-1:], horizon, axis=0)])
     out = np.empty((T, horizon, y_ff.shape[1]))
     for k in range(T):
-        z = lm.lift_history(y_pad[k:k + d + 1], u_pad[k:k + d])
-        pred = lm.y_scaler.inverse_transform(lm.simulate(z, lm.u_scaler.transform(u_pad[k + d:k + d + horizon])))
-        out[k] = y_pad[k + d + 1:k + d + 1 + horizon] - pred[1:]
+        z = lm.lift_history(y_pad[k : k + d + 1], u_pad[k : k + d])
+        pred = lm.y_scaler.inverse_transform(
+            lm.simulate(z, lm.u_scaler.transform(u_pad[k + d : k + d + horizon]))
+        )
+        out[k] = y_pad[k + d + 1 : k + d + 1 + horizon] - pred[1:]
     return out
 
 
-def steady_gain_projection(lm, weights=None, *, n_samples: int = 300, rtol: float = 1e-3) -> np.ndarray:
+def steady_gain_projection(
+    lm, weights=None, *, n_samples: int = 300, rtol: float = 1e-3
+) -> np.ndarray:
     """Orthogonal projector (p, p) onto the range of a LinearModel's steady-state input gain.
 
     The gain ``G = ∂y/∂u`` (physical units) of holding an input for ``n_samples`` samples,
@@ -256,7 +294,11 @@ def steady_gain_projection(lm, weights=None, *, n_samples: int = 300, rtol: floa
         M = A @ M
     G = lm.y_scaler.half_range[:, None] * (C @ S) / lm.u_scaler.half_range[None, :]
     p = G.shape[0]
-    w = np.ones(p) if weights is None else (as_array(weights, "weights", shape=(p,)) != 0).astype(float)
+    w = (
+        np.ones(p)
+        if weights is None
+        else (as_array(weights, "weights", shape=(p,)) != 0).astype(float)
+    )
     G = w[:, None] * G
     U, sv, _ = np.linalg.svd(G, full_matrices=False)
     keep = sv > rtol * (sv.max() if sv.size and sv.max() > 0 else 1.0)
@@ -264,9 +306,17 @@ def steady_gain_projection(lm, weights=None, *, n_samples: int = 300, rtol: floa
     return Uk @ Uk.T
 
 
-def run_closed_loop(plant, controller, reference, *, n_steps: int, n_delays: int = 0,
-                    u_init=None, reset: bool = True,
-                    progress: Callable[[int, int], None] | None = None) -> ClosedLoopResult:
+def run_closed_loop(
+    plant,
+    controller,
+    reference,
+    *,
+    n_steps: int,
+    n_delays: int = 0,
+    u_init=None,
+    reset: bool = True,
+    progress: Callable[[int, int], None] | None = None,
+) -> ClosedLoopResult:
     """Run ``controller`` against ``plant`` for ``n_steps`` samples, recording everything.
 
     At every sample the controller sees the last ``n_delays + 1`` measured outputs and the
@@ -298,7 +348,9 @@ def run_closed_loop(plant, controller, reference, *, n_steps: int, n_delays: int
     p = y0.shape[0]
     ref_in = as_array(reference, "reference", ndim=(1, 2))
     if ref_in.shape not in ((p,), (n_steps, p)):
-        raise ValueError(f"reference: expected shape ({p},) or ({n_steps}, {p}), got {ref_in.shape}")
+        raise ValueError(
+            f"reference: expected shape ({p},) or ({n_steps}, {p}), got {ref_in.shape}"
+        )
     refs = np.broadcast_to(ref_in, (n_steps, p))
     ref = refs[-1]
     m = _n_inputs(plant, controller, u_init)
@@ -314,11 +366,17 @@ def run_closed_loop(plant, controller, reference, *, n_steps: int, n_delays: int
     dt = float(getattr(plant, "sample_dt", getattr(plant, "dt_sample", 0.01)))
     for k in range(n_steps):
         tic = time.perf_counter()
-        u = np.asarray(controller.control(np.array(y_hist), np.array(u_hist).reshape(n_delays, m), refs[k].copy()),
-                       dtype=np.float64).reshape(m)
+        u = np.asarray(
+            controller.control(
+                np.array(y_hist), np.array(u_hist).reshape(n_delays, m), refs[k].copy()
+            ),
+            dtype=np.float64,
+        ).reshape(m)
         solve_s[k] = time.perf_counter() - tic
         if not np.all(np.isfinite(u)):
-            raise RuntimeError(f"controller returned non-finite inputs at step {k} (t = {t0 + k * dt:.3f} s)")
+            raise RuntimeError(
+                f"controller returned non-finite inputs at step {k} (t = {t0 + k * dt:.3f} s)"
+            )
         tic = time.perf_counter()
         y = np.array(plant.step_sample(u), dtype=np.float64, copy=True).reshape(p)
         plant_s[k] = time.perf_counter() - tic
@@ -358,12 +416,15 @@ def _n_inputs(plant, controller, u_init) -> int:
         return int(model.n_inputs)
     if u_init is not None:
         return int(np.asarray(u_init).size)
-    raise ValueError("cannot tell the number of inputs: give the plant an n_inputs attribute or pass u_init")
+    raise ValueError(
+        "cannot tell the number of inputs: give the plant an n_inputs attribute or pass u_init"
+    )
 
 
 # --------------------------------------------------------------------------------------------
 # Metrics
 # --------------------------------------------------------------------------------------------
+
 
 def _points(y, name: str) -> np.ndarray:
     a = as_array(y, name, ndim=(2, 3))

@@ -12,6 +12,7 @@ Every part of softkoop that reads a config (dataset generation, sweeps, the main
 
 All failures raise :class:`ConfigError`, a ``ValueError``.
 """
+
 from __future__ import annotations
 
 import copy
@@ -57,8 +58,14 @@ class ConfigError(ValueError):
     """A configuration is invalid; the message names the key, the value and what is allowed."""
 
 
-_TYPE_NAMES = {bool: "a boolean", int: "an integer", float: "a number", str: "a string",
-               list: "an array", dict: "a table"}
+_TYPE_NAMES = {
+    bool: "a boolean",
+    int: "an integer",
+    float: "a number",
+    str: "a string",
+    list: "an array",
+    dict: "a table",
+}
 
 
 @dataclass(frozen=True)
@@ -144,9 +151,13 @@ def _check_bounds(value: Any, field: Field, key: str, what: str = "value") -> No
         bad = value <= field.minimum if field.exclusive_minimum else value < field.minimum
         if bad:
             op = ">" if field.exclusive_minimum else ">="
-            raise ConfigError(f"config key {key!r}: {what} {_fmt(value)} is not allowed; must be {op} {field.minimum}")
+            raise ConfigError(
+                f"config key {key!r}: {what} {_fmt(value)} is not allowed; must be {op} {field.minimum}"
+            )
     if field.maximum is not None and value > field.maximum:
-        raise ConfigError(f"config key {key!r}: {what} {_fmt(value)} is not allowed; must be <= {field.maximum}")
+        raise ConfigError(
+            f"config key {key!r}: {what} {_fmt(value)} is not allowed; must be <= {field.maximum}"
+        )
 
 
 def _check_field(value: Any, field: Field, key: str) -> Any:
@@ -155,7 +166,10 @@ def _check_field(value: Any, field: Field, key: str) -> Any:
     value = _check_scalar(value, field.type, key)
     if field.type is list:
         if field.item_type is not None:
-            value = [_check_scalar(v, field.item_type, key, what=f"item {i}") for i, v in enumerate(value)]
+            value = [
+                _check_scalar(v, field.item_type, key, what=f"item {i}")
+                for i, v in enumerate(value)
+            ]
             if field.item_type in (int, float):
                 for i, v in enumerate(value):
                     _check_bounds(v, field, key, what=f"item {i}")
@@ -164,7 +178,9 @@ def _check_field(value: Any, field: Field, key: str) -> Any:
         return copy.deepcopy(value)
     if field.choices is not None and value not in field.choices:
         allowed = ", ".join(_fmt(c) for c in field.choices)
-        raise ConfigError(f"config key {key!r}: value {_fmt(value)} is not allowed; allowed: {allowed}")
+        raise ConfigError(
+            f"config key {key!r}: value {_fmt(value)} is not allowed; allowed: {allowed}"
+        )
     if field.type in (int, float):
         _check_bounds(value, field, key)
     return value
@@ -211,7 +227,9 @@ def resolve(raw: Mapping | None, schema: Mapping, *, prefix: str = "") -> dict:
             continue
         if name not in raw:
             if spec.default is REQUIRED:
-                raise ConfigError(f"config key {key!r} is required ({spec.doc or spec.type.__name__})")
+                raise ConfigError(
+                    f"config key {key!r} is required ({spec.doc or spec.type.__name__})"
+                )
             out[name] = copy.deepcopy(spec.default)
             continue
         out[name] = _check_field(raw[name], spec, key)

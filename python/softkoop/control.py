@@ -23,6 +23,7 @@ in **physical** units and convert them with the scalers; ``solve`` and ``control
 ``R_delta`` and polyhedral ``constraints`` act on the model's scaled coordinates (the space the
 cost is written in), exactly as the QP sees them.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -90,8 +91,15 @@ class QPSolution:
 
     @classmethod
     def _from_core(cls, r) -> "QPSolution":
-        return cls(np.asarray(r.x), np.asarray(r.multipliers), _STATUS[r.status], int(r.iterations),
-                   dict(r.kkt), list(r.active), float(r.objective))
+        return cls(
+            np.asarray(r.x),
+            np.asarray(r.multipliers),
+            _STATUS[r.status],
+            int(r.iterations),
+            dict(r.kkt),
+            list(r.active),
+            float(r.objective),
+        )
 
 
 def _check_spd(a: np.ndarray, name: str, *, definite: bool) -> None:
@@ -99,9 +107,13 @@ def _check_spd(a: np.ndarray, name: str, *, definite: bool) -> None:
     ev = np.linalg.eigvalsh(a)
     scale = max(1.0, float(np.max(np.abs(ev))))
     if definite and not ev[0] > 1e-12 * scale:
-        raise ValueError(f"{name}: matrix must be positive definite (smallest eigenvalue {ev[0]:.3g})")
+        raise ValueError(
+            f"{name}: matrix must be positive definite (smallest eigenvalue {ev[0]:.3g})"
+        )
     if not definite and ev[0] < -1e-10 * scale:
-        raise ValueError(f"{name}: matrix must be positive semidefinite (smallest eigenvalue {ev[0]:.3g})")
+        raise ValueError(
+            f"{name}: matrix must be positive semidefinite (smallest eigenvalue {ev[0]:.3g})"
+        )
 
 
 class DenseQP:
@@ -129,15 +141,26 @@ class DenseQP:
         if g.shape[1] != n:
             raise ValueError(f"G: expected {n} columns to match H {h.shape}, got shape {g.shape}")
         self.n, self.n_constraints = n, g.shape[0]
-        self._qp = _c.DenseQP(h, g, positive_int(max_iter, "max_iter"),
-                              positive_float(primal_tol, "primal_tol"))
+        self._qp = _c.DenseQP(
+            h, g, positive_int(max_iter, "max_iter"), positive_float(primal_tol, "primal_tol")
+        )
 
     def _bounds(self, lower, upper):
         nc = self.n_constraints
-        lo = np.full(nc, -np.inf) if lower is None else as_array(lower, "lower", shape=(nc,), finite=False)
-        up = np.full(nc, np.inf) if upper is None else as_array(upper, "upper", shape=(nc,), finite=False)
+        lo = (
+            np.full(nc, -np.inf)
+            if lower is None
+            else as_array(lower, "lower", shape=(nc,), finite=False)
+        )
+        up = (
+            np.full(nc, np.inf)
+            if upper is None
+            else as_array(upper, "upper", shape=(nc,), finite=False)
+        )
         if np.isnan(lo).any() or np.isnan(up).any():
-            raise ValueError("lower/upper: NaN bounds are not allowed (use ±inf for a missing bound)")
+            raise ValueError(
+                "lower/upper: NaN bounds are not allowed (use ±inf for a missing bound)"
+            )
         return lo, up
 
     def solve(self, f, lower=None, upper=None, warm_start=None) -> QPSolution:
@@ -195,22 +218,37 @@ def _weight(W, n: int, name: str, *, definite: bool) -> np.ndarray:
 def _check_model(model):
     for attr in ("A", "B", "C", "y_scaler", "u_scaler"):
         if not hasattr(model, attr):
-            raise TypeError(f"model: expected a softkoop LinearModel, got {type(model).__name__} "
-                            f"(missing .{attr})")
+            raise TypeError(
+                f"model: expected a softkoop LinearModel, got {type(model).__name__} "
+                f"(missing .{attr})"
+            )
     return model
 
 
 class _MPCBase:
     """Argument handling shared by the dense and sparse forms (physical ↔ scaled)."""
 
-    def __init__(self, model, horizon=25, Q=1.0, R=1e-3, Q_terminal=None, u_min=None, u_max=None,
-                 du_max=None, constraints=None, R_delta=None):
+    def __init__(
+        self,
+        model,
+        horizon=25,
+        Q=1.0,
+        R=1e-3,
+        Q_terminal=None,
+        u_min=None,
+        u_max=None,
+        du_max=None,
+        constraints=None,
+        R_delta=None,
+    ):
         self.model = _check_model(model)
         self.horizon = positive_int(horizon, "horizon")
         N, m, p = model.A.shape[0], model.B.shape[1], model.C.shape[0]
         self.n_state, self.n_inputs, self.n_outputs = N, m, p
         self.Q = _weight(Q, p, "Q", definite=False)
-        self.Q_terminal = self.Q if Q_terminal is None else _weight(Q_terminal, p, "Q_terminal", definite=False)
+        self.Q_terminal = (
+            self.Q if Q_terminal is None else _weight(Q_terminal, p, "Q_terminal", definite=False)
+        )
         self.R = _weight(R, m, "R", definite=True)
         self.R_delta = None if R_delta is None else _weight(R_delta, m, "R_delta", definite=False)
         us = model.u_scaler
@@ -219,8 +257,10 @@ class _MPCBase:
         bad = np.flatnonzero(self.u_min > self.u_max)
         if bad.size:
             k = int(bad[0])
-            raise ValueError(f"u_min/u_max: u_min[{k}] = {self.u_min[k]} > u_max[{k}] = {self.u_max[k]}; "
-                             "swap or widen the bounds")
+            raise ValueError(
+                f"u_min/u_max: u_min[{k}] = {self.u_min[k]} > u_max[{k}] = {self.u_max[k]}; "
+                "swap or widen the bounds"
+            )
         self._has_box = u_min is not None or u_max is not None
         # Affine scaling with a positive half-range keeps the bound order.
         self._u_min_s = us.transform(self.u_min) if self._has_box else None
@@ -262,7 +302,9 @@ class _MPCBase:
             try:
                 E, F, b = constraints
             except (TypeError, ValueError):
-                raise TypeError("constraints: expected (E, F, b) or a dict with keys E, F, b") from None
+                raise TypeError(
+                    "constraints: expected (E, F, b) or a dict with keys E, F, b"
+                ) from None
         b = as_array(b, "constraints.b", ndim=1)
         c = b.shape[0]
         E = as_array(E, "constraints.E", shape=(c, self.n_state))
@@ -318,7 +360,9 @@ class _MPCBase:
         """
         sol = self.solve_full(z0, reference, u_prev)
         if not sol.solved:
-            raise SolverError(f"MPC QP not solved: status {sol.status!r} after {sol.iterations} iterations")
+            raise SolverError(
+                f"MPC QP not solved: status {sol.status!r} after {sol.iterations} iterations"
+            )
         return sol.U
 
     def control(self, y_history, u_history, reference, fallback=None) -> np.ndarray:
@@ -342,11 +386,17 @@ class _MPCBase:
         y = as_array(y_history, "y_history", ndim=(1, 2))
         if y.ndim == 1:
             y = y.reshape(1, -1)
-        u = np.zeros((0, self.n_inputs)) if u_history is None else as_array(u_history, "u_history", ndim=(1, 2))
+        u = (
+            np.zeros((0, self.n_inputs))
+            if u_history is None
+            else as_array(u_history, "u_history", ndim=(1, 2))
+        )
         if u.ndim == 1:
             u = u.reshape(1, -1) if u.size else np.zeros((0, self.n_inputs))
         if y.shape != (d + 1, self.n_outputs):
-            raise ValueError(f"y_history: expected shape ({d + 1}, {self.n_outputs}), got {y.shape}")
+            raise ValueError(
+                f"y_history: expected shape ({d + 1}, {self.n_outputs}), got {y.shape}"
+            )
         if u.shape != (d, self.n_inputs):
             raise ValueError(f"u_history: expected shape ({d}, {self.n_inputs}), got {u.shape}")
         z0 = model.lift_history(y, u)
@@ -355,11 +405,15 @@ class _MPCBase:
         if sol.solved:
             u0 = sol.U[0]
         elif fallback is None:
-            raise SolverError(f"MPC QP not solved: status {sol.status!r}; pass fallback='hold' or 'clip' "
-                              "to apply a safe input instead")
+            raise SolverError(
+                f"MPC QP not solved: status {sol.status!r}; pass fallback='hold' or 'clip' "
+                "to apply a safe input instead"
+            )
         elif fallback == "hold":
             if u_prev is None:
-                raise SolverError(f"MPC QP not solved ({sol.status!r}) and no previous input to hold")
+                raise SolverError(
+                    f"MPC QP not solved ({sol.status!r}) and no previous input to hold"
+                )
             u0 = np.asarray(u_prev, dtype=np.float64)
         else:
             u0 = np.clip(self._unconstrained_first(z0, reference, u_prev), self.u_min, self.u_max)
@@ -402,16 +456,44 @@ class DenseMPC(_MPCBase):
     >>> u0 = mpc.control(y_hist, u_hist, reference)                          # doctest: +SKIP
     """
 
-    def __init__(self, model, horizon=25, Q=1.0, R=1e-3, Q_terminal=None, u_min=None, u_max=None,
-                 du_max=None, constraints=None, R_delta=None, *, max_iter: int = 2000):
-        super().__init__(model, horizon, Q, R, Q_terminal, u_min, u_max, du_max, constraints, R_delta)
+    def __init__(
+        self,
+        model,
+        horizon=25,
+        Q=1.0,
+        R=1e-3,
+        Q_terminal=None,
+        u_min=None,
+        u_max=None,
+        du_max=None,
+        constraints=None,
+        R_delta=None,
+        *,
+        max_iter: int = 2000,
+    ):
+        super().__init__(
+            model, horizon, Q, R, Q_terminal, u_min, u_max, du_max, constraints, R_delta
+        )
         m = self.model
         A = as_array(m.A, "model.A", ndim=2)
         B = as_array(m.B, "model.B", ndim=2)
         C = as_array(m.C, "model.C", ndim=2)
-        self._problem = _c.condense(A, B, C, self.Q, self.Q_terminal, self.R, self.R_delta,
-                                    self._u_min_s, self._u_max_s, self._du_max_s,
-                                    self._E, self._F, self._b, self.horizon)
+        self._problem = _c.condense(
+            A,
+            B,
+            C,
+            self.Q,
+            self.Q_terminal,
+            self.R,
+            self.R_delta,
+            self._u_min_s,
+            self._u_max_s,
+            self._du_max_s,
+            self._E,
+            self._F,
+            self._b,
+            self.horizon,
+        )
         try:
             self._mpc = _c.MPCController(self._problem, positive_int(max_iter, "max_iter"))
         except _core.NotPositiveDefiniteError:
@@ -422,11 +504,16 @@ class DenseMPC(_MPCBase):
     def _blow_up_message(self, A: np.ndarray) -> str:
         """Why the condensed Hessian lost definiteness: the prediction A^k over the horizon."""
         rho = float(np.max(np.abs(np.linalg.eigvals(A)))) if A.size else 0.0
-        growth = f"grows like {rho:.4g}^k, about {rho ** self.horizon:.3g} at k = {self.horizon}" if rho > 1 else \
-            f"has spectral radius {rho:.4g}"
-        return (f"horizon: the condensed QP Hessian is not positive definite (Cholesky failed) because the prediction "
-                f"over horizon {self.horizon} blows up: model.A {growth}, so the cost terms swamp R in floating point. "
-                "Use a shorter horizon or a stable model (spectral radius of A below 1), or increase R")
+        growth = (
+            f"grows like {rho:.4g}^k, about {rho**self.horizon:.3g} at k = {self.horizon}"
+            if rho > 1
+            else f"has spectral radius {rho:.4g}"
+        )
+        return (
+            f"horizon: the condensed QP Hessian is not positive definite (Cholesky failed) because the prediction "
+            f"over horizon {self.horizon} blows up: model.A {growth}, so the cost terms swamp R in floating point. "
+            "Use a shorter horizon or a stable model (spectral radius of A below 1), or increase R"
+        )
 
     def solve_full(self, z0, reference, u_prev=None, warm_start: bool = True) -> MPCSolution:
         """Like :meth:`solve` but returns an :class:`MPCSolution` and never raises on status."""
@@ -434,8 +521,13 @@ class DenseMPC(_MPCBase):
         r = self._reference(reference)
         up, known = self._u_prev(u_prev)
         res = self._mpc.solve(z, r, up, known, bool(warm_start))
-        sol = MPCSolution(self._to_physical(res.x), _STATUS[res.status], int(res.iterations),
-                          dict(res.kkt), np.asarray(res.x))
+        sol = MPCSolution(
+            self._to_physical(res.x),
+            _STATUS[res.status],
+            int(res.iterations),
+            dict(res.kkt),
+            np.asarray(res.x),
+        )
         self.last_solution = sol
         return sol
 
@@ -451,7 +543,9 @@ class DenseMPC(_MPCBase):
         if z0 is None or reference is None:
             raise ValueError("z0/reference: pass both (or neither for the last step)")
         up, _ = self._u_prev(u_prev)
-        return H, np.asarray(self._problem.linear_term(self._z0(z0), self._reference(reference), up))
+        return H, np.asarray(
+            self._problem.linear_term(self._z0(z0), self._reference(reference), up)
+        )
 
     def qp_constraints(self, z0=None, u_prev=None):
         """``(G, lower, upper)`` of the condensed QP (rows stage-major: box, Δu, polyhedral)."""
@@ -471,8 +565,9 @@ class DenseMPC(_MPCBase):
         U = -np.linalg.solve(H, f)
         return self._to_physical(U)[0]
 
-    def run_receding_horizon(self, z0, references, steps: int, u_prev=None, A_plant=None,
-                             B_plant=None, disturbance=None) -> dict:
+    def run_receding_horizon(
+        self, z0, references, steps: int, u_prev=None, A_plant=None, B_plant=None, disturbance=None
+    ) -> dict:
         """Closed loop entirely in C++ on a linear plant (default: the model itself).
 
         ``references``: (steps, horizon, p) or (steps, p) physical references. Returns the C++
@@ -485,14 +580,27 @@ class DenseMPC(_MPCBase):
         if refs.ndim == 2:
             refs = np.repeat(refs[:, None, :], self.horizon, axis=1)
         if refs.shape != (steps, self.horizon, self.n_outputs):
-            raise ValueError(f"references: expected ({steps}, {self.horizon}, {self.n_outputs}) or "
-                             f"({steps}, {self.n_outputs}), got {refs.shape}")
+            raise ValueError(
+                f"references: expected ({steps}, {self.horizon}, {self.n_outputs}) or "
+                f"({steps}, {self.n_outputs}), got {refs.shape}"
+            )
         R = self.model.y_scaler.transform(refs).reshape(steps, -1).T.copy()
-        A = as_array(self.model.A if A_plant is None else A_plant, "A_plant", shape=(self.n_state, self.n_state))
-        B = as_array(self.model.B if B_plant is None else B_plant, "B_plant", shape=(self.n_state, self.n_inputs))
+        A = as_array(
+            self.model.A if A_plant is None else A_plant,
+            "A_plant",
+            shape=(self.n_state, self.n_state),
+        )
+        B = as_array(
+            self.model.B if B_plant is None else B_plant,
+            "B_plant",
+            shape=(self.n_state, self.n_inputs),
+        )
         up, known = self._u_prev(u_prev)
-        dist = None if disturbance is None else as_array(disturbance, "disturbance",
-                                                         shape=(steps, self.n_state)).T.copy()
+        dist = (
+            None
+            if disturbance is None
+            else as_array(disturbance, "disturbance", shape=(steps, self.n_state)).T.copy()
+        )
         log = self._mpc.run_receding_horizon(A, B, self._z0(z0), R, up, known, steps, dist)
         log = dict(log)
         log["u"] = self.model.u_scaler.inverse_transform(np.asarray(log["u"]).T)
@@ -513,15 +621,44 @@ class SparseMPC(_MPCBase):
     ``max_iter`` (interior-point iterations).
     """
 
-    def __init__(self, model, horizon=25, Q=1.0, R=1e-3, Q_terminal=None, u_min=None, u_max=None,
-                 du_max=None, constraints=None, R_delta=None, *, tol: float = 1e-10, max_iter: int = 100):
-        super().__init__(model, horizon, Q, R, Q_terminal, u_min, u_max, du_max, constraints, R_delta)
+    def __init__(
+        self,
+        model,
+        horizon=25,
+        Q=1.0,
+        R=1e-3,
+        Q_terminal=None,
+        u_min=None,
+        u_max=None,
+        du_max=None,
+        constraints=None,
+        R_delta=None,
+        *,
+        tol: float = 1e-10,
+        max_iter: int = 100,
+    ):
+        super().__init__(
+            model, horizon, Q, R, Q_terminal, u_min, u_max, du_max, constraints, R_delta
+        )
         m = self.model
-        self._sp = _c.SparseMPC(as_array(m.A, "model.A", ndim=2), as_array(m.B, "model.B", ndim=2),
-                                as_array(m.C, "model.C", ndim=2), self.Q, self.Q_terminal, self.R,
-                                self.R_delta, self._u_min_s, self._u_max_s, self._du_max_s,
-                                self._E, self._F, self._b, self.horizon,
-                                positive_float(tol, "tol"), positive_int(max_iter, "max_iter"))
+        self._sp = _c.SparseMPC(
+            as_array(m.A, "model.A", ndim=2),
+            as_array(m.B, "model.B", ndim=2),
+            as_array(m.C, "model.C", ndim=2),
+            self.Q,
+            self.Q_terminal,
+            self.R,
+            self.R_delta,
+            self._u_min_s,
+            self._u_max_s,
+            self._du_max_s,
+            self._E,
+            self._F,
+            self._b,
+            self.horizon,
+            positive_float(tol, "tol"),
+            positive_int(max_iter, "max_iter"),
+        )
         self.last_solution: MPCSolution | None = None
 
     def solve_full(self, z0, reference, u_prev=None) -> MPCSolution:
@@ -530,10 +667,19 @@ class SparseMPC(_MPCBase):
         r = self._reference(reference)
         up, known = self._u_prev(u_prev)
         res = self._sp.solve(z, r, up, known)
-        kkt = {"primal": res["primal_residual"], "dual": res["dual_residual"], "gap": res["gap"],
-               "polished": res["polished"]}
-        sol = MPCSolution(self._to_physical(res["U"]), _STATUS[res["status"]], int(res["iterations"]),
-                          kkt, np.asarray(res["U"]))
+        kkt = {
+            "primal": res["primal_residual"],
+            "dual": res["dual_residual"],
+            "gap": res["gap"],
+            "polished": res["polished"],
+        }
+        sol = MPCSolution(
+            self._to_physical(res["U"]),
+            _STATUS[res["status"]],
+            int(res["iterations"]),
+            kkt,
+            np.asarray(res["U"]),
+        )
         self.last_solution = sol
         return sol
 
@@ -543,7 +689,9 @@ class SparseMPC(_MPCBase):
         return int(self._sp.kkt_size)
 
     def _unconstrained_first(self, z0, reference, u_prev):
-        free = SparseMPC(self.model, self.horizon, self.Q, self.R, self.Q_terminal, R_delta=self.R_delta)
+        free = SparseMPC(
+            self.model, self.horizon, self.Q, self.R, self.Q_terminal, R_delta=self.R_delta
+        )
         return free.solve(z0, reference, u_prev)[0]
 
 
@@ -594,7 +742,11 @@ def lqr(A, B, Q, R, *, check_stabilizable: bool = True, return_info: bool = Fals
     P, K, it, res, rad = _c.solve_dare(a, b, q, r, bool(check_stabilizable), bool(return_info))
     K, P = np.asarray(K), np.asarray(P)
     if return_info:
-        return K, P, {"iterations": int(it), "residual": float(res), "closed_loop_radius": float(rad)}
+        return (
+            K,
+            P,
+            {"iterations": int(it), "residual": float(res), "closed_loop_radius": float(rad)},
+        )
     return K, P
 
 
@@ -632,8 +784,18 @@ class LQRTracker:
         Physical saturation applied to the returned input.
     """
 
-    def __init__(self, model, Q=1.0, R=1e-3, *, Q_state=None, regularization: float = 1e-10,
-                 u_min=None, u_max=None, check_stabilizable: bool = True):
+    def __init__(
+        self,
+        model,
+        Q=1.0,
+        R=1e-3,
+        *,
+        Q_state=None,
+        regularization: float = 1e-10,
+        u_min=None,
+        u_max=None,
+        check_stabilizable: bool = True,
+    ):
         import scipy.linalg as sla
 
         self.model = _check_model(model)
@@ -647,14 +809,25 @@ class LQRTracker:
         if Q_state is not None:
             Qz = Qz + _weight(Q_state, N, "Q_state", definite=False)
         Qz = 0.5 * (Qz + Qz.T)
-        self.K, self.P, self.info = lqr(A, B, Qz, R, check_stabilizable=check_stabilizable,
-                                        return_info=True)
+        self.K, self.P, self.info = lqr(
+            A, B, Qz, R, check_stabilizable=check_stabilizable, return_info=True
+        )
         M = np.block([[A - np.eye(N), B], [C, np.zeros((p, m))]])
-        eps = positive_float(regularization, "regularization", allow_zero=True) * max(1.0, np.linalg.norm(M, 2) ** 2)
+        eps = positive_float(regularization, "regularization", allow_zero=True) * max(
+            1.0, np.linalg.norm(M, 2) ** 2
+        )
         self._M = M
         self._chol = sla.cho_factor(M.T @ M + eps * np.eye(N + m))
-        self.u_min = None if u_min is None else np.broadcast_to(as_array(np.atleast_1d(u_min), "u_min", ndim=1), (m,)).copy()
-        self.u_max = None if u_max is None else np.broadcast_to(as_array(np.atleast_1d(u_max), "u_max", ndim=1), (m,)).copy()
+        self.u_min = (
+            None
+            if u_min is None
+            else np.broadcast_to(as_array(np.atleast_1d(u_min), "u_min", ndim=1), (m,)).copy()
+        )
+        self.u_max = (
+            None
+            if u_max is None
+            else np.broadcast_to(as_array(np.atleast_1d(u_max), "u_max", ndim=1), (m,)).copy()
+        )
         if self.u_min is not None and self.u_max is not None and (self.u_min > self.u_max).any():
             raise ValueError("u_min/u_max: u_min must be <= u_max")
 
@@ -665,7 +838,7 @@ class LQRTracker:
         r = as_array(reference, "reference", shape=(self.n_outputs,))
         rhs = np.concatenate([np.zeros(self.n_state), self.model.y_scaler.transform(r)])
         x = sla.cho_solve(self._chol, self._M.T @ rhs)
-        return x[: self.n_state], x[self.n_state:]
+        return x[: self.n_state], x[self.n_state :]
 
     def feedback(self, z, reference) -> np.ndarray:
         """Physical input ``u = u* − K (z − z*)`` for lifted state z (scaled coordinates)."""

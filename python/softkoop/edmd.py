@@ -17,6 +17,7 @@ output/input histories, so MPC code uses it directly.
 >>> bool(est.score([Y], [U]) < 1e-10)
 True
 """
+
 from __future__ import annotations
 
 import inspect
@@ -62,13 +63,16 @@ def _trajectory_list(X, name: str, width: int | None = None) -> list[np.ndarray]
         elif X.ndim == 2:
             items = [X]
         else:
-            raise ValueError(f"{name}: expected one (T, n) array, a (n_traj, T, n) array or a list "
-                             f"of (T_i, n) arrays, got shape {X.shape}")
+            raise ValueError(
+                f"{name}: expected one (T, n) array, a (n_traj, T, n) array or a list "
+                f"of (T_i, n) arrays, got shape {X.shape}"
+            )
     elif isinstance(X, (list, tuple)):
         items = list(X)
     else:
-        raise TypeError(f"{name}: expected a list of (T_i, n) arrays or one 2-D array, "
-                        f"got {type(X).__name__}")
+        raise TypeError(
+            f"{name}: expected a list of (T_i, n) arrays or one 2-D array, got {type(X).__name__}"
+        )
     if not items:
         raise ValueError(f"{name}: at least one trajectory is needed")
     out = []
@@ -91,13 +95,17 @@ def _check_pairs(Ys, Us, delays: int) -> list:
     uses and which leaves the input scaling unchanged.
     """
     if len(Ys) != len(Us):
-        raise ValueError(f"Y, U: expected the same number of trajectories, got {len(Ys)} and {len(Us)}")
+        raise ValueError(
+            f"Y, U: expected the same number of trajectories, got {len(Ys)} and {len(Us)}"
+        )
     aligned = []
     for i, (y, u) in enumerate(zip(Ys, Us)):
         u = simulation_inputs(y, u, f"Y[{i}]", f"U[{i}]")
         if y.shape[0] < delays + 2:
-            raise ValueError(f"Y[{i}]: has {y.shape[0]} samples; with delays={delays} at least "
-                             f"{delays + 2} are needed to form one snapshot pair")
+            raise ValueError(
+                f"Y[{i}]: has {y.shape[0]} samples; with delays={delays} at least "
+                f"{delays + 2} are needed to form one snapshot pair"
+            )
         aligned.append(np.ascontiguousarray(np.concatenate([u, u[-1:]])))
     return aligned
 
@@ -132,8 +140,11 @@ class _EDMDBase:
         if self.rbf not in (None, "thin_plate", "gaussian"):
             raise ValueError(f"rbf: expected None, 'thin_plate' or 'gaussian', got {self.rbf!r}")
         if self.rbf is not None:
-            if isinstance(self.n_rbf, bool) or not isinstance(self.n_rbf, (int, np.integer)) \
-                    or self.n_rbf < 1:
+            if (
+                isinstance(self.n_rbf, bool)
+                or not isinstance(self.n_rbf, (int, np.integer))
+                or self.n_rbf < 1
+            ):
                 raise ValueError(f"n_rbf: expected a positive integer, got {self.n_rbf!r}")
             positive_float(self.rbf_shape, "rbf_shape")
         positive_float(self.alpha, "alpha", allow_zero=True)
@@ -158,9 +169,12 @@ class _EDMDBase:
         for label, sc in (("output", y_scaler), ("input", u_scaler)):
             if sc.constant.any():
                 idx = np.flatnonzero(sc.constant).tolist()
-                warnings.warn(f"constant {label} channel(s) {idx}: kept with scale 1 (they carry "
-                              "no information; expect a rank-deficient regression)",
-                              ConditioningWarning, stacklevel=3)
+                warnings.warn(
+                    f"constant {label} channel(s) {idx}: kept with scale 1 (they carry "
+                    "no information; expect a rank-deficient regression)",
+                    ConditioningWarning,
+                    stacklevel=3,
+                )
         self.y_scaler_, self.u_scaler_ = y_scaler, u_scaler
         Ysc = [np.ascontiguousarray(y_scaler.transform(y)) for y in Ys]
         Usc = [np.ascontiguousarray(u_scaler.transform(u)) for u in Us]
@@ -176,12 +190,15 @@ class _EDMDBase:
             # Seeded centres drawn from the training delay states (which live in [-1, 1]).
             base = DictionaryLift(p, m, self.delays, 1)
             n_zeta = int(base.dictionary.n_zeta)
-            pool = np.concatenate([base.lift_trajectory(y, u)[:, :n_zeta] for y, u in zip(Ysc, Usc)])
+            pool = np.concatenate(
+                [base.lift_trajectory(y, u)[:, :n_zeta] for y, u in zip(Ysc, Usc)]
+            )
             rng = np.random.default_rng(self.seed)
             pick = rng.choice(pool.shape[0], size=self.n_rbf, replace=pool.shape[0] < self.n_rbf)
             centres = pool[pick]
-        return DictionaryLift(p, m, self.delays, self.degree, self.rbf or "none", centres,
-                              float(self.rbf_shape))
+        return DictionaryLift(
+            p, m, self.delays, self.degree, self.rbf or "none", centres, float(self.rbf_shape)
+        )
 
     def _scale_new(self, Y, U):
         self._check_fitted()
@@ -195,8 +212,16 @@ class _EDMDBase:
             raise RuntimeError(f"{type(self).__name__} is not fitted yet; call fit(Y, U) first")
 
     def _model(self, A, B, C, info) -> LinearModel:
-        return LinearModel(A, B, C, y_scaler=self.y_scaler_, u_scaler=self.u_scaler_,
-                           lift=self.lift_, n_delays=self.delays, info=info)
+        return LinearModel(
+            A,
+            B,
+            C,
+            y_scaler=self.y_scaler_,
+            u_scaler=self.u_scaler_,
+            lift=self.lift_,
+            n_delays=self.delays,
+            info=info,
+        )
 
     # -- evaluation ----------------------------------------------------------------------
     def predict(self, Y, U):
@@ -223,8 +248,9 @@ class _EDMDBase:
             pred[: d + 1] = y[: d + 1]
             z0 = model.lift_history(y[: d + 1], u[:d])
             Yh = model.y_scaler.inverse_transform(
-                model.simulate(z0, model.u_scaler.transform(u[d:-1])))
-            pred[d + 1:] = Yh[1:]
+                model.simulate(z0, model.u_scaler.transform(u[d:-1]))
+            )
+            pred[d + 1 :] = Yh[1:]
             out.append(pred)
         return out[0] if single else out
 
@@ -243,8 +269,9 @@ class _EDMDBase:
         Ys, Us = self._scale_new(Y, U)
         preds = self.predict(Ys, Us)
         d = self.delays
-        errs = np.array([prediction_error(p[d + 1:], y[d + 1:], length).mean()
-                         for p, y in zip(preds, Ys)])
+        errs = np.array(
+            [prediction_error(p[d + 1 :], y[d + 1 :], length).mean() for p, y in zip(preds, Ys)]
+        )
         if per_trajectory:
             return errs
         return float(errs.mean()) if not single else float(errs[0])
@@ -288,9 +315,20 @@ class EDMD(_EDMDBase):
     y_scaler_, u_scaler_, lift_, dictionary_, n_features_
     """
 
-    def __init__(self, delays: int = 1, degree: int = 1, rbf: str | None = None,
-                 alpha: float = 0.0, structured: bool = True, solver: str = "cholesky", *,
-                 C: str = "select", n_rbf: int = 20, rbf_shape: float = 1.0, seed: int = 0):
+    def __init__(
+        self,
+        delays: int = 1,
+        degree: int = 1,
+        rbf: str | None = None,
+        alpha: float = 0.0,
+        structured: bool = True,
+        solver: str = "cholesky",
+        *,
+        C: str = "select",
+        n_rbf: int = 20,
+        rbf_shape: float = 1.0,
+        seed: int = 0,
+    ):
         self.delays = delays
         self.degree = degree
         self.rbf = rbf
@@ -324,16 +362,38 @@ class EDMD(_EDMDBase):
         from softkoop import _core
 
         Ysc, Usc = self._prepare(Y, U)
-        res = _core.koopman.fit_edmd(self.dictionary_, Ysc, Usc, float(self.alpha),
-                                     bool(self.structured), self.solver, self.C, True, 1e-12)
+        res = _core.koopman.fit_edmd(
+            self.dictionary_,
+            Ysc,
+            Usc,
+            float(self.alpha),
+            bool(self.structured),
+            self.solver,
+            self.C,
+            True,
+            1e-12,
+        )
         for w in res["warnings"]:
             warnings.warn(w, ConditioningWarning, stacklevel=2)
-        self.fit_info_ = {k: res[k] for k in ("n_pairs", "n_regressors", "rank", "rcond",
-                                               "solver_used", "refined", "learned_rows",
-                                               "warnings")}
+        self.fit_info_ = {
+            k: res[k]
+            for k in (
+                "n_pairs",
+                "n_regressors",
+                "rank",
+                "rcond",
+                "solver_used",
+                "refined",
+                "learned_rows",
+                "warnings",
+            )
+        }
         self.A_, self.B_ = res["A"], res["B"]
-        info = {"identifier": "EDMD", **self.get_params(), **{k: v for k, v in self.fit_info_.items()
-                                                             if k != "learned_rows"}}
+        info = {
+            "identifier": "EDMD",
+            **self.get_params(),
+            **{k: v for k, v in self.fit_info_.items() if k != "learned_rows"},
+        }
         self.model_ = self._model(res["A"], res["B"], res["C"], info)
         return self
 
@@ -361,10 +421,20 @@ class OnlineEDMD(_EDMDBase):
     n_updates_ : samples streamed since the (re)initialisation
     """
 
-    def __init__(self, delays: int = 1, degree: int = 1, rbf: str | None = None,
-                 alpha: float = 0.0, structured: bool = True, forgetting: float = 1.0,
-                 window: int | None = None, *, n_rbf: int = 20, rbf_shape: float = 1.0,
-                 seed: int = 0):
+    def __init__(
+        self,
+        delays: int = 1,
+        degree: int = 1,
+        rbf: str | None = None,
+        alpha: float = 0.0,
+        structured: bool = True,
+        forgetting: float = 1.0,
+        window: int | None = None,
+        *,
+        n_rbf: int = 20,
+        rbf_shape: float = 1.0,
+        seed: int = 0,
+    ):
         self.delays = delays
         self.degree = degree
         self.rbf = rbf
@@ -383,23 +453,34 @@ class OnlineEDMD(_EDMDBase):
         if rho > 1.0:
             raise ValueError(f"forgetting: must be in (0, 1], got {self.forgetting}")
         if self.window is not None:
-            if isinstance(self.window, bool) or not isinstance(self.window, (int, np.integer)) \
-                    or self.window < 1:
-                raise ValueError(f"window: expected a positive integer or None, got {self.window!r}")
+            if (
+                isinstance(self.window, bool)
+                or not isinstance(self.window, (int, np.integer))
+                or self.window < 1
+            ):
+                raise ValueError(
+                    f"window: expected a positive integer or None, got {self.window!r}"
+                )
             if rho != 1.0:
                 raise ValueError("window: a sliding window requires forgetting=1.0")
             if self.alpha <= 0:
-                raise ValueError("window: a sliding window starts from the prior P0 = I/alpha; "
-                                 "set alpha > 0 (e.g. 1e-6)")
+                raise ValueError(
+                    "window: a sliding window starts from the prior P0 = I/alpha; "
+                    "set alpha > 0 (e.g. 1e-6)"
+                )
 
     def fit(self, Y, U) -> "OnlineEDMD":
         """Fix scalers/dictionary on (Y, U) and initialise the estimate from them."""
         from softkoop import _core
 
         Ysc, Usc = self._prepare(Y, U)
-        self._online = _core.koopman.OnlineEdmd(self.dictionary_, bool(self.structured),
-                                                float(self.alpha), float(self.forgetting),
-                                                int(self.window or 0))
+        self._online = _core.koopman.OnlineEdmd(
+            self.dictionary_,
+            bool(self.structured),
+            float(self.alpha),
+            float(self.forgetting),
+            int(self.window or 0),
+        )
         if self.window:
             self._online.reset_prior()
             self._online.partial_fit(Ysc, Usc)

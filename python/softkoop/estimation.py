@@ -35,6 +35,7 @@ filter as known affine terms. As states they would make the output-bias model un
 (a change of the "constant" is indistinguishable from an output bias). ``A_a``, ``C_a``, ``P``
 and the gain refer to the estimated part ``[z[free]; d]``. See docs/estimation.md.
 """
+
 from __future__ import annotations
 
 import warnings
@@ -82,12 +83,16 @@ def disturbance_model(model, disturbance) -> tuple[np.ndarray, np.ndarray]:
             return B.copy(), np.zeros((p, m))
         if disturbance == "output":
             return np.zeros((N, p)), np.eye(p)
-        raise ValueError(f"disturbance: expected 'input', 'output', None or a (B_d, C_d) pair, "
-                         f"got {disturbance!r}")
+        raise ValueError(
+            f"disturbance: expected 'input', 'output', None or a (B_d, C_d) pair, "
+            f"got {disturbance!r}"
+        )
     try:
         Bd, Cd = disturbance
     except (TypeError, ValueError):
-        raise TypeError("disturbance: expected 'input', 'output', None or a (B_d, C_d) pair") from None
+        raise TypeError(
+            "disturbance: expected 'input', 'output', None or a (B_d, C_d) pair"
+        ) from None
     Bd = as_array(Bd, "disturbance B_d", ndim=2, shape=(N, None))
     Cd = as_array(Cd, "disturbance C_d", ndim=2, shape=(p, Bd.shape[1]))
     return Bd, Cd
@@ -105,17 +110,25 @@ def augmented_detectable(A, C, Bd, Cd, *, tol: float = 1e-9) -> tuple[bool, str]
     A, C = np.asarray(A, float), np.asarray(C, float)
     N, n_d = A.shape[0], Bd.shape[1]
     if not is_stabilizable(A.T, C.T, tol=tol):
-        return False, "(C, A) is not detectable: an unstable or marginal mode of A is invisible in y"
+        return (
+            False,
+            "(C, A) is not detectable: an unstable or marginal mode of A is invisible in y",
+        )
     if n_d == 0:
         return True, ""
     M = np.block([[np.eye(N) - A, -Bd], [C, Cd]])
     if n_d > C.shape[0]:
-        return False, f"n_d = {n_d} disturbances but only p = {C.shape[0]} outputs (n_d must be ≤ p)"
+        return (
+            False,
+            f"n_d = {n_d} disturbances but only p = {C.shape[0]} outputs (n_d must be ≤ p)",
+        )
     sv = np.linalg.svd(M, compute_uv=False)
     rank = int(np.sum(sv > tol * max(1.0, sv[0]) * max(M.shape)))
     if rank < N + n_d:
-        return False, (f"rank [I − A, −B_d; C, C_d] = {rank} < N + n_d = {N + n_d}: "
-                       "a disturbance is indistinguishable from a steady state of the model")
+        return False, (
+            f"rank [I − A, −B_d; C, C_d] = {rank} < N + n_d = {N + n_d}: "
+            "a disturbance is indistinguishable from a steady state of the model"
+        )
     return True, ""
 
 
@@ -183,8 +196,18 @@ class KalmanFilter:
         Initial covariance of the time-varying filter (default: the steady-state P).
     """
 
-    def __init__(self, model, *, disturbance="input", W=None, V=None, W_d=1e-4, residuals=None,
-                 time_varying: bool = False, P0=None):
+    def __init__(
+        self,
+        model,
+        *,
+        disturbance="input",
+        W=None,
+        V=None,
+        W_d=1e-4,
+        residuals=None,
+        time_varying: bool = False,
+        P0=None,
+    ):
         from softkoop.target import invariant_coordinates, model_matrices
 
         A, B, C, N, m, p = model_matrices(model)
@@ -203,12 +226,18 @@ class KalmanFilter:
         self._A_fc, self._C_c = A[np.ix_(f, c)], C[:, c]
         ok, why = augmented_detectable(Af, Cf, Bd[f], Cd)
         if not ok:
-            raise ValueError(f"disturbance: the augmented model is not detectable: {why}; "
-                             "use fewer disturbance states (n_d ≤ p) or another B_d/C_d")
+            raise ValueError(
+                f"disturbance: the augmented model is not detectable: {why}; "
+                "use fewer disturbance states (n_d ≤ p) or another B_d/C_d"
+            )
         if 0 < n_d < p:
-            warnings.warn(f"disturbance: n_d = {n_d} < p = {p} outputs: offset-free tracking is "
-                          f"guaranteed only in {n_d} output directions (use disturbance='output' "
-                          "for n_d = p)", OffsetFreeWarning, stacklevel=2)
+            warnings.warn(
+                f"disturbance: n_d = {n_d} < p = {p} outputs: offset-free tracking is "
+                f"guaranteed only in {n_d} output directions (use disturbance='output' "
+                "for n_d = p)",
+                OffsetFreeWarning,
+                stacklevel=2,
+            )
         if residuals is not None:
             try:
                 Yr, Ur = residuals
@@ -265,7 +294,11 @@ class KalmanFilter:
         P0 is the covariance of the estimated part (free states and disturbances).
         """
         z = as_array(z0, "z0", shape=(self.n_state,))
-        d = np.zeros(self.n_disturbances) if d0 is None else as_array(d0, "d0", shape=(self.n_disturbances,))
+        d = (
+            np.zeros(self.n_disturbances)
+            if d0 is None
+            else as_array(d0, "d0", shape=(self.n_disturbances,))
+        )
         self._z_fixed = z[self.fixed].copy()
         self._a_c = self._A_fc @ self._z_fixed
         self._y_c = self._C_c @ self._z_fixed
@@ -288,7 +321,7 @@ class KalmanFilter:
     def d_hat(self) -> np.ndarray:
         """Current disturbance estimate (n_d,), scaled."""
         self._check_started()
-        return self.x[self.free.size:].copy()
+        return self.x[self.free.size :].copy()
 
     def _full_z(self) -> np.ndarray:
         z = np.empty(self.n_state)
@@ -298,7 +331,9 @@ class KalmanFilter:
 
     def _check_started(self):
         if self.x is None:
-            raise RuntimeError("KalmanFilter: no estimate yet; call reset(z0) or reset_from_history first")
+            raise RuntimeError(
+                "KalmanFilter: no estimate yet; call reset(z0) or reset_from_history first"
+            )
 
     # -- update --------------------------------------------------------------------------
     def update(self, y, u, *, A=None, B=None, C=None, c=None):
@@ -323,17 +358,23 @@ class KalmanFilter:
         a_c, y_c = self._a_c, self._y_c
         if any(v is not None for v in (A, B, C, c)):
             if not self.time_varying:
-                raise ValueError("A/B/C/c: per-step model matrices need KalmanFilter(time_varying=True)")
+                raise ValueError(
+                    "A/B/C/c: per-step model matrices need KalmanFilter(time_varying=True)"
+                )
             Aa, Ba, Ca, a_c, y_c = self._step_matrices(A, B, C)
         nf = self.free.size
         try:
             with np.errstate(all="ignore"):  # non-finite results are detected below, by step
                 x = self._predict_correct(Aa, Ba, Ca, a_c, y_c, c, ys, us, nf)
         except np.linalg.LinAlgError as exc:  # a singular innovation covariance
-            raise EstimatorDiverged(f"KalmanFilter: covariance update failed at step {self.k} ({exc})") from None
+            raise EstimatorDiverged(
+                f"KalmanFilter: covariance update failed at step {self.k} ({exc})"
+            ) from None
         if not (np.all(np.isfinite(x)) and (self.Pk is None or np.all(np.isfinite(self.Pk)))):
-            raise EstimatorDiverged(f"KalmanFilter: estimate became non-finite at step {self.k} "
-                                    "(check the measurements, the inputs and the model's stability)")
+            raise EstimatorDiverged(
+                f"KalmanFilter: estimate became non-finite at step {self.k} "
+                "(check the measurements, the inputs and the model's stability)"
+            )
         self.x = x
         self.k += 1
         return self._full_z(), x[nf:].copy()

@@ -18,6 +18,7 @@ y_k ≈ C ψ_k (``readout="linear"``). See docs/identification.md.
 or :class:`~softkoop.bilinear.BilinearModel`) and implements the model protocol in the scaled
 coordinates of y: ``output(z) = y_scaler.transform(FK(q_scaler.inverse_transform(C_q z)))``.
 """
+
 from __future__ import annotations
 
 import io
@@ -50,19 +51,32 @@ class KinematicModel:
     C_lin : (p, N) array, needed for readout = "linear"
     """
 
-    def __init__(self, inner, chains: KinematicChains, y_scaler: AffineScaler, *,
-                 readout: str = "exact", C_lin=None, info: dict | None = None):
+    def __init__(
+        self,
+        inner,
+        chains: KinematicChains,
+        y_scaler: AffineScaler,
+        *,
+        readout: str = "exact",
+        C_lin=None,
+        info: dict | None = None,
+    ):
         if readout not in ("exact", "linear"):
             raise ValueError(f"readout: expected 'exact' or 'linear', got {readout!r}")
         if inner.n_outputs != chains.n_coordinates:
-            raise ValueError(f"inner: has {inner.n_outputs} outputs, the chains have "
-                             f"{chains.n_coordinates} kinematic coordinates")
+            raise ValueError(
+                f"inner: has {inner.n_outputs} outputs, the chains have "
+                f"{chains.n_coordinates} kinematic coordinates"
+            )
         if y_scaler.size != chains.n_outputs:
             raise ValueError(f"y_scaler: size {y_scaler.size} != {chains.n_outputs} outputs")
         self.inner, self.chains, self.y_scaler = inner, chains, y_scaler
         self.readout = readout
-        self.C_lin = None if C_lin is None else as_array(C_lin, "C_lin",
-                                                        shape=(chains.n_outputs, inner.n_state))
+        self.C_lin = (
+            None
+            if C_lin is None
+            else as_array(C_lin, "C_lin", shape=(chains.n_outputs, inner.n_state))
+        )
         if readout == "linear" and self.C_lin is None:
             raise ValueError("C_lin: readout='linear' needs the fitted (p, N) output map")
         self.info = dict(info or {})
@@ -76,8 +90,14 @@ class KinematicModel:
 
     def with_readout(self, readout: str) -> "KinematicModel":
         """The same model with the other read-out (the fitted C_lin is kept)."""
-        return KinematicModel(self.inner, self.chains, self.y_scaler, readout=readout,
-                              C_lin=self.C_lin, info=self.info)
+        return KinematicModel(
+            self.inner,
+            self.chains,
+            self.y_scaler,
+            readout=readout,
+            C_lin=self.C_lin,
+            info=self.info,
+        )
 
     # -- protocol ------------------------------------------------------------------------
     def lift(self, y_hist, u_hist) -> np.ndarray:
@@ -96,7 +116,9 @@ class KinematicModel:
         if not jacobian:
             return self.y_scaler.transform(self.chains.decode(q))
         y, J = self.chains.decode(q, jacobian=True)
-        return self.y_scaler.transform(y), J * (self.q_scaler.half_range / self.y_scaler.half_range[:, None])
+        return self.y_scaler.transform(y), J * (
+            self.q_scaler.half_range / self.y_scaler.half_range[:, None]
+        )
 
     def output(self, z) -> np.ndarray:
         """Scaled outputs (p,) of a lifted state z (N,)."""
@@ -162,14 +184,18 @@ class KinematicModel:
         """Write to ``path`` (.npz): the inner model, the chains, the y scaler, the read-out."""
         buf = io.BytesIO()
         self.inner.save(buf)
-        arrays = {"format": np.array("softkoop.KinematicModel/1"),
-                  "inner_kind": np.array(type(self.inner).__name__),
-                  "inner": np.frombuffer(buf.getvalue(), dtype=np.uint8),
-                  "chains": np.array(json.dumps(self.chains.spec())),
-                  "y_centre": self.y_scaler.centre, "y_half_range": self.y_scaler.half_range,
-                  "y_constant": self.y_scaler.constant, "readout": np.array(self.readout),
-                  "C_lin": np.zeros((0, 0)) if self.C_lin is None else self.C_lin,
-                  "info": np.array(json.dumps(self.info, default=str))}
+        arrays = {
+            "format": np.array("softkoop.KinematicModel/1"),
+            "inner_kind": np.array(type(self.inner).__name__),
+            "inner": np.frombuffer(buf.getvalue(), dtype=np.uint8),
+            "chains": np.array(json.dumps(self.chains.spec())),
+            "y_centre": self.y_scaler.centre,
+            "y_half_range": self.y_scaler.half_range,
+            "y_constant": self.y_scaler.constant,
+            "readout": np.array(self.readout),
+            "C_lin": np.zeros((0, 0)) if self.C_lin is None else self.C_lin,
+            "info": np.array(json.dumps(self.info, default=str)),
+        }
         np.savez(_npz_target(path), **arrays)
 
     @classmethod
@@ -184,12 +210,20 @@ class KinematicModel:
             inner = kinds[str(f["inner_kind"])].load(io.BytesIO(f["inner"].tobytes()))
             ys = AffineScaler(f["y_centre"], f["y_half_range"], f["y_constant"].astype(bool))
             C_lin = f["C_lin"] if f["C_lin"].size else None
-            return cls(inner, KinematicChains.from_spec(json.loads(str(f["chains"]))), ys,
-                       readout=str(f["readout"]), C_lin=C_lin, info=json.loads(str(f["info"])))
+            return cls(
+                inner,
+                KinematicChains.from_spec(json.loads(str(f["chains"]))),
+                ys,
+                readout=str(f["readout"]),
+                C_lin=C_lin,
+                info=json.loads(str(f["info"])),
+            )
 
     def __repr__(self) -> str:
-        return (f"KinematicModel({type(self.inner).__name__}, n_state={self.n_state}, "
-                f"n_coordinates={self.chains.n_coordinates}, readout={self.readout!r})")
+        return (
+            f"KinematicModel({type(self.inner).__name__}, n_state={self.n_state}, "
+            f"n_coordinates={self.chains.n_coordinates}, readout={self.readout!r})"
+        )
 
 
 class KinematicEDMD:
@@ -232,8 +266,10 @@ class KinematicEDMD:
         if not isinstance(chains, KinematicChains):
             chains = KinematicChains.from_rod_model(chains, Ys)
         if Ys[0].shape[1] != chains.n_outputs:
-            raise ValueError(f"Y: expected {chains.n_outputs} columns (3 per tracking point), "
-                             f"got {Ys[0].shape[1]}")
+            raise ValueError(
+                f"Y: expected {chains.n_outputs} columns (3 per tracking point), "
+                f"got {Ys[0].shape[1]}"
+            )
         Qs = [chains.encode(y) for y in Ys]
         est = (EDMD if self.form == "linear" else BilinearEDMD)(**self.edmd_params)
         est.fit(Qs, U)
@@ -248,10 +284,11 @@ class KinematicEDMD:
                 u = np.concatenate([u, u[-1:]])
             Z = est.model_.lift_trajectory(q, u)
             G += Z.T @ Z
-            R += Z.T @ y_scaler.transform(y[d:d + Z.shape[0]])
+            R += Z.T @ y_scaler.transform(y[d : d + Z.shape[0]])
         C_lin = np.linalg.lstsq(G, R, rcond=None)[0].T
         info = {"identifier": "KinematicEDMD", "form": self.form, **est.model_.info}
         self.chains_, self.inner_ = chains, est
-        self.model_ = KinematicModel(est.model_, chains, y_scaler, readout=self.readout,
-                                     C_lin=C_lin, info=info)
+        self.model_ = KinematicModel(
+            est.model_, chains, y_scaler, readout=self.readout, C_lin=C_lin, info=info
+        )
         return self

@@ -21,6 +21,7 @@ base is fixed (clamped), in which case it is a constant of the map.
 
 Everything here is vectorised over samples with numpy (S samples at a time).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -39,8 +40,9 @@ def _coefficients(theta):
     ts = np.where(small, 1.0, theta)
     a = np.where(small, 1.0 - t2 / 6.0 + t2 * t2 / 120.0, np.sin(ts) / ts)
     b = np.where(small, 0.5 - t2 / 24.0 + t2 * t2 / 720.0, (1.0 - np.cos(ts)) / (ts * ts))
-    c = np.where(small, 1.0 / 6.0 - t2 / 120.0 + t2 * t2 / 5040.0,
-                 (ts - np.sin(ts)) / (ts * ts * ts))
+    c = np.where(
+        small, 1.0 / 6.0 - t2 / 120.0 + t2 * t2 / 5040.0, (ts - np.sin(ts)) / (ts * ts * ts)
+    )
     return a, b, c
 
 
@@ -115,20 +117,26 @@ class KinematicChains:
                 raise ValueError(f"chains[{ci}]: a chain needs at least 2 points, got {c}")
             for j in c:
                 if not 0 <= j < self.n_points or j in seen:
-                    raise ValueError(f"chains[{ci}]: point {j} is out of range [0, {self.n_points}) "
-                                     "or in another chain")
+                    raise ValueError(
+                        f"chains[{ci}]: point {j} is out of range [0, {self.n_points}) "
+                        "or in another chain"
+                    )
                 seen.add(j)
         self.loose = [j for j in range(self.n_points) if j not in seen]
         F = as_array(base_frames, "base_frames", shape=(len(self.chains), 3, 3))
         for ci, f in enumerate(F):
             if np.abs(f.T @ f - np.eye(3)).max() > 1e-10 or np.linalg.det(f) < 0:
-                raise ValueError(f"base_frames[{ci}]: expected a rotation matrix (orthonormal, det +1)")
+                raise ValueError(
+                    f"base_frames[{ci}]: expected a rotation matrix (orthonormal, det +1)"
+                )
         self.base_frames = F
         fb = [None] * len(self.chains) if fixed_bases is None else list(fixed_bases)
         if len(fb) != len(self.chains):
             raise ValueError(f"fixed_bases: expected {len(self.chains)} entries, got {len(fb)}")
-        self.fixed_bases = [None if b is None else as_array(b, f"fixed_bases[{i}]", shape=(3,))
-                            for i, b in enumerate(fb)]
+        self.fixed_bases = [
+            None if b is None else as_array(b, f"fixed_bases[{i}]", shape=(3,))
+            for i, b in enumerate(fb)
+        ]
         # Layout of q: per chain [base xyz if free] + [wx, wy, l] per segment; then loose xyz.
         off = 0
         self._layout = []
@@ -168,25 +176,31 @@ class KinematicChains:
             normal = model.config.get("normal") if hasattr(model, "config") else None
             frames.append(_base_frame(P0[pts[1]] - P0[pts[0]], normal))
         fixed = []
-        Ys = None if Y is None else [as_array(y, "Y", ndim=2, shape=(None, 3 * len(idx))) for y in Y]
+        Ys = (
+            None if Y is None else [as_array(y, "Y", ndim=2, shape=(None, 3 * len(idx))) for y in Y]
+        )
         for c in chains:
             if Ys is None:
                 fixed.append(P0[c[0]].copy())
                 continue
-            base = np.concatenate([y[:, 3 * c[0]: 3 * c[0] + 3] for y in Ys])
+            base = np.concatenate([y[:, 3 * c[0] : 3 * c[0] + 3] for y in Ys])
             moves = np.abs(base - base[0]).max() > fixed_tol
             fixed.append(None if moves else base[0].copy())
         return cls(len(idx), chains, np.array(frames), fixed)
 
     def spec(self) -> dict:
-        return {"n_points": self.n_points, "chains": self.chains,
-                "base_frames": self.base_frames.tolist(),
-                "fixed_bases": [None if b is None else b.tolist() for b in self.fixed_bases]}
+        return {
+            "n_points": self.n_points,
+            "chains": self.chains,
+            "base_frames": self.base_frames.tolist(),
+            "fixed_bases": [None if b is None else b.tolist() for b in self.fixed_bases],
+        }
 
     @classmethod
     def from_spec(cls, spec: dict) -> "KinematicChains":
-        return cls(spec["n_points"], spec["chains"], np.array(spec["base_frames"]),
-                   spec["fixed_bases"])
+        return cls(
+            spec["n_points"], spec["chains"], np.array(spec["base_frames"]), spec["fixed_bases"]
+        )
 
     # -- encode / decode ---------------------------------------------------------------------
     def encode(self, Y) -> np.ndarray:
@@ -195,32 +209,37 @@ class KinematicChains:
         y = as_array(np.atleast_2d(Y), "Y", ndim=2, shape=(None, self.n_outputs))
         P = y.reshape(y.shape[0], self.n_points, 3)
         q = np.empty((y.shape[0], self.n_coordinates))
-        for (c, F0, fb, (base_at, off)) in zip(self.chains, self.base_frames, self.fixed_bases,
-                                               self._layout):
+        for c, F0, fb, (base_at, off) in zip(
+            self.chains, self.base_frames, self.fixed_bases, self._layout
+        ):
             if base_at is not None:
-                q[:, base_at:base_at + 3] = P[:, c[0]]
+                q[:, base_at : base_at + 3] = P[:, c[0]]
             F = np.broadcast_to(F0, (y.shape[0], 3, 3))
             for i in range(len(c) - 1):
                 v = P[:, c[i + 1]] - P[:, c[i]]
                 length = np.linalg.norm(v, axis=1)
                 if np.any(length <= 0):
-                    raise ValueError(f"Y: tracking points {c[i]} and {c[i + 1]} coincide; the "
-                                     "segment has no direction")
+                    raise ValueError(
+                        f"Y: tracking points {c[i]} and {c[i + 1]} coincide; the "
+                        "segment has no direction"
+                    )
                 tl = np.einsum("sji,sj->si", F, v) / length[:, None]
                 s = np.hypot(tl[:, 0], tl[:, 1])
                 ang = np.arctan2(s, tl[:, 2])
                 if np.any(ang > np.pi - 1e-6):
-                    raise ValueError(f"Y: segment {c[i]}->{c[i + 1]} folds back onto the previous "
-                                     "one (relative rotation of pi): the kinematic coordinates "
-                                     "are singular there")
+                    raise ValueError(
+                        f"Y: segment {c[i]}->{c[i + 1]} folds back onto the previous "
+                        "one (relative rotation of pi): the kinematic coordinates "
+                        "are singular there"
+                    )
                 a, _, _ = _coefficients(ang)  # ω = ang/s·(-t_y, t_x) and s = sin(ang)
                 w = np.column_stack([-tl[:, 1], tl[:, 0]]) / a[:, None]
-                q[:, off + 3 * i: off + 3 * i + 2] = w
+                q[:, off + 3 * i : off + 3 * i + 2] = w
                 q[:, off + 3 * i + 2] = length
                 R, _ = _rotation_and_jacobian(w, False)
                 F = F @ R
         for k, j in enumerate(self.loose):
-            q[:, self._loose_at + 3 * k: self._loose_at + 3 * k + 3] = P[:, j]
+            q[:, self._loose_at + 3 * k : self._loose_at + 3 * k + 3] = P[:, j]
         return q[0] if single else q
 
     def decode(self, Q, *, jacobian: bool = False):
@@ -234,16 +253,17 @@ class KinematicChains:
         S = q.shape[0]
         P = np.empty((S, self.n_points, 3))
         J = np.zeros((S, self.n_points, 3, self.n_coordinates)) if jacobian else None
-        for (c, F0, fb, (base_at, off)) in zip(self.chains, self.base_frames, self.fixed_bases,
-                                               self._layout):
+        for c, F0, fb, (base_at, off) in zip(
+            self.chains, self.base_frames, self.fixed_bases, self._layout
+        ):
             if base_at is None:
                 P[:, c[0]] = fb
             else:
-                P[:, c[0]] = q[:, base_at:base_at + 3]
+                P[:, c[0]] = q[:, base_at : base_at + 3]
             F = np.broadcast_to(F0, (S, 3, 3))
             mus, tangents = [], []
             for i in range(len(c) - 1):
-                w = q[:, off + 3 * i: off + 3 * i + 2]
+                w = q[:, off + 3 * i : off + 3 * i + 2]
                 length = q[:, off + 3 * i + 2]
                 R, Jl = _rotation_and_jacobian(w, jacobian)
                 if jacobian:
@@ -255,7 +275,7 @@ class KinematicChains:
             if jacobian:
                 for j in range(len(c)):
                     if base_at is not None:
-                        J[:, c[j], :, base_at:base_at + 3] = np.eye(3)
+                        J[:, c[j], :, base_at : base_at + 3] = np.eye(3)
                     for i in range(j):  # segment i moves every later point
                         col = off + 3 * i
                         arm = P[:, c[j]] - P[:, c[i]]
@@ -264,9 +284,9 @@ class KinematicChains:
                         J[:, c[j], :, col + 2] = tangents[i]
         for k, j in enumerate(self.loose):
             at = self._loose_at + 3 * k
-            P[:, j] = q[:, at:at + 3]
+            P[:, j] = q[:, at : at + 3]
             if jacobian:
-                J[:, j, :, at:at + 3] = np.eye(3)
+                J[:, j, :, at : at + 3] = np.eye(3)
         Y = P.reshape(S, -1)
         if not jacobian:
             return Y[0] if single else Y
@@ -274,5 +294,7 @@ class KinematicChains:
         return (Y[0], J[0]) if single else (Y, J)
 
     def __repr__(self) -> str:
-        return (f"KinematicChains(n_points={self.n_points}, chains={len(self.chains)}, "
-                f"n_coordinates={self.n_coordinates})")
+        return (
+            f"KinematicChains(n_points={self.n_points}, chains={len(self.chains)}, "
+            f"n_coordinates={self.n_coordinates})"
+        )

@@ -9,6 +9,7 @@ solvers (rank-revealing QR path) and the sparse MPC formulation build on.
 >>> res.rank, np.allclose(res.x, np.arange(5.0))
 (5, True)
 """
+
 from __future__ import annotations
 
 from typing import NamedTuple
@@ -107,7 +108,10 @@ class CholeskyFactor:
     """
 
     def __init__(self, A, kind: str = "llt", *, check_symmetry: bool = True):
-        kinds = {"llt": _core.linalg.CholeskyFactor.Kind.LLT, "ldlt": _core.linalg.CholeskyFactor.Kind.LDLT}
+        kinds = {
+            "llt": _core.linalg.CholeskyFactor.Kind.LLT,
+            "ldlt": _core.linalg.CholeskyFactor.Kind.LDLT,
+        }
         if kind not in kinds:
             raise ValueError(f"kind: expected 'llt' or 'ldlt', got {kind!r}")
         self.kind = kind

@@ -15,6 +15,7 @@ Rollouts (``simulate``, ``simulate_batch``) run in C++ (softkoop._core.koopman.L
 and, for an EDMD model, the dictionary spec, so a loaded model lifts histories exactly as the
 one that was saved.
 """
+
 from __future__ import annotations
 
 import json
@@ -89,13 +90,28 @@ class DictionaryLift:
         Gaussian shape (1 / length scale), unused for thin-plate splines.
     """
 
-    def __init__(self, n_outputs: int, n_inputs: int, delays: int, degree: int = 1,
-                 rbf: str = "none", rbf_centres=None, rbf_shape: float = 1.0):
+    def __init__(
+        self,
+        n_outputs: int,
+        n_inputs: int,
+        delays: int,
+        degree: int = 1,
+        rbf: str = "none",
+        rbf_centres=None,
+        rbf_shape: float = 1.0,
+    ):
         from softkoop import _core
 
         centres = None if rbf_centres is None else as_array(rbf_centres, "rbf_centres", ndim=2)
-        self.dictionary = _core.koopman.Dictionary(int(n_outputs), int(n_inputs), int(delays),
-                                                   int(degree), str(rbf), centres, float(rbf_shape))
+        self.dictionary = _core.koopman.Dictionary(
+            int(n_outputs),
+            int(n_inputs),
+            int(delays),
+            int(degree),
+            str(rbf),
+            centres,
+            float(rbf_shape),
+        )
 
     @property
     def n_features(self) -> int:
@@ -108,17 +124,30 @@ class DictionaryLift:
     def spec(self) -> dict:
         """Everything needed to rebuild this lift (stored by ``LinearModel.save``)."""
         d = self.dictionary
-        return {"n_outputs": d.n_outputs, "n_inputs": d.n_inputs, "delays": d.delays,
-                "degree": d.degree, "rbf": d.rbf, "rbf_centres": np.asarray(d.rbf_centres),
-                "rbf_shape": d.rbf_shape}
+        return {
+            "n_outputs": d.n_outputs,
+            "n_inputs": d.n_inputs,
+            "delays": d.delays,
+            "degree": d.degree,
+            "rbf": d.rbf,
+            "rbf_centres": np.asarray(d.rbf_centres),
+            "rbf_shape": d.rbf_shape,
+        }
 
     @classmethod
     def from_spec(cls, spec: dict) -> "DictionaryLift":
         centres = spec.get("rbf_centres")
         if centres is not None and np.size(centres) == 0:
             centres = None
-        return cls(spec["n_outputs"], spec["n_inputs"], spec["delays"], spec["degree"],
-                   spec["rbf"], centres, spec["rbf_shape"])
+        return cls(
+            spec["n_outputs"],
+            spec["n_inputs"],
+            spec["delays"],
+            spec["degree"],
+            spec["rbf"],
+            centres,
+            spec["rbf_shape"],
+        )
 
     # Pickle through the spec: the compiled Dictionary is not picklable, and models are
     # shipped to Dask workers and saved by users with pickle/joblib.
@@ -131,20 +160,24 @@ class DictionaryLift:
     def __call__(self, y_hist, u_hist) -> np.ndarray:
         """psi from *scaled* histories y_hist (d+1, p), u_hist (d, m), oldest first -> (N,)."""
         y = np.ascontiguousarray(y_hist, dtype=np.float64)
-        u = np.ascontiguousarray(np.reshape(u_hist, (self.delays, self.dictionary.n_inputs)),
-                                 dtype=np.float64)
+        u = np.ascontiguousarray(
+            np.reshape(u_hist, (self.delays, self.dictionary.n_inputs)), dtype=np.float64
+        )
         zeta = self.dictionary.delay_state(y, u)
         return self.dictionary.lift(np.ascontiguousarray(zeta[None, :]))[0]
 
     def lift_trajectory(self, Y, U) -> np.ndarray:
         """psi(zeta_k) for k = d .. T-1 of one scaled trajectory Y (T, p), U (T, m) -> (T-d, N)."""
-        return self.dictionary.lift_trajectory(np.ascontiguousarray(Y, dtype=np.float64),
-                                               np.ascontiguousarray(U, dtype=np.float64))
+        return self.dictionary.lift_trajectory(
+            np.ascontiguousarray(Y, dtype=np.float64), np.ascontiguousarray(U, dtype=np.float64)
+        )
 
     def __repr__(self) -> str:
         d = self.dictionary
-        return (f"DictionaryLift(p={d.n_outputs}, m={d.n_inputs}, delays={d.delays}, "
-                f"degree={d.degree}, rbf={d.rbf!r}, N={d.n_features})")
+        return (
+            f"DictionaryLift(p={d.n_outputs}, m={d.n_inputs}, delays={d.delays}, "
+            f"degree={d.degree}, rbf={d.rbf!r}, N={d.n_features})"
+        )
 
 
 def _frozen(a: np.ndarray) -> np.ndarray:
@@ -203,8 +236,18 @@ class LinearModel:
         Free-form provenance (fit statistics); saved as JSON.
     """
 
-    def __init__(self, A, B, C, *, y_scaler=None, u_scaler=None, lift=None, n_delays: int = 0,
-                 info: dict | None = None):
+    def __init__(
+        self,
+        A,
+        B,
+        C,
+        *,
+        y_scaler=None,
+        u_scaler=None,
+        lift=None,
+        n_delays: int = 0,
+        info: dict | None = None,
+    ):
         A = as_array(A, "A", ndim=2)
         n = A.shape[0]
         if A.shape != (n, n):
@@ -293,8 +336,9 @@ class LinearModel:
         if np.size(u_hist) == 0 and self.n_delays * self.n_inputs == 0:
             u_hist = np.zeros((self.n_delays, self.n_inputs))  # nothing to pass: any empty form
         u = as_array(u_hist, "u_hist", shape=(self.n_delays, self.n_inputs))
-        return np.asarray(self.lifter(self.y_scaler.transform(y), self.u_scaler.transform(u)),
-                          dtype=np.float64)
+        return np.asarray(
+            self.lifter(self.y_scaler.transform(y), self.u_scaler.transform(u)), dtype=np.float64
+        )
 
     def lift_trajectory(self, Y, U) -> np.ndarray:
         """Lifted states z_k, k = n_delays .. T-1, of a *physical* trajectory -> (T - d, N).
@@ -362,10 +406,13 @@ class LinearModel:
         z, u = check_linearize_args(self, z_traj, u_traj)
         T = u.shape[0]
         N, m, p = self.n_state, self.n_inputs, self.n_outputs
-        return Linearization(np.broadcast_to(self._A, (T, N, N)).copy(),
-                             np.broadcast_to(self._B, (T, N, m)).copy(), np.zeros((T, N)),
-                             np.broadcast_to(self._C, (T + 1, p, N)).copy(),
-                             np.zeros((T + 1, p)))
+        return Linearization(
+            np.broadcast_to(self._A, (T, N, N)).copy(),
+            np.broadcast_to(self._B, (T, N, m)).copy(),
+            np.zeros((T, N)),
+            np.broadcast_to(self._C, (T + 1, p, N)).copy(),
+            np.zeros((T + 1, p)),
+        )
 
     def simulate_batch(self, Z0, U, *, threads: int = 1) -> np.ndarray:
         """Batched rollouts: Z0 (B, N) and scaled U (B, T, m) -> scaled Y (B, T+1, p).
@@ -375,8 +422,10 @@ class LinearModel:
         z = as_array(Z0, "Z0", ndim=2, shape=(None, self.n_state))
         u = as_array(U, "U", ndim=3)
         if u.shape[0] != z.shape[0] or u.shape[2] != self.n_inputs:
-            raise ValueError(f"U: expected shape ({z.shape[0]}, T, {self.n_inputs}) to match "
-                             f"Z0 {z.shape}, got {u.shape}")
+            raise ValueError(
+                f"U: expected shape ({z.shape[0]}, T, {self.n_inputs}) to match "
+                f"Z0 {z.shape}, got {u.shape}"
+            )
         if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)):
             raise TypeError(f"threads: expected an integer, got {type(threads).__name__}")
         return self._core_rollout().simulate_batch(z, u, int(threads))
@@ -415,8 +464,10 @@ class LinearModel:
             return cls(kw.pop("A"), kw.pop("B"), kw.pop("C"), **kw)
 
     def __repr__(self) -> str:
-        return (f"LinearModel(n_state={self.n_state}, n_inputs={self.n_inputs}, "
-                f"n_outputs={self.n_outputs}, n_delays={self.n_delays})")
+        return (
+            f"LinearModel(n_state={self.n_state}, n_inputs={self.n_inputs}, "
+            f"n_outputs={self.n_outputs}, n_delays={self.n_delays})"
+        )
 
 
 def _npz_target(path):
@@ -429,10 +480,14 @@ def model_arrays(model: "LinearModel", fmt: str) -> dict:
     scalers, n_delays, info and the lift spec, tagged with the format string ``fmt``."""
     arrays = {
         "format": np.array(fmt),
-        "A": model.A, "B": model.B, "C": model.C,
-        "y_centre": model.y_scaler.centre, "y_half_range": model.y_scaler.half_range,
+        "A": model.A,
+        "B": model.B,
+        "C": model.C,
+        "y_centre": model.y_scaler.centre,
+        "y_half_range": model.y_scaler.half_range,
         "y_constant": model.y_scaler.constant,
-        "u_centre": model.u_scaler.centre, "u_half_range": model.u_scaler.half_range,
+        "u_centre": model.u_scaler.centre,
+        "u_half_range": model.u_scaler.half_range,
         "u_constant": model.u_scaler.constant,
         "n_delays": np.array(model.n_delays),
         "info": np.array(json.dumps(model.info, default=_json_default)),
@@ -442,12 +497,15 @@ def model_arrays(model: "LinearModel", fmt: str) -> dict:
     elif isinstance(model.lifter, DictionaryLift):
         spec = model.lifter.spec()
         arrays["lift_kind"] = np.array("dictionary")
-        arrays["lift_spec"] = np.array(json.dumps({k: v for k, v in spec.items()
-                                                   if k != "rbf_centres"}))
+        arrays["lift_spec"] = np.array(
+            json.dumps({k: v for k, v in spec.items() if k != "rbf_centres"})
+        )
         arrays["lift_rbf_centres"] = np.asarray(spec["rbf_centres"], dtype=np.float64)
     else:
-        raise ValueError("save: the lift is a plain callable and cannot be stored; only an "
-                         "EDMD DictionaryLift (or lift=None) is serialisable")
+        raise ValueError(
+            "save: the lift is a plain callable and cannot be stored; only an "
+            "EDMD DictionaryLift (or lift=None) is serialisable"
+        )
     return arrays
 
 
@@ -463,8 +521,16 @@ def read_model_arrays(f, fmt_prefix: str, path) -> dict:
         spec = json.loads(str(f["lift_spec"]))
         spec["rbf_centres"] = f["lift_rbf_centres"]
         lift = DictionaryLift.from_spec(spec)
-    return {"A": f["A"], "B": f["B"], "C": f["C"], "y_scaler": ys, "u_scaler": us, "lift": lift,
-            "n_delays": int(f["n_delays"]), "info": json.loads(str(f["info"]))}
+    return {
+        "A": f["A"],
+        "B": f["B"],
+        "C": f["C"],
+        "y_scaler": ys,
+        "u_scaler": us,
+        "lift": lift,
+        "n_delays": int(f["n_delays"]),
+        "info": json.loads(str(f["info"])),
+    }
 
 
 def _json_default(o):

@@ -17,14 +17,21 @@ c = y0 = 0. See docs/identification.md for the forms and the equations.
 A consumer calls :func:`check_model` once, up front, so that a model missing a method fails
 with a TypeError naming it instead of an AttributeError deep inside a solver.
 """
+
 from __future__ import annotations
 
 from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
-__all__ = ["Linearization", "KoopmanModel", "PROTOCOL_METHODS", "PROTOCOL_ATTRIBUTES",
-           "check_model", "check_linearize_args"]
+__all__ = [
+    "Linearization",
+    "KoopmanModel",
+    "PROTOCOL_METHODS",
+    "PROTOCOL_ATTRIBUTES",
+    "check_model",
+    "check_linearize_args",
+]
 
 
 class Linearization(NamedTuple):
@@ -85,8 +92,15 @@ class KoopmanModel(Protocol):
 
 
 PROTOCOL_ATTRIBUTES = ("n_state", "n_inputs", "n_outputs", "n_delays", "y_scaler", "u_scaler")
-PROTOCOL_METHODS = ("lift", "step", "output", "output_jacobian", "simulate", "simulate_batch",
-                    "linearize")
+PROTOCOL_METHODS = (
+    "lift",
+    "step",
+    "output",
+    "output_jacobian",
+    "simulate",
+    "simulate_batch",
+    "linearize",
+)
 
 
 def check_model(model, *, need=PROTOCOL_ATTRIBUTES + PROTOCOL_METHODS, name: str = "model"):
@@ -110,21 +124,28 @@ def check_model(model, *, need=PROTOCOL_ATTRIBUTES + PROTOCOL_METHODS, name: str
         need = (need,)
     unknown = [n for n in need if n not in PROTOCOL_ATTRIBUTES + PROTOCOL_METHODS]
     if unknown:
-        raise ValueError(f"need: {unknown} are not part of the model protocol; choose from "
-                         f"{list(PROTOCOL_ATTRIBUTES + PROTOCOL_METHODS)}")
+        raise ValueError(
+            f"need: {unknown} are not part of the model protocol; choose from "
+            f"{list(PROTOCOL_ATTRIBUTES + PROTOCOL_METHODS)}"
+        )
     missing = [n for n in need if not hasattr(model, n)]
-    not_callable = [n for n in need if n in PROTOCOL_METHODS and n not in missing
-                    and not callable(getattr(model, n))]
+    not_callable = [
+        n
+        for n in need
+        if n in PROTOCOL_METHODS and n not in missing and not callable(getattr(model, n))
+    ]
     if missing or not_callable:
         parts = []
         if missing:
             parts.append("has no " + ", ".join(repr(n) for n in missing))
         if not_callable:
             parts.append(", ".join(repr(n) for n in not_callable) + " not callable")
-        raise TypeError(f"{name}: a {type(model).__name__} does not implement the model protocol "
-                        f"({'; '.join(parts)}); pass a softkoop model (LinearModel, "
-                        "BilinearModel, KinematicModel) or implement these methods "
-                        "(see softkoop.model_protocol.KoopmanModel)")
+        raise TypeError(
+            f"{name}: a {type(model).__name__} does not implement the model protocol "
+            f"({'; '.join(parts)}); pass a softkoop model (LinearModel, "
+            "BilinearModel, KinematicModel) or implement these methods "
+            "(see softkoop.model_protocol.KoopmanModel)"
+        )
     return model
 
 
@@ -135,6 +156,8 @@ def check_linearize_args(model, z_traj, u_traj):
     z = as_array(z_traj, "z_traj", ndim=2, shape=(None, model.n_state))
     u = as_array(u_traj, "u_traj", ndim=2, shape=(None, model.n_inputs))
     if z.shape[0] != u.shape[0] + 1:
-        raise ValueError(f"z_traj: expected {u.shape[0] + 1} rows (one more than u_traj's "
-                         f"{u.shape[0]}), got {z.shape[0]}")
+        raise ValueError(
+            f"z_traj: expected {u.shape[0] + 1} rows (one more than u_traj's "
+            f"{u.shape[0]}), got {z.shape[0]}"
+        )
     return z, u

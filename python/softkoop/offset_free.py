@@ -20,6 +20,7 @@ QP failures (status other than "solved") are counted in ``qp_failures`` and the 
 is applied: the unconstrained deviation optimum ``−H⁻¹f`` clipped to the box and to the Δu
 bound (see docs/estimation.md).
 """
+
 from __future__ import annotations
 
 import time
@@ -64,14 +65,38 @@ class OffsetFreeMPC:
     last_target : SteadyTarget
     """
 
-    def __init__(self, model, horizon: int = 25, Q=1.0, R=1e-2, Q_terminal=None, R_delta=None, *,
-                 u_min=None, u_max=None, du_max=None, disturbance="output", estimator=None,
-                 target_epsilon: float = 1e-6, u_init=None, max_iter: int = 2000):
-        self._options = dict(horizon=horizon, Q=Q, R=R, Q_terminal=Q_terminal, R_delta=R_delta,
-                             u_min=u_min, u_max=u_max, du_max=du_max, disturbance=disturbance,
-                             estimator=dict(estimator or {}),
-                             target_epsilon=positive_float(target_epsilon, "target_epsilon"),
-                             max_iter=positive_int(max_iter, "max_iter"))
+    def __init__(
+        self,
+        model,
+        horizon: int = 25,
+        Q=1.0,
+        R=1e-2,
+        Q_terminal=None,
+        R_delta=None,
+        *,
+        u_min=None,
+        u_max=None,
+        du_max=None,
+        disturbance="output",
+        estimator=None,
+        target_epsilon: float = 1e-6,
+        u_init=None,
+        max_iter: int = 2000,
+    ):
+        self._options = dict(
+            horizon=horizon,
+            Q=Q,
+            R=R,
+            Q_terminal=Q_terminal,
+            R_delta=R_delta,
+            u_min=u_min,
+            u_max=u_max,
+            du_max=du_max,
+            disturbance=disturbance,
+            estimator=dict(estimator or {}),
+            target_epsilon=positive_float(target_epsilon, "target_epsilon"),
+            max_iter=positive_int(max_iter, "max_iter"),
+        )
         self._build(model)
         m = self.n_inputs
         self._u_init = np.zeros(m) if u_init is None else as_array(u_init, "u_init", shape=(m,))
@@ -88,17 +113,43 @@ class OffsetFreeMPC:
         o = self._options
         self.model = _check_model(model)
         # _MPCBase normalises weights and physical bounds exactly as DenseMPC does.
-        base = _MPCBase(model, o["horizon"], o["Q"], o["R"], o["Q_terminal"], o["u_min"], o["u_max"],
-                        o["du_max"], None, o["R_delta"])
+        base = _MPCBase(
+            model,
+            o["horizon"],
+            o["Q"],
+            o["R"],
+            o["Q_terminal"],
+            o["u_min"],
+            o["u_max"],
+            o["du_max"],
+            None,
+            o["R_delta"],
+        )
         self._base = base
         self.horizon = base.horizon
         self.n_state, self.n_inputs, self.n_outputs = base.n_state, base.n_inputs, base.n_outputs
         self.u_min, self.u_max = base.u_min, base.u_max
-        A, B, C = (np.ascontiguousarray(model.A), np.ascontiguousarray(model.B),
-                   np.ascontiguousarray(model.C))
-        self._problem = _core.control.condense(A, B, C, base.Q, base.Q_terminal, base.R, base.R_delta,
-                                               base._u_min_s, base._u_max_s, base._du_max_s,
-                                               None, None, None, self.horizon)
+        A, B, C = (
+            np.ascontiguousarray(model.A),
+            np.ascontiguousarray(model.B),
+            np.ascontiguousarray(model.C),
+        )
+        self._problem = _core.control.condense(
+            A,
+            B,
+            C,
+            base.Q,
+            base.Q_terminal,
+            base.R,
+            base.R_delta,
+            base._u_min_s,
+            base._u_max_s,
+            base._du_max_s,
+            None,
+            None,
+            None,
+            self.horizon,
+        )
         pb = self._problem
         self._M1, self._M3 = np.asarray(pb.M1), np.asarray(pb.M3)
         self._rps = int(pb.rows_per_stage)
@@ -106,8 +157,15 @@ class OffsetFreeMPC:
         G = np.asarray(pb.G)
         self._qp = DenseQP(np.asarray(pb.H), G if G.shape[0] else None, max_iter=o["max_iter"])
         self.estimator = KalmanFilter(model, disturbance=o["disturbance"], **o["estimator"])
-        self.target = TargetCalculator(model, self.estimator.B_d, self.estimator.C_d, Q=base.Q,
-                                       epsilon=o["target_epsilon"], u_min=o["u_min"], u_max=o["u_max"])
+        self.target = TargetCalculator(
+            model,
+            self.estimator.B_d,
+            self.estimator.C_d,
+            Q=base.Q,
+            epsilon=o["target_epsilon"],
+            u_min=o["u_min"],
+            u_max=o["u_max"],
+        )
 
     def set_model(self, model) -> float:
         """Replace the model between samples (online adaptation); returns the rebuild time [s].
@@ -119,10 +177,16 @@ class OffsetFreeMPC:
         """
         tic = time.perf_counter()
         shapes = (np.shape(model.A), np.shape(model.B), np.shape(model.C))
-        if shapes != ((self.n_state,) * 2, (self.n_state, self.n_inputs), (self.n_outputs, self.n_state)):
-            raise ValueError(f"model: expected A, B, C of shapes ({self.n_state}, {self.n_state}), "
-                             f"({self.n_state}, {self.n_inputs}), ({self.n_outputs}, {self.n_state}); "
-                             f"got {shapes}")
+        if shapes != (
+            (self.n_state,) * 2,
+            (self.n_state, self.n_inputs),
+            (self.n_outputs, self.n_state),
+        ):
+            raise ValueError(
+                f"model: expected A, B, C of shapes ({self.n_state}, {self.n_state}), "
+                f"({self.n_state}, {self.n_inputs}), ({self.n_outputs}, {self.n_state}); "
+                f"got {shapes}"
+            )
         old = self.estimator
         # Keep the noise covariances (re-estimating them from data would dominate the rebuild).
         est = {k: v for k, v in self._options["estimator"].items() if k != "residuals"}
@@ -170,7 +234,9 @@ class OffsetFreeMPC:
         kf = self.estimator
         if not self._started:
             d = int(getattr(self.model, "n_delays", 0))
-            kf.reset_from_history(np.repeat(y[None], d + 1, axis=0), np.array(self._u_hist).reshape(d, m))
+            kf.reset_from_history(
+                np.repeat(y[None], d + 1, axis=0), np.array(self._u_hist).reshape(d, m)
+            )
             z_hat, d_hat = kf.z_hat, kf.d_hat
             self._started = True
         else:

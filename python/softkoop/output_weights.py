@@ -8,6 +8,7 @@ channel far more than one on a large-range channel, and the controller chases th
 inputs barely move and the model predicts worst. Weighting each channel by its squared half-range
 makes the cost the Euclidean error in metres (docs/shape_control.md, "Reference shapes", grid).
 """
+
 from __future__ import annotations
 
 import numpy as np

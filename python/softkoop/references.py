@@ -18,6 +18,7 @@ state as the reference, with its residual to the target reported, never hidden
   millimetres with antagonistic full-scale forces on neighbouring rods; fitting inside a box
   below the controller's bound leaves the controller headroom to reject the model's error.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -74,10 +75,22 @@ def model_steady(lm, rest_y: np.ndarray, n_samples: int) -> Callable[[np.ndarray
     return steady
 
 
-def shoot_on_physics(steady, target, weights, *, bounds, tolerance_m: float, max_iterations: int,
-                     final_settle_s: float, threads: int = 1, warm_steady=None, warm_bounds=None,
-                     warm_iterations: int = 40, good_enough_m: float | None = None,
-                     progress: Callable[[int, float], None] | None = None):
+def shoot_on_physics(
+    steady,
+    target,
+    weights,
+    *,
+    bounds,
+    tolerance_m: float,
+    max_iterations: int,
+    final_settle_s: float,
+    threads: int = 1,
+    warm_steady=None,
+    warm_bounds=None,
+    warm_iterations: int = 40,
+    good_enough_m: float | None = None,
+    progress: Callable[[int, float], None] | None = None,
+):
     """A reachable reference for ``target``: constant inputs found by shooting on the physics,
     the reference the plant's own steady state under them.
 
@@ -129,21 +142,44 @@ def shoot_on_physics(steady, target, weights, *, bounds, tolerance_m: float, max
     u0 = None
     info = {}
     if warm_steady is not None:
-        warm = shapes.shoot(warm_steady, target, n_inputs=n_in, weights=weights, tolerance_m=tolerance_m,
-                            max_iterations=warm_iterations, bounds=bounds if warm_bounds is None else warm_bounds)
+        warm = shapes.shoot(
+            warm_steady,
+            target,
+            n_inputs=n_in,
+            weights=weights,
+            tolerance_m=tolerance_m,
+            max_iterations=warm_iterations,
+            bounds=bounds if warm_bounds is None else warm_bounds,
+        )
         u0 = warm.u
         info["model_residual_rmse_m"] = warm.residual_rmse_m
-    res = shapes.shoot(steady, target, n_inputs=n_in, weights=weights, u0=u0, tolerance_m=tolerance_m,
-                       max_iterations=max_iterations, bounds=bounds, good_enough_m=good_enough_m,
-                       progress=progress)
+    res = shapes.shoot(
+        steady,
+        target,
+        n_inputs=n_in,
+        weights=weights,
+        u0=u0,
+        tolerance_m=tolerance_m,
+        max_iterations=max_iterations,
+        bounds=bounds,
+        good_enough_m=good_enough_m,
+        progress=progress,
+    )
     if u0 is not None:
         start = steady(u0[None])[0]
         dist = np.linalg.norm(start - target, axis=1)
-        info["warm_start_physics_residual_rmse_m"] = float(np.sqrt(np.sum(weights * dist**2) / np.sum(weights)))
-    final = shapes.RodSteadyState(steady.model, damping_constant=None, settle_s=final_settle_s, threads=threads)
+        info["warm_start_physics_residual_rmse_m"] = float(
+            np.sqrt(np.sum(weights * dist**2) / np.sum(weights))
+        )
+    final = shapes.RodSteadyState(
+        steady.model, damping_constant=None, settle_s=final_settle_s, threads=threads
+    )
     ref = final(res.u[None])[0]
-    info.update(search_drift_m=steady.drift_m, reference_drift_m=final.drift_m,
-                search_vs_final_m=float(np.abs(ref - res.reference).max()))
+    info.update(
+        search_drift_m=steady.drift_m,
+        reference_drift_m=final.drift_m,
+        search_vs_final_m=float(np.abs(ref - res.reference).max()),
+    )
     res.reference = ref
     dist = np.linalg.norm(ref - target, axis=1)
     res.residual_rmse_m = float(np.sqrt(np.sum(weights * dist**2) / np.sum(weights)))
@@ -184,8 +220,9 @@ class SteadyStateGain:
         return self.rest + (self.G @ u).reshape(-1, 3)
 
 
-def steady_state_gain(steady: Callable[[np.ndarray], np.ndarray], n_inputs: int, *,
-                      step: float = 0.5) -> SteadyStateGain:
+def steady_state_gain(
+    steady: Callable[[np.ndarray], np.ndarray], n_inputs: int, *, step: float = 0.5
+) -> SteadyStateGain:
     """Central-difference Jacobian of ``steady(U)`` at u = 0, in one batch of 2·m + 1 holds.
 
     Parameters
@@ -206,7 +243,7 @@ def steady_state_gain(steady: Callable[[np.ndarray], np.ndarray], n_inputs: int,
     if P.ndim != 3 or P.shape[0] != 2 * m + 1 or P.shape[2] != 3:
         raise ValueError(f"steady: expected output shape ({2 * m + 1}, n_points, 3), got {P.shape}")
     n = P.shape[1]
-    G = ((P[1:m + 1] - P[m + 1:]) / (2.0 * h)).reshape(m, 3 * n).T
+    G = ((P[1 : m + 1] - P[m + 1 :]) / (2.0 * h)).reshape(m, 3 * n).T
     return SteadyStateGain(rest=P[0].copy(), G=G, step=h, n_evaluations=2 * m + 1)
 
 
@@ -216,8 +253,15 @@ def _ridge_lambda(G: np.ndarray, ridge: float) -> float:
     return float(ridge) * float(np.mean(np.sum(G * G, axis=0)))
 
 
-def fit_forces(gain: SteadyStateGain, target, *, bounds=(-1.0, 1.0), ridge: float = 1e-3,
-               u_start=None, residual=None) -> np.ndarray:
+def fit_forces(
+    gain: SteadyStateGain,
+    target,
+    *,
+    bounds=(-1.0, 1.0),
+    ridge: float = 1e-3,
+    u_start=None,
+    residual=None,
+) -> np.ndarray:
     """Constant inputs minimising ``|G δ − r|² + λ|u₀ + δ|²`` in the box; returns u₀ + δ (m,).
 
     Without ``u_start``/``residual`` this is the linear fit from rest: u₀ = 0 and r = target − rest.
@@ -244,7 +288,11 @@ def fit_forces(gain: SteadyStateGain, target, *, bounds=(-1.0, 1.0), ridge: floa
     if ridge < 0 or not np.isfinite(ridge):
         raise ValueError(f"ridge: must be a finite number >= 0, got {ridge}")
     u0 = np.zeros(m) if u_start is None else as_array(u_start, "u_start", shape=(m,))
-    r = (tgt - gain.rest).ravel() if residual is None else as_array(residual, "residual", shape=tgt.shape).ravel()
+    r = (
+        (tgt - gain.rest).ravel()
+        if residual is None
+        else as_array(residual, "residual", shape=tgt.shape).ravel()
+    )
     lam = _ridge_lambda(G, ridge)
     # Stack the ridge rows: min |[G; √λ I] δ − [r; −√λ u₀]|², with u₀ + δ in the box.
     A = np.vstack([G, np.sqrt(lam) * np.eye(m)]) if lam > 0 else G
@@ -253,9 +301,17 @@ def fit_forces(gain: SteadyStateGain, target, *, bounds=(-1.0, 1.0), ridge: floa
     return np.clip(u0 + sol.x, lo, hi)
 
 
-def shoot_grid(steady, gain: SteadyStateGain, targets: Mapping[str, np.ndarray], *,
-               bounds=(-0.8, 0.8), ridge: float = 1e-3, iterations: int = 2,
-               tolerance_m: float = 0.01, progress: Callable[[int, int], None] | None = None) -> dict:
+def shoot_grid(
+    steady,
+    gain: SteadyStateGain,
+    targets: Mapping[str, np.ndarray],
+    *,
+    bounds=(-0.8, 0.8),
+    ridge: float = 1e-3,
+    iterations: int = 2,
+    tolerance_m: float = 0.01,
+    progress: Callable[[int, int], None] | None = None,
+) -> dict:
     """Per-rod forces for every target surface, fitted by ridge least squares and refined on
     the physics; returns ``{name: ShootingResult}`` whose ``reference`` is the steady state.
 
@@ -298,7 +354,9 @@ def shoot_grid(steady, gain: SteadyStateGain, targets: Mapping[str, np.ndarray],
             if k not in best or cost < best[k][0]:
                 best[k] = (cost, u[k].copy(), p.copy(), it)
             if it < iterations:
-                u[k] = fit_forces(gain, tg[k], bounds=bounds, ridge=ridge, u_start=u[k], residual=res)
+                u[k] = fit_forces(
+                    gain, tg[k], bounds=bounds, ridge=ridge, u_start=u[k], residual=res
+                )
         if progress is not None:
             progress(it + 1, iterations + 1)
     out = {}
@@ -308,11 +366,20 @@ def shoot_grid(steady, gain: SteadyStateGain, targets: Mapping[str, np.ndarray],
         rmse = float(np.sqrt(np.mean(dist**2)))
         lin = np.linalg.norm(gain.predict(uk) - pk, axis=1)
         out[k] = ShootingResult(
-            u=uk, reference=pk, target=tg[k], weights=np.ones(len(dist)), residual_rmse_m=rmse,
-            max_residual_m=float(dist.max()), reachable=rmse <= tolerance_m, tolerance_m=tolerance_m,
+            u=uk,
+            reference=pk,
+            target=tg[k],
+            weights=np.ones(len(dist)),
+            residual_rmse_m=rmse,
+            max_residual_m=float(dist.max()),
+            reachable=rmse <= tolerance_m,
+            tolerance_m=tolerance_m,
             n_evaluations=n_eval + gain.n_evaluations,
-            info={"best_iteration": it,
-                  "active_bounds": int(np.sum(np.isclose(uk, bounds[0]) | np.isclose(uk, bounds[1]))),
-                  "max_abs_input": float(np.abs(uk).max()),
-                  "linearisation_error_rmse_m": float(np.sqrt(np.mean(lin**2)))})
+            info={
+                "best_iteration": it,
+                "active_bounds": int(np.sum(np.isclose(uk, bounds[0]) | np.isclose(uk, bounds[1]))),
+                "max_abs_input": float(np.abs(uk).max()),
+                "linearisation_error_rmse_m": float(np.sqrt(np.mean(lin**2))),
+            },
+        )
     return out

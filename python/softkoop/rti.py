@@ -23,6 +23,7 @@ references, bounds and returned inputs physical.
 QP failures are counted (``qp_failures``) and the fallback is applied: the previous plan's
 next input (shifted), clipped to the bounds; see docs/estimation.md.
 """
+
 from __future__ import annotations
 
 import time
@@ -59,9 +60,14 @@ def condense_ltv(A, B, c, C, y0, z0):
     C = as_array(C, "C", ndim=3, shape=(T + 1, None, N))
     y0 = as_array(y0, "y0", shape=(T + 1, C.shape[1]))
     z = as_array(z0, "z0", shape=(N,))
-    Gamma, free = _core.control.condense_ltv(A.reshape(T * N, N), B.reshape(T * N, -1),
-                                             np.ascontiguousarray(c.T), C.reshape(-1, N),
-                                             np.ascontiguousarray(y0.T), z)
+    Gamma, free = _core.control.condense_ltv(
+        A.reshape(T * N, N),
+        B.reshape(T * N, -1),
+        np.ascontiguousarray(c.T),
+        C.reshape(-1, N),
+        np.ascontiguousarray(y0.T),
+        z,
+    )
     return np.asarray(Gamma), np.asarray(free)
 
 
@@ -82,8 +88,20 @@ class RTIMPC:
     timings : dict of lists [s] per step: ``linearize``, ``condense``, ``qp``, ``total``.
     """
 
-    def __init__(self, model, horizon: int = 25, Q=1.0, R=1e-3, Q_terminal=None, R_delta=None, *,
-                 u_min=None, u_max=None, du_max=None, max_iter: int = 2000):
+    def __init__(
+        self,
+        model,
+        horizon: int = 25,
+        Q=1.0,
+        R=1e-3,
+        Q_terminal=None,
+        R_delta=None,
+        *,
+        u_min=None,
+        u_max=None,
+        du_max=None,
+        max_iter: int = 2000,
+    ):
         from softkoop.control import _weight
         from softkoop.model_protocol import check_model
 
@@ -112,7 +130,9 @@ class RTIMPC:
         bad = np.flatnonzero(self.u_min > self.u_max)
         if bad.size:
             k = int(bad[0])
-            raise ValueError(f"u_min/u_max: u_min[{k}] = {self.u_min[k]} > u_max[{k}] = {self.u_max[k]}")
+            raise ValueError(
+                f"u_min/u_max: u_min[{k}] = {self.u_min[k]} > u_max[{k}] = {self.u_max[k]}"
+            )
         self._lo_s, self._hi_s = us.transform(self.u_min), us.transform(self.u_max)
         self._du_s = None
         if du_max is not None:
@@ -123,10 +143,10 @@ class RTIMPC:
         rows = []  # stage-major: [box m | Δu m] per stage, as in the dense form
         for i in range(Nh):
             E = np.zeros((m, m * Nh))
-            E[:, i * m:(i + 1) * m] = np.eye(m)
+            E[:, i * m : (i + 1) * m] = np.eye(m)
             rows.append(E)
             if self._du_s is not None:
-                rows.append(D[i * m:(i + 1) * m])
+                rows.append(D[i * m : (i + 1) * m])
         self._G = np.vstack(rows)
         self._rps = m * (2 if self._du_s is not None else 1)
         self.max_iter = positive_int(max_iter, "max_iter")
@@ -166,7 +186,11 @@ class RTIMPC:
         z0 = as_array(z0, "z0", shape=(self.n_state,))
         r = self._reference(reference)
         known = u_prev is not None
-        ups = self.model.u_scaler.transform(as_array(u_prev, "u_prev", shape=(m,))) if known else np.zeros(m)
+        ups = (
+            self.model.u_scaler.transform(as_array(u_prev, "u_prev", shape=(m,)))
+            if known
+            else np.zeros(m)
+        )
         if self._U is None:
             Ubar = np.repeat(ups[None], Nh, axis=0)
         else:
@@ -189,14 +213,14 @@ class RTIMPC:
         hi = np.empty_like(lo)
         for i in range(Nh):
             b = i * self._rps
-            lo[b:b + m], hi[b:b + m] = self._lo_s, self._hi_s
+            lo[b : b + m], hi[b : b + m] = self._lo_s, self._hi_s
             if self._du_s is not None:
                 if i == 0 and not known:
-                    lo[b + m:b + 2 * m], hi[b + m:b + 2 * m] = -np.inf, np.inf
+                    lo[b + m : b + 2 * m], hi[b + m : b + 2 * m] = -np.inf, np.inf
                 else:
                     shift = ups if i == 0 else 0.0
-                    lo[b + m:b + 2 * m] = shift - self._du_s
-                    hi[b + m:b + 2 * m] = shift + self._du_s
+                    lo[b + m : b + 2 * m] = shift - self._du_s
+                    hi[b + m : b + 2 * m] = shift + self._du_s
         qp = DenseQP(0.5 * (H + H.T), self._G, max_iter=self.max_iter)
         sol = qp.solve(f, lo, hi, warm_start=self._warm)
         self.last_status = sol.status

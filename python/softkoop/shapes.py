@@ -14,6 +14,7 @@ from a ``softkoop.rod`` model.
 Frames: the arm's base is at the origin, pointing along +z; letters are drawn in the x–z plane
 (the base segment vertical). The grid stands in the x–z plane and deflects along y.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -111,7 +112,10 @@ class ShootingResult:
 # Letter curves
 # --------------------------------------------------------------------------------------------
 
-def letter_tangent_angle(letter: str, s, *, length: float = 1.0, base_fraction: float = 0.2) -> np.ndarray:
+
+def letter_tangent_angle(
+    letter: str, s, *, length: float = 1.0, base_fraction: float = 0.2
+) -> np.ndarray:
     """Tangent angle θ(s) [rad] of a letter curve, measured from +z towards +x.
 
     The first ``base_fraction`` of the length is a vertical segment (θ = 0): the rod is clamped
@@ -138,21 +142,25 @@ def letter_tangent_angle(letter: str, s, *, length: float = 1.0, base_fraction: 
     if letter == "C":
         down, up = -np.pi / 3.0, 2.0 * np.pi / 3.0
         knee = 0.2
-        return np.where(sig <= knee, down * sig / knee, down + (up - down) * (sig - knee) / (1.0 - knee))
+        return np.where(
+            sig <= knee, down * sig / knee, down + (up - down) * (sig - knee) / (1.0 - knee)
+        )
     return np.arcsin(0.9 * _s_slope(np.minimum(sig, 1.0)) / _S_SLOPE_MAX)
 
 
 def _s_slope(sig):
     """g'(σ) for g = sin(2πσ)·sin(πσ), the S letter's lateral offset."""
-    return (2 * np.pi * np.cos(2 * np.pi * sig) * np.sin(np.pi * sig)
-            + np.pi * np.sin(2 * np.pi * sig) * np.cos(np.pi * sig))
+    return 2 * np.pi * np.cos(2 * np.pi * sig) * np.sin(np.pi * sig) + np.pi * np.sin(
+        2 * np.pi * sig
+    ) * np.cos(np.pi * sig)
 
 
 _S_SLOPE_MAX = float(np.abs(_s_slope(np.linspace(0.0, 1.0, 100001))).max())
 
 
-def letter_curve(letter: str, s=None, *, length: float = 1.0, base_fraction: float = 0.2,
-                 n_fine: int = 2001) -> np.ndarray:
+def letter_curve(
+    letter: str, s=None, *, length: float = 1.0, base_fraction: float = 0.2, n_fine: int = 2001
+) -> np.ndarray:
     """Points of a letter curve at arclengths ``s`` (default: 101 even samples).
 
     The curve starts at the origin, is parametrised by arclength (an inextensible rod of
@@ -167,7 +175,9 @@ def letter_curve(letter: str, s=None, *, length: float = 1.0, base_fraction: flo
         s = np.linspace(0.0, length, 101)
     s = as_array(s, "s", ndim=1)
     if s.size and (s.min() < 0 or s.max() > length * (1 + 1e-12)):
-        raise ValueError(f"s: arclengths must lie in [0, length={length}], got [{s.min()}, {s.max()}]")
+        raise ValueError(
+            f"s: arclengths must lie in [0, length={length}], got [{s.min()}, {s.max()}]"
+        )
     fine = np.linspace(0.0, length, positive_int(n_fine, "n_fine", minimum=3))
     th = letter_tangent_angle(letter, fine, length=length, base_fraction=base_fraction)
     ds = np.diff(fine)
@@ -193,11 +203,21 @@ def _letter(letter) -> str:
 SteadyFn = Callable[[np.ndarray], np.ndarray]
 
 
-def shoot(steady: SteadyFn, target, *, n_inputs: int, weights=None, u0=None,
-          bounds: tuple[float, float] = (-1.0, 1.0), tolerance_m: float = 0.01,
-          max_iterations: int = 30, fd_step: float = 1e-2, strict: bool = False,
-          good_enough_m: float | None = None,
-          progress: Callable[[int, float], None] | None = None) -> ShootingResult:
+def shoot(
+    steady: SteadyFn,
+    target,
+    *,
+    n_inputs: int,
+    weights=None,
+    u0=None,
+    bounds: tuple[float, float] = (-1.0, 1.0),
+    tolerance_m: float = 0.01,
+    max_iterations: int = 30,
+    fd_step: float = 1e-2,
+    strict: bool = False,
+    good_enough_m: float | None = None,
+    progress: Callable[[int, float], None] | None = None,
+) -> ShootingResult:
     """Constant inputs whose steady state best matches ``target`` (bounded Gauss–Newton).
 
     Minimises Σ_i w_i |P_i(u) − target_i|² over u in the box ``bounds`` with
@@ -262,9 +282,13 @@ def shoot(steady: SteadyFn, target, *, n_inputs: int, weights=None, u0=None,
         if todo:
             P = np.asarray(steady(U[todo]), dtype=np.float64)
             if P.shape != (len(todo), n_pts, 3):
-                raise ValueError(f"steady: expected output shape {(len(todo), n_pts, 3)}, got {P.shape}")
+                raise ValueError(
+                    f"steady: expected output shape {(len(todo), n_pts, 3)}, got {P.shape}"
+                )
             if not np.all(np.isfinite(P)):
-                raise ValueError("steady: returned non-finite positions (did the simulation diverge?)")
+                raise ValueError(
+                    "steady: returned non-finite positions (did the simulation diverge?)"
+                )
             count[0] += len(todo)
             for i, p in zip(todo, P):
                 cache[keys[i]] = p
@@ -285,32 +309,68 @@ def shoot(steady: SteadyFn, target, *, n_inputs: int, weights=None, u0=None,
         return np.stack([((sw * P[j + 1]).ravel() - base) / steps[j] for j in range(m)], axis=1)
 
     r0 = residual(x0)
-    if good_enough_m is not None and float(np.sqrt(r0 @ r0)) <= positive_float(good_enough_m, "good_enough_m"):
-        u, status, message, active = x0, 0, "good enough at u0", int(np.sum((x0 <= lo) | (x0 >= hi)))
+    if good_enough_m is not None and float(np.sqrt(r0 @ r0)) <= positive_float(
+        good_enough_m, "good_enough_m"
+    ):
+        u, status, message, active = (
+            x0,
+            0,
+            "good enough at u0",
+            int(np.sum((x0 <= lo) | (x0 >= hi))),
+        )
     else:
-        sol = least_squares(residual, x0, jac=jacobian, bounds=(np.full(m, lo), np.full(m, hi)),
-                            method="trf", max_nfev=max_iterations, x_scale=1.0, xtol=1e-6, ftol=1e-8)
+        sol = least_squares(
+            residual,
+            x0,
+            jac=jacobian,
+            bounds=(np.full(m, lo), np.full(m, hi)),
+            method="trf",
+            max_nfev=max_iterations,
+            x_scale=1.0,
+            xtol=1e-6,
+            ftol=1e-8,
+        )
         u = np.clip(sol.x, lo, hi)
-        status, message, active = int(sol.status), str(sol.message), int(np.sum(sol.active_mask != 0))
+        status, message, active = (
+            int(sol.status),
+            str(sol.message),
+            int(np.sum(sol.active_mask != 0)),
+        )
     ref = evaluate(u[None])[0]
     dist = np.linalg.norm(ref - target, axis=1)
     rmse = float(np.sqrt(np.sum(w * dist**2) / w.sum()))
     result = ShootingResult(
-        u=u, reference=ref, target=target, weights=w, residual_rmse_m=rmse,
-        max_residual_m=float(dist[w > 0].max()), reachable=rmse <= tolerance_m,
-        tolerance_m=tolerance_m, n_evaluations=count[0],
+        u=u,
+        reference=ref,
+        target=target,
+        weights=w,
+        residual_rmse_m=rmse,
+        max_residual_m=float(dist[w > 0].max()),
+        reachable=rmse <= tolerance_m,
+        tolerance_m=tolerance_m,
+        n_evaluations=count[0],
         info={"status": status, "message": message, "active_bounds": active},
     )
     if strict and not result.reachable:
         raise UnreachableReferenceError(
             f"target not reachable: best steady state is {rmse:.4g} m RMS from it "
             f"(max {result.max_residual_m:.4g} m, tolerance {tolerance_m:.4g} m); the best inputs are "
-            "in .result.u", result)
+            "in .result.u",
+            result,
+        )
     return result
 
 
-def shoot_letter(steady: SteadyFn, letter: str, arclengths, *, n_inputs: int, length: float = 1.0,
-                 base_fraction: float = 0.2, **kwargs) -> ShootingResult:
+def shoot_letter(
+    steady: SteadyFn,
+    letter: str,
+    arclengths,
+    *,
+    n_inputs: int,
+    length: float = 1.0,
+    base_fraction: float = 0.2,
+    **kwargs,
+) -> ShootingResult:
     """Shoot for a letter curve sampled at the tracking points' arclengths ``arclengths`` [m].
 
     The base point (arclength 0) is clamped, so it gets weight 0. Other keyword arguments go
@@ -326,8 +386,9 @@ def shoot_letter(steady: SteadyFn, letter: str, arclengths, *, n_inputs: int, le
     return res
 
 
-def shoot_point(steady: SteadyFn, point, *, n_points: int, index: int = -1, n_inputs: int,
-                **kwargs) -> ShootingResult:
+def shoot_point(
+    steady: SteadyFn, point, *, n_points: int, index: int = -1, n_inputs: int, **kwargs
+) -> ShootingResult:
     """Shoot for one tracking point (default the tip) reaching ``point`` (3,) [m].
 
     The returned ``reference`` is the reachable steady state; ``residual_rmse_m`` is the best
@@ -346,14 +407,17 @@ def shoot_point(steady: SteadyFn, point, *, n_points: int, index: int = -1, n_in
 # Grid target surfaces (thesis 4.4.3)
 # --------------------------------------------------------------------------------------------
 
+
 def franke(x, y) -> np.ndarray:
     """Franke's test function on [0, 1]² (Franke 1979), values in about [0, 1.22]."""
     x = np.asarray(x, dtype=np.float64)
     y = np.asarray(y, dtype=np.float64)
-    return (0.75 * np.exp(-((9 * x - 2) ** 2 + (9 * y - 2) ** 2) / 4.0)
-            + 0.75 * np.exp(-((9 * x + 1) ** 2) / 49.0 - (9 * y + 1) / 10.0)
-            + 0.5 * np.exp(-((9 * x - 7) ** 2 + (9 * y - 3) ** 2) / 4.0)
-            - 0.2 * np.exp(-((9 * x - 4) ** 2) - (9 * y - 7) ** 2))
+    return (
+        0.75 * np.exp(-((9 * x - 2) ** 2 + (9 * y - 2) ** 2) / 4.0)
+        + 0.75 * np.exp(-((9 * x + 1) ** 2) / 49.0 - (9 * y + 1) / 10.0)
+        + 0.5 * np.exp(-((9 * x - 7) ** 2 + (9 * y - 3) ** 2) / 4.0)
+        - 0.2 * np.exp(-((9 * x - 4) ** 2) - (9 * y - 7) ** 2)
+    )
 
 
 def grid_target(shape: str, points, *, amplitude: float = 0.1) -> np.ndarray:
@@ -403,6 +467,7 @@ def grid_target(shape: str, points, *, amplitude: float = 0.1) -> np.ndarray:
 # Steady states of a softkoop.rod model
 # --------------------------------------------------------------------------------------------
 
+
 class RodSteadyState:
     """``steady(U)`` for :func:`shoot` on a ``softkoop.rod`` model (or a custom model with
     ``simulate_batch``): hold each constant input of ``U`` (B, m) for ``settle_s`` seconds from
@@ -415,23 +480,39 @@ class RodSteadyState:
     ``settle_tol_m`` set, a hold that moved more raises ``RuntimeError``.
     """
 
-    def __init__(self, model, *, damping_constant: float | None = 2.5, settle_s: float = 2.5,
-                 threads: int | None = None, settle_tol_m: float | None = None):
+    def __init__(
+        self,
+        model,
+        *,
+        damping_constant: float | None = 2.5,
+        settle_s: float = 2.5,
+        threads: int | None = None,
+        settle_tol_m: float | None = None,
+    ):
         self.settle_s = positive_float(settle_s, "settle_s")
-        self.model = model if damping_constant is None else model.with_overrides(
-            damping_constant=positive_float(damping_constant, "damping_constant"))
+        self.model = (
+            model
+            if damping_constant is None
+            else model.with_overrides(
+                damping_constant=positive_float(damping_constant, "damping_constant")
+            )
+        )
         self.sample_dt = float(getattr(self.model, "sample_dt", 0.01))
         self.n_samples = max(int(round(self.settle_s / self.sample_dt)), 11)
         self.n_tracking = int(self.model.n_tracking)
         self.n_inputs = int(self.model.n_inputs)
         self.threads = threads
-        self.settle_tol_m = None if settle_tol_m is None else positive_float(settle_tol_m, "settle_tol_m")
+        self.settle_tol_m = (
+            None if settle_tol_m is None else positive_float(settle_tol_m, "settle_tol_m")
+        )
         self.drift_m = 0.0
         self.n_simulations = 0
 
     def _batch(self, sched):
         kwargs = {} if self.threads is None else {"threads": self.threads}
-        if hasattr(self.model, "simulate_batch"):  # a custom model (softkoop.data "custom" protocol)
+        if hasattr(
+            self.model, "simulate_batch"
+        ):  # a custom model (softkoop.data "custom" protocol)
             res = self.model.simulate_batch(sched, **kwargs)
         else:
             import softkoop.rod as rod
@@ -450,7 +531,8 @@ class RodSteadyState:
         if self.settle_tol_m is not None and drift > self.settle_tol_m:
             raise RuntimeError(
                 f"steady state not reached after {self.settle_s} s (tracking points still moved "
-                f"{drift:.3g} m over the last 0.1 s); increase settle_s or adjust damping_constant")
+                f"{drift:.3g} m over the last 0.1 s); increase settle_s or adjust damping_constant"
+            )
         return y[:, -1].reshape(U.shape[0], self.n_tracking, 3)
 
 
@@ -462,6 +544,7 @@ def rod_steady_state(model, **kwargs) -> RodSteadyState:
 # --------------------------------------------------------------------------------------------
 # Closed-form planar statics of the spline-muscle arm (warm start for shooting)
 # --------------------------------------------------------------------------------------------
+
 
 @dataclass
 class PlanarFit:
@@ -517,7 +600,9 @@ class ArmPlanarStatics:
         r = positive_float(config["radius"], "radius")
         E = positive_float(config["youngs_modulus"], "youngs_modulus")
         self.bend_stiffness = E * np.pi * r**4 / 4.0  # B = E·I, I = A²/(4π) [N·m²]
-        self.n_control_points = positive_int(config["n_control_points"], "n_control_points", minimum=2)
+        self.n_control_points = positive_int(
+            config["n_control_points"], "n_control_points", minimum=2
+        )
         self.torque_scale = float(config["torque_scale"])
         self.abscissae = np.linspace(0.0, self.length, self.n_control_points + 2)
         self.s_eval = (np.arange(self.n) + 1) * self.length / self.n
@@ -533,8 +618,17 @@ class ArmPlanarStatics:
         seg = np.stack([np.sin(theta), np.cos(theta)], axis=1) * l_hat
         return np.vstack([[0.0, 0.0], np.cumsum(seg, axis=0)])
 
-    def exact_solutions(self, target, *, weights=None, bound: float = 1.0, n_starts: int = 60, seed: int = 0,
-                        exact_m: float = 1e-6, distinct: float = 1e-3) -> np.ndarray:
+    def exact_solutions(
+        self,
+        target,
+        *,
+        weights=None,
+        bound: float = 1.0,
+        n_starts: int = 60,
+        seed: int = 0,
+        exact_m: float = 1e-6,
+        distinct: float = 1e-3,
+    ) -> np.ndarray:
         """Distinct control values (k, N) that match ``target`` to ``exact_m`` RMS, sorted by
         max |value| (a set point of one node has a family of exact solutions); (0, N) if none."""
         fits = self._starts(target, weights, bound, n_starts, seed)
@@ -549,7 +643,11 @@ class ArmPlanarStatics:
         from scipy.optimize import least_squares
 
         tgt = as_array(target, "target", shape=(self.n + 1, 2))
-        w = np.r_[0.0, np.ones(self.n)] if weights is None else as_array(weights, "weights", shape=(self.n + 1,))
+        w = (
+            np.r_[0.0, np.ones(self.n)]
+            if weights is None
+            else as_array(weights, "weights", shape=(self.n + 1,))
+        )
         if np.any(w < 0) or not np.any(w > 0):
             raise ValueError("weights: must be non-negative with at least one positive entry")
         bound = positive_float(bound, "bound")
@@ -558,15 +656,37 @@ class ArmPlanarStatics:
         rng = np.random.default_rng(seed)
         out = []
         for i in range(n_starts):
-            y0 = np.zeros(self.n_control_points) if i == 0 else (
-                rng.uniform(-1.0, 1.0, self.n_control_points) * bound * rng.choice([0.1, 0.3, 1.0]))
-            sol = least_squares(lambda y: (sw * (self.nodes(y) - tgt)).ravel(), y0, bounds=(-bound, bound),
-                                ftol=1e-12, xtol=1e-10, gtol=1e-12)
+            y0 = (
+                np.zeros(self.n_control_points)
+                if i == 0
+                else (
+                    rng.uniform(-1.0, 1.0, self.n_control_points)
+                    * bound
+                    * rng.choice([0.1, 0.3, 1.0])
+                )
+            )
+            sol = least_squares(
+                lambda y: (sw * (self.nodes(y) - tgt)).ravel(),
+                y0,
+                bounds=(-bound, bound),
+                ftol=1e-12,
+                xtol=1e-10,
+                gtol=1e-12,
+            )
             out.append((np.clip(sol.x, -bound, bound), float(np.sqrt(2.0 * sol.cost))))
         return out
 
-    def fit(self, target, *, weights=None, bound: float = 1.0, n_starts: int = 60, seed: int = 0,
-            prefer_small: bool = False, exact_m: float = 1e-6) -> PlanarFit:
+    def fit(
+        self,
+        target,
+        *,
+        weights=None,
+        bound: float = 1.0,
+        n_starts: int = 60,
+        seed: int = 0,
+        prefer_small: bool = False,
+        exact_m: float = 1e-6,
+    ) -> PlanarFit:
         """Multi-start bounded least squares of the nodes onto ``target`` (n + 1, 2) [m].
 
         ``weights`` (n + 1,) weight the nodes (default: every node but the clamped base). With
@@ -575,7 +695,11 @@ class ArmPlanarStatics:
         """
         best, best_key = None, None
         for y, rms in self._starts(target, weights, bound, n_starts, seed):
-            key = (rms > exact_m, float(np.abs(y).max()) if rms <= exact_m else rms) if prefer_small else (rms,)
+            key = (
+                (rms > exact_m, float(np.abs(y).max()) if rms <= exact_m else rms)
+                if prefer_small
+                else (rms,)
+            )
             if best_key is None or key < best_key:
                 best, best_key = (y, rms), key
         y, rms = best

@@ -24,6 +24,7 @@ point, so re-running a sweep skips finished points, re-runs failed or interrupte
 changed base config yields new ids instead of reusing stale results. The results table
 ``OUT/results.csv`` and ``OUT/summary.png`` are rewritten from the run directories at the end.
 """
+
 from __future__ import annotations
 
 import copy
@@ -37,19 +38,46 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
-from softkoop.config import REQUIRED, ConfigError, Field, config_hash, load_toml, merge, resolve, set_dotted
+from softkoop.config import (
+    REQUIRED,
+    ConfigError,
+    Field,
+    config_hash,
+    load_toml,
+    merge,
+    resolve,
+    set_dotted,
+)
 from softkoop.data import store
 
-__all__ = ["SWEEP_SCHEMA", "SweepSpec", "SweepResult", "load_sweep_spec", "run_sweep", "dataset_task", "edmd_task"]
+__all__ = [
+    "SWEEP_SCHEMA",
+    "SweepSpec",
+    "SweepResult",
+    "load_sweep_spec",
+    "run_sweep",
+    "dataset_task",
+    "edmd_task",
+]
 
 SWEEP_SCHEMA: dict = {
     "sweep": {
         "name": Field(str, "sweep", doc="label used in the table and plot"),
-        "task": Field(str, REQUIRED, doc="'module:callable' taking (config, run_dir) and returning metrics"),
-        "out": Field(str, None, doc="output directory (relative to the spec file); --out overrides"),
-        "metric": Field(str, None, doc="metric drawn in summary.png (default: the first one returned)"),
-        "x": Field(str, None, doc="grid key on the x axis of summary.png (default: the first grid key)"),
-        "base_config": Field(str, None, doc="TOML file with the base config (relative to the spec file)"),
+        "task": Field(
+            str, REQUIRED, doc="'module:callable' taking (config, run_dir) and returning metrics"
+        ),
+        "out": Field(
+            str, None, doc="output directory (relative to the spec file); --out overrides"
+        ),
+        "metric": Field(
+            str, None, doc="metric drawn in summary.png (default: the first one returned)"
+        ),
+        "x": Field(
+            str, None, doc="grid key on the x axis of summary.png (default: the first grid key)"
+        ),
+        "base_config": Field(
+            str, None, doc="TOML file with the base config (relative to the spec file)"
+        ),
     },
     "base": Field(dict, {}, doc="inline base config, merged over base_config"),
     "grid": Field(dict, REQUIRED, doc="dotted config key -> list of values"),
@@ -71,7 +99,9 @@ class SweepSpec:
     def points(self) -> list[dict]:
         """Every grid point as ``{dotted key: value}`` (Cartesian product, keys in spec order)."""
         keys = list(self.grid)
-        return [dict(zip(keys, values)) for values in itertools.product(*(self.grid[k] for k in keys))]
+        return [
+            dict(zip(keys, values)) for values in itertools.product(*(self.grid[k] for k in keys))
+        ]
 
     def config_for(self, point: Mapping) -> dict:
         cfg = copy.deepcopy(self.base)
@@ -114,26 +144,38 @@ def load_sweep_spec(spec: Mapping | str | Path) -> SweepSpec:
     cfg = resolve(spec, SWEEP_SCHEMA)
     s = cfg["sweep"]
     if s["task"].count(":") != 1:
-        raise ConfigError(f"config key 'sweep.task': value {s['task']!r} is not allowed; expected 'module:callable'")
+        raise ConfigError(
+            f"config key 'sweep.task': value {s['task']!r} is not allowed; expected 'module:callable'"
+        )
     grid = cfg["grid"]
     if not grid:
-        raise ConfigError("config key 'grid': value {} is not allowed; give at least one key = [values]")
+        raise ConfigError(
+            "config key 'grid': value {} is not allowed; give at least one key = [values]"
+        )
     for k, v in grid.items():
         if not isinstance(v, list) or not v:
-            raise ConfigError(f"config key 'grid.{k}': value {v!r} is not allowed; expected a non-empty array of values")
+            raise ConfigError(
+                f"config key 'grid.{k}': value {v!r} is not allowed; expected a non-empty array of values"
+            )
         if any(not p for p in k.split(".")):
-            raise ConfigError(f"config key 'grid.{k}': not a dotted config key such as 'dataset.n_train'")
+            raise ConfigError(
+                f"config key 'grid.{k}': not a dotted config key such as 'dataset.n_train'"
+            )
     base: dict = {}
     if s["base_config"]:
         path = Path(s["base_config"])
         base = load_toml(path if path.is_absolute() else here / path)
     base = merge(base, cfg["base"])
     if s["x"] is not None and s["x"] not in grid:
-        raise ConfigError(f"config key 'sweep.x': value {s['x']!r} is not allowed; allowed: {', '.join(map(repr, grid))}")
+        raise ConfigError(
+            f"config key 'sweep.x': value {s['x']!r} is not allowed; allowed: {', '.join(map(repr, grid))}"
+        )
     out = None
     if s["out"]:
         out = Path(s["out"]) if Path(s["out"]).is_absolute() else here / s["out"]
-    return SweepSpec(name=s["name"], task=s["task"], base=base, grid=grid, out=out, metric=s["metric"], x=s["x"])
+    return SweepSpec(
+        name=s["name"], task=s["task"], base=base, grid=grid, out=out, metric=s["metric"], x=s["x"]
+    )
 
 
 def _run_point(task: str, config: dict, run_dir: str, point: dict) -> dict:
@@ -148,12 +190,17 @@ def _run_point(task: str, config: dict, run_dir: str, point: dict) -> dict:
     try:
         metrics = import_callable(task)(copy.deepcopy(config), rd)
         if not isinstance(metrics, Mapping):
-            raise TypeError(f"task {task!r} returned {type(metrics).__name__}, expected a dict of metrics")
+            raise TypeError(
+                f"task {task!r} returned {type(metrics).__name__}, expected a dict of metrics"
+            )
         metrics = {str(k): _scalar(v, k) for k, v in metrics.items()}
     except Exception:
         (rd / "error.txt").write_text(traceback.format_exc())
-        return {"status": "failed", "wall_s": time.perf_counter() - t0,
-                "error": traceback.format_exc(limit=1).strip().splitlines()[-1]}
+        return {
+            "status": "failed",
+            "wall_s": time.perf_counter() - t0,
+            "error": traceback.format_exc(limit=1).strip().splitlines()[-1],
+        }
     wall = time.perf_counter() - t0
     store.atomic_write_json(rd / "metrics.json", {"metrics": metrics, "wall_s": wall})
     store.atomic_write_json(rd / "DONE", {"finished": store.utc_now()})
@@ -166,7 +213,9 @@ def _scalar(v: Any, key: str):
     try:
         f = float(v)
     except (TypeError, ValueError):
-        raise TypeError(f"metric {key!r}: expected a number or string, got {type(v).__name__}") from None
+        raise TypeError(
+            f"metric {key!r}: expected a number or string, got {type(v).__name__}"
+        ) from None
     return f if math.isfinite(f) else None
 
 
@@ -180,8 +229,15 @@ def _finished_row(run_dir: Path) -> dict | None:
     return {"status": "done", "wall_s": rec["wall_s"], **rec["metrics"]}
 
 
-def run_sweep(spec: Mapping | str | Path | SweepSpec, out: str | Path | None = None, *, client=None,
-              scheduler: str | None = None, n_workers: int | None = None, progress: bool = True) -> SweepResult:
+def run_sweep(
+    spec: Mapping | str | Path | SweepSpec,
+    out: str | Path | None = None,
+    *,
+    client=None,
+    scheduler: str | None = None,
+    n_workers: int | None = None,
+    progress: bool = True,
+) -> SweepResult:
     """Run (or resume) a sweep and write ``results.csv`` and ``summary.png`` into ``out``.
 
     Parameters
@@ -223,10 +279,19 @@ def run_sweep(spec: Mapping | str | Path | SweepSpec, out: str | Path | None = N
         else:
             rows[rid] = row
     if rows and progress:
-        print(f"softkoop sweep: resuming {out}: {len(rows)} of {len(points)} runs already done", file=sys.stderr)
+        print(
+            f"softkoop sweep: resuming {out}: {len(rows)} of {len(points)} runs already done",
+            file=sys.stderr,
+        )
     if todo:
-        bar = tqdm(total=len(points), initial=len(rows), unit="run", desc=spec.name, disable=not progress,
-                   file=sys.stderr)
+        bar = tqdm(
+            total=len(points),
+            initial=len(rows),
+            unit="run",
+            desc=spec.name,
+            disable=not progress,
+            file=sys.stderr,
+        )
         try:
             if client is None:
                 with dask_client(scheduler, n_workers=n_workers) as c:
@@ -237,15 +302,30 @@ def run_sweep(spec: Mapping | str | Path | SweepSpec, out: str | Path | None = N
             bar.close()
     table_rows = []
     for rid, p in zip(ids, points):
-        table_rows.append({"run": rid, **{k: _cell(v) for k, v in p.items()}, **rows.get(rid, {"status": "missing"})})
+        table_rows.append(
+            {
+                "run": rid,
+                **{k: _cell(v) for k, v in p.items()},
+                **rows.get(rid, {"status": "missing"}),
+            }
+        )
     columns = _columns(table_rows, list(spec.grid))
     table = out / "results.csv"
     _write_csv(table, table_rows, columns)
     plot = _summary_plot(out / "summary.png", spec, table_rows)
     ran = len(todo)
     failed = sum(r["status"] != "done" for r in table_rows)
-    return SweepResult(out=out, rows=table_rows, ran=ran, skipped=len(points) - ran, failed=failed, table=table,
-                       plot=plot, wall_s=time.perf_counter() - t0, columns=columns)
+    return SweepResult(
+        out=out,
+        rows=table_rows,
+        ran=ran,
+        skipped=len(points) - ran,
+        failed=failed,
+        table=table,
+        plot=plot,
+        wall_s=time.perf_counter() - t0,
+        columns=columns,
+    )
 
 
 def _submit(client, spec: SweepSpec, out: Path, todo, rows: dict, bar) -> None:
@@ -253,8 +333,15 @@ def _submit(client, spec: SweepSpec, out: Path, todo, rows: dict, bar) -> None:
 
     futures = {}
     for rid, p in todo:
-        fut = client.submit(_run_point, spec.task, spec.config_for(p), str(out / "runs" / rid), p,
-                            key=f"sweep-{rid}", pure=False)
+        fut = client.submit(
+            _run_point,
+            spec.task,
+            spec.config_for(p),
+            str(out / "runs" / rid),
+            p,
+            key=f"sweep-{rid}",
+            pure=False,
+        )
         futures[fut] = rid
     try:
         for fut in as_completed(list(futures)):
@@ -294,11 +381,14 @@ def _summary_plot(path: Path, spec: SweepSpec, rows: list[dict]) -> Path | None:
     if not done:
         return None
     reserved = {"run", "status", "wall_s", "error", *spec.grid}
-    metric = spec.metric or next((k for k in done[0] if k not in reserved and isinstance(done[0][k], (int, float))),
-                                 "wall_s")
+    metric = spec.metric or next(
+        (k for k in done[0] if k not in reserved and isinstance(done[0][k], (int, float))), "wall_s"
+    )
     if metric not in done[0]:
-        raise ConfigError(f"config key 'sweep.metric': value {metric!r} is not a metric returned by the task; "
-                          f"returned: {', '.join(k for k in done[0] if k not in reserved)}")
+        raise ConfigError(
+            f"config key 'sweep.metric': value {metric!r} is not a metric returned by the task; "
+            f"returned: {', '.join(k for k in done[0] if k not in reserved)}"
+        )
     x = spec.x or next(iter(spec.grid))
     others = [k for k in spec.grid if k != x]
     import matplotlib
@@ -315,7 +405,12 @@ def _summary_plot(path: Path, spec: SweepSpec, rows: list[dict]) -> Path | None:
         rs = sorted(rs, key=lambda r: r[x]) if numeric_x else rs
         label = ", ".join(f"{k.rsplit('.', 1)[-1]}={v}" for k, v in zip(others, key)) or None
         xs = [r[x] if numeric_x else str(r[x]) for r in rs]
-        ax.plot(xs, [r[metric] if r[metric] is not None else float("nan") for r in rs], "o-", label=label)
+        ax.plot(
+            xs,
+            [r[metric] if r[metric] is not None else float("nan") for r in rs],
+            "o-",
+            label=label,
+        )
     ax.set_xlabel(x)
     ax.set_ylabel(metric)
     ax.set_title(spec.name)
@@ -341,16 +436,24 @@ def dataset_task(config: dict, run_dir: Path) -> dict:
     rep = generate(config, Path(run_dir) / "data", threads=1, progress=False)
     ds = open_dataset(rep.path)
     y = ds.load("all").y
-    return {"n_trajectories": rep.n_trajectories, "gen_wall_s": rep.wall_s,
-            "trajectories_per_s": rep.trajectories_per_s,
-            "y_rms": float(np.sqrt(np.mean(y ** 2))), "y_absmax": float(np.max(np.abs(y)))}
+    return {
+        "n_trajectories": rep.n_trajectories,
+        "gen_wall_s": rep.wall_s,
+        "trajectories_per_s": rep.trajectories_per_s,
+        "y_rms": float(np.sqrt(np.mean(y**2))),
+        "y_absmax": float(np.max(np.abs(y))),
+    }
 
 
 EDMD_TASK_SCHEMA: dict = {
-    "dataset_dir": Field(str, None, doc="an existing, complete dataset directory (shared by all points)"),
+    "dataset_dir": Field(
+        str, None, doc="an existing, complete dataset directory (shared by all points)"
+    ),
     "data": Field(dict, None, doc="a dataset config, generated into run_dir/data (per point)"),
     "edmd": Field(dict, {}, doc="keyword arguments of softkoop.EDMD (delays, degree, alpha, ...)"),
-    "length": Field(float, 1.0, minimum=0.0, exclusive_minimum=True, doc="normalising length of eq. 2.14, m"),
+    "length": Field(
+        float, 1.0, minimum=0.0, exclusive_minimum=True, doc="normalising length of eq. 2.14, m"
+    ),
 }
 
 
@@ -368,18 +471,27 @@ def edmd_task(config: dict, run_dir: Path) -> dict:
 
     cfg = resolve(config, EDMD_TASK_SCHEMA)
     if (cfg["dataset_dir"] is None) == (cfg["data"] is None):
-        raise ConfigError("config keys 'dataset_dir' and 'data': give exactly one "
-                          f"(got dataset_dir={cfg['dataset_dir']!r}, data={'<table>' if cfg['data'] else None})")
-    path = cfg["dataset_dir"] or generate(cfg["data"], Path(run_dir) / "data", threads=1, progress=False).path
+        raise ConfigError(
+            "config keys 'dataset_dir' and 'data': give exactly one "
+            f"(got dataset_dir={cfg['dataset_dir']!r}, data={'<table>' if cfg['data'] else None})"
+        )
+    path = (
+        cfg["dataset_dir"]
+        or generate(cfg["data"], Path(run_dir) / "data", threads=1, progress=False).path
+    )
     ds = open_dataset(path)
     train, val = ds.train, ds.validation
     if len(val) == 0:
-        raise ValueError(f"dataset {str(path)!r} has no validation trajectories (dataset.n_validation = 0)")
+        raise ValueError(
+            f"dataset {str(path)!r} has no validation trajectories (dataset.n_validation = 0)"
+        )
     t0 = time.perf_counter()
     est = EDMD(**cfg["edmd"]).fit(list(train.y), list(train.aligned_inputs()))
     fit_s = time.perf_counter() - t0
     return {
         "val_error": est.score(list(val.y), list(val.aligned_inputs()), length=cfg["length"]),
         "train_error": est.score(list(train.y), list(train.aligned_inputs()), length=cfg["length"]),
-        "fit_s": fit_s, "n_pairs": int(est.fit_info_["n_pairs"]), "n_features": int(est.A_.shape[0]),
+        "fit_s": fit_s,
+        "n_pairs": int(est.fit_info_["n_pairs"]),
+        "n_features": int(est.A_.shape[0]),
     }

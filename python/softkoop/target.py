@@ -18,6 +18,7 @@ as its only constraints, solved by the project's dense active-set solver
 (:class:`softkoop.control.DenseQP`). A reference that no admissible steady state reaches gives
 the least-squares closest target, flagged ``reachable = False`` with its residual.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -103,14 +104,26 @@ class TargetCalculator:
         Reachability tolerance on each weighted output channel [m].
     """
 
-    def __init__(self, model, B_d=None, C_d=None, *, Q=1.0, epsilon: float = 1e-6, u_min=None,
-                 u_max=None, tol: float = 1e-4):
+    def __init__(
+        self,
+        model,
+        B_d=None,
+        C_d=None,
+        *,
+        Q=1.0,
+        epsilon: float = 1e-6,
+        u_min=None,
+        u_max=None,
+        tol: float = 1e-4,
+    ):
         from softkoop.control import DenseQP, _weight
 
         A, B, C, N, m, p = model_matrices(model)
         self.model = model
         self.n_state, self.n_inputs, self.n_outputs = N, m, p
-        self.B_d = np.zeros((N, 0)) if B_d is None else as_array(B_d, "B_d", ndim=2, shape=(N, None))
+        self.B_d = (
+            np.zeros((N, 0)) if B_d is None else as_array(B_d, "B_d", ndim=2, shape=(N, None))
+        )
         n_d = self.B_d.shape[1]
         self.C_d = np.zeros((p, n_d)) if C_d is None else as_array(C_d, "C_d", shape=(p, n_d))
         self.Q = _weight(Q, p, "Q", definite=False)
@@ -120,10 +133,20 @@ class TargetCalculator:
         us = model.u_scaler
         lo = -np.inf if u_min is None else u_min
         hi = np.inf if u_max is None else u_max
-        self.u_min = np.broadcast_to(as_array(np.atleast_1d(lo), "u_min", ndim=1, finite=False), (m,)).copy()
-        self.u_max = np.broadcast_to(as_array(np.atleast_1d(hi), "u_max", ndim=1, finite=False), (m,)).copy()
-        if np.isnan(self.u_min).any() or np.isnan(self.u_max).any() or (self.u_min > self.u_max).any():
-            raise ValueError(f"u_min/u_max: need u_min <= u_max without NaN (got {self.u_min}, {self.u_max})")
+        self.u_min = np.broadcast_to(
+            as_array(np.atleast_1d(lo), "u_min", ndim=1, finite=False), (m,)
+        ).copy()
+        self.u_max = np.broadcast_to(
+            as_array(np.atleast_1d(hi), "u_max", ndim=1, finite=False), (m,)
+        ).copy()
+        if (
+            np.isnan(self.u_min).any()
+            or np.isnan(self.u_max).any()
+            or (self.u_min > self.u_max).any()
+        ):
+            raise ValueError(
+                f"u_min/u_max: need u_min <= u_max without NaN (got {self.u_min}, {self.u_max})"
+            )
         self._u_lo, self._u_hi = us.transform(self.u_min), us.transform(self.u_max)
 
         # Equalities E x = e, x = [z_s; u_s]: steady state, then the pinned invariant coordinates.
@@ -137,7 +160,9 @@ class TargetCalculator:
         self._E_pinv = (Vt[:rank].T / sv[:rank]) @ U_[:, :rank].T
         self._Z = Vt[rank:].T  # null-space basis (N + m, k)
         if self._Z.shape[1] == 0:
-            raise ValueError("model: the steady-state equations leave no free target (null space is empty)")
+            raise ValueError(
+                "model: the steady-state equations leave no free target (null space is empty)"
+            )
         Cx = np.hstack([C, np.zeros((p, m))])
         Su = np.hstack([np.zeros((m, N)), np.eye(m)])
         self._Cx, self._Su = Cx, Su
@@ -166,36 +191,53 @@ class TargetCalculator:
         p, m, n_d = self.n_outputs, self.n_inputs, self.B_d.shape[1]
         r = self.model.y_scaler.transform(as_array(reference, "reference", shape=(p,)))
         d = np.zeros(n_d) if d_hat is None else as_array(d_hat, "d_hat", shape=(n_d,))
-        up = np.zeros(m) if u_prev is None else self.model.u_scaler.transform(
-            as_array(u_prev, "u_prev", shape=(m,)))
+        up = (
+            np.zeros(m)
+            if u_prev is None
+            else self.model.u_scaler.transform(as_array(u_prev, "u_prev", shape=(m,)))
+        )
         if self.fixed.size:
             if z_hat is None:
-                raise ValueError(f"z_hat: the model has invariant coordinates {self.fixed.tolist()} "
-                                 "whose target values come from the state estimate; pass z_hat")
+                raise ValueError(
+                    f"z_hat: the model has invariant coordinates {self.fixed.tolist()} "
+                    "whose target values come from the state estimate; pass z_hat"
+                )
             pinned = as_array(z_hat, "z_hat", shape=(self.n_state,))[self.fixed]
         else:
             pinned = np.zeros(0)
         e = np.concatenate([self.B_d @ d, pinned])
         xp = self._E_pinv @ e
         if np.linalg.norm(self._E @ xp - e) > 1e-8 * max(1.0, np.linalg.norm(e)):
-            raise ValueError("d_hat: no steady state is consistent with this disturbance estimate "
-                             "(B_d d̂ outside the range of [I − A, −B])")
+            raise ValueError(
+                "d_hat: no steady state is consistent with this disturbance estimate "
+                "(B_d d̂ outside the range of [I − A, −B])"
+            )
         y_off = self._Cx @ xp + self.C_d @ d - r
         f = 2.0 * (self._CZ.T @ self.Q @ y_off + self.epsilon * self._UZ.T @ (self._Su @ xp - up))
         if self._box_rows.size:
             base = (self._Su @ xp)[self._box_rows]
-            sol = self._qp.solve(f, self._u_lo[self._box_rows] - base, self._u_hi[self._box_rows] - base,
-                                 warm_start=self._warm)
+            sol = self._qp.solve(
+                f,
+                self._u_lo[self._box_rows] - base,
+                self._u_hi[self._box_rows] - base,
+                warm_start=self._warm,
+            )
             theta, status = sol.x, sol.status
             self._warm = sol.active if sol.solved else []
         else:
             theta, status = self._qp.unconstrained(f), "solved"
         x = xp + self._Z @ theta
-        zs, us_scaled = x[: self.n_state], x[self.n_state:]
+        zs, us_scaled = x[: self.n_state], x[self.n_state :]
         y = self.model.y_scaler.inverse_transform(self._Cx @ x + self.C_d @ d)
         r_phys = self.model.y_scaler.inverse_transform(r)
         err = np.abs(y - r_phys)[self._tracked]
         residual = float(err.max()) if err.size else 0.0
-        return SteadyTarget(z=zs, u=self.model.u_scaler.inverse_transform(us_scaled), u_scaled=us_scaled,
-                            y=y, reachable=bool(status == "solved" and residual <= self.tol),
-                            residual_m=residual, status=status)
+        return SteadyTarget(
+            z=zs,
+            u=self.model.u_scaler.inverse_transform(us_scaled),
+            u_scaled=us_scaled,
+            y=y,
+            reachable=bool(status == "solved" and residual <= self.tol),
+            residual_m=residual,
+            status=status,
+        )

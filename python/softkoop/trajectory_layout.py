@@ -12,6 +12,7 @@ One rule for :class:`softkoop.EDMD`, :class:`softkoop.OnlineEDMD` and
 
 Any other pairing raises a ValueError naming the trajectory. Both layouts give the same fit.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -39,4 +40,5 @@ def simulation_inputs(y: np.ndarray, u: np.ndarray, name_y: str, name_u: str) ->
     raise ValueError(
         f"{name_u}: expected {n - 1} rows (u_k acting between y_k and y_(k+1)) or {n} (u_k at "
         f"the instant of y_k, the last row unused) for the {n} outputs of {name_y}, got "
-        f"{u.shape[0]} (docs/trajectory_data.md)")
+        f"{u.shape[0]} (docs/trajectory_data.md)"
+    )

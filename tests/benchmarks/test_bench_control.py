@@ -1,4 +1,5 @@
 """benchmarks/bench_control.py: metrics, the loaded-plant switch and the results page."""
+
 import importlib.util
 import json
 import pathlib
@@ -6,7 +7,9 @@ import pathlib
 import numpy as np
 
 _root = pathlib.Path(__file__).resolve().parents[2]
-_spec = importlib.util.spec_from_file_location("bench_control", _root / "benchmarks" / "bench_control.py")
+_spec = importlib.util.spec_from_file_location(
+    "bench_control", _root / "benchmarks" / "bench_control.py"
+)
 bc = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(bc)
 
@@ -43,10 +46,20 @@ def test_switch_to_loaded_keeps_the_state():
 
 
 def test_page_groups_seeds(tmp_path):
-    rec = {"controller": "model_only", "task": "C", "scenario": "input_bias", "time_to_1cm_s": None,
-           "ctrl_ms_median": 0.5, "ctrl_ms_max": 3.0, "ctrl_ms_p99": 1.0, "qp_failures": 1}
-    lines = [dict(rec, seed=0, worst_rmse_m=0.002, recovery_s=0.4),
-             dict(rec, seed=1, worst_rmse_m=0.004, recovery_s=None)]
+    rec = {
+        "controller": "model_only",
+        "task": "C",
+        "scenario": "input_bias",
+        "time_to_1cm_s": None,
+        "ctrl_ms_median": 0.5,
+        "ctrl_ms_max": 3.0,
+        "ctrl_ms_p99": 1.0,
+        "qp_failures": 1,
+    }
+    lines = [
+        dict(rec, seed=0, worst_rmse_m=0.002, recovery_s=0.4),
+        dict(rec, seed=1, worst_rmse_m=0.004, recovery_s=None),
+    ]
     page = tmp_path / "control.md"
     page.write_text("# head\n\nkept text\n")
     bc.write_page(lines, page)

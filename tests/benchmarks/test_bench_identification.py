@@ -1,4 +1,5 @@
 """benchmarks/bench_identification.py: the accuracy figures against hand-computed values."""
+
 import importlib.util
 import pathlib
 import sys
@@ -8,8 +9,9 @@ import pytest
 
 _root = pathlib.Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(_root / "benchmarks"))  # the benchmark imports its sibling bench_mpc
-_spec = importlib.util.spec_from_file_location("bench_identification",
-                                               _root / "benchmarks" / "bench_identification.py")
+_spec = importlib.util.spec_from_file_location(
+    "bench_identification", _root / "benchmarks" / "bench_identification.py"
+)
 B = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(B)
 

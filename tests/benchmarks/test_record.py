@@ -1,5 +1,6 @@
 """benchmarks/_record.py: `--record` appends each printed JSON line, unchanged, behind the commit,
 machine and time fields, and passes all output through to the terminal."""
+
 import importlib.util
 import io
 import json
@@ -20,7 +21,7 @@ def test_json_lines_are_appended_with_the_record_fields(tmp_path, monkeypatch):
     path = R.tee_json_lines("/somewhere/bench_x.py")
     print("progress text")
     print(json.dumps({"case": "a", "ratio": 1.5}))
-    sys.stdout.write('{"case": "b", ')          # a line written in two pieces
+    sys.stdout.write('{"case": "b", ')  # a line written in two pieces
     sys.stdout.write('"ratio": 2.0}\n')
     assert path == tmp_path / "bench_x.jsonl"
     assert terminal.getvalue().count("\n") == 3 and "progress text" in terminal.getvalue()

@@ -1,5 +1,6 @@
 """``softkoop run``: clean exit code 2 on a bad config or run directory, and the previous run
 is never lost to a run that could not start."""
+
 import json
 
 import pytest
@@ -29,7 +30,9 @@ def test_cli_refuses_existing_run_dir(tmp_path, capsys):
     assert "--force" in capsys.readouterr().err
     assert (d / "keep.txt").exists()
     bad = tmp_path / "bad.toml"
-    bad.write_text('[run]\nmodels = ["deep"]\nnmae = "x"\n[data.dataset]\nn_train = 2\nn_steps = 5\n')
+    bad.write_text(
+        '[run]\nmodels = ["deep"]\nnmae = "x"\n[data.dataset]\nn_train = 2\nn_steps = 5\n'
+    )
     assert main(["run", str(bad), "--out", str(tmp_path / "new"), "--quiet"]) == 2
     assert "run.nmae" in capsys.readouterr().err
     assert not (tmp_path / "new").exists()
@@ -49,18 +52,30 @@ def _run_force_over_a_previous_run(tmp_path, capsys, toml: str) -> str:
 
 
 def test_a_bad_value_over_an_existing_run_is_rc_2_and_keeps_it(tmp_path, capsys):
-    err = _run_force_over_a_previous_run(tmp_path, capsys, '[run]\nmodels = ["edmd"]\ntasks = ["tip"]\n[edmd]\n'
-                                         'delays = -2\n[data.dataset]\nn_train = 2\nn_steps = 5\n')
+    err = _run_force_over_a_previous_run(
+        tmp_path,
+        capsys,
+        '[run]\nmodels = ["edmd"]\ntasks = ["tip"]\n[edmd]\n'
+        "delays = -2\n[data.dataset]\nn_train = 2\nn_steps = 5\n",
+    )
     assert "edmd" in err and "delays" in err
 
 
 def test_a_dt_above_the_stability_limit_is_rc_2_as_in_data_generate(tmp_path, capsys):
     pytest.importorskip("softkoop.rod")
     data = tmp_path / "data.toml"
-    data.write_text('[system]\nkind = "arm"\n[system.overrides]\ndt = 1e-3\n[dataset]\nn_train = 2\nn_steps = 5\n')
-    assert main(["data", "generate", str(data), "--out", str(tmp_path / "ds"), "--no-progress"]) == 2
+    data.write_text(
+        '[system]\nkind = "arm"\n[system.overrides]\ndt = 1e-3\n[dataset]\nn_train = 2\nn_steps = 5\n'
+    )
+    assert (
+        main(["data", "generate", str(data), "--out", str(tmp_path / "ds"), "--no-progress"]) == 2
+    )
     assert "stability" in capsys.readouterr().err
-    err = _run_force_over_a_previous_run(tmp_path, capsys, '[run]\nmodels = ["edmd"]\ntasks = ["tip"]\n[data.system]\n'
-                                         'kind = "arm"\n[data.system.overrides]\ndt = 1e-3\n'
-                                         '[data.dataset]\nn_train = 2\nn_steps = 5\n')
+    err = _run_force_over_a_previous_run(
+        tmp_path,
+        capsys,
+        '[run]\nmodels = ["edmd"]\ntasks = ["tip"]\n[data.system]\n'
+        'kind = "arm"\n[data.system.overrides]\ndt = 1e-3\n'
+        "[data.dataset]\nn_train = 2\nn_steps = 5\n",
+    )
     assert "stability" in err and "dt" in err

@@ -1,4 +1,5 @@
 """DARE / LQR against scipy.linalg.solve_discrete_are; stabilisability; LQR tracking."""
+
 import numpy as np
 import pytest
 import scipy.linalg as sla
@@ -88,8 +89,10 @@ def test_tracker_reaches_reachable_reference(scaled):
     C = rng.normal(size=(p, N))
     kw = {}
     if scaled:
-        kw = dict(y_scaler=AffineScaler(rng.normal(size=p), rng.uniform(0.5, 2, p)),
-                  u_scaler=AffineScaler(rng.normal(size=m), rng.uniform(0.5, 2, m)))
+        kw = dict(
+            y_scaler=AffineScaler(rng.normal(size=p), rng.uniform(0.5, 2, p)),
+            u_scaler=AffineScaler(rng.normal(size=m), rng.uniform(0.5, 2, m)),
+        )
     model = LinearModel(A, B, C, **kw)
     tracker = LQRTracker(model, Q=10.0, R=0.1)
     r = model.y_scaler.inverse_transform(rng.normal(size=p))

@@ -1,5 +1,6 @@
 """Dense-form MPC: condensing against an explicit numpy construction, constrained steps against
 OSQP and the sparse (CHOLMOD) form, physical/scaled conversions, receding horizon, bad input."""
+
 import numpy as np
 import pytest
 
@@ -21,15 +22,18 @@ def make_model(rng, N=10, m=3, p=4, scaled=False, radius=0.95, n_delays=0):
     C = rng.normal(size=(p, N))
     kw = {}
     if scaled:
-        kw = dict(y_scaler=AffineScaler(rng.normal(size=p), rng.uniform(0.2, 3.0, p)),
-                  u_scaler=AffineScaler(rng.normal(size=m), rng.uniform(0.2, 3.0, m)))
+        kw = dict(
+            y_scaler=AffineScaler(rng.normal(size=p), rng.uniform(0.2, 3.0, p)),
+            u_scaler=AffineScaler(rng.normal(size=m), rng.uniform(0.2, 3.0, m)),
+        )
     return LinearModel(A, B, C, n_delays=n_delays, **kw)
 
 
 def quadprog_qp(H, f, G, lo, up):
     fu, fl = np.isfinite(up), np.isfinite(lo)
-    return quadprog.solve_qp(H, -f, np.vstack([-G[fu], G[fl]]).T,
-                             np.concatenate([-up[fu], lo[fl]]))[0]
+    return quadprog.solve_qp(
+        H, -f, np.vstack([-G[fu], G[fl]]).T, np.concatenate([-up[fu], lo[fl]])
+    )[0]
 
 
 def proxsuite_qp(H, f, G, lo, up):
@@ -49,7 +53,9 @@ def explicit_condensed(model, Nh, Q, QN, R, Rd):
     Gam = np.zeros((p * Nh, m * Nh))
     for i in range(1, Nh + 1):
         for j in range(i):
-            Gam[(i - 1) * p:i * p, j * m:(j + 1) * m] = C @ np.linalg.matrix_power(A, i - j - 1) @ B
+            Gam[(i - 1) * p : i * p, j * m : (j + 1) * m] = (
+                C @ np.linalg.matrix_power(A, i - j - 1) @ B
+            )
     Qb = np.kron(np.eye(Nh), Q)
     Qb[-p:, -p:] = QN
     D = np.eye(m * Nh) - np.eye(m * Nh, k=-m)
@@ -63,8 +69,18 @@ def explicit_condensed(model, Nh, Q, QN, R, Rd):
 
 def osqp_qp(H, f, G, lo, up):
     prob = osqp.OSQP()
-    prob.setup(sp.csc_matrix(np.triu(H)), f, sp.csc_matrix(G), lo, up, eps_abs=1e-9, eps_rel=1e-9,
-               max_iter=400000, polishing=True, verbose=False)
+    prob.setup(
+        sp.csc_matrix(np.triu(H)),
+        f,
+        sp.csc_matrix(G),
+        lo,
+        up,
+        eps_abs=1e-9,
+        eps_rel=1e-9,
+        max_iter=400000,
+        polishing=True,
+        verbose=False,
+    )
     res = prob.solve(raise_error=False)
     assert res.info.status_val == 1, res.info.status
     return res.x
@@ -108,9 +124,16 @@ def constrained_mpc(model, rng, Nh=10):
     b = np.full(2, 3.0)
     centre = model.u_scaler.centre
     half = model.u_scaler.half_range
-    kw = dict(horizon=Nh, Q=np.diag(rng.uniform(0.5, 2.0, model.n_outputs)), R=0.01, R_delta=0.02,
-              u_min=centre - 0.6 * half, u_max=centre + 0.5 * half, du_max=0.3 * half,
-              constraints=(E, F, b))
+    kw = dict(
+        horizon=Nh,
+        Q=np.diag(rng.uniform(0.5, 2.0, model.n_outputs)),
+        R=0.01,
+        R_delta=0.02,
+        u_min=centre - 0.6 * half,
+        u_max=centre + 0.5 * half,
+        du_max=0.3 * half,
+        constraints=(E, F, b),
+    )
     return kw
 
 
@@ -197,8 +220,15 @@ def test_control_uses_lift_and_tracks_reference():
     T = rng.normal(size=(N - p, p))
     ys = AffineScaler(np.array([0.1, -0.2]), np.array([0.5, 2.0]))
     us = AffineScaler(np.array([1.0, 0.0]), np.array([2.0, 0.5]))
-    model = LinearModel(A, B, C, y_scaler=ys, u_scaler=us, n_delays=1,
-                        lift=lambda y, u: np.concatenate([y[-1], T @ y[0]]))
+    model = LinearModel(
+        A,
+        B,
+        C,
+        y_scaler=ys,
+        u_scaler=us,
+        n_delays=1,
+        lift=lambda y, u: np.concatenate([y[-1], T @ y[0]]),
+    )
     mpc = DenseMPC(model, horizon=10, Q=1.0, R=1e-4, u_min=-3.0, u_max=5.0)
     y_hist = np.array([[0.1, -0.2], [0.15, -0.1]])
     u_hist = np.array([[1.0, 0.0]])
@@ -214,8 +244,15 @@ def test_infeasible_raises_or_falls_back():
     model = make_model(rng, N=6, m=2, p=2)
     # F u <= b with u_0 >= 1 and u_0 <= 0.5 (box): empty.
     F = np.array([[-1.0, 0.0]])
-    mpc = DenseMPC(model, horizon=5, Q=1.0, R=0.1, u_min=-0.5, u_max=0.5,
-                   constraints=(np.zeros((1, 6)), F, np.array([-1.0])))
+    mpc = DenseMPC(
+        model,
+        horizon=5,
+        Q=1.0,
+        R=0.1,
+        u_min=-0.5,
+        u_max=0.5,
+        constraints=(np.zeros((1, 6)), F, np.array([-1.0])),
+    )
     z0, r = rng.normal(size=6), np.zeros(2)
     sol = mpc.solve_full(z0, r)
     assert sol.status == "infeasible"
@@ -228,8 +265,16 @@ def test_infeasible_raises_or_falls_back():
     u = mpc.control(y_hist, None, r, fallback="clip")
     assert np.all(np.abs(u) <= 0.5 + 1e-12)
     np.testing.assert_array_equal(mpc.control(y_hist, None, r, fallback="hold"), u)
-    sparse = SparseMPC(model, horizon=5, Q=1.0, R=0.1, u_min=-0.5, u_max=0.5,
-                       constraints=(np.zeros((1, 6)), F, np.array([-1.0])), max_iter=60)
+    sparse = SparseMPC(
+        model,
+        horizon=5,
+        Q=1.0,
+        R=0.1,
+        u_min=-0.5,
+        u_max=0.5,
+        constraints=(np.zeros((1, 6)), F, np.array([-1.0])),
+        max_iter=60,
+    )
     assert sparse.solve_full(z0, r).status != "solved"
 
 
@@ -278,7 +323,9 @@ def test_top_level_names():
 
 def test_unstable_model_long_horizon_says_the_prediction_blows_up():
     model = LinearModel(np.array([[1.5, 0.1], [0.0, 0.5]]), np.array([[1.0], [1.0]]), np.eye(2))
-    with pytest.raises(softkoop.NotPositiveDefiniteError,
-                       match=r"prediction over horizon 60 blows up: model.A grows like 1.5\^k.*shorter horizon or a stable model"):
+    with pytest.raises(
+        softkoop.NotPositiveDefiniteError,
+        match=r"prediction over horizon 60 blows up: model.A grows like 1.5\^k.*shorter horizon or a stable model",
+    ):
         DenseMPC(model, horizon=60, Q=1.0, R=1e-3)
     DenseMPC(model, horizon=10, Q=1.0, R=1e-3)  # a short horizon of the same model is fine

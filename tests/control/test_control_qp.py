@@ -1,4 +1,5 @@
 """Dense dual active-set QP (softkoop.control.DenseQP) against OSQP, quadprog, proxsuite, DAQP."""
+
 import numpy as np
 import pytest
 
@@ -28,8 +29,18 @@ def random_qp(rng, n, nc, p_lower_inf=0.2, p_upper_inf=0.2):
 
 def osqp_solve(H, f, G, lo, up):
     prob = osqp.OSQP()
-    prob.setup(sp.csc_matrix(np.triu(H)), f, sp.csc_matrix(G), lo, up, eps_abs=1e-9, eps_rel=1e-9,
-               max_iter=200000, polishing=True, verbose=False)
+    prob.setup(
+        sp.csc_matrix(np.triu(H)),
+        f,
+        sp.csc_matrix(G),
+        lo,
+        up,
+        eps_abs=1e-9,
+        eps_rel=1e-9,
+        max_iter=200000,
+        polishing=True,
+        verbose=False,
+    )
     res = prob.solve(raise_error=False)
     assert res.info.status_val == 1, res.info.status
     return res.x
@@ -55,14 +66,19 @@ def proxsuite_solve(H, f, G, lo, up):
 
 def daqp_solve(H, f, G, lo, up):
     big = 1e30
-    x, _, flag, _ = daqp.solve(H, f, G, np.minimum(up, big), np.maximum(lo, -big),
-                               np.zeros(G.shape[0], dtype=np.int32))
+    x, _, flag, _ = daqp.solve(
+        H, f, G, np.minimum(up, big), np.maximum(lo, -big), np.zeros(G.shape[0], dtype=np.int32)
+    )
     assert flag == 1
     return x
 
 
-REFERENCES = {"osqp": osqp_solve, "quadprog": quadprog_solve, "proxsuite": proxsuite_solve,
-              "daqp": daqp_solve}
+REFERENCES = {
+    "osqp": osqp_solve,
+    "quadprog": quadprog_solve,
+    "proxsuite": proxsuite_solve,
+    "daqp": daqp_solve,
+}
 
 
 @pytest.mark.parametrize("n,nc", [(5, 3), (10, 25), (30, 60), (40, 15)])

@@ -4,6 +4,7 @@ The stand-in simulator and sweep tasks (tests/helpers) are imported by name
 ('helpers.data_standin:make'): pytest's ``pythonpath`` puts tests/ on sys.path in this process,
 Dask's spawned workers inherit sys.path, and CLI subprocesses get it through PYTHONPATH.
 """
+
 from __future__ import annotations
 
 import pytest
@@ -12,8 +13,9 @@ import pytest
 @pytest.fixture(scope="session")
 def dask_client():
     distributed = pytest.importorskip("distributed")
-    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                       dashboard_address=None)
+    cluster = distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+    )
     client = distributed.Client(cluster)
     try:
         yield client

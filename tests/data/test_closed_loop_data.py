@@ -1,4 +1,5 @@
 """Closed-loop validation data: shapes, bounds, reachable references, seeding, bad input."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -16,8 +17,9 @@ def arm():
 @pytest.fixture(scope="module")
 def data(arm):
     with pytest.warns(UserWarning):  # the clamped base point is a constant channel of the fit
-        return closed_loop_dataset(arm, n_runs=2, n_steps=40, settle_steps=60, n_id=6,
-                                   id_steps=120, hold_steps=20, seed=3)
+        return closed_loop_dataset(
+            arm, n_runs=2, n_steps=40, settle_steps=60, n_id=6, id_steps=120, hold_steps=20, seed=3
+        )
 
 
 def test_records_runs_within_the_bounds(arm, data):
@@ -38,10 +40,12 @@ def test_references_are_reachable(arm, data):
 
 
 def test_exploration_noise_and_seeding(arm, data):
-    quiet = closed_loop_dataset(arm, n_runs=1, n_steps=40, settle_steps=60, model=data.model,
-                                noise=0.0, seed=3)
-    again = closed_loop_dataset(arm, n_runs=1, n_steps=40, settle_steps=60, model=data.model,
-                                seed=3)
+    quiet = closed_loop_dataset(
+        arm, n_runs=1, n_steps=40, settle_steps=60, model=data.model, noise=0.0, seed=3
+    )
+    again = closed_loop_dataset(
+        arm, n_runs=1, n_steps=40, settle_steps=60, model=data.model, seed=3
+    )
     np.testing.assert_array_equal(again.U[0], data.U[0])  # same seed, same run
     gap = np.abs(quiet.U[0] - data.U[0])
     assert 0 < gap[0].max() <= 0.02 + 1e-12  # first step: same state, noise only
@@ -55,4 +59,6 @@ def test_bad_input(arm, data):
     from softkoop.linear_model import LinearModel
 
     with pytest.raises(ValueError, match="model: has 1 inputs"):
-        closed_loop_dataset(arm, n_runs=1, n_steps=10, model=LinearModel(np.eye(2), np.ones((2, 1)), np.eye(2)))
+        closed_loop_dataset(
+            arm, n_runs=1, n_steps=10, model=LinearModel(np.eye(2), np.ones((2, 1)), np.eye(2))
+        )

@@ -1,4 +1,5 @@
 """Strict TOML config validation (softkoop.config) and the dataset schema / presets."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -12,8 +13,11 @@ REPO = Path(__file__).resolve().parents[2]
 
 SCHEMA = {
     "name": Field(str, "x", choices=("x", "y")),
-    "solver": {"tol": Field(float, 1e-6, minimum=0.0, exclusive_minimum=True), "iters": Field(int, 10, minimum=1),
-               "verbose": Field(bool, False)},
+    "solver": {
+        "tol": Field(float, 1e-6, minimum=0.0, exclusive_minimum=True),
+        "iters": Field(int, 10, minimum=1),
+        "verbose": Field(bool, False),
+    },
     "need": Field(int, doc="a required integer"),
     "weights": Field(list, [], item_type=float, minimum=0.0),
 }
@@ -21,7 +25,12 @@ SCHEMA = {
 
 def test_resolve_fills_defaults_and_converts_ints_to_float():
     cfg = resolve({"need": 3, "solver": {"tol": 1}}, SCHEMA)
-    assert cfg == {"name": "x", "solver": {"tol": 1.0, "iters": 10, "verbose": False}, "need": 3, "weights": []}
+    assert cfg == {
+        "name": "x",
+        "solver": {"tol": 1.0, "iters": 10, "verbose": False},
+        "need": 3,
+        "weights": [],
+    }
     assert isinstance(cfg["solver"]["tol"], float)
 
 
@@ -33,17 +42,20 @@ def test_unknown_key_names_key_value_allowed_and_hint():
     assert "iters, tol, verbose" in msg
 
 
-@pytest.mark.parametrize("raw, words", [
-    ({"need": 1, "name": "z"}, ["'name'", "'z'", "allowed: 'x', 'y'"]),
-    ({"need": 1.5}, ["'need'", "1.5", "integer"]),
-    ({"need": True}, ["'need'", "True", "integer"]),
-    ({"need": 1, "solver": {"tol": 0.0}}, ["'solver.tol'", "0.0", "> 0.0"]),
-    ({"need": 1, "solver": {"iters": 0}}, ["'solver.iters'", ">= 1"]),
-    ({"need": 1, "solver": {"verbose": 1}}, ["'solver.verbose'", "boolean"]),
-    ({"need": 1, "solver": 3}, ["'solver'", "table"]),
-    ({"need": 1, "weights": [1.0, -2]}, ["'weights'", "item 1", ">= 0.0"]),
-    ({}, ["'need'", "required", "a required integer"]),
-])
+@pytest.mark.parametrize(
+    "raw, words",
+    [
+        ({"need": 1, "name": "z"}, ["'name'", "'z'", "allowed: 'x', 'y'"]),
+        ({"need": 1.5}, ["'need'", "1.5", "integer"]),
+        ({"need": True}, ["'need'", "True", "integer"]),
+        ({"need": 1, "solver": {"tol": 0.0}}, ["'solver.tol'", "0.0", "> 0.0"]),
+        ({"need": 1, "solver": {"iters": 0}}, ["'solver.iters'", ">= 1"]),
+        ({"need": 1, "solver": {"verbose": 1}}, ["'solver.verbose'", "boolean"]),
+        ({"need": 1, "solver": 3}, ["'solver'", "table"]),
+        ({"need": 1, "weights": [1.0, -2]}, ["'weights'", "item 1", ">= 0.0"]),
+        ({}, ["'need'", "required", "a required integer"]),
+    ],
+)
 def test_bad_values_are_named(raw, words):
     with pytest.raises(ConfigError) as e:
         resolve(raw, SCHEMA)
@@ -53,7 +65,9 @@ def test_bad_values_are_named(raw, words):
 
 def test_config_error_is_value_error_and_hash_ignores_key_order():
     assert issubclass(ConfigError, ValueError)
-    assert config_hash({"a": 1, "b": {"c": 2, "d": 3}}) == config_hash({"b": {"d": 3, "c": 2}, "a": 1})
+    assert config_hash({"a": 1, "b": {"c": 2, "d": 3}}) == config_hash(
+        {"b": {"d": 3, "c": 2}, "a": 1}
+    )
     assert config_hash({"a": 1}) != config_hash({"a": 1.5})
 
 
@@ -74,14 +88,28 @@ def test_dataset_config_rules():
     with pytest.raises(ConfigError, match="give exactly one"):
         resolve_dataset_config({"dataset": {"n_train": 2}})
     with pytest.raises(ConfigError, match="'system.factory' is required"):
-        resolve_dataset_config({"system": {"kind": "custom"}, "dataset": {"n_train": 2, "n_steps": 3}})
+        resolve_dataset_config(
+            {"system": {"kind": "custom"}, "dataset": {"n_train": 2, "n_steps": 3}}
+        )
     with pytest.raises(ConfigError, match="only allowed with system.kind = 'custom'"):
-        resolve_dataset_config({"system": {"factory": "a:b"}, "dataset": {"n_train": 2, "n_steps": 3}})
-    with pytest.raises(ConfigError, match=r"'schedule.kind': value 'ramp' is not allowed; allowed: 'step'"):
-        resolve_dataset_config({"schedule": {"kind": "ramp"}, "dataset": {"n_train": 2, "n_steps": 3}})
-    with pytest.raises(ConfigError, match=r"'schedule.amplitude': value 1.5 is not allowed; must be <= 1.0"):
-        resolve_dataset_config({"schedule": {"amplitude": 1.5}, "dataset": {"n_train": 2, "n_steps": 3}})
-    with pytest.raises(ConfigError, match="'preset': value 'thesis' is not allowed; allowed: 'thesis-edmd'"):
+        resolve_dataset_config(
+            {"system": {"factory": "a:b"}, "dataset": {"n_train": 2, "n_steps": 3}}
+        )
+    with pytest.raises(
+        ConfigError, match=r"'schedule.kind': value 'ramp' is not allowed; allowed: 'step'"
+    ):
+        resolve_dataset_config(
+            {"schedule": {"kind": "ramp"}, "dataset": {"n_train": 2, "n_steps": 3}}
+        )
+    with pytest.raises(
+        ConfigError, match=r"'schedule.amplitude': value 1.5 is not allowed; must be <= 1.0"
+    ):
+        resolve_dataset_config(
+            {"schedule": {"amplitude": 1.5}, "dataset": {"n_train": 2, "n_steps": 3}}
+        )
+    with pytest.raises(
+        ConfigError, match="'preset': value 'thesis' is not allowed; allowed: 'thesis-edmd'"
+    ):
         resolve_dataset_config({"preset": "thesis"})
 
 
@@ -96,8 +124,12 @@ def test_presets_match_the_thesis_and_allow_overrides():
     assert short["n_steps"] == 50 and short["duration"] is None and short["n_train"] == 30
 
 
-SHIPPED = {"data_edmd.toml": "thesis-edmd", "data_deep.toml": "thesis-deep", "data_grid.toml": "thesis-grid",
-           "data_cantilever.toml": "cantilever"}
+SHIPPED = {
+    "data_edmd.toml": "thesis-edmd",
+    "data_deep.toml": "thesis-deep",
+    "data_grid.toml": "thesis-grid",
+    "data_cantilever.toml": "cantilever",
+}
 
 
 @pytest.mark.parametrize("name, preset", sorted(SHIPPED.items()))
@@ -107,8 +139,12 @@ def test_shipped_configs_spell_out_their_preset(name, preset):
 
 
 # Configs that are a preset with documented changes: name -> (preset, the changes).
-VARIANTS = {"data_deep_accuracy.toml": ("thesis-deep", {"system": {"overrides": {"torque_scale": 40.0}},
-                                                        "schedule": {"amplitude": 0.3}})}
+VARIANTS = {
+    "data_deep_accuracy.toml": (
+        "thesis-deep",
+        {"system": {"overrides": {"torque_scale": 40.0}}, "schedule": {"amplitude": 0.3}},
+    )
+}
 
 
 @pytest.mark.parametrize("name", sorted(VARIANTS))
@@ -120,4 +156,6 @@ def test_shipped_variant_configs_are_their_preset_with_only_the_documented_chang
 
 
 def test_every_shipped_data_config_is_checked():
-    assert sorted(p.name for p in (REPO / "configs").glob("data_*.toml")) == sorted({**SHIPPED, **VARIANTS})
+    assert sorted(p.name for p in (REPO / "configs").glob("data_*.toml")) == sorted(
+        {**SHIPPED, **VARIANTS}
+    )

@@ -1,4 +1,5 @@
 """Generation and sweeps as Dask tasks on a 2-worker LocalCluster (loopback)."""
+
 from __future__ import annotations
 
 import csv
@@ -34,7 +35,13 @@ def test_generate_on_dask_equals_local(tmp_path, dask_client):
 
 def _spec(tmp_path, **sweep):
     return {
-        "sweep": {"name": "quad", "task": "helpers.sweep_tasks:quadratic", "metric": "loss", "x": "model.a", **sweep},
+        "sweep": {
+            "name": "quad",
+            "task": "helpers.sweep_tasks:quadratic",
+            "metric": "loss",
+            "x": "model.a",
+            **sweep,
+        },
         "base": {"b": 0.0, "log": str(tmp_path / "calls.log"), "model": {"a": 0}},
         "grid": {"model.a": [0, 1, 2, 3], "b": [0.0, 0.5]},
     }
@@ -79,20 +86,33 @@ def test_sweep_failures_are_recorded_and_retried(tmp_path, dask_client):
     spec["base"]["fail_on"] = 2
     res = run_sweep(spec, tmp_path / "s", client=dask_client, progress=False)
     failed = [r for r in res.rows if r["status"] == "failed"]
-    assert res.failed == 2 and len(failed) == 2 and all("planned failure at a=2" in r["error"] for r in failed)
+    assert (
+        res.failed == 2
+        and len(failed) == 2
+        and all("planned failure at a=2" in r["error"] for r in failed)
+    )
     assert "RuntimeError" in (tmp_path / "s" / "runs" / failed[0]["run"] / "error.txt").read_text()
     again = run_sweep(spec, tmp_path / "s", client=dask_client, progress=False)
     assert again.ran == 2 and again.failed == 2
 
 
-@pytest.mark.parametrize("mutate, match", [
-    (lambda s: s["sweep"].pop("task"), "'sweep.task' is required"),
-    (lambda s: s["sweep"].update(tsak="x"), r"'sweep.tsak' is unknown .*did you mean 'task'"),
-    (lambda s: s["grid"].update({"b": []}), r"'grid.b': value \[\] is not allowed; expected a non-empty array"),
-    (lambda s: s["grid"].update({"b": 3}), r"'grid.b': value 3 is not allowed"),
-    (lambda s: s["sweep"].update(x="c"), r"'sweep.x': value 'c' is not allowed; allowed: 'model.a', 'b'"),
-    (lambda s: s["sweep"].update(task="nocolon"), r"expected 'module:callable'"),
-])
+@pytest.mark.parametrize(
+    "mutate, match",
+    [
+        (lambda s: s["sweep"].pop("task"), "'sweep.task' is required"),
+        (lambda s: s["sweep"].update(tsak="x"), r"'sweep.tsak' is unknown .*did you mean 'task'"),
+        (
+            lambda s: s["grid"].update({"b": []}),
+            r"'grid.b': value \[\] is not allowed; expected a non-empty array",
+        ),
+        (lambda s: s["grid"].update({"b": 3}), r"'grid.b': value 3 is not allowed"),
+        (
+            lambda s: s["sweep"].update(x="c"),
+            r"'sweep.x': value 'c' is not allowed; allowed: 'model.a', 'b'",
+        ),
+        (lambda s: s["sweep"].update(task="nocolon"), r"expected 'module:callable'"),
+    ],
+)
 def test_bad_sweep_specs(tmp_path, mutate, match):
     spec = _spec(tmp_path)
     mutate(spec)
@@ -104,14 +124,21 @@ def test_sweep_cli_on_its_own_local_cluster(tmp_path):
     base = tmp_path / "base.toml"
     base.write_text(f'b = 0.0\nlog = "{tmp_path / "calls.log"}"\n[model]\na = 0\n')
     spec = tmp_path / "spec.toml"
-    spec.write_text('[sweep]\nname = "cli"\ntask = "helpers.sweep_tasks:quadratic"\nout = "result"\n'
-                    'base_config = "base.toml"\n[grid]\n"model.a" = [1, 3]\n')
+    spec.write_text(
+        '[sweep]\nname = "cli"\ntask = "helpers.sweep_tasks:quadratic"\nout = "result"\n'
+        'base_config = "base.toml"\n[grid]\n"model.a" = [1, 3]\n'
+    )
     env = dict(os.environ)
     # softkoop comes from the installed package (or the caller's PYTHONPATH); tests/ holds the
     # helpers package with the stand-in simulator module
     env["PYTHONPATH"] = os.pathsep.join([str(TESTS), env.get("PYTHONPATH", "")])
-    res = subprocess.run([sys.executable, "-m", "softkoop", "sweep", str(spec), "--workers", "2", "--no-progress"],
-                         env=env, capture_output=True, text=True, timeout=120)
+    res = subprocess.run(
+        [sys.executable, "-m", "softkoop", "sweep", str(spec), "--workers", "2", "--no-progress"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert res.returncode == 0, res.stderr
     summary = json.loads(res.stdout.strip().splitlines()[-1])
     assert summary["ran"] == 2 and summary["failed"] == 0
@@ -124,10 +151,14 @@ def test_edmd_sweep_over_delays(tmp_path, dask_client):
     """The built-in EDMD task on a shared stand-in dataset: the linear stand-in is identified exactly
     with 0 delays, so every point's validation error is at round-off level."""
     pytest.importorskip("softkoop.edmd")
-    data = generate(standin_config(n_train=6, n_validation=2, n_steps=60), tmp_path / "data", progress=False)
-    spec = {"sweep": {"name": "edmd", "task": "softkoop.sweep:edmd_task", "metric": "val_error"},
-            "base": {"dataset_dir": str(data.path), "edmd": {"degree": 1}},
-            "grid": {"edmd.delays": [0, 1, 2]}}
+    data = generate(
+        standin_config(n_train=6, n_validation=2, n_steps=60), tmp_path / "data", progress=False
+    )
+    spec = {
+        "sweep": {"name": "edmd", "task": "softkoop.sweep:edmd_task", "metric": "val_error"},
+        "base": {"dataset_dir": str(data.path), "edmd": {"degree": 1}},
+        "grid": {"edmd.delays": [0, 1, 2]},
+    }
     res = run_sweep(spec, tmp_path / "sweep", client=dask_client, progress=False)
     assert res.failed == 0, [r.get("error") for r in res.rows]
     by_d = {r["edmd.delays"]: r for r in res.rows}
@@ -140,17 +171,47 @@ def test_cli_uses_an_existing_scheduler(tmp_path, dask_client, capsys):
 
     address = dask_client.scheduler.address
     cfg = tmp_path / "d.toml"
-    cfg.write_text('[system]\nkind = "custom"\nfactory = "helpers.data_standin:make"\n'
-                   '[dataset]\nn_train = 6\nn_steps = 10\nchunk_size = 2\n')
-    assert main(["data", "generate", str(cfg), "--out", str(tmp_path / "ds"), "--scheduler", address,
-                 "--no-progress"]) == 0
+    cfg.write_text(
+        '[system]\nkind = "custom"\nfactory = "helpers.data_standin:make"\n'
+        "[dataset]\nn_train = 6\nn_steps = 10\nchunk_size = 2\n"
+    )
+    assert (
+        main(
+            [
+                "data",
+                "generate",
+                str(cfg),
+                "--out",
+                str(tmp_path / "ds"),
+                "--scheduler",
+                address,
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     assert json.loads(capsys.readouterr().out)["chunks_generated"] == 3
     pids = {json.loads(p.read_text())["pid"] for p in (tmp_path / "ds" / "commits").glob("*.json")}
     assert os.getpid() not in pids
     spec = tmp_path / "s.toml"
-    spec.write_text(f'[sweep]\ntask = "helpers.sweep_tasks:quadratic"\n[base]\nb = 1.0\nlog = "{tmp_path / "l"}"\n'
-                    '[grid]\n"model.a" = [0, 2]\n')
-    assert main(["sweep", str(spec), "--out", str(tmp_path / "sw"), "--scheduler", address, "--no-progress"]) == 0
+    spec.write_text(
+        f'[sweep]\ntask = "helpers.sweep_tasks:quadratic"\n[base]\nb = 1.0\nlog = "{tmp_path / "l"}"\n'
+        '[grid]\n"model.a" = [0, 2]\n'
+    )
+    assert (
+        main(
+            [
+                "sweep",
+                str(spec),
+                "--out",
+                str(tmp_path / "sw"),
+                "--scheduler",
+                address,
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
     assert json.loads(capsys.readouterr().out)["ran"] == 2
 
 

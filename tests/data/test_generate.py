@@ -1,4 +1,5 @@
 """Generation, storage and loading with the stand-in simulator (in-process)."""
+
 from __future__ import annotations
 
 import errno
@@ -24,9 +25,19 @@ from softkoop.data import store
 def test_contents_equal_direct_simulation(tmp_path):
     cfg = standin_config(n_train=10, n_validation=3, n_steps=40, chunk_size=4, decay=0.8)
     rep = generate(cfg, tmp_path / "ds", progress=False)
-    assert (rep.n_trajectories, rep.n_chunks, rep.chunks_generated, rep.chunks_skipped) == (13, 4, 4, 0)
+    assert (rep.n_trajectories, rep.n_chunks, rep.chunks_generated, rep.chunks_skipped) == (
+        13,
+        4,
+        4,
+        0,
+    )
     ds = open_dataset(tmp_path / "ds")
-    assert ds.complete and ds.n_steps == 40 and ds.sample_dt == 0.01 and (ds.n_inputs, ds.n_outputs) == (2, 6)
+    assert (
+        ds.complete
+        and ds.n_steps == 40
+        and ds.sample_dt == 0.01
+        and (ds.n_inputs, ds.n_outputs) == (2, 6)
+    )
     np.testing.assert_array_equal(ds.t, np.arange(41) * 0.01)
     model, sched = StandIn(decay=0.8), Schedule(kind="piecewise", hold=0.1)
     everything = ds.load("all")
@@ -37,7 +48,9 @@ def test_contents_equal_direct_simulation(tmp_path):
     train, val = ds.train, ds.validation
     np.testing.assert_array_equal(train.index, np.arange(10))
     np.testing.assert_array_equal(val.index, [10, 11, 12])
-    assert train.y.shape == (10, 41, 6) and train.u.shape == (10, 40, 2) and val.y.shape == (3, 41, 6)
+    assert (
+        train.y.shape == (10, 41, 6) and train.u.shape == (10, 40, 2) and val.y.shape == (3, 41, 6)
+    )
     assert ds.verify() == []
     ua = train.aligned_inputs()
     assert ua.shape == (10, 41, 2)
@@ -49,7 +62,11 @@ def test_contents_equal_direct_simulation(tmp_path):
     assert meta["config"]["dataset"]["n_train"] == 10 and meta["softkoop_version"]
     assert meta["model_config"]["decay"] == 0.8 and "SeedSequence" in meta["seeds"]["scheme"]
     rec = json.loads((tmp_path / "ds" / "commits" / "chunk-000003.json").read_text())
-    assert (rec["start"], rec["stop"], rec["chunk"]) == (12, 13, 3) and rec["cpu_s"] >= 0 and rec["wall_s"] > 0
+    assert (
+        (rec["start"], rec["stop"], rec["chunk"]) == (12, 13, 3)
+        and rec["cpu_s"] >= 0
+        and rec["wall_s"] > 0
+    )
 
 
 def test_chunking_does_not_change_the_data(tmp_path):
@@ -62,7 +79,9 @@ def test_chunking_does_not_change_the_data(tmp_path):
 
 
 def test_iter_batches_and_lazy_arrays(tmp_path):
-    generate(standin_config(n_train=11, n_validation=2, chunk_size=4), tmp_path / "ds", progress=False)
+    generate(
+        standin_config(n_train=11, n_validation=2, chunk_size=4), tmp_path / "ds", progress=False
+    )
     ds = open_dataset(tmp_path / "ds")
     full = ds.train
     batches = list(ds.iter_batches("train", 3))
@@ -71,19 +90,25 @@ def test_iter_batches_and_lazy_arrays(tmp_path):
     sh = list(ds.iter_batches("train", 4, shuffle=True, seed=1))
     idx = np.concatenate([b.index for b in sh])
     assert sorted(idx) == list(range(11)) and list(idx) != list(range(11))
-    np.testing.assert_array_equal(idx, np.concatenate([b.index for b in ds.iter_batches("train", 4, shuffle=True, seed=1)]))
+    np.testing.assert_array_equal(
+        idx, np.concatenate([b.index for b in ds.iter_batches("train", 4, shuffle=True, seed=1)])
+    )
     for b in sh:
         np.testing.assert_array_equal(b.y, full.y[b.index])
     np.testing.assert_array_equal(ds.y[2:5], full.y[2:5])  # zarr slicing reads lazily
     np.testing.assert_array_equal(ds.to_dask("u")[:11].compute(), full.u)
-    with pytest.raises(ValueError, match="split: expected one of 'train', 'validation', 'all', got 'test'"):
+    with pytest.raises(
+        ValueError, match="split: expected one of 'train', 'validation', 'all', got 'test'"
+    ):
         ds.load("test")
     with pytest.raises(ValueError, match="batch_size: must be >= 1"):
         next(ds.iter_batches("train", 0))
 
 
 def test_record_state(tmp_path):
-    generate(standin_config(n_train=3, n_validation=0, state_size=4), tmp_path / "x", progress=False)
+    generate(
+        standin_config(n_train=3, n_validation=0, state_size=4), tmp_path / "x", progress=False
+    )
     cfg = standin_config(n_train=3, n_validation=0, state_size=4)
     cfg["dataset"]["record_state"] = True
     generate(cfg, tmp_path / "s", progress=False)
@@ -97,7 +122,9 @@ def test_record_state(tmp_path):
 
 
 def _snapshot(root):
-    return {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in sorted((root / "commits").iterdir())}
+    return {
+        p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in sorted((root / "commits").iterdir())
+    }
 
 
 def test_resume_skips_committed_chunks(tmp_path):
@@ -115,8 +142,12 @@ def test_mismatched_resume_is_refused_and_changes_nothing(tmp_path):
     manifest = (tmp_path / "ds" / "manifest.json").read_bytes()
     with pytest.raises(DatasetMismatchError) as e:
         generate(standin_config(n_train=11), tmp_path / "ds", progress=False)
-    assert "dataset.n_train: existing 10, requested 11" in str(e.value) and "Refusing to mix" in str(e.value)
-    with pytest.raises(DatasetMismatchError, match="system.overrides.decay: existing <absent>, requested 0.5"):
+    assert "dataset.n_train: existing 10, requested 11" in str(
+        e.value
+    ) and "Refusing to mix" in str(e.value)
+    with pytest.raises(
+        DatasetMismatchError, match="system.overrides.decay: existing <absent>, requested 0.5"
+    ):
         generate(standin_config(decay=0.5), tmp_path / "ds", progress=False)
     assert _snapshot(tmp_path / "ds") == before
     assert (tmp_path / "ds" / "manifest.json").read_bytes() == manifest
@@ -177,7 +208,10 @@ def test_write_failure_mid_run_leaves_nothing_marked_complete(tmp_path, monkeypa
         generate(cfg, tmp_path / "ds", progress=False)
     monkeypatch.setattr(store, "fsync_file", real)
     root = tmp_path / "ds"
-    assert sorted(p.name for p in (root / "commits").iterdir()) == ["chunk-000000.json", "chunk-000001.json"]
+    assert sorted(p.name for p in (root / "commits").iterdir()) == [
+        "chunk-000000.json",
+        "chunk-000001.json",
+    ]
     assert not (root / "COMPLETE").exists()
     with pytest.raises(IncompleteDatasetError, match="2 of 4 chunks committed"):
         open_dataset(root)
@@ -188,7 +222,9 @@ def test_write_failure_mid_run_leaves_nothing_marked_complete(tmp_path, monkeypa
     assert len(part.indices("validation")) == 0 and not part.complete
     rep = generate(cfg, root, progress=False)
     assert (rep.chunks_skipped, rep.chunks_generated) == (2, 2)
-    np.testing.assert_array_equal(open_dataset(root).load("all").y, open_dataset(ref.path).load("all").y)
+    np.testing.assert_array_equal(
+        open_dataset(root).load("all").y, open_dataset(ref.path).load("all").y
+    )
 
 
 def test_verify_detects_corrupted_chunk(tmp_path):
@@ -202,20 +238,30 @@ def test_verify_detects_corrupted_chunk(tmp_path):
 
 def test_diverging_simulation_is_not_committed(tmp_path):
     with np.errstate(over="ignore", invalid="ignore"):
-        with pytest.raises(RuntimeError, match=r"non-finite outputs for trajectories \[0, 1, 2, 3\]; chunk 0 not committed"):
+        with pytest.raises(
+            RuntimeError,
+            match=r"non-finite outputs for trajectories \[0, 1, 2, 3\]; chunk 0 not committed",
+        ):
             generate(standin_config(decay=1e12), tmp_path / "ds", progress=False)
-    assert not (tmp_path / "ds" / "commits").exists() or not list((tmp_path / "ds" / "commits").iterdir())
+    assert not (tmp_path / "ds" / "commits").exists() or not list(
+        (tmp_path / "ds" / "commits").iterdir()
+    )
 
 
 def test_config_errors_name_the_key(tmp_path):
     cfg = standin_config()
     cfg["dataset"]["n_trian"] = 3
-    with pytest.raises(ConfigError, match=r"'dataset.n_trian' is unknown \(value 3\) \(did you mean 'n_train'\?\)"):
+    with pytest.raises(
+        ConfigError, match=r"'dataset.n_trian' is unknown \(value 3\) \(did you mean 'n_train'\?\)"
+    ):
         generate(cfg, tmp_path / "ds", progress=False)
     cfg = standin_config()
     del cfg["dataset"]["n_steps"]
     cfg["dataset"]["duration"] = 0.105
-    with pytest.raises(ConfigError, match=r"'dataset.duration': value 0.105 is not allowed; it must be a positive multiple"):
+    with pytest.raises(
+        ConfigError,
+        match=r"'dataset.duration': value 0.105 is not allowed; it must be a positive multiple",
+    ):
         generate(cfg, tmp_path / "ds", progress=False)
     cfg = standin_config()
     cfg["system"]["factory"] = "no_such_module_xyz:make"

@@ -1,4 +1,5 @@
 """Damaged datasets are refused on read, listed by verify(), and reported by `softkoop data info`."""
+
 from __future__ import annotations
 
 import json
@@ -51,10 +52,14 @@ def test_flipped_bytes_raise_naming_chunk_and_trajectories(tmp_path, old_format)
     good = open_dataset(root).train.y
     if old_format:
         _strip_crc32c_codec(root)
-        np.testing.assert_array_equal(open_dataset(root).train.y, good)  # an old dataset still loads
+        np.testing.assert_array_equal(
+            open_dataset(root).train.y, good
+        )  # an old dataset still loads
     _flip_two_bytes(root / CHUNK)
     ds = open_dataset(root)
-    with pytest.raises(CorruptChunkError, match=r"array 'y', chunk 3 \(trajectories 6\.\.7\)") as info:
+    with pytest.raises(
+        CorruptChunkError, match=r"array 'y', chunk 3 \(trajectories 6\.\.7\)"
+    ) as info:
         ds.train
     assert (info.value.array, info.value.chunk, info.value.trajectories) == ("y", 3, (6, 8))
     with pytest.raises(CorruptChunkError):
@@ -77,7 +82,9 @@ def test_deleted_chunk_raises_instead_of_reading_nan(tmp_path):
     root = _make(tmp_path)
     (root / CHUNK).unlink()
     ds = open_dataset(root)
-    with pytest.raises(CorruptChunkError, match=r"chunk 3 \(trajectories 6\.\.7\) is missing on disk"):
+    with pytest.raises(
+        CorruptChunkError, match=r"chunk 3 \(trajectories 6\.\.7\) is missing on disk"
+    ):
         ds.load("all")
     assert ds.verify() == [3]
 
@@ -108,7 +115,9 @@ def test_corrupt_manifest_gives_a_clear_error(tmp_path, capsys):
     raw = bytearray((root / "manifest.json").read_bytes())
     raw[10:14] = b"\xff\xfe\x00\x81"
     (root / "manifest.json").write_bytes(bytes(raw))
-    with pytest.raises(ValueError, match="manifest.json' is unreadable or not valid JSON .*manifest is corrupt"):
+    with pytest.raises(
+        ValueError, match="manifest.json' is unreadable or not valid JSON .*manifest is corrupt"
+    ):
         open_dataset(root)
     assert main(["data", "info", str(root)]) == 2
     assert "manifest is corrupt" in capsys.readouterr().err

@@ -1,4 +1,5 @@
 """Input schedules: bounds, reproducibility from (root seed, index), and shape of each family."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -75,19 +76,24 @@ def test_chirp_matches_scipy_and_sinusoid_case():
     t = np.arange(n) * dt
     for j in range(3):
         # scipy's linear chirp is cos(2 pi (f0 t + (f1-f0) t^2 / (2 t1)) + phi); ours is sin(... + phase).
-        ref = 0.8 * signal.chirp(t, f0=0.5, t1=n * dt, f1=7.0, method="linear", phi=np.degrees(phase[j] - np.pi / 2))
+        ref = 0.8 * signal.chirp(
+            t, f0=0.5, t1=n * dt, f1=7.0, method="linear", phi=np.degrees(phase[j] - np.pi / 2)
+        )
         np.testing.assert_allclose(U[:, j], ref, rtol=0, atol=1e-12)
     sine = Schedule("chirp", f0=2.0, f1=2.0).sample(n, 1, dt, 2, 5)[:, 0]
     np.testing.assert_allclose(sine, np.sin(2 * np.pi * 2.0 * t + phase[0]), atol=1e-12)
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({"kind": "ramp"}, "kind: 'ramp' is not a schedule kind; allowed: step"),
-    ({"amplitude": 1.5}, r"amplitude: must be in \(0, 1\]"),
-    ({"amplitude": 0.0}, "amplitude: must be finite and > 0"),
-    ({"hold": -1.0}, "hold: must be finite and > 0"),
-    ({"f0": float("nan")}, "f0: must be finite"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"kind": "ramp"}, "kind: 'ramp' is not a schedule kind; allowed: step"),
+        ({"amplitude": 1.5}, r"amplitude: must be in \(0, 1\]"),
+        ({"amplitude": 0.0}, "amplitude: must be finite and > 0"),
+        ({"hold": -1.0}, "hold: must be finite and > 0"),
+        ({"f0": float("nan")}, "f0: must be finite"),
+    ],
+)
 def test_bad_schedule_parameters(kwargs, match):
     with pytest.raises(ValueError, match=match):
         Schedule(**kwargs)

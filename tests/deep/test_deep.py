@@ -1,4 +1,5 @@
 """DeepKoopman: gradients, training loop, checkpoints, export and bad input (C++ core)."""
+
 import _thread
 import pickle
 import threading
@@ -11,6 +12,7 @@ from softkoop.linear_model import LinearModel
 
 
 from helpers import deep as _helpers  # noqa: E402  (shared builders)
+
 duffing, small = _helpers.duffing, _helpers.small
 
 
@@ -28,15 +30,30 @@ def central_difference(model, Y, U, name, idx, h=1e-5):
     return (lp - lm) / (2 * h)
 
 
-@pytest.mark.parametrize("activation,S,lambdas,wd", [
-    ("tanh", 1, (3.0, 0.4), 0.0), ("elu", 3, (3.0, 0.4), 1e-2), ("identity", 2, (0.0, 0.0), 0.0),
-    ("elu", 1, (0.0, 1.0), 0.0), ("tanh", 2, (1.0, 0.0), 1e-3), ("relu", 1, (3.0, 0.4), 0.0)])
+@pytest.mark.parametrize(
+    "activation,S,lambdas,wd",
+    [
+        ("tanh", 1, (3.0, 0.4), 0.0),
+        ("elu", 3, (3.0, 0.4), 1e-2),
+        ("identity", 2, (0.0, 0.0), 0.0),
+        ("elu", 1, (0.0, 1.0), 0.0),
+        ("tanh", 2, (1.0, 0.0), 1e-3),
+        ("relu", 1, (3.0, 0.4), 0.0),
+    ],
+)
 def test_gradients_match_central_differences(activation, S, lambdas, wd):
     # Every entry of every block (layers, K, B) for each activation; the lambda choices isolate
     # L1 alone, L1 + L3 and L1 + L2. ReLU kinks are avoided by the random data (prob. 0).
     Y, U = duffing(3, 10, seed=0)
-    model = small(activation=activation, n_steps=S, lambda1=lambdas[0], lambda2=lambdas[1],
-                  weight_decay=wd, encoder=[5, 4], decoder=[4, 5]).build(2, 1)
+    model = small(
+        activation=activation,
+        n_steps=S,
+        lambda1=lambdas[0],
+        lambda2=lambdas[1],
+        weight_decay=wd,
+        encoder=[5, 4],
+        decoder=[4, 5],
+    ).build(2, 1)
     _, grads = model.loss_and_grad(Y, U)
     for name, g in grads.items():
         for idx in np.ndindex(g.shape):
@@ -53,7 +70,9 @@ def test_float32_network_agrees_with_float64():
     l32, g32 = m32.loss_and_grad(Y, U)
     assert abs(l32["loss"] - l64["loss"]) <= 1e-5 * abs(l64["loss"])
     for k in g64:
-        np.testing.assert_allclose(g32[k], g64[k], rtol=2e-3, atol=2e-5 * np.abs(g64[k]).max(), err_msg=k)
+        np.testing.assert_allclose(
+            g32[k], g64[k], rtol=2e-3, atol=2e-5 * np.abs(g64[k]).max(), err_msg=k
+        )
 
 
 def test_threads_give_same_loss_and_gradient():
@@ -80,7 +99,9 @@ def test_training_learns_forced_duffing_better_than_dmd():
     pred = model.simulate(Yv[:, 0], Uv)
     rmse_deep = np.sqrt(np.mean((pred[:, :11] - Yv[:, :11]) ** 2))
     # Linear DMD with control on the same (unscaled) data, least squares y+ = A y + B u + c.
-    X = np.concatenate([Y[:, :-1].reshape(-1, 2), U.reshape(-1, 1), np.ones((Y.shape[0] * 60, 1))], axis=1)
+    X = np.concatenate(
+        [Y[:, :-1].reshape(-1, 2), U.reshape(-1, 1), np.ones((Y.shape[0] * 60, 1))], axis=1
+    )
     G, *_ = np.linalg.lstsq(X, Y[:, 1:].reshape(-1, 2), rcond=None)
     y = Yv[:, 0]
     dmd = [y]
@@ -129,8 +150,9 @@ def test_checkpoint_every_k_epochs_and_load(tmp_path):
     np.testing.assert_array_equal(loaded.C_, fresh.C_)
     # Same weights; the rollout's matrix-vector products may take an alignment-dependent
     # vector/scalar split in Eigen, hence rounding-level (not bitwise) agreement here.
-    np.testing.assert_allclose(loaded.simulate(Y[0, 0], U[0]), fresh.simulate(Y[0, 0], U[0]),
-                               rtol=1e-13, atol=1e-15)
+    np.testing.assert_allclose(
+        loaded.simulate(Y[0, 0], U[0]), fresh.simulate(Y[0, 0], U[0]), rtol=1e-13, atol=1e-15
+    )
 
 
 def test_to_linear_model_is_consistent_and_picklable():
@@ -142,13 +164,19 @@ def test_to_linear_model_is_consistent_and_picklable():
     z0 = lm.lift_history(Y[0, :1], np.zeros((0, 1)))
     np.testing.assert_allclose(z0, model.encode(Y[0, 0]), rtol=1e-14)
     ys = lm.simulate(z0, lm.u_scaler.transform(U[0]))
-    np.testing.assert_allclose(lm.y_scaler.inverse_transform(ys), model.simulate(Y[0, 0], U[0], output="linear"),
-                               rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(
+        lm.y_scaler.inverse_transform(ys),
+        model.simulate(Y[0, 0], U[0], output="linear"),
+        rtol=1e-10,
+        atol=1e-12,
+    )
     lm2 = pickle.loads(pickle.dumps(lm))
     np.testing.assert_array_equal(lm2.lifter.theta, lm.lifter.theta)
     # Same weights; a one-column product takes Eigen's matrix-vector path, whose vector/scalar
     # split depends on buffer alignment, hence rounding-level (not bitwise) agreement.
-    np.testing.assert_allclose(lm2.lift_history(Y[0, :1], np.zeros((0, 1))), z0, rtol=1e-14, atol=1e-16)
+    np.testing.assert_allclose(
+        lm2.lift_history(Y[0, :1], np.zeros((0, 1))), z0, rtol=1e-14, atol=1e-16
+    )
 
 
 def test_weights_round_trip_and_shape_errors():
@@ -264,15 +292,17 @@ def test_delays_recover_velocity_from_positions_and_export_a_delay_lift():
     for d in (0, 1):
         m = DeepKoopman([24, 24, 8], [8, 24, 24], n_steps=5, n_delays=d, lr=3e-3, seed=0)
         m.fit(Y, U, epochs=30, batch_size=64)
-        h0 = Yv[:, :d + 1] if d else Yv[:, 0]
-        pred = m.simulate(h0, Uv[:, d:d + 10])
-        errs[d] = np.sqrt(np.mean((pred - Yv[:, d:d + 11]) ** 2))
+        h0 = Yv[:, : d + 1] if d else Yv[:, 0]
+        pred = m.simulate(h0, Uv[:, d : d + 10])
+        errs[d] = np.sqrt(np.mean((pred - Yv[:, d : d + 11]) ** 2))
     assert errs[1] < 0.5 * errs[0], errs
     lm = m.to_linear_model()
     assert lm.n_delays == 1
     z0 = lm.lift_history(Yv[0, :2], Uv[0, :1])
     np.testing.assert_allclose(z0, m.encode(np.concatenate([Yv[0, 1], Yv[0, 0]])), rtol=1e-14)
     ys = lm.y_scaler.inverse_transform(lm.simulate(z0, lm.u_scaler.transform(Uv[0, 1:11])))
-    np.testing.assert_allclose(ys, m.simulate(Yv[0, :2], Uv[0, 1:11], output="linear"), rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(
+        ys, m.simulate(Yv[0, :2], Uv[0, 1:11], output="linear"), rtol=1e-10, atol=1e-12
+    )
     with pytest.raises(ValueError, match="history rows"):
         m.simulate(Yv[0, :3], Uv[0, :5])

@@ -8,6 +8,7 @@ import pytest
 from softkoop.deep import DeepKoopman, TrainingDiverged
 
 from helpers import deep as _helpers  # shared builders
+
 duffing, small = _helpers.duffing, _helpers.small
 
 
@@ -20,8 +21,11 @@ def data():
 def test_huge_step_size_raises_instead_of_returning_a_finite_huge_loss(data, schedule):
     Y, U = data
     m = small(lr=1e6, dtype="float64", lr_schedule=schedule)
-    with pytest.raises(TrainingDiverged, match=r"loss \S+ in epoch 1, batch \d+ of \d+ exceeds "
-                                               r"divergence_factor 10000") as info:
+    with pytest.raises(
+        TrainingDiverged,
+        match=r"loss \S+ in epoch 1, batch \d+ of \d+ exceeds "
+        r"divergence_factor 10000",
+    ) as info:
         m.fit(Y, U, epochs=5, batch_size=16)
     assert info.value.epoch == 1 and info.value.batch >= 1
     assert m.epochs_done == 0 and m.history_ == []
@@ -60,8 +64,17 @@ def test_a_warm_start_drifting_away_from_edmd_is_not_flagged():
     of magnitude (the reason train_linear_block defaults to False); the floor of the reference
     keeps that from counting as divergence."""
     Y, U = duffing(8, 40, seed=3)
-    kw = dict(encoder=[8, 4], decoder=[4, 8], n_steps=5, n_delays=1, state_inclusive=True,
-              warm_start="edmd", train_linear_block=True, activation="elu", lr=1e-4)
+    kw = dict(
+        encoder=[8, 4],
+        decoder=[4, 8],
+        n_steps=5,
+        n_delays=1,
+        state_inclusive=True,
+        warm_start="edmd",
+        train_linear_block=True,
+        activation="elu",
+        lr=1e-4,
+    )
     start = small(**kw).fit(Y, U, epochs=0)
     initial = start.loss_and_grad(Y, U)[0]["loss"]
     m = small(**kw).fit(Y, U, epochs=3, batch_size=32)

@@ -2,6 +2,7 @@
 warm start: losses and gradients against an independent PyTorch implementation and central
 differences, the warm start against softkoop.EDMD, the exact linear export, best-epoch
 selection by validation rollout RMSE, persistence and bad input."""
+
 import pickle
 
 import numpy as np
@@ -11,6 +12,7 @@ from softkoop.deep import DeepKoopman
 from softkoop.edmd import EDMD
 
 from helpers import deep as _helpers  # noqa: E402  (shared builders)
+
 duffing = _helpers.duffing
 
 
@@ -21,8 +23,10 @@ def zeta_windows(Y, U, d, S):
     Us = [[] for _ in range(S)]
     for y, u in zip(Y, U):
         T = u.shape[0]
-        zeta = {k: np.concatenate([y[k - i] for i in range(d + 1)] + [u[k - 1 - i] for i in range(d)])
-                for k in range(d, T + 1)}
+        zeta = {
+            k: np.concatenate([y[k - i] for i in range(d + 1)] + [u[k - 1 - i] for i in range(d)])
+            for k in range(d, T + 1)
+        }
         for k in range(d, T - S + 1):
             for j in range(S + 1):
                 X[j].append(zeta[k + j])
@@ -52,7 +56,11 @@ def torch_loss(torch, w, Y, U, cfg, p, d, activation):
         z = z @ P["K"].T + Uu[j - 1] @ P["B"].T + P["koopman.bias"]
         L2 = L2 + mse(dec(z), X[j][:, :p])
     L3 = torch.abs(mse(D1, D0) - mse(X[1][:, :p], X[0][:, :p]))
-    R = 0.5 * cfg["weight_decay"] * sum((v ** 2).sum() for k, v in P.items() if not k.endswith(".bias"))
+    R = (
+        0.5
+        * cfg["weight_decay"]
+        * sum((v**2).sum() for k, v in P.items() if not k.endswith(".bias"))
+    )
     return L1 + cfg["lambda1"] * L2 + cfg["lambda2"] * L3 + R, P
 
 
@@ -70,14 +78,28 @@ def data(seed, n_traj=3, T=10, p=3, m=2):
     return rng.standard_normal((n_traj, T + 1, p)), rng.uniform(-1, 1, (n_traj, T, m))
 
 
-@pytest.mark.parametrize("activation,S,d,wd,decoder", [
-    ("elu", 1, 0, 0.0, [5, 6]), ("tanh", 3, 1, 1e-2, [5, 6]), ("relu", 2, 2, 1e-3, [5]),
-    ("tanh", 2, 1, 0.0, None)])
+@pytest.mark.parametrize(
+    "activation,S,d,wd,decoder",
+    [
+        ("elu", 1, 0, 0.0, [5, 6]),
+        ("tanh", 3, 1, 1e-2, [5, 6]),
+        ("relu", 2, 2, 1e-3, [5]),
+        ("tanh", 2, 1, 0.0, None),
+    ],
+)
 def test_loss_and_gradients_match_torch(activation, S, d, wd, decoder):
     torch = pytest.importorskip("torch")
     Y, U = data(2)
-    model = DeepKoopman([6, 5], decoder, n_steps=S, n_delays=d, weight_decay=wd, activation=activation,
-                        seed=4, state_inclusive=True).build(3, 2)
+    model = DeepKoopman(
+        [6, 5],
+        decoder,
+        n_steps=S,
+        n_delays=d,
+        weight_decay=wd,
+        activation=activation,
+        seed=4,
+        state_inclusive=True,
+    ).build(3, 2)
     perturbed(model, 5)
     losses, grads = model.loss_and_grad(Y, U)
     L, P = torch_loss(torch, model.get_weights(), Y, U, model.config, 3, d, activation)
@@ -92,8 +114,19 @@ def test_loss_and_gradients_match_torch(activation, S, d, wd, decoder):
 @pytest.mark.parametrize("decoder", [[4, 5], None])
 def test_gradients_match_central_differences(decoder):
     Y, U = data(3, n_traj=2, T=8)
-    model = perturbed(DeepKoopman([5, 4], decoder, n_steps=2, n_delays=1, weight_decay=1e-2,
-                                  activation="tanh", seed=2, state_inclusive=True).build(3, 2), 7)
+    model = perturbed(
+        DeepKoopman(
+            [5, 4],
+            decoder,
+            n_steps=2,
+            n_delays=1,
+            weight_decay=1e-2,
+            activation="tanh",
+            seed=2,
+            state_inclusive=True,
+        ).build(3, 2),
+        7,
+    )
     net = model._net
     win = model._windows(Y, U)
     theta = net.get_parameters()
@@ -127,8 +160,16 @@ def test_initial_network_decodes_the_selection_exactly():
 def test_warm_start_reproduces_edmd_rollouts(d, dtype):
     Y, U = duffing(12, 60, 0)
     Yte, Ute = duffing(3, 60, 1)
-    model = DeepKoopman([8, 6], [6, 8], n_steps=3, n_delays=d, dtype=dtype, seed=0,
-                        state_inclusive=True, warm_start="edmd").fit(Y, U, epochs=0)
+    model = DeepKoopman(
+        [8, 6],
+        [6, 8],
+        n_steps=3,
+        n_delays=d,
+        dtype=dtype,
+        seed=0,
+        state_inclusive=True,
+        warm_start="edmd",
+    ).fit(Y, U, epochs=0)
     U_pad = [np.vstack([u, u[-1:]]) for u in U]  # EDMD pairs Y[k] with U[k]
     edmd = EDMD(delays=d, degree=1).fit(list(Y), U_pad).model_
     lm = model.to_linear_model()
@@ -137,29 +178,41 @@ def test_warm_start_reproduces_edmd_rollouts(d, dtype):
     # rank deficient), which amplifies the rounding over 60 steps.
     tol = {0: 1e-9, 1: 1e-9, 2: 1e-7}[d] if dtype == "float64" else 2e-5
     for y, u in zip(Yte, Ute):
-        z0 = edmd.lift_history(y[:d + 1], u[:d])
+        z0 = edmd.lift_history(y[: d + 1], u[:d])
         ref = edmd.y_scaler.inverse_transform(edmd.simulate(z0, edmd.u_scaler.transform(u[d:])))
-        h0 = y[:d + 1] if d else y[0]
+        h0 = y[: d + 1] if d else y[0]
         past = u[:d] if d else None
         scale = np.abs(ref).max()
         for out in ("decoder", "linear"):
             pred = model.simulate(h0, u[d:], output=out, u_past=past)
             assert np.abs(pred - ref).max() <= tol * scale, out
-        zl = lm.lift_history(y[:d + 1], u[:d])
+        zl = lm.lift_history(y[: d + 1], u[:d])
         via_lm = lm.y_scaler.inverse_transform(lm.simulate(zl, lm.u_scaler.transform(u[d:])))
         assert np.abs(via_lm - ref).max() <= tol * scale
-    assert pickle.loads(pickle.dumps(lm)).lift_history(Yte[0, :d + 1], Ute[0, :d]).shape == (lm.A.shape[0],)
+    assert pickle.loads(pickle.dumps(lm)).lift_history(Yte[0, : d + 1], Ute[0, :d]).shape == (
+        lm.A.shape[0],
+    )
 
 
 def test_export_equals_network_rollout_after_training():
     Y, U = duffing(8, 40, 2)
-    model = DeepKoopman([8, 6], [6, 8], n_steps=3, n_delays=1, seed=0, lr=3e-3, state_inclusive=True,
-                        warm_start="edmd").fit(Y, U, epochs=3)
+    model = DeepKoopman(
+        [8, 6],
+        [6, 8],
+        n_steps=3,
+        n_delays=1,
+        seed=0,
+        lr=3e-3,
+        state_inclusive=True,
+        warm_start="edmd",
+    ).fit(Y, U, epochs=3)
     lm = model.to_linear_model()
     y, u = Y[0], U[0]
     lin = model.simulate(y[:2], u[1:], output="linear", u_past=u[:1])
     dec = model.simulate(y[:2], u[1:], output="decoder", u_past=u[:1])
-    via_lm = lm.y_scaler.inverse_transform(lm.simulate(lm.lift_history(y[:2], u[:1]), lm.u_scaler.transform(u[1:])))
+    via_lm = lm.y_scaler.inverse_transform(
+        lm.simulate(lm.lift_history(y[:2], u[:1]), lm.u_scaler.transform(u[1:]))
+    )
     assert np.abs(via_lm - lin).max() <= 1e-10 * np.abs(lin).max()
     assert np.abs(dec - lin).max() > 0  # the trained residual contributes
     # predict = first step of simulate, from ζ rows
@@ -174,24 +227,31 @@ def test_rollout_monitor_keeps_the_best_epoch():
     # A step size far too large: every epoch is worse than the warm start, which is kept. The
     # loss grows ~10⁶-fold, which the growth check would stop; here it is the point, so it is off.
     bad = DeepKoopman([16, 8], [8, 16], lr=0.3, divergence_factor=None, **kw).fit(
-        Y, U, epochs=3, validation=(Yv, Uv), monitor="rollout")
+        Y, U, epochs=3, validation=(Yv, Uv), monitor="rollout"
+    )
     r0 = bad.initial_validation_["val_rollout_rmse"]
     assert bad.best_ == {"epoch": 0, "val_rollout_rmse": r0}
     assert all(h["val_rollout_rmse"] > r0 for h in bad.history_)
-    assert bad._validation_rollouts(list(Yv), list(Uv))["val_rollout_rmse"] == pytest.approx(r0, rel=1e-12)
+    assert bad._validation_rollouts(list(Yv), list(Uv))["val_rollout_rmse"] == pytest.approx(
+        r0, rel=1e-12
+    )
     # A modest one improves on the (linear, hence poor on Duffing) EDMD start.
-    good = DeepKoopman([16, 8], [8, 16], lr=1e-4, **kw).fit(Y, U, epochs=12, validation=(Yv, Uv),
-                                                            monitor="rollout")
+    good = DeepKoopman([16, 8], [8, 16], lr=1e-4, **kw).fit(
+        Y, U, epochs=12, validation=(Yv, Uv), monitor="rollout"
+    )
     assert good.best_["epoch"] > 0
     assert good.best_["val_rollout_rmse"] < 0.95 * good.initial_validation_["val_rollout_rmse"]
     best = min(h["val_rollout_rmse"] for h in good.history_)
-    assert good._validation_rollouts(list(Yv), list(Uv))["val_rollout_rmse"] == pytest.approx(best, rel=1e-12)
+    assert good._validation_rollouts(list(Yv), list(Uv))["val_rollout_rmse"] == pytest.approx(
+        best, rel=1e-12
+    )
 
 
 def test_save_load_and_default_config_unchanged(tmp_path):
     Y, U = duffing(4, 30, 5)
-    model = DeepKoopman([6, 4], None, n_steps=2, n_delays=1, seed=0, state_inclusive=True,
-                        warm_start="edmd").fit(Y, U, epochs=1)
+    model = DeepKoopman(
+        [6, 4], None, n_steps=2, n_delays=1, seed=0, state_inclusive=True, warm_start="edmd"
+    ).fit(Y, U, epochs=1)
     path = tmp_path / "si.npz"
     model.save(path)
     back = DeepKoopman.load(path)
@@ -227,6 +287,7 @@ def test_bad_input():
     with pytest.raises(ValueError, match="columns"):
         m.encode(np.zeros((2, 4)))
     from softkoop import _core
+
     with pytest.raises(ValueError, match="n_decoded"):
         _core.deep.Network64(3, 1, [4], [4], "elu", 3.0, 0.4, 0.0, 1, 0, 1, True, 5)
     with pytest.raises(ValueError, match="n_decoded"):
@@ -236,8 +297,18 @@ def test_bad_input():
 @pytest.mark.parametrize("train_linear", [False, True])
 def test_fixed_rows_stay_exact_during_training(train_linear):
     Y, U = duffing(6, 40, 6)
-    model = DeepKoopman([8, 6], [6, 8], n_steps=3, n_delays=2, seed=0, lr=1e-3, weight_decay=1e-3,
-                        state_inclusive=True, warm_start="edmd", train_linear_block=train_linear)
+    model = DeepKoopman(
+        [8, 6],
+        [6, 8],
+        n_steps=3,
+        n_delays=2,
+        seed=0,
+        lr=1e-3,
+        weight_decay=1e-3,
+        state_inclusive=True,
+        warm_start="edmd",
+        train_linear_block=train_linear,
+    )
     model.fit(Y, U, epochs=0)
     w0 = model.get_weights()
     model.fit(Y, U, epochs=2, batch_size=32)  # a fresh fit: the same warm start, then Adam
@@ -250,6 +321,8 @@ def test_fixed_rows_stay_exact_during_training(train_linear):
     assert np.array_equal(w1["K"][p:P], shift)
     assert np.array_equal(w1["B"][p:P], np.array([[0.0], [0.0], [0.0], [0.0], [1.0], [0.0]]))
     assert not w1["koopman.bias"][p:P].any()
-    frozen = np.array_equal(w1["K"][:P, :P], w0["K"][:P, :P]) and np.array_equal(w1["B"][:P], w0["B"][:P])
+    frozen = np.array_equal(w1["K"][:P, :P], w0["K"][:P, :P]) and np.array_equal(
+        w1["B"][:P], w0["B"][:P]
+    )
     assert frozen != train_linear
     assert not np.array_equal(w1["K"][:p, P:], w0["K"][:p, P:])  # the couplings K_yφ are trained

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from helpers import deep as _helpers  # shared builders
+
 duffing, small = _helpers.duffing, _helpers.small
 
 
@@ -19,8 +20,13 @@ def _aligned(U, rng):
     return np.concatenate([U, extra], axis=1)
 
 
-@pytest.mark.parametrize("kw", [dict(), dict(n_delays=1, state_inclusive=True, warm_start="edmd",
-                                            encoder=[8, 4], decoder=[4, 8])])
+@pytest.mark.parametrize(
+    "kw",
+    [
+        dict(),
+        dict(n_delays=1, state_inclusive=True, warm_start="edmd", encoder=[8, 4], decoder=[4, 8]),
+    ],
+)
 def test_both_layouts_give_identical_fits(kw):
     rng = np.random.default_rng(5)
     Y, U = duffing(6, 30, seed=11)
@@ -50,7 +56,9 @@ def test_lists_may_mix_layouts_per_trajectory():
 def test_any_other_pairing_raises_naming_the_trajectory():
     Y, U = duffing(3, 20, seed=14)
     m = small()
-    with pytest.raises(ValueError, match=r"U\[2\]: expected 20 rows .* or 21 .* outputs of Y\[2\], got 22"):
+    with pytest.raises(
+        ValueError, match=r"U\[2\]: expected 20 rows .* or 21 .* outputs of Y\[2\], got 22"
+    ):
         m.fit(list(Y), [U[0], U[1], np.vstack([U[2], U[2][:2]])], epochs=1)
     with pytest.raises(ValueError, match=r"Y_val_U\[0\]: expected 20 rows .* got 19"):
         m.fit(Y, U, epochs=1, validation=(Y, U[:, 1:]))

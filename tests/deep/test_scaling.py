@@ -21,15 +21,17 @@ def data(n, T, seed):
 
 def test_one_half_range_for_the_varying_channels():
     Y, U = data(6, 40, 0)
-    model = DeepKoopman([8, 6], [6, 8], n_steps=2, n_delays=1, state_inclusive=True,
-                        output_scaling="shared").fit(Y, U, epochs=0)
+    model = DeepKoopman(
+        [8, 6], [6, 8], n_steps=2, n_delays=1, state_inclusive=True, output_scaling="shared"
+    ).fit(Y, U, epochs=0)
     flat = Y.reshape(-1, 3)
     lo, hi = flat.min(0), flat.max(0)
     assert np.array_equal(model.y_scaler.centre, (hi + lo) / 2)
     assert np.array_equal(model.y_scaler.half_range, [(hi[0] - lo[0]) / 2] * 2 + [1.0])
     assert model.y_scaler.constant.tolist() == [False, False, True]
-    per_channel = DeepKoopman([8, 6], [6, 8], n_steps=2, n_delays=1,
-                              state_inclusive=True).fit(Y, U, epochs=0)
+    per_channel = DeepKoopman([8, 6], [6, 8], n_steps=2, n_delays=1, state_inclusive=True).fit(
+        Y, U, epochs=0
+    )
     assert per_channel.y_scaler.half_range[1] < 0.2 * per_channel.y_scaler.half_range[0]
 
 
@@ -37,18 +39,28 @@ def test_one_half_range_for_the_varying_channels():
 def test_warm_start_in_shared_coordinates_reproduces_edmd(d):
     Y, U = data(12, 60, 0)
     Yte, Ute = data(3, 60, 1)
-    model = DeepKoopman([8, 6], [6, 8], n_steps=3, n_delays=d, dtype="float64", seed=0,
-                        state_inclusive=True, warm_start="edmd", output_scaling="shared").fit(Y, U, epochs=0)
+    model = DeepKoopman(
+        [8, 6],
+        [6, 8],
+        n_steps=3,
+        n_delays=d,
+        dtype="float64",
+        seed=0,
+        state_inclusive=True,
+        warm_start="edmd",
+        output_scaling="shared",
+    ).fit(Y, U, epochs=0)
     assert model.warm_start_info_["shift_rows_exact"]
     U_pad = [np.vstack([u, u[-1:]]) for u in U]
     edmd = EDMD(delays=d, degree=1).fit(list(Y), U_pad).model_
     tol = {1: 1e-9, 2: 1e-7}[d]  # as the per-channel warm-start test (test_inclusive.py)
     for y, u in zip(Yte, Ute):
         ref = edmd.y_scaler.inverse_transform(
-            edmd.simulate(edmd.lift_history(y[:d + 1], u[:d]), edmd.u_scaler.transform(u[d:])))
+            edmd.simulate(edmd.lift_history(y[: d + 1], u[:d]), edmd.u_scaler.transform(u[d:]))
+        )
         scale = np.abs(ref).max()
         for out in ("decoder", "linear"):
-            pred = model.simulate(y[:d + 1], u[d:], output=out, u_past=u[:d])
+            pred = model.simulate(y[: d + 1], u[d:], output=out, u_past=u[:d])
             assert np.abs(pred - ref).max() <= tol * scale, out
 
 
@@ -58,18 +70,28 @@ def test_losses_weight_channels_by_physical_error(scaling):
     the reconstruction loss is mean(r²). With one half-range h that is the physical mean
     squared error over h²; per-channel scaling weights the small-range channel more."""
     Y, U = data(4, 30, 2)
-    model = DeepKoopman([8, 6], [6, 8], n_steps=1, n_delays=0, dtype="float64", seed=0,
-                        state_inclusive=True, output_scaling=scaling).fit(Y, U, epochs=0)
+    model = DeepKoopman(
+        [8, 6],
+        [6, 8],
+        n_steps=1,
+        n_delays=0,
+        dtype="float64",
+        seed=0,
+        state_inclusive=True,
+        output_scaling=scaling,
+    ).fit(Y, U, epochs=0)
     w = model.get_weights()
-    last = max((k for k in w if k.startswith("decoder.") and k.endswith(".weight")),
-               key=lambda k: int(k.split(".")[1]))
+    last = max(
+        (k for k in w if k.startswith("decoder.") and k.endswith(".weight")),
+        key=lambda k: int(k.split(".")[1]),
+    )
     w[last] = np.zeros_like(w[last])
     w[last[:-6] + "bias"] = np.array([0.02, -0.03, 0.0])  # the constant channel stays exact
     model.set_weights(w)
     losses, _ = model.loss_and_grad(Y, U)
     err = np.stack([model.simulate(y[0], u)[0] - y[0] for y, u in zip(Y, U)])  # physical, step 0
     h = model.y_scaler.half_range[0]
-    physical = np.mean(err ** 2) / h ** 2
+    physical = np.mean(err**2) / h**2
     if scaling == "shared":
         assert losses["reconstruction"] == pytest.approx(physical, rel=1e-10)
     else:
@@ -78,8 +100,15 @@ def test_losses_weight_channels_by_physical_error(scaling):
 
 def test_saved_and_bad_option():
     Y, U = data(4, 30, 3)
-    model = DeepKoopman([6, 4], None, n_steps=2, n_delays=1, state_inclusive=True, warm_start="edmd",
-                        output_scaling="shared").fit(Y, U, epochs=1)
+    model = DeepKoopman(
+        [6, 4],
+        None,
+        n_steps=2,
+        n_delays=1,
+        state_inclusive=True,
+        warm_start="edmd",
+        output_scaling="shared",
+    ).fit(Y, U, epochs=1)
     assert model.config["output_scaling"] == "shared"
     assert "output_scaling" not in DeepKoopman().config  # default: files as before
     with pytest.raises(ValueError, match="output_scaling"):

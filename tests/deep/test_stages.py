@@ -8,6 +8,7 @@ import pytest
 from softkoop.deep import DeepKoopman
 
 from helpers import deep as _helpers  # noqa: E402  (shared builders)
+
 duffing = _helpers.duffing
 
 KW = dict(n_delays=1, seed=0, state_inclusive=True, warm_start="edmd", dtype="float64")
@@ -30,7 +31,9 @@ def test_new_loss_settings_equal_a_fresh_network_with_the_same_weights():
     for a, b in zip(model._net.get_adam(), adam_before):
         assert np.array_equal(a, b)
     # The losses are those of a network built with these settings from the start.
-    fresh = DeepKoopman([8, 6], [6, 8], **dict(KW, n_steps=7, lambda1=5.0, lambda2=0.1, weight_decay=1e-3))
+    fresh = DeepKoopman(
+        [8, 6], [6, 8], **dict(KW, n_steps=7, lambda1=5.0, lambda2=0.1, weight_decay=1e-3)
+    )
     fresh.build(Y.shape[2], U.shape[2])
     fresh.set_weights(model.get_weights())
     fresh.y_scaler, fresh.u_scaler = model.y_scaler, model.u_scaler
@@ -66,7 +69,8 @@ def test_whole_trajectory_stage_keeps_the_better_of_start_and_stage(tmp_path):
     Y, U = duffing(16, 40, 3)
     Yv, Uv = duffing(4, 40, 4)
     first = DeepKoopman([16, 8], [8, 16], **dict(KW, n_steps=5, lr=1e-4)).fit(
-        Y, U, epochs=6, validation=(Yv, Uv), monitor="rollout")
+        Y, U, epochs=6, validation=(Yv, Uv), monitor="rollout"
+    )
     first.save(tmp_path / "stage1.npz")
     start = first._validation_rollouts(list(Yv), list(Uv))["val_rollout_rmse"]
     T = U.shape[1]
@@ -77,7 +81,9 @@ def test_whole_trajectory_stage_keeps_the_better_of_start_and_stage(tmp_path):
     bad.fit(Y, U, epochs=8, validation=(Yv, Uv), monitor="rollout", keep_weights=True)
     assert bad.best_ == {"epoch": 6, "val_rollout_rmse": start}
     assert all(h["val_rollout_rmse"] > start for h in bad.history_[6:])
-    assert bad._validation_rollouts(list(Yv), list(Uv))["val_rollout_rmse"] == pytest.approx(start, rel=1e-12)
+    assert bad._validation_rollouts(list(Yv), list(Uv))["val_rollout_rmse"] == pytest.approx(
+        start, rel=1e-12
+    )
     # A modest one on whole trajectories improves the whole-trajectory rollout error.
     good = DeepKoopman.load(tmp_path / "stage1.npz")
     good.set_training_options(n_steps=T - 2, lr=1e-4, lr_schedule="constant")
@@ -129,7 +135,12 @@ def test_best_epoch_restore_brings_back_that_epochs_adam_state():
 
     def cb(entry):
         m, v, step = model._net.get_adam()
-        snaps[entry["epoch"]] = (np.array(model._net.get_parameters()), np.array(m), np.array(v), int(step))
+        snaps[entry["epoch"]] = (
+            np.array(model._net.get_parameters()),
+            np.array(m),
+            np.array(v),
+            int(step),
+        )
 
     model.fit(Y[:6], U[:6], epochs=8, validation=(Y[6:], U[6:]), monitor="rollout", callback=cb)
     best = model.best_["epoch"]

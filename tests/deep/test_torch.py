@@ -13,9 +13,15 @@ torch = pytest.importorskip("torch")
 from softkoop.deep import DeepKoopman  # noqa: E402
 
 from helpers import deep as _helpers  # noqa: E402  (shared builders)
+
 torch_mlps = _helpers.torch_mlps
 
-ACT = {"tanh": torch.tanh, "elu": torch.nn.functional.elu, "relu": torch.relu, "identity": lambda x: x}
+ACT = {
+    "tanh": torch.tanh,
+    "elu": torch.nn.functional.elu,
+    "relu": torch.relu,
+    "identity": lambda x: x,
+}
 
 
 def windows(Y, U, S):
@@ -49,7 +55,11 @@ def torch_loss(w, Y, U, cfg):
         z = z @ P["K"].T + Uu[j - 1] @ P["B"].T
         L2 = L2 + mse(mlp("decoder", z), X[j])
     L3 = torch.abs(mse(D1, D0) - mse(X[1], X[0]))
-    R = 0.5 * cfg["weight_decay"] * sum((v ** 2).sum() for k, v in P.items() if not k.endswith(".bias"))
+    R = (
+        0.5
+        * cfg["weight_decay"]
+        * sum((v**2).sum() for k, v in P.items() if not k.endswith(".bias"))
+    )
     L = L1 + cfg["lambda1"] * L2 + cfg["lambda2"] * L3 + R
     return L, {"reconstruction": L1, "prediction": L2, "metric": L3, "regularization": R}, P
 
@@ -59,12 +69,21 @@ def data(seed, n_traj=3, T=12, p=4, m=2):
     return rng.standard_normal((n_traj, T + 1, p)), rng.uniform(-1, 1, (n_traj, T, m))
 
 
-@pytest.mark.parametrize("activation,S,wd", [("elu", 1, 0.0), ("tanh", 3, 1e-2), ("relu", 2, 1e-3),
-                                             ("identity", 1, 0.0)])
+@pytest.mark.parametrize(
+    "activation,S,wd", [("elu", 1, 0.0), ("tanh", 3, 1e-2), ("relu", 2, 1e-3), ("identity", 1, 0.0)]
+)
 def test_loss_and_gradients_match_torch(activation, S, wd):
     Y, U = data(1)
-    model = DeepKoopman([7, 5], [5, 6, 7], lambda1=3.0, lambda2=0.4, weight_decay=wd, n_steps=S,
-                        activation=activation, seed=3).build(4, 2)
+    model = DeepKoopman(
+        [7, 5],
+        [5, 6, 7],
+        lambda1=3.0,
+        lambda2=0.4,
+        weight_decay=wd,
+        n_steps=S,
+        activation=activation,
+        seed=3,
+    ).build(4, 2)
     w = model.get_weights()
     losses, grads = model.loss_and_grad(Y, U)
     L, parts, P = torch_loss(w, Y, U, model.config)
@@ -91,8 +110,9 @@ def test_multithreaded_gradient_matches_torch():
 def test_adam_steps_match_torch_optim_adam():
     Y, U = data(3, n_traj=2, T=8)
     n_windows = 2 * 8
-    model = DeepKoopman([6, 4], [4, 6], n_steps=1, activation="elu", lr=1e-2, betas=(0.8, 0.99),
-                        eps=1e-7, seed=11)
+    model = DeepKoopman(
+        [6, 4], [4, 6], n_steps=1, activation="elu", lr=1e-2, betas=(0.8, 0.99), eps=1e-7, seed=11
+    )
     model.build(4, 2)
     w0 = model.get_weights()
     # One minibatch holding every window: shuffling does not change the full-batch gradient,

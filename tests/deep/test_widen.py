@@ -10,8 +10,16 @@ from helpers import deep as H  # shared builders
 @pytest.fixture(scope="module")
 def trained():
     Y, U = H.duffing(12, 40, seed=3)
-    model = H.small(encoder=[8, 4], decoder=[4, 8], n_steps=5, n_delays=1, state_inclusive=True,
-                    warm_start="edmd", activation="elu", lr=3e-3)
+    model = H.small(
+        encoder=[8, 4],
+        decoder=[4, 8],
+        n_steps=5,
+        n_delays=1,
+        state_inclusive=True,
+        warm_start="edmd",
+        activation="elu",
+        lr=3e-3,
+    )
     model.fit(Y, U, epochs=4, batch_size=64)
     return model, Y, U
 
@@ -37,8 +45,8 @@ def test_widened_model_has_the_same_rollouts_and_losses(trained):
     assert np.abs(gn["decoder.0.weight"][:, 4:]).max() > 0
     # The old latent dynamics are untouched: no coupling from the new features into them.
     K = new.get_weights()["K"]
-    assert not K[:old.latent_dim, old.latent_dim:].any()
-    np.testing.assert_array_equal(K[:old.latent_dim, :old.latent_dim], old.get_weights()["K"])
+    assert not K[: old.latent_dim, old.latent_dim :].any()
+    np.testing.assert_array_equal(K[: old.latent_dim, : old.latent_dim], old.get_weights()["K"])
 
 
 def test_widen_refuses_a_model_without_a_state_inclusive_residual():

@@ -1,5 +1,6 @@
 """softkoop.elastica API surface: rod arrays vs pyelastica's constructor, live views, callback
 sampling, the slow path, bad input and the NotImplementedError surface."""
+
 import warnings
 
 import numpy as np
@@ -14,25 +15,54 @@ START, DIR, NORMAL = np.zeros(3), np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0,
 
 
 def arm(n=10, module=ea, radius=0.05, density=1000.0, **kw):
-    return module.CosseratRod.straight_rod(n, START.copy(), DIR.copy(), NORMAL.copy(), 1.0,
-                                           radius, density, youngs_modulus=1e7, **kw)
+    return module.CosseratRod.straight_rod(
+        n, START.copy(), DIR.copy(), NORMAL.copy(), 1.0, radius, density, youngs_modulus=1e7, **kw
+    )
 
 
-class Sim(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.Damping, ea.Connections,
-          ea.CallBacks, ea.Contact):
+class Sim(
+    ea.BaseSystemCollection,
+    ea.Constraints,
+    ea.Forcing,
+    ea.Damping,
+    ea.Connections,
+    ea.CallBacks,
+    ea.Contact,
+):
     pass
 
 
-FIELDS = ["position_collection", "director_collection", "radius", "density", "volume", "mass",
-          "mass_second_moment_of_inertia", "inv_mass_second_moment_of_inertia", "shear_matrix",
-          "bend_matrix", "rest_lengths", "rest_voronoi_lengths", "lengths", "tangents",
-          "dilatation", "voronoi_dilatation", "sigma", "kappa", "rest_sigma", "rest_kappa"]
+FIELDS = [
+    "position_collection",
+    "director_collection",
+    "radius",
+    "density",
+    "volume",
+    "mass",
+    "mass_second_moment_of_inertia",
+    "inv_mass_second_moment_of_inertia",
+    "shear_matrix",
+    "bend_matrix",
+    "rest_lengths",
+    "rest_voronoi_lengths",
+    "lengths",
+    "tangents",
+    "dilatation",
+    "voronoi_dilatation",
+    "sigma",
+    "kappa",
+    "rest_sigma",
+    "rest_kappa",
+]
 
 
-@pytest.mark.parametrize("radius,density,kw", [
-    (0.05, 1000.0, {}),
-    (np.linspace(0.05, 0.02, 10), np.linspace(900.0, 1200.0, 10), {"shear_modulus": 4e6}),
-])
+@pytest.mark.parametrize(
+    "radius,density,kw",
+    [
+        (0.05, 1000.0, {}),
+        (np.linspace(0.05, 0.02, 10), np.linspace(900.0, 1200.0, 10), {"shear_modulus": 4e6}),
+    ],
+)
 def test_straight_rod_arrays_match_pyelastica(radius, density, kw):
     ours = arm(10, ea, radius, density, **kw)
     ref = arm(10, elastica, radius, density, **kw)
@@ -52,10 +82,12 @@ def test_pre_curved_rod_kappa_matches_pyelastica():
     d2 = np.cross(t, d1, axisa=0, axisb=0, axisc=0)
     directors = np.stack([d1, d2, t])
     kw = dict(position=pos, directors=directors)
-    ours = ea.CosseratRod.straight_rod(n, START, DIR, np.array([0.0, 1.0, 0.0]), 1.0, 0.01,
-                                       1000.0, youngs_modulus=1e6, **kw)
-    ref = elastica.CosseratRod.straight_rod(n, START, DIR, np.array([0.0, 1.0, 0.0]), 1.0, 0.01,
-                                            1000.0, youngs_modulus=1e6, **kw)
+    ours = ea.CosseratRod.straight_rod(
+        n, START, DIR, np.array([0.0, 1.0, 0.0]), 1.0, 0.01, 1000.0, youngs_modulus=1e6, **kw
+    )
+    ref = elastica.CosseratRod.straight_rod(
+        n, START, DIR, np.array([0.0, 1.0, 0.0]), 1.0, 0.01, 1000.0, youngs_modulus=1e6, **kw
+    )
     assert np.max(np.abs(ref.kappa)) > 1.0
     np.testing.assert_allclose(ours.kappa, ref.kappa, rtol=1e-12, atol=1e-12)
 
@@ -64,8 +96,9 @@ def test_attributes_are_live_views_of_the_engine():
     sim = Sim()
     rod = arm()
     sim.append(rod)
-    sim.constrain(rod).using(ea.OneEndFixedBC, constrained_position_idx=(0,),
-                             constrained_director_idx=(0,))
+    sim.constrain(rod).using(
+        ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,)
+    )
     sim.add_forcing_to(rod).using(ea.GravityForces, acc_gravity=np.array([9.81, 0.0, 0.0]))
     sim.finalize()
     x = rod.position_collection
@@ -167,8 +200,12 @@ def test_divergence_raises_simulation_diverged_naming_rod():
     rod = arm(10)
     sim.append(rod)
     # an absurd tip force overflows the state to inf within a few steps
-    sim.add_forcing_to(rod).using(ea.EndpointForces, start_force=np.zeros(3),
-                                  end_force=np.array([1e305, 0.0, 0.0]), ramp_up_time=1e-4)
+    sim.add_forcing_to(rod).using(
+        ea.EndpointForces,
+        start_force=np.zeros(3),
+        end_force=np.array([1e305, 0.0, 0.0]),
+        ramp_up_time=1e-4,
+    )
     sim.finalize()
     with pytest.raises(softkoop.SimulationDiverged, match="rod 0") as info:
         ea.integrate(ea.PositionVerlet(), sim, 0.1, 1000, progress_bar=False)
@@ -177,27 +214,36 @@ def test_divergence_raises_simulation_diverged_naming_rod():
 
 # ---- bad input: the same errors as PyElastica, plus the engine's checks ----
 
+
 def test_nu_and_poisson_ratio_raise_like_pyelastica():
     for module in (ea, elastica):
         with pytest.raises(ValueError, match="nu"):
-            module.CosseratRod.straight_rod(10, START, DIR, NORMAL, 1.0, 0.05, 1000.0, nu=10.0,
-                                            youngs_modulus=1e7)
+            module.CosseratRod.straight_rod(
+                10, START, DIR, NORMAL, 1.0, 0.05, 1000.0, nu=10.0, youngs_modulus=1e7
+            )
         with pytest.raises(NameError, match="shear_modulus"):
-            module.CosseratRod.straight_rod(10, START, DIR, NORMAL, 1.0, 0.05, 1000.0,
-                                            youngs_modulus=1e7, poisson_ratio=0.5)
+            module.CosseratRod.straight_rod(
+                10, START, DIR, NORMAL, 1.0, 0.05, 1000.0, youngs_modulus=1e7, poisson_ratio=0.5
+            )
 
 
-@pytest.mark.parametrize("args,kw,match", [
-    ((1, START, DIR, NORMAL, 1.0, 0.05, 1000.0), {}, "n_elements"),
-    ((10, START, DIR, DIR, 1.0, 0.05, 1000.0), {}, "perpendicular"),
-    ((10, START, np.zeros(3), NORMAL, 1.0, 0.05, 1000.0), {}, "direction"),
-    ((10, START, DIR, NORMAL, 1.0, -0.05, 1000.0), {}, "base_radius"),
-    ((10, START, DIR, NORMAL, 1.0, np.ones(3), 1000.0), {}, "base_radius"),
-    ((10, START, DIR, NORMAL, 1.0, 0.05, 0.0), {}, "density"),
-    ((10, START, DIR, NORMAL, 0.0, 0.05, 1000.0), {}, "base_length"),
-    ((10, START, DIR, NORMAL, 1.0, 0.05, 1000.0), {"rest_kappa": np.zeros((3, 10))},
-     "rest_kappa"),
-])
+@pytest.mark.parametrize(
+    "args,kw,match",
+    [
+        ((1, START, DIR, NORMAL, 1.0, 0.05, 1000.0), {}, "n_elements"),
+        ((10, START, DIR, DIR, 1.0, 0.05, 1000.0), {}, "perpendicular"),
+        ((10, START, np.zeros(3), NORMAL, 1.0, 0.05, 1000.0), {}, "direction"),
+        ((10, START, DIR, NORMAL, 1.0, -0.05, 1000.0), {}, "base_radius"),
+        ((10, START, DIR, NORMAL, 1.0, np.ones(3), 1000.0), {}, "base_radius"),
+        ((10, START, DIR, NORMAL, 1.0, 0.05, 0.0), {}, "density"),
+        ((10, START, DIR, NORMAL, 0.0, 0.05, 1000.0), {}, "base_length"),
+        (
+            (10, START, DIR, NORMAL, 1.0, 0.05, 1000.0),
+            {"rest_kappa": np.zeros((3, 10))},
+            "rest_kappa",
+        ),
+    ],
+)
 def test_straight_rod_bad_input(args, kw, match):
     with pytest.raises(ValueError, match=match):
         ea.CosseratRod.straight_rod(*args, youngs_modulus=1e7, **kw)
@@ -208,15 +254,21 @@ def test_youngs_modulus_is_keyword_only():
         ea.CosseratRod.straight_rod(10, START, DIR, NORMAL, 1.0, 0.05, 1000.0, 1e7)
 
 
-@pytest.mark.parametrize("kw", [
-    {}, {"damping_constant": 1.0, "uniform_damping_constant": 1.0},
-    {"translational_damping_constant": 1.0},
-])
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {},
+        {"damping_constant": 1.0, "uniform_damping_constant": 1.0},
+        {"translational_damping_constant": 1.0},
+    ],
+)
 def test_damper_protocol_errors_like_pyelastica(kw):
     for module, S in ((ea, Sim), (elastica, None)):
         if module is elastica:
+
             class S(elastica.BaseSystemCollection, elastica.Damping):
                 pass
+
         sim = S()
         rod = arm(module=module)
         sim.append(rod)
@@ -274,8 +326,7 @@ def test_damper_time_step_mismatch_warns():
     sim = Sim()
     rod = arm()
     sim.append(rod)
-    sim.dampen(rod).using(ea.AnalyticalLinearDamper, uniform_damping_constant=1.0,
-                          time_step=1e-3)
+    sim.dampen(rod).using(ea.AnalyticalLinearDamper, uniform_damping_constant=1.0, time_step=1e-3)
     sim.finalize()
     with pytest.warns(UserWarning, match="time_step"):
         ea.integrate(ea.PositionVerlet(), sim, 0.001, 10, progress_bar=False)
@@ -289,6 +340,7 @@ def test_spline_points_of_wrong_length():
 
 
 # ---- NotImplementedError surface: named, never silently ignored ----
+
 
 class MyBC(ea.ConstraintBase):
     def constrain_values(self, system, time):
@@ -316,12 +368,17 @@ def test_unsupported_features_raise_not_implemented():
         sim.append(elastica.Cylinder(START, DIR, NORMAL, 1.0, 0.1, 1000.0))
 
 
-@pytest.mark.parametrize("register,match", [
-    (lambda s, a, b: s.constrain(a).using(MyBC), "MyBC"),
-    (lambda s, a, b: s.connect(a, b, -1, 0).using(MyJoint, k=1.0, nu=0.0), "MyJoint"),
-    (lambda s, a, b: s.dampen(a).using(ea.LaplaceDissipationFilter, filter_order=2),
-     "LaplaceDissipationFilter"),
-])
+@pytest.mark.parametrize(
+    "register,match",
+    [
+        (lambda s, a, b: s.constrain(a).using(MyBC), "MyBC"),
+        (lambda s, a, b: s.connect(a, b, -1, 0).using(MyJoint, k=1.0, nu=0.0), "MyJoint"),
+        (
+            lambda s, a, b: s.dampen(a).using(ea.LaplaceDissipationFilter, filter_order=2),
+            "LaplaceDissipationFilter",
+        ),
+    ],
+)
 def test_unsupported_user_operators_raise_at_finalize(register, match):
     sim = Sim()
     r1, r2 = arm(), arm()
@@ -349,10 +406,12 @@ def test_do_step_interface_matches_integrate():
         sim = Sim()
         rod = arm()
         sim.append(rod)
-        sim.constrain(rod).using(ea.OneEndFixedBC, constrained_position_idx=(0,),
-                                 constrained_director_idx=(0,))
-        sim.add_forcing_to(rod).using(ea.UniformTorques, torque=1.0,
-                                      direction=np.array([0.0, 1.0, 0.0]))
+        sim.constrain(rod).using(
+            ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,)
+        )
+        sim.add_forcing_to(rod).using(
+            ea.UniformTorques, torque=1.0, direction=np.array([0.0, 1.0, 0.0])
+        )
         sim.finalize()
         return sim, rod
 
@@ -404,19 +463,27 @@ def test_cpp_time_loop_releases_the_gil():
     duration = time.perf_counter() - t_start
     assert duration > 0.05
     assert last - first > 0.5 * duration, (last - first, duration)  # ran alongside advance
-    assert max_gap < 0.5 * duration, (max_gap, duration)            # and never stalled
+    assert max_gap < 0.5 * duration, (max_gap, duration)  # and never stalled
 
 
 def _spline_arm(points, recorder=None):
     sim = Sim()
     rod = arm()
     sim.append(rod)
-    sim.constrain(rod).using(ea.OneEndFixedBC, constrained_position_idx=(0,),
-                             constrained_director_idx=(0,))
+    sim.constrain(rod).using(
+        ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,)
+    )
     sim.add_forcing_to(rod).using(
-        ea.MuscleTorquesWithVaryingBetaSplines, base_length=1.0, number_of_control_points=4,
-        points_func_array=points, muscle_torque_scale=20.0, direction="binormal",
-        step_skip=10, max_rate_of_change_of_activation=0.1, torque_profile_recorder=recorder)
+        ea.MuscleTorquesWithVaryingBetaSplines,
+        base_length=1.0,
+        number_of_control_points=4,
+        points_func_array=points,
+        muscle_torque_scale=20.0,
+        direction="binormal",
+        step_skip=10,
+        max_rate_of_change_of_activation=0.1,
+        torque_profile_recorder=recorder,
+    )
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         sim.finalize()

@@ -1,6 +1,7 @@
 """MuscleTorques against pyelastica 1.0.0: the beta spline uses the coefficients exactly as
 given (non-zero ends included) and ``period=np.inf`` is a static profile; the same snake-like
 script under both imports must record the same motion to 1e-9 m."""
+
 import importlib
 import warnings
 
@@ -18,10 +19,17 @@ N_ELEM = 20
 
 def _muscles(ea, period, with_spline=True):
     rest_lengths = np.full(N_ELEM, 1.0 / N_ELEM)
-    return ea.MuscleTorques(base_length=1.0, b_coeff=B_COEFF, period=period, wave_number=2 * np.pi,
-                            phase_shift=0.0, direction=np.array([0.0, 1.0, 0.0]),
-                            rest_lengths=rest_lengths, ramp_up_time=0.01,
-                            with_spline=with_spline)
+    return ea.MuscleTorques(
+        base_length=1.0,
+        b_coeff=B_COEFF,
+        period=period,
+        wave_number=2 * np.pi,
+        phase_shift=0.0,
+        direction=np.array([0.0, 1.0, 0.0]),
+        rest_lengths=rest_lengths,
+        ramp_up_time=0.01,
+        with_spline=with_spline,
+    )
 
 
 def test_spline_profile_keeps_the_end_coefficients():
@@ -40,20 +48,37 @@ def _snake(ea, period, n_steps=800, dt=5e-5):
         pass
 
     sim = Sim()
-    rod = ea.CosseratRod.straight_rod(N_ELEM, np.zeros(3), np.array([1.0, 0.0, 0.0]),
-                                      np.array([0.0, 1.0, 0.0]), 1.0, 0.025, 1000.0,
-                                      youngs_modulus=1e6, shear_modulus=1e6 / 3.0)
+    rod = ea.CosseratRod.straight_rod(
+        N_ELEM,
+        np.zeros(3),
+        np.array([1.0, 0.0, 0.0]),
+        np.array([0.0, 1.0, 0.0]),
+        1.0,
+        0.025,
+        1000.0,
+        youngs_modulus=1e6,
+        shear_modulus=1e6 / 3.0,
+    )
     sim.append(rod)
     sim.add_forcing_to(rod).using(
-        ea.MuscleTorques, base_length=1.0, b_coeff=B_COEFF, period=period,
-        wave_number=2 * np.pi, phase_shift=0.0, direction=np.array([0.0, 1.0, 0.0]),
-        rest_lengths=rod.rest_lengths, ramp_up_time=0.01, with_spline=True)
+        ea.MuscleTorques,
+        base_length=1.0,
+        b_coeff=B_COEFF,
+        period=period,
+        wave_number=2 * np.pi,
+        phase_shift=0.0,
+        direction=np.array([0.0, 1.0, 0.0]),
+        rest_lengths=rod.rest_lengths,
+        ramp_up_time=0.01,
+        with_spline=True,
+    )
     sim.dampen(rod).using(ea.AnalyticalLinearDamper, damping_constant=0.2, time_step=dt)
     sim.finalize()
     positions, t = [rod.position_collection.copy()], 0.0
     for _ in range(n_steps // 100):  # integrate in segments, as scripts that plot do
-        t = ea.integrate(ea.PositionVerlet(), sim, 100 * dt, 100, restart_time=t,
-                         progress_bar=False)
+        t = ea.integrate(
+            ea.PositionVerlet(), sim, 100 * dt, 100, restart_time=t, progress_bar=False
+        )
         positions.append(rod.position_collection.copy())
     return np.asarray(positions)
 

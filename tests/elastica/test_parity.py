@@ -1,5 +1,6 @@
 """The same PyElastica-style scripts under `elastica` (pyelastica 1.0.0) and
 `softkoop.elastica` (parametrised import): recorded callback data must agree to 1e-9."""
+
 import importlib
 import warnings
 
@@ -52,6 +53,7 @@ def test_callback_data_agree(name):
             err = float(np.max(np.abs(ours[k] - ref[k])))
             assert err <= 1e-9, f"{name}: {k} differs by {err:.3e}"
     # the scripts really move: the comparison is not between two resting rods
-    moved = max(float(np.max(np.abs(v[-1] - v[0]))) for k, v in ref.items()
-                if k.endswith("position"))
+    moved = max(
+        float(np.max(np.abs(v[-1] - v[0]))) for k, v in ref.items() if k.endswith("position")
+    )
     assert moved > 1e-4

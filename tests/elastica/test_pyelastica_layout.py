@@ -1,6 +1,7 @@
 """PyElastica 1.0.0's module layout and names under softkoop.elastica: submodule imports work,
 every PyElastica name is either implemented or raises NotImplementedError naming it and the
 docs' supported list, and a stepper from the other package fails with a clear error."""
+
 import importlib
 import pathlib
 import re
@@ -14,24 +15,65 @@ import softkoop.elastica as sk
 elastica = pytest.importorskip("elastica")
 
 DOCS = pathlib.Path(__file__).resolve().parents[2] / "docs" / "elastica.md"
-SUBMODULES = ("external_forces", "boundary_conditions", "joint", "timestepper",
-              "timestepper.symplectic_steppers", "utils", "typing", "callback_functions",
-              "dissipation", "modules")
+SUBMODULES = (
+    "external_forces",
+    "boundary_conditions",
+    "joint",
+    "timestepper",
+    "timestepper.symplectic_steppers",
+    "utils",
+    "typing",
+    "callback_functions",
+    "dissipation",
+    "modules",
+)
 # Names PyElastica's modules import from elsewhere (typing helpers, numba, scipy, ...): not
 # PyElastica API.
-_FOREIGN = {"ABC", "Any", "BSpline", "Callable", "Generator", "Generic", "Iterable",
-            "Literal", "NDArray", "Optional", "Protocol", "S", "T", "TYPE_CHECKING", "Type",
-            "TypeAlias", "TypeVar", "abstractmethod", "annotations", "defaultdict", "finfo",
-            "float64", "islice", "njit", "tqdm", "zip_longest", "npt", "np", "functools"}
+_FOREIGN = {
+    "ABC",
+    "Any",
+    "BSpline",
+    "Callable",
+    "Generator",
+    "Generic",
+    "Iterable",
+    "Literal",
+    "NDArray",
+    "Optional",
+    "Protocol",
+    "S",
+    "T",
+    "TYPE_CHECKING",
+    "Type",
+    "TypeAlias",
+    "TypeVar",
+    "abstractmethod",
+    "annotations",
+    "defaultdict",
+    "finfo",
+    "float64",
+    "islice",
+    "njit",
+    "tqdm",
+    "zip_longest",
+    "npt",
+    "np",
+    "functools",
+}
 
 
 def _public_names(module):
     """PyElastica API names of ``module``; the type aliases its modules re-import from
     ``elastica.typing`` are checked with that module."""
     typing_names = set() if module.__name__ == "elastica.typing" else set(vars(elastica.typing))
-    return sorted(n for n, v in vars(module).items()
-                  if not n.startswith("_") and n not in _FOREIGN and n not in typing_names
-                  and not isinstance(v, types.ModuleType))
+    return sorted(
+        n
+        for n, v in vars(module).items()
+        if not n.startswith("_")
+        and n not in _FOREIGN
+        and n not in typing_names
+        and not isinstance(v, types.ModuleType)
+    )
 
 
 def _check_name(module, name, where):
@@ -103,9 +145,16 @@ def test_user_classes_derived_from_submodule_bases_run():
         pass
 
     sim, store = Sim(), []
-    rod = sk.CosseratRod.straight_rod(4, np.zeros(3), np.array([0.0, 0.0, 1.0]),
-                                      np.array([1.0, 0.0, 0.0]), 1.0, 0.05, 1000.0,
-                                      youngs_modulus=1e6)
+    rod = sk.CosseratRod.straight_rod(
+        4,
+        np.zeros(3),
+        np.array([0.0, 0.0, 1.0]),
+        np.array([1.0, 0.0, 0.0]),
+        1.0,
+        0.05,
+        1000.0,
+        youngs_modulus=1e6,
+    )
     sim.append(rod)
     with pytest.warns(sk.SlowPathWarning):
         sim.add_forcing_to(rod).using(Push)
@@ -121,12 +170,26 @@ def test_top_level_names_exist_or_raise():
 
 
 def test_rod_members_exist_or_raise():
-    rod = sk.CosseratRod.straight_rod(4, np.zeros(3), np.array([0.0, 0.0, 1.0]),
-                                      np.array([1.0, 0.0, 0.0]), 1.0, 0.05, 1000.0,
-                                      youngs_modulus=1e6)
-    ref = elastica.CosseratRod.straight_rod(4, np.zeros(3), np.array([0.0, 0.0, 1.0]),
-                                            np.array([1.0, 0.0, 0.0]), 1.0, 0.05, 1000.0,
-                                            youngs_modulus=1e6)
+    rod = sk.CosseratRod.straight_rod(
+        4,
+        np.zeros(3),
+        np.array([0.0, 0.0, 1.0]),
+        np.array([1.0, 0.0, 0.0]),
+        1.0,
+        0.05,
+        1000.0,
+        youngs_modulus=1e6,
+    )
+    ref = elastica.CosseratRod.straight_rod(
+        4,
+        np.zeros(3),
+        np.array([0.0, 0.0, 1.0]),
+        np.array([1.0, 0.0, 0.0]),
+        1.0,
+        0.05,
+        1000.0,
+        youngs_modulus=1e6,
+    )
     names = {n for n in dir(ref) if not n.startswith("_")}
     missing = []
     for name in sorted(names):
@@ -138,12 +201,26 @@ def test_rod_members_exist_or_raise():
 
 
 def test_simulator_members_exist_or_raise():
-    class Ref(elastica.BaseSystemCollection, elastica.Constraints, elastica.Forcing,
-              elastica.Damping, elastica.CallBacks, elastica.Connections, elastica.Contact):
+    class Ref(
+        elastica.BaseSystemCollection,
+        elastica.Constraints,
+        elastica.Forcing,
+        elastica.Damping,
+        elastica.CallBacks,
+        elastica.Connections,
+        elastica.Contact,
+    ):
         pass
 
-    class Ours(sk.BaseSystemCollection, sk.Constraints, sk.Forcing, sk.Damping, sk.CallBacks,
-               sk.Connections, sk.Contact):
+    class Ours(
+        sk.BaseSystemCollection,
+        sk.Constraints,
+        sk.Forcing,
+        sk.Damping,
+        sk.CallBacks,
+        sk.Connections,
+        sk.Contact,
+    ):
         pass
 
     ours = Ours()
@@ -157,9 +234,18 @@ def _two_sims():
             pass
 
         sim = Sim()
-        sim.append(ea.CosseratRod.straight_rod(4, np.zeros(3), np.array([0.0, 0.0, 1.0]),
-                                               np.array([1.0, 0.0, 0.0]), 1.0, 0.05, 1000.0,
-                                               youngs_modulus=1e6))
+        sim.append(
+            ea.CosseratRod.straight_rod(
+                4,
+                np.zeros(3),
+                np.array([0.0, 0.0, 1.0]),
+                np.array([1.0, 0.0, 0.0]),
+                1.0,
+                0.05,
+                1000.0,
+                youngs_modulus=1e6,
+            )
+        )
         sim.finalize()
         return sim
 
@@ -186,9 +272,14 @@ def _docs_sections():
     text = DOCS.read_text()
     supported = text.split("## Supported subset", 1)[1].split("## Not supported", 1)[0]
     unsupported = text.split("## Not supported", 1)[1].split("\n## ", 1)[0]
+
     def ticked(section):  # `a.b.c` names a, b and c
-        return {part for name in re.findall(r"`([A-Za-z_][A-Za-z0-9_.]*)", section)
-                for part in name.split(".") if part}
+        return {
+            part
+            for name in re.findall(r"`([A-Za-z_][A-Za-z0-9_.]*)", section)
+            for part in name.split(".")
+            if part
+        }
 
     return ticked(supported), ticked(unsupported)
 
@@ -197,9 +288,16 @@ def test_docs_list_every_pyelastica_name():
     """Each public PyElastica 1.0.0 top-level name and rod method is classified in the docs:
     names that raise here are in the not-supported list, names in the supported list work."""
     supported, unsupported = _docs_sections()
-    rod = sk.CosseratRod.straight_rod(4, np.zeros(3), np.array([0.0, 0.0, 1.0]),
-                                      np.array([1.0, 0.0, 0.0]), 1.0, 0.05, 1000.0,
-                                      youngs_modulus=1e6)
+    rod = sk.CosseratRod.straight_rod(
+        4,
+        np.zeros(3),
+        np.array([0.0, 0.0, 1.0]),
+        np.array([1.0, 0.0, 0.0]),
+        1.0,
+        0.05,
+        1000.0,
+        youngs_modulus=1e6,
+    )
     cases = [(sk, n) for n in _public_names(elastica)]
     cases += [(rod, n) for n in dir(elastica.CosseratRod) if not n.startswith("_")]
     for owner, name in cases:

@@ -1,6 +1,7 @@
 """Rod arrays a script edits (before or after finalize) and fields the engine derives act
 exactly as under pyelastica 1.0.0: the same script runs under both imports and the recorded
 callback data must agree to 1e-9 m (radii and strains to 1e-12 relative)."""
+
 import importlib
 import warnings
 
@@ -12,8 +13,15 @@ elastica = pytest.importorskip("elastica")
 BACKENDS = ("elastica", "softkoop.elastica")
 N_ELEM = 12
 DT = 2e-5
-RECORDED = ("position_collection", "director_collection", "radius", "lengths", "sigma", "kappa",
-            "dilatation")
+RECORDED = (
+    "position_collection",
+    "director_collection",
+    "radius",
+    "lengths",
+    "sigma",
+    "kappa",
+    "dilatation",
+)
 
 
 def _cantilever(ea, before=None, after=None, n_steps=600, forcing=None, at_finalize=None):
@@ -25,17 +33,27 @@ def _cantilever(ea, before=None, after=None, n_steps=600, forcing=None, at_final
         pass
 
     sim = Sim()
-    rod = ea.CosseratRod.straight_rod(N_ELEM, np.zeros(3), np.array([1.0, 0.0, 0.0]),
-                                      np.array([0.0, 0.0, 1.0]), 0.5, 0.01, 1100.0,
-                                      youngs_modulus=2e6, shear_modulus=7e5)
+    rod = ea.CosseratRod.straight_rod(
+        N_ELEM,
+        np.zeros(3),
+        np.array([1.0, 0.0, 0.0]),
+        np.array([0.0, 0.0, 1.0]),
+        0.5,
+        0.01,
+        1100.0,
+        youngs_modulus=2e6,
+        shear_modulus=7e5,
+    )
     sim.append(rod)
     if before is not None:
         before(rod)
-    sim.constrain(rod).using(ea.OneEndFixedBC, constrained_position_idx=(0,),
-                             constrained_director_idx=(0,))
+    sim.constrain(rod).using(
+        ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,)
+    )
     sim.add_forcing_to(rod).using(ea.GravityForces, acc_gravity=np.array([0.0, 0.0, -9.81]))
-    sim.add_forcing_to(rod).using(ea.EndpointForces, np.zeros(3), np.array([2.0, 0.0, 0.5]),
-                                  ramp_up_time=2e-3)
+    sim.add_forcing_to(rod).using(
+        ea.EndpointForces, np.zeros(3), np.array([2.0, 0.0, 0.5]), ramp_up_time=2e-3
+    )
     if forcing is not None:
         sim.add_forcing_to(rod).using(forcing(ea))
     sim.dampen(rod).using(ea.AnalyticalLinearDamper, damping_constant=0.5, time_step=DT)
@@ -88,16 +106,17 @@ def _assert_agree(ref, got):
         np.testing.assert_allclose(got[name], ref[name], rtol=1e-12, atol=0, err_msg=name)
     for name in ("sigma", "kappa"):
         scale = np.max(np.abs(ref[name]))
-        np.testing.assert_allclose(got[name], ref[name], rtol=0, atol=1e-9 * scale + 1e-15,
-                                   err_msg=name)
+        np.testing.assert_allclose(
+            got[name], ref[name], rtol=0, atol=1e-9 * scale + 1e-15, err_msg=name
+        )
 
 
 def _square_section(rod):
     """The upstream examples' square cross-section adjustment: inertia and stiffness of a
     square of the same area, written into the rod arrays before finalize."""
     side = np.sqrt(np.pi) * rod.radius
-    area = side ** 2
-    inertia = side ** 4 / 12.0
+    area = side**2
+    inertia = side**4 / 12.0
     rod.mass_second_moment_of_inertia[0, 0] = inertia * rod.density * rod.rest_lengths
     rod.mass_second_moment_of_inertia[1, 1] = inertia * rod.density * rod.rest_lengths
     rod.mass_second_moment_of_inertia[2, 2] = 2 * inertia * rod.density * rod.rest_lengths
@@ -123,7 +142,7 @@ def test_mass_rest_length_and_position_edits_before_finalize_act():
         rod.mass[-1] *= 2.0
         rod.rest_lengths[...] *= 0.98  # prestretched
         rod.rest_voronoi_lengths[3] *= 1.05
-        rod.position_collection[2, 1:] += 1e-3 * np.arange(1, N_ELEM + 1) ** 2 / N_ELEM ** 2
+        rod.position_collection[2, 1:] += 1e-3 * np.arange(1, N_ELEM + 1) ** 2 / N_ELEM**2
         rod.velocity_collection[1, 1:] = 0.05
 
     ref, got = _both(before=edit)
@@ -137,8 +156,9 @@ def test_density_and_radius_edits_have_no_effect_as_in_pyelastica():
 
     (ref, got), plain = _both(before=edit), _plain()
     _assert_agree(ref, got)
-    np.testing.assert_allclose(got["position_collection"], plain["position_collection"],
-                               rtol=0, atol=1e-9)
+    np.testing.assert_allclose(
+        got["position_collection"], plain["position_collection"], rtol=0, atol=1e-9
+    )
 
 
 def test_writes_after_finalize_act():
@@ -177,7 +197,9 @@ def _radius_reader(ea):
         """A Python forcing that depends on the current radius (drag ∝ r)."""
 
         def apply_forces(self, system, time=0.0):
-            system.external_forces[1, 1:] -= 50.0 * system.radius * system.velocity_collection[1, 1:]
+            system.external_forces[1, 1:] -= (
+                50.0 * system.radius * system.velocity_collection[1, 1:]
+            )
 
     return ReadRadius
 
@@ -212,5 +234,6 @@ def test_write_through_a_reference_taken_before_finalize_has_no_effect():
 
     ref, got = _both(before=take, after=edit)
     _assert_agree(ref, got)
-    np.testing.assert_allclose(got["position_collection"], _plain()["position_collection"],
-                               rtol=0, atol=1e-12)
+    np.testing.assert_allclose(
+        got["position_collection"], _plain()["position_collection"], rtol=0, atol=1e-12
+    )

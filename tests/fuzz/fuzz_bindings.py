@@ -12,6 +12,7 @@ dies (segfault, abort) the parent test shows the case that killed it.
 
 Usage: python fuzz_bindings.py SEED SECONDS
 """
+
 from __future__ import annotations
 
 import inspect
@@ -38,18 +39,41 @@ def entry_points():
                 continue
             obj = getattr(mod, name)
             if isinstance(obj, type) and not issubclass(obj, BaseException):
-                if getattr(obj, "__module__", "").startswith("softkoop._core") and "__members__" in dir(obj):
+                if getattr(obj, "__module__", "").startswith(
+                    "softkoop._core"
+                ) and "__members__" in dir(obj):
                     continue  # enums: no behaviour to fuzz beyond construction from an int
                 out.append((f"{modname}.{name}", obj, False, None, _signatures(obj.__init__)))
                 for attr, member in sorted(vars(obj).items()):
-                    if attr.startswith("_") and attr not in ("__call__", "__getitem__", "__len__", "__copy__"):
+                    if attr.startswith("_") and attr not in (
+                        "__call__",
+                        "__getitem__",
+                        "__len__",
+                        "__copy__",
+                    ):
                         continue
                     if isinstance(member, property):
                         if member.fset is not None:
-                            out.append((f"{modname}.{name}.{attr}=", member.fset, True, obj, _signatures(member.fset)))
+                            out.append(
+                                (
+                                    f"{modname}.{name}.{attr}=",
+                                    member.fset,
+                                    True,
+                                    obj,
+                                    _signatures(member.fset),
+                                )
+                            )
                         continue
                     if callable(member) and not isinstance(member, type):
-                        out.append((f"{modname}.{name}.{attr}", getattr(obj, attr), True, obj, _signatures(member)))
+                        out.append(
+                            (
+                                f"{modname}.{name}.{attr}",
+                                getattr(obj, attr),
+                                True,
+                                obj,
+                                _signatures(member),
+                            )
+                        )
             elif callable(obj) and not isinstance(obj, type):
                 out.append((f"{modname}.{name}", obj, False, None, _signatures(obj)))
     return out
@@ -89,7 +113,16 @@ def _signatures(fn) -> list[list[tuple[str, str, bool]]]:
 
 class Fuzzer:
     DIMS = (0, 1, 2, 3, 4, 7)
-    DTYPES = (np.float64, np.float64, np.float64, np.float32, np.int64, np.bool_, np.complex128, object)
+    DTYPES = (
+        np.float64,
+        np.float64,
+        np.float64,
+        np.float32,
+        np.int64,
+        np.bool_,
+        np.complex128,
+        object,
+    )
 
     def __init__(self, seed: int):
         self.rng = np.random.default_rng(seed)
@@ -132,7 +165,7 @@ class Fuzzer:
 
     def number(self, kind: str):
         if kind == "int":
-            return int(self.pick((0, 1, 2, 3, -1, 5, self.size(), -(2 ** 40))))
+            return int(self.pick((0, 1, 2, 3, -1, 5, self.size(), -(2**40))))
         return float(self.pick((0.0, 1.0, 0.5, -1.0, 1e-3, np.nan, np.inf, -np.inf, 1e300, 0.01)))
 
     def callable_(self):
@@ -151,7 +184,9 @@ class Fuzzer:
         return self.pick((ret_none, ret_false, boom, ret_junk))
 
     def junk(self):
-        return self.pick((None, "x", 3, -1.5, [1, 2], {"a": 1}, object(), b"\x00", np.float64(np.nan)))
+        return self.pick(
+            (None, "x", 3, -1.5, [1, 2], {"a": 1}, object(), b"\x00", np.float64(np.nan))
+        )
 
     def value(self, typ: str):
         r = self.rng
@@ -176,8 +211,25 @@ class Fuzzer:
         if typ == "bool":
             return bool(r.random() < 0.5)
         if typ == "str":
-            return self.pick(("", "x", "llt", "ldlt", "PositionVerlet", "PEFRL", "tanh", "relu", "float64",
-                              "float32", "damping_constant", "uniform", "physical", "normal", "gaussian"))
+            return self.pick(
+                (
+                    "",
+                    "x",
+                    "llt",
+                    "ldlt",
+                    "PositionVerlet",
+                    "PEFRL",
+                    "tanh",
+                    "relu",
+                    "float64",
+                    "float32",
+                    "damping_constant",
+                    "uniform",
+                    "physical",
+                    "normal",
+                    "gaussian",
+                )
+            )
         if typ == "dict":
             return {}
         # typing.Any / object / unknown: anything
@@ -257,8 +309,11 @@ def main(seed: int, seconds: float) -> int:
         if time.perf_counter() > t_end:
             break
     never = sorted(k for k, v in calls.items() if v == 0)
-    print(f"FUZZ-DONE cases={case} entry_points={len(eps)} rounds={rounds} ok={outcomes['ok']} "
-          f"raised={outcomes['raised']} pool={sorted(t.__name__ for t in fz.pool)} never={never}", flush=True)
+    print(
+        f"FUZZ-DONE cases={case} entry_points={len(eps)} rounds={rounds} ok={outcomes['ok']} "
+        f"raised={outcomes['raised']} pool={sorted(t.__name__ for t in fz.pool)} never={never}",
+        flush=True,
+    )
     return 0
 
 

@@ -4,6 +4,7 @@ Discrete linear system y_{k+1} = a * y_k + B u_k with y_0 = 0 and p = 3 * n_poin
 follows the protocol of softkoop.data.systems (n_inputs, n_outputs, sample_dt, config,
 simulate_batch). ``delay`` (s per trajectory) makes runs slow enough to be killed mid-way.
 """
+
 from __future__ import annotations
 
 import time
@@ -21,8 +22,13 @@ class StandIn:
         self.state_size = int(state_size)
         rng = np.random.default_rng(1234)
         self.B = rng.standard_normal((self.n_outputs, self.n_inputs))
-        self.config = {"kind": "standin", "n_inputs": self.n_inputs, "n_outputs": self.n_outputs,
-                       "sample_dt": self.sample_dt, "decay": self.decay}
+        self.config = {
+            "kind": "standin",
+            "n_inputs": self.n_inputs,
+            "n_outputs": self.n_outputs,
+            "sample_dt": self.sample_dt,
+            "decay": self.decay,
+        }
 
     def simulate(self, U):
         T = U.shape[0]
@@ -39,7 +45,9 @@ class StandIn:
             ys.append(self.simulate(U[b]))
         out = {"y": np.stack(ys)}
         if record_state:
-            out["state"] = np.concatenate([out["y"], -out["y"]], axis=2)[..., : max(self.state_size, 1)]
+            out["state"] = np.concatenate([out["y"], -out["y"]], axis=2)[
+                ..., : max(self.state_size, 1)
+            ]
         return out
 
 
@@ -47,10 +55,21 @@ def make(**overrides):
     return StandIn(**overrides)
 
 
-def standin_config(n_train=10, n_validation=3, n_steps=40, chunk_size=4, kind="piecewise", seed=7, **overrides):
+def standin_config(
+    n_train=10, n_validation=3, n_steps=40, chunk_size=4, kind="piecewise", seed=7, **overrides
+):
     return {
-        "system": {"kind": "custom", "factory": "helpers.data_standin:make", "overrides": overrides},
+        "system": {
+            "kind": "custom",
+            "factory": "helpers.data_standin:make",
+            "overrides": overrides,
+        },
         "schedule": {"kind": kind, "hold": 0.1},
-        "dataset": {"n_train": n_train, "n_validation": n_validation, "n_steps": n_steps,
-                    "chunk_size": chunk_size, "seed": seed},
+        "dataset": {
+            "n_train": n_train,
+            "n_validation": n_validation,
+            "n_steps": n_steps,
+            "chunk_size": chunk_size,
+            "seed": seed,
+        },
     }

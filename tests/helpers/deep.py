@@ -1,4 +1,5 @@
 """Data, model builders and the PyTorch reference MLP shared by the deep Koopman tests."""
+
 import numpy as np
 
 from softkoop.deep import DeepKoopman
@@ -14,7 +15,10 @@ def duffing(n_traj, T, seed, dt=0.05):
     Y[:, 0] = s
     for k in range(T):
         u = U[:, k, 0]
-        k1 = f(s, u); k2 = f(s + dt / 2 * k1, u); k3 = f(s + dt / 2 * k2, u); k4 = f(s + dt * k3, u)
+        k1 = f(s, u)
+        k2 = f(s + dt / 2 * k1, u)
+        k3 = f(s + dt / 2 * k2, u)
+        k4 = f(s + dt * k3, u)
         s = s + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         Y[:, k + 1] = s
     return Y, U
@@ -32,10 +36,16 @@ def torch_mlps(torch, weights, activation):
     ``weights`` are kept as they are) and ``mlp(prefix, x)`` applying every layer of that prefix,
     ``activation`` between layers, none after the last; ``counts`` has the number of layers per
     prefix (0: no such MLP)."""
-    P = {k: v if isinstance(v, torch.Tensor) else torch.tensor(v, dtype=torch.float64, requires_grad=True)
-         for k, v in weights.items()}
-    counts = {pre: sum(1 for k in P if k.startswith(pre + ".") and k.endswith(".weight"))
-              for pre in ("encoder", "decoder")}
+    P = {
+        k: v
+        if isinstance(v, torch.Tensor)
+        else torch.tensor(v, dtype=torch.float64, requires_grad=True)
+        for k, v in weights.items()
+    }
+    counts = {
+        pre: sum(1 for k in P if k.startswith(pre + ".") and k.endswith(".weight"))
+        for pre in ("encoder", "decoder")
+    }
 
     def mlp(prefix, x):
         n = counts[prefix]

@@ -4,6 +4,7 @@ Each builder returns a finalized PyElastica simulator and the rods, set up exact
 softkoop system built next to it in the tests. ``run`` steps PositionVerlet with an optional
 per-sample hook (used to change the spline muscle controls every sample).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -48,8 +49,15 @@ class Sim(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.Damping, ea.Co
 
 def straight_rod(n, start, direction, normal, L, r, rho, E, G):
     return ea.CosseratRod.straight_rod(
-        n, np.asarray(start, float), np.asarray(direction, float), np.asarray(normal, float),
-        L, r, rho, youngs_modulus=E, shear_modulus=G,
+        n,
+        np.asarray(start, float),
+        np.asarray(direction, float),
+        np.asarray(normal, float),
+        L,
+        r,
+        rho,
+        youngs_modulus=E,
+        shear_modulus=G,
     )
 
 

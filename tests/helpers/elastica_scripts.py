@@ -3,6 +3,7 @@
 
 Kept small (n_e 10–20, 1000–2000 steps) so that the reference runs stay within the CI budget.
 """
+
 from __future__ import annotations
 
 from collections import defaultdict
@@ -50,8 +51,16 @@ def _recorder(ea, every):
 
 def _arm(ea, n_elem=10, **kw):
     return ea.CosseratRod.straight_rod(
-        n_elem, np.zeros(3), np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0]), 1.0, 0.05,
-        1000.0, youngs_modulus=1e7, **kw)
+        n_elem,
+        np.zeros(3),
+        np.array([0.0, 0.0, 1.0]),
+        np.array([1.0, 0.0, 0.0]),
+        1.0,
+        0.05,
+        1000.0,
+        youngs_modulus=1e7,
+        **kw,
+    )
 
 
 def _finish(store):
@@ -67,13 +76,21 @@ def clamped_muscle_arm(ea, final_time=0.2, n_steps=2000):
     sim = Sim()
     rod = _arm(ea, 10, shear_modulus=1e7 / 3)
     sim.append(rod)
-    sim.constrain(rod).using(ea.OneEndFixedBC, constrained_position_idx=(0,),
-                             constrained_director_idx=(0,))
+    sim.constrain(rod).using(
+        ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,)
+    )
     sim.add_forcing_to(rod).using(
-        ea.MuscleTorques, base_length=1.0, b_coeff=np.array([0.0, 3.0, 5.0, 4.0, 0.0]),
-        period=0.5, wave_number=2.0 * np.pi, phase_shift=0.3,
-        direction=np.array([0.0, 1.0, 0.0]), rest_lengths=rod.rest_lengths, ramp_up_time=0.05,
-        with_spline=True)
+        ea.MuscleTorques,
+        base_length=1.0,
+        b_coeff=np.array([0.0, 3.0, 5.0, 4.0, 0.0]),
+        period=0.5,
+        wave_number=2.0 * np.pi,
+        phase_shift=0.3,
+        direction=np.array([0.0, 1.0, 0.0]),
+        rest_lengths=rod.rest_lengths,
+        ramp_up_time=0.05,
+        with_spline=True,
+    )
     store = defaultdict(list)
     sim.collect_diagnostics(rod).using(_recorder(ea, 100), step_skip=100, store=store)
     sim.finalize()
@@ -93,27 +110,44 @@ def gravity_damped_arm(ea, protocol="damping_constant", final_time=0.2, n_steps=
     sim = Sim()
     rod = _arm(ea, 12)
     sim.append(rod)
-    sim.constrain(rod).using(ea.OneEndFixedBC, constrained_position_idx=(0,),
-                             constrained_director_idx=(0,))
+    sim.constrain(rod).using(
+        ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,)
+    )
     sim.add_forcing_to(rod).using(ea.GravityForces, acc_gravity=np.array([0.0, -9.81, -9.81]))
     sim.add_forcing_to(rod).using(
-        _spline_muscles(ea), base_length=1.0, number_of_control_points=4,
-        points_func_array=[0.5, -0.3, 0.8, 0.2], muscle_torque_scale=20.0, direction="normal",
-        step_skip=100, max_rate_of_change_of_activation=np.inf)
+        _spline_muscles(ea),
+        base_length=1.0,
+        number_of_control_points=4,
+        points_func_array=[0.5, -0.3, 0.8, 0.2],
+        muscle_torque_scale=20.0,
+        direction="normal",
+        step_skip=100,
+        max_rate_of_change_of_activation=np.inf,
+    )
     sim.add_forcing_to(rod).using(
-        _spline_muscles(ea), base_length=1.0, number_of_control_points=3,
-        points_func_array=np.array([-0.4, 0.6, 0.1]), muscle_torque_scale=15.0,
-        direction="binormal", max_rate_of_change_of_activation=0.05)
-    sim.add_forcing_to(rod).using(ea.EndpointForces, start_force=np.zeros(3),
-                                  end_force=np.array([0.0, 2.0, 0.0]), ramp_up_time=0.05)
-    sim.add_forcing_to(rod).using(ea.UniformTorques, torque=0.5,
-                                  direction=np.array([0.0, 0.0, 1.0]))
-    sim.add_forcing_to(rod).using(ea.UniformForces, force=1.0,
-                                  direction=np.array([1.0, 0.0, 0.0]))
-    kw = {"damping_constant": {"damping_constant": 1.2732},
-          "uniform": {"uniform_damping_constant": 2.0},
-          "physical": {"translational_damping_constant": 5.0,
-                       "rotational_damping_constant": 0.01}}[protocol]
+        _spline_muscles(ea),
+        base_length=1.0,
+        number_of_control_points=3,
+        points_func_array=np.array([-0.4, 0.6, 0.1]),
+        muscle_torque_scale=15.0,
+        direction="binormal",
+        max_rate_of_change_of_activation=0.05,
+    )
+    sim.add_forcing_to(rod).using(
+        ea.EndpointForces,
+        start_force=np.zeros(3),
+        end_force=np.array([0.0, 2.0, 0.0]),
+        ramp_up_time=0.05,
+    )
+    sim.add_forcing_to(rod).using(
+        ea.UniformTorques, torque=0.5, direction=np.array([0.0, 0.0, 1.0])
+    )
+    sim.add_forcing_to(rod).using(ea.UniformForces, force=1.0, direction=np.array([1.0, 0.0, 0.0]))
+    kw = {
+        "damping_constant": {"damping_constant": 1.2732},
+        "uniform": {"uniform_damping_constant": 2.0},
+        "physical": {"translational_damping_constant": 5.0, "rotational_damping_constant": 0.01},
+    }[protocol]
     sim.dampen(rod).using(ea.AnalyticalLinearDamper, time_step=dt, **kw)
     store = defaultdict(list)
     sim.collect_diagnostics(rod).using(_recorder(ea, 200), step_skip=200, store=store)
@@ -125,32 +159,56 @@ def gravity_damped_arm(ea, protocol="damping_constant", final_time=0.2, n_steps=
 def joined_rods(ea, joint="FixedJoint", final_time=0.1, n_steps=1000):
     """Two rods forming an L corner, joined end to start; the first is clamped."""
 
-    class Sim(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.Connections,
-              ea.Damping, ea.CallBacks):
+    class Sim(
+        ea.BaseSystemCollection,
+        ea.Constraints,
+        ea.Forcing,
+        ea.Connections,
+        ea.Damping,
+        ea.CallBacks,
+    ):
         pass
 
     dt = final_time / n_steps
     sim = Sim()
-    r1 = ea.CosseratRod.straight_rod(10, np.zeros(3), np.array([0.0, 0.0, 1.0]),
-                                     np.array([1.0, 0.0, 0.0]), 0.5, 0.02, 1000.0,
-                                     youngs_modulus=1e6)
-    r2 = ea.CosseratRod.straight_rod(10, np.array([0.0, 0.0, 0.5]), np.array([1.0, 0.0, 0.0]),
-                                     np.array([0.0, 0.0, 1.0]), 0.5, 0.02, 1000.0,
-                                     youngs_modulus=1e6)
+    r1 = ea.CosseratRod.straight_rod(
+        10,
+        np.zeros(3),
+        np.array([0.0, 0.0, 1.0]),
+        np.array([1.0, 0.0, 0.0]),
+        0.5,
+        0.02,
+        1000.0,
+        youngs_modulus=1e6,
+    )
+    r2 = ea.CosseratRod.straight_rod(
+        10,
+        np.array([0.0, 0.0, 0.5]),
+        np.array([1.0, 0.0, 0.0]),
+        np.array([0.0, 0.0, 1.0]),
+        0.5,
+        0.02,
+        1000.0,
+        youngs_modulus=1e6,
+    )
     sim.append(r1)
     sim.append(r2)
-    sim.constrain(r1).using(ea.OneEndFixedBC, constrained_position_idx=(0,),
-                            constrained_director_idx=(0,))
+    sim.constrain(r1).using(
+        ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,)
+    )
     if joint == "FreeJoint":
         sim.connect(r1, r2, first_connect_idx=-1, second_connect_idx=0).using(
-            ea.FreeJoint, k=1e4, nu=1.0)
+            ea.FreeJoint, k=1e4, nu=1.0
+        )
     elif joint == "HingeJoint":
         sim.connect(r1, r2, first_connect_idx=-1, second_connect_idx=0).using(
-            ea.HingeJoint, k=1e4, nu=1.0, kt=5.0, normal_direction=np.array([0.0, 1.0, 0.0]))
+            ea.HingeJoint, k=1e4, nu=1.0, kt=5.0, normal_direction=np.array([0.0, 1.0, 0.0])
+        )
     else:
         R = _relative_rotation(ea)(r1, -1, r2, 0)
         sim.connect(r1, r2, first_connect_idx=-1, second_connect_idx=0).using(
-            ea.FixedJoint, k=1e4, nu=1.0, kt=5.0, nut=0.01, rest_rotation_matrix=R)
+            ea.FixedJoint, k=1e4, nu=1.0, kt=5.0, nut=0.01, rest_rotation_matrix=R
+        )
     sim.add_forcing_to(r2).using(ea.GravityForces, acc_gravity=np.array([0.0, -9.81, 0.0]))
     sim.dampen(r2).using(ea.AnalyticalLinearDamper, uniform_damping_constant=1.0, time_step=dt)
     s1, s2 = defaultdict(list), defaultdict(list)
@@ -173,8 +231,9 @@ def user_python_forcing(ea, final_time=0.05, n_steps=500):
             self.frequency = frequency
 
         def apply_forces(self, system, time=0.0):
-            system.external_forces[0, -1] += self.amplitude * np.sin(2 * np.pi * self.frequency
-                                                                     * time)
+            system.external_forces[0, -1] += self.amplitude * np.sin(
+                2 * np.pi * self.frequency * time
+            )
 
         def apply_torques(self, system, time=0.0):
             system.external_torques[2, :] += 0.01 * system.velocity_collection[0, 1:]
@@ -185,8 +244,9 @@ def user_python_forcing(ea, final_time=0.05, n_steps=500):
     sim = Sim()
     rod = _arm(ea, 10)
     sim.append(rod)
-    sim.constrain(rod).using(ea.FixedConstraint, constrained_position_idx=(0, 1),
-                             constrained_director_idx=(0,))
+    sim.constrain(rod).using(
+        ea.FixedConstraint, constrained_position_idx=(0, 1), constrained_director_idx=(0,)
+    )
     sim.add_forcing_to(rod).using(TipWiggle, amplitude=50.0, frequency=20.0)
     store = defaultdict(list)
     sim.collect_diagnostics(rod).using(_recorder(ea, 50), step_skip=50, store=store)
@@ -209,14 +269,22 @@ def general_constraint_pefrl(ea, final_time=0.05, n_steps=500):
     sim = Sim()
     rod = _arm(ea, 10)
     sim.append(rod)
-    sim.constrain(rod).using(ea.GeneralConstraint, constrained_position_idx=(0,),
-                             constrained_director_idx=(0,),
-                             translational_constraint_selector=np.array([True, True, True]),
-                             rotational_constraint_selector=np.array([True, True, False]))
-    sim.add_forcing_to(rod).using(ea.EndpointForces, start_force=np.zeros(3),
-                                  end_force=np.array([5.0, 3.0, 0.0]), ramp_up_time=0.01)
-    sim.add_forcing_to(rod).using(ea.UniformTorques, torque=2.0,
-                                  direction=np.array([0.0, 0.0, 1.0]))
+    sim.constrain(rod).using(
+        ea.GeneralConstraint,
+        constrained_position_idx=(0,),
+        constrained_director_idx=(0,),
+        translational_constraint_selector=np.array([True, True, True]),
+        rotational_constraint_selector=np.array([True, True, False]),
+    )
+    sim.add_forcing_to(rod).using(
+        ea.EndpointForces,
+        start_force=np.zeros(3),
+        end_force=np.array([5.0, 3.0, 0.0]),
+        ramp_up_time=0.01,
+    )
+    sim.add_forcing_to(rod).using(
+        ea.UniformTorques, torque=2.0, direction=np.array([0.0, 0.0, 1.0])
+    )
     store = defaultdict(list)
     sim.collect_diagnostics(rod).using(_recorder(ea, 50), step_skip=50, store=store)
     sim.finalize()
@@ -247,13 +315,19 @@ def rl_action_changes(ea, n_steps=300, dt=1e-4):
     sim = Sim()
     rod = _arm(ea, 10)
     sim.append(rod)
-    sim.constrain(rod).using(ea.OneEndFixedBC, constrained_position_idx=(0,),
-                             constrained_director_idx=(0,))
+    sim.constrain(rod).using(
+        ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,)
+    )
     action = [0.0, 0.0, 0.0, 0.0]
     sim.add_forcing_to(rod).using(
-        _spline_muscles(ea), base_length=1.0, number_of_control_points=4,
-        points_func_array=action, muscle_torque_scale=30.0, direction="binormal",
-        max_rate_of_change_of_activation=np.inf)
+        _spline_muscles(ea),
+        base_length=1.0,
+        number_of_control_points=4,
+        points_func_array=action,
+        muscle_torque_scale=30.0,
+        direction="binormal",
+        max_rate_of_change_of_activation=np.inf,
+    )
     sim.dampen(rod).using(ea.AnalyticalLinearDamper, damping_constant=1.2732, time_step=dt)
     store = defaultdict(list)
     sim.collect_diagnostics(rod).using(_recorder(ea, 100), step_skip=100, store=store)
@@ -283,14 +357,27 @@ def tapered_precurved_beam(ea, final_time=0.05, n_steps=1000):
     rest_kappa = np.zeros((3, n - 1))
     rest_kappa[0] = 2.0
     rod = ea.CosseratRod.straight_rod(
-        n, np.zeros(3), np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0]), 0.6,
-        np.linspace(0.02, 0.01, n), np.linspace(1200.0, 800.0, n), youngs_modulus=5e6,
-        shear_modulus=2e6, rest_kappa=rest_kappa)
+        n,
+        np.zeros(3),
+        np.array([1.0, 0.0, 0.0]),
+        np.array([0.0, 0.0, 1.0]),
+        0.6,
+        np.linspace(0.02, 0.01, n),
+        np.linspace(1200.0, 800.0, n),
+        youngs_modulus=5e6,
+        shear_modulus=2e6,
+        rest_kappa=rest_kappa,
+    )
     sim.append(rod)
-    sim.constrain(rod).using(ea.FixedConstraint, constrained_position_idx=(0, -1),
-                             constrained_director_idx=(0,))
-    sim.dampen(rod).using(ea.AnalyticalLinearDamper, translational_damping_constant=0.5,
-                          rotational_damping_constant=1e-4, time_step=final_time / n_steps)
+    sim.constrain(rod).using(
+        ea.FixedConstraint, constrained_position_idx=(0, -1), constrained_director_idx=(0,)
+    )
+    sim.dampen(rod).using(
+        ea.AnalyticalLinearDamper,
+        translational_damping_constant=0.5,
+        rotational_damping_constant=1e-4,
+        time_step=final_time / n_steps,
+    )
     store = defaultdict(list)
     sim.collect_diagnostics(rod).using(ea.MyCallBack, step_skip=100, callback_params=store)
     sim.finalize()
@@ -301,25 +388,40 @@ def tapered_precurved_beam(ea, final_time=0.05, n_steps=1000):
 def chain_of_three(ea, final_time=0.05, n_steps=500):
     """Three collinear rods, FreeJoint with a list of indices and a dict-of-systems callback."""
 
-    class Sim(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.Connections,
-              ea.CallBacks):
+    class Sim(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.Connections, ea.CallBacks):
         pass
 
     sim = Sim()
-    rods = [ea.CosseratRod.straight_rod(8, np.array([0.0, 0.0, 0.4 * i]),
-                                        np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0]),
-                                        0.4, 0.02, 1000.0, youngs_modulus=1e6)
-            for i in range(3)]
+    rods = [
+        ea.CosseratRod.straight_rod(
+            8,
+            np.array([0.0, 0.0, 0.4 * i]),
+            np.array([0.0, 0.0, 1.0]),
+            np.array([1.0, 0.0, 0.0]),
+            0.4,
+            0.02,
+            1000.0,
+            youngs_modulus=1e6,
+        )
+        for i in range(3)
+    ]
     for r in rods:
         sim.append(r)
-    sim.constrain(rods[0]).using(ea.OneEndFixedBC, constrained_position_idx=(0,),
-                                 constrained_director_idx=(0,))
+    sim.constrain(rods[0]).using(
+        ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,)
+    )
     sim.connect(rods[0], rods[1], first_connect_idx=[-1], second_connect_idx=[0]).using(
-        ea.FreeJoint, k=5e3, nu=0.5)
+        ea.FreeJoint, k=5e3, nu=0.5
+    )
     sim.connect(rods[1], rods[2], first_connect_idx=-1, second_connect_idx=0).using(
-        ea.FixedJoint, k=5e3, nu=0.5, kt=2.0)
-    sim.add_forcing_to(rods[2]).using(ea.EndpointForces, start_force=np.zeros(3),
-                                      end_force=np.array([0.5, 0.2, 0.0]), ramp_up_time=0.01)
+        ea.FixedJoint, k=5e3, nu=0.5, kt=2.0
+    )
+    sim.add_forcing_to(rods[2]).using(
+        ea.EndpointForces,
+        start_force=np.zeros(3),
+        end_force=np.array([0.5, 0.2, 0.0]),
+        ramp_up_time=0.01,
+    )
 
     class DictRecord(ea.CallBackBaseClass):
         def __init__(self, step_skip, store):
@@ -332,7 +434,8 @@ def chain_of_three(ea, final_time=0.05, n_steps=500):
 
     store = defaultdict(list)
     sim.collect_diagnostics({"a": rods[0], "b": rods[1], "c": rods[2]}).using(
-        DictRecord, step_skip=50, store=store)
+        DictRecord, step_skip=50, store=store
+    )
     sim.finalize()
     ea.integrate(ea.PositionVerlet(), sim, final_time, n_steps, progress_bar=False)
     return _finish(store)

@@ -6,6 +6,7 @@ arm's two spline muscles), behind a first-order lag per input. Its steady state 
 u is known in closed form (the lag settles to u), so shooting and closed-loop code can be tested
 against exact answers without a rod simulator.
 """
+
 import numpy as np
 
 
@@ -38,7 +39,9 @@ class ToyArm:
         tx = np.concatenate([[0.0], np.cumsum(0.5 * (kx[1:] + kx[:-1]) * ds)])
         ty = np.concatenate([[0.0], np.cumsum(0.5 * (ky[1:] + ky[:-1]) * ds)])
         tan = np.stack([np.sin(tx) * np.cos(ty), np.sin(ty), np.cos(tx) * np.cos(ty)], axis=1)
-        pts = np.concatenate([np.zeros((1, 3)), np.cumsum(0.5 * (tan[1:] + tan[:-1]) * ds[:, None], axis=0)])
+        pts = np.concatenate(
+            [np.zeros((1, 3)), np.cumsum(0.5 * (tan[1:] + tan[:-1]) * ds[:, None], axis=0)]
+        )
         return pts[self.track_idx]
 
     def steady(self, U):
@@ -102,7 +105,17 @@ class CondensedLstsqMPC:
     stand-in for softkoop.DenseMPC (same constructor and ``control``), used only to exercise the
     pipeline's wiring when the real one is not built."""
 
-    def __init__(self, model, horizon=25, Q=None, R=None, Q_terminal=None, u_min=None, u_max=None, du_max=None):
+    def __init__(
+        self,
+        model,
+        horizon=25,
+        Q=None,
+        R=None,
+        Q_terminal=None,
+        u_min=None,
+        u_max=None,
+        du_max=None,
+    ):
         self.model = model
         self.n_inputs = model.n_inputs
         A, B, C = model.A, model.B, model.C
@@ -119,7 +132,7 @@ class CondensedLstsqMPC:
             Phi.append(C @ Ak)
         for i in range(N):
             for j in range(i + 1):
-                Gam[i * p:(i + 1) * p, j * m:(j + 1) * m] = C @ AkB[i - j]
+                Gam[i * p : (i + 1) * p, j * m : (j + 1) * m] = C @ AkB[i - j]
         self.Phi = np.vstack(Phi)
         wq = np.concatenate([np.sqrt(np.diag(Q))] * (N - 1) + [np.sqrt(np.diag(Qt))])
         self.wq = wq
@@ -135,4 +148,4 @@ class CondensedLstsqMPC:
         r = np.tile(lm.y_scaler.transform(reference), self.N)
         rhs = np.concatenate([self.wq * (r - self.Phi @ z0), np.zeros(self.N * self.m)])
         U = self.Gpinv @ rhs
-        return lm.u_scaler.inverse_transform(np.clip(U[:self.m], self.lo, self.hi))
+        return lm.u_scaler.inverse_transform(np.clip(U[: self.m], self.lo, self.hi))

@@ -1,4 +1,5 @@
 """Sweep tasks for the tests (imported by name on Dask workers)."""
+
 from __future__ import annotations
 
 import os

@@ -1,4 +1,5 @@
 """The documented Python API of softkoop.rod: shapes, consistency, determinism, bad input."""
+
 from __future__ import annotations
 
 import copy
@@ -30,7 +31,9 @@ def test_arm_contract(arm):
     cfg = json.loads(json.dumps(arm.config))
     assert cfg["damping_constant"] == pytest.approx(1.2732, abs=1e-4)
     assert cfg["gravity"] is False
-    assert arm.stable_dt() == pytest.approx(4.35e-4, rel=0.01)  # theory/rod.md §9: 4.3e-4 at n_e = 20
+    assert arm.stable_dt() == pytest.approx(
+        4.35e-4, rel=0.01
+    )  # theory/rod.md §9: 4.3e-4 at n_e = 20
 
 
 def test_simulate_shapes_and_outputs(arm, schedule):
@@ -68,7 +71,9 @@ def test_batch_equals_single_and_is_thread_independent(arm, schedule):
 
 def test_batch_progress_callback(arm):
     seen = []
-    rod.simulate_batch(arm, np.zeros((3, 2, 10)), progress=lambda d, t: seen.append((d, t)), threads=2)
+    rod.simulate_batch(
+        arm, np.zeros((3, 2, 10)), progress=lambda d, t: seen.append((d, t)), threads=2
+    )
     assert seen and seen[-1] == (3, 3)
 
 
@@ -108,7 +113,9 @@ def test_final_state_continues_run(arm, schedule):
 
 
 def test_steady_state_is_at_rest_and_reproducible(arm):
-    u = np.r_[0.5 * 40.0 / arm.config["torque_scale"] * np.ones(5), np.zeros(5)]  # 20 N·m per element
+    u = np.r_[
+        0.5 * 40.0 / arm.config["torque_scale"] * np.ones(5), np.zeros(5)
+    ]  # 20 N·m per element
     tr, info = rod.steady_state(arm, u, t_max=8.0, tol=1e-4, return_result=True)
     assert info["converged"] and info["max_speed"] < 1e-4
     assert tr.shape == (6, 3)
@@ -157,12 +164,27 @@ def test_grid_records_per_rod():
 # --------------------------------------------------------------------------- the raw engine
 def _rod_system(**kw):
     s = core.RodSystem()
-    args = dict(n_elements=10, start=np.zeros(3), direction=np.array([0.0, 0.0, 1.0]),
-                normal=np.array([1.0, 0.0, 0.0]), base_length=1.0, base_radius=0.05, density=1000.0)
+    args = dict(
+        n_elements=10,
+        start=np.zeros(3),
+        direction=np.array([0.0, 0.0, 1.0]),
+        normal=np.array([1.0, 0.0, 0.0]),
+        base_length=1.0,
+        base_radius=0.05,
+        density=1000.0,
+    )
     args.update(kw)
-    s.add_straight_rod(args.pop("n_elements"), args.pop("start"), args.pop("direction"), args.pop("normal"),
-                       args.pop("base_length"), args.pop("base_radius"), args.pop("density"),
-                       youngs_modulus=1e7, shear_modulus=1e7 / 3)
+    s.add_straight_rod(
+        args.pop("n_elements"),
+        args.pop("start"),
+        args.pop("direction"),
+        args.pop("normal"),
+        args.pop("base_length"),
+        args.pop("base_radius"),
+        args.pop("density"),
+        youngs_modulus=1e7,
+        shear_modulus=1e7 / 3,
+    )
     return s
 
 
@@ -177,10 +199,16 @@ def test_initialisation_matches_section_2():
     I1 = A**2 / (4 * np.pi)
     Be = 1e7 * I1
     lh = 0.1
-    np.testing.assert_allclose(d["bend_matrix"][:, 0, 0], (Be[1:] * lh + Be[:-1] * lh) / (2 * lh), rtol=1e-14)
+    np.testing.assert_allclose(
+        d["bend_matrix"][:, 0, 0], (Be[1:] * lh + Be[:-1] * lh) / (2 * lh), rtol=1e-14
+    )
     m = 1000 * A * lh
-    np.testing.assert_allclose(d["mass"], np.r_[m[0] / 2, (m[1:] + m[:-1]) / 2, m[-1] / 2], rtol=1e-14)
-    np.testing.assert_allclose(d["mass_second_moment_of_inertia"][:, 2, 2], 1000 * lh * 2 * I1, rtol=1e-14)
+    np.testing.assert_allclose(
+        d["mass"], np.r_[m[0] / 2, (m[1:] + m[:-1]) / 2, m[-1] / 2], rtol=1e-14
+    )
+    np.testing.assert_allclose(
+        d["mass_second_moment_of_inertia"][:, 2, 2], 1000 * lh * 2 * I1, rtol=1e-14
+    )
     np.testing.assert_allclose(d["sigma"], 0, atol=1e-12)
     np.testing.assert_allclose(d["kappa"], 0, atol=1e-12)
     np.testing.assert_allclose(d["radius"], r, rtol=1e-12)
@@ -249,8 +277,17 @@ def test_bad_rod_construction(kw, match):
 def test_bad_moduli_and_presets():
     s = core.RodSystem()
     with pytest.raises(ValueError, match="youngs_modulus"):
-        s.add_straight_rod(5, np.zeros(3), np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), 1.0, 0.1, 1.0,
-                           youngs_modulus=-1.0, shear_modulus=1.0)
+        s.add_straight_rod(
+            5,
+            np.zeros(3),
+            np.array([1.0, 0, 0]),
+            np.array([0, 1.0, 0]),
+            1.0,
+            0.1,
+            1.0,
+            youngs_modulus=-1.0,
+            shear_modulus=1.0,
+        )
     with pytest.raises(ValueError, match="shear_modulus"):
         rod.soft_arm(shear_modulus=0.0)
     with pytest.raises(ValueError, match="youngs_modulus"):
@@ -285,7 +322,9 @@ def test_bad_schedules(arm):
 
 def test_unstable_dt_refused_with_estimate_and_flag():
     a = rod.soft_arm(dt=1e-3, sample_dt=0.01)
-    with pytest.raises(ValueError, match=r"exceeds the stability estimate 0\.00043\d s.*allow_unstable_dt=True"):
+    with pytest.raises(
+        ValueError, match=r"exceeds the stability estimate 0\.00043\d s.*allow_unstable_dt=True"
+    ):
         a.simulate(np.zeros((1, 10)))
     with pytest.raises(ValueError, match="allow_unstable_dt"):
         a.simulator()
@@ -313,22 +352,35 @@ def test_divergence_raises_simulation_diverged_naming_step_time_rod(arm):
     assert isinstance(e, RuntimeError)
     assert e.rod == 0 and e.step == 501 and e.time == pytest.approx(0.0501, rel=1e-9)
     assert "arm" in str(e) and "step 501" in str(e)
-    with pytest.raises(softkoop.SimulationDiverged, match="trajectory 0: simulation diverged at step 501"):
+    with pytest.raises(
+        softkoop.SimulationDiverged, match="trajectory 0: simulation diverged at step 501"
+    ):
         rod.simulate_batch(arm, np.zeros((2, 3, 10)), progress=False, initial_state=st)
 
 
 def test_grid_divergence_names_rod_and_joints():
     g = rod.grid(2)
     st = _poisoned(g, rod_index=7)
-    with pytest.raises(softkoop.SimulationDiverged, match=r"grid rod 7 has non-finite.*attached joints: FixedJoint") as ei:
+    with pytest.raises(
+        softkoop.SimulationDiverged, match=r"grid rod 7 has non-finite.*attached joints: FixedJoint"
+    ) as ei:
         g.simulate(np.zeros((2, 12)), initial_state=st)
     assert ei.value.rod == 7
 
 
 def test_bad_joints():
     s = _rod_system()
-    s.add_straight_rod(10, np.array([0.0, 0, 1.0]), np.array([0.0, 0, 1.0]), np.array([1.0, 0, 0]), 1.0, 0.05,
-                       1000.0, youngs_modulus=1e7, shear_modulus=1e7 / 3)
+    s.add_straight_rod(
+        10,
+        np.array([0.0, 0, 1.0]),
+        np.array([0.0, 0, 1.0]),
+        np.array([1.0, 0, 0]),
+        1.0,
+        0.05,
+        1000.0,
+        youngs_modulus=1e7,
+        shear_modulus=1e7 / 3,
+    )
     with pytest.raises(ValueError, match="joined to itself"):
         s.add_free_joint(0, 3, 0, 3, 1.0, 0.0)
     with pytest.raises(ValueError, match="out of range for rod 1"):
@@ -360,11 +412,25 @@ def test_damper_dt_mismatch_and_unfinalized_step():
 def test_numba_float64_arrays_accepted():
     """Arrays made by numba carry a distinct (equal) float64 descriptor; they must work."""
     ea = pytest.importorskip("elastica")
-    r = ea.CosseratRod.straight_rod(5, np.zeros(3), np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), 1.0, 0.1,
-                                    1000.0, youngs_modulus=1e6)
+    r = ea.CosseratRod.straight_rod(
+        5,
+        np.zeros(3),
+        np.array([1.0, 0, 0]),
+        np.array([0, 1.0, 0]),
+        1.0,
+        0.1,
+        1000.0,
+        youngs_modulus=1e6,
+    )
     s = core.RodSystem()
-    s.add_rod(np.ascontiguousarray(r.position_collection.T), np.moveaxis(r.director_collection, 2, 0).copy(),
-              r.radius, r.density, youngs_modulus=1e6, shear_modulus=1e6 / 3)
+    s.add_rod(
+        np.ascontiguousarray(r.position_collection.T),
+        np.moveaxis(r.director_collection, 2, 0).copy(),
+        r.radius,
+        r.density,
+        youngs_modulus=1e6,
+        shear_modulus=1e6 / 3,
+    )
     s.finalize()
     np.testing.assert_allclose(s.position(0), r.position_collection.T)
 

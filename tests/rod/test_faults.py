@@ -1,5 +1,6 @@
 """Failures of rod simulation are reported, never returned as data: non-physical growth,
 inputs outside the calibrated range, foreign initial states, callback exceptions, Ctrl-C."""
+
 from __future__ import annotations
 
 import os
@@ -23,7 +24,9 @@ def arm():
 def test_unstable_dt_blow_up_is_detected_while_finite(arm):
     dt = 1.5 * arm.stable_dt()
     fast = arm.with_overrides(dt=dt, sample_dt=10 * dt)
-    with pytest.raises(softkoop.SimulationDiverged, match=r"simulation diverged at step \d+ \(t = .* s\): arm") as ei:
+    with pytest.raises(
+        softkoop.SimulationDiverged, match=r"simulation diverged at step \d+ \(t = .* s\): arm"
+    ) as ei:
         fast.simulate(np.zeros((2000, fast.n_inputs)), allow_unstable_dt=True)
     e = ei.value
     assert e.rod == 0 and e.step > 0 and e.time == pytest.approx(e.step * dt, rel=1e-9)
@@ -32,7 +35,9 @@ def test_unstable_dt_blow_up_is_detected_while_finite(arm):
 
 def test_inputs_outside_input_range_warn_raise_or_run(arm):
     U = np.full((400, arm.n_inputs), 10.0)
-    with pytest.raises(ValueError, match=r"U: inputs span \[10, 10\], outside the model's input_range \[-1, 1\]"):
+    with pytest.raises(
+        ValueError, match=r"U: inputs span \[10, 10\], outside the model's input_range \[-1, 1\]"
+    ):
         arm.simulate(U, on_input_range="raise")
     with pytest.raises(ValueError, match="U: inputs span"):
         rod.simulate_batch(arm, U[None], progress=False, on_input_range="raise")
@@ -51,13 +56,18 @@ def test_in_range_runs_do_not_trip_the_growth_check(arm):
     res = arm.simulate(U, record=("positions",))
     assert np.isfinite(res.y).all()
     g = rod.grid(2)
-    assert np.isfinite(g.simulate(np.random.default_rng(2).uniform(-1, 1, (100, g.n_inputs))).y).all()
+    assert np.isfinite(
+        g.simulate(np.random.default_rng(2).uniform(-1, 1, (100, g.n_inputs))).y
+    ).all()
 
 
 def test_initial_state_of_another_model_is_refused(arm):
     stiff = arm.with_overrides(youngs_modulus=2 * arm.config["youngs_modulus"])
     st = stiff.initial_state()
-    with pytest.raises(ValueError, match=r"initial_state: the snapshot was taken from a different model \(config differs in \['youngs_modulus'\]\)"):
+    with pytest.raises(
+        ValueError,
+        match=r"initial_state: the snapshot was taken from a different model \(config differs in \['youngs_modulus'\]\)",
+    ):
         arm.simulate(np.zeros((1, arm.n_inputs)), initial_state=st)
     with pytest.raises(ValueError, match="different model"):
         rod.simulate_batch(arm, np.zeros((1, 1, arm.n_inputs)), progress=False, initial_state=st)
@@ -71,7 +81,10 @@ def test_initial_state_of_another_model_is_refused(arm):
 
 
 def test_empty_batch_is_refused_with_a_message(arm):
-    with pytest.raises(ValueError, match=r"U: the batch is empty \(shape \(0, 5, 10\)\); pass at least one schedule"):
+    with pytest.raises(
+        ValueError,
+        match=r"U: the batch is empty \(shape \(0, 5, 10\)\); pass at least one schedule",
+    ):
         rod.simulate_batch(arm, np.zeros((0, 5, arm.n_inputs)), progress=False)
 
 
@@ -89,7 +102,10 @@ def test_batch_progress_callback_exception_is_reraised(arm, exc):
     with pytest.raises(type(exc)) as ei:
         rod.simulate_batch(arm, np.zeros((6, 40, arm.n_inputs)), threads=1, progress=cb)
     assert ei.value is exc
-    assert arm.simulate(np.zeros((1, arm.n_inputs))).y.shape == (2, 18)  # the interpreter stays usable
+    assert arm.simulate(np.zeros((1, arm.n_inputs))).y.shape == (
+        2,
+        18,
+    )  # the interpreter stays usable
 
 
 def test_callback_free_simulate_honours_ctrl_c(arm):

@@ -1,6 +1,7 @@
 """The implicit midpoint stepper through the public API (``stepper="implicit"``): the steel
 cantilever's static sag against the explicit engine at 100x its step, batch = single runs,
 the arm at a step ten times the explicit default, and the error cases."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -83,8 +84,17 @@ def test_several_rods_raise_not_implemented():
 
 def test_a_joint_raises_not_implemented_naming_it():
     s = core.RodSystem()
-    s.add_straight_rod(4, np.zeros(3), np.array([0, 0, 1.0]), np.array([1.0, 0, 0]), 1.0, 0.05, 1000.0,
-                       youngs_modulus=1e7, shear_modulus=1e7 / 3)
+    s.add_straight_rod(
+        4,
+        np.zeros(3),
+        np.array([0, 0, 1.0]),
+        np.array([1.0, 0, 0]),
+        1.0,
+        0.05,
+        1000.0,
+        youngs_modulus=1e7,
+        shear_modulus=1e7 / 3,
+    )
     s.add_free_joint(0, 0, 0, -1, 10.0, 0.0)
     s.finalize()
     with pytest.raises(NotImplementedError, match="FreeJoint"):
@@ -99,8 +109,18 @@ def test_unknown_stepper_name_lists_the_choices():
 
 def test_newton_failure_raises_simulation_diverged_naming_rod_time_and_residual():
     s = core.RodSystem()
-    s.add_straight_rod(6, np.zeros(3), np.array([0, 0, 1.0]), np.array([1.0, 0, 0]), 1.0, 0.05, 1000.0,
-                       youngs_modulus=1e7, shear_modulus=1e7 / 3, name="arm")
+    s.add_straight_rod(
+        6,
+        np.zeros(3),
+        np.array([0, 0, 1.0]),
+        np.array([1.0, 0, 0]),
+        1.0,
+        0.05,
+        1000.0,
+        youngs_modulus=1e7,
+        shear_modulus=1e7 / 3,
+        name="arm",
+    )
     s.add_one_end_fixed(0)
     s.add_endpoint_forces(0, np.zeros(3), np.array([0, 0, 1e300]), 1e-6)
     s.finalize()

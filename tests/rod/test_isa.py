@@ -3,6 +3,7 @@ common cap SOFTKOOP_ISA) gives the same trajectories. The vector kernels repeat 
 operations lane by lane (no FMA), so the results are compared exactly. Each ISA runs in its own
 interpreter because the choice is read once per process; an ISA the CPU lacks falls back to the
 best one below it."""
+
 from __future__ import annotations
 
 import os
@@ -36,7 +37,9 @@ def run_with_isa(isa: str, path, variable: str = "SOFTKOOP_ROD_ISA") -> dict:
     env = {k: v for k, v in os.environ.items() if k not in ("SOFTKOOP_ISA", "SOFTKOOP_ROD_ISA")}
     env[variable] = isa
     # the child imports the very package under test
-    env["PYTHONPATH"] = os.path.dirname(os.path.dirname(softkoop.__file__)) + os.pathsep + env.get("PYTHONPATH", "")
+    env["PYTHONPATH"] = (
+        os.path.dirname(os.path.dirname(softkoop.__file__)) + os.pathsep + env.get("PYTHONPATH", "")
+    )
     subprocess.run([sys.executable, "-c", SCRIPT, str(path)], env=env, check=True, timeout=300)
     with np.load(path) as f:
         return {k: f[k] for k in f.files}

@@ -1,4 +1,5 @@
 """muscle_profile: the spline torque on the rest ("material") or current ("current") arclength."""
+
 from __future__ import annotations
 
 import numpy as np

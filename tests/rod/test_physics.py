@@ -1,5 +1,6 @@
 """Analytic checks of the rod engine: beam theory by mesh refinement, axial stretch, energy,
 grid statics and symmetry."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -65,8 +66,17 @@ def test_cantilever_first_frequency_converges():
 def test_axial_stretch_matches_FL_over_EA():
     E, r, L, F = 1e7, 0.05, 1.0, 50.0
     s = core.RodSystem()
-    s.add_straight_rod(10, np.zeros(3), np.array([1.0, 0, 0]), np.array([0, 0, 1.0]), L, r, 1000.0,
-                       youngs_modulus=E, shear_modulus=E / 3)
+    s.add_straight_rod(
+        10,
+        np.zeros(3),
+        np.array([1.0, 0, 0]),
+        np.array([0, 0, 1.0]),
+        L,
+        r,
+        1000.0,
+        youngs_modulus=E,
+        shear_modulus=E / 3,
+    )
     s.add_one_end_fixed(0)
     s.add_endpoint_forces(0, np.zeros(3), np.array([F, 0, 0]), 0.02)
     s.add_damper(0, "uniform", 1e-4, 300.0)
@@ -88,8 +98,17 @@ def _total_energy(s):
 def test_undamped_free_rod_energy_is_bounded_without_drift():
     s = core.RodSystem()
     n = 10
-    s.add_straight_rod(n, np.zeros(3), np.array([1.0, 0, 0]), np.array([0, 0, 1.0]), 1.0, 0.05, 1000.0,
-                       youngs_modulus=1e7, shear_modulus=1e7 / 3)
+    s.add_straight_rod(
+        n,
+        np.zeros(3),
+        np.array([1.0, 0, 0]),
+        np.array([0, 0, 1.0]),
+        1.0,
+        0.05,
+        1000.0,
+        youngs_modulus=1e7,
+        shear_modulus=1e7 / 3,
+    )
     s.finalize()
     x = np.linspace(0, 1, n + 1)
     s.velocity(0)[:, 2] = 0.5 * np.sin(np.pi * x)  # bending
@@ -137,7 +156,9 @@ def test_grid_uniform_load_is_mirror_symmetric():
     rest, final = res.positions[0], res.positions[-1]  # (n_rods, n_nodes, 3)
     W = g.geometry["edge_length"] * g.geometry["m"]
     p = _mirror_partner(g.geometry, g.n_nodes)
-    np.testing.assert_allclose(rest[p[..., 0], p[..., 1]], rest * [-1, 1, 1] + [W, 0, 0], atol=1e-14)
+    np.testing.assert_allclose(
+        rest[p[..., 0], p[..., 1]], rest * [-1, 1, 1] + [W, 0, 0], atol=1e-14
+    )
     disp = final - rest
     mirrored = disp[p[..., 0], p[..., 1]]
     assert np.abs(disp[..., 1]).max() > 1e-3  # the load deflects the grid out of plane
@@ -165,8 +186,17 @@ def test_legacy_per_length_damping_rate_is_nu_over_rho_A():
     """theory/rod.md §4.2: a uniformly translating free rod decays at rate ν/(ρA) under the legacy model."""
     nu, rho, r = 10.0, 1000.0, 0.05
     s = core.RodSystem()
-    s.add_straight_rod(10, np.zeros(3), np.array([1.0, 0, 0]), np.array([0, 0, 1.0]), 1.0, r, rho,
-                       youngs_modulus=1e7, shear_modulus=1e7 / 3)
+    s.add_straight_rod(
+        10,
+        np.zeros(3),
+        np.array([1.0, 0, 0]),
+        np.array([0, 0, 1.0]),
+        1.0,
+        r,
+        rho,
+        youngs_modulus=1e7,
+        shear_modulus=1e7 / 3,
+    )
     s.set_legacy_damping(0, nu)
     s.finalize()
     s.velocity(0)[:, 1] = 1.0
@@ -174,4 +204,6 @@ def test_legacy_per_length_damping_rate_is_nu_over_rho_A():
     s.step(dt, n)
     rate = nu / (rho * np.pi * r**2)  # 1.2732 1/s
     np.testing.assert_allclose(s.velocity(0)[:, 1], np.exp(-rate * n * dt), rtol=1e-3)
-    np.testing.assert_allclose(s.velocity(0)[:, 1], s.velocity(0)[0, 1], rtol=1e-12)  # stays uniform
+    np.testing.assert_allclose(
+        s.velocity(0)[:, 1], s.velocity(0)[0, 1], rtol=1e-12
+    )  # stays uniform

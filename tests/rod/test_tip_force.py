@@ -1,4 +1,5 @@
 """The arm's optional ``tip_force`` entry: a constant lab-frame point force at the tip."""
+
 import numpy as np
 import pytest
 

@@ -2,6 +2,7 @@
 its last step only — the earlier ones are overwritten before Python can look. What Python sees
 after the call must therefore be exactly what n single steps leave: state, strains, stresses,
 forces and energies, bit for bit."""
+
 from __future__ import annotations
 
 import numpy as np

@@ -1,6 +1,7 @@
 """scripts/docs_stage.py: an executed notebook copy is reused only when it was made from the same
 source (SHA-256 in its metadata); otherwise the notebook is executed, and the copy it writes
 carries the digest of its source."""
+
 import importlib.util
 import pathlib
 

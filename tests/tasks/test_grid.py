@@ -1,12 +1,18 @@
 """The grid job's config (softkoop.tasks.config.GRID_SCHEMA): strict keys and cross-checks."""
+
 import pytest
 
 from softkoop.config import ConfigError
 
 
 def _raw(**over):
-    raw = {"run": {"job": "grid"}, "data": {"system": {"kind": "grid", "grid_size": 2},
-                                            "dataset": {"n_train": 2, "n_steps": 10}}}
+    raw = {
+        "run": {"job": "grid"},
+        "data": {
+            "system": {"kind": "grid", "grid_size": 2},
+            "dataset": {"n_train": 2, "n_steps": 10},
+        },
+    }
     for k, v in over.items():
         raw[k] = {**raw.get(k, {}), **v}
     return raw
@@ -26,4 +32,6 @@ def test_grid_config_is_strict():
     with pytest.raises(ConfigError, match="weighting"):
         tasks.resolve_config(_raw(control={"weighting": "uniform"}))
     with pytest.raises(ConfigError, match="data.system.kind"):
-        tasks.resolve_config(_raw(data={"system": {"kind": "arm"}, "dataset": {"n_train": 2, "n_steps": 10}}))
+        tasks.resolve_config(
+            _raw(data={"system": {"kind": "arm"}, "dataset": {"n_train": 2, "n_steps": 10}})
+        )

@@ -1,4 +1,5 @@
 """The main job (softkoop.tasks), its config, run directory, report and figures."""
+
 import json
 import pathlib
 
@@ -29,11 +30,14 @@ def test_default_config_resolves():
     assert cfg["data"]["system"]["kind"] == "arm"
 
 
-@pytest.mark.parametrize("section,key,fragment", [
-    ("mpc", "horizn", "did you mean 'horizon'"),
-    ("closed_loop", "duration", "closed_loop.duration"),
-    ("run", "modles", "run.modles"),
-])
+@pytest.mark.parametrize(
+    "section,key,fragment",
+    [
+        ("mpc", "horizn", "did you mean 'horizon'"),
+        ("closed_loop", "duration", "closed_loop.duration"),
+        ("run", "modles", "run.modles"),
+    ],
+)
 def test_unknown_config_keys_fail_naming_them(section, key, fragment):
     cfg = toy_config(models=["deep"])
     cfg[section] = {**cfg.get(section, {}), key: 1}
@@ -55,7 +59,9 @@ def test_unknown_keys_in_nested_tables_fail():
 @pytest.mark.skipif(not HAVE_DEEP, reason="needs DeepKoopman")
 def test_constructor_options_are_checked_before_running():
     cfg = toy_config(models=["deep"], deep={"options": {"lambda_one": 3.0}})
-    with pytest.raises(ConfigError, match=r"deep\.options\.lambda_one.*not a parameter of DeepKoopman"):
+    with pytest.raises(
+        ConfigError, match=r"deep\.options\.lambda_one.*not a parameter of DeepKoopman"
+    ):
         tasks.resolve_config(cfg)
     cfg = toy_config(models=["deep"], deep={"options": {"seed": 3}})
     with pytest.raises(ConfigError, match="set by the pipeline"):
@@ -65,7 +71,10 @@ def test_constructor_options_are_checked_before_running():
 
 
 def test_metrics_json_is_strict_and_nulls_missing_figures(tmp_path):
-    m = {"tip": {"time_to_1cm_s": None, "final_error_m": np.float64(0.02)}, "x": np.array([1.0, np.nan])}
+    m = {
+        "tip": {"time_to_1cm_s": None, "final_error_m": np.float64(0.02)},
+        "x": np.array([1.0, np.nan]),
+    }
     p = report.write_metrics(tmp_path / "metrics.json", m)
     back = json.loads(p.read_text())
     assert back == {"tip": {"time_to_1cm_s": None, "final_error_m": 0.02}, "x": [1.0, None]}
@@ -76,16 +85,34 @@ def test_report_states_misses_with_measured_numbers():
     rmse[5, 1] = 0.0071
     metrics = {
         "models": ["edmd", "deep"],
-        "edmd": {"shape_control": {"C": {"worst_rmse_m": 0.0071, "rmse_m": rmse.tolist()}},
-                 "tip": {"final_error_m": 0.004, "time_to_1cm_s": 0.42}},
-        "deep": {"shape_control": {"C": {"worst_rmse_m": 0.0031, "rmse_m": (rmse / 2).tolist()}},
-                 "tip": {"final_error_m": 0.02, "time_to_1cm_s": None}},
-        "references": {"C": {"residual_rmse_m": 0.03, "max_residual_m": 0.05, "reachable": False,
-                             "tolerance_m": 0.02, "n_evaluations": 40},
-                       "U": {"residual_rmse_m": 0.004, "max_residual_m": 0.009, "reachable": True,
-                             "tolerance_m": 0.02, "n_evaluations": 3, "letter_rmse_nodes_m": 0.0035,
-                             "u": [0.0, -0.72, 0.5]}},
-        "wall_s": 12.0, "stage_s": {"dataset": 3.0},
+        "edmd": {
+            "shape_control": {"C": {"worst_rmse_m": 0.0071, "rmse_m": rmse.tolist()}},
+            "tip": {"final_error_m": 0.004, "time_to_1cm_s": 0.42},
+        },
+        "deep": {
+            "shape_control": {"C": {"worst_rmse_m": 0.0031, "rmse_m": (rmse / 2).tolist()}},
+            "tip": {"final_error_m": 0.02, "time_to_1cm_s": None},
+        },
+        "references": {
+            "C": {
+                "residual_rmse_m": 0.03,
+                "max_residual_m": 0.05,
+                "reachable": False,
+                "tolerance_m": 0.02,
+                "n_evaluations": 40,
+            },
+            "U": {
+                "residual_rmse_m": 0.004,
+                "max_residual_m": 0.009,
+                "reachable": True,
+                "tolerance_m": 0.02,
+                "n_evaluations": 3,
+                "letter_rmse_nodes_m": 0.0035,
+                "u": [0.0, -0.72, 0.5],
+            },
+        },
+        "wall_s": 12.0,
+        "stage_s": {"dataset": 3.0},
     }
     text = report.render_report(metrics)
     assert "| 'C' worst TP RMSE | ≤ 5 mm | 8.40 mm | 7.10 mm | 3.10 mm |" in text
@@ -94,22 +121,32 @@ def test_report_states_misses_with_measured_numbers():
     assert "| C | 30.00 mm | 50.00 mm | **no** (20.00 mm) | — | — | 40 |" in text
     assert "| U | 4.00 mm | 9.00 mm | yes (20.00 mm) | 3.50 mm | 0.72 | 3 |" in text
     assert "| 6 | 0 | 0.0071 | 0 |" in text  # table 4.1 layout, base point left out
-    assert ("**Missed targets:** edmd 'C' worst TP RMSE 7.10 mm (target ≤ 5 mm); deep tip never within 1 cm "
-            "(target ≤ 0.5 s; final error 20.00 mm).") in text
+    assert (
+        "**Missed targets:** edmd 'C' worst TP RMSE 7.10 mm (target ≤ 5 mm); deep tip never within 1 cm "
+        "(target ≤ 0.5 s; final error 20.00 mm)."
+    ) in text
     assert "| 1 |" not in text
 
 
 def test_report_lists_the_plain_mpc_misses_beside_the_feedforward_figures():
     metrics = {
-        "models": ["edmd"], "closed_loop": {"feedforward_tasks": ["tip", "U"]},
-        "edmd": {"shape_control": {"U": {"worst_rmse_m": 0.0001}}, "tip": {"final_error_m": 1e-4, "time_to_1cm_s": 0.41},
-                 "without_feedforward": {"shape_control": {"U": {"worst_rmse_m": 0.0134}},
-                                         "tip": {"final_error_m": 0.003, "time_to_1cm_s": 0.68}}},
+        "models": ["edmd"],
+        "closed_loop": {"feedforward_tasks": ["tip", "U"]},
+        "edmd": {
+            "shape_control": {"U": {"worst_rmse_m": 0.0001}},
+            "tip": {"final_error_m": 1e-4, "time_to_1cm_s": 0.41},
+            "without_feedforward": {
+                "shape_control": {"U": {"worst_rmse_m": 0.0134}},
+                "tip": {"final_error_m": 0.003, "time_to_1cm_s": 0.68},
+            },
+        },
     }
     text = report.render_report(metrics)
     assert "**Missed targets:** none." in text
-    assert ("**Missed by the plain-MPC comparison (no feedforward):** edmd plain MPC 'U' worst TP RMSE 13.40 mm "
-            "(target ≤ 5 mm); edmd plain MPC tip within 1 cm after 0.68 s (target ≤ 0.5 s; final error 3.00 mm).") in text
+    assert (
+        "**Missed by the plain-MPC comparison (no feedforward):** edmd plain MPC 'U' worst TP RMSE 13.40 mm "
+        "(target ≤ 5 mm); edmd plain MPC tip within 1 cm after 0.68 s (target ≤ 0.5 s; final error 3.00 mm)."
+    ) in text
 
 
 def test_figures_from_synthetic_arrays(tmp_path, rng):
@@ -117,17 +154,33 @@ def test_figures_from_synthetic_arrays(tmp_path, rng):
     ref = np.stack([np.zeros(6), np.zeros(6), np.linspace(0, 1, 6)], axis=1)
     y = np.repeat(ref.ravel()[None], 51, axis=0) + 1e-3 * rng.standard_normal((51, 18))
     figs = {
-        "shapes": plots.plot_shapes({"C": {"reference": ref, "models": {"edmd": y[-1], "deep": y[-2]}},
-                                     "U": {"reference": ref, "final": y[-1], "target": ref}}),
+        "shapes": plots.plot_shapes(
+            {
+                "C": {"reference": ref, "models": {"edmd": y[-1], "deep": y[-2]}},
+                "U": {"reference": ref, "final": y[-1], "target": ref},
+            }
+        ),
         "tip": plots.plot_tip_distance(t, {"edmd": np.linspace(0.5, 0.001, 51)}),
         "err": plots.plot_tracking_errors(t, y, ref),
-        "bars": plots.plot_rmse_bars({"C": np.abs(rng.standard_normal((6, 3))) * 1e-3}, target_m=0.005),
+        "bars": plots.plot_rmse_bars(
+            {"C": np.abs(rng.standard_normal((6, 3))) * 1e-3}, target_m=0.005
+        ),
         "pred": plots.plot_prediction_error(t, {"max": np.linspace(1e-3, 3e-3, 51)}),
         "traces": plots.plot_prediction_traces(t, y, {"edmd": y + 1e-3}),
-        "grid": plots.plot_grid_shapes({"fold": {"reference": ref, "final": y[-1], "t": t, "rmse": np.full(51, 1e-3),
-                                                 "rmse_percent": 0.4}}),
-        "timing": plots.plot_timing([1, 10, 100], [1e-3, 1e-2, 1e-1], [1e-5, 1e-4, 1e-3],
-                                    thesis=report.THESIS["table_2_3"]),
+        "grid": plots.plot_grid_shapes(
+            {
+                "fold": {
+                    "reference": ref,
+                    "final": y[-1],
+                    "t": t,
+                    "rmse": np.full(51, 1e-3),
+                    "rmse_percent": 0.4,
+                }
+            }
+        ),
+        "timing": plots.plot_timing(
+            [1, 10, 100], [1e-3, 1e-2, 1e-1], [1e-5, 1e-4, 1e-3], thesis=report.THESIS["table_2_3"]
+        ),
     }
     for i, (name, fig) in enumerate(figs.items()):
         formats = ("png", "pdf") if i == 0 else ("png",)  # PDF once: it is the slow backend
@@ -142,8 +195,15 @@ def test_validation_errors_zero_for_the_exact_model(rng):
     # a linear system that is exactly a LinearModel with a delay-free identity lift
     A = np.diag(rng.uniform(0.5, 0.9, 6))
     B = rng.standard_normal((6, 2)) * 0.1
-    lm = LinearModel(A, B, np.eye(6), y_scaler=AffineScaler(np.zeros(6), np.full(6, 2.0)),
-                     u_scaler=AffineScaler.identity(2), lift=lambda y, u: y[-1], n_delays=0)
+    lm = LinearModel(
+        A,
+        B,
+        np.eye(6),
+        y_scaler=AffineScaler(np.zeros(6), np.full(6, 2.0)),
+        u_scaler=AffineScaler.identity(2),
+        lift=lambda y, u: y[-1],
+        n_delays=0,
+    )
     U = rng.uniform(-1, 1, (3, 20, 2))
     Y = np.zeros((3, 21, 6))
     for b in range(3):
@@ -160,7 +220,9 @@ def test_validation_errors_zero_for_the_exact_model(rng):
     assert v["error_mean_t"][1, -1] == pytest.approx(0.01, rel=1e-9)  # eq. 2.14 with L = 1
 
 
-@pytest.mark.skipif(not (HAVE_MPC and (HAVE_EDMD or HAVE_DEEP)), reason="needs DenseMPC and an identifier")
+@pytest.mark.skipif(
+    not (HAVE_MPC and (HAVE_EDMD or HAVE_DEEP)), reason="needs DenseMPC and an identifier"
+)
 def test_pipeline_end_to_end_on_the_stand_in_arm(tmp_path, monkeypatch):
     out = tmp_path / "run"
     res = tasks.run(toy_config(), out, progress=False)
@@ -183,11 +245,16 @@ def test_pipeline_wiring_with_stand_in_controller(tmp_path, monkeypatch):
     so the wiring (stages, metrics keys, figures, report) is tested whatever is built."""
     standins = use_stand_in_mpc(monkeypatch)
     out = tmp_path / "run"
-    res = tasks.run(toy_config(models=["deep"], run={"tasks": ["tip", "C", "S", "U"]}), out, progress=False)
+    res = tasks.run(
+        toy_config(models=["deep"], run={"tasks": ["tip", "C", "S", "U"]}), out, progress=False
+    )
     m = json.loads((out / "metrics.json").read_text())
     assert m == res.metrics
     for letter in "CSU":
-        assert m["deep"]["shape_control"][letter]["worst_rmse_m"] == m["shape_control"][letter]["worst_rmse_m"]
+        assert (
+            m["deep"]["shape_control"][letter]["worst_rmse_m"]
+            == m["shape_control"][letter]["worst_rmse_m"]
+        )
         assert len(m["deep"]["shape_control"][letter]["rmse_m"]) == 6
     assert set(m["tip"]) >= {"final_error_m", "time_to_1cm_s"}
     assert set(m["references"]) == {"tip", "C", "S", "U"}
@@ -208,12 +275,25 @@ def test_pipeline_wiring_with_stand_in_controller(tmp_path, monkeypatch):
 def test_grid_job_on_the_stand_in(tmp_path, monkeypatch):
     """The grid job's wiring: surface targets, force fit, MPC + integral action, % of edge."""
     cfg = {
-        "run": {"job": "grid", "name": "toygrid", "threads": 1, "models": ["edmd"], "shapes": ["fold", "franke"]},
-        "data": {"system": {"kind": "custom", "factory": "helpers.standins:make_toy_arm"},
-                 "schedule": {"kind": "piecewise", "hold": 0.1, "amplitude": 0.3},
-                 "dataset": {"n_train": 10, "n_validation": 2, "n_steps": 60, "chunk_size": 6}},
+        "run": {
+            "job": "grid",
+            "name": "toygrid",
+            "threads": 1,
+            "models": ["edmd"],
+            "shapes": ["fold", "franke"],
+        },
+        "data": {
+            "system": {"kind": "custom", "factory": "helpers.standins:make_toy_arm"},
+            "schedule": {"kind": "piecewise", "hold": 0.1, "amplitude": 0.3},
+            "dataset": {"n_train": 10, "n_validation": 2, "n_steps": 60, "chunk_size": 6},
+        },
         "edmd": {"delays": 1, "degree": 1},  # the stand-in's lag needs one delay
-        "references": {"amplitude": 0.05, "settle_s": 0.3, "final_settle_s": 0.5, "max_iterations": 3},
+        "references": {
+            "amplitude": 0.05,
+            "settle_s": 0.3,
+            "final_settle_s": 0.5,
+            "max_iterations": 3,
+        },
         "control": {"integral_gain": 0.2},
         "closed_loop": {"duration_s": 0.4},
         "figures": {"formats": ["png"]},
@@ -222,7 +302,10 @@ def test_grid_job_on_the_stand_in(tmp_path, monkeypatch):
         tasks.resolve_config({**cfg, "control": {"horizn": 3}})
     res = tasks.run(cfg, tmp_path / "grid", progress=False)
     m = res.metrics
-    for shape in ("fold", "franke"):  # (the bowl is flat on the stand-in's single rod: nothing to track)
+    for shape in (
+        "fold",
+        "franke",
+    ):  # (the bowl is flat on the stand-in's single rod: nothing to track)
         g = m["grid"]["shapes"][shape]
         assert g["rmse_percent"] == g["rmse_percent_of_edge"] >= 0
         assert g["rmse_m"] <= g["initial_rmse_m"] + 1e-12  # the loop moved towards the reference
@@ -231,18 +314,33 @@ def test_grid_job_on_the_stand_in(tmp_path, monkeypatch):
     assert "grid fold steady RMSE" in (tmp_path / "grid" / "report.md").read_text()
 
 
-@pytest.mark.skipif(not (HAVE_EDMD and HAVE_DEEP and HAVE_MPC), reason="needs EDMD, DeepKoopman, DenseMPC")
-@pytest.mark.parametrize("name", ["arm_csu", "grid4", "thesis_edmd_arm", "thesis_deep_arm", "thesis_grid4"])
+@pytest.mark.skipif(
+    not (HAVE_EDMD and HAVE_DEEP and HAVE_MPC), reason="needs EDMD, DeepKoopman, DenseMPC"
+)
+@pytest.mark.parametrize(
+    "name", ["arm_csu", "grid4", "thesis_edmd_arm", "thesis_deep_arm", "thesis_grid4"]
+)
 def test_shipped_configs_resolve(name):
     cfg = tasks.load_config(ROOT / "configs" / f"{name}.toml")
     assert cfg["run"]["job"] == ("grid" if "grid" in name else "arm")
 
 
 def test_report_says_when_the_tip_target_is_unreachable():
-    metrics = {"models": ["edmd"], "edmd": {"tip": {
-        "target_m": [0.1, 0.2, 0.3], "final_error_m": 0.5, "time_to_1cm_s": None, "target_reachable": False,
-        "best_achievable_m": 0.27, "tracked_reference_m": [0.25, 0.42, 0.35], "final_error_to_tracked_m": 0.002,
-        "time_to_1cm_of_tracked_s": 1.5}}}
+    metrics = {
+        "models": ["edmd"],
+        "edmd": {
+            "tip": {
+                "target_m": [0.1, 0.2, 0.3],
+                "final_error_m": 0.5,
+                "time_to_1cm_s": None,
+                "target_reachable": False,
+                "best_achievable_m": 0.27,
+                "tracked_reference_m": [0.25, 0.42, 0.35],
+                "final_error_to_tracked_m": 0.002,
+                "time_to_1cm_of_tracked_s": 1.5,
+            }
+        },
+    }
     text = report.render_report(metrics)
     assert "**not reachable**" in text and "270.00 mm from it" in text
     assert "within 1 cm of it after 1.50 s" in text
@@ -252,15 +350,24 @@ def test_report_says_when_the_tip_target_is_unreachable():
 def test_model_steady_state_matches_a_rollout(rng):
     A = np.diag(rng.uniform(0.3, 0.9, 6))
     B = rng.standard_normal((6, 3))
-    lm = LinearModel(A, B, np.eye(6), y_scaler=AffineScaler(np.zeros(6), np.full(6, 0.5)),
-                     u_scaler=AffineScaler(np.zeros(3), np.full(3, 2.0)), lift=lambda y, u: y[-1], n_delays=0)
+    lm = LinearModel(
+        A,
+        B,
+        np.eye(6),
+        y_scaler=AffineScaler(np.zeros(6), np.full(6, 0.5)),
+        u_scaler=AffineScaler(np.zeros(3), np.full(3, 2.0)),
+        lift=lambda y, u: y[-1],
+        n_delays=0,
+    )
     rest = rng.standard_normal(6)
     U = rng.uniform(-1, 1, (4, 3))
     got = references.model_steady(lm, rest, 30)(U)
     for i, u in enumerate(U):
         z = lm.lift_history(rest[None], np.zeros((0, 3)))
         ys = lm.simulate(z, np.repeat(lm.u_scaler.transform(u)[None], 30, axis=0))
-        np.testing.assert_allclose(got[i].ravel(), lm.y_scaler.inverse_transform(ys[-1]), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(
+            got[i].ravel(), lm.y_scaler.inverse_transform(ys[-1]), rtol=1e-12, atol=1e-12
+        )
 
 
 def test_default_config_uses_the_calibrated_arm_and_task_local_models():
@@ -284,11 +391,24 @@ def test_local_identification_config_is_checked():
 def test_task_local_models_drive_the_closed_loop(tmp_path, monkeypatch):
     """With [local] on, each task's closed loop runs on its own EDMD fitted on data around its
     reference inputs (plus closed-loop rounds where configured), and the metrics say so."""
-    cfg = toy_config(models=["edmd"], run={"tasks": ["C", "S"]},
-                     local={"enabled": True, "n_trajectories": 4, "duration_s": 0.4, "iterations": 1,
-                            "iterate_tasks": ["S"], "runs_per_iteration": 2},
-                     closed_loop={"integral_gain": 0.05, "integral_projection": True,
-                                  "reference_ramp_s": 0.1, "shape_duration_s": 0.3})
+    cfg = toy_config(
+        models=["edmd"],
+        run={"tasks": ["C", "S"]},
+        local={
+            "enabled": True,
+            "n_trajectories": 4,
+            "duration_s": 0.4,
+            "iterations": 1,
+            "iterate_tasks": ["S"],
+            "runs_per_iteration": 2,
+        },
+        closed_loop={
+            "integral_gain": 0.05,
+            "integral_projection": True,
+            "reference_ramp_s": 0.1,
+            "shape_duration_s": 0.3,
+        },
+    )
     seen = []
     real = arm_task._closed_loop_task
 
@@ -318,8 +438,11 @@ def test_planar_references_on_the_physics_arm():
     from softkoop import shapes
 
     arm = rod.soft_arm(torque_scale=80.0)
-    cfg = tasks.resolve_config(toy_config(models=["deep"], references={"planar": True, "planar_starts": 8,
-                                                                          "final_settle_s": 3.0}))
+    cfg = tasks.resolve_config(
+        toy_config(
+            models=["deep"], references={"planar": True, "planar_starts": 8, "final_settle_s": 3.0}
+        )
+    )
     ctx = SimpleNamespace(cfg=cfg, threads=2)
     steady = shapes.rod_steady_state(arm, damping_constant=2.5, settle_s=2.5, threads=2)
     target = np.zeros((6, 3))
@@ -333,12 +456,23 @@ def test_planar_references_on_the_physics_arm():
     Y = tip.u[5:] / np.cos(tip.info["azimuth_rad"])
     np.testing.assert_allclose(tip.u[:5], -np.sin(tip.info["azimuth_rad"]) * Y, atol=1e-12)
     # 'fastest': of the exact solutions, the one whose constant hold gets within 1 cm soonest
-    cfg_f = tasks.resolve_config(toy_config(models=["deep"], references={
-        "planar": True, "planar_starts": 12, "final_settle_s": 3.0, "tip_selection": "fastest", "tip_candidates": 4},
-        closed_loop={"tip_duration_s": 1.5}))
+    cfg_f = tasks.resolve_config(
+        toy_config(
+            models=["deep"],
+            references={
+                "planar": True,
+                "planar_starts": 12,
+                "final_settle_s": 3.0,
+                "tip_selection": "fastest",
+                "tip_candidates": 4,
+            },
+            closed_loop={"tip_duration_s": 1.5},
+        )
+    )
     # the candidates are held on the plant (its own damping), not on the damped copy `steady` uses
-    fast = arm_task._shoot_planar_reference(SimpleNamespace(cfg=cfg_f, threads=2), steady, "tip", target, w,
-                                            plant=arm)
+    fast = arm_task._shoot_planar_reference(
+        SimpleNamespace(cfg=cfg_f, threads=2), steady, "tip", target, w, plant=arm
+    )
     assert fast.reachable
     np.testing.assert_allclose(fast.reference[-1], [0.1, 0.2, 0.3], atol=1e-6)
     t_ol = fast.info["open_loop_time_to_1cm_s"]
@@ -357,15 +491,28 @@ def test_planar_references_on_the_physics_arm():
     assert u_ref.info["letter_rmse_nodes_m"] < 0.01  # an inverted U within 1 cm RMS at every node
 
 
-@pytest.mark.skipif(not (HAVE_MPC and HAVE_EDMD and HAVE_DEEP), reason="needs DenseMPC, EDMD and DeepKoopman")
+@pytest.mark.skipif(
+    not (HAVE_MPC and HAVE_EDMD and HAVE_DEEP), reason="needs DenseMPC, EDMD and DeepKoopman"
+)
 def test_task_local_deep_bank_is_trained_on_the_edmd_bank_data(tmp_path, monkeypatch):
     """With [local] deep = true every task also gets a DeepKoopman trained on the same local data
     set as its EDMD (closed-loop rounds included), exported state-inclusive, and the deep closed
     loop of that task runs on it rather than on the global deep model."""
-    cfg = toy_config(models=["edmd", "deep"], run={"tasks": ["C", "S"]},
-                     local={"enabled": True, "deep": True, "deep_epochs": 2, "n_trajectories": 4,
-                            "duration_s": 0.4, "iterations": 1, "iterate_tasks": ["S"], "runs_per_iteration": 2},
-                     closed_loop={"reference_ramp_s": 0.1, "shape_duration_s": 0.3})
+    cfg = toy_config(
+        models=["edmd", "deep"],
+        run={"tasks": ["C", "S"]},
+        local={
+            "enabled": True,
+            "deep": True,
+            "deep_epochs": 2,
+            "n_trajectories": 4,
+            "duration_s": 0.4,
+            "iterations": 1,
+            "iterate_tasks": ["S"],
+            "runs_per_iteration": 2,
+        },
+        closed_loop={"reference_ramp_s": 0.1, "shape_duration_s": 0.3},
+    )
     seen = []
     real = arm_task._closed_loop_task
 
@@ -396,7 +543,9 @@ def test_task_local_deep_bank_is_trained_on_the_edmd_bank_data(tmp_path, monkeyp
 
 def test_feedforward_and_deep_round_config_is_checked():
     with pytest.raises(ConfigError, match="closed_loop.feedforward_tasks"):
-        tasks.resolve_config(toy_config(models=["deep"], closed_loop={"feedforward_tasks": ["tip", "W"]}))
+        tasks.resolve_config(
+            toy_config(models=["deep"], closed_loop={"feedforward_tasks": ["tip", "W"]})
+        )
     with pytest.raises(ConfigError, match="local.deep_iterate_tasks"):
         tasks.resolve_config(toy_config(models=["deep"], local={"deep_iterate_tasks": ["V"]}))
     with pytest.raises(ConfigError, match="mpc.feedforward_r"):
@@ -411,21 +560,33 @@ def test_feedforward_tasks_apply_the_shot_inputs_and_report_plain_mpc_beside(tmp
     """A feedforward task starts with its shot inputs open loop (the tip: held from the first
     sample), the MPC then runs along the recorded response; the plain-MPC run on the same model
     is reported as <model>.without_feedforward, and the report says which tasks used which."""
-    cfg = toy_config(models=["edmd"], closed_loop={"feedforward_tasks": ["tip", "C"], "feedforward_open_loop_s": 0.05,
-                                                   "reference_ramp_s": 0.1, "feedforward_authority": 0.05},
-                     mpc={"feedforward_r": 1e-4})
+    cfg = toy_config(
+        models=["edmd"],
+        closed_loop={
+            "feedforward_tasks": ["tip", "C"],
+            "feedforward_open_loop_s": 0.05,
+            "reference_ramp_s": 0.1,
+            "feedforward_authority": 0.05,
+        },
+        mpc={"feedforward_r": 1e-4},
+    )
     res = tasks.run(cfg, tmp_path / "run", progress=False)
     m = res.metrics
     assert m["closed_loop"]["feedforward_tasks"] == ["tip", "C"]
     arrays = np.load(tmp_path / "run" / "arrays.npz")
-    np.testing.assert_array_equal(arrays["edmd_tip_u"][:5], np.repeat(arrays["u_star_tip"][None], 5, axis=0))
+    np.testing.assert_array_equal(
+        arrays["edmd_tip_u"][:5], np.repeat(arrays["u_star_tip"][None], 5, axis=0)
+    )
     # the letter's feedforward is a ramp to u* over reference_ramp_s (10 samples here)
-    np.testing.assert_allclose(arrays["edmd_C_u"][:5], np.arange(1, 6)[:, None] * arrays["u_star_C"][None] / 10,
-                               atol=1e-12)
+    np.testing.assert_allclose(
+        arrays["edmd_C_u"][:5], np.arange(1, 6)[:, None] * arrays["u_star_C"][None] / 10, atol=1e-12
+    )
     # feedforward_authority: the MPC stays within the range the feedforward spans ± 0.05
     u_star = arrays["u_star_tip"]
     u_tip = arrays["edmd_tip_u"]
-    assert np.all(u_tip >= np.minimum(u_star, 0) - 0.05 - 1e-9) and np.all(u_tip <= np.maximum(u_star, 0) + 0.05 + 1e-9)
+    assert np.all(u_tip >= np.minimum(u_star, 0) - 0.05 - 1e-9) and np.all(
+        u_tip <= np.maximum(u_star, 0) + 0.05 + 1e-9
+    )
     wf = m["edmd"]["without_feedforward"]
     assert wf["shape_control"]["C"]["worst_rmse_m"] >= 0 and "time_to_1cm_s" in wf["tip"]
     assert "feedforward_time_to_1cm_s" in m["references"]["tip"]
@@ -433,15 +594,29 @@ def test_feedforward_tasks_apply_the_shot_inputs_and_report_plain_mpc_beside(tmp
     assert "plain MPC (no feedforward)" in text and "Tasks tip, C track a feedforward" in text
 
 
-@pytest.mark.skipif(not (HAVE_MPC and HAVE_EDMD and HAVE_DEEP), reason="needs DenseMPC, EDMD and DeepKoopman")
+@pytest.mark.skipif(
+    not (HAVE_MPC and HAVE_EDMD and HAVE_DEEP), reason="needs DenseMPC, EDMD and DeepKoopman"
+)
 def test_deep_driven_rounds_add_runs_of_the_deep_controller(tmp_path, monkeypatch):
     """local.deep_iterations: the deep model of a listed task drives that task on the plant (with
     exploration noise), the runs join its data set and training continues from the weights."""
-    cfg = toy_config(models=["edmd", "deep"], run={"tasks": ["C"]},
-                     local={"enabled": True, "deep": True, "deep_epochs": 2, "n_trajectories": 4, "duration_s": 0.4,
-                            "iterations": 0, "deep_iterations": 1, "deep_iterate_tasks": ["C"],
-                            "deep_runs_per_iteration": 2, "deep_round_epochs": 1},
-                     closed_loop={"reference_ramp_s": 0.1, "shape_duration_s": 0.3})
+    cfg = toy_config(
+        models=["edmd", "deep"],
+        run={"tasks": ["C"]},
+        local={
+            "enabled": True,
+            "deep": True,
+            "deep_epochs": 2,
+            "n_trajectories": 4,
+            "duration_s": 0.4,
+            "iterations": 0,
+            "deep_iterations": 1,
+            "deep_iterate_tasks": ["C"],
+            "deep_runs_per_iteration": 2,
+            "deep_round_epochs": 1,
+        },
+        closed_loop={"reference_ramp_s": 0.1, "shape_duration_s": 0.3},
+    )
     noisy = []
     real = arm_task._closed_loop_task
 
@@ -466,10 +641,12 @@ def test_deep_driven_rounds_add_runs_of_the_deep_controller(tmp_path, monkeypatc
 
 @pytest.mark.skipif(not HAVE_DEEP, reason="needs DeepKoopman")
 def test_deep_stage2_config_is_checked_before_running():
-    for stage2, fragment in (({"lr": 1e-4}, r"deep\.stage2\.epochs.*positive integer"),
-                             ({"epochs": 0}, r"deep\.stage2\.epochs"),
-                             ({"epochs": 2, "n_steps": 2.5}, r"deep\.stage2\.n_steps"),
-                             ({"epochs": 2, "lr_shedule": "cosine"}, r"deep\.stage2\.lr_shedule.*allowed:.*lr_schedule")):
+    for stage2, fragment in (
+        ({"lr": 1e-4}, r"deep\.stage2\.epochs.*positive integer"),
+        ({"epochs": 0}, r"deep\.stage2\.epochs"),
+        ({"epochs": 2, "n_steps": 2.5}, r"deep\.stage2\.n_steps"),
+        ({"epochs": 2, "lr_shedule": "cosine"}, r"deep\.stage2\.lr_shedule.*allowed:.*lr_schedule"),
+    ):
         with pytest.raises(ConfigError, match=fragment):
             tasks.resolve_config(toy_config(models=["deep"], deep={"stage2": stage2}))
 
@@ -477,8 +654,11 @@ def test_deep_stage2_config_is_checked_before_running():
 @pytest.mark.skipif(not HAVE_DEEP, reason="needs DeepKoopman")
 def test_deep_stage2_continues_training_on_whole_trajectories(tmp_path, monkeypatch):
     standins = use_stand_in_mpc(monkeypatch)
-    cfg = toy_config(models=["deep"], run={"tasks": ["tip"]},
-                     deep={"options": {"n_delays": 1, "n_steps": 4}, "stage2": {"epochs": 2, "lr": 1e-4}})
+    cfg = toy_config(
+        models=["deep"],
+        run={"tasks": ["tip"]},
+        deep={"options": {"n_delays": 1, "n_steps": 4}, "stage2": {"epochs": 2, "lr": 1e-4}},
+    )
     m = tasks.run(cfg, tmp_path / "run", progress=False).metrics
     assert m["deep"]["training"]["epochs"] == 3 + 2
     assert m["deep"]["training"]["stage2_n_steps"] == 80 - 1  # n_steps inputs, one delay

@@ -1,5 +1,6 @@
 """softkoop.tasks.run_dir, and softkoop.tasks.run over an existing run: the previous run is
 replaced only by a finished one, never lost to a failed, interrupted or killed run."""
+
 import json
 import os
 import pathlib
@@ -18,7 +19,9 @@ from softkoop.tasks import arm as arm_task
 from softkoop.tasks import run_dir
 
 TESTS = pathlib.Path(__file__).resolve().parents[1]
-needs_job = pytest.mark.skipif(not (HAVE_MPC and (HAVE_EDMD or HAVE_DEEP)), reason="needs DenseMPC and an identifier")
+needs_job = pytest.mark.skipif(
+    not (HAVE_MPC and (HAVE_EDMD or HAVE_DEEP)), reason="needs DenseMPC and an identifier"
+)
 
 
 def _previous_run(path: pathlib.Path) -> pathlib.Path:
@@ -63,14 +66,20 @@ def test_a_bad_value_fails_before_the_run_directory_is_touched(tmp_path):
         tasks.run(toy_config(edmd={"delays": -2}), out, force=True, progress=False)
     if HAVE_DEEP:
         with pytest.raises(ConfigError, match="'deep.options'.*activation"):
-            tasks.run(toy_config(models=["deep"], deep={"options": {"activation": "sigmoidal"}}), out, force=True,
-                      progress=False)
+            tasks.run(
+                toy_config(models=["deep"], deep={"options": {"activation": "sigmoidal"}}),
+                out,
+                force=True,
+                progress=False,
+            )
     _assert_previous_run_intact(out)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]  # no partial run was started
 
 
 @needs_job
-def test_an_interrupted_run_leaves_the_previous_run_and_a_finished_one_replaces_it(tmp_path, monkeypatch):
+def test_an_interrupted_run_leaves_the_previous_run_and_a_finished_one_replaces_it(
+    tmp_path, monkeypatch
+):
     use_stand_in_mpc(monkeypatch)
     out = _previous_run(tmp_path / "run")
     cfg = toy_config(models=["edmd" if HAVE_EDMD else "deep"], run={"tasks": ["tip"]})
@@ -123,8 +132,22 @@ formats = ["png"]
     env = dict(os.environ)
     pkg_root = pathlib.Path(softkoop.__file__).resolve().parents[1]
     env["PYTHONPATH"] = os.pathsep.join([str(TESTS), str(pkg_root), env.get("PYTHONPATH", "")])
-    proc = subprocess.Popen([sys.executable, "-m", "softkoop", "run", str(cfg), "--out", str(out), "--force", "--quiet"],
-                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "softkoop",
+            "run",
+            str(cfg),
+            "--out",
+            str(out),
+            "--force",
+            "--quiet",
+        ],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
     try:
         deadline = time.monotonic() + 120
         partial = []
@@ -133,7 +156,9 @@ formats = ["png"]
             if partial:
                 break
             time.sleep(0.02)
-        assert partial, f"the run wrote no partial directory (rc {proc.poll()}): {proc.stderr.read().decode()[-2000:]}"
+        assert partial, (
+            f"the run wrote no partial directory (rc {proc.poll()}): {proc.stderr.read().decode()[-2000:]}"
+        )
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=30)
     finally:

@@ -46,7 +46,8 @@
 #if SOFTKOOP_ISA_UNIT == 1
 #pragma GCC target("avx,avx2,fma,sse3,ssse3,sse4.1,sse4.2,popcnt")
 #else
-#pragma GCC target("avx,avx2,fma,sse3,ssse3,sse4.1,sse4.2,popcnt,avx512f,avx512dq,avx512vl,avx512bw")
+#pragma GCC target( \
+    "avx,avx2,fma,sse3,ssse3,sse4.1,sse4.2,popcnt,avx512f,avx512dq,avx512vl,avx512bw")
 // GCC 12 reports false positives inside its own avx512fintrin.h (_mm512_extractf64x4_pd, and
 // the _mm512_undefined_pd() pass-through operand of min/max/roundscale).
 #pragma GCC diagnostic ignored "-Wmaybe-uninitialized"

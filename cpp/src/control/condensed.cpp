@@ -126,9 +126,18 @@ CondensedMPC condense(CRef<MatX> A, CRef<MatX> B, CRef<MatX> C, const MPCWeights
   }
   out.n_poly = nc_poly;
   Index off = 0;
-  if (has_box) { out.box_offset = off; off += m; }
-  if (has_du) { out.du_offset = off; off += m; }
-  if (nc_poly > 0) { out.poly_offset = off; off += nc_poly; }
+  if (has_box) {
+    out.box_offset = off;
+    off += m;
+  }
+  if (has_du) {
+    out.du_offset = off;
+    off += m;
+  }
+  if (nc_poly > 0) {
+    out.poly_offset = off;
+    off += nc_poly;
+  }
   out.rows_per_stage = off;
   const Index nc = off * Nh;
 
@@ -193,8 +202,8 @@ void CondensedMPC::linear_term(CRef<VecX> z0, CRef<VecX> r, CRef<VecX> u_prev,
   f.noalias() += M3 * u_prev;
 }
 
-void CondensedMPC::bounds(CRef<VecX> z0, CRef<VecX> u_prev, bool has_u_prev,
-                          Eigen::Ref<VecX> lower, Eigen::Ref<VecX> upper) const {
+void CondensedMPC::bounds(CRef<VecX> z0, CRef<VecX> u_prev, bool has_u_prev, Eigen::Ref<VecX> lower,
+                          Eigen::Ref<VecX> upper) const {
   lower = lower0;
   upper = upper0;
   if (du_offset >= 0) {

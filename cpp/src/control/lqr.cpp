@@ -64,7 +64,8 @@ double pbh_margin(CRef<MatX> A, CRef<MatX> C, std::complex<double> lam, bool col
   const Index N = A.rows();
   const double sa = std::max(A.norm(), std::abs(lam)), sc = C.norm();
   if (sc == 0.0) return 0.0;
-  Eigen::MatrixXcd M = columns ? Eigen::MatrixXcd(N, N + C.cols()) : Eigen::MatrixXcd(N + C.rows(), N);
+  Eigen::MatrixXcd M =
+      columns ? Eigen::MatrixXcd(N, N + C.cols()) : Eigen::MatrixXcd(N + C.rows(), N);
   Eigen::MatrixXcd Al = A.cast<std::complex<double>>();
   Al.diagonal().array() -= lam;
   Al /= (sa > 0 ? sa : 1.0);
@@ -109,7 +110,8 @@ MatX stein(const MatX& Ac, const MatX& W) {
     MatX dX = M.transpose() * X * M;
     X += dX;
     X = 0.5 * (X + X.transpose()).eval();
-    if (dX.lpNorm<Eigen::Infinity>() <= 1e-16 * std::max(1.0, X.lpNorm<Eigen::Infinity>())) return X;
+    if (dX.lpNorm<Eigen::Infinity>() <= 1e-16 * std::max(1.0, X.lpNorm<Eigen::Infinity>()))
+      return X;
     M = (M * M).eval();
   }
   throw SolverError("DARE: the Stein iteration of the Newton refinement did not converge");
@@ -118,7 +120,8 @@ MatX stein(const MatX& Ac, const MatX& W) {
 // Hewer's Newton iteration from a stabilising gain K: P ← Stein(A − BK, Q + KᵀRK),
 // K ← (R + BᵀPB)⁻¹BᵀPA. Every iterate stays stabilising and P converges (quadratically) to the
 // stabilising DARE solution, which detectability of (A, Q^{1/2}) is not needed for.
-void newton_refine(CRef<MatX> A, CRef<MatX> B, CRef<MatX> Q, CRef<MatX> R, MatX& K, MatX& P, int& iters) {
+void newton_refine(CRef<MatX> A, CRef<MatX> B, CRef<MatX> Q, CRef<MatX> R, MatX& K, MatX& P,
+                   int& iters) {
   for (int k = 0; k < 60; ++k) {
     const MatX Ac = A - B * K;
     MatX Pn = stein(Ac, Q + K.transpose() * R * K);
@@ -216,8 +219,10 @@ DAREResult solve_dare(CRef<MatX> A, CRef<MatX> B, CRef<MatX> Q, CRef<MatX> R,
       if (std::abs(std::abs(lam) - 1.0) > 1e-8) continue;
       if (pbh_margin(A, Qh, lam, false) <= 1e-9) {
         std::ostringstream os;
-        os << "Q: the eigenvalue " << lam.real() << (lam.imag() < 0 ? " - " : " + ") << std::abs(lam.imag())
-           << "i of A lies on the unit circle and has no weight in Q ((A, Q^{1/2}) is not detectable "
+        os << "Q: the eigenvalue " << lam.real() << (lam.imag() < 0 ? " - " : " + ")
+           << std::abs(lam.imag())
+           << "i of A lies on the unit circle and has no weight in Q ((A, Q^{1/2}) is not "
+              "detectable "
               "there), so no stabilising LQR gain exists; give that mode weight in Q";
         throw InvalidArgument(os.str());
       }
@@ -236,8 +241,9 @@ DAREResult solve_dare(CRef<MatX> A, CRef<MatX> B, CRef<MatX> Q, CRef<MatX> R,
     const MatX BtP0 = B.transpose() * P;
     K = (R + BtP0 * B).llt().solve(BtP0 * A);
     if (!(spectral_radius(A - B * K) < 1.0))
-      throw SolverError("DARE: found no stabilising gain to start the Newton refinement; (A, B) may be nearly "
-                        "unstabilisable");
+      throw SolverError(
+          "DARE: found no stabilising gain to start the Newton refinement; (A, B) may be nearly "
+          "unstabilisable");
     newton_refine(A, B, Q, R, K, P, out.iterations);
     assess(P);
   }
@@ -250,8 +256,9 @@ DAREResult solve_dare(CRef<MatX> A, CRef<MatX> B, CRef<MatX> Q, CRef<MatX> R,
   // Checked always (not only when asked for): a gain that does not stabilise is never returned.
   if (!(radius < 1.0)) {
     std::ostringstream os;
-    os << "DARE: the computed gain does not stabilise the closed loop (spectral radius of A - B K = " << radius
-       << "); (A, B) may be nearly unstabilisable";
+    os << "DARE: the computed gain does not stabilise the closed loop (spectral radius of A - B K "
+          "= "
+       << radius << "); (A, B) may be nearly unstabilisable";
     throw SolverError(os.str());
   }
   out.P = std::move(P);

@@ -31,10 +31,9 @@ const QPResult& MPCController::solve(CRef<VecX> z0, CRef<VecX> reference, CRef<V
   return result_;
 }
 
-RecedingHorizonLog run_receding_horizon(MPCController& mpc, CRef<MatX> A_plant,
-                                        CRef<MatX> B_plant, CRef<VecX> z0, CRef<MatX> references,
-                                        CRef<VecX> u_prev0, bool has_u_prev, Index steps,
-                                        CRef<MatX> disturbance) {
+RecedingHorizonLog run_receding_horizon(MPCController& mpc, CRef<MatX> A_plant, CRef<MatX> B_plant,
+                                        CRef<VecX> z0, CRef<MatX> references, CRef<VecX> u_prev0,
+                                        bool has_u_prev, Index steps, CRef<MatX> disturbance) {
   const CondensedMPC& pb = mpc.problem();
   const Index N = pb.N, m = pb.m, n = pb.n_variables(), nc = pb.n_constraints();
   require(steps >= 1, "steps: must be >= 1");

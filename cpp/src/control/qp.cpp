@@ -210,8 +210,7 @@ void DenseQP::solve_into(CRef<VecX> f, CRef<VecX> lower, CRef<VecX> upper,
     // (1) Dual step: stationary point of the dual on W, S_WW λ* = G_W x_u − b_W.
     if (q_ > 0) {
       const int q = q_;
-      for (int k = 0; k < q; ++k)
-        lam_star_[k] = gxu_[ws_row_[k]] - bound(ws_row_[k], ws_side_[k]);
+      for (int k = 0; k < q; ++k) lam_star_[k] = gxu_[ws_row_[k]] - bound(ws_row_[k], ws_side_[k]);
       ldl_solve(lam_star_.head(q));
       double alpha = 1.0;
       int block = -1;
@@ -233,8 +232,7 @@ void DenseQP::solve_into(CRef<VecX> f, CRef<VecX> lower, CRef<VecX> upper,
         ++iter;
         continue;
       }
-      for (int k = 0; k < q; ++k)
-        lam_[k] = ws_side_[k] * lam_star_[k] < 0 ? 0.0 : lam_star_[k];
+      for (int k = 0; k < q; ++k) lam_[k] = ws_side_[k] * lam_star_[k] < 0 ? 0.0 : lam_star_[k];
     }
     // (2) Primal point x(λ) through G x(λ) = G x_u − S_{:,W} λ_W; pick the most violated row.
     gx_ = gxu_;

@@ -165,7 +165,8 @@ bool SparseMPC::polish(const Sp& G, const VecX& q, const VecX& beq, const VecX& 
     std::vector<Trip> t;
     Eigen::SparseMatrix<double, Eigen::RowMajor, SpIdx> Gr = G;
     for (Index a = 0; a < na; ++a)
-      for (Eigen::SparseMatrix<double, Eigen::RowMajor, SpIdx>::InnerIterator it(Gr, act[a]); it; ++it)
+      for (Eigen::SparseMatrix<double, Eigen::RowMajor, SpIdx>::InnerIterator it(Gr, act[a]); it;
+           ++it)
         t.emplace_back(a, it.col(), it.value());
     Ga.setFromTriplets(t.begin(), t.end());
   }
@@ -174,7 +175,8 @@ bool SparseMPC::polish(const Sp& G, const VecX& q, const VecX& beq, const VecX& 
     for (Sp::InnerIterator it(P_, k); it; ++it)
       if (it.row() >= it.col()) t0.emplace_back(it.row(), it.col(), it.value());
   for (Index k = 0; k < Aeq_.outerSize(); ++k)
-    for (Sp::InnerIterator it(Aeq_, k); it; ++it) t0.emplace_back(nx_ + it.row(), it.col(), it.value());
+    for (Sp::InnerIterator it(Aeq_, k); it; ++it)
+      t0.emplace_back(nx_ + it.row(), it.col(), it.value());
   for (Index k = 0; k < Ga.outerSize(); ++k)
     for (Sp::InnerIterator it(Ga, k); it; ++it)
       t0.emplace_back(nx_ + ne_ + it.row(), it.col(), it.value());
@@ -258,7 +260,8 @@ SparseMPCResult SparseMPC::solve(CRef<VecX> z0, CRef<VecX> reference, CRef<VecX>
     std::vector<Trip> t;
     for (Index a = 0; a < ni; ++a) {
       h[a] = hall[use[a]];
-      for (Eigen::SparseMatrix<double, Eigen::RowMajor, SpIdx>::InnerIterator it(Gr, use[a]); it; ++it)
+      for (Eigen::SparseMatrix<double, Eigen::RowMajor, SpIdx>::InnerIterator it(Gr, use[a]); it;
+           ++it)
         t.emplace_back(a, it.col(), it.value());
     }
     G.setFromTriplets(t.begin(), t.end());
@@ -286,7 +289,8 @@ SparseMPCResult SparseMPC::solve(CRef<VecX> z0, CRef<VecX> reference, CRef<VecX>
     for (;;) {
       try {
         if (fresh || !kkt_)
-          kkt_ = std::make_unique<linalg::CholeskyFactor>(assemble(wv), linalg::CholeskyFactor::Kind::LDLT);
+          kkt_ = std::make_unique<linalg::CholeskyFactor>(assemble(wv),
+                                                          linalg::CholeskyFactor::Kind::LDLT);
         else
           kkt_->refactorize(assemble(wv));
         return;
@@ -390,7 +394,7 @@ SparseMPCResult SparseMPC::solve(CRef<VecX> z0, CRef<VecX> reference, CRef<VecX>
     // set (the interior point's certificate is only approximate; see the dense solver for an
     // exact one).
     out.status = out.primal_residual > std::sqrt(tol) * scale_b ? QPStatus::Infeasible
-                                                                 : QPStatus::IterationLimit;
+                                                                : QPStatus::IterationLimit;
     finish(out, x);
     return out;
   }

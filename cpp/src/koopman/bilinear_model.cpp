@@ -30,7 +30,8 @@ BilinearRollout::BilinearRollout(const MatX& A, MatX B, const MatX& H, MatX C)
   AH_.resize(N + m * R, N);
   AH_.topRows(N) = A;
   for (Index j = 0; j < m; ++j)
-    for (Index i = 0; i < R; ++i) AH_.row(N + j * R + i) = H.row(j * N + rows_[static_cast<size_t>(i)]);
+    for (Index i = 0; i < R; ++i)
+      AH_.row(N + j * R + i) = H.row(j * N + rows_[static_cast<size_t>(i)]);
 }
 
 void BilinearRollout::advance(const VecX& z, const double* u, VecX& w, VecX& z_next) const {
@@ -69,9 +70,8 @@ void BilinearRollout::simulate(const double* z0, const double* U, Index T, doubl
 void BilinearRollout::simulate_batch(const double* Z0, const double* U, Index batch, Index T,
                                      double* Y, int threads) const {
   const Index N = n_state(), m = n_inputs(), p = n_outputs();
-  parallel_for(static_cast<long>(batch), threads, [&](long b, int) {
-    simulate(Z0 + b * N, U + b * T * m, T, Y + b * (T + 1) * p);
-  });
+  parallel_for(static_cast<long>(batch), threads,
+               [&](long b, int) { simulate(Z0 + b * N, U + b * T * m, T, Y + b * (T + 1) * p); });
 }
 
 }  // namespace softkoop::koopman

@@ -26,7 +26,8 @@ constexpr int lanes_of = static_cast<int>(sizeof(Vec) / sizeof(double));
 // included) so that GCC emits one vbroadcastsd from memory; a lane-by-lane fill of a register
 // became two shuffles per broadcast.
 template <class Vec>
-[[gnu::always_inline]] inline void splat(Vec& v, const double* x) {  // out-parameter: no vector return ABI
+[[gnu::always_inline]] inline void splat(Vec& v,
+                                         const double* x) {  // out-parameter: no vector return ABI
   v = *x - Vec{};
 }
 
@@ -61,7 +62,7 @@ template <class Vec, int V>
 // vector width and block size, so kernels with the same FMA use give the same bits.
 template <class Vec, int V>
 [[gnu::always_inline]] inline void row_block(const DenseRows& d, Index r0, const double* z,
-                                              const double* u, double* out) {
+                                             const double* u, double* out) {
   constexpr int L = lanes_of<Vec>;
   Vec s[4][V] = {};
   const double* W = d.W.data() + r0;
@@ -96,12 +97,12 @@ template <class Vec>
 }
 
 __attribute__((target("avx512f"))) void apply_avx512(const DenseRows& d, const double* z,
-                                                      const double* u, double* out) {
+                                                     const double* u, double* out) {
   apply_all<v8d>(d, z, u, out);
 }
 
 __attribute__((target("avx2,fma"))) void apply_avx2(const DenseRows& d, const double* z,
-                                                 const double* u, double* out) {
+                                                    const double* u, double* out) {
   apply_all<v4d>(d, z, u, out);
 }
 

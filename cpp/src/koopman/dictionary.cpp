@@ -79,8 +79,8 @@ void Dictionary::lift_columns(CRef<MatX> Zeta, Ref<MatX> Psi) const {
   Psi.topRows(n_zeta_) = Zeta;
   for (Index j = 0; j < nm; ++j) {
     // Parents always precede children, so the parent row is already filled.
-    Psi.row(n_zeta_ + j) =
-        Psi.row(mono_parent_[static_cast<size_t>(j)]).cwiseProduct(Zeta.row(mono_var_[static_cast<size_t>(j)]));
+    Psi.row(n_zeta_ + j) = Psi.row(mono_parent_[static_cast<size_t>(j)])
+                               .cwiseProduct(Zeta.row(mono_var_[static_cast<size_t>(j)]));
   }
   if (nr > 0) {
     const MatX& Cc = spec_.rbf_centres;

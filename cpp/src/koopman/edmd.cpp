@@ -55,8 +55,8 @@ Index check_trajectories(const Dictionary& dict, const std::vector<Trajectory>& 
       throw InvalidArgument(os.str());
     }
     if (t.Y.rows() < d + 2) {
-      os << "trajectory " << i << ": has " << t.Y.rows() << " samples, needs at least d + 2 = "
-         << d + 2 << " to form one snapshot pair";
+      os << "trajectory " << i << ": has " << t.Y.rows()
+         << " samples, needs at least d + 2 = " << d + 2 << " to form one snapshot pair";
       throw InvalidArgument(os.str());
     }
     for (Index k = 0; k < t.Y.rows(); ++k) {
@@ -225,9 +225,9 @@ EdmdResult fit_edmd(const Dictionary& dict, const std::vector<Trajectory>& trajs
   out.n_pairs = check_trajectories(dict, trajs);
   if (opt.alpha == 0.0 && out.n_pairs < n) {
     std::ostringstream os;
-    os << "Y: " << out.n_pairs << " snapshot pairs for " << n
-       << " unknowns per row (N = " << N << " dictionary terms + m = " << m
-       << " inputs); at least " << n << " pairs are needed (add data, lower degree/delays, "
+    os << "Y: " << out.n_pairs << " snapshot pairs for " << n << " unknowns per row (N = " << N
+       << " dictionary terms + m = " << m << " inputs); at least " << n
+       << " pairs are needed (add data, lower degree/delays, "
        << "or set alpha > 0)";
     throw InvalidArgument(os.str());
   }
@@ -277,8 +277,7 @@ EdmdResult fit_edmd(const Dictionary& dict, const std::vector<Trajectory>& trajs
       std::ostringstream os;
       os << "the regression is rank deficient or ill-conditioned (Cholesky rcond = " << out.rcond
          << " < " << opt.rcond_min << ", e.g. constant channels or too little excitation); ";
-      if (!opt.fallback_to_qr)
-        throw SolverError(os.str() + "use solver='qr' or alpha > 0");
+      if (!opt.fallback_to_qr) throw SolverError(os.str() + "use solver='qr' or alpha > 0");
       os << "took the rank-revealing QR path (pass solver='qr' to skip the Cholesky attempt)";
       out.warnings.push_back(os.str());
       use_qr = true;
@@ -299,8 +298,10 @@ EdmdResult fit_edmd(const Dictionary& dict, const std::vector<Trajectory>& trajs
     const Index src = copy_source(dict, row);
     out.A.row(row).setZero();
     out.B.row(row).setZero();
-    if (src < N) out.A(row, src) = 1.0;
-    else out.B(row, src - N) = 1.0;
+    if (src < N)
+      out.A(row, src) = 1.0;
+    else
+      out.B(row, src - N) = 1.0;
   }
   for (size_t i = 0; i < solve_rows.size(); ++i) {
     const Index row = solve_rows[i];

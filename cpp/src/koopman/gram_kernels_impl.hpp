@@ -14,7 +14,8 @@ void accumulate_impl(const double* V, std::ptrdiff_t n, std::ptrdiff_t K, double
   const Eigen::Map<const Mat> v(V, n, K);
   Eigen::Map<Mat> g(G, n, n);
   g.selfadjointView<Eigen::Lower>().rankUpdate(v);
-  if (nw > 0) Eigen::Map<Mat>(H, nw, n).noalias() += Eigen::Map<const Mat>(W, nw, K) * v.transpose();
+  if (nw > 0)
+    Eigen::Map<Mat>(H, nw, n).noalias() += Eigen::Map<const Mat>(W, nw, K) * v.transpose();
 }
 
 }  // namespace

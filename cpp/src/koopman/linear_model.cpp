@@ -35,8 +35,10 @@ LinearRollout::LinearRollout(MatX A, MatX B, MatX C)
     bool ok = true;
     for (Index j = 0; j < C_.cols() && ok; ++j) {
       const double c = C_(i, j);
-      if (c == 1.0 && one < 0) one = j;
-      else if (c != 0.0) ok = false;
+      if (c == 1.0 && one < 0)
+        one = j;
+      else if (c != 0.0)
+        ok = false;
     }
     if (!ok || one < 0) {
       sel.clear();
@@ -53,8 +55,10 @@ LinearRollout::LinearRollout(MatX A, MatX B, MatX C)
     bool unit = true;
     for (Index j = 0; j < N + m && unit; ++j) {
       const double c = j < N ? A_(i, j) : B_(i, j - N);
-      if (c == 1.0 && one < 0) one = j;
-      else if (c != 0.0) unit = false;
+      if (c == 1.0 && one < 0)
+        one = j;
+      else if (c != 0.0)
+        unit = false;
     }
     if (unit && one >= 0) {
       copy_dst_.push_back(i);
@@ -138,9 +142,8 @@ VecX LinearRollout::final_state(const double* z0, const double* U, Index T) cons
 void LinearRollout::simulate_batch(const double* Z0, const double* U, Index batch, Index T,
                                    double* Y, int threads) const {
   const Index N = n_state(), m = n_inputs(), p = n_outputs();
-  parallel_for(static_cast<long>(batch), threads, [&](long b, int) {
-    simulate(Z0 + b * N, U + b * T * m, T, Y + b * (T + 1) * p);
-  });
+  parallel_for(static_cast<long>(batch), threads,
+               [&](long b, int) { simulate(Z0 + b * N, U + b * T * m, T, Y + b * (T + 1) * p); });
 }
 
 }  // namespace softkoop::koopman

@@ -8,12 +8,11 @@
 
 namespace softkoop::koopman {
 
-RecursiveLeastSquares::RecursiveLeastSquares(Index n_regressors, Index n_targets,
-                                             double forgetting, Index window)
+RecursiveLeastSquares::RecursiveLeastSquares(Index n_regressors, Index n_targets, double forgetting,
+                                             Index window)
     : n_(n_regressors), r_(n_targets), rho_(forgetting), window_(window) {
   require(n_ >= 1 && r_ >= 1, "RLS: needs at least one regressor and one target");
-  require(std::isfinite(rho_) && rho_ > 0.0 && rho_ <= 1.0,
-          "forgetting: must be in (0, 1]");
+  require(std::isfinite(rho_) && rho_ > 0.0 && rho_ <= 1.0, "forgetting: must be in (0, 1]");
   require(window_ >= 0, "window: must be >= 0 (0 = no window)");
   require(window_ == 0 || rho_ == 1.0, "window: a sliding window requires forgetting = 1");
   theta_.setZero(r_, n_);
@@ -58,8 +57,9 @@ void RecursiveLeastSquares::remove(const VecX& v, const VecX& w) {
   Pv_.noalias() = P_ * v;
   const double denom = 1.0 - v.dot(Pv_);
   if (!(denom > 1e-12))
-    throw SolverError("sliding-window RLS: removing the oldest sample would make the window "
-                      "singular; use a longer window or alpha > 0");
+    throw SolverError(
+        "sliding-window RLS: removing the oldest sample would make the window "
+        "singular; use a longer window or alpha > 0");
   e_ = w;
   e_.noalias() -= theta_ * v;
   theta_.noalias() -= (e_ / denom) * Pv_.transpose();
@@ -85,9 +85,7 @@ void RecursiveLeastSquares::update(CRef<VecX> v_in, CRef<VecX> w_in) {
 
 OnlineEdmd::OnlineEdmd(Dictionary dict, bool structured, double alpha, double forgetting,
                        Index window)
-    : dict_(std::move(dict)),
-      structured_(structured),
-      alpha_(alpha),
+    : dict_(std::move(dict)), structured_(structured), alpha_(alpha),
       rows_(koopman::learned_rows(dict_, structured)),
       rls_(dict_.n_features() + dict_.n_inputs(), static_cast<Index>(rows_.size()), forgetting,
            window) {
@@ -115,8 +113,9 @@ void OnlineEdmd::fit(const std::vector<Trajectory>& trajs) {
   G.diagonal().array() += alpha_;
   Eigen::LLT<MatX> llt(G);
   if (llt.info() != Eigen::Success || !(llt.rcond() > 1e-12))
-    throw SolverError("fit: the initial Gram matrix is singular or ill-conditioned (constant "
-                      "channels?); use alpha > 0 for online identification");
+    throw SolverError(
+        "fit: the initial Gram matrix is singular or ill-conditioned (constant "
+        "channels?); use alpha > 0 for online identification");
   MatX P = llt.solve(MatX::Identity(n, n));
   MatX theta = H * P;
   rls_.reset(theta, P);
@@ -135,14 +134,16 @@ void OnlineEdmd::partial_fit(const std::vector<Trajectory>& trajs) {
 MatX OnlineEdmd::A() const {
   MatX A = A0_;
   const Index N = dict_.n_features();
-  for (size_t i = 0; i < rows_.size(); ++i) A.row(rows_[i]) = rls_.theta().row(static_cast<Index>(i)).head(N);
+  for (size_t i = 0; i < rows_.size(); ++i)
+    A.row(rows_[i]) = rls_.theta().row(static_cast<Index>(i)).head(N);
   return A;
 }
 
 MatX OnlineEdmd::B() const {
   MatX B = B0_;
   const Index m = dict_.n_inputs();
-  for (size_t i = 0; i < rows_.size(); ++i) B.row(rows_[i]) = rls_.theta().row(static_cast<Index>(i)).tail(m);
+  for (size_t i = 0; i < rows_.size(); ++i)
+    B.row(rows_[i]) = rls_.theta().row(static_cast<Index>(i)).tail(m);
   return B;
 }
 

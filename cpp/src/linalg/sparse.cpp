@@ -204,9 +204,10 @@ void CholeskyFactor::refactorize(const SparseMatrix& A_in) {
 
 void CholeskyFactor::require_valid() const {
   if (!impl_->valid)
-    throw InvalidArgument("CholeskyFactor: the last refactorize failed (" + impl_->failure +
-                          "), so the factor is unusable; call refactorize with a matrix that factors "
-                          "before solve or logdet");
+    throw InvalidArgument(
+        "CholeskyFactor: the last refactorize failed (" + impl_->failure +
+        "), so the factor is unusable; call refactorize with a matrix that factors "
+        "before solve or logdet");
 }
 
 MatX CholeskyFactor::solve(CRef<MatX> B_in) const {

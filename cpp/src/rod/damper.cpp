@@ -26,15 +26,15 @@ AnalyticalLinearDamper::AnalyticalLinearDamper(const Rod& rod, DampingProtocol p
       me[ne - 1] += 0.5 * rod.mass[nn - 1];
       rot_.resize(3, ne);
       for (int k = 0; k < ne; ++k)
-        for (int c = 0; c < 3; ++c) rot_(c, k) = std::exp(-gamma * dt * me[k] * rod.inv_mass_moi[k](c, c));
+        for (int c = 0; c < 3; ++c)
+          rot_(c, k) = std::exp(-gamma * dt * me[k] * rod.inv_mass_moi[k](c, c));
       rot_log_ = rot_.array().log().matrix();
       break;
     }
-    case DampingProtocol::Uniform:
-      uniform_ = std::exp(-gamma * dt);
-      break;
+    case DampingProtocol::Uniform: uniform_ = std::exp(-gamma * dt); break;
     case DampingProtocol::Physical: {
-      require(std::isfinite(gamma2) && gamma2 >= 0, "rotational_damping_constant: must be finite and >= 0");
+      require(std::isfinite(gamma2) && gamma2 >= 0,
+              "rotational_damping_constant: must be finite and >= 0");
       trans_.resize(nn);
       for (int i = 0; i < nn; ++i) trans_[i] = std::exp(-gamma / rod.mass[i] * dt);
       rot_.resize(3, ne);
@@ -47,8 +47,9 @@ AnalyticalLinearDamper::AnalyticalLinearDamper(const Rod& rod, DampingProtocol p
   // A circular cross-section has I1 = I2, so the d1 and d2 factors are the same numbers; the
   // kick then evaluates c^e once for both (KickDamping::shared01). Compared bit for bit.
   if (rot_.cols() == ne && ne > 0)
-    rot_rows01_equal_ = std::memcmp(rot_.data(), rot_.data() + ne, sizeof(double) * ne) == 0 &&
-                        std::memcmp(rot_log_.data(), rot_log_.data() + ne, sizeof(double) * ne) == 0;
+    rot_rows01_equal_ =
+        std::memcmp(rot_.data(), rot_.data() + ne, sizeof(double) * ne) == 0 &&
+        std::memcmp(rot_log_.data(), rot_log_.data() + ne, sizeof(double) * ne) == 0;
 }
 
 namespace {
@@ -77,7 +78,8 @@ bool AnalyticalLinearDamper::kick_damping(kernels::KickDamping& out) const {
   return true;
 }
 
-void AnalyticalLinearDamper::add_decay_rates(const Rod& rod, VecX& cv, Field3& cw, Field3& cw_e) const {
+void AnalyticalLinearDamper::add_decay_rates(const Rod& rod, VecX& cv, Field3& cw,
+                                             Field3& cw_e) const {
   const int ne = rod.n_elems, nn = rod.n_nodes();
   const double inv_dt = 1.0 / dt_;
   switch (protocol_) {
@@ -113,7 +115,8 @@ void AnalyticalLinearDamper::dampen_rates(Rod& rod) {
       }
       rod.velocity *= uniform_;
       for (int k = 0; k < ne; ++k)
-        for (int c = 0; c < 3; ++c) rod.omega(c, k) *= pow_near_one(rot_(c, k), rot_log_(c, k), rod.dilatation[k]);
+        for (int c = 0; c < 3; ++c)
+          rod.omega(c, k) *= pow_near_one(rot_(c, k), rot_log_(c, k), rod.dilatation[k]);
       break;
     case DampingProtocol::Physical:
       if (const kernels::KernelTable* t = kernels::active_table(ne)) {
@@ -123,7 +126,8 @@ void AnalyticalLinearDamper::dampen_rates(Rod& rod) {
       }
       for (int i = 0; i < nn; ++i) rod.velocity.col(i) *= trans_[i];
       for (int k = 0; k < ne; ++k)
-        for (int c = 0; c < 3; ++c) rod.omega(c, k) *= pow_near_one(rot_(c, k), rot_log_(c, k), rod.dilatation[k]);
+        for (int c = 0; c < 3; ++c)
+          rod.omega(c, k) *= pow_near_one(rot_(c, k), rot_log_(c, k), rod.dilatation[k]);
       break;
   }
 }

@@ -45,8 +45,8 @@ void EndpointForces::apply(std::vector<Rod>& rods, double time) {
 MuscleTorques::MuscleTorques(int rod, const VecX& beta, const VecX& s, double period,
                              double wave_number, double phase_shift, const Vec3& direction,
                              double ramp_up_time)
-    : rod_(rod), beta_(beta), s_(s), mag_(VecX::Zero(s.size())), k_(wave_number),
-      phi_(phase_shift), ramp_(ramp_up_time), dir_(direction) {
+    : rod_(rod), beta_(beta), s_(s), mag_(VecX::Zero(s.size())), k_(wave_number), phi_(phase_shift),
+      ramp_(ramp_up_time), dir_(direction) {
   require(ramp_up_time > 0, "ramp_up_time: must be > 0");
   require(period > 0, "period: must be > 0");
   require(beta.size() == s.size(), "beta: must have one value per element");
@@ -70,8 +70,10 @@ void MuscleTorques::apply(std::vector<Rod>& rods, double time) {
   const double sa = std::sin(a), ca = std::cos(a);
   for (int k = 0; k < ne; ++k) mag_[k] = factor * beta_[k] * (sa * cos_ks_[k] - ca * sin_ks_[k]);
   // torque_k = direction·mag reversed; C_k += Q_k τ_k (k >= 1), C_k −= Q_k τ_{k+1} (k <= n_e − 2)
-  for (int k = 1; k < ne; ++k) r.external_torques.col(k) += matvec(r.director_at(k), dir_ * mag_[ne - 1 - k]);
-  for (int k = 0; k < ne - 1; ++k) r.external_torques.col(k) -= matvec(r.director_at(k), dir_ * mag_[ne - 2 - k]);
+  for (int k = 1; k < ne; ++k)
+    r.external_torques.col(k) += matvec(r.director_at(k), dir_ * mag_[ne - 1 - k]);
+  for (int k = 0; k < ne - 1; ++k)
+    r.external_torques.col(k) -= matvec(r.director_at(k), dir_ * mag_[ne - 2 - k]);
 }
 
 void NotAKnotSpline::fit(const VecX& X, const VecX& Y) {
@@ -137,8 +139,10 @@ SplineMuscleTorques::SplineMuscleTorques(int rod, int n_control_points, double b
                                          int n_elems, MuscleProfile profile)
     : rod_(rod), n_(n_control_points), component_(component), scale_(torque_scale),
       max_rate_(max_rate), profile_(profile) {
-  require(n_control_points >= 2, "n_control_points: the not-a-knot spline needs >= 2 control points");
-  require(component >= 0 && component <= 2, "component: must be 0 (normal), 1 (binormal) or 2 (tangent)");
+  require(n_control_points >= 2,
+          "n_control_points: the not-a-knot spline needs >= 2 control points");
+  require(component >= 0 && component <= 2,
+          "component: must be 0 (normal), 1 (binormal) or 2 (tangent)");
   require(std::isfinite(torque_scale), "torque_scale: must be finite");
   require(max_rate > 0, "max_rate: must be > 0 (use inf for an immediate jump)");
   require(base_length > 0, "base_length: must be > 0");
@@ -183,7 +187,8 @@ void SplineMuscleTorques::apply(std::vector<Rod>& rods, double) {
   }
   // One contiguous row of the (3, n_e) row-major field: a plain loop the compiler vectorises
   // (element access through the Eigen matrix is not).
-  double* __restrict row = r.external_torques.data() + static_cast<Eigen::Index>(component_) * r.n_elems;
+  double* __restrict row =
+      r.external_torques.data() + static_cast<Eigen::Index>(component_) * r.n_elems;
   const double* __restrict add = torque_.data();
   for (int k = 0; k < r.n_elems; ++k) row[k] += add[k];
 }

@@ -22,7 +22,8 @@ constexpr int kColours = 2 * ImplicitMidpoint::kHalfBand + 1;
 bool is_local_forcing(const Interaction& obj) {
   return dynamic_cast<const GravityForces*>(&obj) || dynamic_cast<const UniformForces*>(&obj) ||
          dynamic_cast<const UniformTorques*>(&obj) || dynamic_cast<const EndpointForces*>(&obj) ||
-         dynamic_cast<const MuscleTorques*>(&obj) || dynamic_cast<const SplineMuscleTorques*>(&obj) ||
+         dynamic_cast<const MuscleTorques*>(&obj) ||
+         dynamic_cast<const SplineMuscleTorques*>(&obj) ||
          dynamic_cast<const ActuatedUniformForce*>(&obj);
 }
 
@@ -31,24 +32,29 @@ bool is_local_forcing(const Interaction& obj) {
 void check_implicit_support(const RodSystem& sys) {
   require(sys.finalized(), "implicit stepper: the system must be finalized");
   if (sys.n_rods() != 1)
-    throw NotImplemented("stepper='implicit': systems of " + std::to_string(sys.n_rods()) +
-                         " rods are not supported yet (single rods only); use stepper='PositionVerlet'");
+    throw NotImplemented(
+        "stepper='implicit': systems of " + std::to_string(sys.n_rods()) +
+        " rods are not supported yet (single rods only); use stepper='PositionVerlet'");
   for (const auto& obj : sys.interactions())
     if (!is_local_forcing(*obj))
-      throw NotImplemented("stepper='implicit': " + obj->name() +
-                           " is not supported (core forcings on a single rod only: gravity, uniform and "
-                           "endpoint forces, uniform and muscle torques); use stepper='PositionVerlet'");
+      throw NotImplemented(
+          "stepper='implicit': " + obj->name() +
+          " is not supported (core forcings on a single rod only: gravity, uniform and "
+          "endpoint forces, uniform and muscle torques); use stepper='PositionVerlet'");
   for (const auto& [r, d] : sys.dampers())
     if (!dynamic_cast<const AnalyticalLinearDamper*>(d.get()))
       throw NotImplemented("stepper='implicit': the damper on rod " + std::to_string(r) +
                            " is not an AnalyticalLinearDamper; use stepper='PositionVerlet'");
 }
 
-ImplicitMidpoint::ImplicitMidpoint(RodSystem& sys, const ImplicitOptions& opt) : sys_(sys), opt_(opt) {
+ImplicitMidpoint::ImplicitMidpoint(RodSystem& sys, const ImplicitOptions& opt)
+    : sys_(sys), opt_(opt) {
   check_implicit_support(sys);
-  require(opt.rtol >= 0 && opt.atol > 0, "implicit stepper: tolerances must be rtol >= 0, atol > 0");
+  require(opt.rtol >= 0 && opt.atol > 0,
+          "implicit stepper: tolerances must be rtol >= 0, atol > 0");
   require(opt.max_newton >= 1, "implicit stepper: max_newton must be >= 1");
-  require(opt.min_dt_fraction > 0 && opt.min_dt_fraction <= 1, "implicit stepper: min_dt_fraction must be in (0, 1]");
+  require(opt.min_dt_fraction > 0 && opt.min_dt_fraction <= 1,
+          "implicit stepper: min_dt_fraction must be in (0, 1]");
   const Rod& rod = sys.rods()[0];
   ne_ = rod.n_elems;
   nn_ = ne_ + 1;
@@ -131,7 +137,8 @@ void ImplicitMidpoint::residual(const double* z, double h, double* r) {
   for (int k = 0; k < ne_; ++k) {
     const Vec3 tq = rod.internal_torques.col(k) + rod.external_torques.col(k);
     const double e = rod.dilatation[k];
-    const Vec3 jt = rod.diagonal_ ? Vec3(rod.Jinv_diag.col(k).cwiseProduct(tq)) : Vec3(matvec(rod.inv_mass_moi[k], tq));
+    const Vec3 jt = rod.diagonal_ ? Vec3(rod.Jinv_diag.col(k).cwiseProduct(tq))
+                                  : Vec3(matvec(rod.inv_mass_moi[k], tq));
     for (int c = 0; c < 3; ++c) {
       const double alpha = jt[c] * e - (cw_(c, k) + e * cw_e_(c, k)) * rod.omega(c, k);
       r[6 * k + 3 + c] = z[6 * k + 3 + c] - h * alpha;
@@ -174,12 +181,14 @@ double ImplicitMidpoint::update_norm(const double* dz, const double* z) const {
   for (int i = 0; i < nn_; ++i)
     for (int c = 0; c < 3; ++c) {
       const int j = 6 * i + c;
-      worst = std::max(worst, std::abs(dz[j]) / (opt_.atol + opt_.rtol * std::abs(v0_(c, i) + z[j])));
+      worst =
+          std::max(worst, std::abs(dz[j]) / (opt_.atol + opt_.rtol * std::abs(v0_(c, i) + z[j])));
     }
   for (int k = 0; k < ne_; ++k)
     for (int c = 0; c < 3; ++c) {
       const int j = 6 * k + 3 + c;
-      worst = std::max(worst, std::abs(dz[j]) / (opt_.atol + opt_.rtol * std::abs(w0_(c, k) + z[j])));
+      worst =
+          std::max(worst, std::abs(dz[j]) / (opt_.atol + opt_.rtol * std::abs(w0_(c, k) + z[j])));
     }
   return std::isfinite(worst) ? worst : std::numeric_limits<double>::infinity();
 }

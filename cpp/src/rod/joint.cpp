@@ -9,7 +9,8 @@
 
 namespace softkoop::rod {
 
-JointEnd resolve_joint_end(const std::vector<Rod>& rods, int rod, int index, const std::string& what) {
+JointEnd resolve_joint_end(const std::vector<Rod>& rods, int rod, int index,
+                           const std::string& what) {
   require(rod >= 0 && rod < static_cast<int>(rods.size()),
           what + ": rod " + std::to_string(rod) + " does not exist (system has " +
               std::to_string(rods.size()) + " rods)");
@@ -76,7 +77,8 @@ void HingeJoint::apply(std::vector<Rod>& rods, double) {
 }
 
 namespace {
-double rotational_omega2(const std::vector<Rod>& rods, const JointEnd& a, const JointEnd& b, double kt) {
+double rotational_omega2(const std::vector<Rod>& rods, const JointEnd& a, const JointEnd& b,
+                         double kt) {
   const double j1 = rods[a.rod].mass_moi[a.elem].diagonal().minCoeff();
   const double j2 = rods[b.rod].mass_moi[b.elem].diagonal().minCoeff();
   return 2.0 * kt / std::min(j1, j2);
@@ -92,7 +94,8 @@ FixedJoint::FixedJoint(JointEnd a, JointEnd b, double k, double nu, double kt, d
     : FreeJoint(a, b, k, nu), kt_(kt), nut_(nut), rest_(rest) {
   require(std::isfinite(kt) && kt >= 0, "kt: rotational stiffness must be finite and >= 0");
   require(std::isfinite(nut) && nut >= 0, "nut: rotational damping must be finite and >= 0");
-  require(rest.allFinite() && (rest * rest.transpose() - Mat3R::Identity()).cwiseAbs().maxCoeff() < 1e-8 &&
+  require(rest.allFinite() &&
+              (rest * rest.transpose() - Mat3R::Identity()).cwiseAbs().maxCoeff() < 1e-8 &&
               rest.determinant() > 0,
           "rest_rotation_matrix: must be a proper rotation (orthonormal, det = +1)");
 }
@@ -119,7 +122,8 @@ double FixedJoint::stiffness_omega2(const std::vector<Rod>& rods) const {
 }
 
 Mat3R relative_rotation(const std::vector<Rod>& rods, const JointEnd& a, const JointEnd& b) {
-  return Mat3R(rods[a.rod].director_at(a.elem)) * Mat3R(rods[b.rod].director_at(b.elem)).transpose();
+  return Mat3R(rods[a.rod].director_at(a.elem)) *
+         Mat3R(rods[b.rod].director_at(b.elem)).transpose();
 }
 
 }  // namespace softkoop::rod

@@ -30,7 +30,6 @@ void rotate_block_scalar(double* q, int stride, double scale, const double* w) {
   for (int j = 0; j < 9; ++j) q[j * stride] = b[j];
 }
 
-
 std::string fmt_vec(const Vec3& v) {
   std::ostringstream os;
   os << "[" << v[0] << ", " << v[1] << ", " << v[2] << "]";
@@ -43,8 +42,8 @@ RodSpec straight_rod_spec(int n_elements, const Vec3& start, const Vec3& directi
                           const Vec3& normal, double base_length, const VecX& radius,
                           const VecX& density, double youngs_modulus, double shear_modulus,
                           double alpha_c) {
-  require(n_elements >= 2, "n_elements: a rod needs at least 2 elements, got " +
-                               std::to_string(n_elements));
+  require(n_elements >= 2,
+          "n_elements: a rod needs at least 2 elements, got " + std::to_string(n_elements));
   require(start.allFinite(), "start: must be finite, got " + fmt_vec(start));
   require(direction.allFinite() && std::abs(direction.norm() - 1.0) < 1e-8,
           "direction: must be a unit vector (PyElastica does not normalise it), got " +
@@ -86,8 +85,8 @@ RodSpec straight_rod_spec(int n_elements, const Vec3& start, const Vec3& directi
 
 void validate_spec(const RodSpec& s, const std::string& rod) {
   const Index ne = static_cast<Index>(s.directors.size());
-  require(ne >= 2, rod + ": a rod needs at least 2 elements (n_elements >= 2), got " +
-                       std::to_string(ne));
+  require(ne >= 2,
+          rod + ": a rod needs at least 2 elements (n_elements >= 2), got " + std::to_string(ne));
   require_shape(s.positions, 3, ne + 1, rod + ".positions (3 x n_nodes)");
   require_finite(s.positions, rod + ".positions");
   require(s.radius.size() == ne, rod + ".radius: expected " + std::to_string(ne) + " values");
@@ -113,7 +112,8 @@ void validate_spec(const RodSpec& s, const std::string& rod) {
     require(static_cast<Index>(s.bend_matrix.size()) == ne - 1,
             rod + ".bend_matrix: expected n_elements - 1 matrices");
   if (s.rest_sigma.size()) require_shape(s.rest_sigma, 3, ne, rod + ".rest_sigma (3 x n_elements)");
-  if (s.rest_kappa.size()) require_shape(s.rest_kappa, 3, ne - 1, rod + ".rest_kappa (3 x n_voronoi)");
+  if (s.rest_kappa.size())
+    require_shape(s.rest_kappa, 3, ne - 1, rod + ".rest_kappa (3 x n_voronoi)");
   for (Index k = 0; k < ne; ++k) {
     const Mat3R& Q = s.directors[k];
     require(Q.allFinite(), rod + ".directors: element " + std::to_string(k) + " is not finite");
@@ -125,9 +125,9 @@ void validate_spec(const RodSpec& s, const std::string& rod) {
     const double l = d.norm();
     require(l > 0, rod + ".positions: nodes " + std::to_string(k) + " and " +
                        std::to_string(k + 1) + " coincide (zero-length element)");
-    require((Q.row(2).transpose() - d / l).cwiseAbs().maxCoeff() < 1e-6,
-            rod + ".directors: d3 of element " + std::to_string(k) +
-                " must equal the element tangent");
+    require(
+        (Q.row(2).transpose() - d / l).cwiseAbs().maxCoeff() < 1e-6,
+        rod + ".directors: d3 of element " + std::to_string(k) + " must equal the element tangent");
   }
 }
 
@@ -176,7 +176,8 @@ Rod::Rod(const RodSpec& s) {
   for (int k = 0; k < ne; ++k) mass[k] += 0.5 * s.density[k] * volume[k];
   for (int k = 0; k < ne; ++k) mass[k + 1] += 0.5 * s.density[k] * volume[k];
   rest_voronoi_lengths.resize(nv);
-  for (int j = 0; j < nv; ++j) rest_voronoi_lengths[j] = 0.5 * (rest_lengths[j + 1] + rest_lengths[j]);
+  for (int j = 0; j < nv; ++j)
+    rest_voronoi_lengths[j] = 0.5 * (rest_lengths[j + 1] + rest_lengths[j]);
   if (s.rest_sigma.size())
     rest_sigma = s.rest_sigma;
   else
@@ -190,10 +191,13 @@ Rod::Rod(const RodSpec& s) {
   // bit-identical results to the full 3x3 products (x + 0·y = x).
   auto is_diag = [](const std::vector<Mat3R>& Ms) {
     for (const Mat3R& M : Ms)
-      if (M(0, 1) != 0 || M(0, 2) != 0 || M(1, 0) != 0 || M(1, 2) != 0 || M(2, 0) != 0 || M(2, 1) != 0) return false;
+      if (M(0, 1) != 0 || M(0, 2) != 0 || M(1, 0) != 0 || M(1, 2) != 0 || M(2, 0) != 0 ||
+          M(2, 1) != 0)
+        return false;
     return true;
   };
-  diagonal_ = is_diag(shear_matrix) && is_diag(bend_matrix) && is_diag(mass_moi) && is_diag(inv_mass_moi);
+  diagonal_ =
+      is_diag(shear_matrix) && is_diag(bend_matrix) && is_diag(mass_moi) && is_diag(inv_mass_moi);
   S_diag.resize(3, ne);
   J_diag.resize(3, ne);
   Jinv_diag.resize(3, ne);
@@ -283,11 +287,13 @@ void Rod::update_kinematics(double prefac) {
   double* x = position.data();
   const double* v = velocity.data();
   for (int i = 0; i < 3 * nn; ++i) x[i] += prefac * v[i];
-  for (int k = 0; k < n_elems; ++k) rotate_block_scalar(director.data() + k, n_elems, prefac, omega.data() + k);
+  for (int k = 0; k < n_elems; ++k)
+    rotate_block_scalar(director.data() + k, n_elems, prefac, omega.data() + k);
 }
 
 bool Rod::update_kinematics_checked(double prefac) {
-  if (const kernels::KernelTable* t = kernels::active_table(n_elems)) return t->kinematics_checked(kernel_view(), prefac);
+  if (const kernels::KernelTable* t = kernels::active_table(n_elems))
+    return t->kinematics_checked(kernel_view(), prefac);
   update_kinematics(prefac);
   return false;
 }
@@ -377,9 +383,9 @@ void internal_forces_and_torques_diagonal(Rod& r) {
   double* __restrict kap = r.kappa.data();
   double* __restrict nst = r.internal_stress.data();
   double* __restrict mc = r.internal_couple.data();
-  double* __restrict se = r.scratch_e.data();   // Qᵀn/e, elements
-  double* __restrict sv = r.scratch_v.data();   // m/ε³, Voronoi
-  double* __restrict sv3 = r.scratch_v3.data(); // (κ×m) D̂/ε³, Voronoi
+  double* __restrict se = r.scratch_e.data();    // Qᵀn/e, elements
+  double* __restrict sv = r.scratch_v.data();    // m/ε³, Voronoi
+  double* __restrict sv3 = r.scratch_v3.data();  // (κ×m) D̂/ε³, Voronoi
   double* __restrict F = r.internal_forces.data();
   double* __restrict T = r.internal_torques.data();
 
@@ -416,7 +422,8 @@ void internal_forces_and_torques_diagonal(Rod& r) {
     nst[k] = n0;
     nst[ne + k] = n1;
     nst[2 * ne + k] = n2;
-    const double inv_e = il * rl[k];  // 1/e = l̂/l: no second division (the divider bounds this sweep)
+    const double inv_e =
+        il * rl[k];  // 1/e = l̂/l: no second division (the divider bounds this sweep)
     se[k] = (q[0] * n0 + q[3] * n1 + q[6] * n2) * inv_e;
     se[ne + k] = (q[1] * n0 + q[4] * n1 + q[7] * n2) * inv_e;
     se[2 * ne + k] = (q[2] * n0 + q[5] * n1 + q[8] * n2) * inv_e;
@@ -482,25 +489,30 @@ void apply_legacy_damping(Rod& r) {
   const int ne = r.n_elems;
   if (r.legacy_nu_force.size()) {  // legacy damping, §4.2: f_d = 𝒜ʰ[ν v̄ l], subtracted
     for (int k = 0; k < ne; ++k)
-      r.scratch_e.col(k) = r.legacy_nu_force[k] * (0.5 * (r.velocity.col(k) + r.velocity.col(k + 1))) * r.lengths[k];
+      r.scratch_e.col(k) =
+          r.legacy_nu_force[k] * (0.5 * (r.velocity.col(k) + r.velocity.col(k + 1))) * r.lengths[k];
     r.internal_forces.col(0) -= 0.5 * r.scratch_e.col(0);
-    for (int i = 1; i < ne; ++i) r.internal_forces.col(i) -= 0.5 * (r.scratch_e.col(i) + r.scratch_e.col(i - 1));
+    for (int i = 1; i < ne; ++i)
+      r.internal_forces.col(i) -= 0.5 * (r.scratch_e.col(i) + r.scratch_e.col(i - 1));
     r.internal_forces.col(ne) -= 0.5 * r.scratch_e.col(ne - 1);
   }
 
   if (r.legacy_nu_torque.size())  // legacy damping, §4.2: τ_d = ν^τ ω l, subtracted
-    for (int k = 0; k < ne; ++k) r.internal_torques.col(k) -= r.legacy_nu_torque[k] * r.omega.col(k) * r.lengths[k];
+    for (int k = 0; k < ne; ++k)
+      r.internal_torques.col(k) -= r.legacy_nu_torque[k] * r.omega.col(k) * r.lengths[k];
 }
 
 }  // namespace
 
-void Rod::compute_internal_forces_and_torques(double* shared_soa, bool workspace, bool defer_stencils) {
+void Rod::compute_internal_forces_and_torques(double* shared_soa, bool workspace,
+                                              bool defer_stencils) {
   if (diagonal_) {
     if (const kernels::KernelTable* t = kernels::active_table(n_elems)) {
       kernels::RodKernelView& v = kernel_view();
       v.soa = shared_soa ? shared_soa : soa_scratch.data();
       v.workspace = workspace;
-      v.stencils_deferred = defer_stencils && !workspace && !legacy_nu_force.size() && !legacy_nu_torque.size();
+      v.stencils_deferred =
+          defer_stencils && !workspace && !legacy_nu_force.size() && !legacy_nu_torque.size();
       t->internal_forces(v);
     } else
       internal_forces_and_torques_diagonal(*this);
@@ -513,11 +525,13 @@ void Rod::compute_internal_forces_and_torques(double* shared_soa, bool workspace
   // n = S(σ − σ⁰); F_int = Δʰ[Qᵀ n / e]  (§4.1)
   for (int k = 0; k < ne; ++k) {
     const Vec3 ds = sigma.col(k) - rest_sigma.col(k);
-    const Vec3 n = diagonal_ ? Vec3(S_diag(0, k) * ds[0], S_diag(1, k) * ds[1], S_diag(2, k) * ds[2])
-                             : matvec(shear_matrix[k], ds);
+    const Vec3 n = diagonal_
+                       ? Vec3(S_diag(0, k) * ds[0], S_diag(1, k) * ds[1], S_diag(2, k) * ds[2])
+                       : matvec(shear_matrix[k], ds);
     internal_stress.col(k) = n;
     const Vec3 lab = matTvec(director_at(k), n);
-    scratch_e.col(k) = lab * ((1.0 / lengths[k]) * rest_lengths[k]);  // 1/e as the diagonal sweep forms it
+    scratch_e.col(k) =
+        lab * ((1.0 / lengths[k]) * rest_lengths[k]);  // 1/e as the diagonal sweep forms it
   }
   internal_forces.col(0) = scratch_e.col(0);
   for (int i = 1; i < ne; ++i) internal_forces.col(i) = scratch_e.col(i) - scratch_e.col(i - 1);
@@ -526,8 +540,9 @@ void Rod::compute_internal_forces_and_torques(double* shared_soa, bool workspace
   // m_c = B(κ − κ⁰) (§4.1)
   for (int j = 0; j < nv; ++j) {
     const Vec3 dk = kappa.col(j) - rest_kappa.col(j);
-    internal_couple.col(j) = diagonal_ ? Vec3(B_diag(0, j) * dk[0], B_diag(1, j) * dk[1], B_diag(2, j) * dk[2])
-                                       : matvec(bend_matrix[j], dk);
+    internal_couple.col(j) =
+        diagonal_ ? Vec3(B_diag(0, j) * dk[0], B_diag(1, j) * dk[1], B_diag(2, j) * dk[2])
+                  : matvec(bend_matrix[j], dk);
   }
 
   // ė = (x_{k+1} − x_k)·(v_{k+1} − v_k)/(l l̂) (§3). PyElastica expands the product into four
@@ -547,7 +562,8 @@ void Rod::compute_internal_forces_and_torques(double* shared_soa, bool workspace
     const double inv_e = (1.0 / lengths[k]) * rest_lengths[k];
     const Vec3 w = omega.col(k);
     const Vec3 Jw = (diagonal_ ? Vec3(J_diag(0, k) * w[0], J_diag(1, k) * w[1], J_diag(2, k) * w[2])
-                               : matvec(mass_moi[k], omega.col(k))) * inv_e;
+                               : matvec(mass_moi[k], omega.col(k))) *
+                    inv_e;
     const Vec3 lagrangian = cross(Jw, omega.col(k));
     const Vec3 unsteady = Jw * (dilatation_rate[k] * inv_e);
     internal_torques.col(k) = shear_couple + lagrangian + unsteady;
@@ -556,7 +572,8 @@ void Rod::compute_internal_forces_and_torques(double* shared_soa, bool workspace
     const double e = voronoi_dilatation[j];
     const double inv_cube = 1.0 / (e * e * e);
     scratch_v.col(j) = internal_couple.col(j) * inv_cube;
-    scratch_v3.col(j) = cross(kappa.col(j), internal_couple.col(j)) * rest_voronoi_lengths[j] * inv_cube;
+    scratch_v3.col(j) =
+        cross(kappa.col(j), internal_couple.col(j)) * rest_voronoi_lengths[j] * inv_cube;
   }
   // bend_twist_2D = Δʰ[m/ε³], bend_twist_3D = 𝒜ʰ[(κ×m) D̂/ε³]; summed in PyElastica's order
   // (2D + 3D + shear + lagrangian + unsteady).
@@ -577,7 +594,8 @@ void Rod::compute_internal_forces_and_torques(double* shared_soa, bool workspace
   apply_legacy_damping(*this);
 }
 
-bool Rod::update_dynamics(double dt, bool consume_external, const kernels::KickDamping* damp, bool workspace) {
+bool Rod::update_dynamics(double dt, bool consume_external, const kernels::KickDamping* damp,
+                          bool workspace) {
   // a = (F_int + F_ext)/m and α = e·J⁻¹(τ_int + C_ext), stored (front ends read them) and
   // integrated in the same sweep: the operations of the former three passes, fused.
   if (diagonal_) {

@@ -27,7 +27,8 @@ Isa widest_of(RodIsa policy) {  // the widest ISA a policy may use
 struct Selection {
   std::atomic<int> policy{0};
   std::atomic<int> small_isa{0}, large_isa{0};
-  std::atomic<const kernels::KernelTable*> small{nullptr}, large{nullptr};  // below / from the Auto bound
+  std::atomic<const kernels::KernelTable*> small{nullptr},
+      large{nullptr};  // below / from the Auto bound
   explicit Selection(RodIsa p, Isa cap) { set(p, cap); }
   void set(RodIsa p, Isa cap) {
     // Auto: AVX2 below the bound, the widest allowed from it; an explicit policy: that ISA.
@@ -78,8 +79,8 @@ std::string rod_isa_name(RodIsa isa) {
 
 Isa rod_kernel_isa(int n_elems) {
   const Selection& s = selection();
-  return static_cast<Isa>(
-      (n_elems >= kAutoAvx512MinElements ? s.large_isa : s.small_isa).load(std::memory_order_relaxed));
+  return static_cast<Isa>((n_elems >= kAutoAvx512MinElements ? s.large_isa : s.small_isa)
+                              .load(std::memory_order_relaxed));
 }
 
 namespace kernels {

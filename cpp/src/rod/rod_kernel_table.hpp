@@ -32,7 +32,8 @@ struct KernelTable {
   /// §5 step 5 for diagonal J: a, α stored; v += dt·a, ω += dt·α. With `consume_external`
   /// the external forces/torques are zeroed once read (PositionVerlet's end-of-step zeroing).
   /// `damp` (may be null): a damper folded into the kick (KickDamping).
-  void (*dynamics)(const RodKernelView& r, double dt, bool consume_external, const KickDamping* damp);
+  void (*dynamics)(const RodKernelView& r, double dt, bool consume_external,
+                   const KickDamping* damp);
   /// Damper (§4.2): ω_ck ← ω_ck·c_ck^{e_k}, c given with log c; 3 x ne arrays (rows of ne).
   void (*dampen_omega)(double* w, const double* c, const double* log_c, const double* e, int ne);
   /// True if the sum of all positions, velocities and ω is finite (Rod::is_finite's fast test).

@@ -32,7 +32,9 @@ struct Avx2 {
   static T sqrt(T a) { return (T)_mm256_sqrt_pd((__m256d)a); }
   static M lt(T a, T b) { return _mm256_cmp_pd((__m256d)a, (__m256d)b, _CMP_LT_OQ); }
   static M mand(M a, M b) { return _mm256_and_pd(a, b); }
-  static T blend(M m, T if_true, T if_false) { return (T)_mm256_blendv_pd((__m256d)if_false, (__m256d)if_true, m); }
+  static T blend(M m, T if_true, T if_false) {
+    return (T)_mm256_blendv_pd((__m256d)if_false, (__m256d)if_true, m);
+  }
   static unsigned bits(M m) { return static_cast<unsigned>(_mm256_movemask_pd(m)); }
   /// p[0], p[s], p[2s], p[3s]; lanes >= n (partial block) repeat lane 0.
   template <bool Full>

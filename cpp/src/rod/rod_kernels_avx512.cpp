@@ -25,10 +25,14 @@ struct Avx512 {
   static T set1(double s) { return (T)_mm512_set1_pd(s); }
   static T load(const double* p) { return (T)_mm512_loadu_pd(p); }
   static void store(double* p, T a) { _mm512_storeu_pd(p, (__m512d)a); }
-  static T sqrt(T a) { return (T)_mm512_maskz_sqrt_pd(0xFF, (__m512d)a); }  // maskz: avoids a GCC 12 -Wuninitialized false positive in _mm512_sqrt_pd
+  static T sqrt(T a) {
+    return (T)_mm512_maskz_sqrt_pd(0xFF, (__m512d)a);
+  }  // maskz: avoids a GCC 12 -Wuninitialized false positive in _mm512_sqrt_pd
   static M lt(T a, T b) { return _mm512_cmp_pd_mask((__m512d)a, (__m512d)b, _CMP_LT_OQ); }
   static M mand(M a, M b) { return static_cast<M>(a & b); }
-  static T blend(M m, T if_true, T if_false) { return (T)_mm512_mask_blend_pd(m, (__m512d)if_false, (__m512d)if_true); }
+  static T blend(M m, T if_true, T if_false) {
+    return (T)_mm512_mask_blend_pd(m, (__m512d)if_false, (__m512d)if_true);
+  }
   static unsigned bits(M m) { return static_cast<unsigned>(m); }
   /// p[0], p[s], ..., p[7s]; lanes >= n (partial block) repeat lane 0.
   template <bool Full>

@@ -91,11 +91,13 @@ struct RodKernels {
     double* __restrict soa_ = r.soa;
     const int ne = r.ne, nn = ne + 1, P = r.soa_stride;
     double* soa = soa_;
-    const T x00 = ld<Full>(x_ + k, n), x01 = ld<Full>(x_ + nn + k, n), x02 = ld<Full>(x_ + 2 * nn + k, n);
-    const T x10 = ld<Full>(x_ + k + 1, n), x11 = ld<Full>(x_ + nn + k + 1, n), x12 = ld<Full>(x_ + 2 * nn + k + 1, n);
+    const T x00 = ld<Full>(x_ + k, n), x01 = ld<Full>(x_ + nn + k, n),
+            x02 = ld<Full>(x_ + 2 * nn + k, n);
+    const T x10 = ld<Full>(x_ + k + 1, n), x11 = ld<Full>(x_ + nn + k + 1, n),
+            x12 = ld<Full>(x_ + 2 * nn + k + 1, n);
     const T d0 = x10 - x00, d1 = x11 - x01, d2 = x12 - x02;
-    const T l = ld<Full>(len_ + k, n);              // length_block
-    const T il = ld<Full>(soa + kSv * P + k, n);   // its 1/l
+    const T l = ld<Full>(len_ + k, n);            // length_block
+    const T il = ld<Full>(soa + kSv * P + k, n);  // its 1/l
     const T t0 = d0 * il, t1 = d1 * il, t2 = d2 * il;
     keep3<Full>(ws, tan_ + k, ne, n, t0, t1, t2);
     const T irl = ld<Full>(irl_ + k, n);
@@ -118,18 +120,23 @@ struct RodKernels {
     I::store(soa + kSe * P + k, (q[0] * n0 + q[3] * n1 + q[6] * n2) * inv_e);
     I::store(soa + (kSe + 1) * P + k, (q[1] * n0 + q[4] * n1 + q[7] * n2) * inv_e);
     I::store(soa + (kSe + 2) * P + k, (q[2] * n0 + q[5] * n1 + q[8] * n2) * inv_e);
-    const T v00 = ld<Full>(v_ + k, n), v01 = ld<Full>(v_ + nn + k, n), v02 = ld<Full>(v_ + 2 * nn + k, n);
-    const T v10 = ld<Full>(v_ + k + 1, n), v11 = ld<Full>(v_ + nn + k + 1, n), v12 = ld<Full>(v_ + 2 * nn + k + 1, n);
+    const T v00 = ld<Full>(v_ + k, n), v01 = ld<Full>(v_ + nn + k, n),
+            v02 = ld<Full>(v_ + 2 * nn + k, n);
+    const T v10 = ld<Full>(v_ + k + 1, n), v11 = ld<Full>(v_ + nn + k + 1, n),
+            v12 = ld<Full>(v_ + 2 * nn + k + 1, n);
     const T edot = (d0 * (v10 - v00) + d1 * (v11 - v01) + d2 * (v12 - v02)) * il * irl;
     keep<Full>(ws, drate_ + k, n, edot);
-    const T w0 = ld<Full>(w_ + k, n), w1 = ld<Full>(w_ + ne + k, n), w2 = ld<Full>(w_ + 2 * ne + k, n);
+    const T w0 = ld<Full>(w_ + k, n), w1 = ld<Full>(w_ + ne + k, n),
+            w2 = ld<Full>(w_ + 2 * ne + k, n);
     const T jw0 = (ld<Full>(J_ + k, n) * w0) * inv_e;
     const T jw1 = (ld<Full>(J_ + ne + k, n) * w1) * inv_e;
     const T jw2 = (ld<Full>(J_ + 2 * ne + k, n) * w2) * inv_e;
     const T us = edot * inv_e;
     I::store(soa + kTp * P + k, ((qt1 * n2 - qt2 * n1) * rl + (jw1 * w2 - jw2 * w1)) + jw0 * us);
-    I::store(soa + (kTp + 1) * P + k, ((qt2 * n0 - qt0 * n2) * rl + (jw2 * w0 - jw0 * w2)) + jw1 * us);
-    I::store(soa + (kTp + 2) * P + k, ((qt0 * n1 - qt1 * n0) * rl + (jw0 * w1 - jw1 * w0)) + jw2 * us);
+    I::store(soa + (kTp + 1) * P + k,
+             ((qt2 * n0 - qt0 * n2) * rl + (jw2 * w0 - jw0 * w2)) + jw1 * us);
+    I::store(soa + (kTp + 2) * P + k,
+             ((qt0 * n1 - qt1 * n0) * rl + (jw0 * w1 - jw1 * w0)) + jw2 * us);
   }
 
   // Length sweep, ahead of the element sweep: l = |x_{k+1} − x_k| + 1e-14 into len and 1/l
@@ -191,8 +198,13 @@ struct RodKernels {
     const T z = 0.5 * u;
     // The short form, evaluated only for blocks with a lane that uses it.
     auto short_form = [&] {
-      const T Ss = 1.0 + z * (1.0 / 6.0 + z * (3.0 / 40.0 + z * (5.0 / 112.0 + z * (35.0 / 1152.0 + z * (63.0 / 2816.0)))));
-      const T Ps = 1.0 + z * (0.5 + z * (3.0 / 8.0 + z * (5.0 / 16.0 + z * (35.0 / 128.0 + z * (63.0 / 256.0)))));
+      const T Ss =
+          1.0 +
+          z * (1.0 / 6.0 +
+               z * (3.0 / 40.0 + z * (5.0 / 112.0 + z * (35.0 / 1152.0 + z * (63.0 / 2816.0)))));
+      const T Ps =
+          1.0 +
+          z * (0.5 + z * (3.0 / 8.0 + z * (5.0 / 16.0 + z * (35.0 / 128.0 + z * (63.0 / 256.0)))));
       return Ss * Ps;
     };
     const unsigned valid = valid_bits(Full, n);
@@ -255,7 +267,8 @@ struct RodKernels {
       const double* sv3 = soa_ + (kSv3 + c) * P;
       const double* tp = soa_ + (kTp + c) * P;
       st<Full>(T_ + c * ne + k, n,
-               ((I::load(sv + k) - I::load(sv + k - 1)) + 0.5 * (I::load(sv3 + k) + I::load(sv3 + k - 1))) +
+               ((I::load(sv + k) - I::load(sv + k - 1)) +
+                0.5 * (I::load(sv3 + k) + I::load(sv3 + k - 1))) +
                    I::load(tp + k));
     }
   }
@@ -263,7 +276,8 @@ struct RodKernels {
   // Blocks of W over [begin, end) for the *pure* sweeps (outputs are a function of inputs the
   // sweep does not write): a remainder is covered by one more full block ending at `end`, which
   // recomputes a few items with identical results and avoids the slow lane-by-lane partial path.
-  template <void (*Full)(const RodKernelView&, int, int), void (*Part)(const RodKernelView&, int, int)>
+  template <void (*Full)(const RodKernelView&, int, int),
+            void (*Part)(const RodKernelView&, int, int)>
   static void sweep(const RodKernelView& r, int begin, int end) {
     if (end - begin < W) {
       if (end > begin) Part(r, begin, end - begin);
@@ -307,7 +321,8 @@ struct RodKernels {
   // kinematics_checked). The kernels take the arrays as local restrict pointers: through the
   // view, every store would force the compiler to reload the view's fields.
   template <bool Full>
-  static bool rotation(const double* __restrict w, int ne, int k, int n, double scale, T* R, T* wsum) {
+  static bool rotation(const double* __restrict w, int ne, int k, int n, double scale, T* R,
+                       T* wsum) {
     const T w0 = ld<Full>(w + k, n), w1 = ld<Full>(w + ne + k, n), w2 = ld<Full>(w + 2 * ne + k, n);
     if (wsum) *wsum = *wsum + ((w0 + w1) + w2);
     const T ww = w0 * w0 + w1 * w1 + w2 * w2;
@@ -347,7 +362,8 @@ struct RodKernels {
   template <bool Full, int Times>
   static void rotate_block_inplace(double* __restrict Q, int ne, int k, int n, const T* R) {
     for (int j = 0; j < 3; ++j) {
-      T a = ld<Full>(Q + j * ne + k, n), b = ld<Full>(Q + (3 + j) * ne + k, n), c = ld<Full>(Q + (6 + j) * ne + k, n);
+      T a = ld<Full>(Q + j * ne + k, n), b = ld<Full>(Q + (3 + j) * ne + k, n),
+        c = ld<Full>(Q + (6 + j) * ne + k, n);
       rotate_column<Times>(R, a, b, c);
       st<Full>(Q + j * ne + k, n, a);
       st<Full>(Q + (3 + j) * ne + k, n, b);
@@ -356,9 +372,11 @@ struct RodKernels {
   }
   /// R^Times·Q of the block into o (the directors are left as they are).
   template <bool Full, int Times>
-  static void rotate_block_into(const double* __restrict Q, int ne, int k, int n, const T* R, T* o) {
+  static void rotate_block_into(const double* __restrict Q, int ne, int k, int n, const T* R,
+                                T* o) {
     for (int j = 0; j < 3; ++j) {
-      T a = ld<Full>(Q + j * ne + k, n), b = ld<Full>(Q + (3 + j) * ne + k, n), c = ld<Full>(Q + (6 + j) * ne + k, n);
+      T a = ld<Full>(Q + j * ne + k, n), b = ld<Full>(Q + (3 + j) * ne + k, n),
+        c = ld<Full>(Q + (6 + j) * ne + k, n);
       rotate_column<Times>(R, a, b, c);
       o[j] = a;
       o[3 + j] = b;
@@ -386,7 +404,8 @@ struct RodKernels {
     if (wsum) *wsum = *wsum + acc;
   }
   template <int Times>
-  __attribute__((always_inline)) static void rotate_all_impl(const RodKernelView& r, double scale, T* wsum) {
+  __attribute__((always_inline)) static void rotate_all_impl(const RodKernelView& r, double scale,
+                                                             T* wsum) {
     const int ne = r.ne;
     double* __restrict Q = r.Q;
     const double* __restrict w = r.w;
@@ -458,10 +477,18 @@ struct RodKernels {
     for (int l = 0; l < W; ++l) s += t[l];
     return static_cast<bool>(__builtin_isfinite(s));
   }
-  static void kinematics(const RodKernelView& r, double prefac) { kinematics_impl<false, 1>(r, prefac); }
-  static bool kinematics_checked(const RodKernelView& r, double prefac) { return kinematics_impl<true, 1>(r, prefac); }
-  static bool drift_pair_begin(const RodKernelView& r, double prefac) { return kinematics_impl<true, 2>(r, prefac); }
-  static void drift_positions(const RodKernelView& r, double prefac) { kinematics_impl<false, 0>(r, prefac); }
+  static void kinematics(const RodKernelView& r, double prefac) {
+    kinematics_impl<false, 1>(r, prefac);
+  }
+  static bool kinematics_checked(const RodKernelView& r, double prefac) {
+    return kinematics_impl<true, 1>(r, prefac);
+  }
+  static bool drift_pair_begin(const RodKernelView& r, double prefac) {
+    return kinematics_impl<true, 2>(r, prefac);
+  }
+  static void drift_positions(const RodKernelView& r, double prefac) {
+    kinematics_impl<false, 0>(r, prefac);
+  }
 
   // In-place a = (f + g)·h (· s), out = a (unless out is null: RodKernelView::workspace),
   // y += dt·a over n items, as the scalar loops of Rod::update_dynamics; with Consume g is
@@ -474,14 +501,17 @@ struct RodKernels {
   // kick_row_f reads f through fv(i, cnt, Tag<Full>) (kick_row: the array; the deferred
   // stencils: Δʰ of the element sweep's scratch, RodKernelView::stencils_deferred).
   template <bool Scaled, bool Consume, int Damp>
-  static void kick_row(const double* f, double* g, const double* h, const double* s, double* out, double* y, int n,
-                       double dt, const double* m, double m_uniform, const double* lc) {
-    kick_row_f<Scaled, Consume, Damp>([f](int i, int cnt, auto full) { return ld<decltype(full)::value>(f + i, cnt); },
-                                      g, h, s, out, y, n, dt, m, m_uniform, lc);
+  static void kick_row(const double* f, double* g, const double* h, const double* s, double* out,
+                       double* y, int n, double dt, const double* m, double m_uniform,
+                       const double* lc) {
+    kick_row_f<Scaled, Consume, Damp>(
+        [f](int i, int cnt, auto full) { return ld<decltype(full)::value>(f + i, cnt); }, g, h, s,
+        out, y, n, dt, m, m_uniform, lc);
   }
   template <bool Scaled, bool Consume, int Damp, class FV>
-  __attribute__((always_inline)) static void kick_row_f(FV fv, double* g, const double* h, const double* s,
-                                                        double* out, double* y, int n, double dt, const double* m,
+  __attribute__((always_inline)) static void kick_row_f(FV fv, double* g, const double* h,
+                                                        const double* s, double* out, double* y,
+                                                        int n, double dt, const double* m,
                                                         double m_uniform, const double* lc) {
     auto acc = [&](int i, int cnt, auto full) {
       constexpr bool F = decltype(full)::value;
@@ -497,7 +527,8 @@ struct RodKernels {
       if constexpr (Damp == 1)
         return m ? yv * ld<F>(m + i, cnt) : yv * m_uniform;
       else if constexpr (Damp == 2)
-        return yv * pow_near_one(ld<F>(m + i, cnt), ld<F>(lc + i, cnt), ld<F>(s + i, cnt), valid_bits(F, cnt));
+        return yv * pow_near_one(ld<F>(m + i, cnt), ld<F>(lc + i, cnt), ld<F>(s + i, cnt),
+                                 valid_bits(F, cnt));
       else
         return yv;
     };
@@ -545,8 +576,9 @@ struct RodKernels {
   }
   /// kick_omega over the elements [b, b + n), τ_int of row q at element i read as fv(q, i, cnt, Tag).
   template <bool Consume, class FV>
-  __attribute__((always_inline)) static void kick_omega_f(const RodKernelView& r, double dt, const double* c,
-                                                          const double* lc, int b, int n, FV fv) {
+  __attribute__((always_inline)) static void kick_omega_f(const RodKernelView& r, double dt,
+                                                          const double* c, const double* lc, int b,
+                                                          int n, FV fv) {
     const int ne = r.ne;
     double* g[3] = {r.Text + b, r.Text + ne + b, r.Text + 2 * ne + b};
     const double* h[3] = {r.Jinv + b, r.Jinv + ne + b, r.Jinv + 2 * ne + b};
@@ -561,7 +593,8 @@ struct RodKernels {
       const T sv = ld<F>(s + i, cnt);
       const unsigned valid = valid_bits(F, cnt);
       const T fac01 = pow_near_one(ld<F>(c + i, cnt), ld<F>(lc + i, cnt), sv, valid);
-      const T fac2 = pow_near_one(ld<F>(c + 2 * ne + i, cnt), ld<F>(lc + 2 * ne + i, cnt), sv, valid);
+      const T fac2 =
+          pow_near_one(ld<F>(c + 2 * ne + i, cnt), ld<F>(lc + 2 * ne + i, cnt), sv, valid);
       for (int q = 0; q < 3; ++q) {
         a[q] = (ld<F>(h[q] + i, cnt) * (fv(q, b + i, cnt, full) + ld<F>(g[q] + i, cnt))) * sv;
         ny[q] = (ld<F>(y[q] + i, cnt) + dt * a[q]) * (q < 2 ? fac01 : fac2);
@@ -614,31 +647,37 @@ struct RodKernels {
       double* y = r.v + c * nn;
       // a is not stored: deferred steps are lean ones (RodKernelView::workspace false)
       auto row = [&](int b, int n, auto fv) {
-        kick_row_f<false, Consume, 1>(fv, g ? g + b : nullptr, r.inv_mass + b, nullptr, nullptr, y + b, n, dt,
-                                       m ? m + b : nullptr, d->v_uniform, nullptr);
+        kick_row_f<false, Consume, 1>(fv, g ? g + b : nullptr, r.inv_mass + b, nullptr, nullptr,
+                                      y + b, n, dt, m ? m + b : nullptr, d->v_uniform, nullptr);
       };
       row(0, 1, [se](int, int, auto) { return ld<false>(se, 1); });  // F_0 = (Qᵀn/e)_0
       row(1, ne - 1, [se](int i, int cnt, auto full) {
         constexpr bool F = decltype(full)::value;
         return ld<F>(se + 1 + i, cnt) - ld<F>(se + i, cnt);
       });
-      row(ne, 1, [se, ne](int, int, auto) { return -ld<false>(se + ne - 1, 1); });  // F_ne = −(Qᵀn/e)_{ne−1}
+      row(ne, 1, [se, ne](int, int, auto) {
+        return -ld<false>(se + ne - 1, 1);
+      });  // F_ne = −(Qᵀn/e)_{ne−1}
     }
     const double* sv = soa + kSv * P;
     const double* sv3 = soa + kSv3 * P;
     const double* tp = soa + kTp * P;
     kick_omega_f<Consume>(r, dt, d->c, d->log_c, 0, 1, [=](int q, int, int, auto) {
-      return ((ld<false>(sv + q * P, 1) - 0.0) + 0.5 * ld<false>(sv3 + q * P, 1)) + ld<false>(tp + q * P, 1);
+      return ((ld<false>(sv + q * P, 1) - 0.0) + 0.5 * ld<false>(sv3 + q * P, 1)) +
+             ld<false>(tp + q * P, 1);
     });
     if (ne > 2)
-      kick_omega_f<Consume>(r, dt, d->c, d->log_c, 1, ne - 2, [=](int q, int k, int cnt, auto full) {
-        constexpr bool F = decltype(full)::value;
-        const double *a = sv + q * P, *b = sv3 + q * P;
-        return ((ld<F>(a + k, cnt) - ld<F>(a + k - 1, cnt)) + 0.5 * (ld<F>(b + k, cnt) + ld<F>(b + k - 1, cnt))) +
-               ld<F>(tp + q * P + k, cnt);
-      });
+      kick_omega_f<Consume>(r, dt, d->c, d->log_c, 1, ne - 2,
+                            [=](int q, int k, int cnt, auto full) {
+                              constexpr bool F = decltype(full)::value;
+                              const double *a = sv + q * P, *b = sv3 + q * P;
+                              return ((ld<F>(a + k, cnt) - ld<F>(a + k - 1, cnt)) +
+                                      0.5 * (ld<F>(b + k, cnt) + ld<F>(b + k - 1, cnt))) +
+                                     ld<F>(tp + q * P + k, cnt);
+                            });
     kick_omega_f<Consume>(r, dt, d->c, d->log_c, ne - 1, 1, [=](int q, int, int, auto) {
-      return ((0.0 - ld<false>(sv + q * P + ne - 2, 1)) + 0.5 * ld<false>(sv3 + q * P + ne - 2, 1)) +
+      return ((0.0 - ld<false>(sv + q * P + ne - 2, 1)) +
+              0.5 * ld<false>(sv3 + q * P + ne - 2, 1)) +
              ld<false>(tp + q * P + ne - 1, 1);
     });
   }
@@ -657,20 +696,22 @@ struct RodKernels {
       stencils(r);  // a kick without its deferred form: form F and T first
     }
     for (int c = 0; c < 3; ++c)  // F_ext ≡ 0 (fext_idle): nothing to add, nothing to re-zero
-      kick_row<false, Consume, DV>(r.F + c * nn, r.fext_idle ? nullptr : r.Fext + c * nn, r.inv_mass, nullptr,
-                                   r.workspace ? r.acc + c * nn : nullptr, r.v + c * nn,
-                                   nn, dt, Damped ? d->v_node : nullptr, Damped ? d->v_uniform : 1.0, nullptr);
+      kick_row<false, Consume, DV>(r.F + c * nn, r.fext_idle ? nullptr : r.Fext + c * nn,
+                                   r.inv_mass, nullptr, r.workspace ? r.acc + c * nn : nullptr,
+                                   r.v + c * nn, nn, dt, Damped ? d->v_node : nullptr,
+                                   Damped ? d->v_uniform : 1.0, nullptr);
     if (Damped && d->shared01) {
       kick_omega<Consume>(r, dt, d->c, d->log_c);
       return;
     }
     for (int c = 0; c < 3; ++c)
       kick_row<true, Consume, DW>(r.T + c * ne, r.Text + c * ne, r.Jinv + c * ne, r.dil,
-                                  r.workspace ? r.alpha + c * ne : nullptr,
-                                  r.w + c * ne, ne, dt, Damped ? d->c + c * ne : nullptr, 1.0,
+                                  r.workspace ? r.alpha + c * ne : nullptr, r.w + c * ne, ne, dt,
+                                  Damped ? d->c + c * ne : nullptr, 1.0,
                                   Damped ? d->log_c + c * ne : nullptr);
   }
-  static void dynamics(const RodKernelView& r, double dt, bool consume_external, const KickDamping* d) {
+  static void dynamics(const RodKernelView& r, double dt, bool consume_external,
+                       const KickDamping* d) {
     if (d) {
       if (consume_external)
         dynamics_impl<true, true>(r, dt, d);
@@ -740,29 +781,40 @@ struct RodKernels {
     return f;
   }
 
-  static void dampen_omega(double* w, const double* c, const double* log_c, const double* e, int ne) {
+  static void dampen_omega(double* w, const double* c, const double* log_c, const double* e,
+                           int ne) {
     for (int row = 0; row < 3; ++row) {
       double* wr = w + row * ne;
       const double* cr = c + row * ne;
       const double* lr = log_c + row * ne;
       if (ne < W) {
-        const T f = pow_near_one(ld<false>(cr, ne), ld<false>(lr, ne), ld<false>(e, ne), (1u << ne) - 1u);
+        const T f =
+            pow_near_one(ld<false>(cr, ne), ld<false>(lr, ne), ld<false>(e, ne), (1u << ne) - 1u);
         for (int l = 0; l < ne; ++l) wr[l] *= f[l];
         continue;
       }
       const int kl = ne - W;  // last block first (in place, see kinematics)
-      const T last = I::load(wr + kl) * pow_near_one(I::load(cr + kl), I::load(lr + kl), I::load(e + kl), kAll);
+      const T last = I::load(wr + kl) *
+                     pow_near_one(I::load(cr + kl), I::load(lr + kl), I::load(e + kl), kAll);
       int k = 0;
       for (; k + W <= ne; k += W)
-        I::store(wr + k, I::load(wr + k) * pow_near_one(I::load(cr + k), I::load(lr + k), I::load(e + k), kAll));
+        I::store(wr + k, I::load(wr + k) *
+                             pow_near_one(I::load(cr + k), I::load(lr + k), I::load(e + k), kAll));
       if (k < ne) I::store(wr + kl, last);
     }
   }
 
   static constexpr KernelTable table(const char* name) {
-    return KernelTable{name,          &internal_forces,  &kinematics,       &kinematics_checked,
-                       &drift_pair_begin, &drift_positions, &dynamics,     &dampen_omega,
-                       &state_sum_finite, &scale_velocity};
+    return KernelTable{name,
+                       &internal_forces,
+                       &kinematics,
+                       &kinematics_checked,
+                       &drift_pair_begin,
+                       &drift_positions,
+                       &dynamics,
+                       &dampen_omega,
+                       &state_sum_finite,
+                       &scale_velocity};
   }
 };
 

@@ -15,11 +15,12 @@ namespace softkoop::rod {
 void check_tracking(const RodSystem& sys, const std::vector<std::pair<int, int>>& tracking) {
   for (const auto& [r, n] : tracking) {
     // messages are only built on failure (this runs on every closed-loop sample)
-    if (r < 0 || r >= sys.n_rods()) throw InvalidArgument("tracking: rod " + std::to_string(r) + " does not exist");
+    if (r < 0 || r >= sys.n_rods())
+      throw InvalidArgument("tracking: rod " + std::to_string(r) + " does not exist");
     const int nn = sys.rods()[r].n_nodes();
     if (n < -nn || n >= nn)
-      throw InvalidArgument("tracking: node " + std::to_string(n) + " out of range for rod " + std::to_string(r) +
-                            " (" + std::to_string(nn) + " nodes)");
+      throw InvalidArgument("tracking: node " + std::to_string(n) + " out of range for rod " +
+                            std::to_string(r) + " (" + std::to_string(nn) + " nodes)");
   }
 }
 
@@ -56,22 +57,25 @@ void check_physical(const RodSystem& sys, const std::vector<double>& speed2_max)
       const double stretch = std::sqrt(dx * dx + dy * dy + dz * dz) * rod.inv_rest_lengths[k];
       if (!(stretch <= kMaxStretch)) {
         std::ostringstream os;
-        os << "simulation diverged at step " << sys.step_count() << " (t = " << sys.time() << " s): "
-           << sys.rod_name(i) << " element " << k << " is stretched to " << stretch
+        os << "simulation diverged at step " << sys.step_count() << " (t = " << sys.time()
+           << " s): " << sys.rod_name(i) << " element " << k << " is stretched to " << stretch
            << " times its rest length (bound " << kMaxStretch << "). Reduce dt (stable estimate "
            << sys.stable_dt() << " s) or keep the inputs within the model's input_range.";
         throw SimulationDiverged(os.str(), sys.step_count(), sys.time(), i);
       }
     }
     for (int n = 0; n < rod.n_nodes(); ++n) {
-      const double v2 = rod.velocity(0, n) * rod.velocity(0, n) + rod.velocity(1, n) * rod.velocity(1, n) +
+      const double v2 = rod.velocity(0, n) * rod.velocity(0, n) +
+                        rod.velocity(1, n) * rod.velocity(1, n) +
                         rod.velocity(2, n) * rod.velocity(2, n);
       if (!(v2 <= speed2_max[i])) {
         std::ostringstream os;
-        os << "simulation diverged at step " << sys.step_count() << " (t = " << sys.time() << " s): "
-           << sys.rod_name(i) << " node " << n << " moves at " << std::sqrt(v2) << " m/s, above "
-           << kMaxSpeedRatio << " times the rod's elastic wave speed (" << std::sqrt(speed2_max[i]) / kMaxSpeedRatio
-           << " m/s): its kinetic energy grew without a physical source. Reduce dt (stable estimate "
+        os << "simulation diverged at step " << sys.step_count() << " (t = " << sys.time()
+           << " s): " << sys.rod_name(i) << " node " << n << " moves at " << std::sqrt(v2)
+           << " m/s, above " << kMaxSpeedRatio << " times the rod's elastic wave speed ("
+           << std::sqrt(speed2_max[i]) / kMaxSpeedRatio
+           << " m/s): its kinetic energy grew without a physical source. Reduce dt (stable "
+              "estimate "
            << sys.stable_dt() << " s) or keep the inputs within the model's input_range.";
         throw SimulationDiverged(os.str(), sys.step_count(), sys.time(), i);
       }
@@ -132,7 +136,8 @@ void simulate(RodSystem& sys, const double* U, long T, const SimulationOptions& 
       throw InvalidArgument(os.str());
     }
   std::unique_ptr<ImplicitMidpoint> implicit;
-  if (opt.stepper == Stepper::Implicit) implicit = std::make_unique<ImplicitMidpoint>(sys, opt.implicit);
+  if (opt.stepper == Stepper::Implicit)
+    implicit = std::make_unique<ImplicitMidpoint>(sys, opt.implicit);
   record_sample(sys, rec, 0);
   const std::vector<double> speed2_max = speed_bounds_sq(sys);
   const long report_every = std::max(1L, 20000L / opt.steps_per_sample);
@@ -151,7 +156,8 @@ void simulate(RodSystem& sys, const double* U, long T, const SimulationOptions& 
     record_sample(sys, rec, s + 1);
     if (cancel && cancel->load()) throw Interrupted("simulation cancelled");
     if (progress && ((s + 1) % report_every == 0 || s + 1 == T))
-      if (!progress(Progress{s + 1, T})) throw Interrupted("simulation stopped by the progress callback");
+      if (!progress(Progress{s + 1, T}))
+        throw Interrupted("simulation stopped by the progress callback");
   }
   if (implicit) implicit->refresh_workspace();
 }

@@ -13,10 +13,11 @@
 namespace softkoop::rod {
 
 RodSystem::RodSystem(const RodSystem& o)
-    : rods_(o.rods_), names_(o.names_), input_offsets_(o.input_offsets_), soa_shared_(o.soa_shared_),
-      kick_damper_(o.kick_damper_), kick_damped_(o.kick_damped_), n_inputs_(o.n_inputs_),
-      time_(o.time_), steps_(o.steps_), finalized_(o.finalized_), workspace_always_(o.workspace_always_),
-      drift_finite_(o.drift_finite_), drift_step_(o.drift_step_), drift_pairs_(o.drift_pairs_) {
+    : rods_(o.rods_), names_(o.names_), input_offsets_(o.input_offsets_),
+      soa_shared_(o.soa_shared_), kick_damper_(o.kick_damper_), kick_damped_(o.kick_damped_),
+      n_inputs_(o.n_inputs_), time_(o.time_), steps_(o.steps_), finalized_(o.finalized_),
+      workspace_always_(o.workspace_always_), drift_finite_(o.drift_finite_),
+      drift_step_(o.drift_step_), drift_pairs_(o.drift_pairs_) {
   interactions_.reserve(o.interactions_.size());
   for (const auto& p : o.interactions_) interactions_.push_back(p->clone());
   for (const auto& c : o.constraints_) constraints_.emplace_back(c.first, c.second->clone());
@@ -32,7 +33,8 @@ RodSystem& RodSystem::operator=(const RodSystem& o) {
 }
 
 void RodSystem::require_open(const char* what) const {
-  require(!finalized_, std::string(what) + ": the system is finalized; add everything before finalize()");
+  require(!finalized_,
+          std::string(what) + ": the system is finalized; add everything before finalize()");
 }
 
 int RodSystem::add_rod(const RodSpec& spec, const std::string& name) {
@@ -47,7 +49,8 @@ int RodSystem::add_rod(const RodSpec& spec, const std::string& name) {
 int RodSystem::add_interaction(std::unique_ptr<Interaction> obj) {
   require_open("add_interaction");
   for (int r : obj->rods())
-    require(r >= 0 && r < n_rods(), obj->name() + ": rod index " + std::to_string(r) + " out of range");
+    require(r >= 0 && r < n_rods(),
+            obj->name() + ": rod index " + std::to_string(r) + " out of range");
   const int offset = n_inputs_;
   input_offsets_.push_back(offset);
   n_inputs_ += obj->n_inputs();
@@ -57,7 +60,8 @@ int RodSystem::add_interaction(std::unique_ptr<Interaction> obj) {
 
 void RodSystem::add_constraint(int rod, std::unique_ptr<Constraint> bc) {
   require_open("add_constraint");
-  require(rod >= 0 && rod < n_rods(), "constraint: rod index " + std::to_string(rod) + " out of range");
+  require(rod >= 0 && rod < n_rods(),
+          "constraint: rod index " + std::to_string(rod) + " out of range");
   constraints_.emplace_back(rod, std::move(bc));
 }
 
@@ -73,7 +77,8 @@ void RodSystem::set_legacy_damping(int rod, const VecX& nu_force, const VecX& nu
   Rod& r = rods_[rod];
   require(nu_force.size() == r.n_elems && nu_torque.size() == r.n_elems,
           "nu: expected one dissipation constant per element");
-  require(nu_force.allFinite() && nu_torque.allFinite() && nu_force.minCoeff() >= 0 && nu_torque.minCoeff() >= 0,
+  require(nu_force.allFinite() && nu_torque.allFinite() && nu_force.minCoeff() >= 0 &&
+              nu_torque.minCoeff() >= 0,
           "nu: dissipation constants must be finite and >= 0");
   r.legacy_nu_force = nu_force;
   r.legacy_nu_torque = nu_torque;
@@ -99,15 +104,18 @@ void RodSystem::finalize() {
     const int r = dampers_[i].first;
     const auto* a = dynamic_cast<const AnalyticalLinearDamper*>(dampers_[i].second.get());
     kernels::KickDamping probe;
-    if (a && n_dampers[r] == 1 && commuting[r] && a->kick_damping(probe)) kick_damper_[r] = static_cast<int>(i);
+    if (a && n_dampers[r] == 1 && commuting[r] && a->kick_damping(probe))
+      kick_damper_[r] = static_cast<int>(i);
   }
   drift_finite_.assign(rods_.size(), 0);
   drift_pairs_ = true;
-  for (const auto& c : constraints_) drift_pairs_ = drift_pairs_ && c.second->overwrites_directors_only();
+  for (const auto& c : constraints_)
+    drift_pairs_ = drift_pairs_ && c.second->overwrites_directors_only();
   workspace_always_ = false;
   for (const auto& p : interactions_) workspace_always_ = workspace_always_ || p->reads_workspace();
   // Rod::external_forces_idle: F_ext is zero now and nothing will add to it.
-  for (Rod& r : rods_) r.external_forces_idle = !r.external_forces_exposed() && r.external_forces.isZero(0.0);
+  for (Rod& r : rods_)
+    r.external_forces_idle = !r.external_forces_exposed() && r.external_forces.isZero(0.0);
   for (const auto& p : interactions_)
     if (p->writes_forces())
       for (int i : p->rods()) rods_[i].external_forces_idle = false;
@@ -144,7 +152,8 @@ void RodSystem::kinematic(double prefac) {
 }
 
 void RodSystem::last_kinematic(double prefac) {
-  for (size_t i = 0; i < rods_.size(); ++i) drift_finite_[i] = rods_[i].update_kinematics_checked(prefac);
+  for (size_t i = 0; i < rods_.size(); ++i)
+    drift_finite_[i] = rods_[i].update_kinematics_checked(prefac);
 }
 
 void RodSystem::dynamic(double dt, bool consume_external, bool workspace) {
@@ -153,7 +162,8 @@ void RodSystem::dynamic(double dt, bool consume_external, bool workspace) {
   double* soa = soa_shared_.empty() ? nullptr : soa_shared_.data();
   auto folded = [&](size_t i, kernels::KickDamping& kd) {
     const int d = kick_damper_[i];
-    return d >= 0 && static_cast<const AnalyticalLinearDamper*>(dampers_[d].second.get())->kick_damping(kd);
+    return d >= 0 &&
+           static_cast<const AnalyticalLinearDamper*>(dampers_[d].second.get())->kick_damping(kd);
   };
   // A lone rod whose kick folds a damper with shared ω factors leaves its F_int/τ_int stencils to
   // the kick (RodKernelView::stencils_deferred): with several rods the next rod's force sweep
@@ -167,13 +177,15 @@ void RodSystem::dynamic(double dt, bool consume_external, bool workspace) {
   for (size_t i = 0; i < rods_.size(); ++i) {
     kernels::KickDamping kd;
     const bool fold = folded(i, kd);
-    kick_damped_[i] = rods_[i].update_dynamics(dt, consume_external, fold ? &kd : nullptr, workspace);
+    kick_damped_[i] =
+        rods_[i].update_dynamics(dt, consume_external, fold ? &kd : nullptr, workspace);
   }
   constrain_rates_and_dampen();
 }
 
 void RodSystem::step(double dt, bool workspace) {
-  if (!finalized_) throw InvalidArgument("step: call finalize() first");  // no string built per step
+  if (!finalized_)
+    throw InvalidArgument("step: call finalize() first");  // no string built per step
   kinematic(0.5 * dt);
   time_ += 0.5 * dt;
   // The one dynamic stage zeroes F_ext, C_ext once the kick has read them: nothing after it
@@ -199,7 +211,9 @@ void RodSystem::plain_steps(double dt, long n, long check_every, bool pefrl) {
   }
 }
 
-void RodSystem::steps_pefrl(double dt, long n, long check_every) { plain_steps(dt, n, check_every, true); }
+void RodSystem::steps_pefrl(double dt, long n, long check_every) {
+  plain_steps(dt, n, check_every, true);
+}
 
 void RodSystem::steps(double dt, long n, long check_every) {
   if (!drift_pairs_ || n < 2) {
@@ -238,7 +252,8 @@ void RodSystem::steps(double dt, long n, long check_every) {
 }
 
 void RodSystem::step_pefrl(double dt, bool workspace) {
-  if (!finalized_) throw InvalidArgument("step: call finalize() first");  // no string built per step
+  if (!finalized_)
+    throw InvalidArgument("step: call finalize() first");  // no string built per step
   constexpr double xi = 0.1786178958448091e0;
   constexpr double lambda = -0.2123418310626054e0;
   constexpr double chi = -0.6626458266981849e-1;
@@ -249,7 +264,8 @@ void RodSystem::step_pefrl(double dt, bool workspace) {
   for (int s = 0; s < 4; ++s) {
     kinematic(kin[s]);
     time_ += kin[s];
-    dynamic(dyn[s], false, workspace);  // PyElastica zeroes the external loads once per step, not per stage
+    dynamic(dyn[s], false,
+            workspace);  // PyElastica zeroes the external loads once per step, not per stage
   }
   last_kinematic(kin[4]);
   time_ += kin[4];
@@ -294,8 +310,10 @@ void RodSystem::check_time_step(double dt) const {
     const auto* a = dynamic_cast<const AnalyticalLinearDamper*>(d.second.get());
     if (a && std::abs(a->time_step() - dt) > 1e-12 * dt) {
       std::ostringstream os;
-      os << "dt: the damper on " << names_[d.first] << " was built for time_step = " << a->time_step()
-         << " s but the system steps with dt = " << dt << " s; rebuild the damper with the actual dt";
+      os << "dt: the damper on " << names_[d.first]
+         << " was built for time_step = " << a->time_step()
+         << " s but the system steps with dt = " << dt
+         << " s; rebuild the damper with the actual dt";
       throw InvalidArgument(os.str());
     }
   }
@@ -334,7 +352,8 @@ double RodSystem::stable_dt() const {
     double base = 0.0, shared = 1.0;
     for (int r : p->rods()) base = std::max(base, w2[r]);
     if (const auto* j = dynamic_cast<const FreeJoint*>(p.get()))
-      shared = std::max(joints_at[j->first().rod][j->first().node], joints_at[j->second().rod][j->second().node]);
+      shared = std::max(joints_at[j->first().rod][j->first().node],
+                        joints_at[j->second().rod][j->second().node]);
     wmax = std::max(wmax, base + shared * jw);
   }
   return 1.0 / std::sqrt(wmax);

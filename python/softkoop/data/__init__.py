@@ -10,7 +10,14 @@ Typical use::
 
 See docs/datasets.md for the config keys and the on-disk format.
 """
-from .config import DATASET_SCHEMA, PRESETS, SYSTEM_KINDS, load_dataset_config, resolve_dataset_config
+
+from .config import (
+    DATASET_SCHEMA,
+    PRESETS,
+    SYSTEM_KINDS,
+    load_dataset_config,
+    resolve_dataset_config,
+)
 from .dataset import Dataset, Trajectories, open_dataset
 from .generate import DatasetPlan, GenerationReport, generate, plan_dataset
 from .schedules import (
@@ -25,10 +32,26 @@ from .schedules import (
 from .store import CorruptChunkError, DatasetMismatchError, IncompleteDatasetError
 
 __all__ = [
-    "DATASET_SCHEMA", "PRESETS", "SYSTEM_KINDS", "load_dataset_config", "resolve_dataset_config",
-    "Dataset", "Trajectories", "open_dataset",
-    "DatasetPlan", "GenerationReport", "generate", "plan_dataset",
-    "SCHEDULE_KINDS", "Schedule", "chirp", "piecewise_constant", "smoothed_random", "step_input",
+    "DATASET_SCHEMA",
+    "PRESETS",
+    "SYSTEM_KINDS",
+    "load_dataset_config",
+    "resolve_dataset_config",
+    "Dataset",
+    "Trajectories",
+    "open_dataset",
+    "DatasetPlan",
+    "GenerationReport",
+    "generate",
+    "plan_dataset",
+    "SCHEDULE_KINDS",
+    "Schedule",
+    "chirp",
+    "piecewise_constant",
+    "smoothed_random",
+    "step_input",
     "trajectory_rng",
-    "CorruptChunkError", "DatasetMismatchError", "IncompleteDatasetError",
+    "CorruptChunkError",
+    "DatasetMismatchError",
+    "IncompleteDatasetError",
 ]

@@ -16,6 +16,7 @@ module makes such a set:
 Everything is seeded: run i draws its reference inputs and its noise from
 ``numpy.random.default_rng([seed, i])``.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -61,26 +62,41 @@ class _Exploring:
         return np.clip(u, -self.bound, self.bound)
 
 
-def _rough_model(rod_model, n_id: int, id_steps: int, id_amplitude: float, hold_steps: int,
-                 seed: int, threads):
+def _rough_model(
+    rod_model, n_id: int, id_steps: int, id_amplitude: float, hold_steps: int, seed: int, threads
+):
     from softkoop.edmd import EDMD
     from softkoop.rod import simulate_batch
 
     rng = np.random.default_rng([seed, 10**6])
     m = rod_model.n_inputs
     n_levels = -(-id_steps // hold_steps)
-    U = np.repeat(rng.uniform(-id_amplitude, id_amplitude, (n_id, n_levels, m)), hold_steps,
-                  axis=1)[:, :id_steps]
+    U = np.repeat(
+        rng.uniform(-id_amplitude, id_amplitude, (n_id, n_levels, m)), hold_steps, axis=1
+    )[:, :id_steps]
     Y = simulate_batch(rod_model, np.ascontiguousarray(U), threads=threads, progress=False).y
     return EDMD(delays=1).fit(list(Y), list(U)).model_
 
 
-def closed_loop_dataset(rod_model, *, n_runs: int, n_steps: int, model=None,
-                        input_bound: float = 1.0, noise: float = 0.02,
-                        settle_steps: int = 300, horizon: int = 25, Q=1.0, R=1e-3,
-                        id_amplitude: float = 0.1, n_id: int = 16, id_steps: int = 300,
-                        hold_steps: int = 50, seed: int = 0, threads: int | None = None
-                        ) -> ClosedLoopData:
+def closed_loop_dataset(
+    rod_model,
+    *,
+    n_runs: int,
+    n_steps: int,
+    model=None,
+    input_bound: float = 1.0,
+    noise: float = 0.02,
+    settle_steps: int = 300,
+    horizon: int = 25,
+    Q=1.0,
+    R=1e-3,
+    id_amplitude: float = 0.1,
+    n_id: int = 16,
+    id_steps: int = 300,
+    hold_steps: int = 50,
+    seed: int = 0,
+    threads: int | None = None,
+) -> ClosedLoopData:
     """Closed-loop runs of DenseMPC on a rough model tracking random reachable references.
 
     Parameters
@@ -119,30 +135,58 @@ def closed_loop_dataset(rod_model, *, n_runs: int, n_steps: int, model=None,
     noise = positive_float(noise, "noise", allow_zero=True)
     rough = model is None
     if rough:
-        model = _rough_model(rod_model, positive_int(n_id, "n_id"), positive_int(id_steps, "id_steps"),
-                             positive_float(id_amplitude, "id_amplitude"),
-                             positive_int(hold_steps, "hold_steps"), seed, threads)
+        model = _rough_model(
+            rod_model,
+            positive_int(n_id, "n_id"),
+            positive_int(id_steps, "id_steps"),
+            positive_float(id_amplitude, "id_amplitude"),
+            positive_int(hold_steps, "hold_steps"),
+            seed,
+            threads,
+        )
     m = rod_model.n_inputs
     if model.n_inputs != m or model.n_outputs != rod_model.n_outputs:
-        raise ValueError(f"model: has {model.n_inputs} inputs / {model.n_outputs} outputs, the "
-                         f"plant {m} / {rod_model.n_outputs}")
+        raise ValueError(
+            f"model: has {model.n_inputs} inputs / {model.n_outputs} outputs, the "
+            f"plant {m} / {rod_model.n_outputs}"
+        )
     rngs = [np.random.default_rng([seed, i]) for i in range(n_runs)]
     u_star = np.array([r.uniform(-bound, bound, m) for r in rngs])
     held = np.ascontiguousarray(np.repeat(u_star[:, None, :], settle_steps, axis=1))
     refs = simulate_batch(rod_model, held, threads=threads, progress=False).y[:, -1]
     if not np.all(np.isfinite(refs)):
         raise RuntimeError("a reference simulation produced non-finite outputs")
-    mpc = DenseMPC(model, horizon=positive_int(horizon, "horizon"), Q=Q, R=R,
-                   u_min=-bound * np.ones(m), u_max=bound * np.ones(m))
+    mpc = DenseMPC(
+        model,
+        horizon=positive_int(horizon, "horizon"),
+        Q=Q,
+        R=R,
+        u_min=-bound * np.ones(m),
+        u_max=bound * np.ones(m),
+    )
     plant = rod_model.simulator()
     Ys, Us = [], []
     for i in range(n_runs):
         ctrl = _Exploring(mpc, noise, bound, rngs[i])
-        res = run_closed_loop(plant, ctrl, as_array(refs[i], "reference"), n_steps=n_steps,
-                              n_delays=model.n_delays, u_init=np.zeros(m))
+        res = run_closed_loop(
+            plant,
+            ctrl,
+            as_array(refs[i], "reference"),
+            n_steps=n_steps,
+            n_delays=model.n_delays,
+            u_init=np.zeros(m),
+        )
         Ys.append(res.y)
         Us.append(res.u)
-    info = {"n_runs": n_runs, "n_steps": n_steps, "input_bound": bound, "noise": noise,
-            "settle_steps": settle_steps, "horizon": horizon, "seed": seed,
-            "rough_model": rough, "id_amplitude": id_amplitude if rough else None}
+    info = {
+        "n_runs": n_runs,
+        "n_steps": n_steps,
+        "input_bound": bound,
+        "noise": noise,
+        "settle_steps": settle_steps,
+        "horizon": horizon,
+        "seed": seed,
+        "rough_model": rough,
+        "id_amplitude": id_amplitude if rough else None,
+    }
     return ClosedLoopData(Ys, Us, refs, u_star, model, info)

@@ -26,6 +26,7 @@ A config has three tables (every key is optional unless marked, see :data:`DATAS
     chunk_size = 6              # trajectories per storage chunk (the unit of commit/resume)
     record_state = false        # also store the full simulator state
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -35,34 +36,61 @@ from softkoop.config import REQUIRED, ConfigError, Field, load_toml, merge, reso
 
 from .schedules import SCHEDULE_KINDS
 
-__all__ = ["DATASET_SCHEMA", "PRESETS", "SYSTEM_KINDS", "resolve_dataset_config", "load_dataset_config"]
+__all__ = [
+    "DATASET_SCHEMA",
+    "PRESETS",
+    "SYSTEM_KINDS",
+    "resolve_dataset_config",
+    "load_dataset_config",
+]
 
 SYSTEM_KINDS = ("arm", "grid", "cantilever", "custom")
 
 DATASET_SCHEMA: dict = {
     "preset": Field(str, None, doc="name of a preset in softkoop.data.PRESETS to start from"),
     "system": {
-        "kind": Field(str, "arm", choices=SYSTEM_KINDS, doc="robot: softkoop.rod.soft_arm / grid / cantilever"),
+        "kind": Field(
+            str, "arm", choices=SYSTEM_KINDS, doc="robot: softkoop.rod.soft_arm / grid / cantilever"
+        ),
         "grid_size": Field(int, 2, minimum=1, doc="cells per side of the grid (kind = 'grid')"),
         "factory": Field(str, None, doc="'module:callable' returning a model (kind = 'custom')"),
         "overrides": Field(dict, {}, doc="keyword overrides passed to the rod factory"),
     },
     "schedule": {
         "kind": Field(str, "step", choices=SCHEDULE_KINDS, doc="input schedule family"),
-        "amplitude": Field(float, 1.0, minimum=0.0, maximum=1.0, exclusive_minimum=True,
-                           doc="inputs lie in [-amplitude, amplitude]^m"),
-        "hold": Field(float, 0.5, minimum=0.0, exclusive_minimum=True, doc="s between random levels/knots"),
+        "amplitude": Field(
+            float,
+            1.0,
+            minimum=0.0,
+            maximum=1.0,
+            exclusive_minimum=True,
+            doc="inputs lie in [-amplitude, amplitude]^m",
+        ),
+        "hold": Field(
+            float, 0.5, minimum=0.0, exclusive_minimum=True, doc="s between random levels/knots"
+        ),
         "f0": Field(float, 0.1, minimum=0.0, doc="chirp start frequency, Hz"),
         "f1": Field(float, 2.0, minimum=0.0, doc="chirp end frequency, Hz"),
     },
     "dataset": {
         "n_train": Field(int, REQUIRED, minimum=1, doc="training trajectories"),
-        "n_validation": Field(int, 0, minimum=0, doc="validation trajectories (indices after the training ones)"),
-        "duration": Field(float, None, minimum=0.0, exclusive_minimum=True,
-                          doc="s per trajectory (a multiple of the sample time); or n_steps"),
-        "n_steps": Field(int, None, minimum=1, doc="input samples per trajectory (outputs: n_steps + 1)"),
+        "n_validation": Field(
+            int, 0, minimum=0, doc="validation trajectories (indices after the training ones)"
+        ),
+        "duration": Field(
+            float,
+            None,
+            minimum=0.0,
+            exclusive_minimum=True,
+            doc="s per trajectory (a multiple of the sample time); or n_steps",
+        ),
+        "n_steps": Field(
+            int, None, minimum=1, doc="input samples per trajectory (outputs: n_steps + 1)"
+        ),
         "seed": Field(int, 0, minimum=0, doc="root seed"),
-        "chunk_size": Field(int, 32, minimum=1, doc="trajectories per chunk (unit of commit and resume)"),
+        "chunk_size": Field(
+            int, 32, minimum=1, doc="trajectories per chunk (unit of commit and resume)"
+        ),
         "record_state": Field(bool, False, doc="also store the full simulator state"),
     },
 }
@@ -80,7 +108,13 @@ PRESETS: dict[str, dict] = {
     "thesis-deep": {
         "system": {"kind": "arm"},
         "schedule": {"kind": "piecewise", "amplitude": 1.0, "hold": 0.5},
-        "dataset": {"n_train": 800, "n_validation": 200, "n_steps": 300, "seed": 0, "chunk_size": 50},
+        "dataset": {
+            "n_train": 800,
+            "n_validation": 200,
+            "n_steps": 300,
+            "seed": 0,
+            "chunk_size": 50,
+        },
     },
     # 2x2 grid: 30 identification + 30 validation trajectories of 300 steps with random inputs.
     "thesis-grid": {
@@ -112,7 +146,9 @@ def resolve_dataset_config(raw: Mapping[str, Any] | str | Path) -> dict:
     if isinstance(raw, (str, Path)):
         raw = load_toml(raw)
     if not isinstance(raw, Mapping):
-        raise ConfigError(f"config: expected a table (dict) or a TOML path, got {type(raw).__name__}")
+        raise ConfigError(
+            f"config: expected a table (dict) or a TOML path, got {type(raw).__name__}"
+        )
     preset = raw.get("preset")
     if preset is not None:
         if preset not in PRESETS:
@@ -131,7 +167,9 @@ def resolve_dataset_config(raw: Mapping[str, Any] | str | Path) -> dict:
     cfg = resolve(raw, DATASET_SCHEMA)
     system, ds = cfg["system"], cfg["dataset"]
     if system["kind"] == "custom" and not system["factory"]:
-        raise ConfigError("config key 'system.factory' is required when system.kind = 'custom' ('module:callable')")
+        raise ConfigError(
+            "config key 'system.factory' is required when system.kind = 'custom' ('module:callable')"
+        )
     if system["kind"] != "custom" and system["factory"]:
         raise ConfigError(
             f"config key 'system.factory': value {system['factory']!r} is only allowed with system.kind = 'custom' "

@@ -13,6 +13,7 @@ carry zarr's ``crc32c`` codec in their arrays' codec pipeline, which guards the 
 (:attr:`Dataset.y`, :meth:`Dataset.to_dask`) as well; datasets written before without it still
 load, checked by their commit records as above.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -76,10 +77,15 @@ class Dataset:
         self.path = Path(path)
         mpath = store.manifest_path(self.path)
         if not mpath.is_file():
-            raise FileNotFoundError(f"path: {str(self.path)!r} is not a softkoop dataset (no manifest.json)")
+            raise FileNotFoundError(
+                f"path: {str(self.path)!r} is not a softkoop dataset (no manifest.json)"
+            )
         try:
             self.manifest: dict = store.read_json(mpath)
-        except (OSError, ValueError) as exc:  # ValueError covers JSONDecodeError and UnicodeDecodeError
+        except (
+            OSError,
+            ValueError,
+        ) as exc:  # ValueError covers JSONDecodeError and UnicodeDecodeError
             raise ValueError(
                 f"path: {str(mpath)!r} is unreadable or not valid JSON ({type(exc).__name__}: {exc}); the dataset's "
                 "manifest is corrupt: restore it from a copy, or regenerate the dataset into a new directory"
@@ -101,7 +107,9 @@ class Dataset:
         records = store.commit_records(self.path, self.manifest["config_hash"])
         self._records = {c: rec for c, rec in records.items() if c < self.n_chunks}
         self.committed_chunks = sorted(self._records)
-        self.complete = store.complete_path(self.path).is_file() and len(self.committed_chunks) == self.n_chunks
+        self.complete = (
+            store.complete_path(self.path).is_file() and len(self.committed_chunks) == self.n_chunks
+        )
         if not self.complete and not allow_partial:
             raise store.IncompleteDatasetError(
                 f"path: dataset {str(self.path)!r} is incomplete ({len(self.committed_chunks)} of {self.n_chunks} "
@@ -111,7 +119,7 @@ class Dataset:
         mask = np.zeros(self.n_trajectories, dtype=bool)
         cs = self.manifest["chunk_size"]
         for c in self.committed_chunks:
-            mask[c * cs:(c + 1) * cs] = True
+            mask[c * cs : (c + 1) * cs] = True
         self._available = mask
 
     # --- metadata -------------------------------------------------------------------------
@@ -190,7 +198,9 @@ class Dataset:
     def indices(self, split: str = "train") -> np.ndarray:
         """Committed trajectory indices of ``split`` ('train', 'validation' or 'all')."""
         if split not in SPLITS:
-            raise ValueError(f"split: expected one of {', '.join(map(repr, SPLITS))}, got {split!r}")
+            raise ValueError(
+                f"split: expected one of {', '.join(map(repr, SPLITS))}, got {split!r}"
+            )
         lo, hi = (0, self.n_trajectories) if split == "all" else self.manifest["split"][split]
         idx = np.arange(lo, hi)
         return idx[self._available[lo:hi]]
@@ -214,7 +224,10 @@ class Dataset:
                 f"{what}; the stored data is damaged: regenerate the dataset into a new directory (or delete "
                 f"commits/chunk-{chunk:06d}.json and re-run the same `softkoop data generate` command to recompute "
                 "that chunk)",
-                array=name, chunk=chunk, trajectories=(start, stop))
+                array=name,
+                chunk=chunk,
+                trajectories=(start, stop),
+            )
 
         key = arr.metadata.encode_chunk_key((chunk,) + (0,) * (arr.ndim - 1))
         # zarr writes no file for a chunk without elements (e.g. u of a system without inputs).
@@ -235,7 +248,10 @@ class Dataset:
             T, p, m = self.n_steps, self.n_outputs, self.n_inputs
             state = None
             if self.has_state:
-                state = {k: np.empty((0, *self._group[f"state/{k}"].shape[1:])) for k in self.state_fields}
+                state = {
+                    k: np.empty((0, *self._group[f"state/{k}"].shape[1:]))
+                    for k in self.state_fields
+                }
             return Trajectories(idx, self.t, np.empty((0, T + 1, p)), np.empty((0, T, m)), state)
         # Whole storage chunks are decoded anyway; each is checked once, then its rows are picked
         # (idx may be in any order, e.g. shuffled batches).
@@ -270,8 +286,14 @@ class Dataset:
         """The validation split in memory."""
         return self.load("validation")
 
-    def iter_batches(self, split: str = "train", batch_size: int = 32, *, shuffle: bool = False,
-                     seed: int | None = None) -> Iterator[Trajectories]:
+    def iter_batches(
+        self,
+        split: str = "train",
+        batch_size: int = 32,
+        *,
+        shuffle: bool = False,
+        seed: int | None = None,
+    ) -> Iterator[Trajectories]:
         """Yield the split in batches of ``batch_size`` trajectories, reading each from disk on demand.
 
         With ``shuffle``, the order is a permutation drawn from ``seed`` (the last batch may be smaller).
@@ -283,7 +305,7 @@ class Dataset:
         if shuffle:
             idx = np.random.default_rng(seed).permutation(idx)
         for s in range(0, len(idx), batch_size):
-            yield self._read(idx[s:s + batch_size])
+            yield self._read(idx[s : s + batch_size])
 
     # --- integrity --------------------------------------------------------------------------
     def verify(self) -> list[int]:
@@ -330,9 +352,15 @@ class Dataset:
         }
 
     def __repr__(self) -> str:
-        status = "complete" if self.complete else f"partial {len(self.committed_chunks)}/{self.n_chunks} chunks"
-        return (f"Dataset({str(self.path)!r}, {self.n_trajectories} trajectories x {self.n_steps} steps, "
-                f"p={self.n_outputs}, m={self.n_inputs}, {status})")
+        status = (
+            "complete"
+            if self.complete
+            else f"partial {len(self.committed_chunks)}/{self.n_chunks} chunks"
+        )
+        return (
+            f"Dataset({str(self.path)!r}, {self.n_trajectories} trajectories x {self.n_steps} steps, "
+            f"p={self.n_outputs}, m={self.n_inputs}, {status})"
+        )
 
 
 def open_dataset(path: str | Path, *, allow_partial: bool = False) -> Dataset:

@@ -7,6 +7,7 @@ simulates and commits its chunk itself, so only tiny commit records travel back.
 same call resumes: committed chunks are skipped, a changed config is refused
 (:class:`~softkoop.data.store.DatasetMismatchError`) and never mixed into the old data.
 """
+
 from __future__ import annotations
 
 import math
@@ -129,14 +130,27 @@ def plan_dataset(config: Mapping[str, Any] | str | Path) -> DatasetPlan:
             raise ConfigError(f"config key 'system.overrides': {exc}") from None
     state_shapes = None
     if ds["record_state"]:
-        probe = simulate_batch(model, cfg["system"]["kind"], np.zeros((1, 1, int(model.n_inputs))),
-                               threads=1, record_state=True)
+        probe = simulate_batch(
+            model,
+            cfg["system"]["kind"],
+            np.zeros((1, 1, int(model.n_inputs))),
+            threads=1,
+            record_state=True,
+        )
         state_shapes = {k: tuple(int(s) for s in v.shape[2:]) for k, v in probe["state"].items()}
     mcfg = model_config(model)
     plan = DatasetPlan(
-        config=cfg, model_config=mcfg, config_hash="", n_train=ds["n_train"],
-        n_validation=ds["n_validation"], n_steps=n_steps, sample_dt=dt, n_inputs=int(model.n_inputs),
-        n_outputs=int(model.n_outputs), chunk_size=ds["chunk_size"], state_shapes=state_shapes,
+        config=cfg,
+        model_config=mcfg,
+        config_hash="",
+        n_train=ds["n_train"],
+        n_validation=ds["n_validation"],
+        n_steps=n_steps,
+        sample_dt=dt,
+        n_inputs=int(model.n_inputs),
+        n_outputs=int(model.n_outputs),
+        chunk_size=ds["chunk_size"],
+        state_shapes=state_shapes,
     )
     return DatasetPlan(**{**plan.__dict__, "config_hash": config_hash(plan.identity())})
 
@@ -159,13 +173,18 @@ def _mismatch_message(root: Path, old: dict, new: dict) -> str:
         return "<absent>" if v is absent else repr(v)
 
     def name(k):
-        return k[len("config."):] if k.startswith("config.") else k
+        return k[len("config.") :] if k.startswith("config.") else k
 
-    diffs = [f"{name(k)}: existing {show(a, k)}, requested {show(b, k)}"
-             for k in sorted(set(a) | set(b)) if a.get(k, absent) != b.get(k, absent)]
+    diffs = [
+        f"{name(k)}: existing {show(a, k)}, requested {show(b, k)}"
+        for k in sorted(set(a) | set(b))
+        if a.get(k, absent) != b.get(k, absent)
+    ]
     shown = "; ".join(diffs[:6]) + (f"; and {len(diffs) - 6} more" if len(diffs) > 6 else "")
-    return (f"out: {str(root)!r} holds a dataset generated from a different configuration ({shown}). "
-            "Refusing to mix them: use another --out directory, or delete the old dataset to regenerate.")
+    return (
+        f"out: {str(root)!r} holds a dataset generated from a different configuration ({shown}). "
+        "Refusing to mix them: use another --out directory, or delete the old dataset to regenerate."
+    )
 
 
 def _manifest(plan: DatasetPlan) -> dict:
@@ -184,7 +203,9 @@ def _manifest(plan: DatasetPlan) -> dict:
         "sample_dt": plan.sample_dt,
         "n_inputs": plan.n_inputs,
         "n_outputs": plan.n_outputs,
-        "state_shapes": {k: list(v) for k, v in plan.state_shapes.items()} if plan.state_shapes else None,
+        "state_shapes": {k: list(v) for k, v in plan.state_shapes.items()}
+        if plan.state_shapes
+        else None,
         "chunk_size": plan.chunk_size,
         "n_chunks": plan.n_chunks,
         "seeds": {
@@ -212,11 +233,23 @@ def _ensure_arrays(root: Path, plan: DatasetPlan) -> None:
         specs[f"state/{name}"] = ((N, T + 1, *shape), (c, T + 1, *shape))
     for name, (shape, chunks) in specs.items():
         if name not in g:
-            g.create_array(name, shape=shape, chunks=chunks, dtype="float64", fill_value=np.nan,
-                           compressors=compressors)
+            g.create_array(
+                name,
+                shape=shape,
+                chunks=chunks,
+                dtype="float64",
+                fill_value=np.nan,
+                compressors=compressors,
+            )
     if "t" not in g:
-        t = g.create_array("t", shape=(T + 1,), chunks=(T + 1,), dtype="float64", fill_value=np.nan,
-                           compressors=compressors)
+        t = g.create_array(
+            "t",
+            shape=(T + 1,),
+            chunks=(T + 1,),
+            dtype="float64",
+            fill_value=np.nan,
+            compressors=compressors,
+        )
         t[:] = np.arange(T + 1, dtype=np.float64) * plan.sample_dt
 
 
@@ -227,12 +260,18 @@ def _prepare(root: Path, plan: DatasetPlan) -> None:
         try:
             existing = store.read_json(mpath)
         except (OSError, ValueError) as exc:
-            raise store.DatasetMismatchError(f"out: {str(mpath)!r} is unreadable ({exc}); not a usable dataset") from None
+            raise store.DatasetMismatchError(
+                f"out: {str(mpath)!r} is unreadable ({exc}); not a usable dataset"
+            ) from None
         if existing.get("config_hash") != plan.config_hash:
-            old = {"format_version": existing.get("format_version"),
-                   "softkoop_version": existing.get("softkoop_version"),
-                   "config": {k: v for k, v in (existing.get("config") or {}).items() if k != "preset"},
-                   "model_config": existing.get("model_config")}
+            old = {
+                "format_version": existing.get("format_version"),
+                "softkoop_version": existing.get("softkoop_version"),
+                "config": {
+                    k: v for k, v in (existing.get("config") or {}).items() if k != "preset"
+                },
+                "model_config": existing.get("model_config"),
+            }
             raise store.DatasetMismatchError(_mismatch_message(root, old, plan.identity()))
     else:
         leftovers = [p.name for p in root.iterdir() if not p.name.startswith(".")]
@@ -248,18 +287,28 @@ def _prepare(root: Path, plan: DatasetPlan) -> None:
 
 def _plan_payload(plan: DatasetPlan) -> dict:
     d = dict(plan.__dict__)
-    d["state_shapes"] = {k: list(v) for k, v in plan.state_shapes.items()} if plan.state_shapes else None
+    d["state_shapes"] = (
+        {k: list(v) for k, v in plan.state_shapes.items()} if plan.state_shapes else None
+    )
     return d
 
 
 def _plan_from_payload(d: dict) -> DatasetPlan:
     d = dict(d)
-    d["state_shapes"] = {k: tuple(v) for k, v in d["state_shapes"].items()} if d["state_shapes"] else None
+    d["state_shapes"] = (
+        {k: tuple(v) for k, v in d["state_shapes"].items()} if d["state_shapes"] else None
+    )
     return DatasetPlan(**d)
 
 
-def run_chunk(root: str | Path, plan: DatasetPlan | dict, chunk: int, *, threads: int | None = None,
-              on_done=None) -> dict:
+def run_chunk(
+    root: str | Path,
+    plan: DatasetPlan | dict,
+    chunk: int,
+    *,
+    threads: int | None = None,
+    on_done=None,
+) -> dict:
     """Simulate and commit one chunk; returns its commit record. Safe to run on any Dask worker
     that sees ``root`` (a shared filesystem) and can import the system's factory. ``on_done(k)``
     reports k more simulated trajectories (progress bars)."""
@@ -273,12 +322,21 @@ def run_chunk(root: str | Path, plan: DatasetPlan | dict, chunk: int, *, threads
     start, stop = plan.chunk_range(chunk)
     model = build_model(cfg["system"])
     U = Schedule.from_config(cfg["schedule"]).sample_batch(
-        plan.n_steps, plan.n_inputs, plan.sample_dt, cfg["dataset"]["seed"], range(start, stop))
-    sim = simulate_batch(model, cfg["system"]["kind"], U, threads=threads,
-                         record_state=plan.state_shapes is not None, on_done=on_done)
+        plan.n_steps, plan.n_inputs, plan.sample_dt, cfg["dataset"]["seed"], range(start, stop)
+    )
+    sim = simulate_batch(
+        model,
+        cfg["system"]["kind"],
+        U,
+        threads=threads,
+        record_state=plan.state_shapes is not None,
+        on_done=on_done,
+    )
     bad = [start + i for i in range(stop - start) if not np.all(np.isfinite(sim["y"][i]))]
     if bad:
-        raise RuntimeError(f"simulation produced non-finite outputs for trajectories {bad[:10]}; chunk {chunk} not committed")
+        raise RuntimeError(
+            f"simulation produced non-finite outputs for trajectories {bad[:10]}; chunk {chunk} not committed"
+        )
     g = zarr.open_group(str(store.arrays_path(root)), mode="r+")
     arrays = {"u": U, "y": sim["y"]}
     for name in plan.state_shapes or {}:
@@ -291,12 +349,17 @@ def run_chunk(root: str | Path, plan: DatasetPlan | dict, chunk: int, *, threads
         key = arr.metadata.encode_chunk_key((chunk,) + (0,) * (values.ndim - 1))
         store.fsync_file(store.arrays_path(root) / name / key)
     record = {
-        "chunk": chunk, "start": start, "stop": stop, "config_hash": plan.config_hash,
+        "chunk": chunk,
+        "start": start,
+        "stop": stop,
+        "config_hash": plan.config_hash,
         "crc32": {name: store.checksum(values) for name, values in arrays.items()},
         # CPU seconds of this process (all threads) while making the chunk: with one chunk at a
         # time per process this is the chunk's own work, the load-independent cost figure.
-        "wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0,
-        "host": socket.gethostname(), "pid": os.getpid(),
+        "wall_s": time.perf_counter() - t0,
+        "cpu_s": time.process_time() - c0,
+        "host": socket.gethostname(),
+        "pid": os.getpid(),
         "finished": store.utc_now(),
     }
     store.atomic_write_json(store.commit_path(root, chunk), record)
@@ -354,12 +417,23 @@ def generate(
     _prepare(root, plan)
     done = store.committed_chunks(root, plan.config_hash)
     todo = [c for c in range(plan.n_chunks) if c not in done]
-    n_done_traj = sum(plan.chunk_range(c)[1] - plan.chunk_range(c)[0] for c in done if c < plan.n_chunks)
+    n_done_traj = sum(
+        plan.chunk_range(c)[1] - plan.chunk_range(c)[0] for c in done if c < plan.n_chunks
+    )
     if done and progress:
-        print(f"softkoop data: resuming {root}: {len(done)} of {plan.n_chunks} chunks already committed, "
-              f"{len(todo)} to go", file=sys.stderr)
-    bar = tqdm(total=plan.n_trajectories, initial=n_done_traj, unit="traj", disable=not progress,
-               desc="generate", file=sys.stderr)
+        print(
+            f"softkoop data: resuming {root}: {len(done)} of {plan.n_chunks} chunks already committed, "
+            f"{len(todo)} to go",
+            file=sys.stderr,
+        )
+    bar = tqdm(
+        total=plan.n_trajectories,
+        initial=n_done_traj,
+        unit="traj",
+        disable=not progress,
+        desc="generate",
+        file=sys.stderr,
+    )
     try:
         if client is None:
             for c in todo:
@@ -368,8 +442,14 @@ def generate(
             from distributed import as_completed
 
             payload = _plan_payload(plan)
-            futures = client.map(run_chunk, [str(root)] * len(todo), [payload] * len(todo), todo,
-                                 threads=threads or 1, pure=False)
+            futures = client.map(
+                run_chunk,
+                [str(root)] * len(todo),
+                [payload] * len(todo),
+                todo,
+                threads=threads or 1,
+                pure=False,
+            )
             try:
                 for fut in as_completed(futures):
                     rec = fut.result()
@@ -382,11 +462,23 @@ def generate(
     committed = store.committed_chunks(root, plan.config_hash)
     missing = sorted(set(range(plan.n_chunks)) - committed)
     if missing:
-        raise store.IncompleteDatasetError(f"chunks {missing[:10]} of {root} have no commit record after the run")
+        raise store.IncompleteDatasetError(
+            f"chunks {missing[:10]} of {root} have no commit record after the run"
+        )
     wall = time.perf_counter() - t0
-    store.atomic_write_json(store.complete_path(root), {
-        "config_hash": plan.config_hash, "n_chunks": plan.n_chunks, "finished": store.utc_now(),
-    })
-    return GenerationReport(path=root, n_trajectories=plan.n_trajectories, n_chunks=plan.n_chunks,
-                            chunks_skipped=plan.n_chunks - len(todo),
-                            chunks_generated=len(todo), wall_s=wall)
+    store.atomic_write_json(
+        store.complete_path(root),
+        {
+            "config_hash": plan.config_hash,
+            "n_chunks": plan.n_chunks,
+            "finished": store.utc_now(),
+        },
+    )
+    return GenerationReport(
+        path=root,
+        n_trajectories=plan.n_trajectories,
+        n_chunks=plan.n_chunks,
+        chunks_skipped=plan.n_chunks - len(todo),
+        chunks_generated=len(todo),
+        wall_s=wall,
+    )

@@ -21,6 +21,7 @@ Kinds
     ``a sin(2 pi (f0 t + (f1 - f0) t^2 / (2 T)) + phi_j)`` with a random phase per input;
     ``f0 == f1`` gives a sinusoid.
 """
+
 from __future__ import annotations
 
 import math
@@ -57,18 +58,33 @@ def _amplitude(amplitude) -> float:
     return a
 
 
-def step_input(n_steps: int, n_inputs: int, rng: np.random.Generator, *, amplitude: float = 1.0) -> np.ndarray:
+def step_input(
+    n_steps: int, n_inputs: int, rng: np.random.Generator, *, amplitude: float = 1.0
+) -> np.ndarray:
     """Constant input: one vector ~ U[-a, a]^m repeated ``n_steps`` times. Shape (n_steps, n_inputs)."""
-    n_steps, n_inputs, a = positive_int(n_steps, "n_steps"), positive_int(n_inputs, "n_inputs", minimum=0), _amplitude(amplitude)
+    n_steps, n_inputs, a = (
+        positive_int(n_steps, "n_steps"),
+        positive_int(n_inputs, "n_inputs", minimum=0),
+        _amplitude(amplitude),
+    )
     level = rng.uniform(-a, a, size=n_inputs)
     return np.tile(level, (n_steps, 1))
 
 
 def piecewise_constant(
-    n_steps: int, n_inputs: int, rng: np.random.Generator, *, hold_steps: int, amplitude: float = 1.0
+    n_steps: int,
+    n_inputs: int,
+    rng: np.random.Generator,
+    *,
+    hold_steps: int,
+    amplitude: float = 1.0,
 ) -> np.ndarray:
     """A new U[-a, a]^m vector every ``hold_steps`` samples. Shape (n_steps, n_inputs)."""
-    n_steps, n_inputs, a = positive_int(n_steps, "n_steps"), positive_int(n_inputs, "n_inputs", minimum=0), _amplitude(amplitude)
+    n_steps, n_inputs, a = (
+        positive_int(n_steps, "n_steps"),
+        positive_int(n_inputs, "n_inputs", minimum=0),
+        _amplitude(amplitude),
+    )
     hold_steps = positive_int(hold_steps, "hold_steps")
     n_levels = math.ceil(n_steps / hold_steps)
     levels = rng.uniform(-a, a, size=(n_levels, n_inputs))
@@ -76,12 +92,21 @@ def piecewise_constant(
 
 
 def smoothed_random(
-    n_steps: int, n_inputs: int, rng: np.random.Generator, *, hold_steps: int, amplitude: float = 1.0
+    n_steps: int,
+    n_inputs: int,
+    rng: np.random.Generator,
+    *,
+    hold_steps: int,
+    amplitude: float = 1.0,
 ) -> np.ndarray:
     """Uniform knots every ``hold_steps`` samples joined by PCHIP; stays in [-a, a]. Shape (n_steps, n_inputs)."""
     from scipy.interpolate import PchipInterpolator
 
-    n_steps, n_inputs, a = positive_int(n_steps, "n_steps"), positive_int(n_inputs, "n_inputs", minimum=0), _amplitude(amplitude)
+    n_steps, n_inputs, a = (
+        positive_int(n_steps, "n_steps"),
+        positive_int(n_inputs, "n_inputs", minimum=0),
+        _amplitude(amplitude),
+    )
     hold_steps = positive_int(hold_steps, "hold_steps")
     n_knots = math.ceil(n_steps / hold_steps) + 1
     knots = rng.uniform(-a, a, size=(n_knots, n_inputs))
@@ -107,7 +132,11 @@ def chirp(
 
     Sampled at ``t_k = k dt``; ``f0 == f1`` is a sinusoid. Shape (n_steps, n_inputs).
     """
-    n_steps, n_inputs, a = positive_int(n_steps, "n_steps"), positive_int(n_inputs, "n_inputs", minimum=0), _amplitude(amplitude)
+    n_steps, n_inputs, a = (
+        positive_int(n_steps, "n_steps"),
+        positive_int(n_inputs, "n_inputs", minimum=0),
+        _amplitude(amplitude),
+    )
     dt = positive_float(dt, "dt")
     f0 = positive_float(f0, "f0", allow_zero=True)
     f1 = positive_float(f1, "f1", allow_zero=True)
@@ -142,7 +171,9 @@ class Schedule:
 
     def __post_init__(self):
         if self.kind not in SCHEDULE_KINDS:
-            raise ValueError(f"kind: {self.kind!r} is not a schedule kind; allowed: {', '.join(SCHEDULE_KINDS)}")
+            raise ValueError(
+                f"kind: {self.kind!r} is not a schedule kind; allowed: {', '.join(SCHEDULE_KINDS)}"
+            )
         _amplitude(self.amplitude)
         positive_float(self.hold, "hold")
         positive_float(self.f0, "f0", allow_zero=True)
@@ -160,7 +191,9 @@ class Schedule:
         """``hold`` in samples of ``dt`` (at least 1)."""
         return max(1, int(round(self.hold / positive_float(dt, "dt"))))
 
-    def sample(self, n_steps: int, n_inputs: int, dt: float, root_seed: int, index: int) -> np.ndarray:
+    def sample(
+        self, n_steps: int, n_inputs: int, dt: float, root_seed: int, index: int
+    ) -> np.ndarray:
         """Inputs of trajectory ``index``: shape (n_steps, n_inputs), float64, in [-1, 1].
 
         Parameters
@@ -178,11 +211,19 @@ class Schedule:
         if self.kind == "step":
             return step_input(n_steps, n_inputs, rng, amplitude=self.amplitude)
         if self.kind == "piecewise":
-            return piecewise_constant(n_steps, n_inputs, rng, hold_steps=self.hold_steps(dt), amplitude=self.amplitude)
+            return piecewise_constant(
+                n_steps, n_inputs, rng, hold_steps=self.hold_steps(dt), amplitude=self.amplitude
+            )
         if self.kind == "smooth":
-            return smoothed_random(n_steps, n_inputs, rng, hold_steps=self.hold_steps(dt), amplitude=self.amplitude)
-        return chirp(n_steps, n_inputs, rng, dt=dt, f0=self.f0, f1=self.f1, amplitude=self.amplitude)
+            return smoothed_random(
+                n_steps, n_inputs, rng, hold_steps=self.hold_steps(dt), amplitude=self.amplitude
+            )
+        return chirp(
+            n_steps, n_inputs, rng, dt=dt, f0=self.f0, f1=self.f1, amplitude=self.amplitude
+        )
 
-    def sample_batch(self, n_steps: int, n_inputs: int, dt: float, root_seed: int, indices) -> np.ndarray:
+    def sample_batch(
+        self, n_steps: int, n_inputs: int, dt: float, root_seed: int, indices
+    ) -> np.ndarray:
         """Stack :meth:`sample` over ``indices``: shape (len(indices), n_steps, n_inputs)."""
         return np.stack([self.sample(n_steps, n_inputs, dt, root_seed, int(i)) for i in indices])

@@ -19,6 +19,7 @@ fsync, ``os.replace`` it into ``commits/`` and fsync the directory. A chunk with
 does not exist for readers and is recomputed on resume, so a process killed at any instant (even
 SIGKILL between two arrays of one chunk) never leaves a partial chunk that reads as complete.
 """
+
 from __future__ import annotations
 
 import datetime as _dt
@@ -193,8 +194,11 @@ def check_writable(root: Path) -> None:
         os.close(fd)
         os.unlink(probe)
     except OSError as exc:
-        raise type(exc)(exc.errno, f"out: cannot write the dataset directory {str(root)!r} ({exc.strerror}); "
-                        "choose a writable location") from None
+        raise type(exc)(
+            exc.errno,
+            f"out: cannot write the dataset directory {str(root)!r} ({exc.strerror}); "
+            "choose a writable location",
+        ) from None
 
 
 def check_free_space(root: Path, needed_bytes: int) -> None:

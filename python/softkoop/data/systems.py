@@ -11,6 +11,7 @@ user factory ``"module:callable"``; the object it returns must provide
 
 The same protocol is what generation code relies on, so a model needs nothing else.
 """
+
 from __future__ import annotations
 
 import functools
@@ -48,7 +49,9 @@ def _build(system: dict):
         try:
             return factory(**overrides)
         except (TypeError, ValueError) as exc:
-            raise ConfigError(f"config key 'system.overrides' ({system['factory']}): {exc}") from None
+            raise ConfigError(
+                f"config key 'system.overrides' ({system['factory']}): {exc}"
+            ) from None
     import softkoop.rod as rod
 
     try:
@@ -58,7 +61,9 @@ def _build(system: dict):
             return rod.cantilever(**overrides)
         return rod.grid(system["grid_size"], **overrides)
     except (TypeError, ValueError) as exc:  # unknown or invalid override: the rod names it
-        raise ConfigError(f"config key 'system.overrides' (system.kind = {kind!r}): {exc}") from None
+        raise ConfigError(
+            f"config key 'system.overrides' (system.kind = {kind!r}): {exc}"
+        ) from None
 
 
 @functools.lru_cache(maxsize=4)
@@ -98,8 +103,15 @@ def _field(result, name: str):
 ROD_STATE_FIELDS = ("positions", "velocities", "directors")
 
 
-def simulate_batch(model, kind: str, U: np.ndarray, *, threads: int | None = None,
-                   record_state: bool = False, on_done=None) -> dict:
+def simulate_batch(
+    model,
+    kind: str,
+    U: np.ndarray,
+    *,
+    threads: int | None = None,
+    record_state: bool = False,
+    on_done=None,
+) -> dict:
     """Simulate every input sequence of ``U`` (B, T, m).
 
     Returns ``{"y": (B, T+1, p)}`` plus, with ``record_state``, ``"state"``: a dict of named
@@ -136,5 +148,7 @@ def simulate_batch(model, kind: str, U: np.ndarray, *, threads: int | None = Non
         out["state"] = {k: np.ascontiguousarray(v, dtype=np.float64) for k, v in state.items()}
     B, T, _ = U.shape
     if out["y"].shape[:2] != (B, T + 1):
-        raise RuntimeError(f"simulator returned y of shape {out['y'].shape}, expected ({B}, {T + 1}, p)")
+        raise RuntimeError(
+            f"simulator returned y of shape {out['y'].shape}, expected ({B}, {T + 1}, p)"
+        )
     return out

@@ -76,6 +76,7 @@ Files: ``_model`` (the network, encode/decode, rollouts), ``_training`` (fit, mo
 checkpoints), ``_export`` (linear exports, warm start), ``_widen`` (more latent features), ``_io`` (save/load),
 ``_network`` and ``_data`` (the C++ network factory, the trajectory layouts).
 """
+
 from __future__ import annotations
 
 from softkoop import _core

@@ -1,5 +1,6 @@
 """Trajectory data of the deep Koopman estimator: the accepted layouts of (Y, U) and the
 output scaling shared by all channels (docs/trajectory_data.md)."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -30,7 +31,9 @@ def trajectories(Y, U, name_y: str = "Y", name_u: str = "U"):
     if len(ys) == 0:
         raise ValueError(f"{name_y}: no trajectories given")
     if len(ys) != len(us):
-        raise ValueError(f"{name_y}/{name_u}: {len(ys)} output trajectories but {len(us)} input trajectories")
+        raise ValueError(
+            f"{name_y}/{name_u}: {len(ys)} output trajectories but {len(us)} input trajectories"
+        )
     p, m = ys[0].shape[1], us[0].shape[1]
     if p == 0:
         raise ValueError(f"{name_y}: has zero output channels")
@@ -50,4 +53,3 @@ def shared_half_range(scaler: AffineScaler) -> AffineScaler:
         return scaler
     half = np.where(const, scaler.half_range, scaler.half_range[~const].max())
     return AffineScaler(scaler.centre.copy(), half, const.copy())
-

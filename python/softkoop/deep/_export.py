@@ -7,6 +7,7 @@ Two output maps of a thesis network, both fitted on the training data at the end
 exact selection C). A state-inclusive network's export is exact: its lifted state already
 carries the outputs.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -27,8 +28,14 @@ class EncoderLift:
     the outputs are the first p entries of z.
     """
 
-    def __init__(self, config: dict, theta: np.ndarray, n_outputs: int, n_inputs: int,
-                 state_inclusive: bool = False):
+    def __init__(
+        self,
+        config: dict,
+        theta: np.ndarray,
+        n_outputs: int,
+        n_inputs: int,
+        state_inclusive: bool = False,
+    ):
         # A network built with config["state_inclusive"] always gives z = [ζ; 1; φ(ζ)], with
         # ζ = [y_k, …, y_{k-d}, u_{k-1}, …, u_{k-d}] its input (``softkoop.deep`` docstring).
         self.config = dict(config)
@@ -43,8 +50,9 @@ class EncoderLift:
             d = int(self.config.get("n_delays", 0))
             si = bool(self.config.get("state_inclusive", False))
             p_net = self.n_outputs * (d + 1) + (self.n_inputs * d if si else 0)
-            self._net = make_network(self.config, p_net, self.n_inputs, threads=1,
-                                      n_decoded=self.n_outputs if si else 0)
+            self._net = make_network(
+                self.config, p_net, self.n_inputs, threads=1, n_decoded=self.n_outputs if si else 0
+            )
             self._net.set_parameters(self.theta)
         return self._net
 
@@ -64,7 +72,7 @@ class EncoderLift:
         if self.config.get("state_inclusive"):
             zeta = np.concatenate([x[0], uh])
             z = self._network().encode(np.ascontiguousarray(zeta[None]))[0]
-            return np.concatenate([z[:zeta.size], [1.0], z[zeta.size:]])
+            return np.concatenate([z[: zeta.size], [1.0], z[zeta.size :]])
         psi = self._network().encode(x)[0]
         if not self.state_inclusive:
             return psi
@@ -103,15 +111,23 @@ class LinearExport:
         # half-ranges differ, and ζ_net = R ζ_edmd channel-wise (same centres), so EDMD's model
         # in the network's coordinates is R A R⁻¹, R c, R B: the same rollouts.
         expect = shared_half_range(edmd.y_scaler_) if self.shared_output_scale else edmd.y_scaler_
-        same = (np.array_equal(edmd.y_scaler_.centre, self.y_scaler.centre)
-                and np.array_equal(expect.half_range, self.y_scaler.half_range)
-                and np.array_equal(edmd.u_scaler_.centre, self.u_scaler.centre)
-                and np.array_equal(edmd.u_scaler_.half_range, self.u_scaler.half_range))
+        same = (
+            np.array_equal(edmd.y_scaler_.centre, self.y_scaler.centre)
+            and np.array_equal(expect.half_range, self.y_scaler.half_range)
+            and np.array_equal(edmd.u_scaler_.centre, self.u_scaler.centre)
+            and np.array_equal(edmd.u_scaler_.half_range, self.u_scaler.half_range)
+        )
         if not same or lm.A.shape != (P + 1, P + 1):
-            raise RuntimeError("warm_start='edmd': EDMD's scaling or dictionary [ζ; 1] does not "
-                               "match the network input (internal error)")
-        R = np.concatenate([np.tile(edmd.y_scaler_.half_range / self.y_scaler.half_range, d + 1),
-                            np.ones(self.n_inputs * d)])
+            raise RuntimeError(
+                "warm_start='edmd': EDMD's scaling or dictionary [ζ; 1] does not "
+                "match the network input (internal error)"
+            )
+        R = np.concatenate(
+            [
+                np.tile(edmd.y_scaler_.half_range / self.y_scaler.half_range, d + 1),
+                np.ones(self.n_inputs * d),
+            ]
+        )
         w = self.get_weights()
         K = np.zeros_like(w["K"])
         K[:P, :P] = R[:, None] * lm.A[:P, :P] / R[None, :]
@@ -124,19 +140,25 @@ class LinearExport:
         if self._fixed_rows():  # EDMD's structured fit has the exact shift there too: check
             p = self.n_outputs
             fixed = self.get_weights()
-            shift_exact = bool(np.array_equal(K[p:P], fixed["K"][p:P])
-                               and np.array_equal(B[p:P], fixed["B"][p:P]) and not c[p:P].any())
+            shift_exact = bool(
+                np.array_equal(K[p:P], fixed["K"][p:P])
+                and np.array_equal(B[p:P], fixed["B"][p:P])
+                and not c[p:P].any()
+            )
             K[p:P], B[p:P], c[p:P] = fixed["K"][p:P], fixed["B"][p:P], 0.0
         last = [k for k in w if k.startswith("decoder.") and k.endswith(".weight")]
         if last:
             name = max(last, key=lambda k: int(k.split(".")[1]))
             w[name] = np.zeros_like(w[name])
-            w[name[:-len("weight")] + "bias"] = np.zeros_like(w[name[:-len("weight")] + "bias"])
+            w[name[: -len("weight")] + "bias"] = np.zeros_like(w[name[: -len("weight")] + "bias"])
         self.set_weights(w)
-        self.warm_start_info_ = {"edmd_fit": dict(edmd.fit_info_), "shift_rows_exact": shift_exact,
-                                 "constant_row_exact": bool(np.array_equal(lm.A[P], np.eye(P + 1)[P])
-                                                            and not lm.B[P].any())}
-
+        self.warm_start_info_ = {
+            "edmd_fit": dict(edmd.fit_info_),
+            "shift_rows_exact": shift_exact,
+            "constant_row_exact": bool(
+                np.array_equal(lm.A[P], np.eye(P + 1)[P]) and not lm.B[P].any()
+            ),
+        }
 
     def _fit_output_map(self, ys, max_samples: int = 50000) -> None:
         """Least-squares C from encoded (scaled) training states to scaled outputs."""
@@ -145,7 +167,7 @@ class LinearExport:
         if x.shape[0] > max_samples:  # deterministic, evenly spread subsample
             x = x[np.linspace(0, x.shape[0] - 1, max_samples).astype(np.int64)]
         z = self._net.encode(np.ascontiguousarray(x))
-        sol, *_ = np.linalg.lstsq(z, x[:, :self.n_outputs], rcond=None)
+        sol, *_ = np.linalg.lstsq(z, x[:, : self.n_outputs], rcond=None)
         self.C_ = np.ascontiguousarray(sol.T)
 
     def _state_features(self, y_scaled, u_scaled):
@@ -154,7 +176,7 @@ class LinearExport:
         d = self.n_delays
         (x,), _ = self._stack([y_scaled], [u_scaled])
         T = u_scaled.shape[0]
-        uh = [u_scaled[d - 1 - j:T - j] for j in range(d)] if self.n_inputs else []
+        uh = [u_scaled[d - 1 - j : T - j] for j in range(d)] if self.n_inputs else []
         psi = self._net.encode(np.ascontiguousarray(x))
         return np.concatenate([x, *uh, np.ones((x.shape[0], 1)), psi], axis=1)
 
@@ -166,14 +188,13 @@ class LinearExport:
             ysc = self.y_scaler.transform(y)
             usc = self.u_scaler.transform(u) if self.n_inputs else u
             F = self._state_features(ysc, usc)
-            V = np.concatenate([F[:-1], usc[self.n_delays:]], axis=1)
+            V = np.concatenate([F[:-1], usc[self.n_delays :]], axis=1)
             g, r = V.T @ V, V.T @ F[1:]
             gram, rhs = (g, r) if gram is None else (gram + g, rhs + r)
         n_z = rhs.shape[1]
         lam = ridge * max(np.trace(gram) / gram.shape[0], 1e-300)
         W = np.linalg.solve(gram + lam * np.eye(gram.shape[0]), rhs)
         self.state_map_ = (np.ascontiguousarray(W[:n_z].T), np.ascontiguousarray(W[n_z:].T))
-
 
     def to_linear_model(self, output_map: str | None = None) -> LinearModel:
         """Export a :class:`LinearModel` (scaled coordinates) for control.
@@ -198,21 +219,44 @@ class LinearExport:
         if output_map not in ("lstsq", "state"):
             raise ValueError(f"output_map: expected 'lstsq' or 'state', got {output_map!r}")
         if self.C_ is None or (output_map == "state" and self.state_map_ is None):
-            raise ValueError("to_linear_model needs a trained model with its output map; call fit first")
-        info = {"source": "DeepKoopman", "output_map": output_map, "epochs": self.epochs_done,
-                "config": dict(self.config)}
+            raise ValueError(
+                "to_linear_model needs a trained model with its output map; call fit first"
+            )
+        info = {
+            "source": "DeepKoopman",
+            "output_map": output_map,
+            "epochs": self.epochs_done,
+            "config": dict(self.config),
+        }
         if output_map == "lstsq":
             w = self.get_weights()
             lift = EncoderLift(self.config, net.get_parameters(), self.n_outputs, self.n_inputs)
-            return LinearModel(w["K"], w["B"], self.C_, y_scaler=self.y_scaler, u_scaler=self.u_scaler,
-                               lift=lift, n_delays=self.n_delays, info=info)
+            return LinearModel(
+                w["K"],
+                w["B"],
+                self.C_,
+                y_scaler=self.y_scaler,
+                u_scaler=self.u_scaler,
+                lift=lift,
+                n_delays=self.n_delays,
+                info=info,
+            )
         A, B = self.state_map_
         C = np.zeros((self.n_outputs, A.shape[0]))
-        C[:, :self.n_outputs] = np.eye(self.n_outputs)
-        lift = EncoderLift(self.config, net.get_parameters(), self.n_outputs, self.n_inputs,
-                           state_inclusive=True)
-        return LinearModel(A, B, C, y_scaler=self.y_scaler, u_scaler=self.u_scaler, lift=lift,
-                           n_delays=self.n_delays, info=info)
+        C[:, : self.n_outputs] = np.eye(self.n_outputs)
+        lift = EncoderLift(
+            self.config, net.get_parameters(), self.n_outputs, self.n_inputs, state_inclusive=True
+        )
+        return LinearModel(
+            A,
+            B,
+            C,
+            y_scaler=self.y_scaler,
+            u_scaler=self.u_scaler,
+            lift=lift,
+            n_delays=self.n_delays,
+            info=info,
+        )
 
     def _exact_linear_model(self) -> LinearModel:
         w = self.get_weights()
@@ -224,11 +268,21 @@ class LinearExport:
         A = A_ext[np.ix_(order, order)]
         B_lm = np.vstack([B, np.zeros((1, B.shape[1]))])[order]
         C = np.zeros((self.n_outputs, N + 1))
-        C[:, :self.n_outputs] = np.eye(self.n_outputs)
+        C[:, : self.n_outputs] = np.eye(self.n_outputs)
         lift = EncoderLift(self.config, self._net.get_parameters(), self.n_outputs, self.n_inputs)
-        info = {"source": "DeepKoopman", "output_map": "exact", "epochs": self.epochs_done,
-                "config": dict(self.config)}
-        return LinearModel(np.ascontiguousarray(A), np.ascontiguousarray(B_lm), C,
-                           y_scaler=self.y_scaler, u_scaler=self.u_scaler, lift=lift,
-                           n_delays=self.n_delays, info=info)
-
+        info = {
+            "source": "DeepKoopman",
+            "output_map": "exact",
+            "epochs": self.epochs_done,
+            "config": dict(self.config),
+        }
+        return LinearModel(
+            np.ascontiguousarray(A),
+            np.ascontiguousarray(B_lm),
+            C,
+            y_scaler=self.y_scaler,
+            u_scaler=self.u_scaler,
+            lift=lift,
+            n_delays=self.n_delays,
+            info=info,
+        )

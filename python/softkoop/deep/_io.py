@@ -1,5 +1,6 @@
 """Saving and loading a :class:`~softkoop.deep.DeepKoopman` as an ``.npz`` file (format
 ``softkoop.DeepKoopman/1``; the same file is the training checkpoint)."""
+
 from __future__ import annotations
 
 import json
@@ -39,11 +40,15 @@ class Persistence:
             "config": np.array(json.dumps(self.config)),
             "history": np.array(json.dumps(self.history_)),
             "shape": np.array([self.n_outputs, self.n_inputs], dtype=np.int64),
-            "theta": net.get_parameters(), "adam_m": m, "adam_v": v,
+            "theta": net.get_parameters(),
+            "adam_m": m,
+            "adam_v": v,
             "adam_step": np.array(step, dtype=np.int64),
             "epochs_done": np.array(net.epochs_done, dtype=np.int64),
-            "y_centre": self.y_scaler.centre, "y_half_range": self.y_scaler.half_range,
-            "u_centre": self.u_scaler.centre, "u_half_range": self.u_scaler.half_range,
+            "y_centre": self.y_scaler.centre,
+            "y_half_range": self.y_scaler.half_range,
+            "u_centre": self.u_scaler.centre,
+            "u_half_range": self.u_scaler.half_range,
             "C": self.C_ if self.C_ is not None else np.zeros((0, 0)),
             "state_A": self.state_map_[0] if self.state_map_ is not None else np.zeros((0, 0)),
             "state_B": self.state_map_[1] if self.state_map_ is not None else np.zeros((0, 0)),
@@ -58,12 +63,20 @@ class Persistence:
             if str(f["format"]) != FORMAT:
                 raise ValueError(f"{path}: not a DeepKoopman file (format {str(f['format'])!r})")
             config = json.loads(str(f["config"]))
-            for key in ("encoder", "decoder", "activation", "dtype", "n_steps", "n_delays",
-                         "state_inclusive"):
+            for key in (
+                "encoder",
+                "decoder",
+                "activation",
+                "dtype",
+                "n_steps",
+                "n_delays",
+                "state_inclusive",
+            ):
                 if key in self.config and config.get(key) != self.config[key]:
                     raise ValueError(
                         f"{path}: checkpoint {key} = {config[key]!r} differs from this model's "
-                        f"{self.config[key]!r}")
+                        f"{self.config[key]!r}"
+                    )
             if self.config:  # resuming: the optimisation settings of this object win
                 config.update({k: v for k, v in self.config.items() if k not in ("seed",)})
             self.config = config
@@ -96,4 +109,3 @@ class Persistence:
         model.best_ = model.initial_validation_ = model.warm_start_info_ = None
         model._load_state(path)
         return model
-

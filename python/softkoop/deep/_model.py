@@ -1,5 +1,6 @@
 """The deep Koopman autoencoder with control: construction, weights, encode/decode, one-step
 prediction and rollouts (docs/deep_koopman.md; thesis ch. 3)."""
+
 from __future__ import annotations
 
 from typing import Sequence
@@ -10,8 +11,13 @@ from softkoop._validation import as_array, positive_float, positive_int
 from softkoop.deep._export import LinearExport
 from softkoop.deep._io import Persistence
 from softkoop.deep._network import ACTIVATIONS, DTYPES, layer_widths, make_network
-from softkoop.deep._training import (DEFAULT_DIVERGENCE_FACTOR, Training, check_divergence_factor,
-                                     check_lr_range, check_lr_schedule)
+from softkoop.deep._training import (
+    DEFAULT_DIVERGENCE_FACTOR,
+    Training,
+    check_divergence_factor,
+    check_lr_range,
+    check_lr_schedule,
+)
 from softkoop.deep._widen import Widening
 from softkoop.linear_model import AffineScaler
 
@@ -97,25 +103,54 @@ class DeepKoopman(Training, LinearExport, Widening, Persistence):
         non-finite losses and gradients are detected.
     """
 
-    def __init__(self, encoder=(72, 72, 72, 48), decoder=(48, 72, 72, 72), *, lambda1: float = 3.0,
-                 lambda2: float = 0.4, weight_decay: float = 0.0, n_steps: int = 1,
-                 n_delays: int = 0, activation: str = "elu", lr: float = 1e-3, betas=(0.9, 0.999), eps: float = 1e-8,
-                 dtype: str = "float64", threads: int = 1, seed: int = 0,
-                 koopman_max_norm: float | None = None, lr_schedule: str = "constant",
-                 lr_min: float = 0.0, output_map: str = "lstsq", state_inclusive: bool = False,
-                 warm_start: str | None = None, fixed_delay_rows: bool = True,
-                 train_linear_block: bool = False, output_scaling: str = "channel",
-                 divergence_factor: float | None = DEFAULT_DIVERGENCE_FACTOR):
+    def __init__(
+        self,
+        encoder=(72, 72, 72, 48),
+        decoder=(48, 72, 72, 72),
+        *,
+        lambda1: float = 3.0,
+        lambda2: float = 0.4,
+        weight_decay: float = 0.0,
+        n_steps: int = 1,
+        n_delays: int = 0,
+        activation: str = "elu",
+        lr: float = 1e-3,
+        betas=(0.9, 0.999),
+        eps: float = 1e-8,
+        dtype: str = "float64",
+        threads: int = 1,
+        seed: int = 0,
+        koopman_max_norm: float | None = None,
+        lr_schedule: str = "constant",
+        lr_min: float = 0.0,
+        output_map: str = "lstsq",
+        state_inclusive: bool = False,
+        warm_start: str | None = None,
+        fixed_delay_rows: bool = True,
+        train_linear_block: bool = False,
+        output_scaling: str = "channel",
+        divergence_factor: float | None = DEFAULT_DIVERGENCE_FACTOR,
+    ):
         if not isinstance(state_inclusive, (bool, np.bool_)):
-            raise TypeError(f"state_inclusive: expected a bool, got {type(state_inclusive).__name__}")
+            raise TypeError(
+                f"state_inclusive: expected a bool, got {type(state_inclusive).__name__}"
+            )
         if warm_start not in (None, "edmd"):
             raise ValueError(f"warm_start: expected None or 'edmd', got {warm_start!r}")
         if warm_start is not None and not state_inclusive:
-            raise ValueError("warm_start='edmd' needs state_inclusive=True (the EDMD state must be "
-                             "part of the lifted state)")
+            raise ValueError(
+                "warm_start='edmd' needs state_inclusive=True (the EDMD state must be "
+                "part of the lifted state)"
+            )
         enc = layer_widths(encoder, "encoder")
-        no_residual = state_inclusive and (decoder is None or (
-            isinstance(decoder, Sequence) and not isinstance(decoder, (str, bytes)) and len(decoder) == 0))
+        no_residual = state_inclusive and (
+            decoder is None
+            or (
+                isinstance(decoder, Sequence)
+                and not isinstance(decoder, (str, bytes))
+                and len(decoder) == 0
+            )
+        )
         dec = [] if no_residual else layer_widths(decoder, "decoder")
         if dec and enc[-1] != dec[0]:
             raise ValueError(
@@ -134,22 +169,35 @@ class DeepKoopman(Training, LinearExport, Widening, Persistence):
         if output_map not in ("lstsq", "state"):
             raise ValueError(f"output_map: expected 'lstsq' or 'state', got {output_map!r}")
         if output_scaling not in ("channel", "shared"):
-            raise ValueError(f"output_scaling: expected 'channel' or 'shared', got {output_scaling!r}")
-        max_norm = 0.0 if koopman_max_norm is None else positive_float(koopman_max_norm, "koopman_max_norm")
+            raise ValueError(
+                f"output_scaling: expected 'channel' or 'shared', got {output_scaling!r}"
+            )
+        max_norm = (
+            0.0
+            if koopman_max_norm is None
+            else positive_float(koopman_max_norm, "koopman_max_norm")
+        )
         b1, b2 = (float(b) for b in betas)
         if not (0.0 <= b1 < 1.0 and 0.0 <= b2 < 1.0):
             raise ValueError(f"betas: both must be in [0, 1), got {betas!r}")
         self.config = {
-            "encoder": enc, "decoder": dec,
+            "encoder": enc,
+            "decoder": dec,
             "lambda1": positive_float(lambda1, "lambda1", allow_zero=True),
             "lambda2": positive_float(lambda2, "lambda2", allow_zero=True),
             "weight_decay": positive_float(weight_decay, "weight_decay", allow_zero=True),
             "n_steps": positive_int(n_steps, "n_steps"),
             "n_delays": positive_int(n_delays, "n_delays", minimum=0),
-            "activation": activation, "lr": positive_float(lr, "lr"), "betas": [b1, b2],
-            "eps": positive_float(eps, "eps"), "dtype": dtype, "seed": int(seed),
-            "koopman_max_norm": max_norm, "lr_schedule": lr_schedule,
-            "lr_min": positive_float(lr_min, "lr_min", allow_zero=True), "output_map": output_map,
+            "activation": activation,
+            "lr": positive_float(lr, "lr"),
+            "betas": [b1, b2],
+            "eps": positive_float(eps, "eps"),
+            "dtype": dtype,
+            "seed": int(seed),
+            "koopman_max_norm": max_norm,
+            "lr_schedule": lr_schedule,
+            "lr_min": positive_float(lr_min, "lr_min", allow_zero=True),
+            "output_map": output_map,
             "divergence_factor": check_divergence_factor(divergence_factor),
         }
         if state_inclusive:  # only then, so files and configs of thesis networks are unchanged
@@ -192,12 +240,19 @@ class DeepKoopman(Training, LinearExport, Widening, Persistence):
 
     def _new_network(self):
         """A C++ network for this model's config and widths (fresh parameters)."""
-        return make_network(self.config, self._input_width(), self.n_inputs, self.threads,
-                             n_decoded=self.n_outputs if self.state_inclusive else 0)
+        return make_network(
+            self.config,
+            self._input_width(),
+            self.n_inputs,
+            self.threads,
+            n_decoded=self.n_outputs if self.state_inclusive else 0,
+        )
 
     def _require_built(self):
         if self._net is None:
-            raise ValueError("the network is not built yet; call fit(Y, U, ...) or build(p, m) first")
+            raise ValueError(
+                "the network is not built yet; call fit(Y, U, ...) or build(p, m) first"
+            )
         return self._net
 
     @property
@@ -217,8 +272,11 @@ class DeepKoopman(Training, LinearExport, Widening, Persistence):
         return bool(self.config.get("state_inclusive", False))
 
     def _fixed_rows(self) -> bool:
-        return (self.state_inclusive and self.n_delays > 0
-                and bool(self.config.get("fixed_delay_rows", True)))
+        return (
+            self.state_inclusive
+            and self.n_delays > 0
+            and bool(self.config.get("fixed_delay_rows", True))
+        )
 
     def _set_delay_shift(self) -> None:
         """Rows p..P of K, B, c = the exact shift ζ⁺[p:] = [y_k, …, y_{k-d+1}, u_k, …, u_{k-d+1}]
@@ -228,12 +286,14 @@ class DeepKoopman(Training, LinearExport, Widening, Persistence):
         K, B, c = w["K"], w["B"], w["koopman.bias"]
         K[p:P], B[p:P], c[p:P] = 0.0, 0.0, 0.0
         for j in range(d):  # y block j+1 of ζ⁺ = y block j of ζ
-            K[p * (j + 1):p * (j + 2), p * j:p * (j + 1)] = np.eye(p)
+            K[p * (j + 1) : p * (j + 2), p * j : p * (j + 1)] = np.eye(p)
         off = p * (d + 1)
         if m:
-            B[off:off + m] = np.eye(m)  # u block 0 of ζ⁺ = u_k
+            B[off : off + m] = np.eye(m)  # u block 0 of ζ⁺ = u_k
             for j in range(d - 1):
-                K[off + m * (j + 1):off + m * (j + 2), off + m * j:off + m * (j + 1)] = np.eye(m)
+                K[off + m * (j + 1) : off + m * (j + 2), off + m * j : off + m * (j + 1)] = np.eye(
+                    m
+                )
         self.set_weights(w)
 
     def _gradient_mask(self):
@@ -248,11 +308,11 @@ class DeepKoopman(Training, LinearExport, Widening, Persistence):
         mask = np.ones(self._net.n_parameters)
         for name, rows, cols, off, _ in self._net.layout:
             if name in ("K", "B", "koopman.bias"):
-                block = mask[off:off + rows * cols].reshape(cols, rows)  # (column, row) view
+                block = mask[off : off + rows * cols].reshape(cols, rows)  # (column, row) view
                 if self._fixed_rows():
                     block[:, p:P] = 0.0
                 if freeze_linear:
-                    block[:P if name == "K" else cols, :P] = 0.0
+                    block[: P if name == "K" else cols, :P] = 0.0
         return mask
 
     def _input_width(self) -> int:
@@ -271,12 +331,14 @@ class DeepKoopman(Training, LinearExport, Widening, Persistence):
         xs, vs = [], []
         for i, (y, u) in enumerate(zip(ys_scaled, us_scaled)):
             if y.shape[0] <= d:
-                raise ValueError(f"Y[{i}]: {y.shape[0]} samples, n_delays = {d} needs more than {d}")
+                raise ValueError(
+                    f"Y[{i}]: {y.shape[0]} samples, n_delays = {d} needs more than {d}"
+                )
             T1 = y.shape[0] - d
-            blocks = [y[d - j:d - j + T1] for j in range(d + 1)]
+            blocks = [y[d - j : d - j + T1] for j in range(d + 1)]
             if inputs and u.shape[1]:
                 T = u.shape[0]
-                blocks += [u[d - 1 - j:T - j] for j in range(d)]
+                blocks += [u[d - 1 - j : T - j] for j in range(d)]
             xs.append(np.concatenate(blocks, axis=1))
             vs.append(u[d:])
         return xs, vs
@@ -285,10 +347,12 @@ class DeepKoopman(Training, LinearExport, Widening, Persistence):
         """Scale rows of stacked physical network inputs (n, width) block by block: d+1 output
         blocks, then (state-inclusive) d input blocks."""
         p, m, d = self.n_outputs, self.n_inputs, self.n_delays
-        parts = [self.y_scaler.transform(x[:, j * p:(j + 1) * p]) for j in range(d + 1)]
+        parts = [self.y_scaler.transform(x[:, j * p : (j + 1) * p]) for j in range(d + 1)]
         if self.state_inclusive and m:
             off = p * (d + 1)
-            parts += [self.u_scaler.transform(x[:, off + j * m:off + (j + 1) * m]) for j in range(d)]
+            parts += [
+                self.u_scaler.transform(x[:, off + j * m : off + (j + 1) * m]) for j in range(d)
+            ]
         return np.concatenate(parts, axis=1)
 
     @property
@@ -301,12 +365,14 @@ class DeepKoopman(Training, LinearExport, Widening, Persistence):
     def epochs_done(self) -> int:
         return int(self._net.epochs_done) if self._net is not None else 0
 
-
     def koopman_norm(self) -> dict:
         """Spectral norm ‖K‖₂ and spectral radius ρ(K) of the trained Koopman matrix (and ρ of
         the state-inclusive A if fitted): stability diagnostics for long rollouts."""
         K = self.get_weights()["K"]
-        out = {"norm": float(np.linalg.norm(K, 2)), "radius": float(np.abs(np.linalg.eigvals(K)).max())}
+        out = {
+            "norm": float(np.linalg.norm(K, 2)),
+            "radius": float(np.abs(np.linalg.eigvals(K)).max()),
+        }
         if self.state_map_ is not None:
             out["state_radius"] = float(np.abs(np.linalg.eigvals(self.state_map_[0])).max())
         return out
@@ -341,8 +407,13 @@ class DeepKoopman(Training, LinearExport, Widening, Persistence):
             raise ValueError(f"Z: expected {self.latent_dim} columns, got shape {z.shape}")
         x = net.decode(np.ascontiguousarray(z2))
         p = self.n_outputs
-        y = np.concatenate([self.y_scaler.inverse_transform(x[:, j * p:(j + 1) * p])
-                            for j in range(x.shape[1] // p)], axis=1)
+        y = np.concatenate(
+            [
+                self.y_scaler.inverse_transform(x[:, j * p : (j + 1) * p])
+                for j in range(x.shape[1] // p)
+            ],
+            axis=1,
+        )
         return y[0] if one else y
 
     def predict(self, Y, U) -> np.ndarray:
@@ -354,7 +425,9 @@ class DeepKoopman(Training, LinearExport, Widening, Persistence):
         y = as_array(Y, "Y", ndim=2)
         u = as_array(U, "U", ndim=2)
         if y.shape[0] != u.shape[0]:
-            raise ValueError(f"Y/U: need the same number of rows, got {y.shape[0]} and {u.shape[0]}")
+            raise ValueError(
+                f"Y/U: need the same number of rows, got {y.shape[0]} and {u.shape[0]}"
+            )
         d, p = self.n_delays, self.n_outputs
         if self.state_inclusive:
             net = self._require_built()
@@ -364,7 +437,9 @@ class DeepKoopman(Training, LinearExport, Widening, Persistence):
             return self.y_scaler.inverse_transform(net.decode(np.ascontiguousarray(Z[:, 1])))
         if d:
             if y.shape[1] != p * (d + 1):
-                raise ValueError(f"Y: expected {p * (d + 1)} columns (p·(n_delays+1)), got shape {y.shape}")
+                raise ValueError(
+                    f"Y: expected {p * (d + 1)} columns (p·(n_delays+1)), got shape {y.shape}"
+                )
             y = y.reshape(-1, d + 1, p)[:, ::-1]  # oldest first, as simulate takes it
         return self.simulate(y, u[:, None, :])[:, 1, :]
 
@@ -395,8 +470,10 @@ class DeepKoopman(Training, LinearExport, Widening, Persistence):
         if output not in ("decoder", "linear", "state"):
             raise ValueError(f"output: expected 'decoder', 'linear' or 'state', got {output!r}")
         if output == "state" and self.state_inclusive:
-            raise ValueError("output='state' is the refitted map of a thesis network; a "
-                             "state-inclusive network's linear rollout is output='linear'")
+            raise ValueError(
+                "output='state' is the refitted map of a thesis network; a "
+                "state-inclusive network's linear rollout is output='linear'"
+            )
         if output == "state" and self.state_map_ is None:
             raise ValueError("output='state' needs the state-inclusive map; call fit first")
         d, p = self.n_delays, self.n_outputs
@@ -405,15 +482,25 @@ class DeepKoopman(Training, LinearExport, Widening, Persistence):
         single = y.ndim == (1 if d == 0 else 2)
         if single != (u.ndim == 2):
             want = "(p,)" if d == 0 else "(n_delays+1, p)"
-            raise ValueError(f"y0/U: give y0 {want} with U (T, m), or a leading batch axis on both; "
-                             f"got {y.shape} and {u.shape}")
+            raise ValueError(
+                f"y0/U: give y0 {want} with U (T, m), or a leading batch axis on both; "
+                f"got {y.shape} and {u.shape}"
+            )
         if y.shape[-1] != p or (d and y.shape[-2] != d + 1):
-            raise ValueError(f"y0: expected {p} channels and {d + 1} history rows, got shape {y.shape}")
+            raise ValueError(
+                f"y0: expected {p} channels and {d + 1} history rows, got shape {y.shape}"
+            )
         y3 = (y[None] if single else y).reshape(-1, d + 1, p)
         u3 = u[None] if single else u
         if u3.shape[0] != y3.shape[0] or u3.shape[2] != self.n_inputs:
-            raise ValueError(f"U: expected shape ({y3.shape[0]}, T, {self.n_inputs}), got {u.shape}")
-        us = np.ascontiguousarray(self.u_scaler.transform(u3)) if self.n_inputs else np.zeros(u3.shape)
+            raise ValueError(
+                f"U: expected shape ({y3.shape[0]}, T, {self.n_inputs}), got {u.shape}"
+            )
+        us = (
+            np.ascontiguousarray(self.u_scaler.transform(u3))
+            if self.n_inputs
+            else np.zeros(u3.shape)
+        )
         if output == "state":
             ys = self._simulate_state(self.y_scaler.transform(y3), us, u_past)
         elif self.state_inclusive:
@@ -431,21 +518,29 @@ class DeepKoopman(Training, LinearExport, Widening, Persistence):
                 ys = net.decode(Z.reshape(nb * T1, N))[:, :p]
             else:
                 if self.C_ is None:
-                    raise ValueError("output='linear' needs the least-squares map C_; call fit first")
+                    raise ValueError(
+                        "output='linear' needs the least-squares map C_; call fit first"
+                    )
                 ys = Z.reshape(nb * T1, N) @ self.C_.T
-        out = self.y_scaler.inverse_transform(ys).reshape(u3.shape[0], u3.shape[1] + 1, self.n_outputs)
+        out = self.y_scaler.inverse_transform(ys).reshape(
+            u3.shape[0], u3.shape[1] + 1, self.n_outputs
+        )
         return out[0] if single else out
 
     def _past_inputs(self, u_past, nb):
         """Scaled past inputs (nb, d·m) newest first, from physical (d, m) / (nb, d, m)."""
         d, m = self.n_delays, self.n_inputs
         if u_past is None:
-            raise ValueError("u_past: needed with n_delays > 0, the d inputs before the current "
-                             "sample (oldest first)")
+            raise ValueError(
+                "u_past: needed with n_delays > 0, the d inputs before the current "
+                "sample (oldest first)"
+            )
         up = as_array(u_past, "u_past", ndim=(2, 3))
         up3 = up[None] if up.ndim == 2 else up
         if up3.shape != (nb, d, m):
-            raise ValueError(f"u_past: expected shape ({nb}, {d}, {m}) (or ({d}, {m})), got {up.shape}")
+            raise ValueError(
+                f"u_past: expected shape ({nb}, {d}, {m}) (or ({d}, {m})), got {up.shape}"
+            )
         return self.u_scaler.transform(up3)[:, ::-1].reshape(nb, -1)
 
     def _zeta0(self, y3s, u_past):
@@ -476,7 +571,6 @@ class DeepKoopman(Training, LinearExport, Widening, Persistence):
             out[:, t + 1] = z[:, :p]
         return out.reshape(nb * (T + 1), p)
 
-
     # ------------------------------------------------------------------ weights & state
     def get_weights(self) -> dict[str, np.ndarray]:
         """Named float64 copies: ``encoder.<l>.weight`` (out, in), ``encoder.<l>.bias`` (out,),
@@ -486,7 +580,7 @@ class DeepKoopman(Training, LinearExport, Widening, Persistence):
         theta = net.get_parameters()
         out = {}
         for name, rows, cols, off, _ in net.layout:
-            block = theta[off:off + rows * cols].reshape(cols, rows).T  # column-major in θ
+            block = theta[off : off + rows * cols].reshape(cols, rows).T  # column-major in θ
             out[name] = np.ascontiguousarray(block[:, 0] if name.endswith(".bias") else block)
         return out
 
@@ -503,15 +597,16 @@ class DeepKoopman(Training, LinearExport, Widening, Persistence):
                 raise ValueError(f"weights: missing {name!r}")
             shape = (rows,) if name.endswith(".bias") else (rows, cols)
             a = as_array(weights[name], f"weights[{name!r}]", shape=shape)
-            theta[off:off + rows * cols] = a.reshape(rows, cols).T.reshape(-1)
+            theta[off : off + rows * cols] = a.reshape(rows, cols).T.reshape(-1)
         extra = set(weights) - names
         if extra:
             raise ValueError(f"weights: unknown keys {sorted(extra)}")
         net.set_parameters(theta)
 
-
     def __repr__(self) -> str:
         c = self.config
-        return (f"DeepKoopman(encoder={c['encoder']}, decoder={c['decoder']}, lambda1={c['lambda1']}, "
-                f"lambda2={c['lambda2']}, n_steps={c['n_steps']}, activation={c['activation']!r}, "
-                f"dtype={c['dtype']!r}, epochs_done={self.epochs_done})")
+        return (
+            f"DeepKoopman(encoder={c['encoder']}, decoder={c['decoder']}, lambda1={c['lambda1']}, "
+            f"lambda2={c['lambda2']}, n_steps={c['n_steps']}, activation={c['activation']!r}, "
+            f"dtype={c['dtype']!r}, epochs_done={self.epochs_done})"
+        )

@@ -1,5 +1,6 @@
 """The C++ network behind a :class:`~softkoop.deep.DeepKoopman`: its construction from a
 model config, and the checks of the architecture arguments."""
+
 from __future__ import annotations
 
 from typing import Sequence
@@ -23,10 +24,31 @@ def make_network(config: dict, p: int, m: int, threads: int, n_decoded: int = 0)
     suffix, _ = DTYPES[config["dtype"]]
     cls = getattr(_core.deep, "Network" + suffix)
     if config.get("state_inclusive", False):
-        return cls(p, m, list(config["encoder"]), list(config["decoder"]), config["activation"],
-                   config["lambda1"], config["lambda2"], config["weight_decay"],
-                   config["n_steps"], config["seed"], threads, True, int(n_decoded))
-    return cls(p, m, list(config["encoder"]), list(config["decoder"]), config["activation"],
-               config["lambda1"], config["lambda2"], config["weight_decay"], config["n_steps"],
-               config["seed"], threads)
-
+        return cls(
+            p,
+            m,
+            list(config["encoder"]),
+            list(config["decoder"]),
+            config["activation"],
+            config["lambda1"],
+            config["lambda2"],
+            config["weight_decay"],
+            config["n_steps"],
+            config["seed"],
+            threads,
+            True,
+            int(n_decoded),
+        )
+    return cls(
+        p,
+        m,
+        list(config["encoder"]),
+        list(config["decoder"]),
+        config["activation"],
+        config["lambda1"],
+        config["lambda2"],
+        config["weight_decay"],
+        config["n_steps"],
+        config["seed"],
+        threads,
+    )

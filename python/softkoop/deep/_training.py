@@ -1,6 +1,7 @@
 """Training of a :class:`~softkoop.deep.DeepKoopman`: minibatch Adam in C++ on the losses of
 thesis eqs. 3.6–3.9, with validation monitors, early stopping, checkpoints, staged options
 and the step-size schedule (docs/deep_koopman.md, "Training")."""
+
 from __future__ import annotations
 
 import math
@@ -28,7 +29,9 @@ def check_divergence_factor(value) -> float:
         return 0.0
     f = positive_float(value, "divergence_factor", allow_zero=True)
     if 0.0 < f < 1.0:
-        raise ValueError(f"divergence_factor: must be >= 1 (or None / 0 to turn the check off), got {value!r}")
+        raise ValueError(
+            f"divergence_factor: must be >= 1 (or None / 0 to turn the check off), got {value!r}"
+        )
     return f
 
 
@@ -53,21 +56,41 @@ class Training:
         ys, us = trajectories(Y, U, name, "U" if name == "Y" else name + "_U")
         self._require_built()
         if ys[0].shape[1] != self.n_outputs:
-            raise ValueError(f"{name}: has {ys[0].shape[1]} output channels, the network has {self.n_outputs}")
+            raise ValueError(
+                f"{name}: has {ys[0].shape[1]} output channels, the network has {self.n_outputs}"
+            )
         if us[0].shape[1] != self.n_inputs:
-            raise ValueError(f"U: has {us[0].shape[1]} input channels, the network has {self.n_inputs}")
-        xs, vs = self._stack([self.y_scaler.transform(y) for y in ys],
-                             [self.u_scaler.transform(u) if self.n_inputs else u for u in us])
+            raise ValueError(
+                f"U: has {us[0].shape[1]} input channels, the network has {self.n_inputs}"
+            )
+        xs, vs = self._stack(
+            [self.y_scaler.transform(y) for y in ys],
+            [self.u_scaler.transform(u) if self.n_inputs else u for u in us],
+        )
         suffix, _ = DTYPES[self.config["dtype"]]
         return getattr(_core.deep, "Windows" + suffix)(
             np.ascontiguousarray(np.concatenate(xs, axis=0)),
-            np.ascontiguousarray(np.concatenate(vs, axis=0)), [len(a) for a in vs],
-            self._input_width(), self.n_inputs, self.config["n_steps"])
+            np.ascontiguousarray(np.concatenate(vs, axis=0)),
+            [len(a) for a in vs],
+            self._input_width(),
+            self.n_inputs,
+            self.config["n_steps"],
+        )
 
     # Optimisation settings a built model can change between fit calls without touching its
     # architecture or weights (set_training_options).
-    _TRAINING_OPTIONS = ("n_steps", "lambda1", "lambda2", "weight_decay", "lr", "lr_schedule",
-                         "lr_min", "koopman_max_norm", "train_linear_block", "divergence_factor")
+    _TRAINING_OPTIONS = (
+        "n_steps",
+        "lambda1",
+        "lambda2",
+        "weight_decay",
+        "lr",
+        "lr_schedule",
+        "lr_min",
+        "koopman_max_norm",
+        "train_linear_block",
+        "divergence_factor",
+    )
 
     def set_training_options(self, **options) -> "DeepKoopman":
         """Change optimisation settings and keep everything learned, for staged training.
@@ -89,8 +112,10 @@ class Training:
         """
         unknown = sorted(set(options) - set(self._TRAINING_OPTIONS))
         if unknown:
-            raise ValueError(f"set_training_options: unknown option(s) {unknown}; expected some of "
-                             f"{list(self._TRAINING_OPTIONS)} (the architecture cannot change)")
+            raise ValueError(
+                f"set_training_options: unknown option(s) {unknown}; expected some of "
+                f"{list(self._TRAINING_OPTIONS)} (the architecture cannot change)"
+            )
         cfg = dict(self.config)
         for key, value in options.items():
             if key == "n_steps":
@@ -109,11 +134,14 @@ class Training:
                 if not self.state_inclusive:
                     raise ValueError("train_linear_block: only for state_inclusive=True networks")
                 if not isinstance(value, (bool, np.bool_)):
-                    raise TypeError(f"train_linear_block: expected a bool, got {type(value).__name__}")
+                    raise TypeError(
+                        f"train_linear_block: expected a bool, got {type(value).__name__}"
+                    )
                 cfg[key] = bool(value)
         check_lr_range(cfg)
         rebuild = self._net is not None and any(
-            cfg[k] != self.config.get(k) for k in ("n_steps", "lambda1", "lambda2", "weight_decay"))
+            cfg[k] != self.config.get(k) for k in ("n_steps", "lambda1", "lambda2", "weight_decay")
+        )
         self.config = cfg
         if rebuild:  # the C++ network holds the loss settings: a new one with the same state
             old = self._net
@@ -125,11 +153,23 @@ class Training:
         return self
 
     # ------------------------------------------------------------------ training
-    def fit(self, Y, U, epochs: int, batch_size: int = 128, *, validation=None,
-            callback: Callable[[dict], bool | None] | None = None, progress: bool = False,
-            patience: int | None = None, checkpoint: str | os.PathLike | None = None,
-            checkpoint_every: int = 1, resume: str | os.PathLike | bool | None = None,
-            monitor: str = "loss", keep_weights: bool = False) -> "DeepKoopman":
+    def fit(
+        self,
+        Y,
+        U,
+        epochs: int,
+        batch_size: int = 128,
+        *,
+        validation=None,
+        callback: Callable[[dict], bool | None] | None = None,
+        progress: bool = False,
+        patience: int | None = None,
+        checkpoint: str | os.PathLike | None = None,
+        checkpoint_every: int = 1,
+        resume: str | os.PathLike | bool | None = None,
+        monitor: str = "loss",
+        keep_weights: bool = False,
+    ) -> "DeepKoopman":
         """Train with minibatch Adam until ``epochs`` epochs are done in total.
 
         Parameters
@@ -197,22 +237,29 @@ class Training:
         if patience is not None:
             patience = positive_int(patience, "patience")
         if monitor not in ("loss", "rollout", "rollout_linear"):
-            raise ValueError(f"monitor: expected 'loss', 'rollout' or 'rollout_linear', got {monitor!r}")
+            raise ValueError(
+                f"monitor: expected 'loss', 'rollout' or 'rollout_linear', got {monitor!r}"
+            )
         if monitor != "loss" and validation is None:
             raise ValueError(f"monitor={monitor!r} needs validation=(Y_val, U_val) trajectories")
         if monitor == "rollout_linear" and not self.state_inclusive:
-            raise ValueError("monitor='rollout_linear' needs state_inclusive=True (the exact "
-                             "linear export)")
+            raise ValueError(
+                "monitor='rollout_linear' needs state_inclusive=True (the exact linear export)"
+            )
         ys, us = trajectories(Y, U)
         if not isinstance(keep_weights, (bool, np.bool_)):
             raise TypeError(f"keep_weights: expected a bool, got {type(keep_weights).__name__}")
         if keep_weights and resume:
-            raise ValueError("keep_weights=True continues from the model in memory, resume= from "
-                             "a file: give one of them")
+            raise ValueError(
+                "keep_weights=True continues from the model in memory, resume= from "
+                "a file: give one of them"
+            )
         if keep_weights:
             if self._net is None or self.y_scaler is None:
-                raise ValueError("keep_weights=True needs a trained or loaded model (call fit or "
-                                 "DeepKoopman.load first)")
+                raise ValueError(
+                    "keep_weights=True needs a trained or loaded model (call fit or "
+                    "DeepKoopman.load first)"
+                )
         elif resume:
             path = checkpoint if resume is True else resume
             if path is None:
@@ -223,7 +270,9 @@ class Training:
             if self.shared_output_scale:
                 self.y_scaler = shared_half_range(self.y_scaler)
             u_all = np.concatenate(us, axis=0)
-            self.u_scaler = AffineScaler.fit(u_all, "U") if u_all.shape[1] else AffineScaler.identity(0)
+            self.u_scaler = (
+                AffineScaler.fit(u_all, "U") if u_all.shape[1] else AffineScaler.identity(0)
+            )
             self._net = None
             self.history_ = []
             self.C_ = None
@@ -254,7 +303,12 @@ class Training:
         # baseline the new stage has to beat (they may be an earlier stage's restored best).
         if monitor != "loss" and (keep_weights or not self.history_):
             r0 = self._validation_rollouts(*val_traj)
-            best.update(value=r0[key], epoch=net.epochs_done, theta=net.get_parameters(), adam=net.get_adam())
+            best.update(
+                value=r0[key],
+                epoch=net.epochs_done,
+                theta=net.get_parameters(),
+                adam=net.get_adam(),
+            )
             self.initial_validation_ = r0
         bar = None
         if progress:
@@ -294,9 +348,21 @@ class Training:
         growth = float(cfg.get("divergence_factor", DEFAULT_DIVERGENCE_FACTOR))
         try:
             if cfg.get("lr_schedule", "constant") == "constant":
-                net.fit(train, epochs, batch_size, cfg["seed"], cfg["lr"], cfg["betas"][0],
-                        cfg["betas"][1], cfg["eps"], on_epoch, None, max_norm, mask,
-                        divergence_factor=growth)
+                net.fit(
+                    train,
+                    epochs,
+                    batch_size,
+                    cfg["seed"],
+                    cfg["lr"],
+                    cfg["betas"][0],
+                    cfg["betas"][1],
+                    cfg["eps"],
+                    on_epoch,
+                    None,
+                    max_norm,
+                    mask,
+                    divergence_factor=growth,
+                )
             else:  # one C++ fit call per epoch, each with its own step size
                 stopped = []
                 lowest = [math.inf]  # the growth check's reference across the per-epoch calls
@@ -311,11 +377,22 @@ class Training:
                 # A continued stage (keep_weights) anneals over its own epochs.
                 stage0 = net.epochs_done if keep_weights else 0
                 for e in range(net.epochs_done + 1, epochs + 1):
-                    net.fit(train, e, batch_size, cfg["seed"],
-                            self._epoch_lr(e - stage0, epochs - stage0),
-                            cfg["betas"][0], cfg["betas"][1], cfg["eps"], on_epoch_scheduled,
-                            None, max_norm, mask, divergence_factor=growth,
-                            divergence_reference=lowest[0])
+                    net.fit(
+                        train,
+                        e,
+                        batch_size,
+                        cfg["seed"],
+                        self._epoch_lr(e - stage0, epochs - stage0),
+                        cfg["betas"][0],
+                        cfg["betas"][1],
+                        cfg["eps"],
+                        on_epoch_scheduled,
+                        None,
+                        max_norm,
+                        mask,
+                        divergence_factor=growth,
+                        divergence_reference=lowest[0],
+                    )
                     if stopped:
                         break
         finally:
@@ -343,8 +420,8 @@ class Training:
         for y, u in zip(ys, us):
             if y.shape[0] <= d + 1:
                 continue
-            h0 = y[:d + 1] if d else y[0]
-            ref = y[d + 1:]
+            h0 = y[: d + 1] if d else y[0]
+            ref = y[d + 1 :]
             for out in outputs:
                 pred = self.simulate(h0, u[d:], output=out, u_past=u[:d] if d else None)
                 sq[out] += float(np.sum((pred[1:] - ref) ** 2))
@@ -356,7 +433,6 @@ class Training:
             res["val_rollout_rmse_linear"] = math.sqrt(sq["linear"] / count)
         return res
 
-
     def _epoch_lr(self, epoch: int, epochs: int) -> float:
         """Step size of epoch ``epoch`` (1-based) of a fit to ``epochs`` epochs."""
         cfg = self.config
@@ -364,7 +440,6 @@ class Training:
             return float(cfg["lr"])
         lo, hi = float(cfg.get("lr_min", 0.0)), float(cfg["lr"])
         return lo + (hi - lo) * 0.5 * (1.0 + math.cos(math.pi * (epoch - 1) / epochs))
-
 
     def loss_and_grad(self, Y, U) -> tuple[dict, dict]:
         """Loss parts and gradients on (Y, U) taken as one minibatch (all windows).
@@ -379,7 +454,6 @@ class Training:
         losses, g = net.loss_and_grad(self._windows(Y, U))
         grads = {}
         for name, rows, cols, off, _ in net.layout:
-            block = g[off:off + rows * cols].reshape(cols, rows).T
+            block = g[off : off + rows * cols].reshape(cols, rows).T
             grads[name] = np.ascontiguousarray(block[:, 0] if name.endswith(".bias") else block)
         return dict(losses), grads
-

@@ -15,6 +15,7 @@ The wider model starts as the same model:
   that K carries forward the way the encoder produces them along a trajectory, rather than as
   arbitrary filters of u.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -59,8 +60,10 @@ class Widening:
         self._require_built()
         cfg = self.config
         if not cfg.get("state_inclusive") or not cfg["decoder"]:
-            raise ValueError("widen: needs a state-inclusive model with a residual decoder "
-                             "(state_inclusive=True and a decoder)")
+            raise ValueError(
+                "widen: needs a state-inclusive model with a residual decoder "
+                "(state_inclusive=True and a decoder)"
+            )
         n_new = positive_int(n_new, "n_new")
         scale = positive_float(scale, "scale")
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
@@ -80,11 +83,13 @@ class Widening:
         w = {k: v for k, v in wo.items() if k.startswith(("encoder.", "decoder."))}
         last = f"encoder.{len(enc) - 1}"
         fan_in = wo[f"{last}.weight"].shape[1]
-        w[f"{last}.weight"] = np.vstack([wo[f"{last}.weight"],
-                                         rng.standard_normal((n_new, fan_in)) * scale / np.sqrt(fan_in)])
+        w[f"{last}.weight"] = np.vstack(
+            [wo[f"{last}.weight"], rng.standard_normal((n_new, fan_in)) * scale / np.sqrt(fan_in)]
+        )
         w[f"{last}.bias"] = np.concatenate([wo[f"{last}.bias"], np.zeros(n_new)])
-        w["decoder.0.weight"] = np.hstack([wo["decoder.0.weight"],
-                                           np.zeros((wo["decoder.0.weight"].shape[0], n_new))])
+        w["decoder.0.weight"] = np.hstack(
+            [wo["decoder.0.weight"], np.zeros((wo["decoder.0.weight"].shape[0], n_new))]
+        )
         K = np.zeros((N, N))
         K[:N0, :N0] = wo["K"]
         B = np.zeros((N, m))
@@ -99,16 +104,18 @@ class Widening:
             z = new.encode(x)
             Z.append(z[:-1])
             Znext.append(z[1:, N0:])
-            Us.append(new.u_scaler.transform(v[:len(z) - 1]))
+            Us.append(new.u_scaler.transform(v[: len(z) - 1]))
         Z, Znext, Us = np.vstack(Z), np.vstack(Znext), np.vstack(Us)
         X = np.hstack([Z, Us, np.ones((len(Z), 1))])
         W = np.linalg.solve(X.T @ X + _RIDGE * len(X) * np.eye(X.shape[1]), X.T @ Znext).T
-        K[N0:], B[N0:], c[N0:] = W[:, :N], W[:, N:N + m], W[:, -1]
+        K[N0:], B[N0:], c[N0:] = W[:, :N], W[:, N : N + m], W[:, -1]
         w["K"], w["B"], w["koopman.bias"] = K, B, c
         new.set_weights(w)
         new.widen_info_ = {
-            "phi_new_std": float(Znext.std()), "phi_old_std": float(Z[:, N0 - phi0:].std()),
+            "phi_new_std": float(Znext.std()),
+            "phi_old_std": float(Z[:, N0 - phi0 :].std()),
             "one_step_residual_rms": float(np.sqrt(np.mean((Znext - X @ W.T) ** 2))),
             "radius_new_block": float(np.abs(np.linalg.eigvals(K[N0:, N0:])).max()),
-            "radius": float(np.abs(np.linalg.eigvals(K)).max())}
+            "radius": float(np.abs(np.linalg.eigvals(K)).max()),
+        }
         return new

@@ -16,26 +16,68 @@ warned slow path (`SlowPathWarning`). Every other PyElastica name (contact, ring
 bodies, custom boundary conditions/dampers/joints, ...), also when reached through a rod or
 the simulator, raises NotImplementedError naming it and pointing at docs/elastica.md.
 """
+
 from ._callbacks import CallBackBaseClass, MyCallBack
-from ._constraints import (ConstraintBase, FixedConstraint, FreeBC, GeneralConstraint,
-                           HelicalBucklingBC, OneEndFixedBC)
-from ._damping import (AnalyticalLinearDamper, DamperBase, LaplaceDissipationFilter,
-                       RayleighDissipation)
-from ._forces import (EndpointForces, EndpointForcesSinusoidal, GravityForces, MuscleTorques,
-                      MuscleTorquesWithVaryingBetaSplines, NoForces, SlenderBodyTheory,
-                      SlowPathWarning, UniformForces, UniformTorques)
-from ._joints import (ConnectionBase, FixedJoint, FreeJoint, HingeJoint,
-                      get_relative_rotation_two_systems)
+from ._constraints import (
+    ConstraintBase,
+    FixedConstraint,
+    FreeBC,
+    GeneralConstraint,
+    HelicalBucklingBC,
+    OneEndFixedBC,
+)
+from ._damping import (
+    AnalyticalLinearDamper,
+    DamperBase,
+    LaplaceDissipationFilter,
+    RayleighDissipation,
+)
+from ._forces import (
+    EndpointForces,
+    EndpointForcesSinusoidal,
+    GravityForces,
+    MuscleTorques,
+    MuscleTorquesWithVaryingBetaSplines,
+    NoForces,
+    SlenderBodyTheory,
+    SlowPathWarning,
+    UniformForces,
+    UniformTorques,
+)
+from ._joints import (
+    ConnectionBase,
+    FixedJoint,
+    FreeJoint,
+    HingeJoint,
+    get_relative_rotation_two_systems,
+)
 from ._rod import CosseratRod
-from ._system import (BaseSystemCollection, CallBacks, Connections, Constraints, Contact,
-                      Damping, Forcing)
+from ._system import (
+    BaseSystemCollection,
+    CallBacks,
+    Connections,
+    Constraints,
+    Contact,
+    Damping,
+    Forcing,
+)
 from ._timestepper import PEFRL, PositionVerlet, extend_stepper_interface, integrate
 from ._unsupported import *  # noqa: F401,F403
 from ._unsupported import __all__ as _unsupported_names
 from .utils import isqrt
+
 # PyElastica's submodules, so that `ea.typing`, `ea.utils`, ... exist as in PyElastica.
-from . import (boundary_conditions, callback_functions, dissipation,  # noqa: F401
-               external_forces, joint, modules, timestepper, typing, utils)
+from . import (
+    boundary_conditions,
+    callback_functions,
+    dissipation,  # noqa: F401
+    external_forces,
+    joint,
+    modules,
+    timestepper,
+    typing,
+    utils,
+)
 
 from ._unsupported import missing_names as _missing_names
 
@@ -43,34 +85,72 @@ RodBase = CosseratRod
 BallJoint = SphericalJoint = FreeJoint  # PyElastica aliases
 
 # PyElastica 1.0.0 top-level names not implemented here (name -> what it is).
-__getattr__ = _missing_names("softkoop.elastica", {
-    "ExportCallBack": "the file-writing callback",
-    "MemoryBlockCosseratRod": "PyElastica's memory block (the C++ engine holds the state)",
-    "MemoryBlockRigidBody": "rigid bodies",
-    "SystemProtocol": "PyElastica's system protocol class",
-    "StaticSystemProtocol": "PyElastica's system protocol class",
-    "compute_link": "knot theory", "compute_twist": "knot theory",
-    "compute_writhe": "knot theory",
-    "difference_kernel": "PyElastica's numba calculus kernel",
-    "difference_kernel_for_block_structure": "PyElastica's numba calculus kernel",
-    "position_difference_kernel": "PyElastica's numba calculus kernel",
-    "position_average": "PyElastica's numba calculus kernel",
-    "quadrature_kernel": "PyElastica's numba calculus kernel",
-    "quadrature_kernel_for_block_structure": "PyElastica's numba calculus kernel",
-    "inv_skew_symmetrize": "PyElastica's transformation kernel",
-    "rotate": "PyElastica's transformation kernel",
-    "levi_civita_tensor": "PyElastica's linear-algebra kernel",
-})
+__getattr__ = _missing_names(
+    "softkoop.elastica",
+    {
+        "ExportCallBack": "the file-writing callback",
+        "MemoryBlockCosseratRod": "PyElastica's memory block (the C++ engine holds the state)",
+        "MemoryBlockRigidBody": "rigid bodies",
+        "SystemProtocol": "PyElastica's system protocol class",
+        "StaticSystemProtocol": "PyElastica's system protocol class",
+        "compute_link": "knot theory",
+        "compute_twist": "knot theory",
+        "compute_writhe": "knot theory",
+        "difference_kernel": "PyElastica's numba calculus kernel",
+        "difference_kernel_for_block_structure": "PyElastica's numba calculus kernel",
+        "position_difference_kernel": "PyElastica's numba calculus kernel",
+        "position_average": "PyElastica's numba calculus kernel",
+        "quadrature_kernel": "PyElastica's numba calculus kernel",
+        "quadrature_kernel_for_block_structure": "PyElastica's numba calculus kernel",
+        "inv_skew_symmetrize": "PyElastica's transformation kernel",
+        "rotate": "PyElastica's transformation kernel",
+        "levi_civita_tensor": "PyElastica's linear-algebra kernel",
+    },
+)
 
 __all__ = [
-    "BaseSystemCollection", "Constraints", "Forcing", "Damping", "Connections", "CallBacks",
-    "Contact", "CosseratRod", "RodBase", "ConstraintBase", "FreeBC", "OneEndFixedBC",
-    "FixedConstraint", "GeneralConstraint", "HelicalBucklingBC", "NoForces", "GravityForces",
-    "UniformForces", "UniformTorques", "EndpointForces", "EndpointForcesSinusoidal",
-    "MuscleTorques", "MuscleTorquesWithVaryingBetaSplines", "SlenderBodyTheory", "DamperBase",
-    "AnalyticalLinearDamper", "LaplaceDissipationFilter", "RayleighDissipation",
-    "ConnectionBase", "FreeJoint", "HingeJoint", "FixedJoint", "BallJoint", "SphericalJoint",
-    "get_relative_rotation_two_systems", "CallBackBaseClass", "MyCallBack", "PositionVerlet",
-    "PEFRL", "integrate", "extend_stepper_interface", "SlowPathWarning", "isqrt",
+    "BaseSystemCollection",
+    "Constraints",
+    "Forcing",
+    "Damping",
+    "Connections",
+    "CallBacks",
+    "Contact",
+    "CosseratRod",
+    "RodBase",
+    "ConstraintBase",
+    "FreeBC",
+    "OneEndFixedBC",
+    "FixedConstraint",
+    "GeneralConstraint",
+    "HelicalBucklingBC",
+    "NoForces",
+    "GravityForces",
+    "UniformForces",
+    "UniformTorques",
+    "EndpointForces",
+    "EndpointForcesSinusoidal",
+    "MuscleTorques",
+    "MuscleTorquesWithVaryingBetaSplines",
+    "SlenderBodyTheory",
+    "DamperBase",
+    "AnalyticalLinearDamper",
+    "LaplaceDissipationFilter",
+    "RayleighDissipation",
+    "ConnectionBase",
+    "FreeJoint",
+    "HingeJoint",
+    "FixedJoint",
+    "BallJoint",
+    "SphericalJoint",
+    "get_relative_rotation_two_systems",
+    "CallBackBaseClass",
+    "MyCallBack",
+    "PositionVerlet",
+    "PEFRL",
+    "integrate",
+    "extend_stepper_interface",
+    "SlowPathWarning",
+    "isqrt",
     *_unsupported_names,
 ]

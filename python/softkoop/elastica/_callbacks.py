@@ -1,4 +1,5 @@
 """Callbacks (PyElastica ``CallBackBaseClass``)."""
+
 from __future__ import annotations
 
 from collections import defaultdict
@@ -46,8 +47,12 @@ def new_callback_store():
 
 def step_skip_of(callback, kwargs) -> int | None:
     """The sampling interval of a callback instance, or None if it cannot be known."""
-    for source in (kwargs.get("step_skip"), getattr(callback, "step_skip", None),
-                   getattr(callback, "every", None), getattr(callback, "sample_every", None)):
+    for source in (
+        kwargs.get("step_skip"),
+        getattr(callback, "step_skip", None),
+        getattr(callback, "every", None),
+        getattr(callback, "sample_every", None),
+    ):
         if source is not None:
             try:
                 v = int(source)

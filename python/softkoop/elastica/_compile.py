@@ -5,6 +5,7 @@ FIFO registration order (one ``synchronize`` group), constraints and dampers are
 index (stable), constraints get copies of the initial data selected by their indices, then the
 constraints are applied once (values, then rates).
 """
+
 from __future__ import annotations
 
 import warnings
@@ -51,9 +52,9 @@ class CompiledSimulator:
     rods: list
     callbacks: list = field(default_factory=list)
     actuated: list = field(default_factory=list)  # (offset, MuscleTorquesWithVaryingBetaSplines)
-    hooks: list = field(default_factory=list)     # names of Python slow-path operators
+    hooks: list = field(default_factory=list)  # names of Python slow-path operators
     damper_dts: list = field(default_factory=list)
-    dampers: list = field(default_factory=list)   # (rod index, AnalyticalLinearDamper)
+    dampers: list = field(default_factory=list)  # (rod index, AnalyticalLinearDamper)
 
     # Set once a constant rod array was handed out after finalize (CosseratRod.__getattr__):
     # from then on the engine checks them for writes before every run.
@@ -84,7 +85,7 @@ class CompiledSimulator:
             return
         u = np.zeros(self.engine.n_inputs)
         for offset, forcing in self.actuated:
-            u[offset:offset + forcing.number_of_control_points] = forcing.current_targets()
+            u[offset : offset + forcing.number_of_control_points] = forcing.current_targets()
         self.engine.set_inputs(u)
         self._pushed = snapshot
 
@@ -103,22 +104,27 @@ class CompiledSimulator:
                 warnings.warn(
                     f"{name} was built with time_step={t} but the simulation steps with dt={dt}; "
                     "its damping factors use time_step (as in PyElastica). Pass the actual dt.",
-                    UserWarning, stacklevel=4)
+                    UserWarning,
+                    stacklevel=4,
+                )
 
 
 def _unsupported(obj_cls, what: str, supported) -> NotImplementedError:
     names = ", ".join(c.__name__ for c in supported)
     return unsupported(
         f"softkoop.elastica: {what} {obj_cls.__name__} is not supported by the C++ engine "
-        f"(supported: {names}); run this script with pyelastica or use a supported class")
+        f"(supported: {names}); run this script with pyelastica or use a supported class"
+    )
 
 
 def _instantiate(proxy, *args, **kwargs):
     try:
         return proxy.cls(*args, *proxy.args, **kwargs, **proxy.kwargs)
     except TypeError as exc:
-        raise TypeError(f"Unable to construct {proxy.feature} class {proxy.cls.__name__}: {exc}. "
-                        "Did you provide all necessary properties?") from None
+        raise TypeError(
+            f"Unable to construct {proxy.feature} class {proxy.cls.__name__}: {exc}. "
+            "Did you provide all necessary properties?"
+        ) from None
 
 
 def _add_rod(engine, rod: CosseratRod, i: int) -> None:
@@ -135,13 +141,24 @@ def _add_rod(engine, rod: CosseratRod, i: int) -> None:
     for name in ("volume", "rest_lengths", "density"):
         a = np.asarray(getattr(rod, name))
         if not (np.all(np.isfinite(a)) and np.all(a > 0.0)):
-            raise ValueError(f"rod {i}: {name} must be finite and > 0 in every element; "
-                             "restore the values set by CosseratRod.straight_rod")
-    engine.add_rod(position0, directors0, radius0, np.asarray(rod.density, dtype=np.float64),
-                   E, G, alpha_c, np.asarray(rod.rest_sigma, dtype=np.float64),
-                   np.asarray(rod.rest_kappa, dtype=np.float64),
-                   np.asarray(rod.shear_matrix, dtype=np.float64),
-                   np.asarray(rod.bend_matrix, dtype=np.float64), f"rod {i}")
+            raise ValueError(
+                f"rod {i}: {name} must be finite and > 0 in every element; "
+                "restore the values set by CosseratRod.straight_rod"
+            )
+    engine.add_rod(
+        position0,
+        directors0,
+        radius0,
+        np.asarray(rod.density, dtype=np.float64),
+        E,
+        G,
+        alpha_c,
+        np.asarray(rod.rest_sigma, dtype=np.float64),
+        np.asarray(rod.rest_kappa, dtype=np.float64),
+        np.asarray(rod.shear_matrix, dtype=np.float64),
+        np.asarray(rod.bend_matrix, dtype=np.float64),
+        f"rod {i}",
+    )
     for name in ARRAY_FIELDS:
         engine.view(i, name)[...] = getattr(rod, name)
     # Caches follow the copied constants (before dampers/joints read mass and inertia); the
@@ -164,6 +181,7 @@ def _python_forcing_hook(forcing, rod):
             apply_forces(system=rod, time=t)
         if torques:
             apply_torques(system=rod, time=t)
+
     return hook
 
 
@@ -175,8 +193,11 @@ def _compile_forcing(c: CompiledSimulator, proxy, rods) -> None:
     cls = type(f)
     builtin = next((b for b in frc.BUILTIN_FORCINGS if isinstance(f, b)), None)
     python_path = builtin is None or overrides_python(f, builtin, ("apply_forces", "apply_torques"))
-    if (builtin is frc.MuscleTorquesWithVaryingBetaSplines and not python_path
-            and (callable(f.points_func_array) or f.torque_profile_recorder is not None)):
+    if (
+        builtin is frc.MuscleTorquesWithVaryingBetaSplines
+        and not python_path
+        and (callable(f.points_func_array) or f.torque_profile_recorder is not None)
+    ):
         python_path = True  # time-dependent targets / profile recording live in Python
     if python_path:
         label = f"{cls.__name__} on rod {i}"
@@ -184,7 +205,9 @@ def _compile_forcing(c: CompiledSimulator, proxy, rods) -> None:
         warnings.warn(
             f"softkoop.elastica: {label} is Python code; the C++ time loop calls back into Python "
             "at every stage for it (slow path, typically 10-50x slower than a built-in forcing)",
-            SlowPathWarning, stacklevel=4)
+            SlowPathWarning,
+            stacklevel=4,
+        )
         engine.add_hook_forcing(i, _python_forcing_hook(f, rods[i]), cls.__name__)
         return
     if builtin is frc.GravityForces:
@@ -198,16 +221,24 @@ def _compile_forcing(c: CompiledSimulator, proxy, rods) -> None:
     elif builtin is frc.MuscleTorques:
         n = rods[i].n_elems
         if f.s.shape != (n,):
-            raise ValueError(f"MuscleTorques on rod {i}: rest_lengths has {f.s.size} entries but "
-                             f"the rod has {n} elements")
+            raise ValueError(
+                f"MuscleTorques on rod {i}: rest_lengths has {f.s.size} entries but "
+                f"the rod has {n} elements"
+            )
         # The period as given: the engine's 2π/period is then PyElastica's angular frequency
         # bit for bit (0 for period = inf, a static profile).
-        engine.add_muscle_torques(i, f.my_spline, f.s, f.period, f.wave_number,
-                                  f.phase_shift, f.direction, f.ramp_up_time)
+        engine.add_muscle_torques(
+            i, f.my_spline, f.s, f.period, f.wave_number, f.phase_shift, f.direction, f.ramp_up_time
+        )
     elif builtin is frc.MuscleTorquesWithVaryingBetaSplines:
         offset = engine.add_spline_muscle_torques(
-            i, f.number_of_control_points, f.base_length, f.muscle_torque_scale, f.direction,
-            f.max_rate)
+            i,
+            f.number_of_control_points,
+            f.base_length,
+            f.muscle_torque_scale,
+            f.direction,
+            f.max_rate,
+        )
         c.actuated.append((offset, f))
 
 
@@ -215,8 +246,9 @@ def _compile_connection(engine, proxy, rods) -> None:
     i1, i2 = proxy.sys_idx
     proxy.require_using(f"rods {i1} and {i2}")
     j = _instantiate(proxy)
-    builtin = next((b for b in (jnt.FixedJoint, jnt.HingeJoint, jnt.FreeJoint)
-                    if type(j) is b), None)
+    builtin = next(
+        (b for b in (jnt.FixedJoint, jnt.HingeJoint, jnt.FreeJoint) if type(j) is b), None
+    )
     if builtin is None:
         base = next((b for b in jnt.BUILTIN_JOINTS if isinstance(j, b)), None)
         if base is not None and not overrides_python(j, base, ("apply_forces", "apply_torques")):
@@ -229,8 +261,9 @@ def _compile_connection(engine, proxy, rods) -> None:
         elif builtin is jnt.HingeJoint:
             engine.add_joint("HingeJoint", i1, a, i2, b, j.k, j.nu, j.kt, 0.0, j.normal_direction)
         else:
-            engine.add_joint("FixedJoint", i1, a, i2, b, j.k, j.nu, j.kt, j.nut,
-                             j.rest_rotation_matrix)
+            engine.add_joint(
+                "FixedJoint", i1, a, i2, b, j.k, j.nu, j.kt, j.nut, j.rest_rotation_matrix
+            )
 
 
 def _compile_constraint(engine, proxy, rods) -> None:
@@ -240,29 +273,43 @@ def _compile_constraint(engine, proxy, rods) -> None:
     if proxy.cls not in bc.BUILTIN_CONSTRAINTS:
         raise _unsupported(proxy.cls, "boundary condition", bc.BUILTIN_CONSTRAINTS)
     pos_idx, dir_idx = proxy.constrained_position_idx, proxy.constrained_director_idx
-    for idx, n, name in ((pos_idx, rod.n_nodes, "constrained_position_idx"),
-                         (dir_idx, rod.n_elems, "constrained_director_idx")):
+    for idx, n, name in (
+        (pos_idx, rod.n_nodes, "constrained_position_idx"),
+        (dir_idx, rod.n_elems, "constrained_director_idx"),
+    ):
         for k in idx:
             if not -n <= int(k) < n:
-                raise IndexError(f"{proxy.cls.__name__} on rod {i}: {name} entry {k} is out of "
-                                 f"range for {n} entries")
+                raise IndexError(
+                    f"{proxy.cls.__name__} on rod {i}: {name} entry {k} is out of "
+                    f"range for {n} entries"
+                )
     positions = [rod.position_collection[..., k].copy() for k in pos_idx]
     directors = [rod.director_collection[..., k].copy() for k in dir_idx]
-    inst = _instantiate(proxy, *positions, *directors, _system=rod,
-                        constrained_position_idx=pos_idx, constrained_director_idx=dir_idx)
+    inst = _instantiate(
+        proxy,
+        *positions,
+        *directors,
+        _system=rod,
+        constrained_position_idx=pos_idx,
+        constrained_director_idx=dir_idx,
+    )
     if type(inst) is bc.FreeBC:
         return
     if type(inst) is bc.OneEndFixedBC:
-        engine.add_one_end_fixed(i, inst.fixed_position_collection,
-                                 np.ascontiguousarray(inst.fixed_directors_collection))
+        engine.add_one_end_fixed(
+            i, inst.fixed_position_collection, np.ascontiguousarray(inst.fixed_directors_collection)
+        )
     elif type(inst) is bc.FixedConstraint:
-        engine.add_general_constraint(i, list(pos_idx), list(dir_idx), [True] * 3, [True] * 3,
-                                      True)
+        engine.add_general_constraint(i, list(pos_idx), list(dir_idx), [True] * 3, [True] * 3, True)
     elif type(inst) is bc.GeneralConstraint:
         engine.add_general_constraint(
-            i, list(pos_idx), list(dir_idx),
+            i,
+            list(pos_idx),
+            list(dir_idx),
             [bool(x) for x in inst.translational_constraint_selector],
-            [bool(x) for x in inst.rotational_constraint_selector], False)
+            [bool(x) for x in inst.rotational_constraint_selector],
+            False,
+        )
 
 
 def _compile_damper(c: CompiledSimulator, proxy, rods) -> None:
@@ -272,7 +319,8 @@ def _compile_damper(c: CompiledSimulator, proxy, rods) -> None:
         _instantiate(proxy, _system=rods[i])  # PyElastica's argument errors first
         raise unsupported(
             "softkoop.elastica: LaplaceDissipationFilter is not supported by the C++ engine; "
-            "use AnalyticalLinearDamper")
+            "use AnalyticalLinearDamper"
+        )
     if proxy.cls is not dmp.AnalyticalLinearDamper:
         raise _unsupported(proxy.cls, "damper", (dmp.AnalyticalLinearDamper,))
     d = _instantiate(proxy, _system=rods[i])
@@ -321,10 +369,15 @@ def compile_simulator(sim, *, damp_at_finalize: bool = False) -> CompiledSimulat
     if damp_at_finalize:
         for i, d in c.dampers:
             r = rods[i]
-            d.dampen_rates(SimpleNamespace(
-                mass=r._array("mass"), dilatation=r.dilatation,
-                inv_mass_second_moment_of_inertia=r._array("inv_mass_second_moment_of_inertia"),
-                velocity_collection=r.velocity_collection, omega_collection=r.omega_collection))
+            d.dampen_rates(
+                SimpleNamespace(
+                    mass=r._array("mass"),
+                    dilatation=r.dilatation,
+                    inv_mass_second_moment_of_inertia=r._array("inv_mass_second_moment_of_inertia"),
+                    velocity_collection=r.velocity_collection,
+                    omega_collection=r.omega_collection,
+                )
+            )
 
     for proxy in sim._callback_list:
         proxy.require_using(f"system {proxy.sys_idx}")
@@ -341,8 +394,10 @@ def compile_simulator(sim, *, damp_at_finalize: bool = False) -> CompiledSimulat
             warnings.warn(
                 f"softkoop.elastica: callback {type(inst).__name__} has no step_skip; it is "
                 "called at every step, which makes the C++ loop return to Python every step. "
-                "Pass step_skip=... to using() or set self.step_skip.", SlowPathWarning,
-                stacklevel=4)
+                "Pass step_skip=... to using() or set self.step_skip.",
+                SlowPathWarning,
+                stacklevel=4,
+            )
             skip = 1
         c.callbacks.append(CompiledCallback(inst, system, skip))
     return c

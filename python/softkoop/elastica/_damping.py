@@ -1,4 +1,5 @@
 """Damper descriptors of the Damping mixin (docs/theory/rod.md §4.2)."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -14,7 +15,8 @@ class DamperBase:
             self._system = kwargs["_system"]
         except KeyError:
             raise KeyError(
-                "Please use simulator.dampen(...).using(...) syntax to establish damping.") from None
+                "Please use simulator.dampen(...).using(...) syntax to establish damping."
+            ) from None
 
     @property
     def system(self):
@@ -34,8 +36,12 @@ class AnalyticalLinearDamper(DamperBase):
 
     def __init__(self, time_step, **kwargs):
         super().__init__(**kwargs)
-        names = ("damping_constant", "uniform_damping_constant",
-                 "translational_damping_constant", "rotational_damping_constant")
+        names = (
+            "damping_constant",
+            "uniform_damping_constant",
+            "translational_damping_constant",
+            "rotational_damping_constant",
+        )
         extra = sorted(set(kwargs) - set(names) - {"_system"})
         if extra:
             raise TypeError(f"AnalyticalLinearDamper: unexpected keyword argument(s) {extra}")
@@ -51,7 +57,8 @@ class AnalyticalLinearDamper(DamperBase):
                 "AnalyticalLinearDamper usage: pass exactly one protocol with time_step=...: "
                 "translational_damping_constant=... and rotational_damping_constant=..., or "
                 "uniform_damping_constant=..., or (deprecated) damping_constant=...; got "
-                f"{sorted(given) or 'none'}")
+                f"{sorted(given) or 'none'}"
+            )
         dt = float(time_step)
         if not np.isfinite(dt) or dt <= 0.0:
             raise ValueError(f"AnalyticalLinearDamper: time_step must be > 0, got {time_step}")
@@ -81,8 +88,7 @@ class AnalyticalLinearDamper(DamperBase):
             system.velocity_collection *= c
             system.omega_collection *= c
         else:
-            system.velocity_collection *= np.exp(
-                -k["translational_damping_constant"] / mass * dt)
+            system.velocity_collection *= np.exp(-k["translational_damping_constant"] / mass * dt)
             rot = np.exp(-k["rotational_damping_constant"] * inv_moi * dt)
             system.omega_collection *= np.power(rot, system.dilatation)
 
@@ -92,11 +98,15 @@ class LaplaceDissipationFilter(DamperBase):
 
     def __init__(self, filter_order, **kwargs):
         super().__init__(**kwargs)
-        if isinstance(filter_order, bool) or not isinstance(filter_order, (int, np.integer)) \
-                or filter_order <= 0:
+        if (
+            isinstance(filter_order, bool)
+            or not isinstance(filter_order, (int, np.integer))
+            or filter_order <= 0
+        ):
             raise ValueError(
                 "LaplaceDissipationFilter: invalid filter order! Filter order must be a "
-                f"positive integer, got {filter_order!r}")
+                f"positive integer, got {filter_order!r}"
+            )
         self.filter_order = int(filter_order)
 
 
@@ -105,7 +115,8 @@ class RayleighDissipation(DamperBase):
 
     def __init__(self, *args, **kwargs):
         raise unsupported(
-            "softkoop.elastica: RayleighDissipation is not supported; use AnalyticalLinearDamper")
+            "softkoop.elastica: RayleighDissipation is not supported; use AnalyticalLinearDamper"
+        )
 
 
 BUILTIN_DAMPERS = (AnalyticalLinearDamper, LaplaceDissipationFilter)

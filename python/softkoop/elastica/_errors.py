@@ -2,7 +2,6 @@
 and what PyElastica raises for the same misuse (it uses ``assert``), so scripts that catch
 either keep working."""
 
-
 DOCS_PAGE = "docs/elastica.md, section 'Supported subset'"
 
 

@@ -6,6 +6,7 @@ through the documented slow path: the C++ stepper calls back into Python at ever
 stage (a `SlowPathWarning` is issued at finalize). A built-in subclass that overrides those
 methods is treated as user code too, so nothing is silently ignored.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -58,7 +59,8 @@ class EndpointForces(NoForces):
         if not float(ramp_up_time) > 0.0:
             raise ValueError(
                 f"EndpointForces: ramp_up_time must be > 0 (PyElastica asserts it), got "
-                f"{ramp_up_time}")
+                f"{ramp_up_time}"
+            )
         self.ramp_up_time = float(ramp_up_time)
 
 
@@ -81,8 +83,18 @@ class UniformForces(NoForces):
 class MuscleTorques(NoForces):
     """PyElastica's travelling-wave muscle torques (docs/theory/rod.md §7.3), same signature."""
 
-    def __init__(self, base_length, b_coeff, period, wave_number, phase_shift, direction,
-                 rest_lengths, ramp_up_time, with_spline=False):
+    def __init__(
+        self,
+        base_length,
+        b_coeff,
+        period,
+        wave_number,
+        phase_shift,
+        direction,
+        rest_lengths,
+        ramp_up_time,
+        with_spline=False,
+    ):
         owner = "MuscleTorques"
         if not float(ramp_up_time) > 0.0:
             raise ValueError(f"{owner}: ramp_up_time must be > 0, got {ramp_up_time}")
@@ -158,15 +170,25 @@ class MuscleTorquesWithVaryingBetaSplines(NoForces):
     there), which is how the reference tests run it.
     """
 
-    def __init__(self, base_length, number_of_control_points, points_func_array,
-                 muscle_torque_scale, direction, step_skip=1,
-                 max_rate_of_change_of_activation=0.01, torque_profile_recorder=None, **kwargs):
+    def __init__(
+        self,
+        base_length,
+        number_of_control_points,
+        points_func_array,
+        muscle_torque_scale,
+        direction,
+        step_skip=1,
+        max_rate_of_change_of_activation=0.01,
+        torque_profile_recorder=None,
+        **kwargs,
+    ):
         owner = "MuscleTorquesWithVaryingBetaSplines"
         if kwargs:
             raise TypeError(f"{owner}: unexpected keyword argument(s) {sorted(kwargs)}")
         if direction not in _DIRECTION_INDEX:
             raise ValueError(
-                f"{owner}: direction must be 'normal', 'binormal' or 'tangent', got {direction!r}")
+                f"{owner}: direction must be 'normal', 'binormal' or 'tangent', got {direction!r}"
+            )
         n = int(number_of_control_points)
         if n < 2:
             raise ValueError(f"{owner}: number_of_control_points must be >= 2, got {n}")
@@ -195,8 +217,7 @@ class MuscleTorquesWithVaryingBetaSplines(NoForces):
         """The N target activations at this moment (list/array read as is)."""
         owner = "MuscleTorquesWithVaryingBetaSplines"
         raw = self.points_func_array
-        return as_array(raw, f"{owner}: points_func_array",
-                        shape=(self.number_of_control_points,))
+        return as_array(raw, f"{owner}: points_func_array", shape=(self.number_of_control_points,))
 
     def _profile(self, system, targets: np.ndarray) -> np.ndarray:
         from scipy.interpolate import make_interp_spline
@@ -214,8 +235,7 @@ class MuscleTorquesWithVaryingBetaSplines(NoForces):
         targets = np.array(raw(time) if callable(raw) else raw, dtype=np.float64).reshape(-1)
         # Elastica-RL-control compares the target with the rate-limited cache, so a finite
         # max rate keeps ramping at every call until the target is reached.
-        if self._torque_magnitude is None or not np.array_equal(targets,
-                                                                 self.points_cached[1:-1]):
+        if self._torque_magnitude is None or not np.array_equal(targets, self.points_cached[1:-1]):
             self._torque_magnitude = self._profile(system, targets)
         system.external_torques[self.direction, :] += self._torque_magnitude
         rec = self.torque_profile_recorder
@@ -233,19 +253,25 @@ class EndpointForcesSinusoidal(NoForces):
     def __init__(self, *args, **kwargs):
         raise unsupported(
             "softkoop.elastica: EndpointForcesSinusoidal is not supported; write a NoForces "
-            "subclass (Python slow path) or use EndpointForces")
+            "subclass (Python slow path) or use EndpointForces"
+        )
 
 
 class SlenderBodyTheory(NoForces):
     """Not supported (fluid forcing)."""
 
     def __init__(self, *args, **kwargs):
-        raise unsupported(
-            "softkoop.elastica: SlenderBodyTheory is not supported by the C++ engine")
+        raise unsupported("softkoop.elastica: SlenderBodyTheory is not supported by the C++ engine")
 
 
-BUILTIN_FORCINGS = (GravityForces, EndpointForces, UniformTorques, UniformForces,
-                    MuscleTorques, MuscleTorquesWithVaryingBetaSplines)
+BUILTIN_FORCINGS = (
+    GravityForces,
+    EndpointForces,
+    UniformTorques,
+    UniformForces,
+    MuscleTorques,
+    MuscleTorquesWithVaryingBetaSplines,
+)
 
 
 def overrides_python(obj, base, methods) -> bool:

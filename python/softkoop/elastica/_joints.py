@@ -1,4 +1,5 @@
 """Joint descriptors of the Connections mixin (docs/theory/rod.md §7.1, PyElastica 1.0.0)."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -51,11 +52,15 @@ class FixedJoint(FreeJoint):
         super().__init__(k, nu)
         self.kt = _nonneg(kt, "FixedJoint", "kt")
         self.nut = _nonneg(nut, "FixedJoint", "nut")
-        R = np.eye(3) if rest_rotation_matrix is None else as_array(
-            rest_rotation_matrix, "FixedJoint: rest_rotation_matrix", shape=(3, 3))
+        R = (
+            np.eye(3)
+            if rest_rotation_matrix is None
+            else as_array(rest_rotation_matrix, "FixedJoint: rest_rotation_matrix", shape=(3, 3))
+        )
         if not np.allclose(R @ R.T, np.eye(3), atol=1e-8) or np.linalg.det(R) < 0.0:
-            raise ValueError("FixedJoint: rest_rotation_matrix must be a rotation matrix "
-                             "(orthonormal, det +1)")
+            raise ValueError(
+                "FixedJoint: rest_rotation_matrix must be a rotation matrix (orthonormal, det +1)"
+            )
         self.rest_rotation_matrix = R
 
 
@@ -65,8 +70,10 @@ def get_relative_rotation_two_systems(system_one, index_one, system_two, index_t
     The rest rotation to pass to `FixedJoint` so that the current relative orientation is the
     joint's rest state (PyElastica ``get_relative_rotation_two_systems``).
     """
-    return (system_one.director_collection[..., index_one]
-            @ system_two.director_collection[..., index_two].T)
+    return (
+        system_one.director_collection[..., index_one]
+        @ system_two.director_collection[..., index_two].T
+    )
 
 
 BUILTIN_JOINTS = (FreeJoint, HingeJoint, FixedJoint)

@@ -9,6 +9,7 @@ constant arrays (mass, inertia, shear/bend matrices, rest lengths, volume) act f
 step, as PyElastica reads them at every step; ``radius`` is recomputed from volume and current
 length as PyElastica does.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -19,26 +20,56 @@ from ._errors import DOCS_PAGE, unsupported
 
 # Names of the arrays users read; the layout kind says how the engine buffer maps to them.
 _VECTOR_FIELDS = (
-    "position_collection", "velocity_collection", "acceleration_collection",
-    "omega_collection", "alpha_collection", "tangents", "sigma", "kappa",
-    "rest_sigma", "rest_kappa", "internal_stress", "internal_couple",
-    "internal_forces", "internal_torques", "external_forces", "external_torques",
+    "position_collection",
+    "velocity_collection",
+    "acceleration_collection",
+    "omega_collection",
+    "alpha_collection",
+    "tangents",
+    "sigma",
+    "kappa",
+    "rest_sigma",
+    "rest_kappa",
+    "internal_stress",
+    "internal_couple",
+    "internal_forces",
+    "internal_torques",
+    "external_forces",
+    "external_torques",
 )
 _MATRIX_FIELDS = (
-    "director_collection", "mass_second_moment_of_inertia",
-    "inv_mass_second_moment_of_inertia", "shear_matrix", "bend_matrix",
+    "director_collection",
+    "mass_second_moment_of_inertia",
+    "inv_mass_second_moment_of_inertia",
+    "shear_matrix",
+    "bend_matrix",
 )
 _SCALAR_FIELDS = (
-    "radius", "density", "volume", "mass", "lengths", "rest_lengths", "dilatation",
-    "dilatation_rate", "voronoi_dilatation", "rest_voronoi_lengths",
+    "radius",
+    "density",
+    "volume",
+    "mass",
+    "lengths",
+    "rest_lengths",
+    "dilatation",
+    "dilatation_rate",
+    "voronoi_dilatation",
+    "rest_voronoi_lengths",
 )
 ARRAY_FIELDS = _VECTOR_FIELDS + _MATRIX_FIELDS + _SCALAR_FIELDS
 _ARRAY_FIELD_SET = frozenset(ARRAY_FIELDS)
 # Arrays the engine derives caches from (Engine.refresh_constants). After finalize their views
 # are handed out on first access only, which tells the simulator to check them before every
 # run; a script that never touches them pays nothing for the check.
-CONSTANT_FIELDS = ("mass", "mass_second_moment_of_inertia", "inv_mass_second_moment_of_inertia",
-                   "shear_matrix", "bend_matrix", "rest_lengths", "rest_voronoi_lengths")
+CONSTANT_FIELDS = (
+    "mass",
+    "mass_second_moment_of_inertia",
+    "inv_mass_second_moment_of_inertia",
+    "shear_matrix",
+    "bend_matrix",
+    "rest_lengths",
+    "rest_voronoi_lengths",
+)
 # Handed out on first access the same way: once it was, the simulator recomputes the radius
 # from volume and current lengths after every run (PyElastica does so at every stage).
 _LAZY_FIELDS = CONSTANT_FIELDS + ("radius",)
@@ -47,14 +78,15 @@ _TOL = 1e-14  # elastica.utils.Tolerance.atol()
 
 # PyElastica 1.0.0 CosseratRod members outside the engine's scope -> what they are.
 _UNSUPPORTED_MEMBERS = {
-    "compute_twist": "knot theory", "compute_writhe": "knot theory",
+    "compute_twist": "knot theory",
+    "compute_writhe": "knot theory",
     "compute_link": "knot theory",
     "update_accelerations": "a stage of PyElastica's Python stepper; the C++ engine runs it",
-    "zeroed_out_external_forces_and_torques":
-        "a stage of PyElastica's Python stepper; the C++ engine runs it",
-    "ghost_elems_idx": "memory-block ghost elements", "ghost_voronoi_idx":
-        "memory-block ghost Voronoi regions",
-    "periodic_boundary_nodes_idx": "ring rods", "periodic_boundary_elems_idx": "ring rods",
+    "zeroed_out_external_forces_and_torques": "a stage of PyElastica's Python stepper; the C++ engine runs it",
+    "ghost_elems_idx": "memory-block ghost elements",
+    "ghost_voronoi_idx": "memory-block ghost Voronoi regions",
+    "periodic_boundary_nodes_idx": "ring rods",
+    "periodic_boundary_elems_idx": "ring rods",
     "periodic_boundary_voronoi_idx": "ring rods",
 }
 
@@ -123,7 +155,8 @@ class CosseratRod:
             value = np.asarray(value, dtype=np.float64)
             if value.shape != target.shape:
                 raise ValueError(
-                    f"CosseratRod.{name}: expected shape {target.shape}, got {value.shape}")
+                    f"CosseratRod.{name}: expected shape {target.shape}, got {value.shape}"
+                )
             target[...] = value
             return
         object.__setattr__(self, name, value)
@@ -136,8 +169,20 @@ class CosseratRod:
         return f"<softkoop.elastica.CosseratRod n_elems={self.n_elems}>"
 
     @classmethod
-    def straight_rod(cls, n_elements, start, direction, normal, base_length, base_radius,
-                     density, *, nu=None, youngs_modulus, **kwargs) -> "CosseratRod":
+    def straight_rod(
+        cls,
+        n_elements,
+        start,
+        direction,
+        normal,
+        base_length,
+        base_radius,
+        density,
+        *,
+        nu=None,
+        youngs_modulus,
+        **kwargs,
+    ) -> "CosseratRod":
         """A straight rod, exactly as PyElastica 1.0.0 ``CosseratRod.straight_rod``.
 
         Parameters
@@ -165,32 +210,40 @@ class CosseratRod:
             raise ValueError(
                 "CosseratRod.straight_rod: the option to set damping coefficient (nu) for the rod "
                 "during rod initialisation is deprecated (PyElastica >= 0.3.1); derive the "
-                "simulator from the Damping mixin and use AnalyticalLinearDamper instead")
+                "simulator from the Damping mixin and use AnalyticalLinearDamper instead"
+            )
         if "poisson_ratio" in kwargs:
             raise NameError(
                 "CosseratRod.straight_rod: Poisson's ratio is deprecated for Cosserat Rod for "
-                "clarity. Please provide shear_modulus instead.")
+                "clarity. Please provide shear_modulus instead."
+            )
         allowed = {"shear_modulus", "position", "directors", "rest_sigma", "rest_kappa"}
         unknown = sorted(set(kwargs) - allowed)
         if unknown:
             raise TypeError(
                 f"CosseratRod.straight_rod: unexpected keyword argument(s) {unknown}; "
-                f"accepted: {sorted(allowed)}")
+                f"accepted: {sorted(allowed)}"
+            )
         n = positive_int(n_elements, "CosseratRod.straight_rod: n_elements")
         if n < 2:
             raise ValueError(f"CosseratRod.straight_rod: n_elements must be >= 2, got {n}")
         start = as_array(start, "CosseratRod.straight_rod: start", shape=(3,))
-        direction = _unit(as_array(direction, "CosseratRod.straight_rod: direction", shape=(3,)),
-                          "direction")
-        normal = _unit(as_array(normal, "CosseratRod.straight_rod: normal", shape=(3,)).copy(),
-                       "normal")
+        direction = _unit(
+            as_array(direction, "CosseratRod.straight_rod: direction", shape=(3,)), "direction"
+        )
+        normal = _unit(
+            as_array(normal, "CosseratRod.straight_rod: normal", shape=(3,)).copy(), "normal"
+        )
         L = float(base_length)
         if not np.isfinite(L) or L <= _TOL:
-            raise ValueError(f"CosseratRod.straight_rod: base_length must be > 0, got {base_length}")
+            raise ValueError(
+                f"CosseratRod.straight_rod: base_length must be > 0, got {base_length}"
+            )
         E = float(youngs_modulus)
         if not np.isfinite(E) or E <= 0.0:
             raise ValueError(
-                f"CosseratRod.straight_rod: youngs_modulus must be > 0, got {youngs_modulus}")
+                f"CosseratRod.straight_rod: youngs_modulus must be > 0, got {youngs_modulus}"
+            )
         G = kwargs.get("shear_modulus")
         if not G:  # PyElastica: `if not shear_modulus` -> E / (2 (1 + 0.5))
             G = E / (2.0 * (1.0 + 0.5))
@@ -206,12 +259,14 @@ class CosseratRod:
             for i in range(3):
                 position[i] = np.linspace(start[i], end[i], n + 1)
         else:
-            position = as_array(position, "CosseratRod.straight_rod: position",
-                                shape=(3, n_nodes)).copy()
+            position = as_array(
+                position, "CosseratRod.straight_rod: position", shape=(3, n_nodes)
+            ).copy()
             if not np.allclose(position[:, 0], start, atol=_TOL, rtol=1e-7):
                 raise ValueError(
                     f"CosseratRod.straight_rod: position[:, 0] = {position[:, 0]} differs from "
-                    f"start = {start}")
+                    f"start = {start}"
+                )
         diff = position[:, 1:] - position[:, :-1]
         rest_lengths = np.sqrt(np.einsum("ij,ij->j", diff, diff))
         if np.any(rest_lengths <= _TOL):
@@ -225,30 +280,33 @@ class CosseratRod:
                 raise ValueError(
                     "CosseratRod.straight_rod: normal and direction are not perpendicular "
                     f"(normal·direction = {float(normal @ tangents[:, 0]):.3g}); pass a normal ⟂ "
-                    "direction")
+                    "direction"
+                )
             directors = np.zeros((3, 3, n))
             directors[0] = normal[:, None]
             directors[1] = np.cross(tangents, normal[:, None], axisa=0, axisb=0, axisc=0)
             directors[2] = tangents
         else:
-            directors = as_array(directors, "CosseratRod.straight_rod: directors",
-                                 shape=(3, 3, n)).copy()
+            directors = as_array(
+                directors, "CosseratRod.straight_rod: directors", shape=(3, 3, n)
+            ).copy()
         d1, d2, d3 = directors
         for name, d in (("d1", d1), ("d2", d2), ("d3", d3)):
             if not np.allclose(np.linalg.norm(d, axis=0), 1.0, rtol=1e-7, atol=_TOL):
                 raise ValueError(
                     f"CosseratRod.straight_rod: {name} vector of input director matrix is not a "
-                    "unit vector")
+                    "unit vector"
+                )
         if not np.allclose(np.cross(d3, d1, axisa=0, axisb=0, axisc=0), d2, rtol=1e-7, atol=_TOL):
-            raise ValueError(
-                "CosseratRod.straight_rod: d3 x d1 != d2 in the input director matrix")
+            raise ValueError("CosseratRod.straight_rod: d3 x d1 != d2 in the input director matrix")
 
         def per_element(x, name):
             a = np.asarray(x, dtype=np.float64)
             if a.ndim > 1 or (a.ndim == 1 and a.shape[0] != n):
                 raise ValueError(
                     f"CosseratRod.straight_rod: {name} must be a scalar or have shape ({n},), "
-                    f"got shape {a.shape}")
+                    f"got shape {a.shape}"
+                )
             out = np.empty(n)
             out[:] = a
             if not np.all(np.isfinite(out)) or np.any(out <= _TOL):
@@ -275,20 +333,27 @@ class CosseratRod:
         Be[1, 1] = E * I1
         Be[2, 2] = G * I3
         B = (Be[..., 1:] * rest_lengths[1:] + Be[..., :-1] * rest_lengths[:-1]) / (
-            rest_lengths[1:] + rest_lengths[:-1])
-        volume = np.pi * radius ** 2 * rest_lengths
+            rest_lengths[1:] + rest_lengths[:-1]
+        )
+        volume = np.pi * radius**2 * rest_lengths
         mass = np.zeros(n_nodes)
         mass[:-1] += 0.5 * density_arr * volume
         mass[1:] += 0.5 * density_arr * volume
 
         rest_sigma = kwargs.get("rest_sigma")
-        rest_sigma = (np.zeros((3, n)) if rest_sigma is None else
-                      as_array(rest_sigma, "CosseratRod.straight_rod: rest_sigma",
-                               shape=(3, n)).copy())
+        rest_sigma = (
+            np.zeros((3, n))
+            if rest_sigma is None
+            else as_array(rest_sigma, "CosseratRod.straight_rod: rest_sigma", shape=(3, n)).copy()
+        )
         rest_kappa = kwargs.get("rest_kappa")
-        rest_kappa = (np.zeros((3, n_vor)) if rest_kappa is None else
-                      as_array(rest_kappa, "CosseratRod.straight_rod: rest_kappa",
-                               shape=(3, n_vor)).copy())
+        rest_kappa = (
+            np.zeros((3, n_vor))
+            if rest_kappa is None
+            else as_array(
+                rest_kappa, "CosseratRod.straight_rod: rest_kappa", shape=(3, n_vor)
+            ).copy()
+        )
         rest_voronoi_lengths = 0.5 * (rest_lengths[1:] + rest_lengths[:-1])
 
         # geometry and strains of the initial state (the constructor's first evaluation)
@@ -301,16 +366,35 @@ class CosseratRod:
         kappa = _inverse_rotate(directors) / rest_voronoi_lengths
         z3 = lambda m: np.zeros((3, m))  # noqa: E731
         arrays = dict(
-            position_collection=position, velocity_collection=z3(n_nodes),
-            acceleration_collection=z3(n_nodes), omega_collection=z3(n),
-            alpha_collection=z3(n), director_collection=directors, radius=radius,
-            mass_second_moment_of_inertia=J, inv_mass_second_moment_of_inertia=J_inv,
-            shear_matrix=S, bend_matrix=B, density=density_arr, volume=volume, mass=mass,
-            internal_forces=z3(n_nodes), internal_torques=z3(n), external_forces=z3(n_nodes),
-            external_torques=z3(n), lengths=lengths, rest_lengths=rest_lengths,
-            tangents=tangents_now, dilatation=dilatation, dilatation_rate=np.zeros(n),
-            voronoi_dilatation=voronoi_dilatation, rest_voronoi_lengths=rest_voronoi_lengths,
-            sigma=sigma, kappa=kappa, rest_sigma=rest_sigma, rest_kappa=rest_kappa,
+            position_collection=position,
+            velocity_collection=z3(n_nodes),
+            acceleration_collection=z3(n_nodes),
+            omega_collection=z3(n),
+            alpha_collection=z3(n),
+            director_collection=directors,
+            radius=radius,
+            mass_second_moment_of_inertia=J,
+            inv_mass_second_moment_of_inertia=J_inv,
+            shear_matrix=S,
+            bend_matrix=B,
+            density=density_arr,
+            volume=volume,
+            mass=mass,
+            internal_forces=z3(n_nodes),
+            internal_torques=z3(n),
+            external_forces=z3(n_nodes),
+            external_torques=z3(n),
+            lengths=lengths,
+            rest_lengths=rest_lengths,
+            tangents=tangents_now,
+            dilatation=dilatation,
+            dilatation_rate=np.zeros(n),
+            voronoi_dilatation=voronoi_dilatation,
+            rest_voronoi_lengths=rest_voronoi_lengths,
+            sigma=sigma,
+            kappa=kappa,
+            rest_sigma=rest_sigma,
+            rest_kappa=rest_kappa,
             internal_stress=np.einsum("ijk,jk->ik", S, sigma - rest_sigma),
             internal_couple=np.einsum("ijk,jk->ik", B, kappa - rest_kappa),
         )
@@ -333,8 +417,7 @@ class CosseratRod:
         """Σ_k ½ ω_k·(J_k ω_k)/e_k [J] (ω in the local frame, e the dilatation)."""
         w = self.omega_collection
         J = self._array("mass_second_moment_of_inertia")
-        J_omega_upon_e = np.einsum("ijk,jk->ik", J, w) \
-            / self.dilatation
+        J_omega_upon_e = np.einsum("ijk,jk->ik", J, w) / self.dilatation
         return 0.5 * np.einsum("ik,ik->k", w, J_omega_upon_e).sum()
 
     def compute_velocity_center_of_mass(self) -> np.ndarray:
@@ -353,8 +436,7 @@ class CosseratRod:
         """Σ_j ½ (κ−κ⁰)·B(κ−κ⁰) D̂_j [J] over the Voronoi regions."""
         dk = self.kappa - self.rest_kappa
         couple = np.einsum("ijk,jk->ik", self._array("bend_matrix"), dk)
-        return 0.5 * (np.einsum("ik,ik->k", dk, couple)
-                      * self._array("rest_voronoi_lengths")).sum()
+        return 0.5 * (np.einsum("ik,ik->k", dk, couple) * self._array("rest_voronoi_lengths")).sum()
 
     def compute_shear_energy(self) -> np.float64:
         """Σ_k ½ (σ−σ⁰)·S(σ−σ⁰) l̂_k [J] over the elements."""
@@ -379,7 +461,8 @@ class CosseratRod:
         if name in _UNSUPPORTED_MEMBERS:
             raise unsupported(
                 f"softkoop.elastica: CosseratRod.{name} ({_UNSUPPORTED_MEMBERS[name]}) is not "
-                f"supported; see the supported list in {DOCS_PAGE}")
+                f"supported; see the supported list in {DOCS_PAGE}"
+            )
         raise AttributeError(f"'CosseratRod' object has no attribute '{name}'")
 
     @classmethod
@@ -388,9 +471,11 @@ class CosseratRod:
         raise unsupported(
             "softkoop.elastica: CosseratRod.ring_rod (periodic ring rods) is not supported by "
             f"the C++ engine; use straight_rod or run this script with pyelastica (supported "
-            f"list: {DOCS_PAGE})")
+            f"list: {DOCS_PAGE})"
+        )
 
     def compute_internal_forces_and_torques(self, time):
         raise unsupported(
             "softkoop.elastica: CosseratRod.compute_internal_forces_and_torques is run inside "
-            "the C++ engine; step the simulator with a stepper instead")
+            "the C++ engine; step the simulator with a stepper instead"
+        )

@@ -5,6 +5,7 @@ The description is recorded exactly as PyElastica does (forcings and connections
 hands it to `_compile.compile_simulator`, which builds the C++ engine; from then on rods are
 live views of the engine state and the stepper runs the time loop in C++.
 """
+
 from __future__ import annotations
 
 from collections.abc import MutableSequence
@@ -30,7 +31,7 @@ class BaseSystemCollection(MutableSequence):
 
     def __init__(self):
         self._systems: list = []
-        self._synchronize: list = []   # (kind, proxy) in registration order
+        self._synchronize: list = []  # (kind, proxy) in registration order
         self._constraint_list: list = []
         self._damper_list: list = []
         self._callback_list: list = []
@@ -46,13 +47,16 @@ class BaseSystemCollection(MutableSequence):
             raise unsupported(
                 f"softkoop.elastica: systems of type {name} are not supported (only "
                 "softkoop.elastica.CosseratRod straight rods; rigid bodies, surfaces and "
-                "pyelastica rods cannot be added)")
+                "pyelastica rods cannot be added)"
+            )
         return True
 
     def _check_open(self, what: str) -> None:
         if self._finalized:
-            raise FinalizeError(f"{type(self).__name__}.{what}: the simulator is finalized; "
-                                "add everything before finalize()")
+            raise FinalizeError(
+                f"{type(self).__name__}.{what}: the simulator is finalized; "
+                "add everything before finalize()"
+            )
 
     def __len__(self):
         return len(self._systems)
@@ -88,8 +92,9 @@ class BaseSystemCollection(MutableSequence):
         n = len(self._systems)
         if isinstance(system, (int, np.integer)) and not isinstance(system, bool):
             if not -n <= system < n:
-                raise UsageValueError(f"system index {system} exceeds number of registered "
-                                      f"systems ({n})")
+                raise UsageValueError(
+                    f"system index {system} exceeds number of registered systems ({n})"
+                )
             return int(system)
         self._check_type(system)
         for i, s in enumerate(self._systems):
@@ -105,7 +110,9 @@ class BaseSystemCollection(MutableSequence):
             raise FinalizeError("The finalize cannot be called twice.")
         from ._compile import compile_simulator
 
-        self._compiled = compile_simulator(self, damp_at_finalize=_dampers_run_at_finalize(type(self)))
+        self._compiled = compile_simulator(
+            self, damp_at_finalize=_dampers_run_at_finalize(type(self))
+        )
         self._finalized = True
         self._compiled.apply_callbacks(np.float64(0.0), 0, force=True)
 
@@ -121,7 +128,8 @@ class BaseSystemCollection(MutableSequence):
             f"{type(self).__name__}.{what}: a PyElastica stepper (elastica.PositionVerlet/PEFRL "
             "or elastica.integrate with one) cannot step a softkoop.elastica simulator, whose "
             "time loop runs in C++; take the stepper from softkoop.elastica "
-            "(ea.PositionVerlet(), ea.PEFRL(), ea.integrate)")
+            "(ea.PositionVerlet(), ea.PEFRL(), ea.integrate)"
+        )
 
     def final_systems(self):
         """Not available: PyElastica's Python stepper protocol (see `_foreign_stepper`)."""
@@ -146,7 +154,8 @@ class BaseSystemCollection(MutableSequence):
     def _unsupported_method(self, name: str, what: str):
         raise unsupported(
             f"softkoop.elastica: {type(self).__name__}.{name} ({what}) is not supported; see "
-            f"the supported list in {DOCS_PAGE}")
+            f"the supported list in {DOCS_PAGE}"
+        )
 
     def extend_allowed_types(self, additional_types):
         """Not supported: only softkoop CosseratRod straight rods can be appended."""
@@ -190,7 +199,8 @@ class _Proxy:
         if not (isinstance(cls, type) and issubclass(cls, self.base)):
             raise UsageTypeError(
                 f"{cls} is not a valid {self.feature} class; derive it from "
-                f"softkoop.elastica.{self.base.__name__}")
+                f"softkoop.elastica.{self.base.__name__}"
+            )
         self.cls, self.args, self.kwargs = cls, args, kwargs
         return self
 
@@ -198,19 +208,25 @@ class _Proxy:
         if self.cls is None:
             raise RuntimeError(
                 f"No {self.feature} provided for {what}, but one was registered. Did you forget "
-                "to call the `using` method?")
+                "to call the `using` method?"
+            )
 
 
 class _ConstraintProxy(_Proxy):
     base, feature = ConstraintBase, "boundary condition"
 
-    def using(self, cls, *args, constrained_position_idx=(), constrained_director_idx=(),
-              **kwargs):
+    def using(self, cls, *args, constrained_position_idx=(), constrained_director_idx=(), **kwargs):
         super().using(cls, *args, **kwargs)
-        self.constrained_position_idx = tuple(np.atleast_1d(constrained_position_idx).tolist()) \
-            if np.size(constrained_position_idx) else ()
-        self.constrained_director_idx = tuple(np.atleast_1d(constrained_director_idx).tolist()) \
-            if np.size(constrained_director_idx) else ()
+        self.constrained_position_idx = (
+            tuple(np.atleast_1d(constrained_position_idx).tolist())
+            if np.size(constrained_position_idx)
+            else ()
+        )
+        self.constrained_director_idx = (
+            tuple(np.atleast_1d(constrained_director_idx).tolist())
+            if np.size(constrained_director_idx)
+            else ()
+        )
         return self
 
 
@@ -237,8 +253,10 @@ class _ConnectProxy(_Proxy):
 def _check_connect_index(idx, n_elems, which):
     allowed = (int, np.integer, list, tuple, np.ndarray)
     if isinstance(idx, bool) or not isinstance(idx, allowed):
-        raise UsageTypeError(f"Connection index type is not supported: {type(idx)}; use an int "
-                             "or a list/tuple/array of ints")
+        raise UsageTypeError(
+            f"Connection index type is not supported: {type(idx)}; use an int "
+            "or a list/tuple/array of ints"
+        )
     items = list(np.atleast_1d(idx)) if not isinstance(idx, (int, np.integer)) else [idx]
     for i in items:
         if isinstance(i, bool) or not isinstance(i, (int, np.integer)):
@@ -246,7 +264,8 @@ def _check_connect_index(idx, n_elems, which):
         if not -(n_elems + 1) <= i <= n_elems:
             raise UsageValueError(
                 f"Connection index of {which} rod exceeds its dof: {i} not in "
-                f"[{-(n_elems + 1)}, {n_elems}]")
+                f"[{-(n_elems + 1)}, {n_elems}]"
+            )
     return [int(i) for i in items]
 
 
@@ -290,14 +309,18 @@ class Connections:
         if type(first_connect_idx) is not type(second_connect_idx):
             raise UsageTypeError(
                 f"Type of first_connect_idx: {type(first_connect_idx)} is different than "
-                f"second_connect_idx: {type(second_connect_idx)}")
+                f"second_connect_idx: {type(second_connect_idx)}"
+            )
         a = _check_connect_index(first_connect_idx, self[i1].n_elems, "first")
         b = _check_connect_index(second_connect_idx, self[i2].n_elems, "second")
         if len(a) != len(b):
-            raise UsageValueError("first_connect_idx and second_connect_idx must have the same "
-                                  f"length, got {len(a)} and {len(b)}")
-        if i1 == i2 and any(x % (self[i1].n_elems + 1) == y % (self[i1].n_elems + 1)
-                            for x, y in zip(a, b)):
+            raise UsageValueError(
+                "first_connect_idx and second_connect_idx must have the same "
+                f"length, got {len(a)} and {len(b)}"
+            )
+        if i1 == i2 and any(
+            x % (self[i1].n_elems + 1) == y % (self[i1].n_elems + 1) for x, y in zip(a, b)
+        ):
             raise UsageValueError("connect: a rod cannot be joined to itself at the same index")
         proxy = _ConnectProxy(i1, i2, a, b)
         self._synchronize.append(("connection", proxy))
@@ -328,11 +351,19 @@ class Contact:
     def detect_contact_between(self, first_system, second_system):
         raise unsupported(
             "softkoop.elastica: contact (detect_contact_between) is not supported by the C++ "
-            "engine; remove the Contact feature or run this script with pyelastica")
+            "engine; remove the Contact feature or run this script with pyelastica"
+        )
 
 
-__all__ = ["BaseSystemCollection", "Constraints", "Forcing", "Damping", "Connections",
-           "CallBacks", "Contact"]
+__all__ = [
+    "BaseSystemCollection",
+    "Constraints",
+    "Forcing",
+    "Damping",
+    "Connections",
+    "CallBacks",
+    "Contact",
+]
 
 
 def _dampers_run_at_finalize(sim_cls) -> bool:

@@ -4,6 +4,7 @@
 callback samples, calls the Python callbacks there, and continues. Python forcings (slow path)
 are called from inside the C++ loop.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -26,7 +27,8 @@ def _compiled(systems, stepper):
             f"softkoop.elastica.{owner}: expected a softkoop.elastica simulator "
             f"(BaseSystemCollection), got {type(systems).__module__}.{type(systems).__name__}; "
             "build the simulator from softkoop.elastica classes, or use pyelastica's stepper "
-            "with a pyelastica simulator")
+            "with a pyelastica simulator"
+        )
     return systems._require_compiled()
 
 
@@ -63,7 +65,8 @@ class _SymplecticStepper:
     def _unsupported(self, name):
         raise unsupported(
             f"softkoop.elastica: {type(self).__name__}.{name} (PyElastica's Python stage "
-            f"operators) is not supported: the stages run in C++; see {DOCS_PAGE}")
+            f"operators) is not supported: the stages run in C++; see {DOCS_PAGE}"
+        )
 
     def step_methods(self):
         """Not supported (PyElastica's stage operators)."""
@@ -80,7 +83,8 @@ class _SymplecticStepper:
     def step_single_instance(self, System, time, dt):
         raise unsupported(
             "softkoop.elastica: stepping a single rod without a simulator is not supported; "
-            "append it to a BaseSystemCollection and finalize()")
+            "append it to a BaseSystemCollection and finalize()"
+        )
 
 
 class PositionVerlet(_SymplecticStepper):
@@ -104,8 +108,14 @@ def extend_stepper_interface(stepper, system_collection):
     return stepper.do_step, stepper.steps_and_prefactors
 
 
-def integrate(stepper, systems, final_time: float, n_steps: int = 1000,
-              restart_time: float = 0.0, progress_bar: bool = True) -> float:
+def integrate(
+    stepper,
+    systems,
+    final_time: float,
+    n_steps: int = 1000,
+    restart_time: float = 0.0,
+    progress_bar: bool = True,
+) -> float:
     """Integrate ``systems`` from ``restart_time`` to ``restart_time + final_time`` in
     ``n_steps`` steps (dt = final_time / n_steps), like PyElastica's ``integrate``.
 
@@ -113,11 +123,14 @@ def integrate(stepper, systems, final_time: float, n_steps: int = 1000,
     Returns the final time.
     """
     if not isinstance(stepper, _SymplecticStepper):
-        raise unsupported(f"softkoop.elastica.integrate: stepper {stepper!r} is not "
-                                  "supported (use PositionVerlet or PEFRL)")
+        raise unsupported(
+            f"softkoop.elastica.integrate: stepper {stepper!r} is not "
+            "supported (use PositionVerlet or PEFRL)"
+        )
     if not final_time > 0.0:
-        raise UsageValueError(f"integrate: final_time must be > 0 (Final time is negative!), got "
-                         f"{final_time}")
+        raise UsageValueError(
+            f"integrate: final_time must be > 0 (Final time is negative!), got {final_time}"
+        )
     if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps <= 0:
         raise UsageValueError(f"integrate: n_steps must be a positive integer, got {n_steps!r}")
     compiled = _compiled(systems, None)

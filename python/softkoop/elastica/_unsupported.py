@@ -1,6 +1,7 @@
 """PyElastica names outside the C++ engine's scope. They exist so that a script fails with a
 NotImplementedError naming the feature instead of an AttributeError or, worse, running with
 different physics."""
+
 from __future__ import annotations
 
 from ._errors import DOCS_PAGE, unsupported
@@ -15,7 +16,8 @@ def missing_names(module: str, names: dict[str, str]):
             raise unsupported(
                 f"softkoop.elastica: {module}.{name} ({names[name]}) is not supported by the C++ "
                 f"engine; see the supported list in {DOCS_PAGE}, or run this script with "
-                "pyelastica")
+                "pyelastica"
+            )
         raise AttributeError(f"module {module!r} has no attribute {name!r}")
 
     return __getattr__
@@ -26,16 +28,24 @@ def _make(name: str, what: str):
         raise unsupported(
             f"softkoop.elastica: {name} ({what}) is not supported by the C++ engine; run this "
             "script with pyelastica (`import elastica as ea`) or remove it (supported list: "
-            f"{DOCS_PAGE})")
+            f"{DOCS_PAGE})"
+        )
 
     return type(name, (), {"__init__": __init__, "__doc__": f"Not supported: {what}."})
 
 
 _CLASSES = {
-    "NoContact": "contact", "RodRodContact": "contact", "RodCylinderContact": "contact",
-    "RodSelfContact": "contact", "RodSphereContact": "contact", "RodPlaneContact": "contact",
-    "RodPlaneContactWithAnisotropicFriction": "contact", "CylinderPlaneContact": "contact",
-    "Cylinder": "rigid bodies", "Sphere": "rigid bodies", "Plane": "surfaces",
+    "NoContact": "contact",
+    "RodRodContact": "contact",
+    "RodCylinderContact": "contact",
+    "RodSelfContact": "contact",
+    "RodSphereContact": "contact",
+    "RodPlaneContact": "contact",
+    "RodPlaneContactWithAnisotropicFriction": "contact",
+    "CylinderPlaneContact": "contact",
+    "Cylinder": "rigid bodies",
+    "Sphere": "rigid bodies",
+    "Plane": "surfaces",
     "RigidBodyBase": "rigid bodies",
 }
 
@@ -44,8 +54,10 @@ globals().update({n: _make(n, w) for n, w in _CLASSES.items()})
 
 def save_state(*args, **kwargs):
     """Not supported (restart files)."""
-    raise unsupported("softkoop.elastica: save_state/load_state (restart files) are not "
-                              "supported; copy the rod arrays (position_collection, ...) instead")
+    raise unsupported(
+        "softkoop.elastica: save_state/load_state (restart files) are not "
+        "supported; copy the rod arrays (position_collection, ...) instead"
+    )
 
 
 load_state = save_state

@@ -3,6 +3,7 @@
 As in PyElastica 1.0.0 the protocol names are forward-reference strings at run time, so an
 annotation such as ``system: RodType`` means the same under both imports.
 """
+
 from __future__ import annotations
 
 from typing import Any, Callable, Protocol, TypeAlias

@@ -1,5 +1,6 @@
 """``elastica.utils`` layout: the helpers scripts import (tolerances, dimensions, the beta
 spline of MuscleTorques)."""
+
 from __future__ import annotations
 
 import math
@@ -47,6 +48,11 @@ def _bspline(t_coeff, l_centerline=np.float64(1.0)):
 
 
 __all__ = ["MaxDimension", "Tolerance", "isqrt"]
-__getattr__ = missing_names("softkoop.elastica.utils", {
-    "perm_parity": "permutation parity helper", "grouper": "iteration helper",
-    "extend_instance": "mixin injection helper"})
+__getattr__ = missing_names(
+    "softkoop.elastica.utils",
+    {
+        "perm_parity": "permutation parity helper",
+        "grouper": "iteration helper",
+        "extend_instance": "mixin injection helper",
+    },
+)

@@ -15,6 +15,7 @@ The raw engine is :class:`RodSystem` (``softkoop._core.rod``): rods from explici
 forcings, boundary conditions, dampers and joints by rod index, ``step(dt)``, live state
 views; the PyElastica-compatible front end compiles onto it.
 """
+
 from __future__ import annotations
 
 from softkoop._core.rod import RodSystem

@@ -5,6 +5,7 @@ A model is a ``config`` dict (plain numbers, strings, lists) plus the builder of
 builds a fresh :class:`softkoop._core.rod.RodSystem` from it, so a model is immutable and
 safe to share between threads; ``with_overrides`` makes a modified copy.
 """
+
 from __future__ import annotations
 
 import copy
@@ -120,7 +121,9 @@ class RodModel:
             )
         if state._model_key is not None and state._model_key != self._key:
             theirs = json.loads(state._model_key)
-            diff = sorted(k for k in set(theirs) | set(self.config) if theirs.get(k) != self.config.get(k))
+            diff = sorted(
+                k for k in set(theirs) | set(self.config) if theirs.get(k) != self.config.get(k)
+            )
             raise ValueError(
                 f"{name}: the snapshot was taken from a different model (config differs in {diff[:8]}); its "
                 "material, actuation and damping would silently replace this model's. Start from a state of this "
@@ -131,7 +134,9 @@ class RodModel:
     def _check_input_range(self, U: np.ndarray, on_input_range: str, name: str = "U") -> None:
         """Warn about (or refuse) inputs outside ``input_range``, for which the model is not calibrated."""
         if on_input_range not in ("warn", "raise", "ignore"):
-            raise ValueError(f"on_input_range: expected 'warn', 'raise' or 'ignore', got {on_input_range!r}")
+            raise ValueError(
+                f"on_input_range: expected 'warn', 'raise' or 'ignore', got {on_input_range!r}"
+            )
         if on_input_range == "ignore" or U.size == 0:
             return
         lo, hi = (float(v) for v in self.input_range)
@@ -139,9 +144,11 @@ class RodModel:
         slack = 1e-9 * max(1.0, hi - lo)
         if umin >= lo - slack and umax <= hi + slack:
             return
-        msg = (f"{name}: inputs span [{umin:.4g}, {umax:.4g}], outside the model's input_range [{lo:g}, {hi:g}] for "
-               "which its torque/force scales are calibrated; the rod may be driven far outside its physical range. "
-               "Scale the inputs into input_range (or pass on_input_range='ignore' to run anyway)")
+        msg = (
+            f"{name}: inputs span [{umin:.4g}, {umax:.4g}], outside the model's input_range [{lo:g}, {hi:g}] for "
+            "which its torque/force scales are calibrated; the rod may be driven far outside its physical range. "
+            "Scale the inputs into input_range (or pass on_input_range='ignore' to run anyway)"
+        )
         if on_input_range == "raise":
             raise ValueError(msg)
         import warnings
@@ -160,7 +167,11 @@ class RodModel:
         """
         if self.config.get("stepper") == "implicit":
             return
-        allow = self.config.get("allow_unstable_dt", False) if allow_unstable_dt is None else allow_unstable_dt
+        allow = (
+            self.config.get("allow_unstable_dt", False)
+            if allow_unstable_dt is None
+            else allow_unstable_dt
+        )
         est = self.stable_dt()
         if self.dt > est and not allow:
             raise ValueError(
@@ -179,7 +190,9 @@ class RodModel:
                 f"{name}: expected shape {want} with n_inputs = {self.n_inputs}, got {arr.shape}"
             )
         if batch and arr.shape[0] == 0:
-            raise ValueError(f"{name}: the batch is empty (shape {arr.shape}); pass at least one schedule (B >= 1)")
+            raise ValueError(
+                f"{name}: the batch is empty (shape {arr.shape}); pass at least one schedule (B >= 1)"
+            )
         return arr
 
     def _shape_nodes(self, a: np.ndarray | None, lead: int, per: str) -> np.ndarray | None:
@@ -242,8 +255,16 @@ class RodModel:
         self.check_dt(allow_unstable_dt)
         sys = self._start_system(initial_state)
         out = _core.simulate(
-            sys, Uc, self.steps_per_sample, self.dt, self.tracking_indices, pos, vel, dirs,
-            self.config.get("stepper", "PositionVerlet"), progress,
+            sys,
+            Uc,
+            self.steps_per_sample,
+            self.dt,
+            self.tracking_indices,
+            pos,
+            vel,
+            dirs,
+            self.config.get("stepper", "PositionVerlet"),
+            progress,
         )
         tracking = out["tracking"]
         return SimResult(
@@ -293,4 +314,3 @@ class RodModel:
             f"n_inputs={self.n_inputs}, n_outputs={self.n_outputs}, dt={self.dt:g}, "
             f"sample_dt={self.sample_dt:g})"
         )
-

@@ -7,6 +7,7 @@
 All parameters are overridable (``soft_arm(n_elements=40, torque_scale=50)``) and end up in
 ``model.config``.
 """
+
 from __future__ import annotations
 
 import math
@@ -43,17 +44,37 @@ def _add_damping(system, rod: int, cfg: dict) -> None:
     if kind in (None, "none"):
         return
     if kind == "damping_constant":
-        system.add_damper(rod, "damping_constant", dt, positive_float(cfg["damping_constant"], "damping_constant", allow_zero=True))
+        system.add_damper(
+            rod,
+            "damping_constant",
+            dt,
+            positive_float(cfg["damping_constant"], "damping_constant", allow_zero=True),
+        )
     elif kind == "uniform":
-        system.add_damper(rod, "uniform", dt, positive_float(cfg["damping_constant"], "damping_constant", allow_zero=True))
+        system.add_damper(
+            rod,
+            "uniform",
+            dt,
+            positive_float(cfg["damping_constant"], "damping_constant", allow_zero=True),
+        )
     elif kind == "physical":
         system.add_damper(
-            rod, "physical", dt,
-            positive_float(cfg["translational_damping_constant"], "translational_damping_constant", allow_zero=True),
-            positive_float(cfg["rotational_damping_constant"], "rotational_damping_constant", allow_zero=True),
+            rod,
+            "physical",
+            dt,
+            positive_float(
+                cfg["translational_damping_constant"],
+                "translational_damping_constant",
+                allow_zero=True,
+            ),
+            positive_float(
+                cfg["rotational_damping_constant"], "rotational_damping_constant", allow_zero=True
+            ),
         )
     elif kind == "legacy":
-        system.set_legacy_damping(rod, positive_float(cfg["legacy_nu"], "legacy_nu", allow_zero=True))
+        system.set_legacy_damping(
+            rod, positive_float(cfg["legacy_nu"], "legacy_nu", allow_zero=True)
+        )
     else:
         raise ValueError(
             f"damping: expected 'damping_constant', 'uniform', 'physical', 'legacy' or 'none', got {kind!r}"
@@ -120,8 +141,17 @@ def _clamped_straight_rod(cfg: dict, name: str):
     E, G, alpha_c = _moduli(cfg)
     s = _core.RodSystem()
     s.add_straight_rod(
-        n, _vec(cfg["start"], "start"), _vec(cfg["direction"], "direction"), _vec(cfg["normal"], "normal"),
-        L, cfg["radius"], cfg["density"], youngs_modulus=E, shear_modulus=G, alpha_c=alpha_c, name=name,
+        n,
+        _vec(cfg["start"], "start"),
+        _vec(cfg["direction"], "direction"),
+        _vec(cfg["normal"], "normal"),
+        L,
+        cfg["radius"],
+        cfg["density"],
+        youngs_modulus=E,
+        shear_modulus=G,
+        alpha_c=alpha_c,
+        name=name,
     )
     s.add_one_end_fixed(0)
     return s, n, L
@@ -171,15 +201,19 @@ def _build_arm(cfg: dict):
         raise ValueError("torque_scale: must be finite")
     profile = cfg.get("muscle_profile", "current")
     if profile not in ("material", "current"):
-        raise ValueError(f"muscle_profile: expected 'material' (rest arclength) or 'current' "
-                         f"(current arclength), got {profile!r}")
+        raise ValueError(
+            f"muscle_profile: expected 'material' (rest arclength) or 'current' "
+            f"(current arclength), got {profile!r}"
+        )
     for d in cfg["muscle_directions"]:
         if d not in _DIRECTIONS:
             raise ValueError(f"muscle_directions: {d!r} is not one of {list(_DIRECTIONS)}")
         s.add_spline_muscle_torques(0, ncp, L, scale, _DIRECTIONS[d], rate, profile)
     tip_force = cfg.get("tip_force")  # optional lab-frame point force at the tip [N], constant
     if tip_force is not None:  # (a disturbance for robustness tests; not a default config key)
-        s.add_endpoint_forces(0, np.zeros(3), np.asarray(_vec(tip_force, "tip_force"), dtype=float), 1e-12)
+        s.add_endpoint_forces(
+            0, np.zeros(3), np.asarray(_vec(tip_force, "tip_force"), dtype=float), 1e-12
+        )
     _add_damping(s, 0, cfg)
     s.finalize()
     nodes = arm_tracking_nodes(n, cfg["n_tracking"])
@@ -325,8 +359,19 @@ def _build_grid(cfg: dict):
     layout = grid_layout(m, edge, origin)
     s = _core.RodSystem()
     for k, (start, direction, _) in enumerate(layout):
-        s.add_straight_rod(n, start, direction, normal, edge, r, rho, youngs_modulus=E, shear_modulus=G,
-                           alpha_c=alpha_c, name=f"grid rod {k}")
+        s.add_straight_rod(
+            n,
+            start,
+            direction,
+            normal,
+            edge,
+            r,
+            rho,
+            youngs_modulus=E,
+            shear_modulus=G,
+            alpha_c=alpha_c,
+            name=f"grid rod {k}",
+        )
     # junction -> rod ends meeting there: (rod, connection index 0 | -1)
     ends: dict[tuple[int, int], list[tuple[int, int]]] = {}
     for k, (_, _, (ja, jb)) in enumerate(layout):
@@ -346,9 +391,17 @@ def _build_grid(cfg: dict):
     l_hat = edge / n
     A = math.pi * r * r
     k_joint = cfg.get("joint_k")
-    k_joint = 0.25 * E * A / l_hat if k_joint is None else positive_float(k_joint, "joint_k", allow_zero=True)
+    k_joint = (
+        0.25 * E * A / l_hat
+        if k_joint is None
+        else positive_float(k_joint, "joint_k", allow_zero=True)
+    )
     kt = cfg.get("joint_kt")
-    kt = 0.25 * E * (A * A / (4 * math.pi)) / l_hat if kt is None else positive_float(kt, "joint_kt", allow_zero=True)
+    kt = (
+        0.25 * E * (A * A / (4 * math.pi)) / l_hat
+        if kt is None
+        else positive_float(kt, "joint_kt", allow_zero=True)
+    )
     nu = positive_float(cfg["joint_nu"], "joint_nu", allow_zero=True)
     nut = positive_float(cfg["joint_nut"], "joint_nut", allow_zero=True)
     joint = cfg["joint"]
@@ -361,7 +414,11 @@ def _build_grid(cfg: dict):
         members = ends[junction]
         # every pair of rod ends (a chain would make the junction topology, and with it the
         # response, asymmetric under the grid's mirror symmetry)
-        pairs = [(members[a], members[b]) for a in range(len(members)) for b in range(a + 1, len(members))]
+        pairs = [
+            (members[a], members[b])
+            for a in range(len(members))
+            for b in range(a + 1, len(members))
+        ]
         for (ra, ia), (rb, ib) in pairs:
             if joint == "free":
                 s.add_free_joint(ra, ia, rb, ib, k_joint, nu)
@@ -387,10 +444,15 @@ def _build_grid(cfg: dict):
     geometry = {
         "m": m,
         "edge_length": edge,
-        "junctions": {f"{i},{j}": (origin + edge * np.array([i, 0.0, j])).tolist()
-                      for i in range(m + 1) for j in range(m + 1)},
-        "rods": [{"start": st.tolist(), "direction": d.tolist(), "junctions": [list(ja), list(jb)]}
-                 for st, d, (ja, jb) in layout],
+        "junctions": {
+            f"{i},{j}": (origin + edge * np.array([i, 0.0, j])).tolist()
+            for i in range(m + 1)
+            for j in range(m + 1)
+        },
+        "rods": [
+            {"start": st.tolist(), "direction": d.tolist(), "junctions": [list(ja), list(jb)]}
+            for st, d, (ja, jb) in layout
+        ],
         "joints": joints,
         "clamped_junctions": sorted(list(c) for c in clamped),
     }

@@ -1,4 +1,5 @@
 """Result containers and state snapshots of rod simulations."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field

@@ -1,4 +1,5 @@
 """Closed-loop plant, batch simulation and steady states on top of :class:`RodModel`."""
+
 from __future__ import annotations
 
 from typing import TYPE_CHECKING
@@ -43,8 +44,16 @@ class Simulator:
         """Advance one sample interval holding input ``u`` (n_inputs,); return y (n_outputs,)."""
         uu = as_array(u, "u", shape=(self.model.n_inputs,))
         out = _core.simulate(
-            self._system, uu.reshape(1, -1), self.model.steps_per_sample, self.model.dt,
-            self._tracking, False, False, False, self.model.config.get("stepper", "PositionVerlet"), None,
+            self._system,
+            uu.reshape(1, -1),
+            self.model.steps_per_sample,
+            self.model.dt,
+            self._tracking,
+            False,
+            False,
+            False,
+            self.model.config.get("stepper", "PositionVerlet"),
+            None,
         )
         return out["tracking"][-1].reshape(-1)
 
@@ -68,7 +77,10 @@ class Simulator:
 
     def max_speed(self) -> float:
         """Largest node speed over all rods [m/s]."""
-        return max(float(np.max(np.linalg.norm(self._system.velocity(r), axis=1))) for r in range(self.model.n_rods))
+        return max(
+            float(np.max(np.linalg.norm(self._system.velocity(r), axis=1)))
+            for r in range(self.model.n_rods)
+        )
 
 
 def stable_dt(model: RodModel) -> float:
@@ -139,8 +151,17 @@ def simulate_batch(
     cb, bar = _progress_callback(progress, Uc.shape[0])
     try:
         out = _core.simulate_batch(
-            proto, Uc, model.steps_per_sample, model.dt, model.tracking_indices, pos, vel, dirs,
-            model.config.get("stepper", "PositionVerlet"), int(threads), cb,
+            proto,
+            Uc,
+            model.steps_per_sample,
+            model.dt,
+            model.tracking_indices,
+            pos,
+            vel,
+            dirs,
+            model.config.get("stepper", "PositionVerlet"),
+            int(threads),
+            cb,
         )
     finally:
         if bar is not None:
@@ -190,7 +211,12 @@ def steady_state(
                 break
     converged = speed < tol
     if return_result:
-        return sim.tracking, {"time": sim.t, "max_speed": speed, "converged": converged, "state": sim.state}
+        return sim.tracking, {
+            "time": sim.t,
+            "max_speed": speed,
+            "converged": converged,
+            "state": sim.state,
+        }
     if not converged:
         raise RuntimeError(
             f"steady_state: not at rest after t_max = {t_max} s (max speed {speed:.3g} m/s > tol {tol:g}); "

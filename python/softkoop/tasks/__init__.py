@@ -9,6 +9,7 @@ library's public pieces into jobs and writes run directories. Nothing in the lib
 * :mod:`softkoop.tasks.run_dir`: run directories (replaced only by a finished run);
 * :mod:`softkoop.tasks.report`, :mod:`softkoop.tasks.plots`: metrics, report, figures.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -18,7 +19,12 @@ from softkoop.config import load_toml, merge
 from softkoop.tasks import run_dir
 from softkoop.tasks.arm import run_arm_job
 from softkoop.tasks.common import RunContext, RunResult
-from softkoop.tasks.config import check_values, default_config_path, resolve_arm_config, resolve_grid_config
+from softkoop.tasks.config import (
+    check_values,
+    default_config_path,
+    resolve_arm_config,
+    resolve_grid_config,
+)
 from softkoop.tasks.grid import run_grid_job
 
 __all__ = ["RunResult", "default_config_path", "load_config", "resolve_config", "run"]
@@ -91,4 +97,6 @@ def run(config, out, *, force: bool = False, progress: bool = True) -> RunResult
     except BaseException:  # failed or interrupted: the previous run at ``out`` stays as it was
         run_dir.discard_partial_run_dir(partial)
         raise
-    return RunResult(path=run_dir.publish_run_dir(partial, out, force=force), metrics=result.metrics)
+    return RunResult(
+        path=run_dir.publish_run_dir(partial, out, force=force), metrics=result.metrics
+    )

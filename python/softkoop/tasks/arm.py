@@ -23,6 +23,7 @@ built on a public function of the library, are
 
 Config: :data:`softkoop.tasks.config.ARM_SCHEMA`; docs/shape_control.md walks through the stages.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -46,8 +47,16 @@ def _make_mpc(lm, cfg: dict, weights: np.ndarray, *, r: float | None = None, bou
     c = cfg["mpc"]
     q = c["q"] * np.asarray(weights, dtype=np.float64)
     lo, hi = (c["u_min"], c["u_max"]) if bounds is None else bounds
-    kw = dict(horizon=c["horizon"], Q=q, R=c["r"] if r is None else r, Q_terminal=c["q_terminal"] * q,
-              u_min=lo, u_max=hi, du_max=c["du_max"], R_delta=c["r_delta"] or None)
+    kw = dict(
+        horizon=c["horizon"],
+        Q=q,
+        R=c["r"] if r is None else r,
+        Q_terminal=c["q_terminal"] * q,
+        u_min=lo,
+        u_max=hi,
+        du_max=c["du_max"],
+        R_delta=c["r_delta"] or None,
+    )
     kw.update(c["options"])
     return CountingController(DenseMPC(lm, **kw))
 
@@ -76,14 +85,28 @@ def _shoot_reference(ctx, steady, target, weights, lm, rest, name: str):
     (:func:`softkoop.references.shoot_on_physics` with the ``[references]`` table)."""
     rc = ctx.cfg["references"]
     n_in = steady.n_inputs
-    b = rc["input_bound"] if rc["input_bound"] is not None else ctx.cfg["data"]["schedule"]["amplitude"]
+    b = (
+        rc["input_bound"]
+        if rc["input_bound"] is not None
+        else ctx.cfg["data"]["schedule"]["amplitude"]
+    )
     warm = model_steady(lm, rest, steady.n_samples) if rc["warm_start"] and lm is not None else None
     bar, tick = _shoot_bar(ctx.st, rc["max_iterations"] * (n_in + 1) + 1, f"shooting {name}")
     try:
-        res = shoot_on_physics(steady, target, weights, bounds=(-b, b), tolerance_m=rc["tolerance_m"],
-                               max_iterations=rc["max_iterations"], final_settle_s=rc["final_settle_s"],
-                               threads=ctx.threads, warm_steady=warm, warm_iterations=rc["model_iterations"],
-                               good_enough_m=rc["good_enough_m"], progress=tick)
+        res = shoot_on_physics(
+            steady,
+            target,
+            weights,
+            bounds=(-b, b),
+            tolerance_m=rc["tolerance_m"],
+            max_iterations=rc["max_iterations"],
+            final_settle_s=rc["final_settle_s"],
+            threads=ctx.threads,
+            warm_steady=warm,
+            warm_iterations=rc["model_iterations"],
+            good_enough_m=rc["good_enough_m"],
+            progress=tick,
+        )
     finally:
         bar.close()
     res.info["input_bound"] = b
@@ -112,7 +135,9 @@ def _shoot_planar_reference(ctx, steady, task: str, target, weights, *, plant=No
     model = steady.model
     cfg = model.config
     if cfg.get("muscle_directions") != ["normal", "binormal"] or model.kind != "arm":
-        raise ValueError("references.planar: needs the soft arm with muscle_directions = ['normal', 'binormal']")
+        raise ValueError(
+            "references.planar: needs the soft arm with muscle_directions = ['normal', 'binormal']"
+        )
     rc = ctx.cfg["references"]
     b = rc["input_bound"] if rc["input_bound"] is not None else 1.0
     ncp = int(cfg["n_control_points"])
@@ -131,40 +156,69 @@ def _shoot_planar_reference(ctx, steady, task: str, target, weights, *, plant=No
         bound_y = b / max(abs(cs), abs(sn))
         fit, t_ol = None, None
         if rc["tip_selection"] == "fastest":
-            fit, t_ol = _fastest_tip_solution(ctx, model if plant is None else plant, statics, dense, w_dense,
-                                              bound_y, phi, tip)
+            fit, t_ol = _fastest_tip_solution(
+                ctx, model if plant is None else plant, statics, dense, w_dense, bound_y, phi, tip
+            )
         if fit is None:
-            fit = statics.fit(dense, weights=w_dense, bound=bound_y, n_starts=rc["planar_starts"],
-                              seed=ctx.cfg["run"]["seed"], prefer_small=True)
+            fit = statics.fit(
+                dense,
+                weights=w_dense,
+                bound=bound_y,
+                n_starts=rc["planar_starts"],
+                seed=ctx.cfg["run"]["seed"],
+                prefer_small=True,
+            )
         u = np.concatenate([-sn * fit.values, cs * fit.values])
     else:
         phi, cs, sn = 0.0, 1.0, 0.0
-        dense = shapes.letter_curve(task, s_nodes, length=L, base_fraction=rc["letters_base_fraction"])[:, [0, 2]]
+        dense = shapes.letter_curve(
+            task, s_nodes, length=L, base_fraction=rc["letters_base_fraction"]
+        )[:, [0, 2]]
         fit = statics.fit(dense, bound=b, n_starts=rc["planar_starts"], seed=ctx.cfg["run"]["seed"])
         u = np.concatenate([np.zeros(ncp), fit.values])
     u_planar = np.concatenate([np.zeros(ncp), fit.values])
     rot = np.array([[cs, -sn, 0.0], [sn, cs, 0.0], [0.0, 0.0, 1.0]])
-    final = shapes.RodSteadyState(model, damping_constant=None, settle_s=rc["final_settle_s"], threads=ctx.threads)
-    dense_model = shapes.RodSteadyState(model.with_overrides(n_tracking=n_el + 1), damping_constant=rc["damping_constant"],
-                                        settle_s=rc["final_settle_s"], threads=ctx.threads)
+    final = shapes.RodSteadyState(
+        model, damping_constant=None, settle_s=rc["final_settle_s"], threads=ctx.threads
+    )
+    dense_model = shapes.RodSteadyState(
+        model.with_overrides(n_tracking=n_el + 1),
+        damping_constant=rc["damping_constant"],
+        settle_s=rc["final_settle_s"],
+        threads=ctx.threads,
+    )
     ref = final(u_planar[None])[0] @ rot.T
     nodes = dense_model(u_planar[None])[0]
     planar_err = float(np.abs(nodes[:, [0, 2]] - fit.nodes).max())
     w = np.asarray(weights, dtype=np.float64)
     dist = np.linalg.norm(ref - target, axis=1)
     rmse = float(np.sqrt(np.sum(w * dist**2) / np.sum(w)))
-    info = {"method": "planar", "azimuth_rad": phi,
-            **(t_ol if task == "tip" and t_ol else {}), "planar_statics_vs_physics_m": planar_err,
-            "planar_residual_rmse_m": fit.residual_rmse_m, "reference_drift_m": final.drift_m,
-            "input_bound": b, "max_abs_u": float(np.abs(u).max())}
+    info = {
+        "method": "planar",
+        "azimuth_rad": phi,
+        **(t_ol if task == "tip" and t_ol else {}),
+        "planar_statics_vs_physics_m": planar_err,
+        "planar_residual_rmse_m": fit.residual_rmse_m,
+        "reference_drift_m": final.drift_m,
+        "input_bound": b,
+        "max_abs_u": float(np.abs(u).max()),
+    }
     if task != "tip":
         d_nodes = np.linalg.norm(nodes[1:, [0, 2]] - dense[1:], axis=1)
         info["letter_rmse_nodes_m"] = float(np.sqrt(np.mean(d_nodes**2)))
         info["letter_max_nodes_m"] = float(d_nodes.max())
     return shapes.ShootingResult(
-        u=u, reference=ref, target=np.asarray(target, dtype=np.float64), weights=w, residual_rmse_m=rmse,
-        max_residual_m=float(dist[w > 0].max()), reachable=rmse <= rc["tolerance_m"], tolerance_m=rc["tolerance_m"],
-        n_evaluations=3, info=info)
+        u=u,
+        reference=ref,
+        target=np.asarray(target, dtype=np.float64),
+        weights=w,
+        residual_rmse_m=rmse,
+        max_residual_m=float(dist[w > 0].max()),
+        reachable=rmse <= rc["tolerance_m"],
+        tolerance_m=rc["tolerance_m"],
+        n_evaluations=3,
+        info=info,
+    )
 
 
 def _fastest_tip_solution(ctx, model, statics, dense, w_dense, bound_y, phi, tip):
@@ -178,31 +232,56 @@ def _fastest_tip_solution(ctx, model, statics, dense, w_dense, bound_y, phi, tip
     from softkoop import shapes
 
     rc = ctx.cfg["references"]
-    sols = statics.exact_solutions(dense, weights=w_dense, bound=bound_y, n_starts=rc["planar_starts"],
-                                   seed=ctx.cfg["run"]["seed"])[: rc["tip_candidates"]]
+    sols = statics.exact_solutions(
+        dense,
+        weights=w_dense,
+        bound=bound_y,
+        n_starts=rc["planar_starts"],
+        seed=ctx.cfg["run"]["seed"],
+    )[: rc["tip_candidates"]]
     if len(sols) == 0:
         return None, None
     cs, sn = np.cos(phi), np.sin(phi)
     U = np.concatenate([-sn * sols, cs * sols], axis=1)
     n = int(round(ctx.cfg["closed_loop"]["tip_duration_s"] / float(model.sample_dt)))
-    Y = np.asarray(rod.simulate_batch(model, np.repeat(U[:, None], n, axis=1), threads=ctx.threads,
-                                      progress=False).y)
+    Y = np.asarray(
+        rod.simulate_batch(
+            model, np.repeat(U[:, None], n, axis=1), threads=ctx.threads, progress=False
+        ).y
+    )
     t = np.arange(n + 1) * float(model.sample_dt)
     keys = []
     for y in Y:
         d = cl.point_distance(y, tip)
         stay = cl.time_to_within(t, d, 0.01)
         inside = np.nonzero(d <= 0.01)[0]
-        keys.append((np.inf if stay is None else stay, float(t[inside[0]]) if inside.size else np.inf,
-                     float(d.min())))
+        keys.append(
+            (
+                np.inf if stay is None else stay,
+                float(t[inside[0]]) if inside.size else np.inf,
+                float(d.min()),
+            )
+        )
     # ties (times are whole samples): the smaller max |u| (sorted), i.e. the most headroom
-    k = min(range(len(keys)), key=lambda i: (keys[i][0], keys[i][1], i if np.isfinite(keys[i][1]) else keys[i][2]))
+    k = min(
+        range(len(keys)),
+        key=lambda i: (keys[i][0], keys[i][1], i if np.isfinite(keys[i][1]) else keys[i][2]),
+    )
     y = sols[k]
-    fit = shapes.PlanarFit(values=y, nodes=statics.nodes(y), residual_rmse_m=float(np.sqrt(
-        np.sum(w_dense[:, None] * (statics.nodes(y) - dense) ** 2) / w_dense.sum())), n_starts=rc["planar_starts"])
-    return fit, {"open_loop_time_to_1cm_s": keys[k][0] if np.isfinite(keys[k][0]) else None,
-                 "open_loop_first_within_1cm_s": keys[k][1] if np.isfinite(keys[k][1]) else None,
-                 "open_loop_closest_m": keys[k][2], "n_exact_solutions_held": len(sols)}
+    fit = shapes.PlanarFit(
+        values=y,
+        nodes=statics.nodes(y),
+        residual_rmse_m=float(
+            np.sqrt(np.sum(w_dense[:, None] * (statics.nodes(y) - dense) ** 2) / w_dense.sum())
+        ),
+        n_starts=rc["planar_starts"],
+    )
+    return fit, {
+        "open_loop_time_to_1cm_s": keys[k][0] if np.isfinite(keys[k][0]) else None,
+        "open_loop_first_within_1cm_s": keys[k][1] if np.isfinite(keys[k][1]) else None,
+        "open_loop_closest_m": keys[k][2],
+        "n_exact_solutions_held": len(sols),
+    }
 
 
 def _task_feedforward(cfg: dict, model, task: str, u_star) -> tuple[np.ndarray, np.ndarray]:
@@ -243,8 +322,18 @@ def _task_weights(cfg: dict, task: str, n_out: int) -> np.ndarray:
     return w
 
 
-def _closed_loop_task(cfg: dict, model, lm, task: str, ref: np.ndarray, rest: np.ndarray, *,
-                      noise: np.ndarray | None = None, feedforward=None, progress=None):
+def _closed_loop_task(
+    cfg: dict,
+    model,
+    lm,
+    task: str,
+    ref: np.ndarray,
+    rest: np.ndarray,
+    *,
+    noise: np.ndarray | None = None,
+    feedforward=None,
+    progress=None,
+):
     """One closed-loop run of ``task`` on a fresh physics plant: DenseMPC on ``lm`` (+ integral
     action), the reference ramped from rest. ``noise`` (n_steps, m), if given, is added to the
     controller's inputs (clipped to the input bounds): exploration for re-identification.
@@ -256,41 +345,77 @@ def _closed_loop_task(cfg: dict, model, lm, task: str, ref: np.ndarray, rest: np
     dt = float(model.sample_dt)
     n_in, n_out = int(model.n_inputs), int(model.n_outputs)
     w = _task_weights(cfg, task, n_out)
-    n_steps = int(round(cfg["closed_loop"]["tip_duration_s" if task == "tip" else "shape_duration_s"] / dt))
+    n_steps = int(
+        round(cfg["closed_loop"]["tip_duration_s" if task == "tip" else "shape_duration_s"] / dt)
+    )
     clc = cfg["closed_loop"]
     tracks_ff = task in clc["feedforward_tasks"]
     bounds = None
     if tracks_ff and clc["feedforward_authority"] is not None and feedforward is not None:
         a, U_ff = clc["feedforward_authority"], np.asarray(feedforward[0])
-        bounds = (np.clip(np.minimum(U_ff.min(axis=0), 0.0) - a, cfg["mpc"]["u_min"], cfg["mpc"]["u_max"]),
-                  np.clip(np.maximum(U_ff.max(axis=0), 0.0) + a, cfg["mpc"]["u_min"], cfg["mpc"]["u_max"]))
-    ctrl = _make_mpc(lm, cfg, w, r=cfg["mpc"]["feedforward_r"] if tracks_ff else None, bounds=bounds)
+        bounds = (
+            np.clip(
+                np.minimum(U_ff.min(axis=0), 0.0) - a, cfg["mpc"]["u_min"], cfg["mpc"]["u_max"]
+            ),
+            np.clip(
+                np.maximum(U_ff.max(axis=0), 0.0) + a, cfg["mpc"]["u_min"], cfg["mpc"]["u_max"]
+            ),
+        )
+    ctrl = _make_mpc(
+        lm, cfg, w, r=cfg["mpc"]["feedforward_r"] if tracks_ff else None, bounds=bounds
+    )
     gain = clc["integral_gain"]
     if tracks_ff:
         if feedforward is None:
-            raise ValueError(f"closed_loop.feedforward_tasks: task {task!r} needs its feedforward (U_ff, Y_ff)")
+            raise ValueError(
+                f"closed_loop.feedforward_tasks: task {task!r} needs its feedforward (U_ff, Y_ff)"
+            )
         U_ff, Y_ff = feedforward
         if U_ff.shape[0] < n_steps:
-            raise ValueError(f"feedforward: {U_ff.shape[0]} samples, the {task!r} run needs {n_steps}")
-        U_ff, Y_ff = U_ff[:n_steps], Y_ff[:n_steps + 1]
+            raise ValueError(
+                f"feedforward: {U_ff.shape[0]} samples, the {task!r} run needs {n_steps}"
+            )
+        U_ff, Y_ff = U_ff[:n_steps], Y_ff[: n_steps + 1]
         nh = int(cfg["mpc"]["horizon"])
-        outer = cl.FeedforwardTracker(ctrl, U_ff, Y_ff, ref, horizon=nh,
-                                      bias=cl.model_prediction_bias(lm, Y_ff, U_ff, nh),
-                                      open_loop_steps=int(round(clc["feedforward_open_loop_s"] / dt)),
-                                      integral_gain=gain,
-                                      weights=w, max_correction=clc["integral_max_correction_m"])
+        outer = cl.FeedforwardTracker(
+            ctrl,
+            U_ff,
+            Y_ff,
+            ref,
+            horizon=nh,
+            bias=cl.model_prediction_bias(lm, Y_ff, U_ff, nh),
+            open_loop_steps=int(round(clc["feedforward_open_loop_s"] / dt)),
+            integral_gain=gain,
+            weights=w,
+            max_correction=clc["integral_max_correction_m"],
+        )
         n_ramp = 0
     else:
         proj = cl.steady_gain_projection(lm, w) if clc["integral_projection"] else None
-        outer = (cl.IntegralAction(ctrl, gain, weights=w, max_correction=clc["integral_max_correction_m"],
-                                   projection=proj)
-                 if gain > 0 else ctrl)
+        outer = (
+            cl.IntegralAction(
+                ctrl,
+                gain,
+                weights=w,
+                max_correction=clc["integral_max_correction_m"],
+                projection=proj,
+            )
+            if gain > 0
+            else ctrl
+        )
         n_ramp = int(round(clc["tip_ramp_s" if task == "tip" else "reference_ramp_s"] / dt))
     if noise is not None:
         outer = _Exploring(outer, noise, cfg["mpc"]["u_min"], cfg["mpc"]["u_max"])
     schedule = cl.ramp_reference(rest.ravel(), ref, n_steps, n_ramp) if n_ramp else ref
-    res = cl.run_closed_loop(model.simulator(), outer, schedule, n_steps=n_steps, n_delays=lm.n_delays,
-                             u_init=np.zeros(n_in), progress=progress)
+    res = cl.run_closed_loop(
+        model.simulator(),
+        outer,
+        schedule,
+        n_steps=n_steps,
+        n_delays=lm.n_delays,
+        u_init=np.zeros(n_in),
+        progress=progress,
+    )
     return res, ctrl
 
 
@@ -331,12 +456,17 @@ def _identify_task_local(ctx, model, train, task: str, ref: dict, rest: np.ndarr
     rng = np.random.default_rng(seed)
     n_steps = max(2, int(round(lc["duration_s"] / dt)))
     hold = max(1, int(round(lc["hold_s"] / dt)))
-    n_ramp = max(1, int(round(cfg["closed_loop"]["tip_ramp_s" if task == "tip" else "reference_ramp_s"] / dt)))
+    n_ramp = max(
+        1,
+        int(round(cfg["closed_loop"]["tip_ramp_s" if task == "tip" else "reference_ramp_s"] / dt)),
+    )
     lo, hi = float(lc["end_scale"][0]), float(lc["end_scale"][-1])
     u_star = np.asarray(ref["result"].u, dtype=np.float64)
     ramp = np.minimum(1.0, np.arange(1, n_steps + 1) / n_ramp)[:, None] * u_star[None]
     n = lc["n_trajectories"]
-    U = ramp[None] * rng.uniform(lo, hi, (n, 1, 1)) + _piecewise_noise(rng, n, n_steps, m, lc["amplitude"], hold)
+    U = ramp[None] * rng.uniform(lo, hi, (n, 1, 1)) + _piecewise_noise(
+        rng, n, n_steps, m, lc["amplitude"], hold
+    )
     U = np.clip(U, cfg["mpc"]["u_min"], cfg["mpc"]["u_max"])
     if hasattr(model, "simulate_batch"):  # a custom model (softkoop.data "custom" protocol)
         out = model.simulate_batch(U, threads=ctx.threads)
@@ -354,25 +484,42 @@ def _identify_task_local(ctx, model, train, task: str, ref: dict, rest: np.ndarr
 
     lm = fit()
     ref_y = ref["reference"].ravel()
-    n_cl = int(round(cfg["closed_loop"]["tip_duration_s" if task == "tip" else "shape_duration_s"] / dt))
+    n_cl = int(
+        round(cfg["closed_loop"]["tip_duration_s" if task == "tip" else "shape_duration_s"] / dt)
+    )
     rounds = lc["iterations"] if task in lc["iterate_tasks"] else 0
     bar = ctx.st.bar(rounds * lc["runs_per_iteration"], f"local id {task}", "run")
     for _ in range(rounds):
-        noise = _piecewise_noise(rng, lc["runs_per_iteration"], n_cl, m, lc["noise"], max(1, hold // 2))
+        noise = _piecewise_noise(
+            rng, lc["runs_per_iteration"], n_cl, m, lc["noise"], max(1, hold // 2)
+        )
         for k in range(lc["runs_per_iteration"]):
-            res, _ = _closed_loop_task(cfg, model, lm, task, ref_y, rest, noise=noise[k],
-                                       feedforward=ref.get("feedforward"))
+            res, _ = _closed_loop_task(
+                cfg,
+                model,
+                lm,
+                task,
+                ref_y,
+                rest,
+                noise=noise[k],
+                feedforward=ref.get("feedforward"),
+            )
             Ys.append(res.y)
             Us.append(res.u)
             bar.update(1)
         lm = fit()
     bar.close()
-    return lm, {"n_trajectories": len(Ys), "n_samples": int(sum(len(u) for u in Us)), "closed_loop_rounds": rounds,
-                "data": (Ys, Us)}
+    return lm, {
+        "n_trajectories": len(Ys),
+        "n_samples": int(sum(len(u) for u in Us)),
+        "closed_loop_rounds": rounds,
+        "data": (Ys, Us),
+    }
 
 
-def _identify_task_local_deep(ctx, task: str, data, *, model=None, ref: dict | None = None,
-                              rest: np.ndarray | None = None) -> tuple:
+def _identify_task_local_deep(
+    ctx, task: str, data, *, model=None, ref: dict | None = None, rest: np.ndarray | None = None
+) -> tuple:
     """A deep Koopman model of one task, trained on the task-local data set of the EDMD bank
     (``data`` = its (Ys, Us), closed-loop rounds included). For the tasks in
     ``local.deep_iterate_tasks`` (given the plant ``model``, the task's ``ref`` and the ``rest``
@@ -403,27 +550,62 @@ def _identify_task_local_deep(ctx, task: str, data, *, model=None, ref: dict | N
         dt = float(model.sample_dt)
         m = int(model.n_inputs)
         rng = np.random.default_rng(seed + 100)
-        n_cl = int(round(cfg["closed_loop"]["tip_duration_s" if task == "tip" else "shape_duration_s"] / dt))
+        n_cl = int(
+            round(
+                cfg["closed_loop"]["tip_duration_s" if task == "tip" else "shape_duration_s"] / dt
+            )
+        )
         hold = max(1, int(round(lc["hold_s"] / dt)) // 2)
         ref_y = ref["reference"].ravel()
         with tempfile.TemporaryDirectory() as tmp:
             ckpt = Path(tmp) / "deep.npz"
-            net.fit(Ys, Us, lc["deep_epochs"], d["batch_size"], progress=False, checkpoint=ckpt, checkpoint_every=10**6)
+            net.fit(
+                Ys,
+                Us,
+                lc["deep_epochs"],
+                d["batch_size"],
+                progress=False,
+                checkpoint=ckpt,
+                checkpoint_every=10**6,
+            )
             lm = net.to_linear_model()
             for _ in range(rounds):
-                noise = _piecewise_noise(rng, lc["deep_runs_per_iteration"], n_cl, m, lc["noise"], hold)
+                noise = _piecewise_noise(
+                    rng, lc["deep_runs_per_iteration"], n_cl, m, lc["noise"], hold
+                )
                 for k in range(lc["deep_runs_per_iteration"]):
-                    res, _ = _closed_loop_task(cfg, model, lm, task, ref_y, rest, noise=noise[k],
-                                               feedforward=ref.get("feedforward"))
+                    res, _ = _closed_loop_task(
+                        cfg,
+                        model,
+                        lm,
+                        task,
+                        ref_y,
+                        rest,
+                        noise=noise[k],
+                        feedforward=ref.get("feedforward"),
+                    )
                     Ys.append(res.y)
                     Us.append(res.u)
-                net.fit(Ys, Us, net.epochs_done + lc["deep_round_epochs"], d["batch_size"], progress=False,
-                        checkpoint=ckpt, checkpoint_every=10**6, resume=True)
+                net.fit(
+                    Ys,
+                    Us,
+                    net.epochs_done + lc["deep_round_epochs"],
+                    d["batch_size"],
+                    progress=False,
+                    checkpoint=ckpt,
+                    checkpoint_every=10**6,
+                    resume=True,
+                )
                 lm = net.to_linear_model()
     last = net.history_[-1] if net.history_ else {}
-    return lm, {"n_trajectories": len(Ys), "n_samples": int(sum(len(u) for u in Us)),
-                "epochs": net.epochs_done, "final_loss": last.get("loss"), "closed_loop_rounds": rounds,
-                "koopman": net.koopman_norm()}
+    return lm, {
+        "n_trajectories": len(Ys),
+        "n_samples": int(sum(len(u) for u in Us)),
+        "epochs": net.epochs_done,
+        "final_loss": last.get("loss"),
+        "closed_loop_rounds": rounds,
+        "koopman": net.koopman_norm(),
+    }
 
 
 def run_arm_job(ctx: RunContext) -> RunResult:
@@ -450,14 +632,18 @@ def run_arm_job(ctx: RunContext) -> RunResult:
             metrics[key] = metrics[primary][key]
     with st.timed("timing"):
         first = next(iter(lms))
-        metrics["timing"] = time_models(model, lms[first], cfg["timing"]["steps"], cfg["timing"]["repeats"])
+        metrics["timing"] = time_models(
+            model, lms[first], cfg["timing"]["steps"], cfg["timing"]["repeats"]
+        )
         metrics["timing"]["model"] = first
     with st.timed("figures"):
         _arm_figures(ctx, lms, refs, cl_res, float(arclen[-1]))
     return ctx.finish(f"softkoop run: {cfg['run']['name']}")
 
 
-def _shoot_task_references(ctx: RunContext, model, steady, lms: dict, rest: np.ndarray, arclen: np.ndarray) -> dict:
+def _shoot_task_references(
+    ctx: RunContext, model, steady, lms: dict, rest: np.ndarray, arclen: np.ndarray
+) -> dict:
     """References by shooting for every task: ``{task: {"result": ShootingResult, "reference":
     (n_points, 3) tracked reference [, "feedforward": (U_ff, Y_ff)]}}``; fills arrays and metrics."""
     from softkoop import shapes
@@ -475,7 +661,9 @@ def _shoot_task_references(ctx: RunContext, model, steady, lms: dict, rest: np.n
             target = np.zeros((n_pts, 3))
             target[-1] = rc["tip_target"]
         else:
-            target = shapes.letter_curve(task, arclen, length=rod_length, base_fraction=rc["letters_base_fraction"])
+            target = shapes.letter_curve(
+                task, arclen, length=rod_length, base_fraction=rc["letters_base_fraction"]
+            )
             w = np.where(arclen > 1e-12, 1.0, 0.0)  # the clamped base is not fitted
         if rc["planar"]:
             res = _shoot_planar_reference(ctx, steady, task, target, w, plant=model)
@@ -491,14 +679,22 @@ def _shoot_task_references(ctx: RunContext, model, steady, lms: dict, rest: np.n
         if task in cfg["closed_loop"]["feedforward_tasks"]:
             refs[task]["feedforward"] = _task_feedforward(cfg, model, task, res.u)
             if task == "tip":
-                res.info["feedforward_time_to_1cm_s"] = _time_to_1cm(refs[task]["feedforward"][1],
-                                                                     rc["tip_target"], float(model.sample_dt))
-    ctx.metrics["references"] = {k: {**v["result"].summary(), **{i: v["result"].info[i] for i in v["result"].info
-                                                                  if i.endswith(("_m", "_s"))}} for k, v in refs.items()}
+                res.info["feedforward_time_to_1cm_s"] = _time_to_1cm(
+                    refs[task]["feedforward"][1], rc["tip_target"], float(model.sample_dt)
+                )
+    ctx.metrics["references"] = {
+        k: {
+            **v["result"].summary(),
+            **{i: v["result"].info[i] for i in v["result"].info if i.endswith(("_m", "_s"))},
+        }
+        for k, v in refs.items()
+    }
     return refs
 
 
-def _identify_task_banks(ctx: RunContext, model, train, lms: dict, refs: dict, rest: np.ndarray) -> dict:
+def _identify_task_banks(
+    ctx: RunContext, model, train, lms: dict, refs: dict, rest: np.ndarray
+) -> dict:
     """``[local]``: per model a bank ``{task: (LinearModel, info)}`` identified around each task's
     reference (EDMD, and deep on the EDMD bank's data if ``local.deep``); empty if disabled."""
     cfg, st, metrics = ctx.cfg, ctx.st, ctx.metrics
@@ -506,25 +702,38 @@ def _identify_task_banks(ctx: RunContext, model, train, lms: dict, refs: dict, r
     bank: dict[str, dict[str, Any]] = {}
     if cfg["local"]["enabled"] and "edmd" in lms:
         with st.timed("local_identification"):
-            bank["edmd"] = {task: _identify_task_local(ctx, model, train, task, refs[task], rest)
-                            for task in tasks}
+            bank["edmd"] = {
+                task: _identify_task_local(ctx, model, train, task, refs[task], rest)
+                for task in tasks
+            }
         metrics.setdefault("edmd", {})["local_identification"] = {
             t: {k: info[k] for k in ("n_trajectories", "n_samples", "closed_loop_rounds")}
-            for t, (_, info) in bank["edmd"].items()}
+            for t, (_, info) in bank["edmd"].items()
+        }
         if cfg["local"]["deep"] and "deep" in lms:
             with st.timed("local_identification_deep"):
                 bar = st.bar(len(tasks), "local deep", "model")
                 bank["deep"] = {}
                 for task in tasks:
-                    bank["deep"][task] = _identify_task_local_deep(ctx, task, bank["edmd"][task][1]["data"], model=model,
-                                                                   ref=refs[task], rest=rest)
+                    bank["deep"][task] = _identify_task_local_deep(
+                        ctx,
+                        task,
+                        bank["edmd"][task][1]["data"],
+                        model=model,
+                        ref=refs[task],
+                        rest=rest,
+                    )
                     bar.update(1)
                 bar.close()
-            metrics.setdefault("deep", {})["local_identification"] = {t: info for t, (_, info) in bank["deep"].items()}
+            metrics.setdefault("deep", {})["local_identification"] = {
+                t: info for t, (_, info) in bank["deep"].items()
+            }
     return bank
 
 
-def _closed_loop_stage(ctx: RunContext, model, lms: dict, bank: dict, refs: dict, rest: np.ndarray) -> dict:
+def _closed_loop_stage(
+    ctx: RunContext, model, lms: dict, bank: dict, refs: dict, rest: np.ndarray
+) -> dict:
     """Every model (its task bank if any) drives the physics plant through every task:
     ``{model: {task: ClosedLoopResult}}``; fills arrays and the per-model metrics."""
     from softkoop import closed_loop as cl
@@ -539,42 +748,67 @@ def _closed_loop_stage(ctx: RunContext, model, lms: dict, bank: dict, refs: dict
         for task in tasks:
             lm = bank[name][task][0] if name in bank else lm_global
             ref = refs[task]["reference"].ravel()
-            n_steps = int(round(cfg["closed_loop"]["tip_duration_s" if task == "tip" else "shape_duration_s"] / dt))
+            n_steps = int(
+                round(
+                    cfg["closed_loop"]["tip_duration_s" if task == "tip" else "shape_duration_s"]
+                    / dt
+                )
+            )
             bar = st.bar(n_steps, f"{name} {task}", "step")
-            res, ctrl = _closed_loop_task(cfg, model, lm, task, ref, rest, feedforward=refs[task].get("feedforward"),
-                                          progress=lambda k, n, bar=bar: bar.update(1))
+            res, ctrl = _closed_loop_task(
+                cfg,
+                model,
+                lm,
+                task,
+                ref,
+                rest,
+                feedforward=refs[task].get("feedforward"),
+                progress=lambda k, n, bar=bar: bar.update(1),
+            )
             bar.close()
             cl_res[name][task] = res
             arrays[f"{name}_{task}_y"] = res.y
             arrays[f"{name}_{task}_u"] = res.u
             mm = metrics.setdefault(name, {})
-            solve = {"solve_median_s": float(np.median(res.solve_s)), "solve_max_s": float(res.solve_s.max()),
-                     "qp_unsolved_steps": int(getattr(ctrl, "unsolved", 0))}
+            solve = {
+                "solve_median_s": float(np.median(res.solve_s)),
+                "solve_max_s": float(res.solve_s.max()),
+                "qp_unsolved_steps": int(getattr(ctrl, "unsolved", 0)),
+            }
             if task == "tip":
                 dist = cl.point_distance(res.y, rc["tip_target"])
                 tracked = ref.reshape(-1, 3)[-1]
                 dist_tr = cl.point_distance(res.y, tracked)
-                mm["tip"] = {"target_m": list(rc["tip_target"]), "final_error_m": float(dist[-1]),
-                             "time_to_1cm_s": cl.time_to_within(res.t, dist, 0.01),
-                             "min_error_m": float(dist.min()),
-                             "target_reachable": bool(refs["tip"]["result"].reachable),
-                             "best_achievable_m": refs["tip"]["result"].residual_rmse_m,
-                             "tracked_reference_m": tracked.tolist(),
-                             "final_error_to_tracked_m": float(dist_tr[-1]),
-                             "time_to_1cm_of_tracked_s": cl.time_to_within(res.t, dist_tr, 0.01), **solve}
+                mm["tip"] = {
+                    "target_m": list(rc["tip_target"]),
+                    "final_error_m": float(dist[-1]),
+                    "time_to_1cm_s": cl.time_to_within(res.t, dist, 0.01),
+                    "min_error_m": float(dist.min()),
+                    "target_reachable": bool(refs["tip"]["result"].reachable),
+                    "best_achievable_m": refs["tip"]["result"].residual_rmse_m,
+                    "tracked_reference_m": tracked.tolist(),
+                    "final_error_to_tracked_m": float(dist_tr[-1]),
+                    "time_to_1cm_of_tracked_s": cl.time_to_within(res.t, dist_tr, 0.01),
+                    **solve,
+                }
                 arrays[f"{name}_tip_distance"] = dist
                 arrays[f"{name}_tip_distance_tracked"] = dist_tr
             else:
                 rmse = cl.tracking_rmse(res.y, ref, window=min(window, res.y.shape[0]))
                 mm.setdefault("shape_control", {})[task] = {
-                    "worst_rmse_m": cl.worst_rmse(rmse), "rmse_m": rmse,
-                    "final_max_distance_m": float(np.linalg.norm(res.points()[-1] - ref.reshape(-1, 3), axis=1).max()),
-                    **solve}
+                    "worst_rmse_m": cl.worst_rmse(rmse),
+                    "rmse_m": rmse,
+                    "final_max_distance_m": float(
+                        np.linalg.norm(res.points()[-1] - ref.reshape(-1, 3), axis=1).max()
+                    ),
+                    **solve,
+                }
     return cl_res
 
 
-def _closed_loop_without_feedforward(ctx: RunContext, model, lms: dict, bank: dict, refs: dict,
-                                     rest: np.ndarray) -> None:
+def _closed_loop_without_feedforward(
+    ctx: RunContext, model, lms: dict, bank: dict, refs: dict, rest: np.ndarray
+) -> None:
     """The feedforward tasks once more as plain MPC on a reference ramp (same model bank), as
     ``<model>.without_feedforward`` in the metrics (``closed_loop.compare_without_feedforward``)."""
     from softkoop import closed_loop as cl
@@ -584,8 +818,10 @@ def _closed_loop_without_feedforward(ctx: RunContext, model, lms: dict, bank: di
     tasks = cfg["run"]["tasks"]
     window = max(1, int(round(cfg["closed_loop"]["final_window_s"] / float(model.sample_dt))))
     ff_tasks = [t for t in tasks if t in cfg["closed_loop"]["feedforward_tasks"]]
-    metrics["closed_loop"] = {"feedforward_tasks": ff_tasks,
-                              "feedforward_open_loop_s": cfg["closed_loop"]["feedforward_open_loop_s"]}
+    metrics["closed_loop"] = {
+        "feedforward_tasks": ff_tasks,
+        "feedforward_open_loop_s": cfg["closed_loop"]["feedforward_open_loop_s"],
+    }
     if ff_tasks and cfg["closed_loop"]["compare_without_feedforward"]:
         plain = {**cfg, "closed_loop": {**cfg["closed_loop"], "feedforward_tasks": []}}
         with st.timed("closed_loop_without_feedforward"):
@@ -597,11 +833,15 @@ def _closed_loop_without_feedforward(ctx: RunContext, model, lms: dict, bank: di
                     res, _ = _closed_loop_task(plain, model, lm, task, ref, rest)
                     if task == "tip":
                         dist = cl.point_distance(res.y, rc["tip_target"])
-                        out["tip"] = {"final_error_m": float(dist[-1]),
-                                      "time_to_1cm_s": cl.time_to_within(res.t, dist, 0.01)}
+                        out["tip"] = {
+                            "final_error_m": float(dist[-1]),
+                            "time_to_1cm_s": cl.time_to_within(res.t, dist, 0.01),
+                        }
                     else:
                         rmse = cl.tracking_rmse(res.y, ref, window=min(window, res.y.shape[0]))
-                        out.setdefault("shape_control", {})[task] = {"worst_rmse_m": cl.worst_rmse(rmse)}
+                        out.setdefault("shape_control", {})[task] = {
+                            "worst_rmse_m": cl.worst_rmse(rmse)
+                        }
 
 
 def _arm_figures(ctx: RunContext, lms: dict, refs: dict, cl_res: dict, rod_length: float) -> None:
@@ -616,24 +856,46 @@ def _arm_figures(ctx: RunContext, lms: dict, refs: dict, cl_res: dict, rod_lengt
     if letters:
         shp = {}
         for task in letters:
-            shp[task] = {"reference": refs[task]["reference"], "target": shapes.letter_curve(
-                task, np.linspace(0, rod_length, 101), length=rod_length, base_fraction=rc["letters_base_fraction"]),
-                "models": {n: cl_res[n][task].points()[-1] for n in lms}}
+            shp[task] = {
+                "reference": refs[task]["reference"],
+                "target": shapes.letter_curve(
+                    task,
+                    np.linspace(0, rod_length, 101),
+                    length=rod_length,
+                    base_fraction=rc["letters_base_fraction"],
+                ),
+                "models": {n: cl_res[n][task].points()[-1] for n in lms},
+            }
         ctx.save(plots.plot_shapes(shp, title="final shapes vs reference"), "shapes_csu")
         for n in lms:
-            ctx.save(plots.plot_rmse_bars({t: metrics[n]["shape_control"][t]["rmse_m"] for t in letters},
-                                          title=f"{n}: per-tracking-point RMSE",
-                                          target_m=report.TARGETS["worst_rmse_m"]), f"rmse_bars_{n}")
+            ctx.save(
+                plots.plot_rmse_bars(
+                    {t: metrics[n]["shape_control"][t]["rmse_m"] for t in letters},
+                    title=f"{n}: per-tracking-point RMSE",
+                    target_m=report.TARGETS["worst_rmse_m"],
+                ),
+                f"rmse_bars_{n}",
+            )
             for t in letters:
                 r = cl_res[n][t]
-                ctx.save(plots.plot_tracking_errors(r.t, r.y, r.reference, title=f"{n}: '{t}' tracking error"),
-                         f"tracking_error_{n}_{t}")
+                ctx.save(
+                    plots.plot_tracking_errors(
+                        r.t, r.y, r.reference, title=f"{n}: '{t}' tracking error"
+                    ),
+                    f"tracking_error_{n}_{t}",
+                )
     if "tip" in tasks:
         r0 = next(iter(cl_res.values()))["tip"]
         dists = {f"{n} to target": arrays[f"{n}_tip_distance"] for n in lms}
         if not refs["tip"]["result"].reachable:
-            dists.update({f"{n} to reachable projection": arrays[f"{n}_tip_distance_tracked"] for n in lms})
+            dists.update(
+                {f"{n} to reachable projection": arrays[f"{n}_tip_distance_tracked"] for n in lms}
+            )
         ctx.save(plots.plot_tip_distance(r0.t, dists), "tip_distance")
     tm = metrics["timing"]
-    ctx.save(plots.plot_timing(tm["steps"], tm["physics_s"], tm["koopman_s"], thesis=report.THESIS["table_2_3"]),
-             "timing")
+    ctx.save(
+        plots.plot_timing(
+            tm["steps"], tm["physics_s"], tm["koopman_s"], thesis=report.THESIS["table_2_3"]
+        ),
+        "timing",
+    )

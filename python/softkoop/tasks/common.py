@@ -5,6 +5,7 @@ the resolved config, the run directory and what the run collects (metrics, array
 methods are the stages every job starts with (dataset, steady-state solver, identification and
 open-loop validation) and the end (:meth:`RunContext.finish`: metrics.json, arrays, report).
 """
+
 from __future__ import annotations
 
 import json
@@ -46,8 +47,13 @@ def validation_errors(lm, Y, U, *, length: float = 1.0) -> dict:
     err = P - Y[:, d:]
     e_mean = np.sqrt(np.mean(err**2, axis=2)) / length  # eq. 2.14, L = rod length
     rmse = np.sqrt(np.mean(err.reshape(err.shape[0], err.shape[1], -1, 3) ** 2, axis=(0, 1)))
-    return {"error_mean_t": e_mean, "mean_error": e_mean.mean(axis=1), "rmse_m": rmse, "prediction": P,
-            "max_abs_error_m": float(np.abs(err).max())}
+    return {
+        "error_mean_t": e_mean,
+        "mean_error": e_mean.mean(axis=1),
+        "rmse_m": rmse,
+        "prediction": P,
+        "max_abs_error_m": float(np.abs(err).max()),
+    }
 
 
 def time_models(model, lm, steps, repeats: int = 5) -> dict:
@@ -79,8 +85,12 @@ def time_models(model, lm, steps, repeats: int = 5) -> dict:
             tk.append((time.perf_counter() - tic) / loops)
         ph.append(float(np.median(tp)))
         ko.append(float(np.median(tk)))
-    return {"steps": [int(s) for s in steps], "physics_s": ph, "koopman_s": ko,
-            "speedup": [p / k for p, k in zip(ph, ko)]}
+    return {
+        "steps": [int(s) for s in steps],
+        "physics_s": ph,
+        "koopman_s": ko,
+        "speedup": [p / k for p, k in zip(ph, ko)],
+    }
 
 
 class CountingController:
@@ -134,7 +144,14 @@ class Stages:
     def bar(self, total, desc, unit="it"):
         from tqdm.auto import tqdm
 
-        return tqdm(total=total, desc=desc, unit=unit, disable=not self.progress, file=sys.stderr, leave=False)
+        return tqdm(
+            total=total,
+            desc=desc,
+            unit=unit,
+            disable=not self.progress,
+            file=sys.stderr,
+            leave=False,
+        )
 
     def timed(self, name):
         stages = self
@@ -168,15 +185,20 @@ class RunContext:
     def __init__(self, cfg: dict, directory, progress: bool):
         self.t_start = time.perf_counter()
         self.cfg = cfg
-        self.dir = Path(directory)  # where this run writes (softkoop.tasks.run publishes it when done)
+        self.dir = Path(
+            directory
+        )  # where this run writes (softkoop.tasks.run publishes it when done)
         (self.dir / "config.json").write_text(json.dumps(cfg, indent=2, sort_keys=True) + "\n")
         self.fig_dir = self.dir / "figures"
         self.formats = tuple(cfg["figures"]["formats"])
         self.st = Stages(progress)
         self.progress = progress
         self.threads = cfg["run"]["threads"]
-        self.metrics: dict = {"config_name": cfg["run"]["name"], "job": cfg["run"]["job"],
-                              "models": list(cfg["run"]["models"])}
+        self.metrics: dict = {
+            "config_name": cfg["run"]["name"],
+            "job": cfg["run"]["job"],
+            "models": list(cfg["run"]["models"]),
+        }
         self.arrays: dict[str, np.ndarray] = {}
         self.figures: dict[str, str] = {}
 
@@ -193,12 +215,19 @@ class RunContext:
 
         cfg = self.cfg
         with self.st.timed("dataset"):
-            gen = skdata.generate(cfg["data"], self.dir / "dataset", threads=self.threads, progress=self.progress)
+            gen = skdata.generate(
+                cfg["data"], self.dir / "dataset", threads=self.threads, progress=self.progress
+            )
             ds = skdata.open_dataset(gen.path)
             train, val = ds.train, ds.validation
             model = build_model(cfg["data"]["system"])
-        self.metrics["dataset"] = {"n_train": len(train), "n_validation": len(val), "n_steps": int(ds.n_steps),
-                                   "sample_dt_s": float(ds.sample_dt), "wall_s": gen.wall_s}
+        self.metrics["dataset"] = {
+            "n_train": len(train),
+            "n_validation": len(val),
+            "n_steps": int(ds.n_steps),
+            "sample_dt_s": float(ds.sample_dt),
+            "wall_s": gen.wall_s,
+        }
         return model, train, (val if len(val) else train)
 
     def dataset_and_steady_state(self):
@@ -207,8 +236,12 @@ class RunContext:
 
         model, train, val = self.dataset()
         rc = self.cfg["references"]
-        steady = shapes.rod_steady_state(model, damping_constant=rc["damping_constant"],
-                                         settle_s=rc["settle_s"], threads=self.threads)
+        steady = shapes.rod_steady_state(
+            model,
+            damping_constant=rc["damping_constant"],
+            settle_s=rc["settle_s"],
+            threads=self.threads,
+        )
         return model, train, val, steady
 
     def identify(self, train, val, length: float) -> dict:
@@ -231,45 +264,80 @@ class RunContext:
                 from softkoop.deep import DeepKoopman
 
                 d = cfg["deep"]
-                net = DeepKoopman(d["encoder"], d["decoder"], threads=self.threads, seed=cfg["run"]["seed"],
-                                  **d["options"])
-                net.fit(train.y, train.u, d["epochs"], d["batch_size"], validation=(val.y, val.u),
-                        progress=self.progress)
+                net = DeepKoopman(
+                    d["encoder"],
+                    d["decoder"],
+                    threads=self.threads,
+                    seed=cfg["run"]["seed"],
+                    **d["options"],
+                )
+                net.fit(
+                    train.y,
+                    train.u,
+                    d["epochs"],
+                    d["batch_size"],
+                    validation=(val.y, val.u),
+                    progress=self.progress,
+                )
                 stage2 = dict(d["stage2"])
                 if stage2:  # a horizon curriculum: then whole trajectories (docs/deep_koopman.md)
-                    epochs2, batch2 = stage2.pop("epochs"), stage2.pop("batch_size", d["batch_size"])
+                    epochs2, batch2 = (
+                        stage2.pop("epochs"),
+                        stage2.pop("batch_size", d["batch_size"]),
+                    )
                     n_min = min(len(u) for u in train.u)
                     stage2["n_steps"] = stage2.get("n_steps", n_min - net.n_delays)
                     net.set_training_options(**stage2)
-                    net.fit(train.y, train.u, net.epochs_done + epochs2, batch2, validation=(val.y, val.u),
-                            progress=self.progress, keep_weights=True)
+                    net.fit(
+                        train.y,
+                        train.u,
+                        net.epochs_done + epochs2,
+                        batch2,
+                        validation=(val.y, val.u),
+                        progress=self.progress,
+                        keep_weights=True,
+                    )
                 lms["deep"] = net.to_linear_model()
                 last = net.history_[-1] if net.history_ else {}
                 self.metrics.setdefault("deep", {})["training"] = {
-                    "epochs": net.epochs_done, "final_loss": last.get("loss"), "final_val_loss": last.get("val_loss"),
-                    "stage2_n_steps": stage2.get("n_steps")}
+                    "epochs": net.epochs_done,
+                    "final_loss": last.get("loss"),
+                    "final_val_loss": last.get("val_loss"),
+                    "stage2_n_steps": stage2.get("n_steps"),
+                }
         with self.st.timed("validation"):
             val_err = {}
             for name, lm in lms.items():
                 v = validation_errors(lm, val.y, val.u, length=length)
                 val_err[name] = v
                 self.metrics.setdefault(name, {})["identification"] = {
-                    "n_state": lm.n_state, "n_delays": lm.n_delays,
+                    "n_state": lm.n_state,
+                    "n_delays": lm.n_delays,
                     "validation_mean_error_max": float(v["mean_error"].max()),
                     "validation_mean_error_min": float(v["mean_error"].min()),
                     "validation_worst_rmse_m": float(v["rmse_m"].max()),
-                    "validation_max_abs_error_m": v["max_abs_error_m"]}
+                    "validation_max_abs_error_m": v["max_abs_error_m"],
+                }
             t_val = np.asarray(val.t)
             for name, v in val_err.items():
                 i_max, i_min = int(np.argmax(v["mean_error"])), int(np.argmin(v["mean_error"]))
-                tt = t_val[lms[name].n_delays:]
-                self.save(plots.plot_prediction_error(tt, {"max mean error": v["error_mean_t"][i_max],
-                                                           "min mean error": v["error_mean_t"][i_min]},
-                                                      title=f"{name}: validation prediction error (eq. 2.14)"),
-                          f"prediction_error_{name}")
+                tt = t_val[lms[name].n_delays :]
+                self.save(
+                    plots.plot_prediction_error(
+                        tt,
+                        {
+                            "max mean error": v["error_mean_t"][i_max],
+                            "min mean error": v["error_mean_t"][i_min],
+                        },
+                        title=f"{name}: validation prediction error (eq. 2.14)",
+                    ),
+                    f"prediction_error_{name}",
+                )
             d0 = max(lm.n_delays for lm in lms.values())
-            preds = {n: v["prediction"][0][d0 - lms[n].n_delays:] for n, v in val_err.items()}
-            self.save(plots.plot_prediction_traces(t_val[d0:], val.y[0][d0:], preds), "prediction_traces")
+            preds = {n: v["prediction"][0][d0 - lms[n].n_delays :] for n, v in val_err.items()}
+            self.save(
+                plots.plot_prediction_traces(t_val[d0:], val.y[0][d0:], preds), "prediction_traces"
+            )
         return lms
 
     def finish(self, title: str) -> RunResult:
@@ -280,5 +348,7 @@ class RunContext:
         np.savez_compressed(self.dir / "arrays.npz", **self.arrays)
         report.write_metrics(self.dir / "metrics.json", self.metrics)
         clean = report.to_jsonable(self.metrics)
-        (self.dir / "report.md").write_text(report.render_report(clean, figures=self.figures, title=title))
+        (self.dir / "report.md").write_text(
+            report.render_report(clean, figures=self.figures, title=title)
+        )
         return RunResult(path=self.dir, metrics=clean)

@@ -10,6 +10,7 @@ error in metres (:func:`softkoop.output_weights.metric_output_weights`), so the 
 RMSE the job reports; the integral action of :class:`softkoop.closed_loop.IntegralAction` is
 available (``control.integral_gain``). Config: :data:`softkoop.tasks.config.GRID_SCHEMA`.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -38,10 +39,25 @@ def _controller(lm, cfg: dict, moving: np.ndarray):
     lc = cfg["control"]
     w = metric_output_weights(lm, moving) if lc["weighting"] == "metric" else moving.astype(float)
     if lc["kind"] == "lqr":
-        return LQRTracker(lm, Q=lc["q"] * w, R=lc["r"], Q_state=lc["q_state"] or None,
-                          u_min=lc["u_min"], u_max=lc["u_max"])
-    return CountingController(DenseMPC(lm, horizon=lc["horizon"], Q=lc["q"] * w, R=lc["r"],
-                                        R_delta=lc["r_delta"] or None, u_min=lc["u_min"], u_max=lc["u_max"]))
+        return LQRTracker(
+            lm,
+            Q=lc["q"] * w,
+            R=lc["r"],
+            Q_state=lc["q_state"] or None,
+            u_min=lc["u_min"],
+            u_max=lc["u_max"],
+        )
+    return CountingController(
+        DenseMPC(
+            lm,
+            horizon=lc["horizon"],
+            Q=lc["q"] * w,
+            R=lc["r"],
+            R_delta=lc["r_delta"] or None,
+            u_min=lc["u_min"],
+            u_max=lc["u_max"],
+        )
+    )
 
 
 def run_grid_job(ctx: RunContext) -> RunResult:
@@ -63,26 +79,49 @@ def run_grid_job(ctx: RunContext) -> RunResult:
     lms = ctx.identify(train, val, 1.0)
 
     with st.timed("references"):
-        bar = st.bar(2 * n_in + 1 + (rc["max_iterations"] + 1) * len(cfg["run"]["shapes"]), "references", "hold")
+        bar = st.bar(
+            2 * n_in + 1 + (rc["max_iterations"] + 1) * len(cfg["run"]["shapes"]),
+            "references",
+            "hold",
+        )
         gain = steady_state_gain(steady, n_in, step=rc["gain_step"])
         bar.update(gain.n_evaluations)
         rest = gain.rest
         side = float(max(np.ptp(rest[:, 0]), np.ptp(rest[:, 2])))
-        m_cells = int(cfg["data"]["system"].get("grid_size", 1)) if cfg["data"]["system"]["kind"] == "grid" else 1
+        m_cells = (
+            int(cfg["data"]["system"].get("grid_size", 1))
+            if cfg["data"]["system"]["kind"] == "grid"
+            else 1
+        )
         edge = side / m_cells
-        targets = {s: shapes.grid_target(s, rest, amplitude=rc["amplitude"]) for s in cfg["run"]["shapes"]}
+        targets = {
+            s: shapes.grid_target(s, rest, amplitude=rc["amplitude"]) for s in cfg["run"]["shapes"]
+        }
         b = rc["input_bound"]
-        refs = shoot_grid(steady, gain, targets, bounds=(-b, b), ridge=rc["ridge"], iterations=rc["max_iterations"],
-                          tolerance_m=rc["tolerance_m"], progress=lambda i, n: bar.update(len(targets)))
+        refs = shoot_grid(
+            steady,
+            gain,
+            targets,
+            bounds=(-b, b),
+            ridge=rc["ridge"],
+            iterations=rc["max_iterations"],
+            tolerance_m=rc["tolerance_m"],
+            progress=lambda i, n: bar.update(len(targets)),
+        )
         bar.close()
         # The reference is the steady state of the plant itself (its own damping) under the
         # fitted forces; the damped copy only sped the fit up.
-        final = shapes.RodSteadyState(model, damping_constant=None, settle_s=rc["final_settle_s"], threads=ctx.threads)
+        final = shapes.RodSteadyState(
+            model, damping_constant=None, settle_s=rc["final_settle_s"], threads=ctx.threads
+        )
         finals = final(np.stack([refs[s].u for s in refs]))
         for s, ref in zip(refs, finals):
             r = refs[s]
-            r.info.update(search_vs_final_m=float(np.abs(ref - r.reference).max()), search_drift_m=steady.drift_m,
-                          reference_drift_m=final.drift_m)
+            r.info.update(
+                search_vs_final_m=float(np.abs(ref - r.reference).max()),
+                search_drift_m=steady.drift_m,
+                reference_drift_m=final.drift_m,
+            )
             r.reference = ref
             dist = np.linalg.norm(ref - r.target, axis=1)
             r.residual_rmse_m = float(np.sqrt(np.mean(dist**2)))
@@ -93,8 +132,12 @@ def run_grid_job(ctx: RunContext) -> RunResult:
             arrays[f"target_{s}"] = r.target
             arrays[f"u_star_{s}"] = r.u
     metrics["references"] = {k: {**v.summary(), **v.info} for k, v in refs.items()}
-    metrics["references_gain"] = {"holds": gain.n_evaluations, "step": gain.step,
-                                  "input_bound": b, "ridge": rc["ridge"]}
+    metrics["references_gain"] = {
+        "holds": gain.n_evaluations,
+        "step": gain.step,
+        "input_bound": b,
+        "ridge": rc["ridge"],
+    }
 
     dt = float(model.sample_dt)
     n_steps = int(round(cfg["closed_loop"]["duration_s"] / dt))
@@ -109,36 +152,68 @@ def run_grid_job(ctx: RunContext) -> RunResult:
                 ref = res_ref.reference.ravel()
                 if hasattr(inner, "mpc"):
                     inner.mpc.reset()
-                ctrl = (cl.IntegralAction(inner, lc["integral_gain"], weights=moving,
-                                          max_correction=lc["integral_max_correction_m"])
-                        if lc["integral_gain"] > 0 else inner)
+                ctrl = (
+                    cl.IntegralAction(
+                        inner,
+                        lc["integral_gain"],
+                        weights=moving,
+                        max_correction=lc["integral_max_correction_m"],
+                    )
+                    if lc["integral_gain"] > 0
+                    else inner
+                )
                 bar = st.bar(n_steps, f"{name} {shape}", "step")
                 unsolved0 = int(getattr(inner, "unsolved", 0))
-                res = cl.run_closed_loop(model.simulator(), ctrl, ref, n_steps=n_steps, n_delays=lm.n_delays,
-                                         u_init=np.zeros(n_in), progress=lambda k, n, bar=bar: bar.update(1))
+                res = cl.run_closed_loop(
+                    model.simulator(),
+                    ctrl,
+                    ref,
+                    n_steps=n_steps,
+                    n_delays=lm.n_delays,
+                    u_init=np.zeros(n_in),
+                    progress=lambda k, n, bar=bar: bar.update(1),
+                )
                 bar.close()
-                err_t = np.sqrt(np.mean(np.sum((res.points() - res_ref.reference[None]) ** 2, axis=2), axis=1))
+                err_t = np.sqrt(
+                    np.mean(np.sum((res.points() - res_ref.reference[None]) ** 2, axis=2), axis=1)
+                )
                 pct = cl.grid_rmse_percent(res.y, ref, edge, window=window)
                 metrics.setdefault(name, {}).setdefault("grid", {})[shape] = {
-                    "rmse_percent_of_edge": pct, "edge_length_m": edge, "side_length_m": side,
+                    "rmse_percent_of_edge": pct,
+                    "edge_length_m": edge,
+                    "side_length_m": side,
                     "rmse_percent_of_side": cl.grid_rmse_percent(res.y, ref, side, window=window),
-                    "rmse_m": float(np.sqrt(np.mean(err_t[-window:] ** 2))), "initial_rmse_m": float(err_t[0]),
-                    "worst_point_error_m": float(np.linalg.norm(res.points()[-1] - res_ref.reference, axis=1).max()),
+                    "rmse_m": float(np.sqrt(np.mean(err_t[-window:] ** 2))),
+                    "initial_rmse_m": float(err_t[0]),
+                    "worst_point_error_m": float(
+                        np.linalg.norm(res.points()[-1] - res_ref.reference, axis=1).max()
+                    ),
                     "time_to_1_percent_s": _time_below(res.t, err_t, 0.01 * edge),
                     "reference_residual_rmse_m": res_ref.residual_rmse_m,
                     "reference_residual_percent_of_edge": 100.0 * res_ref.residual_rmse_m / edge,
                     "final_max_abs_input": float(np.abs(res.u[-1]).max()),
                     "solve_median_s": float(np.median(res.solve_s)),
-                    "qp_unsolved_steps": int(getattr(inner, "unsolved", 0)) - unsolved0}
+                    "qp_unsolved_steps": int(getattr(inner, "unsolved", 0)) - unsolved0,
+                }
                 arrays[f"{name}_{shape}_y"] = res.y
                 arrays[f"{name}_{shape}_u"] = res.u
                 arrays[f"{name}_{shape}_rmse"] = err_t
                 if name == cfg["run"]["models"][0]:
-                    grid_fig[shape] = {"reference": res_ref.reference, "final": res.points()[-1], "t": res.t,
-                                       "rmse": err_t, "rmse_percent": pct}
+                    grid_fig[shape] = {
+                        "reference": res_ref.reference,
+                        "final": res.points()[-1],
+                        "t": res.t,
+                        "rmse": err_t,
+                        "rmse_percent": pct,
+                    }
     primary = cfg["run"]["models"][0]
-    metrics["grid"] = {"shapes": {s: {"rmse_percent": v["rmse_percent_of_edge"], **v}
-                                  for s, v in metrics[primary]["grid"].items()}, "model": primary}
+    metrics["grid"] = {
+        "shapes": {
+            s: {"rmse_percent": v["rmse_percent_of_edge"], **v}
+            for s, v in metrics[primary]["grid"].items()
+        },
+        "model": primary,
+    }
     with st.timed("figures"):
         ctx.save(plots.plot_grid_shapes(grid_fig), "grid_shapes")
     return ctx.finish(f"softkoop run: {cfg['run']['name']}")

@@ -5,6 +5,7 @@ Each ``plot_*`` function takes numpy arrays (no model objects), returns a
 every requested format. Units are metres and seconds. Thesis figure numbers are given so a run
 report can be read next to the thesis.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -35,7 +36,9 @@ def _plt():
     return plt
 
 
-def save_figure(fig, directory, name: str, formats: Sequence[str] = ("png", "pdf"), dpi: int = 150) -> list[Path]:
+def save_figure(
+    fig, directory, name: str, formats: Sequence[str] = ("png", "pdf"), dpi: int = 150
+) -> list[Path]:
     """Write ``fig`` as ``directory/name.<fmt>`` for every format; returns the paths.
 
     The figure is closed afterwards (long runs make many figures).
@@ -78,8 +81,16 @@ def plot_shapes(shapes: Mapping[str, Mapping[str, np.ndarray]], *, title: str | 
     for i, (name, d) in enumerate(shapes.items()):
         ax = fig.add_subplot(1, n, i + 1, projection="3d")
         ref = _pts(d["reference"], f"{name}.reference")
-        ax.plot(ref[:, 0], ref[:, 1], ref[:, 2], color="0.6", lw=14, alpha=0.35, solid_capstyle="round",
-                label="reference")
+        ax.plot(
+            ref[:, 0],
+            ref[:, 1],
+            ref[:, 2],
+            color="0.6",
+            lw=14,
+            alpha=0.35,
+            solid_capstyle="round",
+            label="reference",
+        )
         if "target" in d and d["target"] is not None:
             tgt = _pts(d["target"], f"{name}.target")
             ax.plot(tgt[:, 0], tgt[:, 1], tgt[:, 2], "k--", lw=1, label="letter")
@@ -88,7 +99,16 @@ def plot_shapes(shapes: Mapping[str, Mapping[str, np.ndarray]], *, title: str | 
             models.setdefault("final", d["final"])
         for label, fin in models.items():
             f = _pts(fin, f"{name}.{label}")
-            ax.plot(f[:, 0], f[:, 1], f[:, 2], "-o", ms=3, lw=2, color=_MODEL_COLOURS.get(label, None), label=label)
+            ax.plot(
+                f[:, 0],
+                f[:, 1],
+                f[:, 2],
+                "-o",
+                ms=3,
+                lw=2,
+                color=_MODEL_COLOURS.get(label, None),
+                label=label,
+            )
         allp = np.vstack([ref] + [_pts(v, "p") for v in models.values()])
         c = 0.5 * (allp.max(0) + allp.min(0))
         r = max(0.5 * float(np.max(allp.max(0) - allp.min(0))), 0.1)
@@ -107,7 +127,9 @@ def plot_shapes(shapes: Mapping[str, Mapping[str, np.ndarray]], *, title: str | 
     return fig
 
 
-def plot_tip_distance(t, distances: Mapping[str, np.ndarray], *, tol: float = 0.01, title: str | None = None):
+def plot_tip_distance(
+    t, distances: Mapping[str, np.ndarray], *, tol: float = 0.01, title: str | None = None
+):
     """Euclidean tip–target distance over time, one line per model (thesis fig. 4.3).
 
     Labels are ``"<model> ..."``; a label containing "reachable" is drawn dashed (distance to
@@ -119,7 +141,14 @@ def plot_tip_distance(t, distances: Mapping[str, np.ndarray], *, tol: float = 0.
     for label, d in distances.items():
         d = as_array(d, f"distances[{label!r}]", shape=(t.shape[0],))
         model = label.split()[0]
-        ax.plot(t, d, "--" if "reachable" in label else "-", lw=2, color=_MODEL_COLOURS.get(model), label=label)
+        ax.plot(
+            t,
+            d,
+            "--" if "reachable" in label else "-",
+            lw=2,
+            color=_MODEL_COLOURS.get(model),
+            label=label,
+        )
     ax.axhline(tol, color="k", ls=":", lw=1, label=f"{tol * 100:g} cm")
     ax.axvline(0.5, color="0.5", ls="--", lw=1, label="0.5 s")
     ax.set_xlabel("t [s]")
@@ -156,7 +185,9 @@ def plot_tracking_errors(t, y, reference, *, title: str | None = None, skip_stat
     return fig
 
 
-def plot_rmse_bars(rmse: Mapping[str, np.ndarray], *, title: str | None = None, target_m: float | None = None):
+def plot_rmse_bars(
+    rmse: Mapping[str, np.ndarray], *, title: str | None = None, target_m: float | None = None
+):
     """Per-tracking-point RMSE in x, y, z as grouped bars, one panel per model (tables 4.1/4.2).
 
     ``rmse`` maps a label to an (n_points, 3) array [m]; the static base point is left out.
@@ -169,7 +200,9 @@ def plot_rmse_bars(rmse: Mapping[str, np.ndarray], *, title: str | None = None, 
         for a, (axis, col) in enumerate(zip("xyz", ("tab:green", "tab:red", "tab:blue"))):
             ax.bar(idx + (a - 1) * 0.27, r[1:, a] * 1e3, width=0.27, color=col, label=axis)
         if target_m is not None:
-            ax.axhline(target_m * 1e3, color="k", ls=":", lw=1, label=f"target {target_m * 1e3:g} mm")
+            ax.axhline(
+                target_m * 1e3, color="k", ls=":", lw=1, label=f"target {target_m * 1e3:g} mm"
+            )
         ax.set_xticks(idx)
         ax.set_xticklabels([f"TP{i + 1}" for i in idx])
         ax.set_ylabel("RMSE [mm]")
@@ -198,8 +231,9 @@ def plot_prediction_error(t, errors: Mapping[str, np.ndarray], *, title: str | N
     return fig
 
 
-def plot_prediction_traces(t, y_true, predictions: Mapping[str, np.ndarray], *, point: int = -1,
-                           title: str | None = None):
+def plot_prediction_traces(
+    t, y_true, predictions: Mapping[str, np.ndarray], *, point: int = -1, title: str | None = None
+):
     """x, y, z of one tracking point: physics against model rollouts (thesis fig. 3.4)."""
     plt = _plt()
     t = as_array(t, "t", ndim=1)
@@ -218,7 +252,9 @@ def plot_prediction_traces(t, y_true, predictions: Mapping[str, np.ndarray], *, 
     return fig
 
 
-def plot_grid_shapes(shapes: Mapping[str, Mapping[str, np.ndarray]], *, edge_length: float | None = None):
+def plot_grid_shapes(
+    shapes: Mapping[str, Mapping[str, np.ndarray]], *, edge_length: float | None = None
+):
     """Grid final shape (points) against the reference surface points (thesis fig. 4.6, left),
     and the RMSE over time when ``"t"`` and ``"rmse"`` are given (right)."""
     plt = _plt()
@@ -233,7 +269,11 @@ def plot_grid_shapes(shapes: Mapping[str, Mapping[str, np.ndarray]], *, edge_len
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
         ax.set_zlabel("z [m]")
-        head = name if "rmse_percent" not in d else f"{name}: steady RMSE {d['rmse_percent']:.2f}% of edge"
+        head = (
+            name
+            if "rmse_percent" not in d
+            else f"{name}: steady RMSE {d['rmse_percent']:.2f}% of edge"
+        )
         ax.set_title(head, fontsize=9)
         if i == 0:
             ax.legend(fontsize=7)
@@ -248,7 +288,9 @@ def plot_grid_shapes(shapes: Mapping[str, Mapping[str, np.ndarray]], *, edge_len
     return fig
 
 
-def plot_timing(steps, physics_s, koopman_s, *, thesis: Mapping[str, Sequence[float]] | None = None):
+def plot_timing(
+    steps, physics_s, koopman_s, *, thesis: Mapping[str, Sequence[float]] | None = None
+):
     """Wall time against the number of steps, physics vs Koopman model (thesis fig. 2.8)."""
     plt = _plt()
     steps = as_array(steps, "steps", ndim=1)
@@ -258,7 +300,13 @@ def plot_timing(steps, physics_s, koopman_s, *, thesis: Mapping[str, Sequence[fl
     ax.loglog(steps, ph, "o-", label="physics (C++ rod)")
     ax.loglog(steps, ko, "s-", label="Koopman linear model")
     if thesis:
-        ax.loglog(thesis["steps"], thesis["physics_s"], "o:", color="0.5", label="thesis physics (PyElastica)")
+        ax.loglog(
+            thesis["steps"],
+            thesis["physics_s"],
+            "o:",
+            color="0.5",
+            label="thesis physics (PyElastica)",
+        )
         ax.loglog(thesis["steps"], thesis["koopman_s"], "s:", color="0.7", label="thesis Koopman")
     ax.set_xlabel("steps")
     ax.set_ylabel("wall time [s]")

@@ -4,6 +4,7 @@ Metrics are nested dicts in metres and seconds; dotted names in the docs, e.g.
 ``edmd.shape_control.C.worst_rmse_m`` is ``metrics["edmd"]["shape_control"]["C"]["worst_rmse_m"]``.
 A figure that could not be computed is ``null`` (never a made-up number).
 """
+
 from __future__ import annotations
 
 import json
@@ -26,8 +27,8 @@ __all__ = [
 TARGETS = {"worst_rmse_m": 0.005, "tip_time_to_1cm_s": 0.5, "grid_rmse_percent": 1.0}
 THESIS = {
     "worst_rmse_m": {"C": 0.0084, "U": 0.0011},  # tables 4.1 / 4.2, worst axis of TP6
-    "tip_time_to_1cm_s": 0.5,                    # fig. 4.3 ("within 0.5 s")
-    "grid_rmse_percent": 3.0,                    # fig. 4.6 ("less than 3%")
+    "tip_time_to_1cm_s": 0.5,  # fig. 4.3 ("within 0.5 s")
+    "grid_rmse_percent": 3.0,  # fig. 4.6 ("less than 3%")
     "edmd_validation_mean_error": {"max": 3.5e-3, "min": 6.78e-4},  # eq. 2.14, fig. 2.7
     "table_2_3": {  # mean time per loop [s]; PyElastica physics vs Koopman (16 GB, 2.6 GHz)
         "steps": [1, 10, 100, 1000, 10000, 100000],
@@ -68,8 +69,13 @@ def write_metrics(path, metrics: Mapping) -> Path:
 # Markdown
 # ------------------------------------------------------------------------------------------
 
+
 def _mm(v) -> str:
-    return "n/a" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{1e3 * float(v):.2f} mm"
+    return (
+        "n/a"
+        if v is None or (isinstance(v, float) and not math.isfinite(v))
+        else f"{1e3 * float(v):.2f} mm"
+    )
 
 
 def _s(v) -> str:
@@ -90,24 +96,37 @@ def _model_section(name: str, m: Mapping) -> list[str]:
         out.append("")
     tip = m.get("tip")
     if tip:
-        ok = tip.get("time_to_1cm_s") is not None and tip["time_to_1cm_s"] <= TARGETS["tip_time_to_1cm_s"]
+        ok = (
+            tip.get("time_to_1cm_s") is not None
+            and tip["time_to_1cm_s"] <= TARGETS["tip_time_to_1cm_s"]
+        )
         tgt = tip.get("target_m", [0.1, 0.2, 0.3])
-        out += [f"**Tip** to {[round(float(v), 4) for v in tgt]} m from rest: final error {_mm(tip.get('final_error_m'))}, "
-                f"time to stay within 1 cm {_s(tip.get('time_to_1cm_s'))} (target ≤ 0.5 s: "
-                f"{_verdict(ok)}; thesis ≈ 0.5 s).", ""]
+        out += [
+            f"**Tip** to {[round(float(v), 4) for v in tgt]} m from rest: final error {_mm(tip.get('final_error_m'))}, "
+            f"time to stay within 1 cm {_s(tip.get('time_to_1cm_s'))} (target ≤ 0.5 s: "
+            f"{_verdict(ok)}; thesis ≈ 0.5 s).",
+            "",
+        ]
         if tip.get("target_reachable") is False:
-            out += [f"The target is **not reachable** with inputs in the search box: the closest steady state "
-                    f"found puts the tip {_mm(tip.get('best_achievable_m'))} from it, so the controller tracked "
-                    f"that steady state {[round(float(v), 4) for v in tip.get('tracked_reference_m', [])]} instead: "
-                    f"final error to it {_mm(tip.get('final_error_to_tracked_m'))}, within 1 cm of it after "
-                    f"{_s(tip.get('time_to_1cm_of_tracked_s'))}.", ""]
+            out += [
+                f"The target is **not reachable** with inputs in the search box: the closest steady state "
+                f"found puts the tip {_mm(tip.get('best_achievable_m'))} from it, so the controller tracked "
+                f"that steady state {[round(float(v), 4) for v in tip.get('tracked_reference_m', [])]} instead: "
+                f"final error to it {_mm(tip.get('final_error_to_tracked_m'))}, within 1 cm of it after "
+                f"{_s(tip.get('time_to_1cm_of_tracked_s'))}.",
+                "",
+            ]
     for letter, sc in m.get("shape_control", {}).items():
         w = sc.get("worst_rmse_m")
         ok = None if w is None else w <= TARGETS["worst_rmse_m"]
         thesis = THESIS["worst_rmse_m"].get(letter)
         th = f"thesis {_mm(thesis)}" if thesis else "thesis: no table"
-        out += [f"**'{letter}'**: worst tracking-point RMSE {_mm(w)} (target ≤ 5 mm: {_verdict(ok)}; {th}).",
-                "", "| TP | x RMSE [m] | y RMSE [m] | z RMSE [m] |", "|---|---|---|---|"]
+        out += [
+            f"**'{letter}'**: worst tracking-point RMSE {_mm(w)} (target ≤ 5 mm: {_verdict(ok)}; {th}).",
+            "",
+            "| TP | x RMSE [m] | y RMSE [m] | z RMSE [m] |",
+            "|---|---|---|---|",
+        ]
         for j, row in enumerate(sc.get("rmse_m", [])):
             if j == 0:
                 continue  # static base point, as in the thesis tables
@@ -128,7 +147,9 @@ def _missed_model_targets(per_model: Mapping, label: str) -> list[str]:
         t1 = tip.get("time_to_1cm_s")
         if t1 is None or t1 > TARGETS["tip_time_to_1cm_s"]:
             when = "never within 1 cm" if t1 is None else f"within 1 cm after {_s(t1)}"
-            out.append(f"{label} tip {when} (target ≤ 0.5 s; final error {_mm(tip.get('final_error_m'))})")
+            out.append(
+                f"{label} tip {when} (target ≤ 0.5 s; final error {_mm(tip.get('final_error_m'))})"
+            )
     return out
 
 
@@ -153,7 +174,9 @@ def _missed_plain_mpc_targets(metrics: Mapping, models) -> list[str]:
     return out
 
 
-def render_report(metrics: Mapping, *, figures: Mapping[str, str] | None = None, title: str = "softkoop run") -> str:
+def render_report(
+    metrics: Mapping, *, figures: Mapping[str, str] | None = None, title: str = "softkoop run"
+) -> str:
     """The run's Markdown report: targets vs measured vs thesis, per model, then figures."""
     lines = [f"# {title}", ""]
     models = [k for k in ("edmd", "deep") if k in metrics]
@@ -161,79 +184,134 @@ def render_report(metrics: Mapping, *, figures: Mapping[str, str] | None = None,
     head = "| figure | target | thesis | " + " | ".join(models) + " |"
     lines += [head, "|" + "---|" * (3 + len(models))]
     for letter in ("C", "S", "U"):
-        vals = [_mm(metrics[m].get("shape_control", {}).get(letter, {}).get("worst_rmse_m")) for m in models]
+        vals = [
+            _mm(metrics[m].get("shape_control", {}).get(letter, {}).get("worst_rmse_m"))
+            for m in models
+        ]
         if all(v == "n/a" for v in vals):
             continue
         th = THESIS["worst_rmse_m"].get(letter)
-        lines.append(f"| '{letter}' worst TP RMSE | ≤ 5 mm | {_mm(th) if th else '—'} | " + " | ".join(vals) + " |")
-    tip_vals = [_s(metrics[m].get("tip", {}).get("time_to_1cm_s")) for m in models if "tip" in metrics[m]]
+        lines.append(
+            f"| '{letter}' worst TP RMSE | ≤ 5 mm | {_mm(th) if th else '—'} | "
+            + " | ".join(vals)
+            + " |"
+        )
+    tip_vals = [
+        _s(metrics[m].get("tip", {}).get("time_to_1cm_s")) for m in models if "tip" in metrics[m]
+    ]
     if tip_vals and any(metrics[m].get("tip", {}).get("target_reachable") is False for m in models):
-        lines.append("| tip time to 1 cm of the reachable reference | — | — | " + " | ".join(
-            _s(metrics[m].get("tip", {}).get("time_to_1cm_of_tracked_s")) for m in models) + " |")
+        lines.append(
+            "| tip time to 1 cm of the reachable reference | — | — | "
+            + " | ".join(
+                _s(metrics[m].get("tip", {}).get("time_to_1cm_of_tracked_s")) for m in models
+            )
+            + " |"
+        )
     if tip_vals:
         lines.append("| tip time to 1 cm | ≤ 0.5 s | ≈ 0.5 s | " + " | ".join(tip_vals) + " |")
-        lines.append("| tip final error | — | — | " + " | ".join(
-            _mm(metrics[m].get("tip", {}).get("final_error_m")) for m in models) + " |")
+        lines.append(
+            "| tip final error | — | — | "
+            + " | ".join(_mm(metrics[m].get("tip", {}).get("final_error_m")) for m in models)
+            + " |"
+        )
     wf = [metrics[m].get("without_feedforward", {}) for m in models]
     if any(wf):
         for letter in ("C", "S", "U"):
             vals = [_mm(w.get("shape_control", {}).get(letter, {}).get("worst_rmse_m")) for w in wf]
             if not all(v == "n/a" for v in vals):
-                lines.append(f"| '{letter}' worst TP RMSE, plain MPC (no feedforward) | ≤ 5 mm | — | "
-                             + " | ".join(vals) + " |")
+                lines.append(
+                    f"| '{letter}' worst TP RMSE, plain MPC (no feedforward) | ≤ 5 mm | — | "
+                    + " | ".join(vals)
+                    + " |"
+                )
         if any("tip" in w for w in wf):
-            lines.append("| tip time to 1 cm, plain MPC (no feedforward) | ≤ 0.5 s | — | "
-                         + " | ".join(_s(w.get("tip", {}).get("time_to_1cm_s")) for w in wf) + " |")
+            lines.append(
+                "| tip time to 1 cm, plain MPC (no feedforward) | ≤ 0.5 s | — | "
+                + " | ".join(_s(w.get("tip", {}).get("time_to_1cm_s")) for w in wf)
+                + " |"
+            )
     grid = metrics.get("grid")
     if grid:
         for shape, g in grid.get("shapes", {}).items():
-            lines.append(f"| grid {shape} steady RMSE | ≤ 1 % edge | < 3 % | {g.get('rmse_percent', float('nan')):.3g} % |")
+            lines.append(
+                f"| grid {shape} steady RMSE | ≤ 1 % edge | < 3 % | {g.get('rmse_percent', float('nan')):.3g} % |"
+            )
     if metrics.get("job", "arm") == "arm":
         missed = _missed_targets(metrics, models)
         lines += ["", "**Missed targets:** " + ("; ".join(missed) if missed else "none") + "."]
         if any(metrics[m].get("without_feedforward") for m in models):
             plain = _missed_plain_mpc_targets(metrics, models)
-            lines += ["", "**Missed by the plain-MPC comparison (no feedforward):** "
-                      + ("; ".join(plain) if plain else "none") + "."]
+            lines += [
+                "",
+                "**Missed by the plain-MPC comparison (no feedforward):** "
+                + ("; ".join(plain) if plain else "none")
+                + ".",
+            ]
         ff = metrics.get("closed_loop", {}).get("feedforward_tasks")
         if ff:
-            lines += ["", f"Tasks {', '.join(ff)} track a feedforward (two-degree-of-freedom control): the shot "
-                      "inputs applied from rest (the tip: held; letters: ramped), their plant response recorded "
-                      "as the reference trajectory, the model's prediction error along it removed, the MPC "
-                      "correcting deviations from it. The feedforward alone already reaches a reachable "
-                      "reference on an undisturbed plant (the reference is its steady state), so these figures "
-                      "measure how well the loop keeps it there; the rows 'plain MPC (no feedforward)' are the "
-                      "same models on a reference ramp, where the model alone has to get there."]
-    lines += ["", f"Wall time: {metrics.get('wall_s', float('nan')):.1f} s "
-              f"(stages: {', '.join(f'{k} {v:.1f} s' for k, v in metrics.get('stage_s', {}).items())}).", ""]
+            lines += [
+                "",
+                f"Tasks {', '.join(ff)} track a feedforward (two-degree-of-freedom control): the shot "
+                "inputs applied from rest (the tip: held; letters: ramped), their plant response recorded "
+                "as the reference trajectory, the model's prediction error along it removed, the MPC "
+                "correcting deviations from it. The feedforward alone already reaches a reachable "
+                "reference on an undisturbed plant (the reference is its steady state), so these figures "
+                "measure how well the loop keeps it there; the rows 'plain MPC (no feedforward)' are the "
+                "same models on a reference ramp, where the model alone has to get there.",
+            ]
+    lines += [
+        "",
+        f"Wall time: {metrics.get('wall_s', float('nan')):.1f} s "
+        f"(stages: {', '.join(f'{k} {v:.1f} s' for k, v in metrics.get('stage_s', {}).items())}).",
+        "",
+    ]
     refs = metrics.get("references", {})
     if refs:
-        lines += ["## References by shooting", "",
-                  "| reference | residual RMS to target | max residual | reachable (tolerance) | "
-                  "RMS to the drawn curve, every node | largest input | evaluations |",
-                  "|---|---|---|---|---|---|---|"]
+        lines += [
+            "## References by shooting",
+            "",
+            "| reference | residual RMS to target | max residual | reachable (tolerance) | "
+            "RMS to the drawn curve, every node | largest input | evaluations |",
+            "|---|---|---|---|---|---|---|",
+        ]
         for name, r in refs.items():
             u = r.get("u")
             umax = f"{max(abs(v) for v in u):.2f}" if u else "—"
-            nodes = _mm(r["letter_rmse_nodes_m"]) if r.get("letter_rmse_nodes_m") is not None else "—"
-            lines.append(f"| {name} | {_mm(r.get('residual_rmse_m'))} | {_mm(r.get('max_residual_m'))} | "
-                         f"{'yes' if r.get('reachable') else '**no**'} ({_mm(r.get('tolerance_m'))}) | "
-                         f"{nodes} | {umax} | {r.get('n_evaluations')} |")
-        lines += ["", "A reference is the steady state under the best inputs found, so the controller "
-                  "tracks a reachable shape; the residual says how far that shape is from the drawn "
-                  "letter or surface. A reachable tip target is tracked as given; an unreachable one is "
-                  "reported with the closest distance any constant input in the box gets, and the "
-                  "closest steady state is tracked instead.", ""]
+            nodes = (
+                _mm(r["letter_rmse_nodes_m"]) if r.get("letter_rmse_nodes_m") is not None else "—"
+            )
+            lines.append(
+                f"| {name} | {_mm(r.get('residual_rmse_m'))} | {_mm(r.get('max_residual_m'))} | "
+                f"{'yes' if r.get('reachable') else '**no**'} ({_mm(r.get('tolerance_m'))}) | "
+                f"{nodes} | {umax} | {r.get('n_evaluations')} |"
+            )
+        lines += [
+            "",
+            "A reference is the steady state under the best inputs found, so the controller "
+            "tracks a reachable shape; the residual says how far that shape is from the drawn "
+            "letter or surface. A reachable tip target is tracked as given; an unreachable one is "
+            "reported with the closest distance any constant input in the box gets, and the "
+            "closest steady state is tracked instead.",
+            "",
+        ]
     for m in models:
         lines += _model_section(m, metrics[m])
     timing = metrics.get("timing")
     if timing:
-        lines += ["## Timing (thesis Table 2.3)", "",
-                  "| samples (0.01 s) | physics [s] | Koopman [s] | speed-up |", "|---|---|---|---|"]
+        lines += [
+            "## Timing (thesis Table 2.3)",
+            "",
+            "| samples (0.01 s) | physics [s] | Koopman [s] | speed-up |",
+            "|---|---|---|---|",
+        ]
         for n, ph, ko in zip(timing["steps"], timing["physics_s"], timing["koopman_s"]):
             lines.append(f"| {n} | {ph:.3g} | {ko:.3g} | {ph / ko:.1f}× |")
-        lines += ["", "One step here is one sample period (0.01 s, i.e. 100 internal rod steps of 1e-4 s) "
-                  "for both models; medians of repeats in this process.", ""]
+        lines += [
+            "",
+            "One step here is one sample period (0.01 s, i.e. 100 internal rod steps of 1e-4 s) "
+            "for both models; medians of repeats in this process.",
+            "",
+        ]
     if figures:
         lines += ["## Figures", ""]
         for name, path in figures.items():

@@ -10,6 +10,7 @@ is killed never costs the previous run at the same path. Killed runs (SIGKILL, p
 their partial directory, named ``.<name>.partial-*`` next to the run directory, for inspection
 or deletion; runs that fail with an exception remove theirs.
 """
+
 from __future__ import annotations
 
 import os
@@ -46,11 +47,13 @@ def check_run_dir(path, *, force: bool = False) -> Path:
         if not force:
             raise RunDirectoryExists(
                 f"run directory {str(p)!r} already exists and is not empty; pass --force to replace it "
-                "or choose another --out")
+                "or choose another --out"
+            )
         if not (p / RUN_MARKER).is_file():
             raise RunDirectoryExists(
                 f"run directory {str(p)!r} is not empty and was not written by `softkoop run` (no "
-                f"{RUN_MARKER} marker); refusing to delete it even with --force")
+                f"{RUN_MARKER} marker); refusing to delete it even with --force"
+            )
     return p
 
 

@@ -61,8 +61,7 @@ void require_symmetric(const Eigen::MatrixBase<Derived>& a, const std::string& n
   const double asym = (a - a.transpose()).cwiseAbs().maxCoeff();
   if (asym > 1e-10 * scale) {
     std::ostringstream os;
-    os << name << ": matrix is not symmetric (max |X - X^T| = " << asym
-       << "); pass (X + X.T) / 2";
+    os << name << ": matrix is not symmetric (max |X - X^T| = " << asym << "); pass (X + X.T) / 2";
     throw InvalidArgument(os.str());
   }
 }

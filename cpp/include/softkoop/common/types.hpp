@@ -20,7 +20,9 @@ using MatX = Eigen::MatrixXd;
 using Mat3X = Eigen::Matrix3Xd;
 using RowMatX = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
-template <class T> using Ref = Eigen::Ref<T>;
-template <class T> using CRef = const Eigen::Ref<const T>&;
+template <class T>
+using Ref = Eigen::Ref<T>;
+template <class T>
+using CRef = const Eigen::Ref<const T>&;
 
 }  // namespace softkoop

@@ -44,11 +44,11 @@ struct MPCConstraints {
 /// The condensed problem: everything that does not depend on z₀, r, u_prev.
 struct CondensedMPC {
   Index N = 0, m = 0, p = 0, horizon = 0;
-  MatX H;             ///< (m Nh, m Nh)
-  MatX M1, M2, M3;    ///< (m Nh, N), (m Nh, p Nh), (m Nh, m)
-  SparseRows G;       ///< (n_c, m Nh) constraint rows, stage-major
+  MatX H;               ///< (m Nh, m Nh)
+  MatX M1, M2, M3;      ///< (m Nh, N), (m Nh, p Nh), (m Nh, m)
+  SparseRows G;         ///< (n_c, m Nh) constraint rows, stage-major
   VecX lower0, upper0;  ///< constant parts of the bounds (n_c,)
-  MatX Psi;           ///< (c Nh, N): E Aⁱ stacked; polyhedral upper bound is b − Psi_i z₀
+  MatX Psi;             ///< (c Nh, N): E Aⁱ stacked; polyhedral upper bound is b − Psi_i z₀
   Index rows_per_stage = 0, box_offset = -1, du_offset = -1, poly_offset = -1, n_poly = 0;
 
   Index n_variables() const { return m * horizon; }

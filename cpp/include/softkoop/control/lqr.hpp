@@ -17,15 +17,15 @@
 namespace softkoop::control {
 
 struct DARESettings {
-  int max_iter = 100;   ///< doubling steps (2^k horizon); 60+ only for nearly unstabilisable pairs
-  double tol = 1e-13;   ///< stop when ‖H_{k+1} − H_k‖_max ≤ tol ‖H_{k+1}‖_max or ‖A_k‖_max < 1e-13
+  int max_iter = 100;  ///< doubling steps (2^k horizon); 60+ only for nearly unstabilisable pairs
+  double tol = 1e-13;  ///< stop when ‖H_{k+1} − H_k‖_max ≤ tol ‖H_{k+1}‖_max or ‖A_k‖_max < 1e-13
 };
 
 struct DAREResult {
-  MatX P;               ///< (N, N) stabilising solution, symmetric PSD
-  MatX K;               ///< (m, N) optimal gain, u = −K z
+  MatX P;  ///< (N, N) stabilising solution, symmetric PSD
+  MatX K;  ///< (m, N) optimal gain, u = −K z
   int iterations = 0;
-  double residual = 0;  ///< ‖DARE(P)‖_F / max(1, ‖P‖_F)
+  double residual = 0;             ///< ‖DARE(P)‖_F / max(1, ‖P‖_F)
   double closed_loop_radius = -1;  ///< spectral radius of A − B K (−1 if not computed)
 };
 

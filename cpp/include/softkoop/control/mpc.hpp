@@ -40,19 +40,18 @@ class MPCController {
 
 /// Record of a closed-loop receding-horizon run on the model itself (benchmarks, tests).
 struct RecedingHorizonLog {
-  MatX u;                  ///< (m, steps) applied inputs u_0 of each step
-  MatX f, lower, upper;    ///< (n, steps), (n_c, steps): the QP data of every step
-  MatX solutions;          ///< (n, steps) full QP minimisers
-  VecX solve_seconds;      ///< (steps,) wall time of qp solve (f/bounds build excluded)
-  VecX step_seconds;       ///< (steps,) wall time of the whole step (build + solve)
+  MatX u;                ///< (m, steps) applied inputs u_0 of each step
+  MatX f, lower, upper;  ///< (n, steps), (n_c, steps): the QP data of every step
+  MatX solutions;        ///< (n, steps) full QP minimisers
+  VecX solve_seconds;    ///< (steps,) wall time of qp solve (f/bounds build excluded)
+  VecX step_seconds;     ///< (steps,) wall time of the whole step (build + solve)
   std::vector<int> status, iterations;
 };
 
 /// Run `steps` receding-horizon steps: z ← A_plant z + B_plant u_0 (+ disturbance column k if
 /// given, (N, steps)). references: (p Nh, steps), one stacked reference per step. u_prev0: (m,).
-RecedingHorizonLog run_receding_horizon(MPCController& mpc, CRef<MatX> A_plant,
-                                        CRef<MatX> B_plant, CRef<VecX> z0, CRef<MatX> references,
-                                        CRef<VecX> u_prev0, bool has_u_prev, Index steps,
-                                        CRef<MatX> disturbance);
+RecedingHorizonLog run_receding_horizon(MPCController& mpc, CRef<MatX> A_plant, CRef<MatX> B_plant,
+                                        CRef<VecX> z0, CRef<MatX> references, CRef<VecX> u_prev0,
+                                        bool has_u_prev, Index steps, CRef<MatX> disturbance);
 
 }  // namespace softkoop::control

@@ -63,13 +63,13 @@ struct KKTResiduals {
 };
 
 struct QPResult {
-  VecX x;                          ///< (n,) minimiser (last iterate unless Solved)
-  VecX lambda;                     ///< (n_c,) signed multipliers (0 for inactive rows)
+  VecX x;       ///< (n,) minimiser (last iterate unless Solved)
+  VecX lambda;  ///< (n_c,) signed multipliers (0 for inactive rows)
   QPStatus status = QPStatus::Solved;
-  int iterations = 0;              ///< working-set changes performed
-  std::vector<ActiveRow> active;   ///< final working set (use as the next warm start)
+  int iterations = 0;             ///< working-set changes performed
+  std::vector<ActiveRow> active;  ///< final working set (use as the next warm start)
   KKTResiduals kkt;
-  double objective = 0;            ///< ½ xᵀHx + fᵀx
+  double objective = 0;  ///< ½ xᵀHx + fᵀx
 };
 
 class DenseQP {
@@ -101,7 +101,7 @@ class DenseQP {
  private:
   void init();
   // LDLᵀ of S restricted to the working set, in working-set order.
-  bool ldl_append(int row);           // false if the row is linearly dependent on W
+  bool ldl_append(int row);  // false if the row is linearly dependent on W
   void ldl_remove(int pos);
   void ldl_solve(Eigen::Ref<VecX> rhs) const;  // in place, size q_
 
@@ -111,14 +111,14 @@ class DenseQP {
   Eigen::LLT<MatX> llt_;
   SparseRows G_;
   VecX row_norm_;
-  MatX S_;        // G H⁻¹ Gᵀ (n_c × n_c)
-  MatX HinvGt_;   // H⁻¹ Gᵀ (n × n_c)
+  MatX S_;       // G H⁻¹ Gᵀ (n_c × n_c)
+  MatX HinvGt_;  // H⁻¹ Gᵀ (n × n_c)
 
   // Workspace.
-  int q_ = 0;                 // working-set size
+  int q_ = 0;  // working-set size
   std::vector<int> ws_row_, ws_side_;
   std::vector<char> in_ws_;
-  MatX L_;                    // unit lower triangular, leading q_ × q_ used
+  MatX L_;  // unit lower triangular, leading q_ × q_ used
   VecX D_, lam_, lam_star_, rhs_, tmp_, gxu_, gx_, xu_;
 };
 

@@ -29,26 +29,26 @@
 namespace softkoop::control {
 
 struct SparseMPCSettings {
-  double tol = 1e-10;   ///< relative residual / complementarity tolerance of the interior point
-  int max_iter = 100;   ///< interior-point iterations
-  double reg = 1e-10;   ///< ρ = δ static regularisation of the KKT matrix
+  double tol = 1e-10;  ///< relative residual / complementarity tolerance of the interior point
+  int max_iter = 100;  ///< interior-point iterations
+  double reg = 1e-10;  ///< ρ = δ static regularisation of the KKT matrix
   bool polish = true;
 };
 
 struct SparseMPCResult {
-  VecX U;                         ///< (m Nh,) inputs, stage-major (same layout as the dense form)
+  VecX U;  ///< (m Nh,) inputs, stage-major (same layout as the dense form)
   QPStatus status = QPStatus::Solved;
   int iterations = 0;
   bool polished = false;
-  double primal_residual = 0;     ///< max(‖A x − b‖∞, max(G x − h, 0))
-  double dual_residual = 0;       ///< ‖P x + q + Aᵀy + Gᵀz‖∞
-  double gap = 0;                 ///< sᵀz / n_ineq (0 after polishing)
+  double primal_residual = 0;  ///< max(‖A x − b‖∞, max(G x − h, 0))
+  double dual_residual = 0;    ///< ‖P x + q + Aᵀy + Gᵀz‖∞
+  double gap = 0;              ///< sᵀz / n_ineq (0 after polishing)
 };
 
 class SparseMPC {
  public:
-  SparseMPC(CRef<MatX> A, CRef<MatX> B, CRef<MatX> C, const MPCWeights& w,
-            const MPCConstraints& c, Index horizon, SparseMPCSettings settings = {});
+  SparseMPC(CRef<MatX> A, CRef<MatX> B, CRef<MatX> C, const MPCWeights& w, const MPCConstraints& c,
+            Index horizon, SparseMPCSettings settings = {});
   ~SparseMPC();
 
   /// z0: (N,), reference: (p Nh,) stacked r_1..r_Nh, u_prev: (m,) as in MPCController::solve.
@@ -66,21 +66,30 @@ class SparseMPC {
   Index u_index(Index i) const { return i * (m_ + N_); }
   Index z_index(Index i) const { return (i - 1) * (m_ + N_) + m_; }  // z_i, i ≥ 1
   Sp assemble(const VecX& w) const;  // lower triangle of the regularised KKT matrix
-  bool polish(const Sp& G, const VecX& q, const VecX& beq, const VecX& h, const VecX& s, const VecX& zd,
-              VecX& x);
+  bool polish(const Sp& G, const VecX& q, const VecX& beq, const VecX& h, const VecX& s,
+              const VecX& zd, VecX& x);
 
   Index N_, m_, p_, Nh_, nx_, ne_;
   SparseMPCSettings settings_;
   MatX A_, B_, C_, Q_, QN_, Rdu_, E_, F_;
   VecX b_;
   bool has_rdu_;
-  Sp P_, Aeq_, G_;                 // G_: all one-sided rows; h depends on z0, u_prev
-  std::vector<Trip> base_trip_;    // P + ρI, Aeq, −δI (lower triangle)
-  struct Pair { linalg::SparseIndex r, c; double g; Index row; };
-  std::vector<Pair> gwg_;          // structure of Gᵀ W G (lower triangle)
+  Sp P_, Aeq_, G_;               // G_: all one-sided rows; h depends on z0, u_prev
+  std::vector<Trip> base_trip_;  // P + ρI, Aeq, −δI (lower triangle)
+  struct Pair {
+    linalg::SparseIndex r, c;
+    double g;
+    Index row;
+  };
+  std::vector<Pair> gwg_;  // structure of Gᵀ W G (lower triangle)
   // Description of the rows of G_ to build h: kind 0 = constant bound, 1 = Δu stage 0
   // (± u_prev), 2 = polyhedral stage 0 (b − E z0).
-  struct RowInfo { int kind; int k; double sign; double value; };
+  struct RowInfo {
+    int kind;
+    int k;
+    double sign;
+    double value;
+  };
   std::vector<RowInfo> rows_;
   std::unique_ptr<linalg::CholeskyFactor> kkt_;
 };

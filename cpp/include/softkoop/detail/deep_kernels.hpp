@@ -59,22 +59,25 @@ struct Table {
 /// differently (256 when packed) and so round differently, so code that splits
 /// a product into row blocks (layer_kernels.hpp) keeps this decision unchanged for every block.
 inline constexpr std::size_t kGemmInPlaceBytes = 512 * 1024;
-constexpr bool gemm_reads_a_in_place(bool ta, Index m, Index k, Index packet,
-                                     std::size_t bytes) {
-  return !ta && m % packet == 0 &&
-         static_cast<std::size_t>(m * k) * bytes <= kGemmInPlaceBytes;
+constexpr bool gemm_reads_a_in_place(bool ta, Index m, Index k, Index packet, std::size_t bytes) {
+  return !ta && m % packet == 0 && static_cast<std::size_t>(m * k) * bytes <= kGemmInPlaceBytes;
 }
 
 /// The portable build.
-template <class S> const Table<S>& baseline_table();
+template <class S>
+const Table<S>& baseline_table();
 /// The AVX2 + FMA build; only run it when common::cpu_runs(Isa::Avx2).
-template <class S> const Table<S>& avx2_table();
+template <class S>
+const Table<S>& avx2_table();
 /// The AVX-512 F/DQ/VL/BW build; only run it when common::cpu_runs(Isa::Avx512).
-template <class S> const Table<S>& avx512_table();
+template <class S>
+const Table<S>& avx512_table();
 /// The build for `isa` (the caller checks that the CPU runs it).
-template <class S> const Table<S>& table_for(common::Isa isa);
+template <class S>
+const Table<S>& table_for(common::Isa isa);
 /// The table used by the autoencoder: table_for(active ISA of the deep family), selected once
 /// per process.
-template <class S> const Table<S>& table();
+template <class S>
+const Table<S>& table();
 
 }  // namespace softkoop::koopman::deep::kernels

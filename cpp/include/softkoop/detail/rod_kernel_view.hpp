@@ -42,20 +42,21 @@ struct RodKernelView {
   double* w = nullptr;  ///< ω (local) 3 x ne
   double* Q = nullptr;  ///< directors 9 x ne
   // constants
-  const double* irl = nullptr;  ///< 1/l̂, ne
-  const double* rl = nullptr;   ///< l̂, ne
-  const double* irv = nullptr;  ///< 1/D̂, ne-1
-  const double* rv = nullptr;   ///< D̂, ne-1
-  const double* S = nullptr;    ///< diag S, 3 x ne
-  const double* B = nullptr;    ///< diag B, 3 x (ne-1)
-  const double* J = nullptr;    ///< diag J, 3 x ne
-  const double* Jinv = nullptr; ///< diag J⁻¹, 3 x ne
-  const double* s0 = nullptr;   ///< σ⁰, 3 x ne
-  const double* k0 = nullptr;   ///< κ⁰, 3 x (ne-1)
+  const double* irl = nullptr;       ///< 1/l̂, ne
+  const double* rl = nullptr;        ///< l̂, ne
+  const double* irv = nullptr;       ///< 1/D̂, ne-1
+  const double* rv = nullptr;        ///< D̂, ne-1
+  const double* S = nullptr;         ///< diag S, 3 x ne
+  const double* B = nullptr;         ///< diag B, 3 x (ne-1)
+  const double* J = nullptr;         ///< diag J, 3 x ne
+  const double* Jinv = nullptr;      ///< diag J⁻¹, 3 x ne
+  const double* s0 = nullptr;        ///< σ⁰, 3 x ne
+  const double* k0 = nullptr;        ///< κ⁰, 3 x (ne-1)
   const double* inv_mass = nullptr;  ///< 1/m, ne+1
   // outputs / workspace
   double *len = nullptr, *dil = nullptr, *vdil = nullptr, *drate = nullptr;
-  double *tan = nullptr, *qt = nullptr, *sig = nullptr, *kap = nullptr, *nst = nullptr, *mc = nullptr;
+  double *tan = nullptr, *qt = nullptr, *sig = nullptr, *kap = nullptr, *nst = nullptr,
+         *mc = nullptr;
   double *F = nullptr, *T = nullptr;  ///< internal forces 3 x (ne+1), torques 3 x ne
   double *Fext = nullptr, *Text = nullptr, *acc = nullptr, *alpha = nullptr;
   double* soa = nullptr;

@@ -21,7 +21,7 @@ namespace softkoop::rod {
 inline void rotate_in_place(double* q, double scale, const double* omega) {
   const double w0 = omega[0], w1 = omega[1], w2 = omega[2];
   const double ww = w0 * w0 + w1 * w1 + w2 * w2;
-  const double t = scale * scale * ww;  // θ², θ = scale·|ω|
+  const double t = scale * scale * ww;                 // θ², θ = scale·|ω|
   double sv0, sv1, sv2, c00, c11, c22, c01, c02, c12;  // sinθ·v̂ and (1 − cosθ)·v̂v̂ᵀ
   if (t < 1e-4) {
     // Small angle (every half step of a stable run): sinθ/|ω| = scale·(sinθ/θ) and
@@ -29,7 +29,8 @@ inline void rotate_in_place(double* q, double scale, const double* omega) {
     // sqrt/division is needed. PyElastica normalises by |ω| + 1e-14; the difference is
     // ~1e-14·scale in the rotation angle (far below round-off of the state).
     const double sinc = scale * (1.0 + t * (-1.0 / 6.0 + t * (1.0 / 120.0 + t * (-1.0 / 5040.0))));
-    const double cosc = scale * scale * (0.5 + t * (-1.0 / 24.0 + t * (1.0 / 720.0 + t * (-1.0 / 40320.0))));
+    const double cosc =
+        scale * scale * (0.5 + t * (-1.0 / 24.0 + t * (1.0 / 720.0 + t * (-1.0 / 40320.0))));
     sv0 = sinc * w0;
     sv1 = sinc * w1;
     sv2 = sinc * w2;
@@ -74,7 +75,9 @@ inline void rotate_in_place(double* q, double scale, const double* omega) {
   }
 }
 
-inline void rotate_in_place(Mat3R& Q, double scale, const double* omega) { rotate_in_place(Q.data(), scale, omega); }
+inline void rotate_in_place(Mat3R& Q, double scale, const double* omega) {
+  rotate_in_place(Q.data(), scale, omega);
+}
 
 /// Axis-angle vector u with Q1 ≈ exp(−[u]×)·Q0, i.e. vec(log(Q0·Q1ᵀ)) (the log map, PyElastica
 /// `_inv_rotate` on the pair (Q0, Q1)). The trace is clipped to [−1, 3]; θ gets +1e-14.
@@ -113,8 +116,12 @@ inline Vec3 inv_rotate(const Mat3R& Q0, const Mat3R& Q1) {
     // < 1e-18); the 14-term series is kept for the mid range only because it is slower on the
     // nearly straight rods that dominate the grids.
     const double z = 0.5 * u;
-    const double S = 1.0 + z * (1.0 / 6.0 + z * (3.0 / 40.0 + z * (5.0 / 112.0 + z * (35.0 / 1152.0 + z * (63.0 / 2816.0)))));
-    const double P = 1.0 + z * (0.5 + z * (3.0 / 8.0 + z * (5.0 / 16.0 + z * (35.0 / 128.0 + z * (63.0 / 256.0)))));
+    const double S =
+        1.0 + z * (1.0 / 6.0 + z * (3.0 / 40.0 +
+                                    z * (5.0 / 112.0 + z * (35.0 / 1152.0 + z * (63.0 / 2816.0)))));
+    const double P =
+        1.0 +
+        z * (0.5 + z * (3.0 / 8.0 + z * (5.0 / 16.0 + z * (35.0 / 128.0 + z * (63.0 / 256.0)))));
     ratio = S * P;
   } else if (u < 0.1) {
     ratio = series::theta_over_sin_mid(0.5 * u);

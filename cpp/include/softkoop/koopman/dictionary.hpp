@@ -34,7 +34,7 @@ struct DictionarySpec {
   Index delays = 0;     ///< d >= 0
   Index degree = 1;     ///< P >= 1: monomials of total degree 2..P are added
   RbfKind rbf = RbfKind::None;
-  MatX rbf_centres;     ///< (n_rbf, n_zeta) centres in scaled delay-state coordinates
+  MatX rbf_centres;        ///< (n_rbf, n_zeta) centres in scaled delay-state coordinates
   double rbf_shape = 1.0;  ///< Gaussian shape parameter (1 / length scale); unused for thin plate
 };
 

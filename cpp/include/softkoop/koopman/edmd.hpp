@@ -43,8 +43,8 @@ enum class Solver { Cholesky, QR };
 enum class OutputMap { Select, LeastSquares };
 
 struct EdmdOptions {
-  double alpha = 0.0;       ///< Tikhonov weight (same convention as pykoop.Edmd)
-  bool structured = true;   ///< exact shift/constant rows (true) or every row learned
+  double alpha = 0.0;      ///< Tikhonov weight (same convention as pykoop.Edmd)
+  bool structured = true;  ///< exact shift/constant rows (true) or every row learned
   Solver solver = Solver::Cholesky;
   OutputMap output_map = OutputMap::Select;
   bool fallback_to_qr = true;  ///< Cholesky: redo with QR when G is singular / ill-conditioned
@@ -62,10 +62,10 @@ struct EdmdResult {
   std::vector<Index> learned_rows;  ///< rows of [A B] that were regressed
   Index n_pairs = 0;                ///< snapshot pairs used
   Index n_regressors = 0;           ///< N + m
-  Index rank = 0;  ///< numerical rank (QR path) or n minus identically zero columns (Cholesky)
-  double rcond = 0.0;               ///< Cholesky reciprocal condition estimate (0 if not computed)
-  std::string solver_used;          ///< "cholesky" or "qr"
-  bool refined = false;             ///< Cholesky solution was refined from the data residual
+  Index rank = 0;      ///< numerical rank (QR path) or n minus identically zero columns (Cholesky)
+  double rcond = 0.0;  ///< Cholesky reciprocal condition estimate (0 if not computed)
+  std::string solver_used;  ///< "cholesky" or "qr"
+  bool refined = false;     ///< Cholesky solution was refined from the data residual
   std::vector<std::string> warnings;
 };
 

@@ -52,10 +52,10 @@ class LinearRollout {
 
   MatX A_, B_, C_;
   std::vector<Index> select_;
-  std::vector<Index> dense_;               // rows of [A B] formed by products
+  std::vector<Index> dense_;                // rows of [A B] formed by products
   std::vector<Index> copy_dst_, copy_src_;  // row copy_dst_[c] = [z; u][copy_src_[c]]
-  bool dense_prefix_ = true;               // dense_ == 0, 1, ..., n_dense - 1
-  DenseRows dense_rows_;                   // the dense rows of [A B], packed per ISA
+  bool dense_prefix_ = true;                // dense_ == 0, 1, ..., n_dense - 1
+  DenseRows dense_rows_;                    // the dense rows of [A B], packed per ISA
 };
 
 }  // namespace softkoop::koopman

@@ -23,8 +23,8 @@ using SparseMatrix = Eigen::SparseMatrix<double, Eigen::ColMajor, SparseIndex>;
 
 /// Result of a rank-revealing least-squares solve.
 struct LstsqResult {
-  MatX x;            ///< (n, k) solution; a basic solution when A is rank deficient
-  Index rank = 0;    ///< numerical rank estimated by SPQR with tolerance `tol_used`
+  MatX x;          ///< (n, k) solution; a basic solution when A is rank deficient
+  Index rank = 0;  ///< numerical rank estimated by SPQR with tolerance `tol_used`
   double tol_used = 0.0;
 };
 

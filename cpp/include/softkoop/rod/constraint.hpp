@@ -16,7 +16,9 @@ class OneEndFixedBC final : public Constraint {
  public:
   explicit OneEndFixedBC(const Rod& rod) : x0_(rod.position.col(0)), Q0_(rod.director_at(0)) {}
   OneEndFixedBC(const Vec3& x0, const Mat3R& Q0) : x0_(x0), Q0_(Q0) {}
-  std::unique_ptr<Constraint> clone() const override { return std::make_unique<OneEndFixedBC>(*this); }
+  std::unique_ptr<Constraint> clone() const override {
+    return std::make_unique<OneEndFixedBC>(*this);
+  }
   void constrain_values(Rod& rod, double) override {
     rod.position.col(0) = x0_;
     rod.director_at(0) = Q0_;
@@ -41,7 +43,9 @@ class GeneralConstraint final : public Constraint {
   GeneralConstraint(const Rod& rod, std::vector<int> nodes, std::vector<int> elems,
                     std::array<bool, 3> translational, std::array<bool, 3> rotational,
                     bool restore_directors);
-  std::unique_ptr<Constraint> clone() const override { return std::make_unique<GeneralConstraint>(*this); }
+  std::unique_ptr<Constraint> clone() const override {
+    return std::make_unique<GeneralConstraint>(*this);
+  }
   void constrain_values(Rod& rod, double) override;
   void constrain_rates(Rod& rod, double) override;
   /// Translational masks act per lab component; ω is only left alone or zeroed (FixedConstraint).

@@ -12,7 +12,7 @@ namespace softkoop::rod {
 enum class DampingProtocol {
   DampingConstant,  ///< legacy `damping_constant=γ`: v·e^{−γdt}, ω·[e^{−γ dt m_e J⁻¹_ii}]^{e}
   Uniform,          ///< `uniform_damping_constant=γ`: v, ω ·e^{−γdt}
-  Physical,         ///< `translational/rotational_damping_constant`: v·e^{−γt dt/m}, ω·[e^{−γr dt J⁻¹_ii}]^{e}
+  Physical,  ///< `translational/rotational_damping_constant`: v·e^{−γt dt/m}, ω·[e^{−γr dt J⁻¹_ii}]^{e}
 };
 
 class AnalyticalLinearDamper final : public Damper {
@@ -21,7 +21,9 @@ class AnalyticalLinearDamper final : public Damper {
   /// step the system runs with.
   AnalyticalLinearDamper(const Rod& rod, DampingProtocol protocol, double gamma, double gamma2,
                          double dt);
-  std::unique_ptr<Damper> clone() const override { return std::make_unique<AnalyticalLinearDamper>(*this); }
+  std::unique_ptr<Damper> clone() const override {
+    return std::make_unique<AnalyticalLinearDamper>(*this);
+  }
   void dampen_rates(Rod& rod) override;
   double time_step() const { return dt_; }
   /// The factors as a KickDamping (DampingConstant and Physical protocols; false otherwise),
@@ -35,7 +37,7 @@ class AnalyticalLinearDamper final : public Damper {
  private:
   DampingProtocol protocol_;
   double dt_;
-  VecX trans_;   // per node (Physical) or single value (others)
+  VecX trans_;      // per node (Physical) or single value (others)
   Field3 rot_;      // per element and component (DampingConstant, Physical), rod layout
   Field3 rot_log_;  // log of rot_ (for the stretch exponent)
   double uniform_ = 1.0;

@@ -14,7 +14,9 @@ namespace softkoop::rod {
 class GravityForces final : public Interaction {
  public:
   GravityForces(int rod, const Vec3& g) : rod_(rod), g_(g) {}
-  std::unique_ptr<Interaction> clone() const override { return std::make_unique<GravityForces>(*this); }
+  std::unique_ptr<Interaction> clone() const override {
+    return std::make_unique<GravityForces>(*this);
+  }
   void apply(std::vector<Rod>& rods, double time) override;
   std::vector<int> rods() const override { return {rod_}; }
   std::string name() const override { return "GravityForces"; }
@@ -28,7 +30,9 @@ class GravityForces final : public Interaction {
 class UniformForces final : public Interaction {
  public:
   UniformForces(int rod, const Vec3& total_force) : rod_(rod), f_(total_force) {}
-  std::unique_ptr<Interaction> clone() const override { return std::make_unique<UniformForces>(*this); }
+  std::unique_ptr<Interaction> clone() const override {
+    return std::make_unique<UniformForces>(*this);
+  }
   void apply(std::vector<Rod>& rods, double time) override;
   std::vector<int> rods() const override { return {rod_}; }
   std::string name() const override { return "UniformForces"; }
@@ -42,7 +46,9 @@ class UniformForces final : public Interaction {
 class UniformTorques final : public Interaction {
  public:
   UniformTorques(int rod, const Vec3& total_torque) : rod_(rod), T_(total_torque) {}
-  std::unique_ptr<Interaction> clone() const override { return std::make_unique<UniformTorques>(*this); }
+  std::unique_ptr<Interaction> clone() const override {
+    return std::make_unique<UniformTorques>(*this);
+  }
   void apply(std::vector<Rod>& rods, double time) override;
   std::vector<int> rods() const override { return {rod_}; }
   std::string name() const override { return "UniformTorques"; }
@@ -57,7 +63,9 @@ class UniformTorques final : public Interaction {
 class EndpointForces final : public Interaction {
  public:
   EndpointForces(int rod, const Vec3& start_force, const Vec3& end_force, double ramp_up_time);
-  std::unique_ptr<Interaction> clone() const override { return std::make_unique<EndpointForces>(*this); }
+  std::unique_ptr<Interaction> clone() const override {
+    return std::make_unique<EndpointForces>(*this);
+  }
   void apply(std::vector<Rod>& rods, double time) override;
   std::vector<int> rods() const override { return {rod_}; }
   std::string name() const override { return "EndpointForces"; }
@@ -75,7 +83,9 @@ class MuscleTorques final : public Interaction {
  public:
   MuscleTorques(int rod, const VecX& beta, const VecX& s, double period, double wave_number,
                 double phase_shift, const Vec3& direction, double ramp_up_time);
-  std::unique_ptr<Interaction> clone() const override { return std::make_unique<MuscleTorques>(*this); }
+  std::unique_ptr<Interaction> clone() const override {
+    return std::make_unique<MuscleTorques>(*this);
+  }
   void apply(std::vector<Rod>& rods, double time) override;
   std::vector<int> rods() const override { return {rod_}; }
   std::string name() const override { return "MuscleTorques"; }
@@ -124,7 +134,9 @@ class SplineMuscleTorques final : public Interaction {
   SplineMuscleTorques(int rod, int n_control_points, double base_length, double torque_scale,
                       int component, double max_rate, int n_elems,
                       MuscleProfile profile = MuscleProfile::Current);
-  std::unique_ptr<Interaction> clone() const override { return std::make_unique<SplineMuscleTorques>(*this); }
+  std::unique_ptr<Interaction> clone() const override {
+    return std::make_unique<SplineMuscleTorques>(*this);
+  }
   void apply(std::vector<Rod>& rods, double time) override;
   int n_inputs() const override { return n_; }
   void set_inputs(const double* u) override;
@@ -150,7 +162,9 @@ class ActuatedUniformForce final : public Interaction {
  public:
   ActuatedUniformForce(int rod, const Vec3& direction, double scale)
       : rod_(rod), dir_(direction), scale_(scale) {}
-  std::unique_ptr<Interaction> clone() const override { return std::make_unique<ActuatedUniformForce>(*this); }
+  std::unique_ptr<Interaction> clone() const override {
+    return std::make_unique<ActuatedUniformForce>(*this);
+  }
   void apply(std::vector<Rod>& rods, double time) override;
   int n_inputs() const override { return 1; }
   void set_inputs(const double* u) override { u_ = u[0]; }

@@ -22,8 +22,11 @@ namespace softkoop::rod {
 class HookForcing final : public Interaction {
  public:
   using Fn = std::function<void(double time)>;
-  HookForcing(int rod, Fn fn, std::string name) : rod_(rod), fn_(std::move(fn)), name_(std::move(name)) {}
-  std::unique_ptr<Interaction> clone() const override { return std::make_unique<HookForcing>(*this); }
+  HookForcing(int rod, Fn fn, std::string name)
+      : rod_(rod), fn_(std::move(fn)), name_(std::move(name)) {}
+  std::unique_ptr<Interaction> clone() const override {
+    return std::make_unique<HookForcing>(*this);
+  }
   void apply(std::vector<Rod>&, double time) override { fn_(time); }
   std::vector<int> rods() const override { return {rod_}; }
   std::string name() const override { return name_; }

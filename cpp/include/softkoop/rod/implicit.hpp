@@ -31,19 +31,19 @@ namespace softkoop::rod {
 struct ImplicitOptions {
   double rtol = 1e-9;
   double atol = 1e-7;
-  int max_newton = 8;           ///< iterations per attempt before the Jacobian is refreshed
+  int max_newton = 8;  ///< iterations per attempt before the Jacobian is refreshed
   double min_dt_fraction = 1.0 / 4096.0;  ///< smallest step, as a fraction of the nominal dt
-  int grow_after = 4;           ///< accepted steps at a reduced step before it is doubled
+  int grow_after = 4;                     ///< accepted steps at a reduced step before it is doubled
 };
 
 /// Counters of one stepper's life (reported by simulate).
 struct ImplicitStats {
-  long steps = 0;          ///< accepted steps
-  long rejected = 0;       ///< attempts that failed (the step was then halved)
-  long newton = 0;         ///< Newton iterations, accepted and rejected attempts
-  long jacobians = 0;      ///< Jacobian evaluations (each 2·colours residuals)
-  long residuals = 0;      ///< residual evaluations, Jacobians included
-  double min_dt = 0.0;     ///< smallest accepted step [s] (0 before the first)
+  long steps = 0;       ///< accepted steps
+  long rejected = 0;    ///< attempts that failed (the step was then halved)
+  long newton = 0;      ///< Newton iterations, accepted and rejected attempts
+  long jacobians = 0;   ///< Jacobian evaluations (each 2·colours residuals)
+  long residuals = 0;   ///< residual evaluations, Jacobians included
+  double min_dt = 0.0;  ///< smallest accepted step [s] (0 before the first)
 };
 
 /// Throws NotImplemented naming the first part of `sys` the implicit stepper does not support

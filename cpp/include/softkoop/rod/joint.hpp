@@ -19,7 +19,8 @@ struct JointEnd {
 
 /// Resolve a PyElastica-style connection index against a rod (−1 = end). Throws
 /// InvalidArgument naming `what` if out of range.
-JointEnd resolve_joint_end(const std::vector<Rod>& rods, int rod, int index, const std::string& what);
+JointEnd resolve_joint_end(const std::vector<Rod>& rods, int rod, int index,
+                           const std::string& what);
 
 /// FreeJoint(k, nu): F = k·(x2 − x1) + nu·(v2 − v1); rod 1 += F, rod 2 −= F. No torque.
 class FreeJoint : public Interaction {
@@ -43,7 +44,9 @@ class FreeJoint : public Interaction {
 class HingeJoint final : public FreeJoint {
  public:
   HingeJoint(JointEnd a, JointEnd b, double k, double nu, double kt, const Vec3& normal);
-  std::unique_ptr<Interaction> clone() const override { return std::make_unique<HingeJoint>(*this); }
+  std::unique_ptr<Interaction> clone() const override {
+    return std::make_unique<HingeJoint>(*this);
+  }
   void apply(std::vector<Rod>& rods, double time) override;
   double stiffness_omega2(const std::vector<Rod>& rods) const override;
   std::string name() const override { return "HingeJoint"; }
@@ -59,7 +62,9 @@ class FixedJoint final : public FreeJoint {
  public:
   FixedJoint(JointEnd a, JointEnd b, double k, double nu, double kt, double nut,
              const Mat3R& rest_rotation);
-  std::unique_ptr<Interaction> clone() const override { return std::make_unique<FixedJoint>(*this); }
+  std::unique_ptr<Interaction> clone() const override {
+    return std::make_unique<FixedJoint>(*this);
+  }
   void apply(std::vector<Rod>& rods, double time) override;
   double stiffness_omega2(const std::vector<Rod>& rods) const override;
   std::string name() const override { return "FixedJoint"; }

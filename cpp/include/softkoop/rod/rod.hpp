@@ -38,11 +38,11 @@ struct RodSpec {
   std::vector<Mat3R> directors;
   VecX radius;
   VecX density;
-  double youngs_modulus = 0.0;  ///< E [Pa]
-  double shear_modulus = 0.0;   ///< G [Pa]
-  double alpha_c = 27.0 / 28.0; ///< shear correction factor of S11, S22
-  Mat3X rest_sigma;             ///< empty: zero
-  Mat3X rest_kappa;             ///< empty: zero [1/m]
+  double youngs_modulus = 0.0;      ///< E [Pa]
+  double shear_modulus = 0.0;       ///< G [Pa]
+  double alpha_c = 27.0 / 28.0;     ///< shear correction factor of S11, S22
+  Mat3X rest_sigma;                 ///< empty: zero
+  Mat3X rest_kappa;                 ///< empty: zero [1/m]
   std::vector<Mat3R> shear_matrix;  ///< empty: α_c G A, α_c G A, E A
   std::vector<Mat3R> bend_matrix;   ///< empty: Voronoi average of E I1, E I2, G I3
 };
@@ -77,17 +77,19 @@ struct Rod {
 
   VecX inv_rest_lengths, inv_rest_voronoi_lengths, inv_mass;  // reciprocals (hot path)
   Field3 S_diag, B_diag, J_diag, Jinv_diag;  // diagonals of S, B, J, J⁻¹ (hot path)
-  bool diagonal_ = true;                    // all of S, B, J, J⁻¹ diagonal
+  bool diagonal_ = true;                     // all of S, B, J, J⁻¹ diagonal
 
   // ---- state ----
   Field3 position, velocity, omega;
   Field9 director;
   /// Q_k in place (assignable: `rod.director_at(k) = Q`).
   DirectorRef director_at(int k) {
-    return DirectorRef(director.data() + k, 3, 3, Eigen::Stride<Eigen::Dynamic, Eigen::Dynamic>(3 * n_elems, n_elems));
+    return DirectorRef(director.data() + k, 3, 3,
+                       Eigen::Stride<Eigen::Dynamic, Eigen::Dynamic>(3 * n_elems, n_elems));
   }
   DirectorCRef director_at(int k) const {
-    return DirectorCRef(director.data() + k, 3, 3, Eigen::Stride<Eigen::Dynamic, Eigen::Dynamic>(3 * n_elems, n_elems));
+    return DirectorCRef(director.data() + k, 3, 3,
+                        Eigen::Stride<Eigen::Dynamic, Eigen::Dynamic>(3 * n_elems, n_elems));
   }
 
   // ---- workspace (recomputed every force evaluation) ----
@@ -142,8 +144,8 @@ struct Rod {
   /// `damp`: a damper folded into the kick (detail/rod_kernel_view.hpp KickDamping); only the vector
   /// kernels apply it. Returns true if it was applied (else the caller must run the damper).
   /// `workspace` = false: the vector kick does not store a and α (RodKernelView::workspace).
-  bool update_dynamics(double dt, bool consume_external = false, const kernels::KickDamping* damp = nullptr,
-                       bool workspace = true);
+  bool update_dynamics(double dt, bool consume_external = false,
+                       const kernels::KickDamping* damp = nullptr, bool workspace = true);
   /// Zero F_ext and C_ext (end of each step).
   void zero_external();
   /// Geometry + strains only (used at construction so σ, κ are valid before the first step).

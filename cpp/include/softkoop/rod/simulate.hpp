@@ -36,7 +36,7 @@ struct SimulationOptions {
   long steps_per_sample = 1;
   double dt = 0.0;
   Stepper stepper = Stepper::PositionVerlet;
-  ImplicitOptions implicit;                ///< used by Stepper::Implicit
+  ImplicitOptions implicit;                 ///< used by Stepper::Implicit
   ImplicitStats* implicit_stats = nullptr;  ///< if set, receives the implicit stepper's counters
 };
 

@@ -93,7 +93,9 @@ class RodSystem {
   const std::vector<std::unique_ptr<Interaction>>& interactions() const { return interactions_; }
   /// (rod, constraint) and (rod, damper) pairs in registration order (the implicit stepper
   /// applies them itself).
-  const std::vector<std::pair<int, std::unique_ptr<Constraint>>>& constraints() const { return constraints_; }
+  const std::vector<std::pair<int, std::unique_ptr<Constraint>>>& constraints() const {
+    return constraints_;
+  }
   const std::vector<std::pair<int, std::unique_ptr<Damper>>>& dampers() const { return dampers_; }
 
  private:
@@ -116,7 +118,8 @@ class RodSystem {
   std::vector<int> input_offsets_;
   std::vector<std::pair<int, std::unique_ptr<Constraint>>> constraints_;
   std::vector<std::pair<int, std::unique_ptr<Damper>>> dampers_;
-  std::vector<double> soa_shared_;  // SoA scratch shared by all rods (Rod::compute_internal_forces_and_torques)
+  std::vector<double>
+      soa_shared_;  // SoA scratch shared by all rods (Rod::compute_internal_forces_and_torques)
   // Per rod: index in dampers_ of the damper folded into the kick (-1: none; set by finalize()
   // when it is the rod's only damper and all its constraints commute with the scaling), and
   // whether the last kick applied it (the scalar path does not; the damper then runs as usual).
@@ -126,7 +129,7 @@ class RodSystem {
   double time_ = 0.0;
   long steps_ = 0;
   bool finalized_ = false;
-  bool workspace_always_ = false;  // an interaction reads the workspace (set by finalize())
+  bool workspace_always_ = false;   // an interaction reads the workspace (set by finalize())
   std::vector<char> drift_finite_;  // per rod, from last_kinematic(); valid right after a step
   long drift_step_ = -1;            // steps_ after the step that set drift_finite_
   // steps(): whether the drift pair can be fused (Constraint::overwrites_directors_only).

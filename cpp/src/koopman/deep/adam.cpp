@@ -36,8 +36,8 @@ template <class S>
 bool AdamState<S>::apply(VecT<S>& theta, const VecT<S>& g, const AdamCoefficients<S>& c,
                          Index begin, Index end) {
   return kernels::table<S>().adam_update(theta.data() + begin, g.data() + begin, m.data() + begin,
-                                  v.data() + begin, end - begin, c.beta1, c.beta2, c.step_size,
-                                  c.bc2_sqrt, c.eps);
+                                         v.data() + begin, end - begin, c.beta1, c.beta2,
+                                         c.step_size, c.bc2_sqrt, c.eps);
 }
 
 template <class S>

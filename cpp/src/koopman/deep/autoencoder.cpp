@@ -13,7 +13,8 @@ namespace softkoop::koopman::deep {
 void Architecture::validate() const {
   require(n_outputs >= 1, "n_outputs: must be >= 1 (number of output channels p)");
   require(n_inputs >= 0, "n_inputs: must be >= 0");
-  require(!encoder.empty(), "encoder: needs at least one layer width (the last is the latent size)");
+  require(!encoder.empty(),
+          "encoder: needs at least one layer width (the last is the latent size)");
   require(!decoder.empty() || state_inclusive,
           "decoder: needs at least one width (the first is the latent size, as encoder[-1])");
   for (Index w : encoder) require(w >= 1, "encoder: layer widths must be >= 1");
@@ -216,8 +217,8 @@ void mlp_backward(const LayerKernels<S>& k, const VecT<S>& theta,
   int next = 0;
   for (std::size_t l = layers.size(); l-- > 0;) {
     const DenseLayer& L = layers[l];
-    k.gemm(false, true, L.out, L.in, n, gl, L.out, acts[l].data(), L.in,
-           grad.data() + L.w_offset, L.out, !overwrite);  // ∂W (+)= g xᵀ
+    k.gemm(false, true, L.out, L.in, n, gl, L.out, acts[l].data(), L.in, grad.data() + L.w_offset,
+           L.out, !overwrite);  // ∂W (+)= g xᵀ
     if (overwrite) std::fill(grad.data() + L.b_offset, grad.data() + L.b_offset + L.out, S(0));
     k.add_row_sums(gl, L.out, n, L.out, grad.data() + L.b_offset);  // ∂b += g 1
     if (l > 0 || need_input_grad) {
@@ -243,8 +244,8 @@ template void mlp_backward<float>(const VecT<float>&, const std::vector<DenseLay
                                   const std::vector<MatT<float>>&, MatT<float>&, VecT<float>&,
                                   bool);
 template void mlp_backward<double>(const VecT<double>&, const std::vector<DenseLayer>&,
-                                   const std::vector<MatT<double>>&, MatT<double>&,
-                                   VecT<double>&, bool);
+                                   const std::vector<MatT<double>>&, MatT<double>&, VecT<double>&,
+                                   bool);
 template void mlp_forward<float>(const LayerKernels<float>&, const VecT<float>&,
                                  const std::vector<DenseLayer>&, const MatT<float>&,
                                  std::vector<MatT<float>>&);
@@ -255,8 +256,7 @@ template void mlp_backward<float>(const LayerKernels<float>&, const VecT<float>&
                                   const std::vector<DenseLayer>&, const std::vector<MatT<float>>&,
                                   MatT<float>&, VecT<float>&, bool, bool);
 template void mlp_backward<double>(const LayerKernels<double>&, const VecT<double>&,
-                                   const std::vector<DenseLayer>&,
-                                   const std::vector<MatT<double>>&, MatT<double>&,
-                                   VecT<double>&, bool, bool);
+                                   const std::vector<DenseLayer>&, const std::vector<MatT<double>>&,
+                                   MatT<double>&, VecT<double>&, bool, bool);
 
 }  // namespace softkoop::koopman::deep

@@ -21,7 +21,7 @@ std::uint64_t splitmix64(std::uint64_t x) {
 void epoch_permutation(std::uint64_t seed, int epoch, std::vector<Index>& perm) {
   std::iota(perm.begin(), perm.end(), Index(0));
   std::mt19937_64 rng(splitmix64(seed ^ splitmix64(static_cast<std::uint64_t>(epoch))));
-  for (std::size_t i = perm.size(); i > 1; --i) {  // Fisher–Yates
+  for (std::size_t i = perm.size(); i > 1; --i) {               // Fisher–Yates
     const std::size_t j = static_cast<std::size_t>(rng() % i);  // bias < i / 2^64
     std::swap(perm[i - 1], perm[j]);
   }

@@ -43,7 +43,7 @@ constexpr int kNr = 8;  // 24 accumulators + 3 Ã + 1 broadcast of the 32 zmm re
 constexpr int kNr = 4;  // 12 + 3 + 1 of 16 registers
 #endif
 template <class S>
-constexpr Index kMr = kMrPackets * kPacket<S>;
+constexpr Index kMr = kMrPackets* kPacket<S>;
 // Blocking for large operands: the packed Ã slice (MC × KC) fits in L2, a KC × NR slice of B
 // (16 KiB in double) in L1.
 constexpr Index kKc = 256;
@@ -151,19 +151,26 @@ inline void micro_kernel(Index kc, const S* __restrict a, Index a_step, const BV
 }
 
 template <class S, int MP, bool TransB>
-inline void micro_dispatch(Index nr, Index kc, const S* a, Index a_step,
-                           const BView<S, TransB>& bv, Index p0, Index j0, S* c, Index ldc,
-                           Index rows, bool add_to_c) {
+inline void micro_dispatch(Index nr, Index kc, const S* a, Index a_step, const BView<S, TransB>& bv,
+                           Index p0, Index j0, S* c, Index ldc, Index rows, bool add_to_c) {
   switch (nr) {
-    case 1: return micro_kernel<S, MP, 1, TransB>(kc, a, a_step, bv, p0, j0, c, ldc, rows, add_to_c);
-    case 2: return micro_kernel<S, MP, 2, TransB>(kc, a, a_step, bv, p0, j0, c, ldc, rows, add_to_c);
-    case 3: return micro_kernel<S, MP, 3, TransB>(kc, a, a_step, bv, p0, j0, c, ldc, rows, add_to_c);
-    case 4: return micro_kernel<S, MP, 4, TransB>(kc, a, a_step, bv, p0, j0, c, ldc, rows, add_to_c);
+    case 1:
+      return micro_kernel<S, MP, 1, TransB>(kc, a, a_step, bv, p0, j0, c, ldc, rows, add_to_c);
+    case 2:
+      return micro_kernel<S, MP, 2, TransB>(kc, a, a_step, bv, p0, j0, c, ldc, rows, add_to_c);
+    case 3:
+      return micro_kernel<S, MP, 3, TransB>(kc, a, a_step, bv, p0, j0, c, ldc, rows, add_to_c);
+    case 4:
+      return micro_kernel<S, MP, 4, TransB>(kc, a, a_step, bv, p0, j0, c, ldc, rows, add_to_c);
 #if defined(EIGEN_VECTORIZE_AVX512)
-    case 5: return micro_kernel<S, MP, 5, TransB>(kc, a, a_step, bv, p0, j0, c, ldc, rows, add_to_c);
-    case 6: return micro_kernel<S, MP, 6, TransB>(kc, a, a_step, bv, p0, j0, c, ldc, rows, add_to_c);
-    case 7: return micro_kernel<S, MP, 7, TransB>(kc, a, a_step, bv, p0, j0, c, ldc, rows, add_to_c);
-    case 8: return micro_kernel<S, MP, 8, TransB>(kc, a, a_step, bv, p0, j0, c, ldc, rows, add_to_c);
+    case 5:
+      return micro_kernel<S, MP, 5, TransB>(kc, a, a_step, bv, p0, j0, c, ldc, rows, add_to_c);
+    case 6:
+      return micro_kernel<S, MP, 6, TransB>(kc, a, a_step, bv, p0, j0, c, ldc, rows, add_to_c);
+    case 7:
+      return micro_kernel<S, MP, 7, TransB>(kc, a, a_step, bv, p0, j0, c, ldc, rows, add_to_c);
+    case 8:
+      return micro_kernel<S, MP, 8, TransB>(kc, a, a_step, bv, p0, j0, c, ldc, rows, add_to_c);
 #endif
     default: return;
   }
@@ -200,12 +207,15 @@ void pack_a(bool ta, const S* A, Index lda, Index i0, Index mc, Index p0, Index 
         const S* src = A + p0 + (i0 + s + r0) * lda;
         for (Index p = 0; p < p_full; p += P) {
 #pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wignored-attributes"  // alignment attributes of Pk (Eigen's own use)
+#pragma GCC diagnostic ignored \
+    "-Wignored-attributes"  // alignment attributes of Pk (Eigen's own use)
           Eigen::internal::PacketBlock<Pk, P> tile;
 #pragma GCC diagnostic pop
-          for (Index q = 0; q < P; ++q) tile.packet[q] = Eigen::internal::ploadu<Pk>(src + p + q * lda);
+          for (Index q = 0; q < P; ++q)
+            tile.packet[q] = Eigen::internal::ploadu<Pk>(src + p + q * lda);
           Eigen::internal::ptranspose(tile);
-          for (Index q = 0; q < P; ++q) Eigen::internal::pstore(dst + (p + q) * width + r0, tile.packet[q]);
+          for (Index q = 0; q < P; ++q)
+            Eigen::internal::pstore(dst + (p + q) * width + r0, tile.packet[q]);
         }
         for (Index r = r0; r < r0 + P; ++r)
           for (Index p = p_full; p < kc; ++p) dst[p * width + r] = src[p + (r - r0) * lda];
@@ -243,8 +253,8 @@ struct NoEpilogue {
 /// last k slice of each MR × NR block of C is stored, epi(c, ldc, row0, rows, col0, cols) runs
 /// on it while it is in L1 (bias + activation of a layer, or the activation derivative).
 template <class S, bool TransB, class Epilogue = NoEpilogue>
-void gemm_blocked(bool ta, Index m, Index n, Index k, const S* A, Index lda, const S* B,
-                  Index ldb, S* C, Index ldc, bool accumulate, const Epilogue& epi = {}) {
+void gemm_blocked(bool ta, Index m, Index n, Index k, const S* A, Index lda, const S* B, Index ldb,
+                  S* C, Index ldc, bool accumulate, const Epilogue& epi = {}) {
   constexpr Index MR = kMr<S>;
   constexpr int P = kPacket<S>;
   const BView<S, TransB> bv{B, ldb};
@@ -263,9 +273,9 @@ void gemm_blocked(bool ta, Index m, Index n, Index k, const S* A, Index lda, con
   const bool in_place = gemm_reads_a_in_place(ta, m, k, P, sizeof(S));
   const Index kc_block = in_place ? (k > kKcInPlace + kKcInPlace / 2 ? kKcInPlace : k) : kKc;
   const Index mc_block = in_place ? m : kMc<S>;
-  S* pa = in_place ? nullptr
-                   : scratch<S, 0>(std::min(mc_block, (m + MR - 1) / MR * MR) *
-                                   std::min(kc_block, k));
+  S* pa = in_place
+              ? nullptr
+              : scratch<S, 0>(std::min(mc_block, (m + MR - 1) / MR * MR) * std::min(kc_block, k));
   for (Index p0 = 0; p0 < k; p0 += kc_block) {
     const Index kc = std::min(kc_block, k - p0);
     const bool add_to_c = accumulate || p0 > 0;
@@ -283,9 +293,15 @@ void gemm_blocked(bool ta, Index m, Index n, Index k, const S* A, Index lda, con
           const Index a_step = in_place ? lda : packets * P;
           // Skip whole packets of padding in the last strip (e.g. m = 18 with 8-wide packets).
           switch (packets) {
-            case 1: micro_dispatch<S, 1, TransB>(nr, kc, a, a_step, bv, p0, j0, c, ldc, rows, add_to_c); break;
-            case 2: micro_dispatch<S, 2, TransB>(nr, kc, a, a_step, bv, p0, j0, c, ldc, rows, add_to_c); break;
-            default: micro_dispatch<S, 3, TransB>(nr, kc, a, a_step, bv, p0, j0, c, ldc, rows, add_to_c); break;
+            case 1:
+              micro_dispatch<S, 1, TransB>(nr, kc, a, a_step, bv, p0, j0, c, ldc, rows, add_to_c);
+              break;
+            case 2:
+              micro_dispatch<S, 2, TransB>(nr, kc, a, a_step, bv, p0, j0, c, ldc, rows, add_to_c);
+              break;
+            default:
+              micro_dispatch<S, 3, TransB>(nr, kc, a, a_step, bv, p0, j0, c, ldc, rows, add_to_c);
+              break;
           }
           if (last_slice) epi(c, ldc, i0 + s, rows, j0, nr);
         }
@@ -306,9 +322,11 @@ inline void apply_block(S* c, Index ldc, Index rows, Index cols, const Op& op, c
   for (Index j = 0; j < cols; ++j) {
     S* cj = c + j * ldc;
     for (Index i = 0; i < full; ++i)
-      Eigen::internal::pstoreu(cj + i * P, op(Eigen::internal::ploadu<Pk>(cj + i * P), x.packet(i * P, j)));
+      Eigen::internal::pstoreu(cj + i * P,
+                               op(Eigen::internal::ploadu<Pk>(cj + i * P), x.packet(i * P, j)));
     if (tail)
-      store_partial(cj + full * P, op(load_partial(cj + full * P, tail), x.partial(full * P, j, tail)), tail);
+      store_partial(cj + full * P,
+                    op(load_partial(cj + full * P, tail), x.partial(full * P, j, tail)), tail);
   }
 }
 

@@ -43,8 +43,10 @@ void gemm_impl(bool ta, bool tb, Index m, Index n, Index k, const S* A, Index ld
   }
   CMap<S> a(A, k, m, Eigen::OuterStride<>(lda));
   CMap<S> b(B, n, k, Eigen::OuterStride<>(ldb));
-  if (accumulate) c.noalias() += a.transpose() * b.transpose();
-  else c.noalias() = a.transpose() * b.transpose();
+  if (accumulate)
+    c.noalias() += a.transpose() * b.transpose();
+  else
+    c.noalias() = a.transpose() * b.transpose();
 }
 
 // ---- fused layer kernels: the element-wise work runs in the GEMM's epilogue, on each
@@ -81,12 +83,12 @@ inline Pd exp_double(const Pd& x_in) {
   const Pd n = ei::psub(kd, shift);
   Pd r = ei::pmadd(n, ei::pset1<Pd>(-6.93147180369123816490e-01 / 16), x);
   r = ei::pmadd(n, ei::pset1<Pd>(-1.90821492927058770002e-10 / 16), r);
-  const __m512d t_lo = _mm512_setr_pd(1.0, 1.0442737824274138, 1.0905077326652577,
-                                      1.1387886347566916, 1.189207115002721, 1.241857812073484,
-                                      1.2968395546510096, 1.3542555469368927);
-  const __m512d t_hi = _mm512_setr_pd(1.4142135623730951, 1.4768261459394993, 1.5422108254079407,
-                                      1.6104903319492543, 1.681792830507429, 1.7562521603732995,
-                                      1.8340080864093424, 1.9152065613971474);
+  const __m512d t_lo =
+      _mm512_setr_pd(1.0, 1.0442737824274138, 1.0905077326652577, 1.1387886347566916,
+                     1.189207115002721, 1.241857812073484, 1.2968395546510096, 1.3542555469368927);
+  const __m512d t_hi =
+      _mm512_setr_pd(1.4142135623730951, 1.4768261459394993, 1.5422108254079407, 1.6104903319492543,
+                     1.681792830507429, 1.7562521603732995, 1.8340080864093424, 1.9152065613971474);
   // Index bits [3:0] of each 64-bit lane = N mod 16 (1.5·2^52 is a multiple of 16).
   const Pd t = _mm512_permutex2var_pd(t_lo, _mm512_castpd_si512(kd), t_hi);
   Pd p = ei::pset1<Pd>(1.0 / 5040.0);
@@ -109,7 +111,7 @@ inline Pd exp_double(const Pd& x_in) {
   const Pd kd = ei::pmadd(x, ei::pset1<Pd>(1.4426950408889634074), shift);
   const Pd n = ei::psub(kd, shift);
   Pd r = ei::pmadd(n, ei::pset1<Pd>(-6.93147180369123816490e-01), x);  // ln2 high part
-  r = ei::pmadd(n, ei::pset1<Pd>(-1.90821492927058770002e-10), r);      // ln2 low part
+  r = ei::pmadd(n, ei::pset1<Pd>(-1.90821492927058770002e-10), r);     // ln2 low part
   // Σ_{k=0..13} r^k / k! by Estrin's scheme: pairs c_k + c_{k+1} r, combined with r², r⁴, r⁸.
   // Four dependent FMA levels instead of Horner's thirteen, for three more multiplies and the
   // same accuracy class: the ELU pass is bound by how many of these long chains the FP
@@ -136,10 +138,10 @@ inline Pd exp_double(const Pd& x_in) {
                        _mm256_set1_epi64x(1023)),
       52));
 #else
-  const Pd pow2n = _mm_castsi128_pd(_mm_slli_epi64(
-      _mm_add_epi64(_mm_sub_epi64(_mm_castpd_si128(kd), _mm_castpd_si128(shift)),
-                    _mm_set1_epi64x(1023)),
-      52));
+  const Pd pow2n = _mm_castsi128_pd(
+      _mm_slli_epi64(_mm_add_epi64(_mm_sub_epi64(_mm_castpd_si128(kd), _mm_castpd_si128(shift)),
+                                   _mm_set1_epi64x(1023)),
+                     52));
 #endif
   return MinusOne ? ei::pmadd(p, pow2n, ei::pset1<Pd>(-1.0)) : ei::pmul(p, pow2n);
 #else
@@ -201,7 +203,9 @@ template <class S>
 struct BiasColumn {  // b broadcast along the columns, rows from row0
   const S* b;
   Pk<S> packet(Index r, Index) const { return Eigen::internal::ploadu<Pk<S>>(b + r); }
-  Pk<S> partial(Index r, Index, Index count) const { return gemm_detail::load_partial(b + r, count); }
+  Pk<S> partial(Index r, Index, Index count) const {
+    return gemm_detail::load_partial(b + r, count);
+  }
 };
 template <class S>
 struct MatrixBlock {  // the block of a column-major matrix at the same position as C's
@@ -314,7 +318,8 @@ bool adam_update_impl(S* theta, const S* g, S* m, S* v, Index n, S beta1, S beta
     mi = ei::padd(mi, ei::pmul(pc1, ei::psub(gi, mi)));
     vi = ei::padd(ei::pmul(vi, pb2), ei::pmul(pc2, ei::pmul(gi, gi)));
     const Pk<S> denom = ei::padd(ei::pdiv(ei::psqrt(vi), pbc2), peps);
-    ei::pstoreu(theta + i, ei::psub(ei::ploadu<Pk<S>>(theta + i), ei::pdiv(ei::pmul(pstep, mi), denom)));
+    ei::pstoreu(theta + i,
+                ei::psub(ei::ploadu<Pk<S>>(theta + i), ei::pdiv(ei::pmul(pstep, mi), denom)));
     ei::pstoreu(m + i, mi);
     ei::pstoreu(v + i, vi);
   }
@@ -351,17 +356,24 @@ void add_row_sums_impl(const S* G, Index rows, Index cols, Index ldg, S* out) {
       for (Index j = 0; j < cols; ++j) acc = ei::padd(acc, ei::ploadu<Pk<S>>(G + i + j * ldg));
       ei::pstoreu(out + i, ei::padd(ei::ploadu<Pk<S>>(out + i), acc));
     } else {
-      for (Index j = 0; j < cols; ++j) acc = ei::padd(acc, gemm_detail::load_partial(G + i + j * ldg, count));
-      gemm_detail::store_partial(out + i, ei::padd(gemm_detail::load_partial(out + i, count), acc), count);
+      for (Index j = 0; j < cols; ++j)
+        acc = ei::padd(acc, gemm_detail::load_partial(G + i + j * ldg, count));
+      gemm_detail::store_partial(out + i, ei::padd(gemm_detail::load_partial(out + i, count), acc),
+                                 count);
     }
   }
 }
 
 template <class S>
 Table<S> make_table(const char* isa) {
-  return Table<S>{&gemm_impl<S>,          &bias_activate_impl<S>,    &activation_backward_impl<S>,
-                  &dense_forward_impl<S>, &dense_input_grad_impl<S>, &adam_update_impl<S>,
-                  &add_row_sums_impl<S>,  isa,
+  return Table<S>{&gemm_impl<S>,
+                  &bias_activate_impl<S>,
+                  &activation_backward_impl<S>,
+                  &dense_forward_impl<S>,
+                  &dense_input_grad_impl<S>,
+                  &adam_update_impl<S>,
+                  &add_row_sums_impl<S>,
+                  isa,
                   gemm_detail::kPacket<S>};
 }
 

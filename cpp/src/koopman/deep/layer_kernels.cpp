@@ -108,8 +108,7 @@ void LayerKernels<S>::dense_input_grad(Activation act, Index m, Index n, Index k
     return;
   }
   for_ranges(m, 0, [&](int, Index i0, Index i1) {
-    k_.dense_input_grad(act, i1 - i0, n, k, W + i0 * ldw, ldw, G, ldg, a + i0, lda, out + i0,
-                        ldo);
+    k_.dense_input_grad(act, i1 - i0, n, k, W + i0 * ldw, ldw, G, ldg, a + i0, lda, out + i0, ldo);
   });
 }
 

@@ -150,8 +150,8 @@ typename Trainer<S>::Sums Trainer<S>::forward_all(const TrajectoryWindows<S>& da
     w.dec_diff = static_cast<double>((D.middleCols(c, c) - D.leftCols(c)).squaredNorm());
     w.data_diff = static_cast<double>((w.X[1].topRows(p) - w.X[0].topRows(p)).squaredNorm());
     for (int j = 1; j <= S_; ++j)
-      w.pred += static_cast<double>(
-          (D.middleCols((1 + j) * c, c) - w.X[j].topRows(p)).squaredNorm());
+      w.pred +=
+          static_cast<double>((D.middleCols((1 + j) * c, c) - w.X[j].topRows(p)).squaredNorm());
   };
   if (layers_)
     body(0);  // the kernels inside split across the pool
@@ -169,7 +169,8 @@ typename Trainer<S>::Sums Trainer<S>::forward_all(const TrajectoryWindows<S>& da
 
 template <class S>
 LossParts Trainer<S>::combine(const Sums& s, Index n) const {
-  const double denom = static_cast<double>(n) * static_cast<double>(model_.architecture().decoded());
+  const double denom =
+      static_cast<double>(n) * static_cast<double>(model_.architecture().decoded());
   LossParts L;
   L.reconstruction = s.rec / denom;
   L.prediction = s.pred / denom;
@@ -219,8 +220,8 @@ void Trainer<S>::backward_all(const Sums& s, Index n, Vec& grad) {
     const Mat& D = si ? w.D : w.dec_acts.back();
     // ∂L/∂(decoder output), block by block (same layout as dec_in).
     w.g_dec.resize(p, (S_ + 2) * c);
-    w.g_dec.leftCols(c) = c_rec * (D.leftCols(c) - w.X[0].topRows(p)) -
-                          c_met * (D.middleCols(c, c) - D.leftCols(c));
+    w.g_dec.leftCols(c) =
+        c_rec * (D.leftCols(c) - w.X[0].topRows(p)) - c_met * (D.middleCols(c, c) - D.leftCols(c));
     w.g_dec.middleCols(c, c) = c_met * (D.middleCols(c, c) - D.leftCols(c));
     for (int j = 1; j <= S_; ++j)
       w.g_dec.middleCols((1 + j) * c, c) =
@@ -246,7 +247,7 @@ void Trainer<S>::backward_all(const Sums& s, Index n, Vec& grad) {
       k.gemm(false, true, N, N, c, w.g_z.data(), N, w.dec_in.data() + prev * N, N, gK.data(), N,
              j < S_);  // ∂K += g Z_{j-1}ᵀ (written by j = S)
       k.gemm(false, true, N, m, c, w.g_z.data(), N, w.Us[j - 1].data(), m, gB.data(), N,
-             j < S_);  // ∂B += g U_{j-1}ᵀ
+             j < S_);                                                       // ∂B += g U_{j-1}ᵀ
       if (si) k.add_row_sums(w.g_z.data(), N, c, N, w.grad.data() + coff);  // ∂c += g 1
       w.g_tmp = G.middleCols(prev, c);
       k.gemm(true, false, N, c, N, K.data(), N, w.g_z.data(), N, w.g_tmp.data(), N,
@@ -391,8 +392,7 @@ std::vector<EpochReport> Trainer<S>::fit(const TrajectoryWindows<S>& data, const
         LossParts L = combine(s, n);
         if (std::isfinite(L.total) && opt.divergence_factor > 0) {
           if (b == 0 && e == first_epoch) reference = std::min(reference, L.total);
-          const double bound =
-              opt.divergence_factor * std::max(reference, kDivergenceLossFloor);
+          const double bound = opt.divergence_factor * std::max(reference, kDivergenceLossFloor);
           if (L.total > bound) {
             std::ostringstream os;
             os << "training diverged: loss " << L.total << " in epoch " << e << ", batch " << b
@@ -413,8 +413,7 @@ std::vector<EpochReport> Trainer<S>::fit(const TrajectoryWindows<S>& data, const
           const AdamCoefficients<S> c = adam.begin_update(np, opt.adam);
           std::fill(bad.begin(), bad.end(), char(0));
           lk.for_ranges(np, kMinSplitParameters, [&](int t, Index i0, Index i1) {
-            if (mask.size())
-              grad.segment(i0, i1 - i0).array() *= mask.segment(i0, i1 - i0).array();
+            if (mask.size()) grad.segment(i0, i1 - i0).array() *= mask.segment(i0, i1 - i0).array();
             if (!adam.apply(model_.parameters(), grad, c, i0, i1))
               bad[static_cast<std::size_t>(t)] = 1;
           });

@@ -34,8 +34,10 @@
 namespace softkoop::koopman::deep {
 
 using Index = Eigen::Index;
-template <class S> using MatT = Eigen::Matrix<S, Eigen::Dynamic, Eigen::Dynamic>;
-template <class S> using VecT = Eigen::Matrix<S, Eigen::Dynamic, 1>;
+template <class S>
+using MatT = Eigen::Matrix<S, Eigen::Dynamic, Eigen::Dynamic>;
+template <class S>
+using VecT = Eigen::Matrix<S, Eigen::Dynamic, 1>;
 
 /// Network shape. encoder: widths of the encoder layers after the input (last = latent N);
 /// decoder: widths of the decoder layers before the output (first must equal N). The thesis
@@ -106,7 +108,9 @@ class KoopmanAutoencoder {
   /// Replace θ; throws InvalidArgument on a size mismatch or non-finite entries.
   void set_parameters(const Vec& theta);
 
-  ConstMap koopman_matrix() const { return ConstMap(theta_.data() + k_offset_, latent(), latent()); }
+  ConstMap koopman_matrix() const {
+    return ConstMap(theta_.data() + k_offset_, latent(), latent());
+  }
   ConstMap input_matrix() const {
     return ConstMap(theta_.data() + b_offset_, latent(), arch_.n_inputs);
   }

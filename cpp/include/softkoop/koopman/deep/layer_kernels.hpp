@@ -45,8 +45,8 @@ class LayerKernels {
   /// As kernels::Table (same arguments and results).
   void gemm(bool ta, bool tb, Index m, Index n, Index k, const S* A, Index lda, const S* B,
             Index ldb, S* C, Index ldc, bool accumulate) const;
-  void dense_forward(Activation act, Index m, Index n, Index k, const S* W, Index ldw,
-                     const S* X, Index ldx, const S* bias, S* out, Index ldo) const;
+  void dense_forward(Activation act, Index m, Index n, Index k, const S* W, Index ldw, const S* X,
+                     Index ldx, const S* bias, S* out, Index ldo) const;
   void dense_input_grad(Activation act, Index m, Index n, Index k, const S* W, Index ldw,
                         const S* G, Index ldg, const S* a, Index lda, S* out, Index ldo) const;
   void add_row_sums(const S* G, Index rows, Index cols, Index ldg, S* out) const;

@@ -138,8 +138,7 @@ class Trainer {
   ThreadSplit thread_split() const { return layers_ ? ThreadSplit::Layers : ThreadSplit::Batch; }
 
   /// Loss of windows ids[0..n) taken as one minibatch; if grad != nullptr also ∂L/∂θ.
-  LossParts loss_and_grad(const TrajectoryWindows<S>& data, const Index* ids, Index n,
-                          Vec* grad);
+  LossParts loss_and_grad(const TrajectoryWindows<S>& data, const Index* ids, Index n, Vec* grad);
   /// Loss over all windows of `data` as one batch (no gradient), evaluated in column chunks
   /// of at most `chunk` windows so that memory stays bounded.
   LossParts evaluate(const TrajectoryWindows<S>& data, Index chunk = 4096);
@@ -151,8 +150,7 @@ class Trainer {
   /// On an exception inside an epoch the model and `adam` are restored to the state at the
   /// start of that epoch before it propagates (Ctrl-C leaves the last complete epoch).
   std::vector<EpochReport> fit(const TrajectoryWindows<S>& data, const FitOptions& opt,
-                               AdamState<S>& adam, int& epochs_done,
-                               const EpochCallback& on_epoch,
+                               AdamState<S>& adam, int& epochs_done, const EpochCallback& on_epoch,
                                const ProgressCallback& on_batch);
 
  private:
