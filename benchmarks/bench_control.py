@@ -30,7 +30,6 @@ import argparse
 import json
 import os
 import platform
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -272,19 +271,6 @@ def adapt_figures(ctrl) -> dict:
     }
 
 
-def git_commit() -> str:
-    try:
-        return subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"],
-            cwd=HERE,
-            capture_output=True,
-            text=True,
-            check=True,
-        ).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-
-
 def machine() -> str:
     try:
         load = os.getloadavg()[0]
@@ -363,6 +349,8 @@ def main(argv=None) -> int:
     if args.quick:
         args.seeds, args.tasks = [0, 1], ["tip"]
     from softkoop import EDMD, OnlineEDMD
+
+    from _record import commit as git_commit  # benchmarks/ is the script's directory
 
     commit, mach = git_commit(), machine()
     new_lines = []

@@ -30,13 +30,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import time
 import warnings
 from pathlib import Path
 
 import numpy as np
-from bench_mpc import machine  # noqa: E402  (benchmarks/ is the script's directory)
+from _record import commit  # benchmarks/ is the script's directory
+from bench_mpc import machine
 
 ROOT = Path(__file__).resolve().parents[1]
 HORIZONS = (10, 25, 100, 300)
@@ -46,19 +46,6 @@ QUICK_SKIP = (
     "edmd_d1_deg2",
     "kinematic_linear_d1_deg2",
 )  # N = 1128: minutes per fit on the larger sets
-
-
-def commit() -> str:
-    try:
-        return subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"],
-            cwd=ROOT,
-            capture_output=True,
-            text=True,
-            check=True,
-        ).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 # ---------------------------------------------------------------------------------- data
