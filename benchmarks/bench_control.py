@@ -348,9 +348,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.quick:
         args.seeds, args.tasks = [0, 1], ["tip"]
-    from softkoop import EDMD, OnlineEDMD
-
     from _record import commit as git_commit  # benchmarks/ is the script's directory
+    from softkoop import EDMD, OnlineEDMD
 
     commit, mach = git_commit(), machine()
     new_lines = []

@@ -35,6 +35,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+
 from _record import commit  # benchmarks/ is the script's directory
 from bench_mpc import machine
 
