@@ -165,7 +165,6 @@ def batch_case(n_traj: int, seconds: float, ref_us_per_step: float | None):
         "load_average_1min": os.getloadavg()[0],
         "threads": os.cpu_count(),
         "finite": bool(np.all(np.isfinite(res.y))),
-        "load_average_1min": os.getloadavg()[0],
         "machine": MACHINE,
     }
     if ref_us_per_step:

@@ -140,7 +140,6 @@ def test_warm_start_same_solution_fewer_iterations():
 
 def test_duplicate_and_dependent_rows():
     # Box rows repeated (as with u box and the first Δu row) and a row that is a combination.
-    rng = np.random.default_rng(5)
     n = 6
     H = np.eye(n) + 0.1 * np.ones((n, n))
     f = -10.0 * np.ones(n)

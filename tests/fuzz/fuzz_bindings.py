@@ -15,7 +15,6 @@ Usage: python fuzz_bindings.py SEED SECONDS
 
 from __future__ import annotations
 
-import inspect
 import re
 import resource
 import sys

@@ -653,7 +653,7 @@ def test_deep_stage2_config_is_checked_before_running():
 
 @pytest.mark.skipif(not HAVE_DEEP, reason="needs DeepKoopman")
 def test_deep_stage2_continues_training_on_whole_trajectories(tmp_path, monkeypatch):
-    standins = use_stand_in_mpc(monkeypatch)
+    use_stand_in_mpc(monkeypatch)
     cfg = toy_config(
         models=["deep"],
         run={"tasks": ["tip"]},
