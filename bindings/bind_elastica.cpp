@@ -13,7 +13,12 @@
 #include "softkoop/rod/damper.hpp"
 #include "softkoop/rod/forcing.hpp"
 #include "softkoop/rod/frontend_hooks.hpp"
+#include "softkoop/rod/helical_buckling_bc.hpp"
 #include "softkoop/rod/joint.hpp"
+#include "softkoop/rod/laplace_dissipation_filter.hpp"
+#include "softkoop/rod/restart_constraints.hpp"
+#include "softkoop/rod/sinusoidal_endpoint_forces.hpp"
+#include "softkoop/rod/slender_body_theory.hpp"
 #include "softkoop/rod/system.hpp"
 
 #include "common.hpp"
@@ -341,6 +346,58 @@ void bind_elastica(py::module_& root) {
           py::arg("rod"), py::arg("protocol"), py::arg("constant"), py::arg("rotational_constant"),
           py::arg("time_step"),
           "AnalyticalLinearDamper; protocol 'damping_constant' | 'uniform' | 'physical'.")
+      .def(
+          "add_endpoint_forces_sinusoidal",
+          [](Engine& e, int rod, double fs, double fe, double ramp, const py::array& normal,
+             const py::array& roll) {
+            e.rod_at(rod);
+            e.sys.add_interaction(std::make_unique<rod::EndpointForcesSinusoidal>(
+                rod, fs, fe, ramp, to_vec3(normal, "normal_direction"),
+                to_vec3(roll, "roll_direction")));
+          },
+          py::arg("rod"), py::arg("start_force_mag"), py::arg("end_force_mag"),
+          py::arg("ramp_up_time"), py::arg("normal_direction"), py::arg("roll_direction"),
+          "EndpointForcesSinusoidal: magnitudes [N], ramp_up_time [s], normal and roll "
+          "directions (3,) (roll = normal x tangent).")
+      .def(
+          "add_slender_body_theory",
+          [](Engine& e, int rod, double mu) {
+            e.rod_at(rod);
+            e.sys.add_interaction(std::make_unique<rod::SlenderBodyTheory>(rod, mu));
+          },
+          py::arg("rod"), py::arg("dynamic_viscosity"),
+          "SlenderBodyTheory drag with dynamic viscosity [Pa s].")
+      .def(
+          "add_helical_buckling_bc",
+          [](Engine& e, int rod, double twisting_time, const py::array& x_start,
+             const py::array& x_end, const py::array& Q_start, const py::array& Q_end,
+             const py::array& shrink, const py::array& omega) {
+            e.rod_at(rod);
+            e.sys.add_constraint(
+                rod, std::make_unique<rod::HelicalBucklingBC>(
+                         twisting_time, to_vec3(x_start, "final_start_position"),
+                         to_vec3(x_end, "final_end_position"),
+                         Mat3R(as_matrix(Q_start, "final_start_directors", 3, 3)),
+                         Mat3R(as_matrix(Q_end, "final_end_directors", 3, 3)),
+                         to_vec3(shrink, "shrink_vel"), to_vec3(omega, "ang_vel")));
+          },
+          py::arg("rod"), py::arg("twisting_time"), py::arg("final_start_position"),
+          py::arg("final_end_position"), py::arg("final_start_directors"),
+          py::arg("final_end_directors"), py::arg("shrink_vel"), py::arg("ang_vel"),
+          "HelicalBucklingBC from the end data PyElastica derives ((3,) vectors, (3, 3) "
+          "directors).")
+      .def(
+          "add_laplace_filter",
+          [](Engine& e, int rod, int order) {
+            e.sys.add_damper(
+                rod, std::make_unique<rod::LaplaceDissipationFilter>(e.rod_at(rod), order));
+          },
+          py::arg("rod"), py::arg("filter_order"), "LaplaceDissipationFilter of the given order.")
+      .def(
+          "constrain_after_restart",
+          [](Engine& e, double time) { rod::constrain_after_restart(e.sys, time); },
+          py::arg("time"),
+          "Constraints' values then rates at time [s], then every damper once (load_state).")
       .def(
           "add_joint",
           [](Engine& e, const std::string& kind, int rod1, int idx1, int rod2, int idx2, double k,

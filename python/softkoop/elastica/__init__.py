@@ -61,6 +61,7 @@ from ._system import (
     Damping,
     Forcing,
 )
+from ._restart import load_state, save_state
 from ._timestepper import PEFRL, PositionVerlet, extend_stepper_interface, integrate
 from ._unsupported import *  # noqa: F401,F403
 from ._unsupported import __all__ as _unsupported_names
@@ -74,6 +75,7 @@ from . import (
     external_forces,
     joint,
     modules,
+    restart,
     timestepper,
     typing,
     utils,
@@ -152,5 +154,7 @@ __all__ = [
     "extend_stepper_interface",
     "SlowPathWarning",
     "isqrt",
+    "save_state",
+    "load_state",
     *_unsupported_names,
 ]

@@ -230,6 +230,17 @@ def _compile_forcing(c: CompiledSimulator, proxy, rods) -> None:
         engine.add_muscle_torques(
             i, f.my_spline, f.s, f.period, f.wave_number, f.phase_shift, f.direction, f.ramp_up_time
         )
+    elif builtin is frc.EndpointForcesSinusoidal:
+        engine.add_endpoint_forces_sinusoidal(
+            i,
+            f.start_force_mag,
+            f.end_force_mag,
+            f.ramp_up_time,
+            f.normal_direction,
+            f.roll_direction,
+        )
+    elif builtin is frc.SlenderBodyTheory:
+        engine.add_slender_body_theory(i, f.dynamic_viscosity)
     elif builtin is frc.MuscleTorquesWithVaryingBetaSplines:
         offset = engine.add_spline_muscle_torques(
             i,
@@ -301,6 +312,17 @@ def _compile_constraint(engine, proxy, rods) -> None:
         )
     elif type(inst) is bc.FixedConstraint:
         engine.add_general_constraint(i, list(pos_idx), list(dir_idx), [True] * 3, [True] * 3, True)
+    elif type(inst) is bc.HelicalBucklingBC:
+        engine.add_helical_buckling_bc(
+            i,
+            inst.twisting_time,
+            inst.final_start_position,
+            inst.final_end_position,
+            np.ascontiguousarray(inst.final_start_directors),
+            np.ascontiguousarray(inst.final_end_directors),
+            inst.shrink_vel,
+            inst.ang_vel,
+        )
     elif type(inst) is bc.GeneralConstraint:
         engine.add_general_constraint(
             i,
@@ -316,13 +338,10 @@ def _compile_damper(c: CompiledSimulator, proxy, rods) -> None:
     i = proxy.sys_idx
     proxy.require_using(f"rod {i}")
     if proxy.cls is dmp.LaplaceDissipationFilter:
-        _instantiate(proxy, _system=rods[i])  # PyElastica's argument errors first
-        raise unsupported(
-            "softkoop.elastica: LaplaceDissipationFilter is not supported by the C++ engine; "
-            "use AnalyticalLinearDamper"
-        )
+        c.engine.add_laplace_filter(i, _instantiate(proxy, _system=rods[i]).filter_order)
+        return
     if proxy.cls is not dmp.AnalyticalLinearDamper:
-        raise _unsupported(proxy.cls, "damper", (dmp.AnalyticalLinearDamper,))
+        raise _unsupported(proxy.cls, "damper", dmp.BUILTIN_DAMPERS)
     d = _instantiate(proxy, _system=rods[i])
     k = d.constants
     if d.protocol == "damping_constant":

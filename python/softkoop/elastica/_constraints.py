@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._errors import unsupported
 
 
 class ConstraintBase:
@@ -110,10 +109,73 @@ class GeneralConstraint(ConstraintBase):
 
 
 class HelicalBucklingBC(ConstraintBase):
-    """Not supported by the C++ engine."""
+    """Twist-and-slack ends of the helical buckling case (PyElastica ``HelicalBucklingBC``;
+    Gazzola et al., R. Soc. Open Sci. 2018).
 
-    def __init__(self, *args, **kwargs):
-        raise unsupported("softkoop.elastica: HelicalBucklingBC is not supported by the C++ engine")
+    Until ``twisting_time`` [s] (> 0) the first and last nodes move towards each other along
+    the end-to-end axis e at ``slack``/(2·twisting_time) [m/s] each, and the first and last
+    elements spin at ±π·``number_of_rotations``/twisting_time [rad/s] about e (written into
+    ω as given, as PyElastica does); afterwards both ends are held at the positions moved by
+    ``slack``/2 [m] and the directors rotated by ±π·number_of_rotations. Positional data, as
+    finalize passes it: first/last node positions (3,) and first/last element directors (3, 3)
+    (constrained_position_idx=(0, -1), constrained_director_idx=(0, -1)).
+    """
+
+    def __init__(
+        self,
+        position_start,
+        position_end,
+        director_start,
+        director_end,
+        twisting_time,
+        slack,
+        number_of_rotations,
+        **kwargs,
+    ):
+        super().__init__(**kwargs)
+        owner = "HelicalBucklingBC"
+        self.twisting_time = np.float64(twisting_time)
+        if not (np.isfinite(self.twisting_time) and self.twisting_time > 0.0):
+            raise ValueError(f"{owner}: twisting_time must be > 0, got {twisting_time}")
+        position_start = np.asarray(position_start, dtype=np.float64)
+        position_end = np.asarray(position_end, dtype=np.float64)
+        axis = position_end - position_start
+        norm = np.linalg.norm(axis)
+        if not norm > 0.0:
+            raise ValueError(
+                f"{owner}: the first and last node coincide; the twist axis needs distinct ends"
+            )
+        angle_vel_scalar = np.float64((2.0 * number_of_rotations * np.pi / self.twisting_time) / 2.0)
+        shrink_vel_scalar = np.float64(slack / (self.twisting_time * 2.0))
+        direction = axis / norm
+        self.final_start_position = position_start + slack / 2.0 * direction
+        self.final_end_position = position_end - slack / 2.0 * direction
+        self.ang_vel = angle_vel_scalar * direction
+        self.shrink_vel = shrink_vel_scalar * direction
+        theta = np.float64(number_of_rotations * np.pi)
+        self.final_start_directors = _rotation_matrix(theta, direction) @ np.asarray(
+            director_start, dtype=np.float64
+        )
+        self.final_end_directors = _rotation_matrix(-theta, direction) @ np.asarray(
+            director_end, dtype=np.float64
+        )
 
 
-BUILTIN_CONSTRAINTS = (FreeBC, OneEndFixedBC, FixedConstraint, GeneralConstraint)
+def _rotation_matrix(scale: float, axis: np.ndarray) -> np.ndarray:
+    """Rodrigues rotation by ``scale``·|axis| [rad] about ``axis`` (3,), in PyElastica's
+    director convention and float order (its ``_get_rotation_matrix`` for one axis)."""
+    v0, v1, v2 = (float(a) for a in axis)
+    theta = np.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+    v0, v1, v2 = v0 / (theta + 1e-14), v1 / (theta + 1e-14), v2 / (theta + 1e-14)
+    theta *= scale
+    s, c = np.sin(theta), 1.0 - np.cos(theta)
+    return np.array(
+        [
+            [1.0 - c * (v1 * v1 + v2 * v2), s * v2 + c * v0 * v1, -s * v1 + c * v0 * v2],
+            [-s * v2 + c * v0 * v1, 1.0 - c * (v0 * v0 + v2 * v2), s * v0 + c * v1 * v2],
+            [s * v1 + c * v0 * v2, -s * v0 + c * v1 * v2, 1.0 - c * (v0 * v0 + v1 * v1)],
+        ]
+    )
+
+
+BUILTIN_CONSTRAINTS = (FreeBC, OneEndFixedBC, FixedConstraint, GeneralConstraint, HelicalBucklingBC)

@@ -13,8 +13,6 @@ import numpy as np
 
 from softkoop._validation import as_array
 
-from ._errors import unsupported
-
 
 class SlowPathWarning(UserWarning):
     """A Python-level operator forces the C++ time loop to call back into Python every stage."""
@@ -248,20 +246,59 @@ class MuscleTorquesWithVaryingBetaSplines(NoForces):
 
 
 class EndpointForcesSinusoidal(NoForces):
-    """Not supported by the C++ engine (PyElastica's sinusoidal endpoint force)."""
+    """PyElastica's sinusoidal endpoint forces (lab frame), same signature.
 
-    def __init__(self, *args, **kwargs):
-        raise unsupported(
-            "softkoop.elastica: EndpointForcesSinusoidal is not supported; write a NoForces "
-            "subclass (Python slow path) or use EndpointForces"
-        )
+    Until ``ramp_up_time`` [s] (>= 0) node 0 gets −2·``start_force_mag``·n and the last node
+    −2·``end_force_mag``·n; afterwards each gets its magnitude [N] times
+    cos(π/2 (t − T))·r + sin(π/2 (t − T))·n, with n = ``normal_direction`` (3,), default
+    (0, 1, 0), and r = n × ``tangent_direction`` (3,), default (0, 0, 1). The directions are
+    used as given (not normalised), as in PyElastica.
+    """
+
+    def __init__(
+        self,
+        start_force_mag,
+        end_force_mag,
+        ramp_up_time=0.0,
+        tangent_direction=None,
+        normal_direction=None,
+    ):
+        owner = "EndpointForcesSinusoidal"
+        self.start_force_mag = np.float64(start_force_mag)
+        self.end_force_mag = np.float64(end_force_mag)
+        for name, v in (("start_force_mag", self.start_force_mag), ("end_force_mag", self.end_force_mag)):
+            if not np.isfinite(v):
+                raise ValueError(f"{owner}: {name} must be finite, got {v}")
+        if normal_direction is None:
+            normal_direction = np.array([0.0, 1.0, 0.0])
+        if tangent_direction is None:
+            tangent_direction = np.array([0.0, 0.0, 1.0])
+        self.normal_direction = _vec3(normal_direction, owner, "normal_direction")
+        tangent = _vec3(tangent_direction, owner, "tangent_direction")
+        self.roll_direction = np.cross(self.normal_direction, tangent)
+        if not float(ramp_up_time) >= 0.0:
+            raise ValueError(
+                f"{owner}: ramp_up_time must be >= 0 (PyElastica asserts it), got {ramp_up_time}"
+            )
+        self.ramp_up_time = np.float64(ramp_up_time)
 
 
 class SlenderBodyTheory(NoForces):
-    """Not supported (fluid forcing)."""
+    """Slender-body-theory drag of a rod in a viscous fluid (PyElastica ``SlenderBodyTheory``;
+    Gazzola et al., R. Soc. Open Sci. 2018, Eq. 4.13).
 
-    def __init__(self, *args, **kwargs):
-        raise unsupported("softkoop.elastica: SlenderBodyTheory is not supported by the C++ engine")
+    Per element f = −4πμ l / ln(L/r) · (I − ½ t tᵀ) v̄ (L the current total length, r the
+    current radius, t the unit tangent, v̄ the mass-weighted element velocity), split half and
+    half onto its two nodes. ``dynamic_viscosity`` μ [Pa·s], finite and >= 0.
+    """
+
+    def __init__(self, dynamic_viscosity):
+        mu = np.float64(dynamic_viscosity)
+        if not (np.isfinite(mu) and mu >= 0.0):
+            raise ValueError(
+                f"SlenderBodyTheory: dynamic_viscosity must be finite and >= 0, got {dynamic_viscosity}"
+            )
+        self.dynamic_viscosity = mu
 
 
 BUILTIN_FORCINGS = (
@@ -271,6 +308,8 @@ BUILTIN_FORCINGS = (
     UniformForces,
     MuscleTorques,
     MuscleTorquesWithVaryingBetaSplines,
+    EndpointForcesSinusoidal,
+    SlenderBodyTheory,
 )
 
 

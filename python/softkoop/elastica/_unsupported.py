@@ -52,14 +52,4 @@ _CLASSES = {
 globals().update({n: _make(n, w) for n, w in _CLASSES.items()})
 
 
-def save_state(*args, **kwargs):
-    """Not supported (restart files)."""
-    raise unsupported(
-        "softkoop.elastica: save_state/load_state (restart files) are not "
-        "supported; copy the rod arrays (position_collection, ...) instead"
-    )
-
-
-load_state = save_state
-
-__all__ = [*_CLASSES, "save_state", "load_state"]
+__all__ = [*_CLASSES]

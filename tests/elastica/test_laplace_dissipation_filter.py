@@ -1,0 +1,77 @@
+"""LaplaceDissipationFilter in the C++ engine against pyelastica 1.0.0: a clamped rod under an
+end load, filtered alone and together with an AnalyticalLinearDamper on the same rod."""
+
+import numpy as np
+import pytest
+
+pytest.importorskip("elastica")
+
+from _two_engines import assert_same_motion, engine, recorder, run_both, straight_rod  # noqa: E402
+
+DT = 1e-4
+
+
+def _filtered_cantilever(ea, order, with_damper, n_steps=1500):
+    class Sim(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.Damping, ea.CallBacks):
+        pass
+
+    sim = Sim()
+    rod = straight_rod(ea, n=20, length=1.0, radius=0.02)
+    sim.append(rod)
+    sim.constrain(rod).using(
+        ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,)
+    )
+    sim.add_forcing_to(rod).using(
+        ea.EndpointForces, np.zeros(3), np.array([0.0, -0.05, 0.02]), ramp_up_time=0.02
+    )
+    sim.dampen(rod).using(ea.LaplaceDissipationFilter, filter_order=order)
+    if with_damper:
+        sim.dampen(rod).using(ea.AnalyticalLinearDamper, uniform_damping_constant=1.0, time_step=DT)
+    store = {}
+    sim.collect_diagnostics(rod).using(recorder(ea, 100), step_skip=100, store=store)
+    sim.finalize()
+    ea.integrate(ea.PositionVerlet(), sim, n_steps * DT, n_steps, progress_bar=False)
+    return store
+
+
+@pytest.mark.parametrize("order,with_damper", [(1, False), (3, False), (5, True)])
+def test_filtered_cantilever_follows_pyelastica(order, with_damper):
+    ref, got = run_both(_filtered_cantilever, order, with_damper)
+    assert_same_motion(ref, got)
+
+
+def test_the_filter_acts():
+    filtered = run_both(_filtered_cantilever, 1, False)[1]
+    sk = engine("softkoop.elastica")
+
+    class Sim(sk.BaseSystemCollection, sk.Constraints, sk.Forcing, sk.Damping, sk.CallBacks):
+        pass
+
+    # Same script, no filter: the velocities differ.
+    sim = Sim()
+    rod = straight_rod(sk, n=20, length=1.0, radius=0.02)
+    sim.append(rod)
+    sim.constrain(rod).using(
+        sk.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,)
+    )
+    sim.add_forcing_to(rod).using(
+        sk.EndpointForces, np.zeros(3), np.array([0.0, -0.05, 0.02]), ramp_up_time=0.02
+    )
+    sim.finalize()
+    sk.integrate(sk.PositionVerlet(), sim, 1500 * DT, 1500, progress_bar=False)
+    assert np.max(np.abs(rod.velocity_collection - filtered["velocity"][-1])) > 1e-4
+
+
+@pytest.mark.parametrize("bad", [0, -2, 2.5, True])
+def test_bad_filter_order_is_refused(bad):
+    sk = engine("softkoop.elastica")
+
+    class Sim(sk.BaseSystemCollection, sk.Damping):
+        pass
+
+    sim = Sim()
+    rod = straight_rod(sk)
+    sim.append(rod)
+    sim.dampen(rod).using(sk.LaplaceDissipationFilter, filter_order=bad)
+    with pytest.raises(ValueError, match="filter order"):
+        sim.finalize()
