@@ -352,6 +352,11 @@ class MyJoint(ea.FreeJoint):
         pass
 
 
+class MyDamper(ea.DamperBase):
+    def dampen_rates(self, system, time):
+        pass
+
+
 def test_unsupported_features_raise_not_implemented():
     sim = Sim()
     r1, r2 = arm(), arm()
@@ -361,7 +366,7 @@ def test_unsupported_features_raise_not_implemented():
         sim.detect_contact_between(r1, r2)
     with pytest.raises(NotImplementedError, match="ring"):
         ea.CosseratRod.ring_rod(10, START, DIR, NORMAL, 1.0, 0.05, 1000.0, youngs_modulus=1e7)
-    for name in ("RodRodContact", "Cylinder", "Sphere", "Plane", "EndpointForcesSinusoidal"):
+    for name in ("RodRodContact", "Cylinder", "Sphere", "Plane", "RayleighDissipation"):
         with pytest.raises(NotImplementedError, match=name):
             getattr(ea, name)()
     with pytest.raises(NotImplementedError, match="Cylinder"):
@@ -373,10 +378,7 @@ def test_unsupported_features_raise_not_implemented():
     [
         (lambda s, a, b: s.constrain(a).using(MyBC), "MyBC"),
         (lambda s, a, b: s.connect(a, b, -1, 0).using(MyJoint, k=1.0, nu=0.0), "MyJoint"),
-        (
-            lambda s, a, b: s.dampen(a).using(ea.LaplaceDissipationFilter, filter_order=2),
-            "LaplaceDissipationFilter",
-        ),
+        (lambda s, a, b: s.dampen(a).using(MyDamper), "MyDamper"),
     ],
 )
 def test_unsupported_user_operators_raise_at_finalize(register, match):

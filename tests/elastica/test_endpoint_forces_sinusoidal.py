@@ -7,15 +7,21 @@ import pytest
 
 pytest.importorskip("elastica")
 
-from _two_engines import assert_same_motion, recorder, run_both, straight_rod  # noqa: E402
-
 import softkoop.elastica as sk  # noqa: E402
+from helpers.elastica_comparison import assert_same_motion, recorder, run_both, straight_rod  # noqa: E402
 
 DT = 1e-4
 
 
 def _jointed_rods(ea, joint, n_steps=3000):
-    class Sim(ea.BaseSystemCollection, ea.Constraints, ea.Connections, ea.Forcing, ea.Damping, ea.CallBacks):
+    class Sim(
+        ea.BaseSystemCollection,
+        ea.Constraints,
+        ea.Connections,
+        ea.Forcing,
+        ea.Damping,
+        ea.CallBacks,
+    ):
         pass
 
     sim = Sim()
@@ -73,7 +79,10 @@ def test_jointed_rods_follow_pyelastica(joint):
 def test_defaults_and_roll_direction_match_pyelastica():
     import elastica
 
-    ours, theirs = sk.EndpointForcesSinusoidal(1.0, 2.0), elastica.EndpointForcesSinusoidal(1.0, 2.0)
+    ours, theirs = (
+        sk.EndpointForcesSinusoidal(1.0, 2.0),
+        elastica.EndpointForcesSinusoidal(1.0, 2.0),
+    )
     np.testing.assert_array_equal(ours.normal_direction, theirs.normal_direction)
     np.testing.assert_array_equal(ours.roll_direction, theirs.roll_direction)
     assert ours.ramp_up_time == theirs.ramp_up_time == 0.0

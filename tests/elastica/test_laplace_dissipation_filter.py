@@ -6,7 +6,7 @@ import pytest
 
 pytest.importorskip("elastica")
 
-from _two_engines import assert_same_motion, engine, recorder, run_both, straight_rod  # noqa: E402
+from helpers.elastica_comparison import assert_same_motion, engine, recorder, run_both, straight_rod  # noqa: E402
 
 DT = 1e-4
 

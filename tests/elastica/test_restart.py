@@ -11,9 +11,8 @@ import pytest
 
 elastica = pytest.importorskip("elastica")
 
-from _two_engines import engine, straight_rod  # noqa: E402
-
 import softkoop.elastica as sk  # noqa: E402
+from helpers.elastica_comparison import engine, straight_rod  # noqa: E402
 
 DT = 1e-4
 N = 400  # steps before and after the restart
@@ -34,7 +33,11 @@ def _script(ea, damped):
     )
     sim.add_forcing_to(rod).using(ea.GravityForces, acc_gravity=np.array([0.0, -9.81, 0.0]))
     sim.add_forcing_to(rod).using(
-        ea.EndpointForcesSinusoidal, 0.0, 2e-3, ramp_up_time=0.03, tangent_direction=np.array([1.0, 0, 0])
+        ea.EndpointForcesSinusoidal,
+        0.0,
+        2e-3,
+        ramp_up_time=0.03,
+        tangent_direction=np.array([1.0, 0, 0]),
     )
     if damped:
         sim.dampen(rod).using(ea.AnalyticalLinearDamper, damping_constant=0.3, time_step=DT)
@@ -65,8 +68,13 @@ def test_restart_is_bit_identical_to_the_uninterrupted_run(tmp_path):
     sim, rod = _script(sk, damped=False)
     _steps(sk, sim, np.float64(0.0), 2 * N)
     restarted = _restarted("softkoop.elastica", "softkoop.elastica", tmp_path, damped=False)
-    assert np.max(np.abs(rod.position_collection[1] )) > 1e-4  # the rod moved
-    for name in ("position_collection", "velocity_collection", "director_collection", "omega_collection"):
+    assert np.max(np.abs(rod.position_collection[1])) > 1e-4  # the rod moved
+    for name in (
+        "position_collection",
+        "velocity_collection",
+        "director_collection",
+        "omega_collection",
+    ):
         np.testing.assert_array_equal(getattr(restarted, name), getattr(rod, name), err_msg=name)
 
 
@@ -79,13 +87,18 @@ def test_files_have_pyelastica_layout(tmp_path):
             assert json.load(f) == {"time": 0.25}
     # pyelastica also dumps its memory block (which its load_state skips); softkoop has none.
     ref_files = [f for f in os.listdir(tmp_path / "ref") if not f.startswith("MemoryBlock")]
-    assert sorted(os.listdir(tmp_path / "ours")) == sorted(ref_files) == [
-        "CosseratRod_0.npz",
-        "meta.json",
-    ]
-    with np.load(tmp_path / "ref" / "CosseratRod_0.npz") as ref, np.load(
-        tmp_path / "ours" / "CosseratRod_0.npz"
-    ) as ours:
+    assert (
+        sorted(os.listdir(tmp_path / "ours"))
+        == sorted(ref_files)
+        == [
+            "CosseratRod_0.npz",
+            "meta.json",
+        ]
+    )
+    with (
+        np.load(tmp_path / "ref" / "CosseratRod_0.npz") as ref,
+        np.load(tmp_path / "ours" / "CosseratRod_0.npz") as ours,
+    ):
         assert sorted(ours.files) == sorted(ref.files)
         for k in ref.files:
             assert ours[k].shape == ref[k].shape, k
@@ -93,7 +106,9 @@ def test_files_have_pyelastica_layout(tmp_path):
                 np.testing.assert_allclose(ours[k], ref[k], rtol=0, atol=1e-15, err_msg=k)
 
 
-@pytest.mark.parametrize("writer,reader", [("elastica", "softkoop.elastica"), ("softkoop.elastica", "elastica")])
+@pytest.mark.parametrize(
+    "writer,reader", [("elastica", "softkoop.elastica"), ("softkoop.elastica", "elastica")]
+)
 def test_restart_crosses_engines(tmp_path, writer, reader):
     ref = _restarted("elastica", "elastica", tmp_path / "ref", damped=True)
     got = _restarted(writer, reader, tmp_path / "cross", damped=True)

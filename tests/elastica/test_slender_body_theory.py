@@ -7,9 +7,8 @@ import pytest
 
 pytest.importorskip("elastica")
 
-from _two_engines import assert_same_motion, recorder, run_both, straight_rod  # noqa: E402
-
 import softkoop.elastica as sk  # noqa: E402
+from helpers.elastica_comparison import assert_same_motion, recorder, run_both, straight_rod  # noqa: E402
 
 DT = 5e-5
 

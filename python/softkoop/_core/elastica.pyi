@@ -20,6 +20,10 @@ class Engine:
         """
         EndpointForces (lab, [N]), ramped over ramp_up_time [s].
         """
+    def add_endpoint_forces_sinusoidal(self, rod: typing.SupportsInt | typing.SupportsIndex, start_force_mag: typing.SupportsFloat | typing.SupportsIndex, end_force_mag: typing.SupportsFloat | typing.SupportsIndex, ramp_up_time: typing.SupportsFloat | typing.SupportsIndex, normal_direction: numpy.ndarray, roll_direction: numpy.ndarray) -> None:
+        """
+        EndpointForcesSinusoidal: magnitudes [N], ramp_up_time [s], normal and roll directions (3,) (roll = normal x tangent).
+        """
     def add_general_constraint(self, rod: typing.SupportsInt | typing.SupportsIndex, nodes: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex], elements: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex], translational_selector: typing.Annotated[collections.abc.Sequence[bool], "FixedSize(3)"], rotational_selector: typing.Annotated[collections.abc.Sequence[bool], "FixedSize(3)"], restore_directors: bool) -> None:
         """
         GeneralConstraint (restore_directors=False) or FixedConstraint (all True).
@@ -28,6 +32,10 @@ class Engine:
         """
         GravityForces: F_i += m_i g (lab, [m/s²]).
         """
+    def add_helical_buckling_bc(self, rod: typing.SupportsInt | typing.SupportsIndex, twisting_time: typing.SupportsFloat | typing.SupportsIndex, final_start_position: numpy.ndarray, final_end_position: numpy.ndarray, final_start_directors: numpy.ndarray, final_end_directors: numpy.ndarray, shrink_vel: numpy.ndarray, ang_vel: numpy.ndarray) -> None:
+        """
+        HelicalBucklingBC from the end data PyElastica derives ((3,) vectors, (3, 3) directors).
+        """
     def add_hook_forcing(self, rod: typing.SupportsInt | typing.SupportsIndex, fn: typing.Any, name: str) -> None:
         """
         Python forcing `fn(time)` called at every dynamic stage (slow path).
@@ -35,6 +43,10 @@ class Engine:
     def add_joint(self, kind: str, rod1: typing.SupportsInt | typing.SupportsIndex, index1: typing.SupportsInt | typing.SupportsIndex, rod2: typing.SupportsInt | typing.SupportsIndex, index2: typing.SupportsInt | typing.SupportsIndex, k: typing.SupportsFloat | typing.SupportsIndex, nu: typing.SupportsFloat | typing.SupportsIndex, kt: typing.SupportsFloat | typing.SupportsIndex, nut: typing.SupportsFloat | typing.SupportsIndex, vector_or_matrix: numpy.ndarray) -> None:
         """
         FreeJoint | HingeJoint (normal_direction (3,)) | FixedJoint (rest rotation (3, 3)).
+        """
+    def add_laplace_filter(self, rod: typing.SupportsInt | typing.SupportsIndex, filter_order: typing.SupportsInt | typing.SupportsIndex) -> None:
+        """
+        LaplaceDissipationFilter of the given order.
         """
     def add_muscle_torques(self, rod: typing.SupportsInt | typing.SupportsIndex, my_spline: numpy.ndarray, s: numpy.ndarray, period: typing.SupportsFloat | typing.SupportsIndex, wave_number: typing.SupportsFloat | typing.SupportsIndex, phase_shift: typing.SupportsFloat | typing.SupportsIndex, direction: numpy.ndarray, ramp_up_time: typing.SupportsFloat | typing.SupportsIndex) -> None:
         """
@@ -47,6 +59,10 @@ class Engine:
     def add_rod(self, position: numpy.ndarray, directors: numpy.ndarray, radius: numpy.ndarray, density: numpy.ndarray, youngs_modulus: typing.SupportsFloat | typing.SupportsIndex, shear_modulus: typing.SupportsFloat | typing.SupportsIndex, alpha_c: typing.SupportsFloat | typing.SupportsIndex, rest_sigma: numpy.ndarray, rest_kappa: numpy.ndarray, shear_matrix: numpy.ndarray, bend_matrix: numpy.ndarray, name: str) -> int:
         """
         Add a rod from PyElastica-layout arrays ((3, n+1) positions, (3, 3, n) directors, ...); returns its index.
+        """
+    def add_slender_body_theory(self, rod: typing.SupportsInt | typing.SupportsIndex, dynamic_viscosity: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        """
+        SlenderBodyTheory drag with dynamic viscosity [Pa s].
         """
     def add_spline_muscle_torques(self, rod: typing.SupportsInt | typing.SupportsIndex, n_control_points: typing.SupportsInt | typing.SupportsIndex, base_length: typing.SupportsFloat | typing.SupportsIndex, torque_scale: typing.SupportsFloat | typing.SupportsIndex, component: typing.SupportsInt | typing.SupportsIndex, max_rate: typing.SupportsFloat | typing.SupportsIndex) -> int:
         """
@@ -67,6 +83,10 @@ class Engine:
     def check_time_step(self, dt: typing.SupportsFloat | typing.SupportsIndex) -> None:
         """
         ValueError if a damper was built for another time step.
+        """
+    def constrain_after_restart(self, time: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        """
+        Constraints' values then rates at time [s], then every damper once (load_state).
         """
     def finalize(self) -> None:
         """

@@ -11,7 +11,6 @@ from __future__ import annotations
 import numpy as np
 
 
-
 class ConstraintBase:
     """Base class of boundary conditions (PyElastica ``ConstraintBase``)."""
 
@@ -145,7 +144,9 @@ class HelicalBucklingBC(ConstraintBase):
             raise ValueError(
                 f"{owner}: the first and last node coincide; the twist axis needs distinct ends"
             )
-        angle_vel_scalar = np.float64((2.0 * number_of_rotations * np.pi / self.twisting_time) / 2.0)
+        angle_vel_scalar = np.float64(
+            (2.0 * number_of_rotations * np.pi / self.twisting_time) / 2.0
+        )
         shrink_vel_scalar = np.float64(slack / (self.twisting_time * 2.0))
         direction = axis / norm
         self.final_start_position = position_start + slack / 2.0 * direction

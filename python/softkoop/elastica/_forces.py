@@ -266,7 +266,10 @@ class EndpointForcesSinusoidal(NoForces):
         owner = "EndpointForcesSinusoidal"
         self.start_force_mag = np.float64(start_force_mag)
         self.end_force_mag = np.float64(end_force_mag)
-        for name, v in (("start_force_mag", self.start_force_mag), ("end_force_mag", self.end_force_mag)):
+        for name, v in (
+            ("start_force_mag", self.start_force_mag),
+            ("end_force_mag", self.end_force_mag),
+        ):
             if not np.isfinite(v):
                 raise ValueError(f"{owner}: {name} must be finite, got {v}")
         if normal_direction is None:

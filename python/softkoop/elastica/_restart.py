@@ -103,7 +103,9 @@ def _load_entry(rod, key: str, value: np.ndarray, path: str) -> None:
             )
     elif key == "ring_rod_flag":
         if bool(value):
-            raise unsupported(f"load_state: {path} holds a ring rod, which softkoop does not support")
+            raise unsupported(
+                f"load_state: {path} holds a ring rod, which softkoop does not support"
+            )
     elif key in _GHOSTS:
         if value.size:
             raise unsupported(
