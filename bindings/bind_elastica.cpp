@@ -373,13 +373,13 @@ void bind_elastica(py::module_& root) {
              const py::array& x_end, const py::array& Q_start, const py::array& Q_end,
              const py::array& shrink, const py::array& omega) {
             e.rod_at(rod);
-            e.sys.add_constraint(
-                rod, std::make_unique<rod::HelicalBucklingBC>(
-                         twisting_time, to_vec3(x_start, "final_start_position"),
-                         to_vec3(x_end, "final_end_position"),
-                         Mat3R(as_matrix(Q_start, "final_start_directors", 3, 3)),
-                         Mat3R(as_matrix(Q_end, "final_end_directors", 3, 3)),
-                         to_vec3(shrink, "shrink_vel"), to_vec3(omega, "ang_vel")));
+            e.sys.add_constraint(rod,
+                                 std::make_unique<rod::HelicalBucklingBC>(
+                                     twisting_time, to_vec3(x_start, "final_start_position"),
+                                     to_vec3(x_end, "final_end_position"),
+                                     Mat3R(as_matrix(Q_start, "final_start_directors", 3, 3)),
+                                     Mat3R(as_matrix(Q_end, "final_end_directors", 3, 3)),
+                                     to_vec3(shrink, "shrink_vel"), to_vec3(omega, "ang_vel")));
           },
           py::arg("rod"), py::arg("twisting_time"), py::arg("final_start_position"),
           py::arg("final_end_position"), py::arg("final_start_directors"),
@@ -389,8 +389,8 @@ void bind_elastica(py::module_& root) {
       .def(
           "add_laplace_filter",
           [](Engine& e, int rod, int order) {
-            e.sys.add_damper(
-                rod, std::make_unique<rod::LaplaceDissipationFilter>(e.rod_at(rod), order));
+            e.sys.add_damper(rod,
+                             std::make_unique<rod::LaplaceDissipationFilter>(e.rod_at(rod), order));
           },
           py::arg("rod"), py::arg("filter_order"), "LaplaceDissipationFilter of the given order.")
       .def(

@@ -11,8 +11,8 @@ namespace softkoop::rod {
 HelicalBucklingBC::HelicalBucklingBC(double twisting_time, const Vec3& final_start_position,
                                      const Vec3& final_end_position,
                                      const Mat3R& final_start_directors,
-                                     const Mat3R& final_end_directors,
-                                     const Vec3& shrink_velocity, const Vec3& angular_velocity)
+                                     const Mat3R& final_end_directors, const Vec3& shrink_velocity,
+                                     const Vec3& angular_velocity)
     : twisting_time_(twisting_time), x_start_(final_start_position), x_end_(final_end_position),
       Q_start_(final_start_directors), Q_end_(final_end_directors), shrink_(shrink_velocity),
       omega_(angular_velocity) {

@@ -7,11 +7,8 @@
 namespace softkoop::rod {
 
 LaplaceDissipationFilter::LaplaceDissipationFilter(const Rod& rod, int filter_order)
-    : order_(filter_order),
-      v_term_(3, rod.n_nodes()),
-      w_term_(3, rod.n_elems),
-      v_scratch_(3, rod.n_nodes()),
-      w_scratch_(3, rod.n_elems) {
+    : order_(filter_order), v_term_(3, rod.n_nodes()), w_term_(3, rod.n_elems),
+      v_scratch_(3, rod.n_nodes()), w_scratch_(3, rod.n_elems) {
   require(filter_order >= 1, "filter_order: must be a positive integer");
 }
 
