@@ -467,11 +467,13 @@ class CosseratRod:
 
     @classmethod
     def ring_rod(cls, *args, **kwargs):
-        """Not supported: periodic (ring) rods are outside the softkoop engine."""
+        """Not supported: the engine's rod kernels work on open chains (n_e + 1 nodes), and a
+        ring needs PyElastica's periodic ghost layout, which the engine does not have."""
         raise unsupported(
             "softkoop.elastica: CosseratRod.ring_rod (periodic ring rods) is not supported by "
-            f"the C++ engine; use straight_rod or run this script with pyelastica (supported "
-            f"list: {DOCS_PAGE})"
+            "the C++ engine, whose rods are open chains (n_elems + 1 nodes; a ring needs "
+            "periodic ghost nodes and elements resynchronised at every stage); use straight_rod "
+            f"or run this script with pyelastica (supported list: {DOCS_PAGE})"
         )
 
     def compute_internal_forces_and_torques(self, time):
