@@ -26,16 +26,8 @@ def _jointed_rods(ea, joint, n_steps=3000):
 
     sim = Sim()
     rod1 = straight_rod(ea, n=10, length=0.2, radius=0.01, direction=(0.0, 0.0, 1.0))
-    rod2 = ea.CosseratRod.straight_rod(
-        10,
-        np.array([0.0, 0.0, 0.2]),
-        np.array([0.0, 0.0, 1.0]),
-        np.array([0.0, 1.0, 0.0]),
-        0.2,
-        0.01,
-        1000.0,
-        youngs_modulus=1e6,
-        shear_modulus=1e6 / 3.0,
+    rod2 = straight_rod(
+        ea, n=10, length=0.2, radius=0.01, direction=(0.0, 0.0, 1.0), start=(0.0, 0.0, 0.2)
     )
     sim.append(rod1)
     sim.append(rod2)

@@ -12,6 +12,8 @@ DT = 1e-4
 
 
 def _filtered_cantilever(ea, order, with_damper, n_steps=1500):
+    """A clamped rod under a ramped end force; ``order`` None: no filter."""
+
     class Sim(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.Damping, ea.CallBacks):
         pass
 
@@ -24,7 +26,8 @@ def _filtered_cantilever(ea, order, with_damper, n_steps=1500):
     sim.add_forcing_to(rod).using(
         ea.EndpointForces, np.zeros(3), np.array([0.0, -0.05, 0.02]), ramp_up_time=0.02
     )
-    sim.dampen(rod).using(ea.LaplaceDissipationFilter, filter_order=order)
+    if order is not None:
+        sim.dampen(rod).using(ea.LaplaceDissipationFilter, filter_order=order)
     if with_damper:
         sim.dampen(rod).using(ea.AnalyticalLinearDamper, uniform_damping_constant=1.0, time_step=DT)
     store = {}
@@ -41,25 +44,10 @@ def test_filtered_cantilever_follows_pyelastica(order, with_damper):
 
 
 def test_the_filter_acts():
-    filtered = run_both(_filtered_cantilever, 1, False)[1]
     sk = engine("softkoop.elastica")
-
-    class Sim(sk.BaseSystemCollection, sk.Constraints, sk.Forcing, sk.Damping, sk.CallBacks):
-        pass
-
-    # Same script, no filter: the velocities differ.
-    sim = Sim()
-    rod = straight_rod(sk, n=20, length=1.0, radius=0.02)
-    sim.append(rod)
-    sim.constrain(rod).using(
-        sk.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,)
-    )
-    sim.add_forcing_to(rod).using(
-        sk.EndpointForces, np.zeros(3), np.array([0.0, -0.05, 0.02]), ramp_up_time=0.02
-    )
-    sim.finalize()
-    sk.integrate(sk.PositionVerlet(), sim, 1500 * DT, 1500, progress_bar=False)
-    assert np.max(np.abs(rod.velocity_collection - filtered["velocity"][-1])) > 1e-4
+    filtered = _filtered_cantilever(sk, 1, False)
+    plain = _filtered_cantilever(sk, None, False)
+    assert np.max(np.abs(np.subtract(plain["velocity"][-1], filtered["velocity"][-1]))) > 1e-4
 
 
 @pytest.mark.parametrize("bad", [0, -2, 2.5, True])

@@ -35,10 +35,13 @@ def recorder(ea, every):
     return Record
 
 
-def straight_rod(ea, n=20, length=1.0, radius=0.025, E=1e6, direction=(1.0, 0.0, 0.0)):
+def straight_rod(
+    ea, n=20, length=1.0, radius=0.025, E=1e6, direction=(1.0, 0.0, 0.0), start=(0.0, 0.0, 0.0)
+):
+    """``ea.CosseratRod.straight_rod`` of density 1000 kg/m³, G = E/3, normal (0, 1, 0)."""
     return ea.CosseratRod.straight_rod(
         n,
-        np.zeros(3),
+        np.array(start),
         np.array(direction),
         np.array([0.0, 1.0, 0.0]),
         length,
