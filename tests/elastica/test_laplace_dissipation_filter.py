@@ -63,3 +63,33 @@ def test_bad_filter_order_is_refused(bad):
     sim.dampen(rod).using(sk.LaplaceDissipationFilter, filter_order=bad)
     with pytest.raises(ValueError, match="filter order"):
         sim.finalize()
+
+
+def _twisted_and_filtered(ea, constraints_first, stepper, n_steps=600):
+    """HelicalBucklingBC drives the ends from t = 0, so the filter pass PyElastica's finalize
+    runs (when Constraints precedes Damping in the bases) acts on non-zero rates."""
+    mixins = (ea.Constraints, ea.Damping) if constraints_first else (ea.Damping, ea.Constraints)
+    sim = type("Sim", (ea.BaseSystemCollection, *mixins, ea.CallBacks), {})()
+    rod = straight_rod(ea, n=20, length=1.0, radius=0.02)
+    sim.append(rod)
+    sim.constrain(rod).using(
+        ea.HelicalBucklingBC,
+        constrained_position_idx=(0, -1),
+        constrained_director_idx=(0, -1),
+        twisting_time=0.03,
+        slack=0.05,
+        number_of_rotations=1,
+    )
+    sim.dampen(rod).using(ea.LaplaceDissipationFilter, filter_order=4)
+    store = {}
+    sim.collect_diagnostics(rod).using(recorder(ea, 50), step_skip=50, store=store)
+    sim.finalize()
+    ea.integrate(getattr(ea, stepper)(), sim, n_steps * DT, n_steps, progress_bar=False)
+    return store
+
+
+@pytest.mark.parametrize("constraints_first", [True, False])
+@pytest.mark.parametrize("stepper", ["PositionVerlet", "PEFRL"])
+def test_filter_at_finalize_follows_pyelastica(constraints_first, stepper):
+    ref, got = run_both(_twisted_and_filtered, constraints_first, stepper)
+    assert_same_motion(ref, got)

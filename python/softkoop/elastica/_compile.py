@@ -54,7 +54,7 @@ class CompiledSimulator:
     actuated: list = field(default_factory=list)  # (offset, MuscleTorquesWithVaryingBetaSplines)
     hooks: list = field(default_factory=list)  # names of Python slow-path operators
     damper_dts: list = field(default_factory=list)
-    dampers: list = field(default_factory=list)  # (rod index, AnalyticalLinearDamper)
+    dampers: list = field(default_factory=list)  # (rod index, damper descriptor), in engine order
 
     # Set once a constant rod array was handed out after finalize (CosseratRod.__getattr__):
     # from then on the engine checks them for writes before every run.
@@ -338,7 +338,9 @@ def _compile_damper(c: CompiledSimulator, proxy, rods) -> None:
     i = proxy.sys_idx
     proxy.require_using(f"rod {i}")
     if proxy.cls is dmp.LaplaceDissipationFilter:
-        c.engine.add_laplace_filter(i, _instantiate(proxy, _system=rods[i]).filter_order)
+        d = _instantiate(proxy, _system=rods[i])
+        c.engine.add_laplace_filter(i, d.filter_order)
+        c.dampers.append((i, d))
         return
     if proxy.cls is not dmp.AnalyticalLinearDamper:
         raise _unsupported(proxy.cls, "damper", dmp.BUILTIN_DAMPERS)

@@ -109,6 +109,19 @@ class LaplaceDissipationFilter(DamperBase):
             )
         self.filter_order = int(filter_order)
 
+    def dampen_rates(self, system, time=np.float64(0.0)) -> None:
+        """Filter ``system``'s velocities and angular velocities once, in place (PyElastica's
+        ``nb_filter_rate`` on each; the engine applies the same filter inside its time loop).
+
+        Used once at finalize, where PyElastica's constraint finalisation runs the dampers."""
+        for rates in (system.velocity_collection, system.omega_collection):
+            term = np.array(rates, dtype=np.float64)
+            for _ in range(self.filter_order):
+                term[..., 1:-1] = (-term[..., 2:] - term[..., :-2] + 2.0 * term[..., 1:-1]) / 4.0
+                term[..., 0] = 0.0
+                term[..., -1] = 0.0
+            rates[...] = rates - term
+
 
 class RayleighDissipation(DamperBase):
     """Not supported by the C++ engine."""
