@@ -17,6 +17,7 @@
 #include "softkoop/rod/joint.hpp"
 #include "softkoop/rod/laplace_dissipation_filter.hpp"
 #include "softkoop/rod/restart_constraints.hpp"
+#include "softkoop/rod/ring_periodic_boundary.hpp"
 #include "softkoop/rod/sinusoidal_endpoint_forces.hpp"
 #include "softkoop/rod/slender_body_theory.hpp"
 #include "softkoop/rod/system.hpp"
@@ -393,6 +394,17 @@ void bind_elastica(py::module_& root) {
                              std::make_unique<rod::LaplaceDissipationFilter>(e.rod_at(rod), order));
           },
           py::arg("rod"), py::arg("filter_order"), "LaplaceDissipationFilter of the given order.")
+      .def(
+          "add_ring_boundary",
+          [](Engine& e, int rod) {
+            auto sync = std::make_unique<rod::RingPeriodicBoundary>(e.rod_at(rod));
+            const rod::RingPeriodicBoundary* p = sync.get();
+            e.sys.add_constraint(rod, std::move(sync));
+            e.sys.add_damper(rod, std::make_unique<rod::RingGhostRates>(p));
+          },
+          py::arg("rod"),
+          "Ghost synchronisation of a ring rod stored padded (n + 2 elements); call after every "
+          "other constraint and damper of the system is added.")
       .def(
           "constrain_after_restart",
           [](Engine& e, double time) { rod::constrain_after_restart(e.sys, time); },

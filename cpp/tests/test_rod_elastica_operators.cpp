@@ -12,6 +12,7 @@
 #include "softkoop/rod/helical_buckling_bc.hpp"
 #include "softkoop/rod/laplace_dissipation_filter.hpp"
 #include "softkoop/rod/restart_constraints.hpp"
+#include "softkoop/rod/ring_periodic_boundary.hpp"
 #include "softkoop/rod/sinusoidal_endpoint_forces.hpp"
 #include "softkoop/rod/slender_body_theory.hpp"
 #include "softkoop/rod/system.hpp"
@@ -133,4 +134,37 @@ TEST(ConstrainAfterRestart, AppliesConstraintsAndEveryDamperOnce) {
   EXPECT_DOUBLE_EQ(s.rods()[0].velocity(2, 0), 1.0 * decay);  // driven end, then damped
   EXPECT_DOUBLE_EQ(s.rods()[0].velocity(2, 6), -1.0 * decay);
   EXPECT_EQ(s.time(), t);  // the clock is the caller's
+}
+
+TEST(RingPeriodicBoundary, GhostsCopyTheRealEntriesAndSurviveTheDampers) {
+  auto rods = one_rod(7);  // a padded ring of n = 5 elements
+  Rod& r = rods[0];
+  const int n = 5;
+  for (int i = 0; i < r.n_nodes(); ++i) {
+    r.position.col(i).setConstant(i);
+    r.velocity.col(i).setConstant(10.0 + i);
+  }
+  for (int k = 0; k < r.n_elems; ++k) {
+    r.director.col(k).setConstant(k);
+    r.omega.col(k).setConstant(20.0 + k);
+  }
+  RingPeriodicBoundary sync(r);
+  RingGhostRates restore(&sync);
+  sync.constrain_values(r, 0.0);
+  sync.constrain_rates(r, 0.0);
+  // nodes [n−1 | 0 … n−1 | 0 1] = padded [n | 1 … n | 1 2]; elements [n | 1 … n | 1]
+  EXPECT_EQ(r.position(0, 0), n);
+  EXPECT_EQ(r.position(0, n + 1), 1);
+  EXPECT_EQ(r.position(0, n + 2), 2);
+  EXPECT_EQ(r.director(4, 0), n);
+  EXPECT_EQ(r.director(4, n + 1), 1);
+  EXPECT_EQ(r.velocity(2, n + 2), 12.0);
+  EXPECT_EQ(r.omega(1, 0), 20.0 + n);
+  r.velocity *= 0.5;  // a damper acting on every entry
+  r.omega *= 0.5;
+  restore.dampen_rates(r);
+  EXPECT_EQ(r.velocity(0, n + 1), 11.0);  // ghosts as the sync left them
+  EXPECT_EQ(r.omega(0, n + 1), 21.0);
+  EXPECT_EQ(r.velocity(0, 1), 5.5);  // real entries damped
+  EXPECT_THROW(sync.clone(), NotImplemented);
 }

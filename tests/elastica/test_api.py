@@ -364,8 +364,6 @@ def test_unsupported_features_raise_not_implemented():
     sim.append(r2)
     with pytest.raises(NotImplementedError, match="contact"):
         sim.detect_contact_between(r1, r2)
-    with pytest.raises(NotImplementedError, match="ring"):
-        ea.CosseratRod.ring_rod(10, START, DIR, NORMAL, 1.0, 0.05, 1000.0, youngs_modulus=1e7)
     for name in ("RodRodContact", "Cylinder", "Sphere", "Plane", "RayleighDissipation"):
         with pytest.raises(NotImplementedError, match=name):
             getattr(ea, name)()

@@ -64,9 +64,9 @@ def run_both(script, *args, **kwargs):
     return out
 
 
-def assert_same_motion(ref, got, moved=1e-4):
-    """Same samples, positions within 1e-9 m, energies within 1e-12 of the run's largest elastic
-    (bending + shear) energy, and the script did move the rod by more than ``moved`` [m] (so
+def assert_same_motion(ref, got, moved=1e-4, energy_rtol=1e-12):
+    """Same samples, positions within 1e-9 m, energies within ``energy_rtol`` of the run's
+    largest elastic (bending + shear) energy, and the script did move the rod by more than ``moved`` [m] (so
     the comparison means something).
 
     The energies are compared on the scale of the total elastic energy, not each on its own:
@@ -80,4 +80,4 @@ def assert_same_motion(ref, got, moved=1e-4):
     scale = np.max(np.abs(ref["bending"]) + np.abs(ref["shear"]))
     assert scale > 0.0
     for e in ("bending", "shear"):
-        np.testing.assert_allclose(got[e], ref[e], rtol=0, atol=1e-12 * scale, err_msg=e)
+        np.testing.assert_allclose(got[e], ref[e], rtol=0, atol=energy_rtol * scale, err_msg=e)

@@ -56,6 +56,10 @@ class Engine:
         """
         OneEndFixedBC: node 0 / element 0 held at the given position (3,) and directors (3, 3).
         """
+    def add_ring_boundary(self, rod: typing.SupportsInt | typing.SupportsIndex) -> None:
+        """
+        Ghost synchronisation of a ring rod stored padded (n + 2 elements); call after every other constraint and damper of the system is added.
+        """
     def add_rod(self, position: numpy.ndarray, directors: numpy.ndarray, radius: numpy.ndarray, density: numpy.ndarray, youngs_modulus: typing.SupportsFloat | typing.SupportsIndex, shear_modulus: typing.SupportsFloat | typing.SupportsIndex, alpha_c: typing.SupportsFloat | typing.SupportsIndex, rest_sigma: numpy.ndarray, rest_kappa: numpy.ndarray, shear_matrix: numpy.ndarray, bend_matrix: numpy.ndarray, name: str) -> int:
         """
         Add a rod from PyElastica-layout arrays ((3, n+1) positions, (3, 3, n) directors, ...); returns its index.

@@ -20,6 +20,7 @@ from . import _constraints as bc
 from . import _damping as dmp
 from . import _forces as frc
 from . import _joints as jnt
+from . import _ring_rod as ring
 from ._callbacks import step_skip_of
 from ._forces import SlowPathWarning, overrides_python
 from ._rod import ARRAY_FIELDS, CosseratRod
@@ -135,6 +136,9 @@ def _add_rod(engine, rod: CosseratRod, i: int) -> None:
     volume, state, ...) is copied over the engine's own, so edits made before finalize act as in
     PyElastica (which copies the rod's arrays into its memory block and derives nothing).
     """
+    if rod.ring_rod_flag:
+        ring.add_ring_rod(engine, rod, i, ARRAY_FIELDS)
+        return
     E, G, alpha_c = rod._moduli
     position0, directors0 = rod._construction
     radius0 = np.sqrt(np.asarray(rod.volume) / np.pi / np.asarray(rod.rest_lengths))
@@ -370,6 +374,7 @@ def compile_simulator(sim, *, damp_at_finalize: bool = False) -> CompiledSimulat
     c = CompiledSimulator(engine=engine, rods=rods)
     for i, rod in enumerate(rods):
         _add_rod(engine, rod, i)
+    ring.check_ring_operators(sim, rods)
     for kind, proxy in sim._synchronize:
         if kind == "forcing":
             _compile_forcing(c, proxy, rods)
@@ -379,11 +384,19 @@ def compile_simulator(sim, *, damp_at_finalize: bool = False) -> CompiledSimulat
         _compile_constraint(engine, proxy, rods)
     for proxy in sorted(sim._damper_list, key=lambda p: p.sys_idx):
         _compile_damper(c, proxy, rods)
+    for i, rod in enumerate(rods):
+        if rod.ring_rod_flag:  # after every other constraint and damper, as in PyElastica
+            engine.add_ring_boundary(i)
 
     # Every array went into the engine with its rod (_add_rod); from now on the rod shows the
     # engine's views.
     for i, rod in enumerate(rods):
-        rod._bind_engine({name: engine.view(i, name) for name in ARRAY_FIELDS}, c)
+        views = (
+            ring.ring_views(engine, i, rod.n_elems, ARRAY_FIELDS)
+            if rod.ring_rod_flag
+            else {name: engine.view(i, name) for name in ARRAY_FIELDS}
+        )
+        rod._bind_engine(views, c)
         rod._engine = (engine, i)
     c.push_inputs()
     engine.finalize()
@@ -393,6 +406,7 @@ def compile_simulator(sim, *, damp_at_finalize: bool = False) -> CompiledSimulat
             d.dampen_rates(
                 SimpleNamespace(
                     mass=r._array("mass"),
+                    ring_rod_flag=r.ring_rod_flag,
                     dilatation=r.dilatation,
                     inv_mass_second_moment_of_inertia=r._array("inv_mass_second_moment_of_inertia"),
                     velocity_collection=r.velocity_collection,

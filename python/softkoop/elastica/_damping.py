@@ -78,9 +78,12 @@ class AnalyticalLinearDamper(DamperBase):
         inv_moi = np.diagonal(system.inv_mass_second_moment_of_inertia).T
         if self.protocol == "damping_constant":
             system.velocity_collection *= np.exp(-k["damping_constant"] * dt)
-            element_mass = 0.5 * (mass[1:] + mass[:-1])
-            element_mass[0] += 0.5 * mass[0]
-            element_mass[-1] += 0.5 * mass[-1]
+            if getattr(system, "ring_rod_flag", False):
+                element_mass = mass  # a ring has one node per element (PyElastica)
+            else:
+                element_mass = 0.5 * (mass[1:] + mass[:-1])
+                element_mass[0] += 0.5 * mass[0]
+                element_mass[-1] += 0.5 * mass[-1]
             rot = np.exp(-k["damping_constant"] * dt * element_mass * inv_moi)
             system.omega_collection *= np.power(rot, system.dilatation)
         elif self.protocol == "uniform":

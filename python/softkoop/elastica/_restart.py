@@ -3,8 +3,8 @@ same way, so a run saved by softkoop can be continued by PyElastica and the othe
 
 A directory holds ``meta.json`` (``{"time": t}``) and one ``CosseratRod_<index>.npz`` per
 system, with one entry per rod array (the names of `ARRAY_FIELDS`) plus PyElastica's scalars
-``n_nodes``, ``n_elems``, ``ring_rod_flag`` and its (empty, for a straight rod) ghost index
-arrays ``ghost_elems_idx``, ``ghost_voronoi_idx``. PyElastica also writes a
+``n_nodes``, ``n_elems``, ``ring_rod_flag`` and its (empty: they belong to PyElastica's memory
+block) ghost index arrays ``ghost_elems_idx``, ``ghost_voronoi_idx``. PyElastica also writes a
 ``MemoryBlockCosseratRod_<n>.npz`` of its internal memory block, which its own load_state
 skips; softkoop has no memory block, writes none and ignores one it finds.
 """
@@ -102,9 +102,11 @@ def _load_entry(rod, key: str, value: np.ndarray, path: str) -> None:
                 f"rod has {getattr(rod, key)}; build the simulator with the saved rod sizes"
             )
     elif key == "ring_rod_flag":
-        if bool(value):
-            raise unsupported(
-                f"load_state: {path} holds a ring rod, which softkoop does not support"
+        if bool(value) != bool(rod.ring_rod_flag):
+            kinds = ("a straight rod", "a ring rod")
+            raise ValueError(
+                f"load_state: {path} holds {kinds[bool(value)]} but the simulator's rod is "
+                f"{kinds[bool(rod.ring_rod_flag)]}; build the simulator with the saved rods"
             )
     elif key in _GHOSTS:
         if value.size:

@@ -163,7 +163,7 @@ class CosseratRod:
 
     @property
     def n_nodes(self) -> int:
-        return self.n_elems + 1
+        return self.n_elems if self.ring_rod_flag else self.n_elems + 1
 
     def __repr__(self) -> str:
         return f"<softkoop.elastica.CosseratRod n_elems={self.n_elems}>"
@@ -466,15 +466,79 @@ class CosseratRod:
         raise AttributeError(f"'CosseratRod' object has no attribute '{name}'")
 
     @classmethod
-    def ring_rod(cls, *args, **kwargs):
-        """Not supported: the engine's rod kernels work on open chains (n_e + 1 nodes), and a
-        ring needs PyElastica's periodic ghost layout, which the engine does not have."""
-        raise unsupported(
-            "softkoop.elastica: CosseratRod.ring_rod (periodic ring rods) is not supported by "
-            "the C++ engine, whose rods are open chains (n_elems + 1 nodes; a ring needs "
-            "periodic ghost nodes and elements resynchronised at every stage); use straight_rod "
-            f"or run this script with pyelastica (supported list: {DOCS_PAGE})"
+    def ring_rod(
+        cls,
+        n_elements,
+        ring_center_position,
+        direction,
+        normal,
+        base_length,
+        base_radius,
+        density,
+        *,
+        nu=None,
+        youngs_modulus,
+        **kwargs,
+    ) -> "CosseratRod":
+        """A closed ring rod, exactly as PyElastica 1.0.0 ``CosseratRod.ring_rod``.
+
+        Parameters
+        ----------
+        n_elements : int
+            Number of elements (>= 3); the ring has as many nodes and Voronoi regions.
+        ring_center_position, direction, normal : array_like, shape (3,)
+            Ring centre [m]; node i sits at L/(2π)·(cos(2πi/n) b + sin(2πi/n) direction) from
+            it, b = direction × normal; normal (d1, normalised here) must be ⟂ the tangents.
+        base_length : float
+            Circumference [m].
+        base_radius, density : float or array_like (n_elements,)
+            Element radius [m] and density [kg/m³].
+        nu : None
+            Removed in PyElastica >= 0.3.1; any other value raises ValueError.
+        youngs_modulus : float
+            E [Pa].
+        **kwargs
+            ``shear_modulus`` (default E/3), ``position`` (3, n), ``directors`` (3, 3, n),
+            ``rest_sigma`` (3, n), ``rest_kappa`` (3, n). Left zero, rest_sigma and rest_kappa
+            take the initial strains at finalize, as in PyElastica.
+
+        Supported on a ring rod: GravityForces, Python forcings (slow path),
+        AnalyticalLinearDamper, callbacks; other operators raise NotImplementedError at
+        finalize.
+        """
+        from ._ring_rod import ring_rod_arrays
+
+        if nu is not None:
+            raise ValueError(
+                "CosseratRod.ring_rod: the option to set damping coefficient (nu) for the rod "
+                "during rod initialisation is deprecated (PyElastica >= 0.3.1); derive the "
+                "simulator from the Damping mixin and use AnalyticalLinearDamper instead"
+            )
+        if "poisson_ratio" in kwargs:
+            raise NameError(
+                "CosseratRod.ring_rod: Poisson's ratio is deprecated for Cosserat Rod for "
+                "clarity. Please provide shear_modulus instead."
+            )
+        arrays, moduli = ring_rod_arrays(
+            n_elements,
+            ring_center_position,
+            direction,
+            normal,
+            base_length,
+            base_radius,
+            density,
+            youngs_modulus,
+            kwargs,
         )
+        from ._system import Constraints
+
+        rod = cls(arrays)
+        object.__setattr__(rod, "ring_rod_flag", True)
+        # PyElastica appends to the class-wide list (so that every rod then needs Constraints);
+        # here only the ring rod does.
+        object.__setattr__(rod, "REQUISITE_MODULES", [Constraints])
+        rod._moduli = moduli
+        return rod
 
     def compute_internal_forces_and_torques(self, time):
         raise unsupported(

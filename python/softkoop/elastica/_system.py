@@ -49,6 +49,12 @@ class BaseSystemCollection(MutableSequence):
                 "softkoop.elastica.CosseratRod straight rods; rigid bodies, surfaces and "
                 "pyelastica rods cannot be added)"
             )
+        missing = [m for m in system.REQUISITE_MODULES if not isinstance(self, m)]
+        if missing:  # a ring rod needs Constraints (its periodic boundary is one), as in PyElastica
+            raise RuntimeError(
+                f"The system {type(system).__name__} requires the following modules: "
+                f"{[m.__name__ for m in missing]}; add them to the simulator's base classes"
+            )
         return True
 
     def _check_open(self, what: str) -> None:
