@@ -44,9 +44,7 @@ def test_construction_matches_pyelastica():
     ours, ref = _ring(sk), _ring(elastica)
     assert ours.ring_rod_flag and ours.n_nodes == ref.n_nodes == N
     for name in ARRAY_FIELDS:
-        np.testing.assert_allclose(
-            getattr(ours, name), getattr(ref, name), rtol=1e-15, atol=1e-18, err_msg=name
-        )
+        np.testing.assert_array_equal(getattr(ours, name), getattr(ref, name), err_msg=name)
 
 
 def _pulled_ring_simulator(ea, store):
@@ -93,6 +91,9 @@ def test_pulled_ring_follows_pyelastica():
     # κ − κ⁰ carries the round-off of κ, ~1e-16·|κ|, so they agree to ~3e-11 of the elastic
     # energy while the positions agree to ~1e-15 m. 1e-10 is what that conditioning allows.
     assert_same_motion(ref, got, energy_rtol=1e-10)
+    # Round-off level: the ghost rates must be the undamped copies PyElastica's seam sees
+    # (damped ghosts give ~3e-13 m here, still far inside 1e-9).
+    assert np.max(np.abs(got["position"] - ref["position"])) < 1e-14
 
 
 def _restarted_ring(writer, reader, directory, n_steps=300):

@@ -14,6 +14,16 @@ import numpy as np
 
 from softkoop._validation import as_array, positive_int
 
+from ._rod import (
+    ALPHA_C,
+    MATRIX_FIELDS,
+    SCALAR_FIELDS,
+    VECTOR_FIELDS,
+    per_element,
+    section_arrays,
+    voronoi_average,
+)
+
 # Which arrays live on nodes and on Voronoi regions; all other rod arrays live on elements.
 NODE_FIELDS = frozenset(
     {
@@ -137,36 +147,12 @@ def ring_rod_arrays(
     else:
         directors = as_array(directors, f"{owner}: directors", shape=(3, 3, n)).copy()
 
-    def per_element(x, name):
-        out = np.zeros(n)
-        out[:] = np.array(x, dtype=np.float64)
-        if not np.all(np.isfinite(out)) or np.any(out <= 1e-14):
-            raise ValueError(f"{owner}: {name} has to be greater than 0")
-        return out
-
-    radius = per_element(base_radius, "base_radius")
-    density_arr = per_element(density, "density")
-    A0 = np.pi * radius * radius
-    I1 = A0 * A0 / (4.0 * np.pi)
-    I0 = np.array([I1, I1, 2.0 * I1]).transpose()
-    density_given = np.asarray(density, dtype=np.float64)  # PyElastica uses the argument here
-    Jd = np.einsum("ij,i->ij", I0, density_given * rest_lengths)
-    J = np.zeros((3, 3, n))
-    J_inv = np.zeros((3, 3, n))
-    for i in range(n):
-        np.fill_diagonal(J[..., i], Jd[i, :])
-        J_inv[..., i] = np.linalg.inv(J[..., i])
-    alpha_c = 27.0 / 28.0
-    S = np.zeros((3, 3, n))
-    Be = np.zeros((3, 3, n + 1))
-    for i in range(n):
-        np.fill_diagonal(S[..., i], [alpha_c * G * A0[i], alpha_c * G * A0[i], E * A0[i]])
-        np.fill_diagonal(Be[..., i], [E * I1[i], E * I1[i], G * 2.0 * I1[i]])
-    Be[..., -1] = Be[..., 0]
-    wrapped = np.hstack((rest_lengths, rest_lengths[0]))
-    B = (Be[..., 1:] * wrapped[1:] + Be[..., :-1] * wrapped[0:-1]) / (wrapped[1:] + wrapped[:-1])
-    volume = np.pi * radius**2 * rest_lengths
-    mass = density_given * volume
+    radius = per_element(base_radius, n, owner, "base_radius")
+    density_arr = per_element(density, n, owner, "density")
+    J, J_inv, S, Be, volume = section_arrays(radius, density_arr, rest_lengths, E, G)
+    wrapped = np.hstack((rest_lengths, rest_lengths[0]))  # the ring closes on element 0
+    B = voronoi_average(np.concatenate((Be, Be[..., :1]), axis=-1), wrapped)
+    mass = density_arr * volume  # a ring has one node per element
 
     rest_sigma = kwargs.get("rest_sigma")
     rest_sigma = (
@@ -180,13 +166,12 @@ def ring_rod_arrays(
         if rest_kappa is None
         else as_array(rest_kappa, f"{owner}: rest_kappa", shape=(3, n)).copy()
     )
-    z3 = lambda: np.zeros((3, n))  # noqa: E731
-    arrays = dict(
+    # Everything else starts at zero; the strains are evaluated at finalize, as in PyElastica.
+    arrays = {name: np.zeros((3, n)) for name in VECTOR_FIELDS}
+    arrays.update({name: np.zeros((3, 3, n)) for name in MATRIX_FIELDS})
+    arrays.update({name: np.zeros(n) for name in SCALAR_FIELDS})
+    arrays.update(
         position_collection=position,
-        velocity_collection=z3(),
-        acceleration_collection=z3(),
-        omega_collection=z3(),
-        alpha_collection=z3(),
         director_collection=directors,
         radius=radius,
         mass_second_moment_of_inertia=J,
@@ -195,26 +180,13 @@ def ring_rod_arrays(
         bend_matrix=B,
         density=density_arr,
         volume=volume,
-        mass=np.asarray(mass, dtype=np.float64),
-        internal_forces=z3(),
-        internal_torques=z3(),
-        external_forces=z3(),
-        external_torques=z3(),
-        lengths=np.zeros(n),
+        mass=mass,
         rest_lengths=rest_lengths,
-        tangents=z3(),
-        dilatation=np.zeros(n),
-        dilatation_rate=np.zeros(n),
-        voronoi_dilatation=np.zeros(n),
         rest_voronoi_lengths=0.5 * (wrapped[1:] + wrapped[:-1]),
-        sigma=z3(),
-        kappa=z3(),
         rest_sigma=rest_sigma,
         rest_kappa=rest_kappa,
-        internal_stress=z3(),
-        internal_couple=z3(),
     )
-    return arrays, (E, G, alpha_c)
+    return arrays, (E, G, ALPHA_C)
 
 
 def add_ring_rod(engine, rod, i: int, array_fields) -> None:

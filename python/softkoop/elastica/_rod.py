@@ -57,6 +57,7 @@ _SCALAR_FIELDS = (
     "rest_voronoi_lengths",
 )
 ARRAY_FIELDS = _VECTOR_FIELDS + _MATRIX_FIELDS + _SCALAR_FIELDS
+VECTOR_FIELDS, MATRIX_FIELDS, SCALAR_FIELDS = _VECTOR_FIELDS, _MATRIX_FIELDS, _SCALAR_FIELDS
 _ARRAY_FIELD_SET = frozenset(ARRAY_FIELDS)
 # Arrays the engine derives caches from (Engine.refresh_constants). After finalize their views
 # are handed out on first access only, which tells the simulator to check them before every
@@ -89,6 +90,76 @@ _UNSUPPORTED_MEMBERS = {
     "periodic_boundary_elems_idx": "ring rods",
     "periodic_boundary_voronoi_idx": "ring rods",
 }
+
+
+ALPHA_C = 27.0 / 28.0  # shear correction factor of a circular section (PyElastica's)
+
+
+def check_factory_kwargs(owner: str, nu, kwargs: dict) -> None:
+    """The errors PyElastica 1.0.0's rod factories raise for removed or unknown arguments."""
+    if nu is not None:
+        raise ValueError(
+            f"{owner}: the option to set damping coefficient (nu) for the rod "
+            "during rod initialisation is deprecated (PyElastica >= 0.3.1); derive the "
+            "simulator from the Damping mixin and use AnalyticalLinearDamper instead"
+        )
+    if "poisson_ratio" in kwargs:
+        raise NameError(
+            f"{owner}: Poisson's ratio is deprecated for Cosserat Rod for "
+            "clarity. Please provide shear_modulus instead."
+        )
+    allowed = {"shear_modulus", "position", "directors", "rest_sigma", "rest_kappa"}
+    unknown = sorted(set(kwargs) - allowed)
+    if unknown:
+        raise TypeError(
+            f"{owner}: unexpected keyword argument(s) {unknown}; accepted: {sorted(allowed)}"
+        )
+
+
+def per_element(x, n: int, owner: str, name: str) -> np.ndarray:
+    """A scalar or (n,) argument as an (n,) array of values > 0."""
+    a = np.asarray(x, dtype=np.float64)
+    if a.ndim > 1 or (a.ndim == 1 and a.shape[0] != n):
+        raise ValueError(
+            f"{owner}: {name} must be a scalar or have shape ({n},), got shape {a.shape}"
+        )
+    out = np.empty(n)
+    out[:] = a
+    if not np.all(np.isfinite(out)) or np.any(out <= _TOL):
+        raise ValueError(f"{owner}: {name} has to be greater than 0")
+    return out
+
+
+def section_arrays(radius, density, rest_lengths, E, G):
+    """Per-element mass inertia J and its inverse, shear matrix S, bend matrix Be (before the
+    Voronoi averaging) (3, 3, n) and volume (n,) of circular sections, as PyElastica's
+    ``allocate``: J = ρ l̂ (A²/4π, A²/4π, A²/2π), S = (α_c G A, α_c G A, E A),
+    Be = (E I, E I, G 2I)."""
+    n = radius.shape[0]
+    A0 = np.pi * radius * radius
+    I1 = A0 * A0 / (4.0 * np.pi)
+    I3 = 2.0 * I1
+    J = np.zeros((3, 3, n))
+    Jdiag = np.stack([I1, I1, I3]) * (density * rest_lengths)
+    J[0, 0], J[1, 1], J[2, 2] = Jdiag
+    J_inv = np.zeros((3, 3, n))
+    J_inv[0, 0], J_inv[1, 1], J_inv[2, 2] = 1.0 / Jdiag
+    S = np.zeros((3, 3, n))
+    S[0, 0] = S[1, 1] = ALPHA_C * G * A0
+    S[2, 2] = E * A0
+    Be = np.zeros((3, 3, n))
+    Be[0, 0] = E * I1
+    Be[1, 1] = E * I1
+    Be[2, 2] = G * I3
+    return J, J_inv, S, Be, np.pi * radius**2 * rest_lengths
+
+
+def voronoi_average(values, lengths):
+    """Length-weighted mean of consecutive entries (last axis): PyElastica's Voronoi bend
+    matrix (a ring passes its values and lengths with the first appended)."""
+    return (values[..., 1:] * lengths[1:] + values[..., :-1] * lengths[:-1]) / (
+        lengths[1:] + lengths[:-1]
+    )
 
 
 def _unit(v: np.ndarray, name: str) -> np.ndarray:
@@ -206,24 +277,7 @@ class CosseratRod:
             ``rest_sigma`` (3, n), ``rest_kappa`` (3, n-1). ``poisson_ratio`` raises NameError
             as in PyElastica.
         """
-        if nu is not None:
-            raise ValueError(
-                "CosseratRod.straight_rod: the option to set damping coefficient (nu) for the rod "
-                "during rod initialisation is deprecated (PyElastica >= 0.3.1); derive the "
-                "simulator from the Damping mixin and use AnalyticalLinearDamper instead"
-            )
-        if "poisson_ratio" in kwargs:
-            raise NameError(
-                "CosseratRod.straight_rod: Poisson's ratio is deprecated for Cosserat Rod for "
-                "clarity. Please provide shear_modulus instead."
-            )
-        allowed = {"shear_modulus", "position", "directors", "rest_sigma", "rest_kappa"}
-        unknown = sorted(set(kwargs) - allowed)
-        if unknown:
-            raise TypeError(
-                f"CosseratRod.straight_rod: unexpected keyword argument(s) {unknown}; "
-                f"accepted: {sorted(allowed)}"
-            )
+        check_factory_kwargs("CosseratRod.straight_rod", nu, kwargs)
         n = positive_int(n_elements, "CosseratRod.straight_rod: n_elements")
         if n < 2:
             raise ValueError(f"CosseratRod.straight_rod: n_elements must be >= 2, got {n}")
@@ -300,42 +354,12 @@ class CosseratRod:
         if not np.allclose(np.cross(d3, d1, axisa=0, axisb=0, axisc=0), d2, rtol=1e-7, atol=_TOL):
             raise ValueError("CosseratRod.straight_rod: d3 x d1 != d2 in the input director matrix")
 
-        def per_element(x, name):
-            a = np.asarray(x, dtype=np.float64)
-            if a.ndim > 1 or (a.ndim == 1 and a.shape[0] != n):
-                raise ValueError(
-                    f"CosseratRod.straight_rod: {name} must be a scalar or have shape ({n},), "
-                    f"got shape {a.shape}"
-                )
-            out = np.empty(n)
-            out[:] = a
-            if not np.all(np.isfinite(out)) or np.any(out <= _TOL):
-                raise ValueError(f"CosseratRod.straight_rod: {name} has to be greater than 0")
-            return out
-
-        radius = per_element(base_radius, "base_radius")
-        density_arr = per_element(density, "density")
-
-        A0 = np.pi * radius * radius
-        I1 = A0 * A0 / (4.0 * np.pi)
-        I3 = 2.0 * I1
-        J = np.zeros((3, 3, n))
-        Jdiag = np.stack([I1, I1, I3]) * (density_arr * rest_lengths)
-        J[0, 0], J[1, 1], J[2, 2] = Jdiag
-        J_inv = np.zeros((3, 3, n))
-        J_inv[0, 0], J_inv[1, 1], J_inv[2, 2] = 1.0 / Jdiag
-        alpha_c = 27.0 / 28.0
-        S = np.zeros((3, 3, n))
-        S[0, 0] = S[1, 1] = alpha_c * G * A0
-        S[2, 2] = E * A0
-        Be = np.zeros((3, 3, n))
-        Be[0, 0] = E * I1
-        Be[1, 1] = E * I1
-        Be[2, 2] = G * I3
-        B = (Be[..., 1:] * rest_lengths[1:] + Be[..., :-1] * rest_lengths[:-1]) / (
-            rest_lengths[1:] + rest_lengths[:-1]
-        )
-        volume = np.pi * radius**2 * rest_lengths
+        owner = "CosseratRod.straight_rod"
+        radius = per_element(base_radius, n, owner, "base_radius")
+        density_arr = per_element(density, n, owner, "density")
+        J, J_inv, S, Be, volume = section_arrays(radius, density_arr, rest_lengths, E, G)
+        alpha_c = ALPHA_C
+        B = voronoi_average(Be, rest_lengths)
         mass = np.zeros(n_nodes)
         mass[:-1] += 0.5 * density_arr * volume
         mass[1:] += 0.5 * density_arr * volume
@@ -508,17 +532,7 @@ class CosseratRod:
         """
         from ._ring_rod import ring_rod_arrays
 
-        if nu is not None:
-            raise ValueError(
-                "CosseratRod.ring_rod: the option to set damping coefficient (nu) for the rod "
-                "during rod initialisation is deprecated (PyElastica >= 0.3.1); derive the "
-                "simulator from the Damping mixin and use AnalyticalLinearDamper instead"
-            )
-        if "poisson_ratio" in kwargs:
-            raise NameError(
-                "CosseratRod.ring_rod: Poisson's ratio is deprecated for Cosserat Rod for "
-                "clarity. Please provide shear_modulus instead."
-            )
+        check_factory_kwargs("CosseratRod.ring_rod", nu, kwargs)
         arrays, moduli = ring_rod_arrays(
             n_elements,
             ring_center_position,
