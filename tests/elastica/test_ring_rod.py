@@ -1,6 +1,7 @@
 """Ring rods (CosseratRod.ring_rod) against pyelastica 1.0.0: the same arrays at construction and
-after finalize (rest strains taken from the initial ring), and the same motion of a ring pulled
-apart at two opposite nodes by a Python forcing, under gravity and damping."""
+after finalize (rest strains taken from the initial ring), the same motion of a ring pulled
+apart at two opposite nodes by a Python forcing and of a ring hanging from one node (the
+upstream ring example's shape), under gravity and damping, and restart files across engines."""
 
 import numpy as np
 import pytest
@@ -96,6 +97,43 @@ def test_pulled_ring_follows_pyelastica():
     assert np.max(np.abs(got["position"] - ref["position"])) < 1e-14
 
 
+def _hanging_ring(ea, constraint, n_steps=1500):
+    """The upstream ring example's shape: a ring held at one node, under gravity, damped."""
+
+    class Sim(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.Damping, ea.CallBacks):
+        pass
+
+    sim = Sim()
+    rod = _ring(ea)
+    sim.append(rod)
+    if constraint == "one_end":
+        sim.constrain(rod).using(
+            ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,)
+        )
+    else:  # node N/4 held in place but free to turn, element 3 kept from twisting
+        sim.constrain(rod).using(
+            ea.GeneralConstraint,
+            constrained_position_idx=(N // 4,),
+            constrained_director_idx=(3,),
+            translational_constraint_selector=np.array([True, True, True]),
+            rotational_constraint_selector=np.array([False, False, True]),
+        )
+    sim.add_forcing_to(rod).using(ea.GravityForces, acc_gravity=np.array([0.0, -9.80665, 0.0]))
+    sim.dampen(rod).using(ea.AnalyticalLinearDamper, damping_constant=4e-3, time_step=DT)
+    store = {}
+    sim.collect_diagnostics(rod).using(recorder(ea, 100), step_skip=100, store=store)
+    sim.finalize()
+    ea.integrate(ea.PositionVerlet(), sim, n_steps * DT, n_steps, progress_bar=False)
+    return store
+
+
+@pytest.mark.parametrize("constraint", ["one_end", "general"])
+def test_hanging_ring_follows_pyelastica(constraint):
+    ref, got = run_both(_hanging_ring, constraint)
+    assert_same_motion(ref, got, energy_rtol=1e-10)  # conditioning: see the pulled ring
+    assert np.max(np.abs(got["position"] - ref["position"])) < 1e-14
+
+
 def _restarted_ring(writer, reader, directory, n_steps=300):
     """n_steps under ``writer``, save_state, load_state into ``reader``'s simulator, n_steps more."""
     wa, ra = engine(writer), engine(reader)
@@ -130,7 +168,7 @@ def test_unsupported_operators_on_a_ring_raise_at_finalize():
     rod = _ring(sk)
     sim.append(rod)
     sim.constrain(rod).using(
-        sk.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,)
+        sk.OneEndFixedBC, constrained_position_idx=(3,), constrained_director_idx=(3,)
     )
     with pytest.raises(NotImplementedError, match="ring rod 0"):
         sim.finalize()

@@ -310,6 +310,12 @@ def _compile_constraint(engine, proxy, rods) -> None:
     )
     if type(inst) is bc.FreeBC:
         return
+    if rod.ring_rod_flag:  # the padded engine rod: other indices, OneEndFixedBC as fixed node 0
+        pos_idx, dir_idx = ring.constraint_indices(inst, pos_idx, dir_idx, rod.n_elems, i)
+        if type(inst) is bc.OneEndFixedBC:
+            inst = bc.FixedConstraint(
+                constrained_position_idx=pos_idx, constrained_director_idx=dir_idx
+            )
     if type(inst) is bc.OneEndFixedBC:
         engine.add_one_end_fixed(
             i, inst.fixed_position_collection, np.ascontiguousarray(inst.fixed_directors_collection)

@@ -14,6 +14,10 @@ import numpy as np
 
 from softkoop._validation import as_array, positive_int
 
+from . import _constraints as bc
+from . import _damping as dmp
+from . import _forces as frc
+from ._errors import unsupported
 from ._rod import (
     ALPHA_C,
     MATRIX_FIELDS,
@@ -45,6 +49,10 @@ VORONOI_FIELDS = frozenset(
         "rest_voronoi_lengths",
     }
 )
+
+
+# Boundary conditions a ring takes: by node/element index, which maps onto the padded rod.
+_RING_CONSTRAINTS = (bc.FreeBC, bc.OneEndFixedBC, bc.FixedConstraint, bc.GeneralConstraint)
 
 
 def padded_index(name: str, n: int) -> np.ndarray:
@@ -239,15 +247,12 @@ def check_ring_operators(sim, rods) -> None:
     """NotImplementedError naming the first operator attached to a ring rod that the padded
     storage does not support: only GravityForces, Python forcings, AnalyticalLinearDamper and
     callbacks act on a ring rod (the others index nodes/elements of an open rod)."""
-    from . import _damping as dmp
-    from . import _forces as frc
-    from ._errors import unsupported
 
     def refuse(what, i):
         raise unsupported(
             f"softkoop.elastica: {what} on ring rod {i} is not supported (on ring rods: "
-            "GravityForces, NoForces subclasses written in Python, AnalyticalLinearDamper, "
-            "callbacks)"
+            "GravityForces, NoForces subclasses written in Python, OneEndFixedBC, "
+            "FixedConstraint, GeneralConstraint, FreeBC, AnalyticalLinearDamper, callbacks)"
         )
 
     for kind, proxy in sim._synchronize:
@@ -262,8 +267,8 @@ def check_ring_operators(sim, rods) -> None:
                 if rods[i].ring_rod_flag:
                     refuse(f"connection {proxy.cls.__name__}", i)
     for proxy in sim._constraint_list:
-        if rods[proxy.sys_idx].ring_rod_flag:
-            refuse(f"boundary condition {proxy.cls.__name__}", proxy.sys_idx)
+        if rods[proxy.sys_idx].ring_rod_flag and proxy.cls not in _RING_CONSTRAINTS:
+            refuse(f"boundary condition {getattr(proxy.cls, '__name__', proxy.cls)}", proxy.sys_idx)
     for proxy in sim._damper_list:
         rod = rods[proxy.sys_idx]
         if not rod.ring_rod_flag:
@@ -279,3 +284,20 @@ def check_ring_operators(sim, rods) -> None:
                 "AnalyticalLinearDamper(damping_constant=...) with unequal node masses",
                 proxy.sys_idx,
             )
+
+
+def constraint_indices(inst, pos_idx, dir_idx, n: int, i: int):
+    """A ring constraint's node and element indices on the padded engine rod (k -> k mod n + 1).
+
+    OneEndFixedBC holds node 0 and element 0 with the data its indices select (PyElastica); on a
+    ring that is a FixedConstraint of node 0 and element 0 when the indices select them (the
+    upstream ring example's use), and refused otherwise."""
+    if type(inst) is bc.OneEndFixedBC:
+        if [int(k) % n for k in pos_idx[:1]] != [0] or [int(k) % n for k in dir_idx[:1]] != [0]:
+            raise unsupported(
+                f"softkoop.elastica: OneEndFixedBC on ring rod {i} with data of other than node "
+                "0 / element 0 is not supported; pass constrained_position_idx=(0,), "
+                "constrained_director_idx=(0,)"
+            )
+        pos_idx, dir_idx = (0,), (0,)
+    return [int(k) % n + 1 for k in pos_idx], [int(k) % n + 1 for k in dir_idx]
