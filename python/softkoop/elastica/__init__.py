@@ -1,18 +1,20 @@
 """PyElastica 1.0.0 scripts on the softkoop C++ engine: ``import softkoop.elastica as ea``.
 
 The supported subset (see docs/elastica.md): `BaseSystemCollection` with the Constraints,
-Forcing, Damping, Connections and CallBacks mixins; `CosseratRod.straight_rod`; OneEndFixedBC,
-FixedConstraint, GeneralConstraint, FreeBC; GravityForces, UniformForces, UniformTorques,
-EndpointForces, MuscleTorques, MuscleTorquesWithVaryingBetaSplines; AnalyticalLinearDamper;
-FreeJoint, HingeJoint, FixedJoint, get_relative_rotation_two_systems; CallBackBaseClass;
-PositionVerlet, PEFRL; integrate, extend_stepper_interface; the rod methods callbacks use
-(centre of mass, energies); PyElastica's submodule layout (``softkoop.elastica.external_forces``,
+Forcing, Damping, Connections and CallBacks mixins; `CosseratRod.straight_rod` and
+`CosseratRod.ring_rod`; OneEndFixedBC, FixedConstraint, GeneralConstraint, FreeBC,
+HelicalBucklingBC; GravityForces, UniformForces, UniformTorques, EndpointForces,
+EndpointForcesSinusoidal, MuscleTorques, MuscleTorquesWithVaryingBetaSplines, SlenderBodyTheory;
+AnalyticalLinearDamper, LaplaceDissipationFilter; FreeJoint, HingeJoint, FixedJoint,
+get_relative_rotation_two_systems; CallBackBaseClass; PositionVerlet, PEFRL; integrate,
+extend_stepper_interface; save_state, load_state; the rod methods callbacks use (centre of
+mass, energies); PyElastica's submodule layout (``softkoop.elastica.external_forces``,
 ``.boundary_conditions``, ``.joint``, ``.dissipation``, ``.callback_functions``, ``.modules``,
-``.timestepper``, ``.utils``, ``.typing``).
+``.restart``, ``.timestepper``, ``.utils``, ``.typing``).
 
 `finalize()` compiles the description into the engine and the time loop runs in C++;
 callbacks are called on their sampling steps only. User `NoForces` subclasses work through a
-warned slow path (`SlowPathWarning`). Every other PyElastica name (contact, ring rods, rigid
+warned slow path (`SlowPathWarning`). Every other PyElastica name (contact, rigid
 bodies, custom boundary conditions/dampers/joints, ...), also when reached through a rod or
 the simulator, raises NotImplementedError naming it and pointing at docs/elastica.md.
 """

@@ -86,9 +86,9 @@ _UNSUPPORTED_MEMBERS = {
     "zeroed_out_external_forces_and_torques": "a stage of PyElastica's Python stepper; the C++ engine runs it",
     "ghost_elems_idx": "memory-block ghost elements",
     "ghost_voronoi_idx": "memory-block ghost Voronoi regions",
-    "periodic_boundary_nodes_idx": "ring rods",
-    "periodic_boundary_elems_idx": "ring rods",
-    "periodic_boundary_voronoi_idx": "ring rods",
+    "periodic_boundary_nodes_idx": "memory-block periodic boundary indices",
+    "periodic_boundary_elems_idx": "memory-block periodic boundary indices",
+    "periodic_boundary_voronoi_idx": "memory-block periodic boundary indices",
 }
 
 
