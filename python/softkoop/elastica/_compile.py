@@ -20,6 +20,7 @@ from . import _constraints as bc
 from . import _damping as dmp
 from . import _forces as frc
 from . import _joints as jnt
+from . import _ring_rod as ring
 from ._callbacks import step_skip_of
 from ._forces import SlowPathWarning, overrides_python
 from ._rod import ARRAY_FIELDS, CosseratRod
@@ -54,7 +55,7 @@ class CompiledSimulator:
     actuated: list = field(default_factory=list)  # (offset, MuscleTorquesWithVaryingBetaSplines)
     hooks: list = field(default_factory=list)  # names of Python slow-path operators
     damper_dts: list = field(default_factory=list)
-    dampers: list = field(default_factory=list)  # (rod index, AnalyticalLinearDamper)
+    dampers: list = field(default_factory=list)  # (rod index, damper descriptor), in engine order
 
     # Set once a constant rod array was handed out after finalize (CosseratRod.__getattr__):
     # from then on the engine checks them for writes before every run.
@@ -135,6 +136,9 @@ def _add_rod(engine, rod: CosseratRod, i: int) -> None:
     volume, state, ...) is copied over the engine's own, so edits made before finalize act as in
     PyElastica (which copies the rod's arrays into its memory block and derives nothing).
     """
+    if rod.ring_rod_flag:
+        ring.add_ring_rod(engine, rod, i, ARRAY_FIELDS)
+        return
     E, G, alpha_c = rod._moduli
     position0, directors0 = rod._construction
     radius0 = np.sqrt(np.asarray(rod.volume) / np.pi / np.asarray(rod.rest_lengths))
@@ -230,6 +234,17 @@ def _compile_forcing(c: CompiledSimulator, proxy, rods) -> None:
         engine.add_muscle_torques(
             i, f.my_spline, f.s, f.period, f.wave_number, f.phase_shift, f.direction, f.ramp_up_time
         )
+    elif builtin is frc.EndpointForcesSinusoidal:
+        engine.add_endpoint_forces_sinusoidal(
+            i,
+            f.start_force_mag,
+            f.end_force_mag,
+            f.ramp_up_time,
+            f.normal_direction,
+            f.roll_direction,
+        )
+    elif builtin is frc.SlenderBodyTheory:
+        engine.add_slender_body_theory(i, f.dynamic_viscosity)
     elif builtin is frc.MuscleTorquesWithVaryingBetaSplines:
         offset = engine.add_spline_muscle_torques(
             i,
@@ -295,12 +310,29 @@ def _compile_constraint(engine, proxy, rods) -> None:
     )
     if type(inst) is bc.FreeBC:
         return
+    if rod.ring_rod_flag:  # the padded engine rod: other indices, OneEndFixedBC as fixed node 0
+        pos_idx, dir_idx = ring.constraint_indices(inst, pos_idx, dir_idx, rod.n_elems, i)
+        if type(inst) is bc.OneEndFixedBC:
+            inst = bc.FixedConstraint(
+                constrained_position_idx=pos_idx, constrained_director_idx=dir_idx
+            )
     if type(inst) is bc.OneEndFixedBC:
         engine.add_one_end_fixed(
             i, inst.fixed_position_collection, np.ascontiguousarray(inst.fixed_directors_collection)
         )
     elif type(inst) is bc.FixedConstraint:
         engine.add_general_constraint(i, list(pos_idx), list(dir_idx), [True] * 3, [True] * 3, True)
+    elif type(inst) is bc.HelicalBucklingBC:
+        engine.add_helical_buckling_bc(
+            i,
+            inst.twisting_time,
+            inst.final_start_position,
+            inst.final_end_position,
+            np.ascontiguousarray(inst.final_start_directors),
+            np.ascontiguousarray(inst.final_end_directors),
+            inst.shrink_vel,
+            inst.ang_vel,
+        )
     elif type(inst) is bc.GeneralConstraint:
         engine.add_general_constraint(
             i,
@@ -316,13 +348,12 @@ def _compile_damper(c: CompiledSimulator, proxy, rods) -> None:
     i = proxy.sys_idx
     proxy.require_using(f"rod {i}")
     if proxy.cls is dmp.LaplaceDissipationFilter:
-        _instantiate(proxy, _system=rods[i])  # PyElastica's argument errors first
-        raise unsupported(
-            "softkoop.elastica: LaplaceDissipationFilter is not supported by the C++ engine; "
-            "use AnalyticalLinearDamper"
-        )
+        d = _instantiate(proxy, _system=rods[i])
+        c.engine.add_laplace_filter(i, d.filter_order)
+        c.dampers.append((i, d))
+        return
     if proxy.cls is not dmp.AnalyticalLinearDamper:
-        raise _unsupported(proxy.cls, "damper", (dmp.AnalyticalLinearDamper,))
+        raise _unsupported(proxy.cls, "damper", dmp.BUILTIN_DAMPERS)
     d = _instantiate(proxy, _system=rods[i])
     k = d.constants
     if d.protocol == "damping_constant":
@@ -349,6 +380,7 @@ def compile_simulator(sim, *, damp_at_finalize: bool = False) -> CompiledSimulat
     c = CompiledSimulator(engine=engine, rods=rods)
     for i, rod in enumerate(rods):
         _add_rod(engine, rod, i)
+    ring.check_ring_operators(sim, rods)
     for kind, proxy in sim._synchronize:
         if kind == "forcing":
             _compile_forcing(c, proxy, rods)
@@ -358,11 +390,19 @@ def compile_simulator(sim, *, damp_at_finalize: bool = False) -> CompiledSimulat
         _compile_constraint(engine, proxy, rods)
     for proxy in sorted(sim._damper_list, key=lambda p: p.sys_idx):
         _compile_damper(c, proxy, rods)
+    for i, rod in enumerate(rods):
+        if rod.ring_rod_flag:  # after every other constraint and damper, as in PyElastica
+            engine.add_ring_boundary(i)
 
     # Every array went into the engine with its rod (_add_rod); from now on the rod shows the
     # engine's views.
     for i, rod in enumerate(rods):
-        rod._bind_engine({name: engine.view(i, name) for name in ARRAY_FIELDS}, c)
+        views = (
+            ring.ring_views(engine, i, rod.n_elems, ARRAY_FIELDS)
+            if rod.ring_rod_flag
+            else {name: engine.view(i, name) for name in ARRAY_FIELDS}
+        )
+        rod._bind_engine(views, c)
         rod._engine = (engine, i)
     c.push_inputs()
     engine.finalize()
@@ -372,6 +412,7 @@ def compile_simulator(sim, *, damp_at_finalize: bool = False) -> CompiledSimulat
             d.dampen_rates(
                 SimpleNamespace(
                     mass=r._array("mass"),
+                    ring_rod_flag=r.ring_rod_flag,
                     dilatation=r.dilatation,
                     inv_mass_second_moment_of_inertia=r._array("inv_mass_second_moment_of_inertia"),
                     velocity_collection=r.velocity_collection,

@@ -78,9 +78,12 @@ class AnalyticalLinearDamper(DamperBase):
         inv_moi = np.diagonal(system.inv_mass_second_moment_of_inertia).T
         if self.protocol == "damping_constant":
             system.velocity_collection *= np.exp(-k["damping_constant"] * dt)
-            element_mass = 0.5 * (mass[1:] + mass[:-1])
-            element_mass[0] += 0.5 * mass[0]
-            element_mass[-1] += 0.5 * mass[-1]
+            if getattr(system, "ring_rod_flag", False):
+                element_mass = mass  # a ring has one node per element (PyElastica)
+            else:
+                element_mass = 0.5 * (mass[1:] + mass[:-1])
+                element_mass[0] += 0.5 * mass[0]
+                element_mass[-1] += 0.5 * mass[-1]
             rot = np.exp(-k["damping_constant"] * dt * element_mass * inv_moi)
             system.omega_collection *= np.power(rot, system.dilatation)
         elif self.protocol == "uniform":
@@ -108,6 +111,19 @@ class LaplaceDissipationFilter(DamperBase):
                 f"positive integer, got {filter_order!r}"
             )
         self.filter_order = int(filter_order)
+
+    def dampen_rates(self, system, time=np.float64(0.0)) -> None:
+        """Filter ``system``'s velocities and angular velocities once, in place (PyElastica's
+        ``nb_filter_rate`` on each; the engine applies the same filter inside its time loop).
+
+        Used once at finalize, where PyElastica's constraint finalisation runs the dampers."""
+        for rates in (system.velocity_collection, system.omega_collection):
+            term = np.array(rates, dtype=np.float64)
+            for _ in range(self.filter_order):
+                term[..., 1:-1] = (-term[..., 2:] - term[..., :-2] + 2.0 * term[..., 1:-1]) / 4.0
+                term[..., 0] = 0.0
+                term[..., -1] = 0.0
+            rates[...] = rates - term
 
 
 class RayleighDissipation(DamperBase):

@@ -57,6 +57,7 @@ _SCALAR_FIELDS = (
     "rest_voronoi_lengths",
 )
 ARRAY_FIELDS = _VECTOR_FIELDS + _MATRIX_FIELDS + _SCALAR_FIELDS
+VECTOR_FIELDS, MATRIX_FIELDS, SCALAR_FIELDS = _VECTOR_FIELDS, _MATRIX_FIELDS, _SCALAR_FIELDS
 _ARRAY_FIELD_SET = frozenset(ARRAY_FIELDS)
 # Arrays the engine derives caches from (Engine.refresh_constants). After finalize their views
 # are handed out on first access only, which tells the simulator to check them before every
@@ -85,10 +86,80 @@ _UNSUPPORTED_MEMBERS = {
     "zeroed_out_external_forces_and_torques": "a stage of PyElastica's Python stepper; the C++ engine runs it",
     "ghost_elems_idx": "memory-block ghost elements",
     "ghost_voronoi_idx": "memory-block ghost Voronoi regions",
-    "periodic_boundary_nodes_idx": "ring rods",
-    "periodic_boundary_elems_idx": "ring rods",
-    "periodic_boundary_voronoi_idx": "ring rods",
+    "periodic_boundary_nodes_idx": "memory-block periodic boundary indices",
+    "periodic_boundary_elems_idx": "memory-block periodic boundary indices",
+    "periodic_boundary_voronoi_idx": "memory-block periodic boundary indices",
 }
+
+
+ALPHA_C = 27.0 / 28.0  # shear correction factor of a circular section (PyElastica's)
+
+
+def check_factory_kwargs(owner: str, nu, kwargs: dict) -> None:
+    """The errors PyElastica 1.0.0's rod factories raise for removed or unknown arguments."""
+    if nu is not None:
+        raise ValueError(
+            f"{owner}: the option to set damping coefficient (nu) for the rod "
+            "during rod initialisation is deprecated (PyElastica >= 0.3.1); derive the "
+            "simulator from the Damping mixin and use AnalyticalLinearDamper instead"
+        )
+    if "poisson_ratio" in kwargs:
+        raise NameError(
+            f"{owner}: Poisson's ratio is deprecated for Cosserat Rod for "
+            "clarity. Please provide shear_modulus instead."
+        )
+    allowed = {"shear_modulus", "position", "directors", "rest_sigma", "rest_kappa"}
+    unknown = sorted(set(kwargs) - allowed)
+    if unknown:
+        raise TypeError(
+            f"{owner}: unexpected keyword argument(s) {unknown}; accepted: {sorted(allowed)}"
+        )
+
+
+def per_element(x, n: int, owner: str, name: str) -> np.ndarray:
+    """A scalar or (n,) argument as an (n,) array of values > 0."""
+    a = np.asarray(x, dtype=np.float64)
+    if a.ndim > 1 or (a.ndim == 1 and a.shape[0] != n):
+        raise ValueError(
+            f"{owner}: {name} must be a scalar or have shape ({n},), got shape {a.shape}"
+        )
+    out = np.empty(n)
+    out[:] = a
+    if not np.all(np.isfinite(out)) or np.any(out <= _TOL):
+        raise ValueError(f"{owner}: {name} has to be greater than 0")
+    return out
+
+
+def section_arrays(radius, density, rest_lengths, E, G):
+    """Per-element mass inertia J and its inverse, shear matrix S, bend matrix Be (before the
+    Voronoi averaging) (3, 3, n) and volume (n,) of circular sections, as PyElastica's
+    ``allocate``: J = ρ l̂ (A²/4π, A²/4π, A²/2π), S = (α_c G A, α_c G A, E A),
+    Be = (E I, E I, G 2I)."""
+    n = radius.shape[0]
+    A0 = np.pi * radius * radius
+    I1 = A0 * A0 / (4.0 * np.pi)
+    I3 = 2.0 * I1
+    J = np.zeros((3, 3, n))
+    Jdiag = np.stack([I1, I1, I3]) * (density * rest_lengths)
+    J[0, 0], J[1, 1], J[2, 2] = Jdiag
+    J_inv = np.zeros((3, 3, n))
+    J_inv[0, 0], J_inv[1, 1], J_inv[2, 2] = 1.0 / Jdiag
+    S = np.zeros((3, 3, n))
+    S[0, 0] = S[1, 1] = ALPHA_C * G * A0
+    S[2, 2] = E * A0
+    Be = np.zeros((3, 3, n))
+    Be[0, 0] = E * I1
+    Be[1, 1] = E * I1
+    Be[2, 2] = G * I3
+    return J, J_inv, S, Be, np.pi * radius**2 * rest_lengths
+
+
+def voronoi_average(values, lengths):
+    """Length-weighted mean of consecutive entries (last axis): PyElastica's Voronoi bend
+    matrix (a ring passes its values and lengths with the first appended)."""
+    return (values[..., 1:] * lengths[1:] + values[..., :-1] * lengths[:-1]) / (
+        lengths[1:] + lengths[:-1]
+    )
 
 
 def _unit(v: np.ndarray, name: str) -> np.ndarray:
@@ -163,7 +234,7 @@ class CosseratRod:
 
     @property
     def n_nodes(self) -> int:
-        return self.n_elems + 1
+        return self.n_elems if self.ring_rod_flag else self.n_elems + 1
 
     def __repr__(self) -> str:
         return f"<softkoop.elastica.CosseratRod n_elems={self.n_elems}>"
@@ -206,24 +277,7 @@ class CosseratRod:
             ``rest_sigma`` (3, n), ``rest_kappa`` (3, n-1). ``poisson_ratio`` raises NameError
             as in PyElastica.
         """
-        if nu is not None:
-            raise ValueError(
-                "CosseratRod.straight_rod: the option to set damping coefficient (nu) for the rod "
-                "during rod initialisation is deprecated (PyElastica >= 0.3.1); derive the "
-                "simulator from the Damping mixin and use AnalyticalLinearDamper instead"
-            )
-        if "poisson_ratio" in kwargs:
-            raise NameError(
-                "CosseratRod.straight_rod: Poisson's ratio is deprecated for Cosserat Rod for "
-                "clarity. Please provide shear_modulus instead."
-            )
-        allowed = {"shear_modulus", "position", "directors", "rest_sigma", "rest_kappa"}
-        unknown = sorted(set(kwargs) - allowed)
-        if unknown:
-            raise TypeError(
-                f"CosseratRod.straight_rod: unexpected keyword argument(s) {unknown}; "
-                f"accepted: {sorted(allowed)}"
-            )
+        check_factory_kwargs("CosseratRod.straight_rod", nu, kwargs)
         n = positive_int(n_elements, "CosseratRod.straight_rod: n_elements")
         if n < 2:
             raise ValueError(f"CosseratRod.straight_rod: n_elements must be >= 2, got {n}")
@@ -300,42 +354,12 @@ class CosseratRod:
         if not np.allclose(np.cross(d3, d1, axisa=0, axisb=0, axisc=0), d2, rtol=1e-7, atol=_TOL):
             raise ValueError("CosseratRod.straight_rod: d3 x d1 != d2 in the input director matrix")
 
-        def per_element(x, name):
-            a = np.asarray(x, dtype=np.float64)
-            if a.ndim > 1 or (a.ndim == 1 and a.shape[0] != n):
-                raise ValueError(
-                    f"CosseratRod.straight_rod: {name} must be a scalar or have shape ({n},), "
-                    f"got shape {a.shape}"
-                )
-            out = np.empty(n)
-            out[:] = a
-            if not np.all(np.isfinite(out)) or np.any(out <= _TOL):
-                raise ValueError(f"CosseratRod.straight_rod: {name} has to be greater than 0")
-            return out
-
-        radius = per_element(base_radius, "base_radius")
-        density_arr = per_element(density, "density")
-
-        A0 = np.pi * radius * radius
-        I1 = A0 * A0 / (4.0 * np.pi)
-        I3 = 2.0 * I1
-        J = np.zeros((3, 3, n))
-        Jdiag = np.stack([I1, I1, I3]) * (density_arr * rest_lengths)
-        J[0, 0], J[1, 1], J[2, 2] = Jdiag
-        J_inv = np.zeros((3, 3, n))
-        J_inv[0, 0], J_inv[1, 1], J_inv[2, 2] = 1.0 / Jdiag
-        alpha_c = 27.0 / 28.0
-        S = np.zeros((3, 3, n))
-        S[0, 0] = S[1, 1] = alpha_c * G * A0
-        S[2, 2] = E * A0
-        Be = np.zeros((3, 3, n))
-        Be[0, 0] = E * I1
-        Be[1, 1] = E * I1
-        Be[2, 2] = G * I3
-        B = (Be[..., 1:] * rest_lengths[1:] + Be[..., :-1] * rest_lengths[:-1]) / (
-            rest_lengths[1:] + rest_lengths[:-1]
-        )
-        volume = np.pi * radius**2 * rest_lengths
+        owner = "CosseratRod.straight_rod"
+        radius = per_element(base_radius, n, owner, "base_radius")
+        density_arr = per_element(density, n, owner, "density")
+        J, J_inv, S, Be, volume = section_arrays(radius, density_arr, rest_lengths, E, G)
+        alpha_c = ALPHA_C
+        B = voronoi_average(Be, rest_lengths)
         mass = np.zeros(n_nodes)
         mass[:-1] += 0.5 * density_arr * volume
         mass[1:] += 0.5 * density_arr * volume
@@ -466,13 +490,69 @@ class CosseratRod:
         raise AttributeError(f"'CosseratRod' object has no attribute '{name}'")
 
     @classmethod
-    def ring_rod(cls, *args, **kwargs):
-        """Not supported: periodic (ring) rods are outside the softkoop engine."""
-        raise unsupported(
-            "softkoop.elastica: CosseratRod.ring_rod (periodic ring rods) is not supported by "
-            f"the C++ engine; use straight_rod or run this script with pyelastica (supported "
-            f"list: {DOCS_PAGE})"
+    def ring_rod(
+        cls,
+        n_elements,
+        ring_center_position,
+        direction,
+        normal,
+        base_length,
+        base_radius,
+        density,
+        *,
+        nu=None,
+        youngs_modulus,
+        **kwargs,
+    ) -> "CosseratRod":
+        """A closed ring rod, exactly as PyElastica 1.0.0 ``CosseratRod.ring_rod``.
+
+        Parameters
+        ----------
+        n_elements : int
+            Number of elements (>= 3); the ring has as many nodes and Voronoi regions.
+        ring_center_position, direction, normal : array_like, shape (3,)
+            Ring centre [m]; node i sits at L/(2π)·(cos(2πi/n) b + sin(2πi/n) direction) from
+            it, b = direction × normal; normal (d1, normalised here) must be ⟂ the tangents.
+        base_length : float
+            Circumference [m].
+        base_radius, density : float or array_like (n_elements,)
+            Element radius [m] and density [kg/m³].
+        nu : None
+            Removed in PyElastica >= 0.3.1; any other value raises ValueError.
+        youngs_modulus : float
+            E [Pa].
+        **kwargs
+            ``shear_modulus`` (default E/3), ``position`` (3, n), ``directors`` (3, 3, n),
+            ``rest_sigma`` (3, n), ``rest_kappa`` (3, n). Left zero, rest_sigma and rest_kappa
+            take the initial strains at finalize, as in PyElastica.
+
+        Supported on a ring rod: GravityForces, Python forcings (slow path), FixedConstraint,
+        GeneralConstraint, FreeBC, OneEndFixedBC at node/element 0, AnalyticalLinearDamper,
+        callbacks; other operators raise NotImplementedError at finalize (docs/elastica.md).
+        """
+        from ._ring_rod import ring_rod_arrays
+
+        check_factory_kwargs("CosseratRod.ring_rod", nu, kwargs)
+        arrays, moduli = ring_rod_arrays(
+            n_elements,
+            ring_center_position,
+            direction,
+            normal,
+            base_length,
+            base_radius,
+            density,
+            youngs_modulus,
+            kwargs,
         )
+        from ._system import Constraints
+
+        rod = cls(arrays)
+        object.__setattr__(rod, "ring_rod_flag", True)
+        # PyElastica appends to the class-wide list (so that every rod then needs Constraints);
+        # here only the ring rod does.
+        object.__setattr__(rod, "REQUISITE_MODULES", [Constraints])
+        rod._moduli = moduli
+        return rod
 
     def compute_internal_forces_and_torques(self, time):
         raise unsupported(
