@@ -86,4 +86,25 @@ TEST(RodSeries, ExpVectorTypeGivesTheScalarResultPerLane) {
   }
 }
 
+// The damper's wide-range c^e branch as damper.cpp composes it: Cody–Waite reduction, the
+// degree-13 polynomial, exact 2^m scaling.
+double exp_wide(double y) {
+  namespace s = softkoop::rod::series;
+  const double m = s::round_to_integer(y * s::kInvLn2);
+  return s::exp_reduced(s::exp_wide_reduce(y, m)) * std::ldexp(1.0, static_cast<int>(m));
+}
+
+TEST(RodSeries, ExpWideIsWithinTwoUlpsOverItsRange) {
+  double at = 0.0;
+  const double worst =
+      worst_exp_ulps(exp_wide, softkoop::rod::series::kExpWideLimit, &at);
+  EXPECT_LE(worst, 2.0) << "at y = " << at;
+}
+
+TEST(RodSeries, RoundToIntegerRoundsHalfToEven) {
+  namespace s = softkoop::rod::series;
+  for (double x : {-6.5, -2.5, -0.5, 0.49, 0.5, 1.5, 2.5, 6.5, 3.2, -3.7})
+    EXPECT_EQ(s::round_to_integer(x), std::nearbyint(x)) << x;
+}
+
 }  // namespace

@@ -29,6 +29,29 @@ for n_e in (13, 20, 40):  # 13: partial 4- and 8-wide blocks; 40: AVX-512 under 
 g = rod.grid(2, dt=1e-5, sample_dt=1e-3)
 U = np.random.default_rng(7).uniform(-1, 1, (8, g.n_inputs))
 out["grid_x"] = g.simulate(U, record=("positions",)).positions
+
+# A soft rod held at both ends, sagging under gravity with strong rotational damping: strains
+# e - 1 of 0.1-0.5 at log c = -1.2 put the damper's c^e in its mid and wide exp ranges.
+import contextlib, io
+import softkoop.elastica as ea
+for n_e in (13, 22):
+    class Sim(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.Damping):
+        pass
+    sim = Sim()
+    cat = ea.CosseratRod.straight_rod(n_e, np.zeros(3), np.array([1.0, 0, 0]),
+                                      np.array([0, 0, 1.0]), 1.0, 0.01, 636.6,
+                                      youngs_modulus=1e4, shear_modulus=1e4 / 1.5)
+    sim.append(cat)
+    sim.constrain(cat).using(ea.FixedConstraint, constrained_position_idx=(0, -1),
+                             constrained_director_idx=(0, -1))
+    sim.add_forcing_to(cat).using(ea.GravityForces, acc_gravity=np.array([0, 0, -9.81]))
+    sim.dampen(cat).using(ea.AnalyticalLinearDamper, damping_constant=0.3, time_step=1e-4)
+    sim.finalize()
+    with contextlib.redirect_stdout(io.StringIO()):
+        ea.integrate(ea.PositionVerlet(), sim, 0.3, 3000, progress_bar=False)
+    out[f"cat{n_e}_x"] = cat.position_collection.copy()
+    out[f"cat{n_e}_w"] = cat.omega_collection.copy()
+    out[f"cat{n_e}_e"] = cat.dilatation.copy()
 np.savez(sys.argv[1], **out)
 """
 
@@ -60,6 +83,8 @@ def test_isa_trajectories_identical_to_scalar(isa, scalar_run, tmp_path):
     # the runs moved (a trivially static state would make the comparison vacuous)
     assert np.abs(scalar_run["arm20_x"][-1] - scalar_run["arm20_x"][0]).max() > 0.05
     assert np.abs(scalar_run["grid_x"][-1] - scalar_run["grid_x"][0]).max() > 1e-6
+    # the sagging rod reached the damper's wide exp range: |(e - 1) log c| > 0.1, log c = -1.2
+    assert scalar_run["cat13_e"].max() - 1.0 > 0.1 / 1.2
 
 
 @pytest.mark.parametrize("cap", ["baseline", "avx2"])

@@ -54,8 +54,9 @@ AnalyticalLinearDamper::AnalyticalLinearDamper(const Rod& rod, DampingProtocol p
 
 namespace {
 // c^e with e ≈ 1 (the dilatation): c·exp(y), y = (e − 1)·log c, by the series of detail/rod_series.hpp
-// (degree 7 for |y| < 0.02, 10 for |y| < 0.1; ≤ 1 ulp, cpp/tests/test_rod_series.cpp) instead of
-// std::pow (PyElastica's np.power), ~1e-16 relative difference; pow beyond. The vector kick
+// (degree 7 for |y| < 0.02, 10 for |y| < 0.1; ≤ 1 ulp, cpp/tests/test_rod_series.cpp), by
+// exp_wide's reduction for |y| < 4.5 (≤ 2 ulp), instead of std::pow (PyElastica's np.power),
+// ~1e-16 relative difference; pow beyond. The vector kick
 // (rod_kernels_impl.hpp pow_near_one) takes the same branches per lane. The mid range matters:
 // with the arm's log c ≈ −0.2 (γ dt m_e/J = 1.27·1e-4·4/r²) strains |e − 1| > 0.1 occur, and
 // pow is costly there.
@@ -64,6 +65,11 @@ inline double pow_near_one(double c, double log_c, double e) {
   const double ay = std::abs(y);
   if (ay < 0.02) return c * series::exp_small(y);
   if (ay < 0.1) return c * series::exp_mid(y);
+  if (ay < series::kExpWideLimit) {
+    const double m = series::round_to_integer(y * series::kInvLn2);
+    return (c * series::exp_reduced(series::exp_wide_reduce(y, m))) *
+           std::ldexp(1.0, static_cast<int>(m));
+  }
   return std::pow(c, e);
 }
 }  // namespace

@@ -765,20 +765,49 @@ struct RodKernels {
   }
 
   // c^e = c·exp((e − 1) log c) as damper.cpp pow_near_one per lane: detail/rod_series.hpp exp_small where
-  // |y| < 0.02 (the usual case, the whole block), exp_mid blended in where |y| < 0.1, pow beyond.
+  // |y| < 0.02 (the usual case, the whole block), exp_mid blended in where |y| < 0.1, the
+  // reduced exp_wide where |y| < kExpWideLimit, pow beyond.
   static T pow_near_one(T c, T log_c, T e, unsigned valid) {
     const T y = (e - 1.0) * log_c;
     const M small = I::mand(I::lt(y, I::set1(0.02)), I::lt(I::set1(-0.02), y));
     const unsigned small_lanes = I::bits(small) & valid;
     if (small_lanes == valid) return c * series::exp_small(y);
     const M mid = I::mand(I::lt(y, I::set1(0.1)), I::lt(I::set1(-0.1), y));
-    T f = c * series::exp_mid(y);
+    const unsigned mid_lanes = I::bits(mid) & valid;
+    T f;
+    if (mid_lanes == valid) {
+      f = c * series::exp_mid(y);
+    } else {
+      f = exp_wide(c, y);
+      if (mid_lanes) f = I::blend(mid, c * series::exp_mid(y), f);
+    }
     if (small_lanes) f = I::blend(small, c * series::exp_small(y), f);
-    const unsigned bad = valid & ~I::bits(mid);
+    const T lim = I::set1(series::kExpWideLimit);
+    const unsigned bad =
+        valid & ~I::bits(I::mand(I::lt(y, lim), I::lt(I::set1(-series::kExpWideLimit), y)));
     if (bad)
       for (int l = 0; l < W; ++l)
         if (bad & (1u << l)) f[l] = __builtin_pow(c[l], e[l]);
     return f;
+  }
+  /// c·exp(y) as damper.cpp's exp_wide branch: (c·exp(r))·2^m, 2^m (|m| <= 7, exact) formed
+  /// from 2^±4, 2^±2, 2^±1 by blends, where the scalar path calls std::ldexp.
+  static T exp_wide(T c, T y) {
+    const T m = series::round_to_integer(y * series::kInvLn2);
+    const T p = c * series::exp_reduced(series::exp_wide_reduce(y, m));
+    const M neg = I::lt(m, I::set1(0.0));
+    const T base = I::blend(neg, I::set1(0.5), I::set1(2.0));
+    T a = I::blend(neg, -m, m);
+    T s = I::set1(1.0);
+    const T b2 = base * base, b4 = b2 * b2;
+    const M has4 = I::lt(I::set1(3.5), a);
+    s = I::blend(has4, b4, s);
+    a = I::blend(has4, a - 4.0, a);
+    const M has2 = I::lt(I::set1(1.5), a);
+    s = I::blend(has2, s * b2, s);
+    a = I::blend(has2, a - 2.0, a);
+    s = I::blend(I::lt(I::set1(0.5), a), s * base, s);
+    return p * s;
   }
 
   static void dampen_omega(double* w, const double* c, const double* log_c, const double* e,

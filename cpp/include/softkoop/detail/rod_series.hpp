@@ -58,5 +58,50 @@ inline T exp_mid(T y) {
                                                                      y * (1.0 / 3628800.0))))))))));
 }
 
+/// c^e beyond exp_mid's range (0.1 <= |y| < kExpWideLimit, y = (e − 1) log c): a stretched or
+/// compressed rod with strong rotational damping (log c ≈ −1 for γ dt · 4/r² ≈ 1) has |y| there
+/// on most elements, where std::pow per element costs more than the rest of the kick. Cody–Waite
+/// reduction y = m ln 2 + r, |r| <= ln 2 / 2, then exp(r) (exp_reduced) and an exact scaling
+/// by 2^m, which the caller forms (std::ldexp in the scalar path, blends in the vector kernels).
+constexpr double kExpWideLimit = 4.5;  // |m| <= 7 below it
+constexpr double kInvLn2 = 1.44269504088896338700e+00;
+constexpr double kLn2Hi = 6.93147180369123816490e-01;  // 32 trailing zero bits: m·kLn2Hi is exact
+constexpr double kLn2Lo = 1.90821492927058770002e-10;
+
+/// The integer nearest to x (ties to even) for |x| < 2^51, as a double: adding and subtracting
+/// 1.5·2^52 rounds away the fraction in the default rounding mode (no library call, so the
+/// vector kernels and the scalar path compute the same m).
+template <class T>
+inline T round_to_integer(T x) {
+  return (x + 6755399441055744.0) - 6755399441055744.0;
+}
+
+/// The reduced argument of exp_wide: r = y − m ln 2 with m = round_to_integer(y / ln 2).
+template <class T>
+inline T exp_wide_reduce(T y, T m) {
+  return (y - m * kLn2Hi) - m * kLn2Lo;
+}
+
+/// exp(r) for |r| <= 0.35 (ln 2 / 2 plus the reduction's round-off): Taylor polynomial of
+/// degree 13 (truncation r¹⁴/14! < 5e-18 relative), Horner. With the 2^m scaling ≤ 2 ulp over
+/// |y| < kExpWideLimit against 80-bit arithmetic (test_rod_series.cpp).
+template <class T>
+inline T exp_reduced(T r) {
+  return 1.0 +
+         r * (1.0 +
+              r * (0.5 +
+                   r * (1.0 / 6.0 +
+                        r * (1.0 / 24.0 +
+                             r * (1.0 / 120.0 +
+                                  r * (1.0 / 720.0 +
+                                       r * (1.0 / 5040.0 +
+                                            r * (1.0 / 40320.0 +
+                                                 r * (1.0 / 362880.0 +
+                                                      r * (1.0 / 3628800.0 +
+                                                           r * (1.0 / 39916800.0 +
+                                                                r * (1.0 / 479001600.0 +
+                                                                     r * (1.0 / 6227020800.0)))))))))))));
+}
+
 }  // namespace
 }  // namespace softkoop::rod::series
