@@ -4,6 +4,7 @@
 // zero-copy state views, and the C++ time loop (GIL released). No algorithms here.
 #include <algorithm>
 #include <array>
+#include <cmath>
 #include <cstring>
 #include <memory>
 #include <string>
@@ -410,6 +411,27 @@ void bind_elastica(py::module_& root) {
           "Run n_steps steps in C++ with the GIL released; returns the time. Call "
           "refresh_constants first if the rods' constant arrays may have been written, and "
           "update_radius after it if the radius is read.")
+      .def(
+          "step",
+          [](Engine& e, double time, double dt, bool pefrl) {
+            // PyElastica's `stepper.step(sim, time, dt)` in one call: a script's own Python loop
+            // calls it once per step, so the time assignment, the step and the callbacks' step
+            // index round(time / dt) (ties to even, as Python's round) share one crossing.
+            if (!(dt > 0.0 && std::isfinite(dt)))
+              throw InvalidArgument("dt: must be a finite number > 0, got " + std::to_string(dt));
+            if (!std::isfinite(time))
+              throw InvalidArgument("time: must be finite, got " + std::to_string(time));
+            const auto st =
+                pefrl ? rod::FrontendStepper::PEFRL : rod::FrontendStepper::PositionVerlet;
+            const double t = without_gil([&] {
+              e.sys.set_time(time);
+              return rod::advance(e.sys, 1, dt, st);
+            });
+            return py::make_tuple(t, static_cast<long long>(std::nearbyint(t / dt)));
+          },
+          py::arg("time"), py::arg("dt"), py::arg("pefrl") = false,
+          "One step of size dt [s] from time [s]; returns (new time [s], round(new time / dt)). "
+          "The same refresh_constants / update_radius rules as advance apply.")
       .def(
           "update_radius", [](Engine& e) { e.update_radii(); },
           "radius = sqrt(volume / lengths / π) of every rod, from the current lengths (what "

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from tqdm import tqdm
 
-from ._errors import DOCS_PAGE, UsageValueError, unsupported
+from ._errors import DOCS_PAGE, UsageTypeError, UsageValueError, unsupported
 from ._system import BaseSystemCollection, ForeignStepperError
 
 
@@ -37,6 +37,9 @@ class _SymplecticStepper:
 
     _pefrl = False
     n_stages = 1
+    # step's cache of the last simulator stepped and its compiled engine
+    _last_systems = None
+    _last_compiled = None
 
     def __init__(self):
         # PyElastica exposes (prefactor, kinematic, dynamic) tuples; here they only exist so
@@ -44,17 +47,32 @@ class _SymplecticStepper:
         self.steps_and_prefactors = tuple(range(self.n_stages + 1))
 
     def step(self, SystemCollection, time, dt) -> np.float64:
-        """Advance ``SystemCollection`` by one step of size ``dt`` from ``time``; returns the
-        new time. Callbacks sampling the new step are called."""
-        compiled = _compiled(SystemCollection, self)
-        dt = np.float64(dt)
-        if not (np.isfinite(dt) and dt > 0.0):
+        """Advance ``SystemCollection`` by one step of size ``dt`` [s] from ``time`` [s];
+        returns the new time. Callbacks sampling the new step (round(time / dt)) are called.
+
+        Scripts call this once per step from their own loop, so the per-call work is kept to
+        one C++ crossing: the simulator's compiled engine is looked up once per simulator
+        (it cannot change after finalize) and the step index comes back with the time."""
+        if SystemCollection is self._last_systems:
+            compiled = self._last_compiled
+        else:
+            compiled = _compiled(SystemCollection, self)
+            self._last_systems, self._last_compiled = SystemCollection, compiled
+        try:
+            dt = float(dt)
+            time = float(time)
+        except (TypeError, ValueError):
+            raise UsageTypeError(
+                f"{type(self).__name__}.step: time and dt must be numbers, got "
+                f"time={time!r}, dt={dt!r}"
+            ) from None
+        if not 0.0 < dt < np.inf:
             raise ValueError(f"{type(self).__name__}.step: dt must be > 0, got {dt}")
-        compiled.engine.time = float(time)
         compiled.before_run()
-        t = np.float64(compiled.engine.advance(1, float(dt), self._pefrl))
+        t, current_step = compiled.engine.step(time, dt, self._pefrl)
         compiled.after_run()
-        compiled.apply_callbacks(t, int(round(t / dt)))
+        t = np.float64(t)
+        compiled.apply_callbacks(t, current_step)
         return t
 
     @staticmethod
