@@ -1,13 +1,27 @@
 """softkoop.elastica vs pyelastica 1.0.0: the same PyElastica script end to end.
 
-Arm n_e = 20 (thesis arm: L = 1, r = 0.05, rho = 1000, E = 1e7), clamped, 1 s at dt = 1e-4
+Two groups of cases (``--only arm | examples | scaling``, all by default).
+
+**arm**: arm n_e = 20 (thesis arm: L = 1, r = 0.05, rho = 1000, E = 1e7), clamped, 1 s at dt = 1e-4
 (10 000 steps), a position/velocity/director callback every 100 steps. Each backend first runs
 the script once (numba JIT, imports), then `--repeats` timed runs; the median is reported.
 One JSON line per case on stdout: case, pyelastica_s, softkoop_s, ratio (= pyelastica/softkoop,
 wall time), the same for process CPU time (cpu_ratio),
 max position difference at the callback samples, machine.
 
-    PYTHONPATH=python python benchmarks/bench_elastica_frontend.py [--repeats 5]
+**examples**: the long-rod scripts of elastica_example_scripts.py (catenary n_e = 500,
+dynamic cantilever n_e = 200, Timoshenko beam n_e = 100), each driven by ``integrate`` and by
+the script's own ``timestepper.step`` loop. After one warm-up run per backend, the repeats
+alternate the backends (so both see the same machine load); the loop (integrate or the step
+loop, with its callbacks) and the setup (construction to finalize) are timed apart. ``ratio``
+is PyElastica's median loop time over softkoop's (wall), ``cpu_ratio`` the same in process CPU
+time, ``total_ratio`` the same for setup + loop; the breakdown line divides PyElastica's loop
+CPU time by the bare C++ ``advance`` of the compiled system.
+
+**scaling**: the catenary's per-step cost against n_e (PyElastica's step loop, softkoop's bare
+engine), the per-element cost in ns.
+
+    PYTHONPATH=python python benchmarks/bench_elastica_frontend.py [--repeats 5] [--only examples]
 """
 
 from __future__ import annotations
@@ -28,6 +42,12 @@ import numpy as np
 
 from softkoop.elastica import MuscleTorquesWithVaryingBetaSplines as _SplineMuscles
 import _record
+import elastica_example_scripts as examples
+
+# Steps per example run: long enough that the rods reach their bent/stretched states (the
+# catenary's stretch sets the damper's cost) and PyElastica runs ~0.5-1 s.
+EXAMPLE_STEPS = {"catenary": 5000, "dynamic_cantilever": 3000, "timoshenko": 3000}
+SCALING_N = (100, 200, 500, 1000)
 
 
 def script(ea, case: str, final_time=1.0, n_steps=10_000, n_elem=20, engine_only=False):
@@ -138,9 +158,127 @@ def timed(ea, case, repeats):
     return statistics.median(wall), statistics.median(cpu), out
 
 
+def _median(runs, key):
+    return statistics.median(t[key] for t in runs)
+
+
+def example_cases(ref, ours, repeats, machine, rod_isa) -> None:
+    """One JSON line per (example, loop) and one breakdown line per example."""
+    for example in examples.EXAMPLES:
+        n_steps = EXAMPLE_STEPS[example]
+        by_loop = {}
+        for loop in examples.LOOPS:
+            for ea in (ref, ours):  # warm-up: numba JIT / first-call costs excluded
+                examples.run(ea, example, loop, 20)
+            runs = {"ref": [], "ours": []}
+            x = {}
+            for _ in range(repeats):
+                for key, ea in (("ref", ref), ("ours", ours)):
+                    x[key], t = examples.run(ea, example, loop, n_steps)
+                    runs[key].append(t)
+            med = {k: {f: _median(v, f) for f in v[0]} for k, v in runs.items()}
+            r, o = by_loop[loop] = med["ref"], med["ours"]
+            print(
+                json.dumps(
+                    {
+                        "case": f"{example}_{loop}",
+                        "n_elem": examples.N_ELEM[example],
+                        "n_steps": n_steps,
+                        "pyelastica_loop_s": round(r["loop_s"], 5),
+                        "softkoop_loop_s": round(o["loop_s"], 5),
+                        "pyelastica_us_per_step": round(r["loop_s"] / n_steps * 1e6, 3),
+                        "softkoop_us_per_step": round(o["loop_s"] / n_steps * 1e6, 3),
+                        "ratio": round(r["loop_s"] / o["loop_s"], 2),
+                        "cpu_ratio": round(r["loop_cpu_s"] / o["loop_cpu_s"], 2),
+                        "pyelastica_setup_s": round(r["setup_s"], 5),
+                        "softkoop_setup_s": round(o["setup_s"], 5),
+                        "total_ratio": round(
+                            (r["setup_s"] + r["loop_s"]) / (o["setup_s"] + o["loop_s"]), 2
+                        ),
+                        "max_position_diff_m": float(np.max(np.abs(x["ref"] - x["ours"]))),
+                        "repeats": repeats,
+                        "machine": machine,
+                        "rod_isa": rod_isa,
+                        "load_average_1min": os.getloadavg()[0],
+                    }
+                ),
+                flush=True,
+            )
+        engine_cpu = statistics.median(
+            examples.run(ours, example, "integrate", n_steps, engine_only=True)[1]["loop_cpu_s"]
+            for _ in range(repeats)
+        )
+        print(
+            json.dumps(
+                {
+                    "case": f"{example}_breakdown",
+                    "n_elem": examples.N_ELEM[example],
+                    "engine_advance_cpu_s": round(engine_cpu, 5),
+                    "engine_us_per_step_cpu": round(engine_cpu / n_steps * 1e6, 3),
+                    "engine_ns_per_element_cpu": round(
+                        engine_cpu / n_steps / examples.N_ELEM[example] * 1e9, 2
+                    ),
+                    "integrate_overhead_us_per_step_cpu": round(
+                        (by_loop["integrate"][1]["loop_cpu_s"] - engine_cpu) / n_steps * 1e6, 3
+                    ),
+                    "step_loop_overhead_us_per_step_cpu": round(
+                        (by_loop["step"][1]["loop_cpu_s"] - engine_cpu) / n_steps * 1e6, 3
+                    ),
+                    "ratio": round(by_loop["integrate"][0]["loop_cpu_s"] / engine_cpu, 2),
+                    "ratio_of": "pyelastica integrate cpu / engine_advance_cpu",
+                    "machine": machine,
+                }
+            ),
+            flush=True,
+        )
+
+
+def scaling_cases(ref, ours, repeats, machine) -> None:
+    """Per-step and per-element cost of the catenary against n_e, both engines."""
+    n_default = examples.N_ELEM["catenary"]
+    try:
+        for n in SCALING_N:
+            examples.N_ELEM["catenary"] = n
+            n_steps = 2000
+            examples.run(ref, "catenary", "step", 20)
+            pe, sk = [], []
+            for _ in range(repeats):
+                pe.append(examples.run(ref, "catenary", "step", n_steps)[1]["loop_cpu_s"])
+                sk.append(
+                    examples.run(ours, "catenary", "integrate", n_steps, engine_only=True)[1][
+                        "loop_cpu_s"
+                    ]
+                )
+            pe_s, sk_s = statistics.median(pe), statistics.median(sk)
+            print(
+                json.dumps(
+                    {
+                        "case": f"catenary_scaling_n{n}",
+                        "n_elem": n,
+                        "n_steps": n_steps,
+                        "pyelastica_us_per_step_cpu": round(pe_s / n_steps * 1e6, 3),
+                        "engine_us_per_step_cpu": round(sk_s / n_steps * 1e6, 3),
+                        "pyelastica_ns_per_element_cpu": round(pe_s / n_steps / n * 1e9, 1),
+                        "engine_ns_per_element_cpu": round(sk_s / n_steps / n * 1e9, 2),
+                        "ratio": round(pe_s / sk_s, 2),
+                        "ratio_of": "pyelastica step-loop cpu / engine_advance_cpu",
+                        "repeats": repeats,
+                        "machine": machine,
+                        "load_average_1min": os.getloadavg()[0],
+                    }
+                ),
+                flush=True,
+            )
+    finally:
+        examples.N_ELEM["catenary"] = n_default
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument(
+        "--only", choices=("arm", "examples", "scaling"), default=None, help="one group of cases"
+    )
     ap.add_argument("--record", action="store_true", help=_record.HELP)
     args = ap.parse_args()
     if args.record:
@@ -150,6 +288,12 @@ def main() -> None:
     ours = importlib.import_module("softkoop.elastica")
     machine = f"{platform.processor() or platform.machine()}, 2 cores shared"
     rod_isa = importlib.import_module("softkoop._core").isa("rod")  # the cap is read once
+    if args.only in (None, "examples"):
+        example_cases(ref, ours, args.repeats, machine, rod_isa)
+    if args.only in (None, "scaling"):
+        scaling_cases(ref, ours, args.repeats, machine)
+    if args.only not in (None, "arm"):
+        return
     for case in ("arm_muscle_torques", "arm_rl_spline_muscles", "arm_user_python_forcing"):
         t_ref, c_ref, x_ref = timed(ref, case, args.repeats)
         t_ours, c_ours, x_ours = timed(ours, case, args.repeats)

@@ -88,6 +88,10 @@ class Engine:
         """
         Estimate of the largest stable dt [s] (docs/theory/rod.md §9).
         """
+    def step(self, time: typing.SupportsFloat | typing.SupportsIndex, dt: typing.SupportsFloat | typing.SupportsIndex, pefrl: bool = False) -> tuple[float, int]:
+        """
+        One step of size dt [s] from time [s]; returns (new time [s], round(new time / dt)). The same refresh_constants / update_radius rules as advance apply.
+        """
     def update_radius(self) -> None:
         """
         radius = sqrt(volume / lengths / π) of every rod, from the current lengths (what PyElastica recomputes in every internal-force evaluation).
