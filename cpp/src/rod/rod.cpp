@@ -345,7 +345,9 @@ void Rod::compute_geometry_and_strains() {
 
 void Rod::update_radius() {
   constexpr double kPi = 3.14159265358979323846;
-  for (int k = 0; k < n_elems; ++k) radius[k] = std::sqrt(volume[k] / lengths[k] / kPi);
+  // Eigen's packet division and square root (correctly rounded, as the scalar ones): a script
+  // reading rod.radius makes every step call this.
+  radius.array() = (volume.array() / lengths.array() / kPi).sqrt();
 }
 
 namespace {
