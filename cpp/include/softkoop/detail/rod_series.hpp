@@ -83,24 +83,20 @@ inline T exp_wide_reduce(T y, T m) {
 }
 
 /// exp(r) for |r| <= 0.35 (ln 2 / 2 plus the reduction's round-off): Taylor polynomial of
-/// degree 13 (truncation r¹⁴/14! < 5e-18 relative), Horner. With the 2^m scaling ≤ 2 ulp over
+/// degree 13 (truncation r¹⁴/14! < 5e-18 relative) as 1 + q, q by Estrin's scheme in r⁴: the
+/// high orders carry r⁴ <= 0.015, so their round-off is far below an ulp of the result, and
+/// the dependency chain is about a quarter of Horner's (the damped ω kick of a stretched,
+/// strongly damped rod evaluates this for every element). With the 2^m scaling ≤ 2 ulp over
 /// |y| < kExpWideLimit against 80-bit arithmetic (test_rod_series.cpp).
 template <class T>
 inline T exp_reduced(T r) {
-  return 1.0 +
-         r * (1.0 +
-              r * (0.5 +
-                   r * (1.0 / 6.0 +
-                        r * (1.0 / 24.0 +
-                             r * (1.0 / 120.0 +
-                                  r * (1.0 / 720.0 +
-                                       r * (1.0 / 5040.0 +
-                                            r * (1.0 / 40320.0 +
-                                                 r * (1.0 / 362880.0 +
-                                                      r * (1.0 / 3628800.0 +
-                                                           r * (1.0 / 39916800.0 +
-                                                                r * (1.0 / 479001600.0 +
-                                                                     r * (1.0 / 6227020800.0)))))))))))));
+  const T r2 = r * r;
+  const T r4 = r2 * r2;
+  const T a = r + r2 * (0.5 + r * (1.0 / 6.0));
+  const T b = (1.0 / 24.0 + r * (1.0 / 120.0)) + r2 * (1.0 / 720.0 + r * (1.0 / 5040.0));
+  const T c = (1.0 / 40320.0 + r * (1.0 / 362880.0)) + r2 * (1.0 / 3628800.0 + r * (1.0 / 39916800.0));
+  const T d = 1.0 / 479001600.0 + r * (1.0 / 6227020800.0);
+  return 1.0 + (a + r4 * (b + r4 * (c + r4 * d)));
 }
 
 }  // namespace
