@@ -40,9 +40,9 @@ from collections import defaultdict
 
 import numpy as np
 
-from softkoop.elastica import MuscleTorquesWithVaryingBetaSplines as _SplineMuscles
 import _record
 import elastica_example_scripts as examples
+from softkoop.elastica import MuscleTorquesWithVaryingBetaSplines as _SplineMuscles
 
 # Steps per example run: long enough that the rods reach their bent/stretched states (the
 # catenary's stretch sets the damper's cost) and PyElastica runs ~0.5-1 s.

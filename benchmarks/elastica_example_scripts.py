@@ -91,9 +91,11 @@ def _dynamic_cantilever(ea, sim, n_elem):
     s = np.linspace(0.0, length, n_elem + 1)
     b = 1.875104068711961 / length
     shape = np.cosh(b * s) - np.cos(b * s)
-    shape -= (np.cosh(b * length) + np.cos(b * length)) / (
-        np.sinh(b * length) + np.sin(b * length)
-    ) * (np.sinh(b * s) - np.sin(b * s))
+    shape -= (
+        (np.cosh(b * length) + np.cos(b * length))
+        / (np.sinh(b * length) + np.sin(b * length))
+        * (np.sinh(b * s) - np.sin(b * s))
+    )
     rod.velocity_collection[1, :] = 1e-3 * shape / shape[-1]
     sim.append(rod)
     sim.constrain(rod).using(
@@ -120,7 +122,9 @@ def _timoshenko(ea, sim, n_elem):
         ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,)
     )
     sim.add_forcing_to(rod).using(
-        ea.EndpointForces, np.zeros(3), np.array([-15.0, 0.0, 0.0]),
+        ea.EndpointForces,
+        np.zeros(3),
+        np.array([-15.0, 0.0, 0.0]),
         ramp_up_time=1.0,
     )
     dt = 0.07 * length / n_elem

@@ -96,8 +96,7 @@ double exp_wide(double y) {
 
 TEST(RodSeries, ExpWideIsWithinTwoUlpsOverItsRange) {
   double at = 0.0;
-  const double worst =
-      worst_exp_ulps(exp_wide, softkoop::rod::series::kExpWideLimit, &at);
+  const double worst = worst_exp_ulps(exp_wide, softkoop::rod::series::kExpWideLimit, &at);
   EXPECT_LE(worst, 2.0) << "at y = " << at;
 }
 

@@ -13,7 +13,6 @@ from tqdm import tqdm
 from ._errors import DOCS_PAGE, UsageTypeError, UsageValueError, unsupported
 from ._system import BaseSystemCollection, ForeignStepperError
 
-
 _MAX_SEGMENT = 5000
 
 
