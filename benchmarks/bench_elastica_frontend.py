@@ -45,7 +45,7 @@ import elastica_example_scripts as examples
 from softkoop.elastica import MuscleTorquesWithVaryingBetaSplines as _SplineMuscles
 
 # Steps per example run: long enough that the rods reach their bent/stretched states (the
-# catenary's stretch sets the damper's cost) and PyElastica runs ~0.5-1 s.
+# catenary's stretch sets the damper's cost), short enough for several repeats.
 EXAMPLE_STEPS = {"catenary": 5000, "dynamic_cantilever": 3000, "timoshenko": 3000}
 SCALING_N = (100, 200, 500, 1000)
 
