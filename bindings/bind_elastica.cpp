@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "softkoop/rod/constraint.hpp"
+#include "softkoop/rod/contact_plane.hpp"
 #include "softkoop/rod/damper.hpp"
 #include "softkoop/rod/forcing.hpp"
 #include "softkoop/rod/frontend_hooks.hpp"
@@ -291,6 +292,35 @@ void bind_elastica(py::module_& root) {
           },
           py::arg("rod"), py::arg("fn"), py::arg("name"),
           "Python forcing `fn(time)` called at every dynamic stage (slow path).")
+      .def(
+          "add_rod_plane_contact",
+          [](Engine& e, int rod, const py::array& origin, const py::array& normal, double k,
+             double nu) {
+            const rod::Plane plane{to_vec3(origin, "plane_origin"),
+                                   to_vec3(normal, "plane_normal")};
+            e.sys.add_interaction(
+                std::make_unique<rod::RodPlaneContact>(rod, e.rod_at(rod).n_elems, plane, k, nu));
+          },
+          py::arg("rod"), py::arg("plane_origin"), py::arg("plane_normal"), py::arg("k"),
+          py::arg("nu"),
+          "RodPlaneContact: plane origin (3,) [m], unit normal (3,), k [N/m], nu [N·s/m].")
+      .def(
+          "add_rod_plane_contact_anisotropic",
+          [](Engine& e, int rod, const py::array& origin, const py::array& normal, double k,
+             double nu, double slip_velocity_tol, const py::array& static_mu,
+             const py::array& kinetic_mu) {
+            const rod::Plane plane{to_vec3(origin, "plane_origin"),
+                                   to_vec3(normal, "plane_normal")};
+            const rod::AnisotropicFriction mu{slip_velocity_tol,
+                                              to_vec3(static_mu, "static_mu_array"),
+                                              to_vec3(kinetic_mu, "kinetic_mu_array")};
+            e.sys.add_interaction(std::make_unique<rod::RodPlaneContact>(rod, e.rod_at(rod).n_elems,
+                                                                         plane, k, nu, mu));
+          },
+          py::arg("rod"), py::arg("plane_origin"), py::arg("plane_normal"), py::arg("k"),
+          py::arg("nu"), py::arg("slip_velocity_tol"), py::arg("static_mu_array"),
+          py::arg("kinetic_mu_array"),
+          "RodPlaneContactWithAnisotropicFriction; mu arrays [forward, backward, sideways].")
       .def(
           "add_one_end_fixed",
           [](Engine& e, int rod, const py::array& x0, const py::array& Q0) {

@@ -4,7 +4,8 @@ The supported subset (see docs/elastica.md): `BaseSystemCollection` with the Con
 Forcing, Damping, Connections and CallBacks mixins; `CosseratRod.straight_rod`; OneEndFixedBC,
 FixedConstraint, GeneralConstraint, FreeBC; GravityForces, UniformForces, UniformTorques,
 EndpointForces, MuscleTorques, MuscleTorquesWithVaryingBetaSplines; AnalyticalLinearDamper;
-FreeJoint, HingeJoint, FixedJoint, get_relative_rotation_two_systems; CallBackBaseClass;
+FreeJoint, HingeJoint, FixedJoint, get_relative_rotation_two_systems; the Contact mixin with
+Plane, RodPlaneContact and RodPlaneContactWithAnisotropicFriction; CallBackBaseClass;
 PositionVerlet, PEFRL; integrate, extend_stepper_interface; the rod methods callbacks use
 (centre of mass, energies); PyElastica's submodule layout (``softkoop.elastica.external_forces``,
 ``.boundary_conditions``, ``.joint``, ``.dissipation``, ``.callback_functions``, ``.modules``,
@@ -12,7 +13,8 @@ PositionVerlet, PEFRL; integrate, extend_stepper_interface; the rod methods call
 
 `finalize()` compiles the description into the engine and the time loop runs in C++;
 callbacks are called on their sampling steps only. User `NoForces` subclasses work through a
-warned slow path (`SlowPathWarning`). Every other PyElastica name (contact, ring rods, rigid
+warned slow path (`SlowPathWarning`). Every other PyElastica name (rod-rod and rigid-body
+contact, ring rods, rigid
 bodies, custom boundary conditions/dampers/joints, ...), also when reached through a rod or
 the simulator, raises NotImplementedError naming it and pointing at docs/elastica.md.
 """
@@ -26,6 +28,7 @@ from ._constraints import (
     HelicalBucklingBC,
     OneEndFixedBC,
 )
+from ._contact import NoContact, RodPlaneContact, RodPlaneContactWithAnisotropicFriction
 from ._damping import (
     AnalyticalLinearDamper,
     DamperBase,
@@ -52,6 +55,7 @@ from ._joints import (
     get_relative_rotation_two_systems,
 )
 from ._rod import CosseratRod
+from ._surfaces import Plane
 from ._system import (
     BaseSystemCollection,
     CallBacks,
@@ -146,6 +150,10 @@ __all__ = [
     "get_relative_rotation_two_systems",
     "CallBackBaseClass",
     "MyCallBack",
+    "NoContact",
+    "RodPlaneContact",
+    "RodPlaneContactWithAnisotropicFriction",
+    "Plane",
     "PositionVerlet",
     "PEFRL",
     "integrate",

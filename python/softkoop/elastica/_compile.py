@@ -21,9 +21,10 @@ from . import _damping as dmp
 from . import _forces as frc
 from . import _joints as jnt
 from ._callbacks import step_skip_of
+from ._contact import compile_contact, split_systems
 from ._forces import SlowPathWarning, overrides_python
 from ._rod import ARRAY_FIELDS, CosseratRod
-from ._errors import unsupported
+from ._errors import UsageTypeError, unsupported
 
 
 def _snapshot(points):
@@ -336,13 +337,34 @@ def _compile_damper(c: CompiledSimulator, proxy, rods) -> None:
     c.damper_dts.append((f"AnalyticalLinearDamper on rod {i}", d.time_step))
 
 
+def _require_rod_targets(sim, n_rods: int) -> None:
+    """Forcings, joints, constraints and dampers act on rods only (not on surfaces)."""
+    for kind, proxy in [
+        *sim._synchronize,
+        *(("constraint", p) for p in sim._constraint_list),
+        *(("damper", p) for p in sim._damper_list),
+    ]:
+        if kind == "contact":
+            continue
+        for i in np.atleast_1d(proxy.sys_idx):
+            i = int(i) % len(sim)
+            if i >= n_rods:
+                raise UsageTypeError(
+                    f"{type(sim).__name__}: a {kind} was registered on system {i} "
+                    f"({type(sim[i]).__name__}), which is not a rod; forcings, "
+                    "connections, constraints and dampers act on CosseratRod systems only"
+                )
+
+
 def compile_simulator(sim, *, damp_at_finalize: bool = False) -> CompiledSimulator:
     """Build the engine for ``sim`` (a finalized-to-be `BaseSystemCollection`).
 
     ``damp_at_finalize``: run the dampers once after the constraints, as PyElastica 1.0.0's
     finalize does when Constraints precedes Damping in the class bases (the collection decides).
     """
-    rods = list(sim.systems())
+    systems = list(sim.systems())
+    rods = split_systems(systems)
+    _require_rod_targets(sim, len(rods))
     if not rods:
         raise ValueError(f"{type(sim).__name__}.finalize: no rods were appended")
     engine = _core.elastica.Engine()
@@ -352,6 +374,8 @@ def compile_simulator(sim, *, damp_at_finalize: bool = False) -> CompiledSimulat
     for kind, proxy in sim._synchronize:
         if kind == "forcing":
             _compile_forcing(c, proxy, rods)
+        elif kind == "contact":
+            compile_contact(c, proxy, systems)
         else:
             _compile_connection(engine, proxy, rods)
     for proxy in sorted(sim._constraint_list, key=lambda p: p.sys_idx):
@@ -384,11 +408,11 @@ def compile_simulator(sim, *, damp_at_finalize: bool = False) -> CompiledSimulat
         inst = _instantiate(proxy)
         idx = proxy.sys_idx
         if isinstance(idx, dict):
-            system = {k: rods[v] for k, v in idx.items()}
+            system = {k: systems[v] for k, v in idx.items()}
         elif isinstance(idx, (list, tuple)):
-            system = type(idx)(rods[v] for v in idx)
+            system = type(idx)(systems[v] for v in idx)
         else:
-            system = rods[idx]
+            system = systems[idx]
         skip = step_skip_of(inst, proxy.kwargs)
         if skip is None:
             warnings.warn(

@@ -13,12 +13,14 @@ from collections.abc import MutableSequence
 import numpy as np
 
 from ._callbacks import CallBackBaseClass
+from ._contact import Contact
 from ._constraints import ConstraintBase
 from ._damping import DamperBase
 from ._errors import DOCS_PAGE, FinalizeError, UsageTypeError, UsageValueError, unsupported
 from ._forces import NoForces
 from ._joints import ConnectionBase
 from ._rod import CosseratRod
+from ._surfaces import Plane
 
 
 class BaseSystemCollection(MutableSequence):
@@ -42,12 +44,12 @@ class BaseSystemCollection(MutableSequence):
 
     # ---- MutableSequence ----
     def _check_type(self, system) -> bool:
-        if not isinstance(system, CosseratRod):
+        if not isinstance(system, (CosseratRod, Plane)):
             name = type(system).__name__
             raise unsupported(
                 f"softkoop.elastica: systems of type {name} are not supported (only "
-                "softkoop.elastica.CosseratRod straight rods; rigid bodies, surfaces and "
-                "pyelastica rods cannot be added)"
+                "softkoop.elastica.CosseratRod straight rods and Plane surfaces; rigid bodies "
+                "and pyelastica rods cannot be added)"
             )
         return True
 
@@ -343,16 +345,6 @@ class CallBacks:
         proxy = _CallbackProxy(idx)
         self._callback_list.append(proxy)
         return proxy
-
-
-class Contact:
-    """Mixin kept for import compatibility; contact is not supported by the C++ engine."""
-
-    def detect_contact_between(self, first_system, second_system):
-        raise unsupported(
-            "softkoop.elastica: contact (detect_contact_between) is not supported by the C++ "
-            "engine; remove the Contact feature or run this script with pyelastica"
-        )
 
 
 __all__ = [

@@ -35,17 +35,13 @@ def _make(name: str, what: str):
 
 
 _CLASSES = {
-    "NoContact": "contact",
-    "RodRodContact": "contact",
-    "RodCylinderContact": "contact",
-    "RodSelfContact": "contact",
-    "RodSphereContact": "contact",
-    "RodPlaneContact": "contact",
-    "RodPlaneContactWithAnisotropicFriction": "contact",
-    "CylinderPlaneContact": "contact",
+    "RodRodContact": "rod-rod contact",
+    "RodCylinderContact": "contact with rigid bodies",
+    "RodSelfContact": "rod self-contact",
+    "RodSphereContact": "contact with rigid bodies",
+    "CylinderPlaneContact": "contact with rigid bodies",
     "Cylinder": "rigid bodies",
     "Sphere": "rigid bodies",
-    "Plane": "surfaces",
     "RigidBodyBase": "rigid bodies",
 }
 

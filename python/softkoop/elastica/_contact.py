@@ -1,0 +1,247 @@
+"""Contact between rods and surfaces (PyElastica 1.0.0 ``elastica.contact_forces`` and the
+``Contact`` mixin of ``elastica.modules``).
+
+``simulator.detect_contact_between(rod, plane).using(RodPlaneContact, k=..., nu=...)`` records
+the pair in the simulator's FIFO ``synchronize`` list, next to the forcings and joints, as
+PyElastica does; `finalize()` compiles the built-in contacts into native C++ interactions
+(cpp/include/softkoop/rod/contact_plane.hpp). A user subclass of `NoContact` that overrides
+``apply_contact`` runs through the slow path (called from the C++ loop at every stage).
+"""
+
+from __future__ import annotations
+
+import inspect
+import warnings
+
+import numpy as np
+
+from ._errors import UsageTypeError, unsupported
+from ._forces import SlowPathWarning, overrides_python
+from ._rod import CosseratRod
+from ._surfaces import Plane
+
+
+class NoContact:
+    """Base class of contacts (PyElastica ``NoContact``): no force.
+
+    Subclass it and override ``apply_contact(system_one, system_two, time)`` for a contact
+    model of your own (slow path), adding to the systems' ``external_forces`` (3, n_nodes)
+    [N, lab] and ``external_torques`` (3, n_elems) [N·m, local] in place.
+    """
+
+    def __init__(self) -> None:
+        pass
+
+    @property
+    def _allowed_system_one(self) -> list:
+        return [CosseratRod]
+
+    @property
+    def _allowed_system_two(self) -> list:
+        return [CosseratRod]
+
+    def _check_systems_validity(self, system_one, system_two) -> None:
+        for system, allowed in (
+            (system_one, self._allowed_system_one),
+            (system_two, self._allowed_system_two),
+        ):
+            if not isinstance(system, tuple(allowed)):
+                names = [c.__name__ for c in allowed]
+                raise TypeError(
+                    f"System provided ({type(system).__name__}) must be derived from {names}."
+                )
+        if system_one is system_two:
+            raise TypeError(
+                "First system is identical to second system. Systems must be distinct for contact."
+            )
+
+    def apply_contact(self, system_one, system_two, time=np.float64(0.0)) -> None:
+        """Add the contact forces between the two systems in place (default: nothing)."""
+
+
+class RodPlaneContact(NoContact):
+    """Rod–plane contact (Gazzola et al. 2018, eq. 4.8): the plane cancels the part of each
+    element's total force pushing into it, plus a spring ``k`` [N/m] on the penetration and a
+    damper ``nu`` [N·s/m] on the normal velocity; elements farther than 1e-4 m feel nothing.
+    The rod is the first system, the `Plane` the second."""
+
+    def __init__(self, k: float, nu: float) -> None:
+        super().__init__()
+        self.k = np.float64(k)
+        self.nu = np.float64(nu)
+        self.surface_tol = np.float64(1.0e-4)
+
+    @property
+    def _allowed_system_two(self) -> list:
+        return [Plane]
+
+
+class RodPlaneContactWithAnisotropicFriction(NoContact):
+    """`RodPlaneContact` plus Coulomb friction: kinetic and static, with coefficients
+    ``[forward, backward, sideways]`` (``static_mu_array``, ``kinetic_mu_array``, (3,)) along
+    the in-plane axial direction (forward/backward by the sign of the axial velocity or force)
+    and the rolling direction (sideways); ``slip_velocity_tol`` [m/s] sets where the static
+    law hands over to the kinetic one. The rod is the first system, the `Plane` the second."""
+
+    def __init__(self, k, nu, slip_velocity_tol, static_mu_array, kinetic_mu_array) -> None:
+        super().__init__()
+        self.k = np.float64(k)
+        self.nu = np.float64(nu)
+        self.surface_tol = np.float64(1.0e-4)
+        self.slip_velocity_tol = slip_velocity_tol
+        (self.static_mu_forward, self.static_mu_backward, self.static_mu_sideways) = static_mu_array
+        (self.kinetic_mu_forward, self.kinetic_mu_backward, self.kinetic_mu_sideways) = (
+            kinetic_mu_array
+        )
+
+    @property
+    def _allowed_system_two(self) -> list:
+        return [Plane]
+
+
+# Names of PyElastica 1.0.0 contacts the engine does not run (name -> what it needs).
+UNSUPPORTED_CONTACTS = {
+    "RodRodContact": "rod-rod contact",
+    "RodCylinderContact": "contact with rigid bodies",
+    "RodSelfContact": "rod self-contact",
+    "RodSphereContact": "contact with rigid bodies",
+    "CylinderPlaneContact": "contact with rigid bodies",
+}
+
+BUILTIN_CONTACTS = (RodPlaneContact, RodPlaneContactWithAnisotropicFriction)
+
+
+class ContactProxy:
+    """What ``detect_contact_between(first, second)`` returns; ``using`` records the class."""
+
+    feature = "contact"
+
+    def __init__(self, first_idx: int, second_idx: int):
+        self.sys_idx = (first_idx, second_idx)
+        self.cls = None
+        self.args = ()
+        self.kwargs = {}
+
+    def using(self, cls, *args, **kwargs):
+        name = getattr(cls, "__name__", "")
+        if name in UNSUPPORTED_CONTACTS and not (
+            isinstance(cls, type) and issubclass(cls, NoContact)
+        ):
+            raise unsupported(
+                f"softkoop.elastica: {name} ({UNSUPPORTED_CONTACTS[name]}) is not supported by "
+                "the C++ engine; run this script with pyelastica"
+            )
+        if not (isinstance(cls, type) and issubclass(cls, NoContact)):
+            raise UsageTypeError(
+                f"{cls} is not a valid contact class. Did you forget to derive from NoContact? "
+                "(softkoop.elastica.NoContact)"
+            )
+        self.cls, self.args, self.kwargs = cls, args, kwargs
+        return self
+
+    def instantiate(self) -> NoContact:
+        if self.cls is None:
+            raise RuntimeError(
+                "No contacts provided to to establish contact between rod-like object id "
+                f"{self.sys_idx[0]} and {self.sys_idx[1]}, but a Contact was intended as per "
+                "code. Did you forget to call the `using` method?"
+            )
+        try:
+            inspect.signature(self.cls).bind(*self.args, **self.kwargs)
+        except TypeError:
+            raise TypeError(
+                f"Unable to construct contact class {self.cls.__name__}: check its arguments "
+                "(did you provide all necessary contact properties?)"
+            ) from None
+        return self.cls(*self.args, **self.kwargs)
+
+
+class Contact:
+    """Mixin: ``detect_contact_between(rod, plane).using(RodPlaneContact, k=..., nu=...)``."""
+
+    def detect_contact_between(self, first_system, second_system):
+        self._check_open("detect_contact_between")
+        proxy = ContactProxy(
+            self.get_system_index(first_system), self.get_system_index(second_system)
+        )
+        self._synchronize.append(("contact", proxy))
+        return proxy
+
+
+def split_systems(systems: list) -> list:
+    """The rods among the simulator's systems. The engine numbers rods by their system index,
+    so every rod must be appended before the first surface."""
+    rods = [s for s in systems if isinstance(s, CosseratRod)]
+    if any(not isinstance(s, CosseratRod) for s in systems[: len(rods)]):
+        first = next(i for i, s in enumerate(systems) if not isinstance(s, CosseratRod))
+        raise unsupported(
+            f"softkoop.elastica: system {first} ({type(systems[first]).__name__}) is appended "
+            "before a rod; append every rod first, then the surfaces"
+        )
+    return rods
+
+
+def _float(x, owner: str, name: str) -> float:
+    v = float(x)
+    if not (np.isfinite(v) and v >= 0.0):
+        raise ValueError(f"{owner}: {name} must be finite and >= 0, got {x}")
+    return v
+
+
+def compile_contact(c, proxy, systems: list) -> None:
+    """Add the contact recorded by ``proxy`` to the engine ``c.engine`` (or a slow-path hook)."""
+    i1, i2 = proxy.sys_idx
+    inst = proxy.instantiate()
+    one, two = systems[i1], systems[i2]
+    inst._check_systems_validity(one, two)
+    cls = type(inst)
+    name = cls.__name__
+    builtin = next((b for b in BUILTIN_CONTACTS if isinstance(inst, b)), None)
+    if name in UNSUPPORTED_CONTACTS and builtin is None:
+        raise unsupported(
+            f"softkoop.elastica: {name} ({UNSUPPORTED_CONTACTS[name]}) is not supported by the "
+            "C++ engine; run this script with pyelastica"
+        )
+    if builtin is None or overrides_python(inst, builtin, ("apply_contact",)):
+        if cls.apply_contact is NoContact.apply_contact:
+            return  # NoContact itself: no force
+        if not isinstance(one, CosseratRod):
+            raise unsupported(f"softkoop.elastica: contact {name} needs a rod as its first system")
+        label = f"{name} between systems {i1} and {i2}"
+        c.hooks.append(label)
+        warnings.warn(
+            f"softkoop.elastica: {label} is Python code; the C++ time loop calls back into "
+            "Python at every stage for it (slow path)",
+            SlowPathWarning,
+            stacklevel=5,
+        )
+        apply = inst.apply_contact
+
+        def hook(time):
+            apply(system_one=one, system_two=two, time=np.float64(time))
+
+        c.engine.add_hook_forcing(i1, hook, name)
+        return
+    owner = f"{name} between systems {i1} and {i2}"
+    k = _float(inst.k, owner, "k")
+    nu = _float(inst.nu, owner, "nu")
+    if builtin is RodPlaneContact:
+        c.engine.add_rod_plane_contact(i1, two.origin.reshape(3), two.normal, k, nu)
+        return
+    static_mu = np.array(
+        [inst.static_mu_forward, inst.static_mu_backward, inst.static_mu_sideways], dtype=float
+    )
+    kinetic_mu = np.array(
+        [inst.kinetic_mu_forward, inst.kinetic_mu_backward, inst.kinetic_mu_sideways],
+        dtype=float,
+    )
+    c.engine.add_rod_plane_contact_anisotropic(
+        i1,
+        two.origin.reshape(3),
+        two.normal,
+        k,
+        nu,
+        float(inst.slip_velocity_tol),
+        static_mu,
+        kinetic_mu,
+    )
