@@ -11,6 +11,7 @@
 
 #include "softkoop/rod/constraint.hpp"
 #include "softkoop/rod/contact_plane.hpp"
+#include "softkoop/rod/contact_rod.hpp"
 #include "softkoop/rod/damper.hpp"
 #include "softkoop/rod/forcing.hpp"
 #include "softkoop/rod/frontend_hooks.hpp"
@@ -321,6 +322,23 @@ void bind_elastica(py::module_& root) {
           py::arg("nu"), py::arg("slip_velocity_tol"), py::arg("static_mu_array"),
           py::arg("kinetic_mu_array"),
           "RodPlaneContactWithAnisotropicFriction; mu arrays [forward, backward, sideways].")
+      .def(
+          "add_rod_rod_contact",
+          [](Engine& e, int rod_one, int rod_two, double k, double nu) {
+            e.rod_at(rod_one);
+            e.rod_at(rod_two);
+            e.sys.add_interaction(std::make_unique<rod::RodRodContact>(rod_one, rod_two, k, nu));
+          },
+          py::arg("rod_one"), py::arg("rod_two"), py::arg("k"), py::arg("nu"),
+          "RodRodContact between two rods: k [N/m], nu [N·s/m].")
+      .def(
+          "add_rod_self_contact",
+          [](Engine& e, int rod, double k, double nu) {
+            e.rod_at(rod);
+            e.sys.add_interaction(std::make_unique<rod::RodSelfContact>(rod, k, nu));
+          },
+          py::arg("rod"), py::arg("k"), py::arg("nu"),
+          "RodSelfContact of one rod: k [N/m], nu [N·s/m].")
       .def(
           "add_one_end_fixed",
           [](Engine& e, int rod, const py::array& x0, const py::array& Q0) {

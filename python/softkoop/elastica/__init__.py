@@ -5,7 +5,8 @@ Forcing, Damping, Connections and CallBacks mixins; `CosseratRod.straight_rod`; 
 FixedConstraint, GeneralConstraint, FreeBC; GravityForces, UniformForces, UniformTorques,
 EndpointForces, MuscleTorques, MuscleTorquesWithVaryingBetaSplines; AnalyticalLinearDamper;
 FreeJoint, HingeJoint, FixedJoint, get_relative_rotation_two_systems; the Contact mixin with
-Plane, RodPlaneContact and RodPlaneContactWithAnisotropicFriction; CallBackBaseClass;
+Plane, RodPlaneContact, RodPlaneContactWithAnisotropicFriction, RodRodContact and
+RodSelfContact; CallBackBaseClass;
 PositionVerlet, PEFRL; integrate, extend_stepper_interface; the rod methods callbacks use
 (centre of mass, energies); PyElastica's submodule layout (``softkoop.elastica.external_forces``,
 ``.boundary_conditions``, ``.joint``, ``.dissipation``, ``.callback_functions``, ``.modules``,
@@ -13,7 +14,7 @@ PositionVerlet, PEFRL; integrate, extend_stepper_interface; the rod methods call
 
 `finalize()` compiles the description into the engine and the time loop runs in C++;
 callbacks are called on their sampling steps only. User `NoForces` subclasses work through a
-warned slow path (`SlowPathWarning`). Every other PyElastica name (rod-rod and rigid-body
+warned slow path (`SlowPathWarning`). Every other PyElastica name (rigid-body
 contact, ring rods, rigid
 bodies, custom boundary conditions/dampers/joints, ...), also when reached through a rod or
 the simulator, raises NotImplementedError naming it and pointing at docs/elastica.md.
@@ -28,7 +29,13 @@ from ._constraints import (
     HelicalBucklingBC,
     OneEndFixedBC,
 )
-from ._contact import NoContact, RodPlaneContact, RodPlaneContactWithAnisotropicFriction
+from ._contact import (
+    NoContact,
+    RodPlaneContact,
+    RodPlaneContactWithAnisotropicFriction,
+    RodRodContact,
+    RodSelfContact,
+)
 from ._damping import (
     AnalyticalLinearDamper,
     DamperBase,
@@ -153,6 +160,8 @@ __all__ = [
     "NoContact",
     "RodPlaneContact",
     "RodPlaneContactWithAnisotropicFriction",
+    "RodRodContact",
+    "RodSelfContact",
     "Plane",
     "PositionVerlet",
     "PEFRL",

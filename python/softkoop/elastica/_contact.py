@@ -99,16 +99,50 @@ class RodPlaneContactWithAnisotropicFriction(NoContact):
         return [Plane]
 
 
+class RodRodContact(NoContact):
+    """Contact between two distinct rods: a spring ``k`` [N/m] and damper ``nu`` [N·s/m] on the
+    overlap of each pair of touching elements (cylinders around the centreline segments), plus
+    the part of the pair's force difference that pushes them together."""
+
+    def __init__(self, k, nu) -> None:
+        super().__init__()
+        self.k = k
+        self.nu = nu
+
+
+class RodSelfContact(NoContact):
+    """Self-contact of one rod (``detect_contact_between(rod, rod)``): spring ``k`` [N/m] and
+    damper ``nu`` [N·s/m] on the overlap of elements farther apart than about a radius."""
+
+    def __init__(self, k, nu) -> None:
+        super().__init__()
+        self.k = np.float64(k)
+        self.nu = np.float64(nu)
+
+    def _check_systems_validity(self, system_one, system_two) -> None:
+        for system in (system_one, system_two):
+            if not isinstance(system, CosseratRod):
+                raise TypeError(
+                    f"System provided ({type(system).__name__}) must be derived from "
+                    "['CosseratRod']."
+                )
+        if system_one is not system_two:
+            raise TypeError("First system must be identical to the second system.")
+
+
 # Names of PyElastica 1.0.0 contacts the engine does not run (name -> what it needs).
 UNSUPPORTED_CONTACTS = {
-    "RodRodContact": "rod-rod contact",
     "RodCylinderContact": "contact with rigid bodies",
-    "RodSelfContact": "rod self-contact",
     "RodSphereContact": "contact with rigid bodies",
     "CylinderPlaneContact": "contact with rigid bodies",
 }
 
-BUILTIN_CONTACTS = (RodPlaneContact, RodPlaneContactWithAnisotropicFriction)
+BUILTIN_CONTACTS = (
+    RodPlaneContact,
+    RodPlaneContactWithAnisotropicFriction,
+    RodRodContact,
+    RodSelfContact,
+)
 
 
 class ContactProxy:
@@ -225,6 +259,12 @@ def compile_contact(c, proxy, systems: list) -> None:
     owner = f"{name} between systems {i1} and {i2}"
     k = _float(inst.k, owner, "k")
     nu = _float(inst.nu, owner, "nu")
+    if builtin is RodRodContact:
+        c.engine.add_rod_rod_contact(i1, i2, k, nu)
+        return
+    if builtin is RodSelfContact:
+        c.engine.add_rod_self_contact(i1, k, nu)
+        return
     if builtin is RodPlaneContact:
         c.engine.add_rod_plane_contact(i1, two.origin.reshape(3), two.normal, k, nu)
         return

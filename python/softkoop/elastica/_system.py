@@ -13,8 +13,8 @@ from collections.abc import MutableSequence
 import numpy as np
 
 from ._callbacks import CallBackBaseClass
-from ._contact import Contact
 from ._constraints import ConstraintBase
+from ._contact import Contact
 from ._damping import DamperBase
 from ._errors import DOCS_PAGE, FinalizeError, UsageTypeError, UsageValueError, unsupported
 from ._forces import NoForces

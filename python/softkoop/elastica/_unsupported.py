@@ -35,9 +35,7 @@ def _make(name: str, what: str):
 
 
 _CLASSES = {
-    "RodRodContact": "rod-rod contact",
     "RodCylinderContact": "contact with rigid bodies",
-    "RodSelfContact": "rod self-contact",
     "RodSphereContact": "contact with rigid bodies",
     "CylinderPlaneContact": "contact with rigid bodies",
     "Cylinder": "rigid bodies",

@@ -1,0 +1,60 @@
+#pragma once
+// Rod–rod and rod self-contact, with the semantics and floating-point order of PyElastica
+// 1.0.0's `RodRodContact` and `RodSelfContact` (elastica/_contact_functions.py).
+//
+// Each element is a cylinder around its centreline segment (start node x_k, edge l_k·t_k,
+// radius r_k = sqrt(V_k / l_k / π)). For every pair of elements closer than r_i + r_j + 1e-5 m
+// (shortest distance between the segments, `segment_distance`), a spring k·γ and a damper
+// ν·(v̄_i − v̄_j)·d̂ on the overlap γ = r_i + r_j − |d| act along d̂ (halved, and only where
+// γ > 0); rod–rod contact also cancels the part of the two elements' force difference that
+// pushes them together. The force goes to the element's two nodes (weights 2/3, 4/3 at the
+// rod ends, as PyElastica distributes it). Pairs are visited in PyElastica's order, each one
+// seeing the forces added by the previous ones.
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "softkoop/rod/interaction.hpp"
+
+namespace softkoop::rod {
+
+/// Shortest vector from segment (x1, x1 + e1) to segment (x2, x2 + e2), PyElastica's
+/// `_find_min_dist` (its parallel test, clipping and end-point candidates).
+Vec3 segment_distance(const Vec3& x1, const Vec3& e1, const Vec3& x2, const Vec3& e2);
+
+/// RodRodContact between two distinct rods; k [N/m] >= 0, nu [N·s/m] >= 0.
+class RodRodContact final : public Interaction {
+ public:
+  RodRodContact(int rod_one, int rod_two, double k, double nu);
+  std::unique_ptr<Interaction> clone() const override {
+    return std::make_unique<RodRodContact>(*this);
+  }
+  void apply(std::vector<Rod>& rods, double time) override;
+  std::vector<int> rods() const override { return {one_, two_}; }
+  std::string name() const override { return "RodRodContact"; }
+  bool reads_workspace() const override { return true; }
+
+ private:
+  int one_, two_;
+  double k_, nu_;
+};
+
+/// RodSelfContact of one rod (elements farther apart than its radius along the rod).
+class RodSelfContact final : public Interaction {
+ public:
+  RodSelfContact(int rod, double k, double nu);
+  std::unique_ptr<Interaction> clone() const override {
+    return std::make_unique<RodSelfContact>(*this);
+  }
+  void apply(std::vector<Rod>& rods, double time) override;
+  std::vector<int> rods() const override { return {rod_}; }
+  std::string name() const override { return "RodSelfContact"; }
+  bool reads_workspace() const override { return true; }
+
+ private:
+  int rod_;
+  double k_, nu_;
+};
+
+}  // namespace softkoop::rod

@@ -1,0 +1,120 @@
+"""Rod–rod and rod self-contact against pyelastica 1.0.0: two crossing rods thrown at each other,
+and a rod curling onto itself; the recorded callback data must agree."""
+
+import numpy as np
+import pytest
+
+import softkoop.elastica as sk
+
+elastica = pytest.importorskip("elastica")
+
+DT = 1e-4
+
+
+def _crossing_rods(ea, n_steps=2000, contact=True):
+    """Rod one along x, rod two along y above it, thrown down onto it (no gravity)."""
+
+    class Sim(ea.BaseSystemCollection, ea.Constraints, ea.Contact, ea.CallBacks):
+        pass
+
+    sim = Sim()
+    one = ea.CosseratRod.straight_rod(
+        10,
+        np.array([-0.15, 0.0, 0.0]),
+        np.array([1.0, 0.0, 0.0]),
+        np.array([0.0, 0.0, 1.0]),
+        0.3,
+        0.01,
+        1000.0,
+        youngs_modulus=1e5,
+    )
+    two = ea.CosseratRod.straight_rod(
+        8,
+        np.array([0.02, -0.1, 0.03]),
+        np.array([0.0, 1.0, 0.0]),
+        np.array([0.0, 0.0, 1.0]),
+        0.2,
+        0.008,
+        1000.0,
+        youngs_modulus=1e5,
+    )
+    two.velocity_collection[2, :] = -0.4
+    two.velocity_collection[0, :] = 0.05
+    sim.append(one)
+    sim.append(two)
+    sim.constrain(one).using(
+        ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,)
+    )
+    if contact:
+        sim.detect_contact_between(one, two).using(ea.RodRodContact, k=2e3, nu=1.0)
+    return sim, (one, two), n_steps
+
+
+def _curling_rod(ea, n_steps=3000, contact=True):
+    """A soft rod whose rest curvature winds it past a full turn: it curls onto itself."""
+
+    class Sim(ea.BaseSystemCollection, ea.Damping, ea.Contact, ea.CallBacks):
+        pass
+
+    sim = Sim()
+    n, length = 30, 0.5
+    rod = ea.CosseratRod.straight_rod(
+        n,
+        np.zeros(3),
+        np.array([1.0, 0.0, 0.0]),
+        np.array([0.0, 1.0, 0.0]),
+        length,
+        0.01,
+        1000.0,
+        youngs_modulus=2e5,
+    )
+    rod.rest_kappa[0, :] = 2.0 * np.pi / (0.45 * length)
+    sim.append(rod)
+    sim.dampen(rod).using(ea.AnalyticalLinearDamper, damping_constant=0.05, time_step=DT)
+    if contact:
+        sim.detect_contact_between(rod, rod).using(ea.RodSelfContact, k=500.0, nu=0.5)
+    return sim, (rod,), n_steps
+
+
+def _run(ea, build, every=100, **kwargs):
+    sim, rods, n_steps = build(ea, **kwargs)
+    record = []
+
+    class Record(ea.CallBackBaseClass):
+        def __init__(self, step_skip):
+            super().__init__()
+            self.step_skip = step_skip
+
+        def make_callback(self, system, time, current_step):
+            if current_step % self.step_skip == 0:
+                record.append(
+                    [np.concatenate([r.position_collection for r in system], axis=1).copy()]
+                    + [sum(r.compute_translational_energy() for r in system)]
+                )
+
+    sim.collect_diagnostics(list(rods)).using(Record, step_skip=every)
+    sim.finalize()
+    ea.integrate(ea.PositionVerlet(), sim, n_steps * DT, n_steps, progress_bar=False)
+    return np.array([r[0] for r in record]), np.array([r[1] for r in record])
+
+
+@pytest.mark.parametrize("build", [_crossing_rods, _curling_rod])
+def test_rod_contact_matches_pyelastica(build):
+    xr, er = _run(elastica, build)
+    xs, es = _run(sk, build)
+    # The contact acted: without it the rods end up elsewhere.
+    x_free, _ = _run(sk, build, contact=False)
+    assert np.abs(x_free[-1] - xr[-1]).max() > 1e-3
+    np.testing.assert_allclose(xs, xr, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(es, er, rtol=1e-12, atol=1e-12 * er.max())
+
+
+def test_self_contact_needs_the_same_rod_and_rod_rod_two():
+    for cls, same, match in (
+        (sk.RodSelfContact, False, "identical to the second"),
+        (sk.RodRodContact, True, "Systems must be distinct"),
+    ):
+        sim, (one, two), _ = _crossing_rods(sk, contact=False)
+        sim.detect_contact_between(one, one if same else two).using(cls, k=1.0, nu=0.0)
+        with pytest.raises(TypeError, match=match):
+            sim.finalize()
