@@ -48,6 +48,22 @@ class Engine:
         """
         Add a rod from PyElastica-layout arrays ((3, n+1) positions, (3, 3, n) directors, ...); returns its index.
         """
+    def add_rod_plane_contact(self, rod: typing.SupportsInt | typing.SupportsIndex, plane_origin: numpy.ndarray, plane_normal: numpy.ndarray, k: typing.SupportsFloat | typing.SupportsIndex, nu: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        """
+        RodPlaneContact: plane origin (3,) [m], unit normal (3,), k [N/m], nu [N·s/m].
+        """
+    def add_rod_plane_contact_anisotropic(self, rod: typing.SupportsInt | typing.SupportsIndex, plane_origin: numpy.ndarray, plane_normal: numpy.ndarray, k: typing.SupportsFloat | typing.SupportsIndex, nu: typing.SupportsFloat | typing.SupportsIndex, slip_velocity_tol: typing.SupportsFloat | typing.SupportsIndex, static_mu_array: numpy.ndarray, kinetic_mu_array: numpy.ndarray) -> None:
+        """
+        RodPlaneContactWithAnisotropicFriction; mu arrays [forward, backward, sideways].
+        """
+    def add_rod_rod_contact(self, rod_one: typing.SupportsInt | typing.SupportsIndex, rod_two: typing.SupportsInt | typing.SupportsIndex, k: typing.SupportsFloat | typing.SupportsIndex, nu: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        """
+        RodRodContact between two rods: k [N/m], nu [N·s/m].
+        """
+    def add_rod_self_contact(self, rod: typing.SupportsInt | typing.SupportsIndex, k: typing.SupportsFloat | typing.SupportsIndex, nu: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        """
+        RodSelfContact of one rod: k [N/m], nu [N·s/m].
+        """
     def add_spline_muscle_torques(self, rod: typing.SupportsInt | typing.SupportsIndex, n_control_points: typing.SupportsInt | typing.SupportsIndex, base_length: typing.SupportsFloat | typing.SupportsIndex, torque_scale: typing.SupportsFloat | typing.SupportsIndex, component: typing.SupportsInt | typing.SupportsIndex, max_rate: typing.SupportsFloat | typing.SupportsIndex) -> int:
         """
         MuscleTorquesWithVaryingBetaSplines; returns the offset of its control points in the system input vector (see set_inputs).
