@@ -7,53 +7,18 @@
 #include <cmath>
 
 #include "softkoop/common/checks.hpp"
+#include "softkoop/rod/contact_geometry.hpp"
 
 namespace softkoop::rod {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
+using contact::dot3;
+using contact::element_radius;
+using contact::norm3;
+using contact::segment_distance;
 
-/// Σ a_i b_i from 0 in component order (contact_utils._dot_product).
-double dot3(const Vec3& a, const Vec3& b) {
-  double s = 0.0;
-  for (int i = 0; i < 3; ++i) s += a[i] * b[i];
-  return s;
-}
-
-double norm3(const Vec3& a) { return std::sqrt(dot3(a, a)); }
-
-double clip(double x, double lo, double hi) { return std::max(lo, std::min(x, hi)); }
-
-bool out_of_bounds(double x, double lo, double hi) { return x < lo || x > hi; }
-
-Vec3 node(const Field3& x, int k) { return Vec3(x(0, k), x(1, k), x(2, k)); }
-
-/// Edge l_k t_k of element k.
-Vec3 edge(const Rod& r, int k) {
-  return Vec3(r.lengths[k] * r.tangents(0, k), r.lengths[k] * r.tangents(1, k),
-              r.lengths[k] * r.tangents(2, k));
-}
-
-double element_radius(const Rod& r, int k) { return std::sqrt(r.volume[k] / r.lengths[k] / kPi); }
-
-/// AABB of a rod's nodes grown by max(radius) + max(length) (_prune_using_aabbs_rod_rod).
-void aabb(const Rod& r, double lo[3], double hi[3]) {
-  double max_radius = element_radius(r, 0), max_length = r.lengths[0];
-  for (int k = 1; k < r.n_elems; ++k) {
-    max_radius = std::max(max_radius, element_radius(r, k));
-    max_length = std::max(max_length, r.lengths[k]);
-  }
-  const double grow = max_radius + max_length;
-  for (int i = 0; i < 3; ++i) {
-    double mn = r.position(i, 0), mx = r.position(i, 0);
-    for (int k = 1; k < r.n_nodes(); ++k) {
-      mn = std::min(mn, r.position(i, k));
-      mx = std::max(mx, r.position(i, k));
-    }
-    lo[i] = mn - grow;
-    hi[i] = mx + grow;
-  }
-}
+using contact::element_edge;
+using contact::node;
 
 /// The contact force of elements (i of rod a, j of rod b) along d̂, or false if they do not
 /// touch. `equilibrium`: add the normal part of the elements' force difference (rod–rod only).
@@ -63,7 +28,7 @@ bool pair_force(const Rod& a, int i, const Rod& b, int j, double k, double nu, b
   const double length_sum = a.lengths[i] + b.lengths[j];
   const Vec3 xa = node(a.position, i), xb = node(b.position, j);
   if (norm3(xa - xb) >= radii_sum + length_sum) return false;
-  Vec3 d = segment_distance(xa, edge(a, i), xb, edge(b, j));
+  Vec3 d = segment_distance(xa, element_edge(a, i), xb, element_edge(b, j));
   const double dlen = norm3(d);
   d /= dlen;
   const double gamma = radii_sum - dlen;
@@ -116,46 +81,6 @@ void add_to_nodes(Field3& F, int k, const Vec3& f, int weights, double sgn) {
 
 }  // namespace
 
-Vec3 segment_distance(const Vec3& x1, const Vec3& e1, const Vec3& x2, const Vec3& e2) {
-  const double e1e1 = dot3(e1, e1), e1e2 = dot3(e1, e2), e2e2 = dot3(e2, e2);
-  const double x1e1 = dot3(x1, e1), x1e2 = dot3(x1, e2), x2e1 = dot3(e1, x2), x2e2 = dot3(x2, e2);
-  double s = 0.0, t = 0.0;
-  const bool parallel = std::fabs(1.0 - e1e2 * e1e2 / (e1e1 * e2e2)) < 1e-6;
-  if (parallel) {
-    t = clip((x2e1 - x1e1) / e1e1, 0.0, 1.0);
-    s = clip((x1e2 + t * e1e2 - x2e2) / e2e2, 0.0, 1.0);
-  } else {
-    s = (e1e1 * (x1e2 - x2e2) + e1e2 * (x2e1 - x1e1)) / (e1e1 * e2e2 - e1e2 * e1e2);
-    t = (e1e2 * s + x2e1 - x1e1) / e1e1;
-    if (out_of_bounds(s, 0.0, 1.0) || out_of_bounds(t, 0.0, 1.0)) {
-      s = 0.0;
-      t = clip((x2e1 - x1e1) / e1e1, 0.0, 1.0);
-      double best = norm3(x1 + e1 * t - x2);
-      double pt = clip((x2e1 + e1e2 - x1e1) / e1e1, 0.0, 1.0);
-      double d = norm3(x1 + e1 * pt - x2 - e2);
-      if (d < best) {
-        s = 1.0;
-        t = pt;
-        best = d;
-      }
-      double ps = clip((x1e2 - x2e2) / e2e2, 0.0, 1.0);
-      d = norm3(x2 + ps * e2 - x1);
-      if (d < best) {
-        s = ps;
-        t = 0.0;
-        best = d;
-      }
-      ps = clip((x1e2 + e1e2 - x2e2) / e2e2, 0.0, 1.0);
-      d = norm3(x2 + ps * e2 - x1 - e1);
-      if (d < best) {
-        s = ps;
-        t = 1.0;
-      }
-    }
-  }
-  return x2 + s * e2 - x1 - t * e1;
-}
-
 RodRodContact::RodRodContact(int rod_one, int rod_two, double k, double nu)
     : one_(rod_one), two_(rod_two), k_(k), nu_(nu) {
   require(rod_one != rod_two, "RodRodContact: the two rods must differ (use RodSelfContact)");
@@ -167,8 +92,8 @@ void RodRodContact::apply(std::vector<Rod>& rods, double) {
   Rod& a = rods[one_];
   Rod& b = rods[two_];
   double lo_a[3], hi_a[3], lo_b[3], hi_b[3];
-  aabb(a, lo_a, hi_a);
-  aabb(b, lo_b, hi_b);
+  contact::rod_aabb(a, lo_a, hi_a);
+  contact::rod_aabb(b, lo_b, hi_b);
   for (int c = 0; c < 3; ++c)
     if (hi_b[c] < lo_a[c] || lo_b[c] > hi_a[c]) return;
   const int na = a.n_elems, nb = b.n_elems;
@@ -192,8 +117,8 @@ void RodSelfContact::apply(std::vector<Rod>& rods, double) {
   Vec3 f;
   for (int i = 0; i < n; ++i) {
     // Neighbours within about one radius along the rod never count as touching.
-    const int skip =
-        static_cast<int>(1 + std::ceil(0.8 * kPi * element_radius(r, i) / r.lengths[i]));
+    const int skip = static_cast<int>(
+        1 + std::ceil(0.8 * 3.14159265358979323846 * element_radius(r, i) / r.lengths[i]));
     for (int j = i - skip; j >= 0; --j) {
       if (!pair_force(r, i, r, j, k_, nu_, false, f)) continue;
       add_to_nodes(r.external_forces, i, f, i == n - 1 ? 2 : 0, -1.0);

@@ -48,6 +48,10 @@ class Engine:
         """
         Add a rod from PyElastica-layout arrays ((3, n+1) positions, (3, 3, n) directors, ...); returns its index.
         """
+    def add_rod_cylinder_contact(self, rod: typing.SupportsInt | typing.SupportsIndex, center: numpy.ndarray, directors: numpy.ndarray, radius: typing.SupportsFloat | typing.SupportsIndex, length: typing.SupportsFloat | typing.SupportsIndex, k: typing.SupportsFloat | typing.SupportsIndex, nu: typing.SupportsFloat | typing.SupportsIndex, velocity_damping_coefficient: typing.SupportsFloat | typing.SupportsIndex, friction_coefficient: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        """
+        RodCylinderContact with a static cylinder: centre (3,) [m], directors (3, 3) (rows d1, d2, d3), radius and length [m], k [N/m], nu [N·s/m].
+        """
     def add_rod_plane_contact(self, rod: typing.SupportsInt | typing.SupportsIndex, plane_origin: numpy.ndarray, plane_normal: numpy.ndarray, k: typing.SupportsFloat | typing.SupportsIndex, nu: typing.SupportsFloat | typing.SupportsIndex) -> None:
         """
         RodPlaneContact: plane origin (3,) [m], unit normal (3,), k [N/m], nu [N·s/m].

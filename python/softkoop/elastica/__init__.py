@@ -6,7 +6,7 @@ FixedConstraint, GeneralConstraint, FreeBC; GravityForces, UniformForces, Unifor
 EndpointForces, MuscleTorques, MuscleTorquesWithVaryingBetaSplines; AnalyticalLinearDamper;
 FreeJoint, HingeJoint, FixedJoint, get_relative_rotation_two_systems; the Contact mixin with
 Plane, RodPlaneContact, RodPlaneContactWithAnisotropicFriction, RodRodContact and
-RodSelfContact; CallBackBaseClass;
+RodSelfContact, RodCylinderContact with a held Cylinder; CallBackBaseClass;
 PositionVerlet, PEFRL; integrate, extend_stepper_interface; the rod methods callbacks use
 (centre of mass, energies); PyElastica's submodule layout (``softkoop.elastica.external_forces``,
 ``.boundary_conditions``, ``.joint``, ``.dissipation``, ``.callback_functions``, ``.modules``,
@@ -20,6 +20,18 @@ bodies, custom boundary conditions/dampers/joints, ...), also when reached throu
 the simulator, raises NotImplementedError naming it and pointing at docs/elastica.md.
 """
 
+# PyElastica's submodules, so that `ea.typing`, `ea.utils`, ... exist as in PyElastica.
+from . import (
+    boundary_conditions,
+    callback_functions,
+    dissipation,  # noqa: F401
+    external_forces,
+    joint,
+    modules,
+    timestepper,
+    typing,
+    utils,
+)
 from ._callbacks import CallBackBaseClass, MyCallBack
 from ._constraints import (
     ConstraintBase,
@@ -31,6 +43,7 @@ from ._constraints import (
 )
 from ._contact import (
     NoContact,
+    RodCylinderContact,
     RodPlaneContact,
     RodPlaneContactWithAnisotropicFriction,
     RodRodContact,
@@ -61,6 +74,7 @@ from ._joints import (
     HingeJoint,
     get_relative_rotation_two_systems,
 )
+from ._rigid_bodies import Cylinder
 from ._rod import CosseratRod
 from ._surfaces import Plane
 from ._system import (
@@ -75,22 +89,8 @@ from ._system import (
 from ._timestepper import PEFRL, PositionVerlet, extend_stepper_interface, integrate
 from ._unsupported import *  # noqa: F401,F403
 from ._unsupported import __all__ as _unsupported_names
-from .utils import isqrt
-
-# PyElastica's submodules, so that `ea.typing`, `ea.utils`, ... exist as in PyElastica.
-from . import (
-    boundary_conditions,
-    callback_functions,
-    dissipation,  # noqa: F401
-    external_forces,
-    joint,
-    modules,
-    timestepper,
-    typing,
-    utils,
-)
-
 from ._unsupported import missing_names as _missing_names
+from .utils import isqrt
 
 RodBase = CosseratRod
 BallJoint = SphericalJoint = FreeJoint  # PyElastica aliases
@@ -162,7 +162,9 @@ __all__ = [
     "RodPlaneContactWithAnisotropicFriction",
     "RodRodContact",
     "RodSelfContact",
+    "RodCylinderContact",
     "Plane",
+    "Cylinder",
     "PositionVerlet",
     "PEFRL",
     "integrate",

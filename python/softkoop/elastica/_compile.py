@@ -21,10 +21,10 @@ from . import _damping as dmp
 from . import _forces as frc
 from . import _joints as jnt
 from ._callbacks import step_skip_of
-from ._contact import compile_contact, split_systems
+from ._contact import compile_contact, fixed_bodies, split_systems
+from ._errors import UsageTypeError, unsupported
 from ._forces import SlowPathWarning, overrides_python
 from ._rod import ARRAY_FIELDS, CosseratRod
-from ._errors import UsageTypeError, unsupported
 
 
 def _snapshot(points):
@@ -338,12 +338,9 @@ def _compile_damper(c: CompiledSimulator, proxy, rods) -> None:
 
 
 def _require_rod_targets(sim, n_rods: int) -> None:
-    """Forcings, joints, constraints and dampers act on rods only (not on surfaces)."""
-    for kind, proxy in [
-        *sim._synchronize,
-        *(("constraint", p) for p in sim._constraint_list),
-        *(("damper", p) for p in sim._damper_list),
-    ]:
+    """Forcings, joints and dampers act on rods only (constraints on rigid bodies are checked
+    by `fixed_bodies`)."""
+    for kind, proxy in [*sim._synchronize, *(("damper", p) for p in sim._damper_list)]:
         if kind == "contact":
             continue
         for i in np.atleast_1d(proxy.sys_idx):
@@ -365,6 +362,7 @@ def compile_simulator(sim, *, damp_at_finalize: bool = False) -> CompiledSimulat
     systems = list(sim.systems())
     rods = split_systems(systems)
     _require_rod_targets(sim, len(rods))
+    fixed = fixed_bodies(sim, systems, len(rods))
     if not rods:
         raise ValueError(f"{type(sim).__name__}.finalize: no rods were appended")
     engine = _core.elastica.Engine()
@@ -375,10 +373,11 @@ def compile_simulator(sim, *, damp_at_finalize: bool = False) -> CompiledSimulat
         if kind == "forcing":
             _compile_forcing(c, proxy, rods)
         elif kind == "contact":
-            compile_contact(c, proxy, systems)
+            compile_contact(c, proxy, systems, fixed)
         else:
             _compile_connection(engine, proxy, rods)
-    for proxy in sorted(sim._constraint_list, key=lambda p: p.sys_idx):
+    on_rods = [p for p in sim._constraint_list if int(p.sys_idx) % len(systems) < len(rods)]
+    for proxy in sorted(on_rods, key=lambda p: p.sys_idx):
         _compile_constraint(engine, proxy, rods)
     for proxy in sorted(sim._damper_list, key=lambda p: p.sys_idx):
         _compile_damper(c, proxy, rods)

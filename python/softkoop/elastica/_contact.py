@@ -17,6 +17,7 @@ import numpy as np
 
 from ._errors import UsageTypeError, unsupported
 from ._forces import SlowPathWarning, overrides_python
+from ._rigid_bodies import Cylinder
 from ._rod import CosseratRod
 from ._surfaces import Plane
 
@@ -130,11 +131,29 @@ class RodSelfContact(NoContact):
             raise TypeError("First system must be identical to the second system.")
 
 
+class RodCylinderContact(NoContact):
+    """Contact of a rod (first system) with a `Cylinder` (second system, held by a
+    FixedConstraint): spring ``k`` [N/m] and damper ``nu`` [N·s/m] on the overlap of each rod
+    element with the cylinder, and friction against the slip velocity, the smaller of
+    ``velocity_damping_coefficient`` [N·s/m] × slip speed and ``friction_coefficient`` × the
+    contact force."""
+
+    def __init__(self, k, nu, velocity_damping_coefficient=0.0, friction_coefficient=0.0):
+        super().__init__()
+        self.k = np.float64(k)
+        self.nu = np.float64(nu)
+        self.velocity_damping_coefficient = np.float64(velocity_damping_coefficient)
+        self.friction_coefficient = np.float64(friction_coefficient)
+
+    @property
+    def _allowed_system_two(self) -> list:
+        return [Cylinder]
+
+
 # Names of PyElastica 1.0.0 contacts the engine does not run (name -> what it needs).
 UNSUPPORTED_CONTACTS = {
-    "RodCylinderContact": "contact with rigid bodies",
-    "RodSphereContact": "contact with rigid bodies",
-    "CylinderPlaneContact": "contact with rigid bodies",
+    "RodSphereContact": "contact with rigid bodies (spheres)",
+    "CylinderPlaneContact": "a rigid body moving under contact",
 }
 
 BUILTIN_CONTACTS = (
@@ -142,6 +161,7 @@ BUILTIN_CONTACTS = (
     RodPlaneContactWithAnisotropicFriction,
     RodRodContact,
     RodSelfContact,
+    RodCylinderContact,
 )
 
 
@@ -204,13 +224,13 @@ class Contact:
 
 def split_systems(systems: list) -> list:
     """The rods among the simulator's systems. The engine numbers rods by their system index,
-    so every rod must be appended before the first surface."""
+    so every rod must be appended before the first surface or rigid body."""
     rods = [s for s in systems if isinstance(s, CosseratRod)]
     if any(not isinstance(s, CosseratRod) for s in systems[: len(rods)]):
         first = next(i for i, s in enumerate(systems) if not isinstance(s, CosseratRod))
         raise unsupported(
             f"softkoop.elastica: system {first} ({type(systems[first]).__name__}) is appended "
-            "before a rod; append every rod first, then the surfaces"
+            "before a rod; append every rod first, then the surfaces and rigid bodies"
         )
     return rods
 
@@ -222,12 +242,50 @@ def _float(x, owner: str, name: str) -> float:
     return v
 
 
-def compile_contact(c, proxy, systems: list) -> None:
-    """Add the contact recorded by ``proxy`` to the engine ``c.engine`` (or a slow-path hook)."""
+def fixed_bodies(sim, systems: list, n_rods: int) -> set:
+    """System indices of the rigid bodies held by a FixedConstraint (every constraint on a
+    non-rod system must be one, on index 0); the engine keeps them at their initial pose."""
+    from ._constraints import FixedConstraint
+
+    fixed = set()
+    for proxy in sim._constraint_list:
+        i = int(proxy.sys_idx) % len(systems)
+        if i < n_rods:
+            continue
+        proxy.require_using(f"system {i}")
+        ok = (
+            isinstance(systems[i], Cylinder)
+            and proxy.cls is FixedConstraint
+            and set(proxy.constrained_position_idx) <= {0, -1}
+            and len(proxy.constrained_position_idx) == 1
+            and set(proxy.constrained_director_idx) <= {0, -1}
+            and len(proxy.constrained_director_idx) == 1
+        )
+        if not ok:
+            raise unsupported(
+                f"softkoop.elastica: {proxy.cls.__name__} on system {i} "
+                f"({type(systems[i]).__name__}): only a Cylinder held by FixedConstraint "
+                "(constrained_position_idx=(0,), constrained_director_idx=(0,)) is supported"
+            )
+        fixed.add(i)
+    return fixed
+
+
+def compile_contact(c, proxy, systems: list, fixed: set) -> None:
+    """Add the contact recorded by ``proxy`` to the engine ``c.engine`` (or a slow-path hook).
+    ``fixed``: system indices of the rigid bodies held in place (`fixed_bodies`)."""
     i1, i2 = proxy.sys_idx
     inst = proxy.instantiate()
     one, two = systems[i1], systems[i2]
     inst._check_systems_validity(one, two)
+    for i, system in ((i1, one), (i2, two)):
+        if isinstance(system, Cylinder) and i % len(systems) not in fixed:
+            raise unsupported(
+                f"softkoop.elastica: the Cylinder (system {i}) in {type(inst).__name__} is free; "
+                "the C++ engine does not integrate rigid bodies: hold it with "
+                "constrain(cylinder).using(FixedConstraint, constrained_position_idx=(0,), "
+                "constrained_director_idx=(0,)) or run this script with pyelastica"
+            )
     cls = type(inst)
     name = cls.__name__
     builtin = next((b for b in BUILTIN_CONTACTS if isinstance(inst, b)), None)
@@ -264,6 +322,19 @@ def compile_contact(c, proxy, systems: list) -> None:
         return
     if builtin is RodSelfContact:
         c.engine.add_rod_self_contact(i1, k, nu)
+        return
+    if builtin is RodCylinderContact:
+        c.engine.add_rod_cylinder_contact(
+            i1,
+            two.position_collection[:, 0].copy(),
+            np.ascontiguousarray(two.director_collection[:, :, 0]),
+            float(two.radius),
+            float(two.length),
+            k,
+            nu,
+            _float(inst.velocity_damping_coefficient, owner, "velocity_damping_coefficient"),
+            _float(inst.friction_coefficient, owner, "friction_coefficient"),
+        )
         return
     if builtin is RodPlaneContact:
         c.engine.add_rod_plane_contact(i1, two.origin.reshape(3), two.normal, k, nu)

@@ -19,6 +19,7 @@ from ._damping import DamperBase
 from ._errors import DOCS_PAGE, FinalizeError, UsageTypeError, UsageValueError, unsupported
 from ._forces import NoForces
 from ._joints import ConnectionBase
+from ._rigid_bodies import Cylinder
 from ._rod import CosseratRod
 from ._surfaces import Plane
 
@@ -44,12 +45,12 @@ class BaseSystemCollection(MutableSequence):
 
     # ---- MutableSequence ----
     def _check_type(self, system) -> bool:
-        if not isinstance(system, (CosseratRod, Plane)):
+        if not isinstance(system, (CosseratRod, Plane, Cylinder)):
             name = type(system).__name__
             raise unsupported(
                 f"softkoop.elastica: systems of type {name} are not supported (only "
-                "softkoop.elastica.CosseratRod straight rods and Plane surfaces; rigid bodies "
-                "and pyelastica rods cannot be added)"
+                "softkoop.elastica.CosseratRod straight rods, Plane surfaces and held "
+                "Cylinders; other rigid bodies and pyelastica objects cannot be added)"
             )
         return True
 

@@ -35,10 +35,8 @@ def _make(name: str, what: str):
 
 
 _CLASSES = {
-    "RodCylinderContact": "contact with rigid bodies",
     "RodSphereContact": "contact with rigid bodies",
     "CylinderPlaneContact": "contact with rigid bodies",
-    "Cylinder": "rigid bodies",
     "Sphere": "rigid bodies",
     "RigidBodyBase": "rigid bodies",
 }

@@ -19,10 +19,6 @@
 
 namespace softkoop::rod {
 
-/// Shortest vector from segment (x1, x1 + e1) to segment (x2, x2 + e2), PyElastica's
-/// `_find_min_dist` (its parallel test, clipping and end-point candidates).
-Vec3 segment_distance(const Vec3& x1, const Vec3& e1, const Vec3& x2, const Vec3& e2);
-
 /// RodRodContact between two distinct rods; k [N/m] >= 0, nu [N·s/m] >= 0.
 class RodRodContact final : public Interaction {
  public:

@@ -1,0 +1,43 @@
+#pragma once
+// Geometry shared by the rod contacts, in PyElastica 1.0.0's floating-point order
+// (elastica/contact_utils.py): dot products from 0 in component order, the element radius as the
+// rod recomputes it, a rod's grown bounding box and the shortest segment–segment vector.
+
+#include <cmath>
+
+#include "softkoop/rod/rod.hpp"
+
+namespace softkoop::rod::contact {
+
+/// Σ a_i b_i accumulated from 0 in component order (`_dot_product`).
+inline double dot3(const Vec3& a, const Vec3& b) {
+  double s = 0.0;
+  for (int i = 0; i < 3; ++i) s += a[i] * b[i];
+  return s;
+}
+
+inline double norm3(const Vec3& a) { return std::sqrt(dot3(a, a)); }
+
+/// r_k = sqrt(V_k / l_k / π), as PyElastica recomputes it in every internal-force evaluation.
+inline double element_radius(const Rod& r, int k) {
+  return std::sqrt(r.volume[k] / r.lengths[k] / 3.14159265358979323846);
+}
+
+/// Column k of a 3 x N field.
+inline Vec3 node(const Field3& x, int k) { return Vec3(x(0, k), x(1, k), x(2, k)); }
+
+/// Edge l_k t_k of element k.
+inline Vec3 element_edge(const Rod& r, int k) {
+  return Vec3(r.lengths[k] * r.tangents(0, k), r.lengths[k] * r.tangents(1, k),
+              r.lengths[k] * r.tangents(2, k));
+}
+
+/// Bounding box of a rod's nodes grown by max(radius) + max(length) on every side
+/// (`_prune_using_aabbs_rod_*`).
+void rod_aabb(const Rod& r, double lo[3], double hi[3]);
+
+/// Shortest vector from segment (x1, x1 + e1) to segment (x2, x2 + e2), PyElastica's
+/// `_find_min_dist` (its parallel test, clipping and end-point candidates).
+Vec3 segment_distance(const Vec3& x1, const Vec3& e1, const Vec3& x2, const Vec3& e2);
+
+}  // namespace softkoop::rod::contact

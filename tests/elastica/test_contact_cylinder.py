@@ -1,0 +1,127 @@
+"""Rod–cylinder contact against pyelastica 1.0.0: a rod dropped across a fixed cylinder, with
+and without friction; the recorded callback data must agree."""
+
+import numpy as np
+import pytest
+
+import softkoop.elastica as sk
+
+elastica = pytest.importorskip("elastica")
+
+DT = 1e-4
+
+
+def _rod_on_cylinder(ea, n_steps=2500, contact=True, friction=0.0, fixed=True):
+    """A rod along x falls (gravity, initial speed) onto a cylinder lying along y below its
+    middle, slightly off-centre so that it tips and slides."""
+
+    class Sim(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.Contact, ea.CallBacks):
+        pass
+
+    sim = Sim()
+    rod = ea.CosseratRod.straight_rod(
+        16,
+        np.array([-0.17, 0.0, 0.05]),
+        np.array([1.0, 0.0, 0.0]),
+        np.array([0.0, 0.0, 1.0]),
+        0.3,
+        0.008,
+        1000.0,
+        youngs_modulus=1e5,
+    )
+    rod.velocity_collection[2, :] = -0.5
+    rod.velocity_collection[1, :] = 0.1
+    sim.append(rod)
+    cylinder = ea.Cylinder(
+        start=np.array([0.0, -0.1, 0.0]),
+        direction=np.array([0.0, 1.0, 0.0]),
+        normal=np.array([0.0, 0.0, 1.0]),
+        base_length=0.2,
+        base_radius=0.03,
+        density=1000.0,
+    )
+    sim.append(cylinder)
+    if fixed:
+        sim.constrain(cylinder).using(
+            ea.FixedConstraint, constrained_position_idx=(0,), constrained_director_idx=(0,)
+        )
+    sim.add_forcing_to(rod).using(ea.GravityForces, acc_gravity=np.array([0.0, 0.0, -9.80665]))
+    if contact:
+        sim.detect_contact_between(rod, cylinder).using(
+            ea.RodCylinderContact,
+            k=5e3,
+            nu=2.0,
+            velocity_damping_coefficient=10.0,
+            friction_coefficient=friction,
+        )
+    return sim, rod, cylinder, n_steps
+
+
+def _run(ea, **kwargs):
+    sim, rod, cylinder, n_steps = _rod_on_cylinder(ea, **kwargs)
+    record = []
+
+    class Record(ea.CallBackBaseClass):
+        def __init__(self, step_skip):
+            super().__init__()
+            self.step_skip = step_skip
+
+        def make_callback(self, system, time, current_step):
+            if current_step % self.step_skip == 0:
+                record.append(
+                    (
+                        system[0].position_collection.copy(),
+                        system[1].position_collection.copy(),
+                        system[0].compute_translational_energy(),
+                    )
+                )
+
+    sim.collect_diagnostics([rod, cylinder]).using(Record, step_skip=100)
+    sim.finalize()
+    ea.integrate(ea.PositionVerlet(), sim, n_steps * DT, n_steps, progress_bar=False)
+    return tuple(np.array([r[k] for r in record]) for k in range(3))
+
+
+@pytest.mark.parametrize("friction", [0.0, 0.4])
+def test_rod_on_fixed_cylinder_matches_pyelastica(friction):
+    xr, cr, er = _run(elastica, friction=friction)
+    xs, cs, es = _run(sk, friction=friction)
+    x_free, _, _ = _run(sk, contact=False)
+    assert np.abs(x_free[-1] - xr[-1]).max() > 1e-2  # the cylinder stopped the rod
+    np.testing.assert_allclose(xs, xr, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(cs, cr)  # held in place in both
+    np.testing.assert_allclose(es, er, rtol=1e-12, atol=1e-12 * er.max())
+
+
+def test_friction_acts():
+    x0, _, _ = _run(sk, friction=0.0)
+    x1, _, _ = _run(sk, friction=0.4)
+    assert np.abs(x0[-1] - x1[-1]).max() > 1e-4
+
+
+def test_free_cylinder_raises():
+    sim, *_ = _rod_on_cylinder(sk, fixed=False)
+    with pytest.raises(NotImplementedError, match="FixedConstraint"):
+        sim.finalize()
+
+
+def test_cylinder_before_rod_raises():
+    class Sim(sk.BaseSystemCollection, sk.Contact):
+        pass
+
+    sim = Sim()
+    sim.append(sk.Cylinder(np.zeros(3), np.array([0, 1.0, 0]), np.array([0, 0, 1.0]), 1, 0.1, 1))
+    sim.append(
+        sk.CosseratRod.straight_rod(
+            4,
+            np.zeros(3),
+            np.array([1.0, 0, 0]),
+            np.array([0, 0, 1.0]),
+            1,
+            0.1,
+            1,
+            youngs_modulus=1e5,
+        )
+    )
+    with pytest.raises(NotImplementedError, match="append every rod first"):
+        sim.finalize()
