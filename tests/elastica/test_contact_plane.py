@@ -104,7 +104,7 @@ def _sliding_rod(ea, n_steps=1500, n_elem=12):
     return sim, rod, n_steps
 
 
-def _falling_rod(ea, n_steps=1500, n_elem=12):
+def _falling_rod(ea, n_steps=1500, n_elem=12, contact=True):
     """A tilted rod dropped onto a plane (normal response, spring and damper only)."""
 
     class Drop(ea.BaseSystemCollection, ea.Forcing, ea.Contact, ea.CallBacks):
@@ -127,7 +127,8 @@ def _falling_rod(ea, n_steps=1500, n_elem=12):
     plane = ea.Plane(plane_origin=np.zeros(3), plane_normal=np.array([0.0, 0.0, 1.0]))
     sim.append(plane)
     sim.add_forcing_to(rod).using(ea.GravityForces, acc_gravity=np.array([0.0, 0.0, -9.80665]))
-    sim.detect_contact_between(rod, plane).using(ea.RodPlaneContact, k=50.0, nu=0.05)
+    if contact:
+        sim.detect_contact_between(rod, plane).using(ea.RodPlaneContact, k=50.0, nu=0.05)
     return sim, rod, n_steps
 
 
@@ -201,3 +202,67 @@ def test_rod_falling_on_plane_matches_pyelastica():
     assert z_min.min() < 0.0105 and z_min[-1] > z_min.min()
     np.testing.assert_allclose(xs, xr, rtol=0, atol=1e-9)
     np.testing.assert_allclose(es, er, rtol=1e-12, atol=1e-12 * er.max())
+
+
+def test_user_contact_runs_on_the_slow_path():
+    """A NoContact subclass with its own apply_contact (a plain penalty spring in numpy) runs
+    at every stage, as under pyelastica."""
+
+    def run(ea):
+        class Spring(ea.NoContact):
+            @property
+            def _allowed_system_two(self):
+                return [ea.Plane]
+
+            def apply_contact(self, system_one, system_two, time=0.0):
+                x = system_one.position_collection
+                f = 50.0 * np.maximum(system_one.radius - 0.5 * (x[2, 1:] + x[2, :-1]), 0.0)
+                system_one.external_forces[2, :-1] += 0.5 * f
+                system_one.external_forces[2, 1:] += 0.5 * f
+
+        sim, rod, n = _falling_rod(ea, n_steps=600, contact=False)
+        sim.detect_contact_between(rod, sim[1]).using(Spring)
+        record = []
+
+        class Record(ea.CallBackBaseClass):
+            def __init__(self, step_skip):
+                super().__init__()
+                self.step_skip = step_skip
+
+            def make_callback(self, system, time, current_step):
+                if current_step % self.step_skip == 0:
+                    record.append(system.position_collection.copy())
+
+        sim.collect_diagnostics(rod).using(Record, step_skip=50)
+        sim.finalize()
+        ea.integrate(ea.PositionVerlet(), sim, n * DT, n, progress_bar=False)
+        return np.array(record)
+
+    xr = run(elastica)
+    with pytest.warns(sk.SlowPathWarning, match="Spring"):
+        xs = run(sk)
+    assert xr[:, 2, :].min() < 0.0095  # it pressed into the spring
+    np.testing.assert_allclose(xs, xr, rtol=0, atol=1e-9)
+
+
+def test_plane_arguments_are_checked():
+    with pytest.raises(ValueError, match="unit vector"):
+        sk.Plane(np.zeros(3), np.array([0.0, 0.0, 2.0]))
+    with pytest.raises(AssertionError):  # what pyelastica raises too
+        sk.Plane(np.zeros(3), np.array([0.0, 1.0, 1.0]))
+    plane = sk.Plane(np.zeros(3), np.array([0.0, 0.0, 1.0]))
+    assert plane.origin.shape == (3, 1) and plane.normal.shape == (3,)
+
+
+def test_contact_needs_a_rod_and_a_plane():
+    sim, rod, _ = _falling_rod(sk, contact=False)
+    sim.detect_contact_between(sim[1], rod).using(sk.RodPlaneContact, k=1.0, nu=0.0)
+    with pytest.raises(TypeError, match="must be derived from"):
+        sim.finalize()
+
+
+def test_forcing_on_a_plane_is_rejected():
+    sim, rod, _ = _falling_rod(sk)
+    sim.add_forcing_to(sim[1]).using(sk.GravityForces)
+    with pytest.raises(TypeError, match="not a rod"):
+        sim.finalize()
