@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 import softkoop.elastica as sk
+from helpers import contact_scripts as scripts
 
 elastica = pytest.importorskip("elastica")
 
@@ -59,27 +60,19 @@ def _rod_on_cylinder(ea, n_steps=2500, contact=True, friction=0.0, fixed=True):
 
 def _run(ea, **kwargs):
     sim, rod, cylinder, n_steps = _rod_on_cylinder(ea, **kwargs)
-    record = []
-
-    class Record(ea.CallBackBaseClass):
-        def __init__(self, step_skip):
-            super().__init__()
-            self.step_skip = step_skip
-
-        def make_callback(self, system, time, current_step):
-            if current_step % self.step_skip == 0:
-                record.append(
-                    (
-                        system[0].position_collection.copy(),
-                        system[1].position_collection.copy(),
-                        system[0].compute_translational_energy(),
-                    )
-                )
-
-    sim.collect_diagnostics([rod, cylinder]).using(Record, step_skip=100)
-    sim.finalize()
-    ea.integrate(ea.PositionVerlet(), sim, n_steps * DT, n_steps, progress_bar=False)
-    return tuple(np.array([r[k] for r in record]) for k in range(3))
+    store = scripts.record(
+        ea,
+        sim,
+        [rod, cylinder],
+        100,
+        lambda s: (
+            s[0].position_collection.copy(),
+            s[1].position_collection.copy(),
+            s[0].compute_translational_energy(),
+        ),
+    )
+    scripts.integrate(ea, sim, n_steps, DT)
+    return scripts.columns(store)
 
 
 @pytest.mark.parametrize("friction", [0.0, 0.4])

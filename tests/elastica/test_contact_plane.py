@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 import softkoop.elastica as sk
+from helpers import contact_scripts as scripts
 
 elastica = pytest.importorskip("elastica")
 
@@ -134,31 +135,19 @@ def _falling_rod(ea, n_steps=1500, n_elem=12, contact=True):
 
 def _run(ea, build, every=100, **kwargs):
     sim, rod, n_steps = build(ea, **kwargs)
-    record = []
-
-    class Record(ea.CallBackBaseClass):
-        def __init__(self, step_skip):
-            super().__init__()
-            self.step_skip = step_skip
-
-        def make_callback(self, system, time, current_step):
-            if current_step % self.step_skip == 0:
-                record.append(
-                    (
-                        system.position_collection.copy(),
-                        system.velocity_collection.copy(),
-                        system.compute_translational_energy(),
-                    )
-                )
-
-    sim.collect_diagnostics(rod).using(Record, step_skip=every)
-    sim.finalize()
-    stepper = ea.PositionVerlet()
-    ea.integrate(stepper, sim, n_steps * DT, n_steps, progress_bar=False)
-    x = np.array([r[0] for r in record])
-    v = np.array([r[1] for r in record])
-    e = np.array([r[2] for r in record])
-    return x, v, e
+    store = scripts.record(
+        ea,
+        sim,
+        rod,
+        every,
+        lambda r: (
+            r.position_collection.copy(),
+            r.velocity_collection.copy(),
+            r.compute_translational_energy(),
+        ),
+    )
+    scripts.integrate(ea, sim, n_steps, DT)
+    return scripts.columns(store)
 
 
 def _compare(build, **kwargs):
@@ -222,21 +211,9 @@ def test_user_contact_runs_on_the_slow_path():
 
         sim, rod, n = _falling_rod(ea, n_steps=600, contact=False)
         sim.detect_contact_between(rod, sim[1]).using(Spring)
-        record = []
-
-        class Record(ea.CallBackBaseClass):
-            def __init__(self, step_skip):
-                super().__init__()
-                self.step_skip = step_skip
-
-            def make_callback(self, system, time, current_step):
-                if current_step % self.step_skip == 0:
-                    record.append(system.position_collection.copy())
-
-        sim.collect_diagnostics(rod).using(Record, step_skip=50)
-        sim.finalize()
-        ea.integrate(ea.PositionVerlet(), sim, n * DT, n, progress_bar=False)
-        return np.array(record)
+        store = scripts.record(ea, sim, rod, 50, lambda r: r.position_collection.copy())
+        scripts.integrate(ea, sim, n, DT)
+        return np.array(store)
 
     xr = run(elastica)
     with pytest.warns(sk.SlowPathWarning, match="Spring"):

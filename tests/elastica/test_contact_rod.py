@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 import softkoop.elastica as sk
+from helpers import contact_scripts as scripts
 
 elastica = pytest.importorskip("elastica")
 
@@ -78,24 +79,18 @@ def _curling_rod(ea, n_steps=3000, contact=True):
 
 def _run(ea, build, every=100, **kwargs):
     sim, rods, n_steps = build(ea, **kwargs)
-    record = []
-
-    class Record(ea.CallBackBaseClass):
-        def __init__(self, step_skip):
-            super().__init__()
-            self.step_skip = step_skip
-
-        def make_callback(self, system, time, current_step):
-            if current_step % self.step_skip == 0:
-                record.append(
-                    [np.concatenate([r.position_collection for r in system], axis=1).copy()]
-                    + [sum(r.compute_translational_energy() for r in system)]
-                )
-
-    sim.collect_diagnostics(list(rods)).using(Record, step_skip=every)
-    sim.finalize()
-    ea.integrate(ea.PositionVerlet(), sim, n_steps * DT, n_steps, progress_bar=False)
-    return np.array([r[0] for r in record]), np.array([r[1] for r in record])
+    store = scripts.record(
+        ea,
+        sim,
+        list(rods),
+        every,
+        lambda systems: (
+            np.concatenate([r.position_collection for r in systems], axis=1).copy(),
+            sum(r.compute_translational_energy() for r in systems),
+        ),
+    )
+    scripts.integrate(ea, sim, n_steps, DT)
+    return scripts.columns(store)
 
 
 @pytest.mark.parametrize("build", [_crossing_rods, _curling_rod])
