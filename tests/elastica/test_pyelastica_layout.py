@@ -26,6 +26,9 @@ SUBMODULES = (
     "callback_functions",
     "dissipation",
     "modules",
+    "contact_forces",
+    "surface",
+    "rigidbody",
 )
 # Names PyElastica's modules import from elsewhere (typing helpers, numba, scipy, ...): not
 # PyElastica API.
@@ -42,6 +45,8 @@ _FOREIGN = {
     "Optional",
     "Protocol",
     "S",
+    "S1",
+    "S2",
     "T",
     "TYPE_CHECKING",
     "Type",

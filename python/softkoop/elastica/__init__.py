@@ -5,33 +5,21 @@ Forcing, Damping, Connections and CallBacks mixins; `CosseratRod.straight_rod`; 
 FixedConstraint, GeneralConstraint, FreeBC; GravityForces, UniformForces, UniformTorques,
 EndpointForces, MuscleTorques, MuscleTorquesWithVaryingBetaSplines; AnalyticalLinearDamper;
 FreeJoint, HingeJoint, FixedJoint, get_relative_rotation_two_systems; the Contact mixin with
-Plane, RodPlaneContact, RodPlaneContactWithAnisotropicFriction, RodRodContact and
-RodSelfContact, RodCylinderContact with a held Cylinder; CallBackBaseClass;
+Plane, RodPlaneContact, RodPlaneContactWithAnisotropicFriction, RodRodContact, RodSelfContact,
+and RodCylinderContact with a held Cylinder; CallBackBaseClass;
 PositionVerlet, PEFRL; integrate, extend_stepper_interface; the rod methods callbacks use
 (centre of mass, energies); PyElastica's submodule layout (``softkoop.elastica.external_forces``,
 ``.boundary_conditions``, ``.joint``, ``.dissipation``, ``.callback_functions``, ``.modules``,
+``.contact_forces``, ``.surface``, ``.rigidbody``,
 ``.timestepper``, ``.utils``, ``.typing``).
 
 `finalize()` compiles the description into the engine and the time loop runs in C++;
 callbacks are called on their sampling steps only. User `NoForces` subclasses work through a
-warned slow path (`SlowPathWarning`). Every other PyElastica name (rigid-body
-contact, ring rods, rigid
-bodies, custom boundary conditions/dampers/joints, ...), also when reached through a rod or
-the simulator, raises NotImplementedError naming it and pointing at docs/elastica.md.
+warned slow path (`SlowPathWarning`). Every other PyElastica name (contact with moving rigid
+bodies, ring rods, other rigid bodies, custom boundary conditions/dampers/joints, ...), also
+when reached through a rod or the simulator, raises NotImplementedError naming it and pointing at docs/elastica.md.
 """
 
-# PyElastica's submodules, so that `ea.typing`, `ea.utils`, ... exist as in PyElastica.
-from . import (
-    boundary_conditions,
-    callback_functions,
-    dissipation,  # noqa: F401
-    external_forces,
-    joint,
-    modules,
-    timestepper,
-    typing,
-    utils,
-)
 from ._callbacks import CallBackBaseClass, MyCallBack
 from ._constraints import (
     ConstraintBase,
@@ -89,8 +77,25 @@ from ._system import (
 from ._timestepper import PEFRL, PositionVerlet, extend_stepper_interface, integrate
 from ._unsupported import *  # noqa: F401,F403
 from ._unsupported import __all__ as _unsupported_names
-from ._unsupported import missing_names as _missing_names
 from .utils import isqrt
+
+# PyElastica's submodules, so that `ea.typing`, `ea.utils`, ... exist as in PyElastica.
+from . import (
+    boundary_conditions,
+    callback_functions,
+    contact_forces,
+    dissipation,  # noqa: F401
+    external_forces,
+    joint,
+    modules,
+    rigidbody,
+    surface,
+    timestepper,
+    typing,
+    utils,
+)
+
+from ._unsupported import missing_names as _missing_names
 
 RodBase = CosseratRod
 BallJoint = SphericalJoint = FreeJoint  # PyElastica aliases

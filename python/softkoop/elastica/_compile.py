@@ -21,8 +21,8 @@ from . import _damping as dmp
 from . import _forces as frc
 from . import _joints as jnt
 from ._callbacks import step_skip_of
-from ._contact import compile_contact, fixed_bodies, split_systems
-from ._errors import UsageTypeError, unsupported
+from ._contact import compile_contact, fixed_bodies, require_rod_targets, split_systems
+from ._errors import unsupported
 from ._forces import SlowPathWarning, overrides_python
 from ._rod import ARRAY_FIELDS, CosseratRod
 
@@ -337,22 +337,6 @@ def _compile_damper(c: CompiledSimulator, proxy, rods) -> None:
     c.damper_dts.append((f"AnalyticalLinearDamper on rod {i}", d.time_step))
 
 
-def _require_rod_targets(sim, n_rods: int) -> None:
-    """Forcings, joints and dampers act on rods only (constraints on rigid bodies are checked
-    by `fixed_bodies`)."""
-    for kind, proxy in [*sim._synchronize, *(("damper", p) for p in sim._damper_list)]:
-        if kind == "contact":
-            continue
-        for i in np.atleast_1d(proxy.sys_idx):
-            i = int(i) % len(sim)
-            if i >= n_rods:
-                raise UsageTypeError(
-                    f"{type(sim).__name__}: a {kind} was registered on system {i} "
-                    f"({type(sim[i]).__name__}), which is not a rod; forcings, "
-                    "connections, constraints and dampers act on CosseratRod systems only"
-                )
-
-
 def compile_simulator(sim, *, damp_at_finalize: bool = False) -> CompiledSimulator:
     """Build the engine for ``sim`` (a finalized-to-be `BaseSystemCollection`).
 
@@ -361,7 +345,7 @@ def compile_simulator(sim, *, damp_at_finalize: bool = False) -> CompiledSimulat
     """
     systems = list(sim.systems())
     rods = split_systems(systems)
-    _require_rod_targets(sim, len(rods))
+    require_rod_targets(sim, len(rods))
     fixed = fixed_bodies(sim, systems, len(rods))
     if not rods:
         raise ValueError(f"{type(sim).__name__}.finalize: no rods were appended")

@@ -235,6 +235,22 @@ def split_systems(systems: list) -> list:
     return rods
 
 
+def require_rod_targets(sim, n_rods: int) -> None:
+    """Forcings, joints and dampers act on rods only (constraints on rigid bodies are checked
+    by `fixed_bodies`)."""
+    for kind, proxy in [*sim._synchronize, *(("damper", p) for p in sim._damper_list)]:
+        if kind == "contact":
+            continue
+        for i in np.atleast_1d(proxy.sys_idx):
+            i = int(i) % len(sim)
+            if i >= n_rods:
+                raise UsageTypeError(
+                    f"{type(sim).__name__}: a {kind} was registered on system {i} "
+                    f"({type(sim[i]).__name__}), which is not a rod; forcings, "
+                    "connections and dampers act on CosseratRod systems only"
+                )
+
+
 def _float(x, owner: str, name: str) -> float:
     v = float(x)
     if not (np.isfinite(v) and v >= 0.0):

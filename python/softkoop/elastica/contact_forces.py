@@ -1,0 +1,37 @@
+"""``elastica.contact_forces`` layout: ``from softkoop.elastica.contact_forces import ...``."""
+
+from ._contact import (
+    NoContact,
+    RodCylinderContact,
+    RodPlaneContact,
+    RodPlaneContactWithAnisotropicFriction,
+    RodRodContact,
+    RodSelfContact,
+)
+from ._rigid_bodies import Cylinder
+from ._rod import CosseratRod as RodBase
+from ._surfaces import Plane
+from ._unsupported import missing_names
+
+__all__ = [
+    "NoContact",
+    "RodRodContact",
+    "RodSelfContact",
+    "RodCylinderContact",
+    "RodPlaneContact",
+    "RodPlaneContactWithAnisotropicFriction",
+    "Plane",
+    "Cylinder",
+    "RodBase",
+]
+__getattr__ = missing_names(
+    "softkoop.elastica.contact_forces",
+    {
+        "RodSphereContact": "contact with rigid bodies (spheres)",
+        "CylinderPlaneContact": "a rigid body moving under contact",
+        "Sphere": "rigid bodies",
+        "common_check_systems_different": "PyElastica's contact validity helper",
+        "common_check_systems_identity": "PyElastica's contact validity helper",
+        "common_check_systems_validity": "PyElastica's contact validity helper",
+    },
+)
