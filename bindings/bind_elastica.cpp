@@ -10,8 +10,8 @@
 #include <vector>
 
 #include "softkoop/rod/constraint.hpp"
-#include "softkoop/rod/contact_cylinder.hpp"
 #include "softkoop/rod/contact_plane.hpp"
+#include "softkoop/rod/contact_rigid_body.hpp"
 #include "softkoop/rod/contact_rod.hpp"
 #include "softkoop/rod/damper.hpp"
 #include "softkoop/rod/forcing.hpp"
@@ -341,24 +341,31 @@ void bind_elastica(py::module_& root) {
           py::arg("rod"), py::arg("k"), py::arg("nu"),
           "RodSelfContact of one rod: k [N/m], nu [N·s/m].")
       .def(
-          "add_rod_cylinder_contact",
-          [](Engine& e, int rod, const py::array& center, const py::array& directors, double radius,
-             double length, double k, double nu, double velocity_damping, double friction) {
+          "add_rod_rigid_body_contact",
+          [](Engine& e, int rod, const std::string& shape, const py::array& center,
+             const py::array& directors, double radius, double length, double k, double nu,
+             double velocity_damping, double friction) {
             e.rod_at(rod);
-            rod::StaticCylinder c;
-            c.center = to_vec3(center, "cylinder position");
-            c.directors = Mat3R(as_matrix(directors, "cylinder directors", 3, 3));
-            c.axis = c.directors.row(2).transpose();
-            c.radius = radius;
-            c.length = length;
-            e.sys.add_interaction(std::make_unique<rod::RodCylinderContact>(
-                rod, c, k, nu, velocity_damping, friction));
+            rod::StaticBody b;
+            if (shape == "Cylinder")
+              b.shape = rod::StaticBody::Shape::Cylinder;
+            else if (shape == "Sphere")
+              b.shape = rod::StaticBody::Shape::Sphere;
+            else
+              throw InvalidArgument("shape: 'Cylinder' or 'Sphere', got '" + shape + "'");
+            b.center = to_vec3(center, "rigid body position");
+            b.directors = Mat3R(as_matrix(directors, "rigid body directors", 3, 3));
+            b.radius = radius;
+            b.length = length;
+            e.sys.add_interaction(std::make_unique<rod::RodRigidBodyContact>(
+                rod, b, k, nu, velocity_damping, friction));
           },
-          py::arg("rod"), py::arg("center"), py::arg("directors"), py::arg("radius"),
-          py::arg("length"), py::arg("k"), py::arg("nu"), py::arg("velocity_damping_coefficient"),
-          py::arg("friction_coefficient"),
-          "RodCylinderContact with a static cylinder: centre (3,) [m], directors (3, 3) (rows "
-          "d1, d2, d3), radius and length [m], k [N/m], nu [N·s/m].")
+          py::arg("rod"), py::arg("shape"), py::arg("center"), py::arg("directors"),
+          py::arg("radius"), py::arg("length"), py::arg("k"), py::arg("nu"),
+          py::arg("velocity_damping_coefficient"), py::arg("friction_coefficient"),
+          "RodCylinderContact / RodSphereContact with a static body: shape 'Cylinder' | "
+          "'Sphere', centre (3,) [m], directors (3, 3) (rows d1, d2, d3), radius and length [m], "
+          "k [N/m], nu [N·s/m].")
       .def(
           "add_one_end_fixed",
           [](Engine& e, int rod, const py::array& x0, const py::array& Q0) {

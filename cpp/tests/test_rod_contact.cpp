@@ -7,9 +7,9 @@
 #include <limits>
 
 #include "softkoop/common/errors.hpp"
-#include "softkoop/rod/contact_cylinder.hpp"
 #include "softkoop/rod/contact_geometry.hpp"
 #include "softkoop/rod/contact_plane.hpp"
+#include "softkoop/rod/contact_rigid_body.hpp"
 #include "softkoop/rod/contact_rod.hpp"
 #include "softkoop/rod/forcing.hpp"
 #include "softkoop/rod/system.hpp"
@@ -93,12 +93,14 @@ TEST(RodPlaneContact, FrictionOpposesSliding) {
   EXPECT_NEAR(s.rods()[0].velocity.row(0).mean(), 0.5 - 0.2 * 9.81 * 0.1, 2e-3);
 }
 
-TEST(RodCylinderContact, PushesTheRodOutOfTheCylinder) {
+TEST(RodRigidBodyContact, PushesTheRodOutOfTheCylinder) {
   RodSystem s;
   s.add_rod(horizontal_rod(10, Vec3(-0.15, 0, 0.035), Vec3(1, 0, 0)));  // 5 mm into it
-  StaticCylinder c{Vec3::Zero(), Vec3(0, 1, 0), Mat3R::Zero(), 0.03, 0.2};
+  StaticBody c;
+  c.radius = 0.03;
+  c.length = 0.2;
   c.directors << 0, 0, 1, 1, 0, 0, 0, 1, 0;  // d1 = z, d2 = x, d3 = y
-  s.add_interaction(std::make_unique<RodCylinderContact>(0, c, 1e3, 0.0, 0.0, 0.0));
+  s.add_interaction(std::make_unique<RodRigidBodyContact>(0, c, 1e3, 0.0, 0.0, 0.0));
   s.finalize();
   std::vector<Rod>& rods = s.rods();
   rods[0].compute_internal_forces_and_torques();
@@ -106,6 +108,13 @@ TEST(RodCylinderContact, PushesTheRodOutOfTheCylinder) {
   const Vec3 f = total_force(rods[0]);
   EXPECT_GT(f[2], 0.0);
   EXPECT_LT(std::abs(f[0]) + std::abs(f[1]), 1e-9 * f[2]);
+}
+
+TEST(RodRigidBodyContact, PointDistanceIsTheSampledMinimum) {
+  const Vec3 x1(0.1, -0.2, 0.3), e1(0.5, 0.4, -0.1), x2(0.3, 0.2, 0.1);
+  double best = std::numeric_limits<double>::infinity();
+  for (int a = 0; a <= 10000; ++a) best = std::min(best, (x2 - x1 - (a / 1e4) * e1).norm());
+  EXPECT_NEAR(contact::point_distance(x1, e1, x2).norm(), best, 1e-8);
 }
 
 TEST(Contact, RejectsBadArguments) {

@@ -357,13 +357,13 @@ def test_unsupported_features_raise_not_implemented():
     r1, r2 = arm(), arm()
     sim.append(r1)
     sim.append(r2)
-    with pytest.raises(NotImplementedError, match="RodSphereContact"):
-        sim.detect_contact_between(r1, r2).using(ea.RodSphereContact, k=1.0, nu=0.0)
-    with pytest.raises(NotImplementedError, match="RodSphereContact"):
-        sim.detect_contact_between(r1, r2).using(elastica.RodSphereContact, k=1.0, nu=0.0)
+    with pytest.raises(NotImplementedError, match="CylinderPlaneContact"):
+        sim.detect_contact_between(r1, r2).using(ea.CylinderPlaneContact, k=1.0, nu=0.0)
+    with pytest.raises(NotImplementedError, match="CylinderPlaneContact"):
+        sim.detect_contact_between(r1, r2).using(elastica.CylinderPlaneContact, k=1.0, nu=0.0)
     with pytest.raises(NotImplementedError, match="ring"):
         ea.CosseratRod.ring_rod(10, START, DIR, NORMAL, 1.0, 0.05, 1000.0, youngs_modulus=1e7)
-    for name in ("RodSphereContact", "Sphere", "EndpointForcesSinusoidal"):
+    for name in ("CylinderPlaneContact", "RigidBodyBase", "EndpointForcesSinusoidal"):
         with pytest.raises(NotImplementedError, match=name):
             getattr(ea, name)()
     with pytest.raises(NotImplementedError, match="Cylinder"):

@@ -13,13 +13,13 @@ bool out_of_bounds(double x, double lo, double hi) { return x < lo || x > hi; }
 
 }  // namespace
 
-void rod_aabb(const Rod& r, double lo[3], double hi[3]) {
+void rod_aabb(const Rod& r, double lo[3], double hi[3], bool with_length) {
   double max_radius = element_radius(r, 0), max_length = r.lengths[0];
   for (int k = 1; k < r.n_elems; ++k) {
     max_radius = std::max(max_radius, element_radius(r, k));
     max_length = std::max(max_length, r.lengths[k]);
   }
-  const double grow = max_radius + max_length;
+  const double grow = with_length ? max_radius + max_length : max_radius;
   for (int i = 0; i < 3; ++i) {
     double mn = r.position(i, 0), mx = r.position(i, 0);
     for (int k = 1; k < r.n_nodes(); ++k) {
@@ -69,6 +69,12 @@ Vec3 segment_distance(const Vec3& x1, const Vec3& e1, const Vec3& x2, const Vec3
     }
   }
   return x2 + s * e2 - x1 - t * e1;
+}
+
+Vec3 point_distance(const Vec3& x1, const Vec3& e1, const Vec3& x2) {
+  const double e1e1 = dot3(e1, e1), x1e1 = dot3(x1, e1), x2e1 = dot3(e1, x2);
+  const double t = clip((x2e1 - x1e1) / e1e1, 0.0, 1.0);
+  return x2 - x1 - t * e1;
 }
 
 }  // namespace softkoop::rod::contact

@@ -48,10 +48,6 @@ class Engine:
         """
         Add a rod from PyElastica-layout arrays ((3, n+1) positions, (3, 3, n) directors, ...); returns its index.
         """
-    def add_rod_cylinder_contact(self, rod: typing.SupportsInt | typing.SupportsIndex, center: numpy.ndarray, directors: numpy.ndarray, radius: typing.SupportsFloat | typing.SupportsIndex, length: typing.SupportsFloat | typing.SupportsIndex, k: typing.SupportsFloat | typing.SupportsIndex, nu: typing.SupportsFloat | typing.SupportsIndex, velocity_damping_coefficient: typing.SupportsFloat | typing.SupportsIndex, friction_coefficient: typing.SupportsFloat | typing.SupportsIndex) -> None:
-        """
-        RodCylinderContact with a static cylinder: centre (3,) [m], directors (3, 3) (rows d1, d2, d3), radius and length [m], k [N/m], nu [N·s/m].
-        """
     def add_rod_plane_contact(self, rod: typing.SupportsInt | typing.SupportsIndex, plane_origin: numpy.ndarray, plane_normal: numpy.ndarray, k: typing.SupportsFloat | typing.SupportsIndex, nu: typing.SupportsFloat | typing.SupportsIndex) -> None:
         """
         RodPlaneContact: plane origin (3,) [m], unit normal (3,), k [N/m], nu [N·s/m].
@@ -59,6 +55,10 @@ class Engine:
     def add_rod_plane_contact_anisotropic(self, rod: typing.SupportsInt | typing.SupportsIndex, plane_origin: numpy.ndarray, plane_normal: numpy.ndarray, k: typing.SupportsFloat | typing.SupportsIndex, nu: typing.SupportsFloat | typing.SupportsIndex, slip_velocity_tol: typing.SupportsFloat | typing.SupportsIndex, static_mu_array: numpy.ndarray, kinetic_mu_array: numpy.ndarray) -> None:
         """
         RodPlaneContactWithAnisotropicFriction; mu arrays [forward, backward, sideways].
+        """
+    def add_rod_rigid_body_contact(self, rod: typing.SupportsInt | typing.SupportsIndex, shape: str, center: numpy.ndarray, directors: numpy.ndarray, radius: typing.SupportsFloat | typing.SupportsIndex, length: typing.SupportsFloat | typing.SupportsIndex, k: typing.SupportsFloat | typing.SupportsIndex, nu: typing.SupportsFloat | typing.SupportsIndex, velocity_damping_coefficient: typing.SupportsFloat | typing.SupportsIndex, friction_coefficient: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        """
+        RodCylinderContact / RodSphereContact with a static body: shape 'Cylinder' | 'Sphere', centre (3,) [m], directors (3, 3) (rows d1, d2, d3), radius and length [m], k [N/m], nu [N·s/m].
         """
     def add_rod_rod_contact(self, rod_one: typing.SupportsInt | typing.SupportsIndex, rod_two: typing.SupportsInt | typing.SupportsIndex, k: typing.SupportsFloat | typing.SupportsIndex, nu: typing.SupportsFloat | typing.SupportsIndex) -> None:
         """

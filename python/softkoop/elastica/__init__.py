@@ -6,7 +6,7 @@ FixedConstraint, GeneralConstraint, FreeBC; GravityForces, UniformForces, Unifor
 EndpointForces, MuscleTorques, MuscleTorquesWithVaryingBetaSplines; AnalyticalLinearDamper;
 FreeJoint, HingeJoint, FixedJoint, get_relative_rotation_two_systems; the Contact mixin with
 Plane, RodPlaneContact, RodPlaneContactWithAnisotropicFriction, RodRodContact, RodSelfContact,
-and RodCylinderContact with a held Cylinder; CallBackBaseClass;
+RodCylinderContact and RodSphereContact with a held Cylinder or Sphere; CallBackBaseClass;
 PositionVerlet, PEFRL; integrate, extend_stepper_interface; the rod methods callbacks use
 (centre of mass, energies); PyElastica's submodule layout (``softkoop.elastica.external_forces``,
 ``.boundary_conditions``, ``.joint``, ``.dissipation``, ``.callback_functions``, ``.modules``,
@@ -36,6 +36,7 @@ from ._contact import (
     RodPlaneContactWithAnisotropicFriction,
     RodRodContact,
     RodSelfContact,
+    RodSphereContact,
 )
 from ._damping import (
     AnalyticalLinearDamper,
@@ -62,7 +63,7 @@ from ._joints import (
     HingeJoint,
     get_relative_rotation_two_systems,
 )
-from ._rigid_bodies import Cylinder
+from ._rigid_bodies import Cylinder, Sphere
 from ._rod import CosseratRod
 from ._surfaces import Plane
 from ._system import (
@@ -168,8 +169,10 @@ __all__ = [
     "RodRodContact",
     "RodSelfContact",
     "RodCylinderContact",
+    "RodSphereContact",
     "Plane",
     "Cylinder",
+    "Sphere",
     "PositionVerlet",
     "PEFRL",
     "integrate",

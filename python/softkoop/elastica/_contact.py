@@ -17,7 +17,7 @@ import numpy as np
 
 from ._errors import UsageTypeError, unsupported
 from ._forces import SlowPathWarning, overrides_python
-from ._rigid_bodies import Cylinder
+from ._rigid_bodies import Cylinder, HeldRigidBody, Sphere
 from ._rod import CosseratRod
 from ._surfaces import Plane
 
@@ -150,9 +150,17 @@ class RodCylinderContact(NoContact):
         return [Cylinder]
 
 
+class RodSphereContact(RodCylinderContact):
+    """Contact of a rod (first system) with a `Sphere` (second system, held by a
+    FixedConstraint); parameters as `RodCylinderContact`."""
+
+    @property
+    def _allowed_system_two(self) -> list:
+        return [Sphere]
+
+
 # Names of PyElastica 1.0.0 contacts the engine does not run (name -> what it needs).
 UNSUPPORTED_CONTACTS = {
-    "RodSphereContact": "contact with rigid bodies (spheres)",
     "CylinderPlaneContact": "a rigid body moving under contact",
 }
 
@@ -161,6 +169,7 @@ BUILTIN_CONTACTS = (
     RodPlaneContactWithAnisotropicFriction,
     RodRodContact,
     RodSelfContact,
+    RodSphereContact,
     RodCylinderContact,
 )
 
@@ -270,7 +279,7 @@ def fixed_bodies(sim, systems: list, n_rods: int) -> set:
             continue
         proxy.require_using(f"system {i}")
         ok = (
-            isinstance(systems[i], Cylinder)
+            isinstance(systems[i], HeldRigidBody)
             and proxy.cls is FixedConstraint
             and set(proxy.constrained_position_idx) <= {0, -1}
             and len(proxy.constrained_position_idx) == 1
@@ -280,7 +289,7 @@ def fixed_bodies(sim, systems: list, n_rods: int) -> set:
         if not ok:
             raise unsupported(
                 f"softkoop.elastica: {proxy.cls.__name__} on system {i} "
-                f"({type(systems[i]).__name__}): only a Cylinder held by FixedConstraint "
+                f"({type(systems[i]).__name__}): only a Cylinder or Sphere held by FixedConstraint "
                 "(constrained_position_idx=(0,), constrained_director_idx=(0,)) is supported"
             )
         fixed.add(i)
@@ -295,11 +304,11 @@ def compile_contact(c, proxy, systems: list, fixed: set) -> None:
     one, two = systems[i1], systems[i2]
     inst._check_systems_validity(one, two)
     for i, system in ((i1, one), (i2, two)):
-        if isinstance(system, Cylinder) and i % len(systems) not in fixed:
+        if isinstance(system, HeldRigidBody) and i % len(systems) not in fixed:
             raise unsupported(
-                f"softkoop.elastica: the Cylinder (system {i}) in {type(inst).__name__} is free; "
-                "the C++ engine does not integrate rigid bodies: hold it with "
-                "constrain(cylinder).using(FixedConstraint, constrained_position_idx=(0,), "
+                f"softkoop.elastica: the {type(system).__name__} (system {i}) in "
+                f"{type(inst).__name__} is free; the C++ engine does not integrate rigid bodies: "
+                "hold it with constrain(body).using(FixedConstraint, constrained_position_idx=(0,), "
                 "constrained_director_idx=(0,)) or run this script with pyelastica"
             )
     cls = type(inst)
@@ -339,9 +348,10 @@ def compile_contact(c, proxy, systems: list, fixed: set) -> None:
     if builtin is RodSelfContact:
         c.engine.add_rod_self_contact(i1, k, nu)
         return
-    if builtin is RodCylinderContact:
-        c.engine.add_rod_cylinder_contact(
+    if builtin in (RodCylinderContact, RodSphereContact):
+        c.engine.add_rod_rigid_body_contact(
             i1,
+            "Sphere" if builtin is RodSphereContact else "Cylinder",
             two.position_collection[:, 0].copy(),
             np.ascontiguousarray(two.director_collection[:, :, 0]),
             float(two.radius),

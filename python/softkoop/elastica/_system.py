@@ -19,7 +19,7 @@ from ._damping import DamperBase
 from ._errors import DOCS_PAGE, FinalizeError, UsageTypeError, UsageValueError, unsupported
 from ._forces import NoForces
 from ._joints import ConnectionBase
-from ._rigid_bodies import Cylinder
+from ._rigid_bodies import HeldRigidBody
 from ._rod import CosseratRod
 from ._surfaces import Plane
 
@@ -45,12 +45,12 @@ class BaseSystemCollection(MutableSequence):
 
     # ---- MutableSequence ----
     def _check_type(self, system) -> bool:
-        if not isinstance(system, (CosseratRod, Plane, Cylinder)):
+        if not isinstance(system, (CosseratRod, Plane, HeldRigidBody)):
             name = type(system).__name__
             raise unsupported(
                 f"softkoop.elastica: systems of type {name} are not supported (only "
                 "softkoop.elastica.CosseratRod straight rods, Plane surfaces and held "
-                "Cylinders; other rigid bodies and pyelastica objects cannot be added)"
+                "Cylinder/Sphere bodies; pyelastica objects cannot be added)"
             )
         return True
 

@@ -35,9 +35,7 @@ def _make(name: str, what: str):
 
 
 _CLASSES = {
-    "RodSphereContact": "contact with rigid bodies",
     "CylinderPlaneContact": "contact with rigid bodies",
-    "Sphere": "rigid bodies",
     "RigidBodyBase": "rigid bodies",
 }
 

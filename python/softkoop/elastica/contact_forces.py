@@ -7,8 +7,9 @@ from ._contact import (
     RodPlaneContactWithAnisotropicFriction,
     RodRodContact,
     RodSelfContact,
+    RodSphereContact,
 )
-from ._rigid_bodies import Cylinder
+from ._rigid_bodies import Cylinder, Sphere
 from ._rod import CosseratRod as RodBase
 from ._surfaces import Plane
 from ._unsupported import missing_names
@@ -21,15 +22,15 @@ __all__ = [
     "RodPlaneContact",
     "RodPlaneContactWithAnisotropicFriction",
     "Plane",
+    "RodSphereContact",
     "Cylinder",
+    "Sphere",
     "RodBase",
 ]
 __getattr__ = missing_names(
     "softkoop.elastica.contact_forces",
     {
-        "RodSphereContact": "contact with rigid bodies (spheres)",
         "CylinderPlaneContact": "a rigid body moving under contact",
-        "Sphere": "rigid bodies",
         "common_check_systems_different": "PyElastica's contact validity helper",
         "common_check_systems_identity": "PyElastica's contact validity helper",
         "common_check_systems_validity": "PyElastica's contact validity helper",

@@ -1,11 +1,11 @@
-"""``elastica.rigidbody`` layout: ``from softkoop.elastica.rigidbody import Cylinder`` (held in
+"""``elastica.rigidbody`` layout: ``from softkoop.elastica.rigidbody import Cylinder, Sphere`` (held in
 place by a FixedConstraint; see docs/elastica.md, "Contact")."""
 
-from ._rigid_bodies import Cylinder
+from ._rigid_bodies import Cylinder, Sphere
 from ._unsupported import missing_names
 
-__all__ = ["Cylinder"]
+__all__ = ["Cylinder", "Sphere"]
 __getattr__ = missing_names(
     "softkoop.elastica.rigidbody",
-    {"Sphere": "rigid bodies", "RigidBodyBase": "rigid bodies"},
+    {"RigidBodyBase": "rigid bodies (base class)"},
 )

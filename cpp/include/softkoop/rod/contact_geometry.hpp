@@ -32,12 +32,15 @@ inline Vec3 element_edge(const Rod& r, int k) {
               r.lengths[k] * r.tangents(2, k));
 }
 
-/// Bounding box of a rod's nodes grown by max(radius) + max(length) on every side
-/// (`_prune_using_aabbs_rod_*`).
-void rod_aabb(const Rod& r, double lo[3], double hi[3]);
+/// Bounding box of a rod's nodes grown by max(radius) + max(length) on every side, or by
+/// max(radius) only when `with_length` is false (`_prune_using_aabbs_rod_*`).
+void rod_aabb(const Rod& r, double lo[3], double hi[3], bool with_length = true);
 
 /// Shortest vector from segment (x1, x1 + e1) to segment (x2, x2 + e2), PyElastica's
 /// `_find_min_dist` (its parallel test, clipping and end-point candidates).
 Vec3 segment_distance(const Vec3& x1, const Vec3& e1, const Vec3& x2, const Vec3& e2);
+
+/// Shortest vector from segment (x1, x1 + e1) to the point x2 (`_find_min_dist_cylinder_sphere`).
+Vec3 point_distance(const Vec3& x1, const Vec3& e1, const Vec3& x2);
 
 }  // namespace softkoop::rod::contact

@@ -1,6 +1,6 @@
-// Rod contact with a static cylinder. Every sum, product and branch follows
+// Rod contact with a static cylinder or sphere. Every sum, product and branch follows
 // elastica/_contact_functions.py and elastica/contact_utils.py (1.0.0).
-#include "softkoop/rod/contact_cylinder.hpp"
+#include "softkoop/rod/contact_rigid_body.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -15,46 +15,62 @@ using contact::element_edge;
 using contact::element_radius;
 using contact::norm3;
 
-RodCylinderContact::RodCylinderContact(int rod, const StaticCylinder& cylinder, double k, double nu,
-                                       double velocity_damping, double friction)
-    : rod_(rod), cyl_(cylinder), k_(k), nu_(nu), c_v_(velocity_damping), mu_(friction) {
+RodRigidBodyContact::RodRigidBodyContact(int rod, const StaticBody& body, double k, double nu,
+                                         double velocity_damping, double friction)
+    : rod_(rod), body_(body), k_(k), nu_(nu), c_v_(velocity_damping), mu_(friction) {
   require(std::isfinite(k) && k >= 0.0, "k: the contact stiffness must be finite and >= 0");
   require(std::isfinite(nu) && nu >= 0.0, "nu: the contact damping must be finite and >= 0");
   require(std::isfinite(velocity_damping) && velocity_damping >= 0.0,
           "velocity_damping_coefficient: must be finite and >= 0");
   require(std::isfinite(friction) && friction >= 0.0,
           "friction_coefficient: must be finite and >= 0");
-  require(cylinder.center.allFinite() && cylinder.directors.allFinite(),
-          "cylinder: position and directors must be finite");
-  require(cylinder.radius > 0.0 && cylinder.length > 0.0,
-          "cylinder: radius and length must be > 0");
+  require(body.center.allFinite() && body.directors.allFinite(),
+          "rigid body: position and directors must be finite");
+  require(body.radius > 0.0 && body.length > 0.0, "rigid body: radius and length must be > 0");
 }
 
-void RodCylinderContact::apply(std::vector<Rod>& rods, double) {
-  Rod& r = rods[rod_];
-  const int n = r.n_elems;
-  // Broad phase: the rod's grown box against the cylinder's box |Qᵀ (R, R, L/2)|.
+bool RodRigidBodyContact::pruned(const Rod& r) const {
   double lo[3], hi[3];
-  contact::rod_aabb(r, lo, hi);
-  const double local[3] = {cyl_.radius, cyl_.radius, 0.5 * cyl_.length};
+  if (body_.shape == StaticBody::Shape::Sphere) {
+    // The rod's node box grown by its largest radius only, against the sphere's box.
+    contact::rod_aabb(r, lo, hi, false);
+    for (int i = 0; i < 3; ++i)
+      if (body_.center[i] + body_.radius < lo[i] || body_.center[i] - body_.radius > hi[i])
+        return true;
+    return false;
+  }
+  // The rod's grown box against the cylinder's box |Qᵀ (R, R, L/2)|.
+  contact::rod_aabb(r, lo, hi, true);
+  const double local[3] = {body_.radius, body_.radius, 0.5 * body_.length};
   for (int i = 0; i < 3; ++i) {
     double w = 0.0;
-    for (int j = 0; j < 3; ++j) w += cyl_.directors(j, i) * local[j];
+    for (int j = 0; j < 3; ++j) w += body_.directors(j, i) * local[j];
     w = std::fabs(w);
-    if (cyl_.center[i] + w < lo[i] || cyl_.center[i] - w > hi[i]) return;
+    if (body_.center[i] + w < lo[i] || body_.center[i] - w > hi[i]) return true;
   }
-  Vec3 tip, e_cyl;
+  return false;
+}
+
+void RodRigidBodyContact::apply(std::vector<Rod>& rods, double) {
+  Rod& r = rods[rod_];
+  const int n = r.n_elems;
+  if (pruned(r)) return;
+  const bool sphere = body_.shape == StaticBody::Shape::Sphere;
+  // The cylinder's axis segment starts at its lower tip; a sphere is its centre.
+  Vec3 tip = body_.center, e_axis;
   for (int i = 0; i < 3; ++i) {
-    tip[i] = cyl_.center[i] - 0.5 * cyl_.length * cyl_.axis[i];
-    e_cyl[i] = cyl_.length * cyl_.axis[i];
+    const double axis = body_.directors(2, i);
+    if (!sphere) tip[i] = body_.center[i] - 0.5 * body_.length * axis;
+    e_axis[i] = body_.length * axis;
   }
   for (int k = 0; k < n; ++k) {
-    const double radii_sum = element_radius(r, k) + cyl_.radius;
-    const double length_sum = r.lengths[k] + cyl_.length;
+    const double radii_sum = element_radius(r, k) + body_.radius;
+    const double length_sum = r.lengths[k] + (sphere ? 2 * body_.radius : body_.length);
     Vec3 x;
     for (int i = 0; i < 3; ++i) x[i] = 0.5 * (r.position(i, k + 1) + r.position(i, k));
     if (norm3(x - tip) >= radii_sum + length_sum) continue;
-    Vec3 d = contact::segment_distance(x, element_edge(r, k), tip, e_cyl);
+    Vec3 d = sphere ? contact::point_distance(x, element_edge(r, k), tip)
+                    : contact::segment_distance(x, element_edge(r, k), tip, e_axis);
     const double dlen = norm3(d);
     d /= dlen;
     const double gamma = radii_sum - dlen;

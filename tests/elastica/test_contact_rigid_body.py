@@ -1,5 +1,6 @@
-"""Rod–cylinder contact against pyelastica 1.0.0: a rod dropped across a fixed cylinder, with
-and without friction; the recorded callback data must agree."""
+"""Rod contact with fixed rigid bodies against pyelastica 1.0.0: a rod dropped across a
+cylinder (with and without friction) and onto a sphere; the recorded callback data must
+agree."""
 
 import numpy as np
 import pytest
@@ -12,7 +13,7 @@ elastica = pytest.importorskip("elastica")
 DT = 1e-4
 
 
-def _rod_on_cylinder(ea, n_steps=2500, contact=True, friction=0.0, fixed=True):
+def _rod_on_cylinder(ea, n_steps=2500, contact=True, friction=0.0, fixed=True, sphere=False):
     """A rod along x falls (gravity, initial speed) onto a cylinder lying along y below its
     middle, slightly off-centre so that it tips and slides."""
 
@@ -33,14 +34,17 @@ def _rod_on_cylinder(ea, n_steps=2500, contact=True, friction=0.0, fixed=True):
     rod.velocity_collection[2, :] = -0.5
     rod.velocity_collection[1, :] = 0.1
     sim.append(rod)
-    cylinder = ea.Cylinder(
-        start=np.array([0.0, -0.1, 0.0]),
-        direction=np.array([0.0, 1.0, 0.0]),
-        normal=np.array([0.0, 0.0, 1.0]),
-        base_length=0.2,
-        base_radius=0.03,
-        density=1000.0,
-    )
+    if sphere:
+        cylinder = ea.Sphere(center=np.array([0.04, 0.0, 0.0]), base_radius=0.03, density=1000.0)
+    else:
+        cylinder = ea.Cylinder(
+            start=np.array([0.0, -0.1, 0.0]),
+            direction=np.array([0.0, 1.0, 0.0]),
+            normal=np.array([0.0, 0.0, 1.0]),
+            base_length=0.2,
+            base_radius=0.03,
+            density=1000.0,
+        )
     sim.append(cylinder)
     if fixed:
         sim.constrain(cylinder).using(
@@ -49,7 +53,7 @@ def _rod_on_cylinder(ea, n_steps=2500, contact=True, friction=0.0, fixed=True):
     sim.add_forcing_to(rod).using(ea.GravityForces, acc_gravity=np.array([0.0, 0.0, -9.80665]))
     if contact:
         sim.detect_contact_between(rod, cylinder).using(
-            ea.RodCylinderContact,
+            ea.RodSphereContact if sphere else ea.RodCylinderContact,
             k=5e3,
             nu=2.0,
             velocity_damping_coefficient=10.0,
@@ -75,11 +79,11 @@ def _run(ea, **kwargs):
     return scripts.columns(store)
 
 
-@pytest.mark.parametrize("friction", [0.0, 0.4])
-def test_rod_on_fixed_cylinder_matches_pyelastica(friction):
-    xr, cr, er = _run(elastica, friction=friction)
-    xs, cs, es = _run(sk, friction=friction)
-    x_free, _, _ = _run(sk, contact=False)
+@pytest.mark.parametrize("sphere,friction", [(False, 0.0), (False, 0.4), (True, 0.4)])
+def test_rod_on_fixed_body_matches_pyelastica(sphere, friction):
+    xr, cr, er = _run(elastica, friction=friction, sphere=sphere)
+    xs, cs, es = _run(sk, friction=friction, sphere=sphere)
+    x_free, _, _ = _run(sk, contact=False, sphere=sphere)
     assert np.abs(x_free[-1] - xr[-1]).max() > 1e-2  # the cylinder stopped the rod
     np.testing.assert_allclose(xs, xr, rtol=0, atol=1e-9)
     np.testing.assert_array_equal(cs, cr)  # held in place in both
@@ -92,9 +96,17 @@ def test_friction_acts():
     assert np.abs(x0[-1] - x1[-1]).max() > 1e-4
 
 
-def test_free_cylinder_raises():
-    sim, *_ = _rod_on_cylinder(sk, fixed=False)
+@pytest.mark.parametrize("sphere", [False, True])
+def test_free_body_raises(sphere):
+    sim, *_ = _rod_on_cylinder(sk, fixed=False, sphere=sphere)
     with pytest.raises(NotImplementedError, match="FixedConstraint"):
+        sim.finalize()
+
+
+def test_contact_class_must_match_the_body():
+    sim, rod, cylinder, _ = _rod_on_cylinder(sk, contact=False)
+    sim.detect_contact_between(rod, cylinder).using(sk.RodSphereContact, k=1.0, nu=0.0)
+    with pytest.raises(TypeError, match="Sphere"):
         sim.finalize()
 
 
