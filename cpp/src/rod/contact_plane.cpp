@@ -14,8 +14,12 @@ namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 
-/// numpy's sign: −1, 0 or +1 (NaN stays NaN).
-double sign(double x) { return x > 0.0 ? 1.0 : (x < 0.0 ? -1.0 : x); }
+/// numpy's sign: −1, 0 or +1 (NaN stays NaN). Written without branches: near rest the sign of
+/// a velocity flips unpredictably from element to element.
+double sign(double x) {
+  const double s = static_cast<double>(x > 0.0) - static_cast<double>(x < 0.0);
+  return x == x ? s : x;
+}
 
 /// Σ_i a_i b_i accumulated from 0 in component order (PyElastica's _batch_dot).
 double dot(double a0, double a1, double a2, double b0, double b1, double b2) {
@@ -96,6 +100,7 @@ RodPlaneContact::RodPlaneContact(int rod, int n_elems, const Plane& plane, doubl
   f_rolling_.resize(3, n_elems);
   slip_axial_.resize(n_elems);
   slip_rolling_.resize(n_elems);
+  v_axial_.resize(n_elems);
   kinetic_mu_.resize(n_elems);
 }
 
@@ -150,6 +155,8 @@ void RodPlaneContact::apply_friction(Rod& r) {
 
   // Kinetic friction, axial then rolling (each added to F_ext before the next is formed).
   Mat3X& f_rolling = f_rolling_;
+  // Two passes, each short enough for the processor to overlap consecutive elements (the
+  // operations per element are those of one pass, in the same order).
   for (int k = 0; k < n; ++k) {
     // In-plane axial direction: the tangent minus its normal part, normalised (+1e-14).
     const double tn =
@@ -157,18 +164,23 @@ void RodPlaneContact::apply_friction(Rod& r) {
     double tp[3];
     for (int i = 0; i < 3; ++i) tp[i] = r.tangents(i, k) - nh[i] * tn;
     const double inv = 1.0 / (norm(tp[0], tp[1], tp[2]) + 1e-14);
-    for (int i = 0; i < 3; ++i) axial_(i, k) = inv * tp[i];
-    const Vec3 a = axial_.col(k);
-    const Vec3 v = v_elem_.col(k);
-    const double va = dot(v[0], v[1], v[2], a[0], a[1], a[2]);
-    const Vec3 v_axial = Vec3(va * a[0], va * a[1], va * a[2]);
+    double a[3];
+    for (int i = 0; i < 3; ++i) axial_(i, k) = a[i] = inv * tp[i];
+    const double va = dot(v_elem_(0, k), v_elem_(1, k), v_elem_(2, k), a[0], a[1], a[2]);
+    v_axial_[k] = va;
     const double s = sign(va);
     kinetic_mu_[k] = 0.5 * (kf * (1 + s) + kb * (1 - s));
-    slip_axial_[k] = slip_function(v_axial[0], v_axial[1], v_axial[2], tol);
-    // Rolling direction and the slip velocity of the contact point (arm −r n̂).
-    const Vec3 roll(a[1] * nh[2] - a[2] * nh[1], a[2] * nh[0] - a[0] * nh[2],
-                    a[0] * nh[1] - a[1] * nh[0]);
-    rolling_.col(k) = roll;
+    slip_axial_[k] = slip_function(va * a[0], va * a[1], va * a[2], tol);
+    // Rolling direction.
+    rolling_(0, k) = a[1] * nh[2] - a[2] * nh[1];
+    rolling_(1, k) = a[2] * nh[0] - a[0] * nh[2];
+    rolling_(2, k) = a[0] * nh[1] - a[1] * nh[0];
+  }
+  for (int k = 0; k < n; ++k) {
+    const Vec3 a = axial_.col(k), roll = rolling_.col(k), v = v_elem_.col(k);
+    const double va = v_axial_[k];
+    const Vec3 v_axial(va * a[0], va * a[1], va * a[2]);
+    // Slip velocity of the contact point (arm −r n̂) along the rolling direction.
     const Vec3 arm(-nh[0] * radius_[k], -nh[1] * radius_[k], -nh[2] * radius_[k]);
     const Mat3R Q = static_cast<const Rod&>(r).director_at(k);
     const Vec3 w(r.omega(0, k), r.omega(1, k), r.omega(2, k));

@@ -72,7 +72,7 @@ class RodPlaneContact final : public Interaction {
   VecX radius_, response_mag_;
   std::vector<char> contact_;
   Mat3X v_elem_, f_elem_, axial_, rolling_, f_stage_, f_rolling_;
-  VecX slip_axial_, slip_rolling_, kinetic_mu_;
+  VecX slip_axial_, slip_rolling_, kinetic_mu_, v_axial_;
 };
 
 }  // namespace softkoop::rod
