@@ -14,9 +14,9 @@ bool out_of_bounds(double x, double lo, double hi) { return x < lo || x > hi; }
 }  // namespace
 
 void rod_aabb(const Rod& r, double lo[3], double hi[3], bool with_length) {
-  double max_radius = element_radius(r, 0), max_length = r.lengths[0];
+  double max_radius = r.radius[0], max_length = r.lengths[0];
   for (int k = 1; k < r.n_elems; ++k) {
-    max_radius = std::max(max_radius, element_radius(r, k));
+    max_radius = std::max(max_radius, r.radius[k]);
     max_length = std::max(max_length, r.lengths[k]);
   }
   const double grow = with_length ? max_radius + max_length : max_radius;

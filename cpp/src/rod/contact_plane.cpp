@@ -12,8 +12,6 @@
 namespace softkoop::rod {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
-
 /// numpy's sign: −1, 0 or +1 (NaN stays NaN). Written without branches: near rest the sign of
 /// a velocity flips unpredictably from element to element.
 double sign(double x) {
@@ -76,7 +74,6 @@ RodPlaneContact::RodPlaneContact(int rod, int n_elems, const Plane& plane, doubl
   require(plane.origin.allFinite(), "plane_origin: must be finite");
   require(plane.normal.allFinite() && std::fabs(plane.normal.norm() - 1.0) <= 1e-8,
           "plane_normal: must be a unit vector");
-  radius_.resize(n_elems);
   response_mag_.resize(n_elems);
   contact_.assign(static_cast<size_t>(n_elems), 0);
   v_elem_.resize(3, n_elems);
@@ -111,13 +108,12 @@ void RodPlaneContact::apply(std::vector<Rod>& rods, double) {
 }
 
 void RodPlaneContact::apply_response(Rod& r) {
+  r.update_radius();  // PyElastica's radius of this stage
   const int n = r.n_elems;
   const Vec3& nh = plane_.normal;
   const Vec3& o = plane_.origin;
   element_total_forces(r, f_elem_);
   for (int k = 0; k < n; ++k) {
-    // The rod's radius as PyElastica recomputes it in every internal-force evaluation.
-    radius_[k] = std::sqrt(r.volume[k] / r.lengths[k] / kPi);
     const double fn = dot(nh[0], nh[1], nh[2], f_elem_(0, k), f_elem_(1, k), f_elem_(2, k));
     // Response: the part of the total force pushing into the plane, reversed.
     Vec3 response;
@@ -125,12 +121,12 @@ void RodPlaneContact::apply_response(Rod& r) {
     double x[3];
     for (int i = 0; i < 3; ++i) x[i] = 0.5 * (r.position(i, k + 1) + r.position(i, k)) - o[i];
     const double distance = dot(nh[0], nh[1], nh[2], x[0], x[1], x[2]);
-    const double penetration = std::min(distance - radius_[k], 0.0);
+    const double penetration = std::min(distance - r.radius[k], 0.0);
     const double m0 = r.mass[k], m1 = r.mass[k + 1];
     for (int i = 0; i < 3; ++i)
       v_elem_(i, k) = (m1 * r.velocity(i, k + 1) + m0 * r.velocity(i, k)) / (m1 + m0);
     const double vn = dot(nh[0], nh[1], nh[2], v_elem_(0, k), v_elem_(1, k), v_elem_(2, k));
-    contact_[k] = !((distance - radius_[k]) > kSurfaceTol);
+    contact_[k] = !((distance - r.radius[k]) > kSurfaceTol);
     if (!contact_[k]) {
       response_mag_[k] = 0.0;
       f_stage_.col(k).setZero();
@@ -181,7 +177,7 @@ void RodPlaneContact::apply_friction(Rod& r) {
     const double va = v_axial_[k];
     const Vec3 v_axial(va * a[0], va * a[1], va * a[2]);
     // Slip velocity of the contact point (arm −r n̂) along the rolling direction.
-    const Vec3 arm(-nh[0] * radius_[k], -nh[1] * radius_[k], -nh[2] * radius_[k]);
+    const Vec3 arm(-nh[0] * r.radius[k], -nh[1] * r.radius[k], -nh[2] * r.radius[k]);
     const Mat3R Q = static_cast<const Rod&>(r).director_at(k);
     const Vec3 w(r.omega(0, k), r.omega(1, k), r.omega(2, k));
     const Vec3 rot = matTvec(Q, cross(w, matvec(Q, arm)));
@@ -205,7 +201,7 @@ void RodPlaneContact::apply_friction(Rod& r) {
   elements_to_nodes(f_stage_, r.external_forces);
   elements_to_nodes(f_rolling, r.external_forces);
   for (int k = 0; k < n; ++k) {
-    const Vec3 arm(-nh[0] * radius_[k], -nh[1] * radius_[k], -nh[2] * radius_[k]);
+    const Vec3 arm(-nh[0] * r.radius[k], -nh[1] * r.radius[k], -nh[2] * r.radius[k]);
     const Vec3 t = matvec(Mat3R(r.director_at(k)), cross(arm, f_rolling.col(k)));
     for (int i = 0; i < 3; ++i) r.external_torques(i, k) = r.external_torques(i, k) + t[i];
   }
@@ -231,7 +227,7 @@ void RodPlaneContact::apply_friction(Rod& r) {
     const double ta = dot(tt[0], tt[1], tt[2], axial_(0, k), axial_(1, k), axial_(2, k));
     const double fr = dot(f_elem_(0, k), f_elem_(1, k), f_elem_(2, k), rolling_(0, k),
                           rolling_(1, k), rolling_(2, k));
-    const double rk = radius_[k];
+    const double rk = r.radius[k];
     const double noslip = -((rk * fr - 2.0 * ta) / 3.0 / rk);
     const double fmax = slip_rolling_[k] * ss * response_mag_[k];
     const double mag = std::min(std::fabs(noslip), fmax) * sign(noslip);
@@ -239,7 +235,7 @@ void RodPlaneContact::apply_friction(Rod& r) {
   }
   elements_to_nodes(f_stage_, r.external_forces);
   for (int k = 0; k < n; ++k) {
-    const Vec3 arm(-nh[0] * radius_[k], -nh[1] * radius_[k], -nh[2] * radius_[k]);
+    const Vec3 arm(-nh[0] * r.radius[k], -nh[1] * r.radius[k], -nh[2] * r.radius[k]);
     const Vec3 t = matvec(Mat3R(r.director_at(k)), cross(arm, f_stage_.col(k)));
     for (int i = 0; i < 3; ++i) r.external_torques(i, k) = r.external_torques(i, k) + t[i];
   }

@@ -12,7 +12,6 @@ namespace softkoop::rod {
 
 using contact::dot3;
 using contact::element_edge;
-using contact::element_radius;
 using contact::norm3;
 
 RodRigidBodyContact::RodRigidBodyContact(int rod, const StaticBody& body, double k, double nu,
@@ -53,6 +52,7 @@ bool RodRigidBodyContact::pruned(const Rod& r) const {
 
 void RodRigidBodyContact::apply(std::vector<Rod>& rods, double) {
   Rod& r = rods[rod_];
+  r.update_radius();  // PyElastica's radius of this stage
   const int n = r.n_elems;
   if (pruned(r)) return;
   const bool sphere = body_.shape == StaticBody::Shape::Sphere;
@@ -64,7 +64,7 @@ void RodRigidBodyContact::apply(std::vector<Rod>& rods, double) {
     e_axis[i] = body_.length * axis;
   }
   for (int k = 0; k < n; ++k) {
-    const double radii_sum = element_radius(r, k) + body_.radius;
+    const double radii_sum = r.radius[k] + body_.radius;
     const double length_sum = r.lengths[k] + (sphere ? 2 * body_.radius : body_.length);
     Vec3 x;
     for (int i = 0; i < 3; ++i) x[i] = 0.5 * (r.position(i, k + 1) + r.position(i, k));

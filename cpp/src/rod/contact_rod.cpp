@@ -13,7 +13,6 @@ namespace softkoop::rod {
 namespace {
 
 using contact::dot3;
-using contact::element_radius;
 using contact::norm3;
 using contact::segment_distance;
 
@@ -24,7 +23,7 @@ using contact::node;
 /// touch. `equilibrium`: add the normal part of the elements' force difference (rod–rod only).
 bool pair_force(const Rod& a, int i, const Rod& b, int j, double k, double nu, bool equilibrium,
                 Vec3& force) {
-  const double radii_sum = element_radius(a, i) + element_radius(b, j);
+  const double radii_sum = a.radius[i] + b.radius[j];
   const double length_sum = a.lengths[i] + b.lengths[j];
   const Vec3 xa = node(a.position, i), xb = node(b.position, j);
   if (norm3(xa - xb) >= radii_sum + length_sum) return false;
@@ -91,6 +90,8 @@ RodRodContact::RodRodContact(int rod_one, int rod_two, double k, double nu)
 void RodRodContact::apply(std::vector<Rod>& rods, double) {
   Rod& a = rods[one_];
   Rod& b = rods[two_];
+  a.update_radius();  // PyElastica's radius of this stage
+  b.update_radius();
   double lo_a[3], hi_a[3], lo_b[3], hi_b[3];
   contact::rod_aabb(a, lo_a, hi_a);
   contact::rod_aabb(b, lo_b, hi_b);
@@ -113,12 +114,13 @@ RodSelfContact::RodSelfContact(int rod, double k, double nu) : rod_(rod), k_(k),
 
 void RodSelfContact::apply(std::vector<Rod>& rods, double) {
   Rod& r = rods[rod_];
+  r.update_radius();  // PyElastica's radius of this stage
   const int n = r.n_elems;
   Vec3 f;
   for (int i = 0; i < n; ++i) {
     // Neighbours within about one radius along the rod never count as touching.
-    const int skip = static_cast<int>(
-        1 + std::ceil(0.8 * 3.14159265358979323846 * element_radius(r, i) / r.lengths[i]));
+    const int skip =
+        static_cast<int>(1 + std::ceil(0.8 * 3.14159265358979323846 * r.radius[i] / r.lengths[i]));
     for (int j = i - skip; j >= 0; --j) {
       if (!pair_force(r, i, r, j, k_, nu_, false, f)) continue;
       add_to_nodes(r.external_forces, i, f, i == n - 1 ? 2 : 0, -1.0);

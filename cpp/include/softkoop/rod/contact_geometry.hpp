@@ -1,7 +1,7 @@
 #pragma once
 // Geometry shared by the rod contacts, in PyElastica 1.0.0's floating-point order
-// (elastica/contact_utils.py): dot products from 0 in component order, the element radius as the
-// rod recomputes it, a rod's grown bounding box and the shortest segment–segment vector.
+// (elastica/contact_utils.py): dot products from 0 in component order, a rod's grown bounding
+// box and the shortest segment–segment and segment–point vectors.
 
 #include <cmath>
 
@@ -18,11 +18,6 @@ inline double dot3(const Vec3& a, const Vec3& b) {
 
 inline double norm3(const Vec3& a) { return std::sqrt(dot3(a, a)); }
 
-/// r_k = sqrt(V_k / l_k / π), as PyElastica recomputes it in every internal-force evaluation.
-inline double element_radius(const Rod& r, int k) {
-  return std::sqrt(r.volume[k] / r.lengths[k] / 3.14159265358979323846);
-}
-
 /// Column k of a 3 x N field.
 inline Vec3 node(const Field3& x, int k) { return Vec3(x(0, k), x(1, k), x(2, k)); }
 
@@ -33,7 +28,8 @@ inline Vec3 element_edge(const Rod& r, int k) {
 }
 
 /// Bounding box of a rod's nodes grown by max(radius) + max(length) on every side, or by
-/// max(radius) only when `with_length` is false (`_prune_using_aabbs_rod_*`).
+/// max(radius) only when `with_length` is false (`_prune_using_aabbs_rod_*`). Reads r.radius,
+/// which the caller brings up to date (Rod::update_radius).
 void rod_aabb(const Rod& r, double lo[3], double hi[3], bool with_length = true);
 
 /// Shortest vector from segment (x1, x1 + e1) to segment (x2, x2 + e2), PyElastica's

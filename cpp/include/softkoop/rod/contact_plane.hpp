@@ -3,7 +3,8 @@
 // floating-point order of PyElastica 1.0.0's `RodPlaneContact` and
 // `RodPlaneContactWithAnisotropicFriction` (elastica/_contact_functions.py).
 //
-// Per element k, with element centre x̄_k, radius r_k = sqrt(V_k / l_k / π) and the plane
+// Per element k, with element centre x̄_k, radius r_k = sqrt(V_k / l_k / π) (the rod's radius
+// array, brought up to date as PyElastica does in every force evaluation) and the plane
 // (origin o, unit normal n̂):
 //   * response: minus the normal part of the element's total (internal + external) force when
 //     that pushes into the plane, plus a spring −k·min(n̂·(x̄_k − o) − r_k, 0)·n̂ and a damper
@@ -59,7 +60,7 @@ class RodPlaneContact final : public Interaction {
   static constexpr double kSurfaceTol = 1.0e-4;
 
  private:
-  /// Normal response into F_ext; fills radius_, response_mag_, contact_, v_elem_.
+  /// Normal response into F_ext; updates r.radius, fills response_mag_, contact_, v_elem_.
   void apply_response(Rod& r);
   void apply_friction(Rod& r);
 
@@ -69,7 +70,7 @@ class RodPlaneContact final : public Interaction {
   bool has_friction_ = false;
   AnisotropicFriction mu_;
   // Per-element work arrays (sized at construction; apply() does not allocate).
-  VecX radius_, response_mag_;
+  VecX response_mag_;
   std::vector<char> contact_;
   Mat3X v_elem_, f_elem_, axial_, rolling_, f_stage_, f_rolling_;
   VecX slip_axial_, slip_rolling_, kinetic_mu_, v_axial_;
