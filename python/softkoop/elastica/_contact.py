@@ -333,8 +333,13 @@ def compile_contact(c, proxy, systems: list, fixed: set) -> None:
             stacklevel=5,
         )
         apply = inst.apply_contact
+        # The engine brings only the first rod's radius up to date before a hook; a second rod's
+        # radius must be current too (PyElastica recomputes it in every force evaluation).
+        update_radius = c.engine.update_radius if isinstance(two, CosseratRod) else None
 
         def hook(time):
+            if update_radius is not None:
+                update_radius()
             apply(system_one=one, system_two=two, time=np.float64(time))
 
         c.engine.add_hook_forcing(i1, hook, name)
