@@ -158,10 +158,10 @@ def _compare(build, **kwargs):
 
 
 def test_snake_on_plane_matches_pyelastica():
-    # slip_velocity_tol = 1e-2 m/s: below it the static friction law holds. The upstream
-    # example's 1e-8 makes the trajectory hinge on the sign of velocities of ~1e-8 m/s, so
-    # rounding alone (a 1e-15 m/s nudge under pyelastica itself) moves the rod by ~1e-5 m
-    # within 0.04 s; no implementation can match such a run to 1e-9 m unless bit-identical.
+    # slip_velocity_tol = 1e-2 m/s: below it the static friction law holds. With the upstream
+    # example's 1e-8 the trajectory hinges on the sign of velocities of that size, so rounding
+    # alone (a last-digit nudge of one velocity under pyelastica itself) moves the rod far more
+    # than 1e-9 m; no implementation can match such a run unless bit-identical (docs/elastica.md).
     xr, xs, vr, vs, er, es = _compare(_snake, slip_velocity_tol=1e-2)
     # The snake moves: the comparison is not of a rod at rest.
     assert np.abs(xr[-1] - xr[0]).max() > 1e-3
