@@ -133,7 +133,7 @@ def _falling_rod(ea, n_steps=1500, n_elem=12, contact=True):
     return sim, rod, n_steps
 
 
-def _run(ea, build, every=100, **kwargs):
+def _run(ea, build, every=100, stepper="PositionVerlet", **kwargs):
     sim, rod, n_steps = build(ea, **kwargs)
     store = scripts.record(
         ea,
@@ -146,7 +146,7 @@ def _run(ea, build, every=100, **kwargs):
             r.compute_translational_energy(),
         ),
     )
-    scripts.integrate(ea, sim, n_steps, DT)
+    scripts.integrate(ea, sim, n_steps, DT, stepper)
     return scripts.columns(store)
 
 
@@ -170,8 +170,11 @@ def test_snake_on_plane_matches_pyelastica():
     np.testing.assert_allclose(es, er, rtol=1e-12, atol=1e-12 * er.max())
 
 
-def test_rod_sliding_on_plane_matches_pyelastica():
-    xr, xs, vr, vs, er, es = _compare(_sliding_rod)
+# PEFRL over 600 steps only: later in this run a rounding-level nudge under pyelastica itself
+# already flips the slip state of some element (the run becomes ill-conditioned).
+@pytest.mark.parametrize("stepper,n_steps", [("PositionVerlet", 1500), ("PEFRL", 600)])
+def test_rod_sliding_on_plane_matches_pyelastica(stepper, n_steps):
+    xr, xs, vr, vs, er, es = _compare(_sliding_rod, stepper=stepper, n_steps=n_steps)
     # Friction slowed the rod down, and it is still sliding (kinetic regime throughout).
     assert er[-1] < 0.8 * er[0] and er[-1] > 0.0
     np.testing.assert_allclose(xs, xr, rtol=0, atol=1e-9)

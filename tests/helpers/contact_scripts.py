@@ -22,10 +22,10 @@ def record(ea, sim, system, every, sample):
     return store
 
 
-def integrate(ea, sim, n_steps, dt):
-    """finalize, then ``n_steps`` PositionVerlet steps of ``dt`` [s]."""
+def integrate(ea, sim, n_steps, dt, stepper="PositionVerlet"):
+    """finalize, then ``n_steps`` steps of ``dt`` [s] with ``stepper`` (PositionVerlet | PEFRL)."""
     sim.finalize()
-    ea.integrate(ea.PositionVerlet(), sim, n_steps * dt, n_steps, progress_bar=False)
+    ea.integrate(getattr(ea, stepper)(), sim, n_steps * dt, n_steps, progress_bar=False)
 
 
 def columns(store):
