@@ -127,3 +127,12 @@ TEST(Contact, RejectsBadArguments) {
   EXPECT_THROW(RodRodContact(0, 0, 1.0, 0.0), InvalidArgument);
   EXPECT_THROW(RodSelfContact(0, 1.0, std::nan("")), InvalidArgument);
 }
+
+TEST(RodPlaneContact, RejectsARodOfAnotherSize) {
+  RodSystem s;
+  s.add_rod(horizontal_rod(10, Vec3(0, 0, 0.01), Vec3(1, 0, 0)));
+  s.add_interaction(
+      std::make_unique<RodPlaneContact>(0, 8, Plane{Vec3::Zero(), Vec3(0, 0, 1)}, 1.0, 0.0));
+  s.finalize();
+  EXPECT_THROW(s.step(1e-4), InvalidArgument);
+}

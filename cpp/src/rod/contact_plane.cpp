@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <string>
 
 #include "softkoop/common/checks.hpp"
 
@@ -103,6 +104,10 @@ RodPlaneContact::RodPlaneContact(int rod, int n_elems, const Plane& plane, doubl
 
 void RodPlaneContact::apply(std::vector<Rod>& rods, double) {
   Rod& r = rods[rod_];
+  if (r.n_elems != response_mag_.size())  // the work arrays were sized for another rod
+    throw InvalidArgument(name() + ": built for " + std::to_string(response_mag_.size()) +
+                          " elements, rod " + std::to_string(rod_) + " has " +
+                          std::to_string(r.n_elems));
   apply_response(r);
   if (has_friction_) apply_friction(r);
 }
