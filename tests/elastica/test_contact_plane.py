@@ -105,7 +105,7 @@ def _sliding_rod(ea, n_steps=1500, n_elem=12):
     return sim, rod, n_steps
 
 
-def _falling_rod(ea, n_steps=1500, n_elem=12, contact=True):
+def _falling_rod(ea, n_steps=1500, n_elem=12, contact=True, plane_first=False):
     """A tilted rod dropped onto a plane (normal response, spring and damper only)."""
 
     class Drop(ea.BaseSystemCollection, ea.Forcing, ea.Contact, ea.CallBacks):
@@ -124,13 +124,17 @@ def _falling_rod(ea, n_steps=1500, n_elem=12, contact=True):
         youngs_modulus=1e6,
     )
     rod.velocity_collection[2, :] = -0.5
-    sim.append(rod)
     plane = ea.Plane(plane_origin=np.zeros(3), plane_normal=np.array([0.0, 0.0, 1.0]))
-    sim.append(plane)
+    for system in (plane, rod) if plane_first else (rod, plane):
+        sim.append(system)
     sim.add_forcing_to(rod).using(ea.GravityForces, acc_gravity=np.array([0.0, 0.0, -9.80665]))
     if contact:
         sim.detect_contact_between(rod, plane).using(ea.RodPlaneContact, k=50.0, nu=0.05)
     return sim, rod, n_steps
+
+
+def plane_of(sim):
+    return next(s for s in sim if not hasattr(s, "n_elems"))
 
 
 def _run(ea, build, every=100, stepper="PositionVerlet", **kwargs):
@@ -187,8 +191,9 @@ def test_tilted_snake_on_plane_matches_pyelastica():
     np.testing.assert_allclose(xs, xr, rtol=0, atol=1e-9)
 
 
-def test_rod_falling_on_plane_matches_pyelastica():
-    xr, xs, vr, vs, er, es = _compare(_falling_rod)
+@pytest.mark.parametrize("plane_first", [False, True])
+def test_rod_falling_on_plane_matches_pyelastica(plane_first):
+    xr, xs, vr, vs, er, es = _compare(_falling_rod, plane_first=plane_first)
     # The rod reached the plane and bounced: its lowest point went down, then came back.
     z_min = xr[:, 2, :].min(axis=1)
     assert z_min.min() < 0.0105 and z_min[-1] > z_min.min()
@@ -213,7 +218,7 @@ def test_user_contact_runs_on_the_slow_path():
                 system_one.external_forces[2, 1:] += 0.5 * f
 
         sim, rod, n = _falling_rod(ea, n_steps=600, contact=False)
-        sim.detect_contact_between(rod, sim[1]).using(Spring)
+        sim.detect_contact_between(rod, plane_of(sim)).using(Spring)
         store = scripts.record(ea, sim, rod, 50, lambda r: r.position_collection.copy())
         scripts.integrate(ea, sim, n, DT)
         return np.array(store)
@@ -236,13 +241,13 @@ def test_plane_arguments_are_checked():
 
 def test_contact_needs_a_rod_and_a_plane():
     sim, rod, _ = _falling_rod(sk, contact=False)
-    sim.detect_contact_between(sim[1], rod).using(sk.RodPlaneContact, k=1.0, nu=0.0)
+    sim.detect_contact_between(plane_of(sim), rod).using(sk.RodPlaneContact, k=1.0, nu=0.0)
     with pytest.raises(TypeError, match="must be derived from"):
         sim.finalize()
 
 
 def test_forcing_on_a_plane_is_rejected():
     sim, rod, _ = _falling_rod(sk)
-    sim.add_forcing_to(sim[1]).using(sk.GravityForces)
+    sim.add_forcing_to(plane_of(sim)).using(sk.GravityForces)
     with pytest.raises(TypeError, match="not a rod"):
         sim.finalize()

@@ -108,25 +108,3 @@ def test_contact_class_must_match_the_body():
     sim.detect_contact_between(rod, cylinder).using(sk.RodSphereContact, k=1.0, nu=0.0)
     with pytest.raises(TypeError, match="Sphere"):
         sim.finalize()
-
-
-def test_cylinder_before_rod_raises():
-    class Sim(sk.BaseSystemCollection, sk.Contact):
-        pass
-
-    sim = Sim()
-    sim.append(sk.Cylinder(np.zeros(3), np.array([0, 1.0, 0]), np.array([0, 0, 1.0]), 1, 0.1, 1))
-    sim.append(
-        sk.CosseratRod.straight_rod(
-            4,
-            np.zeros(3),
-            np.array([1.0, 0, 0]),
-            np.array([0, 0, 1.0]),
-            1,
-            0.1,
-            1,
-            youngs_modulus=1e5,
-        )
-    )
-    with pytest.raises(NotImplementedError, match="append every rod first"):
-        sim.finalize()

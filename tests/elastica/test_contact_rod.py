@@ -12,8 +12,9 @@ elastica = pytest.importorskip("elastica")
 DT = 1e-4
 
 
-def _crossing_rods(ea, n_steps=2000, contact=True):
-    """Rod one along x, rod two along y above it, thrown down onto it (no gravity)."""
+def _crossing_rods(ea, n_steps=2000, contact=True, body_first=False):
+    """Rod one along x, rod two along y above it, thrown down onto it (no gravity);
+    ``body_first``: a held sphere, away from the rods, is the first system."""
 
     class Sim(ea.BaseSystemCollection, ea.Constraints, ea.Contact, ea.CallBacks):
         pass
@@ -41,6 +42,12 @@ def _crossing_rods(ea, n_steps=2000, contact=True):
     )
     two.velocity_collection[2, :] = -0.4
     two.velocity_collection[0, :] = 0.05
+    if body_first:
+        ball = ea.Sphere(center=np.array([1.0, 1.0, 1.0]), base_radius=0.05, density=1000.0)
+        sim.append(ball)
+        sim.constrain(ball).using(
+            ea.FixedConstraint, constrained_position_idx=(0,), constrained_director_idx=(0,)
+        )
     sim.append(one)
     sim.append(two)
     sim.constrain(one).using(
@@ -93,12 +100,15 @@ def _run(ea, build, every=100, **kwargs):
     return scripts.columns(store)
 
 
-@pytest.mark.parametrize("build", [_crossing_rods, _curling_rod])
-def test_rod_contact_matches_pyelastica(build):
-    xr, er = _run(elastica, build)
-    xs, es = _run(sk, build)
+@pytest.mark.parametrize(
+    "build,kwargs",
+    [(_crossing_rods, {}), (_crossing_rods, {"body_first": True}), (_curling_rod, {})],
+)
+def test_rod_contact_matches_pyelastica(build, kwargs):
+    xr, er = _run(elastica, build, **kwargs)
+    xs, es = _run(sk, build, **kwargs)
     # The contact acted: without it the rods end up elsewhere.
-    x_free, _ = _run(sk, build, contact=False)
+    x_free, _ = _run(sk, build, contact=False, **kwargs)
     assert np.abs(x_free[-1] - xr[-1]).max() > 1e-3
     np.testing.assert_allclose(xs, xr, rtol=0, atol=1e-9)
     np.testing.assert_allclose(es, er, rtol=1e-12, atol=1e-12 * er.max())

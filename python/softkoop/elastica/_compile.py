@@ -21,7 +21,13 @@ from . import _damping as dmp
 from . import _forces as frc
 from . import _joints as jnt
 from ._callbacks import step_skip_of
-from ._contact import compile_contact, fixed_bodies, require_rod_targets, split_systems
+from ._contact import (
+    compile_contact,
+    engine_indices,
+    fixed_bodies,
+    on_engine_rods,
+    require_rod_targets,
+)
 from ._errors import unsupported
 from ._forces import SlowPathWarning, overrides_python
 from ._rod import ARRAY_FIELDS, CosseratRod
@@ -344,26 +350,31 @@ def compile_simulator(sim, *, damp_at_finalize: bool = False) -> CompiledSimulat
     finalize does when Constraints precedes Damping in the class bases (the collection decides).
     """
     systems = list(sim.systems())
-    rods = split_systems(systems)
-    require_rod_targets(sim, len(rods))
-    fixed = fixed_bodies(sim, systems, len(rods))
+    rods = [s for s in systems if isinstance(s, CosseratRod)]
+    index = engine_indices(systems)  # system index -> engine rod index
+    require_rod_targets(sim, systems)
+    fixed = fixed_bodies(sim, systems)
     if not rods:
         raise ValueError(f"{type(sim).__name__}.finalize: no rods were appended")
     engine = _core.elastica.Engine()
     c = CompiledSimulator(engine=engine, rods=rods)
     for i, rod in enumerate(rods):
         _add_rod(engine, rod, i)
+    n = len(systems)
     for kind, proxy in sim._synchronize:
         if kind == "forcing":
-            _compile_forcing(c, proxy, rods)
+            _compile_forcing(c, on_engine_rods(proxy, index, n), rods)
         elif kind == "contact":
-            compile_contact(c, proxy, systems, fixed)
+            compile_contact(c, proxy, systems, fixed, index)
         else:
-            _compile_connection(engine, proxy, rods)
-    on_rods = [p for p in sim._constraint_list if int(p.sys_idx) % len(systems) < len(rods)]
+            _compile_connection(engine, on_engine_rods(proxy, index, n), rods)
+    on_rods = [
+        on_engine_rods(p, index, n) for p in sim._constraint_list if int(p.sys_idx) % n in index
+    ]
     for proxy in sorted(on_rods, key=lambda p: p.sys_idx):
         _compile_constraint(engine, proxy, rods)
-    for proxy in sorted(sim._damper_list, key=lambda p: p.sys_idx):
+    dampers = [on_engine_rods(p, index, n) for p in sim._damper_list]
+    for proxy in sorted(dampers, key=lambda p: p.sys_idx):
         _compile_damper(c, proxy, rods)
 
     # Every array went into the engine with its rod (_add_rod); from now on the rod shows the

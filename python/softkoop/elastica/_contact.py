@@ -10,6 +10,7 @@ PyElastica does; `finalize()` compiles the built-in contacts into native C++ int
 
 from __future__ import annotations
 
+import copy
 import inspect
 import warnings
 
@@ -231,31 +232,37 @@ class Contact:
         return proxy
 
 
-def split_systems(systems: list) -> list:
-    """The rods among the simulator's systems. The engine numbers rods by their system index,
-    so every rod must be appended before the first surface or rigid body."""
-    rods = [s for s in systems if isinstance(s, CosseratRod)]
-    if any(not isinstance(s, CosseratRod) for s in systems[: len(rods)]):
-        first = next(i for i, s in enumerate(systems) if not isinstance(s, CosseratRod))
-        raise unsupported(
-            f"softkoop.elastica: system {first} ({type(systems[first]).__name__}) is appended "
-            "before a rod; append every rod first, then the surfaces and rigid bodies"
-        )
-    return rods
+def engine_indices(systems: list) -> dict:
+    """System index -> engine rod index of every rod (the engine numbers rods 0, 1, ... in the
+    order they were appended; surfaces and rigid bodies are not engine rods)."""
+    rods = [i for i, s in enumerate(systems) if isinstance(s, CosseratRod)]
+    return {i: k for k, i in enumerate(rods)}
 
 
-def require_rod_targets(sim, n_rods: int) -> None:
+def on_engine_rods(proxy, index: dict, n_systems: int):
+    """A copy of a forcing/connection/constraint/damper ``proxy`` whose ``sys_idx`` (an index
+    or a pair) names engine rods instead of systems."""
+    out = copy.copy(proxy)
+    idx = proxy.sys_idx
+    if isinstance(idx, tuple):
+        out.sys_idx = tuple(index[int(i) % n_systems] for i in idx)
+    else:
+        out.sys_idx = index[int(idx) % n_systems]
+    return out
+
+
+def require_rod_targets(sim, systems: list) -> None:
     """Forcings, joints and dampers act on rods only (constraints on rigid bodies are checked
     by `fixed_bodies`)."""
     for kind, proxy in [*sim._synchronize, *(("damper", p) for p in sim._damper_list)]:
         if kind == "contact":
             continue
         for i in np.atleast_1d(proxy.sys_idx):
-            i = int(i) % len(sim)
-            if i >= n_rods:
+            i = int(i) % len(systems)
+            if not isinstance(systems[i], CosseratRod):
                 raise UsageTypeError(
                     f"{type(sim).__name__}: a {kind} was registered on system {i} "
-                    f"({type(sim[i]).__name__}), which is not a rod; forcings, "
+                    f"({type(systems[i]).__name__}), which is not a rod; forcings, "
                     "connections and dampers act on CosseratRod systems only"
                 )
 
@@ -267,7 +274,7 @@ def _float(x, owner: str, name: str) -> float:
     return v
 
 
-def fixed_bodies(sim, systems: list, n_rods: int) -> set:
+def fixed_bodies(sim, systems: list) -> set:
     """System indices of the rigid bodies held by a FixedConstraint (every constraint on a
     non-rod system must be one, on index 0); the engine keeps them at their initial pose."""
     from ._constraints import FixedConstraint
@@ -275,7 +282,7 @@ def fixed_bodies(sim, systems: list, n_rods: int) -> set:
     fixed = set()
     for proxy in sim._constraint_list:
         i = int(proxy.sys_idx) % len(systems)
-        if i < n_rods:
+        if isinstance(systems[i], CosseratRod):
             continue
         proxy.require_using(f"system {i}")
         ok = (
@@ -296,15 +303,16 @@ def fixed_bodies(sim, systems: list, n_rods: int) -> set:
     return fixed
 
 
-def compile_contact(c, proxy, systems: list, fixed: set) -> None:
+def compile_contact(c, proxy, systems: list, fixed: set, index: dict) -> None:
     """Add the contact recorded by ``proxy`` to the engine ``c.engine`` (or a slow-path hook).
-    ``fixed``: system indices of the rigid bodies held in place (`fixed_bodies`)."""
-    i1, i2 = proxy.sys_idx
+    ``fixed``: system indices of the rigid bodies held in place (`fixed_bodies`); ``index``:
+    system index -> engine rod index (`engine_indices`)."""
+    i1, i2 = (int(i) % len(systems) for i in proxy.sys_idx)
     inst = proxy.instantiate()
     one, two = systems[i1], systems[i2]
     inst._check_systems_validity(one, two)
     for i, system in ((i1, one), (i2, two)):
-        if isinstance(system, HeldRigidBody) and i % len(systems) not in fixed:
+        if isinstance(system, HeldRigidBody) and i not in fixed:
             raise unsupported(
                 f"softkoop.elastica: the {type(system).__name__} (system {i}) in "
                 f"{type(inst).__name__} is free; the C++ engine does not integrate rigid bodies: "
@@ -342,20 +350,20 @@ def compile_contact(c, proxy, systems: list, fixed: set) -> None:
                 update_radius()
             apply(system_one=one, system_two=two, time=np.float64(time))
 
-        c.engine.add_hook_forcing(i1, hook, name)
+        c.engine.add_hook_forcing(index[i1], hook, name)
         return
     owner = f"{name} between systems {i1} and {i2}"
     k = _float(inst.k, owner, "k")
     nu = _float(inst.nu, owner, "nu")
     if builtin is RodRodContact:
-        c.engine.add_rod_rod_contact(i1, i2, k, nu)
+        c.engine.add_rod_rod_contact(index[i1], index[i2], k, nu)
         return
     if builtin is RodSelfContact:
-        c.engine.add_rod_self_contact(i1, k, nu)
+        c.engine.add_rod_self_contact(index[i1], k, nu)
         return
     if builtin in (RodCylinderContact, RodSphereContact):
         c.engine.add_rod_rigid_body_contact(
-            i1,
+            index[i1],
             "Sphere" if builtin is RodSphereContact else "Cylinder",
             two.position_collection[:, 0].copy(),
             np.ascontiguousarray(two.director_collection[:, :, 0]),
@@ -368,7 +376,7 @@ def compile_contact(c, proxy, systems: list, fixed: set) -> None:
         )
         return
     if builtin is RodPlaneContact:
-        c.engine.add_rod_plane_contact(i1, two.origin.reshape(3), two.normal, k, nu)
+        c.engine.add_rod_plane_contact(index[i1], two.origin.reshape(3), two.normal, k, nu)
         return
     static_mu = np.array(
         [inst.static_mu_forward, inst.static_mu_backward, inst.static_mu_sideways], dtype=float
@@ -378,7 +386,7 @@ def compile_contact(c, proxy, systems: list, fixed: set) -> None:
         dtype=float,
     )
     c.engine.add_rod_plane_contact_anisotropic(
-        i1,
+        index[i1],
         two.origin.reshape(3),
         two.normal,
         k,
