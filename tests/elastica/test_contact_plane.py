@@ -9,128 +9,16 @@ from helpers import contact_scripts as scripts
 
 elastica = pytest.importorskip("elastica")
 
-DT = 1e-4
+DT = scripts.DT
 
 
-def _snake(ea, n_steps=4000, n_elem=20, tilt=0.0, slip_velocity_tol=1e-8):
-    """A continuum-snake-shaped script: gravity, a travelling muscle wave with spline envelope,
-    damping and anisotropic friction on the ground plane."""
-
-    class Snake(ea.BaseSystemCollection, ea.Forcing, ea.Damping, ea.Contact, ea.CallBacks):
-        pass
-
-    sim = Snake()
-    base_length, radius = 0.35, 0.025
-    normal = np.array([0.0, 1.0, 0.0])
-    direction = np.array([np.sin(tilt), 0.0, np.cos(tilt)])
-    E = 1e4
-    rod = ea.CosseratRod.straight_rod(
-        n_elem,
-        np.zeros(3),
-        direction,
-        normal,
-        base_length,
-        radius,
-        1000.0,
-        youngs_modulus=E,
-        shear_modulus=E / 3.0,
-    )
-    sim.append(rod)
-    plane = ea.Plane(plane_origin=np.array([0.0, -radius, 0.0]), plane_normal=normal)
-    sim.append(plane)
-    gravity = 9.80665
-    sim.add_forcing_to(rod).using(ea.GravityForces, acc_gravity=np.array([0.0, -gravity, 0.0]))
-    period = 0.5
-    sim.add_forcing_to(rod).using(
-        ea.MuscleTorques,
-        base_length=base_length,
-        b_coeff=np.array([3.4e-3, 3.3e-3, 4.2e-3, 2.6e-3, 3.6e-3, 3.5e-3]),
-        period=period,
-        wave_number=2.0 * np.pi / base_length,
-        phase_shift=0.0,
-        rest_lengths=rod.rest_lengths,
-        ramp_up_time=0.05,
-        direction=normal,
-        with_spline=True,
-    )
-    froude = 0.1
-    mu = base_length / (period * period * np.abs(gravity) * froude)
-    kinetic = np.array([mu, 1.5 * mu, 2.0 * mu])
-    sim.detect_contact_between(rod, plane).using(
-        ea.RodPlaneContactWithAnisotropicFriction,
-        k=1.0,
-        nu=1e-6,
-        slip_velocity_tol=slip_velocity_tol,
-        static_mu_array=2.0 * kinetic,
-        kinetic_mu_array=kinetic,
-    )
-    sim.dampen(rod).using(ea.AnalyticalLinearDamper, damping_constant=2e-3, time_step=DT)
-    return sim, rod, n_steps
+_snake = scripts.snake
 
 
-def _sliding_rod(ea, n_steps=1500, n_elem=12):
-    """A rod lying on a plane, thrown along and across its axis while spinning: kinetic
-    friction forward/backward and sideways (rolling) until it slows down."""
-
-    class Slide(ea.BaseSystemCollection, ea.Forcing, ea.Contact, ea.CallBacks):
-        pass
-
-    sim = Slide()
-    radius = 0.01
-    rod = ea.CosseratRod.straight_rod(
-        n_elem,
-        np.array([0.0, 0.0, radius]),
-        np.array([1.0, 0.0, 0.0]),
-        np.array([0.0, 0.0, 1.0]),
-        0.3,
-        radius,
-        1000.0,
-        youngs_modulus=1e5,
-    )
-    rod.velocity_collection[0, :] = 0.6
-    rod.velocity_collection[1, :] = 0.3 + 0.5 * np.linspace(0.0, 1.0, n_elem + 1)
-    rod.omega_collection[2, :] = 4.0
-    sim.append(rod)
-    plane = ea.Plane(plane_origin=np.zeros(3), plane_normal=np.array([0.0, 0.0, 1.0]))
-    sim.append(plane)
-    sim.add_forcing_to(rod).using(ea.GravityForces, acc_gravity=np.array([0.0, 0.0, -9.80665]))
-    sim.detect_contact_between(rod, plane).using(
-        ea.RodPlaneContactWithAnisotropicFriction,
-        k=100.0,
-        nu=0.1,
-        slip_velocity_tol=1e-4,
-        static_mu_array=np.array([0.8, 1.2, 1.6]),
-        kinetic_mu_array=np.array([0.4, 0.6, 0.8]),
-    )
-    return sim, rod, n_steps
+_sliding_rod = scripts.sliding_rod
 
 
-def _falling_rod(ea, n_steps=1500, n_elem=12, contact=True, plane_first=False):
-    """A tilted rod dropped onto a plane (normal response, spring and damper only)."""
-
-    class Drop(ea.BaseSystemCollection, ea.Forcing, ea.Contact, ea.CallBacks):
-        pass
-
-    sim = Drop()
-    radius = 0.01
-    rod = ea.CosseratRod.straight_rod(
-        n_elem,
-        np.array([0.0, 0.0, 0.012]),
-        np.array([np.cos(0.2), 0.0, np.sin(0.2)]),
-        np.array([-np.sin(0.2), 0.0, np.cos(0.2)]),
-        0.3,
-        radius,
-        1000.0,
-        youngs_modulus=1e6,
-    )
-    rod.velocity_collection[2, :] = -0.5
-    plane = ea.Plane(plane_origin=np.zeros(3), plane_normal=np.array([0.0, 0.0, 1.0]))
-    for system in (plane, rod) if plane_first else (rod, plane):
-        sim.append(system)
-    sim.add_forcing_to(rod).using(ea.GravityForces, acc_gravity=np.array([0.0, 0.0, -9.80665]))
-    if contact:
-        sim.detect_contact_between(rod, plane).using(ea.RodPlaneContact, k=50.0, nu=0.05)
-    return sim, rod, n_steps
+_falling_rod = scripts.falling_rod
 
 
 def plane_of(sim):

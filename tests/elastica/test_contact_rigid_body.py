@@ -10,56 +10,10 @@ from helpers import contact_scripts as scripts
 
 elastica = pytest.importorskip("elastica")
 
-DT = 1e-4
+DT = scripts.DT
 
 
-def _rod_on_cylinder(ea, n_steps=2500, contact=True, friction=0.0, fixed=True, sphere=False):
-    """A rod along x falls (gravity, initial speed) onto a cylinder lying along y below its
-    middle, slightly off-centre so that it tips and slides."""
-
-    class Sim(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.Contact, ea.CallBacks):
-        pass
-
-    sim = Sim()
-    rod = ea.CosseratRod.straight_rod(
-        16,
-        np.array([-0.17, 0.0, 0.05]),
-        np.array([1.0, 0.0, 0.0]),
-        np.array([0.0, 0.0, 1.0]),
-        0.3,
-        0.008,
-        1000.0,
-        youngs_modulus=1e5,
-    )
-    rod.velocity_collection[2, :] = -0.5
-    rod.velocity_collection[1, :] = 0.1
-    sim.append(rod)
-    if sphere:
-        cylinder = ea.Sphere(center=np.array([0.04, 0.0, 0.0]), base_radius=0.03, density=1000.0)
-    else:
-        cylinder = ea.Cylinder(
-            start=np.array([0.0, -0.1, 0.0]),
-            direction=np.array([0.0, 1.0, 0.0]),
-            normal=np.array([0.0, 0.0, 1.0]),
-            base_length=0.2,
-            base_radius=0.03,
-            density=1000.0,
-        )
-    sim.append(cylinder)
-    if fixed:
-        sim.constrain(cylinder).using(
-            ea.FixedConstraint, constrained_position_idx=(0,), constrained_director_idx=(0,)
-        )
-    sim.add_forcing_to(rod).using(ea.GravityForces, acc_gravity=np.array([0.0, 0.0, -9.80665]))
-    if contact:
-        sim.detect_contact_between(rod, cylinder).using(
-            ea.RodSphereContact if sphere else ea.RodCylinderContact,
-            k=5e3,
-            nu=2.0,
-            velocity_damping_coefficient=10.0,
-            friction_coefficient=friction,
-        )
-    return sim, rod, cylinder, n_steps
+_rod_on_cylinder = scripts.rod_on_body
 
 
 def _run(ea, **kwargs):

@@ -9,79 +9,13 @@ from helpers import contact_scripts as scripts
 
 elastica = pytest.importorskip("elastica")
 
-DT = 1e-4
+DT = scripts.DT
 
 
-def _crossing_rods(ea, n_steps=2000, contact=True, body_first=False):
-    """Rod one along x, rod two along y above it, thrown down onto it (no gravity);
-    ``body_first``: a held sphere, away from the rods, is the first system."""
-
-    class Sim(ea.BaseSystemCollection, ea.Constraints, ea.Contact, ea.CallBacks):
-        pass
-
-    sim = Sim()
-    one = ea.CosseratRod.straight_rod(
-        10,
-        np.array([-0.15, 0.0, 0.0]),
-        np.array([1.0, 0.0, 0.0]),
-        np.array([0.0, 0.0, 1.0]),
-        0.3,
-        0.01,
-        1000.0,
-        youngs_modulus=1e5,
-    )
-    two = ea.CosseratRod.straight_rod(
-        8,
-        np.array([0.02, -0.1, 0.03]),
-        np.array([0.0, 1.0, 0.0]),
-        np.array([0.0, 0.0, 1.0]),
-        0.2,
-        0.008,
-        1000.0,
-        youngs_modulus=1e5,
-    )
-    two.velocity_collection[2, :] = -0.4
-    two.velocity_collection[0, :] = 0.05
-    if body_first:
-        ball = ea.Sphere(center=np.array([1.0, 1.0, 1.0]), base_radius=0.05, density=1000.0)
-        sim.append(ball)
-        sim.constrain(ball).using(
-            ea.FixedConstraint, constrained_position_idx=(0,), constrained_director_idx=(0,)
-        )
-    sim.append(one)
-    sim.append(two)
-    sim.constrain(one).using(
-        ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,)
-    )
-    if contact:
-        sim.detect_contact_between(one, two).using(ea.RodRodContact, k=2e3, nu=1.0)
-    return sim, (one, two), n_steps
+_crossing_rods = scripts.crossing_rods
 
 
-def _curling_rod(ea, n_steps=3000, contact=True):
-    """A soft rod whose rest curvature winds it past a full turn: it curls onto itself."""
-
-    class Sim(ea.BaseSystemCollection, ea.Damping, ea.Contact, ea.CallBacks):
-        pass
-
-    sim = Sim()
-    n, length = 30, 0.5
-    rod = ea.CosseratRod.straight_rod(
-        n,
-        np.zeros(3),
-        np.array([1.0, 0.0, 0.0]),
-        np.array([0.0, 1.0, 0.0]),
-        length,
-        0.01,
-        1000.0,
-        youngs_modulus=2e5,
-    )
-    rod.rest_kappa[0, :] = 2.0 * np.pi / (0.45 * length)
-    sim.append(rod)
-    sim.dampen(rod).using(ea.AnalyticalLinearDamper, damping_constant=0.05, time_step=DT)
-    if contact:
-        sim.detect_contact_between(rod, rod).using(ea.RodSelfContact, k=500.0, nu=0.5)
-    return sim, (rod,), n_steps
+_curling_rod = scripts.curling_rod
 
 
 def _run(ea, build, every=100, **kwargs):
