@@ -11,6 +11,9 @@
 #include <vector>
 
 #include "softkoop/rod/constraint.hpp"
+#include "softkoop/rod/contact_plane.hpp"
+#include "softkoop/rod/contact_rigid_body.hpp"
+#include "softkoop/rod/contact_rod.hpp"
 #include "softkoop/rod/damper.hpp"
 #include "softkoop/rod/forcing.hpp"
 #include "softkoop/rod/frontend_hooks.hpp"
@@ -298,6 +301,78 @@ void bind_elastica(py::module_& root) {
           },
           py::arg("rod"), py::arg("fn"), py::arg("name"),
           "Python forcing `fn(time)` called at every dynamic stage (slow path).")
+      .def(
+          "add_rod_plane_contact",
+          [](Engine& e, int rod, const py::array& origin, const py::array& normal, double k,
+             double nu) {
+            const rod::Plane plane{to_vec3(origin, "plane_origin"),
+                                   to_vec3(normal, "plane_normal")};
+            e.sys.add_interaction(
+                std::make_unique<rod::RodPlaneContact>(rod, e.rod_at(rod).n_elems, plane, k, nu));
+          },
+          py::arg("rod"), py::arg("plane_origin"), py::arg("plane_normal"), py::arg("k"),
+          py::arg("nu"),
+          "RodPlaneContact: plane origin (3,) [m], unit normal (3,), k [N/m], nu [N·s/m].")
+      .def(
+          "add_rod_plane_contact_anisotropic",
+          [](Engine& e, int rod, const py::array& origin, const py::array& normal, double k,
+             double nu, double slip_velocity_tol, const py::array& static_mu,
+             const py::array& kinetic_mu) {
+            const rod::Plane plane{to_vec3(origin, "plane_origin"),
+                                   to_vec3(normal, "plane_normal")};
+            const rod::AnisotropicFriction mu{slip_velocity_tol,
+                                              to_vec3(static_mu, "static_mu_array"),
+                                              to_vec3(kinetic_mu, "kinetic_mu_array")};
+            e.sys.add_interaction(std::make_unique<rod::RodPlaneContact>(rod, e.rod_at(rod).n_elems,
+                                                                         plane, k, nu, mu));
+          },
+          py::arg("rod"), py::arg("plane_origin"), py::arg("plane_normal"), py::arg("k"),
+          py::arg("nu"), py::arg("slip_velocity_tol"), py::arg("static_mu_array"),
+          py::arg("kinetic_mu_array"),
+          "RodPlaneContactWithAnisotropicFriction; mu arrays [forward, backward, sideways].")
+      .def(
+          "add_rod_rod_contact",
+          [](Engine& e, int rod_one, int rod_two, double k, double nu) {
+            e.rod_at(rod_one);
+            e.rod_at(rod_two);
+            e.sys.add_interaction(std::make_unique<rod::RodRodContact>(rod_one, rod_two, k, nu));
+          },
+          py::arg("rod_one"), py::arg("rod_two"), py::arg("k"), py::arg("nu"),
+          "RodRodContact between two rods: k [N/m], nu [N·s/m].")
+      .def(
+          "add_rod_self_contact",
+          [](Engine& e, int rod, double k, double nu) {
+            e.rod_at(rod);
+            e.sys.add_interaction(std::make_unique<rod::RodSelfContact>(rod, k, nu));
+          },
+          py::arg("rod"), py::arg("k"), py::arg("nu"),
+          "RodSelfContact of one rod: k [N/m], nu [N·s/m].")
+      .def(
+          "add_rod_rigid_body_contact",
+          [](Engine& e, int rod, const std::string& shape, const py::array& center,
+             const py::array& directors, double radius, double length, double k, double nu,
+             double velocity_damping, double friction) {
+            e.rod_at(rod);
+            rod::StaticBody b;
+            if (shape == "Cylinder")
+              b.shape = rod::StaticBody::Shape::Cylinder;
+            else if (shape == "Sphere")
+              b.shape = rod::StaticBody::Shape::Sphere;
+            else
+              throw InvalidArgument("shape: 'Cylinder' or 'Sphere', got '" + shape + "'");
+            b.center = to_vec3(center, "rigid body position");
+            b.directors = Mat3R(as_matrix(directors, "rigid body directors", 3, 3));
+            b.radius = radius;
+            b.length = length;
+            e.sys.add_interaction(std::make_unique<rod::RodRigidBodyContact>(
+                rod, b, k, nu, velocity_damping, friction));
+          },
+          py::arg("rod"), py::arg("shape"), py::arg("center"), py::arg("directors"),
+          py::arg("radius"), py::arg("length"), py::arg("k"), py::arg("nu"),
+          py::arg("velocity_damping_coefficient"), py::arg("friction_coefficient"),
+          "RodCylinderContact / RodSphereContact with a static body: shape 'Cylinder' | "
+          "'Sphere', centre (3,) [m], directors (3, 3) (rows d1, d2, d3), radius and length [m], "
+          "k [N/m], nu [N·s/m].")
       .def(
           "add_one_end_fixed",
           [](Engine& e, int rod, const py::array& x0, const py::array& Q0) {

@@ -6,17 +6,21 @@ Forcing, Damping, Connections and CallBacks mixins; `CosseratRod.straight_rod` a
 HelicalBucklingBC; GravityForces, UniformForces, UniformTorques, EndpointForces,
 EndpointForcesSinusoidal, MuscleTorques, MuscleTorquesWithVaryingBetaSplines, SlenderBodyTheory;
 AnalyticalLinearDamper, LaplaceDissipationFilter; FreeJoint, HingeJoint, FixedJoint,
-get_relative_rotation_two_systems; CallBackBaseClass; PositionVerlet, PEFRL; integrate,
-extend_stepper_interface; save_state, load_state; the rod methods callbacks use (centre of
-mass, energies); PyElastica's submodule layout (``softkoop.elastica.external_forces``,
+get_relative_rotation_two_systems; the Contact mixin with Plane, RodPlaneContact,
+RodPlaneContactWithAnisotropicFriction, RodRodContact, RodSelfContact, RodCylinderContact and
+RodSphereContact with a held Cylinder or Sphere; CallBackBaseClass; PositionVerlet, PEFRL;
+integrate, extend_stepper_interface; save_state, load_state; the rod methods callbacks use
+(centre of mass, energies); PyElastica's submodule layout (``softkoop.elastica.external_forces``,
 ``.boundary_conditions``, ``.joint``, ``.dissipation``, ``.callback_functions``, ``.modules``,
-``.restart``, ``.timestepper``, ``.utils``, ``.typing``).
+``.contact_forces``, ``.surface``, ``.rigidbody``, ``.restart``, ``.timestepper``, ``.utils``,
+``.typing``).
 
 `finalize()` compiles the description into the engine and the time loop runs in C++;
 callbacks are called on their sampling steps only. User `NoForces` subclasses work through a
-warned slow path (`SlowPathWarning`). Every other PyElastica name (contact, rigid
-bodies, custom boundary conditions/dampers/joints, ...), also when reached through a rod or
-the simulator, raises NotImplementedError naming it and pointing at docs/elastica.md.
+warned slow path (`SlowPathWarning`). Every other PyElastica name (contact with moving rigid
+bodies, other rigid bodies, custom boundary conditions/dampers/joints, ...), also when reached
+through a rod or the simulator, raises NotImplementedError naming it and pointing at
+docs/elastica.md.
 """
 
 from ._callbacks import CallBackBaseClass, MyCallBack
@@ -27,6 +31,15 @@ from ._constraints import (
     GeneralConstraint,
     HelicalBucklingBC,
     OneEndFixedBC,
+)
+from ._contact import (
+    NoContact,
+    RodCylinderContact,
+    RodPlaneContact,
+    RodPlaneContactWithAnisotropicFriction,
+    RodRodContact,
+    RodSelfContact,
+    RodSphereContact,
 )
 from ._damping import (
     AnalyticalLinearDamper,
@@ -53,7 +66,9 @@ from ._joints import (
     HingeJoint,
     get_relative_rotation_two_systems,
 )
+from ._rigid_bodies import Cylinder, Sphere
 from ._rod import CosseratRod
+from ._surfaces import Plane
 from ._system import (
     BaseSystemCollection,
     CallBacks,
@@ -73,11 +88,14 @@ from .utils import isqrt
 from . import (
     boundary_conditions,
     callback_functions,
+    contact_forces,
     dissipation,  # noqa: F401
     external_forces,
     joint,
     modules,
     restart,
+    rigidbody,
+    surface,
     timestepper,
     typing,
     utils,
@@ -150,6 +168,16 @@ __all__ = [
     "get_relative_rotation_two_systems",
     "CallBackBaseClass",
     "MyCallBack",
+    "NoContact",
+    "RodPlaneContact",
+    "RodPlaneContactWithAnisotropicFriction",
+    "RodRodContact",
+    "RodSelfContact",
+    "RodCylinderContact",
+    "RodSphereContact",
+    "Plane",
+    "Cylinder",
+    "Sphere",
     "PositionVerlet",
     "PEFRL",
     "integrate",

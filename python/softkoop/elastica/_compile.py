@@ -22,9 +22,16 @@ from . import _forces as frc
 from . import _joints as jnt
 from . import _ring_rod as ring
 from ._callbacks import step_skip_of
+from ._contact import (
+    compile_contact,
+    engine_indices,
+    fixed_bodies,
+    on_engine_rods,
+    require_rod_targets,
+)
+from ._errors import unsupported
 from ._forces import SlowPathWarning, overrides_python
 from ._rod import ARRAY_FIELDS, CosseratRod
-from ._errors import unsupported
 
 
 def _snapshot(points):
@@ -373,22 +380,33 @@ def compile_simulator(sim, *, damp_at_finalize: bool = False) -> CompiledSimulat
     ``damp_at_finalize``: run the dampers once after the constraints, as PyElastica 1.0.0's
     finalize does when Constraints precedes Damping in the class bases (the collection decides).
     """
-    rods = list(sim.systems())
+    systems = list(sim.systems())
+    rods = [s for s in systems if isinstance(s, CosseratRod)]
+    index = engine_indices(systems)  # system index -> engine rod index
+    require_rod_targets(sim, systems)
+    fixed = fixed_bodies(sim, systems)
     if not rods:
         raise ValueError(f"{type(sim).__name__}.finalize: no rods were appended")
     engine = _core.elastica.Engine()
     c = CompiledSimulator(engine=engine, rods=rods)
     for i, rod in enumerate(rods):
         _add_rod(engine, rod, i)
-    ring.check_ring_operators(sim, rods)
+    ring.check_ring_operators(sim, systems)
+    n = len(systems)
     for kind, proxy in sim._synchronize:
         if kind == "forcing":
-            _compile_forcing(c, proxy, rods)
+            _compile_forcing(c, on_engine_rods(proxy, index, n), rods)
+        elif kind == "contact":
+            compile_contact(c, proxy, systems, fixed, index)
         else:
-            _compile_connection(engine, proxy, rods)
-    for proxy in sorted(sim._constraint_list, key=lambda p: p.sys_idx):
+            _compile_connection(engine, on_engine_rods(proxy, index, n), rods)
+    on_rods = [
+        on_engine_rods(p, index, n) for p in sim._constraint_list if int(p.sys_idx) % n in index
+    ]
+    for proxy in sorted(on_rods, key=lambda p: p.sys_idx):
         _compile_constraint(engine, proxy, rods)
-    for proxy in sorted(sim._damper_list, key=lambda p: p.sys_idx):
+    dampers = [on_engine_rods(p, index, n) for p in sim._damper_list]
+    for proxy in sorted(dampers, key=lambda p: p.sys_idx):
         _compile_damper(c, proxy, rods)
     for i, rod in enumerate(rods):
         if rod.ring_rod_flag:  # after every other constraint and damper, as in PyElastica
@@ -425,11 +443,11 @@ def compile_simulator(sim, *, damp_at_finalize: bool = False) -> CompiledSimulat
         inst = _instantiate(proxy)
         idx = proxy.sys_idx
         if isinstance(idx, dict):
-            system = {k: rods[v] for k, v in idx.items()}
+            system = {k: systems[v] for k, v in idx.items()}
         elif isinstance(idx, (list, tuple)):
-            system = type(idx)(rods[v] for v in idx)
+            system = type(idx)(systems[v] for v in idx)
         else:
-            system = rods[idx]
+            system = systems[idx]
         skip = step_skip_of(inst, proxy.kwargs)
         if skip is None:
             warnings.warn(

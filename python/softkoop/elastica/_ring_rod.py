@@ -18,11 +18,12 @@ from . import _constraints as bc
 from . import _damping as dmp
 from . import _forces as frc
 from ._errors import unsupported
-from ._rod import (
+from ._rod_arrays import (
     ALPHA_C,
     MATRIX_FIELDS,
     SCALAR_FIELDS,
     VECTOR_FIELDS,
+    inverse_rotate,
     per_element,
     section_arrays,
     voronoi_average,
@@ -77,14 +78,13 @@ def _norms(d: np.ndarray) -> np.ndarray:
 def _initial_strains(position, directors, rest_lengths, rest_voronoi_lengths):
     """σ and κ of a padded ring's initial state, in the float order of PyElastica's
     ``_compute_shear_stretch_strains`` and ``_compute_bending_twist_strains``."""
-    from ._rod import _inverse_rotate
 
     diff = position[..., 1:] - position[..., :-1]
     lengths = _norms(diff) + 1e-14
     tangents = diff / lengths
     sigma = (lengths / rest_lengths) * np.einsum("ijk,jk->ik", directors, tangents)
     sigma[2] -= 1.0
-    return sigma, _inverse_rotate(directors) / rest_voronoi_lengths
+    return sigma, inverse_rotate(directors) / rest_voronoi_lengths
 
 
 def ring_rod_arrays(
@@ -243,10 +243,14 @@ def ring_views(engine, i: int, n: int, array_fields) -> dict:
     return {name: engine.view(i, name)[..., real_slice(n)] for name in array_fields}
 
 
-def check_ring_operators(sim, rods) -> None:
+def check_ring_operators(sim, systems) -> None:
     """NotImplementedError naming the first operator attached to a ring rod that the padded
     storage does not support: only GravityForces, Python forcings, AnalyticalLinearDamper and
-    callbacks act on a ring rod (the others index nodes/elements of an open rod)."""
+    callbacks act on a ring rod (the others index nodes/elements of an open rod). ``systems``
+    are the collection's systems in append order (rods and rigid bodies)."""
+
+    def is_ring(i) -> bool:
+        return bool(getattr(systems[i], "ring_rod_flag", False))
 
     def refuse(what, i):
         raise unsupported(
@@ -258,21 +262,21 @@ def check_ring_operators(sim, rods) -> None:
     for kind, proxy in sim._synchronize:
         if kind == "forcing":
             cls = getattr(proxy, "cls", None)
-            if cls is not None and rods[proxy.sys_idx].ring_rod_flag:
+            if cls is not None and is_ring(proxy.sys_idx):
                 builtin = next((b for b in frc.BUILTIN_FORCINGS if issubclass(cls, b)), None)
                 if builtin not in (None, frc.GravityForces):
                     refuse(cls.__name__, proxy.sys_idx)
         else:
             for i in proxy.sys_idx:
-                if rods[i].ring_rod_flag:
-                    refuse(f"connection {proxy.cls.__name__}", i)
+                if is_ring(i):
+                    refuse(f"{kind} {proxy.cls.__name__}", i)
     for proxy in sim._constraint_list:
-        if rods[proxy.sys_idx].ring_rod_flag and proxy.cls not in _RING_CONSTRAINTS:
+        if is_ring(proxy.sys_idx) and proxy.cls not in _RING_CONSTRAINTS:
             refuse(f"boundary condition {getattr(proxy.cls, '__name__', proxy.cls)}", proxy.sys_idx)
     for proxy in sim._damper_list:
-        rod = rods[proxy.sys_idx]
-        if not rod.ring_rod_flag:
+        if not is_ring(proxy.sys_idx):
             continue
+        rod = systems[proxy.sys_idx]
         if proxy.cls is not dmp.AnalyticalLinearDamper:
             refuse(proxy.cls.__name__, proxy.sys_idx)
         # The legacy protocol's rotational factor uses the element mass, which on the padded

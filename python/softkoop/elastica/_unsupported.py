@@ -35,17 +35,7 @@ def _make(name: str, what: str):
 
 
 _CLASSES = {
-    "NoContact": "contact",
-    "RodRodContact": "contact",
-    "RodCylinderContact": "contact",
-    "RodSelfContact": "contact",
-    "RodSphereContact": "contact",
-    "RodPlaneContact": "contact",
-    "RodPlaneContactWithAnisotropicFriction": "contact",
-    "CylinderPlaneContact": "contact",
-    "Cylinder": "rigid bodies",
-    "Sphere": "rigid bodies",
-    "Plane": "surfaces",
+    "CylinderPlaneContact": "contact with rigid bodies",
     "RigidBodyBase": "rigid bodies",
 }
 
