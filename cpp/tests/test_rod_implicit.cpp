@@ -69,11 +69,35 @@ TEST(BandedLU, SolvesLikeADenseLU) {
     }
   VecX b = VecX::NullaryExpr(n, [&](Index) { return nd(gen); });
   ASSERT_TRUE(band.factor());
+  EXPECT_TRUE(band.pivoted());
   VecX x = b;
   band.solve(x.data());
   const VecX ref = dense.partialPivLu().solve(b);
   EXPECT_LT((x - ref).norm(), 1e-10 * ref.norm());
   EXPECT_LT((dense * x - b).norm(), 1e-10 * b.norm());
+}
+
+TEST(BandedLU, SolvesADiagonallyDominantMatrixWithoutInterchanges) {
+  // The Jacobians of the stepper are near the identity: no row interchange, so the solve takes
+  // the row-by-row path, which must agree with a dense LU as well.
+  std::mt19937 gen(4);
+  std::normal_distribution<double> nd;
+  const int n = 57, kl = 11, ku = 11;
+  linalg::BandedLU band(n, kl, ku);
+  MatX dense = MatX::Zero(n, n);
+  for (int i = 0; i < n; ++i)
+    for (int j = std::max(0, i - kl); j <= std::min(n - 1, i + ku); ++j) {
+      const double v = 0.02 * nd(gen) + (i == j ? 1.0 : 0.0);
+      dense(i, j) = v;
+      band.at(i, j) = v;
+    }
+  VecX b = VecX::NullaryExpr(n, [&](Index) { return nd(gen); });
+  ASSERT_TRUE(band.factor(0.1));
+  EXPECT_FALSE(band.pivoted());
+  VecX x = b;
+  band.solve(x.data());
+  const VecX ref = dense.partialPivLu().solve(b);
+  EXPECT_LT((x - ref).norm(), 1e-12 * ref.norm());
 }
 
 TEST(BandedLU, ReportsASingularMatrix) {

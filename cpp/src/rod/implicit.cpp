@@ -16,6 +16,10 @@ namespace softkoop::rod {
 namespace {
 
 constexpr int kColours = 2 * ImplicitMidpoint::kHalfBand + 1;
+// Threshold of the banded LU's row interchanges (BandedLU::factor): the mass-scaled Jacobian
+// is nearly symmetric positive definite, for which elimination without interchanges is stable;
+// 0.1 (the usual threshold of sparse LU codes) still guards against a small pivot.
+constexpr double kPivotThreshold = 0.1;
 
 // The core forcings read at most the state of the node/element they act on (and time and
 // inputs), so they keep the Jacobian banded and evaluate correctly at the midpoint state.
@@ -64,7 +68,15 @@ ImplicitMidpoint::ImplicitMidpoint(RodSystem& sys, const ImplicitOptions& opt)
   cw_e_ = Field3::Zero(3, ne_);
   for (const auto& [r, d] : sys.dampers())
     static_cast<const AnalyticalLinearDamper&>(*d).add_decay_rates(rod, cv_, cw_, cw_e_);
-  for (auto* v : {&z_, &z_prev_, &r_, &dz_, &zp_, &rp_, &rm_}) v->assign(n_, 0.0);
+  for (auto* v : {&z_, &z_prev_, &r_, &dz_, &zp_, &rp_, &rm_, &row_weight_, &row_scale_, &col_scale_}) v->assign(n_, 0.0);
+  // Rows of G scaled by the node mass / element inertia: W·∂G/∂z ≈ M + (h²/4)·K is then close
+  // to symmetric positive definite (K the stiffness), so the LU rarely needs a row interchange
+  // and keeps its upper bandwidth. The Newton step does not change: W·G = 0 has the same roots.
+  for (int i = 0; i < nn_; ++i)
+    for (int c = 0; c < 3; ++c) row_weight_[6 * i + c] = rod.mass[i];
+  for (int k = 0; k < ne_; ++k)
+    for (int c = 0; c < 3; ++c)
+      row_weight_[6 * k + 3 + c] = rod.diagonal_ ? rod.J_diag(c, k) : rod.mass_moi[k](c, c);
   q0_.assign(9 * static_cast<std::size_t>(ne_), 0.0);
   // Rates a constraint zeroes: their unknowns are pinned to 0 (G_j = z_j), since the midpoint
   // state ignores them; left free they would solve to h·a of a clamped node, a large number
@@ -174,6 +186,25 @@ void ImplicitMidpoint::jacobian(const double* z, double h, linalg::BandedLU& jac
   }
 }
 
+void ImplicitMidpoint::equilibrate() {
+  // Rows weighted by mass/inertia (row_weight_), then D·A·D with D = |diag|^(−1/2): Δv and Δω
+  // columns have different units, and without the symmetric scaling the shear coupling of a
+  // node to its elements (larger than the rotational diagonal by ~1/Δl) would force row
+  // interchanges although the matrix is close to symmetric positive definite.
+  for (int i = 0; i < n_; ++i)
+    for (int j = std::max(0, i - kHalfBand); j <= std::min(n_ - 1, i + kHalfBand); ++j)
+      jac_.at(i, j) *= row_weight_[i];
+  for (int i = 0; i < n_; ++i) {
+    const double d = std::abs(jac_.at(i, i));
+    col_scale_[i] = d > 0 && std::isfinite(d) ? 1.0 / std::sqrt(d) : 1.0;
+  }
+  for (int i = 0; i < n_; ++i) {
+    for (int j = std::max(0, i - kHalfBand); j <= std::min(n_ - 1, i + kHalfBand); ++j)
+      jac_.at(i, j) *= col_scale_[i] * col_scale_[j];
+    row_scale_[i] = row_weight_[i] * col_scale_[i];
+  }
+}
+
 void ImplicitMidpoint::write_end_state(const double* z, double h) { place_state(z, h, 1.0); }
 
 double ImplicitMidpoint::update_norm(const double* dz, const double* z) const {
@@ -202,8 +233,9 @@ bool ImplicitMidpoint::newton(double h) {
     for (double v : r_) rmax = std::max(rmax, std::abs(v));
     last_residual_ = rmax;
     if (!std::isfinite(rmax)) return false;
-    for (int j = 0; j < n_; ++j) dz_[j] = -r_[j];
+    for (int j = 0; j < n_; ++j) dz_[j] = -row_scale_[j] * r_[j];
     jac_.solve(dz_.data());
+    for (int j = 0; j < n_; ++j) dz_[j] *= col_scale_[j];
     for (int j = 0; j < n_; ++j) z_[j] += dz_[j];
     const double nrm = update_norm(dz_.data(), z_.data());
     if (!std::isfinite(nrm)) return false;
@@ -234,7 +266,8 @@ bool ImplicitMidpoint::attempt(double h) {
     bool fresh = false;
     if (!jac_valid_ || jac_h_ != h) {
       jacobian(z_.data(), h, jac_);
-      jac_valid_ = jac_.factor();
+      equilibrate();
+      jac_valid_ = jac_.factor(kPivotThreshold);
       jac_h_ = h;
       fresh = true;
       if (!jac_valid_) return false;

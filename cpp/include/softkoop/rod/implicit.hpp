@@ -85,6 +85,7 @@ class ImplicitMidpoint {
   bool attempt(double h);
   bool newton(double h);
   void predict(double h);
+  void equilibrate();
   void place_state(const double* z, double h, double s);
   double update_norm(const double* dz, const double* z) const;
 
@@ -100,7 +101,7 @@ class ImplicitMidpoint {
   VecX cv_;
   Field3 cw_, cw_e_;
   std::vector<char> fixed_;  // unknowns whose rate a constraint zeroes
-  std::vector<double> z_, z_prev_, r_, dz_, zp_, rp_, rm_;
+  std::vector<double> z_, z_prev_, r_, dz_, zp_, rp_, rm_, row_weight_, row_scale_, col_scale_;
   linalg::BandedLU jac_;
   bool jac_valid_ = false;
   double jac_h_ = 0.0;
