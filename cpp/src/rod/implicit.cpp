@@ -264,7 +264,9 @@ bool ImplicitMidpoint::attempt(double h) {
   predict(h);
   for (int pass = 0; pass < 2; ++pass) {
     bool fresh = false;
-    if (!jac_valid_ || jac_h_ != h) {
+    // The factor stays valid for the same step size; "same" up to round-off, since the last
+    // step of an advance() is the remaining span, which differs from dt by a few ulps.
+    if (!jac_valid_ || std::abs(jac_h_ - h) > 1e-9 * h) {
       jacobian(z_.data(), h, jac_);
       equilibrate();
       jac_valid_ = jac_.factor(kPivotThreshold);
