@@ -561,11 +561,26 @@ void bind_rod(py::module_& root) {
       },
       py::arg("rod") = 0, "Copies of a rod's model constants, strains and energies (diagnostics).");
 
+  py::class_<rod::ImplicitMidpoint>(
+      m, "ImplicitStepper",
+      "The implicit midpoint stepper of a finalized single-rod system, kept between simulate\n"
+      "calls (simulate(..., stepper='implicit', implicit_stepper=it)) so that its factored\n"
+      "Jacobian and adaptive step survive from one call to the next.")
+      .def(py::init([](RodSystem& s) {
+             if (!s.finalized()) throw InvalidArgument("system: call finalize() first");
+             return std::make_unique<rod::ImplicitMidpoint>(s);
+           }),
+           py::arg("system"), py::keep_alive<1, 2>())
+      .def_property_readonly(
+          "stats", [](const rod::ImplicitMidpoint& im) { return implicit_stats_dict(im.stats()); },
+          "Counters since construction: steps, rejected, newton_iterations, jacobians, "
+          "residuals, min_dt.");
+
   m.def(
       "simulate",
       [](RodSystem& s, const py::array& U, long steps_per_sample, double dt,
          const py::array& tracking, bool pos, bool vel, bool dirs, const std::string& stepper,
-         py::object progress) {
+         py::object progress, rod::ImplicitMidpoint* implicit_stepper) {
         check_array(f64(U), "U", {-1, s.n_inputs()});
         auto Uc = py::array_t<double, py::array::c_style | py::array::forcecast>::ensure(U);
         rod::SimulationOptions opt;
@@ -574,6 +589,9 @@ void bind_rod(py::module_& root) {
         opt.stepper = stepper_from(stepper);
         rod::ImplicitStats stats;
         opt.implicit_stats = &stats;
+        if (implicit_stepper && opt.stepper != rod::Stepper::Implicit)
+          throw InvalidArgument("implicit_stepper: only with stepper='implicit'");
+        opt.implicit_stepper = implicit_stepper;
         rod::Recording rec;
         rec.tracking = tracking_pairs(tracking);
         rod::check_tracking(s, rec.tracking);
@@ -592,12 +610,14 @@ void bind_rod(py::module_& root) {
       py::arg("tracking"), py::arg("record_positions") = false,
       py::arg("record_velocities") = false, py::arg("record_directors") = false,
       py::arg("stepper") = "PositionVerlet", py::arg("progress") = py::none(),
+      py::arg("implicit_stepper") = nullptr,
       "Advance `system` in place through schedule U (T, n_inputs) (zero-order hold); returns a "
       "dict of\n"
       "arrays with T+1 samples: t, tracking (T+1, n_tracking, 3) and the requested records (with\n"
       "stepper='implicit' also implicit_stats: steps, rejected, newton_iterations, jacobians, "
       "residuals,\n"
-      "min_dt).");
+      "min_dt). implicit_stepper: an ImplicitStepper on `system` to continue with (it keeps its\n"
+      "Jacobian between calls; its counters accumulate).");
 
   m.def(
       "simulate_batch",
@@ -615,6 +635,7 @@ void bind_rod(py::module_& root) {
         rod::check_tracking(s, rec.tracking);
         const long B = static_cast<long>(Uc.shape(0)), T = static_cast<long>(Uc.shape(1));
         Buffers b = allocate(s, B, T, rec, pos, vel, dirs);
+        std::vector<rod::ImplicitStats> stats(opt.stepper == rod::Stepper::Implicit ? B : 0);
         const double* u = Uc.data();
         // Workers run on a helper thread; this (main) thread polls every 50 ms with the GIL to
         // report progress and honour Ctrl-C (signals are only delivered to the main thread).
@@ -635,7 +656,7 @@ void bind_rod(py::module_& root) {
                     done.store(d);
                     return true;
                   },
-                  &cancel);
+                  &cancel, stats.data());
             } catch (...) {
               err = std::current_exception();
             }
@@ -671,7 +692,13 @@ void bind_rod(py::module_& root) {
         if (py_err) std::rethrow_exception(py_err);
         if (!progress.is_none()) progress(done.load(), B);
         if (err) std::rethrow_exception(err);
-        return to_dict(b, pos, vel, dirs);
+        py::dict d = to_dict(b, pos, vel, dirs);
+        if (opt.stepper == rod::Stepper::Implicit) {
+          py::list per;
+          for (const auto& st : stats) per.append(implicit_stats_dict(st));
+          d["implicit_stats"] = per;
+        }
+        return d;
       },
       py::arg("system"), py::arg("U"), py::arg("steps_per_sample"), py::arg("dt"),
       py::arg("tracking"), py::arg("record_positions") = false,
@@ -680,7 +707,8 @@ void bind_rod(py::module_& root) {
       py::arg("progress") = py::none(),
       "Simulate B independent copies of `system` (unchanged) under U (B, T, n_inputs) on C++ "
       "threads with\n"
-      "the GIL released; progress(done, B) is called from the main thread; Ctrl-C cancels.");
+      "the GIL released; progress(done, B) is called from the main thread; Ctrl-C cancels.\n"
+      "With stepper='implicit' also implicit_stats: one counter dict per trajectory.");
 }
 
 }  // namespace

@@ -60,9 +60,17 @@ def test_batch_equals_single_runs():
     rng = np.random.default_rng(0)
     U = rng.uniform(-0.3, 0.3, size=(3, 5, 10))
     batch = rod.simulate_batch(m, U, threads=2, progress=False)
+    assert len(batch.implicit_stats) == 3
     for b in range(3):
         single = m.simulate(U[b])
         np.testing.assert_array_equal(batch.tracking[b], single.tracking)
+        assert batch.implicit_stats[b] == single.implicit_stats  # per trajectory, its own
+
+
+def test_batch_of_an_explicit_model_has_no_implicit_counters():
+    m = rod.soft_arm(n_elements=10)
+    batch = rod.simulate_batch(m, np.zeros((2, 2, 10)), threads=1, progress=False)
+    assert batch.implicit_stats is None
 
 
 def test_closed_loop_simulator_uses_the_implicit_stepper():
@@ -72,6 +80,26 @@ def test_closed_loop_simulator_uses_the_implicit_stepper():
     y = [sim.step_sample(u) for _ in range(3)]
     ref = m.simulate(np.tile(u, (3, 1)))
     np.testing.assert_allclose(np.array(y), ref.y[1:], rtol=0, atol=1e-9)
+    # one stepper across the samples: its counters are those of the one-call run (a stepper
+    # rebuilt per sample would evaluate a fresh Jacobian in every sample)
+    assert sim.implicit_stats == ref.implicit_stats
+    sim.reset()
+    assert sim.implicit_stats["steps"] == 0
+
+
+def test_a_stepper_of_another_system_is_refused():
+    m = rod.soft_arm(stepper="implicit", dt=1e-3, n_elements=10)
+    other = core.ImplicitStepper(m.system())
+    with pytest.raises(ValueError, match="implicit_stepper"):
+        core.simulate(
+            m.system(),
+            np.zeros((1, 10)),
+            1,
+            1e-3,
+            m.tracking_indices,
+            stepper="implicit",
+            implicit_stepper=other,
+        )
 
 
 def test_several_rods_raise_not_implemented():

@@ -135,9 +135,18 @@ void simulate(RodSystem& sys, const double* U, long T, const SimulationOptions& 
       os << "U: entry (" << i / m << ", " << i % m << ") is not finite; remove NaN/inf inputs";
       throw InvalidArgument(os.str());
     }
-  std::unique_ptr<ImplicitMidpoint> implicit;
-  if (opt.stepper == Stepper::Implicit)
-    implicit = std::make_unique<ImplicitMidpoint>(sys, opt.implicit);
+  std::unique_ptr<ImplicitMidpoint> own;
+  ImplicitMidpoint* implicit = nullptr;
+  if (opt.stepper == Stepper::Implicit) {
+    if (opt.implicit_stepper) {
+      require(&opt.implicit_stepper->system() == &sys,
+              "implicit_stepper: it was built on another system; build it on this one");
+      implicit = opt.implicit_stepper;
+    } else {
+      own = std::make_unique<ImplicitMidpoint>(sys, opt.implicit);
+      implicit = own.get();
+    }
+  }
   record_sample(sys, rec, 0);
   const std::vector<double> speed2_max = speed_bounds_sq(sys);
   const long report_every = std::max(1L, 20000L / opt.steps_per_sample);
@@ -164,7 +173,8 @@ void simulate(RodSystem& sys, const double* U, long T, const SimulationOptions& 
 
 void simulate_batch(const RodSystem& proto, const double* U, long B, long T,
                     const SimulationOptions& opt, const Recording& rec, int threads,
-                    const std::function<bool(long)>& on_done, const std::atomic<bool>* cancel) {
+                    const std::function<bool(long)>& on_done, const std::atomic<bool>* cancel,
+                    ImplicitStats* implicit_stats) {
   require(proto.finalized(), "simulate_batch: the system must be finalized");
   require(B >= 0, "B: must be >= 0");
   check_tracking(proto, rec.tracking);
@@ -187,7 +197,8 @@ void simulate_batch(const RodSystem& proto, const double* U, long B, long T,
         if (rec.directors) r.directors = rec.directors + b * S * ne * 9;
         try {
           SimulationOptions o = opt;
-          o.implicit_stats = nullptr;  // one counter set per trajectory would race: not reported
+          // each trajectory writes its own entry: no two threads share one
+          o.implicit_stats = implicit_stats ? implicit_stats + b : nullptr;
           simulate(sys, U + b * T * m, T, o, r, nullptr, cancel);
         } catch (const SimulationDiverged& e) {
           std::ostringstream os;

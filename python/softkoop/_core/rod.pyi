@@ -6,7 +6,7 @@ import collections.abc
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['RodSystem', 'simulate', 'simulate_batch']
+__all__: list[str] = ['ImplicitStepper', 'RodSystem', 'simulate', 'simulate_batch']
 class RodSystem:
     """
     A system of Cosserat rods stepped together with PositionVerlet.
@@ -159,15 +159,30 @@ class RodSystem:
     @property
     def total_nodes(self) -> int:
         ...
-def simulate(system: RodSystem, U: numpy.ndarray, steps_per_sample: typing.SupportsInt | typing.SupportsIndex, dt: typing.SupportsFloat | typing.SupportsIndex, tracking: numpy.ndarray, record_positions: bool = False, record_velocities: bool = False, record_directors: bool = False, stepper: str = 'PositionVerlet', progress: typing.Any = None) -> dict:
+class ImplicitStepper:
+    """
+    The implicit midpoint stepper of a finalized single-rod system, kept between simulate
+    calls (simulate(..., stepper='implicit', implicit_stepper=it)) so that its factored
+    Jacobian and adaptive step survive from one call to the next.
+    """
+    def __init__(self, system: RodSystem) -> None:
+        ...
+    @property
+    def stats(self) -> dict:
+        """
+        Counters since construction: steps, rejected, newton_iterations, jacobians, residuals, min_dt.
+        """
+def simulate(system: RodSystem, U: numpy.ndarray, steps_per_sample: typing.SupportsInt | typing.SupportsIndex, dt: typing.SupportsFloat | typing.SupportsIndex, tracking: numpy.ndarray, record_positions: bool = False, record_velocities: bool = False, record_directors: bool = False, stepper: str = 'PositionVerlet', progress: typing.Any = None, implicit_stepper: ImplicitStepper = None) -> dict:
     """
     Advance `system` in place through schedule U (T, n_inputs) (zero-order hold); returns a dict of
     arrays with T+1 samples: t, tracking (T+1, n_tracking, 3) and the requested records (with
     stepper='implicit' also implicit_stats: steps, rejected, newton_iterations, jacobians, residuals,
-    min_dt).
+    min_dt). implicit_stepper: an ImplicitStepper on `system` to continue with (it keeps its
+    Jacobian between calls; its counters accumulate).
     """
 def simulate_batch(system: RodSystem, U: numpy.ndarray, steps_per_sample: typing.SupportsInt | typing.SupportsIndex, dt: typing.SupportsFloat | typing.SupportsIndex, tracking: numpy.ndarray, record_positions: bool = False, record_velocities: bool = False, record_directors: bool = False, stepper: str = 'PositionVerlet', threads: typing.SupportsInt | typing.SupportsIndex = 0, progress: typing.Any = None) -> dict:
     """
     Simulate B independent copies of `system` (unchanged) under U (B, T, n_inputs) on C++ threads with
     the GIL released; progress(done, B) is called from the main thread; Ctrl-C cancels.
+    With stepper='implicit' also implicit_stats: one counter dict per trajectory.
     """

@@ -114,6 +114,8 @@ class BatchResult:
     velocities: np.ndarray | None = None
     directors: np.ndarray | None = None
     extra: dict = field(default_factory=dict)
+    #: with ``stepper="implicit"``: one counter dict per trajectory (as SimResult.implicit_stats)
+    implicit_stats: list | None = None
 
     def __len__(self) -> int:
         return int(self.y.shape[0])

@@ -34,11 +34,25 @@ class Simulator:
         self.model = model
         self._system = model.system()
         self._tracking = model.tracking_indices
+        self._implicit = self._implicit_stepper()
+
+    def _implicit_stepper(self):
+        # One implicit stepper per system, kept across samples: it carries the factored
+        # Jacobian and the adaptive step from one sample to the next.
+        if self.model.config.get("stepper") != "implicit":
+            return None
+        return _core.ImplicitStepper(self._system)
 
     def reset(self, state: RodState | None = None) -> np.ndarray:
         """Return to the initial state (or to ``state``); returns the outputs there."""
         self._system = self.model._start_system(state, "state")
+        self._implicit = self._implicit_stepper()
         return self.y
+
+    @property
+    def implicit_stats(self) -> dict | None:
+        """With ``stepper="implicit"``: the stepper's counters since the last reset."""
+        return None if self._implicit is None else self._implicit.stats
 
     def step_sample(self, u) -> np.ndarray:
         """Advance one sample interval holding input ``u`` (n_inputs,); return y (n_outputs,)."""
@@ -54,6 +68,7 @@ class Simulator:
             False,
             self.model.config.get("stepper", "PositionVerlet"),
             None,
+            self._implicit,
         )
         return out["tracking"][-1].reshape(-1)
 
@@ -137,7 +152,9 @@ def simulate_batch(
     -------
     BatchResult
         ``y`` (B, T+1, n_outputs), ``tracking`` (B, T+1, n_tracking, 3), ``t`` (B, T+1), and
-        the requested records with a leading batch axis.
+        the requested records with a leading batch axis; with ``stepper="implicit"`` also
+        ``implicit_stats``, one counter dict per trajectory (keys as in
+        :attr:`SimResult.implicit_stats`).
     """
     Uc = model._schedule(U, batch=True)
     pos, vel, dirs = _check_record(record)
@@ -174,6 +191,7 @@ def simulate_batch(
         positions=model._shape_nodes(out.get("positions"), 2, "nodes"),
         velocities=model._shape_nodes(out.get("velocities"), 2, "nodes"),
         directors=model._shape_nodes(out.get("directors"), 2, "elems"),
+        implicit_stats=out.get("implicit_stats"),
     )
 
 

@@ -68,6 +68,7 @@ class ImplicitMidpoint {
   void refresh_workspace();
 
   const ImplicitStats& stats() const { return stats_; }
+  const RodSystem& system() const { return sys_; }
   int n_unknowns() const { return n_; }
 
   // ---- exposed for tests ----

@@ -38,6 +38,10 @@ struct SimulationOptions {
   Stepper stepper = Stepper::PositionVerlet;
   ImplicitOptions implicit;                 ///< used by Stepper::Implicit
   ImplicitStats* implicit_stats = nullptr;  ///< if set, receives the implicit stepper's counters
+  /// Stepper::Implicit: continue with this stepper (built on the same system) instead of a new
+  /// one, so that a caller advancing sample by sample keeps its factored Jacobian and step-size
+  /// state; its counters then accumulate over the calls.
+  ImplicitMidpoint* implicit_stepper = nullptr;
 };
 
 /// Validate tracking pairs against the system (throws InvalidArgument).
@@ -59,10 +63,13 @@ void simulate(RodSystem& sys, const double* U, long T, const SimulationOptions& 
 /// `threads` threads (<= 0: all cores). Output pointers in `rec` address the stacked (B, ...)
 /// buffers. Results do not depend on the thread count. `on_done(done)` is called after each
 /// trajectory (from a worker thread, serialised); returning false cancels the rest
-/// (Interrupted is thrown). The first error (lowest trajectory index) is rethrown.
+/// (Interrupted is thrown). The first error (lowest trajectory index) is rethrown. With the
+/// implicit stepper, `implicit_stats` (if set, B entries) receives each trajectory's counters;
+/// opt.implicit_stats is ignored.
 void simulate_batch(const RodSystem& proto, const double* U, long B, long T,
                     const SimulationOptions& opt, const Recording& rec, int threads,
                     const std::function<bool(long)>& on_done = nullptr,
-                    const std::atomic<bool>* cancel = nullptr);
+                    const std::atomic<bool>* cancel = nullptr,
+                    ImplicitStats* implicit_stats = nullptr);
 
 }  // namespace softkoop::rod
