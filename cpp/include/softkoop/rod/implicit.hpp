@@ -27,10 +27,13 @@
 namespace softkoop::rod {
 
 /// Tuning of the implicit stepper. Tolerances are on the Newton update of Δv [m/s] and Δω
-/// [rad/s]: an entry is converged when |δ| <= atol + rtol·|rate at the end of the step|.
+/// [rad/s]: an entry is converged when |δ| <= atol + rtol·|rate at the end of the step|. The
+/// Newton error left, at most about atol per step, moves a node by h·atol/2 per step; atol is
+/// chosen well below the midpoint rule's own error at the steps the stepper is meant for and
+/// well above the round-off floor of the updates (docs/implicit.md).
 struct ImplicitOptions {
   double rtol = 1e-9;
-  double atol = 1e-7;
+  double atol = 1e-6;
   int max_newton = 8;  ///< iterations per attempt before the Jacobian is refreshed
   double min_dt_fraction = 1.0 / 4096.0;  ///< smallest step, as a fraction of the nominal dt
   int grow_after = 4;                     ///< accepted steps at a reduced step before it is doubled
