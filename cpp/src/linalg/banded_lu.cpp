@@ -104,15 +104,21 @@ void BandedLU::solve(double* b) const {
       for (int i = k + 1; i <= last_row; ++i) b[i] -= at(i, k) * bk;
     }
   } else {
-    for (int i = 1; i < n_; ++i) {  // L y = b, row i holds L(i, i − kl .. i − 1)
+    // L y = b, row i holds L(i, i − kl .. i − 1). The term of the row just solved is taken
+    // last, so that only one multiply-add separates consecutive rows on the critical path.
+    for (int i = 1; i < n_; ++i) {
       const int lo = std::max(0, i - kl_);
-      b[i] -= dot(&a_[static_cast<std::size_t>(i) * width_ + (lo - i + kl_)], b + lo, i - lo);
+      const double* row = &a_[static_cast<std::size_t>(i) * width_ + (lo - i + kl_)];
+      const int len = i - lo;
+      b[i] = (b[i] - dot(row, b + lo, len - 1)) - row[len - 1] * b[i - 1];
     }
   }
   for (int i = n_ - 1; i >= 0; --i) {  // U x = y, row i holds U(i, i .. i + reach)
     const int len = std::min(n_ - 1, i + reach) - i;
     const double* row = &a_[static_cast<std::size_t>(i) * width_ + kl_];
-    b[i] = (b[i] - dot(row + 1, b + i + 1, len)) * inv_diag_[i];
+    const double far = len > 1 ? dot(row + 2, b + i + 2, len - 1) : 0.0;
+    const double near = len > 0 ? row[1] * b[i + 1] : 0.0;
+    b[i] = ((b[i] - far) - near) * inv_diag_[i];
   }
 }
 
