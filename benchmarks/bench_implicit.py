@@ -16,7 +16,8 @@ Cases (docs/implicit.md):
               0.05 s; tip_err_m against the explicit engine at 0.9x its stability estimate.
 
 One JSON line per (case, integrator, dt) on stdout, with keys case, integrator, n_elements, dt,
-sag_rel_err / f1_rel_err (cantilever), tip_err_m (arm, helix), wall_s, wall_ratio = the explicit
+sag_rel_err / f1_rel_err (cantilever), tip_err_m (arm, helix), wall_s (the shortest of up to 3
+runs, fewer for runs longer than 1 s), wall_ratio = the explicit
 engine's wall time at its largest stable dt divided by this row's (same run, same horizon),
 the implicit stepper's counters, commit and machine. Run:
     PYTHONPATH=python python benchmarks/bench_implicit.py [--quick] [--out FILE]
@@ -58,10 +59,18 @@ def emit(rows: list, out, **kw):
         out.flush()
 
 
-def timed(model, U):
-    t0 = time.perf_counter()
-    res = model.simulate(U)
-    return res, time.perf_counter() - t0
+def timed(model, U, budget_s=1.0, repeats=3):
+    """The result and the shortest wall time of up to `repeats` identical runs (fewer once
+    they have taken `budget_s`): on a shared machine the minimum is the least disturbed."""
+    best, spent = float("inf"), 0.0
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        res = model.simulate(U)
+        wall = time.perf_counter() - t0
+        best, spent = min(best, wall), spent + wall
+        if spent > budget_s:
+            break
+    return res, best
 
 
 def explicit_dt(model, sample_dt):
