@@ -54,50 +54,67 @@ double total_energy(const RodSystem& s, const Vec3& g) {
 
 }  // namespace
 
+namespace {
+
+/// A random banded matrix, entries spread·N(0, 1) plus `diag` on the diagonal, set in both the
+/// banded and a dense copy; solved by both with a random right-hand side.
+struct BandedCase {
+  linalg::BandedLU band;
+  MatX dense;
+  VecX b;
+  BandedCase(int n, int kl, int ku, double spread, double diag, unsigned seed)
+      : band(n, kl, ku), dense(MatX::Zero(n, n)) {
+    std::mt19937 gen(seed);
+    std::normal_distribution<double> nd;
+    for (int i = 0; i < n; ++i)
+      for (int j = std::max(0, i - kl); j <= std::min(n - 1, i + ku); ++j) {
+        const double v = spread * nd(gen) + (i == j ? diag : 0.0);
+        dense(i, j) = v;
+        band.at(i, j) = v;
+      }
+    b = VecX::NullaryExpr(n, [&](Index) { return nd(gen); });
+  }
+  /// max |x − x_dense| / |x_dense| of the banded solve (factor() must have succeeded).
+  double solve_error() const {
+    VecX x = b;
+    band.solve(x.data());
+    const VecX ref = dense.partialPivLu().solve(b);
+    return (x - ref).norm() / ref.norm();
+  }
+};
+
+}  // namespace
+
 TEST(BandedLU, SolvesLikeADenseLU) {
-  std::mt19937 gen(3);
-  std::normal_distribution<double> nd;
-  const int n = 40, kl = 5, ku = 7;
-  linalg::BandedLU band(n, kl, ku);
-  MatX dense = MatX::Zero(n, n);
-  for (int i = 0; i < n; ++i)
-    for (int j = std::max(0, i - kl); j <= std::min(n - 1, i + ku); ++j) {
-      // weak diagonal: pivoting is needed
-      const double v = nd(gen) + (i == j ? 0.1 : 0.0);
-      dense(i, j) = v;
-      band.at(i, j) = v;
-    }
-  VecX b = VecX::NullaryExpr(n, [&](Index) { return nd(gen); });
-  ASSERT_TRUE(band.factor());
-  EXPECT_TRUE(band.pivoted());
-  VecX x = b;
-  band.solve(x.data());
-  const VecX ref = dense.partialPivLu().solve(b);
-  EXPECT_LT((x - ref).norm(), 1e-10 * ref.norm());
-  EXPECT_LT((dense * x - b).norm(), 1e-10 * b.norm());
+  BandedCase c(40, 5, 7, 1.0, 0.1, 3);  // weak diagonal: pivoting is needed
+  ASSERT_TRUE(c.band.factor());
+  EXPECT_TRUE(c.band.pivoted());
+  EXPECT_LT(c.solve_error(), 1e-10);
+  VecX x = c.b;
+  c.band.solve(x.data());
+  EXPECT_LT((c.dense * x - c.b).norm(), 1e-10 * c.b.norm());
 }
 
 TEST(BandedLU, SolvesADiagonallyDominantMatrixWithoutInterchanges) {
-  // The Jacobians of the stepper are near the identity: no row interchange, so the solve takes
-  // the row-by-row path, which must agree with a dense LU as well.
-  std::mt19937 gen(4);
-  std::normal_distribution<double> nd;
-  const int n = 57, kl = 11, ku = 11;
-  linalg::BandedLU band(n, kl, ku);
-  MatX dense = MatX::Zero(n, n);
-  for (int i = 0; i < n; ++i)
-    for (int j = std::max(0, i - kl); j <= std::min(n - 1, i + ku); ++j) {
-      const double v = 0.02 * nd(gen) + (i == j ? 1.0 : 0.0);
-      dense(i, j) = v;
-      band.at(i, j) = v;
-    }
-  VecX b = VecX::NullaryExpr(n, [&](Index) { return nd(gen); });
-  ASSERT_TRUE(band.factor(0.1));
-  EXPECT_FALSE(band.pivoted());
-  VecX x = b;
-  band.solve(x.data());
-  const VecX ref = dense.partialPivLu().solve(b);
-  EXPECT_LT((x - ref).norm(), 1e-12 * ref.norm());
+  // The stepper's equilibrated Jacobians need no row interchange: the solve then takes the
+  // row-by-row path of width ku, which must agree with a dense LU as well.
+  BandedCase c(57, 11, 11, 0.02, 1.0, 4);
+  ASSERT_TRUE(c.band.factor(0.1));
+  EXPECT_FALSE(c.band.pivoted());
+  EXPECT_LT(c.solve_error(), 1e-12);
+}
+
+TEST(BandedLU, ThresholdPivotingKeepsAnAcceptableDiagonal) {
+  // A diagonal of 1 against off-diagonal entries of spread 0.3: classic partial pivoting
+  // interchanges rows; a threshold of 0.1 keeps every diagonal and still solves to round-off.
+  BandedCase classic(30, 2, 2, 0.3, 1.0, 6), threshold(30, 2, 2, 0.3, 1.0, 6);
+  ASSERT_TRUE(classic.band.factor(1.0));
+  EXPECT_TRUE(classic.band.pivoted());
+  EXPECT_LT(classic.solve_error(), 1e-12);
+  ASSERT_TRUE(threshold.band.factor(0.1));
+  EXPECT_FALSE(threshold.band.pivoted());
+  EXPECT_LT(threshold.solve_error(), 1e-12);
+  EXPECT_THROW(threshold.band.factor(0.0), InvalidArgument);
 }
 
 TEST(BandedLU, ReportsASingularMatrix) {

@@ -68,7 +68,9 @@ ImplicitMidpoint::ImplicitMidpoint(RodSystem& sys, const ImplicitOptions& opt)
   cw_e_ = Field3::Zero(3, ne_);
   for (const auto& [r, d] : sys.dampers())
     static_cast<const AnalyticalLinearDamper&>(*d).add_decay_rates(rod, cv_, cw_, cw_e_);
-  for (auto* v : {&z_, &z_prev_, &r_, &dz_, &zp_, &rp_, &rm_, &row_weight_, &row_scale_, &col_scale_}) v->assign(n_, 0.0);
+  for (auto* v :
+       {&z_, &z_prev_, &r_, &dz_, &zp_, &rp_, &rm_, &row_weight_, &row_scale_, &col_scale_})
+    v->assign(n_, 0.0);
   // Rows of G scaled by the node mass / element inertia: W·∂G/∂z ≈ M + (h²/4)·K is then close
   // to symmetric positive definite (K the stiffness), so the LU rarely needs a row interchange
   // and keeps its upper bandwidth. The Newton step does not change: W·G = 0 has the same roots.
