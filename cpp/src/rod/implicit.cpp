@@ -20,6 +20,8 @@ constexpr int kColours = 2 * ImplicitMidpoint::kHalfBand + 1;
 // is nearly symmetric positive definite, for which elimination without interchanges is stable;
 // 0.1 (the usual threshold of sparse LU codes) still guards against a small pivot.
 constexpr double kPivotThreshold = 0.1;
+// Smallest error-reduction factor the Newton stopping test assumes (ImplicitMidpoint::newton).
+constexpr double kEtaFloor = 0.1;
 
 // The core forcings read at most the state of the node/element they act on (and time and
 // inputs), so they keep the Jacobian banded and evaluate correctly at the midpoint state.
@@ -241,11 +243,19 @@ bool ImplicitMidpoint::newton(double h) {
     for (int j = 0; j < n_; ++j) z_[j] += dz_[j];
     const double nrm = update_norm(dz_.data(), z_.data());
     if (!std::isfinite(nrm)) return false;
-    // Modified Newton converges linearly at rate ρ: the error left is about ρ/(1 − ρ)·|δ|.
-    // An update within tolerance that no longer contracts has reached the round-off floor.
+    // Modified Newton converges linearly at rate ρ: the error left after an update δ is about
+    // η·|δ| with η = ρ/(1 − ρ). The first update of a step has no ρ of its own: it uses the
+    // last step's η, relaxed towards 1 (η^0.8), as Hairer & Wanner's Radau5 does (Solving ODEs
+    // II, §IV.8), so a step whose first update already leaves an error within tolerance takes
+    // one iteration. η is floored at kEtaFloor: an update larger than 1/kEtaFloor tolerances
+    // is never accepted on an estimate. An update within tolerance that no longer contracts
+    // has reached the round-off floor.
     const double rho = it > 0 ? nrm / prev : 0.0;
     if (rho >= 1.0 && nrm > 1.0) return false;
-    if (rho >= 1.0 || nrm * std::max(1.0, rho / (1.0 - rho)) <= 1.0) {
+    const double eta =
+        it > 0 ? (rho < 1.0 ? rho / (1.0 - rho) : 1.0) : std::pow(std::max(eta_, kEtaFloor), 0.8);
+    if (it > 0 && rho < 1.0) eta_ = eta;
+    if (rho >= 1.0 || nrm * std::max(kEtaFloor, eta) <= 1.0) {
       // A fresh Jacobian costs 2·23 residuals, an iteration one: keep the factor until the
       // iteration gets slow (a failed attempt also refreshes it). The contraction rate of the
       // last updates is no guide: they sit near the round-off floor of the residual.

@@ -113,6 +113,7 @@ class ImplicitMidpoint {
   double h_ = 0.0;  // current step size of the adaptive controller
   int since_shrink_ = 0;
   double last_residual_ = 0.0;
+  double eta_ = 1.0;  // error-reduction factor ρ/(1 − ρ) of the last contracting iteration
 };
 
 }  // namespace softkoop::rod
