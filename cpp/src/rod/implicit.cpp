@@ -256,10 +256,11 @@ bool ImplicitMidpoint::newton(double h) {
         it > 0 ? (rho < 1.0 ? rho / (1.0 - rho) : 1.0) : std::pow(std::max(eta_, kEtaFloor), 0.8);
     if (it > 0 && rho < 1.0) eta_ = eta;
     if (rho >= 1.0 || nrm * std::max(kEtaFloor, eta) <= 1.0) {
-      // A fresh Jacobian costs 2·23 residuals, an iteration one: keep the factor until the
-      // iteration gets slow (a failed attempt also refreshes it). The contraction rate of the
-      // last updates is no guide: they sit near the round-off floor of the residual.
-      if (it >= 5) jac_valid_ = false;
+      // A fresh Jacobian costs 2·23 residuals, an iteration one residual and one solve: keep
+      // the factor until a step needs 4 or more iterations (a failed attempt also refreshes
+      // it; thresholds of 4–6 were measured, benchmarks/results/implicit.md). The contraction rate of the last updates is
+      // no guide: they sit near the round-off floor of the residual.
+      if (it >= 3) jac_valid_ = false;
       return true;
     }
     prev = nrm;
