@@ -258,8 +258,8 @@ bool ImplicitMidpoint::newton(double h) {
     if (rho >= 1.0 || nrm * std::max(kEtaFloor, eta) <= 1.0) {
       // A fresh Jacobian costs 2·23 residuals, an iteration one residual and one solve: keep
       // the factor until a step needs 4 or more iterations (a failed attempt also refreshes
-      // it; thresholds of 4–6 were measured, benchmarks/results/implicit.md). The contraction rate of the last updates is
-      // no guide: they sit near the round-off floor of the residual.
+      // it; other thresholds: benchmarks/results/implicit.md). The contraction rate of the
+      // last updates is no guide: they sit near the round-off floor of the residual.
       if (it >= 3) jac_valid_ = false;
       return true;
     }
