@@ -16,6 +16,12 @@ namespace softkoop::rod {
 namespace {
 
 constexpr int kColours = 2 * ImplicitMidpoint::kHalfBand + 1;
+// Threshold of the banded LU's row interchanges (BandedLU::factor): the mass-scaled Jacobian
+// is nearly symmetric positive definite, for which elimination without interchanges is stable;
+// 0.1 (the usual threshold of sparse LU codes) still guards against a small pivot.
+constexpr double kPivotThreshold = 0.1;
+// Smallest error-reduction factor the Newton stopping test assumes (ImplicitMidpoint::newton).
+constexpr double kEtaFloor = 0.1;
 
 // The core forcings read at most the state of the node/element they act on (and time and
 // inputs), so they keep the Jacobian banded and evaluate correctly at the midpoint state.
@@ -64,7 +70,17 @@ ImplicitMidpoint::ImplicitMidpoint(RodSystem& sys, const ImplicitOptions& opt)
   cw_e_ = Field3::Zero(3, ne_);
   for (const auto& [r, d] : sys.dampers())
     static_cast<const AnalyticalLinearDamper&>(*d).add_decay_rates(rod, cv_, cw_, cw_e_);
-  for (auto* v : {&z_, &z_prev_, &r_, &dz_, &zp_, &rp_, &rm_}) v->assign(n_, 0.0);
+  for (auto* v :
+       {&z_, &z_prev_, &r_, &dz_, &zp_, &rp_, &rm_, &row_weight_, &row_scale_, &col_scale_})
+    v->assign(n_, 0.0);
+  // Rows of G scaled by the node mass / element inertia: W·∂G/∂z ≈ M + (h²/4)·K is then close
+  // to symmetric positive definite (K the stiffness), so the LU rarely needs a row interchange
+  // and keeps its upper bandwidth. The Newton step does not change: W·G = 0 has the same roots.
+  for (int i = 0; i < nn_; ++i)
+    for (int c = 0; c < 3; ++c) row_weight_[6 * i + c] = rod.mass[i];
+  for (int k = 0; k < ne_; ++k)
+    for (int c = 0; c < 3; ++c)
+      row_weight_[6 * k + 3 + c] = rod.diagonal_ ? rod.J_diag(c, k) : rod.mass_moi[k](c, c);
   q0_.assign(9 * static_cast<std::size_t>(ne_), 0.0);
   // Rates a constraint zeroes: their unknowns are pinned to 0 (G_j = z_j), since the midpoint
   // state ignores them; left free they would solve to h·a of a clamped node, a large number
@@ -174,6 +190,25 @@ void ImplicitMidpoint::jacobian(const double* z, double h, linalg::BandedLU& jac
   }
 }
 
+void ImplicitMidpoint::equilibrate() {
+  // Rows weighted by mass/inertia (row_weight_), then D·A·D with D = |diag|^(−1/2): Δv and Δω
+  // columns have different units, and without the symmetric scaling the shear coupling of a
+  // node to its elements (larger than the rotational diagonal by ~1/Δl) would force row
+  // interchanges although the matrix is close to symmetric positive definite.
+  for (int i = 0; i < n_; ++i)
+    for (int j = std::max(0, i - kHalfBand); j <= std::min(n_ - 1, i + kHalfBand); ++j)
+      jac_.at(i, j) *= row_weight_[i];
+  for (int i = 0; i < n_; ++i) {
+    const double d = std::abs(jac_.at(i, i));
+    col_scale_[i] = d > 0 && std::isfinite(d) ? 1.0 / std::sqrt(d) : 1.0;
+  }
+  for (int i = 0; i < n_; ++i) {
+    for (int j = std::max(0, i - kHalfBand); j <= std::min(n_ - 1, i + kHalfBand); ++j)
+      jac_.at(i, j) *= col_scale_[i] * col_scale_[j];
+    row_scale_[i] = row_weight_[i] * col_scale_[i];
+  }
+}
+
 void ImplicitMidpoint::write_end_state(const double* z, double h) { place_state(z, h, 1.0); }
 
 double ImplicitMidpoint::update_norm(const double* dz, const double* z) const {
@@ -202,20 +237,30 @@ bool ImplicitMidpoint::newton(double h) {
     for (double v : r_) rmax = std::max(rmax, std::abs(v));
     last_residual_ = rmax;
     if (!std::isfinite(rmax)) return false;
-    for (int j = 0; j < n_; ++j) dz_[j] = -r_[j];
+    for (int j = 0; j < n_; ++j) dz_[j] = -row_scale_[j] * r_[j];
     jac_.solve(dz_.data());
+    for (int j = 0; j < n_; ++j) dz_[j] *= col_scale_[j];
     for (int j = 0; j < n_; ++j) z_[j] += dz_[j];
     const double nrm = update_norm(dz_.data(), z_.data());
     if (!std::isfinite(nrm)) return false;
-    // Modified Newton converges linearly at rate ρ: the error left is about ρ/(1 − ρ)·|δ|.
-    // An update within tolerance that no longer contracts has reached the round-off floor.
+    // Modified Newton converges linearly at rate ρ: the error left after an update δ is about
+    // η·|δ| with η = ρ/(1 − ρ). The first update of a step has no ρ of its own: it uses the
+    // last step's η, relaxed towards 1 (η^0.8), as Hairer & Wanner's Radau5 does (Solving ODEs
+    // II, §IV.8), so a step whose first update already leaves an error within tolerance takes
+    // one iteration. η is floored at kEtaFloor: an update larger than 1/kEtaFloor tolerances
+    // is never accepted on an estimate. An update within tolerance that no longer contracts
+    // has reached the round-off floor.
     const double rho = it > 0 ? nrm / prev : 0.0;
     if (rho >= 1.0 && nrm > 1.0) return false;
-    if (rho >= 1.0 || nrm * std::max(1.0, rho / (1.0 - rho)) <= 1.0) {
-      // A fresh Jacobian costs 2·23 residuals, an iteration one: keep the factor until the
-      // iteration gets slow (a failed attempt also refreshes it). The contraction rate of the
+    const double eta =
+        it > 0 ? (rho < 1.0 ? rho / (1.0 - rho) : 1.0) : std::pow(std::max(eta_, kEtaFloor), 0.8);
+    if (it > 0 && rho < 1.0) eta_ = eta;
+    if (rho >= 1.0 || nrm * std::max(kEtaFloor, eta) <= 1.0) {
+      // A fresh Jacobian costs 2·23 residuals, an iteration one residual and one solve: keep
+      // the factor until a step needs 4 or more iterations (a failed attempt also refreshes
+      // it; other thresholds: benchmarks/results/implicit.md). The contraction rate of the
       // last updates is no guide: they sit near the round-off floor of the residual.
-      if (it >= 5) jac_valid_ = false;
+      if (it >= 3) jac_valid_ = false;
       return true;
     }
     prev = nrm;
@@ -232,9 +277,12 @@ bool ImplicitMidpoint::attempt(double h) {
   predict(h);
   for (int pass = 0; pass < 2; ++pass) {
     bool fresh = false;
-    if (!jac_valid_ || jac_h_ != h) {
+    // The factor stays valid for the same step size; "same" up to round-off, since the last
+    // step of an advance() is the remaining span, which differs from dt by a few ulps.
+    if (!jac_valid_ || std::abs(jac_h_ - h) > 1e-9 * h) {
       jacobian(z_.data(), h, jac_);
-      jac_valid_ = jac_.factor();
+      equilibrate();
+      jac_valid_ = jac_.factor(kPivotThreshold);
       jac_h_ = h;
       fresh = true;
       if (!jac_valid_) return false;

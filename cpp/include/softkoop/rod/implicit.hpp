@@ -27,10 +27,13 @@
 namespace softkoop::rod {
 
 /// Tuning of the implicit stepper. Tolerances are on the Newton update of Δv [m/s] and Δω
-/// [rad/s]: an entry is converged when |δ| <= atol + rtol·|rate at the end of the step|.
+/// [rad/s]: an entry is converged when |δ| <= atol + rtol·|rate at the end of the step|. The
+/// Newton error left, at most about atol per step, moves a node by h·atol/2 per step; atol is
+/// chosen well below the midpoint rule's own error at the steps the stepper is meant for and
+/// well above the round-off floor of the updates (docs/implicit.md).
 struct ImplicitOptions {
   double rtol = 1e-9;
-  double atol = 1e-7;
+  double atol = 1e-6;
   int max_newton = 8;  ///< iterations per attempt before the Jacobian is refreshed
   double min_dt_fraction = 1.0 / 4096.0;  ///< smallest step, as a fraction of the nominal dt
   int grow_after = 4;                     ///< accepted steps at a reduced step before it is doubled
@@ -68,6 +71,7 @@ class ImplicitMidpoint {
   void refresh_workspace();
 
   const ImplicitStats& stats() const { return stats_; }
+  const RodSystem& system() const { return sys_; }
   int n_unknowns() const { return n_; }
 
   // ---- exposed for tests ----
@@ -85,6 +89,7 @@ class ImplicitMidpoint {
   bool attempt(double h);
   bool newton(double h);
   void predict(double h);
+  void equilibrate();
   void place_state(const double* z, double h, double s);
   double update_norm(const double* dz, const double* z) const;
 
@@ -100,7 +105,7 @@ class ImplicitMidpoint {
   VecX cv_;
   Field3 cw_, cw_e_;
   std::vector<char> fixed_;  // unknowns whose rate a constraint zeroes
-  std::vector<double> z_, z_prev_, r_, dz_, zp_, rp_, rm_;
+  std::vector<double> z_, z_prev_, r_, dz_, zp_, rp_, rm_, row_weight_, row_scale_, col_scale_;
   linalg::BandedLU jac_;
   bool jac_valid_ = false;
   double jac_h_ = 0.0;
@@ -108,6 +113,7 @@ class ImplicitMidpoint {
   double h_ = 0.0;  // current step size of the adaptive controller
   int since_shrink_ = 0;
   double last_residual_ = 0.0;
+  double eta_ = 1.0;  // error-reduction factor ρ/(1 − ρ) of the last contracting iteration
 };
 
 }  // namespace softkoop::rod
