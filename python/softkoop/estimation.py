@@ -132,6 +132,14 @@ def augmented_detectable(A, C, Bd, Cd, *, tol: float = 1e-9) -> tuple[bool, str]
     return True, ""
 
 
+def _trajectories(X) -> list:
+    """One trajectory (a 2-D array) or a list of them, of any lengths, as a list."""
+    if isinstance(X, np.ndarray):
+        return [X] if X.ndim == 2 else list(X)
+    X = list(X)
+    return [np.asarray(X)] if X and np.ndim(X[0]) == 1 else X
+
+
 def noise_from_residuals(model, Y, U, *, floor: float = 1e-9) -> tuple[np.ndarray, np.ndarray]:
     """Process and measurement noise covariances ``(W, V)`` from one-step residuals.
 
@@ -146,8 +154,7 @@ def noise_from_residuals(model, Y, U, *, floor: float = 1e-9) -> tuple[np.ndarra
     W : (N, N), V : (p, p) symmetric positive (semi)definite, scaled coordinates.
     """
     floor = positive_float(floor, "floor")
-    Ys = [Y] if np.ndim(Y) == 2 else list(Y)
-    Us = [U] if np.ndim(U) == 2 else list(U)
+    Ys, Us = _trajectories(Y), _trajectories(U)
     if len(Ys) != len(Us):
         raise ValueError(f"Y/U: {len(Ys)} output trajectories but {len(Us)} input trajectories")
     A, B, C = np.asarray(model.A), np.asarray(model.B), np.asarray(model.C)
