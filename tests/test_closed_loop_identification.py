@@ -69,17 +69,26 @@ def test_rounds_record_runs_and_refit_on_the_union(arm, open_loop, ident):
     assert np.abs(ident.fit.model_.A - first.model_.A).max() > 1e-6
 
 
-def test_references_are_settled_held_shapes(arm, ident):
+def test_references_are_held_shapes(arm, ident):
     for ref, u in zip(ident.references, ident.reference_inputs):
         y = arm.simulate(np.repeat(u[None], 60, axis=0)).y
         np.testing.assert_allclose(y[-1], ref, rtol=0, atol=1e-12)
-        motion = np.linalg.norm((y[-1] - y[-7]).reshape(-1, 3), axis=1).max()
-        assert motion <= 1e-3
+    assert all(r["unsettled_references"] >= 0 for r in ident.rounds)
+
+
+def test_moving_references_are_redrawn(arm):
+    rngs = [np.random.default_rng([2, i]) for i in range(4)]
+    refs, u, unsettled = cli.random_reachable_references(arm, rngs, settle_steps=150)
+    for i in range(4):
+        y = arm.simulate(np.repeat(u[i][None], 150, axis=0)).y
+        np.testing.assert_allclose(y[-1], refs[i], rtol=0, atol=1e-12)
+        motion = np.linalg.norm((y[-1] - y[-16]).reshape(-1, 3), axis=1).max()
+        assert (motion <= 1e-3) == (i not in unsettled)
 
 
 def test_planar_references_bend_in_one_plane(arm):
     rngs = [np.random.default_rng([1, i]) for i in range(3)]
-    _, u = cli.random_reachable_references(arm, rngs, planar=True, settle_steps=40)
+    _, u, _ = cli.random_reachable_references(arm, rngs, planar=True, settle_steps=40)
     h = arm.n_inputs // 2
     for row in u:  # [-sin(phi) v, cos(phi) v]: the two families are proportional
         a, b = row[:h], row[h:]

@@ -55,8 +55,9 @@ class ClosedLoopIdentification:
     references : (n_runs, p) array, the reference of each closed-loop run (in data order)
     reference_inputs : (n_runs, m) array, the held inputs that made each reference
     run_round : (n_runs,) int array, the round of each closed-loop run
-    rounds : list of dict, per round: ``round``, ``n_runs``, ``tracking_error_m`` (median
-        over the round's runs of the final max point distance to the reference)
+    rounds : list of dict, per round: ``round``, ``n_runs``, ``unsettled_references`` (see
+        :func:`random_reachable_references`), ``tracking_error_m`` (median over the round's
+        runs of the final max point distance to the reference)
     info : dict of the settings
     """
 
@@ -104,7 +105,8 @@ def random_reachable_references(
 
     Returns
     -------
-    refs : (n, p) array, u_star : (n, m) array
+    refs : (n, p) array, u_star : (n, m) array, unsettled : (k,) int array, the references
+    still moving after ``max_tries`` draws (kept: the shape at the end of the hold)
     """
     from softkoop.rod import simulate_batch
 
@@ -126,7 +128,8 @@ def random_reachable_references(
     refs = np.empty((n, int(rod_model.n_outputs)))
     todo = np.arange(n)
     tail = max(1, settle_steps // 10)
-    for _ in range(positive_int(max_tries, "max_tries")):
+    max_tries = positive_int(max_tries, "max_tries")
+    for attempt in range(max_tries):
         held = np.ascontiguousarray(np.repeat(u_star[todo, None, :], settle_steps, axis=1))
         Y = np.asarray(simulate_batch(rod_model, held, threads=threads, progress=False).y)
         if not np.all(np.isfinite(Y)):
@@ -136,11 +139,11 @@ def random_reachable_references(
         refs[todo] = Y[:, -1]
         moving = motion > settle_tol
         todo = todo[moving]
-        if not todo.size:
+        if not todo.size or attempt == max_tries - 1:
             break
         for i in todo:
             u_star[i] = draw(rngs[i])
-    return refs, u_star
+    return refs, u_star, todo
 
 
 def track(
@@ -210,7 +213,8 @@ def closed_loop_identification(
         ``rod_model.simulator()``.
     controller_factory : callable ``(fit, (Y, U)) -> controller``
         Builds the model-only controller (``control(y, r) -> u``, physical units) on a fitted
-        estimator and its training data (e.g. for noise covariances from residuals).
+        estimator and its training data (e.g. for noise covariances from residuals). Built once
+        per round; its ``reset()``, when it has one, is called between runs.
     fitter : callable ``(Y, U) -> fitted estimator``
         E.g. ``lambda Y, U: softkoop.EDMD(delays=2).fit(Y, U)``.
     open_loop_data : (Y, U)
@@ -259,7 +263,7 @@ def closed_loop_identification(
     for k in range(1, rounds + 1):
         Yd, Ud = _select(Y0, U0, runs, k, keep_rounds)
         ctrl_rngs = [np.random.default_rng([seed, k, i]) for i in range(runs_per_round)]
-        refs, u_star = random_reachable_references(
+        refs, u_star, unsettled = random_reachable_references(
             rod_model,
             ctrl_rngs,
             input_bound=bound,
@@ -268,8 +272,12 @@ def closed_loop_identification(
             threads=threads,
         )
         errs = []
+        ctrl = controller_factory(fit, (Yd, Ud))
         for i in range(runs_per_round):
-            ctrl = controller_factory(fit, (Yd, Ud))
+            if i and hasattr(ctrl, "reset"):  # the same controller, forgetting its estimate
+                ctrl.reset()
+            elif i:
+                ctrl = controller_factory(fit, (Yd, Ud))
             Y, U = track(
                 sim,
                 ctrl,
@@ -286,7 +294,12 @@ def closed_loop_identification(
         Yd, Ud = _select(Y0, U0, runs, k + 1, keep_rounds)
         fit = fitter(Yd, Ud)
         history.append(
-            {"round": k, "n_runs": runs_per_round, "tracking_error_m": float(np.median(errs))}
+            {
+                "round": k,
+                "n_runs": runs_per_round,
+                "unsettled_references": int(unsettled.size),
+                "tracking_error_m": float(np.median(errs)),
+            }
         )
         if progress is not None:
             progress(

@@ -1,0 +1,145 @@
+"""Offset-free MPC in kinematic coordinates: the filter, target and MPC act on q = κ(y).
+
+The tracking-point positions of a rod robot are a trigonometric function of its bending, and
+the bending responds nearly linearly to the muscle torques (docs/identification.md, "Kinematic
+observables"). A linear model over the kinematic coordinates q of
+:class:`~softkoop.kinematics.KinematicChains` therefore holds the robot's steady states much
+better than a linear model over y, and q determines y exactly (forward kinematics). This
+controller encodes the measured outputs and the reference, ``q = κ(y)``, ``q_ref = κ(r)``, and
+runs :class:`~softkoop.offset_free.OffsetFreeMPC` on the inner linear model over q
+(:attr:`softkoop.kinematic_model.KinematicModel.inner`). Reaching q_ref without offset reaches
+r without offset, since κ is one-to-one on the chains.
+
+With more coordinates than inputs the target calculator can only meet q_ref in the least-squares
+sense on the model's steady states, which leaves an offset wherever the model's steady-state gain
+is wrong, even for references the plant holds. ``integral_gain`` adds the outer loop of
+:class:`softkoop.closed_loop.IntegralAction` in q: the reference given to the MPC is
+``q_ref + c``, ``c_{k+1} = c_k + gain · P (q_ref − q_k)``, with P the projector onto the range
+of the model's steady-state gain (:func:`softkoop.closed_loop.steady_gain_projection`). At a
+steady state P (q_ref − q) = 0, and near a reference the plant holds, where the model's gain
+approximates the plant's, that leaves q = q_ref.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from softkoop._validation import as_array
+
+__all__ = ["KinematicOffsetFreeMPC"]
+
+
+class KinematicOffsetFreeMPC:
+    """Model-only offset-free MPC on a kinematic model: ``control(y_measured, reference) -> u``.
+
+    Parameters
+    ----------
+    model : softkoop.kinematic_model.KinematicModel
+        With a linear inner model (``KinematicEDMD(form="linear")``).
+    residuals : (Y, U), optional
+        Physical identification data (positions, inputs); encoded to q for the filter's noise
+        covariances (:func:`softkoop.estimation.noise_from_residuals`).
+    Q : float or (n_q,) array
+        Weights of the kinematic coordinates (scaled), default 1.
+    estimator : dict, optional
+        Further keyword arguments of :class:`~softkoop.estimation.KalmanFilter` (W_d, ...).
+    integral_gain : float, optional
+        Gain per sample (0 < gain ≤ 1) of the projected integrator on q (module docstring);
+        default none.
+    max_correction : float
+        Bound on each coordinate's correction (rad or m).
+    **mpc
+        Keyword arguments of :class:`~softkoop.offset_free.OffsetFreeMPC` (horizon, R,
+        R_delta, u_min, u_max, du_max, disturbance, ...).
+
+    Attributes
+    ----------
+    inner : OffsetFreeMPC on the q model; ``timings``, ``qp_failures``, ``last_target`` are
+    its own (``timings["encode"]`` adds the encoding time per call [s]).
+    """
+
+    def __init__(
+        self,
+        model,
+        *,
+        residuals=None,
+        Q=1.0,
+        estimator=None,
+        integral_gain: float | None = None,
+        max_correction: float = 0.5,
+        **mpc,
+    ):
+        from softkoop._validation import positive_float
+        from softkoop.closed_loop import steady_gain_projection
+        from softkoop.kinematic_model import KinematicModel
+        from softkoop.linear_model import LinearModel
+        from softkoop.offset_free import OffsetFreeMPC
+
+        if not isinstance(model, KinematicModel) or not isinstance(model.inner, LinearModel):
+            raise TypeError(
+                "model: expected a KinematicModel with a linear inner model "
+                f"(KinematicEDMD(form='linear')), got {type(model).__name__}"
+            )
+        self.model, self.chains = model, model.chains
+        est = dict(estimator or {})
+        if residuals is not None:
+            try:
+                Y, U = residuals
+            except (TypeError, ValueError) as exc:
+                raise TypeError("residuals: expected a pair (Y, U) of trajectory lists") from exc
+            Ys = [Y] if isinstance(Y, np.ndarray) and Y.ndim == 2 else list(Y)
+            est["residuals"] = ([self.chains.encode(y) for y in Ys], U)
+        self.inner = OffsetFreeMPC(model.inner, Q=Q, estimator=est, **mpc)
+        self.n_inputs, self.n_outputs = self.inner.n_inputs, self.chains.n_outputs
+        self._encode_s: list = []
+        self._ref = None  # (reference, its encoding): held references are encoded once
+        self.integral_gain = None
+        if integral_gain is not None:
+            self.integral_gain = positive_float(integral_gain, "integral_gain")
+            if self.integral_gain > 1.0:
+                raise ValueError(f"integral_gain: must be in (0, 1], got {integral_gain}")
+            self.projection = steady_gain_projection(model.inner)
+        self.max_correction = positive_float(max_correction, "max_correction")
+        self.correction = np.zeros(self.chains.n_coordinates)
+
+    @property
+    def timings(self) -> dict:
+        return {**self.inner.timings, "encode": self._encode_s}
+
+    @property
+    def qp_failures(self) -> int:
+        return self.inner.qp_failures
+
+    @property
+    def last_target(self):
+        return self.inner.last_target
+
+    def reset(self) -> None:
+        """Forget the estimate, the input history, the warm start and the counters."""
+        self.inner.reset()
+        self._encode_s = []
+        self.correction = np.zeros(self.chains.n_coordinates)
+
+    def control(self, y_measured, reference) -> np.ndarray:
+        """Physical input u_k (m,) from the measured positions y_k (p,) and the reference (p,)
+        [m]."""
+        import time
+
+        t0 = time.perf_counter()
+        p = self.n_outputs
+        q = self.chains.encode(as_array(y_measured, "y_measured", shape=(p,)))
+        r = as_array(reference, "reference", shape=(p,))
+        if self._ref is None or not np.array_equal(r, self._ref[0]):
+            self._ref = (r.copy(), self.chains.encode(r))
+        q_ref = self._ref[1]
+        self._encode_s.append(time.perf_counter() - t0)
+        if self.integral_gain is not None:
+            self.correction = np.clip(
+                self.correction + self.integral_gain * (self.projection @ (q_ref - q)),
+                -self.max_correction,
+                self.max_correction,
+            )
+            q_ref = q_ref + self.correction
+        u = self.inner.control(q, q_ref)
+        self.inner.timings["total"][-1] += self._encode_s[-1]
+        return u

@@ -1,0 +1,86 @@
+"""Offset-free MPC in kinematic coordinates: the same controller as OffsetFreeMPC on q, the
+projected integrator removing the offset on a shape a small arm holds, bad input."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+import softkoop.rod as rod
+from softkoop.kinematic_model import KinematicEDMD
+from softkoop.kinematic_offset_free import KinematicOffsetFreeMPC
+from softkoop.offset_free import OffsetFreeMPC
+
+MPC = dict(horizon=10, R=1e-2, R_delta=0.3, u_min=-1.0, u_max=1.0)
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return rod.soft_arm(n_elements=6)
+
+
+@pytest.fixture(scope="module")
+def fitted(arm):
+    rng = np.random.default_rng(0)
+    U = np.repeat(rng.uniform(-0.4, 0.4, (12, 8, arm.n_inputs)), 25, axis=1)
+    Y = list(np.asarray(rod.simulate_batch(arm, np.ascontiguousarray(U), progress=False).y))
+    U = [np.vstack([u, u[-1:]]) for u in U]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the clamped base: constant channels of the q fit
+        return KinematicEDMD(arm, delays=1).fit(Y, U), (Y, U)
+
+
+def test_is_offset_free_mpc_on_the_kinematic_coordinates(arm, fitted):
+    est, data = fitted
+    chains = est.model_.chains
+    kin = KinematicOffsetFreeMPC(est.model_, residuals=data, **MPC)
+    Q = [chains.encode(y) for y in data[0]]
+    ref = OffsetFreeMPC(est.model_.inner, Q=1.0, estimator=dict(residuals=(Q, data[1])), **MPC)
+    y, r = data[0][3][40], data[0][5][-1]
+    for k in range(5):
+        u = kin.control(y, r)
+        np.testing.assert_allclose(u, ref.control(chains.encode(y), chains.encode(r)), atol=1e-12)
+        y = data[0][3][41 + k]
+    assert len(kin.timings["encode"]) == 5 and kin.qp_failures == 0
+    kin.reset()
+    assert kin.timings["encode"] == [] and kin.timings["total"] == []
+
+
+def _final_error(arm, controller, target, n_steps=200):
+    sim = arm.simulator()
+    sim.reset()
+    y = np.asarray(sim.y)
+    for _ in range(n_steps):
+        y = np.asarray(sim.step_sample(controller.control(y, target)))
+    return np.linalg.norm((y - target).reshape(-1, 3), axis=1).max()
+
+
+def test_projected_integrator_removes_the_least_squares_offset(arm, fitted):
+    est, data = fitted
+    u_star = np.random.default_rng(7).uniform(-0.3, 0.3, arm.n_inputs)
+    target = arm.simulate(np.repeat(u_star[None], 300, axis=0)).y[-1]  # a shape the arm holds
+    opts = dict(residuals=data, estimator=dict(W_d=1e-3), **MPC)
+    plain = _final_error(arm, KinematicOffsetFreeMPC(est.model_, **opts), target)
+    integ = KinematicOffsetFreeMPC(est.model_, integral_gain=0.05, **opts)
+    with_integrator = _final_error(arm, integ, target)
+    # more coordinates than inputs: the output-disturbance target alone keeps an offset
+    assert plain > 0.01
+    assert with_integrator < 3e-3 and with_integrator < 0.2 * plain
+    assert np.abs(integ.correction).max() > 0
+    integ.reset()
+    assert not integ.correction.any()
+
+
+def test_bad_input(fitted):
+    est, data = fitted
+    with pytest.raises(TypeError, match="model: expected a KinematicModel"):
+        KinematicOffsetFreeMPC(est.model_.inner, **MPC)
+    with pytest.raises(ValueError, match="integral_gain"):
+        KinematicOffsetFreeMPC(est.model_, integral_gain=2.0, **MPC)
+    with pytest.raises(TypeError, match="residuals"):
+        KinematicOffsetFreeMPC(est.model_, residuals=3, **MPC)
+    kin = KinematicOffsetFreeMPC(est.model_, residuals=data, **MPC)
+    with pytest.raises(ValueError, match="reference"):
+        kin.control(data[0][0][0], np.zeros(3))
