@@ -1,10 +1,9 @@
-"""benchmarks/bench_control.py: metrics, the loaded-plant switch and the results page."""
+"""benchmarks/bench_control.py: a thin CLI over softkoop.tasks.robustness (flags → SuiteConfig,
+JSON lines appended, the page regenerated)."""
 
 import importlib.util
 import json
 import pathlib
-
-import numpy as np
 
 _root = pathlib.Path(__file__).resolve().parents[2]
 _spec = importlib.util.spec_from_file_location(
@@ -14,56 +13,53 @@ bc = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(bc)
 
 
-def test_metrics_recovery_and_tip_time():
-    dt, n = 0.01, 400
-    ref = np.zeros(6)
-    ref[3:] = bc.TIP_TARGET
-    Y = np.tile(ref, (n + 1, 1))
-    Y[:50, 3] += 0.05  # off by 5 cm for 0.5 s, then on the target
-    Y[200:230, 3] += 0.02  # the scenario's step at 2 s knocks it off for 0.3 s
-    m = bc.metrics("tip", Y, ref, dt, 200, 50, "input_bias")
-    assert abs(m["time_to_1cm_s"] - 2.3) < 1e-9  # "stays within" counts the late excursion
-    assert abs(m["recovery_s"] - 0.3) < 1e-9
-    assert m["worst_rmse_m"] == 0.0
-    assert bc.metrics("tip", Y, ref, dt, 200, 50, "nominal")["recovery_s"] is None
+def test_flags_reach_the_suite_and_lines_are_written(tmp_path, monkeypatch):
+    got = {}
 
+    def fake_run_suite(cfg, *, stamp, on_line, log):
+        got["cfg"] = cfg
+        rec = {
+            "controller": "model_only",
+            "task": "fold",
+            "scenario": "tip_load",
+            "seed": 1,
+            "worst_rmse_m": 0.001,
+            "time_to_1cm_s": None,
+            "recovery_s": 0.2,
+            "rmse_percent_of_edge": 0.4,
+            "ctrl_ms_median": 5.0,
+            "ctrl_ms_max": 9.0,
+            "ctrl_ms_p99": 8.0,
+            "qp_failures": 0,
+            **stamp,
+        }
+        on_line(rec)
+        return [rec]
 
-def test_switch_to_loaded_keeps_the_state():
-    plant = bc.plant_model()
-    a, b = plant.simulator(), plant.simulator()
-    u = np.full(plant.n_inputs, 0.05)
-    for _ in range(30):
-        a.step_sample(u)
-        b.step_sample(u)
-    bc.switch_to_loaded(b, plant, np.zeros(3))  # zero force: the same motion
-    for _ in range(30):
-        ya, yb = a.step_sample(u), b.step_sample(u)
-    assert np.abs(ya - yb).max() < 1e-4 and abs(a.t - b.t) < 1e-12
-    bc.switch_to_loaded(b, plant, np.array([-2.0, 0.0, 0.0]))
-    for _ in range(30):
-        ya, yb = a.step_sample(u), b.step_sample(u)
-    assert yb[-3] < ya[-3] - 1e-3  # the load pushes the tip along −x
-
-
-def test_page_groups_seeds(tmp_path):
-    rec = {
-        "controller": "model_only",
-        "task": "C",
-        "scenario": "input_bias",
-        "time_to_1cm_s": None,
-        "ctrl_ms_median": 0.5,
-        "ctrl_ms_max": 3.0,
-        "ctrl_ms_p99": 1.0,
-        "qp_failures": 1,
-    }
-    lines = [
-        dict(rec, seed=0, worst_rmse_m=0.002, recovery_s=0.4),
-        dict(rec, seed=1, worst_rmse_m=0.004, recovery_s=None),
+    monkeypatch.setattr(bc, "run_suite", fake_run_suite)
+    monkeypatch.syspath_prepend(str(_root / "benchmarks"))
+    out, page = tmp_path / "c.jsonl", tmp_path / "c.md"
+    argv = [
+        "--system",
+        "grid",
+        "--quick",
+        "--scenarios",
+        "nominal",
+        "tip_load",
+        "--n-train",
+        "6",
+        "--out",
+        str(out),
+        "--page",
+        str(page),
     ]
-    page = tmp_path / "control.md"
-    page.write_text("# head\n\nkept text\n")
-    bc.write_page(lines, page)
-    text = page.read_text()
-    assert text.startswith("# head\n\nkept text\n<!-- table -->")
-    assert "| model_only | C | input_bias | 2 | 3 / 4 | — | 0.4 / never | 0.5 / 1 / 3 | 2 |" in text
-    json.dumps(lines)
+    assert bc.main(argv) == 0
+    cfg = got["cfg"]
+    assert cfg.system == "grid" and cfg.seeds == (0, 1) and cfg.tasks == ("fold", "bowl", "franke")
+    assert cfg.scenarios == ("nominal", "tip_load") and cfg.identification.n_train == 6
+    assert cfg.identification.delays == 0 and cfg.load_n == 0.5
+    rec = json.loads(out.read_text().splitlines()[0])
+    assert rec["task"] == "fold" and "commit" in rec and "machine" in rec
+    assert "| model_only | fold | tip_load | 1 |" in page.read_text()
+    assert bc.main(["--quick", "--out", str(out), "--page", str(page)]) == 0
+    assert got["cfg"].tasks == ("tip",) and got["cfg"].system == "arm"

@@ -436,6 +436,18 @@ def _build_grid(cfg: dict):
         raise ValueError("force_scale: must be finite")
     for k in range(len(layout)):
         s.add_actuated_uniform_force(k, normal, scale)
+    end_force = cfg.get("end_force")  # optional constant lab-frame force [N] at one rod's end
+    if end_force is not None:  # node (a disturbance for robustness tests; not a default key)
+        rod = end_force.get("rod") if isinstance(end_force, dict) else None
+        if isinstance(rod, bool) or not isinstance(rod, (int, np.integer)):
+            raise ValueError(
+                f"end_force: expected {{'rod': int, 'force': [fx, fy, fz]}}, got {end_force!r}"
+            )
+        if not 0 <= int(rod) < len(layout):
+            raise ValueError(f"end_force.rod: expected 0..{len(layout) - 1}, got {rod}")
+        s.add_endpoint_forces(
+            int(rod), np.zeros(3), np.asarray(_vec(end_force["force"], "end_force.force")), 1e-12
+        )
     for k in range(len(layout)):
         _add_damping(s, k, cfg)
     s.finalize()

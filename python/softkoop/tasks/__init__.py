@@ -6,6 +6,9 @@ library's public pieces into jobs and writes run directories. Nothing in the lib
 * :mod:`softkoop.tasks.config`: schemas and checks of job configs, the embedded default;
 * :mod:`softkoop.tasks.common`: the run context and the stages every job shares;
 * :mod:`softkoop.tasks.arm`, :mod:`softkoop.tasks.grid`: the jobs;
+* :mod:`softkoop.tasks.robustness`: the robustness suite of the model-only controller (its
+  scenarios, models, references, metrics and table in ``robustness_*``), shared by the main job
+  and ``benchmarks/bench_control.py``; :mod:`softkoop.tasks.planar_tip`: the arm's planar bends;
 * :mod:`softkoop.tasks.run_dir`: run directories (replaced only by a finished run);
 * :mod:`softkoop.tasks.report`, :mod:`softkoop.tasks.plots`: metrics, report, figures.
 """

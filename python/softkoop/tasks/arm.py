@@ -34,6 +34,7 @@ import numpy as np
 from softkoop.references import model_steady, shoot_on_physics
 from softkoop.tasks.common import CountingController, RunContext, RunResult, Stages, time_models
 from softkoop.tasks.config import ARM_TASKS
+from softkoop.tasks.planar_tip import planar_letter_bend, planar_tip_bend
 
 __all__ = ["run_arm_job"]
 
@@ -147,37 +148,35 @@ def _shoot_planar_reference(ctx, steady, task: str, target, weights, *, plant=No
     s_nodes = np.linspace(0.0, L, n_el + 1)
     if task == "tip":
         tip = np.asarray(target[-1], dtype=np.float64)
-        phi = float(np.arctan2(tip[1], tip[0]))
-        cs, sn = np.cos(phi), np.sin(phi)
-        dense = np.zeros((n_el + 1, 2))
-        dense[-1] = [np.hypot(tip[0], tip[1]), tip[2]]
-        w_dense = np.zeros(n_el + 1)
-        w_dense[-1] = 1.0
-        bound_y = b / max(abs(cs), abs(sn))
+        bend = planar_tip_bend(n_el, tip, b)
         fit, t_ol = None, None
         if rc["tip_selection"] == "fastest":
             fit, t_ol = _fastest_tip_solution(
-                ctx, model if plant is None else plant, statics, dense, w_dense, bound_y, phi, tip
+                ctx, model if plant is None else plant, statics, bend, tip
             )
         if fit is None:
             fit = statics.fit(
-                dense,
-                weights=w_dense,
-                bound=bound_y,
+                bend.dense,
+                weights=bend.weights,
+                bound=bend.bound,
                 n_starts=rc["planar_starts"],
                 seed=ctx.cfg["run"]["seed"],
                 prefer_small=True,
             )
-        u = np.concatenate([-sn * fit.values, cs * fit.values])
     else:
-        phi, cs, sn = 0.0, 1.0, 0.0
-        dense = shapes.letter_curve(
-            task, s_nodes, length=L, base_fraction=rc["letters_base_fraction"]
-        )[:, [0, 2]]
-        fit = statics.fit(dense, bound=b, n_starts=rc["planar_starts"], seed=ctx.cfg["run"]["seed"])
-        u = np.concatenate([np.zeros(ncp), fit.values])
+        bend = planar_letter_bend(
+            shapes.letter_curve(task, s_nodes, length=L, base_fraction=rc["letters_base_fraction"])[
+                :, [0, 2]
+            ],
+            b,
+        )
+        fit = statics.fit(
+            bend.dense, bound=bend.bound, n_starts=rc["planar_starts"], seed=ctx.cfg["run"]["seed"]
+        )
+    phi, dense = bend.azimuth_rad, bend.dense
+    u = bend.inputs(fit.values)
     u_planar = np.concatenate([np.zeros(ncp), fit.values])
-    rot = np.array([[cs, -sn, 0.0], [sn, cs, 0.0], [0.0, 0.0, 1.0]])
+    rot = bend.rotation()
     final = shapes.RodSteadyState(
         model, damping_constant=None, settle_s=rc["final_settle_s"], threads=ctx.threads
     )
@@ -221,7 +220,7 @@ def _shoot_planar_reference(ctx, steady, task: str, target, weights, *, plant=No
     )
 
 
-def _fastest_tip_solution(ctx, model, statics, dense, w_dense, bound_y, phi, tip):
+def _fastest_tip_solution(ctx, model, statics, bend, tip):
     """Of the exact planar tip solutions (smallest max |u| first, ``tip_candidates`` of them),
     the one whose constant 3-D hold from rest on the plant brings the tip within 1 cm soonest
     and keeps it there to the end of the tip run, or, if none does (the equilibrium is unstable,
@@ -232,17 +231,17 @@ def _fastest_tip_solution(ctx, model, statics, dense, w_dense, bound_y, phi, tip
     from softkoop import shapes
 
     rc = ctx.cfg["references"]
+    dense, w_dense = bend.dense, bend.weights
     sols = statics.exact_solutions(
         dense,
         weights=w_dense,
-        bound=bound_y,
+        bound=bend.bound,
         n_starts=rc["planar_starts"],
         seed=ctx.cfg["run"]["seed"],
     )[: rc["tip_candidates"]]
     if len(sols) == 0:
         return None, None
-    cs, sn = np.cos(phi), np.sin(phi)
-    U = np.concatenate([-sn * sols, cs * sols], axis=1)
+    U = np.stack([bend.inputs(y) for y in sols])
     n = int(round(ctx.cfg["closed_loop"]["tip_duration_s"] / float(model.sample_dt)))
     Y = np.asarray(
         rod.simulate_batch(

@@ -1,0 +1,75 @@
+"""The robustness suite's figures of one run: tracking, time to the tip's 1 cm, recovery after
+the scenario's step, and the controller's time per step.
+
+* ``worst_rmse_m``: worst per-axis tracking-point RMSE over the final window (the clamped base
+  excluded), :func:`softkoop.closed_loop.worst_rmse`;
+* ``time_to_1cm_s`` (the tip): the first time after which the tip stays within 1 cm;
+* ``recovery_s`` (the step scenarios): the time after the step from which the error stays within
+  the tolerance (the tip: 1 cm of the set point; arm shapes: 5 mm max point distance; grid:
+  1 % of the cell edge, RMSE over the points), None for never;
+* ``rmse_percent_of_edge`` (grid): RMSE over the points and the final window, % of the edge.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from softkoop.tasks.robustness_scenarios import step_scenarios
+
+__all__ = ["controller_figures", "run_figures"]
+
+
+def run_figures(
+    task, Y, reference, dt, step_k, final_window, scenario, *, tip_target=None, edge_m=None
+) -> dict:
+    """Figures of a run's outputs ``Y`` (T + 1, p) against ``reference`` (p,): ``tip_target``
+    (3,) for the tip task, ``edge_m`` for grid tasks (tolerance 1 % of it)."""
+    from softkoop import closed_loop as cl
+
+    t = dt * np.arange(Y.shape[0])
+    P = Y.reshape(Y.shape[0], -1, 3)
+    R = reference.reshape(-1, 3)
+    rmse = cl.tracking_rmse(Y, reference, window=final_window)
+    if edge_m is not None:  # grid: every point (the clamped ones have no error)
+        out = {"worst_rmse_m": cl.worst_rmse(rmse), "time_to_1cm_s": None}
+        out["rmse_percent_of_edge"] = cl.grid_rmse_percent(
+            Y, reference, edge_m, window=final_window
+        )
+        dist = np.sqrt(np.mean(np.sum((P - R[None]) ** 2, axis=2), axis=1))
+        tol = 0.01 * edge_m
+    else:  # the arm: the clamped base point cannot move
+        out = {"worst_rmse_m": cl.worst_rmse(rmse[1:])}
+        if task == "tip":
+            dist = cl.point_distance(Y, tip_target)
+            out["time_to_1cm_s"] = cl.time_to_within(t, dist, 0.01)
+            out["tip_final_m"] = float(dist[-1])
+            tol = 0.01
+        else:
+            dist = np.linalg.norm(P[:, 1:] - R[None, 1:], axis=2).max(axis=1)
+            out["time_to_1cm_s"] = None
+            tol = 0.005
+    out["recovery_s"] = (
+        cl.time_to_within(t[step_k:], dist[step_k:], tol) if scenario in step_scenarios else None
+    )
+    return out
+
+
+def controller_figures(ctrl) -> dict:
+    """The controller's time per step [ms] (median, max, p99, first; estimator, target and QP
+    medians) and its QP failures."""
+    tot = np.asarray(ctrl.timings["total"]) * 1e3
+
+    def med(key):
+        v = ctrl.timings[key]
+        return float(np.median(v) * 1e3) if len(v) else None
+
+    return {
+        "ctrl_ms_median": float(np.median(tot)) if tot.size else None,
+        "ctrl_ms_max": float(tot.max()) if tot.size else None,
+        "ctrl_ms_p99": float(np.percentile(tot, 99)) if tot.size else None,
+        "ctrl_ms_first": float(tot[0]) if tot.size else None,
+        "estimator_ms_median": med("estimator"),
+        "target_ms_median": med("target"),
+        "qp_ms_median": med("qp"),
+        "qp_failures": int(ctrl.qp_failures),
+    }

@@ -1,0 +1,197 @@
+"""The robustness suite's models and controllers: identification data, the identified model,
+and the controller of each option.
+
+Model-only data (the headline): task-agnostic open-loop runs from rest under random
+piecewise-constant inputs (:func:`identification_data`). Plant-knowledge data (the
+``local_data`` options, reported beside the headline and labelled so): ramps towards a task's
+shot inputs u* (:func:`local_data`, as the main job's task-local banks).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "CONTROLLERS",
+    "IdentificationSettings",
+    "adapt_figures",
+    "identification_data",
+    "identify_model",
+    "local_data",
+    "make_controller",
+    "moving_outputs",
+]
+
+# "model_only": the headline; the others are options (``local_data*`` use plant knowledge).
+CONTROLLERS = ("model_only", "input_bias_model", "online_rls", "local_data", "local_data_input")
+
+
+@dataclass(frozen=True)
+class IdentificationSettings:
+    """The task-agnostic open-loop data and the EDMD model fitted to it.
+
+    n_train : runs; n_steps : samples per run; amplitude : input amplitude (U[−a, a] per input);
+    hold_s : hold of each piecewise-constant level [s]; delays, degree : the EDMD dictionary;
+    w_d : the disturbance states' random-walk variance (scaled²) of the controller's filter.
+    """
+
+    n_train: int = 48
+    n_steps: int = 300
+    amplitude: float = 0.5
+    hold_s: float = 0.5
+    delays: int = 2
+    degree: int = 1
+    w_d: float = 1e-4
+
+    @classmethod
+    def for_system(cls, system: str, **overrides) -> "IdentificationSettings":
+        """The defaults of ``system``: the arm's (above), or the grid's (24 runs of 3 s,
+        amplitude 1, held 0.3 s, a static lift: delays 0, degree 1; the grid is stiff and
+        settles within a few samples, so positions alone predict it)."""
+        base = (
+            cls()
+            if system == "arm"
+            else cls(n_train=24, n_steps=300, amplitude=1.0, hold_s=0.3, delays=0, degree=1)
+        )
+        return cls(**{**base.__dict__, **{k: v for k, v in overrides.items() if v is not None}})
+
+
+def _with_last_input(U):
+    """Per-run inputs padded to the outputs' length (the EDMD data layout: T + 1 rows)."""
+    return [np.vstack([u, u[-1:]]) for u in U]
+
+
+def identification_data(model, seed: int, settings: IdentificationSettings, threads: int):
+    """Task-agnostic open-loop data ``(Ys, Us)`` (lists of (T + 1, p) and (T + 1, m)): random
+    piecewise-constant inputs from rest, seeded by ``seed``."""
+    import softkoop.rod as rod
+    from softkoop.data.schedules import piecewise_constant
+
+    rng = np.random.default_rng(1000 + seed)
+    hold = max(1, int(round(settings.hold_s / model.sample_dt)))
+    U = np.stack(
+        [
+            piecewise_constant(
+                settings.n_steps,
+                model.n_inputs,
+                rng,
+                hold_steps=hold,
+                amplitude=settings.amplitude,
+            )
+            for _ in range(settings.n_train)
+        ]
+    )
+    Y = np.asarray(rod.simulate_batch(model, U, threads=threads, progress=False).y)
+    return list(Y), _with_last_input(U)
+
+
+def local_data(
+    model,
+    u_star,
+    seed: int,
+    threads: int,
+    *,
+    n_traj: int = 32,
+    duration_s: float = 2.0,
+    amplitude: float = 0.05,
+    hold_s: float = 0.2,
+    end_scale=(0.8, 1.1),
+):
+    """Plant-knowledge data around a task (as the main job's task-local banks): ramps from rest
+    to c·u* (c uniform in ``end_scale``) with ±``amplitude`` input steps held ``hold_s`` [s].
+    NOT model-only: it uses the task's shot inputs ``u_star`` (m,)."""
+    import softkoop.rod as rod
+
+    rng = np.random.default_rng(9000 + seed)
+    dt = float(model.sample_dt)
+    n = int(round(duration_s / dt))
+    hold = max(1, int(round(hold_s / dt)))
+    U = np.empty((n_traj, n, model.n_inputs))
+    for i in range(n_traj):
+        ramp = np.minimum(1.0, np.arange(1, n + 1) / max(1, int(rng.uniform(0.3, 1.5) / dt)))
+        levels = rng.uniform(-amplitude, amplitude, (int(np.ceil(n / hold)), model.n_inputs))
+        U[i] = np.clip(
+            rng.uniform(*end_scale) * ramp[:, None] * u_star[None]
+            + np.repeat(levels, hold, axis=0)[:n],
+            -1.0,
+            1.0,
+        )
+    Y = np.asarray(rod.simulate_batch(model, U, threads=threads, progress=False).y)
+    return list(Y), _with_last_input(U)
+
+
+def identify_model(data, settings: IdentificationSettings, *, online: bool = False):
+    """The fitted estimator of the controller's model on ``data`` = (Ys, Us): a batch
+    :class:`softkoop.EDMD`, or with ``online`` an :class:`softkoop.OnlineEDMD` (forgetting
+    0.995) whose RLS state the ``online_rls`` option keeps updating in the loop."""
+    from softkoop import EDMD, OnlineEDMD
+
+    if online:
+        est = OnlineEDMD(
+            delays=settings.delays, degree=settings.degree, forgetting=0.995, alpha=1e-6
+        )
+    else:
+        est = EDMD(delays=settings.delays, degree=settings.degree)
+    return est.fit(*data)
+
+
+def moving_outputs(Ys) -> np.ndarray:
+    """(p,) 1 on the output channels that move in the data, 0 on clamped ones."""
+    Y = np.concatenate([np.asarray(y) for y in Ys], axis=0)
+    return (np.ptp(Y, axis=0) > 1e-9).astype(float)
+
+
+def make_controller(fit, data, *, option: str = "model_only", w_d: float = 1e-4, system="arm"):
+    """The controller of ``option`` on the fitted estimator ``fit`` (its ``model_``) and its
+    identification ``data`` = (Ys, Us) (the filter's noise covariances come from its one-step
+    residuals).
+
+    "model_only" / "local_data": :class:`softkoop.OffsetFreeMPC` with an output disturbance
+    (``local_data`` differs only by its plant-knowledge data); "input_bias_model" /
+    "local_data_input": an input disturbance; "online_rls": model_only whose model is adapted
+    online by RLS every 25 samples (:class:`softkoop.adaptation.OnlineAdaptation`; ``fit`` must
+    be an OnlineEDMD). ``system`` picks the weights and horizon: the arm (horizon 25, unit
+    weights on every moving output, R_Δ = 0.3) or the grid (horizon 10, weights that measure
+    the error in metres, :func:`softkoop.output_weights.metric_output_weights`)."""
+    import warnings
+
+    from softkoop.adaptation import OnlineAdaptation
+    from softkoop.offset_free import OffsetFreeMPC
+    from softkoop.output_weights import metric_output_weights
+
+    if option not in CONTROLLERS:
+        raise ValueError(f"option: expected one of {CONTROLLERS}, got {option!r}")
+    lm = fit.model_
+    moving = moving_outputs(data[0])  # the clamped points cannot move
+    disturbance = "input" if option in ("input_bias_model", "local_data_input") else "output"
+    if system == "grid":
+        kw = dict(horizon=10, Q=metric_output_weights(lm, moving), R=1e-4, R_delta=None)
+    else:
+        kw = dict(horizon=25, Q=moving, R=1e-2, R_delta=0.3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # input bias: n_d = m < p, reported by the filter
+        ctrl = OffsetFreeMPC(
+            lm,
+            **kw,
+            u_min=-1.0,
+            u_max=1.0,
+            disturbance=disturbance,
+            estimator=dict(residuals=data, W_d=w_d),
+        )
+    if option == "online_rls":
+        return OnlineAdaptation(ctrl, fit, every=25)
+    return ctrl
+
+
+def adapt_figures(ctrl) -> dict:
+    """Median RLS and rebuild times [ms] of an adapting controller ({} otherwise)."""
+    t = getattr(ctrl, "adapt_timings", None)
+    if not t or not t["rls"]:
+        return {}
+    return {
+        "adapt_updates": len(t["rls"]),
+        "rls_ms_median": float(np.median(t["rls"]) * 1e3),
+        "rebuild_ms_median": float(np.median(t["rebuild"]) * 1e3),
+    }
