@@ -5,6 +5,10 @@ Datasets (simulated in memory with softkoop.data, cached as .npz under --cache):
   thesis_deep  configs/data_deep_accuracy.toml (800 + 200 piecewise trajectories, 300 steps);
                --quick uses its first --deep-train training and --deep-test held-out ones
   job          the main job's open-loop set (configs/arm_csu.toml's [data] section)
+  closed_loop  the robustness suite's arm (torque 80): trained on its task-agnostic open-loop data
+               (seed 0), tested on closed-loop runs of the model-only controller
+               (softkoop.model_only) tracking random reachable references with ±0.02
+               exploration (softkoop.closed_loop_identification, one round)
 
 Models: EDMD (d = 1, 2; degree 1, 2; thin-plate RBFs), bilinear EDMD, kinematic linear and
 kinematic bilinear (softkoop.kinematic_model, exact forward-kinematics read-out), plus one
@@ -82,7 +86,56 @@ def simulate(cfg: dict, indices, threads: int, noise: float = 0.0):
     return model, Y, U
 
 
+def closed_loop_dataset(args, n_runs: int = 8, run_steps: int = 300):
+    """The ``closed_loop`` set: the suite's open-loop training data, closed-loop test runs."""
+    from softkoop.closed_loop_identification import closed_loop_identification
+    from softkoop.kinematic_model import KinematicEDMD
+    from softkoop.model_only import model_only_controller
+    from softkoop.rod import simulate_batch
+    from softkoop.tasks.robustness_models import IdentificationSettings, identification_data
+    from softkoop.tasks.robustness_scenarios import plant_model
+
+    rod_model = plant_model("arm")
+    cache = Path(args.cache) / f"closed_loop_{n_runs}_{run_steps}.npz"
+    if cache.exists():
+        with np.load(cache) as f:
+            data = {k: f[k] for k in f.files}
+    else:
+        t0 = time.perf_counter()
+        Ytr, Utr = identification_data(rod_model, 0, IdentificationSettings(), args.threads)
+        ident = closed_loop_identification(
+            rod_model,
+            lambda fit, d: model_only_controller(rod_model, *d),
+            lambda Y, U: KinematicEDMD(rod_model, delays=2).fit(Y, U),
+            (Ytr, Utr),
+            seed=0,
+            rounds=1,
+            runs_per_round=n_runs,
+            run_steps=run_steps,
+            threads=args.threads,
+        )
+        n0 = ident.open_loop
+        Ute = np.array([u[:-1] for u in ident.U[n0:]])
+        noisy = Ute + FLOOR_NOISE * np.random.default_rng(12345).standard_normal(Ute.shape)
+        data = {
+            "Ytr": np.array(Ytr),
+            "Utr": np.array([u[:-1] for u in Utr]),
+            "Yte": np.array(ident.Y[n0:]),
+            "Ute": Ute,
+            "Yfloor": np.asarray(
+                simulate_batch(rod_model, noisy, threads=args.threads, progress=False).y
+            ),
+            "sim_s": np.array(time.perf_counter() - t0),
+        }
+        cache.parent.mkdir(parents=True, exist_ok=True)
+        np.savez(cache, **data)
+    data["model"] = rod_model
+    return data
+
+
 def load_dataset(name: str, args):
+    if name == "closed_loop":
+        return closed_loop_dataset(args)
     cfg = dataset_config(name)
     if args.muscle_profile:
         cfg["system"]["overrides"]["muscle_profile"] = args.muscle_profile

@@ -152,7 +152,12 @@ def run_suite(
                             fits[task] = (identify_model(local, ident), local)
                         fit, run_data = fits[task]
                     ctrl = make_controller(
-                        fit, run_data, option=option, w_d=ident.w_d, system=cfg.system
+                        fit,
+                        run_data,
+                        option=option,
+                        w_d=ident.w_d,
+                        system=cfg.system,
+                        rod_model=model,
                     )
                     rng = np.random.default_rng(seed * 7919 + 17)
                     rec = {

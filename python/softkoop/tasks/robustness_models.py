@@ -25,7 +25,15 @@ __all__ = [
 ]
 
 # "model_only": the headline; the others are options (``local_data*`` use plant knowledge).
-CONTROLLERS = ("model_only", "input_bias_model", "online_rls", "local_data", "local_data_input")
+# "kinematic": the model-only controller on kinematic coordinates (softkoop.model_only).
+CONTROLLERS = (
+    "model_only",
+    "input_bias_model",
+    "online_rls",
+    "local_data",
+    "local_data_input",
+    "kinematic",
+)
 
 
 @dataclass(frozen=True)
@@ -143,7 +151,9 @@ def moving_outputs(Ys) -> np.ndarray:
     return (np.ptp(Y, axis=0) > 1e-9).astype(float)
 
 
-def make_controller(fit, data, *, option: str = "model_only", w_d: float = 1e-4, system="arm"):
+def make_controller(
+    fit, data, *, option: str = "model_only", w_d: float = 1e-4, system="arm", rod_model=None
+):
     """The controller of ``option`` on the fitted estimator ``fit`` (its ``model_``) and its
     identification ``data`` = (Ys, Us) (the filter's noise covariances come from its one-step
     residuals).
@@ -154,7 +164,9 @@ def make_controller(fit, data, *, option: str = "model_only", w_d: float = 1e-4,
     online by RLS every 25 samples (:class:`softkoop.adaptation.OnlineAdaptation`; ``fit`` must
     be an OnlineEDMD). ``system`` picks the weights and horizon: the arm (horizon 25, unit
     weights on every moving output, R_Δ = 0.3) or the grid (horizon 10, weights that measure
-    the error in metres, :func:`softkoop.output_weights.metric_output_weights`)."""
+    the error in metres, :func:`softkoop.output_weights.metric_output_weights`). "kinematic":
+    :func:`softkoop.model_only.model_only_controller` on the same task-agnostic data, a model
+    over the kinematic coordinates of ``rod_model`` (``fit`` gives its delays and degree)."""
     import warnings
 
     from softkoop.adaptation import OnlineAdaptation
@@ -163,6 +175,14 @@ def make_controller(fit, data, *, option: str = "model_only", w_d: float = 1e-4,
 
     if option not in CONTROLLERS:
         raise ValueError(f"option: expected one of {CONTROLLERS}, got {option!r}")
+    if option == "kinematic":
+        from softkoop.model_only import model_only_controller
+
+        if rod_model is None:
+            raise ValueError("rod_model: the kinematic option needs the plant's rod model")
+        return model_only_controller(
+            rod_model, *data, delays=fit.delays, degree=fit.degree, W_d=w_d
+        )
     lm = fit.model_
     moving = moving_outputs(data[0])  # the clamped points cannot move
     disturbance = "input" if option in ("input_bias_model", "local_data_input") else "output"

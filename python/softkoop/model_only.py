@@ -1,0 +1,73 @@
+"""The model-only controller of a rod robot, in one call: a kinematic-coordinate model of
+task-agnostic open-loop data and offset-free MPC on it.
+
+The model is :class:`~softkoop.kinematic_model.KinematicEDMD` (EDMD over the kinematic
+coordinates q = κ(y), exact forward-kinematics read-out), the controller
+:class:`~softkoop.kinematic_offset_free.KinematicOffsetFreeMPC` (Kalman filter with an output
+disturbance on q, steady-state target, dense MPC). It uses only the given data, the measured
+outputs, its references and its own inputs (docs/estimation.md).
+"""
+
+from __future__ import annotations
+
+import warnings
+
+__all__ = ["model_only_controller"]
+
+
+def model_only_controller(
+    rod_model,
+    Y,
+    U,
+    *,
+    delays: int = 2,
+    degree: int = 1,
+    horizon: int = 25,
+    R: float = 1e-2,
+    R_delta: float = 0.3,
+    input_bound: float = 1.0,
+    W_d: float = 1e-4,
+    integral_gain: float | None = None,
+):
+    """Identify and build the model-only controller of ``rod_model``.
+
+    Parameters
+    ----------
+    rod_model : softkoop.rod.RodModel or KinematicChains
+        Gives the tracking-point chains (fixed bases detected from ``Y``).
+    Y, U : lists of (T_i + 1, p) outputs [m] and (T_i + 1, m) or (T_i, m) inputs
+        Task-agnostic data (e.g. open-loop runs from rest under random inputs, or the data of
+        :func:`softkoop.closed_loop_identification.closed_loop_identification`).
+    delays, degree : the EDMD dictionary over q.
+    horizon, R, R_delta : MPC settings (samples; weights on scaled u − u_s and Δu).
+    input_bound : float
+        Inputs are bounded to [−bound, bound].
+    W_d : float
+        Random-walk variance of the output-disturbance states (scaled²).
+    integral_gain : float, optional
+        The projected integrator on q of :class:`KinematicOffsetFreeMPC` (default off).
+
+    Returns
+    -------
+    KinematicOffsetFreeMPC (its ``model`` is the fitted KinematicModel).
+    """
+    from softkoop._validation import positive_float
+    from softkoop.kinematic_model import KinematicEDMD
+    from softkoop.kinematic_offset_free import KinematicOffsetFreeMPC
+
+    bound = positive_float(input_bound, "input_bound")
+    with warnings.catch_warnings():
+        # a clamped base is a constant channel of the q data; its coefficients are zeroed
+        warnings.simplefilter("ignore")
+        fit = KinematicEDMD(rod_model, delays=delays, degree=degree).fit(Y, U)
+        return KinematicOffsetFreeMPC(
+            fit.model_,
+            residuals=(Y, U),
+            horizon=horizon,
+            R=R,
+            R_delta=R_delta,
+            u_min=-bound,
+            u_max=bound,
+            estimator=dict(W_d=W_d),
+            integral_gain=integral_gain,
+        )

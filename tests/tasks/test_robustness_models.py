@@ -1,0 +1,26 @@
+"""The suite's "kinematic" option: softkoop.model_only's controller on the suite's data."""
+
+import numpy as np
+import pytest
+
+import softkoop.rod as rod
+from softkoop import EDMD
+from softkoop.kinematic_offset_free import KinematicOffsetFreeMPC
+from softkoop.tasks.robustness_models import CONTROLLERS, make_controller
+
+
+def test_kinematic_option_builds_the_model_only_controller():
+    arm = rod.soft_arm(n_elements=6)
+    rng = np.random.default_rng(2)
+    U = np.repeat(rng.uniform(-0.3, 0.3, (6, 6, arm.n_inputs)), 20, axis=1)
+    Y = list(np.asarray(rod.simulate_batch(arm, np.ascontiguousarray(U), progress=False).y))
+    data = (Y, [np.vstack([u, u[-1:]]) for u in U])
+    with pytest.warns(UserWarning):  # the clamped base is a constant channel
+        fit = EDMD(delays=1).fit(*data)
+    assert "kinematic" in CONTROLLERS
+    ctrl = make_controller(fit, data, option="kinematic", rod_model=arm)
+    assert isinstance(ctrl, KinematicOffsetFreeMPC) and ctrl.model.n_delays == 1
+    u = ctrl.control(Y[0][0], Y[1][-1])
+    assert u.shape == (arm.n_inputs,) and np.abs(u).max() <= 1.0
+    with pytest.raises(ValueError, match="rod_model"):
+        make_controller(fit, data, option="kinematic")

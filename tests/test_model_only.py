@@ -1,0 +1,42 @@
+"""The model-only controller in one call: it is the kinematic offset-free MPC on a
+KinematicEDMD of the given data, its inputs stay within the bound, bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import softkoop.rod as rod
+from softkoop.kinematic_offset_free import KinematicOffsetFreeMPC
+from softkoop.model_only import model_only_controller
+
+
+@pytest.fixture(scope="module")
+def arm_data():
+    arm = rod.soft_arm(n_elements=6)
+    rng = np.random.default_rng(1)
+    U = np.repeat(rng.uniform(-0.4, 0.4, (8, 6, arm.n_inputs)), 25, axis=1)
+    Y = list(np.asarray(rod.simulate_batch(arm, np.ascontiguousarray(U), progress=False).y))
+    return arm, Y, [np.vstack([u, u[-1:]]) for u in U]
+
+
+def test_builds_the_kinematic_controller_and_respects_the_bound(arm_data):
+    arm, Y, U = arm_data
+    ctrl = model_only_controller(arm, Y, U, delays=1, horizon=8, input_bound=0.3)
+    assert isinstance(ctrl, KinematicOffsetFreeMPC)
+    assert ctrl.model.n_delays == 1 and ctrl.inner.horizon == 8
+    far = Y[2][-1] + 0.05  # an unreachable reference drives the inputs to the bound
+    sim = arm.simulator()
+    sim.reset()
+    y = np.asarray(sim.y)
+    for _ in range(20):
+        u = ctrl.control(y, far)
+        assert np.all(np.isfinite(u)) and np.abs(u).max() <= 0.3 + 1e-12
+        y = np.asarray(sim.step_sample(u))
+    assert np.abs(u).max() > 0.1
+
+
+def test_bad_input(arm_data):
+    arm, Y, U = arm_data
+    with pytest.raises(ValueError, match="input_bound"):
+        model_only_controller(arm, Y, U, input_bound=0.0)
