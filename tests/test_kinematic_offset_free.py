@@ -73,10 +73,33 @@ def test_projected_integrator_removes_the_least_squares_offset(arm, fitted):
     assert not integ.correction.any()
 
 
+def test_metric_weights_are_the_scaled_position_error_gauss_newton_matrix(fitted):
+    est, data = fitted
+    km = est.model_
+    ref = data[0][4][-1]
+    W = KinematicOffsetFreeMPC.metric_weights(km, ref)
+    # finite differences of the scaled positions with respect to the scaled coordinates
+    q0 = km.chains.encode(ref)
+    hq, hy = km.q_scaler.half_range, km.y_scaler.half_range
+    n = q0.size
+    J = np.empty((ref.size, n))
+    for i in range(n):
+        dq = np.zeros(n)
+        dq[i] = 1e-6 * hq[i]
+        J[:, i] = (km.chains.decode(q0 + dq) - km.chains.decode(q0 - dq)) / (2e-6 * hy)
+    np.testing.assert_allclose(W, J.T @ J, rtol=1e-6, atol=1e-8 * np.abs(W).max())
+    kin = KinematicOffsetFreeMPC(km, Q="metric", metric_reference=ref, **MPC)
+    np.testing.assert_allclose(kin.inner._base.Q, W, rtol=1e-12, atol=1e-14)
+
+
 def test_bad_input(fitted):
     est, data = fitted
     with pytest.raises(TypeError, match="model: expected a KinematicModel"):
         KinematicOffsetFreeMPC(est.model_.inner, **MPC)
+    with pytest.raises(ValueError, match="metric_reference"):
+        KinematicOffsetFreeMPC(est.model_, Q="metric", **MPC)
+    with pytest.raises(ValueError, match="Q: expected"):
+        KinematicOffsetFreeMPC(est.model_, Q="metres", **MPC)
     with pytest.raises(ValueError, match="integral_gain"):
         KinematicOffsetFreeMPC(est.model_, integral_gain=2.0, **MPC)
     with pytest.raises(TypeError, match="residuals"):

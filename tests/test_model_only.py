@@ -36,6 +36,15 @@ def test_builds_the_kinematic_controller_and_respects_the_bound(arm_data):
     assert np.abs(u).max() > 0.1
 
 
+def test_reference_gives_metric_weights(arm_data):
+    arm, Y, U = arm_data
+    ref = Y[3][-1]
+    ctrl = model_only_controller(arm, Y, U, reference=ref, delays=1, horizon=8)
+    W = KinematicOffsetFreeMPC.metric_weights(ctrl.model, ref)
+    np.testing.assert_allclose(ctrl.inner._base.Q, W, rtol=1e-12, atol=1e-14)
+    assert np.all(np.isfinite(ctrl.control(Y[0][0], ref)))
+
+
 def test_bad_input(arm_data):
     arm, Y, U = arm_data
     with pytest.raises(ValueError, match="input_bound"):

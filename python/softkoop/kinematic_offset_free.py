@@ -10,6 +10,13 @@ runs :class:`~softkoop.offset_free.OffsetFreeMPC` on the inner linear model over
 (:attr:`softkoop.kinematic_model.KinematicModel.inner`). Reaching q_ref without offset reaches
 r without offset, since κ is one-to-one on the chains.
 
+The weights on q decide what "closest" means whenever q_ref is not met exactly (the target's
+least squares, the transient): unit weights count a radian at the base like a radian at the tip.
+``Q="metric"`` weights them by the position error they make at the reference instead,
+``Q = S Jᵀ D_y⁻² J S`` with J = ∂y/∂q at κ(reference) (forward kinematics), S the q scaler's
+and D_y the y scaler's half ranges: the linearised cost of the scaled position error, as a
+y-space controller would weigh it.
+
 With more coordinates than inputs the target calculator can only meet q_ref in the least-squares
 sense on the model's steady states, which leaves an offset wherever the model's steady-state gain
 is wrong, even for references the plant holds. ``integral_gain`` adds the outer loop of
@@ -39,8 +46,12 @@ class KinematicOffsetFreeMPC:
     residuals : (Y, U), optional
         Physical identification data (positions, inputs); encoded to q for the filter's noise
         covariances (:func:`softkoop.estimation.noise_from_residuals`).
-    Q : float or (n_q,) array
-        Weights of the kinematic coordinates (scaled), default 1.
+    Q : float, (n_q,) or (n_q, n_q) array, or "metric"
+        Weights of the kinematic coordinates (scaled), default 1; "metric": the position-error
+        weights at ``metric_reference`` (module docstring).
+    metric_reference : (p,) array, optional
+        The positions [m] where the metric weights are evaluated (the task's reference);
+        needed with ``Q="metric"``.
     estimator : dict, optional
         Further keyword arguments of :class:`~softkoop.estimation.KalmanFilter` (W_d, ...).
     integral_gain : float, optional
@@ -64,6 +75,7 @@ class KinematicOffsetFreeMPC:
         *,
         residuals=None,
         Q=1.0,
+        metric_reference=None,
         estimator=None,
         integral_gain: float | None = None,
         max_correction: float = 0.5,
@@ -89,6 +101,12 @@ class KinematicOffsetFreeMPC:
                 raise TypeError("residuals: expected a pair (Y, U) of trajectory lists") from exc
             Ys = [Y] if isinstance(Y, np.ndarray) and Y.ndim == 2 else list(Y)
             est["residuals"] = ([self.chains.encode(y) for y in Ys], U)
+        if isinstance(Q, str):
+            if Q != "metric":
+                raise ValueError(f"Q: expected weights or 'metric', got {Q!r}")
+            if metric_reference is None:
+                raise ValueError("metric_reference: Q='metric' needs the positions to weigh at")
+            Q = self.metric_weights(model, metric_reference)
         self.inner = OffsetFreeMPC(model.inner, Q=Q, estimator=est, **mpc)
         self.n_inputs, self.n_outputs = self.inner.n_inputs, self.chains.n_outputs
         self._encode_s: list = []
@@ -101,6 +119,17 @@ class KinematicOffsetFreeMPC:
             self.projection = steady_gain_projection(model.inner)
         self.max_correction = positive_float(max_correction, "max_correction")
         self.correction = np.zeros(self.chains.n_coordinates)
+
+    @staticmethod
+    def metric_weights(model, reference) -> np.ndarray:
+        """(n_q, n_q) weights on scaled q: the scaled position error's Gauss-Newton matrix at
+        ``reference`` (p,) [m], ``S Jᵀ D_y⁻² J S``."""
+        chains = model.chains
+        q_ref = chains.encode(as_array(reference, "metric_reference", shape=(chains.n_outputs,)))
+        _, J = chains.decode(q_ref, jacobian=True)
+        JS = (J * model.q_scaler.half_range[None, :]) / model.y_scaler.half_range[:, None]
+        W = JS.T @ JS
+        return 0.5 * (W + W.T)
 
     @property
     def timings(self) -> dict:

@@ -20,6 +20,7 @@ def model_only_controller(
     Y,
     U,
     *,
+    reference=None,
     delays: int = 2,
     degree: int = 1,
     horizon: int = 25,
@@ -38,6 +39,9 @@ def model_only_controller(
     Y, U : lists of (T_i + 1, p) outputs [m] and (T_i + 1, m) or (T_i, m) inputs
         Task-agnostic data (e.g. open-loop runs from rest under random inputs, or the data of
         :func:`softkoop.closed_loop_identification.closed_loop_identification`).
+    reference : (p,) array, optional
+        The task's reference [m]: the coordinates are weighted by the position error they make
+        there (``Q="metric"`` of :class:`KinematicOffsetFreeMPC`); default unit weights.
     delays, degree : the EDMD dictionary over q.
     horizon, R, R_delta : MPC settings (samples; weights on scaled u − u_s and Δu).
     input_bound : float
@@ -63,6 +67,8 @@ def model_only_controller(
         return KinematicOffsetFreeMPC(
             fit.model_,
             residuals=(Y, U),
+            Q=1.0 if reference is None else "metric",
+            metric_reference=reference,
             horizon=horizon,
             R=R,
             R_delta=R_delta,

@@ -1,4 +1,4 @@
-"""The suite's "kinematic" option: softkoop.model_only's controller on the suite's data."""
+"""The suite's "kinematic" options: softkoop.model_only's controller on the suite's data."""
 
 import numpy as np
 import pytest
@@ -24,3 +24,9 @@ def test_kinematic_option_builds_the_model_only_controller():
     assert u.shape == (arm.n_inputs,) and np.abs(u).max() <= 1.0
     with pytest.raises(ValueError, match="rod_model"):
         make_controller(fit, data, option="kinematic")
+    metric = make_controller(
+        fit, data, option="kinematic_metric", rod_model=arm, reference=Y[1][-1]
+    )
+    assert np.asarray(metric.inner._base.Q).ndim == 2
+    with pytest.raises(ValueError, match="reference"):
+        make_controller(fit, data, option="kinematic_metric", rod_model=arm)

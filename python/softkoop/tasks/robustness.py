@@ -158,6 +158,7 @@ def run_suite(
                         w_d=ident.w_d,
                         system=cfg.system,
                         rod_model=model,
+                        reference=refs.reference[task],
                     )
                     rng = np.random.default_rng(seed * 7919 + 17)
                     rec = {

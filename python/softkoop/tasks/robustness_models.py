@@ -25,7 +25,8 @@ __all__ = [
 ]
 
 # "model_only": the headline; the others are options (``local_data*`` use plant knowledge).
-# "kinematic": the model-only controller on kinematic coordinates (softkoop.model_only).
+# "kinematic" / "kinematic_metric": the model-only controller on kinematic coordinates
+# (softkoop.model_only), unit weights / position-error weights at the task's reference.
 CONTROLLERS = (
     "model_only",
     "input_bias_model",
@@ -33,6 +34,7 @@ CONTROLLERS = (
     "local_data",
     "local_data_input",
     "kinematic",
+    "kinematic_metric",
 )
 
 
@@ -152,7 +154,14 @@ def moving_outputs(Ys) -> np.ndarray:
 
 
 def make_controller(
-    fit, data, *, option: str = "model_only", w_d: float = 1e-4, system="arm", rod_model=None
+    fit,
+    data,
+    *,
+    option: str = "model_only",
+    w_d: float = 1e-4,
+    system="arm",
+    rod_model=None,
+    reference=None,
 ):
     """The controller of ``option`` on the fitted estimator ``fit`` (its ``model_``) and its
     identification ``data`` = (Ys, Us) (the filter's noise covariances come from its one-step
@@ -166,7 +175,8 @@ def make_controller(
     weights on every moving output, R_Δ = 0.3) or the grid (horizon 10, weights that measure
     the error in metres, :func:`softkoop.output_weights.metric_output_weights`). "kinematic":
     :func:`softkoop.model_only.model_only_controller` on the same task-agnostic data, a model
-    over the kinematic coordinates of ``rod_model`` (``fit`` gives its delays and degree)."""
+    over the kinematic coordinates of ``rod_model`` (``fit`` gives its delays and degree);
+    "kinematic_metric": the same weighted by the position error at ``reference`` (p,)."""
     import warnings
 
     from softkoop.adaptation import OnlineAdaptation
@@ -175,13 +185,20 @@ def make_controller(
 
     if option not in CONTROLLERS:
         raise ValueError(f"option: expected one of {CONTROLLERS}, got {option!r}")
-    if option == "kinematic":
+    if option.startswith("kinematic"):
         from softkoop.model_only import model_only_controller
 
         if rod_model is None:
-            raise ValueError("rod_model: the kinematic option needs the plant's rod model")
+            raise ValueError("rod_model: the kinematic options need the plant's rod model")
+        if option == "kinematic_metric" and reference is None:
+            raise ValueError("reference: the kinematic_metric option weighs at the reference")
         return model_only_controller(
-            rod_model, *data, delays=fit.delays, degree=fit.degree, W_d=w_d
+            rod_model,
+            *data,
+            reference=reference if option == "kinematic_metric" else None,
+            delays=fit.delays,
+            degree=fit.degree,
+            W_d=w_d,
         )
     lm = fit.model_
     moving = moving_outputs(data[0])  # the clamped points cannot move
