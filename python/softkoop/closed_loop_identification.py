@@ -2,7 +2,7 @@
 
 Open-loop data under random inputs seldom visit the shapes a feedback controller holds the
 robot in. The rounds here collect data with the controller itself (the identification issue's
-``closed_loop`` data kind, see docs/closed_loop_identification.md):
+``closed_loop`` data kind, see docs/estimation.md):
 
 1. round 0: a model fitted on task-agnostic open-loop data (given by the caller);
 2. round k = 1..K: the controller built on the current model tracks ``runs_per_round`` random
