@@ -27,6 +27,10 @@ def test_kinematic_option_builds_the_model_only_controller():
     metric = make_controller(
         fit, data, option="kinematic_metric", rod_model=arm, reference=Y[1][-1]
     )
-    assert np.asarray(metric.inner._base.Q).ndim == 2
+    assert np.asarray(metric.inner._base.Q).ndim == 2 and metric.integral_gain is None
+    integral = make_controller(
+        fit, data, option="kinematic_integral", rod_model=arm, reference=Y[1][-1]
+    )
+    assert integral.integral_gain == 0.01
     with pytest.raises(ValueError, match="reference"):
         make_controller(fit, data, option="kinematic_metric", rod_model=arm)

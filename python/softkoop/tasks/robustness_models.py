@@ -26,7 +26,8 @@ __all__ = [
 
 # "model_only": the headline; the others are options (``local_data*`` use plant knowledge).
 # "kinematic" / "kinematic_metric": the model-only controller on kinematic coordinates
-# (softkoop.model_only), unit weights / position-error weights at the task's reference.
+# (softkoop.model_only), unit weights / position-error weights at the task's reference;
+# "kinematic_integral": kinematic_metric with the projected integrator in q (gain 0.01).
 CONTROLLERS = (
     "model_only",
     "input_bias_model",
@@ -35,6 +36,7 @@ CONTROLLERS = (
     "local_data_input",
     "kinematic",
     "kinematic_metric",
+    "kinematic_integral",
 )
 
 
@@ -176,7 +178,9 @@ def make_controller(
     the error in metres, :func:`softkoop.output_weights.metric_output_weights`). "kinematic":
     :func:`softkoop.model_only.model_only_controller` on the same task-agnostic data, a model
     over the kinematic coordinates of ``rod_model`` (``fit`` gives its delays and degree);
-    "kinematic_metric": the same weighted by the position error at ``reference`` (p,)."""
+    "kinematic_metric": the same weighted by the position error at ``reference`` (p,);
+    "kinematic_integral": kinematic_metric with the projected integrator (gain 0.01 per
+    sample) of :class:`softkoop.kinematic_offset_free.KinematicOffsetFreeMPC`."""
     import warnings
 
     from softkoop.adaptation import OnlineAdaptation
@@ -190,15 +194,17 @@ def make_controller(
 
         if rod_model is None:
             raise ValueError("rod_model: the kinematic options need the plant's rod model")
-        if option == "kinematic_metric" and reference is None:
-            raise ValueError("reference: the kinematic_metric option weighs at the reference")
+        metric = option != "kinematic"
+        if metric and reference is None:
+            raise ValueError(f"reference: the {option} option weighs at the reference")
         return model_only_controller(
             rod_model,
             *data,
-            reference=reference if option == "kinematic_metric" else None,
+            reference=reference if metric else None,
             delays=fit.delays,
             degree=fit.degree,
             W_d=w_d,
+            integral_gain=0.01 if option == "kinematic_integral" else None,
         )
     lm = fit.model_
     moving = moving_outputs(data[0])  # the clamped points cannot move
