@@ -96,11 +96,8 @@ def closed_loop_dataset(args, n_runs: int = 8, run_steps: int = 300):
     from softkoop.tasks.robustness_scenarios import plant_model
 
     rod_model = plant_model("arm")
-    cache = Path(args.cache) / f"closed_loop_{n_runs}_{run_steps}.npz"
-    if cache.exists():
-        with np.load(cache) as f:
-            data = {k: f[k] for k in f.files}
-    else:
+
+    def make():
         t0 = time.perf_counter()
         Ytr, Utr = identification_data(rod_model, 0, IdentificationSettings(), args.threads)
         ident = closed_loop_identification(
@@ -117,7 +114,7 @@ def closed_loop_dataset(args, n_runs: int = 8, run_steps: int = 300):
         n0 = ident.open_loop
         Ute = np.array([u[:-1] for u in ident.U[n0:]])
         noisy = Ute + FLOOR_NOISE * np.random.default_rng(12345).standard_normal(Ute.shape)
-        data = {
+        return {
             "Ytr": np.array(Ytr),
             "Utr": np.array([u[:-1] for u in Utr]),
             "Yte": np.array(ident.Y[n0:]),
@@ -127,9 +124,20 @@ def closed_loop_dataset(args, n_runs: int = 8, run_steps: int = 300):
             ),
             "sim_s": np.array(time.perf_counter() - t0),
         }
-        cache.parent.mkdir(parents=True, exist_ok=True)
-        np.savez(cache, **data)
+
+    data = _cached(Path(args.cache) / f"closed_loop_{n_runs}_{run_steps}.npz", make)
     data["model"] = rod_model
+    return data
+
+
+def _cached(path: Path, make) -> dict:
+    """The arrays saved at ``path``, or ``make()``'s, saved there first."""
+    if path.exists():
+        with np.load(path) as f:
+            return {k: f[k] for k in f.files}
+    data = make()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(path, **data)
     return data
 
 
@@ -152,14 +160,12 @@ def load_dataset(name: str, args):
     rod_model = build_model(cfg["system"])
     profile = rod_model.config.get("muscle_profile", "current")
     cache = Path(args.cache) / f"{name}_{len(train)}_{len(test)}_{profile}.npz"
-    if cache.exists():
-        with np.load(cache) as f:
-            data = {k: f[k] for k in f.files}
-    else:
+
+    def make():
         t0 = time.perf_counter()
         model, Y, U = simulate(cfg, list(train) + list(test), args.threads)
         _, Yn, _ = simulate(cfg, list(test), args.threads, noise=FLOOR_NOISE)
-        data = {
+        return {
             "Ytr": Y[: len(train)],
             "Utr": U[: len(train)],
             "Yte": Y[len(train) :],
@@ -167,8 +173,8 @@ def load_dataset(name: str, args):
             "Yfloor": Yn,
             "sim_s": np.array(time.perf_counter() - t0),
         }
-        cache.parent.mkdir(parents=True, exist_ok=True)
-        np.savez(cache, **data)
+
+    data = _cached(cache, make)
     data["model"] = rod_model
     data["config"] = cfg
     return data

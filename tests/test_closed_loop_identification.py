@@ -24,9 +24,20 @@ def factory(fit, data):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return OffsetFreeMPC(
-            fit.model_, horizon=5, R=1e-2, R_delta=0.3, u_min=-1.0, u_max=1.0,
+            fit.model_,
+            horizon=5,
+            R=1e-2,
+            R_delta=0.3,
+            u_min=-1.0,
+            u_max=1.0,
             estimator=dict(residuals=data, W_d=1e-4),
         )
+
+
+def rounds(arm, open_loop, **settings):
+    """closed_loop_identification on the small arm with short runs (overridable)."""
+    kw = dict(seed=4, rounds=1, runs_per_round=1, run_steps=30, ramp_steps=10, settle_steps=60)
+    return cli.closed_loop_identification(arm, factory, fitter, open_loop, **{**kw, **settings})
 
 
 @pytest.fixture(scope="module")
@@ -45,10 +56,7 @@ def open_loop(arm):
 @pytest.fixture(scope="module")
 def ident(arm, open_loop):
     msgs = []
-    out = cli.closed_loop_identification(
-        arm, factory, fitter, open_loop, seed=4, rounds=2, runs_per_round=2, run_steps=30,
-        ramp_steps=10, settle_steps=60, progress=msgs.append,
-    )
+    out = rounds(arm, open_loop, rounds=2, runs_per_round=2, progress=msgs.append)
     out.messages = msgs
     return out
 
@@ -96,24 +104,15 @@ def test_planar_references_bend_in_one_plane(arm):
 
 
 def test_seeded_and_exploring(arm, open_loop, ident):
-    again = cli.closed_loop_identification(
-        arm, factory, fitter, open_loop, seed=4, rounds=1, runs_per_round=1, run_steps=30,
-        ramp_steps=10, settle_steps=60,
-    )
+    again = rounds(arm, open_loop)
     np.testing.assert_array_equal(again.U[6], ident.U[6])  # same seed, same first run
-    quiet = cli.closed_loop_identification(
-        arm, factory, fitter, open_loop, seed=4, rounds=1, runs_per_round=1, run_steps=30,
-        ramp_steps=10, settle_steps=60, noise=0.0,
-    )
+    quiet = rounds(arm, open_loop, noise=0.0)
     gap = np.abs(quiet.U[6][0] - ident.U[6][0])
     assert 0 < gap.max() <= 0.02 + 1e-12  # first sample: same state, noise only
 
 
 def test_keep_rounds_drops_old_runs(arm, open_loop):
-    out = cli.closed_loop_identification(
-        arm, factory, fitter, open_loop, seed=4, rounds=2, runs_per_round=1, run_steps=20,
-        ramp_steps=5, settle_steps=60, keep_rounds=1,
-    )
+    out = rounds(arm, open_loop, rounds=2, run_steps=20, ramp_steps=5, keep_rounds=1)
     assert len(out.Y) == 6 + 1 and out.run_round.tolist() == [2]
 
 
