@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import softkoop.rod as rod
+from helpers.arm_open_loop import piecewise_data
 from softkoop import EDMD
 from softkoop import closed_loop_identification as cli
 from softkoop.offset_free import OffsetFreeMPC
@@ -47,10 +48,7 @@ def arm():
 
 @pytest.fixture(scope="module")
 def open_loop(arm):
-    rng = np.random.default_rng(0)
-    U = np.repeat(rng.uniform(-0.3, 0.3, (6, 6, arm.n_inputs)), 20, axis=1)
-    Y = rod.simulate_batch(arm, np.ascontiguousarray(U), progress=False).y
-    return list(np.asarray(Y)), [np.vstack([u, u[-1:]]) for u in U]
+    return piecewise_data(arm, n_runs=6, n_levels=6, hold=20, amplitude=0.3, seed=0)
 
 
 @pytest.fixture(scope="module")

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import softkoop.rod as rod
+from helpers.arm_open_loop import piecewise_data
 from softkoop.kinematic_model import KinematicEDMD
 from softkoop.kinematic_offset_free import KinematicOffsetFreeMPC
 from softkoop.offset_free import OffsetFreeMPC
@@ -23,10 +24,7 @@ def arm():
 
 @pytest.fixture(scope="module")
 def fitted(arm):
-    rng = np.random.default_rng(0)
-    U = np.repeat(rng.uniform(-0.4, 0.4, (12, 8, arm.n_inputs)), 25, axis=1)
-    Y = list(np.asarray(rod.simulate_batch(arm, np.ascontiguousarray(U), progress=False).y))
-    U = [np.vstack([u, u[-1:]]) for u in U]
+    Y, U = piecewise_data(arm, n_runs=12, n_levels=8, hold=25, amplitude=0.4, seed=0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the clamped base: constant channels of the q fit
         return KinematicEDMD(arm, delays=1).fit(Y, U), (Y, U)

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import softkoop.rod as rod
+from helpers.arm_open_loop import piecewise_data
 from softkoop.kinematic_offset_free import KinematicOffsetFreeMPC
 from softkoop.model_only import model_only_controller
 
@@ -14,10 +15,7 @@ from softkoop.model_only import model_only_controller
 @pytest.fixture(scope="module")
 def arm_data():
     arm = rod.soft_arm(n_elements=6)
-    rng = np.random.default_rng(1)
-    U = np.repeat(rng.uniform(-0.4, 0.4, (8, 6, arm.n_inputs)), 25, axis=1)
-    Y = list(np.asarray(rod.simulate_batch(arm, np.ascontiguousarray(U), progress=False).y))
-    return arm, Y, [np.vstack([u, u[-1:]]) for u in U]
+    return arm, *piecewise_data(arm, n_runs=8, n_levels=6, hold=25, amplitude=0.4, seed=1)
 
 
 def test_builds_the_kinematic_controller_and_respects_the_bound(arm_data):

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 import softkoop.rod as rod
+from helpers.arm_open_loop import piecewise_data
 from softkoop import EDMD
 from softkoop.kinematic_offset_free import KinematicOffsetFreeMPC
 from softkoop.tasks.robustness_models import CONTROLLERS, make_controller
@@ -11,10 +12,8 @@ from softkoop.tasks.robustness_models import CONTROLLERS, make_controller
 
 def test_kinematic_option_builds_the_model_only_controller():
     arm = rod.soft_arm(n_elements=6)
-    rng = np.random.default_rng(2)
-    U = np.repeat(rng.uniform(-0.3, 0.3, (6, 6, arm.n_inputs)), 20, axis=1)
-    Y = list(np.asarray(rod.simulate_batch(arm, np.ascontiguousarray(U), progress=False).y))
-    data = (Y, [np.vstack([u, u[-1:]]) for u in U])
+    data = piecewise_data(arm, n_runs=6, n_levels=6, hold=20, amplitude=0.3, seed=2)
+    Y = data[0]
     with pytest.warns(UserWarning):  # the clamped base is a constant channel
         fit = EDMD(delays=1).fit(*data)
     assert "kinematic" in CONTROLLERS
