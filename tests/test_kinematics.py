@@ -167,3 +167,38 @@ def test_grid_chains_start_at_each_rods_clamped_or_joined_end():
         ]
     )
     np.testing.assert_allclose(J, fd, atol=1e-8)
+
+
+@pytest.mark.parametrize("which", ["arm", "free_and_loose", "grid"])
+def test_core_encoding_matches_the_numpy_definition(which):
+    """The C++ encoding equals the numpy one written from the definition, to round-off."""
+    from helpers.kinematics_reference import encode_reference
+
+    rng = np.random.default_rng(3)
+    if which == "grid":
+        import softkoop.rod as rod
+
+        g = rod.grid(2)
+        Y = g.simulate(rng.uniform(-1, 1, (20, g.n_inputs))).y
+        kc = KinematicChains.from_rod_model(g, [Y])
+    else:
+        kc = (
+            _arm_chains()
+            if which == "arm"
+            else KinematicChains(
+                7,
+                [[1, 2, 3], [4, 6]],
+                [_base_frame([1, 0, 0]), _base_frame([0, 0, 1])],
+                [None, np.array([0.5, 0.0, 0.0])],
+            )
+        )
+        q = _random_q(kc, 100, rng)
+        q[0, :2] = 1e-9  # the series branch
+        Y = kc.decode(q)
+    ref = encode_reference(kc, Y)
+    got = kc.encode(Y)
+    scale = np.maximum(1.0, np.abs(ref))
+    assert np.abs(got - ref).max() / scale.max() < 1e-13
+    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-14)
+    # strided (non-contiguous) input gives the same coordinates
+    np.testing.assert_array_equal(kc.encode(np.asfortranarray(Y)), got)

@@ -19,7 +19,8 @@ and its jacobian is analytic: d p_j / d l_i = F_i e3 and d p_j / d ω_{i,a} = μ
 SO(3). Positions of a chain's base point are a coordinate of their own (3 numbers) unless the
 base is fixed (clamped), in which case it is a constant of the map.
 
-Everything here is vectorised over samples with numpy (S samples at a time).
+The encoding runs in the C++ core (cpp/include/softkoop/koopman/kinematic_chains.hpp); the
+decoding and its jacobian are vectorised over samples with numpy (S samples at a time).
 """
 
 from __future__ import annotations
@@ -148,6 +149,16 @@ class KinematicChains:
             off += 3 * (len(c) - 1)
         self._loose_at = off
         self.n_coordinates = off + 3 * len(self.loose)
+        from softkoop import _core
+
+        self._core = _core.koopman.KinematicChains(
+            self.n_points,
+            self.chains,
+            np.ascontiguousarray(F),
+            [b is None for b in self.fixed_bases],
+        )
+        if self._core.n_coordinates != self.n_coordinates:  # the two layouts must agree
+            raise RuntimeError("KinematicChains: the core's coordinate layout differs")
 
     @property
     def n_outputs(self) -> int:
@@ -204,42 +215,14 @@ class KinematicChains:
 
     # -- encode / decode ---------------------------------------------------------------------
     def encode(self, Y) -> np.ndarray:
-        """Kinematic coordinates of outputs: Y (S, 3 n_points) or (3 n_points,) -> q (S, n_q)."""
+        """Kinematic coordinates of outputs: Y (S, 3 n_points) or (3 n_points,) -> q (S, n_q).
+
+        Computed by the C++ core (``softkoop._core.koopman.KinematicChains``): this is the
+        per-sample path of the kinematic controllers.
+        """
         single = np.ndim(Y) == 1
         y = as_array(np.atleast_2d(Y), "Y", ndim=2, shape=(None, self.n_outputs))
-        P = y.reshape(y.shape[0], self.n_points, 3)
-        q = np.empty((y.shape[0], self.n_coordinates))
-        for c, F0, fb, (base_at, off) in zip(
-            self.chains, self.base_frames, self.fixed_bases, self._layout
-        ):
-            if base_at is not None:
-                q[:, base_at : base_at + 3] = P[:, c[0]]
-            F = np.broadcast_to(F0, (y.shape[0], 3, 3))
-            for i in range(len(c) - 1):
-                v = P[:, c[i + 1]] - P[:, c[i]]
-                length = np.linalg.norm(v, axis=1)
-                if np.any(length <= 0):
-                    raise ValueError(
-                        f"Y: tracking points {c[i]} and {c[i + 1]} coincide; the "
-                        "segment has no direction"
-                    )
-                tl = np.einsum("sji,sj->si", F, v) / length[:, None]
-                s = np.hypot(tl[:, 0], tl[:, 1])
-                ang = np.arctan2(s, tl[:, 2])
-                if np.any(ang > np.pi - 1e-6):
-                    raise ValueError(
-                        f"Y: segment {c[i]}->{c[i + 1]} folds back onto the previous "
-                        "one (relative rotation of pi): the kinematic coordinates "
-                        "are singular there"
-                    )
-                a, _, _ = _coefficients(ang)  # ω = ang/s·(-t_y, t_x) and s = sin(ang)
-                w = np.column_stack([-tl[:, 1], tl[:, 0]]) / a[:, None]
-                q[:, off + 3 * i : off + 3 * i + 2] = w
-                q[:, off + 3 * i + 2] = length
-                R, _ = _rotation_and_jacobian(w, False)
-                F = F @ R
-        for k, j in enumerate(self.loose):
-            q[:, self._loose_at + 3 * k : self._loose_at + 3 * k + 3] = P[:, j]
+        q = self._core.encode(np.ascontiguousarray(y))
         return q[0] if single else q
 
     def decode(self, Q, *, jacobian: bool = False):
