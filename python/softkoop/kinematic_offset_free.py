@@ -66,7 +66,8 @@ class KinematicOffsetFreeMPC:
     Attributes
     ----------
     inner : OffsetFreeMPC on the q model; ``timings``, ``qp_failures``, ``last_target`` are
-    its own (``timings["encode"]`` adds the encoding time per call [s]).
+    its own (``timings["encode"]`` adds the encoding time per call [s]; ``timings["total"]``
+    is the whole call).
     """
 
     def __init__(
@@ -170,5 +171,6 @@ class KinematicOffsetFreeMPC:
             )
             q_ref = q_ref + self.correction
         u = self.inner.control(q, q_ref)
-        self.inner.timings["total"][-1] += self._encode_s[-1]
+        # the whole call: the encoding, the integrator and the inner controller
+        self.inner.timings["total"][-1] = time.perf_counter() - t0
         return u
