@@ -105,3 +105,46 @@ def test_bad_input(fitted):
     kin = KinematicOffsetFreeMPC(est.model_, residuals=data, **MPC)
     with pytest.raises(ValueError, match="reference"):
         kin.control(data[0][0][0], np.zeros(3))
+
+
+def test_integrator_guards(arm, fitted):
+    """Held references only; the residual schedule slows the gain; conditional integration
+    projects onto the gain of the unsaturated inputs only."""
+    est, data = fitted
+    opts = dict(residuals=data, integral_gain=0.05, **MPC)
+    y, r = data[0][3][40], data[0][5][-1]
+    held = KinematicOffsetFreeMPC(est.model_, hold_samples=3, **opts)
+    for _ in range(3):
+        held.control(y, r)
+        assert not held.correction.any()  # the reference has not been held 3 samples yet
+    held.control(y, r)
+    assert held.correction.any()
+    held.control(y, r + 1e-3)  # a moved reference stops the integrator again
+    c = held.correction.copy()
+    held.control(y, r + 1e-3)
+    np.testing.assert_array_equal(held.correction, c)
+
+    plain = KinematicOffsetFreeMPC(est.model_, **opts)
+    slow = KinematicOffsetFreeMPC(est.model_, residual_scale=1e-3, **opts)
+    for _ in range(2):
+        plain.control(y, r)
+        slow.control(y, r)
+    rho = slow.last_target.residual_m
+    assert rho > 0
+    step_plain = np.abs(plain.correction).max()
+    assert 0 < np.abs(slow.correction).max() < step_plain
+
+    cond = KinematicOffsetFreeMPC(est.model_, anti_windup=True, **opts)
+    free = np.ones(arm.n_inputs, dtype=bool)
+    free[:4] = False
+    P = cond._projection(free)
+    from softkoop.closed_loop import gain_range_projection
+
+    np.testing.assert_allclose(P, gain_range_projection(cond.gain[:, 4:]), atol=1e-14)
+    np.testing.assert_allclose(P @ P, P, atol=1e-12)
+    assert np.linalg.matrix_rank(P, tol=1e-8) < np.linalg.matrix_rank(cond.projection, tol=1e-8)
+    assert not cond._projection(np.zeros(arm.n_inputs, dtype=bool)).any()
+    with pytest.raises(ValueError, match="hold_samples"):
+        KinematicOffsetFreeMPC(est.model_, hold_samples=-1, **opts)
+    with pytest.raises(ValueError, match="residual_scale"):
+        KinematicOffsetFreeMPC(est.model_, residual_scale=0.0, **opts)

@@ -26,6 +26,8 @@ __all__ = [
     "IntegralAction",
     "FeedforwardTracker",
     "model_prediction_bias",
+    "steady_gain",
+    "gain_range_projection",
     "steady_gain_projection",
     "ramp_reference",
     "run_closed_loop",
@@ -275,16 +277,10 @@ def model_prediction_bias(lm, y_ff, u_ff, horizon: int) -> np.ndarray:
     return out
 
 
-def steady_gain_projection(
-    lm, weights=None, *, n_samples: int = 300, rtol: float = 1e-3
-) -> np.ndarray:
-    """Orthogonal projector (p, p) onto the range of a LinearModel's steady-state input gain.
-
-    The gain ``G = ∂y/∂u`` (physical units) of holding an input for ``n_samples`` samples,
-    ``G = D_y C Σ_{k<n} A^k B D_u⁻¹`` (D: the scalers' half ranges), restricted to the
-    channels with non-zero ``weights``; singular values below ``rtol·σ_max`` are dropped.
-    Used with :class:`IntegralAction` when there are more tracked outputs than inputs.
-    """
+def steady_gain(lm, *, n_samples: int = 300) -> np.ndarray:
+    """Steady-state input gain (p, m) of a LinearModel in physical units: the output change of
+    holding an input for ``n_samples`` samples, ``G = D_y C Σ_{k<n} A^k B D_u⁻¹`` (D: the
+    scalers' half ranges)."""
     n_samples = positive_int(n_samples, "n_samples")
     A, B, C = np.asarray(lm.A), np.asarray(lm.B), np.asarray(lm.C)
     S = np.zeros_like(B)
@@ -292,18 +288,38 @@ def steady_gain_projection(
     for _ in range(n_samples):
         S += M
         M = A @ M
-    G = lm.y_scaler.half_range[:, None] * (C @ S) / lm.u_scaler.half_range[None, :]
+    return lm.y_scaler.half_range[:, None] * (C @ S) / lm.u_scaler.half_range[None, :]
+
+
+def gain_range_projection(G, *, rtol: float = 1e-3) -> np.ndarray:
+    """Orthogonal projector (p, p) onto the range of a gain G (p, m); singular values below
+    ``rtol·σ_max`` are dropped (an empty G or a zero G gives the zero projector)."""
+    G = np.asarray(G, dtype=np.float64)
+    if G.size == 0:
+        return np.zeros((G.shape[0], G.shape[0]))
+    U, sv, _ = np.linalg.svd(G, full_matrices=False)
+    keep = sv > rtol * (sv.max() if sv.max() > 0 else 1.0)
+    Uk = U[:, keep]
+    return Uk @ Uk.T
+
+
+def steady_gain_projection(
+    lm, weights=None, *, n_samples: int = 300, rtol: float = 1e-3
+) -> np.ndarray:
+    """Orthogonal projector (p, p) onto the range of a LinearModel's steady-state input gain.
+
+    The gain of :func:`steady_gain`, restricted to the channels with non-zero ``weights``;
+    singular values below ``rtol·σ_max`` are dropped. Used with :class:`IntegralAction` when
+    there are more tracked outputs than inputs.
+    """
+    G = steady_gain(lm, n_samples=n_samples)
     p = G.shape[0]
     w = (
         np.ones(p)
         if weights is None
         else (as_array(weights, "weights", shape=(p,)) != 0).astype(float)
     )
-    G = w[:, None] * G
-    U, sv, _ = np.linalg.svd(G, full_matrices=False)
-    keep = sv > rtol * (sv.max() if sv.size and sv.max() > 0 else 1.0)
-    Uk = U[:, keep]
-    return Uk @ Uk.T
+    return gain_range_projection(w[:, None] * G, rtol=rtol)
 
 
 def run_closed_loop(

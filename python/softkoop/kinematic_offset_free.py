@@ -25,6 +25,16 @@ is wrong, even for references the plant holds. ``integral_gain`` adds the outer 
 of the model's steady-state gain (:func:`softkoop.closed_loop.steady_gain_projection`). At a
 steady state P (q_ref − q) = 0, and near a reference the plant holds, where the model's gain
 approximates the plant's, that leaves q = q_ref.
+
+Two guards keep the integrator from winding up where the model cannot follow it. Conditional
+integration (``anti_windup``): an input whose steady-state target lies on its bound cannot move
+any further, so the error is projected onto the range of the gain of the *other* inputs only
+(no integration when every target input is on a bound). A gain scheduled by the target
+residual (``residual_scale``): the integrator's gain is ``gain / (1 + ρ / residual_scale)``
+with ρ the last target's largest |q_s − (q_ref + c)|, so it integrates at full speed near an
+admissible steady state and slows where the target calculator is already far from the
+corrected reference. Integrating only a held reference (``hold_samples``): while the reference
+moves (a ramp) the error is a transient the MPC itself removes, and integrating it winds up.
 """
 
 from __future__ import annotations
@@ -59,6 +69,15 @@ class KinematicOffsetFreeMPC:
         default none.
     max_correction : float
         Bound on each coordinate's correction (rad or m).
+    anti_windup : bool
+        Conditional integration: integrate only in the range of the gain of the inputs whose
+        target is inside its bounds (module docstring). Default off.
+    residual_scale : float, optional
+        Target residual (q units, rad or m) at which the integrator's gain is halved (module
+        docstring); default none (a constant gain).
+    hold_samples : int
+        The integrator runs once the reference has been unchanged for this many samples (0:
+        always; module docstring).
     **mpc
         Keyword arguments of :class:`~softkoop.offset_free.OffsetFreeMPC` (horizon, R,
         R_delta, u_min, u_max, du_max, disturbance, ...).
@@ -80,10 +99,13 @@ class KinematicOffsetFreeMPC:
         estimator=None,
         integral_gain: float | None = None,
         max_correction: float = 0.5,
+        anti_windup: bool = False,
+        residual_scale: float | None = None,
+        hold_samples: int = 0,
         **mpc,
     ):
         from softkoop._validation import positive_float
-        from softkoop.closed_loop import steady_gain_projection
+        from softkoop.closed_loop import steady_gain
         from softkoop.kinematic_model import KinematicModel
         from softkoop.linear_model import LinearModel
         from softkoop.offset_free import OffsetFreeMPC
@@ -117,8 +139,17 @@ class KinematicOffsetFreeMPC:
             self.integral_gain = positive_float(integral_gain, "integral_gain")
             if self.integral_gain > 1.0:
                 raise ValueError(f"integral_gain: must be in (0, 1], got {integral_gain}")
-            self.projection = steady_gain_projection(model.inner)
+            self.gain = steady_gain(model.inner)
+            self._projections: dict = {}
+            self.projection = self._projection(np.ones(self.n_inputs, dtype=bool))
         self.max_correction = positive_float(max_correction, "max_correction")
+        self.anti_windup = bool(anti_windup)
+        if int(hold_samples) != hold_samples or hold_samples < 0:
+            raise ValueError(f"hold_samples: expected an integer >= 0, got {hold_samples!r}")
+        self.hold_samples, self._held = int(hold_samples), 0
+        self.residual_scale = (
+            None if residual_scale is None else positive_float(residual_scale, "residual_scale")
+        )
         self.correction = np.zeros(self.chains.n_coordinates)
 
     @staticmethod
@@ -131,6 +162,34 @@ class KinematicOffsetFreeMPC:
         JS = (J * model.q_scaler.half_range[None, :]) / model.y_scaler.half_range[:, None]
         W = JS.T @ JS
         return 0.5 * (W + W.T)
+
+    def _projection(self, free) -> np.ndarray:
+        """Projector onto the steady-gain range of the inputs ``free`` (m,) bool; cached per
+        pattern (the saturation pattern changes rarely)."""
+        from softkoop.closed_loop import gain_range_projection
+
+        key = free.tobytes()
+        if key not in self._projections:
+            self._projections[key] = gain_range_projection(self.gain[:, free])
+        return self._projections[key]
+
+    def _integrator_step(self, q, q_ref) -> None:
+        """One update of the correction c (module docstring: conditional, scheduled)."""
+        gain, P = self.integral_gain, self.projection
+        last = self.inner.last_target
+        if last is not None:
+            if self.anti_windup:
+                m = self.n_inputs
+                lo = np.full(m, -np.inf) if self.inner.u_min is None else self.inner.u_min
+                hi = np.full(m, np.inf) if self.inner.u_max is None else self.inner.u_max
+                tol = 1e-6 * np.where(np.isfinite(hi - lo), np.abs(hi - lo), 1.0)
+                free = (last.u > lo + tol) & (last.u < hi - tol)
+                P = self._projection(free)
+            if self.residual_scale is not None:
+                gain = gain / (1.0 + last.residual_m / self.residual_scale)
+        self.correction = np.clip(
+            self.correction + gain * (P @ (q_ref - q)), -self.max_correction, self.max_correction
+        )
 
     @property
     def timings(self) -> dict:
@@ -149,6 +208,7 @@ class KinematicOffsetFreeMPC:
         self.inner.reset()
         self._encode_s = []
         self.correction = np.zeros(self.chains.n_coordinates)
+        self._ref, self._held = None, 0
 
     def control(self, y_measured, reference) -> np.ndarray:
         """Physical input u_k (m,) from the measured positions y_k (p,) and the reference (p,)
@@ -161,14 +221,13 @@ class KinematicOffsetFreeMPC:
         r = as_array(reference, "reference", shape=(p,))
         if self._ref is None or not np.array_equal(r, self._ref[0]):
             self._ref = (r.copy(), self.chains.encode(r))
+            self._held = 0
+        else:
+            self._held += 1
         q_ref = self._ref[1]
         self._encode_s.append(time.perf_counter() - t0)
-        if self.integral_gain is not None:
-            self.correction = np.clip(
-                self.correction + self.integral_gain * (self.projection @ (q_ref - q)),
-                -self.max_correction,
-                self.max_correction,
-            )
+        if self.integral_gain is not None and self._held >= self.hold_samples:
+            self._integrator_step(q, q_ref)
             q_ref = q_ref + self.correction
         u = self.inner.control(q, q_ref)
         # the whole call: the encoding, the integrator and the inner controller

@@ -29,6 +29,8 @@ def model_only_controller(
     input_bound: float = 1.0,
     W_d: float = 1e-4,
     integral_gain: float | None = None,
+    hold_samples: int = 1,
+    residual_scale: float | None = 0.1,
 ):
     """Identify and build the model-only controller of ``rod_model``.
 
@@ -50,6 +52,10 @@ def model_only_controller(
         Random-walk variance of the output-disturbance states (scaled²).
     integral_gain : float, optional
         The projected integrator on q of :class:`KinematicOffsetFreeMPC` (default off).
+    hold_samples, residual_scale :
+        The integrator's guards (:class:`KinematicOffsetFreeMPC`): it runs once the reference
+        has been held ``hold_samples`` samples, its gain halved at a target residual of
+        ``residual_scale`` (rad or m; None: a constant gain).
 
     Returns
     -------
@@ -76,4 +82,6 @@ def model_only_controller(
             u_max=bound,
             estimator=dict(W_d=W_d),
             integral_gain=integral_gain,
+            hold_samples=hold_samples,
+            residual_scale=residual_scale,
         )

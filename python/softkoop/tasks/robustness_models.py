@@ -27,7 +27,9 @@ __all__ = [
 # "model_only": the headline; the others are options (``local_data*`` use plant knowledge).
 # "kinematic" / "kinematic_metric": the model-only controller on kinematic coordinates
 # (softkoop.model_only), unit weights / position-error weights at the task's reference;
-# "kinematic_integral": kinematic_metric with the projected integrator in q (gain 0.01).
+# "kinematic_integral": kinematic_metric with the projected integrator in q (gain 0.01);
+# "kinematic_guarded": that integrator on held references only, its gain scheduled by the
+# target residual (the defaults of softkoop.model_only.model_only_controller).
 CONTROLLERS = (
     "model_only",
     "input_bias_model",
@@ -37,6 +39,7 @@ CONTROLLERS = (
     "kinematic",
     "kinematic_metric",
     "kinematic_integral",
+    "kinematic_guarded",
 )
 
 
@@ -180,7 +183,9 @@ def make_controller(
     over the kinematic coordinates of ``rod_model`` (``fit`` gives its delays and degree);
     "kinematic_metric": the same weighted by the position error at ``reference`` (p,);
     "kinematic_integral": kinematic_metric with the projected integrator (gain 0.01 per
-    sample) of :class:`softkoop.kinematic_offset_free.KinematicOffsetFreeMPC`."""
+    sample) of :class:`softkoop.kinematic_offset_free.KinematicOffsetFreeMPC`;
+    "kinematic_guarded": that integrator with the guards of ``model_only_controller`` (held
+    references only, gain scheduled by the target residual)."""
     import warnings
 
     from softkoop.adaptation import OnlineAdaptation
@@ -204,7 +209,8 @@ def make_controller(
             delays=fit.delays,
             degree=fit.degree,
             W_d=w_d,
-            integral_gain=0.01 if option == "kinematic_integral" else None,
+            integral_gain=0.01 if option in ("kinematic_integral", "kinematic_guarded") else None,
+            **({} if option == "kinematic_guarded" else dict(hold_samples=0, residual_scale=None)),
         )
     lm = fit.model_
     moving = moving_outputs(data[0])  # the clamped points cannot move
