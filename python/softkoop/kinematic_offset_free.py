@@ -62,6 +62,9 @@ class KinematicOffsetFreeMPC:
     metric_reference : (p,) array, optional
         The positions [m] where the metric weights are evaluated (the task's reference);
         needed with ``Q="metric"``.
+    metric_points, metric_regularisation :
+        Per-point weights and the regularisation of the metric weights
+        (:meth:`metric_weights`).
     estimator : dict, optional
         Further keyword arguments of :class:`~softkoop.estimation.KalmanFilter` (W_d, ...).
     integral_gain : float, optional
@@ -96,6 +99,8 @@ class KinematicOffsetFreeMPC:
         residuals=None,
         Q=1.0,
         metric_reference=None,
+        metric_points=None,
+        metric_regularisation: float = 0.0,
         estimator=None,
         integral_gain: float | None = None,
         max_correction: float = 0.5,
@@ -129,7 +134,9 @@ class KinematicOffsetFreeMPC:
                 raise ValueError(f"Q: expected weights or 'metric', got {Q!r}")
             if metric_reference is None:
                 raise ValueError("metric_reference: Q='metric' needs the positions to weigh at")
-            Q = self.metric_weights(model, metric_reference)
+            Q = self.metric_weights(
+                model, metric_reference, metric_points, metric_regularisation
+            )
         self.inner = OffsetFreeMPC(model.inner, Q=Q, estimator=est, **mpc)
         self.n_inputs, self.n_outputs = self.inner.n_inputs, self.chains.n_outputs
         self._encode_s: list = []
@@ -153,14 +160,30 @@ class KinematicOffsetFreeMPC:
         self.correction = np.zeros(self.chains.n_coordinates)
 
     @staticmethod
-    def metric_weights(model, reference) -> np.ndarray:
+    def metric_weights(
+        model, reference, point_weights=None, regularisation: float = 0.0
+    ) -> np.ndarray:
         """(n_q, n_q) weights on scaled q: the scaled position error's Gauss-Newton matrix at
-        ``reference`` (p,) [m], ``S Jᵀ D_y⁻² J S``."""
+        ``reference`` (p,) [m], ``S Jᵀ D_y⁻¹ W_p D_y⁻¹ J S + λ I``.
+
+        ``point_weights`` (n_points,): the weight of each tracking point's error (default 1;
+        e.g. only the tip for a set-point task), ``regularisation`` λ ≥ 0: unit weight on the
+        scaled coordinates, which keeps the coordinates no point weight sees near the
+        reference's.
+        """
         chains = model.chains
         q_ref = chains.encode(as_array(reference, "metric_reference", shape=(chains.n_outputs,)))
         _, J = chains.decode(q_ref, jacobian=True)
         JS = (J * model.q_scaler.half_range[None, :]) / model.y_scaler.half_range[:, None]
-        W = JS.T @ JS
+        if point_weights is not None:
+            w = as_array(point_weights, "point_weights", shape=(chains.n_points,))
+            if np.any(w < 0):
+                raise ValueError("point_weights: expected weights >= 0")
+            JS = np.sqrt(np.repeat(w, 3))[:, None] * JS
+        lam = float(regularisation)
+        if not lam >= 0:
+            raise ValueError(f"regularisation: expected a number >= 0, got {regularisation!r}")
+        W = JS.T @ JS + lam * np.eye(JS.shape[1])
         return 0.5 * (W + W.T)
 
     def _projection(self, free) -> np.ndarray:
