@@ -32,8 +32,7 @@ void bind_kinematics(py::module_& root) {
              }
              return KinematicChains(n_points, chains, std::move(frames), free_bases);
            }),
-           py::arg("n_points"), py::arg("chains"), py::arg("base_frames"),
-           py::arg("free_bases"),
+           py::arg("n_points"), py::arg("chains"), py::arg("base_frames"), py::arg("free_bases"),
            "n_points tracking points; chains: point indices of each chain, base first; "
            "base_frames (n_chains, 3, 3): each base's frame (columns d1, d2, d3); free_bases: "
            "whether each base position is a coordinate.")

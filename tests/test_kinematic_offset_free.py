@@ -148,3 +148,19 @@ def test_integrator_guards(arm, fitted):
         KinematicOffsetFreeMPC(est.model_, hold_samples=-1, **opts)
     with pytest.raises(ValueError, match="residual_scale"):
         KinematicOffsetFreeMPC(est.model_, residual_scale=0.0, **opts)
+
+
+def test_metric_weights_of_chosen_points_with_regularisation(fitted):
+    est, data = fitted
+    km = est.model_
+    ref = data[0][4][-1]
+    tip = np.zeros(km.chains.n_points)
+    tip[-1] = 1.0
+    W = KinematicOffsetFreeMPC.metric_weights(km, ref, tip, 1e-3)
+    _, J = km.chains.decode(km.chains.encode(ref), jacobian=True)
+    JS = (J * km.q_scaler.half_range[None, :]) / km.y_scaler.half_range[:, None]
+    np.testing.assert_allclose(W, JS[-3:].T @ JS[-3:] + 1e-3 * np.eye(JS.shape[1]), atol=1e-12)
+    with pytest.raises(ValueError, match="point_weights"):
+        KinematicOffsetFreeMPC.metric_weights(km, ref, -tip)
+    with pytest.raises(ValueError, match="regularisation"):
+        KinematicOffsetFreeMPC.metric_weights(km, ref, tip, -1.0)

@@ -63,9 +63,10 @@ KinematicChains::KinematicChains(Index n_points, std::vector<std::vector<Index>>
       seen[static_cast<size_t>(j)] = true;
     }
     const Mat3& F = base_frames_[static_cast<size_t>(c)];
-    require(F.allFinite() && (F.transpose() * F - Mat3::Identity()).cwiseAbs().maxCoeff() <= 1e-10 &&
-                F.determinant() > 0.0,
-            "base_frames[" + std::to_string(c) + "]: expected a rotation matrix (orthonormal, det +1)");
+    require(
+        F.allFinite() && (F.transpose() * F - Mat3::Identity()).cwiseAbs().maxCoeff() <= 1e-10 &&
+            F.determinant() > 0.0,
+        "base_frames[" + std::to_string(c) + "]: expected a rotation matrix (orthonormal, det +1)");
     if (free_bases[static_cast<size_t>(c)]) {
       base_at_.push_back(off);
       off += 3;
@@ -86,8 +87,8 @@ void KinematicChains::encode(CRef<RowMatX> Y, Ref<RowMatX> Q) const {
                                        " columns (3 per tracking point), got " +
                                        std::to_string(Y.cols()));
   require(Q.rows() == Y.rows() && Q.cols() == n_coordinates_,
-          "Q: expected shape (" + std::to_string(Y.rows()) + ", " +
-              std::to_string(n_coordinates_) + ")");
+          "Q: expected shape (" + std::to_string(Y.rows()) + ", " + std::to_string(n_coordinates_) +
+              ")");
   for (Index s = 0; s < Y.rows(); ++s) {
     auto point = [&](Index j) { return Vec3(Y(s, 3 * j), Y(s, 3 * j + 1), Y(s, 3 * j + 2)); };
     for (size_t c = 0; c < chains_.size(); ++c) {

@@ -2,10 +2,11 @@
 EDMD with control and delays, online RLS, rollouts.
 """
 from __future__ import annotations
+import collections.abc
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['BilinearRollout', 'Dictionary', 'LinearRollout', 'OnlineEdmd', 'fit_edmd', 'gram']
+__all__: list[str] = ['BilinearRollout', 'Dictionary', 'KinematicChains', 'LinearRollout', 'OnlineEdmd', 'fit_edmd', 'gram']
 class Dictionary:
     """
     psi(zeta) = [zeta; monomials deg 2..P; RBFs; 1] on the Bruder delay state zeta = [y_k..y_{k-d}, u_{k-1}..u_{k-d}] (scaled coordinates).
@@ -139,6 +140,27 @@ class OnlineEdmd:
         ...
     @property
     def theta(self) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+        ...
+class KinematicChains:
+    """
+    Encoding of tracking-point positions into kinematic coordinates (chains of segments: rotation vector and length per segment).
+    """
+    def __init__(self, n_points: typing.SupportsInt | typing.SupportsIndex, chains: collections.abc.Sequence[collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex]], base_frames: numpy.ndarray, free_bases: collections.abc.Sequence[bool]) -> None:
+        """
+        n_points tracking points; chains: point indices of each chain, base first; base_frames (n_chains, 3, 3): each base's frame (columns d1, d2, d3); free_bases: whether each base position is a coordinate.
+        """
+    def encode(self, Y: numpy.ndarray) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+        """
+        Kinematic coordinates (S, n_coordinates) of positions Y (S, 3 n_points) [m].
+        """
+    @property
+    def n_coordinates(self) -> int:
+        ...
+    @property
+    def n_outputs(self) -> int:
+        ...
+    @property
+    def n_points(self) -> int:
         ...
 def fit_edmd(dictionary: Dictionary, Y: list, U: list, alpha: typing.SupportsFloat | typing.SupportsIndex = 0.0, structured: bool = True, solver: str = 'cholesky', C: str = 'select', fallback_to_qr: bool = True, rcond_min: typing.SupportsFloat | typing.SupportsIndex = 1e-12) -> dict:
     """
