@@ -202,3 +202,13 @@ def test_core_encoding_matches_the_numpy_definition(which):
     np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-14)
     # strided (non-contiguous) input gives the same coordinates
     np.testing.assert_array_equal(kc.encode(np.asfortranarray(Y)), got)
+
+
+def test_pickle_rebuilds_the_core_encoder():
+    import pickle
+
+    kc = _arm_chains()
+    y = kc.decode(_random_q(kc, 4, np.random.default_rng(5)))
+    other = pickle.loads(pickle.dumps(kc))
+    np.testing.assert_array_equal(other.encode(y), kc.encode(y))
+    assert other.spec() == kc.spec()

@@ -207,6 +207,10 @@ class KinematicChains:
             "fixed_bases": [None if b is None else b.tolist() for b in self.fixed_bases],
         }
 
+    def __reduce__(self):
+        # the core encoder is rebuilt from the spec (it holds no other state)
+        return (KinematicChains.from_spec, (self.spec(),))
+
     @classmethod
     def from_spec(cls, spec: dict) -> "KinematicChains":
         return cls(
