@@ -16,10 +16,10 @@ def _arm_chains():
 
 def _random_q(chains, S, rng, scale=0.8):
     q = np.zeros((S, chains.n_coordinates))
-    for base_at, off in chains._layout:
+    for base_at, _off in chains._layout:
         if base_at is not None:
             q[:, base_at : base_at + 3] = rng.normal(size=(S, 3))
-    for c, (base_at, off) in zip(chains.chains, chains._layout):
+    for c, (_base_at, off) in zip(chains.chains, chains._layout):
         for i in range(len(c) - 1):
             w = rng.normal(scale=scale, size=(S, 2))
             norm = np.linalg.norm(w, axis=1, keepdims=True)

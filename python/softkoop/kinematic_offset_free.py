@@ -134,9 +134,7 @@ class KinematicOffsetFreeMPC:
                 raise ValueError(f"Q: expected weights or 'metric', got {Q!r}")
             if metric_reference is None:
                 raise ValueError("metric_reference: Q='metric' needs the positions to weigh at")
-            Q = self.metric_weights(
-                model, metric_reference, metric_points, metric_regularisation
-            )
+            Q = self.metric_weights(model, metric_reference, metric_points, metric_regularisation)
         self.inner = OffsetFreeMPC(model.inner, Q=Q, estimator=est, **mpc)
         self.n_inputs, self.n_outputs = self.inner.n_inputs, self.chains.n_outputs
         self._encode_s: list = []
