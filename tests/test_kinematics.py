@@ -16,10 +16,10 @@ def _arm_chains():
 
 def _random_q(chains, S, rng, scale=0.8):
     q = np.zeros((S, chains.n_coordinates))
-    for base_at, off in chains._layout:
+    for base_at, _off in chains._layout:
         if base_at is not None:
             q[:, base_at : base_at + 3] = rng.normal(size=(S, 3))
-    for c, (base_at, off) in zip(chains.chains, chains._layout):
+    for c, (_base_at, off) in zip(chains.chains, chains._layout):
         for i in range(len(c) - 1):
             w = rng.normal(scale=scale, size=(S, 2))
             norm = np.linalg.norm(w, axis=1, keepdims=True)
@@ -167,3 +167,48 @@ def test_grid_chains_start_at_each_rods_clamped_or_joined_end():
         ]
     )
     np.testing.assert_allclose(J, fd, atol=1e-8)
+
+
+@pytest.mark.parametrize("which", ["arm", "free_and_loose", "grid"])
+def test_core_encoding_matches_the_numpy_definition(which):
+    """The C++ encoding equals the numpy one written from the definition, to round-off."""
+    from helpers.kinematics_reference import encode_reference
+
+    rng = np.random.default_rng(3)
+    if which == "grid":
+        import softkoop.rod as rod
+
+        g = rod.grid(2)
+        Y = g.simulate(rng.uniform(-1, 1, (20, g.n_inputs))).y
+        kc = KinematicChains.from_rod_model(g, [Y])
+    else:
+        kc = (
+            _arm_chains()
+            if which == "arm"
+            else KinematicChains(
+                7,
+                [[1, 2, 3], [4, 6]],
+                [_base_frame([1, 0, 0]), _base_frame([0, 0, 1])],
+                [None, np.array([0.5, 0.0, 0.0])],
+            )
+        )
+        q = _random_q(kc, 100, rng)
+        q[0, :2] = 1e-9  # the series branch
+        Y = kc.decode(q)
+    ref = encode_reference(kc, Y)
+    got = kc.encode(Y)
+    scale = np.maximum(1.0, np.abs(ref))
+    assert np.abs(got - ref).max() / scale.max() < 1e-13
+    np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-14)
+    # strided (non-contiguous) input gives the same coordinates
+    np.testing.assert_array_equal(kc.encode(np.asfortranarray(Y)), got)
+
+
+def test_pickle_rebuilds_the_core_encoder():
+    import pickle
+
+    kc = _arm_chains()
+    y = kc.decode(_random_q(kc, 4, np.random.default_rng(5)))
+    other = pickle.loads(pickle.dumps(kc))
+    np.testing.assert_array_equal(other.encode(y), kc.encode(y))
+    assert other.spec() == kc.spec()

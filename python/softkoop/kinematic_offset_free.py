@@ -1,0 +1,256 @@
+"""Offset-free MPC in kinematic coordinates: the filter, target and MPC act on q = κ(y).
+
+The tracking-point positions of a rod robot are a trigonometric function of its bending, and
+the bending responds nearly linearly to the muscle torques (docs/identification.md, "Kinematic
+observables"). A linear model over the kinematic coordinates q of
+:class:`~softkoop.kinematics.KinematicChains` therefore holds the robot's steady states much
+better than a linear model over y, and q determines y exactly (forward kinematics). This
+controller encodes the measured outputs and the reference, ``q = κ(y)``, ``q_ref = κ(r)``, and
+runs :class:`~softkoop.offset_free.OffsetFreeMPC` on the inner linear model over q
+(:attr:`softkoop.kinematic_model.KinematicModel.inner`). Reaching q_ref without offset reaches
+r without offset, since κ is one-to-one on the chains.
+
+The weights on q decide what "closest" means whenever q_ref is not met exactly (the target's
+least squares, the transient): unit weights count a radian at the base like a radian at the tip.
+``Q="metric"`` weights them by the position error they make at the reference instead,
+``Q = S Jᵀ D_y⁻² J S`` with J = ∂y/∂q at κ(reference) (forward kinematics), S the q scaler's
+and D_y the y scaler's half ranges: the linearised cost of the scaled position error, as a
+y-space controller would weigh it.
+
+With more coordinates than inputs the target calculator can only meet q_ref in the least-squares
+sense on the model's steady states, which leaves an offset wherever the model's steady-state gain
+is wrong, even for references the plant holds. ``integral_gain`` adds the outer loop of
+:class:`softkoop.closed_loop.IntegralAction` in q: the reference given to the MPC is
+``q_ref + c``, ``c_{k+1} = c_k + gain · P (q_ref − q_k)``, with P the projector onto the range
+of the model's steady-state gain (:func:`softkoop.closed_loop.steady_gain_projection`). At a
+steady state P (q_ref − q) = 0, and near a reference the plant holds, where the model's gain
+approximates the plant's, that leaves q = q_ref.
+
+Two guards keep the integrator from winding up where the model cannot follow it. Conditional
+integration (``anti_windup``): an input whose steady-state target lies on its bound cannot move
+any further, so the error is projected onto the range of the gain of the *other* inputs only
+(no integration when every target input is on a bound). A gain scheduled by the target
+residual (``residual_scale``): the integrator's gain is ``gain / (1 + ρ / residual_scale)``
+with ρ the last target's largest |q_s − (q_ref + c)|, so it integrates at full speed near an
+admissible steady state and slows where the target calculator is already far from the
+corrected reference. Integrating only a held reference (``hold_samples``): while the reference
+moves (a ramp) the error is a transient the MPC itself removes, and integrating it winds up.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from softkoop._validation import as_array
+
+__all__ = ["KinematicOffsetFreeMPC"]
+
+
+class KinematicOffsetFreeMPC:
+    """Model-only offset-free MPC on a kinematic model: ``control(y_measured, reference) -> u``.
+
+    Parameters
+    ----------
+    model : softkoop.kinematic_model.KinematicModel
+        With a linear inner model (``KinematicEDMD(form="linear")``).
+    residuals : (Y, U), optional
+        Physical identification data (positions, inputs); encoded to q for the filter's noise
+        covariances (:func:`softkoop.estimation.noise_from_residuals`).
+    Q : float, (n_q,) or (n_q, n_q) array, or "metric"
+        Weights of the kinematic coordinates (scaled), default 1; "metric": the position-error
+        weights at ``metric_reference`` (module docstring).
+    metric_reference : (p,) array, optional
+        The positions [m] where the metric weights are evaluated (the task's reference);
+        needed with ``Q="metric"``.
+    metric_points, metric_regularisation :
+        Per-point weights and the regularisation of the metric weights
+        (:meth:`metric_weights`).
+    estimator : dict, optional
+        Further keyword arguments of :class:`~softkoop.estimation.KalmanFilter` (W_d, ...).
+    integral_gain : float, optional
+        Gain per sample (0 < gain ≤ 1) of the projected integrator on q (module docstring);
+        default none.
+    max_correction : float
+        Bound on each coordinate's correction (rad or m).
+    anti_windup : bool
+        Conditional integration: integrate only in the range of the gain of the inputs whose
+        target is inside its bounds (module docstring). Default off.
+    residual_scale : float, optional
+        Target residual (q units, rad or m) at which the integrator's gain is halved (module
+        docstring); default none (a constant gain).
+    hold_samples : int
+        The integrator runs once the reference has been unchanged for this many samples (0:
+        always; module docstring).
+    **mpc
+        Keyword arguments of :class:`~softkoop.offset_free.OffsetFreeMPC` (horizon, R,
+        R_delta, u_min, u_max, du_max, disturbance, ...).
+
+    Attributes
+    ----------
+    inner : OffsetFreeMPC on the q model; ``timings``, ``qp_failures``, ``last_target`` are
+    its own (``timings["encode"]`` adds the encoding time per call [s]; ``timings["total"]``
+    is the whole call).
+    """
+
+    def __init__(
+        self,
+        model,
+        *,
+        residuals=None,
+        Q=1.0,
+        metric_reference=None,
+        metric_points=None,
+        metric_regularisation: float = 0.0,
+        estimator=None,
+        integral_gain: float | None = None,
+        max_correction: float = 0.5,
+        anti_windup: bool = False,
+        residual_scale: float | None = None,
+        hold_samples: int = 0,
+        **mpc,
+    ):
+        from softkoop._validation import positive_float
+        from softkoop.closed_loop import steady_gain
+        from softkoop.kinematic_model import KinematicModel
+        from softkoop.linear_model import LinearModel
+        from softkoop.offset_free import OffsetFreeMPC
+
+        if not isinstance(model, KinematicModel) or not isinstance(model.inner, LinearModel):
+            raise TypeError(
+                "model: expected a KinematicModel with a linear inner model "
+                f"(KinematicEDMD(form='linear')), got {type(model).__name__}"
+            )
+        self.model, self.chains = model, model.chains
+        est = dict(estimator or {})
+        if residuals is not None:
+            try:
+                Y, U = residuals
+            except (TypeError, ValueError) as exc:
+                raise TypeError("residuals: expected a pair (Y, U) of trajectory lists") from exc
+            Ys = [Y] if isinstance(Y, np.ndarray) and Y.ndim == 2 else list(Y)
+            est["residuals"] = ([self.chains.encode(y) for y in Ys], U)
+        if isinstance(Q, str):
+            if Q != "metric":
+                raise ValueError(f"Q: expected weights or 'metric', got {Q!r}")
+            if metric_reference is None:
+                raise ValueError("metric_reference: Q='metric' needs the positions to weigh at")
+            Q = self.metric_weights(model, metric_reference, metric_points, metric_regularisation)
+        self.inner = OffsetFreeMPC(model.inner, Q=Q, estimator=est, **mpc)
+        self.n_inputs, self.n_outputs = self.inner.n_inputs, self.chains.n_outputs
+        self._encode_s: list = []
+        self._ref = None  # (reference, its encoding): held references are encoded once
+        self.integral_gain = None
+        if integral_gain is not None:
+            self.integral_gain = positive_float(integral_gain, "integral_gain")
+            if self.integral_gain > 1.0:
+                raise ValueError(f"integral_gain: must be in (0, 1], got {integral_gain}")
+            self.gain = steady_gain(model.inner)
+            self._projections: dict = {}
+            self.projection = self._projection(np.ones(self.n_inputs, dtype=bool))
+        self.max_correction = positive_float(max_correction, "max_correction")
+        self.anti_windup = bool(anti_windup)
+        if int(hold_samples) != hold_samples or hold_samples < 0:
+            raise ValueError(f"hold_samples: expected an integer >= 0, got {hold_samples!r}")
+        self.hold_samples, self._held = int(hold_samples), 0
+        self.residual_scale = (
+            None if residual_scale is None else positive_float(residual_scale, "residual_scale")
+        )
+        self.correction = np.zeros(self.chains.n_coordinates)
+
+    @staticmethod
+    def metric_weights(
+        model, reference, point_weights=None, regularisation: float = 0.0
+    ) -> np.ndarray:
+        """(n_q, n_q) weights on scaled q: the scaled position error's Gauss-Newton matrix at
+        ``reference`` (p,) [m], ``S Jᵀ D_y⁻¹ W_p D_y⁻¹ J S + λ I``.
+
+        ``point_weights`` (n_points,): the weight of each tracking point's error (default 1;
+        e.g. only the tip for a set-point task), ``regularisation`` λ ≥ 0: unit weight on the
+        scaled coordinates, which keeps the coordinates no point weight sees near the
+        reference's.
+        """
+        chains = model.chains
+        q_ref = chains.encode(as_array(reference, "metric_reference", shape=(chains.n_outputs,)))
+        _, J = chains.decode(q_ref, jacobian=True)
+        JS = (J * model.q_scaler.half_range[None, :]) / model.y_scaler.half_range[:, None]
+        if point_weights is not None:
+            w = as_array(point_weights, "point_weights", shape=(chains.n_points,))
+            if np.any(w < 0):
+                raise ValueError("point_weights: expected weights >= 0")
+            JS = np.sqrt(np.repeat(w, 3))[:, None] * JS
+        lam = float(regularisation)
+        if not lam >= 0:
+            raise ValueError(f"regularisation: expected a number >= 0, got {regularisation!r}")
+        W = JS.T @ JS + lam * np.eye(JS.shape[1])
+        return 0.5 * (W + W.T)
+
+    def _projection(self, free) -> np.ndarray:
+        """Projector onto the steady-gain range of the inputs ``free`` (m,) bool; cached per
+        pattern (the saturation pattern changes rarely)."""
+        from softkoop.closed_loop import gain_range_projection
+
+        key = free.tobytes()
+        if key not in self._projections:
+            self._projections[key] = gain_range_projection(self.gain[:, free])
+        return self._projections[key]
+
+    def _integrator_step(self, q, q_ref) -> None:
+        """One update of the correction c (module docstring: conditional, scheduled)."""
+        gain, P = self.integral_gain, self.projection
+        last = self.inner.last_target
+        if last is not None:
+            if self.anti_windup:
+                m = self.n_inputs
+                lo = np.full(m, -np.inf) if self.inner.u_min is None else self.inner.u_min
+                hi = np.full(m, np.inf) if self.inner.u_max is None else self.inner.u_max
+                tol = 1e-6 * np.where(np.isfinite(hi - lo), np.abs(hi - lo), 1.0)
+                free = (last.u > lo + tol) & (last.u < hi - tol)
+                P = self._projection(free)
+            if self.residual_scale is not None:
+                gain = gain / (1.0 + last.residual_m / self.residual_scale)
+        self.correction = np.clip(
+            self.correction + gain * (P @ (q_ref - q)), -self.max_correction, self.max_correction
+        )
+
+    @property
+    def timings(self) -> dict:
+        return {**self.inner.timings, "encode": self._encode_s}
+
+    @property
+    def qp_failures(self) -> int:
+        return self.inner.qp_failures
+
+    @property
+    def last_target(self):
+        return self.inner.last_target
+
+    def reset(self) -> None:
+        """Forget the estimate, the input history, the warm start and the counters."""
+        self.inner.reset()
+        self._encode_s = []
+        self.correction = np.zeros(self.chains.n_coordinates)
+        self._ref, self._held = None, 0
+
+    def control(self, y_measured, reference) -> np.ndarray:
+        """Physical input u_k (m,) from the measured positions y_k (p,) and the reference (p,)
+        [m]."""
+        import time
+
+        t0 = time.perf_counter()
+        p = self.n_outputs
+        q = self.chains.encode(as_array(y_measured, "y_measured", shape=(p,)))
+        r = as_array(reference, "reference", shape=(p,))
+        if self._ref is None or not np.array_equal(r, self._ref[0]):
+            self._ref = (r.copy(), self.chains.encode(r))
+            self._held = 0
+        else:
+            self._held += 1
+        q_ref = self._ref[1]
+        self._encode_s.append(time.perf_counter() - t0)
+        if self.integral_gain is not None and self._held >= self.hold_samples:
+            self._integrator_step(q, q_ref)
+            q_ref = q_ref + self.correction
+        u = self.inner.control(q, q_ref)
+        # the whole call: the encoding, the integrator and the inner controller
+        self.inner.timings["total"][-1] = time.perf_counter() - t0
+        return u

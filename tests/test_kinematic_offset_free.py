@@ -1,0 +1,166 @@
+"""Offset-free MPC in kinematic coordinates: the same controller as OffsetFreeMPC on q, the
+projected integrator removing the offset on a shape a small arm holds, bad input."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+import softkoop.rod as rod
+from helpers.arm_open_loop import piecewise_data
+from softkoop.kinematic_model import KinematicEDMD
+from softkoop.kinematic_offset_free import KinematicOffsetFreeMPC
+from softkoop.offset_free import OffsetFreeMPC
+
+MPC = dict(horizon=10, R=1e-2, R_delta=0.3, u_min=-1.0, u_max=1.0)
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return rod.soft_arm(n_elements=6)
+
+
+@pytest.fixture(scope="module")
+def fitted(arm):
+    Y, U = piecewise_data(arm, n_runs=12, n_levels=8, hold=25, amplitude=0.4, seed=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the clamped base: constant channels of the q fit
+        return KinematicEDMD(arm, delays=1).fit(Y, U), (Y, U)
+
+
+def test_is_offset_free_mpc_on_the_kinematic_coordinates(arm, fitted):
+    est, data = fitted
+    chains = est.model_.chains
+    kin = KinematicOffsetFreeMPC(est.model_, residuals=data, **MPC)
+    Q = [chains.encode(y) for y in data[0]]
+    ref = OffsetFreeMPC(est.model_.inner, Q=1.0, estimator=dict(residuals=(Q, data[1])), **MPC)
+    y, r = data[0][3][40], data[0][5][-1]
+    for k in range(5):
+        u = kin.control(y, r)
+        np.testing.assert_allclose(u, ref.control(chains.encode(y), chains.encode(r)), atol=1e-12)
+        y = data[0][3][41 + k]
+    assert len(kin.timings["encode"]) == 5 and kin.qp_failures == 0
+    kin.reset()
+    assert kin.timings["encode"] == [] and kin.timings["total"] == []
+
+
+def _final_error(arm, controller, target, n_steps=200):
+    sim = arm.simulator()
+    sim.reset()
+    y = np.asarray(sim.y)
+    for _ in range(n_steps):
+        y = np.asarray(sim.step_sample(controller.control(y, target)))
+    return np.linalg.norm((y - target).reshape(-1, 3), axis=1).max()
+
+
+def test_projected_integrator_removes_the_least_squares_offset(arm, fitted):
+    est, data = fitted
+    u_star = np.random.default_rng(7).uniform(-0.3, 0.3, arm.n_inputs)
+    target = arm.simulate(np.repeat(u_star[None], 300, axis=0)).y[-1]  # a shape the arm holds
+    opts = dict(residuals=data, estimator=dict(W_d=1e-3), **MPC)
+    plain = _final_error(arm, KinematicOffsetFreeMPC(est.model_, **opts), target)
+    integ = KinematicOffsetFreeMPC(est.model_, integral_gain=0.05, **opts)
+    with_integrator = _final_error(arm, integ, target)
+    # more coordinates than inputs: the output-disturbance target alone keeps an offset
+    assert plain > 0.01
+    assert with_integrator < 3e-3 and with_integrator < 0.2 * plain
+    assert np.abs(integ.correction).max() > 0
+    integ.reset()
+    assert not integ.correction.any()
+
+
+def test_metric_weights_are_the_scaled_position_error_gauss_newton_matrix(fitted):
+    est, data = fitted
+    km = est.model_
+    ref = data[0][4][-1]
+    W = KinematicOffsetFreeMPC.metric_weights(km, ref)
+    # finite differences of the scaled positions with respect to the scaled coordinates
+    q0 = km.chains.encode(ref)
+    hq, hy = km.q_scaler.half_range, km.y_scaler.half_range
+    n = q0.size
+    J = np.empty((ref.size, n))
+    for i in range(n):
+        dq = np.zeros(n)
+        dq[i] = 1e-6 * hq[i]
+        J[:, i] = (km.chains.decode(q0 + dq) - km.chains.decode(q0 - dq)) / (2e-6 * hy)
+    np.testing.assert_allclose(W, J.T @ J, rtol=1e-6, atol=1e-8 * np.abs(W).max())
+    kin = KinematicOffsetFreeMPC(km, Q="metric", metric_reference=ref, **MPC)
+    np.testing.assert_allclose(kin.inner._base.Q, W, rtol=1e-12, atol=1e-14)
+
+
+def test_bad_input(fitted):
+    est, data = fitted
+    with pytest.raises(TypeError, match="model: expected a KinematicModel"):
+        KinematicOffsetFreeMPC(est.model_.inner, **MPC)
+    with pytest.raises(ValueError, match="metric_reference"):
+        KinematicOffsetFreeMPC(est.model_, Q="metric", **MPC)
+    with pytest.raises(ValueError, match="Q: expected"):
+        KinematicOffsetFreeMPC(est.model_, Q="metres", **MPC)
+    with pytest.raises(ValueError, match="integral_gain"):
+        KinematicOffsetFreeMPC(est.model_, integral_gain=2.0, **MPC)
+    with pytest.raises(TypeError, match="residuals"):
+        KinematicOffsetFreeMPC(est.model_, residuals=3, **MPC)
+    kin = KinematicOffsetFreeMPC(est.model_, residuals=data, **MPC)
+    with pytest.raises(ValueError, match="reference"):
+        kin.control(data[0][0][0], np.zeros(3))
+
+
+def test_integrator_guards(arm, fitted):
+    """Held references only; the residual schedule slows the gain; conditional integration
+    projects onto the gain of the unsaturated inputs only."""
+    est, data = fitted
+    opts = dict(residuals=data, integral_gain=0.05, **MPC)
+    y, r = data[0][3][40], data[0][5][-1]
+    held = KinematicOffsetFreeMPC(est.model_, hold_samples=3, **opts)
+    for _ in range(3):
+        held.control(y, r)
+        assert not held.correction.any()  # the reference has not been held 3 samples yet
+    held.control(y, r)
+    assert held.correction.any()
+    held.control(y, r + 1e-3)  # a moved reference stops the integrator again
+    c = held.correction.copy()
+    held.control(y, r + 1e-3)
+    np.testing.assert_array_equal(held.correction, c)
+
+    plain = KinematicOffsetFreeMPC(est.model_, **opts)
+    slow = KinematicOffsetFreeMPC(est.model_, residual_scale=1e-3, **opts)
+    for _ in range(2):
+        plain.control(y, r)
+        slow.control(y, r)
+    rho = slow.last_target.residual_m
+    assert rho > 0
+    step_plain = np.abs(plain.correction).max()
+    assert 0 < np.abs(slow.correction).max() < step_plain
+
+    cond = KinematicOffsetFreeMPC(est.model_, anti_windup=True, **opts)
+    free = np.ones(arm.n_inputs, dtype=bool)
+    free[:4] = False
+    P = cond._projection(free)
+    from softkoop.closed_loop import gain_range_projection
+
+    np.testing.assert_allclose(P, gain_range_projection(cond.gain[:, 4:]), atol=1e-14)
+    np.testing.assert_allclose(P @ P, P, atol=1e-12)
+    assert np.linalg.matrix_rank(P, tol=1e-8) < np.linalg.matrix_rank(cond.projection, tol=1e-8)
+    assert not cond._projection(np.zeros(arm.n_inputs, dtype=bool)).any()
+    with pytest.raises(ValueError, match="hold_samples"):
+        KinematicOffsetFreeMPC(est.model_, hold_samples=-1, **opts)
+    with pytest.raises(ValueError, match="residual_scale"):
+        KinematicOffsetFreeMPC(est.model_, residual_scale=0.0, **opts)
+
+
+def test_metric_weights_of_chosen_points_with_regularisation(fitted):
+    est, data = fitted
+    km = est.model_
+    ref = data[0][4][-1]
+    tip = np.zeros(km.chains.n_points)
+    tip[-1] = 1.0
+    W = KinematicOffsetFreeMPC.metric_weights(km, ref, tip, 1e-3)
+    _, J = km.chains.decode(km.chains.encode(ref), jacobian=True)
+    JS = (J * km.q_scaler.half_range[None, :]) / km.y_scaler.half_range[:, None]
+    np.testing.assert_allclose(W, JS[-3:].T @ JS[-3:] + 1e-3 * np.eye(JS.shape[1]), atol=1e-12)
+    with pytest.raises(ValueError, match="point_weights"):
+        KinematicOffsetFreeMPC.metric_weights(km, ref, -tip)
+    with pytest.raises(ValueError, match="regularisation"):
+        KinematicOffsetFreeMPC.metric_weights(km, ref, tip, -1.0)
