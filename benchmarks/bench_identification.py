@@ -47,6 +47,9 @@ ROOT = Path(__file__).resolve().parents[1]
 HORIZONS = (10, 25, 100, 300)
 WINDOW_STRIDE = 25
 FLOOR_NOISE = 1e-9
+ROUNDS_SEED = 1  # closed-loop training rounds; the held-out closed-loop runs use seed 0
+SETTLED_MOTION = 0.1  # m over the last 0.1 s: a held-out closed-loop run that settled
+HORIZON_TOL = 0.01  # m: the horizon at which the windowed error passes 1 cm
 QUICK_SKIP = (
     "edmd_d1_deg2",
     "kinematic_linear_d1_deg2",
@@ -126,8 +129,42 @@ def closed_loop_dataset(args, n_runs: int = 8, run_steps: int = 300):
         }
 
     data = _cached(Path(args.cache) / f"closed_loop_{n_runs}_{run_steps}.npz", make)
+
+    def make_rounds():
+        # Training rounds: their own seed, so their references and exploration noise are
+        # disjoint from the held-out runs' (seed 0, round 1).
+        t0 = time.perf_counter()
+        ident = closed_loop_identification(
+            rod_model,
+            lambda fit, d: model_only_controller(rod_model, *d),
+            lambda Y, U: KinematicEDMD(rod_model, delays=2).fit(Y, U),
+            (list(data["Ytr"]), [np.vstack([u, u[-1:]]) for u in data["Utr"]]),
+            seed=ROUNDS_SEED,
+            rounds=args.rounds,
+            runs_per_round=args.runs_per_round,
+            run_steps=run_steps,
+            threads=args.threads,
+        )
+        n0 = ident.open_loop
+        return {
+            "Yrounds": np.array(ident.Y[n0:]),
+            "Urounds": np.array([u[:-1] for u in ident.U[n0:]]),
+            "rounds_s": np.array(time.perf_counter() - t0),
+        }
+
+    if args.rounds:
+        name = f"closed_loop_rounds_s{ROUNDS_SEED}_{args.rounds}x{args.runs_per_round}_{run_steps}"
+        data.update(_cached(Path(args.cache) / f"{name}.npz", make_rounds))
     data["model"] = rod_model
     return data
+
+
+def settled_runs(Y, window: int = 10, tol: float = SETTLED_MOTION):
+    """Per run: True when its largest tracking-point motion over the last ``window`` samples is
+    at most ``tol`` metres (a run that settles), False for a run still whirling."""
+    P = np.asarray(Y).reshape(len(Y), np.shape(Y)[1], -1, 3)
+    motion = np.linalg.norm(P[:, -1] - P[:, -1 - window], axis=2).max(axis=1)
+    return motion <= tol, motion
 
 
 def _cached(path: Path, make) -> dict:
@@ -235,7 +272,29 @@ def evaluate(model, Yte, Ute):
             windows[H].append([(Yb[i, 1:], y[s + 1 : s + H + 1]) for i, s in enumerate(starts)])
     out = metrics_of_rollouts(full, Yte, windows, d)
     out["step_us"] = step_us
+    out["horizon_1cm"] = horizon_passing(windows[100], n_points=Yte[0].shape[1] // 3)
     return out
+
+
+def horizon_passing(windows, n_points, tol: float = HORIZON_TOL):
+    """The first horizon H (samples) at which the worst trajectory's windowed error passes
+    ``tol``: per window the worst tracking point's RMSE over its first H samples, averaged over
+    the windows (the rmse_H figure on the windows long enough for the longest H). None when the
+    error stays within ``tol`` over the whole window length (or no window fits)."""
+    curves = []
+    for w in windows:
+        if not w:
+            continue
+        per = []
+        for pred, true in w:
+            sq = (((pred - true).reshape(pred.shape[0], n_points, 3)) ** 2).sum(axis=2)
+            prefix = np.cumsum(sq, axis=0) / np.arange(1, sq.shape[0] + 1)[:, None]
+            per.append(np.sqrt(prefix).max(axis=1))
+        curves.append(np.mean(per, axis=0))
+    if not curves:
+        return None
+    over = np.flatnonzero(np.max(curves, axis=0) > tol)
+    return int(over[0] + 1) if over.size else None
 
 
 def physics_floor(Yte, Yfloor):
@@ -274,6 +333,9 @@ def estimators(rod_model):
             rod_model, "linear", delays=1, degree=2, alpha=1e-6
         ),  # not in --quick
         "kinematic_bilinear_d1": lambda: KinematicEDMD(rod_model, "bilinear", delays=1, alpha=1e-6),
+        # closed_loop only: trained on the open-loop data plus the closed-loop training rounds
+        "edmd_d2_rounds": lambda: EDMD(delays=2),
+        "kinematic_linear_d2_rounds": lambda: KinematicEDMD(rod_model, "linear", delays=2),
     }
 
 
@@ -296,6 +358,10 @@ def main(argv=None):
         help="override the arm's muscle_profile (default: the preset's)",
     )
     ap.add_argument("--floor-only", action="store_true", help="only the physics_floor lines")
+    ap.add_argument(
+        "--rounds", type=int, default=2, help="closed_loop: closed-loop training rounds (0: none)"
+    )
+    ap.add_argument("--runs-per-round", type=int, default=8, help="closed_loop: runs per round")
     ap.add_argument("--cache", default=str(ROOT / "runs/bench_identification"))
     ap.add_argument("--out", default=str(ROOT / "benchmarks/results/identification.jsonl"))
     args = ap.parse_args(argv)
@@ -317,6 +383,13 @@ def main(argv=None):
             "n_samples": int(data["Yte"].shape[1]),
             "muscle_profile": data["model"].config.get("muscle_profile", "current"),
         }
+        # closed_loop: the held-out runs that settle and those still whirling, reported apart
+        subsets = {"all": np.arange(len(data["Yte"]))}
+        if name == "closed_loop":
+            settled, motion = settled_runs(data["Yte"])
+            subsets["settled"] = np.flatnonzero(settled)
+            subsets["whirling"] = np.flatnonzero(~settled)
+            sizes["final_motion_m"] = [round(float(x), 4) for x in motion]
         emit(
             {
                 "dataset": name,
@@ -333,12 +406,18 @@ def main(argv=None):
                 continue
             if args.quick and mname in QUICK_SKIP and not args.models:
                 continue
+            Ytr, Utr = list(data["Ytr"]), list(data["Utr"])
+            if mname.endswith("_rounds"):
+                if "Yrounds" not in data:
+                    continue  # no closed-loop training rounds on this data set
+                Ytr += list(data["Yrounds"])
+                Utr += list(data["Urounds"])
             est = make()
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
                 t0 = time.perf_counter()
                 try:
-                    est.fit(list(data["Ytr"]), list(data["Utr"]))
+                    est.fit(Ytr, Utr)
                 except (
                     Exception
                 ) as exc:  # a form that cannot be fitted here is reported, not hidden
@@ -352,21 +431,26 @@ def main(argv=None):
                     )
                     continue
                 fit_s = time.perf_counter() - t0
-            try:
-                rec = evaluate(est.model_, list(data["Yte"]), list(data["Ute"]))
-            except Exception as exc:
-                rec = {"error": f"{type(exc).__name__}: {exc}"}
-            emit(
-                {
-                    "dataset": name,
-                    "model": mname,
-                    **rec,
-                    "fit_s": fit_s,
-                    "n_state": int(est.model_.n_state),
-                    "warnings": sorted({str(w.message)[:120] for w in caught}),
-                    **sizes,
-                }
-            )
+            for subset, idx in subsets.items():
+                if not idx.size:
+                    continue
+                try:
+                    rec = evaluate(est.model_, list(data["Yte"][idx]), list(data["Ute"][idx]))
+                except Exception as exc:
+                    rec = {"error": f"{type(exc).__name__}: {exc}"}
+                emit(
+                    {
+                        "dataset": name,
+                        "model": mname,
+                        **rec,
+                        "fit_s": fit_s,
+                        "n_state": int(est.model_.n_state),
+                        "warnings": sorted({str(w.message)[:120] for w in caught}),
+                        **sizes,
+                        "n_train": len(Ytr),
+                        **({"test_subset": subset, "n_test": int(idx.size)} if len(subsets) > 1 else {}),
+                    }
+                )
     if out:
         out.close()
 

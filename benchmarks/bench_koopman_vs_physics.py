@@ -9,7 +9,13 @@ dt = 1e-4 s on the 20-element thesis arm): wall time of
   * pyelastica: PyElastica 1.0.0 on the same arm (the rod team's reference builder), per-step
                time measured on a block after JIT warm-up, x 100 T ("extrapolated" beyond 10).
 ratio = physics / koopman (target >= 200x per sample interval; thesis: ~12x).
+With ``--model kinematic`` the Koopman side is the model-only controller's model instead
+(softkoop.model_only: KinematicEDMD, d = 2, on the torque-80 control arm): its rollout
+KinematicModel.simulate (the C++ linear rollout over the kinematic coordinates plus the exact
+forward-kinematics read-out of KinematicChains, N = 66) and, for T = 1, one step plus its
+read-out (``step`` + ``output``, the controller's per-sample use).
 One JSON line per T. Run: PYTHONPATH=python python benchmarks/bench_koopman_vs_physics.py
+[--model kinematic]
 """
 
 from __future__ import annotations
@@ -92,10 +98,16 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--max-physics", type=int, default=1000, help="largest T run on the physics")
     ap.add_argument("--record", action="store_true", help=_record.HELP)
+    ap.add_argument(
+        "--model",
+        choices=["edmd", "kinematic"],
+        default="edmd",
+        help="edmd: EDMD d = 1 on the thesis arm; kinematic: the model-only controller's model",
+    )
     args = ap.parse_args()
     if args.record:
         _record.tee_json_lines(__file__)
-    arm = rod.soft_arm()
+    arm = rod.soft_arm() if args.model == "edmd" else rod.soft_arm(torque_scale=80.0)
     rng = np.random.default_rng(0)
     m = arm.n_inputs
     # A real identified model (small training set; timing does not depend on the values).
@@ -103,8 +115,14 @@ def main():
     res = rod.simulate_batch(arm, U, progress=False)
     Ys = [np.asarray(res.y)[i] for i in range(6)]
     Us = [np.concatenate([U[i], U[i, -1:]]) for i in range(6)]
-    model = EDMD(delays=1).fit(Ys, Us).model_
-    z0 = model.lift_history(Ys[0][:2], Us[0][:1])
+    if args.model == "edmd":
+        model = EDMD(delays=1).fit(Ys, Us).model_
+    else:
+        from softkoop.kinematic_model import KinematicEDMD
+
+        model = KinematicEDMD(arm, delays=2).fit(Ys, Us).model_
+    d = model.n_delays
+    z0 = model.lift_history(Ys[0][: d + 1], Us[0][:d])
     u_scaled = model.u_scaler.transform(Us[0][0])
     pe_step, pe_note = pyelastica_seconds_per_step(arm, Us[0][0])
     phys_per_sample = None
@@ -122,7 +140,9 @@ def main():
             t_p = phys_per_sample * T
             extrap = True
         line = {
-            "case": f"T={T}",
+            "case": f"T={T}" if args.model == "edmd" else f"kinematic T={T}",
+            "model": "edmd_d1" if args.model == "edmd" else "kinematic_linear_d2",
+            "n_state": int(model.n_state),
             "steps": T,
             "t_koopman_s": t_k,
             "t_physics_s": t_p,
@@ -138,6 +158,10 @@ def main():
             t_s = median_time(lambda: model.step(z0, u_scaled), rep, inner)
             line["t_koopman_step_s"] = t_s
             line["ratio_step"] = t_p / t_s
+            if args.model == "kinematic":  # the controller's per-sample use: step + read-out
+                t_so = median_time(lambda: model.output(model.step(z0, u_scaled)), rep, inner)
+                line["t_koopman_step_output_s"] = t_so
+                line["ratio_step_output"] = t_p / t_so
             # Closed-loop usage: each model call follows a physics sample (cold caches), one
             # call per clock read, as the pipeline's timing table measures it.
             cold = []
