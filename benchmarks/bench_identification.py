@@ -448,7 +448,11 @@ def main(argv=None):
                         "warnings": sorted({str(w.message)[:120] for w in caught}),
                         **sizes,
                         "n_train": len(Ytr),
-                        **({"test_subset": subset, "n_test": int(idx.size)} if len(subsets) > 1 else {}),
+                        **(
+                            {"test_subset": subset, "n_test": int(idx.size)}
+                            if len(subsets) > 1
+                            else {}
+                        ),
                     }
                 )
     if out:

@@ -30,10 +30,10 @@ import time
 
 import numpy as np
 
+import _record
 import softkoop.rod as rod
 from softkoop import _core
 from softkoop.edmd import EDMD
-import _record
 
 MACHINE = f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores (shared)"
 

@@ -1,6 +1,6 @@
 // softkoop._core.koopman.KinematicChains: the encoding q = κ(y) of tracking points into
 // kinematic coordinates (cpp/include/softkoop/koopman/kinematic_chains.hpp). Thin layer:
-// construction checks and the decoding live in python/softkoop/kinematics.py.
+// construction checks and the jacobian live in python/softkoop/kinematics.py.
 #include "softkoop/koopman/kinematic_chains.hpp"
 
 #include <pybind11/stl.h>
@@ -46,6 +46,19 @@ void bind_kinematics(py::module_& root) {
           },
           py::arg("Y"),
           "Kinematic coordinates (S, n_coordinates) of positions Y (S, 3 n_points) [m].")
+      .def(
+          "decode",
+          [](const KinematicChains& k, const py::array& Q, const py::array& base_positions) {
+            const StridedMap q = as_matrix(Q, "Q", -1, k.n_coordinates());
+            const StridedMap b = as_matrix(base_positions, "base_positions", k.n_chains(), 3);
+            RowMatX Y(q.rows(), k.n_outputs());
+            k.decode(RowMatX(q), RowMatX(b), Y);
+            return Y;
+          },
+          py::arg("Q"), py::arg("base_positions"),
+          "Positions Y (S, 3 n_points) [m] of coordinates Q (S, n_coordinates) by forward "
+          "kinematics; base_positions (n_chains, 3): the fixed bases' positions (rows of free "
+          "bases are not read).")
       .def_property_readonly("n_points", &KinematicChains::n_points)
       .def_property_readonly("n_outputs", &KinematicChains::n_outputs)
       .def_property_readonly("n_coordinates", &KinematicChains::n_coordinates);

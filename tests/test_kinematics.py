@@ -212,3 +212,21 @@ def test_pickle_rebuilds_the_core_encoder():
     other = pickle.loads(pickle.dumps(kc))
     np.testing.assert_array_equal(other.encode(y), kc.encode(y))
     assert other.spec() == kc.spec()
+
+
+def test_core_decoding_matches_the_numpy_forward_kinematics():
+    """The C++ read-out (decode without jacobian) against the numpy one (the jacobian path),
+    on the arm (fixed base) and a grid (free bases, joined ends, loose points)."""
+    import softkoop.rod as rod
+
+    rng = np.random.default_rng(3)
+    g = rod.grid(2)
+    y = g.simulate(rng.uniform(-1, 1, (20, g.n_inputs))).y
+    for kc in (_arm_chains(), KinematicChains.from_rod_model(g, [y])):
+        q = _random_q(kc, 50, rng)
+        Y = kc.decode(q)
+        Y_np = np.stack([kc.decode(qi, jacobian=True)[0] for qi in q])
+        assert np.abs(Y - Y_np).max() < 1e-14
+        np.testing.assert_array_equal(kc.decode(q[4]), Y[4])
+    with pytest.raises(ValueError, match="Q: expected shape"):
+        kc.decode(np.zeros((2, kc.n_coordinates + 1)))

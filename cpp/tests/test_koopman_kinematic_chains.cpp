@@ -38,6 +38,29 @@ TEST(KinematicChains, FreeBasesAndLoosePointsKeepTheirPositions) {
   EXPECT_DOUBLE_EQ(Q(0, 11), 9);
 }
 
+TEST(KinematicChains, DecodingInvertsTheEncoding) {
+  // A bent chain from a fixed base at (1, 2, 3), a free-base chain and a loose point.
+  KinematicChains k(7, {{0, 1, 2, 3}, {4, 5}}, {Mat3::Identity(), Mat3::Identity()}, {false, true});
+  ASSERT_EQ(k.n_coordinates(), 9 + 3 + 3 + 3);
+  RowMatX Q(2, 18);
+  Q << 0, 0, 0.2, 0.1, 0.3, 0.2, -0.4, 0.2, 0.1, 5, 6, 7, 0.2, -0.1, 0.3, 7, 8, 9,  //
+      1e-9, 0, 0.3, 0, 0, 0.3, 2.0, 1.0, 0.2, 0, 0, 0, 0.5, 0.5, 0.1, -1, -2, -3;
+  RowMatX base(2, 3);
+  base << 1, 2, 3, 99, 99, 99;  // the second row (a free base) is not read
+  RowMatX Y(2, 21);
+  k.decode(Q, base, Y);
+  EXPECT_DOUBLE_EQ(Y(0, 0), 1);      // the fixed base
+  EXPECT_DOUBLE_EQ(Y(0, 12), 5);     // the free base
+  EXPECT_DOUBLE_EQ(Y(1, 20), -3);    // the loose point
+  EXPECT_NEAR(Y(0, 5), 3.2, 1e-15);  // the first segment along the base's d3
+  RowMatX Q2(2, 18);
+  k.encode(Y, Q2);
+  EXPECT_LT((Q2 - Q).cwiseAbs().maxCoeff(), 1e-13);
+  RowMatX wrong(2, 20);
+  EXPECT_THROW(k.decode(Q, base, wrong), InvalidArgument);
+  EXPECT_THROW(k.decode(Q, RowMatX(1, 3), Y), InvalidArgument);
+}
+
 TEST(KinematicChains, DegenerateSegmentsAndBadLayoutsThrow) {
   KinematicChains k(3, {{0, 1, 2}}, {Mat3::Identity()}, {false});
   RowMatX Q(1, 6);

@@ -159,6 +159,10 @@ class KinematicChains:
         )
         if self._core.n_coordinates != self.n_coordinates:  # the two layouts must agree
             raise RuntimeError("KinematicChains: the core's coordinate layout differs")
+        # the fixed bases' positions for the core's decoding (rows of free bases are unused)
+        self._base_positions = np.array(
+            [np.zeros(3) if b is None else b for b in self.fixed_bases], dtype=np.float64
+        ).reshape(len(self.chains), 3)
 
     @property
     def n_outputs(self) -> int:
@@ -233,10 +237,14 @@ class KinematicChains:
         """Positions from coordinates by forward kinematics: Q (S, n_q) -> Y (S, 3 n_points).
 
         With ``jacobian=True`` also returns dY/dQ (S, 3 n_points, n_q). A 1-D Q gives 1-D Y
-        (and a 2-D jacobian).
+        (and a 2-D jacobian). The positions alone are computed by the C++ core (the read-out of
+        every kinematic rollout step); the jacobian here, in numpy.
         """
         single = np.ndim(Q) == 1
         q = as_array(np.atleast_2d(Q), "Q", ndim=2, shape=(None, self.n_coordinates))
+        if not jacobian:  # the C++ core: the per-sample read-out of the kinematic rollouts
+            Y = self._core.decode(np.ascontiguousarray(q), self._base_positions)
+            return Y[0] if single else Y
         S = q.shape[0]
         P = np.empty((S, self.n_points, 3))
         J = np.zeros((S, self.n_points, 3, self.n_coordinates)) if jacobian else None

@@ -123,4 +123,33 @@ void KinematicChains::encode(CRef<RowMatX> Y, Ref<RowMatX> Q) const {
   }
 }
 
+void KinematicChains::decode(CRef<RowMatX> Q, CRef<RowMatX> base_positions, Ref<RowMatX> Y) const {
+  require(Q.cols() == n_coordinates_, "Q: expected " + std::to_string(n_coordinates_) +
+                                          " columns (the kinematic coordinates), got " +
+                                          std::to_string(Q.cols()));
+  require(base_positions.rows() == n_chains() && base_positions.cols() == 3,
+          "base_positions: expected shape (" + std::to_string(n_chains()) + ", 3)");
+  require(
+      Y.rows() == Q.rows() && Y.cols() == n_outputs(),
+      "Y: expected shape (" + std::to_string(Q.rows()) + ", " + std::to_string(n_outputs()) + ")");
+  for (Index s = 0; s < Q.rows(); ++s) {
+    for (size_t c = 0; c < chains_.size(); ++c) {
+      const auto& chain = chains_[c];
+      Vec3 p = base_at_[c] >= 0 ? Vec3(Q.row(s).segment<3>(base_at_[c]).transpose())
+                                : Vec3(base_positions.row(static_cast<Index>(c)).transpose());
+      Y.row(s).segment<3>(3 * chain[0]) = p.transpose();
+      Mat3 F = base_frames_[c];
+      for (size_t i = 0; i + 1 < chain.size(); ++i) {
+        const Index at = offset_[c] + 3 * static_cast<Index>(i);
+        F = F * rotation(Q(s, at), Q(s, at + 1));
+        p += Q(s, at + 2) * F.col(2);
+        Y.row(s).segment<3>(3 * chain[i + 1]) = p.transpose();
+      }
+    }
+    for (size_t k = 0; k < loose_.size(); ++k)
+      Y.row(s).segment<3>(3 * loose_[k]) =
+          Q.row(s).segment<3>(loose_at_ + 3 * static_cast<Index>(k));
+  }
+}
+
 }  // namespace softkoop::koopman

@@ -149,6 +149,10 @@ class KinematicChains:
         """
         n_points tracking points; chains: point indices of each chain, base first; base_frames (n_chains, 3, 3): each base's frame (columns d1, d2, d3); free_bases: whether each base position is a coordinate.
         """
+    def decode(self, Q: numpy.ndarray, base_positions: numpy.ndarray) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
+        """
+        Positions Y (S, 3 n_points) [m] of coordinates Q (S, n_coordinates) by forward kinematics; base_positions (n_chains, 3): the fixed bases' positions (rows of free bases are not read).
+        """
     def encode(self, Y: numpy.ndarray) -> typing.Annotated[numpy.typing.NDArray[numpy.float64], "[m, n]"]:
         """
         Kinematic coordinates (S, n_coordinates) of positions Y (S, 3 n_points) [m].

@@ -10,8 +10,8 @@
 //
 // with the frames transported along the chain, F_i = F_{i-1} exp([ω_i]×). Layout of q: per
 // chain [base xyz if the base is free] + [ω_x, ω_y, l] per segment, then the xyz of every point
-// in no chain. This is the per-sample hot path of the kinematic controllers; the Python class
-// softkoop.kinematics.KinematicChains holds the construction, the decoding and the jacobian.
+// in no chain. Encoding and decoding are the per-sample hot path of the kinematic controllers;
+// the Python class softkoop.kinematics.KinematicChains holds the construction and the jacobian.
 
 #include <vector>
 
@@ -35,6 +35,14 @@ class KinematicChains {
   /// Throws InvalidArgument when two consecutive points of a chain coincide or a segment folds
   /// back onto the previous one (relative rotation of π, where ω is singular).
   void encode(CRef<RowMatX> Y, Ref<RowMatX> Q) const;
+
+  /// Positions of coordinates by forward kinematics, the inverse of `encode`:
+  /// Q (S, n_coordinates) -> Y (S, 3 n_points) [m]. `base_positions` (n_chains, 3) gives the
+  /// positions of the fixed bases (the rows of free bases are not read). This is the per-sample
+  /// read-out y = FK(q) of the kinematic models' rollouts.
+  void decode(CRef<RowMatX> Q, CRef<RowMatX> base_positions, Ref<RowMatX> Y) const;
+
+  Index n_chains() const { return static_cast<Index>(chains_.size()); }
 
  private:
   Index n_points_;
