@@ -412,6 +412,13 @@ def main(argv=None):
                     continue  # no closed-loop training rounds on this data set
                 Ytr += list(data["Yrounds"])
                 Utr += list(data["Urounds"])
+                rounds_info = {
+                    "train_rounds": args.rounds,
+                    "runs_per_round": args.runs_per_round,
+                    "rounds_seed": ROUNDS_SEED,
+                }
+            else:
+                rounds_info = {}
             est = make()
             with warnings.catch_warnings(record=True) as caught:
                 warnings.simplefilter("always")
@@ -448,6 +455,7 @@ def main(argv=None):
                         "warnings": sorted({str(w.message)[:120] for w in caught}),
                         **sizes,
                         "n_train": len(Ytr),
+                        **rounds_info,
                         **(
                             {"test_subset": subset, "n_test": int(idx.size)}
                             if len(subsets) > 1
