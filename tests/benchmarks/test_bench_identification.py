@@ -54,3 +54,29 @@ def test_an_exact_model_has_zero_error():
     assert out["rmse_overall"] < 1e-10 and out["eq214_mean_max"] < 1e-10
     assert out["rmse_100"] < 1e-10 and out["rmse_300"] is None
     assert out["step_us"] > 0
+    assert out["horizon_1cm"] is None  # never passes 1 cm
+
+
+def test_horizon_passing_a_growing_error():
+    """One window whose tip error grows by 1 mm per sample: its prefix RMSE passes 1 cm at the
+    first H with sqrt(mean_{k<=H} (k mm)^2) > 1 cm, i.e. H = 17."""
+    H = 30
+    true = np.zeros((H, 18))
+    pred = true.copy()
+    pred[:, 15] = 1e-3 * np.arange(1, H + 1)
+    want = next(
+        h for h in range(1, H + 1) if np.sqrt(np.mean((1e-3 * np.arange(1, h + 1)) ** 2)) > 0.01
+    )
+    assert want == 17
+    assert B.horizon_passing([[(pred, true)], []], n_points=6) == want
+    assert B.horizon_passing([[(true, true)]], n_points=6) is None
+    assert B.horizon_passing([[]], n_points=6) is None
+
+
+def test_settled_runs_split_on_the_final_motion():
+    Y = np.zeros((3, 40, 18))
+    Y[1, -1, 17] = 0.05  # the tip moved 5 cm over the last 10 samples: settled (≤ 0.1 m)
+    Y[2, -1, 17] = 0.5  # 50 cm: whirling
+    settled, motion = B.settled_runs(Y)
+    assert settled.tolist() == [True, True, False]
+    np.testing.assert_allclose(motion, [0.0, 0.05, 0.5])
