@@ -43,7 +43,7 @@ from softkoop.tasks.robustness_scenarios import (
     run_loop,
 )
 
-__all__ = ["SuiteConfig", "run_suite"]
+__all__ = ["RunTiming", "SuiteConfig", "run_one", "run_suite"]
 
 
 @dataclass
@@ -102,6 +102,92 @@ class SuiteConfig:
         return 0.3 if task == "tip" else 1.5
 
 
+@dataclass(frozen=True)
+class RunTiming:
+    """Samples of one run: its length, the scenario's step, the final window, and the
+    reference ramp per task (``ramp_steps``), at the sample period ``dt`` [s]."""
+
+    dt: float
+    n_steps: int
+    step_k: int
+    window: int
+    ramp_steps: dict
+
+    @classmethod
+    def of(cls, cfg: SuiteConfig, dt: float) -> "RunTiming":
+        return cls(
+            dt=dt,
+            n_steps=int(round(cfg.duration_s / dt)),
+            step_k=int(round(cfg.step_s / dt)),
+            window=max(1, int(round(cfg.final_window_s / dt))),
+            ramp_steps={t: int(round(cfg.ramp_s(t) / dt)) for t in cfg.tasks},
+        )
+
+
+def run_one(
+    plant,
+    ctrl,
+    reference,
+    rest,
+    *,
+    task: str,
+    scenario: str,
+    seed: int,
+    timing: RunTiming,
+    load_n: float,
+    edge_m: float | None = None,
+    tip_target=TIP_TARGET,
+) -> tuple[dict, np.ndarray | None]:
+    """One closed-loop run of ``ctrl`` on ``plant`` under ``scenario``; returns its record
+    (task, scenario, seed, the figures of :mod:`softkoop.tasks.robustness_metrics`, wall_s) and
+    the outputs Y (T + 1, p), or None with an ``error`` entry if the plant or the estimator
+    diverged (recorded, never dropped)."""
+    rng = np.random.default_rng(seed * 7919 + 17)
+    rec = {"task": task, "scenario": scenario, "seed": seed}
+    tic = time.perf_counter()
+    Y = None
+    try:
+        Y = run_loop(
+            plant,
+            ctrl,
+            reference,
+            rest,
+            n_steps=timing.n_steps,
+            ramp_steps=timing.ramp_steps.get(task, 0),
+            step_k=timing.step_k,
+            scenario=scenario,
+            rng=rng,
+            load=load_n,
+        )
+        rec.update(
+            run_figures(
+                task,
+                Y,
+                reference,
+                timing.dt,
+                timing.step_k,
+                timing.window,
+                scenario,
+                tip_target=tip_target,
+                edge_m=edge_m,
+            )
+        )
+    except Exception as exc:  # divergence of plant or estimator: recorded, not hidden
+        Y = None
+        rec.update(
+            {
+                "worst_rmse_m": None,
+                "time_to_1cm_s": None,
+                "recovery_s": None,
+                "error": f"{type(exc).__name__}: {exc}"[:300],
+            }
+        )
+    rec.update(controller_figures(ctrl))
+    rec["wall_s"] = time.perf_counter() - tic
+    rec.update(adapt_figures(ctrl))
+    return rec, Y
+
+
 def _references(cfg: SuiteConfig, model, seed: int):
     if cfg.system == "grid":
         return grid_references(model, cfg.tasks, cfg.threads)
@@ -134,10 +220,7 @@ def run_suite(
         refs = _references(cfg, model, seed)
         if log:
             log(f"seed {seed}: data + EDMD + references {time.perf_counter() - t0:.1f} s")
-        dt = float(model.sample_dt)
-        n_steps = int(round(cfg.duration_s / dt))
-        step_k = int(round(cfg.step_s / dt))
-        window = max(1, int(round(cfg.final_window_s / dt)))
+        timing = RunTiming.of(cfg, float(model.sample_dt))
         rest = np.asarray(model.simulator().y, dtype=float)
         for option in cfg.controllers:
             for task in cfg.tasks:
@@ -154,60 +237,23 @@ def run_suite(
                     ctrl = make_controller(
                         fit, run_data, option=option, w_d=ident.w_d, system=cfg.system
                     )
-                    rng = np.random.default_rng(seed * 7919 + 17)
-                    rec = {
-                        "system": cfg.system,
-                        "task": task,
-                        "scenario": scen,
-                        "seed": seed,
-                        "controller": option,
-                        "w_d": ident.w_d,
-                    }
-                    ref = refs.reference[task]
-                    tic = time.perf_counter()
-                    Y = None
-                    try:
-                        Y = run_loop(
-                            plant,
-                            ctrl,
-                            ref,
-                            rest,
-                            n_steps=n_steps,
-                            ramp_steps=int(round(cfg.ramp_s(task) / dt)),
-                            step_k=step_k,
-                            scenario=scen,
-                            rng=rng,
-                            load=cfg.load_n,
-                        )
-                        rec.update(
-                            run_figures(
-                                task,
-                                Y,
-                                ref,
-                                dt,
-                                step_k,
-                                window,
-                                scen,
-                                tip_target=TIP_TARGET,
-                                edge_m=refs.edge_m,
-                            )
-                        )
-                    except Exception as exc:  # divergence of plant or estimator: recorded
-                        rec.update(
-                            {
-                                "worst_rmse_m": None,
-                                "time_to_1cm_s": None,
-                                "recovery_s": None,
-                                "error": f"{type(exc).__name__}: {exc}"[:300],
-                            }
-                        )
-                    rec.update(controller_figures(ctrl))
-                    rec["wall_s"] = time.perf_counter() - tic
-                    rec.update(adapt_figures(ctrl))
+                    rec, Y = run_one(
+                        plant,
+                        ctrl,
+                        refs.reference[task],
+                        rest,
+                        task=task,
+                        scenario=scen,
+                        seed=seed,
+                        timing=timing,
+                        load_n=cfg.load_n,
+                        edge_m=refs.edge_m,
+                    )
+                    rec = {"system": cfg.system, "controller": option, "w_d": ident.w_d, **rec}
                     rec.update(stamp or {})
                     lines.append(rec)
                     if on_line:
                         on_line(rec)
                     if on_run:
-                        on_run(rec, Y, ref)
+                        on_run(rec, Y, refs.reference[task])
     return lines

@@ -144,7 +144,8 @@ def moving_outputs(Ys) -> np.ndarray:
 
 
 def make_controller(fit, data, *, option: str = "model_only", w_d: float = 1e-4, system="arm"):
-    """The controller of ``option`` on the fitted estimator ``fit`` (its ``model_``) and its
+    """The controller of ``option`` on ``fit`` (a fitted estimator, its ``model_``, or a
+    :class:`softkoop.LinearModel`) and its
     identification ``data`` = (Ys, Us) (the filter's noise covariances come from its one-step
     residuals).
 
@@ -163,7 +164,7 @@ def make_controller(fit, data, *, option: str = "model_only", w_d: float = 1e-4,
 
     if option not in CONTROLLERS:
         raise ValueError(f"option: expected one of {CONTROLLERS}, got {option!r}")
-    lm = fit.model_
+    lm = getattr(fit, "model_", fit)  # a fitted estimator or its LinearModel
     moving = moving_outputs(data[0])  # the clamped points cannot move
     disturbance = "input" if option in ("input_bias_model", "local_data_input") else "output"
     if system == "grid":

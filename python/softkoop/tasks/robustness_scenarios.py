@@ -22,6 +22,8 @@ __all__ = [
     "ARM_TASKS",
     "GRID_TASKS",
     "SCENARIOS",
+    "loaded_config",
+    "mismatched",
     "plant_model",
     "run_loop",
     "step_scenarios",
@@ -45,10 +47,17 @@ def plant_model(system: str = "arm", *, mismatch: bool = False, grid_size: int =
         base = rod.grid(int(grid_size))
     else:
         raise ValueError(f"system: expected 'arm' or 'grid', got {system!r}")
-    if not mismatch:
-        return base
-    cfg = base.config
-    return base.with_overrides(
+    return mismatched(base) if mismatch else base
+
+
+def mismatched(model):
+    """The ``mismatch`` scenario's plant: ``model`` with Young's modulus +20 % and damping ×1.5
+    (a rod model with ``youngs_modulus`` and ``damping_constant`` config entries)."""
+    cfg = model.config
+    missing = [k for k in ("youngs_modulus", "damping_constant") if k not in cfg]
+    if missing:
+        raise ValueError(f"mismatch: the plant's config has no {missing} to perturb")
+    return model.with_overrides(
         youngs_modulus=1.2 * float(cfg["youngs_modulus"]),
         damping_constant=1.5 * float(cfg["damping_constant"]),
     )
