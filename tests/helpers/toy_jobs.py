@@ -33,6 +33,12 @@ def toy_config(**over):
         "references": {"max_iterations": 8, "settle_s": 0.3, "tip_target": [0.3, 0.2, 0.8]},
         "closed_loop": {"tip_duration_s": 0.3, "shape_duration_s": 0.3},
         "timing": {"steps": [1, 10], "repeats": 1},
+        "suite": {
+            "duration_s": 0.6,
+            "step_s": 0.3,
+            "final_window_s": 0.1,
+            "scenarios": ["nominal", "input_bias"],
+        },
         "figures": {"formats": ["png"]},
     }
     for k, v in over.items():

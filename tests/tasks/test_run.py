@@ -235,6 +235,20 @@ def test_pipeline_end_to_end_on_the_stand_in_arm(tmp_path, monkeypatch):
     assert m["wall_s"] > 0
     assert (out / "report.md").read_text().startswith("# softkoop run: toy")
     assert (out / "figures" / "shapes_csu.png").is_file()
+    # the headline: the model-only controller's suite, one line per task x scenario x seed
+    suite = m["suite"]
+    assert suite["controller"] == "model_only" and suite["seeds"] == [0]
+    runs = {(r["task"], r["scenario"]) for r in suite["lines"]}
+    assert runs == {(t, s) for t in ("tip", "C") for s in ("nominal", "input_bias")}
+    for r in suite["lines"]:
+        assert "error" not in r and r["worst_rmse_m"] >= 0 and r["ctrl_ms_median"] > 0
+    entry = suite["summary"]["C"]["input_bias"]
+    assert entry["seeds"] == 1 and entry["worst_rmse_m"]["median"] == entry["worst_rmse_m"]["worst"]
+    text = (out / "report.md").read_text()
+    assert text.index("Headline: the model-only controller") < text.index("use plant knowledge")
+    assert "| model_only | C | input_bias | 1 |" in text
+    for task in ("tip", "C"):
+        assert (out / "figures" / f"suite_recovery_{task}.png").is_file()
     with pytest.raises(run_dir.RunDirectoryExists):
         tasks.run(toy_config(), out, progress=False)
 

@@ -341,6 +341,38 @@ ARM_SCHEMA: dict = {
             doc="exploration noise amplitude (held hold_s/2) in those runs",
         ),
     },
+    "suite": {
+        "enabled": Field(
+            bool, True, doc="run the robustness suite of the model-only controller (the headline)"
+        ),
+        "model": Field(
+            str, "edmd", choices=("edmd",), doc="the identified model the controller uses"
+        ),
+        "seeds": Field(
+            list,
+            [],
+            item_type=int,
+            minimum=0,
+            doc="identification-data seeds (empty: run.seed, the job's own dataset; another "
+            "seed generates a dataset of the [data] table with that seed)",
+        ),
+        "scenarios": Field(
+            list,
+            ["nominal", "input_bias", "tip_load", "noise", "mismatch"],
+            item_type=str,
+            doc="scenarios: nominal, input_bias, tip_load, noise, mismatch",
+        ),
+        "duration_s": Field(float, 4.0, minimum=0.0, exclusive_minimum=True, doc="run length [s]"),
+        "step_s": Field(
+            float, 2.0, minimum=0.0, exclusive_minimum=True, doc="time of the scenario's step [s]"
+        ),
+        "final_window_s": Field(
+            float, 0.5, minimum=0.0, exclusive_minimum=True, doc="window of worst_rmse_m [s]"
+        ),
+        "w_d": Field(
+            float, 1e-4, minimum=0.0, doc="disturbance random-walk variance of the filter (scaled²)"
+        ),
+    },
     "timing": {
         "steps": Field(
             list,
@@ -539,6 +571,18 @@ def resolve_arm_config(raw: Mapping[str, Any]) -> dict:
         raise ConfigError(
             f"config key 'local.end_scale': expected [low, high] with 0 < low <= high, "
             f"got {cfg['local']['end_scale']!r}"
+        )
+    from softkoop.tasks.robustness_scenarios import SCENARIOS
+
+    for scen in cfg["suite"]["scenarios"]:
+        if scen not in SCENARIOS:
+            raise ConfigError(
+                f"config key 'suite.scenarios': item {scen!r} is not allowed; allowed: "
+                + ", ".join(SCENARIOS)
+            )
+    if not cfg["suite"]["step_s"] < cfg["suite"]["duration_s"]:
+        raise ConfigError(
+            "config keys 'suite.step_s' / 'suite.duration_s': need step_s < duration_s"
         )
     if len(cfg["references"]["tip_target"]) != 3:
         raise ConfigError(

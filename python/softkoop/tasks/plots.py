@@ -314,3 +314,33 @@ def plot_timing(
     ax.legend(fontsize=8)
     ax.set_title("simulation time")
     return fig
+
+
+def plot_recovery(
+    t,
+    errors: Mapping[str, np.ndarray],
+    *,
+    step_s: float,
+    tol: float,
+    title: str | None = None,
+):
+    """A task's error over time per scenario, the scenario's step and the recovery tolerance
+    marked (the robustness suite's recovery figure).
+
+    ``errors`` maps a scenario to its error (T,) [m] (the tip's distance to the set point, a
+    shape's largest point distance or a grid's RMSE over the points)."""
+    plt = _plt()
+    t = as_array(t, "t", ndim=1)
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    for label, e in errors.items():
+        e = as_array(e, f"errors[{label!r}]", shape=(t.shape[0],))
+        ax.plot(t, np.maximum(e, 1e-9), lw=1.5, label=label)
+    ax.axvline(step_s, color="0.5", ls="--", lw=1, label=f"step at {step_s:g} s")
+    ax.axhline(tol, color="k", ls=":", lw=1, label=f"{tol * 1e3:g} mm")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("error [m]")
+    ax.set_yscale("log")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(title or "recovery after the scenario's step")
+    return fig

@@ -174,6 +174,58 @@ def _missed_plain_mpc_targets(metrics: Mapping, models) -> list[str]:
     return out
 
 
+# Targets of the model-only controller (the suite's headline figures).
+SUITE_TARGETS = {"worst_rmse_m": 0.005, "tip_final_m": 0.002, "recovery_s": 1.0, "ctrl_ms": 1.0}
+
+
+def _missed_suite_targets(summary: Mapping) -> list[str]:
+    """One phrase per missed headline target (worst over seeds), with the measured figure."""
+    out = []
+    for task, by_scen in summary.items():
+        for scen, e in by_scen.items():
+            w = e["worst_rmse_m"]
+            lim = 0.01 if (task == "tip" or scen == "mismatch") else SUITE_TARGETS["worst_rmse_m"]
+            if task != "tip" and (w["never"] or (w["worst"] or 0.0) > lim):
+                out.append(f"{task} {scen} worst RMSE {_mm(w['worst'])} (target ≤ {_mm(lim)})")
+            if task == "tip" and scen == "nominal":
+                t1 = e["time_to_1cm_s"]
+                if t1["never"] or (t1["worst"] or 0.0) > TARGETS["tip_time_to_1cm_s"]:
+                    got = "never" if t1["never"] else _s(t1["worst"])
+                    out.append(f"tip within 1 cm: {got} (target ≤ 0.5 s)")
+            if scen in ("input_bias", "tip_load"):
+                r = e["recovery_s"]
+                if r["never"] or (r["worst"] or 0.0) > SUITE_TARGETS["recovery_s"]:
+                    got = "never" if r["never"] else _s(r["worst"])
+                    out.append(f"{task} {scen} recovery {got} (target ≤ 1 s)")
+            c = e["ctrl_ms_median"]["median"]
+            if c is not None and c > SUITE_TARGETS["ctrl_ms"]:
+                out.append(f"{task} {scen} controller median {c:.2f} ms (target ≤ 1 ms)")
+    return out
+
+
+def _suite_section(suite: Mapping) -> list[str]:
+    """The headline: the robustness suite's table (median / worst over seeds per task ×
+    scenario) and its missed targets."""
+    from softkoop.tasks.robustness_table import suite_table
+
+    seeds = ", ".join(str(s) for s in suite.get("seeds", []))
+    missed = _missed_suite_targets(suite.get("summary", {}))
+    return [
+        "## Headline: the model-only controller (robustness suite)",
+        "",
+        f"Offset-free MPC (Kalman filter with an output disturbance, steady-state target, dense "
+        f"MPC) on the {suite.get('model')} model of the task-agnostic dataset. It sees the "
+        "reference, the measured outputs and its own inputs only: no shot inputs, no task-local "
+        f"data, no simulator state. Seeds: {seeds}. Scenarios: {', '.join(suite.get('scenarios', []))} "
+        "(step at the scenario's time; recovery: back within 5 mm for shapes, 1 cm for the tip).",
+        "",
+        *suite_table(suite.get("lines", [])),
+        "",
+        "**Missed headline targets:** " + ("; ".join(missed) if missed else "none") + ".",
+        "",
+    ]
+
+
 def render_report(
     metrics: Mapping, *, figures: Mapping[str, str] | None = None, title: str = "softkoop run"
 ) -> str:
@@ -181,6 +233,19 @@ def render_report(
     lines = [f"# {title}", ""]
     models = [k for k in ("edmd", "deep") if k in metrics]
     lines += ["Measured on the physics plant (the C++ rod simulator), not on the model.", ""]
+    suite = metrics.get("suite")
+    if suite and suite.get("skipped"):
+        lines += [f"**The model-only headline was not run:** {suite['skipped']}.", ""]
+    elif suite:
+        lines += _suite_section(suite)
+        lines += [
+            "## Options that use plant knowledge",
+            "",
+            "Not the headline: the rows below **use plant knowledge** (the shot inputs u* as a "
+            "two-degree-of-freedom feedforward for the feedforward tasks, and task-local data "
+            "around u* when ``[local]`` is on), reported beside the model-only controller.",
+            "",
+        ]
     head = "| figure | target | thesis | " + " | ".join(models) + " |"
     lines += [head, "|" + "---|" * (3 + len(models))]
     for letter in ("C", "S", "U"):

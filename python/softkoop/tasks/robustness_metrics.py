@@ -16,7 +16,7 @@ import numpy as np
 
 from softkoop.tasks.robustness_scenarios import step_scenarios
 
-__all__ = ["controller_figures", "run_figures"]
+__all__ = ["controller_figures", "error_trace", "run_figures"]
 
 
 def run_figures(
@@ -27,31 +27,37 @@ def run_figures(
     from softkoop import closed_loop as cl
 
     t = dt * np.arange(Y.shape[0])
-    P = Y.reshape(Y.shape[0], -1, 3)
-    R = reference.reshape(-1, 3)
     rmse = cl.tracking_rmse(Y, reference, window=final_window)
+    dist, tol = error_trace(task, Y, reference, tip_target=tip_target, edge_m=edge_m)
     if edge_m is not None:  # grid: every point (the clamped ones have no error)
         out = {"worst_rmse_m": cl.worst_rmse(rmse), "time_to_1cm_s": None}
         out["rmse_percent_of_edge"] = cl.grid_rmse_percent(
             Y, reference, edge_m, window=final_window
         )
-        dist = np.sqrt(np.mean(np.sum((P - R[None]) ** 2, axis=2), axis=1))
-        tol = 0.01 * edge_m
     else:  # the arm: the clamped base point cannot move
-        out = {"worst_rmse_m": cl.worst_rmse(rmse[1:])}
+        out = {"worst_rmse_m": cl.worst_rmse(rmse[1:]), "time_to_1cm_s": None}
         if task == "tip":
-            dist = cl.point_distance(Y, tip_target)
             out["time_to_1cm_s"] = cl.time_to_within(t, dist, 0.01)
             out["tip_final_m"] = float(dist[-1])
-            tol = 0.01
-        else:
-            dist = np.linalg.norm(P[:, 1:] - R[None, 1:], axis=2).max(axis=1)
-            out["time_to_1cm_s"] = None
-            tol = 0.005
     out["recovery_s"] = (
         cl.time_to_within(t[step_k:], dist[step_k:], tol) if scenario in step_scenarios else None
     )
     return out
+
+
+def error_trace(task, Y, reference, *, tip_target=None, edge_m=None):
+    """The error a run's recovery is measured on, per sample, and its tolerance [m]:
+    the tip's distance to ``tip_target`` (1 cm); a grid's RMSE over the points (1 % of
+    ``edge_m``); an arm shape's largest point distance, base excluded (5 mm)."""
+    from softkoop import closed_loop as cl
+
+    P = np.asarray(Y).reshape(len(Y), -1, 3)
+    R = np.asarray(reference).reshape(-1, 3)
+    if edge_m is not None:
+        return np.sqrt(np.mean(np.sum((P - R[None]) ** 2, axis=2), axis=1)), 0.01 * edge_m
+    if task == "tip":
+        return cl.point_distance(P, tip_target), 0.01
+    return np.linalg.norm(P[:, 1:] - R[None, 1:], axis=2).max(axis=1), 0.005
 
 
 def controller_figures(ctrl) -> dict:

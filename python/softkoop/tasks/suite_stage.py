@@ -1,0 +1,175 @@
+"""The main job's headline stage: the robustness suite of the model-only controller
+(:mod:`softkoop.tasks.robustness`) on the job's plant, references and identified model.
+
+The controller (:func:`softkoop.tasks.robustness_models.make_controller`, option "model_only":
+offset-free MPC on the job's EDMD model of its task-agnostic dataset) sees the reference, the
+measured outputs and its own inputs only. Per ``[suite]`` seed: run.seed uses the job's own
+dataset and model; another seed generates the ``[data]`` dataset with that seed and identifies
+the same ``[edmd]`` model on it. Every (seed, task, scenario) run is one record in
+``metrics.suite.lines``; ``metrics.suite.summary`` has the median and worst over seeds per task
+× scenario; one recovery figure per task.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from softkoop.tasks.robustness import RunTiming, SuiteConfig, run_one
+from softkoop.tasks.robustness_metrics import error_trace
+from softkoop.tasks.robustness_models import make_controller
+from softkoop.tasks.robustness_scenarios import mismatched
+
+__all__ = ["run_suite_stage", "summarise"]
+
+SUMMARY_KEYS = ("worst_rmse_m", "time_to_1cm_s", "recovery_s", "ctrl_ms_median", "ctrl_ms_max")
+
+
+def _padded(U):
+    # EDMD pairs Y[k] with the input at the same instant: U gets as many rows as Y
+    return [np.vstack([u, u[-1:]]) for u in U]
+
+
+def _seed_model(ctx, train, lms, seed: int):
+    """(LinearModel, (Ys, Us)) the controller of ``seed`` uses."""
+    cfg = ctx.cfg
+    name = cfg["suite"]["model"]
+    if seed == cfg["run"]["seed"]:
+        return lms[name], (list(train.y), _padded(train.u))
+    from softkoop import data as skdata
+    from softkoop.config import merge
+    from softkoop.edmd import EDMD
+
+    gen = skdata.generate(
+        merge(cfg["data"], {"dataset": {"seed": int(seed)}}),
+        ctx.dir / "suite" / f"dataset_seed{seed}",
+        threads=ctx.threads,
+        progress=False,
+    )
+    ds = skdata.open_dataset(gen.path)
+    data = (list(ds.train.y), _padded(ds.train.u))
+    return EDMD(**cfg["edmd"]).fit(*data).model_, data
+
+
+def summarise(lines) -> dict:
+    """``{task: {scenario: {key: {"median", "worst", "never"}}}}`` over the seeds of ``lines``
+    for ``SUMMARY_KEYS`` (worst = max; ``never`` counts null entries: never reached, or the
+    run failed), plus ``qp_failures`` (sum) and ``seeds``."""
+    groups: dict = {}
+    for r in lines:
+        groups.setdefault(r["task"], {}).setdefault(r["scenario"], []).append(r)
+    out: dict = {}
+    for task, by_scen in groups.items():
+        for scen, rs in by_scen.items():
+            entry = {
+                "seeds": len(rs),
+                "qp_failures": sum(int(r.get("qp_failures") or 0) for r in rs),
+            }
+            for key in SUMMARY_KEYS:
+                vals = [r.get(key) for r in rs]
+                ok = [float(v) for v in vals if v is not None]
+                entry[key] = {
+                    "median": float(np.median(ok)) if ok else None,
+                    "worst": float(max(ok)) if ok else None,
+                    "never": len(vals) - len(ok),
+                }
+            out.setdefault(task, {})[scen] = entry
+    return out
+
+
+def run_suite_stage(ctx, model, train, lms: dict, refs: dict, rest: np.ndarray) -> dict:
+    """Run the ``[suite]`` on the job's plant ``model``, references ``refs`` ({task:
+    {"reference": (n_points, 3)}}) and models ``lms``; fills ``metrics["suite"]`` and saves the
+    recovery figures. Returns the metrics entry ({} if ``suite.enabled`` is false)."""
+    from softkoop.tasks import plots
+
+    cfg, st = ctx.cfg, ctx.st
+    sc = cfg["suite"]
+    if not sc["enabled"]:
+        return {}
+    if sc["model"] not in lms:  # a job without that model: said in metrics and report
+        entry = {"skipped": f"suite.model {sc['model']!r} is not among run.models {list(lms)}"}
+        ctx.metrics["suite"] = entry
+        return entry
+    tasks = list(cfg["run"]["tasks"])
+    seeds = list(sc["seeds"]) or [int(cfg["run"]["seed"])]
+    suite = SuiteConfig(
+        system="arm",
+        tasks=tuple(tasks),
+        scenarios=tuple(sc["scenarios"]),
+        seeds=tuple(seeds),
+        duration_s=sc["duration_s"],
+        step_s=sc["step_s"],
+        final_window_s=sc["final_window_s"],
+        threads=ctx.threads,
+    )
+    dt = float(model.sample_dt)
+    timing = RunTiming.of(suite, dt)
+    tip_target = np.asarray(cfg["references"]["tip_target"], dtype=float)
+    rest = np.asarray(rest, dtype=float).ravel()
+    lines, traces = [], {}
+    with st.timed("suite"):
+        bar = st.bar(len(seeds) * len(tasks) * len(suite.scenarios), "suite", "run")
+        for seed in seeds:
+            lm, data = _seed_model(ctx, train, lms, seed)
+            for task in tasks:
+                ref = np.asarray(refs[task]["reference"], dtype=float).ravel()
+                for scen in suite.scenarios:
+                    ctrl = make_controller(lm, data, option="model_only", w_d=sc["w_d"])
+                    try:
+                        plant = mismatched(model) if scen == "mismatch" else model
+                    except (ValueError, TypeError) as exc:  # a plant without the parameters
+                        rec = {
+                            "task": task,
+                            "scenario": scen,
+                            "seed": seed,
+                            "worst_rmse_m": None,
+                            "time_to_1cm_s": None,
+                            "recovery_s": None,
+                            "error": f"{type(exc).__name__}: {exc}"[:300],
+                        }
+                        Y = None
+                    else:
+                        rec, Y = run_one(
+                            plant,
+                            ctrl,
+                            ref,
+                            rest,
+                            task=task,
+                            scenario=scen,
+                            seed=seed,
+                            timing=timing,
+                            load_n=suite.load_n,
+                            tip_target=tip_target,
+                        )
+                    rec = {"controller": "model_only", "model": sc["model"], **rec}
+                    lines.append(rec)
+                    if seed == seeds[0] and Y is not None:
+                        traces.setdefault(task, {})[scen] = error_trace(
+                            task, Y, ref, tip_target=tip_target
+                        )
+                    bar.update(1)
+        bar.close()
+    entry = {
+        "controller": "model_only",
+        "model": sc["model"],
+        "seeds": seeds,
+        "scenarios": list(suite.scenarios),
+        "lines": lines,
+        "summary": summarise(lines),
+    }
+    ctx.metrics["suite"] = entry
+    with st.timed("figures"):
+        t = dt * np.arange(timing.n_steps + 1)
+        for task, by_scen in traces.items():
+            errs = {s: e for s, e in by_scen.items()}
+            ctx.save(
+                plots.plot_recovery(
+                    t,
+                    {s: e[0] for s, e in errs.items()},
+                    step_s=sc["step_s"],
+                    tol=next(iter(errs.values()))[1],
+                    title=f"model-only controller, '{task}': recovery (seed {seeds[0]})",
+                ),
+                f"suite_recovery_{task}",
+            )
+    return entry
