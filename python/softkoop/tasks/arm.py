@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from softkoop.references import model_steady, shoot_on_physics
+from softkoop.tasks.closed_loop_validation import closed_loop_validation_stage
 from softkoop.tasks.common import CountingController, RunContext, RunResult, Stages, time_models
 from softkoop.tasks.config import ARM_TASKS
 from softkoop.tasks.planar_tip import planar_letter_bend, planar_tip_bend
@@ -627,6 +628,7 @@ def run_arm_job(ctx: RunContext) -> RunResult:
     with st.timed("references"):
         refs = _shoot_task_references(ctx, model, steady, lms, rest, arclen)
     run_suite_stage(ctx, model, train, lms, refs, rest)  # the headline: model-only control
+    closed_loop_validation_stage(ctx, model, val, lms, float(arclen[-1]))
     bank = _identify_task_banks(ctx, model, train, lms, refs, rest)
     with st.timed("closed_loop"):
         cl_res = _closed_loop_stage(ctx, model, lms, bank, refs, rest)

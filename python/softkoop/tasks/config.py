@@ -372,6 +372,14 @@ ARM_SCHEMA: dict = {
         "w_d": Field(
             float, 1e-4, minimum=0.0, doc="disturbance random-walk variance of the filter (scaled²)"
         ),
+        "validation_runs": Field(
+            int,
+            4,
+            minimum=0,
+            doc="closed-loop runs (DenseMPC on suite.model, random reachable references) the "
+            "model is validated on beside the open-loop job set (0: off)",
+        ),
+        "validation_steps": Field(int, 200, minimum=1, doc="samples per closed-loop run"),
     },
     "timing": {
         "steps": Field(

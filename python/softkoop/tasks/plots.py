@@ -344,3 +344,34 @@ def plot_recovery(
     ax.legend(fontsize=8)
     ax.set_title(title or "recovery after the scenario's step")
     return fig
+
+
+def plot_validation_panels(
+    panels: Mapping[str, Mapping[str, np.ndarray]], *, dt: float, title=None
+):
+    """Open-loop prediction error (eq. 2.14, mean over trajectories) on several data sets side by
+    side, one panel per set; a curve labelled "physics floor" is drawn dashed black (the plant
+    against itself under tiny input noise)."""
+    plt = _plt()
+    fig, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 3.5), squeeze=False)
+    for ax, (name, curves) in zip(axes[0], panels.items()):
+        for label, e in curves.items():
+            e = as_array(e, f"panels[{name!r}][{label!r}]", ndim=1)
+            floor = label == "physics floor"
+            ax.plot(
+                dt * np.arange(e.shape[0]),
+                np.maximum(e, 1e-16),
+                "k--" if floor else "-",
+                lw=1.2 if floor else 1.8,
+                label=label,
+            )
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel(r"Error$_{mean}$ (eq. 2.14) [m/L]")
+        ax.set_yscale("log")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+        ax.set_title(name)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return fig

@@ -223,7 +223,33 @@ def _suite_section(suite: Mapping) -> list[str]:
         "",
         "**Missed headline targets:** " + ("; ".join(missed) if missed else "none") + ".",
         "",
+        *_validation_lines(suite.get("validation") or {}, suite.get("model")),
     ]
+
+
+def _validation_lines(v: Mapping, model) -> list[str]:
+    """The controlled model's eq. 2.14 on the closed-loop set beside the open-loop job set."""
+    if not v or v.get("skipped"):
+        return [f"Closed-loop validation: not run ({v['skipped']}).", ""] if v else []
+    rows = [
+        f"Validation of the controlled model ({model}), eq. 2.14 mean error per trajectory "
+        "(max / min) against the physics floor (the plant against itself under 1e-9 input "
+        "noise), figure `validation_closed_loop`:",
+        "",
+        "| data set | trajectories | model max | model min | physics floor max |",
+        "|---|---|---|---|---|",
+    ]
+    for key, label in (
+        ("open_loop_job_set", "open-loop job set"),
+        ("closed_loop_set", "closed-loop set"),
+    ):
+        e = v.get(key)
+        if e:
+            rows.append(
+                f"| {label} | {e['n_trajectories']} | {e['mean_error_max']:.3g} | "
+                f"{e['mean_error_min']:.3g} | {e['floor_mean_error_max']:.3g} |"
+            )
+    return rows + [""]
 
 
 def render_report(
