@@ -64,3 +64,23 @@ def test_tiny_suite_run_on_the_arm():
     # the bias changes the run after the step (same seed, same model, same reference)
     assert lines[0]["worst_rmse_m"] != lines[1]["worst_rmse_m"]
     assert np.isfinite(lines[1]["worst_rmse_m"])
+
+
+def test_a_controller_that_cannot_be_built_is_a_recorded_line(monkeypatch):
+    from softkoop.tasks import robustness
+
+    def refuse(*a, **k):
+        raise ValueError("disturbance: the augmented model is not detectable")
+
+    monkeypatch.setattr(robustness, "make_controller", refuse)
+    cfg = SuiteConfig(
+        tasks=("C",),
+        scenarios=("nominal",),
+        seeds=(0,),
+        duration_s=0.2,
+        step_s=0.1,
+        identification=IdentificationSettings(n_train=4, n_steps=100, hold_s=0.2),
+    )
+    (line,) = run_suite(cfg)
+    assert line["worst_rmse_m"] is None and "not detectable" in line["error"]
+    assert line["error"].startswith("controller: ValueError")

@@ -234,9 +234,28 @@ def run_suite(
                             local = local_data(model, refs.shot_inputs[task], seed, cfg.threads)
                             fits[task] = (identify_model(local, ident), local)
                         fit, run_data = fits[task]
-                    ctrl = make_controller(
-                        fit, run_data, option=option, w_d=ident.w_d, system=cfg.system
-                    )
+                    try:
+                        ctrl = make_controller(
+                            fit, run_data, option=option, w_d=ident.w_d, system=cfg.system
+                        )
+                    except ValueError as exc:  # e.g. an undetectable disturbance model
+                        rec = {
+                            "system": cfg.system,
+                            "controller": option,
+                            "task": task,
+                            "scenario": scen,
+                            "seed": seed,
+                            "worst_rmse_m": None,
+                            "time_to_1cm_s": None,
+                            "recovery_s": None,
+                            "qp_failures": 0,
+                            "error": f"controller: {type(exc).__name__}: {exc}"[:300],
+                            **(stamp or {}),
+                        }
+                        lines.append(rec)
+                        if on_line:
+                            on_line(rec)
+                        continue
                     rec, Y = run_one(
                         plant,
                         ctrl,
