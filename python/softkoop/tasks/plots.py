@@ -214,6 +214,16 @@ def plot_rmse_bars(
     return fig
 
 
+def _log_time_axes(ax, ylabel: str, title: str) -> None:
+    """Time on x, a log y axis with grid and legend: the error-over-time figures' axes."""
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(ylabel)
+    ax.set_yscale("log")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(title)
+
+
 def plot_prediction_error(t, errors: Mapping[str, np.ndarray], *, title: str | None = None):
     """Mean prediction error over time, eq. 2.14 (thesis fig. 2.7; also 3.3/3.7 for deep)."""
     plt = _plt()
@@ -222,12 +232,7 @@ def plot_prediction_error(t, errors: Mapping[str, np.ndarray], *, title: str | N
     for label, e in errors.items():
         e = as_array(e, f"errors[{label!r}]", shape=(t.shape[0],))
         ax.plot(t, e, lw=1.5, label=label)
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel(r"Error$_{mean}$ (eq. 2.14) [m/L]")
-    ax.set_yscale("log")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title(title or "open-loop prediction error")
+    _log_time_axes(ax, r"Error$_{mean}$ (eq. 2.14) [m/L]", title or "open-loop prediction error")
     return fig
 
 
@@ -337,12 +342,7 @@ def plot_recovery(
         ax.plot(t, np.maximum(e, 1e-9), lw=1.5, label=label)
     ax.axvline(step_s, color="0.5", ls="--", lw=1, label=f"step at {step_s:g} s")
     ax.axhline(tol, color="k", ls=":", lw=1, label=f"{tol * 1e3:g} mm")
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("error [m]")
-    ax.set_yscale("log")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title(title or "recovery after the scenario's step")
+    _log_time_axes(ax, "error [m]", title or "recovery after the scenario's step")
     return fig
 
 
@@ -365,12 +365,7 @@ def plot_validation_panels(
                 lw=1.2 if floor else 1.8,
                 label=label,
             )
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel(r"Error$_{mean}$ (eq. 2.14) [m/L]")
-        ax.set_yscale("log")
-        ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8)
-        ax.set_title(name)
+        _log_time_axes(ax, r"Error$_{mean}$ (eq. 2.14) [m/L]", name)
     if title:
         fig.suptitle(title)
     fig.tight_layout()

@@ -43,7 +43,7 @@ from softkoop.tasks.robustness_scenarios import (
     run_loop,
 )
 
-__all__ = ["RunTiming", "SuiteConfig", "run_one", "run_suite"]
+__all__ = ["RunTiming", "SuiteConfig", "failed_record", "run_one", "run_suite"]
 
 
 @dataclass
@@ -124,6 +124,22 @@ class RunTiming:
         )
 
 
+def failed_record(task: str, scenario: str, seed: int, exc: Exception, *, what: str = "") -> dict:
+    """The record of a run that could not be made or diverged: null figures and the error
+    (``what`` names the part that failed, e.g. "controller")."""
+    msg = f"{type(exc).__name__}: {exc}"
+    return {
+        "task": task,
+        "scenario": scenario,
+        "seed": seed,
+        "worst_rmse_m": None,
+        "time_to_1cm_s": None,
+        "recovery_s": None,
+        "qp_failures": 0,
+        "error": (f"{what}: {msg}" if what else msg)[:300],
+    }
+
+
 def run_one(
     plant,
     ctrl,
@@ -174,14 +190,7 @@ def run_one(
         )
     except Exception as exc:  # divergence of plant or estimator: recorded, not hidden
         Y = None
-        rec.update(
-            {
-                "worst_rmse_m": None,
-                "time_to_1cm_s": None,
-                "recovery_s": None,
-                "error": f"{type(exc).__name__}: {exc}"[:300],
-            }
-        )
+        rec = failed_record(task, scenario, seed, exc)
     rec.update(controller_figures(ctrl))
     rec["wall_s"] = time.perf_counter() - tic
     rec.update(adapt_figures(ctrl))
@@ -242,14 +251,7 @@ def run_suite(
                         rec = {
                             "system": cfg.system,
                             "controller": option,
-                            "task": task,
-                            "scenario": scen,
-                            "seed": seed,
-                            "worst_rmse_m": None,
-                            "time_to_1cm_s": None,
-                            "recovery_s": None,
-                            "qp_failures": 0,
-                            "error": f"controller: {type(exc).__name__}: {exc}"[:300],
+                            **failed_record(task, scen, seed, exc, what="controller"),
                             **(stamp or {}),
                         }
                         lines.append(rec)

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from softkoop.tasks.robustness import RunTiming, SuiteConfig, run_one
+from softkoop.tasks.robustness import RunTiming, SuiteConfig, failed_record, run_one
 from softkoop.tasks.robustness_metrics import error_trace
 from softkoop.tasks.robustness_models import make_controller
 from softkoop.tasks.robustness_scenarios import mismatched
@@ -118,15 +118,7 @@ def run_suite_stage(ctx, model, train, lms: dict, refs: dict, rest: np.ndarray) 
                     try:
                         plant = mismatched(model) if scen == "mismatch" else model
                     except (ValueError, TypeError) as exc:  # a plant without the parameters
-                        rec = {
-                            "task": task,
-                            "scenario": scen,
-                            "seed": seed,
-                            "worst_rmse_m": None,
-                            "time_to_1cm_s": None,
-                            "recovery_s": None,
-                            "error": f"{type(exc).__name__}: {exc}"[:300],
-                        }
+                        rec = failed_record(task, scen, seed, exc, what="plant")
                         Y = None
                     else:
                         rec, Y = run_one(
