@@ -1,7 +1,7 @@
 """Closed-loop identification rounds: a model-only controller improves its own model.
 
 Open-loop data under random inputs seldom visit the shapes a feedback controller holds the
-robot in. The rounds here collect data with the controller itself (the identification issue's
+robot in. The rounds here collect data with the controller itself (the
 ``closed_loop`` data kind, see docs/estimation.md):
 
 1. round 0: a model fitted on task-agnostic open-loop data (given by the caller);

@@ -214,6 +214,16 @@ def plot_rmse_bars(
     return fig
 
 
+def _log_time_axes(ax, ylabel: str, title: str) -> None:
+    """Time on x, a log y axis with grid and legend: the error-over-time figures' axes."""
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(ylabel)
+    ax.set_yscale("log")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(title)
+
+
 def plot_prediction_error(t, errors: Mapping[str, np.ndarray], *, title: str | None = None):
     """Mean prediction error over time, eq. 2.14 (thesis fig. 2.7; also 3.3/3.7 for deep)."""
     plt = _plt()
@@ -222,12 +232,7 @@ def plot_prediction_error(t, errors: Mapping[str, np.ndarray], *, title: str | N
     for label, e in errors.items():
         e = as_array(e, f"errors[{label!r}]", shape=(t.shape[0],))
         ax.plot(t, e, lw=1.5, label=label)
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel(r"Error$_{mean}$ (eq. 2.14) [m/L]")
-    ax.set_yscale("log")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title(title or "open-loop prediction error")
+    _log_time_axes(ax, r"Error$_{mean}$ (eq. 2.14) [m/L]", title or "open-loop prediction error")
     return fig
 
 
@@ -313,4 +318,55 @@ def plot_timing(
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     ax.set_title("simulation time")
+    return fig
+
+
+def plot_recovery(
+    t,
+    errors: Mapping[str, np.ndarray],
+    *,
+    step_s: float,
+    tol: float,
+    title: str | None = None,
+):
+    """A task's error over time per scenario, the scenario's step and the recovery tolerance
+    marked (the robustness suite's recovery figure).
+
+    ``errors`` maps a scenario to its error (T,) [m] (the tip's distance to the set point, a
+    shape's largest point distance or a grid's RMSE over the points)."""
+    plt = _plt()
+    t = as_array(t, "t", ndim=1)
+    fig, ax = plt.subplots(figsize=(6, 3.5))
+    for label, e in errors.items():
+        e = as_array(e, f"errors[{label!r}]", shape=(t.shape[0],))
+        ax.plot(t, np.maximum(e, 1e-9), lw=1.5, label=label)
+    ax.axvline(step_s, color="0.5", ls="--", lw=1, label=f"step at {step_s:g} s")
+    ax.axhline(tol, color="k", ls=":", lw=1, label=f"{tol * 1e3:g} mm")
+    _log_time_axes(ax, "error [m]", title or "recovery after the scenario's step")
+    return fig
+
+
+def plot_validation_panels(
+    panels: Mapping[str, Mapping[str, np.ndarray]], *, dt: float, title=None
+):
+    """Open-loop prediction error (eq. 2.14, mean over trajectories) on several data sets side by
+    side, one panel per set; a curve labelled "physics floor" is drawn dashed black (the plant
+    against itself under tiny input noise)."""
+    plt = _plt()
+    fig, axes = plt.subplots(1, len(panels), figsize=(5 * len(panels), 3.5), squeeze=False)
+    for ax, (name, curves) in zip(axes[0], panels.items()):
+        for label, e in curves.items():
+            e = as_array(e, f"panels[{name!r}][{label!r}]", ndim=1)
+            floor = label == "physics floor"
+            ax.plot(
+                dt * np.arange(e.shape[0]),
+                np.maximum(e, 1e-16),
+                "k--" if floor else "-",
+                lw=1.2 if floor else 1.8,
+                label=label,
+            )
+        _log_time_axes(ax, r"Error$_{mean}$ (eq. 2.14) [m/L]", name)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
     return fig

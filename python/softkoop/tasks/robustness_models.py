@@ -168,7 +168,8 @@ def make_controller(
     rod_model=None,
     reference=None,
 ):
-    """The controller of ``option`` on the fitted estimator ``fit`` (its ``model_``) and its
+    """The controller of ``option`` on ``fit`` (a fitted estimator, its ``model_``, or a
+    :class:`softkoop.LinearModel`) and its
     identification ``data`` = (Ys, Us) (the filter's noise covariances come from its one-step
     residuals).
 
@@ -212,7 +213,7 @@ def make_controller(
             integral_gain=0.01 if option in ("kinematic_integral", "kinematic_guarded") else None,
             **({} if option == "kinematic_guarded" else dict(hold_samples=0, residual_scale=None)),
         )
-    lm = fit.model_
+    lm = getattr(fit, "model_", fit)  # a fitted estimator or its LinearModel
     moving = moving_outputs(data[0])  # the clamped points cannot move
     disturbance = "input" if option in ("input_bias_model", "local_data_input") else "output"
     if system == "grid":
