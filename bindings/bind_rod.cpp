@@ -563,9 +563,9 @@ void bind_rod(py::module_& root) {
 
   py::class_<rod::ImplicitMidpoint>(
       m, "ImplicitStepper",
-      "The implicit midpoint stepper of a finalized single-rod system, kept between simulate\n"
-      "calls (simulate(..., stepper='implicit', implicit_stepper=it)) so that its factored\n"
-      "Jacobian and adaptive step survive from one call to the next.")
+      "The implicit midpoint stepper of a finalized system (its rods and joints), kept\n"
+      "between simulate calls (simulate(..., stepper='implicit', implicit_stepper=it)) so\n"
+      "that its factored Jacobian and adaptive step survive from one call to the next.")
       .def(py::init([](RodSystem& s) {
              if (!s.finalized()) throw InvalidArgument("system: call finalize() first");
              return std::make_unique<rod::ImplicitMidpoint>(s);

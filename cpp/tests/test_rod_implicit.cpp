@@ -6,6 +6,7 @@
 
 #include <Eigen/LU>
 #include <cmath>
+#include <cstdio>
 #include <memory>
 #include <random>
 #include <vector>
@@ -248,23 +249,159 @@ TEST(ImplicitMidpoint, AxialStretchMatchesTheDiscreteEquilibrium) {
   EXPECT_DOUBLE_EQ(s.time(), 0.4);
 }
 
-TEST(ImplicitMidpoint, RefusesSeveralRodsJointsAndHooks) {
-  RodSystem two;
-  for (int i = 0; i < 2; ++i) two.add_rod(arm_rod_spec(4));
-  two.finalize();
-  EXPECT_THROW(ImplicitMidpoint{two}, NotImplemented);
+namespace {
 
-  // a joint, here tying the two ends of one rod together
+/// An L of two arm rods (n elements each, 0.5 m): rod 0 clamped at the origin along +z, rod 1
+/// from its tip along +x, the two joined there by a FixedJoint (grid preset stiffnesses,
+/// rest rotation from the initial frames), under gravity, undamped.
+RodSystem jointed_L(int n) {
+  RodSystem s;
+  const double L = 0.5, r = 0.05, E = 1e7;
+  s.add_rod(arm_rod_spec(n, L), "upright");
+  s.add_rod(
+      straight_rod_spec(n, Vec3(0, 0, L), Vec3(1, 0, 0), Vec3(0, 1, 0), L, VecX::Constant(1, r),
+                        VecX::Constant(1, 1000.0), E, E / 3, 27.0 / 28.0),
+      "arm");
+  s.add_constraint(0, std::make_unique<OneEndFixedBC>(s.rods()[0]));
+  const JointEnd a = resolve_joint_end(s.rods(), 0, -1, "first");
+  const JointEnd b = resolve_joint_end(s.rods(), 1, 0, "second");
+  const double A = kPi * r * r, l_hat = L / n;
+  s.add_interaction(std::make_unique<FixedJoint>(a, b, 0.25 * E * A / l_hat, 0.0,
+                                                 0.25 * E * (A * A / (4 * kPi)) / l_hat, 0.0,
+                                                 relative_rotation(s.rods(), a, b)));
+  for (int i = 0; i < 2; ++i)
+    s.add_interaction(std::make_unique<GravityForces>(i, Vec3(0, 0, -9.81)));
+  s.finalize();
+  return s;
+}
+
+/// Positions of all nodes of all rods, one column per node.
+std::vector<Vec3> all_nodes(const RodSystem& s) {
+  std::vector<Vec3> out;
+  for (const Rod& r : s.rods())
+    for (int i = 0; i < r.n_nodes(); ++i) out.push_back(r.position.col(i));
+  return out;
+}
+
+/// A forcing the implicit stepper does not know (it could read any state).
+class OpaqueCoupling final : public Interaction {
+ public:
+  std::unique_ptr<Interaction> clone() const override {
+    return std::make_unique<OpaqueCoupling>(*this);
+  }
+  void apply(std::vector<Rod>&, double) override {}
+  std::vector<int> rods() const override { return {0, 1}; }
+  std::string name() const override { return "OpaqueCoupling"; }
+};
+
+}  // namespace
+
+TEST(ImplicitMidpoint, SparseJacobianOfJoinedRodsMatchesDenseCentralDifferences) {
+  const int n = 6;
+  RodSystem s = jointed_L(n);
+  s.steps(1e-5, 3000);  // let it swing, so the joint's spring and couple are loaded
+  ImplicitMidpoint im(s);
+  ASSERT_TRUE(im.uses_sparse());
+  const int N = im.n_unknowns();
+  ASSERT_EQ(N, 2 * (6 * n + 3));
+  EXPECT_LT(im.n_colours(), N / 2);  // colouring pays
+  im.set_base();
+  std::mt19937 gen(7);
+  std::normal_distribution<double> nd;
+  std::vector<double> z(N);
+  for (double& v : z) v = 0.05 * nd(gen);
+  const double h = 1e-3;
+  const Eigen::SparseMatrix<double> jac = im.sparse_jacobian(z.data(), h);
+  const Eigen::MatrixXd J = Eigen::MatrixXd(jac);
+  Eigen::MatrixXd pattern = Eigen::MatrixXd::Zero(N, N);
+  for (int j = 0; j < N; ++j)
+    for (Eigen::SparseMatrix<double>::InnerIterator it(jac, j); it; ++it)
+      pattern(it.row(), j) = 1.0;
+  std::vector<double> zp = z, rp(N), rm(N);
+  double worst = 0.0, scale = 0.0, outside = 0.0, across = 0.0;
+  const int nb = 6 * n + 3;
+  for (int j = 0; j < N; ++j) {
+    const double eps = 1e-6 * (1.0 + std::abs(z[j]));
+    zp[j] = z[j] + eps;
+    im.residual(zp.data(), h, rp.data());
+    zp[j] = z[j] - eps;
+    im.residual(zp.data(), h, rm.data());
+    zp[j] = z[j];
+    for (int i = 0; i < N; ++i) {
+      const double d = (rp[i] - rm[i]) / (2 * eps);
+      scale = std::max(scale, std::abs(d));
+      if (pattern(i, j) != 0.0)
+        worst = std::max(worst, std::abs(d - J(i, j)));
+      else
+        outside = std::max(outside, std::abs(d));
+      if ((i < nb) != (j < nb)) across = std::max(across, std::abs(d));
+    }
+  }
+  EXPECT_GT(scale, 1.0);
+  EXPECT_GT(across, 1e-3 * scale) << "the joint should couple the two rods' blocks";
+  EXPECT_LT(worst, 1e-6 * scale) << "coloured sparse Jacobian differs from the dense one";
+  EXPECT_EQ(outside, 0.0) << "the residual couples unknowns outside the sparse pattern";
+}
+
+TEST(ImplicitMidpoint, JoinedRodsConvergeToTheExplicitEngineAtSecondOrder) {
+  // 0.1 s of the swinging L: every node at dt, dt/2, dt/4 against the explicit engine at
+  // 1e-6 s (its own error, O(1e-12) relative, is far below the implicit ones).
+  const int n = 8;
+  RodSystem ref_sys = jointed_L(n);
+  ASSERT_GT(ref_sys.stable_dt(), 1e-6);
+  ref_sys.steps(1e-6, 100000);
+  const std::vector<Vec3> ref = all_nodes(ref_sys);
+  auto err = [&](double dt) {
+    RodSystem s = jointed_L(n);
+    // Newton tolerance well below the discretisation error at dt/4 (the default leaves up to
+    // ~atol·span/2 = 5e-8 m, comparable to it)
+    ImplicitOptions opt;
+    opt.atol = 1e-9;
+    ImplicitMidpoint im(s, opt);
+    im.advance(0.1, dt);
+    EXPECT_EQ(im.stats().rejected, 0) << "dt = " << dt;
+    EXPECT_DOUBLE_EQ(s.time(), 0.1);
+    const std::vector<Vec3> p = all_nodes(s);
+    double e = 0.0;
+    for (std::size_t i = 0; i < p.size(); ++i) e = std::max(e, (p[i] - ref[i]).norm());
+    return e;
+  };
+  // The max-norm error at one time is irregular while the joint's and the shear modes are
+  // under-resolved (ratios 4.8, 3.2 from dt = 2.5e-4 s): the order is fitted over four
+  // halvings, and the last ratio, in the resolved regime, must be that of second order.
+  const double dt = 2.5e-4;
+  const double e1 = err(dt), e16 = err(dt / 16), e8 = err(dt / 8);
+  std::printf("errors at dt, dt/8, dt/16: %.3e %.3e %.3e m\n", e1, e8, e16);
+  EXPECT_GT(e16, 0.0);
+  EXPECT_LT(e1, 1e-5);  // the tip moves by ~0.05 m in 0.1 s
+  EXPECT_NEAR(std::log2(e1 / e16) / 4.0, 2.0, 0.15) << e1 << " " << e16;
+  EXPECT_NEAR(e8 / e16, 4.0, 0.6) << e8 << " " << e16;
+}
+
+TEST(ImplicitMidpoint, RefusesAnUnknownInteractionNamingIt) {
+  // several rods and joints are supported ...
+  RodSystem two = jointed_L(4);
+  EXPECT_NO_THROW(ImplicitMidpoint{two});
+  // ... an interaction the stepper does not know is not
+  RodSystem s;
+  for (int i = 0; i < 2; ++i) s.add_rod(arm_rod_spec(4));
+  s.add_interaction(std::make_unique<OpaqueCoupling>());
+  s.finalize();
+  try {
+    check_implicit_support(s);
+    FAIL() << "expected NotImplemented";
+  } catch (const NotImplemented& e) {
+    EXPECT_NE(std::string(e.what()).find("OpaqueCoupling"), std::string::npos) << e.what();
+  }
+  // a joint tying the two ends of one rod together is a joint like any other
   RodSystem one;
   one.add_rod(arm_rod_spec(4));
   one.add_interaction(std::make_unique<FreeJoint>(JointEnd{0, 0, 0}, JointEnd{0, 4, 3}, 1e3, 1.0));
   one.finalize();
-  try {
-    check_implicit_support(one);
-    FAIL() << "expected NotImplemented";
-  } catch (const NotImplemented& e) {
-    EXPECT_NE(std::string(e.what()).find("FreeJoint"), std::string::npos) << e.what();
-  }
+  ImplicitMidpoint im(one);
+  EXPECT_TRUE(im.uses_sparse());
+  im.advance(0.05, 1e-3);
+  EXPECT_TRUE(one.rods()[0].position.allFinite());
 }
 
 TEST(ImplicitMidpoint, NewtonFailureAtTheMinimumStepRaisesSimulationDiverged) {

@@ -102,33 +102,6 @@ def test_a_stepper_of_another_system_is_refused():
         )
 
 
-def test_several_rods_raise_not_implemented():
-    g = rod.grid(2, stepper="implicit")
-    with pytest.raises(NotImplementedError, match="rods"):
-        g.simulate(np.zeros((1, g.n_inputs)))
-    with pytest.raises(NotImplementedError, match="rods"):
-        rod.simulate_batch(g, np.zeros((2, 1, g.n_inputs)), progress=False)
-
-
-def test_a_joint_raises_not_implemented_naming_it():
-    s = core.RodSystem()
-    s.add_straight_rod(
-        4,
-        np.zeros(3),
-        np.array([0, 0, 1.0]),
-        np.array([1.0, 0, 0]),
-        1.0,
-        0.05,
-        1000.0,
-        youngs_modulus=1e7,
-        shear_modulus=1e7 / 3,
-    )
-    s.add_free_joint(0, 0, 0, -1, 10.0, 0.0)
-    s.finalize()
-    with pytest.raises(NotImplementedError, match="FreeJoint"):
-        core.simulate(s, np.zeros((1, 0)), 1, 1e-3, np.array([[0, -1]]), stepper="implicit")
-
-
 def test_unknown_stepper_name_lists_the_choices():
     s = rod.soft_arm().system()
     with pytest.raises(ValueError, match="'implicit'"):

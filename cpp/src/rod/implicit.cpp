@@ -1,14 +1,17 @@
-// Implicit midpoint stepper of a single rod (see implicit.hpp, docs/implicit.md).
+// Implicit midpoint stepper of Cosserat rods and their joints (see implicit.hpp, docs/implicit.md).
 #include "softkoop/rod/implicit.hpp"
 
 #include <algorithm>
 #include <cmath>
+#include <set>
 #include <sstream>
+#include <typeinfo>
 
 #include "softkoop/common/checks.hpp"
 #include "softkoop/common/errors.hpp"
 #include "softkoop/rod/damper.hpp"
 #include "softkoop/rod/forcing.hpp"
+#include "softkoop/rod/joint.hpp"
 #include "softkoop/detail/rod_rotation_kernels.hpp"
 
 namespace softkoop::rod {
@@ -33,20 +36,27 @@ bool is_local_forcing(const Interaction& obj) {
          dynamic_cast<const ActuatedUniformForce*>(&obj);
 }
 
+// The joints whose force and couple read the state at their two ends only (joint.hpp); exact
+// types, so that a subclass with other terms is refused rather than mis-patterned.
+const FreeJoint* as_supported_joint(const Interaction& obj) {
+  const auto& t = typeid(obj);
+  if (t == typeid(FreeJoint) || t == typeid(HingeJoint) || t == typeid(FixedJoint))
+    return static_cast<const FreeJoint*>(&obj);
+  return nullptr;
+}
+
 }  // namespace
 
 void check_implicit_support(const RodSystem& sys) {
   require(sys.finalized(), "implicit stepper: the system must be finalized");
-  if (sys.n_rods() != 1)
-    throw NotImplemented(
-        "stepper='implicit': systems of " + std::to_string(sys.n_rods()) +
-        " rods are not supported yet (single rods only); use stepper='PositionVerlet'");
+  require(sys.n_rods() >= 1, "implicit stepper: the system has no rods; add a rod first");
   for (const auto& obj : sys.interactions())
-    if (!is_local_forcing(*obj))
+    if (!is_local_forcing(*obj) && !as_supported_joint(*obj))
       throw NotImplemented(
           "stepper='implicit': " + obj->name() +
-          " is not supported (core forcings on a single rod only: gravity, uniform and "
-          "endpoint forces, uniform and muscle torques); use stepper='PositionVerlet'");
+          " is not supported (core forcings: gravity, uniform and endpoint forces, uniform and "
+          "muscle torques; joints: FreeJoint, HingeJoint, FixedJoint); use "
+          "stepper='PositionVerlet'");
   for (const auto& [r, d] : sys.dampers())
     if (!dynamic_cast<const AnalyticalLinearDamper*>(d.get()))
       throw NotImplemented("stepper='implicit': the damper on rod " + std::to_string(r) +
@@ -61,110 +71,196 @@ ImplicitMidpoint::ImplicitMidpoint(RodSystem& sys, const ImplicitOptions& opt)
   require(opt.max_newton >= 1, "implicit stepper: max_newton must be >= 1");
   require(opt.min_dt_fraction > 0 && opt.min_dt_fraction <= 1,
           "implicit stepper: min_dt_fraction must be in (0, 1]");
-  const Rod& rod = sys.rods()[0];
-  ne_ = rod.n_elems;
-  nn_ = ne_ + 1;
-  n_ = 6 * ne_ + 3;
-  cv_ = VecX::Zero(nn_);
-  cw_ = Field3::Zero(3, ne_);
-  cw_e_ = Field3::Zero(3, ne_);
-  for (const auto& [r, d] : sys.dampers())
-    static_cast<const AnalyticalLinearDamper&>(*d).add_decay_rates(rod, cv_, cw_, cw_e_);
+  for (int ri = 0; ri < sys.n_rods(); ++ri) {
+    const Rod& rod = sys.rods()[ri];
+    Block b;
+    b.rod = ri;
+    b.off = n_;
+    b.ne = rod.n_elems;
+    b.nn = b.ne + 1;
+    b.cv = VecX::Zero(b.nn);
+    b.cw = Field3::Zero(3, b.ne);
+    b.cw_e = Field3::Zero(3, b.ne);
+    b.q0.assign(9 * static_cast<std::size_t>(b.ne), 0.0);
+    n_ += 6 * b.ne + 3;
+    blocks_.push_back(std::move(b));
+  }
+  for (const auto& [r, d] : sys.dampers()) {
+    Block& b = blocks_[r];
+    static_cast<const AnalyticalLinearDamper&>(*d).add_decay_rates(sys.rods()[r], b.cv, b.cw,
+                                                                   b.cw_e);
+  }
   for (auto* v :
        {&z_, &z_prev_, &r_, &dz_, &zp_, &rp_, &rm_, &row_weight_, &row_scale_, &col_scale_})
     v->assign(n_, 0.0);
   // Rows of G scaled by the node mass / element inertia: W·∂G/∂z ≈ M + (h²/4)·K is then close
   // to symmetric positive definite (K the stiffness), so the LU rarely needs a row interchange
   // and keeps its upper bandwidth. The Newton step does not change: W·G = 0 has the same roots.
-  for (int i = 0; i < nn_; ++i)
-    for (int c = 0; c < 3; ++c) row_weight_[6 * i + c] = rod.mass[i];
-  for (int k = 0; k < ne_; ++k)
-    for (int c = 0; c < 3; ++c)
-      row_weight_[6 * k + 3 + c] = rod.diagonal_ ? rod.J_diag(c, k) : rod.mass_moi[k](c, c);
-  q0_.assign(9 * static_cast<std::size_t>(ne_), 0.0);
+  for (const Block& b : blocks_) {
+    const Rod& rod = sys.rods()[b.rod];
+    for (int i = 0; i < b.nn; ++i)
+      for (int c = 0; c < 3; ++c) row_weight_[b.off + 6 * i + c] = rod.mass[i];
+    for (int k = 0; k < b.ne; ++k)
+      for (int c = 0; c < 3; ++c)
+        row_weight_[b.off + 6 * k + 3 + c] =
+            rod.diagonal_ ? rod.J_diag(c, k) : rod.mass_moi[k](c, c);
+  }
   // Rates a constraint zeroes: their unknowns are pinned to 0 (G_j = z_j), since the midpoint
   // state ignores them; left free they would solve to h·a of a clamped node, a large number
   // whose round-off would set the Newton floor. Found by constraining rates of all ones.
   fixed_.assign(n_, 0);
-  Rod& r = sys.rods()[0];
-  const Field3 v_keep = r.velocity, w_keep = r.omega;
-  r.velocity.setOnes();
-  r.omega.setOnes();
-  for (const auto& [ri, bc] : sys.constraints()) bc->constrain_rates(r, sys.time());
-  for (int i = 0; i < nn_; ++i)
-    for (int c = 0; c < 3; ++c) fixed_[6 * i + c] = r.velocity(c, i) != 1.0;
-  for (int k = 0; k < ne_; ++k)
-    for (int c = 0; c < 3; ++c) fixed_[6 * k + 3 + c] = r.omega(c, k) != 1.0;
-  r.velocity = v_keep;
-  r.omega = w_keep;
+  for (const Block& b : blocks_) {
+    Rod& r = sys.rods()[b.rod];
+    const Field3 v_keep = r.velocity, w_keep = r.omega;
+    r.velocity.setOnes();
+    r.omega.setOnes();
+    for (const auto& [ri, bc] : sys.constraints())
+      if (ri == b.rod) bc->constrain_rates(r, sys.time());
+    for (int i = 0; i < b.nn; ++i)
+      for (int c = 0; c < 3; ++c) fixed_[b.off + 6 * i + c] = r.velocity(c, i) != 1.0;
+    for (int k = 0; k < b.ne; ++k)
+      for (int c = 0; c < 3; ++c) fixed_[b.off + 6 * k + 3 + c] = r.omega(c, k) != 1.0;
+    r.velocity = v_keep;
+    r.omega = w_keep;
+  }
+  bool joints = false;
+  for (const auto& obj : sys.interactions()) joints = joints || as_supported_joint(*obj);
+  sparse_ = sys.n_rods() > 1 || joints;
+  if (sparse_) build_sparse_pattern();
+}
+
+void ImplicitMidpoint::build_sparse_pattern() {
+  std::vector<std::set<int>> cols(n_);
+  // each rod's band
+  for (const Block& b : blocks_) {
+    const int nb = 6 * b.ne + 3;
+    for (int j = 0; j < nb; ++j)
+      for (int i = std::max(0, j - kHalfBand); i <= std::min(nb - 1, j + kHalfBand); ++i)
+        cols[b.off + j].insert(b.off + i);
+  }
+  // every joint couples all unknowns of its two ends (Δv of the node, Δω of the element)
+  for (const auto& obj : sys_.interactions()) {
+    const FreeJoint* jt = as_supported_joint(*obj);
+    if (!jt) continue;
+    std::vector<int> u;
+    for (const JointEnd* e : {&jt->first(), &jt->second()}) {
+      const int off = blocks_[e->rod].off;
+      for (int c = 0; c < 3; ++c) {
+        u.push_back(off + 6 * e->node + c);
+        u.push_back(off + 6 * e->elem + 3 + c);
+      }
+    }
+    for (int j : u)
+      for (int i : u) cols[j].insert(i);
+  }
+  col_rows_.assign(n_, {});
+  std::vector<Eigen::Triplet<double>> trip;
+  for (int j = 0; j < n_; ++j) {
+    col_rows_[j].assign(cols[j].begin(), cols[j].end());
+    for (int i : col_rows_[j]) trip.emplace_back(i, j, 0.0);
+  }
+  sjac_.resize(n_, n_);
+  sjac_.setFromTriplets(trip.begin(), trip.end());
+  sjac_.makeCompressed();
+  // Greedy distance-2 colouring: two columns share a colour only if no row holds both, so
+  // each residual row sees at most one perturbed unknown of a colour. The pattern is
+  // symmetric, so the columns of row i are col_rows_[i].
+  std::vector<int> colour(n_, -1), seen;
+  for (int j = 0; j < n_; ++j) {
+    seen.assign(colours_.size() + 1, -1);
+    for (int i : col_rows_[j])
+      for (int k : col_rows_[i])
+        if (colour[k] >= 0) seen[colour[k]] = j;
+    int c = 0;
+    while (seen[c] == j) ++c;
+    if (c == static_cast<int>(colours_.size())) colours_.emplace_back();
+    colour[j] = c;
+    colours_[c].push_back(j);
+  }
 }
 
 void ImplicitMidpoint::set_base() {
-  const Rod& rod = sys_.rods()[0];
-  x0_ = rod.position;
-  v0_ = rod.velocity;
-  w0_ = rod.omega;
-  for (int k = 0; k < ne_; ++k)
-    for (int j = 0; j < 9; ++j) q0_[9 * k + j] = rod.director(j, k);
+  for (Block& b : blocks_) {
+    const Rod& rod = sys_.rods()[b.rod];
+    b.x0 = rod.position;
+    b.v0 = rod.velocity;
+    b.w0 = rod.omega;
+    for (int k = 0; k < b.ne; ++k)
+      for (int j = 0; j < 9; ++j) b.q0[9 * k + j] = rod.director(j, k);
+  }
 }
 
-void ImplicitMidpoint::place_state(const double* z, double h, double s) {
+void ImplicitMidpoint::place_state(const double* z_all, double h, double s) {
   // x = x₀ + (s·h)·v_m, Q = R(s·h·ω_m)·Q₀ and rates v₀ + s·Δv, ω₀ + s·Δω: s = 1/2 is the
   // midpoint, s = 1 the end of the step (v_m = v₀ + Δv/2, ω_m = ω₀ + Δω/2 in both).
-  Rod& rod = sys_.rods()[0];
-  for (int i = 0; i < nn_; ++i)
-    for (int c = 0; c < 3; ++c) {
-      const double dv = z[6 * i + c];
-      rod.position(c, i) = x0_(c, i) + (s * h) * (v0_(c, i) + 0.5 * dv);
-      rod.velocity(c, i) = v0_(c, i) + s * dv;
+  for (const Block& b : blocks_) {
+    Rod& rod = sys_.rods()[b.rod];
+    const double* z = z_all + b.off;
+    for (int i = 0; i < b.nn; ++i)
+      for (int c = 0; c < 3; ++c) {
+        const double dv = z[6 * i + c];
+        rod.position(c, i) = b.x0(c, i) + (s * h) * (b.v0(c, i) + 0.5 * dv);
+        rod.velocity(c, i) = b.v0(c, i) + s * dv;
+      }
+    for (int k = 0; k < b.ne; ++k) {
+      double wm[3], q[9];
+      for (int c = 0; c < 3; ++c) {
+        const double dw = z[6 * k + 3 + c];
+        wm[c] = b.w0(c, k) + 0.5 * dw;
+        rod.omega(c, k) = b.w0(c, k) + s * dw;
+      }
+      std::copy(b.q0.begin() + 9 * k, b.q0.begin() + 9 * k + 9, q);
+      rotate_in_place(q, s * h, wm);
+      for (int j = 0; j < 9; ++j) rod.director(j, k) = q[j];
     }
-  for (int k = 0; k < ne_; ++k) {
-    double wm[3], q[9];
-    for (int c = 0; c < 3; ++c) {
-      const double dw = z[6 * k + 3 + c];
-      wm[c] = w0_(c, k) + 0.5 * dw;
-      rod.omega(c, k) = w0_(c, k) + s * dw;
-    }
-    std::copy(q0_.begin() + 9 * k, q0_.begin() + 9 * k + 9, q);
-    rotate_in_place(q, s * h, wm);
-    for (int j = 0; j < 9; ++j) rod.director(j, k) = q[j];
   }
   const double t = sys_.time() + s * h;
   for (const auto& [r, bc] : sys_.constraints()) {
+    Rod& rod = sys_.rods()[r];
     bc->constrain_values(rod, t);
     bc->constrain_rates(rod, t);
   }
 }
 
-void ImplicitMidpoint::residual(const double* z, double h, double* r) {
+void ImplicitMidpoint::residual(const double* z_all, double h, double* r_all) {
   ++stats_.residuals;
-  place_state(z, h, 0.5);
-  Rod& rod = sys_.rods()[0];
-  rod.zero_external();
-  rod.compute_internal_forces_and_torques(nullptr, true, false);
+  place_state(z_all, h, 0.5);
+  for (Rod& rod : sys_.rods()) {
+    rod.zero_external();
+    rod.compute_internal_forces_and_torques(nullptr, true, false);
+  }
   const double tm = sys_.time() + 0.5 * h;
+  // forcings and joints at the midpoint state (a joint adds to both of its rods)
   for (const auto& obj : sys_.interactions()) obj->apply(sys_.rods(), tm);
-  for (int i = 0; i < nn_; ++i)
-    for (int c = 0; c < 3; ++c) {
-      const double a = (rod.internal_forces(c, i) + rod.external_forces(c, i)) * rod.inv_mass[i] -
-                       cv_[i] * rod.velocity(c, i);
-      r[6 * i + c] = z[6 * i + c] - h * a;
-    }
-  for (int k = 0; k < ne_; ++k) {
-    const Vec3 tq = rod.internal_torques.col(k) + rod.external_torques.col(k);
-    const double e = rod.dilatation[k];
-    const Vec3 jt = rod.diagonal_ ? Vec3(rod.Jinv_diag.col(k).cwiseProduct(tq))
-                                  : Vec3(matvec(rod.inv_mass_moi[k], tq));
-    for (int c = 0; c < 3; ++c) {
-      const double alpha = jt[c] * e - (cw_(c, k) + e * cw_e_(c, k)) * rod.omega(c, k);
-      r[6 * k + 3 + c] = z[6 * k + 3 + c] - h * alpha;
+  for (const Block& b : blocks_) {
+    const Rod& rod = sys_.rods()[b.rod];
+    const double* z = z_all + b.off;
+    double* r = r_all + b.off;
+    for (int i = 0; i < b.nn; ++i)
+      for (int c = 0; c < 3; ++c) {
+        const double a = (rod.internal_forces(c, i) + rod.external_forces(c, i)) * rod.inv_mass[i] -
+                         b.cv[i] * rod.velocity(c, i);
+        r[6 * i + c] = z[6 * i + c] - h * a;
+      }
+    for (int k = 0; k < b.ne; ++k) {
+      const Vec3 tq = rod.internal_torques.col(k) + rod.external_torques.col(k);
+      const double e = rod.dilatation[k];
+      const Vec3 jt = rod.diagonal_ ? Vec3(rod.Jinv_diag.col(k).cwiseProduct(tq))
+                                    : Vec3(matvec(rod.inv_mass_moi[k], tq));
+      for (int c = 0; c < 3; ++c) {
+        const double alpha = jt[c] * e - (b.cw(c, k) + e * b.cw_e(c, k)) * rod.omega(c, k);
+        r[6 * k + 3 + c] = z[6 * k + 3 + c] - h * alpha;
+      }
     }
   }
   for (int j = 0; j < n_; ++j)
-    if (fixed_[j]) r[j] = z[j];
+    if (fixed_[j]) r_all[j] = z_all[j];
 }
 
 void ImplicitMidpoint::jacobian(const double* z, double h, linalg::BandedLU& jac) {
+  require(!sparse_,
+          "implicit stepper: the banded Jacobian is that of a lone rod without joints; use "
+          "sparse_jacobian");
   if (jac.size() != n_ || jac.lower() != kHalfBand || jac.upper() != kHalfBand)
     jac.resize(n_, kHalfBand, kHalfBand);
   else
@@ -190,11 +286,60 @@ void ImplicitMidpoint::jacobian(const double* z, double h, linalg::BandedLU& jac
   }
 }
 
+void ImplicitMidpoint::sparse_fill(const double* z, double h) {
+  ++stats_.jacobians;
+  double* val = sjac_.valuePtr();
+  const auto* outer = sjac_.outerIndexPtr();
+  std::vector<double>& step = dz_;
+  for (const std::vector<int>& cols : colours_) {
+    std::copy(z, z + n_, zp_.begin());
+    for (int j : cols) {
+      step[j] = 1e-6 * (1.0 + std::abs(z[j]));
+      zp_[j] = z[j] + step[j];
+    }
+    residual(zp_.data(), h, rp_.data());
+    for (int j : cols) zp_[j] = z[j] - step[j];
+    residual(zp_.data(), h, rm_.data());
+    for (int j : cols) {
+      const double inv = 1.0 / (2.0 * step[j]);
+      const std::vector<int>& rows = col_rows_[j];
+      for (std::size_t t = 0; t < rows.size(); ++t)
+        val[outer[j] + t] = (rp_[rows[t]] - rm_[rows[t]]) * inv;
+    }
+  }
+}
+
+Eigen::SparseMatrix<double> ImplicitMidpoint::sparse_jacobian(const double* z, double h) {
+  require(sparse_,
+          "implicit stepper: a lone rod without joints has the banded Jacobian; use jacobian");
+  sparse_fill(z, h);
+  return sjac_;
+}
+
 void ImplicitMidpoint::equilibrate() {
   // Rows weighted by mass/inertia (row_weight_), then D·A·D with D = |diag|^(−1/2): Δv and Δω
   // columns have different units, and without the symmetric scaling the shear coupling of a
   // node to its elements (larger than the rotational diagonal by ~1/Δl) would force row
   // interchanges although the matrix is close to symmetric positive definite.
+  if (sparse_) {
+    double* val = sjac_.valuePtr();
+    const auto* outer = sjac_.outerIndexPtr();
+    for (int j = 0; j < n_; ++j) col_scale_[j] = 1.0;
+    for (int j = 0; j < n_; ++j)
+      for (auto t = outer[j]; t < outer[j + 1]; ++t) {
+        const int i = col_rows_[j][t - outer[j]];
+        val[t] *= row_weight_[i];
+        if (i == j) {
+          const double d = std::abs(val[t]);
+          col_scale_[j] = d > 0 && std::isfinite(d) ? 1.0 / std::sqrt(d) : 1.0;
+        }
+      }
+    for (int j = 0; j < n_; ++j)
+      for (auto t = outer[j]; t < outer[j + 1]; ++t)
+        val[t] *= col_scale_[col_rows_[j][t - outer[j]]] * col_scale_[j];
+    for (int i = 0; i < n_; ++i) row_scale_[i] = row_weight_[i] * col_scale_[i];
+    return;
+  }
   for (int i = 0; i < n_; ++i)
     for (int j = std::max(0, i - kHalfBand); j <= std::min(n_ - 1, i + kHalfBand); ++j)
       jac_.at(i, j) *= row_weight_[i];
@@ -209,22 +354,48 @@ void ImplicitMidpoint::equilibrate() {
   }
 }
 
+bool ImplicitMidpoint::factor() {
+  if (!sparse_) return jac_.factor(kPivotThreshold);
+  for (int t = 0; t < sjac_.nonZeros(); ++t)
+    if (!std::isfinite(sjac_.valuePtr()[t])) return false;
+  if (!slu_analysed_) {
+    slu_.analyzePattern(sjac_);
+    slu_analysed_ = true;
+  }
+  slu_.factorize(sjac_);
+  return slu_.info() == Eigen::Success;
+}
+
+void ImplicitMidpoint::solve(double* b) {
+  if (!sparse_) {
+    jac_.solve(b);
+    return;
+  }
+  Eigen::Map<Eigen::VectorXd> rhs(b, n_);
+  const Eigen::VectorXd x = slu_.solve(rhs);
+  rhs = x;
+}
+
 void ImplicitMidpoint::write_end_state(const double* z, double h) { place_state(z, h, 1.0); }
 
-double ImplicitMidpoint::update_norm(const double* dz, const double* z) const {
+double ImplicitMidpoint::update_norm(const double* dz_all, const double* z_all) const {
   double worst = 0.0;
-  for (int i = 0; i < nn_; ++i)
-    for (int c = 0; c < 3; ++c) {
-      const int j = 6 * i + c;
-      worst =
-          std::max(worst, std::abs(dz[j]) / (opt_.atol + opt_.rtol * std::abs(v0_(c, i) + z[j])));
-    }
-  for (int k = 0; k < ne_; ++k)
-    for (int c = 0; c < 3; ++c) {
-      const int j = 6 * k + 3 + c;
-      worst =
-          std::max(worst, std::abs(dz[j]) / (opt_.atol + opt_.rtol * std::abs(w0_(c, k) + z[j])));
-    }
+  for (const Block& b : blocks_) {
+    const double* dz = dz_all + b.off;
+    const double* z = z_all + b.off;
+    for (int i = 0; i < b.nn; ++i)
+      for (int c = 0; c < 3; ++c) {
+        const int j = 6 * i + c;
+        worst = std::max(worst,
+                         std::abs(dz[j]) / (opt_.atol + opt_.rtol * std::abs(b.v0(c, i) + z[j])));
+      }
+    for (int k = 0; k < b.ne; ++k)
+      for (int c = 0; c < 3; ++c) {
+        const int j = 6 * k + 3 + c;
+        worst = std::max(worst,
+                         std::abs(dz[j]) / (opt_.atol + opt_.rtol * std::abs(b.w0(c, k) + z[j])));
+      }
+  }
   return std::isfinite(worst) ? worst : std::numeric_limits<double>::infinity();
 }
 
@@ -234,11 +405,15 @@ bool ImplicitMidpoint::newton(double h) {
     ++stats_.newton;
     residual(z_.data(), h, r_.data());
     double rmax = 0.0;
-    for (double v : r_) rmax = std::max(rmax, std::abs(v));
+    for (int j = 0; j < n_; ++j)
+      if (std::abs(r_[j]) > rmax) {
+        rmax = std::abs(r_[j]);
+        worst_row_ = j;
+      }
     last_residual_ = rmax;
     if (!std::isfinite(rmax)) return false;
     for (int j = 0; j < n_; ++j) dz_[j] = -row_scale_[j] * r_[j];
-    jac_.solve(dz_.data());
+    solve(dz_.data());
     for (int j = 0; j < n_; ++j) dz_[j] *= col_scale_[j];
     for (int j = 0; j < n_; ++j) z_[j] += dz_[j];
     const double nrm = update_norm(dz_.data(), z_.data());
@@ -280,9 +455,12 @@ bool ImplicitMidpoint::attempt(double h) {
     // The factor stays valid for the same step size; "same" up to round-off, since the last
     // step of an advance() is the remaining span, which differs from dt by a few ulps.
     if (!jac_valid_ || std::abs(jac_h_ - h) > 1e-9 * h) {
-      jacobian(z_.data(), h, jac_);
+      if (sparse_)
+        sparse_fill(z_.data(), h);
+      else
+        jacobian(z_.data(), h, jac_);
       equilibrate();
-      jac_valid_ = jac_.factor(kPivotThreshold);
+      jac_valid_ = factor();
       jac_h_ = h;
       fresh = true;
       if (!jac_valid_) return false;
@@ -325,32 +503,39 @@ void ImplicitMidpoint::advance(double span, double dt) {
     }
     ++stats_.rejected;
     // restore the start state (an attempt leaves the rod at its last midpoint evaluation)
-    Rod& rod = sys_.rods()[0];
-    rod.position = x0_;
-    rod.velocity = v0_;
-    rod.omega = w0_;
-    for (int k = 0; k < ne_; ++k)
-      for (int j = 0; j < 9; ++j) rod.director(j, k) = q0_[9 * k + j];
+    for (const Block& b : blocks_) {
+      Rod& rod = sys_.rods()[b.rod];
+      rod.position = b.x0;
+      rod.velocity = b.v0;
+      rod.omega = b.w0;
+      for (int k = 0; k < b.ne; ++k)
+        for (int j = 0; j < 9; ++j) rod.director(j, k) = b.q0[9 * k + j];
+    }
     h_ = 0.5 * h;
     since_shrink_ = 0;
     jac_valid_ = false;
     if (h_ < h_min) {
+      // the rod of the largest residual entry
+      int bad = 0;
+      for (const Block& b : blocks_)
+        if (worst_row_ >= b.off) bad = b.rod;
       std::ostringstream os;
-      os << "implicit stepper: Newton iteration did not converge on rod " << 0;
-      if (!sys_.rod_name(0).empty()) os << " ('" << sys_.rod_name(0) << "')";
+      os << "implicit stepper: Newton iteration did not converge on rod " << bad;
+      if (!sys_.rod_name(bad).empty()) os << " ('" << sys_.rod_name(bad) << "')";
       os << " at t = " << sys_.time() << " s even with the minimum step " << h_min
          << " s (max |residual| = " << last_residual_
          << "); the state may have diverged: check the forcing magnitudes, or lower dt";
-      throw SimulationDiverged(os.str(), sys_.step_count(), sys_.time(), 0);
+      throw SimulationDiverged(os.str(), sys_.step_count(), sys_.time(), bad);
     }
   }
   sys_.set_time(t_end);
 }
 
 void ImplicitMidpoint::refresh_workspace() {
-  Rod& rod = sys_.rods()[0];
-  rod.zero_external();
-  rod.compute_internal_forces_and_torques(nullptr, true, false);
+  for (Rod& rod : sys_.rods()) {
+    rod.zero_external();
+    rod.compute_internal_forces_and_torques(nullptr, true, false);
+  }
 }
 
 }  // namespace softkoop::rod

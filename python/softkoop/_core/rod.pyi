@@ -161,9 +161,9 @@ class RodSystem:
         ...
 class ImplicitStepper:
     """
-    The implicit midpoint stepper of a finalized single-rod system, kept between simulate
-    calls (simulate(..., stepper='implicit', implicit_stepper=it)) so that its factored
-    Jacobian and adaptive step survive from one call to the next.
+    The implicit midpoint stepper of a finalized system (its rods and joints), kept
+    between simulate calls (simulate(..., stepper='implicit', implicit_stepper=it)) so
+    that its factored Jacobian and adaptive step survive from one call to the next.
     """
     def __init__(self, system: RodSystem) -> None:
         ...

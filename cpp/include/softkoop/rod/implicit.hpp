@@ -1,5 +1,5 @@
 #pragma once
-// Implicit midpoint integrator of a single Cosserat rod (docs/implicit.md), on the same
+// Implicit midpoint integrator of Cosserat rods (docs/implicit.md), on the same
 // discrete model as the explicit steppers: the residual is built from Rod's internal forces
 // and couples, the system's forcings, constraints and dampers (a damper's per-step decay
 // factors enter as the continuous decay rates they are the exact solution of).
@@ -16,8 +16,16 @@
 // by a banded LU and reused across iterations and steps while it keeps converging.
 //
 // Unknowns are interleaved per node/element, [Δv_0, Δω_0, Δv_1, Δω_1, …, Δv_ne], 6 n_e + 3 of
-// them, which keeps the half bandwidth at 11.
+// them per rod, which keeps the half bandwidth at 11; the rods' blocks follow each other in
+// rod order. A lone rod without joints keeps the banded LU. Several rods, or joints, couple the
+// joined nodes and elements across the blocks: the Jacobian's pattern is then each rod's band
+// plus a dense block over the unknowns of the two ends of every joint (the joint's force and
+// couple read the positions, rates and directors at both ends only), the finite differences
+// are coloured by a greedy distance-2 colouring of that pattern, and the matrix is factored by
+// Eigen's sparse LU (supernodal, COLAMD ordering, partial pivoting).
 
+#include <Eigen/SparseCore>
+#include <Eigen/SparseLU>
 #include <string>
 #include <vector>
 
@@ -50,8 +58,8 @@ struct ImplicitStats {
 };
 
 /// Throws NotImplemented naming the first part of `sys` the implicit stepper does not support
-/// (several rods, joints, forcings other than the core's, dampers other than
-/// AnalyticalLinearDamper, front-end hooks).
+/// (interactions other than the core forcings and FreeJoint/HingeJoint/FixedJoint, dampers
+/// other than AnalyticalLinearDamper, front-end hooks).
 void check_implicit_support(const RodSystem& sys);
 
 class ImplicitMidpoint {
@@ -81,11 +89,33 @@ class ImplicitMidpoint {
   /// Leaves the rod at the midpoint state.
   void residual(const double* z, double h, double* r);
   /// The coloured central-difference Jacobian ∂G/∂z at z, into `jac` (resized to the band).
+  /// Lone rods without joints only (uses_sparse() false).
   void jacobian(const double* z, double h, linalg::BandedLU& jac);
+  /// Whether the Jacobian is the sparse one of several rods or joints (else banded).
+  bool uses_sparse() const { return sparse_; }
+  /// The coloured central-difference Jacobian ∂G/∂z at z on the sparse pattern (any system).
+  Eigen::SparseMatrix<double> sparse_jacobian(const double* z, double h);
+  /// Number of colours of the sparse pattern's finite differences (0 when banded).
+  int n_colours() const { return static_cast<int>(colours_.size()); }
   /// Write the end state of the step with unknowns z (constraints applied at time + h).
   void write_end_state(const double* z, double h);
 
  private:
+  // Unknowns and step-start state of one rod; off is the offset of its block in z.
+  struct Block {
+    int rod = 0, off = 0, ne = 0, nn = 0;
+    Field3 x0, v0, w0;
+    std::vector<double> q0;  // directors, one contiguous row-major block per element
+    // continuous decay rates of the dampers [1/s]: per node for v; per element and local
+    // component for ω, cw plus e·cw_e (the DampingConstant/Physical factors carry e)
+    VecX cv;
+    Field3 cw, cw_e;
+  };
+
+  void build_sparse_pattern();
+  void sparse_fill(const double* z, double h);
+  bool factor();
+  void solve(double* b);
   bool attempt(double h);
   bool newton(double h);
   void predict(double h);
@@ -96,14 +126,17 @@ class ImplicitMidpoint {
   RodSystem& sys_;
   ImplicitOptions opt_;
   ImplicitStats stats_;
-  int ne_ = 0, nn_ = 0, n_ = 0;
-  // start state of the step
-  Field3 x0_, v0_, w0_;
-  std::vector<double> q0_;  // directors, one contiguous row-major block per element
-  // continuous decay rates of the dampers [1/s]: per node for v; per element and local
-  // component for ω, cw_ plus e·cw_e_ (the DampingConstant/Physical factors carry e)
-  VecX cv_;
-  Field3 cw_, cw_e_;
+  int n_ = 0;
+  std::vector<Block> blocks_;
+  bool sparse_ = false;
+  // sparse path: rows of each column (sorted; the pattern is symmetric), the columns of each
+  // colour, the Jacobian on that pattern and its LU (pattern analysed once)
+  std::vector<std::vector<int>> col_rows_;
+  std::vector<std::vector<int>> colours_;
+  Eigen::SparseMatrix<double> sjac_;
+  Eigen::SparseLU<Eigen::SparseMatrix<double>, Eigen::COLAMDOrdering<int>> slu_;
+  bool slu_analysed_ = false;
+  int worst_row_ = 0;        // unknown of the largest residual entry of the last iteration
   std::vector<char> fixed_;  // unknowns whose rate a constraint zeroes
   std::vector<double> z_, z_prev_, r_, dz_, zp_, rp_, rm_, row_weight_, row_scale_, col_scale_;
   linalg::BandedLU jac_;
