@@ -14,6 +14,10 @@ Cases (docs/implicit.md):
   helix       a stress-free steel helix (r = 0.5 mm, 50 elements, 5 turns of radius 1 cm, pitch
               5 mm) clamped at its top and hanging under gravity, with a uniform damper (20 1/s);
               0.05 s; tip_err_m against the explicit engine at 0.9x its stability estimate.
+  grid        the 4x4 grid preset (40 rods of 10 elements, FixedJoints at the junctions, its
+              default damper) under random piecewise-constant inputs (held 0.05 s), 0.2 s;
+              tip_err_m = largest tracking-point distance over all samples to Richardson's
+              extrapolation of the explicit engine at dt = 1e-6 s and 2e-6 s.
 
 One JSON line per (case, integrator, dt) on stdout, with keys case, integrator, n_elements, dt,
 sag_rel_err / f1_rel_err (cantilever), tip_err_m (arm, helix), wall_s (the shortest of up to 3
@@ -266,11 +270,52 @@ def helix_case(horizon, implicit_dts, rows, out, sample=1e-3):
         )
 
 
+def grid_case(horizon, implicit_dts, rows, out, m=4, ref_dt=1e-6, hold=0.05):
+    sample = 0.01
+    base = rod.grid(m, sample_dt=sample)
+    rng = np.random.default_rng(0)
+    per = int(round(hold / sample))
+    U = np.repeat(rng.uniform(-1, 1, (int(round(horizon / hold)), base.n_inputs)), per, axis=0)
+    # first order in dt with the damper, as the arm: Richardson's extrapolation of two runs
+    fine, wall_conv = timed(base.with_overrides(dt=ref_dt), U, repeats=1)
+    coarse, _ = timed(base.with_overrides(dt=2 * ref_dt), U, repeats=1)
+    ref = 2 * fine.tracking - coarse.tracking
+    richardson_gap = float(np.linalg.norm(fine.tracking - ref, axis=-1).max())
+
+    def err(res):
+        return float(np.linalg.norm(res.tracking - ref, axis=-1).max())
+
+    dt_x = explicit_dt(base, sample)
+    results = []
+    res, wall_ref = timed(base.with_overrides(dt=dt_x), U)
+    results.append(("explicit", dt_x, err(res), wall_ref, None))
+    for dt in implicit_dts:
+        res, wall = timed(base.with_overrides(dt=dt, stepper="implicit"), U)
+        results.append(("implicit", dt, err(res), wall, res.implicit_stats))
+    for integrator, dt, e, wall, stats in results:
+        emit(
+            rows,
+            out,
+            case=f"grid{m}x{m}",
+            integrator=integrator,
+            n_elements=base.n_elements,
+            n_rods=base.n_rods,
+            dt=dt,
+            horizon_s=horizon,
+            reference=f"Richardson of explicit dt={ref_dt:g}, {2 * ref_dt:g} (wall {wall_conv:.3g} s)",
+            reference_dt_err_m=richardson_gap,
+            tip_err_m=e,
+            wall_s=wall,
+            wall_ratio=wall_ref / wall,
+            **({"implicit_stats": stats} if stats else {}),
+        )
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="short horizons, n_e = 20 only (≤ 10 min)")
     ap.add_argument("--out", default=None, help="also append the JSON lines to this file")
-    ap.add_argument("--cases", default="cantilever,arm,helix")
+    ap.add_argument("--cases", default="cantilever,arm,helix,grid")
     args = ap.parse_args(argv)
     cases = set(args.cases.split(","))
     rows = []
@@ -285,6 +330,8 @@ def main(argv=None):
             arm_case(0.2, [1e-4, 5e-5, 2.5e-5], [1e-3, 5e-4, 2.5e-4, 1e-4], rows, out)
         if "helix" in cases:
             helix_case(0.05, [1e-4, 2.5e-5], rows, out)
+        if "grid" in cases:
+            grid_case(0.2, [5e-3, 2.5e-3, 1e-3, 5e-4], rows, out)
     finally:
         if out is not None:
             out.close()

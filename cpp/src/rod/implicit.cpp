@@ -359,6 +359,9 @@ bool ImplicitMidpoint::factor() {
   for (int t = 0; t < sjac_.nonZeros(); ++t)
     if (!std::isfinite(sjac_.valuePtr()[t])) return false;
   if (!slu_analysed_) {
+    // prefer diagonal pivots, as the banded path's threshold does: the scaled matrix is close
+    // to symmetric positive definite, and fewer interchanges keep the fill of the LU low
+    slu_.setPivotThreshold(kPivotThreshold);
     slu_.analyzePattern(sjac_);
     slu_analysed_ = true;
   }

@@ -22,7 +22,7 @@
 // plus a dense block over the unknowns of the two ends of every joint (the joint's force and
 // couple read the positions, rates and directors at both ends only), the finite differences
 // are coloured by a greedy distance-2 colouring of that pattern, and the matrix is factored by
-// Eigen's sparse LU (supernodal, COLAMD ordering, partial pivoting).
+// Eigen's sparse LU (supernodal, COLAMD ordering, threshold pivoting preferring the diagonal).
 
 #include <Eigen/SparseCore>
 #include <Eigen/SparseLU>
