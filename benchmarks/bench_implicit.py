@@ -289,6 +289,9 @@ def grid_case(horizon, implicit_dts, rows, out, m=4, ref_dt=1e-6, hold=0.05):
     results = []
     res, wall_ref = timed(base.with_overrides(dt=dt_x), U)
     results.append(("explicit", dt_x, err(res), wall_ref, None))
+    for k in (4, 10):  # smaller explicit steps: the explicit wall at the implicit rows' errors
+        res, wall = timed(base.with_overrides(dt=dt_x / k), U)
+        results.append(("explicit", dt_x / k, err(res), wall, None))
     for dt in implicit_dts:
         res, wall = timed(base.with_overrides(dt=dt, stepper="implicit"), U)
         results.append(("implicit", dt, err(res), wall, res.implicit_stats))
