@@ -140,49 +140,76 @@ def cantilever_case(n_e, horizon, implicit_dts, rows, out):
         )
 
 
-def arm_case(horizon, explicit_dts, implicit_dts, rows, out, ref_dt=1e-6):
-    sample = 0.01
-    base = rod.soft_arm(sample_dt=sample)
-    U = np.full((int(round(horizon / sample)), base.n_inputs), 0.3)
-    # The explicit engine with its damper is first order in dt: Richardson's extrapolation of
-    # the runs at ref_dt and 2·ref_dt removes the leading error term.
-    fine, wall_conv = timed(base.with_overrides(dt=ref_dt), U)
-    coarse, _ = timed(base.with_overrides(dt=2 * ref_dt), U)
+class RichardsonReference:
+    """The converged tracking of `model` under U: the explicit engine with a damper is first
+    order in dt, so Richardson's extrapolation of the runs at ref_dt and 2·ref_dt removes the
+    leading error term. `gap` is the ref_dt run's distance to it [m]."""
 
-    class ref:  # noqa: N801 - a namespace standing in for a SimResult
-        tracking = 2 * fine.tracking - coarse.tracking
+    def __init__(self, model, U, ref_dt, repeats=3):
+        fine, self.wall = timed(model.with_overrides(dt=ref_dt), U, repeats=repeats)
+        coarse, _ = timed(model.with_overrides(dt=2 * ref_dt), U, repeats=repeats)
+        self.tracking = 2 * fine.tracking - coarse.tracking
+        self.gap = self.err(fine)
+        self.label = (
+            f"Richardson of explicit dt={ref_dt:g}, {2 * ref_dt:g} (wall {self.wall:.3g} s)"
+        )
 
-    richardson_gap = float(np.linalg.norm(fine.tracking - ref.tracking, axis=-1).max())
+    def err(self, res):
+        """Largest tracking-point distance to the reference over all samples [m]."""
+        return float(np.linalg.norm(res.tracking - self.tracking, axis=-1).max())
 
-    def err(res):
-        return float(np.linalg.norm(res.tracking - ref.tracking, axis=-1).max())
 
-    results = []
-    for dt in explicit_dts:
-        res, wall = timed(base.with_overrides(dt=dt), U)
-        results.append(("explicit", dt, err(res), wall, None))
-    for dt in implicit_dts:
-        res, wall = timed(base.with_overrides(dt=dt, stepper="implicit"), U)
-        results.append(("implicit", dt, err(res), wall, res.implicit_stats))
-    wall_ref = next(
-        w for (i, dt, _, w, _) in results if i == "explicit" and dt == max(explicit_dts)
-    )
+def emit_tracking_rows(rows, out, results, wall_ref, reference, case, n_elements, **extra):
+    """One line per (integrator, dt, tip_err_m, wall_s, implicit_stats) of `results`."""
     for integrator, dt, e, wall, stats in results:
         emit(
             rows,
             out,
-            case="arm",
+            case=case,
             integrator=integrator,
-            n_elements=base.n_elements,
+            n_elements=n_elements,
             dt=dt,
-            horizon_s=horizon,
-            reference=f"Richardson of explicit dt={ref_dt:g}, {2 * ref_dt:g} (wall {wall_conv:.3g} s)",
-            reference_dt_err_m=richardson_gap,
+            **extra,
+            reference=reference.label,
+            reference_dt_err_m=reference.gap,
             tip_err_m=e,
             wall_s=wall,
             wall_ratio=wall_ref / wall,
             **({"implicit_stats": stats} if stats else {}),
         )
+
+
+def tracking_runs(model, U, explicit_dts, implicit_dts, reference):
+    """(integrator, dt, tip_err_m, wall_s, implicit_stats) of `model` under U at each dt."""
+    results = []
+    for dt in explicit_dts:
+        res, wall = timed(model.with_overrides(dt=dt), U)
+        results.append(("explicit", dt, reference.err(res), wall, None))
+    for dt in implicit_dts:
+        res, wall = timed(model.with_overrides(dt=dt, stepper="implicit"), U)
+        results.append(("implicit", dt, reference.err(res), wall, res.implicit_stats))
+    return results
+
+
+def arm_case(horizon, explicit_dts, implicit_dts, rows, out, ref_dt=1e-6):
+    sample = 0.01
+    base = rod.soft_arm(sample_dt=sample)
+    U = np.full((int(round(horizon / sample)), base.n_inputs), 0.3)
+    reference = RichardsonReference(base, U, ref_dt)
+    results = tracking_runs(base, U, explicit_dts, implicit_dts, reference)
+    wall_ref = next(
+        w for (i, dt, _, w, _) in results if i == "explicit" and dt == max(explicit_dts)
+    )
+    emit_tracking_rows(
+        rows,
+        out,
+        results,
+        wall_ref,
+        reference,
+        case="arm",
+        n_elements=base.n_elements,
+        horizon_s=horizon,
+    )
 
 
 def helix_system(n_e=50, turns=5, R=0.01, pitch=0.005, r=0.5e-3, gamma=20.0, dt=1e-4):
@@ -276,42 +303,22 @@ def grid_case(horizon, implicit_dts, rows, out, m=4, ref_dt=1e-6, hold=0.05):
     rng = np.random.default_rng(0)
     per = int(round(hold / sample))
     U = np.repeat(rng.uniform(-1, 1, (int(round(horizon / hold)), base.n_inputs)), per, axis=0)
-    # first order in dt with the damper, as the arm: Richardson's extrapolation of two runs
-    fine, wall_conv = timed(base.with_overrides(dt=ref_dt), U, repeats=1)
-    coarse, _ = timed(base.with_overrides(dt=2 * ref_dt), U, repeats=1)
-    ref = 2 * fine.tracking - coarse.tracking
-    richardson_gap = float(np.linalg.norm(fine.tracking - ref, axis=-1).max())
-
-    def err(res):
-        return float(np.linalg.norm(res.tracking - ref, axis=-1).max())
-
+    reference = RichardsonReference(base, U, ref_dt, repeats=1)
     dt_x = explicit_dt(base, sample)
-    results = []
-    res, wall_ref = timed(base.with_overrides(dt=dt_x), U)
-    results.append(("explicit", dt_x, err(res), wall_ref, None))
-    for k in (4, 10):  # smaller explicit steps: the explicit wall at the implicit rows' errors
-        res, wall = timed(base.with_overrides(dt=dt_x / k), U)
-        results.append(("explicit", dt_x / k, err(res), wall, None))
-    for dt in implicit_dts:
-        res, wall = timed(base.with_overrides(dt=dt, stepper="implicit"), U)
-        results.append(("implicit", dt, err(res), wall, res.implicit_stats))
-    for integrator, dt, e, wall, stats in results:
-        emit(
-            rows,
-            out,
-            case=f"grid{m}x{m}",
-            integrator=integrator,
-            n_elements=base.n_elements,
-            n_rods=base.n_rods,
-            dt=dt,
-            horizon_s=horizon,
-            reference=f"Richardson of explicit dt={ref_dt:g}, {2 * ref_dt:g} (wall {wall_conv:.3g} s)",
-            reference_dt_err_m=richardson_gap,
-            tip_err_m=e,
-            wall_s=wall,
-            wall_ratio=wall_ref / wall,
-            **({"implicit_stats": stats} if stats else {}),
-        )
+    # the largest stable explicit dt, and smaller ones: the explicit wall at the implicit errors
+    results = tracking_runs(base, U, [dt_x, dt_x / 4, dt_x / 10], implicit_dts, reference)
+    wall_ref = results[0][3]
+    emit_tracking_rows(
+        rows,
+        out,
+        results,
+        wall_ref,
+        reference,
+        case=f"grid{m}x{m}",
+        n_elements=base.n_elements,
+        n_rods=base.n_rods,
+        horizon_s=horizon,
+    )
 
 
 def main(argv=None):

@@ -84,6 +84,25 @@ struct BandedCase {
   }
 };
 
+/// The uncoloured central-difference Jacobian ∂G/∂z at z, one column per pair of residuals,
+/// with the stepper's own step rule (the reference for the coloured ones).
+Eigen::MatrixXd dense_central_jacobian(ImplicitMidpoint& im, const std::vector<double>& z,
+                                       double h) {
+  const int N = im.n_unknowns();
+  Eigen::MatrixXd out(N, N);
+  std::vector<double> zp = z, rp(N), rm(N);
+  for (int j = 0; j < N; ++j) {
+    const double eps = 1e-6 * (1.0 + std::abs(z[j]));
+    zp[j] = z[j] + eps;
+    im.residual(zp.data(), h, rp.data());
+    zp[j] = z[j] - eps;
+    im.residual(zp.data(), h, rm.data());
+    zp[j] = z[j];
+    for (int i = 0; i < N; ++i) out(i, j) = (rp[i] - rm[i]) / (2 * eps);
+  }
+  return out;
+}
+
 }  // namespace
 
 TEST(BandedLU, SolvesLikeADenseLU) {
@@ -143,17 +162,11 @@ TEST(ImplicitMidpoint, ColouredJacobianMatchesDenseCentralDifferences) {
   const double h = 1e-3;
   linalg::BandedLU jac;
   im.jacobian(z.data(), h, jac);
-  std::vector<double> zp = z, rp(N), rm(N);
+  const Eigen::MatrixXd dense = dense_central_jacobian(im, z, h);
   double worst = 0.0, scale = 0.0, outside = 0.0;
   for (int j = 0; j < N; ++j) {
-    const double eps = 1e-6 * (1.0 + std::abs(z[j]));
-    zp[j] = z[j] + eps;
-    im.residual(zp.data(), h, rp.data());
-    zp[j] = z[j] - eps;
-    im.residual(zp.data(), h, rm.data());
-    zp[j] = z[j];
     for (int i = 0; i < N; ++i) {
-      const double d = (rp[i] - rm[i]) / (2 * eps);
+      const double d = dense(i, j);
       scale = std::max(scale, std::abs(d));
       if (jac.in_band(i, j))
         worst = std::max(worst, std::abs(d - jac.at(i, j)));
@@ -317,18 +330,12 @@ TEST(ImplicitMidpoint, SparseJacobianOfJoinedRodsMatchesDenseCentralDifferences)
   for (int j = 0; j < N; ++j)
     for (Eigen::SparseMatrix<double>::InnerIterator it(jac, j); it; ++it)
       pattern(it.row(), j) = 1.0;
-  std::vector<double> zp = z, rp(N), rm(N);
+  const Eigen::MatrixXd dense = dense_central_jacobian(im, z, h);
   double worst = 0.0, scale = 0.0, outside = 0.0, across = 0.0;
   const int nb = 6 * n + 3;
   for (int j = 0; j < N; ++j) {
-    const double eps = 1e-6 * (1.0 + std::abs(z[j]));
-    zp[j] = z[j] + eps;
-    im.residual(zp.data(), h, rp.data());
-    zp[j] = z[j] - eps;
-    im.residual(zp.data(), h, rm.data());
-    zp[j] = z[j];
     for (int i = 0; i < N; ++i) {
-      const double d = (rp[i] - rm[i]) / (2 * eps);
+      const double d = dense(i, j);
       scale = std::max(scale, std::abs(d));
       if (pattern(i, j) != 0.0)
         worst = std::max(worst, std::abs(d - J(i, j)));
