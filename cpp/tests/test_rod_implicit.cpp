@@ -266,8 +266,9 @@ namespace {
 
 /// An L of two arm rods (n elements each, 0.5 m): rod 0 clamped at the origin along +z, rod 1
 /// from its tip along +x, the two joined there by a FixedJoint (grid preset stiffnesses,
-/// rest rotation from the initial frames), under gravity, undamped.
-RodSystem jointed_L(int n) {
+/// rest rotation from the initial frames), under gravity, undamped; optionally an end force
+/// [N] along +z on the free end of rod 1.
+RodSystem jointed_L(int n, double end_force = 0.0) {
   RodSystem s;
   const double L = 0.5, r = 0.05, E = 1e7;
   s.add_rod(arm_rod_spec(n, L), "upright");
@@ -284,6 +285,9 @@ RodSystem jointed_L(int n) {
                                                  relative_rotation(s.rods(), a, b)));
   for (int i = 0; i < 2; ++i)
     s.add_interaction(std::make_unique<GravityForces>(i, Vec3(0, 0, -9.81)));
+  if (end_force != 0.0)  // on the free end of rod 1
+    s.add_interaction(
+        std::make_unique<EndpointForces>(1, Vec3::Zero(), Vec3(0, 0, end_force), 1e-6));
   s.finalize();
   return s;
 }
@@ -409,6 +413,20 @@ TEST(ImplicitMidpoint, RefusesAnUnknownInteractionNamingIt) {
   EXPECT_TRUE(im.uses_sparse());
   im.advance(0.05, 1e-3);
   EXPECT_TRUE(one.rods()[0].position.allFinite());
+}
+
+TEST(ImplicitMidpoint, NewtonFailureOnJoinedRodsNamesTheRodOfTheLargestResidual) {
+  RodSystem s = jointed_L(4, 1e300);
+  ImplicitOptions opt;
+  opt.min_dt_fraction = 1.0 / 8;
+  ImplicitMidpoint im(s, opt);
+  try {
+    im.advance(0.01, 1e-3);
+    FAIL() << "expected SimulationDiverged";
+  } catch (const SimulationDiverged& e) {
+    EXPECT_NE(std::string(e.what()).find("rod 1 ('arm')"), std::string::npos) << e.what();
+    EXPECT_EQ(e.rod(), 1);
+  }
 }
 
 TEST(ImplicitMidpoint, NewtonFailureAtTheMinimumStepRaisesSimulationDiverged) {

@@ -466,7 +466,19 @@ bool ImplicitMidpoint::attempt(double h) {
       jac_valid_ = factor();
       jac_h_ = h;
       fresh = true;
-      if (!jac_valid_) return false;
+      if (!jac_valid_) {
+        // a Jacobian that cannot be factored (non-finite entries, singular): record where the
+        // residual at the predictor is largest, for the divergence message
+        residual(z_.data(), h, r_.data());
+        last_residual_ = 0.0;
+        for (int j = 0; j < n_; ++j)
+          if (!(std::abs(r_[j]) <= last_residual_)) {
+            last_residual_ = std::abs(r_[j]);
+            worst_row_ = j;
+            if (std::isnan(last_residual_)) break;
+          }
+        return false;
+      }
     }
     if (newton(h)) {
       write_end_state(z_.data(), h);
