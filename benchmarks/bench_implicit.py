@@ -14,6 +14,10 @@ Cases (docs/implicit.md):
   helix       a stress-free steel helix (r = 0.5 mm, 50 elements, 5 turns of radius 1 cm, pitch
               5 mm) clamped at its top and hanging under gravity, with a uniform damper (20 1/s);
               0.05 s; tip_err_m against the explicit engine at 0.9x its stability estimate.
+  grid        the 4x4 grid preset (40 rods of 10 elements, FixedJoints at the junctions, its
+              default damper) under random piecewise-constant inputs (held 0.05 s), 0.2 s;
+              tip_err_m = largest tracking-point distance over all samples to Richardson's
+              extrapolation of the explicit engine at dt = 1e-6 s and 2e-6 s.
 
 One JSON line per (case, integrator, dt) on stdout, with keys case, integrator, n_elements, dt,
 sag_rel_err / f1_rel_err (cantilever), tip_err_m (arm, helix), wall_s (the shortest of up to 3
@@ -136,49 +140,76 @@ def cantilever_case(n_e, horizon, implicit_dts, rows, out):
         )
 
 
-def arm_case(horizon, explicit_dts, implicit_dts, rows, out, ref_dt=1e-6):
-    sample = 0.01
-    base = rod.soft_arm(sample_dt=sample)
-    U = np.full((int(round(horizon / sample)), base.n_inputs), 0.3)
-    # The explicit engine with its damper is first order in dt: Richardson's extrapolation of
-    # the runs at ref_dt and 2·ref_dt removes the leading error term.
-    fine, wall_conv = timed(base.with_overrides(dt=ref_dt), U)
-    coarse, _ = timed(base.with_overrides(dt=2 * ref_dt), U)
+class RichardsonReference:
+    """The converged tracking of `model` under U: the explicit engine with a damper is first
+    order in dt, so Richardson's extrapolation of the runs at ref_dt and 2·ref_dt removes the
+    leading error term. `gap` is the ref_dt run's distance to it [m]."""
 
-    class ref:  # noqa: N801 - a namespace standing in for a SimResult
-        tracking = 2 * fine.tracking - coarse.tracking
+    def __init__(self, model, U, ref_dt, repeats=3):
+        fine, self.wall = timed(model.with_overrides(dt=ref_dt), U, repeats=repeats)
+        coarse, _ = timed(model.with_overrides(dt=2 * ref_dt), U, repeats=repeats)
+        self.tracking = 2 * fine.tracking - coarse.tracking
+        self.gap = self.err(fine)
+        self.label = (
+            f"Richardson of explicit dt={ref_dt:g}, {2 * ref_dt:g} (wall {self.wall:.3g} s)"
+        )
 
-    richardson_gap = float(np.linalg.norm(fine.tracking - ref.tracking, axis=-1).max())
+    def err(self, res):
+        """Largest tracking-point distance to the reference over all samples [m]."""
+        return float(np.linalg.norm(res.tracking - self.tracking, axis=-1).max())
 
-    def err(res):
-        return float(np.linalg.norm(res.tracking - ref.tracking, axis=-1).max())
 
-    results = []
-    for dt in explicit_dts:
-        res, wall = timed(base.with_overrides(dt=dt), U)
-        results.append(("explicit", dt, err(res), wall, None))
-    for dt in implicit_dts:
-        res, wall = timed(base.with_overrides(dt=dt, stepper="implicit"), U)
-        results.append(("implicit", dt, err(res), wall, res.implicit_stats))
-    wall_ref = next(
-        w for (i, dt, _, w, _) in results if i == "explicit" and dt == max(explicit_dts)
-    )
+def emit_tracking_rows(rows, out, results, wall_ref, reference, case, n_elements, **extra):
+    """One line per (integrator, dt, tip_err_m, wall_s, implicit_stats) of `results`."""
     for integrator, dt, e, wall, stats in results:
         emit(
             rows,
             out,
-            case="arm",
+            case=case,
             integrator=integrator,
-            n_elements=base.n_elements,
+            n_elements=n_elements,
             dt=dt,
-            horizon_s=horizon,
-            reference=f"Richardson of explicit dt={ref_dt:g}, {2 * ref_dt:g} (wall {wall_conv:.3g} s)",
-            reference_dt_err_m=richardson_gap,
+            **extra,
+            reference=reference.label,
+            reference_dt_err_m=reference.gap,
             tip_err_m=e,
             wall_s=wall,
             wall_ratio=wall_ref / wall,
             **({"implicit_stats": stats} if stats else {}),
         )
+
+
+def tracking_runs(model, U, explicit_dts, implicit_dts, reference):
+    """(integrator, dt, tip_err_m, wall_s, implicit_stats) of `model` under U at each dt."""
+    results = []
+    for dt in explicit_dts:
+        res, wall = timed(model.with_overrides(dt=dt), U)
+        results.append(("explicit", dt, reference.err(res), wall, None))
+    for dt in implicit_dts:
+        res, wall = timed(model.with_overrides(dt=dt, stepper="implicit"), U)
+        results.append(("implicit", dt, reference.err(res), wall, res.implicit_stats))
+    return results
+
+
+def arm_case(horizon, explicit_dts, implicit_dts, rows, out, ref_dt=1e-6):
+    sample = 0.01
+    base = rod.soft_arm(sample_dt=sample)
+    U = np.full((int(round(horizon / sample)), base.n_inputs), 0.3)
+    reference = RichardsonReference(base, U, ref_dt)
+    results = tracking_runs(base, U, explicit_dts, implicit_dts, reference)
+    wall_ref = next(
+        w for (i, dt, _, w, _) in results if i == "explicit" and dt == max(explicit_dts)
+    )
+    emit_tracking_rows(
+        rows,
+        out,
+        results,
+        wall_ref,
+        reference,
+        case="arm",
+        n_elements=base.n_elements,
+        horizon_s=horizon,
+    )
 
 
 def helix_system(n_e=50, turns=5, R=0.01, pitch=0.005, r=0.5e-3, gamma=20.0, dt=1e-4):
@@ -266,11 +297,35 @@ def helix_case(horizon, implicit_dts, rows, out, sample=1e-3):
         )
 
 
+def grid_case(horizon, implicit_dts, rows, out, m=4, ref_dt=1e-6, hold=0.05):
+    sample = 0.01
+    base = rod.grid(m, sample_dt=sample)
+    rng = np.random.default_rng(0)
+    per = int(round(hold / sample))
+    U = np.repeat(rng.uniform(-1, 1, (int(round(horizon / hold)), base.n_inputs)), per, axis=0)
+    reference = RichardsonReference(base, U, ref_dt, repeats=1)
+    dt_x = explicit_dt(base, sample)
+    # the largest stable explicit dt, and smaller ones: the explicit wall at the implicit errors
+    results = tracking_runs(base, U, [dt_x, dt_x / 4, dt_x / 10], implicit_dts, reference)
+    wall_ref = results[0][3]
+    emit_tracking_rows(
+        rows,
+        out,
+        results,
+        wall_ref,
+        reference,
+        case=f"grid{m}x{m}",
+        n_elements=base.n_elements,
+        n_rods=base.n_rods,
+        horizon_s=horizon,
+    )
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="short horizons, n_e = 20 only (≤ 10 min)")
     ap.add_argument("--out", default=None, help="also append the JSON lines to this file")
-    ap.add_argument("--cases", default="cantilever,arm,helix")
+    ap.add_argument("--cases", default="cantilever,arm,helix,grid")
     args = ap.parse_args(argv)
     cases = set(args.cases.split(","))
     rows = []
@@ -285,6 +340,8 @@ def main(argv=None):
             arm_case(0.2, [1e-4, 5e-5, 2.5e-5], [1e-3, 5e-4, 2.5e-4, 1e-4], rows, out)
         if "helix" in cases:
             helix_case(0.05, [1e-4, 2.5e-5], rows, out)
+        if "grid" in cases:
+            grid_case(0.2, [5e-3, 2.5e-3, 1e-3, 5e-4], rows, out)
     finally:
         if out is not None:
             out.close()
