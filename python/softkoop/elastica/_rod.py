@@ -415,6 +415,8 @@ class CosseratRod:
             ``rest_sigma`` (3, n), ``rest_kappa`` (3, n). Left zero, rest_sigma and rest_kappa
             take the initial strains at finalize, as in PyElastica.
 
+        Notes
+        -----
         Supported on a ring rod: GravityForces, Python forcings (slow path), FixedConstraint,
         GeneralConstraint, FreeBC, OneEndFixedBC at node/element 0, AnalyticalLinearDamper,
         callbacks; other operators raise NotImplementedError at finalize (docs/elastica.md).
