@@ -10,11 +10,12 @@ ideal surface on one steady-state Jacobian of the physics, corrected on the phys
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from softkoop.tasks.planar_tip import planar_letter_bend, planar_tip_bend
+from softkoop.tasks.stable_tip import stable_tip_reference
 
 __all__ = ["TIP_TARGET", "References", "arm_references", "grid_references"]
 
@@ -28,17 +29,21 @@ class References:
     reference : {task: (p,) ndarray} tracking-point positions [m] the controller tracks;
     shot_inputs : {task: (m,) ndarray} the inputs u* that hold them (reference generation's
     by-product: only plant-knowledge options may use them); edge_m : the grid's cell edge [m]
-    (None for the arm).
+    (None for the arm); stability : {task: StableTipReference} the tip's stability check
+    (:func:`softkoop.tasks.stable_tip.stable_tip_reference`).
     """
 
     reference: dict
     shot_inputs: dict
     edge_m: float | None = None
+    stability: dict = field(default_factory=dict)
 
 
 def arm_references(model, tasks, seed: int, threads: int) -> References:
     """Reachable arm references of ``tasks`` (tip, C, S, U) by the planar statics (multi-start
-    seeded by ``seed``) and a 4 s hold on the plant with damping 2.5."""
+    seeded by ``seed``) and a 4 s hold on the plant with damping 2.5. The tip: the stable
+    equilibrium with the tip at the set point (:func:`~softkoop.tasks.stable_tip.stable_tip_reference`,
+    held on the plant itself) when there is one, else the planar bend of smallest inputs."""
     from softkoop import shapes
 
     statics = shapes.ArmPlanarStatics(model.config)
@@ -48,6 +53,12 @@ def arm_references(model, tasks, seed: int, threads: int) -> References:
     out = References({}, {})
     for task in tasks:
         if task == "tip":
+            held = stable_tip_reference(model, TIP_TARGET, seeds=(seed,), threads=threads)
+            out.stability[task] = held
+            if held.stable:  # a shape the plant holds with the tip at the set point
+                out.reference[task] = held.reference
+                out.shot_inputs[task] = held.inputs
+                continue
             bend = planar_tip_bend(n_el, TIP_TARGET, 1.0)
             fit = statics.fit(
                 bend.dense,

@@ -1,0 +1,193 @@
+"""A tip set point's reference shape chosen among the arm's equilibria by a hold on the physics.
+
+The tip task asks for the tip at a point; the shape of the rest of the arm is free. The
+closed-form planar statics (:class:`softkoop.shapes.ArmPlanarStatics`) gives a whole family of
+exact planar equilibria with that tip (:meth:`~softkoop.shapes.ArmPlanarStatics.exact_solutions`,
+several multi-start seeds), but an equilibrium can be open-loop unstable: the muscle couples act
+in the body frame, like follower loads, and a small out-of-plane push grows into whirling. This
+is reference generation (shooting on the physics, thesis §4.4.2), not control: each candidate's
+inputs are held on the plant itself from rest, with a small input pulse at the start that breaks
+the planar symmetry, and a candidate is *stable* when at the end of the hold
+
+* every tracking point moved less than ``drift_tol_m`` over the last ``drift_window_s``, and
+* the tip is within ``tip_tol_m`` of the set point.
+
+The reference is the held positions at the end of the hold (a steady state of the plant with the
+tip at the set point), the shot inputs its by-product. The stable candidate with the smallest
+tip error wins (ties: the smallest input amplitude, for headroom); when none is stable the
+result says so (``stable=False``) and carries the candidate that drifted least, so that a caller
+can fall back, and report, rather than track a shape the plant cannot hold.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from softkoop._validation import as_array, positive_float, positive_int
+
+__all__ = ["StableTipReference", "stable_tip_reference"]
+
+
+@dataclass
+class StableTipReference:
+    """The chosen tip reference and the figures of the stability check.
+
+    Attributes
+    ----------
+    reference : (n_tracking * 3,) ndarray
+        Tracking-point positions [m] at the end of the hold of ``inputs`` on the plant.
+    inputs : (m,) ndarray
+        The held inputs (the shot inputs u*; only plant-knowledge options may use them).
+    stable : bool
+        Whether the chosen candidate passed the check (module docstring).
+    tip_error_m : float
+        |tip − set point| at the end of its hold [m].
+    drift_m : float
+        Largest movement of any tracking point over the last ``drift_window_s`` of its hold [m].
+    n_candidates, n_stable : int
+        Candidates held on the plant, and how many of them passed.
+    candidates : list of dict
+        Per candidate: ``max_abs_input``, ``tip_error_m``, ``drift_m``, ``stable``.
+    """
+
+    reference: np.ndarray
+    inputs: np.ndarray
+    stable: bool
+    tip_error_m: float
+    drift_m: float
+    n_candidates: int
+    n_stable: int
+    candidates: list = field(default_factory=list)
+
+
+def _planar_candidates(statics, tip, input_bound, seeds, n_starts):
+    """(k, m) inputs of the distinct exact planar equilibria with the tip at ``tip``."""
+    from softkoop.tasks.planar_tip import planar_tip_bend
+
+    bend = planar_tip_bend(statics.n, tip, input_bound)
+    found: list[np.ndarray] = []
+    for seed in seeds:
+        sols = statics.exact_solutions(
+            bend.dense, weights=bend.weights, bound=bend.bound, n_starts=n_starts, seed=seed
+        )
+        for v in sols:
+            u = np.clip(bend.inputs(v), -input_bound, input_bound)
+            if not any(np.abs(u - w).max() < 1e-3 for w in found):
+                found.append(u)
+    return np.array(found).reshape(len(found), 2 * statics.n_control_points)
+
+
+def stable_tip_reference(
+    model,
+    tip,
+    *,
+    seeds=(0, 1, 2),
+    n_starts: int = 30,
+    input_bound: float = 1.0,
+    hold_s: float = 8.0,
+    drift_window_s: float = 1.0,
+    drift_tol_m: float = 1e-3,
+    tip_tol_m: float = 2e-3,
+    pulse: float = 1e-3,
+    pulse_s: float = 0.1,
+    pulse_seed: int = 0,
+    threads: int = 2,
+) -> StableTipReference:
+    """The stable equilibrium of ``model`` (a ``softkoop.rod.soft_arm``) with its tip at ``tip``.
+
+    Parameters
+    ----------
+    model : softkoop.rod.RodModel
+        The plant (its own damping: the check holds on the plant, not a damped copy).
+    tip : (3,) array_like
+        Tip set point [m].
+    seeds, n_starts :
+        Multi-start seeds and starts per seed of the planar statics' exact solutions.
+    input_bound : float
+        Bound on every input.
+    hold_s : float
+        Length of each hold from rest [s]; long enough for an unstable shape to whirl away.
+    drift_window_s, drift_tol_m, tip_tol_m :
+        The stability check (module docstring) [s, m, m].
+    pulse, pulse_s, pulse_seed :
+        Amplitude, length [s] and seed of the random input pulse added at the start of each
+        hold (it breaks the planar symmetry; 0 disables it).
+    threads : int
+        Simulation threads (the candidates are held in one batch).
+
+    Raises
+    ------
+    ValueError
+        If no planar equilibrium puts the tip at ``tip`` within ``input_bound``.
+    """
+    import softkoop.rod as rod
+    from softkoop import shapes
+
+    tip = as_array(tip, "tip", shape=(3,))
+    hold_s = positive_float(hold_s, "hold_s")
+    drift_window_s = positive_float(drift_window_s, "drift_window_s")
+    if drift_window_s >= hold_s:
+        raise ValueError(
+            f"drift_window_s: must be shorter than hold_s = {hold_s}, got {drift_window_s}"
+        )
+    drift_tol_m = positive_float(drift_tol_m, "drift_tol_m")
+    tip_tol_m = positive_float(tip_tol_m, "tip_tol_m")
+    if not pulse >= 0:
+        raise ValueError(f"pulse: expected an amplitude >= 0, got {pulse!r}")
+    statics = shapes.ArmPlanarStatics(model.config)
+    U = _planar_candidates(
+        statics,
+        tip,
+        positive_float(input_bound, "input_bound"),
+        tuple(seeds),
+        positive_int(n_starts, "n_starts"),
+    )
+    if U.shape[0] == 0:
+        raise ValueError(
+            f"tip: no planar equilibrium puts the tip at {tip.tolist()} with inputs in "
+            f"±{input_bound}; choose a reachable set point or raise input_bound"
+        )
+    dt = float(model.sample_dt)
+    n = max(2, int(round(hold_s / dt)))
+    window = max(1, int(round(drift_window_s / dt)))
+    sched = np.repeat(U[:, None, :], n, axis=1)
+    k_pulse = min(n, int(round(pulse_s / dt)))
+    if pulse > 0 and k_pulse > 0:
+        rng = np.random.default_rng(pulse_seed)
+        sched[:, :k_pulse] += pulse * rng.standard_normal((U.shape[0], k_pulse, U.shape[1]))
+        sched = np.clip(sched, -input_bound, input_bound)
+    Y = np.asarray(rod.simulate_batch(model, sched, threads=threads, progress=False).y)
+    if not np.all(np.isfinite(Y)):
+        raise RuntimeError(
+            "stable_tip_reference: a hold on the plant diverged (non-finite outputs)"
+        )
+    P = Y.reshape(U.shape[0], Y.shape[1], -1, 3)
+    tip_err = np.linalg.norm(P[:, -1, -1] - tip, axis=1)
+    drift = np.abs(Y[:, -1] - Y[:, -1 - window]).max(axis=1)
+    ok = (drift <= drift_tol_m) & (tip_err <= tip_tol_m)
+    amp = np.abs(U).max(axis=1)
+    if np.any(ok):
+        idx = np.flatnonzero(ok)
+        best = int(idx[np.lexsort((amp[idx], tip_err[idx]))[0]])
+    else:
+        best = int(np.argmin(drift))
+    return StableTipReference(
+        reference=Y[best, -1].copy(),
+        inputs=U[best].copy(),
+        stable=bool(ok[best]),
+        tip_error_m=float(tip_err[best]),
+        drift_m=float(drift[best]),
+        n_candidates=int(U.shape[0]),
+        n_stable=int(ok.sum()),
+        candidates=[
+            {
+                "max_abs_input": float(a),
+                "tip_error_m": float(e),
+                "drift_m": float(d),
+                "stable": bool(s),
+            }
+            for a, e, d, s in zip(amp, tip_err, drift, ok)
+        ],
+    )
