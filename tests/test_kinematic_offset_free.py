@@ -164,3 +164,27 @@ def test_metric_weights_of_chosen_points_with_regularisation(fitted):
         KinematicOffsetFreeMPC.metric_weights(km, ref, -tip)
     with pytest.raises(ValueError, match="regularisation"):
         KinematicOffsetFreeMPC.metric_weights(km, ref, tip, -1.0)
+
+
+def test_noise_window_raises_the_filter_noise_to_the_measured_one(arm, fitted):
+    est, data = fitted
+    u_star = np.random.default_rng(3).uniform(-0.2, 0.2, arm.n_inputs)
+    target = arm.simulate(np.repeat(u_star[None], 300, axis=0)).y[-1]
+    ctrl = KinematicOffsetFreeMPC(est.model_, residuals=data, noise_window=50, **MPC)
+    V0 = ctrl.inner.estimator.V.copy()
+    L0 = ctrl.inner.estimator.gain.copy()
+    rng = np.random.default_rng(0)
+    sim = arm.simulator()
+    sim.reset()
+    y = np.asarray(sim.y)
+    for _ in range(120):
+        y_noisy = y + 1e-3 * rng.standard_normal(y.shape)
+        y = np.asarray(sim.step_sample(ctrl.control(y_noisy, target)))
+    kf = ctrl.inner.estimator
+    assert ctrl.noise_updates >= 1
+    # never below the residuals' V, raised where the 1 mm noise is larger, a smaller gain
+    assert np.all(np.diag(kf.V) >= np.diag(V0) - 1e-15)
+    assert np.diag(kf.V).max() > 10 * np.diag(V0).max()
+    assert np.linalg.norm(kf.gain) < np.linalg.norm(L0)
+    ctrl.reset()
+    np.testing.assert_array_equal(ctrl.inner.estimator.V, V0)

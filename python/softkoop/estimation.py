@@ -288,6 +288,13 @@ class KalmanFilter:
         """Filter gain L (n_free + n_d, p) in use (steady-state, or the latest time-varying)."""
         return self.L
 
+    def set_measurement_noise(self, V) -> None:
+        """Replace V (scaled², (p,) or (p, p), positive definite) and re-solve the steady-state
+        gain (e.g. from an online noise estimate); the time-varying filter uses it from the
+        next step."""
+        self.V = _psd(V, self.n_outputs, "V", definite=True)
+        self.P, self.L = self._steady_gain()
+
     def measurement_variance(self, sigma) -> np.ndarray:
         """Scaled measurement covariance (p, p) for a physical noise σ [m] (scalar or (p,))."""
         s = np.broadcast_to(np.asarray(sigma, dtype=float), (self.n_outputs,))

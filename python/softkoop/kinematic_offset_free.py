@@ -35,6 +35,14 @@ with ρ the last target's largest |q_s − (q_ref + c)|, so it integrates at ful
 admissible steady state and slows where the target calculator is already far from the
 corrected reference. Integrating only a held reference (``hold_samples``): while the reference
 moves (a ramp) the error is a transient the MPC itself removes, and integrating it winds up.
+
+The identification residuals give the filter's measurement covariance V on q, far below the
+noise of real sensors. ``noise_window`` learns that noise online instead
+(:class:`softkoop.noise_estimation.DifferenceNoiseEstimator` on the encoded q, model-free):
+every ``noise_window`` samples the diagonal of V is raised to the estimated variance where
+that is larger (never below the residuals' V) and the filter's steady-state gain is re-solved
+when a variance changed by more than a factor 2 — the filter then averages the noise rather
+than passing it to the MPC.
 """
 
 from __future__ import annotations
@@ -81,6 +89,9 @@ class KinematicOffsetFreeMPC:
     hold_samples : int
         The integrator runs once the reference has been unchanged for this many samples (0:
         always; module docstring).
+    noise_window : int, optional
+        Learn the measurement noise online over windows of this many samples (module
+        docstring); default off (V from the residuals).
     **mpc
         Keyword arguments of :class:`~softkoop.offset_free.OffsetFreeMPC` (horizon, R,
         R_delta, u_min, u_max, du_max, disturbance, ...).
@@ -107,6 +118,7 @@ class KinematicOffsetFreeMPC:
         anti_windup: bool = False,
         residual_scale: float | None = None,
         hold_samples: int = 0,
+        noise_window: int | None = None,
         **mpc,
     ):
         from softkoop._validation import positive_float
@@ -156,6 +168,31 @@ class KinematicOffsetFreeMPC:
             None if residual_scale is None else positive_float(residual_scale, "residual_scale")
         )
         self.correction = np.zeros(self.chains.n_coordinates)
+        self.noise = None
+        self.noise_updates = 0  # how often the filter's gain was re-solved for the noise
+        if noise_window is not None:
+            from softkoop.noise_estimation import DifferenceNoiseEstimator
+
+            self.noise = DifferenceNoiseEstimator(self.chains.n_coordinates, noise_window)
+            self._V0 = self.inner.estimator.V.copy()
+            self._V_floor = np.diag(self._V0).copy()
+            self._samples = 0
+
+    def _noise_step(self, q) -> None:
+        """Feed q to the noise estimate; raise V and re-solve the gain when it changed."""
+        self.noise.update(q)
+        self._samples += 1
+        sigma = self.noise.sigma
+        if sigma is None or self._samples % self.noise.window:
+            return
+        kf = self.inner.estimator
+        var = np.maximum(self._V_floor, (sigma / self.model.q_scaler.half_range) ** 2)
+        old = np.diag(kf.V)
+        if np.any((var > 2.0 * old) | (var < 0.5 * old)):
+            V = kf.V.copy()
+            V[np.diag_indices_from(V)] = var
+            kf.set_measurement_noise(V)
+            self.noise_updates += 1
 
     @staticmethod
     def metric_weights(
@@ -230,6 +267,11 @@ class KinematicOffsetFreeMPC:
         self._encode_s = []
         self.correction = np.zeros(self.chains.n_coordinates)
         self._ref, self._held = None, 0
+        if self.noise is not None:
+            self.noise.reset()
+            self._samples = 0
+            if self.noise_updates:
+                self.inner.estimator.set_measurement_noise(self._V0)
 
     def control(self, y_measured, reference) -> np.ndarray:
         """Physical input u_k (m,) from the measured positions y_k (p,) and the reference (p,)
@@ -246,6 +288,8 @@ class KinematicOffsetFreeMPC:
         else:
             self._held += 1
         q_ref = self._ref[1]
+        if self.noise is not None:
+            self._noise_step(q)
         self._encode_s.append(time.perf_counter() - t0)
         if self.integral_gain is not None and self._held >= self.hold_samples:
             self._integrator_step(q, q_ref)

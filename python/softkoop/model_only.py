@@ -31,6 +31,7 @@ def model_only_controller(
     integral_gain: float | None = None,
     hold_samples: int = 1,
     residual_scale: float | None = 0.1,
+    noise_window: int | None = None,
 ):
     """Identify and build the model-only controller of ``rod_model``.
 
@@ -56,6 +57,9 @@ def model_only_controller(
         The integrator's guards (:class:`KinematicOffsetFreeMPC`): it runs once the reference
         has been held ``hold_samples`` samples, its gain halved at a target residual of
         ``residual_scale`` (rad or m; None: a constant gain).
+    noise_window : int, optional
+        Learn the measurement noise online over windows of this many samples
+        (:class:`KinematicOffsetFreeMPC`); default off.
 
     Returns
     -------
@@ -84,4 +88,5 @@ def model_only_controller(
             integral_gain=integral_gain,
             hold_samples=hold_samples,
             residual_scale=residual_scale,
+            noise_window=noise_window,
         )

@@ -29,7 +29,8 @@ __all__ = [
 # (softkoop.model_only), unit weights / position-error weights at the task's reference;
 # "kinematic_integral": kinematic_metric with the projected integrator in q (gain 0.01);
 # "kinematic_guarded": that integrator on held references only, its gain scheduled by the
-# target residual (the defaults of softkoop.model_only.model_only_controller).
+# target residual (the defaults of softkoop.model_only.model_only_controller);
+# "kinematic_noise": kinematic_guarded learning the measurement noise online (noise_window 100).
 CONTROLLERS = (
     "model_only",
     "input_bias_model",
@@ -40,6 +41,7 @@ CONTROLLERS = (
     "kinematic_metric",
     "kinematic_integral",
     "kinematic_guarded",
+    "kinematic_noise",
 )
 
 
@@ -209,8 +211,13 @@ def make_controller(
             delays=fit.delays,
             degree=fit.degree,
             W_d=w_d,
-            integral_gain=0.01 if option in ("kinematic_integral", "kinematic_guarded") else None,
-            **({} if option == "kinematic_guarded" else dict(hold_samples=0, residual_scale=None)),
+            integral_gain=0.01 if option != "kinematic" and option != "kinematic_metric" else None,
+            **(
+                {}
+                if option in ("kinematic_guarded", "kinematic_noise")
+                else dict(hold_samples=0, residual_scale=None)
+            ),
+            noise_window=100 if option == "kinematic_noise" else None,
         )
     lm = fit.model_
     moving = moving_outputs(data[0])  # the clamped points cannot move
