@@ -49,3 +49,23 @@ def test_bad_arguments_name_themselves(arm):
         stable_tip_reference(arm, TIP_TARGET, hold_s=1.0, drift_window_s=2.0)
     with pytest.raises(ValueError, match="tip: no planar equilibrium"):
         stable_tip_reference(arm, [0.0, 0.0, 2.0], seeds=(0,), n_starts=3)
+
+
+def test_the_suite_tracks_a_stable_tip_reference_when_there_is_one(arm, monkeypatch):
+    import softkoop.tasks.robustness_references as refs
+    from softkoop.tasks.stable_tip import StableTipReference
+
+    held = StableTipReference(
+        reference=np.arange(arm.n_outputs, dtype=float),
+        inputs=np.full(arm.n_inputs, 0.1),
+        stable=True,
+        tip_error_m=1e-4,
+        drift_m=1e-6,
+        n_candidates=3,
+        n_stable=1,
+    )
+    monkeypatch.setattr(refs, "stable_tip_reference", lambda *a, **k: held)
+    out = refs.arm_references(arm, ("tip",), seed=0, threads=1)
+    np.testing.assert_array_equal(out.reference["tip"], held.reference)
+    np.testing.assert_array_equal(out.shot_inputs["tip"], held.inputs)
+    assert out.stability["tip"] is held
