@@ -8,17 +8,11 @@
 #include <cmath>
 #include <string>
 
+#include "contact_lanes.hpp"
 #include "softkoop/common/checks.hpp"
 
 namespace softkoop::rod {
 namespace {
-
-/// numpy's sign: −1, 0 or +1 (NaN stays NaN). Written without branches: near rest the sign of
-/// a velocity flips unpredictably from element to element.
-double sign(double x) {
-  const double s = static_cast<double>(x > 0.0) - static_cast<double>(x < 0.0);
-  return x == x ? s : x;
-}
 
 /// Σ_i a_i b_i accumulated from 0 in component order (PyElastica's _batch_dot).
 double dot(double a0, double a1, double a2, double b0, double b1, double b2) {
@@ -30,14 +24,6 @@ double dot(double a0, double a1, double a2, double b0, double b1, double b2) {
 }
 
 double norm(double a0, double a1, double a2) { return std::sqrt(a0 * a0 + a1 * a1 + a2 * a2); }
-
-/// contact_utils._find_slipping_elements for one element: 1 below the threshold, then a
-/// ramp to 0 between one and two thresholds.
-double slip_function(double v0, double v1, double v2, double tol) {
-  const double a = norm(v0, v1, v2);
-  if (std::fabs(a) > tol) return std::fabs(1.0 - std::min(1.0, a / tol - 1.0));
-  return 1.0;
-}
 
 /// F_ext += element forces f, half to each node of the element (_elements_to_nodes_inplace:
 /// component by component, element by element).
@@ -63,6 +49,202 @@ void element_total_forces(const Rod& r, Mat3X& out) {
     out(i, 0) += 0.5 * (r.internal_forces(i, 0) + r.external_forces(i, 0));
     out(i, n - 1) += 0.5 * (r.internal_forces(i, n) + r.external_forces(i, n));
   }
+}
+
+
+// ---- Anisotropic friction, per element (elastica/_contact_functions.py
+// _calculate_contact_forces_rod_plane_with_anisotropic_friction, 1.0.0). Each formula is a
+// template over the lane type (contact_lanes.hpp): two elements per instruction, the last one
+// of an odd count alone, with the same operations in the same order.
+
+/// Raw views of the arrays the friction reads and writes. Rod fields are structure of arrays
+/// (component c of element k at c·ne + k), the contact's work arrays Eigen column-major
+/// (at 3k + c), the directors Q_k(i, j) at (3i + j)·ne + k.
+struct FrictionArrays {
+  int ne;
+  const double* nh;  // plane normal (3)
+  double tol, kf, kb, ks, sf, sb, ss;
+  const double *tangents, *omega, *Q, *radius, *T_int, *v_elem, *f_elem, *N;
+  double* T_ext;
+  const char* contact;
+  double *axial, *rolling, *slip_axial, *slip_rolling, *f_stage, *f_rolling;
+};
+
+/// f(T, k) for k = 0, 2, 4, … with T = Lane2 (elements k, k + 1), then the odd last element
+/// with T = double.
+template <class F>
+void for_elements(int n, F f) {
+  int k = 0;
+  for (; k + 2 <= n; k += 2) f(lanes::Lane2{}, k);
+  if (k < n) f(0.0, k);
+}
+
+template <class T>
+struct Vec3T {
+  T x[3];
+  T operator[](int i) const { return x[i]; }
+};
+
+/// Σ_i a_i b_i accumulated from 0 in component order (PyElastica's _batch_dot).
+template <class T>
+T dot3(const Vec3T<T>& a, const Vec3T<T>& b) {
+  T s = lanes::Lanes<T>::splat(0.0);
+  s += a[0] * b[0];
+  s += a[1] * b[1];
+  s += a[2] * b[2];
+  return s;
+}
+template <class T>
+T norm3(T a0, T a1, T a2) {
+  return lanes::Lanes<T>::sqrt(a0 * a0 + a1 * a1 + a2 * a2);
+}
+template <class T>
+Vec3T<T> cross3(const Vec3T<T>& a, const Vec3T<T>& b) {
+  return {{a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]}};
+}
+/// Q_k·v (matvec's order).
+template <class T>
+Vec3T<T> director_times(const FrictionArrays& a, int k, const Vec3T<T>& v) {
+  using L = lanes::Lanes<T>;
+  Vec3T<T> o;
+  for (int i = 0; i < 3; ++i)
+    o.x[i] = L::load(a.Q + (3 * i) * a.ne, 1, k) * v[0] +
+             L::load(a.Q + (3 * i + 1) * a.ne, 1, k) * v[1] +
+             L::load(a.Q + (3 * i + 2) * a.ne, 1, k) * v[2];
+  return o;
+}
+/// Q_kᵀ·v (matTvec's order).
+template <class T>
+Vec3T<T> director_transpose_times(const FrictionArrays& a, int k, const Vec3T<T>& v) {
+  using L = lanes::Lanes<T>;
+  Vec3T<T> o;
+  for (int j = 0; j < 3; ++j)
+    o.x[j] = L::load(a.Q + j * a.ne, 1, k) * v[0] + L::load(a.Q + (3 + j) * a.ne, 1, k) * v[1] +
+             L::load(a.Q + (6 + j) * a.ne, 1, k) * v[2];
+  return o;
+}
+/// Field column k (Eigen column-major 3 x n: stride 3) / rod field (structure of arrays).
+template <class T>
+Vec3T<T> column(const double* p, int k) {
+  using L = lanes::Lanes<T>;
+  return {{L::load(p, 3, k), L::load(p + 1, 3, k), L::load(p + 2, 3, k)}};
+}
+template <class T>
+Vec3T<T> soa(const double* p, int ne, int k) {
+  using L = lanes::Lanes<T>;
+  return {{L::load(p, 1, k), L::load(p + ne, 1, k), L::load(p + 2 * ne, 1, k)}};
+}
+/// The contact point's arm −r n̂.
+template <class T>
+Vec3T<T> arm(const FrictionArrays& a, int k) {
+  using L = lanes::Lanes<T>;
+  const T rk = L::load(a.radius, 1, k);
+  return {{-a.nh[0] * rk, -a.nh[1] * rk, -a.nh[2] * rk}};
+}
+/// contact_utils._find_slipping_elements: 1 below the threshold, then a ramp to 0 between one
+/// and two thresholds.
+template <class T>
+T slip_function(const Vec3T<T>& v, double tol) {
+  using L = lanes::Lanes<T>;
+  const T one = L::splat(1.0);
+  const T s = L::abs(norm3(v[0], v[1], v[2]));
+  const T ramp = L::abs(one - lanes::min(one, s / tol - 1.0));
+  return L::select(s > tol, ramp, one);
+}
+/// T_ext,k += Q_k (arm × f).
+template <class T>
+void add_arm_torque(const FrictionArrays& a, int k, const Vec3T<T>& f) {
+  using L = lanes::Lanes<T>;
+  const Vec3T<T> t = director_times(a, k, cross3(arm<T>(a, k), f));
+  for (int i = 0; i < 3; ++i) {
+    double* row = a.T_ext + i * a.ne;
+    L::store(row, 1, k, L::load(row, 1, k) + t[i]);
+  }
+}
+
+template <class T>
+void kinetic_friction(const FrictionArrays& a, int k) {
+  using L = lanes::Lanes<T>;
+  const Vec3T<T> nh{{L::splat(a.nh[0]), L::splat(a.nh[1]), L::splat(a.nh[2])}};
+  const T zero = L::splat(0.0);
+  // In-plane axial direction: the tangent minus its normal part, normalised (+1e-14).
+  const Vec3T<T> tg = soa<T>(a.tangents, a.ne, k);
+  const T tn = dot3(nh, tg);
+  const Vec3T<T> tp{{tg[0] - nh[0] * tn, tg[1] - nh[1] * tn, tg[2] - nh[2] * tn}};
+  const T inv = 1.0 / (norm3(tp[0], tp[1], tp[2]) + 1e-14);
+  const Vec3T<T> ax{{inv * tp[0], inv * tp[1], inv * tp[2]}};
+  const Vec3T<T> v = column<T>(a.v_elem, k);
+  const T va = dot3(v, ax);
+  const T s = lanes::sign(va);
+  const T kmu = 0.5 * (a.kf * (1 + s) + a.kb * (1 - s));
+  const Vec3T<T> v_axial{{va * ax[0], va * ax[1], va * ax[2]}};
+  const T slip_a = slip_function(v_axial, a.tol);
+  // Rolling direction.
+  const Vec3T<T> roll{{ax[1] * nh[2] - ax[2] * nh[1], ax[2] * nh[0] - ax[0] * nh[2],
+                       ax[0] * nh[1] - ax[1] * nh[0]}};
+  // Slip velocity of the contact point along the rolling direction.
+  const Vec3T<T> w = soa<T>(a.omega, a.ne, k);
+  const Vec3T<T> rot =
+      director_transpose_times(a, k, cross3(w, director_times(a, k, arm<T>(a, k))));
+  const T vr = dot3(v, roll) + dot3(rot, roll);
+  const Vec3T<T> v_roll{{vr * roll[0], vr * roll[1], vr * roll[2]}};
+  const T slip_r = slip_function(v_roll, a.tol);
+  // Unit total slip velocity: shares the normal load between the two directions.
+  Vec3T<T> u{{v_roll[0] + v_axial[0], v_roll[1] + v_axial[1], v_roll[2] + v_axial[2]}};
+  const T un = norm3(u[0] + 1e-14, u[1] + 1e-14, u[2] + 1e-14);
+  for (int i = 0; i < 3; ++i) u.x[i] = u[i] / un;
+  const T N = L::load(a.N, 1, k);
+  const T ua = dot3(u, ax), ur = dot3(u, roll);
+  const auto on = L::flag(a.contact, k);
+  Vec3T<T> f_roll;
+  for (int i = 0; i < 3; ++i) {
+    L::store(a.axial + i, 3, k, ax[i]);
+    L::store(a.rolling + i, 3, k, roll[i]);
+    L::store(a.f_stage + i, 3, k, L::select(on, -((1.0 - slip_a) * kmu * N * ua * ax[i]), zero));
+    f_roll.x[i] = L::select(on, -((1.0 - slip_r) * a.ks * N * ur * roll[i]), zero);
+    L::store(a.f_rolling + i, 3, k, f_roll[i]);
+  }
+  L::store(a.slip_axial, 1, k, slip_a);
+  L::store(a.slip_rolling, 1, k, slip_r);
+  add_arm_torque(a, k, f_roll);
+}
+
+template <class T>
+void static_axial_friction(const FrictionArrays& a, int k) {
+  using L = lanes::Lanes<T>;
+  const Vec3T<T> ax = column<T>(a.axial, k);
+  const T fa = dot3(column<T>(a.f_elem, k), ax);
+  const T s = lanes::sign(fa);
+  const T smu = 0.5 * (a.sf * (1 + s) + a.sb * (1 - s));
+  const T fmax = L::load(a.slip_axial, 1, k) * smu * L::load(a.N, 1, k);
+  const T mag = lanes::min(L::abs(fa), fmax);
+  const auto on = L::flag(a.contact, k);
+  for (int i = 0; i < 3; ++i)
+    L::store(a.f_stage + i, 3, k, L::select(on, -(mag * s * ax[i]), L::splat(0.0)));
+}
+
+template <class T>
+void static_rolling_friction(const FrictionArrays& a, int k) {
+  using L = lanes::Lanes<T>;
+  Vec3T<T> tau;
+  for (int i = 0; i < 3; ++i)
+    tau.x[i] = L::load(a.T_int + i * a.ne, 1, k) + L::load(a.T_ext + i * a.ne, 1, k);
+  const T ta = dot3(director_transpose_times(a, k, tau), column<T>(a.axial, k));
+  const Vec3T<T> roll = column<T>(a.rolling, k);
+  const T fr = dot3(column<T>(a.f_elem, k), roll);
+  const T rk = L::load(a.radius, 1, k);
+  const T noslip = -((rk * fr - 2.0 * ta) / 3.0 / rk);
+  const T fmax = L::load(a.slip_rolling, 1, k) * a.ss * L::load(a.N, 1, k);
+  const T mag = lanes::min(L::abs(noslip), fmax) * lanes::sign(noslip);
+  const auto on = L::flag(a.contact, k);
+  Vec3T<T> f;
+  for (int i = 0; i < 3; ++i) {
+    f.x[i] = L::select(on, mag * roll[i], L::splat(0.0));
+    L::store(a.f_stage + i, 3, k, f[i]);
+  }
+  // τ_ext was read above for this element: its own torque is added after (the order of
+  // PyElastica's two whole-array passes, element by element).
+  add_arm_torque(a, k, f);
 }
 
 }  // namespace
@@ -98,8 +280,6 @@ RodPlaneContact::RodPlaneContact(int rod, int n_elems, const Plane& plane, doubl
   f_rolling_.resize(3, n_elems);
   slip_axial_.resize(n_elems);
   slip_rolling_.resize(n_elems);
-  v_axial_.resize(n_elems);
-  kinetic_mu_.resize(n_elems);
 }
 
 void RodPlaneContact::apply(std::vector<Rod>& rods, double) {
@@ -149,101 +329,42 @@ void RodPlaneContact::apply_response(Rod& r) {
 
 void RodPlaneContact::apply_friction(Rod& r) {
   const int n = r.n_elems;
-  const Vec3& nh = plane_.normal;
-  const double tol = mu_.slip_velocity_tol;
-  const double kf = mu_.kinetic_mu[0], kb = mu_.kinetic_mu[1], ks = mu_.kinetic_mu[2];
-  const double sf = mu_.static_mu[0], sb = mu_.static_mu[1], ss = mu_.static_mu[2];
+  FrictionArrays a{};
+  a.ne = n;
+  a.nh = plane_.normal.data();
+  a.tol = mu_.slip_velocity_tol;
+  a.kf = mu_.kinetic_mu[0], a.kb = mu_.kinetic_mu[1], a.ks = mu_.kinetic_mu[2];
+  a.sf = mu_.static_mu[0], a.sb = mu_.static_mu[1], a.ss = mu_.static_mu[2];
+  a.tangents = r.tangents.data();
+  a.omega = r.omega.data();
+  a.Q = r.director.data();
+  a.radius = r.radius.data();
+  a.T_int = r.internal_torques.data();
+  a.T_ext = r.external_torques.data();
+  a.v_elem = v_elem_.data();
+  a.f_elem = f_elem_.data();
+  a.N = response_mag_.data();
+  a.contact = contact_.data();
+  a.axial = axial_.data();
+  a.rolling = rolling_.data();
+  a.slip_axial = slip_axial_.data();
+  a.slip_rolling = slip_rolling_.data();
+  a.f_stage = f_stage_.data();
+  a.f_rolling = f_rolling_.data();
 
-  // Kinetic friction, axial then rolling (each added to F_ext before the next is formed).
-  Mat3X& f_rolling = f_rolling_;
-  // Two passes, each short enough for the processor to overlap consecutive elements (the
-  // operations per element are those of one pass, in the same order).
-  for (int k = 0; k < n; ++k) {
-    // In-plane axial direction: the tangent minus its normal part, normalised (+1e-14).
-    const double tn =
-        dot(nh[0], nh[1], nh[2], r.tangents(0, k), r.tangents(1, k), r.tangents(2, k));
-    double tp[3];
-    for (int i = 0; i < 3; ++i) tp[i] = r.tangents(i, k) - nh[i] * tn;
-    const double inv = 1.0 / (norm(tp[0], tp[1], tp[2]) + 1e-14);
-    double a[3];
-    for (int i = 0; i < 3; ++i) axial_(i, k) = a[i] = inv * tp[i];
-    const double va = dot(v_elem_(0, k), v_elem_(1, k), v_elem_(2, k), a[0], a[1], a[2]);
-    v_axial_[k] = va;
-    const double s = sign(va);
-    kinetic_mu_[k] = 0.5 * (kf * (1 + s) + kb * (1 - s));
-    slip_axial_[k] = slip_function(va * a[0], va * a[1], va * a[2], tol);
-    // Rolling direction.
-    rolling_(0, k) = a[1] * nh[2] - a[2] * nh[1];
-    rolling_(1, k) = a[2] * nh[0] - a[0] * nh[2];
-    rolling_(2, k) = a[0] * nh[1] - a[1] * nh[0];
-  }
-  for (int k = 0; k < n; ++k) {
-    const Vec3 a = axial_.col(k), roll = rolling_.col(k), v = v_elem_.col(k);
-    const double va = v_axial_[k];
-    const Vec3 v_axial(va * a[0], va * a[1], va * a[2]);
-    // Slip velocity of the contact point (arm −r n̂) along the rolling direction.
-    const Vec3 arm(-nh[0] * r.radius[k], -nh[1] * r.radius[k], -nh[2] * r.radius[k]);
-    const Mat3R Q = static_cast<const Rod&>(r).director_at(k);
-    const Vec3 w(r.omega(0, k), r.omega(1, k), r.omega(2, k));
-    const Vec3 rot = matTvec(Q, cross(w, matvec(Q, arm)));
-    const double vr = dot(v[0], v[1], v[2], roll[0], roll[1], roll[2]) +
-                      dot(rot[0], rot[1], rot[2], roll[0], roll[1], roll[2]);
-    const Vec3 v_roll(vr * roll[0], vr * roll[1], vr * roll[2]);
-    slip_rolling_[k] = slip_function(v_roll[0], v_roll[1], v_roll[2], tol);
-    // Unit total slip velocity: shares the normal load between the two directions.
-    Vec3 u = v_roll + v_axial;
-    const double un = norm(u[0] + 1e-14, u[1] + 1e-14, u[2] + 1e-14);
-    u /= un;
-    const double N = response_mag_[k];
-    const double ua = dot(u[0], u[1], u[2], a[0], a[1], a[2]);
-    const double ur = dot(u[0], u[1], u[2], roll[0], roll[1], roll[2]);
-    for (int i = 0; i < 3; ++i) {
-      f_stage_(i, k) =
-          contact_[k] ? -((1.0 - slip_axial_[k]) * kinetic_mu_[k] * N * ua * a[i]) : 0.0;
-      f_rolling(i, k) = contact_[k] ? -((1.0 - slip_rolling_[k]) * ks * N * ur * roll[i]) : 0.0;
-    }
-  }
+  // Kinetic friction, axial then rolling (each added to F_ext before the next is formed), and
+  // the rolling friction's torque.
+  for_elements(n, [&](auto t, int k) { kinetic_friction<decltype(t)>(a, k); });
   elements_to_nodes(f_stage_, r.external_forces);
-  elements_to_nodes(f_rolling, r.external_forces);
-  for (int k = 0; k < n; ++k) {
-    const Vec3 arm(-nh[0] * r.radius[k], -nh[1] * r.radius[k], -nh[2] * r.radius[k]);
-    const Vec3 t = matvec(Mat3R(r.director_at(k)), cross(arm, f_rolling.col(k)));
-    for (int i = 0; i < 3; ++i) r.external_torques(i, k) = r.external_torques(i, k) + t[i];
-  }
+  elements_to_nodes(f_rolling_, r.external_forces);
 
   // Static friction: the element totals now include the kinetic friction.
   element_total_forces(r, f_elem_);
-  for (int k = 0; k < n; ++k) {
-    const double fa =
-        dot(f_elem_(0, k), f_elem_(1, k), f_elem_(2, k), axial_(0, k), axial_(1, k), axial_(2, k));
-    const double s = sign(fa);
-    const double smu = 0.5 * (sf * (1 + s) + sb * (1 - s));
-    const double fmax = slip_axial_[k] * smu * response_mag_[k];
-    const double mag = std::min(std::fabs(fa), fmax);
-    for (int i = 0; i < 3; ++i) f_stage_(i, k) = contact_[k] ? -(mag * s * axial_(i, k)) : 0.0;
-  }
+  for_elements(n, [&](auto t, int k) { static_axial_friction<decltype(t)>(a, k); });
   elements_to_nodes(f_stage_, r.external_forces);
   // Rolling static friction from the element totals formed before the axial static friction.
-  for (int k = 0; k < n; ++k) {
-    const Mat3R Q = static_cast<const Rod&>(r).director_at(k);
-    Vec3 tau;
-    for (int i = 0; i < 3; ++i) tau[i] = r.internal_torques(i, k) + r.external_torques(i, k);
-    const Vec3 tt = matTvec(Q, tau);
-    const double ta = dot(tt[0], tt[1], tt[2], axial_(0, k), axial_(1, k), axial_(2, k));
-    const double fr = dot(f_elem_(0, k), f_elem_(1, k), f_elem_(2, k), rolling_(0, k),
-                          rolling_(1, k), rolling_(2, k));
-    const double rk = r.radius[k];
-    const double noslip = -((rk * fr - 2.0 * ta) / 3.0 / rk);
-    const double fmax = slip_rolling_[k] * ss * response_mag_[k];
-    const double mag = std::min(std::fabs(noslip), fmax) * sign(noslip);
-    for (int i = 0; i < 3; ++i) f_stage_(i, k) = contact_[k] ? mag * rolling_(i, k) : 0.0;
-  }
+  for_elements(n, [&](auto t, int k) { static_rolling_friction<decltype(t)>(a, k); });
   elements_to_nodes(f_stage_, r.external_forces);
-  for (int k = 0; k < n; ++k) {
-    const Vec3 arm(-nh[0] * r.radius[k], -nh[1] * r.radius[k], -nh[2] * r.radius[k]);
-    const Vec3 t = matvec(Mat3R(r.director_at(k)), cross(arm, f_stage_.col(k)));
-    for (int i = 0; i < 3; ++i) r.external_torques(i, k) = r.external_torques(i, k) + t[i];
-  }
 }
 
 }  // namespace softkoop::rod

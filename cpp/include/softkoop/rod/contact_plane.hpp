@@ -73,7 +73,7 @@ class RodPlaneContact final : public Interaction {
   VecX response_mag_;
   std::vector<char> contact_;
   Mat3X v_elem_, f_elem_, axial_, rolling_, f_stage_, f_rolling_;
-  VecX slip_axial_, slip_rolling_, kinetic_mu_, v_axial_;
+  VecX slip_axial_, slip_rolling_;
 };
 
 }  // namespace softkoop::rod
