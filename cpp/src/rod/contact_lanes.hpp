@@ -30,6 +30,7 @@ struct Lanes<double> {
   static double load(const double* p, int s, int k) { return p[k * s]; }
   static void store(double* p, int s, int k, double a) { p[k * s] = a; }
   static Mask flag(const char* c, int k) { return c[k] != 0; }
+  static void store_flag(char* c, int k, Mask m) { c[k] = m; }
   static double sqrt(double a) { return std::sqrt(a); }
   static double abs(double a) { return std::fabs(a); }
   static double select(Mask m, double a, double b) { return m ? a : b; }
@@ -47,6 +48,10 @@ struct Lanes<Lane2> {
   }
   static Mask flag(const char* c, int k) {
     return Mask{c[k] != 0 ? -1 : 0, c[k + 1] != 0 ? -1 : 0};
+  }
+  static void store_flag(char* c, int k, Mask m) {
+    c[k] = m[0] != 0;
+    c[k + 1] = m[1] != 0;
   }
   static Lane2 sqrt(Lane2 a) {
 #if defined(__SSE2__)

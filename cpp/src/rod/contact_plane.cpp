@@ -14,17 +14,6 @@
 namespace softkoop::rod {
 namespace {
 
-/// Σ_i a_i b_i accumulated from 0 in component order (PyElastica's _batch_dot).
-double dot(double a0, double a1, double a2, double b0, double b1, double b2) {
-  double s = 0.0;
-  s += a0 * b0;
-  s += a1 * b1;
-  s += a2 * b2;
-  return s;
-}
-
-double norm(double a0, double a1, double a2) { return std::sqrt(a0 * a0 + a1 * a1 + a2 * a2); }
-
 /// F_ext += element forces f, half to each node of the element (_elements_to_nodes_inplace:
 /// component by component, element by element).
 void elements_to_nodes(const Mat3X& f, Field3& F) {
@@ -57,18 +46,25 @@ void element_total_forces(const Rod& r, Mat3X& out) {
 // template over the lane type (contact_lanes.hpp): two elements per instruction, the last one
 // of an odd count alone, with the same operations in the same order.
 
-/// Raw views of the arrays the friction reads and writes. Rod fields are structure of arrays
+}  // namespace
+
+/// Raw views of the arrays the contact reads and writes. Rod fields are structure of arrays
 /// (component c of element k at c·ne + k), the contact's work arrays Eigen column-major
 /// (at 3k + c), the directors Q_k(i, j) at (3i + j)·ne + k.
-struct FrictionArrays {
+struct PlaneContactArrays {
   int ne;
-  const double* nh;  // plane normal (3)
+  const double *nh, *origin;  // plane normal and origin (3)
+  double k, nu, surface_tol;
   double tol, kf, kb, ks, sf, sb, ss;
-  const double *tangents, *omega, *Q, *radius, *T_int, *v_elem, *f_elem, *N;
+  const double *position, *velocity, *mass;
+  const double *tangents, *omega, *Q, *radius, *T_int, *f_elem;
+  double *v_elem, *N;
   double* T_ext;
-  const char* contact;
+  char* contact;
   double *axial, *rolling, *slip_axial, *slip_rolling, *f_stage, *f_rolling;
 };
+
+namespace {
 
 /// f(T, k) for k = 0, 2, 4, … with T = Lane2 (elements k, k + 1), then the odd last element
 /// with T = double.
@@ -104,7 +100,7 @@ Vec3T<T> cross3(const Vec3T<T>& a, const Vec3T<T>& b) {
 }
 /// Q_k·v (matvec's order).
 template <class T>
-Vec3T<T> director_times(const FrictionArrays& a, int k, const Vec3T<T>& v) {
+Vec3T<T> director_times(const PlaneContactArrays& a, int k, const Vec3T<T>& v) {
   using L = lanes::Lanes<T>;
   Vec3T<T> o;
   for (int i = 0; i < 3; ++i)
@@ -115,7 +111,7 @@ Vec3T<T> director_times(const FrictionArrays& a, int k, const Vec3T<T>& v) {
 }
 /// Q_kᵀ·v (matTvec's order).
 template <class T>
-Vec3T<T> director_transpose_times(const FrictionArrays& a, int k, const Vec3T<T>& v) {
+Vec3T<T> director_transpose_times(const PlaneContactArrays& a, int k, const Vec3T<T>& v) {
   using L = lanes::Lanes<T>;
   Vec3T<T> o;
   for (int j = 0; j < 3; ++j)
@@ -136,7 +132,7 @@ Vec3T<T> soa(const double* p, int ne, int k) {
 }
 /// The contact point's arm −r n̂.
 template <class T>
-Vec3T<T> arm(const FrictionArrays& a, int k) {
+Vec3T<T> arm(const PlaneContactArrays& a, int k) {
   using L = lanes::Lanes<T>;
   const T rk = L::load(a.radius, 1, k);
   return {{-a.nh[0] * rk, -a.nh[1] * rk, -a.nh[2] * rk}};
@@ -153,7 +149,7 @@ T slip_function(const Vec3T<T>& v, double tol) {
 }
 /// T_ext,k += Q_k (arm × f).
 template <class T>
-void add_arm_torque(const FrictionArrays& a, int k, const Vec3T<T>& f) {
+void add_arm_torque(const PlaneContactArrays& a, int k, const Vec3T<T>& f) {
   using L = lanes::Lanes<T>;
   const Vec3T<T> t = director_times(a, k, cross3(arm<T>(a, k), f));
   for (int i = 0; i < 3; ++i) {
@@ -162,8 +158,42 @@ void add_arm_torque(const FrictionArrays& a, int k, const Vec3T<T>& f) {
   }
 }
 
+/// The normal response of one element: the contact flag, the element velocity, the response
+/// magnitude N and the element force (response + elastic + damping, zero out of contact).
 template <class T>
-void kinetic_friction(const FrictionArrays& a, int k) {
+void normal_response(const PlaneContactArrays& a, int k) {
+  using L = lanes::Lanes<T>;
+  const Vec3T<T> nh{{L::splat(a.nh[0]), L::splat(a.nh[1]), L::splat(a.nh[2])}};
+  const T zero = L::splat(0.0);
+  const T fn = dot3(nh, column<T>(a.f_elem, k));
+  // Response: the part of the total force pushing into the plane, reversed.
+  Vec3T<T> response;
+  for (int i = 0; i < 3; ++i) response.x[i] = L::select(fn > 0.0, L::splat(-0.0), -(nh[i] * fn));
+  const int nn = a.ne + 1;
+  Vec3T<T> x, v;
+  const T m0 = L::load(a.mass, 1, k), m1 = L::load(a.mass, 1, k + 1);
+  for (int i = 0; i < 3; ++i) {
+    const double* p = a.position + i * nn;
+    x.x[i] = 0.5 * (L::load(p, 1, k + 1) + L::load(p, 1, k)) - a.origin[i];
+    const double* q = a.velocity + i * nn;
+    v.x[i] = (m1 * L::load(q, 1, k + 1) + m0 * L::load(q, 1, k)) / (m1 + m0);
+    L::store(a.v_elem + i, 3, k, v[i]);
+  }
+  const T gap = dot3(nh, x) - L::load(a.radius, 1, k);
+  const T penetration = lanes::min(gap, zero);
+  const T vn = dot3(nh, v);
+  const auto on = !(gap > a.surface_tol);
+  L::store_flag(a.contact, k, on);
+  for (int i = 0; i < 3; ++i) {
+    const T elastic = -a.k * (nh[i] * penetration);
+    const T damping = -a.nu * (nh[i] * vn);
+    L::store(a.f_stage + i, 3, k, L::select(on, response[i] + elastic + damping, zero));
+  }
+  L::store(a.N, 1, k, L::select(on, norm3(response[0], response[1], response[2]), zero));
+}
+
+template <class T>
+void kinetic_friction(const PlaneContactArrays& a, int k) {
   using L = lanes::Lanes<T>;
   const Vec3T<T> nh{{L::splat(a.nh[0]), L::splat(a.nh[1]), L::splat(a.nh[2])}};
   const T zero = L::splat(0.0);
@@ -210,7 +240,7 @@ void kinetic_friction(const FrictionArrays& a, int k) {
 }
 
 template <class T>
-void static_axial_friction(const FrictionArrays& a, int k) {
+void static_axial_friction(const PlaneContactArrays& a, int k) {
   using L = lanes::Lanes<T>;
   const Vec3T<T> ax = column<T>(a.axial, k);
   const T fa = dot3(column<T>(a.f_elem, k), ax);
@@ -224,7 +254,7 @@ void static_axial_friction(const FrictionArrays& a, int k) {
 }
 
 template <class T>
-void static_rolling_friction(const FrictionArrays& a, int k) {
+void static_rolling_friction(const PlaneContactArrays& a, int k) {
   using L = lanes::Lanes<T>;
   Vec3T<T> tau;
   for (int i = 0; i < 3; ++i)
@@ -294,47 +324,24 @@ void RodPlaneContact::apply(std::vector<Rod>& rods, double) {
 
 void RodPlaneContact::apply_response(Rod& r) {
   r.update_radius();  // PyElastica's radius of this stage
-  const int n = r.n_elems;
-  const Vec3& nh = plane_.normal;
-  const Vec3& o = plane_.origin;
   element_total_forces(r, f_elem_);
-  for (int k = 0; k < n; ++k) {
-    const double fn = dot(nh[0], nh[1], nh[2], f_elem_(0, k), f_elem_(1, k), f_elem_(2, k));
-    // Response: the part of the total force pushing into the plane, reversed.
-    Vec3 response;
-    for (int i = 0; i < 3; ++i) response[i] = fn > 0.0 ? -0.0 : -(nh[i] * fn);
-    double x[3];
-    for (int i = 0; i < 3; ++i) x[i] = 0.5 * (r.position(i, k + 1) + r.position(i, k)) - o[i];
-    const double distance = dot(nh[0], nh[1], nh[2], x[0], x[1], x[2]);
-    const double penetration = std::min(distance - r.radius[k], 0.0);
-    const double m0 = r.mass[k], m1 = r.mass[k + 1];
-    for (int i = 0; i < 3; ++i)
-      v_elem_(i, k) = (m1 * r.velocity(i, k + 1) + m0 * r.velocity(i, k)) / (m1 + m0);
-    const double vn = dot(nh[0], nh[1], nh[2], v_elem_(0, k), v_elem_(1, k), v_elem_(2, k));
-    contact_[k] = !((distance - r.radius[k]) > kSurfaceTol);
-    if (!contact_[k]) {
-      response_mag_[k] = 0.0;
-      f_stage_.col(k).setZero();
-      continue;
-    }
-    for (int i = 0; i < 3; ++i) {
-      const double elastic = -k_ * (nh[i] * penetration);
-      const double damping = -nu_ * (nh[i] * vn);
-      f_stage_(i, k) = response[i] + elastic + damping;
-    }
-    response_mag_[k] = norm(response[0], response[1], response[2]);
-  }
+  const PlaneContactArrays a = arrays(r);
+  for_elements(r.n_elems, [&](auto t, int k) { normal_response<decltype(t)>(a, k); });
   elements_to_nodes(f_stage_, r.external_forces);
 }
 
-void RodPlaneContact::apply_friction(Rod& r) {
-  const int n = r.n_elems;
-  FrictionArrays a{};
-  a.ne = n;
+PlaneContactArrays RodPlaneContact::arrays(Rod& r) {
+  PlaneContactArrays a{};
+  a.ne = r.n_elems;
   a.nh = plane_.normal.data();
+  a.origin = plane_.origin.data();
+  a.k = k_, a.nu = nu_, a.surface_tol = kSurfaceTol;
   a.tol = mu_.slip_velocity_tol;
   a.kf = mu_.kinetic_mu[0], a.kb = mu_.kinetic_mu[1], a.ks = mu_.kinetic_mu[2];
   a.sf = mu_.static_mu[0], a.sb = mu_.static_mu[1], a.ss = mu_.static_mu[2];
+  a.position = r.position.data();
+  a.velocity = r.velocity.data();
+  a.mass = r.mass.data();
   a.tangents = r.tangents.data();
   a.omega = r.omega.data();
   a.Q = r.director.data();
@@ -351,6 +358,12 @@ void RodPlaneContact::apply_friction(Rod& r) {
   a.slip_rolling = slip_rolling_.data();
   a.f_stage = f_stage_.data();
   a.f_rolling = f_rolling_.data();
+  return a;
+}
+
+void RodPlaneContact::apply_friction(Rod& r) {
+  const int n = r.n_elems;
+  const PlaneContactArrays a = arrays(r);
 
   // Kinetic friction, axial then rolling (each added to F_ext before the next is formed), and
   // the rolling friction's torque.

@@ -41,6 +41,8 @@ struct AnisotropicFriction {
 
 /// Rod–plane contact on one rod; with `friction`, RodPlaneContactWithAnisotropicFriction.
 /// k [N/m] >= 0 contact stiffness, nu [N·s/m] >= 0 contact damping.
+struct PlaneContactArrays;  // contact_plane.cpp
+
 class RodPlaneContact final : public Interaction {
  public:
   RodPlaneContact(int rod, int n_elems, const Plane& plane, double k, double nu);
@@ -63,6 +65,8 @@ class RodPlaneContact final : public Interaction {
   /// Normal response into F_ext; updates r.radius, fills response_mag_, contact_, v_elem_.
   void apply_response(Rod& r);
   void apply_friction(Rod& r);
+  /// Raw views of r's fields and the work arrays for the per-element kernels.
+  PlaneContactArrays arrays(Rod& r);
 
   int rod_;
   Plane plane_;
