@@ -49,12 +49,14 @@ def _compare(build, **kwargs):
     return xr, xs, vr, vs, er, es
 
 
-def test_snake_on_plane_matches_pyelastica():
+# n_elem = 21: the contact kernels take elements two at a time; an odd count has a last one alone.
+@pytest.mark.parametrize("n_elem", [20, 21])
+def test_snake_on_plane_matches_pyelastica(n_elem):
     # slip_velocity_tol = 1e-2 m/s: below it the static friction law holds. With the upstream
     # example's 1e-8 the trajectory hinges on the sign of velocities of that size, so rounding
     # alone (a last-digit nudge of one velocity under pyelastica itself) moves the rod far more
     # than 1e-9 m; no implementation can match such a run unless bit-identical (docs/elastica.md).
-    xr, xs, vr, vs, er, es = _compare(_snake, slip_velocity_tol=1e-2)
+    xr, xs, vr, vs, er, es = _compare(_snake, n_elem=n_elem, slip_velocity_tol=1e-2)
     # The snake moves: the comparison is not of a rod at rest.
     assert np.abs(xr[-1] - xr[0]).max() > 1e-3
     np.testing.assert_allclose(xs, xr, rtol=0, atol=1e-9)
