@@ -235,7 +235,7 @@ Rod::Rod(const RodSpec& s) {
   soa_stride = (ne + kernels::kSoaPad + 7) / 8 * 8;
   soa_scratch.assign(static_cast<size_t>(kernels::kSoaArrays) * soa_stride, 0.0);
   compute_geometry_and_strains();
-  update_radius();
+  compute_radius();
 }
 
 void Rod::rebuild_kernel_view() {
@@ -314,6 +314,7 @@ void Rod::finish_drift_pair(double prefac) {
 }
 
 void Rod::compute_geometry_and_strains() {
+  radius_current_ = false;  // new lengths
   // §3. Divisions by constant rest quantities use precomputed reciprocals and
   // the radius (a diagnostic, unused by the dynamics) is computed on demand in update_radius();
   // both only change round-off (≤ 1 ulp per operation) relative to PyElastica.
@@ -344,10 +345,16 @@ void Rod::compute_geometry_and_strains() {
 }
 
 void Rod::update_radius() {
+  radius_in_sweep_ = true;
+  if (!radius_current_) compute_radius();
+}
+
+void Rod::compute_radius() {
   constexpr double kPi = 3.14159265358979323846;
-  // Eigen's packet division and square root (correctly rounded, as the scalar ones): a script
-  // reading rod.radius makes every step call this.
+  // Eigen's packet division and square root (correctly rounded, as the scalar ones and the
+  // vector kernels' element sweep).
   radius.array() = (volume.array() / lengths.array() / kPi).sqrt();
+  radius_current_ = true;
 }
 
 namespace {
@@ -515,9 +522,16 @@ void Rod::compute_internal_forces_and_torques(double* shared_soa, bool workspace
       v.workspace = workspace;
       v.stencils_deferred =
           defer_stencils && !workspace && !legacy_nu_force.size() && !legacy_nu_torque.size();
+      // The element sweep's divider is otherwise idle: the radius there costs less than its own
+      // pass after the step.
+      v.radius = workspace && radius_in_sweep_ ? radius.data() : nullptr;
+      v.vol = volume.data();
       t->internal_forces(v);
-    } else
+      radius_current_ = v.radius != nullptr;
+    } else {
       internal_forces_and_torques_diagonal(*this);
+      radius_current_ = false;
+    }
     apply_legacy_damping(*this);
     return;
   }

@@ -100,6 +100,8 @@ struct RodKernels {
     const T il = ld<Full>(soa + kSv * P + k, n);  // its 1/l
     const T t0 = d0 * il, t1 = d1 * il, t2 = d2 * il;
     keep3<Full>(ws, tan_ + k, ne, n, t0, t1, t2);
+    if (r.radius)  // √(V/l/π) as Rod::update_radius
+      st<Full>(r.radius + k, n, I::sqrt(ld<Full>(r.vol + k, n) / l / 3.14159265358979323846));
     const T irl = ld<Full>(irl_ + k, n);
     const T e = l * irl;
     st<Full>(dil_ + k, n, e);

@@ -61,6 +61,10 @@ struct RodKernelView {
   double *Fext = nullptr, *Text = nullptr, *acc = nullptr, *alpha = nullptr;
   double* soa = nullptr;
   int soa_stride = 0;
+  /// Non-null: the element sweep also writes the radius √(V/l/π) here (workspace steps of a rod
+  /// whose radius is read, Rod::update_radius), from V = vol (ne) and its fresh lengths.
+  double* radius = nullptr;
+  const double* vol = nullptr;
   /// false: the vector kernels skip the stores of the workspace arrays that nothing inside a
   /// step reads (tangents, Qt, σ, n, κ, m_c, ė, Voronoi dilatation, a, α) because a later force
   /// evaluation overwrites them before anyone can look (RodSystem::step's `workspace`). Lengths and

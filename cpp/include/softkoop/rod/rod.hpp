@@ -150,7 +150,9 @@ struct Rod {
   void zero_external();
   /// Geometry + strains only (used at construction so σ, κ are valid before the first step).
   void compute_geometry_and_strains();
-  /// radius r_k = sqrt(V_k/(π l_k)) from the current lengths (diagnostic only, §2).
+  /// radius r_k = sqrt(V_k/(π l_k)) from the current lengths (diagnostic only, §2). Once called,
+  /// the vector kernels' workspace force evaluations write the radius with the lengths, and
+  /// this call returns at once while the radius is that of the current lengths.
   void update_radius();
   /// True when every position and velocity entry is finite.
   bool is_finite() const;
@@ -170,6 +172,9 @@ struct Rod {
   }
 
  private:
+  bool radius_in_sweep_ = false;  // update_radius was called: the sweep writes the radius too
+  bool radius_current_ = false;   // radius matches the current lengths
+  void compute_radius();
   void rebuild_kernel_view();
   struct ViewCache {  // not carried over by copies/moves: the copy's arrays live elsewhere
     kernels::RodKernelView v;
