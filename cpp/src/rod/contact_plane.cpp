@@ -40,7 +40,6 @@ void element_total_forces(const Rod& r, Mat3X& out) {
   }
 }
 
-
 // ---- Anisotropic friction, per element (elastica/_contact_functions.py
 // _calculate_contact_forces_rod_plane_with_anisotropic_friction, 1.0.0). Each formula is a
 // template over the lane type (contact_lanes.hpp): two elements per instruction, the last one
