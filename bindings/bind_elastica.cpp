@@ -21,6 +21,8 @@
 #include "softkoop/rod/joint.hpp"
 #include "softkoop/rod/laplace_dissipation_filter.hpp"
 #include "softkoop/rod/restart_constraints.hpp"
+#include "softkoop/rod/rigid_body.hpp"
+#include "softkoop/rod/rigid_body_gravity.hpp"
 #include "softkoop/rod/ring_periodic_boundary.hpp"
 #include "softkoop/rod/sinusoidal_endpoint_forces.hpp"
 #include "softkoop/rod/slender_body_theory.hpp"
@@ -195,6 +197,33 @@ py::array view_of(Engine& e, py::handle owner, int rod_idx, const std::string& n
   throw InvalidArgument("view: unknown rod attribute '" + name + "'");
 }
 
+/// Zero-copy numpy view of a free body's array in PyElastica's (3, 1) / (3, 3, 1) layout.
+py::array body_view_of(Engine& e, py::handle owner, int body, const std::string& name) {
+  if (body < 0 || body >= static_cast<int>(e.sys.bodies().size()))
+    throw InvalidArgument("body index " + std::to_string(body) + " out of range");
+  rod::RigidBody& b = e.sys.bodies()[body];
+  const py::ssize_t d = sizeof(double);
+  auto vec = [&](Vec3& v) {
+    return py::array(py::dtype::of<double>(), {py::ssize_t(3), py::ssize_t(1)}, {d, d}, v.data(),
+                     owner);
+  };
+  auto mat = [&](Mat3R& m) {
+    return py::array(py::dtype::of<double>(), {py::ssize_t(3), py::ssize_t(3), py::ssize_t(1)},
+                     {3 * d, d, d}, m.data(), owner);
+  };
+  if (name == "position_collection") return vec(b.position);
+  if (name == "velocity_collection") return vec(b.velocity);
+  if (name == "acceleration_collection") return vec(b.acceleration);
+  if (name == "omega_collection") return vec(b.omega);
+  if (name == "alpha_collection") return vec(b.alpha);
+  if (name == "external_forces") return vec(b.external_forces);
+  if (name == "external_torques") return vec(b.external_torques);
+  if (name == "director_collection") return mat(b.directors);
+  if (name == "mass_second_moment_of_inertia") return mat(b.inertia);
+  if (name == "inv_mass_second_moment_of_inertia") return mat(b.inv_inertia);
+  throw InvalidArgument("body_view: unknown rigid body attribute '" + name + "'");
+}
+
 void bind_elastica(py::module_& root) {
   py::module_ m = root.def_submodule(
       "elastica", "Engine of softkoop.elastica (PyElastica 1.0.0 scripts on the C++ rod system).");
@@ -348,11 +377,63 @@ void bind_elastica(py::module_& root) {
           py::arg("rod"), py::arg("k"), py::arg("nu"),
           "RodSelfContact of one rod: k [N/m], nu [N·s/m].")
       .def(
+          "add_rigid_body",
+          [](Engine& e, const std::string& shape, const py::array& position,
+             const py::array& velocity, const py::array& omega, const py::array& directors,
+             double mass, const py::array& inertia, const py::array& inv_inertia, double radius,
+             double length, const std::string& name) {
+            rod::RigidBody b;
+            if (shape == "Cylinder")
+              b.shape = rod::RigidBody::Shape::Cylinder;
+            else if (shape == "Sphere")
+              b.shape = rod::RigidBody::Shape::Sphere;
+            else
+              throw InvalidArgument("shape: 'Cylinder' or 'Sphere', got '" + shape + "'");
+            b.position = to_vec3(position, "rigid body position");
+            b.velocity = to_vec3(velocity, "rigid body velocity");
+            b.omega = to_vec3(omega, "rigid body omega");
+            b.directors = Mat3R(as_matrix(directors, "rigid body directors", 3, 3));
+            b.mass = mass;
+            b.inertia = Mat3R(as_matrix(inertia, "mass_second_moment_of_inertia", 3, 3));
+            b.inv_inertia =
+                Mat3R(as_matrix(inv_inertia, "inv_mass_second_moment_of_inertia", 3, 3));
+            b.radius = radius;
+            b.length = length;
+            return e.sys.add_body(b, name);
+          },
+          py::arg("shape"), py::arg("position"), py::arg("velocity"), py::arg("omega"),
+          py::arg("directors"), py::arg("mass"), py::arg("inertia"), py::arg("inv_inertia"),
+          py::arg("radius"), py::arg("length"), py::arg("name") = "",
+          "Add a free rigid body ('Cylinder' | 'Sphere'): position, velocity (3,) [m, m/s, lab], "
+          "omega (3,) [rad/s, body frame], directors (3, 3) (rows d1, d2, d3), mass [kg], "
+          "inertia and its inverse (3, 3) [kg·m², body frame], radius and length [m]. Returns "
+          "its body index.")
+      .def(
+          "add_rigid_body_gravity",
+          [](Engine& e, int body, const py::array& g) {
+            if (body < 0 || body >= static_cast<int>(e.sys.bodies().size()))
+              throw InvalidArgument("body index " + std::to_string(body) + " out of range");
+            e.sys.add_interaction(
+                std::make_unique<rod::RigidBodyGravity>(body, to_vec3(g, "acc_gravity")));
+          },
+          py::arg("body"), py::arg("acc_gravity"),
+          "GravityForces on a free rigid body: acc_gravity (3,) [m/s²].")
+      .def(
+          "body_view",
+          [](py::object self, int body, const std::string& name) {
+            return body_view_of(self.cast<Engine&>(), self, body, name);
+          },
+          py::arg("body"), py::arg("name"),
+          "Zero-copy numpy view of a free rigid body's array ((3, 1) or (3, 3, 1)).")
+      .def(
           "add_rod_rigid_body_contact",
           [](Engine& e, int rod, const std::string& shape, const py::array& center,
              const py::array& directors, double radius, double length, double k, double nu,
-             double velocity_damping, double friction) {
+             double velocity_damping, double friction, int free_body) {
             e.rod_at(rod);
+            if (free_body >= static_cast<int>(e.sys.bodies().size()))
+              throw InvalidArgument("free_body index " + std::to_string(free_body) +
+                                    " out of range");
             rod::StaticBody b;
             if (shape == "Cylinder")
               b.shape = rod::StaticBody::Shape::Cylinder;
@@ -365,14 +446,16 @@ void bind_elastica(py::module_& root) {
             b.radius = radius;
             b.length = length;
             e.sys.add_interaction(std::make_unique<rod::RodRigidBodyContact>(
-                rod, b, k, nu, velocity_damping, friction));
+                rod, b, k, nu, velocity_damping, friction, free_body));
           },
           py::arg("rod"), py::arg("shape"), py::arg("center"), py::arg("directors"),
           py::arg("radius"), py::arg("length"), py::arg("k"), py::arg("nu"),
           py::arg("velocity_damping_coefficient"), py::arg("friction_coefficient"),
+          py::arg("free_body") = -1,
           "RodCylinderContact / RodSphereContact with a static body: shape 'Cylinder' | "
           "'Sphere', centre (3,) [m], directors (3, 3) (rows d1, d2, d3), radius and length [m], "
-          "k [N/m], nu [N·s/m].")
+          "k [N/m], nu [N·s/m]; free_body >= 0: the free rigid body of that index (add_rigid_body), "
+          "which then receives the reaction.")
       .def(
           "add_one_end_fixed",
           [](Engine& e, int rod, const py::array& x0, const py::array& Q0) {

@@ -50,13 +50,6 @@ def test_friction_acts():
     assert np.abs(x0[-1] - x1[-1]).max() > 1e-4
 
 
-@pytest.mark.parametrize("sphere", [False, True])
-def test_free_body_raises(sphere):
-    sim, *_ = _rod_on_cylinder(sk, fixed=False, sphere=sphere)
-    with pytest.raises(NotImplementedError, match="FixedConstraint"):
-        sim.finalize()
-
-
 def test_contact_class_must_match_the_body():
     sim, rod, cylinder, _ = _rod_on_cylinder(sk, contact=False)
     sim.detect_contact_between(rod, cylinder).using(sk.RodSphereContact, k=1.0, nu=0.0)

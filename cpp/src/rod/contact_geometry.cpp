@@ -31,7 +31,8 @@ void rod_aabb(const Rod& r, double lo[3], double hi[3], bool with_length) {
   }
 }
 
-Vec3 segment_distance(const Vec3& x1, const Vec3& e1, const Vec3& x2, const Vec3& e2) {
+Vec3 segment_distance(const Vec3& x1, const Vec3& e1, const Vec3& x2, const Vec3& e2,
+                      double* s_out) {
   const double e1e1 = dot3(e1, e1), e1e2 = dot3(e1, e2), e2e2 = dot3(e2, e2);
   const double x1e1 = dot3(x1, e1), x1e2 = dot3(x1, e2), x2e1 = dot3(e1, x2), x2e2 = dot3(x2, e2);
   double s = 0.0, t = 0.0;
@@ -68,6 +69,7 @@ Vec3 segment_distance(const Vec3& x1, const Vec3& e1, const Vec3& x2, const Vec3
       }
     }
   }
+  if (s_out != nullptr) *s_out = s;
   return x2 + s * e2 - x1 - t * e1;
 }
 

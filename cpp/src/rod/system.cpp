@@ -13,7 +13,7 @@
 namespace softkoop::rod {
 
 RodSystem::RodSystem(const RodSystem& o)
-    : rods_(o.rods_), names_(o.names_), input_offsets_(o.input_offsets_),
+    : rods_(o.rods_), bodies_(o.bodies_), body_names_(o.body_names_), names_(o.names_), input_offsets_(o.input_offsets_),
       soa_shared_(o.soa_shared_), kick_damper_(o.kick_damper_), kick_damped_(o.kick_damped_),
       n_inputs_(o.n_inputs_), time_(o.time_), steps_(o.steps_), finalized_(o.finalized_),
       workspace_always_(o.workspace_always_), drift_finite_(o.drift_finite_),
@@ -44,6 +44,15 @@ int RodSystem::add_rod(const RodSpec& spec, const std::string& name) {
   rods_.emplace_back(spec);
   names_.push_back(nm);
   return static_cast<int>(rods_.size()) - 1;
+}
+
+int RodSystem::add_body(const RigidBody& body, const std::string& name) {
+  require_open("add_body");
+  const std::string label = name.empty() ? "rigid body " + std::to_string(bodies_.size()) : name;
+  body.validate(label);
+  bodies_.push_back(body);
+  body_names_.push_back(label);
+  return static_cast<int>(bodies_.size()) - 1;
 }
 
 int RodSystem::add_interaction(std::unique_ptr<Interaction> obj) {
@@ -149,11 +158,13 @@ void RodSystem::constrain_rates_and_dampen() {
 
 void RodSystem::kinematic(double prefac) {
   for (Rod& r : rods_) r.update_kinematics(prefac);
+  for (RigidBody& b : bodies_) b.update_kinematics(prefac);
 }
 
 void RodSystem::last_kinematic(double prefac) {
   for (size_t i = 0; i < rods_.size(); ++i)
     drift_finite_[i] = rods_[i].update_kinematics_checked(prefac);
+  for (RigidBody& b : bodies_) b.update_kinematics(prefac);
 }
 
 void RodSystem::dynamic(double dt, bool consume_external, bool workspace) {
@@ -173,12 +184,19 @@ void RodSystem::dynamic(double dt, bool consume_external, bool workspace) {
     const bool defer = rods_.size() == 1 && folded(i, kd) && kd.shared01;
     rods_[i].compute_internal_forces_and_torques(soa, workspace, defer);
   }
-  for (auto& p : interactions_) p->apply(rods_, time_);
+  if (bodies_.empty())
+    for (auto& p : interactions_) p->apply(rods_, time_);
+  else
+    for (auto& p : interactions_) p->apply_with_bodies(rods_, bodies_, time_);
   for (size_t i = 0; i < rods_.size(); ++i) {
     kernels::KickDamping kd;
     const bool fold = folded(i, kd);
     kick_damped_[i] =
         rods_[i].update_dynamics(dt, consume_external, fold ? &kd : nullptr, workspace);
+  }
+  for (RigidBody& b : bodies_) {
+    b.update_dynamics(dt);
+    if (consume_external) b.zero_external();
   }
   constrain_rates_and_dampen();
 }
@@ -216,7 +234,7 @@ void RodSystem::steps_pefrl(double dt, long n, long check_every) {
 }
 
 void RodSystem::steps(double dt, long n, long check_every) {
-  if (!drift_pairs_ || n < 2) {
+  if (!drift_pairs_ || !bodies_.empty() || n < 2) {  // a body has no fused drift pair
     plain_steps(dt, n, check_every, false);
     return;
   }
@@ -271,6 +289,7 @@ void RodSystem::step_pefrl(double dt, bool workspace) {
   time_ += kin[4];
   constrain_values();
   for (Rod& r : rods_) r.zero_external();
+  for (RigidBody& b : bodies_) b.zero_external();
   ++steps_;
   drift_step_ = steps_;
 }
@@ -278,12 +297,25 @@ void RodSystem::step_pefrl(double dt, bool workspace) {
 void RodSystem::check_finite() const {
   for (int i = 0; i < n_rods(); ++i)
     if (!rods_[i].is_finite()) throw_diverged(i);
+  check_bodies_finite();
+}
+
+void RodSystem::check_bodies_finite() const {
+  for (size_t j = 0; j < bodies_.size(); ++j)
+    if (!bodies_[j].is_finite()) {
+      std::ostringstream os;
+      os << "simulation diverged at step " << steps_ << " (t = " << time_ << " s): "
+         << body_names_[j] << " has a non-finite position/velocity/orientation. Reduce dt or "
+         << "check the contact stiffness and forces.";
+      throw SimulationDiverged(os.str(), steps_, time_, -1);
+    }
 }
 
 void RodSystem::check_finite_after_step() const {
   const bool fresh = drift_step_ == steps_;
   for (int i = 0; i < n_rods(); ++i)
     if (!(fresh && drift_finite_[i]) && !rods_[i].is_finite()) throw_diverged(i);
+  check_bodies_finite();
 }
 
 void RodSystem::throw_diverged(int i) const {

@@ -31,6 +31,7 @@ from ._contact import (
 )
 from ._errors import unsupported
 from ._forces import SlowPathWarning, overrides_python
+from ._free_bodies import add_free_bodies, bind_free_bodies, compile_body_forcing
 from ._rod import ARRAY_FIELDS, CosseratRod
 
 
@@ -391,13 +392,16 @@ def compile_simulator(sim, *, damp_at_finalize: bool = False) -> CompiledSimulat
     c = CompiledSimulator(engine=engine, rods=rods)
     for i, rod in enumerate(rods):
         _add_rod(engine, rod, i)
+    bodies = add_free_bodies(engine, systems, fixed)  # system index -> engine body index
     ring.check_ring_operators(sim, systems)
     n = len(systems)
     for kind, proxy in sim._synchronize:
-        if kind == "forcing":
+        if kind == "forcing" and int(proxy.sys_idx) % n not in index:
+            compile_body_forcing(engine, proxy, int(proxy.sys_idx) % n, bodies, systems)
+        elif kind == "forcing":
             _compile_forcing(c, on_engine_rods(proxy, index, n), rods)
         elif kind == "contact":
-            compile_contact(c, proxy, systems, fixed, index)
+            compile_contact(c, proxy, systems, bodies, index)
         else:
             _compile_connection(engine, on_engine_rods(proxy, index, n), rods)
     on_rods = [
@@ -422,6 +426,7 @@ def compile_simulator(sim, *, damp_at_finalize: bool = False) -> CompiledSimulat
         )
         rod._bind_engine(views, c)
         rod._engine = (engine, i)
+    bind_free_bodies(engine, systems, bodies)
     c.push_inputs()
     engine.finalize()
     if damp_at_finalize:

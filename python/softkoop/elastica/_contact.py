@@ -18,7 +18,7 @@ import numpy as np
 
 from ._errors import UsageTypeError, unsupported
 from ._forces import SlowPathWarning, overrides_python
-from ._rigid_bodies import Cylinder, HeldRigidBody, Sphere
+from ._rigid_bodies import Cylinder, RigidBody, Sphere
 from ._rod import CosseratRod
 from ._surfaces import Plane
 
@@ -133,8 +133,8 @@ class RodSelfContact(NoContact):
 
 
 class RodCylinderContact(NoContact):
-    """Contact of a rod (first system) with a `Cylinder` (second system, held by a
-    FixedConstraint): spring ``k`` [N/m] and damper ``nu`` [N·s/m] on the overlap of each rod
+    """Contact of a rod (first system) with a `Cylinder` (second system; a free one receives
+    the reaction force and torque): spring ``k`` [N/m] and damper ``nu`` [N·s/m] on the overlap of each rod
     element with the cylinder, and friction against the slip velocity, the smaller of
     ``velocity_damping_coefficient`` [N·s/m] × slip speed and ``friction_coefficient`` × the
     contact force."""
@@ -152,8 +152,8 @@ class RodCylinderContact(NoContact):
 
 
 class RodSphereContact(RodCylinderContact):
-    """Contact of a rod (first system) with a `Sphere` (second system, held by a
-    FixedConstraint); parameters as `RodCylinderContact`."""
+    """Contact of a rod (first system) with a `Sphere` (second system; a free one receives the
+    reaction force); parameters as `RodCylinderContact`."""
 
     @property
     def _allowed_system_two(self) -> list:
@@ -162,7 +162,7 @@ class RodSphereContact(RodCylinderContact):
 
 # Names of PyElastica 1.0.0 contacts the engine does not run (name -> what it needs).
 UNSUPPORTED_CONTACTS = {
-    "CylinderPlaneContact": "a rigid body moving under contact",
+    "CylinderPlaneContact": "contact of a rigid cylinder with a plane",
 }
 
 BUILTIN_CONTACTS = (
@@ -252,10 +252,12 @@ def on_engine_rods(proxy, index: dict, n_systems: int):
 
 
 def require_rod_targets(sim, systems: list) -> None:
-    """Forcings, joints and dampers act on rods only (constraints on rigid bodies are checked
-    by `fixed_bodies`)."""
+    """Joints and dampers act on rods only; forcings on rods or rigid bodies (those on a body
+    are checked by `_free_bodies.compile_body_forcing`, constraints on one by `fixed_bodies`)."""
     for kind, proxy in [*sim._synchronize, *(("damper", p) for p in sim._damper_list)]:
         if kind == "contact":
+            continue
+        if kind == "forcing" and isinstance(systems[int(proxy.sys_idx) % len(systems)], RigidBody):
             continue
         for i in np.atleast_1d(proxy.sys_idx):
             i = int(i) % len(systems)
@@ -286,7 +288,7 @@ def fixed_bodies(sim, systems: list) -> set:
             continue
         proxy.require_using(f"system {i}")
         ok = (
-            isinstance(systems[i], HeldRigidBody)
+            isinstance(systems[i], RigidBody)
             and proxy.cls is FixedConstraint
             and set(proxy.constrained_position_idx) <= {0, -1}
             and len(proxy.constrained_position_idx) == 1
@@ -303,22 +305,15 @@ def fixed_bodies(sim, systems: list) -> set:
     return fixed
 
 
-def compile_contact(c, proxy, systems: list, fixed: set, index: dict) -> None:
+def compile_contact(c, proxy, systems: list, bodies: dict, index: dict) -> None:
     """Add the contact recorded by ``proxy`` to the engine ``c.engine`` (or a slow-path hook).
-    ``fixed``: system indices of the rigid bodies held in place (`fixed_bodies`); ``index``:
-    system index -> engine rod index (`engine_indices`)."""
+    ``bodies``: system index -> engine body index of the free rigid bodies
+    (`_free_bodies.add_free_bodies`; the others are held in place); ``index``: system index ->
+    engine rod index (`engine_indices`)."""
     i1, i2 = (int(i) % len(systems) for i in proxy.sys_idx)
     inst = proxy.instantiate()
     one, two = systems[i1], systems[i2]
     inst._check_systems_validity(one, two)
-    for i, system in ((i1, one), (i2, two)):
-        if isinstance(system, HeldRigidBody) and i not in fixed:
-            raise unsupported(
-                f"softkoop.elastica: the {type(system).__name__} (system {i}) in "
-                f"{type(inst).__name__} is free; the C++ engine does not integrate rigid bodies: "
-                "hold it with constrain(body).using(FixedConstraint, constrained_position_idx=(0,), "
-                "constrained_director_idx=(0,)) or run this script with pyelastica"
-            )
     cls = type(inst)
     name = cls.__name__
     builtin = next((b for b in BUILTIN_CONTACTS if isinstance(inst, b)), None)
@@ -373,6 +368,7 @@ def compile_contact(c, proxy, systems: list, fixed: set, index: dict) -> None:
             nu,
             _float(inst.velocity_damping_coefficient, owner, "velocity_damping_coefficient"),
             _float(inst.friction_coefficient, owner, "friction_coefficient"),
+            bodies.get(i2, -1),
         )
         return
     if builtin is RodPlaneContact:

@@ -1,10 +1,12 @@
-"""Rigid bodies as far as contact needs them (PyElastica 1.0.0 ``elastica.rigidbody``).
+"""Rigid bodies (PyElastica 1.0.0 ``elastica.rigidbody``): `Cylinder` and `Sphere`.
 
-The C++ engine integrates rods only, so a rigid body must not move: a `Cylinder` or `Sphere`
-takes part in contact when it is held by ``constrain(cylinder).using(FixedConstraint,
-constrained_position_idx=(0,), constrained_director_idx=(0,))``, which in PyElastica keeps it
-exactly at its initial pose (its velocity is zeroed at every stage). A free rigid body raises
-NotImplementedError at finalize.
+A body held by ``constrain(body).using(FixedConstraint, constrained_position_idx=(0,),
+constrained_director_idx=(0,))`` stays at its initial pose (PyElastica zeroes its velocity at
+every stage), so the engine treats it as a static obstacle. A free body is integrated by the
+engine's stepper with the rods (cpp/include/softkoop/rod/rigid_body.hpp): at finalize its arrays
+are copied into the engine and, from then on, its ``position_collection``, ``velocity_collection``,
+``director_collection``, ``omega_collection``, loads and inertia are live views of the engine
+state, as PyElastica's memory block makes them views of its own.
 """
 
 from __future__ import annotations
@@ -13,11 +15,63 @@ import numpy as np
 
 from ._errors import UsageValueError
 
+# Arrays of a free body that become engine views at finalize (bound by `bind_engine`).
+BODY_ARRAYS = (
+    "position_collection",
+    "velocity_collection",
+    "acceleration_collection",
+    "omega_collection",
+    "alpha_collection",
+    "director_collection",
+    "external_forces",
+    "external_torques",
+    "mass_second_moment_of_inertia",
+    "inv_mass_second_moment_of_inertia",
+)
 
-class HeldRigidBody:
-    """What the rigid bodies share: PyElastica's energy and centre-of-mass methods."""
+
+class RigidBody:
+    """What the rigid bodies share: PyElastica's energy and centre-of-mass methods, one node and
+    one element (``n_nodes = n_elems = 1``, as PyElastica's ``RigidBodyBase``)."""
 
     REQUISITE_MODULES: list = []
+    n_nodes = 1
+    n_elems = 1
+
+    def add_to_engine(self, engine, name: str) -> int:
+        """Copy this free body into ``engine`` (validated there); returns its body index."""
+        for attr in ("position_collection", "velocity_collection", "omega_collection"):
+            a = np.asarray(getattr(self, attr))
+            if a.shape != (3, 1):
+                raise UsageValueError(f"{name}: {attr} must have shape (3, 1), got {a.shape}")
+        for attr in (
+            "director_collection",
+            "mass_second_moment_of_inertia",
+            "inv_mass_second_moment_of_inertia",
+        ):
+            a = np.asarray(getattr(self, attr))
+            if a.shape != (3, 3, 1):
+                raise UsageValueError(f"{name}: {attr} must have shape (3, 3, 1), got {a.shape}")
+        return engine.add_rigid_body(
+            type(self).__name__,
+            self.position_collection[:, 0].copy(),
+            self.velocity_collection[:, 0].copy(),
+            self.omega_collection[:, 0].copy(),
+            np.ascontiguousarray(self.director_collection[:, :, 0]),
+            float(self.mass),
+            np.ascontiguousarray(self.mass_second_moment_of_inertia[:, :, 0]),
+            np.ascontiguousarray(self.inv_mass_second_moment_of_inertia[:, :, 0]),
+            float(self.radius),
+            float(self.length),
+            name,
+        )
+
+    def bind_engine(self, engine, body: int) -> None:
+        """Replace this body's arrays by views of body ``body`` of ``engine``."""
+        for attr in BODY_ARRAYS:
+            view = engine.body_view(body, attr)
+            view[...] = getattr(self, attr)  # loads added before finalize are kept
+            setattr(self, attr, view)
 
     def compute_position_center_of_mass(self):
         """Centre of mass (3,) [m]."""
@@ -34,7 +88,7 @@ class HeldRigidBody:
         return 0.5 * np.einsum("ik,ik->k", self.omega_collection, jw).sum()
 
 
-class Cylinder(HeldRigidBody):
+class Cylinder(RigidBody):
     """Rigid cylinder (PyElastica ``Cylinder``), PyElastica's constructor and arrays.
 
     Parameters
@@ -94,9 +148,8 @@ class Cylinder(HeldRigidBody):
         self.external_torques = np.zeros((3, 1))
 
 
-class Sphere(HeldRigidBody):
-    """Rigid sphere (PyElastica ``Sphere``), PyElastica's constructor and arrays; like a
-    `Cylinder`, it takes part in contact when a FixedConstraint holds it.
+class Sphere(RigidBody):
+    """Rigid sphere (PyElastica ``Sphere``), PyElastica's constructor and arrays.
 
     Parameters
     ----------

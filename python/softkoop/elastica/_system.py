@@ -15,7 +15,7 @@ import numpy as np
 from ._contact import Contact
 from ._errors import DOCS_PAGE, FinalizeError, UsageValueError, unsupported
 from ._mixins import CallBacks, Connections, Constraints, Damping, Forcing
-from ._rigid_bodies import HeldRigidBody
+from ._rigid_bodies import RigidBody
 from ._rod import CosseratRod
 from ._surfaces import Plane
 
@@ -41,12 +41,12 @@ class BaseSystemCollection(MutableSequence):
 
     # ---- MutableSequence ----
     def _check_type(self, system) -> bool:
-        if not isinstance(system, (CosseratRod, Plane, HeldRigidBody)):
+        if not isinstance(system, (CosseratRod, Plane, RigidBody)):
             name = type(system).__name__
             raise unsupported(
                 f"softkoop.elastica: systems of type {name} are not supported (only "
-                "softkoop.elastica.CosseratRod straight rods, Plane surfaces and held "
-                "Cylinder/Sphere bodies; pyelastica objects cannot be added)"
+                "softkoop.elastica.CosseratRod straight rods, Plane surfaces and "
+                "Cylinder/Sphere rigid bodies; pyelastica objects cannot be added)"
             )
         missing = [m for m in system.REQUISITE_MODULES if not isinstance(self, m)]
         if missing:  # a ring rod needs Constraints (its periodic boundary is one), as in PyElastica

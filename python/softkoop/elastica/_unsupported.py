@@ -35,8 +35,8 @@ def _make(name: str, what: str):
 
 
 _CLASSES = {
-    "CylinderPlaneContact": "contact with rigid bodies",
-    "RigidBodyBase": "rigid bodies",
+    "CylinderPlaneContact": "contact of a rigid cylinder with a plane",
+    "RigidBodyBase": "user-defined rigid bodies (Cylinder and Sphere are supported)",
 }
 
 globals().update({n: _make(n, w) for n, w in _CLASSES.items()})

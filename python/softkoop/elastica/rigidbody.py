@@ -1,5 +1,5 @@
-"""``elastica.rigidbody`` layout: ``from softkoop.elastica.rigidbody import Cylinder, Sphere`` (held in
-place by a FixedConstraint; see docs/elastica.md, "Contact")."""
+"""``elastica.rigidbody`` layout: ``from softkoop.elastica.rigidbody import Cylinder, Sphere`` (free, or
+held in place by a FixedConstraint; see docs/elastica.md, "Contact")."""
 
 from ._rigid_bodies import Cylinder, Sphere
 from ._unsupported import missing_names

@@ -33,8 +33,10 @@ inline Vec3 element_edge(const Rod& r, int k) {
 void rod_aabb(const Rod& r, double lo[3], double hi[3], bool with_length = true);
 
 /// Shortest vector from segment (x1, x1 + e1) to segment (x2, x2 + e2), PyElastica's
-/// `_find_min_dist` (its parallel test, clipping and end-point candidates).
-Vec3 segment_distance(const Vec3& x1, const Vec3& e1, const Vec3& x2, const Vec3& e2);
+/// `_find_min_dist` (its parallel test, clipping and end-point candidates). `s_out`, if given,
+/// receives the parameter s of the closest point x2 + s·e2 on the second segment.
+Vec3 segment_distance(const Vec3& x1, const Vec3& e1, const Vec3& x2, const Vec3& e2,
+                      double* s_out = nullptr);
 
 /// Shortest vector from segment (x1, x1 + e1) to the point x2 (`_find_min_dist_cylinder_sphere`).
 Vec3 point_distance(const Vec3& x1, const Vec3& e1, const Vec3& x2);

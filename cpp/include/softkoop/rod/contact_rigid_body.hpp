@@ -35,12 +35,18 @@ struct StaticBody {
 /// velocity_damping [N·s/m], friction (Coulomb coefficient), all finite and >= 0.
 class RodRigidBodyContact final : public Interaction {
  public:
+  /// `free_body` >= 0: the body is the system's free rigid body of that index (RodSystem::add_body;
+  /// `body` then gives its shape, radius and length): its pose and velocity are read at every
+  /// evaluation and the reaction (Σ 2 F_k on the body, torque Q Σ (p_k − x_c) × 2 F_k about its
+  /// centre for a cylinder, p_k the contact point on its axis) is added to its loads.
   RodRigidBodyContact(int rod, const StaticBody& body, double k, double nu, double velocity_damping,
-                      double friction);
+                      double friction, int free_body = -1);
   std::unique_ptr<Interaction> clone() const override {
     return std::make_unique<RodRigidBodyContact>(*this);
   }
   void apply(std::vector<Rod>& rods, double time) override;
+  void apply_with_bodies(std::vector<Rod>& rods, std::vector<RigidBody>& bodies,
+                         double time) override;
   std::vector<int> rods() const override { return {rod_}; }
   std::string name() const override {
     return body_.shape == StaticBody::Shape::Sphere ? "RodSphereContact" : "RodCylinderContact";
@@ -50,9 +56,12 @@ class RodRigidBodyContact final : public Interaction {
  private:
   /// True if the broad-phase boxes of the rod and the body do not overlap.
   bool pruned(const Rod& r) const;
+  /// The contact forces on the rod; `free` (or nullptr for a static body) gets the reaction.
+  void contact(Rod& r, const Vec3& body_velocity, RigidBody* free);
 
   int rod_;
-  StaticBody body_;
+  int free_body_;
+  StaticBody body_;  // a free body's pose is copied in at each evaluation
   double k_, nu_, c_v_, mu_;
 };
 

@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include "softkoop/rod/rigid_body.hpp"
 #include "softkoop/rod/rod.hpp"
 
 namespace softkoop::rod {
@@ -19,6 +20,12 @@ class Interaction {
   virtual std::unique_ptr<Interaction> clone() const = 0;
   /// Accumulate into rods[...].external_forces (lab, nodes) / external_torques (local, elements).
   virtual void apply(std::vector<Rod>& rods, double time) = 0;
+  /// apply() for a system with free rigid bodies; an object that acts on a body overrides it
+  /// and accumulates into bodies[...].external_forces (lab) / external_torques (body frame).
+  virtual void apply_with_bodies(std::vector<Rod>& rods, std::vector<RigidBody>& /*bodies*/,
+                                 double time) {
+    apply(rods, time);
+  }
   /// Number of control inputs this object reads (0 for passive forcings and joints).
   virtual int n_inputs() const { return 0; }
   /// Set the control inputs (n_inputs() values). Called between steps.

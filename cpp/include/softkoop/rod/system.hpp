@@ -29,6 +29,11 @@ class RodSystem {
 
   /// Add a rod (validated); returns its index.
   int add_rod(const RodSpec& spec, const std::string& name = "");
+  /// Add a free rigid body (validated); returns its index. The steppers drift and kick it with
+  /// the rods; interactions reach it through Interaction::apply_with_bodies.
+  int add_body(const RigidBody& body, const std::string& name = "");
+  std::vector<RigidBody>& bodies() { return bodies_; }
+  const std::vector<RigidBody>& bodies() const { return bodies_; }
   /// Add a forcing or joint; returns the offset of its inputs in the system's input vector.
   int add_interaction(std::unique_ptr<Interaction> obj);
   void add_constraint(int rod, std::unique_ptr<Constraint> bc);
@@ -108,11 +113,14 @@ class RodSystem {
   /// The step's last drift: kinematic() that records which rods are certainly finite.
   void last_kinematic(double prefac);
   [[noreturn]] void throw_diverged(int rod) const;
+  void check_bodies_finite() const;
   /// consume_external: zero each rod's F_ext, C_ext after its kick (PositionVerlet).
   /// workspace: see step().
   void dynamic(double dt, bool consume_external, bool workspace);
 
   std::vector<Rod> rods_;
+  std::vector<RigidBody> bodies_;  // free rigid bodies (none in a rods-only system)
+  std::vector<std::string> body_names_;
   std::vector<std::string> names_;
   std::vector<std::unique_ptr<Interaction>> interactions_;
   std::vector<int> input_offsets_;
