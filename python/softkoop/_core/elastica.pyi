@@ -56,6 +56,14 @@ class Engine:
         """
         OneEndFixedBC: node 0 / element 0 held at the given position (3,) and directors (3, 3).
         """
+    def add_rigid_body(self, shape: str, position: numpy.ndarray, velocity: numpy.ndarray, omega: numpy.ndarray, directors: numpy.ndarray, mass: typing.SupportsFloat | typing.SupportsIndex, inertia: numpy.ndarray, inv_inertia: numpy.ndarray, radius: typing.SupportsFloat | typing.SupportsIndex, length: typing.SupportsFloat | typing.SupportsIndex, name: str = '') -> int:
+        """
+        Add a free rigid body ('Cylinder' | 'Sphere'): position, velocity (3,) [m, m/s, lab], omega (3,) [rad/s, body frame], directors (3, 3) (rows d1, d2, d3), mass [kg], inertia and its inverse (3, 3) [kg·m², body frame], radius and length [m]. Returns its body index.
+        """
+    def add_rigid_body_gravity(self, body: typing.SupportsInt | typing.SupportsIndex, acc_gravity: numpy.ndarray) -> None:
+        """
+        GravityForces on a free rigid body: acc_gravity (3,) [m/s²].
+        """
     def add_ring_boundary(self, rod: typing.SupportsInt | typing.SupportsIndex) -> None:
         """
         Ghost synchronisation of a ring rod stored padded (n + 2 elements); call after every other constraint and damper of the system is added.
@@ -72,9 +80,9 @@ class Engine:
         """
         RodPlaneContactWithAnisotropicFriction; mu arrays [forward, backward, sideways].
         """
-    def add_rod_rigid_body_contact(self, rod: typing.SupportsInt | typing.SupportsIndex, shape: str, center: numpy.ndarray, directors: numpy.ndarray, radius: typing.SupportsFloat | typing.SupportsIndex, length: typing.SupportsFloat | typing.SupportsIndex, k: typing.SupportsFloat | typing.SupportsIndex, nu: typing.SupportsFloat | typing.SupportsIndex, velocity_damping_coefficient: typing.SupportsFloat | typing.SupportsIndex, friction_coefficient: typing.SupportsFloat | typing.SupportsIndex) -> None:
+    def add_rod_rigid_body_contact(self, rod: typing.SupportsInt | typing.SupportsIndex, shape: str, center: numpy.ndarray, directors: numpy.ndarray, radius: typing.SupportsFloat | typing.SupportsIndex, length: typing.SupportsFloat | typing.SupportsIndex, k: typing.SupportsFloat | typing.SupportsIndex, nu: typing.SupportsFloat | typing.SupportsIndex, velocity_damping_coefficient: typing.SupportsFloat | typing.SupportsIndex, friction_coefficient: typing.SupportsFloat | typing.SupportsIndex, free_body: typing.SupportsInt | typing.SupportsIndex = -1) -> None:
         """
-        RodCylinderContact / RodSphereContact with a static body: shape 'Cylinder' | 'Sphere', centre (3,) [m], directors (3, 3) (rows d1, d2, d3), radius and length [m], k [N/m], nu [N·s/m].
+        RodCylinderContact / RodSphereContact with a static body: shape 'Cylinder' | 'Sphere', centre (3,) [m], directors (3, 3) (rows d1, d2, d3), radius and length [m], k [N/m], nu [N·s/m]; free_body >= 0: the free rigid body of that index (add_rigid_body), which then receives the reaction.
         """
     def add_rod_rod_contact(self, rod_one: typing.SupportsInt | typing.SupportsIndex, rod_two: typing.SupportsInt | typing.SupportsIndex, k: typing.SupportsFloat | typing.SupportsIndex, nu: typing.SupportsFloat | typing.SupportsIndex) -> None:
         """
@@ -103,6 +111,10 @@ class Engine:
     def advance(self, n_steps: typing.SupportsInt | typing.SupportsIndex, dt: typing.SupportsFloat | typing.SupportsIndex, pefrl: bool = False) -> float:
         """
         Run n_steps steps in C++ with the GIL released; returns the time. Call refresh_constants first if the rods' constant arrays may have been written, and update_radius after it if the radius is read.
+        """
+    def body_view(self, body: typing.SupportsInt | typing.SupportsIndex, name: str) -> numpy.ndarray:
+        """
+        Zero-copy numpy view of a free rigid body's array ((3, 1) or (3, 3, 1)).
         """
     def check_time_step(self, dt: typing.SupportsFloat | typing.SupportsIndex) -> None:
         """
