@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "softkoop/rod/constraint.hpp"
+#include "softkoop/rod/contact_cylinder_plane.hpp"
 #include "softkoop/rod/contact_plane.hpp"
 #include "softkoop/rod/contact_rigid_body.hpp"
 #include "softkoop/rod/contact_rod.hpp"
@@ -418,6 +419,18 @@ void bind_elastica(py::module_& root) {
           },
           py::arg("body"), py::arg("acc_gravity"),
           "GravityForces on a free rigid body: acc_gravity (3,) [m/s²].")
+      .def(
+          "add_cylinder_plane_contact",
+          [](Engine& e, int body, const py::array& origin, const py::array& normal, double k,
+             double nu) {
+            if (body < 0 || body >= static_cast<int>(e.sys.bodies().size()))
+              throw InvalidArgument("body index " + std::to_string(body) + " out of range");
+            e.sys.add_interaction(std::make_unique<rod::CylinderPlaneContact>(
+                body, to_vec3(origin, "plane origin"), to_vec3(normal, "plane normal"), k, nu));
+          },
+          py::arg("body"), py::arg("origin"), py::arg("normal"), py::arg("k"), py::arg("nu"),
+          "CylinderPlaneContact of a free cylinder with a plane: origin (3,) [m], unit normal "
+          "(3,), k [N/m], nu [N·s/m].")
       .def(
           "body_view",
           [](py::object self, int body, const std::string& name) {

@@ -362,11 +362,7 @@ def test_unsupported_features_raise_not_implemented():
     r1, r2 = arm(), arm()
     sim.append(r1)
     sim.append(r2)
-    with pytest.raises(NotImplementedError, match="CylinderPlaneContact"):
-        sim.detect_contact_between(r1, r2).using(ea.CylinderPlaneContact, k=1.0, nu=0.0)
-    with pytest.raises(NotImplementedError, match="CylinderPlaneContact"):
-        sim.detect_contact_between(r1, r2).using(elastica.CylinderPlaneContact, k=1.0, nu=0.0)
-    for name in ("CylinderPlaneContact", "RigidBodyBase", "RayleighDissipation"):
+    for name in ("RigidBodyBase", "RayleighDissipation"):
         with pytest.raises(NotImplementedError, match=name):
             getattr(ea, name)()
     with pytest.raises(NotImplementedError, match="Cylinder"):

@@ -135,3 +135,48 @@ def test_free_body_rejects_other_forcings():
     sim.add_forcing_to(sim[1]).using(sk.UniformForces, force=1.0, direction=np.array([1.0, 0, 0]))
     with pytest.raises(NotImplementedError, match="GravityForces"):
         sim.finalize()
+
+
+def _cylinder_on_plane(ea, stepper):
+    """A tilted free cylinder dropped with a sideways speed onto the plane z = 0."""
+
+    class Sim(ea.BaseSystemCollection, ea.Forcing, ea.Contact, ea.CallBacks):
+        pass
+
+    sim = Sim()
+    rod = ea.CosseratRod.straight_rod(
+        4, np.array([5.0, 0.0, 0.0]), np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0]),
+        0.1, 0.005, 1000.0, youngs_modulus=1e5,
+    )  # fmt: skip
+    sim.append(rod)
+    cylinder = ea.Cylinder(
+        start=np.array([0.0, 0.0, 0.02]),
+        direction=np.array([0.0, 0.0, 1.0]),
+        normal=np.array([1.0, 0.0, 0.0]),
+        base_length=0.1,
+        base_radius=0.02,
+        density=1000.0,
+    )
+    cylinder.velocity_collection[:, 0] = [0.2, 0.0, -0.3]
+    plane = ea.Plane(plane_origin=np.zeros(3), plane_normal=np.array([0.0, 0.0, 1.0]))
+    sim.append(cylinder)
+    sim.append(plane)
+    sim.add_forcing_to(cylinder).using(ea.GravityForces, acc_gravity=G)
+    sim.detect_contact_between(cylinder, plane).using(ea.CylinderPlaneContact, k=1e3, nu=5.0)
+    store = scripts.record(
+        ea, sim, cylinder, 100,
+        lambda b: (b.position_collection.copy(), b.velocity_collection.copy()),
+    )  # fmt: skip
+    scripts.integrate(ea, sim, 3000, DT, stepper)
+    return scripts.columns(store)
+
+
+@pytest.mark.parametrize("stepper", ["PositionVerlet", "PEFRL"])
+def test_cylinder_rests_on_plane_like_pyelastica(stepper):
+    xr, vr = _cylinder_on_plane(elastica, stepper)
+    xs, vs = _cylinder_on_plane(sk, stepper)
+    np.testing.assert_allclose(xs, xr, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(vs, vr, rtol=0, atol=1e-9)
+    # The plane stopped the fall: the centre ends near half a length above it, not below.
+    assert xs[-1, 2, 0] > 0.04
+    assert abs(xs[-1, 0, 0] - (0.2 * 0.3)) < 1e-9  # no friction: it keeps sliding along x

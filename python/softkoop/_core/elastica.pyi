@@ -16,6 +16,10 @@ class Engine:
         """
         AnalyticalLinearDamper; protocol 'damping_constant' | 'uniform' | 'physical'.
         """
+    def add_cylinder_plane_contact(self, body: typing.SupportsInt | typing.SupportsIndex, origin: numpy.ndarray, normal: numpy.ndarray, k: typing.SupportsFloat | typing.SupportsIndex, nu: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        """
+        CylinderPlaneContact of a free cylinder with a plane: origin (3,) [m], unit normal (3,), k [N/m], nu [N·s/m].
+        """
     def add_endpoint_forces(self, rod: typing.SupportsInt | typing.SupportsIndex, start_force: numpy.ndarray, end_force: numpy.ndarray, ramp_up_time: typing.SupportsFloat | typing.SupportsIndex) -> None:
         """
         EndpointForces (lab, [N]), ramped over ramp_up_time [s].

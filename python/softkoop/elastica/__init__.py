@@ -8,7 +8,7 @@ EndpointForcesSinusoidal, MuscleTorques, MuscleTorquesWithVaryingBetaSplines, Sl
 AnalyticalLinearDamper, LaplaceDissipationFilter; FreeJoint, HingeJoint, FixedJoint,
 get_relative_rotation_two_systems; the Contact mixin with Plane, RodPlaneContact,
 RodPlaneContactWithAnisotropicFriction, RodRodContact, RodSelfContact, RodCylinderContact and
-RodSphereContact with a held Cylinder or Sphere; CallBackBaseClass; PositionVerlet, PEFRL;
+RodSphereContact with a free or held Cylinder or Sphere, CylinderPlaneContact; CallBackBaseClass; PositionVerlet, PEFRL;
 integrate, extend_stepper_interface; save_state, load_state; the rod methods callbacks use
 (centre of mass, energies); PyElastica's submodule layout (``softkoop.elastica.external_forces``,
 ``.boundary_conditions``, ``.joint``, ``.dissipation``, ``.callback_functions``, ``.modules``,
@@ -33,6 +33,7 @@ from ._constraints import (
     OneEndFixedBC,
 )
 from ._contact import (
+    CylinderPlaneContact,
     NoContact,
     RodCylinderContact,
     RodPlaneContact,
@@ -175,6 +176,7 @@ __all__ = [
     "RodSelfContact",
     "RodCylinderContact",
     "RodSphereContact",
+    "CylinderPlaneContact",
     "Plane",
     "Cylinder",
     "Sphere",

@@ -160,10 +160,30 @@ class RodSphereContact(RodCylinderContact):
         return [Sphere]
 
 
+class CylinderPlaneContact(NoContact):
+    """Contact of a free `Cylinder` (first system) with a `Plane` (second system), Gazzola et
+    al. 2018, eq. 4.8 as PyElastica applies it: with d the distance of the centre of mass from
+    the plane minus half the length (the orientation is not considered), the plane cancels the
+    part of the body's force pushing into it, plus a spring ``k`` [N/m] on the penetration and a
+    damper ``nu`` [N·s/m] on the normal velocity; nothing acts while d > 1e-4 m."""
+
+    def __init__(self, k: float, nu: float) -> None:
+        super().__init__()
+        self.k = np.float64(k)
+        self.nu = np.float64(nu)
+        self.surface_tol = np.float64(1.0e-4)
+
+    @property
+    def _allowed_system_one(self) -> list:
+        return [Cylinder]
+
+    @property
+    def _allowed_system_two(self) -> list:
+        return [Plane]
+
+
 # Names of PyElastica 1.0.0 contacts the engine does not run (name -> what it needs).
-UNSUPPORTED_CONTACTS = {
-    "CylinderPlaneContact": "contact of a rigid cylinder with a plane",
-}
+UNSUPPORTED_CONTACTS: dict = {}
 
 BUILTIN_CONTACTS = (
     RodPlaneContact,
@@ -172,6 +192,7 @@ BUILTIN_CONTACTS = (
     RodSelfContact,
     RodSphereContact,
     RodCylinderContact,
+    CylinderPlaneContact,
 )
 
 
@@ -355,6 +376,13 @@ def compile_contact(c, proxy, systems: list, bodies: dict, index: dict) -> None:
         return
     if builtin is RodSelfContact:
         c.engine.add_rod_self_contact(index[i1], k, nu)
+        return
+    if builtin is CylinderPlaneContact:
+        # On a held cylinder the plane's force is discarded by the constraint: nothing to add.
+        if i1 in bodies:
+            c.engine.add_cylinder_plane_contact(
+                bodies[i1], two.origin.reshape(3), two.normal, k, nu
+            )
         return
     if builtin in (RodCylinderContact, RodSphereContact):
         c.engine.add_rod_rigid_body_contact(

@@ -35,7 +35,6 @@ def _make(name: str, what: str):
 
 
 _CLASSES = {
-    "CylinderPlaneContact": "contact of a rigid cylinder with a plane",
     "RigidBodyBase": "user-defined rigid bodies (Cylinder and Sphere are supported)",
 }
 

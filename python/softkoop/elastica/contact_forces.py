@@ -1,6 +1,7 @@
 """``elastica.contact_forces`` layout: ``from softkoop.elastica.contact_forces import ...``."""
 
 from ._contact import (
+    CylinderPlaneContact,
     NoContact,
     RodCylinderContact,
     RodPlaneContact,
@@ -23,6 +24,7 @@ __all__ = [
     "RodPlaneContactWithAnisotropicFriction",
     "Plane",
     "RodSphereContact",
+    "CylinderPlaneContact",
     "Cylinder",
     "Sphere",
     "RodBase",
@@ -30,7 +32,6 @@ __all__ = [
 __getattr__ = missing_names(
     "softkoop.elastica.contact_forces",
     {
-        "CylinderPlaneContact": "a rigid body moving under contact",
         "common_check_systems_different": "PyElastica's contact validity helper",
         "common_check_systems_identity": "PyElastica's contact validity helper",
         "common_check_systems_validity": "PyElastica's contact validity helper",
