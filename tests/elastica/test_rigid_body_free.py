@@ -14,18 +14,22 @@ DT = scripts.DT
 G = np.array([0.0, 0.0, -9.80665])
 
 
+def _far_rod(ea):
+    """A rod far from every body (the engine needs a rod)."""
+    return ea.CosseratRod.straight_rod(
+        4, np.array([5.0, 0.0, 0.0]), np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0]),
+        0.1, 0.005, 1000.0, youngs_modulus=1e5,
+    )  # fmt: skip
+
+
 def _body_alone(ea, body, gravity):
-    """A simulator with ``body`` and a rod far away from it (the engine needs a rod)."""
+    """A simulator with ``body`` and a rod far away from it."""
 
     class Sim(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.CallBacks):
         pass
 
     sim = Sim()
-    rod = ea.CosseratRod.straight_rod(
-        4, np.array([5.0, 0.0, 0.0]), np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0]),
-        0.1, 0.005, 1000.0, youngs_modulus=1e5,
-    )  # fmt: skip
-    sim.append(rod)
+    sim.append(_far_rod(ea))
     sim.append(body)
     if gravity:
         sim.add_forcing_to(body).using(ea.GravityForces, acc_gravity=G)
@@ -144,11 +148,7 @@ def _cylinder_on_plane(ea, stepper):
         pass
 
     sim = Sim()
-    rod = ea.CosseratRod.straight_rod(
-        4, np.array([5.0, 0.0, 0.0]), np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0]),
-        0.1, 0.005, 1000.0, youngs_modulus=1e5,
-    )  # fmt: skip
-    sim.append(rod)
+    sim.append(_far_rod(ea))
     cylinder = ea.Cylinder(
         start=np.array([0.0, 0.0, 0.02]),
         direction=np.array([0.0, 0.0, 1.0]),

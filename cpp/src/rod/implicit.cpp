@@ -41,6 +41,9 @@ void check_implicit_support(const RodSystem& sys) {
     throw NotImplemented(
         "stepper='implicit': systems of " + std::to_string(sys.n_rods()) +
         " rods are not supported yet (single rods only); use stepper='PositionVerlet'");
+  if (!sys.bodies().empty())
+    throw NotImplemented(
+        "stepper='implicit': free rigid bodies are not supported; use stepper='PositionVerlet'");
   for (const auto& obj : sys.interactions())
     if (!is_local_forcing(*obj))
       throw NotImplemented(

@@ -61,11 +61,9 @@ class NoContact:
         """Add the contact forces between the two systems in place (default: nothing)."""
 
 
-class RodPlaneContact(NoContact):
-    """Rod–plane contact (Gazzola et al. 2018, eq. 4.8): the plane cancels the part of each
-    element's total force pushing into it, plus a spring ``k`` [N/m] on the penetration and a
-    damper ``nu`` [N·s/m] on the normal velocity; elements farther than 1e-4 m feel nothing.
-    The rod is the first system, the `Plane` the second."""
+class _PlaneSpringDamper(NoContact):
+    """What the plane contacts share: a spring ``k`` [N/m], a damper ``nu`` [N·s/m] and
+    PyElastica's contact tolerance of 1e-4 m; the `Plane` is the second system."""
 
     def __init__(self, k: float, nu: float) -> None:
         super().__init__()
@@ -76,6 +74,13 @@ class RodPlaneContact(NoContact):
     @property
     def _allowed_system_two(self) -> list:
         return [Plane]
+
+
+class RodPlaneContact(_PlaneSpringDamper):
+    """Rod–plane contact (Gazzola et al. 2018, eq. 4.8): the plane cancels the part of each
+    element's total force pushing into it, plus a spring ``k`` [N/m] on the penetration and a
+    damper ``nu`` [N·s/m] on the normal velocity; elements farther than 1e-4 m feel nothing.
+    The rod is the first system, the `Plane` the second."""
 
 
 class RodPlaneContactWithAnisotropicFriction(NoContact):
@@ -160,26 +165,16 @@ class RodSphereContact(RodCylinderContact):
         return [Sphere]
 
 
-class CylinderPlaneContact(NoContact):
+class CylinderPlaneContact(_PlaneSpringDamper):
     """Contact of a free `Cylinder` (first system) with a `Plane` (second system), Gazzola et
     al. 2018, eq. 4.8 as PyElastica applies it: with d the distance of the centre of mass from
     the plane minus half the length (the orientation is not considered), the plane cancels the
     part of the body's force pushing into it, plus a spring ``k`` [N/m] on the penetration and a
     damper ``nu`` [N·s/m] on the normal velocity; nothing acts while d > 1e-4 m."""
 
-    def __init__(self, k: float, nu: float) -> None:
-        super().__init__()
-        self.k = np.float64(k)
-        self.nu = np.float64(nu)
-        self.surface_tol = np.float64(1.0e-4)
-
     @property
     def _allowed_system_one(self) -> list:
         return [Cylinder]
-
-    @property
-    def _allowed_system_two(self) -> list:
-        return [Plane]
 
 
 # Names of PyElastica 1.0.0 contacts the engine does not run (name -> what it needs).
