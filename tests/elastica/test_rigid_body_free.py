@@ -99,7 +99,7 @@ def test_free_cylinder_spins_like_pyelastica(stepper):
     assert es == pytest.approx(er, rel=1e-12)
 
 
-def _rod_hits_body(ea, sphere):
+def _rod_hits_body(ea, sphere, stepper="PositionVerlet"):
     sim, rod, body, n_steps = scripts.rod_on_body(ea, n_steps=1500, fixed=False, sphere=sphere)
     store = scripts.record(
         ea,
@@ -114,14 +114,16 @@ def _rod_hits_body(ea, sphere):
             (s[0].mass * s[0].velocity_collection).sum(axis=1) + s[1].mass * s[1].velocity_collection[:, 0],
         ),
     )  # fmt: skip
-    scripts.integrate(ea, sim, n_steps, DT)
+    scripts.integrate(ea, sim, n_steps, DT, stepper)
     return scripts.columns(store) + (rod.mass.sum(),)
 
 
-@pytest.mark.parametrize("sphere", [False, True])
-def test_rod_hits_free_body(sphere):
-    xr, br, vr, wr, _, _ = _rod_hits_body(elastica, sphere)
-    xs, bs, vs, ws, ps, m_rod = _rod_hits_body(sk, sphere)
+@pytest.mark.parametrize(
+    "sphere,stepper", [(False, "PositionVerlet"), (True, "PositionVerlet"), (False, "PEFRL")]
+)
+def test_rod_hits_free_body(sphere, stepper):
+    xr, br, vr, wr, _, _ = _rod_hits_body(elastica, sphere, stepper)
+    xs, bs, vs, ws, ps, m_rod = _rod_hits_body(sk, sphere, stepper)
     np.testing.assert_allclose(xs, xr, rtol=0, atol=1e-9)
     np.testing.assert_allclose(bs, br, rtol=0, atol=1e-9)
     np.testing.assert_allclose(vs, vr, rtol=0, atol=1e-9)
@@ -129,6 +131,8 @@ def test_rod_hits_free_body(sphere):
     assert np.abs(vs[-1]).max() > 1e-3  # the rod pushed the body
     if not sphere:
         assert np.abs(ws[-1]).max() > 1e-3  # off-centre: it also turned the cylinder
+    if stepper == "PEFRL":
+        return  # its loads accumulate over the stages: no simple momentum balance
     # Contact is internal: the momentum changes only by the rod's weight m g t.
     t = np.arange(len(ps)) * 100 * DT
     np.testing.assert_allclose(ps - ps[0], np.outer(t, m_rod * G), rtol=0, atol=1e-12)
