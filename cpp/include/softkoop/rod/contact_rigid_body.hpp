@@ -1,9 +1,10 @@
 #pragma once
-// Contact of a rod with a static rigid cylinder or sphere, with the semantics and floating-point
-// order of PyElastica 1.0.0's `RodCylinderContact` / `RodSphereContact`
-// (elastica/_contact_functions.py) when the body is held by a FixedConstraint (zero velocity,
-// fixed pose): the forces on the body are then discarded by its constraint, so only the rod's
-// side is computed.
+// Contact of a rod with a rigid cylinder or sphere, with the semantics and floating-point order
+// of PyElastica 1.0.0's `RodCylinderContact` / `RodSphereContact`
+// (elastica/_contact_functions.py). A body held by a FixedConstraint (zero velocity, fixed pose)
+// is a StaticBody: the forces on it are discarded by its constraint, so only the rod's side is
+// computed. A free body (RodSystem::add_body) is read at every evaluation, its velocity enters
+// the relative velocity, and it receives the reaction.
 //
 // Per rod element (PyElastica takes the element centre as the start of its segment l_k t_k):
 // the shortest distance d to the cylinder's axis segment (the sphere's centre), overlap
@@ -31,7 +32,7 @@ struct StaticBody {
   double length = 0.0;
 };
 
-/// RodCylinderContact / RodSphereContact against a static body. k [N/m], nu [N·s/m],
+/// RodCylinderContact / RodSphereContact against a static or free body. k [N/m], nu [N·s/m],
 /// velocity_damping [N·s/m], friction (Coulomb coefficient), all finite and >= 0.
 class RodRigidBodyContact final : public Interaction {
  public:
