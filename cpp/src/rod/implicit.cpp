@@ -50,6 +50,9 @@ const FreeJoint* as_supported_joint(const Interaction& obj) {
 void check_implicit_support(const RodSystem& sys) {
   require(sys.finalized(), "implicit stepper: the system must be finalized");
   require(sys.n_rods() >= 1, "implicit stepper: the system has no rods; add a rod first");
+  if (!sys.bodies().empty())
+    throw NotImplemented(
+        "stepper='implicit': free rigid bodies are not supported; use stepper='PositionVerlet'");
   for (const auto& obj : sys.interactions())
     if (!is_local_forcing(*obj) && !as_supported_joint(*obj))
       throw NotImplemented(
