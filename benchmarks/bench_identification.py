@@ -7,7 +7,8 @@ Datasets (simulated in memory with softkoop.data, cached as .npz under --cache):
   job          the main job's open-loop set (configs/arm_csu.toml's [data] section)
 
 Models: EDMD (d = 1, 2; degree 1, 2; thin-plate RBFs), bilinear EDMD, kinematic linear and
-kinematic bilinear (softkoop.kinematic_model, exact forward-kinematics read-out), plus one
+kinematic bilinear (softkoop.kinematic_model, exact forward-kinematics read-out), the deep
+model with linear and bilinear latent dynamics (_deep_forms.py, --deep-epochs), plus one
 "physics_floor" line per dataset: the plant against itself under 1e-9 input noise.
 
 Figures per (dataset, model), on the held-out trajectories (physical units, m):
@@ -46,7 +47,9 @@ FLOOR_NOISE = 1e-9
 QUICK_SKIP = (
     "edmd_d1_deg2",
     "kinematic_linear_d1_deg2",
-)  # N = 1128: minutes per fit on the larger sets
+    "deep_linear",
+    "deep_bilinear",
+)  # N = 1128: minutes per fit on the larger sets; deep training: minutes per epoch budget
 
 
 # ---------------------------------------------------------------------------------- data
@@ -195,7 +198,8 @@ def physics_floor(Yte, Yfloor):
 
 
 # ---------------------------------------------------------------------------------- models
-def estimators(rod_model):
+def estimators(rod_model, deep_epochs: int = 20, threads: int = 2):
+    from _deep_forms import deep_forms
     from softkoop.bilinear import BilinearEDMD
     from softkoop.edmd import EDMD
     from softkoop.kinematic_model import KinematicEDMD
@@ -215,6 +219,7 @@ def estimators(rod_model):
             rod_model, "linear", delays=1, degree=2, alpha=1e-6
         ),  # not in --quick
         "kinematic_bilinear_d1": lambda: KinematicEDMD(rod_model, "bilinear", delays=1, alpha=1e-6),
+        **deep_forms(deep_epochs, threads),  # not in --quick
     }
 
 
@@ -230,6 +235,9 @@ def main(argv=None):
     ap.add_argument("--deep-train", type=int, default=200)
     ap.add_argument("--deep-test", type=int, default=50)
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument(
+        "--deep-epochs", type=int, default=20, help="training epochs of the deep forms"
+    )
     ap.add_argument(
         "--muscle-profile",
         choices=["material", "current"],
@@ -269,7 +277,7 @@ def main(argv=None):
                 **sizes,
             }
         )
-        for mname, make in estimators(data["model"]).items():
+        for mname, make in estimators(data["model"], args.deep_epochs, args.threads).items():
             if args.floor_only or (args.models and mname not in args.models):
                 continue
             if args.quick and mname in QUICK_SKIP and not args.models:
@@ -304,6 +312,7 @@ def main(argv=None):
                     **rec,
                     "fit_s": fit_s,
                     "n_state": int(est.model_.n_state),
+                    **({"deep": est.info_} if hasattr(est, "info_") else {}),
                     "warnings": sorted({str(w.message)[:120] for w in caught}),
                     **sizes,
                 }

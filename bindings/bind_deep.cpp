@@ -111,8 +111,9 @@ void bind_precision(py::module_& m, const std::string& suffix) {
       .def(py::init([](Index p, Index m_in, std::vector<Index> enc, std::vector<Index> dec,
                        const std::string& activation, double lambda1, double lambda2,
                        double weight_decay, int n_steps, std::uint64_t seed, int threads,
-                       bool state_inclusive, Index n_decoded) {
+                       bool state_inclusive, Index n_decoded, bool bilinear) {
              kd::Architecture a;
+             a.bilinear = bilinear;
              a.state_inclusive = state_inclusive;
              a.n_decoded = n_decoded;
              a.n_outputs = p;
@@ -131,14 +132,18 @@ void bind_precision(py::module_& m, const std::string& suffix) {
            py::arg("activation"), py::arg("lambda1"), py::arg("lambda2"), py::arg("weight_decay"),
            py::arg("n_steps"), py::arg("seed"), py::arg("threads"),
            py::arg("state_inclusive") = false, py::arg("n_decoded") = 0,
+           py::arg("bilinear") = false,
            "state_inclusive: z = [x; phi(x)], Koopman bias, decoder = first n_decoded rows of x "
-           "plus the decoder MLP of phi (autoencoder.hpp).")
+           "plus the decoder MLP of phi (autoencoder.hpp). bilinear: z+ = K z + B u + "
+           "sum_i u_i H_i z (block 'H' = [H_1 ... H_m], zero-initialised).")
       .def_property_readonly("n_parameters", [](const Net& n) { return n.model.n_parameters(); })
       .def_property_readonly("latent", [](const Net& n) { return n.model.latent(); })
       .def_property_readonly("n_decoded",
                              [](const Net& n) { return n.model.architecture().decoded(); })
       .def_property_readonly("state_inclusive",
                              [](const Net& n) { return n.model.architecture().state_inclusive; })
+      .def_property_readonly("bilinear",
+                             [](const Net& n) { return n.model.architecture().bilinear; })
       .def_property_readonly("threads", [](const Net& n) { return n.trainer->threads(); })
       .def_property(
           "epochs_done", [](const Net& n) { return n.epochs_done; },

@@ -14,7 +14,7 @@ from softkoop.deep import DeepKoopman  # noqa: E402
 
 from helpers import deep as _helpers  # noqa: E402  (shared builders)
 
-torch_mlps = _helpers.torch_mlps
+torch_mlps, windows = _helpers.torch_mlps, _helpers.windows
 
 ACT = {
     "tanh": torch.tanh,
@@ -22,18 +22,6 @@ ACT = {
     "relu": torch.relu,
     "identity": lambda x: x,
 }
-
-
-def windows(Y, U, S):
-    X = [[] for _ in range(S + 1)]
-    Us = [[] for _ in range(S)]
-    for y, u in zip(Y, U):
-        for k in range(len(u) - S + 1):
-            for j in range(S + 1):
-                X[j].append(y[k + j])
-            for j in range(S):
-                Us[j].append(u[k + j])
-    return [np.array(x) for x in X], [np.array(u) for u in Us]
 
 
 def torch_loss(w, Y, U, cfg):

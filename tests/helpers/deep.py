@@ -56,3 +56,16 @@ def torch_mlps(torch, weights, activation):
         return x
 
     return P, mlp, counts
+
+
+def windows(Y, U, S):
+    """Every training window (X_0..X_S, U_0..U_{S-1}) of trajectories Y, U, as stacked arrays."""
+    X = [[] for _ in range(S + 1)]
+    Us = [[] for _ in range(S)]
+    for y, u in zip(Y, U):
+        for k in range(len(u) - S + 1):
+            for j in range(S + 1):
+                X[j].append(y[k + j])
+            for j in range(S):
+                Us[j].append(u[k + j])
+    return [np.array(x) for x in X], [np.array(u) for u in Us]

@@ -28,9 +28,9 @@ class Network64:
     """
     Deep Koopman autoencoder with control; parameters in one flat vector.
     """
-    def __init__(self, n_outputs: typing.SupportsInt | typing.SupportsIndex, n_inputs: typing.SupportsInt | typing.SupportsIndex, encoder: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex], decoder: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex], activation: str, lambda1: typing.SupportsFloat | typing.SupportsIndex, lambda2: typing.SupportsFloat | typing.SupportsIndex, weight_decay: typing.SupportsFloat | typing.SupportsIndex, n_steps: typing.SupportsInt | typing.SupportsIndex, seed: typing.SupportsInt | typing.SupportsIndex, threads: typing.SupportsInt | typing.SupportsIndex, state_inclusive: bool = False, n_decoded: typing.SupportsInt | typing.SupportsIndex = 0) -> None:
+    def __init__(self, n_outputs: typing.SupportsInt | typing.SupportsIndex, n_inputs: typing.SupportsInt | typing.SupportsIndex, encoder: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex], decoder: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex], activation: str, lambda1: typing.SupportsFloat | typing.SupportsIndex, lambda2: typing.SupportsFloat | typing.SupportsIndex, weight_decay: typing.SupportsFloat | typing.SupportsIndex, n_steps: typing.SupportsInt | typing.SupportsIndex, seed: typing.SupportsInt | typing.SupportsIndex, threads: typing.SupportsInt | typing.SupportsIndex, state_inclusive: bool = False, n_decoded: typing.SupportsInt | typing.SupportsIndex = 0, bilinear: bool = False) -> None:
         """
-        state_inclusive: z = [x; phi(x)], Koopman bias, decoder = first n_decoded rows of x plus the decoder MLP of phi (autoencoder.hpp).
+        state_inclusive: z = [x; phi(x)], Koopman bias, decoder = first n_decoded rows of x plus the decoder MLP of phi (autoencoder.hpp). bilinear: z+ = K z + B u + sum_i u_i H_i z (block 'H' = [H_1 ... H_m], zero-initialised).
         """
     def decode(self, Z: numpy.ndarray) -> numpy.typing.NDArray[numpy.float64]:
         """
@@ -61,6 +61,9 @@ class Network64:
     def set_adam(self, m: numpy.ndarray, v: numpy.ndarray, step: typing.SupportsInt | typing.SupportsIndex) -> None:
         ...
     def set_parameters(self, theta: numpy.ndarray) -> None:
+        ...
+    @property
+    def bilinear(self) -> bool:
         ...
     @property
     def epochs_done(self) -> int:
@@ -105,9 +108,9 @@ class Network32:
     """
     Deep Koopman autoencoder with control; parameters in one flat vector.
     """
-    def __init__(self, n_outputs: typing.SupportsInt | typing.SupportsIndex, n_inputs: typing.SupportsInt | typing.SupportsIndex, encoder: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex], decoder: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex], activation: str, lambda1: typing.SupportsFloat | typing.SupportsIndex, lambda2: typing.SupportsFloat | typing.SupportsIndex, weight_decay: typing.SupportsFloat | typing.SupportsIndex, n_steps: typing.SupportsInt | typing.SupportsIndex, seed: typing.SupportsInt | typing.SupportsIndex, threads: typing.SupportsInt | typing.SupportsIndex, state_inclusive: bool = False, n_decoded: typing.SupportsInt | typing.SupportsIndex = 0) -> None:
+    def __init__(self, n_outputs: typing.SupportsInt | typing.SupportsIndex, n_inputs: typing.SupportsInt | typing.SupportsIndex, encoder: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex], decoder: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex], activation: str, lambda1: typing.SupportsFloat | typing.SupportsIndex, lambda2: typing.SupportsFloat | typing.SupportsIndex, weight_decay: typing.SupportsFloat | typing.SupportsIndex, n_steps: typing.SupportsInt | typing.SupportsIndex, seed: typing.SupportsInt | typing.SupportsIndex, threads: typing.SupportsInt | typing.SupportsIndex, state_inclusive: bool = False, n_decoded: typing.SupportsInt | typing.SupportsIndex = 0, bilinear: bool = False) -> None:
         """
-        state_inclusive: z = [x; phi(x)], Koopman bias, decoder = first n_decoded rows of x plus the decoder MLP of phi (autoencoder.hpp).
+        state_inclusive: z = [x; phi(x)], Koopman bias, decoder = first n_decoded rows of x plus the decoder MLP of phi (autoencoder.hpp). bilinear: z+ = K z + B u + sum_i u_i H_i z (block 'H' = [H_1 ... H_m], zero-initialised).
         """
     def decode(self, Z: numpy.ndarray) -> numpy.typing.NDArray[numpy.float64]:
         """
@@ -138,6 +141,9 @@ class Network32:
     def set_adam(self, m: numpy.ndarray, v: numpy.ndarray, step: typing.SupportsInt | typing.SupportsIndex) -> None:
         ...
     def set_parameters(self, theta: numpy.ndarray) -> None:
+        ...
+    @property
+    def bilinear(self) -> bool:
         ...
     @property
     def epochs_done(self) -> int:

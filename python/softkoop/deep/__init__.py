@@ -73,7 +73,7 @@ on a loss grown beyond ``divergence_factor`` times the fit's lowest (``DeepKoopm
 model keeps its state at the end of the last complete epoch.
 
 Files: ``_model`` (the network, encode/decode, rollouts), ``_training`` (fit, monitors, stages,
-checkpoints), ``_export`` (linear exports, warm start), ``_widen`` (more latent features), ``_io`` (save/load),
+checkpoints), ``_export`` (linear exports, warm start), ``_protocol_model`` (the model protocol), ``_widen`` (more latent features), ``_io`` (save/load),
 ``_network`` and ``_data`` (the C++ network factory, the trajectory layouts).
 """
 
@@ -82,13 +82,14 @@ from __future__ import annotations
 from softkoop import _core
 from softkoop.deep._export import EncoderLift
 from softkoop.deep._model import DeepKoopman
+from softkoop.deep._protocol_model import DeepKoopmanModel
 
-__all__ = ["DeepKoopman", "EncoderLift", "TrainingDiverged"]
+__all__ = ["DeepKoopman", "DeepKoopmanModel", "EncoderLift", "TrainingDiverged"]
 
 TrainingDiverged = _core.deep.TrainingDiverged
 
 # Pickles (a LinearModel's lift) and the API docs name the public path, not the private module
 # a class happens to live in: a file written now loads after the package's files move again.
-for _cls in (DeepKoopman, EncoderLift):
+for _cls in (DeepKoopman, DeepKoopmanModel, EncoderLift):
     _cls.__module__ = __name__
 del _cls

@@ -196,6 +196,22 @@ class LinearExport:
         W = np.linalg.solve(gram + lam * np.eye(gram.shape[0]), rhs)
         self.state_map_ = (np.ascontiguousarray(W[:n_z].T), np.ascontiguousarray(W[n_z:].T))
 
+    def to_model(self):
+        """The trained network as a model-protocol model (:mod:`softkoop.model_protocol`):
+        latent state z, its (linear or bilinear) dynamics and the decoder read-out, in scaled
+        coordinates; picklable. See :class:`~softkoop.deep.DeepKoopmanModel`."""
+        from softkoop.deep._protocol_model import DeepKoopmanModel
+
+        net = self._require_built()
+        return DeepKoopmanModel(
+            self.config,
+            net.get_parameters(),
+            self.n_outputs,
+            self.n_inputs,
+            self.y_scaler,
+            self.u_scaler,
+        )
+
     def to_linear_model(self, output_map: str | None = None) -> LinearModel:
         """Export a :class:`LinearModel` (scaled coordinates) for control.
 
@@ -212,10 +228,17 @@ class LinearExport:
             ``C = [I_p 0]`` (its rollout is ``simulate(output="linear")``).
         """
         net = self._require_built()
-        if self.state_inclusive:
-            return self._exact_linear_model()
         if output_map is None:
             output_map = self.config.get("output_map", "lstsq")
+        if self.bilinear and (self.state_inclusive or output_map != "state"):
+            raise ValueError(
+                "to_linear_model: a bilinear network (dynamics='bilinear') has no exact linear "
+                "export (its K, B drop the sum_i u_i H_i z term); use to_model() for the "
+                "bilinear model (model protocol, linearize along a trajectory), or "
+                "output_map='state' on a thesis network for a refitted linear map"
+            )
+        if self.state_inclusive:
+            return self._exact_linear_model()
         if output_map not in ("lstsq", "state"):
             raise ValueError(f"output_map: expected 'lstsq' or 'state', got {output_map!r}")
         if self.C_ is None or (output_map == "state" and self.state_map_ is None):

@@ -58,42 +58,72 @@ class Persistence:
         """Save weights, optimiser state, scalers, output maps and history to an ``.npz`` file."""
         atomic_savez(os.fspath(path), **self._state())
 
+    def __getstate__(self) -> dict:
+        # The C++ network (and its worker threads) is not picklable: it travels as the
+        # arrays of its .npz state and is rebuilt on unpickling.
+        state = {k: v for k, v in self.__dict__.items() if k != "_net"}
+        state["_net_state"] = self._state() if self._net is not None else None
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        state = dict(state)
+        arrays = state.pop("_net_state", None)
+        self.__dict__.update(state)
+        self._net = None
+        if arrays is not None:
+            config, self.config = self.config, {}
+            self._apply_state(arrays, "pickle")
+            self.config = config
+
     def _load_state(self, path) -> None:
         with np.load(os.fspath(path), allow_pickle=False) as f:
-            if str(f["format"]) != FORMAT:
-                raise ValueError(f"{path}: not a DeepKoopman file (format {str(f['format'])!r})")
-            config = json.loads(str(f["config"]))
-            for key in (
-                "encoder",
-                "decoder",
-                "activation",
-                "dtype",
-                "n_steps",
-                "n_delays",
-                "state_inclusive",
-            ):
-                if key in self.config and config.get(key) != self.config[key]:
-                    raise ValueError(
-                        f"{path}: checkpoint {key} = {config[key]!r} differs from this model's "
-                        f"{self.config[key]!r}"
-                    )
-            if self.config:  # resuming: the optimisation settings of this object win
-                config.update({k: v for k, v in self.config.items() if k not in ("seed",)})
-            self.config = config
-            p, m = (int(x) for x in f["shape"])
-            self.y_scaler = AffineScaler(np.array(f["y_centre"]), np.array(f["y_half_range"]))
-            self.u_scaler = AffineScaler(np.array(f["u_centre"]), np.array(f["u_half_range"]))
-            self._net = None
-            self.build(p, m)
-            self._net.set_parameters(np.array(f["theta"]))
-            self._net.set_adam(np.array(f["adam_m"]), np.array(f["adam_v"]), int(f["adam_step"]))
-            self._net.epochs_done = int(f["epochs_done"])
-            C = np.array(f["C"])
-            self.C_ = C if C.size else None
-            self.state_map_ = None
-            if "state_A" in f.files and f["state_A"].size:
-                self.state_map_ = (np.array(f["state_A"]), np.array(f["state_B"]))
-            self.history_ = json.loads(str(f["history"]))
+            self._apply_state(f, path)
+
+    def _apply_state(self, f, path) -> None:
+        """Set the model from the arrays of its saved state (an open .npz or a dict)."""
+        if str(f["format"]) != FORMAT:
+            raise ValueError(f"{path}: not a DeepKoopman file (format {str(f['format'])!r})")
+        config = json.loads(str(f["config"]))
+        for key in (
+            "encoder",
+            "decoder",
+            "activation",
+            "dtype",
+            "n_steps",
+            "n_delays",
+            "state_inclusive",
+        ):
+            if key in self.config and config.get(key) != self.config[key]:
+                raise ValueError(
+                    f"{path}: checkpoint {key} = {config[key]!r} differs from this model's "
+                    f"{self.config[key]!r}"
+                )
+        # Absent from the config of a linear model (its files are unchanged), so compared with
+        # its default: a linear model must not resume a bilinear checkpoint or the reverse.
+        if self.config and config.get("dynamics", "linear") != self.config.get(
+            "dynamics", "linear"
+        ):
+            raise ValueError(
+                f"{path}: checkpoint dynamics = {config.get('dynamics', 'linear')!r} differs "
+                f"from this model's {self.config.get('dynamics', 'linear')!r}"
+            )
+        if self.config:  # resuming: the optimisation settings of this object win
+            config.update({k: v for k, v in self.config.items() if k not in ("seed",)})
+        self.config = config
+        p, m = (int(x) for x in f["shape"])
+        self.y_scaler = AffineScaler(np.array(f["y_centre"]), np.array(f["y_half_range"]))
+        self.u_scaler = AffineScaler(np.array(f["u_centre"]), np.array(f["u_half_range"]))
+        self._net = None
+        self.build(p, m)
+        self._net.set_parameters(np.array(f["theta"]))
+        self._net.set_adam(np.array(f["adam_m"]), np.array(f["adam_v"]), int(f["adam_step"]))
+        self._net.epochs_done = int(f["epochs_done"])
+        C = np.array(f["C"])
+        self.C_ = C if C.size else None
+        self.state_map_ = None
+        if "state_A" in f and f["state_A"].size:
+            self.state_map_ = (np.array(f["state_A"]), np.array(f["state_B"]))
+        self.history_ = json.loads(str(f["history"]))
 
     @classmethod
     def load(cls, path, threads: int = 1) -> "DeepKoopman":

@@ -10,7 +10,7 @@ import numpy as np
 from softkoop._validation import as_array, positive_float, positive_int
 from softkoop.deep._export import LinearExport
 from softkoop.deep._io import Persistence
-from softkoop.deep._network import ACTIVATIONS, DTYPES, layer_widths, make_network
+from softkoop.deep._network import ACTIVATIONS, DTYPES, DYNAMICS, layer_widths, make_network
 from softkoop.deep._training import (
     DEFAULT_DIVERGENCE_FACTOR,
     Training,
@@ -101,6 +101,13 @@ class DeepKoopman(Training, LinearExport, Widening, Persistence):
         loss of the fit call so far (its first minibatch before the first step, then every
         epoch's mean), the 1 the loss scale of data scaled to [-1, 1]. >= 1; None or 0: only
         non-finite losses and gradients are detected.
+    dynamics : {"linear", "bilinear"}
+        Latent dynamics. "linear" (default, the thesis): z⁺ = K z + B u (+ c). "bilinear":
+        z⁺ = K z + B u + Σ_i u_i H_i z (+ c), H_i (N_z × N_z) trained with the rest and
+        zero-initialised (an untrained bilinear network is the linear one); needs m >= 1.
+        The weights then hold ``H`` = [H_1 … H_m] (N_z × N_z·m). A bilinear network has no
+        exact linear export (:meth:`to_linear_model` only offers the refitted ``"state"``
+        map of a thesis network); control uses :meth:`to_model`.
     """
 
     def __init__(
@@ -130,7 +137,10 @@ class DeepKoopman(Training, LinearExport, Widening, Persistence):
         train_linear_block: bool = False,
         output_scaling: str = "channel",
         divergence_factor: float | None = DEFAULT_DIVERGENCE_FACTOR,
+        dynamics: str = "linear",
     ):
+        if dynamics not in DYNAMICS:
+            raise ValueError(f"dynamics: expected 'linear' or 'bilinear', got {dynamics!r}")
         if not isinstance(state_inclusive, (bool, np.bool_)):
             raise TypeError(
                 f"state_inclusive: expected a bool, got {type(state_inclusive).__name__}"
@@ -207,6 +217,8 @@ class DeepKoopman(Training, LinearExport, Widening, Persistence):
             self.config["train_linear_block"] = bool(train_linear_block)
         if output_scaling != "channel":  # only then, so files of earlier models are unchanged
             self.config["output_scaling"] = output_scaling
+        if dynamics != "linear":  # only then, so files of linear models are unchanged
+            self.config["dynamics"] = dynamics
         check_lr_range(self.config)
         self.threads = int(threads)
         self._net = None
@@ -228,6 +240,11 @@ class DeepKoopman(Training, LinearExport, Widening, Persistence):
         """Create the network for p = n_outputs, m = n_inputs (``fit`` does this itself)."""
         p = positive_int(n_outputs, "n_outputs")
         m = positive_int(n_inputs, "n_inputs", minimum=0)
+        if self.bilinear and m == 0:
+            raise ValueError(
+                "U: dynamics='bilinear' needs at least one input channel (the term "
+                "sum_i u_i H_i z); use dynamics='linear' for data without inputs"
+            )
         self.n_outputs, self.n_inputs = p, m
         self._net = self._new_network()
         if self._fixed_rows():
@@ -266,6 +283,11 @@ class DeepKoopman(Training, LinearExport, Widening, Persistence):
     @property
     def shared_output_scale(self) -> bool:
         return self.config.get("output_scaling", "channel") == "shared"
+
+    @property
+    def bilinear(self) -> bool:
+        """Whether the latent dynamics carry the bilinear term Σ_i u_i H_i z."""
+        return self.config.get("dynamics", "linear") == "bilinear"
 
     @property
     def state_inclusive(self) -> bool:
@@ -307,6 +329,8 @@ class DeepKoopman(Training, LinearExport, Widening, Persistence):
         p, P = self.n_outputs, self._input_width()
         mask = np.ones(self._net.n_parameters)
         for name, rows, cols, off, _ in self._net.layout:
+            if name == "H" and self._fixed_rows():  # the shift rows have no bilinear part
+                mask[off : off + rows * cols].reshape(cols, rows)[:, p:P] = 0.0
             if name in ("K", "B", "koopman.bias"):
                 block = mask[off : off + rows * cols].reshape(cols, rows)  # (column, row) view
                 if self._fixed_rows():
@@ -575,7 +599,8 @@ class DeepKoopman(Training, LinearExport, Widening, Persistence):
     def get_weights(self) -> dict[str, np.ndarray]:
         """Named float64 copies: ``encoder.<l>.weight`` (out, in), ``encoder.<l>.bias`` (out,),
         ``K`` (N, N), ``B`` (N, m), ``decoder.<l>.weight``, ``decoder.<l>.bias`` (torch.nn.Linear
-        conventions: a layer computes f(W x + b))."""
+        conventions: a layer computes f(W x + b)); state-inclusive: ``koopman.bias`` (N,);
+        bilinear: ``H`` (N, N·m) = [H_1 … H_m]."""
         net = self._require_built()
         theta = net.get_parameters()
         out = {}
@@ -608,5 +633,6 @@ class DeepKoopman(Training, LinearExport, Widening, Persistence):
         return (
             f"DeepKoopman(encoder={c['encoder']}, decoder={c['decoder']}, lambda1={c['lambda1']}, "
             f"lambda2={c['lambda2']}, n_steps={c['n_steps']}, activation={c['activation']!r}, "
-            f"dtype={c['dtype']!r}, epochs_done={self.epochs_done})"
+            f"dtype={c['dtype']!r}, dynamics={c.get('dynamics', 'linear')!r}, "
+            f"epochs_done={self.epochs_done})"
         )

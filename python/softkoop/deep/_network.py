@@ -11,6 +11,7 @@ from softkoop import _core
 from softkoop._validation import positive_int
 
 ACTIVATIONS = ("tanh", "elu", "relu", "identity", "linear")
+DYNAMICS = ("linear", "bilinear")
 DTYPES = {"float64": ("64", np.float64), "float32": ("32", np.float32)}
 
 
@@ -23,7 +24,8 @@ def layer_widths(x, name: str) -> list[int]:
 def make_network(config: dict, p: int, m: int, threads: int, n_decoded: int = 0):
     suffix, _ = DTYPES[config["dtype"]]
     cls = getattr(_core.deep, "Network" + suffix)
-    if config.get("state_inclusive", False):
+    bilinear = config.get("dynamics", "linear") == "bilinear"
+    if config.get("state_inclusive", False) or bilinear:
         return cls(
             p,
             m,
@@ -36,8 +38,9 @@ def make_network(config: dict, p: int, m: int, threads: int, n_decoded: int = 0)
             config["n_steps"],
             config["seed"],
             threads,
-            True,
+            bool(config.get("state_inclusive", False)),
             int(n_decoded),
+            bilinear,
         )
     return cls(
         p,

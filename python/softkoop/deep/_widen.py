@@ -57,6 +57,11 @@ class Widening:
             The model is not a trained state-inclusive network with a residual decoder, or bad
             arguments or data.
         """
+        if self.bilinear:
+            raise ValueError(
+                "widen: a bilinear network (dynamics='bilinear') cannot be widened yet (the new "
+                "rows of H are not fitted); widen a linear network or train a wider one"
+            )
         self._require_built()
         cfg = self.config
         if not cfg.get("state_inclusive") or not cfg["decoder"]:

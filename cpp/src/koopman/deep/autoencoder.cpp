@@ -29,6 +29,9 @@ void Architecture::validate() const {
           "n_decoded: must be in [0, n_outputs] (0 = decode all network inputs)");
   require(n_decoded == 0 || state_inclusive,
           "n_decoded: only a state-inclusive network decodes a leading part of its input");
+  require(!bilinear || n_inputs >= 1,
+          "bilinear: the bilinear term sum_i u_i H_i z needs n_inputs >= 1 (use linear dynamics "
+          "without inputs)");
 }
 
 namespace {
@@ -71,6 +74,7 @@ KoopmanAutoencoder<S>::KoopmanAutoencoder(Architecture arch, std::uint64_t seed)
   k_offset_ = add_block("K", latent(), latent(), true);
   b_offset_ = add_block("B", latent(), arch_.n_inputs, true);
   if (arch_.state_inclusive) c_offset_ = add_block("koopman.bias", latent(), 1, false);
+  if (arch_.bilinear) h_offset_ = add_block("H", latent(), latent() * arch_.n_inputs, true);
   if (arch_.has_decoder_mlp()) {
     std::vector<Index> dec_dims(arch_.decoder.begin(), arch_.decoder.end());
     dec_dims.push_back(arch_.decoded());
@@ -92,6 +96,8 @@ KoopmanAutoencoder<S>::KoopmanAutoencoder(Architecture arch, std::uint64_t seed)
   for (Index i = 0; i < latent() * arch_.n_inputs; ++i)
     theta_[b_offset_ + i] = uniform<S>(rng, bound);
   init_mlp(decoder_);
+  // H = 0: the bilinear network starts as the linear one (its gradient g (u ⊗ z)ᵀ is not zero).
+  if (h_offset_ >= 0) theta_.segment(h_offset_, latent() * latent() * arch_.n_inputs).setZero();
   if (arch_.state_inclusive) {
     // c = 0 and a zero last decoder layer: ŷ = x̂[0:p] exactly until training moves them
     // (the residual's hidden layers keep their random draws, so its gradient is not zero).
@@ -153,18 +159,38 @@ MatT<S> KoopmanAutoencoder<S>::rollout_latent(const Mat& Z0, const Mat& U, Index
   const auto K = koopman_matrix();
   const auto B = input_matrix();
   Mat out(latent(), nb * (T + 1));
-  Mat z = Z0, ut(arch_.n_inputs, nb), next(latent(), nb);
+  const auto H = bilinear_matrix();
+  const Index m = arch_.n_inputs;
+  Mat z = Z0, ut(m, nb), next(latent(), nb), uz(h_offset_ >= 0 ? latent() * m : 0, nb);
   for (Index b = 0; b < nb; ++b) out.col(b * (T + 1)) = z.col(b);
   for (Index t = 0; t < T; ++t) {
     for (Index b = 0; b < nb; ++b) ut.col(b) = U.col(b * T + t);
     next.noalias() = K * z;
     next.noalias() += B * ut;
+    if (h_offset_ >= 0 && m > 0) {
+      input_state_products(latent(), m, nb, z.data(), latent(), ut.data(), m, uz.data());
+      next.noalias() += H * uz;
+    }
     if (c_offset_ >= 0)
       next.colwise() += Eigen::Map<const Vec>(theta_.data() + c_offset_, latent());
     z.swap(next);
     for (Index b = 0; b < nb; ++b) out.col(b * (T + 1) + t + 1) = z.col(b);
   }
   return out;
+}
+
+template <class S>
+void input_state_products(Index N, Index m, Index n, const S* Z, Index ldz, const S* U, Index ldu,
+                          S* out) {
+  const Index ld = N * m;
+  for (Index b = 0; b < n; ++b) {
+    const S* z = Z + b * ldz;
+    S* o = out + b * ld;
+    for (Index i = 0; i < m; ++i) {
+      const S ui = U[b * ldu + i];
+      for (Index r = 0; r < N; ++r) o[i * N + r] = ui * z[r];
+    }
+  }
 }
 
 template <class S>
@@ -234,6 +260,10 @@ void mlp_backward(const LayerKernels<S>& k, const VecT<S>& theta,
   if (need_input_grad) g = Eigen::Map<const MatT<S>>(gl, layers.front().in, n);
 }
 
+template void input_state_products<float>(Index, Index, Index, const float*, Index, const float*,
+                                          Index, float*);
+template void input_state_products<double>(Index, Index, Index, const double*, Index,
+                                           const double*, Index, double*);
 template class KoopmanAutoencoder<float>;
 template class KoopmanAutoencoder<double>;
 template void mlp_forward<float>(const VecT<float>&, const std::vector<DenseLayer>&,

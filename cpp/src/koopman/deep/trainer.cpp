@@ -30,6 +30,8 @@ struct Trainer<S>::Workspace {
   Mat enc_in, dec_in, g_dec, g_enc, g_z, g_tmp;
   // State-inclusive only: φ rows of dec_in (the residual's input), ŷ, ∂L/∂z, ∂L/∂φ.
   Mat res_in, D, g_lat, g_phi;
+  // Bilinear only: u ⊗ z of the step at hand and ∂L/∂(u ⊗ z) (N·m × c each).
+  Mat uz, g_uz;
   std::vector<Mat> enc_acts, dec_acts;
   Vec grad;
   double rec = 0, pred = 0, dec_diff = 0, data_diff = 0;
@@ -102,6 +104,8 @@ typename Trainer<S>::Sums Trainer<S>::forward_all(const TrajectoryWindows<S>& da
   const Index P = model_.architecture().n_outputs, F = model_.architecture().features();
   const Index p = model_.architecture().decoded();
   const Index coff = model_.koopman_bias_offset();
+  const bool bil = model_.architecture().bilinear;
+  const auto H = model_.bilinear_matrix();
   const LayerKernels<S> k = chunk_kernels();
   for (int t = T; t < pool_->size(); ++t) {  // unused with the layer split
     Workspace& w = *work_[static_cast<std::size_t>(t)];
@@ -133,6 +137,12 @@ typename Trainer<S>::Sums Trainer<S>::forward_all(const TrajectoryWindows<S>& da
       S* zj = w.dec_in.data() + (1 + j) * c * N;
       k.gemm(false, false, N, c, N, K.data(), N, w.dec_in.data() + prev * N, N, zj, N, false);
       k.gemm(false, false, N, c, m, B.data(), N, w.Us[j - 1].data(), m, zj, N, true);
+      if (bil) {  // + H (u ⊗ z)
+        w.uz.resize(N * m, c);
+        input_state_products(N, m, c, w.dec_in.data() + prev * N, N, w.Us[j - 1].data(), m,
+                             w.uz.data());
+        k.gemm(false, false, N, c, N * m, H.data(), N, w.uz.data(), N * m, zj, N, true);
+      }
       if (si) Eigen::Map<Mat>(zj, N, c).colwise() += Eigen::Map<const Vec>(theta.data() + coff, N);
     }
     if (si) {  // ŷ = z[0:p] + r(φ rows)
@@ -202,6 +212,8 @@ void Trainer<S>::backward_all(const Sums& s, Index n, Vec& grad) {
   const Index np = model_.n_parameters();
   const Index koff = model_.koopman_offset(), boff = model_.input_offset();
   const Index coff = model_.koopman_bias_offset();
+  const Index hoff = model_.bilinear_offset();
+  const auto H = model_.bilinear_matrix();
   const Index N = model_.latent(), m = model_.architecture().n_inputs;
   const bool si = model_.architecture().state_inclusive;
   const bool has_res = model_.architecture().has_decoder_mlp();
@@ -252,6 +264,20 @@ void Trainer<S>::backward_all(const Sums& s, Index n, Vec& grad) {
       w.g_tmp = G.middleCols(prev, c);
       k.gemm(true, false, N, c, N, K.data(), N, w.g_z.data(), N, w.g_tmp.data(), N,
              true);  // ∂Z_{j-1} = direct + Kᵀ g
+      if (hoff >= 0) {
+        // ∂H (+)= g (u ⊗ Z_{j-1})ᵀ (written by j = S); ∂Z_{j-1} += Σ_i u_i ⊙ (H_iᵀ g).
+        const S* Uj = w.Us[j - 1].data();
+        w.uz.resize(N * m, c);
+        input_state_products(N, m, c, w.dec_in.data() + prev * N, N, Uj, m, w.uz.data());
+        k.gemm(false, true, N, N * m, c, w.g_z.data(), N, w.uz.data(), N * m,
+               w.grad.data() + hoff, N, j < S_);
+        w.g_uz.resize(N * m, c);
+        k.gemm(true, false, N * m, c, N, H.data(), N, w.g_z.data(), N, w.g_uz.data(), N * m,
+               false);
+        for (Index b = 0; b < c; ++b)
+          for (Index i = 0; i < m; ++i)
+            w.g_tmp.col(b) += Uj[b * m + i] * w.g_uz.col(b).segment(i * N, N);
+      }
       w.g_z.swap(w.g_tmp);
     }
     if (si) {  // only the φ rows of z depend on parameters (the x̂ rows are data)

@@ -17,6 +17,14 @@
 // so the physical outputs are an exact linear selection of z, reconstruction is exact while
 // r = 0, and K, B, c can be initialised from an EDMD fit of x̂ (the Python layer does).
 //
+// Bilinear latent dynamics (Architecture::bilinear; Bruder, Fu & Vasudevan, RA-L 2021, eq. 5),
+// with either network:
+//
+//   z⁺ = K z + B u + Σ_i u_i H_i z (+ c)    H = [H_1 … H_m] (N_z × N_z·m), zero-initialised
+//
+// so an untrained bilinear network is the linear one. The term is one product H (u ⊗ z), with
+// u ⊗ z = [u_1 z; …; u_m z] (N_z·m per sample), so it runs as one GEMM per step like K z.
+//
 // All parameters live in one contiguous vector θ (so Adam and gradient reductions are single
 // vector operations); `layout()` names the blocks. Matrices inside θ are column-major, a dense
 // layer's weight W is (out × in) and computes a = f(W x + b). Batches are matrices with one
@@ -55,6 +63,7 @@ struct Architecture {
   Activation activation = Activation::Elu;
   bool state_inclusive = false;
   Index n_decoded = 0;
+  bool bilinear = false;
 
   /// Throws InvalidArgument naming the offending field (empty lists, widths < 1,
   /// encoder output width != decoder input width, n_outputs < 1, n_inputs < 0,
@@ -114,6 +123,13 @@ class KoopmanAutoencoder {
   ConstMap input_matrix() const {
     return ConstMap(theta_.data() + b_offset_, latent(), arch_.n_inputs);
   }
+  /// H = [H_1 … H_m] (N_z × N_z·m) of a bilinear network; an empty map otherwise.
+  ConstMap bilinear_matrix() const {
+    return ConstMap(theta_.data() + (h_offset_ >= 0 ? h_offset_ : 0), latent(),
+                    h_offset_ >= 0 ? latent() * arch_.n_inputs : 0);
+  }
+  /// Offset of H in θ; -1 unless bilinear.
+  Index bilinear_offset() const { return h_offset_; }
   Index koopman_offset() const { return k_offset_; }
   Index input_offset() const { return b_offset_; }
   /// Offset of the Koopman bias c (latent entries) in θ; -1 unless state-inclusive.
@@ -124,7 +140,8 @@ class KoopmanAutoencoder {
   Mat encode(const Mat& Y) const;
   /// ψ⁻¹(Z): Z (N_z × n) → Ŷ (decoded() × n).
   Mat decode(const Mat& Z) const;
-  /// Latent rollout z_{t+1} = K z_t + B u_t (+ c if state-inclusive) of n_traj trajectories.
+  /// Latent rollout z_{t+1} = K z_t + B u_t (+ Σ_i u_i H_i z_t if bilinear, + c if
+  /// state-inclusive) of n_traj trajectories.
   /// Z0 (N × n_traj); U (m × n_traj·T), column b·T + t is u_t of trajectory b.
   /// Returns (N × n_traj·(T+1)), column b·(T+1) + t is z_t of trajectory b.
   Mat rollout_latent(const Mat& Z0, const Mat& U, Index T) const;
@@ -133,9 +150,15 @@ class KoopmanAutoencoder {
   Architecture arch_;
   std::vector<ParameterBlock> layout_;
   std::vector<DenseLayer> encoder_, decoder_;
-  Index k_offset_ = 0, b_offset_ = 0, c_offset_ = -1;
+  Index k_offset_ = 0, b_offset_ = 0, c_offset_ = -1, h_offset_ = -1;
   Vec theta_;
 };
+
+/// u ⊗ z per column: out (N·m × n), rows i·N .. i·N+N-1 = U(i, ·) ⊙ Z (the regressors of the
+/// bilinear term H (u ⊗ z)). Z (N × n) and U (m × n) with leading dimensions ldz, ldu.
+template <class S>
+void input_state_products(Index N, Index m, Index n, const S* Z, Index ldz, const S* U, Index ldu,
+                          S* out);
 
 /// Forward pass through `layers` (parameters θ): acts[0] = x, acts[l+1] = output of layer l.
 /// `acts` is resized as needed and reused between calls (no reallocation at equal sizes).

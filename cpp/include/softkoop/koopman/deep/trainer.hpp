@@ -5,6 +5,7 @@
 //
 //   L1 = ‖X_0 − ψ⁻¹(ψ(X_0))‖                                   reconstruction (3.6)
 //   L2 = Σ_{j=1..S} ‖X_j − ψ⁻¹(Z_j)‖,  Z_j = K Z_{j−1} + B U_{j−1},  Z_0 = ψ(X_0)   (3.7)
+//        (a bilinear network adds H (U_{j−1} ⊗ Z_{j−1}) to Z_j, autoencoder.hpp)
 //   L3 = | ‖ψ⁻¹(ψ(X_1)) − ψ⁻¹(ψ(X_0))‖ − ‖X_1 − X_0‖ |          metric (3.8), batch level
 //   R  = (weight_decay / 2) Σ ‖W‖²_F over all weight matrices, K and B (not biases)
 //   L  = L1 + λ1 L2 + λ2 L3 + R                                  (3.9)
