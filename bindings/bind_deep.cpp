@@ -111,9 +111,11 @@ void bind_precision(py::module_& m, const std::string& suffix) {
       .def(py::init([](Index p, Index m_in, std::vector<Index> enc, std::vector<Index> dec,
                        const std::string& activation, double lambda1, double lambda2,
                        double weight_decay, int n_steps, std::uint64_t seed, int threads,
-                       bool state_inclusive, Index n_decoded, bool bilinear) {
+                       bool state_inclusive, Index n_decoded, bool bilinear,
+                       std::shared_ptr<kd::KinematicDecoder> kinematic) {
              kd::Architecture a;
              a.bilinear = bilinear;
+             a.kinematic = std::move(kinematic);
              a.state_inclusive = state_inclusive;
              a.n_decoded = n_decoded;
              a.n_outputs = p;
@@ -132,10 +134,11 @@ void bind_precision(py::module_& m, const std::string& suffix) {
            py::arg("activation"), py::arg("lambda1"), py::arg("lambda2"), py::arg("weight_decay"),
            py::arg("n_steps"), py::arg("seed"), py::arg("threads"),
            py::arg("state_inclusive") = false, py::arg("n_decoded") = 0,
-           py::arg("bilinear") = false,
+           py::arg("bilinear") = false, py::arg("kinematic") = nullptr,
            "state_inclusive: z = [x; phi(x)], Koopman bias, decoder = first n_decoded rows of x "
            "plus the decoder MLP of phi (autoencoder.hpp). bilinear: z+ = K z + B u + "
-           "sum_i u_i H_i z (block 'H' = [H_1 ... H_m], zero-initialised).")
+           "sum_i u_i H_i z (block 'H' = [H_1 ... H_m], zero-initialised). kinematic: a "
+           "KinematicDecoder head after the decoder MLP (thesis network only).")
       .def_property_readonly("n_parameters", [](const Net& n) { return n.model.n_parameters(); })
       .def_property_readonly("latent", [](const Net& n) { return n.model.latent(); })
       .def_property_readonly("n_decoded",
@@ -288,6 +291,78 @@ void bind_precision(py::module_& m, const std::string& suffix) {
           "Latent rollout: z0 (n_traj, N), U (n_traj, T, m) -> (n_traj, T+1, N).");
 }
 
+void bind_kinematics(py::module_& m) {
+  using FK = kd::ForwardKinematics;
+  py::class_<FK, std::shared_ptr<FK>>(
+      m, "ForwardKinematics",
+      "Exact forward kinematics of tracking-point chains (forward_kinematics.hpp), the map of "
+      "softkoop.kinematics.KinematicChains.decode, and its vector-Jacobian product.")
+      .def(py::init([](Index n_points, std::vector<std::vector<Index>> chains,
+                       const py::array& base_frames, std::vector<std::optional<py::array>> fixed) {
+             const auto nc = static_cast<py::ssize_t>(chains.size());
+             auto F = checked_f64(base_frames, "base_frames", {nc, 3, 3});
+             std::vector<Eigen::Matrix3d> frames;
+             for (py::ssize_t c = 0; c < nc; ++c)  // C order: row-major 3 × 3 blocks
+               frames.push_back(Eigen::Map<const Eigen::Matrix3d>(F.data() + 9 * c).transpose());
+             std::vector<std::optional<Eigen::Vector3d>> bases;
+             for (auto& b : fixed) {
+               if (!b) {
+                 bases.emplace_back(std::nullopt);
+                 continue;
+               }
+               auto v = checked_f64(*b, "fixed_bases", {3});
+               bases.emplace_back(Eigen::Vector3d(v.data()[0], v.data()[1], v.data()[2]));
+             }
+             return std::make_shared<FK>(n_points, std::move(chains), std::move(frames),
+                                         std::move(bases));
+           }),
+           py::arg("n_points"), py::arg("chains"), py::arg("base_frames"), py::arg("fixed_bases"))
+      .def_property_readonly("n_coordinates", &FK::n_coordinates)
+      .def_property_readonly("n_outputs", &FK::n_outputs)
+      .def(
+          "forward",
+          [](const FK& fk, const py::array& Q) {
+            auto q = samples_to_matrix<double>(Q, "Q", fk.n_coordinates());
+            kd::MatT<double> y(fk.n_outputs(), q.cols());
+            without_gil([&] { fk.forward(q.data(), q.rows(), q.cols(), y.data(), y.rows()); });
+            return matrix_to_samples<double>(y);
+          },
+          py::arg("Q"), "Positions Y (n, 3 n_points) of coordinates Q (n, n_coordinates).")
+      .def(
+          "backward",
+          [](const FK& fk, const py::array& Q, const py::array& G) {
+            auto q = samples_to_matrix<double>(Q, "Q", fk.n_coordinates());
+            auto g = samples_to_matrix<double>(G, "G", fk.n_outputs());
+            if (g.cols() != q.cols()) throw InvalidArgument("G: expected one row per row of Q");
+            kd::MatT<double> d(fk.n_coordinates(), q.cols());
+            without_gil([&] {
+              fk.backward(q.data(), q.rows(), q.cols(), g.data(), g.rows(), d.data(), d.rows());
+            });
+            return matrix_to_samples<double>(d);
+          },
+          py::arg("Q"), py::arg("G"), "J(Q)^T G per row: (n, n_coordinates).");
+  py::class_<kd::KinematicDecoder, std::shared_ptr<kd::KinematicDecoder>>(
+      m, "KinematicDecoder",
+      "Decoder head: scaled bending state (+ residual) -> scaled outputs by exact forward "
+      "kinematics (kinematic_decoder.hpp).")
+      .def(py::init([](std::shared_ptr<FK> fk, Index n_blocks, bool residual,
+                       const py::array& y_centre, const py::array& y_half_range,
+                       const py::array& q_centre, const py::array& q_half_range) {
+             if (!fk) throw InvalidArgument("kinematics: expected a ForwardKinematics");
+             const auto no = static_cast<py::ssize_t>(n_blocks * fk->n_outputs());
+             const auto nq = static_cast<py::ssize_t>(fk->n_coordinates());
+             return std::make_shared<kd::KinematicDecoder>(
+                 fk, n_blocks, residual, array_to_vector<double>(y_centre, "y_centre", no),
+                 array_to_vector<double>(y_half_range, "y_half_range", no),
+                 array_to_vector<double>(q_centre, "q_centre", nq),
+                 array_to_vector<double>(q_half_range, "q_half_range", nq));
+           }),
+           py::arg("kinematics"), py::arg("n_blocks"), py::arg("residual"), py::arg("y_centre"),
+           py::arg("y_half_range"), py::arg("q_centre"), py::arg("q_half_range"))
+      .def_property_readonly("input_rows", &kd::KinematicDecoder::input_rows)
+      .def_property_readonly("output_rows", &kd::KinematicDecoder::output_rows);
+}
+
 void bind_deep(py::module_& root) {
   py::module_ m = root.def_submodule("deep", "Deep Koopman autoencoder core (C++ training loop).");
   // TrainingDiverged(RuntimeError) with attributes epoch (1-based) and batch (0-based).
@@ -317,6 +392,7 @@ void bind_deep(py::module_& root) {
       },
       py::arg("dtype") = "float64",
       "Instruction set of the dense kernels in use ('baseline', 'avx2' or 'avx512').");
+  bind_kinematics(m);
   bind_precision<double>(m, "64");
   bind_precision<float>(m, "32");
 }

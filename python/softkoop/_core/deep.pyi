@@ -6,11 +6,43 @@ import collections.abc
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['Network32', 'Network64', 'TrainingDiverged', 'Windows32', 'Windows64', 'kernel_isa']
+__all__: list[str] = ['ForwardKinematics', 'KinematicDecoder', 'Network32', 'Network64', 'TrainingDiverged', 'Windows32', 'Windows64', 'kernel_isa']
 class TrainingDiverged(RuntimeError):
     """
     Training produced a non-finite loss or gradient; attributes epoch and batch. The model was restored to the end of the last complete epoch.
     """
+class ForwardKinematics:
+    """
+    Exact forward kinematics of tracking-point chains (forward_kinematics.hpp), the map of softkoop.kinematics.KinematicChains.decode, and its vector-Jacobian product.
+    """
+    def __init__(self, n_points: typing.SupportsInt | typing.SupportsIndex, chains: collections.abc.Sequence[collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex]], base_frames: numpy.ndarray, fixed_bases: collections.abc.Sequence[numpy.ndarray | None]) -> None:
+        ...
+    def backward(self, Q: numpy.ndarray, G: numpy.ndarray) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        J(Q)^T G per row: (n, n_coordinates).
+        """
+    def forward(self, Q: numpy.ndarray) -> numpy.typing.NDArray[numpy.float64]:
+        """
+        Positions Y (n, 3 n_points) of coordinates Q (n, n_coordinates).
+        """
+    @property
+    def n_coordinates(self) -> int:
+        ...
+    @property
+    def n_outputs(self) -> int:
+        ...
+class KinematicDecoder:
+    """
+    Decoder head: scaled bending state (+ residual) -> scaled outputs by exact forward kinematics (kinematic_decoder.hpp).
+    """
+    def __init__(self, kinematics: ForwardKinematics, n_blocks: typing.SupportsInt | typing.SupportsIndex, residual: bool, y_centre: numpy.ndarray, y_half_range: numpy.ndarray, q_centre: numpy.ndarray, q_half_range: numpy.ndarray) -> None:
+        ...
+    @property
+    def input_rows(self) -> int:
+        ...
+    @property
+    def output_rows(self) -> int:
+        ...
 class Windows64:
     """
     Training windows (y_k..y_{k+S}, u_k..u_{k+S-1}) inside trajectories.
@@ -28,9 +60,9 @@ class Network64:
     """
     Deep Koopman autoencoder with control; parameters in one flat vector.
     """
-    def __init__(self, n_outputs: typing.SupportsInt | typing.SupportsIndex, n_inputs: typing.SupportsInt | typing.SupportsIndex, encoder: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex], decoder: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex], activation: str, lambda1: typing.SupportsFloat | typing.SupportsIndex, lambda2: typing.SupportsFloat | typing.SupportsIndex, weight_decay: typing.SupportsFloat | typing.SupportsIndex, n_steps: typing.SupportsInt | typing.SupportsIndex, seed: typing.SupportsInt | typing.SupportsIndex, threads: typing.SupportsInt | typing.SupportsIndex, state_inclusive: bool = False, n_decoded: typing.SupportsInt | typing.SupportsIndex = 0, bilinear: bool = False) -> None:
+    def __init__(self, n_outputs: typing.SupportsInt | typing.SupportsIndex, n_inputs: typing.SupportsInt | typing.SupportsIndex, encoder: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex], decoder: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex], activation: str, lambda1: typing.SupportsFloat | typing.SupportsIndex, lambda2: typing.SupportsFloat | typing.SupportsIndex, weight_decay: typing.SupportsFloat | typing.SupportsIndex, n_steps: typing.SupportsInt | typing.SupportsIndex, seed: typing.SupportsInt | typing.SupportsIndex, threads: typing.SupportsInt | typing.SupportsIndex, state_inclusive: bool = False, n_decoded: typing.SupportsInt | typing.SupportsIndex = 0, bilinear: bool = False, kinematic: KinematicDecoder = None) -> None:
         """
-        state_inclusive: z = [x; phi(x)], Koopman bias, decoder = first n_decoded rows of x plus the decoder MLP of phi (autoencoder.hpp). bilinear: z+ = K z + B u + sum_i u_i H_i z (block 'H' = [H_1 ... H_m], zero-initialised).
+        state_inclusive: z = [x; phi(x)], Koopman bias, decoder = first n_decoded rows of x plus the decoder MLP of phi (autoencoder.hpp). bilinear: z+ = K z + B u + sum_i u_i H_i z (block 'H' = [H_1 ... H_m], zero-initialised). kinematic: a KinematicDecoder head after the decoder MLP (thesis network only).
         """
     def decode(self, Z: numpy.ndarray) -> numpy.typing.NDArray[numpy.float64]:
         """
@@ -108,9 +140,9 @@ class Network32:
     """
     Deep Koopman autoencoder with control; parameters in one flat vector.
     """
-    def __init__(self, n_outputs: typing.SupportsInt | typing.SupportsIndex, n_inputs: typing.SupportsInt | typing.SupportsIndex, encoder: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex], decoder: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex], activation: str, lambda1: typing.SupportsFloat | typing.SupportsIndex, lambda2: typing.SupportsFloat | typing.SupportsIndex, weight_decay: typing.SupportsFloat | typing.SupportsIndex, n_steps: typing.SupportsInt | typing.SupportsIndex, seed: typing.SupportsInt | typing.SupportsIndex, threads: typing.SupportsInt | typing.SupportsIndex, state_inclusive: bool = False, n_decoded: typing.SupportsInt | typing.SupportsIndex = 0, bilinear: bool = False) -> None:
+    def __init__(self, n_outputs: typing.SupportsInt | typing.SupportsIndex, n_inputs: typing.SupportsInt | typing.SupportsIndex, encoder: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex], decoder: collections.abc.Sequence[typing.SupportsInt | typing.SupportsIndex], activation: str, lambda1: typing.SupportsFloat | typing.SupportsIndex, lambda2: typing.SupportsFloat | typing.SupportsIndex, weight_decay: typing.SupportsFloat | typing.SupportsIndex, n_steps: typing.SupportsInt | typing.SupportsIndex, seed: typing.SupportsInt | typing.SupportsIndex, threads: typing.SupportsInt | typing.SupportsIndex, state_inclusive: bool = False, n_decoded: typing.SupportsInt | typing.SupportsIndex = 0, bilinear: bool = False, kinematic: KinematicDecoder = None) -> None:
         """
-        state_inclusive: z = [x; phi(x)], Koopman bias, decoder = first n_decoded rows of x plus the decoder MLP of phi (autoencoder.hpp). bilinear: z+ = K z + B u + sum_i u_i H_i z (block 'H' = [H_1 ... H_m], zero-initialised).
+        state_inclusive: z = [x; phi(x)], Koopman bias, decoder = first n_decoded rows of x plus the decoder MLP of phi (autoencoder.hpp). bilinear: z+ = K z + B u + sum_i u_i H_i z (block 'H' = [H_1 ... H_m], zero-initialised). kinematic: a KinematicDecoder head after the decoder MLP (thesis network only).
         """
     def decode(self, Z: numpy.ndarray) -> numpy.typing.NDArray[numpy.float64]:
         """

@@ -108,6 +108,15 @@ class DeepKoopman(Training, LinearExport, Widening, Persistence):
         The weights then hold ``H`` = [H_1 … H_m] (N_z × N_z·m). A bilinear network has no
         exact linear export (:meth:`to_linear_model` only offers the refitted ``"state"``
         map of a thesis network); control uses :meth:`to_model`.
+    kinematics : softkoop.kinematics.KinematicChains, optional
+        Kinematic decoder (thesis network only): the decoder MLP outputs a bending state per
+        output block — relative rotations (ω_x, ω_y) and lengths of the tracking-point
+        segments — and the outputs are its exact forward kinematics (C++, with its gradient),
+        ``softkoop.deep._kinematic``. The bending state is scaled by its range over the
+        training outputs. The outputs must be the chains' 3·n_points positions.
+    kinematic_residual : bool
+        With ``kinematics``: add a learned residual (in scaled output units, its last layer
+        zero-initialised) to the forward kinematics.
     """
 
     def __init__(
@@ -138,6 +147,8 @@ class DeepKoopman(Training, LinearExport, Widening, Persistence):
         output_scaling: str = "channel",
         divergence_factor: float | None = DEFAULT_DIVERGENCE_FACTOR,
         dynamics: str = "linear",
+        kinematics=None,
+        kinematic_residual: bool = False,
     ):
         if dynamics not in DYNAMICS:
             raise ValueError(f"dynamics: expected 'linear' or 'bilinear', got {dynamics!r}")
@@ -219,6 +230,19 @@ class DeepKoopman(Training, LinearExport, Widening, Persistence):
             self.config["output_scaling"] = output_scaling
         if dynamics != "linear":  # only then, so files of linear models are unchanged
             self.config["dynamics"] = dynamics
+        if kinematics is not None:
+            from softkoop.deep._kinematic import kinematic_config
+
+            if state_inclusive:
+                raise ValueError(
+                    "kinematics: the kinematic decoder replaces the thesis network's decoder; "
+                    "use it with state_inclusive=False"
+                )
+            if not dec:
+                raise ValueError("kinematics: needs a decoder MLP (decoder widths)")
+            self.config["kinematic"] = kinematic_config(kinematics, kinematic_residual)
+        elif kinematic_residual:
+            raise ValueError("kinematic_residual: needs kinematics= (the kinematic decoder)")
         check_lr_range(self.config)
         self.threads = int(threads)
         self._net = None
@@ -240,6 +264,17 @@ class DeepKoopman(Training, LinearExport, Widening, Persistence):
         """Create the network for p = n_outputs, m = n_inputs (``fit`` does this itself)."""
         p = positive_int(n_outputs, "n_outputs")
         m = positive_int(n_inputs, "n_inputs", minimum=0)
+        kin = self.config.get("kinematic")
+        if kin is not None:
+            from softkoop.deep._kinematic import fit_scalers
+
+            if p != 3 * kin["chains"]["n_points"]:
+                raise ValueError(
+                    f"Y: the kinematic decoder reads out {3 * kin['chains']['n_points']} "
+                    f"outputs (3 per tracking point of its chains), the data have {p}"
+                )
+            if "q_centre" not in kin:  # build() without fit: identity scalers
+                fit_scalers(kin, self.y_scaler or AffineScaler.identity(p))
         if self.bilinear and m == 0:
             raise ValueError(
                 "U: dynamics='bilinear' needs at least one input channel (the term "

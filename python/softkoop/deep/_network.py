@@ -25,7 +25,13 @@ def make_network(config: dict, p: int, m: int, threads: int, n_decoded: int = 0)
     suffix, _ = DTYPES[config["dtype"]]
     cls = getattr(_core.deep, "Network" + suffix)
     bilinear = config.get("dynamics", "linear") == "bilinear"
-    if config.get("state_inclusive", False) or bilinear:
+    kinematic = config.get("kinematic")
+    if config.get("state_inclusive", False) or bilinear or kinematic:
+        head = None
+        if kinematic:
+            from softkoop.deep._kinematic import make_decoder
+
+            head = make_decoder(kinematic, p // (3 * kinematic["chains"]["n_points"]))
         return cls(
             p,
             m,
@@ -41,6 +47,7 @@ def make_network(config: dict, p: int, m: int, threads: int, n_decoded: int = 0)
             bool(config.get("state_inclusive", False)),
             int(n_decoded),
             bilinear,
+            head,
         )
     return cls(
         p,

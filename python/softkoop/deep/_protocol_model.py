@@ -3,7 +3,8 @@
 in the network's scaled coordinates (docs/deep_koopman.md, "The model protocol").
 
     z_{k+1} = K z_k + B u_k (+ Σ_i u_{k,i} H_i z_k if bilinear) (+ c if state-inclusive)
-    y_k = ψ⁻¹(z_k)   (the decoder; state-inclusive: z[:p] + r(φ))
+    y_k = ψ⁻¹(z_k)   (the decoder; state-inclusive: z[:p] + r(φ); kinematic: the forward
+                      kinematics of the decoded bending state, plus a residual)
 """
 
 from __future__ import annotations
@@ -140,10 +141,16 @@ class DeepKoopmanModel:
             W, b = w[f"decoder.{layer}.weight"], w[f"decoder.{layer}.bias"]
             pre = W @ x + b
             D = W @ D
+            x = pre
             if layer + 1 < n_layers:
-                fp = _activation_derivative(act, pre)
-                D = fp[:, None] * D
+                D = _activation_derivative(act, pre)[:, None] * D
                 x = self._activate(act, pre)
+        kin = self.config.get("kinematic")
+        if kin is not None:  # the forward-kinematics head after the MLP (x = its output)
+            from softkoop.deep._kinematic import head_jacobian
+
+            _, Jh = head_jacobian(kin, x, p)
+            D = Jh @ D
         J[:, cols] += D[:p]
         return J
 

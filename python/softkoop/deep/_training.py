@@ -277,6 +277,10 @@ class Training:
             self.history_ = []
             self.C_ = None
             self.state_map_ = None
+            if self.config.get("kinematic") is not None:
+                from softkoop.deep._kinematic import fit_scalers
+
+                fit_scalers(self.config["kinematic"], self.y_scaler, ys)
             self.build(ys[0].shape[1], us[0].shape[1])
             if self.config.get("warm_start") == "edmd":
                 self._warm_start_edmd(ys, us)

@@ -29,6 +29,13 @@ void Architecture::validate() const {
           "n_decoded: must be in [0, n_outputs] (0 = decode all network inputs)");
   require(n_decoded == 0 || state_inclusive,
           "n_decoded: only a state-inclusive network decodes a leading part of its input");
+  if (kinematic) {
+    require(!state_inclusive,
+            "kinematic: the kinematic decoder is a thesis-network decoder (state_inclusive=False)");
+    require(kinematic->output_rows() == decoded(),
+            "kinematic: the forward kinematics' outputs (n_blocks * 3 * n_points) must equal the "
+            "network's decoded outputs");
+  }
   require(!bilinear || n_inputs >= 1,
           "bilinear: the bilinear term sum_i u_i H_i z needs n_inputs >= 1 (use linear dynamics "
           "without inputs)");
@@ -77,7 +84,7 @@ KoopmanAutoencoder<S>::KoopmanAutoencoder(Architecture arch, std::uint64_t seed)
   if (arch_.bilinear) h_offset_ = add_block("H", latent(), latent() * arch_.n_inputs, true);
   if (arch_.has_decoder_mlp()) {
     std::vector<Index> dec_dims(arch_.decoder.begin(), arch_.decoder.end());
-    dec_dims.push_back(arch_.decoded());
+    dec_dims.push_back(arch_.decoder_mlp_outputs());
     add_mlp("decoder", dec_dims, decoder_);
   }
 
@@ -98,6 +105,13 @@ KoopmanAutoencoder<S>::KoopmanAutoencoder(Architecture arch, std::uint64_t seed)
   init_mlp(decoder_);
   // H = 0: the bilinear network starts as the linear one (its gradient g (u ⊗ z)ᵀ is not zero).
   if (h_offset_ >= 0) theta_.segment(h_offset_, latent() * latent() * arch_.n_inputs).setZero();
+  if (arch_.kinematic && arch_.kinematic->residual()) {
+    // A zero residual: the untrained kinematic decoder is the forward kinematics alone.
+    const DenseLayer& L = decoder_.back();
+    const Index r0 = arch_.kinematic->input_rows() - arch_.kinematic->output_rows();
+    Eigen::Map<Mat>(theta_.data() + L.w_offset, L.out, L.in).bottomRows(L.out - r0).setZero();
+    theta_.segment(L.b_offset + r0, L.out - r0).setZero();
+  }
   if (arch_.state_inclusive) {
     // c = 0 and a zero last decoder layer: ŷ = x̂[0:p] exactly until training moves them
     // (the residual's hidden layers keep their random draws, so its gradient is not zero).
@@ -140,7 +154,10 @@ MatT<S> KoopmanAutoencoder<S>::decode(const Mat& Z) const {
   std::vector<Mat> acts;
   if (!arch_.state_inclusive) {
     mlp_forward(theta_, decoder_, Z, acts);
-    return std::move(acts.back());
+    if (!arch_.kinematic) return std::move(acts.back());
+    Mat Q, Y;
+    arch_.kinematic->forward(acts.back(), Q, Y);
+    return Y;
   }
   Mat Y = Z.topRows(arch_.decoded());
   if (!decoder_.empty()) {

@@ -32,6 +32,8 @@ struct Trainer<S>::Workspace {
   Mat res_in, D, g_lat, g_phi;
   // Bilinear only: u ⊗ z of the step at hand and ∂L/∂(u ⊗ z) (N·m × c each).
   Mat uz, g_uz;
+  // Kinematic decoder only: the physical bending coordinates and ∂L/∂(MLP output).
+  Mat Q, g_raw;
   std::vector<Mat> enc_acts, dec_acts;
   Vec grad;
   double rec = 0, pred = 0, dec_diff = 0, data_diff = 0;
@@ -106,6 +108,7 @@ typename Trainer<S>::Sums Trainer<S>::forward_all(const TrajectoryWindows<S>& da
   const Index coff = model_.koopman_bias_offset();
   const bool bil = model_.architecture().bilinear;
   const auto H = model_.bilinear_matrix();
+  const KinematicDecoder* kin = model_.architecture().kinematic.get();
   const LayerKernels<S> k = chunk_kernels();
   for (int t = T; t < pool_->size(); ++t) {  // unused with the layer split
     Workspace& w = *work_[static_cast<std::size_t>(t)];
@@ -154,8 +157,9 @@ typename Trainer<S>::Sums Trainer<S>::forward_all(const TrajectoryWindows<S>& da
       }
     } else {
       mlp_forward(k, theta, model_.decoder_layers(), w.dec_in, w.dec_acts);
+      if (kin) kin->forward(w.dec_acts.back(), w.Q, w.D);
     }
-    const Mat& D = si ? w.D : w.dec_acts.back();
+    const Mat& D = si || kin ? w.D : w.dec_acts.back();
     w.rec = static_cast<double>((D.leftCols(c) - w.X[0].topRows(p)).squaredNorm());
     w.dec_diff = static_cast<double>((D.middleCols(c, c) - D.leftCols(c)).squaredNorm());
     w.data_diff = static_cast<double>((w.X[1].topRows(p) - w.X[0].topRows(p)).squaredNorm());
@@ -214,6 +218,7 @@ void Trainer<S>::backward_all(const Sums& s, Index n, Vec& grad) {
   const Index coff = model_.koopman_bias_offset();
   const Index hoff = model_.bilinear_offset();
   const auto H = model_.bilinear_matrix();
+  const KinematicDecoder* kin = model_.architecture().kinematic.get();
   const Index N = model_.latent(), m = model_.architecture().n_inputs;
   const bool si = model_.architecture().state_inclusive;
   const bool has_res = model_.architecture().has_decoder_mlp();
@@ -229,7 +234,7 @@ void Trainer<S>::backward_all(const Sums& s, Index n, Vec& grad) {
     // Every block of θ gets its gradient written (not added) by its first contribution below
     // (MLP layers with overwrite, ∂K and ∂B by j = S, ∂c zeroed), so w.grad is not zeroed.
     const Index c = w.n;
-    const Mat& D = si ? w.D : w.dec_acts.back();
+    const Mat& D = si || kin ? w.D : w.dec_acts.back();
     // ∂L/∂(decoder output), block by block (same layout as dec_in).
     w.g_dec.resize(p, (S_ + 2) * c);
     w.g_dec.leftCols(c) =
@@ -246,6 +251,10 @@ void Trainer<S>::backward_all(const Sums& s, Index n, Vec& grad) {
         w.g_lat.bottomRows(F) = w.g_dec;
       }
     } else {
+      if (kin) {  // through the forward kinematics to the MLP's output
+        kin->backward(w.Q, w.g_dec, w.g_raw);
+        w.g_dec.swap(w.g_raw);
+      }
       mlp_backward(k, theta, model_.decoder_layers(), w.dec_acts, w.g_dec, w.grad, true, true);
     }
     const Mat& G = si ? w.g_lat : w.g_dec;  // ∂L/∂dec_in

@@ -25,6 +25,10 @@
 // so an untrained bilinear network is the linear one. The term is one product H (u ⊗ z), with
 // u ⊗ z = [u_1 z; …; u_m z] (N_z·m per sample), so it runs as one GEMM per step like K z.
 //
+// Kinematic decoder (Architecture::kinematic, thesis network only): the decoder MLP outputs a
+// bending state per output block and ŷ is its exact forward kinematics, optionally plus a
+// residual (kinematic_decoder.hpp). The residual rows of the MLP's last layer start at zero.
+//
 // All parameters live in one contiguous vector θ (so Adam and gradient reductions are single
 // vector operations); `layout()` names the blocks. Matrices inside θ are column-major, a dense
 // layer's weight W is (out × in) and computes a = f(W x + b). Batches are matrices with one
@@ -32,10 +36,12 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <memory>
 #include <string>
 #include <vector>
 
 #include "softkoop/koopman/deep/activation.hpp"
+#include "softkoop/koopman/deep/kinematic_decoder.hpp"
 #include "softkoop/detail/deep_kernels.hpp"
 #include "softkoop/koopman/deep/layer_kernels.hpp"
 
@@ -64,6 +70,8 @@ struct Architecture {
   bool state_inclusive = false;
   Index n_decoded = 0;
   bool bilinear = false;
+  /// Kinematic decoder head (null: the decoder MLP outputs ŷ itself).
+  std::shared_ptr<const KinematicDecoder> kinematic;
 
   /// Throws InvalidArgument naming the offending field (empty lists, widths < 1,
   /// encoder output width != decoder input width, n_outputs < 1, n_inputs < 0,
@@ -77,6 +85,8 @@ struct Architecture {
   Index decoded() const { return state_inclusive && n_decoded > 0 ? n_decoded : n_outputs; }
   /// Whether the decoder has an MLP (always, except a state-inclusive network without residual).
   bool has_decoder_mlp() const { return !decoder.empty(); }
+  /// Rows of the decoder MLP's output (decoded(), or the kinematic head's input).
+  Index decoder_mlp_outputs() const { return kinematic ? kinematic->input_rows() : decoded(); }
 };
 
 /// One named block of θ: a (rows × cols) column-major matrix starting at `offset`.
