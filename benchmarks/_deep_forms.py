@@ -11,24 +11,35 @@ import numpy as np
 class DeepForm:
     """DeepKoopman with the given latent ``dynamics`` ("linear" | "bilinear").
 
-    The state-inclusive network with one delay and the EDMD warm start (so epoch 0 is EDMD),
-    shared output scaling, S = 50, float32, lr 3e-4 on a cosine schedule to 1e-6 over
-    ``epochs`` epochs, the best epoch by the rollout RMSE of the last ``n_val`` training
-    trajectories (held out from the gradient steps). ``info_`` records the seconds per epoch.
+    Without ``rod_model``: the state-inclusive network with one delay and the EDMD warm start
+    (so epoch 0 is EDMD). With it: the thesis network with one delay and the kinematic
+    decoder of the rod's tracking-point chains plus a residual. Both: shared output scaling,
+    S = 50, float32, lr 3e-4 on a cosine schedule to 1e-6 over ``epochs`` epochs, the best
+    epoch by the rollout RMSE of the last ``n_val`` training trajectories (held out from the
+    gradient steps). ``info_`` records the seconds per epoch.
     """
 
-    def __init__(self, dynamics: str, epochs: int, n_val: int = 20, threads: int = 2):
+    def __init__(
+        self, dynamics: str, epochs: int, n_val: int = 20, threads: int = 2, rod_model=None
+    ):
         self.dynamics, self.epochs, self.n_val, self.threads = dynamics, epochs, n_val, threads
+        self.rod_model = rod_model
 
     def fit(self, Y, U):
         from softkoop.deep import DeepKoopman
+        from softkoop.kinematics import KinematicChains
 
+        n = len(Y) - self.n_val
+        if self.rod_model is None:
+            form = dict(state_inclusive=True, warm_start="edmd")
+        else:
+            chains = KinematicChains.from_rod_model(self.rod_model, Y[:n])
+            form = dict(kinematics=chains, kinematic_residual=True)
         net = DeepKoopman(
             [72, 72, 72, 48],
             [48, 72, 72, 72],
             n_delays=1,
-            state_inclusive=True,
-            warm_start="edmd",
+            **form,
             output_scaling="shared",
             n_steps=50,
             lr=3e-4,
@@ -38,7 +49,6 @@ class DeepForm:
             threads=self.threads,
             dynamics=self.dynamics,
         )
-        n = len(Y) - self.n_val
         net.fit(
             Y[:n],
             U[:n],
@@ -59,11 +69,15 @@ class DeepForm:
         return self
 
 
-def deep_forms(epochs: int, threads: int) -> dict:
+def deep_forms(rod_model, epochs: int, threads: int) -> dict:
     """The benchmark's constructors of the deep forms, by model name."""
     return {
         "deep_linear": lambda: DeepForm("linear", epochs, threads=threads),
         "deep_bilinear": lambda: DeepForm("bilinear", epochs, threads=threads),
+        "deep_kinematic": lambda: DeepForm("linear", epochs, threads=threads, rod_model=rod_model),
+        "deep_bilinear_kinematic": lambda: DeepForm(
+            "bilinear", epochs, threads=threads, rod_model=rod_model
+        ),
     }
 
 

@@ -49,6 +49,8 @@ QUICK_SKIP = (
     "kinematic_linear_d1_deg2",
     "deep_linear",
     "deep_bilinear",
+    "deep_kinematic",
+    "deep_bilinear_kinematic",
 )  # N = 1128: minutes per fit on the larger sets; deep training: minutes per epoch budget
 
 
@@ -219,7 +221,7 @@ def estimators(rod_model, deep_epochs: int = 20, threads: int = 2):
             rod_model, "linear", delays=1, degree=2, alpha=1e-6
         ),  # not in --quick
         "kinematic_bilinear_d1": lambda: KinematicEDMD(rod_model, "bilinear", delays=1, alpha=1e-6),
-        **deep_forms(deep_epochs, threads),  # not in --quick
+        **deep_forms(rod_model, deep_epochs, threads),  # not in --quick
     }
 
 
