@@ -228,3 +228,12 @@ def test_bad_input_names_the_argument():
         model.step(np.zeros(model.n_state + 1), np.zeros(1))
     with pytest.raises(ValueError, match="u"):
         model.step(np.zeros(model.n_state), np.array([np.nan]))
+
+
+def test_frozen_linear_block_keeps_the_zeta_rows_of_H_at_zero():
+    # EDMD warm start with the linear block frozen: the ζ rows of z⁺ stay EDMD (plus K_ζφ),
+    # so the bilinear term may only act on the φ rows.
+    net, Y, U = trained(n_delays=1, state_inclusive=True, warm_start="edmd")
+    H = net.get_weights()["H"]
+    P = net._input_width()
+    assert not H[:P].any() and H[P:].any()

@@ -91,8 +91,8 @@ class DeepKoopman(Training, LinearExport, Widening, Persistence):
     train_linear_block : bool
         State-inclusive: also train the ζ → ζ⁺ block of K and the ζ rows of c and B (the EDMD
         part after a warm start). False (default): they stay as initialised and training
-        learns φ, its couplings K_ζφ, K_φζ, K_φφ, c_φ, B_φ and the residual r — EDMD plus a
-        learned correction. Adam's per-parameter steps (~lr each, whatever the gradient's
+        learns φ, its couplings K_ζφ, K_φζ, K_φφ, c_φ, B_φ (and the φ rows of a bilinear H)
+        and the residual r — EDMD plus a learned correction. Adam's per-parameter steps (~lr each, whatever the gradient's
         scale) break the cancelling ±1/Ts velocity coefficients of the EDMD rows within one
         epoch, hence the default.
     divergence_factor : float or None
@@ -364,8 +364,15 @@ class DeepKoopman(Training, LinearExport, Widening, Persistence):
         p, P = self.n_outputs, self._input_width()
         mask = np.ones(self._net.n_parameters)
         for name, rows, cols, off, _ in self._net.layout:
-            if name == "H" and self._fixed_rows():  # the shift rows have no bilinear part
-                mask[off : off + rows * cols].reshape(cols, rows)[:, p:P] = 0.0
+            if name == "H":
+                # The shift rows have no bilinear part; with the linear block frozen the ζ rows
+                # keep the EDMD dynamics (plus K_ζφ) and the bilinear term acts on φ⁺ only:
+                # Adam's ~lr steps on all N·m entries of a ζ row would perturb the EDMD rows
+                # m times more than K_ζφ's and blow up the S-step rollouts.
+                block = mask[off : off + rows * cols].reshape(cols, rows)
+                block[:, : (P if freeze_linear else 0)] = 0.0
+                if self._fixed_rows():
+                    block[:, p:P] = 0.0
             if name in ("K", "B", "koopman.bias"):
                 block = mask[off : off + rows * cols].reshape(cols, rows)  # (column, row) view
                 if self._fixed_rows():
