@@ -4,7 +4,6 @@ the benchmark uses (``fit(Y_list, U_list)`` then ``model_``, a model-protocol mo
 
 from __future__ import annotations
 
-
 import numpy as np
 
 

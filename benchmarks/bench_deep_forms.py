@@ -50,18 +50,26 @@ def main(argv=None):
     rod_model = data["model"]
     Y, U = list(data["Ytr"][: args.n_train]), list(data["Utr"][: args.n_train])
     chains = KinematicChains.from_rod_model(rod_model, Y)
-    common = dict(n_delays=1, output_scaling="shared", n_steps=50, lr=3e-4, dtype="float32",
-                  threads=args.threads)
+    common = dict(
+        n_delays=1,
+        output_scaling="shared",
+        n_steps=50,
+        lr=3e-4,
+        dtype="float32",
+        threads=args.threads,
+    )
     forms = {
         "deep_linear": dict(state_inclusive=True),
         "deep_bilinear": dict(state_inclusive=True, dynamics="bilinear"),
         "deep_linear_thesis": {},
         "deep_kinematic": dict(kinematics=chains, kinematic_residual=True),
-        "deep_bilinear_kinematic": dict(kinematics=chains, kinematic_residual=True,
-                                        dynamics="bilinear"),
+        "deep_bilinear_kinematic": dict(
+            kinematics=chains, kinematic_residual=True, dynamics="bilinear"
+        ),
     }
-    nets = {k: DeepKoopman([72, 72, 72, 48], [48, 72, 72, 72], **common, **v)
-            for k, v in forms.items()}
+    nets = {
+        k: DeepKoopman([72, 72, 72, 48], [48, 72, 72, 72], **common, **v) for k, v in forms.items()
+    }
     times = {k: [] for k in forms}
     for e in range(1, args.epochs + 1):
         for k, net in nets.items():
@@ -69,12 +77,20 @@ def main(argv=None):
             net.fit(Y, U, epochs=e, keep_weights=e > 1)
             times[k].append(time.perf_counter() - t0)
     base = float(np.median(times["deep_linear"]))
-    meta = {"commit": commit(), "machine": machine(), "n_train": args.n_train,
-            "threads": args.threads}
+    meta = {
+        "commit": commit(),
+        "machine": machine(),
+        "n_train": args.n_train,
+        "threads": args.threads,
+    }
     for k, t in times.items():
         med = float(np.median(t))
-        print(json.dumps({"model": k, "s_per_epoch": med, "ratio_to_deep_linear": med / base,
-                          **meta}), flush=True)
+        print(
+            json.dumps(
+                {"model": k, "s_per_epoch": med, "ratio_to_deep_linear": med / base, **meta}
+            ),
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

@@ -237,9 +237,7 @@ def main(argv=None):
     ap.add_argument("--deep-train", type=int, default=200)
     ap.add_argument("--deep-test", type=int, default=50)
     ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument(
-        "--deep-epochs", type=int, default=20, help="training epochs of the deep forms"
-    )
+    ap.add_argument("--deep-epochs", type=int, default=20, help="training epochs of the deep forms")
     ap.add_argument(
         "--muscle-profile",
         choices=["material", "current"],

@@ -5,11 +5,24 @@
 
 #include <algorithm>
 #include <cmath>
+#include <random>
 #include <vector>
 
 #include "softkoop/koopman/deep/trainer.hpp"
 
 namespace softkoop::koopman::deep::test {
+
+// n_traj trajectories of T steps, 3 smooth outputs and 2 random inputs, stacked column-wise.
+inline TrajectoryWindows<double> sine_data(int n_traj, Index T, int S, unsigned seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(-1, 1);
+  MatT<double> Y(3, n_traj * (T + 1)), U(2, n_traj * T);
+  for (Index j = 0; j < Y.cols(); ++j)
+    for (Index i = 0; i < 3; ++i) Y(i, j) = std::sin(0.3 * j + i) + 0.1 * u(rng);
+  for (Index j = 0; j < U.cols(); ++j)
+    for (Index i = 0; i < 2; ++i) U(i, j) = u(rng);
+  return TrajectoryWindows<double>(Y, U, std::vector<Index>(n_traj, T), S);
+}
 
 inline std::vector<Index> all_ids(const TrajectoryWindows<double>& d) {
   std::vector<Index> ids(static_cast<std::size_t>(d.size()));

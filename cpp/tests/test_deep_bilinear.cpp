@@ -25,17 +25,6 @@ Architecture bilinear_net(bool state_inclusive) {
   return a;
 }
 
-TrajectoryWindows<double> data(int n_traj, Index T, int S, unsigned seed) {
-  std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<double> u(-1, 1);
-  MatT<double> Y(3, n_traj * (T + 1)), U(2, n_traj * T);
-  for (Index j = 0; j < Y.cols(); ++j)
-    for (Index i = 0; i < 3; ++i) Y(i, j) = std::sin(0.3 * j + i) + 0.1 * u(rng);
-  for (Index j = 0; j < U.cols(); ++j)
-    for (Index i = 0; i < 2; ++i) U(i, j) = u(rng);
-  return TrajectoryWindows<double>(Y, U, std::vector<Index>(n_traj, T), S);
-}
-
 // H (zero at construction) and every zero block (a state-inclusive network's residual layer)
 // drawn at random, so that the bilinear term acts and the metric loss is off its kink.
 void randomise_zero_blocks(KoopmanAutoencoder<double>& model, unsigned seed) {
@@ -61,7 +50,7 @@ TEST_P(BilinearGradient, MatchesCentralDifferences) {
   w.weight_decay = 1e-3;
   w.n_steps = 3;
   Trainer<double> trainer(model, w, 2, split);
-  test::expect_gradient_matches_central_differences(model, trainer, data(3, 8, 3, 4));
+  test::expect_gradient_matches_central_differences(model, trainer, test::sine_data(3, 8, 3, 4));
 }
 
 INSTANTIATE_TEST_SUITE_P(Networks, BilinearGradient,

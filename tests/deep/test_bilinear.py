@@ -7,12 +7,12 @@ import pickle
 import numpy as np
 import pytest
 
+from helpers import deep as _helpers  # noqa: E402  (shared builders)
 from softkoop.deep import DeepKoopman, DeepKoopmanModel
 from softkoop.model_protocol import check_model
 
-from helpers import deep as _helpers  # noqa: E402  (shared builders)
-
 duffing = _helpers.duffing
+central_difference = _helpers.central_difference
 
 
 def random_H(model, seed, scale=0.3):
@@ -27,20 +27,6 @@ def random_H(model, seed, scale=0.3):
             w[k] = scale * rng.standard_normal(w[k].shape)
     model.set_weights(w)
     return w
-
-
-def central_difference(model, Y, U, name, idx, h=1e-5):
-    w = model.get_weights()
-    plus = {k: v.copy() for k, v in w.items()}
-    minus = {k: v.copy() for k, v in w.items()}
-    plus[name][idx] += h
-    minus[name][idx] -= h
-    model.set_weights(plus)
-    lp = model.loss_and_grad(Y, U)[0]["loss"]
-    model.set_weights(minus)
-    lm = model.loss_and_grad(Y, U)[0]["loss"]
-    model.set_weights(w)
-    return (lp - lm) / (2 * h)
 
 
 def two_input_data(seed, n_traj=3, T=10):
@@ -157,7 +143,9 @@ def test_protocol_model_matches_the_network(state_inclusive):
     zs = model.simulate_states(z0[None], us[None, d:])[0]
     np.testing.assert_allclose(model.step(zs[3], us[d + 3]), zs[4], rtol=1e-12, atol=1e-13)
     np.testing.assert_allclose(model.output(zs[5]), ys[5], rtol=1e-12, atol=1e-13)
-    batch = model.simulate_batch(np.stack([z0, zs[2]]), np.stack([us[d : d + 20], us[d + 2 : d + 22]]))
+    batch = model.simulate_batch(
+        np.stack([z0, zs[2]]), np.stack([us[d : d + 20], us[d + 2 : d + 22]])
+    )
     np.testing.assert_allclose(batch[0], ys[:21], rtol=1e-12, atol=1e-13)
     np.testing.assert_allclose(batch[1, 0], ys[2], rtol=1e-12, atol=1e-13)
     # Output Jacobian and the linearisation against central differences.
@@ -171,14 +159,19 @@ def test_protocol_model_matches_the_network(state_inclusive):
     np.testing.assert_allclose(J, fd, rtol=1e-6, atol=1e-7)
     lin = model.linearize(zs[:6], us[d : d + 5])
     fA = np.stack(
-        [(model.step(z + h * e, us[d + 2]) - model.step(z - h * e, us[d + 2])) / (2 * h)
-         for e in np.eye(z.size) for z in [zs[2]]],
+        [
+            (model.step(z + h * e, us[d + 2]) - model.step(z - h * e, us[d + 2])) / (2 * h)
+            for e in np.eye(z.size)
+            for z in [zs[2]]
+        ],
         axis=1,
     )
     np.testing.assert_allclose(lin.A[2], fA, rtol=1e-6, atol=1e-8)
     fB = np.stack(
-        [(model.step(zs[2], us[d + 2] + h * e) - model.step(zs[2], us[d + 2] - h * e)) / (2 * h)
-         for e in np.eye(model.n_inputs)],
+        [
+            (model.step(zs[2], us[d + 2] + h * e) - model.step(zs[2], us[d + 2] - h * e)) / (2 * h)
+            for e in np.eye(model.n_inputs)
+        ],
         axis=1,
     )
     np.testing.assert_allclose(lin.B[2], fB, rtol=1e-6, atol=1e-8)

@@ -14,20 +14,7 @@ from softkoop.linear_model import LinearModel
 from helpers import deep as _helpers  # noqa: E402  (shared builders)
 
 duffing, small = _helpers.duffing, _helpers.small
-
-
-def central_difference(model, Y, U, name, idx, h=1e-5):
-    w = model.get_weights()
-    plus = {k: v.copy() for k, v in w.items()}
-    minus = {k: v.copy() for k, v in w.items()}
-    plus[name][idx] += h
-    minus[name][idx] -= h
-    model.set_weights(plus)
-    lp = model.loss_and_grad(Y, U)[0]["loss"]
-    model.set_weights(minus)
-    lm = model.loss_and_grad(Y, U)[0]["loss"]
-    model.set_weights(w)
-    return (lp - lm) / (2 * h)
+central_difference = _helpers.central_difference
 
 
 @pytest.mark.parametrize(

@@ -8,11 +8,14 @@ import pickle
 import numpy as np
 import pytest
 
+from helpers import deep as _helpers  # noqa: E402  (shared builders)
 from softkoop import _core
 from softkoop.deep import DeepKoopman
 from softkoop.deep._kinematic import forward_kinematics
 from softkoop.kinematics import KinematicChains
 from softkoop.model_protocol import check_model
+
+central_difference = _helpers.central_difference
 
 
 def rotation(seed):
@@ -31,8 +34,11 @@ def two_chains():
 def random_q(chains, n, seed):
     rng = np.random.default_rng(seed)
     q = rng.uniform(-0.8, 0.8, (n, chains.n_coordinates))
-    lengths = [off + 3 * i + 2 for c, (_, off) in zip(chains.chains, chains._layout)
-               for i in range(len(c) - 1)]
+    lengths = [
+        off + 3 * i + 2
+        for c, (_, off) in zip(chains.chains, chains._layout)
+        for i in range(len(c) - 1)
+    ]
     q[:, lengths] = rng.uniform(0.05, 0.3, (n, len(lengths)))
     q[0, :2] = 1e-6  # a segment inside the small-angle series
     return q
@@ -46,12 +52,15 @@ def test_forward_kinematics_matches_numpy_values_jacobian_and_differences():
     Y, J = chains.decode(Q, jacobian=True)
     np.testing.assert_allclose(fk.forward(Q), Y, rtol=1e-13, atol=1e-14)
     G = np.random.default_rng(1).standard_normal(Y.shape)
-    np.testing.assert_allclose(fk.backward(Q, G), np.einsum("spq,sp->sq", J, G), rtol=1e-11,
-                               atol=1e-13)
+    np.testing.assert_allclose(
+        fk.backward(Q, G), np.einsum("spq,sp->sq", J, G), rtol=1e-11, atol=1e-13
+    )
     h = 1e-6
     fd = np.stack(
-        [((fk.forward(Q + h * e) - fk.forward(Q - h * e)) * G).sum(axis=1) / (2 * h)
-         for e in np.eye(chains.n_coordinates)],
+        [
+            ((fk.forward(Q + h * e) - fk.forward(Q - h * e)) * G).sum(axis=1) / (2 * h)
+            for e in np.eye(chains.n_coordinates)
+        ],
         axis=1,
     )
     np.testing.assert_allclose(fk.backward(Q, G), fd, rtol=1e-6, atol=1e-8)
@@ -85,28 +94,23 @@ def arm_data(n_traj=6, T=30, seed=0):
     return chains, Y, U
 
 
-def central_difference(model, Y, U, name, idx, h=1e-5):
-    w = model.get_weights()
-    plus = {k: v.copy() for k, v in w.items()}
-    minus = {k: v.copy() for k, v in w.items()}
-    plus[name][idx] += h
-    minus[name][idx] -= h
-    model.set_weights(plus)
-    lp = model.loss_and_grad(Y, U)[0]["loss"]
-    model.set_weights(minus)
-    lm = model.loss_and_grad(Y, U)[0]["loss"]
-    model.set_weights(w)
-    return (lp - lm) / (2 * h)
-
-
-@pytest.mark.parametrize("residual,n_delays,dynamics", [(False, 0, "linear"), (True, 1, "bilinear")])
+@pytest.mark.parametrize(
+    "residual,n_delays,dynamics", [(False, 0, "linear"), (True, 1, "bilinear")]
+)
 def test_network_gradient_through_the_head_matches_central_differences(
     residual, n_delays, dynamics
 ):
     chains, Y, U = arm_data(2, 8)
     model = DeepKoopman(
-        [6, 4], [4, 5], n_steps=2, n_delays=n_delays, activation="tanh", dynamics=dynamics,
-        kinematics=chains, kinematic_residual=residual, seed=4,
+        [6, 4],
+        [4, 5],
+        n_steps=2,
+        n_delays=n_delays,
+        activation="tanh",
+        dynamics=dynamics,
+        kinematics=chains,
+        kinematic_residual=residual,
+        seed=4,
     )
     model.fit(Y, U, epochs=1, batch_size=4)  # fits the scalers (and moves off H = 0, r = 0)
     _, grads = model.loss_and_grad(Y, U)
@@ -119,8 +123,15 @@ def test_network_gradient_through_the_head_matches_central_differences(
 def trained(residual=True, **kw):
     chains, Y, U = arm_data(10, 40, seed=2)
     net = DeepKoopman(
-        [24, 8], [8, 24], n_steps=5, activation="tanh", kinematics=chains,
-        kinematic_residual=residual, lr=3e-3, seed=0, **kw
+        [24, 8],
+        [8, 24],
+        n_steps=5,
+        activation="tanh",
+        kinematics=chains,
+        kinematic_residual=residual,
+        lr=3e-3,
+        seed=0,
+        **kw,
     )
     net.fit(Y[:8], U[:8], epochs=20, batch_size=64)
     return net, chains, Y, U
@@ -134,8 +145,9 @@ def test_decoded_positions_are_the_forward_kinematics_and_the_protocol_model_agr
     # positions are consistent with the chain's own forward kinematics of its coordinates.
     np.testing.assert_allclose(chains.decode(chains.encode(yd)), yd, rtol=0, atol=1e-12)
     model = check_model(net.to_model())
-    zs = model.simulate_states(model.lift(Y[8, :1], U[8, :0])[None],
-                               model.u_scaler.transform(U[8])[None])[0]
+    zs = model.simulate_states(
+        model.lift(Y[8, :1], U[8, :0])[None], model.u_scaler.transform(U[8])[None]
+    )[0]
     h = 1e-6
     for z in zs[[0, 7, 20]]:
         J = model.output_jacobian(z)
@@ -152,8 +164,16 @@ def test_decoded_positions_are_the_forward_kinematics_and_the_protocol_model_agr
 
 def test_residual_starts_at_zero_and_training_learns(tmp_path):
     chains, Y, U = arm_data(10, 40, seed=2)
-    net = DeepKoopman([24, 8], [8, 24], n_steps=5, activation="tanh", kinematics=chains,
-                      kinematic_residual=True, lr=3e-3, seed=0)
+    net = DeepKoopman(
+        [24, 8],
+        [8, 24],
+        n_steps=5,
+        activation="tanh",
+        kinematics=chains,
+        kinematic_residual=True,
+        lr=3e-3,
+        seed=0,
+    )
     net.fit(Y[:8], U[:8], epochs=0)
     last = max(int(k.split(".")[1]) for k in net.get_weights() if k.startswith("decoder."))
     W = net.get_weights()[f"decoder.{last}.weight"]

@@ -69,3 +69,18 @@ def windows(Y, U, S):
             for j in range(S):
                 Us[j].append(u[k + j])
     return [np.array(x) for x in X], [np.array(u) for u in Us]
+
+
+def central_difference(model, Y, U, name, idx, h=1e-5):
+    """(L(w + h e) − L(w − h e)) / 2h for entry idx of weight block `name` (the loss of all windows)."""
+    w = model.get_weights()
+    plus = {k: v.copy() for k, v in w.items()}
+    minus = {k: v.copy() for k, v in w.items()}
+    plus[name][idx] += h
+    minus[name][idx] -= h
+    model.set_weights(plus)
+    lp = model.loss_and_grad(Y, U)[0]["loss"]
+    model.set_weights(minus)
+    lm = model.loss_and_grad(Y, U)[0]["loss"]
+    model.set_weights(w)
+    return (lp - lm) / (2 * h)

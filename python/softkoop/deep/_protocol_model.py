@@ -168,9 +168,7 @@ class DeepKoopmanModel:
         """Latent rollouts (B, T+1, N) from Z0 (B, N) under scaled U (B, T, m), in C++."""
         Z0 = as_array(Z0, "Z0", ndim=2, shape=(None, self.n_state))
         U = as_array(U, "U", ndim=3, shape=(Z0.shape[0], None, self.n_inputs))
-        return self._network().rollout_latent(
-            np.ascontiguousarray(Z0), np.ascontiguousarray(U)
-        )
+        return self._network().rollout_latent(np.ascontiguousarray(Z0), np.ascontiguousarray(U))
 
     def simulate(self, z0, U) -> np.ndarray:
         """Scaled outputs (T+1, p) of a rollout from z0 (N,) under scaled inputs U (T, m)."""

@@ -279,8 +279,8 @@ void mlp_backward(const LayerKernels<S>& k, const VecT<S>& theta,
 
 template void input_state_products<float>(Index, Index, Index, const float*, Index, const float*,
                                           Index, float*);
-template void input_state_products<double>(Index, Index, Index, const double*, Index,
-                                           const double*, Index, double*);
+template void input_state_products<double>(Index, Index, Index, const double*, Index, const double*,
+                                           Index, double*);
 template class KoopmanAutoencoder<float>;
 template class KoopmanAutoencoder<double>;
 template void mlp_forward<float>(const VecT<float>&, const std::vector<DenseLayer>&,

@@ -162,11 +162,10 @@ void ForwardKinematics::backward(const S* Q, Index ldq, Index n, const S* G, Ind
 }
 
 template void ForwardKinematics::forward<float>(const float*, Index, Index, float*, Index) const;
-template void ForwardKinematics::forward<double>(const double*, Index, Index, double*,
-                                                 Index) const;
+template void ForwardKinematics::forward<double>(const double*, Index, Index, double*, Index) const;
 template void ForwardKinematics::backward<float>(const float*, Index, Index, const float*, Index,
                                                  float*, Index) const;
-template void ForwardKinematics::backward<double>(const double*, Index, Index, const double*,
-                                                  Index, double*, Index) const;
+template void ForwardKinematics::backward<double>(const double*, Index, Index, const double*, Index,
+                                                  double*, Index) const;
 
 }  // namespace softkoop::koopman::deep

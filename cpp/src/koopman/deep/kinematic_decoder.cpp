@@ -8,12 +8,8 @@ KinematicDecoder::KinematicDecoder(std::shared_ptr<const ForwardKinematics> fk, 
                                    bool residual, Eigen::VectorXd y_centre,
                                    Eigen::VectorXd y_half_range, Eigen::VectorXd q_centre,
                                    Eigen::VectorXd q_half_range)
-    : fk_(std::move(fk)),
-      n_blocks_(n_blocks),
-      residual_(residual),
-      y_centre_(std::move(y_centre)),
-      y_half_(std::move(y_half_range)),
-      q_centre_(std::move(q_centre)),
+    : fk_(std::move(fk)), n_blocks_(n_blocks), residual_(residual), y_centre_(std::move(y_centre)),
+      y_half_(std::move(y_half_range)), q_centre_(std::move(q_centre)),
       q_half_(std::move(q_half_range)) {
   require(fk_ != nullptr, "kinematics: missing forward kinematics");
   require(n_blocks_ >= 1, "n_blocks: must be >= 1");
@@ -21,9 +17,9 @@ KinematicDecoder::KinematicDecoder(std::shared_ptr<const ForwardKinematics> fk, 
           "y_centre/y_half_range: expected n_blocks * 3 * n_points entries each");
   require(q_centre_.size() == fk_->n_coordinates() && q_half_.size() == fk_->n_coordinates(),
           "q_centre/q_half_range: expected one entry per kinematic coordinate");
-  require(y_centre_.allFinite() && q_centre_.allFinite() && y_half_.allFinite() &&
-              q_half_.allFinite(),
-          "kinematic decoder scalers: contain NaN or inf");
+  require(
+      y_centre_.allFinite() && q_centre_.allFinite() && y_half_.allFinite() && q_half_.allFinite(),
+      "kinematic decoder scalers: contain NaN or inf");
   require((y_half_.array() > 0).all() && (q_half_.array() > 0).all(),
           "y_half_range/q_half_range: must be > 0");
 }

@@ -278,11 +278,10 @@ void Trainer<S>::backward_all(const Sums& s, Index n, Vec& grad) {
         const S* Uj = w.Us[j - 1].data();
         w.uz.resize(N * m, c);
         input_state_products(N, m, c, w.dec_in.data() + prev * N, N, Uj, m, w.uz.data());
-        k.gemm(false, true, N, N * m, c, w.g_z.data(), N, w.uz.data(), N * m,
-               w.grad.data() + hoff, N, j < S_);
+        k.gemm(false, true, N, N * m, c, w.g_z.data(), N, w.uz.data(), N * m, w.grad.data() + hoff,
+               N, j < S_);
         w.g_uz.resize(N * m, c);
-        k.gemm(true, false, N * m, c, N, H.data(), N, w.g_z.data(), N, w.g_uz.data(), N * m,
-               false);
+        k.gemm(true, false, N * m, c, N, H.data(), N, w.g_z.data(), N, w.g_uz.data(), N * m, false);
         for (Index b = 0; b < c; ++b)
           for (Index i = 0; i < m; ++i)
             w.g_tmp.col(b) += Uj[b * m + i] * w.g_uz.col(b).segment(i * N, N);

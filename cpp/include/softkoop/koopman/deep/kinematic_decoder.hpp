@@ -28,8 +28,8 @@ class KinematicDecoder {
   /// q_centre, q_half_range: fk.n_coordinates() entries (the same for every block).
   /// Throws InvalidArgument naming the argument (sizes, non-finite, half-ranges <= 0).
   KinematicDecoder(std::shared_ptr<const ForwardKinematics> fk, Index n_blocks, bool residual,
-                   Eigen::VectorXd y_centre, Eigen::VectorXd y_half_range,
-                   Eigen::VectorXd q_centre, Eigen::VectorXd q_half_range);
+                   Eigen::VectorXd y_centre, Eigen::VectorXd y_half_range, Eigen::VectorXd q_centre,
+                   Eigen::VectorXd q_half_range);
 
   const ForwardKinematics& kinematics() const { return *fk_; }
   Index n_blocks() const { return n_blocks_; }
