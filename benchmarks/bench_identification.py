@@ -11,7 +11,8 @@ Datasets (simulated in memory with softkoop.data, cached as .npz under --cache):
                exploration (softkoop.closed_loop_identification, one round)
 
 Models: EDMD (d = 1, 2; degree 1, 2; thin-plate RBFs), bilinear EDMD, kinematic linear and
-kinematic bilinear (softkoop.kinematic_model, exact forward-kinematics read-out), plus one
+kinematic bilinear (softkoop.kinematic_model, exact forward-kinematics read-out), the deep
+model with linear and bilinear latent dynamics (_deep_forms.py, --deep-epochs), plus one
 "physics_floor" line per dataset: the plant against itself under 1e-9 input noise.
 
 Figures per (dataset, model), on the held-out trajectories (physical units, m):
@@ -53,7 +54,11 @@ HORIZON_TOL = 0.01  # m: the horizon at which the windowed error passes 1 cm
 QUICK_SKIP = (
     "edmd_d1_deg2",
     "kinematic_linear_d1_deg2",
-)  # N = 1128: minutes per fit on the larger sets
+    "deep_linear",
+    "deep_bilinear",
+    "deep_kinematic",
+    "deep_bilinear_kinematic",
+)  # N = 1128: minutes per fit on the larger sets; deep training: minutes per epoch budget
 
 
 # ---------------------------------------------------------------------------------- data
@@ -313,7 +318,8 @@ def physics_floor(Yte, Yfloor):
 
 
 # ---------------------------------------------------------------------------------- models
-def estimators(rod_model):
+def estimators(rod_model, deep_epochs: int = 20, threads: int = 2):
+    from _deep_forms import deep_forms
     from softkoop.bilinear import BilinearEDMD
     from softkoop.edmd import EDMD
     from softkoop.kinematic_model import KinematicEDMD
@@ -336,6 +342,7 @@ def estimators(rod_model):
         # closed_loop only: trained on the open-loop data plus the closed-loop training rounds
         "edmd_d2_rounds": lambda: EDMD(delays=2),
         "kinematic_linear_d2_rounds": lambda: KinematicEDMD(rod_model, "linear", delays=2),
+        **deep_forms(rod_model, deep_epochs, threads),  # not in --quick
     }
 
 
@@ -351,6 +358,7 @@ def main(argv=None):
     ap.add_argument("--deep-train", type=int, default=200)
     ap.add_argument("--deep-test", type=int, default=50)
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--deep-epochs", type=int, default=20, help="training epochs of the deep forms")
     ap.add_argument(
         "--muscle-profile",
         choices=["material", "current"],
@@ -401,7 +409,7 @@ def main(argv=None):
                 **sizes,
             }
         )
-        for mname, make in estimators(data["model"]).items():
+        for mname, make in estimators(data["model"], args.deep_epochs, args.threads).items():
             if args.floor_only or (args.models and mname not in args.models):
                 continue
             if args.quick and mname in QUICK_SKIP and not args.models:
@@ -452,6 +460,7 @@ def main(argv=None):
                         **rec,
                         "fit_s": fit_s,
                         "n_state": int(est.model_.n_state),
+                        **({"deep": est.info_} if hasattr(est, "info_") else {}),
                         "warnings": sorted({str(w.message)[:120] for w in caught}),
                         **sizes,
                         "n_train": len(Ytr),

@@ -56,3 +56,31 @@ def torch_mlps(torch, weights, activation):
         return x
 
     return P, mlp, counts
+
+
+def windows(Y, U, S):
+    """Every training window (X_0..X_S, U_0..U_{S-1}) of trajectories Y, U, as stacked arrays."""
+    X = [[] for _ in range(S + 1)]
+    Us = [[] for _ in range(S)]
+    for y, u in zip(Y, U):
+        for k in range(len(u) - S + 1):
+            for j in range(S + 1):
+                X[j].append(y[k + j])
+            for j in range(S):
+                Us[j].append(u[k + j])
+    return [np.array(x) for x in X], [np.array(u) for u in Us]
+
+
+def central_difference(model, Y, U, name, idx, h=1e-5):
+    """(L(w + h e) − L(w − h e)) / 2h for entry idx of weight block `name` (the loss of all windows)."""
+    w = model.get_weights()
+    plus = {k: v.copy() for k, v in w.items()}
+    minus = {k: v.copy() for k, v in w.items()}
+    plus[name][idx] += h
+    minus[name][idx] -= h
+    model.set_weights(plus)
+    lp = model.loss_and_grad(Y, U)[0]["loss"]
+    model.set_weights(minus)
+    lm = model.loss_and_grad(Y, U)[0]["loss"]
+    model.set_weights(w)
+    return (lp - lm) / (2 * h)
