@@ -132,3 +132,23 @@ def test_load_state_needs_a_finalized_simulator_of_the_same_size(tmp_path):
     other.finalize()
     with pytest.raises(ValueError, match="n_nodes"):
         sk.load_state(other, directory=str(tmp_path))
+
+
+def test_restart_files_refuse_systems_that_are_not_rods(tmp_path):
+    """A Plane (or a rigid body) in the simulator: save_state and load_state raise, naming the
+    system, before a file is written."""
+
+    class Sim(sk.BaseSystemCollection, sk.Constraints, sk.Contact):
+        pass
+
+    sim = Sim()
+    rod = straight_rod(sk, n=8)
+    sim.append(rod)
+    sim.append(sk.Plane(plane_origin=np.zeros(3), plane_normal=np.array([0.0, 1.0, 0.0])))
+    sim.finalize()
+    target = tmp_path / "saved"
+    with pytest.raises(NotImplementedError, match="system 1 \\(Plane\\)"):
+        sk.save_state(sim, directory=str(target))
+    assert not target.exists()
+    with pytest.raises(NotImplementedError, match="load_state of system 1"):
+        sk.load_state(sim, directory=str(target))

@@ -17,13 +17,27 @@ import os
 import numpy as np
 
 from ._errors import FinalizeError, unsupported
-from ._rod import ARRAY_FIELDS
+from ._rod import ARRAY_FIELDS, CosseratRod
 
 _GHOSTS = ("ghost_elems_idx", "ghost_voronoi_idx")
 
 
 def _rod_path(directory: str, idx: int, rod) -> str:
     return os.path.join(directory, f"{type(rod).__name__}_{idx}.npz")
+
+
+def _rods_only(simulator, what: str) -> list:
+    """The simulator's systems, refusing (before any file is touched) a system that is not a
+    rod: restart files of surfaces and rigid bodies are not implemented."""
+    systems = list(simulator.systems())
+    for idx, system in enumerate(systems):
+        if not isinstance(system, CosseratRod):
+            raise unsupported(
+                f"softkoop.elastica: {what} of system {idx} ({type(system).__name__}) is not "
+                "supported: restart files hold CosseratRod systems only; save the rods' arrays "
+                "and rebuild the other systems in the script (supported list: docs/elastica.md)"
+            )
+    return systems
 
 
 def save_state(simulator, directory: str = "saved", time=np.float64(0.0), verbose: bool = False):
@@ -40,8 +54,9 @@ def save_state(simulator, directory: str = "saved", time=np.float64(0.0), verbos
     verbose : bool
         Print a confirmation.
     """
+    rods = _rods_only(simulator, "save_state")
     os.makedirs(directory, exist_ok=True)
-    for idx, rod in enumerate(simulator.systems()):
+    for idx, rod in enumerate(rods):
         data = {"n_nodes": rod.n_nodes, "n_elems": rod.n_elems}
         data.update({name: np.asarray(rod._array(name)) for name in ARRAY_FIELDS})
         data["ring_rod_flag"] = bool(rod.ring_rod_flag)
@@ -79,9 +94,10 @@ def load_state(simulator, directory: str = "saved", verbose: bool = False) -> fl
             "load_state: simulator is not finalized; call simulator.finalize() before "
             "load_state (PyElastica's order)"
         )
+    rods = _rods_only(simulator, "load_state")
     with open(os.path.join(directory, "meta.json")) as f:
         time = json.load(f)["time"]
-    for idx, rod in enumerate(simulator.systems()):
+    for idx, rod in enumerate(rods):
         path = _rod_path(directory, idx, rod)
         with np.load(path, allow_pickle=True) as data:
             for key in data.files:
