@@ -80,6 +80,13 @@ class ToyArmModel:
         self.lag = float(lag)
         self.config = {"toy": "arm", "curvature_scale": self.curvature_scale, "lag": self.lag}
 
+    # one chain of 6 tracking points from a clamped base, as a rod model's (the kinematic
+    # coordinates of softkoop.kinematics.KinematicChains.from_rod_model)
+    tracking_indices = [(0, i) for i in range(6)]
+
+    def rest_positions(self):
+        return [self.simulator().positions(np.zeros(10))]
+
     def simulator(self):
         return ToyArm(curvature_scale=self.curvature_scale, lag=self.lag)
 

@@ -28,7 +28,9 @@ __all__ = [
 
 
 def validation_errors(lm, Y, U, *, length: float = 1.0) -> dict:
-    """Open-loop validation of a LinearModel on physical trajectories.
+    """Open-loop validation of an identified model ``lm`` (any form of the model protocol,
+    :mod:`softkoop.model_protocol`: LinearModel, BilinearModel, KinematicModel) on physical
+    trajectories Y (B, T + 1, p) [m] under U (B, T, m).
 
     Each trajectory is rolled out from the lift of its first ``n_delays + 1`` samples under
     its inputs. Returns eq. 2.14's Error_mean(t) per trajectory (T', ) stacked (B, T'),
@@ -37,10 +39,13 @@ def validation_errors(lm, Y, U, *, length: float = 1.0) -> dict:
     """
     Y = np.asarray(Y, dtype=np.float64)
     U = np.asarray(U, dtype=np.float64)
+    from softkoop.model_protocol import check_model
+
+    check_model(lm, need=("n_delays", "y_scaler", "u_scaler", "lift", "simulate"), name="lm")
     d = int(lm.n_delays)
     preds = []
     for y, u in zip(Y, U):
-        z0 = lm.lift_history(y[: d + 1], u[:d])
+        z0 = lm.lift(y[: d + 1], u[:d])
         ys = lm.simulate(z0, lm.u_scaler.transform(u[d:]))
         preds.append(lm.y_scaler.inverse_transform(ys))
     P = np.stack(preds)  # (B, T+1-d, p)
@@ -194,6 +199,7 @@ class RunContext:
         self.st = Stages(progress)
         self.progress = progress
         self.threads = cfg["run"]["threads"]
+        self.controlled_model = None  # the headline controller's model (the suite stage sets it)
         self.metrics: dict = {
             "config_name": cfg["run"]["name"],
             "job": cfg["run"]["job"],

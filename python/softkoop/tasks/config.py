@@ -348,6 +348,15 @@ ARM_SCHEMA: dict = {
         "model": Field(
             str, "edmd", choices=("edmd",), doc="the identified model the controller uses"
         ),
+        "controller": Field(
+            str,
+            "kinematic_guarded",
+            doc="the model-only controller (softkoop.tasks.robustness_models.make_controller "
+            "option): model_only, input_bias_model (offset-free MPC on suite.model), kinematic, "
+            "kinematic_metric, kinematic_integral, kinematic_guarded (offset-free MPC on the "
+            "kinematic coordinates, [edmd] delays and degree); the local_data options use plant "
+            "knowledge and are not allowed",
+        ),
         "seeds": Field(
             list,
             [],
@@ -588,6 +597,19 @@ def resolve_arm_config(raw: Mapping[str, Any]) -> dict:
                 f"config key 'suite.scenarios': item {scen!r} is not allowed; allowed: "
                 + ", ".join(SCENARIOS)
             )
+    from softkoop.tasks.suite_stage import HEADLINE_CONTROLLERS
+
+    ctrl = cfg["suite"]["controller"]
+    if ctrl not in HEADLINE_CONTROLLERS:
+        why = (
+            "it uses plant knowledge (the task's shot inputs), the headline is model-only"
+            if ctrl.startswith("local_data")
+            else "unknown controller"
+        )
+        raise ConfigError(
+            f"config key 'suite.controller': value {ctrl!r} is not allowed ({why}); allowed: "
+            + ", ".join(HEADLINE_CONTROLLERS)
+        )
     if not cfg["suite"]["step_s"] < cfg["suite"]["duration_s"]:
         raise ConfigError(
             "config keys 'suite.step_s' / 'suite.duration_s': need step_s < duration_s"

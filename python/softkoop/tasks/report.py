@@ -210,11 +210,20 @@ def _suite_section(suite: Mapping) -> list[str]:
 
     seeds = ", ".join(str(s) for s in suite.get("seeds", []))
     missed = _missed_suite_targets(suite.get("summary", {}))
+    ctrl = suite.get("controller", "model_only")
+    if ctrl.startswith("kinematic"):
+        form = (
+            "on a model over the rod's kinematic coordinates (EDMD with the job's delays and "
+            f"degree, exact forward-kinematics read-out) identified on the {suite.get('model')} "
+            "model's task-agnostic dataset"
+        )
+    else:
+        form = f"on the {suite.get('model')} model of the task-agnostic dataset"
     return [
         "## Headline: the model-only controller (robustness suite)",
         "",
-        f"Offset-free MPC (Kalman filter with an output disturbance, steady-state target, dense "
-        f"MPC) on the {suite.get('model')} model of the task-agnostic dataset. It sees the "
+        f"Controller `{ctrl}` (suite.controller): offset-free MPC (Kalman filter with a "
+        f"disturbance model, steady-state target, dense MPC) {form}. It sees the "
         "reference, the measured outputs and its own inputs only: no shot inputs, no task-local "
         f"data, no simulator state. Seeds: {seeds}. Scenarios: {', '.join(suite.get('scenarios', []))} "
         "(step at the scenario's time; recovery: back within 5 mm for shapes, 1 cm for the tip).",
@@ -232,7 +241,7 @@ def _validation_lines(v: Mapping, model) -> list[str]:
     if not v or v.get("skipped"):
         return [f"Closed-loop validation: not run ({v['skipped']}).", ""] if v else []
     rows = [
-        f"Validation of the controlled model ({model}), eq. 2.14 mean error per trajectory "
+        f"Validation of the controlled model ({v.get('model', model)}), eq. 2.14 mean error per trajectory "
         "(max / min) against the physics floor (the plant against itself under 1e-9 input "
         "noise), figure `validation_closed_loop`:",
         "",

@@ -1,11 +1,13 @@
 """The main job's headline stage: the robustness suite of the model-only controller
 (:mod:`softkoop.tasks.robustness`) on the job's plant, references and identified model.
 
-The controller (:func:`softkoop.tasks.robustness_models.make_controller`, option "model_only":
-offset-free MPC on the job's EDMD model of its task-agnostic dataset) sees the reference, the
-measured outputs and its own inputs only. Per ``[suite]`` seed: run.seed uses the job's own
-dataset and model; another seed generates the ``[data]`` dataset with that seed and identifies
-the same ``[edmd]`` model on it. Every (seed, task, scenario) run is one record in
+The controller is the ``suite.controller`` option of
+:func:`softkoop.tasks.robustness_models.make_controller` (one of :data:`HEADLINE_CONTROLLERS`:
+offset-free MPC on the job's EDMD model of its task-agnostic dataset, or on a model over the
+rod's kinematic coordinates identified on the same data with the ``[edmd]`` delays and degree).
+It sees the reference, the measured outputs and its own inputs only. Per ``[suite]`` seed:
+run.seed uses the job's own dataset and model; another seed generates the ``[data]`` dataset
+with that seed and identifies the same ``[edmd]`` model on it. Every (seed, task, scenario) run is one record in
 ``metrics.suite.lines``; ``metrics.suite.summary`` has the median and worst over seeds per task
 × scenario; one recovery figure per task.
 """
@@ -19,7 +21,18 @@ from softkoop.tasks.robustness_metrics import error_trace
 from softkoop.tasks.robustness_models import make_controller
 from softkoop.tasks.robustness_scenarios import mismatched
 
-__all__ = ["run_suite_stage", "summarise"]
+__all__ = ["HEADLINE_CONTROLLERS", "headline_controller", "run_suite_stage", "summarise"]
+
+# The model-only options of make_controller (not local_data*: those use the task's shot inputs;
+# not online_rls: it needs an OnlineEDMD estimator the job does not fit).
+HEADLINE_CONTROLLERS = (
+    "model_only",
+    "input_bias_model",
+    "kinematic",
+    "kinematic_metric",
+    "kinematic_integral",
+    "kinematic_guarded",
+)
 
 SUMMARY_KEYS = ("worst_rmse_m", "time_to_1cm_s", "recovery_s", "ctrl_ms_median", "ctrl_ms_max")
 
@@ -48,6 +61,26 @@ def _seed_model(ctx, train, lms, seed: int):
     ds = skdata.open_dataset(gen.path)
     data = (list(ds.train.y), _padded(ds.train.u))
     return EDMD(**cfg["edmd"]).fit(*data).model_, data
+
+
+def headline_controller(cfg, plant, lm, data, reference):
+    """The ``suite.controller`` of ``cfg`` on the LinearModel ``lm`` and its data (Ys, Us);
+    the kinematic options identify their own model on ``data`` over the kinematic coordinates
+    of ``plant`` with the ``[edmd]`` delays and degree, weighted at ``reference`` (p,) [m]."""
+    option = cfg["suite"]["controller"]
+    fit = lm
+    if option.startswith("kinematic"):
+        from softkoop.edmd import EDMD
+
+        fit = EDMD(**cfg["edmd"])  # unfitted: it carries the job's delays and degree
+    return make_controller(
+        fit,
+        data,
+        option=option,
+        w_d=cfg["suite"]["w_d"],
+        rod_model=plant,
+        reference=reference,
+    )
 
 
 def summarise(lines) -> dict:
@@ -106,7 +139,9 @@ def run_suite_stage(ctx, model, train, lms: dict, refs: dict, rest: np.ndarray) 
     timing = RunTiming.of(suite, dt)
     tip_target = np.asarray(cfg["references"]["tip_target"], dtype=float)
     rest = np.asarray(rest, dtype=float).ravel()
+    option = sc["controller"]
     lines, traces = [], {}
+    ctx.controlled_model = None  # the run.seed controller's model, for the validation stage
     with st.timed("suite"):
         bar = st.bar(len(seeds) * len(tasks) * len(suite.scenarios), "suite", "run")
         for seed in seeds:
@@ -114,7 +149,9 @@ def run_suite_stage(ctx, model, train, lms: dict, refs: dict, rest: np.ndarray) 
             for task in tasks:
                 ref = np.asarray(refs[task]["reference"], dtype=float).ravel()
                 for scen in suite.scenarios:
-                    ctrl = make_controller(lm, data, option="model_only", w_d=sc["w_d"])
+                    ctrl = headline_controller(cfg, model, lm, data, ref)
+                    if seed == cfg["run"]["seed"] and ctx.controlled_model is None:
+                        ctx.controlled_model = ctrl.model
                     try:
                         plant = mismatched(model) if scen == "mismatch" else model
                     except (ValueError, TypeError) as exc:  # a plant without the parameters
@@ -133,7 +170,7 @@ def run_suite_stage(ctx, model, train, lms: dict, refs: dict, rest: np.ndarray) 
                             load_n=suite.load_n,
                             tip_target=tip_target,
                         )
-                    rec = {"controller": "model_only", "model": sc["model"], **rec}
+                    rec = {"controller": option, "model": sc["model"], **rec}
                     lines.append(rec)
                     if seed == seeds[0] and Y is not None:
                         traces.setdefault(task, {})[scen] = error_trace(
@@ -142,7 +179,7 @@ def run_suite_stage(ctx, model, train, lms: dict, refs: dict, rest: np.ndarray) 
                     bar.update(1)
         bar.close()
     entry = {
-        "controller": "model_only",
+        "controller": option,
         "model": sc["model"],
         "seeds": seeds,
         "scenarios": list(suite.scenarios),
@@ -160,7 +197,7 @@ def run_suite_stage(ctx, model, train, lms: dict, refs: dict, rest: np.ndarray) 
                     {s: e[0] for s, e in errs.items()},
                     step_s=sc["step_s"],
                     tol=next(iter(errs.values()))[1],
-                    title=f"model-only controller, '{task}': recovery (seed {seeds[0]})",
+                    title=f"{option}, '{task}': recovery (seed {seeds[0]})",
                 ),
                 f"suite_recovery_{task}",
             )
