@@ -148,16 +148,25 @@ def run_suite_stage(ctx, model, train, lms: dict, refs: dict, rest: np.ndarray) 
             lm, data = _seed_model(ctx, train, lms, seed)
             for task in tasks:
                 ref = np.asarray(refs[task]["reference"], dtype=float).ravel()
-                for scen in suite.scenarios:
+                # identified and built once per seed and task; reset() before every run
+                try:
                     ctrl = headline_controller(cfg, model, lm, data, ref)
+                except ValueError as exc:  # e.g. an undetectable disturbance model
+                    ctrl, ctrl_error = None, exc
+                else:
                     if seed == cfg["run"]["seed"] and ctx.controlled_model is None:
                         ctx.controlled_model = ctrl.model
+                for scen in suite.scenarios:
+                    Y, rec = None, {}
                     try:
                         plant = mismatched(model) if scen == "mismatch" else model
                     except (ValueError, TypeError) as exc:  # a plant without the parameters
                         rec = failed_record(task, scen, seed, exc, what="plant")
-                        Y = None
                     else:
+                        if ctrl is None:
+                            rec = failed_record(task, scen, seed, ctrl_error, what="controller")
+                    if ctrl is not None and "error" not in rec:
+                        ctrl.reset()
                         rec, Y = run_one(
                             plant,
                             ctrl,
