@@ -1,7 +1,7 @@
 // The implicit midpoint stepper (softkoop/rod/implicit.hpp): the banded LU against a dense LU,
-// the coloured Jacobian against an uncoloured central-difference one, second-order
-// convergence in dt, bounded energy error of the undamped rule at a step far beyond the
-// explicit limit, an analytic static equilibrium, and its error cases.
+// the coloured forward-difference Jacobian against uncoloured forward and central ones,
+// second-order convergence in dt, bounded energy error of the undamped rule at a step far
+// beyond the explicit limit, an analytic static equilibrium, and its error cases.
 #include <gtest/gtest.h>
 
 #include <Eigen/LU>
@@ -84,21 +84,25 @@ struct BandedCase {
   }
 };
 
-/// The uncoloured central-difference Jacobian ∂G/∂z at z, one column per pair of residuals,
-/// with the stepper's own step rule (the reference for the coloured ones).
-Eigen::MatrixXd dense_central_jacobian(ImplicitMidpoint& im, const std::vector<double>& z,
-                                       double h) {
+/// The uncoloured finite-difference Jacobian ∂G/∂z at z, one column per residual (forward,
+/// with the stepper's own step rule: the reference for the coloured ones) or per pair of
+/// residuals (central, a more accurate derivative).
+Eigen::MatrixXd dense_jacobian(ImplicitMidpoint& im, const std::vector<double>& z, double h,
+                               bool central) {
   const int N = im.n_unknowns();
   Eigen::MatrixXd out(N, N);
   std::vector<double> zp = z, rp(N), rm(N);
+  if (!central) im.residual(zp.data(), h, rm.data());
   for (int j = 0; j < N; ++j) {
-    const double eps = 1e-6 * (1.0 + std::abs(z[j]));
+    const double eps = (central ? 1e-6 : ImplicitMidpoint::kFdStep) * (1.0 + std::abs(z[j]));
     zp[j] = z[j] + eps;
     im.residual(zp.data(), h, rp.data());
-    zp[j] = z[j] - eps;
-    im.residual(zp.data(), h, rm.data());
+    if (central) {
+      zp[j] = z[j] - eps;
+      im.residual(zp.data(), h, rm.data());
+    }
     zp[j] = z[j];
-    for (int i = 0; i < N; ++i) out(i, j) = (rp[i] - rm[i]) / (2 * eps);
+    for (int i = 0; i < N; ++i) out(i, j) = (rp[i] - rm[i]) / (central ? 2 * eps : eps);
   }
   return out;
 }
@@ -145,7 +149,7 @@ TEST(BandedLU, ReportsASingularMatrix) {
   EXPECT_FALSE(band.factored());
 }
 
-TEST(ImplicitMidpoint, ColouredJacobianMatchesDenseCentralDifferences) {
+TEST(ImplicitMidpoint, ColouredJacobianMatchesDenseDifferences) {
   // The damped muscle arm with a bent state, so that every coupling term is exercised.
   const int n = 12;
   double u[10] = {0.3, -0.2, 0.5, 0.1, -0.4, 0.2, 0.1, -0.3, 0.4, 0.0};
@@ -162,20 +166,28 @@ TEST(ImplicitMidpoint, ColouredJacobianMatchesDenseCentralDifferences) {
   const double h = 1e-3;
   linalg::BandedLU jac;
   im.jacobian(z.data(), h, jac);
-  const Eigen::MatrixXd dense = dense_central_jacobian(im, z, h);
-  double worst = 0.0, scale = 0.0, outside = 0.0;
+  const Eigen::MatrixXd dense = dense_jacobian(im, z, h, false);
+  const Eigen::MatrixXd central = dense_jacobian(im, z, h, true);
+  double worst = 0.0, scale = 0.0, outside = 0.0, truncation = 0.0;
   for (int j = 0; j < N; ++j) {
     for (int i = 0; i < N; ++i) {
       const double d = dense(i, j);
       scale = std::max(scale, std::abs(d));
-      if (jac.in_band(i, j))
+      if (jac.in_band(i, j)) {
         worst = std::max(worst, std::abs(d - jac.at(i, j)));
-      else
+        truncation = std::max(truncation, std::abs(central(i, j) - jac.at(i, j)));
+      } else {
         outside = std::max(outside, std::abs(d));
+      }
     }
   }
   EXPECT_GT(scale, 1.0);
   EXPECT_LT(worst, 1e-6 * scale) << "coloured Jacobian differs from the dense one";
+  // the forward difference's truncation error is of the order of its relative step
+  EXPECT_LT(truncation, 100 * ImplicitMidpoint::kFdStep * scale)
+      << "the forward-difference Jacobian is far from the central-difference one";
+  std::printf("forward vs central: %.3g of the largest entry; coloured vs dense %.3g\n",
+              truncation / scale, worst / scale);
   EXPECT_EQ(outside, 0.0) << "the residual couples unknowns beyond the half bandwidth";
 }
 
@@ -313,7 +325,7 @@ class OpaqueCoupling final : public Interaction {
 
 }  // namespace
 
-TEST(ImplicitMidpoint, SparseJacobianOfJoinedRodsMatchesDenseCentralDifferences) {
+TEST(ImplicitMidpoint, SparseJacobianOfJoinedRodsMatchesDenseDifferences) {
   const int n = 6;
   RodSystem s = jointed_L(n);
   s.steps(1e-5, 3000);  // let it swing, so the joint's spring and couple are loaded
@@ -334,23 +346,30 @@ TEST(ImplicitMidpoint, SparseJacobianOfJoinedRodsMatchesDenseCentralDifferences)
   for (int j = 0; j < N; ++j)
     for (Eigen::SparseMatrix<double>::InnerIterator it(jac, j); it; ++it)
       pattern(it.row(), j) = 1.0;
-  const Eigen::MatrixXd dense = dense_central_jacobian(im, z, h);
-  double worst = 0.0, scale = 0.0, outside = 0.0, across = 0.0;
+  const Eigen::MatrixXd dense = dense_jacobian(im, z, h, false);
+  const Eigen::MatrixXd central = dense_jacobian(im, z, h, true);
+  double worst = 0.0, scale = 0.0, outside = 0.0, across = 0.0, truncation = 0.0;
   const int nb = 6 * n + 3;
   for (int j = 0; j < N; ++j) {
     for (int i = 0; i < N; ++i) {
       const double d = dense(i, j);
       scale = std::max(scale, std::abs(d));
-      if (pattern(i, j) != 0.0)
+      if (pattern(i, j) != 0.0) {
         worst = std::max(worst, std::abs(d - J(i, j)));
-      else
+        truncation = std::max(truncation, std::abs(central(i, j) - J(i, j)));
+      } else {
         outside = std::max(outside, std::abs(d));
+      }
       if ((i < nb) != (j < nb)) across = std::max(across, std::abs(d));
     }
   }
   EXPECT_GT(scale, 1.0);
   EXPECT_GT(across, 1e-3 * scale) << "the joint should couple the two rods' blocks";
   EXPECT_LT(worst, 1e-6 * scale) << "coloured sparse Jacobian differs from the dense one";
+  EXPECT_LT(truncation, 100 * ImplicitMidpoint::kFdStep * scale)
+      << "the forward-difference Jacobian is far from the central-difference one";
+  std::printf("forward vs central: %.3g of the largest entry\n",
+              truncation / scale);
   EXPECT_EQ(outside, 0.0) << "the residual couples unknowns outside the sparse pattern";
 }
 

@@ -25,6 +25,9 @@ constexpr int kColours = 2 * ImplicitMidpoint::kHalfBand + 1;
 constexpr double kPivotThreshold = 0.1;
 // Smallest error-reduction factor the Newton stopping test assumes (ImplicitMidpoint::newton).
 constexpr double kEtaFloor = 0.1;
+// Mean Newton contraction rate above which the factored Jacobian is refreshed after a step
+// (ImplicitMidpoint::newton): at 0.1 an iteration gains one digit.
+constexpr double kRefreshRate = 0.1;
 
 // The core forcings read at most the state of the node/element they act on (and time and
 // inputs), so they keep the Jacobian banded and evaluate correctly at the midpoint state.
@@ -272,18 +275,17 @@ void ImplicitMidpoint::jacobian(const double* z, double h, linalg::BandedLU& jac
   // Colour c perturbs every unknown j ≡ c (mod kColours): two of them are further apart than
   // the band is wide, so each residual row sees at most one perturbed unknown.
   std::vector<double>& step = dz_;
+  residual(z, h, rm_.data());
   for (int colour = 0; colour < std::min(kColours, n_); ++colour) {
     std::copy(z, z + n_, zp_.begin());
     for (int j = colour; j < n_; j += kColours) {
-      step[j] = 1e-6 * (1.0 + std::abs(z[j]));
+      step[j] = ImplicitMidpoint::kFdStep * (1.0 + std::abs(z[j]));
       zp_[j] = z[j] + step[j];
     }
     residual(zp_.data(), h, rp_.data());
-    for (int j = colour; j < n_; j += kColours) zp_[j] = z[j] - step[j];
-    residual(zp_.data(), h, rm_.data());
     for (int j = colour; j < n_; j += kColours) {
       const int lo = std::max(0, j - kHalfBand), hi = std::min(n_ - 1, j + kHalfBand);
-      const double inv = 1.0 / (2.0 * step[j]);
+      const double inv = 1.0 / step[j];
       for (int i = lo; i <= hi; ++i) jac.at(i, j) = (rp_[i] - rm_[i]) * inv;
     }
   }
@@ -294,17 +296,16 @@ void ImplicitMidpoint::sparse_fill(const double* z, double h) {
   double* val = sjac_.valuePtr();
   const auto* outer = sjac_.outerIndexPtr();
   std::vector<double>& step = dz_;
+  residual(z, h, rm_.data());
   for (const std::vector<int>& cols : colours_) {
     std::copy(z, z + n_, zp_.begin());
     for (int j : cols) {
-      step[j] = 1e-6 * (1.0 + std::abs(z[j]));
+      step[j] = ImplicitMidpoint::kFdStep * (1.0 + std::abs(z[j]));
       zp_[j] = z[j] + step[j];
     }
     residual(zp_.data(), h, rp_.data());
-    for (int j : cols) zp_[j] = z[j] - step[j];
-    residual(zp_.data(), h, rm_.data());
     for (int j : cols) {
-      const double inv = 1.0 / (2.0 * step[j]);
+      const double inv = 1.0 / step[j];
       const std::vector<int>& rows = col_rows_[j];
       for (std::size_t t = 0; t < rows.size(); ++t)
         val[outer[j] + t] = (rp_[rows[t]] - rm_[rows[t]]) * inv;
@@ -406,7 +407,7 @@ double ImplicitMidpoint::update_norm(const double* dz_all, const double* z_all) 
 }
 
 bool ImplicitMidpoint::newton(double h) {
-  double prev = 0.0;
+  double prev = 0.0, first = 0.0;
   for (int it = 0; it < opt_.max_newton; ++it) {
     ++stats_.newton;
     residual(z_.data(), h, r_.data());
@@ -436,12 +437,16 @@ bool ImplicitMidpoint::newton(double h) {
     const double eta =
         it > 0 ? (rho < 1.0 ? rho / (1.0 - rho) : 1.0) : std::pow(std::max(eta_, kEtaFloor), 0.8);
     if (it > 0 && rho < 1.0) eta_ = eta;
+    if (it == 0) first = nrm;
     if (rho >= 1.0 || nrm * std::max(kEtaFloor, eta) <= 1.0) {
-      // A fresh Jacobian costs 2·23 residuals, an iteration one residual and one solve: keep
-      // the factor until a step needs 4 or more iterations (a failed attempt also refreshes
-      // it; other thresholds: benchmarks/results/implicit.md). The contraction rate of the
-      // last updates is no guide: they sit near the round-off floor of the residual.
-      if (it >= 3) jac_valid_ = false;
+      // A fresh Jacobian costs 23 + 1 residuals, an iteration one residual and one solve. How
+      // many iterations a step takes is set mostly by the predictor's error (the rod's fast
+      // modes make z change from step to step), which a fresh Jacobian does not reduce; what
+      // it restores is the contraction rate. So the factor is kept until the step's mean
+      // contraction (|δ_last|/|δ_0|)^(1/it) exceeds kRefreshRate (a failed attempt also
+      // refreshes it). One ratio alone is no guide: successive ratios alternate between
+      // components, and the last ones can sit near the round-off floor.
+      if (it >= 2 && std::pow(nrm / first, 1.0 / it) > kRefreshRate) jac_valid_ = false;
       return true;
     }
     prev = nrm;

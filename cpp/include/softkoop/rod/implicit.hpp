@@ -11,7 +11,7 @@
 // with a = (F_int + F_ext)/m and α = e J⁻¹(τ_int + C_ext) evaluated at the midpoint state and
 // R the Rodrigues rotation of the explicit engine (kernels.hpp rotate_in_place). The scheme is
 // second order, A-stable and symmetric. The nonlinear equations are solved by Newton's method
-// with a coloured central finite-difference Jacobian (the residual of a node or element depends
+// with a coloured forward finite-difference Jacobian (the residual of a node or element depends
 // on its neighbours only, so the Jacobian is banded and kl + ku + 1 colours suffice), factored
 // by a banded LU and reused across iterations and steps while it keeps converging.
 //
@@ -52,7 +52,7 @@ struct ImplicitStats {
   long steps = 0;       ///< accepted steps
   long rejected = 0;    ///< attempts that failed (the step was then halved)
   long newton = 0;      ///< Newton iterations, accepted and rejected attempts
-  long jacobians = 0;   ///< Jacobian evaluations (each 2·colours residuals)
+  long jacobians = 0;   ///< Jacobian evaluations (each colours + 1 residuals)
   long residuals = 0;   ///< residual evaluations, Jacobians included
   double min_dt = 0.0;  ///< smallest accepted step [s] (0 before the first)
 };
@@ -65,6 +65,12 @@ void check_implicit_support(const RodSystem& sys);
 class ImplicitMidpoint {
  public:
   static constexpr int kHalfBand = 11;
+  /// Relative step of the forward-difference Jacobian on the unknowns Δv [m/s] and Δω [rad/s]
+  /// (column j is perturbed by kFdStep·(1 + |z_j|)). A forward difference costs one residual
+  /// per colour, half a central one; its truncation error, of the order of kFdStep relative,
+  /// only slows the simplified Newton iteration's contraction (the iteration converges to the
+  /// root of G whatever the matrix), far less than the Jacobian's ageing between refreshes.
+  static constexpr double kFdStep = 1e-7;
 
   /// `sys` must be finalized and pass check_implicit_support. The stepper keeps a reference.
   ImplicitMidpoint(RodSystem& sys, const ImplicitOptions& opt = {});
@@ -88,12 +94,12 @@ class ImplicitMidpoint {
   /// Residual G(z) = z − h·[accelerations − damping] at the midpoint built from z (size n).
   /// Leaves the rod at the midpoint state.
   void residual(const double* z, double h, double* r);
-  /// The coloured central-difference Jacobian ∂G/∂z at z, into `jac` (resized to the band).
+  /// The coloured forward-difference Jacobian ∂G/∂z at z, into `jac` (resized to the band).
   /// Lone rods without joints only (uses_sparse() false).
   void jacobian(const double* z, double h, linalg::BandedLU& jac);
   /// Whether the Jacobian is the sparse one of several rods or joints (else banded).
   bool uses_sparse() const { return sparse_; }
-  /// The coloured central-difference Jacobian ∂G/∂z at z on the sparse pattern (any system).
+  /// The coloured forward-difference Jacobian ∂G/∂z at z on the sparse pattern (any system).
   Eigen::SparseMatrix<double> sparse_jacobian(const double* z, double h);
   /// Number of colours of the sparse pattern's finite differences (0 when banded).
   int n_colours() const { return static_cast<int>(colours_.size()); }
