@@ -24,33 +24,25 @@ sag_rel_err / f1_rel_err (cantilever), tip_err_m (arm, helix), wall_s (the short
 runs, fewer for runs longer than 1 s), wall_ratio = the explicit
 engine's wall time at its largest stable dt divided by this row's (same run, same horizon),
 the implicit stepper's counters, commit and machine. Run:
-    PYTHONPATH=python python benchmarks/bench_implicit.py [--quick] [--out FILE]
+    PYTHONPATH=python python benchmarks/bench_implicit.py [--quick] [--record | --out FILE]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import time
+from pathlib import Path
 
 import numpy as np
 
 import softkoop.rod as rod
+from _record import commit  # the benchmarks' common commit stamp
 from bench_mpc import machine  # the benchmarks' common machine description
 from softkoop._core import rod as core
 
-
-def commit() -> str:
-    try:
-        return subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True
-        ).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-
-
 META = {"commit": commit(), "machine": machine()}
+RECORD = Path(__file__).resolve().parent / "results" / "implicit.jsonl"
 
 
 def emit(rows: list, out, **kw):
@@ -63,18 +55,24 @@ def emit(rows: list, out, **kw):
         out.flush()
 
 
-def timed(model, U, budget_s=1.0, repeats=3):
-    """The result and the shortest wall time of up to `repeats` identical runs (fewer once
-    they have taken `budget_s`): on a shared machine the minimum is the least disturbed."""
+def timed(run, budget_s=1.0, repeats=3):
+    """The result of `run()` and the shortest wall time of up to `repeats` identical calls
+    (fewer once they have taken `budget_s`): on a shared machine the minimum is the least
+    disturbed."""
     best, spent = float("inf"), 0.0
     for _ in range(repeats):
         t0 = time.perf_counter()
-        res = model.simulate(U)
+        res = run()
         wall = time.perf_counter() - t0
         best, spent = min(best, wall), spent + wall
         if spent > budget_s:
             break
     return res, best
+
+
+def timed_model(model, U, **kw):
+    """`timed` of `model.simulate(U)`."""
+    return timed(lambda: model.simulate(U), **kw)
 
 
 def explicit_dt(model, sample_dt):
@@ -100,33 +98,19 @@ def cantilever_case(n_e, horizon, implicit_dts, rows, out):
 
     def run(integrator, dt):
         m = base.with_overrides(dt=dt, stepper=integrator)
-        res_f, wall = timed(m, U_f)
-        res_s, _ = timed(m.with_overrides(damping="uniform", damping_constant=140.0), U_s)
+        res_f, wall = timed_model(m, U_f)
+        res_s, _ = timed_model(m.with_overrides(damping="uniform", damping_constant=140.0), U_s)
         return first_frequency(res_f), -res_s.tracking[-1, -1, 2], wall, res_f.implicit_stats
 
     f_ref, sag_ref, wall_ref, _ = run("PositionVerlet", dt_x)
-    emit(
-        rows,
-        out,
-        case="cantilever",
-        integrator="explicit",
-        n_elements=n_e,
-        dt=dt_x,
-        horizon_s=horizon,
-        sag_m=sag_ref,
-        f1_hz=f_ref,
-        sag_rel_err=0.0,
-        f1_rel_err=0.0,
-        wall_s=wall_ref,
-        wall_ratio=1.0,
-    )
-    for dt in implicit_dts:
-        f1, sag, wall, stats = run("implicit", dt)
+    runs = [("explicit", dt_x, (f_ref, sag_ref, wall_ref, None))]
+    runs += [("implicit", dt, run("implicit", dt)) for dt in implicit_dts]
+    for integrator, dt, (f1, sag, wall, stats) in runs:
         emit(
             rows,
             out,
             case="cantilever",
-            integrator="implicit",
+            integrator=integrator,
             n_elements=n_e,
             dt=dt,
             horizon_s=horizon,
@@ -136,7 +120,7 @@ def cantilever_case(n_e, horizon, implicit_dts, rows, out):
             f1_rel_err=abs(f1 - f_ref) / f_ref,
             wall_s=wall,
             wall_ratio=wall_ref / wall,
-            implicit_stats=stats,
+            **({"implicit_stats": stats} if stats else {}),
         )
 
 
@@ -146,8 +130,8 @@ class RichardsonReference:
     leading error term. `gap` is the ref_dt run's distance to it [m]."""
 
     def __init__(self, model, U, ref_dt, repeats=3):
-        fine, self.wall = timed(model.with_overrides(dt=ref_dt), U, repeats=repeats)
-        coarse, _ = timed(model.with_overrides(dt=2 * ref_dt), U, repeats=repeats)
+        fine, self.wall = timed_model(model.with_overrides(dt=ref_dt), U, repeats=repeats)
+        coarse, _ = timed_model(model.with_overrides(dt=2 * ref_dt), U, repeats=repeats)
         self.tracking = 2 * fine.tracking - coarse.tracking
         self.gap = self.err(fine)
         self.label = (
@@ -183,10 +167,10 @@ def tracking_runs(model, U, explicit_dts, implicit_dts, reference):
     """(integrator, dt, tip_err_m, wall_s, implicit_stats) of `model` under U at each dt."""
     results = []
     for dt in explicit_dts:
-        res, wall = timed(model.with_overrides(dt=dt), U)
+        res, wall = timed_model(model.with_overrides(dt=dt), U)
         results.append(("explicit", dt, reference.err(res), wall, None))
     for dt in implicit_dts:
-        res, wall = timed(model.with_overrides(dt=dt, stepper="implicit"), U)
+        res, wall = timed_model(model.with_overrides(dt=dt, stepper="implicit"), U)
         results.append(("implicit", dt, reference.err(res), wall, res.implicit_stats))
     return results
 
@@ -254,46 +238,31 @@ def helix_case(horizon, implicit_dts, rows, out, sample=1e-3):
     tracking = np.array([[0, -1]])
 
     def run(stepper, dt):
-        sys = helix_system(dt=dt)
-        t0 = time.perf_counter()
-        res = core.simulate(
-            sys, np.zeros((T, 0)), int(round(sample / dt)), dt, tracking, stepper=stepper
-        )
-        return res, time.perf_counter() - t0
+        sys = helix_system(dt=dt)  # built outside the timing; simulate advances it: one run
+        steps = int(round(sample / dt))
+        U = np.zeros((T, 0))
+        return timed(lambda: core.simulate(sys, U, steps, dt, tracking, stepper=stepper), repeats=1)
 
     est = helix_system().stable_dt()
     n = int(np.ceil(sample / (0.9 * est)))
     dt_x = sample / n
     ref, wall_ref = run("PositionVerlet", dt_x)
-    emit(
-        rows,
-        out,
-        case="helix",
-        integrator="explicit",
-        n_elements=50,
-        dt=dt_x,
-        horizon_s=horizon,
-        tip_err_m=0.0,
-        tip_drop_m=float(-ref["tracking"][-1, 0, 2] + ref["tracking"][0, 0, 2]),
-        wall_s=wall_ref,
-        wall_ratio=1.0,
-    )
-    for dt in implicit_dts:
-        res, wall = run("implicit", dt)
-        e = float(np.linalg.norm(res["tracking"] - ref["tracking"], axis=-1).max())
+    runs = [("explicit", dt_x, ref, wall_ref)]
+    runs += [("implicit", dt, *run("implicit", dt)) for dt in implicit_dts]
+    for integrator, dt, res, wall in runs:
         emit(
             rows,
             out,
             case="helix",
-            integrator="implicit",
+            integrator=integrator,
             n_elements=50,
             dt=dt,
             horizon_s=horizon,
-            tip_err_m=e,
+            tip_err_m=float(np.linalg.norm(res["tracking"] - ref["tracking"], axis=-1).max()),
             tip_drop_m=float(-res["tracking"][-1, 0, 2] + res["tracking"][0, 0, 2]),
             wall_s=wall,
             wall_ratio=wall_ref / wall,
-            implicit_stats=res["implicit_stats"],
+            **({"implicit_stats": res["implicit_stats"]} if integrator == "implicit" else {}),
         )
 
 
@@ -325,10 +294,15 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="short horizons, n_e = 20 only (≤ 10 min)")
     ap.add_argument("--out", default=None, help="also append the JSON lines to this file")
+    ap.add_argument(
+        "--record", action="store_true", help=f"--out {RECORD.relative_to(RECORD.parents[2])}"
+    )
     ap.add_argument("--cases", default="cantilever,arm,helix,grid")
     args = ap.parse_args(argv)
     cases = set(args.cases.split(","))
     rows = []
+    if args.record:
+        args.out = args.out or str(RECORD)
     out = open(args.out, "a") if args.out else None
     try:
         if "cantilever" in cases:
