@@ -57,9 +57,10 @@ def test_arm_at_ten_times_the_explicit_step_tracks_a_converged_run():
 
 def test_arm_converges_at_second_order_with_its_factor_kept_across_steps():
     # The arm under a suddenly applied input: its fast modes make every step start far from
-    # its root, so a step takes several simplified-Newton iterations. The factored Jacobian is
-    # kept while the iteration still contracts fast; refreshing it after every step of 4 or
-    # more iterations took a Jacobian every 2.5 steps here.
+    # its root, so a step takes several simplified-Newton iterations whatever the Jacobian's
+    # age. The factor is kept until the iterations it costs beyond those of its first step add
+    # up to a new Jacobian's cost; refreshing it after every step of 4 or more iterations took
+    # a Jacobian every 2.5 steps here.
     U = np.full((20, 10), 0.3)
     ref = rod.soft_arm(stepper="implicit", dt=1.25e-4).simulate(U)
     err, stats = [], []
@@ -71,7 +72,7 @@ def test_arm_converges_at_second_order_with_its_factor_kept_across_steps():
     assert err[0] < 1e-3
     st = stats[0]
     assert st["steps"] == 200 and st["rejected"] == 0
-    assert st["steps"] >= 5 * st["jacobians"]
+    assert st["steps"] >= 4 * st["jacobians"]
     assert st["newton_iterations"] <= 6 * st["steps"]
     # a forward-difference Jacobian: 23 colours + 1 residuals each
     assert st["residuals"] == st["newton_iterations"] + 24 * st["jacobians"]

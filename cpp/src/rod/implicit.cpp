@@ -25,9 +25,10 @@ constexpr int kColours = 2 * ImplicitMidpoint::kHalfBand + 1;
 constexpr double kPivotThreshold = 0.1;
 // Smallest error-reduction factor the Newton stopping test assumes (ImplicitMidpoint::newton).
 constexpr double kEtaFloor = 0.1;
-// Mean Newton contraction rate above which the factored Jacobian is refreshed after a step
-// (ImplicitMidpoint::newton): at 0.1 an iteration gains one digit.
-constexpr double kRefreshRate = 0.1;
+// Cost of one Newton iteration (a residual and a solve) in residual evaluations, for the
+// Jacobian refresh rule (ImplicitMidpoint::note_iterations): a banded solve costs about as much
+// as one or two residuals.
+constexpr double kIterationCost = 3.0;
 
 // The core forcings read at most the state of the node/element they act on (and time and
 // inputs), so they keep the Jacobian banded and evaluate correctly at the midpoint state.
@@ -407,7 +408,7 @@ double ImplicitMidpoint::update_norm(const double* dz_all, const double* z_all) 
 }
 
 bool ImplicitMidpoint::newton(double h) {
-  double prev = 0.0, first = 0.0;
+  double prev = 0.0;
   for (int it = 0; it < opt_.max_newton; ++it) {
     ++stats_.newton;
     residual(z_.data(), h, r_.data());
@@ -437,21 +438,31 @@ bool ImplicitMidpoint::newton(double h) {
     const double eta =
         it > 0 ? (rho < 1.0 ? rho / (1.0 - rho) : 1.0) : std::pow(std::max(eta_, kEtaFloor), 0.8);
     if (it > 0 && rho < 1.0) eta_ = eta;
-    if (it == 0) first = nrm;
     if (rho >= 1.0 || nrm * std::max(kEtaFloor, eta) <= 1.0) {
-      // A fresh Jacobian costs 23 + 1 residuals, an iteration one residual and one solve. How
-      // many iterations a step takes is set mostly by the predictor's error (the rod's fast
-      // modes make z change from step to step), which a fresh Jacobian does not reduce; what
-      // it restores is the contraction rate. So the factor is kept until the step's mean
-      // contraction (|δ_last|/|δ_0|)^(1/it) exceeds kRefreshRate (a failed attempt also
-      // refreshes it). One ratio alone is no guide: successive ratios alternate between
-      // components, and the last ones can sit near the round-off floor.
-      if (it >= 2 && std::pow(nrm / first, 1.0 / it) > kRefreshRate) jac_valid_ = false;
+      note_iterations(it + 1);
       return true;
     }
     prev = nrm;
   }
   return false;
+}
+
+void ImplicitMidpoint::note_iterations(int iterations) {
+  // A fresh Jacobian costs its residuals and a factorisation; an aged one costs the extra
+  // iterations it needs. How many iterations a step takes is set mostly by the predictor's
+  // error (the rod's fast modes make z change from step to step), which a fresh Jacobian does
+  // not reduce: so the extra iterations are counted against those of the first step with the
+  // factor, and the factor is refreshed once they add up to the cost of a new one (the
+  // break-even rule of rent-or-buy; a failed attempt also refreshes it). Neither the count of
+  // one step nor the contraction of one iteration is a guide: the former is high on every step
+  // of a fast-moving rod, the latter alternates as components lead the max norm.
+  if (base_iterations_ < 0) {
+    base_iterations_ = iterations;
+    return;
+  }
+  excess_iterations_ += std::max(0, iterations - base_iterations_);
+  const double colours = sparse_ ? static_cast<double>(colours_.size()) : kColours;
+  if (excess_iterations_ * kIterationCost >= colours + 1.0) jac_valid_ = false;
 }
 
 void ImplicitMidpoint::predict(double h) {
@@ -474,6 +485,8 @@ bool ImplicitMidpoint::attempt(double h) {
       jac_valid_ = factor();
       jac_h_ = h;
       fresh = true;
+      base_iterations_ = -1;
+      excess_iterations_ = 0;
       if (!jac_valid_) {
         // a Jacobian that cannot be factored (non-finite entries, singular): record where the
         // residual at the predictor is largest, for the divergence message

@@ -125,6 +125,7 @@ class ImplicitMidpoint {
   bool attempt(double h);
   bool newton(double h);
   void predict(double h);
+  void note_iterations(int iterations);
   void equilibrate();
   void place_state(const double* z, double h, double s);
   double update_norm(const double* dz, const double* z) const;
@@ -152,6 +153,8 @@ class ImplicitMidpoint {
   double h_ = 0.0;  // current step size of the adaptive controller
   int since_shrink_ = 0;
   double last_residual_ = 0.0;
+  int base_iterations_ = -1;  // iterations of the first step with the current factor
+  int excess_iterations_ = 0;  // iterations beyond that since
   double eta_ = 1.0;  // error-reduction factor ρ/(1 − ρ) of the last contracting iteration
 };
 
