@@ -14,6 +14,7 @@ import json
 from pathlib import Path
 
 import matplotlib
+import matplotlib.ticker
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -45,6 +46,7 @@ def plot(rows: list[dict], out: Path) -> None:
                 f"{d:g}", (w, e), fontsize=7, xytext=(3, 3), textcoords="offset points"
             )
     ax_dt.set(xlabel="dt [s]", ylabel="arm tip error [m]", title="soft arm, u = 0.3, 0.2 s")
+    ax_wall.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
     ax_wall.set(xlabel="wall [s] (labels: dt)", ylabel="arm tip error [m]", title="error vs work")
     for n_e, style in ((20, "o-"), (80, "s-")):
         pts = sorted(

@@ -29,6 +29,8 @@ constexpr double kEtaFloor = 0.1;
 // Jacobian refresh rule (ImplicitMidpoint::note_iterations): a banded solve costs about as much
 // as one or two residuals.
 constexpr double kIterationCost = 3.0;
+// Iterations of one step after which the sparse path refreshes its factor.
+constexpr int kSparseRefreshIterations = 4;
 
 // The core forcings read at most the state of the node/element they act on (and time and
 // inputs), so they keep the Jacobian banded and evaluate correctly at the midpoint state.
@@ -456,13 +458,20 @@ void ImplicitMidpoint::note_iterations(int iterations) {
   // break-even rule of rent-or-buy; a failed attempt also refreshes it). Neither the count of
   // one step nor the contraction of one iteration is a guide: the former is high on every step
   // of a fast-moving rod, the latter alternates as components lead the max norm.
+  //
+  // The sparse path's fresh Jacobian costs mostly its sparse LU factorisation, not its
+  // residuals, and far more than its solves: there the factor is kept until a step needs
+  // kSparseRefreshIterations or more iterations.
+  if (sparse_) {
+    if (iterations >= kSparseRefreshIterations) jac_valid_ = false;
+    return;
+  }
   if (base_iterations_ < 0) {
     base_iterations_ = iterations;
     return;
   }
   excess_iterations_ += std::max(0, iterations - base_iterations_);
-  const double colours = sparse_ ? static_cast<double>(colours_.size()) : kColours;
-  if (excess_iterations_ * kIterationCost >= colours + 1.0) jac_valid_ = false;
+  if (excess_iterations_ * kIterationCost >= kColours + 1.0) jac_valid_ = false;
 }
 
 void ImplicitMidpoint::predict(double h) {
