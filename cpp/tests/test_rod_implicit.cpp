@@ -368,8 +368,7 @@ TEST(ImplicitMidpoint, SparseJacobianOfJoinedRodsMatchesDenseDifferences) {
   EXPECT_LT(worst, 1e-6 * scale) << "coloured sparse Jacobian differs from the dense one";
   EXPECT_LT(truncation, 100 * ImplicitMidpoint::kFdStep * scale)
       << "the forward-difference Jacobian is far from the central-difference one";
-  std::printf("forward vs central: %.3g of the largest entry\n",
-              truncation / scale);
+  std::printf("forward vs central: %.3g of the largest entry\n", truncation / scale);
   EXPECT_EQ(outside, 0.0) << "the residual couples unknowns outside the sparse pattern";
 }
 

@@ -25,9 +25,9 @@ constexpr int kColours = 2 * ImplicitMidpoint::kHalfBand + 1;
 constexpr double kPivotThreshold = 0.1;
 // Smallest error-reduction factor the Newton stopping test assumes (ImplicitMidpoint::newton).
 constexpr double kEtaFloor = 0.1;
-// Cost of one Newton iteration (a residual and a solve) in residual evaluations, for the
-// Jacobian refresh rule (ImplicitMidpoint::note_iterations): a banded solve costs about as much
-// as one or two residuals.
+// Cost of one Newton iteration (a residual and a banded solve, the solve counted as two
+// residuals; the profile is in benchmarks/results/implicit.md) in residual evaluations, for
+// the Jacobian refresh rule (ImplicitMidpoint::note_iterations).
 constexpr double kIterationCost = 3.0;
 // Iterations of one step after which the sparse path refreshes its factor.
 constexpr int kSparseRefreshIterations = 4;

@@ -153,7 +153,7 @@ class ImplicitMidpoint {
   double h_ = 0.0;  // current step size of the adaptive controller
   int since_shrink_ = 0;
   double last_residual_ = 0.0;
-  int base_iterations_ = -1;  // iterations of the first step with the current factor
+  int base_iterations_ = -1;   // iterations of the first step with the current factor
   int excess_iterations_ = 0;  // iterations beyond that since
   double eta_ = 1.0;  // error-reduction factor ρ/(1 − ρ) of the last contracting iteration
 };
