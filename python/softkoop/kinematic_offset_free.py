@@ -43,6 +43,14 @@ every ``noise_window`` samples the diagonal of V is raised to the estimated vari
 that is larger (never below the residuals' V) and the filter's steady-state gain is re-solved
 when a variance changed by more than a factor 2 — the filter then averages the noise rather
 than passing it to the MPC.
+
+``steady_gain_learning`` replaces the integrator by a target input that does not come from the
+model's steady-state map at all (:class:`softkoop.steady_gain_learning.SteadyGainLearner`): once
+the reference is held, a Newton integrator on the measured error in q, through a steady-state
+gain learnt online from the loop's own settled points (secant updates from the model's gain),
+moves the target input, and the MPC steers the model to its steady state at that input
+(:meth:`softkoop.target.TargetCalculator.at_input`). While the reference moves, the model's own
+target is used.
 """
 
 from __future__ import annotations
@@ -92,6 +100,11 @@ class KinematicOffsetFreeMPC:
     noise_window : int, optional
         Learn the measurement noise online over windows of this many samples (module
         docstring); default off (V from the residuals).
+    steady_gain_learning : dict or True, optional
+        The learnt target input (module docstring): True or keyword arguments of
+        :class:`~softkoop.steady_gain_learning.SteadyGainLearner` (rate, regularisation,
+        settle_samples, ...); it starts once the reference has been held ``hold_samples``
+        samples. Exclusive with ``integral_gain``. Default off.
     **mpc
         Keyword arguments of :class:`~softkoop.offset_free.OffsetFreeMPC` (horizon, R,
         R_delta, u_min, u_max, du_max, disturbance, ...).
@@ -100,7 +113,7 @@ class KinematicOffsetFreeMPC:
     ----------
     inner : OffsetFreeMPC on the q model; ``timings``, ``qp_failures``, ``last_target`` are
     its own (``timings["encode"]`` adds the encoding time per call [s]; ``timings["total"]``
-    is the whole call).
+    is the whole call). ``learner``: the SteadyGainLearner, or None.
     """
 
     def __init__(
@@ -119,6 +132,7 @@ class KinematicOffsetFreeMPC:
         residual_scale: float | None = None,
         hold_samples: int = 0,
         noise_window: int | None = None,
+        steady_gain_learning=None,
         **mpc,
     ):
         from softkoop._validation import positive_float
@@ -177,6 +191,47 @@ class KinematicOffsetFreeMPC:
             self._V0 = self.inner.estimator.V.copy()
             self._V_floor = np.diag(self._V0).copy()
             self._samples = 0
+        self.learner = None
+        if steady_gain_learning is not None and steady_gain_learning is not False:
+            self.learner = self._make_learner(steady_gain_learning)
+
+    def _make_learner(self, options):
+        """The SteadyGainLearner on the inner model's scales, weights and input bounds."""
+        from softkoop.closed_loop import steady_gain
+        from softkoop.steady_gain_learning import SteadyGainLearner
+
+        if self.integral_gain is not None:
+            raise ValueError(
+                "steady_gain_learning: exclusive with integral_gain (both set the offset "
+                "correction); pass one of them"
+            )
+        if options is True:
+            options = {}
+        if not isinstance(options, dict):
+            raise TypeError(
+                f"steady_gain_learning: expected True or a dict of options, got {options!r}"
+            )
+        lm, inner = self.model.inner, self.inner
+        return SteadyGainLearner(
+            steady_gain(lm),
+            lm.y_scaler.half_range,
+            lm.u_scaler.half_range,
+            weights=inner.target.Q,
+            u_min=-np.inf if inner.u_min is None else inner.u_min,
+            u_max=np.inf if inner.u_max is None else inner.u_max,
+            **options,
+        )
+
+    def _learnt_target(self, q, q_ref) -> None:
+        """Set the inner target's input from the learner (module docstring)."""
+        target = self.inner.target
+        if self._held < self.hold_samples:
+            target.input_override = None
+            return
+        if self._held == self.hold_samples or self.learner.u_target is None:
+            last = self.inner.last_target
+            self.learner.start(self.inner.u_prev if last is None else last.u)
+        target.input_override = self.learner.step(q, q_ref, self.inner.u_prev)
 
     def _noise_step(self, q) -> None:
         """Feed q to the noise estimate; raise V and re-solve the gain when it changed."""
@@ -272,6 +327,9 @@ class KinematicOffsetFreeMPC:
             self._samples = 0
             if self.noise_updates:
                 self.inner.estimator.set_measurement_noise(self._V0)
+        if self.learner is not None:
+            self.learner.reset()
+            self.inner.target.input_override = None
 
     def control(self, y_measured, reference) -> np.ndarray:
         """Physical input u_k (m,) from the measured positions y_k (p,) and the reference (p,)
@@ -294,6 +352,8 @@ class KinematicOffsetFreeMPC:
         if self.integral_gain is not None and self._held >= self.hold_samples:
             self._integrator_step(q, q_ref)
             q_ref = q_ref + self.correction
+        if self.learner is not None:
+            self._learnt_target(q, q_ref)
         u = self.inner.control(q, q_ref)
         # the whole call: the encoding, the integrator and the inner controller
         self.inner.timings["total"][-1] = time.perf_counter() - t0

@@ -32,6 +32,7 @@ def model_only_controller(
     hold_samples: int = 1,
     residual_scale: float | None = 0.1,
     noise_window: int | None = None,
+    steady_gain_learning=None,
 ):
     """Identify and build the model-only controller of ``rod_model``.
 
@@ -60,6 +61,10 @@ def model_only_controller(
     noise_window : int, optional
         Learn the measurement noise online over windows of this many samples
         (:class:`KinematicOffsetFreeMPC`); default off.
+    steady_gain_learning : dict or True, optional
+        The target input from the steady-state gain learnt online
+        (:class:`~softkoop.steady_gain_learning.SteadyGainLearner` options); exclusive with
+        ``integral_gain``. Default off.
 
     Returns
     -------
@@ -89,4 +94,5 @@ def model_only_controller(
             hold_samples=hold_samples,
             residual_scale=residual_scale,
             noise_window=noise_window,
+            steady_gain_learning=steady_gain_learning,
         )

@@ -176,6 +176,9 @@ class TargetCalculator:
         self._box_rows = np.flatnonzero(box)
         self._qp = DenseQP(H, UZ[self._box_rows] if self._box_rows.size else None)
         self._warm = []
+        self._UZ_pinv = None
+        # a physical input (m,) that replaces the target's own (see at_input); None: off
+        self.input_override = None
 
     def __call__(self, reference, d_hat=None, u_prev=None, z_hat=None) -> SteadyTarget:
         """Target for a physical ``reference`` (p,) [m].
@@ -188,14 +191,36 @@ class TargetCalculator:
         z_hat : (N,) current state estimate (scaled); needed when the model has invariant
             coordinates (their values are taken from it).
         """
-        p, m, n_d = self.n_outputs, self.n_inputs, self.B_d.shape[1]
+        if self.input_override is not None:
+            return self.at_input(self.input_override, reference, d_hat, z_hat)
+        p, m = self.n_outputs, self.n_inputs
         r = self.model.y_scaler.transform(as_array(reference, "reference", shape=(p,)))
-        d = np.zeros(n_d) if d_hat is None else as_array(d_hat, "d_hat", shape=(n_d,))
+        d, xp = self._particular(d_hat, z_hat)
         up = (
             np.zeros(m)
             if u_prev is None
             else self.model.u_scaler.transform(as_array(u_prev, "u_prev", shape=(m,)))
         )
+        y_off = self._Cx @ xp + self.C_d @ d - r
+        f = 2.0 * (self._CZ.T @ self.Q @ y_off + self.epsilon * self._UZ.T @ (self._Su @ xp - up))
+        if self._box_rows.size:
+            base = (self._Su @ xp)[self._box_rows]
+            sol = self._qp.solve(
+                f,
+                self._u_lo[self._box_rows] - base,
+                self._u_hi[self._box_rows] - base,
+                warm_start=self._warm,
+            )
+            theta, status = sol.x, sol.status
+            self._warm = sol.active if sol.solved else []
+        else:
+            theta, status = self._qp.unconstrained(f), "solved"
+        return self._result(xp + self._Z @ theta, d, r, status)
+
+    def _particular(self, d_hat, z_hat):
+        """The scaled disturbance d (n_d,) and a particular solution x_p of the equalities."""
+        n_d = self.B_d.shape[1]
+        d = np.zeros(n_d) if d_hat is None else as_array(d_hat, "d_hat", shape=(n_d,))
         if self.fixed.size:
             if z_hat is None:
                 raise ValueError(
@@ -212,21 +237,9 @@ class TargetCalculator:
                 "d_hat: no steady state is consistent with this disturbance estimate "
                 "(B_d d̂ outside the range of [I − A, −B])"
             )
-        y_off = self._Cx @ xp + self.C_d @ d - r
-        f = 2.0 * (self._CZ.T @ self.Q @ y_off + self.epsilon * self._UZ.T @ (self._Su @ xp - up))
-        if self._box_rows.size:
-            base = (self._Su @ xp)[self._box_rows]
-            sol = self._qp.solve(
-                f,
-                self._u_lo[self._box_rows] - base,
-                self._u_hi[self._box_rows] - base,
-                warm_start=self._warm,
-            )
-            theta, status = sol.x, sol.status
-            self._warm = sol.active if sol.solved else []
-        else:
-            theta, status = self._qp.unconstrained(f), "solved"
-        x = xp + self._Z @ theta
+        return d, xp
+
+    def _result(self, x, d, r, status) -> SteadyTarget:
         zs, us_scaled = x[: self.n_state], x[self.n_state :]
         y = self.model.y_scaler.inverse_transform(self._Cx @ x + self.C_d @ d)
         r_phys = self.model.y_scaler.inverse_transform(r)
@@ -241,3 +254,23 @@ class TargetCalculator:
             residual_m=residual,
             status=status,
         )
+
+    def at_input(self, u, reference, d_hat=None, z_hat=None) -> SteadyTarget:
+        """The model's steady state at a given physical input ``u`` (m,) under ``d_hat``, as a
+        target for ``reference`` (p,) [m] (its residual and ``reachable`` measure the model's
+        predicted steady output against it).
+
+        Used when the target input comes from elsewhere than the model's own steady-state
+        map (e.g. :class:`softkoop.steady_gain_learning.SteadyGainLearner`). Directions of the
+        steady states that the input does not fix take their minimum-norm value.
+        """
+        p, m = self.n_outputs, self.n_inputs
+        r = self.model.y_scaler.transform(as_array(reference, "reference", shape=(p,)))
+        us = self.model.u_scaler.transform(as_array(u, "u", shape=(m,)))
+        if (us < self._u_lo - 1e-9).any() or (us > self._u_hi + 1e-9).any():
+            raise ValueError("u: the target input must lie inside the input bounds")
+        d, xp = self._particular(d_hat, z_hat)
+        if self._UZ_pinv is None:
+            self._UZ_pinv = np.linalg.pinv(self._UZ)
+        x = xp + self._Z @ (self._UZ_pinv @ (us - self._Su @ xp))
+        return self._result(x, d, r, "solved")

@@ -30,7 +30,9 @@ __all__ = [
 # "kinematic_integral": kinematic_metric with the projected integrator in q (gain 0.01);
 # "kinematic_guarded": that integrator on held references only, its gain scheduled by the
 # target residual (the defaults of softkoop.model_only.model_only_controller);
-# "kinematic_noise": kinematic_guarded learning the measurement noise online (noise_window 100).
+# "kinematic_noise": kinematic_guarded learning the measurement noise online (noise_window 100);
+# "kinematic_learnt": kinematic_metric whose target input comes from the steady-state gain
+# learnt online (softkoop.steady_gain_learning), on held references.
 CONTROLLERS = (
     "model_only",
     "input_bias_model",
@@ -42,6 +44,7 @@ CONTROLLERS = (
     "kinematic_integral",
     "kinematic_guarded",
     "kinematic_noise",
+    "kinematic_learnt",
 )
 
 
@@ -197,6 +200,8 @@ def make_controller(
 
     if option not in CONTROLLERS:
         raise ValueError(f"option: expected one of {CONTROLLERS}, got {option!r}")
+    if option == "kinematic_learnt":
+        return learnt_gain_controller(fit, data, rod_model=rod_model, reference=reference, w_d=w_d)
     if option.startswith("kinematic"):
         from softkoop.model_only import model_only_controller
 
@@ -240,6 +245,35 @@ def make_controller(
     if option == "online_rls":
         return OnlineAdaptation(ctrl, fit, every=25)
     return ctrl
+
+
+# "kinematic_learnt": the SteadyGainLearner's options, and R on u − u_s (a heavier weight than
+# the default 1e-2 keeps the applied input near the learnt target input)
+LEARNT_GAIN_OPTIONS = dict(rate=0.05)
+LEARNT_GAIN_R = 0.3
+
+
+def learnt_gain_controller(fit, data, *, rod_model, reference, w_d: float = 1e-4):
+    """The "kinematic_learnt" option: :func:`softkoop.model_only.model_only_controller` with
+    metric weights at ``reference`` and the target input of the steady-state gain learnt
+    online (``LEARNT_GAIN_OPTIONS``, R = ``LEARNT_GAIN_R``) instead of the projected
+    integrator."""
+    from softkoop.model_only import model_only_controller
+
+    if rod_model is None or reference is None:
+        raise ValueError(
+            "rod_model/reference: kinematic_learnt needs the rod model and the reference"
+        )
+    return model_only_controller(
+        rod_model,
+        *data,
+        reference=reference,
+        delays=fit.delays,
+        degree=fit.degree,
+        R=LEARNT_GAIN_R,
+        W_d=w_d,
+        steady_gain_learning=dict(LEARNT_GAIN_OPTIONS),
+    )
 
 
 def adapt_figures(ctrl) -> dict:
