@@ -188,3 +188,26 @@ def test_noise_window_raises_the_filter_noise_to_the_measured_one(arm, fitted):
     assert np.linalg.norm(kf.gain) < np.linalg.norm(L0)
     ctrl.reset()
     np.testing.assert_array_equal(ctrl.inner.estimator.V, V0)
+
+
+def test_learnt_target_input_removes_the_least_squares_offset(arm, fitted):
+    est, data = fitted
+    u_star = np.random.default_rng(7).uniform(-0.3, 0.3, arm.n_inputs)
+    target = arm.simulate(np.repeat(u_star[None], 300, axis=0)).y[-1]  # a shape the arm holds
+    opts = dict(residuals=data, estimator=dict(W_d=1e-3), **MPC)
+    plain = _final_error(arm, KinematicOffsetFreeMPC(est.model_, **opts), target)
+    # R = 0.3 on u − u_s keeps the applied input near the learnt target input
+    learnt = KinematicOffsetFreeMPC(
+        est.model_, steady_gain_learning=dict(rate=0.05), **{**opts, "R": 0.3}
+    )
+    with_learner = _final_error(arm, learnt, target)
+    assert plain > 0.01
+    assert with_learner < 3e-3 and with_learner < 0.2 * plain
+    assert learnt.inner.target.input_override is not None
+    np.testing.assert_allclose(learnt.inner.last_target.u, learnt.learner.u_target)
+    learnt.reset()
+    assert learnt.inner.target.input_override is None and learnt.learner.u_target is None
+    with pytest.raises(ValueError, match="exclusive"):
+        KinematicOffsetFreeMPC(est.model_, integral_gain=0.01, steady_gain_learning=True, **opts)
+    with pytest.raises(TypeError, match="steady_gain_learning"):
+        KinematicOffsetFreeMPC(est.model_, steady_gain_learning=0.05, **opts)

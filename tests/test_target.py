@@ -140,3 +140,24 @@ def test_bad_input():
         TargetCalculator(model, Q=-1.0)
     with pytest.raises(TypeError, match="missing .A"):
         TargetCalculator(object())
+
+
+def test_target_at_a_given_input_is_the_model_steady_state():
+    N, m, p = 6, 2, 3
+    A, B, C, rng = _plant(N, m, p, 11)
+    ys = AffineScaler(np.array([0.1, -0.2, 0.0]), np.array([0.5, 2.0, 1.0]))
+    us = AffineScaler(np.array([0.0, 0.3]), np.array([1.5, 0.5]))
+    model = LinearModel(A, B, C, y_scaler=ys, u_scaler=us)
+    Cd = np.eye(p)
+    tc = TargetCalculator(model, np.zeros((N, p)), Cd, u_min=-1, u_max=1)
+    u, d, r = np.array([0.4, -0.7]), np.array([0.05, -0.02, 0.1]), np.zeros(p)
+    tgt = tc.at_input(u, r, d)
+    zs = np.linalg.solve(np.eye(N) - A, B @ us.transform(u))
+    np.testing.assert_allclose(tgt.z, zs, atol=1e-10)
+    np.testing.assert_allclose(tgt.u, u, atol=1e-12)
+    np.testing.assert_allclose(tgt.y, ys.inverse_transform(C @ zs + Cd @ d), atol=1e-10)
+    assert np.isclose(tgt.residual_m, np.abs(tgt.y - r).max())
+    tc.input_override = u  # __call__ then returns the same target
+    np.testing.assert_allclose(tc(r, d).z, tgt.z, atol=1e-14)
+    with pytest.raises(ValueError, match="input bounds"):
+        tc.at_input(np.array([1.5, 0.0]), r, d)

@@ -33,3 +33,19 @@ def test_kinematic_option_builds_the_model_only_controller():
     assert integral.integral_gain == 0.01
     with pytest.raises(ValueError, match="reference"):
         make_controller(fit, data, option="kinematic_metric", rod_model=arm)
+
+
+def test_kinematic_learnt_option_takes_its_target_input_from_the_learner():
+    arm = rod.soft_arm(n_elements=6)
+    data = piecewise_data(arm, n_runs=6, n_levels=6, hold=20, amplitude=0.3, seed=2)
+    Y = data[0]
+    with pytest.warns(UserWarning):  # the clamped base is a constant channel
+        fit = EDMD(delays=1).fit(*data)
+    ctrl = make_controller(fit, data, option="kinematic_learnt", rod_model=arm, reference=Y[1][-1])
+    assert ctrl.learner is not None and ctrl.integral_gain is None
+    for _ in range(3):  # the reference is held: the learner sets the target input from sample 1
+        u = ctrl.control(Y[0][0], Y[1][-1])
+    assert u.shape == (arm.n_inputs,) and np.abs(u).max() <= 1.0
+    np.testing.assert_allclose(ctrl.last_target.u, ctrl.learner.u_target)
+    with pytest.raises(ValueError, match="reference"):
+        make_controller(fit, data, option="kinematic_learnt", rod_model=arm)
