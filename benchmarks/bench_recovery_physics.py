@@ -1,0 +1,137 @@
+"""Why disturbance recovery is slow: the plant's own response and steady-state gain at the
+suite's letter references (analysis with the plant: plant knowledge, never in a controller).
+
+For each task (C, S, U) and seed it prints one JSON line with
+
+* the open-loop response to an input step: the shot inputs u* held 4 s, then clip(u* + step,
+  ±1) held 8 s; the step's displacement, its 63 % time, the time after which the shape stays
+  within 5 mm (scaled with the step) of its final shape, and the drift over the last second
+  (a shape that still moves did not settle: an unstable or whirling equilibrium);
+* the plant's steady-state gain ∂q/∂u at u* by central differences (±``h``, 6 s holds) in the
+  kinematic coordinates, against the model-only controller's model gain: relative error and
+  the spread of the eigenvalues of the Newton map (GmᵀQGm + λ)⁻¹ GmᵀQGp (Q the metric weights),
+  which bounds how fast any integrator through the model's gain can be;
+* with ``--mismatch``, the planar statics of the mismatched plant fitted to the letter with
+  |u| ≤ 1 (its residual RMSE is the floor any controller meets under ``mismatch``).
+
+    PYTHONPATH=python python3 benchmarks/bench_recovery_physics.py --seeds 0 --tasks C S --record
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import warnings
+
+import numpy as np
+
+import _record
+
+
+def open_loop_step(model, u_star, step: float, dt: float, threads: int) -> dict:
+    import softkoop.rod as rod
+
+    n1, n2 = int(round(4 / dt)), int(round(8 / dt))
+    u2 = np.clip(u_star + step, -1.0, 1.0)
+    U = np.vstack([np.repeat(u_star[None], n1, 0), np.repeat(u2[None], n2, 0)])
+    Y = np.asarray(rod.simulate_batch(model, U[None], threads=threads, progress=False).y)[0]
+    P = Y.reshape(len(Y), -1, 3)[n1:, 1:]  # base excluded
+    to_final = np.linalg.norm(P - P[-1][None], axis=2).max(axis=1)
+    moved = np.linalg.norm(P - P[0][None], axis=2).max(axis=1)
+    tol = 0.005 * step / 0.05
+    late = np.flatnonzero(to_final > tol)
+    return {
+        "step": step,
+        "step_size_m": float(moved[-1]),
+        "t63_s": float(np.argmax(moved >= 0.632 * moved[-1]) * dt),
+        "settle_tol_m": tol,
+        "settled_after_s": float((late[-1] + 1) * dt) if late.size else 0.0,
+        "last_1s_drift_m": float(np.linalg.norm(P[-1] - P[-1 - int(round(1 / dt))], axis=1).max()),
+    }
+
+
+def plant_gain(model, chains, u_star, h: float, dt: float, threads: int) -> np.ndarray:
+    import softkoop.rod as rod
+
+    m = u_star.size
+    n1, n2 = int(round(4 / dt)), int(round(6 / dt))
+    U = []
+    for j in range(m):
+        for s in (1.0, -1.0):
+            u2 = u_star.copy()
+            u2[j] += s * h
+            U.append(np.vstack([np.repeat(u_star[None], n1, 0), np.repeat(u2[None], n2, 0)]))
+    Y = np.asarray(rod.simulate_batch(model, np.array(U), threads=threads, progress=False).y)
+    return np.stack(
+        [
+            (chains.encode(Y[2 * j, -1]) - chains.encode(Y[2 * j + 1, -1])) / (2 * h)
+            for j in range(m)
+        ],
+        axis=1,
+    )
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0])
+    ap.add_argument("--tasks", nargs="+", default=["C", "S", "U"], choices=["C", "S", "U"])
+    ap.add_argument("--steps", type=float, nargs="+", default=[0.05, 0.01])
+    ap.add_argument("--h", type=float, default=0.01, help="finite-difference input step")
+    ap.add_argument("--mismatch", action="store_true", help="also the mismatched plant's floor")
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--record", action="store_true", help=_record.HELP)
+    args = ap.parse_args(argv)
+    if args.record:
+        _record.tee_json_lines(__file__)
+    from softkoop import shapes
+    from softkoop.closed_loop import steady_gain
+    from softkoop.model_only import model_only_controller
+    from softkoop.tasks.planar_tip import planar_letter_bend
+    from softkoop.tasks.robustness_models import IdentificationSettings, identification_data
+    from softkoop.tasks.robustness_references import arm_references
+    from softkoop.tasks.robustness_scenarios import plant_model
+
+    warnings.simplefilter("ignore")  # the clamped base: constant channels of the fit
+    model = plant_model("arm")
+    dt = float(model.sample_dt)
+    for seed in args.seeds:
+        refs = arm_references(model, tuple(args.tasks), seed, args.threads)
+        data = identification_data(model, seed, IdentificationSettings(), args.threads)
+        for task in args.tasks:
+            u_star, r = refs.shot_inputs[task], refs.reference[task]
+            ctrl = model_only_controller(model, *data, reference=r)
+            lm = ctrl.model.inner
+            rec = {"analysis": "recovery_physics", "task": task, "seed": seed}
+            rec["open_loop_steps"] = [
+                open_loop_step(model, u_star, s, dt, args.threads) for s in args.steps
+            ]
+            Gp = plant_gain(model, ctrl.chains, u_star, args.h, dt, args.threads)
+            Gm = steady_gain(lm)
+            hq, hu = lm.y_scaler.half_range, lm.u_scaler.half_range
+            Gps, Gms = Gp / hq[:, None] * hu[None, :], Gm / hq[:, None] * hu[None, :]
+            Q = ctrl.inner.target.Q
+            H = Gms.T @ Q @ Gms
+            lam = 1e-3 * np.trace(H) / H.shape[0]
+            ev = np.linalg.eigvals(np.linalg.solve(H + lam * np.eye(H.shape[0]), Gms.T @ Q @ Gps))
+            rec.update(
+                gain_rel_error=float(np.linalg.norm(Gm - Gp) / np.linalg.norm(Gp)),
+                newton_eig_real_min=float(ev.real.min()),
+                newton_eig_real_max=float(ev.real.max()),
+                plant_gain_sv_max=float(np.linalg.svd(Gps, compute_uv=False)[0]),
+                model_gain_sv_max=float(np.linalg.svd(Gms, compute_uv=False)[0]),
+                u_star_on_bound=int((np.abs(u_star) >= 1.0 - 1e-9).sum()),
+            )
+            if args.mismatch:
+                mm = shapes.ArmPlanarStatics(plant_model("arm", mismatch=True).config)
+                s_nodes = np.linspace(0.0, mm.length, mm.n + 1)
+                letter = shapes.letter_curve(task, s_nodes, length=mm.length, base_fraction=0.2)
+                bend = planar_letter_bend(letter[:, [0, 2]], 1.0)
+                fit = mm.fit(bend.dense, bound=bend.bound, n_starts=30, seed=seed)
+                rec["mismatch_planar_fit_rmse_m"] = float(fit.residual_rmse_m)
+            print(json.dumps(rec), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
