@@ -55,12 +55,20 @@ def _final_error(arm, controller, target, n_steps=200):
     return np.linalg.norm((y - target).reshape(-1, 3), axis=1).max()
 
 
-def test_projected_integrator_removes_the_least_squares_offset(arm, fitted):
+@pytest.fixture(scope="module")
+def held_offset(arm, fitted):
+    """A shape the arm holds, the controller options, and the plain controller's final error
+    there (no integrator)."""
     est, data = fitted
     u_star = np.random.default_rng(7).uniform(-0.3, 0.3, arm.n_inputs)
-    target = arm.simulate(np.repeat(u_star[None], 300, axis=0)).y[-1]  # a shape the arm holds
+    target = arm.simulate(np.repeat(u_star[None], 300, axis=0)).y[-1]
     opts = dict(residuals=data, estimator=dict(W_d=1e-3), **MPC)
-    plain = _final_error(arm, KinematicOffsetFreeMPC(est.model_, **opts), target)
+    return target, opts, _final_error(arm, KinematicOffsetFreeMPC(est.model_, **opts), target)
+
+
+def test_projected_integrator_removes_the_least_squares_offset(arm, fitted, held_offset):
+    est, _ = fitted
+    target, opts, plain = held_offset
     integ = KinematicOffsetFreeMPC(est.model_, integral_gain=0.05, **opts)
     with_integrator = _final_error(arm, integ, target)
     # more coordinates than inputs: the output-disturbance target alone keeps an offset
@@ -190,12 +198,9 @@ def test_noise_window_raises_the_filter_noise_to_the_measured_one(arm, fitted):
     np.testing.assert_array_equal(ctrl.inner.estimator.V, V0)
 
 
-def test_learnt_target_input_removes_the_least_squares_offset(arm, fitted):
-    est, data = fitted
-    u_star = np.random.default_rng(7).uniform(-0.3, 0.3, arm.n_inputs)
-    target = arm.simulate(np.repeat(u_star[None], 300, axis=0)).y[-1]  # a shape the arm holds
-    opts = dict(residuals=data, estimator=dict(W_d=1e-3), **MPC)
-    plain = _final_error(arm, KinematicOffsetFreeMPC(est.model_, **opts), target)
+def test_learnt_target_input_removes_the_least_squares_offset(arm, fitted, held_offset):
+    est, _ = fitted
+    target, opts, plain = held_offset
     # R = 0.3 on u − u_s keeps the applied input near the learnt target input
     learnt = KinematicOffsetFreeMPC(
         est.model_, steady_gain_learning=dict(rate=0.05), **{**opts, "R": 0.3}

@@ -10,12 +10,19 @@ from softkoop.kinematic_offset_free import KinematicOffsetFreeMPC
 from softkoop.tasks.robustness_models import CONTROLLERS, make_controller
 
 
-def test_kinematic_option_builds_the_model_only_controller():
+@pytest.fixture(scope="module")
+def small_arm_fit():
+    """A 6-element arm, open-loop data and an EDMD fit of it."""
     arm = rod.soft_arm(n_elements=6)
     data = piecewise_data(arm, n_runs=6, n_levels=6, hold=20, amplitude=0.3, seed=2)
-    Y = data[0]
     with pytest.warns(UserWarning):  # the clamped base is a constant channel
         fit = EDMD(delays=1).fit(*data)
+    return arm, data, fit
+
+
+def test_kinematic_option_builds_the_model_only_controller(small_arm_fit):
+    arm, data, fit = small_arm_fit
+    Y = data[0]
     assert "kinematic" in CONTROLLERS
     ctrl = make_controller(fit, data, option="kinematic", rod_model=arm)
     assert isinstance(ctrl, KinematicOffsetFreeMPC) and ctrl.model.n_delays == 1
@@ -35,12 +42,9 @@ def test_kinematic_option_builds_the_model_only_controller():
         make_controller(fit, data, option="kinematic_metric", rod_model=arm)
 
 
-def test_kinematic_learnt_option_takes_its_target_input_from_the_learner():
-    arm = rod.soft_arm(n_elements=6)
-    data = piecewise_data(arm, n_runs=6, n_levels=6, hold=20, amplitude=0.3, seed=2)
+def test_kinematic_learnt_option_takes_its_target_input_from_the_learner(small_arm_fit):
+    arm, data, fit = small_arm_fit
     Y = data[0]
-    with pytest.warns(UserWarning):  # the clamped base is a constant channel
-        fit = EDMD(delays=1).fit(*data)
     ctrl = make_controller(fit, data, option="kinematic_learnt", rod_model=arm, reference=Y[1][-1])
     assert ctrl.learner is not None and ctrl.integral_gain is None
     for _ in range(3):  # the reference is held: the learner sets the target input from sample 1
