@@ -19,6 +19,7 @@ __all__ = [
     "adapt_figures",
     "identification_data",
     "identify_model",
+    "learnt_gain_controller",
     "local_data",
     "make_controller",
     "moving_outputs",
@@ -191,7 +192,8 @@ def make_controller(
     "kinematic_integral": kinematic_metric with the projected integrator (gain 0.01 per
     sample) of :class:`softkoop.kinematic_offset_free.KinematicOffsetFreeMPC`;
     "kinematic_guarded": that integrator with the guards of ``model_only_controller`` (held
-    references only, gain scheduled by the target residual)."""
+    references only, gain scheduled by the target residual); "kinematic_learnt": the target
+    input of the steady-state gain learnt online (:func:`learnt_gain_controller`)."""
     import warnings
 
     from softkoop.adaptation import OnlineAdaptation
