@@ -11,8 +11,9 @@ For each task (C, S, U) and seed it prints one JSON line with
   kinematic coordinates, against the model-only controller's model gain: relative error and
   the spread of the eigenvalues of the Newton map (GmᵀQGm + λ)⁻¹ GmᵀQGp (Q the metric weights),
   which bounds how fast any integrator through the model's gain can be;
-* with ``--mismatch``, the planar statics of the mismatched plant fitted to the letter with
-  |u| ≤ 1 (its residual RMSE is the floor any controller meets under ``mismatch``).
+* with ``--mismatch``, the planar statics of the mismatched plant fitted to the reference's
+  tracking points with |u| ≤ 1: the floor any planar shape of that plant meets under
+  ``mismatch`` (the nominal plant's fit, exact, is printed as the check).
 
     PYTHONPATH=python python3 benchmarks/bench_recovery_physics.py --seeds 0 --tasks C S --record
 """
@@ -72,6 +73,32 @@ def plant_gain(model, chains, u_star, h: float, dt: float, threads: int) -> np.n
     )
 
 
+def mismatch_floor(model, task: str, reference, seed: int) -> dict:
+    """The mismatched plant's planar statics fitted to the reference's tracking points with
+    |u| ≤ 1 (the nominal plant's fit is exact: the reference is its own statics)."""
+    from softkoop import shapes
+    from softkoop.tasks.planar_tip import planar_letter_bend
+    from softkoop.tasks.robustness_scenarios import plant_model
+
+    out = {}
+    for name, plant in (("nominal", model), ("mismatch", plant_model("arm", mismatch=True))):
+        st = shapes.ArmPlanarStatics(plant.config)
+        s_nodes = np.linspace(0.0, st.length, st.n + 1)
+        letter = shapes.letter_curve(task, s_nodes, length=st.length, base_fraction=0.2)
+        bend = planar_letter_bend(letter[:, [0, 2]], 1.0)
+        P = np.asarray(reference).reshape(-1, 3) @ bend.rotation()  # back into the bend's plane
+        nodes = np.round(np.linspace(0, st.n, P.shape[0])).astype(int)  # tracking points
+        target = np.zeros((st.n + 1, 2))
+        target[nodes] = P[:, [0, 2]]
+        weights = np.zeros(st.n + 1)
+        weights[nodes[1:]] = 1.0  # the clamped base excluded
+        fit = st.fit(target, weights=weights, bound=bend.bound, n_starts=30, seed=seed)
+        err = np.linalg.norm(np.asarray(fit.nodes)[nodes[1:]] - target[nodes[1:]], axis=1)
+        out[f"{name}_planar_fit_rmse_m"] = float(fit.residual_rmse_m)
+        out[f"{name}_planar_fit_maxdist_m"] = float(err.max())
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, nargs="+", default=[0])
@@ -84,10 +111,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.record:
         _record.tee_json_lines(__file__)
-    from softkoop import shapes
     from softkoop.closed_loop import steady_gain
     from softkoop.model_only import model_only_controller
-    from softkoop.tasks.planar_tip import planar_letter_bend
     from softkoop.tasks.robustness_models import IdentificationSettings, identification_data
     from softkoop.tasks.robustness_references import arm_references
     from softkoop.tasks.robustness_scenarios import plant_model
@@ -123,12 +148,7 @@ def main(argv=None) -> int:
                 u_star_on_bound=int((np.abs(u_star) >= 1.0 - 1e-9).sum()),
             )
             if args.mismatch:
-                mm = shapes.ArmPlanarStatics(plant_model("arm", mismatch=True).config)
-                s_nodes = np.linspace(0.0, mm.length, mm.n + 1)
-                letter = shapes.letter_curve(task, s_nodes, length=mm.length, base_fraction=0.2)
-                bend = planar_letter_bend(letter[:, [0, 2]], 1.0)
-                fit = mm.fit(bend.dense, bound=bend.bound, n_starts=30, seed=seed)
-                rec["mismatch_planar_fit_rmse_m"] = float(fit.residual_rmse_m)
+                rec.update(mismatch_floor(model, task, r, seed))
             print(json.dumps(rec), flush=True)
     return 0
 
