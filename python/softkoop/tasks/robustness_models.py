@@ -33,7 +33,9 @@ __all__ = [
 # target residual (the defaults of softkoop.model_only.model_only_controller);
 # "kinematic_noise": kinematic_guarded learning the measurement noise online (noise_window 100);
 # "kinematic_learnt": kinematic_metric whose target input comes from the steady-state gain
-# learnt online (softkoop.steady_gain_learning), on held references.
+# learnt online (softkoop.steady_gain_learning), on held references; "kinematic_learnt_fast":
+# the same with a faster output-disturbance walk (W_d 1e-3): the learnt target input does not
+# depend on d̂, so a fast d̂ corrects the MPC's prediction without moving the target.
 CONTROLLERS = (
     "model_only",
     "input_bias_model",
@@ -46,6 +48,7 @@ CONTROLLERS = (
     "kinematic_guarded",
     "kinematic_noise",
     "kinematic_learnt",
+    "kinematic_learnt_fast",
 )
 
 
@@ -193,7 +196,8 @@ def make_controller(
     sample) of :class:`softkoop.kinematic_offset_free.KinematicOffsetFreeMPC`;
     "kinematic_guarded": that integrator with the guards of ``model_only_controller`` (held
     references only, gain scheduled by the target residual); "kinematic_learnt": the target
-    input of the steady-state gain learnt online (:func:`learnt_gain_controller`)."""
+    input of the steady-state gain learnt online (:func:`learnt_gain_controller`);
+    "kinematic_learnt_fast": the same with W_d = ``LEARNT_FAST_W_D``."""
     import warnings
 
     from softkoop.adaptation import OnlineAdaptation
@@ -202,8 +206,15 @@ def make_controller(
 
     if option not in CONTROLLERS:
         raise ValueError(f"option: expected one of {CONTROLLERS}, got {option!r}")
-    if option == "kinematic_learnt":
-        return learnt_gain_controller(fit, data, rod_model=rod_model, reference=reference, w_d=w_d)
+    if option in ("kinematic_learnt", "kinematic_learnt_fast"):
+        fast = option == "kinematic_learnt_fast"
+        return learnt_gain_controller(
+            fit,
+            data,
+            rod_model=rod_model,
+            reference=reference,
+            w_d=LEARNT_FAST_W_D if fast else w_d,
+        )
     if option.startswith("kinematic"):
         from softkoop.model_only import model_only_controller
 
@@ -253,6 +264,7 @@ def make_controller(
 # the default 1e-2 keeps the applied input near the learnt target input)
 LEARNT_GAIN_OPTIONS = dict(rate=0.05)
 LEARNT_GAIN_R = 0.3
+LEARNT_FAST_W_D = 1e-3  # the disturbance walk of "kinematic_learnt_fast" (scaled²)
 
 
 def learnt_gain_controller(fit, data, *, rod_model, reference, w_d: float = 1e-4):
