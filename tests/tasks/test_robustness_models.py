@@ -53,3 +53,9 @@ def test_kinematic_learnt_option_takes_its_target_input_from_the_learner(small_a
     np.testing.assert_allclose(ctrl.last_target.u, ctrl.learner.u_target)
     with pytest.raises(ValueError, match="reference"):
         make_controller(fit, data, option="kinematic_learnt", rod_model=arm)
+    fast = make_controller(
+        fit, data, option="kinematic_learnt_fast", rod_model=arm, reference=Y[1][-1]
+    )
+    # a faster disturbance walk than the suite's default
+    assert fast.learner is not None
+    assert np.diag(fast.inner.estimator.W_d).min() > np.diag(ctrl.inner.estimator.W_d).max()
