@@ -19,6 +19,7 @@ __all__ = [
     "adapt_figures",
     "identification_data",
     "identify_model",
+    "learnt_gain_controller",
     "local_data",
     "make_controller",
     "moving_outputs",
@@ -30,7 +31,11 @@ __all__ = [
 # "kinematic_integral": kinematic_metric with the projected integrator in q (gain 0.01);
 # "kinematic_guarded": that integrator on held references only, its gain scheduled by the
 # target residual (the defaults of softkoop.model_only.model_only_controller);
-# "kinematic_noise": kinematic_guarded learning the measurement noise online (noise_window 100).
+# "kinematic_noise": kinematic_guarded learning the measurement noise online (noise_window 100);
+# "kinematic_learnt": kinematic_metric whose target input comes from the steady-state gain
+# learnt online (softkoop.steady_gain_learning), on held references; "kinematic_learnt_fast":
+# the same with a faster output-disturbance walk (W_d 1e-3): the learnt target input does not
+# depend on d̂, so a fast d̂ corrects the MPC's prediction without moving the target.
 CONTROLLERS = (
     "model_only",
     "input_bias_model",
@@ -42,6 +47,8 @@ CONTROLLERS = (
     "kinematic_integral",
     "kinematic_guarded",
     "kinematic_noise",
+    "kinematic_learnt",
+    "kinematic_learnt_fast",
 )
 
 
@@ -188,7 +195,9 @@ def make_controller(
     "kinematic_integral": kinematic_metric with the projected integrator (gain 0.01 per
     sample) of :class:`softkoop.kinematic_offset_free.KinematicOffsetFreeMPC`;
     "kinematic_guarded": that integrator with the guards of ``model_only_controller`` (held
-    references only, gain scheduled by the target residual)."""
+    references only, gain scheduled by the target residual); "kinematic_learnt": the target
+    input of the steady-state gain learnt online (:func:`learnt_gain_controller`);
+    "kinematic_learnt_fast": the same with W_d = ``LEARNT_FAST_W_D``."""
     import warnings
 
     from softkoop.adaptation import OnlineAdaptation
@@ -197,6 +206,15 @@ def make_controller(
 
     if option not in CONTROLLERS:
         raise ValueError(f"option: expected one of {CONTROLLERS}, got {option!r}")
+    if option in ("kinematic_learnt", "kinematic_learnt_fast"):
+        fast = option == "kinematic_learnt_fast"
+        return learnt_gain_controller(
+            fit,
+            data,
+            rod_model=rod_model,
+            reference=reference,
+            w_d=LEARNT_FAST_W_D if fast else w_d,
+        )
     if option.startswith("kinematic"):
         from softkoop.model_only import model_only_controller
 
@@ -240,6 +258,36 @@ def make_controller(
     if option == "online_rls":
         return OnlineAdaptation(ctrl, fit, every=25)
     return ctrl
+
+
+# "kinematic_learnt": the SteadyGainLearner's options, and R on u − u_s (a heavier weight than
+# the default 1e-2 keeps the applied input near the learnt target input)
+LEARNT_GAIN_OPTIONS = dict(rate=0.05)
+LEARNT_GAIN_R = 0.3
+LEARNT_FAST_W_D = 1e-3  # the disturbance walk of "kinematic_learnt_fast" (scaled²)
+
+
+def learnt_gain_controller(fit, data, *, rod_model, reference, w_d: float = 1e-4):
+    """The "kinematic_learnt" option: :func:`softkoop.model_only.model_only_controller` with
+    metric weights at ``reference`` and the target input of the steady-state gain learnt
+    online (``LEARNT_GAIN_OPTIONS``, R = ``LEARNT_GAIN_R``) instead of the projected
+    integrator."""
+    from softkoop.model_only import model_only_controller
+
+    if rod_model is None or reference is None:
+        raise ValueError(
+            "rod_model/reference: kinematic_learnt needs the rod model and the reference"
+        )
+    return model_only_controller(
+        rod_model,
+        *data,
+        reference=reference,
+        delays=fit.delays,
+        degree=fit.degree,
+        R=LEARNT_GAIN_R,
+        W_d=w_d,
+        steady_gain_learning=dict(LEARNT_GAIN_OPTIONS),
+    )
 
 
 def adapt_figures(ctrl) -> dict:
