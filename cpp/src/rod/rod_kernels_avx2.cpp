@@ -28,7 +28,11 @@ struct Avx2 {
   static constexpr int W = 4;
   static T set1(double s) { return (T)_mm256_set1_pd(s); }
   static T load(const double* p) { return (T)_mm256_loadu_pd(p); }
-  static void store(double* p, T a) { _mm256_storeu_pd(p, (__m256d)a); }
+  /// Unaligned, but an ordinary `double` store for alias analysis (GCC: a vector type aliases its
+  /// element type). The intrinsic's may_alias store may alias anything, view fields included:
+  /// after it, every block reloaded the view's pointers and spilled them.
+  typedef double U __attribute__((vector_size(32), aligned(8)));
+  static void store(double* p, T a) { *reinterpret_cast<U*>(p) = a; }
   static T sqrt(T a) { return (T)_mm256_sqrt_pd((__m256d)a); }
   static M lt(T a, T b) { return _mm256_cmp_pd((__m256d)a, (__m256d)b, _CMP_LT_OQ); }
   static M mand(M a, M b) { return _mm256_and_pd(a, b); }

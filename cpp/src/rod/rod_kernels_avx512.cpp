@@ -24,7 +24,9 @@ struct Avx512 {
   static constexpr int W = 8;
   static T set1(double s) { return (T)_mm512_set1_pd(s); }
   static T load(const double* p) { return (T)_mm512_loadu_pd(p); }
-  static void store(double* p, T a) { _mm512_storeu_pd(p, (__m512d)a); }
+  /// An ordinary `double` store for alias analysis (see rod_kernels_avx2.cpp Avx2::store).
+  typedef double U __attribute__((vector_size(64), aligned(8)));
+  static void store(double* p, T a) { *reinterpret_cast<U*>(p) = a; }
   static T sqrt(T a) {
     return (T)_mm512_maskz_sqrt_pd(0xFF, (__m512d)a);
   }  // maskz: avoids a GCC 12 -Wuninitialized false positive in _mm512_sqrt_pd
