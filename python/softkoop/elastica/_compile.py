@@ -71,6 +71,9 @@ class CompiledSimulator:
     # Set once rod.radius was handed out after finalize: recomputed after every run then.
     watch_radius: bool = False
     _pushed: object = None
+    # gcd of the callbacks' step_skip (>= 1): a step whose index it does not divide samples
+    # no callback (the step loop's cheap test before apply_callbacks).
+    callback_gcd: int = 1
 
     def before_run(self) -> None:
         """What every C++ run segment needs first: edited activations, edited constants."""
@@ -464,4 +467,5 @@ def compile_simulator(sim, *, damp_at_finalize: bool = False) -> CompiledSimulat
             )
             skip = 1
         c.callbacks.append(CompiledCallback(inst, system, skip))
+    c.callback_gcd = max(c.sampling_interval(), 1)
     return c

@@ -67,11 +67,16 @@ class _SymplecticStepper:
             ) from None
         if not 0.0 < dt < np.inf:
             raise ValueError(f"{type(self).__name__}.step: dt must be > 0, got {dt}")
-        compiled.before_run()
+        # before_run / after_run / apply_callbacks only where they have work: each call costs
+        # a fraction of a microsecond, a sizeable share of a short rod's step.
+        if compiled.actuated or compiled.watch_constants:
+            compiled.before_run()
         t, current_step = compiled.engine.step(time, dt, self._pefrl)
-        compiled.after_run()
+        if compiled.watch_radius:
+            compiled.engine.update_radius()
         t = np.float64(t)
-        compiled.apply_callbacks(t, current_step)
+        if compiled.callbacks and current_step % compiled.callback_gcd == 0:
+            compiled.apply_callbacks(t, current_step)
         return t
 
     @staticmethod
