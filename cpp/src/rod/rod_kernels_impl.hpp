@@ -572,31 +572,57 @@ struct RodKernels {
   static void kick_omega(const RodKernelView& r, double dt, const double* c, const double* lc) {
     const double* T_ = r.T;
     const int ne = r.ne;
-    kick_omega_f<Consume>(r, dt, c, lc, 0, ne, [T_, ne](int q, int i, int cnt, auto full) {
+    omega_factors(r, c, lc);
+    kick_omega_f<Consume>(r, dt, 0, ne, [T_, ne](int q, int i, int cnt, auto full) {
       return ld<decltype(full)::value>(T_ + q * ne + i, cnt);
     });
   }
-  /// kick_omega over the elements [b, b + n), τ_int of row q at element i read as fv(q, i, cnt, Tag).
+  /// The damping factors c^e of ω rows 0/1 and of row 2 for every element, into the scratch
+  /// rows kDf, kDf + 1. A loop of its own: each block's c^e is a long dependent chain (range
+  /// tests, reduction, polynomial, scaling), and inside the kick's long block the core cannot
+  /// overlap the chains of consecutive blocks; here the blocks are short and independent.
+  /// A pure sweep (the overlapping last block recomputes identical lanes).
+  static void omega_factors(const RodKernelView& r, const double* c, const double* lc) {
+    const int ne = r.ne, P = r.soa_stride;
+    double* __restrict f01 = r.soa + kDf * P;
+    double* __restrict f2 = r.soa + (kDf + 1) * P;
+    const double* __restrict s = r.dil;
+    auto block = [&](int i, int cnt, auto full) {
+      constexpr bool F = decltype(full)::value;
+      const T e = ld<F>(s + i, cnt);
+      const unsigned valid = valid_bits(F, cnt);
+      I::store(f01 + i, pow_near_one(ld<F>(c + i, cnt), ld<F>(lc + i, cnt), e, valid));
+      I::store(f2 + i, pow_near_one(ld<F>(c + 2 * ne + i, cnt), ld<F>(lc + 2 * ne + i, cnt), e,
+                                    valid));
+    };
+    if (ne < W) {
+      block(0, ne, Tag<false>{});
+      return;
+    }
+    int i = 0;
+    for (; i + W <= ne; i += W) block(i, W, Tag<true>{});
+    if (i < ne) block(ne - W, W, Tag<true>{});
+  }
+
+  /// kick_omega over the elements [b, b + n), τ_int of row q at element i read as fv(q, i, cnt, Tag);
+  /// the damping factors read from the scratch rows omega_factors wrote.
   template <bool Consume, class FV>
-  __attribute__((always_inline)) static void kick_omega_f(const RodKernelView& r, double dt,
-                                                          const double* c, const double* lc, int b,
+  __attribute__((always_inline)) static void kick_omega_f(const RodKernelView& r, double dt, int b,
                                                           int n, FV fv) {
-    const int ne = r.ne;
+    const int ne = r.ne, P = r.soa_stride;
     double* g[3] = {r.Text + b, r.Text + ne + b, r.Text + 2 * ne + b};
     const double* h[3] = {r.Jinv + b, r.Jinv + ne + b, r.Jinv + 2 * ne + b};
     double* out[3] = {r.workspace ? r.alpha + b : nullptr, r.workspace ? r.alpha + ne + b : nullptr,
                       r.workspace ? r.alpha + 2 * ne + b : nullptr};
     double* y[3] = {r.w + b, r.w + ne + b, r.w + 2 * ne + b};
     const double* s = r.dil + b;
-    c += b;
-    lc += b;
+    const double* f01 = r.soa + kDf * P + b;
+    const double* f2 = r.soa + (kDf + 1) * P + b;
     auto block = [&](int i, int cnt, auto full, T* a, T* ny) {
       constexpr bool F = decltype(full)::value;
       const T sv = ld<F>(s + i, cnt);
-      const unsigned valid = valid_bits(F, cnt);
-      const T fac01 = pow_near_one(ld<F>(c + i, cnt), ld<F>(lc + i, cnt), sv, valid);
-      const T fac2 =
-          pow_near_one(ld<F>(c + 2 * ne + i, cnt), ld<F>(lc + 2 * ne + i, cnt), sv, valid);
+      const T fac01 = ld<F>(f01 + i, cnt);
+      const T fac2 = ld<F>(f2 + i, cnt);
       for (int q = 0; q < 3; ++q) {
         a[q] = (ld<F>(h[q] + i, cnt) * (fv(q, b + i, cnt, full) + ld<F>(g[q] + i, cnt))) * sv;
         ny[q] = (ld<F>(y[q] + i, cnt) + dt * a[q]) * (q < 2 ? fac01 : fac2);
@@ -664,12 +690,13 @@ struct RodKernels {
     const double* sv = soa + kSv * P;
     const double* sv3 = soa + kSv3 * P;
     const double* tp = soa + kTp * P;
-    kick_omega_f<Consume>(r, dt, d->c, d->log_c, 0, 1, [=](int q, int, int, auto) {
+    omega_factors(r, d->c, d->log_c);
+    kick_omega_f<Consume>(r, dt, 0, 1, [=](int q, int, int, auto) {
       return ((ld<false>(sv + q * P, 1) - 0.0) + 0.5 * ld<false>(sv3 + q * P, 1)) +
              ld<false>(tp + q * P, 1);
     });
     if (ne > 2)
-      kick_omega_f<Consume>(r, dt, d->c, d->log_c, 1, ne - 2,
+      kick_omega_f<Consume>(r, dt, 1, ne - 2,
                             [=](int q, int k, int cnt, auto full) {
                               constexpr bool F = decltype(full)::value;
                               const double *a = sv + q * P, *b = sv3 + q * P;
@@ -677,7 +704,7 @@ struct RodKernels {
                                       0.5 * (ld<F>(b + k, cnt) + ld<F>(b + k - 1, cnt))) +
                                      ld<F>(tp + q * P + k, cnt);
                             });
-    kick_omega_f<Consume>(r, dt, d->c, d->log_c, ne - 1, 1, [=](int q, int, int, auto) {
+    kick_omega_f<Consume>(r, dt, ne - 1, 1, [=](int q, int, int, auto) {
       return ((0.0 - ld<false>(sv + q * P + ne - 2, 1)) +
               0.5 * ld<false>(sv3 + q * P + ne - 2, 1)) +
              ld<false>(tp + q * P + ne - 1, 1);
@@ -792,24 +819,16 @@ struct RodKernels {
         if (bad & (1u << l)) f[l] = __builtin_pow(c[l], e[l]);
     return f;
   }
-  /// c·exp(y) as damper.cpp's exp_wide branch: (c·exp(r))·2^m, 2^m (|m| <= 7, exact) formed
-  /// from 2^±4, 2^±2, 2^±1 by blends, where the scalar path calls std::ldexp.
+  /// c·exp(y) as damper.cpp's exp_wide branch: (c·exp(r))·2^m, where the scalar path calls
+  /// std::ldexp. 2^m (|m| <= 7, exact) from its bits: m + 1.5·2^52 holds m in the low bits of
+  /// its significand, so (bits − bits(1.5·2^52) + 1023) << 52 is the double 2^m (vector casts
+  /// are bit reinterpretations); four integer operations instead of a chain of blends.
   static T exp_wide(T c, T y) {
+    typedef long long Bits __attribute__((vector_size(sizeof(T))));
     const T m = series::round_to_integer(y * series::kInvLn2);
     const T p = c * series::exp_reduced(series::exp_wide_reduce(y, m));
-    const M neg = I::lt(m, I::set1(0.0));
-    const T base = I::blend(neg, I::set1(0.5), I::set1(2.0));
-    T a = I::blend(neg, -m, m);
-    T s = I::set1(1.0);
-    const T b2 = base * base, b4 = b2 * b2;
-    const M has4 = I::lt(I::set1(3.5), a);
-    s = I::blend(has4, b4, s);
-    a = I::blend(has4, a - 4.0, a);
-    const M has2 = I::lt(I::set1(1.5), a);
-    s = I::blend(has2, s * b2, s);
-    a = I::blend(has2, a - 2.0, a);
-    s = I::blend(I::lt(I::set1(0.5), a), s * base, s);
-    return p * s;
+    const Bits mi = (Bits)(m + 6755399441055744.0) - (Bits)I::set1(6755399441055744.0);
+    return p * (T)((mi + 1023) << 52);
   }
 
   static void dampen_omega(double* w, const double* c, const double* log_c, const double* e,

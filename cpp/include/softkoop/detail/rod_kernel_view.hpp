@@ -16,8 +16,9 @@
 
 namespace softkoop::rod::kernels {
 
-/// Scratch arrays: Qᵀn/e (3), m/ε³ (3), (κ×m)D̂/ε³ (3), shear+lagrangian+unsteady torque (3).
-enum SoaArray { kSe = 0, kSv = 3, kSv3 = 6, kTp = 9, kSoaArrays = 12 };
+/// Scratch arrays: Qᵀn/e (3), m/ε³ (3), (κ×m)D̂/ε³ (3), shear+lagrangian+unsteady torque (3),
+/// the damped kick's ω factors c^e of rows 0/1 and of row 2 (2, KickDamping::shared01).
+enum SoaArray { kSe = 0, kSv = 3, kSv3 = 6, kTp = 9, kDf = 12, kSoaArrays = 14 };
 /// Extra elements of padding after n_elems in every scratch array.
 constexpr int kSoaPad = 16;
 
