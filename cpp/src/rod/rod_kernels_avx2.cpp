@@ -29,8 +29,8 @@ struct Avx2 {
   static T set1(double s) { return (T)_mm256_set1_pd(s); }
   static T load(const double* p) { return (T)_mm256_loadu_pd(p); }
   /// Unaligned, but an ordinary `double` store for alias analysis (GCC: a vector type aliases its
-  /// element type). The intrinsic's may_alias store may alias anything, view fields included:
-  /// after it, every block reloaded the view's pointers and spilled them.
+  /// element type). The intrinsic's may_alias store may alias anything, the view's fields
+  /// included, which makes the compiler reload (and spill) the view's pointers in every block.
   typedef double U __attribute__((vector_size(32), aligned(8)));
   static void store(double* p, T a) { *reinterpret_cast<U*>(p) = a; }
   static T sqrt(T a) { return (T)_mm256_sqrt_pd((__m256d)a); }

@@ -67,8 +67,8 @@ class _SymplecticStepper:
             ) from None
         if not 0.0 < dt < np.inf:
             raise ValueError(f"{type(self).__name__}.step: dt must be > 0, got {dt}")
-        # before_run / after_run / apply_callbacks only where they have work: each call costs
-        # a fraction of a microsecond, a sizeable share of a short rod's step.
+        # before_run / after_run / apply_callbacks only where they have work: each is a Python
+        # call, a sizeable share of a short rod's step.
         if compiled.actuated or compiled.watch_constants:
             compiled.before_run()
         t, current_step = compiled.engine.step(time, dt, self._pefrl)
