@@ -566,11 +566,24 @@ void bind_rod(py::module_& root) {
       "The implicit midpoint stepper of a finalized system (its rods and joints), kept\n"
       "between simulate calls (simulate(..., stepper='implicit', implicit_stepper=it)) so\n"
       "that its factored Jacobian and adaptive step survive from one call to the next.")
-      .def(py::init([](RodSystem& s) {
+      .def(py::init([](RodSystem& s, const std::string& integrator, int rosenbrock_refresh) {
              if (!s.finalized()) throw InvalidArgument("system: call finalize() first");
-             return std::make_unique<rod::ImplicitMidpoint>(s);
+             rod::ImplicitOptions opt;
+             if (integrator == "rosenbrock")
+               opt.integrator = rod::ImplicitOptions::Integrator::RosenbrockW;
+             else if (integrator != "midpoint")
+               throw InvalidArgument("integrator: expected 'midpoint' or 'rosenbrock', got '" +
+                                     integrator + "'");
+             if (rosenbrock_refresh < 1)
+               throw InvalidArgument("rosenbrock_refresh: must be >= 1 (steps per matrix)");
+             opt.rosenbrock_refresh = rosenbrock_refresh;
+             return std::make_unique<rod::ImplicitMidpoint>(s, opt);
            }),
-           py::arg("system"), py::keep_alive<1, 2>())
+           py::arg("system"), py::arg("integrator") = "midpoint",
+           py::arg("rosenbrock_refresh") = 10, py::keep_alive<1, 2>(),
+           "integrator: 'midpoint' (implicit midpoint rule, Newton) or 'rosenbrock' (the\n"
+           "two-stage Rosenbrock-W method ROS2 at fixed steps dt, lone rods without joints;\n"
+           "rosenbrock_refresh: steps between refreshes of its matrix).")
       .def_property_readonly(
           "stats", [](const rod::ImplicitMidpoint& im) { return implicit_stats_dict(im.stats()); },
           "Counters since construction: steps, rejected, newton_iterations, jacobians, "

@@ -80,6 +80,7 @@ ImplicitMidpoint::ImplicitMidpoint(RodSystem& sys, const ImplicitOptions& opt)
   require(opt.max_newton >= 1, "implicit stepper: max_newton must be >= 1");
   require(opt.min_dt_fraction > 0 && opt.min_dt_fraction <= 1,
           "implicit stepper: min_dt_fraction must be in (0, 1]");
+  require(opt.rosenbrock_refresh >= 1, "implicit stepper: rosenbrock_refresh must be >= 1");
   for (int ri = 0; ri < sys.n_rods(); ++ri) {
     const Rod& rod = sys.rods()[ri];
     Block b;
@@ -135,6 +136,10 @@ ImplicitMidpoint::ImplicitMidpoint(RodSystem& sys, const ImplicitOptions& opt)
   bool joints = false;
   for (const auto& obj : sys.interactions()) joints = joints || as_supported_joint(*obj);
   sparse_ = sys.n_rods() > 1 || joints;
+  if (opt_.integrator == ImplicitOptions::Integrator::RosenbrockW && sparse_)
+    throw NotImplemented(
+        "integrator='rosenbrock': several rods or joints are not supported (lone rods only); "
+        "use integrator='midpoint'");
   if (sparse_) build_sparse_pattern();
 }
 
@@ -234,36 +239,33 @@ void ImplicitMidpoint::place_state(const double* z_all, double h, double s) {
 void ImplicitMidpoint::residual(const double* z_all, double h, double* r_all) {
   ++stats_.residuals;
   place_state(z_all, h, 0.5);
+  accelerations(sys_.time() + 0.5 * h, r_all);
+  for (int j = 0; j < n_; ++j) r_all[j] = fixed_[j] ? z_all[j] : z_all[j] - h * r_all[j];
+}
+
+void ImplicitMidpoint::accelerations(double t, double* a_all) {
   for (Rod& rod : sys_.rods()) {
     rod.zero_external();
     rod.compute_internal_forces_and_torques(nullptr, true, false);
   }
-  const double tm = sys_.time() + 0.5 * h;
-  // forcings and joints at the midpoint state (a joint adds to both of its rods)
-  for (const auto& obj : sys_.interactions()) obj->apply(sys_.rods(), tm);
+  // forcings and joints (a joint adds to both of its rods)
+  for (const auto& obj : sys_.interactions()) obj->apply(sys_.rods(), t);
   for (const Block& b : blocks_) {
     const Rod& rod = sys_.rods()[b.rod];
-    const double* z = z_all + b.off;
-    double* r = r_all + b.off;
+    double* a = a_all + b.off;
     for (int i = 0; i < b.nn; ++i)
-      for (int c = 0; c < 3; ++c) {
-        const double a = (rod.internal_forces(c, i) + rod.external_forces(c, i)) * rod.inv_mass[i] -
-                         b.cv[i] * rod.velocity(c, i);
-        r[6 * i + c] = z[6 * i + c] - h * a;
-      }
+      for (int c = 0; c < 3; ++c)
+        a[6 * i + c] = (rod.internal_forces(c, i) + rod.external_forces(c, i)) * rod.inv_mass[i] -
+                       b.cv[i] * rod.velocity(c, i);
     for (int k = 0; k < b.ne; ++k) {
       const Vec3 tq = rod.internal_torques.col(k) + rod.external_torques.col(k);
       const double e = rod.dilatation[k];
       const Vec3 jt = rod.diagonal_ ? Vec3(rod.Jinv_diag.col(k).cwiseProduct(tq))
                                     : Vec3(matvec(rod.inv_mass_moi[k], tq));
-      for (int c = 0; c < 3; ++c) {
-        const double alpha = jt[c] * e - (b.cw(c, k) + e * b.cw_e(c, k)) * rod.omega(c, k);
-        r[6 * k + 3 + c] = z[6 * k + 3 + c] - h * alpha;
-      }
+      for (int c = 0; c < 3; ++c)
+        a[6 * k + 3 + c] = jt[c] * e - (b.cw(c, k) + e * b.cw_e(c, k)) * rod.omega(c, k);
     }
   }
-  for (int j = 0; j < n_; ++j)
-    if (fixed_[j]) r_all[j] = z_all[j];
 }
 
 void ImplicitMidpoint::jacobian(const double* z, double h, linalg::BandedLU& jac) {
@@ -526,6 +528,10 @@ bool ImplicitMidpoint::attempt(double h) {
 void ImplicitMidpoint::advance(double span, double dt) {
   require(std::isfinite(span) && span >= 0, "span: must be finite and >= 0");
   require(std::isfinite(dt) && dt > 0, "dt: must be finite and > 0");
+  if (opt_.integrator == ImplicitOptions::Integrator::RosenbrockW) {
+    rosenbrock_advance(span, dt);
+    return;
+  }
   if (!(h_ > 0) || h_ > dt) h_ = dt;
   const double t_start = sys_.time(), t_end = t_start + span;
   const double h_min = dt * opt_.min_dt_fraction;

@@ -40,6 +40,15 @@ namespace softkoop::rod {
 /// chosen well below the midpoint rule's own error at the steps the stepper is meant for and
 /// well above the round-off floor of the updates (docs/implicit.md).
 struct ImplicitOptions {
+  /// Midpoint: the implicit midpoint rule solved by Newton's method (above). RosenbrockW: the
+  /// linearly implicit two-stage W-method ROS2 (rod/implicit_rosenbrock.cpp): two acceleration
+  /// evaluations and two banded solves per step with a frozen matrix, fixed steps of dt, lone
+  /// rods without joints only.
+  enum class Integrator { Midpoint, RosenbrockW };
+  Integrator integrator = Integrator::Midpoint;
+  /// RosenbrockW: steps between refreshes of its matrix (ROS2 is second order whatever the
+  /// matrix, so the matrix only needs to be close enough to the Jacobian for stability).
+  int rosenbrock_refresh = 10;
   double rtol = 1e-9;
   double atol = 1e-6;
   int max_newton = 8;  ///< iterations per attempt before the Jacobian is refreshed
@@ -105,6 +114,10 @@ class ImplicitMidpoint {
   int n_colours() const { return static_cast<int>(colours_.size()); }
   /// Write the end state of the step with unknowns z (constraints applied at time + h).
   void write_end_state(const double* z, double h);
+  /// RosenbrockW: accelerations (v̇, ω̇ with the dampers' decay, zero on constrained rates) at
+  /// the base state displaced by dq (positions [m], rotation vectors [rad], x = x₀ + dq,
+  /// Q = R(dq)·Q₀) and dp (rates [m/s], [rad/s]), at time t; interleaved like z (size n).
+  void accelerations_at(const double* dq, const double* dp, double t, double* a);
 
  private:
   // Unknowns and step-start state of one rod; off is the offset of its block in z.
@@ -119,6 +132,12 @@ class ImplicitMidpoint {
   };
 
   void build_sparse_pattern();
+  // acceleration (v̇, ω̇ with damping) of the rods' current state at time t, interleaved
+  void accelerations(double t, double* a);
+  // RosenbrockW: its matrix I − γh·A_v − γ²h²·A_x, factored (A_x kept in ax_), and one step
+  void rosenbrock_matrix(double h);
+  void rosenbrock_step(double h);
+  void rosenbrock_advance(double span, double dt);
   void sparse_fill(const double* z, double h);
   bool factor();
   void solve(double* b);
@@ -156,6 +175,11 @@ class ImplicitMidpoint {
   int base_iterations_ = -1;   // iterations of the first step with the current factor
   int excess_iterations_ = 0;  // iterations beyond that since
   double eta_ = 1.0;  // error-reduction factor ρ/(1 − ρ) of the last contracting iteration
+  // RosenbrockW: ∂a/∂q band (for the stages' γh·A_x·r_q term), stage vectors, steps since
+  // the matrix was refreshed
+  linalg::BandedLU ax_;
+  std::vector<double> kq1_, kp1_, kq2_, kp2_, rq_, ra_, dq_, dp_;
+  int since_refresh_ = 0;
 };
 
 }  // namespace softkoop::rod

@@ -1,0 +1,199 @@
+// Linearly implicit two-stage Rosenbrock-W step of a lone rod (ImplicitOptions::RosenbrockW,
+// docs/implicit.md "Rosenbrock-W"). The method is ROS2 (Verwer, Spee, Blom & Hundsdorfer 1999,
+// SIAM J. Sci. Comput. 20, eq. 2.4) on the first-order system y' = F(y), y = (q, p) with
+// q = (x, rotation) and p = (v, ω):
+//   (I − γhW) k₁ = F(yₙ),   (I − γhW) k₂ = F(yₙ + h k₁) − 2 k₁,   yₙ₊₁ = yₙ + h (3/2 k₁ + 1/2 k₂)
+// with γ = 1 + 1/√2: second order for any matrix W (a W-method), L-stable when W is the
+// Jacobian. W = [[0, I], [A_x, A_v]] with A_x = ∂a/∂q, A_v = ∂a/∂p (a the accelerations),
+// so the q rows eliminate exactly: k_q = r_q + γh k_p and
+//   (I − γh A_v − γ²h² A_x) k_p = r_p + γh A_x r_q,
+// a banded system of the midpoint stepper's layout, bandwidth and scaling. Rotations follow the
+// midpoint stepper: the q part of an element is a rotation vector in the local frame, applied as
+// Q = R(h·k_q)·Q₀ (a Lie-group Runge–Kutta step; at order 2 no dexp correction is needed).
+#include <cmath>
+#include <sstream>
+
+#include "softkoop/common/errors.hpp"
+#include "softkoop/detail/rod_rotation_kernels.hpp"
+#include "softkoop/rod/implicit.hpp"
+
+namespace softkoop::rod {
+
+namespace {
+constexpr double kGamma = 1.0 + 0.70710678118654752440;  // 1 + 1/√2
+constexpr int kColours = 2 * ImplicitMidpoint::kHalfBand + 1;
+constexpr double kPivotThreshold = 0.1;  // as the midpoint stepper's factor
+}  // namespace
+
+void ImplicitMidpoint::accelerations_at(const double* dq_all, const double* dp_all, double t,
+                                        double* a) {
+  ++stats_.residuals;
+  for (const Block& b : blocks_) {
+    Rod& rod = sys_.rods()[b.rod];
+    const double* dq = dq_all + b.off;
+    const double* dp = dp_all + b.off;
+    for (int i = 0; i < b.nn; ++i)
+      for (int c = 0; c < 3; ++c) {
+        rod.position(c, i) = b.x0(c, i) + dq[6 * i + c];
+        rod.velocity(c, i) = b.v0(c, i) + dp[6 * i + c];
+      }
+    for (int k = 0; k < b.ne; ++k) {
+      double q[9];
+      std::copy(b.q0.begin() + 9 * k, b.q0.begin() + 9 * k + 9, q);
+      rotate_in_place(q, 1.0, dq + 6 * k + 3);
+      for (int j = 0; j < 9; ++j) rod.director(j, k) = q[j];
+      for (int c = 0; c < 3; ++c) rod.omega(c, k) = b.w0(c, k) + dp[6 * k + 3 + c];
+    }
+  }
+  for (const auto& [r, bc] : sys_.constraints()) {
+    Rod& rod = sys_.rods()[r];
+    bc->constrain_values(rod, t);
+    bc->constrain_rates(rod, t);
+  }
+  accelerations(t, a);
+  for (int j = 0; j < n_; ++j)
+    if (fixed_[j]) a[j] = 0.0;
+}
+
+void ImplicitMidpoint::rosenbrock_matrix(double h) {
+  // Coloured forward differences of a in q and in p (kColours + kColours + 1 evaluations).
+  if (jac_.size() != n_) jac_.resize(n_, kHalfBand, kHalfBand);
+  if (ax_.size() != n_) ax_.resize(n_, kHalfBand, kHalfBand);
+  ++stats_.jacobians;
+  std::fill(dq_.begin(), dq_.end(), 0.0);
+  std::fill(dp_.begin(), dp_.end(), 0.0);
+  const double t = sys_.time();
+  accelerations_at(dq_.data(), dp_.data(), t, rm_.data());
+  const double c1 = kGamma * h, c2 = kGamma * kGamma * h * h;
+  for (int part = 0; part < 2; ++part) {  // 0: q (A_x), 1: p (A_v)
+    std::vector<double>& d = part == 0 ? dq_ : dp_;
+    for (int colour = 0; colour < std::min(kColours, n_); ++colour) {
+      for (int j = colour; j < n_; j += kColours) d[j] = kFdStep;
+      accelerations_at(dq_.data(), dp_.data(), t, rp_.data());
+      for (int j = colour; j < n_; j += kColours) {
+        d[j] = 0.0;
+        const int lo = std::max(0, j - kHalfBand), hi = std::min(n_ - 1, j + kHalfBand);
+        for (int i = lo; i <= hi; ++i) {
+          const double g = (rp_[i] - rm_[i]) / kFdStep;
+          if (part == 0) {
+            ax_.at(i, j) = g;
+            jac_.at(i, j) = (i == j ? 1.0 : 0.0) - c2 * g;
+          } else {
+            jac_.at(i, j) -= c1 * g;
+          }
+        }
+      }
+    }
+  }
+  equilibrate();
+  jac_valid_ = factor();
+  jac_h_ = h;
+  since_refresh_ = 0;
+  if (!jac_valid_) {
+    std::ostringstream os;
+    os << "integrator='rosenbrock': the step matrix is singular or not finite at t = "
+       << sys_.time() << " s; the state may have diverged: lower dt";
+    throw SimulationDiverged(os.str(), sys_.step_count(), sys_.time(), 0);
+  }
+}
+
+void ImplicitMidpoint::rosenbrock_step(double h) {
+  if (!jac_valid_ || std::abs(jac_h_ - h) > 1e-9 * h || since_refresh_ >= opt_.rosenbrock_refresh)
+    rosenbrock_matrix(h);
+  ++since_refresh_;
+  const double t = sys_.time();
+  // k_p = M⁻¹ (r_p + γh A_x r_q), k_q = r_q + γh k_p, on the equilibrated factor
+  auto stage = [&](std::vector<double>& kq, std::vector<double>& kp) {
+    for (int i = 0; i < n_; ++i) {
+      double s = 0.0;
+      for (int j = std::max(0, i - kHalfBand); j <= std::min(n_ - 1, i + kHalfBand); ++j)
+        s += ax_.at(i, j) * rq_[j];
+      kp[i] = row_scale_[i] * (ra_[i] + kGamma * h * s);
+    }
+    jac_.solve(kp.data());
+    for (int i = 0; i < n_; ++i) {
+      kp[i] = fixed_[i] ? 0.0 : kp[i] * col_scale_[i];
+      kq[i] = fixed_[i] ? 0.0 : rq_[i] + kGamma * h * kp[i];
+    }
+  };
+  // stage 1 at yₙ: r_q = (v₀, ω₀), r_p = a(yₙ)
+  for (const Block& b : blocks_) {
+    for (int i = 0; i < b.nn; ++i)
+      for (int c = 0; c < 3; ++c) rq_[b.off + 6 * i + c] = b.v0(c, i);
+    for (int k = 0; k < b.ne; ++k)
+      for (int c = 0; c < 3; ++c) rq_[b.off + 6 * k + 3 + c] = b.w0(c, k);
+  }
+  for (int j = 0; j < n_; ++j)
+    if (fixed_[j]) rq_[j] = 0.0;
+  std::fill(dq_.begin(), dq_.end(), 0.0);
+  std::fill(dp_.begin(), dp_.end(), 0.0);
+  accelerations_at(dq_.data(), dp_.data(), t, ra_.data());
+  stage(kq1_, kp1_);
+  // stage 2 at yₙ + h k₁: r = F(yₙ + h k₁) − 2 k₁
+  for (int j = 0; j < n_; ++j) {
+    dq_[j] = h * kq1_[j];
+    dp_[j] = h * kp1_[j];
+  }
+  accelerations_at(dq_.data(), dp_.data(), t + h, ra_.data());
+  for (int j = 0; j < n_; ++j) {
+    rq_[j] = fixed_[j] ? 0.0 : rq_[j] + h * kp1_[j] - 2.0 * kq1_[j];
+    ra_[j] -= 2.0 * kp1_[j];
+  }
+  stage(kq2_, kp2_);
+  double worst = 0.0;
+  for (int j = 0; j < n_; ++j) {
+    dq_[j] = h * (1.5 * kq1_[j] + 0.5 * kq2_[j]);
+    dp_[j] = h * (1.5 * kp1_[j] + 0.5 * kp2_[j]);
+    if (!std::isfinite(dq_[j]) || !std::isfinite(dp_[j])) worst = INFINITY;
+  }
+  if (!(worst < INFINITY)) {
+    std::ostringstream os;
+    os << "integrator='rosenbrock': the step at t = " << t
+       << " s produced a non-finite state; the rod diverged: lower dt";
+    throw SimulationDiverged(os.str(), sys_.step_count(), t, 0);
+  }
+  // end state (constraints at t + h); the workspace is refreshed by the next evaluation
+  for (const Block& b : blocks_) {
+    Rod& rod = sys_.rods()[b.rod];
+    const double* dq = dq_.data() + b.off;
+    const double* dp = dp_.data() + b.off;
+    for (int i = 0; i < b.nn; ++i)
+      for (int c = 0; c < 3; ++c) {
+        rod.position(c, i) = b.x0(c, i) + dq[6 * i + c];
+        rod.velocity(c, i) = b.v0(c, i) + dp[6 * i + c];
+      }
+    for (int k = 0; k < b.ne; ++k) {
+      double q[9];
+      std::copy(b.q0.begin() + 9 * k, b.q0.begin() + 9 * k + 9, q);
+      rotate_in_place(q, 1.0, dq + 6 * k + 3);
+      for (int j = 0; j < 9; ++j) rod.director(j, k) = q[j];
+      for (int c = 0; c < 3; ++c) rod.omega(c, k) = b.w0(c, k) + dp[6 * k + 3 + c];
+    }
+  }
+  for (const auto& [r, bc] : sys_.constraints()) {
+    Rod& rod = sys_.rods()[r];
+    bc->constrain_values(rod, t + h);
+    bc->constrain_rates(rod, t + h);
+  }
+}
+
+void ImplicitMidpoint::rosenbrock_advance(double span, double dt) {
+  for (auto* v : {&kq1_, &kp1_, &kq2_, &kp2_, &rq_, &ra_, &dq_, &dp_})
+    if (static_cast<int>(v->size()) != n_) v->assign(n_, 0.0);
+  const double t_end = sys_.time() + span;
+  double remaining = span;
+  while (remaining > 1e-9 * dt) {
+    double h = std::min(dt, remaining);
+    if (remaining - h < 1e-9 * dt) h = remaining;  // no sliver step at the end
+    set_base();
+    rosenbrock_step(h);
+    ++stats_.steps;
+    stats_.min_dt = stats_.min_dt > 0 ? std::min(stats_.min_dt, h) : h;
+    remaining -= h;
+    sys_.set_time(t_end - remaining);
+    sys_.set_step_count(sys_.step_count() + 1);
+  }
+  sys_.set_time(t_end);
+}
+
+}  // namespace softkoop::rod
