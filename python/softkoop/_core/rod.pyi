@@ -165,8 +165,12 @@ class ImplicitStepper:
     between simulate calls (simulate(..., stepper='implicit', implicit_stepper=it)) so
     that its factored Jacobian and adaptive step survive from one call to the next.
     """
-    def __init__(self, system: RodSystem) -> None:
-        ...
+    def __init__(self, system: RodSystem, integrator: str = 'midpoint', rosenbrock_refresh: typing.SupportsInt | typing.SupportsIndex = 10) -> None:
+        """
+        integrator: 'midpoint' (implicit midpoint rule, Newton) or 'rosenbrock' (the
+        two-stage Rosenbrock-W method ROS2 at fixed steps dt, lone rods without joints;
+        rosenbrock_refresh: steps between refreshes of its matrix).
+        """
     @property
     def stats(self) -> dict:
         """
