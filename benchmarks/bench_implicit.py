@@ -19,6 +19,10 @@ Cases (docs/implicit.md):
               tip_err_m = largest tracking-point distance over all samples to Richardson's
               extrapolation of the explicit engine at dt = 1e-6 s and 2e-6 s.
 
+Integrators: explicit (PositionVerlet), implicit (the implicit midpoint rule, Newton) and, for
+the cantilever and the arm, rosenbrock (the implicit stepper's Rosenbrock-W integrator ROS2 with
+a matrix every ROSENBROCK_REFRESH steps; rosenbrock_refresh in its counters).
+
 One JSON line per (case, integrator, dt) on stdout, with keys case, integrator, n_elements, dt,
 sag_rel_err / f1_rel_err (cantilever), tip_err_m (arm, helix), wall_s (the shortest of up to 3
 runs, fewer for runs longer than 1 s), wall_ratio = the explicit
@@ -43,6 +47,7 @@ from softkoop._core import rod as core
 
 META = {"commit": commit(), "machine": machine()}
 RECORD = Path(__file__).resolve().parent / "results" / "implicit.jsonl"
+ROSENBROCK_REFRESH = 10  # steps per matrix of the Rosenbrock-W rows
 
 
 def emit(rows: list, out, **kw):
@@ -75,6 +80,46 @@ def timed_model(model, U, **kw):
     return timed(lambda: model.simulate(U), **kw)
 
 
+class _Run:
+    """The tracking and counters of one core-level run (as SimResult's)."""
+
+    def __init__(self, out):
+        self.tracking, self.implicit_stats = out["tracking"], out.get("implicit_stats")
+        self.t = out["t"]
+
+
+def timed_rosenbrock(model, U, refresh=ROSENBROCK_REFRESH, **kw):
+    """`timed` of `model` under U with the implicit stepper's Rosenbrock-W integrator (each
+    call on a fresh system and stepper, built outside the timing)."""
+
+    def run(sys, st):
+        return _Run(
+            core.simulate(
+                sys,
+                U,
+                model.steps_per_sample,
+                model.dt,
+                model.tracking_indices,
+                False,
+                False,
+                False,
+                "implicit",
+                None,
+                implicit_stepper=st,
+            )
+        )
+
+    systems = []
+
+    def fresh():
+        sys = model.system()
+        systems.append(sys)  # kept alive while its stepper runs
+        return sys, core.ImplicitStepper(sys, integrator="rosenbrock", rosenbrock_refresh=refresh)
+
+    pending = [fresh() for _ in range(kw.get("repeats", 3))]
+    return timed(lambda: run(*pending.pop()), **kw)
+
+
 def explicit_dt(model, sample_dt):
     """The largest stable explicit dt that divides the sample interval (0.95 of the estimate)."""
     dt = 0.95 * model.stable_dt()
@@ -90,7 +135,7 @@ def first_frequency(res):
     return 1.0 / np.mean(np.diff(tc))
 
 
-def cantilever_case(n_e, horizon, implicit_dts, rows, out):
+def cantilever_case(n_e, horizon, implicit_dts, rows, out, rosenbrock_dts=()):
     sample = 1e-3
     base = rod.cantilever(n_elements=n_e, sample_dt=sample)
     dt_x = explicit_dt(base, sample)
@@ -105,6 +150,16 @@ def cantilever_case(n_e, horizon, implicit_dts, rows, out):
     f_ref, sag_ref, wall_ref, _ = run("PositionVerlet", dt_x)
     runs = [("explicit", dt_x, (f_ref, sag_ref, wall_ref, None))]
     runs += [("implicit", dt, run("implicit", dt)) for dt in implicit_dts]
+    for dt in rosenbrock_dts:
+        m = base.with_overrides(dt=dt)
+        res_f, wall = timed_rosenbrock(m, U_f)
+        res_s, _ = timed_rosenbrock(
+            m.with_overrides(damping="uniform", damping_constant=140.0), U_s
+        )
+        stats = dict(res_f.implicit_stats, rosenbrock_refresh=ROSENBROCK_REFRESH)
+        runs.append(
+            ("rosenbrock", dt, (first_frequency(res_f), -res_s.tracking[-1, -1, 2], wall, stats))
+        )
     for integrator, dt, (f1, sag, wall, stats) in runs:
         emit(
             rows,
@@ -163,7 +218,7 @@ def emit_tracking_rows(rows, out, results, wall_ref, reference, case, n_elements
         )
 
 
-def tracking_runs(model, U, explicit_dts, implicit_dts, reference):
+def tracking_runs(model, U, explicit_dts, implicit_dts, reference, rosenbrock_dts=()):
     """(integrator, dt, tip_err_m, wall_s, implicit_stats) of `model` under U at each dt."""
     results = []
     for dt in explicit_dts:
@@ -172,15 +227,19 @@ def tracking_runs(model, U, explicit_dts, implicit_dts, reference):
     for dt in implicit_dts:
         res, wall = timed_model(model.with_overrides(dt=dt, stepper="implicit"), U)
         results.append(("implicit", dt, reference.err(res), wall, res.implicit_stats))
+    for dt in rosenbrock_dts:
+        res, wall = timed_rosenbrock(model.with_overrides(dt=dt), U)
+        stats = dict(res.implicit_stats, rosenbrock_refresh=ROSENBROCK_REFRESH)
+        results.append(("rosenbrock", dt, reference.err(res), wall, stats))
     return results
 
 
-def arm_case(horizon, explicit_dts, implicit_dts, rows, out, ref_dt=1e-6):
+def arm_case(horizon, explicit_dts, implicit_dts, rows, out, ref_dt=1e-6, rosenbrock_dts=()):
     sample = 0.01
     base = rod.soft_arm(sample_dt=sample)
     U = np.full((int(round(horizon / sample)), base.n_inputs), 0.3)
     reference = RichardsonReference(base, U, ref_dt)
-    results = tracking_runs(base, U, explicit_dts, implicit_dts, reference)
+    results = tracking_runs(base, U, explicit_dts, implicit_dts, reference, rosenbrock_dts)
     wall_ref = next(
         w for (i, dt, _, w, _) in results if i == "explicit" and dt == max(explicit_dts)
     )
@@ -308,10 +367,22 @@ def main(argv=None):
         if "cantilever" in cases:
             for n_e in (20,) if args.quick else (20, 80):
                 cantilever_case(
-                    n_e, 0.2 if args.quick else 2.0, [4e-5, 1e-4, 2.5e-4, 1e-3], rows, out
+                    n_e,
+                    0.2 if args.quick else 2.0,
+                    [4e-5, 1e-4, 2.5e-4, 1e-3],
+                    rows,
+                    out,
+                    rosenbrock_dts=[4e-5, 1e-4, 1e-3],
                 )
         if "arm" in cases:
-            arm_case(0.2, [1e-4, 5e-5, 2.5e-5], [1e-3, 5e-4, 2.5e-4, 1e-4], rows, out)
+            arm_case(
+                0.2,
+                [1e-4, 5e-5, 2.5e-5],
+                [1e-3, 5e-4, 2.5e-4, 1e-4],
+                rows,
+                out,
+                rosenbrock_dts=[1e-3, 5e-4, 2.5e-4, 1e-4],
+            )
         if "helix" in cases:
             helix_case(0.05, [1e-4, 2.5e-5], rows, out)
         if "grid" in cases:
