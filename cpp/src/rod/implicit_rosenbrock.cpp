@@ -25,9 +25,7 @@ constexpr int kColours = 2 * ImplicitMidpoint::kHalfBand + 1;
 constexpr double kPivotThreshold = 0.1;  // as the midpoint stepper's factor
 }  // namespace
 
-void ImplicitMidpoint::accelerations_at(const double* dq_all, const double* dp_all, double t,
-                                        double* a) {
-  ++stats_.residuals;
+void ImplicitMidpoint::place_displaced(const double* dq_all, const double* dp_all, double t) {
   for (const Block& b : blocks_) {
     Rod& rod = sys_.rods()[b.rod];
     const double* dq = dq_all + b.off;
@@ -50,6 +48,11 @@ void ImplicitMidpoint::accelerations_at(const double* dq_all, const double* dp_a
     bc->constrain_values(rod, t);
     bc->constrain_rates(rod, t);
   }
+}
+
+void ImplicitMidpoint::accelerations_at(const double* dq, const double* dp, double t, double* a) {
+  ++stats_.residuals;
+  place_displaced(dq, dp, t);
   accelerations(t, a);
   for (int j = 0; j < n_; ++j)
     if (fixed_[j]) a[j] = 0.0;
@@ -153,28 +156,7 @@ void ImplicitMidpoint::rosenbrock_step(double h) {
     throw SimulationDiverged(os.str(), sys_.step_count(), t, 0);
   }
   // end state (constraints at t + h); the workspace is refreshed by the next evaluation
-  for (const Block& b : blocks_) {
-    Rod& rod = sys_.rods()[b.rod];
-    const double* dq = dq_.data() + b.off;
-    const double* dp = dp_.data() + b.off;
-    for (int i = 0; i < b.nn; ++i)
-      for (int c = 0; c < 3; ++c) {
-        rod.position(c, i) = b.x0(c, i) + dq[6 * i + c];
-        rod.velocity(c, i) = b.v0(c, i) + dp[6 * i + c];
-      }
-    for (int k = 0; k < b.ne; ++k) {
-      double q[9];
-      std::copy(b.q0.begin() + 9 * k, b.q0.begin() + 9 * k + 9, q);
-      rotate_in_place(q, 1.0, dq + 6 * k + 3);
-      for (int j = 0; j < 9; ++j) rod.director(j, k) = q[j];
-      for (int c = 0; c < 3; ++c) rod.omega(c, k) = b.w0(c, k) + dp[6 * k + 3 + c];
-    }
-  }
-  for (const auto& [r, bc] : sys_.constraints()) {
-    Rod& rod = sys_.rods()[r];
-    bc->constrain_values(rod, t + h);
-    bc->constrain_rates(rod, t + h);
-  }
+  place_displaced(dq_.data(), dp_.data(), t + h);
 }
 
 void ImplicitMidpoint::rosenbrock_advance(double span, double dt) {

@@ -136,6 +136,8 @@ class ImplicitMidpoint {
   void accelerations(double t, double* a);
   // RosenbrockW: its matrix I − γh·A_v − γ²h²·A_x, factored (A_x kept in ax_), and one step
   void rosenbrock_matrix(double h);
+  // the base state displaced by dq, dp (as accelerations_at), constraints applied at t
+  void place_displaced(const double* dq, const double* dp, double t);
   void rosenbrock_step(double h);
   void rosenbrock_advance(double span, double dt);
   void sparse_fill(const double* z, double h);
