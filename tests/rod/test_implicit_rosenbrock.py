@@ -64,7 +64,25 @@ def test_rosenbrock_matches_the_converged_explicit_engine_at_second_order(cantil
     assert st1["jacobians"] == 20  # a matrix every 10 steps
 
 
-def test_rosenbrock_is_stable_on_the_steel_cantilever_at_2500x_the_explicit_step():
+def test_rosenbrock_stays_second_order_with_the_initial_matrix_where_the_step_resolves_the_modes():
+    # A W-method is second order for any matrix: on the arm at steps near the explicit limit
+    # (no mode far beyond 1/h) the matrix of the initial state, kept for the whole run, gives
+    # the order and nearly the errors of a fresh matrix per step. Reference: the midpoint
+    # stepper at a step 10x below the smallest here.
+    m = rod.soft_arm(sample_dt=0.005)
+    U = np.full((4, m.n_inputs), 0.3)
+    ref, _ = _run(m, 2.5e-6, 4, "midpoint", U=U)
+    errs = {}
+    for refresh in (1, 10**6):
+        errs[refresh] = [
+            _err(_run(m, h, 4, "rosenbrock", refresh, U=U)[0], ref) for h in (1e-4, 5e-5, 2.5e-5)
+        ]
+        orders = np.log2(np.array(errs[refresh][:-1]) / np.array(errs[refresh][1:]))
+        assert (orders > 1.85).all() and (orders < 2.3).all(), (refresh, errs[refresh], orders)
+    assert np.allclose(errs[10**6], errs[1], rtol=0.1)
+
+
+def test_rosenbrock_is_stable_on_the_steel_cantilever_beyond_2000x_the_explicit_step():
     m = rod.cantilever(n_elements=20, sample_dt=1e-3)  # undamped beyond its model's default
     assert 1e-3 > 2000 * m.stable_dt()
     track, st = _run(m, 1e-3, 200, "rosenbrock")
