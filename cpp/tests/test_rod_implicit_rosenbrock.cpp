@@ -1,0 +1,83 @@
+// The Rosenbrock-W integrator of the implicit stepper (ImplicitOptions::RosenbrockW,
+// cpp/src/rod/implicit_rosenbrock.cpp): second order in dt on the damped muscle arm, with a
+// fresh matrix per step and with one kept for the whole run (a W-method), and its error case.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include "softkoop/common/errors.hpp"
+#include "softkoop/rod/implicit.hpp"
+#include "softkoop/rod/system.hpp"
+#include "rod_test_support.hpp"
+
+using namespace softkoop;
+using namespace softkoop::rod;
+using namespace softkoop::rod::testing;
+
+namespace {
+
+constexpr int kElems = 10;
+
+/// Tip positions of the damped muscle arm (u = 0.3) after each of 5 samples of 0.01 s.
+std::vector<Vec3> tip_path(double dt, const ImplicitOptions& opt) {
+  double u[10];
+  for (double& v : u) v = 0.3;
+  RodSystem s = clamped_muscle_arm(kElems, 80.0, dt, u);
+  ImplicitMidpoint im(s, opt);
+  std::vector<Vec3> path;
+  for (int i = 0; i < 5; ++i) {
+    im.advance(0.01, dt);
+    path.push_back(s.rods()[0].position.col(kElems));
+  }
+  return path;
+}
+
+double max_distance(const std::vector<Vec3>& a, const std::vector<Vec3>& b) {
+  double e = 0.0;
+  for (std::size_t i = 0; i < a.size(); ++i) e = std::max(e, (a[i] - b[i]).norm());
+  return e;
+}
+
+}  // namespace
+
+TEST(RosenbrockW, SecondOrderInDtWithAFreshOrAFrozenMatrix) {
+  // Steps near the explicit limit (no mode far beyond 1/h), 0.05 s: there a W-method is second
+  // order whatever its matrix. With a fresh matrix per step the error falls 4x per halving;
+  // with the matrix of the initial state kept for the whole run (up to 4000 steps of a rod
+  // that bends far from it) the order over two halvings stays near 2 (a first-order method
+  // gives 1), the second halving already below 4x: the frozen matrix's error terms are of
+  // higher order in h but large. Reference: the midpoint rule at dt/32.
+  const double dt = 5e-5;
+  const std::vector<Vec3> ref = tip_path(dt / 32, {});
+  for (int refresh : {1, 1000000}) {
+    ImplicitOptions opt;
+    opt.integrator = ImplicitOptions::Integrator::RosenbrockW;
+    opt.rosenbrock_refresh = refresh;
+    const double e1 = max_distance(tip_path(dt, opt), ref);
+    const double e2 = max_distance(tip_path(dt / 2, opt), ref);
+    const double e4 = max_distance(tip_path(dt / 4, opt), ref);
+    EXPECT_GT(e4, 0.0);
+    if (refresh == 1) {
+      EXPECT_NEAR(e1 / e2, 4.0, 0.6) << e1 << " " << e2;
+      EXPECT_NEAR(e2 / e4, 4.0, 0.6) << e2 << " " << e4;
+    } else {
+      EXPECT_NEAR(std::log2(e1 / e4) / 2.0, 2.0, 0.3) << e1 << " " << e2 << " " << e4;
+    }
+  }
+}
+
+TEST(RosenbrockW, RefusesSeveralRodsNamingTheIntegrator) {
+  RodSystem two;
+  for (int i = 0; i < 2; ++i) two.add_rod(arm_rod_spec(4));
+  two.finalize();
+  ImplicitOptions opt;
+  opt.integrator = ImplicitOptions::Integrator::RosenbrockW;
+  try {
+    ImplicitMidpoint im(two, opt);
+    FAIL() << "expected NotImplemented";
+  } catch (const NotImplemented& e) {
+    EXPECT_NE(std::string(e.what()).find("integrator='rosenbrock'"), std::string::npos) << e.what();
+  }
+}
