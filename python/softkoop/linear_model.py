@@ -343,10 +343,14 @@ class LinearModel:
     def lift_trajectory(self, Y, U) -> np.ndarray:
         """Lifted states z_k, k = n_delays .. T-1, of a *physical* trajectory -> (T - d, N).
 
-        Y (T, p) and U (T, m) hold y_k and u_k at the same instant. Needs a DictionaryLift.
+        Y (T, p) and U (T, m) hold y_k and u_k at the same instant. Needs a lift with a
+        ``lift_trajectory`` method on scaled data (an EDMD DictionaryLift, a POD lift).
         """
-        if not isinstance(self.lifter, DictionaryLift):
-            raise ValueError("lift_trajectory needs an EDMD DictionaryLift; use lift_history")
+        if not hasattr(self.lifter, "lift_trajectory"):
+            raise ValueError(
+                "lift_trajectory needs a lift with lift_trajectory (an EDMD DictionaryLift); "
+                "use lift_history"
+            )
         y = as_array(Y, "Y", ndim=2, shape=(None, self.n_outputs))
         u = as_array(U, "U", ndim=2, shape=(y.shape[0], self.n_inputs))
         return self.lifter.lift_trajectory(self.y_scaler.transform(y), self.u_scaler.transform(u))

@@ -172,6 +172,7 @@ class TargetCalculator:
         # state is fixed by its input) get a tiny weight so that the QP stays strictly convex.
         H = 0.5 * (H + H.T) + 1e-12 * max(1.0, np.trace(H)) * np.eye(H.shape[0])
         self._H, self._CZ, self._UZ = H, CZ, UZ
+        self._CZtQ = CZ.T @ self.Q  # per call only a (k, p) product, not a (p, p) one
         box = np.isfinite(self._u_lo) | np.isfinite(self._u_hi)
         self._box_rows = np.flatnonzero(box)
         self._qp = DenseQP(H, UZ[self._box_rows] if self._box_rows.size else None)
@@ -213,7 +214,7 @@ class TargetCalculator:
                 "(B_d d̂ outside the range of [I − A, −B])"
             )
         y_off = self._Cx @ xp + self.C_d @ d - r
-        f = 2.0 * (self._CZ.T @ self.Q @ y_off + self.epsilon * self._UZ.T @ (self._Su @ xp - up))
+        f = 2.0 * (self._CZtQ @ y_off + self.epsilon * self._UZ.T @ (self._Su @ xp - up))
         if self._box_rows.size:
             base = (self._Su @ xp)[self._box_rows]
             sol = self._qp.solve(

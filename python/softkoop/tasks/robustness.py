@@ -33,6 +33,7 @@ from softkoop.tasks.robustness_models import (
     identify_model,
     local_data,
     make_controller,
+    pod_model,
 )
 from softkoop.tasks.robustness_references import TIP_TARGET, arm_references, grid_references
 from softkoop.tasks.robustness_scenarios import (
@@ -236,7 +237,11 @@ def run_suite(
                 for scen in cfg.scenarios:
                     plant = plant_model(cfg.system, mismatch=(scen == "mismatch"))
                     fit, run_data = fits["batch"], data
-                    if option == "online_rls":  # a fresh RLS state per run
+                    if option == "pod_modes":  # one POD model per seed, not one per run
+                        if "pod" not in fits:
+                            fits["pod"] = pod_model(data)
+                        fit = fits["pod"]
+                    elif option == "online_rls":  # a fresh RLS state per run
                         fit = identify_model(data, ident, online=True)
                     elif option.startswith("local_data"):  # NOT model-only: data around u*
                         if task not in fits:

@@ -22,6 +22,8 @@ __all__ = [
     "local_data",
     "make_controller",
     "moving_outputs",
+    "pod_controller",
+    "pod_model",
 ]
 
 # "model_only": the headline; the others are options (``local_data*`` use plant knowledge).
@@ -31,6 +33,8 @@ __all__ = [
 # "kinematic_guarded": that integrator on held references only, its gain scheduled by the
 # target residual (the defaults of softkoop.model_only.model_only_controller);
 # "kinematic_noise": kinematic_guarded learning the measurement noise online (noise_window 100).
+# "pod_modes": OffsetFreeMPC on a POD model of the moving outputs with the output disturbance on
+# its modes (softkoop.pod_model; the grid's model-only controller, :func:`pod_controller`).
 CONTROLLERS = (
     "model_only",
     "input_bias_model",
@@ -42,6 +46,7 @@ CONTROLLERS = (
     "kinematic_integral",
     "kinematic_guarded",
     "kinematic_noise",
+    "pod_modes",
 )
 
 
@@ -197,6 +202,8 @@ def make_controller(
 
     if option not in CONTROLLERS:
         raise ValueError(f"option: expected one of {CONTROLLERS}, got {option!r}")
+    if option == "pod_modes":
+        return pod_controller(fit, data, w_d=w_d)
     if option.startswith("kinematic"):
         from softkoop.model_only import model_only_controller
 
@@ -240,6 +247,47 @@ def make_controller(
     if option == "online_rls":
         return OnlineAdaptation(ctrl, fit, every=25)
     return ctrl
+
+
+def pod_model(data, *, n_modes: int = 16, delays: int = 1):
+    """The ``pod_modes`` controller's model of ``data`` = (Ys, Us):
+    :func:`softkoop.pod_model.fit_pod_model` with ``n_modes`` modes and ``delays`` past
+    samples (one delay carries the velocity the positions alone miss)."""
+    from softkoop.pod_model import fit_pod_model
+
+    return fit_pod_model(*data, n_modes=n_modes, delays=delays)
+
+
+def pod_controller(fit, data, *, w_d: float = 1e-4):
+    """The ``pod_modes`` controller: :class:`softkoop.OffsetFreeMPC` on a POD model of the
+    task-agnostic ``data`` = (Ys, Us) (:func:`pod_model`) with the output disturbance on its
+    modes (:func:`softkoop.pod_model.mode_output_disturbance`), W and V from the model's
+    one-step residuals, disturbance random walk ``w_d``; horizon 10, unit weights on the moving
+    outputs (the model's one output scale makes the cost the squared error in metres), R = 1e-4
+    on u − u_s, |u| ≤ 1. ``fit`` is used when it is already such a model (a LinearModel whose
+    lift is a PODLift: one fit per seed), else the model is fitted on ``data``."""
+    import warnings
+
+    from softkoop.estimation import OffsetFreeWarning
+    from softkoop.offset_free import OffsetFreeMPC
+    from softkoop.output_weights import metric_output_weights
+    from softkoop.pod_model import PODLift, mode_output_disturbance
+
+    lm = fit if isinstance(getattr(fit, "lifter", None), PODLift) else pod_model(data)
+    with warnings.catch_warnings():
+        # n_d = r < p: offset-free in the modes' span only, which the module docstring states
+        warnings.simplefilter("ignore", OffsetFreeWarning)
+        return OffsetFreeMPC(
+            lm,
+            horizon=10,
+            Q=metric_output_weights(lm),
+            R=1e-4,
+            R_delta=None,
+            u_min=-1.0,
+            u_max=1.0,
+            disturbance=mode_output_disturbance(lm),
+            estimator=dict(residuals=data, W_d=w_d),
+        )
 
 
 def adapt_figures(ctrl) -> dict:
