@@ -198,9 +198,12 @@ def run_one(
     return rec, Y
 
 
-def _references(cfg: SuiteConfig, model, seed: int):
+def _references(cfg: SuiteConfig, model, seed: int, cache: dict):
+    """The seed's references; the grid's do not depend on the seed and are made once."""
     if cfg.system == "grid":
-        return grid_references(model, cfg.tasks, cfg.threads)
+        if "grid" not in cache:
+            cache["grid"] = grid_references(model, cfg.tasks, cfg.threads)
+        return cache["grid"]
     return arm_references(model, cfg.tasks, seed, cfg.threads)
 
 
@@ -222,12 +225,13 @@ def run_suite(
     """
     ident = cfg.identification
     lines = []
+    ref_cache: dict = {}
     for seed in cfg.seeds:
         model = plant_model(cfg.system)
         t0 = time.perf_counter()
         data = identification_data(model, seed, ident, cfg.threads)
         fits = {"batch": identify_model(data, ident)}
-        refs = _references(cfg, model, seed)
+        refs = _references(cfg, model, seed, ref_cache)
         if log:
             log(f"seed {seed}: data + EDMD + references {time.perf_counter() - t0:.1f} s")
         timing = RunTiming.of(cfg, float(model.sample_dt))
