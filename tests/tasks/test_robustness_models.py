@@ -33,3 +33,20 @@ def test_kinematic_option_builds_the_model_only_controller():
     assert integral.integral_gain == 0.01
     with pytest.raises(ValueError, match="reference"):
         make_controller(fit, data, option="kinematic_metric", rod_model=arm)
+
+
+def test_pod_modes_option_builds_offset_free_mpc_on_the_pod_model():
+    from helpers.linear_network import linear_network
+    from softkoop.offset_free import OffsetFreeMPC
+    from softkoop.pod_model import PODLift
+
+    Ys, Us, *_ = linear_network(seed=0, n=4, p=40, m=3, runs=4, T=60, clamped=(0, 1, 2))
+    assert "pod_modes" in CONTROLLERS
+    ctrl = make_controller(None, (Ys, Us), option="pod_modes", system="grid")
+    assert isinstance(ctrl, OffsetFreeMPC) and isinstance(ctrl.model.lifter, PODLift)
+    assert ctrl.model.n_delays == 1 and ctrl.estimator.n_disturbances == 16
+    u = ctrl.control(Ys[0][0], Ys[1][-1])
+    assert u.shape == (3,) and np.abs(u).max() <= 1.0
+    # a given POD model is used as it is (one fit per seed in the suite)
+    again = make_controller(ctrl.model, (Ys, Us), option="pod_modes", system="grid")
+    assert again.model is ctrl.model
