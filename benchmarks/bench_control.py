@@ -3,7 +3,8 @@
 A thin CLI over :func:`softkoop.tasks.robustness.run_suite` (the suite's code, shared with the
 main job): the controller sees only the reference (shot on the physics: reference generation),
 the measured outputs (noisy in the ``noise`` scenario) and its own inputs; its model is an EDMD
-model of task-agnostic open-loop data; the controller is :class:`softkoop.OffsetFreeMPC`.
+model of task-agnostic open-loop data; the controller is :class:`softkoop.OffsetFreeMPC` (on the
+grid by default on a POD model of the moving outputs, the ``pod_modes`` option).
 
 Tasks: the arm's tip set point, letters C, S, U (``--system arm``); the grid's fold, bowl and
 Franke (``--system grid``). Scenarios (all ``--duration`` s, the step at ``--step-s``): nominal,
@@ -53,7 +54,13 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
     ap.add_argument("--tasks", nargs="+", default=None, choices=ARM_TASKS + GRID_TASKS)
     ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=SCENARIOS)
-    ap.add_argument("--controllers", nargs="+", default=["model_only"], choices=CONTROLLERS)
+    ap.add_argument(
+        "--controllers",
+        nargs="+",
+        default=None,
+        choices=CONTROLLERS,
+        help="default: model_only on the arm, pod_modes on the grid",
+    )
     ap.add_argument("--duration", type=float, default=4.0, help="run length [s] (>= 4 s)")
     ap.add_argument("--step-s", type=float, default=2.0, help="time of the scenario's step [s]")
     ap.add_argument("--n-train", type=int, default=None, help="identification runs")
@@ -75,7 +82,9 @@ def main(argv=None) -> int:
         tasks=tuple(args.tasks or ()),
         scenarios=tuple(args.scenarios),
         seeds=tuple(args.seeds),
-        controllers=tuple(args.controllers),
+        controllers=tuple(
+            args.controllers or (["pod_modes"] if args.system == "grid" else ["model_only"])
+        ),
         duration_s=args.duration,
         step_s=args.step_s,
         identification=IdentificationSettings.for_system(
