@@ -4,7 +4,8 @@ the model alone.
 The controller sees only the reference (tracking-point positions shot on the physics: reference
 generation, :mod:`softkoop.tasks.robustness_references`), the measured outputs (noisy in the
 ``noise`` scenario) and its own inputs. Its model is an EDMD model of task-agnostic open-loop
-data; the controller is :class:`softkoop.OffsetFreeMPC` (Kalman filter with disturbance states,
+data (the grid's ``pod_modes``: a POD model of the moving outputs, :mod:`softkoop.pod_model`);
+the controller is :class:`softkoop.OffsetFreeMPC` (Kalman filter with disturbance states,
 steady-state target, dense MPC on the deviations), built by
 :func:`softkoop.tasks.robustness_models.make_controller`. It never calls the simulator nor reads
 its state; the loop (:func:`softkoop.tasks.robustness_scenarios.run_loop`) alone does.
