@@ -76,3 +76,17 @@ def test_loop_applies_the_input_bias_from_the_step():
     assert np.allclose(seen[1], rest + 0.5 * 0.01) and np.allclose(seen[-1], ref)
     assert np.abs(Y[3] - rest).max() < 1e-9  # zero input until the step: at rest
     assert np.abs(Y[6] - rest).max() > 1e-6  # the bias moves it
+
+
+def test_mismatched_grid_lowers_dt_within_the_stiffer_plants_estimate():
+    from softkoop.tasks.robustness_scenarios import mismatched, plant_model
+
+    base = plant_model("grid")
+    assert base.dt > mismatched(base).stable_dt()  # the nominal step is unstable for it
+    g = mismatched(base)
+    assert g.dt <= g.stable_dt() and g.dt < base.dt
+    ratio = g.sample_dt / g.dt
+    assert abs(ratio - round(ratio)) < 1e-9 and g.sample_dt == base.sample_dt
+    g.check_dt()
+    arm = plant_model("arm")
+    assert mismatched(arm).dt == arm.dt  # stable as it is: unchanged

@@ -52,15 +52,23 @@ def plant_model(system: str = "arm", *, mismatch: bool = False, grid_size: int =
 
 def mismatched(model):
     """The ``mismatch`` scenario's plant: ``model`` with Young's modulus +20 % and damping ×1.5
-    (a rod model with ``youngs_modulus`` and ``damping_constant`` config entries)."""
+    (a rod model with ``youngs_modulus`` and ``damping_constant`` config entries); an explicit
+    time step beyond the stiffer plant's stability estimate is lowered to the largest one within
+    it that divides the sample period."""
     cfg = model.config
     missing = [k for k in ("youngs_modulus", "damping_constant") if k not in cfg]
     if missing:
         raise ValueError(f"mismatch: the plant's config has no {missing} to perturb")
-    return model.with_overrides(
+    stiffer = model.with_overrides(
         youngs_modulus=1.2 * float(cfg["youngs_modulus"]),
         damping_constant=1.5 * float(cfg["damping_constant"]),
     )
+    if stiffer.config.get("stepper") == "implicit" or stiffer.dt <= stiffer.stable_dt():
+        return stiffer
+    # The stiffer plant's waves are faster: an explicit step that was stable may no longer be
+    # (the grid). Take the largest dt within the estimate that divides the sample period.
+    n = int(np.ceil(stiffer.sample_dt / stiffer.stable_dt()))
+    return stiffer.with_overrides(dt=stiffer.sample_dt / n)
 
 
 def loaded_config(plant, force: float) -> dict:
