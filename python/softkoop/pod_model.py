@@ -9,9 +9,10 @@ keeps instead
 
     a_k = Φᵀ ŷ_k[moving],    ŷ = (y − y_rest) / s,
 
-the coordinates of the scaled moving outputs on their r leading POD modes Φ (p_moving, r): the
-left singular vectors of the stacked data, so that ‖ŷ − Φ a‖ is the smallest truncation error
-in metres (one scale ``s`` for every channel keeps the Euclidean metric). The state is
+the coordinates of the scaled moving outputs on their r leading POD modes Φ (p_moving, r), the
+leading left singular vectors of the data matrix (p_moving, samples), so that ‖ŷ − Φ a‖ is the
+smallest truncation error in metres (one scale ``s`` for every channel keeps the Euclidean
+metric). The state is
 ``z_k = [a_k, a_{k−1}, …, a_{k−d}, u_{k−1}, …, u_{k−d}]`` (newest first, as the EDMD lift with
 ``d`` delays) and ``z⁺ = A z + B u`` is fitted by ridge least squares; ``y = C z`` with C = Φ on
 the moving rows of the current block and 0 on the clamped ones. The outputs are centred at the
