@@ -4,7 +4,8 @@ the model alone.
 The controller sees only the reference (tracking-point positions shot on the physics: reference
 generation, :mod:`softkoop.tasks.robustness_references`), the measured outputs (noisy in the
 ``noise`` scenario) and its own inputs. Its model is an EDMD model of task-agnostic open-loop
-data; the controller is :class:`softkoop.OffsetFreeMPC` (Kalman filter with disturbance states,
+data (the grid's ``pod_modes``: a POD model of the moving outputs, :mod:`softkoop.pod_model`);
+the controller is :class:`softkoop.OffsetFreeMPC` (Kalman filter with disturbance states,
 steady-state target, dense MPC on the deviations), built by
 :func:`softkoop.tasks.robustness_models.make_controller`. It never calls the simulator nor reads
 its state; the loop (:func:`softkoop.tasks.robustness_scenarios.run_loop`) alone does.
@@ -33,6 +34,7 @@ from softkoop.tasks.robustness_models import (
     identify_model,
     local_data,
     make_controller,
+    pod_model,
 )
 from softkoop.tasks.robustness_references import TIP_TARGET, arm_references, grid_references
 from softkoop.tasks.robustness_scenarios import (
@@ -197,9 +199,12 @@ def run_one(
     return rec, Y
 
 
-def _references(cfg: SuiteConfig, model, seed: int):
+def _references(cfg: SuiteConfig, model, seed: int, cache: dict):
+    """The seed's references; the grid's do not depend on the seed and are made once."""
     if cfg.system == "grid":
-        return grid_references(model, cfg.tasks, cfg.threads)
+        if "grid" not in cache:
+            cache["grid"] = grid_references(model, cfg.tasks, cfg.threads)
+        return cache["grid"]
     return arm_references(model, cfg.tasks, seed, cfg.threads)
 
 
@@ -221,12 +226,13 @@ def run_suite(
     """
     ident = cfg.identification
     lines = []
+    ref_cache: dict = {}
     for seed in cfg.seeds:
         model = plant_model(cfg.system)
         t0 = time.perf_counter()
         data = identification_data(model, seed, ident, cfg.threads)
         fits = {"batch": identify_model(data, ident)}
-        refs = _references(cfg, model, seed)
+        refs = _references(cfg, model, seed, ref_cache)
         if log:
             log(f"seed {seed}: data + EDMD + references {time.perf_counter() - t0:.1f} s")
         timing = RunTiming.of(cfg, float(model.sample_dt))
@@ -236,7 +242,11 @@ def run_suite(
                 for scen in cfg.scenarios:
                     plant = plant_model(cfg.system, mismatch=(scen == "mismatch"))
                     fit, run_data = fits["batch"], data
-                    if option == "online_rls":  # a fresh RLS state per run
+                    if option == "pod_modes":  # one POD model per seed, not one per run
+                        if "pod" not in fits:
+                            fits["pod"] = pod_model(data)
+                        fit = fits["pod"]
+                    elif option == "online_rls":  # a fresh RLS state per run
                         fit = identify_model(data, ident, online=True)
                     elif option.startswith("local_data"):  # NOT model-only: data around u*
                         if task not in fits:
