@@ -86,6 +86,59 @@ def test_time_varying_converges_to_steady_gain():
     assert not np.allclose(kf.gain, L_ss)
 
 
+def test_new_measurement_noise_reaches_the_dare_gain_by_the_recursion(monkeypatch):
+    """set_measurement_noise moves the steady-state gain by one Riccati step per update (no
+    DARE on the control path) and ends at the DARE gain and estimates of the new V."""
+    A, B, C = _plant(N=5, m=2, p=3, seed=4)
+    rng = np.random.default_rng(5)
+    V_new = np.diag([0.5, 0.05, 0.2])
+    kw = dict(disturbance="output", W=1e-3, W_d=1e-4)
+    kf = KalmanFilter(_model(A, B, C), V=1e-3, **kw)
+    ref = KalmanFilter(_model(A, B, C), V=V_new, **kw)  # the steady-state filter of V_new
+    P_dare = sla.solve_discrete_are(ref.A_a.T, ref.C_a.T, ref.W_a, V_new)
+    L_old = kf.gain.copy()
+    kf.set_measurement_noise(V_new)
+    assert kf.converging and np.array_equal(kf.gain, L_old)  # nothing solved yet
+
+    def no_dare():
+        raise AssertionError("the DARE was solved on the control path")
+
+    monkeypatch.setattr(kf, "_steady_gain", no_dare)
+    kf.reset(np.zeros(5))
+    ref.reset(np.zeros(5))
+    z, k = np.zeros(5), 0
+    while kf.converging:
+        u = rng.uniform(-1, 1, 2)
+        y = C @ z + 0.3 * rng.normal(size=3)
+        kf.update(y, u)
+        ref.update(y, u)
+        z = A @ z + B @ u
+        k += 1
+        assert kf.recursion_steps == k  # one covariance step per sample
+        assert k < 5000, "the recursion did not settle"
+    assert k > 5  # a real recursion, not one step
+    assert np.linalg.norm(kf.P - P_dare) <= 1e-7 * np.linalg.norm(P_dare)
+    np.testing.assert_allclose(kf.gain, ref.gain, rtol=1e-7, atol=1e-10)
+    for _ in range(300):  # same gain: the estimates' difference decays with (I − L C) A
+        u = rng.uniform(-1, 1, 2)
+        y = C @ z + 0.3 * rng.normal(size=3)
+        kf.update(y, u)
+        ref.update(y, u)
+        z = A @ z + B @ u
+    scale = np.abs(ref.x).max()
+    np.testing.assert_allclose(kf.z_hat, ref.z_hat, rtol=0, atol=1e-7 * scale)
+    np.testing.assert_allclose(kf.d_hat, ref.d_hat, rtol=0, atol=1e-7 * scale)
+    assert kf.recursion_steps == k  # stopped when settled
+    monkeypatch.undo()
+    kf.set_measurement_noise(1e-3, resolve="dare")  # at once, back to the first gain
+    assert not kf.converging
+    np.testing.assert_allclose(kf.gain, L_old, rtol=1e-10, atol=1e-14)
+    with pytest.raises(ValueError, match="resolve"):
+        kf.set_measurement_noise(1e-3, resolve="later")
+    with pytest.raises(ValueError, match="V"):
+        kf.set_measurement_noise(-1.0)
+
+
 def test_scaling_round_trip():
     """Measurements and inputs are physical; the estimate is in scaled coordinates."""
     A, B, C = _plant(N=3, m=3, p=3, seed=4)

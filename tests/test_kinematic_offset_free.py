@@ -188,3 +188,60 @@ def test_noise_window_raises_the_filter_noise_to_the_measured_one(arm, fitted):
     assert np.linalg.norm(kf.gain) < np.linalg.norm(L0)
     ctrl.reset()
     np.testing.assert_array_equal(ctrl.inner.estimator.V, V0)
+    np.testing.assert_allclose(ctrl.inner.estimator.gain, L0, rtol=1e-10, atol=1e-14)
+
+
+def test_encoded_noise_covariance_matches_sampled_encodings(arm, fitted):
+    """J_κ Σ_y J_κᵀ against the sample covariance of κ(y + v) − κ(y), v white: full, with the
+    correlation κ makes between neighbouring segments."""
+    est, data = fitted
+    km = est.model_
+    ctrl = KinematicOffsetFreeMPC(km, residuals=data, noise_window=50, noise_model="positions",
+                                  **MPC)
+    y = data[0][4][-1]
+    q = km.chains.encode(y)
+    sigma = np.full(y.size, 1e-3)
+    sigma[:3] = 0.0  # the clamped base does not move
+    V = ctrl.encoded_noise_covariance(q, sigma)
+    rng = np.random.default_rng(1)
+    E = np.stack([km.chains.encode(y + sigma * rng.standard_normal(y.size)) - q
+                  for _ in range(4000)])
+    E /= km.q_scaler.half_range
+    V_mc = np.cov(E, rowvar=False)
+    d = np.sqrt(np.diag(V_mc))
+    # relative to the standard deviations: 4000 samples give ~2-3 % sampling error
+    np.testing.assert_allclose(V / np.outer(d, d), V_mc / np.outer(d, d), atol=0.06)
+    off = V_mc / np.outer(d, d) - np.eye(d.size)
+    assert np.abs(off).max() > 0.3  # correlated: a diagonal V would miss this
+    with pytest.raises(ValueError, match="noise_model"):
+        KinematicOffsetFreeMPC(km, residuals=data, noise_model="angles", **MPC)
+    with pytest.raises(ValueError, match="sigma_y"):
+        ctrl.encoded_noise_covariance(q, sigma[:-1])
+
+
+def test_position_noise_model_sets_the_encoded_covariance(arm, fitted):
+    est, data = fitted
+    u_star = np.random.default_rng(3).uniform(-0.2, 0.2, arm.n_inputs)
+    target = arm.simulate(np.repeat(u_star[None], 300, axis=0)).y[-1]
+    ctrl = KinematicOffsetFreeMPC(est.model_, residuals=data, noise_window=50,
+                                  noise_model="positions", **MPC)
+    kf = ctrl.inner.estimator
+    V0, L0 = kf.V.copy(), kf.gain.copy()
+    rng = np.random.default_rng(0)
+    sim = arm.simulator()
+    sim.reset()
+    y = np.asarray(sim.y)
+    moving = np.ptp(np.concatenate(data[0]), axis=0) > 1e-9
+    for k in range(250):
+        y_noisy = y + 1e-3 * rng.standard_normal(y.shape) * moving
+        y = np.asarray(sim.step_sample(ctrl.control(y_noisy, target)))
+        if k == 51:  # the first full window (50 second differences) is at sample 52
+            assert ctrl.noise_updates == 1 and kf.converging
+    assert ctrl.noise_updates >= 2  # the first window holds the motion from rest too
+    # V − V0 is the encoding of the estimated σ_y ≈ 1 mm at the measured shape
+    V1 = ctrl.encoded_noise_covariance(ctrl.chains.encode(y), 1e-3 * moving)
+    dV = kf.V - V0
+    ratio = np.diag(dV) / np.diag(V1)
+    assert 0.4 < np.median(ratio) < 2.5, ratio
+    assert np.abs(dV - np.diag(np.diag(dV))).max() > 0.1 * np.diag(dV).max()  # full
+    assert np.linalg.norm(kf.gain) < 0.75 * np.linalg.norm(L0)

@@ -27,7 +27,10 @@ The filter runs in *filter form* (measurement update with the current sample): a
 Riccati equation ``P = A_a P A_aᵀ − A_a P C_aᵀ (C_a P C_aᵀ + V)⁻¹ C_a P A_aᵀ + W_a``, solved by
 the project's own :func:`softkoop.lqr` on ``(A_aᵀ, C_aᵀ)``; ``L = P C_aᵀ (C_a P C_aᵀ + V)⁻¹``.
 The time-varying filter propagates P every sample (Joseph form) and accepts per-step model
-matrices (a model linearised along a trajectory).
+matrices (a model linearised along a trajectory). When V changes during a run (an online noise
+estimate), the steady-state filter reaches its new gain through the Riccati recursion, one
+covariance step per sample from the old P, instead of re-solving the DARE on the control path;
+the recursion is deterministic and converges to the same gain (docs/estimation.md).
 
 Invariant coordinates of the model (``A[i] = e_iᵀ``, zero rows in B and B_d: the constant
 feature of an EDMD lift) are not estimated: their value comes from the lift and they enter the
@@ -201,6 +204,14 @@ class KalmanFilter:
         for per-step model matrices in :meth:`update`.
     P0 : float or (n, n), optional
         Initial covariance of the time-varying filter (default: the steady-state P).
+
+    Attributes
+    ----------
+    riccati_rtol : float
+        Relative change of P per step below which the Riccati recursion after a change of V
+        ends (:meth:`set_measurement_noise`), default 1e-10.
+    recursion_steps : int
+        Covariance steps of the latest recursion.
     """
 
     def __init__(
@@ -263,6 +274,9 @@ class KalmanFilter:
         Wf = self.W[np.ix_(f, f)]
         self.W_a = np.block([[Wf, np.zeros((nf, n_d))], [np.zeros((n_d, nf)), self.W_d]])
         self.P, self.L = self._steady_gain()
+        self._converging = False
+        self.recursion_steps = 0
+        self.riccati_rtol = 1e-10
         self.time_varying = bool(time_varying)
         n = nf + n_d
         self._P0 = self.P.copy() if P0 is None else _psd(P0, n, "P0", definite=False)
@@ -288,12 +302,54 @@ class KalmanFilter:
         """Filter gain L (n_free + n_d, p) in use (steady-state, or the latest time-varying)."""
         return self.L
 
-    def set_measurement_noise(self, V) -> None:
-        """Replace V (scaled², (p,) or (p, p), positive definite) and re-solve the steady-state
-        gain (e.g. from an online noise estimate); the time-varying filter uses it from the
-        next step."""
+    def set_measurement_noise(self, V, *, resolve: str = "recursion") -> None:
+        """Replace V (scaled², (p,) or (p, p), positive definite), e.g. from an online noise
+        estimate.
+
+        The time-varying filter uses it from the next step. The steady-state filter needs a
+        new gain: ``resolve="recursion"`` (default) moves it there through the Riccati
+        recursion, one covariance step per :meth:`update` (O(n³), no DARE on the control
+        path), from the current P until P settles (:attr:`converging`); ``"dare"`` re-solves
+        the dual DARE at once (O(n³) with a large constant: for offline use).
+        """
         self.V = _psd(V, self.n_outputs, "V", definite=True)
-        self.P, self.L = self._steady_gain()
+        if resolve not in ("recursion", "dare"):
+            raise ValueError(f"resolve: expected 'recursion' or 'dare', got {resolve!r}")
+        if self.time_varying:
+            return
+        if resolve == "dare":
+            self.P, self.L = self._steady_gain()
+            self._converging = False
+        else:
+            self._converging = True
+            self.recursion_steps = 0
+
+    @property
+    def converging(self) -> bool:
+        """True while the steady-state filter is moving its gain to a new V by the Riccati
+        recursion (:meth:`set_measurement_noise`)."""
+        return self._converging
+
+    def _riccati_step(self, Aa, Ca) -> np.ndarray:
+        """One step of the predicted-covariance recursion from ``self.P``; returns the gain of
+        this step. ``P⁺ = A (P − L C P) Aᵀ + W`` with ``L = P Cᵀ (C P Cᵀ + V)⁻¹`` converges to
+        the stabilising DARE solution (the pair is detectable); the recursion ends when P
+        changes by less than ``riccati_rtol`` (relative, Frobenius) in one step and the gain
+        is then that of the settled P."""
+        P = self.P
+        S = Ca @ P @ Ca.T + self.V
+        L = np.linalg.solve(S, Ca @ P).T
+        P_new = Aa @ (P - L @ (Ca @ P)) @ Aa.T + self.W_a
+        P_new = 0.5 * (P_new + P_new.T)
+        self.recursion_steps += 1
+        if np.linalg.norm(P_new - P) <= self.riccati_rtol * np.linalg.norm(P_new):
+            S = Ca @ P_new @ Ca.T + self.V
+            self.L = np.linalg.solve(S, Ca @ P_new).T
+            self._converging = False
+        else:
+            self.L = L
+        self.P = P_new
+        return L
 
     def measurement_variance(self, sigma) -> np.ndarray:
         """Scaled measurement covariance (p, p) for a physical noise σ [m] (scalar or (p,))."""
@@ -384,7 +440,10 @@ class KalmanFilter:
             raise EstimatorDiverged(
                 f"KalmanFilter: covariance update failed at step {self.k} ({exc})"
             ) from None
-        if not (np.all(np.isfinite(x)) and (self.Pk is None or np.all(np.isfinite(self.Pk)))):
+        finite_P = self.Pk is None or np.all(np.isfinite(self.Pk))
+        if self._converging or self.recursion_steps:  # the recursion's covariance as well
+            finite_P = finite_P and np.all(np.isfinite(self.P))
+        if not (np.all(np.isfinite(x)) and finite_P):
             raise EstimatorDiverged(
                 f"KalmanFilter: estimate became non-finite at step {self.k} "
                 "(check the measurements, the inputs and the model's stability)"
@@ -405,6 +464,8 @@ class KalmanFilter:
             IKC = np.eye(L.shape[0]) - L @ Ca
             self.Pk = IKC @ P_pred @ IKC.T + L @ self.V @ L.T  # Joseph form keeps P PSD
             self.L = L
+        elif self._converging:
+            L = self._riccati_step(Aa, Ca)
         else:
             L = self.L
         return x_pred + L @ (ys - y_c - Ca @ x_pred)

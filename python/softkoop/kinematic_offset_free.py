@@ -39,10 +39,15 @@ moves (a ramp) the error is a transient the MPC itself removes, and integrating 
 The identification residuals give the filter's measurement covariance V on q, far below the
 noise of real sensors. ``noise_window`` learns that noise online instead
 (:class:`softkoop.noise_estimation.DifferenceNoiseEstimator` on the encoded q, model-free):
-every ``noise_window`` samples the diagonal of V is raised to the estimated variance where
-that is larger (never below the residuals' V) and the filter's steady-state gain is re-solved
-when a variance changed by more than a factor 2 — the filter then averages the noise rather
-than passing it to the MPC.
+every ``noise_window`` samples (from the first full window on) the diagonal of V is raised to the estimated variance where
+that is larger (never below the residuals' V) when a variance changed by more than a factor 2
+— the filter then averages the noise rather than passing it to the MPC. The filter's gain
+follows by its Riccati recursion, one covariance step per sample
+(:meth:`softkoop.estimation.KalmanFilter.set_measurement_noise`), so no DARE is solved on the
+control path. ``noise_model="positions"`` estimates the noise where the sensor makes it, σ_y
+of each position channel, and maps it through the encoding: V = V_residuals + J_κ Σ_y J_κᵀ
+(J_κ = ∂κ/∂y at the measured shape), a full covariance, since κ turns the independent noise
+of neighbouring points into correlated noise of the segment angles.
 """
 
 from __future__ import annotations
@@ -92,6 +97,11 @@ class KinematicOffsetFreeMPC:
     noise_window : int, optional
         Learn the measurement noise online over windows of this many samples (module
         docstring); default off (V from the residuals).
+    noise_model : {"coordinates", "positions"}
+        What the online noise estimate measures (module docstring): "coordinates", the
+        variance of each encoded coordinate (V's diagonal raised to it); "positions", the
+        white noise σ_y of each position channel, the sensor's own, mapped through the
+        encoding (:meth:`encoded_noise_covariance`, full) and added to the residuals' V.
     **mpc
         Keyword arguments of :class:`~softkoop.offset_free.OffsetFreeMPC` (horizon, R,
         R_delta, u_min, u_max, du_max, disturbance, ...).
@@ -119,6 +129,7 @@ class KinematicOffsetFreeMPC:
         residual_scale: float | None = None,
         hold_samples: int = 0,
         noise_window: int | None = None,
+        noise_model: str = "coordinates",
         **mpc,
     ):
         from softkoop._validation import positive_float
@@ -169,30 +180,56 @@ class KinematicOffsetFreeMPC:
         )
         self.correction = np.zeros(self.chains.n_coordinates)
         self.noise = None
-        self.noise_updates = 0  # how often the filter's gain was re-solved for the noise
+        self.noise_updates = 0  # how often the filter's V was changed for the noise
+        if noise_model not in ("coordinates", "positions"):
+            raise ValueError(
+                f"noise_model: expected 'coordinates' or 'positions', got {noise_model!r}"
+            )
+        self.noise_model = noise_model
         if noise_window is not None:
             from softkoop.noise_estimation import DifferenceNoiseEstimator
 
-            self.noise = DifferenceNoiseEstimator(self.chains.n_coordinates, noise_window)
+            n = self.chains.n_coordinates if noise_model == "coordinates" else self.n_outputs
+            self.noise = DifferenceNoiseEstimator(n, noise_window)
             self._V0 = self.inner.estimator.V.copy()
             self._V_floor = np.diag(self._V0).copy()
             self._samples = 0
 
-    def _noise_step(self, q) -> None:
-        """Feed q to the noise estimate; raise V and re-solve the gain when it changed."""
-        self.noise.update(q)
+    def _noise_step(self, y, q) -> None:
+        """Feed the measurement to the noise estimate; every window, change the filter's V
+        when a variance moved by more than 2× (the filter's gain follows by its Riccati
+        recursion, off the control path)."""
+        self.noise.update(q if self.noise_model == "coordinates" else y)
         self._samples += 1
-        sigma = self.noise.sigma
-        if sigma is None or self._samples % self.noise.window:
+        n, w = self.noise.count, self.noise.window
+        if n < w or (n > w and self._samples % w):  # when the window fills, then every w
             return
+        sigma = self.noise.sigma
         kf = self.inner.estimator
-        var = np.maximum(self._V_floor, (sigma / self.model.q_scaler.half_range) ** 2)
-        old = np.diag(kf.V)
-        if np.any((var > 2.0 * old) | (var < 0.5 * old)):
+        if self.noise_model == "coordinates":
             V = kf.V.copy()
-            V[np.diag_indices_from(V)] = var
+            V[np.diag_indices_from(V)] = np.maximum(
+                self._V_floor, (sigma / self.model.q_scaler.half_range) ** 2
+            )
+        else:
+            V = self._V0 + self.encoded_noise_covariance(q, sigma)
+        old, new = np.diag(kf.V), np.diag(V)
+        if np.any((new > 2.0 * old) | (new < 0.5 * old)):
             kf.set_measurement_noise(V)
             self.noise_updates += 1
+
+    def encoded_noise_covariance(self, q, sigma_y) -> np.ndarray:
+        """(n_q, n_q) covariance of the encoded noise, scaled q: ``S⁻¹ J_κ Σ_y J_κᵀ S⁻¹`` with
+        Σ_y = diag(σ_y²) the white position noise (``sigma_y`` (p,) [m]), J_κ = ∂κ/∂y at the
+        coordinates ``q`` (n_q,) (the pseudo-inverse of the forward kinematics' jacobian: the
+        clamped base's rows are zero) and S the q scaler's half ranges. κ couples neighbouring
+        points, so the encoded noise is correlated between coordinates: full, not diagonal."""
+        s = as_array(sigma_y, "sigma_y", shape=(self.n_outputs,))
+        _, J = self.chains.decode(as_array(q, "q", shape=(self.chains.n_coordinates,)),
+                                  jacobian=True)
+        Jk = np.linalg.pinv(J) / self.model.q_scaler.half_range[:, None]
+        V = (Jk * s[None, :] ** 2) @ Jk.T
+        return 0.5 * (V + V.T)
 
     @staticmethod
     def metric_weights(
@@ -271,7 +308,8 @@ class KinematicOffsetFreeMPC:
             self.noise.reset()
             self._samples = 0
             if self.noise_updates:
-                self.inner.estimator.set_measurement_noise(self._V0)
+                # a restart is not on the control path: the residuals' gain at once
+                self.inner.estimator.set_measurement_noise(self._V0, resolve="dare")
 
     def control(self, y_measured, reference) -> np.ndarray:
         """Physical input u_k (m,) from the measured positions y_k (p,) and the reference (p,)
@@ -280,7 +318,8 @@ class KinematicOffsetFreeMPC:
 
         t0 = time.perf_counter()
         p = self.n_outputs
-        q = self.chains.encode(as_array(y_measured, "y_measured", shape=(p,)))
+        y = as_array(y_measured, "y_measured", shape=(p,))
+        q = self.chains.encode(y)
         r = as_array(reference, "reference", shape=(p,))
         if self._ref is None or not np.array_equal(r, self._ref[0]):
             self._ref = (r.copy(), self.chains.encode(r))
@@ -289,7 +328,7 @@ class KinematicOffsetFreeMPC:
             self._held += 1
         q_ref = self._ref[1]
         if self.noise is not None:
-            self._noise_step(q)
+            self._noise_step(y, q)
         self._encode_s.append(time.perf_counter() - t0)
         if self.integral_gain is not None and self._held >= self.hold_samples:
             self._integrator_step(q, q_ref)

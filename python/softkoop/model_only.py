@@ -32,6 +32,7 @@ def model_only_controller(
     hold_samples: int = 1,
     residual_scale: float | None = 0.1,
     noise_window: int | None = None,
+    noise_model: str = "coordinates",
 ):
     """Identify and build the model-only controller of ``rod_model``.
 
@@ -60,6 +61,10 @@ def model_only_controller(
     noise_window : int, optional
         Learn the measurement noise online over windows of this many samples
         (:class:`KinematicOffsetFreeMPC`); default off.
+    noise_model : {"coordinates", "positions"}
+        What that estimate measures: each encoded coordinate's variance, or the white noise
+        of each position channel mapped through the encoding (full covariance;
+        :class:`KinematicOffsetFreeMPC`).
 
     Returns
     -------
@@ -89,4 +94,5 @@ def model_only_controller(
             hold_samples=hold_samples,
             residual_scale=residual_scale,
             noise_window=noise_window,
+            noise_model=noise_model,
         )

@@ -57,6 +57,11 @@ class DifferenceNoiseEstimator:
             self._count += 1
 
     @property
+    def count(self) -> int:
+        """Second differences seen since the last reset (the window is full at ``window``)."""
+        return self._count
+
+    @property
     def sigma(self) -> np.ndarray | None:
         """(p,) σ̂ per channel, or None before ``window`` second differences."""
         if self._count < self.window:

@@ -30,7 +30,8 @@ __all__ = [
 # "kinematic_integral": kinematic_metric with the projected integrator in q (gain 0.01);
 # "kinematic_guarded": that integrator on held references only, its gain scheduled by the
 # target residual (the defaults of softkoop.model_only.model_only_controller);
-# "kinematic_noise": kinematic_guarded learning the measurement noise online (noise_window 100).
+# "kinematic_noise": kinematic_guarded learning the measurement noise online (noise_window 100);
+# "kinematic_sensor_noise": the same noise learnt on the positions, V = J_κ Σ_y J_κᵀ (full).
 CONTROLLERS = (
     "model_only",
     "input_bias_model",
@@ -42,6 +43,7 @@ CONTROLLERS = (
     "kinematic_integral",
     "kinematic_guarded",
     "kinematic_noise",
+    "kinematic_sensor_noise",
 )
 
 
@@ -160,6 +162,16 @@ def moving_outputs(Ys) -> np.ndarray:
     return (np.ptp(Y, axis=0) > 1e-9).astype(float)
 
 
+def _noise_settings(option: str) -> dict:
+    """The online noise estimate of a kinematic option: none, per coordinate
+    ("kinematic_noise") or on the positions ("kinematic_sensor_noise"), windows of 100."""
+    if option == "kinematic_noise":
+        return dict(noise_window=100)
+    if option == "kinematic_sensor_noise":
+        return dict(noise_window=100, noise_model="positions")
+    return {}
+
+
 def make_controller(
     fit,
     data,
@@ -215,10 +227,10 @@ def make_controller(
             integral_gain=0.01 if option != "kinematic" and option != "kinematic_metric" else None,
             **(
                 {}
-                if option in ("kinematic_guarded", "kinematic_noise")
+                if option in ("kinematic_guarded", "kinematic_noise", "kinematic_sensor_noise")
                 else dict(hold_samples=0, residual_scale=None)
             ),
-            noise_window=100 if option == "kinematic_noise" else None,
+            **_noise_settings(option),
         )
     lm = getattr(fit, "model_", fit)  # a fitted estimator or its LinearModel
     moving = moving_outputs(data[0])  # the clamped points cannot move
