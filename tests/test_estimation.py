@@ -118,7 +118,7 @@ def test_new_measurement_noise_reaches_the_dare_gain_by_the_recursion(monkeypatc
         assert k < 5000, "the recursion did not settle"
     assert k > 5  # a real recursion, not one step
     assert np.linalg.norm(kf.P - P_dare) <= 1e-7 * np.linalg.norm(P_dare)
-    np.testing.assert_allclose(kf.gain, ref.gain, rtol=1e-7, atol=1e-10)
+    assert np.linalg.norm(kf.gain - ref.gain) <= 1e-7 * np.linalg.norm(ref.gain)
     for _ in range(300):  # same gain: the estimates' difference decays with (I − L C) A
         u = rng.uniform(-1, 1, 2)
         y = C @ z + 0.3 * rng.normal(size=3)

@@ -208,8 +208,10 @@ class KalmanFilter:
     Attributes
     ----------
     riccati_rtol : float
-        Relative change of P per step below which the Riccati recursion after a change of V
-        ends (:meth:`set_measurement_noise`), default 1e-10.
+        Relative change of the gain per step below which the Riccati recursion after a change
+        of V ends (:meth:`set_measurement_noise`), default 1e-10. The gain left is within
+        about ``riccati_rtol / (1 − ρ)`` of the DARE's, ρ the recursion's contraction per
+        step.
     recursion_steps : int
         Covariance steps of the latest recursion.
     """
@@ -333,21 +335,20 @@ class KalmanFilter:
     def _riccati_step(self, Aa, Ca) -> np.ndarray:
         """One step of the predicted-covariance recursion from ``self.P``; returns the gain of
         this step. ``P⁺ = A (P − L C P) Aᵀ + W`` with ``L = P Cᵀ (C P Cᵀ + V)⁻¹`` converges to
-        the stabilising DARE solution (the pair is detectable); the recursion ends when P
-        changes by less than ``riccati_rtol`` (relative, Frobenius) in one step and the gain
-        is then that of the settled P."""
+        the stabilising DARE solution (the pair is detectable); the recursion ends when the
+        gain changes by less than ``riccati_rtol`` (relative, Frobenius) in one step, and that
+        gain is kept."""
         P = self.P
         S = Ca @ P @ Ca.T + self.V
         L = np.linalg.solve(S, Ca @ P).T
         P_new = Aa @ (P - L @ (Ca @ P)) @ Aa.T + self.W_a
         P_new = 0.5 * (P_new + P_new.T)
         self.recursion_steps += 1
-        if np.linalg.norm(P_new - P) <= self.riccati_rtol * np.linalg.norm(P_new):
-            S = Ca @ P_new @ Ca.T + self.V
-            self.L = np.linalg.solve(S, Ca @ P_new).T
+        if self.recursion_steps > 1 and np.linalg.norm(L - self.L) <= self.riccati_rtol * (
+            np.linalg.norm(L)
+        ):
             self._converging = False
-        else:
-            self.L = L
+        self.L = L
         self.P = P_new
         return L
 

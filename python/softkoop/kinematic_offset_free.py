@@ -191,6 +191,10 @@ class KinematicOffsetFreeMPC:
 
             n = self.chains.n_coordinates if noise_model == "coordinates" else self.n_outputs
             self.noise = DifferenceNoiseEstimator(n, noise_window)
+            # The gain after a change of V needs to be close, not exact: stopping the Riccati
+            # recursion at a relative gain change of 1e-4 per step ends it in tens of samples
+            # instead of hundreds (each step is an O(n³) covariance update on the control path).
+            self.inner.estimator.riccati_rtol = 1e-4
             self._V0 = self.inner.estimator.V.copy()
             self._V_floor = np.diag(self._V0).copy()
             self._samples = 0
