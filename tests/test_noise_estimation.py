@@ -15,6 +15,7 @@ def test_recovers_the_noise_of_a_smooth_signal():
     est = DifferenceNoiseEstimator(3, window=500)
     for k, yk in enumerate(y):
         est.update(yk)
+        assert est.count == max(0, k - 1)  # one second difference per sample from the third
         if k < 501:  # 500 second differences need 502 samples
             assert est.sigma is None
     s = est.sigma
@@ -23,7 +24,7 @@ def test_recovers_the_noise_of_a_smooth_signal():
     # no noise: only the motion's second difference (acceleration · dt²) is left
     assert s[2] < 1e-4
     est.reset()
-    assert est.sigma is None
+    assert est.sigma is None and est.count == 0
 
 
 def test_bad_arguments():
