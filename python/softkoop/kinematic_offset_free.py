@@ -102,6 +102,10 @@ class KinematicOffsetFreeMPC:
         variance of each encoded coordinate (V's diagonal raised to it); "positions", the
         white noise σ_y of each position channel, the sensor's own, mapped through the
         encoding (:meth:`encoded_noise_covariance`, full) and added to the residuals' V.
+    noise_order : int
+        Order of the finite differences the noise is estimated from
+        (:class:`~softkoop.noise_estimation.DifferenceNoiseEstimator`): 2, or 3 to keep more
+        of the motion out of σ̂ (a moving reference).
     **mpc
         Keyword arguments of :class:`~softkoop.offset_free.OffsetFreeMPC` (horizon, R,
         R_delta, u_min, u_max, du_max, disturbance, ...).
@@ -130,6 +134,7 @@ class KinematicOffsetFreeMPC:
         hold_samples: int = 0,
         noise_window: int | None = None,
         noise_model: str = "coordinates",
+        noise_order: int = 2,
         **mpc,
     ):
         from softkoop._validation import positive_float
@@ -190,7 +195,7 @@ class KinematicOffsetFreeMPC:
             from softkoop.noise_estimation import DifferenceNoiseEstimator
 
             n = self.chains.n_coordinates if noise_model == "coordinates" else self.n_outputs
-            self.noise = DifferenceNoiseEstimator(n, noise_window)
+            self.noise = DifferenceNoiseEstimator(n, noise_window, order=noise_order)
             # The gain after a change of V needs to be close, not exact: stopping the Riccati
             # recursion at a relative gain change of 1e-4 per step ends it in tens of samples
             # instead of hundreds (each step is an O(n³) covariance update on the control path).

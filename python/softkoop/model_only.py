@@ -33,6 +33,7 @@ def model_only_controller(
     residual_scale: float | None = 0.1,
     noise_window: int | None = None,
     noise_model: str = "coordinates",
+    noise_order: int = 2,
 ):
     """Identify and build the model-only controller of ``rod_model``.
 
@@ -65,6 +66,8 @@ def model_only_controller(
         What that estimate measures: each encoded coordinate's variance, or the white noise
         of each position channel mapped through the encoding (full covariance;
         :class:`KinematicOffsetFreeMPC`).
+    noise_order : int
+        Order of the finite differences of that estimate (2 or 3).
 
     Returns
     -------
@@ -95,4 +98,5 @@ def model_only_controller(
             residual_scale=residual_scale,
             noise_window=noise_window,
             noise_model=noise_model,
+            noise_order=noise_order,
         )

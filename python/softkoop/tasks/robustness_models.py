@@ -31,7 +31,8 @@ __all__ = [
 # "kinematic_guarded": that integrator on held references only, its gain scheduled by the
 # target residual (the defaults of softkoop.model_only.model_only_controller);
 # "kinematic_noise": kinematic_guarded learning the measurement noise online (noise_window 100);
-# "kinematic_sensor_noise": the same noise learnt on the positions, V = J_κ Σ_y J_κᵀ (full).
+# "kinematic_sensor_noise": the same noise learnt on the positions (third differences),
+# V = V_residuals + J_κ Σ_y J_κᵀ (full).
 CONTROLLERS = (
     "model_only",
     "input_bias_model",
@@ -164,11 +165,12 @@ def moving_outputs(Ys) -> np.ndarray:
 
 def _noise_settings(option: str) -> dict:
     """The online noise estimate of a kinematic option: none, per coordinate
-    ("kinematic_noise") or on the positions ("kinematic_sensor_noise"), windows of 100."""
+    ("kinematic_noise") or on the positions from third differences ("kinematic_sensor_noise"),
+    windows of 100."""
     if option == "kinematic_noise":
         return dict(noise_window=100)
     if option == "kinematic_sensor_noise":
-        return dict(noise_window=100, noise_model="positions")
+        return dict(noise_window=100, noise_model="positions", noise_order=3)
     return {}
 
 
