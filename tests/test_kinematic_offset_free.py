@@ -196,16 +196,18 @@ def test_encoded_noise_covariance_matches_sampled_encodings(arm, fitted):
     correlation κ makes between neighbouring segments."""
     est, data = fitted
     km = est.model_
-    ctrl = KinematicOffsetFreeMPC(km, residuals=data, noise_window=50, noise_model="positions",
-                                  **MPC)
+    ctrl = KinematicOffsetFreeMPC(
+        km, residuals=data, noise_window=50, noise_model="positions", **MPC
+    )
     y = data[0][4][-1]
     q = km.chains.encode(y)
     sigma = np.full(y.size, 1e-3)
     sigma[:3] = 0.0  # the clamped base does not move
     V = ctrl.encoded_noise_covariance(q, sigma)
     rng = np.random.default_rng(1)
-    E = np.stack([km.chains.encode(y + sigma * rng.standard_normal(y.size)) - q
-                  for _ in range(4000)])
+    E = np.stack(
+        [km.chains.encode(y + sigma * rng.standard_normal(y.size)) - q for _ in range(4000)]
+    )
     E /= km.q_scaler.half_range
     V_mc = np.cov(E, rowvar=False)
     d = np.sqrt(np.diag(V_mc))
@@ -223,8 +225,9 @@ def test_position_noise_model_sets_the_encoded_covariance(arm, fitted):
     est, data = fitted
     u_star = np.random.default_rng(3).uniform(-0.2, 0.2, arm.n_inputs)
     target = arm.simulate(np.repeat(u_star[None], 300, axis=0)).y[-1]
-    ctrl = KinematicOffsetFreeMPC(est.model_, residuals=data, noise_window=50,
-                                  noise_model="positions", **MPC)
+    ctrl = KinematicOffsetFreeMPC(
+        est.model_, residuals=data, noise_window=50, noise_model="positions", **MPC
+    )
     kf = ctrl.inner.estimator
     V0, L0 = kf.V.copy(), kf.gain.copy()
     rng = np.random.default_rng(0)

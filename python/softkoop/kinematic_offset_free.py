@@ -39,9 +39,9 @@ moves (a ramp) the error is a transient the MPC itself removes, and integrating 
 The identification residuals give the filter's measurement covariance V on q, far below the
 noise of real sensors. ``noise_window`` learns that noise online instead
 (:class:`softkoop.noise_estimation.DifferenceNoiseEstimator` on the encoded q, model-free):
-every ``noise_window`` samples (from the first full window on) the diagonal of V is raised to the estimated variance where
-that is larger (never below the residuals' V) when a variance changed by more than a factor 2
-— the filter then averages the noise rather than passing it to the MPC. The filter's gain
+when the window first fills and every ``noise_window`` samples after, the diagonal of V is
+raised to the estimated variance where that is larger (never below the residuals' V) when a
+variance changed by more than a factor 2 — the filter then averages the noise rather than passing it to the MPC. The filter's gain
 follows by its Riccati recursion, one covariance step per sample
 (:meth:`softkoop.estimation.KalmanFilter.set_measurement_noise`), so no DARE is solved on the
 control path. ``noise_model="positions"`` estimates the noise where the sensor makes it, σ_y
@@ -234,8 +234,9 @@ class KinematicOffsetFreeMPC:
         clamped base's rows are zero) and S the q scaler's half ranges. κ couples neighbouring
         points, so the encoded noise is correlated between coordinates: full, not diagonal."""
         s = as_array(sigma_y, "sigma_y", shape=(self.n_outputs,))
-        _, J = self.chains.decode(as_array(q, "q", shape=(self.chains.n_coordinates,)),
-                                  jacobian=True)
+        _, J = self.chains.decode(
+            as_array(q, "q", shape=(self.chains.n_coordinates,)), jacobian=True
+        )
         Jk = np.linalg.pinv(J) / self.model.q_scaler.half_range[:, None]
         V = (Jk * s[None, :] ** 2) @ Jk.T
         return 0.5 * (V + V.T)

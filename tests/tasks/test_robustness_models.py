@@ -33,3 +33,10 @@ def test_kinematic_option_builds_the_model_only_controller():
     assert integral.integral_gain == 0.01
     with pytest.raises(ValueError, match="reference"):
         make_controller(fit, data, option="kinematic_metric", rod_model=arm)
+    sensor = make_controller(
+        fit, data, option="kinematic_sensor_noise", rod_model=arm, reference=Y[1][-1]
+    )
+    assert sensor.noise_model == "positions" and sensor.noise.order == 3
+    assert sensor.noise.n_channels == arm.n_outputs and sensor.hold_samples == 1
+    learnt = make_controller(fit, data, option="kinematic_noise", rod_model=arm, reference=Y[1][-1])
+    assert learnt.noise_model == "coordinates" and learnt.noise.order == 2
