@@ -32,6 +32,7 @@ def model_only_controller(
     hold_samples: int = 1,
     residual_scale: float | None = 0.1,
     noise_window: int | None = None,
+    ridge: float = 0.0,
 ):
     """Identify and build the model-only controller of ``rod_model``.
 
@@ -61,6 +62,10 @@ def model_only_controller(
         Learn the measurement noise online over windows of this many samples
         (:class:`KinematicOffsetFreeMPC`); default off.
 
+    ridge : float
+        Ridge (Tikhonov) weight of the EDMD regression (``alpha`` of :class:`softkoop.EDMD`):
+        a local model fitted on a few short windows needs it; default 0.
+
     Returns
     -------
     KinematicOffsetFreeMPC (its ``model`` is the fitted KinematicModel).
@@ -73,7 +78,7 @@ def model_only_controller(
     with warnings.catch_warnings():
         # a clamped base is a constant channel of the q data; its coefficients are zeroed
         warnings.simplefilter("ignore")
-        fit = KinematicEDMD(rod_model, delays=delays, degree=degree).fit(Y, U)
+        fit = KinematicEDMD(rod_model, delays=delays, degree=degree, alpha=ridge).fit(Y, U)
         return KinematicOffsetFreeMPC(
             fit.model_,
             residuals=(Y, U),

@@ -33,6 +33,7 @@ from softkoop.tasks.robustness_models import (
     identify_model,
     local_data,
     make_controller,
+    path_local_data,
 )
 from softkoop.tasks.robustness_references import TIP_TARGET, arm_references, grid_references
 from softkoop.tasks.robustness_scenarios import (
@@ -243,6 +244,14 @@ def run_suite(
                             local = local_data(model, refs.shot_inputs[task], seed, cfg.threads)
                             fits[task] = (identify_model(local, ident), local)
                         fit, run_data = fits[task]
+                    elif option == "kinematic_path":  # model-only: rounds along a path
+                        if ("path", task) not in fits:
+                            tic = time.perf_counter()
+                            local, res = path_local_data(
+                                fit, model, data, refs.reference[task], seed, progress=log
+                            )
+                            fits[("path", task)] = (local, res, time.perf_counter() - tic)
+                        run_data = fits[("path", task)][0]
                     try:
                         ctrl = make_controller(
                             fit,
@@ -277,6 +286,11 @@ def run_suite(
                         edge_m=refs.edge_m,
                     )
                     rec = {"system": cfg.system, "controller": option, "w_d": ident.w_d, **rec}
+                    if option == "kinematic_path":
+                        _, res, build_s = fits[("path", task)]
+                        rec["path_reached_alpha"] = res.reached_alpha
+                        rec["path_steps"] = len(res.steps)
+                        rec["path_build_s"] = build_s
                     rec.update(stamp or {})
                     lines.append(rec)
                     if on_line:

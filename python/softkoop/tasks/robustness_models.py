@@ -22,6 +22,7 @@ __all__ = [
     "local_data",
     "make_controller",
     "moving_outputs",
+    "path_local_data",
 ]
 
 # "model_only": the headline; the others are options (``local_data*`` use plant knowledge).
@@ -30,7 +31,9 @@ __all__ = [
 # "kinematic_integral": kinematic_metric with the projected integrator in q (gain 0.01);
 # "kinematic_guarded": that integrator on held references only, its gain scheduled by the
 # target residual (the defaults of softkoop.model_only.model_only_controller);
-# "kinematic_noise": kinematic_guarded learning the measurement noise online (noise_window 100).
+# "kinematic_noise": kinematic_guarded learning the measurement noise online (noise_window 100);
+# "kinematic_path": kinematic_guarded on a local model of closed-loop identification rounds
+# along a path of references from rest to the task's reference (softkoop.path_identification).
 CONTROLLERS = (
     "model_only",
     "input_bias_model",
@@ -42,7 +45,10 @@ CONTROLLERS = (
     "kinematic_integral",
     "kinematic_guarded",
     "kinematic_noise",
+    "kinematic_path",
 )
+
+PATH_RIDGE = 1e-6  # the local model's ridge: a few short windows, 66 lifted states
 
 
 @dataclass(frozen=True)
@@ -215,10 +221,11 @@ def make_controller(
             integral_gain=0.01 if option != "kinematic" and option != "kinematic_metric" else None,
             **(
                 {}
-                if option in ("kinematic_guarded", "kinematic_noise")
+                if option in ("kinematic_guarded", "kinematic_noise", "kinematic_path")
                 else dict(hold_samples=0, residual_scale=None)
             ),
             noise_window=100 if option == "kinematic_noise" else None,
+            ridge=PATH_RIDGE if option == "kinematic_path" else 0.0,
         )
     lm = getattr(fit, "model_", fit)  # a fitted estimator or its LinearModel
     moving = moving_outputs(data[0])  # the clamped points cannot move
@@ -240,6 +247,36 @@ def make_controller(
     if option == "online_rls":
         return OnlineAdaptation(ctrl, fit, every=25)
     return ctrl
+
+
+def path_local_data(fit, rod_model, data, reference, seed: int, *, progress=None):
+    """Model-only local data of a task for the ``kinematic_path`` option: closed-loop
+    identification rounds along the kinematic path from rest to ``reference`` (p,)
+    (:func:`softkoop.path_identification.path_identification`, the controller of each step the
+    ``kinematic_path`` controller of :func:`make_controller` on the current data, with the
+    dictionary of ``fit``, starting from the task-agnostic ``data`` = (Ys, Us)).
+
+    Returns ``((Ys, Us), result)``: the local windows of the last step (the open-loop ``data``
+    when the path collected none) and the :class:`~softkoop.path_identification.PathIdentification`.
+    """
+    import warnings
+
+    from softkoop.kinematics import KinematicChains
+    from softkoop.path_identification import path_identification
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the clamped base: constant channels of the q fit
+        chains = KinematicChains.from_rod_model(rod_model, data[0])
+
+    def factory(Y, U, ref):
+        return make_controller(
+            fit, (Y, U), option="kinematic_path", rod_model=rod_model, reference=ref
+        )
+
+    res = path_identification(
+        rod_model, chains, reference, factory, data, seed=seed, progress=progress
+    )
+    return ((res.Y, res.U) if res.Y else data), res
 
 
 def adapt_figures(ctrl) -> dict:

@@ -1,0 +1,295 @@
+"""Closed-loop identification along a path of references towards a task's reference.
+
+A strongly bent shape of a rod robot driven by body-frame muscle couples (follower-like loads)
+can be an open-loop unstable equilibrium whose unstable mode exists only near such shapes:
+open-loop data from rest under random inputs never visit it, so a model fitted to them has no
+unstable mode there, and a controller on that model cannot hold the shape (the arm's tip task,
+benchmarks/results/control.md). Closed-loop rounds on the task's reference itself do not help
+either: the controller never gets near the shape, so its data never contain the local dynamics.
+
+This module walks there instead (a continuation in the kinematic coordinates q of
+:class:`~softkoop.kinematics.KinematicChains`):
+
+1. the path: references ``r(α) = FK(q_rest + α (q_ref − q_rest))``, α from ``start`` to 1 in
+   steps of ``step``; near the rest shape (small α) the open-loop model's controller holds them;
+2. at each α the controller built on the current model tracks ``r(α)`` and ``runs_per_step − 1``
+   references perturbed around it in q (± ``perturbation``, normal) for ``run_steps`` samples,
+   with uniform ± ``noise`` exploration on every applied input;
+3. of each run only the *local windows* are kept: the stretches of at least ``min_window``
+   samples during which every tracking point is within ``radius_m`` of that run's reference;
+4. the next model is fitted on the newest ``keep_windows`` windows only: a local model of the
+   dynamics around the path's current end, unstable modes included when the windows contain
+   them (the deviation growing while the controller holds the shape);
+5. a step whose runs end farther than ``accept_m`` (median over its runs) from their
+   references is not accepted: the path retries from the last accepted α with half the step
+   (down to ``min_step``; then it stops and reports how far it got).
+
+The controller sees only its measured outputs, its references and its own inputs (the plant is
+driven sample by sample through ``simulator()``); the references are chosen from the task's
+reference and the rest shape only, so the identification uses no plant knowledge beyond what
+the controller measures. Everything is seeded: step k, run i draws its perturbation and its
+exploration noise from ``numpy.random.default_rng([seed, k, i])``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from softkoop._validation import as_array, positive_float, positive_int
+
+__all__ = ["PathIdentification", "kinematic_path_reference", "local_windows", "path_identification"]
+
+
+@dataclass
+class PathIdentification:
+    """Result of :func:`path_identification`.
+
+    Attributes
+    ----------
+    Y, U : lists of (T_i + 1, p) outputs [m] and (T_i + 1, m) inputs: the local windows of the
+        last fit (inputs padded by repeating the last one, as the estimators accept); empty when
+        no window was ever collected (then the open-loop data are the model's)
+    reached_alpha : float, the last accepted α (1.0: the path reached the task's reference)
+    steps : list of dict per step tried: ``alpha``, ``accepted``, ``final_error_m`` (median of
+        the runs' final max point distance to their references), ``best_error_m`` (their
+        minimum), ``windows`` (collected in the step), ``diverged`` (runs whose plant diverged)
+    info : dict of the settings
+    """
+
+    Y: list
+    U: list
+    reached_alpha: float
+    steps: list = field(default_factory=list)
+    info: dict = field(default_factory=dict)
+
+
+def kinematic_path_reference(chains, rest, reference, alpha: float) -> np.ndarray:
+    """The path's reference at ``alpha``: ``FK(q_rest + α (q_ref − q_rest))`` (p,) [m].
+
+    ``chains`` is a :class:`~softkoop.kinematics.KinematicChains`; ``rest`` and ``reference``
+    are (p,) tracking-point positions [m]. α = 0 gives the rest shape, α = 1 the reference (to
+    the chains' round trip)."""
+    q0 = chains.encode(as_array(rest, "rest", shape=(chains.n_outputs,)))
+    q1 = chains.encode(as_array(reference, "reference", shape=(chains.n_outputs,)))
+    return chains.decode(q0 + float(alpha) * (q1 - q0))
+
+
+def local_windows(Y, U, reference, radius_m: float, min_window: int):
+    """Stretches of a run near its reference: ``[(Y_w, U_w), ...]``.
+
+    Y (T + 1, p) outputs [m], U (T, m) applied inputs (U[k] acts between Y[k] and Y[k + 1]),
+    reference (p,) [m]. A window is a maximal run of at least ``min_window`` transitions
+    k -> k + 1 whose both samples have every tracking point within ``radius_m`` of the
+    reference; it is returned as its outputs (n + 1, p) and inputs padded to (n + 1, m)."""
+    Y = as_array(Y, "Y", ndim=2)
+    U = as_array(U, "U", ndim=2, shape=(Y.shape[0] - 1, None))
+    ref = as_array(reference, "reference", shape=(Y.shape[1],))
+    radius = positive_float(radius_m, "radius_m")
+    min_window = positive_int(min_window, "min_window")
+    dist = np.linalg.norm((Y - ref[None]).reshape(Y.shape[0], -1, 3), axis=2).max(axis=1)
+    inside = dist < radius
+    near = np.append(inside[:-1] & inside[1:], False)  # transition k -> k + 1 inside
+    out, k, n = [], 0, Y.shape[0] - 1
+    while k < n:
+        if not near[k]:
+            k += 1
+            continue
+        j = k
+        while near[j]:
+            j += 1
+        if j - k >= min_window:
+            out.append((Y[k : j + 1].copy(), np.vstack([U[k:j], U[j - 1 : j]])))
+        k = j
+    return out
+
+
+def _run(sim, ctrl, reference, rest, n_steps, ramp_steps, noise, bound, rng):
+    """One closed-loop run from rest; returns (Y, U) up to the end or to the plant's divergence
+    (then ``diverged`` is True and the run is cut before the non-finite sample)."""
+    sim.reset()
+    Y = [np.array(sim.y, dtype=np.float64, copy=True)]
+    U = []
+    for k in range(n_steps):
+        s = min(1.0, (k + 1) / ramp_steps) if ramp_steps else 1.0
+        u = np.asarray(ctrl.control(Y[-1], rest + s * (reference - rest)), dtype=float)
+        if noise:
+            u = np.clip(u + rng.uniform(-noise, noise, u.shape), -bound, bound)
+        try:
+            y = np.array(sim.step_sample(u), dtype=np.float64, copy=True)
+        except RuntimeError:  # the plant's divergence check (e.g. an over-stretched element)
+            return np.array(Y), np.array(U).reshape(-1, u.size), True
+        if not np.all(np.isfinite(y)):
+            return np.array(Y), np.array(U).reshape(-1, u.size), True
+        Y.append(y)
+        U.append(u)
+    return np.array(Y), np.array(U), False
+
+
+def path_identification(
+    rod_model,
+    chains,
+    reference,
+    controller_factory: Callable,
+    open_loop_data,
+    *,
+    seed: int = 0,
+    start: float = 0.3,
+    step: float = 0.05,
+    min_step: float = 0.0125,
+    runs_per_step: int = 6,
+    run_steps: int = 300,
+    ramp_steps: int = 30,
+    noise: float = 0.02,
+    perturbation: float = 0.03,
+    radius_m: float = 0.15,
+    min_window: int = 12,
+    keep_windows: int = 20,
+    accept_m: float = 0.05,
+    input_bound: float = 1.0,
+    progress: Callable[[str], None] | None = None,
+) -> PathIdentification:
+    """Closed-loop identification along the kinematic path to ``reference`` (module docstring).
+
+    Parameters
+    ----------
+    rod_model : softkoop.rod.RodModel
+        The plant, driven sample by sample through ``rod_model.simulator()``.
+    chains : softkoop.kinematics.KinematicChains
+        The kinematic coordinates of the path (e.g. ``KinematicChains.from_rod_model``).
+    reference : (p,) array
+        The task's reference [m].
+    controller_factory : callable ``(Y, U, reference) -> controller``
+        Builds the model-only controller (``control(y, r) -> u``, physical units, optional
+        ``reset()``) on data (lists of trajectories) for a reference (p,).
+    open_loop_data : (Y, U)
+        Task-agnostic open-loop trajectories: the model before any window is collected.
+    seed : int
+    start, step, min_step : float
+        The first α, the step in α, and the smallest step before the path stops.
+    runs_per_step, run_steps, ramp_steps : int
+        Runs per step (the first on the path's reference, the others perturbed), samples per
+        run, and samples over which each run's reference is ramped from rest.
+    noise : float
+        Half-width of the uniform exploration noise on every applied input.
+    perturbation : float
+        Standard deviation [rad] of the perturbation of the bending coordinates of the
+        perturbed references.
+    radius_m, min_window, keep_windows :
+        The local windows (:func:`local_windows`) and how many of the newest the model keeps.
+    accept_m : float
+        A step is accepted when its runs' median final error is below this [m].
+    input_bound : float
+        Inputs are clipped to [−bound, bound] after the exploration noise.
+    progress : callable, optional
+        ``progress(message)`` after each step.
+
+    Returns
+    -------
+    PathIdentification
+    """
+    p = int(chains.n_outputs)
+    reference = as_array(reference, "reference", shape=(p,))
+    start = positive_float(start, "start")
+    step = positive_float(step, "step")
+    min_step = positive_float(min_step, "min_step")
+    if not start <= 1.0:
+        raise ValueError(f"start: the path's first α must be in (0, 1], got {start}")
+    runs_per_step = positive_int(runs_per_step, "runs_per_step")
+    run_steps = positive_int(run_steps, "run_steps")
+    ramp_steps = positive_int(ramp_steps, "ramp_steps", minimum=0)
+    noise = positive_float(noise, "noise", allow_zero=True)
+    perturbation = positive_float(perturbation, "perturbation", allow_zero=True)
+    keep_windows = positive_int(keep_windows, "keep_windows")
+    accept_m = positive_float(accept_m, "accept_m")
+    bound = positive_float(input_bound, "input_bound")
+    try:
+        Y0, U0 = (list(x) for x in open_loop_data)
+    except (TypeError, ValueError) as exc:
+        raise TypeError("open_loop_data: expected a pair (Y, U) of trajectory lists") from exc
+    sim = rod_model.simulator()
+    sim.reset()
+    rest = np.array(sim.y, dtype=np.float64, copy=True)
+    q0, q1 = chains.encode(rest), chains.encode(reference)
+    bending = np.zeros(q0.size, dtype=bool)  # (ω_x, ω_y) of every segment, not its length
+    for c, (_, off) in zip(chains.chains, chains._layout):
+        for i in range(len(c) - 1):
+            bending[off + 3 * i : off + 3 * i + 2] = True
+    windows: list = []
+    steps: list = []
+    reached, alpha, k = 0.0, min(start, 1.0), 0
+    while True:
+        data = (Y0, U0) if not windows else tuple(map(list, zip(*windows[-keep_windows:])))
+        q_alpha = q0 + alpha * (q1 - q0)
+        r_alpha = chains.decode(q_alpha)
+        ctrl = controller_factory(data[0], data[1], r_alpha)
+        errs, new, diverged = [], [], 0
+        for i in range(runs_per_step):
+            rng = np.random.default_rng([seed, k, i])
+            ref = r_alpha
+            if i:
+                ref = chains.decode(q_alpha + bending * rng.normal(0.0, perturbation, q0.size))
+            if i and hasattr(ctrl, "reset"):
+                ctrl.reset()
+            elif i:
+                ctrl = controller_factory(data[0], data[1], r_alpha)
+            Y, U, bad = _run(sim, ctrl, ref, rest, run_steps, ramp_steps, noise, bound, rng)
+            diverged += bad
+            errs.append(
+                np.inf
+                if bad
+                else float(np.linalg.norm((Y[-1] - ref).reshape(-1, 3), axis=1).max())
+            )
+            if len(U):
+                new += local_windows(Y, U, ref, radius_m, min_window)
+        windows += new
+        accepted = bool(np.median(errs) < accept_m)
+        steps.append(
+            {
+                "alpha": float(alpha),
+                "accepted": accepted,
+                "final_error_m": float(np.median(errs)),
+                "best_error_m": float(np.min(errs)),
+                "windows": len(new),
+                "diverged": int(diverged),
+            }
+        )
+        if progress is not None:
+            progress(
+                f"path step {k}: alpha {alpha:.4f} {'accepted' if accepted else 'rejected'}, "
+                f"median final error {np.median(errs):.4f} m, {len(new)} windows"
+            )
+        k += 1
+        if accepted:
+            reached = alpha
+            if alpha >= 1.0:
+                break
+            alpha = min(1.0, alpha + step)
+        else:
+            step *= 0.5
+            if not reached or step < min_step:  # nothing to continue from, or too small a step
+                break
+            alpha = min(1.0, reached + step)
+    Yw = [w[0] for w in windows[-keep_windows:]]
+    Uw = [w[1] for w in windows[-keep_windows:]]
+    return PathIdentification(
+        Y=Yw,
+        U=Uw,
+        reached_alpha=float(reached),
+        steps=steps,
+        info={
+            "seed": seed,
+            "start": start,
+            "runs_per_step": runs_per_step,
+            "run_steps": run_steps,
+            "ramp_steps": ramp_steps,
+            "noise": noise,
+            "perturbation": perturbation,
+            "radius_m": radius_m,
+            "min_window": min_window,
+            "keep_windows": keep_windows,
+            "accept_m": accept_m,
+        },
+    )
