@@ -14,9 +14,13 @@ This module walks there instead (a continuation in the kinematic coordinates q o
    steps of ``step``; near the rest shape (small α) the open-loop model's controller holds them;
 2. at each α the controller built on the current model tracks ``r(α)`` and ``runs_per_step − 1``
    references perturbed around it in q (± ``perturbation``, normal) for ``run_steps`` samples,
-   with uniform ± ``noise`` exploration on every applied input;
-3. of each run only the *local windows* are kept: the stretches of at least ``min_window``
-   samples during which every tracking point is within ``radius_m`` of that run's reference;
+   with uniform ± ``noise`` exploration on every applied input; each run first holds the last
+   accepted path shape (ramped from rest) for ``approach_steps`` samples and then moves to its
+   reference along q (:class:`~softkoop.path_approach.PathApproach`), so that it reaches the
+   new shape from one the controller already holds;
+3. of each run (after its approach) only the *local windows* are kept: the stretches of at
+   least ``min_window`` samples during which every tracking point is within ``radius_m`` of
+   that run's reference;
 4. the next model is fitted on the newest ``keep_windows`` windows only: a local model of the
    dynamics around the path's current end, unstable modes included when the windows contain
    them (the deviation growing while the controller holds the shape);
@@ -39,6 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from softkoop._validation import as_array, positive_float, positive_int
+from softkoop.path_approach import PathApproach
 
 __all__ = ["PathIdentification", "kinematic_path_reference", "local_windows", "path_identification"]
 
@@ -106,15 +111,14 @@ def local_windows(Y, U, reference, radius_m: float, min_window: int):
     return out
 
 
-def _run(sim, ctrl, reference, rest, n_steps, ramp_steps, noise, bound, rng):
-    """One closed-loop run from rest; returns (Y, U) up to the end or to the plant's divergence
-    (then ``diverged`` is True and the run is cut before the non-finite sample)."""
+def _run(sim, ctrl, n_steps, noise, bound, rng):
+    """One closed-loop run from rest of ``ctrl`` (its own reference schedule); returns
+    (Y, U, diverged): the run up to its end, or cut before the plant's divergence."""
     sim.reset()
     Y = [np.array(sim.y, dtype=np.float64, copy=True)]
     U = []
-    for k in range(n_steps):
-        s = min(1.0, (k + 1) / ramp_steps) if ramp_steps else 1.0
-        u = np.asarray(ctrl.control(Y[-1], rest + s * (reference - rest)), dtype=float)
+    for _ in range(n_steps):
+        u = np.asarray(ctrl.control(Y[-1]), dtype=float)
         if noise:
             u = np.clip(u + rng.uniform(-noise, noise, u.shape), -bound, bound)
         try:
@@ -142,6 +146,7 @@ def path_identification(
     runs_per_step: int = 6,
     run_steps: int = 300,
     ramp_steps: int = 30,
+    approach_steps: int = 150,
     noise: float = 0.02,
     perturbation: float = 0.03,
     radius_m: float = 0.15,
@@ -172,6 +177,11 @@ def path_identification(
     runs_per_step, run_steps, ramp_steps : int
         Runs per step (the first on the path's reference, the others perturbed), samples per
         run, and samples over which each run's reference is ramped from rest.
+    approach_steps : int
+        Samples each run first holds the last accepted α's reference (ramped from rest) before
+        it moves along the path to its own reference (:class:`~softkoop.path_approach.PathApproach`):
+        the arm reaches the new shape from the nearby one the controller already holds (0:
+        straight from rest). Runs then last ``approach_steps + run_steps`` samples.
     noise : float
         Half-width of the uniform exploration noise on every applied input.
     perturbation : float
@@ -199,7 +209,8 @@ def path_identification(
         raise ValueError(f"start: the path's first α must be in (0, 1], got {start}")
     runs_per_step = positive_int(runs_per_step, "runs_per_step")
     run_steps = positive_int(run_steps, "run_steps")
-    ramp_steps = positive_int(ramp_steps, "ramp_steps", minimum=0)
+    ramp_steps = positive_int(ramp_steps, "ramp_steps")
+    approach_steps = positive_int(approach_steps, "approach_steps", minimum=0)
     noise = positive_float(noise, "noise", allow_zero=True)
     perturbation = positive_float(perturbation, "perturbation", allow_zero=True)
     keep_windows = positive_int(keep_windows, "keep_windows")
@@ -228,22 +239,31 @@ def path_identification(
         errs, new, diverged = [], [], 0
         for i in range(runs_per_step):
             rng = np.random.default_rng([seed, k, i])
-            ref = r_alpha
+            q_to = q_alpha
             if i:
-                ref = chains.decode(q_alpha + bending * rng.normal(0.0, perturbation, q0.size))
+                q_to = q_alpha + bending * rng.normal(0.0, perturbation, q0.size)
+            ref = chains.decode(q_to)
             if i and hasattr(ctrl, "reset"):
                 ctrl.reset()
             elif i:
                 ctrl = controller_factory(data[0], data[1], r_alpha)
-            Y, U, bad = _run(sim, ctrl, ref, rest, run_steps, ramp_steps, noise, bound, rng)
+            first = approach_steps if reached else 0  # no accepted shape yet: from rest
+            run = PathApproach(
+                ctrl,
+                chains,
+                rest,
+                ref,
+                via=chains.decode(q0 + reached * (q1 - q0)) if reached else None,
+                approach_steps=first,
+                ramp_steps=ramp_steps,
+            )
+            Y, U, bad = _run(sim, run, first + run_steps, noise, bound, rng)
             diverged += bad
             errs.append(
-                np.inf
-                if bad
-                else float(np.linalg.norm((Y[-1] - ref).reshape(-1, 3), axis=1).max())
+                np.inf if bad else float(np.linalg.norm((Y[-1] - ref).reshape(-1, 3), axis=1).max())
             )
-            if len(U):
-                new += local_windows(Y, U, ref, radius_m, min_window)
+            if len(U) > first:  # the windows near this run's own reference
+                new += local_windows(Y[first:], U[first:], ref, radius_m, min_window)
         windows += new
         accepted = bool(np.median(errs) < accept_m)
         steps.append(
@@ -285,6 +305,7 @@ def path_identification(
             "runs_per_step": runs_per_step,
             "run_steps": run_steps,
             "ramp_steps": ramp_steps,
+            "approach_steps": approach_steps,
             "noise": noise,
             "perturbation": perturbation,
             "radius_m": radius_m,

@@ -33,6 +33,7 @@ from softkoop.tasks.robustness_models import (
     identify_model,
     local_data,
     make_controller,
+    path_controller,
     path_local_data,
 )
 from softkoop.tasks.robustness_references import TIP_TARGET, arm_references, grid_references
@@ -247,21 +248,30 @@ def run_suite(
                     elif option == "kinematic_path":  # model-only: rounds along a path
                         if ("path", task) not in fits:
                             tic = time.perf_counter()
-                            local, res = path_local_data(
+                            local, res, via = path_local_data(
                                 fit, model, data, refs.reference[task], seed, progress=log
                             )
-                            fits[("path", task)] = (local, res, time.perf_counter() - tic)
+                            fits[("path", task)] = (local, res, via, time.perf_counter() - tic)
                         run_data = fits[("path", task)][0]
                     try:
-                        ctrl = make_controller(
-                            fit,
-                            run_data,
-                            option=option,
-                            w_d=ident.w_d,
-                            system=cfg.system,
-                            rod_model=model,
-                            reference=refs.reference[task],
-                        )
+                        if option == "kinematic_path":
+                            ctrl = path_controller(
+                                fit,
+                                run_data,
+                                rod_model=model,
+                                reference=refs.reference[task],
+                                via=fits[("path", task)][2],
+                            )
+                        else:
+                            ctrl = make_controller(
+                                fit,
+                                run_data,
+                                option=option,
+                                w_d=ident.w_d,
+                                system=cfg.system,
+                                rod_model=model,
+                                reference=refs.reference[task],
+                            )
                     except ValueError as exc:  # e.g. an undetectable disturbance model
                         rec = {
                             "system": cfg.system,
@@ -287,7 +297,7 @@ def run_suite(
                     )
                     rec = {"system": cfg.system, "controller": option, "w_d": ident.w_d, **rec}
                     if option == "kinematic_path":
-                        _, res, build_s = fits[("path", task)]
+                        _, res, _, build_s = fits[("path", task)]
                         rec["path_reached_alpha"] = res.reached_alpha
                         rec["path_steps"] = len(res.steps)
                         rec["path_build_s"] = build_s

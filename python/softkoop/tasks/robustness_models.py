@@ -22,6 +22,7 @@ __all__ = [
     "local_data",
     "make_controller",
     "moving_outputs",
+    "path_controller",
     "path_local_data",
 ]
 
@@ -256,13 +257,16 @@ def path_local_data(fit, rod_model, data, reference, seed: int, *, progress=None
     ``kinematic_path`` controller of :func:`make_controller` on the current data, with the
     dictionary of ``fit``, starting from the task-agnostic ``data`` = (Ys, Us)).
 
-    Returns ``((Ys, Us), result)``: the local windows of the last step (the open-loop ``data``
-    when the path collected none) and the :class:`~softkoop.path_identification.PathIdentification`.
+    Returns ``((Ys, Us), result, via)``: the local windows of the last step (the open-loop
+    ``data`` when the path collected none), the
+    :class:`~softkoop.path_identification.PathIdentification`, and the shape (p,) the task's
+    controller holds before it moves to the reference (:class:`softkoop.path_approach.PathApproach`:
+    the path's last accepted shape short of the reference; None when none was accepted).
     """
     import warnings
 
     from softkoop.kinematics import KinematicChains
-    from softkoop.path_identification import path_identification
+    from softkoop.path_identification import kinematic_path_reference, path_identification
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the clamped base: constant channels of the q fit
@@ -276,7 +280,25 @@ def path_local_data(fit, rod_model, data, reference, seed: int, *, progress=None
     res = path_identification(
         rod_model, chains, reference, factory, data, seed=seed, progress=progress
     )
-    return ((res.Y, res.U) if res.Y else data), res
+    below = [s["alpha"] for s in res.steps if s["accepted"] and s["alpha"] < 1.0]
+    rest = np.asarray(rod_model.simulator().y, dtype=float)
+    via = kinematic_path_reference(chains, rest, reference, max(below)) if below else None
+    return ((res.Y, res.U) if res.Y else data), res, via
+
+
+def path_controller(fit, data, *, rod_model, reference, via):
+    """The ``kinematic_path`` task controller: :func:`make_controller`'s ``kinematic_path``
+    controller on the path's local ``data``, approaching ``reference`` through ``via``
+    (:class:`softkoop.path_approach.PathApproach`, as the path's runs did)."""
+    from softkoop.kinematics import KinematicChains
+    from softkoop.path_approach import PathApproach
+
+    ctrl = make_controller(
+        fit, data, option="kinematic_path", rod_model=rod_model, reference=reference
+    )
+    rest = np.asarray(rod_model.simulator().y, dtype=float)
+    chains = ctrl.chains if hasattr(ctrl, "chains") else KinematicChains.from_rod_model(rod_model)
+    return PathApproach(ctrl, chains, rest, reference, via=via)
 
 
 def adapt_figures(ctrl) -> dict:

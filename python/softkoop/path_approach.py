@@ -1,0 +1,103 @@
+"""A controller that approaches its reference the way its identification path did.
+
+A local model identified by :func:`softkoop.path_identification.path_identification` was
+collected by runs that ramp from rest to a nearby path shape, hold it, and only then move along
+the kinematic path to the new one. Near an open-loop unstable shape the controller of that model
+works where its data were taken, and an approach straight from rest can leave that region for
+good. :class:`PathApproach` therefore replaces the reference it is given by the same schedule,
+built from the task's reference (which the controller knows) and the rest shape only:
+
+* ``0 ≤ k < approach_steps``: the reference is ramped from rest (linearly in positions, over
+  ``ramp_steps``) to the shape ``via`` (e.g. the last path point the controller held before
+  the end, :func:`softkoop.path_identification.kinematic_path_reference`);
+* then it moves from ``via`` to the task's reference linearly in the kinematic coordinates q
+  over ``ramp_steps`` and stays there.
+
+Without ``via`` it is the plain ramp from rest to the reference.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from softkoop._validation import as_array, positive_int
+
+__all__ = ["PathApproach"]
+
+
+class PathApproach:
+    """Wrap ``controller`` (``control(y, r) -> u``) so that it tracks the path schedule to
+    ``reference`` (module docstring) whatever reference it is given.
+
+    Parameters
+    ----------
+    controller : object with ``control(y_measured, reference)``, ``timings``, ``qp_failures``
+        and ``reset()`` (e.g. :class:`~softkoop.kinematic_offset_free.KinematicOffsetFreeMPC`).
+    chains : softkoop.kinematics.KinematicChains
+    rest, reference : (p,) arrays
+        The rest shape and the task's reference [m].
+    via : (p,) array, optional
+        The shape [m] held before the move to the reference (default none: straight from
+        rest).
+    approach_steps, ramp_steps : int
+        Samples of the hold phase (ramp included) and of each ramp.
+    """
+
+    def __init__(
+        self,
+        controller,
+        chains,
+        rest,
+        reference,
+        *,
+        via=None,
+        approach_steps: int = 150,
+        ramp_steps: int = 30,
+    ):
+        p = int(chains.n_outputs)
+        self.controller, self.chains = controller, chains
+        self.rest = as_array(rest, "rest", shape=(p,)).copy()
+        self.reference = as_array(reference, "reference", shape=(p,)).copy()
+        self.via = None if via is None else as_array(via, "via", shape=(p,)).copy()
+        self.approach_steps = positive_int(approach_steps, "approach_steps", minimum=0)
+        self.ramp_steps = positive_int(ramp_steps, "ramp_steps")
+        self._q1 = chains.encode(self.reference)
+        self._q_via = None if self.via is None else chains.encode(self.via)
+        self._k = 0
+
+    def reference_at(self, k: int) -> np.ndarray:
+        """The scheduled reference (p,) [m] of sample k of a run."""
+        first = 0 if self.via is None else self.approach_steps
+        if k < first:
+            s = min(1.0, (k + 1) / self.ramp_steps)
+            return self.rest + s * (self.via - self.rest)
+        s = min(1.0, (k + 1 - first) / self.ramp_steps)
+        if s >= 1.0:
+            return self.reference
+        if not first:
+            return self.rest + s * (self.reference - self.rest)
+        return self.chains.decode(self._q_via + s * (self._q1 - self._q_via))
+
+    def control(self, y_measured, reference=None) -> np.ndarray:
+        """Input u_k (m,) from the measured outputs y_k (p,); ``reference`` is ignored (the
+        schedule to the task's reference stands in for it)."""
+        r = self.reference_at(self._k)
+        self._k += 1
+        return self.controller.control(y_measured, r)
+
+    def reset(self) -> None:
+        """Restart the schedule and reset the wrapped controller."""
+        self._k = 0
+        self.controller.reset()
+
+    @property
+    def timings(self) -> dict:
+        return self.controller.timings
+
+    @property
+    def qp_failures(self) -> int:
+        return self.controller.qp_failures
+
+    @property
+    def last_target(self):
+        return self.controller.last_target

@@ -1,0 +1,60 @@
+"""The path approach: the schedule it tracks instead of the given reference, and bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import softkoop.rod as rod
+from softkoop.kinematics import KinematicChains
+from softkoop.path_approach import PathApproach
+
+
+class _Recorder:
+    """A stand-in controller that records the references it is given."""
+
+    def __init__(self):
+        self.refs, self.timings, self.qp_failures, self.last_target = [], {"total": []}, 0, None
+
+    def control(self, y, r):
+        self.refs.append(np.array(r))
+        return np.zeros(3)
+
+    def reset(self):
+        self.refs = []
+
+
+@pytest.fixture(scope="module")
+def shapes():
+    arm = rod.soft_arm(n_elements=6)
+    u = np.r_[np.zeros(5), np.full(5, 0.3)]
+    Y = np.asarray(arm.simulate(np.repeat(u[None], 200, axis=0)).y)
+    chains = KinematicChains.from_rod_model(arm)
+    return chains, Y[0], Y[100], Y[-1]
+
+
+def test_holds_the_via_shape_then_moves_to_the_reference_along_q(shapes):
+    chains, rest, via, ref = shapes
+    rec = _Recorder()
+    ctrl = PathApproach(rec, chains, rest, ref, via=via, approach_steps=10, ramp_steps=4)
+    for _ in range(20):
+        ctrl.control(rest, rest + 1.0)  # the given reference is ignored
+    r = np.array(rec.refs)
+    np.testing.assert_allclose(r[0], rest + 0.25 * (via - rest))
+    np.testing.assert_allclose(r[3:10], np.repeat(via[None], 7, axis=0), atol=1e-12)
+    q_via, q_ref = chains.encode(via), chains.encode(ref)
+    np.testing.assert_allclose(chains.encode(r[11]), q_via + 0.5 * (q_ref - q_via), atol=1e-9)
+    np.testing.assert_allclose(r[13:], np.repeat(ref[None], 7, axis=0))
+    ctrl.reset()
+    assert rec.refs == [] and ctrl.reference_at(0).shape == ref.shape
+
+
+def test_without_via_it_is_the_ramp_from_rest(shapes):
+    chains, rest, _, ref = shapes
+    ctrl = PathApproach(_Recorder(), chains, rest, ref, ramp_steps=5)
+    np.testing.assert_allclose(ctrl.reference_at(1), rest + 0.4 * (ref - rest))
+    np.testing.assert_allclose(ctrl.reference_at(7), ref)
+    with pytest.raises(ValueError, match="via"):
+        PathApproach(_Recorder(), chains, rest, ref, via=ref[:-1])
+    with pytest.raises(ValueError, match="ramp_steps"):
+        PathApproach(_Recorder(), chains, rest, ref, ramp_steps=0)
