@@ -26,7 +26,8 @@ This module walks there instead (a continuation in the kinematic coordinates q o
    them (the deviation growing while the controller holds the shape);
 5. a step whose runs end farther than ``accept_m`` (median over its runs) from their
    references is not accepted: the path retries from the last accepted α with half the step
-   (down to ``min_step``; then it stops and reports how far it got).
+   (down to ``min_step``; then it stops and reports how far it got); an accepted step doubles
+   a halved step again, up to ``step``.
 
 The controller sees only its measured outputs, its references and its own inputs (the plant is
 driven sample by sample through ``simulator()``); the references are chosen from the task's
@@ -153,6 +154,7 @@ def path_identification(
     min_window: int = 12,
     keep_windows: int = 20,
     accept_m: float = 0.05,
+    max_steps: int = 40,
     input_bound: float = 1.0,
     progress: Callable[[str], None] | None = None,
 ) -> PathIdentification:
@@ -191,6 +193,8 @@ def path_identification(
         The local windows (:func:`local_windows`) and how many of the newest the model keeps.
     accept_m : float
         A step is accepted when its runs' median final error is below this [m].
+    max_steps : int
+        The most steps tried (the identification's budget: each costs ``runs_per_step`` runs).
     input_bound : float
         Inputs are clipped to [−bound, bound] after the exploration noise.
     progress : callable, optional
@@ -203,7 +207,8 @@ def path_identification(
     p = int(chains.n_outputs)
     reference = as_array(reference, "reference", shape=(p,))
     start = positive_float(start, "start")
-    step = positive_float(step, "step")
+    step = initial_step = positive_float(step, "step")
+    max_steps = positive_int(max_steps, "max_steps")
     min_step = positive_float(min_step, "min_step")
     if not start <= 1.0:
         raise ValueError(f"start: the path's first α must be in (0, 1], got {start}")
@@ -284,13 +289,14 @@ def path_identification(
         k += 1
         if accepted:
             reached = alpha
-            if alpha >= 1.0:
+            if alpha >= 1.0 or k >= max_steps:
                 break
+            step = min(initial_step, 2.0 * step)  # regrow a halved step after a success
             alpha = min(1.0, alpha + step)
         else:
             step *= 0.5
-            if not reached or step < min_step:  # nothing to continue from, or too small a step
-                break
+            if not reached or step < min_step or k >= max_steps:
+                break  # nothing to continue from, too small a step, or the budget is spent
             alpha = min(1.0, reached + step)
     Yw = [w[0] for w in windows[-keep_windows:]]
     Uw = [w[1] for w in windows[-keep_windows:]]
