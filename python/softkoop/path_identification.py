@@ -61,7 +61,9 @@ class PathIdentification:
     reached_alpha : float, the last accepted α (1.0: the path reached the task's reference)
     steps : list of dict per step tried: ``alpha``, ``accepted``, ``final_error_m`` (median of
         the runs' final max point distance to their references), ``best_error_m`` (their
-        minimum), ``windows`` (collected in the step), ``diverged`` (runs whose plant diverged)
+        minimum), ``windows`` (collected in the step), ``diverged`` (runs whose plant
+        diverged), ``approach_error_m`` (median error to the last accepted shape at the end of
+        the approach hold; None for steps from rest)
     info : dict of the settings
     """
 
@@ -241,7 +243,7 @@ def path_identification(
         q_alpha = q0 + alpha * (q1 - q0)
         r_alpha = chains.decode(q_alpha)
         ctrl = controller_factory(data[0], data[1], r_alpha)
-        errs, new, diverged = [], [], 0
+        errs, held, new, diverged = [], [], [], 0
         for i in range(runs_per_step):
             rng = np.random.default_rng([seed, k, i])
             q_to = q_alpha
@@ -264,6 +266,12 @@ def path_identification(
             )
             Y, U, bad = _run(sim, run, first + run_steps, noise, bound, rng)
             diverged += bad
+            if first:  # how well it held the last accepted shape before the move
+                held.append(
+                    float(np.linalg.norm((Y[first] - run.via).reshape(-1, 3), axis=1).max())
+                    if len(Y) > first
+                    else np.inf
+                )
             errs.append(
                 np.inf if bad else float(np.linalg.norm((Y[-1] - ref).reshape(-1, 3), axis=1).max())
             )
@@ -279,12 +287,14 @@ def path_identification(
                 "best_error_m": float(np.min(errs)),
                 "windows": len(new),
                 "diverged": int(diverged),
+                "approach_error_m": float(np.median(held)) if held else None,
             }
         )
         if progress is not None:
             progress(
                 f"path step {k}: alpha {alpha:.4f} {'accepted' if accepted else 'rejected'}, "
                 f"median final error {np.median(errs):.4f} m, {len(new)} windows"
+                + (f", approach hold error {np.median(held):.4f} m" if held else "")
             )
         k += 1
         if accepted:
