@@ -24,7 +24,10 @@ This module walks there instead (a continuation in the kinematic coordinates q o
 4. the next model is fitted on the newest ``keep_windows`` windows only: a local model of the
    dynamics around the path's current end, unstable modes included when the windows contain
    them (the deviation growing while the controller holds the shape);
-5. a step whose runs end farther than ``accept_m`` (median over its runs) from their
+5. a model refitted on closed-loop windows can be worse than the model that collected them: a
+   step whose runs no longer hold the last accepted shape during their approach (median error
+   ≥ ``accept_m``) is retried once on the model of the last accepted step;
+6. a step whose runs end farther than ``accept_m`` (median over its runs) from their
    references is not accepted: the path retries from the last accepted α with half the step
    (down to ``min_step``; then it stops and reports how far it got); an accepted step doubles
    a halved step again, up to ``step``.
@@ -55,15 +58,17 @@ class PathIdentification:
 
     Attributes
     ----------
-    Y, U : lists of (T_i + 1, p) outputs [m] and (T_i + 1, m) inputs: the local windows of the
-        last fit (inputs padded by repeating the last one, as the estimators accept); empty when
-        no window was ever collected (then the open-loop data are the model's)
+    Y, U : lists of (T_i + 1, p) outputs [m] and (T_i + 1, m) inputs: the data of the model of
+        the last accepted step (local windows, inputs padded by repeating the last one, as the
+        estimators accept; the open-loop data when that was the first step); empty when no step
+        was accepted
     reached_alpha : float, the last accepted α (1.0: the path reached the task's reference)
     steps : list of dict per step tried: ``alpha``, ``accepted``, ``final_error_m`` (median of
         the runs' final max point distance to their references), ``best_error_m`` (their
         minimum), ``windows`` (collected in the step), ``diverged`` (runs whose plant
         diverged), ``approach_error_m`` (median error to the last accepted shape at the end of
-        the approach hold; None for steps from rest)
+        the approach hold; None for steps from rest), ``retry`` (the step ran on the last
+        accepted step's model)
     info : dict of the settings
     """
 
@@ -238,8 +243,11 @@ def path_identification(
     windows: list = []
     steps: list = []
     reached, alpha, k = 0.0, min(start, 1.0), 0
+    held_data, retry = None, False  # the data of the last accepted step's model
     while True:
         data = (Y0, U0) if not windows else tuple(map(list, zip(*windows[-keep_windows:])))
+        if retry:
+            data = held_data
         q_alpha = q0 + alpha * (q1 - q0)
         r_alpha = chains.decode(q_alpha)
         ctrl = controller_factory(data[0], data[1], r_alpha)
@@ -288,6 +296,7 @@ def path_identification(
                 "windows": len(new),
                 "diverged": int(diverged),
                 "approach_error_m": float(np.median(held)) if held else None,
+                "retry": retry,
             }
         )
         if progress is not None:
@@ -295,10 +304,16 @@ def path_identification(
                 f"path step {k}: alpha {alpha:.4f} {'accepted' if accepted else 'rejected'}, "
                 f"median final error {np.median(errs):.4f} m, {len(new)} windows"
                 + (f", approach hold error {np.median(held):.4f} m" if held else "")
+                + (" (the last accepted model)" if retry else "")
             )
         k += 1
+        lost = bool(held) and np.median(held) >= accept_m
+        if not accepted and lost and not retry and held_data is not None and k < max_steps:
+            retry = True  # the refit lost the shape its data came from: keep the model that held it
+            continue
+        retry = False
         if accepted:
-            reached = alpha
+            reached, held_data = alpha, data
             if alpha >= 1.0 or k >= max_steps:
                 break
             step = min(initial_step, 2.0 * step)  # regrow a halved step after a success
@@ -308,8 +323,7 @@ def path_identification(
             if not reached or step < min_step or k >= max_steps:
                 break  # nothing to continue from, too small a step, or the budget is spent
             alpha = min(1.0, reached + step)
-    Yw = [w[0] for w in windows[-keep_windows:]]
-    Uw = [w[1] for w in windows[-keep_windows:]]
+    Yw, Uw = ([], []) if held_data is None else (list(held_data[0]), list(held_data[1]))
     return PathIdentification(
         Y=Yw,
         U=Uw,
