@@ -257,8 +257,8 @@ def path_local_data(fit, rod_model, data, reference, seed: int, *, progress=None
     ``kinematic_path`` controller of :func:`make_controller` on the current data, with the
     dictionary of ``fit``, starting from the task-agnostic ``data`` = (Ys, Us)).
 
-    Returns ``((Ys, Us), result, via)``: the local windows of the last step (the open-loop
-    ``data`` when the path collected none), the
+    Returns ``((Ys, Us), result, via)``: the data of the last accepted step's model (local
+    windows; the open-loop ``data`` when no step was accepted), the
     :class:`~softkoop.path_identification.PathIdentification`, and the shape (p,) the task's
     controller holds before it moves to the reference (:class:`softkoop.path_approach.PathApproach`:
     the path's last accepted shape short of the reference; None when none was accepted).
@@ -290,15 +290,13 @@ def path_controller(fit, data, *, rod_model, reference, via):
     """The ``kinematic_path`` task controller: :func:`make_controller`'s ``kinematic_path``
     controller on the path's local ``data``, approaching ``reference`` through ``via``
     (:class:`softkoop.path_approach.PathApproach`, as the path's runs did)."""
-    from softkoop.kinematics import KinematicChains
     from softkoop.path_approach import PathApproach
 
     ctrl = make_controller(
         fit, data, option="kinematic_path", rod_model=rod_model, reference=reference
     )
     rest = np.asarray(rod_model.simulator().y, dtype=float)
-    chains = ctrl.chains if hasattr(ctrl, "chains") else KinematicChains.from_rod_model(rod_model)
-    return PathApproach(ctrl, chains, rest, reference, via=via)
+    return PathApproach(ctrl, ctrl.chains, rest, reference, via=via)
 
 
 def adapt_figures(ctrl) -> dict:
