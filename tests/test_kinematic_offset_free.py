@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import softkoop.rod as rod
-from helpers.arm_open_loop import piecewise_data
+from helpers.arm_open_loop import final_error, piecewise_data
 from softkoop.kinematic_model import KinematicEDMD
 from softkoop.kinematic_offset_free import KinematicOffsetFreeMPC
 from softkoop.offset_free import OffsetFreeMPC
@@ -46,23 +46,14 @@ def test_is_offset_free_mpc_on_the_kinematic_coordinates(arm, fitted):
     assert kin.timings["encode"] == [] and kin.timings["total"] == []
 
 
-def _final_error(arm, controller, target, n_steps=200):
-    sim = arm.simulator()
-    sim.reset()
-    y = np.asarray(sim.y)
-    for _ in range(n_steps):
-        y = np.asarray(sim.step_sample(controller.control(y, target)))
-    return np.linalg.norm((y - target).reshape(-1, 3), axis=1).max()
-
-
 def test_projected_integrator_removes_the_least_squares_offset(arm, fitted):
     est, data = fitted
     u_star = np.random.default_rng(7).uniform(-0.3, 0.3, arm.n_inputs)
     target = arm.simulate(np.repeat(u_star[None], 300, axis=0)).y[-1]  # a shape the arm holds
     opts = dict(residuals=data, estimator=dict(W_d=1e-3), **MPC)
-    plain = _final_error(arm, KinematicOffsetFreeMPC(est.model_, **opts), target)
+    plain = final_error(arm, KinematicOffsetFreeMPC(est.model_, **opts), target)
     integ = KinematicOffsetFreeMPC(est.model_, integral_gain=0.05, **opts)
-    with_integrator = _final_error(arm, integ, target)
+    with_integrator = final_error(arm, integ, target)
     # more coordinates than inputs: the output-disturbance target alone keeps an offset
     assert plain > 0.01
     assert with_integrator < 3e-3 and with_integrator < 0.2 * plain

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import softkoop.rod as rod
-from helpers.arm_open_loop import piecewise_data
+from helpers.arm_open_loop import final_error, piecewise_data
 from softkoop.kinematics import KinematicChains
 from softkoop.model_only import model_only_controller
 from softkoop.path_identification import (
@@ -56,15 +56,6 @@ def test_path_reference_runs_from_rest_to_the_reference(arm_data):
     assert 0 < np.abs(mid - rest).max() < np.abs(ref - rest).max()
 
 
-def _final_error(arm, ctrl, target, n_steps=200):
-    sim = arm.simulator()
-    sim.reset()
-    y = np.asarray(sim.y)
-    for _ in range(n_steps):
-        y = np.asarray(sim.step_sample(ctrl.control(y, target)))
-    return float(np.linalg.norm((y - target).reshape(-1, 3), axis=1).max())
-
-
 def test_the_path_walks_the_arm_to_a_shape_beyond_its_open_loop_data(arm_data):
     arm, Y, U = arm_data
     with warnings.catch_warnings():
@@ -80,7 +71,7 @@ def test_the_path_walks_the_arm_to_a_shape_beyond_its_open_loop_data(arm_data):
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        open_loop = _final_error(arm, factory(Y, U, target), target)
+        open_loop = final_error(arm, factory(Y, U, target), target)
         res = path_identification(
             arm,
             chains,
@@ -94,7 +85,7 @@ def test_the_path_walks_the_arm_to_a_shape_beyond_its_open_loop_data(arm_data):
             radius_m=0.05,
             accept_m=0.05,
         )
-        local = _final_error(arm, factory(res.Y, res.U, target), target)
+        local = final_error(arm, factory(res.Y, res.U, target), target)
     assert [s["alpha"] for s in res.steps][:1] == [0.5]
     assert res.reached_alpha == 1.0 and res.Y and len(res.Y) == len(res.U)
     for y, u in zip(res.Y, res.U):

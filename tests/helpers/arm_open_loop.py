@@ -12,3 +12,14 @@ def piecewise_data(arm, *, n_runs: int, n_levels: int, hold: int, amplitude: flo
     U = np.repeat(rng.uniform(-amplitude, amplitude, (n_runs, n_levels, arm.n_inputs)), hold, 1)
     Y = rod.simulate_batch(arm, np.ascontiguousarray(U), progress=False).y
     return list(np.asarray(Y)), [np.vstack([u, u[-1:]]) for u in U]
+
+
+def final_error(arm, controller, target, n_steps: int = 200) -> float:
+    """Largest tracking-point distance [m] to ``target`` after ``n_steps`` samples of
+    ``controller.control(y, target)`` on ``arm`` from rest."""
+    sim = arm.simulator()
+    sim.reset()
+    y = np.asarray(sim.y)
+    for _ in range(n_steps):
+        y = np.asarray(sim.step_sample(controller.control(y, target)))
+    return float(np.linalg.norm((y - target).reshape(-1, 3), axis=1).max())
