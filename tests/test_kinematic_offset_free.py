@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import softkoop.rod as rod
-from helpers.arm_open_loop import piecewise_data
+from helpers.arm_open_loop import final_error, piecewise_data
 from softkoop.kinematic_model import KinematicEDMD
 from softkoop.kinematic_offset_free import KinematicOffsetFreeMPC
 from softkoop.offset_free import OffsetFreeMPC
@@ -46,15 +46,6 @@ def test_is_offset_free_mpc_on_the_kinematic_coordinates(arm, fitted):
     assert kin.timings["encode"] == [] and kin.timings["total"] == []
 
 
-def _final_error(arm, controller, target, n_steps=200):
-    sim = arm.simulator()
-    sim.reset()
-    y = np.asarray(sim.y)
-    for _ in range(n_steps):
-        y = np.asarray(sim.step_sample(controller.control(y, target)))
-    return np.linalg.norm((y - target).reshape(-1, 3), axis=1).max()
-
-
 @pytest.fixture(scope="module")
 def held_offset(arm, fitted):
     """A shape the arm holds, the controller options, and the plain controller's final error
@@ -63,14 +54,14 @@ def held_offset(arm, fitted):
     u_star = np.random.default_rng(7).uniform(-0.3, 0.3, arm.n_inputs)
     target = arm.simulate(np.repeat(u_star[None], 300, axis=0)).y[-1]
     opts = dict(residuals=data, estimator=dict(W_d=1e-3), **MPC)
-    return target, opts, _final_error(arm, KinematicOffsetFreeMPC(est.model_, **opts), target)
+    return target, opts, final_error(arm, KinematicOffsetFreeMPC(est.model_, **opts), target)
 
 
 def test_projected_integrator_removes_the_least_squares_offset(arm, fitted, held_offset):
     est, _ = fitted
     target, opts, plain = held_offset
     integ = KinematicOffsetFreeMPC(est.model_, integral_gain=0.05, **opts)
-    with_integrator = _final_error(arm, integ, target)
+    with_integrator = final_error(arm, integ, target)
     # more coordinates than inputs: the output-disturbance target alone keeps an offset
     assert plain > 0.01
     assert with_integrator < 3e-3 and with_integrator < 0.2 * plain
@@ -265,7 +256,7 @@ def test_learnt_target_input_removes_the_least_squares_offset(arm, fitted, held_
     learnt = KinematicOffsetFreeMPC(
         est.model_, steady_gain_learning=dict(rate=0.05), **{**opts, "R": 0.3}
     )
-    with_learner = _final_error(arm, learnt, target)
+    with_learner = final_error(arm, learnt, target)
     assert plain > 0.01
     assert with_learner < 3e-3 and with_learner < 0.2 * plain
     assert learnt.inner.target.input_override is not None

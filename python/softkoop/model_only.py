@@ -35,6 +35,7 @@ def model_only_controller(
     steady_gain_learning=None,
     noise_model: str = "coordinates",
     noise_order: int = 2,
+    ridge: float = 0.0,
 ):
     """Identify and build the model-only controller of ``rod_model``.
 
@@ -74,6 +75,10 @@ def model_only_controller(
     noise_order : int
         Order of the finite differences of that estimate (2 or 3).
 
+    ridge : float
+        Ridge (Tikhonov) weight of the EDMD regression (``alpha`` of :class:`softkoop.EDMD`):
+        a local model fitted on a few short windows needs it; default 0.
+
     Returns
     -------
     KinematicOffsetFreeMPC (its ``model`` is the fitted KinematicModel).
@@ -86,7 +91,7 @@ def model_only_controller(
     with warnings.catch_warnings():
         # a clamped base is a constant channel of the q data; its coefficients are zeroed
         warnings.simplefilter("ignore")
-        fit = KinematicEDMD(rod_model, delays=delays, degree=degree).fit(Y, U)
+        fit = KinematicEDMD(rod_model, delays=delays, degree=degree, alpha=ridge).fit(Y, U)
         return KinematicOffsetFreeMPC(
             fit.model_,
             residuals=(Y, U),

@@ -25,6 +25,8 @@ __all__ = [
     "moving_outputs",
     "pod_controller",
     "pod_model",
+    "path_controller",
+    "path_local_data",
 ]
 
 # "model_only": the headline; the others are options (``local_data*`` use plant knowledge).
@@ -41,7 +43,9 @@ __all__ = [
 # the same with a faster output-disturbance walk (W_d 1e-3): the learnt target input does not
 # depend on d̂, so a fast d̂ corrects the MPC's prediction without moving the target;
 # "pod_modes": OffsetFreeMPC on a POD model of the moving outputs with the output disturbance on
-# its modes (softkoop.pod_model; the grid's model-only controller, :func:`pod_controller`).
+# its modes (softkoop.pod_model; the grid's model-only controller, :func:`pod_controller`);
+# "kinematic_path": kinematic_guarded on a local model of closed-loop identification rounds
+# along a path of references from rest to the task's reference (softkoop.path_identification).
 CONTROLLERS = (
     "model_only",
     "input_bias_model",
@@ -57,7 +61,10 @@ CONTROLLERS = (
     "kinematic_learnt_fast",
     "pod_modes",
     "kinematic_sensor_noise",
+    "kinematic_path",
 )
+
+PATH_RIDGE = 1e-6  # the local model's ridge: a few short windows, 66 lifted states
 
 
 @dataclass(frozen=True)
@@ -254,10 +261,17 @@ def make_controller(
             integral_gain=0.01 if option != "kinematic" and option != "kinematic_metric" else None,
             **(
                 {}
-                if option in ("kinematic_guarded", "kinematic_noise", "kinematic_sensor_noise")
+                if option
+                in (
+                    "kinematic_guarded",
+                    "kinematic_noise",
+                    "kinematic_sensor_noise",
+                    "kinematic_path",
+                )
                 else dict(hold_samples=0, residual_scale=None)
             ),
             **_noise_settings(option),
+            ridge=PATH_RIDGE if option == "kinematic_path" else 0.0,
         )
     lm = getattr(fit, "model_", fit)  # a fitted estimator or its LinearModel
     moving = moving_outputs(data[0])  # the clamped points cannot move
@@ -350,6 +364,55 @@ def pod_controller(fit, data, *, w_d: float = 1e-4):
             disturbance=mode_output_disturbance(lm),
             estimator=dict(residuals=data, W_d=w_d),
         )
+
+
+def path_local_data(fit, rod_model, data, reference, seed: int, *, progress=None):
+    """Model-only local data of a task for the ``kinematic_path`` option: closed-loop
+    identification rounds along the kinematic path from rest to ``reference`` (p,)
+    (:func:`softkoop.path_identification.path_identification`, the controller of each step the
+    ``kinematic_path`` controller of :func:`make_controller` on the current data, with the
+    dictionary of ``fit``, starting from the task-agnostic ``data`` = (Ys, Us)).
+
+    Returns ``((Ys, Us), result, via)``: the data of the last accepted step's model (local
+    windows; the open-loop ``data`` when no step was accepted), the
+    :class:`~softkoop.path_identification.PathIdentification`, and the shape (p,) the task's
+    controller holds before it moves to the reference (:class:`softkoop.path_approach.PathApproach`:
+    the path's last accepted shape short of the reference; None when none was accepted).
+    """
+    import warnings
+
+    from softkoop.kinematics import KinematicChains
+    from softkoop.path_identification import kinematic_path_reference, path_identification
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the clamped base: constant channels of the q fit
+        chains = KinematicChains.from_rod_model(rod_model, data[0])
+
+    def factory(Y, U, ref):
+        return make_controller(
+            fit, (Y, U), option="kinematic_path", rod_model=rod_model, reference=ref
+        )
+
+    res = path_identification(
+        rod_model, chains, reference, factory, data, seed=seed, progress=progress
+    )
+    below = [s["alpha"] for s in res.steps if s["accepted"] and s["alpha"] < 1.0]
+    rest = np.asarray(rod_model.simulator().y, dtype=float)
+    via = kinematic_path_reference(chains, rest, reference, max(below)) if below else None
+    return ((res.Y, res.U) if res.Y else data), res, via
+
+
+def path_controller(fit, data, *, rod_model, reference, via):
+    """The ``kinematic_path`` task controller: :func:`make_controller`'s ``kinematic_path``
+    controller on the path's local ``data``, approaching ``reference`` through ``via``
+    (:class:`softkoop.path_approach.PathApproach`, as the path's runs did)."""
+    from softkoop.path_approach import PathApproach
+
+    ctrl = make_controller(
+        fit, data, option="kinematic_path", rod_model=rod_model, reference=reference
+    )
+    rest = np.asarray(rod_model.simulator().y, dtype=float)
+    return PathApproach(ctrl, ctrl.chains, rest, reference, via=via)
 
 
 def adapt_figures(ctrl) -> dict:
