@@ -237,7 +237,7 @@ def test_pipeline_end_to_end_on_the_stand_in_arm(tmp_path, monkeypatch):
     assert (out / "figures" / "shapes_csu.png").is_file()
     # the headline: the model-only controller's suite, one line per task x scenario x seed
     suite = m["suite"]
-    assert suite["controller"] == "kinematic_guarded" and suite["seeds"] == [0]
+    assert suite["controller"] == "kinematic_sensor_noise" and suite["seeds"] == [0]
     runs = {(r["task"], r["scenario"]) for r in suite["lines"]}
     assert runs == {(t, s) for t in ("tip", "C") for s in ("nominal", "input_bias")}
     for r in suite["lines"]:
@@ -246,8 +246,8 @@ def test_pipeline_end_to_end_on_the_stand_in_arm(tmp_path, monkeypatch):
     assert entry["seeds"] == 1 and entry["worst_rmse_m"]["median"] == entry["worst_rmse_m"]["worst"]
     text = (out / "report.md").read_text()
     assert text.index("Headline: the model-only controller") < text.index("use plant knowledge")
-    assert "| kinematic_guarded | C | input_bias | 1 |" in text
-    assert "Controller `kinematic_guarded` (suite.controller)" in text
+    assert "| kinematic_sensor_noise | C | input_bias | 1 |" in text
+    assert "Controller `kinematic_sensor_noise` (suite.controller)" in text
     for task in ("tip", "C"):
         assert (out / "figures" / f"suite_recovery_{task}.png").is_file()
     with pytest.raises(run_dir.RunDirectoryExists):

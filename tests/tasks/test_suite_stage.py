@@ -20,8 +20,8 @@ from softkoop.tasks.common import Stages, validation_errors
 from softkoop.tasks.suite_stage import HEADLINE_CONTROLLERS, headline_controller
 
 
-def test_default_headline_controller_is_kinematic_guarded():
-    assert tasks.load_config()["suite"]["controller"] == "kinematic_guarded"
+def test_default_headline_controller_is_kinematic_sensor_noise():
+    assert tasks.load_config()["suite"]["controller"] == "kinematic_sensor_noise"
     for name in HEADLINE_CONTROLLERS:
         cfg = tasks.resolve_config(toy_config(models=["edmd"], suite={"controller": name}))
         assert cfg["suite"]["controller"] == name

@@ -350,10 +350,12 @@ ARM_SCHEMA: dict = {
         ),
         "controller": Field(
             str,
-            "kinematic_guarded",
+            "kinematic_sensor_noise",
             doc="the model-only controller (softkoop.tasks.robustness_models.make_controller "
             "option): model_only, input_bias_model (offset-free MPC on suite.model), kinematic, "
-            "kinematic_metric, kinematic_integral, kinematic_guarded (offset-free MPC on the "
+            "kinematic_metric, kinematic_integral, kinematic_guarded, kinematic_noise, "
+            "kinematic_sensor_noise (the guarded integrator with the measurement noise learnt "
+            "on the positions), kinematic_learnt, kinematic_learnt_fast (offset-free MPC on the "
             "kinematic coordinates, [edmd] delays and degree); the local_data options use plant "
             "knowledge and are not allowed",
         ),

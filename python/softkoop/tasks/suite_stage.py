@@ -24,7 +24,8 @@ from softkoop.tasks.robustness_scenarios import mismatched
 __all__ = ["HEADLINE_CONTROLLERS", "headline_controller", "run_suite_stage", "summarise"]
 
 # The model-only options of make_controller (not local_data*: those use the task's shot inputs;
-# not online_rls: it needs an OnlineEDMD estimator the job does not fit).
+# not online_rls: it needs an OnlineEDMD estimator the job does not fit; not kinematic_path: its
+# local model comes from identification rounds along a path, minutes per task).
 HEADLINE_CONTROLLERS = (
     "model_only",
     "input_bias_model",
@@ -32,6 +33,10 @@ HEADLINE_CONTROLLERS = (
     "kinematic_metric",
     "kinematic_integral",
     "kinematic_guarded",
+    "kinematic_noise",
+    "kinematic_sensor_noise",
+    "kinematic_learnt",
+    "kinematic_learnt_fast",
 )
 
 SUMMARY_KEYS = ("worst_rmse_m", "time_to_1cm_s", "recovery_s", "ctrl_ms_median", "ctrl_ms_max")
