@@ -1,7 +1,8 @@
 """save_state / load_state: PyElastica 1.0.0's restart files. A softkoop run restarted from its
 own file is bit-identical to the uninterrupted run; files cross between softkoop and pyelastica
 in both directions, and a pyelastica restart continued by softkoop (and the other way round)
-follows pyelastica's own restart to 1e-9 m, including the damping its load_state applies."""
+follows pyelastica's own restart to 1e-9 m, including the damping its load_state applies; the
+same for free and held rigid bodies and planes."""
 
 import json
 import os
@@ -12,6 +13,7 @@ import pytest
 elastica = pytest.importorskip("elastica")
 
 import softkoop.elastica as sk  # noqa: E402
+from helpers import contact_scripts as scripts  # noqa: E402
 from helpers.elastica_comparison import engine, straight_rod  # noqa: E402
 
 DT = 1e-4
@@ -134,21 +136,87 @@ def test_load_state_needs_a_finalized_simulator_of_the_same_size(tmp_path):
         sk.load_state(other, directory=str(tmp_path))
 
 
-def test_restart_files_refuse_systems_that_are_not_rods(tmp_path):
-    """A Plane (or a rigid body) in the simulator: save_state and load_state raise, naming the
-    system, before a file is written."""
-
-    class Sim(sk.BaseSystemCollection, sk.Constraints, sk.Contact):
-        pass
-
-    sim = Sim()
-    rod = straight_rod(sk, n=8)
-    sim.append(rod)
-    sim.append(sk.Plane(plane_origin=np.zeros(3), plane_normal=np.array([0.0, 1.0, 0.0])))
+def _bodies_script(ea):
+    """A rod falling onto a free cylinder (gravity on both, contact), a held sphere and a plane
+    under the rod (rod-plane contact): every kind of system a restart file holds."""
+    sim, rod, cylinder, _ = scripts.rod_on_body(ea, fixed=False)
+    sphere = ea.Sphere(center=np.array([0.5, 0.5, 0.0]), base_radius=0.02, density=700.0)
+    sim.append(sphere)
+    sim.constrain(sphere).using(
+        ea.FixedConstraint, constrained_position_idx=(0,), constrained_director_idx=(0,)
+    )
+    plane = ea.Plane(plane_origin=np.array([0.0, 0.0, -0.2]), plane_normal=np.array([0, 0, 1.0]))
+    sim.append(plane)
+    sim.detect_contact_between(rod, plane).using(ea.RodPlaneContact, k=1e3, nu=1.0)
+    sim.add_forcing_to(cylinder).using(ea.GravityForces, acc_gravity=np.array([0, 0, -9.80665]))
     sim.finalize()
-    target = tmp_path / "saved"
-    with pytest.raises(NotImplementedError, match="system 1 \\(Plane\\)"):
-        sk.save_state(sim, directory=str(target))
-    assert not target.exists()
-    with pytest.raises(NotImplementedError, match="load_state of system 1"):
-        sk.load_state(sim, directory=str(target))
+    return sim, rod, cylinder
+
+
+def _bodies_restarted(writer, reader, directory):
+    sim, _, _ = _bodies_script(engine(writer))
+    t = _steps(engine(writer), sim, np.float64(0.0), N)
+    engine(writer).save_state(sim, directory=str(directory), time=t)
+    sim2, rod2, cylinder2 = _bodies_script(engine(reader))
+    assert engine(reader).load_state(sim2, directory=str(directory)) == t
+    _steps(engine(reader), sim2, t, N)
+    return rod2, cylinder2
+
+
+_BODY_STATE = ("position_collection", "velocity_collection", "director_collection", "omega_collection")
+
+
+def test_restart_with_bodies_and_planes_is_bit_identical(tmp_path):
+    sim, rod, cylinder = _bodies_script(sk)
+    x0 = cylinder.position_collection.copy()
+    _steps(sk, sim, np.float64(0.0), 2 * N)
+    rod2, cylinder2 = _bodies_restarted("softkoop.elastica", "softkoop.elastica", tmp_path)
+    assert np.max(np.abs(cylinder.position_collection - x0)) > 1e-4  # the free body moved
+    for name in _BODY_STATE:
+        np.testing.assert_array_equal(getattr(cylinder2, name), getattr(cylinder, name), name)
+        np.testing.assert_array_equal(getattr(rod2, name), getattr(rod, name), err_msg=name)
+
+
+@pytest.mark.parametrize(
+    "writer,reader", [("elastica", "softkoop.elastica"), ("softkoop.elastica", "elastica")]
+)
+def test_restart_with_bodies_crosses_engines(tmp_path, writer, reader):
+    ref_rod, ref_body = _bodies_restarted("elastica", "elastica", tmp_path / "ref")
+    rod, body = _bodies_restarted(writer, reader, tmp_path / "cross")
+    for name in _BODY_STATE:
+        np.testing.assert_allclose(getattr(body, name), getattr(ref_body, name), 0, 1e-9, name)
+    for name in ("position_collection", "velocity_collection"):
+        np.testing.assert_allclose(getattr(rod, name), getattr(ref_rod, name), 0, 1e-9, name)
+
+
+def test_body_and_plane_files_have_pyelastica_layout(tmp_path):
+    for name, sub in (("elastica", "ref"), ("softkoop.elastica", "ours")):
+        sim, _, _ = _bodies_script(engine(name))
+        engine(name).save_state(sim, directory=str(tmp_path / sub))
+    ref_files = sorted(f for f in os.listdir(tmp_path / "ref") if not f.startswith("MemoryBlock"))
+    assert sorted(os.listdir(tmp_path / "ours")) == ref_files
+    assert ref_files == [
+        "CosseratRod_0.npz", "Cylinder_1.npz", "Plane_3.npz", "Sphere_2.npz", "meta.json",
+    ]  # fmt: skip
+    for f in ref_files[1:-1]:
+        with np.load(tmp_path / "ref" / f) as ref, np.load(tmp_path / "ours" / f) as ours:
+            assert sorted(ours.files) == sorted(ref.files), f
+            for k in ref.files:
+                assert ours[k].shape == ref[k].shape, (f, k)
+                np.testing.assert_allclose(ours[k], ref[k], rtol=1e-15, atol=1e-15, err_msg=k)
+
+
+def test_load_state_refuses_other_planes_and_bodies(tmp_path):
+    """What the engine took at finalize (a plane, a body's mass) must match the file."""
+    sim, _, _ = _bodies_script(sk)
+    sk.save_state(sim, directory=str(tmp_path))
+    for f, key in (("Plane_3.npz", "normal"), ("Cylinder_1.npz", "mass")):
+        with np.load(tmp_path / f) as data:
+            entries = dict(data)
+        entries[key] = entries[key] * 0.5
+        np.savez(tmp_path / f, **entries)
+        with pytest.raises(ValueError, match=key):
+            sk.load_state(_bodies_script(sk)[0], directory=str(tmp_path))
+        entries[key] = entries[key] * 2.0
+        np.savez(tmp_path / f, **entries)
+    sk.load_state(_bodies_script(sk)[0], directory=str(tmp_path))  # restored: loads again

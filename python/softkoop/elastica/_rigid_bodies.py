@@ -37,6 +37,7 @@ class RigidBody:
     REQUISITE_MODULES: list = []
     n_nodes = 1
     n_elems = 1
+    engine_body = None  # index of this body in the engine once finalized free (bind_engine)
 
     def add_to_engine(self, engine, name: str) -> int:
         """Copy this free body into ``engine`` (validated there); returns its body index."""
@@ -72,6 +73,7 @@ class RigidBody:
             view = engine.body_view(body, attr)
             view[...] = getattr(self, attr)  # loads added before finalize are kept
             setattr(self, attr, view)
+        self.engine_body = body
 
     def compute_position_center_of_mass(self):
         """Centre of mass (3,) [m]."""
