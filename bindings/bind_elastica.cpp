@@ -23,6 +23,7 @@
 #include "softkoop/rod/laplace_dissipation_filter.hpp"
 #include "softkoop/rod/restart_constraints.hpp"
 #include "softkoop/rod/rigid_body.hpp"
+#include "softkoop/rod/rigid_body_forcing.hpp"
 #include "softkoop/rod/rigid_body_gravity.hpp"
 #include "softkoop/rod/ring_periodic_boundary.hpp"
 #include "softkoop/rod/sinusoidal_endpoint_forces.hpp"
@@ -196,6 +197,13 @@ py::array view_of(Engine& e, py::handle owner, int rod_idx, const std::string& n
   if (name == "voronoi_dilatation") return scalar(r.voronoi_dilatation);
   if (name == "rest_voronoi_lengths") return scalar(r.rest_voronoi_lengths);
   throw InvalidArgument("view: unknown rod attribute '" + name + "'");
+}
+
+/// Add a rigid-body forcing after checking the body index (InvalidArgument if out of range).
+void add_body_forcing(Engine& e, int body, rod::RigidBodyForcing f) {
+  if (body < 0 || body >= static_cast<int>(e.sys.bodies().size()))
+    throw InvalidArgument("body index " + std::to_string(body) + " out of range");
+  e.sys.add_interaction(std::make_unique<rod::RigidBodyForcing>(std::move(f)));
 }
 
 /// Zero-copy numpy view of a free body's array in PyElastica's (3, 1) / (3, 3, 1) layout.
@@ -419,6 +427,46 @@ void bind_elastica(py::module_& root) {
           },
           py::arg("body"), py::arg("acc_gravity"),
           "GravityForces on a free rigid body: acc_gravity (3,) [m/s²].")
+      .def(
+          "add_rigid_body_endpoint_forces",
+          [](Engine& e, int body, const py::array& start, const py::array& end, double ramp) {
+            add_body_forcing(e, body, rod::RigidBodyForcing::endpoint_forces(
+                                          body, to_vec3(start, "start_force"),
+                                          to_vec3(end, "end_force"), ramp));
+          },
+          py::arg("body"), py::arg("start_force"), py::arg("end_force"), py::arg("ramp_up_time"),
+          "EndpointForces on a free rigid body: start_force, end_force (3,) [N, lab], both on "
+          "its one node, ramped over ramp_up_time [s].")
+      .def(
+          "add_rigid_body_uniform_forces",
+          [](Engine& e, int body, const py::array& force) {
+            add_body_forcing(e, body,
+                             rod::RigidBodyForcing::uniform_forces(body, to_vec3(force, "force")));
+          },
+          py::arg("body"), py::arg("force"),
+          "UniformForces on a free rigid body: force (3,) [N, lab] (PyElastica's end-node "
+          "halves cancel it).")
+      .def(
+          "add_rigid_body_uniform_torques",
+          [](Engine& e, int body, const py::array& torque) {
+            add_body_forcing(
+                e, body, rod::RigidBodyForcing::uniform_torques(body, to_vec3(torque, "torque")));
+          },
+          py::arg("body"), py::arg("torque"),
+          "UniformTorques on a free rigid body: torque (3,) [N·m, lab].")
+      .def(
+          "add_rigid_body_endpoint_forces_sinusoidal",
+          [](Engine& e, int body, double start_mag, double end_mag, double ramp,
+             const py::array& normal, const py::array& roll) {
+            add_body_forcing(e, body,
+                             rod::RigidBodyForcing::endpoint_forces_sinusoidal(
+                                 body, start_mag, end_mag, ramp, to_vec3(normal, "normal"),
+                                 to_vec3(roll, "roll")));
+          },
+          py::arg("body"), py::arg("start_force_mag"), py::arg("end_force_mag"),
+          py::arg("ramp_up_time"), py::arg("normal"), py::arg("roll"),
+          "EndpointForcesSinusoidal on a free rigid body: magnitudes [N], ramp_up_time [s], "
+          "normal and roll (3,) as PyElastica's.")
       .def(
           "add_cylinder_plane_contact",
           [](Engine& e, int body, const py::array& origin, const py::array& normal, double k,

@@ -138,10 +138,59 @@ def test_rod_hits_free_body(sphere, stepper):
     np.testing.assert_allclose(ps - ps[0], np.outer(t, m_rod * G), rtol=0, atol=1e-12)
 
 
+# The rod forcings PyElastica's classes apply to a rigid body (one node and one element).
+BODY_FORCINGS = {
+    "EndpointForces": lambda ea: (
+        ea.EndpointForces, (np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.5])),
+        dict(ramp_up_time=0.05),
+    ),
+    "UniformForces": lambda ea: (ea.UniformForces, (2.0, np.array([1.0, 0.0, 0.0])), {}),
+    "UniformTorques": lambda ea: (ea.UniformTorques, (1e-3, np.array([0.3, 0.0, 1.0])), {}),
+    "EndpointForcesSinusoidal": lambda ea: (
+        ea.EndpointForcesSinusoidal, (0.5, 0.3),
+        dict(ramp_up_time=0.05, tangent_direction=np.array([0.0, 0.0, 1.0]),
+             normal_direction=np.array([0.0, 1.0, 0.0])),
+    ),
+}  # fmt: skip
+
+
+def _forced_cylinder(ea, forcing, stepper):
+    """A spinning, moving free cylinder under gravity and ``forcing`` (a BODY_FORCINGS key, or
+    None for gravity alone)."""
+    cylinder = ea.Cylinder(
+        start=np.array([0.1, 0.0, 0.2]), direction=np.array([0.0, 0.6, 0.8]),
+        normal=np.array([1.0, 0.0, 0.0]), base_length=0.2, base_radius=0.02, density=500.0,
+    )  # fmt: skip
+    cylinder.omega_collection[:, 0] = [0.3, 1.0, -0.5]
+    cylinder.velocity_collection[:, 0] = [0.1, 0.0, 0.0]
+    sim, store = _body_alone(ea, cylinder, gravity=True)
+    if forcing is not None:
+        cls, args, kwargs = BODY_FORCINGS[forcing](ea)
+        sim.add_forcing_to(cylinder).using(cls, *args, **kwargs)
+    scripts.integrate(ea, sim, 1500, DT, stepper)
+    return scripts.columns(store)
+
+
+@pytest.mark.parametrize("stepper", ["PositionVerlet", "PEFRL"])
+@pytest.mark.parametrize("forcing", sorted(BODY_FORCINGS))
+def test_forcings_on_a_free_body_match_pyelastica(forcing, stepper):
+    ref = _forced_cylinder(elastica, forcing, stepper)
+    got = _forced_cylinder(sk, forcing, stepper)
+    for name, r, s in zip(("position", "velocity", "directors", "omega"), ref, got):
+        np.testing.assert_allclose(s, r, rtol=0, atol=1e-9, err_msg=name)
+    # The forcing acted, except UniformForces, whose end-node halves cancel it in PyElastica.
+    unforced = _forced_cylinder(sk, None, stepper)
+    change = max(np.abs(g - u).max() for g, u in zip(got, unforced))
+    if forcing == "UniformForces":
+        assert change < 1e-12
+    else:
+        assert change > 1e-3
+
+
 def test_free_body_rejects_other_forcings():
     sim, store = _body_alone(sk, sk.Sphere(np.zeros(3), 0.02, 800.0), gravity=False)
-    sim.add_forcing_to(sim[1]).using(sk.UniformForces, force=1.0, direction=np.array([1.0, 0, 0]))
-    with pytest.raises(NotImplementedError, match="GravityForces"):
+    sim.add_forcing_to(sim[1]).using(sk.SlenderBodyTheory, dynamic_viscosity=1.0)
+    with pytest.raises(NotImplementedError, match="SlenderBodyTheory.*UniformTorques"):
         sim.finalize()
 
 

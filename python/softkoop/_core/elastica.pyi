@@ -64,9 +64,25 @@ class Engine:
         """
         Add a free rigid body ('Cylinder' | 'Sphere'): position, velocity (3,) [m, m/s, lab], omega (3,) [rad/s, body frame], directors (3, 3) (rows d1, d2, d3), mass [kg], inertia and its inverse (3, 3) [kg·m², body frame], radius and length [m]. Returns its body index.
         """
+    def add_rigid_body_endpoint_forces(self, body: typing.SupportsInt | typing.SupportsIndex, start_force: numpy.ndarray, end_force: numpy.ndarray, ramp_up_time: typing.SupportsFloat | typing.SupportsIndex) -> None:
+        """
+        EndpointForces on a free rigid body: start_force, end_force (3,) [N, lab], both on its one node, ramped over ramp_up_time [s].
+        """
+    def add_rigid_body_endpoint_forces_sinusoidal(self, body: typing.SupportsInt | typing.SupportsIndex, start_force_mag: typing.SupportsFloat | typing.SupportsIndex, end_force_mag: typing.SupportsFloat | typing.SupportsIndex, ramp_up_time: typing.SupportsFloat | typing.SupportsIndex, normal: numpy.ndarray, roll: numpy.ndarray) -> None:
+        """
+        EndpointForcesSinusoidal on a free rigid body: magnitudes [N], ramp_up_time [s], normal and roll (3,) as PyElastica's.
+        """
     def add_rigid_body_gravity(self, body: typing.SupportsInt | typing.SupportsIndex, acc_gravity: numpy.ndarray) -> None:
         """
         GravityForces on a free rigid body: acc_gravity (3,) [m/s²].
+        """
+    def add_rigid_body_uniform_forces(self, body: typing.SupportsInt | typing.SupportsIndex, force: numpy.ndarray) -> None:
+        """
+        UniformForces on a free rigid body: force (3,) [N, lab] (PyElastica's end-node halves cancel it).
+        """
+    def add_rigid_body_uniform_torques(self, body: typing.SupportsInt | typing.SupportsIndex, torque: numpy.ndarray) -> None:
+        """
+        UniformTorques on a free rigid body: torque (3,) [N·m, lab].
         """
     def add_ring_boundary(self, rod: typing.SupportsInt | typing.SupportsIndex) -> None:
         """

@@ -85,12 +85,13 @@ from ._unsupported import *  # noqa: F401,F403
 from ._unsupported import __all__ as _unsupported_names
 from .utils import isqrt
 
-# PyElastica's submodules, so that `ea.typing`, `ea.utils`, ... exist as in PyElastica.
+# PyElastica's submodules, so that `ea.typing`, `ea.utils`, ... exist as in PyElastica; they are
+# in __all__ because PyElastica's star import (it has no __all__) exports them too.
 from . import (
     boundary_conditions,
     callback_functions,
     contact_forces,
-    dissipation,  # noqa: F401
+    dissipation,
     external_forces,
     joint,
     modules,
@@ -188,5 +189,18 @@ __all__ = [
     "isqrt",
     "save_state",
     "load_state",
+    "boundary_conditions",
+    "callback_functions",
+    "contact_forces",
+    "dissipation",
+    "external_forces",
+    "joint",
+    "modules",
+    "restart",
+    "rigidbody",
+    "surface",
+    "timestepper",
+    "typing",
+    "utils",
     *_unsupported_names,
 ]

@@ -1,0 +1,123 @@
+// Float order follows elastica/external_forces.py (1.0.0) on a (3, 1) body array: whole-vector
+// additions in the order the Python code makes them, products left to right.
+#include "softkoop/rod/rigid_body_forcing.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "softkoop/common/checks.hpp"
+
+namespace softkoop::rod {
+
+namespace {
+void require_body(int body) { require(body >= 0, "body: index must be >= 0"); }
+}  // namespace
+
+RigidBodyForcing RigidBodyForcing::endpoint_forces(int body, const Vec3& start, const Vec3& end,
+                                                   double ramp_up_time) {
+  require_body(body);
+  require(start.allFinite() && end.allFinite(), "start_force/end_force: must be finite");
+  require(ramp_up_time > 0 && std::isfinite(ramp_up_time), "ramp_up_time: must be > 0");
+  RigidBodyForcing f(Kind::EndpointForces, body);
+  f.a_ = start;
+  f.b_ = end;
+  f.ramp_ = ramp_up_time;
+  return f;
+}
+
+RigidBodyForcing RigidBodyForcing::uniform_forces(int body, const Vec3& force) {
+  require_body(body);
+  require(force.allFinite(), "force: must be finite");
+  RigidBodyForcing f(Kind::UniformForces, body);
+  f.a_ = force;
+  return f;
+}
+
+RigidBodyForcing RigidBodyForcing::uniform_torques(int body, const Vec3& torque) {
+  require_body(body);
+  require(torque.allFinite(), "torque: must be finite");
+  RigidBodyForcing f(Kind::UniformTorques, body);
+  f.a_ = torque;
+  return f;
+}
+
+RigidBodyForcing RigidBodyForcing::endpoint_forces_sinusoidal(int body, double start_force_mag,
+                                                              double end_force_mag,
+                                                              double ramp_up_time,
+                                                              const Vec3& normal,
+                                                              const Vec3& roll) {
+  require_body(body);
+  require(std::isfinite(start_force_mag) && std::isfinite(end_force_mag),
+          "start_force_mag/end_force_mag: must be finite");
+  require(ramp_up_time >= 0 && std::isfinite(ramp_up_time), "ramp_up_time: must be >= 0");
+  require(normal.allFinite() && roll.allFinite(),
+          "normal_direction/tangent_direction: must be finite");
+  RigidBodyForcing f(Kind::EndpointForcesSinusoidal, body);
+  f.a_ = normal;
+  f.b_ = roll;
+  f.s_ = start_force_mag;
+  f.e_ = end_force_mag;
+  f.ramp_ = ramp_up_time;
+  return f;
+}
+
+std::string RigidBodyForcing::name() const {
+  switch (kind_) {
+    case Kind::EndpointForces:
+      return "EndpointForces (rigid body)";
+    case Kind::UniformForces:
+      return "UniformForces (rigid body)";
+    case Kind::UniformTorques:
+      return "UniformTorques (rigid body)";
+    case Kind::EndpointForcesSinusoidal:
+      return "EndpointForcesSinusoidal (rigid body)";
+  }
+  return "rigid-body forcing";
+}
+
+void RigidBodyForcing::apply(std::vector<Rod>&, double) {
+  require(false, name() + ": the system has no free bodies");
+}
+
+void RigidBodyForcing::apply_with_bodies(std::vector<Rod>&, std::vector<RigidBody>& bodies,
+                                         double time) {
+  RigidBody& body = bodies.at(body_);
+  Vec3& f = body.external_forces;
+  switch (kind_) {
+    case Kind::EndpointForces: {
+      const double factor = std::min(1.0, time / ramp_);
+      f += a_ * factor;
+      f += b_ * factor;
+      return;
+    }
+    case Kind::UniformForces:
+      f += a_;
+      f -= 0.5 * a_;
+      f -= 0.5 * a_;
+      return;
+    case Kind::UniformTorques: {
+      const Mat3R& q = body.directors;
+      Vec3 t;
+      for (int i = 0; i < 3; ++i) t[i] = ((0.0 + q(i, 0) * a_[0]) + q(i, 1) * a_[1]) + q(i, 2) * a_[2];
+      body.external_torques += t;
+      return;
+    }
+    case Kind::EndpointForcesSinusoidal: {
+      if (time < ramp_) {
+        f += (-2.0 * s_) * a_;
+        f += (-2.0 * e_) * a_;
+        return;
+      }
+      constexpr double kHalfPi = 0.5 * 3.14159265358979323846;
+      const double phase = kHalfPi * (time - ramp_);
+      const double cs = std::cos(phase), sn = std::sin(phase);
+      const Vec3 start = (s_ * cs) * b_ + (s_ * sn) * a_;
+      const Vec3 end = (e_ * cs) * b_ + (e_ * sn) * a_;
+      f += start;
+      f += end;
+      return;
+    }
+  }
+}
+
+}  // namespace softkoop::rod
