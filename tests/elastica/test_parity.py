@@ -7,7 +7,6 @@ import warnings
 import numpy as np
 import pytest
 
-
 from helpers import elastica_scripts as scripts
 
 elastica = pytest.importorskip("elastica")

@@ -4,6 +4,7 @@ docs' supported list, and a stepper from the other package fails with a clear er
 
 import importlib
 import pathlib
+import pkgutil
 import re
 import types
 
@@ -29,6 +30,9 @@ SUBMODULES = (
     "contact_forces",
     "surface",
     "rigidbody",
+    "restart",
+    "rod.cosserat_rod",
+    "rod.rod_base",
 )
 # Names PyElastica's modules import from elsewhere (typing helpers, numba, scipy, ...): not
 # PyElastica API.
@@ -40,6 +44,8 @@ _FOREIGN = {
     "Generator",
     "Generic",
     "Iterable",
+    "Iterator",
+    "groupby",
     "Literal",
     "NDArray",
     "Optional",
@@ -47,6 +53,7 @@ _FOREIGN = {
     "S",
     "S1",
     "S2",
+    "Self",
     "T",
     "TYPE_CHECKING",
     "Type",
@@ -100,7 +107,7 @@ def test_submodule_names_exist_or_raise(sub):
     for name in names:
         _check_name(ours, name, sub)
     with pytest.raises(AttributeError):
-        ours.surely_not_a_pyelastica_name
+        _ = ours.surely_not_a_pyelastica_name
 
 
 def test_submodule_imports_as_scripts_write_them():
@@ -202,7 +209,7 @@ def test_rod_members_exist_or_raise():
             missing.append(name)
     assert "compute_twist" in missing and "compute_shear_energy" not in missing
     with pytest.raises(AttributeError):
-        rod.surely_not_a_rod_attribute
+        _ = rod.surely_not_a_rod_attribute
 
 
 def test_simulator_members_exist_or_raise():
@@ -289,6 +296,56 @@ def _docs_sections():
     return ticked(supported), ticked(unsupported)
 
 
+def _pyelastica_modules():
+    return sorted(m.name for m in pkgutil.walk_packages(elastica.__path__, "elastica."))
+
+
+def test_every_pyelastica_module_imports_or_raises():
+    """Each module of pyelastica 1.0.0 imports as ``softkoop.<module>`` (and then each of its
+    public names exists or raises as above), or the import raises NotImplementedError naming
+    it; the docs list each module where it belongs."""
+    text = DOCS.read_text()
+    unsupported_text = text.split("## Not supported", 1)[1].split("\n## ", 1)[0]
+    imported = []
+    for name in _pyelastica_modules():
+        short = name.removeprefix("elastica.")
+        try:
+            ours = importlib.import_module(f"softkoop.{name}")
+        except NotImplementedError as exc:
+            # It names the module, or the missing package it is in (experimental.interaction).
+            parts = name.split(".")
+            named = [".".join(parts[:i]) for i in range(2, len(parts) + 1)]
+            assert any(f"module softkoop.{m} " in str(exc) for m in named), str(exc)
+            assert "docs/elastica.md" in str(exc), str(exc)
+            assert f"`{short}`" in unsupported_text, f"{short} is not in the not-supported list"
+            continue
+        imported.append(short)
+        for n in _public_names(importlib.import_module(name)):
+            _check_name(ours, n, name)
+    assert {"rod.cosserat_rod", "timestepper.symplectic_steppers", "restart"} <= set(imported)
+    with pytest.raises(ModuleNotFoundError):
+        importlib.import_module("softkoop.elastica.surely_not_a_pyelastica_module")
+
+
+def _instances(ea):
+    """A rod, a Cylinder, a Sphere and a Plane of ``ea``."""
+    z, x = np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0])
+    return (
+        ea.CosseratRod.straight_rod(4, np.zeros(3), z, x, 1.0, 0.05, 1000.0, youngs_modulus=1e6),
+        ea.Cylinder(np.zeros(3), z, x, 0.1, 0.01, 1000.0),
+        ea.Sphere(np.zeros(3), 0.01, 1000.0),
+        ea.Plane(np.zeros(3), z),
+    )
+
+
+def test_system_instance_members_exist_or_raise():
+    """Every public member of a pyelastica rod, rigid body and plane *instance* (arrays and
+    methods) exists on softkoop's or raises NotImplementedError naming it."""
+    for theirs, ours in zip(_instances(elastica), _instances(sk)):
+        for name in sorted(n for n in dir(theirs) if not n.startswith("_")):
+            _check_name(ours, name, type(ours).__name__)
+
+
 def test_docs_list_every_pyelastica_name():
     """Each public PyElastica 1.0.0 top-level name and rod method is classified in the docs:
     names that raise here are in the not-supported list, names in the supported list work."""
@@ -305,6 +362,11 @@ def test_docs_list_every_pyelastica_name():
     )
     cases = [(sk, n) for n in _public_names(elastica)]
     cases += [(rod, n) for n in dir(elastica.CosseratRod) if not n.startswith("_")]
+    for theirs, ours in zip(_instances(elastica), _instances(sk)):  # arrays, methods
+        cases += [(ours, n) for n in dir(theirs) if not n.startswith("_")]
+    for sub in SUBMODULES:
+        ours = importlib.import_module(f"softkoop.elastica.{sub}")
+        cases += [(ours, n) for n in _public_names(importlib.import_module(f"elastica.{sub}"))]
     for owner, name in cases:
         assert name in supported | unsupported, f"{name} is in neither list of the docs"
         works = _check_name(owner, name, "docs")

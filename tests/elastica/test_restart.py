@@ -163,7 +163,12 @@ def _bodies_restarted(writer, reader, directory):
     return rod2, cylinder2
 
 
-_BODY_STATE = ("position_collection", "velocity_collection", "director_collection", "omega_collection")
+_BODY_STATE = (
+    "position_collection",
+    "velocity_collection",
+    "director_collection",
+    "omega_collection",
+)
 
 
 def test_restart_with_bodies_and_planes_is_bit_identical(tmp_path):

@@ -23,6 +23,24 @@ through a rod or the simulator, raises NotImplementedError naming it and pointin
 docs/elastica.md.
 """
 
+# PyElastica's submodules, so that `ea.typing`, `ea.utils`, ... exist as in PyElastica; they are
+# in __all__ because PyElastica's star import (it has no __all__) exports them too.
+from . import (
+    boundary_conditions,
+    callback_functions,
+    contact_forces,
+    dissipation,
+    external_forces,
+    joint,
+    modules,
+    restart,
+    rigidbody,
+    rod,
+    surface,
+    timestepper,
+    typing,
+    utils,
+)
 from ._callbacks import CallBackBaseClass, MyCallBack
 from ._constraints import (
     ConstraintBase,
@@ -67,6 +85,9 @@ from ._joints import (
     HingeJoint,
     get_relative_rotation_two_systems,
 )
+from ._missing_modules import MISSING_MODULES as _MISSING_MODULES
+from ._missing_modules import install as _install_missing_module_finder
+from ._restart import load_state, save_state
 from ._rigid_bodies import Cylinder, Sphere
 from ._rod import CosseratRod
 from ._surfaces import Plane
@@ -79,31 +100,13 @@ from ._system import (
     Damping,
     Forcing,
 )
-from ._restart import load_state, save_state
 from ._timestepper import PEFRL, PositionVerlet, extend_stepper_interface, integrate
 from ._unsupported import *  # noqa: F401,F403
 from ._unsupported import __all__ as _unsupported_names
+from ._unsupported import missing_names as _missing_names
 from .utils import isqrt
 
-# PyElastica's submodules, so that `ea.typing`, `ea.utils`, ... exist as in PyElastica; they are
-# in __all__ because PyElastica's star import (it has no __all__) exports them too.
-from . import (
-    boundary_conditions,
-    callback_functions,
-    contact_forces,
-    dissipation,
-    external_forces,
-    joint,
-    modules,
-    restart,
-    rigidbody,
-    surface,
-    timestepper,
-    typing,
-    utils,
-)
-
-from ._unsupported import missing_names as _missing_names
+_install_missing_module_finder()
 
 RodBase = CosseratRod
 BallJoint = SphericalJoint = FreeJoint  # PyElastica aliases
@@ -129,6 +132,12 @@ __getattr__ = _missing_names(
         "inv_skew_symmetrize": "PyElastica's transformation kernel",
         "rotate": "PyElastica's transformation kernel",
         "levi_civita_tensor": "PyElastica's linear-algebra kernel",
+        # PyElastica's submodules outside this layout (`ea.transformations`, ...).
+        **{
+            n: f"the module elastica.{n}: {w}"
+            for n, w in _MISSING_MODULES.items()
+            if "." not in n
+        },
     },
 )
 
@@ -198,6 +207,7 @@ __all__ = [
     "modules",
     "restart",
     "rigidbody",
+    "rod",
     "surface",
     "timestepper",
     "typing",

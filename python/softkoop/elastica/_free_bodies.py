@@ -63,8 +63,7 @@ _BODY_FORCINGS = {
     frc.UniformForces: lambda e, j, f: e.add_rigid_body_uniform_forces(j, f.force),
     frc.UniformTorques: lambda e, j, f: e.add_rigid_body_uniform_torques(j, f.torque),
     frc.EndpointForcesSinusoidal: lambda e, j, f: e.add_rigid_body_endpoint_forces_sinusoidal(
-        j, f.start_force_mag, f.end_force_mag, f.ramp_up_time, f.normal_direction,
-        f.roll_direction
+        j, f.start_force_mag, f.end_force_mag, f.ramp_up_time, f.normal_direction, f.roll_direction
     ),
 }
 

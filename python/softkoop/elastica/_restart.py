@@ -64,7 +64,10 @@ def _entries(system) -> dict:
         data = {"n_nodes": system.n_nodes, "n_elems": system.n_elems}
         data.update({k: np.float64(getattr(system, k)) for k in ("radius", "length")})
         data.update(
-            {k: np.reshape(np.float64(getattr(system, k)), 1) for k in ("density", "volume", "mass")}
+            {
+                k: np.reshape(np.float64(getattr(system, k)), 1)
+                for k in ("density", "volume", "mass")
+            }
         )
         data.update({k: np.asarray(getattr(system, k)) for k in BODY_ARRAYS})
         return data

@@ -13,7 +13,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._errors import UsageValueError
+from ._errors import DOCS_PAGE, UsageValueError, unsupported
+
+# PyElastica rigid-body members the engine runs itself (name -> what it is).
+_UNSUPPORTED_MEMBERS = {
+    "compute_internal_forces_and_torques": "a stage of PyElastica's Python stepper",
+    "update_accelerations": "a stage of PyElastica's Python stepper; the C++ engine runs it",
+    "zeroed_out_external_forces_and_torques": (
+        "a stage of PyElastica's Python stepper; the C++ engine runs it"
+    ),
+}
 
 # Arrays of a free body that become engine views at finalize (bound by `bind_engine`).
 BODY_ARRAYS = (
@@ -74,6 +83,15 @@ class RigidBody:
             view[...] = getattr(self, attr)  # loads added before finalize are kept
             setattr(self, attr, view)
         self.engine_body = body
+
+    def __getattr__(self, name):
+        # Only reached when normal lookup fails.
+        if name in _UNSUPPORTED_MEMBERS:
+            raise unsupported(
+                f"softkoop.elastica: {type(self).__name__}.{name} ({_UNSUPPORTED_MEMBERS[name]}) "
+                f"is not supported; see the supported list in {DOCS_PAGE}"
+            )
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
     def compute_position_center_of_mass(self):
         """Centre of mass (3,) [m]."""

@@ -19,3 +19,7 @@ __all__ = [
     "CallBacks",
     "Contact",
 ]
+
+# An (empty) package path: importing one of PyElastica's submodules of this module then reaches
+# softkoop.elastica's missing-module finder, which raises NotImplementedError naming it.
+__path__: list = []

@@ -9,3 +9,7 @@ __getattr__ = missing_names(
     "softkoop.elastica.rigidbody",
     {"RigidBodyBase": "rigid bodies (base class)"},
 )
+
+# An (empty) package path: importing one of PyElastica's submodules of this module then reaches
+# softkoop.elastica's missing-module finder, which raises NotImplementedError naming it.
+__path__: list = []
