@@ -89,9 +89,12 @@ def test_pulled_ring_follows_pyelastica():
     shape = lambda r: r["position"] - r["position"].mean(axis=2, keepdims=True)  # noqa: E731
     assert np.max(np.abs(shape(ref)[-1] - shape(ref)[0])) > 1e-4
     # The ring's energies are those of small deviations from a large rest curvature (2π/L):
-    # κ − κ⁰ carries the round-off of κ, ~1e-16·|κ|, so they agree to ~3e-11 of the elastic
-    # energy while the positions agree to ~1e-15 m. 1e-10 is what that conditioning allows.
-    assert_same_motion(ref, got, energy_rtol=1e-10)
+    # κ − κ⁰ carries the round-off of κ, ~1e-16·|κ| (on bitwise equal states the two engines'
+    # κ differ by ~10 ulp: their curvature kernels round differently), and the energy the
+    # round-off of positions that agree to ~1e-15 m, amplified by 1/(κ − κ⁰). 1e-11 of the
+    # elastic energy is what that conditioning allows here; the energy formulas themselves
+    # agree to 1e-15 (test_rod_methods.py::test_methods_are_pyelastica_formulas).
+    assert_same_motion(ref, got, energy_rtol=1e-11)
     # Round-off level: the ghost rates must be the undamped copies PyElastica's seam sees
     # (damped ghosts give ~3e-13 m here, still far inside 1e-9).
     assert np.max(np.abs(got["position"] - ref["position"])) < 1e-14
@@ -130,7 +133,7 @@ def _hanging_ring(ea, constraint, n_steps=1500):
 @pytest.mark.parametrize("constraint", ["one_end", "general"])
 def test_hanging_ring_follows_pyelastica(constraint):
     ref, got = run_both(_hanging_ring, constraint)
-    assert_same_motion(ref, got, energy_rtol=1e-10)  # conditioning: see the pulled ring
+    assert_same_motion(ref, got, energy_rtol=1e-12)
     assert np.max(np.abs(got["position"] - ref["position"])) < 1e-14
 
 
