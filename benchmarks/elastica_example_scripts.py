@@ -51,20 +51,38 @@ def _recorder(ea, step_skip: int, fields: tuple[str, ...], store: dict):
     return Record
 
 
-def _catenary(ea, sim, n_elem):
-    length, radius, mass, youngs = 1.0, 0.01, 0.2, 1e4
+def _straight_rod(ea, sim, n_elem, direction, normal, length, radius, density, youngs, shear):
+    """``ea.CosseratRod.straight_rod`` from the origin along ``direction`` (3,), appended to
+    ``sim``; lengths [m], density [kg/m³], moduli [Pa]."""
     rod = ea.CosseratRod.straight_rod(
         n_elem,
         np.zeros(3),
-        np.array([1.0, 0.0, 0.0]),
-        np.array([0.0, 0.0, 1.0]),
+        np.array(direction),
+        np.array(normal),
         length,
         radius,
-        mass / (np.pi * radius**2 * length),
+        density,
         youngs_modulus=youngs,
-        shear_modulus=youngs / 1.5,
+        shear_modulus=shear,
     )
     sim.append(rod)
+    return rod
+
+
+def _clamp(ea, sim, rod):
+    """OneEndFixedBC on node 0 and element 0, as the examples clamp a rod."""
+    sim.constrain(rod).using(
+        ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,)
+    )
+
+
+def _catenary(ea, sim, n_elem):
+    length, radius, mass, youngs = 1.0, 0.01, 0.2, 1e4
+    density = mass / (np.pi * radius**2 * length)
+    rod = _straight_rod(
+        ea, sim, n_elem, [1.0, 0.0, 0.0], [0.0, 0.0, 1.0], length, radius, density, youngs,
+        youngs / 1.5,
+    )  # fmt: skip
     sim.constrain(rod).using(
         ea.FixedConstraint, constrained_position_idx=(0, -1), constrained_director_idx=(0, -1)
     )
@@ -76,16 +94,8 @@ def _catenary(ea, sim, n_elem):
 
 def _dynamic_cantilever(ea, sim, n_elem):
     length, radius = 1.0, 0.02
-    rod = ea.CosseratRod.straight_rod(
-        n_elem,
-        np.zeros(3),
-        np.array([1.0, 0.0, 0.0]),
-        np.array([0.0, 1.0, 0.0]),
-        length,
-        radius,
-        2000.0,
-        youngs_modulus=1e6,
-        shear_modulus=1e6 / 1.5,
+    rod = _straight_rod(
+        ea, sim, n_elem, [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], length, radius, 2000.0, 1e6, 1e6 / 1.5
     )
     # First clamped-free bending mode (β L = 1.875104), scaled to a 1 mm/s tip speed.
     s = np.linspace(0.0, length, n_elem + 1)
@@ -97,30 +107,17 @@ def _dynamic_cantilever(ea, sim, n_elem):
         * (np.sinh(b * s) - np.sin(b * s))
     )
     rod.velocity_collection[1, :] = 1e-3 * shape / shape[-1]
-    sim.append(rod)
-    sim.constrain(rod).using(
-        ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,)
-    )
+    _clamp(ea, sim, rod)
     return rod, 1e-4, 100, ("position_collection", "velocity_collection")
 
 
 def _timoshenko(ea, sim, n_elem):
     length, radius, youngs, poisson = 3.0, 0.25, 1e6, 0.99
-    rod = ea.CosseratRod.straight_rod(
-        n_elem,
-        np.zeros(3),
-        np.array([0.0, 0.0, 1.0]),
-        np.array([0.0, 1.0, 0.0]),
-        length,
-        radius,
-        5000.0,
-        youngs_modulus=youngs,
-        shear_modulus=youngs / (2.0 * (1.0 + poisson)),
+    shear = youngs / (2.0 * (1.0 + poisson))
+    rod = _straight_rod(
+        ea, sim, n_elem, [0.0, 0.0, 1.0], [0.0, 1.0, 0.0], length, radius, 5000.0, youngs, shear
     )
-    sim.append(rod)
-    sim.constrain(rod).using(
-        ea.OneEndFixedBC, constrained_position_idx=(0,), constrained_director_idx=(0,)
-    )
+    _clamp(ea, sim, rod)
     sim.add_forcing_to(rod).using(
         ea.EndpointForces,
         np.zeros(3),

@@ -430,9 +430,10 @@ void bind_elastica(py::module_& root) {
       .def(
           "add_rigid_body_endpoint_forces",
           [](Engine& e, int body, const py::array& start, const py::array& end, double ramp) {
-            add_body_forcing(e, body, rod::RigidBodyForcing::endpoint_forces(
-                                          body, to_vec3(start, "start_force"),
-                                          to_vec3(end, "end_force"), ramp));
+            add_body_forcing(
+                e, body,
+                rod::RigidBodyForcing::endpoint_forces(body, to_vec3(start, "start_force"),
+                                                       to_vec3(end, "end_force"), ramp));
           },
           py::arg("body"), py::arg("start_force"), py::arg("end_force"), py::arg("ramp_up_time"),
           "EndpointForces on a free rigid body: start_force, end_force (3,) [N, lab], both on "

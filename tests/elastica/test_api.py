@@ -8,6 +8,7 @@ import pytest
 
 import softkoop
 import softkoop.elastica as ea
+from helpers.elastica_scripts import simulator_class
 
 elastica = pytest.importorskip("elastica")
 
@@ -20,16 +21,9 @@ def arm(n=10, module=ea, radius=0.05, density=1000.0, **kw):
     )
 
 
-class Sim(
-    ea.BaseSystemCollection,
-    ea.Constraints,
-    ea.Forcing,
-    ea.Damping,
-    ea.Connections,
-    ea.CallBacks,
-    ea.Contact,
-):
-    pass
+Sim = simulator_class(
+    ea, "Constraints", "Forcing", "Damping", "Connections", "CallBacks", "Contact"
+)
 
 
 FIELDS = [

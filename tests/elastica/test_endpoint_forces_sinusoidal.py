@@ -9,20 +9,13 @@ pytest.importorskip("elastica")
 
 import softkoop.elastica as sk  # noqa: E402
 from helpers.elastica_comparison import assert_same_motion, recorder, run_both, straight_rod  # noqa: E402
+from helpers.elastica_scripts import simulator_class  # noqa: E402
 
 DT = 1e-4
 
 
 def _jointed_rods(ea, joint, n_steps=3000):
-    class Sim(
-        ea.BaseSystemCollection,
-        ea.Constraints,
-        ea.Connections,
-        ea.Forcing,
-        ea.Damping,
-        ea.CallBacks,
-    ):
-        pass
+    Sim = simulator_class(ea, "Constraints", "Connections", "Forcing", "Damping", "CallBacks")
 
     sim = Sim()
     rod1 = straight_rod(ea, n=10, length=0.2, radius=0.01, direction=(0.0, 0.0, 1.0))

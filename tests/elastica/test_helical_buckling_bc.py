@@ -8,14 +8,14 @@ pytest.importorskip("elastica")
 
 import softkoop.elastica as sk  # noqa: E402
 from helpers.elastica_comparison import assert_same_motion, recorder, run_both, straight_rod  # noqa: E402
+from helpers.elastica_scripts import simulator_class  # noqa: E402
 
 DT = 1e-4
 TWIST = 0.05
 
 
 def _helical_buckling(ea, n_steps=1500):
-    class Sim(ea.BaseSystemCollection, ea.Constraints, ea.Damping, ea.CallBacks):
-        pass
+    Sim = simulator_class(ea, "Constraints", "Damping", "CallBacks")
 
     sim = Sim()
     rod = straight_rod(ea, n=20, length=1.0, radius=0.02)

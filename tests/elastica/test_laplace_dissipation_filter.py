@@ -7,6 +7,7 @@ import pytest
 pytest.importorskip("elastica")
 
 from helpers.elastica_comparison import assert_same_motion, engine, recorder, run_both, straight_rod  # noqa: E402
+from helpers.elastica_scripts import integrate_recorded, simulator_class  # noqa: E402
 
 DT = 1e-4
 
@@ -14,8 +15,7 @@ DT = 1e-4
 def _filtered_cantilever(ea, order, with_damper, n_steps=1500):
     """A clamped rod under a ramped end force; ``order`` None: no filter."""
 
-    class Sim(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.Damping, ea.CallBacks):
-        pass
+    Sim = simulator_class(ea, "Constraints", "Forcing", "Damping", "CallBacks")
 
     sim = Sim()
     rod = straight_rod(ea, n=20, length=1.0, radius=0.02)
@@ -30,11 +30,7 @@ def _filtered_cantilever(ea, order, with_damper, n_steps=1500):
         sim.dampen(rod).using(ea.LaplaceDissipationFilter, filter_order=order)
     if with_damper:
         sim.dampen(rod).using(ea.AnalyticalLinearDamper, uniform_damping_constant=1.0, time_step=DT)
-    store = {}
-    sim.collect_diagnostics(rod).using(recorder(ea, 100), step_skip=100, store=store)
-    sim.finalize()
-    ea.integrate(ea.PositionVerlet(), sim, n_steps * DT, n_steps, progress_bar=False)
-    return store
+    return integrate_recorded(ea, sim, rod, n_steps, DT, every=100)
 
 
 @pytest.mark.parametrize("order,with_damper", [(1, False), (3, False), (5, True)])
@@ -54,8 +50,7 @@ def test_the_filter_acts():
 def test_bad_filter_order_is_refused(bad):
     sk = engine("softkoop.elastica")
 
-    class Sim(sk.BaseSystemCollection, sk.Damping):
-        pass
+    Sim = simulator_class(sk, "Damping")
 
     sim = Sim()
     rod = straight_rod(sk)

@@ -11,6 +11,7 @@ import pytest
 elastica = pytest.importorskip("elastica")
 
 import softkoop.elastica as sk  # noqa: E402
+from helpers.elastica_scripts import simulator_class  # noqa: E402
 
 # Continuum-snake style coefficients: the ends are not zero.
 B_COEFF = np.array([3.4e-3, 3.3e-3, 4.2e-3, 2.6e-3, 3.6e-3, 3.5e-3])
@@ -44,8 +45,7 @@ def test_infinite_period_is_a_static_profile():
 
 
 def _snake(ea, period, n_steps=800, dt=5e-5):
-    class Sim(ea.BaseSystemCollection, ea.Forcing, ea.Damping):
-        pass
+    Sim = simulator_class(ea, "Forcing", "Damping")
 
     sim = Sim()
     rod = ea.CosseratRod.straight_rod(

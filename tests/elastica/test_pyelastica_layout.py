@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 import softkoop.elastica as sk
+from helpers.elastica_scripts import simulator_class, small_rod
 
 elastica = pytest.importorskip("elastica")
 
@@ -157,16 +158,7 @@ def test_user_classes_derived_from_submodule_bases_run():
         pass
 
     sim, store = Sim(), []
-    rod = sk.CosseratRod.straight_rod(
-        4,
-        np.zeros(3),
-        np.array([0.0, 0.0, 1.0]),
-        np.array([1.0, 0.0, 0.0]),
-        1.0,
-        0.05,
-        1000.0,
-        youngs_modulus=1e6,
-    )
+    rod = small_rod(sk)
     sim.append(rod)
     with pytest.warns(sk.SlowPathWarning):
         sim.add_forcing_to(rod).using(Push)
@@ -182,26 +174,8 @@ def test_top_level_names_exist_or_raise():
 
 
 def test_rod_members_exist_or_raise():
-    rod = sk.CosseratRod.straight_rod(
-        4,
-        np.zeros(3),
-        np.array([0.0, 0.0, 1.0]),
-        np.array([1.0, 0.0, 0.0]),
-        1.0,
-        0.05,
-        1000.0,
-        youngs_modulus=1e6,
-    )
-    ref = elastica.CosseratRod.straight_rod(
-        4,
-        np.zeros(3),
-        np.array([0.0, 0.0, 1.0]),
-        np.array([1.0, 0.0, 0.0]),
-        1.0,
-        0.05,
-        1000.0,
-        youngs_modulus=1e6,
-    )
+    rod = small_rod(sk)
+    ref = small_rod(elastica)
     names = {n for n in dir(ref) if not n.startswith("_")}
     missing = []
     for name in sorted(names):
@@ -242,22 +216,10 @@ def test_simulator_members_exist_or_raise():
 
 def _two_sims():
     def build(ea):
-        class Sim(ea.BaseSystemCollection, ea.Forcing):
-            pass
+        Sim = simulator_class(ea, "Forcing")
 
         sim = Sim()
-        sim.append(
-            ea.CosseratRod.straight_rod(
-                4,
-                np.zeros(3),
-                np.array([0.0, 0.0, 1.0]),
-                np.array([1.0, 0.0, 0.0]),
-                1.0,
-                0.05,
-                1000.0,
-                youngs_modulus=1e6,
-            )
-        )
+        sim.append(small_rod(ea))
         sim.finalize()
         return sim
 
@@ -331,7 +293,7 @@ def _instances(ea):
     """A rod, a Cylinder, a Sphere and a Plane of ``ea``."""
     z, x = np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0])
     return (
-        ea.CosseratRod.straight_rod(4, np.zeros(3), z, x, 1.0, 0.05, 1000.0, youngs_modulus=1e6),
+        small_rod(ea),
         ea.Cylinder(np.zeros(3), z, x, 0.1, 0.01, 1000.0),
         ea.Sphere(np.zeros(3), 0.01, 1000.0),
         ea.Plane(np.zeros(3), z),
@@ -350,16 +312,7 @@ def test_docs_list_every_pyelastica_name():
     """Each public PyElastica 1.0.0 top-level name and rod method is classified in the docs:
     names that raise here are in the not-supported list, names in the supported list work."""
     supported, unsupported = _docs_sections()
-    rod = sk.CosseratRod.straight_rod(
-        4,
-        np.zeros(3),
-        np.array([0.0, 0.0, 1.0]),
-        np.array([1.0, 0.0, 0.0]),
-        1.0,
-        0.05,
-        1000.0,
-        youngs_modulus=1e6,
-    )
+    rod = small_rod(sk)
     cases = [(sk, n) for n in _public_names(elastica)]
     cases += [(rod, n) for n in dir(elastica.CosseratRod) if not n.startswith("_")]
     for theirs, ours in zip(_instances(elastica), _instances(sk)):  # arrays, methods

@@ -15,6 +15,7 @@ elastica = pytest.importorskip("elastica")
 import softkoop.elastica as sk  # noqa: E402
 from helpers import contact_scripts as scripts  # noqa: E402
 from helpers.elastica_comparison import engine, straight_rod  # noqa: E402
+from helpers.elastica_scripts import simulator_class  # noqa: E402
 
 DT = 1e-4
 N = 400  # steps before and after the restart
@@ -24,8 +25,7 @@ def _script(ea, damped):
     """A clamped rod under gravity and a sinusoidal end force (twists both branches of the
     forcing across the restart point)."""
 
-    class Sim(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.Damping, ea.CallBacks):
-        pass
+    Sim = simulator_class(ea, "Constraints", "Forcing", "Damping", "CallBacks")
 
     sim = Sim()
     rod = straight_rod(ea, n=12, length=0.5, radius=0.01)
@@ -122,8 +122,7 @@ def test_load_state_needs_a_finalized_simulator_of_the_same_size(tmp_path):
     sim, _ = _script(sk, damped=False)
     sk.save_state(sim, directory=str(tmp_path))
 
-    class Sim(sk.BaseSystemCollection, sk.Constraints):
-        pass
+    Sim = simulator_class(sk, "Constraints")
 
     fresh = Sim()
     fresh.append(straight_rod(sk, n=12, length=0.5, radius=0.01))

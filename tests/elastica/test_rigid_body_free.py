@@ -7,6 +7,7 @@ import pytest
 
 import softkoop.elastica as sk
 from helpers import contact_scripts as scripts
+from helpers.elastica_scripts import simulator_class
 
 elastica = pytest.importorskip("elastica")
 
@@ -25,8 +26,7 @@ def _far_rod(ea):
 def _body_alone(ea, body, gravity):
     """A simulator with ``body`` and a rod far away from it."""
 
-    class Sim(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.CallBacks):
-        pass
+    Sim = simulator_class(ea, "Constraints", "Forcing", "CallBacks")
 
     sim = Sim()
     sim.append(_far_rod(ea))
@@ -197,8 +197,7 @@ def test_free_body_rejects_other_forcings():
 def _cylinder_on_plane(ea, stepper):
     """A tilted free cylinder dropped with a sideways speed onto the plane z = 0."""
 
-    class Sim(ea.BaseSystemCollection, ea.Forcing, ea.Contact, ea.CallBacks):
-        pass
+    Sim = simulator_class(ea, "Forcing", "Contact", "CallBacks")
 
     sim = Sim()
     sim.append(_far_rod(ea))

@@ -10,6 +10,7 @@ elastica = pytest.importorskip("elastica")
 
 import softkoop.elastica as sk  # noqa: E402
 from helpers.elastica_comparison import assert_same_motion, engine, recorder, run_both  # noqa: E402
+from helpers.elastica_scripts import integrate_recorded, simulator_class  # noqa: E402
 from softkoop.elastica._rod import ARRAY_FIELDS  # noqa: E402
 
 N = 16
@@ -51,8 +52,7 @@ def test_construction_matches_pyelastica():
 def _pulled_ring_simulator(ea, store):
     """The ring under gravity and damping, pulled apart at nodes 0 and N/2; finalized."""
 
-    class Sim(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.Damping, ea.CallBacks):
-        pass
+    Sim = simulator_class(ea, "Constraints", "Forcing", "Damping", "CallBacks")
 
     class PullApart(ea.NoForces):
         def apply_forces(self, system, time=np.float64(0.0)):
@@ -103,8 +103,7 @@ def test_pulled_ring_follows_pyelastica():
 def _hanging_ring(ea, constraint, n_steps=1500):
     """The upstream ring example's shape: a ring held at one node, under gravity, damped."""
 
-    class Sim(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.Damping, ea.CallBacks):
-        pass
+    Sim = simulator_class(ea, "Constraints", "Forcing", "Damping", "CallBacks")
 
     sim = Sim()
     rod = _ring(ea)
@@ -123,11 +122,7 @@ def _hanging_ring(ea, constraint, n_steps=1500):
         )
     sim.add_forcing_to(rod).using(ea.GravityForces, acc_gravity=np.array([0.0, -9.80665, 0.0]))
     sim.dampen(rod).using(ea.AnalyticalLinearDamper, damping_constant=4e-3, time_step=DT)
-    store = {}
-    sim.collect_diagnostics(rod).using(recorder(ea, 100), step_skip=100, store=store)
-    sim.finalize()
-    ea.integrate(ea.PositionVerlet(), sim, n_steps * DT, n_steps, progress_bar=False)
-    return store
+    return integrate_recorded(ea, sim, rod, n_steps, DT, every=100)
 
 
 @pytest.mark.parametrize("constraint", ["one_end", "general"])
@@ -164,8 +159,7 @@ def test_ring_restart_crosses_engines(tmp_path, writer, reader):
 
 
 def test_unsupported_operators_on_a_ring_raise_at_finalize():
-    class Sim(sk.BaseSystemCollection, sk.Constraints, sk.Forcing):
-        pass
+    Sim = simulator_class(sk, "Constraints", "Forcing")
 
     sim = Sim()
     rod = _ring(sk)
@@ -178,8 +172,7 @@ def test_unsupported_operators_on_a_ring_raise_at_finalize():
 
 
 def test_a_ring_needs_the_constraints_module():
-    class Sim(sk.BaseSystemCollection, sk.Forcing):
-        pass
+    Sim = simulator_class(sk, "Forcing")
 
     with pytest.raises(RuntimeError, match="Constraints"):
         Sim().append(_ring(sk))

@@ -8,6 +8,8 @@ import warnings
 import numpy as np
 import pytest
 
+from helpers.elastica_scripts import simulator_class
+
 elastica = pytest.importorskip("elastica")
 
 BACKENDS = ("elastica", "softkoop.elastica")
@@ -29,8 +31,7 @@ def _cantilever(ea, before=None, after=None, n_steps=600, forcing=None, at_final
     ``at_finalize(rod)`` runs right after finalize, ``after(rod)`` after a third of the steps.
     Returns what a callback sampling every 50 steps would record, as arrays."""
 
-    class Sim(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.Damping):
-        pass
+    Sim = simulator_class(ea, "Constraints", "Forcing", "Damping")
 
     sim = Sim()
     rod = ea.CosseratRod.straight_rod(

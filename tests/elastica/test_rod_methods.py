@@ -8,6 +8,8 @@ import warnings
 import numpy as np
 import pytest
 
+from helpers.elastica_scripts import simulator_class, small_rod
+
 elastica = pytest.importorskip("elastica")
 
 METHODS = (
@@ -24,8 +26,7 @@ def _swinging_rod(ea, n_steps=1500, dt=2e-5):
     """A pinned, pre-curved rod falling under gravity with a twisting end torque: every energy
     term is non-zero."""
 
-    class Sim(ea.BaseSystemCollection, ea.Constraints, ea.Forcing):
-        pass
+    Sim = simulator_class(ea, "Constraints", "Forcing")
 
     n = 15
     rest_kappa = np.zeros((3, n - 1))
@@ -112,16 +113,7 @@ def test_methods_before_finalize_match_pyelastica():
     import softkoop.elastica as sk
 
     def rod(ea):
-        r = ea.CosseratRod.straight_rod(
-            6,
-            np.zeros(3),
-            np.array([0.0, 0.0, 1.0]),
-            np.array([1.0, 0.0, 0.0]),
-            1.0,
-            0.05,
-            1000.0,
-            youngs_modulus=1e6,
-        )
+        r = small_rod(ea, 6)
         r.velocity_collection[0] = np.arange(7.0)
         r.omega_collection[1] = 1.0
         return r
@@ -140,8 +132,7 @@ def test_methods_are_pyelastica_formulas():
 
     import softkoop.elastica as sk
 
-    class Sim(sk.BaseSystemCollection, sk.Forcing):
-        pass
+    Sim = simulator_class(sk, "Forcing")
 
     rest_kappa = np.zeros((3, 7))
     rest_kappa[1] = 0.8

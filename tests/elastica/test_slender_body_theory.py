@@ -9,13 +9,13 @@ pytest.importorskip("elastica")
 
 import softkoop.elastica as sk  # noqa: E402
 from helpers.elastica_comparison import assert_same_motion, recorder, run_both, straight_rod  # noqa: E402
+from helpers.elastica_scripts import simulator_class  # noqa: E402
 
 DT = 5e-5
 
 
 def _swimmer(ea, viscosity, n_steps=2000):
-    class Sim(ea.BaseSystemCollection, ea.Forcing, ea.Damping, ea.CallBacks):
-        pass
+    Sim = simulator_class(ea, "Forcing", "Damping", "CallBacks")
 
     sim = Sim()
     rod = straight_rod(ea, n=20, length=1.0, radius=0.025)

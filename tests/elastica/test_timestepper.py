@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 import softkoop.elastica as sk
+from helpers.elastica_scripts import simulator_class
 
 elastica = pytest.importorskip("elastica")
 
@@ -25,8 +26,7 @@ def sagging_rod(ea, store, n_elem=13, step_skip=7):
     """A soft rod held at both ends, gravity and damping, and a callback every `step_skip`
     steps recording (step, time, positions, radius)."""
 
-    class Sim(ea.BaseSystemCollection, ea.Constraints, ea.Forcing, ea.Damping, ea.CallBacks):
-        pass
+    Sim = simulator_class(ea, "Constraints", "Forcing", "Damping", "CallBacks")
 
     class Record(ea.CallBackBaseClass):
         def __init__(self, step_skip):

@@ -49,7 +49,9 @@ def _recorder(ea, every):
     return Record
 
 
-def _arm(ea, n_elem=10, **kw):
+def small_rod(ea, n_elem=4, youngs_modulus=1e6, **kw):
+    """``ea.CosseratRod.straight_rod`` along z from the origin, normal x, 1 m long, radius
+    0.05 m, 1000 kg/m³; ``kw`` as straight_rod's."""
     return ea.CosseratRod.straight_rod(
         n_elem,
         np.zeros(3),
@@ -58,9 +60,13 @@ def _arm(ea, n_elem=10, **kw):
         1.0,
         0.05,
         1000.0,
-        youngs_modulus=1e7,
+        youngs_modulus=youngs_modulus,
         **kw,
     )
+
+
+def _arm(ea, n_elem=10, **kw):
+    return small_rod(ea, n_elem, youngs_modulus=1e7, **kw)
 
 
 def _finish(store):
@@ -443,3 +449,22 @@ def chain_of_three(ea, final_time=0.05, n_steps=500):
 
 SCRIPTS["tapered_precurved_beam"] = tapered_precurved_beam
 SCRIPTS["chain_of_three"] = chain_of_three
+
+
+def simulator_class(ea, *mixins: str):
+    """``class Sim(ea.BaseSystemCollection, ea.<mixin>, ...)``, the mixins named in the order
+    given (the order matters: PyElastica's finalize runs the dampers when Constraints comes
+    before Damping)."""
+    return type("Sim", (ea.BaseSystemCollection, *(getattr(ea, m) for m in mixins)), {})
+
+
+def integrate_recorded(ea, sim, rod, n_steps: int, dt: float, every: int = 100) -> dict:
+    """Record ``rod`` every ``every`` steps (`elastica_comparison.recorder`), finalize ``sim``
+    and integrate ``n_steps`` of ``dt`` [s] with PositionVerlet; the recorded dict of lists."""
+    from helpers.elastica_comparison import recorder
+
+    store = {}
+    sim.collect_diagnostics(rod).using(recorder(ea, every), step_skip=every, store=store)
+    sim.finalize()
+    ea.integrate(ea.PositionVerlet(), sim, n_steps * dt, n_steps, progress_bar=False)
+    return store

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <string>
 
 #include "softkoop/common/checks.hpp"
 
@@ -25,20 +26,21 @@ RigidBodyForcing RigidBodyForcing::endpoint_forces(int body, const Vec3& start, 
   return f;
 }
 
-RigidBodyForcing RigidBodyForcing::uniform_forces(int body, const Vec3& force) {
+RigidBodyForcing RigidBodyForcing::with_vector(Kind kind, int body, const Vec3& v,
+                                               const char* what) {
   require_body(body);
-  require(force.allFinite(), "force: must be finite");
-  RigidBodyForcing f(Kind::UniformForces, body);
-  f.a_ = force;
+  require(v.allFinite(), std::string(what) + ": must be finite");
+  RigidBodyForcing f(kind, body);
+  f.a_ = v;
   return f;
 }
 
+RigidBodyForcing RigidBodyForcing::uniform_forces(int body, const Vec3& force) {
+  return with_vector(Kind::UniformForces, body, force, "force");
+}
+
 RigidBodyForcing RigidBodyForcing::uniform_torques(int body, const Vec3& torque) {
-  require_body(body);
-  require(torque.allFinite(), "torque: must be finite");
-  RigidBodyForcing f(Kind::UniformTorques, body);
-  f.a_ = torque;
-  return f;
+  return with_vector(Kind::UniformTorques, body, torque, "torque");
 }
 
 RigidBodyForcing RigidBodyForcing::endpoint_forces_sinusoidal(int body, double start_force_mag,
@@ -63,14 +65,10 @@ RigidBodyForcing RigidBodyForcing::endpoint_forces_sinusoidal(int body, double s
 
 std::string RigidBodyForcing::name() const {
   switch (kind_) {
-    case Kind::EndpointForces:
-      return "EndpointForces (rigid body)";
-    case Kind::UniformForces:
-      return "UniformForces (rigid body)";
-    case Kind::UniformTorques:
-      return "UniformTorques (rigid body)";
-    case Kind::EndpointForcesSinusoidal:
-      return "EndpointForcesSinusoidal (rigid body)";
+    case Kind::EndpointForces: return "EndpointForces (rigid body)";
+    case Kind::UniformForces: return "UniformForces (rigid body)";
+    case Kind::UniformTorques: return "UniformTorques (rigid body)";
+    case Kind::EndpointForcesSinusoidal: return "EndpointForcesSinusoidal (rigid body)";
   }
   return "rigid-body forcing";
 }
@@ -98,7 +96,8 @@ void RigidBodyForcing::apply_with_bodies(std::vector<Rod>&, std::vector<RigidBod
     case Kind::UniformTorques: {
       const Mat3R& q = body.directors;
       Vec3 t;
-      for (int i = 0; i < 3; ++i) t[i] = ((0.0 + q(i, 0) * a_[0]) + q(i, 1) * a_[1]) + q(i, 2) * a_[2];
+      for (int i = 0; i < 3; ++i)
+        t[i] = ((0.0 + q(i, 0) * a_[0]) + q(i, 1) * a_[1]) + q(i, 2) * a_[2];
       body.external_torques += t;
       return;
     }

@@ -8,19 +8,20 @@ EndpointForcesSinusoidal, MuscleTorques, MuscleTorquesWithVaryingBetaSplines, Sl
 AnalyticalLinearDamper, LaplaceDissipationFilter; FreeJoint, HingeJoint, FixedJoint,
 get_relative_rotation_two_systems; the Contact mixin with Plane, RodPlaneContact,
 RodPlaneContactWithAnisotropicFriction, RodRodContact, RodSelfContact, RodCylinderContact and
-RodSphereContact with a free or held Cylinder or Sphere, CylinderPlaneContact; CallBackBaseClass; PositionVerlet, PEFRL;
-integrate, extend_stepper_interface; save_state, load_state; the rod methods callbacks use
-(centre of mass, energies); PyElastica's submodule layout (``softkoop.elastica.external_forces``,
-``.boundary_conditions``, ``.joint``, ``.dissipation``, ``.callback_functions``, ``.modules``,
-``.contact_forces``, ``.surface``, ``.rigidbody``, ``.restart``, ``.timestepper``, ``.utils``,
-``.typing``).
+RodSphereContact with a free or held Cylinder or Sphere, CylinderPlaneContact; the endpoint,
+uniform and gravity forcings on a free rigid body; CallBackBaseClass; PositionVerlet, PEFRL;
+integrate, extend_stepper_interface; save_state, load_state (rods, planes, rigid bodies); the
+rod methods callbacks use (centre of mass, energies); PyElastica's submodule layout
+(``softkoop.elastica.external_forces``, ``.boundary_conditions``, ``.joint``, ``.dissipation``,
+``.callback_functions``, ``.modules``, ``.contact_forces``, ``.surface``, ``.rigidbody``,
+``.restart``, ``.rod``, ``.timestepper``, ``.utils``, ``.typing``).
 
 `finalize()` compiles the description into the engine and the time loop runs in C++;
 callbacks are called on their sampling steps only. User `NoForces` subclasses work through a
-warned slow path (`SlowPathWarning`). Every other PyElastica name (contact with moving rigid
-bodies, other rigid bodies, custom boundary conditions/dampers/joints, ...), also when reached
-through a rod or the simulator, raises NotImplementedError naming it and pointing at
-docs/elastica.md.
+warned slow path (`SlowPathWarning`). Every other PyElastica name (user rigid bodies, custom
+boundary conditions/dampers/joints, PyElastica's internal modules, ...), also when reached
+through a rod, a rigid body, the simulator or an import of a PyElastica submodule, raises
+NotImplementedError naming it and pointing at docs/elastica.md.
 """
 
 # PyElastica's submodules, so that `ea.typing`, `ea.utils`, ... exist as in PyElastica; they are
@@ -133,11 +134,7 @@ __getattr__ = _missing_names(
         "rotate": "PyElastica's transformation kernel",
         "levi_civita_tensor": "PyElastica's linear-algebra kernel",
         # PyElastica's submodules outside this layout (`ea.transformations`, ...).
-        **{
-            n: f"the module elastica.{n}: {w}"
-            for n, w in _MISSING_MODULES.items()
-            if "." not in n
-        },
+        **{n: f"the module elastica.{n}: {w}" for n, w in _MISSING_MODULES.items() if "." not in n},
     },
 )
 

@@ -45,6 +45,8 @@ class RigidBodyForcing final : public Interaction {
 
  private:
   RigidBodyForcing(Kind kind, int body) : kind_(kind), body_(body) {}
+  /// A forcing of one finite vector v (named `what` in the error).
+  static RigidBodyForcing with_vector(Kind kind, int body, const Vec3& v, const char* what);
   Kind kind_;
   int body_;
   Vec3 a_ = Vec3::Zero(), b_ = Vec3::Zero();  // start/end force, force, torque, or normal/roll
