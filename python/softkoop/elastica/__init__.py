@@ -8,21 +8,40 @@ EndpointForcesSinusoidal, MuscleTorques, MuscleTorquesWithVaryingBetaSplines, Sl
 AnalyticalLinearDamper, LaplaceDissipationFilter; FreeJoint, HingeJoint, FixedJoint,
 get_relative_rotation_two_systems; the Contact mixin with Plane, RodPlaneContact,
 RodPlaneContactWithAnisotropicFriction, RodRodContact, RodSelfContact, RodCylinderContact and
-RodSphereContact with a free or held Cylinder or Sphere, CylinderPlaneContact; CallBackBaseClass; PositionVerlet, PEFRL;
-integrate, extend_stepper_interface; save_state, load_state; the rod methods callbacks use
-(centre of mass, energies); PyElastica's submodule layout (``softkoop.elastica.external_forces``,
-``.boundary_conditions``, ``.joint``, ``.dissipation``, ``.callback_functions``, ``.modules``,
-``.contact_forces``, ``.surface``, ``.rigidbody``, ``.restart``, ``.timestepper``, ``.utils``,
-``.typing``).
+RodSphereContact with a free or held Cylinder or Sphere, CylinderPlaneContact; the endpoint,
+uniform and gravity forcings on a free rigid body; CallBackBaseClass; PositionVerlet, PEFRL;
+integrate, extend_stepper_interface; save_state, load_state (rods, planes, rigid bodies); the
+rod methods callbacks use (centre of mass, energies); PyElastica's submodule layout
+(``softkoop.elastica.external_forces``, ``.boundary_conditions``, ``.joint``, ``.dissipation``,
+``.callback_functions``, ``.modules``, ``.contact_forces``, ``.surface``, ``.rigidbody``,
+``.restart``, ``.rod``, ``.timestepper``, ``.utils``, ``.typing``).
 
 `finalize()` compiles the description into the engine and the time loop runs in C++;
 callbacks are called on their sampling steps only. User `NoForces` subclasses work through a
-warned slow path (`SlowPathWarning`). Every other PyElastica name (contact with moving rigid
-bodies, other rigid bodies, custom boundary conditions/dampers/joints, ...), also when reached
-through a rod or the simulator, raises NotImplementedError naming it and pointing at
-docs/elastica.md.
+warned slow path (`SlowPathWarning`). Every other PyElastica name (user rigid bodies, custom
+boundary conditions/dampers/joints, PyElastica's internal modules, ...), also when reached
+through a rod, a rigid body, the simulator or an import of a PyElastica submodule, raises
+NotImplementedError naming it and pointing at docs/elastica.md.
 """
 
+# PyElastica's submodules, so that `ea.typing`, `ea.utils`, ... exist as in PyElastica; they are
+# in __all__ because PyElastica's star import (it has no __all__) exports them too.
+from . import (
+    boundary_conditions,
+    callback_functions,
+    contact_forces,
+    dissipation,
+    external_forces,
+    joint,
+    modules,
+    restart,
+    rigidbody,
+    rod,
+    surface,
+    timestepper,
+    typing,
+    utils,
+)
 from ._callbacks import CallBackBaseClass, MyCallBack
 from ._constraints import (
     ConstraintBase,
@@ -67,6 +86,9 @@ from ._joints import (
     HingeJoint,
     get_relative_rotation_two_systems,
 )
+from ._missing_modules import MISSING_MODULES as _MISSING_MODULES
+from ._missing_modules import install as _install_missing_module_finder
+from ._restart import load_state, save_state
 from ._rigid_bodies import Cylinder, Sphere
 from ._rod import CosseratRod
 from ._surfaces import Plane
@@ -79,30 +101,13 @@ from ._system import (
     Damping,
     Forcing,
 )
-from ._restart import load_state, save_state
 from ._timestepper import PEFRL, PositionVerlet, extend_stepper_interface, integrate
 from ._unsupported import *  # noqa: F401,F403
 from ._unsupported import __all__ as _unsupported_names
+from ._unsupported import missing_names as _missing_names
 from .utils import isqrt
 
-# PyElastica's submodules, so that `ea.typing`, `ea.utils`, ... exist as in PyElastica.
-from . import (
-    boundary_conditions,
-    callback_functions,
-    contact_forces,
-    dissipation,  # noqa: F401
-    external_forces,
-    joint,
-    modules,
-    restart,
-    rigidbody,
-    surface,
-    timestepper,
-    typing,
-    utils,
-)
-
-from ._unsupported import missing_names as _missing_names
+_install_missing_module_finder()
 
 RodBase = CosseratRod
 BallJoint = SphericalJoint = FreeJoint  # PyElastica aliases
@@ -128,6 +133,8 @@ __getattr__ = _missing_names(
         "inv_skew_symmetrize": "PyElastica's transformation kernel",
         "rotate": "PyElastica's transformation kernel",
         "levi_civita_tensor": "PyElastica's linear-algebra kernel",
+        # PyElastica's submodules outside this layout (`ea.transformations`, ...).
+        **{n: f"the module elastica.{n}: {w}" for n, w in _MISSING_MODULES.items() if "." not in n},
     },
 )
 
@@ -188,5 +195,19 @@ __all__ = [
     "isqrt",
     "save_state",
     "load_state",
+    "boundary_conditions",
+    "callback_functions",
+    "contact_forces",
+    "dissipation",
+    "external_forces",
+    "joint",
+    "modules",
+    "restart",
+    "rigidbody",
+    "rod",
+    "surface",
+    "timestepper",
+    "typing",
+    "utils",
     *_unsupported_names,
 ]
