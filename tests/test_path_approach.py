@@ -37,8 +37,8 @@ def test_holds_the_via_shape_then_moves_to_the_reference_along_q(shapes):
     chains, rest, via, ref = shapes
     rec = _Recorder()
     ctrl = PathApproach(rec, chains, rest, ref, via=via, approach_steps=10, ramp_steps=4)
-    for _ in range(20):
-        ctrl.control(rest, rest + 1.0)  # the given reference is ignored
+    for k in range(20):  # the caller's ramp to the same reference is replaced by the schedule
+        ctrl.control(rest, rest + min(1.0, (k + 1) / 5) * (ref - rest))
     r = np.array(rec.refs)
     np.testing.assert_allclose(r[0], rest + 0.25 * (via - rest))
     np.testing.assert_allclose(r[3:10], np.repeat(via[None], 7, axis=0), atol=1e-12)
@@ -58,3 +58,18 @@ def test_without_via_it_is_the_ramp_from_rest(shapes):
         PathApproach(_Recorder(), chains, rest, ref, via=ref[:-1])
     with pytest.raises(ValueError, match="ramp_steps"):
         PathApproach(_Recorder(), chains, rest, ref, ramp_steps=0)
+
+
+def test_bad_schedule_and_a_foreign_reference_raise(shapes):
+    chains, rest, via, ref = shapes
+    with pytest.raises(ValueError, match="approach_steps"):
+        PathApproach(_Recorder(), chains, rest, ref, via=via, approach_steps=3, ramp_steps=4)
+    ctrl = PathApproach(_Recorder(), chains, rest, ref, via=via, approach_steps=4, ramp_steps=4)
+    ctrl.control(rest, ref)
+    ctrl.control(rest)
+    with pytest.raises(ValueError, match="reference"):
+        ctrl.control(rest, rest + 1.0)
+    with pytest.raises(ValueError, match="reference"):
+        ctrl.control(rest, via)  # a shape off the ramp from rest to the reference
+    with pytest.raises(ValueError, match="reference"):
+        ctrl.control(rest, rest + 2.0 * (ref - rest))  # beyond the reference

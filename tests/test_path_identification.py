@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import softkoop.rod as rod
+from softkoop import SimulationDiverged
 from helpers.arm_open_loop import final_error, piecewise_data
 from softkoop.kinematics import KinematicChains
 from softkoop.model_only import model_only_controller
@@ -99,11 +100,113 @@ def test_bad_input_names_the_argument(arm_data):
     arm, Y, U = arm_data
     chains = KinematicChains.from_rod_model(arm, Y)
     ref = Y[0][-1]
+    def factory(Yd, Ud, r):
+        raise AssertionError("bad input must raise before any controller is built")
+
     with pytest.raises(ValueError, match="start"):
-        path_identification(arm, chains, ref, None, (Y, U), start=1.5)
+        path_identification(arm, chains, ref, factory, (Y, U), start=1.5)
     with pytest.raises(TypeError, match="open_loop_data"):
-        path_identification(arm, chains, ref, None, 3)
+        path_identification(arm, chains, ref, factory, 3)
     with pytest.raises(ValueError, match="reference"):
-        path_identification(arm, chains, ref[:-1], None, (Y, U))
+        path_identification(arm, chains, ref[:-1], factory, (Y, U))
+    with pytest.raises(TypeError, match="controller_factory"):
+        path_identification(arm, chains, ref, None, (Y, U))
+    with pytest.raises(ValueError, match="min_step"):
+        path_identification(arm, chains, ref, factory, (Y, U), step=0.01, min_step=0.02)
+    with pytest.raises(ValueError, match="radius_m"):
+        path_identification(arm, chains, ref, factory, (Y, U), radius_m=0.0)
+    with pytest.raises(ValueError, match="min_window"):
+        path_identification(arm, chains, ref, factory, (Y, U), min_window=0)
+    with pytest.raises(ValueError, match="approach_steps"):
+        path_identification(arm, chains, ref, factory, (Y, U), approach_steps=10, ramp_steps=30)
     with pytest.raises(ValueError, match="radius_m"):
         local_windows(Y[0], U[0][:-1], ref, radius_m=-1.0, min_window=3)
+
+
+class _ReachPlant:
+    """A stand-in plant whose outputs follow its input (a position command) at once, but no
+    farther than ``reach`` [m] (max point distance) from rest; optionally raising ``error`` at
+    the first step."""
+
+    def __init__(self, rest, reach, error=None):
+        self.rest, self.reach, self.error = rest, reach, error
+
+    def simulator(self):
+        return self
+
+    def reset(self):
+        self.y = self.rest.copy()
+
+    def step_sample(self, u):
+        if self.error is not None:
+            raise self.error
+        d = np.linalg.norm((u - self.rest).reshape(-1, 3), axis=1).max()
+        self.y = self.rest + min(1.0, self.reach / d if d else 1.0) * (u - self.rest)
+        return self.y
+
+
+class _Command:
+    """A controller that commands its reference (``good``) or the rest shape."""
+
+    def __init__(self, rest, good):
+        self.rest, self.good = rest, good
+
+    def control(self, y, r):
+        return r if self.good else self.rest
+
+
+def test_rejection_retry_halving_and_the_min_step_stop(arm_data):
+    arm, Y, U = arm_data
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        chains = KinematicChains.from_rod_model(arm, Y)
+    rest = np.array(arm.simulator().y, dtype=float)
+    target = arm.simulate(np.repeat(np.r_[np.zeros(5), np.full(5, 0.5)][None], 300, axis=0)).y[-1]
+
+    def reach(alpha):
+        r = kinematic_path_reference(chains, rest, target, alpha)
+        return np.linalg.norm((r - rest).reshape(-1, 3), axis=1).max()
+
+    assert reach(0.5) < reach(0.625) < reach(0.75)
+    plant = _ReachPlant(rest, 0.5 * (reach(0.625) + reach(0.75)))  # 0.625 held, 0.75 not
+
+    def factory(Yd, Ud, r):
+        # the model of the open-loop data holds its references; any refit loses them
+        return _Command(rest, good=Yd[0] is Y[0])
+
+    settings = dict(
+        start=0.25, step=0.25, min_step=0.1, runs_per_step=1, run_steps=40, ramp_steps=10,
+        approach_steps=30, noise=0.0, radius_m=0.05, min_window=3, accept_m=1e-3,
+        input_bound=10.0,
+    )  # fmt: skip
+    res = path_identification(plant, chains, target, factory, (Y, U), **settings)
+    got = [(s["alpha"], s["accepted"], s["retry"]) for s in res.steps]
+    # each refit loses the held shape and is retried on the accepted model; 0.75 is out of the
+    # plant's reach, so the step halves to 0.125 (0.625), regrows to 0.25 (0.875), halves to
+    # 0.125 (0.75) and then to 0.0625 < min_step: stop
+    assert got == [
+        (0.25, True, False),
+        (0.5, False, False),
+        (0.5, True, True),
+        (0.75, False, False),
+        (0.75, False, True),
+        (0.625, False, False),
+        (0.625, True, True),
+        (0.875, False, False),
+        (0.875, False, True),
+        (0.75, False, False),
+        (0.75, False, True),
+    ], got
+    assert res.reached_alpha == 0.625 and res.Y[0] is Y[0]
+    assert all(s["approach_error_m"] >= 1e-3 for s in res.steps[1:] if not s["retry"])
+
+    # a diverging plant counts as diverged; any other error propagates
+    res = path_identification(
+        _ReachPlant(rest, 1.0, SimulationDiverged("over-stretched")),
+        chains, target, factory, (Y, U), **settings,
+    )  # fmt: skip
+    assert res.steps[0]["diverged"] == 1 and not res.steps[0]["accepted"] and res.Y == []
+    with pytest.raises(KeyError):
+        path_identification(
+            _ReachPlant(rest, 1.0, KeyError("bug")), chains, target, factory, (Y, U), **settings
+        )

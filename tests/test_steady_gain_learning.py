@@ -79,3 +79,30 @@ def test_bad_input():
     learner.start(np.zeros(3))
     with pytest.raises(ValueError, match="q_ref"):
         learner.step(np.zeros(6), np.zeros(5), np.zeros(3))
+
+
+def test_a_failed_newton_qp_keeps_the_target_and_is_counted():
+    from softkoop.control import DenseQP
+
+    G, q0, _ = _static_plant()
+    learner = SteadyGainLearner(G, np.ones(6), np.ones(3), u_min=-0.01, u_max=0.01)
+    learner.start(np.zeros(3))
+    # a QP allowed one working-set change cannot activate the three bounds the step needs
+    H = learner._qp  # the learner's own QP, for its Hessian's size only
+    learner._qp = DenseQP(np.eye(H.n), np.eye(H.n), max_iter=1)
+    u = learner.step(q0, q0 + 10.0 * G @ np.ones(3), np.zeros(3))
+    np.testing.assert_array_equal(u, np.zeros(3))
+    assert learner.qp_failures == 1
+    learner.reset()
+    assert learner.qp_failures == 0
+
+
+def test_bad_bounds_name_the_argument():
+    G, _, _ = _static_plant()
+    h_q, h_u = np.ones(6), np.ones(3)
+    with pytest.raises(ValueError, match="u_min"):
+        SteadyGainLearner(G, h_q, h_u, u_min=np.full(2, -1.0))
+    with pytest.raises(ValueError, match="u_max"):
+        SteadyGainLearner(G, h_q, h_u, u_max=[1.0, np.nan, 1.0])
+    with pytest.raises(ValueError, match="u_max"):
+        SteadyGainLearner(G, h_q, h_u, u_max=np.ones((3, 1)))

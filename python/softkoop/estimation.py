@@ -278,7 +278,7 @@ class KalmanFilter:
         self.P, self.L = self._steady_gain()
         self._converging = False
         self.recursion_steps = 0
-        self.riccati_rtol = 1e-10
+        self._riccati_rtol = 1e-10
         self.time_varying = bool(time_varying)
         n = nf + n_d
         self._P0 = self.P.copy() if P0 is None else _psd(P0, n, "P0", definite=False)
@@ -298,6 +298,16 @@ class KalmanFilter:
         S = self.C_a @ P @ self.C_a.T + self.V
         L = np.linalg.solve(S, self.C_a @ P).T
         return P, L
+
+    @property
+    def riccati_rtol(self) -> float:
+        """Stopping tolerance of the Riccati recursion after a change of V (class docstring)."""
+        return self._riccati_rtol
+
+    @riccati_rtol.setter
+    def riccati_rtol(self, value: float) -> None:
+        # a tolerance <= 0 would never be met: the recursion would run until the loop's end
+        self._riccati_rtol = positive_float(value, "riccati_rtol")
 
     @property
     def gain(self) -> np.ndarray:

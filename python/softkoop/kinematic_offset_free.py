@@ -63,7 +63,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from softkoop._validation import as_array
+from softkoop._validation import as_array, positive_int
 
 __all__ = ["KinematicOffsetFreeMPC"]
 
@@ -206,14 +206,21 @@ class KinematicOffsetFreeMPC:
                 f"noise_model: expected 'coordinates' or 'positions', got {noise_model!r}"
             )
         self.noise_model = noise_model
+        noise_order = positive_int(noise_order, "noise_order", minimum=2)
+        if noise_window is None and (noise_model != "coordinates" or noise_order != 2):
+            raise ValueError(
+                "noise_model/noise_order: they set the online noise estimate, which is off "
+                f"(noise_model={noise_model!r}, noise_order={noise_order}); pass noise_window "
+                "to turn it on, or leave them at their defaults"
+            )
         if noise_window is not None:
             from softkoop.noise_estimation import DifferenceNoiseEstimator
 
             n = self.chains.n_coordinates if noise_model == "coordinates" else self.n_outputs
             self.noise = DifferenceNoiseEstimator(n, noise_window, order=noise_order)
-            # The gain after a change of V needs to be close, not exact: stopping the Riccati
-            # recursion at a relative gain change of 1e-4 per step ends it in tens of samples
-            # instead of hundreds (each step is an O(n³) covariance update on the control path).
+            # The gain after a change of V needs to be close, not exact: a loose stop of the
+            # Riccati recursion ends it far sooner (each step is an O(n³) covariance update on
+            # the control path).
             self.inner.estimator.riccati_rtol = 1e-4
             self._V0 = self.inner.estimator.V.copy()
             self._V_floor = np.diag(self._V0).copy()
@@ -358,7 +365,9 @@ class KinematicOffsetFreeMPC:
 
     @property
     def qp_failures(self) -> int:
-        return self.inner.qp_failures
+        """Failed QPs: the inner MPC's plus the learnt target's Newton steps."""
+        learner = 0 if self.learner is None else self.learner.qp_failures
+        return self.inner.qp_failures + learner
 
     @property
     def last_target(self):

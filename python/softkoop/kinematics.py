@@ -168,6 +168,15 @@ class KinematicChains:
     def n_outputs(self) -> int:
         return 3 * self.n_points
 
+    def bending_mask(self) -> np.ndarray:
+        """(n_coordinates,) bool: True on the bending coordinates (ω_x, ω_y) of every chain
+        segment, False on its length, the free bases' positions and the loose points."""
+        mask = np.zeros(self.n_coordinates, dtype=bool)
+        for c, (_, off) in zip(self.chains, self._layout):
+            for i in range(len(c) - 1):
+                mask[off + 3 * i : off + 3 * i + 2] = True
+        return mask
+
     # -- construction ------------------------------------------------------------------------
     @classmethod
     def from_rod_model(cls, model, Y=None, *, fixed_tol: float = 1e-12) -> "KinematicChains":

@@ -61,6 +61,11 @@ class PathApproach:
         self.via = None if via is None else as_array(via, "via", shape=(p,)).copy()
         self.approach_steps = positive_int(approach_steps, "approach_steps", minimum=0)
         self.ramp_steps = positive_int(ramp_steps, "ramp_steps")
+        if self.via is not None and self.approach_steps < self.ramp_steps:
+            raise ValueError(
+                f"approach_steps: must be >= ramp_steps = {self.ramp_steps} with via set (the "
+                f"ramp to via must end before the move to the reference), got {approach_steps}"
+            )
         self._q1 = chains.encode(self.reference)
         self._q_via = None if self.via is None else chains.encode(self.via)
         self._k = 0
@@ -79,11 +84,31 @@ class PathApproach:
         return self.chains.decode(self._q_via + s * (self._q1 - self._q_via))
 
     def control(self, y_measured, reference=None) -> np.ndarray:
-        """Input u_k (m,) from the measured outputs y_k (p,); ``reference`` is ignored (the
-        schedule to the task's reference stands in for it)."""
+        """Input u_k (m,) from the measured outputs y_k (p,).
+
+        ``reference`` (p,) [m], optional, is the caller's reference schedule: the task's
+        reference or a ramp to it from rest (``rest + s (reference − rest)``, 0 ≤ s ≤ 1); the
+        path schedule stands in for it. Raises ValueError for any other reference (a
+        controller built for a different task)."""
+        if reference is not None:
+            self._check_reference(reference)
         r = self.reference_at(self._k)
         self._k += 1
         return self.controller.control(y_measured, r)
+
+    def _check_reference(self, reference) -> None:
+        r = as_array(reference, "reference", shape=(self.reference.size,))
+        d = self.reference - self.rest
+        dd = float(d @ d)
+        s = float((r - self.rest) @ d) / dd if dd > 0 else 0.0
+        off = float(np.abs(r - self.rest - s * d).max())
+        tol = 1e-9 * max(1.0, float(np.abs(self.reference).max()))
+        if off > tol or not -1e-9 <= s <= 1.0 + 1e-9:
+            raise ValueError(
+                "reference: this PathApproach was built for another reference (it accepts its "
+                f"own reference or a ramp to it from rest; off that ramp by {off:.3g} m at "
+                f"s = {s:.3g}); build a PathApproach for the new reference"
+            )
 
     def reset(self) -> None:
         """Restart the schedule and reset the wrapped controller."""

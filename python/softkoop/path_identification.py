@@ -3,8 +3,7 @@
 A strongly bent shape of a rod robot driven by body-frame muscle couples (follower-like loads)
 can be an open-loop unstable equilibrium whose unstable mode exists only near such shapes:
 open-loop data from rest under random inputs never visit it, so a model fitted to them has no
-unstable mode there, and a controller on that model cannot hold the shape (the arm's tip task,
-benchmarks/results/control.md). Closed-loop rounds on the task's reference itself do not help
+unstable mode there, and a controller on that model cannot hold the shape. Closed-loop rounds on the task's reference itself do not help
 either: the controller never gets near the shape, so its data never contain the local dynamics.
 
 This module walks there instead (a continuation in the kinematic coordinates q of
@@ -46,10 +45,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from softkoop._core import SimulationDiverged
 from softkoop._validation import as_array, positive_float, positive_int
 from softkoop.path_approach import PathApproach
 
-__all__ = ["PathIdentification", "kinematic_path_reference", "local_windows", "path_identification"]
+__all__ = [
+    "PathIdentification",
+    "kinematic_path_reference",
+    "local_windows",
+    "path_identification",
+    "rest_outputs",
+]
 
 
 @dataclass
@@ -77,6 +83,13 @@ class PathIdentification:
     reached_alpha: float
     steps: list = field(default_factory=list)
     info: dict = field(default_factory=dict)
+
+
+def rest_outputs(rod_model) -> np.ndarray:
+    """The rest shape (p,) [m] of ``rod_model``: the outputs of a freshly reset simulator."""
+    sim = rod_model.simulator()
+    sim.reset()
+    return np.array(sim.y, dtype=np.float64, copy=True)
 
 
 def kinematic_path_reference(chains, rest, reference, alpha: float) -> np.ndarray:
@@ -131,7 +144,7 @@ def _run(sim, ctrl, n_steps, noise, bound, rng):
             u = np.clip(u + rng.uniform(-noise, noise, u.shape), -bound, bound)
         try:
             y = np.array(sim.step_sample(u), dtype=np.float64, copy=True)
-        except RuntimeError:  # the plant's divergence check (e.g. an over-stretched element)
+        except SimulationDiverged:  # the plant's divergence check (e.g. an over-stretched element)
             return np.array(Y), np.array(U).reshape(-1, u.size), True
         if not np.all(np.isfinite(y)):
             return np.array(Y), np.array(U).reshape(-1, u.size), True
@@ -217,12 +230,26 @@ def path_identification(
     step = initial_step = positive_float(step, "step")
     max_steps = positive_int(max_steps, "max_steps")
     min_step = positive_float(min_step, "min_step")
+    if min_step > step:
+        raise ValueError(f"min_step: must be <= step = {step}, got {min_step}")
+    if not callable(controller_factory):
+        raise TypeError(
+            "controller_factory: expected a callable (Y, U, reference) -> controller, got "
+            f"{type(controller_factory).__name__}"
+        )
+    radius_m = positive_float(radius_m, "radius_m")
+    min_window = positive_int(min_window, "min_window")
     if not start <= 1.0:
         raise ValueError(f"start: the path's first α must be in (0, 1], got {start}")
     runs_per_step = positive_int(runs_per_step, "runs_per_step")
     run_steps = positive_int(run_steps, "run_steps")
     ramp_steps = positive_int(ramp_steps, "ramp_steps")
     approach_steps = positive_int(approach_steps, "approach_steps", minimum=0)
+    if 0 < approach_steps < ramp_steps:
+        raise ValueError(
+            f"approach_steps: must be 0 or >= ramp_steps = {ramp_steps} (the ramp to the held "
+            f"shape must end before the move), got {approach_steps}"
+        )
     noise = positive_float(noise, "noise", allow_zero=True)
     perturbation = positive_float(perturbation, "perturbation", allow_zero=True)
     keep_windows = positive_int(keep_windows, "keep_windows")
@@ -233,13 +260,9 @@ def path_identification(
     except (TypeError, ValueError) as exc:
         raise TypeError("open_loop_data: expected a pair (Y, U) of trajectory lists") from exc
     sim = rod_model.simulator()
-    sim.reset()
-    rest = np.array(sim.y, dtype=np.float64, copy=True)
+    rest = rest_outputs(rod_model)
     q0, q1 = chains.encode(rest), chains.encode(reference)
-    bending = np.zeros(q0.size, dtype=bool)  # (ω_x, ω_y) of every segment, not its length
-    for c, (_, off) in zip(chains.chains, chains._layout):
-        for i in range(len(c) - 1):
-            bending[off + 3 * i : off + 3 * i + 2] = True
+    bending = chains.bending_mask()  # the perturbed coordinates: not the segments' lengths
     windows: list = []
     steps: list = []
     reached, alpha, k = 0.0, min(start, 1.0), 0
@@ -248,8 +271,8 @@ def path_identification(
         data = (Y0, U0) if not windows else tuple(map(list, zip(*windows[-keep_windows:])))
         if retry:
             data = held_data
-        q_alpha = q0 + alpha * (q1 - q0)
-        r_alpha = chains.decode(q_alpha)
+        q_alpha = q0 + alpha * (q1 - q0)  # the perturbations are drawn around it in q
+        r_alpha = kinematic_path_reference(chains, rest, reference, alpha)
         ctrl = controller_factory(data[0], data[1], r_alpha)
         errs, held, new, diverged = [], [], [], 0
         for i in range(runs_per_step):
@@ -268,7 +291,7 @@ def path_identification(
                 chains,
                 rest,
                 ref,
-                via=chains.decode(q0 + reached * (q1 - q0)) if reached else None,
+                via=kinematic_path_reference(chains, rest, reference, reached) if first else None,
                 approach_steps=first,
                 ramp_steps=ramp_steps,
             )

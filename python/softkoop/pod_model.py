@@ -32,7 +32,17 @@ import numpy as np
 from softkoop._validation import as_array, positive_float
 from softkoop.linear_model import AffineScaler, LinearModel
 
-__all__ = ["PODLift", "fit_pod_model", "mode_output_disturbance"]
+__all__ = ["PODLift", "fit_pod_model", "mode_output_disturbance", "moving_channels"]
+
+MOVING_TOL_M = 1e-9
+"""Default data range [m] below which an output channel counts as clamped."""
+
+
+def moving_channels(Y, tol_m: float = MOVING_TOL_M) -> np.ndarray:
+    """(p,) bool: the channels of outputs Y (T, p) [m] whose data range exceeds ``tol_m`` [m]
+    (the others are clamped)."""
+    Y = as_array(Y, "Y", ndim=2)
+    return np.ptp(Y, axis=0) > positive_float(tol_m, "tol_m")
 
 
 class PODLift:
@@ -108,7 +118,7 @@ def fit_pod_model(
     delays: int = 0,
     rest=None,
     ridge: float = 1e-8,
-    moving_tol_m: float = 1e-9,
+    moving_tol_m: float = MOVING_TOL_M,
 ) -> LinearModel:
     """Fit the reduced linear model of the module docstring to open-loop data.
 
@@ -153,7 +163,7 @@ def fit_pod_model(
     ridge = positive_float(ridge, "ridge") if ridge else 0.0
     rest = Ys[0][0] if rest is None else as_array(rest, "rest", shape=(p,))
     Yall = np.concatenate(Ys)
-    moving = np.ptp(Yall, axis=0) > positive_float(moving_tol_m, "moving_tol_m")
+    moving = moving_channels(Yall, positive_float(moving_tol_m, "moving_tol_m"))
     if not moving.any():
         raise ValueError("Ys: no output channel moves in the data")
     scale = float(np.abs(Yall[:, moving] - rest[moving]).max())

@@ -31,6 +31,14 @@ from softkoop._validation import as_array, positive_float, positive_int
 __all__ = ["SteadyGainLearner"]
 
 
+def _bound(value, m: int, name: str) -> np.ndarray:
+    """An input bound: a scalar, (1,) or (m,) of finite values, as (m,)."""
+    b = as_array(value, name, ndim=(0, 1))
+    if b.ndim == 1 and b.size not in (1, m):
+        raise ValueError(f"{name}: expected a scalar or shape ({m},), got shape {b.shape}")
+    return np.broadcast_to(b, (m,)).copy()
+
+
 class SteadyGainLearner:
     """Newton integrator on the target input with a secant-learnt steady-state gain.
 
@@ -62,7 +70,8 @@ class SteadyGainLearner:
     Attributes
     ----------
     gain : (n_q, m) physical gain in use; ``u_target`` the current target input (physical, or
-    None before :meth:`start`); ``secant_updates`` / ``secant_rejections`` counters.
+    None before :meth:`start`); ``secant_updates`` / ``secant_rejections`` counters;
+    ``qp_failures`` the Newton steps whose QP failed (the target input was kept).
     """
 
     def __init__(
@@ -92,8 +101,8 @@ class SteadyGainLearner:
             raise ValueError("q_half_range/u_half_range: scales must be > 0")
         self._G0 = G / self._hq[:, None] * self._hu[None, :]  # scaled gain
         self.Q = _weight(weights, n_q, "weights", definite=False)
-        self._lo = np.broadcast_to(np.asarray(u_min, float), (m,)) / self._hu
-        self._hi = np.broadcast_to(np.asarray(u_max, float), (m,)) / self._hu
+        self._lo = _bound(u_min, m, "u_min") / self._hu
+        self._hi = _bound(u_max, m, "u_max") / self._hu
         if not (self._lo <= self._hi).all():
             raise ValueError("u_min/u_max: need u_min <= u_max")
         self.rate = positive_float(rate, "rate")
@@ -144,6 +153,7 @@ class SteadyGainLearner:
         self._last_mean = None  # (ū, q̄) of the previous window
         self.secant_updates = 0
         self.secant_rejections = 0
+        self.qp_failures = 0
 
     def start(self, u_target) -> None:
         """Begin at the physical target input ``u_target`` (m,) (e.g. the model's own)."""
@@ -166,6 +176,7 @@ class SteadyGainLearner:
             self._us = np.clip(self._us + self.rate * sol.x, self._lo, self._hi)
         else:  # keep the target input; the next sample retries from a cold start
             self._warm = []
+            self.qp_failures += 1
         return self._us * self._hu
 
     def _secant(self, qs, us) -> None:

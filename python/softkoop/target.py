@@ -267,9 +267,16 @@ class TargetCalculator:
         """
         p, m = self.n_outputs, self.n_inputs
         r = self.model.y_scaler.transform(as_array(reference, "reference", shape=(p,)))
-        us = self.model.u_scaler.transform(as_array(u, "u", shape=(m,)))
-        if (us < self._u_lo - 1e-9).any() or (us > self._u_hi + 1e-9).any():
-            raise ValueError("u: the target input must lie inside the input bounds")
+        u = as_array(u, "u", shape=(m,))
+        us = self.model.u_scaler.transform(u)
+        outside = (us < self._u_lo - 1e-9) | (us > self._u_hi + 1e-9)
+        if outside.any():
+            i = np.flatnonzero(outside)
+            raise ValueError(
+                f"u: the target input must lie inside the input bounds; u[{i.tolist()}] = "
+                f"{u[i].tolist()} outside [u_min, u_max] = "
+                f"{list(zip(self.u_min[i].tolist(), self.u_max[i].tolist()))}"
+            )
         d, xp = self._particular(d_hat, z_hat)
         if self._UZ_pinv is None:
             self._UZ_pinv = np.linalg.pinv(self._UZ)

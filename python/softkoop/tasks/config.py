@@ -357,7 +357,9 @@ ARM_SCHEMA: dict = {
             "kinematic_sensor_noise (the guarded integrator with the measurement noise learnt "
             "on the positions), kinematic_learnt, kinematic_learnt_fast (offset-free MPC on the "
             "kinematic coordinates, [edmd] delays and degree); the local_data options use plant "
-            "knowledge and are not allowed",
+            "knowledge and are not allowed; pod_modes (the grid's controller) and kinematic_path "
+            "(a local model from identification rounds along a path, costly per task) are not "
+            "allowed either",
         ),
         "seeds": Field(
             list,

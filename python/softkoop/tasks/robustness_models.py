@@ -64,7 +64,7 @@ CONTROLLERS = (
     "kinematic_path",
 )
 
-PATH_RIDGE = 1e-6  # the local model's ridge: a few short windows, 66 lifted states
+PATH_RIDGE = 1e-6  # the local model's ridge: a few short windows for many lifted states
 
 
 @dataclass(frozen=True)
@@ -178,8 +178,9 @@ def identify_model(data, settings: IdentificationSettings, *, online: bool = Fal
 
 def moving_outputs(Ys) -> np.ndarray:
     """(p,) 1 on the output channels that move in the data, 0 on clamped ones."""
-    Y = np.concatenate([np.asarray(y) for y in Ys], axis=0)
-    return (np.ptp(Y, axis=0) > 1e-9).astype(float)
+    from softkoop.pod_model import moving_channels
+
+    return moving_channels(np.concatenate([np.asarray(y) for y in Ys], axis=0)).astype(float)
 
 
 def _noise_settings(option: str) -> dict:
@@ -223,7 +224,12 @@ def make_controller(
     "kinematic_guarded": that integrator with the guards of ``model_only_controller`` (held
     references only, gain scheduled by the target residual); "kinematic_learnt": the target
     input of the steady-state gain learnt online (:func:`learnt_gain_controller`);
-    "kinematic_learnt_fast": the same with W_d = ``LEARNT_FAST_W_D``."""
+    "kinematic_learnt_fast": the same with W_d = ``LEARNT_FAST_W_D``; "kinematic_noise" /
+    "kinematic_sensor_noise": kinematic_guarded with the measurement noise learnt online per
+    coordinate / on the positions (third differences); "pod_modes": :func:`pod_controller`, the
+    grid's model-only controller; "kinematic_path": kinematic_guarded on local data of
+    :func:`path_local_data` (``data`` then holds those windows; the task controller is
+    :func:`path_controller`)."""
     import warnings
 
     from softkoop.adaptation import OnlineAdaptation
@@ -382,7 +388,11 @@ def path_local_data(fit, rod_model, data, reference, seed: int, *, progress=None
     import warnings
 
     from softkoop.kinematics import KinematicChains
-    from softkoop.path_identification import kinematic_path_reference, path_identification
+    from softkoop.path_identification import (
+        kinematic_path_reference,
+        path_identification,
+        rest_outputs,
+    )
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the clamped base: constant channels of the q fit
@@ -397,9 +407,20 @@ def path_local_data(fit, rod_model, data, reference, seed: int, *, progress=None
         rod_model, chains, reference, factory, data, seed=seed, progress=progress
     )
     below = [s["alpha"] for s in res.steps if s["accepted"] and s["alpha"] < 1.0]
-    rest = np.asarray(rod_model.simulator().y, dtype=float)
-    via = kinematic_path_reference(chains, rest, reference, max(below)) if below else None
-    return ((res.Y, res.U) if res.Y else data), res, via
+    via = (
+        kinematic_path_reference(chains, rest_outputs(rod_model), reference, max(below))
+        if below
+        else None
+    )
+    if not res.Y:
+        warnings.warn(
+            "path_local_data: no step of the path identification was accepted; the controller "
+            "falls back to the open-loop data",
+            UserWarning,
+            stacklevel=2,
+        )
+        return data, res, via
+    return (res.Y, res.U), res, via
 
 
 def path_controller(fit, data, *, rod_model, reference, via):
@@ -407,12 +428,12 @@ def path_controller(fit, data, *, rod_model, reference, via):
     controller on the path's local ``data``, approaching ``reference`` through ``via``
     (:class:`softkoop.path_approach.PathApproach`, as the path's runs did)."""
     from softkoop.path_approach import PathApproach
+    from softkoop.path_identification import rest_outputs
 
     ctrl = make_controller(
         fit, data, option="kinematic_path", rod_model=rod_model, reference=reference
     )
-    rest = np.asarray(rod_model.simulator().y, dtype=float)
-    return PathApproach(ctrl, ctrl.chains, rest, reference, via=via)
+    return PathApproach(ctrl, ctrl.chains, rest_outputs(rod_model), reference, via=via)
 
 
 def adapt_figures(ctrl) -> dict:

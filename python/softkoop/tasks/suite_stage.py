@@ -25,7 +25,8 @@ __all__ = ["HEADLINE_CONTROLLERS", "headline_controller", "run_suite_stage", "su
 
 # The model-only options of make_controller (not local_data*: those use the task's shot inputs;
 # not online_rls: it needs an OnlineEDMD estimator the job does not fit; not kinematic_path: its
-# local model comes from identification rounds along a path, minutes per task).
+# local model comes from identification rounds along a path, costly per task; not pod_modes:
+# the grid's controller).
 HEADLINE_CONTROLLERS = (
     "model_only",
     "input_bias_model",
