@@ -101,9 +101,19 @@ def test_bad_input(fitted):
         KinematicOffsetFreeMPC(est.model_, integral_gain=2.0, **MPC)
     with pytest.raises(TypeError, match="residuals"):
         KinematicOffsetFreeMPC(est.model_, residuals=3, **MPC)
+    with pytest.raises(ValueError, match="noise_window"):
+        KinematicOffsetFreeMPC(est.model_, noise_model="positions", **MPC)
+    with pytest.raises(ValueError, match="noise_window"):
+        KinematicOffsetFreeMPC(est.model_, noise_order=3, **MPC)
+    with pytest.raises(ValueError, match="noise_order"):
+        KinematicOffsetFreeMPC(est.model_, noise_order=1, **MPC)
+    with pytest.raises(ValueError, match="noise_order"):
+        KinematicOffsetFreeMPC(est.model_, noise_window=50, noise_order=1, **MPC)
     kin = KinematicOffsetFreeMPC(est.model_, residuals=data, **MPC)
     with pytest.raises(ValueError, match="reference"):
         kin.control(data[0][0][0], np.zeros(3))
+    with pytest.raises(ValueError, match="riccati_rtol"):
+        kin.inner.estimator.riccati_rtol = 0.0
 
 
 def test_integrator_guards(arm, fitted):
@@ -244,7 +254,10 @@ def test_position_noise_model_sets_the_encoded_covariance(arm, fitted):
     V1 = ctrl.encoded_noise_covariance(ctrl.chains.encode(y), 1e-3 * moving)
     dV = kf.V - V0
     ratio = np.diag(dV) / np.diag(V1)
-    assert 0.4 < np.median(ratio) < 2.5, ratio
+    # a variance from 50 second differences has a relative spread of about sqrt(2/50) per
+    # channel (a factor 0.75 .. 2.3 over the channels), and the arm's motion left in the window
+    # biases it up; their median is within 50 % of the true noise
+    assert 0.75 < np.median(ratio) < 1.5, ratio
     assert np.abs(dV - np.diag(np.diag(dV))).max() > 0.1 * np.diag(dV).max()  # full
     assert np.linalg.norm(kf.gain) < 0.75 * np.linalg.norm(L0)
 
@@ -261,6 +274,8 @@ def test_learnt_target_input_removes_the_least_squares_offset(arm, fitted, held_
     assert with_learner < 3e-3 and with_learner < 0.2 * plain
     assert learnt.inner.target.input_override is not None
     np.testing.assert_allclose(learnt.inner.last_target.u, learnt.learner.u_target)
+    learnt.learner.qp_failures += 2  # the learner's failed Newton steps count with the MPC's
+    assert learnt.qp_failures == learnt.inner.qp_failures + 2
     learnt.reset()
     assert learnt.inner.target.input_override is None and learnt.learner.u_target is None
     with pytest.raises(ValueError, match="exclusive"):

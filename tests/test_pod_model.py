@@ -8,7 +8,7 @@ import pytest
 
 from helpers.linear_network import linear_network as _linear_network
 from softkoop.estimation import KalmanFilter, OffsetFreeWarning, augmented_detectable
-from softkoop.pod_model import PODLift, fit_pod_model, mode_output_disturbance
+from softkoop.pod_model import PODLift, fit_pod_model, mode_output_disturbance, moving_channels
 
 
 def test_fit_recovers_a_linear_network_and_drops_clamped_channels():
@@ -94,6 +94,24 @@ def test_bad_input_names_the_argument():
         fit_pod_model([np.ones((10, 4))], [np.zeros((10, 2))])
     with pytest.raises(ValueError, match="delays"):
         fit_pod_model(Ys, Us, delays=-1)
+    with pytest.raises(TypeError, match="n_modes"):
+        fit_pod_model(Ys, Us, n_modes=2.5)
+    with pytest.raises(ValueError, match="moving_tol_m"):
+        fit_pod_model(Ys, Us, moving_tol_m=0.0)
+    with pytest.raises(ValueError, match="Ys\\[1\\]"):
+        fit_pod_model([Ys[0], Ys[1][:, :-1]], Us)
+
+
+def test_moving_channels_and_saving_a_pod_model(tmp_path):
+    Ys, Us, *_ = _linear_network(seed=5)
+    moving = moving_channels(np.concatenate(Ys))
+    np.testing.assert_array_equal(moving, [False] + [True] * 4 + [False] + [True] * 6)
+    assert not moving_channels(np.concatenate(Ys), tol_m=1e3).any()
+    with pytest.raises(ValueError, match="tol_m"):
+        moving_channels(Ys[0], tol_m=-1.0)
+    lm = fit_pod_model(Ys, Us, n_modes=2)
+    with pytest.raises(ValueError, match="PODLift model cannot be saved"):
+        lm.save(tmp_path / "pod.npz")
 
 
 def test_offset_free_mpc_on_the_grid2_rejects_an_input_bias():

@@ -159,5 +159,7 @@ def test_target_at_a_given_input_is_the_model_steady_state():
     assert np.isclose(tgt.residual_m, np.abs(tgt.y - r).max())
     tc.input_override = u  # __call__ then returns the same target
     np.testing.assert_allclose(tc(r, d).z, tgt.z, atol=1e-14)
-    with pytest.raises(ValueError, match="input bounds"):
+    # the message gives the offending entries and their bounds
+    bad = r"input bounds; u\[\[0\]\] = \[1.5\] outside \[u_min, u_max\] = \[\(-1.0, 1.0\)\]"
+    with pytest.raises(ValueError, match=bad):
         tc.at_input(np.array([1.5, 0.0]), r, d)

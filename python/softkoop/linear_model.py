@@ -506,6 +506,10 @@ def model_arrays(model: "LinearModel", fmt: str) -> dict:
         )
         arrays["lift_rbf_centres"] = np.asarray(spec["rbf_centres"], dtype=np.float64)
     else:
+        # a lift that knows why it cannot be stored says so (e.g. the PODLift)
+        why = getattr(model.lifter, "not_serialisable", None)
+        if why:
+            raise ValueError(f"save: {why}")
         raise ValueError(
             "save: the lift is a plain callable and cannot be stored; only an "
             "EDMD DictionaryLift (or lift=None) is serialisable"

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from softkoop._validation import as_array, positive_float
+from softkoop._validation import as_array, positive_float, positive_int
 from softkoop.linear_model import AffineScaler, LinearModel
 
 __all__ = ["PODLift", "fit_pod_model", "mode_output_disturbance", "moving_channels"]
@@ -56,6 +56,10 @@ class PODLift:
     delays : int
         Past samples in the state (0: ``z = a_k``).
     """
+
+    not_serialisable = (
+        "a PODLift model cannot be saved; refit it with softkoop.pod_model.fit_pod_model"
+    )
 
     def __init__(self, modes, moving, n_inputs: int, delays: int = 0):
         self.modes = as_array(modes, "modes", ndim=2)
@@ -174,8 +178,8 @@ def fit_pod_model(
 
     Ym = y_scaler.transform(Yall)[:, moving]
     n_mov = Ym.shape[1]
-    r = int(n_modes)
-    if not 1 <= r <= n_mov:
+    r = positive_int(n_modes, "n_modes")
+    if not r <= n_mov:
         raise ValueError(f"n_modes: expected 1 .. {n_mov} (the moving channels), got {n_modes}")
     # The modes are the leading eigenvectors of the (p_moving, p_moving) Gram matrix: the right
     # singular vectors of Ym, without the SVD of the (samples, p_moving) data matrix.

@@ -74,7 +74,6 @@ def test_pod_modes_option_builds_offset_free_mpc_on_the_pod_model():
     from softkoop.pod_model import PODLift
 
     Ys, Us, *_ = linear_network(seed=0, n=4, p=40, m=3, runs=4, T=60, clamped=(0, 1, 2))
-    assert "pod_modes" in CONTROLLERS
     ctrl = make_controller(None, (Ys, Us), option="pod_modes", system="grid")
     assert isinstance(ctrl, OffsetFreeMPC) and isinstance(ctrl.model.lifter, PODLift)
     assert ctrl.model.n_delays == 1 and ctrl.estimator.n_disturbances == 16
@@ -101,3 +100,18 @@ def test_kinematic_path_controller_approaches_through_the_via_shape():
     np.testing.assert_allclose(ctrl.reference_at(180), ref)
     u = ctrl.control(Y[0][0])
     assert u.shape == (arm.n_inputs,) and np.abs(u).max() <= 1.0
+
+
+def test_path_local_data_warns_when_it_falls_back_to_the_open_loop_data(monkeypatch):
+    import softkoop.path_identification as pid
+    from softkoop.tasks.robustness_models import path_local_data
+
+    arm = rod.soft_arm(n_elements=6)
+    data = piecewise_data(arm, n_runs=2, n_levels=2, hold=10, amplitude=0.3, seed=2)
+    step = {"alpha": 0.3, "accepted": False}
+    rejected = pid.PathIdentification(Y=[], U=[], reached_alpha=0.0, steps=[step])
+    # a path whose first step is rejected (the identification itself is tested on its own)
+    monkeypatch.setattr(pid, "path_identification", lambda *a, **k: rejected)
+    with pytest.warns(UserWarning, match="falls back to the open-loop data"):
+        local, res, via = path_local_data(None, arm, data, data[0][1][-1], seed=0)
+    assert local is data and res is rejected and via is None
