@@ -77,6 +77,9 @@ def test_free_bases_and_loose_points_round_trip():
     q = _random_q(kc, 30, rng)
     Y = kc.decode(q)
     assert np.abs(kc.encode(Y) - q).max() < 1e-13
+    # q: free base xyz, 2 x (ω_x, ω_y, l); 1 x (ω_x, ω_y, l) after the fixed base; loose xyz
+    assert kc.n_coordinates == 18
+    np.testing.assert_array_equal(np.flatnonzero(kc.bending_mask()), [3, 4, 6, 7, 9, 10])
 
 
 @pytest.mark.parametrize(

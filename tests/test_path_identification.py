@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import softkoop.rod as rod
-from softkoop import SimulationDiverged
 from helpers.arm_open_loop import final_error, piecewise_data
+from softkoop import SimulationDiverged
 from softkoop.kinematics import KinematicChains
 from softkoop.model_only import model_only_controller
 from softkoop.path_identification import (
@@ -100,6 +100,7 @@ def test_bad_input_names_the_argument(arm_data):
     arm, Y, U = arm_data
     chains = KinematicChains.from_rod_model(arm, Y)
     ref = Y[0][-1]
+
     def factory(Yd, Ud, r):
         raise AssertionError("bad input must raise before any controller is built")
 

@@ -3,8 +3,9 @@
 A strongly bent shape of a rod robot driven by body-frame muscle couples (follower-like loads)
 can be an open-loop unstable equilibrium whose unstable mode exists only near such shapes:
 open-loop data from rest under random inputs never visit it, so a model fitted to them has no
-unstable mode there, and a controller on that model cannot hold the shape. Closed-loop rounds on the task's reference itself do not help
-either: the controller never gets near the shape, so its data never contain the local dynamics.
+unstable mode there, and a controller on that model cannot hold the shape. Closed-loop rounds
+on the task's reference itself do not help either: the controller never gets near the shape, so
+its data never contain the local dynamics.
 
 This module walks there instead (a continuation in the kinematic coordinates q of
 :class:`~softkoop.kinematics.KinematicChains`):
