@@ -199,17 +199,23 @@ py::array view_of(Engine& e, py::handle owner, int rod_idx, const std::string& n
   throw InvalidArgument("view: unknown rod attribute '" + name + "'");
 }
 
+/// Raise InvalidArgument unless `body` indexes one of the engine's free rigid bodies.
+void check_body(const Engine& e, int body) {
+  const int n = static_cast<int>(e.sys.bodies().size());
+  if (body < 0 || body >= n)
+    throw InvalidArgument("body: index " + std::to_string(body) + " out of range [0, " +
+                          std::to_string(n) + "); pass the index add_rigid_body returned");
+}
+
 /// Add a rigid-body forcing after checking the body index (InvalidArgument if out of range).
 void add_body_forcing(Engine& e, int body, rod::RigidBodyForcing f) {
-  if (body < 0 || body >= static_cast<int>(e.sys.bodies().size()))
-    throw InvalidArgument("body index " + std::to_string(body) + " out of range");
+  check_body(e, body);
   e.sys.add_interaction(std::make_unique<rod::RigidBodyForcing>(std::move(f)));
 }
 
 /// Zero-copy numpy view of a free body's array in PyElastica's (3, 1) / (3, 3, 1) layout.
 py::array body_view_of(Engine& e, py::handle owner, int body, const std::string& name) {
-  if (body < 0 || body >= static_cast<int>(e.sys.bodies().size()))
-    throw InvalidArgument("body index " + std::to_string(body) + " out of range");
+  check_body(e, body);
   rod::RigidBody& b = e.sys.bodies()[body];
   const py::ssize_t d = sizeof(double);
   auto vec = [&](Vec3& v) {
@@ -420,8 +426,7 @@ void bind_elastica(py::module_& root) {
       .def(
           "add_rigid_body_gravity",
           [](Engine& e, int body, const py::array& g) {
-            if (body < 0 || body >= static_cast<int>(e.sys.bodies().size()))
-              throw InvalidArgument("body index " + std::to_string(body) + " out of range");
+            check_body(e, body);
             e.sys.add_interaction(
                 std::make_unique<rod::RigidBodyGravity>(body, to_vec3(g, "acc_gravity")));
           },
@@ -472,8 +477,7 @@ void bind_elastica(py::module_& root) {
           "add_cylinder_plane_contact",
           [](Engine& e, int body, const py::array& origin, const py::array& normal, double k,
              double nu) {
-            if (body < 0 || body >= static_cast<int>(e.sys.bodies().size()))
-              throw InvalidArgument("body index " + std::to_string(body) + " out of range");
+            check_body(e, body);
             e.sys.add_interaction(std::make_unique<rod::CylinderPlaneContact>(
                 body, to_vec3(origin, "plane origin"), to_vec3(normal, "plane normal"), k, nu));
           },
@@ -516,7 +520,8 @@ void bind_elastica(py::module_& root) {
           py::arg("free_body") = -1,
           "RodCylinderContact / RodSphereContact with a static body: shape 'Cylinder' | "
           "'Sphere', centre (3,) [m], directors (3, 3) (rows d1, d2, d3), radius and length [m], "
-          "k [N/m], nu [N·s/m]; free_body >= 0: the free rigid body of that index (add_rigid_body), "
+          "k [N/m], nu [N·s/m]; free_body >= 0: the free rigid body of that index "
+          "(add_rigid_body), "
           "which then receives the reaction.")
       .def(
           "add_one_end_fixed",

@@ -563,9 +563,10 @@ void bind_rod(py::module_& root) {
 
   py::class_<rod::ImplicitMidpoint>(
       m, "ImplicitStepper",
-      "The implicit midpoint stepper of a finalized system (its rods and joints), kept\n"
-      "between simulate calls (simulate(..., stepper='implicit', implicit_stepper=it)) so\n"
-      "that its factored Jacobian and adaptive step survive from one call to the next.")
+      "The implicit stepper of a finalized system (its rods and joints): implicit midpoint or\n"
+      "Rosenbrock-W, chosen by `integrator`. It is kept between simulate calls\n"
+      "(simulate(..., stepper='implicit', implicit_stepper=it)) so that its factored Jacobian\n"
+      "and adaptive step survive from one call to the next.")
       .def(py::init([](RodSystem& s, const std::string& integrator, int rosenbrock_refresh) {
              if (!s.finalized()) throw InvalidArgument("system: call finalize() first");
              rod::ImplicitOptions opt;

@@ -6,9 +6,9 @@
 
 #include <Eigen/LU>
 #include <cmath>
-#include <cstdio>
 #include <memory>
 #include <random>
+#include <string>
 #include <vector>
 
 #include "softkoop/common/errors.hpp"
@@ -186,8 +186,8 @@ TEST(ImplicitMidpoint, ColouredJacobianMatchesDenseDifferences) {
   // the forward difference's truncation error is of the order of its relative step
   EXPECT_LT(truncation, 100 * ImplicitMidpoint::kFdStep * scale)
       << "the forward-difference Jacobian is far from the central-difference one";
-  std::printf("forward vs central: %.3g of the largest entry; coloured vs dense %.3g\n",
-              truncation / scale, worst / scale);
+  ::testing::Test::RecordProperty("forward_vs_central", std::to_string(truncation / scale));
+  ::testing::Test::RecordProperty("coloured_vs_dense", std::to_string(worst / scale));
   EXPECT_EQ(outside, 0.0) << "the residual couples unknowns beyond the half bandwidth";
 }
 
@@ -368,7 +368,7 @@ TEST(ImplicitMidpoint, SparseJacobianOfJoinedRodsMatchesDenseDifferences) {
   EXPECT_LT(worst, 1e-6 * scale) << "coloured sparse Jacobian differs from the dense one";
   EXPECT_LT(truncation, 100 * ImplicitMidpoint::kFdStep * scale)
       << "the forward-difference Jacobian is far from the central-difference one";
-  std::printf("forward vs central: %.3g of the largest entry\n", truncation / scale);
+  ::testing::Test::RecordProperty("forward_vs_central", std::to_string(truncation / scale));
   EXPECT_EQ(outside, 0.0) << "the residual couples unknowns outside the sparse pattern";
 }
 
@@ -400,7 +400,9 @@ TEST(ImplicitMidpoint, JoinedRodsConvergeToTheExplicitEngineAtSecondOrder) {
   // halvings, and the last ratio, in the resolved regime, must be that of second order.
   const double dt = 2.5e-4;
   const double e1 = err(dt), e16 = err(dt / 16), e8 = err(dt / 8);
-  std::printf("errors at dt, dt/8, dt/16: %.3e %.3e %.3e m\n", e1, e8, e16);
+  ::testing::Test::RecordProperty("error_dt", std::to_string(e1));
+  ::testing::Test::RecordProperty("error_dt_8", std::to_string(e8));
+  ::testing::Test::RecordProperty("error_dt_16", std::to_string(e16));
   EXPECT_GT(e16, 0.0);
   EXPECT_LT(e1, 1e-5);  // the tip moves by ~0.05 m in 0.1 s
   EXPECT_NEAR(std::log2(e1 / e16) / 4.0, 2.0, 0.15) << e1 << " " << e16;

@@ -224,3 +224,35 @@ def test_load_state_refuses_other_planes_and_bodies(tmp_path):
         entries[key] = entries[key] * 2.0
         np.savez(tmp_path / f, **entries)
     sk.load_state(_bodies_script(sk)[0], directory=str(tmp_path))  # restored: loads again
+
+
+def test_restart_files_refuse_a_system_they_cannot_hold(tmp_path):
+    """A user system next to a rod: save_state raises NotImplementedError naming the system
+    before a file is written. The simulator's append refuses such systems, so a collection
+    that reports one through systems() stands in for it."""
+
+    class UserSystem:
+        pass
+
+    class Collection:
+        def systems(self):
+            return iter([straight_rod(sk, n=8), UserSystem()])
+
+    target = tmp_path / "saved"
+    with pytest.raises(NotImplementedError, match="save_state of system 1 \\(UserSystem\\)"):
+        sk.save_state(Collection(), directory=str(target))
+    assert not target.exists()
+
+
+@pytest.mark.parametrize(
+    "values",
+    [[1, 1], [1, 2], [], [1, 1, 2, 2], ["a", "a", "a"], [np.float64(0.5), 0.5]],
+)
+def test_all_equal_is_pyelastica_s(values):
+    pytest.importorskip("elastica")
+    from elastica.restart import all_equal as theirs
+
+    from softkoop.elastica.restart import all_equal
+
+    assert bool(all_equal(values)) == bool(theirs(values))
+    assert all_equal([1, 1]) and not all_equal([1, 2]) and all_equal([])

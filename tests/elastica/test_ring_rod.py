@@ -89,11 +89,11 @@ def test_pulled_ring_follows_pyelastica():
     shape = lambda r: r["position"] - r["position"].mean(axis=2, keepdims=True)  # noqa: E731
     assert np.max(np.abs(shape(ref)[-1] - shape(ref)[0])) > 1e-4
     # The ring's energies are those of small deviations from a large rest curvature (2π/L):
-    # κ − κ⁰ carries the round-off of κ, ~1e-16·|κ| (on bitwise equal states the two engines'
-    # κ differ by ~10 ulp: their curvature kernels round differently), and the energy the
-    # round-off of positions that agree to ~1e-15 m, amplified by 1/(κ − κ⁰). 1e-11 of the
-    # elastic energy is what that conditioning allows here; the energy formulas themselves
-    # agree to 1e-15 (test_rod_methods.py::test_methods_are_pyelastica_formulas).
+    # κ − κ⁰ carries the round-off of κ, relative to |κ| (the two engines' curvature kernels
+    # round differently even on bitwise equal states), and the energy carries the round-off of
+    # the positions, amplified by 1/(κ − κ⁰). The energy tolerance is what that conditioning
+    # allows; the energy formulas themselves are checked to round-off in
+    # test_rod_methods.py::test_methods_are_pyelastica_formulas.
     assert_same_motion(ref, got, energy_rtol=1e-11)
     # Round-off level: the ghost rates must be the undamped copies PyElastica's seam sees
     # (damped ghosts give ~3e-13 m here, still far inside 1e-9).

@@ -59,8 +59,8 @@ def test_arm_converges_at_second_order_with_its_factor_kept_across_steps():
     # The arm under a suddenly applied input: its fast modes make every step start far from
     # its root, so a step takes several simplified-Newton iterations whatever the Jacobian's
     # age. The factor is kept until the iterations it costs beyond those of its first step add
-    # up to a new Jacobian's cost; refreshing it after every step of 4 or more iterations took
-    # a Jacobian every 2.5 steps here.
+    # up to a new Jacobian's cost, rather than refreshed after every step that needs many
+    # iterations, which would take a Jacobian every few steps on this input.
     U = np.full((20, 10), 0.3)
     ref = rod.soft_arm(stepper="implicit", dt=1.25e-4).simulate(U)
     err, stats = [], []

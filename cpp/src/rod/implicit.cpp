@@ -18,16 +18,15 @@ namespace softkoop::rod {
 
 namespace {
 
-constexpr int kColours = 2 * ImplicitMidpoint::kHalfBand + 1;
 // Threshold of the banded LU's row interchanges (BandedLU::factor): the mass-scaled Jacobian
 // is nearly symmetric positive definite, for which elimination without interchanges is stable;
 // 0.1 (the usual threshold of sparse LU codes) still guards against a small pivot.
 constexpr double kPivotThreshold = 0.1;
 // Smallest error-reduction factor the Newton stopping test assumes (ImplicitMidpoint::newton).
 constexpr double kEtaFloor = 0.1;
-// Cost of one Newton iteration (a residual and a banded solve, the solve counted as two
-// residuals; the profile is in benchmarks/results/implicit.md) in residual evaluations, for
-// the Jacobian refresh rule (ImplicitMidpoint::note_iterations).
+// Cost of one Newton iteration (a residual and a banded solve) in residual evaluations, for the
+// Jacobian refresh rule (ImplicitMidpoint::note_iterations); benchmarks/results/implicit.md
+// has the profile behind it.
 constexpr double kIterationCost = 3.0;
 // Iterations of one step after which the sparse path refreshes its factor.
 constexpr int kSparseRefreshIterations = 4;

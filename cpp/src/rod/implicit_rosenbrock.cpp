@@ -21,8 +21,6 @@ namespace softkoop::rod {
 
 namespace {
 constexpr double kGamma = 1.0 + 0.70710678118654752440;  // 1 + 1/√2
-constexpr int kColours = 2 * ImplicitMidpoint::kHalfBand + 1;
-constexpr double kPivotThreshold = 0.1;  // as the midpoint stepper's factor
 }  // namespace
 
 void ImplicitMidpoint::place_displaced(const double* dq_all, const double* dp_all, double t) {

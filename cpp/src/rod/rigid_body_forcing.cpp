@@ -1,4 +1,4 @@
-// Float order follows elastica/external_forces.py (1.0.0) on a (3, 1) body array: whole-vector
+// Float order follows PyElastica 1.0.0's external-forces definitions on a (3, 1) body array: whole-vector
 // additions in the order the Python code makes them, products left to right.
 #include "softkoop/rod/rigid_body_forcing.hpp"
 
@@ -7,6 +7,7 @@
 #include <string>
 
 #include "softkoop/common/checks.hpp"
+#include "softkoop/rod/sinusoidal_endpoint_forces.hpp"
 
 namespace softkoop::rod {
 
@@ -49,11 +50,7 @@ RigidBodyForcing RigidBodyForcing::endpoint_forces_sinusoidal(int body, double s
                                                               const Vec3& normal,
                                                               const Vec3& roll) {
   require_body(body);
-  require(std::isfinite(start_force_mag) && std::isfinite(end_force_mag),
-          "start_force_mag/end_force_mag: must be finite");
-  require(ramp_up_time >= 0 && std::isfinite(ramp_up_time), "ramp_up_time: must be >= 0");
-  require(normal.allFinite() && roll.allFinite(),
-          "normal_direction/tangent_direction: must be finite");
+  check_sinusoidal_endpoint_arguments(start_force_mag, end_force_mag, ramp_up_time, normal, roll);
   RigidBodyForcing f(Kind::EndpointForcesSinusoidal, body);
   f.a_ = normal;
   f.b_ = roll;
@@ -102,16 +99,7 @@ void RigidBodyForcing::apply_with_bodies(std::vector<Rod>&, std::vector<RigidBod
       return;
     }
     case Kind::EndpointForcesSinusoidal: {
-      if (time < ramp_) {
-        f += (-2.0 * s_) * a_;
-        f += (-2.0 * e_) * a_;
-        return;
-      }
-      constexpr double kHalfPi = 0.5 * 3.14159265358979323846;
-      const double phase = kHalfPi * (time - ramp_);
-      const double cs = std::cos(phase), sn = std::sin(phase);
-      const Vec3 start = (s_ * cs) * b_ + (s_ * sn) * a_;
-      const Vec3 end = (e_ * cs) * b_ + (e_ * sn) * a_;
+      const auto [start, end] = sinusoidal_endpoint_forces_at(s_, e_, ramp_, a_, b_, time);
       f += start;
       f += end;
       return;

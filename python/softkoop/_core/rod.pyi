@@ -161,9 +161,10 @@ class RodSystem:
         ...
 class ImplicitStepper:
     """
-    The implicit midpoint stepper of a finalized system (its rods and joints), kept
-    between simulate calls (simulate(..., stepper='implicit', implicit_stepper=it)) so
-    that its factored Jacobian and adaptive step survive from one call to the next.
+    The implicit stepper of a finalized system (its rods and joints): implicit midpoint or
+    Rosenbrock-W, chosen by `integrator`. It is kept between simulate calls
+    (simulate(..., stepper='implicit', implicit_stepper=it)) so that its factored Jacobian
+    and adaptive step survive from one call to the next.
     """
     def __init__(self, system: RodSystem, integrator: str = 'midpoint', rosenbrock_refresh: typing.SupportsInt | typing.SupportsIndex = 10) -> None:
         """

@@ -19,7 +19,7 @@ MISSING_MODULES = {
     "_linalg": "numba linear-algebra kernels",
     "_rotations": "numba rotation kernels (get_relative_rotation_two_systems is top level)",
     "_synchronize_periodic_boundary": "memory-block periodic boundaries",
-    "contact_utils": "numba contact helpers",
+    "contact_utils": "numba contact utilities",
     "experimental": "experimental modules",
     "experimental.interaction": "experimental interactions",
     "interaction": "the deprecated interaction module",

@@ -226,7 +226,7 @@ def _load_body_entry(body, key: str, value: np.ndarray, path: str) -> None:
     elif key in _BODY_FIXED:
         ours = np.float64(getattr(body, key))
         theirs = np.float64(np.reshape(value, -1)[0])
-        # rtol: the libraries compute the constants with different rounding (1 ulp).
+        # rtol: the libraries compute the constants with different rounding.
         if not np.isclose(theirs, ours, rtol=1e-14, atol=0.0):
             raise ValueError(
                 f"load_state: {path}: the {type(body).__name__}'s {key} is {theirs} in the file "
@@ -237,6 +237,8 @@ def _load_body_entry(body, key: str, value: np.ndarray, path: str) -> None:
         setattr(body, key, np.float64(np.reshape(value, -1)[0]))
     elif key in BODY_ARRAYS:
         target = _copy_array(body, key, value, path)
+        # A held body's other arrays are deliberately not taken: its FixedConstraint overwrites
+        # the pose and rates after loading, and its loads stay zero (see _HELD_TAKES).
         if body.engine_body is not None or key in _HELD_TAKES:
             target[...] = value
     else:

@@ -6,7 +6,7 @@ from ._restart import load_state, save_state
 
 
 def all_equal(iterable) -> bool:
-    """True when every element of ``iterable`` equals the others (PyElastica's helper)."""
+    """True when every element of ``iterable`` equals the others (PyElastica's utility)."""
     groups = groupby(iterable)
     return next(groups, True) and not next(groups, False)
 

@@ -74,6 +74,9 @@ void check_implicit_support(const RodSystem& sys);
 class ImplicitMidpoint {
  public:
   static constexpr int kHalfBand = 11;
+  // Colours of the coloured finite-difference Jacobian: unknowns of one colour are kColours
+  // apart, further than the band is wide, so one residual per colour yields their columns.
+  static constexpr int kColours = 2 * kHalfBand + 1;
   /// Relative step of the forward-difference Jacobian on the unknowns Δv [m/s] and Δω [rad/s]
   /// (column j is perturbed by kFdStep·(1 + |z_j|)). A forward difference costs one residual
   /// per colour, half a central one; its truncation error, of the order of kFdStep relative,

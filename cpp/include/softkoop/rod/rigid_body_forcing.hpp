@@ -1,6 +1,6 @@
 #pragma once
-// PyElastica 1.0.0's rod forcings as they act on a free rigid body (elastica/external_forces.py,
-// whose classes take a rod or a rigid body). A body has one node and one element, so the
+// PyElastica 1.0.0's rod forcings as they act on a free rigid body (PyElastica 1.0.0's
+// external-forces definitions, whose classes take a rod or a rigid body). A body has one node and one element, so the
 // first and the last node are the same: EndpointForces and EndpointForcesSinusoidal add both
 // their start and end forces to it, UniformForces adds its force and takes back the two halves
 // PyElastica removes at the end nodes (a net zero up to rounding, kept in PyElastica's order),
