@@ -87,10 +87,12 @@ def test_rosenbrock_is_stable_on_the_steel_cantilever_beyond_2000x_the_explicit_
     assert 1e-3 > 2000 * m.stable_dt()
     track, st = _run(m, 1e-3, 200, "rosenbrock")
     assert np.isfinite(track).all() and st["steps"] == 200
-    # L-stable: the unresolved modes decay; the tip stays within the static-sag scale
+    # L-stable: the motion the step does not resolve is damped, so the tip stays within the
+    # static-sag scale and its swing (peak to peak over 50 steps) shrinks from the first
+    # window to the last although the model has no damping.
     z = track[:, -1, 2]
     assert np.abs(z).max() < 0.02
-    assert np.abs(z[-50:]).max() <= np.abs(z[:50]).max() * 1.5
+    assert np.ptp(z[-50:]) < 0.8 * np.ptp(z[:50]), (np.ptp(z[:50]), np.ptp(z[-50:]))
 
 
 def test_rosenbrock_refuses_joined_rods_naming_the_integrator():
