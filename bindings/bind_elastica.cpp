@@ -199,12 +199,14 @@ py::array view_of(Engine& e, py::handle owner, int rod_idx, const std::string& n
   throw InvalidArgument("view: unknown rod attribute '" + name + "'");
 }
 
-/// Raise InvalidArgument unless `body` indexes one of the engine's free rigid bodies.
-void check_body(const Engine& e, int body) {
+/// Raise InvalidArgument unless `body` indexes one of the engine's free rigid bodies; `arg` is
+/// the argument's name in the error.
+void check_body(const Engine& e, int body, const char* arg = "body") {
   const int n = static_cast<int>(e.sys.bodies().size());
   if (body < 0 || body >= n)
-    throw InvalidArgument("body: index " + std::to_string(body) + " out of range [0, " +
-                          std::to_string(n) + "); pass the index add_rigid_body returned");
+    throw InvalidArgument(std::string(arg) + ": index " + std::to_string(body) +
+                          " out of range [0, " + std::to_string(n) +
+                          "); pass the index add_rigid_body returned");
 }
 
 /// Add a rigid-body forcing after checking the body index (InvalidArgument if out of range).
@@ -497,9 +499,7 @@ void bind_elastica(py::module_& root) {
              const py::array& directors, double radius, double length, double k, double nu,
              double velocity_damping, double friction, int free_body) {
             e.rod_at(rod);
-            if (free_body >= static_cast<int>(e.sys.bodies().size()))
-              throw InvalidArgument("free_body index " + std::to_string(free_body) +
-                                    " out of range");
+            if (free_body >= 0) check_body(e, free_body, "free_body");
             rod::StaticBody b;
             if (shape == "Cylinder")
               b.shape = rod::StaticBody::Shape::Cylinder;

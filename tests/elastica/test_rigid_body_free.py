@@ -232,3 +232,17 @@ def test_cylinder_rests_on_plane_like_pyelastica(stepper):
     # The plane stopped the fall: the centre ends near half a length above it, not below.
     assert xs[-1, 2, 0] > 0.04
     assert abs(xs[-1, 0, 0] - (0.2 * 0.3)) < 1e-9  # no friction: it keeps sliding along x
+
+
+def test_engine_body_index_errors_name_the_argument_and_the_fix():
+    """The engine's body-taking calls raise naming `body` (or `free_body`), the valid range and
+    where a valid index comes from."""
+    from softkoop._core.elastica import Engine
+
+    e = Engine()
+    with pytest.raises(ValueError, match=r"body: index 0 out of range \[0, 0\).*add_rigid_body"):
+        e.add_rigid_body_gravity(0, np.array([0.0, 0.0, -9.81]))
+    with pytest.raises(ValueError, match=r"body: index 3 out of range \[0, 0\)"):
+        e.add_rigid_body_uniform_forces(3, np.zeros(3))
+    with pytest.raises(ValueError, match=r"body: index -1 out of range"):
+        e.body_view(-1, "position_collection")
