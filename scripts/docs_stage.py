@@ -36,6 +36,8 @@ def _stage_pages(src: Path) -> None:
     areas = sorted((ROOT / "benchmarks" / "results").glob("*.md"))
     for page in areas:
         shutil.copy2(page, results / page.name)
+    for figure in sorted((ROOT / "benchmarks" / "results").glob("*.png")):  # the pages' plots
+        shutil.copy2(figure, results / figure.name)
     toc = [
         "# Measured results",
         "",
