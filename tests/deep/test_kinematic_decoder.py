@@ -120,7 +120,8 @@ def test_network_gradient_through_the_head_matches_central_differences(
             assert abs(fd - g[idx]) <= 1e-6 * max(abs(fd), 1e-3), (name, idx, fd, g[idx])
 
 
-def trained(residual=True, **kw):
+def untrained(residual=True, **kw):
+    """A small kinematic-decoder network on 10 arm runs, with its chains and data."""
     chains, Y, U = arm_data(10, 40, seed=2)
     net = DeepKoopman(
         [24, 8],
@@ -133,6 +134,11 @@ def trained(residual=True, **kw):
         seed=0,
         **kw,
     )
+    return net, chains, Y, U
+
+
+def trained(residual=True, **kw):
+    net, chains, Y, U = untrained(residual, **kw)
     net.fit(Y[:8], U[:8], epochs=20, batch_size=64)
     return net, chains, Y, U
 
@@ -163,17 +169,7 @@ def test_decoded_positions_are_the_forward_kinematics_and_the_protocol_model_agr
 
 
 def test_residual_starts_at_zero_and_training_learns(tmp_path):
-    chains, Y, U = arm_data(10, 40, seed=2)
-    net = DeepKoopman(
-        [24, 8],
-        [8, 24],
-        n_steps=5,
-        activation="tanh",
-        kinematics=chains,
-        kinematic_residual=True,
-        lr=3e-3,
-        seed=0,
-    )
+    net, chains, Y, U = untrained(residual=True)
     net.fit(Y[:8], U[:8], epochs=0)
     last = max(int(k.split(".")[1]) for k in net.get_weights() if k.startswith("decoder."))
     W = net.get_weights()[f"decoder.{last}.weight"]
