@@ -7,19 +7,27 @@ noise. Prints one JSON line: the DARE solve [ms], the steady-state update [ms] a
 recursion's update [ms] (median and max over its steps), the steps and the gain's distance to
 the DARE gain when the recursion ends.
 
-    PYTHONPATH=python python3 benchmarks/bench_noise_filter.py
+    PYTHONPATH=python python3 benchmarks/bench_noise_filter.py [--record]
 """
 
 from __future__ import annotations
 
+import argparse
 import copy
 import json
 import time
 
 import numpy as np
 
+import _record
 
-def main() -> int:
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--record", action="store_true", help=_record.HELP)
+    args = ap.parse_args(argv)
+    if args.record:
+        _record.tee_json_lines(__file__)
     from softkoop.model_only import model_only_controller
     from softkoop.tasks.robustness import plant_model
     from softkoop.tasks.robustness_models import IdentificationSettings, identification_data
