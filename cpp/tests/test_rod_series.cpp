@@ -6,9 +6,28 @@
 
 #include <cmath>
 
+// The series' fused multiply-adds for an SSE2 vector of two lanes, per lane (as the ISA units
+// provide them for their vector types, rod_lane_fmadd.hpp), declared before the series header.
+namespace test_lanes {
+typedef double v2 __attribute__((vector_size(16)));  // SSE2: no ABI change
+struct Sse2 {
+  typedef v2 T;
+  static T set1(double s) { return T{s, s}; }
+  static T fma(T a, T b, T c) {
+    return T{__builtin_fma(a[0], b[0], c[0]), __builtin_fma(a[1], b[1], c[1])};
+  }
+};
+}  // namespace test_lanes
+namespace softkoop::rod::series {
+namespace {
+using Lanes = test_lanes::Sse2;
+}  // namespace
+}  // namespace softkoop::rod::series
+#include "../src/rod/rod_lane_fmadd.hpp"
 #include "softkoop/detail/rod_series.hpp"
 
 namespace {
+using test_lanes::v2;
 
 // θ/sin θ with z = sin²(θ/2): θ = 2 asin(√z), sin θ = 2 √z √(1 − z).
 long double reference(long double z) {
@@ -36,7 +55,6 @@ TEST(RodSeries, ThetaOverSinIsWithinOneUlpOverItsRange) {
 }
 
 TEST(RodSeries, VectorTypeGivesTheScalarResultPerLane) {
-  typedef double v2 __attribute__((vector_size(16)));  // SSE2: no ABI change
   const v2 z = {5e-4, 0.0499};
   const v2 r = softkoop::rod::series::theta_over_sin_mid(z);
   for (int k = 0; k < 2; ++k) EXPECT_EQ(r[k], softkoop::rod::series::theta_over_sin_mid(z[k])) << k;

@@ -147,6 +147,10 @@ def test_methods_are_pyelastica_formulas():
         youngs_modulus=1e6,
         rest_kappa=rest_kappa,
     )
+    # A drift across the plane of the fall: without it the centre of mass' x and z components
+    # are zero up to round-off (a free rod's internal forces sum to zero), not values to compare.
+    rod.velocity_collection[0] += 0.01
+    rod.velocity_collection[2] += 0.02
     sim = Sim()
     sim.append(rod)
     sim.add_forcing_to(rod).using(sk.GravityForces)

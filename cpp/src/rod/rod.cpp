@@ -1,6 +1,7 @@
 // Discrete Cosserat rod (docs/theory/rod.md): construction (§2), kinematics/strains (§3),
 // internal forces (§4).
-// Operation order follows PyElastica 1.0.0 (rod/factory_function.py, rod/cosserat_rod.py).
+// Operation order follows PyElastica 1.0.0 (rod/factory_function.py, rod/cosserat_rod.py), with
+// fused multiply-adds (series::fmadd) at the places the vector kernels fuse them.
 #include "softkoop/rod/rod.hpp"
 
 #include <Eigen/LU>
@@ -10,8 +11,11 @@
 
 #include "rod_kernel_table.hpp"
 #include "softkoop/common/checks.hpp"
+#include "softkoop/detail/rod_series.hpp"
 
 namespace softkoop::rod {
+
+using series::fmadd;
 
 namespace {
 
@@ -286,7 +290,7 @@ void Rod::update_kinematics(double prefac) {
   const int nn = n_elems + 1;
   double* x = position.data();
   const double* v = velocity.data();
-  for (int i = 0; i < 3 * nn; ++i) x[i] += prefac * v[i];
+  for (int i = 0; i < 3 * nn; ++i) x[i] = fmadd(v[i], prefac, x[i]);
   for (int k = 0; k < n_elems; ++k)
     rotate_block_scalar(director.data() + k, n_elems, prefac, omega.data() + k);
 }
@@ -322,7 +326,7 @@ void Rod::compute_geometry_and_strains() {
   for (int k = 0; k < ne; ++k) {
     const double d0 = position(0, k + 1) - position(0, k), d1 = position(1, k + 1) - position(1, k),
                  d2 = position(2, k + 1) - position(2, k);
-    const double l = std::sqrt(d0 * d0 + d1 * d1 + d2 * d2) + 1e-14;
+    const double l = std::sqrt(fmadd(d2, d2, fmadd(d1, d1, d0 * d0))) + 1e-14;
     lengths[k] = l;
     const double il = 1.0 / l;
     const double t0 = d0 * il, t1 = d1 * il, t2 = d2 * il;
@@ -332,7 +336,7 @@ void Rod::compute_geometry_and_strains() {
     const double e = l * inv_rest_lengths[k];
     dilatation[k] = e;
     const Mat3R q = director_at(k);
-    for (int i = 0; i < 3; ++i) Qt(i, k) = q(i, 0) * t0 + q(i, 1) * t1 + q(i, 2) * t2;
+    for (int i = 0; i < 3; ++i) Qt(i, k) = fmadd(q(i, 2), t2, fmadd(q(i, 1), t1, q(i, 0) * t0));
     sigma(0, k) = e * Qt(0, k);
     sigma(1, k) = e * Qt(1, k);
     sigma(2, k) = e * Qt(2, k) - 1.0;
@@ -363,8 +367,9 @@ void internal_forces_and_torques_diagonal(Rod& r) {
   // §3–§4.1 for diagonal S, B, J in three contiguous sweeps: elements (geometry, σ, n,
   // Qᵀn/e, ė and the shear/lagrangian/unsteady torques, all from one load of Q_k), Voronoi
   // points (ε, κ, m_c, m/ε³, (κ×m) D̂/ε³), then the flat difference/average stencils for F and
-  // τ. Each value is computed with exactly the float operations of the general multi-pass
-  // path below (same order), so results are bit-identical. (Fusing the Voronoi sweep into the
+  // τ. Each value is computed with the float operations of the general multi-pass path below
+  // (same order), except that this sweep fuses the products the vector kernels fuse
+  // (series::fmadd): round-off differences only. (Fusing the Voronoi sweep into the
   // element sweep is slower: register pressure from the inlined log map.)
   // Structure-of-arrays indexing: component c of node i at [c·nn + i], of element k at
   // [c·ne + k], of Voronoi point j at [c·nv + j]; Q_k(a, b) at [(3a + b)·ne + k].
@@ -403,7 +408,7 @@ void internal_forces_and_torques_diagonal(Rod& r) {
     const double x00 = x[k], x01 = x[nn + k], x02 = x[2 * nn + k];
     const double x10 = x[k + 1], x11 = x[nn + k + 1], x12 = x[2 * nn + k + 1];
     const double d0 = x10 - x00, d1 = x11 - x01, d2 = x12 - x02;
-    const double l = std::sqrt(d0 * d0 + d1 * d1 + d2 * d2) + 1e-14;
+    const double l = std::sqrt(fmadd(d2, d2, fmadd(d1, d1, d0 * d0))) + 1e-14;
     len[k] = l;
     const double il = 1.0 / l;
     const double t0 = d0 * il, t1 = d1 * il, t2 = d2 * il;
@@ -414,9 +419,9 @@ void internal_forces_and_torques_diagonal(Rod& r) {
     dil[k] = e;
     double q[9];
     for (int j = 0; j < 9; ++j) q[j] = Q[j * ne + k];
-    const double qt0 = q[0] * t0 + q[1] * t1 + q[2] * t2;
-    const double qt1 = q[3] * t0 + q[4] * t1 + q[5] * t2;
-    const double qt2 = q[6] * t0 + q[7] * t1 + q[8] * t2;
+    const double qt0 = fmadd(q[2], t2, fmadd(q[1], t1, q[0] * t0));
+    const double qt1 = fmadd(q[5], t2, fmadd(q[4], t1, q[3] * t0));
+    const double qt2 = fmadd(q[8], t2, fmadd(q[7], t1, q[6] * t0));
     qtv[k] = qt0;
     qtv[ne + k] = qt1;
     qtv[2 * ne + k] = qt2;
@@ -433,13 +438,13 @@ void internal_forces_and_torques_diagonal(Rod& r) {
     nst[2 * ne + k] = n2;
     const double inv_e =
         il * rl[k];  // 1/e = l̂/l: no second division (the divider bounds this sweep)
-    se[k] = (q[0] * n0 + q[3] * n1 + q[6] * n2) * inv_e;
-    se[ne + k] = (q[1] * n0 + q[4] * n1 + q[7] * n2) * inv_e;
-    se[2 * ne + k] = (q[2] * n0 + q[5] * n1 + q[8] * n2) * inv_e;
+    se[k] = fmadd(q[6], n2, fmadd(q[3], n1, q[0] * n0)) * inv_e;
+    se[ne + k] = fmadd(q[7], n2, fmadd(q[4], n1, q[1] * n0)) * inv_e;
+    se[2 * ne + k] = fmadd(q[8], n2, fmadd(q[5], n1, q[2] * n0)) * inv_e;
     // ---- ė = (x_{k+1} − x_k)·(v_{k+1} − v_k)/(l l̂) (§3) ----
     const double v00 = v[k], v01 = v[nn + k], v02 = v[2 * nn + k];
     const double v10 = v[k + 1], v11 = v[nn + k + 1], v12 = v[2 * nn + k + 1];
-    const double edot = (d0 * (v10 - v00) + d1 * (v11 - v01) + d2 * (v12 - v02)) * il * irl[k];
+    const double edot = fmadd(d2, v12 - v02, fmadd(d1, v11 - v01, d0 * (v10 - v00))) * il * irl[k];
     drate[k] = edot;
     // ---- shear couple (Qt × n) l̂, lagrangian (Jω/e) × ω, unsteady (Jω/e) ė/e (§4.1) ----
     const double w0 = w[k], w1 = w[ne + k], w2 = w[2 * ne + k];
@@ -447,9 +452,12 @@ void internal_forces_and_torques_diagonal(Rod& r) {
     const double jw1 = (J[ne + k] * w1) * inv_e;
     const double jw2 = (J[2 * ne + k] * w2) * inv_e;
     const double us = edot * inv_e;
-    T[k] = ((qt1 * n2 - qt2 * n1) * rl[k] + (jw1 * w2 - jw2 * w1)) + jw0 * us;
-    T[ne + k] = ((qt2 * n0 - qt0 * n2) * rl[k] + (jw2 * w0 - jw0 * w2)) + jw1 * us;
-    T[2 * ne + k] = ((qt0 * n1 - qt1 * n0) * rl[k] + (jw0 * w1 - jw1 * w0)) + jw2 * us;
+    // (a × b)_i as fmadd(a_j, b_k, −a_k b_j), shear fused into lagrangian, unsteady into the sum
+    T[k] = fmadd(jw0, us, fmadd(fmadd(qt1, n2, -(qt2 * n1)), rl[k], fmadd(jw1, w2, -(jw2 * w1))));
+    T[ne + k] =
+        fmadd(jw1, us, fmadd(fmadd(qt2, n0, -(qt0 * n2)), rl[k], fmadd(jw2, w0, -(jw0 * w2))));
+    T[2 * ne + k] =
+        fmadd(jw2, us, fmadd(fmadd(qt0, n1, -(qt1 * n0)), rl[k], fmadd(jw0, w1, -(jw1 * w0))));
   }
   for (int j = 0; j < nv; ++j) {
     // ---- Voronoi point j: ε, κ, m_c = B(κ − κ⁰), m/ε³, (κ×m) D̂/ε³ (§3, §4.1) ----
@@ -470,9 +478,9 @@ void internal_forces_and_torques_diagonal(Rod& r) {
     sv[j] = m0 * inv_cube;
     sv[nv + j] = m1 * inv_cube;
     sv[2 * nv + j] = m2 * inv_cube;
-    sv3[j] = ((kp1 * m2 - kp2 * m1) * rv[j]) * inv_cube;
-    sv3[nv + j] = ((kp2 * m0 - kp0 * m2) * rv[j]) * inv_cube;
-    sv3[2 * nv + j] = ((kp0 * m1 - kp1 * m0) * rv[j]) * inv_cube;
+    sv3[j] = (fmadd(kp1, m2, -(kp2 * m1)) * rv[j]) * inv_cube;
+    sv3[nv + j] = (fmadd(kp2, m0, -(kp0 * m2)) * rv[j]) * inv_cube;
+    sv3[2 * nv + j] = (fmadd(kp0, m1, -(kp1 * m0)) * rv[j]) * inv_cube;
   }
   // ---- node forces F = Δʰ[Qᵀn/e] and the total torques, end nodes/elements peeled ----
   for (int c = 0; c < 3; ++c) {
@@ -635,7 +643,7 @@ bool Rod::update_dynamics(double dt, bool consume_external, const kernels::KickD
       const int idx = c * nn + i;
       const double a = (external_forces_idle ? fi[idx] : fi[idx] + fe[idx]) * im[i];
       acc[idx] = a;
-      v[idx] += dt * a;
+      v[idx] = fmadd(a, dt, v[idx]);
     }
   }
   const double* __restrict ti = internal_torques.data();
@@ -650,7 +658,7 @@ bool Rod::update_dynamics(double dt, bool consume_external, const kernels::KickD
         const int idx = c * ne + k;
         const double a = (ji[idx] * (ti[idx] + te[idx])) * dil[k];
         al[idx] = a;
-        w[idx] += dt * a;
+        w[idx] = fmadd(a, dt, w[idx]);
       }
     }
     if (consume_external) zero_external();
@@ -663,7 +671,7 @@ bool Rod::update_dynamics(double dt, bool consume_external, const kernels::KickD
     for (int c = 0; c < 3; ++c) {
       const double a = ((Ji(c, 0) * tq[0]) * e + (Ji(c, 1) * tq[1]) * e) + (Ji(c, 2) * tq[2]) * e;
       alpha(c, k) = a;
-      omega(c, k) += dt * a;
+      omega(c, k) = fmadd(a, dt, omega(c, k));
     }
   }
   if (consume_external) zero_external();

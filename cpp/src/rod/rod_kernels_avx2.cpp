@@ -2,7 +2,8 @@
 // run time (rod_isa.cpp, table_for) only when the active ISA is AVX2 or wider. The ISA region
 // (common/isa_begin.hpp) enables the instructions for the kernel templates of this unit only;
 // they have internal linkage and the unit instantiates no Eigen or standard-library templates.
-// No FMA: results stay bit-identical to the scalar reference path.
+// Fused multiply-adds exactly where the scalar reference path has them (series::fmadd), none
+// contracted implicitly: results stay bit-identical to the scalar path.
 #include <cmath>
 #include <immintrin.h>
 
@@ -11,8 +12,9 @@
 #define SOFTKOOP_ISA_UNIT 1
 #include "common/isa_begin.hpp"
 #if SOFTKOOP_ISA_COMPILED
-// No FP contraction: GCC contracts a*b + c into FMA by default whenever the target has FMA
-// (AVX-512F implies it), which would break bit-identity with the scalar reference path.
+// No implicit FP contraction: GCC contracts a*b + c into FMA by default whenever the target has
+// FMA, at places the scalar reference path does not fuse, which would break bit-identity with it.
+// The kernels fuse explicitly (series::fmadd) where the scalar path does.
 #pragma GCC optimize("fp-contract=off")
 // Register-pressure-aware scheduling before register allocation: fewer spills in the long
 // element and Voronoi blocks (16 ymm registers; a spilled 256-bit store costs AMD Zen 1 two
@@ -33,6 +35,7 @@ struct Avx2 {
   /// included, which makes the compiler reload (and spill) the view's pointers in every block.
   typedef double U __attribute__((vector_size(32), aligned(8)));
   static void store(double* p, T a) { *reinterpret_cast<U*>(p) = a; }
+  static T fma(T a, T b, T c) { return (T)_mm256_fmadd_pd((__m256d)a, (__m256d)b, (__m256d)c); }
   static T sqrt(T a) { return (T)_mm256_sqrt_pd((__m256d)a); }
   static M lt(T a, T b) { return _mm256_cmp_pd((__m256d)a, (__m256d)b, _CMP_LT_OQ); }
   static M mand(M a, M b) { return _mm256_and_pd(a, b); }
@@ -52,6 +55,12 @@ struct Avx2 {
 }  // namespace
 }  // namespace softkoop::rod::kernels
 
+namespace softkoop::rod::series {
+namespace {
+using Lanes = kernels::Avx2;
+}  // namespace
+}  // namespace softkoop::rod::series
+#include "rod_lane_fmadd.hpp"
 #include "rod_kernels_impl.hpp"
 
 namespace softkoop::rod::kernels {

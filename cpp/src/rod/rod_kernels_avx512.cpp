@@ -2,7 +2,8 @@
 // run time (rod_isa.cpp, table_for) only when the active ISA is AVX-512. The ISA region
 // (common/isa_begin.hpp) enables the instructions for the kernel templates of this unit only;
 // they have internal linkage and the unit instantiates no Eigen or standard-library templates.
-// No FMA: results stay bit-identical to the scalar reference path.
+// Fused multiply-adds exactly where the scalar reference path has them (series::fmadd), none
+// contracted implicitly: results stay bit-identical to the scalar path.
 #include <cmath>
 #include <immintrin.h>
 
@@ -11,8 +12,9 @@
 #define SOFTKOOP_ISA_UNIT 2
 #include "common/isa_begin.hpp"
 #if SOFTKOOP_ISA_COMPILED
-// No FP contraction: GCC contracts a*b + c into FMA by default whenever the target has FMA
-// (AVX-512F implies it), which would break bit-identity with the scalar reference path.
+// No implicit FP contraction: GCC contracts a*b + c into FMA by default whenever the target has
+// FMA, at places the scalar reference path does not fuse, which would break bit-identity with it.
+// The kernels fuse explicitly (series::fmadd) where the scalar path does.
 #pragma GCC optimize("fp-contract=off")
 
 namespace softkoop::rod::kernels {
@@ -27,6 +29,7 @@ struct Avx512 {
   /// An ordinary `double` store for alias analysis (see rod_kernels_avx2.cpp Avx2::store).
   typedef double U __attribute__((vector_size(64), aligned(8)));
   static void store(double* p, T a) { *reinterpret_cast<U*>(p) = a; }
+  static T fma(T a, T b, T c) { return (T)_mm512_fmadd_pd((__m512d)a, (__m512d)b, (__m512d)c); }
   static T sqrt(T a) {
     return (T)_mm512_maskz_sqrt_pd(0xFF, (__m512d)a);
   }  // maskz: avoids a GCC 12 -Wuninitialized false positive in _mm512_sqrt_pd
@@ -48,6 +51,12 @@ struct Avx512 {
 }  // namespace
 }  // namespace softkoop::rod::kernels
 
+namespace softkoop::rod::series {
+namespace {
+using Lanes = kernels::Avx512;
+}  // namespace
+}  // namespace softkoop::rod::series
+#include "rod_lane_fmadd.hpp"
 #include "rod_kernels_impl.hpp"
 
 namespace softkoop::rod::kernels {

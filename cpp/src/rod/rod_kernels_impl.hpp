@@ -3,9 +3,10 @@
 //
 // Exactness: every lane performs the scalar reference's IEEE operations (rod.cpp
 // internal_forces_and_torques_diagonal, detail/rod_rotation_kernels.hpp rotate_in_place / inv_rotate, damper.cpp
-// pow_near_one, Rod::update_dynamics) in the same order; the units disable FP contraction
-// (`#pragma GCC optimize("fp-contract=off")`) and use no FMA, so results are bit-identical to
-// the scalar path. Branches of the scalar code become both-sides-and-blend (series selection,
+// pow_near_one, Rod::update_dynamics) in the same order, with fused multiply-adds exactly where
+// the scalar path has them (series::fmadd, detail/rod_series.hpp); the units disable implicit FP
+// contraction (`#pragma GCC optimize("fp-contract=off")`), so results are bit-identical to the
+// scalar path. Branches of the scalar code become both-sides-and-blend (series selection,
 // with a fast path when every lane takes the short series) or a per-lane scalar fallback
 // (large rotation angles, acos/pow ranges), again bit-identical.
 //
@@ -22,6 +23,8 @@
 
 namespace softkoop::rod::kernels {
 namespace {
+
+using series::fmadd;
 
 template <bool B>
 struct Tag {  // compile-time full/partial block flag for generic lambdas
@@ -107,9 +110,9 @@ struct RodKernels {
     st<Full>(dil_ + k, n, e);
     T q[9];
     for (int j = 0; j < 9; ++j) q[j] = ld<Full>(Q_ + j * ne + k, n);
-    const T qt0 = q[0] * t0 + q[1] * t1 + q[2] * t2;
-    const T qt1 = q[3] * t0 + q[4] * t1 + q[5] * t2;
-    const T qt2 = q[6] * t0 + q[7] * t1 + q[8] * t2;
+    const T qt0 = fmadd(q[2], t2, fmadd(q[1], t1, q[0] * t0));
+    const T qt1 = fmadd(q[5], t2, fmadd(q[4], t1, q[3] * t0));
+    const T qt2 = fmadd(q[8], t2, fmadd(q[7], t1, q[6] * t0));
     keep3<Full>(ws, qt_ + k, ne, n, qt0, qt1, qt2);
     const T sg0 = e * qt0, sg1 = e * qt1, sg2 = e * qt2 - 1.0;
     keep3<Full>(ws, sig_ + k, ne, n, sg0, sg1, sg2);
@@ -119,14 +122,14 @@ struct RodKernels {
     keep3<Full>(ws, nst_ + k, ne, n, n0, n1, n2);
     const T rl = ld<Full>(rl_ + k, n);
     const T inv_e = il * rl;
-    I::store(soa + kSe * P + k, (q[0] * n0 + q[3] * n1 + q[6] * n2) * inv_e);
-    I::store(soa + (kSe + 1) * P + k, (q[1] * n0 + q[4] * n1 + q[7] * n2) * inv_e);
-    I::store(soa + (kSe + 2) * P + k, (q[2] * n0 + q[5] * n1 + q[8] * n2) * inv_e);
+    I::store(soa + kSe * P + k, fmadd(q[6], n2, fmadd(q[3], n1, q[0] * n0)) * inv_e);
+    I::store(soa + (kSe + 1) * P + k, fmadd(q[7], n2, fmadd(q[4], n1, q[1] * n0)) * inv_e);
+    I::store(soa + (kSe + 2) * P + k, fmadd(q[8], n2, fmadd(q[5], n1, q[2] * n0)) * inv_e);
     const T v00 = ld<Full>(v_ + k, n), v01 = ld<Full>(v_ + nn + k, n),
             v02 = ld<Full>(v_ + 2 * nn + k, n);
     const T v10 = ld<Full>(v_ + k + 1, n), v11 = ld<Full>(v_ + nn + k + 1, n),
             v12 = ld<Full>(v_ + 2 * nn + k + 1, n);
-    const T edot = (d0 * (v10 - v00) + d1 * (v11 - v01) + d2 * (v12 - v02)) * il * irl;
+    const T edot = fmadd(d2, v12 - v02, fmadd(d1, v11 - v01, d0 * (v10 - v00))) * il * irl;
     keep<Full>(ws, drate_ + k, n, edot);
     const T w0 = ld<Full>(w_ + k, n), w1 = ld<Full>(w_ + ne + k, n),
             w2 = ld<Full>(w_ + 2 * ne + k, n);
@@ -134,11 +137,17 @@ struct RodKernels {
     const T jw1 = (ld<Full>(J_ + ne + k, n) * w1) * inv_e;
     const T jw2 = (ld<Full>(J_ + 2 * ne + k, n) * w2) * inv_e;
     const T us = edot * inv_e;
-    I::store(soa + kTp * P + k, ((qt1 * n2 - qt2 * n1) * rl + (jw1 * w2 - jw2 * w1)) + jw0 * us);
+    // (a × b)_i as fmadd(a_j, b_k, −a_k b_j), the shear term fused into the lagrangian one and
+    // the unsteady one into their sum (as the scalar path).
+    I::store(soa + kTp * P + k,
+             fmadd(jw0, us,
+                   fmadd(fmadd(qt1, n2, -(qt2 * n1)), rl, fmadd(jw1, w2, -(jw2 * w1)))));
     I::store(soa + (kTp + 1) * P + k,
-             ((qt2 * n0 - qt0 * n2) * rl + (jw2 * w0 - jw0 * w2)) + jw1 * us);
+             fmadd(jw1, us,
+                   fmadd(fmadd(qt2, n0, -(qt0 * n2)), rl, fmadd(jw2, w0, -(jw0 * w2)))));
     I::store(soa + (kTp + 2) * P + k,
-             ((qt0 * n1 - qt1 * n0) * rl + (jw0 * w1 - jw1 * w0)) + jw2 * us);
+             fmadd(jw2, us,
+                   fmadd(fmadd(qt0, n1, -(qt1 * n0)), rl, fmadd(jw0, w1, -(jw1 * w0)))));
   }
 
   // Length sweep, ahead of the element sweep: l = |x_{k+1} − x_k| + 1e-14 into len and 1/l
@@ -155,7 +164,7 @@ struct RodKernels {
     const T d0 = ld<Full>(x_ + k + 1, n) - ld<Full>(x_ + k, n);
     const T d1 = ld<Full>(x_ + nn + k + 1, n) - ld<Full>(x_ + nn + k, n);
     const T d2 = ld<Full>(x_ + 2 * nn + k + 1, n) - ld<Full>(x_ + 2 * nn + k, n);
-    const T l = I::sqrt(d0 * d0 + d1 * d1 + d2 * d2) + 1e-14;
+    const T l = I::sqrt(fmadd(d2, d2, fmadd(d1, d1, d0 * d0))) + 1e-14;
     st<Full>(len_ + k, n, l);
     I::store(soa_ + kSv * P + k, 1.0 / l);
   }
@@ -186,8 +195,9 @@ struct RodKernels {
       const T a2 = ld<Full>(Q_ + (6 + c) * ne + j, n);
       const T b0 = ld<Full>(Q_ + c * ne + j + 1, n), b1 = ld<Full>(Q_ + (3 + c) * ne + j + 1, n);
       const T b2 = ld<Full>(Q_ + (6 + c) * ne + j + 1, n);
-      const T t = (b0 * a0 + b1 * a1) + b2 * a2;
-      const T x0 = b2 * a1 - b1 * a2, x1 = b0 * a2 - b2 * a0, x2 = b1 * a0 - b0 * a1;
+      const T t = fmadd(b2, a2, fmadd(b1, a1, b0 * a0));
+      const T x0 = fmadd(b2, a1, -(b1 * a2)), x1 = fmadd(b0, a2, -(b2 * a0)),
+              x2 = fmadd(b1, a0, -(b0 * a1));
       if (c == 0) {
         trace = t, wv0 = x0, wv1 = x1, wv2 = x2;
       } else {
@@ -199,16 +209,7 @@ struct RodKernels {
     const T u = 1.0 - (0.5 * trace - 0.5);
     const T z = 0.5 * u;
     // The short form, evaluated only for blocks with a lane that uses it.
-    auto short_form = [&] {
-      const T Ss =
-          1.0 +
-          z * (1.0 / 6.0 +
-               z * (3.0 / 40.0 + z * (5.0 / 112.0 + z * (35.0 / 1152.0 + z * (63.0 / 2816.0)))));
-      const T Ps =
-          1.0 +
-          z * (0.5 + z * (3.0 / 8.0 + z * (5.0 / 16.0 + z * (35.0 / 128.0 + z * (63.0 / 256.0)))));
-      return Ss * Ps;
-    };
+    auto short_form = [&] { return series::theta_over_sin_short(z); };
     const unsigned valid = valid_bits(Full, n);
     const unsigned short_lanes = I::bits(I::lt(u, I::set1(1e-3))) & valid;
     T ratio;
@@ -242,9 +243,9 @@ struct RodKernels {
     I::store(so + (kSv + 1) * P + j, m1 * inv_cube);
     I::store(so + (kSv + 2) * P + j, m2 * inv_cube);
     const T rv = ld<Full>(rv_ + j, n);
-    I::store(so + kSv3 * P + j, ((kp1 * m2 - kp2 * m1) * rv) * inv_cube);
-    I::store(so + (kSv3 + 1) * P + j, ((kp2 * m0 - kp0 * m2) * rv) * inv_cube);
-    I::store(so + (kSv3 + 2) * P + j, ((kp0 * m1 - kp1 * m0) * rv) * inv_cube);
+    I::store(so + kSv3 * P + j, (fmadd(kp1, m2, -(kp2 * m1)) * rv) * inv_cube);
+    I::store(so + (kSv3 + 1) * P + j, (fmadd(kp2, m0, -(kp0 * m2)) * rv) * inv_cube);
+    I::store(so + (kSv3 + 2) * P + j, (fmadd(kp0, m1, -(kp1 * m0)) * rv) * inv_cube);
   }
 
   // Stencils: F = Δʰ[Qᵀn/e] on the interior nodes, total torque = bend_twist_2D +
@@ -327,13 +328,13 @@ struct RodKernels {
                        T* wsum) {
     const T w0 = ld<Full>(w + k, n), w1 = ld<Full>(w + ne + k, n), w2 = ld<Full>(w + 2 * ne + k, n);
     if (wsum) *wsum = *wsum + ((w0 + w1) + w2);
-    const T ww = w0 * w0 + w1 * w1 + w2 * w2;
+    const T ww = fmadd(w2, w2, fmadd(w1, w1, w0 * w0));
     const double s2 = scale * scale;
     const T t = s2 * ww;
     const unsigned valid = valid_bits(Full, n);
     if ((I::bits(I::lt(t, I::set1(1e-4))) & valid) != valid) return false;
-    const T sinc = scale * (1.0 + t * (-1.0 / 6.0 + t * (1.0 / 120.0 + t * (-1.0 / 5040.0))));
-    const T cosc = s2 * (0.5 + t * (-1.0 / 24.0 + t * (1.0 / 720.0 + t * (-1.0 / 40320.0))));
+    T sinc, cosc;
+    series::rotation_series(t, scale, s2, sinc, cosc);
     const T sv0 = sinc * w0, sv1 = sinc * w1, sv2 = sinc * w2;
     const T c00 = cosc * w0 * w0, c11 = cosc * w1 * w1, c22 = cosc * w2 * w2;
     const T c01 = cosc * w0 * w1, c02 = cosc * w0 * w2, c12 = cosc * w1 * w2;
@@ -461,7 +462,7 @@ struct RodKernels {
     int i = 0;
     for (; i + W <= n3; i += W) {
       const T v = I::load(vel + i);
-      const T xn = I::load(x + i) + prefac * v;
+      const T xn = fmadd(v, prefac, I::load(x + i));
       I::store(x + i, xn);
       if (Sum) {
         sx = sx + xn;
@@ -469,7 +470,7 @@ struct RodKernels {
       }
     }
     for (; i < n3; ++i) {
-      x[i] += prefac * vel[i];
+      x[i] = fmadd(vel[i], prefac, x[i]);
       if (Sum) ss += x[i] + vel[i];
     }
     if constexpr (Times > 0) rotate_all<Times>(r, prefac, Sum ? &sw : nullptr);
@@ -539,20 +540,20 @@ struct RodKernels {
     if (n < W) {
       const T a = acc(0, n, No{});
       if (out) st<false>(out, n, a);
-      st<false>(y, n, damped(0, n, ld<false>(y, n) + dt * a, No{}));
+      st<false>(y, n, damped(0, n, fmadd(a, dt, ld<false>(y, n)), No{}));
       if (Consume && g)
         for (int i = 0; i < n; ++i) g[i] = 0.0;
       return;
     }
     const int kl = n - W;
     const T al = acc(kl, W, Yes{});
-    const T yl = damped(kl, W, I::load(y + kl) + dt * al, Yes{});
+    const T yl = damped(kl, W, fmadd(al, dt, I::load(y + kl)), Yes{});
     const T zero = I::set1(0.0);
     int i = 0;
     for (; i + W <= n; i += W) {
       const T a = acc(i, W, Yes{});
       if (out) I::store(out + i, a);
-      I::store(y + i, damped(i, W, I::load(y + i) + dt * a, Yes{}));
+      I::store(y + i, damped(i, W, fmadd(a, dt, I::load(y + i)), Yes{}));
       if (Consume && g) I::store(g + i, zero);
     }
     if (i < n) {
@@ -625,7 +626,7 @@ struct RodKernels {
       const T fac2 = ld<F>(f2 + i, cnt);
       for (int q = 0; q < 3; ++q) {
         a[q] = (ld<F>(h[q] + i, cnt) * (fv(q, b + i, cnt, full) + ld<F>(g[q] + i, cnt))) * sv;
-        ny[q] = (ld<F>(y[q] + i, cnt) + dt * a[q]) * (q < 2 ? fac01 : fac2);
+        ny[q] = fmadd(a[q], dt, ld<F>(y[q] + i, cnt)) * (q < 2 ? fac01 : fac2);
       }
     };
     T a[3], ny[3];

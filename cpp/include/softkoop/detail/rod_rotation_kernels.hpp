@@ -19,18 +19,18 @@ namespace softkoop::rod {
 /// The axis is normalised with |ω| + 1e-14 and the angle is |ω|·scale, as PyElastica does.
 /// `q` is one row-major 3x3 director block (9 doubles).
 inline void rotate_in_place(double* q, double scale, const double* omega) {
+  using series::fmadd;  // the vector kernels fuse the same products (rod_kernels_impl.hpp rotation)
   const double w0 = omega[0], w1 = omega[1], w2 = omega[2];
-  const double ww = w0 * w0 + w1 * w1 + w2 * w2;
+  const double ww = fmadd(w2, w2, fmadd(w1, w1, w0 * w0));
   const double t = scale * scale * ww;                 // θ², θ = scale·|ω|
   double sv0, sv1, sv2, c00, c11, c22, c01, c02, c12;  // sinθ·v̂ and (1 − cosθ)·v̂v̂ᵀ
   if (t < 1e-4) {
     // Small angle (every half step of a stable run): sinθ/|ω| = scale·(sinθ/θ) and
-    // (1 − cosθ)/|ω|² = scale²·(1 − cosθ)/θ² as series in θ² (truncation < 3e-22), so no
-    // sqrt/division is needed. PyElastica normalises by |ω| + 1e-14; the difference is
-    // ~1e-14·scale in the rotation angle (far below round-off of the state).
-    const double sinc = scale * (1.0 + t * (-1.0 / 6.0 + t * (1.0 / 120.0 + t * (-1.0 / 5040.0))));
-    const double cosc =
-        scale * scale * (0.5 + t * (-1.0 / 24.0 + t * (1.0 / 720.0 + t * (-1.0 / 40320.0))));
+    // (1 − cosθ)/|ω|² = scale²·(1 − cosθ)/θ² as series in θ², so no sqrt/division is needed.
+    // PyElastica normalises by |ω| + 1e-14; the difference is ~1e-14·scale in the rotation
+    // angle (far below round-off of the state).
+    double sinc, cosc;
+    series::rotation_series(t, scale, scale * scale, sinc, cosc);
     sv0 = sinc * w0;
     sv1 = sinc * w1;
     sv2 = sinc * w2;
@@ -86,12 +86,14 @@ inline Vec3 inv_rotate(const Mat3R& Q0, const Mat3R& Q1) {
   // c last: one column of both matrices at a time. PyElastica forms the nine dot products first;
   // this is the same sum in another order (round-off only), chosen because the vector kernels
   // (rod_kernels_impl.hpp voronoi_block) then hold 6 inputs instead of 18 in registers.
+  using series::fmadd;  // fused as in the vector kernels
   double trace = 0.0, w0 = 0.0, w1 = 0.0, w2 = 0.0;
   for (int c = 0; c < 3; ++c) {
     const double a0 = Q0(0, c), a1 = Q0(1, c), a2 = Q0(2, c);
     const double b0 = Q1(0, c), b1 = Q1(1, c), b2 = Q1(2, c);
-    const double t = (b0 * a0 + b1 * a1) + b2 * a2;
-    const double x0 = b2 * a1 - b1 * a2, x1 = b0 * a2 - b2 * a0, x2 = b1 * a0 - b0 * a1;
+    const double t = fmadd(b2, a2, fmadd(b1, a1, b0 * a0));
+    const double x0 = fmadd(b2, a1, -(b1 * a2)), x1 = fmadd(b0, a2, -(b2 * a0)),
+                 x2 = fmadd(b1, a0, -(b0 * a1));
     if (c == 0) {
       trace = t, w0 = x0, w1 = x1, w2 = x2;
     } else {
@@ -110,19 +112,10 @@ inline Vec3 inv_rotate(const Mat3R& Q0, const Mat3R& Q1) {
   const double u = 1.0 - (0.5 * trace - 0.5);
   double ratio;
   if (u < 1e-3) {
-    // θ < 0.045 (nearly straight rods, e.g. the grids): the shorter form S(z)·P(z) with
-    // S(z) = acos(1−u)/sqrt(u(2−u))·sqrt(1−z) = Σ c_n zⁿ, c_n = (2n)!/(4ⁿ(n!)²(2n+1)) and
-    // P(z) = 1/sqrt(1 − z) = Σ binom(2n, n)(z/4)ⁿ, two short independent chains (truncation
-    // < 1e-18); the 14-term series is kept for the mid range only because it is slower on the
-    // nearly straight rods that dominate the grids.
-    const double z = 0.5 * u;
-    const double S =
-        1.0 + z * (1.0 / 6.0 + z * (3.0 / 40.0 +
-                                    z * (5.0 / 112.0 + z * (35.0 / 1152.0 + z * (63.0 / 2816.0)))));
-    const double P =
-        1.0 +
-        z * (0.5 + z * (3.0 / 8.0 + z * (5.0 / 16.0 + z * (35.0 / 128.0 + z * (63.0 / 256.0)))));
-    ratio = S * P;
+    // θ < 0.045 (nearly straight rods, e.g. the grids): the shorter form (rod_series.hpp); the
+    // 14-term series is kept for the mid range only because it is slower on the nearly
+    // straight rods that dominate the grids.
+    ratio = series::theta_over_sin_short(0.5 * u);
   } else if (u < 0.1) {
     ratio = series::theta_over_sin_mid(0.5 * u);
   } else {

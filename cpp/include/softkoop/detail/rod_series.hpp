@@ -2,11 +2,20 @@
 // Power series shared by the scalar reference path (rod_rotation_kernels.hpp) and the vector kernels
 // (cpp/src/rod/rod_kernels_impl.hpp). One definition, so both paths perform the same IEEE
 // operations in the same order and stay bit-identical. Plain arithmetic on T (double, or a GCC
-// vector of doubles): no library calls and nothing from Eigen or the standard library, so the
-// per-ISA units may include it (see rod_kernels_avx2.cpp).
+// vector of doubles) and fused multiply-adds (fmadd): nothing from Eigen or the standard library,
+// so the per-ISA units may include it (see rod_kernels_avx2.cpp).
 
 namespace softkoop::rod::series {
 namespace {
+
+/// a·b + c with a single rounding (IEEE fused multiply-add). The rod kernels fuse the same
+/// products in the scalar reference path and in every vector build, so the paths stay
+/// bit-identical while each fused pair costs one operation (and one latency) instead of two.
+/// The vector builds declare their lane-type overloads (same name, a vector type for a, and a
+/// vector or a double for b and c) before including this header (rod_kernels_avx2.cpp); a
+/// double is fused by the hardware instruction where the unit targets FMA, by the C library's
+/// fma otherwise (same result, correctly rounded either way).
+inline double fmadd(double a, double b, double c) { return __builtin_fma(a, b, c); }
 
 /// θ/sin θ for 1e-3 <= u < 0.1, where u = 1 − cos θ and z = u/2 = sin²(θ/2):
 /// asin(√z)/(√z·√(1 − z)) = Σ_{n=0}^{13} a_n zⁿ, a_n = 4ⁿ(n!)²/(2n+1)! (truncation < 3e-19
@@ -19,14 +28,42 @@ inline T theta_over_sin_mid(T z) {
   const T z2 = z * z;
   const T z4 = z2 * z2;
   const T z8 = z4 * z4;
-  const T low = 1.0 + z * (2.0 / 3.0 + z * (8.0 / 15.0 + z * (16.0 / 35.0)));
-  const T p0 = 128.0 / 315.0 + z * (256.0 / 693.0);
-  const T p1 = 1024.0 / 3003.0 + z * (2048.0 / 6435.0);
-  const T p2 = 32768.0 / 109395.0 + z * (65536.0 / 230945.0);
-  const T p3 = 262144.0 / 969969.0 + z * (524288.0 / 2028117.0);
-  const T p4 = 4194304.0 / 16900975.0 + z * (8388608.0 / 35102025.0);
-  const T high = (p0 + z2 * p1) + z4 * (p2 + z2 * p3) + z8 * p4;
-  return low + z4 * high;
+  const T low = fmadd(z, fmadd(z, fmadd(z, 16.0 / 35.0, 8.0 / 15.0), 2.0 / 3.0), 1.0);
+  const T p0 = fmadd(z, 256.0 / 693.0, 128.0 / 315.0);
+  const T p1 = fmadd(z, 2048.0 / 6435.0, 1024.0 / 3003.0);
+  const T p2 = fmadd(z, 65536.0 / 230945.0, 32768.0 / 109395.0);
+  const T p3 = fmadd(z, 524288.0 / 2028117.0, 262144.0 / 969969.0);
+  const T p4 = fmadd(z, 8388608.0 / 35102025.0, 4194304.0 / 16900975.0);
+  const T high = fmadd(z8, p4, fmadd(z4, fmadd(z2, p3, p2), fmadd(z2, p1, p0)));
+  return fmadd(z4, high, low);
+}
+
+/// θ/sin θ for u < 1e-3 (θ < 0.045, nearly straight rods), z = u/2: the shorter form S(z)·P(z)
+/// with S(z) = acos(1−u)/sqrt(u(2−u))·sqrt(1−z) = Σ c_n zⁿ, c_n = (2n)!/(4ⁿ(n!)²(2n+1)) and
+/// P(z) = 1/sqrt(1 − z) = Σ binom(2n, n)(z/4)ⁿ, two short independent Horner chains
+/// (truncation < 1e-18).
+template <class T>
+inline T theta_over_sin_short(T z) {
+  const T S = fmadd(
+      z,
+      fmadd(z, fmadd(z, fmadd(z, fmadd(z, 63.0 / 2816.0, 35.0 / 1152.0), 5.0 / 112.0), 3.0 / 40.0),
+            1.0 / 6.0),
+      1.0);
+  const T P = fmadd(
+      z,
+      fmadd(z, fmadd(z, fmadd(z, fmadd(z, 63.0 / 256.0, 35.0 / 128.0), 5.0 / 16.0), 3.0 / 8.0),
+            0.5),
+      1.0);
+  return S * P;
+}
+
+/// sin θ/θ and (1 − cos θ)/θ² as series in t = θ² for t < 1e-4 (the small-angle Rodrigues
+/// rotation, rod_rotation_kernels.hpp rotate_in_place; truncation < 3e-22), times `scale` and
+/// `scale2` = scale² respectively.
+template <class T>
+inline void rotation_series(T t, double scale, double scale2, T& sinc, T& cosc) {
+  sinc = scale * fmadd(t, fmadd(t, fmadd(t, -1.0 / 5040.0, 1.0 / 120.0), -1.0 / 6.0), 1.0);
+  cosc = scale2 * fmadd(t, fmadd(t, fmadd(t, -1.0 / 40320.0, 1.0 / 720.0), -1.0 / 24.0), 0.5);
 }
 
 /// exp(y) for |y| < 0.02: Taylor polynomial of degree 7 (truncation y⁸/8! < 6.4e-19 relative).
@@ -38,24 +75,20 @@ template <class T>
 inline T exp_small(T y) {
   const T y2 = y * y;
   const T y4 = y2 * y2;
-  const T lo = y + y2 * (0.5 + y * (1.0 / 6.0));
-  const T hi = (1.0 / 24.0 + y * (1.0 / 120.0)) + y2 * (1.0 / 720.0 + y * (1.0 / 5040.0));
-  return 1.0 + (lo + y4 * hi);
+  const T lo = fmadd(y2, fmadd(y, 1.0 / 6.0, 0.5), y);
+  const T hi = fmadd(y2, fmadd(y, 1.0 / 5040.0, 1.0 / 720.0), fmadd(y, 1.0 / 120.0, 1.0 / 24.0));
+  return 1.0 + fmadd(y4, hi, lo);
 }
 
 /// exp(y) for |y| < 0.1: degree 10 (truncation < 3e-19 relative), Horner.
 template <class T>
 inline T exp_mid(T y) {
-  return 1.0 +
-         y * (1.0 +
-              y * (0.5 +
-                   y * (1.0 / 6.0 +
-                        y * (1.0 / 24.0 +
-                             y * (1.0 / 120.0 +
-                                  y * (1.0 / 720.0 +
-                                       y * (1.0 / 5040.0 + y * (1.0 / 40320.0 +
-                                                                y * (1.0 / 362880.0 +
-                                                                     y * (1.0 / 3628800.0))))))))));
+  constexpr double inv_fact[11] = {1.0,         1.0,           0.5,           1.0 / 6.0,
+                                   1.0 / 24.0,  1.0 / 120.0,   1.0 / 720.0,   1.0 / 5040.0,
+                                   1.0 / 40320.0, 1.0 / 362880.0, 1.0 / 3628800.0};
+  T p = fmadd(y, inv_fact[10], inv_fact[9]);
+  for (int n = 8; n >= 0; --n) p = fmadd(y, p, inv_fact[n]);
+  return p;
 }
 
 /// c^e beyond exp_mid's range (0.1 <= |y| < kExpWideLimit, y = (e − 1) log c): a stretched or
@@ -92,12 +125,12 @@ template <class T>
 inline T exp_reduced(T r) {
   const T r2 = r * r;
   const T r4 = r2 * r2;
-  const T a = r + r2 * (0.5 + r * (1.0 / 6.0));
-  const T b = (1.0 / 24.0 + r * (1.0 / 120.0)) + r2 * (1.0 / 720.0 + r * (1.0 / 5040.0));
-  const T c =
-      (1.0 / 40320.0 + r * (1.0 / 362880.0)) + r2 * (1.0 / 3628800.0 + r * (1.0 / 39916800.0));
-  const T d = 1.0 / 479001600.0 + r * (1.0 / 6227020800.0);
-  return 1.0 + (a + r4 * (b + r4 * (c + r4 * d)));
+  const T a = fmadd(r2, fmadd(r, 1.0 / 6.0, 0.5), r);
+  const T b = fmadd(r2, fmadd(r, 1.0 / 5040.0, 1.0 / 720.0), fmadd(r, 1.0 / 120.0, 1.0 / 24.0));
+  const T c = fmadd(r2, fmadd(r, 1.0 / 39916800.0, 1.0 / 3628800.0),
+                    fmadd(r, 1.0 / 362880.0, 1.0 / 40320.0));
+  const T d = fmadd(r, 1.0 / 6227020800.0, 1.0 / 479001600.0);
+  return 1.0 + fmadd(r4, fmadd(r4, fmadd(r4, d, c), b), a);
 }
 
 }  // namespace
