@@ -8,6 +8,9 @@
 #include "rod_kernel_table.hpp"
 #include "softkoop/common/checks.hpp"
 
+// Products are fused only where written (series::fmadd): see SOFTKOOP_SCALAR_FMA_CLONES.
+#pragma GCC optimize("fp-contract=off")
+
 namespace softkoop::rod {
 
 AnalyticalLinearDamper::AnalyticalLinearDamper(const Rod& rod, DampingProtocol protocol,
@@ -72,6 +75,13 @@ inline double pow_near_one(double c, double log_c, double e) {
   }
   return std::pow(c, e);
 }
+
+/// The scalar path of KernelTable::dampen_omega: ω_ck ← ω_ck·c_ck^{e_k}, rows of ne.
+SOFTKOOP_SCALAR_FMA_CLONES void dampen_omega_scalar(double* w, const double* c,
+                                                    const double* log_c, const double* e, int ne) {
+  for (int k = 0; k < ne; ++k)
+    for (int r = 0; r < 3; ++r) w[r * ne + k] *= pow_near_one(c[r * ne + k], log_c[r * ne + k], e[k]);
+}
 }  // namespace
 
 bool AnalyticalLinearDamper::kick_damping(kernels::KickDamping& out) const {
@@ -120,9 +130,8 @@ void AnalyticalLinearDamper::dampen_rates(Rod& rod) {
         break;
       }
       rod.velocity *= uniform_;
-      for (int k = 0; k < ne; ++k)
-        for (int c = 0; c < 3; ++c)
-          rod.omega(c, k) *= pow_near_one(rot_(c, k), rot_log_(c, k), rod.dilatation[k]);
+      dampen_omega_scalar(rod.omega.data(), rot_.data(), rot_log_.data(), rod.dilatation.data(),
+                          ne);
       break;
     case DampingProtocol::Physical:
       if (const kernels::KernelTable* t = kernels::active_table(ne)) {
@@ -131,9 +140,8 @@ void AnalyticalLinearDamper::dampen_rates(Rod& rod) {
         break;
       }
       for (int i = 0; i < nn; ++i) rod.velocity.col(i) *= trans_[i];
-      for (int k = 0; k < ne; ++k)
-        for (int c = 0; c < 3; ++c)
-          rod.omega(c, k) *= pow_near_one(rot_(c, k), rot_log_(c, k), rod.dilatation[k]);
+      dampen_omega_scalar(rod.omega.data(), rot_.data(), rot_log_.data(), rod.dilatation.data(),
+                          ne);
       break;
   }
 }

@@ -13,6 +13,10 @@
 #include "softkoop/common/checks.hpp"
 #include "softkoop/detail/rod_series.hpp"
 
+// Products are fused only where written (series::fmadd, as the vector kernels): see
+// SOFTKOOP_SCALAR_FMA_CLONES.
+#pragma GCC optimize("fp-contract=off")
+
 namespace softkoop::rod {
 
 using series::fmadd;
@@ -32,6 +36,11 @@ void rotate_block_scalar(double* q, int stride, double scale, const double* w) {
   const double wk[3] = {w[0], w[stride], w[2 * stride]};
   rotate_in_place(b, scale, wk);
   for (int j = 0; j < 9; ++j) q[j * stride] = b[j];
+}
+
+// rotate_block_scalar over all elements (the scalar path's drift of the directors).
+SOFTKOOP_SCALAR_FMA_CLONES void rotate_all_scalar(double* Q, int ne, double scale, const double* w) {
+  for (int k = 0; k < ne; ++k) rotate_block_scalar(Q + k, ne, scale, w + k);
 }
 
 std::string fmt_vec(const Vec3& v) {
@@ -291,8 +300,7 @@ void Rod::update_kinematics(double prefac) {
   double* x = position.data();
   const double* v = velocity.data();
   for (int i = 0; i < 3 * nn; ++i) x[i] = fmadd(v[i], prefac, x[i]);
-  for (int k = 0; k < n_elems; ++k)
-    rotate_block_scalar(director.data() + k, n_elems, prefac, omega.data() + k);
+  rotate_all_scalar(director.data(), n_elems, prefac, omega.data());
 }
 
 bool Rod::update_kinematics_checked(double prefac) {
@@ -363,7 +371,7 @@ void Rod::compute_radius() {
 
 namespace {
 
-void internal_forces_and_torques_diagonal(Rod& r) {
+SOFTKOOP_SCALAR_FMA_CLONES void internal_forces_and_torques_diagonal(Rod& r) {
   // §3–§4.1 for diagonal S, B, J in three contiguous sweeps: elements (geometry, σ, n,
   // Qᵀn/e, ė and the shear/lagrangian/unsteady torques, all from one load of Q_k), Voronoi
   // points (ε, κ, m_c, m/ε³, (κ×m) D̂/ε³), then the flat difference/average stencils for F and

@@ -81,7 +81,9 @@ inline void rotate_in_place(Mat3R& Q, double scale, const double* omega) {
 
 /// Axis-angle vector u with Q1 ≈ exp(−[u]×)·Q0, i.e. vec(log(Q0·Q1ᵀ)) (the log map, PyElastica
 /// `_inv_rotate` on the pair (Q0, Q1)). The trace is clipped to [−1, 3]; θ gets +1e-14.
-inline Vec3 inv_rotate(const Mat3R& Q0, const Mat3R& Q1) {
+// Always inlined: the scalar sweep's FMA copy (SOFTKOOP_SCALAR_FMA_CLONES, rod.cpp) then fuses
+// with single instructions here too.
+__attribute__((always_inline)) inline Vec3 inv_rotate(const Mat3R& Q0, const Mat3R& Q1) {
   // The trace and the antisymmetric part of M = Q1 Q0ᵀ, M_ab = Σ_c Q1[a,c] Q0[b,c], summed over
   // c last: one column of both matrices at a time. PyElastica forms the nine dot products first;
   // this is the same sum in another order (round-off only), chosen because the vector kernels

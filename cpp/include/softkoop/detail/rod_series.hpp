@@ -17,6 +17,22 @@ namespace {
 /// fma otherwise (same result, correctly rounded either way).
 inline double fmadd(double a, double b, double c) { return __builtin_fma(a, b, c); }
 
+}  // namespace
+
+/// On a function of the scalar path that fuses through fmadd: on x86-64 Linux builds without FMA
+/// in their baseline, a second copy compiled for FMA is selected at load time (ifunc) on CPUs that
+/// have it, where each fmadd is one instruction instead of a call to the C library's fma (same
+/// result). Such a unit disables implicit contraction (`#pragma GCC optimize("fp-contract=off")`):
+/// in the FMA copy GCC would otherwise fuse other products too, unlike the vector kernels.
+#if defined(__x86_64__) && defined(__linux__) && !defined(__FMA__) && defined(__GNUC__) && \
+    !defined(__clang__)
+#define SOFTKOOP_SCALAR_FMA_CLONES __attribute__((target_clones("fma", "default")))
+#else
+#define SOFTKOOP_SCALAR_FMA_CLONES
+#endif
+
+namespace {
+
 /// θ/sin θ for 1e-3 <= u < 0.1, where u = 1 − cos θ and z = u/2 = sin²(θ/2):
 /// asin(√z)/(√z·√(1 − z)) = Σ_{n=0}^{13} a_n zⁿ, a_n = 4ⁿ(n!)²/(2n+1)! (truncation < 3e-19
 /// relative). The low orders are a Horner chain (they carry the accuracy) and the high orders,
