@@ -291,7 +291,7 @@ void Rod::rebuild_kernel_view() {
   v.rotate_scalar = &rotate_block_scalar;
 }
 
-void Rod::update_kinematics(double prefac) {
+SOFTKOOP_SCALAR_FMA_CLONES void Rod::update_kinematics(double prefac) {
   if (const kernels::KernelTable* t = kernels::active_table(n_elems)) {
     t->kinematics(kernel_view(), prefac);
     return;
@@ -626,8 +626,8 @@ void Rod::compute_internal_forces_and_torques(double* shared_soa, bool workspace
   apply_legacy_damping(*this);
 }
 
-bool Rod::update_dynamics(double dt, bool consume_external, const kernels::KickDamping* damp,
-                          bool workspace) {
+SOFTKOOP_SCALAR_FMA_CLONES bool Rod::update_dynamics(double dt, bool consume_external,
+                                                const kernels::KickDamping* damp, bool workspace) {
   // a = (F_int + F_ext)/m and α = e·J⁻¹(τ_int + C_ext), stored (front ends read them) and
   // integrated in the same sweep: the operations of the former three passes, fused.
   if (diagonal_) {

@@ -350,6 +350,7 @@ struct RodKernels {
     return true;
   }
   /// Column j of the block, (a, b, c) = (Q0j, Q1j, Q2j), replaced by R·(a, b, c) Times times.
+  /// Unfused, as rotate_in_place (PyElastica's round-off in the directors).
   template <int Times>
   static void rotate_column(const T* R, T& a, T& b, T& c) {
     for (int s = 0; s < Times; ++s) {

@@ -67,6 +67,9 @@ inline void rotate_in_place(double* q, double scale, const double* omega) {
   const double r20 = sv1 + c02;
   const double r12 = sv0 + c12;
   const double r21 = -sv0 + c12;
+  // R·Q unfused, in PyElastica's order: the directors then carry PyElastica's round-off, to
+  // which the energies of strongly pre-curved rods are sensitive (fused, the ring of
+  // tests/elastica/test_ring_rod.py leaves its energy tolerance).
   for (int j = 0; j < 3; ++j) {  // row-major: q[3*i + j] = Q(i, j)
     const double a = q[j], b = q[3 + j], c = q[6 + j];
     q[j] = r00 * a + r01 * b + r02 * c;
