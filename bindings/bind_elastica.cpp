@@ -122,12 +122,39 @@ bool constants_changed(rod::Rod& r, std::vector<double>& snapshot) {
 struct Engine {
   RodSystem sys;
   std::vector<std::vector<double>> snapshots;  // per rod, see constants_changed
+  // `step` calls held back (rod::StepQueue) while no Python object can see the state: every
+  // method that reads or writes it runs them first (flush). Enabled by hold_steps_while_unshared.
+  rod::StepQueue held;
+  bool radius_after_held = false;  // update_radii after running the held steps
+  bool holding = false;
+  // Every array the front end handed to Python code (weakly) and its reference count then: a
+  // further reference means Python code may read the memory at any time, so no step is held.
+  std::vector<std::pair<py::weakref, Py_ssize_t>> shared;
 
-  /// Before a run: caches follow the (possibly edited) constant arrays of every rod.
+  /// Run the held steps (GIL released), then the radius they would have left.
+  void flush() {
+    if (held.empty()) return;
+    without_gil([&] { held.run(sys); });
+    if (radius_after_held) update_radii();
+  }
+  /// True if no array handed out has gained a reference (GIL held).
+  bool unshared() const {
+    for (const auto& [ref, count] : shared) {
+      PyObject* o = PyWeakref_GetObject(ref.ptr());
+      if (o != Py_None && Py_REFCNT(o) != count) return false;
+    }
+    return true;
+  }
+  /// Before a run: caches follow the (possibly edited) constant arrays of every rod. A change
+  /// while steps are held cannot come from Python (any access flushes first); it runs them with
+  /// the caches they were queued with.
   void refresh_all() {
     snapshots.resize(sys.rods().size());
     for (size_t i = 0; i < snapshots.size(); ++i)
-      if (constants_changed(sys.rods()[i], snapshots[i])) refresh_constants(sys.rods()[i]);
+      if (constants_changed(sys.rods()[i], snapshots[i])) {
+        flush();
+        refresh_constants(sys.rods()[i]);
+      }
   }
   /// After a run (and before a Python forcing): radius = sqrt(V / (π l)) from the current
   /// lengths, as PyElastica recomputes it in every internal-force evaluation.
@@ -144,6 +171,7 @@ struct Engine {
 
 py::array view_of(Engine& e, py::handle owner, int rod_idx, const std::string& name) {
   rod::Rod& r = e.rod_at(rod_idx);
+  e.flush();
   const py::ssize_t d = sizeof(double);
   auto vec = [&](rod::Field3& m) {  // structure of arrays: plain C-ordered (3, N) view
     return py::array(py::dtype::of<double>(), {py::ssize_t(3), py::ssize_t(m.cols())},
@@ -218,6 +246,7 @@ void add_body_forcing(Engine& e, int body, rod::RigidBodyForcing f) {
 /// Zero-copy numpy view of a free body's array in PyElastica's (3, 1) / (3, 3, 1) layout.
 py::array body_view_of(Engine& e, py::handle owner, int body, const std::string& name) {
   check_body(e, body);
+  e.flush();
   rod::RigidBody& b = e.sys.bodies()[body];
   const py::ssize_t d = sizeof(double);
   auto vec = [&](Vec3& v) {
@@ -633,7 +662,10 @@ void bind_elastica(py::module_& root) {
           "other constraint and damper of the system is added.")
       .def(
           "constrain_after_restart",
-          [](Engine& e, double time) { rod::constrain_after_restart(e.sys, time); },
+          [](Engine& e, double time) {
+            e.flush();
+            rod::constrain_after_restart(e.sys, time);
+          },
           py::arg("time"),
           "Constraints' values then rates at time [s], then every damper once (load_state).")
       .def(
@@ -664,16 +696,31 @@ void bind_elastica(py::module_& root) {
       .def(
           "set_inputs",
           [](Engine& e, const py::array& u) {
+            e.flush();
             auto v = VecX(as_vector(u, "inputs", e.sys.n_inputs()));
             e.sys.set_inputs(v.data());
           },
           py::arg("u"), "Control points of all spline muscle forcings (n_inputs,).")
       .def_property(
-          "time", [](const Engine& e) { return e.sys.time(); },
-          [](Engine& e, double t) { e.sys.set_time(t); })
+          "time",
+          [](Engine& e) {
+            e.flush();
+            return e.sys.time();
+          },
+          [](Engine& e, double t) {
+            e.flush();
+            e.sys.set_time(t);
+          })
       .def_property(
-          "step_count", [](const Engine& e) { return e.sys.step_count(); },
-          [](Engine& e, long s) { e.sys.set_step_count(s); })
+          "step_count",
+          [](Engine& e) {
+            e.flush();
+            return e.sys.step_count();
+          },
+          [](Engine& e, long s) {
+            e.flush();
+            e.sys.set_step_count(s);
+          })
       .def_property_readonly("n_rods", [](const Engine& e) { return e.sys.n_rods(); })
       .def(
           "stable_dt", [](const Engine& e) { return e.sys.stable_dt(); },
@@ -684,6 +731,7 @@ void bind_elastica(py::module_& root) {
       .def(
           "advance",
           [](Engine& e, long n_steps, double dt, bool pefrl) {
+            e.flush();
             const auto st =
                 pefrl ? rod::FrontendStepper::PEFRL : rod::FrontendStepper::PositionVerlet;
             // Runs of kSignalEvery steps with a Ctrl-C check between them (signals reach only
@@ -707,36 +755,74 @@ void bind_elastica(py::module_& root) {
           "update_radius after it if the radius is read.")
       .def(
           "step",
-          [](Engine& e, double time, double dt, bool pefrl) {
+          [](Engine& e, double time, double dt, bool pefrl, bool update_radius) {
             // PyElastica's `stepper.step(sim, time, dt)` in one call: a script's own Python loop
-            // calls it once per step, so the time assignment, the step and the callbacks' step
-            // index round(time / dt) (ties to even, as Python's round) share one crossing.
+            // calls it once per step, so the time assignment, the step, the radius and the
+            // callbacks' step index round(time / dt) (ties to even, as Python's round) share one
+            // crossing.
             if (!(dt > 0.0 && std::isfinite(dt)))
               throw InvalidArgument("dt: must be a finite number > 0, got " + std::to_string(dt));
             if (!std::isfinite(time))
               throw InvalidArgument("time: must be finite, got " + std::to_string(time));
+            // Held back while nothing can see the state (see Engine::held); the queue is cut
+            // every kMaxHeld steps so that a divergence is reported within that many steps.
+            constexpr long kMaxHeld = 1000;
+            if (e.holding && !pefrl && e.sys.bodies().empty() && e.unshared()) {
+              if (!e.held.continues(time, dt) || e.held.size() >= kMaxHeld) e.flush();
+              e.radius_after_held = update_radius;
+              const double t = e.held.push(time, dt);
+              return py::make_tuple(t, static_cast<long long>(std::nearbyint(t / dt)), true);
+            }
+            e.flush();
             const auto st =
                 pefrl ? rod::FrontendStepper::PEFRL : rod::FrontendStepper::PositionVerlet;
             const double t = without_gil([&] {
               e.sys.set_time(time);
               return rod::advance(e.sys, 1, dt, st);
             });
-            return py::make_tuple(t, static_cast<long long>(std::nearbyint(t / dt)));
+            if (update_radius) e.update_radii();
+            return py::make_tuple(t, static_cast<long long>(std::nearbyint(t / dt)), false);
           },
           py::arg("time"), py::arg("dt"), py::arg("pefrl") = false,
-          "One step of size dt [s] from time [s]; returns (new time [s], round(new time / dt)). "
-          "The same refresh_constants / update_radius rules as advance apply.")
+          py::arg("update_radius") = false,
+          "One step of size dt [s] from time [s], then the radius if update_radius; returns "
+          "(new time [s], round(new time / dt), held). held: the step is queued and runs, "
+          "bit-identically, when a method of the engine next reads or writes the state (see "
+          "hold_steps_while_unshared; flush runs it explicitly). The refresh_constants rule of "
+          "advance applies.")
       .def(
-          "update_radius", [](Engine& e) { e.update_radii(); },
+          "hold_steps_while_unshared",
+          [](Engine& e, const py::list& views) {
+            for (py::handle v : views)  // the list's own reference is not a user's
+              e.shared.emplace_back(py::weakref(v), Py_REFCNT(v.ptr()) - 1);
+            e.holding = true;
+          },
+          py::arg("views"),
+          "Let `step` hold PositionVerlet steps back (no free rigid bodies, no Python forcing) "
+          "while each array in views (distinct objects, each passed once) has no reference "
+          "beyond those it has now. The caller makes every Python read or write of the state "
+          "call flush first; a reference Python code keeps to an array (or a view of it) stops "
+          "the holding.")
+      .def("flush", &Engine::flush, "Run the held steps (see step).")
+      .def_property_readonly(
+          "held_steps", [](const Engine& e) { return e.held.size(); },
+          "Number of steps held back (see step); reading it runs none.")
+      .def(
+          "update_radius",
+          [](Engine& e) {
+            e.flush();
+            e.update_radii();
+          },
           "radius = sqrt(volume / lengths / π) of every rod, from the current lengths (what "
           "PyElastica recomputes in every internal-force evaluation).")
       .def(
-          "refresh_constants", [](Engine& e) { without_gil([&] { e.refresh_all(); }); },
+          "refresh_constants", [](Engine& e) { e.refresh_all(); },
           "Re-derive the engine's caches from the rods' constant arrays (mass, inertia, "
           "shear/bend matrices, rest lengths) where they changed since the last call.")
       .def(
           "recompute_geometry",
           [](Engine& e) {
+            e.flush();
             e.refresh_all();
             for (rod::Rod& r : e.sys.rods()) r.compute_geometry_and_strains();
             e.update_radii();

@@ -90,3 +90,53 @@ TEST(ElasticaFrontend, AdvanceRejectsBadArgumentsAndReportsDivergence) {
   EXPECT_THROW(advance(sys, -1, 1e-4, FrontendStepper::PositionVerlet), InvalidArgument);
   EXPECT_THROW(advance(sys, 50, 1e-4, FrontendStepper::PositionVerlet), SimulationDiverged);
 }
+
+TEST(ElasticaFrontend, PositionVerletEndTimeEqualsTheSystemTime) {
+  // Times of the shape scripts reach (sums of dt) and awkward dt: the prediction is the system's
+  // own sequence of additions, so the two agree exactly.
+  for (double dt : {1e-4, 3.3e-5, 0.07 * 3.0 / 100.0, 1.0 / 3.0}) {
+    RodSystem sys = clamped_arm(4);
+    sys.finalize();
+    double t = 0.1 * dt;
+    sys.set_time(t);
+    for (int i = 0; i < 50; ++i) {
+      t = time_after_position_verlet_step(t, dt);
+      sys.step(dt);
+      ASSERT_EQ(t, sys.time()) << "dt " << dt << " step " << i;
+    }
+    EXPECT_EQ(advance(sys, 37, dt, FrontendStepper::PositionVerlet), [&] {
+      for (int i = 0; i < 37; ++i) t = time_after_position_verlet_step(t, dt);
+      return t;
+    }());
+  }
+}
+
+TEST(ElasticaFrontend, StepQueueEqualsSingleSteps) {
+  RodSystem queued = clamped_arm(9), single = clamped_arm(9);
+  for (RodSystem* s : {&queued, &single}) {
+    s->add_interaction(std::make_unique<GravityForces>(0, Vec3(0.0, -9.81, 0.0)));
+    s->finalize();
+  }
+  StepQueue q;
+  const double dt = 1e-4;
+  double t = 0.25;
+  EXPECT_TRUE(q.empty());
+  for (int i = 0; i < 25; ++i) {
+    ASSERT_TRUE(q.continues(t, dt));
+    single.set_time(t);
+    advance(single, 1, dt, FrontendStepper::PositionVerlet);  // one `step` call
+    t = q.push(t, dt);
+    EXPECT_EQ(t, single.time());
+  }
+  EXPECT_FALSE(q.continues(t + 1e-9, dt));
+  EXPECT_FALSE(q.continues(t, 2 * dt));
+  EXPECT_EQ(q.size(), 25);
+  EXPECT_EQ(q.run(queued), single.time());
+  EXPECT_TRUE(q.empty());
+  EXPECT_EQ(queued.step_count(), single.step_count());
+  const Rod &a = queued.rods()[0], &b = single.rods()[0];
+  EXPECT_EQ((a.position - b.position).cwiseAbs().maxCoeff(), 0.0);
+  EXPECT_EQ((a.velocity - b.velocity).cwiseAbs().maxCoeff(), 0.0);
+  EXPECT_EQ((a.director - b.director).cwiseAbs().maxCoeff(), 0.0);
+  EXPECT_EQ((a.internal_forces - b.internal_forces).cwiseAbs().maxCoeff(), 0.0);
+}

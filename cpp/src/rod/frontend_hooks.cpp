@@ -21,4 +21,30 @@ double advance(RodSystem& sys, long n_steps, double dt, FrontendStepper stepper,
   return sys.time();
 }
 
+double time_after_position_verlet_step(double time, double dt) {
+  const double half = 0.5 * dt;
+  time += half;  // the first drift
+  time += half;  // the last drift
+  return time;
+}
+
+double StepQueue::push(double time, double dt) {
+  require(continues(time, dt), "StepQueue::push: the step does not continue the queue");
+  if (n_ == 0) {
+    start_time_ = time;
+    dt_ = dt;
+  }
+  end_time_ = time_after_position_verlet_step(time, dt);
+  ++n_;
+  return end_time_;
+}
+
+double StepQueue::run(RodSystem& sys) {
+  if (n_ == 0) return sys.time();
+  const long n = n_;
+  n_ = 0;  // emptied first: a SimulationDiverged leaves no steps to run again
+  sys.set_time(start_time_);
+  return advance(sys, n, dt_, FrontendStepper::PositionVerlet, 1);
+}
+
 }  // namespace softkoop::rod

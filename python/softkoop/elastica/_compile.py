@@ -32,6 +32,7 @@ from ._contact import (
 from ._errors import unsupported
 from ._forces import SlowPathWarning, overrides_python
 from ._free_bodies import add_free_bodies, bind_free_bodies, compile_body_forcing
+from ._held_steps import can_hide, held_class, shared_arrays
 from ._rod import ARRAY_FIELDS, CosseratRod
 
 
@@ -74,9 +75,36 @@ class CompiledSimulator:
     # gcd of the callbacks' step_skip (>= 1): a step whose index it does not divide samples
     # no callback (the step loop's cheap test before apply_callbacks).
     callback_gcd: int = 1
+    # Whether the engine may hold `step` calls back (see _held_steps), and the (rod, class)
+    # pairs of the rods hidden behind their held class while it does.
+    holds_steps: bool = False
+    _hidden: tuple = ()
+
+    def allow_held_steps(self) -> None:
+        """Let the engine hold steps back (no Python forcing; the engine itself checks for free
+        bodies). Called once compilation has returned (no reference of its own left) and before
+        any Python code (a callback at finalize) could keep a view."""
+        if self.hooks or not all(can_hide(r) for r in self.rods):
+            return
+        self.holds_steps = True
+        self.engine.hold_steps_while_unshared(shared_arrays(self.rods))
+
+    def hide(self) -> None:
+        """Steps are held: the rods' attribute access must run them first."""
+        self._hidden = tuple((r, type(r)) for r in self.rods)
+        for r, cls in self._hidden:
+            object.__setattr__(r, "__class__", held_class(cls))
+
+    def flush(self) -> None:
+        """Run the held steps (if any) and show the rods again."""
+        hidden, self._hidden = self._hidden, ()
+        for r, cls in hidden:
+            object.__setattr__(r, "__class__", cls)
+        self.engine.flush()
 
     def before_run(self) -> None:
-        """What every C++ run segment needs first: edited activations, edited constants."""
+        """What every C++ run segment needs first: edited activations, edited constants (the
+        engine runs any held steps before it takes either)."""
         self.push_inputs()
         if self.watch_constants:
             self.engine.refresh_constants()

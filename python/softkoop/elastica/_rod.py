@@ -369,8 +369,10 @@ class CosseratRod:
                 compiled.engine.update_radius()
             else:
                 compiled.watch_constants = True
-            object.__setattr__(self, name, views[name])
-            return views[name]
+            # Moved, not copied, into the attributes: the view keeps the one reference the
+            # engine counts (see _held_steps).
+            object.__setattr__(self, name, views.pop(name))
+            return self.__dict__[name]
         if name in _UNSUPPORTED_MEMBERS:
             raise unsupported(
                 f"softkoop.elastica: CosseratRod.{name} ({_UNSUPPORTED_MEMBERS[name]}) is not "

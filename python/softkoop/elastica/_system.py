@@ -119,6 +119,7 @@ class BaseSystemCollection(MutableSequence):
             self, damp_at_finalize=_dampers_run_at_finalize(type(self))
         )
         self._finalized = True
+        self._compiled.allow_held_steps()
         self._compiled.apply_callbacks(np.float64(0.0), 0, force=True)
 
     def close(self) -> None:

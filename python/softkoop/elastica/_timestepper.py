@@ -14,6 +14,7 @@ from ._errors import DOCS_PAGE, UsageTypeError, UsageValueError, unsupported
 from ._system import BaseSystemCollection, ForeignStepperError
 
 _MAX_SEGMENT = 5000
+_INF = float("inf")
 
 
 def _compiled(systems, stepper):
@@ -51,29 +52,31 @@ class _SymplecticStepper:
 
         Scripts call this once per step from their own loop, so the per-call work is kept to
         one C++ crossing: the simulator's compiled engine is looked up once per simulator
-        (it cannot change after finalize) and the step index comes back with the time."""
+        (it cannot change after finalize), and the engine returns the step index with the
+        time. The engine may hold PositionVerlet steps back until Python next reads or writes
+        the state, then run them together, bit-identically (see `softkoop.elastica._held_steps`);
+        a `SimulationDiverged` is then raised by that read and names the step that diverged."""
         if SystemCollection is self._last_systems:
             compiled = self._last_compiled
         else:
             compiled = _compiled(SystemCollection, self)
             self._last_systems, self._last_compiled = SystemCollection, compiled
+        # before_run only where it has work: a Python call, a sizeable share of a short step.
+        if compiled.actuated or compiled.watch_constants:
+            compiled.before_run()
         try:
-            dt = float(dt)
-            time = float(time)
-        except (TypeError, ValueError):
+            if not 0.0 < dt < _INF:
+                raise ValueError(f"{type(self).__name__}.step: dt must be > 0, got {dt}")
+            t, current_step, held = compiled.engine.step(
+                time, dt, self._pefrl, compiled.watch_radius
+            )
+        except TypeError:
             raise UsageTypeError(
                 f"{type(self).__name__}.step: time and dt must be numbers, got "
                 f"time={time!r}, dt={dt!r}"
             ) from None
-        if not 0.0 < dt < np.inf:
-            raise ValueError(f"{type(self).__name__}.step: dt must be > 0, got {dt}")
-        # before_run / after_run / apply_callbacks only where they have work: each is a Python
-        # call, a sizeable share of a short rod's step.
-        if compiled.actuated or compiled.watch_constants:
-            compiled.before_run()
-        t, current_step = compiled.engine.step(time, dt, self._pefrl)
-        if compiled.watch_radius:
-            compiled.engine.update_radius()
+        if held and not compiled._hidden:
+            compiled.hide()
         t = np.float64(t)
         if compiled.callbacks and current_step % compiled.callback_gcd == 0:
             compiled.apply_callbacks(t, current_step)
@@ -156,6 +159,7 @@ def integrate(
     if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps <= 0:
         raise UsageValueError(f"integrate: n_steps must be a positive integer, got {n_steps!r}")
     compiled = _compiled(systems, None)
+    compiled.flush()  # the steps a step loop held back come first
     dt = float(final_time) / n_steps
     compiled.check_dt(dt)
     engine = compiled.engine

@@ -5,6 +5,9 @@
 //   front end uses it for user-defined forcings (PyElastica `NoForces` subclasses) — the
 //   documented slow path. The core stays Python-free: the binding wraps the Python call.
 // * advance(): the time loop between two callback sampling steps, run entirely in C++.
+// * StepQueue: the PositionVerlet steps of a script's own `stepper.step` loop, held back until
+//   something reads or writes the state, then run as one advance() (fused drifts, the diagnostic
+//   workspace written on the last step only), which is bit-identical to running them one by one.
 
 #include <functional>
 #include <memory>
@@ -45,5 +48,37 @@ enum class FrontendStepper { PositionVerlet, PEFRL };
 /// step, time and rod). Returns the system time after the last step.
 double advance(RodSystem& sys, long n_steps, double dt, FrontendStepper stepper,
                long check_every = 1000);
+
+/// The time [s] after one PositionVerlet step of dt [s] from `time`, with the additions of
+/// RodSystem::step and RodSystem::steps in their order (two half steps), so that it equals
+/// the system's time after the step bit for bit.
+double time_after_position_verlet_step(double time, double dt);
+
+/// Consecutive PositionVerlet steps of equal dt, each starting at the time the previous one
+/// ends, queued instead of run. run() does them in one advance() with a finiteness check after
+/// every step: the state, the workspace, the time and a SimulationDiverged (naming the same step)
+/// are those of running each step on its own at the moment it was queued, provided nothing read
+/// or wrote the state in between (the owner flushes before any access).
+class StepQueue {
+ public:
+  /// True if a step of dt from `time` continues the queue (or the queue is empty).
+  bool continues(double time, double dt) const {
+    return n_ == 0 || (time == end_time_ && dt == dt_);
+  }
+  /// Queue one step of dt [s] from `time` [s] (continues(time, dt) must hold); returns its end
+  /// time [s].
+  double push(double time, double dt);
+  /// Run the queued steps on `sys` (from the first one's start time) and empty the queue.
+  /// Returns the system time [s].
+  double run(RodSystem& sys);
+  long size() const { return n_; }
+  bool empty() const { return n_ == 0; }
+
+ private:
+  long n_ = 0;
+  double dt_ = 0.0;
+  double start_time_ = 0.0;
+  double end_time_ = 0.0;
+};
 
 }  // namespace softkoop::rod

@@ -1,0 +1,245 @@
+"""Steps a script's own `stepper.step` loop holds back (softkoop.elastica._held_steps).
+
+The engine may queue PositionVerlet steps until Python next reads or writes the state. Every
+way of looking at the state must see exactly (``==``) what the steps run one at a time give:
+the reference simulators here are built with holding switched off, which is the path every step
+took before holding existed.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+
+import numpy as np
+import pytest
+
+import softkoop
+import softkoop.elastica as sk
+from softkoop.elastica._compile import CompiledSimulator
+from softkoop.elastica._rod_arrays import ARRAY_FIELDS
+from helpers.elastica_scripts import simulator_class
+
+DT = 1e-4
+
+
+def sagging_rod(ea, *, dt, step_skip=7, forcing=None):
+    """A soft rod held at both ends, gravity and damping; a callback every `step_skip` steps
+    (None: no callback) records (step, time, positions, radius, internal forces) in
+    ``sim.store``; `forcing`: (class, *args) of an extra forcing."""
+    Sim = simulator_class(ea, "Constraints", "Forcing", "Damping", "CallBacks")
+    sim = Sim()
+    sim.store = []
+
+    class Record(ea.CallBackBaseClass):
+        def __init__(self, step_skip):
+            super().__init__()
+            self.every = step_skip
+
+        def make_callback(self, system, time, current_step):
+            if current_step % self.every == 0:
+                sim.store.append(
+                    (
+                        current_step,
+                        float(time),
+                        system.position_collection.copy(),
+                        system.radius.copy(),
+                        system.internal_forces.copy(),
+                    )
+                )
+
+    rod = ea.CosseratRod.straight_rod(
+        13,
+        np.zeros(3),
+        np.array([1.0, 0.0, 0.0]),
+        np.array([0.0, 0.0, 1.0]),
+        1.0,
+        0.01,
+        636.6,
+        youngs_modulus=1e4,
+        shear_modulus=1e4 / 1.5,
+    )
+    sim.append(rod)
+    sim.constrain(rod).using(
+        ea.FixedConstraint, constrained_position_idx=(0, -1), constrained_director_idx=(0, -1)
+    )
+    sim.add_forcing_to(rod).using(ea.GravityForces, acc_gravity=np.array([0.0, 0.0, -9.81]))
+    if forcing is not None:
+        cls, *args = forcing
+        sim.add_forcing_to(rod).using(cls, *args)
+    sim.dampen(rod).using(ea.AnalyticalLinearDamper, damping_constant=0.3, time_step=dt)
+    if step_skip is not None:
+        sim.collect_diagnostics(rod).using(Record, step_skip=step_skip)
+    sim.finalize()
+    return sim, rod
+
+
+@pytest.fixture
+def pair(monkeypatch):
+    """build(**kw) -> (held (sim, rod), reference (sim, rod)): the same script twice, the
+    reference with holding off."""
+
+    def build(**kw):
+        kw.setdefault("dt", DT)
+        held = sagging_rod(sk, **kw)
+        with monkeypatch.context() as m:
+            m.setattr(CompiledSimulator, "allow_held_steps", lambda self: None)
+            ref = sagging_rod(sk, **kw)
+        return held, ref
+
+    return build
+
+
+def assert_same_state(rod, ref):
+    for name in ARRAY_FIELDS:
+        a, b = getattr(rod, name), getattr(ref, name)
+        assert np.array_equal(a, b), name
+
+
+def run(stepper, sim, t, n, dt=DT):
+    for _ in range(n):
+        t = stepper.step(sim, t, dt)
+    return t
+
+
+@pytest.mark.parametrize("record_every", [7, None])
+def test_every_array_read_after_held_steps_equals_single_steps(pair, record_every):
+    (sim, rod), (ref_sim, ref) = pair(step_skip=record_every)
+    stepper, ref_stepper = sk.PositionVerlet(), sk.PositionVerlet()
+    t = t_ref = 0.0
+    for n in (1, 2, 3, 10, 57, 300):
+        t = run(stepper, sim, t, n)
+        t_ref = run(ref_stepper, ref_sim, t_ref, n)
+        assert ref_sim._compiled.engine.held_steps == 0
+        if n > 1 and record_every is None:
+            assert sim._compiled.engine.held_steps == n  # the read below runs them
+        assert t == t_ref
+        assert_same_state(rod, ref)
+        assert sim._compiled.engine.step_count == ref_sim._compiled.engine.step_count
+    assert type(rod) is sk.CosseratRod  # shown again after the read
+
+
+def test_callback_samples_equal_single_steps(pair):
+    (sim, rod), (ref_sim, ref) = pair(step_skip=5)
+    run(sk.PositionVerlet(), sim, 0.0, 203)
+    run(sk.PositionVerlet(), ref_sim, 0.0, 203)
+    got, want = sim.store, ref_sim.store
+    assert len(got) == len(want) == 41
+    for a, b in zip(got, want):
+        assert a[0] == b[0] and a[1] == b[1]
+        for x, y in zip(a[2:], b[2:]):
+            assert np.array_equal(x, y)
+
+
+def test_a_kept_view_stops_holding_and_sees_the_live_state(pair):
+    (sim, rod), (ref_sim, ref) = pair(step_skip=None)  # a callback's reads run the steps too
+    engine = sim._compiled.engine
+    stepper = sk.PositionVerlet()
+    t = run(stepper, sim, 0.0, 5)
+    assert engine.held_steps == 5
+    for keep_one in (
+        lambda: rod.position_collection[2],  # a slice: a view of the view
+        lambda: memoryview(rod.omega_collection),
+        lambda: rod.director_collection,
+        lambda: rod.mass,  # published on first access
+    ):
+        keep = keep_one()
+        t = run(stepper, sim, t, 3)
+        assert engine.held_steps == 0
+        del keep
+    t = run(stepper, sim, t, 4)
+    assert engine.held_steps == 4  # nothing kept any more
+    sag = rod.velocity_collection[2]
+    t = run(stepper, sim, t, 1)
+    assert engine.held_steps == 0
+    t_ref = run(sk.PositionVerlet(), ref_sim, 0.0, 5 + 12 + 4 + 1)
+    assert np.array_equal(sag, ref.velocity_collection[2])  # read through the kept slice
+    assert t == t_ref
+    assert_same_state(rod, ref)
+
+
+def test_writes_between_steps_act_as_on_single_steps(pair):
+    (sim, rod), (ref_sim, ref) = pair(step_skip=None)
+    stepper, ref_stepper = sk.PositionVerlet(), sk.PositionVerlet()
+    t = run(stepper, sim, 0.0, 20)
+    t_ref = run(ref_stepper, ref_sim, 0.0, 20)
+    for r in (rod, ref):
+        r.velocity_collection[2, 5] += 1e-3
+        r.mass[3] *= 1.5  # a constant array: the engine's caches follow it
+    t = run(stepper, sim, t, 30)
+    t_ref = run(ref_stepper, ref_sim, t_ref, 30)
+    assert sim._compiled.engine.held_steps == 30
+    for r in (rod, ref):
+        r.omega_collection = r.omega_collection * 0.5  # whole-array assignment
+    t = run(stepper, sim, t, 30)
+    t_ref = run(ref_stepper, ref_sim, t_ref, 30)
+    assert t == t_ref
+    assert_same_state(rod, ref)
+
+
+def test_a_script_keeping_its_own_time_gets_the_same_steps(pair):
+    (sim, rod), (ref_sim, ref) = pair()
+    stepper, ref_stepper = sk.PositionVerlet(), sk.PositionVerlet()
+    t = 0.0
+    for _ in range(40):
+        stepper.step(sim, t, DT)
+        ref_stepper.step(ref_sim, t, DT)
+        t += DT  # differs from the stepper's time in the last bits: each step restarts the queue
+    assert_same_state(rod, ref)
+
+
+def test_integrate_save_state_and_methods_after_held_steps(pair, tmp_path):
+    (sim, rod), (ref_sim, ref) = pair()
+    run(sk.PositionVerlet(), sim, 0.0, 25)
+    run(sk.PositionVerlet(), ref_sim, 0.0, 25)
+    for name in (
+        "compute_position_center_of_mass",
+        "compute_velocity_center_of_mass",
+        "compute_bending_energy",
+    ):
+        run(sk.PositionVerlet(), sim, 0.0, 0)
+        assert np.array_equal(getattr(rod, name)(), getattr(ref, name)())
+    run(sk.PositionVerlet(), sim, 25 * DT, 3)
+    run(sk.PositionVerlet(), ref_sim, 25 * DT, 3)
+    sk.save_state(sim, str(tmp_path / "held"), time=0.0)
+    sk.save_state(ref_sim, str(tmp_path / "ref"), time=0.0)
+    a, b = (np.load(tmp_path / d / "CosseratRod_0.npz") for d in ("held", "ref"))
+    for key in b.files:
+        assert np.array_equal(a[key], b[key]), key
+    run(sk.PositionVerlet(), sim, 0.0, 11)
+    run(sk.PositionVerlet(), ref_sim, 0.0, 11)
+    with contextlib.redirect_stdout(io.StringIO()):
+        sk.integrate(sk.PositionVerlet(), sim, 50 * DT, 50, progress_bar=False)
+        sk.integrate(sk.PositionVerlet(), ref_sim, 50 * DT, 50, progress_bar=False)
+    assert_same_state(rod, ref)
+
+
+def test_divergence_names_the_same_step(pair):
+    dt = 1e-4
+    push = (sk.UniformForces, 1e157, np.array([0.0, 0.0, 1.0]))  # overflows in a few 100 steps
+    (sim, rod), (ref_sim, ref) = pair(dt=dt, forcing=push)
+    with pytest.raises(softkoop.SimulationDiverged) as want:
+        run(sk.PositionVerlet(), ref_sim, 0.0, 5000, dt)
+    t = 0.0
+    with pytest.raises(softkoop.SimulationDiverged) as got:
+        for _ in range(5000):
+            t = sk.PositionVerlet().step(sim, t, dt)
+        rod.position_collection  # noqa: B018 - the read runs the held steps
+    assert got.value.step == want.value.step
+    assert got.value.time == want.value.time
+    assert 10 < want.value.step < 1000  # within the first queue
+
+
+def test_no_holding_with_pefrl_or_a_python_forcing():
+    sim, rod = sagging_rod(sk, dt=DT)
+    run(sk.PEFRL(), sim, 0.0, 3)
+    assert sim._compiled.engine.held_steps == 0
+
+    class Push(sk.NoForces):
+        def apply_forces(self, system, time=0.0):
+            system.external_forces[2, -1] += 1e-3
+
+    with pytest.warns(sk.SlowPathWarning):
+        sim, rod = sagging_rod(sk, dt=DT, forcing=(Push,))
+    run(sk.PositionVerlet(), sim, 0.0, 3)
+    assert sim._compiled.engine.held_steps == 0
