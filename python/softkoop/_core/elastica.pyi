@@ -148,6 +148,14 @@ class Engine:
         """
         Apply the constraints once (values, then rates) and freeze the configuration.
         """
+    def flush(self) -> None:
+        """
+        Run the held steps (see step).
+        """
+    def hold_steps_while_unshared(self, views: list) -> None:
+        """
+        Let `step` hold PositionVerlet steps back (no free rigid bodies, no Python forcing) while each array in views (distinct objects, each passed once) has no reference beyond those it has now. The caller makes every Python read or write of the state call flush first; a reference Python code keeps to an array (or a view of it) stops the holding.
+        """
     def recompute_geometry(self) -> None:
         """
         Lengths, tangents, dilatations, strains and radius from the current positions and directors (PyElastica evaluates them when finalize builds its memory block).
@@ -164,9 +172,9 @@ class Engine:
         """
         Estimate of the largest stable dt [s] (docs/theory/rod.md §9).
         """
-    def step(self, time: typing.SupportsFloat | typing.SupportsIndex, dt: typing.SupportsFloat | typing.SupportsIndex, pefrl: bool = False) -> tuple[float, int]:
+    def step(self, time: typing.SupportsFloat | typing.SupportsIndex, dt: typing.SupportsFloat | typing.SupportsIndex, pefrl: bool = False, update_radius: bool = False) -> tuple[float, int, bool]:
         """
-        One step of size dt [s] from time [s]; returns (new time [s], round(new time / dt)). The same refresh_constants / update_radius rules as advance apply.
+        One step of size dt [s] from time [s], then the radius if update_radius; returns (new time [s], round(new time / dt), held). held: the step is queued and runs, bit-identically, when a method of the engine next reads or writes the state (see hold_steps_while_unshared; flush runs it explicitly). The refresh_constants rule of advance applies.
         """
     def update_radius(self) -> None:
         """
@@ -175,6 +183,11 @@ class Engine:
     def view(self, rod: typing.SupportsInt | typing.SupportsIndex, name: str) -> numpy.ndarray:
         """
         Zero-copy numpy view of a rod attribute in PyElastica layout.
+        """
+    @property
+    def held_steps(self) -> int:
+        """
+        Number of steps held back (see step); reading it runs none.
         """
     @property
     def n_inputs(self) -> int:
