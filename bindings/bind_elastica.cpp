@@ -127,6 +127,11 @@ struct Engine {
   rod::StepQueue held;
   bool radius_after_held = false;  // update_radii after running the held steps
   bool holding = false;
+  // A script that reads the state after every step gains nothing from holding and pays its
+  // bookkeeping: after a held step was run on its own the next `backoff` steps run at once
+  // (doubling up to kMaxBackoff while that repeats, 0 again after a longer run).
+  static constexpr long kMaxBackoff = 64;
+  long backoff = 0, run_at_once = 0;
   // Every array the front end handed to Python code (weakly) and its reference count then: a
   // further reference means Python code may read the memory at any time, so no step is held.
   std::vector<std::pair<py::weakref, Py_ssize_t>> shared;
@@ -134,6 +139,8 @@ struct Engine {
   /// Run the held steps (GIL released), then the radius they would have left.
   void flush() {
     if (held.empty()) return;
+    backoff = held.size() == 1 ? std::min(std::max(2 * backoff, 1L), kMaxBackoff) : 0;
+    run_at_once = backoff;
     without_gil([&] { held.run(sys); });
     if (radius_after_held) update_radii();
   }
@@ -767,7 +774,9 @@ void bind_elastica(py::module_& root) {
             // Held back while nothing can see the state (see Engine::held); the queue is cut
             // every kMaxHeld steps so that a divergence is reported within that many steps.
             constexpr long kMaxHeld = 1000;
-            if (e.holding && !pefrl && e.sys.bodies().empty() && e.unshared()) {
+            if (e.run_at_once > 0) {
+              --e.run_at_once;
+            } else if (e.holding && !pefrl && e.sys.bodies().empty() && e.unshared()) {
               if (!e.held.continues(time, dt) || e.held.size() >= kMaxHeld) e.flush();
               e.radius_after_held = update_radius;
               const double t = e.held.push(time, dt);

@@ -112,11 +112,27 @@ def test_every_array_read_after_held_steps_equals_single_steps(pair, record_ever
         t_ref = run(ref_stepper, ref_sim, t_ref, n)
         assert ref_sim._compiled.engine.held_steps == 0
         if n > 1 and record_every is None:
-            assert sim._compiled.engine.held_steps == n  # the read below runs them
+            assert sim._compiled.engine.held_steps > 0  # the read below runs them
         assert t == t_ref
         assert_same_state(rod, ref)
         assert sim._compiled.engine.step_count == ref_sim._compiled.engine.step_count
     assert type(rod) is sk.CosseratRod  # shown again after the read
+
+
+def test_reading_after_every_step_backs_off_from_holding(pair):
+    (sim, rod), (ref_sim, ref) = pair(step_skip=None)
+    engine = sim._compiled.engine
+    stepper, ref_stepper = sk.PositionVerlet(), sk.PositionVerlet()
+    t = t_ref = 0.0
+    held = 0
+    for _ in range(300):
+        t = stepper.step(sim, t, DT)
+        t_ref = ref_stepper.step(ref_sim, t_ref, DT)
+        held += engine.held_steps
+        assert np.array_equal(rod.position_collection, ref.position_collection)
+    assert held < 12  # 1, 2, 4, ... 64 steps at once after each lone held step
+    t = run(stepper, sim, t, 100)  # not read in between: held again (after <= 64 at once)
+    assert engine.held_steps > 0
 
 
 def test_callback_samples_equal_single_steps(pair):
