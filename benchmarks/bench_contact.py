@@ -4,11 +4,12 @@ rods, a rod curling onto itself, rods dropped onto a fixed cylinder and a fixed 
 
 Each case runs the same script under both packages, driven by ``integrate`` and by the
 examples' own ``stepper.step`` loop; each backend first runs 200 steps (numba JIT, imports),
-then the best of ``--repeats`` timed runs is kept. One JSON line per case and driver on stdout
-(also appended to benchmarks/results/bench_contact.jsonl): case, driver, n_steps,
-pyelastica_us_per_step, softkoop_us_per_step, ratio (= pyelastica / softkoop, wall time).
+then the best of ``--repeats`` timed runs (the two packages alternated) is kept. One JSON line
+per case and driver on stdout (also appended to benchmarks/results/bench_contact.jsonl): case,
+driver, n_steps, pyelastica_us_per_step, softkoop_us_per_step, ratio (= pyelastica / softkoop,
+wall time), the same in process CPU time (cpu_ratio), and the load average.
 
-    PYTHONPATH=python python benchmarks/bench_contact.py [--repeats 3]
+    PYTHONPATH=python python benchmarks/bench_contact.py [--repeats 3] [--only snake]
 """
 
 from __future__ import annotations
@@ -52,12 +53,12 @@ CASES = {
 }
 
 
-def seconds(ea, build, n_steps: int, step_loop: bool) -> float:
-    """Wall time [s] of ``n_steps`` steps of the script (finalize excluded)."""
+def seconds(ea, build, n_steps: int, step_loop: bool) -> tuple[float, float]:
+    """Wall and process CPU time [s] of ``n_steps`` steps of the script (finalize excluded)."""
     sim = build(ea, n_steps=n_steps)[0]
     sim.finalize()
     stepper = ea.PositionVerlet()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     if step_loop:
         t = 0.0
         for _ in range(n_steps):
@@ -65,21 +66,29 @@ def seconds(ea, build, n_steps: int, step_loop: bool) -> float:
     else:
         with contextlib.redirect_stdout(io.StringIO()):  # pyelastica prints its final time
             ea.integrate(stepper, sim, n_steps * scripts.DT, n_steps, progress_bar=False)
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, time.process_time() - c0
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--only", default="", help="run the cases whose name contains this")
     args = parser.parse_args()
     _record.tee_json_lines(__file__)
     warnings.simplefilter("ignore", sk.SlowPathWarning)
     for case, (build, n_steps) in CASES.items():
+        if args.only not in case:
+            continue
         for step_loop in (False, True):
             for ea in (elastica, sk):
                 seconds(ea, build, 200, step_loop)
-            ref = min(seconds(elastica, build, n_steps, step_loop) for _ in range(args.repeats))
-            ours = min(seconds(sk, build, n_steps, step_loop) for _ in range(args.repeats))
+            runs = {"ref": [], "ours": []}
+            for _ in range(args.repeats):  # alternated: both see the same load
+                runs["ref"].append(seconds(elastica, build, n_steps, step_loop))
+                runs["ours"].append(seconds(sk, build, n_steps, step_loop))
+            (ref, ref_cpu), (ours, ours_cpu) = (
+                (min(w for w, _ in r), min(c for _, c in r)) for r in runs.values()
+            )
             print(
                 json.dumps(
                     {
@@ -89,6 +98,10 @@ def main() -> None:
                         "pyelastica_us_per_step": round(ref / n_steps * 1e6, 2),
                         "softkoop_us_per_step": round(ours / n_steps * 1e6, 3),
                         "ratio": round(ref / ours, 1),
+                        "pyelastica_cpu_us_per_step": round(ref_cpu / n_steps * 1e6, 2),
+                        "softkoop_cpu_us_per_step": round(ours_cpu / n_steps * 1e6, 3),
+                        "cpu_ratio": round(ref_cpu / ours_cpu, 1),
+                        "load_average_1min": os.getloadavg()[0],
                     }
                 ),
                 flush=True,

@@ -18,74 +18,27 @@ import softkoop
 import softkoop.elastica as sk
 from softkoop.elastica._compile import CompiledSimulator
 from softkoop.elastica._rod_arrays import ARRAY_FIELDS
-from helpers.elastica_scripts import simulator_class
+from helpers.elastica_scripts import sagging_rod
 
 DT = 1e-4
 
 
-def sagging_rod(ea, *, dt, step_skip=7, forcing=None):
-    """A soft rod held at both ends, gravity and damping; a callback every `step_skip` steps
-    (None: no callback) records (step, time, positions, radius, internal forces) in
-    ``sim.store``; `forcing`: (class, *args) of an extra forcing."""
-    Sim = simulator_class(ea, "Constraints", "Forcing", "Damping", "CallBacks")
-    sim = Sim()
-    sim.store = []
-
-    class Record(ea.CallBackBaseClass):
-        def __init__(self, step_skip):
-            super().__init__()
-            self.every = step_skip
-
-        def make_callback(self, system, time, current_step):
-            if current_step % self.every == 0:
-                sim.store.append(
-                    (
-                        current_step,
-                        float(time),
-                        system.position_collection.copy(),
-                        system.radius.copy(),
-                        system.internal_forces.copy(),
-                    )
-                )
-
-    rod = ea.CosseratRod.straight_rod(
-        13,
-        np.zeros(3),
-        np.array([1.0, 0.0, 0.0]),
-        np.array([0.0, 0.0, 1.0]),
-        1.0,
-        0.01,
-        636.6,
-        youngs_modulus=1e4,
-        shear_modulus=1e4 / 1.5,
-    )
-    sim.append(rod)
-    sim.constrain(rod).using(
-        ea.FixedConstraint, constrained_position_idx=(0, -1), constrained_director_idx=(0, -1)
-    )
-    sim.add_forcing_to(rod).using(ea.GravityForces, acc_gravity=np.array([0.0, 0.0, -9.81]))
-    if forcing is not None:
-        cls, *args = forcing
-        sim.add_forcing_to(rod).using(cls, *args)
-    sim.dampen(rod).using(ea.AnalyticalLinearDamper, damping_constant=0.3, time_step=dt)
-    if step_skip is not None:
-        sim.collect_diagnostics(rod).using(Record, step_skip=step_skip)
-    sim.finalize()
-    return sim, rod
-
-
 @pytest.fixture
 def pair(monkeypatch):
-    """build(**kw) -> (held (sim, rod), reference (sim, rod)): the same script twice, the
-    reference with holding off."""
+    """build(**kw) -> (held (sim, rod), reference (sim, rod)): helpers' sagging_rod twice, its
+    callback's records in ``sim.store``, the reference with holding off."""
 
     def build(**kw):
-        kw.setdefault("dt", DT)
-        held = sagging_rod(sk, **kw)
-        with monkeypatch.context() as m:
-            m.setattr(CompiledSimulator, "allow_held_steps", lambda self: None)
-            ref = sagging_rod(sk, **kw)
-        return held, ref
+        pair = []
+        for holding in (True, False):
+            store = []
+            with monkeypatch.context() as m:
+                if not holding:
+                    m.setattr(CompiledSimulator, "allow_held_steps", lambda self: None)
+                sim, rod = sagging_rod(sk, store, **kw)
+            sim.store = store
+            pair.append((sim, rod))
+        return pair
 
     return build
 
@@ -247,7 +200,7 @@ def test_divergence_names_the_same_step(pair):
 
 
 def test_no_holding_with_pefrl_or_a_python_forcing():
-    sim, rod = sagging_rod(sk, dt=DT)
+    sim, rod = sagging_rod(sk, [])
     run(sk.PEFRL(), sim, 0.0, 3)
     assert sim._compiled.engine.held_steps == 0
 
@@ -256,6 +209,6 @@ def test_no_holding_with_pefrl_or_a_python_forcing():
             system.external_forces[2, -1] += 1e-3
 
     with pytest.warns(sk.SlowPathWarning):
-        sim, rod = sagging_rod(sk, dt=DT, forcing=(Push,))
+        sim, rod = sagging_rod(sk, [], forcing=(Push,))
     run(sk.PositionVerlet(), sim, 0.0, 3)
     assert sim._compiled.engine.held_steps == 0

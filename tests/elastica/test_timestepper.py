@@ -15,56 +15,11 @@ import numpy as np
 import pytest
 
 import softkoop.elastica as sk
-from helpers.elastica_scripts import simulator_class
+from helpers.elastica_scripts import sagging_rod
 
 elastica = pytest.importorskip("elastica")
 
 DT = 1e-4
-
-
-def sagging_rod(ea, store, n_elem=13, step_skip=7):
-    """A soft rod held at both ends, gravity and damping, and a callback every `step_skip`
-    steps recording (step, time, positions, radius)."""
-
-    Sim = simulator_class(ea, "Constraints", "Forcing", "Damping", "CallBacks")
-
-    class Record(ea.CallBackBaseClass):
-        def __init__(self, step_skip):
-            super().__init__()
-            self.every = step_skip
-
-        def make_callback(self, system, time, current_step):
-            if current_step % self.every == 0:
-                store.append(
-                    (
-                        current_step,
-                        float(time),
-                        system.position_collection.copy(),
-                        system.radius.copy(),
-                    )
-                )
-
-    sim = Sim()
-    rod = ea.CosseratRod.straight_rod(
-        n_elem,
-        np.zeros(3),
-        np.array([1.0, 0.0, 0.0]),
-        np.array([0.0, 0.0, 1.0]),
-        1.0,
-        0.01,
-        636.6,
-        youngs_modulus=1e4,
-        shear_modulus=1e4 / 1.5,
-    )
-    sim.append(rod)
-    sim.constrain(rod).using(
-        ea.FixedConstraint, constrained_position_idx=(0, -1), constrained_director_idx=(0, -1)
-    )
-    sim.add_forcing_to(rod).using(ea.GravityForces, acc_gravity=np.array([0.0, 0.0, -9.81]))
-    sim.dampen(rod).using(ea.AnalyticalLinearDamper, damping_constant=0.3, time_step=DT)
-    sim.collect_diagnostics(rod).using(Record, step_skip=step_skip)
-    sim.finalize()
-    return sim, rod
 
 
 def step_loop(ea, sim, n_steps, stepper=None):

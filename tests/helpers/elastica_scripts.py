@@ -468,3 +468,54 @@ def integrate_recorded(ea, sim, rod, n_steps: int, dt: float, every: int = 100) 
     sim.finalize()
     ea.integrate(ea.PositionVerlet(), sim, n_steps * dt, n_steps, progress_bar=False)
     return store
+
+
+def sagging_rod(ea, store, n_elem=13, step_skip=7, dt=1e-4, forcing=None):
+    """A soft rod held at both ends, gravity and damping for time step ``dt`` [s], finalized;
+    a callback every ``step_skip`` steps (None: no callback) appends (step, time, positions,
+    radius, internal forces) to ``store``; ``forcing``: (class, *args) of an extra forcing.
+    Returns (simulator, rod)."""
+    Sim = simulator_class(ea, "Constraints", "Forcing", "Damping", "CallBacks")
+
+    class Record(ea.CallBackBaseClass):
+        def __init__(self, step_skip):
+            super().__init__()
+            self.every = step_skip
+
+        def make_callback(self, system, time, current_step):
+            if current_step % self.every == 0:
+                store.append(
+                    (
+                        current_step,
+                        float(time),
+                        system.position_collection.copy(),
+                        system.radius.copy(),
+                        system.internal_forces.copy(),
+                    )
+                )
+
+    sim = Sim()
+    rod = ea.CosseratRod.straight_rod(
+        n_elem,
+        np.zeros(3),
+        np.array([1.0, 0.0, 0.0]),
+        np.array([0.0, 0.0, 1.0]),
+        1.0,
+        0.01,
+        636.6,
+        youngs_modulus=1e4,
+        shear_modulus=1e4 / 1.5,
+    )
+    sim.append(rod)
+    sim.constrain(rod).using(
+        ea.FixedConstraint, constrained_position_idx=(0, -1), constrained_director_idx=(0, -1)
+    )
+    sim.add_forcing_to(rod).using(ea.GravityForces, acc_gravity=np.array([0.0, 0.0, -9.81]))
+    if forcing is not None:
+        cls, *args = forcing
+        sim.add_forcing_to(rod).using(cls, *args)
+    sim.dampen(rod).using(ea.AnalyticalLinearDamper, damping_constant=0.3, time_step=dt)
+    if step_skip is not None:
+        sim.collect_diagnostics(rod).using(Record, step_skip=step_skip)
+    sim.finalize()
+    return sim, rod
