@@ -18,7 +18,7 @@ import softkoop
 import softkoop.elastica as sk
 from softkoop.elastica._compile import CompiledSimulator
 from softkoop.elastica._rod_arrays import ARRAY_FIELDS
-from helpers.elastica_scripts import sagging_rod
+from helpers.elastica_scripts import rl_action_changes, sagging_rod
 
 DT = 1e-4
 
@@ -212,3 +212,19 @@ def test_no_holding_with_pefrl_or_a_python_forcing():
         sim, rod = sagging_rod(sk, [], forcing=(Push,))
     run(sk.PositionVerlet(), sim, 0.0, 3)
     assert sim._compiled.engine.held_steps == 0
+
+
+def test_activations_edited_between_steps_equal_single_steps(monkeypatch):
+    # Elastica-RL: the spline muscles' activation list is edited in place between runs of steps.
+    hidden = []
+    hide = CompiledSimulator.hide
+    with monkeypatch.context() as m:
+        m.setattr(CompiledSimulator, "hide", lambda self: hidden.append(1) or hide(self))
+        held = rl_action_changes(sk)
+    assert len(hidden) >= 9  # steps were held between the callbacks (every 100 steps)
+    with monkeypatch.context() as m:
+        m.setattr(CompiledSimulator, "allow_held_steps", lambda self: None)
+        ref = rl_action_changes(sk)
+    assert held.keys() == ref.keys()
+    for key in ref:
+        assert np.array_equal(held[key], ref[key]), key
