@@ -18,9 +18,9 @@ namespace softkoop::rod {
 
 namespace {
 
-// Threshold of the banded LU's row interchanges (BandedLU::factor): the mass-scaled Jacobian
-// is nearly symmetric positive definite, for which elimination without interchanges is stable;
-// 0.1 (the usual threshold of sparse LU codes) still guards against a small pivot.
+// Threshold of the sparse LU's row interchanges: the mass-scaled Jacobian is nearly symmetric
+// positive definite, for which elimination without interchanges is stable; 0.1 (the usual
+// threshold of sparse LU codes) still guards against a small pivot.
 constexpr double kPivotThreshold = 0.1;
 // Smallest error-reduction factor the Newton stopping test assumes (ImplicitMidpoint::newton).
 constexpr double kEtaFloor = 0.1;
@@ -363,7 +363,7 @@ void ImplicitMidpoint::equilibrate() {
 }
 
 bool ImplicitMidpoint::factor() {
-  if (!sparse_) return jac_.factor(kPivotThreshold);
+  if (!sparse_) return jac_lu_.factor(jac_);
   for (int t = 0; t < sjac_.nonZeros(); ++t)
     if (!std::isfinite(sjac_.valuePtr()[t])) return false;
   if (!slu_analysed_) {
@@ -379,7 +379,7 @@ bool ImplicitMidpoint::factor() {
 
 void ImplicitMidpoint::solve(double* b) {
   if (!sparse_) {
-    jac_.solve(b);
+    jac_lu_.solve(b);
     return;
   }
   Eigen::Map<Eigen::VectorXd> rhs(b, n_);

@@ -111,7 +111,7 @@ void ImplicitMidpoint::rosenbrock_step(double h) {
         s += ax_.at(i, j) * rq_[j];
       kp[i] = row_scale_[i] * (ra_[i] + kGamma * h * s);
     }
-    jac_.solve(kp.data());
+    solve(kp.data());
     for (int i = 0; i < n_; ++i) {
       kp[i] = fixed_[i] ? 0.0 : kp[i] * col_scale_[i];
       kq[i] = fixed_[i] ? 0.0 : rq_[i] + kGamma * h * kp[i];

@@ -13,11 +13,12 @@
 // second order, A-stable and symmetric. The nonlinear equations are solved by Newton's method
 // with a coloured forward finite-difference Jacobian (the residual of a node or element depends
 // on its neighbours only, so the Jacobian is banded and kl + ku + 1 colours suffice), factored
-// by a banded LU and reused across iterations and steps while it keeps converging.
+// as a block-tridiagonal matrix of 12 x 12 blocks (linalg::BandedBlockLU: the half bandwidth 11
+// fits in one block) and reused across iterations and steps while it keeps converging.
 //
 // Unknowns are interleaved per node/element, [Δv_0, Δω_0, Δv_1, Δω_1, …, Δv_ne], 6 n_e + 3 of
 // them per rod, which keeps the half bandwidth at 11; the rods' blocks follow each other in
-// rod order. A lone rod without joints keeps the banded LU. Several rods, or joints, couple the
+// rod order. A lone rod without joints keeps the band. Several rods, or joints, couple the
 // joined nodes and elements across the blocks: the Jacobian's pattern is then each rod's band
 // plus a dense block over the unknowns of the two ends of every joint (the joint's force and
 // couple read the positions, rates and directors at both ends only), the finite differences
@@ -29,6 +30,7 @@
 #include <string>
 #include <vector>
 
+#include "softkoop/linalg/banded_block_lu.hpp"
 #include "softkoop/linalg/banded_lu.hpp"
 #include "softkoop/rod/system.hpp"
 
@@ -170,7 +172,8 @@ class ImplicitMidpoint {
   int worst_row_ = 0;        // unknown of the largest residual entry of the last iteration
   std::vector<char> fixed_;  // unknowns whose rate a constraint zeroes
   std::vector<double> z_, z_prev_, r_, dz_, zp_, rp_, rm_, row_weight_, row_scale_, col_scale_;
-  linalg::BandedLU jac_;
+  linalg::BandedLU jac_;  // the band as assembled (and equilibrated)
+  linalg::BandedBlockLU jac_lu_;  // its factor
   bool jac_valid_ = false;
   double jac_h_ = 0.0;
   double h_prev_ = 0.0;
