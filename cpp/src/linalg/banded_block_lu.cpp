@@ -32,22 +32,50 @@ block_solve::SolveFn solve_fn() {
 }
 
 // Block (bi, bj) of the band matrix a, entries outside the band or the matrix zero, and the
-// identity on the padding rows beyond a.size().
-Block block_of(const BandedLU& a, int bi, int bj) {
-  Block out = Block::Zero();
+// identity on the padding rows beyond a.size(). Visits the band's entries only.
+void block_of(const BandedLU& a, int bi, int bj, Block& out) {
+  out.setZero();
   const int n = a.size();
   for (int r = 0; r < kB; ++r) {
     const int i = bi * kB + r;
-    for (int c = 0; c < kB; ++c) {
-      const int j = bj * kB + c;
-      if (i < n && j < n) {
-        if (a.in_band(i, j)) out(r, c) = a.at(i, j);
-      } else if (i == j) {
-        out(r, c) = 1.0;
-      }
+    if (i >= n) {
+      if (bi == bj) out(r, r) = 1.0;
+      continue;
+    }
+    const int lo = std::max({bj * kB, i - a.lower(), 0});
+    const int hi = std::min({bj * kB + kB - 1, i + a.upper(), n - 1});
+    for (int j = lo; j <= hi; ++j) out(r, j - bj * kB) = a.at(i, j);
+  }
+}
+
+// s ← s⁻¹ by Gauss–Jordan elimination with partial pivoting (row interchanges, undone on the
+// columns at the end). Returns false if a pivot is not above `floor` or not finite. Written
+// out because Eigen routes 12 x 12 triangular solves and products through its blocked GEMM,
+// whose packing costs more than the arithmetic at this size.
+bool invert_in_place(Block& s, double floor) {
+  int perm[kB];
+  for (int k = 0; k < kB; ++k) {
+    int p = k;
+    for (int i = k + 1; i < kB; ++i)
+      if (std::abs(s(i, k)) > std::abs(s(p, k))) p = i;
+    const double piv = s(p, k);
+    if (!(std::abs(piv) > floor) || !std::isfinite(piv)) return false;
+    perm[k] = p;
+    if (p != k) s.row(p).swap(s.row(k));
+    const double inv = 1.0 / piv;
+    s(k, k) = 1.0;
+    s.row(k) *= inv;
+    for (int i = 0; i < kB; ++i) {
+      if (i == k) continue;
+      const double f = s(i, k);
+      if (f == 0.0) continue;
+      s(i, k) = 0.0;
+      s.row(i) -= f * s.row(k);
     }
   }
-  return out;
+  for (int k = kB - 1; k >= 0; --k)
+    if (perm[k] != k) s.col(k).swap(s.col(perm[k]));
+  return true;
 }
 
 }  // namespace
@@ -63,27 +91,26 @@ bool BandedBlockLU::factor(const BandedLU& a) {
   l_.resize(len);
   v_.resize(len);
   work_.assign(static_cast<std::size_t>(nb_) * kB, 0.0);
-  Block v_prev = Block::Zero();
+  Block v_prev = Block::Zero(), s, lower, upper, lm, vm;
   for (int m = 0; m < nb_; ++m) {
-    Block s = block_of(a, m, m);
-    Block lower = Block::Zero();
+    block_of(a, m, m, s);
+    lower.setZero();
     if (m > 0) {
-      lower = block_of(a, m, m - 1);
-      s.noalias() -= lower * v_prev;
+      block_of(a, m, m - 1, lower);
+      s -= lower.lazyProduct(v_prev);
     }
     if (!s.allFinite()) return false;
-    const Eigen::PartialPivLU<Block> lu(s);
-    // singular to working precision: a pivot of U that is zero or negligible against the
-    // block's largest entry
-    const double pivot_floor = 1e-14 * s.cwiseAbs().maxCoeff();
-    if (!(lu.matrixLU().diagonal().cwiseAbs().minCoeff() > pivot_floor)) return false;
-    const Block s_inv = lu.inverse();
-    Block lm = s_inv * lower;
-    Block vm = Block::Zero();
-    if (m + 1 < nb_) vm.noalias() = s_inv * block_of(a, m, m + 1);
-    if (!s_inv.allFinite() || !lm.allFinite() || !vm.allFinite()) return false;
+    // singular to working precision: a pivot negligible against the block's largest entry
+    if (!invert_in_place(s, 1e-14 * s.cwiseAbs().maxCoeff())) return false;
+    lm = s.lazyProduct(lower);
+    vm.setZero();
+    if (m + 1 < nb_) {
+      block_of(a, m, m + 1, upper);
+      vm = s.lazyProduct(upper);
+    }
+    if (!lm.allFinite() || !vm.allFinite()) return false;
     const std::size_t off = static_cast<std::size_t>(m) * kB * kB;
-    std::copy(s_inv.data(), s_inv.data() + kB * kB, g_.begin() + off);
+    std::copy(s.data(), s.data() + kB * kB, g_.begin() + off);
     std::copy(lm.data(), lm.data() + kB * kB, l_.begin() + off);
     std::copy(vm.data(), vm.data() + kB * kB, v_.begin() + off);
     v_prev = vm;

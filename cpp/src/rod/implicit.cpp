@@ -90,7 +90,6 @@ ImplicitMidpoint::ImplicitMidpoint(RodSystem& sys, const ImplicitOptions& opt)
     b.cv = VecX::Zero(b.nn);
     b.cw = Field3::Zero(3, b.ne);
     b.cw_e = Field3::Zero(3, b.ne);
-    b.q0.assign(9 * static_cast<std::size_t>(b.ne), 0.0);
     n_ += 6 * b.ne + 3;
     blocks_.push_back(std::move(b));
   }
@@ -198,34 +197,30 @@ void ImplicitMidpoint::set_base() {
     b.x0 = rod.position;
     b.v0 = rod.velocity;
     b.w0 = rod.omega;
-    for (int k = 0; k < b.ne; ++k)
-      for (int j = 0; j < 9; ++j) b.q0[9 * k + j] = rod.director(j, k);
+    b.q0 = rod.director;
   }
 }
 
 void ImplicitMidpoint::place_state(const double* z_all, double h, double s) {
   // x = x₀ + (s·h)·v_m, Q = R(s·h·ω_m)·Q₀ and rates v₀ + s·Δv, ω₀ + s·Δω: s = 1/2 is the
   // midpoint, s = 1 the end of the step (v_m = v₀ + Δv/2, ω_m = ω₀ + Δω/2 in both).
+  // The drift x₀ + (s·h)·v_m, R(s·h·ω_m)·Q₀ is the explicit engine's kinematics update applied
+  // to (x₀, v_m, Q₀, ω_m) (Rod::update_kinematics, the vectorised kernels where the rod's ISA
+  // has them); the rates are set after it.
   for (const Block& b : blocks_) {
     Rod& rod = sys_.rods()[b.rod];
     const double* z = z_all + b.off;
     for (int i = 0; i < b.nn; ++i)
-      for (int c = 0; c < 3; ++c) {
-        const double dv = z[6 * i + c];
-        rod.position(c, i) = b.x0(c, i) + (s * h) * (b.v0(c, i) + 0.5 * dv);
-        rod.velocity(c, i) = b.v0(c, i) + s * dv;
-      }
-    for (int k = 0; k < b.ne; ++k) {
-      double wm[3], q[9];
-      for (int c = 0; c < 3; ++c) {
-        const double dw = z[6 * k + 3 + c];
-        wm[c] = b.w0(c, k) + 0.5 * dw;
-        rod.omega(c, k) = b.w0(c, k) + s * dw;
-      }
-      std::copy(b.q0.begin() + 9 * k, b.q0.begin() + 9 * k + 9, q);
-      rotate_in_place(q, s * h, wm);
-      for (int j = 0; j < 9; ++j) rod.director(j, k) = q[j];
-    }
+      for (int c = 0; c < 3; ++c) rod.velocity(c, i) = b.v0(c, i) + 0.5 * z[6 * i + c];
+    for (int k = 0; k < b.ne; ++k)
+      for (int c = 0; c < 3; ++c) rod.omega(c, k) = b.w0(c, k) + 0.5 * z[6 * k + 3 + c];
+    rod.position = b.x0;
+    rod.director = b.q0;
+    rod.update_kinematics(s * h);
+    for (int i = 0; i < b.nn; ++i)
+      for (int c = 0; c < 3; ++c) rod.velocity(c, i) = b.v0(c, i) + s * z[6 * i + c];
+    for (int k = 0; k < b.ne; ++k)
+      for (int c = 0; c < 3; ++c) rod.omega(c, k) = b.w0(c, k) + s * z[6 * k + 3 + c];
   }
   const double t = sys_.time() + s * h;
   for (const auto& [r, bc] : sys_.constraints()) {
@@ -558,8 +553,7 @@ void ImplicitMidpoint::advance(double span, double dt) {
       rod.position = b.x0;
       rod.velocity = b.v0;
       rod.omega = b.w0;
-      for (int k = 0; k < b.ne; ++k)
-        for (int j = 0; j < 9; ++j) rod.director(j, k) = b.q0[9 * k + j];
+      rod.director = b.q0;
     }
     h_ = 0.5 * h;
     since_shrink_ = 0;

@@ -35,7 +35,7 @@ void ImplicitMidpoint::place_displaced(const double* dq_all, const double* dp_al
       }
     for (int k = 0; k < b.ne; ++k) {
       double q[9];
-      std::copy(b.q0.begin() + 9 * k, b.q0.begin() + 9 * k + 9, q);
+      for (int j = 0; j < 9; ++j) q[j] = b.q0(j, k);
       rotate_in_place(q, 1.0, dq + 6 * k + 3);
       for (int j = 0; j < 9; ++j) rod.director(j, k) = q[j];
       for (int c = 0; c < 3; ++c) rod.omega(c, k) = b.w0(c, k) + dp[6 * k + 3 + c];

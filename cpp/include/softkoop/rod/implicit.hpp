@@ -129,7 +129,7 @@ class ImplicitMidpoint {
   struct Block {
     int rod = 0, off = 0, ne = 0, nn = 0;
     Field3 x0, v0, w0;
-    std::vector<double> q0;  // directors, one contiguous row-major block per element
+    Field9 q0;  // directors, in the rod's layout
     // continuous decay rates of the dampers [1/s]: per node for v; per element and local
     // component for ω, cw plus e·cw_e (the DampingConstant/Physical factors carry e)
     VecX cv;
