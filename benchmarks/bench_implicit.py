@@ -25,8 +25,9 @@ a matrix every ROSENBROCK_REFRESH steps; rosenbrock_refresh in its counters).
 
 One JSON line per (case, integrator, dt) on stdout, with keys case, integrator, n_elements, dt,
 sag_rel_err / f1_rel_err (cantilever), tip_err_m (arm, helix), wall_s (the shortest of up to 3
-runs, fewer for runs longer than 1 s), wall_ratio = the explicit
+runs, fewer for runs longer than 1 s; the cantilever's always 3), wall_ratio = the explicit
 engine's wall time at its largest stable dt divided by this row's (same run, same horizon),
+cpu_s and cpu_ratio the same for the process CPU time (cantilever, arm, grid),
 the implicit stepper's counters, commit and machine. Run:
     PYTHONPATH=python python benchmarks/bench_implicit.py [--quick] [--record | --out FILE]
 """
@@ -60,19 +61,34 @@ def emit(rows: list, out, **kw):
         out.flush()
 
 
+class Timing(float):
+    """The shortest wall time [s] of some identical calls (the float's value), and as `cpu_s`
+    the shortest process CPU time (`time.process_time`) of the same calls [s]: on a shared
+    machine CPU time is less disturbed by other jobs than wall time."""
+
+    def __new__(cls, wall_s, cpu_s):
+        obj = super().__new__(cls, wall_s)
+        obj.cpu_s = cpu_s
+        return obj
+
+
 def timed(run, budget_s=1.0, repeats=3):
-    """The result of `run()` and the shortest wall time of up to `repeats` identical calls
-    (fewer once they have taken `budget_s`): on a shared machine the minimum is the least
-    disturbed."""
-    best, spent = float("inf"), 0.0
+    """The result of `run()` and the Timing of up to `repeats` identical calls (fewer once
+    they have taken `budget_s`): on a shared machine the minimum is the least disturbed."""
+    best, best_cpu, spent = float("inf"), float("inf"), 0.0
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         res = run()
-        wall = time.perf_counter() - t0
-        best, spent = min(best, wall), spent + wall
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        best, best_cpu, spent = min(best, wall), min(best_cpu, cpu), spent + wall
         if spent > budget_s:
             break
-    return res, best
+    return res, Timing(best, best_cpu)
+
+
+def cpu_fields(timing, timing_ref):
+    """cpu_s and cpu_ratio (the explicit reference's CPU time / this row's) of two Timings."""
+    return {"cpu_s": timing.cpu_s, "cpu_ratio": timing_ref.cpu_s / timing.cpu_s}
 
 
 def timed_model(model, U, **kw):
@@ -142,8 +158,9 @@ def cantilever_case(n_e, horizon, implicit_dts, rows, out, rosenbrock_dts=()):
     U_f, U_s = np.zeros((int(round(horizon / sample)), 0)), np.zeros((150, 0))
 
     def run(integrator, dt):
+        # every run timed 3 times, however long, so that the explicit reference is no single run
         m = base.with_overrides(dt=dt, stepper=integrator)
-        res_f, wall = timed_model(m, U_f)
+        res_f, wall = timed_model(m, U_f, budget_s=float("inf"))
         res_s, _ = timed_model(m.with_overrides(damping="uniform", damping_constant=140.0), U_s)
         return first_frequency(res_f), -res_s.tracking[-1, -1, 2], wall, res_f.implicit_stats
 
@@ -175,6 +192,7 @@ def cantilever_case(n_e, horizon, implicit_dts, rows, out, rosenbrock_dts=()):
             f1_rel_err=abs(f1 - f_ref) / f_ref,
             wall_s=wall,
             wall_ratio=wall_ref / wall,
+            **cpu_fields(wall, wall_ref),
             **({"implicit_stats": stats} if stats else {}),
         )
 
@@ -214,6 +232,7 @@ def emit_tracking_rows(rows, out, results, wall_ref, reference, case, n_elements
             tip_err_m=e,
             wall_s=wall,
             wall_ratio=wall_ref / wall,
+            **cpu_fields(wall, wall_ref),
             **({"implicit_stats": stats} if stats else {}),
         )
 
