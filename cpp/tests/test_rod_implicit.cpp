@@ -1,5 +1,4 @@
-// The implicit midpoint stepper (softkoop/rod/implicit.hpp): the banded LU against a dense LU,
-// the coloured forward-difference Jacobian against uncoloured forward and central ones,
+// The implicit midpoint stepper (softkoop/rod/implicit.hpp): the coloured forward-difference Jacobian against uncoloured forward and central ones,
 // second-order convergence in dt, bounded energy error of the undamped rule at a step far
 // beyond the explicit limit, an analytic static equilibrium, and its error cases.
 #include <gtest/gtest.h>
@@ -57,33 +56,6 @@ double total_energy(const RodSystem& s, const Vec3& g) {
 
 namespace {
 
-/// A random banded matrix, entries spread·N(0, 1) plus `diag` on the diagonal, set in both the
-/// banded and a dense copy; solved by both with a random right-hand side.
-struct BandedCase {
-  linalg::BandedLU band;
-  MatX dense;
-  VecX b;
-  BandedCase(int n, int kl, int ku, double spread, double diag, unsigned seed)
-      : band(n, kl, ku), dense(MatX::Zero(n, n)) {
-    std::mt19937 gen(seed);
-    std::normal_distribution<double> nd;
-    for (int i = 0; i < n; ++i)
-      for (int j = std::max(0, i - kl); j <= std::min(n - 1, i + ku); ++j) {
-        const double v = spread * nd(gen) + (i == j ? diag : 0.0);
-        dense(i, j) = v;
-        band.at(i, j) = v;
-      }
-    b = VecX::NullaryExpr(n, [&](Index) { return nd(gen); });
-  }
-  /// max |x − x_dense| / |x_dense| of the banded solve (factor() must have succeeded).
-  double solve_error() const {
-    VecX x = b;
-    band.solve(x.data());
-    const VecX ref = dense.partialPivLu().solve(b);
-    return (x - ref).norm() / ref.norm();
-  }
-};
-
 /// The uncoloured finite-difference Jacobian ∂G/∂z at z, one column per residual (forward,
 /// with the stepper's own step rule: the reference for the coloured ones) or per pair of
 /// residuals (central, a more accurate derivative).
@@ -108,46 +80,6 @@ Eigen::MatrixXd dense_jacobian(ImplicitMidpoint& im, const std::vector<double>& 
 }
 
 }  // namespace
-
-TEST(BandedLU, SolvesLikeADenseLU) {
-  BandedCase c(40, 5, 7, 1.0, 0.1, 3);  // weak diagonal: pivoting is needed
-  ASSERT_TRUE(c.band.factor());
-  EXPECT_TRUE(c.band.pivoted());
-  EXPECT_LT(c.solve_error(), 1e-10);
-  VecX x = c.b;
-  c.band.solve(x.data());
-  EXPECT_LT((c.dense * x - c.b).norm(), 1e-10 * c.b.norm());
-}
-
-TEST(BandedLU, SolvesADiagonallyDominantMatrixWithoutInterchanges) {
-  // The stepper's equilibrated Jacobians need no row interchange: the solve then takes the
-  // row-by-row path of width ku, which must agree with a dense LU as well.
-  BandedCase c(57, 11, 11, 0.02, 1.0, 4);
-  ASSERT_TRUE(c.band.factor(0.1));
-  EXPECT_FALSE(c.band.pivoted());
-  EXPECT_LT(c.solve_error(), 1e-12);
-}
-
-TEST(BandedLU, ThresholdPivotingKeepsAnAcceptableDiagonal) {
-  // A diagonal of 1 against off-diagonal entries of spread 0.3: classic partial pivoting
-  // interchanges rows; a threshold of 0.1 keeps every diagonal and still solves to round-off.
-  BandedCase classic(30, 2, 2, 0.3, 1.0, 6), threshold(30, 2, 2, 0.3, 1.0, 6);
-  ASSERT_TRUE(classic.band.factor(1.0));
-  EXPECT_TRUE(classic.band.pivoted());
-  EXPECT_LT(classic.solve_error(), 1e-12);
-  ASSERT_TRUE(threshold.band.factor(0.1));
-  EXPECT_FALSE(threshold.band.pivoted());
-  EXPECT_LT(threshold.solve_error(), 1e-12);
-  EXPECT_THROW(threshold.band.factor(0.0), InvalidArgument);
-}
-
-TEST(BandedLU, ReportsASingularMatrix) {
-  linalg::BandedLU band(4, 1, 1);
-  for (int i = 0; i < 4; ++i) band.at(i, i) = 1.0;
-  band.at(2, 2) = 0.0;
-  EXPECT_FALSE(band.factor());
-  EXPECT_FALSE(band.factored());
-}
 
 TEST(ImplicitMidpoint, ColouredJacobianMatchesDenseDifferences) {
   // The damped muscle arm with a bent state, so that every coupling term is exercised.

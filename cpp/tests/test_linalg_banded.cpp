@@ -1,6 +1,6 @@
-// BandedBlockLU (softkoop/linalg/banded_block_lu.hpp): the block-tridiagonal LU of a band
-// matrix against a dense LU, for sizes that fill the last block or not, for the baseline and
-// the AVX2 sweeps, and its error cases.
+// The band solvers of softkoop/linalg: BandedLU (banded_lu.hpp, LU with threshold pivoting)
+// and BandedBlockLU (banded_block_lu.hpp, block-tridiagonal LU) against a dense LU, for sizes
+// that fill the last block or not, for the baseline and the AVX2 sweeps, and their error cases.
 #include <gtest/gtest.h>
 
 #include <Eigen/Dense>
@@ -34,6 +34,13 @@ struct BandCase {
       }
     b = VectorXd::NullaryExpr(n, [&](Eigen::Index) { return nd(gen); });
   }
+  /// |x − x_dense| / |x_dense| of the banded LU's solve (band.factor() must have succeeded).
+  double solve_error() const {
+    VectorXd x = b;
+    band.solve(x.data());
+    const VectorXd ref = dense.partialPivLu().solve(b);
+    return (x - ref).norm() / ref.norm();
+  }
 };
 
 double relative_error(const VectorXd& x, const VectorXd& ref) {
@@ -41,6 +48,46 @@ double relative_error(const VectorXd& x, const VectorXd& ref) {
 }
 
 }  // namespace
+
+TEST(BandedLU, SolvesLikeADenseLU) {
+  BandCase c(40, 5, 7, 1.0, 0.1, 3);  // weak diagonal: pivoting is needed
+  ASSERT_TRUE(c.band.factor());
+  EXPECT_TRUE(c.band.pivoted());
+  EXPECT_LT(c.solve_error(), 1e-10);
+  VectorXd x = c.b;
+  c.band.solve(x.data());
+  EXPECT_LT((c.dense * x - c.b).norm(), 1e-10 * c.b.norm());
+}
+
+TEST(BandedLU, SolvesADiagonallyDominantMatrixWithoutInterchanges) {
+  // The stepper's equilibrated Jacobians need no row interchange: the solve then takes the
+  // row-by-row path of width ku, which must agree with a dense LU as well.
+  BandCase c(57, 11, 11, 0.02, 1.0, 4);
+  ASSERT_TRUE(c.band.factor(0.1));
+  EXPECT_FALSE(c.band.pivoted());
+  EXPECT_LT(c.solve_error(), 1e-12);
+}
+
+TEST(BandedLU, ThresholdPivotingKeepsAnAcceptableDiagonal) {
+  // A diagonal of 1 against off-diagonal entries of spread 0.3: classic partial pivoting
+  // interchanges rows; a threshold of 0.1 keeps every diagonal and still solves to round-off.
+  BandCase classic(30, 2, 2, 0.3, 1.0, 6), threshold(30, 2, 2, 0.3, 1.0, 6);
+  ASSERT_TRUE(classic.band.factor(1.0));
+  EXPECT_TRUE(classic.band.pivoted());
+  EXPECT_LT(classic.solve_error(), 1e-12);
+  ASSERT_TRUE(threshold.band.factor(0.1));
+  EXPECT_FALSE(threshold.band.pivoted());
+  EXPECT_LT(threshold.solve_error(), 1e-12);
+  EXPECT_THROW(threshold.band.factor(0.0), InvalidArgument);
+}
+
+TEST(BandedLU, ReportsASingularMatrix) {
+  linalg::BandedLU band(4, 1, 1);
+  for (int i = 0; i < 4; ++i) band.at(i, i) = 1.0;
+  band.at(2, 2) = 0.0;
+  EXPECT_FALSE(band.factor());
+  EXPECT_FALSE(band.factored());
+}
 
 TEST(BandedBlockLU, SolvesLikeADenseLU) {
   // The stepper's sizes (6 n_e + 3: 123, 483) leave a partial last block; 48 fills it; 7 is
