@@ -5,6 +5,7 @@
 
 #include <Eigen/LU>
 #include <cmath>
+#include <limits>
 #include <memory>
 #include <random>
 #include <string>
@@ -379,6 +380,21 @@ TEST(ImplicitMidpoint, NewtonFailureOnJoinedRodsNamesTheRodOfTheLargestResidual)
     EXPECT_NE(std::string(e.what()).find("rod 1 ('arm')"), std::string::npos) << e.what();
     EXPECT_EQ(e.rod(), 1);
   }
+}
+
+TEST(ImplicitMidpoint, ANonFiniteResidualIsDivergenceNotConvergence) {
+  // A NaN rate appearing mid-run, while the factored Jacobian of the earlier steps is still
+  // reused, makes the residual NaN; the solve spreads it to every update, whose norm must then
+  // fail the step (a max over comparisons alone skips NaNs: it would report 0, converged).
+  RodSystem s = steel_cantilever(10);
+  ImplicitOptions opt;
+  opt.min_dt_fraction = 1.0 / 4;
+  ImplicitMidpoint im(s, opt);
+  im.advance(1e-3, 1e-4);
+  ASSERT_EQ(im.stats().steps, 10);
+  s.rods()[0].velocity(2, 5) = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_THROW(im.advance(1e-3, 1e-4), SimulationDiverged);
+  EXPECT_EQ(im.stats().steps, 10);
 }
 
 TEST(ImplicitMidpoint, NewtonFailureAtTheMinimumStepRaisesSimulationDiverged) {

@@ -31,6 +31,26 @@ constexpr double kIterationCost = 3.0;
 // Iterations of one step after which the sparse path refreshes its factor.
 constexpr int kSparseRefreshIterations = 4;
 
+// Largest of x[0..n), or +inf if an entry is not finite. Four partial maxima, so that the loop
+// is not one serial chain of comparisons; the partial sums carry a NaN, which a comparison
+// would drop (and an overflowing sum only arises from entries that are divergence anyway).
+inline double max_or_inf(const double* x, int n) {
+  double m[4] = {0.0, 0.0, 0.0, 0.0}, sum[4] = {0.0, 0.0, 0.0, 0.0};
+  int j = 0;
+  for (; j + 4 <= n; j += 4)
+    for (int t = 0; t < 4; ++t) {
+      m[t] = std::max(m[t], x[j + t]);
+      sum[t] += x[j + t];
+    }
+  for (; j < n; ++j) {
+    m[0] = std::max(m[0], x[j]);
+    sum[0] += x[j];
+  }
+  if (!std::isfinite((sum[0] + sum[1]) + (sum[2] + sum[3])))
+    return std::numeric_limits<double>::infinity();
+  return std::max(std::max(m[0], m[1]), std::max(m[2], m[3]));
+}
+
 // The core forcings read at most the state of the node/element they act on (and time and
 // inputs), so they keep the Jacobian banded and evaluate correctly at the midpoint state.
 bool is_local_forcing(const Interaction& obj) {
@@ -99,7 +119,7 @@ ImplicitMidpoint::ImplicitMidpoint(RodSystem& sys, const ImplicitOptions& opt)
                                                                    b.cw_e);
   }
   for (auto* v :
-       {&z_, &z_prev_, &r_, &dz_, &zp_, &rp_, &rm_, &row_weight_, &row_scale_, &col_scale_})
+       {&z_, &z_prev_, &r_, &dz_, &zp_, &rp_, &rm_, &rate0_, &row_weight_, &row_scale_, &col_scale_})
     v->assign(n_, 0.0);
   // Rows of G scaled by the node mass / element inertia: W·∂G/∂z ≈ M + (h²/4)·K is then close
   // to symmetric positive definite (K the stiffness), so the LU rarely needs a row interchange
@@ -198,6 +218,10 @@ void ImplicitMidpoint::set_base() {
     b.v0 = rod.velocity;
     b.w0 = rod.omega;
     b.q0 = rod.director;
+    for (int i = 0; i < b.nn; ++i)
+      for (int c = 0; c < 3; ++c) rate0_[b.off + 6 * i + c] = rod.velocity(c, i);
+    for (int k = 0; k < b.ne; ++k)
+      for (int c = 0; c < 3; ++c) rate0_[b.off + 6 * k + 3 + c] = rod.omega(c, k);
   }
 }
 
@@ -210,17 +234,18 @@ void ImplicitMidpoint::place_state(const double* z_all, double h, double s) {
   for (const Block& b : blocks_) {
     Rod& rod = sys_.rods()[b.rod];
     const double* z = z_all + b.off;
-    for (int i = 0; i < b.nn; ++i)
-      for (int c = 0; c < 3; ++c) rod.velocity(c, i) = b.v0(c, i) + 0.5 * z[6 * i + c];
-    for (int k = 0; k < b.ne; ++k)
-      for (int c = 0; c < 3; ++c) rod.omega(c, k) = b.w0(c, k) + 0.5 * z[6 * k + 3 + c];
+    // Field3 is row-major (one row per component): the loops run along the rows
+    for (int c = 0; c < 3; ++c) {
+      for (int i = 0; i < b.nn; ++i) rod.velocity(c, i) = b.v0(c, i) + 0.5 * z[6 * i + c];
+      for (int k = 0; k < b.ne; ++k) rod.omega(c, k) = b.w0(c, k) + 0.5 * z[6 * k + 3 + c];
+    }
     rod.position = b.x0;
     rod.director = b.q0;
     rod.update_kinematics(s * h);
-    for (int i = 0; i < b.nn; ++i)
-      for (int c = 0; c < 3; ++c) rod.velocity(c, i) = b.v0(c, i) + s * z[6 * i + c];
-    for (int k = 0; k < b.ne; ++k)
-      for (int c = 0; c < 3; ++c) rod.omega(c, k) = b.w0(c, k) + s * z[6 * k + 3 + c];
+    for (int c = 0; c < 3; ++c) {
+      for (int i = 0; i < b.nn; ++i) rod.velocity(c, i) = b.v0(c, i) + s * z[6 * i + c];
+      for (int k = 0; k < b.ne; ++k) rod.omega(c, k) = b.w0(c, k) + s * z[6 * k + 3 + c];
+    }
   }
   const double t = sys_.time() + s * h;
   for (const auto& [r, bc] : sys_.constraints()) {
@@ -384,25 +409,23 @@ void ImplicitMidpoint::solve(double* b) {
 
 void ImplicitMidpoint::write_end_state(const double* z, double h) { place_state(z, h, 1.0); }
 
-double ImplicitMidpoint::update_norm(const double* dz_all, const double* z_all) const {
-  double worst = 0.0;
-  for (const Block& b : blocks_) {
-    const double* dz = dz_all + b.off;
-    const double* z = z_all + b.off;
-    for (int i = 0; i < b.nn; ++i)
-      for (int c = 0; c < 3; ++c) {
-        const int j = 6 * i + c;
-        worst = std::max(worst,
-                         std::abs(dz[j]) / (opt_.atol + opt_.rtol * std::abs(b.v0(c, i) + z[j])));
-      }
-    for (int k = 0; k < b.ne; ++k)
-      for (int c = 0; c < 3; ++c) {
-        const int j = 6 * k + 3 + c;
-        worst = std::max(worst,
-                         std::abs(dz[j]) / (opt_.atol + opt_.rtol * std::abs(b.w0(c, k) + z[j])));
-      }
-  }
-  return std::isfinite(worst) ? worst : std::numeric_limits<double>::infinity();
+double ImplicitMidpoint::update_norm(const double* dz, const double* z) {
+  // |δ_j| / (atol + rtol·|rate at the end of the step|), rate = v₀ + Δv or ω₀ + Δω
+  double* q = rp_.data();  // scratch: the Newton loop does not hold a residual there
+  for (int j = 0; j < n_; ++j)
+    q[j] = std::abs(dz[j]) / (opt_.atol + opt_.rtol * std::abs(rate0_[j] + z[j]));
+  return max_or_inf(q, n_);
+}
+
+void ImplicitMidpoint::record_worst_residual() {
+  // the unknown of the largest |residual| (a NaN one if any), for the divergence message
+  last_residual_ = 0.0;
+  for (int j = 0; j < n_; ++j)
+    if (!(std::abs(r_[j]) <= last_residual_)) {
+      last_residual_ = std::abs(r_[j]);
+      worst_row_ = j;
+      if (std::isnan(last_residual_)) break;
+    }
 }
 
 bool ImplicitMidpoint::newton(double h) {
@@ -410,20 +433,22 @@ bool ImplicitMidpoint::newton(double h) {
   for (int it = 0; it < opt_.max_newton; ++it) {
     ++stats_.newton;
     residual(z_.data(), h, r_.data());
-    double rmax = 0.0;
-    for (int j = 0; j < n_; ++j)
-      if (std::abs(r_[j]) > rmax) {
-        rmax = std::abs(r_[j]);
-        worst_row_ = j;
-      }
-    last_residual_ = rmax;
-    if (!std::isfinite(rmax)) return false;
+    for (int j = 0; j < n_; ++j) dz_[j] = std::abs(r_[j]);
+    if (!std::isfinite(max_or_inf(dz_.data(), n_))) {
+      record_worst_residual();
+      return false;
+    }
     for (int j = 0; j < n_; ++j) dz_[j] = -row_scale_[j] * r_[j];
     solve(dz_.data());
-    for (int j = 0; j < n_; ++j) dz_[j] *= col_scale_[j];
-    for (int j = 0; j < n_; ++j) z_[j] += dz_[j];
+    for (int j = 0; j < n_; ++j) {
+      dz_[j] *= col_scale_[j];
+      z_[j] += dz_[j];
+    }
     const double nrm = update_norm(dz_.data(), z_.data());
-    if (!std::isfinite(nrm)) return false;
+    if (!std::isfinite(nrm)) {
+      record_worst_residual();
+      return false;
+    }
     // Modified Newton converges linearly at rate ρ: the error left after an update δ is about
     // η·|δ| with η = ρ/(1 − ρ). The first update of a step has no ρ of its own: it uses the
     // last step's η, relaxed towards 1 (η^0.8), as Hairer & Wanner's Radau5 does (Solving ODEs
@@ -432,7 +457,10 @@ bool ImplicitMidpoint::newton(double h) {
     // is never accepted on an estimate. An update within tolerance that no longer contracts
     // has reached the round-off floor.
     const double rho = it > 0 ? nrm / prev : 0.0;
-    if (rho >= 1.0 && nrm > 1.0) return false;
+    if (rho >= 1.0 && nrm > 1.0) {
+      record_worst_residual();
+      return false;
+    }
     const double eta =
         it > 0 ? (rho < 1.0 ? rho / (1.0 - rho) : 1.0) : std::pow(std::max(eta_, kEtaFloor), 0.8);
     if (it > 0 && rho < 1.0) eta_ = eta;
@@ -442,6 +470,7 @@ bool ImplicitMidpoint::newton(double h) {
     }
     prev = nrm;
   }
+  record_worst_residual();
   return false;
 }
 
@@ -496,13 +525,7 @@ bool ImplicitMidpoint::attempt(double h) {
         // a Jacobian that cannot be factored (non-finite entries, singular): record where the
         // residual at the predictor is largest, for the divergence message
         residual(z_.data(), h, r_.data());
-        last_residual_ = 0.0;
-        for (int j = 0; j < n_; ++j)
-          if (!(std::abs(r_[j]) <= last_residual_)) {
-            last_residual_ = std::abs(r_[j]);
-            worst_row_ = j;
-            if (std::isnan(last_residual_)) break;
-          }
+        record_worst_residual();
         return false;
       }
     }

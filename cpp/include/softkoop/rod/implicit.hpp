@@ -154,7 +154,10 @@ class ImplicitMidpoint {
   void note_iterations(int iterations);
   void equilibrate();
   void place_state(const double* z, double h, double s);
-  double update_norm(const double* dz, const double* z) const;
+  // max_j |δ_j| / (atol + rtol·|rate_j at the end of the step|), +inf if not finite
+  double update_norm(const double* dz, const double* z);
+  // last_residual_ and worst_row_ from r_ (the residual of the last iteration)
+  void record_worst_residual();
 
   RodSystem& sys_;
   ImplicitOptions opt_;
@@ -171,7 +174,9 @@ class ImplicitMidpoint {
   bool slu_analysed_ = false;
   int worst_row_ = 0;        // unknown of the largest residual entry of the last iteration
   std::vector<char> fixed_;  // unknowns whose rate a constraint zeroes
-  std::vector<double> z_, z_prev_, r_, dz_, zp_, rp_, rm_, row_weight_, row_scale_, col_scale_;
+  // rate0_: the start state's rates (v₀, ω₀), interleaved like z
+  std::vector<double> z_, z_prev_, r_, dz_, zp_, rp_, rm_, rate0_, row_weight_, row_scale_,
+      col_scale_;
   linalg::BandedLU jac_;  // the band as assembled (and equilibrated)
   linalg::BandedBlockLU jac_lu_;  // its factor
   bool jac_valid_ = false;
