@@ -18,9 +18,9 @@ namespace softkoop::rod {
 
 namespace {
 
-// Threshold of the banded LU's row interchanges (BandedLU::factor): the mass-scaled Jacobian
-// is nearly symmetric positive definite, for which elimination without interchanges is stable;
-// 0.1 (the usual threshold of sparse LU codes) still guards against a small pivot.
+// Threshold of the sparse LU's row interchanges: the mass-scaled Jacobian is nearly symmetric
+// positive definite, for which elimination without interchanges is stable; 0.1 (the usual
+// threshold of sparse LU codes) still guards against a small pivot.
 constexpr double kPivotThreshold = 0.1;
 // Smallest error-reduction factor the Newton stopping test assumes (ImplicitMidpoint::newton).
 constexpr double kEtaFloor = 0.1;
@@ -30,6 +30,26 @@ constexpr double kEtaFloor = 0.1;
 constexpr double kIterationCost = 3.0;
 // Iterations of one step after which the sparse path refreshes its factor.
 constexpr int kSparseRefreshIterations = 4;
+
+// Largest of x[0..n), or +inf if an entry is not finite. Four partial maxima, so that the loop
+// is not one serial chain of comparisons; the partial sums carry a NaN, which a comparison
+// would drop (and an overflowing sum only arises from entries that are divergence anyway).
+inline double max_or_inf(const double* x, int n) {
+  double m[4] = {0.0, 0.0, 0.0, 0.0}, sum[4] = {0.0, 0.0, 0.0, 0.0};
+  int j = 0;
+  for (; j + 4 <= n; j += 4)
+    for (int t = 0; t < 4; ++t) {
+      m[t] = std::max(m[t], x[j + t]);
+      sum[t] += x[j + t];
+    }
+  for (; j < n; ++j) {
+    m[0] = std::max(m[0], x[j]);
+    sum[0] += x[j];
+  }
+  if (!std::isfinite((sum[0] + sum[1]) + (sum[2] + sum[3])))
+    return std::numeric_limits<double>::infinity();
+  return std::max(std::max(m[0], m[1]), std::max(m[2], m[3]));
+}
 
 // The core forcings read at most the state of the node/element they act on (and time and
 // inputs), so they keep the Jacobian banded and evaluate correctly at the midpoint state.
@@ -90,7 +110,6 @@ ImplicitMidpoint::ImplicitMidpoint(RodSystem& sys, const ImplicitOptions& opt)
     b.cv = VecX::Zero(b.nn);
     b.cw = Field3::Zero(3, b.ne);
     b.cw_e = Field3::Zero(3, b.ne);
-    b.q0.assign(9 * static_cast<std::size_t>(b.ne), 0.0);
     n_ += 6 * b.ne + 3;
     blocks_.push_back(std::move(b));
   }
@@ -100,7 +119,7 @@ ImplicitMidpoint::ImplicitMidpoint(RodSystem& sys, const ImplicitOptions& opt)
                                                                    b.cw_e);
   }
   for (auto* v :
-       {&z_, &z_prev_, &r_, &dz_, &zp_, &rp_, &rm_, &row_weight_, &row_scale_, &col_scale_})
+       {&z_, &z_prev_, &r_, &dz_, &zp_, &rp_, &rm_, &rate0_, &row_weight_, &row_scale_, &col_scale_})
     v->assign(n_, 0.0);
   // Rows of G scaled by the node mass / element inertia: W·∂G/∂z ≈ M + (h²/4)·K is then close
   // to symmetric positive definite (K the stiffness), so the LU rarely needs a row interchange
@@ -198,33 +217,34 @@ void ImplicitMidpoint::set_base() {
     b.x0 = rod.position;
     b.v0 = rod.velocity;
     b.w0 = rod.omega;
+    b.q0 = rod.director;
+    for (int i = 0; i < b.nn; ++i)
+      for (int c = 0; c < 3; ++c) rate0_[b.off + 6 * i + c] = rod.velocity(c, i);
     for (int k = 0; k < b.ne; ++k)
-      for (int j = 0; j < 9; ++j) b.q0[9 * k + j] = rod.director(j, k);
+      for (int c = 0; c < 3; ++c) rate0_[b.off + 6 * k + 3 + c] = rod.omega(c, k);
   }
 }
 
 void ImplicitMidpoint::place_state(const double* z_all, double h, double s) {
   // x = x₀ + (s·h)·v_m, Q = R(s·h·ω_m)·Q₀ and rates v₀ + s·Δv, ω₀ + s·Δω: s = 1/2 is the
   // midpoint, s = 1 the end of the step (v_m = v₀ + Δv/2, ω_m = ω₀ + Δω/2 in both).
+  // The drift x₀ + (s·h)·v_m, R(s·h·ω_m)·Q₀ is the explicit engine's kinematics update applied
+  // to (x₀, v_m, Q₀, ω_m) (Rod::update_kinematics, the vectorised kernels where the rod's ISA
+  // has them); the rates are set after it.
   for (const Block& b : blocks_) {
     Rod& rod = sys_.rods()[b.rod];
     const double* z = z_all + b.off;
-    for (int i = 0; i < b.nn; ++i)
-      for (int c = 0; c < 3; ++c) {
-        const double dv = z[6 * i + c];
-        rod.position(c, i) = b.x0(c, i) + (s * h) * (b.v0(c, i) + 0.5 * dv);
-        rod.velocity(c, i) = b.v0(c, i) + s * dv;
-      }
-    for (int k = 0; k < b.ne; ++k) {
-      double wm[3], q[9];
-      for (int c = 0; c < 3; ++c) {
-        const double dw = z[6 * k + 3 + c];
-        wm[c] = b.w0(c, k) + 0.5 * dw;
-        rod.omega(c, k) = b.w0(c, k) + s * dw;
-      }
-      std::copy(b.q0.begin() + 9 * k, b.q0.begin() + 9 * k + 9, q);
-      rotate_in_place(q, s * h, wm);
-      for (int j = 0; j < 9; ++j) rod.director(j, k) = q[j];
+    // Field3 is row-major (one row per component): the loops run along the rows
+    for (int c = 0; c < 3; ++c) {
+      for (int i = 0; i < b.nn; ++i) rod.velocity(c, i) = b.v0(c, i) + 0.5 * z[6 * i + c];
+      for (int k = 0; k < b.ne; ++k) rod.omega(c, k) = b.w0(c, k) + 0.5 * z[6 * k + 3 + c];
+    }
+    rod.position = b.x0;
+    rod.director = b.q0;
+    rod.update_kinematics(s * h);
+    for (int c = 0; c < 3; ++c) {
+      for (int i = 0; i < b.nn; ++i) rod.velocity(c, i) = b.v0(c, i) + s * z[6 * i + c];
+      for (int k = 0; k < b.ne; ++k) rod.omega(c, k) = b.w0(c, k) + s * z[6 * k + 3 + c];
     }
   }
   const double t = sys_.time() + s * h;
@@ -363,7 +383,7 @@ void ImplicitMidpoint::equilibrate() {
 }
 
 bool ImplicitMidpoint::factor() {
-  if (!sparse_) return jac_.factor(kPivotThreshold);
+  if (!sparse_) return jac_lu_.factor(jac_);
   for (int t = 0; t < sjac_.nonZeros(); ++t)
     if (!std::isfinite(sjac_.valuePtr()[t])) return false;
   if (!slu_analysed_) {
@@ -379,7 +399,7 @@ bool ImplicitMidpoint::factor() {
 
 void ImplicitMidpoint::solve(double* b) {
   if (!sparse_) {
-    jac_.solve(b);
+    jac_lu_.solve(b);
     return;
   }
   Eigen::Map<Eigen::VectorXd> rhs(b, n_);
@@ -389,25 +409,23 @@ void ImplicitMidpoint::solve(double* b) {
 
 void ImplicitMidpoint::write_end_state(const double* z, double h) { place_state(z, h, 1.0); }
 
-double ImplicitMidpoint::update_norm(const double* dz_all, const double* z_all) const {
-  double worst = 0.0;
-  for (const Block& b : blocks_) {
-    const double* dz = dz_all + b.off;
-    const double* z = z_all + b.off;
-    for (int i = 0; i < b.nn; ++i)
-      for (int c = 0; c < 3; ++c) {
-        const int j = 6 * i + c;
-        worst = std::max(worst,
-                         std::abs(dz[j]) / (opt_.atol + opt_.rtol * std::abs(b.v0(c, i) + z[j])));
-      }
-    for (int k = 0; k < b.ne; ++k)
-      for (int c = 0; c < 3; ++c) {
-        const int j = 6 * k + 3 + c;
-        worst = std::max(worst,
-                         std::abs(dz[j]) / (opt_.atol + opt_.rtol * std::abs(b.w0(c, k) + z[j])));
-      }
-  }
-  return std::isfinite(worst) ? worst : std::numeric_limits<double>::infinity();
+double ImplicitMidpoint::update_norm(const double* dz, const double* z) {
+  // |δ_j| / (atol + rtol·|rate at the end of the step|), rate = v₀ + Δv or ω₀ + Δω
+  double* q = rp_.data();  // scratch: the Newton loop does not hold a residual there
+  for (int j = 0; j < n_; ++j)
+    q[j] = std::abs(dz[j]) / (opt_.atol + opt_.rtol * std::abs(rate0_[j] + z[j]));
+  return max_or_inf(q, n_);
+}
+
+void ImplicitMidpoint::record_worst_residual() {
+  // the unknown of the largest |residual| (a NaN one if any), for the divergence message
+  last_residual_ = 0.0;
+  for (int j = 0; j < n_; ++j)
+    if (!(std::abs(r_[j]) <= last_residual_)) {
+      last_residual_ = std::abs(r_[j]);
+      worst_row_ = j;
+      if (std::isnan(last_residual_)) break;
+    }
 }
 
 bool ImplicitMidpoint::newton(double h) {
@@ -415,20 +433,22 @@ bool ImplicitMidpoint::newton(double h) {
   for (int it = 0; it < opt_.max_newton; ++it) {
     ++stats_.newton;
     residual(z_.data(), h, r_.data());
-    double rmax = 0.0;
-    for (int j = 0; j < n_; ++j)
-      if (std::abs(r_[j]) > rmax) {
-        rmax = std::abs(r_[j]);
-        worst_row_ = j;
-      }
-    last_residual_ = rmax;
-    if (!std::isfinite(rmax)) return false;
+    for (int j = 0; j < n_; ++j) dz_[j] = std::abs(r_[j]);
+    if (!std::isfinite(max_or_inf(dz_.data(), n_))) {
+      record_worst_residual();
+      return false;
+    }
     for (int j = 0; j < n_; ++j) dz_[j] = -row_scale_[j] * r_[j];
     solve(dz_.data());
-    for (int j = 0; j < n_; ++j) dz_[j] *= col_scale_[j];
-    for (int j = 0; j < n_; ++j) z_[j] += dz_[j];
+    for (int j = 0; j < n_; ++j) {
+      dz_[j] *= col_scale_[j];
+      z_[j] += dz_[j];
+    }
     const double nrm = update_norm(dz_.data(), z_.data());
-    if (!std::isfinite(nrm)) return false;
+    if (!std::isfinite(nrm)) {
+      record_worst_residual();
+      return false;
+    }
     // Modified Newton converges linearly at rate ρ: the error left after an update δ is about
     // η·|δ| with η = ρ/(1 − ρ). The first update of a step has no ρ of its own: it uses the
     // last step's η, relaxed towards 1 (η^0.8), as Hairer & Wanner's Radau5 does (Solving ODEs
@@ -437,7 +457,10 @@ bool ImplicitMidpoint::newton(double h) {
     // is never accepted on an estimate. An update within tolerance that no longer contracts
     // has reached the round-off floor.
     const double rho = it > 0 ? nrm / prev : 0.0;
-    if (rho >= 1.0 && nrm > 1.0) return false;
+    if (rho >= 1.0 && nrm > 1.0) {
+      record_worst_residual();
+      return false;
+    }
     const double eta =
         it > 0 ? (rho < 1.0 ? rho / (1.0 - rho) : 1.0) : std::pow(std::max(eta_, kEtaFloor), 0.8);
     if (it > 0 && rho < 1.0) eta_ = eta;
@@ -447,6 +470,7 @@ bool ImplicitMidpoint::newton(double h) {
     }
     prev = nrm;
   }
+  record_worst_residual();
   return false;
 }
 
@@ -501,13 +525,7 @@ bool ImplicitMidpoint::attempt(double h) {
         // a Jacobian that cannot be factored (non-finite entries, singular): record where the
         // residual at the predictor is largest, for the divergence message
         residual(z_.data(), h, r_.data());
-        last_residual_ = 0.0;
-        for (int j = 0; j < n_; ++j)
-          if (!(std::abs(r_[j]) <= last_residual_)) {
-            last_residual_ = std::abs(r_[j]);
-            worst_row_ = j;
-            if (std::isnan(last_residual_)) break;
-          }
+        record_worst_residual();
         return false;
       }
     }
@@ -558,8 +576,7 @@ void ImplicitMidpoint::advance(double span, double dt) {
       rod.position = b.x0;
       rod.velocity = b.v0;
       rod.omega = b.w0;
-      for (int k = 0; k < b.ne; ++k)
-        for (int j = 0; j < 9; ++j) rod.director(j, k) = b.q0[9 * k + j];
+      rod.director = b.q0;
     }
     h_ = 0.5 * h;
     since_shrink_ = 0;
