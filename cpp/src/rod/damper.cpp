@@ -77,10 +77,11 @@ inline double pow_near_one(double c, double log_c, double e) {
 }
 
 /// The scalar path of KernelTable::dampen_omega: ω_ck ← ω_ck·c_ck^{e_k}, rows of ne.
-SOFTKOOP_SCALAR_FMA_CLONES void dampen_omega_scalar(double* w, const double* c,
-                                                    const double* log_c, const double* e, int ne) {
+SOFTKOOP_SCALAR_FMA_CLONES void dampen_omega_scalar(double* w, const double* c, const double* log_c,
+                                                    const double* e, int ne) {
   for (int k = 0; k < ne; ++k)
-    for (int r = 0; r < 3; ++r) w[r * ne + k] *= pow_near_one(c[r * ne + k], log_c[r * ne + k], e[k]);
+    for (int r = 0; r < 3; ++r)
+      w[r * ne + k] *= pow_near_one(c[r * ne + k], log_c[r * ne + k], e[k]);
 }
 }  // namespace
 

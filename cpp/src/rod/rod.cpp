@@ -39,7 +39,8 @@ void rotate_block_scalar(double* q, int stride, double scale, const double* w) {
 }
 
 // rotate_block_scalar over all elements (the scalar path's drift of the directors).
-SOFTKOOP_SCALAR_FMA_CLONES void rotate_all_scalar(double* Q, int ne, double scale, const double* w) {
+SOFTKOOP_SCALAR_FMA_CLONES void rotate_all_scalar(double* Q, int ne, double scale,
+                                                  const double* w) {
   for (int k = 0; k < ne; ++k) rotate_block_scalar(Q + k, ne, scale, w + k);
 }
 
@@ -627,7 +628,8 @@ void Rod::compute_internal_forces_and_torques(double* shared_soa, bool workspace
 }
 
 SOFTKOOP_SCALAR_FMA_CLONES bool Rod::update_dynamics(double dt, bool consume_external,
-                                                const kernels::KickDamping* damp, bool workspace) {
+                                                     const kernels::KickDamping* damp,
+                                                     bool workspace) {
   // a = (F_int + F_ext)/m and α = e·J⁻¹(τ_int + C_ext), stored (front ends read them) and
   // integrated in the same sweep: the operations of the former three passes, fused.
   if (diagonal_) {

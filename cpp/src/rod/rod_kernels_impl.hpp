@@ -140,14 +140,11 @@ struct RodKernels {
     // (a × b)_i as fmadd(a_j, b_k, −a_k b_j), the shear term fused into the lagrangian one and
     // the unsteady one into their sum (as the scalar path).
     I::store(soa + kTp * P + k,
-             fmadd(jw0, us,
-                   fmadd(fmadd(qt1, n2, -(qt2 * n1)), rl, fmadd(jw1, w2, -(jw2 * w1)))));
+             fmadd(jw0, us, fmadd(fmadd(qt1, n2, -(qt2 * n1)), rl, fmadd(jw1, w2, -(jw2 * w1)))));
     I::store(soa + (kTp + 1) * P + k,
-             fmadd(jw1, us,
-                   fmadd(fmadd(qt2, n0, -(qt0 * n2)), rl, fmadd(jw2, w0, -(jw0 * w2)))));
+             fmadd(jw1, us, fmadd(fmadd(qt2, n0, -(qt0 * n2)), rl, fmadd(jw2, w0, -(jw0 * w2)))));
     I::store(soa + (kTp + 2) * P + k,
-             fmadd(jw2, us,
-                   fmadd(fmadd(qt0, n1, -(qt1 * n0)), rl, fmadd(jw0, w1, -(jw1 * w0)))));
+             fmadd(jw2, us, fmadd(fmadd(qt0, n1, -(qt1 * n0)), rl, fmadd(jw0, w1, -(jw1 * w0)))));
   }
 
   // Length sweep, ahead of the element sweep: l = |x_{k+1} − x_k| + 1e-14 into len and 1/l
@@ -594,8 +591,8 @@ struct RodKernels {
       const T e = ld<F>(s + i, cnt);
       const unsigned valid = valid_bits(F, cnt);
       I::store(f01 + i, pow_near_one(ld<F>(c + i, cnt), ld<F>(lc + i, cnt), e, valid));
-      I::store(f2 + i, pow_near_one(ld<F>(c + 2 * ne + i, cnt), ld<F>(lc + 2 * ne + i, cnt), e,
-                                    valid));
+      I::store(f2 + i,
+               pow_near_one(ld<F>(c + 2 * ne + i, cnt), ld<F>(lc + 2 * ne + i, cnt), e, valid));
     };
     if (ne < W) {
       block(0, ne, Tag<false>{});
@@ -698,14 +695,13 @@ struct RodKernels {
              ld<false>(tp + q * P, 1);
     });
     if (ne > 2)
-      kick_omega_f<Consume>(r, dt, 1, ne - 2,
-                            [=](int q, int k, int cnt, auto full) {
-                              constexpr bool F = decltype(full)::value;
-                              const double *a = sv + q * P, *b = sv3 + q * P;
-                              return ((ld<F>(a + k, cnt) - ld<F>(a + k - 1, cnt)) +
-                                      0.5 * (ld<F>(b + k, cnt) + ld<F>(b + k - 1, cnt))) +
-                                     ld<F>(tp + q * P + k, cnt);
-                            });
+      kick_omega_f<Consume>(r, dt, 1, ne - 2, [=](int q, int k, int cnt, auto full) {
+        constexpr bool F = decltype(full)::value;
+        const double *a = sv + q * P, *b = sv3 + q * P;
+        return ((ld<F>(a + k, cnt) - ld<F>(a + k - 1, cnt)) +
+                0.5 * (ld<F>(b + k, cnt) + ld<F>(b + k - 1, cnt))) +
+               ld<F>(tp + q * P + k, cnt);
+      });
     kick_omega_f<Consume>(r, dt, ne - 1, 1, [=](int q, int, int, auto) {
       return ((0.0 - ld<false>(sv + q * P + ne - 2, 1)) +
               0.5 * ld<false>(sv3 + q * P + ne - 2, 1)) +

@@ -99,9 +99,9 @@ inline T exp_small(T y) {
 /// exp(y) for |y| < 0.1: degree 10 (truncation < 3e-19 relative), Horner.
 template <class T>
 inline T exp_mid(T y) {
-  constexpr double inv_fact[11] = {1.0,         1.0,           0.5,           1.0 / 6.0,
-                                   1.0 / 24.0,  1.0 / 120.0,   1.0 / 720.0,   1.0 / 5040.0,
-                                   1.0 / 40320.0, 1.0 / 362880.0, 1.0 / 3628800.0};
+  constexpr double inv_fact[11] = {
+      1.0,         1.0,          0.5,           1.0 / 6.0,      1.0 / 24.0,     1.0 / 120.0,
+      1.0 / 720.0, 1.0 / 5040.0, 1.0 / 40320.0, 1.0 / 362880.0, 1.0 / 3628800.0};
   T p = fmadd(y, inv_fact[10], inv_fact[9]);
   for (int n = 8; n >= 0; --n) p = fmadd(y, p, inv_fact[n]);
   return p;
