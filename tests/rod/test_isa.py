@@ -1,8 +1,8 @@
 """Every kernel ISA of the rod engine (SOFTKOOP_ROD_ISA = scalar / avx2 / avx512 / auto, or the
 common cap SOFTKOOP_ISA) gives the same trajectories. The vector kernels repeat the scalar IEEE
-operations lane by lane (no FMA), so the results are compared exactly. Each ISA runs in its own
-interpreter because the choice is read once per process; an ISA the CPU lacks falls back to the
-best one below it."""
+operations lane by lane, fusing (FMA) exactly the products the scalar path fuses, so the results
+are compared exactly. Each ISA runs in its own interpreter because the choice is read once per
+process; an ISA the CPU lacks falls back to the best one below it."""
 
 from __future__ import annotations
 

@@ -5,8 +5,9 @@
 // damper, kick) are compiled once more per wider ISA (cpp/src/rod/rod_kernels_avx2.cpp,
 // rod_kernels_avx512.cpp) and vectorised *across elements* (4 / 8 elements per instruction).
 // The scalar path (rod.cpp, damper.cpp) is the reference. The vector kernels perform the same
-// IEEE operations in the same order per element, without FMA contraction, so every choice gives
-// bit-identical trajectories (checked by cpp/tests/test_rod_isa.cpp).
+// IEEE operations in the same order per element, fused multiply-adds exactly where the scalar
+// path has them (series::fmadd, softkoop/detail/rod_series.hpp) and no implicit contraction, so
+// every choice gives bit-identical trajectories (checked by cpp/tests/test_rod_isa.cpp).
 //
 // The ISA itself is chosen as for every kernel family (softkoop/common/isa.hpp:
 // common::active_isa(KernelFamily::Rod), capped by SOFTKOOP_ISA or its rod alias
