@@ -92,7 +92,9 @@ TEST(BandedLU, ReportsASingularMatrix) {
 TEST(BandedBlockLU, SolvesLikeADenseLU) {
   // The stepper's sizes (6 n_e + 3: 123, 483) leave a partial last block; 48 fills it; 7 is
   // a single padded block; a half bandwidth of exactly kBlock still couples neighbours only.
-  struct Size { int n, kl, ku; };
+  struct Size {
+    int n, kl, ku;
+  };
   for (const Size sz : {Size{123, 11, 11}, Size{483, 11, 11}, Size{48, 11, 11}, Size{7, 3, 3},
                         Size{61, 2, 5}, Size{50, 12, 12}}) {
     BandCase c(sz.n, sz.kl, sz.ku, 0.3, 2.0, 11 + sz.n);
