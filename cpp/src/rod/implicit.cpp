@@ -24,10 +24,12 @@ namespace {
 constexpr double kPivotThreshold = 0.1;
 // Smallest error-reduction factor the Newton stopping test assumes (ImplicitMidpoint::newton).
 constexpr double kEtaFloor = 0.1;
-// Cost of one Newton iteration (a residual and a banded solve) in residual evaluations, for the
-// Jacobian refresh rule (ImplicitMidpoint::note_iterations); benchmarks/results/implicit.md
-// has the profile behind it.
-constexpr double kIterationCost = 3.0;
+// Costs for the Jacobian refresh rule (ImplicitMidpoint::note_iterations), in residual
+// evaluations: a Newton iteration is a residual, a block-tridiagonal solve (about a quarter of
+// a residual) and the loop's vector operations; a factorisation of the band costs about ten
+// residuals (benchmarks/results/implicit.md has the measurements behind both).
+constexpr double kIterationCost = 1.3;
+constexpr double kFactorCost = 10.0;
 // Iterations of one step after which the sparse path refreshes its factor.
 constexpr int kSparseRefreshIterations = 4;
 
@@ -496,7 +498,7 @@ void ImplicitMidpoint::note_iterations(int iterations) {
     return;
   }
   excess_iterations_ += std::max(0, iterations - base_iterations_);
-  if (excess_iterations_ * kIterationCost >= kColours + 1.0) jac_valid_ = false;
+  if (excess_iterations_ * kIterationCost >= kColours + 1.0 + kFactorCost) jac_valid_ = false;
 }
 
 void ImplicitMidpoint::predict(double h) {
