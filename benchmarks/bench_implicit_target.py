@@ -1,13 +1,24 @@
-"""The steel cantilever's speed target of the implicit stepper: 2 s simulated at dt = 4e-5 s
-against the explicit engine at its largest stable dt (bench_implicit.explicit_dt), n_e = 20 and
-80, undamped, released from straight.
+"""The implicit stepper's speed targets, each against the explicit engine in the same process.
 
-Three rounds alternating the explicit and the implicit run in one process, so that both see
-the same load; wall time (time.perf_counter) and process CPU time (time.process_time) of every
-run. One JSON line per n_e with the sorted times, wall_ratio_min (shortest explicit / shortest
-implicit wall), cpu_ratio_min and cpu_ratio_median, commit and machine. About 1.5 min of CPU.
-Run:
-    PYTHONPATH=python python benchmarks/bench_implicit_target.py [--record]
+--case cantilever (default): the steel cantilever, 2 s simulated at dt = 4e-5 s against the
+explicit engine at its largest stable dt (bench_implicit.explicit_dt), n_e = 20 and 80,
+undamped, released from straight. One JSON line per n_e with the sorted times, wall_ratio_min
+(shortest explicit / shortest implicit wall), cpu_ratio_min and cpu_ratio_median. About 1.5 min
+of CPU.
+
+--case arm: the soft arm at dt = 1e-3 s (every input held at u = 0.3, 0.2 s) against the
+explicit default at dt = 1e-4 s: the midpoint and the Rosenbrock-W integrator with a matrix
+every 1, 3, 10, 30 steps and with the initial state's matrix for the whole run (refresh
+2^31 - 1). tip_err_m against bench_implicit's Richardson reference of the explicit engine.
+Every run on a fresh system (and stepper) built outside the timing. One JSON line per
+integrator setting with tip_err_m (null and the message under `diverged` if the run
+diverged; its CPU times are then those up to the divergence), the sorted CPU times, cpu_ratio_median (median explicit /
+median of the row) and cpu_ratio_min, the stepper's counters. Under a minute of CPU.
+
+Rounds alternate every run in one process, so that all see the same load; wall time
+(time.perf_counter) and process CPU time (time.process_time) of every run; commit and machine
+on every line. Run:
+    PYTHONPATH=python python benchmarks/bench_implicit_target.py [--case arm] [--record]
 """
 
 from __future__ import annotations
@@ -20,16 +31,95 @@ from pathlib import Path
 import numpy as np
 
 import softkoop.rod as rod
-from bench_implicit import META, explicit_dt
+from bench_implicit import META, RichardsonReference, explicit_dt
+from softkoop import SimulationDiverged
+from softkoop._core import rod as core
 
-RECORD = Path(__file__).resolve().parent / "results" / "implicit_target.jsonl"
+RESULTS = Path(__file__).resolve().parent / "results"
+RECORD = {"cantilever": RESULTS / "implicit_target.jsonl", "arm": RESULTS / "implicit_arm.jsonl"}
+FROZEN = 2**31 - 1  # rosenbrock_refresh that keeps the initial state's matrix for the run
+ARM_REFRESH = (1, 3, 10, 30, FROZEN)
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--record", action="store_true", help="append the lines to " + RECORD.name)
-    ap.add_argument("--rounds", type=int, default=3)
-    args = ap.parse_args(argv)
+def core_run(model, U, stepper, make_stepper=None):
+    """A timed-ready call: `core.simulate` of `model` under U on a system (and, for the
+    Rosenbrock rows, a stepper) built now, outside the timing. Returns (run, system)."""
+    sys = model.system()
+    st = make_stepper(sys) if make_stepper else None
+    args = (sys, U, model.steps_per_sample, model.dt, model.tracking_indices, False, False, False)
+
+    def run():
+        return core.simulate(*args, stepper, None, implicit_stepper=st)
+
+    return run, sys
+
+
+def arm(rounds):
+    """The arm's lines (see the module docstring)."""
+    sample = 0.01
+    base = rod.soft_arm(sample_dt=sample)
+    U = np.full((20, base.n_inputs), 0.3)  # 0.2 s
+    reference = RichardsonReference(base, U, 1e-6, repeats=1)
+    coarse = base.with_overrides(dt=1e-3)
+
+    def rosenbrock(k):
+        return lambda sys: core.ImplicitStepper(sys, integrator="rosenbrock", rosenbrock_refresh=k)
+
+    settings = {
+        ("explicit", 1e-4, None): (base.with_overrides(dt=1e-4), "PositionVerlet", None),
+        ("midpoint", 1e-3, None): (coarse, "implicit", None),
+        **{("rosenbrock", 1e-3, k): (coarse, "implicit", rosenbrock(k)) for k in ARM_REFRESH},
+    }
+    cpu = {key: [] for key in settings}
+    wall = {key: [] for key in settings}
+    last = {}
+    for _ in range(rounds):
+        for key, (model, stepper, make) in settings.items():
+            run, sys = core_run(model, U, stepper, make)
+            t0, c0 = time.perf_counter(), time.process_time()
+            try:
+                out = run()
+            except SimulationDiverged as e:  # a measured outcome of the setting: recorded
+                out = {"diverged": str(e)}
+            wall[key].append(time.perf_counter() - t0)
+            cpu[key].append(time.process_time() - c0)
+            last[key] = out
+    mid = rounds // 2
+    ref_key = ("explicit", 1e-4, None)
+    cpu = {k: sorted(v) for k, v in cpu.items()}
+    lines = []
+    for key in settings:
+        integrator, dt, refresh = key
+        out = last[key]
+        row = {
+            "case": "arm",
+            "n_elements": base.n_elements,
+            "horizon_s": 0.2,
+            "integrator": integrator,
+            "dt": dt,
+            **({"rosenbrock_refresh": refresh} if refresh else {}),
+            "frozen_matrix": refresh == FROZEN,
+            "reference": reference.label,
+            "tip_err_m": (
+                None
+                if "diverged" in out
+                else float(np.linalg.norm(out["tracking"] - reference.tracking, axis=-1).max())
+            ),
+            **({"diverged": out["diverged"]} if "diverged" in out else {}),
+            "cpu_s": cpu[key],
+            "wall_s": sorted(wall[key]),
+            "cpu_ratio_median": cpu[ref_key][mid] / cpu[key][mid],
+            "cpu_ratio_min": cpu[ref_key][0] / cpu[key][0],
+            **({"implicit_stats": out["implicit_stats"]} if out.get("implicit_stats") else {}),
+            **META,
+        }
+        print(json.dumps(row), flush=True)
+        lines.append(json.dumps(row))
+    return lines
+
+
+def cantilever(rounds):
+    """The cantilever's lines (see the module docstring)."""
     U = np.zeros((2000, 0))  # 2 s at the preset's 1 ms samples
     lines = []
     for n_e in (20, 80):
@@ -41,7 +131,7 @@ def main(argv=None):
         }
         wall = {k: [] for k in runs}
         cpu = {k: [] for k in runs}
-        for _ in range(args.rounds):
+        for _ in range(rounds):
             for k, m in runs.items():
                 t0, c0 = time.perf_counter(), time.process_time()
                 m.simulate(U)
@@ -49,7 +139,7 @@ def main(argv=None):
                 cpu[k].append(time.process_time() - c0)
         wall = {k: sorted(v) for k, v in wall.items()}
         cpu = {k: sorted(v) for k, v in cpu.items()}
-        mid = args.rounds // 2
+        mid = rounds // 2
         row = {
             "case": "cantilever",
             "n_elements": n_e,
@@ -65,8 +155,21 @@ def main(argv=None):
         }
         print(json.dumps(row), flush=True)
         lines.append(json.dumps(row))
+    return lines
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--case", choices=sorted(RECORD), default="cantilever")
+    ap.add_argument("--record", action="store_true", help="append the lines to results/")
+    ap.add_argument("--rounds", type=int, default=None, help="default: 3 (cantilever), 7 (arm)")
+    args = ap.parse_args(argv)
+    if args.case == "arm":
+        lines = arm(args.rounds or 7)
+    else:
+        lines = cantilever(args.rounds or 3)
     if args.record:
-        with open(RECORD, "a") as f:
+        with open(RECORD[args.case], "a") as f:
             f.write("\n".join(lines) + "\n")
 
 
