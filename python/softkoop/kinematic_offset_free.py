@@ -182,6 +182,7 @@ class KinematicOffsetFreeMPC:
         self.n_inputs, self.n_outputs = self.inner.n_inputs, self.chains.n_outputs
         self._encode_s: list = []
         self._ref = None  # (reference, its encoding): held references are encoded once
+        self.last_outputs = None  # the encoded q of the last call (the inner model's outputs)
         self.integral_gain = None
         if integral_gain is not None:
             self.integral_gain = positive_float(integral_gain, "integral_gain")
@@ -359,6 +360,19 @@ class KinematicOffsetFreeMPC:
             self.correction + gain * (P @ (q_ref - q)), -self.max_correction, self.max_correction
         )
 
+    def set_model(self, linear_model) -> float:
+        """Replace the inner linear model over q between samples (online adaptation, e.g.
+        :class:`softkoop.local_adaptation.LocalModelAdaptation`); returns the rebuild time [s].
+
+        The filter, the condensed MPC and the target calculator follow the new model
+        (:meth:`softkoop.offset_free.OffsetFreeMPC.set_model`, the estimate kept); the
+        integrator's projection and the learner keep the global model's steady-state gain,
+        and the encoding is unchanged."""
+        rtol = self.inner.estimator.riccati_rtol
+        dt = self.inner.set_model(linear_model)
+        self.inner.estimator.riccati_rtol = rtol
+        return dt
+
     @property
     def timings(self) -> dict:
         return {**self.inner.timings, "encode": self._encode_s}
@@ -405,6 +419,7 @@ class KinematicOffsetFreeMPC:
         else:
             self._held += 1
         q_ref = self._ref[1]
+        self.last_outputs = q
         if self.noise is not None:
             self._noise_step(y, q)
         self._encode_s.append(time.perf_counter() - t0)

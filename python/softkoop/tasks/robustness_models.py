@@ -20,6 +20,7 @@ __all__ = [
     "identification_data",
     "identify_model",
     "learnt_gain_controller",
+    "local_velocity_controller",
     "local_data",
     "make_controller",
     "moving_outputs",
@@ -45,7 +46,10 @@ __all__ = [
 # "pod_modes": OffsetFreeMPC on a POD model of the moving outputs with the output disturbance on
 # its modes (softkoop.pod_model; the grid's model-only controller, :func:`pod_controller`);
 # "kinematic_path": kinematic_guarded on a local model of closed-loop identification rounds
-# along a path of references from rest to the task's reference (softkoop.path_identification).
+# along a path of references from rest to the task's reference (softkoop.path_identification);
+# "kinematic_local_velocity": kinematic_sensor_noise whose q model is re-identified online in
+# velocity form from the loop's own samples (softkoop.local_velocity_model,
+# :func:`local_velocity_controller`).
 CONTROLLERS = (
     "model_only",
     "input_bias_model",
@@ -62,6 +66,7 @@ CONTROLLERS = (
     "pod_modes",
     "kinematic_sensor_noise",
     "kinematic_path",
+    "kinematic_local_velocity",
 )
 
 PATH_RIDGE = 1e-6  # the local model's ridge: a few short windows for many lifted states
@@ -249,6 +254,10 @@ def make_controller(
         )
     if option == "pod_modes":
         return pod_controller(fit, data, w_d=w_d)
+    if option == "kinematic_local_velocity":
+        return local_velocity_controller(
+            fit, data, rod_model=rod_model, reference=reference, w_d=w_d
+        )
     if option.startswith("kinematic"):
         from softkoop.model_only import model_only_controller
 
@@ -329,6 +338,37 @@ def learnt_gain_controller(fit, data, *, rod_model, reference, w_d: float = 1e-4
         W_d=w_d,
         steady_gain_learning=dict(LEARNT_GAIN_OPTIONS),
     )
+
+
+# "kinematic_local_velocity": the LocalVelocityModel's options and the window (samples)
+LOCAL_VELOCITY_OPTIONS = dict(prior_samples=200.0, forgetting=0.99, min_excitation=1e-3)
+LOCAL_VELOCITY_EVERY = 25
+
+
+def local_velocity_controller(fit, data, *, rod_model, reference, w_d: float = 1e-4):
+    """The "kinematic_local_velocity" option: the ``kinematic_sensor_noise`` controller whose
+    linear model over q is re-identified online in velocity form from its own samples
+    (:class:`softkoop.local_adaptation.LocalModelAdaptation` around a
+    :class:`softkoop.local_velocity_model.LocalVelocityModel` with ``LOCAL_VELOCITY_OPTIONS``,
+    windows of ``LOCAL_VELOCITY_EVERY`` samples), its prior the global model and the
+    information of the task-agnostic ``data`` = (Ys, Us)."""
+    from softkoop.local_adaptation import LocalModelAdaptation
+    from softkoop.local_velocity_model import LocalVelocityModel
+
+    ctrl = make_controller(
+        fit,
+        data,
+        option="kinematic_sensor_noise",
+        w_d=w_d,
+        rod_model=rod_model,
+        reference=reference,
+    )
+    lin = ctrl.inner.model
+    d = lin.n_delays
+    Z = [lin.lift_trajectory(ctrl.chains.encode(y), u) for y, u in zip(*data)]
+    U = [lin.u_scaler.transform(np.asarray(u)[d:]) for u in data[1]]
+    local = LocalVelocityModel(lin, Z, U, **LOCAL_VELOCITY_OPTIONS)
+    return LocalModelAdaptation(ctrl, local, every=LOCAL_VELOCITY_EVERY)
 
 
 def pod_model(data, *, n_modes: int = 16, delays: int = 1):
@@ -441,8 +481,10 @@ def adapt_figures(ctrl) -> dict:
     t = getattr(ctrl, "adapt_timings", None)
     if not t or not t["rls"]:
         return {}
+    local = getattr(ctrl, "local", None)
     return {
+        **({} if local is None else {"local_accepted": int(local.n_accepted)}),
         "adapt_updates": len(t["rls"]),
         "rls_ms_median": float(np.median(t["rls"]) * 1e3),
-        "rebuild_ms_median": float(np.median(t["rebuild"]) * 1e3),
+        "rebuild_ms_median": float(np.median(t["rebuild"]) * 1e3) if t["rebuild"] else None,
     }

@@ -1,0 +1,113 @@
+"""The local velocity-form model in the loop: a controller whose model is re-identified where it
+is tracked, from its own samples.
+
+:class:`LocalModelAdaptation` wraps a controller with ``control(y_measured, reference)`` and
+``set_model(model)`` (:class:`softkoop.kinematic_offset_free.KinematicOffsetFreeMPC`, or
+:class:`softkoop.offset_free.OffsetFreeMPC`). It records the outputs of the controller's linear
+model (the encoded coordinates q of a kinematic controller, ``last_outputs``; the measured y
+otherwise) and the inputs it returns, lifts them with the model's own lift, and every ``every``
+samples feeds the window to a :class:`softkoop.local_velocity_model.LocalVelocityModel`. When
+that accepts a candidate (it passed the stability guard and the one-step prediction test on
+data it had not seen), the controller gets the new model between two samples and rebuilds its
+filter gain, condensed MPC and target calculator: the prediction, the disturbance estimate and
+the target all use the local model's dynamics. Consecutive windows overlap so that every
+velocity pair enters once. It uses nothing but the controller's measurements and its inputs.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from softkoop._validation import as_array, positive_int
+
+__all__ = ["LocalModelAdaptation"]
+
+
+class LocalModelAdaptation:
+    """Re-identify a controller's model online in velocity form (module docstring).
+
+    Parameters
+    ----------
+    controller : object with ``control(y_measured, reference)``, ``set_model(model)`` and the
+        linear model it runs as ``inner.model`` (kinematic) or ``model``
+    local : LocalVelocityModel
+        Built on that same linear model (``local.global_model``).
+    every : int
+        Velocity pairs per window (samples between two updates).
+    enabled : bool
+        False: never update (a switch for comparisons).
+
+    Attributes
+    ----------
+    adapt_timings : dict of lists [s], per window: ``rls`` (lifting, the guards and the solve),
+        ``rebuild`` (the controller's ``set_model``, only for accepted windows). Both are also
+        added to the controller's ``timings["total"]`` of the sample they ran in.
+    n_updates : int, accepted windows (model changes).
+    """
+
+    def __init__(self, controller, local, *, every: int = 25, enabled: bool = True):
+        for attr in ("control", "set_model"):
+            if not callable(getattr(controller, attr, None)):
+                raise TypeError(f"controller: a {type(controller).__name__} has no {attr}() method")
+        inner = getattr(controller, "inner", None)
+        model = getattr(inner, "model", None) if inner is not None else None
+        model = model if model is not None else getattr(controller, "model", None)
+        if local.global_model is not model:
+            raise ValueError(
+                "local: its global model must be the controller's linear model "
+                "(build the LocalVelocityModel on controller.inner.model)"
+            )
+        self.controller, self.local = controller, local
+        self.lin = model
+        self.every = positive_int(every, "every")
+        self.enabled = bool(enabled)
+        self.reset_history()
+
+    def __getattr__(self, name):
+        # Anything else (timings, qp_failures, last_target, ...) is the wrapped controller's.
+        if name == "controller":
+            raise AttributeError(name)
+        return getattr(self.controller, name)
+
+    def reset_history(self) -> None:
+        self._Y: list = []
+        self._U: list = []
+        self._k0 = self.lin.n_delays + 1  # first velocity pair not yet fed
+        self.n_updates = 0
+        self.adapt_timings = {"rls": [], "rebuild": []}
+
+    def reset(self) -> None:
+        """Back to the global model, forget the loop's data and reset the controller."""
+        if self.local.model is not self.local.global_model:
+            self.controller.set_model(self.local.global_model)
+        self.local.reset()
+        self.controller.reset()
+        self.reset_history()
+
+    def control(self, y_measured, reference) -> np.ndarray:
+        y = as_array(y_measured, "y_measured", ndim=1)
+        u = self.controller.control(y, reference)
+        out = getattr(self.controller, "last_outputs", None)
+        self._Y.append(np.array(y if out is None else out, dtype=np.float64))
+        self._U.append(np.asarray(u, dtype=np.float64).copy())
+        n, k0, d = len(self._Y), self._k0, self.lin.n_delays
+        # pair k needs z_{k-1}, z_k, z_{k+1} and u_{k-1}, u_k: available for k <= n - 2
+        if self.enabled and n - 1 - k0 >= self.every:
+            tic = time.perf_counter()
+            a = k0 - 1 - d
+            Y, U = np.array(self._Y[a:n]), np.array(self._U[a:n])
+            Z = self.lin.lift_trajectory(Y, U)  # z_{k0-1} .. z_{n-1}
+            changed = self.local.update(Z, self.lin.u_scaler.transform(U[d:]))
+            self.adapt_timings["rls"].append(time.perf_counter() - tic)
+            if changed:
+                self.adapt_timings["rebuild"].append(self.controller.set_model(self.local.model))
+                self.n_updates += 1
+            self._k0 = n - 1
+            # the update runs on the control path: it counts in the controller's time of
+            # this sample
+            total = getattr(self.controller, "timings", {}).get("total")
+            if total:
+                total[-1] += time.perf_counter() - tic
+        return u

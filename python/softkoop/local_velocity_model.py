@@ -1,0 +1,268 @@
+"""A local model of the transient, re-identified online in velocity form from the loop's own
+samples.
+
+A global linear model fitted on task-agnostic data holds the arm's dynamics on average over its
+data; where the arm is tracked its transient (the ringing of the muscle-driven rod) differs.
+This module re-identifies the lifted model ``z⁺ = A z + B u`` (scaled coordinates) where it is
+used, from the controller's own measurements and inputs, in *velocity form*:
+
+    Δz_{k+1} = A Δz_k + B Δu_k,   Δz_k = z_k − z_{k−1},  Δu_k = u_k − u_{k−1}.
+
+Differencing removes every constant: the lift's constant feature, a clamped output, an
+output or input bias, the offset of the global model's steady states. What is left to learn is
+the dynamics (the free block of A and B), and no unmodelled offset can masquerade as dynamics.
+
+The estimate is a regularised least-squares problem with exponential forgetting and a prior
+that is *not* forgotten (so that it never starts from nothing and never winds up where the
+loop's data are not exciting):
+
+    θ = argmin Σ_i λ^{n−i} ‖t_i − θᵀ φ_i‖² + ‖θ − θ₀‖²_{R₀}
+
+with φ_i = [Δz_i; Δu_i] over the free features, t_i = Δz_{i+1}, θ₀ the global model's rows
+and R₀ the global identification data's information matrix Σ φφᵀ scaled to ``prior_samples``
+samples (the prior is strong in the directions the global data excited, weak elsewhere). The
+solution is ``θ = (R₀ + R_n)⁻¹ (R₀ θ₀ + b_n)``, with ``R_n = Σ λ^{n−i} φ_i φ_iᵀ`` and
+``b_n = Σ λ^{n−i} φ_i t_iᵀ`` kept in information form (no covariance windup).
+
+Samples arrive in windows. A window whose inputs barely move (RMS of ‖Δu_k‖ in scaled units
+below ``min_excitation``) carries no information about B and is skipped entirely: nothing is
+forgotten either, so a held steady state keeps the last model. An exciting window first
+*tests* the pending candidate — the model fitted on all earlier windows — against the model in
+use, on this window (data the candidate has not seen): the candidate is accepted only if its
+one-step output prediction error is not larger, and if it is not unstable where the global
+model is stable (spectral radius of the free block below 1; where the global model is itself
+unstable, not above the global model's). Then the window enters the information and the next
+candidate is solved.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from softkoop._validation import as_array, positive_float
+
+__all__ = ["LocalVelocityModel", "velocity_pairs"]
+
+
+def velocity_pairs(Z, U) -> tuple[np.ndarray, np.ndarray]:
+    """Velocity-form regression pairs of one trajectory.
+
+    Parameters
+    ----------
+    Z : (T, N) scaled lifted states z_k; U : (T, m) scaled inputs u_k (applied at z_k).
+
+    Returns
+    -------
+    dz : (T − 2, N) Δz_k = z_k − z_{k−1} and du : (T − 2, m) Δu_k, for k = 1 .. T − 2, with
+    targets : (T − 2, N) Δz_{k+1}. Returned as ``(regressors (T − 2, N + m), targets)``.
+    """
+    Z = as_array(Z, "Z", ndim=2)
+    U = as_array(U, "U", ndim=2, shape=(Z.shape[0], None))
+    if Z.shape[0] < 3:
+        raise ValueError(f"Z: velocity pairs need at least 3 samples, got {Z.shape[0]}")
+    dZ, dU = np.diff(Z, axis=0), np.diff(U, axis=0)
+    return np.hstack([dZ[:-1], dU[:-1]]), dZ[1:]
+
+
+class LocalVelocityModel:
+    """Online velocity-form re-identification of a lifted linear model (module docstring).
+
+    Parameters
+    ----------
+    model : softkoop.LinearModel
+        The global model (scaled coordinates); its rows are the prior θ₀ and the model used
+        until a candidate is accepted.
+    Z, U : lists of (T_i, N) scaled lifted states and (T_i, m) scaled inputs
+        The global model's identification data (lifted), for the prior's information matrix
+        and to find the features that never move (a constant, a clamped output: their rows
+        and columns are kept from the global model).
+    prior_samples : float
+        Weight of the prior, in samples of the identification data's average information
+        (larger: the local model moves more slowly away from the global one).
+    forgetting : float
+        λ per sample, in (0, 1]: the loop's data are forgotten with a time constant of about
+        1 / (1 − λ) samples.
+    min_excitation : float
+        Windows with an RMS per-sample ‖Δu‖ (scaled inputs) below this are skipped.
+    ridge : float
+        Relative ridge on the prior's information (× its mean diagonal), for the directions the
+        identification data never excited.
+
+    Attributes
+    ----------
+    model : LinearModel in use (the global one until a candidate is accepted)
+    free : (N,) bool, the features that move (their rows / columns are re-identified)
+    history : list of dicts, one per window: ``accepted``, ``reason``, ``excitation``,
+        ``error_candidate``, ``error_current`` (mean squared one-step output error, scaled),
+        ``spectral_radius``.
+    n_accepted : int
+    """
+
+    def __init__(
+        self,
+        model,
+        Z,
+        U,
+        *,
+        prior_samples: float = 200.0,
+        forgetting: float = 0.99,
+        min_excitation: float = 1e-3,
+        ridge: float = 1e-6,
+    ):
+        from softkoop.linear_model import LinearModel
+
+        if not isinstance(model, LinearModel):
+            raise TypeError(f"model: expected a softkoop.LinearModel, got {type(model).__name__}")
+        self.global_model = model
+        N, m = model.n_state, model.n_inputs
+        Zs = [as_array(z, "Z", ndim=2, shape=(None, N)) for z in _as_list(Z, "Z")]
+        Us = [as_array(u, "U", ndim=2, shape=(None, m)) for u in _as_list(U, "U")]
+        if len(Zs) != len(Us) or any(z.shape[0] != u.shape[0] for z, u in zip(Zs, Us)):
+            raise ValueError("Z, U: expected trajectories of matching lengths, one U per Z")
+        self.prior_samples = positive_float(prior_samples, "prior_samples")
+        self.forgetting = positive_float(forgetting, "forgetting")
+        if self.forgetting > 1.0:
+            raise ValueError(f"forgetting: must be in (0, 1], got {forgetting}")
+        self.min_excitation = positive_float(min_excitation, "min_excitation", allow_zero=True)
+        ridge = positive_float(ridge, "ridge", allow_zero=True)
+
+        Zall = np.concatenate(Zs, axis=0)
+        spread = Zall.max(axis=0) - Zall.min(axis=0)
+        self.free = spread > 1e-9 * max(1.0, float(spread.max()))
+        f = self.free
+        pairs = [velocity_pairs(z, u) for z, u in zip(Zs, Us) if z.shape[0] >= 3]
+        if not pairs:
+            raise ValueError("Z: no trajectory has the 3 samples a velocity pair needs")
+        Phi = np.concatenate([self._regressors(p[0]) for p in pairs], axis=0)
+        info = Phi.T @ Phi / Phi.shape[0]
+        R0 = self.prior_samples * info
+        R0[np.diag_indices_from(R0)] += ridge * max(float(np.trace(R0)) / len(R0), 1e-300)
+        self._R0 = R0
+        self._theta0 = self._theta_of(model)
+        self._R0theta0 = R0 @ self._theta0
+        n_phi = int(f.sum()) + m
+        self._R = np.zeros((n_phi, n_phi))
+        self._b = np.zeros((n_phi, int(f.sum())))
+        self._Cf = np.asarray(model.C)[:, f]
+        self.rho_global = self._spectral_radius(self._theta0)
+        self.model = model
+        self._theta = self._theta0.copy()
+        self._candidate = None
+        self.history: list = []
+        self.n_accepted = 0
+
+    # -- the parameters ------------------------------------------------------------------------
+    def _regressors(self, phi_full) -> np.ndarray:
+        """[Δz over the free features; Δu] from the full regressors (…, N + m)."""
+        N = self.global_model.n_state
+        return np.hstack([phi_full[:, :N][:, self.free], phi_full[:, N:]])
+
+    def _theta_of(self, model) -> np.ndarray:
+        """θ (n_free + m, n_free): the free block ``[A_ff, B_f]ᵀ`` of ``model``."""
+        f = self.free
+        A, B = np.asarray(model.A), np.asarray(model.B)
+        return np.hstack([A[np.ix_(f, f)], B[f]]).T.copy()
+
+    def _spectral_radius(self, theta) -> float:
+        nf = int(self.free.sum())
+        return float(np.max(np.abs(np.linalg.eigvals(theta[:nf].T))))
+
+    def _model_of(self, theta):
+        """The global model with its free block replaced by θ."""
+        from softkoop.linear_model import LinearModel
+
+        g, f = self.global_model, self.free
+        nf = int(f.sum())
+        A, B = np.array(g.A), np.array(g.B)
+        A[np.ix_(f, f)] = theta[:nf].T
+        B[f] = theta[nf:].T
+        return LinearModel(
+            A,
+            B,
+            g.C,
+            y_scaler=g.y_scaler,
+            u_scaler=g.u_scaler,
+            lift=g.lifter,
+            n_delays=g.n_delays,
+            info={**g.info, "local_velocity_model": True},
+        )
+
+    def prediction_error(self, theta, Phi, T) -> float:
+        """Mean squared one-step output error (scaled) of θ on the pairs ``Phi`` (n, n_φ),
+        ``T`` (n, n_free): ``mean ‖C_f (t − θᵀ φ)‖²``."""
+        E = (T - Phi @ theta) @ self._Cf.T
+        return float(np.mean(np.sum(E * E, axis=1)))
+
+    def stable_enough(self, rho: float) -> bool:
+        """The stability guard: below 1 where the global model is stable, else not above it."""
+        return rho < 1.0 if self.rho_global < 1.0 else rho <= self.rho_global * (1.0 + 1e-9)
+
+    # -- the online step -----------------------------------------------------------------------
+    def update(self, Z, U) -> bool:
+        """Feed one window of the loop's samples; returns True when the model in use changed.
+
+        Parameters
+        ----------
+        Z : (T, N) scaled lifted states, U : (T, m) scaled inputs, consecutive samples
+            (T ≥ 3); the velocity pairs of k = 1 .. T − 2 enter (callers overlap consecutive
+            windows by 2 samples so that every pair enters once).
+        """
+        N, m = self.global_model.n_state, self.global_model.n_inputs
+        Z = as_array(Z, "Z", ndim=2, shape=(None, N))
+        U = as_array(U, "U", ndim=2, shape=(Z.shape[0], m))
+        if not (np.all(np.isfinite(Z)) and np.all(np.isfinite(U))):
+            raise ValueError("Z, U: the window holds non-finite samples (a diverged loop?)")
+        phi_full, T_full = velocity_pairs(Z, U)
+        Phi, T = self._regressors(phi_full), T_full[:, self.free]
+        excitation = float(np.sqrt(np.mean(np.sum(phi_full[:, N:] ** 2, axis=1))))
+        rec = dict(excitation=excitation, accepted=False, spectral_radius=None)
+        if excitation < self.min_excitation:
+            self.history.append({**rec, "reason": "not exciting"})
+            return False
+        changed = False
+        err_cur = self.prediction_error(self._theta, Phi, T)
+        rec["error_current"] = err_cur
+        if self._candidate is not None:
+            theta_c, rho = self._candidate
+            err_c = self.prediction_error(theta_c, Phi, T)
+            rec.update(error_candidate=err_c, spectral_radius=rho)
+            if not self.stable_enough(rho):
+                rec["reason"] = "unstable"
+            elif err_c > err_cur:
+                rec["reason"] = "prediction test"
+            else:
+                self._theta, self.model = theta_c, self._model_of(theta_c)
+                self.n_accepted += 1
+                rec.update(accepted=True, reason="accepted")
+                changed = True
+        else:
+            rec["reason"] = "first window"
+        # the window enters the information, each pair forgotten by its age in samples
+        n = Phi.shape[0]
+        w = self.forgetting ** np.arange(n - 1, -1, -1, dtype=float)
+        decay = self.forgetting**n
+        self._R = decay * self._R + (Phi * w[:, None]).T @ Phi
+        self._b = decay * self._b + (Phi * w[:, None]).T @ T
+        theta_c = np.linalg.solve(self._R0 + self._R, self._R0theta0 + self._b)
+        self._candidate = (theta_c, self._spectral_radius(theta_c))
+        self.history.append(rec)
+        return changed
+
+    def reset(self) -> None:
+        """Back to the global model; forget the loop's data."""
+        self._R[:] = 0.0
+        self._b[:] = 0.0
+        self._theta = self._theta0.copy()
+        self.model = self.global_model
+        self._candidate = None
+        self.history = []
+        self.n_accepted = 0
+
+
+def _as_list(x, name):
+    if isinstance(x, np.ndarray) and x.ndim == 2:
+        return [x]
+    try:
+        return list(x)
+    except TypeError as exc:
+        raise TypeError(f"{name}: expected a (T, n) array or a list of them") from exc
