@@ -77,7 +77,9 @@ def test_velocity_pairs_are_differences():
 def test_recovers_a_known_system_from_closed_loop_data():
     rng = np.random.default_rng(1)
     model, Zp, Up = _global_and_prior(rng)
-    local = LocalVelocityModel(model, Zp, Up, prior_samples=50.0, forgetting=1.0)
+    local = LocalVelocityModel(
+        model, Zp, Up, prior_samples=50.0, forgetting=1.0, steady_state="free"
+    )
     assert local.free.tolist() == [True, True, True, False]  # the constant is not re-identified
     Aa, Ba = _augmented(A_TRUE, B_TRUE)
     Z, U = _closed_loop(Aa, Ba, K, rng, T=4000)
@@ -91,10 +93,39 @@ def test_recovers_a_known_system_from_closed_loop_data():
     np.testing.assert_array_equal(A[:, 3], np.asarray(model.A)[:, 3])
 
 
+def _steady_map(model):
+    """(I − A_ff)⁻¹ [B_f, a_c]: the steady state of the free features per input and offset."""
+    A = np.asarray(model.A)
+    return np.linalg.solve(np.eye(3) - A[:3, :3], np.hstack([np.asarray(model.B)[:3], A[:3, 3:]]))
+
+
+def test_keeps_the_global_steady_states_and_recovers_the_transient():
+    """The global model has the plant's steady-state map but the wrong ringing mode."""
+    rng = np.random.default_rng(7)
+    A_g = A_TRUE.copy()
+    A_g[0, 1], A_g[1, 0] = 0.1, -0.15
+    X = np.linalg.solve(np.eye(3) - A_TRUE, B_TRUE)
+    Aa, Ba = _augmented(A_g, (np.eye(3) - A_g) @ X)
+    Aa[:3, 3] = (np.eye(3) - A_g) @ np.linalg.solve(np.eye(3) - A_TRUE, np.full(3, 0.01))
+    model = LinearModel(Aa, Ba, np.hstack([np.eye(3), np.zeros((3, 1))]))
+    Zp, Up = _open_loop(Aa, Ba, rng)
+    local = LocalVelocityModel(model, Zp, Up, prior_samples=50.0, forgetting=1.0)
+    assert local.steady_state == "global"
+    Z, U = _closed_loop(*_augmented(A_TRUE, B_TRUE), K, rng, T=4000)
+    assert _windows(local, Z, U) >= 5
+    err0 = np.abs(A_g - A_TRUE).max()
+    err = np.abs(np.asarray(local.model.A)[:3, :3] - A_TRUE).max()
+    assert err < 0.1 * err0, (err, err0)
+    np.testing.assert_allclose(_steady_map(local.model), _steady_map(model), atol=1e-10)
+    np.testing.assert_allclose(np.asarray(local.model.B)[:3], B_TRUE, atol=0.1 * err0)
+
+
 def test_accepted_updates_never_worsen_the_prediction_test():
     rng = np.random.default_rng(2)
     model, Zp, Up = _global_and_prior(rng)
-    local = LocalVelocityModel(model, Zp, Up, prior_samples=20.0, forgetting=0.95)
+    local = LocalVelocityModel(
+        model, Zp, Up, prior_samples=20.0, forgetting=0.95, steady_state="free"
+    )
     Aa, Ba = _augmented(A_TRUE, B_TRUE)
     Z, U = _closed_loop(Aa, Ba, K, rng, T=1500, sigma=0.1)
     Z[:, :3] += 0.02 * rng.normal(size=(Z.shape[0], 3))  # measurement noise: some updates lose
@@ -141,6 +172,8 @@ def test_bad_input():
     model, Zp, Up = _global_and_prior(rng)
     with pytest.raises(TypeError, match="model: expected a softkoop.LinearModel"):
         LocalVelocityModel(np.eye(4), Zp, Up)
+    with pytest.raises(ValueError, match="steady_state: expected"):
+        LocalVelocityModel(model, Zp, Up, steady_state="local")
     with pytest.raises(ValueError, match="forgetting: must be in"):
         LocalVelocityModel(model, Zp, Up, forgetting=1.5)
     with pytest.raises(ValueError, match="Z: expected"):
@@ -169,7 +202,8 @@ def test_in_the_loop_moves_the_controllers_model_to_the_plant():
         lm, horizon=8, R=1e-3, disturbance="output", estimator=dict(W=1e-6, V=1e-6, W_d=1e-3)
     )
     Zd = [lm.lift_trajectory(y, u) for y, u in zip(Ys, Us)]
-    local = LocalVelocityModel(lm, Zd, [lm.u_scaler.transform(u) for u in Us], prior_samples=20.0)
+    Ud = [lm.u_scaler.transform(u) for u in Us]
+    local = LocalVelocityModel(lm, Zd, Ud, prior_samples=20.0, steady_state="free")
     ctrl = LocalModelAdaptation(mpc, local, every=20)
     y = np.zeros(2)
     for k in range(300):

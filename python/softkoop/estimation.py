@@ -336,6 +336,43 @@ class KalmanFilter:
             self._converging = True
             self.recursion_steps = 0
 
+    def set_model_matrices(self, model) -> None:
+        """Replace A and B by ``model``'s between two updates (online adaptation), keeping
+        the estimate, C, the disturbance model and the noise covariances.
+
+        ``model`` must have the same shapes, C and invariant coordinates. The steady-state
+        filter moves its gain to the new model by the Riccati recursion from the current P,
+        one covariance step per :meth:`update` (as :meth:`set_measurement_noise`): no DARE on
+        the control path. The time-varying filter uses the new matrices from the next step.
+        """
+        from softkoop.target import invariant_coordinates, model_matrices
+
+        A, B, C, N, m, p = model_matrices(model)
+        if (N, m, p) != (self.n_state, self.n_inputs, self.n_outputs):
+            raise ValueError(
+                f"model: expected N, m, p = {self.n_state}, {self.n_inputs}, {self.n_outputs}; "
+                f"got {N}, {m}, {p}"
+            )
+        f, c = self.free, self.fixed
+        if not np.array_equal(invariant_coordinates(A, B, self.B_d), c) or not np.array_equal(
+            C[:, f], self.C_a[:, : f.size]
+        ):
+            raise ValueError(
+                "model: its C or its invariant coordinates differ from the filter's; "
+                "build a new KalmanFilter for it"
+            )
+        nf = f.size
+        self.model = model
+        self.A_a = self.A_a.copy()
+        self.A_a[:nf, :nf] = A[np.ix_(f, f)]
+        self.B_a = np.vstack([B[f], np.zeros((self.n_disturbances, m))])
+        self._A_fc = A[np.ix_(f, c)]
+        if self.x is not None:
+            self._a_c = self._A_fc @ self._z_fixed
+        if not self.time_varying:
+            self._converging = True
+            self.recursion_steps = 0
+
     @property
     def converging(self) -> bool:
         """True while the steady-state filter is moving its gain to a new V by the Riccati

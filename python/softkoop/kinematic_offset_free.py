@@ -360,16 +360,17 @@ class KinematicOffsetFreeMPC:
             self.correction + gain * (P @ (q_ref - q)), -self.max_correction, self.max_correction
         )
 
-    def set_model(self, linear_model) -> float:
+    def set_model(self, linear_model, *, filter_gain: str = "dare") -> float:
         """Replace the inner linear model over q between samples (online adaptation, e.g.
         :class:`softkoop.local_adaptation.LocalModelAdaptation`); returns the rebuild time [s].
 
         The filter, the condensed MPC and the target calculator follow the new model
-        (:meth:`softkoop.offset_free.OffsetFreeMPC.set_model`, the estimate kept); the
+        (:meth:`softkoop.offset_free.OffsetFreeMPC.set_model`, the estimate kept;
+        ``filter_gain``: the filter's new gain by the DARE or by the Riccati recursion); the
         integrator's projection and the learner keep the global model's steady-state gain,
         and the encoding is unchanged."""
         rtol = self.inner.estimator.riccati_rtol
-        dt = self.inner.set_model(linear_model)
+        dt = self.inner.set_model(linear_model, filter_gain=filter_gain)
         self.inner.estimator.riccati_rtol = rtol
         return dt
 

@@ -38,6 +38,10 @@ class LocalModelAdaptation:
         Velocity pairs per window (samples between two updates).
     enabled : bool
         False: never update (a switch for comparisons).
+    filter_gain : {"recursion", "dare"}
+        How the controller's filter reaches its gain on an accepted model (``set_model``'s
+        option): by the Riccati recursion, one covariance step per sample (no DARE on the
+        control path), or by a new DARE at once.
 
     Attributes
     ----------
@@ -47,7 +51,15 @@ class LocalModelAdaptation:
     n_updates : int, accepted windows (model changes).
     """
 
-    def __init__(self, controller, local, *, every: int = 25, enabled: bool = True):
+    def __init__(
+        self,
+        controller,
+        local,
+        *,
+        every: int = 25,
+        enabled: bool = True,
+        filter_gain: str = "recursion",
+    ):
         for attr in ("control", "set_model"):
             if not callable(getattr(controller, attr, None)):
                 raise TypeError(f"controller: a {type(controller).__name__} has no {attr}() method")
@@ -63,6 +75,9 @@ class LocalModelAdaptation:
         self.lin = model
         self.every = positive_int(every, "every")
         self.enabled = bool(enabled)
+        if filter_gain not in ("recursion", "dare"):
+            raise ValueError(f"filter_gain: expected 'recursion' or 'dare', got {filter_gain!r}")
+        self.filter_gain = filter_gain
         self.reset_history()
 
     def __getattr__(self, name):
@@ -81,7 +96,7 @@ class LocalModelAdaptation:
     def reset(self) -> None:
         """Back to the global model, forget the loop's data and reset the controller."""
         if self.local.model is not self.local.global_model:
-            self.controller.set_model(self.local.global_model)
+            self.controller.set_model(self.local.global_model, filter_gain="dare")
         self.local.reset()
         self.controller.reset()
         self.reset_history()
@@ -102,7 +117,9 @@ class LocalModelAdaptation:
             changed = self.local.update(Z, self.lin.u_scaler.transform(U[d:]))
             self.adapt_timings["rls"].append(time.perf_counter() - tic)
             if changed:
-                self.adapt_timings["rebuild"].append(self.controller.set_model(self.local.model))
+                self.adapt_timings["rebuild"].append(
+                    self.controller.set_model(self.local.model, filter_gain=self.filter_gain)
+                )
                 self.n_updates += 1
             self._k0 = n - 1
             # the update runs on the control path: it counts in the controller's time of

@@ -24,6 +24,18 @@ samples (the prior is strong in the directions the global data excited, weak els
 solution is ``θ = (R₀ + R_n)⁻¹ (R₀ θ₀ + b_n)``, with ``R_n = Σ λ^{n−i} φ_i φ_iᵀ`` and
 ``b_n = Σ λ^{n−i} φ_i t_iᵀ`` kept in information form (no covariance windup).
 
+``steady_state="global"`` keeps the global model's steady states and re-identifies only how
+they are approached. The velocity form does not constrain the steady-state gain
+``(I − A)⁻¹ B``, and near a slow eigenvalue a change of A far below the one-step error moves it
+a lot (and with it the target calculator's steady states). With ``X₀ = (I − A₀_ff)⁻¹ B₀_f``
+the global model's steady-state map of the free features, the parameterisation
+``B_f = (I − A_ff) X₀`` keeps ``z_s = X₀ u_s`` for every A_ff, and the regression stays linear:
+
+    Δz_{k+1} − X₀ Δu_k = A_ff (Δz_k − X₀ Δu_k).
+
+The constant features' columns are mapped the same way (their steady-state offset kept).
+``steady_state="free"`` re-identifies A_ff and B_f both.
+
 Samples arrive in windows. A window whose inputs barely move (RMS of ‖Δu_k‖ in scaled units
 below ``min_excitation``) carries no information about B and is skipped entirely: nothing is
 forgotten either, so a held steady state keeps the last model. An exciting window first
@@ -87,6 +99,9 @@ class LocalVelocityModel:
     ridge : float
         Relative ridge on the prior's information (× its mean diagonal), for the directions the
         identification data never excited.
+    steady_state : {"global", "free"}
+        Keep the global model's steady states and re-identify A only, or re-identify A and B
+        (module docstring).
 
     Attributes
     ----------
@@ -108,6 +123,7 @@ class LocalVelocityModel:
         forgetting: float = 0.99,
         min_excitation: float = 1e-3,
         ridge: float = 1e-6,
+        steady_state: str = "global",
     ):
         from softkoop.linear_model import LinearModel
 
@@ -126,21 +142,29 @@ class LocalVelocityModel:
         self.min_excitation = positive_float(min_excitation, "min_excitation", allow_zero=True)
         ridge = positive_float(ridge, "ridge", allow_zero=True)
 
+        if steady_state not in ("global", "free"):
+            raise ValueError(f"steady_state: expected 'global' or 'free', got {steady_state!r}")
+        self.steady_state = steady_state
         Zall = np.concatenate(Zs, axis=0)
         spread = Zall.max(axis=0) - Zall.min(axis=0)
         self.free = spread > 1e-9 * max(1.0, float(spread.max()))
         f = self.free
+        A0 = np.asarray(model.A)
+        I_A = np.eye(int(f.sum())) - A0[np.ix_(f, f)]
+        # the global steady-state maps of the free features: of u (X₀) and of the constants
+        self._X0 = np.linalg.solve(I_A, np.asarray(model.B)[f])
+        self._W0 = np.linalg.solve(I_A, A0[np.ix_(f, ~f)])
         pairs = [velocity_pairs(z, u) for z, u in zip(Zs, Us) if z.shape[0] >= 3]
         if not pairs:
             raise ValueError("Z: no trajectory has the 3 samples a velocity pair needs")
-        Phi = np.concatenate([self._regressors(p[0]) for p in pairs], axis=0)
+        Phi = np.concatenate([self._design(*p)[0] for p in pairs], axis=0)
         info = Phi.T @ Phi / Phi.shape[0]
         R0 = self.prior_samples * info
         R0[np.diag_indices_from(R0)] += ridge * max(float(np.trace(R0)) / len(R0), 1e-300)
         self._R0 = R0
         self._theta0 = self._theta_of(model)
         self._R0theta0 = R0 @ self._theta0
-        n_phi = int(f.sum()) + m
+        n_phi = int(f.sum()) + (m if steady_state == "free" else 0)
         self._R = np.zeros((n_phi, n_phi))
         self._b = np.zeros((n_phi, int(f.sum())))
         self._Cf = np.asarray(model.C)[:, f]
@@ -152,15 +176,22 @@ class LocalVelocityModel:
         self.n_accepted = 0
 
     # -- the parameters ------------------------------------------------------------------------
-    def _regressors(self, phi_full) -> np.ndarray:
-        """[Δz over the free features; Δu] from the full regressors (…, N + m)."""
+    def _design(self, phi_full, T_full) -> tuple[np.ndarray, np.ndarray]:
+        """The regression ``T ≈ Φ θ`` from the velocity pairs (…, N + m) and targets (…, N):
+        "free": Φ = [Δz_f, Δu], T = Δz⁺_f; "global": Φ = Δz_f − X₀ Δu, T = Δz⁺_f − X₀ Δu."""
         N = self.global_model.n_state
-        return np.hstack([phi_full[:, :N][:, self.free], phi_full[:, N:]])
+        dz, du, t = phi_full[:, :N][:, self.free], phi_full[:, N:], T_full[:, self.free]
+        if self.steady_state == "free":
+            return np.hstack([dz, du]), t
+        xu = du @ self._X0.T
+        return dz - xu, t - xu
 
     def _theta_of(self, model) -> np.ndarray:
-        """θ (n_free + m, n_free): the free block ``[A_ff, B_f]ᵀ`` of ``model``."""
+        """θ: ``[A_ff, B_f]ᵀ`` (n_free + m, n_free) of ``model`` ("free"), or ``A_ffᵀ``."""
         f = self.free
         A, B = np.asarray(model.A), np.asarray(model.B)
+        if self.steady_state == "global":
+            return A[np.ix_(f, f)].T.copy()
         return np.hstack([A[np.ix_(f, f)], B[f]]).T.copy()
 
     def _spectral_radius(self, theta) -> float:
@@ -174,8 +205,14 @@ class LocalVelocityModel:
         g, f = self.global_model, self.free
         nf = int(f.sum())
         A, B = np.array(g.A), np.array(g.B)
-        A[np.ix_(f, f)] = theta[:nf].T
-        B[f] = theta[nf:].T
+        A_ff = theta[:nf].T
+        A[np.ix_(f, f)] = A_ff
+        if self.steady_state == "free":
+            B[f] = theta[nf:].T
+        else:  # the global steady states: B_f = (I − A_ff) X₀, the constants' columns alike
+            I_A = np.eye(nf) - A_ff
+            B[f] = I_A @ self._X0
+            A[np.ix_(f, ~f)] = I_A @ self._W0
         return LinearModel(
             A,
             B,
@@ -188,8 +225,9 @@ class LocalVelocityModel:
         )
 
     def prediction_error(self, theta, Phi, T) -> float:
-        """Mean squared one-step output error (scaled) of θ on the pairs ``Phi`` (n, n_φ),
-        ``T`` (n, n_free): ``mean ‖C_f (t − θᵀ φ)‖²``."""
+        """Mean squared one-step output error (scaled) of θ on the regression ``Phi`` (n, n_φ),
+        ``T`` (n, n_free) of :meth:`_design` (its residual is the one-step error of Δz⁺_f):
+        ``mean ‖C_f (t − θᵀ φ)‖²``."""
         E = (T - Phi @ theta) @ self._Cf.T
         return float(np.mean(np.sum(E * E, axis=1)))
 
@@ -213,7 +251,7 @@ class LocalVelocityModel:
         if not (np.all(np.isfinite(Z)) and np.all(np.isfinite(U))):
             raise ValueError("Z, U: the window holds non-finite samples (a diverged loop?)")
         phi_full, T_full = velocity_pairs(Z, U)
-        Phi, T = self._regressors(phi_full), T_full[:, self.free]
+        Phi, T = self._design(phi_full, T_full)
         excitation = float(np.sqrt(np.mean(np.sum(phi_full[:, N:] ** 2, axis=1))))
         rec = dict(excitation=excitation, accepted=False, spectral_radius=None)
         if excitation < self.min_excitation:

@@ -103,8 +103,9 @@ class OffsetFreeMPC:
         self.model_updates: list = []
         self.reset()
 
-    def _build(self, model) -> None:
-        """Condensed problem, QP, estimator and target calculator for ``model``."""
+    def _build(self, model, estimator=None) -> None:
+        """Condensed problem, QP, estimator and target calculator for ``model`` (``estimator``:
+        an existing KalmanFilter already moved to ``model``, kept instead of a new one)."""
         from softkoop import _core
         from softkoop.control import DenseQP, _check_model, _MPCBase
         from softkoop.estimation import KalmanFilter
@@ -156,7 +157,11 @@ class OffsetFreeMPC:
         self._n_box = self.n_inputs if base._has_box else 0
         G = np.asarray(pb.G)
         self._qp = DenseQP(np.asarray(pb.H), G if G.shape[0] else None, max_iter=o["max_iter"])
-        self.estimator = KalmanFilter(model, disturbance=o["disturbance"], **o["estimator"])
+        self.estimator = (
+            KalmanFilter(model, disturbance=o["disturbance"], **o["estimator"])
+            if estimator is None
+            else estimator
+        )
         self.target = TargetCalculator(
             model,
             self.estimator.B_d,
@@ -167,14 +172,20 @@ class OffsetFreeMPC:
             u_max=o["u_max"],
         )
 
-    def set_model(self, model) -> float:
+    def set_model(self, model, *, filter_gain: str = "dare") -> float:
         """Replace the model between samples (online adaptation); returns the rebuild time [s].
 
         The new model must have the same lifted state (same lift, N, m, p): the estimate
         ``(ẑ, d̂)`` is kept and the filter gain, the condensed matrices and the target
-        calculator are rebuilt. The warm start is dropped. Rebuild times are appended to
-        ``model_updates``.
+        calculator are rebuilt. ``filter_gain="dare"`` builds a new filter (its gain by the
+        DARE, at once); ``"recursion"`` keeps the filter and moves its gain to the new model
+        by the Riccati recursion, one covariance step per sample
+        (:meth:`softkoop.estimation.KalmanFilter.set_model_matrices`: no DARE on the control
+        path; the model must keep C). The warm start is dropped. Rebuild times are appended
+        to ``model_updates``.
         """
+        if filter_gain not in ("dare", "recursion"):
+            raise ValueError(f"filter_gain: expected 'dare' or 'recursion', got {filter_gain!r}")
         tic = time.perf_counter()
         shapes = (np.shape(model.A), np.shape(model.B), np.shape(model.C))
         if shapes != (
@@ -191,9 +202,13 @@ class OffsetFreeMPC:
         # Keep the noise covariances (re-estimating them from data would dominate the rebuild).
         est = {k: v for k, v in self._options["estimator"].items() if k != "residuals"}
         self._options["estimator"] = {**est, "W": old.W, "V": old.V}
-        self._build(model)
-        if self._started:
-            self.estimator.reset(old.z_hat, old.d_hat)
+        if filter_gain == "recursion":
+            old.set_model_matrices(model)
+            self._build(model, estimator=old)
+        else:
+            self._build(model)
+            if self._started:
+                self.estimator.reset(old.z_hat, old.d_hat)
         self._warm = []
         dt = time.perf_counter() - tic
         self.model_updates.append(dt)

@@ -115,3 +115,23 @@ def test_path_local_data_warns_when_it_falls_back_to_the_open_loop_data(monkeypa
     with pytest.warns(UserWarning, match="falls back to the open-loop data"):
         local, res, via = path_local_data(None, arm, data, data[0][1][-1], seed=0)
     assert local is data and res is rejected and via is None
+
+
+def test_kinematic_local_velocity_option_adapts_the_sensor_noise_controller(small_arm_fit):
+    from softkoop.local_adaptation import LocalModelAdaptation
+
+    arm, data, fit = small_arm_fit
+    Y = data[0]
+    ctrl = make_controller(
+        fit, data, option="kinematic_local_velocity", rod_model=arm, reference=Y[1][-1]
+    )
+    assert isinstance(ctrl, LocalModelAdaptation) and ctrl.filter_gain == "recursion"
+    assert ctrl.controller.noise_model == "positions"  # kinematic_sensor_noise inside
+    assert ctrl.local.global_model is ctrl.controller.inner.model
+    n = ctrl.lin.n_delays + 2 + 3 * ctrl.every  # three windows of velocity pairs
+    for y in Y[1][:n]:  # measured shapes along a run (the loop is not closed here)
+        u = ctrl.control(y, Y[1][-1])
+    assert u.shape == (arm.n_inputs,) and np.abs(u).max() <= 1.0
+    assert len(ctrl.adapt_timings["rls"]) == len(ctrl.local.history) == 3
+    assert ctrl.n_updates == ctrl.local.n_accepted == len(ctrl.adapt_timings["rebuild"])
+    assert ctrl.controller.inner.model is ctrl.local.model

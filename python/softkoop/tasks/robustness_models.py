@@ -341,7 +341,7 @@ def learnt_gain_controller(fit, data, *, rod_model, reference, w_d: float = 1e-4
 
 
 # "kinematic_local_velocity": the LocalVelocityModel's options and the window (samples)
-LOCAL_VELOCITY_OPTIONS = dict(prior_samples=200.0, forgetting=0.99, min_excitation=1e-3)
+LOCAL_VELOCITY_OPTIONS = dict(prior_samples=20.0, forgetting=0.99, min_excitation=1e-3)
 LOCAL_VELOCITY_EVERY = 25
 
 
