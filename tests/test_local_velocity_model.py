@@ -229,3 +229,26 @@ def test_wrapper_bad_input():
     other = OffsetFreeMPC(LinearModel(np.eye(2) * 0.5, np.eye(2), np.eye(2)), horizon=3)
     with pytest.raises(ValueError, match="local: its global model"):
         LocalModelAdaptation(other, local)
+
+
+def test_a_step_disturbance_corrupts_one_pair_and_it_is_dropped():
+    """A hidden input step: only the pair across it is off; the outlier guard drops it."""
+    rng = np.random.default_rng(8)
+    Aa, Ba = _augmented(A_TRUE, B_TRUE)
+    model = LinearModel(Aa, Ba, np.hstack([np.eye(3), np.zeros((3, 1))]))
+    Zp, Up = _open_loop(Aa, Ba, rng)
+    Z, U = _closed_loop(Aa, Ba, K, rng, T=100, sigma=0.3)
+    z = Z[50].copy()
+    for k in range(50, 99):  # from k = 50 the plant gets u + 0.5 the controller does not know
+        z = Aa @ z + Ba @ (U[k] + 0.5)
+        Z[k + 1] = z
+    Z[:, :3] += 1e-3 * rng.normal(size=(100, 3))  # measurement noise sets the median error
+    kw = dict(steady_state="free", prior_samples=1e-2)  # the window dominates the prior
+    guarded = LocalVelocityModel(model, Zp, Up, outlier_factor=5.0, **kw)
+    guarded.update(Z, U)
+    assert guarded.history[-1]["dropped"] == 1  # the pair across the step, no other
+    plain = LocalVelocityModel(model, Zp, Up, outlier_factor=None, **kw)
+    plain.update(Z, U)
+    truth = np.hstack([A_TRUE, B_TRUE]).T
+    err = lambda m: np.abs(m._candidate[0] - truth).max()
+    assert err(guarded) < 0.3 * err(plain), (err(guarded), err(plain))  # the step bends it

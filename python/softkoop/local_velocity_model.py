@@ -36,6 +36,12 @@ the global model's steady-state map of the free features, the parameterisation
 The constant features' columns are mapped the same way (their steady-state offset kept).
 ``steady_state="free"`` re-identifies A_ff and B_f both.
 
+A step disturbance (an input bias, a load) that the controller's inputs do not carry
+corrupts exactly one velocity pair: the one across the step; after it the differences are
+again those of the undisturbed dynamics. Pairs whose one-step error under the model in use
+exceeds ``outlier_factor`` times the window's median are therefore dropped before they enter
+(or test) anything.
+
 Samples arrive in windows. A window whose inputs barely move (RMS of ‖Δu_k‖ in scaled units
 below ``min_excitation``) carries no information about B and is skipped entirely: nothing is
 forgotten either, so a held steady state keeps the last model. An exciting window first
@@ -99,6 +105,9 @@ class LocalVelocityModel:
     ridge : float
         Relative ridge on the prior's information (× its mean diagonal), for the directions the
         identification data never excited.
+    outlier_factor : float or None
+        Pairs whose one-step output error (norm) under the model in use exceeds this multiple
+        of the window's median are dropped (module docstring); None keeps every pair.
     steady_state : {"global", "free"}
         Keep the global model's steady states and re-identify A only, or re-identify A and B
         (module docstring).
@@ -124,6 +133,7 @@ class LocalVelocityModel:
         min_excitation: float = 1e-3,
         ridge: float = 1e-6,
         steady_state: str = "global",
+        outlier_factor: float | None = 5.0,
     ):
         from softkoop.linear_model import LinearModel
 
@@ -141,6 +151,9 @@ class LocalVelocityModel:
             raise ValueError(f"forgetting: must be in (0, 1], got {forgetting}")
         self.min_excitation = positive_float(min_excitation, "min_excitation", allow_zero=True)
         ridge = positive_float(ridge, "ridge", allow_zero=True)
+        self.outlier_factor = (
+            None if outlier_factor is None else positive_float(outlier_factor, "outlier_factor")
+        )
 
         if steady_state not in ("global", "free"):
             raise ValueError(f"steady_state: expected 'global' or 'free', got {steady_state!r}")
@@ -257,6 +270,12 @@ class LocalVelocityModel:
         if excitation < self.min_excitation:
             self.history.append({**rec, "reason": "not exciting"})
             return False
+        if self.outlier_factor is not None:
+            E = (T - Phi @ self._theta) @ self._Cf.T
+            e = np.sqrt(np.sum(E * E, axis=1))
+            keep = e <= self.outlier_factor * np.median(e)
+            rec["dropped"] = int(np.sum(~keep))
+            Phi, T = Phi[keep], T[keep]
         changed = False
         err_cur = self.prediction_error(self._theta, Phi, T)
         rec["error_current"] = err_cur
