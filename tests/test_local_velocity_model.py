@@ -85,7 +85,9 @@ def test_recovers_a_known_system_from_closed_loop_data():
     Z, U = _closed_loop(Aa, Ba, K, rng, T=4000)
     assert _windows(local, Z, U) >= 5
     A, B = np.asarray(local.model.A), np.asarray(local.model.B)
-    err0 = max(np.abs(np.asarray(model.A)[:3, :3] - A_TRUE).max(), np.abs(model.B[:3] - B_TRUE).max())
+    err0 = max(
+        np.abs(np.asarray(model.A)[:3, :3] - A_TRUE).max(), np.abs(model.B[:3] - B_TRUE).max()
+    )
     err = max(np.abs(A[:3, :3] - A_TRUE).max(), np.abs(B[:3] - B_TRUE).max())
     assert err < 0.1 * err0, (err, err0)
     # the constant's row and column are the global model's
@@ -133,7 +135,9 @@ def test_accepted_updates_never_worsen_the_prediction_test():
     tested = [h for h in local.history if "error_candidate" in h]
     assert tested and local.n_accepted == sum(h["accepted"] for h in local.history)
     for h in tested:
-        assert h["accepted"] == (h["error_candidate"] <= h["error_current"] and h["reason"] == "accepted")
+        assert h["accepted"] == (
+            h["error_candidate"] <= h["error_current"] and h["reason"] == "accepted"
+        )
         if h["accepted"]:
             assert h["error_candidate"] <= h["error_current"]
     assert any(h["reason"] == "prediction test" for h in tested)  # the guard did fire
@@ -211,7 +215,10 @@ def test_in_the_loop_moves_the_controllers_model_to_the_plant():
         u = ctrl.control(y, r) + 0.3 * rng.normal(size=2)
         ctrl._U[-1] = u  # the exploration is part of the applied input
         y = A @ y + B_plant @ u
-    G = lambda m: m.y_scaler.half_range[:, None] * np.asarray(m.B)[:2] / m.u_scaler.half_range
+
+    def G(m):  # the physical-input gain of the state block
+        return m.y_scaler.half_range[:, None] * np.asarray(m.B)[:2] / m.u_scaler.half_range
+
     assert ctrl.n_updates >= 5 and len(mpc.model_updates) == ctrl.n_updates
     assert mpc.model is local.model
     assert np.abs(G(local.model) - B_plant).max() < 0.3 * np.abs(G(lm) - B_plant).max()
@@ -250,5 +257,8 @@ def test_a_step_disturbance_corrupts_one_pair_and_it_is_dropped():
     plain = LocalVelocityModel(model, Zp, Up, outlier_factor=None, **kw)
     plain.update(Z, U)
     truth = np.hstack([A_TRUE, B_TRUE]).T
-    err = lambda m: np.abs(m._candidate[0] - truth).max()
+
+    def err(m):
+        return np.abs(m._candidate[0] - truth).max()
+
     assert err(guarded) < 0.3 * err(plain), (err(guarded), err(plain))  # the step bends it

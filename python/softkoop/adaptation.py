@@ -19,10 +19,45 @@ import numpy as np
 
 from softkoop._validation import as_array, positive_int
 
-__all__ = ["OnlineAdaptation"]
+__all__ = ["AdaptingController", "OnlineAdaptation"]
 
 
-class OnlineAdaptation:
+class AdaptingController:
+    """Base of the controllers that adapt a wrapped controller's model from its own samples:
+    the wrapped controller's checks, its attributes forwarded, and the records of the loop.
+
+    Parameters
+    ----------
+    controller : object with ``control(y_measured, reference)`` and ``set_model(model)``
+    every : int
+        Samples between two updates.
+    enabled : bool
+        False: never update (a switch for comparisons).
+    """
+
+    def __init__(self, controller, *, every: int = 25, enabled: bool = True):
+        for attr in ("control", "set_model"):
+            if not callable(getattr(controller, attr, None)):
+                raise TypeError(f"controller: a {type(controller).__name__} has no {attr}() method")
+        self.controller = controller
+        self.every = positive_int(every, "every")
+        self.enabled = bool(enabled)
+
+    def __getattr__(self, name):
+        # Anything else (timings, qp_failures, model, ...) is the wrapped controller's.
+        if name == "controller":
+            raise AttributeError(name)
+        return getattr(self.controller, name)
+
+    def _reset_records(self) -> None:
+        """Forget the recorded outputs and inputs, the update count and the update times."""
+        self._Y: list = []
+        self._U: list = []
+        self.n_updates = 0
+        self.adapt_timings = {"rls": [], "rebuild": []}
+
+
+class OnlineAdaptation(AdaptingController):
     """Adapt a controller's model online from its own closed-loop data.
 
     Parameters
@@ -43,32 +78,18 @@ class OnlineAdaptation:
     """
 
     def __init__(self, controller, online, *, every: int = 25, enabled: bool = True):
-        for attr in ("control", "set_model"):
-            if not callable(getattr(controller, attr, None)):
-                raise TypeError(f"controller: a {type(controller).__name__} has no {attr}() method")
+        super().__init__(controller, every=every, enabled=enabled)
         if not hasattr(online, "partial_fit") or not hasattr(online, "model_"):
             raise TypeError(
                 f"online: expected a fitted softkoop.OnlineEDMD, got {type(online).__name__}"
             )
-        self.controller = controller
         self.online = online
-        self.every = positive_int(every, "every")
-        self.enabled = bool(enabled)
         self.n_delays = int(online.delays)
         self.reset_history()
 
-    def __getattr__(self, name):
-        # Anything else (timings, qp_failures, model, ...) is the wrapped controller's.
-        if name == "controller":
-            raise AttributeError(name)
-        return getattr(self.controller, name)
-
     def reset_history(self) -> None:
-        self._Y: list = []
-        self._U: list = []
+        self._reset_records()
         self._start = 0
-        self.n_updates = 0
-        self.adapt_timings = {"rls": [], "rebuild": []}
 
     def control(self, y_measured, reference) -> np.ndarray:
         y = as_array(y_measured, "y_measured", ndim=1)

@@ -20,12 +20,13 @@ import time
 
 import numpy as np
 
-from softkoop._validation import as_array, positive_int
+from softkoop._validation import as_array
+from softkoop.adaptation import AdaptingController
 
 __all__ = ["LocalModelAdaptation"]
 
 
-class LocalModelAdaptation:
+class LocalModelAdaptation(AdaptingController):
     """Re-identify a controller's model online in velocity form (module docstring).
 
     Parameters
@@ -60,9 +61,7 @@ class LocalModelAdaptation:
         enabled: bool = True,
         filter_gain: str = "recursion",
     ):
-        for attr in ("control", "set_model"):
-            if not callable(getattr(controller, attr, None)):
-                raise TypeError(f"controller: a {type(controller).__name__} has no {attr}() method")
+        super().__init__(controller, every=every, enabled=enabled)
         inner = getattr(controller, "inner", None)
         model = getattr(inner, "model", None) if inner is not None else None
         model = model if model is not None else getattr(controller, "model", None)
@@ -71,27 +70,15 @@ class LocalModelAdaptation:
                 "local: its global model must be the controller's linear model "
                 "(build the LocalVelocityModel on controller.inner.model)"
             )
-        self.controller, self.local = controller, local
-        self.lin = model
-        self.every = positive_int(every, "every")
-        self.enabled = bool(enabled)
+        self.local, self.lin = local, model
         if filter_gain not in ("recursion", "dare"):
             raise ValueError(f"filter_gain: expected 'recursion' or 'dare', got {filter_gain!r}")
         self.filter_gain = filter_gain
         self.reset_history()
 
-    def __getattr__(self, name):
-        # Anything else (timings, qp_failures, last_target, ...) is the wrapped controller's.
-        if name == "controller":
-            raise AttributeError(name)
-        return getattr(self.controller, name)
-
     def reset_history(self) -> None:
-        self._Y: list = []
-        self._U: list = []
+        self._reset_records()
         self._k0 = self.lin.n_delays + 1  # first velocity pair not yet fed
-        self.n_updates = 0
-        self.adapt_timings = {"rls": [], "rebuild": []}
 
     def reset(self) -> None:
         """Back to the global model, forget the loop's data and reset the controller."""
