@@ -262,3 +262,25 @@ def test_a_step_disturbance_corrupts_one_pair_and_it_is_dropped():
         return np.abs(m._candidate[0] - truth).max()
 
     assert err(guarded) < 0.3 * err(plain), (err(guarded), err(plain))  # the step bends it
+
+
+def test_horizon_test_is_zero_for_the_true_model_and_guards_updates():
+    rng = np.random.default_rng(9)
+    Aa, Ba = _augmented(A_TRUE, B_TRUE)
+    true = LinearModel(Aa, Ba, np.hstack([np.eye(3), np.zeros((3, 1))]))
+    Zp, Up = _open_loop(Aa, Ba, rng)
+    Z, U = _closed_loop(Aa, Ba, K, rng, T=60)
+    local = LocalVelocityModel(true, Zp, Up, steady_state="free", test_horizon=10)
+    phi, t = velocity_pairs(Z, U)
+    window = (phi[:, :3], phi[:, 4:], t[:, :3], np.ones(len(phi), dtype=bool))
+    assert local.horizon_error(local._theta, *window) < 1e-20
+    wrong, _, _ = _global_and_prior(rng)
+    assert local.horizon_error(local._theta_of(wrong), *window) > 1e-4
+    model, Zp, Up = _global_and_prior(rng)
+    guarded = LocalVelocityModel(model, Zp, Up, steady_state="free", test_horizon=10)
+    _windows(guarded, *_closed_loop(Aa, Ba, K, rng, T=800))
+    tested = [h for h in guarded.history if "error_candidate" in h]
+    assert tested and guarded.n_accepted >= 1
+    assert all(h["error_candidate"] <= h["error_current"] for h in tested if h["accepted"])
+    with pytest.raises(ValueError, match="test_horizon"):
+        LocalVelocityModel(model, Zp, Up, test_horizon=0)

@@ -57,7 +57,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from softkoop._validation import as_array, positive_float
+from softkoop._validation import as_array, positive_float, positive_int
 
 __all__ = ["LocalVelocityModel", "velocity_pairs"]
 
@@ -108,6 +108,10 @@ class LocalVelocityModel:
     outlier_factor : float or None
         Pairs whose one-step output error (norm) under the model in use exceeds this multiple
         of the window's median are dropped (module docstring); None keeps every pair.
+    test_horizon : int
+        Samples of the prediction test: 1, the one-step error; h > 1, the error of the
+        output predicted h samples ahead in velocity form from each of the window's starts
+        (every h samples; the accumulated Δz, as the MPC's prediction accumulates them).
     steady_state : {"global", "free"}
         Keep the global model's steady states and re-identify A only, or re-identify A and B
         (module docstring).
@@ -134,6 +138,7 @@ class LocalVelocityModel:
         ridge: float = 1e-6,
         steady_state: str = "global",
         outlier_factor: float | None = 5.0,
+        test_horizon: int = 1,
     ):
         from softkoop.linear_model import LinearModel
 
@@ -151,6 +156,7 @@ class LocalVelocityModel:
             raise ValueError(f"forgetting: must be in (0, 1], got {forgetting}")
         self.min_excitation = positive_float(min_excitation, "min_excitation", allow_zero=True)
         ridge = positive_float(ridge, "ridge", allow_zero=True)
+        self.test_horizon = positive_int(test_horizon, "test_horizon")
         self.outlier_factor = (
             None if outlier_factor is None else positive_float(outlier_factor, "outlier_factor")
         )
@@ -211,6 +217,14 @@ class LocalVelocityModel:
         nf = int(self.free.sum())
         return float(np.max(np.abs(np.linalg.eigvals(theta[:nf].T))))
 
+    def _free_block(self, theta) -> tuple[np.ndarray, np.ndarray]:
+        """(A_ff, B_f) of θ."""
+        nf = int(self.free.sum())
+        A_ff = theta[:nf].T
+        if self.steady_state == "free":
+            return A_ff, theta[nf:].T
+        return A_ff, (np.eye(nf) - A_ff) @ self._X0  # the global steady states
+
     def _model_of(self, theta):
         """The global model with its free block replaced by θ."""
         from softkoop.linear_model import LinearModel
@@ -218,14 +232,10 @@ class LocalVelocityModel:
         g, f = self.global_model, self.free
         nf = int(f.sum())
         A, B = np.array(g.A), np.array(g.B)
-        A_ff = theta[:nf].T
+        A_ff, B[f] = self._free_block(theta)
         A[np.ix_(f, f)] = A_ff
-        if self.steady_state == "free":
-            B[f] = theta[nf:].T
-        else:  # the global steady states: B_f = (I − A_ff) X₀, the constants' columns alike
-            I_A = np.eye(nf) - A_ff
-            B[f] = I_A @ self._X0
-            A[np.ix_(f, ~f)] = I_A @ self._W0
+        if self.steady_state == "global":  # the constants' columns keep their steady offset
+            A[np.ix_(f, ~f)] = (np.eye(nf) - A_ff) @ self._W0
         return LinearModel(
             A,
             B,
@@ -243,6 +253,26 @@ class LocalVelocityModel:
         ``mean ‖C_f (t − θᵀ φ)‖²``."""
         E = (T - Phi @ theta) @ self._Cf.T
         return float(np.mean(np.sum(E * E, axis=1)))
+
+    def horizon_error(self, theta, dz, du, targets, keep) -> float:
+        """Mean squared output error (scaled) of θ's predictions ``test_horizon`` samples ahead:
+        from each start s (every h pairs) Δẑ_{s+j+1} = A_ff Δẑ_{s+j} + B_f Δu_{s+j}, Δẑ_s the
+        measured Δz_s, and the output error of the accumulated ``Σ (Δẑ − Δz)``. ``dz`` (n,
+        n_free), ``du`` (n, m), ``targets`` (n, n_free): the window's pairs; starts whose span
+        holds a dropped pair (``keep`` False) are skipped."""
+        A, B = self._free_block(theta)
+        h, n = self.test_horizon, dz.shape[0]
+        errs = []
+        for s0 in range(0, n - h + 1, h):
+            if not np.all(keep[s0 : s0 + h]):
+                continue
+            d, acc = dz[s0], np.zeros(dz.shape[1])
+            for j in range(h):
+                d = A @ d + B @ du[s0 + j]
+                acc += d - targets[s0 + j]
+                e = self._Cf @ acc
+                errs.append(float(e @ e))
+        return float(np.mean(errs)) if errs else np.nan
 
     def stable_enough(self, rho: float) -> bool:
         """The stability guard: below 1 where the global model is stable, else not above it."""
@@ -270,22 +300,30 @@ class LocalVelocityModel:
         if excitation < self.min_excitation:
             self.history.append({**rec, "reason": "not exciting"})
             return False
+        keep = np.ones(Phi.shape[0], dtype=bool)
         if self.outlier_factor is not None:
             E = (T - Phi @ self._theta) @ self._Cf.T
             e = np.sqrt(np.sum(E * E, axis=1))
             keep = e <= self.outlier_factor * np.median(e)
             rec["dropped"] = int(np.sum(~keep))
-            Phi, T = Phi[keep], T[keep]
+        window = (phi_full[:, :N][:, self.free], phi_full[:, N:], T_full[:, self.free], keep)
+        Phi, T = Phi[keep], T[keep]
+
+        def test_error(theta):
+            if self.test_horizon == 1:
+                return self.prediction_error(theta, Phi, T)
+            return self.horizon_error(theta, *window)
+
         changed = False
-        err_cur = self.prediction_error(self._theta, Phi, T)
+        err_cur = test_error(self._theta)
         rec["error_current"] = err_cur
         if self._candidate is not None:
             theta_c, rho = self._candidate
-            err_c = self.prediction_error(theta_c, Phi, T)
+            err_c = test_error(theta_c)
             rec.update(error_candidate=err_c, spectral_radius=rho)
             if not self.stable_enough(rho):
                 rec["reason"] = "unstable"
-            elif err_c > err_cur:
+            elif not err_c <= err_cur:  # a window without a clean start tests nothing
                 rec["reason"] = "prediction test"
             else:
                 self._theta, self.model = theta_c, self._model_of(theta_c)
