@@ -12,6 +12,7 @@
 #include "softkoop/rod/contact_rigid_body.hpp"
 #include "softkoop/rod/contact_rod.hpp"
 #include "softkoop/rod/forcing.hpp"
+#include "softkoop/rod/isa.hpp"
 #include "softkoop/rod/system.hpp"
 
 using namespace softkoop;
@@ -135,4 +136,40 @@ TEST(RodPlaneContact, RejectsARodOfAnotherSize) {
       std::make_unique<RodPlaneContact>(0, 8, Plane{Vec3::Zero(), Vec3(0, 0, 1)}, 1.0, 0.0));
   s.finalize();
   EXPECT_THROW(s.step(1e-4), InvalidArgument);
+}
+
+TEST(RodPlaneContact, WidePassesEqualTheBaselineBitForBit) {
+  // The AVX2 passes (four elements per instruction, then pairs, then a lone element) against
+  // the baseline ones, on a rod crawling on the plane (gravity, a muscle wave, anisotropic
+  // friction with a slip tolerance that puts elements on both the static and the kinetic
+  // branch), for element counts that end in every kind of partial block.
+  if (!rod_isa_supported(RodIsa::Avx2)) GTEST_SKIP() << "no AVX2 on this CPU";
+  const RodIsa before = rod_isa();
+  for (int n : {5, 6, 7, 13, 50}) {
+    auto run = [&](RodIsa isa) {
+      set_rod_isa(isa);
+      RodSystem s;
+      s.add_rod(horizontal_rod(n, Vec3(0, 0, 0.0099), Vec3(1, 0, 0)));
+      Rod& r = s.rods()[0];
+      r.velocity.row(1).setConstant(0.02);
+      s.add_interaction(std::make_unique<GravityForces>(0, Vec3(0, 0, -9.81)));
+      VecX beta = VecX::LinSpaced(n, 1e-3, 3e-3), arc = VecX::LinSpaced(n, 0.0, 0.3);
+      s.add_interaction(std::make_unique<MuscleTorques>(0, beta, arc, 0.5, 2 * M_PI / 0.3, 0.0,
+                                                        Vec3(0, 0, 1), 0.01));
+      AnisotropicFriction mu{1e-3, Vec3(0.8, 1.2, 1.6), Vec3(0.4, 0.6, 0.8)};
+      s.add_interaction(std::make_unique<RodPlaneContact>(
+          0, n, Plane{Vec3::Zero(), Vec3(0, 0, 1)}, 10.0, 1e-3, mu));
+      s.finalize();
+      for (int i = 0; i < 800; ++i) s.step(1e-4);
+      return s;
+    };
+    const RodSystem base = run(RodIsa::Scalar), wide = run(RodIsa::Avx2);
+    const Rod &a = base.rods()[0], &b = wide.rods()[0];
+    EXPECT_GT((a.velocity).cwiseAbs().maxCoeff(), 1e-4) << n;  // the rod moves
+    EXPECT_EQ((a.position - b.position).cwiseAbs().maxCoeff(), 0.0) << n;
+    EXPECT_EQ((a.velocity - b.velocity).cwiseAbs().maxCoeff(), 0.0) << n;
+    EXPECT_EQ((a.omega - b.omega).cwiseAbs().maxCoeff(), 0.0) << n;
+    EXPECT_EQ((a.director - b.director).cwiseAbs().maxCoeff(), 0.0) << n;
+  }
+  set_rod_isa(before);
 }

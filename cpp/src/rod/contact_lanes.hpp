@@ -1,7 +1,8 @@
 #pragma once
 // Two-lane arithmetic for the contact kernels: the per-element formulas are written once as
 // templates over the lane type T, instantiated for `double` (one element, the remainder) and
-// for `Lane2` (two consecutive elements in one SSE2 register, the x86-64 baseline).
+// for `Lane2` (two consecutive elements in one SSE2 register, the x86-64 baseline), and in the
+// AVX2 unit for `Lane4` (contact_plane_avx2.cpp).
 //
 // Exactness: each lane performs the IEEE operation of the scalar expression (+, −, ×, ÷, √ are
 // correctly rounded per lane, min/abs/sign/select are exact), so both instantiations give the
@@ -13,7 +14,9 @@
 #include <emmintrin.h>
 #endif
 
-namespace softkoop::rod::lanes {
+namespace softkoop::rod {
+namespace {  // internal linkage: the AVX2 unit compiles its own copy (contact_plane_kernels.hpp)
+namespace lanes {
 
 typedef double Lane2 __attribute__((vector_size(16)));
 typedef std::int64_t Mask2 __attribute__((vector_size(16)));
@@ -81,4 +84,6 @@ T sign(T x) {
   return L::select(x == x, s, x);
 }
 
-}  // namespace softkoop::rod::lanes
+}  // namespace lanes
+}  // namespace
+}  // namespace softkoop::rod
