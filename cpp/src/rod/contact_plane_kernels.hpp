@@ -7,13 +7,12 @@
 #include "contact_plane_arrays.hpp"
 
 namespace softkoop::rod {
-
 namespace {
 
 // ---- Anisotropic friction, per element (elastica/_contact_functions.py
 // _calculate_contact_forces_rod_plane_with_anisotropic_friction, 1.0.0). Each formula is a
-// template over the lane type (contact_lanes.hpp): two elements per instruction, the last one
-// of an odd count alone, with the same operations in the same order.
+// template over the lane type (contact_lanes.hpp): four (AVX2 unit) or two elements per
+// instruction, the last one of an odd count alone, with the same operations in the same order.
 
 /// f(T, k) over the elements: blocks of W elements k, …, k + W − 1 with T = Wide (Lane2, or
 /// Lane4 in the AVX2 unit), then pairs with T = Lane2, then the odd last element with

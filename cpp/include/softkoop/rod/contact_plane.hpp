@@ -41,7 +41,7 @@ struct AnisotropicFriction {
 
 /// Rod–plane contact on one rod; with `friction`, RodPlaneContactWithAnisotropicFriction.
 /// k [N/m] >= 0 contact stiffness, nu [N·s/m] >= 0 contact damping.
-struct PlaneContactArrays;  // contact_plane.cpp
+struct PlaneContactArrays;  // cpp/src/rod/contact_plane_arrays.hpp
 
 class RodPlaneContact final : public Interaction {
  public:
