@@ -157,8 +157,8 @@ TEST(RodPlaneContact, WidePassesEqualTheBaselineBitForBit) {
       s.add_interaction(std::make_unique<MuscleTorques>(0, beta, arc, 0.5, 2 * M_PI / 0.3, 0.0,
                                                         Vec3(0, 0, 1), 0.01));
       AnisotropicFriction mu{1e-3, Vec3(0.8, 1.2, 1.6), Vec3(0.4, 0.6, 0.8)};
-      s.add_interaction(std::make_unique<RodPlaneContact>(
-          0, n, Plane{Vec3::Zero(), Vec3(0, 0, 1)}, 10.0, 1e-3, mu));
+      s.add_interaction(std::make_unique<RodPlaneContact>(0, n, Plane{Vec3::Zero(), Vec3(0, 0, 1)},
+                                                          10.0, 1e-3, mu));
       s.finalize();
       for (int i = 0; i < 800; ++i) s.step(1e-4);
       return s;

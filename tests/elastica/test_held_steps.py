@@ -16,9 +16,9 @@ import pytest
 
 import softkoop
 import softkoop.elastica as sk
+from helpers.elastica_scripts import rl_action_changes, sagging_rod
 from softkoop.elastica._compile import CompiledSimulator
 from softkoop.elastica._rod_arrays import ARRAY_FIELDS
-from helpers.elastica_scripts import rl_action_changes, sagging_rod
 
 DT = 1e-4
 
