@@ -36,6 +36,7 @@ def model_only_controller(
     noise_model: str = "coordinates",
     noise_order: int = 2,
     ridge: float = 0.0,
+    model=None,
 ):
     """Identify and build the model-only controller of ``rod_model``.
 
@@ -78,6 +79,10 @@ def model_only_controller(
     ridge : float
         Ridge (Tikhonov) weight of the EDMD regression (``alpha`` of :class:`softkoop.EDMD`):
         a local model fitted on a few short windows needs it; default 0.
+    model : softkoop.kinematic_model.KinematicModel, optional
+        A model fitted elsewhere (e.g. :func:`softkoop.prior_centred_fit.prior_centred_refit`)
+        to use instead of fitting one on ``Y, U``; ``Y, U`` then give the filter's residuals
+        only, and ``delays``, ``degree`` and ``ridge`` are unused.
 
     Returns
     -------
@@ -91,9 +96,11 @@ def model_only_controller(
     with warnings.catch_warnings():
         # a clamped base is a constant channel of the q data; its coefficients are zeroed
         warnings.simplefilter("ignore")
-        fit = KinematicEDMD(rod_model, delays=delays, degree=degree, alpha=ridge).fit(Y, U)
+        if model is None:
+            model = KinematicEDMD(rod_model, delays=delays, degree=degree, alpha=ridge).fit(Y, U)
+            model = model.model_
         return KinematicOffsetFreeMPC(
-            fit.model_,
+            model,
             residuals=(Y, U),
             Q=1.0 if reference is None else "metric",
             metric_reference=reference,

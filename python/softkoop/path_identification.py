@@ -27,7 +27,12 @@ This module walks there instead (a continuation in the kinematic coordinates q o
 5. a model refitted on closed-loop windows can be worse than the model that collected them: a
    step whose runs no longer hold the last accepted shape during their approach (median error
    ≥ ``accept_m``) is retried once on the model of the last accepted step;
-6. a step whose runs end farther than ``accept_m`` (median over its runs) from their
+6. optionally (``prior_weight``) each refit after the first accepted step is centred on the
+   coefficients of the last accepted step's model instead of on zero
+   (:func:`softkoop.prior_centred_fit.prior_centred_refit`): the directions the closed-loop
+   windows hardly excite (the inputs move mostly along the feedback) keep the model that held
+   the shape, the others follow the new windows;
+7. a step whose runs end farther than ``accept_m`` (median over its runs) from their
    references is not accepted: the path retries from the last accepted α with half the step
    (down to ``min_step``; then it stops and reports how far it got); an accepted step doubles
    a halved step again, up to ``step``.
@@ -49,6 +54,7 @@ import numpy as np
 from softkoop._core import SimulationDiverged
 from softkoop._validation import as_array, positive_float, positive_int
 from softkoop.path_approach import PathApproach
+from softkoop.prior_centred_fit import prior_centred_refit
 
 __all__ = [
     "PathIdentification",
@@ -77,6 +83,8 @@ class PathIdentification:
         the approach hold; None for steps from rest), ``retry`` (the step ran on the last
         accepted step's model)
     info : dict of the settings
+    model : the model of the last accepted step (the controller's ``model`` attribute; None
+        when no step was accepted or the controllers have none)
     """
 
     Y: list
@@ -84,6 +92,7 @@ class PathIdentification:
     reached_alpha: float
     steps: list = field(default_factory=list)
     info: dict = field(default_factory=dict)
+    model: object = None
 
 
 def rest_outputs(rod_model) -> np.ndarray:
@@ -154,6 +163,13 @@ def _run(sim, ctrl, n_steps, noise, bound, rng):
     return np.array(Y), np.array(U), False
 
 
+def _build(factory, data, reference, model):
+    """The factory's controller on ``data`` (it fits the model), or on ``model``."""
+    if model is None:
+        return factory(data[0], data[1], reference)
+    return factory(data[0], data[1], reference, model=model)
+
+
 def path_identification(
     rod_model,
     chains,
@@ -177,6 +193,7 @@ def path_identification(
     accept_m: float = 0.05,
     max_steps: int = 40,
     input_bound: float = 1.0,
+    prior_weight: float | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> PathIdentification:
     """Closed-loop identification along the kinematic path to ``reference`` (module docstring).
@@ -191,7 +208,10 @@ def path_identification(
         The task's reference [m].
     controller_factory : callable ``(Y, U, reference) -> controller``
         Builds the model-only controller (``control(y, r) -> u``, physical units, optional
-        ``reset()``) on data (lists of trajectories) for a reference (p,).
+        ``reset()``) on data (lists of trajectories) for a reference (p,). With
+        ``prior_weight`` it is also called as ``(Y, U, reference, model=model)`` to build the
+        controller on a given model (``Y, U`` then its residuals), and its controllers must
+        expose their model as ``model`` (a :class:`~softkoop.kinematic_model.KinematicModel`).
     open_loop_data : (Y, U)
         Task-agnostic open-loop trajectories: the model before any window is collected.
     seed : int
@@ -218,6 +238,10 @@ def path_identification(
         The most steps tried (the identification's budget: each costs ``runs_per_step`` runs).
     input_bound : float
         Inputs are clipped to [−bound, bound] after the exploration noise.
+    prior_weight : float, optional
+        Centre each refit on the last accepted step's model with this precision per snapshot
+        pair (``weight`` of :func:`softkoop.prior_centred_fit.prior_centred_refit`, scaled
+        coordinates); default None: each refit is the factory's own fit of the windows.
     progress : callable, optional
         ``progress(message)`` after each step.
 
@@ -256,6 +280,8 @@ def path_identification(
     keep_windows = positive_int(keep_windows, "keep_windows")
     accept_m = positive_float(accept_m, "accept_m")
     bound = positive_float(input_bound, "input_bound")
+    if prior_weight is not None:
+        prior_weight = positive_float(prior_weight, "prior_weight")
     try:
         Y0, U0 = (list(x) for x in open_loop_data)
     except (TypeError, ValueError) as exc:
@@ -267,14 +293,23 @@ def path_identification(
     windows: list = []
     steps: list = []
     reached, alpha, k = 0.0, min(start, 1.0), 0
-    held_data, retry = None, False  # the data of the last accepted step's model
+    held_data, held_model, retry = None, None, False  # the last accepted step's data, model
     while True:
         data = (Y0, U0) if not windows else tuple(map(list, zip(*windows[-keep_windows:])))
+        model = None  # None: the factory fits the data itself
         if retry:
-            data = held_data
+            data, model = held_data, held_model
+        elif prior_weight is not None and held_model is not None:
+            model = prior_centred_refit(held_model, *data, weight=prior_weight)
         q_alpha = q0 + alpha * (q1 - q0)  # the perturbations are drawn around it in q
         r_alpha = kinematic_path_reference(chains, rest, reference, alpha)
-        ctrl = controller_factory(data[0], data[1], r_alpha)
+        ctrl = _build(controller_factory, data, r_alpha, model)
+        step_model = getattr(ctrl, "model", None)
+        if prior_weight is not None and step_model is None:
+            raise TypeError(
+                "controller_factory: with prior_weight its controllers must expose their "
+                f"model as `model`; {type(ctrl).__name__} has none"
+            )
         errs, held, new, diverged = [], [], [], 0
         for i in range(runs_per_step):
             rng = np.random.default_rng([seed, k, i])
@@ -285,7 +320,7 @@ def path_identification(
             if i and hasattr(ctrl, "reset"):
                 ctrl.reset()
             elif i:
-                ctrl = controller_factory(data[0], data[1], r_alpha)
+                ctrl = _build(controller_factory, data, r_alpha, model)
             first = approach_steps if reached else 0  # no accepted shape yet: from rest
             run = PathApproach(
                 ctrl,
@@ -337,7 +372,7 @@ def path_identification(
             continue
         retry = False
         if accepted:
-            reached, held_data = alpha, data
+            reached, held_data, held_model = alpha, data, step_model
             if alpha >= 1.0 or k >= max_steps:
                 break
             step = min(initial_step, 2.0 * step)  # regrow a halved step after a success
@@ -366,5 +401,7 @@ def path_identification(
             "min_window": min_window,
             "keep_windows": keep_windows,
             "accept_m": accept_m,
+            "prior_weight": prior_weight,
         },
+        model=held_model,
     )

@@ -28,15 +28,16 @@ import numpy as np
 from softkoop.tasks.robustness_metrics import controller_figures, run_figures
 from softkoop.tasks.robustness_models import (
     CONTROLLERS,
+    PATH_OPTIONS,
     IdentificationSettings,
     adapt_figures,
     identification_data,
     identify_model,
     local_data,
     make_controller,
-    pod_model,
     path_controller,
     path_local_data,
+    pod_model,
 )
 from softkoop.tasks.robustness_references import TIP_TARGET, arm_references, grid_references
 from softkoop.tasks.robustness_scenarios import (
@@ -255,22 +256,31 @@ def run_suite(
                             local = local_data(model, refs.shot_inputs[task], seed, cfg.threads)
                             fits[task] = (identify_model(local, ident), local)
                         fit, run_data = fits[task]
-                    elif option == "kinematic_path":  # model-only: rounds along a path
-                        if ("path", task) not in fits:
+                    elif option in PATH_OPTIONS:  # model-only: rounds along a path
+                        if (option, task) not in fits:
                             tic = time.perf_counter()
                             local, res, via = path_local_data(
-                                fit, model, data, refs.reference[task], seed, progress=log
+                                fit,
+                                model,
+                                data,
+                                refs.reference[task],
+                                seed,
+                                option=option,
+                                progress=log,
                             )
-                            fits[("path", task)] = (local, res, via, time.perf_counter() - tic)
-                        run_data = fits[("path", task)][0]
+                            fits[(option, task)] = (local, res, via, time.perf_counter() - tic)
+                        run_data = fits[(option, task)][0]
                     try:
-                        if option == "kinematic_path":
+                        if option in PATH_OPTIONS:
+                            path_res = fits[(option, task)][1]
                             ctrl = path_controller(
                                 fit,
                                 run_data,
                                 rod_model=model,
                                 reference=refs.reference[task],
-                                via=fits[("path", task)][2],
+                                via=fits[(option, task)][2],
+                                option=option,
+                                model=path_res.model if option != "kinematic_path" else None,
                             )
                         else:
                             ctrl = make_controller(
@@ -306,8 +316,8 @@ def run_suite(
                         edge_m=refs.edge_m,
                     )
                     rec = {"system": cfg.system, "controller": option, "w_d": ident.w_d, **rec}
-                    if option == "kinematic_path":
-                        _, res, _, build_s = fits[("path", task)]
+                    if option in PATH_OPTIONS:
+                        _, res, _, build_s = fits[(option, task)]
                         rec["path_reached_alpha"] = res.reached_alpha
                         rec["path_steps"] = len(res.steps)
                         rec["path_build_s"] = build_s

@@ -45,7 +45,9 @@ __all__ = [
 # "pod_modes": OffsetFreeMPC on a POD model of the moving outputs with the output disturbance on
 # its modes (softkoop.pod_model; the grid's model-only controller, :func:`pod_controller`);
 # "kinematic_path": kinematic_guarded on a local model of closed-loop identification rounds
-# along a path of references from rest to the task's reference (softkoop.path_identification).
+# along a path of references from rest to the task's reference (softkoop.path_identification);
+# "kinematic_path_prior": the same with each refit centred on the last accepted step's model
+# (softkoop.prior_centred_fit, precision PATH_PRIOR_WEIGHT per pair) instead of the ridge.
 CONTROLLERS = (
     "model_only",
     "input_bias_model",
@@ -62,9 +64,14 @@ CONTROLLERS = (
     "pod_modes",
     "kinematic_sensor_noise",
     "kinematic_path",
+    "kinematic_path_prior",
 )
 
 PATH_RIDGE = 1e-6  # the local model's ridge: a few short windows for many lifted states
+# "kinematic_path_prior": the prior's precision per snapshot pair (scaled coordinates), of the
+# order of the mean square of the scaled exploration dither (±0.02 on inputs of half-range 0.5)
+PATH_PRIOR_WEIGHT = 1e-3
+PATH_OPTIONS = ("kinematic_path", "kinematic_path_prior")
 
 
 @dataclass(frozen=True)
@@ -203,6 +210,7 @@ def make_controller(
     system="arm",
     rod_model=None,
     reference=None,
+    model=None,
 ):
     """The controller of ``option`` on ``fit`` (a fitted estimator, its ``model_``, or a
     :class:`softkoop.LinearModel`) and its
@@ -229,7 +237,9 @@ def make_controller(
     coordinate / on the positions (third differences); "pod_modes": :func:`pod_controller`, the
     grid's model-only controller; "kinematic_path": kinematic_guarded on local data of
     :func:`path_local_data` (``data`` then holds those windows; the task controller is
-    :func:`path_controller`)."""
+    :func:`path_controller`); "kinematic_path_prior": the same option on the path's
+    prior-centred refits. ``model``: a fitted KinematicModel the kinematic options use instead of
+    fitting one on ``data`` (``data`` then gives the filter's residuals)."""
     import warnings
 
     from softkoop.adaptation import OnlineAdaptation
@@ -272,12 +282,13 @@ def make_controller(
                     "kinematic_guarded",
                     "kinematic_noise",
                     "kinematic_sensor_noise",
-                    "kinematic_path",
+                    *PATH_OPTIONS,
                 )
                 else dict(hold_samples=0, residual_scale=None)
             ),
             **_noise_settings(option),
-            ridge=PATH_RIDGE if option == "kinematic_path" else 0.0,
+            ridge=PATH_RIDGE if option in PATH_OPTIONS else 0.0,
+            model=model,
         )
     lm = getattr(fit, "model_", fit)  # a fitted estimator or its LinearModel
     moving = moving_outputs(data[0])  # the clamped points cannot move
@@ -372,12 +383,17 @@ def pod_controller(fit, data, *, w_d: float = 1e-4):
         )
 
 
-def path_local_data(fit, rod_model, data, reference, seed: int, *, progress=None):
+def path_local_data(
+    fit, rod_model, data, reference, seed: int, *, option="kinematic_path", progress=None
+):
     """Model-only local data of a task for the ``kinematic_path`` option: closed-loop
     identification rounds along the kinematic path from rest to ``reference`` (p,)
     (:func:`softkoop.path_identification.path_identification`, the controller of each step the
     ``kinematic_path`` controller of :func:`make_controller` on the current data, with the
     dictionary of ``fit``, starting from the task-agnostic ``data`` = (Ys, Us)).
+
+    ``option`` "kinematic_path_prior" centres each refit on the last accepted step's model
+    (``prior_weight`` = ``PATH_PRIOR_WEIGHT``; the task controller then uses ``result.model``).
 
     Returns ``((Ys, Us), result, via)``: the data of the last accepted step's model (local
     windows; the open-loop ``data`` when no step was accepted), the
@@ -398,13 +414,23 @@ def path_local_data(fit, rod_model, data, reference, seed: int, *, progress=None
         warnings.simplefilter("ignore")  # the clamped base: constant channels of the q fit
         chains = KinematicChains.from_rod_model(rod_model, data[0])
 
-    def factory(Y, U, ref):
+    if option not in PATH_OPTIONS:
+        raise ValueError(f"option: expected one of {PATH_OPTIONS}, got {option!r}")
+
+    def factory(Y, U, ref, model=None):
         return make_controller(
-            fit, (Y, U), option="kinematic_path", rod_model=rod_model, reference=ref
+            fit, (Y, U), option=option, rod_model=rod_model, reference=ref, model=model
         )
 
     res = path_identification(
-        rod_model, chains, reference, factory, data, seed=seed, progress=progress
+        rod_model,
+        chains,
+        reference,
+        factory,
+        data,
+        seed=seed,
+        prior_weight=PATH_PRIOR_WEIGHT if option == "kinematic_path_prior" else None,
+        progress=progress,
     )
     below = [s["alpha"] for s in res.steps if s["accepted"] and s["alpha"] < 1.0]
     via = (
@@ -423,15 +449,16 @@ def path_local_data(fit, rod_model, data, reference, seed: int, *, progress=None
     return (res.Y, res.U), res, via
 
 
-def path_controller(fit, data, *, rod_model, reference, via):
-    """The ``kinematic_path`` task controller: :func:`make_controller`'s ``kinematic_path``
-    controller on the path's local ``data``, approaching ``reference`` through ``via``
+def path_controller(fit, data, *, rod_model, reference, via, option="kinematic_path", model=None):
+    """The ``kinematic_path`` task controller: :func:`make_controller`'s ``option`` (one of
+    ``PATH_OPTIONS``) controller on the path's local ``data`` (or on ``model``, the path's last
+    accepted model, with ``data`` its residuals), approaching ``reference`` through ``via``
     (:class:`softkoop.path_approach.PathApproach`, as the path's runs did)."""
     from softkoop.path_approach import PathApproach
     from softkoop.path_identification import rest_outputs
 
     ctrl = make_controller(
-        fit, data, option="kinematic_path", rod_model=rod_model, reference=reference
+        fit, data, option=option, rod_model=rod_model, reference=reference, model=model
     )
     return PathApproach(ctrl, ctrl.chains, rest_outputs(rod_model), reference, via=via)
 

@@ -1,0 +1,136 @@
+"""A refit of a model that is pulled towards a previous model's coefficients, not towards zero.
+
+Closed-loop data of a held shape excite the inputs mostly along the feedback, ``u ≈ K ψ``:
+only the small exploration dither moves ``u`` off that plane, so the regression
+``ψ_{k+1} ≈ A ψ_k + B u_k`` sees the combination ``A + B K`` well and ``A`` and ``B`` apart
+poorly. A ridge towards zero fills those poorly excited directions with zeros, and the refitted
+model can lose the unstable mode that the model which collected the data used to hold the shape.
+A prior centred on that model's coefficients fills them with the previous values instead (the
+maximum a posteriori estimate under an isotropic Gaussian prior around the previous model, as in
+Bayesian / recursive least squares):
+
+    Θ = argmin ||T − X Θ||² + λ ||Θ − Θ₀||²  =  (XᵀX + λ I)⁻¹ (XᵀT + λ Θ₀),
+
+with X the regressors [ψ_k, u_k] (rows are snapshot pairs), T the targets and Θ₀ the previous
+model's rows. Well excited directions follow the new data, the others keep the previous model.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg
+
+from softkoop._validation import as_array, positive_float
+
+__all__ = ["prior_centred_lstsq", "prior_centred_refit"]
+
+
+def prior_centred_lstsq(X, T, prior, weight: float) -> np.ndarray:
+    """``argmin_Θ ||T − X Θ||² + weight ||Θ − prior||²`` (Frobenius norms).
+
+    Parameters
+    ----------
+    X : (n, r) regressors, one snapshot pair per row
+    T : (n, s) targets
+    prior : (r, s) the coefficients the estimate is pulled towards (zeros: plain ridge)
+    weight : float > 0, the prior's precision (in the units of XᵀX)
+
+    Returns
+    -------
+    Θ : (r, s)
+    """
+    X = as_array(X, "X", ndim=2)
+    T = as_array(T, "T", ndim=2, shape=(X.shape[0], None))
+    theta0 = as_array(prior, "prior", shape=(X.shape[1], T.shape[1]))
+    lam = positive_float(weight, "weight")
+    G = X.T @ X
+    G[np.diag_indices_from(G)] += lam
+    return scipy.linalg.cho_solve(scipy.linalg.cho_factor(G), X.T @ T + lam * theta0)
+
+
+def prior_centred_refit(prior, Y, U, *, weight: float):
+    """Refit the learned rows of a kinematic EDMD model on new data, centred on ``prior``.
+
+    The refit keeps the prior's scalers, dictionary, chains and read-out, so its coefficients
+    are in the same coordinates as the prior's; only the rows predicting the current
+    coordinates q_{k+1} are refitted (the delay-shift rows and the constant stay exact, the
+    structure of :class:`softkoop.edmd.EDMD` with ``structured=True``).
+
+    Parameters
+    ----------
+    prior : softkoop.kinematic_model.KinematicModel
+        A model with a linear inner model over q and a degree-1 dictionary without RBFs (the
+        learned rows are then the first ``n_q`` rows of A and B).
+    Y, U : lists of (T_i + 1, p) outputs [m] and (T_i + 1, m) or (T_i, m) inputs
+        The new data (e.g. the local windows of closed-loop runs).
+    weight : float > 0
+        The prior's precision per snapshot pair, in the model's scaled coordinates: the
+        penalty is ``weight · n_pairs · ||Θ − Θ₀||²``; a direction of the regressors whose
+        mean square over the pairs is far below ``weight`` keeps the prior's coefficients.
+
+    Returns
+    -------
+    KinematicModel, with ``info["identifier"] == "prior_centred_refit"``.
+    """
+    from softkoop.edmd import _trajectory_list
+    from softkoop.kinematic_model import KinematicModel
+    from softkoop.linear_model import DictionaryLift, LinearModel
+
+    inner = getattr(prior, "inner", None)
+    lift = getattr(inner, "lifter", None)
+    if not isinstance(inner, LinearModel) or not isinstance(lift, DictionaryLift):
+        raise TypeError(
+            "prior: expected a KinematicModel over a LinearModel with a DictionaryLift (a "
+            f"KinematicEDMD fit with form='linear'), got {type(prior).__name__}"
+        )
+    spec = lift.spec()
+    if spec["degree"] != 1 or spec["rbf"] != "none":
+        raise ValueError(
+            "prior: its dictionary must be linear (degree 1, no RBFs) for the refit of the "
+            f"state rows alone, got degree {spec['degree']}, rbf {spec['rbf']!r}"
+        )
+    weight = positive_float(weight, "weight")
+    Ys = _trajectory_list(Y, "Y", prior.n_outputs)
+    Us = _trajectory_list(U, "U", prior.n_inputs)
+    if len(Ys) != len(Us):
+        raise ValueError(f"U: {len(Us)} trajectories for {len(Ys)} in Y")
+    d, nq = inner.n_delays, inner.n_outputs
+    X, T = [], []
+    for i, (y, u) in enumerate(zip(Ys, Us)):
+        if u.shape[0] == y.shape[0] - 1:
+            u = np.vstack([u, u[-1:]])
+        if u.shape[0] != y.shape[0]:
+            raise ValueError(
+                f"U[{i}]: expected {y.shape[0]} or {y.shape[0] - 1} rows for Y[{i}], got "
+                f"{u.shape[0]}"
+            )
+        if y.shape[0] < d + 2:
+            continue  # no snapshot pair in so short a window
+        Z = inner.lift_trajectory(prior.chains.encode(y), u)  # z_k, k = d .. T - 1
+        X.append(np.hstack([Z[:-1], inner.u_scaler.transform(u[d:-1])]))
+        T.append(Z[1:, :nq])  # the first block of ψ_{k+1} is the scaled q_{k+1}
+    if not X:
+        raise ValueError(f"Y: no trajectory has the {d + 2} samples of one snapshot pair")
+    X, T = np.vstack(X), np.vstack(T)
+    A, B = np.array(inner.A), np.array(inner.B)
+    theta0 = np.hstack([A[:nq], B[:nq]]).T
+    theta = prior_centred_lstsq(X, T, theta0, weight * X.shape[0])
+    A[:nq], B[:nq] = theta[: A.shape[1]].T, theta[A.shape[1] :].T
+    new_inner = LinearModel(
+        A,
+        B,
+        inner.C,
+        y_scaler=inner.y_scaler,
+        u_scaler=inner.u_scaler,
+        lift=lift,
+        n_delays=d,
+        info={"identifier": "prior_centred_refit", "weight": weight, "n_pairs": X.shape[0]},
+    )
+    return KinematicModel(
+        new_inner,
+        prior.chains,
+        prior.y_scaler,
+        readout=prior.readout,
+        C_lin=prior.C_lin,
+        info={**prior.info, "identifier": "prior_centred_refit", "weight": weight},
+    )
