@@ -9,10 +9,14 @@ A prior centred on that model's coefficients fills them with the previous values
 maximum a posteriori estimate under an isotropic Gaussian prior around the previous model, as in
 Bayesian / recursive least squares):
 
-    Θ = argmin ||T − X Θ||² + λ ||Θ − Θ₀||²  =  (XᵀX + λ I)⁻¹ (XᵀT + λ Θ₀),
+    Θ = argmin ||T − X Θ||² + ||Λ^½ (Θ − Θ₀)||²  =  (XᵀX + Λ)⁻¹ (XᵀT + Λ Θ₀),
 
-with X the regressors [ψ_k, u_k] (rows are snapshot pairs), T the targets and Θ₀ the previous
-model's rows. Well excited directions follow the new data, the others keep the previous model.
+with X the regressors [ψ_k, u_k] (rows are snapshot pairs), T the targets, Θ₀ the previous
+model's rows and Λ diagonal. :func:`prior_centred_refit` scales Λ by each regressor's variance
+over the new data (a ridge on standardised regressors): a direction of the regressors whose
+variance is a small fraction of the variances of the regressors it combines (a collinearity,
+such as u along the feedback) keeps the previous model, the others follow the new data, whatever
+the scale of the data against the model's scalers.
 """
 
 from __future__ import annotations
@@ -25,15 +29,16 @@ from softkoop._validation import as_array, positive_float
 __all__ = ["prior_centred_lstsq", "prior_centred_refit"]
 
 
-def prior_centred_lstsq(X, T, prior, weight: float) -> np.ndarray:
-    """``argmin_Θ ||T − X Θ||² + weight ||Θ − prior||²`` (Frobenius norms).
+def prior_centred_lstsq(X, T, prior, weight) -> np.ndarray:
+    """``argmin_Θ ||T − X Θ||² + Σ_j weight_j ||Θ_j − prior_j||²`` (Θ_j: row j).
 
     Parameters
     ----------
     X : (n, r) regressors, one snapshot pair per row
     T : (n, s) targets
     prior : (r, s) the coefficients the estimate is pulled towards (zeros: plain ridge)
-    weight : float > 0, the prior's precision (in the units of XᵀX)
+    weight : float > 0 or (r,) positive array, the prior's precision per regressor (in the
+        units of XᵀX)
 
     Returns
     -------
@@ -42,10 +47,15 @@ def prior_centred_lstsq(X, T, prior, weight: float) -> np.ndarray:
     X = as_array(X, "X", ndim=2)
     T = as_array(T, "T", ndim=2, shape=(X.shape[0], None))
     theta0 = as_array(prior, "prior", shape=(X.shape[1], T.shape[1]))
-    lam = positive_float(weight, "weight")
+    if np.ndim(weight) == 0:
+        lam = np.full(X.shape[1], positive_float(weight, "weight"))
+    else:
+        lam = as_array(weight, "weight", shape=(X.shape[1],))
+        if not np.all(lam > 0):
+            raise ValueError("weight: every regressor's prior precision must be > 0")
     G = X.T @ X
     G[np.diag_indices_from(G)] += lam
-    return scipy.linalg.cho_solve(scipy.linalg.cho_factor(G), X.T @ T + lam * theta0)
+    return scipy.linalg.cho_solve(scipy.linalg.cho_factor(G), X.T @ T + lam[:, None] * theta0)
 
 
 def prior_centred_refit(prior, Y, U, *, weight: float):
@@ -64,9 +74,11 @@ def prior_centred_refit(prior, Y, U, *, weight: float):
     Y, U : lists of (T_i + 1, p) outputs [m] and (T_i + 1, m) or (T_i, m) inputs
         The new data (e.g. the local windows of closed-loop runs).
     weight : float > 0
-        The prior's precision per snapshot pair, in the model's scaled coordinates: the
-        penalty is ``weight · n_pairs · ||Θ − Θ₀||²``; a direction of the regressors whose
-        mean square over the pairs is far below ``weight`` keeps the prior's coefficients.
+        The prior's precision relative to the data's: regressor j's coefficients are pulled
+        towards the prior's with ``weight · n_pairs · var_j`` (var_j its variance over the
+        pairs; its mean square for a constant regressor, 1 for a zero one), so that a direction
+        whose variance is far below ``weight`` times that of the regressors it combines keeps
+        the prior's coefficients (module docstring).
 
     Returns
     -------
@@ -114,7 +126,7 @@ def prior_centred_refit(prior, Y, U, *, weight: float):
     X, T = np.vstack(X), np.vstack(T)
     A, B = np.array(inner.A), np.array(inner.B)
     theta0 = np.hstack([A[:nq], B[:nq]]).T
-    theta = prior_centred_lstsq(X, T, theta0, weight * X.shape[0])
+    theta = prior_centred_lstsq(X, T, theta0, weight * X.shape[0] * _regressor_scale(X))
     A[:nq], B[:nq] = theta[: A.shape[1]].T, theta[A.shape[1] :].T
     new_inner = LinearModel(
         A,
@@ -134,3 +146,12 @@ def prior_centred_refit(prior, Y, U, *, weight: float):
         C_lin=prior.C_lin,
         info={**prior.info, "identifier": "prior_centred_refit", "weight": weight},
     )
+
+
+def _regressor_scale(X) -> np.ndarray:
+    """Each column's variance (r,); a constant column's mean square, 1 for a zero column."""
+    scale = X.var(axis=0)
+    flat = scale <= 1e-12 * max(1.0, float(scale.max()))
+    mean_square = (X[:, flat] ** 2).mean(axis=0)
+    scale[flat] = np.where(mean_square > 0, mean_square, 1.0)
+    return scale

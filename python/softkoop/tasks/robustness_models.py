@@ -68,9 +68,10 @@ CONTROLLERS = (
 )
 
 PATH_RIDGE = 1e-6  # the local model's ridge: a few short windows for many lifted states
-# "kinematic_path_prior": the prior's precision per snapshot pair (scaled coordinates), of the
-# order of the mean square of the scaled exploration dither (±0.02 on inputs of half-range 0.5)
-PATH_PRIOR_WEIGHT = 1e-3
+# "kinematic_path_prior": the prior's precision relative to each regressor's variance over the
+# windows: a direction with less than 1 % of the variance of the regressors it combines (the
+# inputs off the feedback, excited only by the ±0.02 dither) keeps the last accepted model
+PATH_PRIOR_WEIGHT = 1e-2
 PATH_OPTIONS = ("kinematic_path", "kinematic_path_prior")
 
 
