@@ -211,3 +211,54 @@ def test_rejection_retry_halving_and_the_min_step_stop(arm_data):
         path_identification(
             _ReachPlant(rest, 1.0, KeyError("bug")), chains, target, factory, (Y, U), **settings
         )
+
+
+class _Modelled(_Command):
+    """A :class:`_Command` that exposes the model it was built on."""
+
+    def __init__(self, rest, good, model):
+        super().__init__(rest, good)
+        self.model = model
+
+
+def test_prior_weight_centres_each_refit_on_the_last_accepted_model(arm_data, monkeypatch):
+    import softkoop.path_identification as pid
+
+    arm, Y, U = arm_data
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        chains = KinematicChains.from_rod_model(arm, Y)
+    rest = np.array(arm.simulator().y, dtype=float)
+    target = arm.simulate(np.repeat(np.r_[np.zeros(5), np.full(5, 0.5)][None], 300, axis=0)).y[-1]
+    plant = _ReachPlant(rest, 10.0)  # every reference held
+    refits = []
+
+    def refit(prior, Yd, Ud, *, weight):
+        refits.append((prior, weight, len(Yd)))
+        return f"refit {len(refits)} of {prior}"
+
+    monkeypatch.setattr(pid, "prior_centred_refit", refit)
+    built = []
+
+    def factory(Yd, Ud, r, model=None):
+        built.append(model)
+        return _Modelled(rest, True, "open loop" if model is None else model)
+
+    settings = dict(
+        start=0.5, step=0.25, runs_per_step=1, run_steps=40, ramp_steps=10, approach_steps=30,
+        noise=0.0, radius_m=0.05, min_window=3, accept_m=1e-3, input_bound=10.0,
+    )  # fmt: skip
+    res = path_identification(plant, chains, target, factory, (Y, U), prior_weight=0.1, **settings)
+    assert [s["accepted"] for s in res.steps] == [True, True, True]
+    # the first model is the factory's own fit; each later one the refit of the newest windows
+    # centred on the model of the step before
+    assert built == [None, "refit 1 of open loop", "refit 2 of refit 1 of open loop"]
+    assert [(p, w) for p, w, _ in refits] == [("open loop", 0.1), ("refit 1 of open loop", 0.1)]
+    assert res.model == built[-1] and res.info["prior_weight"] == 0.1
+    with pytest.raises(TypeError, match="model"):  # the prior needs the controllers' model
+        path_identification(
+            plant, chains, target, lambda *a, **k: _Command(rest, True), (Y, U),
+            prior_weight=0.1, **settings,
+        )  # fmt: skip
+    with pytest.raises(ValueError, match="prior_weight"):
+        path_identification(plant, chains, target, factory, (Y, U), prior_weight=-1.0)

@@ -115,3 +115,24 @@ def test_path_local_data_warns_when_it_falls_back_to_the_open_loop_data(monkeypa
     with pytest.warns(UserWarning, match="falls back to the open-loop data"):
         local, res, via = path_local_data(None, arm, data, data[0][1][-1], seed=0)
     assert local is data and res is rejected and via is None
+
+
+def test_path_local_data_passes_the_prior_of_the_prior_option(monkeypatch):
+    import softkoop.path_identification as pid
+    from softkoop.tasks.robustness_models import PATH_PRIOR_WEIGHT, path_local_data
+
+    arm = rod.soft_arm(n_elements=6)
+    data = piecewise_data(arm, n_runs=2, n_levels=2, hold=10, amplitude=0.3, seed=2)
+    seen = {}
+
+    def fake(*a, **k):
+        seen.update(k)
+        return pid.PathIdentification(Y=data[0], U=data[1], reached_alpha=1.0, steps=[])
+
+    monkeypatch.setattr(pid, "path_identification", fake)
+    path_local_data(None, arm, data, data[0][1][-1], seed=0, option="kinematic_path_prior")
+    assert seen["prior_weight"] == PATH_PRIOR_WEIGHT
+    path_local_data(None, arm, data, data[0][1][-1], seed=0)
+    assert seen["prior_weight"] is None
+    with pytest.raises(ValueError, match="option"):
+        path_local_data(None, arm, data, data[0][1][-1], seed=0, option="kinematic")
