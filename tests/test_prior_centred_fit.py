@@ -96,14 +96,35 @@ def test_refit_limits_are_the_plain_fit_and_the_prior(arm_model):
     # the delay-shift rows are exact, and an overwhelming weight returns the prior
     nq = model.inner.n_outputs
     np.testing.assert_array_equal(again.inner.A[nq:], model.inner.A[nq:])
-    other = [y + 1e-3 * np.sin(np.arange(len(y)))[:, None] for y in Y]
-    heavy = prior_centred_refit(model, other, U, weight=1e8)
-    np.testing.assert_allclose(heavy.inner.A, model.inner.A, atol=1e-6)
+    # an overwhelming weight on other data returns the prior, in the new data's scalers
+    heavy = prior_centred_refit(model, Y[:3], U[:3], weight=1e8)
     assert heavy.info["identifier"] == "prior_centred_refit"
-    # it predicts like a model: the refit of the same data reproduces the prior's rollout
-    z0 = model.lift(Y[0][:2], U[0][:1])
-    u = model.u_scaler.transform(U[0][1:40])
-    np.testing.assert_allclose(again.simulate(z0, u), model.simulate(z0, u), atol=1e-3)
+    assert np.abs(heavy.inner.y_scaler.centre - model.inner.y_scaler.centre).max() > 1e-5
+    y_hist, u_hist, u_run = Y[0][:2], U[0][:1], U[0][1:60]
+    np.testing.assert_allclose(
+        heavy.predict(y_hist, u_hist, u_run), model.predict(y_hist, u_hist, u_run), atol=1e-6
+    )
+
+
+def test_in_coordinates_is_the_same_model_in_other_scalers(arm_model):
+    from softkoop.linear_model import AffineScaler
+    from softkoop.prior_centred_fit import in_coordinates
+
+    arm, Y, U, model = arm_model
+    inner = model.inner
+    rng = np.random.default_rng(3)
+    ys = AffineScaler(
+        inner.y_scaler.centre + rng.normal(0, 0.1, inner.n_outputs),
+        inner.y_scaler.half_range * rng.uniform(0.2, 3.0, inner.n_outputs),
+    )
+    us = AffineScaler(rng.normal(0, 0.1, inner.n_inputs), rng.uniform(0.1, 2.0, inner.n_inputs))
+    moved = in_coordinates(inner, ys, us)
+    assert np.abs(moved.A - inner.A).max() > 1e-2  # other coordinates, other matrices
+    q = model.chains.encode(Y[1])
+    args = (q[:2], U[1][:1], U[1][1:80])
+    np.testing.assert_allclose(moved.predict(*args), inner.predict(*args), atol=1e-9)
+    with pytest.raises(ValueError, match="y_scaler"):
+        in_coordinates(inner, us, ys)
 
 
 def test_bad_input_names_the_argument(arm_model):

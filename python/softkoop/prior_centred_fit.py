@@ -26,7 +26,7 @@ import scipy.linalg
 
 from softkoop._validation import as_array, positive_float
 
-__all__ = ["prior_centred_lstsq", "prior_centred_refit"]
+__all__ = ["in_coordinates", "prior_centred_lstsq", "prior_centred_refit"]
 
 
 def prior_centred_lstsq(X, T, prior, weight) -> np.ndarray:
@@ -59,12 +59,13 @@ def prior_centred_lstsq(X, T, prior, weight) -> np.ndarray:
 
 
 def prior_centred_refit(prior, Y, U, *, weight: float):
-    """Refit the learned rows of a kinematic EDMD model on new data, centred on ``prior``.
+    """Refit a kinematic EDMD model on new data, centred on ``prior`` instead of on zero.
 
-    The refit keeps the prior's scalers, dictionary, chains and read-out, so its coefficients
-    are in the same coordinates as the prior's; only the rows predicting the current
-    coordinates q_{k+1} are refitted (the delay-shift rows and the constant stay exact, the
-    structure of :class:`softkoop.edmd.EDMD` with ``structured=True``).
+    The refit is in the coordinates of a plain fit of the new data (its scalers of q, u and y,
+    fitted on them, and its read-out), so that it differs from that fit only by the prior; the
+    prior is carried into them exactly (:func:`in_coordinates`). Only the rows predicting the
+    current coordinates q_{k+1} are refitted (the delay-shift rows and the constant stay exact,
+    the structure of :class:`softkoop.edmd.EDMD` with ``structured=True``).
 
     Parameters
     ----------
@@ -85,7 +86,7 @@ def prior_centred_refit(prior, Y, U, *, weight: float):
     KinematicModel, with ``info["identifier"] == "prior_centred_refit"``.
     """
     from softkoop.edmd import _trajectory_list
-    from softkoop.kinematic_model import KinematicModel
+    from softkoop.kinematic_model import KinematicEDMD, KinematicModel
     from softkoop.linear_model import DictionaryLift, LinearModel
 
     inner = getattr(prior, "inner", None)
@@ -107,7 +108,7 @@ def prior_centred_refit(prior, Y, U, *, weight: float):
     if len(Ys) != len(Us):
         raise ValueError(f"U: {len(Us)} trajectories for {len(Ys)} in Y")
     d, nq = inner.n_delays, inner.n_outputs
-    X, T = [], []
+    pairs = []
     for i, (y, u) in enumerate(zip(Ys, Us)):
         if u.shape[0] == y.shape[0] - 1:
             u = np.vstack([u, u[-1:]])
@@ -116,36 +117,96 @@ def prior_centred_refit(prior, Y, U, *, weight: float):
                 f"U[{i}]: expected {y.shape[0]} or {y.shape[0] - 1} rows for Y[{i}], got "
                 f"{u.shape[0]}"
             )
-        if y.shape[0] < d + 2:
-            continue  # no snapshot pair in so short a window
-        Z = inner.lift_trajectory(prior.chains.encode(y), u)  # z_k, k = d .. T - 1
-        X.append(np.hstack([Z[:-1], inner.u_scaler.transform(u[d:-1])]))
-        T.append(Z[1:, :nq])  # the first block of ψ_{k+1} is the scaled q_{k+1}
-    if not X:
+        if y.shape[0] >= d + 2:  # at least one snapshot pair
+            pairs.append((y, u))
+    if not pairs:
         raise ValueError(f"Y: no trajectory has the {d + 2} samples of one snapshot pair")
+    # the new data's coordinates: the scalers (and the read-out) of their plain fit
+    plain = KinematicEDMD(prior.chains, delays=d, degree=1, alpha=1e-9).fit(*zip(*pairs)).model_
+    new = plain.inner
+    carried = in_coordinates(inner, new.y_scaler, new.u_scaler)
+    X, T = [], []
+    for y, u in pairs:
+        Z = new.lift_trajectory(prior.chains.encode(y), u)  # z_k, k = d .. T - 1
+        X.append(np.hstack([Z[:-1], new.u_scaler.transform(u[d:-1])]))
+        T.append(Z[1:, :nq])  # the first block of ψ_{k+1} is the scaled q_{k+1}
     X, T = np.vstack(X), np.vstack(T)
-    A, B = np.array(inner.A), np.array(inner.B)
-    theta0 = np.hstack([A[:nq], B[:nq]]).T
+    A, B = np.array(new.A), np.array(new.B)
+    theta0 = np.hstack([carried.A[:nq], carried.B[:nq]]).T
     theta = prior_centred_lstsq(X, T, theta0, weight * X.shape[0] * _regressor_scale(X))
     A[:nq], B[:nq] = theta[: A.shape[1]].T, theta[A.shape[1] :].T
     new_inner = LinearModel(
         A,
         B,
-        inner.C,
-        y_scaler=inner.y_scaler,
-        u_scaler=inner.u_scaler,
-        lift=lift,
+        new.C,
+        y_scaler=new.y_scaler,
+        u_scaler=new.u_scaler,
+        lift=new.lifter,
         n_delays=d,
         info={"identifier": "prior_centred_refit", "weight": weight, "n_pairs": X.shape[0]},
     )
     return KinematicModel(
         new_inner,
         prior.chains,
-        prior.y_scaler,
+        plain.y_scaler,
         readout=prior.readout,
-        C_lin=prior.C_lin,
+        C_lin=plain.C_lin,
         info={**prior.info, "identifier": "prior_centred_refit", "weight": weight},
     )
+
+
+def in_coordinates(model, y_scaler, u_scaler):
+    """The same linear model in other scalers: a LinearModel whose rollouts in physical units
+    equal ``model``'s.
+
+    ``model`` is a :class:`~softkoop.linear_model.LinearModel` with a degree-1
+    :class:`~softkoop.linear_model.DictionaryLift` (ψ = [y_k, …, y_{k−d}, u_{k−1}, …, u_{k−d}, 1]
+    scaled); ``y_scaler`` and ``u_scaler`` are the new
+    :class:`~softkoop.linear_model.AffineScaler` of its outputs and inputs. With ψ' = Tψ (T
+    channel-wise affine, its offsets on the constant feature) and u = g u' + f in the old
+    scaling: A' = T A T⁻¹ + T B f e_1ᵀ (e_1 the constant feature), B' = T B diag(g).
+    """
+    from softkoop.linear_model import LinearModel
+
+    d, p, m = model.n_delays, model.n_outputs, model.n_inputs
+    oy, ou = model.y_scaler, model.u_scaler
+    if y_scaler.size != p or u_scaler.size != m:
+        raise ValueError(
+            f"y_scaler, u_scaler: expected sizes {p} and {m}, got {y_scaler.size} and "
+            f"{u_scaler.size}"
+        )
+    sy, fy = (
+        oy.half_range / y_scaler.half_range,
+        (oy.centre - y_scaler.centre) / y_scaler.half_range,
+    )
+    su, fu = (
+        ou.half_range / u_scaler.half_range,
+        (ou.centre - u_scaler.centre) / u_scaler.half_range,
+    )
+    s = np.concatenate([np.tile(sy, d + 1), np.tile(su, d), [1.0]])
+    off = np.concatenate([np.tile(fy, d + 1), np.tile(fu, d), [0.0]])
+    if s.size != model.n_state:
+        raise ValueError(
+            f"model: its state has {model.n_state} features, a degree-1 dictionary of "
+            f"{d} delays has {s.size}"
+        )
+    T = np.diag(s)
+    T[:, -1] += off
+    T_inv = np.diag(1.0 / s)
+    T_inv[:, -1] -= off / s
+    g = u_scaler.half_range / ou.half_range  # u_old = g u_new + f
+    f = (u_scaler.centre - ou.centre) / ou.half_range
+    A = T @ model.A @ T_inv
+    A[:, -1] += T @ (model.B @ f)
+    B = (T @ model.B) * g[None, :]
+    C = np.zeros((p, model.n_state))
+    C[:, :p] = np.eye(p)  # the selection read-out of the structured fit
+    if not np.allclose(model.C, C):
+        raise ValueError("model: expected the selection read-out C = [I 0]")
+    return LinearModel(
+        A, B, C, y_scaler=y_scaler, u_scaler=u_scaler, lift=model.lifter, n_delays=d,
+        info=dict(model.info),
+    )  # fmt: skip
 
 
 def _regressor_scale(X) -> np.ndarray:
