@@ -156,13 +156,20 @@ class _Command:
         return r if self.good else self.rest
 
 
-def test_rejection_retry_halving_and_the_min_step_stop(arm_data):
+@pytest.fixture(scope="module")
+def bent_arm(arm_data):
+    """The arm, its data, chains, rest shape and a planar bend target (p,) [m]."""
     arm, Y, U = arm_data
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         chains = KinematicChains.from_rod_model(arm, Y)
     rest = np.array(arm.simulator().y, dtype=float)
     target = arm.simulate(np.repeat(np.r_[np.zeros(5), np.full(5, 0.5)][None], 300, axis=0)).y[-1]
+    return arm, Y, U, chains, rest, target
+
+
+def test_rejection_retry_halving_and_the_min_step_stop(bent_arm):
+    arm, Y, U, chains, rest, target = bent_arm
 
     def reach(alpha):
         r = kinematic_path_reference(chains, rest, target, alpha)
@@ -221,15 +228,10 @@ class _Modelled(_Command):
         self.model = model
 
 
-def test_prior_weight_centres_each_refit_on_the_last_accepted_model(arm_data, monkeypatch):
+def test_prior_weight_centres_each_refit_on_the_last_accepted_model(bent_arm, monkeypatch):
     import softkoop.path_identification as pid
 
-    arm, Y, U = arm_data
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        chains = KinematicChains.from_rod_model(arm, Y)
-    rest = np.array(arm.simulator().y, dtype=float)
-    target = arm.simulate(np.repeat(np.r_[np.zeros(5), np.full(5, 0.5)][None], 300, axis=0)).y[-1]
+    arm, Y, U, chains, rest, target = bent_arm
     plant = _ReachPlant(rest, 10.0)  # every reference held
     refits = []
 
@@ -242,18 +244,18 @@ def test_prior_weight_centres_each_refit_on_the_last_accepted_model(arm_data, mo
 
     def factory(Yd, Ud, r, model=None):
         built.append(model)
-        return _Modelled(rest, True, "open loop" if model is None else model)
+        return _Modelled(rest, True, "own fit" if model is None else model)
 
     settings = dict(
-        start=0.5, step=0.25, runs_per_step=1, run_steps=40, ramp_steps=10, approach_steps=30,
+        start=0.25, step=0.25, runs_per_step=1, run_steps=40, ramp_steps=10, approach_steps=30,
         noise=0.0, radius_m=0.05, min_window=3, accept_m=1e-3, input_bound=10.0,
     )  # fmt: skip
     res = path_identification(plant, chains, target, factory, (Y, U), prior_weight=0.1, **settings)
-    assert [s["accepted"] for s in res.steps] == [True, True, True]
-    # the first model is the factory's own fit; each later one the refit of the newest windows
-    # centred on the model of the step before
-    assert built == [None, "refit 1 of open loop", "refit 2 of refit 1 of open loop"]
-    assert [(p, w) for p, w, _ in refits] == [("open loop", 0.1), ("refit 1 of open loop", 0.1)]
+    assert [s["accepted"] for s in res.steps] == [True] * 4
+    # the open-loop model and the first local model are the factory's own fits; each later one
+    # the refit of the newest windows centred on the local model of the step before
+    assert built == [None, None, "refit 1 of own fit", "refit 2 of refit 1 of own fit"]
+    assert [(p, w) for p, w, _ in refits] == [("own fit", 0.1), ("refit 1 of own fit", 0.1)]
     assert res.model == built[-1] and res.info["prior_weight"] == 0.1
     with pytest.raises(TypeError, match="model"):  # the prior needs the controllers' model
         path_identification(

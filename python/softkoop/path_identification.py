@@ -27,8 +27,8 @@ This module walks there instead (a continuation in the kinematic coordinates q o
 5. a model refitted on closed-loop windows can be worse than the model that collected them: a
    step whose runs no longer hold the last accepted shape during their approach (median error
    ≥ ``accept_m``) is retried once on the model of the last accepted step;
-6. optionally (``prior_weight``) each refit after the first accepted step is centred on the
-   coefficients of the last accepted step's model instead of on zero
+6. optionally (``prior_weight``) each refit after the first accepted local model is centred
+   on the coefficients of the last accepted step's model instead of on zero
    (:func:`softkoop.prior_centred_fit.prior_centred_refit`): the directions the closed-loop
    windows hardly excite (the inputs move mostly along the feedback) keep the model that held
    the shape, the others follow the new windows;
@@ -239,9 +239,10 @@ def path_identification(
     input_bound : float
         Inputs are clipped to [−bound, bound] after the exploration noise.
     prior_weight : float, optional
-        Centre each refit on the last accepted step's model with this precision per snapshot
-        pair (``weight`` of :func:`softkoop.prior_centred_fit.prior_centred_refit`, scaled
-        coordinates); default None: each refit is the factory's own fit of the windows.
+        Centre each refit on the last accepted step's model, when that is a local model (not
+        the open-loop one), with this relative precision (``weight`` of
+        :func:`softkoop.prior_centred_fit.prior_centred_refit`); default None: each refit is
+        the factory's own fit of the windows.
     progress : callable, optional
         ``progress(message)`` after each step.
 
@@ -299,7 +300,9 @@ def path_identification(
         model = None  # None: the factory fits the data itself
         if retry:
             data, model = held_data, held_model
-        elif prior_weight is not None and held_model is not None:
+        elif prior_weight is not None and held_model is not None and held_data[0] is not Y0:
+            # centred on a local model only: the open-loop model's coefficients in what the
+            # windows do not excite are the global dynamics, not the shape's
             model = prior_centred_refit(held_model, *data, weight=prior_weight)
         q_alpha = q0 + alpha * (q1 - q0)  # the perturbations are drawn around it in q
         r_alpha = kinematic_path_reference(chains, rest, reference, alpha)
