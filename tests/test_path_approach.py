@@ -73,3 +73,30 @@ def test_bad_schedule_and_a_foreign_reference_raise(shapes):
         ctrl.control(rest, via)  # a shape off the ramp from rest to the reference
     with pytest.raises(ValueError, match="reference"):
         ctrl.control(rest, rest + 2.0 * (ref - rest))  # beyond the reference
+
+
+def test_the_kinematic_ramp_from_rest_is_linear_in_q(shapes):
+    chains, rest, via, ref = shapes
+    q_rest, q_via, q_ref = chains.encode(rest), chains.encode(via), chains.encode(ref)
+    ctrl = PathApproach(
+        _Recorder(), chains, rest, ref, via=via, approach_steps=10, ramp_steps=4, ramp="kinematic"
+    )
+    np.testing.assert_allclose(
+        chains.encode(ctrl.reference_at(1)), q_rest + 0.5 * (q_via - q_rest), atol=1e-9
+    )
+    np.testing.assert_allclose(ctrl.reference_at(5), via)
+    mid = chains.encode(ctrl.reference_at(11))  # the move to the reference: along q as before
+    np.testing.assert_allclose(mid, q_via + 0.5 * (q_ref - q_via), atol=1e-9)
+    plain = PathApproach(_Recorder(), chains, rest, ref, ramp_steps=4, ramp="kinematic")
+    np.testing.assert_allclose(
+        chains.encode(plain.reference_at(0)), q_rest + 0.25 * (q_ref - q_rest), atol=1e-9
+    )
+    # the segments keep their lengths along the kinematic ramp, not along the positions' one
+    seg = lambda y: np.linalg.norm(np.diff(y.reshape(-1, 3), axis=0), axis=1)  # noqa: E731
+    lin = PathApproach(_Recorder(), chains, rest, ref, ramp_steps=4)
+    assert (
+        np.abs(seg(plain.reference_at(1)) - seg(rest)).max()
+        < np.abs(seg(lin.reference_at(1)) - seg(rest)).max()
+    )
+    with pytest.raises(ValueError, match="ramp"):
+        PathApproach(_Recorder(), chains, rest, ref, ramp="spline")

@@ -13,7 +13,9 @@ built from the task's reference (which the controller knows) and the rest shape 
 * then it moves from ``via`` to the task's reference linearly in the kinematic coordinates q
   over ``ramp_steps`` and stays there.
 
-Without ``via`` it is the plain ramp from rest to the reference.
+Without ``via`` it is the plain ramp from rest to the reference. With ``ramp="kinematic"`` the
+ramps from rest are linear in q too: a strongly bent shape's midpoint with the rest shape in
+positions has shortened segments (no shape of the rod), its midpoint in q is a half bend.
 """
 
 from __future__ import annotations
@@ -41,6 +43,9 @@ class PathApproach:
         rest).
     approach_steps, ramp_steps : int
         Samples of the hold phase (ramp included) and of each ramp.
+    ramp : {"positions", "kinematic"}
+        How the ramps from rest interpolate: linearly in positions or in the kinematic
+        coordinates q (module docstring).
     """
 
     def __init__(
@@ -53,7 +58,11 @@ class PathApproach:
         via=None,
         approach_steps: int = 150,
         ramp_steps: int = 30,
+        ramp: str = "positions",
     ):
+        if ramp not in ("positions", "kinematic"):
+            raise ValueError(f"ramp: expected 'positions' or 'kinematic', got {ramp!r}")
+        self.ramp = ramp
         p = int(chains.n_outputs)
         self.controller, self.chains = controller, chains
         self.rest = as_array(rest, "rest", shape=(p,)).copy()
@@ -67,6 +76,7 @@ class PathApproach:
                 f"ramp to via must end before the move to the reference), got {approach_steps}"
             )
         self._q1 = chains.encode(self.reference)
+        self._q_rest = chains.encode(self.rest)
         self._q_via = None if self.via is None else chains.encode(self.via)
         self._k = 0
 
@@ -74,14 +84,20 @@ class PathApproach:
         """The scheduled reference (p,) [m] of sample k of a run."""
         first = 0 if self.via is None else self.approach_steps
         if k < first:
-            s = min(1.0, (k + 1) / self.ramp_steps)
-            return self.rest + s * (self.via - self.rest)
+            return self._from_rest(min(1.0, (k + 1) / self.ramp_steps), self.via, self._q_via)
         s = min(1.0, (k + 1 - first) / self.ramp_steps)
         if s >= 1.0:
             return self.reference
         if not first:
-            return self.rest + s * (self.reference - self.rest)
+            return self._from_rest(s, self.reference, self._q1)
         return self.chains.decode(self._q_via + s * (self._q1 - self._q_via))
+
+    def _from_rest(self, s, shape, q_shape):
+        if s >= 1.0:
+            return shape
+        if self.ramp == "positions":
+            return self.rest + s * (shape - self.rest)
+        return self.chains.decode(self._q_rest + s * (q_shape - self._q_rest))
 
     def control(self, y_measured, reference=None) -> np.ndarray:
         """Input u_k (m,) from the measured outputs y_k (p,).

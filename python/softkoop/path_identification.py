@@ -194,6 +194,7 @@ def path_identification(
     max_steps: int = 40,
     input_bound: float = 1.0,
     prior_weight: float | None = None,
+    approach_ramp: str = "positions",
     progress: Callable[[str], None] | None = None,
 ) -> PathIdentification:
     """Closed-loop identification along the kinematic path to ``reference`` (module docstring).
@@ -243,6 +244,9 @@ def path_identification(
         the open-loop one), with this relative precision (``weight`` of
         :func:`softkoop.prior_centred_fit.prior_centred_refit`); default None: each refit is
         the factory's own fit of the windows.
+    approach_ramp : {"positions", "kinematic"}
+        How each run's ramp from rest interpolates (``ramp`` of
+        :class:`~softkoop.path_approach.PathApproach`).
     progress : callable, optional
         ``progress(message)`` after each step.
 
@@ -333,6 +337,7 @@ def path_identification(
                 via=kinematic_path_reference(chains, rest, reference, reached) if first else None,
                 approach_steps=first,
                 ramp_steps=ramp_steps,
+                ramp=approach_ramp,
             )
             Y, U, bad = _run(sim, run, first + run_steps, noise, bound, rng)
             diverged += bad
@@ -405,6 +410,7 @@ def path_identification(
             "keep_windows": keep_windows,
             "accept_m": accept_m,
             "prior_weight": prior_weight,
+            "approach_ramp": approach_ramp,
         },
         model=held_model,
     )

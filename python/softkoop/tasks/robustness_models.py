@@ -47,7 +47,9 @@ __all__ = [
 # "kinematic_path": kinematic_guarded on a local model of closed-loop identification rounds
 # along a path of references from rest to the task's reference (softkoop.path_identification);
 # "kinematic_path_prior": the same with each refit centred on the last accepted step's model
-# (softkoop.prior_centred_fit, precision PATH_PRIOR_WEIGHT per pair) instead of the ridge.
+# (softkoop.prior_centred_fit, precision PATH_PRIOR_WEIGHT per pair) instead of the ridge;
+# "kinematic_path_qramp": kinematic_path whose runs (and task run) ramp from rest along the
+# kinematic coordinates instead of the positions (softkoop.path_approach.PathApproach ramp).
 CONTROLLERS = (
     "model_only",
     "input_bias_model",
@@ -65,6 +67,7 @@ CONTROLLERS = (
     "kinematic_sensor_noise",
     "kinematic_path",
     "kinematic_path_prior",
+    "kinematic_path_qramp",
 )
 
 PATH_RIDGE = 1e-6  # the local model's ridge: a few short windows for many lifted states
@@ -72,7 +75,7 @@ PATH_RIDGE = 1e-6  # the local model's ridge: a few short windows for many lifte
 # windows: a direction with less than 1 % of the variance of the regressors it combines (the
 # inputs off the feedback, excited only by the ±0.02 dither) keeps the last accepted model
 PATH_PRIOR_WEIGHT = 1e-2
-PATH_OPTIONS = ("kinematic_path", "kinematic_path_prior")
+PATH_OPTIONS = ("kinematic_path", "kinematic_path_prior", "kinematic_path_qramp")
 
 
 @dataclass(frozen=True)
@@ -393,7 +396,8 @@ def path_local_data(
     ``kinematic_path`` controller of :func:`make_controller` on the current data, with the
     dictionary of ``fit``, starting from the task-agnostic ``data`` = (Ys, Us)).
 
-    ``option`` "kinematic_path_prior" centres each refit on the last accepted step's model
+    ``option`` "kinematic_path_qramp" ramps each run from rest along q; "kinematic_path_prior"
+    centres each refit on the last accepted step's model
     (``prior_weight`` = ``PATH_PRIOR_WEIGHT``; the task controller then uses ``result.model``).
 
     Returns ``((Ys, Us), result, via)``: the data of the last accepted step's model (local
@@ -431,6 +435,7 @@ def path_local_data(
         data,
         seed=seed,
         prior_weight=PATH_PRIOR_WEIGHT if option == "kinematic_path_prior" else None,
+        approach_ramp=_approach_ramp(option),
         progress=progress,
     )
     below = [s["alpha"] for s in res.steps if s["accepted"] and s["alpha"] < 1.0]
@@ -461,7 +466,19 @@ def path_controller(fit, data, *, rod_model, reference, via, option="kinematic_p
     ctrl = make_controller(
         fit, data, option=option, rod_model=rod_model, reference=reference, model=model
     )
-    return PathApproach(ctrl, ctrl.chains, rest_outputs(rod_model), reference, via=via)
+    return PathApproach(
+        ctrl,
+        ctrl.chains,
+        rest_outputs(rod_model),
+        reference,
+        via=via,
+        ramp=_approach_ramp(option),
+    )
+
+
+def _approach_ramp(option: str) -> str:
+    """The ramp from rest of a path option's runs (:class:`softkoop.path_approach.PathApproach`)."""
+    return "kinematic" if option == "kinematic_path_qramp" else "positions"
 
 
 def adapt_figures(ctrl) -> dict:
