@@ -135,3 +135,24 @@ def test_kinematic_local_velocity_option_adapts_the_sensor_noise_controller(smal
     assert len(ctrl.adapt_timings["rls"]) == len(ctrl.local.history) == 3
     assert ctrl.n_updates == ctrl.local.n_accepted == len(ctrl.adapt_timings["rebuild"])
     assert ctrl.controller.inner.model is ctrl.local.model
+
+
+def test_path_local_data_passes_the_prior_of_the_prior_option(monkeypatch):
+    import softkoop.path_identification as pid
+    from softkoop.tasks.robustness_models import PATH_PRIOR_WEIGHT, path_local_data
+
+    arm = rod.soft_arm(n_elements=6)
+    data = piecewise_data(arm, n_runs=2, n_levels=2, hold=10, amplitude=0.3, seed=2)
+    seen = {}
+
+    def fake(*a, **k):
+        seen.update(k)
+        return pid.PathIdentification(Y=data[0], U=data[1], reached_alpha=1.0, steps=[])
+
+    monkeypatch.setattr(pid, "path_identification", fake)
+    path_local_data(None, arm, data, data[0][1][-1], seed=0, option="kinematic_path_prior")
+    assert seen["prior_weight"] == PATH_PRIOR_WEIGHT
+    path_local_data(None, arm, data, data[0][1][-1], seed=0)
+    assert seen["prior_weight"] is None
+    with pytest.raises(ValueError, match="option"):
+        path_local_data(None, arm, data, data[0][1][-1], seed=0, option="kinematic")
