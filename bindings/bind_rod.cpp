@@ -136,6 +136,7 @@ py::dict implicit_stats_dict(const rod::ImplicitStats& st) {
   d["jacobians"] = st.jacobians;
   d["residuals"] = st.residuals;
   d["min_dt"] = st.min_dt;
+  d["max_error"] = st.max_error;
   return d;
 }
 
@@ -583,12 +584,13 @@ void bind_rod(py::module_& root) {
            py::arg("system"), py::arg("integrator") = "midpoint",
            py::arg("rosenbrock_refresh") = 10, py::keep_alive<1, 2>(),
            "integrator: 'midpoint' (implicit midpoint rule, Newton) or 'rosenbrock' (the\n"
-           "two-stage Rosenbrock-W method ROS2 at fixed steps dt, lone rods without joints;\n"
+           "two-stage Rosenbrock-W method ROS2, steps of dt under an error control, lone rods\n"
+           "without joints;\n"
            "rosenbrock_refresh: steps between refreshes of its matrix).")
       .def_property_readonly(
           "stats", [](const rod::ImplicitMidpoint& im) { return implicit_stats_dict(im.stats()); },
           "Counters since construction: steps, rejected, newton_iterations, jacobians, "
-          "residuals, min_dt.");
+          "residuals, min_dt, max_error (Rosenbrock-W: largest error estimate of an accepted step).");
 
   m.def(
       "simulate",

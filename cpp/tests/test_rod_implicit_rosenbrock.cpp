@@ -81,3 +81,40 @@ TEST(RosenbrockW, RefusesSeveralRodsNamingTheIntegrator) {
     EXPECT_NE(std::string(e.what()).find("integrator='rosenbrock'"), std::string::npos) << e.what();
   }
 }
+
+TEST(RosenbrockW, AnErrorEstimateAboveOneShrinksTheStepAndRaisesBelowTheMinimum) {
+  // Tolerances 2000x below the defaults, far below the first-order error of a step of dt on the
+  // bending arm: the steps of dt fail with a fresh matrix. With room to shrink, the steps are halved (counted as rejected) and
+  // the run stays finite; without it (min_dt_fraction = 1) the first step raises, naming the
+  // estimate, the rod and the time.
+  double u[10];
+  for (double& v : u) v = 0.3;
+  const double dt = 1e-3;
+  ImplicitOptions opt;
+  opt.integrator = ImplicitOptions::Integrator::RosenbrockW;
+  opt.rosenbrock_atol_q = 1e-7;
+  opt.rosenbrock_atol_p = 1e-4;
+  opt.rosenbrock_rtol = 0.0;
+  {
+    RodSystem s = clamped_muscle_arm(kElems, 80.0, dt, u);
+    ImplicitMidpoint im(s, opt);
+    im.advance(0.002, dt);
+    EXPECT_GT(im.stats().rejected, 0);
+    EXPECT_LT(im.stats().min_dt, dt);
+    EXPECT_LE(im.stats().max_error, 1.0);
+    EXPECT_TRUE(s.rods()[0].position.allFinite());
+  }
+  opt.min_dt_fraction = 1.0;
+  RodSystem s = clamped_muscle_arm(kElems, 80.0, dt, u);
+  ImplicitMidpoint im(s, opt);
+  try {
+    im.advance(0.002, dt);
+    FAIL() << "expected SimulationDiverged";
+  } catch (const SimulationDiverged& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("error estimate"), std::string::npos) << m;
+    EXPECT_NE(m.find("rod 0"), std::string::npos) << m;
+    EXPECT_NE(m.find("t = 0 s"), std::string::npos) << m;
+  }
+  EXPECT_EQ(im.stats().steps, 0);
+}

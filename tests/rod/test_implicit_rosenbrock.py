@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import softkoop.rod as rod
+from softkoop import SimulationDiverged
 from softkoop._core import rod as core
 
 
@@ -107,3 +108,23 @@ def test_bad_integrator_and_refresh_are_named():
         core.ImplicitStepper(s, integrator="radau")
     with pytest.raises(ValueError, match="rosenbrock_refresh"):
         core.ImplicitStepper(s, integrator="rosenbrock", rosenbrock_refresh=0)
+
+
+def test_a_frozen_matrix_on_the_arm_is_refreshed_by_the_error_control_not_returned_metres_off():
+    # The soft arm (u = 0.3) at dt = 1e-3 with the initial state's matrix kept for the run: the
+    # stale matrix lets the bent arm drift by more than a metre within 0.19 s, and neither
+    # divergence bound sees it. The embedded error estimate must reject those steps (refresh,
+    # then shrink) so that the result either stays near the midpoint rule's (0.2 mm from the
+    # converged explicit engine here) or raises naming the estimate.
+    base = rod.soft_arm(sample_dt=0.01)
+    U = np.full((19, base.n_inputs), 0.3)
+    ref, _ = _run(base, 1e-3, 19, "midpoint", U=U)
+    try:
+        frozen, stats = _run(base, 1e-3, 19, "rosenbrock", refresh=2**31 - 1, U=U)
+    except SimulationDiverged as e:
+        assert "error estimate" in str(e), str(e)
+        return
+    assert stats["rejected"] > 0 and stats["jacobians"] > 1, stats
+    assert stats["max_error"] <= 1.0, stats
+    assert _err(frozen, ref) < 0.1, (_err(frozen, ref), stats)
+

@@ -102,6 +102,8 @@ ImplicitMidpoint::ImplicitMidpoint(RodSystem& sys, const ImplicitOptions& opt)
   require(opt.min_dt_fraction > 0 && opt.min_dt_fraction <= 1,
           "implicit stepper: min_dt_fraction must be in (0, 1]");
   require(opt.rosenbrock_refresh >= 1, "implicit stepper: rosenbrock_refresh must be >= 1");
+  require(opt.rosenbrock_atol_q > 0 && opt.rosenbrock_atol_p > 0 && opt.rosenbrock_rtol >= 0,
+          "implicit stepper: Rosenbrock tolerances must be atol_q > 0, atol_p > 0, rtol >= 0");
   for (int ri = 0; ri < sys.n_rods(); ++ri) {
     const Rod& rod = sys.rods()[ri];
     Block b;
@@ -572,14 +574,7 @@ void ImplicitMidpoint::advance(double span, double dt) {
       continue;
     }
     ++stats_.rejected;
-    // restore the start state (an attempt leaves the rod at its last midpoint evaluation)
-    for (const Block& b : blocks_) {
-      Rod& rod = sys_.rods()[b.rod];
-      rod.position = b.x0;
-      rod.velocity = b.v0;
-      rod.omega = b.w0;
-      rod.director = b.q0;
-    }
+    restore_base();  // an attempt leaves the rod at its last midpoint evaluation
     h_ = 0.5 * h;
     since_shrink_ = 0;
     jac_valid_ = false;
@@ -598,6 +593,16 @@ void ImplicitMidpoint::advance(double span, double dt) {
     }
   }
   sys_.set_time(t_end);
+}
+
+void ImplicitMidpoint::restore_base() {
+  for (const Block& b : blocks_) {
+    Rod& rod = sys_.rods()[b.rod];
+    rod.position = b.x0;
+    rod.velocity = b.v0;
+    rod.omega = b.w0;
+    rod.director = b.q0;
+  }
 }
 
 void ImplicitMidpoint::refresh_workspace() {

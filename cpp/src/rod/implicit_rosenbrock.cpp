@@ -10,6 +10,10 @@
 // a banded system of the midpoint stepper's layout, bandwidth and scaling. Rotations follow the
 // midpoint stepper: the q part of an element is a rotation vector in the local frame, applied as
 // Q = R(h·k_q)·Q₀ (a Lie-group Runge–Kutta step; at order 2 no dexp correction is needed).
+// Error control: ŷ = yₙ + h k₁ is ROS2's embedded first-order solution for any W, so
+// yₙ₊₁ − ŷ = h/2 (k₁ + k₂) estimates the step's error; a stale matrix far from the Jacobian
+// shows there (the stiff modes are no longer damped) long before the state diverges. A step
+// whose estimate is above 1 is redone with a fresh matrix, then with half the step.
 #include <cmath>
 #include <sstream>
 
@@ -98,7 +102,7 @@ void ImplicitMidpoint::rosenbrock_matrix(double h) {
   }
 }
 
-void ImplicitMidpoint::rosenbrock_step(double h) {
+double ImplicitMidpoint::rosenbrock_step(double h) {
   if (!jac_valid_ || std::abs(jac_h_ - h) > 1e-9 * h || since_refresh_ >= opt_.rosenbrock_refresh)
     rosenbrock_matrix(h);
   ++since_refresh_;
@@ -153,25 +157,76 @@ void ImplicitMidpoint::rosenbrock_step(double h) {
        << " s produced a non-finite state; the rod diverged: lower dt";
     throw SimulationDiverged(os.str(), sys_.step_count(), t, 0);
   }
+  // Error estimate: yₙ₊₁ − (yₙ + h k₁) = h/2 (k₁ + k₂), weighted RMS over the free entries.
+  // Node entries (j − off) mod 6 < 3 are position / velocity, the others rotation increment /
+  // angular velocity (the rotation increment has no absolute value: atol only).
+  double sum = 0.0;
+  int count = 0;
+  const double aq = opt_.rosenbrock_atol_q, ap = opt_.rosenbrock_atol_p, rt = opt_.rosenbrock_rtol;
+  for (const Block& b : blocks_)
+    for (int j = b.off; j < b.off + 6 * b.ne + 3; ++j) {
+      if (fixed_[j]) continue;
+      const int local = j - b.off, c = local % 6;
+      const bool node = c < 3;
+      const int i = local / 6;
+      const double y0 = node ? b.v0(c, i) : b.w0(c - 3, i);
+      const double sp = ap + rt * std::max(std::abs(y0), std::abs(y0 + dp_[j]));
+      const double sq = node ? aq + rt * std::max(std::abs(b.x0(c, i)),
+                                                  std::abs(b.x0(c, i) + dq_[j]))
+                             : aq;
+      const double eq = 0.5 * h * (kq1_[j] + kq2_[j]) / sq;
+      const double ep = 0.5 * h * (kp1_[j] + kp2_[j]) / sp;
+      sum += eq * eq + ep * ep;
+      count += 2;
+    }
+  const double err = count > 0 ? std::sqrt(sum / count) : 0.0;
   // end state (constraints at t + h); the workspace is refreshed by the next evaluation
-  place_displaced(dq_.data(), dp_.data(), t + h);
+  if (err <= 1.0) place_displaced(dq_.data(), dp_.data(), t + h);
+  return err;
 }
 
 void ImplicitMidpoint::rosenbrock_advance(double span, double dt) {
   for (auto* v : {&kq1_, &kp1_, &kq2_, &kp2_, &rq_, &ra_, &dq_, &dp_})
     if (static_cast<int>(v->size()) != n_) v->assign(n_, 0.0);
+  if (!(h_ > 0) || h_ > dt) h_ = dt;
   const double t_end = sys_.time() + span;
+  const double h_min = dt * opt_.min_dt_fraction;
   double remaining = span;
   while (remaining > 1e-9 * dt) {
-    double h = std::min(dt, remaining);
+    double h = std::min(h_, remaining);
     if (remaining - h < 1e-9 * dt) h = remaining;  // no sliver step at the end
     set_base();
-    rosenbrock_step(h);
-    ++stats_.steps;
-    stats_.min_dt = stats_.min_dt > 0 ? std::min(stats_.min_dt, h) : h;
-    remaining -= h;
-    sys_.set_time(t_end - remaining);
-    sys_.set_step_count(sys_.step_count() + 1);
+    const double err = rosenbrock_step(h);
+    if (err <= 1.0) {
+      ++stats_.steps;
+      stats_.min_dt = stats_.min_dt > 0 ? std::min(stats_.min_dt, h) : h;
+      stats_.max_error = std::max(stats_.max_error, err);
+      remaining -= h;
+      sys_.set_time(t_end - remaining);
+      sys_.set_step_count(sys_.step_count() + 1);
+      if (h_ < dt && ++since_shrink_ >= opt_.grow_after) {
+        h_ = std::min(dt, 2.0 * h_);
+        since_shrink_ = 0;
+      }
+      continue;
+    }
+    ++stats_.rejected;
+    restore_base();
+    if (since_refresh_ > 1) {  // the matrix was not made at this state: redo with a fresh one
+      jac_valid_ = false;
+      continue;
+    }
+    h_ = 0.5 * h;
+    since_shrink_ = 0;
+    if (h_ < h_min) {
+      std::ostringstream os;
+      os << "integrator='rosenbrock': the error estimate of the step on rod 0";
+      if (!sys_.rod_name(0).empty()) os << " ('" << sys_.rod_name(0) << "')";
+      os << " at t = " << sys_.time() << " s is " << err
+         << " (> 1, weighted RMS) even with a fresh matrix and the minimum step " << h_min
+         << " s; the state may have diverged: check the forcing magnitudes, or lower dt";
+      throw SimulationDiverged(os.str(), sys_.step_count(), sys_.time(), 0);
+    }
   }
   sys_.set_time(t_end);
 }

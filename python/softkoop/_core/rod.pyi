@@ -169,13 +169,14 @@ class ImplicitStepper:
     def __init__(self, system: RodSystem, integrator: str = 'midpoint', rosenbrock_refresh: typing.SupportsInt | typing.SupportsIndex = 10) -> None:
         """
         integrator: 'midpoint' (implicit midpoint rule, Newton) or 'rosenbrock' (the
-        two-stage Rosenbrock-W method ROS2 at fixed steps dt, lone rods without joints;
+        two-stage Rosenbrock-W method ROS2, steps of dt under an error control, lone rods
+        without joints;
         rosenbrock_refresh: steps between refreshes of its matrix).
         """
     @property
     def stats(self) -> dict:
         """
-        Counters since construction: steps, rejected, newton_iterations, jacobians, residuals, min_dt.
+        Counters since construction: steps, rejected, newton_iterations, jacobians, residuals, min_dt, max_error (Rosenbrock-W: largest error estimate of an accepted step).
         """
 def simulate(system: RodSystem, U: numpy.ndarray, steps_per_sample: typing.SupportsInt | typing.SupportsIndex, dt: typing.SupportsFloat | typing.SupportsIndex, tracking: numpy.ndarray, record_positions: bool = False, record_velocities: bool = False, record_directors: bool = False, stepper: str = 'PositionVerlet', progress: typing.Any = None, implicit_stepper: ImplicitStepper = None) -> dict:
     """

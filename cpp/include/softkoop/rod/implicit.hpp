@@ -44,13 +44,26 @@ namespace softkoop::rod {
 struct ImplicitOptions {
   /// Midpoint: the implicit midpoint rule solved by Newton's method (above). RosenbrockW: the
   /// linearly implicit two-stage W-method ROS2 (rod/implicit_rosenbrock.cpp): two acceleration
-  /// evaluations and two banded solves per step with a frozen matrix, fixed steps of dt, lone
+  /// evaluations and two banded solves per step with a reused matrix, steps of dt under the
+  /// error control below (halved on failure, grown back after grow_after accepted steps), lone
   /// rods without joints only.
   enum class Integrator { Midpoint, RosenbrockW };
   Integrator integrator = Integrator::Midpoint;
   /// RosenbrockW: steps between refreshes of its matrix (ROS2 is second order whatever the
   /// matrix, so the matrix only needs to be close enough to the Jacobian for stability).
   int rosenbrock_refresh = 10;
+  /// RosenbrockW error control (docs/implicit.md "Error control"): the step's error estimate
+  /// is the difference to ROS2's embedded first-order solution yₙ + h·k₁, in a weighted RMS
+  /// norm with weights atol + rtol·|y| per entry: rosenbrock_atol_q on positions [m] and
+  /// rotation increments [rad], rosenbrock_atol_p on velocities [m/s] and angular velocities
+  /// [rad/s], rosenbrock_rtol relative to the larger of the entry at the start and at the end
+  /// of the step (rotation increments: atol only). A step whose norm exceeds 1 is redone with a
+  /// fresh matrix, then halved (down to dt·min_dt_fraction). The estimate is of the first-order
+  /// solution, so the tolerances bound a stability failure of the stale matrix rather than the
+  /// second-order result's accuracy.
+  double rosenbrock_atol_q = 2e-4;
+  double rosenbrock_atol_p = 2e-1;
+  double rosenbrock_rtol = 2e-2;
   double rtol = 1e-9;
   double atol = 1e-6;
   int max_newton = 8;  ///< iterations per attempt before the Jacobian is refreshed
@@ -61,11 +74,12 @@ struct ImplicitOptions {
 /// Counters of one stepper's life (reported by simulate).
 struct ImplicitStats {
   long steps = 0;       ///< accepted steps
-  long rejected = 0;    ///< attempts that failed (the step was then halved)
+  long rejected = 0;    ///< attempts that failed (the step was then redone or halved)
   long newton = 0;      ///< Newton iterations, accepted and rejected attempts
   long jacobians = 0;   ///< Jacobian evaluations (each colours + 1 residuals)
   long residuals = 0;   ///< residual evaluations, Jacobians included
   double min_dt = 0.0;  ///< smallest accepted step [s] (0 before the first)
+  double max_error = 0.0;  ///< RosenbrockW: largest error-estimate norm of an accepted step
 };
 
 /// Throws NotImplemented naming the first part of `sys` the implicit stepper does not support
@@ -143,7 +157,11 @@ class ImplicitMidpoint {
   void rosenbrock_matrix(double h);
   // the base state displaced by dq, dp (as accelerations_at), constraints applied at t
   void place_displaced(const double* dq, const double* dp, double t);
-  void rosenbrock_step(double h);
+  // one step of size h from the base state: returns the error-estimate norm (the end state is
+  // placed only when it is <= 1; else the rod is left displaced, restore_base undoes it)
+  double rosenbrock_step(double h);
+  // put the rods back at the step's start state (x₀, v₀, Q₀, ω₀)
+  void restore_base();
   void rosenbrock_advance(double span, double dt);
   void sparse_fill(const double* z, double h);
   bool factor();
