@@ -11,7 +11,7 @@
 // midpoint stepper: the q part of an element is a rotation vector in the local frame, applied as
 // Q = R(h·k_q)·Q₀ (a Lie-group Runge–Kutta step; at order 2 no dexp correction is needed).
 // Error control: ŷ = yₙ + h k₁ is ROS2's embedded first-order solution for any W, so
-// yₙ₊₁ − ŷ = h/2 (k₁ + k₂) estimates the step's error; a stale matrix far from the Jacobian
+// (I − γhW)⁻¹ (yₙ₊₁ − ŷ) = (I − γhW)⁻¹ h/2 (k₁ + k₂) estimates the step's error; a stale matrix far from the Jacobian
 // shows there (the stiff modes are no longer damped) long before the state diverges. A step
 // whose estimate is above 1 is redone with a fresh matrix, then with half the step.
 #include <cmath>
@@ -157,9 +157,16 @@ double ImplicitMidpoint::rosenbrock_step(double h) {
        << " s produced a non-finite state; the rod diverged: lower dt";
     throw SimulationDiverged(os.str(), sys_.step_count(), t, 0);
   }
-  // Error estimate: yₙ₊₁ − (yₙ + h k₁) = h/2 (k₁ + k₂), weighted RMS over the free entries.
+  // Error estimate: yₙ₊₁ − (yₙ + h k₁) = h/2 (k₁ + k₂), filtered by (I − γhW)⁻¹ (one more
+  // solve) so that the stiff modes W damps do not count (the embedded first-order solution is
+  // not L-stable; Shampine's filter, Hairer & Wanner IV.8), weighted RMS over the free entries.
   // Node entries (j − off) mod 6 < 3 are position / velocity, the others rotation increment /
   // angular velocity (the rotation increment has no absolute value: atol only).
+  for (int j = 0; j < n_; ++j) {
+    rq_[j] = fixed_[j] ? 0.0 : 0.5 * h * (kq1_[j] + kq2_[j]);
+    ra_[j] = 0.5 * h * (kp1_[j] + kp2_[j]);
+  }
+  stage(kq2_, kp2_);  // kq2_, kp2_: the filtered estimate
   double sum = 0.0;
   int count = 0;
   const double aq = opt_.rosenbrock_atol_q, ap = opt_.rosenbrock_atol_p, rt = opt_.rosenbrock_rtol;
@@ -174,8 +181,8 @@ double ImplicitMidpoint::rosenbrock_step(double h) {
       const double sq = node ? aq + rt * std::max(std::abs(b.x0(c, i)),
                                                   std::abs(b.x0(c, i) + dq_[j]))
                              : aq;
-      const double eq = 0.5 * h * (kq1_[j] + kq2_[j]) / sq;
-      const double ep = 0.5 * h * (kp1_[j] + kp2_[j]) / sp;
+      const double eq = kq2_[j] / sq;
+      const double ep = kp2_[j] / sp;
       sum += eq * eq + ep * ep;
       count += 2;
     }
