@@ -11,9 +11,10 @@
 // midpoint stepper: the q part of an element is a rotation vector in the local frame, applied as
 // Q = R(h·k_q)·Q₀ (a Lie-group Runge–Kutta step; at order 2 no dexp correction is needed).
 // Error control: ŷ = yₙ + h k₁ is ROS2's embedded first-order solution for any W, so
-// (I − γhW)⁻¹ (yₙ₊₁ − ŷ) = (I − γhW)⁻¹ h/2 (k₁ + k₂) estimates the step's error; a stale matrix far from the Jacobian
-// shows there (the stiff modes are no longer damped) long before the state diverges. A step
-// whose estimate is above 1 is redone with a fresh matrix, then with half the step.
+// (I − γhW)⁻¹ (yₙ₊₁ − ŷ) = (I − γhW)⁻¹ h/2 (k₁ + k₂) estimates the step's error (filtered by
+// the step's matrix: ŷ alone is not L-stable); a stale matrix far from the Jacobian shows there
+// (the stiff modes are no longer damped) long before the state diverges. A step whose
+// estimate is above 1 is redone with a fresh matrix, then with half the step.
 #include <cmath>
 #include <sstream>
 

@@ -53,7 +53,8 @@ struct ImplicitOptions {
   /// matrix, so the matrix only needs to be close enough to the Jacobian for stability).
   int rosenbrock_refresh = 10;
   /// RosenbrockW error control (docs/implicit.md "Error control"): the step's error estimate
-  /// is the difference to ROS2's embedded first-order solution yₙ + h·k₁, in a weighted RMS
+  /// is the difference to ROS2's embedded first-order solution yₙ + h·k₁, filtered by the
+  /// step's matrix ((I − γhW)⁻¹, so that the stiff modes W damps do not count), in a weighted RMS
   /// norm with weights atol + rtol·|y| per entry: rosenbrock_atol_q on positions [m] and
   /// rotation increments [rad], rosenbrock_atol_p on velocities [m/s] and angular velocities
   /// [rad/s], rosenbrock_rtol relative to the larger of the entry at the start and at the end
