@@ -114,8 +114,8 @@ def test_a_frozen_matrix_on_the_arm_is_refreshed_by_the_error_control_not_return
     # The soft arm (u = 0.3) at dt = 1e-3 with the initial state's matrix kept for the run: the
     # stale matrix lets the bent arm drift by more than a metre within 0.19 s, and neither
     # divergence bound sees it. The embedded error estimate must reject those steps (refresh,
-    # then shrink) so that the result either stays near the midpoint rule's (0.2 mm from the
-    # converged explicit engine here) or raises naming the estimate.
+    # then shrink) so that the result either stays within 0.1 m of the midpoint rule's (itself
+    # close to the converged explicit engine, test_implicit.py) or raises naming the estimate.
     base = rod.soft_arm(sample_dt=0.01)
     U = np.full((19, base.n_inputs), 0.3)
     ref, _ = _run(base, 1e-3, 19, "midpoint", U=U)
