@@ -562,15 +562,8 @@ void ImplicitMidpoint::advance(double span, double dt) {
     if (remaining - h < 1e-9 * dt) h = remaining;  // no sliver step at the end
     set_base();
     if (attempt(h)) {
-      ++stats_.steps;
-      stats_.min_dt = stats_.min_dt > 0 ? std::min(stats_.min_dt, h) : h;
       remaining -= h;
-      sys_.set_time(t_end - remaining);
-      sys_.set_step_count(sys_.step_count() + 1);
-      if (h_ < dt && ++since_shrink_ >= opt_.grow_after) {
-        h_ = std::min(dt, 2.0 * h_);
-        since_shrink_ = 0;
-      }
+      accept_step(h, dt, t_end - remaining);
       continue;
     }
     ++stats_.rejected;
@@ -593,6 +586,17 @@ void ImplicitMidpoint::advance(double span, double dt) {
     }
   }
   sys_.set_time(t_end);
+}
+
+void ImplicitMidpoint::accept_step(double h, double dt, double t) {
+  ++stats_.steps;
+  stats_.min_dt = stats_.min_dt > 0 ? std::min(stats_.min_dt, h) : h;
+  sys_.set_time(t);
+  sys_.set_step_count(sys_.step_count() + 1);
+  if (h_ < dt && ++since_shrink_ >= opt_.grow_after) {
+    h_ = std::min(dt, 2.0 * h_);
+    since_shrink_ = 0;
+  }
 }
 
 void ImplicitMidpoint::restore_base() {

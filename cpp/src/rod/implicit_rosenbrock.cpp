@@ -206,16 +206,9 @@ void ImplicitMidpoint::rosenbrock_advance(double span, double dt) {
     set_base();
     const double err = rosenbrock_step(h);
     if (err <= 1.0) {
-      ++stats_.steps;
-      stats_.min_dt = stats_.min_dt > 0 ? std::min(stats_.min_dt, h) : h;
       stats_.max_error = std::max(stats_.max_error, err);
       remaining -= h;
-      sys_.set_time(t_end - remaining);
-      sys_.set_step_count(sys_.step_count() + 1);
-      if (h_ < dt && ++since_shrink_ >= opt_.grow_after) {
-        h_ = std::min(dt, 2.0 * h_);
-        since_shrink_ = 0;
-      }
+      accept_step(h, dt, t_end - remaining);
       continue;
     }
     ++stats_.rejected;

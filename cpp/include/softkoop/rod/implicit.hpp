@@ -163,6 +163,8 @@ class ImplicitMidpoint {
   double rosenbrock_step(double h);
   // put the rods back at the step's start state (x₀, v₀, Q₀, ω₀)
   void restore_base();
+  // count an accepted step of size h ending at time t; grow h_ back towards dt
+  void accept_step(double h, double dt, double t);
   void rosenbrock_advance(double span, double dt);
   void sparse_fill(const double* z, double h);
   bool factor();
