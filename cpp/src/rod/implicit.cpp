@@ -102,6 +102,8 @@ ImplicitMidpoint::ImplicitMidpoint(RodSystem& sys, const ImplicitOptions& opt)
   require(opt.min_dt_fraction > 0 && opt.min_dt_fraction <= 1,
           "implicit stepper: min_dt_fraction must be in (0, 1]");
   require(opt.rosenbrock_refresh >= 1, "implicit stepper: rosenbrock_refresh must be >= 1");
+  require(opt.rosenbrock_atol_q > 0 && opt.rosenbrock_atol_p > 0 && opt.rosenbrock_rtol >= 0,
+          "implicit stepper: Rosenbrock tolerances must be atol_q > 0, atol_p > 0, rtol >= 0");
   for (int ri = 0; ri < sys.n_rods(); ++ri) {
     const Rod& rod = sys.rods()[ri];
     Block b;
@@ -560,26 +562,12 @@ void ImplicitMidpoint::advance(double span, double dt) {
     if (remaining - h < 1e-9 * dt) h = remaining;  // no sliver step at the end
     set_base();
     if (attempt(h)) {
-      ++stats_.steps;
-      stats_.min_dt = stats_.min_dt > 0 ? std::min(stats_.min_dt, h) : h;
       remaining -= h;
-      sys_.set_time(t_end - remaining);
-      sys_.set_step_count(sys_.step_count() + 1);
-      if (h_ < dt && ++since_shrink_ >= opt_.grow_after) {
-        h_ = std::min(dt, 2.0 * h_);
-        since_shrink_ = 0;
-      }
+      accept_step(h, dt, t_end - remaining);
       continue;
     }
     ++stats_.rejected;
-    // restore the start state (an attempt leaves the rod at its last midpoint evaluation)
-    for (const Block& b : blocks_) {
-      Rod& rod = sys_.rods()[b.rod];
-      rod.position = b.x0;
-      rod.velocity = b.v0;
-      rod.omega = b.w0;
-      rod.director = b.q0;
-    }
+    restore_base();  // an attempt leaves the rod at its last midpoint evaluation
     h_ = 0.5 * h;
     since_shrink_ = 0;
     jac_valid_ = false;
@@ -598,6 +586,27 @@ void ImplicitMidpoint::advance(double span, double dt) {
     }
   }
   sys_.set_time(t_end);
+}
+
+void ImplicitMidpoint::accept_step(double h, double dt, double t) {
+  ++stats_.steps;
+  stats_.min_dt = stats_.min_dt > 0 ? std::min(stats_.min_dt, h) : h;
+  sys_.set_time(t);
+  sys_.set_step_count(sys_.step_count() + 1);
+  if (h_ < dt && ++since_shrink_ >= opt_.grow_after) {
+    h_ = std::min(dt, 2.0 * h_);
+    since_shrink_ = 0;
+  }
+}
+
+void ImplicitMidpoint::restore_base() {
+  for (const Block& b : blocks_) {
+    Rod& rod = sys_.rods()[b.rod];
+    rod.position = b.x0;
+    rod.velocity = b.v0;
+    rod.omega = b.w0;
+    rod.director = b.q0;
+  }
 }
 
 void ImplicitMidpoint::refresh_workspace() {
