@@ -28,8 +28,9 @@ py::list from_active(const std::vector<ActiveRow>& ws) {
   return out;
 }
 
-QPSettings make_settings(int max_iter, double primal_tol) {
+QPSettings make_settings(int max_iter, double primal_tol, QPMethod method = QPMethod::DualActiveSet) {
   QPSettings s;
+  s.method = method;
   if (max_iter < 1) throw InvalidArgument("max_iter: must be >= 1");
   if (!(primal_tol > 0)) throw InvalidArgument("primal_tol: must be > 0");
   s.max_iter = max_iter;
@@ -60,11 +61,16 @@ void bind_control(py::module_& root) {
       .value("infeasible", QPStatus::Infeasible)
       .value("iteration_limit", QPStatus::IterationLimit);
 
+  py::enum_<QPMethod>(m, "QPMethod")
+      .value("dual_active_set", QPMethod::DualActiveSet)
+      .value("primal_dual", QPMethod::PrimalDualActiveSet);
+
   py::class_<QPResult>(m, "QPResult", "Solution of a QP: x, signed multipliers, status, KKT.")
       .def_readonly("x", &QPResult::x)
       .def_readonly("multipliers", &QPResult::lambda)
       .def_readonly("status", &QPResult::status)
       .def_readonly("iterations", &QPResult::iterations)
+      .def_readonly("fallback", &QPResult::fallback)
       .def_readonly("objective", &QPResult::objective)
       .def_property_readonly("active", [](const QPResult& r) { return from_active(r.active); })
       .def_property_readonly("kkt", [](const QPResult& r) {
@@ -78,13 +84,15 @@ void bind_control(py::module_& root) {
 
   py::class_<DenseQP>(m, "DenseQP",
                       "min ½xᵀHx + fᵀx s.t. lower ≤ Gx ≤ upper; H, G fixed, factorised once.")
-      .def(py::init([](const py::array& H, const py::array& G, int max_iter, double primal_tol) {
+      .def(py::init([](const py::array& H, const py::array& G, int max_iter, double primal_tol,
+                       QPMethod method) {
              MatX h = as_matrix(H, "H");
              MatX g = as_matrix(G, "G", -1, h.cols());
-             auto s = make_settings(max_iter, primal_tol);
+             auto s = make_settings(max_iter, primal_tol, method);
              return without_gil([&] { return std::make_unique<DenseQP>(h, g, s); });
            }),
-           py::arg("H"), py::arg("G"), py::arg("max_iter") = 2000, py::arg("primal_tol") = 1e-10)
+           py::arg("H"), py::arg("G"), py::arg("max_iter") = 2000, py::arg("primal_tol") = 1e-10,
+           py::arg("method") = QPMethod::DualActiveSet)
       .def(
           "solve",
           [](DenseQP& qp, const py::array& f, const py::array& lower, const py::array& upper,

@@ -100,6 +100,38 @@ def test_constraints_are_respected_and_timed():
         assert len(ctrl.timings[key]) == 60 and min(ctrl.timings[key]) >= 0
 
 
+class Noisy:
+    """``ctrl`` fed outputs plus the next row of ``noise``."""
+
+    def __init__(self, ctrl, noise):
+        self.ctrl, self.noise = ctrl, iter(noise)
+
+    def control(self, y, r):
+        return self.ctrl.control(y + next(self.noise), r)
+
+
+def test_primal_dual_qp_gives_the_same_inputs():
+    # Box and Δu rows (duplicate-like rows) on a saturating, noisy run: both QP methods must
+    # give the same input sequence to the solver's tolerance.
+    model = _model(4, N=6, m=3, p=3)
+    A, B, C = np.asarray(model.A), np.asarray(model.B), np.asarray(model.C)
+    rng = np.random.default_rng(2)
+    noise = 0.3 * rng.normal(size=(80, 3))
+    runs = []
+    for method in ("dual_active_set", "primal_dual"):
+        ctrl = OffsetFreeMPC(
+            model, horizon=12, R=1e-4, u_min=-0.2, u_max=0.3, du_max=0.1, qp_method=method
+        )
+        runs.append(
+            _run(Noisy(ctrl, noise), A, B, C, model.y_scaler, model.u_scaler, np.ones(3), 80)[1]
+        )
+        assert ctrl.qp_failures == 0
+    np.testing.assert_allclose(runs[1], runs[0], atol=1e-8, rtol=0)
+    assert np.mean(np.isclose(runs[0], 0.3) | np.isclose(runs[0], -0.2)) > 0.1  # saturates
+    with pytest.raises(ValueError, match="method"):
+        OffsetFreeMPC(model, horizon=5, qp_method="newton")
+
+
 def test_qp_failure_is_counted_and_fallback_applied():
     model = _model(4)
     A, B, C = np.asarray(model.A), np.asarray(model.B), np.asarray(model.C)

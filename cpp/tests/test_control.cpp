@@ -121,6 +121,31 @@ TEST(DenseQP, WarmStartReducesIterationsAndKeepsSolution) {
   EXPECT_GT(cold.iterations, warm.iterations);
 }
 
+TEST(DenseQP, PrimalDualMatchesDualActiveSet) {
+  std::mt19937 g(4);
+  QPSettings pd;
+  pd.method = QPMethod::PrimalDualActiveSet;
+  for (int trial = 0; trial < 10; ++trial) {
+    const Index n = 30;
+    // Box rows (the primal system) on odd trials, general rows (the dual system) on even ones.
+    const bool box = trial % 2;
+    MatX M = randn(n, 8, g);
+    MatX H = M * M.transpose() + 1e-2 * MatX::Identity(n, n);
+    MatX G = box ? MatX(MatX::Identity(n, n)) : randn(2 * n, n, g);
+    VecX f = 5.0 * randn(n, 1, g);
+    VecX lo = VecX::Constant(G.rows(), -1.0), up = VecX::Constant(G.rows(), 1.0);
+    DenseQP a(H, G, pd), b(H, G);
+    QPResult ra = a.solve(f, lo, up), rb = b.solve(f, lo, up);
+    ASSERT_EQ(ra.status, QPStatus::Solved);
+    ASSERT_EQ(rb.status, QPStatus::Solved);
+    EXPECT_GT(ra.active.size(), 0u);  // with or without the fallback: the same minimiser
+    EXPECT_LT((ra.x - rb.x).cwiseAbs().maxCoeff(), 1e-9);
+    EXPECT_LT(ra.kkt.stationarity, 1e-9);
+    EXPECT_LT(ra.kkt.primal, 1e-9);
+    EXPECT_LT(ra.kkt.complementarity, 1e-9);
+  }
+}
+
 TEST(DenseQP, InfeasibleAndBadInput) {
   MatX H = MatX::Identity(2, 2);
   MatX G(3, 2);

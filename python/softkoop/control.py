@@ -68,13 +68,17 @@ class QPSolution:
         so that ``H x + f + Gᵀ multipliers = 0``.
     status : {"solved", "infeasible", "iteration_limit"}
     iterations : int
-        Working-set changes (0 on the unconstrained fast path).
+        Working-set changes of the dual method (0 on the unconstrained fast path), plus the
+        linear solves of the primal-dual method when it was used.
     kkt : dict
         Infinity-norm KKT residuals: ``stationarity``, ``primal``, ``dual``, ``complementarity``.
     active : list of (row, side)
         Final working set; pass it as ``warm_start`` to the next solve.
     objective : float
         ``½ xᵀHx + fᵀx``.
+    fallback : bool
+        The primal-dual method gave up (cycling, a dependent working set or its iteration
+        limit) and the dual method solved the QP from the warm start.
     """
 
     x: np.ndarray
@@ -84,6 +88,7 @@ class QPSolution:
     kkt: dict
     active: list
     objective: float
+    fallback: bool = False
 
     @property
     def solved(self) -> bool:
@@ -99,6 +104,7 @@ class QPSolution:
             dict(r.kkt),
             list(r.active),
             float(r.objective),
+            bool(r.fallback),
         )
 
 
@@ -120,8 +126,17 @@ class DenseQP:
     """Strictly convex QP ``min ½xᵀHx + fᵀx  s.t.  lower ≤ G x ≤ upper`` with fixed H and G.
 
     The Cholesky factor of H, ``H⁻¹Gᵀ`` and ``G H⁻¹ Gᵀ`` are computed once; :meth:`solve`
-    takes a new ``f`` and new bounds (``±inf`` allowed) and runs a dual active-set method
-    (Goldfarb–Idnani family), optionally warm-started from a previous working set.
+    takes a new ``f`` and new bounds (``±inf`` allowed) and runs an active-set method,
+    optionally warm-started from a previous working set:
+
+    * ``"dual_active_set"``: one working-set change per iteration (Goldfarb–Idnani family);
+      cheapest when the warm start is nearly right;
+    * ``"primal_dual"``: the primal-dual active-set strategy (Hintermüller, Ito & Kunisch 2002),
+      which changes every wrongly signed and every violated row at once and solves a reduced
+      system per iteration (the working rows' ``G H⁻¹ Gᵀ`` block, or the free variables' block
+      of H when the working rows are bounds on single variables); a few solves when many rows
+      change between calls. It falls back to the dual method if it cycles
+      (``QPSolution.fallback``). Both return the same minimiser to the tolerances.
 
     Parameters
     ----------
@@ -131,18 +146,36 @@ class DenseQP:
         Limit on working-set changes per solve.
     primal_tol : float
         Accepted violation of a row, relative to the row's 2-norm.
+    method : {"dual_active_set", "primal_dual"}
+        The active-set method (see above).
     """
 
-    def __init__(self, H, G=None, *, max_iter: int = 2000, primal_tol: float = 1e-10):
+    METHODS = ("dual_active_set", "primal_dual")
+
+    def __init__(
+        self,
+        H,
+        G=None,
+        *,
+        max_iter: int = 2000,
+        primal_tol: float = 1e-10,
+        method: str = "dual_active_set",
+    ):
         h = as_square(H, "H")
         _check_spd(h, "H", definite=True)
         n = h.shape[0]
         g = np.zeros((0, n)) if G is None else as_array(G, "G", ndim=2)
         if g.shape[1] != n:
             raise ValueError(f"G: expected {n} columns to match H {h.shape}, got shape {g.shape}")
-        self.n, self.n_constraints = n, g.shape[0]
+        if method not in self.METHODS:
+            raise ValueError(f"method: expected one of {self.METHODS}, got {method!r}")
+        self.n, self.n_constraints, self.method = n, g.shape[0], method
         self._qp = _c.DenseQP(
-            h, g, positive_int(max_iter, "max_iter"), positive_float(primal_tol, "primal_tol")
+            h,
+            g,
+            positive_int(max_iter, "max_iter"),
+            positive_float(primal_tol, "primal_tol"),
+            getattr(_c.QPMethod, method),
         )
 
     def _bounds(self, lower, upper):

@@ -11,7 +11,9 @@ At every sample, from the measured outputs and the controller's own inputs only:
    ``δu = u − u_s``: since the target absorbs ``B_d d̂``, ``δz⁺ = A δz + B δu`` and
    ``δy = C δz`` with reference 0, so ``f = M₁ δz₀ + M₃ δu_prev`` and the box rows become
    ``u_min − u_s ≤ δu_i ≤ u_max − u_s``; Δu rows are unchanged. The QP is warm-started from the
-   previous working set shifted by one stage.
+   previous working set shifted by one stage (``qp_method``: the dual or the primal-dual
+   active-set method of :class:`~softkoop.control.DenseQP`; the latter when measurement noise
+   moves many rows into and out of the working set every sample).
 
 The input cost ``‖δu‖²_R`` penalises the distance to the target input, not to zero, so at a
 reachable target the closed loop has no offset whatever R is (ibid., Theorem 1).
@@ -55,6 +57,10 @@ class OffsetFreeMPC:
     u_init : (m,) physical input assumed applied before the first call (default zeros).
     max_iter : int
         Active-set iteration limit per QP.
+    qp_method : {"dual_active_set", "primal_dual"}
+        The QP's active-set method (:class:`~softkoop.control.DenseQP`); both give the same
+        input to the solver's tolerance. "primal_dual" pays when many inputs reach or leave
+        their bounds between samples (noisy outputs, a small R).
 
     Attributes
     ----------
@@ -82,6 +88,7 @@ class OffsetFreeMPC:
         target_epsilon: float = 1e-6,
         u_init=None,
         max_iter: int = 2000,
+        qp_method: str = "dual_active_set",
     ):
         self._options = dict(
             horizon=horizon,
@@ -96,6 +103,7 @@ class OffsetFreeMPC:
             estimator=dict(estimator or {}),
             target_epsilon=positive_float(target_epsilon, "target_epsilon"),
             max_iter=positive_int(max_iter, "max_iter"),
+            qp_method=qp_method,
         )
         self._build(model)
         m = self.n_inputs
@@ -155,7 +163,12 @@ class OffsetFreeMPC:
         self._rps = int(pb.rows_per_stage)
         self._n_box = self.n_inputs if base._has_box else 0
         G = np.asarray(pb.G)
-        self._qp = DenseQP(np.asarray(pb.H), G if G.shape[0] else None, max_iter=o["max_iter"])
+        self._qp = DenseQP(
+            np.asarray(pb.H),
+            G if G.shape[0] else None,
+            max_iter=o["max_iter"],
+            method=o["qp_method"],
+        )
         self.estimator = KalmanFilter(model, disturbance=o["disturbance"], **o["estimator"])
         self.target = TargetCalculator(
             model,

@@ -11,20 +11,7 @@ proxsuite = pytest.importorskip("proxsuite")
 daqp = pytest.importorskip("daqp")
 sp = pytest.importorskip("scipy.sparse")
 
-
-def random_qp(rng, n, nc, p_lower_inf=0.2, p_upper_inf=0.2):
-    """Strictly convex QP with a strictly feasible point x0 (so it is feasible)."""
-    M = rng.normal(size=(n, n))
-    H = M @ M.T + 0.5 * np.eye(n)
-    G = rng.normal(size=(nc, n))
-    f = rng.normal(size=n) * 10.0  # pushes the unconstrained optimum out of the polytope
-    x0 = rng.normal(size=n)
-    g0 = G @ x0
-    lo = g0 - rng.uniform(0.05, 1.0, nc)
-    up = g0 + rng.uniform(0.05, 1.0, nc)
-    lo[rng.random(nc) < p_lower_inf] = -np.inf
-    up[rng.random(nc) < p_upper_inf] = np.inf
-    return H, f, G, lo, up
+from helpers.qp_problems import daqp_solve, quadprog_solve, random_qp  # noqa: E402
 
 
 def osqp_solve(H, f, G, lo, up):
@@ -46,13 +33,6 @@ def osqp_solve(H, f, G, lo, up):
     return res.x
 
 
-def quadprog_solve(H, f, G, lo, up):
-    fu, fl = np.isfinite(up), np.isfinite(lo)
-    Cq = np.vstack([-G[fu], G[fl]]).T
-    bq = np.concatenate([-up[fu], lo[fl]])
-    return quadprog.solve_qp(H, -f, Cq, bq)[0]
-
-
 def proxsuite_solve(H, f, G, lo, up):
     qp = proxsuite.proxqp.dense.QP(H.shape[0], 0, G.shape[0])
     qp.settings.eps_abs = 1e-11
@@ -62,15 +42,6 @@ def proxsuite_solve(H, f, G, lo, up):
     qp.init(H, f, None, None, G, np.maximum(lo, -big), np.minimum(up, big))
     qp.solve()
     return qp.results.x
-
-
-def daqp_solve(H, f, G, lo, up):
-    big = 1e30
-    x, _, flag, _ = daqp.solve(
-        H, f, G, np.minimum(up, big), np.maximum(lo, -big), np.zeros(G.shape[0], dtype=np.int32)
-    )
-    assert flag == 1
-    return x
 
 
 REFERENCES = {

@@ -2,7 +2,11 @@
 
 import numpy as np
 
-from softkoop.tasks.robustness_metrics import controller_figures, run_figures
+from softkoop.tasks.robustness_metrics import (
+    controller_cpu_figures,
+    controller_figures,
+    run_figures,
+)
 from softkoop.tasks.robustness_references import TIP_TARGET
 
 
@@ -61,3 +65,10 @@ def test_controller_figures():
     assert abs(f["ctrl_ms_median"] - 2.0) < 1e-9 and abs(f["ctrl_ms_max"] - 9.0) < 1e-9
     assert abs(f["ctrl_ms_first"] - 1.0) < 1e-9 and f["qp_ms_median"] is None
     assert f["qp_failures"] == 2
+
+
+def test_controller_cpu_figures():
+    f = controller_cpu_figures([1_000_000, 3_000_000, 2_000_000])
+    assert abs(f["ctrl_cpu_ms_median"] - 2.0) < 1e-12 and abs(f["ctrl_cpu_ms_max"] - 3.0) < 1e-12
+    assert f["ctrl_cpu_max_step"] == 1 and 2.0 < f["ctrl_cpu_ms_p99"] <= 3.0
+    assert controller_cpu_figures([])["ctrl_cpu_ms_max"] is None

@@ -78,6 +78,37 @@ def test_loop_applies_the_input_bias_from_the_step():
     assert np.abs(Y[6] - rest).max() > 1e-6  # the bias moves it
 
 
+def test_loop_records_the_controllers_cpu_time_not_its_sleep():
+    import time
+
+    plant = plant_model("arm")
+
+    class SleepThenWork:
+        def control(self, y, r):
+            time.sleep(0.02)  # waiting: wall time, no CPU time
+            t = time.thread_time()
+            while time.thread_time() - t < 0.005:  # work: 5 ms of CPU time
+                pass
+            return np.zeros(plant.n_inputs)
+
+    rest = np.asarray(plant.simulator().y)
+    cpu = []
+    run_loop(
+        plant,
+        SleepThenWork(),
+        rest,
+        rest,
+        n_steps=3,
+        ramp_steps=0,
+        step_k=1,
+        scenario="nominal",
+        rng=None,
+        step_cpu_ns=cpu,
+    )
+    assert len(cpu) == 3
+    assert all(4.5e6 <= c < 15e6 for c in cpu), cpu  # the 5 ms of work, not the 20 ms sleep
+
+
 def test_mismatched_grid_lowers_dt_within_the_stiffer_plants_estimate():
     from softkoop.tasks.robustness_scenarios import mismatched, plant_model
 

@@ -83,6 +83,31 @@ void DenseQP::init() {
   gxu_.setZero(nc_);
   gx_.setZero(nc_);
   xu_.setZero(n_);
+
+  // A row with one nonzero bounds one variable: the primal-dual method can fix it directly.
+  simple_col_.assign(nc_, -1);
+  simple_val_.setZero(nc_);
+  for (Index i = 0; i < nc_; ++i) {
+    int count = 0;
+    for (SparseRows::InnerIterator it(G_, i); it; ++it) {
+      if (it.value() == 0.0) continue;
+      ++count;
+      simple_col_[i] = static_cast<int>(it.col());
+      simple_val_[i] = it.value();
+    }
+    if (count != 1) simple_col_[i] = -1;
+  }
+  pd_side_.assign(nc_, 0);
+  pd_next_.assign(nc_, 0);
+  pd_best_.assign(nc_, 0);
+  col_row_.assign(n_, -1);
+  pd_rows_.reserve(nc_);
+  pd_free_.reserve(n_);
+  pd_lam_.setZero(nc_);
+  pd_x_.setZero(n_);
+  pd_hx_.setZero(n_);
+  pd_rhs_.setZero(std::max(n_, nc_));
+  pd_M_.setZero(n_, n_);
 }
 
 VecX DenseQP::unconstrained(CRef<VecX> f) const {
@@ -178,6 +203,7 @@ void DenseQP::solve_into(CRef<VecX> f, CRef<VecX> lower, CRef<VecX> upper,
 
   out.status = QPStatus::Solved;
   out.iterations = 0;
+  out.fallback = false;
   xu_ = llt_.solve(f);
   xu_ = -xu_;
   gxu_.noalias() = G_ * xu_;
@@ -188,8 +214,18 @@ void DenseQP::solve_into(CRef<VecX> f, CRef<VecX> lower, CRef<VecX> upper,
   for (Index i = 0; i < nc_; ++i)
     if (lower[i] > upper[i]) infeasible = true;
 
+  const std::vector<ActiveRow>* warm = &warm_start;
+  if (!infeasible && settings_.method == QPMethod::PrimalDualActiveSet) {
+    if (solve_pdas(f, lower, upper, warm_start, out)) return;
+    out.fallback = true;
+    pd_warm_.clear();
+    for (Index i = 0; i < nc_; ++i)
+      if (pd_best_[i]) pd_warm_.push_back(ActiveRow{static_cast<int>(i), pd_best_[i]});
+    warm = &pd_warm_;
+  }
+
   if (!infeasible) {
-    for (const ActiveRow& a : warm_start) {
+    for (const ActiveRow& a : *warm) {
       if (a.row < 0 || a.row >= nc_ || in_ws_[a.row] || (a.side != 1 && a.side != -1)) continue;
       if (!std::isfinite(bound(a.row, a.side))) continue;
       const int q = q_;
@@ -202,6 +238,7 @@ void DenseQP::solve_into(CRef<VecX> f, CRef<VecX> lower, CRef<VecX> upper,
 
   int iter = 0;
   const int max_iter = settings_.max_iter;
+  const int pdas_iter = out.iterations;
   while (!infeasible) {
     if (iter >= max_iter) {
       out.status = QPStatus::IterationLimit;
@@ -303,7 +340,11 @@ void DenseQP::solve_into(CRef<VecX> f, CRef<VecX> lower, CRef<VecX> upper,
     out.lambda[ws_row_[k]] = lam_[k];
     out.active[k] = ActiveRow{ws_row_[k], ws_side_[k]};
   }
-  out.iterations = iter;
+  out.iterations = pdas_iter + iter;
+  finish(f, lower, upper, out);
+}
+
+void DenseQP::finish(CRef<VecX> f, CRef<VecX> lower, CRef<VecX> upper, QPResult& out) const {
   out.kkt = residuals(out.x, out.lambda, f, lower, upper);
   out.objective = 0.5 * out.x.dot(H_ * out.x) + f.dot(out.x);
 }

@@ -6,7 +6,7 @@ import collections.abc
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['CondensedMPC', 'DenseQP', 'MPCController', 'QPResult', 'QPStatus', 'SparseMPC', 'condense', 'condense_ltv', 'is_stabilizable', 'solve_dare']
+__all__: list[str] = ['CondensedMPC', 'DenseQP', 'MPCController', 'QPMethod', 'QPResult', 'QPStatus', 'SparseMPC', 'condense', 'condense_ltv', 'is_stabilizable', 'solve_dare']
 class QPStatus:
     """
     Members:
@@ -55,12 +55,60 @@ class QPStatus:
     @property
     def value(self) -> int:
         ...
+class QPMethod:
+    """
+    Members:
+    
+      dual_active_set
+    
+      primal_dual
+    """
+    __members__: typing.ClassVar[dict[str, QPMethod]]
+    dual_active_set: typing.ClassVar[QPMethod]
+    primal_dual: typing.ClassVar[QPMethod]
+    @typing.overload
+    def __eq__(self, other: QPMethod) -> bool:
+        ...
+    @typing.overload
+    def __eq__(self, other: typing.Any) -> bool:
+        ...
+    def __getstate__(self) -> int:
+        ...
+    def __hash__(self) -> int:
+        ...
+    def __index__(self) -> int:
+        ...
+    def __init__(self, value: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    def __int__(self) -> int:
+        ...
+    @typing.overload
+    def __ne__(self, other: QPMethod) -> bool:
+        ...
+    @typing.overload
+    def __ne__(self, other: typing.Any) -> bool:
+        ...
+    def __repr__(self) -> str:
+        ...
+    def __setstate__(self, state: typing.SupportsInt | typing.SupportsIndex) -> None:
+        ...
+    def __str__(self) -> str:
+        ...
+    @property
+    def name(self) -> str:
+        ...
+    @property
+    def value(self) -> int:
+        ...
 class QPResult:
     """
     Solution of a QP: x, signed multipliers, status, KKT.
     """
     @property
     def active(self) -> list:
+        ...
+    @property
+    def fallback(self) -> bool:
         ...
     @property
     def iterations(self) -> int:
@@ -84,7 +132,7 @@ class DenseQP:
     """
     min ½xᵀHx + fᵀx s.t. lower ≤ Gx ≤ upper; H, G fixed, factorised once.
     """
-    def __init__(self, H: numpy.ndarray, G: numpy.ndarray, max_iter: typing.SupportsInt | typing.SupportsIndex = 2000, primal_tol: typing.SupportsFloat | typing.SupportsIndex = 1e-10) -> None:
+    def __init__(self, H: numpy.ndarray, G: numpy.ndarray, max_iter: typing.SupportsInt | typing.SupportsIndex = 2000, primal_tol: typing.SupportsFloat | typing.SupportsIndex = 1e-10, method: QPMethod = ...) -> None:
         ...
     def solve(self, f: numpy.ndarray, lower: numpy.ndarray, upper: numpy.ndarray, warm_start: collections.abc.Sequence[tuple[typing.SupportsInt | typing.SupportsIndex, typing.SupportsInt | typing.SupportsIndex]] = []) -> QPResult:
         ...

@@ -13,7 +13,8 @@ its state; the loop (:func:`softkoop.tasks.robustness_scenarios.run_loop`) alone
 :func:`run_suite` runs every (seed, controller, task, scenario) of a :class:`SuiteConfig` and
 returns one record per run (the JSON lines of ``benchmarks/bench_control.py`` and of the main
 job's suite stage): task, scenario, seed, controller, worst_rmse_m, time_to_1cm_s, recovery_s,
-ctrl_ms_median / max / p99, qp_failures (:mod:`softkoop.tasks.robustness_metrics`), wall_s,
+ctrl_ms_median / max / p99, ctrl_cpu_ms_median / p99 / max, qp_failures
+(:mod:`softkoop.tasks.robustness_metrics`), wall_s,
 and, on the grid, rmse_percent_of_edge.
 """
 
@@ -25,7 +26,11 @@ from typing import Callable
 
 import numpy as np
 
-from softkoop.tasks.robustness_metrics import controller_figures, run_figures
+from softkoop.tasks.robustness_metrics import (
+    controller_cpu_figures,
+    controller_figures,
+    run_figures,
+)
 from softkoop.tasks.robustness_models import (
     CONTROLLERS,
     IdentificationSettings,
@@ -34,9 +39,9 @@ from softkoop.tasks.robustness_models import (
     identify_model,
     local_data,
     make_controller,
-    pod_model,
     path_controller,
     path_local_data,
+    pod_model,
 )
 from softkoop.tasks.robustness_references import TIP_TARGET, arm_references, grid_references
 from softkoop.tasks.robustness_scenarios import (
@@ -166,6 +171,7 @@ def run_one(
     rec = {"task": task, "scenario": scenario, "seed": seed}
     tic = time.perf_counter()
     Y = None
+    cpu_ns: list = []
     try:
         Y = run_loop(
             plant,
@@ -178,6 +184,7 @@ def run_one(
             scenario=scenario,
             rng=rng,
             load=load_n,
+            step_cpu_ns=cpu_ns,
         )
         rec.update(
             run_figures(
@@ -196,6 +203,7 @@ def run_one(
         Y = None
         rec = failed_record(task, scenario, seed, exc)
     rec.update(controller_figures(ctrl))
+    rec.update(controller_cpu_figures(cpu_ns))
     rec["wall_s"] = time.perf_counter() - tic
     rec.update(adapt_figures(ctrl))
     return rec, Y

@@ -7,7 +7,11 @@ the scenario's step, and the controller's time per step.
 * ``recovery_s`` (the step scenarios): the time after the step from which the error stays within
   the tolerance (the tip: 1 cm of the set point; arm shapes: 5 mm max point distance; grid:
   1 % of the cell edge, RMSE over the points), None for never;
-* ``rmse_percent_of_edge`` (grid): RMSE over the points and the final window, % of the edge.
+* ``rmse_percent_of_edge`` (grid): RMSE over the points and the final window, % of the edge;
+* ``ctrl_ms_*``: the controller's own wall-clock time per step (its ``timings["total"]``);
+  ``ctrl_cpu_ms_*``: the CPU time of the calling thread per controller call, which leaves out
+  the time the thread waited for a core (on a loaded machine the wall-clock tail is mostly
+  that wait).
 """
 
 from __future__ import annotations
@@ -16,7 +20,7 @@ import numpy as np
 
 from softkoop.tasks.robustness_scenarios import step_scenarios
 
-__all__ = ["controller_figures", "error_trace", "run_figures"]
+__all__ = ["controller_cpu_figures", "controller_figures", "error_trace", "run_figures"]
 
 
 def run_figures(
@@ -78,4 +82,24 @@ def controller_figures(ctrl) -> dict:
         "target_ms_median": med("target"),
         "qp_ms_median": med("qp"),
         "qp_failures": int(ctrl.qp_failures),
+    }
+
+
+def controller_cpu_figures(step_cpu_ns) -> dict:
+    """The controller's CPU time per call [ms] (median, p99, max) from ``step_cpu_ns`` (the
+    per-call thread CPU times [ns] that :func:`~softkoop.tasks.robustness_scenarios.run_loop`
+    records), and the call at which the maximum occurred."""
+    cpu = np.asarray(step_cpu_ns, dtype=float) * 1e-6
+    if not cpu.size:
+        return {
+            "ctrl_cpu_ms_median": None,
+            "ctrl_cpu_ms_p99": None,
+            "ctrl_cpu_ms_max": None,
+            "ctrl_cpu_max_step": None,
+        }
+    return {
+        "ctrl_cpu_ms_median": float(np.median(cpu)),
+        "ctrl_cpu_ms_p99": float(np.percentile(cpu, 99)),
+        "ctrl_cpu_ms_max": float(cpu.max()),
+        "ctrl_cpu_max_step": int(np.argmax(cpu)),
     }

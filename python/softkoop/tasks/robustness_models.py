@@ -346,8 +346,10 @@ def pod_controller(fit, data, *, w_d: float = 1e-4):
     modes (:func:`softkoop.pod_model.mode_output_disturbance`), W and V from the model's
     one-step residuals, disturbance random walk ``w_d``; horizon 10, unit weights on the moving
     outputs (the model's one output scale makes the cost the squared error in metres), R = 1e-4
-    on u − u_s, |u| ≤ 1. ``fit`` is used when it is already such a model (a LinearModel whose
-    lift is a PODLift: one fit per seed), else the model is fitted on ``data``."""
+    on u − u_s, |u| ≤ 1, the QP by the primal-dual active-set method (under noise many of the
+    40 × 10 inputs reach or leave their bounds between samples). ``fit`` is used when it is
+    already such a model (a LinearModel whose lift is a PODLift: one fit per seed), else the
+    model is fitted on ``data``."""
     import warnings
 
     from softkoop.estimation import OffsetFreeWarning
@@ -369,6 +371,7 @@ def pod_controller(fit, data, *, w_d: float = 1e-4):
             u_max=1.0,
             disturbance=mode_output_disturbance(lm),
             estimator=dict(residuals=data, W_d=w_d),
+            qp_method="primal_dual",
         )
 
 

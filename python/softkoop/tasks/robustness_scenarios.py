@@ -116,12 +116,18 @@ def run_loop(
     noise_sigma: float = 1e-3,
     bias: float = 0.05,
     load: float = 2.0,
+    step_cpu_ns: list | None = None,
 ) -> np.ndarray:
     """Closed loop on ``plant`` for ``n_steps`` samples; returns the outputs Y (n_steps + 1, p).
 
     The controller (``control(y_measured, reference) -> u``) gets the (noisy) outputs and the
     reference (p,) ramped from ``rest`` (p,) over ``ramp_steps`` samples; the scenario acts on
-    the plant at sample ``step_k`` (``load`` [N] for ``tip_load``, ``bias`` on the inputs)."""
+    the plant at sample ``step_k`` (``load`` [N] for ``tip_load``, ``bias`` on the inputs).
+    ``step_cpu_ns``, if given, gets the CPU time of the calling thread spent in each
+    controller call [ns] (``time.thread_time_ns``: the controller's work without the time the
+    thread waited to be scheduled, which the controller's wall-clock timings include)."""
+    import time
+
     if scenario not in SCENARIOS:
         raise ValueError(f"scenario: expected one of {SCENARIOS}, got {scenario!r}")
     sim = plant.simulator()
@@ -134,6 +140,10 @@ def run_loop(
             switch_to_loaded(sim, plant, load)
         y_meas = Y[k] + (noise_sigma * rng.normal(size=p) if scenario == "noise" else 0.0)
         s = min(1.0, (k + 1) / ramp_steps) if ramp_steps else 1.0
-        u = controller.control(y_meas, rest + s * (reference - rest))
+        ref_k = rest + s * (reference - rest)
+        c0 = time.thread_time_ns()
+        u = controller.control(y_meas, ref_k)
+        if step_cpu_ns is not None:
+            step_cpu_ns.append(time.thread_time_ns() - c0)
         Y[k + 1] = sim.step_sample(u + bias if (scenario == "input_bias" and k >= step_k) else u)
     return Y

@@ -18,6 +18,19 @@
 // ray proves primal infeasibility. A warm start is just an initial working set with λ = 0 (always
 // dual feasible), typically the shifted active set of the previous MPC step.
 //
+// Second method, for QPs whose active set changes a lot from one call to the next (noisy
+// measurements driving many inputs onto their bounds): the primal-dual active-set strategy
+// (Hintermüller, Ito & Kunisch 2002, a semismooth Newton method). Each iteration fixes a whole
+// working set at once, solves the equality-constrained problem on it and then moves every row
+// whose multiplier has the wrong sign out of W and every violated row into it, so a change of
+// many rows costs a few linear solves instead of one dual iteration per row. The solve uses the
+// smaller of two systems: the dual one S_WW λ_W = G_W x_u − b_W (|W| × |W|), or, when every
+// working row bounds one variable (boxes), the primal one H_FF x_F = −f_F − H_FW x_W on the free
+// variables. It stops when x is primal feasible and every multiplier has its sign, the same
+// optimality test as the dual method. The exchange may cycle on a general H: when the number of
+// infeasible rows stops falling, when the working set is dependent, or at its iteration limit,
+// the dual active-set method finishes from the best working set the exchange met.
+//
 // The iteration itself works in preallocated workspace (sized in the constructor); solve_into()
 // allocates only for the reported KKT residuals and when `out` has to grow.
 
@@ -47,8 +60,15 @@ struct ActiveRow {
   int side = 1;
 };
 
+enum class QPMethod : int {
+  DualActiveSet = 0,        ///< one working-set change per iteration (Goldfarb–Idnani family)
+  PrimalDualActiveSet = 1,  ///< whole working sets per iteration; the dual method as fallback
+};
+
 struct QPSettings {
+  QPMethod method = QPMethod::DualActiveSet;
   int max_iter = 2000;        ///< limit on working-set changes (adds + removes)
+  int pdas_max_iter = 30;     ///< limit on primal-dual active-set iterations before the fallback
   double primal_tol = 1e-10;  ///< accepted violation of a row, divided by the row's 2-norm
   double dual_tol = 1e-13;    ///< multipliers of the wrong sign smaller than this count as zero
   double pivot_tol = 1e-12;   ///< relative LDLᵀ pivot below which a row is linearly dependent
@@ -66,7 +86,8 @@ struct QPResult {
   VecX x;       ///< (n,) minimiser (last iterate unless Solved)
   VecX lambda;  ///< (n_c,) signed multipliers (0 for inactive rows)
   QPStatus status = QPStatus::Solved;
-  int iterations = 0;             ///< working-set changes performed
+  int iterations = 0;             ///< working-set changes (dual) + linear solves (primal-dual)
+  bool fallback = false;          ///< the primal-dual method gave up; the dual method solved
   std::vector<ActiveRow> active;  ///< final working set (use as the next warm start)
   KKTResiduals kkt;
   double objective = 0;  ///< ½ xᵀHx + fᵀx
@@ -104,6 +125,11 @@ class DenseQP {
   bool ldl_append(int row);  // false if the row is linearly dependent on W
   void ldl_remove(int pos);
   void ldl_solve(Eigen::Ref<VecX> rhs) const;  // in place, size q_
+  // Primal-dual active set from `warm_start`; false (out untouched but iterations, pd_best_ the
+  // best working set) if it gives up. Expects xu_ and gxu_ computed for this f.
+  bool solve_pdas(CRef<VecX> f, CRef<VecX> lower, CRef<VecX> upper,
+                  const std::vector<ActiveRow>& warm_start, QPResult& out);
+  void finish(CRef<VecX> f, CRef<VecX> lower, CRef<VecX> upper, QPResult& out) const;
 
   Index n_ = 0, nc_ = 0;
   QPSettings settings_;
@@ -120,6 +146,13 @@ class DenseQP {
   std::vector<char> in_ws_;
   MatX L_;  // unit lower triangular, leading q_ × q_ used
   VecX D_, lam_, lam_star_, rhs_, tmp_, gxu_, gx_, xu_;
+  // Primal-dual workspace: per-row side in W (0 = free), the column a one-variable row bounds
+  // (−1 otherwise) and its coefficient, the working rows, the reduced system and its solution.
+  std::vector<signed char> pd_side_, pd_next_, pd_best_;
+  std::vector<ActiveRow> pd_warm_;  // the dual method's start after a primal-dual give-up
+  std::vector<int> simple_col_, pd_rows_, pd_free_, col_row_;
+  VecX simple_val_, pd_lam_, pd_x_, pd_hx_, pd_rhs_;
+  MatX pd_M_;
 };
 
 }  // namespace softkoop::control
