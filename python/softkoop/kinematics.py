@@ -277,15 +277,20 @@ class KinematicChains:
                 tangents.append(t)
                 P[:, c[i + 1]] = P[:, c[i]] + length[:, None] * t
             if jacobian:
-                for j in range(len(c)):
-                    if base_at is not None:
-                        J[:, c[j], :, base_at : base_at + 3] = np.eye(3)
-                    for i in range(j):  # segment i moves every later point
-                        col = off + 3 * i
-                        arm = P[:, c[j]] - P[:, c[i]]
-                        J[:, c[j], :, col] = np.cross(mus[i][:, :, 0], arm)
-                        J[:, c[j], :, col + 1] = np.cross(mus[i][:, :, 1], arm)
-                        J[:, c[j], :, col + 2] = tangents[i]
+                ca = np.asarray(c)
+                if base_at is not None:
+                    J[:, ca, :, base_at : base_at + 3] = np.eye(3)
+                if len(c) > 1:
+                    # Segment i moves every later point j: all pairs i < j at once (one np.cross
+                    # per column kind instead of one per pair, the per-sample cost of the
+                    # online noise estimate).
+                    jj, ii = np.nonzero(np.tri(len(c), len(c) - 1, -1, dtype=bool))
+                    arms = P[:, ca[jj]] - P[:, ca[ii]]  # (S, pairs, 3)
+                    mu = np.stack(mus, axis=1)[:, ii]  # (S, pairs, 3, 2)
+                    cols = off + 3 * ii
+                    J[:, ca[jj], :, cols] = np.cross(mu[..., 0], arms).transpose(1, 0, 2)
+                    J[:, ca[jj], :, cols + 1] = np.cross(mu[..., 1], arms).transpose(1, 0, 2)
+                    J[:, ca[jj], :, cols + 2] = np.stack(tangents, axis=1)[:, ii].transpose(1, 0, 2)
         for k, j in enumerate(self.loose):
             at = self._loose_at + 3 * k
             P[:, j] = q[:, at : at + 3]
