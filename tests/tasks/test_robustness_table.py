@@ -39,8 +39,8 @@ def test_page_groups_seeds(tmp_path):
     text = page.read_text()
     assert text.startswith("# head\n\nkept text\n<!-- table -->")
     assert (
-        "| model_only | C | input_bias | 2 | 3 / 4 | — | — | 0.4 / never | 0.5 / 1 / 3 | 2 |"
-        in text
+        "| model_only | C | input_bias | 2 | 3 / 4 | — | — | 0.4 / never | 0.5 / 1 / 3 | — / — "
+        "| 2 |" in text
     )
     json.dumps(LINES)
 
@@ -62,3 +62,11 @@ def test_failed_runs_and_latest_lines():
     assert "failed (see error)" in rows[-1]
     newer = dict(LINES[0], worst_rmse_m=0.001)
     assert latest_lines(LINES + [newer]) == [newer, LINES[1]]
+
+
+def test_cpu_time_column():
+    lines = [
+        dict(LINES[0], ctrl_cpu_ms_median=0.4, ctrl_cpu_ms_max=2.0),
+        dict(LINES[1], ctrl_cpu_ms_median=0.6, ctrl_cpu_ms_max=1.5),
+    ]
+    assert "| 0.5 / 1 / 3 | 0.5 / 2 | 2 |" in suite_table(lines)[-1]

@@ -49,8 +49,9 @@ def suite_table(lines, *, tasks=None) -> list[str]:
     rows = [
         "| controller | task | scenario | seeds | worst RMSE median / worst [mm] "
         "| RMSE % of edge median / worst | tip to 1 cm median / worst [s] "
-        "| recovery median / worst [s] | ctrl median / p99 / max [ms] | QP failures |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| recovery median / worst [s] | ctrl median / p99 / max [ms] "
+        "| ctrl CPU median / max [ms] | QP failures |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for (ctrl, task, scen), rs in sorted(groups.items()):
         w = [r["worst_rmse_m"] for r in rs]
@@ -69,9 +70,16 @@ def suite_table(lines, *, tasks=None) -> list[str]:
             f"{_fmt(float(np.median(med)) if med else None)} / "
             f"{_fmt(max(p99) if p99 else None)} / {_fmt(max(mx) if mx else None)}"
         )
+        # the controller's CPU time (ctrl_cpu_ms_*): its work without the waits for a core
+        cmed = [r["ctrl_cpu_ms_median"] for r in rs if r.get("ctrl_cpu_ms_median") is not None]
+        cmx = [r["ctrl_cpu_ms_max"] for r in rs if r.get("ctrl_cpu_ms_max") is not None]
+        cpu = (
+            f"{_fmt(float(np.median(cmed)) if cmed else None)} / {_fmt(max(cmx) if cmx else None)}"
+        )
         qf = sum(int(r.get("qp_failures") or 0) for r in rs)
         rows.append(
-            f"| {ctrl} | {task} | {scen} | {len(rs)} | {wr} | {pe} | {tr} | {rr} | {cm} | {qf} |"
+            f"| {ctrl} | {task} | {scen} | {len(rs)} | {wr} | {pe} | {tr} | {rr} | {cm} | {cpu} "
+            f"| {qf} |"
         )
     return rows
 
