@@ -108,8 +108,28 @@ class QPSolution:
         )
 
 
+def _passes_by_cholesky(a: np.ndarray, shift: float) -> bool:
+    try:
+        np.linalg.cholesky(a - shift * np.eye(a.shape[0]))
+    except np.linalg.LinAlgError:
+        return False
+    return True
+
+
 def _check_spd(a: np.ndarray, name: str, *, definite: bool) -> None:
     check_symmetric(a, name)
+    # A Cholesky factor of a shifted matrix decides the common case in a fraction of an
+    # eigendecomposition's time (this runs on every rebuild of a condensed Hessian). The shift
+    # bounds the eigenvalue test below from the safe side (Frobenius norm ≥ largest |eigenvalue|
+    # ≥ largest |diagonal entry|), so a pass here is a pass there; anything else takes the
+    # eigenvalues for the exact decision and the message.
+    if a.shape[0] == 0:
+        return
+    if definite:
+        if _passes_by_cholesky(a, 1e-12 * max(1.0, float(np.linalg.norm(a)))):
+            return
+    elif _passes_by_cholesky(a, -1e-10 * max(1.0, float(np.max(np.abs(np.diag(a)))))):
+        return
     ev = np.linalg.eigvalsh(a)
     scale = max(1.0, float(np.max(np.abs(ev))))
     if definite and not ev[0] > 1e-12 * scale:

@@ -170,3 +170,25 @@ def test_bad_input():
         qp.solve(np.zeros(3), upper=np.array([np.nan, 1.0]))
     with pytest.raises(TypeError, match="f"):
         qp.solve(np.array(["a", "b", "c"]))
+
+
+@pytest.mark.parametrize("definite", [True, False])
+def test_spd_check_decides_as_the_eigenvalues_do(definite):
+    # The Cholesky fast path must give the eigenvalue test's decision on both sides of its
+    # threshold, for positive definite and semidefinite checks alike.
+    from softkoop.control import _check_spd
+
+    rng = np.random.default_rng(3)
+    q, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+    for smallest in (1e-3, 1e-9, 1e-13, 0.0, -1e-12, -1e-8, -1e-3):
+        ev = np.array([smallest, 0.5, 1.0, 2.0, 3.0, 4.0])
+        a = (q * ev) @ q.T
+        a = 0.5 * (a + a.T)
+        exact = np.linalg.eigvalsh(a)[0]
+        scale = max(1.0, float(np.max(np.abs(np.linalg.eigvalsh(a)))))
+        ok = exact > 1e-12 * scale if definite else exact >= -1e-10 * scale
+        if ok:
+            _check_spd(a, "H", definite=definite)
+        else:
+            with pytest.raises(ValueError, match="H: matrix must be positive"):
+                _check_spd(a, "H", definite=definite)
