@@ -191,11 +191,13 @@ def test_bad_input():
         local.update(Zp[:2], Up[:2])
 
 
-def test_in_the_loop_moves_the_controllers_model_to_the_plant():
-    """OffsetFreeMPC on EDMD (z = [y; 1]) of data with the wrong B; the plant's B differs."""
-    rng = np.random.default_rng(0)
-    A = np.array([[0.9, 0.1], [0.0, 0.8]])
-    B_data, B_plant = np.eye(2), np.array([[0.6, 0.2], [-0.1, 0.7]])
+LOOP_A = np.array([[0.9, 0.1], [0.0, 0.8]])
+LOOP_B_PLANT = np.array([[0.6, 0.2], [-0.1, 0.7]])
+
+
+def _edmd_loop(rng):
+    """OffsetFreeMPC on EDMD (z = [y; 1]) of data with the wrong B, wrapped in the adaptation."""
+    A, B_data = LOOP_A, np.eye(2)
     Ys, Us = [], []
     for _ in range(10):
         Z, U = _open_loop(*_augmented(A, B_data), rng, T=200)
@@ -208,13 +210,24 @@ def test_in_the_loop_moves_the_controllers_model_to_the_plant():
     Zd = [lm.lift_trajectory(y, u) for y, u in zip(Ys, Us)]
     Ud = [lm.u_scaler.transform(u) for u in Us]
     local = LocalVelocityModel(lm, Zd, Ud, prior_samples=20.0, steady_state="free")
-    ctrl = LocalModelAdaptation(mpc, local, every=20)
+    return lm, mpc, local, LocalModelAdaptation(mpc, local, every=20)
+
+
+def _run_loop(ctrl, rng, n=300):
+    """The plant (B differs from the data's) under the wrapper plus exploration."""
     y = np.zeros(2)
-    for k in range(300):
+    for k in range(n):
         r = np.array([0.3, -0.2]) if (k // 50) % 2 else np.array([-0.2, 0.3])
         u = ctrl.control(y, r) + 0.3 * rng.normal(size=2)
         ctrl._U[-1] = u  # the exploration is part of the applied input
-        y = A @ y + B_plant @ u
+        y = LOOP_A @ y + LOOP_B_PLANT @ u
+
+
+def test_in_the_loop_moves_the_controllers_model_to_the_plant():
+    rng = np.random.default_rng(0)
+    B_plant = LOOP_B_PLANT
+    lm, mpc, local, ctrl = _edmd_loop(rng)
+    _run_loop(ctrl, rng)
 
     def G(m):  # the physical-input gain of the state block
         return m.y_scaler.half_range[:, None] * np.asarray(m.B)[:2] / m.u_scaler.half_range
@@ -284,3 +297,100 @@ def test_horizon_test_is_zero_for_the_true_model_and_guards_updates():
     assert all(h["error_candidate"] <= h["error_current"] for h in tested if h["accepted"])
     with pytest.raises(ValueError, match="test_horizon"):
         LocalVelocityModel(model, Zp, Up, test_horizon=0)
+
+
+def test_a_window_without_a_testable_start_says_so():
+    """A test horizon longer than the window's pairs tests nothing: a distinct reason."""
+    rng = np.random.default_rng(10)
+    model, Zp, Up = _global_and_prior(rng)
+    Aa, Ba = _augmented(A_TRUE, B_TRUE)
+    local = LocalVelocityModel(model, Zp, Up, steady_state="free", test_horizon=30)
+    _windows(local, *_closed_loop(Aa, Ba, K, rng, T=200), every=20)  # 20 pairs < 30
+    reasons = [h["reason"] for h in local.history]
+    assert reasons[0] == "first window" and len(reasons) > 3
+    assert set(reasons[1:]) == {"no testable start"} and local.n_accepted == 0
+
+
+def test_ridge_must_be_positive_and_an_integrator_needs_free_steady_states():
+    rng = np.random.default_rng(11)
+    model, Zp, Up = _global_and_prior(rng)
+    with pytest.raises(ValueError, match="ridge: must be finite and > 0"):
+        LocalVelocityModel(model, Zp, Up, ridge=0.0)
+    A = np.asarray(model.A).copy()
+    A[:3, :3] = np.diag([1.0, 0.9, 0.8])  # an integrator: no steady state of u
+    integrator = LinearModel(A, model.B, model.C)
+    with pytest.raises(ValueError, match='model: .*eigenvalue at 1.*steady_state="free"'):
+        LocalVelocityModel(integrator, Zp, Up)
+    local = LocalVelocityModel(integrator, Zp, Up, steady_state="free")  # X₀, W₀ unused
+    assert local.model is integrator
+
+
+class _RefusingController:
+    """A controller whose set_model fails (a rebuild that raises)."""
+
+    def __init__(self, model):
+        self.model = model
+
+    def control(self, y_measured, reference):
+        return np.zeros(self.model.n_inputs)
+
+    def set_model(self, model, filter_gain="recursion"):
+        raise RuntimeError("rebuild failed")
+
+    def reset(self):
+        pass
+
+
+def test_a_failing_set_model_commits_nothing():
+    rng = np.random.default_rng(12)
+    model, Zp, Up = _global_and_prior(rng)
+    Aa, Ba = _augmented(A_TRUE, B_TRUE)
+    Z, U = _closed_loop(Aa, Ba, K, rng, T=800)
+    probe = LocalVelocityModel(model, Zp, Up, steady_state="free")
+    every = 25
+    for a in range(0, Z.shape[0] - every - 2, every):  # find the first window it accepts
+        if probe.update(Z[a : a + every + 2], U[a : a + every + 2]):
+            break
+    else:
+        pytest.fail("no window was accepted: the test cannot check a failing set_model")
+    local = LocalVelocityModel(model, Zp, Up, steady_state="free")
+    for b in range(0, a, every):
+        local.update(Z[b : b + every + 2], U[b : b + every + 2])
+    n_hist, theta = len(local.history), local._theta.copy()
+
+    def refuse(m):
+        raise RuntimeError("rebuild failed")
+
+    with pytest.raises(RuntimeError, match="rebuild failed"):
+        local.update(Z[a : a + every + 2], U[a : a + every + 2], on_accept=refuse)
+    assert local.model is model and local.n_accepted == 0 and len(local.history) == n_hist
+    assert np.array_equal(local._theta, theta)
+    assert local.update(Z[a : a + every + 2], U[a : a + every + 2])  # same window: accepted
+
+
+def test_in_the_loop_a_failing_set_model_leaves_both_on_the_old_model(monkeypatch):
+    rng = np.random.default_rng(0)
+    lm, mpc, local, ctrl = _edmd_loop(rng)
+    calls = []
+
+    def refuse(model, filter_gain="recursion"):
+        calls.append(model)
+        raise RuntimeError("rebuild failed")
+
+    monkeypatch.setattr(mpc, "set_model", refuse)
+    with pytest.raises(RuntimeError, match="rebuild failed"):
+        _run_loop(ctrl, rng)
+    assert len(calls) == 1 and calls[0] is not lm  # an accepted candidate was refused
+    assert mpc.model is lm and local.model is lm
+    assert local.n_accepted == 0 and ctrl.n_updates == 0 and not ctrl.adapt_timings["rebuild"]
+
+
+def test_wrapper_checks_the_local_model_and_the_window():
+    rng = np.random.default_rng(13)
+    model, Zp, Up = _global_and_prior(rng)
+    with pytest.raises(TypeError, match="local: expected a softkoop.local_velocity_model"):
+        LocalModelAdaptation(_RefusingController(model), object())
+    local = LocalVelocityModel(model, Zp, Up, test_horizon=30)
+    with pytest.raises(ValueError, match="every, test_horizon: .*every=20.*test_horizon=30"):
+        LocalModelAdaptation(_RefusingController(model), local, every=20)
+    assert LocalModelAdaptation(_RefusingController(model), local, every=30).every == 30

@@ -61,7 +61,21 @@ class LocalModelAdaptation(AdaptingController):
         enabled: bool = True,
         filter_gain: str = "recursion",
     ):
+        from softkoop.local_velocity_model import LocalVelocityModel
+
         super().__init__(controller, every=every, enabled=enabled)
+        if not isinstance(local, LocalVelocityModel):
+            raise TypeError(
+                "local: expected a softkoop.local_velocity_model.LocalVelocityModel, "
+                f"got {type(local).__name__}"
+            )
+        if self.every < local.test_horizon:
+            # a window of `every` pairs holds no start of a test that long: nothing would pass
+            raise ValueError(
+                f"every, test_horizon: a window of every={self.every} velocity pairs cannot "
+                f"hold a prediction test of local.test_horizon={local.test_horizon} samples; "
+                "raise every or lower test_horizon"
+            )
         inner = getattr(controller, "inner", None)
         model = getattr(inner, "model", None) if inner is not None else None
         model = model if model is not None else getattr(controller, "model", None)
@@ -101,12 +115,15 @@ class LocalModelAdaptation(AdaptingController):
             a = k0 - 1 - d
             Y, U = np.array(self._Y[a:n]), np.array(self._U[a:n])
             Z = self.lin.lift_trajectory(Y, U)  # z_{k0-1} .. z_{n-1}
-            changed = self.local.update(Z, self.lin.u_scaler.transform(U[d:]))
-            self.adapt_timings["rls"].append(time.perf_counter() - tic)
+            rebuild = []
+
+            def set_model(model):  # the local model commits only once the controller took it
+                rebuild.append(self.controller.set_model(model, filter_gain=self.filter_gain))
+
+            changed = self.local.update(Z, self.lin.u_scaler.transform(U[d:]), set_model)
+            self.adapt_timings["rls"].append(time.perf_counter() - tic - sum(rebuild))
             if changed:
-                self.adapt_timings["rebuild"].append(
-                    self.controller.set_model(self.local.model, filter_gain=self.filter_gain)
-                )
+                self.adapt_timings["rebuild"].extend(rebuild)
                 self.n_updates += 1
             self._k0 = n - 1
             # the update runs on the control path: it counts in the controller's time of

@@ -104,7 +104,7 @@ class LocalVelocityModel:
         Windows with an RMS per-sample ‖Δu‖ (scaled inputs) below this are skipped.
     ridge : float
         Relative ridge on the prior's information (× its mean diagonal), for the directions the
-        identification data never excited.
+        identification data never excited; > 0.
     outlier_factor : float or None
         Pairs whose one-step output error (norm) under the model in use exceeds this multiple
         of the window's median are dropped (module docstring); None keeps every pair.
@@ -114,13 +114,16 @@ class LocalVelocityModel:
         (every h samples; the accumulated Δz, as the MPC's prediction accumulates them).
     steady_state : {"global", "free"}
         Keep the global model's steady states and re-identify A only, or re-identify A and B
-        (module docstring).
+        (module docstring). "global" needs a global model without an eigenvalue at 1 in its
+        free block (a ValueError otherwise).
 
     Attributes
     ----------
     model : LinearModel in use (the global one until a candidate is accepted)
     free : (N,) bool, the features that move (their rows / columns are re-identified)
-    history : list of dicts, one per window: ``accepted``, ``reason``, ``excitation``,
+    history : list of dicts, one per window: ``accepted``, ``reason`` ("first window", "not
+        exciting", "unstable", "no testable start", "prediction test" or "accepted"),
+        ``excitation``,
         ``error_candidate``, ``error_current`` (mean squared one-step output error, scaled),
         ``spectral_radius``.
     n_accepted : int
@@ -155,7 +158,8 @@ class LocalVelocityModel:
         if self.forgetting > 1.0:
             raise ValueError(f"forgetting: must be in (0, 1], got {forgetting}")
         self.min_excitation = positive_float(min_excitation, "min_excitation", allow_zero=True)
-        ridge = positive_float(ridge, "ridge", allow_zero=True)
+        # a direction the loop never excites must still leave R₀ + R_n invertible
+        ridge = positive_float(ridge, "ridge")
         self.test_horizon = positive_int(test_horizon, "test_horizon")
         self.outlier_factor = (
             None if outlier_factor is None else positive_float(outlier_factor, "outlier_factor")
@@ -168,11 +172,23 @@ class LocalVelocityModel:
         spread = Zall.max(axis=0) - Zall.min(axis=0)
         self.free = spread > 1e-9 * max(1.0, float(spread.max()))
         f = self.free
-        A0 = np.asarray(model.A)
-        I_A = np.eye(int(f.sum())) - A0[np.ix_(f, f)]
-        # the global steady-state maps of the free features: of u (X₀) and of the constants
-        self._X0 = np.linalg.solve(I_A, np.asarray(model.B)[f])
-        self._W0 = np.linalg.solve(I_A, A0[np.ix_(f, ~f)])
+        self._X0 = self._W0 = None  # only "global" keeps the global steady states
+        if steady_state == "global":
+            A0 = np.asarray(model.A)
+            I_A = np.eye(int(f.sum())) - A0[np.ix_(f, f)]
+            # the global steady-state maps of the free features: of u (X₀) and of the constants
+            try:
+                self._X0 = np.linalg.solve(I_A, np.asarray(model.B)[f])
+                self._W0 = np.linalg.solve(I_A, A0[np.ix_(f, ~f)])
+            except np.linalg.LinAlgError:
+                self._X0 = None
+            if self._X0 is None or not (
+                np.all(np.isfinite(self._X0)) and np.all(np.isfinite(self._W0))
+            ):
+                raise ValueError(
+                    "model: its free block has an eigenvalue at 1 (an integrator), so it has "
+                    'no steady states to keep; use steady_state="free"'
+                )
         pairs = [velocity_pairs(z, u) for z, u in zip(Zs, Us) if z.shape[0] >= 3]
         if not pairs:
             raise ValueError("Z: no trajectory has the 3 samples a velocity pair needs")
@@ -279,7 +295,7 @@ class LocalVelocityModel:
         return rho < 1.0 if self.rho_global < 1.0 else rho <= self.rho_global * (1.0 + 1e-9)
 
     # -- the online step -----------------------------------------------------------------------
-    def update(self, Z, U) -> bool:
+    def update(self, Z, U, on_accept=None) -> bool:
         """Feed one window of the loop's samples; returns True when the model in use changed.
 
         Parameters
@@ -287,6 +303,14 @@ class LocalVelocityModel:
         Z : (T, N) scaled lifted states, U : (T, m) scaled inputs, consecutive samples
             (T ≥ 3); the velocity pairs of k = 1 .. T − 2 enter (callers overlap consecutive
             windows by 2 samples so that every pair enters once).
+        on_accept : callable, optional
+            Called with the accepted model before it becomes the model in use (a controller's
+            ``set_model``); if it raises, the window changes nothing and the error propagates,
+            so that the caller and this model never disagree.
+
+        A window on which a test of ``test_horizon`` samples has no clean start (fewer pairs
+        than ``test_horizon``, or every span holds a dropped pair) tests nothing: its record's
+        reason is "no testable start" and the candidate is not accepted.
         """
         N, m = self.global_model.n_state, self.global_model.n_inputs
         Z = as_array(Z, "Z", ndim=2, shape=(None, N))
@@ -323,10 +347,15 @@ class LocalVelocityModel:
             rec.update(error_candidate=err_c, spectral_radius=rho)
             if not self.stable_enough(rho):
                 rec["reason"] = "unstable"
-            elif not err_c <= err_cur:  # a window without a clean start tests nothing
+            elif np.isnan(err_c) or np.isnan(err_cur):
+                rec["reason"] = "no testable start"
+            elif not err_c <= err_cur:
                 rec["reason"] = "prediction test"
             else:
-                self._theta, self.model = theta_c, self._model_of(theta_c)
+                accepted_model = self._model_of(theta_c)
+                if on_accept is not None:
+                    on_accept(accepted_model)  # raises before anything here is committed
+                self._theta, self.model = theta_c, accepted_model
                 self.n_accepted += 1
                 rec.update(accepted=True, reason="accepted")
                 changed = True
