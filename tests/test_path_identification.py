@@ -120,6 +120,8 @@ def test_bad_input_names_the_argument(arm_data):
         path_identification(arm, chains, ref, factory, (Y, U), min_window=0)
     with pytest.raises(ValueError, match="approach_steps"):
         path_identification(arm, chains, ref, factory, (Y, U), approach_steps=10, ramp_steps=30)
+    with pytest.raises(ValueError, match="approach_ramp: expected 'positions' or 'kinematic'"):
+        path_identification(arm, chains, ref, factory, (Y, U), approach_ramp="linear")
     with pytest.raises(ValueError, match="radius_m"):
         local_windows(Y[0], U[0][:-1], ref, radius_m=-1.0, min_window=3)
 
@@ -226,6 +228,28 @@ class _Modelled(_Command):
     def __init__(self, rest, good, model):
         super().__init__(rest, good)
         self.model = model
+
+
+def test_a_retry_without_prior_weight_calls_the_factory_as_documented(bent_arm):
+    """Controllers that expose a model, a factory of the (Y, U, reference) signature: the
+    retry refits the accepted step's data (no model= without prior_weight)."""
+    arm, Y, U, chains, rest, target = bent_arm
+    plant = _ReachPlant(rest, 10.0)
+    calls = []
+
+    def factory(Yd, Ud, r):
+        calls.append(Yd[0] is Y[0])
+        return _Modelled(rest, Yd[0] is Y[0], model="fit")  # refits lose the held shape
+
+    settings = dict(
+        start=0.25, step=0.25, min_step=0.2, runs_per_step=1, run_steps=40, ramp_steps=10,
+        approach_steps=30, noise=0.0, radius_m=0.05, min_window=3, accept_m=1e-3,
+        input_bound=10.0, max_steps=3,
+    )  # fmt: skip
+    res = path_identification(plant, chains, target, factory, (Y, U), **settings)
+    got = [(s["alpha"], s["accepted"], s["retry"]) for s in res.steps]
+    assert got == [(0.25, True, False), (0.5, False, False), (0.5, True, True)], got
+    assert calls == [True, False, True]  # the retry refitted the open-loop data
 
 
 def test_prior_weight_centres_each_refit_on_the_last_accepted_model(bent_arm, monkeypatch):

@@ -24,7 +24,9 @@ import numpy as np
 
 from softkoop._validation import as_array, positive_int
 
-__all__ = ["PathApproach"]
+__all__ = ["PathApproach", "RAMPS"]
+
+RAMPS = ("positions", "kinematic")  # how a ramp from rest interpolates (``ramp``)
 
 
 class PathApproach:
@@ -60,7 +62,7 @@ class PathApproach:
         ramp_steps: int = 30,
         ramp: str = "positions",
     ):
-        if ramp not in ("positions", "kinematic"):
+        if ramp not in RAMPS:
             raise ValueError(f"ramp: expected 'positions' or 'kinematic', got {ramp!r}")
         self.ramp = ramp
         p = int(chains.n_outputs)

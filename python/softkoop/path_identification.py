@@ -53,7 +53,7 @@ import numpy as np
 
 from softkoop._core import SimulationDiverged
 from softkoop._validation import as_array, positive_float, positive_int
-from softkoop.path_approach import PathApproach
+from softkoop.path_approach import RAMPS, PathApproach
 from softkoop.prior_centred_fit import prior_centred_refit
 
 __all__ = [
@@ -287,6 +287,10 @@ def path_identification(
     bound = positive_float(input_bound, "input_bound")
     if prior_weight is not None:
         prior_weight = positive_float(prior_weight, "prior_weight")
+    if approach_ramp not in RAMPS:
+        raise ValueError(
+            f"approach_ramp: expected 'positions' or 'kinematic', got {approach_ramp!r}"
+        )
     try:
         Y0, U0 = (list(x) for x in open_loop_data)
     except (TypeError, ValueError) as exc:
@@ -303,7 +307,9 @@ def path_identification(
         data = (Y0, U0) if not windows else tuple(map(list, zip(*windows[-keep_windows:])))
         model = None  # None: the factory fits the data itself
         if retry:
-            data, model = held_data, held_model
+            # the model that held the shape: refitted by the factory from its data, or (with
+            # prior_weight, whose factories take model=) that model itself
+            data, model = held_data, (held_model if prior_weight is not None else None)
         elif prior_weight is not None and held_model is not None and held_data[0] is not Y0:
             # centred on a local model only: the open-loop model's coefficients in what the
             # windows do not excite are the global dynamics, not the shape's
