@@ -47,3 +47,16 @@ def test_bad_input(arm_data):
     arm, Y, U = arm_data
     with pytest.raises(ValueError, match="input_bound"):
         model_only_controller(arm, Y, U, input_bound=0.0)
+    with pytest.raises(TypeError, match="model: expected a softkoop.kinematic_model.Kinematic"):
+        model_only_controller(arm, Y, U, model=np.eye(3))
+
+
+def test_a_given_model_is_used_and_the_fit_settings_refused_with_it(arm_data):
+    arm, Y, U = arm_data
+    fitted = model_only_controller(arm, Y, U, delays=1, horizon=8).model
+    ctrl = model_only_controller(arm, Y, U, horizon=8, model=fitted)
+    assert ctrl.model is fitted
+    for kw in (dict(delays=1), dict(degree=1), dict(ridge=0.0)):
+        name = next(iter(kw))
+        with pytest.raises(ValueError, match=f"{name}: settings of the fit"):
+            model_only_controller(arm, Y, U, model=fitted, **kw)

@@ -21,8 +21,8 @@ def model_only_controller(
     U,
     *,
     reference=None,
-    delays: int = 2,
-    degree: int = 1,
+    delays: int | None = None,
+    degree: int | None = None,
     horizon: int = 25,
     R: float = 1e-2,
     R_delta: float = 0.3,
@@ -35,7 +35,7 @@ def model_only_controller(
     steady_gain_learning=None,
     noise_model: str = "coordinates",
     noise_order: int = 2,
-    ridge: float = 0.0,
+    ridge: float | None = None,
     model=None,
 ):
     """Identify and build the model-only controller of ``rod_model``.
@@ -50,7 +50,7 @@ def model_only_controller(
     reference : (p,) array, optional
         The task's reference [m]: the coordinates are weighted by the position error they make
         there (``Q="metric"`` of :class:`KinematicOffsetFreeMPC`); default unit weights.
-    delays, degree : the EDMD dictionary over q.
+    delays, degree : the EDMD dictionary over q (default 2 and 1).
     horizon, R, R_delta : MPC settings (samples; weights on scaled u − u_s and Δu).
     input_bound : float
         Inputs are bounded to [−bound, bound].
@@ -82,17 +82,35 @@ def model_only_controller(
     model : softkoop.kinematic_model.KinematicModel, optional
         A model fitted elsewhere (e.g. :func:`softkoop.prior_centred_fit.prior_centred_refit`)
         to use instead of fitting one on ``Y, U``; ``Y, U`` then give the filter's residuals
-        only, and ``delays``, ``degree`` and ``ridge`` are unused.
+        only. ``delays``, ``degree`` and ``ridge`` are the fit's: giving any of them together
+        with ``model`` raises a ValueError.
 
     Returns
     -------
     KinematicOffsetFreeMPC (its ``model`` is the fitted KinematicModel).
     """
     from softkoop._validation import positive_float
-    from softkoop.kinematic_model import KinematicEDMD
+    from softkoop.kinematic_model import KinematicEDMD, KinematicModel
     from softkoop.kinematic_offset_free import KinematicOffsetFreeMPC
 
     bound = positive_float(input_bound, "input_bound")
+    if model is not None:
+        if not isinstance(model, KinematicModel):
+            raise TypeError(
+                "model: expected a softkoop.kinematic_model.KinematicModel, "
+                f"got {type(model).__name__}"
+            )
+        given = [
+            k for k, v in dict(delays=delays, degree=degree, ridge=ridge).items() if v is not None
+        ]
+        if given:
+            raise ValueError(
+                f"{', '.join(given)}: settings of the fit, which a given model skips; "
+                "leave them unset with model, or drop model to fit one"
+            )
+    delays = 2 if delays is None else delays
+    degree = 1 if degree is None else degree
+    ridge = 0.0 if ridge is None else ridge
     with warnings.catch_warnings():
         # a clamped base is a constant channel of the q data; its coefficients are zeroed
         warnings.simplefilter("ignore")

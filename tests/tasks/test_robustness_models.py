@@ -128,13 +128,20 @@ def test_kinematic_local_velocity_option_adapts_the_sensor_noise_controller(smal
     assert isinstance(ctrl, LocalModelAdaptation) and ctrl.filter_gain == "recursion"
     assert ctrl.controller.noise_model == "positions"  # kinematic_sensor_noise inside
     assert ctrl.local.global_model is ctrl.controller.inner.model
-    n = ctrl.lin.n_delays + 2 + 3 * ctrl.every  # three windows of velocity pairs
-    for y in Y[1][:n]:  # measured shapes along a run (the loop is not closed here)
+    n = ctrl.lin.n_delays + 2 + 6 * ctrl.every  # six windows of velocity pairs
+    sim = arm.simulator()
+    sim.reset()
+    y, rng = np.asarray(sim.y), np.random.default_rng(3)
+    for _ in range(n):  # the closed loop on the arm, with exploration on the applied input
         u = ctrl.control(y, Y[1][-1])
-    assert u.shape == (arm.n_inputs,) and np.abs(u).max() <= 1.0
-    assert len(ctrl.adapt_timings["rls"]) == len(ctrl.local.history) == 3
+        assert u.shape == (arm.n_inputs,) and np.abs(u).max() <= 1.0
+        u = np.clip(u + rng.uniform(-0.2, 0.2, u.size), -1.0, 1.0)
+        ctrl._U[-1] = u  # the exploration is part of the applied input
+        y = np.asarray(sim.step_sample(u))
+    assert len(ctrl.adapt_timings["rls"]) == len(ctrl.local.history) == 6
+    assert ctrl.local.n_accepted >= 1, [h["reason"] for h in ctrl.local.history]
     assert ctrl.n_updates == ctrl.local.n_accepted == len(ctrl.adapt_timings["rebuild"])
-    assert ctrl.controller.inner.model is ctrl.local.model
+    assert ctrl.controller.inner.model is ctrl.local.model is not ctrl.local.global_model
 
 
 def test_path_local_data_passes_the_prior_of_the_prior_option(monkeypatch):

@@ -284,8 +284,6 @@ def make_controller(
             rod_model,
             *data,
             reference=reference if metric else None,
-            delays=fit.delays,
-            degree=fit.degree,
             W_d=w_d,
             integral_gain=0.01 if option != "kinematic" and option != "kinematic_metric" else None,
             **(
@@ -300,7 +298,16 @@ def make_controller(
                 else dict(hold_samples=0, residual_scale=None)
             ),
             **_noise_settings(option),
-            ridge=PATH_RIDGE if option in PATH_OPTIONS else 0.0,
+            # the fit's settings, unless the model is given (fitted elsewhere)
+            **(
+                dict(
+                    delays=fit.delays,
+                    degree=fit.degree,
+                    ridge=PATH_RIDGE if option in PATH_OPTIONS else 0.0,
+                )
+                if model is None
+                else {}
+            ),
             model=model,
         )
     lm = getattr(fit, "model_", fit)  # a fitted estimator or its LinearModel
