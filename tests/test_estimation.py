@@ -1,11 +1,13 @@
 """Kalman filter with disturbance states: gain vs scipy's DARE, bias convergence, bad input."""
 
+import functools
 import warnings
 
 import numpy as np
 import pytest
 import scipy.linalg as sla
 
+from helpers.kalman_pair import drive_pair, random_plant
 from softkoop.estimation import (
     EstimatorDiverged,
     KalmanFilter,
@@ -15,12 +17,7 @@ from softkoop.estimation import (
 )
 from softkoop.linear_model import AffineScaler, LinearModel
 
-
-def _plant(N=6, m=2, p=3, seed=0, radius=0.95):
-    rng = np.random.default_rng(seed)
-    A = rng.normal(size=(N, N))
-    A *= radius / np.max(np.abs(np.linalg.eigvals(A)))
-    return A, rng.normal(size=(N, m)), rng.normal(size=(p, N))
+_plant = functools.partial(random_plant, N=6)
 
 
 def _model(A, B, C, **kw):
@@ -106,25 +103,18 @@ def test_new_measurement_noise_reaches_the_dare_gain_by_the_recursion(monkeypatc
     monkeypatch.setattr(kf, "_steady_gain", no_dare)
     kf.reset(np.zeros(5))
     ref.reset(np.zeros(5))
-    z, k = np.zeros(5), 0
-    while kf.converging:
-        u = rng.uniform(-1, 1, 2)
-        y = C @ z + 0.3 * rng.normal(size=3)
-        kf.update(y, u)
-        ref.update(y, u)
-        z = A @ z + B @ u
-        k += 1
-        assert kf.recursion_steps == k  # one covariance step per sample
-        assert k < 5000, "the recursion did not settle"
+
+    def one_covariance_step_per_sample(k):
+        assert kf.recursion_steps == k
+
+    z, k = drive_pair(
+        kf, ref, A, B, C, np.zeros(5), rng, 0.3, on_step=one_covariance_step_per_sample
+    )
     assert k > 5  # a real recursion, not one step
     assert np.linalg.norm(kf.P - P_dare) <= 1e-7 * np.linalg.norm(P_dare)
     assert np.linalg.norm(kf.gain - ref.gain) <= 1e-7 * np.linalg.norm(ref.gain)
-    for _ in range(300):  # same gain: the estimates' difference decays with (I − L C) A
-        u = rng.uniform(-1, 1, 2)
-        y = C @ z + 0.3 * rng.normal(size=3)
-        kf.update(y, u)
-        ref.update(y, u)
-        z = A @ z + B @ u
+    # same gain: the estimates' difference decays with (I − L C) A
+    drive_pair(kf, ref, A, B, C, z, rng, 0.3, n=300)
     scale = np.abs(ref.x).max()
     np.testing.assert_allclose(kf.z_hat, ref.z_hat, rtol=0, atol=1e-7 * scale)
     np.testing.assert_allclose(kf.d_hat, ref.d_hat, rtol=0, atol=1e-7 * scale)

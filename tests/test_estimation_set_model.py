@@ -3,16 +3,11 @@
 import numpy as np
 import pytest
 
+from helpers.kalman_pair import drive_pair
+from helpers.kalman_pair import random_plant as _plant
 from softkoop.estimation import KalmanFilter
 from softkoop.linear_model import LinearModel
 from softkoop.offset_free import OffsetFreeMPC
-
-
-def _plant(N=5, m=2, p=3, seed=0, radius=0.95):
-    rng = np.random.default_rng(seed)
-    A = rng.normal(size=(N, N))
-    A *= radius / np.max(np.abs(np.linalg.eigvals(A)))
-    return A, rng.normal(size=(N, m)), rng.normal(size=(p, N))
 
 
 def test_new_model_reaches_its_dare_gain_by_the_recursion(monkeypatch):
@@ -29,23 +24,11 @@ def test_new_model_reaches_its_dare_gain_by_the_recursion(monkeypatch):
     kf.set_model_matrices(LinearModel(A2, B2, C))
     assert kf.converging and np.array_equal(kf.gain, L_old)
     rng = np.random.default_rng(5)
-    z, k = np.zeros(5), 0
-    while kf.converging:
-        u = rng.uniform(-1, 1, 2)
-        y = C @ z + 0.1 * rng.normal(size=3)
-        kf.update(y, u)
-        ref.update(y, u)
-        z = A2 @ z + B2 @ u
-        k += 1
-        assert k < 5000, "the recursion did not settle"
+    z, k = drive_pair(kf, ref, A2, B2, C, np.zeros(5), rng, 0.1)
     assert k > 5
     assert np.linalg.norm(kf.gain - ref.gain) <= 1e-7 * np.linalg.norm(ref.gain)
-    for _ in range(300):  # same model and gain: the estimates' difference decays
-        u = rng.uniform(-1, 1, 2)
-        y = C @ z + 0.1 * rng.normal(size=3)
-        kf.update(y, u)
-        ref.update(y, u)
-        z = A2 @ z + B2 @ u
+    # same model and gain: the estimates' difference decays
+    drive_pair(kf, ref, A2, B2, C, z, rng, 0.1, n=300)
     np.testing.assert_allclose(kf.z_hat, ref.z_hat, atol=1e-7 * np.abs(ref.x).max())
 
 
