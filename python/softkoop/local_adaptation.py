@@ -36,7 +36,8 @@ class LocalModelAdaptation(AdaptingController):
     local : LocalVelocityModel
         Built on that same linear model (``local.global_model``).
     every : int
-        Velocity pairs per window (samples between two updates).
+        Velocity pairs per window (samples between two updates); at least
+        ``local.test_horizon``, so that every window holds a start of the prediction test.
     enabled : bool
         False: never update (a switch for comparisons).
     filter_gain : {"recursion", "dare"}
