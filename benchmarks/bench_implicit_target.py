@@ -3,8 +3,7 @@
 --case cantilever (default): the steel cantilever, 2 s simulated at dt = 4e-5 s against the
 explicit engine at its largest stable dt (bench_implicit.explicit_dt), n_e = 20 and 80,
 undamped, released from straight. One JSON line per n_e with the sorted times, wall_ratio_min
-(shortest explicit / shortest implicit wall), cpu_ratio_min and cpu_ratio_median. About 1.5 min
-of CPU.
+(shortest explicit / shortest implicit wall), cpu_ratio_min and cpu_ratio_median.
 
 --case arm: the soft arm at dt = 1e-3 s (every input held at u = 0.3, 0.2 s) against the
 explicit default at dt = 1e-4 s: the midpoint and the Rosenbrock-W integrator with a matrix
@@ -12,8 +11,9 @@ every 1, 3, 10, 30 steps and with the initial state's matrix for the whole run (
 2^31 - 1). tip_err_m against bench_implicit's Richardson reference of the explicit engine.
 Every run on a fresh system (and stepper) built outside the timing. One JSON line per
 integrator setting with tip_err_m (null and the message under `diverged` if the run
-diverged; its CPU times are then those up to the divergence), the sorted CPU times, cpu_ratio_median (median explicit /
-median of the row) and cpu_ratio_min, the stepper's counters. Under a minute of CPU.
+diverged; its CPU times are then those up to the divergence), the sorted CPU times,
+cpu_ratio_median (median explicit / median of the row) and cpu_ratio_min, the stepper's
+counters.
 
 Rounds alternate every run in one process, so that all see the same load; wall time
 (time.perf_counter) and process CPU time (time.process_time) of every run; commit and machine

@@ -25,9 +25,9 @@ constexpr double kPivotThreshold = 0.1;
 // Smallest error-reduction factor the Newton stopping test assumes (ImplicitMidpoint::newton).
 constexpr double kEtaFloor = 0.1;
 // Costs for the Jacobian refresh rule (ImplicitMidpoint::note_iterations), in residual
-// evaluations: a Newton iteration is a residual, a block-tridiagonal solve (about a quarter of
-// a residual) and the loop's vector operations; a factorisation of the band costs about ten
-// residuals (benchmarks/results/implicit.md has the measurements behind both).
+// evaluations: kIterationCost is a Newton iteration (a residual, a block-tridiagonal solve and
+// the loop's vector operations), kFactorCost a block-tridiagonal factorisation of the band.
+// Both are measured costs (benchmarks/results/implicit.md has the measurements).
 constexpr double kIterationCost = 1.3;
 constexpr double kFactorCost = 10.0;
 // Iterations of one step after which the sparse path refreshes its factor.
