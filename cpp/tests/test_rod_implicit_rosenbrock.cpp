@@ -1,6 +1,6 @@
 // The Rosenbrock-W integrator of the implicit stepper (ImplicitOptions::RosenbrockW,
 // cpp/src/rod/implicit_rosenbrock.cpp): second order in dt on the damped muscle arm, with a
-// fresh matrix per step and with one kept for the whole run (a W-method), and its error case.
+// fresh matrix per step and with one kept for the whole run (a W-method), and its error cases.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -117,4 +117,32 @@ TEST(RosenbrockW, AnErrorEstimateAboveOneShrinksTheStepAndRaisesBelowTheMinimum)
     EXPECT_NE(m.find("t = 0 s"), std::string::npos) << m;
   }
   EXPECT_EQ(im.stats().steps, 0);
+}
+
+TEST(RosenbrockW, ANonFiniteErrorEstimateRaisesAtOnceNamingIt) {
+  // An absolute tolerance of 1e-300 on positions and rotations (rtol 0): the state stays
+  // finite, the weighted norm of the estimate overflows to +inf. Halving cannot repair a
+  // non-finite estimate, so the first step raises without a rejection, naming the estimate,
+  // the rod and the time.
+  double u[10];
+  for (double& v : u) v = 0.3;
+  const double dt = 1e-3;
+  ImplicitOptions opt;
+  opt.integrator = ImplicitOptions::Integrator::RosenbrockW;
+  opt.rosenbrock_atol_q = 1e-300;
+  opt.rosenbrock_rtol = 0.0;
+  RodSystem s = clamped_muscle_arm(kElems, 80.0, dt, u);
+  ImplicitMidpoint im(s, opt);
+  try {
+    im.advance(0.002, dt);
+    FAIL() << "expected SimulationDiverged";
+  } catch (const SimulationDiverged& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("non-finite error estimate"), std::string::npos) << m;
+    EXPECT_NE(m.find("rod 0"), std::string::npos) << m;
+    EXPECT_NE(m.find("t = 0 s"), std::string::npos) << m;
+  }
+  EXPECT_EQ(im.stats().rejected, 0);
+  EXPECT_EQ(im.stats().steps, 0);
+  EXPECT_TRUE(s.rods()[0].position.allFinite());
 }

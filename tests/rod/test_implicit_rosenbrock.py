@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 import softkoop.rod as rod
-from softkoop import SimulationDiverged
 from softkoop._core import rod as core
 
 
@@ -114,17 +113,14 @@ def test_a_frozen_matrix_on_the_arm_is_refreshed_by_the_error_control_not_return
     # The soft arm (u = 0.3) at dt = 1e-3 with the initial state's matrix kept for the run: the
     # stale matrix lets the bent arm drift by more than a metre within 0.19 s, and neither
     # divergence bound sees it. The embedded error estimate must reject those steps (refresh,
-    # then shrink) so that the result either stays within 0.1 m of the midpoint rule's (itself
-    # close to the converged explicit engine, test_implicit.py) or raises naming the estimate.
+    # then shrink) so that the result stays within 0.1 m of the midpoint rule's (itself close
+    # to the converged explicit engine, test_implicit.py). The case is deterministic and must
+    # complete; the raise below the minimum step is tested in
+    # cpp/tests/test_rod_implicit_rosenbrock.cpp.
     base = rod.soft_arm(sample_dt=0.01)
     U = np.full((19, base.n_inputs), 0.3)
     ref, _ = _run(base, 1e-3, 19, "midpoint", U=U)
-    try:
-        frozen, stats = _run(base, 1e-3, 19, "rosenbrock", refresh=2**31 - 1, U=U)
-    except SimulationDiverged as e:
-        assert "error estimate" in str(e), str(e)
-        return
+    frozen, stats = _run(base, 1e-3, 19, "rosenbrock", refresh=2**31 - 1, U=U)
     assert stats["rejected"] > 0 and stats["jacobians"] > 1, stats
     assert stats["max_error"] <= 1.0, stats
     assert _err(frozen, ref) < 0.1, (_err(frozen, ref), stats)
-

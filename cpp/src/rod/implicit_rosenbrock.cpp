@@ -205,6 +205,16 @@ void ImplicitMidpoint::rosenbrock_advance(double span, double dt) {
     if (remaining - h < 1e-9 * dt) h = remaining;  // no sliver step at the end
     set_base();
     const double err = rosenbrock_step(h);
+    if (!std::isfinite(err)) {  // a smaller step cannot repair it: raise now, not at h_min
+      restore_base();
+      std::ostringstream os;
+      os << "integrator='rosenbrock': non-finite error estimate of the step on rod 0";
+      if (!sys_.rod_name(0).empty()) os << " ('" << sys_.rod_name(0) << "')";
+      os << " at t = " << sys_.time() << " s (step " << h
+         << " s); the state has diverged (check the initial state and the forcing magnitudes, "
+            "or lower dt) or rosenbrock_atol_q / rosenbrock_atol_p are too small for the norm";
+      throw SimulationDiverged(os.str(), sys_.step_count(), sys_.time(), 0);
+    }
     if (err <= 1.0) {
       stats_.max_error = std::max(stats_.max_error, err);
       remaining -= h;
