@@ -20,11 +20,26 @@ namespace {
 
 constexpr int kElems = 10;
 
-/// Tip positions of the damped muscle arm (u = 0.3) after each of 5 samples of 0.01 s.
-std::vector<Vec3> tip_path(double dt, const ImplicitOptions& opt) {
+/// The damped muscle arm with every input held at u = 0.3, for steps of dt.
+RodSystem bent_arm(double dt) {
   double u[10];
   for (double& v : u) v = 0.3;
-  RodSystem s = clamped_muscle_arm(kElems, 80.0, dt, u);
+  return clamped_muscle_arm(kElems, 80.0, dt, u);
+}
+
+/// Rosenbrock-W options with the error tolerances atol_q, atol_p and rtol = 0.
+ImplicitOptions rosenbrock_options(double atol_q, double atol_p) {
+  ImplicitOptions opt;
+  opt.integrator = ImplicitOptions::Integrator::RosenbrockW;
+  opt.rosenbrock_atol_q = atol_q;
+  opt.rosenbrock_atol_p = atol_p;
+  opt.rosenbrock_rtol = 0.0;
+  return opt;
+}
+
+/// Tip positions of the damped muscle arm (u = 0.3) after each of 5 samples of 0.01 s.
+std::vector<Vec3> tip_path(double dt, const ImplicitOptions& opt) {
+  RodSystem s = bent_arm(dt);
   ImplicitMidpoint im(s, opt);
   std::vector<Vec3> path;
   for (int i = 0; i < 5; ++i) {
@@ -38,6 +53,21 @@ double max_distance(const std::vector<Vec3>& a, const std::vector<Vec3>& b) {
   double e = 0.0;
   for (std::size_t i = 0; i < a.size(); ++i) e = std::max(e, (a[i] - b[i]).norm());
   return e;
+}
+
+/// Advances `im` by `span` and expects SimulationDiverged at its first step (t = 0) on rod 0,
+/// its message containing `what`.
+void expect_diverged_at_start(ImplicitMidpoint& im, double span, double dt,
+                              const std::string& what) {
+  try {
+    im.advance(span, dt);
+    FAIL() << "expected SimulationDiverged";
+  } catch (const SimulationDiverged& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find(what), std::string::npos) << m;
+    EXPECT_NE(m.find("rod 0"), std::string::npos) << m;
+    EXPECT_NE(m.find("t = 0 s"), std::string::npos) << m;
+  }
 }
 
 }  // namespace
@@ -87,16 +117,10 @@ TEST(RosenbrockW, AnErrorEstimateAboveOneShrinksTheStepAndRaisesBelowTheMinimum)
   // bending arm: the steps of dt fail with a fresh matrix. With room to shrink, the steps are halved (counted as rejected) and
   // the run stays finite; without it (min_dt_fraction = 1) the first step raises, naming the
   // estimate, the rod and the time.
-  double u[10];
-  for (double& v : u) v = 0.3;
   const double dt = 1e-3;
-  ImplicitOptions opt;
-  opt.integrator = ImplicitOptions::Integrator::RosenbrockW;
-  opt.rosenbrock_atol_q = 1e-7;
-  opt.rosenbrock_atol_p = 1e-4;
-  opt.rosenbrock_rtol = 0.0;
+  ImplicitOptions opt = rosenbrock_options(1e-7, 1e-4);
   {
-    RodSystem s = clamped_muscle_arm(kElems, 80.0, dt, u);
+    RodSystem s = bent_arm(dt);
     ImplicitMidpoint im(s, opt);
     im.advance(0.002, dt);
     EXPECT_GT(im.stats().rejected, 0);
@@ -105,17 +129,9 @@ TEST(RosenbrockW, AnErrorEstimateAboveOneShrinksTheStepAndRaisesBelowTheMinimum)
     EXPECT_TRUE(s.rods()[0].position.allFinite());
   }
   opt.min_dt_fraction = 1.0;
-  RodSystem s = clamped_muscle_arm(kElems, 80.0, dt, u);
+  RodSystem s = bent_arm(dt);
   ImplicitMidpoint im(s, opt);
-  try {
-    im.advance(0.002, dt);
-    FAIL() << "expected SimulationDiverged";
-  } catch (const SimulationDiverged& e) {
-    const std::string m = e.what();
-    EXPECT_NE(m.find("error estimate"), std::string::npos) << m;
-    EXPECT_NE(m.find("rod 0"), std::string::npos) << m;
-    EXPECT_NE(m.find("t = 0 s"), std::string::npos) << m;
-  }
+  expect_diverged_at_start(im, 0.002, dt, "error estimate");
   EXPECT_EQ(im.stats().steps, 0);
 }
 
@@ -124,24 +140,10 @@ TEST(RosenbrockW, ANonFiniteErrorEstimateRaisesAtOnceNamingIt) {
   // finite, the weighted norm of the estimate overflows to +inf. Halving cannot repair a
   // non-finite estimate, so the first step raises without a rejection, naming the estimate,
   // the rod and the time.
-  double u[10];
-  for (double& v : u) v = 0.3;
   const double dt = 1e-3;
-  ImplicitOptions opt;
-  opt.integrator = ImplicitOptions::Integrator::RosenbrockW;
-  opt.rosenbrock_atol_q = 1e-300;
-  opt.rosenbrock_rtol = 0.0;
-  RodSystem s = clamped_muscle_arm(kElems, 80.0, dt, u);
-  ImplicitMidpoint im(s, opt);
-  try {
-    im.advance(0.002, dt);
-    FAIL() << "expected SimulationDiverged";
-  } catch (const SimulationDiverged& e) {
-    const std::string m = e.what();
-    EXPECT_NE(m.find("non-finite error estimate"), std::string::npos) << m;
-    EXPECT_NE(m.find("rod 0"), std::string::npos) << m;
-    EXPECT_NE(m.find("t = 0 s"), std::string::npos) << m;
-  }
+  RodSystem s = bent_arm(dt);
+  ImplicitMidpoint im(s, rosenbrock_options(1e-300, ImplicitOptions().rosenbrock_atol_p));
+  expect_diverged_at_start(im, 0.002, dt, "non-finite error estimate");
   EXPECT_EQ(im.stats().rejected, 0);
   EXPECT_EQ(im.stats().steps, 0);
   EXPECT_TRUE(s.rods()[0].position.allFinite());
