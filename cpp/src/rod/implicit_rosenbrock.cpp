@@ -179,9 +179,8 @@ double ImplicitMidpoint::rosenbrock_step(double h) {
       const int i = local / 6;
       const double y0 = node ? b.v0(c, i) : b.w0(c - 3, i);
       const double sp = ap + rt * std::max(std::abs(y0), std::abs(y0 + dp_[j]));
-      const double sq = node ? aq + rt * std::max(std::abs(b.x0(c, i)),
-                                                  std::abs(b.x0(c, i) + dq_[j]))
-                             : aq;
+      const double sq =
+          node ? aq + rt * std::max(std::abs(b.x0(c, i)), std::abs(b.x0(c, i) + dq_[j])) : aq;
       const double eq = kq2_[j] / sq;
       const double ep = kp2_[j] / sp;
       sum += eq * eq + ep * ep;
