@@ -179,9 +179,8 @@ double ImplicitMidpoint::rosenbrock_step(double h) {
       const int i = local / 6;
       const double y0 = node ? b.v0(c, i) : b.w0(c - 3, i);
       const double sp = ap + rt * std::max(std::abs(y0), std::abs(y0 + dp_[j]));
-      const double sq = node ? aq + rt * std::max(std::abs(b.x0(c, i)),
-                                                  std::abs(b.x0(c, i) + dq_[j]))
-                             : aq;
+      const double sq =
+          node ? aq + rt * std::max(std::abs(b.x0(c, i)), std::abs(b.x0(c, i) + dq_[j])) : aq;
       const double eq = kq2_[j] / sq;
       const double ep = kp2_[j] / sp;
       sum += eq * eq + ep * ep;
@@ -205,6 +204,16 @@ void ImplicitMidpoint::rosenbrock_advance(double span, double dt) {
     if (remaining - h < 1e-9 * dt) h = remaining;  // no sliver step at the end
     set_base();
     const double err = rosenbrock_step(h);
+    if (!std::isfinite(err)) {  // a smaller step cannot repair it: raise now, not at h_min
+      restore_base();
+      std::ostringstream os;
+      os << "integrator='rosenbrock': non-finite error estimate of the step on rod 0";
+      if (!sys_.rod_name(0).empty()) os << " ('" << sys_.rod_name(0) << "')";
+      os << " at t = " << sys_.time() << " s (step " << h
+         << " s); the state has diverged (check the initial state and the forcing magnitudes, "
+            "or lower dt) or rosenbrock_atol_q / rosenbrock_atol_p are too small for the norm";
+      throw SimulationDiverged(os.str(), sys_.step_count(), sys_.time(), 0);
+    }
     if (err <= 1.0) {
       stats_.max_error = std::max(stats_.max_error, err);
       remaining -= h;
