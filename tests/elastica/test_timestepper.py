@@ -92,6 +92,18 @@ def test_step_rejects_non_numbers_and_non_finite_time():
         sk.PositionVerlet().step(sim, np.nan, DT)
 
 
+@pytest.mark.parametrize("watch_constants", [False, True])
+@pytest.mark.parametrize("which", ["time", "dt"])
+def test_step_rejects_non_scalar_time_and_dt_by_name(which, watch_constants):
+    sim, rod = sagging_rod(sk, [])
+    if watch_constants:
+        rod.mass  # a constant array handed out: every step runs before_run first
+    args = {"time": 0.0, "dt": DT}
+    args[which] = np.array([args[which], args[which]])
+    with pytest.raises(TypeError, match=f"{which} must be a scalar number.*shape \\(2,\\)"):
+        sk.PositionVerlet().step(sim, args["time"], args["dt"])
+
+
 def test_step_on_a_foreign_simulator_after_a_softkoop_one_raises():
     stepper = sk.PositionVerlet()
     sim, _ = sagging_rod(sk, [])

@@ -61,6 +61,14 @@ class _SymplecticStepper:
         else:
             compiled = _compiled(SystemCollection, self)
             self._last_systems, self._last_compiled = SystemCollection, compiled
+        # A non-scalar time or dt is reported by name before before_run runs anything (the
+        # isinstance test keeps the usual float path cheap).
+        for name, value in (("time", time), ("dt", dt)):
+            if not isinstance(value, float) and np.ndim(value) != 0:
+                raise UsageTypeError(
+                    f"{type(self).__name__}.step: {name} must be a scalar number, got an "
+                    f"array of shape {np.shape(value)}; pass a float"
+                )
         # before_run only where it has work: a Python call, a sizeable share of a short step.
         if compiled.actuated or compiled.watch_constants:
             compiled.before_run()

@@ -117,9 +117,9 @@ __attribute__((always_inline)) inline Vec3 inv_rotate(const Mat3R& Q0, const Mat
   const double u = 1.0 - (0.5 * trace - 0.5);
   double ratio;
   if (u < 1e-3) {
-    // θ < 0.045 (nearly straight rods, e.g. the grids): the shorter form (rod_series.hpp); the
-    // 14-term series is kept for the mid range only because it is slower on the nearly
-    // straight rods that dominate the grids.
+    // θ < 0.045 (nearly straight rods, e.g. the grids): the shorter form (rod_series.hpp)
+    // reaches the same accuracy with fewer terms there, so the 14-term series is kept for the
+    // mid range only (timings: benchmarks/results/elastica.md).
     ratio = series::theta_over_sin_short(0.5 * u);
   } else if (u < 0.1) {
     ratio = series::theta_over_sin_mid(0.5 * u);
