@@ -136,32 +136,62 @@ struct Engine {
   // further reference means Python code may read the memory at any time, so no step is held.
   std::vector<std::pair<py::weakref, Py_ssize_t>> shared;
 
-  /// Run the held steps (GIL released), then the radius they would have left.
+  /// Run the held steps (GIL released), then the radius they would have left. They run in
+  /// pieces of kSignalEvery steps with a Ctrl-C check between them (signals reach only the
+  /// main thread, under the GIL); pieces give the state of one run (StepQueue::run). Ctrl-C
+  /// drops the steps not yet run and raises KeyboardInterrupt.
   void flush() {
     if (held.empty()) return;
     backoff = held.size() == 1 ? std::min(std::max(2 * backoff, 1L), kMaxBackoff) : 0;
     run_at_once = backoff;
-    without_gil([&] { held.run(sys); });
+    constexpr long kSignalEvery = 100;
+    while (!held.empty()) {
+      without_gil([&] { held.run(sys, kSignalEvery); });
+      if (PyErr_CheckSignals() != 0) {
+        held.clear();
+        throw py::error_already_set();
+      }
+    }
     if (radius_after_held) update_radii();
   }
-  /// True if no array handed out has gained a reference (GIL held).
+  /// True if no array handed out has gained a reference, and none has a weak reference but
+  /// the engine's own (GIL held). weakref.ref(a) without a callback returns the engine's
+  /// reference object itself, so a user's copy shows in that object's count; any other weak
+  /// reference (callback, proxy) is a second entry in the array's list. A raw address taken
+  /// from the array (ctypes, __array_interface__) cannot be seen: docs/elastica.md.
   bool unshared() const {
     for (const auto& [ref, count] : shared) {
       PyObject* o = PyWeakref_GetObject(ref.ptr());
-      if (o != Py_None && Py_REFCNT(o) != count) return false;
+      if (o == Py_None) continue;
+      if (Py_REFCNT(o) != count || Py_REFCNT(ref.ptr()) != 1 || other_weakrefs(o)) return false;
     }
     return true;
+  }
+  static bool other_weakrefs(PyObject* o) {
+    const Py_ssize_t offset = Py_TYPE(o)->tp_weaklistoffset;  // > 0 for numpy.ndarray
+    if (offset <= 0) return false;
+    auto* head = *reinterpret_cast<PyWeakReference**>(reinterpret_cast<char*>(o) + offset);
+    return head != nullptr && head->wr_next != nullptr;
   }
   /// Before a run: caches follow the (possibly edited) constant arrays of every rod. A change
   /// while steps are held cannot come from Python (any access flushes first); it runs them with
   /// the caches they were queued with.
+  /// The comparison and the rebuild run with the GIL released.
   void refresh_all() {
     snapshots.resize(sys.rods().size());
-    for (size_t i = 0; i < snapshots.size(); ++i)
-      if (constants_changed(sys.rods()[i], snapshots[i])) {
-        flush();
-        refresh_constants(sys.rods()[i]);
-      }
+    std::vector<char> changed(snapshots.size());
+    const bool any = without_gil([&] {
+      bool found = false;
+      for (size_t i = 0; i < snapshots.size(); ++i)
+        found |= (changed[i] = constants_changed(sys.rods()[i], snapshots[i])) != 0;
+      return found;
+    });
+    if (!any) return;
+    flush();
+    without_gil([&] {
+      for (size_t i = 0; i < snapshots.size(); ++i)
+        if (changed[i]) refresh_constants(sys.rods()[i]);
+    });
   }
   /// After a run (and before a Python forcing): radius = sqrt(V / (π l)) from the current
   /// lengths, as PyElastica recomputes it in every internal-force evaluation.

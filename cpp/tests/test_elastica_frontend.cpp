@@ -112,12 +112,12 @@ TEST(ElasticaFrontend, PositionVerletEndTimeEqualsTheSystemTime) {
 }
 
 TEST(ElasticaFrontend, StepQueueEqualsSingleSteps) {
-  RodSystem queued = clamped_arm(9), single = clamped_arm(9);
-  for (RodSystem* s : {&queued, &single}) {
+  RodSystem queued = clamped_arm(9), single = clamped_arm(9), chunked = clamped_arm(9);
+  for (RodSystem* s : {&queued, &single, &chunked}) {
     s->add_interaction(std::make_unique<GravityForces>(0, Vec3(0.0, -9.81, 0.0)));
     s->finalize();
   }
-  StepQueue q;
+  StepQueue q, q_chunked;  // q_chunked runs in pieces (the engine's Ctrl-C checks)
   const double dt = 1e-4;
   double t = 0.25;
   EXPECT_TRUE(q.empty());
@@ -125,6 +125,7 @@ TEST(ElasticaFrontend, StepQueueEqualsSingleSteps) {
     ASSERT_TRUE(q.continues(t, dt));
     single.set_time(t);
     advance(single, 1, dt, FrontendStepper::PositionVerlet);  // one `step` call
+    q_chunked.push(t, dt);
     t = q.push(t, dt);
     EXPECT_EQ(t, single.time());
   }
@@ -139,4 +140,16 @@ TEST(ElasticaFrontend, StepQueueEqualsSingleSteps) {
   EXPECT_EQ((a.velocity - b.velocity).cwiseAbs().maxCoeff(), 0.0);
   EXPECT_EQ((a.director - b.director).cwiseAbs().maxCoeff(), 0.0);
   EXPECT_EQ((a.internal_forces - b.internal_forces).cwiseAbs().maxCoeff(), 0.0);
+  for (long left : {25, 18, 11, 4}) {
+    EXPECT_EQ(q_chunked.size(), left);
+    q_chunked.run(chunked, 7);
+  }
+  EXPECT_TRUE(q_chunked.empty());
+  EXPECT_EQ(chunked.time(), single.time());
+  EXPECT_EQ(chunked.step_count(), single.step_count());
+  const Rod& c = chunked.rods()[0];
+  EXPECT_EQ((c.position - b.position).cwiseAbs().maxCoeff(), 0.0);
+  EXPECT_EQ((c.velocity - b.velocity).cwiseAbs().maxCoeff(), 0.0);
+  EXPECT_EQ((c.director - b.director).cwiseAbs().maxCoeff(), 0.0);
+  EXPECT_EQ((c.internal_forces - b.internal_forces).cwiseAbs().maxCoeff(), 0.0);
 }

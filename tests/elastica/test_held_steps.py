@@ -9,7 +9,14 @@ took before holding existed.
 from __future__ import annotations
 
 import contextlib
+import gc
 import io
+import os
+import re
+import subprocess
+import sys
+import weakref
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -106,12 +113,15 @@ def test_a_kept_view_stops_holding_and_sees_the_live_state(pair):
     stepper = sk.PositionVerlet()
     t = run(stepper, sim, 0.0, 5)
     assert engine.held_steps == 5
-    for keep_one in (
+    keeps = (
         lambda: rod.position_collection[2],  # a slice: a view of the view
         lambda: memoryview(rod.omega_collection),
         lambda: rod.director_collection,
         lambda: rod.mass,  # published on first access
-    ):
+        lambda: weakref.ref(rod.velocity_collection),  # the engine's own reference object
+        lambda: weakref.ref(rod.tangents, lambda _: None),  # a second weak reference
+    )
+    for keep_one in keeps:
         keep = keep_one()
         t = run(stepper, sim, t, 3)
         assert engine.held_steps == 0
@@ -121,7 +131,7 @@ def test_a_kept_view_stops_holding_and_sees_the_live_state(pair):
     sag = rod.velocity_collection[2]
     t = run(stepper, sim, t, 1)
     assert engine.held_steps == 0
-    t_ref = run(sk.PositionVerlet(), ref_sim, 0.0, 5 + 12 + 4 + 1)
+    t_ref = run(sk.PositionVerlet(), ref_sim, 0.0, 5 + 3 * len(keeps) + 4 + 1)
     assert np.array_equal(sag, ref.velocity_collection[2])  # read through the kept slice
     assert t == t_ref
     assert_same_state(rod, ref)
@@ -197,6 +207,46 @@ def test_divergence_names_the_same_step(pair):
     assert got.value.step == want.value.step
     assert got.value.time == want.value.time
     assert 10 < want.value.step < 1000  # within the first queue
+
+
+PUSH = (sk.UniformForces, 1e157, np.array([0.0, 0.0, 1.0]))  # overflows in a few 100 steps
+
+
+def test_divergence_in_steps_held_at_release_warns():
+    sim, rod = sagging_rod(sk, [], step_skip=None, forcing=PUSH)
+    engine, stepper = sim._compiled.engine, sk.PositionVerlet()
+    run(stepper, sim, 0.0, 1000)  # ends without reading the state
+    assert engine.held_steps > 10
+    with pytest.warns(RuntimeWarning, match=r"SimulationDiverged at step \d+, time .* released"):
+        del sim, rod, stepper
+        gc.collect()
+    assert engine.held_steps == 0
+
+
+def test_divergence_in_steps_held_at_exit_is_shown(tmp_path):
+    script = tmp_path / "loop.py"
+    script.write_text(
+        "import numpy as np\n"
+        "import softkoop.elastica as sk\n"
+        "from helpers.elastica_scripts import sagging_rod\n"
+        "push = (sk.UniformForces, 1e157, np.array([0.0, 0.0, 1.0]))\n"
+        "sim, rod = sagging_rod(sk, [], step_skip=None, forcing=push)\n"
+        "stepper, t = sk.PositionVerlet(), 0.0\n"
+        "for _ in range(1000):\n"
+        "    t = stepper.step(sim, t, 1e-4)\n"
+        "assert sim._compiled.engine.held_steps > 10\n"
+    )
+    tests = Path(__file__).resolve().parents[1]
+    path = os.pathsep.join([str(tests.parent / "python"), str(tests), os.environ.get("PYTHONPATH", "")])
+    out = subprocess.run(
+        [sys.executable, str(script)],
+        env={**os.environ, "PYTHONPATH": path},
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert out.returncode == 0, out.stderr
+    assert re.search(r"RuntimeWarning: softkoop.elastica: SimulationDiverged at step \d+", out.stderr)
 
 
 def test_no_holding_with_pefrl_or_a_python_forcing():

@@ -39,12 +39,16 @@ double StepQueue::push(double time, double dt) {
   return end_time_;
 }
 
-double StepQueue::run(RodSystem& sys) {
+double StepQueue::run(RodSystem& sys, long max_steps) {
+  require(max_steps > 0, "StepQueue::run: max_steps must be > 0");
   if (n_ == 0) return sys.time();
-  const long n = n_;
+  const long n = std::min(n_, max_steps), rest = n_ - n;
   n_ = 0;  // emptied first: a SimulationDiverged leaves no steps to run again
   sys.set_time(start_time_);
-  return advance(sys, n, dt_, FrontendStepper::PositionVerlet, 1);
+  const double t = advance(sys, n, dt_, FrontendStepper::PositionVerlet, 1);
+  n_ = rest;
+  start_time_ = t;  // what the next queued step started from
+  return t;
 }
 
 }  // namespace softkoop::rod

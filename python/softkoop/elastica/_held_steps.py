@@ -16,12 +16,22 @@ steps give, when Python next reads or writes the state:
 Holding stops as long as Python code keeps a reference to one of the rods' arrays, or a view
 of one (the engine compares their reference counts with those at finalize): such code may read
 the memory at any time. It is not enabled with a Python forcing (slow path) or free rigid
-bodies.
+bodies. A raw address taken from an array (``a.ctypes.data``, ``a.__array_interface__``) holds
+no reference the engine can see: memory read through it while steps are held is that of the
+last step run. A weak reference to an array stops the holding like a reference.
+
+Steps still held when the simulator is released or the interpreter exits are run then
+(`run_at_release`), so a loop that ends without reading the state still meets a divergence; it
+cannot be raised there and is reported as a RuntimeWarning.
 """
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
+
+from softkoop._core import SimulationDiverged
 
 _HELD_CLASSES: dict[type, type] = {}
 
@@ -86,3 +96,20 @@ def shared_arrays(rods) -> list:
                 found[id(a)] = a
                 a = a.base
     return list(found.values())
+
+
+def run_at_release(engine) -> None:
+    """Run the steps ``engine`` still holds (the ``weakref.finalize`` of a simulator, called when
+    it is released or at interpreter exit): no read follows them, so a divergence in them would
+    otherwise go unseen. An exception cannot leave a finalizer, so a `SimulationDiverged` is
+    reported as a RuntimeWarning naming its step and time [s]."""
+    try:
+        engine.flush()
+    except SimulationDiverged as exc:
+        warnings.warn(
+            f"softkoop.elastica: SimulationDiverged at step {exc.step}, time {exc.time} s, in "
+            f"steps held back until the simulator was released (nothing read the state after "
+            f"them): {exc}",
+            RuntimeWarning,
+            stacklevel=2,
+        )

@@ -8,12 +8,14 @@ live views of the engine state and the stepper runs the time loop in C++.
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import MutableSequence
 
 import numpy as np
 
 from ._contact import Contact
 from ._errors import DOCS_PAGE, FinalizeError, UsageValueError, unsupported
+from ._held_steps import run_at_release
 from ._mixins import CallBacks, Connections, Constraints, Damping, Forcing
 from ._rigid_bodies import RigidBody
 from ._rod import CosseratRod
@@ -120,6 +122,8 @@ class BaseSystemCollection(MutableSequence):
         )
         self._finalized = True
         self._compiled.allow_held_steps()
+        if self._compiled.holds_steps:  # steps held when the simulator goes still run
+            weakref.finalize(self, run_at_release, self._compiled.engine)
         self._compiled.apply_callbacks(np.float64(0.0), 0, force=True)
 
     def close(self) -> None:

@@ -10,6 +10,7 @@
 //   workspace written on the last step only), which is bit-identical to running them one by one.
 
 #include <functional>
+#include <limits>
 #include <memory>
 #include <string>
 #include <vector>
@@ -68,9 +69,12 @@ class StepQueue {
   /// Queue one step of dt [s] from `time` [s] (continues(time, dt) must hold); returns its end
   /// time [s].
   double push(double time, double dt);
-  /// Run the queued steps on `sys` (from the first one's start time) and empty the queue.
-  /// Returns the system time [s].
-  double run(RodSystem& sys);
+  /// Run the first min(size(), max_steps) queued steps on `sys` (from the first one's start
+  /// time); the rest stay queued and start where these end, so runs of any length give the
+  /// state of one run. A SimulationDiverged empties the queue. Returns the system time [s].
+  double run(RodSystem& sys, long max_steps = std::numeric_limits<long>::max());
+  /// Drop the queued steps (a run interrupted by the user).
+  void clear() { n_ = 0; }
   long size() const { return n_; }
   bool empty() const { return n_ == 0; }
 
