@@ -30,7 +30,8 @@ static_assert(sizeof(Mat3R) == 9 * sizeof(double), "director blocks must be 9 co
 // Scalar Rodrigues update of element k in the structure-of-arrays layout: q = &Q(0,0) of the
 // element, entries `stride` apart (detail/rod_kernel_view.hpp); the same operations as the
 // contiguous rotate_in_place.
-void rotate_block_scalar(double* q, int stride, double scale, const double* w) {
+SOFTKOOP_SCALAR_FMA_CLONES void rotate_block_scalar(double* q, int stride, double scale,
+                                                    const double* w) {
   double b[9];
   for (int j = 0; j < 9; ++j) b[j] = q[j * stride];
   const double wk[3] = {w[0], w[stride], w[2 * stride]};
@@ -289,7 +290,16 @@ void Rod::rebuild_kernel_view() {
   v.alpha = r.alpha.data();
   v.soa = r.soa_scratch.data();
   v.soa_stride = r.soa_stride;
+  // The address of a function with FMA clones is its load-time dispatcher (an ifunc, valid for
+  // the program's life); GCC mistakes the dispatcher for a local variable (-Wdangling-pointer).
+#if defined(__GNUC__) && !defined(__clang__) && __GNUC__ >= 12
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wdangling-pointer"
+#endif
   v.rotate_scalar = &rotate_block_scalar;
+#if defined(__GNUC__) && !defined(__clang__) && __GNUC__ >= 12
+#pragma GCC diagnostic pop
+#endif
 }
 
 SOFTKOOP_SCALAR_FMA_CLONES void Rod::update_kinematics(double prefac) {
@@ -326,7 +336,7 @@ void Rod::finish_drift_pair(double prefac) {
   t->drift_positions(kernel_view(), prefac);
 }
 
-void Rod::compute_geometry_and_strains() {
+SOFTKOOP_SCALAR_FMA_CLONES void Rod::compute_geometry_and_strains() {
   radius_current_ = false;  // new lengths
   // §3. Divisions by constant rest quantities use precomputed reciprocals and
   // the radius (a diagnostic, unused by the dynamics) is computed on demand in update_radius();
