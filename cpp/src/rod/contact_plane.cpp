@@ -15,29 +15,42 @@
 namespace softkoop::rod {
 namespace {
 
-/// F_ext += element forces f, half to each node of the element (_elements_to_nodes_inplace:
-/// component by component, element by element).
-void elements_to_nodes(const Mat3X& f, Field3& F) {
-  const Index n = f.cols();
-  for (int i = 0; i < 3; ++i)
-    for (Index k = 0; k < n; ++k) {
-      F(i, k) += 0.5 * f(i, k);
-      F(i, k + 1) += 0.5 * f(i, k);
+/// F_ext += element forces f, …, half of each to both nodes of the element, node by node in
+/// _elements_to_nodes_inplace's order: node j takes f_{j−1}/2 then f_j/2 of each array in turn
+/// (the order PyElastica's successive whole-array calls give it). Contiguous rows, no
+/// loop-carried dependence: the compiler vectorises the node loop.
+template <class... Fields>
+void elements_to_nodes(Field3& F, const Fields&... f) {
+  const Index n = F.cols() - 1;
+  for (int c = 0; c < 3; ++c) {
+    double* __restrict out = F.data() + c * (n + 1);
+    const double* rows[] = {(f.data() + c * n)...};
+    double first = out[0], last = out[n];
+    for (const double* h : rows) {
+      first = first + 0.5 * h[0];
+      last = last + 0.5 * h[n - 1];
     }
+    for (Index j = 1; j < n; ++j) {
+      double x = out[j];
+      for (const double* __restrict h : rows) x = (x + 0.5 * h[j - 1]) + 0.5 * h[j];
+      out[j] = x;
+    }
+    out[0] = first;
+    out[n] = last;
+  }
 }
 
 /// Element total force from the nodal F_int + F_ext (_node_to_element_mass_or_force: the end
 /// elements take all of their outer node's force).
-void element_total_forces(const Rod& r, Mat3X& out) {
+void element_total_forces(const Rod& r, Field3& out) {
   const int n = r.n_elems;
-  for (int i = 0; i < 3; ++i) {
-    for (int k = 0; k < n; ++k) {
-      const double a = r.internal_forces(i, k) + r.external_forces(i, k);
-      const double b = r.internal_forces(i, k + 1) + r.external_forces(i, k + 1);
-      out(i, k) = 0.0 + 0.5 * (a + b);
-    }
-    out(i, 0) += 0.5 * (r.internal_forces(i, 0) + r.external_forces(i, 0));
-    out(i, n - 1) += 0.5 * (r.internal_forces(i, n) + r.external_forces(i, n));
+  for (int c = 0; c < 3; ++c) {
+    const double* __restrict fi = r.internal_forces.data() + c * (n + 1);
+    const double* __restrict fe = r.external_forces.data() + c * (n + 1);
+    double* __restrict o = out.data() + c * n;
+    for (int k = 0; k < n; ++k) o[k] = 0.0 + 0.5 * ((fi[k] + fe[k]) + (fi[k + 1] + fe[k + 1]));
+    o[0] += 0.5 * (fi[0] + fe[0]);
+    o[n - 1] += 0.5 * (fi[n] + fe[n]);
   }
 }
 
@@ -100,7 +113,7 @@ void RodPlaneContact::apply_response(Rod& r) {
     wide->normal_response(a);
   else
     for_elements(r.n_elems, [&](auto t, int k) { normal_response<decltype(t)>(a, k); });
-  elements_to_nodes(f_stage_, r.external_forces);
+  elements_to_nodes(r.external_forces, f_stage_);
 }
 
 PlaneContactArrays RodPlaneContact::arrays(Rod& r) {
@@ -145,8 +158,7 @@ void RodPlaneContact::apply_friction(Rod& r) {
     wide->kinetic_friction(a);
   else
     for_elements(n, [&](auto t, int k) { kinetic_friction<decltype(t)>(a, k); });
-  elements_to_nodes(f_stage_, r.external_forces);
-  elements_to_nodes(f_rolling_, r.external_forces);
+  elements_to_nodes(r.external_forces, f_stage_, f_rolling_);
 
   // Static friction: the element totals now include the kinetic friction.
   element_total_forces(r, f_elem_);
@@ -154,13 +166,13 @@ void RodPlaneContact::apply_friction(Rod& r) {
     wide->static_axial_friction(a);
   else
     for_elements(n, [&](auto t, int k) { static_axial_friction<decltype(t)>(a, k); });
-  elements_to_nodes(f_stage_, r.external_forces);
+  elements_to_nodes(r.external_forces, f_stage_);
   // Rolling static friction from the element totals formed before the axial static friction.
   if (wide)
     wide->static_rolling_friction(a);
   else
     for_elements(n, [&](auto t, int k) { static_rolling_friction<decltype(t)>(a, k); });
-  elements_to_nodes(f_stage_, r.external_forces);
+  elements_to_nodes(r.external_forces, f_stage_);
 }
 
 }  // namespace softkoop::rod

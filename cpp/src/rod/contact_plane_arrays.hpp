@@ -5,9 +5,9 @@
 
 namespace softkoop::rod {
 
-/// Raw views of the arrays the contact reads and writes. Rod fields are structure of arrays
-/// (component c of element k at c·ne + k), the contact's work arrays Eigen column-major
-/// (at 3k + c), the directors Q_k(i, j) at (3i + j)·ne + k.
+/// Raw views of the arrays the contact reads and writes. Rod fields and the contact's work
+/// arrays are structure of arrays (component c of element k at c·ne + k, of node k at
+/// c·(ne + 1) + k), the directors Q_k(i, j) at (3i + j)·ne + k.
 struct PlaneContactArrays {
   int ne;
   const double *nh, *origin;  // plane normal and origin (3)

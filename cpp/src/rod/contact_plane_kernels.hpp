@@ -69,12 +69,7 @@ Vec3T<T> director_transpose_times(const PlaneContactArrays& a, int k, const Vec3
              L::load(a.Q + (6 + j) * a.ne, 1, k) * v[2];
   return o;
 }
-/// Field column k (Eigen column-major 3 x n: stride 3) / rod field (structure of arrays).
-template <class T>
-Vec3T<T> column(const double* p, int k) {
-  using L = lanes::Lanes<T>;
-  return {{L::load(p, 3, k), L::load(p + 1, 3, k), L::load(p + 2, 3, k)}};
-}
+/// Element k of a rod-layout field (structure of arrays: one row of ne per component).
 template <class T>
 Vec3T<T> soa(const double* p, int ne, int k) {
   using L = lanes::Lanes<T>;
@@ -115,7 +110,7 @@ void normal_response(const PlaneContactArrays& a, int k) {
   using L = lanes::Lanes<T>;
   const Vec3T<T> nh{{L::splat(a.nh[0]), L::splat(a.nh[1]), L::splat(a.nh[2])}};
   const T zero = L::splat(0.0);
-  const T fn = dot3(nh, column<T>(a.f_elem, k));
+  const T fn = dot3(nh, soa<T>(a.f_elem, a.ne, k));
   // Response: the part of the total force pushing into the plane, reversed.
   Vec3T<T> response;
   for (int i = 0; i < 3; ++i) response.x[i] = L::select(fn > 0.0, L::splat(-0.0), -(nh[i] * fn));
@@ -127,7 +122,7 @@ void normal_response(const PlaneContactArrays& a, int k) {
     x.x[i] = 0.5 * (L::load(p, 1, k + 1) + L::load(p, 1, k)) - a.origin[i];
     const double* q = a.velocity + i * nn;
     v.x[i] = (m1 * L::load(q, 1, k + 1) + m0 * L::load(q, 1, k)) / (m1 + m0);
-    L::store(a.v_elem + i, 3, k, v[i]);
+    L::store(a.v_elem + i * a.ne, 1, k, v[i]);
   }
   const T gap = dot3(nh, x) - L::load(a.radius, 1, k);
   const T penetration = lanes::min(gap, zero);
@@ -137,7 +132,7 @@ void normal_response(const PlaneContactArrays& a, int k) {
   for (int i = 0; i < 3; ++i) {
     const T elastic = -a.k * (nh[i] * penetration);
     const T damping = -a.nu * (nh[i] * vn);
-    L::store(a.f_stage + i, 3, k, L::select(on, response[i] + elastic + damping, zero));
+    L::store(a.f_stage + i * a.ne, 1, k, L::select(on, response[i] + elastic + damping, zero));
   }
   L::store(a.N, 1, k, L::select(on, norm3(response[0], response[1], response[2]), zero));
 }
@@ -153,7 +148,7 @@ void kinetic_friction(const PlaneContactArrays& a, int k) {
   const Vec3T<T> tp{{tg[0] - nh[0] * tn, tg[1] - nh[1] * tn, tg[2] - nh[2] * tn}};
   const T inv = 1.0 / (norm3(tp[0], tp[1], tp[2]) + 1e-14);
   const Vec3T<T> ax{{inv * tp[0], inv * tp[1], inv * tp[2]}};
-  const Vec3T<T> v = column<T>(a.v_elem, k);
+  const Vec3T<T> v = soa<T>(a.v_elem, a.ne, k);
   const T va = dot3(v, ax);
   const T s = lanes::sign(va);
   const T kmu = 0.5 * (a.kf * (1 + s) + a.kb * (1 - s));
@@ -178,11 +173,11 @@ void kinetic_friction(const PlaneContactArrays& a, int k) {
   const auto on = L::flag(a.contact, k);
   Vec3T<T> f_roll;
   for (int i = 0; i < 3; ++i) {
-    L::store(a.axial + i, 3, k, ax[i]);
-    L::store(a.rolling + i, 3, k, roll[i]);
-    L::store(a.f_stage + i, 3, k, L::select(on, -((1.0 - slip_a) * kmu * N * ua * ax[i]), zero));
+    L::store(a.axial + i * a.ne, 1, k, ax[i]);
+    L::store(a.rolling + i * a.ne, 1, k, roll[i]);
+    L::store(a.f_stage + i * a.ne, 1, k, L::select(on, -((1.0 - slip_a) * kmu * N * ua * ax[i]), zero));
     f_roll.x[i] = L::select(on, -((1.0 - slip_r) * a.ks * N * ur * roll[i]), zero);
-    L::store(a.f_rolling + i, 3, k, f_roll[i]);
+    L::store(a.f_rolling + i * a.ne, 1, k, f_roll[i]);
   }
   L::store(a.slip_axial, 1, k, slip_a);
   L::store(a.slip_rolling, 1, k, slip_r);
@@ -192,15 +187,15 @@ void kinetic_friction(const PlaneContactArrays& a, int k) {
 template <class T>
 void static_axial_friction(const PlaneContactArrays& a, int k) {
   using L = lanes::Lanes<T>;
-  const Vec3T<T> ax = column<T>(a.axial, k);
-  const T fa = dot3(column<T>(a.f_elem, k), ax);
+  const Vec3T<T> ax = soa<T>(a.axial, a.ne, k);
+  const T fa = dot3(soa<T>(a.f_elem, a.ne, k), ax);
   const T s = lanes::sign(fa);
   const T smu = 0.5 * (a.sf * (1 + s) + a.sb * (1 - s));
   const T fmax = L::load(a.slip_axial, 1, k) * smu * L::load(a.N, 1, k);
   const T mag = lanes::min(L::abs(fa), fmax);
   const auto on = L::flag(a.contact, k);
   for (int i = 0; i < 3; ++i)
-    L::store(a.f_stage + i, 3, k, L::select(on, -(mag * s * ax[i]), L::splat(0.0)));
+    L::store(a.f_stage + i * a.ne, 1, k, L::select(on, -(mag * s * ax[i]), L::splat(0.0)));
 }
 
 template <class T>
@@ -209,9 +204,9 @@ void static_rolling_friction(const PlaneContactArrays& a, int k) {
   Vec3T<T> tau;
   for (int i = 0; i < 3; ++i)
     tau.x[i] = L::load(a.T_int + i * a.ne, 1, k) + L::load(a.T_ext + i * a.ne, 1, k);
-  const T ta = dot3(director_transpose_times(a, k, tau), column<T>(a.axial, k));
-  const Vec3T<T> roll = column<T>(a.rolling, k);
-  const T fr = dot3(column<T>(a.f_elem, k), roll);
+  const T ta = dot3(director_transpose_times(a, k, tau), soa<T>(a.axial, a.ne, k));
+  const Vec3T<T> roll = soa<T>(a.rolling, a.ne, k);
+  const T fr = dot3(soa<T>(a.f_elem, a.ne, k), roll);
   const T rk = L::load(a.radius, 1, k);
   const T noslip = -((rk * fr - 2.0 * ta) / 3.0 / rk);
   const T fmax = L::load(a.slip_rolling, 1, k) * a.ss * L::load(a.N, 1, k);
@@ -220,7 +215,7 @@ void static_rolling_friction(const PlaneContactArrays& a, int k) {
   Vec3T<T> f;
   for (int i = 0; i < 3; ++i) {
     f.x[i] = L::select(on, mag * roll[i], L::splat(0.0));
-    L::store(a.f_stage + i, 3, k, f[i]);
+    L::store(a.f_stage + i * a.ne, 1, k, f[i]);
   }
   // τ_ext was read above for this element: its own torque is added after (the order of
   // PyElastica's two whole-array passes, element by element).

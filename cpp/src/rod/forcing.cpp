@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <string>
 
 #include "softkoop/common/checks.hpp"
 
@@ -45,35 +46,53 @@ void EndpointForces::apply(std::vector<Rod>& rods, double time) {
 MuscleTorques::MuscleTorques(int rod, const VecX& beta, const VecX& s, double period,
                              double wave_number, double phase_shift, const Vec3& direction,
                              double ramp_up_time)
-    : rod_(rod), beta_(beta), s_(s), mag_(VecX::Zero(s.size())), k_(wave_number), phi_(phase_shift),
-      ramp_(ramp_up_time), dir_(direction) {
+    : rod_(rod), beta_(beta.reverse()), s_(s), mag_(VecX::Zero(s.size())), k_(wave_number),
+      phi_(phase_shift), ramp_(ramp_up_time), dir_(direction) {
   require(ramp_up_time > 0, "ramp_up_time: must be > 0");
   require(period > 0, "period: must be > 0");
   require(beta.size() == s.size(), "beta: must have one value per element");
   omega_ = 2.0 * 3.14159265358979323846 / period;
-  cos_ks_.resize(s.size());
-  sin_ks_.resize(s.size());
-  for (Index k = 0; k < s.size(); ++k) {
-    cos_ks_[k] = std::cos(k_ * s[k]);
-    sin_ks_[k] = std::sin(k_ * s[k]);
+  const Index n = s.size();
+  cos_ks_.resize(n);
+  sin_ks_.resize(n);
+  for (Index k = 0; k < n; ++k) {
+    cos_ks_[n - 1 - k] = std::cos(k_ * s[k]);
+    sin_ks_[n - 1 - k] = std::sin(k_ * s[k]);
   }
 }
 
 void MuscleTorques::apply(std::vector<Rod>& rods, double time) {
   Rod& r = rods[rod_];
   const int ne = r.n_elems;
+  if (ne != mag_.size())
+    throw InvalidArgument(name() + ": built for " + std::to_string(mag_.size()) +
+                          " elements, rod " + std::to_string(rod_) + " has " +
+                          std::to_string(ne));
   const double factor = std::min(1.0, time / ramp_);
   // sin(ωt − k s + φ) = sin(ωt + φ) cos(k s) − cos(ωt + φ) sin(k s): two libm calls per step
   // instead of one per element (libm calls are a large part of a short rod's step). The identity changes the
   // result by ~1e-16 (the same order as rounding the argument), far below the parity bound.
   const double a = omega_ * time + phi_;
   const double sa = std::sin(a), ca = std::cos(a);
-  for (int k = 0; k < ne; ++k) mag_[k] = factor * beta_[k] * (sa * cos_ks_[k] - ca * sin_ks_[k]);
-  // torque_k = direction·mag reversed; C_k += Q_k τ_k (k >= 1), C_k −= Q_k τ_{k+1} (k <= n_e − 2)
-  for (int k = 1; k < ne; ++k)
-    r.external_torques.col(k) += matvec(r.director_at(k), dir_ * mag_[ne - 1 - k]);
-  for (int k = 0; k < ne - 1; ++k)
-    r.external_torques.col(k) -= matvec(r.director_at(k), dir_ * mag_[ne - 2 - k]);
+  double* __restrict m = mag_.data();  // reversed: m[k] is the wave at element n_e − 1 − k
+  for (int k = 0; k < ne; ++k) m[k] = factor * beta_[k] * (sa * cos_ks_[k] - ca * sin_ks_[k]);
+  // torque_k = direction·mag reversed; C_k += Q_k τ_k (k >= 1), C_k −= Q_k τ_{k+1}
+  // (k <= n_e − 2): τ_k = dir·m[k], τ_{k+1} = dir·m[k + 1]. Element by element (the two
+  // whole-array passes' order per element), over contiguous rows (Q_k(i, j) at
+  // (3i + j)·n_e + k), which the compiler vectorises.
+  const double* __restrict Q = r.director.data();
+  double* __restrict C = r.external_torques.data();
+  const double d0 = dir_[0], d1 = dir_[1], d2 = dir_[2];
+  auto torque = [&](int i, int k, double mk) {  // (Q_k (dir·mk))_i, matvec's order
+    const double* q = Q + 3 * i * ne + k;
+    return q[0] * (d0 * mk) + q[ne] * (d1 * mk) + q[2 * ne] * (d2 * mk);
+  };
+  for (int i = 0; i < 3; ++i) {
+    double* __restrict c = C + i * ne;
+    if (ne > 1) c[0] -= torque(i, 0, m[1]);
+    for (int k = 1; k < ne - 1; ++k) c[k] = (c[k] + torque(i, k, m[k])) - torque(i, k, m[k + 1]);
+    if (ne > 1) c[ne - 1] += torque(i, ne - 1, m[ne - 1]);
+  }
 }
 
 void NotAKnotSpline::fit(const VecX& X, const VecX& Y) {

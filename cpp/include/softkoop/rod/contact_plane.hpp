@@ -73,10 +73,11 @@ class RodPlaneContact final : public Interaction {
   double k_, nu_;
   bool has_friction_ = false;
   AnisotropicFriction mu_;
-  // Per-element work arrays (sized at construction; apply() does not allocate).
+  // Per-element work arrays (sized at construction; apply() does not allocate), in the rod's
+  // layout (one contiguous row per component) so the passes load and store whole lanes.
   VecX response_mag_;
   std::vector<char> contact_;
-  Mat3X v_elem_, f_elem_, axial_, rolling_, f_stage_, f_rolling_;
+  Field3 v_elem_, f_elem_, axial_, rolling_, f_stage_, f_rolling_;
   VecX slip_axial_, slip_rolling_;
 };
 

@@ -93,8 +93,10 @@ class MuscleTorques final : public Interaction {
 
  private:
   int rod_;
+  // Per element in reverse order (index n_e − 1 − k holds element k's value): the torque of
+  // element k is the wave's value at element n_e − 1 − k, so apply() reads them forward.
   VecX beta_, s_, mag_;
-  VecX cos_ks_, sin_ks_;  // cos(k s), sin(k s) per element (constant)
+  VecX cos_ks_, sin_ks_;  // cos(k s), sin(k s) (constant)
   double omega_, k_, phi_, ramp_;
   Vec3 dir_;
 };
