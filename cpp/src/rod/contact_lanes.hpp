@@ -37,6 +37,7 @@ struct Lanes<double> {
   static double sqrt(double a) { return std::sqrt(a); }
   static double abs(double a) { return std::fabs(a); }
   static double select(Mask m, double a, double b) { return m ? a : b; }
+  static bool all(Mask m) { return m; }
 };
 
 template <>
@@ -67,6 +68,7 @@ struct Lanes<Lane2> {
     return (Lane2)((Mask2)a & Mask2{INT64_MAX, INT64_MAX});
   }
   static Lane2 select(Mask m, Lane2 a, Lane2 b) { return m ? a : b; }
+  static bool all(Mask m) { return m[0] != 0 && m[1] != 0; }
 };
 
 /// std::min(a, b) = b < a ? b : a (a NaN a or b gives a).

@@ -123,6 +123,7 @@ PlaneContactArrays RodPlaneContact::arrays(Rod& r) {
   a.origin = plane_.origin.data();
   a.k = k_, a.nu = nu_, a.surface_tol = kSurfaceTol;
   a.tol = mu_.slip_velocity_tol;
+  a.slip_far = slip_far_bound(a.tol);
   a.kf = mu_.kinetic_mu[0], a.kb = mu_.kinetic_mu[1], a.ks = mu_.kinetic_mu[2];
   a.sf = mu_.static_mu[0], a.sb = mu_.static_mu[1], a.ss = mu_.static_mu[2];
   a.position = r.position.data();

@@ -12,7 +12,7 @@ struct PlaneContactArrays {
   int ne;
   const double *nh, *origin;  // plane normal and origin (3)
   double k, nu, surface_tol;
-  double tol, kf, kb, ks, sf, sb, ss;
+  double tol, slip_far, kf, kb, ks, sf, sb, ss;  // slip_far: slip_far_bound(tol)
   const double *position, *velocity, *mass;
   const double *tangents, *omega, *Q, *radius, *T_int, *f_elem;
   double *v_elem, *N;

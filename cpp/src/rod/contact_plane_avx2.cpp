@@ -54,6 +54,7 @@ struct Lanes<Lane4> {
     return (Lane4)((Mask4)a & Mask4{INT64_MAX, INT64_MAX, INT64_MAX, INT64_MAX});
   }
   static Lane4 select(Mask m, Lane4 a, Lane4 b) { return m ? a : b; }
+  static bool all(Mask m) { return _mm256_movemask_pd((__m256d)m) == 0xF; }
 };
 
 }  // namespace lanes

@@ -83,14 +83,26 @@ Vec3T<T> arm(const PlaneContactArrays& a, int k) {
   return {{-a.nh[0] * rk, -a.nh[1] * rk, -a.nh[2] * rk}};
 }
 /// contact_utils._find_slipping_elements: 1 below the threshold, then a ramp to 0 between one
-/// and two thresholds.
+/// and two thresholds. `far` is a bound on |v|² above which every rounding of the formula gives
+/// +0 (slip_far_bound); when all lanes are beyond it the square root and the division are
+/// skipped, with the same bits.
 template <class T>
-T slip_function(const Vec3T<T>& v, double tol) {
+T slip_function(const Vec3T<T>& v, double tol, double far) {
   using L = lanes::Lanes<T>;
   const T one = L::splat(1.0);
-  const T s = L::abs(norm3(v[0], v[1], v[2]));
+  const T ss = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];  // norm3's sum
+  if (L::all(ss > far)) return L::splat(0.0);
+  const T s = L::abs(L::sqrt(ss));
   const T ramp = L::abs(one - lanes::min(one, s / tol - 1.0));
   return L::select(s > tol, ramp, one);
+}
+/// The |v|² above which slip_function is +0 for the threshold tol: (2 tol)² with a relative
+/// margin of 1e-6 (far above the few roundings between |v|² and s/tol − 1, so that s/tol − 1
+/// rounds to >= 1 and the ramp to |1 − 1| = +0). Infinite (the shortcut never taken) when tol
+/// is so small or large that its square would leave the normal range.
+inline double slip_far_bound(double tol) {
+  if (!(tol >= 1e-100 && tol <= 1e100)) return HUGE_VAL;
+  return 4.0 * tol * tol * (1.0 + 1e-6);
 }
 /// T_ext,k += Q_k (arm × f).
 template <class T>
@@ -153,7 +165,7 @@ void kinetic_friction(const PlaneContactArrays& a, int k) {
   const T s = lanes::sign(va);
   const T kmu = 0.5 * (a.kf * (1 + s) + a.kb * (1 - s));
   const Vec3T<T> v_axial{{va * ax[0], va * ax[1], va * ax[2]}};
-  const T slip_a = slip_function(v_axial, a.tol);
+  const T slip_a = slip_function(v_axial, a.tol, a.slip_far);
   // Rolling direction.
   const Vec3T<T> roll{{ax[1] * nh[2] - ax[2] * nh[1], ax[2] * nh[0] - ax[0] * nh[2],
                        ax[0] * nh[1] - ax[1] * nh[0]}};
@@ -163,7 +175,7 @@ void kinetic_friction(const PlaneContactArrays& a, int k) {
       director_transpose_times(a, k, cross3(w, director_times(a, k, arm<T>(a, k))));
   const T vr = dot3(v, roll) + dot3(rot, roll);
   const Vec3T<T> v_roll{{vr * roll[0], vr * roll[1], vr * roll[2]}};
-  const T slip_r = slip_function(v_roll, a.tol);
+  const T slip_r = slip_function(v_roll, a.tol, a.slip_far);
   // Unit total slip velocity: shares the normal load between the two directions.
   Vec3T<T> u{{v_roll[0] + v_axial[0], v_roll[1] + v_axial[1], v_roll[2] + v_axial[2]}};
   const T un = norm3(u[0] + 1e-14, u[1] + 1e-14, u[2] + 1e-14);
