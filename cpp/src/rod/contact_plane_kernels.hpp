@@ -9,6 +9,10 @@
 namespace softkoop::rod {
 namespace {
 
+// The helpers and per-element formulas are inlined into the element loops, so that the 3-vectors
+// stay in registers (inlining moves no rounding: the units compile without FP contraction).
+#define SOFTKOOP_CONTACT_INLINE __attribute__((always_inline)) inline
+
 // ---- Anisotropic friction, per element (elastica/_contact_functions.py
 // _calculate_contact_forces_rod_plane_with_anisotropic_friction, 1.0.0). Each formula is a
 // template over the lane type (contact_lanes.hpp): four (AVX2 unit) or two elements per
@@ -33,7 +37,7 @@ struct Vec3T {
 
 /// Σ_i a_i b_i accumulated from 0 in component order (PyElastica's _batch_dot).
 template <class T>
-T dot3(const Vec3T<T>& a, const Vec3T<T>& b) {
+SOFTKOOP_CONTACT_INLINE T dot3(const Vec3T<T>& a, const Vec3T<T>& b) {
   T s = lanes::Lanes<T>::splat(0.0);
   s += a[0] * b[0];
   s += a[1] * b[1];
@@ -41,16 +45,17 @@ T dot3(const Vec3T<T>& a, const Vec3T<T>& b) {
   return s;
 }
 template <class T>
-T norm3(T a0, T a1, T a2) {
+SOFTKOOP_CONTACT_INLINE T norm3(T a0, T a1, T a2) {
   return lanes::Lanes<T>::sqrt(a0 * a0 + a1 * a1 + a2 * a2);
 }
 template <class T>
-Vec3T<T> cross3(const Vec3T<T>& a, const Vec3T<T>& b) {
+SOFTKOOP_CONTACT_INLINE Vec3T<T> cross3(const Vec3T<T>& a, const Vec3T<T>& b) {
   return {{a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]}};
 }
 /// Q_k·v (matvec's order).
 template <class T>
-Vec3T<T> director_times(const PlaneContactArrays& a, int k, const Vec3T<T>& v) {
+SOFTKOOP_CONTACT_INLINE Vec3T<T> director_times(const PlaneContactArrays& a, int k,
+                                                const Vec3T<T>& v) {
   using L = lanes::Lanes<T>;
   Vec3T<T> o;
   for (int i = 0; i < 3; ++i)
@@ -61,7 +66,8 @@ Vec3T<T> director_times(const PlaneContactArrays& a, int k, const Vec3T<T>& v) {
 }
 /// Q_kᵀ·v (matTvec's order).
 template <class T>
-Vec3T<T> director_transpose_times(const PlaneContactArrays& a, int k, const Vec3T<T>& v) {
+SOFTKOOP_CONTACT_INLINE Vec3T<T> director_transpose_times(const PlaneContactArrays& a, int k,
+                                                          const Vec3T<T>& v) {
   using L = lanes::Lanes<T>;
   Vec3T<T> o;
   for (int j = 0; j < 3; ++j)
@@ -71,13 +77,13 @@ Vec3T<T> director_transpose_times(const PlaneContactArrays& a, int k, const Vec3
 }
 /// Element k of a rod-layout field (structure of arrays: one row of ne per component).
 template <class T>
-Vec3T<T> soa(const double* p, int ne, int k) {
+SOFTKOOP_CONTACT_INLINE Vec3T<T> soa(const double* p, int ne, int k) {
   using L = lanes::Lanes<T>;
   return {{L::load(p, 1, k), L::load(p + ne, 1, k), L::load(p + 2 * ne, 1, k)}};
 }
 /// The contact point's arm −r n̂.
 template <class T>
-Vec3T<T> arm(const PlaneContactArrays& a, int k) {
+SOFTKOOP_CONTACT_INLINE Vec3T<T> arm(const PlaneContactArrays& a, int k) {
   using L = lanes::Lanes<T>;
   const T rk = L::load(a.radius, 1, k);
   return {{-a.nh[0] * rk, -a.nh[1] * rk, -a.nh[2] * rk}};
@@ -87,7 +93,7 @@ Vec3T<T> arm(const PlaneContactArrays& a, int k) {
 /// +0 (slip_far_bound); when all lanes are beyond it the square root and the division are
 /// skipped, with the same bits.
 template <class T>
-T slip_function(const Vec3T<T>& v, double tol, double far) {
+SOFTKOOP_CONTACT_INLINE T slip_function(const Vec3T<T>& v, double tol, double far) {
   using L = lanes::Lanes<T>;
   const T one = L::splat(1.0);
   const T ss = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];  // norm3's sum
@@ -106,7 +112,7 @@ inline double slip_far_bound(double tol) {
 }
 /// T_ext,k += Q_k (arm × f).
 template <class T>
-void add_arm_torque(const PlaneContactArrays& a, int k, const Vec3T<T>& f) {
+SOFTKOOP_CONTACT_INLINE void add_arm_torque(const PlaneContactArrays& a, int k, const Vec3T<T>& f) {
   using L = lanes::Lanes<T>;
   const Vec3T<T> t = director_times(a, k, cross3(arm<T>(a, k), f));
   for (int i = 0; i < 3; ++i) {
@@ -118,7 +124,7 @@ void add_arm_torque(const PlaneContactArrays& a, int k, const Vec3T<T>& f) {
 /// The normal response of one element: the contact flag, the element velocity, the response
 /// magnitude N and the element force (response + elastic + damping, zero out of contact).
 template <class T>
-void normal_response(const PlaneContactArrays& a, int k) {
+SOFTKOOP_CONTACT_INLINE void normal_response(const PlaneContactArrays& a, int k) {
   using L = lanes::Lanes<T>;
   const Vec3T<T> nh{{L::splat(a.nh[0]), L::splat(a.nh[1]), L::splat(a.nh[2])}};
   const T zero = L::splat(0.0);
@@ -150,7 +156,7 @@ void normal_response(const PlaneContactArrays& a, int k) {
 }
 
 template <class T>
-void kinetic_friction(const PlaneContactArrays& a, int k) {
+SOFTKOOP_CONTACT_INLINE void kinetic_friction(const PlaneContactArrays& a, int k) {
   using L = lanes::Lanes<T>;
   const Vec3T<T> nh{{L::splat(a.nh[0]), L::splat(a.nh[1]), L::splat(a.nh[2])}};
   const T zero = L::splat(0.0);
@@ -187,7 +193,8 @@ void kinetic_friction(const PlaneContactArrays& a, int k) {
   for (int i = 0; i < 3; ++i) {
     L::store(a.axial + i * a.ne, 1, k, ax[i]);
     L::store(a.rolling + i * a.ne, 1, k, roll[i]);
-    L::store(a.f_stage + i * a.ne, 1, k, L::select(on, -((1.0 - slip_a) * kmu * N * ua * ax[i]), zero));
+    L::store(a.f_stage + i * a.ne, 1, k,
+             L::select(on, -((1.0 - slip_a) * kmu * N * ua * ax[i]), zero));
     f_roll.x[i] = L::select(on, -((1.0 - slip_r) * a.ks * N * ur * roll[i]), zero);
     L::store(a.f_rolling + i * a.ne, 1, k, f_roll[i]);
   }
@@ -197,7 +204,7 @@ void kinetic_friction(const PlaneContactArrays& a, int k) {
 }
 
 template <class T>
-void static_axial_friction(const PlaneContactArrays& a, int k) {
+SOFTKOOP_CONTACT_INLINE void static_axial_friction(const PlaneContactArrays& a, int k) {
   using L = lanes::Lanes<T>;
   const Vec3T<T> ax = soa<T>(a.axial, a.ne, k);
   const T fa = dot3(soa<T>(a.f_elem, a.ne, k), ax);
@@ -211,7 +218,7 @@ void static_axial_friction(const PlaneContactArrays& a, int k) {
 }
 
 template <class T>
-void static_rolling_friction(const PlaneContactArrays& a, int k) {
+SOFTKOOP_CONTACT_INLINE void static_rolling_friction(const PlaneContactArrays& a, int k) {
   using L = lanes::Lanes<T>;
   Vec3T<T> tau;
   for (int i = 0; i < 3; ++i)
@@ -233,6 +240,8 @@ void static_rolling_friction(const PlaneContactArrays& a, int k) {
   // PyElastica's two whole-array passes, element by element).
   add_arm_torque(a, k, f);
 }
+
+#undef SOFTKOOP_CONTACT_INLINE
 
 }  // namespace
 }  // namespace softkoop::rod

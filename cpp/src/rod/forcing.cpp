@@ -66,8 +66,7 @@ void MuscleTorques::apply(std::vector<Rod>& rods, double time) {
   const int ne = r.n_elems;
   if (ne != mag_.size())
     throw InvalidArgument(name() + ": built for " + std::to_string(mag_.size()) +
-                          " elements, rod " + std::to_string(rod_) + " has " +
-                          std::to_string(ne));
+                          " elements, rod " + std::to_string(rod_) + " has " + std::to_string(ne));
   const double factor = std::min(1.0, time / ramp_);
   // sin(ωt − k s + φ) = sin(ωt + φ) cos(k s) − cos(ωt + φ) sin(k s): two libm calls per step
   // instead of one per element (libm calls are a large part of a short rod's step). The identity changes the
