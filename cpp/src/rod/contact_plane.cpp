@@ -74,6 +74,7 @@ RodPlaneContact::RodPlaneContact(int rod, int n_elems, const Plane& plane, doubl
   contact_.assign(static_cast<size_t>(n_elems), 0);
   v_elem_.resize(3, n_elems);
   f_elem_.resize(3, n_elems);
+  f_normal_.resize(3, n_elems);
   f_stage_.resize(3, n_elems);
 }
 
@@ -101,19 +102,34 @@ void RodPlaneContact::apply(std::vector<Rod>& rods, double) {
     throw InvalidArgument(name() + ": built for " + std::to_string(response_mag_.size()) +
                           " elements, rod " + std::to_string(rod_) + " has " +
                           std::to_string(r.n_elems));
-  apply_response(r);
-  if (has_friction_) apply_friction(r);
-}
-
-void RodPlaneContact::apply_response(Rod& r) {
   r.update_radius();  // PyElastica's radius of this stage
   element_total_forces(r, f_elem_);
+  const int n = r.n_elems;
   const PlaneContactArrays a = arrays(r);
-  if (const PlaneContactPasses* wide = wide_passes(r.n_elems))
-    wide->normal_response(a);
+  const PlaneContactPasses* wide = wide_passes(n);
+  if (!has_friction_) {
+    if (wide)
+      wide->normal_response(a);
+    else
+      for_elements(n, [&](auto t, int k) { normal_response<decltype(t)>(a, k); });
+    elements_to_nodes(r.external_forces, f_normal_);
+    return;
+  }
+  // The normal response, then the kinetic friction, axial then rolling (each added to F_ext
+  // before the next is formed), and the rolling friction's torque.
+  if (wide)
+    wide->normal_and_kinetic_friction(a);
   else
-    for_elements(r.n_elems, [&](auto t, int k) { normal_response<decltype(t)>(a, k); });
-  elements_to_nodes(r.external_forces, f_stage_);
+    for_elements(n, [&](auto t, int k) { normal_and_kinetic_friction<decltype(t)>(a, k); });
+  elements_to_nodes(r.external_forces, f_normal_, f_stage_, f_rolling_);
+  // Static friction: the element totals now include the kinetic friction. The rolling static
+  // friction uses the totals formed before the axial static friction.
+  element_total_forces(r, f_elem_);
+  if (wide)
+    wide->static_friction(a);
+  else
+    for_elements(n, [&](auto t, int k) { static_friction<decltype(t)>(a, k); });
+  elements_to_nodes(r.external_forces, f_stage_, f_rolling_);
 }
 
 PlaneContactArrays RodPlaneContact::arrays(Rod& r) {
@@ -143,37 +159,10 @@ PlaneContactArrays RodPlaneContact::arrays(Rod& r) {
   a.rolling = rolling_.data();
   a.slip_axial = slip_axial_.data();
   a.slip_rolling = slip_rolling_.data();
+  a.f_normal = f_normal_.data();
   a.f_stage = f_stage_.data();
   a.f_rolling = f_rolling_.data();
   return a;
-}
-
-void RodPlaneContact::apply_friction(Rod& r) {
-  const int n = r.n_elems;
-  const PlaneContactArrays a = arrays(r);
-  const PlaneContactPasses* wide = wide_passes(n);
-
-  // Kinetic friction, axial then rolling (each added to F_ext before the next is formed), and
-  // the rolling friction's torque.
-  if (wide)
-    wide->kinetic_friction(a);
-  else
-    for_elements(n, [&](auto t, int k) { kinetic_friction<decltype(t)>(a, k); });
-  elements_to_nodes(r.external_forces, f_stage_, f_rolling_);
-
-  // Static friction: the element totals now include the kinetic friction.
-  element_total_forces(r, f_elem_);
-  if (wide)
-    wide->static_axial_friction(a);
-  else
-    for_elements(n, [&](auto t, int k) { static_axial_friction<decltype(t)>(a, k); });
-  elements_to_nodes(r.external_forces, f_stage_);
-  // Rolling static friction from the element totals formed before the axial static friction.
-  if (wide)
-    wide->static_rolling_friction(a);
-  else
-    for_elements(n, [&](auto t, int k) { static_rolling_friction<decltype(t)>(a, k); });
-  elements_to_nodes(r.external_forces, f_stage_);
 }
 
 }  // namespace softkoop::rod

@@ -18,16 +18,20 @@ struct PlaneContactArrays {
   double *v_elem, *N;
   double* T_ext;
   char* contact;
-  double *axial, *rolling, *slip_axial, *slip_rolling, *f_stage, *f_rolling;
+  double *axial, *rolling, *slip_axial, *slip_rolling;
+  // Element forces of the passes: normal response; axial friction (kinetic, then static);
+  // rolling friction (kinetic, then static).
+  double *f_normal, *f_stage, *f_rolling;
 };
 
-/// The four per-element passes over all elements, four at a time (AVX2 unit; null when this
-/// compiler cannot build it). Same results as the baseline passes, bit for bit.
+/// The per-element passes over all elements, four at a time (AVX2 unit; null when this
+/// compiler cannot build it). Same results as the baseline passes, bit for bit. With friction
+/// the passes run fused: the normal response and the kinetic friction (which reads no force),
+/// then the two static frictions (which read the same element totals).
 struct PlaneContactPasses {
   void (*normal_response)(const PlaneContactArrays&);
-  void (*kinetic_friction)(const PlaneContactArrays&);
-  void (*static_axial_friction)(const PlaneContactArrays&);
-  void (*static_rolling_friction)(const PlaneContactArrays&);
+  void (*normal_and_kinetic_friction)(const PlaneContactArrays&);
+  void (*static_friction)(const PlaneContactArrays&);
 };
 const PlaneContactPasses* plane_contact_avx2();
 

@@ -62,20 +62,16 @@ struct Lanes<Lane4> {
 void normal_response_all(const PlaneContactArrays& a) {
   for_elements<lanes::Lane4>(a.ne, [&](auto t, int k) { normal_response<decltype(t)>(a, k); });
 }
-void kinetic_friction_all(const PlaneContactArrays& a) {
-  for_elements<lanes::Lane4>(a.ne, [&](auto t, int k) { kinetic_friction<decltype(t)>(a, k); });
+void normal_and_kinetic_friction_all(const PlaneContactArrays& a) {
+  for_elements<lanes::Lane4>(
+      a.ne, [&](auto t, int k) { normal_and_kinetic_friction<decltype(t)>(a, k); });
 }
-void static_axial_friction_all(const PlaneContactArrays& a) {
-  for_elements<lanes::Lane4>(a.ne,
-                             [&](auto t, int k) { static_axial_friction<decltype(t)>(a, k); });
-}
-void static_rolling_friction_all(const PlaneContactArrays& a) {
-  for_elements<lanes::Lane4>(a.ne,
-                             [&](auto t, int k) { static_rolling_friction<decltype(t)>(a, k); });
+void static_friction_all(const PlaneContactArrays& a) {
+  for_elements<lanes::Lane4>(a.ne, [&](auto t, int k) { static_friction<decltype(t)>(a, k); });
 }
 
-constexpr PlaneContactPasses kAvx2Passes{normal_response_all, kinetic_friction_all,
-                                         static_axial_friction_all, static_rolling_friction_all};
+constexpr PlaneContactPasses kAvx2Passes{normal_response_all, normal_and_kinetic_friction_all,
+                                         static_friction_all};
 
 }  // namespace
 }  // namespace softkoop::rod

@@ -150,7 +150,7 @@ SOFTKOOP_CONTACT_INLINE void normal_response(const PlaneContactArrays& a, int k)
   for (int i = 0; i < 3; ++i) {
     const T elastic = -a.k * (nh[i] * penetration);
     const T damping = -a.nu * (nh[i] * vn);
-    L::store(a.f_stage + i * a.ne, 1, k, L::select(on, response[i] + elastic + damping, zero));
+    L::store(a.f_normal + i * a.ne, 1, k, L::select(on, response[i] + elastic + damping, zero));
   }
   L::store(a.N, 1, k, L::select(on, norm3(response[0], response[1], response[2]), zero));
 }
@@ -234,11 +234,24 @@ SOFTKOOP_CONTACT_INLINE void static_rolling_friction(const PlaneContactArrays& a
   Vec3T<T> f;
   for (int i = 0; i < 3; ++i) {
     f.x[i] = L::select(on, mag * roll[i], L::splat(0.0));
-    L::store(a.f_stage + i * a.ne, 1, k, f[i]);
+    L::store(a.f_rolling + i * a.ne, 1, k, f[i]);
   }
   // τ_ext was read above for this element: its own torque is added after (the order of
   // PyElastica's two whole-array passes, element by element).
   add_arm_torque(a, k, f);
+}
+
+/// The fused passes (PlaneContactPasses): each element's formulas in the order of the separate
+/// whole-array passes; no formula reads what a later one of the same element writes.
+template <class T>
+SOFTKOOP_CONTACT_INLINE void normal_and_kinetic_friction(const PlaneContactArrays& a, int k) {
+  normal_response<T>(a, k);
+  kinetic_friction<T>(a, k);
+}
+template <class T>
+SOFTKOOP_CONTACT_INLINE void static_friction(const PlaneContactArrays& a, int k) {
+  static_axial_friction<T>(a, k);
+  static_rolling_friction<T>(a, k);
 }
 
 #undef SOFTKOOP_CONTACT_INLINE

@@ -62,9 +62,6 @@ class RodPlaneContact final : public Interaction {
   static constexpr double kSurfaceTol = 1.0e-4;
 
  private:
-  /// Normal response into F_ext; updates r.radius, fills response_mag_, contact_, v_elem_.
-  void apply_response(Rod& r);
-  void apply_friction(Rod& r);
   /// Raw views of r's fields and the work arrays for the per-element kernels.
   PlaneContactArrays arrays(Rod& r);
 
@@ -77,7 +74,7 @@ class RodPlaneContact final : public Interaction {
   // layout (one contiguous row per component) so the passes load and store whole lanes.
   VecX response_mag_;
   std::vector<char> contact_;
-  Field3 v_elem_, f_elem_, axial_, rolling_, f_stage_, f_rolling_;
+  Field3 v_elem_, f_elem_, axial_, rolling_, f_normal_, f_stage_, f_rolling_;
   VecX slip_axial_, slip_rolling_;
 };
 
