@@ -227,9 +227,18 @@ SOFTKOOP_CONTACT_INLINE void static_rolling_friction(const PlaneContactArrays& a
   const Vec3T<T> roll = soa<T>(a.rolling, a.ne, k);
   const T fr = dot3(soa<T>(a.f_elem, a.ne, k), roll);
   const T rk = L::load(a.radius, 1, k);
-  const T noslip = -((rk * fr - 2.0 * ta) / 3.0 / rk);
+  const T num = rk * fr - 2.0 * ta;
   const T fmax = L::load(a.slip_rolling, 1, k) * a.ss * L::load(a.N, 1, k);
-  const T mag = lanes::min(L::abs(noslip), fmax) * lanes::sign(noslip);
+  T mag;
+  // A slipping element (fmax = ±0) whose no-slip force −num/3/r is surely nonzero (r in a
+  // normal range, |num| far from underflow, not NaN): min(|noslip|, fmax) is fmax, and only
+  // the sign of noslip, −sign(num), is needed. The two divisions are then skipped (same bits).
+  if (L::all((fmax == 0.0) & (rk >= 1e-10) & (rk <= 1e10) & (L::abs(num) >= 1e-290))) {
+    mag = fmax * L::select(num > 0.0, L::splat(-1.0), L::splat(1.0));
+  } else {
+    const T noslip = -(num / 3.0 / rk);
+    mag = lanes::min(L::abs(noslip), fmax) * lanes::sign(noslip);
+  }
   const auto on = L::flag(a.contact, k);
   Vec3T<T> f;
   for (int i = 0; i < 3; ++i) {
