@@ -15,45 +15,6 @@
 namespace softkoop::rod {
 namespace {
 
-/// F_ext += element forces f, …, half of each to both nodes of the element, node by node in
-/// _elements_to_nodes_inplace's order: node j takes f_{j−1}/2 then f_j/2 of each array in turn
-/// (the order PyElastica's successive whole-array calls give it). Contiguous rows, no
-/// loop-carried dependence: the compiler vectorises the node loop.
-template <class... Fields>
-void elements_to_nodes(Field3& F, const Fields&... f) {
-  const Index n = F.cols() - 1;
-  for (int c = 0; c < 3; ++c) {
-    double* __restrict out = F.data() + c * (n + 1);
-    const double* rows[] = {(f.data() + c * n)...};
-    double first = out[0], last = out[n];
-    for (const double* h : rows) {
-      first = first + 0.5 * h[0];
-      last = last + 0.5 * h[n - 1];
-    }
-    for (Index j = 1; j < n; ++j) {
-      double x = out[j];
-      for (const double* __restrict h : rows) x = (x + 0.5 * h[j - 1]) + 0.5 * h[j];
-      out[j] = x;
-    }
-    out[0] = first;
-    out[n] = last;
-  }
-}
-
-/// Element total force from the nodal F_int + F_ext (_node_to_element_mass_or_force: the end
-/// elements take all of their outer node's force).
-void element_total_forces(const Rod& r, Field3& out) {
-  const int n = r.n_elems;
-  for (int c = 0; c < 3; ++c) {
-    const double* __restrict fi = r.internal_forces.data() + c * (n + 1);
-    const double* __restrict fe = r.external_forces.data() + c * (n + 1);
-    double* __restrict o = out.data() + c * n;
-    for (int k = 0; k < n; ++k) o[k] = 0.0 + 0.5 * ((fi[k] + fe[k]) + (fi[k + 1] + fe[k + 1]));
-    o[0] += 0.5 * (fi[0] + fe[0]);
-    o[n - 1] += 0.5 * (fi[n] + fe[n]);
-  }
-}
-
 /// The AVX2 passes when the rod kernels run wider than the baseline for a rod of n elements
 /// (rod_kernel_isa: the same ISA policy and cap) and this build has them.
 const PlaneContactPasses* wide_passes(int n) {
@@ -103,16 +64,18 @@ void RodPlaneContact::apply(std::vector<Rod>& rods, double) {
                           " elements, rod " + std::to_string(rod_) + " has " +
                           std::to_string(r.n_elems));
   r.update_radius();  // PyElastica's radius of this stage
-  element_total_forces(r, f_elem_);
   const int n = r.n_elems;
   const PlaneContactArrays a = arrays(r);
   const PlaneContactPasses* wide = wide_passes(n);
+  const auto totals = wide ? wide->element_total_forces : element_total_forces;
+  const auto to_nodes = wide ? wide->elements_to_nodes : elements_to_nodes;
+  totals(a);
   if (!has_friction_) {
     if (wide)
       wide->normal_response(a);
     else
       for_elements(n, [&](auto t, int k) { normal_response<decltype(t)>(a, k); });
-    elements_to_nodes(r.external_forces, f_normal_);
+    to_nodes(a, a.f_normal);
     return;
   }
   // The normal response, then the kinetic friction, axial then rolling (each added to F_ext
@@ -121,15 +84,18 @@ void RodPlaneContact::apply(std::vector<Rod>& rods, double) {
     wide->normal_and_kinetic_friction(a);
   else
     for_elements(n, [&](auto t, int k) { normal_and_kinetic_friction<decltype(t)>(a, k); });
-  elements_to_nodes(r.external_forces, f_normal_, f_stage_, f_rolling_);
+  to_nodes(a, a.f_normal);
+  to_nodes(a, a.f_stage);
+  to_nodes(a, a.f_rolling);
   // Static friction: the element totals now include the kinetic friction. The rolling static
   // friction uses the totals formed before the axial static friction.
-  element_total_forces(r, f_elem_);
+  totals(a);
   if (wide)
     wide->static_friction(a);
   else
     for_elements(n, [&](auto t, int k) { static_friction<decltype(t)>(a, k); });
-  elements_to_nodes(r.external_forces, f_stage_, f_rolling_);
+  to_nodes(a, a.f_stage);
+  to_nodes(a, a.f_rolling);
 }
 
 PlaneContactArrays RodPlaneContact::arrays(Rod& r) {
@@ -145,6 +111,8 @@ PlaneContactArrays RodPlaneContact::arrays(Rod& r) {
   a.position = r.position.data();
   a.velocity = r.velocity.data();
   a.mass = r.mass.data();
+  a.F_int = r.internal_forces.data();
+  a.F_ext = r.external_forces.data();
   a.tangents = r.tangents.data();
   a.omega = r.omega.data();
   a.Q = r.director.data();

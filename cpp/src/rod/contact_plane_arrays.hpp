@@ -13,9 +13,10 @@ struct PlaneContactArrays {
   const double *nh, *origin;  // plane normal and origin (3)
   double k, nu, surface_tol;
   double tol, slip_far, kf, kb, ks, sf, sb, ss;  // slip_far: slip_far_bound(tol)
-  const double *position, *velocity, *mass;
-  const double *tangents, *omega, *Q, *radius, *T_int, *f_elem;
-  double *v_elem, *N;
+  const double *position, *velocity, *mass, *F_int;
+  double* F_ext;
+  const double *tangents, *omega, *Q, *radius, *T_int;
+  double *f_elem, *v_elem, *N;
   double* T_ext;
   char* contact;
   double *axial, *rolling, *slip_axial, *slip_rolling;
@@ -29,6 +30,8 @@ struct PlaneContactArrays {
 /// the passes run fused: the normal response and the kinetic friction (which reads no force),
 /// then the two static frictions (which read the same element totals).
 struct PlaneContactPasses {
+  void (*element_total_forces)(const PlaneContactArrays&);
+  void (*elements_to_nodes)(const PlaneContactArrays&, const double* f);
   void (*normal_response)(const PlaneContactArrays&);
   void (*normal_and_kinetic_friction)(const PlaneContactArrays&);
   void (*static_friction)(const PlaneContactArrays&);

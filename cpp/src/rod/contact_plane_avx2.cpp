@@ -70,7 +70,8 @@ void static_friction_all(const PlaneContactArrays& a) {
   for_elements<lanes::Lane4>(a.ne, [&](auto t, int k) { static_friction<decltype(t)>(a, k); });
 }
 
-constexpr PlaneContactPasses kAvx2Passes{normal_response_all, normal_and_kinetic_friction_all,
+constexpr PlaneContactPasses kAvx2Passes{element_total_forces, elements_to_nodes,
+                                         normal_response_all, normal_and_kinetic_friction_all,
                                          static_friction_all};
 
 }  // namespace

@@ -13,6 +13,38 @@ namespace {
 // stay in registers (inlining moves no rounding: the units compile without FP contraction).
 #define SOFTKOOP_CONTACT_INLINE __attribute__((always_inline)) inline
 
+// ---- Transfers between nodes and elements (elastica/_linalg.py and contact_utils.py, 1.0.0):
+// contiguous rows without loop-carried dependence, which the compiler vectorises (in the AVX2
+// unit with its instructions).
+
+/// Element total force from the nodal F_int + F_ext (_node_to_element_mass_or_force: the end
+/// elements take all of their outer node's force).
+void element_total_forces(const PlaneContactArrays& a) {
+  const int n = a.ne;
+  for (int c = 0; c < 3; ++c) {
+    const double* __restrict fi = a.F_int + c * (n + 1);
+    const double* __restrict fe = a.F_ext + c * (n + 1);
+    double* __restrict o = a.f_elem + c * n;
+    for (int k = 0; k < n; ++k) o[k] = 0.0 + 0.5 * ((fi[k] + fe[k]) + (fi[k + 1] + fe[k + 1]));
+    o[0] += 0.5 * (fi[0] + fe[0]);
+    o[n - 1] += 0.5 * (fi[n] + fe[n]);
+  }
+}
+
+/// F_ext += the element forces f (rod layout), half to each node of the element, in
+/// _elements_to_nodes_inplace's order: node j takes f_{j−1}/2, then f_j/2.
+void elements_to_nodes(const PlaneContactArrays& a, const double* f) {
+  const int n = a.ne;
+  for (int c = 0; c < 3; ++c) {
+    double* __restrict out = a.F_ext + c * (n + 1);
+    const double* __restrict h = f + c * n;
+    const double first = out[0] + 0.5 * h[0], last = out[n] + 0.5 * h[n - 1];
+    for (int j = 1; j < n; ++j) out[j] = (out[j] + 0.5 * h[j - 1]) + 0.5 * h[j];
+    out[0] = first;
+    out[n] = last;
+  }
+}
+
 // ---- Anisotropic friction, per element (elastica/_contact_functions.py
 // _calculate_contact_forces_rod_plane_with_anisotropic_friction, 1.0.0). Each formula is a
 // template over the lane type (contact_lanes.hpp): four (AVX2 unit) or two elements per
