@@ -4,6 +4,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 #include <limits>
 
 #include "softkoop/common/errors.hpp"
@@ -14,6 +16,9 @@
 #include "softkoop/rod/forcing.hpp"
 #include "softkoop/rod/isa.hpp"
 #include "softkoop/rod/system.hpp"
+
+// The per-element formulas themselves (internal linkage: this unit compiles its own copy).
+#include "../src/rod/contact_plane_kernels.hpp"
 
 using namespace softkoop;
 using namespace softkoop::rod;
@@ -172,4 +177,65 @@ TEST(RodPlaneContact, WidePassesEqualTheBaselineBitForBit) {
     EXPECT_EQ((a.director - b.director).cwiseAbs().maxCoeff(), 0.0) << n;
   }
   set_rod_isa(before);
+}
+
+namespace {
+std::uint64_t bits_of(double x) {
+  std::uint64_t b;
+  std::memcpy(&b, &x, sizeof b);
+  return b;
+}
+}  // namespace
+
+TEST(RodPlaneContact, SlipShortcutGivesTheFullFormulasBits) {
+  // Far beyond twice the slip tolerance the slip function skips its square root and division;
+  // around that bound, on both sides and within rounding of it, it must give the bits of the
+  // full formula (which an infinite bound always takes).
+  for (double tol : {1e-8, 1e-3, 0.7}) {
+    const double far = slip_far_bound(tol);
+    const Vec3 dirs[] = {Vec3(0.6, 0.0, 0.8), Vec3(1.0, 2.0, 2.0) / 3.0, Vec3(0.0, -1.0, 0.0)};
+    std::vector<double> speeds;  // |v| / tol
+    for (double d : {0.0, 1e-12, 1e-9, 1e-7, 4e-7, 5e-7, 1e-6, 1e-3, 0.3})
+      for (double sgn : {-1.0, 1.0}) speeds.push_back(2.0 * (1.0 + sgn * d));
+    for (double q : {0.5, 1.0, 1.5, 3.0, 1e3}) speeds.push_back(q);
+    for (double ulps = -4; ulps <= 4; ++ulps)  // |v|² within a few roundings of the bound
+      speeds.push_back(std::sqrt(far) / tol * (1.0 + ulps * 1e-16));
+    for (const Vec3& d : dirs)
+      for (double q : speeds) {
+        const double s = q * tol;
+        const Vec3T<double> v{{s * d[0], s * d[1], s * d[2]}};
+        EXPECT_EQ(bits_of(slip_function<double>(v, tol, far)),
+                  bits_of(slip_function<double>(v, tol, HUGE_VAL)))
+            << "tol " << tol << " |v|/tol " << q;
+      }
+  }
+}
+
+TEST(RodPlaneContact, SlippingRollingShortcutGivesTheFullFormulasBits) {
+  // A slipping element's static rolling friction takes only the sign of the no-slip force;
+  // against the full formula, written out here, on both signs, near underflow and at the
+  // radius bounds (one element, Q = identity, axial = x, rolling = z: ta = τ_x, fr = f_z).
+  double Q[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1}, axial[3] = {1, 0, 0}, rolling[3] = {0, 0, 1};
+  double nh[3] = {0, 0, 1}, origin[3] = {0, 0, 0};
+  for (double slip : {0.0, 0.3})
+    for (double rk : {1e-12, 1e-10, 0.02, 1e10})
+      for (double fz : {-2.0, -1e-300, 0.0, 1e-300, 3.0})
+        for (double tx : {-1.5, 0.0, 1e-295, 0.25}) {
+          double T_int[3] = {tx, 0.0, 0.0}, T_ext[3] = {0.0, 0.0, 0.0};
+          double f_elem[3] = {0.0, 0.0, fz}, radius = rk, N = 2.0, slip_rolling = slip;
+          double f_rolling[3];
+          char contact = 1;
+          PlaneContactArrays a{};
+          a.ne = 1, a.nh = nh, a.origin = origin, a.ss = 0.7;
+          a.Q = Q, a.T_int = T_int, a.T_ext = T_ext, a.axial = axial, a.rolling = rolling;
+          a.f_elem = f_elem, a.radius = &radius, a.N = &N, a.slip_rolling = &slip_rolling;
+          a.contact = &contact, a.f_rolling = f_rolling;
+          static_rolling_friction<double>(a, 0);
+          const double ta = tx, noslip = -((rk * fz - 2.0 * ta) / 3.0 / rk);
+          const double fmax = slip * a.ss * N;
+          const double mag = lanes::min(std::fabs(noslip), fmax) * lanes::sign(noslip);
+          EXPECT_EQ(bits_of(f_rolling[2]), bits_of(mag * 1.0))
+              << "slip " << slip << " r " << rk << " f_z " << fz << " tau_x " << tx;
+          EXPECT_EQ(bits_of(f_rolling[0]), bits_of(mag * 0.0));
+        }
 }

@@ -19,7 +19,7 @@ namespace {
 
 /// Element total force from the nodal F_int + F_ext (_node_to_element_mass_or_force: the end
 /// elements take all of their outer node's force).
-void element_total_forces(const PlaneContactArrays& a) {
+inline void element_total_forces(const PlaneContactArrays& a) {
   const int n = a.ne;
   for (int c = 0; c < 3; ++c) {
     const double* __restrict fi = a.F_int + c * (n + 1);
@@ -33,7 +33,7 @@ void element_total_forces(const PlaneContactArrays& a) {
 
 /// F_ext += the element forces f (rod layout), half to each node of the element, in
 /// _elements_to_nodes_inplace's order: node j takes f_{j−1}/2, then f_j/2.
-void elements_to_nodes(const PlaneContactArrays& a, const double* f) {
+inline void elements_to_nodes(const PlaneContactArrays& a, const double* f) {
   const int n = a.ne;
   for (int c = 0; c < 3; ++c) {
     double* __restrict out = a.F_ext + c * (n + 1);
