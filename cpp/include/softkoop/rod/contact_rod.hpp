@@ -51,6 +51,10 @@ class RodSelfContact final : public Interaction {
  private:
   int rod_;
   double k_, nu_;
+  // Per element: the edge's midpoint (x, y, z rows), the reach 1e-5 + 1e-9 + l/2 + r and
+  // whether the edge is non-degenerate (the far-pair test of apply()); sized on first use.
+  std::vector<double> mid_x_, mid_y_, mid_z_, reach_;
+  std::vector<char> edge_ok_;
 };
 
 }  // namespace softkoop::rod
