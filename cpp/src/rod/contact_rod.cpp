@@ -80,6 +80,22 @@ void add_to_nodes(Field3& F, int k, const Vec3& f, int weights, double sgn) {
 
 }  // namespace
 
+void detail::FarPairBound::update(const Rod& r) {
+  const int n = r.n_elems;
+  if (static_cast<int>(reach.size()) != n) {
+    mid_x.resize(n), mid_y.resize(n), mid_z.resize(n), reach.resize(n), edge_ok.resize(n);
+  }
+  for (int k = 0; k < n; ++k) {
+    const Vec3 x = node(r.position, k), e = element_edge(r, k);
+    mid_x[k] = x[0] + 0.5 * e[0];
+    mid_y[k] = x[1] + 0.5 * e[1];
+    mid_z[k] = x[2] + 0.5 * e[2];
+    reach[k] = 1e-5 + 1e-9 + 0.5 * r.lengths[k] + r.radius[k];
+    const double ee = dot3(e, e);
+    edge_ok[k] = ee >= 1e-300 && ee <= 1e300;
+  }
+}
+
 RodRodContact::RodRodContact(int rod_one, int rod_two, double k, double nu)
     : one_(rod_one), two_(rod_two), k_(k), nu_(nu) {
   require(rod_one != rod_two, "RodRodContact: the two rods must differ (use RodSelfContact)");
@@ -98,10 +114,12 @@ void RodRodContact::apply(std::vector<Rod>& rods, double) {
   for (int c = 0; c < 3; ++c)
     if (hi_b[c] < lo_a[c] || lo_b[c] > hi_a[c]) return;
   const int na = a.n_elems, nb = b.n_elems;
+  far_one_.update(a);
+  far_two_.update(b);
   Vec3 f;
   for (int i = 0; i < na; ++i)
     for (int j = 0; j < nb; ++j) {
-      if (!pair_force(a, i, b, j, k_, nu_, true, f)) continue;
+      if (far_one_.far(i, far_two_, j) || !pair_force(a, i, b, j, k_, nu_, true, f)) continue;
       add_to_nodes(a.external_forces, i, f, i == 0 ? 1 : (i == na - 1 ? 2 : 0), -1.0);
       add_to_nodes(b.external_forces, j, f, j == 0 ? 1 : (j == nb - 1 ? 2 : 0), +1.0);
     }
@@ -116,37 +134,14 @@ void RodSelfContact::apply(std::vector<Rod>& rods, double) {
   Rod& r = rods[rod_];
   r.update_radius();  // PyElastica's radius of this stage
   const int n = r.n_elems;
-  // Far pairs, skipped with the same outcome: any point of edge k lies within l_k/2 of its
-  // midpoint m_k (|e_k| <= l_k), so the segments are more than |m_i − m_j| − l_i/2 − l_j/2
-  // apart, and pair_force's distance (the norm of a vector between two points of the segments,
-  // up to rounding far below the 1e-9 m margin) then exceeds r_i + r_j + 1e-5: the pair does
-  // not touch. Degenerate edges (|e|² not a normal number) and non-finite values take the
-  // full test.
-  if (static_cast<int>(reach_.size()) != n) {
-    mid_x_.resize(n), mid_y_.resize(n), mid_z_.resize(n), reach_.resize(n), edge_ok_.resize(n);
-  }
-  for (int k = 0; k < n; ++k) {
-    const Vec3 x = node(r.position, k), e = element_edge(r, k);
-    mid_x_[k] = x[0] + 0.5 * e[0];
-    mid_y_[k] = x[1] + 0.5 * e[1];
-    mid_z_[k] = x[2] + 0.5 * e[2];
-    reach_[k] = 1e-5 + 1e-9 + 0.5 * r.lengths[k] + r.radius[k];
-    const double ee = dot3(e, e);
-    edge_ok_[k] = ee >= 1e-300 && ee <= 1e300;
-  }
+  far_.update(r);
   Vec3 f;
   for (int i = 0; i < n; ++i) {
     // Neighbours within about one radius along the rod never count as touching.
     const int skip =
         static_cast<int>(1 + std::ceil(0.8 * 3.14159265358979323846 * r.radius[i] / r.lengths[i]));
     for (int j = i - skip; j >= 0; --j) {
-      if (edge_ok_[i] && edge_ok_[j]) {
-        const double dx = mid_x_[i] - mid_x_[j], dy = mid_y_[i] - mid_y_[j],
-                     dz = mid_z_[i] - mid_z_[j];
-        const double reach = reach_[i] + reach_[j];
-        if (dx * dx + dy * dy + dz * dz > reach * reach * (1.0 + 1e-12)) continue;
-      }
-      if (!pair_force(r, i, r, j, k_, nu_, false, f)) continue;
+      if (far_.far(i, far_, j) || !pair_force(r, i, r, j, k_, nu_, false, f)) continue;
       add_to_nodes(r.external_forces, i, f, i == n - 1 ? 2 : 0, -1.0);
       add_to_nodes(r.external_forces, j, f, j == 0 ? 1 : 0, +1.0);
     }

@@ -19,6 +19,27 @@
 
 namespace softkoop::rod {
 
+namespace detail {
+/// A conservative test that two elements are too far apart to touch: any point of edge k lies
+/// within l_k/2 of its midpoint m_k (|e_k| <= l_k), so the segments are more than
+/// |m_i − m_j| − l_i/2 − l_j/2 apart; when that exceeds r_i + r_j + 1e-5 by a margin of 1e-9 m
+/// (far above the rounding of the segment distance), the pair's full test would reject it too.
+/// Degenerate edges (|e|² not a normal number) and non-finite values never count as far.
+struct FarPairBound {
+  std::vector<double> mid_x, mid_y, mid_z, reach;  // per element; reach = 1e-5 + 1e-9 + l/2 + r
+  std::vector<char> edge_ok;
+  /// Refresh from r's current geometry (allocates only when the element count changes).
+  void update(const Rod& r);
+  bool far(int i, const FarPairBound& other, int j) const {
+    if (!edge_ok[i] || !other.edge_ok[j]) return false;
+    const double dx = mid_x[i] - other.mid_x[j], dy = mid_y[i] - other.mid_y[j],
+                 dz = mid_z[i] - other.mid_z[j];
+    const double d = reach[i] + other.reach[j];
+    return dx * dx + dy * dy + dz * dz > d * d * (1.0 + 1e-12);
+  }
+};
+}  // namespace detail
+
 /// RodRodContact between two distinct rods; k [N/m] >= 0, nu [N·s/m] >= 0.
 class RodRodContact final : public Interaction {
  public:
@@ -34,6 +55,7 @@ class RodRodContact final : public Interaction {
  private:
   int one_, two_;
   double k_, nu_;
+  detail::FarPairBound far_one_, far_two_;
 };
 
 /// RodSelfContact of one rod (elements farther apart than its radius along the rod).
@@ -51,10 +73,7 @@ class RodSelfContact final : public Interaction {
  private:
   int rod_;
   double k_, nu_;
-  // Per element: the edge's midpoint (x, y, z rows), the reach 1e-5 + 1e-9 + l/2 + r and
-  // whether the edge is non-degenerate (the far-pair test of apply()); sized on first use.
-  std::vector<double> mid_x_, mid_y_, mid_z_, reach_;
-  std::vector<char> edge_ok_;
+  detail::FarPairBound far_;
 };
 
 }  // namespace softkoop::rod
