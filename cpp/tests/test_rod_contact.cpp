@@ -239,3 +239,38 @@ TEST(RodPlaneContact, SlippingRollingShortcutGivesTheFullFormulasBits) {
           EXPECT_EQ(bits_of(f_rolling[0]), bits_of(mag * 0.0));
         }
 }
+
+TEST(RodRodContact, FarPairsAreOnlyThoseThatCannotTouch) {
+  // Two rods crossing at several heights and angles: every pair the bound calls far is farther
+  // apart than r_i + r_j + 1e-5 (the full test's threshold); the bound skips some pairs and
+  // keeps the near ones.
+  int far_pairs = 0, kept = 0;
+  for (double h : {0.0, 0.015, 0.02, 0.05})
+    for (double angle : {0.3, 1.0, 1.57}) {
+      RodSystem s;
+      s.add_rod(horizontal_rod(12, Vec3(-0.15, 0, 0), Vec3(1, 0, 0)));
+      s.add_rod(horizontal_rod(9, Vec3(0.01, -0.1, h), Vec3(std::cos(angle), std::sin(angle), 0),
+                               0.008));
+      s.finalize();
+      std::vector<Rod>& rods = s.rods();
+      for (Rod& r : rods) r.update_radius();
+      detail::FarPairBound a, b;
+      a.update(rods[0]);
+      b.update(rods[1]);
+      for (int i = 0; i < rods[0].n_elems; ++i)
+        for (int j = 0; j < rods[1].n_elems; ++j) {
+          const Vec3 d = contact::segment_distance(
+              contact::node(rods[0].position, i), contact::element_edge(rods[0], i),
+              contact::node(rods[1].position, j), contact::element_edge(rods[1], j));
+          const double gap = d.norm() - rods[0].radius[i] - rods[1].radius[j];
+          if (a.far(i, b, j)) {
+            ++far_pairs;
+            EXPECT_GT(gap, 1e-5) << "h " << h << " angle " << angle << " pair " << i << ", " << j;
+          } else {
+            ++kept;
+          }
+        }
+    }
+  EXPECT_GT(far_pairs, 0);
+  EXPECT_GT(kept, 0);
+}
