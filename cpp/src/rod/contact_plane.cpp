@@ -15,32 +15,6 @@
 namespace softkoop::rod {
 namespace {
 
-/// F_ext += element forces f, half to each node of the element (_elements_to_nodes_inplace:
-/// component by component, element by element).
-void elements_to_nodes(const Mat3X& f, Field3& F) {
-  const Index n = f.cols();
-  for (int i = 0; i < 3; ++i)
-    for (Index k = 0; k < n; ++k) {
-      F(i, k) += 0.5 * f(i, k);
-      F(i, k + 1) += 0.5 * f(i, k);
-    }
-}
-
-/// Element total force from the nodal F_int + F_ext (_node_to_element_mass_or_force: the end
-/// elements take all of their outer node's force).
-void element_total_forces(const Rod& r, Mat3X& out) {
-  const int n = r.n_elems;
-  for (int i = 0; i < 3; ++i) {
-    for (int k = 0; k < n; ++k) {
-      const double a = r.internal_forces(i, k) + r.external_forces(i, k);
-      const double b = r.internal_forces(i, k + 1) + r.external_forces(i, k + 1);
-      out(i, k) = 0.0 + 0.5 * (a + b);
-    }
-    out(i, 0) += 0.5 * (r.internal_forces(i, 0) + r.external_forces(i, 0));
-    out(i, n - 1) += 0.5 * (r.internal_forces(i, n) + r.external_forces(i, n));
-  }
-}
-
 /// The AVX2 passes when the rod kernels run wider than the baseline for a rod of n elements
 /// (rod_kernel_isa: the same ISA policy and cap) and this build has them.
 const PlaneContactPasses* wide_passes(int n) {
@@ -61,6 +35,7 @@ RodPlaneContact::RodPlaneContact(int rod, int n_elems, const Plane& plane, doubl
   contact_.assign(static_cast<size_t>(n_elems), 0);
   v_elem_.resize(3, n_elems);
   f_elem_.resize(3, n_elems);
+  f_normal_.resize(3, n_elems);
   f_stage_.resize(3, n_elems);
 }
 
@@ -88,19 +63,39 @@ void RodPlaneContact::apply(std::vector<Rod>& rods, double) {
     throw InvalidArgument(name() + ": built for " + std::to_string(response_mag_.size()) +
                           " elements, rod " + std::to_string(rod_) + " has " +
                           std::to_string(r.n_elems));
-  apply_response(r);
-  if (has_friction_) apply_friction(r);
-}
-
-void RodPlaneContact::apply_response(Rod& r) {
   r.update_radius();  // PyElastica's radius of this stage
-  element_total_forces(r, f_elem_);
+  const int n = r.n_elems;
   const PlaneContactArrays a = arrays(r);
-  if (const PlaneContactPasses* wide = wide_passes(r.n_elems))
-    wide->normal_response(a);
+  const PlaneContactPasses* wide = wide_passes(n);
+  const auto totals = wide ? wide->element_total_forces : element_total_forces;
+  const auto to_nodes = wide ? wide->elements_to_nodes : elements_to_nodes;
+  totals(a);
+  if (!has_friction_) {
+    if (wide)
+      wide->normal_response(a);
+    else
+      for_elements(n, [&](auto t, int k) { normal_response<decltype(t)>(a, k); });
+    to_nodes(a, a.f_normal);
+    return;
+  }
+  // The normal response, then the kinetic friction, axial then rolling (each added to F_ext
+  // before the next is formed), and the rolling friction's torque.
+  if (wide)
+    wide->normal_and_kinetic_friction(a);
   else
-    for_elements(r.n_elems, [&](auto t, int k) { normal_response<decltype(t)>(a, k); });
-  elements_to_nodes(f_stage_, r.external_forces);
+    for_elements(n, [&](auto t, int k) { normal_and_kinetic_friction<decltype(t)>(a, k); });
+  to_nodes(a, a.f_normal);
+  to_nodes(a, a.f_stage);
+  to_nodes(a, a.f_rolling);
+  // Static friction: the element totals now include the kinetic friction. The rolling static
+  // friction uses the totals formed before the axial static friction.
+  totals(a);
+  if (wide)
+    wide->static_friction(a);
+  else
+    for_elements(n, [&](auto t, int k) { static_friction<decltype(t)>(a, k); });
+  to_nodes(a, a.f_stage);
+  to_nodes(a, a.f_rolling);
 }
 
 PlaneContactArrays RodPlaneContact::arrays(Rod& r) {
@@ -110,11 +105,14 @@ PlaneContactArrays RodPlaneContact::arrays(Rod& r) {
   a.origin = plane_.origin.data();
   a.k = k_, a.nu = nu_, a.surface_tol = kSurfaceTol;
   a.tol = mu_.slip_velocity_tol;
+  a.slip_far = slip_far_bound(a.tol);
   a.kf = mu_.kinetic_mu[0], a.kb = mu_.kinetic_mu[1], a.ks = mu_.kinetic_mu[2];
   a.sf = mu_.static_mu[0], a.sb = mu_.static_mu[1], a.ss = mu_.static_mu[2];
   a.position = r.position.data();
   a.velocity = r.velocity.data();
   a.mass = r.mass.data();
+  a.F_int = r.internal_forces.data();
+  a.F_ext = r.external_forces.data();
   a.tangents = r.tangents.data();
   a.omega = r.omega.data();
   a.Q = r.director.data();
@@ -129,38 +127,10 @@ PlaneContactArrays RodPlaneContact::arrays(Rod& r) {
   a.rolling = rolling_.data();
   a.slip_axial = slip_axial_.data();
   a.slip_rolling = slip_rolling_.data();
+  a.f_normal = f_normal_.data();
   a.f_stage = f_stage_.data();
   a.f_rolling = f_rolling_.data();
   return a;
-}
-
-void RodPlaneContact::apply_friction(Rod& r) {
-  const int n = r.n_elems;
-  const PlaneContactArrays a = arrays(r);
-  const PlaneContactPasses* wide = wide_passes(n);
-
-  // Kinetic friction, axial then rolling (each added to F_ext before the next is formed), and
-  // the rolling friction's torque.
-  if (wide)
-    wide->kinetic_friction(a);
-  else
-    for_elements(n, [&](auto t, int k) { kinetic_friction<decltype(t)>(a, k); });
-  elements_to_nodes(f_stage_, r.external_forces);
-  elements_to_nodes(f_rolling_, r.external_forces);
-
-  // Static friction: the element totals now include the kinetic friction.
-  element_total_forces(r, f_elem_);
-  if (wide)
-    wide->static_axial_friction(a);
-  else
-    for_elements(n, [&](auto t, int k) { static_axial_friction<decltype(t)>(a, k); });
-  elements_to_nodes(f_stage_, r.external_forces);
-  // Rolling static friction from the element totals formed before the axial static friction.
-  if (wide)
-    wide->static_rolling_friction(a);
-  else
-    for_elements(n, [&](auto t, int k) { static_rolling_friction<decltype(t)>(a, k); });
-  elements_to_nodes(f_stage_, r.external_forces);
 }
 
 }  // namespace softkoop::rod

@@ -5,29 +5,36 @@
 
 namespace softkoop::rod {
 
-/// Raw views of the arrays the contact reads and writes. Rod fields are structure of arrays
-/// (component c of element k at c·ne + k), the contact's work arrays Eigen column-major
-/// (at 3k + c), the directors Q_k(i, j) at (3i + j)·ne + k.
+/// Raw views of the arrays the contact reads and writes. Rod fields and the contact's work
+/// arrays are structure of arrays (component c of element k at c·ne + k, of node k at
+/// c·(ne + 1) + k), the directors Q_k(i, j) at (3i + j)·ne + k.
 struct PlaneContactArrays {
   int ne;
   const double *nh, *origin;  // plane normal and origin (3)
   double k, nu, surface_tol;
-  double tol, kf, kb, ks, sf, sb, ss;
-  const double *position, *velocity, *mass;
-  const double *tangents, *omega, *Q, *radius, *T_int, *f_elem;
-  double *v_elem, *N;
+  double tol, slip_far, kf, kb, ks, sf, sb, ss;  // slip_far: slip_far_bound(tol)
+  const double *position, *velocity, *mass, *F_int;
+  double* F_ext;
+  const double *tangents, *omega, *Q, *radius, *T_int;
+  double *f_elem, *v_elem, *N;
   double* T_ext;
   char* contact;
-  double *axial, *rolling, *slip_axial, *slip_rolling, *f_stage, *f_rolling;
+  double *axial, *rolling, *slip_axial, *slip_rolling;
+  // Element forces of the passes: normal response; axial friction (kinetic, then static);
+  // rolling friction (kinetic, then static).
+  double *f_normal, *f_stage, *f_rolling;
 };
 
-/// The four per-element passes over all elements, four at a time (AVX2 unit; null when this
-/// compiler cannot build it). Same results as the baseline passes, bit for bit.
+/// The per-element passes over all elements, four at a time (AVX2 unit; null when this
+/// compiler cannot build it). Same results as the baseline passes, bit for bit. With friction
+/// the passes run fused: the normal response and the kinetic friction (which reads no force),
+/// then the two static frictions (which read the same element totals).
 struct PlaneContactPasses {
+  void (*element_total_forces)(const PlaneContactArrays&);
+  void (*elements_to_nodes)(const PlaneContactArrays&, const double* f);
   void (*normal_response)(const PlaneContactArrays&);
-  void (*kinetic_friction)(const PlaneContactArrays&);
-  void (*static_axial_friction)(const PlaneContactArrays&);
-  void (*static_rolling_friction)(const PlaneContactArrays&);
+  void (*normal_and_kinetic_friction)(const PlaneContactArrays&);
+  void (*static_friction)(const PlaneContactArrays&);
 };
 const PlaneContactPasses* plane_contact_avx2();
 
