@@ -236,8 +236,13 @@ def test_divergence_in_steps_held_at_exit_is_shown(tmp_path):
         "    t = stepper.step(sim, t, 1e-4)\n"
         "assert sim._compiled.engine.held_steps > 10\n"
     )
+    # The package this process imported (the in-place build in development, else the install),
+    # and the tests' helpers.
+    import softkoop
+
     tests = Path(__file__).resolve().parents[1]
-    path = os.pathsep.join([str(tests.parent / "python"), str(tests), os.environ.get("PYTHONPATH", "")])
+    package = Path(softkoop.__file__).resolve().parents[1]
+    path = os.pathsep.join([str(package), str(tests), os.environ.get("PYTHONPATH", "")])
     out = subprocess.run(
         [sys.executable, str(script)],
         env={**os.environ, "PYTHONPATH": path},
@@ -246,7 +251,9 @@ def test_divergence_in_steps_held_at_exit_is_shown(tmp_path):
         timeout=120,
     )
     assert out.returncode == 0, out.stderr
-    assert re.search(r"RuntimeWarning: softkoop.elastica: SimulationDiverged at step \d+", out.stderr)
+    assert re.search(
+        r"RuntimeWarning: softkoop.elastica: SimulationDiverged at step \d+", out.stderr
+    )
 
 
 def test_no_holding_with_pefrl_or_a_python_forcing():
