@@ -17,6 +17,7 @@ plant.
 from __future__ import annotations
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 __all__ = [
     "ARM_TASKS",
@@ -135,15 +136,21 @@ def run_loop(
     p = reference.shape[0]
     Y = np.empty((n_steps + 1, p))
     Y[0] = sim.y
-    for k in range(n_steps):
-        if scenario == "tip_load" and k == step_k:
-            switch_to_loaded(sim, plant, load)
-        y_meas = Y[k] + (noise_sigma * rng.normal(size=p) if scenario == "noise" else 0.0)
-        s = min(1.0, (k + 1) / ramp_steps) if ramp_steps else 1.0
-        ref_k = rest + s * (reference - rest)
-        c0 = time.thread_time_ns()
-        u = controller.control(y_meas, ref_k)
-        if step_cpu_ns is not None:
-            step_cpu_ns.append(time.thread_time_ns() - c0)
-        Y[k + 1] = sim.step_sample(u + bias if (scenario == "input_bias" and k >= step_k) else u)
+    # One BLAS thread in the loop: on two shared cores a multi-threaded factorisation inside a
+    # controller call waits for the other core (tens of ms), and its workers' time would escape
+    # the calling thread's CPU clock that step_cpu_ns reads.
+    with threadpool_limits(limits=1):
+        for k in range(n_steps):
+            if scenario == "tip_load" and k == step_k:
+                switch_to_loaded(sim, plant, load)
+            y_meas = Y[k] + (noise_sigma * rng.normal(size=p) if scenario == "noise" else 0.0)
+            s = min(1.0, (k + 1) / ramp_steps) if ramp_steps else 1.0
+            ref_k = rest + s * (reference - rest)
+            c0 = time.thread_time_ns()
+            u = controller.control(y_meas, ref_k)
+            if step_cpu_ns is not None:
+                step_cpu_ns.append(time.thread_time_ns() - c0)
+            Y[k + 1] = sim.step_sample(
+                u + bias if (scenario == "input_bias" and k >= step_k) else u
+            )
     return Y
