@@ -13,6 +13,7 @@
 #include "softkoop/rod/forcing.hpp"
 #include "softkoop/rod/joint.hpp"
 #include "softkoop/detail/rod_rotation_kernels.hpp"
+#include "softkoop/rod/implicit_stage_rotation.hpp"
 
 namespace softkoop::rod {
 
@@ -115,6 +116,8 @@ ImplicitMidpoint::ImplicitMidpoint(RodSystem& sys, const ImplicitOptions& opt)
     b.cw = Field3::Zero(3, b.ne);
     b.cw_e = Field3::Zero(3, b.ne);
     n_ += 6 * b.ne + 3;
+    if (stage_scratch_.size() < 5 * static_cast<std::size_t>(b.ne))
+      stage_scratch_.assign(5 * b.ne, 0.0);
     blocks_.push_back(std::move(b));
   }
   for (const auto& [r, d] : sys.dampers()) {
@@ -231,25 +234,34 @@ void ImplicitMidpoint::set_base() {
 
 void ImplicitMidpoint::place_state(const double* z_all, double h, double s) {
   // x = x₀ + (s·h)·v_m, Q = R(s·h·ω_m)·Q₀ and rates v₀ + s·Δv, ω₀ + s·Δω: s = 1/2 is the
-  // midpoint, s = 1 the end of the step (v_m = v₀ + Δv/2, ω_m = ω₀ + Δω/2 in both).
-  // The drift x₀ + (s·h)·v_m, R(s·h·ω_m)·Q₀ is the explicit engine's kinematics update applied
-  // to (x₀, v_m, Q₀, ω_m) (Rod::update_kinematics, the vectorised kernels where the rod's ISA
-  // has them); the rates are set after it.
+  // midpoint, s = 1 the end of the step (v_m = v₀ + Δv/2, ω_m = ω₀ + Δω/2 in both). The
+  // rotation is rotate_stage (vectorised for the stages' large angles), written straight from
+  // Q₀ into the rod, and the positions straight from x₀, so the state is built in one pass.
+  const double sh = s * h;
   for (const Block& b : blocks_) {
     Rod& rod = sys_.rods()[b.rod];
     const double* z = z_all + b.off;
+    double* wm = stage_scratch_.data();  // ω_m, 3 rows of ne
     // Field3 is row-major (one row per component): the loops run along the rows
     for (int c = 0; c < 3; ++c) {
-      for (int i = 0; i < b.nn; ++i) rod.velocity(c, i) = b.v0(c, i) + 0.5 * z[6 * i + c];
-      for (int k = 0; k < b.ne; ++k) rod.omega(c, k) = b.w0(c, k) + 0.5 * z[6 * k + 3 + c];
+      const double* v0 = b.v0.data() + c * b.nn;
+      const double* x0 = b.x0.data() + c * b.nn;
+      double* x = rod.position.data() + c * b.nn;
+      double* v = rod.velocity.data() + c * b.nn;
+      for (int i = 0; i < b.nn; ++i) {
+        const double dv = z[6 * i + c];
+        x[i] = x0[i] + sh * (v0[i] + 0.5 * dv);
+        v[i] = v0[i] + s * dv;
+      }
+      const double* w0 = b.w0.data() + c * b.ne;
+      double* w = rod.omega.data() + c * b.ne;
+      for (int k = 0; k < b.ne; ++k) {
+        const double dw = z[6 * k + 3 + c];
+        wm[c * b.ne + k] = w0[k] + 0.5 * dw;
+        w[k] = w0[k] + s * dw;
+      }
     }
-    rod.position = b.x0;
-    rod.director = b.q0;
-    rod.update_kinematics(s * h);
-    for (int c = 0; c < 3; ++c) {
-      for (int i = 0; i < b.nn; ++i) rod.velocity(c, i) = b.v0(c, i) + s * z[6 * i + c];
-      for (int k = 0; k < b.ne; ++k) rod.omega(c, k) = b.w0(c, k) + s * z[6 * k + 3 + c];
-    }
+    rotate_stage(b.q0.data(), wm, b.ne, sh, rod.director.data(), wm + 3 * b.ne);
   }
   const double t = sys_.time() + s * h;
   for (const auto& [r, bc] : sys_.constraints()) {

@@ -198,6 +198,7 @@ class ImplicitMidpoint {
   // rate0_: the start state's rates (v₀, ω₀), interleaved like z
   std::vector<double> z_, z_prev_, r_, dz_, zp_, rp_, rm_, rate0_, row_weight_, row_scale_,
       col_scale_;
+  std::vector<double> stage_scratch_;  // place_state: ω_m and rotate_stage's scratch
   linalg::BandedLU jac_;  // the band as assembled (and equilibrated)
   linalg::BandedBlockLU jac_lu_;  // its factor
   bool jac_valid_ = false;
