@@ -454,12 +454,21 @@ bool ImplicitMidpoint::newton(double h) {
       record_worst_residual();
       return false;
     }
-    for (int j = 0; j < n_; ++j) dz_[j] = -row_scale_[j] * r_[j];
-    solve(dz_.data());
-    for (int j = 0; j < n_; ++j) {
-      dz_[j] *= col_scale_[j];
-      z_[j] += dz_[j];
+    const bool rotated = corotating();
+    if (rotated) {
+      // J ≈ T·J_build·Tᵀ: δ = T·J_build⁻¹·Tᵀ·(−r), the rotations once per step (the elements
+      // turn far less within a step's iterations than between the steps a factor serves)
+      if (it == 0) update_corotation();
+      for (int j = 0; j < n_; ++j) dz_[j] = -r_[j];
+      corotate(dz_.data(), true);
+      for (int j = 0; j < n_; ++j) dz_[j] *= row_scale_[j];
+    } else {
+      for (int j = 0; j < n_; ++j) dz_[j] = -row_scale_[j] * r_[j];
     }
+    solve(dz_.data());
+    for (int j = 0; j < n_; ++j) dz_[j] *= col_scale_[j];
+    if (rotated) corotate(dz_.data(), false);
+    for (int j = 0; j < n_; ++j) z_[j] += dz_[j];
     const double nrm = update_norm(dz_.data(), z_.data());
     if (!std::isfinite(nrm)) {
       record_worst_residual();
@@ -488,6 +497,66 @@ bool ImplicitMidpoint::newton(double h) {
   }
   record_worst_residual();
   return false;
+}
+
+bool ImplicitMidpoint::corotating() const {
+  return opt_.corotated_jacobian && !sparse_ &&
+         opt_.integrator == ImplicitOptions::Integrator::Midpoint;
+}
+
+void ImplicitMidpoint::note_jacobian_frame() {
+  // The Jacobian's residuals were evaluated at (a perturbation of size kFdStep of) the
+  // iterate's midpoint state, which the rod holds now.
+  const Block& b = blocks_[0];
+  jac_director_ = sys_.rods()[b.rod].director;
+  if (rot_.empty()) {
+    rot_.assign(9 * b.nn, 0.0);
+    rot_node_.assign(b.nn, 0);
+    for (int i = 0; i < b.nn; ++i)
+      rot_node_[i] = !(fixed_[6 * i] || fixed_[6 * i + 1] || fixed_[6 * i + 2]);
+  }
+  for (int i = 0; i < b.nn; ++i)
+    for (int a = 0; a < 9; ++a) rot_[9 * i + a] = a % 4 == 0 ? 1.0 : 0.0;
+}
+
+void ImplicitMidpoint::update_corotation() {
+  // Element k's lab vectors turned by R_k = Q_kᵀ·Q_k,build since the build (a vector fixed in
+  // the element, u = Qᵀ·u_local, goes from Q_buildᵀ·u_local to Q_kᵀ·u_local). Node i takes the
+  // rotation of element i (the last node that of the last element): the Δv rows of a node are
+  // dominated by the stretch and shear of its elements, which turn with them.
+  const Block& b = blocks_[0];
+  const Rod& rod = sys_.rods()[b.rod];
+  const int ne = b.ne;
+  const double* Q = rod.director.data();
+  const double* B = jac_director_.data();
+  for (int i = 0; i < b.nn; ++i) {
+    if (!rot_node_[i]) continue;
+    const int k = std::min(i, ne - 1);
+    double* R = &rot_[9 * i];
+    for (int a = 0; a < 3; ++a)
+      for (int c = 0; c < 3; ++c) {
+        // R(a, c) = Σ_m Q(m, a)·B(m, c)
+        double sum = 0.0;
+        for (int m = 0; m < 3; ++m) sum += Q[(3 * m + a) * ne + k] * B[(3 * m + c) * ne + k];
+        R[3 * a + c] = sum;
+      }
+  }
+}
+
+void ImplicitMidpoint::corotate(double* x, bool transpose) const {
+  // x_i ← R_i·x_i (or R_iᵀ·x_i) on every rotated node's Δv block; the Δω blocks are in the
+  // elements' own frames, which a rotation leaves as they are
+  const Block& b = blocks_[0];
+  for (int i = 0; i < b.nn; ++i) {
+    if (!rot_node_[i]) continue;
+    const double* R = &rot_[9 * i];
+    double* v = x + b.off + 6 * i;
+    const double v0 = v[0], v1 = v[1], v2 = v[2];
+    if (transpose)
+      for (int a = 0; a < 3; ++a) v[a] = R[a] * v0 + R[3 + a] * v1 + R[6 + a] * v2;
+    else
+      for (int a = 0; a < 3; ++a) v[a] = R[3 * a] * v0 + R[3 * a + 1] * v1 + R[3 * a + 2] * v2;
+  }
 }
 
 void ImplicitMidpoint::note_iterations(int iterations) {
@@ -534,6 +603,7 @@ bool ImplicitMidpoint::attempt(double h) {
       equilibrate();
       jac_valid_ = factor();
       jac_h_ = h;
+      if (corotating()) note_jacobian_frame();
       fresh = true;
       base_iterations_ = -1;
       excess_iterations_ = 0;

@@ -65,6 +65,10 @@ struct ImplicitOptions {
   double rosenbrock_atol_q = 2e-4;
   double rosenbrock_atol_p = 2e-1;
   double rosenbrock_rtol = 2e-2;
+  /// Midpoint, lone rods: reuse the factored Jacobian co-rotated with the elements (solve with
+  /// T·J⁻¹·Tᵀ, T the rotation of each node's element since the Jacobian was built,
+  /// docs/implicit.md "Co-rotated reuse"), so that it stays close under large rotations.
+  bool corotated_jacobian = true;
   double rtol = 1e-9;
   double atol = 1e-6;
   int max_newton = 8;  ///< iterations per attempt before the Jacobian is refreshed
@@ -179,6 +183,11 @@ class ImplicitMidpoint {
   double update_norm(const double* dz, const double* z);
   // last_residual_ and worst_row_ from r_ (the residual of the last iteration)
   void record_worst_residual();
+  // co-rotated reuse (lone rod): directors at the Jacobian's build, the rotations since
+  bool corotating() const;
+  void note_jacobian_frame();
+  void update_corotation();
+  void corotate(double* x, bool transpose) const;
 
   RodSystem& sys_;
   ImplicitOptions opt_;
@@ -198,7 +207,10 @@ class ImplicitMidpoint {
   // rate0_: the start state's rates (v₀, ω₀), interleaved like z
   std::vector<double> z_, z_prev_, r_, dz_, zp_, rp_, rm_, rate0_, row_weight_, row_scale_,
       col_scale_;
-  std::vector<double> stage_scratch_;  // place_state: ω_m and rotate_stage's scratch
+  std::vector<double> stage_scratch_;
+  Field9 jac_director_;        // the rod's directors when the Jacobian was built
+  std::vector<double> rot_;    // per node, R_i = Q_kᵀ·Q_k,build row-major (9 each)
+  std::vector<char> rot_node_; // nodes whose Δv block is rotated (no constrained component)  // place_state: ω_m and rotate_stage's scratch
   linalg::BandedLU jac_;  // the band as assembled (and equilibrated)
   linalg::BandedBlockLU jac_lu_;  // its factor
   bool jac_valid_ = false;
