@@ -34,26 +34,6 @@ constexpr double kFactorCost = 10.0;
 // Iterations of one step after which the sparse path refreshes its factor.
 constexpr int kSparseRefreshIterations = 4;
 
-// Largest of x[0..n), or +inf if an entry is not finite. Four partial maxima, so that the loop
-// is not one serial chain of comparisons; the partial sums carry a NaN, which a comparison
-// would drop (and an overflowing sum only arises from entries that are divergence anyway).
-inline double max_or_inf(const double* x, int n) {
-  double m[4] = {0.0, 0.0, 0.0, 0.0}, sum[4] = {0.0, 0.0, 0.0, 0.0};
-  int j = 0;
-  for (; j + 4 <= n; j += 4)
-    for (int t = 0; t < 4; ++t) {
-      m[t] = std::max(m[t], x[j + t]);
-      sum[t] += x[j + t];
-    }
-  for (; j < n; ++j) {
-    m[0] = std::max(m[0], x[j]);
-    sum[0] += x[j];
-  }
-  if (!std::isfinite((sum[0] + sum[1]) + (sum[2] + sum[3])))
-    return std::numeric_limits<double>::infinity();
-  return std::max(std::max(m[0], m[1]), std::max(m[2], m[3]));
-}
-
 // The core forcings read at most the state of the node/element they act on (and time and
 // inputs), so they keep the Jacobian banded and evaluate correctly at the midpoint state.
 bool is_local_forcing(const Interaction& obj) {
@@ -144,6 +124,7 @@ ImplicitMidpoint::ImplicitMidpoint(RodSystem& sys, const ImplicitOptions& opt)
   // state ignores them; left free they would solve to h·a of a clamped node, a large number
   // whose round-off would set the Newton floor. Found by constraining rates of all ones.
   fixed_.assign(n_, 0);
+  free_.assign(n_, 1.0);
   for (const Block& b : blocks_) {
     Rod& r = sys.rods()[b.rod];
     const Field3 v_keep = r.velocity, w_keep = r.omega;
@@ -155,6 +136,7 @@ ImplicitMidpoint::ImplicitMidpoint(RodSystem& sys, const ImplicitOptions& opt)
       for (int c = 0; c < 3; ++c) fixed_[b.off + 6 * i + c] = r.velocity(c, i) != 1.0;
     for (int k = 0; k < b.ne; ++k)
       for (int c = 0; c < 3; ++c) fixed_[b.off + 6 * k + 3 + c] = r.omega(c, k) != 1.0;
+    for (int j = b.off; j < b.off + 6 * b.ne + 3; ++j) free_[j] = fixed_[j] ? 0.0 : 1.0;
     r.velocity = v_keep;
     r.omega = w_keep;
   }
@@ -275,7 +257,10 @@ void ImplicitMidpoint::residual(const double* z_all, double h, double* r_all) {
   ++stats_.residuals;
   place_state(z_all, h, 0.5);
   accelerations(sys_.time() + 0.5 * h, r_all);
-  for (int j = 0; j < n_; ++j) r_all[j] = fixed_[j] ? z_all[j] : z_all[j] - h * r_all[j];
+  // G_j = z_j on pinned unknowns (free_ 0; their accelerations are finite for any finite
+  // state, and a non-finite one is divergence either way), z_j − h·a_j on the others
+  const double* free = free_.data();
+  for (int j = 0; j < n_; ++j) r_all[j] = z_all[j] - (h * free[j]) * r_all[j];
 }
 
 void ImplicitMidpoint::accelerations(double t, double* a_all) {
@@ -288,15 +273,33 @@ void ImplicitMidpoint::accelerations(double t, double* a_all) {
   for (const Block& b : blocks_) {
     const Rod& rod = sys_.rods()[b.rod];
     double* a = a_all + b.off;
-    for (int i = 0; i < b.nn; ++i)
-      for (int c = 0; c < 3; ++c)
-        a[6 * i + c] = (rod.internal_forces(c, i) + rod.external_forces(c, i)) * rod.inv_mass[i] -
-                       b.cv[i] * rod.velocity(c, i);
+    // Field3 rows are components: loops along them, writing the interleaved unknowns
+    for (int c = 0; c < 3; ++c) {
+      const double* fi = rod.internal_forces.data() + c * b.nn;
+      const double* fe = rod.external_forces.data() + c * b.nn;
+      const double* v = rod.velocity.data() + c * b.nn;
+      for (int i = 0; i < b.nn; ++i)
+        a[6 * i + c] = (fi[i] + fe[i]) * rod.inv_mass[i] - b.cv[i] * v[i];
+    }
+    if (rod.diagonal_) {
+      for (int c = 0; c < 3; ++c) {
+        const double* ti = rod.internal_torques.data() + c * b.ne;
+        const double* te = rod.external_torques.data() + c * b.ne;
+        const double* jinv = rod.Jinv_diag.data() + c * b.ne;
+        const double* w = rod.omega.data() + c * b.ne;
+        const double* cw = b.cw.data() + c * b.ne;
+        const double* cwe = b.cw_e.data() + c * b.ne;
+        for (int k = 0; k < b.ne; ++k) {
+          const double e = rod.dilatation[k];
+          a[6 * k + 3 + c] = (jinv[k] * (ti[k] + te[k])) * e - (cw[k] + e * cwe[k]) * w[k];
+        }
+      }
+      continue;
+    }
     for (int k = 0; k < b.ne; ++k) {
       const Vec3 tq = rod.internal_torques.col(k) + rod.external_torques.col(k);
       const double e = rod.dilatation[k];
-      const Vec3 jt = rod.diagonal_ ? Vec3(rod.Jinv_diag.col(k).cwiseProduct(tq))
-                                    : Vec3(matvec(rod.inv_mass_moi[k], tq));
+      const Vec3 jt = matvec(rod.inv_mass_moi[k], tq);
       for (int c = 0; c < 3; ++c)
         a[6 * k + 3 + c] = jt[c] * e - (b.cw(c, k) + e * b.cw_e(c, k)) * rod.omega(c, k);
     }
@@ -425,12 +428,28 @@ void ImplicitMidpoint::solve(double* b) {
 
 void ImplicitMidpoint::write_end_state(const double* z, double h) { place_state(z, h, 1.0); }
 
-double ImplicitMidpoint::update_norm(const double* dz, const double* z) {
-  // |δ_j| / (atol + rtol·|rate at the end of the step|), rate = v₀ + Δv or ω₀ + Δω
-  double* q = rp_.data();  // scratch: the Newton loop does not hold a residual there
-  for (int j = 0; j < n_; ++j)
-    q[j] = std::abs(dz[j]) / (opt_.atol + opt_.rtol * std::abs(rate0_[j] + z[j]));
-  return max_or_inf(q, n_);
+double ImplicitMidpoint::apply_update() {
+  // z += δ, then max_j |δ_j| / (atol + rtol·|rate at the end of the step|) with rate = v₀ + Δv
+  // or ω₀ + Δω, in one pass with four partial maxima (so that the loop is not one serial chain
+  // of comparisons) and sums (which carry a NaN that a comparison would drop)
+  double* z = z_.data();
+  const double* dz = dz_.data();
+  const double* rate0 = rate0_.data();
+  const double atol = opt_.atol, rtol = opt_.rtol;
+  double m[4] = {0.0, 0.0, 0.0, 0.0}, sum[4] = {0.0, 0.0, 0.0, 0.0};
+  auto entry = [&](int j, int t) {
+    z[j] += dz[j];
+    const double q = std::abs(dz[j]) / (atol + rtol * std::abs(rate0[j] + z[j]));
+    m[t] = std::max(m[t], q);
+    sum[t] += q;
+  };
+  int j = 0;
+  for (; j + 4 <= n_; j += 4)
+    for (int t = 0; t < 4; ++t) entry(j + t, t);
+  for (; j < n_; ++j) entry(j, 0);
+  if (!std::isfinite((sum[0] + sum[1]) + (sum[2] + sum[3])))
+    return std::numeric_limits<double>::infinity();
+  return std::max(std::max(m[0], m[1]), std::max(m[2], m[3]));
 }
 
 void ImplicitMidpoint::record_worst_residual() {
@@ -449,27 +468,40 @@ bool ImplicitMidpoint::newton(double h) {
   for (int it = 0; it < opt_.max_newton; ++it) {
     ++stats_.newton;
     residual(z_.data(), h, r_.data());
-    for (int j = 0; j < n_; ++j) dz_[j] = std::abs(r_[j]);
-    if (!std::isfinite(max_or_inf(dz_.data(), n_))) {
+    // A non-finite residual is divergence, not convergence: its sum is tested (a NaN or inf
+    // entry carries into it; a comparison of entries would skip a NaN), in the same pass that
+    // forms the right-hand side.
+    const bool rotated = corotating();
+    const double* r = r_.data();
+    const double* rs = row_scale_.data();
+    double* dz = dz_.data();
+    double sum[4] = {0.0, 0.0, 0.0, 0.0};
+    int j = 0;
+    for (; j + 4 <= n_; j += 4)
+      for (int t = 0; t < 4; ++t) {
+        sum[t] += std::abs(r[j + t]);
+        dz[j + t] = rotated ? -r[j + t] : -rs[j + t] * r[j + t];
+      }
+    for (; j < n_; ++j) {
+      sum[0] += std::abs(r[j]);
+      dz[j] = rotated ? -r[j] : -rs[j] * r[j];
+    }
+    if (!std::isfinite((sum[0] + sum[1]) + (sum[2] + sum[3]))) {
       record_worst_residual();
       return false;
     }
-    const bool rotated = corotating();
     if (rotated) {
       // J ≈ T·J_build·Tᵀ: δ = T·J_build⁻¹·Tᵀ·(−r), the rotations once per step (the elements
       // turn far less within a step's iterations than between the steps a factor serves)
       if (it == 0) update_corotation();
-      for (int j = 0; j < n_; ++j) dz_[j] = -r_[j];
-      corotate(dz_.data(), true);
-      for (int j = 0; j < n_; ++j) dz_[j] *= row_scale_[j];
-    } else {
-      for (int j = 0; j < n_; ++j) dz_[j] = -row_scale_[j] * r_[j];
+      corotate(dz, true);
+      for (int i = 0; i < n_; ++i) dz[i] *= rs[i];
     }
-    solve(dz_.data());
-    for (int j = 0; j < n_; ++j) dz_[j] *= col_scale_[j];
-    if (rotated) corotate(dz_.data(), false);
-    for (int j = 0; j < n_; ++j) z_[j] += dz_[j];
-    const double nrm = update_norm(dz_.data(), z_.data());
+    solve(dz);
+    const double* cs = col_scale_.data();
+    for (int i = 0; i < n_; ++i) dz[i] *= cs[i];
+    if (rotated) corotate(dz, false);
+    const double nrm = apply_update();
     if (!std::isfinite(nrm)) {
       record_worst_residual();
       return false;
@@ -547,15 +579,15 @@ void ImplicitMidpoint::corotate(double* x, bool transpose) const {
   // x_i ← R_i·x_i (or R_iᵀ·x_i) on every rotated node's Δv block; the Δω blocks are in the
   // elements' own frames, which a rotation leaves as they are
   const Block& b = blocks_[0];
-  for (int i = 0; i < b.nn; ++i) {
-    if (!rot_node_[i]) continue;
-    const double* R = &rot_[9 * i];
-    double* v = x + b.off + 6 * i;
+  double* v = x + b.off;
+  const double* R = rot_.data();
+  const char* on = rot_node_.data();
+  // R_iᵀ is R_i with the strides of rows and columns exchanged
+  const int sr = transpose ? 1 : 3, sc = transpose ? 3 : 1;
+  for (int i = 0; i < b.nn; ++i, v += 6, R += 9) {
+    if (!on[i]) continue;
     const double v0 = v[0], v1 = v[1], v2 = v[2];
-    if (transpose)
-      for (int a = 0; a < 3; ++a) v[a] = R[a] * v0 + R[3 + a] * v1 + R[6 + a] * v2;
-    else
-      for (int a = 0; a < 3; ++a) v[a] = R[3 * a] * v0 + R[3 * a + 1] * v1 + R[3 * a + 2] * v2;
+    for (int a = 0; a < 3; ++a) v[a] = R[sr * a] * v0 + R[sr * a + sc] * v1 + R[sr * a + 2 * sc] * v2;
   }
 }
 

@@ -179,8 +179,9 @@ class ImplicitMidpoint {
   void note_iterations(int iterations);
   void equilibrate();
   void place_state(const double* z, double h, double s);
-  // max_j |δ_j| / (atol + rtol·|rate_j at the end of the step|), +inf if not finite
-  double update_norm(const double* dz, const double* z);
+  // z_ += dz_; returns max_j |δ_j| / (atol + rtol·|rate_j at the end of the step|), +inf if
+  // not finite
+  double apply_update();
   // last_residual_ and worst_row_ from r_ (the residual of the last iteration)
   void record_worst_residual();
   // co-rotated reuse (lone rod): directors at the Jacobian's build, the rotations since
@@ -204,6 +205,7 @@ class ImplicitMidpoint {
   bool slu_analysed_ = false;
   int worst_row_ = 0;        // unknown of the largest residual entry of the last iteration
   std::vector<char> fixed_;  // unknowns whose rate a constraint zeroes
+  std::vector<double> free_;  // 0 on those, 1 elsewhere (the residual's multiplier)
   // rate0_: the start state's rates (v₀, ω₀), interleaved like z
   std::vector<double> z_, z_prev_, r_, dz_, zp_, rp_, rm_, rate0_, row_weight_, row_scale_,
       col_scale_;
