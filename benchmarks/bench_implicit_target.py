@@ -5,10 +5,11 @@ explicit engine at its largest stable dt (bench_implicit.explicit_dt), n_e = 20 
 undamped, released from straight. One JSON line per n_e with the sorted times, wall_ratio_min
 (shortest explicit / shortest implicit wall), cpu_ratio_min and cpu_ratio_median.
 
---case arm: the soft arm at dt = 1e-3 s (every input held at u = 0.3, 0.2 s) against the
-explicit default at dt = 1e-4 s: the midpoint and the Rosenbrock-W integrator with a matrix
-every 1, 3, 10, 30 steps and with the initial state's matrix for the whole run (refresh
-2^31 - 1). tip_err_m against bench_implicit's Richardson reference of the explicit engine.
+--case arm: the soft arm (every input held at u = 0.3, 0.2 s) against the explicit default at
+dt = 1e-4 s: the midpoint at dt = 1e-3, 2e-3, 2.5e-3, 5e-3, 1e-2 s (its Jacobian reused
+co-rotated, the default) and at 1e-3 s with the Jacobian reused as built; the Rosenbrock-W
+integrator at dt = 1e-3 s with a matrix every 1, 3, 10, 30 steps and with the initial state's
+matrix for the whole run (refresh 2^31 - 1). tip_err_m against bench_implicit's Richardson reference of the explicit engine.
 Every run on a fresh system (and stepper) built outside the timing. One JSON line per
 integrator setting with tip_err_m (null and the message under `diverged` if the run
 diverged; its CPU times are then those up to the divergence), the sorted CPU times,
@@ -39,6 +40,7 @@ RESULTS = Path(__file__).resolve().parent / "results"
 RECORD = {"cantilever": RESULTS / "implicit_target.jsonl", "arm": RESULTS / "implicit_arm.jsonl"}
 FROZEN = 2**31 - 1  # rosenbrock_refresh that keeps the initial state's matrix for the run
 ARM_REFRESH = (1, 3, 10, 30, FROZEN)
+ARM_MIDPOINT_DT = (1e-3, 2e-3, 2.5e-3, 5e-3, 1e-2)
 
 
 def core_run(model, U, stepper, make_stepper=None):
@@ -65,10 +67,18 @@ def arm(rounds):
     def rosenbrock(k):
         return lambda sys: core.ImplicitStepper(sys, integrator="rosenbrock", rosenbrock_refresh=k)
 
+    def as_built(sys):  # the midpoint reusing its Jacobian as built, not co-rotated
+        return core.ImplicitStepper(sys, corotated_jacobian=False)
+
+    # keys: (integrator, dt, rosenbrock refresh, midpoint's co-rotated reuse)
     settings = {
-        ("explicit", 1e-4, None): (base.with_overrides(dt=1e-4), "PositionVerlet", None),
-        ("midpoint", 1e-3, None): (coarse, "implicit", None),
-        **{("rosenbrock", 1e-3, k): (coarse, "implicit", rosenbrock(k)) for k in ARM_REFRESH},
+        ("explicit", 1e-4, None, None): (base.with_overrides(dt=1e-4), "PositionVerlet", None),
+        ("midpoint", 1e-3, None, False): (coarse, "implicit", as_built),
+        **{
+            ("midpoint", dt, None, True): (base.with_overrides(dt=dt), "implicit", None)
+            for dt in ARM_MIDPOINT_DT
+        },
+        **{("rosenbrock", 1e-3, k, None): (coarse, "implicit", rosenbrock(k)) for k in ARM_REFRESH},
     }
     cpu = {key: [] for key in settings}
     wall = {key: [] for key in settings}
@@ -85,11 +95,11 @@ def arm(rounds):
             cpu[key].append(time.process_time() - c0)
             last[key] = out
     mid = rounds // 2
-    ref_key = ("explicit", 1e-4, None)
+    ref_key = ("explicit", 1e-4, None, None)
     cpu = {k: sorted(v) for k, v in cpu.items()}
     lines = []
     for key in settings:
-        integrator, dt, refresh = key
+        integrator, dt, refresh, corotated = key
         out = last[key]
         row = {
             "case": "arm",
@@ -98,6 +108,7 @@ def arm(rounds):
             "integrator": integrator,
             "dt": dt,
             **({"rosenbrock_refresh": refresh} if refresh else {}),
+            **({"corotated_jacobian": corotated} if corotated is not None else {}),
             "frozen_matrix": refresh == FROZEN,
             "reference": reference.label,
             "tip_err_m": (

@@ -568,7 +568,8 @@ void bind_rod(py::module_& root) {
       "Rosenbrock-W, chosen by `integrator`. It is kept between simulate calls\n"
       "(simulate(..., stepper='implicit', implicit_stepper=it)) so that its factored Jacobian\n"
       "and adaptive step survive from one call to the next.")
-      .def(py::init([](RodSystem& s, const std::string& integrator, int rosenbrock_refresh) {
+      .def(py::init([](RodSystem& s, const std::string& integrator, int rosenbrock_refresh,
+                       bool corotated_jacobian) {
              if (!s.finalized()) throw InvalidArgument("system: call finalize() first");
              rod::ImplicitOptions opt;
              if (integrator == "rosenbrock")
@@ -579,14 +580,18 @@ void bind_rod(py::module_& root) {
              if (rosenbrock_refresh < 1)
                throw InvalidArgument("rosenbrock_refresh: must be >= 1 (steps per matrix)");
              opt.rosenbrock_refresh = rosenbrock_refresh;
+             opt.corotated_jacobian = corotated_jacobian;
              return std::make_unique<rod::ImplicitMidpoint>(s, opt);
            }),
            py::arg("system"), py::arg("integrator") = "midpoint",
-           py::arg("rosenbrock_refresh") = 10, py::keep_alive<1, 2>(),
+           py::arg("rosenbrock_refresh") = 10, py::arg("corotated_jacobian") = true,
+           py::keep_alive<1, 2>(),
            "integrator: 'midpoint' (implicit midpoint rule, Newton) or 'rosenbrock' (the\n"
            "two-stage Rosenbrock-W method ROS2, steps of dt under an error control, lone rods\n"
            "without joints;\n"
-           "rosenbrock_refresh: steps between refreshes of its matrix).")
+           "rosenbrock_refresh: steps between refreshes of its matrix;\n"
+           "corotated_jacobian: midpoint, lone rods: reuse the factored Jacobian rotated with\n"
+           "the elements since it was built (docs/implicit.md), else as it was built).")
       .def_property_readonly(
           "stats", [](const rod::ImplicitMidpoint& im) { return implicit_stats_dict(im.stats()); },
           "Counters since construction: steps, rejected, newton_iterations, jacobians, "

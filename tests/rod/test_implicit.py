@@ -78,6 +78,25 @@ def test_arm_converges_at_second_order_with_its_factor_kept_across_steps():
     assert st["residuals"] == st["newton_iterations"] + 24 * st["jacobians"]
 
 
+def test_corotated_jacobian_reuse_keeps_the_result_and_saves_jacobians():
+    # The arm at 20x the explicit step: its elements turn fast, and a factor reused as built
+    # ages within a few steps; reused co-rotated with the elements it serves many more. Both
+    # solve the same midpoint equations to the Newton tolerance.
+    m = rod.soft_arm(stepper="implicit", dt=2e-3)
+    U = np.full((20, 10), 0.3)
+    out = {}
+    for corotated in (True, False):
+        sys = m.system()
+        st = core.ImplicitStepper(sys, corotated_jacobian=corotated)
+        args = (sys, U, m.steps_per_sample, m.dt, m.tracking_indices, False, False, False)
+        out[corotated] = core.simulate(*args, "implicit", None, implicit_stepper=st)
+    np.testing.assert_allclose(out[True]["tracking"], out[False]["tracking"], rtol=0, atol=1e-7)
+    on, off = out[True]["implicit_stats"], out[False]["implicit_stats"]
+    assert on["steps"] == off["steps"] == 100 and on["rejected"] == 0
+    assert 2 * on["jacobians"] < off["jacobians"]
+    assert on["residuals"] < off["residuals"]
+
+
 def test_batch_equals_single_runs():
     m = rod.soft_arm(stepper="implicit", dt=1e-3, n_elements=10)
     rng = np.random.default_rng(0)

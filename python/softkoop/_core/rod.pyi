@@ -166,12 +166,14 @@ class ImplicitStepper:
     (simulate(..., stepper='implicit', implicit_stepper=it)) so that its factored Jacobian
     and adaptive step survive from one call to the next.
     """
-    def __init__(self, system: RodSystem, integrator: str = 'midpoint', rosenbrock_refresh: typing.SupportsInt | typing.SupportsIndex = 10) -> None:
+    def __init__(self, system: RodSystem, integrator: str = 'midpoint', rosenbrock_refresh: typing.SupportsInt | typing.SupportsIndex = 10, corotated_jacobian: bool = True) -> None:
         """
         integrator: 'midpoint' (implicit midpoint rule, Newton) or 'rosenbrock' (the
         two-stage Rosenbrock-W method ROS2, steps of dt under an error control, lone rods
         without joints;
-        rosenbrock_refresh: steps between refreshes of its matrix).
+        rosenbrock_refresh: steps between refreshes of its matrix;
+        corotated_jacobian: midpoint, lone rods: reuse the factored Jacobian rotated with
+        the elements since it was built (docs/implicit.md), else as it was built).
         """
     @property
     def stats(self) -> dict:
