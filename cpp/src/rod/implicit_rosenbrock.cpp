@@ -19,7 +19,7 @@
 #include <sstream>
 
 #include "softkoop/common/errors.hpp"
-#include "softkoop/detail/rod_rotation_kernels.hpp"
+#include "softkoop/rod/implicit_stage_rotation.hpp"
 #include "softkoop/rod/implicit.hpp"
 
 namespace softkoop::rod {
@@ -38,13 +38,15 @@ void ImplicitMidpoint::place_displaced(const double* dq_all, const double* dp_al
         rod.position(c, i) = b.x0(c, i) + dq[6 * i + c];
         rod.velocity(c, i) = b.v0(c, i) + dp[6 * i + c];
       }
-    for (int k = 0; k < b.ne; ++k) {
-      double q[9];
-      for (int j = 0; j < 9; ++j) q[j] = b.q0(j, k);
-      rotate_in_place(q, 1.0, dq + 6 * k + 3);
-      for (int j = 0; j < 9; ++j) rod.director(j, k) = q[j];
-      for (int c = 0; c < 3; ++c) rod.omega(c, k) = b.w0(c, k) + dp[6 * k + 3 + c];
-    }
+    // Q = R(dq_k)·Q₀ for all elements at once (rotate_stage, from the rotation vectors
+    // gathered into the rod's row layout)
+    double* u = stage_scratch_.data();
+    for (int c = 0; c < 3; ++c)
+      for (int k = 0; k < b.ne; ++k) {
+        u[c * b.ne + k] = dq[6 * k + 3 + c];
+        rod.omega(c, k) = b.w0(c, k) + dp[6 * k + 3 + c];
+      }
+    rotate_stage(b.q0.data(), u, b.ne, 1.0, rod.director.data(), u + 3 * b.ne);
   }
   for (const auto& [r, bc] : sys_.constraints()) {
     Rod& rod = sys_.rods()[r];
