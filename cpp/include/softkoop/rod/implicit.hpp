@@ -14,7 +14,9 @@
 // with a coloured forward finite-difference Jacobian (the residual of a node or element depends
 // on its neighbours only, so the Jacobian is banded and kl + ku + 1 colours suffice), factored
 // as a block-tridiagonal matrix of 12 x 12 blocks (linalg::BandedBlockLU: the half bandwidth 11
-// fits in one block) and reused across iterations and steps while it keeps converging.
+// fits in one block) and reused across iterations and steps while it keeps converging; a lone
+// rod's reused factor is applied co-rotated with the elements (ImplicitOptions::
+// corotated_jacobian), so that it follows the rod's rotations.
 //
 // Unknowns are interleaved per node/element, [Δv_0, Δω_0, Δv_1, Δω_1, …, Δv_ne], 6 n_e + 3 of
 // them per rod, which keeps the half bandwidth at 11; the rods' blocks follow each other in
