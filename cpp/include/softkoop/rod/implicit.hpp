@@ -14,7 +14,9 @@
 // with a coloured forward finite-difference Jacobian (the residual of a node or element depends
 // on its neighbours only, so the Jacobian is banded and kl + ku + 1 colours suffice), factored
 // as a block-tridiagonal matrix of 12 x 12 blocks (linalg::BandedBlockLU: the half bandwidth 11
-// fits in one block) and reused across iterations and steps while it keeps converging.
+// fits in one block) and reused across iterations and steps while it keeps converging; a lone
+// rod's reused factor is applied co-rotated with the elements (ImplicitOptions::
+// corotated_jacobian), so that it follows the rod's rotations.
 //
 // Unknowns are interleaved per node/element, [Δv_0, Δω_0, Δv_1, Δω_1, …, Δv_ne], 6 n_e + 3 of
 // them per rod, which keeps the half bandwidth at 11; the rods' blocks follow each other in
@@ -65,6 +67,10 @@ struct ImplicitOptions {
   double rosenbrock_atol_q = 2e-4;
   double rosenbrock_atol_p = 2e-1;
   double rosenbrock_rtol = 2e-2;
+  /// Midpoint, lone rods: reuse the factored Jacobian co-rotated with the elements (solve with
+  /// T·J⁻¹·Tᵀ, T the rotation of each node's element since the Jacobian was built,
+  /// docs/implicit.md "Co-rotated reuse"), so that it stays close under large rotations.
+  bool corotated_jacobian = true;
   double rtol = 1e-9;
   double atol = 1e-6;
   int max_newton = 8;  ///< iterations per attempt before the Jacobian is refreshed
@@ -175,10 +181,16 @@ class ImplicitMidpoint {
   void note_iterations(int iterations);
   void equilibrate();
   void place_state(const double* z, double h, double s);
-  // max_j |δ_j| / (atol + rtol·|rate_j at the end of the step|), +inf if not finite
-  double update_norm(const double* dz, const double* z);
+  // z_ += dz_; returns max_j |δ_j| / (atol + rtol·|rate_j at the end of the step|), +inf if
+  // not finite
+  double apply_update();
   // last_residual_ and worst_row_ from r_ (the residual of the last iteration)
   void record_worst_residual();
+  // co-rotated reuse (lone rod): directors at the Jacobian's build, the rotations since
+  bool corotating() const;
+  void note_jacobian_frame();
+  void update_corotation();
+  void corotate(double* x, bool transpose) const;
 
   RodSystem& sys_;
   ImplicitOptions opt_;
@@ -195,9 +207,14 @@ class ImplicitMidpoint {
   bool slu_analysed_ = false;
   int worst_row_ = 0;        // unknown of the largest residual entry of the last iteration
   std::vector<char> fixed_;  // unknowns whose rate a constraint zeroes
+  std::vector<double> free_;  // 0 on those, 1 elsewhere (the residual's multiplier)
   // rate0_: the start state's rates (v₀, ω₀), interleaved like z
   std::vector<double> z_, z_prev_, r_, dz_, zp_, rp_, rm_, rate0_, row_weight_, row_scale_,
       col_scale_;
+  std::vector<double> stage_scratch_;
+  Field9 jac_director_;        // the rod's directors when the Jacobian was built
+  std::vector<double> rot_;    // per node, R_i = Q_kᵀ·Q_k,build row-major (9 each)
+  std::vector<char> rot_node_; // nodes whose Δv block is rotated (no constrained component)  // place_state: ω_m and rotate_stage's scratch
   linalg::BandedLU jac_;  // the band as assembled (and equilibrated)
   linalg::BandedBlockLU jac_lu_;  // its factor
   bool jac_valid_ = false;
