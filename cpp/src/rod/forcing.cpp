@@ -13,8 +13,13 @@ namespace softkoop::rod {
 
 void GravityForces::apply(std::vector<Rod>& rods, double) {
   Rod& r = rods[rod_];
-  for (int i = 0; i < r.n_nodes(); ++i)
-    for (int c = 0; c < 3; ++c) r.external_forces(c, i) += g_[c] * r.mass[i];
+  const int nn = r.n_nodes();
+  const double* __restrict m = r.mass.data();
+  double* __restrict f = r.external_forces.data();
+  for (int c = 0; c < 3; ++c) {  // row by row: the rows are contiguous (rod.hpp)
+    const double g = g_[c];
+    for (int i = 0; i < nn; ++i) f[c * nn + i] += g * m[i];
+  }
 }
 
 void UniformForces::apply(std::vector<Rod>& rods, double) {

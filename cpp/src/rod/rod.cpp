@@ -272,6 +272,7 @@ void Rod::rebuild_kernel_view() {
   v.s0 = r.rest_sigma.data();
   v.k0 = r.rest_kappa.data();
   v.inv_mass = r.inv_mass.data();
+  v.mass = r.mass.data();
   v.len = r.lengths.data();
   v.dil = r.dilatation.data();
   v.vdil = r.voronoi_dilatation.data();
@@ -639,20 +640,27 @@ void Rod::compute_internal_forces_and_torques(double* shared_soa, bool workspace
 
 SOFTKOOP_SCALAR_FMA_CLONES bool Rod::update_dynamics(double dt, bool consume_external,
                                                      const kernels::KickDamping* damp,
-                                                     bool workspace) {
+                                                     bool workspace,
+                                                     const double* gravity) {
   // a = (F_int + F_ext)/m and α = e·J⁻¹(τ_int + C_ext), stored (front ends read them) and
   // integrated in the same sweep: the operations of the former three passes, fused.
   if (diagonal_) {
     if (const kernels::KernelTable* t = kernels::active_table(n_elems)) {
       kernels::RodKernelView& v = kernel_view();
       v.workspace = workspace;
-      v.fext_idle = external_forces_idle;
+      // F_ext stays zero when the folded gravity was its only source (the kick forms m·g)
+      v.fext_idle = external_forces_idle || (gravity && external_forces_gravity_only);
+      v.gravity = gravity;
       t->dynamics(v, dt, consume_external, damp);
       v.stencils_deferred = false;
+      v.gravity = nullptr;
       return damp != nullptr;
     }
   }
   const int ne = n_elems, nn = ne + 1;
+  if (gravity)  // the scalar path applies it unfused (GravityForces::apply)
+    for (int c = 0; c < 3; ++c)
+      for (int i = 0; i < nn; ++i) external_forces(c, i) += gravity[c] * mass[i];
   const double* __restrict fi = internal_forces.data();
   const double* __restrict fe = external_forces.data();
   const double* __restrict im = inv_mass.data();

@@ -500,20 +500,22 @@ struct RodKernels {
   // first (from the old values) and stored last.
   // g == nullptr: no external term, a = f·h, and nothing to re-zero (Rod::external_forces_idle).
   // kick_row_f reads f through fv(i, cnt, Tag<Full>) (kick_row: the array; the deferred
-  // stencils: Δʰ of the element sweep's scratch, RodKernelView::stencils_deferred).
+  // stencils: Δʰ of the element sweep's scratch, RodKernelView::stencils_deferred), and with
+  // Consume re-zeroes `zero` (g, or the F_ext row fv has already added: kick_node_row).
   template <bool Scaled, bool Consume, int Damp>
   static void kick_row(const double* f, double* g, const double* h, const double* s, double* out,
                        double* y, int n, double dt, const double* m, double m_uniform,
                        const double* lc) {
     kick_row_f<Scaled, Consume, Damp>(
         [f](int i, int cnt, auto full) { return ld<decltype(full)::value>(f + i, cnt); }, g, h, s,
-        out, y, n, dt, m, m_uniform, lc);
+        out, y, n, dt, m, m_uniform, lc, g);
   }
   template <bool Scaled, bool Consume, int Damp, class FV>
   __attribute__((always_inline)) static void kick_row_f(FV fv, double* g, const double* h,
                                                         const double* s, double* out, double* y,
                                                         int n, double dt, const double* m,
-                                                        double m_uniform, const double* lc) {
+                                                        double m_uniform, const double* lc,
+                                                        double* zero) {
     auto acc = [&](int i, int cnt, auto full) {
       constexpr bool F = decltype(full)::value;
       if constexpr (Scaled)
@@ -539,25 +541,25 @@ struct RodKernels {
       const T a = acc(0, n, No{});
       if (out) st<false>(out, n, a);
       st<false>(y, n, damped(0, n, fmadd(a, dt, ld<false>(y, n)), No{}));
-      if (Consume && g)
-        for (int i = 0; i < n; ++i) g[i] = 0.0;
+      if (Consume && zero)
+        for (int i = 0; i < n; ++i) zero[i] = 0.0;
       return;
     }
     const int kl = n - W;
     const T al = acc(kl, W, Yes{});
     const T yl = damped(kl, W, fmadd(al, dt, I::load(y + kl)), Yes{});
-    const T zero = I::set1(0.0);
+    const T z0 = I::set1(0.0);
     int i = 0;
     for (; i + W <= n; i += W) {
       const T a = acc(i, W, Yes{});
       if (out) I::store(out + i, a);
       I::store(y + i, damped(i, W, fmadd(a, dt, I::load(y + i)), Yes{}));
-      if (Consume && g) I::store(g + i, zero);
+      if (Consume && zero) I::store(zero + i, z0);
     }
     if (i < n) {
       if (out) I::store(out + kl, al);
       I::store(y + kl, yl);
-      if (Consume && g) I::store(g + kl, zero);
+      if (Consume && zero) I::store(zero + kl, z0);
     }
   }
 
@@ -659,54 +661,103 @@ struct RodKernels {
       }
   }
 
+  // One node row c of the v kick over the nodes [b, b + n), F_int read as fv(i, cnt, Tag) (i
+  // relative to b) and F_ext added unless idle. With the gravity fold (RodKernelView::gravity)
+  // GravityForces' F_ext + g_c·m_i is formed here, on the F_ext row or on 0 when it is idle,
+  // the operations of GravityForces::apply followed by the plain kick.
+  template <bool Consume, int Damp, class FV>
+  __attribute__((always_inline)) static void kick_node_row(const RodKernelView& r, int c, int b,
+                                                           int n, double dt, const KickDamping* d,
+                                                           FV fv) {
+    const int nn = r.ne + 1;
+    double* g = r.fext_idle ? nullptr : r.Fext + c * nn + b;
+    double* out = r.workspace ? r.acc + c * nn + b : nullptr;
+    const double* m = Damp ? d->v_node : nullptr;
+    const double mu = Damp ? d->v_uniform : 1.0;
+    double* y = r.v + c * nn + b;
+    const double* h = r.inv_mass + b;
+    if (!r.gravity) {
+      kick_row_f<false, Consume, Damp>(fv, g, h, nullptr, out, y, n, dt, m ? m + b : nullptr, mu,
+                                       nullptr, g);
+      return;
+    }
+    const double gc = r.gravity[c];
+    const double* ms = r.mass + b;
+    if (g)
+      kick_row_f<false, Consume, Damp>(
+          [fv, g, gc, ms](int i, int cnt, auto full) {
+            constexpr bool F = decltype(full)::value;
+            return fv(i, cnt, full) + (ld<F>(g + i, cnt) + gc * ld<F>(ms + i, cnt));
+          },
+          nullptr, h, nullptr, out, y, n, dt, m ? m + b : nullptr, mu, nullptr, g);
+    else
+      kick_row_f<false, Consume, Damp>(
+          [fv, gc, ms](int i, int cnt, auto full) {
+            return fv(i, cnt, full) + (0.0 + gc * ld<decltype(full)::value>(ms + i, cnt));
+          },
+          nullptr, h, nullptr, out, y, n, dt, m ? m + b : nullptr, mu, nullptr, nullptr);
+  }
+
   // The kick with the stencils internal_forces deferred (RodKernelView::stencils_deferred),
-  // for the damped kick with shared ω factors (kick_omega): F_int and τ_int formed per block from
-  // the scratch rows with the operations of stencils(): interior nodes / elements as full
-  // blocks, the two boundary nodes and elements as one-lane blocks with their own formulas.
-  template <bool Consume>
+  // undamped or for the damped kick with shared ω factors (kick_omega): F_int and τ_int formed
+  // per block from the scratch rows with the operations of stencils(): interior nodes /
+  // elements as full blocks, the two boundary nodes and elements as one-lane blocks with their
+  // own formulas.
+  template <bool Consume, bool Damped>
   static void dynamics_deferred(const RodKernelView& r, double dt, const KickDamping* d) {
-    const int ne = r.ne, nn = ne + 1, P = r.soa_stride;
+    const int ne = r.ne, P = r.soa_stride;
+    constexpr int DV = Damped ? 1 : 0;
     const double* soa = r.soa;
     for (int c = 0; c < 3; ++c) {
       const double* se = soa + (kSe + c) * P;
-      double* g = r.fext_idle ? nullptr : r.Fext + c * nn;
-      const double* m = d->v_node;
-      double* y = r.v + c * nn;
-      // a is not stored: deferred steps are lean ones (RodKernelView::workspace false)
-      auto row = [&](int b, int n, auto fv) {
-        kick_row_f<false, Consume, 1>(fv, g ? g + b : nullptr, r.inv_mass + b, nullptr, nullptr,
-                                      y + b, n, dt, m ? m + b : nullptr, d->v_uniform, nullptr);
-      };
-      row(0, 1, [se](int, int, auto) { return ld<false>(se, 1); });  // F_0 = (Qᵀn/e)_0
-      row(1, ne - 1, [se](int i, int cnt, auto full) {
+      kick_node_row<Consume, DV>(r, c, 0, 1, dt, d, [se](int, int, auto) {
+        return ld<false>(se, 1);
+      });  // F_0 = (Qᵀn/e)_0
+      kick_node_row<Consume, DV>(r, c, 1, ne - 1, dt, d, [se](int i, int cnt, auto full) {
         constexpr bool F = decltype(full)::value;
         return ld<F>(se + 1 + i, cnt) - ld<F>(se + i, cnt);
       });
-      row(ne, 1, [se, ne](int, int, auto) {
+      kick_node_row<Consume, DV>(r, c, ne, 1, dt, d, [se, ne](int, int, auto) {
         return -ld<false>(se + ne - 1, 1);
       });  // F_ne = −(Qᵀn/e)_{ne−1}
     }
     const double* sv = soa + kSv * P;
     const double* sv3 = soa + kSv3 * P;
     const double* tp = soa + kTp * P;
-    omega_factors(r, d->c, d->log_c);
-    kick_omega_f<Consume>(r, dt, 0, 1, [=](int q, int, int, auto) {
+    auto first = [=](int q, int, int, auto) {
       return ((ld<false>(sv + q * P, 1) - 0.0) + 0.5 * ld<false>(sv3 + q * P, 1)) +
              ld<false>(tp + q * P, 1);
-    });
-    if (ne > 2)
-      kick_omega_f<Consume>(r, dt, 1, ne - 2, [=](int q, int k, int cnt, auto full) {
-        constexpr bool F = decltype(full)::value;
-        const double *a = sv + q * P, *b = sv3 + q * P;
-        return ((ld<F>(a + k, cnt) - ld<F>(a + k - 1, cnt)) +
-                0.5 * (ld<F>(b + k, cnt) + ld<F>(b + k - 1, cnt))) +
-               ld<F>(tp + q * P + k, cnt);
-      });
-    kick_omega_f<Consume>(r, dt, ne - 1, 1, [=](int q, int, int, auto) {
+    };
+    auto interior = [=](int q, int k, int cnt, auto full) {
+      constexpr bool F = decltype(full)::value;
+      const double *a = sv + q * P, *b = sv3 + q * P;
+      return ((ld<F>(a + k, cnt) - ld<F>(a + k - 1, cnt)) +
+              0.5 * (ld<F>(b + k, cnt) + ld<F>(b + k - 1, cnt))) +
+             ld<F>(tp + q * P + k, cnt);
+    };
+    auto last = [=](int q, int, int, auto) {
       return ((0.0 - ld<false>(sv + q * P + ne - 2, 1)) +
               0.5 * ld<false>(sv3 + q * P + ne - 2, 1)) +
              ld<false>(tp + q * P + ne - 1, 1);
-    });
+    };
+    if constexpr (Damped) {
+      omega_factors(r, d->c, d->log_c);
+      kick_omega_f<Consume>(r, dt, 0, 1, first);
+      if (ne > 2) kick_omega_f<Consume>(r, dt, 1, ne - 2, interior);
+      kick_omega_f<Consume>(r, dt, ne - 1, 1, last);
+    } else {
+      // kick_row<true, Consume, 0> per ω row, τ_int from the stencils (a not stored: lean step)
+      auto rows = [&](int b, int n, auto fv) {
+        for (int q = 0; q < 3; ++q)
+          kick_row_f<true, Consume, 0>(
+              [&fv, q, b](int i, int cnt, auto full) { return fv(q, b + i, cnt, full); },
+              r.Text + q * ne + b, r.Jinv + q * ne + b, r.dil + b, nullptr, r.w + q * ne + b, n,
+              dt, nullptr, 1.0, nullptr, r.Text + q * ne + b);
+      };
+      rows(0, 1, first);
+      if (ne > 2) rows(1, ne - 2, interior);
+      rows(ne - 1, 1, last);
+    }
   }
 
   template <bool Consume, bool Damped>
@@ -714,19 +765,18 @@ struct RodKernels {
     const int nn = r.ne + 1, ne = r.ne;
     constexpr int DV = Damped ? 1 : 0, DW = Damped ? 2 : 0;
     if (r.stencils_deferred) {
-      if constexpr (Damped) {
-        if (d->shared01) {
-          dynamics_deferred<Consume>(r, dt, d);
-          return;
-        }
+      if (!Damped || d->shared01) {
+        dynamics_deferred<Consume, Damped>(r, dt, d);
+        return;
       }
       stencils(r);  // a kick without its deferred form: form F and T first
     }
-    for (int c = 0; c < 3; ++c)  // F_ext ≡ 0 (fext_idle): nothing to add, nothing to re-zero
-      kick_row<false, Consume, DV>(r.F + c * nn, r.fext_idle ? nullptr : r.Fext + c * nn,
-                                   r.inv_mass, nullptr, r.workspace ? r.acc + c * nn : nullptr,
-                                   r.v + c * nn, nn, dt, Damped ? d->v_node : nullptr,
-                                   Damped ? d->v_uniform : 1.0, nullptr);
+    for (int c = 0; c < 3; ++c) {  // F_ext ≡ 0 (fext_idle): nothing to add, nothing to re-zero
+      const double* f = r.F + c * nn;
+      kick_node_row<Consume, DV>(r, c, 0, nn, dt, d, [f](int i, int cnt, auto full) {
+        return ld<decltype(full)::value>(f + i, cnt);
+      });
+    }
     if (Damped && d->shared01) {
       kick_omega<Consume>(r, dt, d->c, d->log_c);
       return;

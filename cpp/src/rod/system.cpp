@@ -8,6 +8,7 @@
 
 #include "softkoop/common/checks.hpp"
 #include "softkoop/common/errors.hpp"
+#include "softkoop/rod/forcing.hpp"
 #include "softkoop/rod/joint.hpp"
 
 namespace softkoop::rod {
@@ -15,6 +16,8 @@ namespace softkoop::rod {
 RodSystem::RodSystem(const RodSystem& o)
     : rods_(o.rods_), bodies_(o.bodies_), body_names_(o.body_names_), names_(o.names_), input_offsets_(o.input_offsets_),
       soa_shared_(o.soa_shared_), kick_damper_(o.kick_damper_), kick_damped_(o.kick_damped_),
+      gravity_fold_(o.gravity_fold_), gravity_folded_(o.gravity_folded_),
+      interaction_fold_rod_(o.interaction_fold_rod_), fused_passes_(o.fused_passes_),
       n_inputs_(o.n_inputs_), time_(o.time_), steps_(o.steps_), finalized_(o.finalized_),
       workspace_always_(o.workspace_always_), drift_finite_(o.drift_finite_),
       drift_step_(o.drift_step_), drift_pairs_(o.drift_pairs_) {
@@ -128,10 +131,42 @@ void RodSystem::finalize() {
   for (const auto& p : interactions_)
     if (p->writes_forces())
       for (int i : p->rods()) rods_[i].external_forces_idle = false;
+  fold_gravity();
   constrain_values();
   // PyElastica's finalize applies the boundary conditions only (no dampers).
   for (auto& c : constraints_) c.second->constrain_rates(rods_[c.first], time_);
   finalized_ = true;
+}
+
+void RodSystem::fold_gravity() {
+  // A rod's GravityForces can be formed inside its kick when it is the only interaction adding
+  // forces to the rod: F_ext is then exactly (F_ext + m·g) at the kick, in whatever order the
+  // interactions run, and if F_ext is zero at finalize and never exposed it stays zero (the
+  // kick forms 0 + m·g). Not when an interaction may read the workspace (a front-end hook could
+  // look at F_ext in between).
+  const size_t n = rods_.size();
+  gravity_fold_.assign(n, {0.0, 0.0, 0.0});
+  gravity_folded_.assign(n, 0);
+  interaction_fold_rod_.assign(interactions_.size(), -1);
+  if (workspace_always_) return;
+  std::vector<int> writers(n, 0), gravity_of(n, -1);
+  for (size_t i = 0; i < interactions_.size(); ++i) {
+    const Interaction& p = *interactions_[i];
+    if (!p.writes_forces()) continue;
+    for (int r : p.rods()) ++writers[r];
+    if (const auto* g = dynamic_cast<const GravityForces*>(&p)) gravity_of[g->rod()] = int(i);
+  }
+  for (size_t r = 0; r < n; ++r) {
+    const int i = gravity_of[r];
+    rods_[r].external_forces_gravity_only = false;
+    if (i < 0 || writers[r] != 1) continue;
+    rods_[r].external_forces_gravity_only =
+        !rods_[r].external_forces_exposed() && rods_[r].external_forces.isZero(0.0);
+    const Vec3& g = static_cast<const GravityForces&>(*interactions_[i]).gravity();
+    gravity_fold_[r] = {g[0], g[1], g[2]};
+    gravity_folded_[r] = 1;
+    interaction_fold_rod_[i] = static_cast<int>(r);
+  }
 }
 
 void RodSystem::set_inputs(const double* u) {
@@ -176,23 +211,36 @@ void RodSystem::dynamic(double dt, bool consume_external, bool workspace) {
     return d >= 0 &&
            static_cast<const AnalyticalLinearDamper*>(dampers_[d].second.get())->kick_damping(kd);
   };
-  // A lone rod whose kick folds a damper with shared ω factors leaves its F_int/τ_int stencils to
-  // the kick (RodKernelView::stencils_deferred): with several rods the next rod's force sweep
-  // overwrites the shared scratch before this rod's kick reads it.
-  for (size_t i = 0; i < rods_.size(); ++i) {
-    kernels::KickDamping kd;
-    const bool defer = rods_.size() == 1 && folded(i, kd) && kd.shared01;
-    rods_[i].compute_internal_forces_and_torques(soa, workspace, defer);
-  }
-  if (bodies_.empty())
-    for (auto& p : interactions_) p->apply(rods_, time_);
-  else
-    for (auto& p : interactions_) p->apply_with_bodies(rods_, bodies_, time_);
+  // A lone rod leaves its F_int/τ_int stencils to the kick (RodKernelView::stencils_deferred)
+  // when the kick is undamped or folds a damper with shared ω factors: with several rods the
+  // next rod's force sweep overwrites the shared scratch before this rod's kick reads it. The
+  // plain sequence (fused_passes_ off) defers only for the damped kick.
   for (size_t i = 0; i < rods_.size(); ++i) {
     kernels::KickDamping kd;
     const bool fold = folded(i, kd);
-    kick_damped_[i] =
-        rods_[i].update_dynamics(dt, consume_external, fold ? &kd : nullptr, workspace);
+    const bool defer =
+        rods_.size() == 1 && (fold ? kd.shared01 : fused_passes_ && kick_damper_[i] < 0);
+    rods_[i].compute_internal_forces_and_torques(soa, workspace, defer);
+  }
+  // A folded GravityForces (fold_gravity) is formed by its rod's kick on PositionVerlet kicks,
+  // which consume F_ext (PEFRL's stages accumulate it: there it is applied as usual).
+  auto gravity_in_kick = [&](int r) {
+    return r >= 0 && fused_passes_ && consume_external && gravity_folded_[r];
+  };
+  for (size_t i = 0; i < interactions_.size(); ++i) {
+    if (gravity_in_kick(interaction_fold_rod_[i])) continue;
+    if (bodies_.empty())
+      interactions_[i]->apply(rods_, time_);
+    else
+      interactions_[i]->apply_with_bodies(rods_, bodies_, time_);
+  }
+  for (size_t i = 0; i < rods_.size(); ++i) {
+    kernels::KickDamping kd;
+    const bool fold = folded(i, kd);
+    const int r = static_cast<int>(i);
+    kick_damped_[i] = rods_[i].update_dynamics(dt, consume_external, fold ? &kd : nullptr,
+                                               workspace,
+                                               gravity_in_kick(r) ? gravity_fold_[i].data() : nullptr);
   }
   for (RigidBody& b : bodies_) {
     b.update_dynamics(dt);

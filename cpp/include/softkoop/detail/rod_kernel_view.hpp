@@ -54,6 +54,7 @@ struct RodKernelView {
   const double* s0 = nullptr;        ///< σ⁰, 3 x ne
   const double* k0 = nullptr;        ///< κ⁰, 3 x (ne-1)
   const double* inv_mass = nullptr;  ///< 1/m, ne+1
+  const double* mass = nullptr;      ///< m, ne+1
   // outputs / workspace
   double *len = nullptr, *dil = nullptr, *vdil = nullptr, *drate = nullptr;
   double *tan = nullptr, *qt = nullptr, *sig = nullptr, *kap = nullptr, *nst = nullptr,
@@ -75,6 +76,11 @@ struct RodKernelView {
   /// true: F_ext is all zero and stays so (Rod::external_forces_idle); the kick neither reads
   /// nor re-zeroes it.
   bool fext_idle = false;
+  /// Non-null (with fext_idle): the rod's one force-writing interaction is GravityForces with
+  /// this g (3 values, m/s²), folded into the kick: F_ext = 0 + m·g is formed per node as the
+  /// kick reads it, the operations of GravityForces::apply on a zero F_ext, so nothing writes,
+  /// reads or re-zeroes the F_ext array (Rod::update_dynamics `gravity`).
+  const double* gravity = nullptr;
   /// true (Rod::compute_internal_forces_and_torques with defer_stencils): internal_forces left
   /// F_int = Δʰ[Qᵀn/e] and τ_int's Δʰ/𝒜ʰ stencils to the kick, which forms them from the
   /// scratch rows as it reads them (F and T are not written). Saves two sweeps and six stores

@@ -20,6 +20,9 @@ class GravityForces final : public Interaction {
   void apply(std::vector<Rod>& rods, double time) override;
   std::vector<int> rods() const override { return {rod_}; }
   std::string name() const override { return "GravityForces"; }
+  int rod() const { return rod_; }
+  /// g [m/s²] (RodSystem folds a rod's lone GravityForces into its kick).
+  const Vec3& gravity() const { return g_; }
 
  private:
   int rod_;

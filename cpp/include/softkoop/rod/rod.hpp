@@ -102,9 +102,14 @@ struct Rod {
   /// kick leaves F_ext out (F + 0 and the re-zeroing store add nothing but work). Cleared for
   /// good by expose_external_forces(), which every binding that returns a view of it calls.
   bool external_forces_idle = false;
+  /// F_ext ≡ 0 apart from a GravityForces that RodSystem folds into the kick (Rod::update_dynamics
+  /// `gravity`): with the fold running nothing writes F_ext, and the kick neither reads nor
+  /// re-zeroes it. Set by RodSystem::finalize, cleared for good as external_forces_idle.
+  bool external_forces_gravity_only = false;
   void expose_external_forces() {
     external_forces_exposed_ = true;
     external_forces_idle = false;
+    external_forces_gravity_only = false;
   }
   bool external_forces_exposed() const { return external_forces_exposed_; }
   Field3 Qt;                                // Q·t (local tangent), elements
@@ -144,8 +149,12 @@ struct Rod {
   /// `damp`: a damper folded into the kick (detail/rod_kernel_view.hpp KickDamping); only the vector
   /// kernels apply it. Returns true if it was applied (else the caller must run the damper).
   /// `workspace` = false: the vector kick does not store a and α (RodKernelView::workspace).
+  /// `gravity` (3 values [m/s²], or null): GravityForces folded into the kick, for a rod whose
+  /// F_ext is zero apart from it (RodSystem::finalize); the result is that of applying
+  /// GravityForces (F_ext += m·g) right before this call, without the F_ext array in between.
   bool update_dynamics(double dt, bool consume_external = false,
-                       const kernels::KickDamping* damp = nullptr, bool workspace = true);
+                       const kernels::KickDamping* damp = nullptr, bool workspace = true,
+                       const double* gravity = nullptr);
   /// Zero F_ext and C_ext (end of each step).
   void zero_external();
   /// Geometry + strains only (used at construction so σ, κ are valid before the first step).

@@ -8,6 +8,7 @@
 // system deep-copies everything (used for batch simulation and state snapshots). Nothing in
 // step() allocates.
 
+#include <array>
 #include <memory>
 #include <string>
 #include <utility>
@@ -53,6 +54,17 @@ class RodSystem {
   /// array are bit-identical either way. Ignored (always written) when an interaction reads the
   /// workspace (Interaction::reads_workspace, e.g. a front-end Python forcing).
   void step(double dt, bool workspace = true);
+  /// false: every step runs the plain stage sequence (each forcing through F_ext, F_int and
+  /// τ_int stored before the kick); true (the default): the passes that can be merged are
+  /// (a rod's lone GravityForces formed inside the kick, a lone rod's stencils deferred to
+  /// the kick). The results are bit-identical either way; the switch is there to test that.
+  void set_fused_passes(bool on) { fused_passes_ = on; }
+  bool fused_passes() const { return fused_passes_; }
+  /// True if finalize() found rod `rod`'s GravityForces foldable into its kick (the kick forms
+  /// F_ext = m·g itself while fused_passes() and F_ext is not exposed).
+  bool kick_forms_gravity(int rod) const {
+    return rod >= 0 && rod < static_cast<int>(gravity_folded_.size()) && gravity_folded_[rod];
+  }
   /// One PEFRL step (§5). Dampers run at every dynamic stage (PyElastica semantics).
   void step_pefrl(double dt, bool workspace = true);
   /// n PositionVerlet steps, bit-identical to n calls of step(dt, i == n − 1) each followed by
@@ -117,6 +129,8 @@ class RodSystem {
   /// consume_external: zero each rod's F_ext, C_ext after its kick (PositionVerlet).
   /// workspace: see step().
   void dynamic(double dt, bool consume_external, bool workspace);
+  /// finalize(): which rods' GravityForces their kick forms (gravity_fold_).
+  void fold_gravity();
 
   std::vector<Rod> rods_;
   std::vector<RigidBody> bodies_;  // free rigid bodies (none in a rods-only system)
@@ -133,6 +147,14 @@ class RodSystem {
   // whether the last kick applied it (the scalar path does not; the damper then runs as usual).
   std::vector<int> kick_damper_;
   std::vector<char> kick_damped_;
+  // Per rod: the g of a GravityForces folded into the kick (set by finalize() when it is the
+  // only interaction adding forces to the rod, Rod::update_dynamics `gravity`), and whether
+  // there is one; per interaction: the rod whose kick it is folded into (-1: none). The fold
+  // runs on PositionVerlet kicks (F_ext consumed) while the rod's F_ext is not exposed.
+  std::vector<std::array<double, 3>> gravity_fold_;
+  std::vector<char> gravity_folded_;
+  std::vector<int> interaction_fold_rod_;
+  bool fused_passes_ = true;
   int n_inputs_ = 0;
   double time_ = 0.0;
   long steps_ = 0;
