@@ -41,30 +41,33 @@ void expect_same_state(const RodSystem& a, const RodSystem& b, const std::string
   }
 }
 
-/// n steps of `proto` with the merged passes and without, by steps() (lean steps, the drift
-/// pairs) and by step() (every step publishes the workspace), for every ISA; the runs must
-/// also have moved away from the start (the comparison is not of a resting rod).
-void check_fused_equals_plain(const RodSystem& proto, double dt, long n, const std::string& name) {
+/// For every ISA: `run` on a copy of `proto` with the merged passes and on one without, and
+/// the two states compared with ==.
+template <class Run>
+void compare_runs(const RodSystem& proto, const std::string& name, Run run) {
   IsaGuard guard;
   for (RodIsa isa : all_isas()) {
     set_rod_isa(isa);
-    const std::string what = name + " (" + rod_isa_name(isa) + ")";
     RodSystem fused = proto, plain = proto;
     ASSERT_TRUE(fused.fused_passes());
     plain.set_fused_passes(false);
-    fused.steps(dt, n);
-    plain.steps(dt, n);
-    expect_same_state(fused, plain, what + ", steps()");
-    EXPECT_GT((fused.rods()[0].position - proto.rods()[0].position).cwiseAbs().maxCoeff(), 1e-6)
-        << what;
-    RodSystem fused1 = proto, plain1 = proto;
-    plain1.set_fused_passes(false);
-    for (long i = 0; i < n / 10; ++i) {
-      fused1.step(dt);
-      plain1.step(dt);
-    }
-    expect_same_state(fused1, plain1, what + ", step()");
+    run(fused);
+    run(plain);
+    expect_same_state(fused, plain, name + " (" + rod_isa_name(isa) + ")");
   }
+}
+
+/// n steps of `proto` with the merged passes and without, by steps() (lean steps, the drift
+/// pairs) and by step() (every step publishes the workspace); the rod must also have moved
+/// away from its start (the comparison is not of a resting rod).
+void check_fused_equals_plain(const RodSystem& proto, double dt, long n, const std::string& name) {
+  compare_runs(proto, name + ", steps()", [&](RodSystem& s) {
+    s.steps(dt, n);
+    EXPECT_GT((s.rods()[0].position - proto.rods()[0].position).cwiseAbs().maxCoeff(), 1e-6);
+  });
+  compare_runs(proto, name + ", step()", [&](RodSystem& s) {
+    for (long i = 0; i < n / 10; ++i) s.step(dt);
+  });
 }
 
 RodSpec tilted_rod(int n) {  // off-axis so that every component of g and of the state is active
@@ -129,38 +132,24 @@ TEST(RodFusedPasses, PefrlKeepsGravityInExternalForces) {
   // PEFRL's stages accumulate F_ext over a step (PyElastica zeroes it once per step), which a
   // kick-formed m·g would not reproduce: the fold must stay off there.
   const double dt = 1e-5;
-  const RodSystem s = clamped(40, true, false, dt);
-  IsaGuard guard;
-  for (RodIsa isa : all_isas()) {
-    set_rod_isa(isa);
-    RodSystem fused = s, plain = s;
-    plain.set_fused_passes(false);
-    fused.steps_pefrl(dt, 300);
-    plain.steps_pefrl(dt, 300);
-    expect_same_state(fused, plain, "PEFRL (" + rod_isa_name(isa) + ")");
-  }
+  compare_runs(clamped(40, true, false, dt), "PEFRL",
+               [&](RodSystem& s) { s.steps_pefrl(dt, 300); });
 }
 
 TEST(RodFusedPasses, ExposedExternalForcesAddToTheFoldedGravity) {
   // Once F_ext is handed out (a front end's view) the kick reads it again: a force written into
   // it between steps acts on the next kick, with m·g added to it, as in the plain sequence.
   const double dt = 1e-5;
-  const RodSystem s = clamped(40, true, false, dt);
-  IsaGuard guard;
-  for (RodIsa isa : all_isas()) {
-    set_rod_isa(isa);
-    RodSystem fused = s, plain = s;
-    plain.set_fused_passes(false);
-    fused.steps(dt, 200);
-    plain.steps(dt, 200);
-    for (RodSystem* x : {&fused, &plain}) {
-      x->rods()[0].expose_external_forces();
-      x->rods()[0].external_forces(0, 40) = 1e-3;
-    }
-    EXPECT_TRUE(fused.kick_forms_gravity(0));
-    fused.steps(dt, 200);
-    plain.steps(dt, 200);
-    expect_same_state(fused, plain, "exposed F_ext (" + rod_isa_name(isa) + ")");
-    EXPECT_NE(fused.rods()[0].velocity(0, 40), s.rods()[0].velocity(0, 40));
-  }
+  const RodSystem proto = clamped(40, true, false, dt);
+  EXPECT_TRUE(proto.kick_forms_gravity(0));
+  compare_runs(proto, "exposed F_ext", [&](RodSystem& s) {
+    s.steps(dt, 200);
+    s.rods()[0].expose_external_forces();
+    const double v_before = s.rods()[0].velocity(0, 40);
+    s.rods()[0].external_forces(0, 40) = 1.0;
+    s.step(dt);
+    // the written 1 N on the end node (~0.019 kg) adds ~5e-4 m/s in one step; m·g alone 3e-6
+    EXPECT_GT(s.rods()[0].velocity(0, 40) - v_before, 2e-4);
+    s.steps(dt, 200);
+  });
 }
