@@ -662,16 +662,16 @@ struct RodKernels {
   }
 
   // One node row c of the v kick over the nodes [b, b + n), F_int read as fv(i, cnt, Tag) (i
-  // relative to b) and F_ext added unless idle. With the gravity fold (RodKernelView::gravity)
+  // relative to b), a stored to `out` (the row's acceleration at b, or null) and F_ext added
+  // unless idle. With the gravity fold (RodKernelView::gravity)
   // GravityForces' F_ext + g_c·m_i is formed here, on the F_ext row or on 0 when it is idle,
   // the operations of GravityForces::apply followed by the plain kick.
   template <bool Consume, int Damp, class FV>
   __attribute__((always_inline)) static void kick_node_row(const RodKernelView& r, int c, int b,
                                                            int n, double dt, const KickDamping* d,
-                                                           FV fv) {
+                                                           double* out, FV fv) {
     const int nn = r.ne + 1;
     double* g = r.fext_idle ? nullptr : r.Fext + c * nn + b;
-    double* out = r.workspace ? r.acc + c * nn + b : nullptr;
     const double* m = Damp ? d->v_node : nullptr;
     const double mu = Damp ? d->v_uniform : 1.0;
     double* y = r.v + c * nn + b;
@@ -708,16 +708,16 @@ struct RodKernels {
     const int ne = r.ne, P = r.soa_stride;
     constexpr int DV = Damped ? 1 : 0;
     const double* soa = r.soa;
-    for (int c = 0; c < 3; ++c) {
+    for (int c = 0; c < 3; ++c) {  // a is not stored: deferred steps are lean ones
       const double* se = soa + (kSe + c) * P;
-      kick_node_row<Consume, DV>(r, c, 0, 1, dt, d, [se](int, int, auto) {
+      kick_node_row<Consume, DV>(r, c, 0, 1, dt, d, nullptr, [se](int, int, auto) {
         return ld<false>(se, 1);
       });  // F_0 = (Qᵀn/e)_0
-      kick_node_row<Consume, DV>(r, c, 1, ne - 1, dt, d, [se](int i, int cnt, auto full) {
+      kick_node_row<Consume, DV>(r, c, 1, ne - 1, dt, d, nullptr, [se](int i, int cnt, auto full) {
         constexpr bool F = decltype(full)::value;
         return ld<F>(se + 1 + i, cnt) - ld<F>(se + i, cnt);
       });
-      kick_node_row<Consume, DV>(r, c, ne, 1, dt, d, [se, ne](int, int, auto) {
+      kick_node_row<Consume, DV>(r, c, ne, 1, dt, d, nullptr, [se, ne](int, int, auto) {
         return -ld<false>(se + ne - 1, 1);
       });  // F_ne = −(Qᵀn/e)_{ne−1}
     }
@@ -773,9 +773,10 @@ struct RodKernels {
     }
     for (int c = 0; c < 3; ++c) {  // F_ext ≡ 0 (fext_idle): nothing to add, nothing to re-zero
       const double* f = r.F + c * nn;
-      kick_node_row<Consume, DV>(r, c, 0, nn, dt, d, [f](int i, int cnt, auto full) {
-        return ld<decltype(full)::value>(f + i, cnt);
-      });
+      kick_node_row<Consume, DV>(r, c, 0, nn, dt, d, r.workspace ? r.acc + c * nn : nullptr,
+                                 [f](int i, int cnt, auto full) {
+                                   return ld<decltype(full)::value>(f + i, cnt);
+                                 });
     }
     if (Damped && d->shared01) {
       kick_omega<Consume>(r, dt, d->c, d->log_c);
