@@ -76,10 +76,10 @@ struct RodKernelView {
   /// true: F_ext is all zero and stays so (Rod::external_forces_idle); the kick neither reads
   /// nor re-zeroes it.
   bool fext_idle = false;
-  /// Non-null (with fext_idle): the rod's one force-writing interaction is GravityForces with
-  /// this g (3 values, m/s²), folded into the kick: F_ext = 0 + m·g is formed per node as the
-  /// kick reads it, the operations of GravityForces::apply on a zero F_ext, so nothing writes,
-  /// reads or re-zeroes the F_ext array (Rod::update_dynamics `gravity`).
+  /// Non-null: the rod's one force-writing interaction is GravityForces with this g (3 values,
+  /// m/s²), folded into the kick (Rod::update_dynamics `gravity`): F_ext + m·g is formed per
+  /// node as the kick reads F_ext, GravityForces::apply's operations; with fext_idle it is
+  /// 0 + m·g and the F_ext array is neither read nor re-zeroed.
   const double* gravity = nullptr;
   /// true (Rod::compute_internal_forces_and_torques with defer_stencils): internal_forces left
   /// F_int = Δʰ[Qᵀn/e] and τ_int's Δʰ/𝒜ʰ stencils to the kick, which forms them from the

@@ -49,10 +49,11 @@ class RodSystem {
   /// One PositionVerlet step of size dt [s] (§5). Advances time() by dt.
   /// `workspace` = false: the step may leave the rods' diagnostic workspace arrays (tangents,
   /// σ, κ, n, m_c, ė, Voronoi dilatation, a, α; RodKernelView::workspace; and F_int, τ_int for a
-  /// lone rod whose kick folds its damper, RodKernelView::stencils_deferred) unwritten, for a
-  /// loop whose next step overwrites them before anyone can read them. The state and every other
-  /// array are bit-identical either way. Ignored (always written) when an interaction reads the
-  /// workspace (Interaction::reads_workspace, e.g. a front-end Python forcing).
+  /// lone rod whose kick is undamped or folds its damper, RodKernelView::stencils_deferred)
+  /// unwritten, for a loop whose next step overwrites them before anyone can read them. The
+  /// state and every other array are bit-identical either way. Ignored (always written) when an
+  /// interaction reads the workspace (Interaction::reads_workspace, e.g. a front-end Python
+  /// forcing).
   void step(double dt, bool workspace = true);
   /// false: every step runs the plain stage sequence (each forcing through F_ext, F_int and
   /// τ_int stored before the kick); true (the default): the passes that can be merged are
