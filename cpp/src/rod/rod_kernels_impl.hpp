@@ -501,7 +501,7 @@ struct RodKernels {
   // g == nullptr: no external term, a = f·h, and nothing to re-zero (Rod::external_forces_idle).
   // kick_row_f reads f through fv(i, cnt, Tag<Full>) (kick_row: the array; the deferred
   // stencils: Δʰ of the element sweep's scratch, RodKernelView::stencils_deferred), and with
-  // Consume re-zeroes `zero` (g, or the F_ext row fv has already added: kick_node_row).
+  // Consume re-zeroes `zero` (g, or the F_ext row fv has already added: kick_nodes).
   template <bool Scaled, bool Consume, int Damp>
   static void kick_row(const double* f, double* g, const double* h, const double* s, double* out,
                        double* y, int n, double dt, const double* m, double m_uniform,
@@ -661,41 +661,75 @@ struct RodKernels {
       }
   }
 
-  // One node row c of the v kick over the nodes [b, b + n), F_int read as fv(i, cnt, Tag) (i
-  // relative to b), a stored to `out` (the row's acceleration at b, or null) and F_ext added
-  // unless idle. With the gravity fold (RodKernelView::gravity)
-  // GravityForces' F_ext + g_c·m_i is formed here, on the F_ext row or on 0 when it is idle,
-  // the operations of GravityForces::apply followed by the plain kick.
-  template <bool Consume, int Damp, class FV>
-  __attribute__((always_inline)) static void kick_node_row(const RodKernelView& r, int c, int b,
-                                                           int n, double dt, const KickDamping* d,
-                                                           double* out, FV fv) {
+  // Operands of node row c of the v kick, formed once per row: the F_ext row (null when idle),
+  // v, 1/m, the folded damper's factors and the folded gravity's g_c with the masses.
+  struct NodeRow {
+    double* g;
+    double* y;
+    const double* h;
+    const double* m;
+    double mu;
+    double gc;
+    const double* ms;
+  };
+  template <int Damp>
+  static NodeRow node_row(const RodKernelView& r, int c, const KickDamping* d) {
     const int nn = r.ne + 1;
-    double* g = r.fext_idle ? nullptr : r.Fext + c * nn + b;
-    const double* m = Damp ? d->v_node : nullptr;
-    const double mu = Damp ? d->v_uniform : 1.0;
-    double* y = r.v + c * nn + b;
-    const double* h = r.inv_mass + b;
-    if (!r.gravity) {
-      kick_row_f<false, Consume, Damp>(fv, g, h, nullptr, out, y, n, dt, m ? m + b : nullptr, mu,
-                                       nullptr, g);
-      return;
+    return NodeRow{r.fext_idle ? nullptr : r.Fext + c * nn,
+                   r.v + c * nn,
+                   r.inv_mass,
+                   Damp ? d->v_node : nullptr,
+                   Damp ? d->v_uniform : 1.0,
+                   r.gravity ? r.gravity[c] : 0.0,
+                   r.mass};
+  }
+  /// How the kick meets the folded gravity (RodKernelView::gravity): 0 none, 1 F_ext + g_c·m_i,
+  /// 2 0 + g_c·m_i (F_ext idle): GravityForces::apply's operations followed by the plain kick.
+  static int gravity_mode(const RodKernelView& r) {
+    return !r.gravity ? 0 : (r.fext_idle ? 2 : 1);
+  }
+  template <int G>
+  struct Mode {
+    static constexpr int value = G;
+  };
+  /// Call f(Mode<gravity_mode(r)>{}): one dispatch per kick, not per row.
+  template <class F>
+  __attribute__((always_inline)) static void with_gravity_mode(const RodKernelView& r, F f) {
+    switch (gravity_mode(r)) {
+      case 0: f(Mode<0>{}); break;
+      case 1: f(Mode<1>{}); break;
+      default: f(Mode<2>{}); break;
     }
-    const double gc = r.gravity[c];
-    const double* ms = r.mass + b;
-    if (g)
+  }
+  // Node row q of the v kick over the nodes [b, b + n), F_int read as fv(i, cnt, Tag) (i
+  // relative to b), a stored to `out` (the row's acceleration at b, or null), F_ext added
+  // unless idle, the folded gravity as Grav (gravity_mode).
+  template <bool Consume, int Damp, int Grav, class FV>
+  __attribute__((always_inline)) static void kick_nodes(const NodeRow& q, int b, int n, double dt,
+                                                        double* out, FV fv) {
+    double* g = q.g ? q.g + b : nullptr;
+    const double* m = q.m ? q.m + b : nullptr;
+    if constexpr (Grav == 0) {
+      kick_row_f<false, Consume, Damp>(fv, g, q.h + b, nullptr, out, q.y + b, n, dt, m, q.mu,
+                                       nullptr, g);
+    } else if constexpr (Grav == 1) {
+      const double gc = q.gc;
+      const double* ms = q.ms + b;
       kick_row_f<false, Consume, Damp>(
           [fv, g, gc, ms](int i, int cnt, auto full) {
             constexpr bool F = decltype(full)::value;
             return fv(i, cnt, full) + (ld<F>(g + i, cnt) + gc * ld<F>(ms + i, cnt));
           },
-          nullptr, h, nullptr, out, y, n, dt, m ? m + b : nullptr, mu, nullptr, g);
-    else
+          nullptr, q.h + b, nullptr, out, q.y + b, n, dt, m, q.mu, nullptr, g);
+    } else {
+      const double gc = q.gc;
+      const double* ms = q.ms + b;
       kick_row_f<false, Consume, Damp>(
           [fv, gc, ms](int i, int cnt, auto full) {
             return fv(i, cnt, full) + (0.0 + gc * ld<decltype(full)::value>(ms + i, cnt));
           },
-          nullptr, h, nullptr, out, y, n, dt, m ? m + b : nullptr, mu, nullptr, nullptr);
+          nullptr, q.h + b, nullptr, out, q.y + b, n, dt, m, q.mu, nullptr, nullptr);
+    }
   }
 
   // The kick with the stencils internal_forces deferred (RodKernelView::stencils_deferred),
@@ -708,19 +742,23 @@ struct RodKernels {
     const int ne = r.ne, P = r.soa_stride;
     constexpr int DV = Damped ? 1 : 0;
     const double* soa = r.soa;
-    for (int c = 0; c < 3; ++c) {  // a is not stored: deferred steps are lean ones
-      const double* se = soa + (kSe + c) * P;
-      kick_node_row<Consume, DV>(r, c, 0, 1, dt, d, nullptr, [se](int, int, auto) {
-        return ld<false>(se, 1);
-      });  // F_0 = (Qᵀn/e)_0
-      kick_node_row<Consume, DV>(r, c, 1, ne - 1, dt, d, nullptr, [se](int i, int cnt, auto full) {
-        constexpr bool F = decltype(full)::value;
-        return ld<F>(se + 1 + i, cnt) - ld<F>(se + i, cnt);
-      });
-      kick_node_row<Consume, DV>(r, c, ne, 1, dt, d, nullptr, [se, ne](int, int, auto) {
-        return -ld<false>(se + ne - 1, 1);
-      });  // F_ne = −(Qᵀn/e)_{ne−1}
-    }
+    with_gravity_mode(r, [&](auto mode) {
+      constexpr int G = decltype(mode)::value;
+      for (int c = 0; c < 3; ++c) {  // a is not stored: deferred steps are lean ones
+        const double* se = soa + (kSe + c) * P;
+        const NodeRow q = node_row<DV>(r, c, d);
+        kick_nodes<Consume, DV, G>(q, 0, 1, dt, nullptr, [se](int, int, auto) {
+          return ld<false>(se, 1);
+        });  // F_0 = (Qᵀn/e)_0
+        kick_nodes<Consume, DV, G>(q, 1, ne - 1, dt, nullptr, [se](int i, int cnt, auto full) {
+          constexpr bool F = decltype(full)::value;
+          return ld<F>(se + 1 + i, cnt) - ld<F>(se + i, cnt);
+        });
+        kick_nodes<Consume, DV, G>(q, ne, 1, dt, nullptr, [se, ne](int, int, auto) {
+          return -ld<false>(se + ne - 1, 1);
+        });  // F_ne = −(Qᵀn/e)_{ne−1}
+      }
+    });
     const double* sv = soa + kSv * P;
     const double* sv3 = soa + kSv3 * P;
     const double* tp = soa + kTp * P;
@@ -771,13 +809,14 @@ struct RodKernels {
       }
       stencils(r);  // a kick without its deferred form: form F and T first
     }
-    for (int c = 0; c < 3; ++c) {  // F_ext ≡ 0 (fext_idle): nothing to add, nothing to re-zero
-      const double* f = r.F + c * nn;
-      kick_node_row<Consume, DV>(r, c, 0, nn, dt, d, r.workspace ? r.acc + c * nn : nullptr,
-                                 [f](int i, int cnt, auto full) {
-                                   return ld<decltype(full)::value>(f + i, cnt);
-                                 });
-    }
+    with_gravity_mode(r, [&](auto mode) {
+      for (int c = 0; c < 3; ++c) {  // F_ext ≡ 0 (fext_idle): nothing to add, nothing to re-zero
+        const double* f = r.F + c * nn;
+        kick_nodes<Consume, DV, decltype(mode)::value>(
+            node_row<DV>(r, c, d), 0, nn, dt, r.workspace ? r.acc + c * nn : nullptr,
+            [f](int i, int cnt, auto full) { return ld<decltype(full)::value>(f + i, cnt); });
+      }
+    });
     if (Damped && d->shared01) {
       kick_omega<Consume>(r, dt, d->c, d->log_c);
       return;

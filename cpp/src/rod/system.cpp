@@ -224,15 +224,15 @@ void RodSystem::dynamic(double dt, bool consume_external, bool workspace) {
   }
   // A folded GravityForces (fold_gravity) is formed by its rod's kick on PositionVerlet kicks,
   // which consume F_ext (PEFRL's stages accumulate it: there it is applied as usual).
-  auto gravity_in_kick = [&](int r) {
-    return r >= 0 && fused_passes_ && consume_external && gravity_folded_[r];
-  };
-  for (size_t i = 0; i < interactions_.size(); ++i) {
-    if (gravity_in_kick(interaction_fold_rod_[i])) continue;
-    if (bodies_.empty())
-      interactions_[i]->apply(rods_, time_);
-    else
-      interactions_[i]->apply_with_bodies(rods_, bodies_, time_);
+  const bool fold_gravity = fused_passes_ && consume_external;
+  auto gravity_in_kick = [&](int r) { return fold_gravity && r >= 0 && gravity_folded_[r]; };
+  if (bodies_.empty()) {
+    for (size_t i = 0; i < interactions_.size(); ++i)
+      if (!gravity_in_kick(interaction_fold_rod_[i])) interactions_[i]->apply(rods_, time_);
+  } else {
+    for (size_t i = 0; i < interactions_.size(); ++i)
+      if (!gravity_in_kick(interaction_fold_rod_[i]))
+        interactions_[i]->apply_with_bodies(rods_, bodies_, time_);
   }
   for (size_t i = 0; i < rods_.size(); ++i) {
     kernels::KickDamping kd;
