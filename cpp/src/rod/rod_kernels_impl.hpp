@@ -500,20 +500,22 @@ struct RodKernels {
   // first (from the old values) and stored last.
   // g == nullptr: no external term, a = f·h, and nothing to re-zero (Rod::external_forces_idle).
   // kick_row_f reads f through fv(i, cnt, Tag<Full>) (kick_row: the array; the deferred
-  // stencils: Δʰ of the element sweep's scratch, RodKernelView::stencils_deferred).
+  // stencils: Δʰ of the element sweep's scratch, RodKernelView::stencils_deferred), and with
+  // Consume re-zeroes `zero` (g, or the F_ext row fv has already added: kick_nodes).
   template <bool Scaled, bool Consume, int Damp>
   static void kick_row(const double* f, double* g, const double* h, const double* s, double* out,
                        double* y, int n, double dt, const double* m, double m_uniform,
                        const double* lc) {
     kick_row_f<Scaled, Consume, Damp>(
         [f](int i, int cnt, auto full) { return ld<decltype(full)::value>(f + i, cnt); }, g, h, s,
-        out, y, n, dt, m, m_uniform, lc);
+        out, y, n, dt, m, m_uniform, lc, g);
   }
   template <bool Scaled, bool Consume, int Damp, class FV>
   __attribute__((always_inline)) static void kick_row_f(FV fv, double* g, const double* h,
                                                         const double* s, double* out, double* y,
                                                         int n, double dt, const double* m,
-                                                        double m_uniform, const double* lc) {
+                                                        double m_uniform, const double* lc,
+                                                        double* zero) {
     auto acc = [&](int i, int cnt, auto full) {
       constexpr bool F = decltype(full)::value;
       if constexpr (Scaled)
@@ -539,25 +541,25 @@ struct RodKernels {
       const T a = acc(0, n, No{});
       if (out) st<false>(out, n, a);
       st<false>(y, n, damped(0, n, fmadd(a, dt, ld<false>(y, n)), No{}));
-      if (Consume && g)
-        for (int i = 0; i < n; ++i) g[i] = 0.0;
+      if (Consume && zero)
+        for (int i = 0; i < n; ++i) zero[i] = 0.0;
       return;
     }
     const int kl = n - W;
     const T al = acc(kl, W, Yes{});
     const T yl = damped(kl, W, fmadd(al, dt, I::load(y + kl)), Yes{});
-    const T zero = I::set1(0.0);
+    const T z0 = I::set1(0.0);
     int i = 0;
     for (; i + W <= n; i += W) {
       const T a = acc(i, W, Yes{});
       if (out) I::store(out + i, a);
       I::store(y + i, damped(i, W, fmadd(a, dt, I::load(y + i)), Yes{}));
-      if (Consume && g) I::store(g + i, zero);
+      if (Consume && zero) I::store(zero + i, z0);
     }
     if (i < n) {
       if (out) I::store(out + kl, al);
       I::store(y + kl, yl);
-      if (Consume && g) I::store(g + kl, zero);
+      if (Consume && zero) I::store(zero + kl, z0);
     }
   }
 
@@ -659,54 +661,141 @@ struct RodKernels {
       }
   }
 
-  // The kick with the stencils internal_forces deferred (RodKernelView::stencils_deferred),
-  // for the damped kick with shared ω factors (kick_omega): F_int and τ_int formed per block from
-  // the scratch rows with the operations of stencils(): interior nodes / elements as full
-  // blocks, the two boundary nodes and elements as one-lane blocks with their own formulas.
-  template <bool Consume>
-  static void dynamics_deferred(const RodKernelView& r, double dt, const KickDamping* d) {
-    const int ne = r.ne, nn = ne + 1, P = r.soa_stride;
-    const double* soa = r.soa;
-    for (int c = 0; c < 3; ++c) {
-      const double* se = soa + (kSe + c) * P;
-      double* g = r.fext_idle ? nullptr : r.Fext + c * nn;
-      const double* m = d->v_node;
-      double* y = r.v + c * nn;
-      // a is not stored: deferred steps are lean ones (RodKernelView::workspace false)
-      auto row = [&](int b, int n, auto fv) {
-        kick_row_f<false, Consume, 1>(fv, g ? g + b : nullptr, r.inv_mass + b, nullptr, nullptr,
-                                      y + b, n, dt, m ? m + b : nullptr, d->v_uniform, nullptr);
-      };
-      row(0, 1, [se](int, int, auto) { return ld<false>(se, 1); });  // F_0 = (Qᵀn/e)_0
-      row(1, ne - 1, [se](int i, int cnt, auto full) {
-        constexpr bool F = decltype(full)::value;
-        return ld<F>(se + 1 + i, cnt) - ld<F>(se + i, cnt);
-      });
-      row(ne, 1, [se, ne](int, int, auto) {
-        return -ld<false>(se + ne - 1, 1);
-      });  // F_ne = −(Qᵀn/e)_{ne−1}
+  // Operands of node row c of the v kick, formed once per row: the F_ext row (null when idle),
+  // v, 1/m, the folded damper's factors and the folded gravity's g_c with the masses.
+  struct NodeRow {
+    double* g;
+    double* y;
+    const double* h;
+    const double* m;
+    double mu;
+    double gc;
+    const double* ms;
+  };
+  template <int Damp>
+  static NodeRow node_row(const RodKernelView& r, int c, const KickDamping* d) {
+    const int nn = r.ne + 1;
+    return NodeRow{r.fext_idle ? nullptr : r.Fext + c * nn,
+                   r.v + c * nn,
+                   r.inv_mass,
+                   Damp ? d->v_node : nullptr,
+                   Damp ? d->v_uniform : 1.0,
+                   r.gravity ? r.gravity[c] : 0.0,
+                   r.mass};
+  }
+  /// How the kick meets the folded gravity (RodKernelView::gravity): 0 none, 1 F_ext + g_c·m_i,
+  /// 2 0 + g_c·m_i (F_ext idle): GravityForces::apply's operations followed by the plain kick.
+  static int gravity_mode(const RodKernelView& r) {
+    return !r.gravity ? 0 : (r.fext_idle ? 2 : 1);
+  }
+  template <int G>
+  struct Mode {
+    static constexpr int value = G;
+  };
+  /// Call f(Mode<gravity_mode(r)>{}): one dispatch per kick, not per row.
+  template <class F>
+  __attribute__((always_inline)) static void with_gravity_mode(const RodKernelView& r, F f) {
+    switch (gravity_mode(r)) {
+      case 0: f(Mode<0>{}); break;
+      case 1: f(Mode<1>{}); break;
+      default: f(Mode<2>{}); break;
     }
+  }
+  // Node row q of the v kick over the nodes [b, b + n), F_int read as fv(i, cnt, Tag) (i
+  // relative to b), a stored to `out` (the row's acceleration at b, or null), F_ext added
+  // unless idle, the folded gravity as Grav (gravity_mode).
+  template <bool Consume, int Damp, int Grav, class FV>
+  __attribute__((always_inline)) static void kick_nodes(const NodeRow& q, int b, int n, double dt,
+                                                        double* out, FV fv) {
+    double* g = q.g ? q.g + b : nullptr;
+    const double* m = q.m ? q.m + b : nullptr;
+    if constexpr (Grav == 0) {
+      kick_row_f<false, Consume, Damp>(fv, g, q.h + b, nullptr, out, q.y + b, n, dt, m, q.mu,
+                                       nullptr, g);
+    } else if constexpr (Grav == 1) {
+      const double gc = q.gc;
+      const double* ms = q.ms + b;
+      kick_row_f<false, Consume, Damp>(
+          [fv, g, gc, ms](int i, int cnt, auto full) {
+            constexpr bool F = decltype(full)::value;
+            return fv(i, cnt, full) + (ld<F>(g + i, cnt) + gc * ld<F>(ms + i, cnt));
+          },
+          nullptr, q.h + b, nullptr, out, q.y + b, n, dt, m, q.mu, nullptr, g);
+    } else {
+      const double gc = q.gc;
+      const double* ms = q.ms + b;
+      kick_row_f<false, Consume, Damp>(
+          [fv, gc, ms](int i, int cnt, auto full) {
+            return fv(i, cnt, full) + (0.0 + gc * ld<decltype(full)::value>(ms + i, cnt));
+          },
+          nullptr, q.h + b, nullptr, out, q.y + b, n, dt, m, q.mu, nullptr, nullptr);
+    }
+  }
+
+  // The kick with the stencils internal_forces deferred (RodKernelView::stencils_deferred),
+  // undamped or for the damped kick with shared ω factors (kick_omega): F_int and τ_int formed
+  // per block from the scratch rows with the operations of stencils(): interior nodes /
+  // elements as full blocks, the two boundary nodes and elements as one-lane blocks with their
+  // own formulas.
+  template <bool Consume, bool Damped>
+  static void dynamics_deferred(const RodKernelView& r, double dt, const KickDamping* d) {
+    const int ne = r.ne, P = r.soa_stride;
+    constexpr int DV = Damped ? 1 : 0;
+    const double* soa = r.soa;
+    with_gravity_mode(r, [&](auto mode) {
+      constexpr int G = decltype(mode)::value;
+      for (int c = 0; c < 3; ++c) {  // a is not stored: deferred steps are lean ones
+        const double* se = soa + (kSe + c) * P;
+        const NodeRow q = node_row<DV>(r, c, d);
+        kick_nodes<Consume, DV, G>(q, 0, 1, dt, nullptr, [se](int, int, auto) {
+          return ld<false>(se, 1);
+        });  // F_0 = (Qᵀn/e)_0
+        kick_nodes<Consume, DV, G>(q, 1, ne - 1, dt, nullptr, [se](int i, int cnt, auto full) {
+          constexpr bool F = decltype(full)::value;
+          return ld<F>(se + 1 + i, cnt) - ld<F>(se + i, cnt);
+        });
+        kick_nodes<Consume, DV, G>(q, ne, 1, dt, nullptr, [se, ne](int, int, auto) {
+          return -ld<false>(se + ne - 1, 1);
+        });  // F_ne = −(Qᵀn/e)_{ne−1}
+      }
+    });
     const double* sv = soa + kSv * P;
     const double* sv3 = soa + kSv3 * P;
     const double* tp = soa + kTp * P;
-    omega_factors(r, d->c, d->log_c);
-    kick_omega_f<Consume>(r, dt, 0, 1, [=](int q, int, int, auto) {
+    auto first = [=](int q, int, int, auto) {
       return ((ld<false>(sv + q * P, 1) - 0.0) + 0.5 * ld<false>(sv3 + q * P, 1)) +
              ld<false>(tp + q * P, 1);
-    });
-    if (ne > 2)
-      kick_omega_f<Consume>(r, dt, 1, ne - 2, [=](int q, int k, int cnt, auto full) {
-        constexpr bool F = decltype(full)::value;
-        const double *a = sv + q * P, *b = sv3 + q * P;
-        return ((ld<F>(a + k, cnt) - ld<F>(a + k - 1, cnt)) +
-                0.5 * (ld<F>(b + k, cnt) + ld<F>(b + k - 1, cnt))) +
-               ld<F>(tp + q * P + k, cnt);
-      });
-    kick_omega_f<Consume>(r, dt, ne - 1, 1, [=](int q, int, int, auto) {
+    };
+    auto interior = [=](int q, int k, int cnt, auto full) {
+      constexpr bool F = decltype(full)::value;
+      const double *a = sv + q * P, *b = sv3 + q * P;
+      return ((ld<F>(a + k, cnt) - ld<F>(a + k - 1, cnt)) +
+              0.5 * (ld<F>(b + k, cnt) + ld<F>(b + k - 1, cnt))) +
+             ld<F>(tp + q * P + k, cnt);
+    };
+    auto last = [=](int q, int, int, auto) {
       return ((0.0 - ld<false>(sv + q * P + ne - 2, 1)) +
               0.5 * ld<false>(sv3 + q * P + ne - 2, 1)) +
              ld<false>(tp + q * P + ne - 1, 1);
-    });
+    };
+    if constexpr (Damped) {
+      omega_factors(r, d->c, d->log_c);
+      kick_omega_f<Consume>(r, dt, 0, 1, first);
+      if (ne > 2) kick_omega_f<Consume>(r, dt, 1, ne - 2, interior);
+      kick_omega_f<Consume>(r, dt, ne - 1, 1, last);
+    } else {
+      // kick_row<true, Consume, 0> per ω row, τ_int from the stencils (a not stored: lean step)
+      auto rows = [&](int b, int n, auto fv) {
+        for (int q = 0; q < 3; ++q)
+          kick_row_f<true, Consume, 0>(
+              [&fv, q, b](int i, int cnt, auto full) { return fv(q, b + i, cnt, full); },
+              r.Text + q * ne + b, r.Jinv + q * ne + b, r.dil + b, nullptr, r.w + q * ne + b, n,
+              dt, nullptr, 1.0, nullptr, r.Text + q * ne + b);
+      };
+      rows(0, 1, first);
+      if (ne > 2) rows(1, ne - 2, interior);
+      rows(ne - 1, 1, last);
+    }
   }
 
   template <bool Consume, bool Damped>
@@ -714,19 +803,20 @@ struct RodKernels {
     const int nn = r.ne + 1, ne = r.ne;
     constexpr int DV = Damped ? 1 : 0, DW = Damped ? 2 : 0;
     if (r.stencils_deferred) {
-      if constexpr (Damped) {
-        if (d->shared01) {
-          dynamics_deferred<Consume>(r, dt, d);
-          return;
-        }
+      if (!Damped || d->shared01) {
+        dynamics_deferred<Consume, Damped>(r, dt, d);
+        return;
       }
       stencils(r);  // a kick without its deferred form: form F and T first
     }
-    for (int c = 0; c < 3; ++c)  // F_ext ≡ 0 (fext_idle): nothing to add, nothing to re-zero
-      kick_row<false, Consume, DV>(r.F + c * nn, r.fext_idle ? nullptr : r.Fext + c * nn,
-                                   r.inv_mass, nullptr, r.workspace ? r.acc + c * nn : nullptr,
-                                   r.v + c * nn, nn, dt, Damped ? d->v_node : nullptr,
-                                   Damped ? d->v_uniform : 1.0, nullptr);
+    with_gravity_mode(r, [&](auto mode) {
+      for (int c = 0; c < 3; ++c) {  // F_ext ≡ 0 (fext_idle): nothing to add, nothing to re-zero
+        const double* f = r.F + c * nn;
+        kick_nodes<Consume, DV, decltype(mode)::value>(
+            node_row<DV>(r, c, d), 0, nn, dt, r.workspace ? r.acc + c * nn : nullptr,
+            [f](int i, int cnt, auto full) { return ld<decltype(full)::value>(f + i, cnt); });
+      }
+    });
     if (Damped && d->shared01) {
       kick_omega<Consume>(r, dt, d->c, d->log_c);
       return;
