@@ -102,7 +102,7 @@ TEST(RodFusedPasses, GravityDamperClampAndTorqueForcing) {
 
 TEST(RodFusedPasses, UndampedDeferredStencils) {
   const double dt = 1e-5;
-  for (int n : {37, 200}) {
+  for (int n : {2, 3, 37, 200}) {  // fewer elements than a vector: boundary and scalar branches
     check_fused_equals_plain(clamped(n, false, true, dt), dt, 1200,
                              "undamped n=" + std::to_string(n));
     // without gravity: only the deferred stencils (the dynamic cantilever's case)
@@ -133,6 +133,9 @@ TEST(RodFusedPasses, PefrlKeepsGravityInExternalForces) {
   // kick-formed m·g would not reproduce: the fold must stay off there.
   const double dt = 1e-5;
   compare_runs(clamped(40, true, false, dt), "PEFRL",
+               [&](RodSystem& s) { s.steps_pefrl(dt, 300); });
+  // the undamped deferred kick without consuming F_ext (PEFRL's stages)
+  compare_runs(clamped(40, false, false, dt), "PEFRL undamped",
                [&](RodSystem& s) { s.steps_pefrl(dt, 300); });
 }
 

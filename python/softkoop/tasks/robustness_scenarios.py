@@ -137,7 +137,7 @@ def run_loop(
     Y = np.empty((n_steps + 1, p))
     Y[0] = sim.y
     # One BLAS thread in the loop: on two shared cores a multi-threaded factorisation inside a
-    # controller call waits for the other core (tens of ms), and its workers' time would escape
+    # controller call waits for the other core, and its workers' time would escape
     # the calling thread's CPU clock that step_cpu_ns reads.
     with threadpool_limits(limits=1):
         for k in range(n_steps):

@@ -211,10 +211,10 @@ class ImplicitMidpoint {
   // rate0_: the start state's rates (v₀, ω₀), interleaved like z
   std::vector<double> z_, z_prev_, r_, dz_, zp_, rp_, rm_, rate0_, row_weight_, row_scale_,
       col_scale_;
-  std::vector<double> stage_scratch_;
+  std::vector<double> stage_scratch_;  // place_state: ω_m and rotate_stage's scratch
   Field9 jac_director_;        // the rod's directors when the Jacobian was built
   std::vector<double> rot_;    // per node, R_i = Q_kᵀ·Q_k,build row-major (9 each)
-  std::vector<char> rot_node_; // nodes whose Δv block is rotated (no constrained component)  // place_state: ω_m and rotate_stage's scratch
+  std::vector<char> rot_node_; // nodes whose Δv block is rotated (no constrained component)
   linalg::BandedLU jac_;  // the band as assembled (and equilibrated)
   linalg::BandedBlockLU jac_lu_;  // its factor
   bool jac_valid_ = false;

@@ -13,8 +13,10 @@ namespace softkoop::rod {
 /// fast-turning arm), beyond the explicit kernels' series (θ² < 1e-4), which send such elements
 /// to the scalar sin/cos path one at a time. Here sin θ/θ and (1 − cos θ)/θ² are Taylor
 /// polynomials of degree 8 in θ² for θ < 1 (truncation below 1e-17 relative), evaluated for all
-/// elements in loops the compiler vectorises; elements with θ ≥ 1 (or a non-finite ω) take
-/// the closed form. The result agrees with rotate_in_place to round-off.
+/// elements in loops the compiler vectorises; elements with θ ≥ 1 take the closed form (a
+/// non-finite ω gives a non-finite rotation either way, which the Newton loop detects). The
+/// result differs from rotate_in_place by its angle regularisation (|ω| + 1e-14, a relative
+/// bias of about scale·1e-14) plus a few ulp.
 void rotate_stage(const double* q0, const double* w, int ne, double scale, double* q,
                   double* scratch);
 

@@ -55,14 +55,17 @@ class RodSystem {
   /// interaction reads the workspace (Interaction::reads_workspace, e.g. a front-end Python
   /// forcing).
   void step(double dt, bool workspace = true);
-  /// false: every step runs the plain stage sequence (each forcing through F_ext, F_int and
-  /// τ_int stored before the kick); true (the default): the passes that can be merged are
-  /// (a rod's lone GravityForces formed inside the kick, a lone rod's stencils deferred to
-  /// the kick). The results are bit-identical either way; the switch is there to test that.
+  /// false: every forcing runs as its own pass through F_ext (no GravityForces formed inside
+  /// the kick, and an undamped lone rod stores F_int and τ_int before its kick; a lone rod
+  /// whose kick folds its damper still defers its stencils, as it does without this switch);
+  /// true (the default): a rod's lone GravityForces is formed inside the kick and an undamped
+  /// lone rod's stencils are deferred to the kick. The results are bit-identical either way;
+  /// the switch is there to test that.
   void set_fused_passes(bool on) { fused_passes_ = on; }
   bool fused_passes() const { return fused_passes_; }
-  /// True if finalize() found rod `rod`'s GravityForces foldable into its kick (the kick forms
-  /// F_ext = m·g itself while fused_passes() and F_ext is not exposed).
+  /// True if finalize() found rod `rod`'s GravityForces foldable into its kick (while
+  /// fused_passes(), the kick adds m·g itself: to F_ext as it reads it once Python holds a view
+  /// of F_ext, in place of F_ext otherwise).
   bool kick_forms_gravity(int rod) const {
     return rod >= 0 && rod < static_cast<int>(gravity_folded_.size()) && gravity_folded_[rod];
   }
@@ -151,7 +154,8 @@ class RodSystem {
   // Per rod: the g of a GravityForces folded into the kick (set by finalize() when it is the
   // only interaction adding forces to the rod, Rod::update_dynamics `gravity`), and whether
   // there is one; per interaction: the rod whose kick it is folded into (-1: none). The fold
-  // runs on PositionVerlet kicks (F_ext consumed) while the rod's F_ext is not exposed.
+  // runs on PositionVerlet kicks (F_ext consumed); with F_ext exposed the kick reads it and adds
+  // m·g.
   std::vector<std::array<double, 3>> gravity_fold_;
   std::vector<char> gravity_folded_;
   std::vector<int> interaction_fold_rod_;
