@@ -68,6 +68,22 @@ def test_recovers_kinematically_linear_data_exactly(form):
     assert _worst(lin, Yt, Ut) > 1e-6
 
 
+@pytest.mark.filterwarnings("ignore::softkoop.edmd.ConditioningWarning")  # EDMD: fixed base
+def test_bilinear_fit_of_kinematically_linear_data_is_the_linear_model():
+    kc, Ys, Us = _data()
+    # no delays: with them the delayed q and u make the regression non-unique
+    lin = KinematicEDMD(kc, delays=0, alpha=1e-10).fit(Ys, Us).model_
+    bil = KinematicEDMD(kc, form="bilinear", delays=0, alpha=1e-10).fit(Ys, Us).model_
+    assert np.abs(bil.inner.H).max() < 1e-7  # N = 0 where the data has no bilinear term
+    np.testing.assert_allclose(bil.inner.A, lin.inner.A, atol=1e-7)
+    np.testing.assert_allclose(bil.inner.B, lin.inner.B, atol=1e-7)
+    _, Yt, Ut = _data(n_traj=2, seed=1)
+    for y, u in zip(Yt, Ut):
+        np.testing.assert_allclose(
+            bil.predict(y[:1], u[:0], u[:-1]), lin.predict(y[:1], u[:0], u[:-1]), atol=1e-7
+        )
+
+
 @pytest.mark.parametrize("readout", ["exact", "linear"])
 def test_output_jacobian_and_linearize(readout):
     kc, Ys, Us = _data(bilinear=True)

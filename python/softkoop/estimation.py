@@ -146,7 +146,8 @@ def _trajectories(X) -> list:
 def noise_from_residuals(model, Y, U, *, floor: float = 1e-9) -> tuple[np.ndarray, np.ndarray]:
     """Process and measurement noise covariances ``(W, V)`` from one-step residuals.
 
-    ``W = cov(z_{k+1} − A z_k − B u_k)`` and ``V = cov(y_k − C z_k)`` over the lifted
+    ``W = cov(z_{k+1} − A z_k − B u_k)`` (a bilinear model: minus ``Σ_j u_{k,j} H_j z_k`` as
+    well) and ``V = cov(y_k − C z_k)`` over the lifted
     trajectories of the *physical* data (Y, U): lists of (T, p) / (T, m) arrays or single
     arrays, as for ``EDMD.fit``. ``floor`` (scaled units²) is added on the diagonals so that
     both are usable in a Riccati equation (V must be positive definite: for an EDMD model
@@ -168,7 +169,11 @@ def noise_from_residuals(model, Y, U, *, floor: float = 1e-9) -> tuple[np.ndarra
         u = as_array(u, f"U[{i}]", ndim=2, shape=(y.shape[0], model.n_inputs))
         Z = model.lift_trajectory(y, u)  # z_k for k = d .. T-1
         us = model.u_scaler.transform(u[d:])
-        ew.append(Z[1:] - Z[:-1] @ A.T - us[:-1] @ B.T)
+        pred = Z[:-1] @ A.T + us[:-1] @ B.T
+        H = getattr(model, "H", None)
+        if H is not None:  # a bilinear model (softkoop.bilinear): its own one-step prediction
+            pred += np.einsum("tj,jab,tb->ta", us[:-1], H, Z[:-1])
+        ew.append(Z[1:] - pred)
         ev.append(model.y_scaler.transform(y[d:]) - Z @ C.T)
     Ew, Ev = np.concatenate(ew), np.concatenate(ev)
     if Ew.shape[0] < 2:

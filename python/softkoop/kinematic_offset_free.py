@@ -74,7 +74,12 @@ class KinematicOffsetFreeMPC:
     Parameters
     ----------
     model : softkoop.kinematic_model.KinematicModel
-        With a linear inner model (``KinematicEDMD(form="linear")``).
+        With a linear inner model (``KinematicEDMD(form="linear")``: the inner controller is
+        :class:`~softkoop.offset_free.OffsetFreeMPC`) or a bilinear one
+        (``form="bilinear"``: :class:`~softkoop.bilinear_offset_free.BilinearOffsetFreeMPC`,
+        the filter, target and RTI MPC on the model linearised where each is used; the
+        integrator's projection then uses the steady-state gain of the linear part, at u = 0
+        scaled).
     residuals : (Y, U), optional
         Physical identification data (positions, inputs); encoded to q for the filter's noise
         covariances (:func:`softkoop.estimation.noise_from_residuals`).
@@ -158,11 +163,16 @@ class KinematicOffsetFreeMPC:
         from softkoop.linear_model import LinearModel
         from softkoop.offset_free import OffsetFreeMPC
 
-        if not isinstance(model, KinematicModel) or not isinstance(model.inner, LinearModel):
+        from softkoop.bilinear import BilinearModel
+
+        if not isinstance(model, KinematicModel) or not isinstance(
+            model.inner, (LinearModel, BilinearModel)
+        ):
             raise TypeError(
-                "model: expected a KinematicModel with a linear inner model "
-                f"(KinematicEDMD(form='linear')), got {type(model).__name__}"
+                "model: expected a KinematicModel with a linear or bilinear inner model "
+                f"(KinematicEDMD(form='linear' or 'bilinear')), got {type(model).__name__}"
             )
+        self.bilinear = isinstance(model.inner, BilinearModel)
         self.model, self.chains = model, model.chains
         est = dict(estimator or {})
         if residuals is not None:
@@ -178,7 +188,17 @@ class KinematicOffsetFreeMPC:
             if metric_reference is None:
                 raise ValueError("metric_reference: Q='metric' needs the positions to weigh at")
             Q = self.metric_weights(model, metric_reference, metric_points, metric_regularisation)
-        self.inner = OffsetFreeMPC(model.inner, Q=Q, estimator=est, **mpc)
+        if self.bilinear:
+            from softkoop.bilinear_offset_free import BilinearOffsetFreeMPC
+
+            if steady_gain_learning is not None and steady_gain_learning is not False:
+                raise ValueError(
+                    "steady_gain_learning: needs a linear inner model (its target input sets "
+                    "the linear target calculator's); use KinematicEDMD(form='linear')"
+                )
+            self.inner = BilinearOffsetFreeMPC(model.inner, Q=Q, estimator=est, **mpc)
+        else:
+            self.inner = OffsetFreeMPC(model.inner, Q=Q, estimator=est, **mpc)
         self.n_inputs, self.n_outputs = self.inner.n_inputs, self.chains.n_outputs
         self._encode_s: list = []
         self._ref = None  # (reference, its encoding): held references are encoded once
@@ -369,6 +389,11 @@ class KinematicOffsetFreeMPC:
         ``filter_gain``: the filter's new gain by the DARE or by the Riccati recursion); the
         integrator's projection and the learner keep the global model's steady-state gain,
         and the encoding is unchanged."""
+        if self.bilinear:
+            raise TypeError(
+                "set_model: replaces a linear inner model; this controller's is bilinear "
+                "(KinematicEDMD(form='bilinear'))"
+            )
         rtol = self.inner.estimator.riccati_rtol
         dt = self.inner.set_model(linear_model, filter_gain=filter_gain)
         self.inner.estimator.riccati_rtol = rtol

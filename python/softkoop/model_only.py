@@ -37,6 +37,7 @@ def model_only_controller(
     noise_order: int = 2,
     ridge: float | None = None,
     model=None,
+    form: str = "linear",
 ):
     """Identify and build the model-only controller of ``rod_model``.
 
@@ -84,6 +85,12 @@ def model_only_controller(
         to use instead of fitting one on ``Y, U``; ``Y, U`` then give the filter's residuals
         only. ``delays``, ``degree`` and ``ridge`` are the fit's: giving any of them together
         with ``model`` raises a ValueError.
+    form : {"linear", "bilinear"}
+        The model over q (:class:`~softkoop.kinematic_model.KinematicEDMD`): linear (the
+        controller's inner MPC :class:`~softkoop.offset_free.OffsetFreeMPC`), or bilinear,
+        ``z⁺ = A z + B u + Σ_j u_j H_j z`` (the inner controller
+        :class:`~softkoop.bilinear_offset_free.BilinearOffsetFreeMPC`: time-varying filter,
+        linearised target, real-time-iteration MPC). Ignored with ``model``.
 
     Returns
     -------
@@ -115,7 +122,9 @@ def model_only_controller(
         # a clamped base is a constant channel of the q data; its coefficients are zeroed
         warnings.simplefilter("ignore")
         if model is None:
-            model = KinematicEDMD(rod_model, delays=delays, degree=degree, alpha=ridge).fit(Y, U)
+            model = KinematicEDMD(
+                rod_model, form=form, delays=delays, degree=degree, alpha=ridge
+            ).fit(Y, U)
             model = model.model_
         return KinematicOffsetFreeMPC(
             model,

@@ -117,6 +117,7 @@ class RTIMPC:
         self._Qk[-1] = Qt
         D = np.eye(m * Nh) - np.eye(m * Nh, k=-m)  # ΔU = D U − E₀ u_prev
         self._H_input = np.kron(np.eye(Nh), Rm)
+        self._Rbar = self._H_input.copy()  # the f term of an input target (solve_full)
         self._D, self._Rd = D, Rd
         if Rd is not None:
             Rdbar = np.kron(np.eye(Nh), Rd)
@@ -176,9 +177,11 @@ class RTIMPC:
             raise ValueError(f"reference: expected shape ({p},) or ({Nh}, {p}), got {r.shape}")
         return self.model.y_scaler.transform(np.broadcast_to(r, (Nh, p))).reshape(-1)
 
-    def solve_full(self, z0, reference, u_prev=None):
+    def solve_full(self, z0, reference, u_prev=None, u_target=None):
         """One RTI step from lifted state ``z0`` (N,); returns the physical plan (horizon, m)
-        and the QP status. ``u_prev`` (m,) physical: the input applied last (Δu rows/cost)."""
+        and the QP status. ``u_prev`` (m,) physical: the input applied last (Δu rows/cost).
+        ``u_target`` (m,) physical, optional: R then weighs ``u − u_target`` instead of u (the
+        steady-state input of offset-free MPC: ``f −= 2 R̄ Ū_target``)."""
         from softkoop.control import DenseQP
 
         t0 = time.perf_counter()
@@ -208,6 +211,9 @@ class RTIMPC:
         f = 2.0 * QG.T @ (free - r)
         if self._M3 is not None and known:
             f = f + self._M3 @ ups
+        if u_target is not None:
+            ut = self.model.u_scaler.transform(as_array(u_target, "u_target", shape=(m,)))
+            f = f - 2.0 * self._Rbar @ np.tile(ut, Nh)
         t2 = time.perf_counter()
         lo = np.empty(self._G.shape[0])
         hi = np.empty_like(lo)

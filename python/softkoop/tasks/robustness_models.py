@@ -19,6 +19,7 @@ __all__ = [
     "adapt_figures",
     "identification_data",
     "identify_model",
+    "bilinear_controller",
     "learnt_gain_controller",
     "local_velocity_controller",
     "local_data",
@@ -54,6 +55,8 @@ __all__ = [
 # (softkoop.prior_centred_fit, precision PATH_PRIOR_WEIGHT per pair) instead of the ridge;
 # "kinematic_path_qramp": kinematic_path whose runs (and task run) ramp from rest along the
 # kinematic coordinates instead of the positions (softkoop.path_approach.PathApproach ramp).
+# "kinematic_bilinear": kinematic_sensor_noise on a bilinear model over q
+# (softkoop.bilinear_offset_free, :func:`bilinear_controller`).
 CONTROLLERS = (
     "model_only",
     "input_bias_model",
@@ -73,6 +76,7 @@ CONTROLLERS = (
     "kinematic_local_velocity",
     "kinematic_path_prior",
     "kinematic_path_qramp",
+    "kinematic_bilinear",
 )
 
 PATH_RIDGE = 1e-6  # the local model's ridge: a few short windows for many lifted states
@@ -268,6 +272,8 @@ def make_controller(
         )
     if option == "pod_modes":
         return pod_controller(fit, data, w_d=w_d)
+    if option == "kinematic_bilinear":
+        return bilinear_controller(fit, data, rod_model=rod_model, reference=reference, w_d=w_d)
     if option == "kinematic_local_velocity":
         return local_velocity_controller(
             fit, data, rod_model=rod_model, reference=reference, w_d=w_d
@@ -391,6 +397,38 @@ def local_velocity_controller(fit, data, *, rod_model, reference, w_d: float = 1
     U = [lin.u_scaler.transform(np.asarray(u)[d:]) for u in data[1]]
     local = LocalVelocityModel(lin, Z, U, **LOCAL_VELOCITY_OPTIONS)
     return LocalModelAdaptation(ctrl, local, every=LOCAL_VELOCITY_EVERY)
+
+
+# "kinematic_bilinear": the ridge of the bilinear fit (pykoop's alpha): m (N − 1) bilinear
+# regressors beside the N linear ones, some of them nearly collinear over open-loop data
+BILINEAR_RIDGE = 1e-6
+
+
+def bilinear_controller(fit, data, *, rod_model, reference, w_d: float = 1e-4):
+    """The "kinematic_bilinear" option: the ``kinematic_sensor_noise`` controller (metric
+    weights at ``reference``, the guarded integrator, the noise learnt on the positions) on a
+    bilinear model over q (:class:`~softkoop.kinematic_model.KinematicEDMD` with
+    ``form="bilinear"``, the dictionary of ``fit``, ridge ``BILINEAR_RIDGE``) of the
+    task-agnostic ``data`` = (Ys, Us): the inner controller is
+    :class:`softkoop.bilinear_offset_free.BilinearOffsetFreeMPC`."""
+    from softkoop.model_only import model_only_controller
+
+    if rod_model is None or reference is None:
+        raise ValueError(
+            "rod_model/reference: kinematic_bilinear needs the rod model and the reference"
+        )
+    return model_only_controller(
+        rod_model,
+        *data,
+        reference=reference,
+        delays=fit.delays,
+        degree=fit.degree,
+        ridge=BILINEAR_RIDGE,
+        W_d=w_d,
+        integral_gain=0.01,
+        **_noise_settings("kinematic_sensor_noise"),
+        form="bilinear",
+    )
 
 
 def pod_model(data, *, n_modes: int = 16, delays: int = 1):
