@@ -85,7 +85,7 @@ def test_kinematic_controller_with_zero_H_returns_the_linear_inputs(arm, fitted)
         **MPC,
     )
     ref = KinematicOffsetFreeMPC(lin, **opts)
-    ctrl = KinematicOffsetFreeMPC(bil, **opts)
+    ctrl = KinematicOffsetFreeMPC(bil, target_step=None, **opts)  # the linear target's step
     assert isinstance(ctrl.inner, BilinearOffsetFreeMPC) and isinstance(ref.inner, OffsetFreeMPC)
     U = _closed_loop(arm, [ref, ctrl], target, 80)
     assert np.abs(U[:, 0]).max() > 0.05  # the loop moves the arm
@@ -159,7 +159,7 @@ def test_reduced_target_is_the_null_space_target():
         )
         A, B, c = ctrl._linearised(z, rng.uniform(-0.5, 0.5, model.n_inputs))
         r, d = rng.normal(size=3), 0.1 * rng.normal(size=3)
-        a = ctrl._reduced_target(A, B, c, r, d, z)
+        a = ctrl._reduced_target(A, B, c, r, d, z, None)
         b = ctrl._null_space_target(A, B, c, r, d, z)
         assert a.status == b.status == "solved"
         np.testing.assert_allclose(a.u, b.u, rtol=0, atol=1e-9)

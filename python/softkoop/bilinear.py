@@ -235,6 +235,10 @@ class BilinearEDMD(EDMD):
     rcond_min : float
         Smallest reciprocal condition number of the (regularised) Gram matrix accepted on the
         Cholesky path.
+    bilinear_terms : {"all", "current"}
+        The features the inputs multiply: every dictionary term but the constant (u ⊗ ψ), or
+        the current outputs only (u ⊗ y_k, the first p terms of ψ: m p instead of m (N − 1)
+        bilinear regressors per row; H_j is zero on the other columns).
 
     Attributes
     ----------
@@ -255,8 +259,14 @@ class BilinearEDMD(EDMD):
         rbf_shape: float = 1.0,
         seed: int = 0,
         rcond_min: float = 1e-13,
+        bilinear_terms: str = "all",
     ):
+        if bilinear_terms not in ("all", "current"):
+            raise ValueError(
+                f"bilinear_terms: expected 'all' or 'current', got {bilinear_terms!r}"
+            )
         self.rcond_min = rcond_min
+        self.bilinear_terms = bilinear_terms
         super().__init__(
             delays,
             degree,
@@ -270,15 +280,21 @@ class BilinearEDMD(EDMD):
             seed=seed,
         )
 
+    def _bilinear_columns(self) -> np.ndarray:
+        """The columns of ψ that the inputs multiply (``bilinear_terms``)."""
+        n = self.n_outputs_ if self.bilinear_terms == "current" else self.n_features_ - 1
+        return np.arange(n)
+
     def _pairs(self, Ysc, Usc):
         """Per trajectory: regressors V = [ψ_k; u_k; u_k ⊗ ψ_k] and targets ψ_{k+1}."""
+        cols = self._bilinear_columns()
         for y, u in zip(Ysc, Usc):
             Psi = self.lift_.lift_trajectory(y, u)  # rows k = d .. T-1
             P0, P1 = Psi[:-1], Psi[1:]
             uk = u[self.delays : self.delays + P0.shape[0]]
             # u ⊗ (ψ without the constant): u ⊗ 1 would repeat the u columns (H_j's last
             # column is B's j-th column in disguise), so H_j ψ excludes the constant term.
-            uz = (uk[:, :, None] * P0[:, None, :-1]).reshape(P0.shape[0], -1)
+            uz = (uk[:, :, None] * P0[:, None, cols]).reshape(P0.shape[0], -1)
             yield np.hstack([P0, uk, uz]), P1, P0, y[self.delays : self.delays + P0.shape[0]]
 
     def fit(self, Y, U) -> "BilinearEDMD":
@@ -294,7 +310,8 @@ class BilinearEDMD(EDMD):
         A0, B0, learned = _structural(p, m, d, N, n_zeta)
         if not self.structured:
             A0, B0, learned = np.zeros((N, N)), np.zeros((N, m)), list(range(N))
-        n_reg = N + m + m * (N - 1)
+        cols = self._bilinear_columns()
+        n_reg = N + m + m * cols.size
         G = np.zeros((n_reg, n_reg))
         R = np.zeros((n_reg, len(learned)))
         n_pairs = 0
@@ -308,7 +325,7 @@ class BilinearEDMD(EDMD):
         if n_pairs < n_reg:
             warn.append(
                 f"Y: {n_pairs} snapshot pairs for {n_reg} regressors per row (N = {N} "
-                f"terms, m = {m} inputs, m (N - 1) = {m * (N - 1)} bilinear terms): under-determined, "
+                f"terms, m = {m} inputs, {m * cols.size} bilinear terms): under-determined, "
                 "took the rank-revealing QR path (add data, lower degree/delays or set "
                 "alpha > 0)"
             )
@@ -361,7 +378,9 @@ class BilinearEDMD(EDMD):
         H = np.zeros((m, N, N))
         A[learned] = W[:, :N]
         B[learned] = W[:, N : N + m]
-        H[:, learned, :-1] = W[:, N + m :].reshape(len(learned), m, N - 1).transpose(1, 0, 2)
+        H[np.ix_(range(m), learned, cols)] = (
+            W[:, N + m :].reshape(len(learned), m, cols.size).transpose(1, 0, 2)
+        )
         if self.C == "select":
             C = np.zeros((p, N))
             C[:, :p] = np.eye(p)

@@ -66,6 +66,9 @@ class BilinearOffsetFreeMPC:
         residuals). ``residuals`` give W from the bilinear one-step residuals.
     target_epsilon : float
         ε of the target calculator (scaled inputs).
+    target_step : float, optional
+        Trust region of the target's Newton step: ``|u_s − ū_s| ≤ target_step`` per input
+        and sample (scaled inputs; module docstring). None: no trust region.
     u_init : (m,) physical input assumed applied before the first call (default zeros).
     max_iter : int
         Active-set iteration limit per QP.
@@ -96,6 +99,7 @@ class BilinearOffsetFreeMPC:
         du_max=None,
         estimator=None,
         target_epsilon: float = 1e-6,
+        target_step: float | None = 0.1,
         u_init=None,
         max_iter: int = 2000,
     ):
@@ -149,6 +153,9 @@ class BilinearOffsetFreeMPC:
             u_max=u_max,
         )
         self.target = None
+        self.target_step = (
+            None if target_step is None else positive_float(target_step, "target_step")
+        )
         self._tracked = np.diag(self._Q) > 0  # the channels the target's residual counts
         self._u_lo = model.u_scaler.transform(self.u_min)
         self._u_hi = model.u_scaler.transform(self.u_max)
@@ -192,14 +199,14 @@ class BilinearOffsetFreeMPC:
             z_bar, u_bar = self.last_target.z, self.last_target.u_scaled
         A, B, c = self._linearised(z_bar, u_bar)
         try:
-            tgt = self._reduced_target(A, B, c, r, d_hat, z_hat)
+            tgt = self._reduced_target(A, B, c, r, d_hat, z_hat, u_bar)
         except np.linalg.LinAlgError:
             tgt = self._null_space_target(A, B, c, r, d_hat, z_hat)
         if tgt.status != "solved":
             self._target_failures += 1
         return tgt
 
-    def _reduced_target(self, A, B, c, r, d_hat, z_hat):
+    def _reduced_target(self, A, B, c, r, d_hat, z_hat, u_bar):
         """The target QP in u_s alone: with I − A(ū) invertible on the estimated (free)
         coordinates, the steady state is ``z_s = G u_s + z_0`` (one LU solve), which leaves
         m variables and the box (an integrating mode raises LinAlgError: the null-space
@@ -222,8 +229,19 @@ class BilinearOffsetFreeMPC:
         up = md.u_scaler.transform(self._u_prev)
         QK = self._Q @ K
         H = 2.0 * (K.T @ QK + eps * np.eye(m))
+        H = 0.5 * (H + H.T)
+        # near an eigenvalue 1 of A(ū) the steady gain K is large along one direction: a
+        # floor on the smallest eigenvalue (relative, as TargetCalculator's) keeps H
+        # numerically definite; it is added only when needed
+        ev = np.linalg.eigvalsh(H)
+        if ev[0] < 1e-10 * ev[-1]:
+            H = H + (1e-10 * ev[-1] - ev[0]) * np.eye(m)
         g = 2.0 * (QK.T @ (y0 - rs) - eps * up)
-        sol = DenseQP(0.5 * (H + H.T), np.eye(m)).solve(g, self._u_lo, self._u_hi)
+        lo, hi = self._u_lo, self._u_hi
+        if self.target_step is not None:
+            lo = np.maximum(lo, np.minimum(u_bar - self.target_step, hi))
+            hi = np.minimum(hi, np.maximum(u_bar + self.target_step, lo))
+        sol = DenseQP(H, np.eye(m)).solve(g, lo, hi)
         us = sol.x
         z = np.empty(self.n_state)
         z[f] = X[:, :m] @ us + X[:, m]

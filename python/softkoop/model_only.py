@@ -38,6 +38,7 @@ def model_only_controller(
     ridge: float | None = None,
     model=None,
     form: str = "linear",
+    bilinear_terms: str = "all",
 ):
     """Identify and build the model-only controller of ``rod_model``.
 
@@ -91,6 +92,9 @@ def model_only_controller(
         ``z⁺ = A z + B u + Σ_j u_j H_j z`` (the inner controller
         :class:`~softkoop.bilinear_offset_free.BilinearOffsetFreeMPC`: time-varying filter,
         linearised target, real-time-iteration MPC). Ignored with ``model``.
+    bilinear_terms : {"all", "current"}
+        The features the inputs multiply in the bilinear fit
+        (:class:`~softkoop.bilinear.BilinearEDMD`); only with ``form="bilinear"``.
 
     Returns
     -------
@@ -122,8 +126,9 @@ def model_only_controller(
         # a clamped base is a constant channel of the q data; its coefficients are zeroed
         warnings.simplefilter("ignore")
         if model is None:
+            extra = {} if form == "linear" else dict(bilinear_terms=bilinear_terms)
             model = KinematicEDMD(
-                rod_model, form=form, delays=delays, degree=degree, alpha=ridge
+                rod_model, form=form, delays=delays, degree=degree, alpha=ridge, **extra
             ).fit(Y, U)
             model = model.model_
         return KinematicOffsetFreeMPC(

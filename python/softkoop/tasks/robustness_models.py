@@ -56,7 +56,8 @@ __all__ = [
 # "kinematic_path_qramp": kinematic_path whose runs (and task run) ramp from rest along the
 # kinematic coordinates instead of the positions (softkoop.path_approach.PathApproach ramp).
 # "kinematic_bilinear": kinematic_sensor_noise on a bilinear model over q
-# (softkoop.bilinear_offset_free, :func:`bilinear_controller`).
+# (softkoop.bilinear_offset_free, :func:`bilinear_controller`); "kinematic_bilinear_current":
+# the same with the inputs multiplying the current coordinates only (bilinear_terms="current").
 CONTROLLERS = (
     "model_only",
     "input_bias_model",
@@ -77,6 +78,7 @@ CONTROLLERS = (
     "kinematic_path_prior",
     "kinematic_path_qramp",
     "kinematic_bilinear",
+    "kinematic_bilinear_current",
 )
 
 PATH_RIDGE = 1e-6  # the local model's ridge: a few short windows for many lifted states
@@ -272,8 +274,15 @@ def make_controller(
         )
     if option == "pod_modes":
         return pod_controller(fit, data, w_d=w_d)
-    if option == "kinematic_bilinear":
-        return bilinear_controller(fit, data, rod_model=rod_model, reference=reference, w_d=w_d)
+    if option in ("kinematic_bilinear", "kinematic_bilinear_current"):
+        return bilinear_controller(
+            fit,
+            data,
+            rod_model=rod_model,
+            reference=reference,
+            w_d=w_d,
+            bilinear_terms="current" if option.endswith("_current") else "all",
+        )
     if option == "kinematic_local_velocity":
         return local_velocity_controller(
             fit, data, rod_model=rod_model, reference=reference, w_d=w_d
@@ -404,11 +413,14 @@ def local_velocity_controller(fit, data, *, rod_model, reference, w_d: float = 1
 BILINEAR_RIDGE = 1e-6
 
 
-def bilinear_controller(fit, data, *, rod_model, reference, w_d: float = 1e-4):
+def bilinear_controller(
+    fit, data, *, rod_model, reference, w_d: float = 1e-4, bilinear_terms: str = "all"
+):
     """The "kinematic_bilinear" option: the ``kinematic_sensor_noise`` controller (metric
     weights at ``reference``, the guarded integrator, the noise learnt on the positions) on a
     bilinear model over q (:class:`~softkoop.kinematic_model.KinematicEDMD` with
-    ``form="bilinear"``, the dictionary of ``fit``, ridge ``BILINEAR_RIDGE``) of the
+    ``form="bilinear"``, the dictionary of ``fit``, ridge ``BILINEAR_RIDGE``, the inputs
+    multiplying ``bilinear_terms`` of :class:`~softkoop.bilinear.BilinearEDMD`) of the
     task-agnostic ``data`` = (Ys, Us): the inner controller is
     :class:`softkoop.bilinear_offset_free.BilinearOffsetFreeMPC`."""
     from softkoop.model_only import model_only_controller
@@ -428,6 +440,7 @@ def bilinear_controller(fit, data, *, rod_model, reference, w_d: float = 1e-4):
         integral_gain=0.01,
         **_noise_settings("kinematic_sensor_noise"),
         form="bilinear",
+        bilinear_terms=bilinear_terms,
     )
 
 
