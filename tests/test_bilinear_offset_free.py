@@ -149,7 +149,7 @@ def test_tracks_a_bilinear_plant_without_offset_at_its_steady_state():
 def test_reduced_target_is_the_null_space_target():
     step, Ys, Us = _bilinear_plant()
     model = BilinearEDMD(delays=0).fit(Ys, Us).model_
-    ctrl = BilinearOffsetFreeMPC(model, horizon=5, u_min=-0.4, u_max=0.4)
+    ctrl = BilinearOffsetFreeMPC(model, horizon=5, u_min=-0.4, u_max=0.4, target_step=None)
     rng = np.random.default_rng(3)
     ctrl.control(Ys[0][5], Ys[0][9])
     u_max = 0.0
