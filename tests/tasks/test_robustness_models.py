@@ -163,3 +163,30 @@ def test_path_local_data_passes_the_prior_of_the_prior_option(monkeypatch):
     assert seen["prior_weight"] is None
     with pytest.raises(ValueError, match="option"):
         path_local_data(None, arm, data, data[0][1][-1], seed=0, option="kinematic")
+
+
+def test_kinematic_bilinear_options_build_the_sensor_noise_controller_on_a_bilinear_model(
+    small_arm_fit,
+):
+    from softkoop.bilinear import BilinearModel
+    from softkoop.bilinear_offset_free import BilinearOffsetFreeMPC
+
+    arm, data, fit = small_arm_fit
+    Y = data[0]
+    for option, terms in (("kinematic_bilinear", "all"), ("kinematic_bilinear_current", "current")):
+        ctrl = make_controller(fit, data, option=option, rod_model=arm, reference=Y[1][-1])
+        assert isinstance(ctrl.model.inner, BilinearModel)
+        assert isinstance(ctrl.inner, BilinearOffsetFreeMPC)
+        assert ctrl.model.info["bilinear_terms"] == terms
+        # the kinematic_sensor_noise settings
+        assert ctrl.integral_gain == 0.01 and ctrl.hold_samples == 1
+        assert ctrl.noise_model == "positions" and ctrl.noise.order == 3
+        H = ctrl.model.inner.H
+        n_q = ctrl.chains.n_coordinates
+        assert np.abs(H[:, :, :n_q]).max() > 0
+        if terms == "current":  # the inputs multiply the current coordinates only
+            assert not H[:, :, n_q:].any()
+        u = ctrl.control(Y[0][0], Y[1][-1])
+        assert u.shape == (arm.n_inputs,) and np.abs(u).max() <= 1.0
+    with pytest.raises(ValueError, match="reference"):
+        make_controller(fit, data, option="kinematic_bilinear", rod_model=arm)
