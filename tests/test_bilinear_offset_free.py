@@ -4,16 +4,14 @@ state, the filter's exact prediction, bad input."""
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 import pytest
 
 import softkoop.rod as rod
-from helpers.arm_open_loop import piecewise_data
+from helpers.arm_open_loop import kinematic_fit
 from softkoop.bilinear import BilinearEDMD, BilinearModel
 from softkoop.bilinear_offset_free import BilinearOffsetFreeMPC
-from softkoop.kinematic_model import KinematicEDMD, KinematicModel
+from softkoop.kinematic_model import KinematicModel
 from softkoop.kinematic_offset_free import KinematicOffsetFreeMPC
 from softkoop.offset_free import OffsetFreeMPC
 
@@ -42,10 +40,7 @@ def arm():
 
 @pytest.fixture(scope="module")
 def fitted(arm):
-    Y, U = piecewise_data(arm, n_runs=12, n_levels=8, hold=25, amplitude=0.4, seed=0)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the clamped base: constant channels of the q fit
-        return KinematicEDMD(arm, delays=1).fit(Y, U), (Y, U)
+    return kinematic_fit(arm)
 
 
 def _closed_loop(arm, controllers, target, n_steps):
@@ -133,7 +128,7 @@ def test_tracks_a_bilinear_plant_without_offset_at_its_steady_state():
         y_ref = step(y_ref, u_ref)
     bias = np.array([0.05, -0.03, 0.02])  # a sensor offset the output disturbance absorbs
     y = np.zeros(3)
-    for k in range(250):
+    for _ in range(250):
         y = step(y, ctrl.control(y + bias, y_ref + bias))
     np.testing.assert_allclose(y, y_ref, atol=1e-6)
     tgt = ctrl.last_target
@@ -141,8 +136,11 @@ def test_tracks_a_bilinear_plant_without_offset_at_its_steady_state():
     # the target is a steady state of the bilinear model itself, at the applied input
     np.testing.assert_allclose(model.step(tgt.z, tgt.u_scaled), tgt.z, atol=1e-9)
     np.testing.assert_allclose(ctrl.u_prev, tgt.u, atol=1e-6)
-    np.testing.assert_allclose(ctrl.estimator.d_hat, model.y_scaler.transform(bias)
-                               - model.y_scaler.transform(np.zeros(3)), atol=1e-6)
+    np.testing.assert_allclose(
+        ctrl.estimator.d_hat,
+        model.y_scaler.transform(bias) - model.y_scaler.transform(np.zeros(3)),
+        atol=1e-6,
+    )
     assert ctrl.qp_failures == 0
 
 

@@ -3,14 +3,11 @@ projected integrator removing the offset on a shape a small arm holds, bad input
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 import pytest
 
 import softkoop.rod as rod
-from helpers.arm_open_loop import final_error, piecewise_data
-from softkoop.kinematic_model import KinematicEDMD
+from helpers.arm_open_loop import final_error, kinematic_fit
 from softkoop.kinematic_offset_free import KinematicOffsetFreeMPC
 from softkoop.offset_free import OffsetFreeMPC
 
@@ -24,10 +21,7 @@ def arm():
 
 @pytest.fixture(scope="module")
 def fitted(arm):
-    Y, U = piecewise_data(arm, n_runs=12, n_levels=8, hold=25, amplitude=0.4, seed=0)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the clamped base: constant channels of the q fit
-        return KinematicEDMD(arm, delays=1).fit(Y, U), (Y, U)
+    return kinematic_fit(arm)
 
 
 def test_is_offset_free_mpc_on_the_kinematic_coordinates(arm, fitted):

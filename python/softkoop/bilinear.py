@@ -262,9 +262,7 @@ class BilinearEDMD(EDMD):
         bilinear_terms: str = "all",
     ):
         if bilinear_terms not in ("all", "current"):
-            raise ValueError(
-                f"bilinear_terms: expected 'all' or 'current', got {bilinear_terms!r}"
-            )
+            raise ValueError(f"bilinear_terms: expected 'all' or 'current', got {bilinear_terms!r}")
         self.rcond_min = rcond_min
         self.bilinear_terms = bilinear_terms
         super().__init__(

@@ -286,7 +286,9 @@ class BilinearOffsetFreeMPC:
         r = as_array(reference, "reference", shape=(p,))
         d = int(md.n_delays)
         if not self._started:
-            z0 = md.lift_history(np.repeat(y[None], d + 1, axis=0), np.array(self._u_hist).reshape(d, m))
+            z0 = md.lift_history(
+                np.repeat(y[None], d + 1, axis=0), np.array(self._u_hist).reshape(d, m)
+            )
             kf.reset(z0, P0=self._P_start)
             self._started = True
         else:

@@ -158,12 +158,11 @@ class KinematicOffsetFreeMPC:
         **mpc,
     ):
         from softkoop._validation import positive_float
+        from softkoop.bilinear import BilinearModel
         from softkoop.closed_loop import steady_gain
         from softkoop.kinematic_model import KinematicModel
         from softkoop.linear_model import LinearModel
         from softkoop.offset_free import OffsetFreeMPC
-
-        from softkoop.bilinear import BilinearModel
 
         if not isinstance(model, KinematicModel) or not isinstance(
             model.inner, (LinearModel, BilinearModel)

@@ -23,3 +23,16 @@ def final_error(arm, controller, target, n_steps: int = 200) -> float:
     for _ in range(n_steps):
         y = np.asarray(sim.step_sample(controller.control(y, target)))
     return float(np.linalg.norm((y - target).reshape(-1, 3), axis=1).max())
+
+
+def kinematic_fit(arm, **edmd):
+    """A KinematicEDMD (delays 1 unless ``edmd`` says otherwise) of 12 open-loop runs of
+    ``arm`` (8 levels of U[-0.4, 0.4] held 25 samples), and its data ``(Y, U)``."""
+    import warnings
+
+    from softkoop.kinematic_model import KinematicEDMD
+
+    Y, U = piecewise_data(arm, n_runs=12, n_levels=8, hold=25, amplitude=0.4, seed=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the clamped base: constant channels of the q fit
+        return KinematicEDMD(arm, **{"delays": 1, **edmd}).fit(Y, U), (Y, U)
