@@ -127,6 +127,23 @@ def test_nonlinear_model_is_tracked():
     assert len(ctrl.timings["condense"]) == 60
 
 
+def test_input_target_is_the_optimum_without_output_weight():
+    model, rng = _linear(5)
+    z0 = rng.normal(size=model.n_state)
+    u_t = np.array([0.3, -0.2])
+    ctrl = RTIMPC(model, horizon=6, Q=0.0, R=1.0, R_delta=0.5, u_min=-1, u_max=1)
+    U, status = ctrl.solve_full(z0, np.zeros(3), u_prev=u_t, u_target=u_t)
+    assert status == "solved"
+    np.testing.assert_allclose(U, np.tile(u_t, (6, 1)), atol=1e-10)  # R on u − u_target
+    ctrl.reset()
+    # R on (scaled) u: the plan moves towards the scaler's centre
+    U0, _ = ctrl.solve_full(z0, np.zeros(3), u_prev=u_t)
+    c = model.u_scaler.centre
+    assert np.abs(U0[-1] - c).max() < 0.5 * np.abs(u_t - c).max()
+    with pytest.raises(ValueError, match="u_target"):
+        ctrl.solve_full(z0, np.zeros(3), u_target=np.zeros(3))
+
+
 def test_bad_input():
     model, _ = _linear(4)
 
