@@ -37,6 +37,8 @@ def model_only_controller(
     noise_order: int = 2,
     ridge: float | None = None,
     model=None,
+    form: str = "linear",
+    bilinear_terms: str = "all",
 ):
     """Identify and build the model-only controller of ``rod_model``.
 
@@ -84,6 +86,15 @@ def model_only_controller(
         to use instead of fitting one on ``Y, U``; ``Y, U`` then give the filter's residuals
         only. ``delays``, ``degree`` and ``ridge`` are the fit's: giving any of them together
         with ``model`` raises a ValueError.
+    form : {"linear", "bilinear"}
+        The model over q (:class:`~softkoop.kinematic_model.KinematicEDMD`): linear (the
+        controller's inner MPC :class:`~softkoop.offset_free.OffsetFreeMPC`), or bilinear,
+        ``z⁺ = A z + B u + Σ_j u_j H_j z`` (the inner controller
+        :class:`~softkoop.bilinear_offset_free.BilinearOffsetFreeMPC`: time-varying filter,
+        linearised target, real-time-iteration MPC). Ignored with ``model``.
+    bilinear_terms : {"all", "current"}
+        The features the inputs multiply in the bilinear fit
+        (:class:`~softkoop.bilinear.BilinearEDMD`); only with ``form="bilinear"``.
 
     Returns
     -------
@@ -115,7 +126,10 @@ def model_only_controller(
         # a clamped base is a constant channel of the q data; its coefficients are zeroed
         warnings.simplefilter("ignore")
         if model is None:
-            model = KinematicEDMD(rod_model, delays=delays, degree=degree, alpha=ridge).fit(Y, U)
+            extra = {} if form == "linear" else dict(bilinear_terms=bilinear_terms)
+            model = KinematicEDMD(
+                rod_model, form=form, delays=delays, degree=degree, alpha=ridge, **extra
+            ).fit(Y, U)
             model = model.model_
         return KinematicOffsetFreeMPC(
             model,
