@@ -7,11 +7,15 @@ shot inputs) on a damped copy (damping 2.5) stays exactly planar and settles to 
 equilibrium; its state is then handed to the plant itself (its own damping), a 1e-6 push on the
 normal muscles over 5 samples breaks the planar symmetry, and the out-of-plane deviation of the
 tracking points is fitted by an exponential (growth rate [1/s]; the sign changes of the tip's
-deviation over the fit tell a divergence from a flutter). The data check: the closest sample
+deviation over the fit tell a divergence from a flutter;
+``softkoop.tasks.out_of_plane_growth``). ``--candidates``: the rates of every exact planar
+equilibrium with the tip at the set point, the distribution the reference generation picks the
+slowest of (``softkoop.tasks.stable_tip``). The data check: the closest sample
 of the task-agnostic open-loop data to the reference (max tracking-point distance, and the tip
 alone), and the kinematic coordinates of the reference that lie outside the data's range.
 
     PYTHONPATH=python python3 benchmarks/tip_unstable_mode.py --seed 0
+    PYTHONPATH=python python3 benchmarks/tip_unstable_mode.py --seed 0 --candidates
 """
 
 from __future__ import annotations
@@ -26,59 +30,67 @@ from softkoop.kinematics import KinematicChains
 from softkoop.tasks.robustness_models import IdentificationSettings, identification_data
 from softkoop.tasks.robustness_references import TIP_TARGET, arm_references
 from softkoop.tasks.robustness_scenarios import plant_model
-
-
-def _hand_over(src, dst, n_rods):
-    """Copy the running state of simulator ``src`` into ``dst`` (every rod)."""
-    old, new = src._system, dst._system
-    for r in range(n_rods):
-        for view in ("position", "velocity", "omega", "director"):
-            getattr(new, view)(r)[...] = getattr(old, view)(r)
-    new.time = old.time
+from softkoop.tasks.out_of_plane_growth import out_of_plane_growth
+from softkoop.tasks.stable_tip import stable_tip_reference
 
 
 def growth_rate(model, planar_inputs, *, push=1e-6, max_s=3.0):
     """Out-of-plane growth rate [1/s] of the planar equilibrium of ``planar_inputs`` (m,), the
     sign changes of the tip's out-of-plane deviation over the fitted window (0: a divergence,
     not a flutter) and the equilibrium's tip (3,) [m]."""
-    dt = float(model.sample_dt)
-    damped = model.with_overrides(damping_constant=2.5).simulator()
-    damped.reset()
-    for _ in range(800):
-        y = np.array(damped.step_sample(planar_inputs))
-    P0 = y.reshape(-1, 3)
-    sim = model.simulator()
-    sim.reset()
-    _hand_over(damped, sim, model.n_rods)
     m = planar_inputs.size
-    kick = np.r_[np.ones(m // 2), np.zeros(m - m // 2)]  # the normal muscles: out of the plane
-    dev, side = [], []
-    for k in range(int(max_s / dt)):
-        Y = np.array(sim.step_sample(planar_inputs + (push * kick if k < 5 else 0.0)))
-        off = Y.reshape(-1, 3)[:, 1] - P0[:, 1]
-        dev.append(np.abs(off).max())
-        side.append(off[-1])
-        if dev[-1] > 1e-2:
-            break
-    dev, t = np.array(dev), dt * (1 + np.arange(len(dev)))
-    fit = np.where((dev > 2e-7) & (dev < 5e-3))[0]
-    fit = fit[fit >= 8]
-    if len(fit) > 5:
-        rate = float(np.polyfit(t[fit], np.log(dev[fit]), 1)[0])
-    else:  # no clean exponential window: the mean rate over the record's tail
-        tail = slice(len(dev) // 3, None)
-        rate = float(np.polyfit(t[tail], np.log(np.maximum(dev[tail], 1e-30)), 1)[0])
-    s = np.asarray(side)[fit if len(fit) > 5 else slice(None)]
-    return rate, int(np.sum(np.diff(np.sign(s)) != 0)), P0[-1]
+    g = out_of_plane_growth(model, planar_inputs[m // 2 :], push=push, max_s=max_s)
+    return g.growth_per_s, g.sign_changes, g.positions[-1]
+
+
+def candidate_rates(model, seed: int) -> dict:
+    """The distribution of the out-of-plane growth rates over the tip's exact planar equilibria
+    of ``seed`` (the candidates the reference generation ranks) and the chosen one's."""
+    held = stable_tip_reference(model, TIP_TARGET, seeds=(seed,), threads=2)
+    rates = np.array([c["growth_per_s"] for c in held.candidates])
+    flutter = np.array([c["sign_changes"] > 1 for c in held.candidates])  # one: the push
+    return {
+        "experiment": "tip_candidate_growth",
+        "seed": seed,
+        "n_candidates": held.n_candidates,
+        "n_stable": held.n_stable,
+        "chosen_growth_per_s": held.growth_per_s,
+        "chosen_max_abs_input": float(np.abs(held.inputs).max()),
+        "growth_quantiles_per_s": np.round(
+            np.quantile(rates, [0.0, 0.1, 0.25, 0.5, 0.75, 0.9, 1.0]), 2
+        ).tolist(),
+        "chosen_sign_changes": held.candidates[held.chosen]["sign_changes"],
+        "n_flutter": int(flutter.sum()),
+        "flutter_growth_range_per_s": (
+            np.round([rates[flutter].min(), rates[flutter].max()], 2).tolist()
+            if flutter.any()
+            else None
+        ),
+        "divergence_growth_range_per_s": (
+            np.round([rates[~flutter].min(), rates[~flutter].max()], 2).tolist()
+            if (~flutter).any()
+            else None
+        ),
+        "growth_per_s": np.round(rates, 2).tolist(),
+        "max_abs_input": np.round([c["max_abs_input"] for c in held.candidates], 3).tolist(),
+    }
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--betas", type=float, nargs="+", default=[0.2, 0.3, 0.4, 0.6, 0.8, 1.0])
+    ap.add_argument(
+        "--candidates",
+        action="store_true",
+        help="only the growth rates of every candidate equilibrium of the seed",
+    )
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore")
     model = plant_model("arm")
+    if args.candidates:
+        print(json.dumps(candidate_rates(model, args.seed)), flush=True)
+        return 0
     refs = arm_references(model, ["tip"], args.seed, 2)
     u_star, r = refs.shot_inputs["tip"], refs.reference["tip"]
     phi = float(np.arctan2(TIP_TARGET[1], TIP_TARGET[0]))

@@ -33,13 +33,45 @@ def test_a_small_bend_is_held_with_the_tip_at_the_set_point(arm):
     assert len(r.candidates) == r.n_candidates
 
 
-def test_the_suite_tip_has_no_stable_planar_equilibrium(arm):
+def test_the_suite_tip_has_no_stable_planar_equilibrium_and_the_slowest_mode_wins(arm):
     # every exact planar equilibrium of the suite's tip whirls away when held on the plant:
-    # the check reports it instead of returning a shape the plant cannot hold
+    # the check reports it, and the reference is the candidate whose out-of-plane mode grows
+    # slowest (within the margin, the smallest inputs)
     r = stable_tip_reference(arm, TIP_TARGET, seeds=(0,), n_starts=10, hold_s=6.0)
     assert r.n_candidates >= 3 and not r.stable and r.n_stable == 0
-    assert r.drift_m > 1e-3
-    assert r.drift_m == min(c["drift_m"] for c in r.candidates)
+    rates = np.array([c["growth_per_s"] for c in r.candidates])
+    assert np.all(np.isfinite(rates)) and rates.max() > 2 * rates.min()  # the ranking matters
+    assert r.growth_per_s == rates[r.chosen] <= 1.1 * rates.min()
+    amp = np.array([c["max_abs_input"] for c in r.candidates])
+    near = rates <= 1.1 * rates.min()
+    assert amp[r.chosen] == amp[near].min()
+    assert np.abs(r.inputs).max() == pytest.approx(amp[r.chosen])
+    # its reference is its exact equilibrium: the tip at the set point, at the set point's azimuth
+    P = r.reference.reshape(-1, 3)
+    assert np.linalg.norm(P[-1] - TIP_TARGET) <= 2e-3
+    assert r.candidates[r.chosen]["planar_tip_error_m"] <= 2e-3
+    phi = np.arctan2(TIP_TARGET[1], TIP_TARGET[0])
+    np.testing.assert_allclose(P[:, 0] * np.sin(phi), P[:, 1] * np.cos(phi), atol=1e-9)
+
+
+def test_the_choice_ranks_stable_then_slowest_then_falls_back():
+    from softkoop.tasks.stable_tip import _choose
+
+    amp = np.array([0.9, 0.5, 0.7, 0.6])
+    growth = np.array([5.0, 40.0, 5.2, 4.9])
+    drift = np.array([0.3, 0.1, 0.2, 0.4])
+    reach = np.zeros(4)
+    # a stable candidate wins over any rate
+    ok = np.array([False, True, False, False])
+    assert _choose(ok, np.zeros(4), amp, growth, reach, drift, 2e-3, 0.1) == (1, True)
+    # none stable: within 10 % of the slowest (4.9), the smallest inputs (index 3: 0.6 < 0.7)
+    none = np.zeros(4, dtype=bool)
+    assert _choose(none, np.zeros(4), amp, growth, reach, drift, 2e-3, 0.1) == (3, True)
+    # margin 0: the slowest alone; a candidate whose equilibrium misses the set point is skipped
+    missed = np.array([0.0, 0.0, 0.0, 1.0])
+    assert _choose(none, np.zeros(4), amp, growth, missed, drift, 2e-3, 0.0) == (0, True)
+    # every equilibrium misses: the least drifting, without a reference
+    assert _choose(none, np.zeros(4), amp, growth, np.ones(4), drift, 2e-3, 0.1) == (1, False)
 
 
 def test_bad_arguments_name_themselves(arm):
@@ -47,6 +79,8 @@ def test_bad_arguments_name_themselves(arm):
         stable_tip_reference(arm, [0.1, 0.2])
     with pytest.raises(ValueError, match="drift_window_s"):
         stable_tip_reference(arm, TIP_TARGET, hold_s=1.0, drift_window_s=2.0)
+    with pytest.raises(ValueError, match="growth_margin"):
+        stable_tip_reference(arm, TIP_TARGET, growth_margin=-0.1)
     with pytest.raises(ValueError, match="tip: no planar equilibrium"):
         stable_tip_reference(arm, [0.0, 0.0, 2.0], seeds=(0,), n_starts=3)
 

@@ -3,7 +3,9 @@
 
 The arm's: the closed-form planar statics (:class:`softkoop.shapes.ArmPlanarStatics`) finds the
 muscle values of the letter or the tip bend (:mod:`softkoop.tasks.planar_tip`), a hold of them on
-a strongly damped copy of the plant is the reference. The grid's: per-rod forces fitted to the
+a strongly damped copy of the plant is the reference; the tip's is the most holdable of its exact
+equilibria (:func:`softkoop.tasks.stable_tip.stable_tip_reference`: a stable one, else the one
+whose out-of-plane mode grows slowest on the plant). The grid's: per-rod forces fitted to the
 ideal surface on one steady-state Jacobian of the physics, corrected on the physics
 (:func:`softkoop.references.shoot_grid`), then held on the plant itself.
 """
@@ -41,9 +43,11 @@ class References:
 
 def arm_references(model, tasks, seed: int, threads: int) -> References:
     """Reachable arm references of ``tasks`` (tip, C, S, U) by the planar statics (multi-start
-    seeded by ``seed``) and a 4 s hold on the plant with damping 2.5. The tip: the stable
-    equilibrium with the tip at the set point (:func:`~softkoop.tasks.stable_tip.stable_tip_reference`,
-    held on the plant itself) when there is one, else the planar bend of smallest inputs."""
+    seeded by ``seed``) and a 4 s hold on the plant with damping 2.5. The tip: the most holdable
+    equilibrium with the tip at the set point (:func:`~softkoop.tasks.stable_tip.stable_tip_reference`:
+    a stable one held on the plant itself, else the exact planar equilibrium whose out-of-plane
+    mode grows slowest), and the planar bend of smallest inputs only when no candidate's planar
+    equilibrium reaches the set point."""
     from softkoop import shapes
 
     statics = shapes.ArmPlanarStatics(model.config)
@@ -55,7 +59,7 @@ def arm_references(model, tasks, seed: int, threads: int) -> References:
         if task == "tip":
             held = stable_tip_reference(model, TIP_TARGET, seeds=(seed,), threads=threads)
             out.stability[task] = held
-            if held.stable:  # a shape the plant holds with the tip at the set point
+            if held.reference is not None:  # the most holdable shape with the tip at the set point
                 out.reference[task] = held.reference
                 out.shot_inputs[task] = held.inputs
                 continue
