@@ -15,11 +15,16 @@ damping ×1.5).
 One JSON line per run (task, scenario, seed, worst_rmse_m, time_to_1cm_s, recovery_s,
 ctrl_ms_median, ctrl_ms_max, qp_failures, controller, commit, machine) is appended to
 ``--out``; ``--page`` regenerates the median/worst tables over seeds. ``--quick``: seeds 0–1,
-the tip (arm) or every grid task.
+the tip (arm) or every grid task. ``--muscle-profile`` sets the arm's ``muscle_profile`` for
+the plant that makes the data and references and the plant of every run; a profile other than
+the preset's labels the lines' controller ``<controller>@<profile>_profile`` (their own table
+rows) and records ``plant_overrides``.
 
     PYTHONPATH=python python3 benchmarks/bench_control.py --quick
     PYTHONPATH=python python3 benchmarks/bench_control.py --system grid --seeds 0 1 \
         --scenarios nominal tip_load
+    PYTHONPATH=python python3 benchmarks/bench_control.py --seeds 0 1 --tasks C S U \
+        --scenarios nominal input_bias --controllers kinematic_sensor_noise --muscle-profile current
 """
 
 from __future__ import annotations
@@ -47,6 +52,20 @@ def machine() -> str:
     return f"{platform.machine()} {os.cpu_count()} cores, load {load:.1f}"
 
 
+def plant_overrides(system: str, muscle_profile: str | None) -> tuple[dict, str]:
+    """The plant's config overrides of the flags and the controller label suffix of their lines
+    ("" when the plant is the suite's own)."""
+    if muscle_profile is None:
+        return {}, ""
+    if system != "arm":
+        raise SystemExit("--muscle-profile: only the arm has muscles; drop it with --system grid")
+    import softkoop.rod as rod
+
+    if muscle_profile == rod.soft_arm().config["muscle_profile"]:
+        return {"muscle_profile": muscle_profile}, ""
+    return {"muscle_profile": muscle_profile}, f"@{muscle_profile}_profile"
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="seeds 0-1, the tip only (arm)")
@@ -67,6 +86,12 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--w-d", type=float, default=1e-4, help="disturbance random-walk variance (scaled²)"
     )
+    ap.add_argument(
+        "--muscle-profile",
+        choices=["material", "current"],
+        default=None,
+        help="the arm's muscle_profile (data, references and plant; default: the preset's)",
+    )
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--out", type=Path, default=HERE / "results" / "control.jsonl")
     ap.add_argument("--page", type=Path, default=HERE / "results" / "control.md")
@@ -76,6 +101,16 @@ def main(argv=None) -> int:
         if args.system == "arm":
             args.tasks = ["tip"]
     from _record import commit as git_commit  # benchmarks/ is the script's directory
+
+    overrides, label = plant_overrides(args.system, args.muscle_profile)
+    stamp = {"commit": git_commit(), "machine": machine()}
+    if overrides:
+        stamp["plant_overrides"] = overrides
+
+    def labelled(r: dict) -> dict:
+        if label and not r["controller"].endswith(label):
+            r["controller"] += label
+        return r
 
     cfg = SuiteConfig(
         system=args.system,
@@ -91,13 +126,15 @@ def main(argv=None) -> int:
             args.system, n_train=args.n_train, w_d=args.w_d
         ),
         threads=args.threads,
+        plant_overrides=overrides,
     )
     new_lines = run_suite(
         cfg,
-        stamp={"commit": git_commit(), "machine": machine()},
-        on_line=lambda r: print(json.dumps(r), flush=True),
+        stamp=stamp,
+        on_line=lambda r: print(json.dumps(labelled(r)), flush=True),
         log=lambda s: print(s, file=sys.stderr),
     )
+    new_lines = [labelled(r) for r in new_lines]
     args.out.parent.mkdir(parents=True, exist_ok=True)
     with open(args.out, "a") as fh:
         for r in new_lines:

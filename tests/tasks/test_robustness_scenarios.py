@@ -39,6 +39,22 @@ def test_grid_load_pushes_the_top_middle_node_along_plus_y():
     assert abs(rest[k, 0] - 0.5 * (rest[:, 0].min() + rest[:, 0].max())) < 1e-9  # the middle
 
 
+def test_plant_overrides_change_the_plant_and_name_unknown_entries():
+    base = plant_model("arm")
+    cur = plant_model("arm", overrides={"muscle_profile": "current"}, mismatch=True)
+    assert base.config["muscle_profile"] == "material" and cur.config["muscle_profile"] == "current"
+    assert cur.config["youngs_modulus"] == pytest.approx(1.2 * base.config["youngs_modulus"])
+    # the profile changes the response once the arm has stretched and the inputs change
+    a, b = base.simulator(), plant_model("arm", overrides={"muscle_profile": "current"}).simulator()
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        u = rng.uniform(-0.5, 0.5, base.n_inputs)
+        ya, yb = np.asarray(a.step_sample(u)), np.asarray(b.step_sample(u))
+    assert np.abs(ya - yb).max() > 1e-6
+    with pytest.raises(ValueError, match="overrides: unknown arm config entries \\['muscle'\\]"):
+        plant_model("arm", overrides={"muscle": "current"})
+
+
 def test_mismatch_and_bad_arguments():
     base, mis = plant_model("arm"), plant_model("arm", mismatch=True)
     assert mis.config["youngs_modulus"] == pytest.approx(1.2 * base.config["youngs_modulus"])

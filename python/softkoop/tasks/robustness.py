@@ -21,7 +21,7 @@ and, on the grid, rmse_percent_of_edge.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
@@ -65,7 +65,9 @@ class SuiteConfig:
     duration_s / step_s : run length and the scenario's step [s]; final_window_s : the window
     of worst_rmse_m [s]; load_n : the tip_load force [N] (default: the arm 2, the grid 0.5);
     identification : the data and model (default :meth:`IdentificationSettings.for_system`);
-    threads : simulation threads of data and references.
+    threads : simulation threads of data and references; plant_overrides : config entries of
+    the plant's preset (e.g. the arm's ``{"muscle_profile": "current"}``) for the plant that
+    makes the data and references and the plant of every run alike (empty: the suite's plant).
     """
 
     system: str = "arm"
@@ -79,6 +81,7 @@ class SuiteConfig:
     load_n: float | None = None
     identification: IdentificationSettings | None = None
     threads: int = 2
+    plant_overrides: dict = field(default_factory=dict)
 
     def __post_init__(self):
         known = {"arm": ARM_TASKS, "grid": GRID_TASKS}
@@ -239,7 +242,7 @@ def run_suite(
     lines = []
     ref_cache: dict = {}
     for seed in cfg.seeds:
-        model = plant_model(cfg.system)
+        model = plant_model(cfg.system, overrides=cfg.plant_overrides)
         t0 = time.perf_counter()
         data = identification_data(model, seed, ident, cfg.threads)
         fits = {"batch": identify_model(data, ident)}
@@ -251,7 +254,9 @@ def run_suite(
         for option in cfg.controllers:
             for task in cfg.tasks:
                 for scen in cfg.scenarios:
-                    plant = plant_model(cfg.system, mismatch=(scen == "mismatch"))
+                    plant = plant_model(
+                        cfg.system, mismatch=(scen == "mismatch"), overrides=cfg.plant_overrides
+                    )
                     fit, run_data = fits["batch"], data
                     if option == "pod_modes":  # one POD model per seed, not one per run
                         if "pod" not in fits:

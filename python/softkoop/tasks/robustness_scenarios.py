@@ -36,9 +36,13 @@ SCENARIOS = ("nominal", "input_bias", "tip_load", "noise", "mismatch")
 step_scenarios = ("input_bias", "tip_load")  # the scenarios with a step (recovery is measured)
 
 
-def plant_model(system: str = "arm", *, mismatch: bool = False, grid_size: int = 4):
+def plant_model(
+    system: str = "arm", *, mismatch: bool = False, grid_size: int = 4, overrides=None
+):
     """The physics plant of the suite: ``system`` "arm" (``soft_arm(torque_scale=80)``) or
-    "grid" (``grid(grid_size)``); with ``mismatch``, E +20 % and damping ×1.5."""
+    "grid" (``grid(grid_size)``); with ``mismatch``, E +20 % and damping ×1.5. ``overrides``
+    (a dict of the preset's config entries, e.g. the arm's ``muscle_profile``) change the plant
+    before the mismatch is applied; an unknown entry raises naming it."""
     import softkoop.rod as rod
 
     if system == "arm":
@@ -47,6 +51,14 @@ def plant_model(system: str = "arm", *, mismatch: bool = False, grid_size: int =
         base = rod.grid(int(grid_size))
     else:
         raise ValueError(f"system: expected 'arm' or 'grid', got {system!r}")
+    if overrides:
+        unknown = sorted(set(overrides) - set(base.config))
+        if unknown:
+            raise ValueError(
+                f"overrides: unknown {system} config entries {unknown}; known: "
+                f"{sorted(base.config)}"
+            )
+        base = base.with_overrides(**overrides)
     return mismatched(base) if mismatch else base
 
 
