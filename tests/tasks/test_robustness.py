@@ -84,3 +84,35 @@ def test_a_controller_that_cannot_be_built_is_a_recorded_line(monkeypatch):
     (line,) = run_suite(cfg)
     assert line["worst_rmse_m"] is None and "not detectable" in line["error"]
     assert line["error"].startswith("controller: ValueError")
+
+
+def test_path_options_of_the_same_rounds_share_one_identification(monkeypatch):
+    from types import SimpleNamespace
+
+    from softkoop.tasks import robustness
+
+    calls, built = [], []
+
+    def fake_path(fit, model, data, reference, seed, *, option, progress):
+        calls.append(option)
+        return data, SimpleNamespace(model=None, reached_alpha=1.0, steps=[]), None
+
+    def refuse(*a, option, **k):
+        built.append(option)
+        raise ValueError("not built in this test")
+
+    monkeypatch.setattr(robustness, "path_local_data", fake_path)
+    monkeypatch.setattr(robustness, "path_controller", refuse)
+    cfg = SuiteConfig(
+        tasks=("C",),
+        scenarios=("nominal",),
+        seeds=(0,),
+        controllers=("kinematic_path_qramp", "kinematic_path_qramp_direct"),
+        duration_s=0.2,
+        step_s=0.1,
+        identification=IdentificationSettings(n_train=4, n_steps=100, hold_s=0.2),
+    )
+    lines = run_suite(cfg)
+    assert calls == ["kinematic_path_qramp"]  # one build for both task runs
+    assert built == ["kinematic_path_qramp", "kinematic_path_qramp_direct"]
+    assert [r["controller"] for r in lines] == list(cfg.controllers)

@@ -102,6 +102,22 @@ def test_kinematic_path_controller_approaches_through_the_via_shape():
     assert u.shape == (arm.n_inputs,) and np.abs(u).max() <= 1.0
 
 
+def test_the_direct_path_option_ramps_from_rest_along_q_without_the_via_hold(small_arm_fit):
+    from softkoop.tasks.robustness_models import PATH_IDENTIFICATION_OF, path_controller
+
+    arm, data, fit = small_arm_fit
+    Y = data[0]
+    ref, via = Y[1][-1], Y[1][40]
+    option = "kinematic_path_qramp_direct"
+    assert PATH_IDENTIFICATION_OF[option] == "kinematic_path_qramp"  # the same rounds
+    ctrl = path_controller(fit, data, rod_model=arm, reference=ref, via=via, option=option)
+    assert ctrl.via is None and ctrl.ramp == "kinematic"
+    np.testing.assert_allclose(ctrl.reference_at(ctrl.ramp_steps - 1), ref)
+    half = ctrl.reference_at(ctrl.ramp_steps // 2 - 1)  # the midpoint in q, not in positions
+    q_rest, q_ref = ctrl.chains.encode(ctrl.rest), ctrl.chains.encode(ref)
+    np.testing.assert_allclose(ctrl.chains.encode(half), 0.5 * (q_rest + q_ref), atol=1e-9)
+
+
 def test_path_local_data_warns_when_it_falls_back_to_the_open_loop_data(monkeypatch):
     import softkoop.path_identification as pid
     from softkoop.tasks.robustness_models import path_local_data

@@ -33,6 +33,7 @@ from softkoop.tasks.robustness_metrics import (
 )
 from softkoop.tasks.robustness_models import (
     CONTROLLERS,
+    PATH_IDENTIFICATION_OF,
     PATH_OPTIONS,
     IdentificationSettings,
     adapt_figures,
@@ -270,7 +271,8 @@ def run_suite(
                             fits[task] = (identify_model(local, ident), local)
                         fit, run_data = fits[task]
                     elif option in PATH_OPTIONS:  # model-only: rounds along a path
-                        if (option, task) not in fits:
+                        path_of = PATH_IDENTIFICATION_OF.get(option, option)  # shared rounds
+                        if (path_of, task) not in fits:
                             tic = time.perf_counter()
                             local, res, via = path_local_data(
                                 fit,
@@ -278,20 +280,20 @@ def run_suite(
                                 data,
                                 refs.reference[task],
                                 seed,
-                                option=option,
+                                option=path_of,
                                 progress=log,
                             )
-                            fits[(option, task)] = (local, res, via, time.perf_counter() - tic)
-                        run_data = fits[(option, task)][0]
+                            fits[(path_of, task)] = (local, res, via, time.perf_counter() - tic)
+                        run_data = fits[(path_of, task)][0]
                     try:
                         if option in PATH_OPTIONS:
-                            path_res = fits[(option, task)][1]
+                            path_res = fits[(path_of, task)][1]
                             ctrl = path_controller(
                                 fit,
                                 run_data,
                                 rod_model=model,
                                 reference=refs.reference[task],
-                                via=fits[(option, task)][2],
+                                via=fits[(path_of, task)][2],
                                 option=option,
                                 model=path_res.model if option != "kinematic_path" else None,
                             )
@@ -330,7 +332,7 @@ def run_suite(
                     )
                     rec = {"system": cfg.system, "controller": option, "w_d": ident.w_d, **rec}
                     if option in PATH_OPTIONS:
-                        _, res, _, build_s = fits[(option, task)]
+                        _, res, _, build_s = fits[(path_of, task)]
                         rec["path_reached_alpha"] = res.reached_alpha
                         rec["path_steps"] = len(res.steps)
                         rec["path_build_s"] = build_s

@@ -53,7 +53,9 @@ __all__ = [
 # "kinematic_path_prior": the same with each refit centred on the last accepted step's model
 # (softkoop.prior_centred_fit, precision PATH_PRIOR_WEIGHT per pair) instead of the ridge;
 # "kinematic_path_qramp": kinematic_path whose runs (and task run) ramp from rest along the
-# kinematic coordinates instead of the positions (softkoop.path_approach.PathApproach ramp).
+# kinematic coordinates instead of the positions (softkoop.path_approach.PathApproach ramp);
+# "kinematic_path_qramp_direct": the same identification, the task run ramped straight from rest
+# to the reference along q (no hold of the path's last shape first).
 CONTROLLERS = (
     "model_only",
     "input_bias_model",
@@ -73,6 +75,7 @@ CONTROLLERS = (
     "kinematic_local_velocity",
     "kinematic_path_prior",
     "kinematic_path_qramp",
+    "kinematic_path_qramp_direct",
 )
 
 PATH_RIDGE = 1e-6  # the local model's ridge: a few short windows for many lifted states
@@ -80,7 +83,14 @@ PATH_RIDGE = 1e-6  # the local model's ridge: a few short windows for many lifte
 # windows: a direction with less than 1 % of the variance of the regressors it combines (the
 # inputs off the feedback, excited only by the ±0.02 dither) keeps the last accepted model
 PATH_PRIOR_WEIGHT = 1e-2
-PATH_OPTIONS = ("kinematic_path", "kinematic_path_prior", "kinematic_path_qramp")
+PATH_OPTIONS = (
+    "kinematic_path",
+    "kinematic_path_prior",
+    "kinematic_path_qramp",
+    "kinematic_path_qramp_direct",
+)
+# the options whose path identification is another option's (same rounds, another task run)
+PATH_IDENTIFICATION_OF = {"kinematic_path_qramp_direct": "kinematic_path_qramp"}
 
 
 @dataclass(frozen=True)
@@ -521,14 +531,15 @@ def path_controller(fit, data, *, rod_model, reference, via, option="kinematic_p
         ctrl.chains,
         rest_outputs(rod_model),
         reference,
-        via=via,
+        via=None if option == "kinematic_path_qramp_direct" else via,
         ramp=_approach_ramp(option),
     )
 
 
 def _approach_ramp(option: str) -> str:
     """The ramp from rest of a path option's runs (:class:`softkoop.path_approach.PathApproach`)."""
-    return "kinematic" if option == "kinematic_path_qramp" else "positions"
+    qramp = ("kinematic_path_qramp", "kinematic_path_qramp_direct")
+    return "kinematic" if option in qramp else "positions"
 
 
 def adapt_figures(ctrl) -> dict:
