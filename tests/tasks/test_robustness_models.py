@@ -116,6 +116,13 @@ def test_the_direct_path_option_ramps_from_rest_along_q_without_the_via_hold(sma
     half = ctrl.reference_at(ctrl.ramp_steps // 2 - 1)  # the midpoint in q, not in positions
     q_rest, q_ref = ctrl.chains.encode(ctrl.rest), ctrl.chains.encode(ref)
     np.testing.assert_allclose(ctrl.chains.encode(half), 0.5 * (q_rest + q_ref), atol=1e-9)
+    assert ctrl.controller.noise is None
+    # the same task run learning the sensor noise as kinematic_sensor_noise does
+    option = "kinematic_path_qramp_direct_noise"
+    assert PATH_IDENTIFICATION_OF[option] == "kinematic_path_qramp"
+    noisy = path_controller(fit, data, rod_model=arm, reference=ref, via=via, option=option)
+    assert noisy.via is None and noisy.ramp == "kinematic"
+    assert noisy.controller.noise_model == "positions" and noisy.controller.noise.order == 3
 
 
 def test_path_local_data_warns_when_it_falls_back_to_the_open_loop_data(monkeypatch):

@@ -55,7 +55,9 @@ __all__ = [
 # "kinematic_path_qramp": kinematic_path whose runs (and task run) ramp from rest along the
 # kinematic coordinates instead of the positions (softkoop.path_approach.PathApproach ramp);
 # "kinematic_path_qramp_direct": the same identification, the task run ramped straight from rest
-# to the reference along q (no hold of the path's last shape first).
+# to the reference along q (no hold of the path's last shape first);
+# "kinematic_path_qramp_direct_noise": that task run learning the sensor noise online as
+# kinematic_sensor_noise does.
 CONTROLLERS = (
     "model_only",
     "input_bias_model",
@@ -76,6 +78,7 @@ CONTROLLERS = (
     "kinematic_path_prior",
     "kinematic_path_qramp",
     "kinematic_path_qramp_direct",
+    "kinematic_path_qramp_direct_noise",
 )
 
 PATH_RIDGE = 1e-6  # the local model's ridge: a few short windows for many lifted states
@@ -88,9 +91,14 @@ PATH_OPTIONS = (
     "kinematic_path_prior",
     "kinematic_path_qramp",
     "kinematic_path_qramp_direct",
+    "kinematic_path_qramp_direct_noise",
 )
 # the options whose path identification is another option's (same rounds, another task run)
-PATH_IDENTIFICATION_OF = {"kinematic_path_qramp_direct": "kinematic_path_qramp"}
+PATH_IDENTIFICATION_OF = {
+    "kinematic_path_qramp_direct": "kinematic_path_qramp",
+    "kinematic_path_qramp_direct_noise": "kinematic_path_qramp",
+}
+_DIRECT_PATH_OPTIONS = ("kinematic_path_qramp_direct", "kinematic_path_qramp_direct_noise")
 
 
 @dataclass(frozen=True)
@@ -215,7 +223,7 @@ def _noise_settings(option: str) -> dict:
     windows of 100."""
     if option == "kinematic_noise":
         return dict(noise_window=100)
-    if option == "kinematic_sensor_noise":
+    if option in ("kinematic_sensor_noise", "kinematic_path_qramp_direct_noise"):
         return dict(noise_window=100, noise_model="positions", noise_order=3)
     return {}
 
@@ -531,15 +539,14 @@ def path_controller(fit, data, *, rod_model, reference, via, option="kinematic_p
         ctrl.chains,
         rest_outputs(rod_model),
         reference,
-        via=None if option == "kinematic_path_qramp_direct" else via,
+        via=None if option in _DIRECT_PATH_OPTIONS else via,
         ramp=_approach_ramp(option),
     )
 
 
 def _approach_ramp(option: str) -> str:
     """The ramp from rest of a path option's runs (:class:`softkoop.path_approach.PathApproach`)."""
-    qramp = ("kinematic_path_qramp", "kinematic_path_qramp_direct")
-    return "kinematic" if option in qramp else "positions"
+    return "kinematic" if option in ("kinematic_path_qramp", *_DIRECT_PATH_OPTIONS) else "positions"
 
 
 def adapt_figures(ctrl) -> dict:
