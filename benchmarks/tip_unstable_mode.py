@@ -27,10 +27,10 @@ import warnings
 import numpy as np
 
 from softkoop.kinematics import KinematicChains
+from softkoop.tasks.out_of_plane_growth import out_of_plane_growth
 from softkoop.tasks.robustness_models import IdentificationSettings, identification_data
 from softkoop.tasks.robustness_references import TIP_TARGET, arm_references
 from softkoop.tasks.robustness_scenarios import plant_model
-from softkoop.tasks.out_of_plane_growth import out_of_plane_growth
 from softkoop.tasks.stable_tip import stable_tip_reference
 
 

@@ -70,7 +70,12 @@ def test_the_muscle_profile_flag_reaches_the_plant_and_labels_the_lines(tmp_path
 
     def fake_run_suite(cfg, *, stamp, on_line, log):
         got["cfg"], got["stamp"] = cfg, stamp
-        rec = {"controller": "kinematic_sensor_noise", "task": "C", "scenario": "nominal", "seed": 0}
+        rec = {
+            "controller": "kinematic_sensor_noise",
+            "task": "C",
+            "scenario": "nominal",
+            "seed": 0,
+        }
         rec.update(worst_rmse_m=0.004, time_to_1cm_s=None, recovery_s=None, qp_failures=0)
         rec.update(ctrl_ms_median=0.5, ctrl_ms_max=2.0, ctrl_ms_p99=1.0, **stamp)
         on_line(rec)

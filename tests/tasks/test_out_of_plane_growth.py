@@ -21,9 +21,7 @@ def test_a_small_bend_decays_and_the_suite_tip_loop_grows(arm):
     assert g.growth_per_s < 0
     # the equilibrium is the planar statics' one, in the x–z plane
     assert np.abs(g.positions[:, 1]).max() < 1e-9
-    np.testing.assert_allclose(
-        g.positions[-1, [0, 2]], st.nodes(small)[-1], atol=5e-3
-    )
+    np.testing.assert_allclose(g.positions[-1, [0, 2]], st.nodes(small)[-1], atol=5e-3)
     # a strong loop through the set point region grows out of its plane (it whirls)
     loop = np.full(st.n_control_points, 0.9)
     assert out_of_plane_growth(arm, loop).growth_per_s > 1.0

@@ -36,9 +36,7 @@ SCENARIOS = ("nominal", "input_bias", "tip_load", "noise", "mismatch")
 step_scenarios = ("input_bias", "tip_load")  # the scenarios with a step (recovery is measured)
 
 
-def plant_model(
-    system: str = "arm", *, mismatch: bool = False, grid_size: int = 4, overrides=None
-):
+def plant_model(system: str = "arm", *, mismatch: bool = False, grid_size: int = 4, overrides=None):
     """The physics plant of the suite: ``system`` "arm" (``soft_arm(torque_scale=80)``) or
     "grid" (``grid(grid_size)``); with ``mismatch``, E +20 % and damping ×1.5. ``overrides``
     (a dict of the preset's config entries, e.g. the arm's ``muscle_profile``) change the plant
