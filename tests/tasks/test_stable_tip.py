@@ -103,3 +103,23 @@ def test_the_suite_tracks_a_stable_tip_reference_when_there_is_one(arm, monkeypa
     np.testing.assert_array_equal(out.reference["tip"], held.reference)
     np.testing.assert_array_equal(out.shot_inputs["tip"], held.inputs)
     assert out.stability["tip"] is held
+
+
+def test_the_suite_tracks_the_slowest_unstable_reference_when_none_is_stable(arm, monkeypatch):
+    import softkoop.tasks.robustness_references as refs
+    from softkoop.tasks.stable_tip import StableTipReference
+
+    held = StableTipReference(
+        reference=np.linspace(0.0, 1.0, arm.n_outputs),
+        inputs=np.full(arm.n_inputs, 0.2),
+        stable=False,
+        tip_error_m=0.5,
+        drift_m=0.2,
+        n_candidates=3,
+        n_stable=0,
+        growth_per_s=4.8,
+    )
+    monkeypatch.setattr(refs, "stable_tip_reference", lambda *a, **k: held)
+    out = refs.arm_references(arm, ("tip",), seed=0, threads=1)
+    np.testing.assert_array_equal(out.reference["tip"], held.reference)
+    np.testing.assert_array_equal(out.shot_inputs["tip"], held.inputs)
