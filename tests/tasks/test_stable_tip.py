@@ -85,41 +85,31 @@ def test_bad_arguments_name_themselves(arm):
         stable_tip_reference(arm, [0.0, 0.0, 2.0], seeds=(0,), n_starts=3)
 
 
-def test_the_suite_tracks_a_stable_tip_reference_when_there_is_one(arm, monkeypatch):
+def _suite_tip_reference(arm, monkeypatch, held):
+    """The suite's tip reference and shot inputs when the selection returns ``held``."""
     import softkoop.tasks.robustness_references as refs
-    from softkoop.tasks.stable_tip import StableTipReference
 
-    held = StableTipReference(
-        reference=np.arange(arm.n_outputs, dtype=float),
-        inputs=np.full(arm.n_inputs, 0.1),
-        stable=True,
-        tip_error_m=1e-4,
-        drift_m=1e-6,
-        n_candidates=3,
-        n_stable=1,
-    )
     monkeypatch.setattr(refs, "stable_tip_reference", lambda *a, **k: held)
     out = refs.arm_references(arm, ("tip",), seed=0, threads=1)
-    np.testing.assert_array_equal(out.reference["tip"], held.reference)
-    np.testing.assert_array_equal(out.shot_inputs["tip"], held.inputs)
     assert out.stability["tip"] is held
+    return out.reference["tip"], out.shot_inputs["tip"]
 
 
-def test_the_suite_tracks_the_slowest_unstable_reference_when_none_is_stable(arm, monkeypatch):
-    import softkoop.tasks.robustness_references as refs
+@pytest.mark.parametrize("stable", [True, False])
+def test_the_suite_tracks_the_chosen_tip_reference_stable_or_slowest(arm, monkeypatch, stable):
+    # a stable reference when there is one, else the slowest-growing unstable one: both are used
     from softkoop.tasks.stable_tip import StableTipReference
 
     held = StableTipReference(
         reference=np.linspace(0.0, 1.0, arm.n_outputs),
-        inputs=np.full(arm.n_inputs, 0.2),
-        stable=False,
-        tip_error_m=0.5,
-        drift_m=0.2,
+        inputs=np.full(arm.n_inputs, 0.1),
+        stable=stable,
+        tip_error_m=1e-4 if stable else 0.5,
+        drift_m=1e-6 if stable else 0.2,
         n_candidates=3,
-        n_stable=0,
-        growth_per_s=4.8,
+        n_stable=int(stable),
+        growth_per_s=-1.0 if stable else 4.8,
     )
-    monkeypatch.setattr(refs, "stable_tip_reference", lambda *a, **k: held)
-    out = refs.arm_references(arm, ("tip",), seed=0, threads=1)
-    np.testing.assert_array_equal(out.reference["tip"], held.reference)
-    np.testing.assert_array_equal(out.shot_inputs["tip"], held.inputs)
+    reference, inputs = _suite_tip_reference(arm, monkeypatch, held)
+    np.testing.assert_array_equal(reference, held.reference)
+    np.testing.assert_array_equal(inputs, held.inputs)
