@@ -21,7 +21,7 @@ and, on the grid, rmse_percent_of_edge.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
@@ -33,6 +33,7 @@ from softkoop.tasks.robustness_metrics import (
 )
 from softkoop.tasks.robustness_models import (
     CONTROLLERS,
+    PATH_IDENTIFICATION_OF,
     PATH_OPTIONS,
     IdentificationSettings,
     adapt_figures,
@@ -65,7 +66,9 @@ class SuiteConfig:
     duration_s / step_s : run length and the scenario's step [s]; final_window_s : the window
     of worst_rmse_m [s]; load_n : the tip_load force [N] (default: the arm 2, the grid 0.5);
     identification : the data and model (default :meth:`IdentificationSettings.for_system`);
-    threads : simulation threads of data and references.
+    threads : simulation threads of data and references; plant_overrides : config entries of
+    the plant's preset (e.g. the arm's ``{"muscle_profile": "current"}``) for the plant that
+    makes the data and references and the plant of every run alike (empty: the suite's plant).
     """
 
     system: str = "arm"
@@ -79,6 +82,7 @@ class SuiteConfig:
     load_n: float | None = None
     identification: IdentificationSettings | None = None
     threads: int = 2
+    plant_overrides: dict = field(default_factory=dict)
 
     def __post_init__(self):
         known = {"arm": ARM_TASKS, "grid": GRID_TASKS}
@@ -239,7 +243,7 @@ def run_suite(
     lines = []
     ref_cache: dict = {}
     for seed in cfg.seeds:
-        model = plant_model(cfg.system)
+        model = plant_model(cfg.system, overrides=cfg.plant_overrides)
         t0 = time.perf_counter()
         data = identification_data(model, seed, ident, cfg.threads)
         fits = {"batch": identify_model(data, ident)}
@@ -251,7 +255,9 @@ def run_suite(
         for option in cfg.controllers:
             for task in cfg.tasks:
                 for scen in cfg.scenarios:
-                    plant = plant_model(cfg.system, mismatch=(scen == "mismatch"))
+                    plant = plant_model(
+                        cfg.system, mismatch=(scen == "mismatch"), overrides=cfg.plant_overrides
+                    )
                     fit, run_data = fits["batch"], data
                     if option == "pod_modes":  # one POD model per seed, not one per run
                         if "pod" not in fits:
@@ -265,7 +271,8 @@ def run_suite(
                             fits[task] = (identify_model(local, ident), local)
                         fit, run_data = fits[task]
                     elif option in PATH_OPTIONS:  # model-only: rounds along a path
-                        if (option, task) not in fits:
+                        path_of = PATH_IDENTIFICATION_OF.get(option, option)  # shared rounds
+                        if (path_of, task) not in fits:
                             tic = time.perf_counter()
                             local, res, via = path_local_data(
                                 fit,
@@ -273,20 +280,20 @@ def run_suite(
                                 data,
                                 refs.reference[task],
                                 seed,
-                                option=option,
+                                option=path_of,
                                 progress=log,
                             )
-                            fits[(option, task)] = (local, res, via, time.perf_counter() - tic)
-                        run_data = fits[(option, task)][0]
+                            fits[(path_of, task)] = (local, res, via, time.perf_counter() - tic)
+                        run_data = fits[(path_of, task)][0]
                     try:
                         if option in PATH_OPTIONS:
-                            path_res = fits[(option, task)][1]
+                            path_res = fits[(path_of, task)][1]
                             ctrl = path_controller(
                                 fit,
                                 run_data,
                                 rod_model=model,
                                 reference=refs.reference[task],
-                                via=fits[(option, task)][2],
+                                via=fits[(path_of, task)][2],
                                 option=option,
                                 model=path_res.model if option != "kinematic_path" else None,
                             )
@@ -325,7 +332,7 @@ def run_suite(
                     )
                     rec = {"system": cfg.system, "controller": option, "w_d": ident.w_d, **rec}
                     if option in PATH_OPTIONS:
-                        _, res, _, build_s = fits[(option, task)]
+                        _, res, _, build_s = fits[(path_of, task)]
                         rec["path_reached_alpha"] = res.reached_alpha
                         rec["path_steps"] = len(res.steps)
                         rec["path_build_s"] = build_s

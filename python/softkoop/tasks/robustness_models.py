@@ -54,7 +54,11 @@ __all__ = [
 # "kinematic_path_prior": the same with each refit centred on the last accepted step's model
 # (softkoop.prior_centred_fit, precision PATH_PRIOR_WEIGHT per pair) instead of the ridge;
 # "kinematic_path_qramp": kinematic_path whose runs (and task run) ramp from rest along the
-# kinematic coordinates instead of the positions (softkoop.path_approach.PathApproach ramp).
+# kinematic coordinates instead of the positions (softkoop.path_approach.PathApproach ramp);
+# "kinematic_path_qramp_direct": the same identification, the task run ramped straight from rest
+# to the reference along q (no hold of the path's last shape first);
+# "kinematic_path_qramp_direct_noise": that task run learning the sensor noise online as
+# kinematic_sensor_noise does.
 # "kinematic_bilinear": kinematic_sensor_noise on a bilinear model over q
 # (softkoop.bilinear_offset_free, :func:`bilinear_controller`); "kinematic_bilinear_current":
 # the same with the inputs multiplying the current coordinates only (bilinear_terms="current").
@@ -79,6 +83,8 @@ CONTROLLERS = (
     "kinematic_path_qramp",
     "kinematic_bilinear",
     "kinematic_bilinear_current",
+    "kinematic_path_qramp_direct",
+    "kinematic_path_qramp_direct_noise",
 )
 
 PATH_RIDGE = 1e-6  # the local model's ridge: a few short windows for many lifted states
@@ -86,7 +92,19 @@ PATH_RIDGE = 1e-6  # the local model's ridge: a few short windows for many lifte
 # windows: a direction with less than 1 % of the variance of the regressors it combines (the
 # inputs off the feedback, excited only by the ±0.02 dither) keeps the last accepted model
 PATH_PRIOR_WEIGHT = 1e-2
-PATH_OPTIONS = ("kinematic_path", "kinematic_path_prior", "kinematic_path_qramp")
+PATH_OPTIONS = (
+    "kinematic_path",
+    "kinematic_path_prior",
+    "kinematic_path_qramp",
+    "kinematic_path_qramp_direct",
+    "kinematic_path_qramp_direct_noise",
+)
+# the options whose path identification is another option's (same rounds, another task run)
+PATH_IDENTIFICATION_OF = {
+    "kinematic_path_qramp_direct": "kinematic_path_qramp",
+    "kinematic_path_qramp_direct_noise": "kinematic_path_qramp",
+}
+_DIRECT_PATH_OPTIONS = ("kinematic_path_qramp_direct", "kinematic_path_qramp_direct_noise")
 
 
 @dataclass(frozen=True)
@@ -211,7 +229,7 @@ def _noise_settings(option: str) -> dict:
     windows of 100."""
     if option == "kinematic_noise":
         return dict(noise_window=100)
-    if option == "kinematic_sensor_noise":
+    if option in ("kinematic_sensor_noise", "kinematic_path_qramp_direct_noise"):
         return dict(noise_window=100, noise_model="positions", noise_order=3)
     return {}
 
@@ -572,14 +590,14 @@ def path_controller(fit, data, *, rod_model, reference, via, option="kinematic_p
         ctrl.chains,
         rest_outputs(rod_model),
         reference,
-        via=via,
+        via=None if option in _DIRECT_PATH_OPTIONS else via,
         ramp=_approach_ramp(option),
     )
 
 
 def _approach_ramp(option: str) -> str:
     """The ramp from rest of a path option's runs (:class:`softkoop.path_approach.PathApproach`)."""
-    return "kinematic" if option == "kinematic_path_qramp" else "positions"
+    return "kinematic" if option in ("kinematic_path_qramp", *_DIRECT_PATH_OPTIONS) else "positions"
 
 
 def adapt_figures(ctrl) -> dict:
