@@ -212,7 +212,7 @@ class BilinearOffsetFreeMPC:
         m variables and the box (an integrating mode raises LinAlgError: the null-space
         form is used instead)."""
         from softkoop.control import DenseQP
-        from softkoop.target import SteadyTarget
+        from softkoop.target import REACHABLE_TOL_M, SteadyTarget
 
         kf, md = self.estimator, self.model
         f, fx, m = kf.free, kf.fixed, self.n_inputs
@@ -249,13 +249,12 @@ class BilinearOffsetFreeMPC:
         y = md.y_scaler.inverse_transform(K @ us + y0)
         err = np.abs(y - r)[self._tracked]
         residual = float(err.max()) if err.size else 0.0
-        tol = 1e-4  # the reachability tolerance of softkoop.target.TargetCalculator [m]
         return SteadyTarget(
             z=z,
             u=md.u_scaler.inverse_transform(us),
             u_scaled=us,
             y=y,
-            reachable=bool(sol.solved and residual <= tol),
+            reachable=bool(sol.solved and residual <= REACHABLE_TOL_M),
             residual_m=residual,
             status=sol.status,
         )

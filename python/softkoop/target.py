@@ -27,7 +27,9 @@ import numpy as np
 
 from softkoop._validation import as_array, positive_float
 
-__all__ = ["SteadyTarget", "TargetCalculator", "invariant_coordinates"]
+__all__ = ["REACHABLE_TOL_M", "SteadyTarget", "TargetCalculator", "invariant_coordinates"]
+
+REACHABLE_TOL_M = 1e-4  # default reachability tolerance per weighted output channel [m]
 
 
 def model_matrices(model):
@@ -114,7 +116,7 @@ class TargetCalculator:
         epsilon: float = 1e-6,
         u_min=None,
         u_max=None,
-        tol: float = 1e-4,
+        tol: float = REACHABLE_TOL_M,
     ):
         from softkoop.control import DenseQP, _weight
 

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from softkoop._validation import positive_float, positive_int
+from softkoop.tasks.robustness_scenarios import take_over_state
 
 __all__ = ["OutOfPlaneGrowth", "out_of_plane_growth"]
 
@@ -46,15 +47,6 @@ class OutOfPlaneGrowth:
     growth_per_s: float
     sign_changes: int
     positions: np.ndarray
-
-
-def _hand_over(src, dst, n_rods: int) -> None:
-    """Copy the running state of simulator ``src`` into ``dst`` (every rod)."""
-    old, new = src._system, dst._system
-    for r in range(n_rods):
-        for view in ("position", "velocity", "omega", "director"):
-            getattr(new, view)(r)[...] = getattr(old, view)(r)
-    new.time = old.time
 
 
 def out_of_plane_growth(
@@ -114,7 +106,7 @@ def out_of_plane_growth(
     P0 = y.reshape(-1, 3)
     sim = model.simulator()
     sim.reset()
-    _hand_over(damped, sim, model.n_rods)
+    take_over_state(sim._system, damped._system, model.n_rods)
     kick = np.r_[np.ones(m - v.size), np.zeros(v.size)]  # the normal muscles: out of the plane
     dev, side = [], []
     for k in range(n_max):

@@ -29,6 +29,7 @@ __all__ = [
     "run_loop",
     "step_scenarios",
     "switch_to_loaded",
+    "take_over_state",
 ]
 
 ARM_TASKS = ("tip", "C", "S", "U")
@@ -105,12 +106,17 @@ def switch_to_loaded(sim, plant, force: float) -> None:
     from softkoop.rod.model import RodModel
 
     loaded = RodModel(plant.kind, loaded_config(plant, force)).system()
-    old = sim._system  # the simulator's running system (the suite's plant-side access)
-    for r in range(plant.n_rods):
-        for view in ("position", "velocity", "omega", "director"):
-            getattr(loaded, view)(r)[...] = getattr(old, view)(r)
-    loaded.time = old.time
+    take_over_state(loaded, sim._system, plant.n_rods)  # the suite's plant-side access
     sim._system = loaded
+
+
+def take_over_state(system, running, n_rods: int) -> None:
+    """Copy the kinematic state (positions, velocities, angular velocities, directors) and the
+    time of every rod of the C++ system ``running`` into ``system`` (same rods and sizes)."""
+    for r in range(n_rods):
+        for view in ("position", "velocity", "omega", "director"):
+            getattr(system, view)(r)[...] = getattr(running, view)(r)
+    system.time = running.time
 
 
 def run_loop(
