@@ -13,6 +13,7 @@
 #include "softkoop/rod/forcing.hpp"
 #include "softkoop/rod/joint.hpp"
 #include "softkoop/detail/rod_rotation_kernels.hpp"
+#include "softkoop/rod/implicit_convergence.hpp"
 #include "softkoop/rod/implicit_stage_rotation.hpp"
 
 namespace softkoop::rod {
@@ -75,7 +76,7 @@ void check_implicit_support(const RodSystem& sys) {
 }
 
 ImplicitMidpoint::ImplicitMidpoint(RodSystem& sys, const ImplicitOptions& opt)
-    : sys_(sys), opt_(opt) {
+    : sys_(sys), opt_(opt), convergence_(kEtaFloor, std::max(1, opt.max_newton)) {
   check_implicit_support(sys);
   require(opt.rtol >= 0 && opt.atol > 0,
           "implicit stepper: tolerances must be rtol >= 0, atol > 0");
@@ -105,7 +106,7 @@ ImplicitMidpoint::ImplicitMidpoint(RodSystem& sys, const ImplicitOptions& opt)
     static_cast<const AnalyticalLinearDamper&>(*d).add_decay_rates(sys.rods()[r], b.cv, b.cw,
                                                                    b.cw_e);
   }
-  for (auto* v : {&z_, &z_prev_, &r_, &dz_, &zp_, &rp_, &rm_, &rate0_, &row_weight_, &row_scale_,
+  for (auto* v : {&z_, &z_prev_, &z_prev2_, &r_, &dz_, &zp_, &rp_, &rm_, &rate0_, &row_weight_, &row_scale_,
                   &col_scale_})
     v->assign(n_, 0.0);
   // Rows of G scaled by the node mass / element inertia: W·∂G/∂z ≈ M + (h²/4)·K is then close
@@ -463,9 +464,19 @@ void ImplicitMidpoint::record_worst_residual() {
     }
 }
 
-bool ImplicitMidpoint::newton(double h) {
-  double prev = 0.0;
-  for (int it = 0; it < opt_.max_newton; ++it) {
+bool ImplicitMidpoint::newton(double h, bool fresh) {
+  // A stale factor is given up (and the attempt redone with a fresh one) once its rate predicts
+  // more iterations than a fresh Jacobian costs; a fresh one is carried on up to the cap, since
+  // the alternative, a halved step, costs a Jacobian at the new size and two steps' iterations.
+  // The sparse path's Jacobian costs mostly its factorisation: there a stale factor is allowed
+  // the cap as well.
+  const int allowance =
+      fresh || sparse_
+          ? opt_.max_newton
+          : std::min(opt_.max_newton,
+                     static_cast<int>((kColours + 1.0 + kFactorCost) / kIterationCost));
+  convergence_.start();
+  for (;;) {
     ++stats_.newton;
     residual(z_.data(), h, r_.data());
     // A non-finite residual is divergence, not convergence: its sum is tested (a NaN or inf
@@ -493,7 +504,7 @@ bool ImplicitMidpoint::newton(double h) {
     if (rotated) {
       // J ≈ T·J_build·Tᵀ: δ = T·J_build⁻¹·Tᵀ·(−r), the rotations once per step (the elements
       // turn far less within a step's iterations than between the steps a factor serves)
-      if (it == 0) update_corotation();
+      if (convergence_.iterations() == 0) update_corotation();
       corotate(dz, true);
       for (int i = 0; i < n_; ++i) dz[i] *= rs[i];
     }
@@ -501,34 +512,20 @@ bool ImplicitMidpoint::newton(double h) {
     const double* cs = col_scale_.data();
     for (int i = 0; i < n_; ++i) dz[i] *= cs[i];
     if (rotated) corotate(dz, false);
-    const double nrm = apply_update();
-    if (!std::isfinite(nrm)) {
-      record_worst_residual();
-      return false;
+    // The rate test (implicit_convergence.hpp): converged when the error the observed rate
+    // leaves is within tolerance, failed when the rate is >= 1 or predicts more iterations than
+    // the allowance; a non-finite update norm is a failure.
+    switch (convergence_.judge(apply_update(), allowance)) {
+      case NewtonConvergence::Verdict::Converged:
+        note_iterations(convergence_.iterations());
+        return true;
+      case NewtonConvergence::Verdict::Failed:
+        record_worst_residual();
+        return false;
+      case NewtonConvergence::Verdict::Continue:
+        break;
     }
-    // Modified Newton converges linearly at rate ρ: the error left after an update δ is about
-    // η·|δ| with η = ρ/(1 − ρ). The first update of a step has no ρ of its own: it uses the
-    // last step's η, relaxed towards 1 (η^0.8), as Hairer & Wanner's Radau5 does (Solving ODEs
-    // II, §IV.8), so a step whose first update already leaves an error within tolerance takes
-    // one iteration. η is floored at kEtaFloor: an update larger than 1/kEtaFloor tolerances
-    // is never accepted on an estimate. An update within tolerance that no longer contracts
-    // has reached the round-off floor.
-    const double rho = it > 0 ? nrm / prev : 0.0;
-    if (rho >= 1.0 && nrm > 1.0) {
-      record_worst_residual();
-      return false;
-    }
-    const double eta =
-        it > 0 ? (rho < 1.0 ? rho / (1.0 - rho) : 1.0) : std::pow(std::max(eta_, kEtaFloor), 0.8);
-    if (it > 0 && rho < 1.0) eta_ = eta;
-    if (rho >= 1.0 || nrm * std::max(kEtaFloor, eta) <= 1.0) {
-      note_iterations(it + 1);
-      return true;
-    }
-    prev = nrm;
   }
-  record_worst_residual();
-  return false;
 }
 
 bool ImplicitMidpoint::corotating() const {
@@ -617,6 +614,18 @@ void ImplicitMidpoint::note_iterations(int iterations) {
 }
 
 void ImplicitMidpoint::predict(double h) {
+  // The mean of the last two steps' z when both had this step's size, else the last z scaled
+  // by the step ratio. The midpoint rule neither damps nor resolves the modes far above 1/h
+  // (|R(∞)| = 1): they turn z by up to half a period per step, and a mode near the step's
+  // Nyquist rate flips sign from step to step. Against such a mode the last z is off by twice
+  // its amplitude, the mean of the last two by at most its amplitude, while both follow the
+  // resolved motion to first order (docs/implicit.md, "Predictor").
+  const bool same = h_prev_ > 0 && h_prev2_ > 0 && std::abs(h_prev_ - h) <= 1e-9 * h &&
+                    std::abs(h_prev2_ - h) <= 1e-9 * h;
+  if (same) {
+    for (int j = 0; j < n_; ++j) z_[j] = 0.5 * (z_prev_[j] + z_prev2_[j]);
+    return;
+  }
   const double s = h_prev_ > 0 ? h / h_prev_ : 0.0;
   for (int j = 0; j < n_; ++j) z_[j] = s * z_prev_[j];
 }
@@ -647,8 +656,10 @@ bool ImplicitMidpoint::attempt(double h) {
         return false;
       }
     }
-    if (newton(h)) {
+    if (newton(h, fresh)) {
       write_end_state(z_.data(), h);
+      z_prev2_.swap(z_prev_);
+      h_prev2_ = h_prev_;
       z_prev_ = z_;
       h_prev_ = h;
       return true;

@@ -34,6 +34,7 @@
 
 #include "softkoop/linalg/banded_block_lu.hpp"
 #include "softkoop/linalg/banded_lu.hpp"
+#include "softkoop/rod/implicit_convergence.hpp"
 #include "softkoop/rod/system.hpp"
 
 namespace softkoop::rod {
@@ -73,7 +74,11 @@ struct ImplicitOptions {
   bool corotated_jacobian = true;
   double rtol = 1e-9;
   double atol = 1e-6;
-  int max_newton = 8;  ///< iterations per attempt before the Jacobian is refreshed
+  /// Hard cap of the iterations of one attempt. Within it an attempt fails on its observed
+  /// contraction (rod/implicit_convergence.hpp): when it does not contract, or when the rate
+  /// predicts more iterations than the cap leaves (a reused factor: than a fresh Jacobian
+  /// costs, after which the attempt is redone with one).
+  int max_newton = 30;
   double min_dt_fraction = 1.0 / 4096.0;  ///< smallest step, as a fraction of the nominal dt
   int grow_after = 4;                     ///< accepted steps at a reduced step before it is doubled
 };
@@ -176,7 +181,8 @@ class ImplicitMidpoint {
   bool factor();
   void solve(double* b);
   bool attempt(double h);
-  bool newton(double h);
+  // the Newton iteration of one attempt; `fresh`: its factor was built for this attempt
+  bool newton(double h, bool fresh);
   void predict(double h);
   void note_iterations(int iterations);
   void equilibrate();
@@ -209,7 +215,8 @@ class ImplicitMidpoint {
   std::vector<char> fixed_;  // unknowns whose rate a constraint zeroes
   std::vector<double> free_;  // 0 on those, 1 elsewhere (the residual's multiplier)
   // rate0_: the start state's rates (v₀, ω₀), interleaved like z
-  std::vector<double> z_, z_prev_, r_, dz_, zp_, rp_, rm_, rate0_, row_weight_, row_scale_,
+  // z_prev_, z_prev2_: the last two accepted steps' z (of sizes h_prev_, h_prev2_)
+  std::vector<double> z_, z_prev_, z_prev2_, r_, dz_, zp_, rp_, rm_, rate0_, row_weight_, row_scale_,
       col_scale_;
   std::vector<double> stage_scratch_;  // place_state: ω_m and rotate_stage's scratch
   Field9 jac_director_;        // the rod's directors when the Jacobian was built
@@ -220,12 +227,13 @@ class ImplicitMidpoint {
   bool jac_valid_ = false;
   double jac_h_ = 0.0;
   double h_prev_ = 0.0;
+  double h_prev2_ = 0.0;
   double h_ = 0.0;  // current step size of the adaptive controller
   int since_shrink_ = 0;
   double last_residual_ = 0.0;
   int base_iterations_ = -1;   // iterations of the first step with the current factor
   int excess_iterations_ = 0;  // iterations beyond that since
-  double eta_ = 1.0;  // error-reduction factor ρ/(1 − ρ) of the last contracting iteration
+  NewtonConvergence convergence_;  // the rate test; keeps η across steps
   // RosenbrockW: ∂a/∂q band (for the stages' γh·A_x·r_q term), stage vectors, steps since
   // the matrix was refreshed
   linalg::BandedLU ax_;
