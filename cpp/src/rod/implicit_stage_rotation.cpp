@@ -4,10 +4,12 @@
 #include <cmath>
 
 // A copy for AVX2 + FMA chosen at load time where the baseline has neither: the loops below are
-// plain element-wise arithmetic, 4 lanes wide there instead of 2.
+// plain element-wise arithmetic, 4 lanes wide there instead of 2. The clone names the ISA level
+// (x86-64-v3: AVX2, FMA, ...), which the load-time resolver tests by CPU features; a clone named
+// by a CPU model (arch=haswell) is chosen on that model only, never on an AMD CPU.
 #if defined(__x86_64__) && defined(__linux__) && !defined(__AVX2__) && defined(__GNUC__) && \
     !defined(__clang__)
-#define SOFTKOOP_STAGE_CLONES __attribute__((target_clones("arch=haswell", "default")))
+#define SOFTKOOP_STAGE_CLONES __attribute__((target_clones("arch=x86-64-v3", "default")))
 #else
 #define SOFTKOOP_STAGE_CLONES
 #endif
