@@ -106,7 +106,7 @@ ImplicitMidpoint::ImplicitMidpoint(RodSystem& sys, const ImplicitOptions& opt)
     static_cast<const AnalyticalLinearDamper&>(*d).add_decay_rates(sys.rods()[r], b.cv, b.cw,
                                                                    b.cw_e);
   }
-  for (auto* v : {&z_, &z_prev_, &z_prev2_, &r_, &dz_, &zp_, &rp_, &rm_, &rate0_, &row_weight_, &row_scale_,
+  for (auto* v : {&z_, &z_prev_, &z_prev2_, &norm_weight_, &r_, &dz_, &zp_, &rp_, &rm_, &rate0_, &row_weight_, &row_scale_,
                   &col_scale_})
     v->assign(n_, 0.0);
   // Rows of G scaled by the node mass / element inertia: W·∂G/∂z ≈ M + (h²/4)·K is then close
@@ -429,18 +429,26 @@ void ImplicitMidpoint::solve(double* b) {
 
 void ImplicitMidpoint::write_end_state(const double* z, double h) { place_state(z, h, 1.0); }
 
+void ImplicitMidpoint::set_norm_weights() {
+  // 1/(atol + rtol·|rate at the end of the step|) with the predictor's end rate v₀ + Δv or
+  // ω₀ + Δω, once per attempt: the iterates change it by rtol·|z − z_predicted|, a fraction
+  // rtol/atol · |z − z_predicted| (1e-3 per m/s or rad/s at the defaults) of the tolerance,
+  // and a division per unknown and iteration cost as much as the rest of the update's pass.
+  const double atol = opt_.atol, rtol = opt_.rtol;
+  for (int j = 0; j < n_; ++j) norm_weight_[j] = 1.0 / (atol + rtol * std::abs(rate0_[j] + z_[j]));
+}
+
 double ImplicitMidpoint::apply_update() {
-  // z += δ, then max_j |δ_j| / (atol + rtol·|rate at the end of the step|) with rate = v₀ + Δv
-  // or ω₀ + Δω, in one pass with four partial maxima (so that the loop is not one serial chain
-  // of comparisons) and sums (which carry a NaN that a comparison would drop)
+  // z += δ, then max_j |δ_j|·w_j (set_norm_weights), in one pass with four partial maxima (so
+  // that the loop is not one serial chain of comparisons) and sums (which carry a NaN that a
+  // comparison would drop)
   double* z = z_.data();
   const double* dz = dz_.data();
-  const double* rate0 = rate0_.data();
-  const double atol = opt_.atol, rtol = opt_.rtol;
+  const double* w = norm_weight_.data();
   double m[4] = {0.0, 0.0, 0.0, 0.0}, sum[4] = {0.0, 0.0, 0.0, 0.0};
   auto entry = [&](int j, int t) {
     z[j] += dz[j];
-    const double q = std::abs(dz[j]) / (atol + rtol * std::abs(rate0[j] + z[j]));
+    const double q = std::abs(dz[j]) * w[j];
     m[t] = std::max(m[t], q);
     sum[t] += q;
   };
@@ -632,6 +640,7 @@ void ImplicitMidpoint::predict(double h) {
 
 bool ImplicitMidpoint::attempt(double h) {
   predict(h);
+  set_norm_weights();
   for (int pass = 0; pass < 2; ++pass) {
     bool fresh = false;
     // The factor stays valid for the same step size; "same" up to round-off, since the last
@@ -667,6 +676,7 @@ bool ImplicitMidpoint::attempt(double h) {
     if (fresh) return false;
     jac_valid_ = false;  // a stale Jacobian failed: retry once with a fresh one
     predict(h);
+    set_norm_weights();
   }
   return false;
 }

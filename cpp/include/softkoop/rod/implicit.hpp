@@ -40,7 +40,9 @@
 namespace softkoop::rod {
 
 /// Tuning of the implicit stepper. Tolerances are on the Newton update of Δv [m/s] and Δω
-/// [rad/s]: an entry is converged when |δ| <= atol + rtol·|rate at the end of the step|. The
+/// [rad/s], in the norm max_j |δ_j| / (atol + rtol·|rate_j at the end of the step|) (the rate
+/// the attempt's predictor gives), which the rate test of rod/implicit_convergence.hpp drives
+/// below 1. The
 /// Newton error left, at most about atol per step, moves a node by h·atol/2 per step; atol is
 /// chosen well below the midpoint rule's own error at the steps the stepper is meant for and
 /// well above the round-off floor of the updates (docs/implicit.md).
@@ -187,8 +189,9 @@ class ImplicitMidpoint {
   void note_iterations(int iterations);
   void equilibrate();
   void place_state(const double* z, double h, double s);
-  // z_ += dz_; returns max_j |δ_j| / (atol + rtol·|rate_j at the end of the step|), +inf if
-  // not finite
+  // norm_weight_ = 1/(atol + rtol·|rate_j at the end of the step|) at the predictor
+  void set_norm_weights();
+  // z_ += dz_; returns max_j |δ_j|·norm_weight_j, +inf if not finite
   double apply_update();
   // last_residual_ and worst_row_ from r_ (the residual of the last iteration)
   void record_worst_residual();
@@ -216,7 +219,7 @@ class ImplicitMidpoint {
   std::vector<double> free_;  // 0 on those, 1 elsewhere (the residual's multiplier)
   // rate0_: the start state's rates (v₀, ω₀), interleaved like z
   // z_prev_, z_prev2_: the last two accepted steps' z (of sizes h_prev_, h_prev2_)
-  std::vector<double> z_, z_prev_, z_prev2_, r_, dz_, zp_, rp_, rm_, rate0_, row_weight_, row_scale_,
+  std::vector<double> z_, z_prev_, z_prev2_, norm_weight_, r_, dz_, zp_, rp_, rm_, rate0_, row_weight_, row_scale_,
       col_scale_;
   std::vector<double> stage_scratch_;  // place_state: ω_m and rotate_stage's scratch
   Field9 jac_director_;        // the rod's directors when the Jacobian was built
