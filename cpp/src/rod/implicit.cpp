@@ -438,24 +438,88 @@ void ImplicitMidpoint::set_norm_weights() {
   for (int j = 0; j < n_; ++j) norm_weight_[j] = 1.0 / (atol + rtol * std::abs(rate0_[j] + z_[j]));
 }
 
-double ImplicitMidpoint::apply_update() {
-  // z += δ, then max_j |δ_j|·w_j (set_norm_weights), in one pass with four partial maxima (so
+bool ImplicitMidpoint::newton_rhs(bool rotated) {
+  // dz = −W·r (W the row scaling of the factor: row_scale_), co-rotated: −W·Tᵀ·r, node by node
+  // (Tᵀ on each rotated node's Δv block). A non-finite residual is divergence, not convergence:
+  // its sum is tested (a NaN or inf entry carries into it; a comparison of entries would skip a
+  // NaN), in the same pass.
+  const double* r = r_.data();
+  const double* rs = row_scale_.data();
+  double* dz = dz_.data();
+  double sum[4] = {0.0, 0.0, 0.0, 0.0};
+  if (!rotated) {
+    int j = 0;
+    for (; j + 4 <= n_; j += 4)
+      for (int t = 0; t < 4; ++t) {
+        sum[t] += std::abs(r[j + t]);
+        dz[j + t] = -rs[j + t] * r[j + t];
+      }
+    for (; j < n_; ++j) {
+      sum[0] += std::abs(r[j]);
+      dz[j] = -rs[j] * r[j];
+    }
+    return std::isfinite((sum[0] + sum[1]) + (sum[2] + sum[3]));
+  }
+  const Block& b = blocks_[0];
+  const double* R = rot_.data();
+  for (int i = 0; i < b.nn; ++i, R += 9) {
+    const int j = b.off + 6 * i;
+    const double r0 = r[j], r1 = r[j + 1], r2 = r[j + 2];
+    sum[0] += std::abs(r0) + std::abs(r1) + std::abs(r2);
+    if (rot_node_[i]) {
+      // (Tᵀ·x)_a = Σ_c R(c, a)·x_c
+      for (int a = 0; a < 3; ++a) dz[j + a] = -(R[a] * r0 + R[a + 3] * r1 + R[a + 6] * r2) * rs[j + a];
+    } else {
+      for (int a = 0; a < 3; ++a) dz[j + a] = -rs[j + a] * r[j + a];
+    }
+    if (i < b.ne)
+      for (int a = 3; a < 6; ++a) {
+        sum[1] += std::abs(r[j + a]);
+        dz[j + a] = -rs[j + a] * r[j + a];
+      }
+  }
+  return std::isfinite(sum[0] + sum[1]);
+}
+
+double ImplicitMidpoint::newton_update(bool rotated) {
+  // δ = D·dz (D the column scaling, col_scale_), co-rotated T·D·dz; z += δ; returns
+  // max_j |δ_j|·w_j (set_norm_weights), +inf if not finite. One pass, with partial maxima (so
   // that the loop is not one serial chain of comparisons) and sums (which carry a NaN that a
-  // comparison would drop)
+  // comparison would drop).
   double* z = z_.data();
   const double* dz = dz_.data();
+  const double* cs = col_scale_.data();
   const double* w = norm_weight_.data();
   double m[4] = {0.0, 0.0, 0.0, 0.0}, sum[4] = {0.0, 0.0, 0.0, 0.0};
-  auto entry = [&](int j, int t) {
-    z[j] += dz[j];
-    const double q = std::abs(dz[j]) * w[j];
+  auto entry = [&](int j, double d, int t) {
+    z[j] += d;
+    const double q = std::abs(d) * w[j];
     m[t] = std::max(m[t], q);
     sum[t] += q;
   };
-  int j = 0;
-  for (; j + 4 <= n_; j += 4)
-    for (int t = 0; t < 4; ++t) entry(j + t, t);
-  for (; j < n_; ++j) entry(j, 0);
+  if (!rotated) {
+    int j = 0;
+    for (; j + 4 <= n_; j += 4)
+      for (int t = 0; t < 4; ++t) entry(j + t, dz[j + t] * cs[j + t], t);
+    for (; j < n_; ++j) entry(j, dz[j] * cs[j], 0);
+  } else {
+    const Block& b = blocks_[0];
+    const double* R = rot_.data();
+    for (int i = 0; i < b.nn; ++i, R += 9) {
+      const int j = b.off + 6 * i;
+      const double d0 = dz[j] * cs[j], d1 = dz[j + 1] * cs[j + 1], d2 = dz[j + 2] * cs[j + 2];
+      if (rot_node_[i]) {
+        // (T·x)_a = Σ_c R(a, c)·x_c
+        for (int a = 0; a < 3; ++a) entry(j + a, R[3 * a] * d0 + R[3 * a + 1] * d1 + R[3 * a + 2] * d2, a);
+      } else {
+        entry(j, d0, 0);
+        entry(j + 1, d1, 1);
+        entry(j + 2, d2, 2);
+      }
+      if (i < b.ne)
+        for (int a = 3; a < 6; ++a) entry(j + a, dz[j + a] * cs[j + a], a - 3);
+    }
+  }
   if (!std::isfinite((sum[0] + sum[1]) + (sum[2] + sum[3])))
     return std::numeric_limits<double>::infinity();
   return std::max(std::max(m[0], m[1]), std::max(m[2], m[3]));
@@ -487,43 +551,19 @@ bool ImplicitMidpoint::newton(double h, bool fresh) {
   for (;;) {
     ++stats_.newton;
     residual(z_.data(), h, r_.data());
-    // A non-finite residual is divergence, not convergence: its sum is tested (a NaN or inf
-    // entry carries into it; a comparison of entries would skip a NaN), in the same pass that
-    // forms the right-hand side.
     const bool rotated = corotating();
-    const double* r = r_.data();
-    const double* rs = row_scale_.data();
-    double* dz = dz_.data();
-    double sum[4] = {0.0, 0.0, 0.0, 0.0};
-    int j = 0;
-    for (; j + 4 <= n_; j += 4)
-      for (int t = 0; t < 4; ++t) {
-        sum[t] += std::abs(r[j + t]);
-        dz[j + t] = rotated ? -r[j + t] : -rs[j + t] * r[j + t];
-      }
-    for (; j < n_; ++j) {
-      sum[0] += std::abs(r[j]);
-      dz[j] = rotated ? -r[j] : -rs[j] * r[j];
-    }
-    if (!std::isfinite((sum[0] + sum[1]) + (sum[2] + sum[3]))) {
+    // J ≈ T·J_build·Tᵀ: δ = T·J_build⁻¹·Tᵀ·(−r), the rotations once per step (the elements
+    // turn far less within a step's iterations than between the steps a factor serves)
+    if (rotated && convergence_.iterations() == 0) update_corotation();
+    if (!newton_rhs(rotated)) {
       record_worst_residual();
       return false;
     }
-    if (rotated) {
-      // J ≈ T·J_build·Tᵀ: δ = T·J_build⁻¹·Tᵀ·(−r), the rotations once per step (the elements
-      // turn far less within a step's iterations than between the steps a factor serves)
-      if (convergence_.iterations() == 0) update_corotation();
-      corotate(dz, true);
-      for (int i = 0; i < n_; ++i) dz[i] *= rs[i];
-    }
-    solve(dz);
-    const double* cs = col_scale_.data();
-    for (int i = 0; i < n_; ++i) dz[i] *= cs[i];
-    if (rotated) corotate(dz, false);
+    solve(dz_.data());
     // The rate test (implicit_convergence.hpp): converged when the error the observed rate
     // leaves is within tolerance, failed when the rate is >= 1 or predicts more iterations than
     // the allowance; a non-finite update norm is a failure.
-    switch (convergence_.judge(apply_update(), allowance)) {
+    switch (convergence_.judge(newton_update(rotated), allowance)) {
       case NewtonConvergence::Verdict::Converged:
         note_iterations(convergence_.iterations());
         return true;
@@ -577,22 +617,6 @@ void ImplicitMidpoint::update_corotation() {
         for (int m = 0; m < 3; ++m) sum += Q[(3 * m + a) * ne + k] * B[(3 * m + c) * ne + k];
         R[3 * a + c] = sum;
       }
-  }
-}
-
-void ImplicitMidpoint::corotate(double* x, bool transpose) const {
-  // x_i ← R_i·x_i (or R_iᵀ·x_i) on every rotated node's Δv block; the Δω blocks are in the
-  // elements' own frames, which a rotation leaves as they are
-  const Block& b = blocks_[0];
-  double* v = x + b.off;
-  const double* R = rot_.data();
-  const char* on = rot_node_.data();
-  // R_iᵀ is R_i with the strides of rows and columns exchanged
-  const int sr = transpose ? 1 : 3, sc = transpose ? 3 : 1;
-  for (int i = 0; i < b.nn; ++i, v += 6, R += 9) {
-    if (!on[i]) continue;
-    const double v0 = v[0], v1 = v[1], v2 = v[2];
-    for (int a = 0; a < 3; ++a) v[a] = R[sr * a] * v0 + R[sr * a + sc] * v1 + R[sr * a + 2 * sc] * v2;
   }
 }
 

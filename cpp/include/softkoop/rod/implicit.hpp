@@ -191,15 +191,18 @@ class ImplicitMidpoint {
   void place_state(const double* z, double h, double s);
   // norm_weight_ = 1/(atol + rtol·|rate_j at the end of the step|) at the predictor
   void set_norm_weights();
-  // z_ += dz_; returns max_j |δ_j|·norm_weight_j, +inf if not finite
-  double apply_update();
+  // the Newton right-hand side −W·r_ into dz_ (co-rotated: −W·Tᵀ·r_); false if r_ is not
+  // finite
+  bool newton_rhs(bool rotated);
+  // after the solve: z_ += D·dz_ (co-rotated: T·D·dz_); returns max_j |δ_j|·norm_weight_j,
+  // +inf if not finite
+  double newton_update(bool rotated);
   // last_residual_ and worst_row_ from r_ (the residual of the last iteration)
   void record_worst_residual();
   // co-rotated reuse (lone rod): directors at the Jacobian's build, the rotations since
   bool corotating() const;
   void note_jacobian_frame();
   void update_corotation();
-  void corotate(double* x, bool transpose) const;
 
   RodSystem& sys_;
   ImplicitOptions opt_;
