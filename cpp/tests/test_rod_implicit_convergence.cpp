@@ -9,7 +9,7 @@
 
 #include "softkoop/rod/implicit.hpp"
 #include "softkoop/rod/implicit_convergence.hpp"
-#include "rod_test_support.hpp"
+#include "rod_implicit_arm.hpp"
 
 using namespace softkoop::rod;
 using Verdict = NewtonConvergence::Verdict;
@@ -136,21 +136,13 @@ TEST(ImplicitMidpoint, RateTestKeepsTheArmWithinToleranceOfATightlyConvergedRun)
   // release contracts slowly (ρ ≈ 0.1–0.5): with the rate test no step is halved, and the end
   // state agrees with a run converged 1000x tighter to the Newton tolerance's effect on the
   // positions (atol 1e-6 m/s on Δv, h·atol/2 = 2.5e-9 m per step, 40 steps).
-  double u[10];
-  for (double& v : u) v = 0.3;
   const double dt = 5e-3;
-  auto run = [&](double atol, double rtol, ImplicitStats& stats) {
-    RodSystem s = softkoop::rod::testing::clamped_muscle_arm(20, 80.0, dt, u);
-    ImplicitOptions opt;
-    opt.atol = atol;
-    opt.rtol = rtol;
-    ImplicitMidpoint im(s, opt);
-    im.advance(0.2, dt);
-    stats = im.stats();
-    return Field3(s.rods()[0].position);
-  };
+  ImplicitOptions tolerant, strict;
+  strict.atol = 1e-9;
+  strict.rtol = 1e-12;
   ImplicitStats loose, tight;
-  const Field3 x = run(1e-6, 1e-9, loose), x_ref = run(1e-9, 1e-12, tight);
+  const Field3 x = softkoop::rod::testing::implicit_arm_end_positions(20, dt, 0.2, tolerant, loose);
+  const Field3 x_ref = softkoop::rod::testing::implicit_arm_end_positions(20, dt, 0.2, strict, tight);
   EXPECT_EQ(loose.rejected, 0);
   EXPECT_EQ(tight.rejected, 0);
   EXPECT_EQ(loose.steps, 40);

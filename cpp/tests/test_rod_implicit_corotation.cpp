@@ -14,6 +14,7 @@
 #include "softkoop/rod/forcing.hpp"
 #include "softkoop/rod/implicit.hpp"
 #include "softkoop/rod/system.hpp"
+#include "rod_implicit_arm.hpp"
 #include "rod_test_support.hpp"
 
 using namespace softkoop;
@@ -119,21 +120,11 @@ TEST(ImplicitCorotation, ReuseKeepsTheSolutionAndSavesJacobiansOnTheArm) {
   // The clamped muscle arm at u = 0.3, 0.2 s at dt = 2e-3 s, with and without the co-rotated
   // reuse: both solve the same midpoint equations to the Newton tolerance (atol 1e-6 m/s per
   // step on Δv moves a node by well under a micrometre over the run).
-  const int n = 20;
-  double u[10];
-  for (double& v : u) v = 0.3;
-  const double dt = 2e-3;
-  auto run = [&](bool corotated, ImplicitStats& stats) {
-    RodSystem s = clamped_muscle_arm(n, 80.0, dt, u);
-    ImplicitOptions opt;
-    opt.corotated_jacobian = corotated;
-    ImplicitMidpoint im(s, opt);
-    im.advance(0.2, dt);
-    stats = im.stats();
-    return Field3(s.rods()[0].position);
-  };
+  ImplicitOptions corotated, as_built;
+  as_built.corotated_jacobian = false;
   ImplicitStats on, off;
-  const Field3 x_on = run(true, on), x_off = run(false, off);
+  const Field3 x_on = implicit_arm_end_positions(20, 2e-3, 0.2, corotated, on);
+  const Field3 x_off = implicit_arm_end_positions(20, 2e-3, 0.2, as_built, off);
   EXPECT_LT((x_on - x_off).cwiseAbs().maxCoeff(), 1e-7);
   EXPECT_EQ(on.rejected, 0);
   EXPECT_LT(2 * on.jacobians, off.jacobians) << on.jacobians << " vs " << off.jacobians;
