@@ -142,7 +142,8 @@ TEST(ImplicitMidpoint, RateTestKeepsTheArmWithinToleranceOfATightlyConvergedRun)
   strict.rtol = 1e-12;
   ImplicitStats loose, tight;
   const Field3 x = softkoop::rod::testing::implicit_arm_end_positions(20, dt, 0.2, tolerant, loose);
-  const Field3 x_ref = softkoop::rod::testing::implicit_arm_end_positions(20, dt, 0.2, strict, tight);
+  const Field3 x_ref =
+      softkoop::rod::testing::implicit_arm_end_positions(20, dt, 0.2, strict, tight);
   EXPECT_EQ(loose.rejected, 0);
   EXPECT_EQ(tight.rejected, 0);
   EXPECT_EQ(loose.steps, 40);

@@ -106,8 +106,8 @@ ImplicitMidpoint::ImplicitMidpoint(RodSystem& sys, const ImplicitOptions& opt)
     static_cast<const AnalyticalLinearDamper&>(*d).add_decay_rates(sys.rods()[r], b.cv, b.cw,
                                                                    b.cw_e);
   }
-  for (auto* v : {&z_, &z_prev_, &z_prev2_, &norm_weight_, &r_, &dz_, &zp_, &rp_, &rm_, &rate0_, &row_weight_, &row_scale_,
-                  &col_scale_})
+  for (auto* v : {&z_, &z_prev_, &z_prev2_, &norm_weight_, &r_, &dz_, &zp_, &rp_, &rm_, &rate0_,
+                  &row_weight_, &row_scale_, &col_scale_})
     v->assign(n_, 0.0);
   // Rows of G scaled by the node mass / element inertia: W·∂G/∂z ≈ M + (h²/4)·K is then close
   // to symmetric positive definite (K the stiffness), so the LU rarely needs a row interchange
@@ -468,7 +468,8 @@ bool ImplicitMidpoint::newton_rhs(bool rotated) {
     sum[0] += std::abs(r0) + std::abs(r1) + std::abs(r2);
     if (rot_node_[i]) {
       // (Tᵀ·x)_a = Σ_c R(c, a)·x_c
-      for (int a = 0; a < 3; ++a) dz[j + a] = -(R[a] * r0 + R[a + 3] * r1 + R[a + 6] * r2) * rs[j + a];
+      for (int a = 0; a < 3; ++a)
+        dz[j + a] = -(R[a] * r0 + R[a + 3] * r1 + R[a + 6] * r2) * rs[j + a];
     } else {
       for (int a = 0; a < 3; ++a) dz[j + a] = -rs[j + a] * r[j + a];
     }
@@ -510,7 +511,8 @@ double ImplicitMidpoint::newton_update(bool rotated) {
       const double d0 = dz[j] * cs[j], d1 = dz[j + 1] * cs[j + 1], d2 = dz[j + 2] * cs[j + 2];
       if (rot_node_[i]) {
         // (T·x)_a = Σ_c R(a, c)·x_c
-        for (int a = 0; a < 3; ++a) entry(j + a, R[3 * a] * d0 + R[3 * a + 1] * d1 + R[3 * a + 2] * d2, a);
+        for (int a = 0; a < 3; ++a)
+          entry(j + a, R[3 * a] * d0 + R[3 * a + 1] * d1 + R[3 * a + 2] * d2, a);
       } else {
         entry(j, d0, 0);
         entry(j + 1, d1, 1);
@@ -567,11 +569,8 @@ bool ImplicitMidpoint::newton(double h, bool fresh) {
       case NewtonConvergence::Verdict::Converged:
         note_iterations(convergence_.iterations());
         return true;
-      case NewtonConvergence::Verdict::Failed:
-        record_worst_residual();
-        return false;
-      case NewtonConvergence::Verdict::Continue:
-        break;
+      case NewtonConvergence::Verdict::Failed: record_worst_residual(); return false;
+      case NewtonConvergence::Verdict::Continue: break;
     }
   }
 }

@@ -222,8 +222,8 @@ class ImplicitMidpoint {
   std::vector<double> free_;  // 0 on those, 1 elsewhere (the residual's multiplier)
   // rate0_: the start state's rates (v₀, ω₀), interleaved like z
   // z_prev_, z_prev2_: the last two accepted steps' z (of sizes h_prev_, h_prev2_)
-  std::vector<double> z_, z_prev_, z_prev2_, norm_weight_, r_, dz_, zp_, rp_, rm_, rate0_, row_weight_, row_scale_,
-      col_scale_;
+  std::vector<double> z_, z_prev_, z_prev2_, norm_weight_, r_, dz_, zp_, rp_, rm_, rate0_,
+      row_weight_, row_scale_, col_scale_;
   std::vector<double> stage_scratch_;  // place_state: ω_m and rotate_stage's scratch
   Field9 jac_director_;        // the rod's directors when the Jacobian was built
   std::vector<double> rot_;    // per node, R_i = Q_kᵀ·Q_k,build row-major (9 each)
