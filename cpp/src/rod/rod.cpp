@@ -9,6 +9,7 @@
 #include <cmath>
 #include <sstream>
 
+#include "element_split_parts.hpp"
 #include "rod_kernel_table.hpp"
 #include "softkoop/common/checks.hpp"
 #include "softkoop/detail/rod_series.hpp"
@@ -305,7 +306,8 @@ void Rod::rebuild_kernel_view() {
 
 SOFTKOOP_SCALAR_FMA_CLONES void Rod::update_kinematics(double prefac) {
   if (const kernels::KernelTable* t = kernels::active_table(n_elems)) {
-    t->kinematics(kernel_view(), prefac);
+    if (!element_split_parts::kinematics(*t, kernel_view(), prefac, 1, nullptr))
+      t->kinematics(kernel_view(), prefac);
     return;
   }
   const int nn = n_elems + 1;
@@ -316,8 +318,11 @@ SOFTKOOP_SCALAR_FMA_CLONES void Rod::update_kinematics(double prefac) {
 }
 
 bool Rod::update_kinematics_checked(double prefac) {
-  if (const kernels::KernelTable* t = kernels::active_table(n_elems))
+  if (const kernels::KernelTable* t = kernels::active_table(n_elems)) {
+    bool finite = false;
+    if (element_split_parts::kinematics(*t, kernel_view(), prefac, 1, &finite)) return finite;
     return t->kinematics_checked(kernel_view(), prefac);
+  }
   update_kinematics(prefac);
   return false;
 }
@@ -325,6 +330,8 @@ bool Rod::update_kinematics_checked(double prefac) {
 bool Rod::begin_drift_pair(double prefac) {
   const kernels::KernelTable* t = kernels::active_table(n_elems);
   if (t == nullptr) return update_kinematics_checked(prefac);
+  bool finite = false;
+  if (element_split_parts::kinematics(*t, kernel_view(), prefac, 2, &finite)) return finite;
   return t->drift_pair_begin(kernel_view(), prefac);
 }
 
@@ -334,7 +341,8 @@ void Rod::finish_drift_pair(double prefac) {
     update_kinematics(prefac);
     return;
   }
-  t->drift_positions(kernel_view(), prefac);
+  if (!element_split_parts::kinematics(*t, kernel_view(), prefac, 0, nullptr))
+    t->drift_positions(kernel_view(), prefac);
 }
 
 SOFTKOOP_SCALAR_FMA_CLONES void Rod::compute_geometry_and_strains() {
@@ -554,7 +562,7 @@ void Rod::compute_internal_forces_and_torques(double* shared_soa, bool workspace
       // pass after the step.
       v.radius = workspace && radius_in_sweep_ ? radius.data() : nullptr;
       v.vol = volume.data();
-      t->internal_forces(v);
+      if (!element_split_parts::internal_forces(*t, v)) t->internal_forces(v);
       radius_current_ = v.radius != nullptr;
     } else {
       internal_forces_and_torques_diagonal(*this);
@@ -651,7 +659,8 @@ SOFTKOOP_SCALAR_FMA_CLONES bool Rod::update_dynamics(double dt, bool consume_ext
       // F_ext stays zero when the folded gravity was its only source (the kick forms m·g)
       v.fext_idle = external_forces_idle || (gravity && external_forces_gravity_only);
       v.gravity = gravity;
-      t->dynamics(v, dt, consume_external, damp);
+      if (!element_split_parts::dynamics(*t, v, dt, consume_external, damp))
+        t->dynamics(v, dt, consume_external, damp);
       v.stencils_deferred = false;
       v.gravity = nullptr;
       return damp != nullptr;

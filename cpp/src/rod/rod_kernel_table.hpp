@@ -40,6 +40,19 @@ struct KernelTable {
   bool (*state_sum_finite)(const RodKernelView& r);
   /// Damper (§4.2): v ← v·f per node (f: n_nodes factors) or v ← v·uniform (f = nullptr).
   void (*scale_velocity)(const RodKernelView& r, const double* f, double uniform);
+
+  // The element-range parts of internal_forces, the drifts and dynamics, for one rod's step
+  // split over threads (rod_split.cpp): each restricted to the elements [b, e) and their nodes
+  // (node ne with e = ne), ranges of at least 8 elements; the same values as the whole pass.
+  /// phase 0: lengths; 1: element and Voronoi sweeps (after phase 0 of the neighbours);
+  /// 2: the stencils of F_int, τ_int (after phase 1 of the neighbours; not when deferred).
+  void (*forces_part)(const RodKernelView& r, int phase, int b, int e);
+  /// times = 0: drift_positions, 1: kinematics (`sum`: kinematics_checked), 2: drift_pair_begin.
+  bool (*kinematics_part)(const RodKernelView& r, double prefac, int times, bool sum, int b,
+                          int e);
+  /// dynamics (reads the scratch of the neighbours when the stencils are deferred).
+  void (*dynamics_part)(const RodKernelView& r, double dt, bool consume_external,
+                        const KickDamping* damp, int b, int e);
 };
 
 /// The builds of the ISA units (nullptr if this compiler did not produce one).

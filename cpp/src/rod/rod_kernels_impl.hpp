@@ -297,20 +297,25 @@ struct RodKernels {
   }
   /// F_int = Δʰ[Qᵀn/e] and τ_int = Δʰ[m/ε³] + 𝒜ʰ[(κ×m)D̂/ε³] + (shear + lagrangian + unsteady)
   /// from the scratch rows into F and T.
-  static void stencils(const RodKernelView& r) {
+  static void stencils(const RodKernelView& r) { stencils_range(r, 0, r.ne); }
+  /// stencils() for the nodes and elements of the element range [b, e) (node ne with e = ne).
+  static void stencils_range(const RodKernelView& r, int b, int e) {
     const int ne = r.ne, nn = ne + 1, P = r.soa_stride;
+    const int ib = b > 1 ? b : 1;  // first interior node / element of the range
     const double* soa = r.soa;
-    for (int c = 0; c < 3; ++c) r.F[c * nn] = soa[(kSe + c) * P];
-    sweep<node_block<true>, node_block<false>>(r, 1, ne);
-    for (int c = 0; c < 3; ++c) r.F[c * nn + ne] = -soa[(kSe + c) * P + ne - 1];
+    if (b == 0)
+      for (int c = 0; c < 3; ++c) r.F[c * nn] = soa[(kSe + c) * P];
+    sweep<node_block<true>, node_block<false>>(r, ib, e);
+    if (e == ne)
+      for (int c = 0; c < 3; ++c) r.F[c * nn + ne] = -soa[(kSe + c) * P + ne - 1];
     for (int c = 0; c < 3; ++c) {
       const double* sv = soa + (kSv + c) * P;
       const double* sv3 = soa + (kSv3 + c) * P;
       const double* tp = soa + (kTp + c) * P;
-      r.T[c * ne] = ((sv[0] - 0.0) + 0.5 * sv3[0]) + tp[0];
-      r.T[c * ne + ne - 1] = ((0.0 - sv[ne - 2]) + 0.5 * sv3[ne - 2]) + tp[ne - 1];
+      if (b == 0) r.T[c * ne] = ((sv[0] - 0.0) + 0.5 * sv3[0]) + tp[0];
+      if (e == ne) r.T[c * ne + ne - 1] = ((0.0 - sv[ne - 2]) + 0.5 * sv3[ne - 2]) + tp[ne - 1];
     }
-    sweep<torque_block<true>, torque_block<false>>(r, 1, ne - 1);
+    sweep<torque_block<true>, torque_block<false>>(r, ib, e < ne - 1 ? e : ne - 1);
   }
 
   // ---------------------------------------------------------------- kinematics
@@ -398,24 +403,29 @@ struct RodKernels {
   /// Q ← R(scale·ω)^Times·Q over all elements; with `wsum` the sum of ω is accumulated into it.
   template <int Times>
   static void rotate_all(const RodKernelView& r, double scale, T* wsum) {
+    rotate_range<Times>(r, 0, r.ne, scale, wsum);
+  }
+  /// rotate_all over the elements [b, e) only (each element's update is its own).
+  template <int Times>
+  static void rotate_range(const RodKernelView& r, int b, int e, double scale, T* wsum) {
     // The sum runs in a local: through `wsum` (a T*, which may alias the directors) every block
     // stored and reloaded it.
     T acc = I::set1(0.0);
-    rotate_all_impl<Times>(r, scale, wsum ? &acc : nullptr);
+    rotate_range_impl<Times>(r, b, e, scale, wsum ? &acc : nullptr);
     if (wsum) *wsum = *wsum + acc;
   }
   template <int Times>
-  __attribute__((always_inline)) static void rotate_all_impl(const RodKernelView& r, double scale,
-                                                             T* wsum) {
+  __attribute__((always_inline)) static void rotate_range_impl(const RodKernelView& r, int b,
+                                                               int e, double scale, T* wsum) {
     const int ne = r.ne;
     double* __restrict Q = r.Q;
     const double* __restrict w = r.w;
     T R[9];
-    if (ne < W) {
-      if (rotation<false>(w, ne, 0, ne, scale, R, wsum))
-        rotate_block_inplace<false, Times>(Q, ne, 0, ne, R);
+    if (e - b < W) {
+      if (rotation<false>(w, ne, b, e - b, scale, R, wsum))
+        rotate_block_inplace<false, Times>(Q, ne, b, e - b, R);
       else
-        rotate_scalar_range<Times>(r, 0, ne, scale);
+        rotate_scalar_range<Times>(r, b, e, scale);
       return;
     }
     // The update is in place, so a remainder cannot simply be recomputed by an overlapping
@@ -423,15 +433,15 @@ struct RodKernels {
     // unrotated directors, and stored at the end: the lanes it shares with the previous block
     // get the very same values again (each lane is a pure function of its own inputs).
     T last[9];
-    const int kl = ne - W;
-    const bool tail = ne % W != 0;
+    const int kl = e - W;
+    const bool tail = (e - b) % W != 0;
     bool tail_small = false;
     if (tail && rotation<true>(w, ne, kl, W, scale, R, wsum)) {
       tail_small = true;
       rotate_block_into<true, Times>(Q, ne, kl, W, R, last);
     }
-    int k = 0;
-    for (; k + W <= ne; k += W) {
+    int k = b;
+    for (; k + W <= e; k += W) {
       if (rotation<true>(w, ne, k, W, scale, R, wsum))
         rotate_block_inplace<true, Times>(Q, ne, k, W, R);
       else
@@ -441,7 +451,7 @@ struct RodKernels {
       if (tail_small)
         store_block<true>(Q, ne, kl, W, last);
       else
-        rotate_scalar_range<Times>(r, k, ne, scale);
+        rotate_scalar_range<Times>(r, k, e, scale);
     }
   }
 
@@ -452,26 +462,34 @@ struct RodKernels {
   // Times = 2: the directors also get the next drift (drift_pair_begin).
   template <bool Sum, int Times>
   static bool kinematics_impl(const RodKernelView& r, double prefac) {
-    const int n3 = 3 * (r.ne + 1);
+    return kinematics_range<Sum, Times>(r, prefac, 0, r.ne);
+  }
+  /// kinematics_impl for the elements [b, e) and their nodes [b, e) (with node ne when e = ne).
+  template <bool Sum, int Times>
+  static bool kinematics_range(const RodKernelView& r, double prefac, int b, int e) {
+    const int nn = r.ne + 1, ie = e == r.ne ? nn : e;
     double* __restrict x = r.x;
     const double* __restrict vel = r.v;
     T sx = I::set1(0.0), sv = I::set1(0.0), sw = I::set1(0.0);
     double ss = 0.0;
-    int i = 0;
-    for (; i + W <= n3; i += W) {
-      const T v = I::load(vel + i);
-      const T xn = fmadd(v, prefac, I::load(x + i));
-      I::store(x + i, xn);
-      if (Sum) {
-        sx = sx + xn;
-        sv = sv + v;
+    for (int c = 0; c < 3; ++c) {  // x ← x + prefac·v is per entry: any split gives the same x
+      const int end = c * nn + ie;
+      int i = c * nn + b;
+      for (; i + W <= end; i += W) {
+        const T v = I::load(vel + i);
+        const T xn = fmadd(v, prefac, I::load(x + i));
+        I::store(x + i, xn);
+        if (Sum) {
+          sx = sx + xn;
+          sv = sv + v;
+        }
+      }
+      for (; i < end; ++i) {
+        x[i] = fmadd(vel[i], prefac, x[i]);
+        if (Sum) ss += x[i] + vel[i];
       }
     }
-    for (; i < n3; ++i) {
-      x[i] = fmadd(vel[i], prefac, x[i]);
-      if (Sum) ss += x[i] + vel[i];
-    }
-    if constexpr (Times > 0) rotate_all<Times>(r, prefac, Sum ? &sw : nullptr);
+    if constexpr (Times > 0) rotate_range<Times>(r, b, e, prefac, Sum ? &sw : nullptr);
     if (!Sum) return true;
     const T t = (sx + sv) + sw;
     double s = ss;
@@ -570,11 +588,12 @@ struct RodKernels {
   // The rows are independent arrays, so interleaving them changes no value; the remainder is
   // handled as in kick_row (last block computed first, stored last).
   template <bool Consume>
-  static void kick_omega(const RodKernelView& r, double dt, const double* c, const double* lc) {
+  static void kick_omega(const RodKernelView& r, double dt, const double* c, const double* lc,
+                         int b, int e) {
     const double* T_ = r.T;
     const int ne = r.ne;
-    omega_factors(r, c, lc);
-    kick_omega_f<Consume>(r, dt, 0, ne, [T_, ne](int q, int i, int cnt, auto full) {
+    omega_factors(r, c, lc, b, e);
+    kick_omega_f<Consume>(r, dt, b, e - b, [T_, ne](int q, int i, int cnt, auto full) {
       return ld<decltype(full)::value>(T_ + q * ne + i, cnt);
     });
   }
@@ -583,7 +602,9 @@ struct RodKernels {
   /// tests, reduction, polynomial, scaling), and inside the kick's long block the core cannot
   /// overlap the chains of consecutive blocks; here the blocks are short and independent.
   /// A pure sweep (the overlapping last block recomputes identical lanes).
-  static void omega_factors(const RodKernelView& r, const double* c, const double* lc) {
+  /// Over the elements [b, e).
+  static void omega_factors(const RodKernelView& r, const double* c, const double* lc, int b,
+                            int e) {
     const int ne = r.ne, P = r.soa_stride;
     double* __restrict f01 = r.soa + kDf * P;
     double* __restrict f2 = r.soa + (kDf + 1) * P;
@@ -596,13 +617,13 @@ struct RodKernels {
       I::store(f2 + i,
                pow_near_one(ld<F>(c + 2 * ne + i, cnt), ld<F>(lc + 2 * ne + i, cnt), e, valid));
     };
-    if (ne < W) {
-      block(0, ne, Tag<false>{});
+    if (e - b < W) {
+      block(b, e - b, Tag<false>{});
       return;
     }
-    int i = 0;
-    for (; i + W <= ne; i += W) block(i, W, Tag<true>{});
-    if (i < ne) block(ne - W, W, Tag<true>{});
+    int i = b;
+    for (; i + W <= e; i += W) block(i, W, Tag<true>{});
+    if (i < e) block(e - W, W, Tag<true>{});
   }
 
   /// kick_omega over the elements [b, b + n), τ_int of row q at element i read as fv(q, i, cnt, Tag);
@@ -737,9 +758,14 @@ struct RodKernels {
   // per block from the scratch rows with the operations of stencils(): interior nodes /
   // elements as full blocks, the two boundary nodes and elements as one-lane blocks with their
   // own formulas.
+  // Over the element range [b, e) (nodes [b, e), node ne with e = ne; the boundary node and
+  // element formulas only in the range that holds them).
   template <bool Consume, bool Damped>
-  static void dynamics_deferred(const RodKernelView& r, double dt, const KickDamping* d) {
+  static void dynamics_deferred(const RodKernelView& r, double dt, const KickDamping* d, int b,
+                                int e) {
     const int ne = r.ne, P = r.soa_stride;
+    const int ib = b > 1 ? b : 1;                  // first interior node / element
+    const int ie = e < ne - 1 ? e : ne - 1;        // end of the interior elements
     constexpr int DV = Damped ? 1 : 0;
     const double* soa = r.soa;
     with_gravity_mode(r, [&](auto mode) {
@@ -747,16 +773,20 @@ struct RodKernels {
       for (int c = 0; c < 3; ++c) {  // a is not stored: deferred steps are lean ones
         const double* se = soa + (kSe + c) * P;
         const NodeRow q = node_row<DV>(r, c, d);
-        kick_nodes<Consume, DV, G>(q, 0, 1, dt, nullptr, [se](int, int, auto) {
-          return ld<false>(se, 1);
-        });  // F_0 = (Qᵀn/e)_0
-        kick_nodes<Consume, DV, G>(q, 1, ne - 1, dt, nullptr, [se](int i, int cnt, auto full) {
-          constexpr bool F = decltype(full)::value;
-          return ld<F>(se + 1 + i, cnt) - ld<F>(se + i, cnt);
-        });
-        kick_nodes<Consume, DV, G>(q, ne, 1, dt, nullptr, [se, ne](int, int, auto) {
-          return -ld<false>(se + ne - 1, 1);
-        });  // F_ne = −(Qᵀn/e)_{ne−1}
+        if (b == 0)
+          kick_nodes<Consume, DV, G>(q, 0, 1, dt, nullptr, [se](int, int, auto) {
+            return ld<false>(se, 1);
+          });  // F_0 = (Qᵀn/e)_0
+        if (e > ib)
+          kick_nodes<Consume, DV, G>(q, ib, e - ib, dt, nullptr,
+                                     [se, ib](int i, int cnt, auto full) {
+                                       constexpr bool F = decltype(full)::value;
+                                       return ld<F>(se + ib + i, cnt) - ld<F>(se + ib - 1 + i, cnt);
+                                     });
+        if (e == ne)
+          kick_nodes<Consume, DV, G>(q, ne, 1, dt, nullptr, [se, ne](int, int, auto) {
+            return -ld<false>(se + ne - 1, 1);
+          });  // F_ne = −(Qᵀn/e)_{ne−1}
       }
     });
     const double* sv = soa + kSv * P;
@@ -779,10 +809,10 @@ struct RodKernels {
              ld<false>(tp + q * P + ne - 1, 1);
     };
     if constexpr (Damped) {
-      omega_factors(r, d->c, d->log_c);
-      kick_omega_f<Consume>(r, dt, 0, 1, first);
-      if (ne > 2) kick_omega_f<Consume>(r, dt, 1, ne - 2, interior);
-      kick_omega_f<Consume>(r, dt, ne - 1, 1, last);
+      omega_factors(r, d->c, d->log_c, b, e);
+      if (b == 0) kick_omega_f<Consume>(r, dt, 0, 1, first);
+      if (ie > ib) kick_omega_f<Consume>(r, dt, ib, ie - ib, interior);
+      if (e == ne) kick_omega_f<Consume>(r, dt, ne - 1, 1, last);
     } else {
       // kick_row<true, Consume, 0> per ω row, τ_int from the stencils (a not stored: lean step)
       auto rows = [&](int b, int n, auto fv) {
@@ -792,54 +822,91 @@ struct RodKernels {
               r.Text + q * ne + b, r.Jinv + q * ne + b, r.dil + b, nullptr, r.w + q * ne + b, n,
               dt, nullptr, 1.0, nullptr, r.Text + q * ne + b);
       };
-      rows(0, 1, first);
-      if (ne > 2) rows(1, ne - 2, interior);
-      rows(ne - 1, 1, last);
+      if (b == 0) rows(0, 1, first);
+      if (ie > ib) rows(ib, ie - ib, interior);
+      if (e == ne) rows(ne - 1, 1, last);
     }
   }
 
+  // The kick of the elements [b, e) and of their nodes [b, e) (node ne with e = ne): every
+  // node and element is kicked on its own, so any split gives the whole kick's values.
   template <bool Consume, bool Damped>
-  static void dynamics_impl(const RodKernelView& r, double dt, const KickDamping* d) {
-    const int nn = r.ne + 1, ne = r.ne;
+  static void dynamics_impl(const RodKernelView& r, double dt, const KickDamping* d, int b,
+                            int e) {
+    const int nn = r.ne + 1, ne = r.ne, nb = e == ne ? nn : e;
     constexpr int DV = Damped ? 1 : 0, DW = Damped ? 2 : 0;
     if (r.stencils_deferred) {
       if (!Damped || d->shared01) {
-        dynamics_deferred<Consume, Damped>(r, dt, d);
+        dynamics_deferred<Consume, Damped>(r, dt, d, b, e);
         return;
       }
-      stencils(r);  // a kick without its deferred form: form F and T first
+      stencils_range(r, b, e);  // a kick without its deferred form: form F and T first
     }
     with_gravity_mode(r, [&](auto mode) {
       for (int c = 0; c < 3; ++c) {  // F_ext ≡ 0 (fext_idle): nothing to add, nothing to re-zero
-        const double* f = r.F + c * nn;
+        const double* f = r.F + c * nn + b;
         kick_nodes<Consume, DV, decltype(mode)::value>(
-            node_row<DV>(r, c, d), 0, nn, dt, r.workspace ? r.acc + c * nn : nullptr,
+            node_row<DV>(r, c, d), b, nb - b, dt, r.workspace ? r.acc + c * nn + b : nullptr,
             [f](int i, int cnt, auto full) { return ld<decltype(full)::value>(f + i, cnt); });
       }
     });
     if (Damped && d->shared01) {
-      kick_omega<Consume>(r, dt, d->c, d->log_c);
+      kick_omega<Consume>(r, dt, d->c, d->log_c, b, e);
       return;
     }
-    for (int c = 0; c < 3; ++c)
-      kick_row<true, Consume, DW>(r.T + c * ne, r.Text + c * ne, r.Jinv + c * ne, r.dil,
-                                  r.workspace ? r.alpha + c * ne : nullptr, r.w + c * ne, ne, dt,
-                                  Damped ? d->c + c * ne : nullptr, 1.0,
-                                  Damped ? d->log_c + c * ne : nullptr);
+    for (int c = 0; c < 3; ++c) {
+      const int o = c * ne + b;
+      kick_row<true, Consume, DW>(r.T + o, r.Text + o, r.Jinv + o, r.dil + b,
+                                  r.workspace ? r.alpha + o : nullptr, r.w + o, e - b, dt,
+                                  Damped ? d->c + o : nullptr, 1.0, Damped ? d->log_c + o : nullptr);
+    }
   }
   static void dynamics(const RodKernelView& r, double dt, bool consume_external,
                        const KickDamping* d) {
+    dynamics_part(r, dt, consume_external, d, 0, r.ne);
+  }
+  static void dynamics_part(const RodKernelView& r, double dt, bool consume_external,
+                            const KickDamping* d, int b, int e) {
     if (d) {
       if (consume_external)
-        dynamics_impl<true, true>(r, dt, d);
+        dynamics_impl<true, true>(r, dt, d, b, e);
       else
-        dynamics_impl<false, true>(r, dt, d);
+        dynamics_impl<false, true>(r, dt, d, b, e);
     } else {
       if (consume_external)
-        dynamics_impl<true, false>(r, dt, d);
+        dynamics_impl<true, false>(r, dt, d, b, e);
       else
-        dynamics_impl<false, false>(r, dt, d);
+        dynamics_impl<false, false>(r, dt, d, b, e);
     }
+  }
+
+  // ---------------------------------------------------------------- element ranges
+  // One rod's passes restricted to the elements [b, e) (rod_split.cpp runs two ranges on two
+  // threads, with a barrier where a pass reads its neighbours' results). Each item is computed
+  // by the whole-rod code's blocks, so the results do not depend on the split. A range must
+  // hold at least W items: a partial block stores whole vectors into the scratch past its end.
+
+  /// phase 0: lengths; 1: element and Voronoi sweeps (Voronoi points [b, min(e, ne − 1)); reads
+  /// the lengths of element e); 2: the stencils (read the scratch of elements b − 1 and e).
+  static void forces_part(const RodKernelView& r, int phase, int b, int e) {
+    const int nv = r.ne - 1;
+    if (phase == 0) {
+      sweep<length_block<true>, length_block<false>>(r, b, e);
+    } else if (phase == 1) {
+      sweep<element_block<true>, element_block<false>>(r, b, e);
+      sweep<voronoi_block<true>, voronoi_block<false>>(r, b, e < nv ? e : nv);
+    } else {
+      stencils_range(r, b, e);
+    }
+  }
+  /// The drift of the elements [b, e) and their nodes: times = 0 x only, 1 x and Q, 2 x and Q
+  /// twice (drift_pair_begin); `sum`: return the finiteness of the range's sum (kinematics_checked).
+  static bool kinematics_part(const RodKernelView& r, double prefac, int times, bool sum, int b,
+                              int e) {
+    if (times == 0) return kinematics_range<false, 0>(r, prefac, b, e);
+    if (times == 2) return kinematics_range<true, 2>(r, prefac, b, e);
+    return sum ? kinematics_range<true, 1>(r, prefac, b, e)
+               : kinematics_range<false, 1>(r, prefac, b, e);
   }
 
   // Sum of n values in four W-wide partial sums (order irrelevant: only finiteness is used;
@@ -952,7 +1019,10 @@ struct RodKernels {
                        &dynamics,
                        &dampen_omega,
                        &state_sum_finite,
-                       &scale_velocity};
+                       &scale_velocity,
+                       &forces_part,
+                       &kinematics_part,
+                       &dynamics_part};
   }
 };
 

@@ -1,0 +1,51 @@
+#pragma once
+// One long rod's explicit step over two cores: the element passes of a step (drifts, internal
+// forces, kick; PositionVerlet and PEFRL alike) run on two element ranges, one on the calling
+// thread and one on a persistent worker thread, with a barrier where a pass reads its
+// neighbours' results (the Voronoi sweep reads the next element's length, the stencils the
+// neighbours' element and Voronoi terms). Forcings, constraints, dampers run between the parts on
+// the calling thread as before. Every node and element is computed by the same kernel code as
+// in the single-threaded step, so the trajectories are bit-identical whether a rod is split or
+// not (cpp/tests/test_rod_element_split.cpp); only the vector kernels (RodIsa Avx2, Avx512) are
+// split, the scalar reference path stays serial.
+//
+// The policy is process-wide. Auto (the default) splits rods of at least
+// element_split_min_elements() elements when the machine has two hardware threads; On splits
+// every rod of at least kElementSplitSmallest elements; Off never splits. The environment
+// variable SOFTKOOP_ROD_SPLIT (off, on, auto) sets the initial policy. A thread inside an
+// ElementSplitSuppressed scope never splits (simulate_batch's worker threads: the batch already
+// uses the cores), and only one thread at a time can use the worker: a second one steps alone.
+
+namespace softkoop::rod {
+
+enum class ElementSplit { Off = 0, On = 1, Auto = 2 };
+
+/// The smallest rod ever split: two ranges of at least 16 elements (two AVX-512 blocks each).
+constexpr int kElementSplitSmallest = 32;
+/// Auto's default bound [elements] (the crossover measured by benchmarks/bench_rod.py --split).
+constexpr int kElementSplitAutoMinElements = 160;
+
+ElementSplit element_split();
+/// Not meant to be called while other threads step rods.
+void set_element_split(ElementSplit mode);
+/// Auto's bound: rods with at least this many elements are split (>= kElementSplitSmallest).
+int element_split_min_elements();
+/// Throws InvalidArgument if n < kElementSplitSmallest.
+void set_element_split_min_elements(int n);
+/// True if a rod of n_elems elements stepped on this thread now would be split (policy,
+/// hardware threads, suppression, the rod's kernels being vector ones; not whether the worker is
+/// free at that moment).
+bool element_split_active(int n_elems);
+/// "off", "on" or "auto".
+const char* element_split_name(ElementSplit mode);
+
+/// While alive, rods stepped on this thread are not split (nests).
+class ElementSplitSuppressed {
+ public:
+  ElementSplitSuppressed();
+  ~ElementSplitSuppressed();
+  ElementSplitSuppressed(const ElementSplitSuppressed&) = delete;
+  ElementSplitSuppressed& operator=(const ElementSplitSuppressed&) = delete;
+};
+
+}  // namespace softkoop::rod

@@ -1,0 +1,151 @@
+// One rod's step over two threads by element ranges (softkoop/rod/element_split.hpp): the
+// policy, and the split kernel calls (element_split_parts.hpp).
+#include "softkoop/rod/element_split.hpp"
+
+#include <pthread.h>
+
+#include <atomic>
+#include <cstdlib>
+#include <cstring>
+#include <string>
+#include <thread>
+
+#include "element_split_parts.hpp"
+#include "pair_team.hpp"
+#include "softkoop/common/errors.hpp"
+
+namespace softkoop::rod {
+
+namespace {
+
+ElementSplit mode_from_environment() {
+  const char* s = std::getenv("SOFTKOOP_ROD_SPLIT");
+  if (s == nullptr || *s == '\0' || std::strcmp(s, "auto") == 0) return ElementSplit::Auto;
+  if (std::strcmp(s, "off") == 0 || std::strcmp(s, "0") == 0) return ElementSplit::Off;
+  if (std::strcmp(s, "on") == 0 || std::strcmp(s, "1") == 0) return ElementSplit::On;
+  throw InvalidArgument(std::string("SOFTKOOP_ROD_SPLIT: expected off, on or auto, got '") + s +
+                        "'");
+}
+
+struct Policy {
+  std::atomic<int> mode{static_cast<int>(mode_from_environment())};
+  std::atomic<int> min_elements{kElementSplitAutoMinElements};
+  const bool two_threads = std::thread::hardware_concurrency() >= 2;
+};
+
+Policy& policy() {
+  static Policy p;
+  return p;
+}
+
+thread_local int suppressed = 0;
+
+// The worker, started on first use and kept (never destroyed: a process may exit with it
+// blocked). A forked child has no worker thread: it starts its own on first use.
+std::atomic<PairTeam*> g_team{nullptr};
+
+void forget_team_in_child() { g_team.store(nullptr, std::memory_order_relaxed); }
+
+PairTeam& team() {
+  PairTeam* t = g_team.load(std::memory_order_acquire);
+  if (t != nullptr) return *t;
+  static const int registered = pthread_atfork(nullptr, nullptr, &forget_team_in_child);
+  (void)registered;
+  PairTeam* fresh = new PairTeam();
+  if (g_team.compare_exchange_strong(t, fresh, std::memory_order_acq_rel)) return *fresh;
+  delete fresh;  // another thread was first
+  return *t;
+}
+
+// The two element ranges [0, mid), [mid, ne): halves, the cut on a multiple of 8 (whole
+// AVX-512 blocks on the first range); both at least 16 elements for ne >= 32.
+int split_point(int ne) { return (ne / 2) & ~7; }
+
+// Run body(phase, b, e) for the phases p < phases and the two ranges, phase by phase (each
+// range on whichever thread claims it, PairTeam); false if the rod is not split now.
+template <class Body>
+bool run_split(int ne, int phases, Body& body) {
+  if (!element_split_active(ne)) return false;
+  struct Context {
+    Body* body;
+    int ne, mid;
+  } ctx{&body, ne, split_point(ne)};
+  auto job = [](void* c, int phase, int half) {
+    Context& x = *static_cast<Context*>(c);
+    (*x.body)(phase, half == 0 ? 0 : x.mid, half == 0 ? x.mid : x.ne);
+  };
+  return team().try_run(job, &ctx, phases);
+}
+
+}  // namespace
+
+ElementSplit element_split() {
+  return static_cast<ElementSplit>(policy().mode.load(std::memory_order_relaxed));
+}
+
+void set_element_split(ElementSplit mode) {
+  policy().mode.store(static_cast<int>(mode), std::memory_order_relaxed);
+}
+
+int element_split_min_elements() { return policy().min_elements.load(std::memory_order_relaxed); }
+
+void set_element_split_min_elements(int n) {
+  if (n < kElementSplitSmallest)
+    throw InvalidArgument("min_elements: a rod is split only from " +
+                          std::to_string(kElementSplitSmallest) + " elements, got " +
+                          std::to_string(n) + "; pass at least " +
+                          std::to_string(kElementSplitSmallest));
+  policy().min_elements.store(n, std::memory_order_relaxed);
+}
+
+bool element_split_active(int n_elems) {
+  if (n_elems < kElementSplitSmallest || suppressed > 0) return false;
+  const Policy& p = policy();
+  const auto mode = static_cast<ElementSplit>(p.mode.load(std::memory_order_relaxed));
+  if (mode == ElementSplit::Off || kernels::active_table(n_elems) == nullptr) return false;
+  if (mode == ElementSplit::On) return true;
+  return p.two_threads && n_elems >= p.min_elements.load(std::memory_order_relaxed);
+}
+
+const char* element_split_name(ElementSplit mode) {
+  switch (mode) {
+    case ElementSplit::Off: return "off";
+    case ElementSplit::On: return "on";
+    case ElementSplit::Auto: return "auto";
+  }
+  return "unknown";
+}
+
+ElementSplitSuppressed::ElementSplitSuppressed() { ++suppressed; }
+ElementSplitSuppressed::~ElementSplitSuppressed() { --suppressed; }
+
+namespace element_split_parts {
+
+bool kinematics(const kernels::KernelTable& t, const kernels::RodKernelView& v, double prefac,
+                int times, bool* finite) {
+  bool ok[2] = {true, true};
+  auto body = [&](int, int b, int e) {
+    ok[b == 0 ? 0 : 1] = t.kinematics_part(v, prefac, times, finite != nullptr, b, e);
+  };
+  if (!run_split(v.ne, 1, body)) return false;
+  if (finite) *finite = ok[0] && ok[1];
+  return true;
+}
+
+bool internal_forces(const kernels::KernelTable& t, const kernels::RodKernelView& v) {
+  // lengths, then the element and Voronoi sweeps (the Voronoi point e − 1 reads the length of
+  // element e), then the stencils (they read the scratch of elements b − 1 and e) unless the
+  // kick forms them
+  auto body = [&](int phase, int b, int e) { t.forces_part(v, phase, b, e); };
+  return run_split(v.ne, v.stencils_deferred ? 2 : 3, body);
+}
+
+bool dynamics(const kernels::KernelTable& t, const kernels::RodKernelView& v, double dt,
+              bool consume_external, const kernels::KickDamping* damp) {
+  auto body = [&](int, int b, int e) { t.dynamics_part(v, dt, consume_external, damp, b, e); };
+  return run_split(v.ne, 1, body);
+}
+
+}  // namespace element_split_parts
+
+}  // namespace softkoop::rod

@@ -1,0 +1,104 @@
+// PairTeam (pair_team.hpp).
+#include "pair_team.hpp"
+
+#include <chrono>
+
+namespace softkoop::rod {
+
+namespace {
+
+// How long a wait spins before it blocks. A rod step's parts follow each other within
+// microseconds, and a Python loop around single steps adds a few more: spinning that long keeps
+// the hand-over at cache-line latency, where a futex wake-up costs tens of microseconds.
+constexpr std::chrono::microseconds kSpin{100};
+
+inline void cpu_relax() {
+#if defined(__x86_64__) || defined(__i386__)
+  __builtin_ia32_pause();
+#endif
+}
+
+constexpr std::uint64_t kClaimedMask = 0xff;
+
+}  // namespace
+
+PairTeam::PairTeam() : worker_([this] { worker_loop(); }) {}
+
+PairTeam::~PairTeam() {
+  stop_.store(true, std::memory_order_relaxed);
+  claim_.store((last_id_ + 1) << 32, std::memory_order_seq_cst);  // an empty job
+  wake_sleepers();
+  worker_.join();
+}
+
+void PairTeam::wake_sleepers() {
+  // After a seq_cst store: a waiter either sees the stored value in its last check (seq_cst,
+  // after announcing itself in sleepers_) or is counted here and woken under the mutex.
+  if (sleepers_.load(std::memory_order_seq_cst) > 0) {
+    { std::lock_guard<std::mutex> lock(mutex_); }
+    wake_.notify_all();
+  }
+}
+
+void PairTeam::wait_for(const std::atomic<std::uint64_t>& a, std::uint64_t target) {
+  if (a.load(std::memory_order_acquire) >= target) return;
+  const auto until = std::chrono::steady_clock::now() + kSpin;
+  for (int i = 1;; ++i) {
+    cpu_relax();
+    if (a.load(std::memory_order_acquire) >= target) return;
+    if (i % 64 == 0 && std::chrono::steady_clock::now() > until) break;
+  }
+  sleepers_.fetch_add(1, std::memory_order_seq_cst);
+  {
+    std::unique_lock<std::mutex> lock(mutex_);
+    wake_.wait(lock, [&] { return a.load(std::memory_order_seq_cst) >= target; });
+  }
+  sleepers_.fetch_sub(1, std::memory_order_relaxed);
+}
+
+void PairTeam::run_chunks(std::uint64_t id) {
+  for (;;) {
+    std::uint64_t v = claim_.load(std::memory_order_acquire);
+    std::uint64_t chunk;
+    for (;;) {
+      if ((v >> 32) != id) return;  // a newer job: this one is finished
+      chunk = v & kClaimedMask;
+      if (chunk >= ((v >> 8) & kClaimedMask)) return;  // every chunk taken
+      if (claim_.compare_exchange_weak(v, v + 1, std::memory_order_acq_rel,
+                                       std::memory_order_acquire))
+        break;
+    }
+    const int phase = static_cast<int>(chunk / 2), half = static_cast<int>(chunk % 2);
+    wait_for(done_, 2 * static_cast<std::uint64_t>(phase));  // phase − 1 complete
+    job_(context_, phase, half);
+    done_.fetch_add(1, std::memory_order_seq_cst);
+    wake_sleepers();
+  }
+}
+
+bool PairTeam::try_run(Job job, void* context, int phases) {
+  if (phases < 1 || phases > kMaxPhases) return false;
+  if (busy_.exchange(true, std::memory_order_acquire)) return false;
+  job_ = job;
+  context_ = context;
+  const std::uint64_t total = 2 * static_cast<std::uint64_t>(phases);
+  done_.store(0, std::memory_order_relaxed);
+  const std::uint64_t id = ++last_id_;
+  claim_.store((id << 32) | (total << 8), std::memory_order_seq_cst);
+  wake_sleepers();
+  run_chunks(id);
+  wait_for(done_, total);
+  busy_.store(false, std::memory_order_release);
+  return true;
+}
+
+void PairTeam::worker_loop() {
+  for (std::uint64_t seen = 0;;) {
+    wait_for(claim_, (seen + 1) << 32);
+    seen = claim_.load(std::memory_order_acquire) >> 32;
+    if (stop_.load(std::memory_order_relaxed)) return;
+    run_chunks(seen);
+  }
+}
+
+}  // namespace softkoop::rod
