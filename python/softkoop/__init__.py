@@ -21,6 +21,7 @@ try:
     )
     from softkoop._core import __version__ as _core_version
     from softkoop._core import isa as _core_isa
+    from softkoop._core.rod import element_split as _core_element_split
 except ImportError as exc:  # e.g. PYTHONPATH=python without an in-tree build: only the stubs exist
     raise ImportError(
         f"softkoop's compiled core (softkoop._core) could not be imported from {__path__[0]}: {exc}. "
@@ -59,6 +60,8 @@ if _core_version != __version__:  # a stale in-place build would silently mix ve
 for _family in ("rod", "deep", "gram"):
     _core_isa(_family)
 del _family
+# Likewise SOFTKOOP_ROD_SPLIT (one rod's step over two threads, softkoop.rod.set_element_split).
+_core_element_split()
 
 # Public names -> the submodule that defines them (imported on first access).
 _LAZY = {

@@ -4,11 +4,13 @@
 #include <algorithm>
 #include <cmath>
 #include <memory>
+#include <optional>
 #include <sstream>
 
 #include "softkoop/common/checks.hpp"
 #include "softkoop/common/errors.hpp"
 #include "softkoop/common/parallel.hpp"
+#include "softkoop/rod/element_split.hpp"
 
 namespace softkoop::rod {
 
@@ -185,9 +187,14 @@ void simulate_batch(const RodSystem& proto, const double* U, long B, long T,
   const long nt = static_cast<long>(rec.tracking.size());
   const long nn = proto.total_nodes(), ne = proto.total_elems();
   std::atomic<bool> stopped{false};
+  // Trajectories on several threads already use the cores: their rods are not split over
+  // threads as well (element_split.hpp).
+  const bool threaded = std::min<long>(resolve_threads(threads), B) > 1;
   parallel_for(
       B, threads,
       [&](long b, int) {
+        std::optional<ElementSplitSuppressed> no_split;
+        if (threaded) no_split.emplace();
         RodSystem sys(proto);
         Recording r = rec;
         if (rec.t) r.t = rec.t + b * S;

@@ -6,7 +6,7 @@ import collections.abc
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['ImplicitStepper', 'RodSystem', 'simulate', 'simulate_batch']
+__all__: list[str] = ['ImplicitStepper', 'RodSystem', 'element_split', 'element_split_active', 'element_split_min_elements', 'set_element_split', 'simulate', 'simulate_batch']
 class RodSystem:
     """
     A system of Cosserat rods stepped together with PositionVerlet.
@@ -180,6 +180,22 @@ class ImplicitStepper:
         """
         Counters since construction: steps, rejected, newton_iterations, jacobians, residuals, min_dt, max_error (Rosenbrock-W: largest error estimate of an accepted step).
         """
+def element_split() -> str:
+    """
+    The policy for splitting one rod's explicit step over two threads by element ranges: 'auto' (the default: rods of at least element_split_min_elements() elements, when the machine has two hardware threads), 'on' (every rod of at least 32 elements) or 'off'. The initial value comes from the environment variable SOFTKOOP_ROD_SPLIT. Results are bit-identical either way; simulate_batch's worker threads never split.
+    """
+def element_split_active(n_elements: typing.SupportsInt | typing.SupportsIndex) -> bool:
+    """
+    True if a rod of n_elements elements stepped on this thread now would be split.
+    """
+def element_split_min_elements() -> int:
+    """
+    The rod size [elements] from which the 'auto' policy splits a rod's step.
+    """
+def set_element_split(mode: str, min_elements: typing.SupportsInt | typing.SupportsIndex | None = None) -> None:
+    """
+    Set the split policy for the whole process (see element_split). mode: 'off', 'on' or 'auto'; min_elements (optional, >= 32): the rod size from which 'auto' splits. Not meant to be called while other threads step rods.
+    """
 def simulate(system: RodSystem, U: numpy.ndarray, steps_per_sample: typing.SupportsInt | typing.SupportsIndex, dt: typing.SupportsFloat | typing.SupportsIndex, tracking: numpy.ndarray, record_positions: bool = False, record_velocities: bool = False, record_directors: bool = False, stepper: str = 'PositionVerlet', progress: typing.Any = None, implicit_stepper: ImplicitStepper = None) -> dict:
     """
     Advance `system` in place through schedule U (T, n_inputs) (zero-order hold); returns a dict of

@@ -14,11 +14,21 @@ Presets build a :class:`RodModel` (a JSON-serialisable config that builds C++ ro
 The raw engine is :class:`RodSystem` (``softkoop._core.rod``): rods from explicit arrays,
 forcings, boundary conditions, dampers and joints by rod index, ``step(dt)``, live state
 views; the PyElastica-compatible front end compiles onto it.
+
+A long rod's step can run over two threads by element ranges, with bit-identical results
+(docs/elastica.md "One long rod over two cores"): :func:`set_element_split` (``'auto'``, ``'on'``,
+``'off'``; or the environment variable ``SOFTKOOP_ROD_SPLIT``) and :func:`element_split`.
 """
 
 from __future__ import annotations
 
-from softkoop._core.rod import RodSystem
+from softkoop._core.rod import (
+    RodSystem,
+    element_split,
+    element_split_active,
+    element_split_min_elements,
+    set_element_split,
+)
 from softkoop.rod.model import RodModel
 from softkoop.rod.presets import arm_tracking_nodes, cantilever, grid, soft_arm
 from softkoop.rod.results import BatchResult, RodState, SimResult
@@ -38,4 +48,8 @@ __all__ = [
     "steady_state",
     "stable_dt",
     "arm_tracking_nodes",
+    "element_split",
+    "set_element_split",
+    "element_split_min_elements",
+    "element_split_active",
 ]
