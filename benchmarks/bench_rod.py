@@ -6,11 +6,13 @@ Cases (identical configurations in both engines):
       exceeds the docs/theory/rod.md §9 estimate);
   cantilever — steel cantilever under gravity, dt 4e-7, undamped;
   batch_arm — 1000 arm trajectories × 3 s (30 000 steps each) with simulate_batch on all cores
-      (reported against the 60 s target and against PyElastica's per-step time × steps).
+      (reported against the 60 s target and against PyElastica's per-step time × steps);
+  split_ne* (--split) — softkoop alone: one long rod's step on one thread against the same step
+      split over two threads by element ranges (softkoop.rod.set_element_split), alternated.
 
 Per-step figures are medians of repeated blocks (JIT/warm-up excluded), wall clock and CPU
 time (process_time; the machine is shared, CPU time is less sensitive to load). One JSON line
-per case on stdout. Usage: python benchmarks/bench_rod.py [--quick] [--no-batch]
+per case on stdout. Usage: python benchmarks/bench_rod.py [--quick] [--no-batch] [--split N ...]
 """
 
 from __future__ import annotations
@@ -174,6 +176,75 @@ def batch_case(n_traj: int, seconds: float, ref_us_per_step: float | None):
     return out
 
 
+def split_case(n_e: int, repeats: int, steps_elements: int = 4_000_000):
+    """Per-step time of the arm with n_e elements (softkoop only) stepped on one thread and
+    split over two (element ranges), in alternated blocks of about steps_elements element-steps;
+    the states after both are compared exactly (the split is bit-identical)."""
+    u = np.random.default_rng(1).uniform(-1, 1, 10)
+    # the torque per element scaled by 20 / n_e: the total muscle torque of the 20-element arm
+    # (a bent arm that stays clear of a full curl over the run)
+    kw = dict(n_elements=n_e, torque_scale=BENCH_TORQUE_SCALE * 20 / n_e, muscle_profile="current")
+    dt = 0.5 * rod.soft_arm(dt=1e-6, sample_dt=1e-4, **kw).stable_dt()  # half the §9 estimate
+    model = rod.soft_arm(dt=dt, sample_dt=dt * 100, allow_unstable_dt=False, **kw)
+    serial, split, serial2, tuned = (model.system() for _ in range(4))
+    for system in (serial, split, serial2, tuned):
+        system.set_inputs(u)
+    steps = max(200, steps_elements // n_e)
+    saved = rod.element_split(), rod.element_split_min_elements()
+
+    def run(system, mode):
+        def block():
+            rod.set_element_split(mode)
+            system.step(dt, steps)
+        return block
+
+    try:
+        run(serial, "off")()
+        run(split, "on")()
+        (off_wall, off_cpu), (on_wall, on_cpu), pairs = timed_pairs(
+            run(serial, "off"), run(split, "on"), repeats
+        )
+        # "auto" (the default policy: measured choice per rod size, from its bound of 32 here)
+        rod.set_element_split("auto", 32)
+        run(serial2, "off")()
+        run(tuned, "auto")()
+        (off2_wall, _), (auto_wall, auto_cpu), auto_pairs = timed_pairs(
+            run(serial2, "off"), run(tuned, "auto"), repeats
+        )
+    finally:
+        rod.set_element_split(*saved)
+    identical = bool(
+        np.array_equal(serial.position(0), split.position(0))
+        and np.array_equal(serial2.position(0), tuned.position(0))
+    )
+    out = {
+        "case": f"split_ne{n_e}",
+        "n_elements": n_e,
+        "dt": dt,
+        "steps_per_block": steps,
+        "serial_us_per_step": 1e6 * off_wall / steps,
+        "split_us_per_step": 1e6 * on_wall / steps,
+        "serial_ns_per_element_step": 1e9 * off_wall / steps / n_e,
+        "split_ns_per_element_step": 1e9 * on_wall / steps / n_e,
+        "speedup": off_wall / on_wall,
+        "pair_speedup_min_median_max": [min(pairs), statistics.median(pairs), max(pairs)],
+        "serial_cpu_us_per_step": 1e6 * off_cpu / steps,
+        "split_cpu_us_per_step": 1e6 * on_cpu / steps,
+        "auto_us_per_step": 1e6 * auto_wall / steps,
+        "auto_speedup": off2_wall / auto_wall,
+        "auto_pair_speedup_min_median_max": [
+            min(auto_pairs), statistics.median(auto_pairs), max(auto_pairs)
+        ],
+        "auto_cpu_us_per_step": 1e6 * auto_cpu / steps,
+        "identical": identical,
+        "repeats": repeats,
+        "load_average_1min": os.getloadavg()[0],
+        "machine": MACHINE,
+    }
+    print(json.dumps(out), flush=True)
+    return out
+
+
 def convergence_case(n_elements_list=(10, 20, 40, 80)):
     """Steel cantilever vs beam theory under mesh refinement (static sag and f1)."""
     rows = []
@@ -226,10 +297,21 @@ def main(argv=None):
         default=[10, 20, 40, 80, 160, 320],
         help="meshes of the refinement table (--convergence); each doubles the previous for Richardson",
     )
+    ap.add_argument(
+        "--split",
+        type=int,
+        nargs="*",
+        default=None,
+        help="only the one-rod-over-two-threads cases at these n_e (default 100 200 500 1000)",
+    )
     ap.add_argument("--record", action="store_true", help=_record.HELP)
     args = ap.parse_args(argv)
     if args.record:
         _record.tee_json_lines(__file__)
+    if args.split is not None:
+        for n_e in args.split or [100, 200, 500, 1000]:
+            split_case(n_e, 5 if args.quick else 15)
+        return
     if args.convergence:
         convergence_case(args.n_elements)
         return

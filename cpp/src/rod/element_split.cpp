@@ -5,6 +5,7 @@
 #include <pthread.h>
 
 #include <atomic>
+#include <chrono>
 #include <cstdlib>
 #include <cstring>
 #include <string>
@@ -61,11 +62,62 @@ PairTeam& team() {
 // AVX-512 blocks on the first range); both at least 16 elements for ne >= 32.
 int split_point(int ne) { return (ne / 2) & ~7; }
 
+// Auto's choice, per thread and rod size: whether splitting pays is measured, not assumed,
+// because it depends on what else the machine runs (a second core busy with another process
+// turns the split into a loss). The internal force pass (most of a step's work) is timed: most
+// force passes take the faster way by the running averages of their ns per element, and a few
+// in every kCycle the other way, to follow a change of load. The drifts and the kick of a step
+// follow the way its force pass took. Timing only: every way gives the same results.
+class AutoTuner {
+ public:
+  static constexpr int kCycle = 1024, kProbes = 4;
+  /// Whether the next force pass of a rod of ne elements is split (also fixes the step's
+  /// drifts and kick).
+  bool choose(int ne) {
+    Entry& e = entry(ne);
+    const int phase = e.calls++ % kCycle;
+    const bool best = e.have[1] && (!e.have[0] || e.ns[1] < e.ns[0]);
+    // the first probes of a cycle try the way not taken, the first cycle tries the split first
+    e.split = phase < kProbes ? !best : best;
+    return e.split;
+  }
+  void record(int ne, bool split, double ns) {
+    Entry& e = entry(ne);
+    const double per_element = ns / ne;
+    e.ns[split] = e.have[split] ? 0.75 * e.ns[split] + 0.25 * per_element : per_element;
+    e.have[split] = true;
+  }
+  bool split_now(int ne) { return entry(ne).split; }
+
+ private:
+  struct Entry {
+    int ne = 0;
+    long calls = 0;
+    bool split = false;
+    bool have[2] = {false, false};
+    double ns[2] = {0.0, 0.0};  // running ns per element: serial, split
+  };
+  Entry& entry(int ne) {  // a few rod sizes per thread; the oldest slot is reused
+    for (Entry& e : entries_)
+      if (e.ne == ne) return e;
+    Entry& e = entries_[next_++ % kSlots];
+    e = Entry{};
+    e.ne = ne;
+    return e;
+  }
+  static constexpr int kSlots = 4;
+  Entry entries_[kSlots];
+  int next_ = 0;
+};
+
+thread_local AutoTuner tuner;
+
+bool auto_mode() { return element_split() == ElementSplit::Auto; }
+
 // Run body(phase, b, e) for the phases p < phases and the two ranges, phase by phase (each
 // range on whichever thread claims it, PairTeam); false if the rod is not split now.
 template <class Body>
-bool run_split(int ne, int phases, Body& body) {
-  if (!element_split_active(ne)) return false;
+bool run_split_now(int ne, int phases, Body& body) {
   struct Context {
     Body* body;
     int ne, mid;
@@ -75,6 +127,12 @@ bool run_split(int ne, int phases, Body& body) {
     (*x.body)(phase, half == 0 ? 0 : x.mid, half == 0 ? x.mid : x.ne);
   };
   return team().try_run(job, &ctx, phases);
+}
+
+template <class Body>
+bool run_split(int ne, int phases, Body& body) {
+  if (!element_split_active(ne) || (auto_mode() && !tuner.split_now(ne))) return false;
+  return run_split_now(ne, phases, body);
 }
 
 }  // namespace
@@ -137,7 +195,15 @@ bool internal_forces(const kernels::KernelTable& t, const kernels::RodKernelView
   // element e), then the stencils (they read the scratch of elements b − 1 and e) unless the
   // kick forms them
   auto body = [&](int phase, int b, int e) { t.forces_part(v, phase, b, e); };
-  return run_split(v.ne, v.stencils_deferred ? 2 : 3, body);
+  const int phases = v.stencils_deferred ? 2 : 3;
+  if (!element_split_active(v.ne)) return false;
+  if (!auto_mode()) return run_split_now(v.ne, phases, body);
+  using Clock = std::chrono::steady_clock;
+  const Clock::time_point t0 = Clock::now();
+  const bool split = tuner.choose(v.ne) && run_split_now(v.ne, phases, body);
+  if (!split) t.internal_forces(v);
+  tuner.record(v.ne, split, std::chrono::duration<double, std::nano>(Clock::now() - t0).count());
+  return true;
 }
 
 bool dynamics(const kernels::KernelTable& t, const kernels::RodKernelView& v, double dt,

@@ -7,10 +7,11 @@ namespace softkoop::rod {
 
 namespace {
 
-// How long a wait spins before it blocks. A rod step's parts follow each other within
-// microseconds, and a Python loop around single steps adds a few more: spinning that long keeps
-// the hand-over at cache-line latency, where a futex wake-up costs tens of microseconds.
-constexpr std::chrono::microseconds kSpin{100};
+// How long a wait spins before it blocks. A rod step's parts follow each other within a
+// microsecond or two, so the hand-overs of a running simulation stay at cache-line latency;
+// spinning much longer would take CPU time from other processes on a loaded machine (after a
+// wake-up the calling thread does not wait for the worker: it claims the chunks itself).
+constexpr std::chrono::microseconds kSpin{20};
 
 inline void cpu_relax() {
 #if defined(__x86_64__) || defined(__i386__)
