@@ -162,22 +162,43 @@ def _median(runs, key):
     return statistics.median(t[key] for t in runs)
 
 
-def example_cases(ref, ours, repeats, machine, rod_isa) -> None:
-    """One JSON line per (example, loop) and one breakdown line per example."""
+def _split_mode(mode):
+    """Set softkoop's element split policy (softkoop.rod.set_element_split) unless None."""
+    if mode is not None:
+        importlib.import_module("softkoop.rod").set_element_split(mode)
+
+
+def example_cases(ref, ours, repeats, machine, rod_isa, split_modes=()) -> None:
+    """One JSON line per (example, loop) and one breakdown line per example. With split_modes
+    (e.g. "off", "on", "auto": softkoop.rod.set_element_split), softkoop runs once per mode in
+    every alternated round, and the line gives each mode's loop time and ratio."""
+    variants = [("ours", None)] if not split_modes else [(f"ours_{m}", m) for m in split_modes]
     for example in examples.EXAMPLES:
         n_steps = EXAMPLE_STEPS[example]
         by_loop = {}
         for loop in examples.LOOPS:
             for ea in (ref, ours):  # warm-up: numba JIT / first-call costs excluded
                 examples.run(ea, example, loop, 20)
-            runs = {"ref": [], "ours": []}
+            runs = {"ref": [], **{key: [] for key, _ in variants}}
             x = {}
             for _ in range(repeats):
-                for key, ea in (("ref", ref), ("ours", ours)):
+                for key, ea, mode in (("ref", ref, None), *((k, ours, m) for k, m in variants)):
+                    _split_mode(mode)
                     x[key], t = examples.run(ea, example, loop, n_steps)
                     runs[key].append(t)
+            _split_mode("auto" if split_modes else None)
             med = {k: {f: _median(v, f) for f in v[0]} for k, v in runs.items()}
-            r, o = by_loop[loop] = med["ref"], med["ours"]
+            first = variants[0][0]
+            r, o = by_loop[loop] = med["ref"], med[first]
+            x["ours"] = x[first]
+            per_mode = {}
+            for key, mode in variants[1:] if split_modes else ():
+                per_mode[f"softkoop_{mode}_loop_s"] = round(med[key]["loop_s"], 5)
+                per_mode[f"ratio_{mode}"] = round(r["loop_s"] / med[key]["loop_s"], 2)
+                per_mode[f"cpu_ratio_{mode}"] = round(r["loop_cpu_s"] / med[key]["loop_cpu_s"], 2)
+                per_mode[f"max_position_diff_m_{mode}_vs_{variants[0][1]}"] = float(
+                    np.max(np.abs(x[key] - x[first]))
+                )
             print(
                 json.dumps(
                     {
@@ -196,6 +217,7 @@ def example_cases(ref, ours, repeats, machine, rod_isa) -> None:
                             (r["setup_s"] + r["loop_s"]) / (o["setup_s"] + o["loop_s"]), 2
                         ),
                         "max_position_diff_m": float(np.max(np.abs(x["ref"] - x["ours"]))),
+                        **({"element_split": variants[0][1], **per_mode} if split_modes else {}),
                         "repeats": repeats,
                         "machine": machine,
                         "rod_isa": rod_isa,
@@ -279,6 +301,13 @@ def main() -> None:
     ap.add_argument(
         "--only", choices=("arm", "examples", "scaling"), default=None, help="one group of cases"
     )
+    ap.add_argument(
+        "--split",
+        nargs="+",
+        choices=("off", "on", "auto"),
+        default=None,
+        help="examples: run softkoop once per element split mode in every round (first: ratio)",
+    )
     ap.add_argument("--record", action="store_true", help=_record.HELP)
     args = ap.parse_args()
     if args.record:
@@ -289,7 +318,7 @@ def main() -> None:
     machine = f"{platform.processor() or platform.machine()}, 2 cores shared"
     rod_isa = importlib.import_module("softkoop._core").isa("rod")  # the cap is read once
     if args.only in (None, "examples"):
-        example_cases(ref, ours, args.repeats, machine, rod_isa)
+        example_cases(ref, ours, args.repeats, machine, rod_isa, args.split or ())
     if args.only in (None, "scaling"):
         scaling_cases(ref, ours, args.repeats, machine)
     if args.only not in (None, "arm"):
