@@ -211,6 +211,16 @@ def split_case(n_e: int, repeats: int, steps_elements: int = 4_000_000):
         (off2_wall, _), (auto_wall, auto_cpu), auto_pairs = timed_pairs(
             run(serial2, "off"), run(tuned, "auto"), repeats
         )
+        # the fastest of many short alternated blocks: the time of a stretch during which both
+        # threads had a core (the shared machine's other load absent), serial vs "on"
+        short = max(20, steps // 100)
+        best = {"off": float("inf"), "on": float("inf")}
+        for _ in range(20 * repeats):
+            for system, mode in ((serial, "off"), (split, "on")):
+                rod.set_element_split(mode)
+                w0 = time.perf_counter()
+                system.step(dt, short)
+                best[mode] = min(best[mode], time.perf_counter() - w0)
     finally:
         rod.set_element_split(*saved)
     identical = bool(
@@ -236,6 +246,10 @@ def split_case(n_e: int, repeats: int, steps_elements: int = 4_000_000):
             min(auto_pairs), statistics.median(auto_pairs), max(auto_pairs)
         ],
         "auto_cpu_us_per_step": 1e6 * auto_cpu / steps,
+        "short_block_steps": short,
+        "fastest_short_block_serial_us_per_step": 1e6 * best["off"] / short,
+        "fastest_short_block_split_us_per_step": 1e6 * best["on"] / short,
+        "fastest_short_block_speedup": best["off"] / best["on"],
         "identical": identical,
         "repeats": repeats,
         "load_average_1min": os.getloadavg()[0],

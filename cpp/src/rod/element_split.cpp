@@ -4,6 +4,7 @@
 
 #include <pthread.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cstdlib>
@@ -64,38 +65,58 @@ int split_point(int ne) { return (ne / 2) & ~7; }
 
 // Auto's choice, per thread and rod size: whether splitting pays is measured, not assumed,
 // because it depends on what else the machine runs (a second core busy with another process
-// turns the split into a loss). The internal force pass (most of a step's work) is timed: most
+// turns the split into a loss). The internal force pass (most of a step's work) is timed:
 // force passes take the faster way by the running averages of their ns per element, and a few
-// in every kCycle the other way, to follow a change of load. The drifts and the kick of a step
-// follow the way its force pass took. Timing only: every way gives the same results.
+// consecutive ones (a probe) the other way, to follow a change of load. A probe of the split
+// can stall on a loaded machine (the worker descheduled inside its chunk), so while the split
+// keeps losing the probes come ever further apart (kFirstGap doubling up to kLongestGap force
+// passes). The drifts and the kick of a step follow the way its force pass took. Timing only:
+// every way gives the same results.
 class AutoTuner {
  public:
-  static constexpr int kCycle = 1024, kProbes = 4;
+  static constexpr long kFirstGap = 1024, kLongestGap = 1L << 17;
+  static constexpr int kProbes = 4;
   /// Whether the next force pass of a rod of ne elements is split (also fixes the step's
   /// drifts and kick).
   bool choose(int ne) {
     Entry& e = entry(ne);
-    const int phase = e.calls++ % kCycle;
-    const bool best = e.have[1] && (!e.have[0] || e.ns[1] < e.ns[0]);
-    // the first probes of a cycle try the way not taken, the first cycle tries the split first
-    e.split = phase < kProbes ? !best : best;
+    const long call = e.calls++;
+    if (call <= 2 * kProbes) {  // first the split (call 0 starts the worker: not counted), then
+      e.fresh[1] = e.fresh[1] || call == 1;  // one thread
+      e.split = call <= kProbes;
+      e.next_probe = call + 1 + e.gap;
+      return e.split;
+    }
+    const bool best = e.ns[1] < e.ns[0];
+    if (call == e.next_probe) {  // a probe starts: its passes replace the other way's figure
+      e.probe_split = !best;
+      e.fresh[e.probe_split] = true;
+    }
+    if (call == e.next_probe + kProbes) {  // a probe just ended: when is the next
+      e.gap = best ? kFirstGap : std::min(2 * e.gap, kLongestGap);
+      e.next_probe = call + e.gap;
+    }
+    const bool probing = call >= e.next_probe && call < e.next_probe + kProbes;
+    e.split = probing ? e.probe_split : best;
     return e.split;
   }
   void record(int ne, bool split, double ns) {
     Entry& e = entry(ne);
     const double per_element = ns / ne;
-    e.ns[split] = e.have[split] ? 0.75 * e.ns[split] + 0.25 * per_element : per_element;
+    const bool reset = e.fresh[split] || !e.have[split];
+    e.ns[split] = reset ? per_element : 0.75 * e.ns[split] + 0.25 * per_element;
     e.have[split] = true;
+    e.fresh[split] = false;
   }
   bool split_now(int ne) { return entry(ne).split; }
 
  private:
   struct Entry {
     int ne = 0;
-    long calls = 0;
-    bool split = false;
-    bool have[2] = {false, false};
-    double ns[2] = {0.0, 0.0};  // running ns per element: serial, split
+    long calls = 0, next_probe = 0, gap = kFirstGap;
+    bool split = false, probe_split = false;
+    bool have[2] = {false, false}, fresh[2] = {false, false};
+    double ns[2] = {0.0, 0.0};  // running ns per element: one thread, split
   };
   Entry& entry(int ne) {  // a few rod sizes per thread; the oldest slot is reused
     for (Entry& e : entries_)
