@@ -26,8 +26,9 @@ void bind_element_split(py::module_& root) {
   m.def(
       "element_split", [] { return std::string(element_split_name(element_split())); },
       "The policy for splitting one rod's explicit step over two threads by element ranges: "
-      "'auto' (the default: rods of at least element_split_min_elements() elements, when the "
-      "machine has two hardware threads), 'on' (every rod of at least 32 elements) or 'off'. "
+      "'off' (the default), 'auto' (rods of at least element_split_min_elements() elements, "
+      "when the machine has two hardware threads and timing says the split is faster) or 'on' "
+      "(every rod of at least 32 elements). "
       "The initial value comes from the environment variable SOFTKOOP_ROD_SPLIT. Results are "
       "bit-identical either way; simulate_batch's worker threads never split.");
   m.def(

@@ -199,6 +199,20 @@ TEST(RodElementSplit, TwoThreadsSteppingAtOnceEqualSerial) {
   expect_same(*b, *rb, "thread B");
 }
 
+TEST(RodElementSplit, AutoEqualsSerialWhicheverWayItTakes) {
+  // "auto" switches between the split and one thread by timing (probes every 1024 force passes
+  // or more): the trajectory must not depend on when it does
+  SplitGuard guard;
+  set_element_split_min_elements(kElementSplitSmallest);
+  auto tuned = make_system(200, Scenario::FoldedDamperGravity, kDt);
+  auto serial = make_system(200, Scenario::FoldedDamperGravity, kDt);
+  set_element_split(ElementSplit::Auto);
+  for (int i = 0; i < 6; ++i) tuned->steps(kDt, 500);
+  set_element_split(ElementSplit::Off);
+  for (int i = 0; i < 6; ++i) serial->steps(kDt, 500);
+  expect_same(*tuned, *serial, "auto");
+}
+
 TEST(RodElementSplit, Policy) {
   SplitGuard guard;
   set_element_split(ElementSplit::Auto);

@@ -97,7 +97,11 @@ def test_environment_variable_is_checked_at_import():
     proc = subprocess.run([sys.executable, "-c", "import softkoop"], env=env,
                           capture_output=True, text=True)
     assert proc.returncode != 0 and "SOFTKOOP_ROD_SPLIT: expected off, on or auto" in proc.stderr
-    env["SOFTKOOP_ROD_SPLIT"] = "off"
-    out = subprocess.run([sys.executable, "-c", "import softkoop.rod as r; print(r.element_split())"],
-                         env=env, capture_output=True, text=True, check=True).stdout
-    assert out.strip() == "off"
+    show = [sys.executable, "-c", "import softkoop.rod as r; print(r.element_split())"]
+    for value, mode in (("auto", "auto"), ("on", "on"), (None, "off")):  # unset: the default
+        if value is None:
+            env.pop("SOFTKOOP_ROD_SPLIT")
+        else:
+            env["SOFTKOOP_ROD_SPLIT"] = value
+        out = subprocess.run(show, env=env, capture_output=True, text=True, check=True).stdout
+        assert out.strip() == mode

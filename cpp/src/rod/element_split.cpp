@@ -22,8 +22,9 @@ namespace {
 
 ElementSplit mode_from_environment() {
   const char* s = std::getenv("SOFTKOOP_ROD_SPLIT");
-  if (s == nullptr || *s == '\0' || std::strcmp(s, "auto") == 0) return ElementSplit::Auto;
-  if (std::strcmp(s, "off") == 0 || std::strcmp(s, "0") == 0) return ElementSplit::Off;
+  if (s == nullptr || *s == '\0' || std::strcmp(s, "off") == 0 || std::strcmp(s, "0") == 0)
+    return ElementSplit::Off;
+  if (std::strcmp(s, "auto") == 0) return ElementSplit::Auto;
   if (std::strcmp(s, "on") == 0 || std::strcmp(s, "1") == 0) return ElementSplit::On;
   throw InvalidArgument(std::string("SOFTKOOP_ROD_SPLIT: expected off, on or auto, got '") + s +
                         "'");

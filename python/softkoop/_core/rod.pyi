@@ -182,7 +182,7 @@ class ImplicitStepper:
         """
 def element_split() -> str:
     """
-    The policy for splitting one rod's explicit step over two threads by element ranges: 'auto' (the default: rods of at least element_split_min_elements() elements, when the machine has two hardware threads), 'on' (every rod of at least 32 elements) or 'off'. The initial value comes from the environment variable SOFTKOOP_ROD_SPLIT. Results are bit-identical either way; simulate_batch's worker threads never split.
+    The policy for splitting one rod's explicit step over two threads by element ranges: 'off' (the default), 'auto' (rods of at least element_split_min_elements() elements, when the machine has two hardware threads and timing says the split is faster) or 'on' (every rod of at least 32 elements). The initial value comes from the environment variable SOFTKOOP_ROD_SPLIT. Results are bit-identical either way; simulate_batch's worker threads never split.
     """
 def element_split_active(n_elements: typing.SupportsInt | typing.SupportsIndex) -> bool:
     """

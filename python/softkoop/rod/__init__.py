@@ -16,8 +16,9 @@ forcings, boundary conditions, dampers and joints by rod index, ``step(dt)``, li
 views; the PyElastica-compatible front end compiles onto it.
 
 A long rod's step can run over two threads by element ranges, with bit-identical results
-(docs/elastica.md "One long rod over two cores"): :func:`set_element_split` (``'auto'``, ``'on'``,
-``'off'``; or the environment variable ``SOFTKOOP_ROD_SPLIT``) and :func:`element_split`.
+(docs/elastica.md, "One long rod over two cores"): :func:`set_element_split` (``'off'``, the
+default, ``'auto'`` or ``'on'``; or the environment variable ``SOFTKOOP_ROD_SPLIT``) and
+:func:`element_split`.
 """
 
 from __future__ import annotations

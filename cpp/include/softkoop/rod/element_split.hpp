@@ -1,7 +1,7 @@
 #pragma once
 // One long rod's explicit step over two cores: the element passes of a step (drifts, internal
 // forces, kick; PositionVerlet and PEFRL alike) run on two element ranges, one on the calling
-// thread and one on a persistent worker thread, with a barrier where a pass reads its
+// thread and one on a persistent worker thread, phase by phase where a pass reads its
 // neighbours' results (the Voronoi sweep reads the next element's length, the stencils the
 // neighbours' element and Voronoi terms). Forcings, constraints, dampers run between the parts on
 // the calling thread as before. Every node and element is computed by the same kernel code as
@@ -9,12 +9,16 @@
 // not (cpp/tests/test_rod_element_split.cpp); only the vector kernels (RodIsa Avx2, Avx512) are
 // split, the scalar reference path stays serial.
 //
-// The policy is process-wide. Auto (the default) splits rods of at least
-// element_split_min_elements() elements when the machine has two hardware threads; On splits
-// every rod of at least kElementSplitSmallest elements; Off never splits. The environment
-// variable SOFTKOOP_ROD_SPLIT (off, on, auto) sets the initial policy. A thread inside an
-// ElementSplitSuppressed scope never splits (simulate_batch's worker threads: the batch already
-// uses the cores), and only one thread at a time can use the worker: a second one steps alone.
+// The policy is process-wide. Off (the default) never splits. Auto splits rods of at least
+// element_split_min_elements() elements when the machine has two hardware threads and timing
+// says the split is faster (element_split.cpp AutoTuner: whether it pays depends on the
+// machine's other load, which no fixed bound knows); On splits every rod of at least
+// kElementSplitSmallest elements. The environment variable SOFTKOOP_ROD_SPLIT (off, on, auto)
+// sets the initial policy. Off is the default because on the shared machine it was measured on
+// the split did not pay (benchmarks/results/elastica.md, "One rod over two cores"). A thread
+// inside an ElementSplitSuppressed scope never splits (simulate_batch's worker threads: the batch
+// already uses the cores), and only one thread at a time can use the worker: a second one steps
+// alone.
 
 namespace softkoop::rod {
 
@@ -22,7 +26,8 @@ enum class ElementSplit { Off = 0, On = 1, Auto = 2 };
 
 /// The smallest rod ever split: two ranges of at least 16 elements (two AVX-512 blocks each).
 constexpr int kElementSplitSmallest = 32;
-/// Auto's default bound [elements] (the crossover measured by benchmarks/bench_rod.py --split).
+/// Auto's default bound [elements]: below it the hand-overs (about ten per step) outweigh half
+/// the step's element work even with both cores free (benchmarks/bench_rod.py --split).
 constexpr int kElementSplitAutoMinElements = 160;
 
 ElementSplit element_split();
