@@ -201,9 +201,11 @@ def split_case(n_e: int, repeats: int, steps_elements: int = 4_000_000):
     try:
         run(serial, "off")()
         run(split, "on")()
+        before = rod.element_split_stats()
         (off_wall, off_cpu), (on_wall, on_cpu), pairs = timed_pairs(
             run(serial, "off"), run(split, "on"), repeats
         )
+        after = rod.element_split_stats()
         # "auto" (the default policy: measured choice per rod size, from its bound of 32 here)
         rod.set_element_split("auto", 32)
         run(serial2, "off")()
@@ -237,6 +239,9 @@ def split_case(n_e: int, repeats: int, steps_elements: int = 4_000_000):
         "serial_ns_per_element_step": 1e9 * off_wall / steps / n_e,
         "split_ns_per_element_step": 1e9 * on_wall / steps / n_e,
         "speedup": off_wall / on_wall,
+        # of the split blocks' chunks (element ranges of a pass), the share the worker ran
+        "worker_chunk_share": (after["worker_chunks"] - before["worker_chunks"])
+        / max(1, after["chunks"] - before["chunks"]),
         "pair_speedup_min_median_max": [min(pairs), statistics.median(pairs), max(pairs)],
         "serial_cpu_us_per_step": 1e6 * off_cpu / steps,
         "split_cpu_us_per_step": 1e6 * on_cpu / steps,

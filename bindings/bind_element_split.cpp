@@ -44,6 +44,19 @@ void bind_element_split(py::module_& root) {
       "to be called while other threads step rods.");
   m.def("element_split_min_elements", &element_split_min_elements,
         "The rod size [elements] from which the 'auto' policy splits a rod's step.");
+  m.def(
+      "element_split_stats",
+      [] {
+        const ElementSplitStats s = element_split_stats();
+        py::dict d;
+        d["jobs"] = s.jobs;
+        d["chunks"] = s.chunks;
+        d["worker_chunks"] = s.worker_chunks;
+        return d;
+      },
+      "Counters since the process started: split kernel calls ('jobs'), their chunks (one "
+      "element range of one phase each) and how many of those the worker thread ran "
+      "('worker_chunks'; the rest ran on the stepping thread while the worker was not running).");
   m.def("element_split_active", &element_split_active, py::arg("n_elements"),
         "True if a rod of n_elements elements stepped on this thread now would be split.");
 }

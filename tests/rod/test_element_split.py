@@ -31,7 +31,12 @@ def _arm_run(mode: str, n_e: int = 96):
 
 
 def test_model_simulation_is_bit_identical(restore_split):
+    before = rod.element_split_stats()
     split = _arm_run("on")
+    after = rod.element_split_stats()
+    if rod.element_split_active(96):  # vector kernels: the steps went through the team
+        assert after["jobs"] > before["jobs"] and after["chunks"] >= 2 * after["jobs"]
+        assert 0 <= after["worker_chunks"] - before["worker_chunks"] <= after["chunks"] - before["chunks"]
     serial = _arm_run("off")
     assert not rod.element_split_active(96)
     for a, b in zip(split, serial):

@@ -196,6 +196,12 @@ const char* element_split_name(ElementSplit mode) {
   return "unknown";
 }
 
+ElementSplitStats element_split_stats() {
+  const PairTeam* t = g_team.load(std::memory_order_acquire);
+  if (t == nullptr) return {};
+  return {t->jobs(), t->chunks(), t->worker_chunks()};
+}
+
 ElementSplitSuppressed::ElementSplitSuppressed() { ++suppressed; }
 ElementSplitSuppressed::~ElementSplitSuppressed() { --suppressed; }
 

@@ -12,6 +12,10 @@ namespace {
 // spinning much longer would take CPU time from other processes on a loaded machine (after a
 // wake-up the calling thread does not wait for the worker: it claims the chunks itself).
 constexpr std::chrono::microseconds kSpin{20};
+// The first part of the wait spins on the CPU (the partner running on the other core answers
+// within a microsecond or two), the rest yields the CPU between checks: when the machine's other
+// load leaves both threads one core, the partner can only run once this thread steps aside.
+constexpr std::chrono::microseconds kBusySpin{2};
 
 inline void cpu_relax() {
 #if defined(__x86_64__) || defined(__i386__)
@@ -43,11 +47,20 @@ void PairTeam::wake_sleepers() {
 
 void PairTeam::wait_for(const std::atomic<std::uint64_t>& a, std::uint64_t target) {
   if (a.load(std::memory_order_acquire) >= target) return;
-  const auto until = std::chrono::steady_clock::now() + kSpin;
+  const auto start = std::chrono::steady_clock::now();
+  const auto busy_until = start + kBusySpin, until = start + kSpin;
+  bool busy = true;
   for (int i = 1;; ++i) {
-    cpu_relax();
+    if (busy)
+      cpu_relax();
+    else
+      std::this_thread::yield();
     if (a.load(std::memory_order_acquire) >= target) return;
-    if (i % 64 == 0 && std::chrono::steady_clock::now() > until) break;
+    if (!busy || i % 16 == 0) {
+      const auto now = std::chrono::steady_clock::now();
+      busy = now < busy_until;
+      if (now > until) break;
+    }
   }
   sleepers_.fetch_add(1, std::memory_order_seq_cst);
   {
@@ -57,7 +70,7 @@ void PairTeam::wait_for(const std::atomic<std::uint64_t>& a, std::uint64_t targe
   sleepers_.fetch_sub(1, std::memory_order_relaxed);
 }
 
-void PairTeam::run_chunks(std::uint64_t id) {
+void PairTeam::run_chunks(std::uint64_t id, bool worker) {
   for (;;) {
     std::uint64_t v = claim_.load(std::memory_order_acquire);
     std::uint64_t chunk;
@@ -72,6 +85,7 @@ void PairTeam::run_chunks(std::uint64_t id) {
     const int phase = static_cast<int>(chunk / 2), half = static_cast<int>(chunk % 2);
     wait_for(done_, 2 * static_cast<std::uint64_t>(phase));  // phase − 1 complete
     job_(context_, phase, half);
+    if (worker) worker_chunks_.fetch_add(1, std::memory_order_relaxed);
     done_.fetch_add(1, std::memory_order_seq_cst);
     wake_sleepers();
   }
@@ -87,8 +101,10 @@ bool PairTeam::try_run(Job job, void* context, int phases) {
   const std::uint64_t id = ++last_id_;
   claim_.store((id << 32) | (total << 8), std::memory_order_seq_cst);
   wake_sleepers();
-  run_chunks(id);
+  run_chunks(id, false);
   wait_for(done_, total);
+  jobs_.fetch_add(1, std::memory_order_relaxed);
+  chunks_.fetch_add(total, std::memory_order_relaxed);
   busy_.store(false, std::memory_order_release);
   return true;
 }
@@ -98,7 +114,7 @@ void PairTeam::worker_loop() {
     wait_for(claim_, (seen + 1) << 32);
     seen = claim_.load(std::memory_order_acquire) >> 32;
     if (stop_.load(std::memory_order_relaxed)) return;
-    run_chunks(seen);
+    run_chunks(seen, true);
   }
 }
 

@@ -33,10 +33,15 @@ class PairTeam {
   /// nothing, while another thread holds the team (the caller then does the work alone).
   /// `job` must not throw.
   bool try_run(Job job, void* context, int phases);
+  /// Counters since construction (any thread may read them): jobs run, their chunks, and how
+  /// many of those the worker ran (the rest ran on the calling threads).
+  std::uint64_t jobs() const { return jobs_.load(std::memory_order_relaxed); }
+  std::uint64_t chunks() const { return chunks_.load(std::memory_order_relaxed); }
+  std::uint64_t worker_chunks() const { return worker_chunks_.load(std::memory_order_relaxed); }
 
  private:
   // Claim and run chunks of job `id` until none is left.
-  void run_chunks(std::uint64_t id);
+  void run_chunks(std::uint64_t id, bool worker);
   // Wait until a >= target: spin, then block on the condition variable.
   void wait_for(const std::atomic<std::uint64_t>& a, std::uint64_t target);
   // Wake a blocked waiter after a store to a watched counter.
@@ -53,6 +58,7 @@ class PairTeam {
   void* context_ = nullptr;
   std::uint64_t last_id_ = 0;  // calling side only
   std::atomic<bool> stop_{false};
+  std::atomic<std::uint64_t> jobs_{0}, chunks_{0}, worker_chunks_{0};
   std::atomic<int> sleepers_{0};
   std::mutex mutex_;
   std::condition_variable wake_;

@@ -6,7 +6,7 @@ import collections.abc
 import numpy
 import numpy.typing
 import typing
-__all__: list[str] = ['ImplicitStepper', 'RodSystem', 'element_split', 'element_split_active', 'element_split_min_elements', 'set_element_split', 'simulate', 'simulate_batch']
+__all__: list[str] = ['ImplicitStepper', 'RodSystem', 'element_split', 'element_split_active', 'element_split_min_elements', 'element_split_stats', 'set_element_split', 'simulate', 'simulate_batch']
 class RodSystem:
     """
     A system of Cosserat rods stepped together with PositionVerlet.
@@ -191,6 +191,10 @@ def element_split_active(n_elements: typing.SupportsInt | typing.SupportsIndex) 
 def element_split_min_elements() -> int:
     """
     The rod size [elements] from which the 'auto' policy splits a rod's step.
+    """
+def element_split_stats() -> dict:
+    """
+    Counters since the process started: split kernel calls ('jobs'), their chunks (one element range of one phase each) and how many of those the worker thread ran ('worker_chunks'; the rest ran on the stepping thread while the worker was not running).
     """
 def set_element_split(mode: str, min_elements: typing.SupportsInt | typing.SupportsIndex | None = None) -> None:
     """

@@ -28,6 +28,7 @@ from softkoop._core.rod import (
     element_split,
     element_split_active,
     element_split_min_elements,
+    element_split_stats,
     set_element_split,
 )
 from softkoop.rod.model import RodModel
@@ -53,4 +54,5 @@ __all__ = [
     "set_element_split",
     "element_split_min_elements",
     "element_split_active",
+    "element_split_stats",
 ]

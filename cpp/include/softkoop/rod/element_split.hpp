@@ -44,6 +44,14 @@ bool element_split_active(int n_elems);
 /// "off", "on" or "auto".
 const char* element_split_name(ElementSplit mode);
 
+/// Counters of the split steps since the process started: split kernel calls (jobs), their
+/// chunks (one element range of one phase each) and how many of those the worker thread ran;
+/// the others ran on the stepping thread (the worker not running at that moment).
+struct ElementSplitStats {
+  unsigned long long jobs = 0, chunks = 0, worker_chunks = 0;
+};
+ElementSplitStats element_split_stats();
+
 /// While alive, rods stepped on this thread are not split (nests).
 class ElementSplitSuppressed {
  public:
