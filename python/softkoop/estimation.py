@@ -209,6 +209,12 @@ class KalmanFilter:
         for per-step model matrices in :meth:`update`.
     P0 : float or (n, n), optional
         Initial covariance of the time-varying filter (default: the steady-state P).
+    step_detection : bool or dict, optional
+        Detect steps in the innovations and reset the disturbance states' covariance when one
+        is seen (:class:`softkoop.step_detection.InnovationStepDetector`; True, or a dict of
+        its ``window``, ``baseline``, ``threshold``, ``hold`` and of ``inflation``, the factor
+        on the reset variance, default 1; :meth:`reset_disturbance_covariance`). Needs
+        disturbance states. Default off.
 
     Attributes
     ----------
@@ -219,6 +225,10 @@ class KalmanFilter:
         step.
     recursion_steps : int
         Covariance steps of the latest recursion.
+    innovation : (p,) ndarray or None
+        The latest innovation ``y_k − ŷ_k⁻`` (scaled), None before the first update.
+    step_detector : InnovationStepDetector or None
+        The step test of ``step_detection``; its ``detections`` list the samples it fired at.
     """
 
     def __init__(
@@ -232,6 +242,7 @@ class KalmanFilter:
         residuals=None,
         time_varying: bool = False,
         P0=None,
+        step_detection=None,
     ):
         from softkoop.target import invariant_coordinates, model_matrices
 
@@ -290,6 +301,35 @@ class KalmanFilter:
         self.x = None
         self.Pk = None
         self.k = 0
+        self.innovation = None
+        self.step_detector, self._inflation = None, 1.0
+        if step_detection is not None and step_detection is not False:
+            self._make_step_detector(step_detection)
+
+    def _make_step_detector(self, options) -> None:
+        """The innovation step test and the map of a steady innovation to the disturbance
+        that explains it (:meth:`reset_disturbance_covariance`)."""
+        from softkoop.step_detection import InnovationStepDetector
+
+        if self.n_disturbances == 0:
+            raise ValueError(
+                "step_detection: resets the disturbance states' covariance, and this filter "
+                "has none (disturbance=None); pass disturbance='output', 'input' or (B_d, C_d)"
+            )
+        if options is True:
+            options = {}
+        if not isinstance(options, dict):
+            raise TypeError(f"step_detection: expected True or a dict of options, got {options!r}")
+        options = dict(options)
+        self._inflation = positive_float(options.pop("inflation", 1.0), "inflation")
+        self.step_detector = InnovationStepDetector(self.n_outputs, **options)
+        # The disturbance d that explains a constant innovation e at steady state: the d-part
+        # of the least-squares solution of [I − A, −B_d; C, C_d] [z; d] = [0; e] (full column
+        # rank: the detectability condition checked above).
+        nf, n_d = self.free.size, self.n_disturbances
+        Af, Bdf = self.A_a[:nf, :nf], self.A_a[:nf, nf:]
+        M = np.block([[np.eye(nf) - Af, -Bdf], [self.C_a[:, :nf], self.C_a[:, nf:]]])
+        self._step_map = np.linalg.pinv(M)[nf:, nf:]  # (n_d, p)
 
     # -- gain ----------------------------------------------------------------------------
     def _steady_gain(self):
@@ -429,6 +469,9 @@ class KalmanFilter:
         n = self.x.shape[0]
         self.Pk = self._P0.copy() if P0 is None else _psd(P0, n, "P0", definite=False)
         self.k = 0
+        self.innovation = None
+        if self.step_detector is not None:
+            self.step_detector.reset()
 
     def reset_from_history(self, y_history, u_history, d0=None) -> None:
         """Start from the lift of physical histories (see ``LinearModel.lift_history``)."""
@@ -510,8 +553,15 @@ class KalmanFilter:
         x_pred[:nf] += a_c
         if c is not None:
             x_pred[:nf] += as_array(c, "c", shape=(self.n_state,))[self.free]
+        e = ys - y_c - Ca @ x_pred
+        self.innovation = e
+        step = self.step_detector is not None and self.step_detector.update(e)
+        if step and not self.time_varying:
+            self.reset_disturbance_covariance(self._step_variance())
         if self.time_varying:
             P_pred = Aa @ self.Pk @ Aa.T + self.W_a
+            if step:
+                P_pred = P_pred + self._dd_block(self._step_variance())
             S = Ca @ P_pred @ Ca.T + self.V
             L = np.linalg.solve(S, Ca @ P_pred).T
             IKC = np.eye(L.shape[0]) - L @ Ca
@@ -521,7 +571,41 @@ class KalmanFilter:
             L = self._riccati_step(Aa, Ca)
         else:
             L = self.L
-        return x_pred + L @ (ys - y_c - Ca @ x_pred)
+        return x_pred + L @ e
+
+    def _step_variance(self) -> np.ndarray:
+        """(n_d,) reset variance after a detected step: ``inflation`` times the square of the
+        disturbance that explains the detector's window mean innovation at steady state."""
+        return self._inflation * (self._step_map @ self.step_detector.last_mean) ** 2
+
+    def _dd_block(self, variance) -> np.ndarray:
+        n_d, nf = self.n_disturbances, self.free.size
+        v = as_array(variance, "variance", shape=(n_d,), finite=True)
+        if np.any(v < 0):
+            raise ValueError("variance: expected variances >= 0 (scaled²)")
+        D = np.zeros((nf + n_d, nf + n_d))
+        D[nf:, nf:] = np.diag(v)
+        return D
+
+    def reset_disturbance_covariance(self, variance) -> None:
+        """Add ``variance`` (n_d,) (scaled², ≥ 0) to the disturbance states' covariance
+        (covariance resetting, :mod:`softkoop.step_detection`): the next updates weigh the
+        innovations into the disturbance estimate with a large gain, a least-squares fit of a
+        new offset.
+
+        The steady-state filter adds it to its predicted covariance P and returns to the
+        steady-state gain by the Riccati recursion, one covariance step per :meth:`update`
+        (:attr:`converging`; no DARE on the control path); the time-varying filter adds it to
+        its covariance.
+        """
+        D = self._dd_block(variance)
+        if self.time_varying:
+            self._check_started()
+            self.Pk = self.Pk + D
+            return
+        self.P = self.P + D
+        self._converging = True
+        self.recursion_steps = 0
 
     def _step_matrices(self, A, B, C):
         N, m, p = self.n_state, self.n_inputs, self.n_outputs

@@ -39,6 +39,7 @@ def model_only_controller(
     model=None,
     form: str = "linear",
     bilinear_terms: str = "all",
+    step_detection=None,
 ):
     """Identify and build the model-only controller of ``rod_model``.
 
@@ -95,6 +96,9 @@ def model_only_controller(
     bilinear_terms : {"all", "current"}
         The features the inputs multiply in the bilinear fit
         (:class:`~softkoop.bilinear.BilinearEDMD`); only with ``form="bilinear"``.
+    step_detection : bool or dict, optional
+        Reset the output disturbance's covariance when the filter's innovations show a step
+        (``step_detection`` of :class:`softkoop.estimation.KalmanFilter`); default off.
 
     Returns
     -------
@@ -141,7 +145,7 @@ def model_only_controller(
             R_delta=R_delta,
             u_min=-bound,
             u_max=bound,
-            estimator=dict(W_d=W_d),
+            estimator=dict(W_d=W_d, step_detection=step_detection),
             integral_gain=integral_gain,
             hold_samples=hold_samples,
             residual_scale=residual_scale,

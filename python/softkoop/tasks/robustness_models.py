@@ -58,7 +58,10 @@ __all__ = [
 # "kinematic_path_qramp_direct": the same identification, the task run ramped straight from rest
 # to the reference along q (no hold of the path's last shape first);
 # "kinematic_path_qramp_direct_noise": that task run learning the sensor noise online as
-# kinematic_sensor_noise does.
+# kinematic_sensor_noise does;
+# "kinematic_path_qramp_direct_step": that controller with the step test on its filter's
+# innovations, which resets the output disturbance's covariance at a detected step
+# (softkoop.step_detection; ``step_detection`` of softkoop.estimation.KalmanFilter).
 # "kinematic_bilinear": kinematic_sensor_noise on a bilinear model over q
 # (softkoop.bilinear_offset_free, :func:`bilinear_controller`); "kinematic_bilinear_current":
 # the same with the inputs multiplying the current coordinates only (bilinear_terms="current").
@@ -85,6 +88,7 @@ CONTROLLERS = (
     "kinematic_bilinear_current",
     "kinematic_path_qramp_direct",
     "kinematic_path_qramp_direct_noise",
+    "kinematic_path_qramp_direct_step",
 )
 
 PATH_RIDGE = 1e-6  # the local model's ridge: a few short windows for many lifted states
@@ -98,13 +102,22 @@ PATH_OPTIONS = (
     "kinematic_path_qramp",
     "kinematic_path_qramp_direct",
     "kinematic_path_qramp_direct_noise",
+    "kinematic_path_qramp_direct_step",
 )
 # the options whose path identification is another option's (same rounds, another task run)
 PATH_IDENTIFICATION_OF = {
     "kinematic_path_qramp_direct": "kinematic_path_qramp",
     "kinematic_path_qramp_direct_noise": "kinematic_path_qramp",
+    "kinematic_path_qramp_direct_step": "kinematic_path_qramp",
 }
-_DIRECT_PATH_OPTIONS = ("kinematic_path_qramp_direct", "kinematic_path_qramp_direct_noise")
+_DIRECT_PATH_OPTIONS = (
+    "kinematic_path_qramp_direct",
+    "kinematic_path_qramp_direct_noise",
+    "kinematic_path_qramp_direct_step",
+)
+# "kinematic_path_qramp_direct_step": the step test of the filter's innovations
+# (softkoop.step_detection.InnovationStepDetector options; the defaults)
+STEP_DETECTION = True
 
 
 @dataclass(frozen=True)
@@ -229,7 +242,11 @@ def _noise_settings(option: str) -> dict:
     windows of 100."""
     if option == "kinematic_noise":
         return dict(noise_window=100)
-    if option in ("kinematic_sensor_noise", "kinematic_path_qramp_direct_noise"):
+    if option in (
+        "kinematic_sensor_noise",
+        "kinematic_path_qramp_direct_noise",
+        "kinematic_path_qramp_direct_step",
+    ):
         return dict(noise_window=100, noise_model="positions", noise_order=3)
     return {}
 
@@ -271,7 +288,9 @@ def make_controller(
     grid's model-only controller; "kinematic_path": kinematic_guarded on local data of
     :func:`path_local_data` (``data`` then holds those windows; the task controller is
     :func:`path_controller`); "kinematic_path_prior": the same option on the path's
-    prior-centred refits. ``model``: a fitted KinematicModel the kinematic options use instead of
+    prior-centred refits; "kinematic_path_qramp_direct_step": the direct path option whose
+    filter resets the output disturbance's covariance at a step it detects in its innovations
+    (``STEP_DETECTION``). ``model``: a fitted KinematicModel the kinematic options use instead of
     fitting one on ``data`` (``data`` then gives the filter's residuals)."""
     import warnings
 
@@ -331,6 +350,11 @@ def make_controller(
                 else dict(hold_samples=0, residual_scale=None)
             ),
             **_noise_settings(option),
+            **(
+                dict(step_detection=STEP_DETECTION)
+                if option == "kinematic_path_qramp_direct_step"
+                else {}
+            ),
             # the fit's settings, unless the model is given (fitted elsewhere)
             **(
                 dict(
