@@ -13,7 +13,12 @@ For each task (C, S, U) and seed it prints one JSON line with
   which bounds how fast any integrator through the model's gain can be;
 * with ``--mismatch``, the planar statics of the mismatched plant fitted to the reference's
   tracking points with |u| ≤ 1: the floor any planar shape of that plant meets under
-  ``mismatch`` (the nominal plant's fit, exact, is printed as the check).
+  ``mismatch`` (the nominal plant's fit, exact, is printed as the check);
+* with ``--bias-floor``, how close the plant gets to the reference under ``input_bias`` (+b on
+  every input) with controller inputs |u| ≤ 1, i.e. plant inputs in [−1 + b, 1 + b]: the bias
+  cancelled where the bound allows (u* − b clipped), then plant inputs redistributed by bounded
+  least squares of the position error through the plant's gain (two Gauss-Newton steps, each
+  held 8 s on the plant); per-axis RMSE and largest point distance of the held shapes.
 
     PYTHONPATH=python python3 benchmarks/bench_recovery_physics.py --seeds 0 --tasks C S --record
 """
@@ -99,6 +104,54 @@ def mismatch_floor(model, task: str, reference, seed: int) -> dict:
     return out
 
 
+def hold_error(model, u_plant, reference, dt: float, threads: int) -> dict:
+    """The plant's shape after holding the plant input ``u_plant`` 8 s from rest against
+    ``reference`` (p,): worst per-axis RMSE over the last 0.5 s and largest point distance at
+    the end (base excluded), and the final outputs."""
+    import softkoop.rod as rod
+    from softkoop import closed_loop as cl
+
+    n = int(round(8 / dt))
+    Y = np.asarray(
+        rod.simulate_batch(model, np.repeat(u_plant[None, None], n, 1), threads=threads,
+                           progress=False).y
+    )[0]
+    rmse = cl.tracking_rmse(Y, reference, window=int(round(0.5 / dt)))
+    P, R = Y[-1].reshape(-1, 3)[1:], np.asarray(reference).reshape(-1, 3)[1:]
+    return {
+        "worst_rmse_m": cl.worst_rmse(rmse[1:]),
+        "maxdist_m": float(np.linalg.norm(P - R, axis=1).max()),
+        "y": Y[-1],
+    }
+
+
+def bias_floor(model, chains, u_star, reference, bias: float, Gp, dt: float, threads: int):
+    """The ``input_bias`` floor of a task (module docstring): plant inputs in
+    [−1 + bias, 1 + bias] that meet ``reference`` as closely as the plant's gain ``Gp``
+    (∂q/∂u at u*, (n_q, m)) finds them."""
+    from scipy.optimize import lsq_linear
+
+    lo, hi = -1.0 + bias, 1.0 + bias
+    out = {"bias": bias, "u_star_below": int((u_star < lo - 1e-12).sum()),
+           "u_star_above": int((u_star > hi + 1e-12).sum())}
+    cancel = hold_error(model, np.clip(u_star, lo, hi), reference, dt, threads)
+    out["cancel_worst_rmse_m"], out["cancel_maxdist_m"] = cancel["worst_rmse_m"], cancel["maxdist_m"]
+    _, J = chains.decode(chains.encode(reference), jacobian=True)  # ∂y/∂q at the reference
+    JG = J @ Gp  # position change per plant input
+    u, y = np.clip(u_star, lo, hi), cancel["y"]
+    for it in (1, 2):
+        # Gauss-Newton: the position error at the held shape, through the gain at u*
+        e = np.asarray(reference) - y
+        sol = lsq_linear(JG, e, bounds=(lo - u, hi - u))
+        u = np.clip(u + sol.x, lo, hi)
+        held = hold_error(model, u, reference, dt, threads)
+        out[f"redistributed{it}_worst_rmse_m"] = held["worst_rmse_m"]
+        out[f"redistributed{it}_maxdist_m"] = held["maxdist_m"]
+        y = held["y"]
+    out["redistributed_inputs_on_bound"] = int(((u <= lo + 1e-9) | (u >= hi - 1e-9)).sum())
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, nargs="+", default=[0])
@@ -106,6 +159,11 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=float, nargs="+", default=[0.05, 0.01])
     ap.add_argument("--h", type=float, default=0.01, help="finite-difference input step")
     ap.add_argument("--mismatch", action="store_true", help="also the mismatched plant's floor")
+    ap.add_argument(
+        "--bias-floor", type=float, default=None, metavar="B",
+        help="also the input_bias floor for a bias B on every input (the suite's: 0.05)",
+    )
+    ap.add_argument("--skip-steps", action="store_true", help="skip the open-loop steps")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--record", action="store_true", help=_record.HELP)
     args = ap.parse_args(argv)
@@ -128,9 +186,10 @@ def main(argv=None) -> int:
             ctrl = model_only_controller(model, *data, reference=r)
             lm = ctrl.model.inner
             rec = {"analysis": "recovery_physics", "task": task, "seed": seed}
-            rec["open_loop_steps"] = [
-                open_loop_step(model, u_star, s, dt, args.threads) for s in args.steps
-            ]
+            if not args.skip_steps:
+                rec["open_loop_steps"] = [
+                    open_loop_step(model, u_star, s, dt, args.threads) for s in args.steps
+                ]
             Gp = plant_gain(model, ctrl.chains, u_star, args.h, dt, args.threads)
             Gm = steady_gain(lm)
             hq, hu = lm.y_scaler.half_range, lm.u_scaler.half_range
@@ -149,6 +208,10 @@ def main(argv=None) -> int:
             )
             if args.mismatch:
                 rec.update(mismatch_floor(model, task, r, seed))
+            if args.bias_floor is not None:
+                rec["bias_floor"] = bias_floor(
+                    model, ctrl.chains, u_star, r, args.bias_floor, Gp, dt, args.threads
+                )
             print(json.dumps(rec), flush=True)
     return 0
 

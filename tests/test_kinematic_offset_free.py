@@ -153,6 +153,50 @@ def test_integrator_guards(arm, fitted):
         KinematicOffsetFreeMPC(est.model_, residual_scale=0.0, **opts)
 
 
+def test_directional_conditional_integration_frees_the_bounds_the_step_leaves(arm, fitted):
+    """anti_windup="directional": an input on a bound stays in the integrator's projection
+    when the step's least-squares input change moves it back inside, and is frozen when the
+    step pushes it further out."""
+    from softkoop.target import SteadyTarget
+
+    est, data = fitted
+    ctrl = KinematicOffsetFreeMPC(
+        est.model_, residuals=data, integral_gain=0.05, anti_windup="directional", **MPC
+    )
+    q = ctrl.chains.encode(data[0][3][40])
+    q_ref = ctrl.chains.encode(data[0][5][-1])
+    e = q_ref - q
+    du = np.linalg.pinv(ctrl.gain) @ (ctrl.projection @ e)
+    up, down = np.flatnonzero(du > 0), np.flatnonzero(du < 0)
+    assert up.size and down.size
+    u = np.zeros(arm.n_inputs)
+    u[up[0]] = -1.0  # on its lower bound, the step raises it: stays free
+    u[down[0]] = -1.0  # on its lower bound, the step lowers it further: frozen
+    m = arm.n_inputs
+    ctrl.inner.last_target = SteadyTarget(
+        z=None, u=u, u_scaled=u, y=None, reachable=False, residual_m=0.0, status="solved"
+    )
+    ctrl._integrator_step(q, q_ref)
+    free = np.ones(m, dtype=bool)
+    free[down[0]] = False
+    expected = np.clip(0.05 * (ctrl._projection(free) @ e), -0.5, 0.5)
+    np.testing.assert_allclose(ctrl.correction, expected, atol=1e-12)
+    assert not np.allclose(ctrl._projection(free), ctrl.projection)
+    # plain conditional integration freezes both
+    plain = KinematicOffsetFreeMPC(
+        est.model_, residuals=data, integral_gain=0.05, anti_windup=True, **MPC
+    )
+    plain.inner.last_target = ctrl.inner.last_target
+    plain._integrator_step(q, q_ref)
+    both = np.ones(m, dtype=bool)
+    both[[up[0], down[0]]] = False
+    np.testing.assert_allclose(
+        plain.correction, np.clip(0.05 * (plain._projection(both) @ e), -0.5, 0.5), atol=1e-12
+    )
+    with pytest.raises(ValueError, match="anti_windup"):
+        KinematicOffsetFreeMPC(est.model_, anti_windup="one_sided", **MPC)
+
+
 def test_metric_weights_of_chosen_points_with_regularisation(fitted):
     est, data = fitted
     km = est.model_

@@ -29,7 +29,12 @@ approximates the plant's, that leaves q = q_ref.
 Two guards keep the integrator from winding up where the model cannot follow it. Conditional
 integration (``anti_windup``): an input whose steady-state target lies on its bound cannot move
 any further, so the error is projected onto the range of the gain of the *other* inputs only
-(no integration when every target input is on a bound). A gain scheduled by the target
+(no integration when every target input is on a bound). ``anti_windup="directional"``
+freezes only the inputs the integrator would push further into their bound: an input whose
+target is on its bound stays free when the step's least-squares input change through the
+model's gain, ``G⁺ P (q_ref − q)``, points back inside (the clamping condition of conditional
+integration, applied per input); the bounds the reference itself needs keep serving the
+integrator, the ones a disturbance saturates stop winding it up. A gain scheduled by the target
 residual (``residual_scale``): the integrator's gain is ``gain / (1 + ρ / residual_scale)``
 with ρ the last target's largest |q_s − (q_ref + c)|, so it integrates at full speed near an
 admissible steady state and slows where the target calculator is already far from the
@@ -99,9 +104,10 @@ class KinematicOffsetFreeMPC:
         default none.
     max_correction : float
         Bound on each coordinate's correction (rad or m).
-    anti_windup : bool
+    anti_windup : bool or "directional"
         Conditional integration: integrate only in the range of the gain of the inputs whose
-        target is inside its bounds (module docstring). Default off.
+        target is inside its bounds (True), or of those and the inputs on a bound the step would
+        move back inside ("directional"; module docstring). Default off.
     residual_scale : float, optional
         Target residual (q units, rad or m) at which the integrator's gain is halved (module
         docstring); default none (a constant gain).
@@ -211,7 +217,11 @@ class KinematicOffsetFreeMPC:
             self._projections: dict = {}
             self.projection = self._projection(np.ones(self.n_inputs, dtype=bool))
         self.max_correction = positive_float(max_correction, "max_correction")
-        self.anti_windup = bool(anti_windup)
+        if anti_windup not in (False, True, "directional"):
+            raise ValueError(
+                f"anti_windup: expected False, True or 'directional', got {anti_windup!r}"
+            )
+        self.anti_windup = anti_windup
         if int(hold_samples) != hold_samples or hold_samples < 0:
             raise ValueError(f"hold_samples: expected an integer >= 0, got {hold_samples!r}")
         self.hold_samples, self._held = int(hold_samples), 0
@@ -361,6 +371,12 @@ class KinematicOffsetFreeMPC:
             self._projections[key] = gain_range_projection(self.gain[:, free])
         return self._projections[key]
 
+    def _gain_pinv(self) -> np.ndarray:
+        """(m, n_q) pseudo-inverse of the model's steady-state gain (computed once)."""
+        if getattr(self, "_G_pinv", None) is None:
+            self._G_pinv = np.linalg.pinv(self.gain)
+        return self._G_pinv
+
     def _integrator_step(self, q, q_ref) -> None:
         """One update of the correction c (module docstring: conditional, scheduled)."""
         gain, P = self.integral_gain, self.projection
@@ -371,7 +387,11 @@ class KinematicOffsetFreeMPC:
                 lo = np.full(m, -np.inf) if self.inner.u_min is None else self.inner.u_min
                 hi = np.full(m, np.inf) if self.inner.u_max is None else self.inner.u_max
                 tol = 1e-6 * np.where(np.isfinite(hi - lo), np.abs(hi - lo), 1.0)
-                free = (last.u > lo + tol) & (last.u < hi - tol)
+                low, high = last.u <= lo + tol, last.u >= hi - tol
+                free = ~(low | high)
+                if self.anti_windup == "directional" and not free.all():
+                    du = self._gain_pinv() @ (P @ (q_ref - q))  # the step's input change
+                    free |= (low & (du > 0)) | (high & (du < 0))
                 P = self._projection(free)
             if self.residual_scale is not None:
                 gain = gain / (1.0 + last.residual_m / self.residual_scale)

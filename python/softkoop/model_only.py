@@ -40,6 +40,7 @@ def model_only_controller(
     form: str = "linear",
     bilinear_terms: str = "all",
     step_detection=None,
+    anti_windup=False,
 ):
     """Identify and build the model-only controller of ``rod_model``.
 
@@ -96,6 +97,9 @@ def model_only_controller(
     bilinear_terms : {"all", "current"}
         The features the inputs multiply in the bilinear fit
         (:class:`~softkoop.bilinear.BilinearEDMD`); only with ``form="bilinear"``.
+    anti_windup : bool or "directional"
+        The integrator's conditional integration (:class:`KinematicOffsetFreeMPC`); default
+        off.
     step_detection : bool or dict, optional
         Reset the output disturbance's covariance when the filter's innovations show a step
         (``step_detection`` of :class:`softkoop.estimation.KalmanFilter`); default off.
@@ -147,6 +151,7 @@ def model_only_controller(
             u_max=bound,
             estimator=dict(W_d=W_d, step_detection=step_detection),
             integral_gain=integral_gain,
+            anti_windup=anti_windup,
             hold_samples=hold_samples,
             residual_scale=residual_scale,
             noise_window=noise_window,

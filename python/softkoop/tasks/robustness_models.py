@@ -61,7 +61,10 @@ __all__ = [
 # kinematic_sensor_noise does;
 # "kinematic_path_qramp_direct_step": that controller with the step test on its filter's
 # innovations, which resets the output disturbance's covariance at a detected step
-# (softkoop.step_detection; ``step_detection`` of softkoop.estimation.KalmanFilter).
+# (softkoop.step_detection; ``step_detection`` of softkoop.estimation.KalmanFilter);
+# "kinematic_path_qramp_direct_antiwindup": kinematic_path_qramp_direct_noise whose integrator
+# freezes only the inputs it would push further into their bound (anti_windup="directional" of
+# softkoop.kinematic_offset_free.KinematicOffsetFreeMPC).
 # "kinematic_bilinear": kinematic_sensor_noise on a bilinear model over q
 # (softkoop.bilinear_offset_free, :func:`bilinear_controller`); "kinematic_bilinear_current":
 # the same with the inputs multiplying the current coordinates only (bilinear_terms="current").
@@ -89,6 +92,7 @@ CONTROLLERS = (
     "kinematic_path_qramp_direct",
     "kinematic_path_qramp_direct_noise",
     "kinematic_path_qramp_direct_step",
+    "kinematic_path_qramp_direct_antiwindup",
 )
 
 PATH_RIDGE = 1e-6  # the local model's ridge: a few short windows for many lifted states
@@ -103,17 +107,20 @@ PATH_OPTIONS = (
     "kinematic_path_qramp_direct",
     "kinematic_path_qramp_direct_noise",
     "kinematic_path_qramp_direct_step",
+    "kinematic_path_qramp_direct_antiwindup",
 )
 # the options whose path identification is another option's (same rounds, another task run)
 PATH_IDENTIFICATION_OF = {
     "kinematic_path_qramp_direct": "kinematic_path_qramp",
     "kinematic_path_qramp_direct_noise": "kinematic_path_qramp",
     "kinematic_path_qramp_direct_step": "kinematic_path_qramp",
+    "kinematic_path_qramp_direct_antiwindup": "kinematic_path_qramp",
 }
 _DIRECT_PATH_OPTIONS = (
     "kinematic_path_qramp_direct",
     "kinematic_path_qramp_direct_noise",
     "kinematic_path_qramp_direct_step",
+    "kinematic_path_qramp_direct_antiwindup",
 )
 # "kinematic_path_qramp_direct_step": the step test of the filter's innovations
 # (softkoop.step_detection.InnovationStepDetector options; the defaults)
@@ -246,6 +253,7 @@ def _noise_settings(option: str) -> dict:
         "kinematic_sensor_noise",
         "kinematic_path_qramp_direct_noise",
         "kinematic_path_qramp_direct_step",
+        "kinematic_path_qramp_direct_antiwindup",
     ):
         return dict(noise_window=100, noise_model="positions", noise_order=3)
     return {}
@@ -290,7 +298,9 @@ def make_controller(
     :func:`path_controller`); "kinematic_path_prior": the same option on the path's
     prior-centred refits; "kinematic_path_qramp_direct_step": the direct path option whose
     filter resets the output disturbance's covariance at a step it detects in its innovations
-    (``STEP_DETECTION``). ``model``: a fitted KinematicModel the kinematic options use instead of
+    (``STEP_DETECTION``); "kinematic_path_qramp_direct_antiwindup": the direct path option with
+    the directional conditional integration (``anti_windup="directional"`` of
+    :class:`softkoop.kinematic_offset_free.KinematicOffsetFreeMPC`). ``model``: a fitted KinematicModel the kinematic options use instead of
     fitting one on ``data`` (``data`` then gives the filter's residuals)."""
     import warnings
 
@@ -353,6 +363,11 @@ def make_controller(
             **(
                 dict(step_detection=STEP_DETECTION)
                 if option == "kinematic_path_qramp_direct_step"
+                else {}
+            ),
+            **(
+                dict(anti_windup="directional")
+                if option == "kinematic_path_qramp_direct_antiwindup"
                 else {}
             ),
             # the fit's settings, unless the model is given (fitted elsewhere)
