@@ -125,6 +125,32 @@ def test_the_direct_path_option_ramps_from_rest_along_q_without_the_via_hold(sma
     assert noisy.controller.noise_model == "positions" and noisy.controller.noise.order == 3
 
 
+@pytest.mark.parametrize(
+    "option", ["kinematic_path_qramp_direct_step", "kinematic_path_qramp_direct_antiwindup"]
+)
+def test_the_direct_noise_variants_change_only_their_own_part(small_arm_fit, option):
+    from softkoop.tasks.robustness_models import PATH_IDENTIFICATION_OF, path_controller
+
+    arm, data, fit = small_arm_fit
+    Y = data[0]
+    ref, via = Y[1][-1], Y[1][40]
+    assert PATH_IDENTIFICATION_OF[option] == "kinematic_path_qramp"  # the same rounds
+    ctrl = path_controller(fit, data, rod_model=arm, reference=ref, via=via, option=option)
+    base = path_controller(
+        fit, data, rod_model=arm, reference=ref, via=via, option="kinematic_path_qramp_direct_noise"
+    )
+    kin, kin0 = ctrl.controller, base.controller
+    assert ctrl.via is None and ctrl.ramp == "kinematic"
+    assert kin.noise_model == "positions" and kin.noise.order == 3
+    assert kin.integral_gain == kin0.integral_gain and kin.hold_samples == kin0.hold_samples
+    step = kin.inner.estimator.step_detector
+    assert kin0.inner.estimator.step_detector is None and kin0.anti_windup is False
+    if option.endswith("_step"):
+        assert step is not None and kin.anti_windup is False
+    else:
+        assert step is None and kin.anti_windup == "directional"
+
+
 def test_path_local_data_warns_when_it_falls_back_to_the_open_loop_data(monkeypatch):
     import softkoop.path_identification as pid
     from softkoop.tasks.robustness_models import path_local_data
