@@ -17,8 +17,9 @@ For each task (C, S, U) and seed it prints one JSON line with
 * with ``--bias-floor``, how close the plant gets to the reference under ``input_bias`` (+b on
   every input) with controller inputs |u| ≤ 1, i.e. plant inputs in [−1 + b, 1 + b]: the bias
   cancelled where the bound allows (u* − b clipped), then plant inputs redistributed by bounded
-  least squares of the position error through the plant's gain (two Gauss-Newton steps, each
-  held 8 s on the plant); per-axis RMSE and largest point distance of the held shapes.
+  least squares of the position error through the plant's gain (``--bias-steps`` Gauss-Newton
+  steps, each held 8 s on the plant); per-axis RMSE and largest point distance of the held
+  shapes.
 
     PYTHONPATH=python python3 benchmarks/bench_recovery_physics.py --seeds 0 --tasks C S --record
 """
@@ -125,7 +126,9 @@ def hold_error(model, u_plant, reference, dt: float, threads: int) -> dict:
     }
 
 
-def bias_floor(model, chains, u_star, reference, bias: float, Gp, dt: float, threads: int):
+def bias_floor(
+    model, chains, u_star, reference, bias: float, Gp, dt: float, threads: int, steps: int = 2
+):
     """The ``input_bias`` floor of a task (module docstring): plant inputs in
     [−1 + bias, 1 + bias] that meet ``reference`` as closely as the plant's gain ``Gp``
     (∂q/∂u at u*, (n_q, m)) finds them."""
@@ -139,7 +142,7 @@ def bias_floor(model, chains, u_star, reference, bias: float, Gp, dt: float, thr
     _, J = chains.decode(chains.encode(reference), jacobian=True)  # ∂y/∂q at the reference
     JG = J @ Gp  # position change per plant input
     u, y = np.clip(u_star, lo, hi), cancel["y"]
-    for it in (1, 2):
+    for it in range(1, steps + 1):
         # Gauss-Newton: the position error at the held shape, through the gain at u*
         e = np.asarray(reference) - y
         sol = lsq_linear(JG, e, bounds=(lo - u, hi - u))
@@ -163,6 +166,7 @@ def main(argv=None) -> int:
         "--bias-floor", type=float, default=None, metavar="B",
         help="also the input_bias floor for a bias B on every input (the suite's: 0.05)",
     )
+    ap.add_argument("--bias-steps", type=int, default=2, help="Gauss-Newton steps of the floor")
     ap.add_argument("--skip-steps", action="store_true", help="skip the open-loop steps")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--record", action="store_true", help=_record.HELP)
@@ -210,7 +214,8 @@ def main(argv=None) -> int:
                 rec.update(mismatch_floor(model, task, r, seed))
             if args.bias_floor is not None:
                 rec["bias_floor"] = bias_floor(
-                    model, ctrl.chains, u_star, r, args.bias_floor, Gp, dt, args.threads
+                    model, ctrl.chains, u_star, r, args.bias_floor, Gp, dt, args.threads,
+                    steps=args.bias_steps,
                 )
             print(json.dumps(rec), flush=True)
     return 0

@@ -65,6 +65,14 @@ def test_controller_figures():
     assert abs(f["ctrl_ms_median"] - 2.0) < 1e-9 and abs(f["ctrl_ms_max"] - 9.0) < 1e-9
     assert abs(f["ctrl_ms_first"] - 1.0) < 1e-9 and f["qp_ms_median"] is None
     assert f["qp_failures"] == 2
+    assert f["target_reachable"] is None and f["target_residual"] is None
+
+    class Target:
+        reachable, residual_m = False, 0.25
+
+    Ctrl.last_target = Target()
+    f = controller_figures(Ctrl())
+    assert f["target_reachable"] is False and f["target_residual"] == 0.25
 
 
 def test_controller_cpu_figures():

@@ -66,7 +66,11 @@ def error_trace(task, Y, reference, *, tip_target=None, edge_m=None):
 
 def controller_figures(ctrl) -> dict:
     """The controller's time per step [ms] (median, max, p99, first; estimator, target and QP
-    medians) and its QP failures."""
+    medians), its QP failures, and its last steady-state target: ``target_reachable`` (False:
+    the target calculator returned the least-squares closest target, the reference being out of
+    the model's reach within the input bounds) and ``target_residual`` (its largest weighted
+    output error, in the controller's model outputs: m, or rad and m for kinematic
+    coordinates); both None for a controller without a target."""
     tot = np.asarray(ctrl.timings["total"]) * 1e3
 
     def med(key):
@@ -82,6 +86,16 @@ def controller_figures(ctrl) -> dict:
         "target_ms_median": med("target"),
         "qp_ms_median": med("qp"),
         "qp_failures": int(ctrl.qp_failures),
+        **_target_figures(getattr(ctrl, "last_target", None)),
+    }
+
+
+def _target_figures(target) -> dict:
+    if target is None:
+        return {"target_reachable": None, "target_residual": None}
+    return {
+        "target_reachable": bool(target.reachable),
+        "target_residual": float(target.residual_m),
     }
 
 
