@@ -114,8 +114,9 @@ def hold_error(model, u_plant, reference, dt: float, threads: int) -> dict:
 
     n = int(round(8 / dt))
     Y = np.asarray(
-        rod.simulate_batch(model, np.repeat(u_plant[None, None], n, 1), threads=threads,
-                           progress=False).y
+        rod.simulate_batch(
+            model, np.repeat(u_plant[None, None], n, 1), threads=threads, progress=False
+        ).y
     )[0]
     rmse = cl.tracking_rmse(Y, reference, window=int(round(0.5 / dt)))
     P, R = Y[-1].reshape(-1, 3)[1:], np.asarray(reference).reshape(-1, 3)[1:]
@@ -135,10 +136,16 @@ def bias_floor(
     from scipy.optimize import lsq_linear
 
     lo, hi = -1.0 + bias, 1.0 + bias
-    out = {"bias": bias, "u_star_below": int((u_star < lo - 1e-12).sum()),
-           "u_star_above": int((u_star > hi + 1e-12).sum())}
+    out = {
+        "bias": bias,
+        "u_star_below": int((u_star < lo - 1e-12).sum()),
+        "u_star_above": int((u_star > hi + 1e-12).sum()),
+    }
     cancel = hold_error(model, np.clip(u_star, lo, hi), reference, dt, threads)
-    out["cancel_worst_rmse_m"], out["cancel_maxdist_m"] = cancel["worst_rmse_m"], cancel["maxdist_m"]
+    out["cancel_worst_rmse_m"], out["cancel_maxdist_m"] = (
+        cancel["worst_rmse_m"],
+        cancel["maxdist_m"],
+    )
     _, J = chains.decode(chains.encode(reference), jacobian=True)  # ∂y/∂q at the reference
     JG = J @ Gp  # position change per plant input
     u, y = np.clip(u_star, lo, hi), cancel["y"]
@@ -163,7 +170,10 @@ def main(argv=None) -> int:
     ap.add_argument("--h", type=float, default=0.01, help="finite-difference input step")
     ap.add_argument("--mismatch", action="store_true", help="also the mismatched plant's floor")
     ap.add_argument(
-        "--bias-floor", type=float, default=None, metavar="B",
+        "--bias-floor",
+        type=float,
+        default=None,
+        metavar="B",
         help="also the input_bias floor for a bias B on every input (the suite's: 0.05)",
     )
     ap.add_argument("--bias-steps", type=int, default=2, help="Gauss-Newton steps of the floor")
@@ -214,7 +224,14 @@ def main(argv=None) -> int:
                 rec.update(mismatch_floor(model, task, r, seed))
             if args.bias_floor is not None:
                 rec["bias_floor"] = bias_floor(
-                    model, ctrl.chains, u_star, r, args.bias_floor, Gp, dt, args.threads,
+                    model,
+                    ctrl.chains,
+                    u_star,
+                    r,
+                    args.bias_floor,
+                    Gp,
+                    dt,
+                    args.threads,
                     steps=args.bias_steps,
                 )
             print(json.dumps(rec), flush=True)

@@ -83,13 +83,19 @@ def test_no_alarm_on_zero_mean_noise():
     det = InnovationStepDetector(6, window=5, baseline=100)
     # white noise of very different sizes per channel, and a slowly drifting scale
     scale = np.array([1e-4, 1e-2, 1.0, 3.0, 0.5, 1e-3])
-    fired = [det.update(scale * (1 + 0.5 * np.sin(k / 300)) * rng.normal(size=6)) for k in range(20000)]
+    fired = [
+        det.update(scale * (1 + 0.5 * np.sin(k / 300)) * rng.normal(size=6)) for k in range(20000)
+    ]
     assert not any(fired)
     assert det.last_statistic < 2.0
     # and in a filter on a plant without any step: no reset at all
     A, B, C = random_plant(N=5, m=3, p=3, seed=1)
     kf = KalmanFilter(
-        LinearModel(A, B, C), disturbance="output", W=1e-6, V=1e-4, W_d=1e-6,
+        LinearModel(A, B, C),
+        disturbance="output",
+        W=1e-6,
+        V=1e-4,
+        W_d=1e-6,
         step_detection=True,
     )
     _run(kf, A, B, C, np.zeros(3), n=3000, noise=1e-2)

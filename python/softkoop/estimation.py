@@ -326,7 +326,7 @@ class KalmanFilter:
         # The disturbance d that explains a constant innovation e at steady state: the d-part
         # of the least-squares solution of [I − A, −B_d; C, C_d] [z; d] = [0; e] (full column
         # rank: the detectability condition checked above).
-        nf, n_d = self.free.size, self.n_disturbances
+        nf = self.free.size
         Af, Bdf = self.A_a[:nf, :nf], self.A_a[:nf, nf:]
         M = np.block([[np.eye(nf) - Af, -Bdf], [self.C_a[:, :nf], self.C_a[:, nf:]]])
         self._step_map = np.linalg.pinv(M)[nf:, nf:]  # (n_d, p)

@@ -300,8 +300,9 @@ def make_controller(
     filter resets the output disturbance's covariance at a step it detects in its innovations
     (``STEP_DETECTION``); "kinematic_path_qramp_direct_antiwindup": the direct path option with
     the directional conditional integration (``anti_windup="directional"`` of
-    :class:`softkoop.kinematic_offset_free.KinematicOffsetFreeMPC`). ``model``: a fitted KinematicModel the kinematic options use instead of
-    fitting one on ``data`` (``data`` then gives the filter's residuals)."""
+    :class:`softkoop.kinematic_offset_free.KinematicOffsetFreeMPC`). ``model``: a fitted
+    KinematicModel the kinematic options use instead of fitting one on ``data`` (``data`` then
+    gives the filter's residuals)."""
     import warnings
 
     from softkoop.adaptation import OnlineAdaptation
