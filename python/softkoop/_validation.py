@@ -7,6 +7,7 @@ saying what to change. The bindings check again, so nothing unchecked reaches C+
 
 from __future__ import annotations
 
+import math
 from typing import Sequence
 
 import numpy as np
@@ -26,6 +27,35 @@ def as_array(
     ``shape`` entries that are ``None`` match any size. Raises ValueError/TypeError naming
     ``name`` with the expected and received shapes.
     """
+    if type(x) is np.ndarray and x.dtype == dtype and x.flags.c_contiguous:
+        # already what is asked for (the per-sample calls of the controllers): no conversion
+        arr = x
+    else:
+        arr = _converted(x, name, dtype)
+    if ndim is not None:
+        allowed = (ndim,) if isinstance(ndim, int) else tuple(ndim)
+        if arr.ndim not in allowed:
+            want = " or ".join(f"{d}-D" for d in allowed)
+            raise ValueError(f"{name}: expected a {want} array, got shape {arr.shape}")
+    if shape is not None:
+        if arr.ndim != len(shape) or any(
+            s is not None and s != a for s, a in zip(shape, arr.shape)
+        ):
+            want = "(" + ", ".join("any" if s is None else str(s) for s in shape) + ")"
+            raise ValueError(f"{name}: expected shape {want}, got {arr.shape}")
+    # a finite sum proves every entry finite in one reduction; otherwise check entry by entry
+    # (the sum of finite entries can overflow)
+    if finite and arr.size and not _sum_is_finite(arr) and not np.all(np.isfinite(arr)):
+        bad = np.argwhere(~np.isfinite(arr))[0]
+        raise ValueError(
+            f"{name}: contains NaN or inf (first at index {tuple(int(i) for i in bad)}); "
+            "remove or impute non-finite values"
+        )
+    return arr
+
+
+def _converted(x, name: str, dtype) -> np.ndarray:
+    """``x`` as a C-contiguous numeric array of ``dtype``; TypeError/ValueError naming ``name``."""
     try:
         arr = np.asarray(x)
     except Exception as exc:  # ragged lists and the like
@@ -38,25 +68,12 @@ def as_array(
         raise TypeError(f"{name}: complex values are not supported")
     if not (np.issubdtype(arr.dtype, np.number) or arr.dtype == np.bool_):
         raise TypeError(f"{name}: expected a numeric array, got dtype={arr.dtype}")
-    arr = np.ascontiguousarray(arr, dtype=dtype)
-    if ndim is not None:
-        allowed = (ndim,) if isinstance(ndim, int) else tuple(ndim)
-        if arr.ndim not in allowed:
-            want = " or ".join(f"{d}-D" for d in allowed)
-            raise ValueError(f"{name}: expected a {want} array, got shape {arr.shape}")
-    if shape is not None:
-        if arr.ndim != len(shape) or any(
-            s is not None and s != a for s, a in zip(shape, arr.shape)
-        ):
-            want = "(" + ", ".join("any" if s is None else str(s) for s in shape) + ")"
-            raise ValueError(f"{name}: expected shape {want}, got {arr.shape}")
-    if finite and arr.size and not np.all(np.isfinite(arr)):
-        bad = np.argwhere(~np.isfinite(arr))[0]
-        raise ValueError(
-            f"{name}: contains NaN or inf (first at index {tuple(int(i) for i in bad)}); "
-            "remove or impute non-finite values"
-        )
-    return arr
+    return np.ascontiguousarray(arr, dtype=dtype)
+
+
+def _sum_is_finite(arr: np.ndarray) -> bool:
+    """Whether the sum of a floating array is finite (then so is every entry)."""
+    return arr.dtype.kind == "f" and math.isfinite(arr.sum())
 
 
 def as_square(x, name: str, n: int | None = None) -> np.ndarray:

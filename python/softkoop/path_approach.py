@@ -134,6 +134,11 @@ class PathApproach:
         self.controller.reset()
 
     @property
+    def model(self):
+        """The wrapped controller's model."""
+        return self.controller.model
+
+    @property
     def timings(self) -> dict:
         return self.controller.timings
 

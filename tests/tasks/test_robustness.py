@@ -89,11 +89,11 @@ def test_a_controller_that_cannot_be_built_is_a_recorded_line(monkeypatch):
 def test_path_options_of_the_same_rounds_share_one_identification(monkeypatch):
     from types import SimpleNamespace
 
-    from softkoop.tasks import robustness
+    from softkoop.tasks import path_builds
 
     calls, built = [], []
 
-    def fake_path(fit, model, data, reference, seed, *, option, progress):
+    def fake_path(fit, model, data, reference, seed, *, option, progress, settings):
         calls.append(option)
         return data, SimpleNamespace(model=None, reached_alpha=1.0, steps=[]), None
 
@@ -101,8 +101,8 @@ def test_path_options_of_the_same_rounds_share_one_identification(monkeypatch):
         built.append(option)
         raise ValueError("not built in this test")
 
-    monkeypatch.setattr(robustness, "path_local_data", fake_path)
-    monkeypatch.setattr(robustness, "path_controller", refuse)
+    monkeypatch.setattr(path_builds, "path_local_data", fake_path)
+    monkeypatch.setattr(path_builds, "path_controller", refuse)
     cfg = SuiteConfig(
         tasks=("C",),
         scenarios=("nominal",),

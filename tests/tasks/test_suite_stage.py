@@ -20,8 +20,12 @@ from softkoop.tasks.common import Stages, validation_errors
 from softkoop.tasks.suite_stage import HEADLINE_CONTROLLERS, headline_controller
 
 
-def test_default_headline_controller_is_kinematic_sensor_noise():
-    assert tasks.load_config()["suite"]["controller"] == "kinematic_sensor_noise"
+def test_default_headline_controller_is_the_direct_path_option():
+    cfg = tasks.load_config()
+    assert cfg["suite"]["controller"] == "kinematic_path_qramp_direct_noise"
+    assert cfg["suite"]["processes"] == 2
+    assert cfg["references"]["tip_selection"] == "holdable"  # the suite's tip reference
+    assert "kinematic_path_qramp_direct_noise" in HEADLINE_CONTROLLERS
     for name in HEADLINE_CONTROLLERS:
         cfg = tasks.resolve_config(toy_config(models=["edmd"], suite={"controller": name}))
         assert cfg["suite"]["controller"] == name
@@ -34,11 +38,19 @@ def test_default_headline_controller_is_kinematic_sensor_noise():
         ("local_data_input", "plant knowledge"),
         ("online_rls", "unknown controller"),
         ("kinematc_guarded", "unknown controller"),
+        ("kinematic_path_prior", "worker process"),
     ],
 )
 def test_plant_knowledge_or_unknown_controller_is_a_config_error(name, fragment):
     with pytest.raises(ConfigError, match=r"suite\.controller.*" + fragment):
         tasks.resolve_config(toy_config(models=["edmd"], suite={"controller": name}))
+
+
+def test_suite_processes_and_tip_selection_are_checked():
+    with pytest.raises(ConfigError, match=r"suite\.processes"):
+        tasks.resolve_config(toy_config(models=["edmd"], suite={"processes": 0}))
+    with pytest.raises(ConfigError, match=r"references\.tip_selection"):
+        tasks.resolve_config(toy_config(models=["edmd"], references={"tip_selection": "best"}))
 
 
 def _toy_data(n=12, T=80, seed=1):
@@ -147,3 +159,54 @@ def test_a_reset_controller_repeats_a_fresh_ones_inputs(option):
     np.testing.assert_array_equal(run(ctrl), first)
     fresh = headline_controller(cfg, plant, lm, (Ys, Us), ref)
     np.testing.assert_array_equal(run(fresh), first)
+
+
+def test_the_suite_stage_runs_the_path_option_on_one_build_per_task(monkeypatch):
+    import functools
+
+    from softkoop.path_approach import PathApproach
+    from softkoop.tasks import path_builds, suite_stage
+
+    plant, Ys, Us = _toy_data()
+    cfg = tasks.resolve_config(
+        toy_config(
+            models=["edmd"],
+            suite={"controller": "kinematic_path_qramp_direct_noise", "processes": 1},
+        )
+    )
+    lm = EDMD(**cfg["edmd"]).fit(Ys, Us).model_
+    refs = {t: {"reference": Ys[i][-1].reshape(-1, 3)} for i, t in enumerate(("tip", "C"))}
+    built, ctrls = [], []
+    tiny = dict(start=1.0, runs_per_step=2, run_steps=30, ramp_steps=10, approach_steps=10)
+
+    def build_paths(*a, **k):  # a short path, counted
+        out = functools.partial(path_builds.build_paths, settings=tiny)(*a, **k)
+        built.extend(out)
+        return out
+
+    def controller(*a, **k):
+        ctrls.append(path_builds.path_task_controller(*a, **k))
+        return ctrls[-1]
+
+    monkeypatch.setattr(suite_stage, "build_paths", build_paths)
+    monkeypatch.setattr(suite_stage, "path_task_controller", controller)
+    ctx = types.SimpleNamespace(
+        cfg=cfg,
+        metrics={},
+        st=Stages(False),
+        threads=1,
+        save=lambda fig, name: None,
+        controlled_model=None,
+    )
+    train = types.SimpleNamespace(y=np.stack(Ys), u=np.stack([u[:-1] for u in Us]))
+    entry = suite_stage.run_suite_stage(ctx, plant, train, {"edmd": lm}, refs, Ys[0][0])
+    assert built == ["tip", "C"]  # one build per task, the tip first
+    assert len(ctrls) == 2 and all(isinstance(c, PathApproach) for c in ctrls)
+    assert ctx.controlled_model is ctrls[0].model  # the validation stage's model
+    lines = entry["lines"]
+    assert len(lines) == 2 * len(cfg["suite"]["scenarios"])
+    for r in lines:
+        assert r["controller"] == "kinematic_path_qramp_direct_noise"
+        assert r["path_steps"] >= 1 and r["path_build_s"] > 0 and "path_reached_alpha" in r
+    assert [(p["seed"], p["task"]) for p in entry["path_identification"]] == [(0, "tip"), (0, "C")]
+    assert "suite_path_identification" in ctx.st.times and "suite" in ctx.st.times

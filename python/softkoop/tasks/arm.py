@@ -152,6 +152,10 @@ def _shoot_planar_reference(ctx, steady, task: str, target, weights, *, plant=No
     n_el = statics.n
     L = statics.length
     s_nodes = np.linspace(0.0, L, n_el + 1)
+    if task == "tip" and rc["tip_selection"] == "holdable":
+        held = _holdable_tip_reference(ctx, model if plant is None else plant, target, weights)
+        if held is not None:
+            return held
     if task == "tip":
         tip = np.asarray(target[-1], dtype=np.float64)
         bend = planar_tip_bend(n_el, tip, b)
@@ -223,6 +227,61 @@ def _shoot_planar_reference(ctx, steady, task: str, target, weights, *, plant=No
         tolerance_m=rc["tolerance_m"],
         n_evaluations=3,
         info=info,
+    )
+
+
+def _holdable_tip_reference(ctx, plant, target, weights):
+    """The tip reference of ``references.tip_selection = "holdable"``: the most holdable exact
+    planar equilibrium with the tip at the set point
+    (:func:`softkoop.tasks.stable_tip.stable_tip_reference` on ``plant``, multi-start seeded by
+    ``run.seed``: the suite's rule), as a ShootingResult whose reference is that equilibrium's
+    tracking points (n_points, 3) as they are. None when no candidate's equilibrium reaches the
+    set point (the caller falls back to the smallest-input solution, and the metrics say so)."""
+    from softkoop import shapes
+    from softkoop.tasks.stable_tip import stable_tip_reference
+
+    rc = ctx.cfg["references"]
+    b = rc["input_bound"] if rc["input_bound"] is not None else 1.0
+    target = np.asarray(target, dtype=np.float64)
+    held = stable_tip_reference(
+        plant, target[-1], seeds=(int(ctx.cfg["run"]["seed"]),), input_bound=b, threads=ctx.threads
+    )
+    if held.reference is None:
+        import warnings
+
+        warnings.warn(
+            "references.tip_selection 'holdable': no exact equilibrium reaches the tip set "
+            "point; the smallest-input planar solution is used instead (metrics: "
+            "references.tip.method 'planar')",
+            UserWarning,
+            stacklevel=2,
+        )
+        return None
+    ref = held.reference.reshape(-1, 3)
+    w = np.asarray(weights, dtype=np.float64)
+    dist = np.linalg.norm(ref - target, axis=1)
+    rmse = float(np.sqrt(np.sum(w * dist**2) / np.sum(w)))
+    return shapes.ShootingResult(
+        u=held.inputs,
+        reference=ref,
+        target=target,
+        weights=w,
+        residual_rmse_m=rmse,
+        max_residual_m=float(dist[w > 0].max()),
+        reachable=rmse <= rc["tolerance_m"],
+        tolerance_m=rc["tolerance_m"],
+        n_evaluations=held.n_candidates,
+        info={
+            "method": "holdable",
+            "stable": held.stable,
+            "n_candidates": held.n_candidates,
+            "n_stable": held.n_stable,
+            "out_of_plane_growth_per_s": held.growth_per_s,
+            "hold_tip_error_m": held.tip_error_m,
+            "hold_drift_m": held.drift_m,
+            "input_bound": b,
+            "max_abs_u": float(np.abs(held.inputs).max()),
+        },
     )
 
 
@@ -677,8 +736,10 @@ def _shoot_task_references(
         else:
             res = _shoot_reference(ctx, steady, target, w, warm_lm, rest, task)
         ref = res.reference.copy()
-        if task == "tip" and res.reachable:
-            ref[-1] = rc["tip_target"]  # reachable: the set point is tracked as given
+        if task == "tip" and res.reachable and res.info.get("method") != "holdable":
+            # reachable: the set point is tracked as given (a holdable reference is an exact
+            # equilibrium already, its tip within the check's tolerance of the set point)
+            ref[-1] = rc["tip_target"]
         # unreachable: track the closest steady state found; metrics report both distances
         refs[task] = {"result": res, "reference": ref}
         arrays[f"reference_{task}"] = ref
@@ -693,6 +754,7 @@ def _shoot_task_references(
         k: {
             **v["result"].summary(),
             **{i: v["result"].info[i] for i in v["result"].info if i.endswith(("_m", "_s"))},
+            **{i: v["result"].info[i] for i in ("method", "stable") if i in v["result"].info},
         }
         for k, v in refs.items()
     }

@@ -129,9 +129,12 @@ ARM_SCHEMA: dict = {
         "tip_selection": Field(
             str,
             "small",
-            choices=("small", "fastest"),
-            doc="planar tip: of the exact solutions keep the smallest max |u|, or the one "
-            "whose constant hold brings the tip within 1 cm soonest on the plant",
+            choices=("small", "fastest", "holdable"),
+            doc="planar tip: of the exact solutions keep the smallest max |u|, the one "
+            "whose constant hold brings the tip within 1 cm soonest on the plant, or the most "
+            "holdable one (softkoop.tasks.stable_tip.stable_tip_reference, the suite's rule: a "
+            "stable equilibrium if there is one, else the one whose out-of-plane mode grows "
+            "slowest on the plant; its multi-start seeded by run.seed)",
         ),
         "tip_candidates": Field(
             int, 24, minimum=1, doc="exact tip solutions held on the plant for 'fastest'"
@@ -356,10 +359,23 @@ ARM_SCHEMA: dict = {
             "kinematic_metric, kinematic_integral, kinematic_guarded, kinematic_noise, "
             "kinematic_sensor_noise (the guarded integrator with the measurement noise learnt "
             "on the positions), kinematic_learnt, kinematic_learnt_fast (offset-free MPC on the "
-            "kinematic coordinates, [edmd] delays and degree); the local_data options use plant "
-            "knowledge and are not allowed; pod_modes (the grid's controller) and kinematic_path "
-            "(a local model from identification rounds along a path, costly per task) are not "
-            "allowed either",
+            "kinematic coordinates, [edmd] delays and degree); kinematic_path, "
+            "kinematic_path_qramp, kinematic_path_qramp_direct, "
+            "kinematic_path_qramp_direct_noise (the same on a local model of the controller's "
+            "own closed-loop identification rounds along a path from rest to each task's "
+            "reference, built once per seed and task in suite.processes processes; the last "
+            "ramps the task run straight to the reference and learns the sensor noise); the "
+            "local_data options use plant knowledge and are not allowed; pod_modes (the grid's "
+            "controller) and kinematic_path_prior (its prior-centred model cannot come back "
+            "from a worker process) are not allowed either",
+        ),
+        "processes": Field(
+            int,
+            2,
+            minimum=1,
+            doc="worker processes of the path options' identification rounds (one task per "
+            "process at a time, one BLAS thread each; 1: in the job's process); the results "
+            "do not depend on it",
         ),
         "seeds": Field(
             list,
@@ -605,11 +621,12 @@ def resolve_arm_config(raw: Mapping[str, Any]) -> dict:
 
     ctrl = cfg["suite"]["controller"]
     if ctrl not in HEADLINE_CONTROLLERS:
-        why = (
-            "it uses plant knowledge (the task's shot inputs), the headline is model-only"
-            if ctrl.startswith("local_data")
-            else "unknown controller"
-        )
+        if ctrl.startswith("local_data"):
+            why = "it uses plant knowledge (the task's shot inputs), the headline is model-only"
+        elif ctrl == "kinematic_path_prior":
+            why = "its prior-centred model cannot come back from a worker process"
+        else:
+            why = "unknown controller"
         raise ConfigError(
             f"config key 'suite.controller': value {ctrl!r} is not allowed ({why}); allowed: "
             + ", ".join(HEADLINE_CONTROLLERS)

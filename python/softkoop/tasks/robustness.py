@@ -31,9 +31,9 @@ from softkoop.tasks.robustness_metrics import (
     controller_figures,
     run_figures,
 )
+from softkoop.tasks.path_builds import build_path, path_rounds, path_task_controller
 from softkoop.tasks.robustness_models import (
     CONTROLLERS,
-    PATH_IDENTIFICATION_OF,
     PATH_OPTIONS,
     IdentificationSettings,
     adapt_figures,
@@ -41,8 +41,6 @@ from softkoop.tasks.robustness_models import (
     identify_model,
     local_data,
     make_controller,
-    path_controller,
-    path_local_data,
     pod_model,
 )
 from softkoop.tasks.robustness_references import TIP_TARGET, arm_references, grid_references
@@ -271,31 +269,27 @@ def run_suite(
                             fits[task] = (identify_model(local, ident), local)
                         fit, run_data = fits[task]
                     elif option in PATH_OPTIONS:  # model-only: rounds along a path
-                        path_of = PATH_IDENTIFICATION_OF.get(option, option)  # shared rounds
+                        path_of = path_rounds(option)  # shared by the options of the same rounds
                         if (path_of, task) not in fits:
-                            tic = time.perf_counter()
-                            local, res, via = path_local_data(
-                                fit,
+                            fits[(path_of, task)] = build_path(
                                 model,
                                 data,
                                 refs.reference[task],
                                 seed,
                                 option=path_of,
+                                delays=ident.delays,
+                                degree=ident.degree,
                                 progress=log,
                             )
-                            fits[(path_of, task)] = (local, res, via, time.perf_counter() - tic)
-                        run_data = fits[(path_of, task)][0]
                     try:
                         if option in PATH_OPTIONS:
-                            path_res = fits[(path_of, task)][1]
-                            ctrl = path_controller(
-                                fit,
-                                run_data,
+                            ctrl = path_task_controller(
+                                fits[(path_of, task)],
                                 rod_model=model,
                                 reference=refs.reference[task],
-                                via=fits[(path_of, task)][2],
                                 option=option,
-                                model=path_res.model if option != "kinematic_path" else None,
+                                delays=ident.delays,
+                                degree=ident.degree,
                             )
                         else:
                             ctrl = make_controller(
@@ -332,10 +326,7 @@ def run_suite(
                     )
                     rec = {"system": cfg.system, "controller": option, "w_d": ident.w_d, **rec}
                     if option in PATH_OPTIONS:
-                        _, res, _, build_s = fits[(path_of, task)]
-                        rec["path_reached_alpha"] = res.reached_alpha
-                        rec["path_steps"] = len(res.steps)
-                        rec["path_build_s"] = build_s
+                        rec.update(fits[(path_of, task)].summary())
                     rec.update(stamp or {})
                     lines.append(rec)
                     if on_line:

@@ -507,7 +507,15 @@ def pod_controller(fit, data, *, w_d: float = 1e-4):
 
 
 def path_local_data(
-    fit, rod_model, data, reference, seed: int, *, option="kinematic_path", progress=None
+    fit,
+    rod_model,
+    data,
+    reference,
+    seed: int,
+    *,
+    option="kinematic_path",
+    progress=None,
+    settings: dict | None = None,
 ):
     """Model-only local data of a task for the ``kinematic_path`` option: closed-loop
     identification rounds along the kinematic path from rest to ``reference`` (p,)
@@ -518,6 +526,8 @@ def path_local_data(
     ``option`` "kinematic_path_qramp" ramps each run from rest along q; "kinematic_path_prior"
     centres each refit on the last accepted step's model
     (``prior_weight`` = ``PATH_PRIOR_WEIGHT``; the task controller then uses ``result.model``).
+    ``settings``: further keyword arguments of ``path_identification`` (e.g. a smaller path
+    for a test; default its own defaults).
 
     Returns ``((Ys, Us), result, via)``: the data of the last accepted step's model (local
     windows; the open-loop ``data`` when no step was accepted), the
@@ -556,6 +566,7 @@ def path_local_data(
         prior_weight=PATH_PRIOR_WEIGHT if option == "kinematic_path_prior" else None,
         approach_ramp=_approach_ramp(option),
         progress=progress,
+        **(settings or {}),
     )
     below = [s["alpha"] for s in res.steps if s["accepted"] and s["alpha"] < 1.0]
     via = (

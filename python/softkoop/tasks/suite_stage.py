@@ -4,7 +4,10 @@
 The controller is the ``suite.controller`` option of
 :func:`softkoop.tasks.robustness_models.make_controller` (one of :data:`HEADLINE_CONTROLLERS`:
 offset-free MPC on the job's EDMD model of its task-agnostic dataset, or on a model over the
-rod's kinematic coordinates identified on the same data with the ``[edmd]`` delays and degree).
+rod's kinematic coordinates identified on the same data with the ``[edmd]`` delays and degree,
+or, for the path options, on a local model of the controller's own closed-loop identification
+rounds along a path from rest to the task's reference, built once per seed and task before the
+task's runs, in ``suite.processes`` worker processes: :mod:`softkoop.tasks.path_builds`).
 It sees the reference, the measured outputs and its own inputs only. Per ``[suite]`` seed:
 run.seed uses the job's own dataset and model; another seed generates the ``[data]`` dataset
 with that seed and identifies the same ``[edmd]`` model on it. Every (seed, task, scenario) run is one record in
@@ -16,17 +19,30 @@ from __future__ import annotations
 
 import numpy as np
 
+from softkoop.tasks.path_builds import build_paths, path_task_controller
 from softkoop.tasks.robustness import RunTiming, SuiteConfig, failed_record, run_one
 from softkoop.tasks.robustness_metrics import error_trace
 from softkoop.tasks.robustness_models import make_controller
 from softkoop.tasks.robustness_scenarios import mismatched
 
-__all__ = ["HEADLINE_CONTROLLERS", "headline_controller", "run_suite_stage", "summarise"]
+__all__ = [
+    "HEADLINE_CONTROLLERS",
+    "PATH_HEADLINE_CONTROLLERS",
+    "headline_controller",
+    "run_suite_stage",
+    "summarise",
+]
 
 # The model-only options of make_controller (not local_data*: those use the task's shot inputs;
-# not online_rls: it needs an OnlineEDMD estimator the job does not fit; not kinematic_path: its
-# local model comes from identification rounds along a path, costly per task; not pod_modes:
-# the grid's controller).
+# not online_rls: it needs an OnlineEDMD estimator the job does not fit; not pod_modes: the
+# grid's controller; not kinematic_path_prior: its prior-centred model cannot come back from a
+# worker process). The path options identify a local model per task by their own rounds.
+PATH_HEADLINE_CONTROLLERS = (
+    "kinematic_path",
+    "kinematic_path_qramp",
+    "kinematic_path_qramp_direct",
+    "kinematic_path_qramp_direct_noise",
+)
 HEADLINE_CONTROLLERS = (
     "model_only",
     "input_bias_model",
@@ -38,6 +54,7 @@ HEADLINE_CONTROLLERS = (
     "kinematic_sensor_noise",
     "kinematic_learnt",
     "kinematic_learnt_fast",
+    *PATH_HEADLINE_CONTROLLERS,
 )
 
 SUMMARY_KEYS = ("worst_rmse_m", "time_to_1cm_s", "recovery_s", "ctrl_ms_median", "ctrl_ms_max")
@@ -69,11 +86,24 @@ def _seed_model(ctx, train, lms, seed: int):
     return EDMD(**cfg["edmd"]).fit(*data).model_, data
 
 
-def headline_controller(cfg, plant, lm, data, reference):
+def headline_controller(cfg, plant, lm, data, reference, *, path_build=None):
     """The ``suite.controller`` of ``cfg`` on the LinearModel ``lm`` and its data (Ys, Us);
     the kinematic options identify their own model on ``data`` over the kinematic coordinates
-    of ``plant`` with the ``[edmd]`` delays and degree, weighted at ``reference`` (p,) [m]."""
+    of ``plant`` with the ``[edmd]`` delays and degree, weighted at ``reference`` (p,) [m]; the
+    path options build theirs on the task's ``path_build``
+    (:class:`~softkoop.tasks.path_builds.PathBuild`, :func:`_path_builds`)."""
     option = cfg["suite"]["controller"]
+    if option in PATH_HEADLINE_CONTROLLERS:
+        if path_build is None:
+            raise ValueError(f"path_build: the {option} option needs the task's path build")
+        return path_task_controller(
+            path_build,
+            rod_model=plant,
+            reference=reference,
+            option=option,
+            delays=cfg["edmd"]["delays"],
+            degree=cfg["edmd"]["degree"],
+        )
     fit = lm
     if option.startswith("kinematic"):
         from softkoop.edmd import EDMD
@@ -86,6 +116,29 @@ def headline_controller(cfg, plant, lm, data, reference):
         w_d=cfg["suite"]["w_d"],
         rod_model=plant,
         reference=reference,
+    )
+
+
+def _path_builds(ctx, plant, data, refs: dict, tasks, seed: int, bar) -> dict:
+    """``{task: PathBuild}``: the path identification of every task of ``seed`` on its data
+    (Ys, Us), in ``suite.processes`` worker processes, the tip first (its rounds take longest);
+    ``bar`` advances by one per task."""
+    cfg = ctx.cfg
+    order = sorted(tasks, key=lambda t: t != "tip")
+    jobs = {t: (data, np.asarray(refs[t]["reference"], dtype=float).ravel(), seed) for t in order}
+
+    def done(task, build):
+        bar.set_postfix_str(f"seed {seed} {task}: alpha {build.result.reached_alpha:.2f}")
+        bar.update(1)
+
+    return build_paths(
+        plant,
+        jobs,
+        option=cfg["suite"]["controller"],
+        delays=cfg["edmd"]["delays"],
+        degree=cfg["edmd"]["degree"],
+        processes=cfg["suite"]["processes"],
+        on_done=done,
     )
 
 
@@ -146,17 +199,29 @@ def run_suite_stage(ctx, model, train, lms: dict, refs: dict, rest: np.ndarray) 
     tip_target = np.asarray(cfg["references"]["tip_target"], dtype=float)
     rest = np.asarray(rest, dtype=float).ravel()
     option = sc["controller"]
-    lines, traces = [], {}
+    lines, traces, paths = [], {}, []
     ctx.controlled_model = None  # the run.seed controller's model, for the validation stage
+    seed_models, builds = {}, {}  # per seed: (lm, data), and the path options' {task: build}
+    if option in PATH_HEADLINE_CONTROLLERS:  # the rounds first: the suite's runs need them
+        with st.timed("suite_path_identification"):
+            path_bar = st.bar(len(seeds) * len(tasks), "path identification", "task")
+            for seed in seeds:
+                seed_models[seed] = _seed_model(ctx, train, lms, seed)
+                data = seed_models[seed][1]
+                builds[seed] = _path_builds(ctx, model, data, refs, tasks, seed, path_bar)
+                for task in tasks:
+                    paths.append({"seed": seed, "task": task, **builds[seed][task].summary()})
+            path_bar.close()
     with st.timed("suite"):
         bar = st.bar(len(seeds) * len(tasks) * len(suite.scenarios), "suite", "run")
         for seed in seeds:
-            lm, data = _seed_model(ctx, train, lms, seed)
+            lm, data = seed_models.get(seed) or _seed_model(ctx, train, lms, seed)
             for task in tasks:
                 ref = np.asarray(refs[task]["reference"], dtype=float).ravel()
+                path_build = builds[seed][task] if seed in builds else None
                 # identified and built once per seed and task; reset() before every run
                 try:
-                    ctrl = headline_controller(cfg, model, lm, data, ref)
+                    ctrl = headline_controller(cfg, model, lm, data, ref, path_build=path_build)
                 except ValueError as exc:  # e.g. an undetectable disturbance model
                     ctrl, ctrl_error = None, exc
                 else:
@@ -186,6 +251,8 @@ def run_suite_stage(ctx, model, train, lms: dict, refs: dict, rest: np.ndarray) 
                             tip_target=tip_target,
                         )
                     rec = {"controller": option, "model": sc["model"], **rec}
+                    if path_build is not None:
+                        rec.update(path_build.summary())
                     lines.append(rec)
                     if seed == seeds[0] and Y is not None:
                         traces.setdefault(task, {})[scen] = error_trace(
@@ -200,6 +267,7 @@ def run_suite_stage(ctx, model, train, lms: dict, refs: dict, rest: np.ndarray) 
         "scenarios": list(suite.scenarios),
         "lines": lines,
         "summary": summarise(lines),
+        **({"path_identification": paths} if paths else {}),
     }
     ctx.metrics["suite"] = entry
     with st.timed("figures"):

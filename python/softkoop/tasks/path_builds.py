@@ -1,0 +1,239 @@
+"""The path identifications of a suite's tasks, built once per (seed, rounds, task), in worker
+processes when asked, and the task controller of each build.
+
+A path option's local model comes from closed-loop identification rounds along a path from
+rest to the task's reference (:func:`softkoop.tasks.robustness_models.path_local_data`, on
+:func:`softkoop.path_identification.path_identification`): many closed-loop runs per task, whose
+cost is the controller's Python time per sample. The options that share the same rounds
+(``PATH_IDENTIFICATION_OF``) build their task controllers on one build. Builds of different
+tasks are independent and seeded (step k, run i of a path draws from
+``numpy.random.default_rng([seed, k, i])``), so :func:`build_paths` can run them in parallel
+processes: every build, in this process or in a worker, runs with one BLAS thread, so its
+results do not depend on where it ran.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from softkoop._validation import positive_int
+from softkoop.tasks.robustness_models import (
+    PATH_IDENTIFICATION_OF,
+    PATH_OPTIONS,
+    path_controller,
+    path_local_data,
+)
+
+__all__ = ["PathBuild", "build_path", "build_paths", "path_rounds", "path_task_controller"]
+
+
+def path_rounds(option: str) -> str:
+    """The option whose identification rounds the path option ``option`` runs (itself, or the
+    option it shares them with, ``PATH_IDENTIFICATION_OF``)."""
+    if option not in PATH_OPTIONS:
+        raise ValueError(f"option: expected one of {PATH_OPTIONS}, got {option!r}")
+    return PATH_IDENTIFICATION_OF.get(option, option)
+
+
+@dataclass
+class PathBuild:
+    """One task's path identification.
+
+    data : (Ys, Us), the local windows of the last accepted step's model (the open-loop data
+    when no step was accepted); result : the
+    :class:`~softkoop.path_identification.PathIdentification` (its ``model`` is None when it
+    was built in a worker process: the task controller refits it from ``data``); via : the
+    path's last accepted shape short of the reference (p,) [m] or None; build_s : wall time of
+    the build [s]; rounds : the option whose rounds were run.
+    """
+
+    data: tuple
+    result: object
+    via: np.ndarray | None
+    build_s: float
+    rounds: str
+
+    def summary(self) -> dict:
+        """The build's figures for a suite record: reached α, steps tried, build time [s]."""
+        return {
+            "path_reached_alpha": float(self.result.reached_alpha),
+            "path_steps": len(self.result.steps),
+            "path_build_s": float(self.build_s),
+        }
+
+
+def build_path(
+    rod_model,
+    data,
+    reference,
+    seed: int,
+    *,
+    option: str,
+    delays: int,
+    degree: int,
+    settings: dict | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> PathBuild:
+    """The path identification of one task in this process (one BLAS thread).
+
+    ``rod_model`` the plant; ``data`` = (Ys, Us) the task-agnostic open-loop data; ``reference``
+    (p,) [m] the task's reference; ``seed`` the path's seed; ``option`` a path option (its
+    rounds, :func:`path_rounds`, are run); ``delays``, ``degree`` the EDMD dictionary of the
+    local models; ``settings`` keyword arguments of
+    :func:`~softkoop.path_identification.path_identification` (default: its defaults);
+    ``progress(message)`` after each path step."""
+    from softkoop.edmd import EDMD
+
+    rounds = path_rounds(option)
+    tic = time.perf_counter()
+    with threadpool_limits(limits=1):
+        local, res, via = path_local_data(
+            EDMD(delays=delays, degree=degree),  # unfitted: it carries the dictionary
+            rod_model,
+            data,
+            np.asarray(reference, dtype=float).ravel(),
+            int(seed),
+            option=rounds,
+            progress=progress,
+            settings=settings,
+        )
+    return PathBuild(
+        data=local, result=res, via=via, build_s=time.perf_counter() - tic, rounds=rounds
+    )
+
+
+def _build_in_worker(kind, config, data, reference, seed, option, delays, degree, settings):
+    """:func:`build_path` in a worker process: the plant is rebuilt from its kind and config
+    (a RodModel does not pickle) and the result's model, a compiled object, is left out."""
+    from softkoop.rod.model import RodModel
+
+    build = build_path(
+        RodModel(kind, config),
+        data,
+        reference,
+        seed,
+        option=option,
+        delays=delays,
+        degree=degree,
+        settings=settings,
+    )
+    build.result.model = None
+    return build
+
+
+def build_paths(
+    rod_model,
+    jobs: dict,
+    *,
+    option: str,
+    delays: int,
+    degree: int,
+    processes: int = 1,
+    settings: dict | None = None,
+    on_done: Callable[[object, PathBuild], None] | None = None,
+) -> dict:
+    """Path identifications of several tasks: ``{key: PathBuild}`` for ``jobs`` = ``{key:
+    (data, reference, seed)}`` (arguments of :func:`build_path`; a key is e.g. the task).
+
+    ``processes`` > 1 runs them in that many worker processes (spawned; the jobs are submitted
+    in the order given, so put the longest first); the plant must then be a
+    :class:`softkoop.rod.RodModel` (a worker rebuilds it from its kind and config), and the
+    prior-centred option, whose model cannot be refitted from its data, is refused.
+    ``on_done(key, build)`` is called as each build finishes (e.g. a progress bar)."""
+    processes = positive_int(processes, "processes")
+    rounds = path_rounds(option)
+    if processes == 1 or len(jobs) <= 1:
+        out = {}
+        for key, (data, reference, seed) in jobs.items():
+            out[key] = build_path(
+                rod_model,
+                data,
+                reference,
+                seed,
+                option=rounds,
+                delays=delays,
+                degree=degree,
+                settings=settings,
+            )
+            if on_done is not None:
+                on_done(key, out[key])
+        return out
+    from softkoop.rod.model import RodModel
+
+    if not isinstance(rod_model, RodModel):
+        raise TypeError(
+            "processes: worker processes rebuild the plant from a softkoop.rod.RodModel's kind "
+            f"and config; got a {type(rod_model).__name__}; use processes=1 for it"
+        )
+    if rounds == "kinematic_path_prior":
+        raise ValueError(
+            "processes: the kinematic_path_prior rounds keep a prior-centred model that a worker "
+            "cannot return; use processes=1"
+        )
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    out = {}
+    ctx = mp.get_context("spawn")  # no fork of a process that holds BLAS or torch threads
+    with ProcessPoolExecutor(max_workers=min(processes, len(jobs)), mp_context=ctx) as pool:
+        futures = {
+            pool.submit(
+                _build_in_worker,
+                rod_model.kind,
+                rod_model.config,
+                data,
+                np.asarray(reference, dtype=float).ravel(),
+                int(seed),
+                rounds,
+                delays,
+                degree,
+                settings,
+            ): key
+            for key, (data, reference, seed) in jobs.items()
+        }
+        for fut in as_completed(futures):
+            key = futures[fut]
+            out[key] = fut.result()
+            if on_done is not None:
+                on_done(key, out[key])
+    return {key: out[key] for key in jobs}  # in the order of the jobs
+
+
+def path_task_controller(
+    build: PathBuild, *, rod_model, reference, option: str, delays: int, degree: int
+):
+    """The task controller of the path option ``option`` on ``build`` (a
+    :class:`softkoop.path_approach.PathApproach` around the option's controller,
+    :func:`~softkoop.tasks.robustness_models.path_controller`): its model is refitted from the
+    build's data with the dictionary ``delays``, ``degree`` and one BLAS thread, as
+    the rounds fitted it; the prior-centred option uses the build's model itself."""
+    if path_rounds(option) != build.rounds:
+        raise ValueError(
+            f"build: it ran the {build.rounds} rounds, option {option!r} needs "
+            f"{path_rounds(option)}"
+        )
+    from softkoop.edmd import EDMD
+
+    model = None
+    if option == "kinematic_path_prior":
+        model = build.result.model
+        if model is None:
+            raise ValueError(
+                "build: the prior-centred option needs the build's model (built in a worker "
+                "process, it has none); build it with processes=1"
+            )
+    with threadpool_limits(limits=1):
+        return path_controller(
+            EDMD(delays=delays, degree=degree),
+            build.data,
+            rod_model=rod_model,
+            reference=np.asarray(reference, dtype=float).ravel(),
+            via=build.via,
+            option=option,
+            model=model,
+        )
