@@ -107,4 +107,6 @@ def test_worker_processes_refuse_what_they_cannot_rebuild_or_return(arm_data):
     with pytest.raises(ValueError, match="processes: the kinematic_path_prior rounds"):
         build_paths(arm, _jobs(data, refs), option="kinematic_path_prior", **kw)
     with pytest.raises(ValueError, match="processes"):
-        build_paths(arm, _jobs(data, refs), option="kinematic_path", delays=1, degree=1, processes=0)
+        build_paths(
+            arm, _jobs(data, refs), option="kinematic_path", delays=1, degree=1, processes=0
+        )

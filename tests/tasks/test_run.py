@@ -128,6 +128,52 @@ def test_report_states_misses_with_measured_numbers():
     assert "| 1 |" not in text
 
 
+def test_report_puts_the_headline_beside_the_plant_knowledge_options():
+    def line(task, seed, **fig):
+        base = {"controller": "kinematic_path_qramp_direct_noise", "scenario": "nominal"}
+        return {**base, "task": task, "seed": seed, "recovery_s": None, **fig}
+
+    lines = [
+        line("C", 0, worst_rmse_m=0.0031, time_to_1cm_s=None),
+        line("C", 1, worst_rmse_m=0.0012, time_to_1cm_s=None),
+        line("tip", 0, worst_rmse_m=2e-4, time_to_1cm_s=0.37, tip_final_m=1e-4),
+        line("tip", 1, worst_rmse_m=None, time_to_1cm_s=None, error="plant diverged"),
+        {**line("C", 0, worst_rmse_m=0.05, time_to_1cm_s=None), "scenario": "mismatch"},
+    ]
+    metrics = {
+        "edmd": {
+            "shape_control": {"C": {"worst_rmse_m": 2e-5}},
+            "tip": {"final_error_m": 6e-5, "time_to_1cm_s": 0.41},
+        },
+        "suite": {
+            "controller": "kinematic_path_qramp_direct_noise",
+            "model": "edmd",
+            "seeds": [0, 1],
+            "scenarios": ["nominal", "mismatch"],
+            "lines": lines,
+            "summary": {},
+            "path_identification": [
+                {
+                    "seed": 0,
+                    "task": "tip",
+                    "path_reached_alpha": 1.0,
+                    "path_steps": 15,
+                    "path_build_s": 61.4,
+                },
+            ],
+        },
+    }
+    text = report.render_report(metrics)
+    assert (
+        "| figure | target | thesis | headline `kinematic_path_qramp_direct_noise` (nominal) | edmd |"
+        in text
+    )
+    assert "| 'C' worst TP RMSE | ≤ 5 mm | 8.40 mm | 3.10 mm | 0.02 mm |" in text  # worst seed
+    assert "| tip time to 1 cm | ≤ 0.5 s | ≈ 0.5 s | failed | 0.41 s |" in text  # seed 1 failed
+    assert "own closed-loop rounds along a path" in text
+    assert "seed 0 tip α 1.00, 15 steps, 61 s." in text
+
+
 def test_report_lists_the_plain_mpc_misses_beside_the_feedforward_figures():
     metrics = {
         "models": ["edmd"],

@@ -211,7 +211,15 @@ def _suite_section(suite: Mapping) -> list[str]:
     seeds = ", ".join(str(s) for s in suite.get("seeds", []))
     missed = _missed_suite_targets(suite.get("summary", {}))
     ctrl = suite.get("controller", "model_only")
-    if ctrl.startswith("kinematic"):
+    paths = suite.get("path_identification") or []
+    if ctrl.startswith("kinematic_path"):
+        form = (
+            "on a local model over the rod's kinematic coordinates (EDMD with the job's delays "
+            "and degree, exact forward-kinematics read-out) identified per task on its own "
+            "closed-loop rounds along a path from rest to the task's reference, starting from "
+            f"the {suite.get('model')} model's task-agnostic dataset"
+        )
+    elif ctrl.startswith("kinematic"):
         form = (
             "on a model over the rod's kinematic coordinates (EDMD with the job's delays and "
             f"degree, exact forward-kinematics read-out) identified on the {suite.get('model')} "
@@ -224,16 +232,56 @@ def _suite_section(suite: Mapping) -> list[str]:
         "",
         f"Controller `{ctrl}` (suite.controller): offset-free MPC (Kalman filter with a "
         f"disturbance model, steady-state target, dense MPC) {form}. It sees the "
-        "reference, the measured outputs and its own inputs only: no shot inputs, no task-local "
-        f"data, no simulator state. Seeds: {seeds}. Scenarios: {', '.join(suite.get('scenarios', []))} "
+        "reference, the measured outputs and its own inputs only: no shot inputs, no data "
+        f"around them, no simulator state. Seeds: {seeds}. Scenarios: {', '.join(suite.get('scenarios', []))} "
         "(step at the scenario's time; recovery: back within 5 mm for shapes, 1 cm for the tip).",
         "",
+        *(
+            [
+                "Path identification (per seed and task: the last accepted α of the path, 1 = "
+                "the task's reference; steps tried; build time): "
+                + "; ".join(
+                    f"seed {p['seed']} {p['task']} α {p['path_reached_alpha']:.2f}, "
+                    f"{p['path_steps']} steps, {p['path_build_s']:.0f} s"
+                    for p in paths
+                )
+                + ".",
+                "",
+            ]
+            if paths
+            else []
+        ),
         *suite_table(suite.get("lines", [])),
         "",
         "**Missed headline targets:** " + ("; ".join(missed) if missed else "none") + ".",
         "",
         *_validation_lines(suite.get("validation") or {}, suite.get("model")),
     ]
+
+
+def _headline_nominal(suite: Mapping) -> dict:
+    """The headline's nominal figures for the options table, worst over the suite's seeds:
+    ``{letter: worst RMSE, "tip_time": time to 1 cm, "tip_final": final tip error}`` as text
+    ("never" / "failed" when a seed never got there or its run failed)."""
+    out = {}
+    runs: dict = {}
+    for r in suite.get("lines", []):
+        if r.get("scenario") == "nominal":
+            runs.setdefault(r["task"], []).append(r)
+
+    def worst(rs, key, fmt):
+        vals = [r.get(key) for r in rs]
+        if any("error" in r for r in rs):
+            return "failed"
+        return "never" if any(v is None for v in vals) else fmt(max(vals))
+
+    for task, rs in runs.items():
+        if task == "tip":
+            out["tip_time"] = worst(rs, "time_to_1cm_s", _s)
+            out["tip_final"] = worst(rs, "tip_final_m", _mm)
+        else:
+            out[task] = worst(rs, "worst_rmse_m", _mm)
+    return out
 
 
 def _validation_lines(v: Mapping, model) -> list[str]:
@@ -276,24 +324,29 @@ def render_report(
         lines += [
             "## Options that use plant knowledge",
             "",
-            "Not the headline: the rows below **use plant knowledge** (the shot inputs u* as a "
-            "two-degree-of-freedom feedforward for the feedforward tasks, and task-local data "
-            "around u* when ``[local]`` is on), reported beside the model-only controller.",
+            "Not the headline: the model columns below **use plant knowledge** (the shot inputs "
+            "u* as a two-degree-of-freedom feedforward for the feedforward tasks, and task-local "
+            "data around u* when ``[local]`` is on), reported beside the model-only controller "
+            "(first column: the headline's nominal runs, worst over its seeds).",
             "",
         ]
-    head = "| figure | target | thesis | " + " | ".join(models) + " |"
-    lines += [head, "|" + "---|" * (3 + len(models))]
+    # the headline's nominal figures beside the options' (one column, when the suite ran)
+    hl = _headline_nominal(suite) if suite and not suite.get("skipped") else None
+    cols = ([f"headline `{suite.get('controller')}` (nominal)"] if hl is not None else []) + models
+    head = "| figure | target | thesis | " + " | ".join(cols) + " |"
+    lines += [head, "|" + "---|" * (3 + len(cols))]
+    hcol = (lambda key: [hl.get(key, "—")]) if hl is not None else (lambda key: [])
     for letter in ("C", "S", "U"):
         vals = [
             _mm(metrics[m].get("shape_control", {}).get(letter, {}).get("worst_rmse_m"))
             for m in models
         ]
-        if all(v == "n/a" for v in vals):
+        if all(v == "n/a" for v in vals) and hl is None:
             continue
         th = THESIS["worst_rmse_m"].get(letter)
         lines.append(
             f"| '{letter}' worst TP RMSE | ≤ 5 mm | {_mm(th) if th else '—'} | "
-            + " | ".join(vals)
+            + " | ".join(hcol(letter) + vals)
             + " |"
         )
     tip_vals = [
@@ -303,15 +356,23 @@ def render_report(
         lines.append(
             "| tip time to 1 cm of the reachable reference | — | — | "
             + " | ".join(
-                _s(metrics[m].get("tip", {}).get("time_to_1cm_of_tracked_s")) for m in models
+                hcol("")
+                + [_s(metrics[m].get("tip", {}).get("time_to_1cm_of_tracked_s")) for m in models]
             )
             + " |"
         )
-    if tip_vals:
-        lines.append("| tip time to 1 cm | ≤ 0.5 s | ≈ 0.5 s | " + " | ".join(tip_vals) + " |")
+    if tip_vals or (hl is not None and "tip_time" in hl):
+        lines.append(
+            "| tip time to 1 cm | ≤ 0.5 s | ≈ 0.5 s | "
+            + " | ".join(hcol("tip_time") + tip_vals)
+            + " |"
+        )
         lines.append(
             "| tip final error | — | — | "
-            + " | ".join(_mm(metrics[m].get("tip", {}).get("final_error_m")) for m in models)
+            + " | ".join(
+                hcol("tip_final")
+                + [_mm(metrics[m].get("tip", {}).get("final_error_m")) for m in models]
+            )
             + " |"
         )
     wf = [metrics[m].get("without_feedforward", {}) for m in models]
@@ -321,13 +382,13 @@ def render_report(
             if not all(v == "n/a" for v in vals):
                 lines.append(
                     f"| '{letter}' worst TP RMSE, plain MPC (no feedforward) | ≤ 5 mm | — | "
-                    + " | ".join(vals)
+                    + " | ".join(hcol("") + vals)
                     + " |"
                 )
         if any("tip" in w for w in wf):
             lines.append(
                 "| tip time to 1 cm, plain MPC (no feedforward) | ≤ 0.5 s | — | "
-                + " | ".join(_s(w.get("tip", {}).get("time_to_1cm_s")) for w in wf)
+                + " | ".join(hcol("") + [_s(w.get("tip", {}).get("time_to_1cm_s")) for w in wf])
                 + " |"
             )
     grid = metrics.get("grid")
