@@ -435,7 +435,7 @@ def test_default_config_uses_the_calibrated_arm_and_task_local_models():
     cfg = tasks.load_config()
     assert cfg["data"]["system"]["overrides"]["torque_scale"] == 80.0
     assert cfg["references"]["planar"] and cfg["references"]["input_bound"] == 1.0
-    assert cfg["references"]["tip_selection"] == "fastest"
+    assert cfg["references"]["tip_selection"] == "holdable"  # the suite's tip rule
     assert cfg["local"]["enabled"] and set(cfg["local"]["iterate_tasks"]) == {"tip", "U"}
 
 

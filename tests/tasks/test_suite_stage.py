@@ -162,8 +162,6 @@ def test_a_reset_controller_repeats_a_fresh_ones_inputs(option):
 
 
 def test_the_suite_stage_runs_the_path_option_on_one_build_per_task(monkeypatch):
-    import functools
-
     from softkoop.path_approach import PathApproach
     from softkoop.tasks import path_builds, suite_stage
 
@@ -179,16 +177,16 @@ def test_the_suite_stage_runs_the_path_option_on_one_build_per_task(monkeypatch)
     built, ctrls = [], []
     tiny = dict(start=1.0, runs_per_step=2, run_steps=30, ramp_steps=10, approach_steps=10)
 
-    def build_paths(*a, **k):  # a short path, counted
-        out = functools.partial(path_builds.build_paths, settings=tiny)(*a, **k)
-        built.extend(out)
-        return out
+    def short_paths(*a, **k):  # a short path; the jobs counted
+        pending = path_builds.PathBuilds(*a, **k, settings=tiny)
+        built.extend(pending.jobs)
+        return pending
 
     def controller(*a, **k):
         ctrls.append(path_builds.path_task_controller(*a, **k))
         return ctrls[-1]
 
-    monkeypatch.setattr(suite_stage, "build_paths", build_paths)
+    monkeypatch.setattr(suite_stage, "PathBuilds", short_paths)
     monkeypatch.setattr(suite_stage, "path_task_controller", controller)
     ctx = types.SimpleNamespace(
         cfg=cfg,
@@ -200,7 +198,7 @@ def test_the_suite_stage_runs_the_path_option_on_one_build_per_task(monkeypatch)
     )
     train = types.SimpleNamespace(y=np.stack(Ys), u=np.stack([u[:-1] for u in Us]))
     entry = suite_stage.run_suite_stage(ctx, plant, train, {"edmd": lm}, refs, Ys[0][0])
-    assert built == ["tip", "C"]  # one build per task, the tip first
+    assert built == [(0, "tip"), (0, "C")]  # one build per seed and task, the tip first
     assert len(ctrls) == 2 and all(isinstance(c, PathApproach) for c in ctrls)
     assert ctx.controlled_model is ctrls[0].model  # the validation stage's model
     lines = entry["lines"]

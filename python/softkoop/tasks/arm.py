@@ -12,16 +12,18 @@ built on a public function of the library, are
    the tip set point (``references.planar``: muscle inputs from the arm's closed-form planar
    statics, the reference a hold of them on the plant; otherwise a model warm start refined by
    Gauss–Newton on a strongly damped copy);
-4. the headline (``[suite]``, :mod:`softkoop.tasks.suite_stage`): the robustness suite of the
-   model-only controller (offset-free MPC on the EDMD model of the task-agnostic dataset; no
-   shot inputs, no task-local data) per task × scenario × seed;
-5. options that use plant knowledge, reported beside the headline: optionally (``[local]``) a
+4. options that use plant knowledge, reported beside the headline: optionally (``[local]``) a
    task-local EDMD per task, identified on data around its reference
    inputs, with closed-loop re-identification rounds for the tasks listed (a model bank);
-6. closed loop (:mod:`softkoop.closed_loop`): every model drives the physics plant through
+5. closed loop (:mod:`softkoop.closed_loop`): every model drives the physics plant through
    :class:`softkoop.DenseMPC` (inputs held one sample, 0.01 s), on a reference ramp or, for the
    tasks in ``closed_loop.feedforward_tasks``, along the recorded response of the shot inputs
    (:class:`softkoop.closed_loop.FeedforwardTracker`, plain-MPC figures reported beside);
+6. the headline (``[suite]``, :mod:`softkoop.tasks.suite_stage`): the robustness suite of the
+   model-only controller (offset-free MPC on a model of the task-agnostic dataset, or, for a
+   path ``suite.controller``, on a local model of its own closed-loop rounds along a path to
+   each task's reference, which run in worker processes during stages 4 and 5; no shot
+   inputs, no data around them) per task × scenario × seed, then the validation of its model;
 7. metrics.json, figures (PNG + PDF) and report.md in the run directory
    (:mod:`softkoop.tasks.report`).
 
@@ -40,7 +42,7 @@ from softkoop.tasks.closed_loop_validation import closed_loop_validation_stage
 from softkoop.tasks.common import CountingController, RunContext, RunResult, Stages, time_models
 from softkoop.tasks.config import ARM_TASKS
 from softkoop.tasks.planar_tip import planar_letter_bend, planar_tip_bend
-from softkoop.tasks.suite_stage import run_suite_stage
+from softkoop.tasks.suite_stage import run_suite_stage, start_path_builds
 
 __all__ = ["run_arm_job"]
 
@@ -675,8 +677,10 @@ def _identify_task_local_deep(
 def run_arm_job(ctx: RunContext) -> RunResult:
     """The arm job on a prepared run context; returns its RunResult.
 
-    dataset → identification → references by shooting (tip, C, S, U) → the robustness suite of
-    the model-only controller (the headline, ``[suite]``) → optionally task-local models → closed loop per model and task on the physics plant → timing → figures, report.
+    dataset → identification → references by shooting (tip, C, S, U) → (a path headline's
+    rounds start in worker processes) → optionally task-local models → closed loop per model
+    and task on the physics plant → the robustness suite of the model-only controller (the
+    headline, ``[suite]``) and its model's validation → timing → figures, report.
     Each stage after identification is one function below, reading the run context and what
     the stages before it returned.
     """
@@ -686,12 +690,19 @@ def run_arm_job(ctx: RunContext) -> RunResult:
     lms = ctx.identify(train, val, float(arclen[-1]))
     with st.timed("references"):
         refs = _shoot_task_references(ctx, model, steady, lms, rest, arclen)
-    run_suite_stage(ctx, model, train, lms, refs, rest)  # the headline: model-only control
+    # a path headline's identification rounds run in worker processes while the plant-knowledge
+    # options below run here; the suite collects them (the timing stage runs after it)
+    pending = start_path_builds(ctx, model, train, lms, refs)
+    try:
+        bank = _identify_task_banks(ctx, model, train, lms, refs, rest)
+        with st.timed("closed_loop"):
+            cl_res = _closed_loop_stage(ctx, model, lms, bank, refs, rest)
+        _closed_loop_without_feedforward(ctx, model, lms, bank, refs, rest)
+        run_suite_stage(ctx, model, train, lms, refs, rest)  # the headline: model-only control
+    finally:
+        if pending is not None:
+            pending.pending.cancel()
     closed_loop_validation_stage(ctx, model, val, lms, float(arclen[-1]))
-    bank = _identify_task_banks(ctx, model, train, lms, refs, rest)
-    with st.timed("closed_loop"):
-        cl_res = _closed_loop_stage(ctx, model, lms, bank, refs, rest)
-    _closed_loop_without_feedforward(ctx, model, lms, bank, refs, rest)
     primary = cfg["run"]["models"][0]
     for key in ("tip", "shape_control"):
         if key in metrics.get(primary, {}):

@@ -200,6 +200,7 @@ class RunContext:
         self.progress = progress
         self.threads = cfg["run"]["threads"]
         self.controlled_model = None  # the headline controller's model (the suite stage sets it)
+        self.suite_path_builds = None  # a path headline's rounds in flight (suite_stage)
         self.metrics: dict = {
             "config_name": cfg["run"]["name"],
             "job": cfg["run"]["job"],

@@ -29,7 +29,14 @@ from softkoop.tasks.robustness_models import (
     path_local_data,
 )
 
-__all__ = ["PathBuild", "build_path", "build_paths", "path_rounds", "path_task_controller"]
+__all__ = [
+    "PathBuild",
+    "PathBuilds",
+    "build_path",
+    "build_paths",
+    "path_rounds",
+    "path_task_controller",
+]
 
 
 def path_rounds(option: str) -> str:
@@ -126,6 +133,101 @@ def _build_in_worker(kind, config, data, reference, seed, option, delays, degree
     return build
 
 
+class PathBuilds:
+    """Path identifications of several tasks, started at construction and collected by
+    :meth:`result`: with ``processes`` > 1 they run in that many worker processes (spawned)
+    while the caller goes on with other work; with 1 they run in :meth:`result`.
+
+    ``jobs`` = ``{key: (data, reference, seed)}`` (arguments of :func:`build_path`; a key is
+    e.g. the task), submitted in the order given (put the longest first); ``option``,
+    ``delays``, ``degree``, ``settings`` as for :func:`build_path`. With worker processes the
+    plant must be a :class:`softkoop.rod.RodModel` (a worker rebuilds it from its kind and
+    config), and the prior-centred option, whose model cannot be refitted from its data, is
+    refused."""
+
+    def __init__(
+        self,
+        rod_model,
+        jobs: dict,
+        *,
+        option: str,
+        delays: int,
+        degree: int,
+        processes: int = 1,
+        settings: dict | None = None,
+    ):
+        self.processes = positive_int(processes, "processes")
+        self.rounds = path_rounds(option)
+        self.rod_model, self.jobs = rod_model, dict(jobs)
+        self._kw = dict(option=self.rounds, delays=delays, degree=degree, settings=settings)
+        self._pool, self._futures = None, {}
+        if self.processes == 1 or len(self.jobs) <= 1:
+            return
+        from softkoop.rod.model import RodModel
+
+        if not isinstance(rod_model, RodModel):
+            raise TypeError(
+                "processes: worker processes rebuild the plant from a softkoop.rod.RodModel's "
+                f"kind and config; got a {type(rod_model).__name__}; use processes=1 for it"
+            )
+        if self.rounds == "kinematic_path_prior":
+            raise ValueError(
+                "processes: the kinematic_path_prior rounds keep a prior-centred model that a "
+                "worker cannot return; use processes=1"
+            )
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        self._pool = ProcessPoolExecutor(
+            max_workers=min(self.processes, len(self.jobs)),
+            # spawned: no fork of a process that holds BLAS or torch threads
+            mp_context=mp.get_context("spawn"),
+        )
+        kw = self._kw
+        for key, (data, reference, seed) in self.jobs.items():
+            self._futures[key] = self._pool.submit(
+                _build_in_worker,
+                rod_model.kind,
+                rod_model.config,
+                data,
+                np.asarray(reference, dtype=float).ravel(),
+                int(seed),
+                kw["option"],
+                kw["delays"],
+                kw["degree"],
+                kw["settings"],
+            )
+
+    def cancel(self) -> None:
+        """Drop the builds not started yet and let the workers exit after their current one
+        (e.g. when the job fails in another stage)."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=False, cancel_futures=True)
+
+    def result(self, on_done: Callable[[object, PathBuild], None] | None = None) -> dict:
+        """``{key: PathBuild}`` in the order of the jobs, once every build is done;
+        ``on_done(key, build)`` is called as each finishes (e.g. a progress bar). A build that
+        raised raises here."""
+        out = {}
+        if self._pool is None:
+            for key, (data, reference, seed) in self.jobs.items():
+                out[key] = build_path(self.rod_model, data, reference, seed, **self._kw)
+                if on_done is not None:
+                    on_done(key, out[key])
+            return out
+        from concurrent.futures import as_completed
+
+        keys = {fut: key for key, fut in self._futures.items()}
+        try:
+            for fut in as_completed(keys):
+                out[keys[fut]] = fut.result()
+                if on_done is not None:
+                    on_done(keys[fut], out[keys[fut]])
+        finally:
+            self._pool.shutdown(cancel_futures=True)
+        return {key: out[key] for key in self.jobs}
+
+
 def build_paths(
     rod_model,
     jobs: dict,
@@ -137,71 +239,17 @@ def build_paths(
     settings: dict | None = None,
     on_done: Callable[[object, PathBuild], None] | None = None,
 ) -> dict:
-    """Path identifications of several tasks: ``{key: PathBuild}`` for ``jobs`` = ``{key:
-    (data, reference, seed)}`` (arguments of :func:`build_path`; a key is e.g. the task).
-
-    ``processes`` > 1 runs them in that many worker processes (spawned; the jobs are submitted
-    in the order given, so put the longest first); the plant must then be a
-    :class:`softkoop.rod.RodModel` (a worker rebuilds it from its kind and config), and the
-    prior-centred option, whose model cannot be refitted from its data, is refused.
-    ``on_done(key, build)`` is called as each build finishes (e.g. a progress bar)."""
-    processes = positive_int(processes, "processes")
-    rounds = path_rounds(option)
-    if processes == 1 or len(jobs) <= 1:
-        out = {}
-        for key, (data, reference, seed) in jobs.items():
-            out[key] = build_path(
-                rod_model,
-                data,
-                reference,
-                seed,
-                option=rounds,
-                delays=delays,
-                degree=degree,
-                settings=settings,
-            )
-            if on_done is not None:
-                on_done(key, out[key])
-        return out
-    from softkoop.rod.model import RodModel
-
-    if not isinstance(rod_model, RodModel):
-        raise TypeError(
-            "processes: worker processes rebuild the plant from a softkoop.rod.RodModel's kind "
-            f"and config; got a {type(rod_model).__name__}; use processes=1 for it"
-        )
-    if rounds == "kinematic_path_prior":
-        raise ValueError(
-            "processes: the kinematic_path_prior rounds keep a prior-centred model that a worker "
-            "cannot return; use processes=1"
-        )
-    import multiprocessing as mp
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-
-    out = {}
-    ctx = mp.get_context("spawn")  # no fork of a process that holds BLAS or torch threads
-    with ProcessPoolExecutor(max_workers=min(processes, len(jobs)), mp_context=ctx) as pool:
-        futures = {
-            pool.submit(
-                _build_in_worker,
-                rod_model.kind,
-                rod_model.config,
-                data,
-                np.asarray(reference, dtype=float).ravel(),
-                int(seed),
-                rounds,
-                delays,
-                degree,
-                settings,
-            ): key
-            for key, (data, reference, seed) in jobs.items()
-        }
-        for fut in as_completed(futures):
-            key = futures[fut]
-            out[key] = fut.result()
-            if on_done is not None:
-                on_done(key, out[key])
-    return {key: out[key] for key in jobs}  # in the order of the jobs
+    """``PathBuilds(...).result(on_done)``: the builds of ``jobs`` ({key: (data, reference,
+    seed)}), in ``processes`` worker processes when > 1 (:class:`PathBuilds`)."""
+    return PathBuilds(
+        rod_model,
+        jobs,
+        option=option,
+        delays=delays,
+        degree=degree,
+        processes=processes,
+        settings=settings,
+    ).result(on_done)
 
 
 def path_task_controller(

@@ -26,12 +26,12 @@ from typing import Callable
 
 import numpy as np
 
+from softkoop.tasks.path_builds import build_path, path_rounds, path_task_controller
 from softkoop.tasks.robustness_metrics import (
     controller_cpu_figures,
     controller_figures,
     run_figures,
 )
-from softkoop.tasks.path_builds import build_path, path_rounds, path_task_controller
 from softkoop.tasks.robustness_models import (
     CONTROLLERS,
     PATH_OPTIONS,

@@ -17,9 +17,11 @@ with that seed and identifies the same ``[edmd]`` model on it. Every (seed, task
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
-from softkoop.tasks.path_builds import build_paths, path_task_controller
+from softkoop.tasks.path_builds import PathBuilds, path_task_controller
 from softkoop.tasks.robustness import RunTiming, SuiteConfig, failed_record, run_one
 from softkoop.tasks.robustness_metrics import error_trace
 from softkoop.tasks.robustness_models import make_controller
@@ -29,7 +31,9 @@ __all__ = [
     "HEADLINE_CONTROLLERS",
     "PATH_HEADLINE_CONTROLLERS",
     "headline_controller",
+    "SuitePathBuilds",
     "run_suite_stage",
+    "start_path_builds",
     "summarise",
 ]
 
@@ -91,7 +95,7 @@ def headline_controller(cfg, plant, lm, data, reference, *, path_build=None):
     the kinematic options identify their own model on ``data`` over the kinematic coordinates
     of ``plant`` with the ``[edmd]`` delays and degree, weighted at ``reference`` (p,) [m]; the
     path options build theirs on the task's ``path_build``
-    (:class:`~softkoop.tasks.path_builds.PathBuild`, :func:`_path_builds`)."""
+    (:class:`~softkoop.tasks.path_builds.PathBuild`, :func:`start_path_builds`)."""
     option = cfg["suite"]["controller"]
     if option in PATH_HEADLINE_CONTROLLERS:
         if path_build is None:
@@ -119,27 +123,59 @@ def headline_controller(cfg, plant, lm, data, reference, *, path_build=None):
     )
 
 
-def _path_builds(ctx, plant, data, refs: dict, tasks, seed: int, bar) -> dict:
-    """``{task: PathBuild}``: the path identification of every task of ``seed`` on its data
-    (Ys, Us), in ``suite.processes`` worker processes, the tip first (its rounds take longest);
-    ``bar`` advances by one per task."""
+@dataclass
+class SuitePathBuilds:
+    """The path options' identification rounds of a job's suite, started by
+    :func:`start_path_builds`: ``seed_models`` {seed: (LinearModel, (Ys, Us))} the models and
+    data of the seeds, ``pending`` the :class:`~softkoop.tasks.path_builds.PathBuilds` of every
+    (seed, task)."""
+
+    seed_models: dict
+    pending: PathBuilds
+
+
+def _suite_seeds(cfg) -> list:
+    return list(cfg["suite"]["seeds"]) or [int(cfg["run"]["seed"])]
+
+
+def start_path_builds(ctx, model, train, lms: dict, refs: dict) -> SuitePathBuilds | None:
+    """Start the identification rounds of a path ``suite.controller`` for every ``[suite]``
+    seed and task, in ``suite.processes`` worker processes (the tips first: their rounds take
+    longest), so that the job can go on with other stages meanwhile; :func:`run_suite_stage`
+    collects them (from ``ctx.suite_path_builds``, which this sets). None (and nothing
+    started) when the suite is off, lacks its model, or its controller is no path option."""
     cfg = ctx.cfg
-    order = sorted(tasks, key=lambda t: t != "tip")
-    jobs = {t: (data, np.asarray(refs[t]["reference"], dtype=float).ravel(), seed) for t in order}
-
-    def done(task, build):
-        bar.set_postfix_str(f"seed {seed} {task}: alpha {build.result.reached_alpha:.2f}")
-        bar.update(1)
-
-    return build_paths(
-        plant,
-        jobs,
-        option=cfg["suite"]["controller"],
-        delays=cfg["edmd"]["delays"],
-        degree=cfg["edmd"]["degree"],
-        processes=cfg["suite"]["processes"],
-        on_done=done,
+    sc = cfg["suite"]
+    if (
+        not sc["enabled"]
+        or sc["model"] not in lms
+        or sc["controller"] not in PATH_HEADLINE_CONTROLLERS
+    ):
+        return None
+    tasks = sorted(cfg["run"]["tasks"], key=lambda t: t != "tip")
+    seeds = _suite_seeds(cfg)
+    seed_models = {seed: _seed_model(ctx, train, lms, seed) for seed in seeds}
+    jobs = {
+        (seed, task): (
+            seed_models[seed][1],
+            np.asarray(refs[task]["reference"], dtype=float).ravel(),
+            seed,
+        )
+        for task in tasks
+        for seed in seeds
+    }
+    ctx.suite_path_builds = SuitePathBuilds(
+        seed_models,
+        PathBuilds(
+            model,
+            jobs,
+            option=sc["controller"],
+            delays=cfg["edmd"]["delays"],
+            degree=cfg["edmd"]["degree"],
+            processes=sc["processes"],
+        ),
     )
+    return ctx.suite_path_builds
 
 
 def summarise(lines) -> dict:
@@ -183,7 +219,7 @@ def run_suite_stage(ctx, model, train, lms: dict, refs: dict, rest: np.ndarray) 
         ctx.metrics["suite"] = entry
         return entry
     tasks = list(cfg["run"]["tasks"])
-    seeds = list(sc["seeds"]) or [int(cfg["run"]["seed"])]
+    seeds = _suite_seeds(cfg)
     suite = SuiteConfig(
         system="arm",
         tasks=tuple(tasks),
@@ -201,24 +237,32 @@ def run_suite_stage(ctx, model, train, lms: dict, refs: dict, rest: np.ndarray) 
     option = sc["controller"]
     lines, traces, paths = [], {}, []
     ctx.controlled_model = None  # the run.seed controller's model, for the validation stage
-    seed_models, builds = {}, {}  # per seed: (lm, data), and the path options' {task: build}
+    seed_models, builds = {}, {}  # per seed: (lm, data); per (seed, task) the path build
     if option in PATH_HEADLINE_CONTROLLERS:  # the rounds first: the suite's runs need them
-        with st.timed("suite_path_identification"):
-            path_bar = st.bar(len(seeds) * len(tasks), "path identification", "task")
-            for seed in seeds:
-                seed_models[seed] = _seed_model(ctx, train, lms, seed)
-                data = seed_models[seed][1]
-                builds[seed] = _path_builds(ctx, model, data, refs, tasks, seed, path_bar)
-                for task in tasks:
-                    paths.append({"seed": seed, "task": task, **builds[seed][task].summary()})
+        with st.timed("suite_path_identification"):  # what is left of them, when started early
+            started = getattr(ctx, "suite_path_builds", None)
+            started = started or start_path_builds(ctx, model, train, lms, refs)
+            path_bar = st.bar(len(started.pending.jobs), "path identification", "task")
+
+            def done(key, build):
+                path_bar.set_postfix_str(
+                    f"seed {key[0]} {key[1]}: alpha {build.result.reached_alpha:.2f}"
+                )
+                path_bar.update(1)
+
+            seed_models, builds = started.seed_models, started.pending.result(on_done=done)
             path_bar.close()
+            ctx.suite_path_builds = None
+        for seed in seeds:
+            for task in tasks:
+                paths.append({"seed": seed, "task": task, **builds[(seed, task)].summary()})
     with st.timed("suite"):
         bar = st.bar(len(seeds) * len(tasks) * len(suite.scenarios), "suite", "run")
         for seed in seeds:
             lm, data = seed_models.get(seed) or _seed_model(ctx, train, lms, seed)
             for task in tasks:
                 ref = np.asarray(refs[task]["reference"], dtype=float).ravel()
-                path_build = builds[seed][task] if seed in builds else None
+                path_build = builds.get((seed, task))
                 # identified and built once per seed and task; reset() before every run
                 try:
                     ctrl = headline_controller(cfg, model, lm, data, ref, path_build=path_build)
