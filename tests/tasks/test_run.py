@@ -552,6 +552,61 @@ def test_planar_references_on_the_physics_arm():
     assert u_ref.info["letter_rmse_nodes_m"] < 0.01  # an inverted U within 1 cm RMS at every node
 
 
+def test_holdable_tip_selection_takes_the_suites_most_holdable_equilibrium(monkeypatch):
+    """'holdable': the reference is stable_tip_reference's exact equilibrium as it is (on the
+    plant, multi-start seeded by run.seed), the shot inputs its inputs; with no candidate that
+    reaches the set point the job falls back to the planar solution and warns."""
+    from types import SimpleNamespace
+
+    rod = pytest.importorskip("softkoop.rod")
+    from softkoop import shapes
+    from softkoop.tasks import stable_tip
+
+    arm = rod.soft_arm(torque_scale=80.0)
+    cfg = tasks.resolve_config(
+        toy_config(
+            models=["deep"],
+            run={"seed": 3},
+            references={"planar": True, "planar_starts": 8, "tip_selection": "holdable"},
+        )
+    )
+    ctx = SimpleNamespace(cfg=cfg, threads=2)
+    steady = shapes.rod_steady_state(arm, damping_constant=2.5, settle_s=2.5, threads=2)
+    target = np.zeros((6, 3))
+    target[-1] = [0.1, 0.2, 0.3]
+    w = np.r_[np.zeros(5), 1.0]
+    ref = np.linspace(0.0, 1.0, 18)
+    ref[-3:] = [0.1005, 0.2, 0.3]  # an equilibrium's tip within the check's tolerance
+    calls = []
+
+    def held(model, tip, **kw):
+        calls.append((model, tuple(tip), kw))
+        return stable_tip.StableTipReference(
+            reference=ref if len(calls) == 1 else None,
+            inputs=np.full(10, 0.3),
+            stable=False,
+            tip_error_m=0.2,
+            drift_m=0.1,
+            n_candidates=7,
+            n_stable=0,
+            growth_per_s=4.8,
+        )
+
+    monkeypatch.setattr(stable_tip, "stable_tip_reference", held)
+    res = arm_task._shoot_planar_reference(ctx, steady, "tip", target, w, plant=arm)
+    model, tip, kw = calls[0]
+    assert model is arm and tip == (0.1, 0.2, 0.3)  # held on the plant itself
+    assert kw["seeds"] == (3,) and kw["input_bound"] == 1.0
+    np.testing.assert_array_equal(res.reference, ref.reshape(6, 3))  # not moved to the target
+    np.testing.assert_array_equal(res.u, np.full(10, 0.3))
+    assert res.info["method"] == "holdable" and res.info["out_of_plane_growth_per_s"] == 4.8
+    assert res.reachable and res.residual_rmse_m == pytest.approx(5e-4)
+    with pytest.warns(UserWarning, match="no exact equilibrium reaches"):
+        fallback = arm_task._shoot_planar_reference(ctx, steady, "tip", target, w, plant=arm)
+    assert fallback.info["method"] == "planar"
+    np.testing.assert_allclose(fallback.reference[-1], [0.1, 0.2, 0.3], atol=1e-6)
+
+
 @pytest.mark.skipif(
     not (HAVE_MPC and HAVE_EDMD and HAVE_DEEP), reason="needs DenseMPC, EDMD and DeepKoopman"
 )
