@@ -10,8 +10,8 @@ import softkoop.rod as rod
 from helpers.arm_open_loop import piecewise_data
 from softkoop.path_approach import PathApproach
 from softkoop.tasks.path_builds import (
+    PathBuilds,
     build_path,
-    build_paths,
     path_rounds,
     path_task_controller,
 )
@@ -40,10 +40,9 @@ def test_worker_processes_give_the_builds_of_one_process(arm_data):
     done = []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the clamped base: constant channels of the q fit
-        here = build_paths(arm, _jobs(data, refs), processes=1, **kw)
-        there = build_paths(
-            arm, _jobs(data, refs), processes=2, on_done=lambda k, b: done.append(k), **kw
-        )
+        here = PathBuilds(arm, _jobs(data, refs), processes=1, **kw).result()
+        there = PathBuilds(arm, _jobs(data, refs), processes=2, **kw)
+        there = there.result(on_done=lambda k, b: done.append(k))
     assert list(there) == ["a", "b"] and sorted(done) == ["a", "b"]
     for key in refs:
         a, b = here[key], there[key]
@@ -103,10 +102,8 @@ def test_worker_processes_refuse_what_they_cannot_rebuild_or_return(arm_data):
     arm, data, refs = arm_data
     kw = dict(delays=1, degree=1, processes=2)
     with pytest.raises(TypeError, match="processes: worker processes rebuild the plant"):
-        build_paths(object(), _jobs(data, refs), option="kinematic_path", **kw)
+        PathBuilds(object(), _jobs(data, refs), option="kinematic_path", **kw)
     with pytest.raises(ValueError, match="processes: the kinematic_path_prior rounds"):
-        build_paths(arm, _jobs(data, refs), option="kinematic_path_prior", **kw)
+        PathBuilds(arm, _jobs(data, refs), option="kinematic_path_prior", **kw)
     with pytest.raises(ValueError, match="processes"):
-        build_paths(
-            arm, _jobs(data, refs), option="kinematic_path", delays=1, degree=1, processes=0
-        )
+        PathBuilds(arm, _jobs(data, refs), option="kinematic_path", delays=1, degree=1, processes=0)

@@ -7,7 +7,7 @@ rest to the task's reference (:func:`softkoop.tasks.robustness_models.path_local
 cost is the controller's Python time per sample. The options that share the same rounds
 (``PATH_IDENTIFICATION_OF``) build their task controllers on one build. Builds of different
 tasks are independent and seeded (step k, run i of a path draws from
-``numpy.random.default_rng([seed, k, i])``), so :func:`build_paths` can run them in parallel
+``numpy.random.default_rng([seed, k, i])``), so :class:`PathBuilds` can run them in parallel
 processes: every build, in this process or in a worker, runs with one BLAS thread, so its
 results do not depend on where it ran.
 """
@@ -33,7 +33,6 @@ __all__ = [
     "PathBuild",
     "PathBuilds",
     "build_path",
-    "build_paths",
     "path_rounds",
     "path_task_controller",
 ]
@@ -226,30 +225,6 @@ class PathBuilds:
         finally:
             self._pool.shutdown(cancel_futures=True)
         return {key: out[key] for key in self.jobs}
-
-
-def build_paths(
-    rod_model,
-    jobs: dict,
-    *,
-    option: str,
-    delays: int,
-    degree: int,
-    processes: int = 1,
-    settings: dict | None = None,
-    on_done: Callable[[object, PathBuild], None] | None = None,
-) -> dict:
-    """``PathBuilds(...).result(on_done)``: the builds of ``jobs`` ({key: (data, reference,
-    seed)}), in ``processes`` worker processes when > 1 (:class:`PathBuilds`)."""
-    return PathBuilds(
-        rod_model,
-        jobs,
-        option=option,
-        delays=delays,
-        degree=degree,
-        processes=processes,
-        settings=settings,
-    ).result(on_done)
 
 
 def path_task_controller(
