@@ -201,6 +201,7 @@ def test_the_suite_stage_runs_the_path_option_on_one_build_per_task(monkeypatch)
     assert built == [(0, "tip"), (0, "C")]  # one build per seed and task, the tip first
     assert len(ctrls) == 2 and all(isinstance(c, PathApproach) for c in ctrls)
     assert ctx.controlled_model is ctrls[0].model  # the validation stage's model
+    assert entry["controlled_model_task"] == "tip"  # a task's local model
     lines = entry["lines"]
     assert len(lines) == 2 * len(cfg["suite"]["scenarios"])
     for r in lines:

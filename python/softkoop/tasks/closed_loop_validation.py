@@ -54,6 +54,8 @@ def closed_loop_validation_stage(ctx, model, val, lms: dict, length: float) -> d
     lm = lms[sc["model"]]
     controlled = getattr(ctx, "controlled_model", None) or lm
     name = f"{suite.get('controller', 'model_only')} model ({type(controlled).__name__})"
+    if suite.get("controlled_model_task"):  # a path option's local model of one task
+        name += f", the local model of task {suite['controlled_model_task']}"
     seed = int(cfg["run"]["seed"])
     with ctx.st.timed("closed_loop_validation"):
         cld = closed_loop_dataset(

@@ -237,6 +237,7 @@ def run_suite_stage(ctx, model, train, lms: dict, refs: dict, rest: np.ndarray) 
     option = sc["controller"]
     lines, traces, paths = [], {}, []
     ctx.controlled_model = None  # the run.seed controller's model, for the validation stage
+    model_task = None  # the task of that model, when it is a task's local model
     seed_models, builds = {}, {}  # per seed: (lm, data); per (seed, task) the path build
     if option in PATH_HEADLINE_CONTROLLERS:  # the rounds first: the suite's runs need them
         with st.timed("suite_path_identification"):  # what is left of them, when started early
@@ -271,6 +272,8 @@ def run_suite_stage(ctx, model, train, lms: dict, refs: dict, rest: np.ndarray) 
                 else:
                     if seed == cfg["run"]["seed"] and ctx.controlled_model is None:
                         ctx.controlled_model = ctrl.model
+                        if path_build is not None:  # a local model: say whose
+                            model_task = task
                 for scen in suite.scenarios:
                     Y, rec = None, {}
                     try:
@@ -312,6 +315,7 @@ def run_suite_stage(ctx, model, train, lms: dict, refs: dict, rest: np.ndarray) 
         "lines": lines,
         "summary": summarise(lines),
         **({"path_identification": paths} if paths else {}),
+        **({"controlled_model_task": model_task} if model_task else {}),
     }
     ctx.metrics["suite"] = entry
     with st.timed("figures"):
