@@ -128,6 +128,52 @@ def test_report_states_misses_with_measured_numbers():
     assert "| 1 |" not in text
 
 
+def test_report_puts_the_headline_beside_the_plant_knowledge_options():
+    def line(task, seed, **fig):
+        base = {"controller": "kinematic_path_qramp_direct_noise", "scenario": "nominal"}
+        return {**base, "task": task, "seed": seed, "recovery_s": None, **fig}
+
+    lines = [
+        line("C", 0, worst_rmse_m=0.0031, time_to_1cm_s=None),
+        line("C", 1, worst_rmse_m=0.0012, time_to_1cm_s=None),
+        line("tip", 0, worst_rmse_m=2e-4, time_to_1cm_s=0.37, tip_final_m=1e-4),
+        line("tip", 1, worst_rmse_m=None, time_to_1cm_s=None, error="plant diverged"),
+        {**line("C", 0, worst_rmse_m=0.05, time_to_1cm_s=None), "scenario": "mismatch"},
+    ]
+    metrics = {
+        "edmd": {
+            "shape_control": {"C": {"worst_rmse_m": 2e-5}},
+            "tip": {"final_error_m": 6e-5, "time_to_1cm_s": 0.41},
+        },
+        "suite": {
+            "controller": "kinematic_path_qramp_direct_noise",
+            "model": "edmd",
+            "seeds": [0, 1],
+            "scenarios": ["nominal", "mismatch"],
+            "lines": lines,
+            "summary": {},
+            "path_identification": [
+                {
+                    "seed": 0,
+                    "task": "tip",
+                    "path_reached_alpha": 1.0,
+                    "path_steps": 15,
+                    "path_build_s": 61.4,
+                },
+            ],
+        },
+    }
+    text = report.render_report(metrics)
+    assert (
+        "| figure | target | thesis | headline `kinematic_path_qramp_direct_noise` (nominal) | edmd |"
+        in text
+    )
+    assert "| 'C' worst TP RMSE | ≤ 5 mm | 8.40 mm | 3.10 mm | 0.02 mm |" in text  # worst seed
+    assert "| tip time to 1 cm | ≤ 0.5 s | ≈ 0.5 s | failed | 0.41 s |" in text  # seed 1 failed
+    assert "own closed-loop rounds along a path" in text
+    assert "seed 0 tip α 1.00, 15 steps, 61 s." in text
+
+
 def test_report_lists_the_plain_mpc_misses_beside_the_feedforward_figures():
     metrics = {
         "models": ["edmd"],
@@ -389,7 +435,7 @@ def test_default_config_uses_the_calibrated_arm_and_task_local_models():
     cfg = tasks.load_config()
     assert cfg["data"]["system"]["overrides"]["torque_scale"] == 80.0
     assert cfg["references"]["planar"] and cfg["references"]["input_bound"] == 1.0
-    assert cfg["references"]["tip_selection"] == "fastest"
+    assert cfg["references"]["tip_selection"] == "holdable"  # the suite's tip rule
     assert cfg["local"]["enabled"] and set(cfg["local"]["iterate_tasks"]) == {"tip", "U"}
 
 
@@ -504,6 +550,61 @@ def test_planar_references_on_the_physics_arm():
     assert u_ref.residual_rmse_m == pytest.approx(np.sqrt(np.mean(d[1:] ** 2)))
     assert u_ref.info["planar_statics_vs_physics_m"] < 1e-5
     assert u_ref.info["letter_rmse_nodes_m"] < 0.01  # an inverted U within 1 cm RMS at every node
+
+
+def test_holdable_tip_selection_takes_the_suites_most_holdable_equilibrium(monkeypatch):
+    """'holdable': the reference is stable_tip_reference's exact equilibrium as it is (on the
+    plant, multi-start seeded by run.seed), the shot inputs its inputs; with no candidate that
+    reaches the set point the job falls back to the planar solution and warns."""
+    from types import SimpleNamespace
+
+    rod = pytest.importorskip("softkoop.rod")
+    from softkoop import shapes
+    from softkoop.tasks import stable_tip
+
+    arm = rod.soft_arm(torque_scale=80.0)
+    cfg = tasks.resolve_config(
+        toy_config(
+            models=["deep"],
+            run={"seed": 3},
+            references={"planar": True, "planar_starts": 8, "tip_selection": "holdable"},
+        )
+    )
+    ctx = SimpleNamespace(cfg=cfg, threads=2)
+    steady = shapes.rod_steady_state(arm, damping_constant=2.5, settle_s=2.5, threads=2)
+    target = np.zeros((6, 3))
+    target[-1] = [0.1, 0.2, 0.3]
+    w = np.r_[np.zeros(5), 1.0]
+    ref = np.linspace(0.0, 1.0, 18)
+    ref[-3:] = [0.1005, 0.2, 0.3]  # an equilibrium's tip within the check's tolerance
+    calls = []
+
+    def held(model, tip, **kw):
+        calls.append((model, tuple(tip), kw))
+        return stable_tip.StableTipReference(
+            reference=ref if len(calls) == 1 else None,
+            inputs=np.full(10, 0.3),
+            stable=False,
+            tip_error_m=0.2,
+            drift_m=0.1,
+            n_candidates=7,
+            n_stable=0,
+            growth_per_s=4.8,
+        )
+
+    monkeypatch.setattr(stable_tip, "stable_tip_reference", held)
+    res = arm_task._shoot_planar_reference(ctx, steady, "tip", target, w, plant=arm)
+    model, tip, kw = calls[0]
+    assert model is arm and tip == (0.1, 0.2, 0.3)  # held on the plant itself
+    assert kw["seeds"] == (3,) and kw["input_bound"] == 1.0
+    np.testing.assert_array_equal(res.reference, ref.reshape(6, 3))  # not moved to the target
+    np.testing.assert_array_equal(res.u, np.full(10, 0.3))
+    assert res.info["method"] == "holdable" and res.info["out_of_plane_growth_per_s"] == 4.8
+    assert res.reachable and res.residual_rmse_m == pytest.approx(5e-4)
+    with pytest.warns(UserWarning, match="no exact equilibrium reaches"):
+        fallback = arm_task._shoot_planar_reference(ctx, steady, "tip", target, w, plant=arm)
+    assert fallback.info["method"] == "planar"
+    np.testing.assert_allclose(fallback.reference[-1], [0.1, 0.2, 0.3], atol=1e-6)
 
 
 @pytest.mark.skipif(

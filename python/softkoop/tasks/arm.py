@@ -12,16 +12,18 @@ built on a public function of the library, are
    the tip set point (``references.planar``: muscle inputs from the arm's closed-form planar
    statics, the reference a hold of them on the plant; otherwise a model warm start refined by
    Gauss–Newton on a strongly damped copy);
-4. the headline (``[suite]``, :mod:`softkoop.tasks.suite_stage`): the robustness suite of the
-   model-only controller (offset-free MPC on the EDMD model of the task-agnostic dataset; no
-   shot inputs, no task-local data) per task × scenario × seed;
-5. options that use plant knowledge, reported beside the headline: optionally (``[local]``) a
+4. options that use plant knowledge, reported beside the headline: optionally (``[local]``) a
    task-local EDMD per task, identified on data around its reference
    inputs, with closed-loop re-identification rounds for the tasks listed (a model bank);
-6. closed loop (:mod:`softkoop.closed_loop`): every model drives the physics plant through
+5. closed loop (:mod:`softkoop.closed_loop`): every model drives the physics plant through
    :class:`softkoop.DenseMPC` (inputs held one sample, 0.01 s), on a reference ramp or, for the
    tasks in ``closed_loop.feedforward_tasks``, along the recorded response of the shot inputs
    (:class:`softkoop.closed_loop.FeedforwardTracker`, plain-MPC figures reported beside);
+6. the headline (``[suite]``, :mod:`softkoop.tasks.suite_stage`): the robustness suite of the
+   model-only controller (offset-free MPC on a model of the task-agnostic dataset, or, for a
+   path ``suite.controller``, on a local model of its own closed-loop rounds along a path to
+   each task's reference, which run in worker processes during stages 4 and 5; no shot
+   inputs, no data around them) per task × scenario × seed, then the validation of its model;
 7. metrics.json, figures (PNG + PDF) and report.md in the run directory
    (:mod:`softkoop.tasks.report`).
 
@@ -40,7 +42,7 @@ from softkoop.tasks.closed_loop_validation import closed_loop_validation_stage
 from softkoop.tasks.common import CountingController, RunContext, RunResult, Stages, time_models
 from softkoop.tasks.config import ARM_TASKS
 from softkoop.tasks.planar_tip import planar_letter_bend, planar_tip_bend
-from softkoop.tasks.suite_stage import run_suite_stage
+from softkoop.tasks.suite_stage import run_suite_stage, start_path_builds
 
 __all__ = ["run_arm_job"]
 
@@ -152,6 +154,10 @@ def _shoot_planar_reference(ctx, steady, task: str, target, weights, *, plant=No
     n_el = statics.n
     L = statics.length
     s_nodes = np.linspace(0.0, L, n_el + 1)
+    if task == "tip" and rc["tip_selection"] == "holdable":
+        held = _holdable_tip_reference(ctx, model if plant is None else plant, target, weights)
+        if held is not None:
+            return held
     if task == "tip":
         tip = np.asarray(target[-1], dtype=np.float64)
         bend = planar_tip_bend(n_el, tip, b)
@@ -223,6 +229,61 @@ def _shoot_planar_reference(ctx, steady, task: str, target, weights, *, plant=No
         tolerance_m=rc["tolerance_m"],
         n_evaluations=3,
         info=info,
+    )
+
+
+def _holdable_tip_reference(ctx, plant, target, weights):
+    """The tip reference of ``references.tip_selection = "holdable"``: the most holdable exact
+    planar equilibrium with the tip at the set point
+    (:func:`softkoop.tasks.stable_tip.stable_tip_reference` on ``plant``, multi-start seeded by
+    ``run.seed``: the suite's rule), as a ShootingResult whose reference is that equilibrium's
+    tracking points (n_points, 3) as they are. None when no candidate's equilibrium reaches the
+    set point (the caller falls back to the smallest-input solution, and the metrics say so)."""
+    from softkoop import shapes
+    from softkoop.tasks.stable_tip import stable_tip_reference
+
+    rc = ctx.cfg["references"]
+    b = rc["input_bound"] if rc["input_bound"] is not None else 1.0
+    target = np.asarray(target, dtype=np.float64)
+    held = stable_tip_reference(
+        plant, target[-1], seeds=(int(ctx.cfg["run"]["seed"]),), input_bound=b, threads=ctx.threads
+    )
+    if held.reference is None:
+        import warnings
+
+        warnings.warn(
+            "references.tip_selection 'holdable': no exact equilibrium reaches the tip set "
+            "point; the smallest-input planar solution is used instead (metrics: "
+            "references.tip.method 'planar')",
+            UserWarning,
+            stacklevel=2,
+        )
+        return None
+    ref = held.reference.reshape(-1, 3)
+    w = np.asarray(weights, dtype=np.float64)
+    dist = np.linalg.norm(ref - target, axis=1)
+    rmse = float(np.sqrt(np.sum(w * dist**2) / np.sum(w)))
+    return shapes.ShootingResult(
+        u=held.inputs,
+        reference=ref,
+        target=target,
+        weights=w,
+        residual_rmse_m=rmse,
+        max_residual_m=float(dist[w > 0].max()),
+        reachable=rmse <= rc["tolerance_m"],
+        tolerance_m=rc["tolerance_m"],
+        n_evaluations=held.n_candidates,
+        info={
+            "method": "holdable",
+            "stable": held.stable,
+            "n_candidates": held.n_candidates,
+            "n_stable": held.n_stable,
+            "out_of_plane_growth_per_s": held.growth_per_s,
+            "hold_tip_error_m": held.tip_error_m,
+            "hold_drift_m": held.drift_m,
+            "input_bound": b,
+            "max_abs_u": float(np.abs(held.inputs).max()),
+        },
     )
 
 
@@ -616,8 +677,10 @@ def _identify_task_local_deep(
 def run_arm_job(ctx: RunContext) -> RunResult:
     """The arm job on a prepared run context; returns its RunResult.
 
-    dataset → identification → references by shooting (tip, C, S, U) → the robustness suite of
-    the model-only controller (the headline, ``[suite]``) → optionally task-local models → closed loop per model and task on the physics plant → timing → figures, report.
+    dataset → identification → references by shooting (tip, C, S, U) → (a path headline's
+    rounds start in worker processes) → optionally task-local models → closed loop per model
+    and task on the physics plant → the robustness suite of the model-only controller (the
+    headline, ``[suite]``) and its model's validation → timing → figures, report.
     Each stage after identification is one function below, reading the run context and what
     the stages before it returned.
     """
@@ -627,12 +690,19 @@ def run_arm_job(ctx: RunContext) -> RunResult:
     lms = ctx.identify(train, val, float(arclen[-1]))
     with st.timed("references"):
         refs = _shoot_task_references(ctx, model, steady, lms, rest, arclen)
-    run_suite_stage(ctx, model, train, lms, refs, rest)  # the headline: model-only control
+    # a path headline's identification rounds run in worker processes while the plant-knowledge
+    # options below run here; the suite collects them (the timing stage runs after it)
+    pending = start_path_builds(ctx, model, train, lms, refs)
+    try:
+        bank = _identify_task_banks(ctx, model, train, lms, refs, rest)
+        with st.timed("closed_loop"):
+            cl_res = _closed_loop_stage(ctx, model, lms, bank, refs, rest)
+        _closed_loop_without_feedforward(ctx, model, lms, bank, refs, rest)
+        run_suite_stage(ctx, model, train, lms, refs, rest)  # the headline: model-only control
+    finally:
+        if pending is not None:
+            pending.pending.cancel()
     closed_loop_validation_stage(ctx, model, val, lms, float(arclen[-1]))
-    bank = _identify_task_banks(ctx, model, train, lms, refs, rest)
-    with st.timed("closed_loop"):
-        cl_res = _closed_loop_stage(ctx, model, lms, bank, refs, rest)
-    _closed_loop_without_feedforward(ctx, model, lms, bank, refs, rest)
     primary = cfg["run"]["models"][0]
     for key in ("tip", "shape_control"):
         if key in metrics.get(primary, {}):
@@ -677,8 +747,10 @@ def _shoot_task_references(
         else:
             res = _shoot_reference(ctx, steady, target, w, warm_lm, rest, task)
         ref = res.reference.copy()
-        if task == "tip" and res.reachable:
-            ref[-1] = rc["tip_target"]  # reachable: the set point is tracked as given
+        if task == "tip" and res.reachable and res.info.get("method") != "holdable":
+            # reachable: the set point is tracked as given (a holdable reference is an exact
+            # equilibrium already, its tip within the check's tolerance of the set point)
+            ref[-1] = rc["tip_target"]
         # unreachable: track the closest steady state found; metrics report both distances
         refs[task] = {"result": res, "reference": ref}
         arrays[f"reference_{task}"] = ref
@@ -693,6 +765,7 @@ def _shoot_task_references(
         k: {
             **v["result"].summary(),
             **{i: v["result"].info[i] for i in v["result"].info if i.endswith(("_m", "_s"))},
+            **{i: v["result"].info[i] for i in ("method", "stable") if i in v["result"].info},
         }
         for k, v in refs.items()
     }
