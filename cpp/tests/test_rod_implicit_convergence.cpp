@@ -133,8 +133,9 @@ TEST(NewtonConvergence, TheFirstUpdateIsJudgedWithTheLastAttemptsRate) {
 
 TEST(ImplicitMidpoint, RateTestKeepsTheArmWithinToleranceOfATightlyConvergedRun) {
   // The clamped muscle arm at u = 0.3 for 0.2 s at dt = 5e-3 s, where the iteration at the
-  // release contracts slowly (ρ ≈ 0.1–0.5): with the rate test no step is halved, and the end
-  // state agrees with a run converged 1000x tighter to the Newton tolerance's effect on the
+  // release contracts slowly (a contraction factor well below one but far from zero): with the
+  // rate test no step is halved, and the end state agrees with a run converged 1000x tighter to
+  // the Newton tolerance's effect on the
   // positions (atol 1e-6 m/s on Δv, h·atol/2 = 2.5e-9 m per step, 40 steps).
   const double dt = 5e-3;
   ImplicitOptions tolerant, strict;

@@ -4,7 +4,7 @@
 // thread and one on a persistent worker thread, phase by phase where a pass reads its
 // neighbours' results (the Voronoi sweep reads the next element's length, the stencils the
 // neighbours' element and Voronoi terms). Forcings, constraints, dampers run between the parts on
-// the calling thread as before. Every node and element is computed by the same kernel code as
+// the calling thread. Every node and element is computed by the same kernel code as
 // in the single-threaded step, so the trajectories are bit-identical whether a rod is split or
 // not (cpp/tests/test_rod_element_split.cpp); only the vector kernels (RodIsa Avx2, Avx512) are
 // split, the scalar reference path stays serial.
@@ -14,8 +14,8 @@
 // says the split is faster (element_split.cpp AutoTuner: whether it pays depends on the
 // machine's other load, which no fixed bound knows); On splits every rod of at least
 // kElementSplitSmallest elements. The environment variable SOFTKOOP_ROD_SPLIT (off, on, auto)
-// sets the initial policy. Off is the default because on the shared machine it was measured on
-// the split did not pay (benchmarks/results/elastica.md, "One rod over two cores"). A thread
+// sets the initial policy. Off is the default; see benchmarks/results/elastica.md, "One rod over
+// two cores". A thread
 // inside an ElementSplitSuppressed scope never splits (simulate_batch's worker threads: the batch
 // already uses the cores), and only one thread at a time can use the worker: a second one steps
 // alone.
