@@ -1,6 +1,8 @@
 """softkoop._validation.as_array: arrays that are already what is asked for pass through
 unchanged, everything else is converted, and non-finite entries are caught either way."""
 
+import warnings
+
 import numpy as np
 import pytest
 
@@ -35,7 +37,10 @@ def test_finite_entries_whose_sum_overflows_are_accepted():
     x = np.array([1e308, 1e308, -1e308])
     with np.errstate(over="ignore"):
         assert not np.isfinite(x.sum())  # the one-reduction check fails: entry by entry then
-    with np.errstate(over="ignore"):  # the sum's overflow, before the entry-by-entry check
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the sum's overflow stays silent: no RuntimeWarning
         assert as_array(x, "x") is x
+        with pytest.raises(ValueError, match="index \\(1,\\)"):  # inf - inf: invalid
+            as_array(np.array([1e308, np.inf, -np.inf]), "x")
     with pytest.raises(ValueError, match="index \\(1,\\)"):
         as_array(np.array([1e308, np.inf]), "x")

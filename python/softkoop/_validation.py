@@ -72,8 +72,12 @@ def _converted(x, name: str, dtype) -> np.ndarray:
 
 
 def _sum_is_finite(arr: np.ndarray) -> bool:
-    """Whether the sum of a floating array is finite (then so is every entry)."""
-    return arr.dtype.kind == "f" and math.isfinite(arr.sum())
+    """Whether the sum of a floating array is finite (then so is every entry). The sum of
+    finite entries can overflow (the caller then checks entry by entry): no warning for it."""
+    if arr.dtype.kind != "f":
+        return False
+    with np.errstate(over="ignore", invalid="ignore"):
+        return math.isfinite(arr.sum())
 
 
 def as_square(x, name: str, n: int | None = None) -> np.ndarray:
