@@ -25,7 +25,13 @@ def test_default_headline_controller_is_the_direct_path_option():
     assert cfg["suite"]["controller"] == "kinematic_path_qramp_direct_noise"
     assert cfg["suite"]["processes"] == 2
     assert cfg["references"]["tip_selection"] == "holdable"  # the suite's tip reference
-    assert "kinematic_path_qramp_direct_noise" in HEADLINE_CONTROLLERS
+    for name in (
+        "kinematic_path_qramp_direct_noise",
+        "kinematic_path_qramp_direct_step",
+        "kinematic_path_qramp_direct_antiwindup",
+    ):
+        assert name in HEADLINE_CONTROLLERS
+    assert "kinematic_path_prior" not in HEADLINE_CONTROLLERS
     for name in HEADLINE_CONTROLLERS:
         cfg = tasks.resolve_config(toy_config(models=["edmd"], suite={"controller": name}))
         assert cfg["suite"]["controller"] == name

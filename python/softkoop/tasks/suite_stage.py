@@ -24,7 +24,7 @@ import numpy as np
 from softkoop.tasks.path_builds import PathBuilds, path_task_controller
 from softkoop.tasks.robustness import RunTiming, SuiteConfig, failed_record, run_one
 from softkoop.tasks.robustness_metrics import error_trace
-from softkoop.tasks.robustness_models import make_controller
+from softkoop.tasks.robustness_models import PATH_OPTIONS, make_controller
 from softkoop.tasks.robustness_scenarios import mismatched
 
 __all__ = [
@@ -41,12 +41,7 @@ __all__ = [
 # not online_rls: it needs an OnlineEDMD estimator the job does not fit; not pod_modes: the
 # grid's controller; not kinematic_path_prior: its prior-centred model cannot come back from a
 # worker process). The path options identify a local model per task by their own rounds.
-PATH_HEADLINE_CONTROLLERS = (
-    "kinematic_path",
-    "kinematic_path_qramp",
-    "kinematic_path_qramp_direct",
-    "kinematic_path_qramp_direct_noise",
-)
+PATH_HEADLINE_CONTROLLERS = tuple(o for o in PATH_OPTIONS if o != "kinematic_path_prior")
 HEADLINE_CONTROLLERS = (
     "model_only",
     "input_bias_model",
