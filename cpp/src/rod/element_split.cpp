@@ -9,6 +9,7 @@
 #include <chrono>
 #include <cstdlib>
 #include <cstring>
+#include <exception>
 #include <string>
 #include <thread>
 
@@ -22,10 +23,9 @@ namespace {
 
 ElementSplit mode_from_environment() {
   const char* s = std::getenv("SOFTKOOP_ROD_SPLIT");
-  if (s == nullptr || *s == '\0' || std::strcmp(s, "off") == 0 || std::strcmp(s, "0") == 0)
-    return ElementSplit::Off;
+  if (s == nullptr || *s == '\0' || std::strcmp(s, "off") == 0) return ElementSplit::Off;
   if (std::strcmp(s, "auto") == 0) return ElementSplit::Auto;
-  if (std::strcmp(s, "on") == 0 || std::strcmp(s, "1") == 0) return ElementSplit::On;
+  if (std::strcmp(s, "on") == 0) return ElementSplit::On;
   throw InvalidArgument(std::string("SOFTKOOP_ROD_SPLIT: expected off, on or auto, got '") + s +
                         "'");
 }
@@ -46,18 +46,33 @@ thread_local int suppressed = 0;
 // The worker, started on first use and kept (never destroyed: a process may exit with it
 // blocked). A forked child has no worker thread: it starts its own on first use.
 std::atomic<PairTeam*> g_team{nullptr};
+// Set when the worker thread could not be started (std::system_error from std::thread, e.g. a
+// process at its thread limit): rods then step serially instead of a rod step failing, and the
+// start is not retried on every step.
+std::atomic<bool> g_team_failed{false};
 
-void forget_team_in_child() { g_team.store(nullptr, std::memory_order_relaxed); }
+void forget_team_in_child() {
+  g_team.store(nullptr, std::memory_order_relaxed);
+  g_team_failed.store(false, std::memory_order_relaxed);
+}
 
-PairTeam& team() {
+// The shared team, or nullptr if its worker cannot be started (the caller steps alone).
+PairTeam* team() {
   PairTeam* t = g_team.load(std::memory_order_acquire);
-  if (t != nullptr) return *t;
+  if (t != nullptr) return t;
+  if (g_team_failed.load(std::memory_order_relaxed)) return nullptr;
   static const int registered = pthread_atfork(nullptr, nullptr, &forget_team_in_child);
   (void)registered;
-  PairTeam* fresh = new PairTeam();
-  if (g_team.compare_exchange_strong(t, fresh, std::memory_order_acq_rel)) return *fresh;
+  PairTeam* fresh = nullptr;
+  try {
+    fresh = new PairTeam();
+  } catch (const std::exception&) {  // std::system_error (no thread) or std::bad_alloc
+    g_team_failed.store(true, std::memory_order_relaxed);
+    return nullptr;
+  }
+  if (g_team.compare_exchange_strong(t, fresh, std::memory_order_acq_rel)) return fresh;
   delete fresh;  // another thread was first
-  return *t;
+  return t;
 }
 
 // The two element ranges [0, mid), [mid, ne): halves, the cut on a multiple of 8 (whole
@@ -148,7 +163,8 @@ bool run_split_now(int ne, int phases, Body& body) {
     Context& x = *static_cast<Context*>(c);
     (*x.body)(phase, half == 0 ? 0 : x.mid, half == 0 ? x.mid : x.ne);
   };
-  return team().try_run(job, &ctx, phases);
+  PairTeam* t = team();
+  return t != nullptr && t->try_run(job, &ctx, phases);
 }
 
 template <class Body>

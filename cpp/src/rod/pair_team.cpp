@@ -31,7 +31,9 @@ PairTeam::PairTeam() : worker_([this] { worker_loop(); }) {}
 
 PairTeam::~PairTeam() {
   stop_.store(true, std::memory_order_relaxed);
-  claim_.store((last_id_ + 1) << 32, std::memory_order_seq_cst);  // an empty job
+  // An empty job with an id the worker has not seen.
+  claim_.store(static_cast<std::uint64_t>(static_cast<std::uint32_t>(last_id_ + 1)) << 32,
+               std::memory_order_seq_cst);
   wake_sleepers();
   worker_.join();
 }
@@ -45,8 +47,9 @@ void PairTeam::wake_sleepers() {
   }
 }
 
-void PairTeam::wait_for(const std::atomic<std::uint64_t>& a, std::uint64_t target) {
-  if (a.load(std::memory_order_acquire) >= target) return;
+template <class Done>
+void PairTeam::wait_until(Done done) {
+  if (done()) return;
   const auto start = std::chrono::steady_clock::now();
   const auto busy_until = start + kBusySpin, until = start + kSpin;
   bool busy = true;
@@ -55,7 +58,7 @@ void PairTeam::wait_for(const std::atomic<std::uint64_t>& a, std::uint64_t targe
       cpu_relax();
     else
       std::this_thread::yield();
-    if (a.load(std::memory_order_acquire) >= target) return;
+    if (done()) return;
     if (!busy || i % 16 == 0) {
       const auto now = std::chrono::steady_clock::now();
       busy = now < busy_until;
@@ -65,12 +68,18 @@ void PairTeam::wait_for(const std::atomic<std::uint64_t>& a, std::uint64_t targe
   sleepers_.fetch_add(1, std::memory_order_seq_cst);
   {
     std::unique_lock<std::mutex> lock(mutex_);
-    wake_.wait(lock, [&] { return a.load(std::memory_order_seq_cst) >= target; });
+    wake_.wait(lock, done);
   }
   sleepers_.fetch_sub(1, std::memory_order_relaxed);
 }
 
-void PairTeam::run_chunks(std::uint64_t id, bool worker) {
+void PairTeam::wait_for(const std::atomic<std::uint64_t>& a, std::uint64_t target) {
+  // seq_cst: the last check after announcing a sleeper must see a store made before the
+  // storer's wake_sleepers() read sleepers_ (wake_sleepers).
+  wait_until([&] { return a.load(std::memory_order_seq_cst) >= target; });
+}
+
+void PairTeam::run_chunks(std::uint32_t id, bool worker) {
   for (;;) {
     std::uint64_t v = claim_.load(std::memory_order_acquire);
     std::uint64_t chunk;
@@ -98,8 +107,8 @@ bool PairTeam::try_run(Job job, void* context, int phases) {
   context_ = context;
   const std::uint64_t total = 2 * static_cast<std::uint64_t>(phases);
   done_.store(0, std::memory_order_relaxed);
-  const std::uint64_t id = ++last_id_;
-  claim_.store((id << 32) | (total << 8), std::memory_order_seq_cst);
+  const std::uint32_t id = ++last_id_;  // modulo 2^32
+  claim_.store((static_cast<std::uint64_t>(id) << 32) | (total << 8), std::memory_order_seq_cst);
   wake_sleepers();
   run_chunks(id, false);
   wait_for(done_, total);
@@ -110,9 +119,10 @@ bool PairTeam::try_run(Job job, void* context, int phases) {
 }
 
 void PairTeam::worker_loop() {
-  for (std::uint64_t seen = 0;;) {
-    wait_for(claim_, (seen + 1) << 32);
-    seen = claim_.load(std::memory_order_acquire) >> 32;
+  for (std::uint32_t seen = 0;;) {
+    // A new job is a different id, not a larger one: the id wraps after 2^32 jobs.
+    wait_until([&] { return (claim_.load(std::memory_order_seq_cst) >> 32) != seen; });
+    seen = static_cast<std::uint32_t>(claim_.load(std::memory_order_acquire) >> 32);
     if (stop_.load(std::memory_order_relaxed)) return;
     run_chunks(seen, true);
   }

@@ -41,22 +41,27 @@ class PairTeam {
 
  private:
   // Claim and run chunks of job `id` until none is left.
-  void run_chunks(std::uint64_t id, bool worker);
-  // Wait until a >= target: spin, then block on the condition variable.
+  void run_chunks(std::uint32_t id, bool worker);
+  // Wait until done(): spin, then block on the condition variable (done() must read a watched
+  // counter whose stores are followed by wake_sleepers()).
+  template <class Done>
+  void wait_until(Done done);
+  // Wait until a >= target.
   void wait_for(const std::atomic<std::uint64_t>& a, std::uint64_t target);
   // Wake a blocked waiter after a store to a watched counter.
   void wake_sleepers();
   void worker_loop();
 
   std::atomic<bool> busy_{false};
-  // (job id << 32) | (chunks in the job << 8) | chunks claimed: a thread still looking at an
-  // older job fails its claim instead of taking a chunk of the new one.
+  // (job id << 32) | (chunks in the job << 8) | chunks claimed, the id 32 bits wide (it wraps
+  // after 2^32 jobs, so waiters compare it for a change, never for an order): a thread still
+  // looking at an older job fails its claim instead of taking a chunk of the new one.
   alignas(64) std::atomic<std::uint64_t> claim_{0};
   alignas(64) std::atomic<std::uint64_t> done_{0};  // chunks of the current job done
   // Written before the job's claim word is published; read only after a successful claim.
   alignas(64) Job job_ = nullptr;
   void* context_ = nullptr;
-  std::uint64_t last_id_ = 0;  // calling side only
+  std::uint32_t last_id_ = 0;  // calling side only; wraps modulo 2^32
   std::atomic<bool> stop_{false};
   std::atomic<std::uint64_t> jobs_{0}, chunks_{0}, worker_chunks_{0};
   std::atomic<int> sleepers_{0};
