@@ -124,6 +124,7 @@ std::unique_ptr<RodSystem> make_system(int n, Scenario scenario, double dt) {
 /// it off; the results compared with ==, and the rod must have moved.
 template <class Run>
 void compare(int n, Scenario scenario, double dt, const std::string& name, Run run) {
+  if (vector_isas().empty()) GTEST_SKIP() << "no vector rod ISA here: nothing is split";
   IsaGuard isa_guard;
   SplitGuard split_guard;
   for (RodIsa isa : vector_isas()) {
@@ -207,7 +208,11 @@ TEST(RodElementSplit, AutoEqualsSerialWhicheverWayItTakes) {
   auto tuned = make_system(200, Scenario::FoldedDamperGravity, kDt);
   auto serial = make_system(200, Scenario::FoldedDamperGravity, kDt);
   set_element_split(ElementSplit::Auto);
+  const bool active = element_split_active(200);
+  const unsigned long long jobs_before = element_split_stats().jobs;
   for (int i = 0; i < 6; ++i) tuned->steps(kDt, 500);
+  // Auto times the split way too (its first passes, then probes), so split jobs must have run
+  if (active) EXPECT_GT(element_split_stats().jobs, jobs_before);
   set_element_split(ElementSplit::Off);
   for (int i = 0; i < 6; ++i) serial->steps(kDt, 500);
   expect_same(*tuned, *serial, "auto");

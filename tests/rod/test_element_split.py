@@ -31,12 +31,14 @@ def _arm_run(mode: str, n_e: int = 96):
 
 
 def test_model_simulation_is_bit_identical(restore_split):
+    rod.set_element_split("on")
+    if not rod.element_split_active(96):
+        pytest.skip("no vector rod kernels here: nothing is split")
     before = rod.element_split_stats()
     split = _arm_run("on")
-    after = rod.element_split_stats()
-    if rod.element_split_active(96):  # vector kernels: the steps went through the team
-        assert after["jobs"] > before["jobs"] and after["chunks"] >= 2 * after["jobs"]
-        assert 0 <= after["worker_chunks"] - before["worker_chunks"] <= after["chunks"] - before["chunks"]
+    after = rod.element_split_stats()  # the steps went through the team
+    assert after["jobs"] > before["jobs"] and after["chunks"] >= 2 * after["jobs"]
+    assert 0 <= after["worker_chunks"] - before["worker_chunks"] <= after["chunks"] - before["chunks"]
     serial = _arm_run("off")
     assert not rod.element_split_active(96)
     for a, b in zip(split, serial):
@@ -48,7 +50,9 @@ def test_batch_workers_do_not_split_and_agree(restore_split):
     rod.set_element_split("on")
     arm = rod.soft_arm(n_elements=64, dt=2e-5)
     U = np.random.default_rng(1).uniform(-1, 1, (3, 2, arm.n_inputs))
+    before = rod.element_split_stats()["jobs"]
     threaded = rod.simulate_batch(arm, U, threads=2, progress=False).y
+    assert rod.element_split_stats()["jobs"] == before  # no step of the workers was split
     alone = rod.simulate_batch(arm, U, threads=1, progress=False).y  # may split: one thread
     rod.set_element_split("off")
     serial = rod.simulate_batch(arm, U, threads=1, progress=False).y
@@ -98,10 +102,12 @@ def test_bad_values_name_the_argument(restore_split):
 
 
 def test_environment_variable_is_checked_at_import():
-    env = dict(os.environ, SOFTKOOP_ROD_SPLIT="sometimes")
-    proc = subprocess.run([sys.executable, "-c", "import softkoop"], env=env,
-                          capture_output=True, text=True)
-    assert proc.returncode != 0 and "SOFTKOOP_ROD_SPLIT: expected off, on or auto" in proc.stderr
+    for bad in ("sometimes", "1"):  # only the mode names
+        env = dict(os.environ, SOFTKOOP_ROD_SPLIT=bad)
+        proc = subprocess.run([sys.executable, "-c", "import softkoop"], env=env,
+                              capture_output=True, text=True)
+        assert proc.returncode != 0
+        assert "SOFTKOOP_ROD_SPLIT: expected off, on or auto" in proc.stderr
     show = [sys.executable, "-c", "import softkoop.rod as r; print(r.element_split())"]
     for value, mode in (("auto", "auto"), ("on", "on"), (None, "off")):  # unset: the default
         if value is None:
