@@ -206,7 +206,7 @@ def split_case(n_e: int, repeats: int, steps_elements: int = 4_000_000):
             run(serial, "off"), run(split, "on"), repeats
         )
         after = rod.element_split_stats()
-        # "auto" (the default policy: measured choice per rod size, from its bound of 32 here)
+        # "auto" (not the default, "off"): a measured choice per rod size, from a bound of 32 here
         rod.set_element_split("auto", 32)
         run(serial2, "off")()
         run(tuned, "auto")()

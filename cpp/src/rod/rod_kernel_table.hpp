@@ -42,7 +42,7 @@ struct KernelTable {
   void (*scale_velocity)(const RodKernelView& r, const double* f, double uniform);
 
   // The element-range parts of internal_forces, the drifts and dynamics, for one rod's step
-  // split over threads (rod_split.cpp): each restricted to the elements [b, e) and their nodes
+  // split over threads (element_split.cpp): each restricted to the elements [b, e) and their nodes
   // (node ne with e = ne), ranges of at least 8 elements; the same values as the whole pass.
   /// phase 0: lengths; 1: element and Voronoi sweeps (after phase 0 of the neighbours);
   /// 2: the stencils of F_int, τ_int (after phase 1 of the neighbours; not when deferred).

@@ -881,7 +881,7 @@ struct RodKernels {
   }
 
   // ---------------------------------------------------------------- element ranges
-  // One rod's passes restricted to the elements [b, e) (rod_split.cpp runs two ranges on two
+  // One rod's passes restricted to the elements [b, e) (element_split.cpp runs two ranges on two
   // threads, with a barrier where a pass reads its neighbours' results). Each item is computed
   // by the whole-rod code's blocks, so the results do not depend on the split. A range must
   // hold at least W items: a partial block stores whole vectors into the scratch past its end.
