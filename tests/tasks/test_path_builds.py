@@ -1,6 +1,7 @@
 """softkoop.tasks.path_builds: the path identification of a suite's tasks, in this process or in
 worker processes with the same results, and the task controller of a build."""
 
+import time
 import warnings
 
 import numpy as np
@@ -57,6 +58,7 @@ def test_worker_processes_give_the_builds_of_one_process(arm_data):
             np.testing.assert_array_equal(a.via, b.via)
         s = b.summary()
         assert s["path_reached_alpha"] == a.result.reached_alpha and s["path_build_s"] > 0
+        assert s["path_fell_back"] is False and a.fell_back is b.fell_back is False
         # the task controller refits the build's model: the same inputs from either build
         ctrls = [
             path_task_controller(
@@ -107,3 +109,43 @@ def test_worker_processes_refuse_what_they_cannot_rebuild_or_return(arm_data):
         PathBuilds(arm, _jobs(data, refs), option="kinematic_path_prior", **kw)
     with pytest.raises(ValueError, match="processes"):
         PathBuilds(arm, _jobs(data, refs), option="kinematic_path", delays=1, degree=1, processes=0)
+
+
+@pytest.mark.slow  # two spawned workers
+def test_cancel_terminates_the_builds_in_flight(arm_data):
+    arm, data, refs = arm_data
+    # rounds far longer than the test: only terminating the workers ends them
+    long = dict(TINY, runs_per_step=50, run_steps=100_000)
+    builds = PathBuilds(
+        arm, _jobs(data, refs), option="kinematic_path", delays=1, degree=1, processes=2,
+        settings=long,
+    )
+    workers = list(builds._pool._processes.values())
+    assert len(workers) == 2 and all(p.is_alive() for p in workers)
+    deadline = time.monotonic() + 60.0
+    while not all(f.running() for f in builds._futures.values()):  # handed to the workers
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
+    tic = time.monotonic()
+    builds.cancel()
+    assert time.monotonic() - tic < 10.0
+    assert not any(p.is_alive() for p in workers)
+    with pytest.raises(RuntimeError, match="result: the builds were cancelled"):
+        builds.result()
+
+
+@pytest.mark.slow  # two spawned workers
+def test_a_build_that_falls_back_is_flagged_and_warned_in_the_parent(arm_data):
+    arm, data, refs = arm_data
+    never = dict(TINY, accept_m=1e-12, max_steps=1)  # no step can be accepted
+    kw = dict(option="kinematic_path", delays=1, degree=1, settings=never)
+    with pytest.warns(UserWarning, match="falls back to the open-loop data"):
+        here = build_path(arm, data, refs["a"], 0, **kw)
+    assert here.fell_back and here.summary()["path_fell_back"] is True
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        there = PathBuilds(arm, _jobs(data, refs), processes=2, **kw).result()
+    messages = [str(w.message) for w in caught if "PathBuilds" in str(w.message)]
+    for key in refs:
+        assert there[key].fell_back and there[key].summary()["path_fell_back"] is True
+        assert any(f"build {key!r} (seed 0)" in m and "open-loop data" in m for m in messages)

@@ -15,6 +15,7 @@ results do not depend on where it ran.
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -55,7 +56,8 @@ class PathBuild:
     :class:`~softkoop.path_identification.PathIdentification` (its ``model`` is None when it
     was built in a worker process: the task controller refits it from ``data``); via : the
     path's last accepted shape short of the reference (p,) [m] or None; build_s : wall time of
-    the build [s]; rounds : the option whose rounds were run.
+    the build [s]; rounds : the option whose rounds were run; fell_back : True when no step
+    was accepted and ``data`` is the open-loop data.
     """
 
     data: tuple
@@ -63,13 +65,16 @@ class PathBuild:
     via: np.ndarray | None
     build_s: float
     rounds: str
+    fell_back: bool = False
 
     def summary(self) -> dict:
-        """The build's figures for a suite record: reached α, steps tried, build time [s]."""
+        """The build's figures for a suite record: reached α, steps tried, build time [s],
+        and whether the controller fell back to the open-loop data."""
         return {
             "path_reached_alpha": float(self.result.reached_alpha),
             "path_steps": len(self.result.steps),
             "path_build_s": float(self.build_s),
+            "path_fell_back": bool(self.fell_back),
         }
 
 
@@ -109,25 +114,22 @@ def build_path(
             settings=settings,
         )
     return PathBuild(
-        data=local, result=res, via=via, build_s=time.perf_counter() - tic, rounds=rounds
+        data=local,
+        result=res,
+        via=via,
+        build_s=time.perf_counter() - tic,
+        rounds=rounds,
+        fell_back=not res.Y,
     )
 
 
-def _build_in_worker(kind, config, data, reference, seed, option, delays, degree, settings):
-    """:func:`build_path` in a worker process: the plant is rebuilt from its kind and config
-    (a RodModel does not pickle) and the result's model, a compiled object, is left out."""
+def _build_in_worker(kind, config, data, reference, seed, **kw):
+    """:func:`build_path` (keyword arguments ``kw``) in a worker process: the plant is rebuilt
+    from its kind and config (a RodModel does not pickle) and the result's model, a compiled
+    object, is left out."""
     from softkoop.rod.model import RodModel
 
-    build = build_path(
-        RodModel(kind, config),
-        data,
-        reference,
-        seed,
-        option=option,
-        delays=delays,
-        degree=degree,
-        settings=settings,
-    )
+    build = build_path(RodModel(kind, config), data, reference, seed, **kw)
     build.result.model = None
     return build
 
@@ -142,7 +144,10 @@ class PathBuilds:
     ``delays``, ``degree``, ``settings`` as for :func:`build_path`. With worker processes the
     plant must be a :class:`softkoop.rod.RodModel` (a worker rebuilds it from its kind and
     config), and the prior-centred option, whose model cannot be refitted from its data, is
-    refused."""
+    refused. The workers are spawned (they import the caller's main module): a script that
+    uses ``processes`` > 1 must guard its top-level code with ``if __name__ == "__main__":``.
+    A worker's warning that its build fell back to the open-loop data is repeated in this
+    process by :meth:`result`, naming the build's key and seed."""
 
     def __init__(
         self,
@@ -182,7 +187,6 @@ class PathBuilds:
             # spawned: no fork of a process that holds BLAS or torch threads
             mp_context=mp.get_context("spawn"),
         )
-        kw = self._kw
         for key, (data, reference, seed) in self.jobs.items():
             self._futures[key] = self._pool.submit(
                 _build_in_worker,
@@ -191,23 +195,36 @@ class PathBuilds:
                 data,
                 np.asarray(reference, dtype=float).ravel(),
                 int(seed),
-                kw["option"],
-                kw["delays"],
-                kw["degree"],
-                kw["settings"],
+                **self._kw,
             )
 
     def cancel(self) -> None:
-        """Drop the builds not started yet and let the workers exit after their current one
-        (e.g. when the job fails in another stage)."""
-        if self._pool is not None:
-            self._pool.shutdown(wait=False, cancel_futures=True)
+        """Drop the builds not started yet and terminate the worker processes, builds in
+        flight included, without waiting for them (e.g. when the job fails in another stage);
+        the builds' results are then unavailable."""
+        if self._pool is None:
+            return
+        pool, self._pool = self._pool, None
+        terminate = getattr(pool, "terminate_workers", None)  # Python >= 3.14
+        if terminate is not None:
+            terminate()
+            return
+        # Before 3.14 the executor has no public way to stop a running task: terminate its
+        # processes (SIGTERM) after dropping the queued builds.
+        workers = list((getattr(pool, "_processes", None) or {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        for proc in workers:
+            proc.terminate()
+        for proc in workers:
+            proc.join(timeout=5.0)
 
     def result(self, on_done: Callable[[object, PathBuild], None] | None = None) -> dict:
         """``{key: PathBuild}`` in the order of the jobs, once every build is done;
         ``on_done(key, build)`` is called as each finishes (e.g. a progress bar). A build that
-        raised raises here."""
+        raised raises here, after the other builds are terminated (:meth:`cancel`)."""
         out = {}
+        if self._pool is None and self._futures:
+            raise RuntimeError("result: the builds were cancelled; start new PathBuilds")
         if self._pool is None:
             for key, (data, reference, seed) in self.jobs.items():
                 out[key] = build_path(self.rod_model, data, reference, seed, **self._kw)
@@ -219,11 +236,22 @@ class PathBuilds:
         keys = {fut: key for key, fut in self._futures.items()}
         try:
             for fut in as_completed(keys):
-                out[keys[fut]] = fut.result()
+                key = keys[fut]
+                out[key] = fut.result()
+                if out[key].fell_back:  # the worker's own warning stays in the worker
+                    warnings.warn(
+                        f"PathBuilds: build {key!r} (seed {self.jobs[key][2]}): no step of the "
+                        "path identification was accepted; its controller falls back to the "
+                        "open-loop data",
+                        UserWarning,
+                        stacklevel=2,
+                    )
                 if on_done is not None:
-                    on_done(keys[fut], out[keys[fut]])
-        finally:
-            self._pool.shutdown(cancel_futures=True)
+                    on_done(key, out[key])
+        except BaseException:
+            self.cancel()  # the other builds would only be waited for
+            raise
+        self._pool.shutdown()
         return {key: out[key] for key in self.jobs}
 
 
