@@ -117,7 +117,12 @@ def test_cancel_terminates_the_builds_in_flight(arm_data):
     # rounds far longer than the test: only terminating the workers ends them
     long = dict(TINY, runs_per_step=50, run_steps=100_000)
     builds = PathBuilds(
-        arm, _jobs(data, refs), option="kinematic_path", delays=1, degree=1, processes=2,
+        arm,
+        _jobs(data, refs),
+        option="kinematic_path",
+        delays=1,
+        degree=1,
+        processes=2,
         settings=long,
     )
     workers = list(builds._pool._processes.values())
