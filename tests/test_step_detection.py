@@ -125,6 +125,9 @@ def test_bad_input():
         InnovationStepDetector(3, baseline=1)
     with pytest.raises(ValueError, match="hold"):
         InnovationStepDetector(3, hold=-1)
+    with pytest.raises(TypeError, match="hold"):
+        InnovationStepDetector(3, hold=1.5)
+    assert InnovationStepDetector(3, hold=0).hold == 0
     with pytest.raises(ValueError, match="channels"):
         InnovationStepDetector(3, channels=np.zeros(3, dtype=bool))
     with pytest.raises(ValueError, match="channels"):
@@ -142,7 +145,9 @@ def test_bad_input():
         KalmanFilter(model, disturbance="output", step_detection="yes")
     with pytest.raises(ValueError, match="inflation"):
         KalmanFilter(model, disturbance="output", step_detection=dict(inflation=-1.0))
-    with pytest.raises(TypeError):
+    with pytest.raises(
+        TypeError, match=r"step_detection: unknown option\(s\) \['windw'\]; allowed: window"
+    ):
         KalmanFilter(model, disturbance="output", step_detection=dict(windw=3))
     kf = KalmanFilter(model, disturbance="output")
     kf.reset(np.zeros(4))

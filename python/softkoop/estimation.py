@@ -56,6 +56,10 @@ __all__ = [
     "KalmanFilter",
 ]
 
+# The keys of KalmanFilter's step_detection dict: InnovationStepDetector's options and the
+# filter's own inflation of the reset variance.
+_STEP_DETECTION_KEYS = ("window", "baseline", "threshold", "hold", "channels", "inflation")
+
 
 class EstimatorDiverged(FloatingPointError):
     """The estimate or its covariance became non-finite (the message names the step)."""
@@ -212,7 +216,8 @@ class KalmanFilter:
     step_detection : bool or dict, optional
         Detect steps in the innovations and reset the disturbance states' covariance when one
         is seen (:class:`softkoop.step_detection.InnovationStepDetector`; True, or a dict of
-        its ``window``, ``baseline``, ``threshold``, ``hold`` and of ``inflation``, the factor
+        its ``window``, ``baseline``, ``threshold``, ``hold``, ``channels`` (a (p,) boolean
+        mask of the outputs the test watches, default all) and of ``inflation``, the factor
         on the reset variance, default 1; :meth:`reset_disturbance_covariance`). Needs
         disturbance states. Default off.
 
@@ -320,6 +325,12 @@ class KalmanFilter:
             options = {}
         if not isinstance(options, dict):
             raise TypeError(f"step_detection: expected True or a dict of options, got {options!r}")
+        unknown = sorted(set(options) - set(_STEP_DETECTION_KEYS))
+        if unknown:
+            raise TypeError(
+                f"step_detection: unknown option(s) {unknown}; allowed: "
+                + ", ".join(_STEP_DETECTION_KEYS)
+            )
         options = dict(options)
         self._inflation = positive_float(options.pop("inflation", 1.0), "inflation")
         self.step_detector = InnovationStepDetector(self.n_outputs, **options)

@@ -89,9 +89,7 @@ class InnovationStepDetector:
                 f"threshold: must be > 1 (stationary innovations give a statistic of about 1 "
                 f"or below, so a threshold <= 1 fires without a step), got {threshold!r}"
             )
-        if int(hold) != hold or hold < 0:
-            raise ValueError(f"hold: expected an integer >= 0, got {hold!r}")
-        self.hold = int(hold)
+        self.hold = positive_int(hold, "hold", minimum=0)
         if channels is None:
             self.channels = np.ones(self.n_channels, dtype=bool)
         else:
