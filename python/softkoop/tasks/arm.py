@@ -155,7 +155,7 @@ def _shoot_planar_reference(ctx, steady, task: str, target, weights, *, plant=No
     L = statics.length
     s_nodes = np.linspace(0.0, L, n_el + 1)
     if task == "tip" and rc["tip_selection"] == "holdable":
-        held = _holdable_tip_reference(ctx, model if plant is None else plant, target, weights)
+        held = _holdable_tip_reference(ctx, model if plant is None else plant, target, weights, b)
         if held is not None:
             return held
     if task == "tip":
@@ -201,9 +201,6 @@ def _shoot_planar_reference(ctx, steady, task: str, target, weights, *, plant=No
     ref = final(u_planar[None])[0] @ rot.T
     nodes = dense_model(u_planar[None])[0]
     planar_err = float(np.abs(nodes[:, [0, 2]] - fit.nodes).max())
-    w = np.asarray(weights, dtype=np.float64)
-    dist = np.linalg.norm(ref - target, axis=1)
-    rmse = float(np.sqrt(np.sum(w * dist**2) / np.sum(w)))
     info = {
         "method": "planar",
         "azimuth_rad": phi,
@@ -218,32 +215,45 @@ def _shoot_planar_reference(ctx, steady, task: str, target, weights, *, plant=No
         d_nodes = np.linalg.norm(nodes[1:, [0, 2]] - dense[1:], axis=1)
         info["letter_rmse_nodes_m"] = float(np.sqrt(np.mean(d_nodes**2)))
         info["letter_max_nodes_m"] = float(d_nodes.max())
+    return _reference_result(rc, u, ref, target, weights, n_evaluations=3, info=info)
+
+
+def _reference_result(rc, u, reference, target, weights, *, n_evaluations, info):
+    """The ShootingResult of inputs ``u`` whose held shape puts the tracking points at
+    ``reference`` (n_points, 3) [m]: the weighted RMSE and the largest weighted-point distance
+    to ``target`` (n_points, 3) [m] with ``weights`` (n_points,), reachable within the
+    ``references`` table ``rc``'s tolerance_m."""
+    from softkoop import shapes
+
+    target = np.asarray(target, dtype=np.float64)
+    w = np.asarray(weights, dtype=np.float64)
+    dist = np.linalg.norm(reference - target, axis=1)
+    rmse = float(np.sqrt(np.sum(w * dist**2) / np.sum(w)))
     return shapes.ShootingResult(
         u=u,
-        reference=ref,
-        target=np.asarray(target, dtype=np.float64),
+        reference=reference,
+        target=target,
         weights=w,
         residual_rmse_m=rmse,
         max_residual_m=float(dist[w > 0].max()),
         reachable=rmse <= rc["tolerance_m"],
         tolerance_m=rc["tolerance_m"],
-        n_evaluations=3,
+        n_evaluations=n_evaluations,
         info=info,
     )
 
 
-def _holdable_tip_reference(ctx, plant, target, weights):
+def _holdable_tip_reference(ctx, plant, target, weights, b):
     """The tip reference of ``references.tip_selection = "holdable"``: the most holdable exact
     planar equilibrium with the tip at the set point
     (:func:`softkoop.tasks.stable_tip.stable_tip_reference` on ``plant``, multi-start seeded by
     ``run.seed``: the suite's rule), as a ShootingResult whose reference is that equilibrium's
     tracking points (n_points, 3) as they are. None when no candidate's equilibrium reaches the
-    set point (the caller falls back to the smallest-input solution, and the metrics say so)."""
-    from softkoop import shapes
+    set point (the caller falls back to the smallest-input solution, and the metrics say so).
+    ``b`` is the input bound."""
     from softkoop.tasks.stable_tip import stable_tip_reference
 
     rc = ctx.cfg["references"]
-    b = rc["input_bound"] if rc["input_bound"] is not None else 1.0
     target = np.asarray(target, dtype=np.float64)
     held = stable_tip_reference(
         plant, target[-1], seeds=(int(ctx.cfg["run"]["seed"]),), input_bound=b, threads=ctx.threads
@@ -259,19 +269,12 @@ def _holdable_tip_reference(ctx, plant, target, weights):
             stacklevel=2,
         )
         return None
-    ref = held.reference.reshape(-1, 3)
-    w = np.asarray(weights, dtype=np.float64)
-    dist = np.linalg.norm(ref - target, axis=1)
-    rmse = float(np.sqrt(np.sum(w * dist**2) / np.sum(w)))
-    return shapes.ShootingResult(
-        u=held.inputs,
-        reference=ref,
-        target=target,
-        weights=w,
-        residual_rmse_m=rmse,
-        max_residual_m=float(dist[w > 0].max()),
-        reachable=rmse <= rc["tolerance_m"],
-        tolerance_m=rc["tolerance_m"],
+    return _reference_result(
+        rc,
+        held.inputs,
+        held.reference.reshape(-1, 3),
+        target,
+        weights,
         n_evaluations=held.n_candidates,
         info={
             "method": "holdable",
