@@ -320,3 +320,71 @@ def test_learnt_target_input_removes_the_least_squares_offset(arm, fitted, held_
         KinematicOffsetFreeMPC(est.model_, integral_gain=0.01, steady_gain_learning=True, **opts)
     with pytest.raises(TypeError, match="steady_gain_learning"):
         KinematicOffsetFreeMPC(est.model_, steady_gain_learning=0.05, **opts)
+
+
+def _outer_loop_fixed_point(ctrl, q_plant, q_ref, z_hat, n_iter):
+    """Iterate the integrator against a static plant ``q_plant(u)`` (physical q), assuming
+    the inner MPC settles on each target: target → its input → the plant's q → one
+    integrator step. Returns the last target input."""
+    u = np.zeros(ctrl.n_inputs)
+    for _ in range(n_iter):
+        tgt = ctrl.inner.target(q_ref + ctrl.correction, None, u, z_hat)
+        u = tgt.u
+        ctrl.inner.last_target = tgt
+        ctrl._integrator_step(q_plant(u), q_ref)
+    return u
+
+
+def test_target_weighted_projection_converges_to_the_bounded_least_squares(arm, fitted):
+    """projection="target": for a shape that needs two inputs beyond their bounds, on a plant
+    whose input gains differ from the model's (the same range per input), the integrator's
+    fixed point holds those inputs on their bound and redistributes the free ones to the
+    bounded least-squares optimum of the target-weighted error through the plant's gain
+    (scipy.optimize.lsq_linear); the orthogonal projector's fixed point is another one."""
+    from scipy.optimize import lsq_linear
+
+    est, data = fitted
+    m = arm.n_inputs
+    r = data[0][5][-1]
+    opts = dict(
+        residuals=data,
+        integral_gain=0.2,
+        anti_windup="directional",
+        Q="metric",
+        metric_reference=r,
+        metric_regularisation=1e-3,
+        max_correction=10.0,  # the fixed point, not the correction's bound
+        **MPC,
+    )
+    weighted = KinematicOffsetFreeMPC(est.model_, projection="target", **opts)
+    plain = KinematicOffsetFreeMPC(est.model_, **opts)
+    weighted.control(r, r)  # start the filter: the invariant coordinates' estimate
+    z_hat = weighted.inner.estimator.z_hat
+    q_zero = weighted.inner.target.at_input(np.zeros(m), weighted.chains.encode(r), None, z_hat).y
+    G = weighted.gain * np.linspace(0.7, 1.3, m)  # the plant's gain: per-input errors
+    u_far = np.random.default_rng(3).uniform(-0.3, 0.3, m)
+    u_far[[0, 2]] = [-1.15, 1.1]  # the shape needs these beyond their bounds
+
+    def q_plant(u):
+        return q_zero + G @ u
+
+    q_ref = q_plant(u_far)
+    u_w = _outer_loop_fixed_point(weighted, q_plant, q_ref, z_hat, 300)
+    u_o = _outer_loop_fixed_point(plain, q_plant, q_ref, z_hat, 300)
+
+    h = est.model_.q_scaler.half_range
+    ev, V = np.linalg.eigh(weighted.inner.target.Q / np.outer(h, h))  # W, physical q
+    Wh = (V * np.sqrt(np.clip(ev, 0.0, None))) @ V.T
+
+    def cost(u):
+        return float(np.sum((Wh @ (q_ref - q_plant(u))) ** 2))
+
+    best = lsq_linear(Wh @ G, Wh @ (q_ref - q_zero), bounds=(-1.0, 1.0), tol=1e-12)
+    assert best.x[0] == pytest.approx(-1.0) and best.x[2] == pytest.approx(1.0)
+    np.testing.assert_allclose(u_w, best.x, atol=2e-3)
+    assert cost(u_w) <= cost(best.x) * (1 + 1e-3)
+    # the free inputs are redistributed: holding the others at u_far is far worse
+    assert cost(np.clip(u_far, -1.0, 1.0)) > 100 * cost(best.x)
+    assert cost(u_o) > 2 * cost(best.x)
+    with pytest.raises(ValueError, match="projection"):
+        KinematicOffsetFreeMPC(est.model_, projection="metric", **MPC)

@@ -34,7 +34,15 @@ freezes only the inputs the integrator would push further into their bound: an i
 target is on its bound stays free when the step's least-squares input change through the
 model's gain, ``G⁺ P (q_ref − q)``, points back inside (the clamping condition of conditional
 integration, applied per input); the bounds the reference itself needs keep serving the
-integrator, the ones a disturbance saturates stop winding it up. A gain scheduled by the target
+integrator, the ones a disturbance saturates stop winding it up. Once an input is held on its
+bound, the reference is in general out of reach and the integrator's fixed point,
+``P (q_ref − q) = 0``, decides which residual is left: with the orthogonal projector it is the
+least-squares one in radians, not the one the target calculator (and the task) weighs.
+``projection="target"`` projects in the target's weights W instead (physical q),
+``P_W = G_f (G_fᵀ W G_f)⁺ G_fᵀ W`` over the free inputs' gain columns G_f, whose fixed point
+``G_fᵀ W (q_ref − q) = 0`` is the stationarity condition of the bounded least squares
+``min ‖q_ref − q‖_W`` with the saturated inputs held (to the model's gain error); the
+directional test then uses the same weighted least-squares input change. A gain scheduled by the target
 residual (``residual_scale``): the integrator's gain is ``gain / (1 + ρ / residual_scale)``
 with ρ the last target's largest |q_s − (q_ref + c)|, so it integrates at full speed near an
 admissible steady state and slows where the target calculator is already far from the
@@ -108,6 +116,10 @@ class KinematicOffsetFreeMPC:
         Conditional integration: integrate only in the range of the gain of the inputs whose
         target is inside its bounds (True), or of those and the inputs on a bound the step would
         move back inside ("directional"; module docstring). Default off.
+    projection : {"orthogonal", "target"}
+        The metric of the integrator's projection (module docstring): orthogonal in physical q,
+        or weighted by the target calculator's weights (the bounded least squares' fixed
+        point once inputs are held on their bounds). Default "orthogonal".
     residual_scale : float, optional
         Target residual (q units, rad or m) at which the integrator's gain is halved (module
         docstring); default none (a constant gain).
@@ -155,6 +167,7 @@ class KinematicOffsetFreeMPC:
         integral_gain: float | None = None,
         max_correction: float = 0.5,
         anti_windup: bool = False,
+        projection: str = "orthogonal",
         residual_scale: float | None = None,
         hold_samples: int = 0,
         noise_window: int | None = None,
@@ -209,12 +222,18 @@ class KinematicOffsetFreeMPC:
         self._ref = None  # (reference, its encoding): held references are encoded once
         self.last_outputs = None  # the encoded q of the last call (the inner model's outputs)
         self.integral_gain = None
+        if projection not in ("orthogonal", "target"):
+            raise ValueError(f"projection: expected 'orthogonal' or 'target', got {projection!r}")
+        self._W = None
         if integral_gain is not None:
             self.integral_gain = positive_float(integral_gain, "integral_gain")
             if self.integral_gain > 1.0:
                 raise ValueError(f"integral_gain: must be in (0, 1], got {integral_gain}")
             self.gain = steady_gain(model.inner)
             self._projections: dict = {}
+            # the target's weights on scaled q, in physical q (rad or m)
+            h = model.q_scaler.half_range
+            self._W = self.inner.target.Q / np.outer(h, h) if projection == "target" else None
             self.projection = self._projection(np.ones(self.n_inputs, dtype=bool))
         self.max_correction = positive_float(max_correction, "max_correction")
         if anti_windup not in (False, True, "directional"):
@@ -368,13 +387,27 @@ class KinematicOffsetFreeMPC:
 
         key = free.tobytes()
         if key not in self._projections:
-            self._projections[key] = gain_range_projection(self.gain[:, free])
+            if self._W is None:
+                self._projections[key] = gain_range_projection(self.gain[:, free])
+            else:
+                G = self.gain[:, free]
+                self._projections[key] = G @ self._weighted_pinv(G)
         return self._projections[key]
 
+    def _weighted_pinv(self, G) -> np.ndarray:
+        """(k, n_q) weighted least-squares inverse ``(Gᵀ W G)⁺ Gᵀ W`` of a gain G (n_q, k)
+        in the target's weights (eigenvalues below 1e-10 of the largest dropped: the metric
+        weights leave some directions nearly unweighted, and those still count)."""
+        GtW = G.T @ self._W
+        return np.linalg.pinv(GtW @ G, rcond=1e-10, hermitian=True) @ GtW
+
     def _gain_pinv(self) -> np.ndarray:
-        """(m, n_q) pseudo-inverse of the model's steady-state gain (computed once)."""
+        """(m, n_q) least-squares inverse of the model's steady-state gain, in the
+        projection's metric (computed once)."""
         if getattr(self, "_G_pinv", None) is None:
-            self._G_pinv = np.linalg.pinv(self.gain)
+            self._G_pinv = (
+                np.linalg.pinv(self.gain) if self._W is None else self._weighted_pinv(self.gain)
+            )
         return self._G_pinv
 
     def _integrator_step(self, q, q_ref) -> None:

@@ -41,6 +41,7 @@ def model_only_controller(
     bilinear_terms: str = "all",
     step_detection=None,
     anti_windup=False,
+    projection: str = "orthogonal",
 ):
     """Identify and build the model-only controller of ``rod_model``.
 
@@ -100,6 +101,8 @@ def model_only_controller(
     anti_windup : bool or "directional"
         The integrator's conditional integration (:class:`KinematicOffsetFreeMPC`); default
         off.
+    projection : {"orthogonal", "target"}
+        The metric of the integrator's projection (:class:`KinematicOffsetFreeMPC`).
     step_detection : bool or dict, optional
         Reset the output disturbance's covariance when the filter's innovations show a step
         (``step_detection`` of :class:`softkoop.estimation.KalmanFilter`); default off.
@@ -152,6 +155,7 @@ def model_only_controller(
             estimator=dict(W_d=W_d, step_detection=step_detection),
             integral_gain=integral_gain,
             anti_windup=anti_windup,
+            projection=projection,
             hold_samples=hold_samples,
             residual_scale=residual_scale,
             noise_window=noise_window,

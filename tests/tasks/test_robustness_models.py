@@ -126,7 +126,12 @@ def test_the_direct_path_option_ramps_from_rest_along_q_without_the_via_hold(sma
 
 
 @pytest.mark.parametrize(
-    "option", ["kinematic_path_qramp_direct_step", "kinematic_path_qramp_direct_antiwindup"]
+    "option",
+    [
+        "kinematic_path_qramp_direct_step",
+        "kinematic_path_qramp_direct_antiwindup",
+        "kinematic_path_qramp_direct_lsq",
+    ],
 )
 def test_the_direct_noise_variants_change_only_their_own_part(small_arm_fit, option):
     from softkoop.tasks.robustness_models import PATH_IDENTIFICATION_OF, path_controller
@@ -149,6 +154,8 @@ def test_the_direct_noise_variants_change_only_their_own_part(small_arm_fit, opt
         assert step is not None and kin.anti_windup is False
     else:
         assert step is None and kin.anti_windup == "directional"
+    # only the _lsq option projects its integrator in the target's weights
+    assert (kin._W is not None) == option.endswith("_lsq") and kin0._W is None
 
 
 def test_path_local_data_warns_when_it_falls_back_to_the_open_loop_data(monkeypatch):

@@ -65,6 +65,9 @@ __all__ = [
 # "kinematic_path_qramp_direct_antiwindup": kinematic_path_qramp_direct_noise whose integrator
 # freezes only the inputs it would push further into their bound (anti_windup="directional" of
 # softkoop.kinematic_offset_free.KinematicOffsetFreeMPC).
+# "kinematic_path_qramp_direct_lsq": that directional integrator projecting in the target's
+# weights (projection="target"), whose fixed point with inputs held on a bound is the bounded
+# least squares of the weighted error.
 # "kinematic_bilinear": kinematic_sensor_noise on a bilinear model over q
 # (softkoop.bilinear_offset_free, :func:`bilinear_controller`); "kinematic_bilinear_current":
 # the same with the inputs multiplying the current coordinates only (bilinear_terms="current").
@@ -93,6 +96,7 @@ CONTROLLERS = (
     "kinematic_path_qramp_direct_noise",
     "kinematic_path_qramp_direct_step",
     "kinematic_path_qramp_direct_antiwindup",
+    "kinematic_path_qramp_direct_lsq",
 )
 
 PATH_RIDGE = 1e-6  # the local model's ridge: a few short windows for many lifted states
@@ -108,6 +112,7 @@ PATH_OPTIONS = (
     "kinematic_path_qramp_direct_noise",
     "kinematic_path_qramp_direct_step",
     "kinematic_path_qramp_direct_antiwindup",
+    "kinematic_path_qramp_direct_lsq",
 )
 # the options whose path identification is another option's (same rounds, another task run)
 PATH_IDENTIFICATION_OF = {
@@ -115,12 +120,14 @@ PATH_IDENTIFICATION_OF = {
     "kinematic_path_qramp_direct_noise": "kinematic_path_qramp",
     "kinematic_path_qramp_direct_step": "kinematic_path_qramp",
     "kinematic_path_qramp_direct_antiwindup": "kinematic_path_qramp",
+    "kinematic_path_qramp_direct_lsq": "kinematic_path_qramp",
 }
 _DIRECT_PATH_OPTIONS = (
     "kinematic_path_qramp_direct",
     "kinematic_path_qramp_direct_noise",
     "kinematic_path_qramp_direct_step",
     "kinematic_path_qramp_direct_antiwindup",
+    "kinematic_path_qramp_direct_lsq",
 )
 # "kinematic_path_qramp_direct_step": the step test of the filter's innovations
 # (softkoop.step_detection.InnovationStepDetector options; the defaults)
@@ -254,6 +261,7 @@ def _noise_settings(option: str) -> dict:
         "kinematic_path_qramp_direct_noise",
         "kinematic_path_qramp_direct_step",
         "kinematic_path_qramp_direct_antiwindup",
+        "kinematic_path_qramp_direct_lsq",
     ):
         return dict(noise_window=100, noise_model="positions", noise_order=3)
     return {}
@@ -300,7 +308,9 @@ def make_controller(
     filter resets the output disturbance's covariance at a step it detects in its innovations
     (``STEP_DETECTION``); "kinematic_path_qramp_direct_antiwindup": the direct path option with
     the directional conditional integration (``anti_windup="directional"`` of
-    :class:`softkoop.kinematic_offset_free.KinematicOffsetFreeMPC`). ``model``: a fitted
+    :class:`softkoop.kinematic_offset_free.KinematicOffsetFreeMPC`);
+    "kinematic_path_qramp_direct_lsq": that option projecting its integrator in the target's
+    weights (``projection="target"``). ``model``: a fitted
     KinematicModel the kinematic options use instead of fitting one on ``data`` (``data`` then
     gives the filter's residuals)."""
     import warnings
@@ -369,6 +379,11 @@ def make_controller(
             **(
                 dict(anti_windup="directional")
                 if option == "kinematic_path_qramp_direct_antiwindup"
+                else {}
+            ),
+            **(
+                dict(anti_windup="directional", projection="target")
+                if option == "kinematic_path_qramp_direct_lsq"
                 else {}
             ),
             # the fit's settings, unless the model is given (fitted elsewhere)
