@@ -95,7 +95,7 @@ def test_path_options_of_the_same_rounds_share_one_identification(monkeypatch):
 
     def fake_path(fit, model, data, reference, seed, *, option, progress, settings):
         calls.append(option)
-        return data, SimpleNamespace(model=None, reached_alpha=1.0, steps=[]), None
+        return data, SimpleNamespace(model=None, reached_alpha=1.0, steps=[], Y=[None]), None
 
     def refuse(*a, option, **k):
         built.append(option)
