@@ -104,24 +104,8 @@ PATH_RIDGE = 1e-6  # the local model's ridge: a few short windows for many lifte
 # windows: a direction with less than 1 % of the variance of the regressors it combines (the
 # inputs off the feedback, excited only by the ±0.02 dither) keeps the last accepted model
 PATH_PRIOR_WEIGHT = 1e-2
-PATH_OPTIONS = (
-    "kinematic_path",
-    "kinematic_path_prior",
-    "kinematic_path_qramp",
-    "kinematic_path_qramp_direct",
-    "kinematic_path_qramp_direct_noise",
-    "kinematic_path_qramp_direct_step",
-    "kinematic_path_qramp_direct_antiwindup",
-    "kinematic_path_qramp_direct_lsq",
-)
-# the options whose path identification is another option's (same rounds, another task run)
-PATH_IDENTIFICATION_OF = {
-    "kinematic_path_qramp_direct": "kinematic_path_qramp",
-    "kinematic_path_qramp_direct_noise": "kinematic_path_qramp",
-    "kinematic_path_qramp_direct_step": "kinematic_path_qramp",
-    "kinematic_path_qramp_direct_antiwindup": "kinematic_path_qramp",
-    "kinematic_path_qramp_direct_lsq": "kinematic_path_qramp",
-}
+# the direct options: the path's identification of "kinematic_path_qramp", the task run ramped
+# straight from rest to the reference along q; all but the first learn the sensor noise online
 _DIRECT_PATH_OPTIONS = (
     "kinematic_path_qramp_direct",
     "kinematic_path_qramp_direct_noise",
@@ -129,9 +113,24 @@ _DIRECT_PATH_OPTIONS = (
     "kinematic_path_qramp_direct_antiwindup",
     "kinematic_path_qramp_direct_lsq",
 )
+_NOISE_LEARNING_DIRECT_OPTIONS = _DIRECT_PATH_OPTIONS[1:]
+PATH_OPTIONS = (
+    "kinematic_path",
+    "kinematic_path_prior",
+    "kinematic_path_qramp",
+    *_DIRECT_PATH_OPTIONS,
+)
+# the options whose path identification is another option's (same rounds, another task run)
+PATH_IDENTIFICATION_OF = {option: "kinematic_path_qramp" for option in _DIRECT_PATH_OPTIONS}
 # "kinematic_path_qramp_direct_step": the step test of the filter's innovations
 # (softkoop.step_detection.InnovationStepDetector options; the defaults)
 STEP_DETECTION = True
+# what each direct option adds to kinematic_path_qramp_direct_noise's controller
+_DIRECT_PATH_EXTRAS = {
+    "kinematic_path_qramp_direct_step": dict(step_detection=STEP_DETECTION),
+    "kinematic_path_qramp_direct_antiwindup": dict(anti_windup="directional"),
+    "kinematic_path_qramp_direct_lsq": dict(anti_windup="directional", projection="target"),
+}
 
 
 @dataclass(frozen=True)
@@ -256,13 +255,7 @@ def _noise_settings(option: str) -> dict:
     windows of 100."""
     if option == "kinematic_noise":
         return dict(noise_window=100)
-    if option in (
-        "kinematic_sensor_noise",
-        "kinematic_path_qramp_direct_noise",
-        "kinematic_path_qramp_direct_step",
-        "kinematic_path_qramp_direct_antiwindup",
-        "kinematic_path_qramp_direct_lsq",
-    ):
+    if option == "kinematic_sensor_noise" or option in _NOISE_LEARNING_DIRECT_OPTIONS:
         return dict(noise_window=100, noise_model="positions", noise_order=3)
     return {}
 
@@ -371,21 +364,7 @@ def make_controller(
                 else dict(hold_samples=0, residual_scale=None)
             ),
             **_noise_settings(option),
-            **(
-                dict(step_detection=STEP_DETECTION)
-                if option == "kinematic_path_qramp_direct_step"
-                else {}
-            ),
-            **(
-                dict(anti_windup="directional")
-                if option == "kinematic_path_qramp_direct_antiwindup"
-                else {}
-            ),
-            **(
-                dict(anti_windup="directional", projection="target")
-                if option == "kinematic_path_qramp_direct_lsq"
-                else {}
-            ),
+            **_DIRECT_PATH_EXTRAS.get(option, {}),
             # the fit's settings, unless the model is given (fitted elsewhere)
             **(
                 dict(
