@@ -225,6 +225,7 @@ class KinematicOffsetFreeMPC:
         if projection not in ("orthogonal", "target"):
             raise ValueError(f"projection: expected 'orthogonal' or 'target', got {projection!r}")
         self._W = None
+        self._G_pinv = None  # the gain's least-squares inverse, formed on first use
         if integral_gain is not None:
             self.integral_gain = positive_float(integral_gain, "integral_gain")
             if self.integral_gain > 1.0:
@@ -404,7 +405,7 @@ class KinematicOffsetFreeMPC:
     def _gain_pinv(self) -> np.ndarray:
         """(m, n_q) least-squares inverse of the model's steady-state gain, in the
         projection's metric (computed once)."""
-        if getattr(self, "_G_pinv", None) is None:
+        if self._G_pinv is None:
             self._G_pinv = (
                 np.linalg.pinv(self.gain) if self._W is None else self._weighted_pinv(self.gain)
             )

@@ -695,7 +695,7 @@ def run_arm_job(ctx: RunContext) -> RunResult:
         refs = _shoot_task_references(ctx, model, steady, lms, rest, arclen)
     # a path headline's identification rounds run in worker processes while the plant-knowledge
     # options below run here; the suite collects them (the timing stage runs after it)
-    pending = start_path_builds(ctx, model, train, lms, refs)
+    started = start_path_builds(ctx, model, train, lms, refs)
     try:
         bank = _identify_task_banks(ctx, model, train, lms, refs, rest)
         with st.timed("closed_loop"):
@@ -703,8 +703,8 @@ def run_arm_job(ctx: RunContext) -> RunResult:
         _closed_loop_without_feedforward(ctx, model, lms, bank, refs, rest)
         run_suite_stage(ctx, model, train, lms, refs, rest)  # the headline: model-only control
     finally:
-        if pending is not None:
-            pending.pending.cancel()
+        if started is not None:
+            started.pending.cancel()
     closed_loop_validation_stage(ctx, model, val, lms, float(arclen[-1]))
     primary = cfg["run"]["models"][0]
     for key in ("tip", "shape_control"):
