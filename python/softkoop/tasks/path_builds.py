@@ -215,8 +215,16 @@ class PathBuilds:
         pool.shutdown(wait=False, cancel_futures=True)
         for proc in workers:
             proc.terminate()
+        # the executor's own thread reaps broken workers too: a join can return before this
+        # process has seen the exit, so wait until each worker is seen gone (SIGKILL at last)
+        deadline = time.monotonic() + 5.0
         for proc in workers:
-            proc.join(timeout=5.0)
+            while proc.is_alive() and time.monotonic() < deadline:
+                proc.join(timeout=0.05)
+        for proc in workers:
+            if proc.is_alive():
+                proc.kill()
+                proc.join(timeout=1.0)
 
     def result(self, on_done: Callable[[object, PathBuild], None] | None = None) -> dict:
         """``{key: PathBuild}`` in the order of the jobs, once every build is done;
