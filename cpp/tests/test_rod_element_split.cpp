@@ -212,7 +212,9 @@ TEST(RodElementSplit, AutoEqualsSerialWhicheverWayItTakes) {
   const unsigned long long jobs_before = element_split_stats().jobs;
   for (int i = 0; i < 6; ++i) tuned->steps(kDt, 500);
   // Auto times the split way too (its first passes, then probes), so split jobs must have run
-  if (active) EXPECT_GT(element_split_stats().jobs, jobs_before);
+  if (active) {
+    EXPECT_GT(element_split_stats().jobs, jobs_before);
+  }
   set_element_split(ElementSplit::Off);
   for (int i = 0; i < 6; ++i) serial->steps(kDt, 500);
   expect_same(*tuned, *serial, "auto");
