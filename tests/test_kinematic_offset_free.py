@@ -388,3 +388,40 @@ def test_target_weighted_projection_converges_to_the_bounded_least_squares(arm, 
     assert cost(u_o) > 2 * cost(best.x)
     with pytest.raises(ValueError, match="projection"):
         KinematicOffsetFreeMPC(est.model_, projection="metric", **MPC)
+
+
+def _ramped_run(arm, ctrl, target, ramp: int, n_steps: int):
+    """Closed loop from rest with the reference ramped to ``target`` over ``ramp`` samples;
+    returns the largest point distance [m] per sample and the filter's d̂ after each call."""
+    sim = arm.simulator()
+    sim.reset()
+    y, rest = np.asarray(sim.y), np.asarray(sim.y).copy()
+    err, d_hat = [], []
+    for k in range(n_steps):
+        r = rest + min(1.0, (k + 1) / ramp) * (target - rest)
+        y = np.asarray(sim.step_sample(ctrl.control(y, r)))
+        d_hat.append(ctrl.inner.estimator.d_hat)
+        err.append(np.linalg.norm((y - target).reshape(-1, 3), axis=1).max())
+    return np.array(err), np.array(d_hat)
+
+
+def test_restart_on_hold_restarts_the_filter_from_the_lifted_history(arm, fitted, held_offset):
+    """On the first held sample the estimate restarts from the lift of the measured history:
+    d̂ = 0 then (before that sample's correction), once per hold, and not without the option."""
+    est, data = fitted
+    target, opts, _ = held_offset
+    ramp = 30
+    plain = KinematicOffsetFreeMPC(est.model_, integral_gain=0.05, **opts)
+    restart = KinematicOffsetFreeMPC(est.model_, integral_gain=0.05, restart_on_hold=True, **opts)
+    _, d_plain = _ramped_run(arm, plain, target, ramp, 60)
+    _, d_restart = _ramped_run(arm, restart, target, ramp, 60)
+    assert plain.restarts == 0 and restart.restarts == 1
+    # identical until the reference is held (sample ramp: the first repeated reference)
+    np.testing.assert_allclose(d_restart[: ramp - 1], d_plain[: ramp - 1], atol=1e-12)
+    # the ramp's transient left d̂ large; after the restart only one correction is in it
+    k = ramp  # the call at which _held == 1
+    assert np.linalg.norm(d_plain[k]) > 2 * np.linalg.norm(d_restart[k])
+    restart.reset()
+    assert restart.restarts == 0 and restart._history == []
+    with pytest.raises(ValueError, match="restart_on_hold"):
+        KinematicOffsetFreeMPC(est.model_, restart_on_hold="yes", **MPC)

@@ -63,6 +63,17 @@ of each position channel, and maps it through the encoding: V = V_residuals + J_
 (J_κ = ∂κ/∂y at the measured shape), a full covariance, since κ turns the independent noise
 of neighbouring points into correlated noise of the segment angles.
 
+A ramped reference leaves the filter's split between the lifted state and the output
+disturbance far from the held shape's: while the arm moves, the model's transient error goes into
+d̂ and into the model's slowest modes, and with the output disturbance on every coordinate the
+filter sheds that split no faster than those modes (as W_d grows its slowest error mode tends to
+the model's own slowest mode). The target follows the stale d̂ and the integrator integrates the
+error it causes, then unwinds it: a slow loop oscillation. ``restart_on_hold`` restarts the
+filter on the first sample the reference is held, from the lift of the last measured outputs
+and inputs with d̂ = 0 (:meth:`softkoop.estimation.KalmanFilter.reset_from_history`, as at the
+start of a run): the lift of measured history is the state the model's own dynamics give, so
+what d̂ learns afterwards is the held shape's offset, not the ramp's transient.
+
 ``steady_gain_learning`` replaces the integrator by a target input that does not come from the
 model's steady-state map at all (:class:`softkoop.steady_gain_learning.SteadyGainLearner`): once
 the reference is held, a Newton integrator on the measured error in q, through a steady-state
@@ -143,6 +154,9 @@ class KinematicOffsetFreeMPC:
         Order of the finite differences the noise is estimated from
         (:class:`~softkoop.noise_estimation.DifferenceNoiseEstimator`): 2, or 3 to keep more
         of the motion out of σ̂ (a moving reference).
+    restart_on_hold : bool
+        Restart the filter from the lift of the measured history, d̂ = 0, on the first sample
+        the reference is held (module docstring). Default off. ``restarts`` counts them.
     **mpc
         Keyword arguments of :class:`~softkoop.offset_free.OffsetFreeMPC` (horizon, R,
         R_delta, u_min, u_max, du_max, disturbance, ...).
@@ -174,6 +188,7 @@ class KinematicOffsetFreeMPC:
         steady_gain_learning=None,
         noise_model: str = "coordinates",
         noise_order: int = 2,
+        restart_on_hold: bool = False,
         **mpc,
     ):
         from softkoop._validation import positive_float
@@ -278,6 +293,11 @@ class KinematicOffsetFreeMPC:
         self.learner = None
         if steady_gain_learning is not None and steady_gain_learning is not False:
             self.learner = self._make_learner(steady_gain_learning)
+        if restart_on_hold not in (False, True):
+            raise ValueError(f"restart_on_hold: expected True or False, got {restart_on_hold!r}")
+        self.restart_on_hold = restart_on_hold
+        self.restarts = 0  # how often the estimate was restarted from the lifted history
+        self._history: list = []  # (q_j, u_{j-1}) of the last samples, for the restart
 
     def _make_learner(self, options):
         """The SteadyGainLearner on the inner model's scales, weights and input bounds."""
@@ -433,6 +453,19 @@ class KinematicOffsetFreeMPC:
             self.correction + gain * (P @ (q_ref - q)), -self.max_correction, self.max_correction
         )
 
+    def _restart_step(self, q) -> None:
+        """Keep the history the lift needs; on the first held sample, restart the filter from
+        the lift of the measured history with d̂ = 0 (module docstring)."""
+        d = int(getattr(self.model.inner, "n_delays", 0))
+        h = self._history
+        if self._held == 1 and len(h) > d:
+            ys = np.array([qj for qj, _ in h[len(h) - d - 1 :]])
+            us = np.array([uj for _, uj in h[len(h) - d :]]).reshape(d, self.n_inputs)
+            self.inner.estimator.reset_from_history(ys, us)
+            self.restarts += 1
+        h.append((q.copy(), self.inner.u_prev))
+        del h[: max(0, len(h) - d - 1)]
+
     def set_model(self, linear_model, *, filter_gain: str = "dare") -> float:
         """Replace the inner linear model over q between samples (online adaptation, e.g.
         :class:`softkoop.local_adaptation.LocalModelAdaptation`); returns the rebuild time [s].
@@ -472,6 +505,7 @@ class KinematicOffsetFreeMPC:
         self._encode_s = []
         self.correction = np.zeros(self.chains.n_coordinates)
         self._ref, self._held = None, 0
+        self._history, self.restarts = [], 0
         if self.noise is not None:
             self.noise.reset()
             self._samples = 0
@@ -507,6 +541,8 @@ class KinematicOffsetFreeMPC:
             q_ref = q_ref + self.correction
         if self.learner is not None:
             self._learnt_target(q, q_ref)
+        if self.restart_on_hold:
+            self._restart_step(q)
         u = self.inner.control(q, q_ref)
         # the whole call: the encoding, the integrator and the inner controller
         self.inner.timings["total"][-1] = time.perf_counter() - t0

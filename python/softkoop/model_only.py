@@ -42,6 +42,7 @@ def model_only_controller(
     step_detection=None,
     anti_windup=False,
     projection: str = "orthogonal",
+    restart_on_hold: bool = False,
 ):
     """Identify and build the model-only controller of ``rod_model``.
 
@@ -106,6 +107,9 @@ def model_only_controller(
     step_detection : bool or dict, optional
         Reset the output disturbance's covariance when the filter's innovations show a step
         (``step_detection`` of :class:`softkoop.estimation.KalmanFilter`); default off.
+    restart_on_hold : bool
+        Restart the filter from the lift of the measured history (d̂ = 0) on the first sample
+        the reference is held (:class:`KinematicOffsetFreeMPC`); default off.
 
     Returns
     -------
@@ -162,4 +166,5 @@ def model_only_controller(
             steady_gain_learning=steady_gain_learning,
             noise_model=noise_model,
             noise_order=noise_order,
+            restart_on_hold=restart_on_hold,
         )

@@ -68,6 +68,9 @@ __all__ = [
 # "kinematic_path_qramp_direct_lsq": that directional integrator projecting in the target's
 # weights (projection="target"), whose fixed point with inputs held on a bound is the bounded
 # least squares of the weighted error.
+# "kinematic_path_qramp_direct_restart": kinematic_path_qramp_direct_noise whose filter restarts
+# from the lift of the measured history (d̂ = 0) once the reference ramp ends (restart_on_hold of
+# softkoop.kinematic_offset_free.KinematicOffsetFreeMPC): the ramp's transient leaves in d̂.
 # "kinematic_bilinear": kinematic_sensor_noise on a bilinear model over q
 # (softkoop.bilinear_offset_free, :func:`bilinear_controller`); "kinematic_bilinear_current":
 # the same with the inputs multiplying the current coordinates only (bilinear_terms="current").
@@ -97,6 +100,7 @@ CONTROLLERS = (
     "kinematic_path_qramp_direct_step",
     "kinematic_path_qramp_direct_antiwindup",
     "kinematic_path_qramp_direct_lsq",
+    "kinematic_path_qramp_direct_restart",
 )
 
 PATH_RIDGE = 1e-6  # the local model's ridge: a few short windows for many lifted states
@@ -112,6 +116,7 @@ _DIRECT_PATH_OPTIONS = (
     "kinematic_path_qramp_direct_step",
     "kinematic_path_qramp_direct_antiwindup",
     "kinematic_path_qramp_direct_lsq",
+    "kinematic_path_qramp_direct_restart",
 )
 _NOISE_LEARNING_DIRECT_OPTIONS = _DIRECT_PATH_OPTIONS[1:]
 PATH_OPTIONS = (
@@ -130,6 +135,7 @@ _DIRECT_PATH_EXTRAS = {
     "kinematic_path_qramp_direct_step": dict(step_detection=STEP_DETECTION),
     "kinematic_path_qramp_direct_antiwindup": dict(anti_windup="directional"),
     "kinematic_path_qramp_direct_lsq": dict(anti_windup="directional", projection="target"),
+    "kinematic_path_qramp_direct_restart": dict(restart_on_hold=True),
 }
 
 
