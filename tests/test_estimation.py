@@ -229,3 +229,29 @@ def test_divergence_names_the_step():
     kf.x[0] = np.inf  # corrupted state (e.g. an overflowing linearisation)
     with pytest.raises(EstimatorDiverged, match="at step 1"):
         kf.update(np.zeros(1), np.zeros(1))
+
+
+@pytest.mark.parametrize("a_slow", [0.99, 0.9])
+def test_a_wrong_split_is_shed_no_faster_than_the_slow_mode_and_the_lift_restores_it(a_slow):
+    """Output disturbance on every output: a split between ẑ and d̂ that is wrong along a
+    slow mode of the model (same output) is shed at about that mode's rate whatever W_d; the
+    lift of the measured history restarts the estimate at the right split at once."""
+    A, B, C = np.diag([a_slow, 0.5]), np.eye(2), np.eye(2)
+    lm = LinearModel(A, B, C, lift=lambda yh, uh: np.asarray(yh[-1], float), n_delays=0)
+    z = np.array([0.5, -0.3])
+    u = (np.eye(2) - A) @ z  # holds z on the plant (= the model)
+    delta = np.array([0.2, 0.0])
+    for w_d in (1e-4, 1.0):
+        kf = KalmanFilter(lm, disturbance="output", W=1e-4, V=1e-6, W_d=w_d)
+        modulus = np.abs(kf.error_eigenvalues())
+        assert np.all(np.diff(modulus) <= 0)  # largest first
+        assert a_slow - 1e-9 <= modulus[0] < 1.0
+        kf.reset(z + delta, -delta)
+        for _ in range(100):
+            _, d_hat = kf.update(C @ z, u)
+        # at least the slow mode's decay is left: a_slow^100 of the split's error
+        assert np.linalg.norm(d_hat) >= 0.5 * a_slow**100 * np.linalg.norm(delta)
+        kf.reset_from_history(z[None], np.zeros((0, 2)))
+        z_hat, d_hat = kf.update(C @ z, u)
+        np.testing.assert_allclose(z_hat, z, atol=1e-9)
+        np.testing.assert_allclose(d_hat, 0.0, atol=1e-9)

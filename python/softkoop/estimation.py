@@ -370,6 +370,16 @@ class KalmanFilter:
         """Filter gain L (n_free + n_d, p) in use (steady-state, or the latest time-varying)."""
         return self.L
 
+    def error_eigenvalues(self) -> np.ndarray:
+        """Eigenvalues (n_free + n_d,) of the estimate's error dynamics with the gain in use,
+        ``(I − L C_a) A_a`` (filter form), largest modulus first: how fast a wrong estimate,
+        e.g. a wrong split between the lifted state and d̂, is shed per sample. With an output
+        disturbance on every output the slowest is never much faster than the model's own
+        slowest mode (docs/estimation.md, "Restarting the estimate")."""
+        n = self.A_a.shape[0]
+        ev = np.linalg.eigvals((np.eye(n) - self.L @ self.C_a) @ self.A_a)
+        return ev[np.argsort(-np.abs(ev), kind="stable")]
+
     def set_measurement_noise(self, V, *, resolve: str = "recursion") -> None:
         """Replace V (scaled², (p,) or (p, p), positive definite), e.g. from an online noise
         estimate.
