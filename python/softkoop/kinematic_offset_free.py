@@ -74,6 +74,18 @@ and inputs with d̂ = 0 (:meth:`softkoop.estimation.KalmanFilter.reset_from_hist
 start of a run): the lift of measured history is the state the model's own dynamics give, so
 what d̂ learns afterwards is the held shape's offset, not the ramp's transient.
 
+The measured error ``q_ref − q`` also carries every transient the loop removes by itself: the
+arm's response to a disturbance step, which d̂ follows within a fraction of a second. The
+integrator integrates that transient too and needs about 1/gain samples to unwind it, so after
+a step the shape comes back at the integrator's pace, not the filter's.
+``integrator_error="target"`` integrates the last target's predicted error instead,
+``c ← c + gain · P (q_ref − q_s)`` with ``q_s = C z_s + d̂`` the steady output of the target
+calculator for ``q_ref + c``: a function of d̂ and c only, with no plant transient in it. At a
+steady state of the loop the filter's output equals the measurement, ``q = C ẑ + d̂ = q_s``, so
+the fixed point ``P (q_ref − q) = 0`` is the same; the integrator then only moves the target
+where its least squares (its metric, its bounds) leaves ``q_ref`` unmet, and d̂ carries the
+model's error, including the gain error, as the output disturbance of offset-free MPC does.
+
 ``steady_gain_learning`` replaces the integrator by a target input that does not come from the
 model's steady-state map at all (:class:`softkoop.steady_gain_learning.SteadyGainLearner`): once
 the reference is held, a Newton integrator on the measured error in q, through a steady-state
@@ -154,6 +166,10 @@ class KinematicOffsetFreeMPC:
         Order of the finite differences the noise is estimated from
         (:class:`~softkoop.noise_estimation.DifferenceNoiseEstimator`): 2, or 3 to keep more
         of the motion out of σ̂ (a moving reference).
+    integrator_error : {"measured", "target"}
+        The error the integrator integrates (module docstring): the measured one,
+        ``q_ref − q``, or the last target's predicted one, ``q_ref − q_s`` (q_s = C z_s + d̂,
+        the steady state the loop is heading for under the current d̂). Default "measured".
     restart_on_hold : bool
         Restart the filter from the lift of the measured history, d̂ = 0, on the first sample
         the reference is held (module docstring). Default off. ``restarts`` counts them.
@@ -189,6 +205,7 @@ class KinematicOffsetFreeMPC:
         noise_model: str = "coordinates",
         noise_order: int = 2,
         restart_on_hold: bool = False,
+        integrator_error: str = "measured",
         **mpc,
     ):
         from softkoop._validation import positive_float
@@ -257,6 +274,11 @@ class KinematicOffsetFreeMPC:
                 f"anti_windup: expected False, True or 'directional', got {anti_windup!r}"
             )
         self.anti_windup = anti_windup
+        if integrator_error not in ("measured", "target"):
+            raise ValueError(
+                f"integrator_error: expected 'measured' or 'target', got {integrator_error!r}"
+            )
+        self.integrator_error = integrator_error
         if int(hold_samples) != hold_samples or hold_samples < 0:
             raise ValueError(f"hold_samples: expected an integer >= 0, got {hold_samples!r}")
         self.hold_samples, self._held = int(hold_samples), 0
@@ -435,6 +457,10 @@ class KinematicOffsetFreeMPC:
         """One update of the correction c (module docstring: conditional, scheduled)."""
         gain, P = self.integral_gain, self.projection
         last = self.inner.last_target
+        if self.integrator_error == "target":
+            if last is None:
+                return  # no target yet: nothing predicted to correct
+            q = last.y  # the loop's predicted steady state under d̂ (module docstring)
         if last is not None:
             if self.anti_windup:
                 m = self.n_inputs

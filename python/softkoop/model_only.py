@@ -43,6 +43,7 @@ def model_only_controller(
     anti_windup=False,
     projection: str = "orthogonal",
     restart_on_hold: bool = False,
+    integrator_error: str = "measured",
 ):
     """Identify and build the model-only controller of ``rod_model``.
 
@@ -110,6 +111,9 @@ def model_only_controller(
     restart_on_hold : bool
         Restart the filter from the lift of the measured history (d̂ = 0) on the first sample
         the reference is held (:class:`KinematicOffsetFreeMPC`); default off.
+    integrator_error : {"measured", "target"}
+        What the integrator integrates: the measured error, or the last target's predicted
+        one (:class:`KinematicOffsetFreeMPC`); default "measured".
 
     Returns
     -------
@@ -167,4 +171,5 @@ def model_only_controller(
             noise_model=noise_model,
             noise_order=noise_order,
             restart_on_hold=restart_on_hold,
+            integrator_error=integrator_error,
         )

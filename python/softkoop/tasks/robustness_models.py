@@ -71,6 +71,9 @@ __all__ = [
 # "kinematic_path_qramp_direct_restart": kinematic_path_qramp_direct_noise whose filter restarts
 # from the lift of the measured history (d̂ = 0) once the reference ramp ends (restart_on_hold of
 # softkoop.kinematic_offset_free.KinematicOffsetFreeMPC): the ramp's transient leaves in d̂.
+# "kinematic_path_qramp_direct_target_integral": that restart with the integrator on the target's
+# predicted error q_ref − q_s instead of the measured one (integrator_error="target"): a
+# disturbance step's transient is left to d̂, not integrated.
 # "kinematic_bilinear": kinematic_sensor_noise on a bilinear model over q
 # (softkoop.bilinear_offset_free, :func:`bilinear_controller`); "kinematic_bilinear_current":
 # the same with the inputs multiplying the current coordinates only (bilinear_terms="current").
@@ -101,6 +104,7 @@ CONTROLLERS = (
     "kinematic_path_qramp_direct_antiwindup",
     "kinematic_path_qramp_direct_lsq",
     "kinematic_path_qramp_direct_restart",
+    "kinematic_path_qramp_direct_target_integral",
 )
 
 PATH_RIDGE = 1e-6  # the local model's ridge: a few short windows for many lifted states
@@ -117,6 +121,7 @@ _DIRECT_PATH_OPTIONS = (
     "kinematic_path_qramp_direct_antiwindup",
     "kinematic_path_qramp_direct_lsq",
     "kinematic_path_qramp_direct_restart",
+    "kinematic_path_qramp_direct_target_integral",
 )
 _NOISE_LEARNING_DIRECT_OPTIONS = _DIRECT_PATH_OPTIONS[1:]
 PATH_OPTIONS = (
@@ -136,6 +141,9 @@ _DIRECT_PATH_EXTRAS = {
     "kinematic_path_qramp_direct_antiwindup": dict(anti_windup="directional"),
     "kinematic_path_qramp_direct_lsq": dict(anti_windup="directional", projection="target"),
     "kinematic_path_qramp_direct_restart": dict(restart_on_hold=True),
+    "kinematic_path_qramp_direct_target_integral": dict(
+        restart_on_hold=True, integrator_error="target"
+    ),
 }
 
 
