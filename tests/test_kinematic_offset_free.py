@@ -425,3 +425,45 @@ def test_restart_on_hold_restarts_the_filter_from_the_lifted_history(arm, fitted
     assert restart.restarts == 0 and restart._history == []
     with pytest.raises(ValueError, match="restart_on_hold"):
         KinematicOffsetFreeMPC(est.model_, restart_on_hold="yes", **MPC)
+
+
+def _input_bias_run(arm, ctrl, target, n_steps=400, k_step=200, bias=0.05):
+    """Largest point distance [m] per sample holding ``target`` from rest, +``bias`` on every
+    input from sample ``k_step``."""
+    sim = arm.simulator()
+    sim.reset()
+    y, err = np.asarray(sim.y), []
+    for k in range(n_steps):
+        u = ctrl.control(y, target)
+        y = np.asarray(sim.step_sample(u + (bias if k >= k_step else 0.0)))
+        err.append(np.linalg.norm((y - target).reshape(-1, 3), axis=1).max())
+    return np.array(err)
+
+
+def test_target_error_integrator_leaves_the_step_transient_to_the_disturbance_estimate(
+    arm, fitted, held_offset
+):
+    """integrator_error="target" integrates q_ref − q_s of the last target, not the measured
+    error: after an input-bias step the shape comes back faster (the transient is not
+    integrated and unwound), and it is still offset-free."""
+    est, _ = fitted
+    target, opts, _ = held_offset
+    errs = {}
+    for mode in ("measured", "target"):
+        ctrl = KinematicOffsetFreeMPC(est.model_, integral_gain=0.05, integrator_error=mode, **opts)
+        errs[mode] = _input_bias_run(arm, ctrl, target)
+    after = slice(230, 350)  # 0.3–1.5 s after the step
+    assert errs["target"][after].mean() < 0.5 * errs["measured"][after].mean()
+    assert errs["target"][-1] < 3e-3  # the bias is removed
+    # the update: gain · P (q_ref − q_s) of the last target, nothing before the first target
+    ctrl = KinematicOffsetFreeMPC(est.model_, integral_gain=0.05, integrator_error="target", **opts)
+    y = np.asarray(arm.simulator().y)
+    q_ref = ctrl.chains.encode(target)
+    ctrl.control(y, target)
+    assert not ctrl.correction.any()  # the first call has no target to integrate yet
+    q_s = ctrl.last_target.y
+    ctrl.control(y, target)
+    expected = np.clip(0.05 * ctrl.projection @ (q_ref - q_s), -0.5, 0.5)
+    np.testing.assert_allclose(ctrl.correction, expected, atol=1e-12)
+    with pytest.raises(ValueError, match="integrator_error"):
+        KinematicOffsetFreeMPC(est.model_, integral_gain=0.05, integrator_error="plant", **MPC)
