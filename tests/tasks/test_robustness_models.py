@@ -158,6 +158,29 @@ def test_the_direct_noise_variants_change_only_their_own_part(small_arm_fit, opt
     assert (kin._W is not None) == option.endswith("_lsq") and kin0._W is None
 
 
+@pytest.mark.parametrize(
+    "option", ["kinematic_path_qramp_direct_restart", "kinematic_path_qramp_direct_target_integral"]
+)
+def test_the_restart_options_add_the_restart_and_their_integrator_error(small_arm_fit, option):
+    from softkoop.tasks.robustness_models import PATH_IDENTIFICATION_OF, path_controller
+
+    arm, data, fit = small_arm_fit
+    Y = data[0]
+    ref, via = Y[1][-1], Y[1][40]
+    assert PATH_IDENTIFICATION_OF[option] == "kinematic_path_qramp"  # the same rounds
+    kin = path_controller(fit, data, rod_model=arm, reference=ref, via=via, option=option)
+    kin0 = path_controller(
+        fit, data, rod_model=arm, reference=ref, via=via, option="kinematic_path_qramp_direct_noise"
+    ).controller
+    assert kin.via is None and kin.ramp == "kinematic"
+    kin = kin.controller
+    assert kin.noise_model == "positions" and kin.integral_gain == kin0.integral_gain
+    assert kin.restart_on_hold and not kin0.restart_on_hold
+    assert kin0.integrator_error == "measured"
+    assert kin.integrator_error == ("target" if option.endswith("_target_integral") else "measured")
+    assert kin.anti_windup is False and kin._W is None
+
+
 def test_path_local_data_warns_when_it_falls_back_to_the_open_loop_data(monkeypatch):
     import softkoop.path_identification as pid
     from softkoop.tasks.robustness_models import path_local_data
