@@ -317,7 +317,10 @@ def make_controller(
     the directional conditional integration (``anti_windup="directional"`` of
     :class:`softkoop.kinematic_offset_free.KinematicOffsetFreeMPC`);
     "kinematic_path_qramp_direct_lsq": that option projecting its integrator in the target's
-    weights (``projection="target"``). ``model``: a fitted
+    weights (``projection="target"``); "kinematic_path_qramp_direct_restart": the direct path
+    option whose filter restarts from the lifted history once the reference is held
+    (``restart_on_hold``); "kinematic_path_qramp_direct_target_integral": that restart with the
+    integrator on the target's predicted error (``integrator_error="target"``). ``model``: a fitted
     KinematicModel the kinematic options use instead of fitting one on ``data`` (``data`` then
     gives the filter's residuals)."""
     import warnings
