@@ -125,15 +125,9 @@ def test_the_direct_path_option_ramps_from_rest_along_q_without_the_via_hold(sma
     assert noisy.controller.noise_model == "positions" and noisy.controller.noise.order == 3
 
 
-@pytest.mark.parametrize(
-    "option",
-    [
-        "kinematic_path_qramp_direct_step",
-        "kinematic_path_qramp_direct_antiwindup",
-        "kinematic_path_qramp_direct_lsq",
-    ],
-)
-def test_the_direct_noise_variants_change_only_their_own_part(small_arm_fit, option):
+def _direct_variant(small_arm_fit, option):
+    """The task controllers (KinematicOffsetFreeMPC) of the direct path ``option`` and of
+    kinematic_path_qramp_direct_noise, after checking what every direct variant shares."""
     from softkoop.tasks.robustness_models import PATH_IDENTIFICATION_OF, path_controller
 
     arm, data, fit = small_arm_fit
@@ -148,6 +142,19 @@ def test_the_direct_noise_variants_change_only_their_own_part(small_arm_fit, opt
     assert ctrl.via is None and ctrl.ramp == "kinematic"
     assert kin.noise_model == "positions" and kin.noise.order == 3
     assert kin.integral_gain == kin0.integral_gain and kin.hold_samples == kin0.hold_samples
+    return kin, kin0
+
+
+@pytest.mark.parametrize(
+    "option",
+    [
+        "kinematic_path_qramp_direct_step",
+        "kinematic_path_qramp_direct_antiwindup",
+        "kinematic_path_qramp_direct_lsq",
+    ],
+)
+def test_the_direct_noise_variants_change_only_their_own_part(small_arm_fit, option):
+    kin, kin0 = _direct_variant(small_arm_fit, option)
     step = kin.inner.estimator.step_detector
     assert kin0.inner.estimator.step_detector is None and kin0.anti_windup is False
     if option.endswith("_step"):
@@ -162,19 +169,7 @@ def test_the_direct_noise_variants_change_only_their_own_part(small_arm_fit, opt
     "option", ["kinematic_path_qramp_direct_restart", "kinematic_path_qramp_direct_target_integral"]
 )
 def test_the_restart_options_add_the_restart_and_their_integrator_error(small_arm_fit, option):
-    from softkoop.tasks.robustness_models import PATH_IDENTIFICATION_OF, path_controller
-
-    arm, data, fit = small_arm_fit
-    Y = data[0]
-    ref, via = Y[1][-1], Y[1][40]
-    assert PATH_IDENTIFICATION_OF[option] == "kinematic_path_qramp"  # the same rounds
-    kin = path_controller(fit, data, rod_model=arm, reference=ref, via=via, option=option)
-    kin0 = path_controller(
-        fit, data, rod_model=arm, reference=ref, via=via, option="kinematic_path_qramp_direct_noise"
-    ).controller
-    assert kin.via is None and kin.ramp == "kinematic"
-    kin = kin.controller
-    assert kin.noise_model == "positions" and kin.integral_gain == kin0.integral_gain
+    kin, kin0 = _direct_variant(small_arm_fit, option)
     assert kin.restart_on_hold and not kin0.restart_on_hold
     assert kin0.integrator_error == "measured"
     assert kin.integrator_error == ("target" if option.endswith("_target_integral") else "measured")
