@@ -63,6 +63,29 @@ of each position channel, and maps it through the encoding: V = V_residuals + J_
 (J_κ = ∂κ/∂y at the measured shape), a full covariance, since κ turns the independent noise
 of neighbouring points into correlated noise of the segment angles.
 
+A ramped reference leaves the filter's split between the lifted state and the output
+disturbance far from the held shape's: while the arm moves, the model's transient error goes into
+d̂ and into the model's slowest modes, and with the output disturbance on every coordinate the
+filter sheds that split no faster than those modes (as W_d grows its slowest error mode tends to
+the model's own slowest mode). The target follows the stale d̂ and the integrator integrates the
+error it causes, then unwinds it: a slow loop oscillation. ``restart_on_hold`` restarts the
+filter on the first sample the reference is held, from the lift of the last measured outputs
+and inputs with d̂ = 0 (:meth:`softkoop.estimation.KalmanFilter.reset_from_history`, as at the
+start of a run): the lift of measured history is the state the model's own dynamics give, so
+what d̂ learns afterwards is the held shape's offset, not the ramp's transient.
+
+The measured error ``q_ref − q`` also carries every transient the loop removes by itself: the
+arm's response to a disturbance step, which d̂ follows within a fraction of a second. The
+integrator integrates that transient too and needs about 1/gain samples to unwind it, so after
+a step the shape comes back at the integrator's pace, not the filter's.
+``integrator_error="target"`` integrates the last target's predicted error instead,
+``c ← c + gain · P (q_ref − q_s)`` with ``q_s = C z_s + d̂`` the steady output of the target
+calculator for ``q_ref + c``: a function of d̂ and c only, with no plant transient in it. At a
+steady state of the loop the filter's output equals the measurement, ``q = C ẑ + d̂ = q_s``, so
+the fixed point ``P (q_ref − q) = 0`` is the same; the integrator then only moves the target
+where its least squares (its metric, its bounds) leaves ``q_ref`` unmet, and d̂ carries the
+model's error, including the gain error, as the output disturbance of offset-free MPC does.
+
 ``steady_gain_learning`` replaces the integrator by a target input that does not come from the
 model's steady-state map at all (:class:`softkoop.steady_gain_learning.SteadyGainLearner`): once
 the reference is held, a Newton integrator on the measured error in q, through a steady-state
@@ -143,6 +166,13 @@ class KinematicOffsetFreeMPC:
         Order of the finite differences the noise is estimated from
         (:class:`~softkoop.noise_estimation.DifferenceNoiseEstimator`): 2, or 3 to keep more
         of the motion out of σ̂ (a moving reference).
+    integrator_error : {"measured", "target"}
+        The error the integrator integrates (module docstring): the measured one,
+        ``q_ref − q``, or the last target's predicted one, ``q_ref − q_s`` (q_s = C z_s + d̂,
+        the steady state the loop is heading for under the current d̂). Default "measured".
+    restart_on_hold : bool
+        Restart the filter from the lift of the measured history, d̂ = 0, on the first sample
+        the reference is held (module docstring). Default off. ``restarts`` counts them.
     **mpc
         Keyword arguments of :class:`~softkoop.offset_free.OffsetFreeMPC` (horizon, R,
         R_delta, u_min, u_max, du_max, disturbance, ...).
@@ -174,6 +204,8 @@ class KinematicOffsetFreeMPC:
         steady_gain_learning=None,
         noise_model: str = "coordinates",
         noise_order: int = 2,
+        restart_on_hold: bool = False,
+        integrator_error: str = "measured",
         **mpc,
     ):
         from softkoop._validation import positive_float
@@ -242,6 +274,11 @@ class KinematicOffsetFreeMPC:
                 f"anti_windup: expected False, True or 'directional', got {anti_windup!r}"
             )
         self.anti_windup = anti_windup
+        if integrator_error not in ("measured", "target"):
+            raise ValueError(
+                f"integrator_error: expected 'measured' or 'target', got {integrator_error!r}"
+            )
+        self.integrator_error = integrator_error
         if int(hold_samples) != hold_samples or hold_samples < 0:
             raise ValueError(f"hold_samples: expected an integer >= 0, got {hold_samples!r}")
         self.hold_samples, self._held = int(hold_samples), 0
@@ -278,6 +315,11 @@ class KinematicOffsetFreeMPC:
         self.learner = None
         if steady_gain_learning is not None and steady_gain_learning is not False:
             self.learner = self._make_learner(steady_gain_learning)
+        if restart_on_hold not in (False, True):
+            raise ValueError(f"restart_on_hold: expected True or False, got {restart_on_hold!r}")
+        self.restart_on_hold = restart_on_hold
+        self.restarts = 0  # how often the estimate was restarted from the lifted history
+        self._history: list = []  # (q_j, u_{j-1}) of the last samples, for the restart
 
     def _make_learner(self, options):
         """The SteadyGainLearner on the inner model's scales, weights and input bounds."""
@@ -415,6 +457,10 @@ class KinematicOffsetFreeMPC:
         """One update of the correction c (module docstring: conditional, scheduled)."""
         gain, P = self.integral_gain, self.projection
         last = self.inner.last_target
+        if self.integrator_error == "target":
+            if last is None:
+                return  # no target yet: nothing predicted to correct
+            q = last.y  # the loop's predicted steady state under d̂ (module docstring)
         if last is not None:
             if self.anti_windup:
                 m = self.n_inputs
@@ -432,6 +478,19 @@ class KinematicOffsetFreeMPC:
         self.correction = np.clip(
             self.correction + gain * (P @ (q_ref - q)), -self.max_correction, self.max_correction
         )
+
+    def _restart_step(self, q) -> None:
+        """Keep the history the lift needs; on the first held sample, restart the filter from
+        the lift of the measured history with d̂ = 0 (module docstring)."""
+        d = int(getattr(self.model.inner, "n_delays", 0))
+        h = self._history
+        if self._held == 1 and len(h) > d:
+            ys = np.array([qj for qj, _ in h[len(h) - d - 1 :]])
+            us = np.array([uj for _, uj in h[len(h) - d :]]).reshape(d, self.n_inputs)
+            self.inner.estimator.reset_from_history(ys, us)
+            self.restarts += 1
+        h.append((q.copy(), self.inner.u_prev))
+        del h[: max(0, len(h) - d - 1)]
 
     def set_model(self, linear_model, *, filter_gain: str = "dare") -> float:
         """Replace the inner linear model over q between samples (online adaptation, e.g.
@@ -472,6 +531,7 @@ class KinematicOffsetFreeMPC:
         self._encode_s = []
         self.correction = np.zeros(self.chains.n_coordinates)
         self._ref, self._held = None, 0
+        self._history, self.restarts = [], 0
         if self.noise is not None:
             self.noise.reset()
             self._samples = 0
@@ -507,6 +567,8 @@ class KinematicOffsetFreeMPC:
             q_ref = q_ref + self.correction
         if self.learner is not None:
             self._learnt_target(q, q_ref)
+        if self.restart_on_hold:
+            self._restart_step(q)
         u = self.inner.control(q, q_ref)
         # the whole call: the encoding, the integrator and the inner controller
         self.inner.timings["total"][-1] = time.perf_counter() - t0
