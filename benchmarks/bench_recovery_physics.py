@@ -13,7 +13,11 @@ For each task (C, S, U) and seed it prints one JSON line with
   which bounds how fast any integrator through the model's gain can be;
 * with ``--mismatch``, the planar statics of the mismatched plant fitted to the reference's
   tracking points with |u| ≤ 1: the floor any planar shape of that plant meets under
-  ``mismatch`` (the nominal plant's fit, exact, is printed as the check);
+  ``mismatch`` (the nominal plant's fit, exact, is printed as the check); with
+  ``--mismatch-steps``, that fit's inputs and u* (and any ``--loop-inputs``) held 8 s on the
+  mismatched plant, then bounded least squares of the position error through that plant's own
+  gain (Gauss-Newton steps, each held 8 s) from the best of them: the floor in the suite's
+  figures (worst RMSE over the last 0.5 s, largest point distance);
 * with ``--bias-floor``, how close the plant gets to the reference under ``input_bias`` (+b on
   every input) with controller inputs |u| ≤ 1, i.e. plant inputs in [−1 + b, 1 + b]: the bias
   cancelled where the bound allows (u* − b clipped), then plant inputs redistributed by bounded
@@ -30,6 +34,7 @@ import argparse
 import json
 import sys
 import warnings
+from pathlib import Path
 
 import numpy as np
 
@@ -81,7 +86,8 @@ def plant_gain(model, chains, u_star, h: float, dt: float, threads: int) -> np.n
 
 def mismatch_floor(model, task: str, reference, seed: int) -> dict:
     """The mismatched plant's planar statics fitted to the reference's tracking points with
-    |u| ≤ 1 (the nominal plant's fit is exact: the reference is its own statics)."""
+    |u| ≤ 1 (the nominal plant's fit is exact: the reference is its own statics); the
+    mismatched fit's inputs under ``mismatch_planar_inputs``."""
     from softkoop import shapes
     from softkoop.tasks.planar_tip import planar_letter_bend
     from softkoop.tasks.robustness_scenarios import plant_model
@@ -102,6 +108,58 @@ def mismatch_floor(model, task: str, reference, seed: int) -> dict:
         err = np.linalg.norm(np.asarray(fit.nodes)[nodes[1:]] - target[nodes[1:]], axis=1)
         out[f"{name}_planar_fit_rmse_m"] = float(fit.residual_rmse_m)
         out[f"{name}_planar_fit_maxdist_m"] = float(err.max())
+    out["mismatch_planar_inputs"] = bend.inputs(fit.values)
+    return out
+
+
+def mismatch_hold_floor(
+    chains, u_start: dict, reference, dt: float, threads: int, h: float, steps: int
+) -> dict:
+    """The ``mismatch`` floor in the suite's figures: each of ``u_start`` ({name: (m,)
+    inputs}) held 8 s on the mismatched plant (worst RMSE over the last 0.5 s, largest point
+    distance), then, from the best of them, ``steps`` Gauss-Newton steps of bounded least
+    squares (|u| ≤ 1) of the position error through the mismatched plant's own gain at the
+    start (central differences ±``h``)."""
+    from softkoop.tasks.robustness_scenarios import plant_model
+
+    plant = plant_model("arm", mismatch=True)
+    out, best = {}, None
+    for name, u in u_start.items():
+        held = hold_error(plant, np.clip(u, -1.0, 1.0), reference, dt, threads)
+        out[f"{name}_worst_rmse_m"], out[f"{name}_maxdist_m"] = (
+            held["worst_rmse_m"],
+            held["maxdist_m"],
+        )
+        if best is None or held["worst_rmse_m"] < best[1]["worst_rmse_m"]:
+            best = (np.clip(u, -1.0, 1.0), held, name)
+    u, held, out["redistributed_from"] = best
+    if steps:
+        Gp = plant_gain(plant, chains, u, h, dt, threads)
+        out.update(
+            redistribute(plant, chains, u, held["y"], reference, Gp, -1.0, 1.0, steps, dt, threads)
+        )
+    return out
+
+
+def redistribute(model, chains, u, y, reference, Gp, lo, hi, steps: int, dt: float, threads: int):
+    """``steps`` Gauss-Newton steps from the plant input ``u`` (m,) whose held shape is ``y``
+    (p,): bounded least squares (``lo`` ≤ u ≤ ``hi``) of the position error to ``reference``
+    through the plant's gain ``Gp`` (∂q/∂u, (n_q, m)), each result held 8 s on ``model``."""
+    from scipy.optimize import lsq_linear
+
+    _, J = chains.decode(chains.encode(reference), jacobian=True)  # ∂y/∂q at the reference
+    JG = J @ Gp  # position change per plant input
+    out = {}
+    for it in range(1, steps + 1):
+        e = np.asarray(reference) - y
+        sol = lsq_linear(JG, e, bounds=(lo - u, hi - u))
+        u = np.clip(u + sol.x, lo, hi)
+        held = hold_error(model, u, reference, dt, threads)
+        out[f"redistributed{it}_worst_rmse_m"] = held["worst_rmse_m"]
+        out[f"redistributed{it}_maxdist_m"] = held["maxdist_m"]
+        y = held["y"]
+    out["redistributed_inputs_on_bound"] = int(((u <= lo + 1e-9) | (u >= hi - 1e-9)).sum())
+    out["redistributed_inputs"] = np.round(u, 4).tolist()
     return out
 
 
@@ -133,8 +191,6 @@ def bias_floor(
     """The ``input_bias`` floor of a task (module docstring): plant inputs in
     [−1 + bias, 1 + bias] that meet ``reference`` as closely as the plant's gain ``Gp``
     (∂q/∂u at u*, (n_q, m)) finds them."""
-    from scipy.optimize import lsq_linear
-
     lo, hi = -1.0 + bias, 1.0 + bias
     out = {
         "bias": bias,
@@ -146,19 +202,21 @@ def bias_floor(
         cancel["worst_rmse_m"],
         cancel["maxdist_m"],
     )
-    _, J = chains.decode(chains.encode(reference), jacobian=True)  # ∂y/∂q at the reference
-    JG = J @ Gp  # position change per plant input
-    u, y = np.clip(u_star, lo, hi), cancel["y"]
-    for it in range(1, steps + 1):
-        # Gauss-Newton: the position error at the held shape, through the gain at u*
-        e = np.asarray(reference) - y
-        sol = lsq_linear(JG, e, bounds=(lo - u, hi - u))
-        u = np.clip(u + sol.x, lo, hi)
-        held = hold_error(model, u, reference, dt, threads)
-        out[f"redistributed{it}_worst_rmse_m"] = held["worst_rmse_m"]
-        out[f"redistributed{it}_maxdist_m"] = held["maxdist_m"]
-        y = held["y"]
-    out["redistributed_inputs_on_bound"] = int(((u <= lo + 1e-9) | (u >= hi - 1e-9)).sum())
+    out.update(
+        redistribute(
+            model,
+            chains,
+            np.clip(u_star, lo, hi),
+            cancel["y"],
+            reference,
+            Gp,
+            lo,
+            hi,
+            steps,
+            dt,
+            threads,
+        )
+    )
     return out
 
 
@@ -177,6 +235,20 @@ def main(argv=None) -> int:
         help="also the input_bias floor for a bias B on every input (the suite's: 0.05)",
     )
     ap.add_argument("--bias-steps", type=int, default=2, help="Gauss-Newton steps of the floor")
+    ap.add_argument(
+        "--mismatch-steps",
+        type=int,
+        default=0,
+        help="with --mismatch: the fit's and u*'s inputs held on the mismatched plant, then "
+        "this many Gauss-Newton steps through that plant's gain",
+    )
+    ap.add_argument(
+        "--loop-inputs",
+        type=Path,
+        default=None,
+        help="with --mismatch-steps: JSON {task: {name: inputs}} of further inputs to hold "
+        "(e.g. a closed loop's final inputs)",
+    )
     ap.add_argument("--skip-steps", action="store_true", help="skip the open-loop steps")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--record", action="store_true", help=_record.HELP)
@@ -221,7 +293,17 @@ def main(argv=None) -> int:
                 u_star_on_bound=int((np.abs(u_star) >= 1.0 - 1e-9).sum()),
             )
             if args.mismatch:
-                rec.update(mismatch_floor(model, task, r, seed))
+                floor = mismatch_floor(model, task, r, seed)
+                planar = floor.pop("mismatch_planar_inputs")
+                rec.update(floor)
+                if args.mismatch_steps or args.loop_inputs:
+                    starts = {"u_star": u_star, "planar_fit": planar}
+                    if args.loop_inputs is not None:
+                        loops = json.loads(args.loop_inputs.read_text()).get(task, {})
+                        starts.update({k: np.asarray(v, dtype=float) for k, v in loops.items()})
+                    rec["mismatch_hold"] = mismatch_hold_floor(
+                        ctrl.chains, starts, r, dt, args.threads, args.h, args.mismatch_steps
+                    )
             if args.bias_floor is not None:
                 rec["bias_floor"] = bias_floor(
                     model,

@@ -418,8 +418,10 @@ class KinematicOffsetFreeMPC:
         if last is not None:
             if self.anti_windup:
                 m = self.n_inputs
-                lo = np.full(m, -np.inf) if self.inner.u_min is None else self.inner.u_min
-                hi = np.full(m, np.inf) if self.inner.u_max is None else self.inner.u_max
+                # the target's box: the MPC's bounds, or a tighter one (softkoop.target_support)
+                box = self.inner if self.inner.target is None else self.inner.target
+                lo = np.full(m, -np.inf) if box.u_min is None else box.u_min
+                hi = np.full(m, np.inf) if box.u_max is None else box.u_max
                 tol = 1e-6 * np.where(np.isfinite(hi - lo), np.abs(hi - lo), 1.0)
                 low, high = last.u <= lo + tol, last.u >= hi - tol
                 free = ~(low | high)

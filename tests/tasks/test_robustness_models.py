@@ -131,6 +131,7 @@ def test_the_direct_path_option_ramps_from_rest_along_q_without_the_via_hold(sma
         "kinematic_path_qramp_direct_step",
         "kinematic_path_qramp_direct_antiwindup",
         "kinematic_path_qramp_direct_lsq",
+        "kinematic_path_qramp_direct_support",
     ],
 )
 def test_the_direct_noise_variants_change_only_their_own_part(small_arm_fit, option):
@@ -154,8 +155,23 @@ def test_the_direct_noise_variants_change_only_their_own_part(small_arm_fit, opt
         assert step is not None and kin.anti_windup is False
     else:
         assert step is None and kin.anti_windup == "directional"
-    # only the _lsq option projects its integrator in the target's weights
-    assert (kin._W is not None) == option.endswith("_lsq") and kin0._W is None
+    # the _lsq and _support options project their integrator in the target's weights
+    weighted = option.endswith(("_lsq", "_support"))
+    assert (kin._W is not None) == weighted and kin0._W is None
+    # only the _support option's target keeps its inputs in the data's box (and the rest input)
+    lo, hi = kin.inner.target.u_min, kin.inner.target.u_max
+    np.testing.assert_array_equal(kin.inner.u_min, -1.0)  # the MPC's own bounds are kept
+    np.testing.assert_array_equal(kin0.inner.target.u_min, -1.0)
+    if option.endswith("_support"):
+        from softkoop.tasks.robustness_models import TARGET_SUPPORT_MARGIN
+
+        U = np.vstack([*data[1], np.zeros((1, arm.n_inputs))])
+        np.testing.assert_allclose(lo, np.clip(U.min(0) - TARGET_SUPPORT_MARGIN, -1.0, 1.0))
+        np.testing.assert_allclose(hi, np.clip(U.max(0) + TARGET_SUPPORT_MARGIN, -1.0, 1.0))
+        assert (hi - lo < 2.0).any()  # a box tighter than the bounds
+    else:
+        np.testing.assert_array_equal(lo, -1.0)
+        np.testing.assert_array_equal(hi, 1.0)
 
 
 def test_path_local_data_warns_when_it_falls_back_to_the_open_loop_data(monkeypatch):

@@ -68,6 +68,9 @@ __all__ = [
 # "kinematic_path_qramp_direct_lsq": that directional integrator projecting in the target's
 # weights (projection="target"), whose fixed point with inputs held on a bound is the bounded
 # least squares of the weighted error.
+# "kinematic_path_qramp_direct_support": that controller whose target keeps its inputs inside
+# the box of the path data's inputs and the rest input, widened by TARGET_SUPPORT_MARGIN
+# (softkoop.target_support): the local model's gain is only known where its windows went.
 # "kinematic_bilinear": kinematic_sensor_noise on a bilinear model over q
 # (softkoop.bilinear_offset_free, :func:`bilinear_controller`); "kinematic_bilinear_current":
 # the same with the inputs multiplying the current coordinates only (bilinear_terms="current").
@@ -97,6 +100,7 @@ CONTROLLERS = (
     "kinematic_path_qramp_direct_step",
     "kinematic_path_qramp_direct_antiwindup",
     "kinematic_path_qramp_direct_lsq",
+    "kinematic_path_qramp_direct_support",
 )
 
 PATH_RIDGE = 1e-6  # the local model's ridge: a few short windows for many lifted states
@@ -112,6 +116,7 @@ _DIRECT_PATH_OPTIONS = (
     "kinematic_path_qramp_direct_step",
     "kinematic_path_qramp_direct_antiwindup",
     "kinematic_path_qramp_direct_lsq",
+    "kinematic_path_qramp_direct_support",
 )
 _NOISE_LEARNING_DIRECT_OPTIONS = _DIRECT_PATH_OPTIONS[1:]
 PATH_OPTIONS = (
@@ -130,7 +135,12 @@ _DIRECT_PATH_EXTRAS = {
     "kinematic_path_qramp_direct_step": dict(step_detection=STEP_DETECTION),
     "kinematic_path_qramp_direct_antiwindup": dict(anti_windup="directional"),
     "kinematic_path_qramp_direct_lsq": dict(anti_windup="directional", projection="target"),
+    "kinematic_path_qramp_direct_support": dict(anti_windup="directional", projection="target"),
 }
+# "kinematic_path_qramp_direct_support": the widening of the data's input box on each side
+# (input units; the inputs span [-1, 1])
+TARGET_SUPPORT_MARGIN = 0.1
+_TARGET_SUPPORT_MARGINS = {"kinematic_path_qramp_direct_support": TARGET_SUPPORT_MARGIN}
 
 
 @dataclass(frozen=True)
@@ -303,7 +313,9 @@ def make_controller(
     the directional conditional integration (``anti_windup="directional"`` of
     :class:`softkoop.kinematic_offset_free.KinematicOffsetFreeMPC`);
     "kinematic_path_qramp_direct_lsq": that option projecting its integrator in the target's
-    weights (``projection="target"``). ``model``: a fitted
+    weights (``projection="target"``); "kinematic_path_qramp_direct_support": the lsq option
+    whose target's inputs stay in the path data's input box (``TARGET_SUPPORT_MARGIN``,
+    :mod:`softkoop.target_support`). ``model``: a fitted
     KinematicModel the kinematic options use instead of fitting one on ``data`` (``data`` then
     gives the filter's residuals)."""
     import warnings
@@ -346,7 +358,7 @@ def make_controller(
         metric = option != "kinematic"
         if metric and reference is None:
             raise ValueError(f"reference: the {option} option weighs at the reference")
-        return model_only_controller(
+        ctrl = model_only_controller(
             rod_model,
             *data,
             reference=reference if metric else None,
@@ -377,6 +389,19 @@ def make_controller(
             ),
             model=model,
         )
+        if option in _TARGET_SUPPORT_MARGINS:
+            from softkoop.target_support import data_input_box, restrict_target_inputs
+
+            inner = ctrl.inner
+            box = data_input_box(
+                data[1],
+                _TARGET_SUPPORT_MARGINS[option],
+                inner.target.u_min,
+                inner.target.u_max,
+                include=np.zeros(inner.n_inputs),  # the ramp from rest starts at u = 0
+            )
+            restrict_target_inputs(inner, *box)
+        return ctrl
     lm = getattr(fit, "model_", fit)  # a fitted estimator or its LinearModel
     moving = moving_outputs(data[0])  # the clamped points cannot move
     disturbance = "input" if option in ("input_bias_model", "local_data_input") else "output"
