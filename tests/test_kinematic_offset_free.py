@@ -388,3 +388,31 @@ def test_target_weighted_projection_converges_to_the_bounded_least_squares(arm, 
     assert cost(u_o) > 2 * cost(best.x)
     with pytest.raises(ValueError, match="projection"):
         KinematicOffsetFreeMPC(est.model_, projection="metric", **MPC)
+
+
+def test_metric_weights_in_metres_count_every_point_and_axis_alike(fitted):
+    est, data = fitted
+    km = est.model_
+    ref = data[0][4][-1]
+    W_s = KinematicOffsetFreeMPC.metric_weights(km, ref)
+    W_m = KinematicOffsetFreeMPC.metric_weights(km, ref, units="metres")
+    # finite differences of the positions in metres with respect to the scaled coordinates
+    q0 = km.chains.encode(ref)
+    hq = km.q_scaler.half_range
+    n = q0.size
+    J = np.empty((ref.size, n))
+    for i in range(n):
+        dq = np.zeros(n)
+        dq[i] = 1e-6 * hq[i]
+        J[:, i] = (km.chains.decode(q0 + dq) - km.chains.decode(q0 - dq)) / 2e-6
+    G = J.T @ J
+    c = np.trace(W_s) / np.trace(G)  # the scaled metric's overall size
+    np.testing.assert_allclose(W_m, c * G, rtol=1e-6, atol=1e-8 * np.abs(W_m).max())
+    np.testing.assert_allclose(np.trace(W_m), np.trace(W_s), rtol=1e-12)
+    assert not np.allclose(W_m, W_s, rtol=1e-2)  # the y scaler's half ranges differ per channel
+    kin = KinematicOffsetFreeMPC(km, Q="metric", metric_reference=ref, metric_units="metres", **MPC)
+    np.testing.assert_allclose(kin.inner._base.Q, W_m, rtol=1e-12, atol=1e-14)
+    with pytest.raises(ValueError, match="units"):
+        KinematicOffsetFreeMPC.metric_weights(km, ref, units="mm")
+    with pytest.raises(ValueError, match="units"):
+        KinematicOffsetFreeMPC(km, Q="metric", metric_reference=ref, metric_units="m", **MPC)

@@ -102,9 +102,9 @@ class KinematicOffsetFreeMPC:
     metric_reference : (p,) array, optional
         The positions [m] where the metric weights are evaluated (the task's reference);
         needed with ``Q="metric"``.
-    metric_points, metric_regularisation :
-        Per-point weights and the regularisation of the metric weights
-        (:meth:`metric_weights`).
+    metric_points, metric_regularisation, metric_units :
+        Per-point weights, the regularisation and the units ("scaled" or "metres") of the
+        metric weights (:meth:`metric_weights`).
     estimator : dict, optional
         Further keyword arguments of :class:`~softkoop.estimation.KalmanFilter` (W_d, ...).
     integral_gain : float, optional
@@ -163,6 +163,7 @@ class KinematicOffsetFreeMPC:
         metric_reference=None,
         metric_points=None,
         metric_regularisation: float = 0.0,
+        metric_units: str = "scaled",
         estimator=None,
         integral_gain: float | None = None,
         max_correction: float = 0.5,
@@ -205,7 +206,9 @@ class KinematicOffsetFreeMPC:
                 raise ValueError(f"Q: expected weights or 'metric', got {Q!r}")
             if metric_reference is None:
                 raise ValueError("metric_reference: Q='metric' needs the positions to weigh at")
-            Q = self.metric_weights(model, metric_reference, metric_points, metric_regularisation)
+            Q = self.metric_weights(
+                model, metric_reference, metric_points, metric_regularisation, metric_units
+            )
         if self.bilinear:
             from softkoop.bilinear_offset_free import BilinearOffsetFreeMPC
 
@@ -356,7 +359,7 @@ class KinematicOffsetFreeMPC:
 
     @staticmethod
     def metric_weights(
-        model, reference, point_weights=None, regularisation: float = 0.0
+        model, reference, point_weights=None, regularisation: float = 0.0, units: str = "scaled"
     ) -> np.ndarray:
         """(n_q, n_q) weights on scaled q: the scaled position error's Gauss-Newton matrix at
         ``reference`` (p,) [m], ``S Jᵀ D_y⁻¹ W_p D_y⁻¹ J S + λ I``.
@@ -364,12 +367,19 @@ class KinematicOffsetFreeMPC:
         ``point_weights`` (n_points,): the weight of each tracking point's error (default 1;
         e.g. only the tip for a set-point task), ``regularisation`` λ ≥ 0: unit weight on the
         scaled coordinates, which keeps the coordinates no point weight sees near the
-        reference's.
+        reference's. ``units="metres"`` weighs the position error in metres instead,
+        ``c · S Jᵀ W_p J S + λ I`` with c the ratio of the two matrices' traces (the overall
+        size against R unchanged): every point and axis counts alike, as the task's RMSE
+        does, where the y scaler's half ranges would weigh a point near the clamped base (or
+        a barely moving axis) far above the tip. It decides the compromise whenever the
+        reference is out of reach.
         """
+        if units not in ("scaled", "metres"):
+            raise ValueError(f"units: expected 'scaled' or 'metres', got {units!r}")
         chains = model.chains
         q_ref = chains.encode(as_array(reference, "metric_reference", shape=(chains.n_outputs,)))
         _, J = chains.decode(q_ref, jacobian=True)
-        JS = (J * model.q_scaler.half_range[None, :]) / model.y_scaler.half_range[:, None]
+        JS = J * model.q_scaler.half_range[None, :]
         if point_weights is not None:
             w = as_array(point_weights, "point_weights", shape=(chains.n_points,))
             if np.any(w < 0):
@@ -378,7 +388,12 @@ class KinematicOffsetFreeMPC:
         lam = float(regularisation)
         if not lam >= 0:
             raise ValueError(f"regularisation: expected a number >= 0, got {regularisation!r}")
-        W = JS.T @ JS + lam * np.eye(JS.shape[1])
+        JSs = JS / model.y_scaler.half_range[:, None]
+        W = JSs.T @ JSs
+        if units == "metres":
+            Wm = JS.T @ JS
+            W = Wm * (np.trace(W) / np.trace(Wm))
+        W = W + lam * np.eye(JS.shape[1])
         return 0.5 * (W + W.T)
 
     def _projection(self, free) -> np.ndarray:

@@ -42,6 +42,7 @@ def model_only_controller(
     step_detection=None,
     anti_windup=False,
     projection: str = "orthogonal",
+    metric_units: str = "scaled",
 ):
     """Identify and build the model-only controller of ``rod_model``.
 
@@ -55,6 +56,9 @@ def model_only_controller(
     reference : (p,) array, optional
         The task's reference [m]: the coordinates are weighted by the position error they make
         there (``Q="metric"`` of :class:`KinematicOffsetFreeMPC`); default unit weights.
+    metric_units : {"scaled", "metres"}
+        That position error scaled per channel by the data's half ranges, or in metres
+        (:meth:`KinematicOffsetFreeMPC.metric_weights`).
     delays, degree : the EDMD dictionary over q (default 2 and 1).
     horizon, R, R_delta : MPC settings (samples; weights on scaled u − u_s and Δu).
     input_bound : float
@@ -147,6 +151,7 @@ def model_only_controller(
             residuals=(Y, U),
             Q=1.0 if reference is None else "metric",
             metric_reference=reference,
+            metric_units=metric_units,
             horizon=horizon,
             R=R,
             R_delta=R_delta,

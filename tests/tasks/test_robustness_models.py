@@ -132,6 +132,7 @@ def test_the_direct_path_option_ramps_from_rest_along_q_without_the_via_hold(sma
         "kinematic_path_qramp_direct_antiwindup",
         "kinematic_path_qramp_direct_lsq",
         "kinematic_path_qramp_direct_support",
+        "kinematic_path_qramp_direct_metres",
     ],
 )
 def test_the_direct_noise_variants_change_only_their_own_part(small_arm_fit, option):
@@ -156,7 +157,7 @@ def test_the_direct_noise_variants_change_only_their_own_part(small_arm_fit, opt
     else:
         assert step is None and kin.anti_windup == "directional"
     # the _lsq and _support options project their integrator in the target's weights
-    weighted = option.endswith(("_lsq", "_support"))
+    weighted = option.endswith(("_lsq", "_support", "_metres"))
     assert (kin._W is not None) == weighted and kin0._W is None
     # only the _support option's target keeps its inputs in the data's box (and the rest input)
     lo, hi = kin.inner.target.u_min, kin.inner.target.u_max
@@ -172,6 +173,11 @@ def test_the_direct_noise_variants_change_only_their_own_part(small_arm_fit, opt
     else:
         np.testing.assert_array_equal(lo, -1.0)
         np.testing.assert_array_equal(hi, 1.0)
+    # only the _metres option weighs the position error in metres
+    W = kin.inner.target.Q
+    metres = kin.metric_weights(kin.model, ref, units="metres")
+    scaled = kin.metric_weights(kin.model, ref)
+    np.testing.assert_allclose(W, metres if option.endswith("_metres") else scaled, rtol=1e-12)
 
 
 def test_path_local_data_warns_when_it_falls_back_to_the_open_loop_data(monkeypatch):

@@ -71,6 +71,8 @@ __all__ = [
 # "kinematic_path_qramp_direct_support": that controller whose target keeps its inputs inside
 # the box of the path data's inputs and the rest input, widened by TARGET_SUPPORT_MARGIN
 # (softkoop.target_support): the local model's gain is only known where its windows went.
+# "kinematic_path_qramp_direct_metres": the lsq controller whose metric weights count the
+# position error in metres (metric_units="metres"), as the task's RMSE does.
 # "kinematic_bilinear": kinematic_sensor_noise on a bilinear model over q
 # (softkoop.bilinear_offset_free, :func:`bilinear_controller`); "kinematic_bilinear_current":
 # the same with the inputs multiplying the current coordinates only (bilinear_terms="current").
@@ -101,6 +103,7 @@ CONTROLLERS = (
     "kinematic_path_qramp_direct_antiwindup",
     "kinematic_path_qramp_direct_lsq",
     "kinematic_path_qramp_direct_support",
+    "kinematic_path_qramp_direct_metres",
 )
 
 PATH_RIDGE = 1e-6  # the local model's ridge: a few short windows for many lifted states
@@ -117,6 +120,7 @@ _DIRECT_PATH_OPTIONS = (
     "kinematic_path_qramp_direct_antiwindup",
     "kinematic_path_qramp_direct_lsq",
     "kinematic_path_qramp_direct_support",
+    "kinematic_path_qramp_direct_metres",
 )
 _NOISE_LEARNING_DIRECT_OPTIONS = _DIRECT_PATH_OPTIONS[1:]
 PATH_OPTIONS = (
@@ -136,6 +140,9 @@ _DIRECT_PATH_EXTRAS = {
     "kinematic_path_qramp_direct_antiwindup": dict(anti_windup="directional"),
     "kinematic_path_qramp_direct_lsq": dict(anti_windup="directional", projection="target"),
     "kinematic_path_qramp_direct_support": dict(anti_windup="directional", projection="target"),
+    "kinematic_path_qramp_direct_metres": dict(
+        anti_windup="directional", projection="target", metric_units="metres"
+    ),
 }
 # "kinematic_path_qramp_direct_support": the widening of the data's input box on each side
 # (input units; the inputs span [-1, 1])
@@ -315,7 +322,8 @@ def make_controller(
     "kinematic_path_qramp_direct_lsq": that option projecting its integrator in the target's
     weights (``projection="target"``); "kinematic_path_qramp_direct_support": the lsq option
     whose target's inputs stay in the path data's input box (``TARGET_SUPPORT_MARGIN``,
-    :mod:`softkoop.target_support`). ``model``: a fitted
+    :mod:`softkoop.target_support`); "kinematic_path_qramp_direct_metres": the lsq option with
+    the metric weights in metres (``metric_units="metres"``). ``model``: a fitted
     KinematicModel the kinematic options use instead of fitting one on ``data`` (``data`` then
     gives the filter's residuals)."""
     import warnings
