@@ -151,18 +151,42 @@ def _direct_variant(small_arm_fit, option):
         "kinematic_path_qramp_direct_step",
         "kinematic_path_qramp_direct_antiwindup",
         "kinematic_path_qramp_direct_lsq",
+        "kinematic_path_qramp_direct_support",
+        "kinematic_path_qramp_direct_metres",
     ],
 )
 def test_the_direct_noise_variants_change_only_their_own_part(small_arm_fit, option):
     kin, kin0 = _direct_variant(small_arm_fit, option)
+    arm, data, _ = small_arm_fit
+    ref = data[0][1][-1]
     step = kin.inner.estimator.step_detector
     assert kin0.inner.estimator.step_detector is None and kin0.anti_windup is False
     if option.endswith("_step"):
         assert step is not None and kin.anti_windup is False
     else:
         assert step is None and kin.anti_windup == "directional"
-    # only the _lsq option projects its integrator in the target's weights
-    assert (kin._W is not None) == option.endswith("_lsq") and kin0._W is None
+    # the _lsq and _support options project their integrator in the target's weights
+    weighted = option.endswith(("_lsq", "_support", "_metres"))
+    assert (kin._W is not None) == weighted and kin0._W is None
+    # only the _support option's target keeps its inputs in the data's box (and the rest input)
+    lo, hi = kin.inner.target.u_min, kin.inner.target.u_max
+    np.testing.assert_array_equal(kin.inner.u_min, -1.0)  # the MPC's own bounds are kept
+    np.testing.assert_array_equal(kin0.inner.target.u_min, -1.0)
+    if option.endswith("_support"):
+        from softkoop.tasks.robustness_models import TARGET_SUPPORT_MARGIN
+
+        U = np.vstack([*data[1], np.zeros((1, arm.n_inputs))])
+        np.testing.assert_allclose(lo, np.clip(U.min(0) - TARGET_SUPPORT_MARGIN, -1.0, 1.0))
+        np.testing.assert_allclose(hi, np.clip(U.max(0) + TARGET_SUPPORT_MARGIN, -1.0, 1.0))
+        assert (hi - lo < 2.0).any()  # a box tighter than the bounds
+    else:
+        np.testing.assert_array_equal(lo, -1.0)
+        np.testing.assert_array_equal(hi, 1.0)
+    # only the _metres option weighs the position error in metres
+    W = kin.inner.target.Q
+    metres = kin.metric_weights(kin.model, ref, units="metres")
+    scaled = kin.metric_weights(kin.model, ref)
+    np.testing.assert_allclose(W, metres if option.endswith("_metres") else scaled, rtol=1e-12)
 
 
 @pytest.mark.parametrize(
@@ -174,6 +198,16 @@ def test_the_restart_options_add_the_restart_and_their_integrator_error(small_ar
     assert kin0.integrator_error == "measured"
     assert kin.integrator_error == ("target" if option.endswith("_target_integral") else "measured")
     assert kin.anti_windup is False and kin._W is None
+
+
+def test_the_metres_target_integral_option_combines_the_metres_and_restart_options(small_arm_fit):
+    option = "kinematic_path_qramp_direct_metres_target_integral"
+    kin, kin0 = _direct_variant(small_arm_fit, option)
+    ref = small_arm_fit[1][0][1][-1]
+    assert kin.restart_on_hold and kin.integrator_error == "target"
+    assert kin.anti_windup == "directional" and kin._W is not None and kin0._W is None
+    metres = kin.metric_weights(kin.model, ref, units="metres")
+    np.testing.assert_allclose(kin.inner.target.Q, metres, rtol=1e-12)
 
 
 def test_path_local_data_warns_when_it_falls_back_to_the_open_loop_data(monkeypatch):

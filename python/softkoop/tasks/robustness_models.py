@@ -74,6 +74,13 @@ __all__ = [
 # "kinematic_path_qramp_direct_target_integral": that restart with the integrator on the target's
 # predicted error q_ref − q_s instead of the measured one (integrator_error="target"): a
 # disturbance step's transient is left to d̂, not integrated.
+# "kinematic_path_qramp_direct_support": the lsq controller whose target keeps its inputs inside
+# the box of the path data's inputs and the rest input, widened by TARGET_SUPPORT_MARGIN
+# (softkoop.target_support): the local model's gain is only known where its windows went.
+# "kinematic_path_qramp_direct_metres": the lsq controller whose metric weights count the
+# position error in metres (metric_units="metres"), as the task's RMSE does.
+# "kinematic_path_qramp_direct_metres_target_integral": the metres controller with the filter's
+# restart when the reference is held and the integrator on the target's predicted error.
 # "kinematic_bilinear": kinematic_sensor_noise on a bilinear model over q
 # (softkoop.bilinear_offset_free, :func:`bilinear_controller`); "kinematic_bilinear_current":
 # the same with the inputs multiplying the current coordinates only (bilinear_terms="current").
@@ -105,6 +112,9 @@ CONTROLLERS = (
     "kinematic_path_qramp_direct_lsq",
     "kinematic_path_qramp_direct_restart",
     "kinematic_path_qramp_direct_target_integral",
+    "kinematic_path_qramp_direct_support",
+    "kinematic_path_qramp_direct_metres",
+    "kinematic_path_qramp_direct_metres_target_integral",
 )
 
 PATH_RIDGE = 1e-6  # the local model's ridge: a few short windows for many lifted states
@@ -122,6 +132,9 @@ _DIRECT_PATH_OPTIONS = (
     "kinematic_path_qramp_direct_lsq",
     "kinematic_path_qramp_direct_restart",
     "kinematic_path_qramp_direct_target_integral",
+    "kinematic_path_qramp_direct_support",
+    "kinematic_path_qramp_direct_metres",
+    "kinematic_path_qramp_direct_metres_target_integral",
 )
 _NOISE_LEARNING_DIRECT_OPTIONS = _DIRECT_PATH_OPTIONS[1:]
 PATH_OPTIONS = (
@@ -144,7 +157,22 @@ _DIRECT_PATH_EXTRAS = {
     "kinematic_path_qramp_direct_target_integral": dict(
         restart_on_hold=True, integrator_error="target"
     ),
+    "kinematic_path_qramp_direct_support": dict(anti_windup="directional", projection="target"),
+    "kinematic_path_qramp_direct_metres": dict(
+        anti_windup="directional", projection="target", metric_units="metres"
+    ),
+    "kinematic_path_qramp_direct_metres_target_integral": dict(
+        anti_windup="directional",
+        projection="target",
+        metric_units="metres",
+        restart_on_hold=True,
+        integrator_error="target",
+    ),
 }
+# "kinematic_path_qramp_direct_support": the widening of the data's input box on each side
+# (input units; the inputs span [-1, 1])
+TARGET_SUPPORT_MARGIN = 0.1
+_TARGET_SUPPORT_MARGINS = {"kinematic_path_qramp_direct_support": TARGET_SUPPORT_MARGIN}
 
 
 @dataclass(frozen=True)
@@ -320,7 +348,13 @@ def make_controller(
     weights (``projection="target"``); "kinematic_path_qramp_direct_restart": the direct path
     option whose filter restarts from the lifted history once the reference is held
     (``restart_on_hold``); "kinematic_path_qramp_direct_target_integral": that restart with the
-    integrator on the target's predicted error (``integrator_error="target"``). ``model``: a fitted
+    integrator on the target's predicted error (``integrator_error="target"``);
+    "kinematic_path_qramp_direct_support": the lsq option
+    whose target's inputs stay in the path data's input box (``TARGET_SUPPORT_MARGIN``,
+    :mod:`softkoop.target_support`); "kinematic_path_qramp_direct_metres": the lsq option with
+    the metric weights in metres (``metric_units="metres"``);
+    "kinematic_path_qramp_direct_metres_target_integral": the metres option with the restart and
+    the integrator on the target's predicted error. ``model``: a fitted
     KinematicModel the kinematic options use instead of fitting one on ``data`` (``data`` then
     gives the filter's residuals)."""
     import warnings
@@ -363,7 +397,7 @@ def make_controller(
         metric = option != "kinematic"
         if metric and reference is None:
             raise ValueError(f"reference: the {option} option weighs at the reference")
-        return model_only_controller(
+        ctrl = model_only_controller(
             rod_model,
             *data,
             reference=reference if metric else None,
@@ -394,6 +428,19 @@ def make_controller(
             ),
             model=model,
         )
+        if option in _TARGET_SUPPORT_MARGINS:
+            from softkoop.target_support import data_input_box, restrict_target_inputs
+
+            inner = ctrl.inner
+            box = data_input_box(
+                data[1],
+                _TARGET_SUPPORT_MARGINS[option],
+                inner.target.u_min,
+                inner.target.u_max,
+                include=np.zeros(inner.n_inputs),  # the ramp from rest starts at u = 0
+            )
+            restrict_target_inputs(inner, *box)
+        return ctrl
     lm = getattr(fit, "model_", fit)  # a fitted estimator or its LinearModel
     moving = moving_outputs(data[0])  # the clamped points cannot move
     disturbance = "input" if option in ("input_bias_model", "local_data_input") else "output"
