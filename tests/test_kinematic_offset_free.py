@@ -388,3 +388,80 @@ def test_target_weighted_projection_converges_to_the_bounded_least_squares(arm, 
     assert cost(u_o) > 2 * cost(best.x)
     with pytest.raises(ValueError, match="projection"):
         KinematicOffsetFreeMPC(est.model_, projection="metric", **MPC)
+
+
+def test_position_projection_through_a_given_gain_converges_to_the_positions_optimum(arm, fitted):
+    """projection="positions" with ``projection_gain`` the plant's (a full, not per-input,
+    error on the model's): the integrator's fixed point is the bounded least squares of the
+    position error W = Jᵀ J at the reference through that gain (scipy.optimize.lsq_linear),
+    with the two inputs the shape needs beyond their bounds held; the same projection through
+    the model's gain ends at a costlier point, the target-weighted one at a far costlier
+    one."""
+    from scipy.optimize import lsq_linear
+
+    est, data = fitted
+    m = arm.n_inputs
+    r = data[0][5][-1]
+    opts = dict(
+        residuals=data,
+        integral_gain=0.2,
+        anti_windup="directional",
+        Q="metric",
+        metric_reference=r,
+        metric_regularisation=1e-3,
+        max_correction=10.0,  # the fixed point, not the correction's bound
+        **MPC,
+    )
+    model_gain = KinematicOffsetFreeMPC(est.model_, projection="positions", **opts)
+    rng = np.random.default_rng(5)
+    G = model_gain.gain @ (np.eye(m) + 0.2 * rng.normal(size=(m, m)))  # the plant's gain
+    given = KinematicOffsetFreeMPC(est.model_, projection="positions", projection_gain=G, **opts)
+    target_w = KinematicOffsetFreeMPC(est.model_, projection="target", **opts)
+    target_w.set_projection_gain(G)
+    given.control(r, r)  # start the filter: the invariant coordinates' estimate
+    z_hat = given.inner.estimator.z_hat
+    q_zero = given.inner.target.at_input(np.zeros(m), given.chains.encode(r), None, z_hat).y
+    u_far = rng.uniform(-0.3, 0.3, m)
+    u_far[[0, 2]] = [-1.4, 1.4]  # the shape needs these beyond their bounds
+
+    def q_plant(u):
+        return q_zero + G @ u
+
+    q_ref = q_plant(u_far)
+    _, J = given.chains.decode(given.chains.encode(r), jacobian=True)
+
+    def cost(u):
+        return float(np.sum((J @ (q_ref - q_plant(u))) ** 2))
+
+    best = lsq_linear(J @ G, J @ (q_ref - q_zero), bounds=(-1.0, 1.0), tol=1e-12)
+    assert best.x[0] == pytest.approx(-1.0, abs=1e-4) and best.x[2] == pytest.approx(1.0, abs=1e-4)
+    u_g = _outer_loop_fixed_point(given, q_plant, q_ref, z_hat, 300)
+    np.testing.assert_allclose(u_g, best.x, atol=2e-3)
+    assert cost(u_g) <= cost(best.x) * (1 + 1e-3)
+    u_m = _outer_loop_fixed_point(model_gain, q_plant, q_ref, z_hat, 300)
+    u_t = _outer_loop_fixed_point(target_w, q_plant, q_ref, z_hat, 300)
+    # through the model's gain the point is close but not the optimum; in the target's
+    # weights (the y scaler's per-channel scales) the position error is far larger
+    assert cost(u_m) > 1.01 * cost(best.x)
+    assert cost(u_t) > 10 * cost(best.x)
+
+
+def test_projection_gain_and_positions_bad_input(fitted):
+    est, data = fitted
+    n_q, m = est.model_.chains.n_coordinates, est.model_.inner.B.shape[1]
+    r = data[0][5][-1]
+    with pytest.raises(ValueError, match="metric_reference"):
+        KinematicOffsetFreeMPC(est.model_, integral_gain=0.1, projection="positions", **MPC)
+    with pytest.raises(ValueError, match="projection_gain"):
+        KinematicOffsetFreeMPC(est.model_, projection_gain=np.zeros((n_q, m)), **MPC)
+    with pytest.raises(ValueError, match="projection_gain"):
+        KinematicOffsetFreeMPC(
+            est.model_, integral_gain=0.1, projection_gain=np.zeros((n_q, m + 1)), **MPC
+        )
+    bad = np.zeros((n_q, m))
+    bad[0, 0] = np.nan
+    ctrl = KinematicOffsetFreeMPC(
+        est.model_, integral_gain=0.1, projection="positions", metric_reference=r, **MPC
+    )
+    with pytest.raises(ValueError, match="projection_gain"):
+        ctrl.set_projection_gain(bad)

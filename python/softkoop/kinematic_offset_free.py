@@ -42,7 +42,14 @@ least-squares one in radians, not the one the target calculator (and the task) w
 ``P_W = G_f (G_fᵀ W G_f)⁺ G_fᵀ W`` over the free inputs' gain columns G_f, whose fixed point
 ``G_fᵀ W (q_ref − q) = 0`` is the stationarity condition of the bounded least squares
 ``min ‖q_ref − q‖_W`` with the saturated inputs held (to the model's gain error); the
-directional test then uses the same weighted least-squares input change. A gain scheduled by the target
+directional test then uses the same weighted least-squares input change. The target's
+weights are the position error scaled by the y scaler's half range per channel
+(``Q="metric"``), which weighs an axis with a small range (along a nearly straight arm) far
+above the others; ``projection="positions"`` takes ``W = Jᵀ J`` at ``metric_reference``
+instead, the unscaled position error in metres, so the fixed point is the bounded least
+squares of the positions themselves (docs/estimation.md, "The integrator's metric under held
+inputs"). ``projection_gain`` replaces the model's gain in the projection (an estimate of the
+plant's, :mod:`softkoop.free_gain`). A gain scheduled by the target
 residual (``residual_scale``): the integrator's gain is ``gain / (1 + ρ / residual_scale)``
 with ρ the last target's largest |q_s − (q_ref + c)|, so it integrates at full speed near an
 admissible steady state and slows where the target calculator is already far from the
@@ -116,10 +123,17 @@ class KinematicOffsetFreeMPC:
         Conditional integration: integrate only in the range of the gain of the inputs whose
         target is inside its bounds (True), or of those and the inputs on a bound the step would
         move back inside ("directional"; module docstring). Default off.
-    projection : {"orthogonal", "target"}
+    projection : {"orthogonal", "target", "positions"}
         The metric of the integrator's projection (module docstring): orthogonal in physical q,
-        or weighted by the target calculator's weights (the bounded least squares' fixed
-        point once inputs are held on their bounds). Default "orthogonal".
+        weighted by the target calculator's weights (the bounded least squares' fixed point
+        once inputs are held on their bounds), or by the position error itself at
+        ``metric_reference``, ``W = Jᵀ J`` in metres (the task's least squares; needs
+        ``metric_reference``). Default "orthogonal".
+    projection_gain : (n_q, m) array, optional
+        The steady-state gain ∂q/∂u (physical q per physical u) the integrator's projection and
+        its directional test use instead of the inner model's (module docstring), e.g. an
+        estimate from closed-loop data (:mod:`softkoop.free_gain`); needs ``integral_gain``.
+        Default the inner model's :func:`~softkoop.closed_loop.steady_gain`.
     residual_scale : float, optional
         Target residual (q units, rad or m) at which the integrator's gain is halved (module
         docstring); default none (a constant gain).
@@ -168,6 +182,7 @@ class KinematicOffsetFreeMPC:
         max_correction: float = 0.5,
         anti_windup: bool = False,
         projection: str = "orthogonal",
+        projection_gain=None,
         residual_scale: float | None = None,
         hold_samples: int = 0,
         noise_window: int | None = None,
@@ -222,20 +237,36 @@ class KinematicOffsetFreeMPC:
         self._ref = None  # (reference, its encoding): held references are encoded once
         self.last_outputs = None  # the encoded q of the last call (the inner model's outputs)
         self.integral_gain = None
-        if projection not in ("orthogonal", "target"):
-            raise ValueError(f"projection: expected 'orthogonal' or 'target', got {projection!r}")
+        if projection not in ("orthogonal", "target", "positions"):
+            raise ValueError(
+                f"projection: expected 'orthogonal', 'target' or 'positions', got {projection!r}"
+            )
+        if projection == "positions" and metric_reference is None:
+            raise ValueError(
+                "metric_reference: projection='positions' weighs at the reference's positions; "
+                "pass them"
+            )
         self._W = None
         self._G_pinv = None  # the gain's least-squares inverse, formed on first use
         if integral_gain is not None:
             self.integral_gain = positive_float(integral_gain, "integral_gain")
             if self.integral_gain > 1.0:
                 raise ValueError(f"integral_gain: must be in (0, 1], got {integral_gain}")
-            self.gain = steady_gain(model.inner)
-            self._projections: dict = {}
-            # the target's weights on scaled q, in physical q (rad or m)
-            h = model.q_scaler.half_range
-            self._W = self.inner.target.Q / np.outer(h, h) if projection == "target" else None
-            self.projection = self._projection(np.ones(self.n_inputs, dtype=bool))
+            if projection == "target":  # the target's weights on scaled q, in physical q
+                h = model.q_scaler.half_range
+                self._W = self.inner.target.Q / np.outer(h, h)
+            elif projection == "positions":  # the position error [m²] per physical q
+                r = as_array(metric_reference, "metric_reference", shape=(self.n_outputs,))
+                _, J = self.chains.decode(self.chains.encode(r), jacobian=True)
+                self._W = J.T @ J
+            self.set_projection_gain(
+                steady_gain(model.inner) if projection_gain is None else projection_gain
+            )
+        elif projection_gain is not None:
+            raise ValueError(
+                "projection_gain: the integrator's projection uses it, which is off; pass "
+                "integral_gain too, or leave projection_gain unset"
+            )
         self.max_correction = positive_float(max_correction, "max_correction")
         if anti_windup not in (False, True, "directional"):
             raise ValueError(
@@ -380,6 +411,22 @@ class KinematicOffsetFreeMPC:
             raise ValueError(f"regularisation: expected a number >= 0, got {regularisation!r}")
         W = JS.T @ JS + lam * np.eye(JS.shape[1])
         return 0.5 * (W + W.T)
+
+    def set_projection_gain(self, gain) -> None:
+        """Use ``gain`` (n_q, m), ∂q/∂u in physical q per physical u, in the integrator's
+        projection and its directional test from the next sample on (e.g. an estimate of the
+        plant's gain, :func:`softkoop.free_gain.regress_steady_gain`); the correction is kept."""
+        if self.integral_gain is None:
+            raise ValueError(
+                "projection_gain: the integrator's projection uses it, which is off; pass "
+                "integral_gain too, or leave projection_gain unset"
+            )
+        self.gain = as_array(
+            gain, "projection_gain", shape=(self.chains.n_coordinates, self.n_inputs)
+        ).copy()
+        self._projections: dict = {}
+        self._G_pinv = None
+        self.projection = self._projection(np.ones(self.n_inputs, dtype=bool))
 
     def _projection(self, free) -> np.ndarray:
         """Projector onto the steady-gain range of the inputs ``free`` (m,) bool; cached per

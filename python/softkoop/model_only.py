@@ -42,6 +42,7 @@ def model_only_controller(
     step_detection=None,
     anti_windup=False,
     projection: str = "orthogonal",
+    projection_gain=None,
 ):
     """Identify and build the model-only controller of ``rod_model``.
 
@@ -103,6 +104,9 @@ def model_only_controller(
         off.
     projection : {"orthogonal", "target"}
         The metric of the integrator's projection (:class:`KinematicOffsetFreeMPC`).
+    projection_gain : (n_q, m) array, optional
+        The gain of the integrator's projection (:class:`KinematicOffsetFreeMPC`); default the
+        model's.
     step_detection : bool or dict, optional
         Reset the output disturbance's covariance when the filter's innovations show a step
         (``step_detection`` of :class:`softkoop.estimation.KalmanFilter`); default off.
@@ -156,6 +160,7 @@ def model_only_controller(
             integral_gain=integral_gain,
             anti_windup=anti_windup,
             projection=projection,
+            projection_gain=projection_gain,
             hold_samples=hold_samples,
             residual_scale=residual_scale,
             noise_window=noise_window,

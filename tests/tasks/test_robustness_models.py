@@ -131,6 +131,7 @@ def test_the_direct_path_option_ramps_from_rest_along_q_without_the_via_hold(sma
         "kinematic_path_qramp_direct_step",
         "kinematic_path_qramp_direct_antiwindup",
         "kinematic_path_qramp_direct_lsq",
+        "kinematic_path_qramp_direct_positions",
     ],
 )
 def test_the_direct_noise_variants_change_only_their_own_part(small_arm_fit, option):
@@ -154,8 +155,12 @@ def test_the_direct_noise_variants_change_only_their_own_part(small_arm_fit, opt
         assert step is not None and kin.anti_windup is False
     else:
         assert step is None and kin.anti_windup == "directional"
-    # only the _lsq option projects its integrator in the target's weights
-    assert (kin._W is not None) == option.endswith("_lsq") and kin0._W is None
+    # the _lsq option projects its integrator in the target's weights, the _positions one in
+    # the position error at the reference (Jᵀ J, metres)
+    assert (kin._W is not None) == option.endswith(("_lsq", "_positions")) and kin0._W is None
+    if option.endswith("_positions"):
+        _, J = kin.chains.decode(kin.chains.encode(ref), jacobian=True)
+        np.testing.assert_allclose(kin._W, J.T @ J)
 
 
 def test_path_local_data_warns_when_it_falls_back_to_the_open_loop_data(monkeypatch):

@@ -68,6 +68,9 @@ __all__ = [
 # "kinematic_path_qramp_direct_lsq": that directional integrator projecting in the target's
 # weights (projection="target"), whose fixed point with inputs held on a bound is the bounded
 # least squares of the weighted error.
+# "kinematic_path_qramp_direct_positions": that integrator projecting in the position error
+# itself at the reference (projection="positions", W = Jᵀ J in metres), whose fixed point is
+# the bounded least squares of the positions rather than of the scaled target weights.
 # "kinematic_bilinear": kinematic_sensor_noise on a bilinear model over q
 # (softkoop.bilinear_offset_free, :func:`bilinear_controller`); "kinematic_bilinear_current":
 # the same with the inputs multiplying the current coordinates only (bilinear_terms="current").
@@ -97,6 +100,7 @@ CONTROLLERS = (
     "kinematic_path_qramp_direct_step",
     "kinematic_path_qramp_direct_antiwindup",
     "kinematic_path_qramp_direct_lsq",
+    "kinematic_path_qramp_direct_positions",
 )
 
 PATH_RIDGE = 1e-6  # the local model's ridge: a few short windows for many lifted states
@@ -112,6 +116,7 @@ _DIRECT_PATH_OPTIONS = (
     "kinematic_path_qramp_direct_step",
     "kinematic_path_qramp_direct_antiwindup",
     "kinematic_path_qramp_direct_lsq",
+    "kinematic_path_qramp_direct_positions",
 )
 _NOISE_LEARNING_DIRECT_OPTIONS = _DIRECT_PATH_OPTIONS[1:]
 PATH_OPTIONS = (
@@ -130,6 +135,9 @@ _DIRECT_PATH_EXTRAS = {
     "kinematic_path_qramp_direct_step": dict(step_detection=STEP_DETECTION),
     "kinematic_path_qramp_direct_antiwindup": dict(anti_windup="directional"),
     "kinematic_path_qramp_direct_lsq": dict(anti_windup="directional", projection="target"),
+    "kinematic_path_qramp_direct_positions": dict(
+        anti_windup="directional", projection="positions"
+    ),
 }
 
 
@@ -303,7 +311,8 @@ def make_controller(
     the directional conditional integration (``anti_windup="directional"`` of
     :class:`softkoop.kinematic_offset_free.KinematicOffsetFreeMPC`);
     "kinematic_path_qramp_direct_lsq": that option projecting its integrator in the target's
-    weights (``projection="target"``). ``model``: a fitted
+    weights (``projection="target"``); "kinematic_path_qramp_direct_positions": in the
+    position error at the reference (``projection="positions"``). ``model``: a fitted
     KinematicModel the kinematic options use instead of fitting one on ``data`` (``data`` then
     gives the filter's residuals)."""
     import warnings
