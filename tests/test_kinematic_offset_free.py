@@ -335,6 +335,21 @@ def _outer_loop_fixed_point(ctrl, q_plant, q_ref, z_hat, n_iter):
     return u
 
 
+def _fixed_point_options(data, r):
+    """The controller options of the fixed-point tests: the directional integrator, the metric
+    weights at ``r``, a correction bound far away."""
+    return dict(
+        residuals=data,
+        integral_gain=0.2,
+        anti_windup="directional",
+        Q="metric",
+        metric_reference=r,
+        metric_regularisation=1e-3,
+        max_correction=10.0,  # the fixed point, not the correction's bound
+        **MPC,
+    )
+
+
 def test_target_weighted_projection_converges_to_the_bounded_least_squares(arm, fitted):
     """projection="target": for a shape that needs two inputs beyond their bounds, on a plant
     whose input gains differ from the model's (the same range per input), the integrator's
@@ -346,16 +361,7 @@ def test_target_weighted_projection_converges_to_the_bounded_least_squares(arm, 
     est, data = fitted
     m = arm.n_inputs
     r = data[0][5][-1]
-    opts = dict(
-        residuals=data,
-        integral_gain=0.2,
-        anti_windup="directional",
-        Q="metric",
-        metric_reference=r,
-        metric_regularisation=1e-3,
-        max_correction=10.0,  # the fixed point, not the correction's bound
-        **MPC,
-    )
+    opts = _fixed_point_options(data, r)
     weighted = KinematicOffsetFreeMPC(est.model_, projection="target", **opts)
     plain = KinematicOffsetFreeMPC(est.model_, **opts)
     weighted.control(r, r)  # start the filter: the invariant coordinates' estimate
@@ -402,16 +408,7 @@ def test_position_projection_through_a_given_gain_converges_to_the_positions_opt
     est, data = fitted
     m = arm.n_inputs
     r = data[0][5][-1]
-    opts = dict(
-        residuals=data,
-        integral_gain=0.2,
-        anti_windup="directional",
-        Q="metric",
-        metric_reference=r,
-        metric_regularisation=1e-3,
-        max_correction=10.0,  # the fixed point, not the correction's bound
-        **MPC,
-    )
+    opts = _fixed_point_options(data, r)
     model_gain = KinematicOffsetFreeMPC(est.model_, projection="positions", **opts)
     rng = np.random.default_rng(5)
     G = model_gain.gain @ (np.eye(m) + 0.2 * rng.normal(size=(m, m)))  # the plant's gain
