@@ -45,6 +45,7 @@ def model_only_controller(
     restart_on_hold: bool = False,
     integrator_error: str = "measured",
     metric_units: str = "scaled",
+    projection_gain=None,
 ):
     """Identify and build the model-only controller of ``rod_model``.
 
@@ -109,6 +110,9 @@ def model_only_controller(
         off.
     projection : {"orthogonal", "target"}
         The metric of the integrator's projection (:class:`KinematicOffsetFreeMPC`).
+    projection_gain : (n_q, m) array, optional
+        The gain of the integrator's projection (:class:`KinematicOffsetFreeMPC`); default the
+        model's.
     step_detection : bool or dict, optional
         Reset the output disturbance's covariance when the filter's innovations show a step
         (``step_detection`` of :class:`softkoop.estimation.KalmanFilter`); default off.
@@ -169,6 +173,7 @@ def model_only_controller(
             integral_gain=integral_gain,
             anti_windup=anti_windup,
             projection=projection,
+            projection_gain=projection_gain,
             hold_samples=hold_samples,
             residual_scale=residual_scale,
             noise_window=noise_window,

@@ -153,6 +153,7 @@ def _direct_variant(small_arm_fit, option):
         "kinematic_path_qramp_direct_lsq",
         "kinematic_path_qramp_direct_support",
         "kinematic_path_qramp_direct_metres",
+        "kinematic_path_qramp_direct_positions",
     ],
 )
 def test_the_direct_noise_variants_change_only_their_own_part(small_arm_fit, option):
@@ -165,9 +166,13 @@ def test_the_direct_noise_variants_change_only_their_own_part(small_arm_fit, opt
         assert step is not None and kin.anti_windup is False
     else:
         assert step is None and kin.anti_windup == "directional"
-    # the _lsq and _support options project their integrator in the target's weights
-    weighted = option.endswith(("_lsq", "_support", "_metres"))
+    # the _lsq, _support and _metres options project their integrator in the target's weights,
+    # the _positions one in the position error at the reference (Jᵀ J, metres)
+    weighted = option.endswith(("_lsq", "_support", "_metres", "_positions"))
     assert (kin._W is not None) == weighted and kin0._W is None
+    if option.endswith("_positions"):
+        _, J = kin.chains.decode(kin.chains.encode(ref), jacobian=True)
+        np.testing.assert_allclose(kin._W, J.T @ J)
     # only the _support option's target keeps its inputs in the data's box (and the rest input)
     lo, hi = kin.inner.target.u_min, kin.inner.target.u_max
     np.testing.assert_array_equal(kin.inner.u_min, -1.0)  # the MPC's own bounds are kept

@@ -81,6 +81,9 @@ __all__ = [
 # position error in metres (metric_units="metres"), as the task's RMSE does.
 # "kinematic_path_qramp_direct_metres_target_integral": the metres controller with the filter's
 # restart when the reference is held and the integrator on the target's predicted error.
+# "kinematic_path_qramp_direct_positions": the directional integrator projecting in the position
+# error itself at the reference (projection="positions", W = Jᵀ J in metres), whose fixed point is
+# the bounded least squares of the positions rather than of the scaled target weights.
 # "kinematic_bilinear": kinematic_sensor_noise on a bilinear model over q
 # (softkoop.bilinear_offset_free, :func:`bilinear_controller`); "kinematic_bilinear_current":
 # the same with the inputs multiplying the current coordinates only (bilinear_terms="current").
@@ -115,6 +118,7 @@ CONTROLLERS = (
     "kinematic_path_qramp_direct_support",
     "kinematic_path_qramp_direct_metres",
     "kinematic_path_qramp_direct_metres_target_integral",
+    "kinematic_path_qramp_direct_positions",
 )
 
 PATH_RIDGE = 1e-6  # the local model's ridge: a few short windows for many lifted states
@@ -135,6 +139,7 @@ _DIRECT_PATH_OPTIONS = (
     "kinematic_path_qramp_direct_support",
     "kinematic_path_qramp_direct_metres",
     "kinematic_path_qramp_direct_metres_target_integral",
+    "kinematic_path_qramp_direct_positions",
 )
 _NOISE_LEARNING_DIRECT_OPTIONS = _DIRECT_PATH_OPTIONS[1:]
 PATH_OPTIONS = (
@@ -167,6 +172,9 @@ _DIRECT_PATH_EXTRAS = {
         metric_units="metres",
         restart_on_hold=True,
         integrator_error="target",
+    ),
+    "kinematic_path_qramp_direct_positions": dict(
+        anti_windup="directional", projection="positions"
     ),
 }
 # "kinematic_path_qramp_direct_support": the widening of the data's input box on each side
@@ -354,7 +362,9 @@ def make_controller(
     :mod:`softkoop.target_support`); "kinematic_path_qramp_direct_metres": the lsq option with
     the metric weights in metres (``metric_units="metres"``);
     "kinematic_path_qramp_direct_metres_target_integral": the metres option with the restart and
-    the integrator on the target's predicted error. ``model``: a fitted
+    the integrator on the target's predicted error;
+    "kinematic_path_qramp_direct_positions": the directional option projecting in the position
+    error at the reference (``projection="positions"``). ``model``: a fitted
     KinematicModel the kinematic options use instead of fitting one on ``data`` (``data`` then
     gives the filter's residuals)."""
     import warnings
