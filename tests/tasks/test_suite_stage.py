@@ -22,7 +22,7 @@ from softkoop.tasks.suite_stage import HEADLINE_CONTROLLERS, headline_controller
 
 def test_default_headline_controller_is_the_direct_path_option():
     cfg = tasks.load_config()
-    assert cfg["suite"]["controller"] == "kinematic_path_qramp_direct_target_integral"
+    assert cfg["suite"]["controller"] == "kinematic_path_qramp_direct_metres_target_integral"
     assert cfg["suite"]["processes"] == 2
     assert cfg["references"]["tip_selection"] == "holdable"  # the suite's tip reference
     for name in (
@@ -30,6 +30,7 @@ def test_default_headline_controller_is_the_direct_path_option():
         "kinematic_path_qramp_direct_step",
         "kinematic_path_qramp_direct_antiwindup",
         "kinematic_path_qramp_direct_target_integral",
+        "kinematic_path_qramp_direct_metres_target_integral",
     ):
         assert name in HEADLINE_CONTROLLERS
     assert "kinematic_path_prior" not in HEADLINE_CONTROLLERS
