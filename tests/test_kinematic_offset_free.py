@@ -501,6 +501,13 @@ def test_metric_weights_in_metres_count_every_point_and_axis_alike(fitted):
         KinematicOffsetFreeMPC.metric_weights(km, ref, units="mm")
     with pytest.raises(ValueError, match="units"):
         KinematicOffsetFreeMPC(km, Q="metric", metric_reference=ref, metric_units="m", **MPC)
+    # explicit Q weights have their own units: metric_units would be ignored, so it raises
+    with pytest.raises(ValueError, match="metric_units.*Q='metric'"):
+        KinematicOffsetFreeMPC(km, Q=1.0, metric_units="metres", **MPC)
+    # no weighted point: the metres weights would be 0/0
+    zero = np.zeros(km.chains.n_points)
+    with pytest.raises(ValueError, match="point_weights"):
+        KinematicOffsetFreeMPC.metric_weights(km, ref, zero, units="metres")
 
 
 def test_position_projection_through_a_given_gain_converges_to_the_positions_optimum(arm, fitted):

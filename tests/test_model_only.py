@@ -49,6 +49,8 @@ def test_bad_input(arm_data):
         model_only_controller(arm, Y, U, input_bound=0.0)
     with pytest.raises(TypeError, match="model: expected a softkoop.kinematic_model.Kinematic"):
         model_only_controller(arm, Y, U, model=np.eye(3))
+    with pytest.raises(ValueError, match="metric_units='metres'.*pass reference"):
+        model_only_controller(arm, Y, U, metric_units="metres")
 
 
 def test_a_given_model_is_used_and_the_fit_settings_refused_with_it(arm_data):

@@ -248,6 +248,13 @@ class KinematicOffsetFreeMPC:
                 raise TypeError("residuals: expected a pair (Y, U) of trajectory lists") from exc
             Ys = [Y] if isinstance(Y, np.ndarray) and Y.ndim == 2 else list(Y)
             est["residuals"] = ([self.chains.encode(y) for y in Ys], U)
+        if metric_units not in ("scaled", "metres"):
+            raise ValueError(f"metric_units: expected 'scaled' or 'metres', got {metric_units!r}")
+        if metric_units != "scaled" and not (isinstance(Q, str) and Q == "metric"):
+            raise ValueError(
+                f"metric_units={metric_units!r} sets the units of the metric weights; it needs "
+                "Q='metric' (explicit Q weights have their own units)"
+            )
         if isinstance(Q, str):
             if Q != "metric":
                 raise ValueError(f"Q: expected weights or 'metric', got {Q!r}")
@@ -465,6 +472,11 @@ class KinematicOffsetFreeMPC:
         W = JSs.T @ JSs
         if units == "metres":
             Wm = JS.T @ JS
+            if not np.trace(Wm) > 0:  # 0/0 below: no weighted point moves with q
+                raise ValueError(
+                    "point_weights: the metres weights need a moving tracking point with a "
+                    "weight > 0; give one a positive weight"
+                )
             W = Wm * (np.trace(W) / np.trace(Wm))
         W = W + lam * np.eye(JS.shape[1])
         return 0.5 * (W + W.T)
@@ -563,8 +575,8 @@ class KinematicOffsetFreeMPC:
         The filter, the condensed MPC and the target calculator follow the new model
         (:meth:`softkoop.offset_free.OffsetFreeMPC.set_model`, the estimate kept;
         ``filter_gain``: the filter's new gain by the DARE or by the Riccati recursion); the
-        integrator's projection and the learner keep the global model's steady-state gain,
-        and the encoding is unchanged."""
+        integrator's projection and the learner keep their steady-state gain (the global
+        model's, or the one :meth:`set_projection_gain` set), and the encoding is unchanged."""
         if self.bilinear:
             raise TypeError(
                 "set_model: replaces a linear inner model; this controller's is bilinear "

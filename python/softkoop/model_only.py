@@ -108,7 +108,7 @@ def model_only_controller(
     anti_windup : bool or "directional"
         The integrator's conditional integration (:class:`KinematicOffsetFreeMPC`); default
         off.
-    projection : {"orthogonal", "target"}
+    projection : {"orthogonal", "target", "positions"}
         The metric of the integrator's projection (:class:`KinematicOffsetFreeMPC`).
     projection_gain : (n_q, m) array, optional
         The gain of the integrator's projection (:class:`KinematicOffsetFreeMPC`); default the
@@ -146,6 +146,11 @@ def model_only_controller(
                 f"{', '.join(given)}: settings of the fit, which a given model skips; "
                 "leave them unset with model, or drop model to fit one"
             )
+    if metric_units != "scaled" and reference is None:
+        raise ValueError(
+            f"metric_units={metric_units!r}: the metric weights are taken at the reference; "
+            "pass reference, or leave metric_units='scaled'"
+        )
     delays = 2 if delays is None else delays
     degree = 1 if degree is None else degree
     ridge = 0.0 if ridge is None else ridge

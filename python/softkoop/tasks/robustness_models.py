@@ -80,7 +80,8 @@ __all__ = [
 # "kinematic_path_qramp_direct_metres": the lsq controller whose metric weights count the
 # position error in metres (metric_units="metres"), as the task's RMSE does.
 # "kinematic_path_qramp_direct_metres_target_integral": the metres controller with the filter's
-# restart when the reference is held and the integrator on the target's predicted error.
+# restart when the reference is held and the integrator on the target's predicted error;
+# "kinematic_path_qramp_direct_metres_restart": the same with the integrator on the measured error.
 # "kinematic_path_qramp_direct_positions": the directional integrator projecting in the position
 # error itself at the reference (projection="positions", W = Jᵀ J in metres), whose fixed point is
 # the bounded least squares of the positions rather than of the scaled target weights.
@@ -119,6 +120,7 @@ CONTROLLERS = (
     "kinematic_path_qramp_direct_metres",
     "kinematic_path_qramp_direct_metres_target_integral",
     "kinematic_path_qramp_direct_positions",
+    "kinematic_path_qramp_direct_metres_restart",
 )
 
 PATH_RIDGE = 1e-6  # the local model's ridge: a few short windows for many lifted states
@@ -140,6 +142,7 @@ _DIRECT_PATH_OPTIONS = (
     "kinematic_path_qramp_direct_metres",
     "kinematic_path_qramp_direct_metres_target_integral",
     "kinematic_path_qramp_direct_positions",
+    "kinematic_path_qramp_direct_metres_restart",
 )
 _NOISE_LEARNING_DIRECT_OPTIONS = _DIRECT_PATH_OPTIONS[1:]
 PATH_OPTIONS = (
@@ -175,6 +178,9 @@ _DIRECT_PATH_EXTRAS = {
     ),
     "kinematic_path_qramp_direct_positions": dict(
         anti_windup="directional", projection="positions"
+    ),
+    "kinematic_path_qramp_direct_metres_restart": dict(
+        anti_windup="directional", projection="target", metric_units="metres", restart_on_hold=True
     ),
 }
 # "kinematic_path_qramp_direct_support": the widening of the data's input box on each side
@@ -364,7 +370,9 @@ def make_controller(
     "kinematic_path_qramp_direct_metres_target_integral": the metres option with the restart and
     the integrator on the target's predicted error;
     "kinematic_path_qramp_direct_positions": the directional option projecting in the position
-    error at the reference (``projection="positions"``). ``model``: a fitted
+    error at the reference (``projection="positions"``);
+    "kinematic_path_qramp_direct_metres_restart": the metres option with the restart and the
+    integrator on the measured error. ``model``: a fitted
     KinematicModel the kinematic options use instead of fitting one on ``data`` (``data`` then
     gives the filter's residuals)."""
     import warnings
