@@ -253,6 +253,10 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--record", action="store_true", help=_record.HELP)
     args = ap.parse_args(argv)
+    if args.mismatch_steps < 0:
+        ap.error(f"--mismatch-steps: expected a count >= 0, got {args.mismatch_steps}")
+    if (args.mismatch_steps or args.loop_inputs is not None) and not args.mismatch:
+        ap.error("--mismatch-steps and --loop-inputs work on the mismatched plant: add --mismatch")
     if args.record:
         _record.tee_json_lines(__file__)
     from softkoop.closed_loop import steady_gain
