@@ -205,11 +205,18 @@ def test_the_restart_options_add_the_restart_and_their_integrator_error(small_ar
     assert kin.anti_windup is False and kin._W is None
 
 
-def test_the_metres_target_integral_option_combines_the_metres_and_restart_options(small_arm_fit):
-    option = "kinematic_path_qramp_direct_metres_target_integral"
+@pytest.mark.parametrize(
+    "option",
+    [
+        "kinematic_path_qramp_direct_metres_target_integral",
+        "kinematic_path_qramp_direct_metres_restart",
+    ],
+)
+def test_the_metres_restart_options_combine_the_metres_and_restart_options(small_arm_fit, option):
     kin, kin0 = _direct_variant(small_arm_fit, option)
     ref = small_arm_fit[1][0][1][-1]
-    assert kin.restart_on_hold and kin.integrator_error == "target"
+    target = option.endswith("_target_integral")
+    assert kin.restart_on_hold and kin.integrator_error == ("target" if target else "measured")
     assert kin.anti_windup == "directional" and kin._W is not None and kin0._W is None
     metres = kin.metric_weights(kin.model, ref, units="metres")
     np.testing.assert_allclose(kin.inner.target.Q, metres, rtol=1e-12)
