@@ -1,8 +1,10 @@
 """Timing helpers shared by the side-by-side engine benchmarks (bench_rod.py, bench_grid.py):
-median wall/CPU time of alternated repeated blocks and the per-step figures + ratios of one case."""
+median wall/CPU time of alternated repeated blocks, the per-step figures + ratios of one case,
+and the case's JSON line."""
 
 from __future__ import annotations
 
+import json
 import os
 import platform
 import statistics
@@ -50,3 +52,16 @@ def per_step_figures(ref, sk, steps_ref: int, steps_sk: int, unit: str = "us") -
         f"softkoop_cpu_{unit}_per_step": scale * sc / steps_sk,
         "ratio_cpu": (rc / steps_ref) / (sc / steps_sk),
     }
+
+
+def min_median_max(values, scale: float = 1.0) -> list:
+    """[min, median, max] of ``values`` times ``scale``: the spread of a case's pair ratios."""
+    return [scale * min(values), scale * statistics.median(values), scale * max(values)]
+
+
+def emit(out: dict) -> dict:
+    """Print one case's record ``out`` as a JSON line, with the 1-minute load average and
+    MACHINE added (the load at the case's end), and return it."""
+    out.update(load_average_1min=os.getloadavg()[0], machine=MACHINE)
+    print(json.dumps(out), flush=True)
+    return out

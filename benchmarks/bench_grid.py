@@ -10,7 +10,6 @@ line per case. Usage: python benchmarks/bench_grid.py [--quick]
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 
@@ -25,7 +24,7 @@ from helpers.elastica_reference import Sim, positions, straight_rod  # noqa: E40
 
 import softkoop.rod as rod  # noqa: E402
 from softkoop.rod.presets import grid_layout  # noqa: E402
-from _side_by_side import MACHINE, per_step_figures, timed_pairs  # noqa: E402
+from _side_by_side import emit, per_step_figures, timed_pairs  # noqa: E402
 import _record  # noqa: E402
 
 
@@ -111,11 +110,8 @@ def case(m, repeats, steps_ref, steps_sk):
         **per_step_figures((rw, rc), (sw, sc), steps_ref, steps_sk, "ms"),
         "max_node_diff_500_steps_m": maxdiff,
         "repeats": repeats,
-        "load_average_1min": os.getloadavg()[0],
-        "machine": MACHINE,
     }
-    print(json.dumps(out), flush=True)
-    return out
+    return emit(out)
 
 
 def main(argv=None):

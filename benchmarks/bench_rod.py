@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import statistics
 import sys
 import time
 
@@ -34,7 +33,7 @@ import elastica as ea  # noqa: E402
 from helpers.elastica_reference import Sim, SplineMuscleTorquesReference, positions, straight_rod  # noqa: E402
 
 import softkoop.rod as rod  # noqa: E402
-from _side_by_side import MACHINE, per_step_figures, timed_pairs  # noqa: E402
+from _side_by_side import emit, min_median_max, per_step_figures, timed_pairs  # noqa: E402
 import _record  # noqa: E402
 
 
@@ -133,18 +132,11 @@ def per_step_case(name, sk, sim, ref, dt, steps_ref, steps_sk, repeats):
         "case": name,
         **per_step_figures((ref_wall, ref_cpu), (sk_wall, sk_cpu), steps_ref, steps_sk, "us"),
         # each adjacent (PyElastica block, softkoop block) pair's per-step ratio: min, median, max
-        "pair_ratio_min_median_max": [
-            min(pairs) * steps_sk / steps_ref,
-            statistics.median(pairs) * steps_sk / steps_ref,
-            max(pairs) * steps_sk / steps_ref,
-        ],
+        "pair_ratio_min_median_max": min_median_max(pairs, steps_sk / steps_ref),
         "repeats": repeats,
         "finite": finite,
-        "load_average_1min": os.getloadavg()[0],
-        "machine": MACHINE,
     }
-    print(json.dumps(out), flush=True)
-    return out
+    return emit(out)
 
 
 def batch_case(n_traj: int, seconds: float, ref_us_per_step: float | None):
@@ -164,16 +156,13 @@ def batch_case(n_traj: int, seconds: float, ref_us_per_step: float | None):
         "softkoop_us_per_step_effective": 1e6 * wall / steps,
         "cpu_s_all_threads": cpu,
         "projected_wall_s_on_idle_cores": cpu / (os.cpu_count() or 1),
-        "load_average_1min": os.getloadavg()[0],
         "threads": os.cpu_count(),
         "finite": bool(np.all(np.isfinite(res.y))),
-        "machine": MACHINE,
     }
     if ref_us_per_step:
         out["pyelastica_serial_estimate_s"] = ref_us_per_step * 1e-6 * steps
         out["ratio"] = out["pyelastica_serial_estimate_s"] / wall
-    print(json.dumps(out), flush=True)
-    return out
+    return emit(out)
 
 
 def split_case(n_e: int, repeats: int, steps_elements: int = 4_000_000):
@@ -242,14 +231,12 @@ def split_case(n_e: int, repeats: int, steps_elements: int = 4_000_000):
         # of the split blocks' chunks (element ranges of a pass), the share the worker ran
         "worker_chunk_share": (after["worker_chunks"] - before["worker_chunks"])
         / max(1, after["chunks"] - before["chunks"]),
-        "pair_speedup_min_median_max": [min(pairs), statistics.median(pairs), max(pairs)],
+        "pair_speedup_min_median_max": min_median_max(pairs),
         "serial_cpu_us_per_step": 1e6 * off_cpu / steps,
         "split_cpu_us_per_step": 1e6 * on_cpu / steps,
         "auto_us_per_step": 1e6 * auto_wall / steps,
         "auto_speedup": off2_wall / auto_wall,
-        "auto_pair_speedup_min_median_max": [
-            min(auto_pairs), statistics.median(auto_pairs), max(auto_pairs)
-        ],
+        "auto_pair_speedup_min_median_max": min_median_max(auto_pairs),
         "auto_cpu_us_per_step": 1e6 * auto_cpu / steps,
         "short_block_steps": short,
         "fastest_short_block_serial_us_per_step": 1e6 * best["off"] / short,
@@ -257,11 +244,8 @@ def split_case(n_e: int, repeats: int, steps_elements: int = 4_000_000):
         "fastest_short_block_speedup": best["off"] / best["on"],
         "identical": identical,
         "repeats": repeats,
-        "load_average_1min": os.getloadavg()[0],
-        "machine": MACHINE,
     }
-    print(json.dumps(out), flush=True)
-    return out
+    return emit(out)
 
 
 def convergence_case(n_elements_list=(10, 20, 40, 80)):

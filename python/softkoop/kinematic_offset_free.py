@@ -305,10 +305,7 @@ class KinematicOffsetFreeMPC:
                 steady_gain(model.inner) if projection_gain is None else projection_gain
             )
         elif projection_gain is not None:
-            raise ValueError(
-                "projection_gain: the integrator's projection uses it, which is off; pass "
-                "integral_gain too, or leave projection_gain unset"
-            )
+            self.set_projection_gain(projection_gain)  # raises: the projection is off
         self.max_correction = positive_float(max_correction, "max_correction")
         if anti_windup not in (False, True, "directional"):
             raise ValueError(

@@ -31,6 +31,57 @@ __all__ = [
     "path_local_data",
 ]
 
+# "kinematic_path_qramp_direct_step": the step test of the filter's innovations
+# (softkoop.step_detection.InnovationStepDetector options; the defaults)
+STEP_DETECTION = True
+_LSQ = dict(anti_windup="directional", projection="target")
+_METRES = dict(_LSQ, metric_units="metres")
+# what each direct variant adds to kinematic_path_qramp_direct_noise's controller
+# (softkoop.kinematic_offset_free.KinematicOffsetFreeMPC's options)
+_DIRECT_PATH_EXTRAS = {
+    # the step test on the filter's innovations, which resets the output disturbance's
+    # covariance at a detected step (``step_detection`` of softkoop.estimation.KalmanFilter)
+    "kinematic_path_qramp_direct_step": dict(step_detection=STEP_DETECTION),
+    # the integrator freezes only the inputs it would push further into their bound
+    "kinematic_path_qramp_direct_antiwindup": dict(anti_windup="directional"),
+    # that directional integrator projecting in the target's weights: with inputs held on a
+    # bound its fixed point is the bounded least squares of the weighted error
+    "kinematic_path_qramp_direct_lsq": _LSQ,
+    # the filter restarts from the lift of the measured history (d̂ = 0) once the reference
+    # ramp ends: the ramp's transient leaves d̂
+    "kinematic_path_qramp_direct_restart": dict(restart_on_hold=True),
+    # that restart with the integrator on the target's predicted error q_ref − q_s instead of
+    # the measured one: a disturbance step's transient is left to d̂, not integrated
+    "kinematic_path_qramp_direct_target_integral": dict(
+        restart_on_hold=True, integrator_error="target"
+    ),
+    # the lsq controller whose target keeps its inputs inside the box of the path data's inputs
+    # and the rest input, widened by TARGET_SUPPORT_MARGIN (softkoop.target_support): the local
+    # model's gain is only known where its windows went
+    "kinematic_path_qramp_direct_support": _LSQ,
+    # the lsq controller whose metric weights count the position error in metres, as the
+    # task's RMSE does
+    "kinematic_path_qramp_direct_metres": _METRES,
+    # the metres controller with the restart and the integrator on the target's predicted error
+    "kinematic_path_qramp_direct_metres_target_integral": dict(
+        _METRES, restart_on_hold=True, integrator_error="target"
+    ),
+    # the directional integrator projecting in the position error itself at the reference
+    # (W = Jᵀ J in metres): the bounded least squares of the positions, the target's weights kept
+    "kinematic_path_qramp_direct_positions": dict(
+        anti_windup="directional", projection="positions"
+    ),
+    # the metres controller with the restart and the integrator on the measured error
+    "kinematic_path_qramp_direct_metres_restart": dict(_METRES, restart_on_hold=True),
+}
+# the direct options: the path's identification of "kinematic_path_qramp", the task run ramped
+# straight from rest to the reference along q; all but the first learn the sensor noise online
+_DIRECT_PATH_OPTIONS = (
+    "kinematic_path_qramp_direct",
+    "kinematic_path_qramp_direct_noise",
+    *_DIRECT_PATH_EXTRAS,
+)
+
 # "model_only": the headline; the others are options (``local_data*`` use plant knowledge).
 # "kinematic" / "kinematic_metric": the model-only controller on kinematic coordinates
 # (softkoop.model_only), unit weights / position-error weights at the task's reference;
@@ -58,33 +109,7 @@ __all__ = [
 # "kinematic_path_qramp_direct": the same identification, the task run ramped straight from rest
 # to the reference along q (no hold of the path's last shape first);
 # "kinematic_path_qramp_direct_noise": that task run learning the sensor noise online as
-# kinematic_sensor_noise does;
-# "kinematic_path_qramp_direct_step": that controller with the step test on its filter's
-# innovations, which resets the output disturbance's covariance at a detected step
-# (softkoop.step_detection; ``step_detection`` of softkoop.estimation.KalmanFilter);
-# "kinematic_path_qramp_direct_antiwindup": kinematic_path_qramp_direct_noise whose integrator
-# freezes only the inputs it would push further into their bound (anti_windup="directional" of
-# softkoop.kinematic_offset_free.KinematicOffsetFreeMPC).
-# "kinematic_path_qramp_direct_lsq": that directional integrator projecting in the target's
-# weights (projection="target"), whose fixed point with inputs held on a bound is the bounded
-# least squares of the weighted error.
-# "kinematic_path_qramp_direct_restart": kinematic_path_qramp_direct_noise whose filter restarts
-# from the lift of the measured history (d̂ = 0) once the reference ramp ends (restart_on_hold of
-# softkoop.kinematic_offset_free.KinematicOffsetFreeMPC): the ramp's transient leaves in d̂.
-# "kinematic_path_qramp_direct_target_integral": that restart with the integrator on the target's
-# predicted error q_ref − q_s instead of the measured one (integrator_error="target"): a
-# disturbance step's transient is left to d̂, not integrated.
-# "kinematic_path_qramp_direct_support": the lsq controller whose target keeps its inputs inside
-# the box of the path data's inputs and the rest input, widened by TARGET_SUPPORT_MARGIN
-# (softkoop.target_support): the local model's gain is only known where its windows went.
-# "kinematic_path_qramp_direct_metres": the lsq controller whose metric weights count the
-# position error in metres (metric_units="metres"), as the task's RMSE does.
-# "kinematic_path_qramp_direct_metres_target_integral": the metres controller with the filter's
-# restart when the reference is held and the integrator on the target's predicted error;
-# "kinematic_path_qramp_direct_metres_restart": the same with the integrator on the measured error.
-# "kinematic_path_qramp_direct_positions": the directional integrator projecting in the position
-# error itself at the reference (projection="positions", W = Jᵀ J in metres), whose fixed point is
-# the bounded least squares of the positions rather than of the scaled target weights.
+# kinematic_sensor_noise does; the other direct variants: _DIRECT_PATH_EXTRAS above;
 # "kinematic_bilinear": kinematic_sensor_noise on a bilinear model over q
 # (softkoop.bilinear_offset_free, :func:`bilinear_controller`); "kinematic_bilinear_current":
 # the same with the inputs multiplying the current coordinates only (bilinear_terms="current").
@@ -109,18 +134,7 @@ CONTROLLERS = (
     "kinematic_path_qramp",
     "kinematic_bilinear",
     "kinematic_bilinear_current",
-    "kinematic_path_qramp_direct",
-    "kinematic_path_qramp_direct_noise",
-    "kinematic_path_qramp_direct_step",
-    "kinematic_path_qramp_direct_antiwindup",
-    "kinematic_path_qramp_direct_lsq",
-    "kinematic_path_qramp_direct_restart",
-    "kinematic_path_qramp_direct_target_integral",
-    "kinematic_path_qramp_direct_support",
-    "kinematic_path_qramp_direct_metres",
-    "kinematic_path_qramp_direct_metres_target_integral",
-    "kinematic_path_qramp_direct_positions",
-    "kinematic_path_qramp_direct_metres_restart",
+    *_DIRECT_PATH_OPTIONS,
 )
 
 PATH_RIDGE = 1e-6  # the local model's ridge: a few short windows for many lifted states
@@ -128,22 +142,6 @@ PATH_RIDGE = 1e-6  # the local model's ridge: a few short windows for many lifte
 # windows: a direction with less than 1 % of the variance of the regressors it combines (the
 # inputs off the feedback, excited only by the ±0.02 dither) keeps the last accepted model
 PATH_PRIOR_WEIGHT = 1e-2
-# the direct options: the path's identification of "kinematic_path_qramp", the task run ramped
-# straight from rest to the reference along q; all but the first learn the sensor noise online
-_DIRECT_PATH_OPTIONS = (
-    "kinematic_path_qramp_direct",
-    "kinematic_path_qramp_direct_noise",
-    "kinematic_path_qramp_direct_step",
-    "kinematic_path_qramp_direct_antiwindup",
-    "kinematic_path_qramp_direct_lsq",
-    "kinematic_path_qramp_direct_restart",
-    "kinematic_path_qramp_direct_target_integral",
-    "kinematic_path_qramp_direct_support",
-    "kinematic_path_qramp_direct_metres",
-    "kinematic_path_qramp_direct_metres_target_integral",
-    "kinematic_path_qramp_direct_positions",
-    "kinematic_path_qramp_direct_metres_restart",
-)
 _NOISE_LEARNING_DIRECT_OPTIONS = _DIRECT_PATH_OPTIONS[1:]
 PATH_OPTIONS = (
     "kinematic_path",
@@ -153,36 +151,6 @@ PATH_OPTIONS = (
 )
 # the options whose path identification is another option's (same rounds, another task run)
 PATH_IDENTIFICATION_OF = {option: "kinematic_path_qramp" for option in _DIRECT_PATH_OPTIONS}
-# "kinematic_path_qramp_direct_step": the step test of the filter's innovations
-# (softkoop.step_detection.InnovationStepDetector options; the defaults)
-STEP_DETECTION = True
-# what each direct option adds to kinematic_path_qramp_direct_noise's controller
-_DIRECT_PATH_EXTRAS = {
-    "kinematic_path_qramp_direct_step": dict(step_detection=STEP_DETECTION),
-    "kinematic_path_qramp_direct_antiwindup": dict(anti_windup="directional"),
-    "kinematic_path_qramp_direct_lsq": dict(anti_windup="directional", projection="target"),
-    "kinematic_path_qramp_direct_restart": dict(restart_on_hold=True),
-    "kinematic_path_qramp_direct_target_integral": dict(
-        restart_on_hold=True, integrator_error="target"
-    ),
-    "kinematic_path_qramp_direct_support": dict(anti_windup="directional", projection="target"),
-    "kinematic_path_qramp_direct_metres": dict(
-        anti_windup="directional", projection="target", metric_units="metres"
-    ),
-    "kinematic_path_qramp_direct_metres_target_integral": dict(
-        anti_windup="directional",
-        projection="target",
-        metric_units="metres",
-        restart_on_hold=True,
-        integrator_error="target",
-    ),
-    "kinematic_path_qramp_direct_positions": dict(
-        anti_windup="directional", projection="positions"
-    ),
-    "kinematic_path_qramp_direct_metres_restart": dict(
-        anti_windup="directional", projection="target", metric_units="metres", restart_on_hold=True
-    ),
-}
 # "kinematic_path_qramp_direct_support": the widening of the data's input box on each side
 # (input units; the inputs span [-1, 1])
 TARGET_SUPPORT_MARGIN = 0.1
@@ -353,26 +321,10 @@ def make_controller(
     grid's model-only controller; "kinematic_path": kinematic_guarded on local data of
     :func:`path_local_data` (``data`` then holds those windows; the task controller is
     :func:`path_controller`); "kinematic_path_prior": the same option on the path's
-    prior-centred refits; "kinematic_path_qramp_direct_step": the direct path option whose
-    filter resets the output disturbance's covariance at a step it detects in its innovations
-    (``STEP_DETECTION``); "kinematic_path_qramp_direct_antiwindup": the direct path option with
-    the directional conditional integration (``anti_windup="directional"`` of
-    :class:`softkoop.kinematic_offset_free.KinematicOffsetFreeMPC`);
-    "kinematic_path_qramp_direct_lsq": that option projecting its integrator in the target's
-    weights (``projection="target"``); "kinematic_path_qramp_direct_restart": the direct path
-    option whose filter restarts from the lifted history once the reference is held
-    (``restart_on_hold``); "kinematic_path_qramp_direct_target_integral": that restart with the
-    integrator on the target's predicted error (``integrator_error="target"``);
-    "kinematic_path_qramp_direct_support": the lsq option
-    whose target's inputs stay in the path data's input box (``TARGET_SUPPORT_MARGIN``,
-    :mod:`softkoop.target_support`); "kinematic_path_qramp_direct_metres": the lsq option with
-    the metric weights in metres (``metric_units="metres"``);
-    "kinematic_path_qramp_direct_metres_target_integral": the metres option with the restart and
-    the integrator on the target's predicted error;
-    "kinematic_path_qramp_direct_positions": the directional option projecting in the position
-    error at the reference (``projection="positions"``);
-    "kinematic_path_qramp_direct_metres_restart": the metres option with the restart and the
-    integrator on the measured error. ``model``: a fitted
+    prior-centred refits; "kinematic_path_qramp_direct" / "kinematic_path_qramp_direct_noise":
+    the task run ramped straight from rest along q (the latter learning the sensor noise), and
+    the other "kinematic_path_qramp_direct_*" variants that controller with the options of
+    ``_DIRECT_PATH_EXTRAS`` (each entry says what it adds). ``model``: a fitted
     KinematicModel the kinematic options use instead of fitting one on ``data`` (``data`` then
     gives the filter's residuals)."""
     import warnings
